@@ -1,0 +1,404 @@
+//! Motor babbling: random joint configurations and the positions of the chosen points, the data a
+//! body schema is learnt from.
+//!
+//! A data set is a CSV file (one header line, then one row per sample: the joint values in chain
+//! order, then x, y, z of every point) plus a JSON sidecar `<file>.json` with its provenance.
+//! Units: joints in rad (prismatic joints in m), positions in m, in the robot's root frame.
+//! Sampling is split into fixed chunks, each with its own ChaCha stream of the seed, so the file is
+//! the same whatever the number of threads.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::kinematics::Chain;
+
+pub const FORMAT: &str = "bodyschema-babble/1";
+
+/// Samples per chunk (one RNG stream each).
+const CHUNK: usize = 2048;
+
+/// An axis-aligned box in the root frame (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Aabb {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+impl Aabb {
+    pub fn new(min: [f64; 3], max: [f64; 3]) -> Result<Aabb> {
+        for k in 0..3 {
+            if !(min[k].is_finite() && max[k].is_finite() && min[k] < max[k]) {
+                return Err(Error::Invalid(format!(
+                    "workspace box axis {}: [{}, {}] is not a finite interval with min < max",
+                    ["x", "y", "z"][k],
+                    min[k],
+                    max[k]
+                )));
+            }
+        }
+        Ok(Aabb { min, max })
+    }
+    pub fn contains(&self, p: &[f64]) -> bool {
+        (0..3).all(|k| p[k] >= self.min[k] && p[k] <= self.max[k])
+    }
+}
+
+/// How to babble.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BabbleParams {
+    pub samples: usize,
+    pub seed: u64,
+    /// Standard deviation of Gaussian noise added to every recorded coordinate (mm).
+    pub noise_mm: f64,
+    /// Keep only configurations whose points (noise-free) all lie in this box.
+    pub workspace: Option<Aabb>,
+    /// Give up when a chunk needs more than this many draws per accepted sample.
+    pub max_draws_per_sample: usize,
+}
+
+impl Default for BabbleParams {
+    fn default() -> Self {
+        BabbleParams {
+            samples: 10_000,
+            seed: 1,
+            noise_mm: 0.0,
+            workspace: None,
+            max_draws_per_sample: 10_000,
+        }
+    }
+}
+
+/// Provenance of a data set (the JSON sidecar).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct DatasetMeta {
+    pub format: String,
+    pub robot: String,
+    pub chain: String,
+    pub joints: Vec<String>,
+    pub joint_units: Vec<String>,
+    pub points: Vec<String>,
+    pub position_unit: String,
+    pub samples: usize,
+    pub seed: Option<u64>,
+    pub noise_mm: f64,
+    pub workspace_box_m: Option<Aabb>,
+    /// Configurations drawn in all (more than `samples` when a box rejects some).
+    pub draws: Option<u64>,
+    pub command: Option<String>,
+    pub crate_version: String,
+}
+
+/// Joint vectors and point positions, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    pub meta: DatasetMeta,
+    /// `samples × joints` values.
+    pub q: Vec<f64>,
+    /// `samples × 3·points` values.
+    pub x: Vec<f64>,
+}
+
+impl Dataset {
+    pub fn len(&self) -> usize {
+        self.meta.samples
+    }
+    pub fn is_empty(&self) -> bool {
+        self.meta.samples == 0
+    }
+    pub fn n_joints(&self) -> usize {
+        self.meta.joints.len()
+    }
+    pub fn n_outputs(&self) -> usize {
+        3 * self.meta.points.len()
+    }
+    pub fn joints_of(&self, i: usize) -> &[f64] {
+        let n = self.n_joints();
+        &self.q[i * n..(i + 1) * n]
+    }
+    pub fn positions_of(&self, i: usize) -> &[f64] {
+        let n = self.n_outputs();
+        &self.x[i * n..(i + 1) * n]
+    }
+
+    /// The CSV text: header, then one row per sample.
+    pub fn to_csv(&self) -> String {
+        let mut s = String::with_capacity(self.len() * (self.n_joints() + self.n_outputs()) * 22);
+        let header: Vec<String> = self
+            .meta
+            .joints
+            .iter()
+            .cloned()
+            .chain(
+                self.meta
+                    .points
+                    .iter()
+                    .flat_map(|p| ["x", "y", "z"].map(|a| format!("{p}_{a}"))),
+            )
+            .collect();
+        s.push_str(&header.join(","));
+        s.push('\n');
+        for i in 0..self.len() {
+            let row = self.joints_of(i).iter().chain(self.positions_of(i));
+            for (k, v) in row.enumerate() {
+                if k > 0 {
+                    s.push(',');
+                }
+                // Display prints the shortest text that parses back to the same f64.
+                let _ = write!(s, "{v}");
+            }
+            s.push('\n');
+        }
+        s
+    }
+
+    /// Write `path` (CSV) and `path.json` (provenance), each atomically.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        crate::io::write_atomic(path, self.to_csv().as_bytes())?;
+        let meta = serde_json::to_string_pretty(&self.meta).expect("metadata serialises");
+        crate::io::write_atomic(&sidecar(path), meta.as_bytes())
+    }
+
+    /// Read a data set. With a sidecar, its metadata is used and checked against the header;
+    /// without one, columns named `<point>_x, <point>_y, <point>_z` at the end are the points and
+    /// the columns before them the joints.
+    pub fn read(path: &Path) -> Result<Dataset> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let bad = |line: usize, message: String| Error::Dataset {
+            file: file.clone(),
+            line,
+            message,
+        };
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines
+            .next()
+            .ok_or_else(|| bad(1, "the file is empty (no header line)".into()))?
+            .split(',')
+            .map(str::trim)
+            .collect();
+        let side = sidecar(path);
+        let mut meta = if side.exists() {
+            let t = std::fs::read_to_string(&side).map_err(|e| Error::io(&side, e))?;
+            let m: DatasetMeta = serde_json::from_str(&t).map_err(|e| Error::Dataset {
+                file: side.display().to_string(),
+                line: e.line(),
+                message: e.to_string(),
+            })?;
+            let expected = m.joints.len() + 3 * m.points.len();
+            if header.len() != expected {
+                return Err(bad(
+                    1,
+                    format!(
+                        "header has {} columns but {} lists {} joints and {} points ({expected} columns)",
+                        header.len(),
+                        side.display(),
+                        m.joints.len(),
+                        m.points.len()
+                    ),
+                ));
+            }
+            m
+        } else {
+            infer_meta(&header).map_err(|m| bad(1, m))?
+        };
+        let width = header.len();
+        let nj = meta.joints.len();
+        let mut q = Vec::new();
+        let mut x = Vec::new();
+        for (k, line) in lines.enumerate() {
+            let ln = k + 2;
+            if line.trim().is_empty() {
+                continue;
+            }
+            let mut n = 0;
+            for (c, cell) in line.split(',').enumerate() {
+                let v: f64 = cell.trim().parse().map_err(|_| {
+                    bad(
+                        ln,
+                        format!(
+                            "column '{}': '{cell}' is not a number",
+                            header.get(c).unwrap_or(&"?")
+                        ),
+                    )
+                })?;
+                if !v.is_finite() {
+                    return Err(bad(
+                        ln,
+                        format!("column '{}': {v} is not finite", header.get(c).unwrap_or(&"?")),
+                    ));
+                }
+                if c < nj {
+                    q.push(v)
+                } else {
+                    x.push(v)
+                }
+                n += 1;
+            }
+            if n != width {
+                return Err(bad(ln, format!("{n} values, the header has {width} columns")));
+            }
+        }
+        let samples = q.len() / nj.max(1);
+        if meta.samples != samples {
+            if side.exists() {
+                return Err(bad(
+                    0,
+                    format!(
+                        "{} says {} samples, the file has {samples} (truncated?)",
+                        side.display(),
+                        meta.samples
+                    ),
+                ));
+            }
+            meta.samples = samples;
+        }
+        Ok(Dataset { meta, q, x })
+    }
+}
+
+/// Sidecar metadata path: `<file>.json`.
+pub fn sidecar(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".json");
+    PathBuf::from(s)
+}
+
+fn infer_meta(header: &[&str]) -> Result<DatasetMeta, String> {
+    let mut end = header.len();
+    let mut points = Vec::new();
+    while end >= 3 {
+        let (a, b, c) = (header[end - 3], header[end - 2], header[end - 1]);
+        match (
+            a.strip_suffix("_x"),
+            b.strip_suffix("_y"),
+            c.strip_suffix("_z"),
+        ) {
+            (Some(p), Some(q), Some(r)) if p == q && q == r => {
+                points.push(p.to_string());
+                end -= 3;
+            }
+            _ => break,
+        }
+    }
+    points.reverse();
+    if points.is_empty() || end == 0 {
+        return Err(
+            "cannot tell joints from points: the header must end with <point>_x,<point>_y,<point>_z columns after the joint columns"
+                .into(),
+        );
+    }
+    let joints: Vec<String> = header[..end].iter().map(|s| s.to_string()).collect();
+    Ok(DatasetMeta {
+        format: FORMAT.into(),
+        robot: String::new(),
+        chain: String::new(),
+        joint_units: vec!["rad".into(); joints.len()],
+        joints,
+        points,
+        position_unit: "m".into(),
+        samples: 0,
+        seed: None,
+        noise_mm: 0.0,
+        workspace_box_m: None,
+        draws: None,
+        command: None,
+        crate_version: env!("CARGO_PKG_VERSION").into(),
+    })
+}
+
+/// Babble `params.samples` configurations of `chain` and record its points.
+pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
+    if !(params.noise_mm.is_finite() && params.noise_mm >= 0.0) {
+        return Err(Error::Invalid(format!(
+            "noise {} mm must be a finite number >= 0",
+            params.noise_mm
+        )));
+    }
+    let dof = chain.dof();
+    let nout = chain.n_outputs();
+    let limits = chain.limits();
+    let sigma = params.noise_mm * 1e-3;
+    let n_chunks = params.samples.div_ceil(CHUNK);
+    let chunks: Vec<(Vec<f64>, Vec<f64>, u64)> = (0..n_chunks)
+        .into_par_iter()
+        .map(|k| {
+            let want = CHUNK.min(params.samples - k * CHUNK);
+            let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+            rng.set_stream(k as u64);
+            let mut ws = chain.workspace();
+            let mut q = vec![0.0; dof];
+            let mut x = vec![0.0; nout];
+            let mut qs = Vec::with_capacity(want * dof);
+            let mut xs = Vec::with_capacity(want * nout);
+            let mut draws = 0u64;
+            let max_draws = (params.max_draws_per_sample.max(1) * want) as u64;
+            while xs.len() < want * nout {
+                if draws >= max_draws {
+                    return Err(Error::Invalid(format!(
+                        "only {} of {draws} configurations put every point of chain '{}' inside the workspace box {:?} m; is the box reachable?",
+                        xs.len() / nout,
+                        chain.name(),
+                        params.workspace.expect("only a box rejects")
+                    )));
+                }
+                draws += 1;
+                for (v, l) in q.iter_mut().zip(&limits) {
+                    *v = l.min + l.span() * rng.random::<f64>();
+                }
+                chain.positions(&mut ws, &q, &mut x)?;
+                if let Some(b) = &params.workspace
+                    && !x.chunks(3).all(|p| b.contains(p))
+                {
+                    continue;
+                }
+                qs.extend_from_slice(&q);
+                if sigma > 0.0 {
+                    xs.extend(x.iter().map(|&v| {
+                        let n: f64 = rng.sample(StandardNormal);
+                        v + sigma * n
+                    }));
+                } else {
+                    xs.extend_from_slice(&x);
+                }
+            }
+            Ok((qs, xs, draws))
+        })
+        .collect::<Result<_>>()?;
+    let mut q = Vec::with_capacity(params.samples * dof);
+    let mut x = Vec::with_capacity(params.samples * nout);
+    let mut draws = 0;
+    for (qs, xs, d) in chunks {
+        q.extend(qs);
+        x.extend(xs);
+        draws += d;
+    }
+    let model = chain.model();
+    let meta = DatasetMeta {
+        format: FORMAT.into(),
+        robot: model.name.clone(),
+        chain: chain.name().to_string(),
+        joints: chain.joint_names().map(String::from).collect(),
+        joint_units: chain
+            .joint_indices()
+            .iter()
+            .map(|&j| model.joints[j].kind.unit().to_string())
+            .collect(),
+        points: chain.point_names().map(String::from).collect(),
+        position_unit: "m".into(),
+        samples: params.samples,
+        seed: Some(params.seed),
+        noise_mm: params.noise_mm,
+        workspace_box_m: params.workspace,
+        draws: Some(draws),
+        command: None,
+        crate_version: env!("CARGO_PKG_VERSION").into(),
+    };
+    Ok(Dataset { meta, q, x })
+}

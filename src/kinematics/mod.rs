@@ -1,0 +1,10 @@
+//! Ground-truth bodies: the kinematic model of a robot, its chains and forward kinematics.
+
+pub mod builtin;
+mod chain;
+mod model;
+pub mod robot_file;
+pub mod urdf;
+
+pub use chain::{Chain, ChainWorkspace};
+pub use model::{ChainSpec, Frame, Joint, JointKind, Limits, Model};

@@ -1,0 +1,289 @@
+//! The immutable description of a body: a tree of moving joints with named frames.
+//!
+//! Fixed joints are folded into the origins of the joints and frames below them, so every
+//! joint in a [`Model`] moves. Joints are stored in topological order (a parent comes before
+//! its children), which makes forward kinematics a single pass over the joint list.
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+
+use crate::error::{Error, Result};
+
+/// How a joint moves about (or along) its axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointKind {
+    /// Rotation about the axis, with position limits.
+    Revolute,
+    /// Rotation about the axis without position limits.
+    Continuous,
+    /// Translation along the axis, with position limits.
+    Prismatic,
+}
+
+impl JointKind {
+    pub fn is_rotational(self) -> bool {
+        !matches!(self, JointKind::Prismatic)
+    }
+
+    /// Unit of the joint coordinate inside the library.
+    pub fn unit(self) -> &'static str {
+        if self.is_rotational() { "rad" } else { "m" }
+    }
+}
+
+/// Closed interval of allowed joint positions (rad or m).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Limits {
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Limits {
+    pub fn contains(&self, q: f64) -> bool {
+        q >= self.min && q <= self.max
+    }
+    pub fn mid(&self) -> f64 {
+        0.5 * (self.min + self.max)
+    }
+    pub fn span(&self) -> f64 {
+        self.max - self.min
+    }
+}
+
+/// One moving joint.
+#[derive(Debug, Clone)]
+pub struct Joint {
+    pub name: String,
+    /// Parent joint (index into [`Model::joints`]); `None` means the joint hangs from the root frame.
+    pub parent: Option<usize>,
+    /// Pose of this joint's frame (at zero position) in its parent's moving frame.
+    pub origin: Isometry3<f64>,
+    pub kind: JointKind,
+    /// Axis of motion, in this joint's frame.
+    pub axis: Unit<Vector3<f64>>,
+    /// Position limits; `None` only for continuous joints.
+    pub limits: Option<Limits>,
+    /// Velocity limit (rad/s or m/s) where the source gives one.
+    pub velocity_limit: Option<f64>,
+    /// Position the joint holds when it is not part of the chain being driven.
+    pub home: f64,
+}
+
+impl Joint {
+    /// Transform of the joint's motion by `q` (rad or m).
+    #[inline]
+    pub fn motion(&self, q: f64) -> Isometry3<f64> {
+        match self.kind {
+            JointKind::Revolute | JointKind::Continuous => Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&self.axis, q),
+            ),
+            JointKind::Prismatic => Isometry3::from_parts(
+                Translation3::from(self.axis.into_inner() * q),
+                UnitQuaternion::identity(),
+            ),
+        }
+    }
+
+    /// Range a joint is sampled from: its limits, or one turn for a continuous joint.
+    pub fn range(&self) -> Limits {
+        self.limits.unwrap_or(Limits {
+            min: -std::f64::consts::PI,
+            max: std::f64::consts::PI,
+        })
+    }
+}
+
+/// A named point/frame rigidly attached to a joint (palm, wrist, flange, tool centre point).
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub name: String,
+    /// Joint that carries the frame; `None` means the root frame.
+    pub parent: Option<usize>,
+    /// Pose of the frame in the parent joint's moving frame.
+    pub offset: Isometry3<f64>,
+}
+
+/// A named selection of joints (the inputs) and frames (the effectors) of a model.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ChainSpec {
+    pub name: String,
+    pub description: String,
+    pub joints: Vec<String>,
+    /// Effector points; the first is the main effector.
+    pub points: Vec<String>,
+}
+
+/// The immutable description of one robot. Share it between threads behind an `Arc`.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub name: String,
+    pub description: String,
+    /// Description of the root frame (where it is, which way the axes point).
+    pub root_frame: String,
+    pub joints: Vec<Joint>,
+    pub frames: Vec<Frame>,
+    pub chains: Vec<ChainSpec>,
+}
+
+impl Model {
+    /// Check the invariants every algorithm relies on. Called by every loader.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Invalid(format!("robot '{}': {m}", self.name)));
+        let mut seen = std::collections::HashSet::new();
+        for (i, j) in self.joints.iter().enumerate() {
+            if !seen.insert(j.name.as_str()) {
+                return bad(format!("joint name '{}' is used twice", j.name));
+            }
+            if let Some(p) = j.parent
+                && p >= i
+            {
+                return bad(format!(
+                    "joint '{}' comes before its parent joint (the list must be topologically ordered)",
+                    j.name
+                ));
+            }
+            if !iso_is_finite(&j.origin) {
+                return bad(format!("joint '{}' has a non-finite origin", j.name));
+            }
+            if !j.axis.iter().all(|v| v.is_finite()) {
+                return bad(format!("joint '{}' has a non-finite axis", j.name));
+            }
+            match (j.kind, j.limits) {
+                (JointKind::Continuous, _) => {}
+                (_, None) => return bad(format!("joint '{}' needs position limits", j.name)),
+                (_, Some(l)) => {
+                    if !(l.min.is_finite() && l.max.is_finite() && l.min <= l.max) {
+                        return bad(format!(
+                            "joint '{}' has invalid limits [{}, {}]",
+                            j.name, l.min, l.max
+                        ));
+                    }
+                }
+            }
+            if !j.home.is_finite() {
+                return bad(format!("joint '{}' has a non-finite home position", j.name));
+            }
+        }
+        let mut seen = std::collections::HashSet::new();
+        for f in &self.frames {
+            if !seen.insert(f.name.as_str()) {
+                return bad(format!("frame name '{}' is used twice", f.name));
+            }
+            if !iso_is_finite(&f.offset) {
+                return bad(format!("frame '{}' has a non-finite offset", f.name));
+            }
+        }
+        for c in &self.chains {
+            if c.joints.is_empty() || c.points.is_empty() {
+                return bad(format!("chain '{}' needs joints and points", c.name));
+            }
+            for j in &c.joints {
+                self.joint_index(j)?;
+            }
+            for p in &c.points {
+                self.frame_index(p)?;
+            }
+        }
+        Ok(())
+    }
+
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    pub fn joint_index(&self, name: &str) -> Result<usize> {
+        self.joints
+            .iter()
+            .position(|j| j.name == name)
+            .ok_or_else(|| {
+                Error::Invalid(format!(
+                    "robot '{}' has no joint '{name}'; its joints: {}",
+                    self.name,
+                    self.joints
+                        .iter()
+                        .map(|j| j.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            })
+    }
+
+    pub fn frame_index(&self, name: &str) -> Result<usize> {
+        self.frames
+            .iter()
+            .position(|f| f.name == name)
+            .ok_or_else(|| Error::UnknownFrame {
+                robot: self.name.clone(),
+                frame: name.to_string(),
+                known: self
+                    .frames
+                    .iter()
+                    .map(|f| f.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+
+    pub fn chain_spec(&self, name: &str) -> Result<&ChainSpec> {
+        self.chains
+            .iter()
+            .find(|c| c.name == name)
+            .ok_or_else(|| Error::UnknownChain {
+                robot: self.name.clone(),
+                chain: name.to_string(),
+                known: self
+                    .chains
+                    .iter()
+                    .map(|c| c.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+
+    /// The home posture of every joint (model order).
+    pub fn home(&self) -> Vec<f64> {
+        self.joints.iter().map(|j| j.home).collect()
+    }
+
+    /// Is joint `ancestor` on the path from the root to joint `joint` (inclusive)?
+    pub fn is_ancestor(&self, ancestor: usize, joint: Option<usize>) -> bool {
+        let mut cur = joint;
+        while let Some(j) = cur {
+            if j == ancestor {
+                return true;
+            }
+            cur = self.joints[j].parent;
+        }
+        false
+    }
+
+    /// Forward kinematics of every joint frame (after its motion) for a full posture.
+    /// `poses` must have one entry per joint.
+    pub fn forward_joints(&self, posture: &[f64], poses: &mut [Isometry3<f64>]) {
+        debug_assert_eq!(posture.len(), self.joints.len());
+        debug_assert_eq!(poses.len(), self.joints.len());
+        for (i, j) in self.joints.iter().enumerate() {
+            let local = j.origin * j.motion(posture[i]);
+            poses[i] = match j.parent {
+                Some(p) => poses[p] * local,
+                None => local,
+            };
+        }
+    }
+
+    /// Pose of a frame in the root frame, given the joint poses of [`Model::forward_joints`].
+    #[inline]
+    pub fn frame_pose(&self, frame: usize, poses: &[Isometry3<f64>]) -> Isometry3<f64> {
+        let f = &self.frames[frame];
+        match f.parent {
+            Some(p) => poses[p] * f.offset,
+            None => f.offset,
+        }
+    }
+}
+
+fn iso_is_finite(iso: &Isometry3<f64>) -> bool {
+    iso.translation.vector.iter().all(|v| v.is_finite())
+        && iso.rotation.coords.iter().all(|v| v.is_finite())
+}

@@ -1,0 +1,387 @@
+//! The robot description format (`robots/*.toml`): serial Denavit–Hartenberg segments joined
+//! into a tree, named frames, chains and variants. The format is documented in `robots/README.md`.
+//!
+//! A DH row is `Rz(q + offset) · Tz(d) · Tx(a) · Rx(alpha)` (standard DH, as iKin builds it).
+//! Since `Rz(q + offset) = Rz(q) · Rz(offset)`, a row is a joint rotating about the incoming z axis
+//! followed by a fixed transform; a row without a joint is only the fixed transform. That split lets
+//! one shared joint (iCub's torso yaw) feed branches whose fixed parts differ.
+
+use std::collections::{BTreeMap, HashMap};
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+use super::model::{ChainSpec, Frame, Joint, JointKind, Limits, Model};
+use crate::error::{Error, Result};
+
+pub const FORMAT: &str = "bodyschema-robot/1";
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotFile {
+    pub format: String,
+    pub name: String,
+    pub description: String,
+    pub root_frame: String,
+    /// Short source tags used in the `source` fields, with what they point to.
+    #[serde(default)]
+    pub sources: BTreeMap<String, String>,
+    /// Name of the configuration the plain robot name loads (for the listing only).
+    #[serde(default)]
+    pub default_variant: Option<String>,
+    #[serde(default)]
+    pub base: Option<BaseSpec>,
+    #[serde(rename = "segment")]
+    pub segments: Vec<SegmentSpec>,
+    #[serde(rename = "point", default)]
+    pub points: Vec<PointSpec>,
+    #[serde(rename = "chain")]
+    pub chains: Vec<ChainFileSpec>,
+    #[serde(rename = "variant", default)]
+    pub variants: Vec<VariantSpec>,
+}
+
+/// Root frame ← first DH frame (iKin's H0).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseSpec {
+    /// Rotation matrix, by rows.
+    pub rotation: [[f64; 3]; 3],
+    /// Translation (m).
+    pub translation: [f64; 3],
+    pub source: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SegmentSpec {
+    pub name: String,
+    /// `"root"` or the name of a frame declared earlier (a segment hangs from it).
+    pub parent: String,
+    pub rows: Vec<RowSpec>,
+}
+
+/// One DH row. Lengths in m, angles in degrees.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RowSpec {
+    /// Joint name; absent for a fixed row.
+    #[serde(default)]
+    pub joint: Option<String>,
+    /// Name of a fixed row (so a variant can override it).
+    #[serde(default)]
+    pub name: Option<String>,
+    pub a: f64,
+    pub d: f64,
+    pub alpha_deg: f64,
+    pub offset_deg: f64,
+    #[serde(default)]
+    pub min_deg: Option<f64>,
+    #[serde(default)]
+    pub max_deg: Option<f64>,
+    /// Velocity limit (deg/s) where the source gives one.
+    #[serde(default)]
+    pub vmax_deg_s: Option<f64>,
+    /// Position held when the joint is not driven (deg); 0 if absent.
+    #[serde(default)]
+    pub home_deg: Option<f64>,
+    /// Name of a frame placed at the end of this row.
+    #[serde(default)]
+    pub frame: Option<String>,
+    pub source: String,
+}
+
+impl RowSpec {
+    fn label(&self) -> Option<&str> {
+        self.joint.as_deref().or(self.name.as_deref())
+    }
+}
+
+/// A point rigidly offset from a frame (a tool centre point).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointSpec {
+    pub name: String,
+    pub parent: String,
+    /// Offset in the parent frame (m).
+    pub translation: [f64; 3],
+    pub source: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChainFileSpec {
+    pub name: String,
+    pub description: String,
+    /// Joint names or segment names (a segment stands for all its joints, in order).
+    pub joints: Vec<String>,
+    pub points: Vec<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariantSpec {
+    pub name: String,
+    pub description: String,
+    #[serde(rename = "override")]
+    pub overrides: Vec<OverrideSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OverrideSpec {
+    /// Joint name or fixed-row name.
+    pub row: String,
+    /// `a`, `d`, `alpha_deg` or `offset_deg`.
+    pub field: String,
+    pub value: f64,
+    pub source: String,
+}
+
+impl RobotFile {
+    pub fn parse(text: &str, file: &str) -> Result<RobotFile> {
+        let rf: RobotFile = toml::from_str(text).map_err(|e| Error::RobotFile {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?;
+        if rf.format != FORMAT {
+            return Err(Error::RobotFile {
+                file: file.to_string(),
+                message: format!("format '{}' is not '{FORMAT}'", rf.format),
+            });
+        }
+        Ok(rf)
+    }
+
+    /// Names this file answers to: its own name, and `name-variant` for each variant.
+    pub fn configurations(&self) -> Vec<String> {
+        std::iter::once(self.name.clone())
+            .chain(
+                self.variants
+                    .iter()
+                    .map(|v| format!("{}-{}", self.name, v.name)),
+            )
+            .collect()
+    }
+
+    /// Build the model; `variant` selects one of the file's variants.
+    pub fn build(&self, variant: Option<&str>, file: &str) -> Result<Model> {
+        let err = |message: String| Error::RobotFile {
+            file: file.to_string(),
+            message,
+        };
+        let mut segments: Vec<Vec<RowSpec>> =
+            self.segments.iter().map(|s| s.rows.clone()).collect();
+        let mut name = self.name.clone();
+        let mut description = self.description.clone();
+        if let Some(v) = variant {
+            let spec = self
+                .variants
+                .iter()
+                .find(|s| s.name == v)
+                .ok_or_else(|| {
+                    err(format!(
+                        "no variant '{v}'; variants: {}",
+                        self.variants
+                            .iter()
+                            .map(|s| s.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ))
+                })?;
+            for o in &spec.overrides {
+                let row = segments
+                    .iter_mut()
+                    .flatten()
+                    .find(|r| r.label() == Some(o.row.as_str()))
+                    .ok_or_else(|| {
+                        err(format!("variant '{v}' overrides unknown row '{}'", o.row))
+                    })?;
+                match o.field.as_str() {
+                    "a" => row.a = o.value,
+                    "d" => row.d = o.value,
+                    "alpha_deg" => row.alpha_deg = o.value,
+                    "offset_deg" => row.offset_deg = o.value,
+                    f => {
+                        return Err(err(format!(
+                            "variant '{v}' row '{}': field '{f}' cannot be overridden (a, d, alpha_deg, offset_deg)",
+                            o.row
+                        )));
+                    }
+                }
+            }
+            name = format!("{}-{}", self.name, v);
+            description = format!("{} Variant {v}: {}", description, spec.description);
+        }
+
+        let base = match &self.base {
+            Some(b) => {
+                check_finite(
+                    b.rotation.iter().flatten().chain(&b.translation),
+                    "base",
+                    &err,
+                )?;
+                let m = Matrix3::from_row_slice(&b.rotation.concat());
+                if (m.transpose() * m - Matrix3::identity()).abs().max() > 1e-9
+                    || (m.determinant() - 1.0).abs() > 1e-9
+                {
+                    return Err(err("base.rotation is not a rotation matrix".into()));
+                }
+                let r = Rotation3::from_matrix_unchecked(m);
+                Isometry3::from_parts(
+                    Translation3::from(Vector3::from(b.translation)),
+                    UnitQuaternion::from_rotation_matrix(&r),
+                )
+            }
+            None => Isometry3::identity(),
+        };
+
+        let mut joints: Vec<Joint> = Vec::new();
+        let mut frames: Vec<Frame> = Vec::new();
+        // frame name -> (carrying joint, offset)
+        let mut anchors: HashMap<String, (Option<usize>, Isometry3<f64>)> = HashMap::new();
+        let mut segment_joints: HashMap<&str, Vec<String>> = HashMap::new();
+        for (seg, rows) in self.segments.iter().zip(&segments) {
+            let (mut last, mut pending) = if seg.parent == "root" {
+                (None, base)
+            } else {
+                *anchors.get(&seg.parent).ok_or_else(|| {
+                    err(format!(
+                        "segment '{}': parent frame '{}' is not declared before it",
+                        seg.name, seg.parent
+                    ))
+                })?
+            };
+            let mut names = Vec::new();
+            for (k, row) in rows.iter().enumerate() {
+                let at = format!(
+                    "segment '{}' row {} ({})",
+                    seg.name,
+                    k + 1,
+                    row.label().unwrap_or("fixed")
+                );
+                check_finite(
+                    [row.a, row.d, row.alpha_deg, row.offset_deg]
+                        .iter()
+                        .chain(&row.min_deg)
+                        .chain(&row.max_deg)
+                        .chain(&row.vmax_deg_s)
+                        .chain(&row.home_deg),
+                    &at,
+                    &err,
+                )?;
+                if row.source.trim().is_empty() {
+                    return Err(err(format!("{at}: source is empty")));
+                }
+                let fixed = Isometry3::rotation(Vector3::z() * row.offset_deg.to_radians())
+                    * Isometry3::translation(row.a, 0.0, row.d)
+                    * Isometry3::rotation(Vector3::x() * row.alpha_deg.to_radians());
+                if let Some(jn) = &row.joint {
+                    let (kind, limits) = match (row.min_deg, row.max_deg) {
+                        (Some(lo), Some(hi)) => {
+                            if lo > hi {
+                                return Err(err(format!("{at}: min_deg {lo} > max_deg {hi}")));
+                            }
+                            (
+                                JointKind::Revolute,
+                                Some(Limits {
+                                    min: lo.to_radians(),
+                                    max: hi.to_radians(),
+                                }),
+                            )
+                        }
+                        (None, None) => (JointKind::Continuous, None),
+                        _ => return Err(err(format!("{at}: give both min_deg and max_deg"))),
+                    };
+                    joints.push(Joint {
+                        name: jn.clone(),
+                        parent: last,
+                        origin: pending,
+                        kind,
+                        axis: Vector3::z_axis(),
+                        limits,
+                        velocity_limit: row.vmax_deg_s.map(f64::to_radians),
+                        home: row.home_deg.unwrap_or(0.0).to_radians(),
+                    });
+                    last = Some(joints.len() - 1);
+                    pending = fixed;
+                    names.push(jn.clone());
+                } else {
+                    if row.min_deg.is_some() || row.max_deg.is_some() || row.vmax_deg_s.is_some() {
+                        return Err(err(format!("{at}: a fixed row has no limits")));
+                    }
+                    pending *= fixed;
+                }
+                if let Some(f) = &row.frame {
+                    if anchors.insert(f.clone(), (last, pending)).is_some() {
+                        return Err(err(format!("{at}: frame '{f}' is declared twice")));
+                    }
+                    frames.push(Frame {
+                        name: f.clone(),
+                        parent: last,
+                        offset: pending,
+                    });
+                }
+            }
+            segment_joints.insert(seg.name.as_str(), names);
+        }
+        for p in &self.points {
+            check_finite(p.translation.iter(), &format!("point '{}'", p.name), &err)?;
+            let (parent, offset) = *anchors.get(&p.parent).ok_or_else(|| {
+                err(format!(
+                    "point '{}': parent frame '{}' is not declared",
+                    p.name, p.parent
+                ))
+            })?;
+            let offset = offset * Isometry3::translation(p.translation[0], p.translation[1], p.translation[2]);
+            if anchors.insert(p.name.clone(), (parent, offset)).is_some() {
+                return Err(err(format!("point '{}' is declared twice", p.name)));
+            }
+            frames.push(Frame {
+                name: p.name.clone(),
+                parent,
+                offset,
+            });
+        }
+        let chains = self
+            .chains
+            .iter()
+            .map(|c| ChainSpec {
+                name: c.name.clone(),
+                description: c.description.clone(),
+                joints: c
+                    .joints
+                    .iter()
+                    .flat_map(|j| {
+                        segment_joints
+                            .get(j.as_str())
+                            .cloned()
+                            .unwrap_or_else(|| vec![j.clone()])
+                    })
+                    .collect(),
+                points: c.points.clone(),
+            })
+            .collect();
+        let model = Model {
+            name,
+            description,
+            root_frame: self.root_frame.clone(),
+            joints,
+            frames,
+            chains,
+        };
+        model.validate().map_err(|e| err(e.to_string()))?;
+        Ok(model)
+    }
+}
+
+fn check_finite<'a>(
+    values: impl IntoIterator<Item = &'a f64>,
+    at: &str,
+    err: &dyn Fn(String) -> Error,
+) -> Result<()> {
+    match values.into_iter().find(|v| !v.is_finite()) {
+        Some(v) => Err(err(format!("{at}: value {v} is not finite"))),
+        None => Ok(()),
+    }
+}

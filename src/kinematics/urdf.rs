@@ -1,0 +1,406 @@
+//! Any robot from URDF (parsed with `urdf-rs`): the tree under a chosen base link, down to the
+//! chosen tip link(s). Fixed joints are folded into the joints and frames below them.
+//!
+//! urdf-rs reports malformed numbers and unknown joint types without saying which joint they
+//! belong to, so the text is first scanned with quick-xml (urdf-rs's own XML reader) to name the
+//! element at fault.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use quick_xml::events::{BytesStart, Event};
+
+use super::model::{ChainSpec, Frame, Joint, JointKind, Limits, Model};
+use crate::error::{Error, Result};
+
+/// Name of the one chain of a URDF model (base to tips).
+pub const CHAIN: &str = "main";
+
+/// Load the tree under `base` down to `tips` from a URDF file.
+pub fn load_file(path: &Path, base: &str, tips: &[&str]) -> Result<Model> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    load_str(&text, &path.display().to_string(), base, tips)
+}
+
+/// Load from URDF text; `file` names it in errors.
+pub fn load_str(text: &str, file: &str, base: &str, tips: &[&str]) -> Result<Model> {
+    let err = |message: String| Error::Urdf {
+        file: file.to_string(),
+        message,
+    };
+    scan(text).map_err(&err)?;
+    let robot = urdf_rs::read_from_string(text).map_err(|e| err(e.to_string()))?;
+
+    let mut link_names = std::collections::HashSet::new();
+    for l in &robot.links {
+        if !link_names.insert(l.name.as_str()) {
+            return Err(err(format!("link '{}' is defined twice", l.name)));
+        }
+    }
+    // child link -> joint index (a URDF is a tree: one parent joint per link)
+    let mut parent_joint: HashMap<&str, usize> = HashMap::new();
+    for (i, j) in robot.joints.iter().enumerate() {
+        for (role, link) in [("parent", &j.parent.link), ("child", &j.child.link)] {
+            if !link_names.contains(link.as_str()) {
+                return Err(err(format!(
+                    "joint '{}': {role} link '{link}' is not defined",
+                    j.name
+                )));
+            }
+        }
+        if let Some(&other) = parent_joint.get(j.child.link.as_str()) {
+            return Err(err(format!(
+                "link '{}' is the child of two joints, '{}' and '{}' (a URDF must be a tree)",
+                j.child.link, robot.joints[other].name, j.name
+            )));
+        }
+        parent_joint.insert(j.child.link.as_str(), i);
+    }
+    // Walking up from any link must end at a root within as many steps as there are joints.
+    for start in parent_joint.keys() {
+        let mut link = *start;
+        let mut steps = 0;
+        while let Some(&j) = parent_joint.get(link) {
+            steps += 1;
+            if steps > robot.joints.len() {
+                return Err(err(format!(
+                    "joint '{}' closes a kinematic loop through link '{start}' (a URDF must be a tree)",
+                    robot.joints[j].name
+                )));
+            }
+            link = robot.joints[j].parent.link.as_str();
+        }
+    }
+    let known_links = || {
+        let mut v: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
+        v.sort();
+        v.join(", ")
+    };
+    if !link_names.contains(base) {
+        return Err(err(format!(
+            "base link '{base}' is not defined; links: {}",
+            known_links()
+        )));
+    }
+    if tips.is_empty() {
+        return Err(err("no tip link given".into()));
+    }
+    // Joints on the paths base -> tip, root side first, without repeats.
+    let mut path_joints: Vec<usize> = Vec::new();
+    for &tip in tips {
+        if !link_names.contains(tip) {
+            return Err(err(format!(
+                "tip link '{tip}' is not defined; links: {}",
+                known_links()
+            )));
+        }
+        let mut up = Vec::new();
+        let mut link = tip;
+        while link != base {
+            match parent_joint.get(link) {
+                Some(&j) => {
+                    up.push(j);
+                    link = robot.joints[j].parent.link.as_str();
+                }
+                None => {
+                    return Err(err(format!(
+                        "tip link '{tip}' is not below base link '{base}'"
+                    )));
+                }
+            }
+        }
+        for j in up.into_iter().rev() {
+            if !path_joints.contains(&j) {
+                path_joints.push(j);
+            }
+        }
+    }
+
+    let mut joints: Vec<Joint> = Vec::new();
+    let mut frames = vec![Frame {
+        name: base.to_string(),
+        parent: None,
+        offset: Isometry3::identity(),
+    }];
+    // link -> (moving joint that carries it, pose in that joint's frame)
+    let mut anchor: HashMap<&str, (Option<usize>, Isometry3<f64>)> = HashMap::new();
+    anchor.insert(base, (None, Isometry3::identity()));
+    for &ji in &path_joints {
+        let uj = &robot.joints[ji];
+        let (parent, offset) = anchor[uj.parent.link.as_str()];
+        let origin = offset * pose(&uj.origin.xyz, &uj.origin.rpy);
+        if let Some(m) = &uj.mimic {
+            return Err(err(format!(
+                "joint '{}' mimics joint '{}': mimic joints are not supported",
+                uj.name, m.joint
+            )));
+        }
+        use urdf_rs::JointType as T;
+        let kind = match uj.joint_type {
+            T::Fixed => {
+                anchor.insert(uj.child.link.as_str(), (parent, origin));
+                frames.push(Frame {
+                    name: uj.child.link.clone(),
+                    parent,
+                    offset: origin,
+                });
+                continue;
+            }
+            T::Revolute => JointKind::Revolute,
+            T::Continuous => JointKind::Continuous,
+            T::Prismatic => JointKind::Prismatic,
+            ref other => {
+                return Err(err(format!(
+                    "joint '{}' has type '{}', which bodyschema does not support (revolute, continuous, prismatic, fixed)",
+                    uj.name,
+                    format!("{other:?}").to_lowercase()
+                )));
+            }
+        };
+        let axis = Vector3::from(*uj.axis.xyz);
+        let axis = Unit::try_new(axis, 1e-12)
+            .ok_or_else(|| err(format!("joint '{}': axis is zero", uj.name)))?;
+        let limits = if kind == JointKind::Continuous {
+            None
+        } else {
+            let (lo, hi) = (uj.limit.lower, uj.limit.upper);
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(err(format!(
+                    "joint '{}': limit lower={lo} upper={hi} is not a finite interval",
+                    uj.name
+                )));
+            }
+            Some(Limits { min: lo, max: hi })
+        };
+        let v = uj.limit.velocity;
+        let home = limits.map_or(0.0, |l| 0.0f64.clamp(l.min, l.max));
+        joints.push(Joint {
+            name: uj.name.clone(),
+            parent,
+            origin,
+            kind,
+            axis,
+            limits,
+            velocity_limit: (v.is_finite() && v > 0.0).then_some(v),
+            home,
+        });
+        let idx = joints.len() - 1;
+        anchor.insert(uj.child.link.as_str(), (Some(idx), Isometry3::identity()));
+        frames.push(Frame {
+            name: uj.child.link.clone(),
+            parent: Some(idx),
+            offset: Isometry3::identity(),
+        });
+    }
+    if joints.is_empty() {
+        return Err(err(format!(
+            "no moving joint between base '{base}' and tip(s) {}",
+            tips.join(", ")
+        )));
+    }
+    let name = if robot.name.is_empty() {
+        Path::new(file)
+            .file_stem()
+            .map_or("urdf".into(), |s| s.to_string_lossy().into_owned())
+    } else {
+        robot.name.clone()
+    };
+    let model = Model {
+        name,
+        description: format!("from URDF {file}, base '{base}', tip(s) {}", tips.join(", ")),
+        root_frame: format!("frame of link '{base}'"),
+        chains: vec![ChainSpec {
+            name: CHAIN.into(),
+            description: format!("{base} to {}", tips.join(", ")),
+            joints: joints.iter().map(|j| j.name.clone()).collect(),
+            points: tips.iter().map(|t| t.to_string()).collect(),
+        }],
+        joints,
+        frames,
+    };
+    model.validate().map_err(|e| err(e.to_string()))?;
+    Ok(model)
+}
+
+/// URDF origin: translation, then fixed-axis roll-pitch-yaw, R = Rz(yaw) Ry(pitch) Rx(roll).
+fn pose(xyz: &[f64; 3], rpy: &[f64; 3]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(xyz[0], xyz[1], xyz[2]),
+        UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+    )
+}
+
+const JOINT_TYPES: &[&str] = &[
+    "revolute",
+    "continuous",
+    "prismatic",
+    "fixed",
+    "floating",
+    "planar",
+    "spherical",
+];
+
+/// Scan the XML and name the joint or link whose attributes are malformed.
+fn scan(text: &str) -> Result<(), String> {
+    let mut reader = quick_xml::Reader::from_str(text);
+    let mut depth = 0usize;
+    let mut joint: Option<(String, String, bool)> = None; // name, type, has <limit>
+    loop {
+        let ev = reader.read_event().map_err(|e| {
+            format!(
+                "XML error at byte {}: {e}",
+                reader.error_position()
+            )
+        })?;
+        let (start, empty) = match &ev {
+            Event::Start(e) => (Some(e), false),
+            Event::Empty(e) => (Some(e), true),
+            Event::End(_) => {
+                depth = depth.saturating_sub(1);
+                if depth == 1
+                    && let Some((name, ty, has_limit)) = joint.take()
+                    && (ty == "revolute" || ty == "prismatic")
+                    && !has_limit
+                {
+                    return Err(format!("joint '{name}' ({ty}) has no <limit> element"));
+                }
+                continue;
+            }
+            Event::Eof => return Ok(()),
+            _ => continue,
+        };
+        let e = start.expect("start or empty");
+        let tag = String::from_utf8_lossy(e.name().as_ref()).into_owned();
+        if depth == 1 && tag == "joint" {
+            let name = attr(e, "name")?.ok_or("a <joint> has no name attribute")?;
+            let ty = attr(e, "type")?
+                .ok_or_else(|| format!("joint '{name}' has no type attribute"))?;
+            if !JOINT_TYPES.contains(&ty.as_str()) {
+                return Err(format!(
+                    "joint '{name}' has unknown type '{ty}' (URDF types: {})",
+                    JOINT_TYPES.join(", ")
+                ));
+            }
+            joint = Some((name, ty, false));
+            if empty {
+                let (name, ty, _) = joint.take().expect("just set");
+                if ty == "revolute" || ty == "prismatic" {
+                    return Err(format!("joint '{name}' ({ty}) has no <limit> element"));
+                }
+            }
+        } else if depth == 1 && tag == "link" {
+            attr(e, "name")?.ok_or("a <link> has no name attribute")?;
+        } else if depth == 2
+            && let Some((jname, _, has_limit)) = joint.as_mut()
+        {
+            let fields: &[(&str, usize)] = match tag.as_str() {
+                "origin" => &[("xyz", 3), ("rpy", 3)],
+                "axis" => &[("xyz", 3)],
+                "limit" => {
+                    *has_limit = true;
+                    &[("lower", 1), ("upper", 1), ("velocity", 1), ("effort", 1)]
+                }
+                _ => &[],
+            };
+            if tag == "limit" && attr(e, "velocity")?.is_none() {
+                return Err(format!(
+                    "joint '{jname}': <limit> has no velocity attribute (URDF requires one)"
+                ));
+            }
+            for &(key, n) in fields {
+                if let Some(v) = attr(e, key)? {
+                    check_numbers(&v, n)
+                        .map_err(|m| format!("joint '{jname}': <{tag} {key}=\"{v}\">: {m}"))?;
+                }
+            }
+        }
+        if !empty {
+            depth += 1;
+        }
+    }
+}
+
+fn attr(e: &BytesStart, key: &str) -> Result<Option<String>, String> {
+    for a in e.attributes() {
+        let a = a.map_err(|e| format!("malformed attribute: {e}"))?;
+        if a.key.as_ref() == key.as_bytes() {
+            let v = a
+                .unescape_value()
+                .map_err(|e| format!("attribute '{key}': {e}"))?;
+            return Ok(Some(v.into_owned()));
+        }
+    }
+    Ok(None)
+}
+
+fn check_numbers(v: &str, n: usize) -> Result<(), String> {
+    let parts: Vec<&str> = v.split_whitespace().collect();
+    if parts.len() != n {
+        return Err(format!("expected {n} number(s), found {}", parts.len()));
+    }
+    for p in parts {
+        match p.parse::<f64>() {
+            Ok(x) if x.is_finite() => {}
+            Ok(_) => return Err(format!("'{p}' is not a finite number")),
+            Err(_) => return Err(format!("'{p}' is not a number")),
+        }
+    }
+    Ok(())
+}
+
+/// Write a model as URDF: one link per joint (`<joint>_link`), one fixed joint per frame.
+pub fn to_urdf(model: &Model) -> String {
+    use std::fmt::Write;
+    let link_of = |j: Option<usize>| match j {
+        Some(j) => format!("{}_link", model.joints[j].name),
+        None => "root".to_string(),
+    };
+    let origin = |iso: &Isometry3<f64>| {
+        let t = iso.translation.vector;
+        let (r, p, y) = iso.rotation.euler_angles();
+        format!(
+            "<origin xyz=\"{} {} {}\" rpy=\"{r} {p} {y}\"/>",
+            t.x, t.y, t.z
+        )
+    };
+    let mut s = format!("<?xml version=\"1.0\"?>\n<robot name=\"{}\">\n", model.name);
+    let _ = writeln!(s, "  <link name=\"root\"/>");
+    for j in &model.joints {
+        let _ = writeln!(s, "  <link name=\"{}_link\"/>", j.name);
+    }
+    for f in &model.frames {
+        let _ = writeln!(s, "  <link name=\"{}\"/>", f.name);
+    }
+    for (i, j) in model.joints.iter().enumerate() {
+        let ty = match j.kind {
+            JointKind::Revolute => "revolute",
+            JointKind::Continuous => "continuous",
+            JointKind::Prismatic => "prismatic",
+        };
+        let a = j.axis;
+        let _ = writeln!(s, "  <joint name=\"{}\" type=\"{ty}\">", j.name);
+        let _ = writeln!(s, "    <parent link=\"{}\"/>", link_of(j.parent));
+        let _ = writeln!(s, "    <child link=\"{}\"/>", link_of(Some(i)));
+        let _ = writeln!(s, "    {}", origin(&j.origin));
+        let _ = writeln!(s, "    <axis xyz=\"{} {} {}\"/>", a.x, a.y, a.z);
+        if let Some(l) = j.limits {
+            let v = j.velocity_limit.unwrap_or(0.0);
+            let _ = writeln!(
+                s,
+                "    <limit lower=\"{}\" upper=\"{}\" effort=\"0\" velocity=\"{v}\"/>",
+                l.min, l.max
+            );
+        }
+        let _ = writeln!(s, "  </joint>");
+    }
+    for f in &model.frames {
+        let _ = writeln!(s, "  <joint name=\"{}_fixed\" type=\"fixed\">", f.name);
+        let _ = writeln!(s, "    <parent link=\"{}\"/>", link_of(f.parent));
+        let _ = writeln!(s, "    <child link=\"{}\"/>", f.name);
+        let _ = writeln!(s, "    {}", origin(&f.offset));
+        let _ = writeln!(s, "  </joint>");
+    }
+    s.push_str("</robot>\n");
+    s
+}

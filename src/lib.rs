@@ -1,0 +1,11 @@
+//! bodyschema: a learnt neural body schema for robots, moved by the Passive Motion Paradigm.
+//!
+//! Data flows one way: a body description ([`kinematics`]) is babbled ([`babble`]) into a data set
+//! from which the schema is learnt; the schema relaxes to goals; the relaxation yields trajectories.
+
+pub mod babble;
+pub mod error;
+pub mod io;
+pub mod kinematics;
+
+pub use error::{Error, Result};

@@ -1,0 +1,34 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use bodyschema::kinematics::{Chain, builtin};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+pub fn chain(robot: &str, chain: &str) -> Chain {
+    Chain::named(builtin::load(robot).unwrap(), chain).unwrap()
+}
+
+pub fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// A uniform random posture inside the chain's limits.
+pub fn random_posture(chain: &Chain, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    chain
+        .limits()
+        .iter()
+        .map(|l| l.min + l.span() * rng.random::<f64>())
+        .collect()
+}
+
+pub fn deg(v: &[f64]) -> Vec<f64> {
+    v.iter().map(|d| d.to_radians()).collect()
+}
+
+pub fn positions(chain: &Chain, q: &[f64]) -> Vec<f64> {
+    let mut ws = chain.workspace();
+    let mut x = vec![0.0; chain.n_outputs()];
+    chain.positions(&mut ws, q, &mut x).unwrap();
+    x
+}
