@@ -4,8 +4,8 @@
 //! A data set is a CSV file (one header line, then one row per sample: the joint values in chain
 //! order, then x, y, z of every point) plus a JSON sidecar `<file>.json` with its provenance.
 //! Units: joints in rad (prismatic joints in m), positions in m, in the robot's root frame.
-//! Sampling is split into fixed chunks, each with its own ChaCha stream of the seed, so the file is
-//! the same whatever the number of threads.
+//! Sampling is split into fixed chunks, each with its own ChaCha streams of the seed (one for postures,
+//! one for noise), so the file is the same whatever the number of threads.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -231,7 +231,10 @@ impl Dataset {
                 if !v.is_finite() {
                     return Err(bad(
                         ln,
-                        format!("column '{}': {v} is not finite", header.get(c).unwrap_or(&"?")),
+                        format!(
+                            "column '{}': {v} is not finite",
+                            header.get(c).unwrap_or(&"?")
+                        ),
                     ));
                 }
                 if c < nj {
@@ -242,7 +245,10 @@ impl Dataset {
                 n += 1;
             }
             if n != width {
-                return Err(bad(ln, format!("{n} values, the header has {width} columns")));
+                return Err(bad(
+                    ln,
+                    format!("{n} values, the header has {width} columns"),
+                ));
             }
         }
         let samples = q.len() / nj.max(1);
@@ -330,8 +336,11 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
         .into_par_iter()
         .map(|k| {
             let want = CHUNK.min(params.samples - k * CHUNK);
+            // Postures and noise from separate streams: adding noise does not change the postures.
             let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
-            rng.set_stream(k as u64);
+            rng.set_stream(2 * k as u64);
+            let mut noise_rng = ChaCha8Rng::seed_from_u64(params.seed);
+            noise_rng.set_stream(2 * k as u64 + 1);
             let mut ws = chain.workspace();
             let mut q = vec![0.0; dof];
             let mut x = vec![0.0; nout];
@@ -361,7 +370,7 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
                 qs.extend_from_slice(&q);
                 if sigma > 0.0 {
                     xs.extend(x.iter().map(|&v| {
-                        let n: f64 = rng.sample(StandardNormal);
+                        let n: f64 = noise_rng.sample(StandardNormal);
                         v + sigma * n
                     }));
                 } else {

@@ -40,7 +40,7 @@ pub enum Error {
     #[error("joint '{joint}' = {value} is not a finite number")]
     NonFinite { joint: String, value: f64 },
 
-    #[error("joint '{joint}' = {value} {unit} is outside its limits [{min}, {max}] {unit}")]
+    #[error("{}", outside_limits(joint, *value, *min, *max, unit))]
     OutsideLimits {
         joint: String,
         value: f64,
@@ -67,20 +67,33 @@ pub enum Error {
     #[error("{0}")]
     Invalid(String),
 
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
-    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub(crate) fn io(path: impl Into<PathBuf>, cause: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
-            source,
+            cause,
         }
+    }
+}
+
+fn outside_limits(joint: &str, value: f64, min: f64, max: f64, unit: &str) -> String {
+    if unit == "rad" {
+        format!(
+            "joint '{joint}' = {value} rad ({:.3} deg) is outside its limits [{:.3}, {:.3}] deg",
+            value.to_degrees(),
+            min.to_degrees(),
+            max.to_degrees()
+        )
+    } else {
+        format!("joint '{joint}' = {value} {unit} is outside its limits [{min}, {max}] {unit}")
     }
 }

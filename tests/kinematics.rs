@@ -26,17 +26,52 @@ const Q2: [f64; 10] = [0.0, 0.0, 0.0, -45.0, 30.0, 10.0, 60.0, 0.0, -10.0, 5.0];
 #[test]
 fn icub_palm_test_vectors() {
     let cases: &[(&str, &str, [f64; 10], [f64; 3])] = &[
-        ("icub", "right_arm_torso", [0.0; 10], [-10.817, 94.116, -176.780]),
-        ("icub", "left_arm_torso", [0.0; 10], [-10.817, -94.116, -176.780]),
-        ("icub-v2", "right_arm_torso", [0.0; 10], [-10.817, 84.136, -180.780]),
+        (
+            "icub",
+            "right_arm_torso",
+            [0.0; 10],
+            [-10.817, 94.116, -176.780],
+        ),
+        (
+            "icub",
+            "left_arm_torso",
+            [0.0; 10],
+            [-10.817, -94.116, -176.780],
+        ),
+        (
+            "icub-v2",
+            "right_arm_torso",
+            [0.0; 10],
+            [-10.817, 84.136, -180.780],
+        ),
         ("icub", "right_arm_torso", Q1, [-298.729, 210.512, -22.989]),
         ("icub", "left_arm_torso", Q1, [-298.729, -210.512, -22.989]),
-        ("icub-v2", "right_arm_torso", Q1, [-304.209, 202.342, -27.327]),
+        (
+            "icub-v2",
+            "right_arm_torso",
+            Q1,
+            [-304.209, 202.342, -27.327],
+        ),
         ("icub", "right_arm_torso", Q2, [-326.920, 175.119, 139.848]),
         ("icub", "left_arm_torso", Q2, [-326.920, -175.119, 139.848]),
-        ("icub-v1.7", "right_arm_torso", Q2, [-330.684, 175.416, 141.170]),
-        ("icub-v2", "right_arm_torso", Q2, [-334.048, 166.302, 138.887]),
-        ("icub-v2", "left_arm_torso", Q2, [-334.048, -166.302, 138.887]),
+        (
+            "icub-v1.7",
+            "right_arm_torso",
+            Q2,
+            [-330.684, 175.416, 141.170],
+        ),
+        (
+            "icub-v2",
+            "right_arm_torso",
+            Q2,
+            [-334.048, 166.302, 138.887],
+        ),
+        (
+            "icub-v2",
+            "left_arm_torso",
+            Q2,
+            [-334.048, -166.302, 138.887],
+        ),
     ];
     for (robot, ch, q, want) in cases {
         let c = chain(robot, ch);
@@ -48,7 +83,11 @@ fn icub_palm_test_vectors() {
 #[test]
 fn icub_torso_end_and_palm_orientation() {
     let c = chain("icub", "torso");
-    assert_mm(&positions(&c, &[0.0; 3]), [-7.81, 0.0, 225.3], "iCubTorso end");
+    assert_mm(
+        &positions(&c, &[0.0; 3]),
+        [-7.81, 0.0, 225.3],
+        "iCubTorso end",
+    );
     // v1 right palm rotation at q = 0: rows [0 1 0; 0 0 -1; -1 0 0].
     let c = chain("icub", "right_arm_torso");
     let mut ws = c.workspace();
@@ -63,8 +102,16 @@ fn icub_torso_end_and_palm_orientation() {
 fn staubli_flange_test_vectors() {
     let q = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6];
     for (robot, zero, at_q) in [
-        ("staubli-tx90l", [50.0, 50.0, 1628.0], [484.522, 117.629, 1506.548]),
-        ("staubli-rx130b", [0.0, 0.0, 1910.0], [508.106, 71.620, 1772.460]),
+        (
+            "staubli-tx90l",
+            [50.0, 50.0, 1628.0],
+            [484.522, 117.629, 1506.548],
+        ),
+        (
+            "staubli-rx130b",
+            [0.0, 0.0, 1910.0],
+            [508.106, 71.620, 1772.460],
+        ),
     ] {
         let c = chain(robot, "arm").with_points(&["flange", "tcp"]).unwrap();
         let x0 = positions(&c, &[0.0; 6]);
@@ -180,12 +227,21 @@ fn wrong_joint_count_and_limits_are_errors_naming_the_joint() {
     let c = chain("icub", "right_arm_torso");
     let mut ws = c.workspace();
     let mut x = vec![0.0; c.n_outputs()];
-    let e = c.positions(&mut ws, &[0.0; 9], &mut x).unwrap_err().to_string();
-    assert!(e.contains("takes 10 joint values") && e.contains("got 9"), "{e}");
+    let e = c
+        .positions(&mut ws, &[0.0; 9], &mut x)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("takes 10 joint values") && e.contains("got 9"),
+        "{e}"
+    );
     let mut q = deg(&Q1);
     q[6] = 2.5; // elbow, max 106 deg = 1.85 rad
     let e = c.check_limits(&q).unwrap_err().to_string();
-    assert!(e.contains("r_elbow") && e.contains("outside its limits"), "{e}");
+    assert!(
+        e.contains("r_elbow") && e.contains("outside its limits"),
+        "{e}"
+    );
     q[6] = f64::NAN;
     let e = c.positions(&mut ws, &q, &mut x).unwrap_err().to_string();
     assert!(e.contains("r_elbow") && e.contains("not a finite"), "{e}");
@@ -199,6 +255,9 @@ fn unknown_robot_chain_and_point_are_errors() {
     let m = builtin::load("icub").unwrap();
     let e = Chain::named(m.clone(), "tail").unwrap_err().to_string();
     assert!(e.contains("'tail'") && e.contains("right_arm_torso"), "{e}");
-    let e = chain("icub", "right_arm").with_points(&["nose"]).unwrap_err().to_string();
+    let e = chain("icub", "right_arm")
+        .with_points(&["nose"])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("'nose'"), "{e}");
 }

@@ -175,20 +175,16 @@ impl RobotFile {
         let mut name = self.name.clone();
         let mut description = self.description.clone();
         if let Some(v) = variant {
-            let spec = self
-                .variants
-                .iter()
-                .find(|s| s.name == v)
-                .ok_or_else(|| {
-                    err(format!(
-                        "no variant '{v}'; variants: {}",
-                        self.variants
-                            .iter()
-                            .map(|s| s.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ))
-                })?;
+            let spec = self.variants.iter().find(|s| s.name == v).ok_or_else(|| {
+                err(format!(
+                    "no variant '{v}'; variants: {}",
+                    self.variants
+                        .iter()
+                        .map(|s| s.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            })?;
             for o in &spec.overrides {
                 let row = segments
                     .iter_mut()
@@ -333,7 +329,8 @@ impl RobotFile {
                     p.name, p.parent
                 ))
             })?;
-            let offset = offset * Isometry3::translation(p.translation[0], p.translation[1], p.translation[2]);
+            let offset = offset
+                * Isometry3::translation(p.translation[0], p.translation[1], p.translation[2]);
             if anchors.insert(p.name.clone(), (parent, offset)).is_some() {
                 return Err(err(format!("point '{}' is declared twice", p.name)));
             }

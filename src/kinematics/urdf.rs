@@ -208,7 +208,10 @@ pub fn load_str(text: &str, file: &str, base: &str, tips: &[&str]) -> Result<Mod
     };
     let model = Model {
         name,
-        description: format!("from URDF {file}, base '{base}', tip(s) {}", tips.join(", ")),
+        description: format!(
+            "from URDF {file}, base '{base}', tip(s) {}",
+            tips.join(", ")
+        ),
         root_frame: format!("frame of link '{base}'"),
         chains: vec![ChainSpec {
             name: CHAIN.into(),
@@ -247,12 +250,9 @@ fn scan(text: &str) -> Result<(), String> {
     let mut depth = 0usize;
     let mut joint: Option<(String, String, bool)> = None; // name, type, has <limit>
     loop {
-        let ev = reader.read_event().map_err(|e| {
-            format!(
-                "XML error at byte {}: {e}",
-                reader.error_position()
-            )
-        })?;
+        let ev = reader
+            .read_event()
+            .map_err(|e| format!("XML error at byte {}: {e}", reader.error_position()))?;
         let (start, empty) = match &ev {
             Event::Start(e) => (Some(e), false),
             Event::Empty(e) => (Some(e), true),
@@ -274,8 +274,8 @@ fn scan(text: &str) -> Result<(), String> {
         let tag = String::from_utf8_lossy(e.name().as_ref()).into_owned();
         if depth == 1 && tag == "joint" {
             let name = attr(e, "name")?.ok_or("a <joint> has no name attribute")?;
-            let ty = attr(e, "type")?
-                .ok_or_else(|| format!("joint '{name}' has no type attribute"))?;
+            let ty =
+                attr(e, "type")?.ok_or_else(|| format!("joint '{name}' has no type attribute"))?;
             if !JOINT_TYPES.contains(&ty.as_str()) {
                 return Err(format!(
                     "joint '{name}' has unknown type '{ty}' (URDF types: {})",

@@ -1,0 +1,47 @@
+//! Subcommands. Each parses its arguments, calls the library and prints; no algorithm lives here.
+
+mod babble;
+mod demo;
+mod fk;
+mod robot;
+mod robots;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "bodyschema",
+    version,
+    about = "A learnt neural body schema for robots, moved by the Passive Motion Paradigm",
+    long_about = None
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// List the built-in robots: chains, degrees of freedom, joint limits.
+    Robots(robots::Args),
+    /// Forward kinematics: positions of a chain's points for one joint vector.
+    Fk(fk::Args),
+    /// Motor babbling: random postures and the positions they give, written as a CSV data set.
+    Babble(babble::Args),
+    /// The main demo on the built-in iCub (no download, no file to prepare).
+    Demo(demo::Args),
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Robots(a) => robots::run(a),
+        Command::Fk(a) => fk::run(a),
+        Command::Babble(a) => babble::run(a),
+        Command::Demo(a) => demo::run(a),
+    }
+}
+
+/// The command line as typed, recorded in the files we write.
+pub fn command_line() -> String {
+    std::env::args().collect::<Vec<_>>().join(" ")
+}

@@ -1,0 +1,70 @@
+//! Naming a robot on the command line: a built-in by name, or a URDF file with base and tip links.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, bail};
+use bodyschema::kinematics::{Chain, Model, builtin, urdf};
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct RobotArgs {
+    /// Built-in robot (see `bodyschema robots`), e.g. icub, icub-v2, staubli-tx90l.
+    pub robot: Option<String>,
+    /// Load the robot from a URDF file instead (with --base and --tip).
+    #[arg(long, value_name = "FILE", conflicts_with = "robot")]
+    pub urdf: Option<PathBuf>,
+    /// URDF base link: the root frame of the chain.
+    #[arg(long, value_name = "LINK", requires = "urdf")]
+    pub base: Option<String>,
+    /// URDF tip link(s), comma-separated: the effector points.
+    #[arg(long, value_name = "LINK", value_delimiter = ',', requires = "urdf")]
+    pub tip: Vec<String>,
+    /// Chain of the robot to use (default: the robot's first chain).
+    #[arg(long, value_name = "CHAIN")]
+    pub chain: Option<String>,
+    /// Effector points to use instead of the chain's (comma-separated frame names).
+    #[arg(long, value_name = "FRAME", value_delimiter = ',')]
+    pub points: Vec<String>,
+}
+
+impl RobotArgs {
+    pub fn model(&self) -> anyhow::Result<Arc<Model>> {
+        match (&self.robot, &self.urdf) {
+            (Some(name), None) => Ok(builtin::load(name)?),
+            (None, Some(file)) => {
+                let base = self
+                    .base
+                    .as_deref()
+                    .context("--urdf needs --base LINK (the chain's root link)")?;
+                if self.tip.is_empty() {
+                    bail!("--urdf needs --tip LINK (the effector link)");
+                }
+                let tips: Vec<&str> = self.tip.iter().map(String::as_str).collect();
+                Ok(Arc::new(urdf::load_file(file, base, &tips)?))
+            }
+            _ => bail!(
+                "name a robot ({}) or give --urdf FILE --base LINK --tip LINK",
+                builtin::names().join(", ")
+            ),
+        }
+    }
+
+    pub fn chain(&self) -> anyhow::Result<Chain> {
+        let model = self.model()?;
+        let name = match &self.chain {
+            Some(c) => c.clone(),
+            None => model
+                .chains
+                .first()
+                .map(|c| c.name.clone())
+                .context("the robot defines no chain")?,
+        };
+        let chain = Chain::named(model, &name)?;
+        if self.points.is_empty() {
+            Ok(chain)
+        } else {
+            let pts: Vec<&str> = self.points.iter().map(String::as_str).collect();
+            Ok(chain.with_points(&pts)?)
+        }
+    }
+}

@@ -1,0 +1,205 @@
+//! The command line: real runs of the binary; errors are messages with exit code 2, never panics.
+
+use std::process::{Command, Output};
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_bodyschema"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn fails_with(args: &[&str], needle: &str) {
+    let o = run(args);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {out}{err}");
+    assert!(
+        err.contains(needle),
+        "{args:?}: stderr {err:?} lacks {needle:?}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn every_command_has_help() {
+    for cmd in [
+        &["--help"][..],
+        &["robots", "--help"],
+        &["fk", "--help"],
+        &["babble", "--help"],
+        &["demo", "--help"],
+    ] {
+        let o = run(cmd);
+        assert!(o.status.success());
+        assert!(text(&o).0.contains("Usage"));
+    }
+}
+
+#[test]
+fn fk_prints_the_published_palm_position() {
+    let o = run(&[
+        "fk",
+        "icub",
+        "--chain",
+        "right_arm_torso",
+        "--deg",
+        "--joints",
+        "10,0,0,-30,30,0,45,0,0,0",
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        out.contains("-298.729") && out.contains("210.512") && out.contains("-22.989"),
+        "{out}"
+    );
+    let o = run(&[
+        "fk",
+        "staubli-tx90l",
+        "--points",
+        "flange",
+        "--json",
+        "--joints",
+        "0.1,0.2,0.3,0.4,0.5,0.6",
+    ]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let p = v["positions_m"]["flange"].as_array().unwrap();
+    assert!((p[0].as_f64().unwrap() - 0.484522).abs() < 1e-6);
+}
+
+#[test]
+fn fk_errors_are_messages() {
+    fails_with(&["fk", "icub", "--joints", "0,0"], "takes 10 joint values");
+    fails_with(
+        &["fk", "icub", "--deg", "--joints", "0,0,0,0,0,0,0,0,0,0"],
+        "r_elbow",
+    );
+    fails_with(&["fk", "robbie", "--joints", "0"], "unknown robot 'robbie'");
+    fails_with(
+        &["fk", "icub", "--chain", "tail", "--joints", "0"],
+        "no chain 'tail'",
+    );
+    fails_with(&["fk", "icub", "--joints", "0,x"], "invalid value");
+    fails_with(
+        &[
+            "fk",
+            "--urdf",
+            "/no/such.urdf",
+            "--base",
+            "a",
+            "--tip",
+            "b",
+            "--joints",
+            "0",
+        ],
+        "/no/such.urdf",
+    );
+    fails_with(&["fk", "--joints", "0"], "name a robot");
+    // Outside the limits on purpose: the raw model answers.
+    let o = run(&[
+        "fk",
+        "icub",
+        "--allow-outside-limits",
+        "--joints",
+        "0,0,0,0,0,0,0,0,0,0",
+    ]);
+    assert!(o.status.success() && text(&o).0.contains("-176.780"));
+}
+
+#[test]
+fn babble_from_urdf_writes_a_csv_pandas_can_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let urdf = dir.path().join("arm.urdf");
+    std::fs::write(
+        &urdf,
+        r#"<robot name="arm"><link name="b"/><link name="l1"/><link name="t"/>
+        <joint name="j1" type="revolute"><parent link="b"/><child link="l1"/><axis xyz="0 0 1"/>
+          <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+        <joint name="j2" type="revolute"><parent link="l1"/><child link="t"/><origin xyz="0.3 0 0"/>
+          <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#,
+    )
+    .unwrap();
+    let out = dir.path().join("d.csv");
+    let u = urdf.to_str().unwrap();
+    let o = run(&[
+        "babble",
+        "--urdf",
+        u,
+        "--base",
+        "b",
+        "--tip",
+        "t",
+        "--samples",
+        "100",
+        "--noise-mm",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{:?}", text(&o));
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next().unwrap(), "j1,j2,t_x,t_y,t_z");
+    assert_eq!(lines.count(), 100);
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("d.csv.json")).unwrap())
+            .unwrap();
+    assert_eq!(meta["noise_mm"], 1.0);
+    assert!(meta["command"].as_str().unwrap().contains("--noise-mm 1"));
+    fails_with(
+        &[
+            "babble",
+            "icub",
+            "--box-mm",
+            "1,2,3",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "6 values",
+    );
+    fails_with(
+        &[
+            "babble",
+            "icub",
+            "--samples",
+            "0",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "at least 1",
+    );
+}
+
+#[test]
+fn robots_lists_every_builtin_with_limits() {
+    let o = run(&["robots", "--limits"]);
+    let (out, _) = text(&o);
+    for name in [
+        "icub",
+        "icub-v2",
+        "staubli-tx90l",
+        "staubli-rx130b",
+        "both_arms_torso",
+        "r_elbow",
+    ] {
+        assert!(out.contains(name), "{name}");
+    }
+    assert!(out.contains("UNCERTAIN") || out.contains("uncertain"));
+}
+
+#[test]
+fn demo_writes_into_the_folder_it_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().join("demo");
+    let o = run(&["demo", "--out", d.to_str().unwrap()]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains(d.to_str().unwrap()));
+    assert!(d.join("icub_right_arm_torso_babble.csv").exists());
+}

@@ -1,0 +1,286 @@
+//! URDF import: equivalence with the built-in DH tables, Jacobians, and errors that name the element.
+
+mod common;
+
+use bodyschema::kinematics::{Chain, builtin, urdf};
+use common::*;
+use nalgebra::{DMatrix, Isometry3};
+use std::sync::Arc;
+
+/// The TX90L as the ROS-Industrial URDF describes it (facts/kinematics.md §2.1: joint origins,
+/// axes and limits of tx90l_macro.xacro), an independent description from our DH table.
+const TX90L_URDF: &str = r#"<?xml version="1.0"?>
+<robot name="tx90l">
+  <link name="base_link"/> <link name="link_1"/> <link name="link_2"/> <link name="link_3"/>
+  <link name="link_4"/> <link name="link_5"/> <link name="link_6"/> <link name="tool0"/>
+  <joint name="joint_1" type="revolute"><parent link="base_link"/><child link="link_1"/>
+    <origin xyz="0 0 0.478" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-3.14159" upper="3.14159" effort="0" velocity="6.98"/></joint>
+  <joint name="joint_2" type="revolute"><parent link="link_1"/><child link="link_2"/>
+    <origin xyz="0.050 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-2.268928" upper="2.574360" effort="0" velocity="6.81"/></joint>
+  <joint name="joint_3" type="revolute"><parent link="link_2"/><child link="link_3"/>
+    <origin xyz="0 0.050 0.500" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-2.530727" upper="2.530727" effort="0" velocity="7.33"/></joint>
+  <joint name="joint_4" type="revolute"><parent link="link_3"/><child link="link_4"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-4.712389" upper="4.712389" effort="0" velocity="9.42"/></joint>
+  <joint name="joint_5" type="revolute"><parent link="link_4"/><child link="link_5"/>
+    <origin xyz="0 0 0.550" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-2.007129" upper="2.443461" effort="0" velocity="8.29"/></joint>
+  <joint name="joint_6" type="revolute"><parent link="link_5"/><child link="link_6"/>
+    <origin xyz="0 0 0.100" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-4.712389" upper="4.712389" effort="0" velocity="13.26"/></joint>
+  <joint name="joint_6-tool0" type="fixed"><parent link="link_6"/><child link="tool0"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/></joint>
+</robot>
+"#;
+
+fn urdf_chain(text: &str, base: &str, tips: &[&str]) -> Chain {
+    let m = urdf::load_str(text, "test.urdf", base, tips).unwrap();
+    Chain::named(Arc::new(m), urdf::CHAIN).unwrap()
+}
+
+#[test]
+fn tx90l_urdf_equals_the_dh_table() {
+    let u = urdf_chain(TX90L_URDF, "base_link", &["tool0"]);
+    assert_eq!(u.dof(), 6);
+    let d = chain("staubli-tx90l", "arm")
+        .with_points(&["flange"])
+        .unwrap();
+    let (mut wu, mut wd) = (u.workspace(), d.workspace());
+    let mut pu = [Isometry3::identity()];
+    let mut pd = [Isometry3::identity()];
+    let mut rng = rng(1);
+    for _ in 0..200 {
+        let q = random_posture(&d, &mut rng);
+        u.poses(&mut wu, &q, &mut pu).unwrap();
+        d.poses(&mut wd, &q, &mut pd).unwrap();
+        let dt = (pu[0].translation.vector - pd[0].translation.vector).norm();
+        let dr = pu[0].rotation.angle_to(&pd[0].rotation);
+        assert!(dt < 1e-12 && dr < 1e-12, "q {q:?}: {dt} m, {dr} rad");
+    }
+}
+
+#[test]
+fn icub_written_as_urdf_gives_the_same_kinematics() {
+    let model = builtin::load("icub").unwrap();
+    let text = urdf::to_urdf(&model);
+    let u = urdf_chain(&text, "root", &["r_palm", "l_palm"]);
+    let d = chain("icub", "both_arms_torso")
+        .with_points(&["r_palm", "l_palm"])
+        .unwrap();
+    assert_eq!(
+        u.joint_names().collect::<Vec<_>>(),
+        d.joint_names().collect::<Vec<_>>()
+    );
+    assert_eq!(u.limits(), d.limits());
+    let mut rng = rng(2);
+    for _ in 0..200 {
+        let q = random_posture(&d, &mut rng);
+        let (xu, xd) = (positions(&u, &q), positions(&d, &q));
+        for k in 0..6 {
+            assert!((xu[k] - xd[k]).abs() < 1e-12, "{xu:?} vs {xd:?}");
+        }
+    }
+}
+
+/// A small robot with rpy origins, a prismatic and a continuous joint, and a fixed tool.
+const MIXED_URDF: &str = r#"<robot name="mixed">
+  <link name="world"/><link name="base"/><link name="a"/><link name="b"/><link name="c"/><link name="tip"/>
+  <link name="finger"/>
+  <joint name="mount" type="fixed"><parent link="world"/><child link="base"/>
+    <origin xyz="0.1 0 0.2" rpy="0.3 0 0"/></joint>
+  <joint name="yaw" type="revolute"><parent link="base"/><child link="a"/>
+    <origin xyz="0 0 0.1" rpy="0 0.2 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+  <joint name="slide" type="prismatic"><parent link="a"/><child link="b"/>
+    <origin xyz="0.2 0 0" rpy="0.1 -0.4 0.7"/><axis xyz="1 1 0"/>
+    <limit lower="0" upper="0.3" effort="1" velocity="0.5"/></joint>
+  <joint name="spin" type="continuous"><parent link="b"/><child link="c"/>
+    <origin xyz="0 0.1 0.05" rpy="1.2 0 -0.3"/><axis xyz="0 1 1"/></joint>
+  <joint name="tool" type="fixed"><parent link="c"/><child link="tip"/>
+    <origin xyz="0.15 0.02 0" rpy="0 0 0"/></joint>
+  <joint name="grip" type="prismatic"><parent link="c"/><child link="finger"/>
+    <origin xyz="0 0 0"/><axis xyz="1 0 0"/>
+    <mimic joint="spin"/><limit lower="0" upper="0.1" effort="1" velocity="1"/></joint>
+</robot>"#;
+
+#[test]
+fn urdf_jacobian_equals_finite_differences() {
+    let c = urdf_chain(MIXED_URDF, "world", &["tip"]);
+    assert_eq!(c.dof(), 3);
+    let mut rng = rng(4);
+    for _ in 0..50 {
+        let q = random_posture(&c, &mut rng);
+        let mut ws = c.workspace();
+        let mut x = vec![0.0; 3];
+        let mut j = DMatrix::zeros(3, 3);
+        c.jacobian(&mut ws, &q, &mut x, &mut j).unwrap();
+        let h = 1e-6;
+        let mut fd = DMatrix::zeros(3, 3);
+        for i in 0..3 {
+            let mut qp = q.clone();
+            qp[i] += h;
+            let xp = positions(&c, &qp);
+            qp[i] -= 2.0 * h;
+            let xm = positions(&c, &qp);
+            for r in 0..3 {
+                fd[(r, i)] = (xp[r] - xm[r]) / (2.0 * h);
+            }
+        }
+        let e = (&j - &fd).norm() / j.norm();
+        assert!(e <= 1e-6, "relative error {e}");
+    }
+}
+
+#[test]
+fn fixed_joints_are_folded_and_the_base_can_be_any_link() {
+    // From "base" (below the fixed mount) the tip is the same point minus the mount transform.
+    let from_world = urdf_chain(MIXED_URDF, "world", &["tip"]);
+    let from_base = urdf_chain(MIXED_URDF, "base", &["tip"]);
+    let mount = Isometry3::from_parts(
+        nalgebra::Translation3::new(0.1, 0.0, 0.2),
+        nalgebra::UnitQuaternion::from_euler_angles(0.3, 0.0, 0.0),
+    );
+    let q = [0.4, 0.1, -1.0];
+    let xw = positions(&from_world, &q);
+    let xb = positions(&from_base, &q);
+    let p = mount * nalgebra::Point3::new(xb[0], xb[1], xb[2]);
+    assert!((p.coords - nalgebra::Vector3::new(xw[0], xw[1], xw[2])).norm() < 1e-14);
+}
+
+fn load_err(text: &str, base: &str, tips: &[&str]) -> String {
+    urdf::load_str(text, "bad.urdf", base, tips)
+        .unwrap_err()
+        .to_string()
+}
+
+const TWO_LINKS: &str = r#"<robot name="r"><link name="l0"/><link name="l1"/>
+  <joint name="j" type="revolute"><parent link="l0"/><child link="l1"/>
+    <origin xyz="ORIGIN" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
+
+#[test]
+fn error_missing_link() {
+    let t = TWO_LINKS
+        .replace("<link name=\"l1\"/>", "")
+        .replace("ORIGIN", "0 0 0");
+    let e = load_err(&t, "l0", &["l1"]);
+    assert!(
+        e.contains("bad.urdf") && e.contains("joint 'j'") && e.contains("'l1' is not defined"),
+        "{e}"
+    );
+}
+
+#[test]
+fn error_cycle() {
+    let t = r#"<robot name="r"><link name="a"/><link name="b"/>
+      <joint name="ab" type="fixed"><parent link="a"/><child link="b"/></joint>
+      <joint name="ba" type="fixed"><parent link="b"/><child link="a"/></joint></robot>"#;
+    let e = load_err(t, "a", &["b"]);
+    assert!(
+        e.contains("loop") && (e.contains("'ab'") || e.contains("'ba'")),
+        "{e}"
+    );
+}
+
+#[test]
+fn error_link_with_two_parents() {
+    let t = r#"<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
+      <joint name="ac" type="fixed"><parent link="a"/><child link="c"/></joint>
+      <joint name="bc" type="fixed"><parent link="b"/><child link="c"/></joint></robot>"#;
+    let e = load_err(t, "a", &["c"]);
+    assert!(
+        e.contains("'c'") && e.contains("'ac'") && e.contains("'bc'"),
+        "{e}"
+    );
+}
+
+#[test]
+fn error_non_numeric_origin() {
+    let e = load_err(&TWO_LINKS.replace("ORIGIN", "0 zero 0"), "l0", &["l1"]);
+    assert!(
+        e.contains("joint 'j'") && e.contains("'zero' is not a number"),
+        "{e}"
+    );
+}
+
+#[test]
+fn error_nan_origin() {
+    let e = load_err(&TWO_LINKS.replace("ORIGIN", "0 NaN 0"), "l0", &["l1"]);
+    assert!(
+        e.contains("joint 'j'") && e.contains("'NaN' is not a finite number"),
+        "{e}"
+    );
+}
+
+#[test]
+fn error_wrong_number_count_in_origin() {
+    let e = load_err(&TWO_LINKS.replace("ORIGIN", "0 0"), "l0", &["l1"]);
+    assert!(e.contains("joint 'j'") && e.contains("expected 3"), "{e}");
+}
+
+#[test]
+fn error_unknown_joint_type() {
+    let t = TWO_LINKS
+        .replace("ORIGIN", "0 0 0")
+        .replace("revolute", "hinge");
+    let e = load_err(&t, "l0", &["l1"]);
+    assert!(
+        e.contains("joint 'j'") && e.contains("unknown type 'hinge'"),
+        "{e}"
+    );
+}
+
+#[test]
+fn error_unsupported_joint_type_on_the_chain() {
+    let t = TWO_LINKS
+        .replace("ORIGIN", "0 0 0")
+        .replace("type=\"revolute\"", "type=\"floating\"");
+    let e = load_err(&t, "l0", &["l1"]);
+    assert!(e.contains("joint 'j'") && e.contains("'floating'"), "{e}");
+}
+
+#[test]
+fn error_mimic_joint_on_the_chain() {
+    let e = load_err(MIXED_URDF, "world", &["finger"]);
+    assert!(e.contains("joint 'grip'") && e.contains("mimic"), "{e}");
+    // Off the chain, a mimic joint is ignored.
+    assert!(urdf::load_str(MIXED_URDF, "ok.urdf", "world", &["tip"]).is_ok());
+}
+
+#[test]
+fn error_unknown_base_and_tip() {
+    let t = TWO_LINKS.replace("ORIGIN", "0 0 0");
+    let e = load_err(&t, "pelvis", &["l1"]);
+    assert!(
+        e.contains("base link 'pelvis'") && e.contains("l0, l1"),
+        "{e}"
+    );
+    let e = load_err(&t, "l0", &["hand"]);
+    assert!(e.contains("tip link 'hand'"), "{e}");
+    let e = load_err(&t, "l1", &["l0"]);
+    assert!(e.contains("'l0' is not below base link 'l1'"), "{e}");
+}
+
+#[test]
+fn error_revolute_without_limit_and_malformed_xml() {
+    let t = TWO_LINKS.replace("ORIGIN", "0 0 0");
+    let t2 = t.replace(
+        r#"<limit lower="-1" upper="1" effort="1" velocity="1"/>"#,
+        "",
+    );
+    let e = load_err(&t2, "l0", &["l1"]);
+    assert!(e.contains("joint 'j'") && e.contains("<limit>"), "{e}");
+    let e = load_err(&t[..t.len() - 20], "l0", &["l1"]);
+    assert!(e.contains("bad.urdf") && e.contains("XML"), "{e}");
+}
+
+#[test]
+fn error_missing_file_names_the_path() {
+    let e = urdf::load_file(std::path::Path::new("/nonexistent/robot.urdf"), "a", &["b"])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("/nonexistent/robot.urdf"), "{e}");
+}
