@@ -7,5 +7,6 @@ pub mod babble;
 pub mod error;
 pub mod io;
 pub mod kinematics;
+pub mod schema;
 
 pub use error::{Error, Result};

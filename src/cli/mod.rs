@@ -2,9 +2,11 @@
 
 mod babble;
 mod demo;
+mod eval_schema;
 mod fk;
 mod robot;
 mod robots;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -28,6 +30,10 @@ pub enum Command {
     Fk(fk::Args),
     /// Motor babbling: random postures and the positions they give, written as a CSV data set.
     Babble(babble::Args),
+    /// Learn a body schema (network) from babbling, by Levenberg-Marquardt or Adam.
+    Train(train::Args),
+    /// Accuracy of a schema against the true kinematics on fresh samples.
+    EvalSchema(eval_schema::Args),
     /// The main demo on the built-in iCub (no download, no file to prepare).
     Demo(demo::Args),
 }
@@ -37,6 +43,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Robots(a) => robots::run(a),
         Command::Fk(a) => fk::run(a),
         Command::Babble(a) => babble::run(a),
+        Command::Train(a) => train::run(a),
+        Command::EvalSchema(a) => eval_schema::run(a),
         Command::Demo(a) => demo::run(a),
     }
 }

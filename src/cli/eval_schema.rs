@@ -1,0 +1,55 @@
+use std::path::PathBuf;
+
+use bodyschema::schema::Schema;
+use bodyschema::schema::eval::evaluate;
+
+use super::robot::RobotArgs;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Schema file (safetensors).
+    #[arg(long)]
+    pub schema: PathBuf,
+    /// Robot and chain to check against (default: those the schema was learnt on).
+    #[command(flatten)]
+    pub robot: RobotArgs,
+    /// Fresh postures drawn uniformly in the joint limits.
+    #[arg(long, default_value_t = 20_000)]
+    pub samples: usize,
+    #[arg(long, default_value_t = 1_000_003)]
+    pub seed: u64,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let schema = Schema::load(&a.schema)?;
+    let chain = super::train::chain_of(&schema, &a.robot)?;
+    let s = evaluate(&schema, &chain, a.samples, a.seed)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+    } else {
+        println!(
+            "{} on {} / {}, {} fresh samples (seed {}), error against the true kinematics:",
+            a.schema.display(),
+            chain.model().name,
+            chain.name(),
+            s.samples,
+            a.seed
+        );
+        println!(
+            "  RMSE {:.4} mm (per coordinate {:.4} mm), mean {:.4} mm, std {:.4} mm, max {:.3} mm",
+            s.rmse_mm, s.rmse_per_coordinate_mm, s.mean_mm, s.std_mm, s.max_mm
+        );
+        println!(
+            "  per axis RMSE x {:.4} y {:.4} z {:.4} mm; std x {:.4} y {:.4} z {:.4} mm",
+            s.axis_rmse_mm[0],
+            s.axis_rmse_mm[1],
+            s.axis_rmse_mm[2],
+            s.axis_std_mm[0],
+            s.axis_std_mm[1],
+            s.axis_std_mm[2]
+        );
+    }
+    Ok(())
+}

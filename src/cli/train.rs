@@ -1,0 +1,305 @@
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use bodyschema::babble::{BabbleParams, Dataset, babble};
+use bodyschema::kinematics::Chain;
+use bodyschema::schema::checkpoint::{self, RunIdentity, data_hash};
+use bodyschema::schema::train::{Method, Prepared, SplitSizes, TrainParams, TrainState, train};
+use bodyschema::schema::{Activation, Network, Schema, SchemaMeta};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::robot::RobotArgs;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub robot: RobotArgs,
+    /// Learn from this data set (written by `bodyschema babble`, or any CSV of that layout);
+    /// without it, babble the robot's chain on the fly (--samples, --babble-seed).
+    #[arg(long, value_name = "CSV")]
+    pub data: Option<PathBuf>,
+    /// Samples to babble when no --data is given.
+    #[arg(long, default_value_t = 140_000)]
+    pub samples: usize,
+    #[arg(long, default_value_t = 1)]
+    pub babble_seed: u64,
+    /// train,validation,test sample counts drawn at random from the data (default: 5/7, 1/7, 1/7).
+    #[arg(long, value_delimiter = ',')]
+    pub split: Vec<usize>,
+    /// Hidden layer sizes.
+    #[arg(long, value_delimiter = ',', default_value = "48,55")]
+    pub hidden: Vec<usize>,
+    /// Hidden activation: tanh or logistic (the output layer is linear).
+    #[arg(long, default_value = "tanh")]
+    pub activation: String,
+    /// lm (Levenberg-Marquardt, the paper's), adam, or adam-lm (Adam warm start, then LM).
+    #[arg(long, default_value = "lm")]
+    pub method: String,
+    /// Levenberg-Marquardt epochs at most.
+    #[arg(long, default_value_t = 100)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = 30)]
+    pub adam_epochs: usize,
+    /// Samples per epoch used for JᵀJ (a fresh random subset each epoch; default all).
+    #[arg(long)]
+    pub curvature_samples: Option<usize>,
+    /// Early stopping: epochs without a better validation error.
+    #[arg(long, default_value_t = 6)]
+    pub max_fail: usize,
+    /// Stop after this many minutes of training (keeping the best weights).
+    #[arg(long)]
+    pub time_limit_min: Option<f64>,
+    /// Seed of the weight initialisation, the split and the sampling.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output schema file (safetensors).
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Continue the run whose checkpoint is OUT.ckpt.
+    #[arg(long)]
+    pub resume: bool,
+    /// Keep the checkpoint after a successful run.
+    #[arg(long)]
+    pub keep_checkpoint: bool,
+}
+
+pub fn checkpoint_path(out: &std::path::Path) -> PathBuf {
+    let mut s = out.as_os_str().to_owned();
+    s.push(".ckpt");
+    PathBuf::from(s)
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let (data, chain_desc): (Dataset, String) = match &a.data {
+        Some(path) => {
+            let d = Dataset::read(path)?;
+            let desc = format!("data set {} ({} samples)", path.display(), d.len());
+            (d, desc)
+        }
+        None => {
+            let mut chain = a.robot.chain()?;
+            if a.robot.points.is_empty() {
+                let main = chain.point_names().next().expect("a point").to_string();
+                chain = chain.with_points(&[&main])?;
+            }
+            let d = babble(
+                &chain,
+                &BabbleParams {
+                    samples: a.samples,
+                    seed: a.babble_seed,
+                    ..BabbleParams::default()
+                },
+            )?;
+            let desc = format!(
+                "{} samples babbled uniformly in the joint limits of {} / {}, seed {}",
+                a.samples,
+                chain.model().name,
+                chain.name(),
+                a.babble_seed
+            );
+            (d, desc)
+        }
+    };
+    if let (Some(r), false) = (&a.robot.robot, data.meta.robot.is_empty())
+        && a.data.is_some()
+        && r != &data.meta.robot
+    {
+        bail!(
+            "the data set was babbled on robot '{}', not '{r}'",
+            data.meta.robot
+        );
+    }
+    let n = data.len();
+    let split = match a.split.len() {
+        0 => SplitSizes {
+            train: n * 5 / 7,
+            val: n / 7,
+            test: n / 7,
+        },
+        3 => SplitSizes {
+            train: a.split[0],
+            val: a.split[1],
+            test: a.split[2],
+        },
+        k => bail!("--split takes train,validation,test (3 numbers), got {k}"),
+    };
+    let prepared = Prepared::split(&data, split, a.seed)?;
+    let act = Activation::parse(&a.activation)?;
+    if act == Activation::Linear {
+        bail!("--activation linear would make the network linear; use tanh or logistic");
+    }
+    let mut sizes = vec![data.n_joints()];
+    sizes.extend(&a.hidden);
+    sizes.push(data.n_outputs());
+    let mut acts = vec![act; a.hidden.len()];
+    acts.push(Activation::Linear);
+    let mut net = Network::new(&sizes, &acts, a.seed)?;
+    let method = match a.method.as_str() {
+        "lm" => Method::Lm,
+        "adam" => Method::Adam,
+        "adam-lm" => Method::AdamLm,
+        m => bail!("unknown --method '{m}' (lm, adam, adam-lm)"),
+    };
+    let params = TrainParams {
+        method,
+        lm_epochs: a.epochs,
+        adam_epochs: a.adam_epochs,
+        max_fail: a.max_fail,
+        curvature_samples: a.curvature_samples,
+        time_limit_s: a.time_limit_min.map(|m| m * 60.0),
+        seed: a.seed,
+        ..TrainParams::default()
+    };
+    let id = RunIdentity {
+        params: params.clone(),
+        layers: sizes.clone(),
+        activations: acts.iter().map(|a| a.name().to_string()).collect(),
+        split,
+        split_seed: a.seed,
+        data_hash: data_hash(data.q.iter().chain(&data.x).copied()),
+    };
+    let outputs: Vec<String> = data
+        .meta
+        .points
+        .iter()
+        .flat_map(|p| ["x", "y", "z"].map(|c| format!("{p}_{c}")))
+        .collect();
+    let mut schema = Schema {
+        network: net.clone(),
+        meta: SchemaMeta {
+            robot: data.meta.robot.clone(),
+            chain: data.meta.chain.clone(),
+            joints: data.meta.joints.clone(),
+            outputs,
+            input_unit: "rad".into(),
+            output_unit: "m".into(),
+            training: serde_json::Value::Null,
+        },
+    };
+    schema.network.input = prepared.input.clone();
+    schema.network.output = prepared.output.clone();
+    let ckpt = checkpoint_path(&a.out);
+    let mut state = if a.resume {
+        let (s, st) = checkpoint::load(&ckpt, &id)
+            .with_context(|| format!("resuming from {}", ckpt.display()))?;
+        net = s.network;
+        eprintln!(
+            "resuming {} after {} epochs ({:.0} s)",
+            ckpt.display(),
+            st.history.len(),
+            st.elapsed_s
+        );
+        st
+    } else {
+        TrainState::new(&net, &params)
+    };
+
+    let total = match method {
+        Method::Lm => a.epochs,
+        Method::Adam => a.adam_epochs,
+        Method::AdamLm => a.adam_epochs + a.epochs,
+    } as u64;
+    let pb = ProgressBar::new(total);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{bar:30} epoch {pos}/{len} {msg} [{elapsed} elapsed, ~{eta} left]",
+        )
+        .expect("template"),
+    );
+    pb.set_position(state.history.len() as u64);
+    eprintln!(
+        "training {:?} network {} on {} (train/val/test {}/{}/{}), {} parameters",
+        method,
+        sizes
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>()
+            .join("-"),
+        chain_desc,
+        split.train,
+        split.val,
+        split.test,
+        net.n_params()
+    );
+    let t0 = Instant::now();
+    let schema_for_ckpt = schema.clone();
+    let mut observer = |_: &Network, st: &TrainState| -> bodyschema::Result<bool> {
+        let r = st.history.last().expect("an epoch");
+        let line = format!(
+            "epoch {:>3} {:<4} train {:8.4} mm  val {:8.4} mm  test {:8.4} mm  mu {:8.1e}  {:6.1} s{}",
+            r.epoch,
+            r.phase,
+            r.train_rmse_mm,
+            r.val_rmse_mm,
+            r.test_rmse_mm,
+            r.mu,
+            r.seconds,
+            r.curvature_gflops
+                .map_or(String::new(), |g| format!("  JtJ {g:.1} GFLOP/s"))
+        );
+        pb.suspend(|| eprintln!("{line}"));
+        pb.set_position(st.history.len() as u64);
+        pb.set_message(format!("val {:.4} mm, mu {:.0e}", r.val_rmse_mm, r.mu));
+        checkpoint::save(&ckpt, &schema_for_ckpt, st, &id)?;
+        Ok(true)
+    };
+    if !state.finished {
+        train(&mut net, &prepared, &params, &mut state, &mut observer)?;
+    } else {
+        net.set_params(&state.best_params);
+    }
+    pb.finish_and_clear();
+
+    let best = state
+        .history
+        .iter()
+        .rfind(|r| r.val_rmse_mm == state.best_val)
+        .cloned();
+    schema.network = net;
+    schema.meta.training = serde_json::json!({
+        "data": chain_desc,
+        "data_meta": data.meta,
+        "split": split,
+        "split_seed": a.seed,
+        "params": params,
+        "epochs": state.history.len(),
+        "stop_reason": state.stop_reason,
+        "train_seconds": state.elapsed_s,
+        "best_epoch": best,
+        "history": state.history,
+        "command": super::command_line(),
+    });
+    schema.save(&a.out)?;
+    if !a.keep_checkpoint {
+        let _ = std::fs::remove_file(&ckpt);
+    }
+    if let Some(b) = best {
+        println!(
+            "{}: best epoch {} — RMSE train {:.4} mm, validation {:.4} mm, test {:.4} mm; {} epochs, {:.1} s ({}), this run {:.1} s",
+            a.out.display(),
+            b.epoch,
+            b.train_rmse_mm,
+            b.val_rmse_mm,
+            b.test_rmse_mm,
+            state.history.len(),
+            state.elapsed_s,
+            state.stop_reason,
+            t0.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+/// Chain a schema drives: the built-in robot and chain its metadata names, with its points.
+pub fn chain_of(schema: &Schema, robot: &RobotArgs) -> anyhow::Result<Chain> {
+    let chain = if robot.robot.is_some() || robot.urdf.is_some() {
+        robot.chain()?
+    } else {
+        let model = bodyschema::kinematics::builtin::load(&schema.meta.robot)?;
+        Chain::named(model, &schema.meta.chain)?
+    };
+    let pts = schema.points();
+    let pts: Vec<&str> = pts.iter().map(String::as_str).collect();
+    Ok(chain.with_points(&pts)?)
+}

@@ -1,0 +1,107 @@
+//! Accuracy of a schema against the true body: error statistics in mm.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::file::Schema;
+use crate::babble::{BabbleParams, babble};
+use crate::error::Result;
+use crate::kinematics::Chain;
+
+/// Errors of predicted against true positions, in mm.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ErrorStats {
+    pub samples: usize,
+    /// Root mean square of the Euclidean error of each point.
+    pub rmse_mm: f64,
+    /// Root mean square over all coordinates (what MATLAB's `mse` gives): `rmse_mm / sqrt(3)`.
+    pub rmse_per_coordinate_mm: f64,
+    pub mean_mm: f64,
+    /// Standard deviation of the Euclidean error.
+    pub std_mm: f64,
+    pub max_mm: f64,
+    /// Per axis (x, y, z): root mean square and standard deviation of the signed error.
+    pub axis_rmse_mm: [f64; 3],
+    pub axis_std_mm: [f64; 3],
+}
+
+impl ErrorStats {
+    /// From predicted and true positions, `3·points` values per sample, row-major (m).
+    pub fn from_positions(pred: &[f64], truth: &[f64]) -> ErrorStats {
+        assert_eq!(pred.len(), truth.len());
+        let n = pred.len() / 3;
+        let mut sq = 0.0;
+        let mut sum = 0.0;
+        let mut max: f64 = 0.0;
+        let mut ax_sq = [0.0; 3];
+        let mut ax_sum = [0.0; 3];
+        for (p, t) in pred.chunks_exact(3).zip(truth.chunks_exact(3)) {
+            let mut e2 = 0.0;
+            for k in 0..3 {
+                let e = (p[k] - t[k]) * 1e3;
+                e2 += e * e;
+                ax_sq[k] += e * e;
+                ax_sum[k] += e;
+            }
+            sq += e2;
+            let d = e2.sqrt();
+            sum += d;
+            max = max.max(d);
+        }
+        let nf = n.max(1) as f64;
+        let mean = sum / nf;
+        let rmse = (sq / nf).sqrt();
+        let std = (sq / nf - mean * mean).max(0.0).sqrt();
+        let axis_rmse = ax_sq.map(|s| (s / nf).sqrt());
+        let mut axis_std = [0.0; 3];
+        for k in 0..3 {
+            let m = ax_sum[k] / nf;
+            axis_std[k] = (ax_sq[k] / nf - m * m).max(0.0).sqrt();
+        }
+        ErrorStats {
+            samples: n,
+            rmse_mm: rmse,
+            rmse_per_coordinate_mm: rmse / 3f64.sqrt(),
+            mean_mm: mean,
+            std_mm: std,
+            max_mm: max,
+            axis_rmse_mm: axis_rmse,
+            axis_std_mm: axis_std,
+        }
+    }
+}
+
+/// Predict every sample's positions with the schema.
+pub fn predict(schema: &Schema, q: &[f64]) -> Vec<f64> {
+    let net = &schema.network;
+    let (ni, no) = (net.n_inputs(), net.n_outputs());
+    let mut out = vec![0.0; q.len() / ni * no];
+    out.par_chunks_mut(no * 256)
+        .zip(q.par_chunks(ni * 256))
+        .for_each_init(
+            || net.workspace(),
+            |ws, (o, qs)| {
+                for (x, qi) in o.chunks_exact_mut(no).zip(qs.chunks_exact(ni)) {
+                    net.forward(ws, qi, x);
+                }
+            },
+        );
+    out
+}
+
+/// Accuracy on `samples` fresh postures of the true body (uniform in the limits, seeded).
+pub fn evaluate(schema: &Schema, chain: &Chain, samples: usize, seed: u64) -> Result<ErrorStats> {
+    schema.check_chain(chain)?;
+    let data = babble(
+        chain,
+        &BabbleParams {
+            samples,
+            seed,
+            ..BabbleParams::default()
+        },
+    )?;
+    Ok(ErrorStats::from_positions(
+        &predict(schema, &data.q),
+        &data.x,
+    ))
+}

@@ -1,0 +1,10 @@
+//! The learnt body schema: networks, training, the schema file, Jacobians from the weights.
+
+pub mod checkpoint;
+pub mod eval;
+pub mod file;
+pub mod network;
+pub mod train;
+
+pub use file::{Schema, SchemaMeta};
+pub use network::{Activation, Layer, NetWorkspace, Network, Scaling};

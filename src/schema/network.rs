@@ -1,0 +1,418 @@
+//! The body schema's network: a feed-forward net from joint angles to effector positions, with
+//! input and output scaling, and its exact Jacobian dx/dq taken from the weights.
+//!
+//! `u = (q - in.offset) * in.scale`, `a_0 = u`, `a_l = g_l(W_l a_{l-1} + b_l)`,
+//! `x = a_L * out.scale + out.offset`. The Jacobian is `diag(out.scale) ∂a_L/∂u diag(in.scale)`,
+//! computed by reverse accumulation (one backward pass per output, or one for Jᵀ·F).
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activation {
+    Tanh,
+    Logistic,
+    Linear,
+}
+
+impl Activation {
+    #[inline]
+    pub fn apply(self, h: f64) -> f64 {
+        match self {
+            Activation::Tanh => h.tanh(),
+            Activation::Logistic => 1.0 / (1.0 + (-h).exp()),
+            Activation::Linear => h,
+        }
+    }
+    /// Derivative, from the activation value `a = g(h)` (cheaper than from h).
+    #[inline]
+    pub fn derivative_from_output(self, a: f64) -> f64 {
+        match self {
+            Activation::Tanh => 1.0 - a * a,
+            Activation::Logistic => a * (1.0 - a),
+            Activation::Linear => 1.0,
+        }
+    }
+    pub fn parse(s: &str) -> Result<Activation> {
+        match s {
+            "tanh" => Ok(Activation::Tanh),
+            "logistic" | "sigmoid" => Ok(Activation::Logistic),
+            "linear" => Ok(Activation::Linear),
+            _ => Err(Error::Invalid(format!(
+                "unknown activation '{s}' (tanh, logistic, linear)"
+            ))),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Activation::Tanh => "tanh",
+            Activation::Logistic => "logistic",
+            Activation::Linear => "linear",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Layer {
+    /// `outputs × inputs`.
+    pub weights: DMatrix<f64>,
+    pub bias: DVector<f64>,
+    pub activation: Activation,
+}
+
+/// Per-coordinate affine map between raw and network units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scaling {
+    pub offset: Vec<f64>,
+    pub scale: Vec<f64>,
+}
+
+impl Scaling {
+    pub fn identity(n: usize) -> Scaling {
+        Scaling {
+            offset: vec![0.0; n],
+            scale: vec![1.0; n],
+        }
+    }
+}
+
+/// A feed-forward network with scaling. Immutable during use; share it behind an `Arc`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Network {
+    pub layers: Vec<Layer>,
+    /// `u = (q - offset) * scale`.
+    pub input: Scaling,
+    /// `x = a_L * scale + offset`.
+    pub output: Scaling,
+}
+
+/// Scratch buffers of one network evaluation (activations and backward signals per layer).
+#[derive(Debug, Clone)]
+pub struct NetWorkspace {
+    /// `acts[0]` is the scaled input, `acts[l]` the output of layer l.
+    acts: Vec<DVector<f64>>,
+    /// Backward signal at the pre-activation of each layer.
+    deltas: Vec<DVector<f64>>,
+    grad_in: DVector<f64>,
+    err: DVector<f64>,
+}
+
+impl NetWorkspace {
+    /// Output of the last forward pass, in network units.
+    pub fn output_normalized(&self) -> &[f64] {
+        self.acts.last().expect("output").as_slice()
+    }
+}
+
+impl Network {
+    /// A network with the given layer sizes `[inputs, hidden..., outputs]`, weights drawn by
+    /// Nguyen–Widrow-like scaled uniform initialisation from `seed`.
+    pub fn new(sizes: &[usize], activations: &[Activation], seed: u64) -> Result<Network> {
+        use rand::{RngExt, SeedableRng};
+        if sizes.len() < 2 || activations.len() != sizes.len() - 1 {
+            return Err(Error::Invalid(format!(
+                "a network needs at least an input and an output size and one activation per layer; got sizes {sizes:?}, activations {activations:?}"
+            )));
+        }
+        if sizes.contains(&0) {
+            return Err(Error::Invalid(format!(
+                "layer sizes {sizes:?} contain a zero"
+            )));
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let layers = sizes
+            .windows(2)
+            .zip(activations)
+            .map(|(w, &activation)| {
+                let (nin, nout) = (w[0], w[1]);
+                // Uniform in ±sqrt(3 / fan_in): unit-variance pre-activations for unit inputs.
+                let r = (3.0 / nin as f64).sqrt();
+                Layer {
+                    weights: DMatrix::from_fn(nout, nin, |_, _| {
+                        r * (2.0 * rng.random::<f64>() - 1.0)
+                    }),
+                    bias: DVector::from_fn(nout, |_, _| {
+                        0.5 * r * (2.0 * rng.random::<f64>() - 1.0)
+                    }),
+                    activation,
+                }
+            })
+            .collect();
+        Ok(Network {
+            layers,
+            input: Scaling::identity(sizes[0]),
+            output: Scaling::identity(*sizes.last().expect("two sizes")),
+        })
+    }
+
+    pub fn n_inputs(&self) -> usize {
+        self.layers[0].weights.ncols()
+    }
+    pub fn n_outputs(&self) -> usize {
+        self.layers.last().expect("a layer").weights.nrows()
+    }
+    /// `[inputs, hidden..., outputs]`.
+    pub fn sizes(&self) -> Vec<usize> {
+        std::iter::once(self.n_inputs())
+            .chain(self.layers.iter().map(|l| l.weights.nrows()))
+            .collect()
+    }
+    /// Number of trainable parameters (weights and biases).
+    pub fn n_params(&self) -> usize {
+        self.layers
+            .iter()
+            .map(|l| l.weights.len() + l.bias.len())
+            .sum()
+    }
+
+    /// Check internal consistency (after loading from a file).
+    pub fn validate(&self) -> Result<()> {
+        if self.layers.is_empty() {
+            return Err(Error::Invalid("network has no layer".into()));
+        }
+        for (i, w) in self.layers.windows(2).enumerate() {
+            if w[1].weights.ncols() != w[0].weights.nrows() {
+                return Err(Error::Invalid(format!(
+                    "layer {} takes {} inputs but layer {i} gives {}",
+                    i + 1,
+                    w[1].weights.ncols(),
+                    w[0].weights.nrows()
+                )));
+            }
+        }
+        for (i, l) in self.layers.iter().enumerate() {
+            if l.bias.len() != l.weights.nrows() {
+                return Err(Error::Invalid(format!(
+                    "layer {i}: {} biases for {} units",
+                    l.bias.len(),
+                    l.weights.nrows()
+                )));
+            }
+            if !l.weights.iter().chain(l.bias.iter()).all(|v| v.is_finite()) {
+                return Err(Error::Invalid(format!("layer {i} has non-finite weights")));
+            }
+        }
+        for (what, s, n) in [
+            ("input", &self.input, self.n_inputs()),
+            ("output", &self.output, self.n_outputs()),
+        ] {
+            if s.offset.len() != n || s.scale.len() != n {
+                return Err(Error::Invalid(format!(
+                    "{what} scaling has {}/{} values for {n} {what}s",
+                    s.offset.len(),
+                    s.scale.len()
+                )));
+            }
+            if !s.offset.iter().chain(&s.scale).all(|v| v.is_finite()) || s.scale.contains(&0.0) {
+                return Err(Error::Invalid(format!(
+                    "{what} scaling must be finite with non-zero scales"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn workspace(&self) -> NetWorkspace {
+        let sizes = self.sizes();
+        NetWorkspace {
+            acts: sizes.iter().map(|&n| DVector::zeros(n)).collect(),
+            deltas: sizes[1..].iter().map(|&n| DVector::zeros(n)).collect(),
+            grad_in: DVector::zeros(sizes[0]),
+            err: DVector::zeros(*sizes.last().expect("output size")),
+        }
+    }
+
+    /// Parameters flattened: per layer, weights row by row, then biases.
+    pub fn params(&self) -> Vec<f64> {
+        let mut p = Vec::with_capacity(self.n_params());
+        for l in &self.layers {
+            for r in 0..l.weights.nrows() {
+                p.extend(l.weights.row(r).iter());
+            }
+            p.extend(l.bias.iter());
+        }
+        p
+    }
+
+    pub fn set_params(&mut self, p: &[f64]) {
+        assert_eq!(p.len(), self.n_params(), "parameter vector length");
+        let mut k = 0;
+        for l in &mut self.layers {
+            let (nr, nc) = l.weights.shape();
+            for r in 0..nr {
+                for c in 0..nc {
+                    l.weights[(r, c)] = p[k];
+                    k += 1;
+                }
+            }
+            for b in l.bias.iter_mut() {
+                *b = p[k];
+                k += 1;
+            }
+        }
+    }
+
+    /// Forward pass in network units from an already scaled input `u` (left in `ws.acts`).
+    #[inline]
+    fn forward_scaled(&self, ws: &mut NetWorkspace) {
+        for (l, layer) in self.layers.iter().enumerate() {
+            let (before, after) = ws.acts.split_at_mut(l + 1);
+            let out = &mut after[0];
+            out.copy_from(&layer.bias);
+            out.gemv(1.0, &layer.weights, &before[l], 1.0);
+            if layer.activation != Activation::Linear {
+                out.apply(|v| *v = layer.activation.apply(*v));
+            }
+        }
+    }
+
+    #[inline]
+    fn load_input(&self, ws: &mut NetWorkspace, q: &[f64]) {
+        for (k, u) in ws.acts[0].iter_mut().enumerate() {
+            *u = (q[k] - self.input.offset[k]) * self.input.scale[k];
+        }
+    }
+
+    /// Forward pass in network units: the scaled output `a_L` for a scaled input (training).
+    pub fn forward_normalized<'w>(&self, ws: &'w mut NetWorkspace, u: &[f64]) -> &'w [f64] {
+        ws.acts[0].as_mut_slice().copy_from_slice(u);
+        self.forward_scaled(ws);
+        ws.acts.last().expect("output").as_slice()
+    }
+
+    /// Effector positions for joint vector `q`.
+    pub fn forward(&self, ws: &mut NetWorkspace, q: &[f64], x: &mut [f64]) {
+        debug_assert_eq!(q.len(), self.n_inputs());
+        self.load_input(ws, q);
+        self.forward_scaled(ws);
+        let a = ws.acts.last().expect("output");
+        for (k, v) in x.iter_mut().enumerate() {
+            *v = a[k] * self.output.scale[k] + self.output.offset[k];
+        }
+    }
+
+    /// Backward pass after a forward pass: `ws.grad_in = (∂a_L/∂u)ᵀ seed` for a seed at the
+    /// output (network units).
+    #[inline]
+    fn backward(&self, ws: &mut NetWorkspace, seed: impl Fn(usize) -> f64) {
+        let nl = self.layers.len();
+        {
+            let last = &self.layers[nl - 1];
+            let a = &ws.acts[nl];
+            for (k, d) in ws.deltas[nl - 1].iter_mut().enumerate() {
+                *d = seed(k) * last.activation.derivative_from_output(a[k]);
+            }
+        }
+        for l in (1..nl).rev() {
+            let (lo, hi) = ws.deltas.split_at_mut(l);
+            let below = &mut lo[l - 1];
+            below.gemv_tr(1.0, &self.layers[l].weights, &hi[0], 0.0);
+            let act = self.layers[l - 1].activation;
+            for (d, a) in below.iter_mut().zip(ws.acts[l].iter()) {
+                *d *= act.derivative_from_output(*a);
+            }
+        }
+        ws.grad_in
+            .gemv_tr(1.0, &self.layers[0].weights, &ws.deltas[0], 0.0);
+    }
+
+    /// Positions `x` and the Jacobian dx/dq (`outputs × inputs`) at `q`.
+    pub fn jacobian(
+        &self,
+        ws: &mut NetWorkspace,
+        q: &[f64],
+        x: &mut [f64],
+        jac: &mut DMatrix<f64>,
+    ) {
+        debug_assert_eq!(jac.shape(), (self.n_outputs(), self.n_inputs()));
+        self.forward(ws, q, x);
+        for k in 0..self.n_outputs() {
+            self.backward(ws, |i| if i == k { 1.0 } else { 0.0 });
+            let so = self.output.scale[k];
+            for i in 0..self.n_inputs() {
+                jac[(k, i)] = so * ws.grad_in[i] * self.input.scale[i];
+            }
+        }
+    }
+
+    /// Positions `x` and the vector–Jacobian product `torque = Jᵀ force` at `q`, without forming J.
+    pub fn vjp(
+        &self,
+        ws: &mut NetWorkspace,
+        q: &[f64],
+        force: &[f64],
+        x: &mut [f64],
+        torque: &mut [f64],
+    ) {
+        self.forward(ws, q, x);
+        let so = &self.output.scale;
+        self.backward(ws, |k| force[k] * so[k]);
+        for (i, t) in torque.iter_mut().enumerate() {
+            *t = ws.grad_in[i] * self.input.scale[i];
+        }
+    }
+
+    /// Rows of ∂a_L/∂θ (network units) for a scaled input `u`, one row of `n_params` per output,
+    /// written consecutively into `rows` (the output is left in the workspace). Used by
+    /// Levenberg–Marquardt.
+    pub fn param_jacobian(&self, ws: &mut NetWorkspace, u: &[f64], rows: &mut [f64]) {
+        let p = self.n_params();
+        debug_assert_eq!(rows.len(), p * self.n_outputs());
+        ws.acts[0].as_mut_slice().copy_from_slice(u);
+        self.forward_scaled(ws);
+        for (k, row) in rows.chunks_exact_mut(p).enumerate() {
+            self.backward(ws, |i| if i == k { 1.0 } else { 0.0 });
+            self.write_param_grad(ws, row);
+        }
+    }
+
+    /// Gradient of `½‖a_L − target‖²` with respect to θ, added to `grad`; returns the loss.
+    pub fn accumulate_gradient(
+        &self,
+        ws: &mut NetWorkspace,
+        u: &[f64],
+        target: &[f64],
+        grad: &mut [f64],
+        scratch: &mut [f64],
+    ) -> f64 {
+        ws.acts[0].as_mut_slice().copy_from_slice(u);
+        self.forward_scaled(ws);
+        let mut loss = 0.0;
+        let mut err = std::mem::take(&mut ws.err);
+        for (k, e) in err.iter_mut().enumerate() {
+            *e = ws.acts.last().expect("output")[k] - target[k];
+            loss += 0.5 * *e * *e;
+        }
+        self.backward(ws, |k| err[k]);
+        ws.err = err;
+        self.write_param_grad(ws, scratch);
+        for (g, s) in grad.iter_mut().zip(scratch.iter()) {
+            *g += s;
+        }
+        loss
+    }
+
+    /// After `backward`: ∂/∂θ of the seeded output, in the `params()` layout.
+    #[inline]
+    fn write_param_grad(&self, ws: &NetWorkspace, row: &mut [f64]) {
+        let mut k = 0;
+        for (l, layer) in self.layers.iter().enumerate() {
+            let d = &ws.deltas[l];
+            let a = &ws.acts[l];
+            let nin = a.len();
+            for r in 0..layer.weights.nrows() {
+                let dr = d[r];
+                let dst = &mut row[k..k + nin];
+                for (o, ai) in dst.iter_mut().zip(a.iter()) {
+                    *o = dr * ai;
+                }
+                k += nin;
+            }
+            row[k..k + d.len()].copy_from_slice(d.as_slice());
+            k += d.len();
+        }
+    }
+}

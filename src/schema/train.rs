@@ -1,0 +1,578 @@
+//! Learning the schema from babbling: Levenberg–Marquardt (the paper's method) with chunked
+//! normal equations, Adam as a first-order alternative or warm start, early stopping on the
+//! validation set. Deterministic for a seed and a thread count: every parallel sum is taken over
+//! fixed chunks and added in order.
+//!
+//! LM never forms the full Jacobian: rows of ∂z/∂θ are filled for a chunk of samples (in
+//! parallel), and JᵀJ is accumulated with faer's triangular matrix product; the damped system
+//! (JᵀJ + μI) δ = −∇ is solved by faer's Cholesky. μ goes down ×`mu_dec` after a step that lowers
+//! the training loss and up ×`mu_inc` until one does (Levenberg–Marquardt as in MATLAB's trainlm).
+
+use std::time::Instant;
+
+use faer::linalg::matmul::triangular::{BlockStructure, matmul};
+use faer::{Accum, Mat, MatRef, Par, Side};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::network::{Network, Scaling};
+use crate::babble::Dataset;
+use crate::error::{Error, Result};
+
+/// Samples per chunk of the JᵀJ accumulation (rows = chunk × outputs).
+const CURVATURE_CHUNK: usize = 2048;
+/// Samples per chunk of loss and gradient sums.
+const SUM_CHUNK: usize = 512;
+
+/// Normalised inputs and targets of one set, row-major.
+#[derive(Debug, Clone)]
+pub struct Samples {
+    pub u: Vec<f64>,
+    pub z: Vec<f64>,
+    pub n_in: usize,
+    pub n_out: usize,
+}
+
+impl Samples {
+    pub fn len(&self) -> usize {
+        self.u.len() / self.n_in
+    }
+    pub fn is_empty(&self) -> bool {
+        self.u.is_empty()
+    }
+    fn u(&self, i: usize) -> &[f64] {
+        &self.u[i * self.n_in..(i + 1) * self.n_in]
+    }
+    fn z(&self, i: usize) -> &[f64] {
+        &self.z[i * self.n_out..(i + 1) * self.n_out]
+    }
+}
+
+/// Training, validation and test sets in network units, with the scaling that maps them.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub train: Samples,
+    pub val: Samples,
+    pub test: Samples,
+    pub input: Scaling,
+    pub output: Scaling,
+}
+
+/// Sizes of a random split of a data set.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct SplitSizes {
+    pub train: usize,
+    pub val: usize,
+    pub test: usize,
+}
+
+impl Prepared {
+    /// Draw a random split of `data` (seeded) and scale it: inputs to [-1, 1] over the training
+    /// range, outputs centred with one common scale (so the loss is isotropic in metres).
+    pub fn split(data: &Dataset, sizes: SplitSizes, seed: u64) -> Result<Prepared> {
+        let n = data.len();
+        let need = sizes.train + sizes.val + sizes.test;
+        if sizes.train == 0 || need > n {
+            return Err(Error::Invalid(format!(
+                "split {}/{}/{} (train/val/test) needs {need} samples, the data set has {n}",
+                sizes.train, sizes.val, sizes.test
+            )));
+        }
+        let mut idx: Vec<usize> = (0..n).collect();
+        idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+        let (tr, rest) = idx.split_at(sizes.train);
+        let (va, rest) = rest.split_at(sizes.val);
+        let te = &rest[..sizes.test];
+        let (nj, no) = (data.n_joints(), data.n_outputs());
+        let mut lo = vec![f64::INFINITY; nj];
+        let mut hi = vec![f64::NEG_INFINITY; nj];
+        let mut mean = vec![0.0; no];
+        for &i in tr {
+            for (k, &v) in data.joints_of(i).iter().enumerate() {
+                lo[k] = lo[k].min(v);
+                hi[k] = hi[k].max(v);
+            }
+            for (k, &v) in data.positions_of(i).iter().enumerate() {
+                mean[k] += v / tr.len() as f64;
+            }
+        }
+        let mut var: f64 = 0.0;
+        for (k, m) in mean.iter().enumerate() {
+            let v = tr
+                .iter()
+                .map(|&i| (data.positions_of(i)[k] - m).powi(2))
+                .sum::<f64>()
+                / tr.len() as f64;
+            var = var.max(v);
+        }
+        let sd = var.sqrt().max(1e-9);
+        let input = Scaling {
+            offset: lo.iter().zip(&hi).map(|(a, b)| 0.5 * (a + b)).collect(),
+            scale: lo
+                .iter()
+                .zip(&hi)
+                .map(|(a, b)| if b > a { 2.0 / (b - a) } else { 1.0 })
+                .collect(),
+        };
+        let output = Scaling {
+            offset: mean,
+            scale: vec![sd; no],
+        };
+        let take = |ids: &[usize]| Samples {
+            u: ids
+                .iter()
+                .flat_map(|&i| {
+                    data.joints_of(i)
+                        .iter()
+                        .enumerate()
+                        .map(|(k, v)| (v - input.offset[k]) * input.scale[k])
+                        .collect::<Vec<_>>()
+                })
+                .collect(),
+            z: ids
+                .iter()
+                .flat_map(|&i| {
+                    data.positions_of(i)
+                        .iter()
+                        .enumerate()
+                        .map(|(k, v)| (v - output.offset[k]) / output.scale[k])
+                        .collect::<Vec<_>>()
+                })
+                .collect(),
+            n_in: nj,
+            n_out: no,
+        };
+        Ok(Prepared {
+            train: take(tr),
+            val: take(va),
+            test: take(te),
+            input,
+            output,
+        })
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Levenberg–Marquardt only (the paper's).
+    Lm,
+    /// Adam only.
+    Adam,
+    /// Adam epochs, then Levenberg–Marquardt.
+    AdamLm,
+}
+
+/// One parameters struct for the trainer.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TrainParams {
+    pub method: Method,
+    /// Levenberg–Marquardt epochs at most.
+    pub lm_epochs: usize,
+    pub mu_init: f64,
+    pub mu_dec: f64,
+    pub mu_inc: f64,
+    pub mu_max: f64,
+    /// Stop after this many epochs without a better validation error.
+    pub max_fail: usize,
+    /// Samples used for JᵀJ per epoch (a fresh random subset each epoch); `None` = all.
+    pub curvature_samples: Option<usize>,
+    pub adam_epochs: usize,
+    pub adam_batch: usize,
+    pub adam_lr: f64,
+    /// Stop (keeping the best weights) once this much training time has passed.
+    pub time_limit_s: Option<f64>,
+    pub seed: u64,
+}
+
+impl Default for TrainParams {
+    fn default() -> Self {
+        TrainParams {
+            method: Method::Lm,
+            lm_epochs: 100,
+            mu_init: 1e-3,
+            mu_dec: 0.1,
+            mu_inc: 10.0,
+            mu_max: 1e10,
+            max_fail: 6,
+            curvature_samples: None,
+            adam_epochs: 0,
+            adam_batch: 256,
+            adam_lr: 3e-3,
+            time_limit_s: None,
+            seed: 1,
+        }
+    }
+}
+
+/// Errors after one epoch, in mm: root mean square of the Euclidean error of each point.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    pub phase: String,
+    pub train_rmse_mm: f64,
+    pub val_rmse_mm: f64,
+    pub test_rmse_mm: f64,
+    pub mu: f64,
+    pub seconds: f64,
+    /// Rate of the JᵀJ accumulation (useful flops, GFLOP/s), LM epochs only.
+    pub curvature_gflops: Option<f64>,
+}
+
+/// Everything needed to continue a training run exactly where it stopped.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TrainState {
+    pub params: Vec<f64>,
+    pub best_params: Vec<f64>,
+    pub best_val: f64,
+    pub fails: usize,
+    pub mu: f64,
+    pub adam_epochs_done: usize,
+    pub lm_epochs_done: usize,
+    pub adam_m: Vec<f64>,
+    pub adam_v: Vec<f64>,
+    pub adam_t: u64,
+    pub elapsed_s: f64,
+    pub history: Vec<EpochRecord>,
+    pub finished: bool,
+    pub stop_reason: String,
+}
+
+impl TrainState {
+    pub fn new(net: &Network, params: &TrainParams) -> TrainState {
+        let p = net.params();
+        TrainState {
+            best_params: p.clone(),
+            adam_m: vec![0.0; p.len()],
+            adam_v: vec![0.0; p.len()],
+            params: p,
+            best_val: f64::INFINITY,
+            fails: 0,
+            mu: params.mu_init,
+            adam_epochs_done: 0,
+            lm_epochs_done: 0,
+            adam_t: 0,
+            elapsed_s: 0.0,
+            history: Vec::new(),
+            finished: false,
+            stop_reason: String::new(),
+        }
+    }
+}
+
+/// Root mean square Euclidean point error (mm) from a sum of ½‖e‖² in network units.
+fn rmse_mm(half_sq: f64, n: usize, n_out: usize, scale: f64) -> f64 {
+    if n == 0 {
+        return f64::NAN;
+    }
+    let points = (n_out / 3).max(1) as f64;
+    (2.0 * half_sq / (n as f64 * points)).sqrt() * scale * 1e3
+}
+
+/// Sum of ½‖a_L − z‖² over a set.
+pub fn half_squared_error(net: &Network, s: &Samples) -> f64 {
+    let n = s.len();
+    let parts: Vec<f64> = (0..n.div_ceil(SUM_CHUNK))
+        .into_par_iter()
+        .map_init(
+            || net.workspace(),
+            |ws, c| {
+                let mut sum = 0.0;
+                for i in c * SUM_CHUNK..((c + 1) * SUM_CHUNK).min(n) {
+                    let a = net.forward_normalized(ws, s.u(i));
+                    sum += a
+                        .iter()
+                        .zip(s.z(i))
+                        .map(|(x, t)| 0.5 * (x - t) * (x - t))
+                        .sum::<f64>();
+                }
+                sum
+            },
+        )
+        .collect();
+    parts.iter().sum()
+}
+
+/// Loss and its gradient over the samples `ids` of a set.
+fn loss_and_gradient(net: &Network, s: &Samples, ids: &[usize]) -> (f64, Vec<f64>) {
+    let p = net.n_params();
+    let parts: Vec<(f64, Vec<f64>)> = ids
+        .par_chunks(SUM_CHUNK)
+        .map_init(
+            || (net.workspace(), vec![0.0; p]),
+            |(ws, scratch), chunk| {
+                let mut g = vec![0.0; p];
+                let mut loss = 0.0;
+                for &i in chunk {
+                    loss += net.accumulate_gradient(ws, s.u(i), s.z(i), &mut g, scratch);
+                }
+                (loss, g)
+            },
+        )
+        .collect();
+    let mut grad = vec![0.0; p];
+    let mut loss = 0.0;
+    for (l, g) in parts {
+        loss += l;
+        for (a, b) in grad.iter_mut().zip(&g) {
+            *a += b;
+        }
+    }
+    (loss, grad)
+}
+
+/// Accumulate the lower triangle of JᵀJ over `ids` into `hess` (zeroed first). Returns the
+/// useful flops per second of the matrix products.
+fn accumulate_curvature(
+    net: &Network,
+    s: &Samples,
+    ids: &[usize],
+    hess: &mut Mat<f64>,
+    buf: &mut Vec<f64>,
+) -> f64 {
+    let p = net.n_params();
+    let m = s.n_out;
+    buf.resize(p * m * CURVATURE_CHUNK.min(ids.len()), 0.0);
+    hess.fill(0.0);
+    let mut product_time = 0.0;
+    let mut flops = 0.0;
+    for chunk in ids.chunks(CURVATURE_CHUNK) {
+        let rows = chunk.len() * m;
+        buf[..p * rows]
+            .par_chunks_mut(p * m)
+            .zip(chunk.par_iter())
+            .for_each_init(
+                || net.workspace(),
+                |ws, (dst, &i)| net.param_jacobian(ws, s.u(i), dst),
+            );
+        let t = Instant::now();
+        let jt = MatRef::from_column_major_slice(&buf[..p * rows], p, rows);
+        matmul(
+            hess.as_mut(),
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            jt,
+            BlockStructure::Rectangular,
+            jt.transpose(),
+            BlockStructure::Rectangular,
+            1.0,
+            Par::rayon(0),
+        );
+        product_time += t.elapsed().as_secs_f64();
+        flops += (p * (p + 1)) as f64 * rows as f64;
+    }
+    flops / product_time.max(1e-12)
+}
+
+/// Solve (H + μI) δ = −g with H's lower triangle; `None` if not positive definite.
+fn damped_step(hess: &Mat<f64>, grad: &[f64], mu: f64) -> Option<Vec<f64>> {
+    let p = grad.len();
+    let mut a = hess.clone();
+    for i in 0..p {
+        a[(i, i)] += mu;
+    }
+    let llt = a.as_ref().llt(Side::Lower).ok()?;
+    let mut rhs = Mat::from_fn(p, 1, |i, _| -grad[i]);
+    use faer::linalg::solvers::SolveCore;
+    llt.solve_in_place_with_conj(faer::Conj::No, rhs.as_mut());
+    let d: Vec<f64> = (0..p).map(|i| rhs[(i, 0)]).collect();
+    d.iter().all(|v| v.is_finite()).then_some(d)
+}
+
+/// What the trainer reports after each epoch; returning `false` stops training.
+pub trait Observer {
+    fn epoch(&mut self, net: &Network, state: &TrainState) -> Result<bool>;
+}
+
+impl<F: FnMut(&Network, &TrainState) -> Result<bool>> Observer for F {
+    fn epoch(&mut self, net: &Network, state: &TrainState) -> Result<bool> {
+        self(net, state)
+    }
+}
+
+/// Train `net` on `data` from `state` (fresh or resumed). On return `net` holds the best
+/// weights found (lowest validation error) and `state.finished` is set.
+pub fn train(
+    net: &mut Network,
+    data: &Prepared,
+    params: &TrainParams,
+    state: &mut TrainState,
+    observer: &mut dyn Observer,
+) -> Result<()> {
+    if state.params.len() != net.n_params() {
+        return Err(Error::Invalid(format!(
+            "training state has {} parameters, the network {}",
+            state.params.len(),
+            net.n_params()
+        )));
+    }
+    net.input = data.input.clone();
+    net.output = data.output.clone();
+    net.set_params(&state.params);
+    let scale = data.output.scale[0];
+    let n_out = data.train.n_out;
+    let rm =
+        |net: &Network, s: &Samples| rmse_mm(half_squared_error(net, s), s.len(), n_out, scale);
+    let all: Vec<usize> = (0..data.train.len()).collect();
+    let (base_elapsed, run_start) = (state.elapsed_s, Instant::now());
+    let elapsed = move || base_elapsed + run_start.elapsed().as_secs_f64();
+    let (adam_total, lm_total) = match params.method {
+        Method::Lm => (0, params.lm_epochs),
+        Method::Adam => (params.adam_epochs, 0),
+        Method::AdamLm => (params.adam_epochs, params.lm_epochs),
+    };
+
+    // Record the epoch, keep the best weights, decide whether to stop (before the observer
+    // sees the state, so a checkpoint written there resumes to the same end).
+    let mut finish_epoch = |net: &Network,
+                            state: &mut TrainState,
+                            phase: &str,
+                            train_rmse: f64,
+                            epoch_start: Instant,
+                            gflops: Option<f64>|
+     -> Result<()> {
+        let val = if data.val.is_empty() {
+            train_rmse
+        } else {
+            rm(net, &data.val)
+        };
+        let test = rm(net, &data.test);
+        state.params = net.params();
+        if val < state.best_val {
+            state.best_val = val;
+            state.best_params = state.params.clone();
+            state.fails = 0;
+        } else {
+            state.fails += 1;
+        }
+        state.elapsed_s = elapsed();
+        let epoch = state.history.len() + 1;
+        state.history.push(EpochRecord {
+            epoch,
+            phase: phase.to_string(),
+            train_rmse_mm: train_rmse,
+            val_rmse_mm: val,
+            test_rmse_mm: test,
+            mu: state.mu,
+            seconds: epoch_start.elapsed().as_secs_f64(),
+            curvature_gflops: gflops,
+        });
+        let lm = phase == "lm";
+        if lm && state.fails >= params.max_fail && !data.val.is_empty() {
+            state.stop_reason = format!("validation error rose for {} epochs", params.max_fail);
+            state.finished = true;
+        } else if params.time_limit_s.is_some_and(|l| state.elapsed_s > l) {
+            state.stop_reason = "time limit".into();
+            state.finished = true;
+        } else if state.adam_epochs_done >= adam_total && state.lm_epochs_done >= lm_total {
+            state.stop_reason = "epoch limit".into();
+            state.finished = true;
+        }
+        if !observer.epoch(net, state)? {
+            state.stop_reason = "stopped by the observer".into();
+            state.finished = true;
+        }
+        Ok(())
+    };
+
+    // Adam phase.
+    while state.adam_epochs_done < adam_total && !state.finished {
+        let t0 = Instant::now();
+        let mut order = all.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+        rng.set_stream(1 + state.adam_epochs_done as u64);
+        order.shuffle(&mut rng);
+        // Cosine decay of the step size over the phase.
+        let frac = state.adam_epochs_done as f64 / adam_total.max(1) as f64;
+        let lr = params.adam_lr * (0.02 + 0.98 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos()));
+        let (b1, b2, eps): (f64, f64, f64) = (0.9, 0.999, 1e-8);
+        let mut theta = net.params();
+        for batch in order.chunks(params.adam_batch.max(1)) {
+            let (_, g) = loss_and_gradient(net, &data.train, batch);
+            state.adam_t += 1;
+            let t = state.adam_t as i32;
+            let (c1, c2) = (1.0 - b1.powi(t), 1.0 - b2.powi(t));
+            let inv = 1.0 / batch.len() as f64;
+            for k in 0..theta.len() {
+                let gk = g[k] * inv;
+                state.adam_m[k] = b1 * state.adam_m[k] + (1.0 - b1) * gk;
+                state.adam_v[k] = b2 * state.adam_v[k] + (1.0 - b2) * gk * gk;
+                theta[k] -= lr * (state.adam_m[k] / c1) / ((state.adam_v[k] / c2).sqrt() + eps);
+            }
+            net.set_params(&theta);
+        }
+        state.adam_epochs_done += 1;
+        let train_rmse = rm(net, &data.train);
+        finish_epoch(net, state, "adam", train_rmse, t0, None)?;
+    }
+
+    // Levenberg–Marquardt phase.
+    if state.lm_epochs_done == 0 && lm_total > 0 && params.method == Method::AdamLm {
+        // Continue from the best Adam weights, with early stopping counted afresh.
+        net.set_params(&state.best_params);
+        state.fails = 0;
+    }
+    let p = net.n_params();
+    let mut hess = Mat::<f64>::zeros(p, p);
+    let mut buf = Vec::new();
+    while state.lm_epochs_done < lm_total && !state.finished {
+        let t0 = Instant::now();
+        let ids: Vec<usize> = match params.curvature_samples {
+            Some(k) if k < all.len() => {
+                let mut order = all.clone();
+                let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+                rng.set_stream(1_000_000 + state.lm_epochs_done as u64);
+                order.shuffle(&mut rng);
+                order.truncate(k);
+                order.sort_unstable();
+                order
+            }
+            _ => all.clone(),
+        };
+        let gflops = accumulate_curvature(net, &data.train, &ids, &mut hess, &mut buf) * 1e-9;
+        if ids.len() < all.len() {
+            let f = all.len() as f64 / ids.len() as f64;
+            for j in 0..p {
+                for i in j..p {
+                    hess[(i, j)] *= f;
+                }
+            }
+        }
+        let (loss, grad) = loss_and_gradient(net, &data.train, &all);
+        let theta = net.params();
+        let mut accepted = None;
+        while state.mu <= params.mu_max {
+            if let Some(step) = damped_step(&hess, &grad, state.mu) {
+                let trial: Vec<f64> = theta.iter().zip(&step).map(|(a, b)| a + b).collect();
+                net.set_params(&trial);
+                let new_loss = half_squared_error(net, &data.train);
+                if new_loss < loss {
+                    accepted = Some(new_loss);
+                    state.mu *= params.mu_dec;
+                    break;
+                }
+            }
+            state.mu *= params.mu_inc;
+        }
+        state.lm_epochs_done += 1;
+        let Some(new_loss) = accepted else {
+            net.set_params(&theta);
+            state.stop_reason = format!("damping reached mu_max {:e}", params.mu_max);
+            state.finished = true;
+            state.elapsed_s = elapsed();
+            observer.epoch(net, state)?;
+            break;
+        };
+        let train_rmse = rmse_mm(new_loss, data.train.len(), n_out, scale);
+        finish_epoch(net, state, "lm", train_rmse, t0, Some(gflops))?;
+    }
+    if !state.finished {
+        state.finished = true;
+        state.stop_reason = "epoch limit".into();
+    }
+    net.set_params(&state.best_params);
+    Ok(())
+}

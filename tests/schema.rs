@@ -1,0 +1,387 @@
+//! The network's Jacobians against finite differences, the schema file, and training.
+
+mod common;
+
+use bodyschema::babble::{BabbleParams, babble};
+use bodyschema::schema::train::{Method, Prepared, SplitSizes, TrainParams, TrainState, train};
+use bodyschema::schema::{Activation, Network, Scaling, Schema, SchemaMeta};
+use common::*;
+use nalgebra::DMatrix;
+use rand::RngExt;
+
+fn scaled_net(act: Activation, seed: u64) -> Network {
+    let mut net = Network::new(&[10, 12, 9, 3], &[act, act, Activation::Linear], seed).unwrap();
+    net.input = Scaling {
+        offset: (0..10).map(|i| 0.1 * i as f64).collect(),
+        scale: (0..10).map(|i| 0.5 + 0.1 * i as f64).collect(),
+    };
+    net.output = Scaling {
+        offset: vec![0.1, -0.2, 0.3],
+        scale: vec![0.4, 0.4, 0.4],
+    };
+    net
+}
+
+#[test]
+fn network_jacobian_equals_finite_differences() {
+    let mut rng = rng(1);
+    for act in [Activation::Tanh, Activation::Logistic] {
+        let net = scaled_net(act, 3);
+        let mut ws = net.workspace();
+        for _ in 0..20 {
+            let q: Vec<f64> = (0..10).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
+            let mut x = [0.0; 3];
+            let mut j = DMatrix::zeros(3, 10);
+            net.jacobian(&mut ws, &q, &mut x, &mut j);
+            let h = 1e-5;
+            let mut fd = DMatrix::zeros(3, 10);
+            let (mut xp, mut xm) = ([0.0; 3], [0.0; 3]);
+            for i in 0..10 {
+                let mut qp = q.clone();
+                qp[i] += h;
+                net.forward(&mut ws, &qp, &mut xp);
+                qp[i] -= 2.0 * h;
+                net.forward(&mut ws, &qp, &mut xm);
+                for r in 0..3 {
+                    fd[(r, i)] = (xp[r] - xm[r]) / (2.0 * h);
+                }
+            }
+            let e = (&j - &fd).norm() / j.norm();
+            assert!(e <= 1e-7, "{act:?}: relative error {e}");
+        }
+    }
+}
+
+#[test]
+fn vector_jacobian_product_equals_jacobian_transpose_times_force() {
+    let net = scaled_net(Activation::Tanh, 4);
+    let mut ws = net.workspace();
+    let q = [0.3, -0.2, 0.5, 0.1, 0.9, -0.7, 0.2, 0.0, 0.4, -0.1];
+    let f = [1.5, -0.3, 2.0];
+    let (mut x, mut x2) = ([0.0; 3], [0.0; 3]);
+    let mut j = DMatrix::zeros(3, 10);
+    net.jacobian(&mut ws, &q, &mut x, &mut j);
+    let mut t = [0.0; 10];
+    net.vjp(&mut ws, &q, &f, &mut x2, &mut t);
+    assert_eq!(x, x2);
+    let jt_f = j.transpose() * nalgebra::DVector::from_row_slice(&f);
+    for i in 0..10 {
+        assert!((t[i] - jt_f[i]).abs() <= 1e-12 * jt_f.norm());
+    }
+}
+
+#[test]
+fn parameter_jacobian_and_gradient_equal_finite_differences() {
+    let mut net = Network::new(
+        &[4, 5, 6, 3],
+        &[Activation::Tanh, Activation::Logistic, Activation::Linear],
+        9,
+    )
+    .unwrap();
+    let u = [0.2, -0.5, 0.9, 0.1];
+    let target = [0.3, -0.1, 0.2];
+    let p = net.n_params();
+    let mut ws = net.workspace();
+    let mut rows = vec![0.0; 3 * p];
+    net.param_jacobian(&mut ws, &u, &mut rows);
+    let out: Vec<f64> = ws.output_normalized().to_vec();
+    let mut grad = vec![0.0; p];
+    let mut scratch = vec![0.0; p];
+    net.accumulate_gradient(&mut ws, &u, &target, &mut grad, &mut scratch);
+    let theta = net.params();
+    let h = 1e-6;
+    for k in 0..p {
+        let mut t = theta.clone();
+        t[k] += h;
+        net.set_params(&t);
+        let plus = net.forward_normalized(&mut ws, &u).to_vec();
+        t[k] -= 2.0 * h;
+        net.set_params(&t);
+        let minus = net.forward_normalized(&mut ws, &u).to_vec();
+        let mut g_fd = 0.0;
+        for r in 0..3 {
+            let d = (plus[r] - minus[r]) / (2.0 * h);
+            assert!((rows[r * p + k] - d).abs() < 1e-7, "param {k} output {r}");
+            g_fd += (out[r] - target[r]) * d;
+        }
+        assert!((grad[k] - g_fd).abs() < 1e-7, "gradient {k}");
+    }
+}
+
+fn meta(robot: &str, chain: &str, joints: Vec<String>, points: &[&str]) -> SchemaMeta {
+    SchemaMeta {
+        robot: robot.into(),
+        chain: chain.into(),
+        joints,
+        outputs: points
+            .iter()
+            .flat_map(|p| ["x", "y", "z"].map(|c| format!("{p}_{c}")))
+            .collect(),
+        input_unit: "rad".into(),
+        output_unit: "m".into(),
+        training: serde_json::json!({"note": "test"}),
+    }
+}
+
+#[test]
+fn schema_file_round_trips_and_rejects_bad_files() {
+    let c = chain("icub", "right_arm_torso")
+        .with_points(&["r_palm"])
+        .unwrap();
+    let schema = Schema {
+        network: scaled_net(Activation::Tanh, 5),
+        meta: meta(
+            "icub",
+            "right_arm_torso",
+            c.joint_names().map(String::from).collect(),
+            &["r_palm"],
+        ),
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.safetensors");
+    schema.save(&path).unwrap();
+    let back = Schema::load(&path).unwrap();
+    assert_eq!(back, schema);
+    back.check_chain(&c).unwrap();
+
+    let bytes = std::fs::read(&path).unwrap();
+    let bad = dir.path().join("bad.safetensors");
+    std::fs::write(&bad, &bytes[..bytes.len() - 100]).unwrap();
+    let e = Schema::load(&bad).unwrap_err().to_string();
+    assert!(
+        e.contains("bad.safetensors") && e.contains("truncated"),
+        "{e}"
+    );
+    let mut corrupt = bytes.clone();
+    corrupt[10] = b'#';
+    std::fs::write(&bad, &corrupt).unwrap();
+    assert!(Schema::load(&bad).is_err());
+    std::fs::write(&bad, b"").unwrap();
+    assert!(Schema::load(&bad).is_err());
+
+    // Mismatched robot, joint count and points.
+    let e = back
+        .check_chain(
+            &chain("icub-v2", "right_arm_torso")
+                .with_points(&["r_palm"])
+                .unwrap(),
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("'icub'") && e.contains("icub-v2"), "{e}");
+    let e = back
+        .check_chain(&chain("icub", "right_arm").with_points(&["r_palm"]).unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("joints"), "{e}");
+    let e = back
+        .check_chain(&c.with_points(&["r_wrist"]).unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("points"), "{e}");
+}
+
+fn small_problem() -> (Network, Prepared) {
+    let c = chain("icub", "right_arm").with_points(&["r_palm"]).unwrap();
+    let d = babble(
+        &c,
+        &BabbleParams {
+            samples: 1400,
+            seed: 2,
+            ..BabbleParams::default()
+        },
+    )
+    .unwrap();
+    let prepared = Prepared::split(
+        &d,
+        SplitSizes {
+            train: 1000,
+            val: 200,
+            test: 200,
+        },
+        1,
+    )
+    .unwrap();
+    let net = Network::new(&[7, 16, 3], &[Activation::Tanh, Activation::Linear], 1).unwrap();
+    (net, prepared)
+}
+
+fn run(method: Method, epochs: usize) -> (Network, TrainState) {
+    let (mut net, data) = small_problem();
+    let params = TrainParams {
+        method,
+        lm_epochs: epochs,
+        adam_epochs: epochs,
+        adam_batch: 32,
+        max_fail: 100,
+        ..TrainParams::default()
+    };
+    let mut state = TrainState::new(&net, &params);
+    train(
+        &mut net,
+        &data,
+        &params,
+        &mut state,
+        &mut |_: &Network, _: &TrainState| Ok(true),
+    )
+    .unwrap();
+    (net, state)
+}
+
+#[test]
+fn levenberg_marquardt_learns_and_is_reproducible() {
+    let (net, state) = run(Method::Lm, 25);
+    let first = &state.history[0];
+    let best = state.best_val;
+    assert!(
+        best < first.val_rmse_mm / 5.0,
+        "val {} -> {best}",
+        first.val_rmse_mm
+    );
+    assert_eq!(state.history.len(), 25);
+    // The best validation epoch's weights are the ones returned.
+    assert_eq!(net.params(), state.best_params);
+    let (again, _) = run(Method::Lm, 25);
+    assert_eq!(net.params(), again.params());
+}
+
+#[test]
+fn adam_learns() {
+    let (mut net, data) = small_problem();
+    net.input = data.input.clone();
+    net.output = data.output.clone();
+    let half_sq = bodyschema::schema::train::half_squared_error(&net, &data.val);
+    // Untrained RMSE in mm (one point per sample).
+    let initial = (2.0 * half_sq / data.val.len() as f64).sqrt() * data.output.scale[0] * 1e3;
+    let params = TrainParams {
+        method: Method::Adam,
+        adam_epochs: 60,
+        adam_batch: 32,
+        adam_lr: 1e-2,
+        ..TrainParams::default()
+    };
+    let mut state = TrainState::new(&net, &params);
+    train(
+        &mut net,
+        &data,
+        &params,
+        &mut state,
+        &mut |_: &Network, _: &TrainState| Ok(true),
+    )
+    .unwrap();
+    assert!(
+        state.best_val < initial / 3.0,
+        "{initial} -> {}",
+        state.best_val
+    );
+}
+
+#[test]
+fn early_stopping_keeps_the_best_validation_weights() {
+    let (mut net, data) = small_problem();
+    let params = TrainParams {
+        lm_epochs: 200,
+        max_fail: 2,
+        ..TrainParams::default()
+    };
+    let mut state = TrainState::new(&net, &params);
+    train(
+        &mut net,
+        &data,
+        &params,
+        &mut state,
+        &mut |_: &Network, _: &TrainState| Ok(true),
+    )
+    .unwrap();
+    let best = state
+        .history
+        .iter()
+        .map(|r| r.val_rmse_mm)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(best, state.best_val);
+    if state.stop_reason.contains("validation") {
+        let last = state.history.len();
+        assert!(state.history[last - 1].val_rmse_mm >= best);
+    }
+}
+
+/// kill -9 in the middle of a run, then --resume: the same weights as a run never interrupted.
+#[test]
+fn resume_after_kill_gives_the_same_weights_as_an_uninterrupted_run() {
+    use std::process::Command;
+    let dir = tempfile::tempdir().unwrap();
+    let exe = env!("CARGO_BIN_EXE_bodyschema");
+    let args = |out: &std::path::Path| -> Vec<String> {
+        [
+            "train",
+            "icub",
+            "--chain",
+            "right_arm",
+            "--samples",
+            "3000",
+            "--split",
+            "2000,500,500",
+            "--hidden",
+            "24",
+            "--method",
+            "adam-lm",
+            "--adam-epochs",
+            "4",
+            "--epochs",
+            "12",
+            "--max-fail",
+            "100",
+            "--out",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([out.display().to_string()])
+        .collect()
+    };
+    let whole = dir.path().join("whole.safetensors");
+    let o = Command::new(exe).args(args(&whole)).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let cut = dir.path().join("cut.safetensors");
+    let ckpt = dir.path().join("cut.safetensors.ckpt");
+    let mut child = Command::new(exe)
+        .args(args(&cut))
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait for a checkpoint past the Adam phase, then kill without warning.
+    let t = std::time::Instant::now();
+    loop {
+        if let Ok(f) = bodyschema::schema::file::SchemaFile::read(&ckpt)
+            && f.metadata["train_state"].contains("\"lm_epochs_done\":3")
+        {
+            break;
+        }
+        assert!(t.elapsed().as_secs() < 120, "no checkpoint appeared");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!cut.exists(), "the run was killed before it finished");
+    let mut resumed = args(&cut);
+    resumed.push("--resume".into());
+    let o = Command::new(exe).args(&resumed).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a = Schema::load(&whole).unwrap();
+    let b = Schema::load(&cut).unwrap();
+    assert_eq!(a.network, b.network);
+    assert!(!ckpt.exists());
+
+    // Resuming with other settings is refused, naming what differs.
+    let other = dir.path().join("other.safetensors");
+    std::fs::copy(&whole, dir.path().join("other.safetensors.ckpt")).unwrap();
+    let mut bad = args(&other);
+    bad.push("--resume".into());
+    let o = Command::new(exe).args(&bad).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err.contains("checkpoint") && err.contains("run_identity"),
+        "{err}"
+    );
+}
