@@ -385,3 +385,41 @@ fn resume_after_kill_gives_the_same_weights_as_an_uninterrupted_run() {
         "{err}"
     );
 }
+
+#[test]
+fn schema_report_pipeline_writes_tables_and_figures() {
+    use bodyschema::report::ReportDir;
+    use bodyschema::report::schema_tables::{SchemaReportConfig, table1, table2};
+    let dir = tempfile::tempdir().unwrap();
+    let out = ReportDir::create(dir.path()).unwrap();
+    let cfg = SchemaReportConfig::icub().quick();
+    let mut log = |_: &str| {};
+    let r = table1(&cfg, &out, "test", &mut log).unwrap();
+    assert_eq!(r.len(), cfg.draws);
+    for r in &r {
+        // The statistics are consistent: RMSE² = mean² + std², and training improved on the data.
+        assert!(
+            (r.test.rmse_mm.powi(2) - r.test.mean_mm.powi(2) - r.test.std_mm.powi(2)).abs()
+                < 1e-6 * r.test.rmse_mm.powi(2)
+        );
+        assert!(r.train.max_mm >= r.train.rmse_mm);
+    }
+    for f in [
+        "table1.md",
+        "table1.csv",
+        "fig4_curves.svg",
+        "fig4_regression.svg",
+        "best.safetensors",
+    ] {
+        assert!(out.path(f).exists(), "{f}");
+    }
+    let md = std::fs::read_to_string(out.path("table1.md")).unwrap();
+    assert!(md.contains("paper (mean of 5)") && md.contains("0.81"));
+    let svg = std::fs::read_to_string(out.path("fig4_curves.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("validation"));
+    let t2 = table2(&cfg, &out, "test", &mut log).unwrap();
+    assert_eq!(
+        t2.iter().map(|r| r.train_size).collect::<Vec<_>>(),
+        cfg.table2_sizes
+    );
+}

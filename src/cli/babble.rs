@@ -35,14 +35,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let chain = a.robot.chain()?;
-    let workspace = match a.box_mm.len() {
-        0 => None,
-        6 => {
-            let b: Vec<f64> = a.box_mm.iter().map(|v| v * 1e-3).collect();
-            Some(Aabb::new([b[0], b[2], b[4]], [b[1], b[3], b[5]])?)
-        }
-        n => bail!("--box-mm takes 6 values (xmin,xmax,ymin,ymax,zmin,zmax), got {n}"),
-    };
+    let workspace = parse_box_mm(&a.box_mm)?;
     if a.samples == 0 {
         bail!("--samples must be at least 1");
     }
@@ -71,4 +64,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// `--box-mm xmin,xmax,ymin,ymax,zmin,zmax` (mm) as a box in metres.
+pub fn parse_box_mm(v: &[f64]) -> anyhow::Result<Option<Aabb>> {
+    match v.len() {
+        0 => Ok(None),
+        6 => {
+            let b: Vec<f64> = v.iter().map(|v| v * 1e-3).collect();
+            Ok(Some(Aabb::new([b[0], b[2], b[4]], [b[1], b[3], b[5]])?))
+        }
+        n => bail!("--box-mm takes 6 values (xmin,xmax,ymin,ymax,zmin,zmax), got {n}"),
+    }
 }

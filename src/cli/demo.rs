@@ -95,6 +95,45 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         t.elapsed().as_secs_f64(),
         path.display()
     );
+    // The shipped learnt schema against the true body.
+    let schema = bodyschema::schema::shipped::load("icub-right_arm_torso")?;
+    schema.check_chain(&chain)?;
+    println!(
+        "\nShipped body schema schemas/icub-right_arm_torso.safetensors ({} network, {} parameters):",
+        schema
+            .network
+            .sizes()
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>()
+            .join("-"),
+        schema.network.n_params()
+    );
+    let mut nws = schema.network.workspace();
+    let mut xn = [0.0; 3];
+    for (label, deg) in POSTURES.iter().skip(1) {
+        let q: Vec<f64> = deg.iter().map(|d| d.to_radians()).collect();
+        right.positions(&mut wr, &q, &mut xr)?;
+        schema.network.forward(&mut nws, &q, &mut xn);
+        let err =
+            ((xn[0] - xr[0]).powi(2) + (xn[1] - xr[1]).powi(2) + (xn[2] - xr[2]).powi(2)).sqrt();
+        println!(
+            "  {label:<32} true ({:8.2}, {:8.2}, {:8.2})  schema ({:8.2}, {:8.2}, {:8.2})  error {:.2} mm",
+            xr[0] * 1e3,
+            xr[1] * 1e3,
+            xr[2] * 1e3,
+            xn[0] * 1e3,
+            xn[1] * 1e3,
+            xn[2] * 1e3,
+            err * 1e3
+        );
+    }
+    let workspace = bodyschema::babble::Aabb::new([-0.44, -0.05, -0.037], [-0.165, 0.15, 0.083])?;
+    let stats = bodyschema::schema::eval::evaluate(&schema, &chain, 20_000, 99, Some(workspace))?;
+    println!(
+        "  20,000 fresh postures in its training volume: RMSE {:.3} mm, max {:.2} mm (against the true kinematics)",
+        stats.rmse_mm, stats.max_mm
+    );
     println!("\nDone in {:.1} s.", t0.elapsed().as_secs_f64());
     Ok(())
 }

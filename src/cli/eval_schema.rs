@@ -25,7 +25,7 @@ pub struct Args {
 pub fn run(a: Args) -> anyhow::Result<()> {
     let schema = Schema::load(&a.schema)?;
     let chain = super::train::chain_of(&schema, &a.robot)?;
-    let s = evaluate(&schema, &chain, a.samples, a.seed)?;
+    let s = evaluate(&schema, &chain, a.samples, a.seed, None)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&s)?);
     } else {

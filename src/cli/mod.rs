@@ -4,6 +4,7 @@ mod babble;
 mod demo;
 mod eval_schema;
 mod fk;
+mod report;
 mod robot;
 mod robots;
 mod train;
@@ -34,6 +35,8 @@ pub enum Command {
     Train(train::Args),
     /// Accuracy of a schema against the true kinematics on fresh samples.
     EvalSchema(eval_schema::Args),
+    /// Regenerate the paper's tables and figures (Markdown + CSV + SVG).
+    Report(report::Args),
     /// The main demo on the built-in iCub (no download, no file to prepare).
     Demo(demo::Args),
 }
@@ -45,11 +48,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Babble(a) => babble::run(a),
         Command::Train(a) => train::run(a),
         Command::EvalSchema(a) => eval_schema::run(a),
+        Command::Report(a) => report::run(a),
         Command::Demo(a) => demo::run(a),
     }
 }
 
-/// The command line as typed, recorded in the files we write.
+/// The command line, recorded in the files we write (the program as `bodyschema`, wherever the
+/// binary lives).
 pub fn command_line() -> String {
-    std::env::args().collect::<Vec<_>>().join(" ")
+    std::iter::once("bodyschema".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ")
 }

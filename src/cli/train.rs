@@ -5,8 +5,11 @@ use anyhow::{Context, bail};
 use bodyschema::babble::{BabbleParams, Dataset, babble};
 use bodyschema::kinematics::Chain;
 use bodyschema::schema::checkpoint::{self, RunIdentity, data_hash};
-use bodyschema::schema::train::{Method, Prepared, SplitSizes, TrainParams, TrainState, train};
-use bodyschema::schema::{Activation, Network, Schema, SchemaMeta};
+use bodyschema::schema::fit::{meta_for, network_for};
+use bodyschema::schema::train::{
+    Damping, Method, Prepared, SplitSizes, TrainParams, TrainState, train,
+};
+use bodyschema::schema::{Activation, Network, Schema};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::robot::RobotArgs;
@@ -24,6 +27,15 @@ pub struct Args {
     pub samples: usize,
     #[arg(long, default_value_t = 1)]
     pub babble_seed: u64,
+    /// When babbling on the fly: keep postures whose points lie in this box (mm):
+    /// xmin,xmax,ymin,ymax,zmin,zmax.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "MM"
+    )]
+    pub box_mm: Vec<f64>,
     /// train,validation,test sample counts drawn at random from the data (default: 5/7, 1/7, 1/7).
     #[arg(long, value_delimiter = ',')]
     pub split: Vec<usize>,
@@ -44,6 +56,15 @@ pub struct Args {
     /// Samples per epoch used for JᵀJ (a fresh random subset each epoch; default all).
     #[arg(long)]
     pub curvature_samples: Option<usize>,
+    /// LM steps per JᵀJ: the curvature is reused, the gradient is exact at every step.
+    #[arg(long, default_value_t = 1)]
+    pub steps_per_curvature: usize,
+    /// Form JᵀJ in f64 throughout (default: f32 per chunk, summed in f64, about 1.6x faster).
+    #[arg(long)]
+    pub curvature_f64: bool,
+    /// LM damping: levenberg (μI, as MATLAB's trainlm) or marquardt (μ·diag(JᵀJ)).
+    #[arg(long, default_value = "levenberg")]
+    pub damping: String,
     /// Early stopping: epochs without a better validation error.
     #[arg(long, default_value_t = 6)]
     pub max_fail: usize,
@@ -88,14 +109,20 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 &BabbleParams {
                     samples: a.samples,
                     seed: a.babble_seed,
+                    workspace: super::babble::parse_box_mm(&a.box_mm)?,
                     ..BabbleParams::default()
                 },
             )?;
             let desc = format!(
-                "{} samples babbled uniformly in the joint limits of {} / {}, seed {}",
+                "{} samples babbled uniformly in the joint limits of {} / {}{}, seed {}",
                 a.samples,
                 chain.model().name,
                 chain.name(),
+                if a.box_mm.is_empty() {
+                    String::new()
+                } else {
+                    format!(", kept inside the box {:?} mm", a.box_mm)
+                },
                 a.babble_seed
             );
             (d, desc)
@@ -126,27 +153,29 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let prepared = Prepared::split(&data, split, a.seed)?;
     let act = Activation::parse(&a.activation)?;
-    if act == Activation::Linear {
-        bail!("--activation linear would make the network linear; use tanh or logistic");
-    }
-    let mut sizes = vec![data.n_joints()];
-    sizes.extend(&a.hidden);
-    sizes.push(data.n_outputs());
-    let mut acts = vec![act; a.hidden.len()];
-    acts.push(Activation::Linear);
-    let mut net = Network::new(&sizes, &acts, a.seed)?;
+    let mut net = network_for(&data, &a.hidden, act, a.seed)?;
+    let sizes = net.sizes();
+    let acts: Vec<Activation> = net.layers.iter().map(|l| l.activation).collect();
     let method = match a.method.as_str() {
         "lm" => Method::Lm,
         "adam" => Method::Adam,
         "adam-lm" => Method::AdamLm,
         m => bail!("unknown --method '{m}' (lm, adam, adam-lm)"),
     };
+    let damping = match a.damping.as_str() {
+        "levenberg" => Damping::Levenberg,
+        "marquardt" => Damping::Marquardt,
+        d => bail!("unknown --damping '{d}' (levenberg, marquardt)"),
+    };
     let params = TrainParams {
         method,
+        damping,
         lm_epochs: a.epochs,
         adam_epochs: a.adam_epochs,
         max_fail: a.max_fail,
         curvature_samples: a.curvature_samples,
+        curvature_f32: !a.curvature_f64,
+        steps_per_curvature: a.steps_per_curvature,
         time_limit_s: a.time_limit_min.map(|m| m * 60.0),
         seed: a.seed,
         ..TrainParams::default()
@@ -159,23 +188,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         split_seed: a.seed,
         data_hash: data_hash(data.q.iter().chain(&data.x).copied()),
     };
-    let outputs: Vec<String> = data
-        .meta
-        .points
-        .iter()
-        .flat_map(|p| ["x", "y", "z"].map(|c| format!("{p}_{c}")))
-        .collect();
     let mut schema = Schema {
         network: net.clone(),
-        meta: SchemaMeta {
-            robot: data.meta.robot.clone(),
-            chain: data.meta.chain.clone(),
-            joints: data.meta.joints.clone(),
-            outputs,
-            input_unit: "rad".into(),
-            output_unit: "m".into(),
-            training: serde_json::Value::Null,
-        },
+        meta: meta_for(&data),
     };
     schema.network.input = prepared.input.clone();
     schema.network.output = prepared.output.clone();

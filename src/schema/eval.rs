@@ -4,7 +4,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::file::Schema;
-use crate::babble::{BabbleParams, babble};
+use crate::babble::{Aabb, BabbleParams, babble};
 use crate::error::Result;
 use crate::kinematics::Chain;
 
@@ -89,14 +89,22 @@ pub fn predict(schema: &Schema, q: &[f64]) -> Vec<f64> {
     out
 }
 
-/// Accuracy on `samples` fresh postures of the true body (uniform in the limits, seeded).
-pub fn evaluate(schema: &Schema, chain: &Chain, samples: usize, seed: u64) -> Result<ErrorStats> {
+/// Accuracy on `samples` fresh postures of the true body (uniform in the limits, kept inside
+/// `workspace` if given, seeded).
+pub fn evaluate(
+    schema: &Schema,
+    chain: &Chain,
+    samples: usize,
+    seed: u64,
+    workspace: Option<Aabb>,
+) -> Result<ErrorStats> {
     schema.check_chain(chain)?;
     let data = babble(
         chain,
         &BabbleParams {
             samples,
             seed,
+            workspace,
             ..BabbleParams::default()
         },
     )?;

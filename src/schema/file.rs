@@ -137,6 +137,11 @@ impl Schema {
         crate::io::write_atomic(path, &self.to_bytes(&[], &[])?)
     }
 
+    /// Parse a schema from bytes; `name` labels errors.
+    pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Schema> {
+        Ok(SchemaFile::parse(bytes, name)?.schema)
+    }
+
     pub fn load(path: &Path) -> Result<Schema> {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
         Ok(SchemaFile::parse(&bytes, &path.display().to_string())?.schema)

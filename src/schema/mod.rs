@@ -3,7 +3,9 @@
 pub mod checkpoint;
 pub mod eval;
 pub mod file;
+pub mod fit;
 pub mod network;
+pub mod shipped;
 pub mod train;
 
 pub use file::{Schema, SchemaMeta};

@@ -166,6 +166,13 @@ pub enum Method {
     AdamLm,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Damping {
+    Levenberg,
+    Marquardt,
+}
+
 /// One parameters struct for the trainer.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct TrainParams {
@@ -176,10 +183,19 @@ pub struct TrainParams {
     pub mu_dec: f64,
     pub mu_inc: f64,
     pub mu_max: f64,
+    /// Damping of the normal equations: `μI` (Levenberg, MATLAB trainlm) or `μ·diag(JᵀJ)`
+    /// (Marquardt: each parameter damped relative to its own curvature).
+    pub damping: Damping,
     /// Stop after this many epochs without a better validation error.
     pub max_fail: usize,
     /// Samples used for JᵀJ per epoch (a fresh random subset each epoch); `None` = all.
     pub curvature_samples: Option<usize>,
+    /// Levenberg–Marquardt steps per JᵀJ (each with a fresh exact gradient and its own
+    /// acceptance test); 1 is classic LM.
+    pub steps_per_curvature: usize,
+    /// Form each chunk's JᵀJ in f32 (about 1.6x faster here, same steps to 4 digits in a
+    /// measured run) and add it to the f64 sum.
+    pub curvature_f32: bool,
     pub adam_epochs: usize,
     pub adam_batch: usize,
     pub adam_lr: f64,
@@ -197,8 +213,11 @@ impl Default for TrainParams {
             mu_dec: 0.1,
             mu_inc: 10.0,
             mu_max: 1e10,
+            damping: Damping::Levenberg,
             max_fail: 6,
             curvature_samples: None,
+            curvature_f32: true,
+            steps_per_curvature: 1,
             adam_epochs: 0,
             adam_batch: 256,
             adam_lr: 3e-3,
@@ -324,6 +343,14 @@ fn loss_and_gradient(net: &Network, s: &Samples, ids: &[usize]) -> (f64, Vec<f64
     (loss, grad)
 }
 
+/// Reused buffers of the JᵀJ accumulation.
+#[derive(Default)]
+struct CurvatureBuffers {
+    jt: Vec<f64>,
+    jt32: Vec<f32>,
+    hess32: Option<Mat<f32>>,
+}
+
 /// Accumulate the lower triangle of JᵀJ over `ids` into `hess` (zeroed first). Returns the
 /// useful flops per second of the matrix products.
 fn accumulate_curvature(
@@ -331,17 +358,25 @@ fn accumulate_curvature(
     s: &Samples,
     ids: &[usize],
     hess: &mut Mat<f64>,
-    buf: &mut Vec<f64>,
+    bufs: &mut CurvatureBuffers,
+    use_f32: bool,
 ) -> f64 {
     let p = net.n_params();
     let m = s.n_out;
-    buf.resize(p * m * CURVATURE_CHUNK.min(ids.len()), 0.0);
+    let cap = p * m * CURVATURE_CHUNK.min(ids.len());
+    bufs.jt.resize(cap, 0.0);
+    if use_f32 {
+        bufs.jt32.resize(cap, 0.0);
+        if bufs.hess32.as_ref().is_none_or(|h| h.nrows() != p) {
+            bufs.hess32 = Some(Mat::zeros(p, p));
+        }
+    }
     hess.fill(0.0);
     let mut product_time = 0.0;
     let mut flops = 0.0;
     for chunk in ids.chunks(CURVATURE_CHUNK) {
         let rows = chunk.len() * m;
-        buf[..p * rows]
+        bufs.jt[..p * rows]
             .par_chunks_mut(p * m)
             .zip(chunk.par_iter())
             .for_each_init(
@@ -349,34 +384,72 @@ fn accumulate_curvature(
                 |ws, (dst, &i)| net.param_jacobian(ws, s.u(i), dst),
             );
         let t = Instant::now();
-        let jt = MatRef::from_column_major_slice(&buf[..p * rows], p, rows);
-        matmul(
-            hess.as_mut(),
-            BlockStructure::TriangularLower,
-            Accum::Add,
-            jt,
-            BlockStructure::Rectangular,
-            jt.transpose(),
-            BlockStructure::Rectangular,
-            1.0,
-            Par::rayon(0),
-        );
+        if use_f32 {
+            bufs.jt32[..p * rows]
+                .par_chunks_mut(4096)
+                .zip(bufs.jt[..p * rows].par_chunks(4096))
+                .for_each(|(d, s)| d.iter_mut().zip(s).for_each(|(a, b)| *a = *b as f32));
+            let jt = MatRef::from_column_major_slice(&bufs.jt32[..p * rows], p, rows);
+            let h32 = bufs.hess32.as_mut().expect("allocated above");
+            matmul(
+                h32.as_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Replace,
+                jt,
+                BlockStructure::Rectangular,
+                jt.transpose(),
+                BlockStructure::Rectangular,
+                1.0f32,
+                Par::rayon(0),
+            );
+            for j in 0..p {
+                for i in j..p {
+                    hess[(i, j)] += h32[(i, j)] as f64;
+                }
+            }
+        } else {
+            let jt = MatRef::from_column_major_slice(&bufs.jt[..p * rows], p, rows);
+            matmul(
+                hess.as_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Add,
+                jt,
+                BlockStructure::Rectangular,
+                jt.transpose(),
+                BlockStructure::Rectangular,
+                1.0,
+                Par::rayon(0),
+            );
+        }
         product_time += t.elapsed().as_secs_f64();
         flops += (p * (p + 1)) as f64 * rows as f64;
     }
     flops / product_time.max(1e-12)
 }
 
-/// Solve (H + μI) δ = −g with H's lower triangle; `None` if not positive definite.
-fn damped_step(hess: &Mat<f64>, grad: &[f64], mu: f64) -> Option<Vec<f64>> {
-    let p = grad.len();
+/// Cholesky factor of H + μD (D = I or diag(H)) from H's lower triangle; `None` if not
+/// positive definite.
+fn damped_factor(
+    hess: &Mat<f64>,
+    mu: f64,
+    damping: Damping,
+) -> Option<faer::linalg::solvers::Llt<f64>> {
+    let p = hess.nrows();
     let mut a = hess.clone();
     for i in 0..p {
-        a[(i, i)] += mu;
+        a[(i, i)] += match damping {
+            Damping::Levenberg => mu,
+            Damping::Marquardt => mu * hess[(i, i)].max(1e-12),
+        };
     }
-    let llt = a.as_ref().llt(Side::Lower).ok()?;
-    let mut rhs = Mat::from_fn(p, 1, |i, _| -grad[i]);
+    a.as_ref().llt(Side::Lower).ok()
+}
+
+/// The step δ = −(H + μD)⁻¹ g from a factor.
+fn solve(llt: &faer::linalg::solvers::Llt<f64>, grad: &[f64]) -> Option<Vec<f64>> {
     use faer::linalg::solvers::SolveCore;
+    let p = grad.len();
+    let mut rhs = Mat::from_fn(p, 1, |i, _| -grad[i]);
     llt.solve_in_place_with_conj(faer::Conj::No, rhs.as_mut());
     let d: Vec<f64> = (0..p).map(|i| rhs[(i, 0)]).collect();
     d.iter().all(|v| v.is_finite()).then_some(d)
@@ -517,7 +590,7 @@ pub fn train(
     }
     let p = net.n_params();
     let mut hess = Mat::<f64>::zeros(p, p);
-    let mut buf = Vec::new();
+    let mut bufs = CurvatureBuffers::default();
     while state.lm_epochs_done < lm_total && !state.finished {
         let t0 = Instant::now();
         let ids: Vec<usize> = match params.curvature_samples {
@@ -532,7 +605,14 @@ pub fn train(
             }
             _ => all.clone(),
         };
-        let gflops = accumulate_curvature(net, &data.train, &ids, &mut hess, &mut buf) * 1e-9;
+        let gflops = accumulate_curvature(
+            net,
+            &data.train,
+            &ids,
+            &mut hess,
+            &mut bufs,
+            params.curvature_f32,
+        ) * 1e-9;
         if ids.len() < all.len() {
             let f = all.len() as f64 / ids.len() as f64;
             for j in 0..p {
@@ -541,25 +621,44 @@ pub fn train(
                 }
             }
         }
-        let (loss, grad) = loss_and_gradient(net, &data.train, &all);
-        let theta = net.params();
+        // Several steps per curvature: the gradient is exact at every step, JᵀJ (the costly
+        // part) is reused; each step must still lower the training loss.
+        let mut factor: Option<(f64, faer::linalg::solvers::Llt<f64>)> = None;
         let mut accepted = None;
-        while state.mu <= params.mu_max {
-            if let Some(step) = damped_step(&hess, &grad, state.mu) {
-                let trial: Vec<f64> = theta.iter().zip(&step).map(|(a, b)| a + b).collect();
-                net.set_params(&trial);
-                let new_loss = half_squared_error(net, &data.train);
-                if new_loss < loss {
-                    accepted = Some(new_loss);
-                    state.mu *= params.mu_dec;
-                    break;
+        for inner in 0..params.steps_per_curvature.max(1) {
+            let (loss, grad) = loss_and_gradient(net, &data.train, &all);
+            let theta = net.params();
+            let mu_before = state.mu;
+            let mut ok = false;
+            while state.mu <= params.mu_max {
+                if factor.as_ref().map(|f| f.0) != Some(state.mu) {
+                    factor = damped_factor(&hess, state.mu, params.damping).map(|l| (state.mu, l));
                 }
+                if let Some(step) = factor.as_ref().and_then(|(_, l)| solve(l, &grad)) {
+                    let trial: Vec<f64> = theta.iter().zip(&step).map(|(a, b)| a + b).collect();
+                    net.set_params(&trial);
+                    let new_loss = half_squared_error(net, &data.train);
+                    if new_loss < loss {
+                        accepted = Some(new_loss);
+                        state.mu *= params.mu_dec;
+                        ok = true;
+                        break;
+                    }
+                }
+                state.mu *= params.mu_inc;
             }
-            state.mu *= params.mu_inc;
+            if !ok {
+                net.set_params(&theta);
+                if inner > 0 {
+                    // The stale curvature stopped helping: keep the steps made, recompute it.
+                    state.mu = mu_before;
+                }
+                break;
+            }
         }
         state.lm_epochs_done += 1;
         let Some(new_loss) = accepted else {
-            net.set_params(&theta);
+            // The weights were restored to the epoch's start by the failed step.
             state.stop_reason = format!("damping reached mu_max {:e}", params.mu_max);
             state.finished = true;
             state.elapsed_s = elapsed();

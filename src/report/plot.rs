@@ -1,0 +1,155 @@
+//! SVG charts with plotters (SVG needs no font files, so reports render on any machine).
+
+use std::path::Path;
+
+use plotters::coord::ranged1d::ValueFormatter;
+use plotters::prelude::*;
+
+use crate::error::{Error, Result};
+
+const COLOURS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+fn plot_err(e: impl std::fmt::Display) -> Error {
+    Error::Invalid(format!("plotting: {e}"))
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi > lo {
+        (lo, hi)
+    } else {
+        (lo - 0.5, hi + 0.5)
+    }
+}
+
+/// Line chart of several series; `log_y` for error curves. Written atomically.
+pub fn lines(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[(&str, Vec<(f64, f64)>)],
+    log_y: bool,
+) -> Result<()> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let (x0, x1) = range(series.iter().flat_map(|s| s.1.iter().map(|p| p.0)));
+        let (y0, y1) = range(
+            series
+                .iter()
+                .flat_map(|s| s.1.iter().map(|p| p.1))
+                .filter(|v| !log_y || *v > 0.0),
+        );
+        let mut builder = ChartBuilder::on(&root);
+        builder
+            .caption(title, ("sans-serif", 20))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70);
+        if log_y {
+            let mut chart = builder
+                .build_cartesian_2d(x0..x1, (y0 * 0.8..y1 * 1.25).log_scale())
+                .map_err(plot_err)?;
+            draw_series(&mut chart, x_label, y_label, series, log_y)?;
+        } else {
+            let pad = 0.05 * (y1 - y0);
+            let mut chart = builder
+                .build_cartesian_2d(x0..x1, y0 - pad..y1 + pad)
+                .map_err(plot_err)?;
+            draw_series(&mut chart, x_label, y_label, series, log_y)?;
+        }
+        root.present().map_err(plot_err)?;
+    }
+    crate::io::write_atomic(path, svg.as_bytes())
+}
+
+fn draw_series<'a, X, Y>(
+    chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<X, Y>>,
+    x_label: &str,
+    y_label: &str,
+    series: &[(&str, Vec<(f64, f64)>)],
+    log_y: bool,
+) -> Result<()>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .draw()
+        .map_err(plot_err)?;
+    for (k, (name, pts)) in series.iter().enumerate() {
+        let c = COLOURS[k % COLOURS.len()];
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().copied().filter(|p| !log_y || p.1 > 0.0),
+                c.stroke_width(2),
+            ))
+            .map_err(plot_err)?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(plot_err)?;
+    Ok(())
+}
+
+/// Scatter of (truth, prediction) with the identity line: a regression plot.
+pub fn regression(path: &Path, title: &str, axis_label: &str, pts: &[(f64, f64)]) -> Result<()> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (600, 600)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let (lo, hi) = range(pts.iter().flat_map(|p| [p.0, p.1]));
+        let pad = 0.03 * (hi - lo);
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 18))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(lo - pad..hi + pad, lo - pad..hi + pad)
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("target {axis_label}"))
+            .y_desc(format!("network {axis_label}"))
+            .draw()
+            .map_err(plot_err)?;
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|&(x, y)| Circle::new((x, y), 2, COLOURS[0].mix(0.5).filled())),
+            )
+            .map_err(plot_err)?;
+        chart
+            .draw_series(LineSeries::new(
+                [(lo, lo), (hi, hi)],
+                COLOURS[1].stroke_width(1),
+            ))
+            .map_err(plot_err)?;
+        root.present().map_err(plot_err)?;
+    }
+    crate::io::write_atomic(path, svg.as_bytes())
+}

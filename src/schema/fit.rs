@@ -1,0 +1,72 @@
+//! From a data set to a schema: the network for the data's shape, its metadata, one training run.
+
+use super::file::{Schema, SchemaMeta};
+use super::network::{Activation, Network};
+use super::train::{Observer, Prepared, SplitSizes, TrainParams, TrainState, train};
+use crate::babble::Dataset;
+use crate::error::{Error, Result};
+
+/// A network `joints → hidden... → outputs` with `activation` hidden layers and a linear output.
+pub fn network_for(
+    data: &Dataset,
+    hidden: &[usize],
+    activation: Activation,
+    seed: u64,
+) -> Result<Network> {
+    if activation == Activation::Linear {
+        return Err(Error::Invalid(
+            "a linear hidden activation makes the network linear; use tanh or logistic".into(),
+        ));
+    }
+    let mut sizes = vec![data.n_joints()];
+    sizes.extend(hidden);
+    sizes.push(data.n_outputs());
+    let mut acts = vec![activation; hidden.len()];
+    acts.push(Activation::Linear);
+    Network::new(&sizes, &acts, seed)
+}
+
+/// Schema metadata for a network learnt on `data` (training description left empty).
+pub fn meta_for(data: &Dataset) -> SchemaMeta {
+    SchemaMeta {
+        robot: data.meta.robot.clone(),
+        chain: data.meta.chain.clone(),
+        joints: data.meta.joints.clone(),
+        outputs: data
+            .meta
+            .points
+            .iter()
+            .flat_map(|p| ["x", "y", "z"].map(|c| format!("{p}_{c}")))
+            .collect(),
+        input_unit: "rad".into(),
+        output_unit: "m".into(),
+        training: serde_json::Value::Null,
+    }
+}
+
+/// One training run from scratch: split (seeded by `params.seed`), train, return the schema with
+/// its best weights, the final state and the prepared sets.
+pub fn fit(
+    data: &Dataset,
+    split: SplitSizes,
+    hidden: &[usize],
+    activation: Activation,
+    params: &TrainParams,
+    observer: &mut dyn Observer,
+) -> Result<(Schema, TrainState, Prepared)> {
+    let prepared = Prepared::split(data, split, params.seed)?;
+    let mut net = network_for(data, hidden, activation, params.seed)?;
+    let mut state = TrainState::new(&net, params);
+    train(&mut net, &prepared, params, &mut state, observer)?;
+    let mut meta = meta_for(data);
+    meta.training = serde_json::json!({
+        "data_meta": data.meta,
+        "split": split,
+        "params": params,
+        "epochs": state.history.len(),
+        "stop_reason": state.stop_reason,
+        "train_seconds": state.elapsed_s,
+        "history": state.history,
+    });
+    Ok((Schema { network: net, meta }, state, prepared))
+}
