@@ -269,8 +269,8 @@ fn run_draw(
         },
         schema,
         state,
-        reg,
-    ))
+        regression: reg,
+    })
 }
 
 fn header(title: &str, cfg: &SchemaReportConfig, command: &str) -> Result<String> {
