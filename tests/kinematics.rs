@@ -173,19 +173,12 @@ pub fn jacobian_error(c: &Chain, q: &[f64]) -> f64 {
     let mut x = vec![0.0; c.n_outputs()];
     let mut j = DMatrix::zeros(c.n_outputs(), c.dof());
     c.jacobian(&mut ws, q, &mut x, &mut j).unwrap();
-    let h = 1e-6;
-    let mut fd = DMatrix::zeros(c.n_outputs(), c.dof());
-    let (mut xp, mut xm) = (x.clone(), x.clone());
-    for i in 0..c.dof() {
-        let mut qp = q.to_vec();
-        qp[i] += h;
-        c.positions(&mut ws, &qp, &mut xp).unwrap();
-        qp[i] -= 2.0 * h;
-        c.positions(&mut ws, &qp, &mut xm).unwrap();
-        for r in 0..c.n_outputs() {
-            fd[(r, i)] = (xp[r] - xm[r]) / (2.0 * h);
-        }
-    }
+    let fd = finite_difference_jacobian(
+        |q, x| c.positions(&mut ws, q, x).unwrap(),
+        q,
+        c.n_outputs(),
+        1e-6,
+    );
     (&j - &fd).norm() / j.norm().max(1e-12)
 }
 

@@ -33,19 +33,7 @@ fn network_jacobian_equals_finite_differences() {
             let mut x = [0.0; 3];
             let mut j = DMatrix::zeros(3, 10);
             net.jacobian(&mut ws, &q, &mut x, &mut j);
-            let h = 1e-5;
-            let mut fd = DMatrix::zeros(3, 10);
-            let (mut xp, mut xm) = ([0.0; 3], [0.0; 3]);
-            for i in 0..10 {
-                let mut qp = q.clone();
-                qp[i] += h;
-                net.forward(&mut ws, &qp, &mut xp);
-                qp[i] -= 2.0 * h;
-                net.forward(&mut ws, &qp, &mut xm);
-                for r in 0..3 {
-                    fd[(r, i)] = (xp[r] - xm[r]) / (2.0 * h);
-                }
-            }
+            let fd = finite_difference_jacobian(|q, x| net.forward(&mut ws, q, x), &q, 3, 1e-5);
             let e = (&j - &fd).norm() / j.norm();
             assert!(e <= 1e-7, "{act:?}: relative error {e}");
         }

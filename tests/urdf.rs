@@ -117,18 +117,8 @@ fn urdf_jacobian_equals_finite_differences() {
         let mut x = vec![0.0; 3];
         let mut j = DMatrix::zeros(3, 3);
         c.jacobian(&mut ws, &q, &mut x, &mut j).unwrap();
-        let h = 1e-6;
-        let mut fd = DMatrix::zeros(3, 3);
-        for i in 0..3 {
-            let mut qp = q.clone();
-            qp[i] += h;
-            let xp = positions(&c, &qp);
-            qp[i] -= 2.0 * h;
-            let xm = positions(&c, &qp);
-            for r in 0..3 {
-                fd[(r, i)] = (xp[r] - xm[r]) / (2.0 * h);
-            }
-        }
+        let fd =
+            finite_difference_jacobian(|q, x| c.positions(&mut ws, q, x).unwrap(), &q, 3, 1e-6);
         let e = (&j - &fd).norm() / j.norm();
         assert!(e <= 1e-6, "relative error {e}");
     }

@@ -19,15 +19,8 @@ pub struct Args {
     /// Standard deviation of Gaussian sensor noise on every recorded coordinate (mm).
     #[arg(long, default_value_t = 0.0)]
     pub noise_mm: f64,
-    /// Keep only postures whose points all lie in this box of the root frame (mm):
-    /// xmin,xmax,ymin,ymax,zmin,zmax.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        value_name = "MM"
-    )]
-    pub box_mm: Vec<f64>,
+    #[command(flatten)]
+    pub workspace: BoxArgs,
     /// Output CSV file; its provenance goes to FILE.json.
     #[arg(long, short)]
     pub out: PathBuf,
@@ -35,7 +28,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let chain = a.robot.chain()?;
-    let workspace = parse_box_mm(&a.box_mm)?;
+    let workspace = a.workspace.aabb()?;
     if a.samples == 0 {
         bail!("--samples must be at least 1");
     }
@@ -66,14 +59,31 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `--box-mm xmin,xmax,ymin,ymax,zmin,zmax` (mm) as a box in metres.
-pub fn parse_box_mm(v: &[f64]) -> anyhow::Result<Option<Aabb>> {
-    match v.len() {
-        0 => Ok(None),
-        6 => {
-            let b: Vec<f64> = v.iter().map(|v| v * 1e-3).collect();
-            Ok(Some(Aabb::new([b[0], b[2], b[4]], [b[1], b[3], b[5]])?))
+/// A workspace box on the command line.
+#[derive(clap::Args, Debug, Clone)]
+pub struct BoxArgs {
+    /// Keep only postures whose points all lie in this box of the root frame (mm):
+    /// xmin,xmax,ymin,ymax,zmin,zmax.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "MM"
+    )]
+    pub box_mm: Vec<f64>,
+}
+
+impl BoxArgs {
+    /// The box in metres, if one was given.
+    pub fn aabb(&self) -> anyhow::Result<Option<Aabb>> {
+        let v = &self.box_mm;
+        match v.len() {
+            0 => Ok(None),
+            6 => {
+                let b: Vec<f64> = v.iter().map(|v| v * 1e-3).collect();
+                Ok(Some(Aabb::new([b[0], b[2], b[4]], [b[1], b[3], b[5]])?))
+            }
+            n => bail!("--box-mm takes 6 values (xmin,xmax,ymin,ymax,zmin,zmax), got {n}"),
         }
-        n => bail!("--box-mm takes 6 values (xmin,xmax,ymin,ymax,zmin,zmax), got {n}"),
     }
 }

@@ -27,15 +27,9 @@ pub struct Args {
     pub samples: usize,
     #[arg(long, default_value_t = 1)]
     pub babble_seed: u64,
-    /// When babbling on the fly: keep postures whose points lie in this box (mm):
-    /// xmin,xmax,ymin,ymax,zmin,zmax.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        value_name = "MM"
-    )]
-    pub box_mm: Vec<f64>,
+    /// When babbling on the fly (see `babble --box-mm`).
+    #[command(flatten)]
+    pub workspace: super::babble::BoxArgs,
     /// train,validation,test sample counts drawn at random from the data (default: 5/7, 1/7, 1/7).
     #[arg(long, value_delimiter = ',')]
     pub split: Vec<usize>,
@@ -109,7 +103,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 &BabbleParams {
                     samples: a.samples,
                     seed: a.babble_seed,
-                    workspace: super::babble::parse_box_mm(&a.box_mm)?,
+                    workspace: a.workspace.aabb()?,
                     ..BabbleParams::default()
                 },
             )?;
@@ -118,10 +112,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 a.samples,
                 chain.model().name,
                 chain.name(),
-                if a.box_mm.is_empty() {
+                if a.workspace.box_mm.is_empty() {
                     String::new()
                 } else {
-                    format!(", kept inside the box {:?} mm", a.box_mm)
+                    format!(", kept inside the box {:?} mm", a.workspace.box_mm)
                 },
                 a.babble_seed
             );

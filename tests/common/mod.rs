@@ -32,3 +32,26 @@ pub fn positions(chain: &Chain, q: &[f64]) -> Vec<f64> {
     chain.positions(&mut ws, q, &mut x).unwrap();
     x
 }
+
+/// Central-difference Jacobian (`n_out × q.len()`) of `f` at `q`.
+pub fn finite_difference_jacobian(
+    mut f: impl FnMut(&[f64], &mut [f64]),
+    q: &[f64],
+    n_out: usize,
+    h: f64,
+) -> nalgebra::DMatrix<f64> {
+    let mut fd = nalgebra::DMatrix::zeros(n_out, q.len());
+    let (mut xp, mut xm) = (vec![0.0; n_out], vec![0.0; n_out]);
+    let mut qp = q.to_vec();
+    for i in 0..q.len() {
+        qp[i] = q[i] + h;
+        f(&qp, &mut xp);
+        qp[i] = q[i] - h;
+        f(&qp, &mut xm);
+        qp[i] = q[i];
+        for r in 0..n_out {
+            fd[(r, i)] = (xp[r] - xm[r]) / (2.0 * h);
+        }
+    }
+    fd
+}
