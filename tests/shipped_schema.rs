@@ -37,3 +37,65 @@ fn unknown_shipped_schema_is_an_error() {
         "{e}"
     );
 }
+
+#[test]
+fn right_arm_schema_drives_the_left_arm_by_the_mirror_rule() {
+    use bodyschema::schema::mirror::MirroredSchema;
+    use nalgebra::DMatrix;
+    let right = shipped::load("icub-right_arm_torso").unwrap();
+    let m = MirroredSchema::icub_other_arm(right.clone()).unwrap();
+    let left = chain("icub", "left_arm_torso")
+        .with_points(&["l_palm"])
+        .unwrap();
+    assert_eq!(m.joints, left.joint_names().collect::<Vec<_>>());
+    assert_eq!(m.schema.meta.outputs, ["l_palm_x", "l_palm_y", "l_palm_z"]);
+    let right_chain = chain("icub", "right_arm_torso")
+        .with_points(&["r_palm"])
+        .unwrap();
+    let mut nws = right.network.workspace();
+    let mut ws = left.workspace();
+    let mut rws = right_chain.workspace();
+    let (mut buf, mut xm, mut xr, mut xl, mut xt) =
+        ([0.0; 10], [0.0; 3], [0.0; 3], [0.0; 3], [0.0; 3]);
+    let mut jm = DMatrix::zeros(3, 10);
+    let mut jl = DMatrix::zeros(3, 10);
+    let mut rng = rng(8);
+    let (mut mirrored_sq, mut right_sq, mut jac_err) = (0.0, 0.0, 0.0f64);
+    let n = 2000;
+    for _ in 0..n {
+        // Mirror of a right-arm posture in the schema's training volume.
+        let mut qr = random_posture(&right_chain, &mut rng);
+        right_chain.positions(&mut rws, &qr, &mut xt).unwrap();
+        while !(-0.44..=-0.165).contains(&xt[0])
+            || !(-0.05..=0.15).contains(&xt[1])
+            || !(-0.037..=0.083).contains(&xt[2])
+        {
+            qr = random_posture(&right_chain, &mut rng);
+            right_chain.positions(&mut rws, &qr, &mut xt).unwrap();
+        }
+        let mut ql = qr.clone();
+        ql[1] = -ql[1];
+        ql[2] = -ql[2];
+        m.jacobian(&mut nws, &ql, &mut buf, &mut xm, &mut jm);
+        left.jacobian(&mut ws, &ql, &mut xl, &mut jl).unwrap();
+        right.network.forward(&mut nws, &qr, &mut xr);
+        mirrored_sq += (0..3).map(|k| (xm[k] - xl[k]).powi(2)).sum::<f64>();
+        right_sq += (0..3).map(|k| (xr[k] - xt[k]).powi(2)).sum::<f64>();
+        jac_err = jac_err.max((&jm - &jl).norm() / jl.norm());
+        // The mirrored forward pass agrees with the mirrored Jacobian pass.
+        let mut xf = [0.0; 3];
+        m.forward(&mut nws, &ql, &mut buf, &mut xf);
+        assert_eq!(xf, xm);
+    }
+    let (mirrored, on_right) = (
+        (mirrored_sq / n as f64).sqrt(),
+        (right_sq / n as f64).sqrt(),
+    );
+    // The left arm is driven exactly as well as the right arm the schema was learnt on.
+    assert!(
+        (mirrored - on_right).abs() < 1e-9,
+        "left {mirrored} m vs right {on_right} m"
+    );
+    assert!(mirrored < 2e-3, "left-arm RMSE {} mm", mirrored * 1e3);
+    assert!(jac_err < 0.2, "Jacobian relative error {jac_err}");
+}

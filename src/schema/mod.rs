@@ -4,6 +4,7 @@ pub mod checkpoint;
 pub mod eval;
 pub mod file;
 pub mod fit;
+pub mod mirror;
 pub mod network;
 pub mod shipped;
 pub mod train;
