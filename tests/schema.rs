@@ -411,3 +411,30 @@ fn schema_report_pipeline_writes_tables_and_figures() {
         cfg.table2_sizes
     );
 }
+
+#[test]
+fn batched_forward_and_jacobian_equal_the_single_sample_ones() {
+    let net = scaled_net(Activation::Tanh, 6);
+    let mut rng = rng(12);
+    let n = 1000;
+    let q: Vec<f64> = (0..n * 10)
+        .map(|_| 2.0 * rng.random::<f64>() - 1.0)
+        .collect();
+    let mut x = vec![0.0; n * 3];
+    let mut xj = vec![0.0; n * 3];
+    let mut jac = vec![0.0; n * 30];
+    net.forward_batch(&q, &mut x);
+    net.jacobian_batch(&q, &mut xj, &mut jac);
+    assert_eq!(x, xj);
+    let mut ws = net.workspace();
+    let (mut x1, mut j1) = ([0.0; 3], DMatrix::zeros(3, 10));
+    for i in (0..n).step_by(97) {
+        net.jacobian(&mut ws, &q[i * 10..(i + 1) * 10], &mut x1, &mut j1);
+        assert_eq!(&x[i * 3..i * 3 + 3], &x1);
+        for r in 0..3 {
+            for c in 0..10 {
+                assert_eq!(jac[i * 30 + r * 10 + c], j1[(r, c)]);
+            }
+        }
+    }
+}

@@ -1,6 +1,5 @@
 //! Accuracy of a schema against the true body: error statistics in mm.
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::file::Schema;
@@ -74,18 +73,8 @@ impl ErrorStats {
 /// Predict every sample's positions with the schema.
 pub fn predict(schema: &Schema, q: &[f64]) -> Vec<f64> {
     let net = &schema.network;
-    let (ni, no) = (net.n_inputs(), net.n_outputs());
-    let mut out = vec![0.0; q.len() / ni * no];
-    out.par_chunks_mut(no * 256)
-        .zip(q.par_chunks(ni * 256))
-        .for_each_init(
-            || net.workspace(),
-            |ws, (o, qs)| {
-                for (x, qi) in o.chunks_exact_mut(no).zip(qs.chunks_exact(ni)) {
-                    net.forward(ws, qi, x);
-                }
-            },
-        );
+    let mut out = vec![0.0; q.len() / net.n_inputs() * net.n_outputs()];
+    net.forward_batch(q, &mut out);
     out
 }
 

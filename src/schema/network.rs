@@ -338,6 +338,47 @@ impl Network {
         }
     }
 
+    /// Positions for many joint vectors (row-major `samples × inputs` in, `samples × outputs`
+    /// out), in parallel.
+    pub fn forward_batch(&self, q: &[f64], x: &mut [f64]) {
+        use rayon::prelude::*;
+        let (ni, no) = (self.n_inputs(), self.n_outputs());
+        assert_eq!(q.len() / ni, x.len() / no, "batch sizes");
+        x.par_chunks_mut(no * 256)
+            .zip(q.par_chunks(ni * 256))
+            .for_each_init(
+                || self.workspace(),
+                |ws, (xs, qs)| {
+                    for (xi, qi) in xs.chunks_exact_mut(no).zip(qs.chunks_exact(ni)) {
+                        self.forward(ws, qi, xi);
+                    }
+                },
+            );
+    }
+
+    /// Positions and Jacobians for many joint vectors; each Jacobian is `outputs × inputs`,
+    /// row-major, one after the other in `jac`.
+    pub fn jacobian_batch(&self, q: &[f64], x: &mut [f64], jac: &mut [f64]) {
+        use rayon::prelude::*;
+        let (ni, no) = (self.n_inputs(), self.n_outputs());
+        let n = q.len() / ni;
+        assert!(x.len() == n * no && jac.len() == n * no * ni, "batch sizes");
+        x.par_chunks_mut(no)
+            .zip(jac.par_chunks_mut(no * ni))
+            .zip(q.par_chunks(ni))
+            .for_each_init(
+                || (self.workspace(), DMatrix::zeros(no, ni)),
+                |(ws, j), ((xi, ji), qi)| {
+                    self.jacobian(ws, qi, xi, j);
+                    for r in 0..no {
+                        for c in 0..ni {
+                            ji[r * ni + c] = j[(r, c)];
+                        }
+                    }
+                },
+            );
+    }
+
     /// Positions `x` and the vector–Jacobian product `torque = Jᵀ force` at `q`, without forming J.
     pub fn vjp(
         &self,
