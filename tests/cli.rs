@@ -203,3 +203,41 @@ fn demo_writes_into_the_folder_it_names() {
     assert!(out.contains(d.to_str().unwrap()));
     assert!(d.join("icub_right_arm_torso_babble.csv").exists());
 }
+
+#[test]
+fn eval_schema_scores_the_shipped_schema_in_its_training_box() {
+    let o = run(&[
+        "eval-schema",
+        "--schema",
+        "schemas/icub-right_arm_torso.safetensors",
+        "--samples",
+        "2000",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{:?}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rmse = v["rmse_mm"].as_f64().unwrap();
+    assert!(rmse > 0.5 && rmse < 2.0, "{rmse}");
+    let o = run(&[
+        "eval-schema",
+        "--schema",
+        "schemas/icub-right_arm_torso.safetensors",
+        "--samples",
+        "500",
+        "--whole-range",
+    ]);
+    assert!(text(&o).0.contains("whole joint range"));
+    fails_with(
+        &["eval-schema", "--schema", "Cargo.toml"],
+        "not a valid safetensors",
+    );
+    fails_with(
+        &[
+            "eval-schema",
+            "--schema",
+            "schemas/icub-right_arm_torso.safetensors",
+            "icub-v2",
+        ],
+        "'icub'",
+    );
+}

@@ -1,5 +1,6 @@
 use std::path::PathBuf;
 
+use bodyschema::babble::Aabb;
 use bodyschema::schema::Schema;
 use bodyschema::schema::eval::evaluate;
 
@@ -18,6 +19,12 @@ pub struct Args {
     pub samples: usize,
     #[arg(long, default_value_t = 1_000_003)]
     pub seed: u64,
+    /// Evaluate inside this box (mm); default: the box the schema's training data was babbled in.
+    #[command(flatten)]
+    pub workspace: super::babble::BoxArgs,
+    /// Evaluate over the whole joint range, even if the schema was learnt in a box.
+    #[arg(long, conflicts_with = "box_mm")]
+    pub whole_range: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -25,17 +32,38 @@ pub struct Args {
 pub fn run(a: Args) -> anyhow::Result<()> {
     let schema = Schema::load(&a.schema)?;
     let chain = super::train::chain_of(&schema, &a.robot)?;
-    let s = evaluate(&schema, &chain, a.samples, a.seed, None)?;
+    let trained_in: Option<Aabb> =
+        serde_json::from_value(schema.meta.training["data_meta"]["workspace_box_m"].clone())
+            .ok()
+            .flatten();
+    let workspace = match (a.workspace.aabb()?, a.whole_range) {
+        (Some(b), _) => Some(b),
+        (None, true) => None,
+        (None, false) => trained_in,
+    };
+    let s = evaluate(&schema, &chain, a.samples, a.seed, workspace)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&s)?);
     } else {
         println!(
-            "{} on {} / {}, {} fresh samples (seed {}), error against the true kinematics:",
+            "{} on {} / {}, {} fresh samples (seed {}) {}, error against the true kinematics:",
             a.schema.display(),
             chain.model().name,
             chain.name(),
             s.samples,
-            a.seed
+            a.seed,
+            match workspace {
+                Some(b) => format!(
+                    "in the box x [{:.0}, {:.0}] y [{:.0}, {:.0}] z [{:.0}, {:.0}] mm",
+                    b.min[0] * 1e3,
+                    b.max[0] * 1e3,
+                    b.min[1] * 1e3,
+                    b.max[1] * 1e3,
+                    b.min[2] * 1e3,
+                    b.max[2] * 1e3
+                ),
+                None => "over the whole joint range".to_string(),
+            }
         );
         println!(
             "  RMSE {:.4} mm (per coordinate {:.4} mm), mean {:.4} mm, std {:.4} mm, max {:.3} mm",
