@@ -275,11 +275,15 @@ fn run_draw(
 
 fn header(title: &str, cfg: &SchemaReportConfig, command: &str) -> Result<String> {
     Ok(format!(
-        "# {title}\n\nRegenerate: `{command}`\n\nRobot `{}`, chain `{}`, point `{}`; babbling box (mm) {:?}; pool {} samples (seed {}); network {}-{}-{} {} hidden, linear output; training parameters `{}`.\n\nRMSE is the root mean square of the Euclidean error of the point (mm); std is the standard deviation of that error. The per-coordinate RMSE (MATLAB's `mse` convention, which the paper probably used) is RMSE/√3. The paper's \"std\" is larger than its RMSE, which no standard deviation of an error norm can be (RMSE² = mean² + std²), so it measures something the paper does not define; compare RMSEs.\n\n",
+        "# {title}\n\nRegenerate: `{command}`\n\nRobot `{}`, chain `{}`, point `{}`; babbling box (mm, root frame) {}; pool {} samples (seed {}); network {}-{}-{} {} hidden, linear output; training parameters `{}`.\n\nRMSE is the root mean square of the Euclidean error of the point (mm); std is the standard deviation of that error. The per-coordinate RMSE (MATLAB's `mse` convention, which the paper probably used) is RMSE/√3. The paper's \"std\" is larger than its RMSE, which no standard deviation of an error norm can be (RMSE² = mean² + std²), so it measures something the paper does not define; compare RMSEs.\n\n",
         cfg.robot,
         cfg.chain,
         cfg.point,
-        cfg.box_mm,
+        cfg.box_mm
+            .map_or("none (whole joint range)".to_string(), |b| format!(
+                "x [{}, {}], y [{}, {}], z [{}, {}]",
+                b[0], b[1], b[2], b[3], b[4], b[5]
+            )),
         cfg.pool,
         cfg.babble_seed,
         cfg.chain()?.dof(),
