@@ -194,6 +194,20 @@ fn small_problem() -> (Network, Prepared) {
     (net, prepared)
 }
 
+/// Train from a fresh state without reporting; returns the final state.
+fn train_quietly(net: &mut Network, data: &Prepared, params: &TrainParams) -> TrainState {
+    let mut state = TrainState::new(net, params);
+    train(
+        net,
+        data,
+        params,
+        &mut state,
+        &mut |_: &Network, _: &TrainState| Ok(true),
+    )
+    .unwrap();
+    state
+}
+
 fn run(method: Method, epochs: usize) -> (Network, TrainState) {
     let (mut net, data) = small_problem();
     let params = TrainParams {
@@ -204,15 +218,7 @@ fn run(method: Method, epochs: usize) -> (Network, TrainState) {
         max_fail: 100,
         ..TrainParams::default()
     };
-    let mut state = TrainState::new(&net, &params);
-    train(
-        &mut net,
-        &data,
-        &params,
-        &mut state,
-        &mut |_: &Network, _: &TrainState| Ok(true),
-    )
-    .unwrap();
+    let state = train_quietly(&mut net, &data, &params);
     (net, state)
 }
 
@@ -248,15 +254,7 @@ fn adam_learns() {
         adam_lr: 1e-2,
         ..TrainParams::default()
     };
-    let mut state = TrainState::new(&net, &params);
-    train(
-        &mut net,
-        &data,
-        &params,
-        &mut state,
-        &mut |_: &Network, _: &TrainState| Ok(true),
-    )
-    .unwrap();
+    let state = train_quietly(&mut net, &data, &params);
     assert!(
         state.best_val < initial / 3.0,
         "{initial} -> {}",
@@ -272,15 +270,7 @@ fn early_stopping_keeps_the_best_validation_weights() {
         max_fail: 2,
         ..TrainParams::default()
     };
-    let mut state = TrainState::new(&net, &params);
-    train(
-        &mut net,
-        &data,
-        &params,
-        &mut state,
-        &mut |_: &Network, _: &TrainState| Ok(true),
-    )
-    .unwrap();
+    let state = train_quietly(&mut net, &data, &params);
     let best = state
         .history
         .iter()
