@@ -277,10 +277,22 @@ fn early_stopping_keeps_the_best_validation_weights() {
         .map(|r| r.val_rmse_mm)
         .fold(f64::INFINITY, f64::min);
     assert_eq!(best, state.best_val);
-    if state.stop_reason.contains("validation") {
-        let last = state.history.len();
-        assert!(state.history[last - 1].val_rmse_mm >= best);
-    }
+    // The weights returned are the best epoch's, not the last one's.
+    assert_eq!(net.params(), state.best_params);
+    // With 1,000 samples and 200 epochs the validation error turns up before the epoch limit;
+    // training stops exactly `max_fail` epochs after the best one.
+    assert!(
+        state.stop_reason.contains("validation"),
+        "{}",
+        state.stop_reason
+    );
+    let best_epoch = state
+        .history
+        .iter()
+        .position(|r| r.val_rmse_mm == best)
+        .unwrap()
+        + 1;
+    assert_eq!(state.history.len(), best_epoch + params.max_fail);
 }
 
 /// kill -9 in the middle of a run, then --resume: the same weights as a run never interrupted.
