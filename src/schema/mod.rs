@@ -1,6 +1,7 @@
 //! The learnt body schema: networks, training, the schema file, Jacobians from the weights.
 
 pub mod checkpoint;
+pub mod compiled;
 pub mod eval;
 pub mod file;
 pub mod fit;

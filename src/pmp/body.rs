@@ -1,0 +1,215 @@
+//! The maps a PMP network relaxes through: joint space → effector space (the body) and effector
+//! space → tool space (a tool). One interface for the learnt schema and the exact kinematics, so
+//! every result can be computed both ways. Task space is in millimetres throughout.
+
+use std::sync::Arc;
+
+use nalgebra::DMatrix;
+
+use crate::error::{Error, Result};
+use crate::kinematics::{Chain, ChainWorkspace};
+use crate::schema::compiled::{CompiledNetwork, CompiledWorkspace};
+use crate::schema::mirror::MirroredSchema;
+use crate::schema::{Network, Schema};
+
+/// A network used as a map, with sign flips on inputs and outputs (the mirror rule).
+#[derive(Debug, Clone)]
+pub struct LearntMap {
+    pub network: Arc<Network>,
+    pub compiled: Arc<CompiledNetwork>,
+    /// The map's input k times `input_signs[k]` is the network's input k.
+    pub input_signs: Vec<f64>,
+    /// The network's output k times `output_gains[k]` is the map's output k in mm: the unit
+    /// conversion, with the sign of the mirror rule.
+    pub output_gains: Vec<f64>,
+    pub inputs: Vec<String>,
+    /// Point names, one per three outputs.
+    pub points: Vec<String>,
+}
+
+impl LearntMap {
+    pub fn from_schema(schema: &Schema) -> Result<LearntMap> {
+        let n = schema.network.n_inputs();
+        let m = schema.network.n_outputs();
+        let unit = unit_to_mm(&schema.meta.output_unit)?;
+        Ok(LearntMap {
+            network: Arc::new(schema.network.clone()),
+            compiled: Arc::new(CompiledNetwork::new(&schema.network)),
+            input_signs: vec![1.0; n],
+            output_gains: vec![unit; m],
+            inputs: schema.meta.joints.clone(),
+            points: schema.points(),
+        })
+    }
+
+    /// The mirror-image chain's map (iCub: a right-arm schema driving the left arm).
+    pub fn mirrored(mirror: &MirroredSchema) -> Result<LearntMap> {
+        let net = &mirror.schema.network;
+        let unit = unit_to_mm(&mirror.schema.meta.output_unit)?;
+        let output_gains = (0..net.n_outputs())
+            .map(|k| if k % 3 == 1 { -unit } else { unit })
+            .collect();
+        Ok(LearntMap {
+            network: Arc::new(net.clone()),
+            compiled: Arc::new(CompiledNetwork::new(net)),
+            input_signs: mirror.input_signs.clone(),
+            output_gains,
+            inputs: mirror.joints.clone(),
+            points: mirror.schema.points(),
+        })
+    }
+}
+
+fn unit_to_mm(unit: &str) -> Result<f64> {
+    match unit {
+        "m" => Ok(1000.0),
+        "mm" => Ok(1.0),
+        other => Err(Error::Invalid(format!(
+            "schema output unit '{other}' is not one of m, mm"
+        ))),
+    }
+}
+
+/// Joint space (or hand space, for a tool) → point positions in mm.
+#[derive(Debug, Clone)]
+pub enum BodyMap {
+    /// The true kinematics of a chain (its points; metres converted to mm).
+    Exact(Chain),
+    /// A learnt schema (or a learnt tool).
+    Learnt(LearntMap),
+}
+
+/// Scratch state of one map's evaluation.
+#[derive(Debug, Clone)]
+pub enum MapWorkspace {
+    Exact {
+        ws: ChainWorkspace,
+        jac: DMatrix<f64>,
+    },
+    Learnt {
+        ws: CompiledWorkspace,
+        input: Vec<f64>,
+        rows: Vec<f64>,
+        jac: DMatrix<f64>,
+    },
+}
+
+impl BodyMap {
+    pub fn n_inputs(&self) -> usize {
+        match self {
+            BodyMap::Exact(c) => c.dof(),
+            BodyMap::Learnt(l) => l.network.n_inputs(),
+        }
+    }
+
+    pub fn n_outputs(&self) -> usize {
+        match self {
+            BodyMap::Exact(c) => c.n_outputs(),
+            BodyMap::Learnt(l) => l.network.n_outputs(),
+        }
+    }
+
+    pub fn input_names(&self) -> Vec<String> {
+        match self {
+            BodyMap::Exact(c) => c.joint_names().map(str::to_string).collect(),
+            BodyMap::Learnt(l) => l.inputs.clone(),
+        }
+    }
+
+    pub fn point_names(&self) -> Vec<String> {
+        match self {
+            BodyMap::Exact(c) => c.point_names().map(str::to_string).collect(),
+            BodyMap::Learnt(l) => l.points.clone(),
+        }
+    }
+
+    pub fn is_exact(&self) -> bool {
+        matches!(self, BodyMap::Exact(_))
+    }
+
+    pub fn workspace(&self) -> MapWorkspace {
+        let (m, n) = (self.n_outputs(), self.n_inputs());
+        match self {
+            BodyMap::Exact(c) => MapWorkspace::Exact {
+                ws: c.workspace(),
+                jac: DMatrix::zeros(m, n),
+            },
+            BodyMap::Learnt(l) => MapWorkspace::Learnt {
+                ws: l.compiled.workspace(),
+                input: vec![0.0; n],
+                rows: vec![0.0; m * n],
+                jac: DMatrix::zeros(m, n),
+            },
+        }
+    }
+
+    /// Positions `x` (mm) and the Jacobian (mm per input unit), left in the workspace.
+    pub fn eval<'w>(
+        &self,
+        mws: &'w mut MapWorkspace,
+        q: &[f64],
+        x: &mut [f64],
+    ) -> Result<&'w DMatrix<f64>> {
+        match (self, mws) {
+            (BodyMap::Exact(c), MapWorkspace::Exact { ws, jac }) => {
+                c.jacobian(ws, q, x, jac)?;
+                for v in x.iter_mut() {
+                    *v *= 1000.0;
+                }
+                *jac *= 1000.0;
+                Ok(jac)
+            }
+            (
+                BodyMap::Learnt(l),
+                MapWorkspace::Learnt {
+                    ws,
+                    input,
+                    rows,
+                    jac,
+                },
+            ) => {
+                for ((u, v), s) in input.iter_mut().zip(q).zip(&l.input_signs) {
+                    *u = v * s;
+                }
+                l.compiled.jacobian(ws, input, x, rows);
+                let n = input.len();
+                for (r, g) in l.output_gains.iter().enumerate() {
+                    x[r] *= g;
+                    for (c, s) in l.input_signs.iter().enumerate() {
+                        jac[(r, c)] = rows[r * n + c] * g * s;
+                    }
+                }
+                Ok(jac)
+            }
+            _ => Err(Error::Invalid(
+                "internal: a map evaluated with another map's workspace".into(),
+            )),
+        }
+    }
+
+    /// Positions only (mm).
+    pub fn positions(&self, mws: &mut MapWorkspace, q: &[f64], x: &mut [f64]) -> Result<()> {
+        match (self, mws) {
+            (BodyMap::Exact(c), MapWorkspace::Exact { ws, .. }) => {
+                c.positions(ws, q, x)?;
+                for v in x.iter_mut() {
+                    *v *= 1000.0;
+                }
+                Ok(())
+            }
+            (BodyMap::Learnt(l), MapWorkspace::Learnt { ws, input, .. }) => {
+                for ((u, v), s) in input.iter_mut().zip(q).zip(&l.input_signs) {
+                    *u = v * s;
+                }
+                l.compiled.forward(ws, input, x);
+                for (r, g) in l.output_gains.iter().enumerate() {
+                    x[r] *= g;
+                }
+                Ok(())
+            }
+            _ => Err(Error::Invalid(
+                "internal: a map evaluated with another map's workspace".into(),
+            )),
+        }
+    }
+}

@@ -1,0 +1,129 @@
+//! Force fields (SPEC §3–4): attractors in effector space and the joint-space field.
+
+use nalgebra::{Cholesky, Matrix3, Vector3};
+
+use super::network::PmpNetwork;
+use crate::error::{Error, Result};
+
+/// Virtual stiffness of an attractor (per mm).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Stiffness {
+    Isotropic(f64),
+    /// A symmetric positive-definite 3×3 matrix: shapes the path (a stiff axis converges first).
+    Matrix(Matrix3<f64>),
+}
+
+impl Stiffness {
+    pub fn matrix(&self) -> Matrix3<f64> {
+        match self {
+            Stiffness::Isotropic(k) => Matrix3::identity() * *k,
+            Stiffness::Matrix(m) => *m,
+        }
+    }
+}
+
+/// `F = K (x_T − x)` on one point of the network.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Attractor {
+    pub point: usize,
+    pub target: Vector3<f64>,
+    pub stiffness: Matrix3<f64>,
+    /// Lower Cholesky factor L of the stiffness (K = L Lᵀ): the relaxation works with Lᵀ J.
+    pub(crate) chol: Matrix3<f64>,
+}
+
+impl Attractor {
+    /// An attractor pulling the network's point `point` (by name) to `target` (mm).
+    pub fn new(
+        net: &PmpNetwork,
+        point: &str,
+        target: [f64; 3],
+        stiffness: Stiffness,
+    ) -> Result<Attractor> {
+        let idx = net.point_index(point)?;
+        if let Some(v) = target.iter().find(|v| !v.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "target for point '{point}': coordinate {v} is not a finite number (mm)"
+            )));
+        }
+        let k = stiffness.matrix();
+        let sym = (k - k.transpose()).abs().max() <= 1e-12 * k.abs().max().max(1e-300);
+        let chol = Cholesky::new(k).filter(|_| sym && k.iter().all(|v| v.is_finite()));
+        let Some(chol) = chol else {
+            return Err(Error::Invalid(format!(
+                "stiffness of the attractor on '{point}' must be symmetric positive definite; \
+                 got {k}"
+            )));
+        };
+        Ok(Attractor {
+            point: idx,
+            target: Vector3::from(target),
+            stiffness: k,
+            chol: chol.l(),
+        })
+    }
+}
+
+/// The joint-space field: a repulsion from the limits and, optionally, an attraction toward a
+/// rest posture (to keep away from strain). Gains are fractions per unit of time-base progress:
+/// the field moves a joint by `gain · min(Δu, 1) · A_i/A_max` of its distance to where the field
+/// wants it. It shapes the path; in the final equilibrium phase it is off, so the goal decides the
+/// end point. The limits themselves are hard stops in the integrator, never crossed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointField {
+    /// Width of the repulsive band at each limit, as a fraction of the joint's range.
+    pub limit_margin: f64,
+    pub limit_gain: f64,
+    pub rest: Option<RestPosture>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RestPosture {
+    pub posture: Vec<f64>,
+    pub gain: f64,
+}
+
+impl Default for JointField {
+    fn default() -> Self {
+        JointField {
+            limit_margin: 0.05,
+            limit_gain: 0.5,
+            rest: None,
+        }
+    }
+}
+
+impl JointField {
+    pub fn validate(&self, net: &PmpNetwork) -> Result<()> {
+        if !(0.0..0.5).contains(&self.limit_margin) {
+            return Err(Error::Invalid(format!(
+                "joint field: limit_margin = {} must lie in [0, 0.5) (fraction of each range)",
+                self.limit_margin
+            )));
+        }
+        if !(0.0..=1.0).contains(&self.limit_gain) {
+            return Err(Error::Invalid(format!(
+                "joint field: limit_gain = {} must lie in [0, 1]",
+                self.limit_gain
+            )));
+        }
+        if let Some(r) = &self.rest {
+            if !(0.0..=1.0).contains(&r.gain) {
+                return Err(Error::Invalid(format!(
+                    "joint field: rest gain = {} must lie in [0, 1]",
+                    r.gain
+                )));
+            }
+            net.check_posture(&r.posture)
+                .map_err(|e| Error::Invalid(format!("joint field: rest posture: {e}")))?;
+        }
+        Ok(())
+    }
+}
+
+/// Every field acting in one relaxation.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Fields {
+    pub attractors: Vec<Attractor>,
+    pub joint: JointField,
+}

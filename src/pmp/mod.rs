@@ -1,0 +1,23 @@
+//! PMP, the Passive Motion Paradigm (SPEC §3–5): goals and constraints are force fields, Jᵀ carries
+//! them to the joints, the admittance distributes them, and a terminal-attractor time base brings
+//! the body to equilibrium at a chosen time, with no matrix inversion.
+//!
+//! - [`body`]: the maps relaxed through (learnt schema or exact kinematics, one interface);
+//! - [`network`]: motor spaces assembled per task (segments, effectors, tools; sum and assignment
+//!   nodes);
+//! - [`field`]: attractors and the joint-space field;
+//! - [`timebase`]: the minimum-jerk and neural time base generators;
+//! - [`relax`]: the integration to equilibrium.
+
+pub mod body;
+pub mod field;
+pub mod network;
+pub mod preset;
+pub mod relax;
+pub mod timebase;
+
+pub use body::{BodyMap, LearntMap};
+pub use field::{Attractor, Fields, JointField, RestPosture, Stiffness};
+pub use network::{NetworkBuilder, PmpNetwork, Segment};
+pub use relax::{Guidance, Integrator, RelaxParams, Relaxation, Summary, Trajectory, Verdict};
+pub use timebase::{NeuralTbg, TimeBase};

@@ -1,0 +1,173 @@
+//! Ready-made networks for the built-in bodies: one chain of any robot, and the iCub's arms with
+//! the shared torso (one arm, or both with the sum and assignment nodes on the torso).
+
+use std::sync::Arc;
+
+use super::body::{BodyMap, LearntMap};
+use super::network::{PmpNetwork, Segment};
+use crate::error::{Error, Result};
+use crate::kinematics::{Chain, Model};
+use crate::schema::Schema;
+use crate::schema::mirror::MirroredSchema;
+
+/// Which arm(s) of the iCub take part.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Arms {
+    Right,
+    Left,
+    Both,
+}
+
+impl Arms {
+    pub fn parse(s: &str) -> Result<Arms> {
+        match s {
+            "right" => Ok(Arms::Right),
+            "left" => Ok(Arms::Left),
+            "both" => Ok(Arms::Both),
+            _ => Err(Error::Invalid(format!(
+                "arm '{s}' is not one of right, left, both"
+            ))),
+        }
+    }
+}
+
+/// How the body is known: its exact kinematics, or a learnt schema.
+#[derive(Debug, Clone)]
+pub enum Knowledge {
+    Exact,
+    /// A schema of one arm + torso (either side); the other side uses it by the mirror rule.
+    Schema(Schema),
+}
+
+pub const ICUB_TORSO: [&str; 3] = ["torso_pitch", "torso_roll", "torso_yaw"];
+const ARM: [&str; 7] = [
+    "shoulder_pitch",
+    "shoulder_roll",
+    "shoulder_yaw",
+    "elbow",
+    "wrist_prosup",
+    "wrist_pitch",
+    "wrist_yaw",
+];
+
+/// Relative admittances of the iCub preset: the arms take most of the motion and the torso
+/// follows when the arm alone cannot reach (the original code's torso admittances are 1–10 % of
+/// the arm's; facts §4.4, §5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IcubAdmittance {
+    pub arm: f64,
+    /// Per torso joint (pitch, roll, yaw); 0 freezes.
+    pub torso: [f64; 3],
+}
+
+impl Default for IcubAdmittance {
+    fn default() -> Self {
+        IcubAdmittance {
+            arm: 1.0,
+            torso: [1.0, 1.0, 1.0],
+        }
+    }
+}
+
+fn side_joints(side: char) -> Vec<String> {
+    ARM.iter().map(|j| format!("{side}_{j}")).collect()
+}
+
+/// The iCub network: segment `torso` and one segment per arm (`right_arm`, `left_arm`), one
+/// effector per arm over torso + arm. With both arms, the torso is the shared segment.
+/// `points` selects the effector points of an exact body (default: the palm); a schema gives the
+/// points it was trained on.
+pub fn icub(
+    model: &Arc<Model>,
+    arms: Arms,
+    knowledge: &Knowledge,
+    admittance: IcubAdmittance,
+    torso_on: bool,
+    exact_points: &[&str],
+) -> Result<PmpNetwork> {
+    let mut torso = Segment::of_model(model, "torso", &ICUB_TORSO, 1.0)?;
+    for (a, v) in torso.admittance.iter_mut().zip(admittance.torso) {
+        *a = if torso_on { v } else { 0.0 };
+    }
+    let mut b = PmpNetwork::builder().segment(torso);
+    let sides: &[char] = match arms {
+        Arms::Right => &['r'],
+        Arms::Left => &['l'],
+        Arms::Both => &['r', 'l'],
+    };
+    for &side in sides {
+        let joints = side_joints(side);
+        let names: Vec<&str> = joints.iter().map(String::as_str).collect();
+        let seg_name = if side == 'r' { "right_arm" } else { "left_arm" };
+        b = b.segment(Segment::of_model(model, seg_name, &names, admittance.arm)?);
+        let map = match knowledge {
+            Knowledge::Exact => {
+                let chain_name = if side == 'r' {
+                    "right_arm_torso"
+                } else {
+                    "left_arm_torso"
+                };
+                let chain = Chain::named(model.clone(), chain_name)?;
+                let pts: Vec<String> = if exact_points.is_empty() {
+                    vec![format!("{side}_palm")]
+                } else {
+                    exact_points
+                        .iter()
+                        .filter(|p| p.starts_with(&format!("{side}_")))
+                        .map(|p| p.to_string())
+                        .collect()
+                };
+                let pts: Vec<&str> = pts.iter().map(String::as_str).collect();
+                BodyMap::Exact(chain.with_points(&pts)?)
+            }
+            Knowledge::Schema(schema) => {
+                let own = schema.meta.joints.iter().any(|j| j.starts_with(side));
+                if own {
+                    BodyMap::Learnt(LearntMap::from_schema(schema)?)
+                } else {
+                    BodyMap::Learnt(LearntMap::mirrored(&MirroredSchema::icub_other_arm(
+                        schema.clone(),
+                    )?)?)
+                }
+            }
+        };
+        b = b.effector(seg_name, map, &["torso", seg_name]);
+    }
+    b.build()
+}
+
+/// One chain of any robot as a single segment (named after the chain) with one effector.
+pub fn single_chain(chain: &Chain, knowledge: &Knowledge, admittance: f64) -> Result<PmpNetwork> {
+    let joints: Vec<String> = chain.joint_names().map(str::to_string).collect();
+    let names: Vec<&str> = joints.iter().map(String::as_str).collect();
+    let seg = Segment::of_model(chain.model(), chain.name(), &names, admittance)?;
+    let map = match knowledge {
+        Knowledge::Exact => BodyMap::Exact(chain.clone()),
+        Knowledge::Schema(s) => {
+            s.check_chain(chain)?;
+            BodyMap::Learnt(LearntMap::from_schema(s)?)
+        }
+    };
+    PmpNetwork::builder()
+        .segment(seg)
+        .effector(chain.name(), map, &[chain.name()])
+        .build()
+}
+
+/// The iCub start posture of the reaching reports: DARWIN's initial posture (facts §5: torso 0,
+/// shoulder pitch −80°, roll 45°, yaw 20°, elbow 70°, wrist 0), the hand in front of the body.
+pub fn icub_start(net: &PmpNetwork) -> Vec<f64> {
+    net.joints
+        .iter()
+        .map(|j| {
+            let deg: f64 = match j.get(2..) {
+                Some("shoulder_pitch") => -80.0,
+                Some("shoulder_roll") => 45.0,
+                Some("shoulder_yaw") => 20.0,
+                Some("elbow") => 70.0,
+                _ => 0.0,
+            };
+            deg.to_radians()
+        })
+        .collect()
+}

@@ -1,0 +1,658 @@
+//! The relaxation (SPEC §3): `F = K (x_T − x)`, `T = Jᵀ F`, `q̇ = Γ(t) A T`, integrated until
+//! equilibrium.
+//!
+//! In the time-base variable `u = ∫ Γ dt` the flow is `dq/du = A Jᵀ K e`. With `K = L Lᵀ`,
+//! `B = Lᵀ J` and `e' = Lᵀ e`, linearised over one step the error obeys `de'/du = −S e'` with
+//! `S = B A Bᵀ` (symmetric, one row per goal coordinate). The default integrator
+//! ([`Integrator::Exponential`]) integrates that linear flow exactly over each step:
+//! `Δq = A Bᵀ φ(S, Δu) e'`, `φ(λ, h) = (1 − e^(−λh)) / λ` — an entire function of S, finite at
+//! singularities (φ → h as λ → 0), so no matrix is inverted and a step is stable at any Δu. The
+//! explicit Euler step of the original implementation ([`Integrator::Euler`], `φ = Δu`) is kept for
+//! comparison; it is stable only for `Δu λ_max < 2`.
+//!
+//! Stiffness shaping (SPEC §8): with `shaping` on, S is divided by its largest eigenvalue each step,
+//! i.e. the stiffness follows the body's current stiffness; K then only sets the field's
+//! anisotropy and the weights between goals.
+//!
+//! Terminal time: Γ diverges at the time base's end, so the last step has `Δu = ∞`. It is taken in
+//! substeps of `equilibrium_gain` at that same time until the residual stops changing (the
+//! equilibrium: reached, or the body's best when the goal is out of reach). Joint limits are hard
+//! stops: a joint the step would carry past a limit is placed at the limit and left out of the
+//! rest of the step, whose other joints take up the motion.
+
+// Index loops over several parallel arrays read clearer than zipped iterators in these kernels.
+#![allow(clippy::needless_range_loop)]
+
+use nalgebra::{DMatrix, DVector, SMatrix, SymmetricEigen};
+
+use super::field::Fields;
+use super::network::{NetworkWorkspace, PmpNetwork};
+use super::timebase::TimeBase;
+use crate::error::{Error, Result};
+
+/// What the goal field pulls toward during the motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Guidance {
+    /// A virtual target moving from the hand to the goal on the time base's profile,
+    /// `x_v = x_0 + ξ(t) (x_T − x_0)` (`ẋ_v = Γ (x_T − x_v)`), which the body tracks; then the
+    /// equilibrium phase at the goal. Straight, bell-shaped hand paths whatever the body's
+    /// stiffness (SPEC §8; the original implementation's scheme). Default.
+    VirtualTarget,
+    /// The field pulls at the final goal from the start, `q̇ = Γ A Jᵀ K (x_T − x)`: modes of
+    /// `K J A Jᵀ` weaker than the strongest converge late, so the path bends and speeds up at the
+    /// end.
+    Direct,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Integrator {
+    /// Exact integration of the linearised flow over each step (default).
+    Exponential,
+    /// Explicit Euler, the original implementation's scheme (Δu capped at 1 for stability).
+    Euler,
+}
+
+/// Parameters of one relaxation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RelaxParams {
+    pub time_base: TimeBase,
+    /// Integration steps over the motion (0 … duration).
+    pub steps: usize,
+    /// At most this many substeps of the terminal step (after the time base has ended).
+    pub equilibrium_steps: usize,
+    /// Equilibrium: stop once every goal's residual is below this, or changes less than it (mm).
+    pub tolerance_mm: f64,
+    /// Verdict: reached when every goal's residual is at most this (mm).
+    pub reach_tolerance_mm: f64,
+    /// Largest motion of any joint in one step (rad): keeps steps where the linearisation holds.
+    pub max_joint_step: f64,
+    /// Δu of each substep of the terminal step.
+    pub equilibrium_gain: f64,
+    pub integrator: Integrator,
+    pub guidance: Guidance,
+    pub shaping: bool,
+    /// Admittance shaping near the limits: width of the band (fraction of each joint's range)
+    /// in which a joint moving toward its limit yields; 0 turns it off.
+    pub limit_band: f64,
+}
+
+impl Default for RelaxParams {
+    fn default() -> Self {
+        RelaxParams {
+            time_base: TimeBase::MinimumJerk { tau: 1.0 },
+            steps: 8,
+            equilibrium_steps: 30,
+            tolerance_mm: 1e-3,
+            reach_tolerance_mm: 1.0,
+            max_joint_step: 0.35,
+            equilibrium_gain: 1e3,
+            integrator: Integrator::Exponential,
+            guidance: Guidance::VirtualTarget,
+            shaping: true,
+            limit_band: 0.1,
+        }
+    }
+}
+
+impl RelaxParams {
+    pub fn validate(&self) -> Result<()> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let bad = |field: &str, v: String, why: &str| {
+            Err(Error::Invalid(format!("relaxation: {field} = {v} {why}")))
+        };
+        if self.steps == 0 || self.steps > 1_000_000 {
+            return bad("steps", self.steps.to_string(), "must be in 1 ..= 1000000");
+        }
+        if !pos(self.tolerance_mm) {
+            return bad("tolerance_mm", self.tolerance_mm.to_string(), "must be > 0");
+        }
+        if !pos(self.reach_tolerance_mm) {
+            return bad(
+                "reach_tolerance_mm",
+                self.reach_tolerance_mm.to_string(),
+                "must be > 0",
+            );
+        }
+        if !pos(self.max_joint_step) {
+            return bad(
+                "max_joint_step",
+                self.max_joint_step.to_string(),
+                "must be > 0 (rad)",
+            );
+        }
+        if !pos(self.equilibrium_gain) {
+            return bad(
+                "equilibrium_gain",
+                self.equilibrium_gain.to_string(),
+                "must be > 0",
+            );
+        }
+        if !pos(self.time_base.duration()) {
+            return bad(
+                "time base duration",
+                self.time_base.duration().to_string(),
+                "must be > 0 (s)",
+            );
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Verdict {
+    Reached,
+    /// Equilibrium with the goal not reached: the body's best, `residual_mm` away.
+    OutOfReach {
+        residual_mm: f64,
+    },
+}
+
+/// What a relaxation ended with (the posture stays in the [`Relaxation`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Summary {
+    pub verdict: Verdict,
+    /// Largest goal residual |x_T − x| in the body model (mm).
+    pub residual_mm: f64,
+    /// Integration steps taken (motion plus equilibrium substeps).
+    pub steps: usize,
+    /// Time at which the motion ended (s).
+    pub time: f64,
+}
+
+/// A recorded motion: samples of time, joints and every point's position.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trajectory {
+    pub dof: usize,
+    pub n_points: usize,
+    pub t: Vec<f64>,
+    /// `dof` values per sample.
+    pub q: Vec<f64>,
+    /// `3·n_points` values per sample (mm).
+    pub x: Vec<f64>,
+}
+
+impl Trajectory {
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+    pub fn q_at(&self, i: usize) -> &[f64] {
+        &self.q[i * self.dof..(i + 1) * self.dof]
+    }
+    pub fn point_at(&self, i: usize, p: usize) -> [f64; 3] {
+        let o = i * 3 * self.n_points + 3 * p;
+        [self.x[o], self.x[o + 1], self.x[o + 2]]
+    }
+    fn push(&mut self, t: f64, q: &[f64], x: &[f64]) {
+        self.t.push(t);
+        self.q.extend_from_slice(q);
+        self.x.extend_from_slice(x);
+    }
+    fn replace_last(&mut self, t: f64, q: &[f64], x: &[f64]) {
+        if self.t.is_empty() {
+            return self.push(t, q, x);
+        }
+        let n = self.t.len() - 1;
+        self.t[n] = t;
+        self.q[n * self.dof..].copy_from_slice(q);
+        let o = n * 3 * self.n_points;
+        self.x[o..].copy_from_slice(x);
+    }
+}
+
+/// The reusable state of relaxations on one network: buffers sized once, so a reach allocates
+/// nothing while it runs.
+#[derive(Debug, Clone)]
+pub struct Relaxation<'n> {
+    net: &'n PmpNetwork,
+    ws: NetworkWorkspace,
+    q: Vec<f64>,
+    dq: Vec<f64>,
+    stopped: Vec<bool>,
+    aeff: Vec<f64>,
+    /// Goal points' positions at the start (virtual-target origins).
+    start: Vec<f64>,
+    e: DVector<f64>,
+    b: DMatrix<f64>,
+    s: DMatrix<f64>,
+    vals: DVector<f64>,
+    vecs: DMatrix<f64>,
+    c: DVector<f64>,
+    w: DVector<f64>,
+    a_max: f64,
+}
+
+impl<'n> Relaxation<'n> {
+    pub fn new(net: &'n PmpNetwork) -> Relaxation<'n> {
+        let n = net.dof();
+        Relaxation {
+            net,
+            ws: net.workspace(),
+            q: vec![0.0; n],
+            dq: vec![0.0; n],
+            stopped: vec![false; n],
+            aeff: vec![0.0; n],
+            start: Vec::new(),
+            e: DVector::zeros(0),
+            b: DMatrix::zeros(0, n),
+            s: DMatrix::zeros(0, 0),
+            vals: DVector::zeros(0),
+            vecs: DMatrix::zeros(0, 0),
+            c: DVector::zeros(0),
+            w: DVector::zeros(0),
+            a_max: net.admittance.iter().cloned().fold(0.0, f64::max),
+        }
+    }
+
+    pub fn network(&self) -> &PmpNetwork {
+        self.net
+    }
+
+    /// The posture the last relaxation ended in.
+    pub fn posture(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// Every point's position at the end of the last relaxation (mm), three per point.
+    pub fn points(&self) -> &[f64] {
+        &self.ws.x
+    }
+
+    fn size_for(&mut self, m: usize) {
+        if self.e.len() != m {
+            let n = self.net.dof();
+            self.e = DVector::zeros(m);
+            self.b = DMatrix::zeros(m, n);
+            self.s = DMatrix::zeros(m, m);
+            self.vals = DVector::zeros(m);
+            self.vecs = DMatrix::zeros(m, m);
+            self.c = DVector::zeros(m);
+            self.w = DVector::zeros(m);
+            self.start = vec![0.0; m];
+        }
+    }
+
+    /// Evaluates the network at the current posture; fills e' = Lᵀ e and B = Lᵀ J for the goals
+    /// and returns the largest goal residual (mm).
+    ///
+    /// With `progress` = ξ, each attractor pulls toward its virtual target
+    /// `x_start + ξ (x_T − x_start)` instead of x_T; the residual is always to x_T.
+    fn load_goals(&mut self, fields: &Fields, progress: Option<f64>) -> Result<f64> {
+        self.net.eval(&mut self.ws, &self.q)?;
+        let mut worst: f64 = 0.0;
+        for (g, a) in fields.attractors.iter().enumerate() {
+            let p = a.point;
+            let mut err = [0.0; 3];
+            let mut res = 0.0;
+            for (r, v) in err.iter_mut().enumerate() {
+                let x = self.ws.x[3 * p + r];
+                let target = match progress {
+                    Some(xi) => self.start[3 * g + r] + xi * (a.target[r] - self.start[3 * g + r]),
+                    None => a.target[r],
+                };
+                *v = target - x;
+                res += (a.target[r] - x).powi(2);
+            }
+            worst = worst.max(res.sqrt());
+            // Lᵀ rows: (Lᵀ)[r][k] = L[k][r].
+            for r in 0..3 {
+                let mut ev = 0.0;
+                for (k, v) in err.iter().enumerate() {
+                    ev += a.chol[(k, r)] * v;
+                }
+                self.e[3 * g + r] = ev;
+                for c in 0..self.net.dof() {
+                    let mut bv = 0.0;
+                    for k in 0..3 {
+                        bv += a.chol[(k, r)] * self.ws.jac[(3 * p + k, c)];
+                    }
+                    self.b[(3 * g + r, c)] = bv;
+                }
+            }
+        }
+        Ok(worst)
+    }
+
+    /// One step of the field flow over a time-base increment `du`, into `self.dq`.
+    fn field_step(&mut self, du: f64, params: &RelaxParams, fields: &Fields) {
+        let n = self.net.dof();
+        let m = self.e.len();
+        let limits = &self.net.limits;
+        self.stopped.iter_mut().for_each(|s| *s = false);
+        self.dq.iter_mut().for_each(|d| *d = 0.0);
+        self.aeff.copy_from_slice(&self.net.admittance);
+        let adm = &mut self.aeff;
+        let mut reweighted = params.limit_band <= 0.0;
+        // Each round re-solves for the joints not yet at a stop.
+        for _round in 0..=n + 1 {
+            // S = B A Bᵀ over the free joints.
+            self.s.fill(0.0);
+            for c in 0..n {
+                let a = adm[c];
+                if a == 0.0 || self.stopped[c] {
+                    continue;
+                }
+                for i in 0..m {
+                    let bi = self.b[(i, c)] * a;
+                    for j in 0..=i {
+                        self.s[(i, j)] += bi * self.b[(j, c)];
+                    }
+                }
+            }
+            for i in 0..m {
+                for j in 0..i {
+                    self.s[(j, i)] = self.s[(i, j)];
+                }
+            }
+            sym_eigen(&self.s, &mut self.vals, &mut self.vecs);
+            let lmax = self.vals.iter().cloned().fold(0.0, f64::max);
+            if lmax <= 1e-300 {
+                break;
+            }
+            let scale = if params.shaping { 1.0 / lmax } else { 1.0 };
+            let h = match params.integrator {
+                Integrator::Exponential => du.min(params.equilibrium_gain),
+                Integrator::Euler => du.min(1.0),
+            };
+            // c = Vᵀ e', then w = V φ(sΛ, h) c · s.
+            self.c.gemv_tr(1.0, &self.vecs, &self.e, 0.0);
+            for (k, ck) in self.c.iter_mut().enumerate() {
+                let mu = scale * self.vals[k].max(0.0);
+                let phi = match params.integrator {
+                    Integrator::Exponential => {
+                        if mu * h < 1e-8 {
+                            h
+                        } else {
+                            -(-mu * h).exp_m1() / mu
+                        }
+                    }
+                    Integrator::Euler => h,
+                };
+                *ck *= phi * scale;
+            }
+            self.w.gemv(1.0, &self.vecs, &self.c, 0.0);
+            // Δq = A Bᵀ w for the free joints; the trust region bounds the largest.
+            let mut largest: f64 = 0.0;
+            for c in 0..n {
+                if adm[c] == 0.0 || self.stopped[c] {
+                    continue;
+                }
+                let mut t = 0.0;
+                for i in 0..m {
+                    t += self.b[(i, c)] * self.w[i];
+                }
+                let d = adm[c] * t;
+                self.dq[c] = d;
+                largest = largest.max(d.abs());
+            }
+            if !reweighted {
+                // Admittance shaping near the limits: a joint heading into a limit within the
+                // band yields in proportion to its distance, so the others take the motion.
+                reweighted = true;
+                let mut changed = false;
+                for c in 0..n {
+                    let l = limits[c];
+                    let band = params.limit_band * l.span();
+                    let d = if self.dq[c] > 0.0 {
+                        l.max - self.q[c]
+                    } else {
+                        self.q[c] - l.min
+                    };
+                    if adm[c] > 0.0 && d < band {
+                        adm[c] *= (d / band).max(0.02);
+                        changed = true;
+                    }
+                }
+                if changed {
+                    self.dq.iter_mut().for_each(|d| *d = 0.0);
+                    continue;
+                }
+            }
+            let shrink = if largest > params.max_joint_step {
+                params.max_joint_step / largest
+            } else {
+                1.0
+            };
+            let mut any_stop = false;
+            for c in 0..n {
+                if adm[c] == 0.0 || self.stopped[c] {
+                    continue;
+                }
+                self.dq[c] *= shrink;
+                let target = self.q[c] + self.dq[c];
+                let l = limits[c];
+                let stop = if target > l.max {
+                    Some(l.max)
+                } else if target < l.min {
+                    Some(l.min)
+                } else {
+                    None
+                };
+                if let Some(at) = stop {
+                    // The joint meets its stop; its motion there is taken off the error the
+                    // other joints must still cover.
+                    let d = at - self.q[c];
+                    self.dq[c] = d;
+                    self.stopped[c] = true;
+                    for i in 0..m {
+                        self.e[i] -= self.b[(i, c)] * d;
+                    }
+                    any_stop = true;
+                }
+            }
+            if !any_stop {
+                break;
+            }
+            // Re-solve for the remaining joints: reset their steps.
+            for c in 0..n {
+                if !self.stopped[c] {
+                    self.dq[c] = 0.0;
+                }
+            }
+        }
+        // The joint field, explicit and bounded (off in the terminal phase, where du = ∞).
+        if du.is_finite() && self.a_max > 0.0 {
+            let f = du.min(1.0);
+            let jf = &fields.joint;
+            for c in 0..n {
+                let a = adm[c];
+                if a == 0.0 || self.stopped[c] {
+                    continue;
+                }
+                let w = f * a / self.a_max;
+                let l = limits[c];
+                let q = self.q[c] + self.dq[c];
+                let band = jf.limit_margin * l.span();
+                let mut push = 0.0;
+                if band > 0.0 {
+                    if q - l.min < band {
+                        push += jf.limit_gain * (band - (q - l.min));
+                    }
+                    if l.max - q < band {
+                        push -= jf.limit_gain * (band - (l.max - q));
+                    }
+                }
+                if let Some(rest) = &jf.rest {
+                    push += rest.gain * (rest.posture[c] - q);
+                }
+                self.dq[c] = (q + w * push).clamp(l.min, l.max) - self.q[c];
+            }
+        }
+    }
+
+    /// Relaxes from `q0` under `fields`; the final posture stays in [`Relaxation::posture`]. With
+    /// `record`, the motion is appended to it (one sample per step, the terminal one at the end
+    /// time).
+    pub fn relax(
+        &mut self,
+        fields: &Fields,
+        q0: &[f64],
+        params: &RelaxParams,
+        mut record: Option<&mut Trajectory>,
+    ) -> Result<Summary> {
+        self.net.check_posture(q0)?;
+        if fields.attractors.is_empty() {
+            return Err(Error::Invalid(
+                "relaxation: no goal (attractor) is given".into(),
+            ));
+        }
+        let m = 3 * fields.attractors.len();
+        self.size_for(m);
+        self.q.copy_from_slice(q0);
+        let tb = &params.time_base;
+        let duration = tb.duration();
+        if let Some(tr) = record.as_deref_mut() {
+            tr.dof = self.net.dof();
+            tr.n_points = self.net.n_points();
+            tr.t.clear();
+            tr.q.clear();
+            tr.x.clear();
+        }
+        // Start positions of the goal points: origins of the virtual targets.
+        self.net.positions(&mut self.ws, &self.q)?;
+        for (g, a) in fields.attractors.iter().enumerate() {
+            self.start[3 * g..3 * g + 3].copy_from_slice(&self.ws.x[3 * a.point..3 * a.point + 3]);
+        }
+        let virtual_target = params.guidance == Guidance::VirtualTarget && tb.is_terminal();
+        let xi_start = tb.xi(0.0);
+        let mut steps = 0;
+        let mut residual;
+        let total = params.steps
+            + if tb.is_terminal() {
+                params.equilibrium_steps
+            } else {
+                0
+            };
+        let mut prev = f64::INFINITY;
+        let mut k = 0;
+        loop {
+            let t0 = duration * (k.min(params.steps) as f64) / params.steps as f64;
+            let t1 = duration * ((k + 1).min(params.steps) as f64) / params.steps as f64;
+            // The virtual target's progress, from 0 at the start (a neural TBG starts at ξ₀ > 0).
+            let progress = (virtual_target && k < params.steps)
+                .then(|| (tb.xi(t1) - xi_start) / (1.0 - xi_start));
+            residual = self.load_goals(fields, progress)?;
+            if let Some(tr) = record.as_deref_mut() {
+                if k <= params.steps {
+                    tr.push(t0, &self.q, &self.ws.x);
+                } else {
+                    tr.replace_last(duration, &self.q, &self.ws.x);
+                }
+            }
+            let terminal = k >= params.steps;
+            if k >= total
+                || (terminal
+                    && (residual < params.tolerance_mm
+                        || (prev - residual).abs() < params.tolerance_mm))
+            {
+                break;
+            }
+            let du = if virtual_target {
+                // Tracking the virtual target: each step relaxes to it (Γ's role is played by the
+                // target's minimum-jerk motion).
+                f64::INFINITY
+            } else if k < params.steps {
+                tb.gain_integral(t0, t1)
+            } else {
+                f64::INFINITY
+            };
+            if k + 1 >= params.steps {
+                prev = residual;
+            }
+            self.field_step(du, params, fields);
+            // The step keeps every joint within its limits; the clamp only removes rounding
+            // (q + (limit − q) need not equal the limit in floating point).
+            for ((q, d), l) in self.q.iter_mut().zip(&self.dq).zip(&self.net.limits) {
+                *q = (*q + d).clamp(l.min, l.max);
+            }
+            steps += 1;
+            k += 1;
+            if !tb.is_terminal() && k >= params.steps {
+                residual = self.load_goals(fields, None)?;
+                if let Some(tr) = record.as_deref_mut() {
+                    tr.push(duration, &self.q, &self.ws.x);
+                }
+                break;
+            }
+        }
+        let verdict = if residual <= params.reach_tolerance_mm {
+            Verdict::Reached
+        } else {
+            Verdict::OutOfReach {
+                residual_mm: residual,
+            }
+        };
+        Ok(Summary {
+            verdict,
+            residual_mm: residual,
+            steps,
+            time: duration,
+        })
+    }
+}
+
+impl Relaxation<'_> {
+    /// [`Relaxation::relax`] from `q0`, then, while the goal is not reached, imagined restarts
+    /// from the postures in `restarts` (in order); the posture left behind is the best found.
+    /// Returns the best summary and the number of restarts run.
+    pub fn relax_with_restarts(
+        &mut self,
+        fields: &Fields,
+        q0: &[f64],
+        params: &RelaxParams,
+        restarts: &[Vec<f64>],
+        best_q: &mut Vec<f64>,
+    ) -> Result<(Summary, usize)> {
+        let mut best = self.relax(fields, q0, params, None)?;
+        best_q.clear();
+        best_q.extend_from_slice(&self.q);
+        let mut used = 0;
+        for r in restarts {
+            if best.verdict == Verdict::Reached {
+                break;
+            }
+            used += 1;
+            let s = self.relax(fields, r, params, None)?;
+            if s.residual_mm < best.residual_mm {
+                best = s;
+                best_q.clear();
+                best_q.extend_from_slice(&self.q);
+            }
+        }
+        if used > 0 {
+            self.q.copy_from_slice(best_q);
+            self.net.positions(&mut self.ws, &self.q)?;
+        }
+        Ok((best, used))
+    }
+}
+
+/// Symmetric eigen-decomposition into preallocated buffers; sizes 3, 6 and 9 (one, two and three
+/// goals) stay on the stack.
+fn sym_eigen(s: &DMatrix<f64>, vals: &mut DVector<f64>, vecs: &mut DMatrix<f64>) {
+    macro_rules! fixed {
+        ($n:literal) => {{
+            let m = SMatrix::<f64, $n, $n>::from_fn(|r, c| s[(r, c)]);
+            let e = SymmetricEigen::new(m);
+            for i in 0..$n {
+                vals[i] = e.eigenvalues[i];
+                for r in 0..$n {
+                    vecs[(r, i)] = e.eigenvectors[(r, i)];
+                }
+            }
+        }};
+    }
+    match s.nrows() {
+        0 => {}
+        3 => fixed!(3),
+        6 => fixed!(6),
+        9 => fixed!(9),
+        _ => {
+            let e = SymmetricEigen::new(s.clone());
+            vals.copy_from(&e.eigenvalues);
+            vecs.copy_from(&e.eigenvectors);
+        }
+    }
+}

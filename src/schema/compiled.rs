@@ -1,0 +1,450 @@
+//! A network's weights laid out for the relaxation's inner loop: positions and the full Jacobian
+//! at one posture, with every output's backward pass done together.
+//!
+//! Each layer's weights are stored twice, column-major for the forward pass (`y += W[:, j] a_j`)
+//! and row-major for the backward pass (`g += δ_a W[a, :]`), so both are unit-stride updates of
+//! independent lanes the compiler vectorises; dot products in a fixed order would not be.
+
+// Index loops over several parallel arrays read clearer than zipped iterators in these kernels.
+#![allow(clippy::needless_range_loop)]
+
+use super::network::{Activation, Network};
+
+const LANES: usize = 4;
+
+fn padded(n: usize) -> usize {
+    n.div_ceil(LANES) * LANES
+}
+
+/// `out += w · a`, four lanes at a time (lengths are multiples of [`LANES`]).
+#[inline(always)]
+fn axpy(out: &mut [f64], w: &[f64], a: f64) {
+    for (o, w) in out.chunks_exact_mut(LANES).zip(w.chunks_exact(LANES)) {
+        for l in 0..LANES {
+            o[l] = w[l].mul_add(a, o[l]);
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct CLayer {
+    /// Padded sizes (zero weights beyond the real units: padded units stay 0 forward and carry
+    /// nothing backward).
+    n_in: usize,
+    n_out: usize,
+    /// `n_in` columns of `n_out`.
+    w_cols: Vec<f64>,
+    /// For the backward pass: per block of four inputs, `n_out` groups of four weights
+    /// (`W[a, 4b..4b+4]` for a = 0..n_out), so the inner loop streams through memory.
+    w_panels: Vec<f64>,
+    bias: Vec<f64>,
+    activation: Activation,
+}
+
+/// Read-only copy of a [`Network`] for fast evaluation; build once, share freely.
+#[derive(Debug, Clone)]
+pub struct CompiledNetwork {
+    layers: Vec<CLayer>,
+    in_offset: Vec<f64>,
+    in_scale: Vec<f64>,
+    out_offset: Vec<f64>,
+    out_scale: Vec<f64>,
+    max_width: usize,
+    /// Whether this CPU runs the AVX2 + FMA build of the kernels (checked once, at `new`).
+    avx2: bool,
+}
+
+/// Scratch buffers of a [`CompiledNetwork`].
+#[derive(Debug, Clone)]
+pub struct CompiledWorkspace {
+    /// Activations per layer (`acts[0]` = scaled input), padded.
+    acts: Vec<Vec<f64>>,
+    /// Backward signals for every output at once, unit-major: `delta[a * n_outputs + k]`.
+    delta: Vec<f64>,
+    delta_next: Vec<f64>,
+}
+
+/// tanh through one `exp_m1`: about twice as fast as `f64::tanh` here, and within a few ulps
+/// of it.
+#[inline(always)]
+fn tanh_fast(h: f64) -> f64 {
+    if h.abs() > 19.0 {
+        return h.signum();
+    }
+    let t = (2.0 * h).exp_m1();
+    t / (t + 2.0)
+}
+
+#[inline(always)]
+fn activate(act: Activation, h: f64) -> f64 {
+    match act {
+        Activation::Tanh => tanh_fast(h),
+        other => other.apply(h),
+    }
+}
+
+impl CompiledNetwork {
+    pub fn new(net: &Network) -> CompiledNetwork {
+        let layers: Vec<CLayer> = net
+            .layers
+            .iter()
+            .map(|l| {
+                let (n_out, n_in) = l.weights.shape();
+                let (po, pi) = (padded(n_out), padded(n_in));
+                let mut w_cols = vec![0.0; po * pi];
+                let mut w_panels = vec![0.0; po * pi];
+                for a in 0..n_out {
+                    for j in 0..n_in {
+                        w_cols[j * po + a] = l.weights[(a, j)];
+                        w_panels[(j / LANES) * po * LANES + a * LANES + j % LANES] =
+                            l.weights[(a, j)];
+                    }
+                }
+                let mut bias = vec![0.0; po];
+                bias[..n_out].copy_from_slice(l.bias.as_slice());
+                CLayer {
+                    n_in: pi,
+                    n_out: po,
+                    w_cols,
+                    w_panels,
+                    bias,
+                    activation: l.activation,
+                }
+            })
+            .collect();
+        let max_width = layers
+            .iter()
+            .map(|l| l.n_in.max(l.n_out))
+            .max()
+            .unwrap_or(0);
+        CompiledNetwork {
+            layers,
+            in_offset: net.input.offset.clone(),
+            in_scale: net.input.scale.clone(),
+            out_offset: net.output.offset.clone(),
+            out_scale: net.output.scale.clone(),
+            max_width,
+            avx2: has_avx2(),
+        }
+    }
+
+    pub fn n_inputs(&self) -> usize {
+        self.in_scale.len()
+    }
+
+    pub fn n_outputs(&self) -> usize {
+        self.out_scale.len()
+    }
+
+    pub fn workspace(&self) -> CompiledWorkspace {
+        let mut acts = vec![vec![0.0; padded(self.n_inputs())]];
+        acts.extend(self.layers.iter().map(|l| vec![0.0; l.n_out]));
+        CompiledWorkspace {
+            acts,
+            delta: vec![0.0; self.n_outputs() * self.max_width],
+            delta_next: vec![0.0; self.n_outputs() * self.max_width],
+        }
+    }
+
+    /// Positions at `q` (raw output units).
+    pub fn forward(&self, ws: &mut CompiledWorkspace, q: &[f64], x: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: the CPU was checked for AVX2 and FMA when the network was compiled.
+            return unsafe { self.forward_avx2(ws, q, x) };
+        }
+        self.forward_impl(ws, q, x)
+    }
+
+    /// Positions and the Jacobian at `q`, `jac` row-major `outputs × inputs`.
+    pub fn jacobian(&self, ws: &mut CompiledWorkspace, q: &[f64], x: &mut [f64], jac: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: as in `forward`.
+            return unsafe { self.jacobian_avx2(ws, q, x, jac) };
+        }
+        self.jacobian_impl(ws, q, x, jac)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn forward_avx2(&self, ws: &mut CompiledWorkspace, q: &[f64], x: &mut [f64]) {
+        self.forward_impl(ws, q, x)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn jacobian_avx2(
+        &self,
+        ws: &mut CompiledWorkspace,
+        q: &[f64],
+        x: &mut [f64],
+        jac: &mut [f64],
+    ) {
+        self.jacobian_impl(ws, q, x, jac)
+    }
+
+    #[inline(always)]
+    fn forward_impl(&self, ws: &mut CompiledWorkspace, q: &[f64], x: &mut [f64]) {
+        for (k, &v) in q.iter().enumerate() {
+            ws.acts[0][k] = (v - self.in_offset[k]) * self.in_scale[k];
+        }
+        for (l, layer) in self.layers.iter().enumerate() {
+            let (lo, hi) = ws.acts.split_at_mut(l + 1);
+            let a_in = &lo[l];
+            let out = &mut hi[0];
+            #[cfg(target_arch = "x86_64")]
+            if self.avx2 {
+                // SAFETY: `avx2` was checked when the network was compiled.
+                unsafe { forward_layer_avx2(layer, a_in, out) };
+            } else {
+                forward_layer(layer, a_in, out);
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            forward_layer(layer, a_in, out);
+            if layer.activation != Activation::Linear {
+                for o in out.iter_mut() {
+                    *o = activate(layer.activation, *o);
+                }
+            }
+        }
+        let a = ws.acts.last().expect("output layer");
+        for (k, v) in x.iter_mut().enumerate() {
+            *v = a[k] * self.out_scale[k] + self.out_offset[k];
+        }
+    }
+
+    #[inline(always)]
+    fn jacobian_impl(&self, ws: &mut CompiledWorkspace, q: &[f64], x: &mut [f64], jac: &mut [f64]) {
+        self.forward_impl(ws, q, x);
+        let no = self.n_outputs();
+        let nl = self.layers.len();
+        // δ at the last pre-activation, one column per output.
+        {
+            let last = &self.layers[nl - 1];
+            let a = &ws.acts[nl];
+            ws.delta[..last.n_out * no]
+                .iter_mut()
+                .for_each(|v| *v = 0.0);
+            for k in 0..no {
+                ws.delta[k * no + k] = last.activation.derivative_from_output(a[k]);
+            }
+        }
+        for l in (0..nl).rev() {
+            let layer = &self.layers[l];
+            let (delta, next) = (&ws.delta[..layer.n_out * no], &mut ws.delta_next);
+            match no {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `avx2` was checked when the network was compiled.
+                3 if self.avx2 => unsafe { backward_layer3_avx2(layer, delta, next) },
+                3 => backward_layer::<3>(layer, delta, next),
+                6 => backward_layer::<6>(layer, delta, next),
+                _ => backward_layer_any(layer, no, delta, next),
+            }
+            if l > 0 {
+                let act = self.layers[l - 1].activation;
+                let a = &ws.acts[l];
+                for (row, av) in ws.delta_next.chunks_exact_mut(no).zip(a) {
+                    let g = act.derivative_from_output(*av);
+                    row.iter_mut().for_each(|v| *v *= g);
+                }
+            }
+            std::mem::swap(&mut ws.delta, &mut ws.delta_next);
+        }
+        let ni = self.n_inputs();
+        for k in 0..no {
+            for i in 0..ni {
+                jac[k * ni + i] = self.out_scale[k] * ws.delta[i * no + k] * self.in_scale[i];
+            }
+        }
+    }
+}
+
+/// `out = W a + b`.
+#[inline(always)]
+fn forward_layer(layer: &CLayer, a_in: &[f64], out: &mut [f64]) {
+    out.copy_from_slice(&layer.bias);
+    for (j, &aj) in a_in.iter().enumerate() {
+        axpy(
+            out,
+            &layer.w_cols[j * layer.n_out..(j + 1) * layer.n_out],
+            aj,
+        );
+    }
+}
+
+/// [`forward_layer`] with AVX2 + FMA intrinsics, four outputs at a time.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn forward_layer_avx2(layer: &CLayer, a_in: &[f64], out: &mut [f64]) {
+    use std::arch::x86_64::*;
+    let (n_in, n_out) = (layer.n_in, layer.n_out);
+    assert!(a_in.len() >= n_in && out.len() >= n_out && layer.bias.len() >= n_out);
+    assert!(layer.w_cols.len() >= n_in * n_out);
+    let w = layer.w_cols.as_ptr();
+    let mut c = 0;
+    // Four independent sums at a time hide the FMA latency.
+    while c + 4 * LANES <= n_out {
+        // SAFETY: c + 16 ≤ n_out and j·n_out + c + 16 ≤ n_in·n_out (asserted).
+        unsafe {
+            let b = layer.bias.as_ptr().add(c);
+            let (mut s0, mut s1, mut s2, mut s3) = (
+                _mm256_loadu_pd(b),
+                _mm256_loadu_pd(b.add(4)),
+                _mm256_loadu_pd(b.add(8)),
+                _mm256_loadu_pd(b.add(12)),
+            );
+            for (j, aj) in a_in[..n_in].iter().enumerate() {
+                let p = w.add(j * n_out + c);
+                let av = _mm256_set1_pd(*aj);
+                s0 = _mm256_fmadd_pd(_mm256_loadu_pd(p), av, s0);
+                s1 = _mm256_fmadd_pd(_mm256_loadu_pd(p.add(4)), av, s1);
+                s2 = _mm256_fmadd_pd(_mm256_loadu_pd(p.add(8)), av, s2);
+                s3 = _mm256_fmadd_pd(_mm256_loadu_pd(p.add(12)), av, s3);
+            }
+            let o = out.as_mut_ptr().add(c);
+            _mm256_storeu_pd(o, s0);
+            _mm256_storeu_pd(o.add(4), s1);
+            _mm256_storeu_pd(o.add(8), s2);
+            _mm256_storeu_pd(o.add(12), s3);
+        }
+        c += 4 * LANES;
+    }
+    while c < n_out {
+        // SAFETY: c + 4 ≤ n_out (padded sizes) and j·n_out + c + 4 ≤ n_in·n_out (asserted).
+        unsafe {
+            let mut acc = _mm256_loadu_pd(layer.bias.as_ptr().add(c));
+            for (j, aj) in a_in[..n_in].iter().enumerate() {
+                let wv = _mm256_loadu_pd(w.add(j * n_out + c));
+                acc = _mm256_fmadd_pd(wv, _mm256_set1_pd(*aj), acc);
+            }
+            _mm256_storeu_pd(out.as_mut_ptr().add(c), acc);
+        }
+        c += LANES;
+    }
+}
+
+/// `next[i, k] = Σ_a delta[a, k] W[a, i]` for NO outputs, four inputs at a time with the sums in
+/// registers.
+#[inline(always)]
+fn backward_layer<const NO: usize>(layer: &CLayer, delta: &[f64], next: &mut [f64]) {
+    let block = layer.n_out * LANES;
+    for (b, panel) in layer.w_panels.chunks_exact(block).enumerate() {
+        let mut acc = [[0.0f64; LANES]; NO];
+        for (w, d) in panel.chunks_exact(LANES).zip(delta.chunks_exact(NO)) {
+            for k in 0..NO {
+                for l in 0..LANES {
+                    acc[k][l] = w[l].mul_add(d[k], acc[k][l]);
+                }
+            }
+        }
+        for l in 0..LANES {
+            for k in 0..NO {
+                next[(b * LANES + l) * NO + k] = acc[k][l];
+            }
+        }
+    }
+}
+
+/// The NO = 3 case with AVX2 + FMA intrinsics (the compiler does not vectorise the portable
+/// form: it keeps twelve scalar sums).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn backward_layer3_avx2(layer: &CLayer, delta: &[f64], next: &mut [f64]) {
+    use std::arch::x86_64::*;
+    let block = layer.n_out * LANES;
+    assert!(delta.len() >= 3 * layer.n_out && next.len() >= 3 * layer.n_in);
+    assert_eq!(layer.w_panels.len(), block * (layer.n_in / LANES));
+    let nb = layer.n_in / LANES;
+    let store = |next: &mut [f64], b: usize, v: [__m256d; 3]| {
+        let mut out = [[0.0f64; LANES]; 3];
+        // SAFETY: each `out[k]` holds four f64.
+        unsafe {
+            for k in 0..3 {
+                _mm256_storeu_pd(out[k].as_mut_ptr(), v[k]);
+            }
+        }
+        for l in 0..LANES {
+            for (k, o) in out.iter().enumerate() {
+                next[(b * LANES + l) * 3 + k] = o[l];
+            }
+        }
+    };
+    let mut b = 0;
+    // Two input blocks at a time: six independent sums hide the FMA latency.
+    while b + 1 < nb {
+        // SAFETY: panels b and b+1 exist (b + 1 < nb); `delta` has 3·n_out values (asserted).
+        unsafe {
+            let p0 = layer.w_panels.as_ptr().add(b * block);
+            let p1 = p0.add(block);
+            let z = _mm256_setzero_pd();
+            let (mut a0, mut a1, mut a2, mut c0, mut c1, mut c2) = (z, z, z, z, z, z);
+            for a in 0..layer.n_out {
+                let w0 = _mm256_loadu_pd(p0.add(a * LANES));
+                let w1 = _mm256_loadu_pd(p1.add(a * LANES));
+                let d = delta.as_ptr().add(3 * a);
+                let (d0, d1, d2) = (
+                    _mm256_broadcast_sd(&*d),
+                    _mm256_broadcast_sd(&*d.add(1)),
+                    _mm256_broadcast_sd(&*d.add(2)),
+                );
+                a0 = _mm256_fmadd_pd(w0, d0, a0);
+                a1 = _mm256_fmadd_pd(w0, d1, a1);
+                a2 = _mm256_fmadd_pd(w0, d2, a2);
+                c0 = _mm256_fmadd_pd(w1, d0, c0);
+                c1 = _mm256_fmadd_pd(w1, d1, c1);
+                c2 = _mm256_fmadd_pd(w1, d2, c2);
+            }
+            store(next, b, [a0, a1, a2]);
+            store(next, b + 1, [c0, c1, c2]);
+        }
+        b += 2;
+    }
+    if b < nb {
+        // SAFETY: panel b exists; `delta` has 3·n_out values (asserted).
+        unsafe {
+            let p0 = layer.w_panels.as_ptr().add(b * block);
+            let z = _mm256_setzero_pd();
+            let (mut a0, mut a1, mut a2) = (z, z, z);
+            for a in 0..layer.n_out {
+                let w0 = _mm256_loadu_pd(p0.add(a * LANES));
+                let d = delta.as_ptr().add(3 * a);
+                a0 = _mm256_fmadd_pd(w0, _mm256_broadcast_sd(&*d), a0);
+                a1 = _mm256_fmadd_pd(w0, _mm256_broadcast_sd(&*d.add(1)), a1);
+                a2 = _mm256_fmadd_pd(w0, _mm256_broadcast_sd(&*d.add(2)), a2);
+            }
+            store(next, b, [a0, a1, a2]);
+        }
+    }
+}
+
+fn backward_layer_any(layer: &CLayer, no: usize, delta: &[f64], next: &mut [f64]) {
+    let block = layer.n_out * LANES;
+    next[..layer.n_in * no].iter_mut().for_each(|v| *v = 0.0);
+    for (b, panel) in layer.w_panels.chunks_exact(block).enumerate() {
+        for (w, d) in panel.chunks_exact(LANES).zip(delta.chunks_exact(no)) {
+            for l in 0..LANES {
+                for k in 0..no {
+                    next[(b * LANES + l) * no + k] += w[l] * d[k];
+                }
+            }
+        }
+    }
+}
+
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
