@@ -334,7 +334,7 @@ fn network_jacobian_equals_finite_differences() {
     let model = icub();
     for knowledge in [
         Knowledge::Exact,
-        Knowledge::Schema(shipped::load("icub-right_arm_torso").unwrap()),
+        Knowledge::Schema(Box::new(shipped::load("icub-right_arm_torso").unwrap())),
     ] {
         let net = preset::icub(
             &model,
@@ -371,7 +371,7 @@ fn network_jacobian_equals_finite_differences() {
 #[test]
 fn learnt_schema_reaches_the_true_target_in_the_workspace() {
     let schema = shipped::load("icub-right_arm_torso").unwrap();
-    let net = right_arm(&Knowledge::Schema(schema), true);
+    let net = right_arm(&Knowledge::Schema(Box::new(schema)), true);
     let q0 = preset::icub_start(&net);
     let mut r = rng(9);
     let mut relax = Relaxation::new(&net);
@@ -381,9 +381,11 @@ fn learnt_schema_reaches_the_true_target_in_the_workspace() {
         let q = random_posture(&net, &mut r);
         let t = true_palm(&q);
         // The training box (mm).
-        if !(t[0] > -440.0 && t[0] < -165.0 && t[1] > -50.0 && t[1] < 150.0)
-            || !(t[2] > -37.0 && t[2] < 83.0)
-        {
+        let inside = [(-440.0, -165.0), (-50.0, 150.0), (-37.0, 83.0)]
+            .iter()
+            .zip(t)
+            .all(|((lo, hi), v)| v > *lo && v < *hi);
+        if !inside {
             continue;
         }
         let s = relax

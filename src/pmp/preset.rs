@@ -36,7 +36,7 @@ impl Arms {
 pub enum Knowledge {
     Exact,
     /// A schema of one arm + torso (either side); the other side uses it by the mirror rule.
-    Schema(Schema),
+    Schema(Box<Schema>),
 }
 
 pub const ICUB_TORSO: [&str; 3] = ["torso_pitch", "torso_roll", "torso_yaw"];
@@ -126,7 +126,7 @@ pub fn icub(
                     BodyMap::Learnt(LearntMap::from_schema(schema)?)
                 } else {
                     BodyMap::Learnt(LearntMap::mirrored(&MirroredSchema::icub_other_arm(
-                        schema.clone(),
+                        (**schema).clone(),
                     )?)?)
                 }
             }
