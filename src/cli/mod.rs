@@ -4,6 +4,7 @@ mod babble;
 mod demo;
 mod eval_schema;
 mod fk;
+mod reach;
 mod report;
 mod robot;
 mod robots;
@@ -37,6 +38,8 @@ pub enum Command {
     Train(train::Args),
     /// Accuracy of a schema against the true kinematics on fresh samples.
     EvalSchema(eval_schema::Args),
+    /// Reach: relax the body (learnt schema or exact kinematics) to one target or a CSV of targets.
+    Reach(reach::Args),
     /// Regenerate the paper's tables and figures (Markdown + CSV + SVG).
     Report(report::Args),
     /// The main demo on the built-in iCub (no download, no file to prepare).
@@ -50,6 +53,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Babble(a) => babble::run(a),
         Command::Train(a) => train::run(a),
         Command::EvalSchema(a) => eval_schema::run(a),
+        Command::Reach(a) => reach::run(a),
         Command::Report(a) => report::run(a),
         Command::Demo(a) => demo::run(a),
     }

@@ -9,6 +9,7 @@
 //! - [`timebase`]: the minimum-jerk and neural time base generators;
 //! - [`relax`]: the integration to equilibrium.
 
+pub mod batch;
 pub mod body;
 pub mod field;
 pub mod network;

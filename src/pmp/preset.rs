@@ -171,3 +171,54 @@ pub fn icub_start(net: &PmpNetwork) -> Vec<f64> {
         })
         .collect()
 }
+
+/// A body to relax through and its exact twin (same joints and points), which judges the result:
+/// for a learnt body the twin gives the true position the final posture puts the hand at.
+#[derive(Debug, Clone)]
+pub struct Twin {
+    pub body: PmpNetwork,
+    pub truth: PmpNetwork,
+}
+
+/// [`icub`] and its exact twin.
+pub fn icub_twin(
+    model: &Arc<Model>,
+    arms: Arms,
+    knowledge: &Knowledge,
+    admittance: IcubAdmittance,
+    torso_on: bool,
+    exact_points: &[&str],
+) -> Result<Twin> {
+    let body = icub(model, arms, knowledge, admittance, torso_on, exact_points)?;
+    let pts: Vec<&str> = body.points.iter().map(String::as_str).collect();
+    let truth = icub(model, arms, &Knowledge::Exact, admittance, torso_on, &pts)?;
+    Ok(Twin { body, truth })
+}
+
+/// [`single_chain`] and its exact twin (the chain with the schema's points).
+pub fn chain_twin(chain: &Chain, knowledge: &Knowledge) -> Result<Twin> {
+    let chain = match knowledge {
+        Knowledge::Schema(s) => {
+            let pts = s.points();
+            let pts: Vec<&str> = pts.iter().map(String::as_str).collect();
+            chain.with_points(&pts)?
+        }
+        Knowledge::Exact => chain.clone(),
+    };
+    Ok(Twin {
+        body: single_chain(&chain, knowledge, 1.0)?,
+        truth: single_chain(&chain, &Knowledge::Exact, 1.0)?,
+    })
+}
+
+impl Twin {
+    /// True positions (mm) of the named points at posture `q`, three per point.
+    pub fn true_positions(&self, q: &[f64], points: &[usize]) -> Result<Vec<f64>> {
+        let mut ws = self.truth.workspace();
+        self.truth.positions(&mut ws, q)?;
+        Ok(points
+            .iter()
+            .flat_map(|&p| ws.x[3 * p..3 * p + 3].to_vec())
+            .collect())
+    }
+}

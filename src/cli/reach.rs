@@ -1,0 +1,660 @@
+//! `bodyschema reach`: relax the body to one target or to every target of a CSV file.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use bodyschema::pmp::batch::{BatchParams, Goal, ReachResult, reach_all};
+use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use bodyschema::pmp::*;
+use bodyschema::report::{Csv, plot};
+use bodyschema::schema::{Schema, shipped};
+
+use super::robot::RobotArgs;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Robot (default icub); for the iCub, --arm picks the chains.
+    #[command(flatten)]
+    pub robot: RobotArgs,
+    /// Relax through this learnt schema (safetensors).
+    #[arg(long, value_name = "FILE", conflicts_with = "exact")]
+    pub schema: Option<PathBuf>,
+    /// Relax through the exact kinematics instead of a learnt schema. Default for robots without
+    /// a shipped schema; the iCub's default is its shipped right arm + torso schema.
+    #[arg(long)]
+    pub exact: bool,
+    /// iCub: right, left or both (two goals, the torso shared).
+    #[arg(long, default_value = "right")]
+    pub arm: String,
+    /// iCub: freeze the torso (the arm alone reaches).
+    #[arg(long)]
+    pub no_torso: bool,
+    /// One target (mm, root frame): x,y,z. With --arm both, the right hand's.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "MM"
+    )]
+    pub target: Vec<f64>,
+    /// With --arm both: the left hand's target (mm).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "MM"
+    )]
+    pub target_left: Vec<f64>,
+    /// A CSV file of targets, one row each, with a header: x,y,z, or <point>_x,<point>_y,
+    /// <point>_z for every goal point (two hands: r_palm_x,...,l_palm_z).
+    #[arg(long, value_name = "FILE", conflicts_with = "target")]
+    pub targets: Option<PathBuf>,
+    /// Hand approach: a second attractor on the wrist, above the palm target ("above") or beside
+    /// it ("side"). Needs the wrist point (exact body, or a schema learnt with it).
+    #[arg(long, value_name = "above|side")]
+    pub approach: Option<String>,
+    /// Duration of the motion (s).
+    #[arg(long, default_value_t = 1.0)]
+    pub tau: f64,
+    /// Integration steps over the motion.
+    #[arg(long, default_value_t = 8)]
+    pub steps: usize,
+    /// Imagined restarts (random start postures, seeded) tried while a goal is not reached.
+    #[arg(long, default_value_t = 3)]
+    pub restarts: usize,
+    /// Start posture (deg, one value per joint); default: the robot's start posture.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "DEG"
+    )]
+    pub start: Vec<f64>,
+    /// Reached when the body model's residual is at most this (mm).
+    #[arg(long, default_value_t = 1.0)]
+    pub tolerance_mm: f64,
+    /// Results CSV (default: standard output).
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    /// Single reach: write the trajectory (.csv or .json).
+    #[arg(long, value_name = "FILE")]
+    pub trajectory: Option<PathBuf>,
+    /// Single reach: plot the hand path and the joints over time (SVG).
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
+    /// Samples of the recorded trajectory (integration steps of a single reach written out).
+    #[arg(long, default_value_t = 100)]
+    pub trajectory_steps: usize,
+}
+
+/// What `reach` relaxes: the body, its exact twin, the goal points and the start posture.
+pub struct Setup {
+    pub twin: Twin,
+    pub points: Vec<String>,
+    pub q0: Vec<f64>,
+    pub learnt: bool,
+}
+
+pub fn setup(a: &Args) -> anyhow::Result<Setup> {
+    let mut robot = a.robot.clone();
+    if robot.robot.is_none() && robot.urdf.is_none() {
+        robot.robot = Some("icub".into());
+    }
+    let model = robot.model()?;
+    let is_icub = model.name.starts_with("icub") && robot.urdf.is_none();
+    let knowledge = if a.exact {
+        Knowledge::Exact
+    } else if let Some(f) = &a.schema {
+        Knowledge::Schema(Box::new(Schema::load(f)?))
+    } else if is_icub {
+        Knowledge::Schema(Box::new(shipped::load("icub-right_arm_torso")?))
+    } else {
+        bail!(
+            "robot '{}' has no shipped schema: give --schema FILE (see `bodyschema train`) or \
+             --exact",
+            model.name
+        )
+    };
+    let wants_wrist = a.approach.is_some();
+    let (twin, points) = if is_icub && robot.chain.is_none() {
+        let arms = Arms::parse(&a.arm)?;
+        let sides: &[char] = match arms {
+            Arms::Right => &['r'],
+            Arms::Left => &['l'],
+            Arms::Both => &['r', 'l'],
+        };
+        let mut exact_pts = Vec::new();
+        for s in sides {
+            exact_pts.push(format!("{s}_palm"));
+            if wants_wrist {
+                exact_pts.push(format!("{s}_wrist"));
+            }
+        }
+        let ep: Vec<&str> = exact_pts.iter().map(String::as_str).collect();
+        let twin = preset::icub_twin(
+            &model,
+            arms,
+            &knowledge,
+            IcubAdmittance::default(),
+            !a.no_torso,
+            &ep,
+        )?;
+        let palms: Vec<String> = sides.iter().map(|s| format!("{s}_palm")).collect();
+        (twin, palms)
+    } else {
+        if a.arm != "right" || a.no_torso {
+            bail!("--arm and --no-torso choose the iCub's chains; for other robots use --chain");
+        }
+        let chain = robot.chain()?;
+        let twin = preset::chain_twin(&chain, &knowledge)?;
+        let first = twin.body.points[0].clone();
+        (twin, vec![first])
+    };
+    if wants_wrist {
+        for p in &points {
+            let w = p.replace("_palm", "_wrist");
+            if !twin.body.points.contains(&w) {
+                bail!(
+                    "--approach needs the wrist point '{w}', which the body does not give (its \
+                     points: {}); use --exact or a schema learnt with --points {p},{w}",
+                    twin.body.points.join(", ")
+                );
+            }
+        }
+    }
+    let q0 = if a.start.is_empty() {
+        if is_icub {
+            preset::icub_start(&twin.body)
+        } else {
+            twin.body
+                .limits
+                .iter()
+                .zip(&twin.body.joints)
+                .map(|(l, j)| {
+                    let idx = model.joint_index(j).expect("joint of the model");
+                    let h = model.joints[idx].home;
+                    if l.contains(h) { h } else { l.mid() }
+                })
+                .collect()
+        }
+    } else {
+        a.start.iter().map(|d| d.to_radians()).collect()
+    };
+    twin.body.check_posture(&q0).context("--start")?;
+    Ok(Setup {
+        learnt: !matches!(knowledge, Knowledge::Exact),
+        twin,
+        points,
+        q0,
+    })
+}
+
+fn parse_target(v: &[f64], flag: &str) -> anyhow::Result<[f64; 3]> {
+    if v.len() != 3 {
+        bail!("{flag} takes x,y,z in mm (3 values), got {}", v.len());
+    }
+    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+        bail!("{flag}: {x} is not a finite number");
+    }
+    Ok([v[0], v[1], v[2]])
+}
+
+/// Reads a targets CSV: header, then one row per goal.
+pub fn read_targets(path: &Path, points: &[String]) -> anyhow::Result<Vec<Goal>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines
+        .next()
+        .with_context(|| format!("{}: empty file (a header is needed)", path.display()))?;
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let find = |name: &str| cols.iter().position(|c| *c == name);
+    let mut idx = Vec::new();
+    for p in points {
+        for ax in ["x", "y", "z"] {
+            let named = format!("{p}_{ax}");
+            let i = find(&named)
+                .or_else(|| if points.len() == 1 { find(ax) } else { None })
+                .with_context(|| {
+                    format!(
+                        "{}: no column '{named}'{} in the header [{}]",
+                        path.display(),
+                        if points.len() == 1 {
+                            format!(" or '{ax}'")
+                        } else {
+                            String::new()
+                        },
+                        cols.join(", ")
+                    )
+                })?;
+            idx.push(i);
+        }
+    }
+    let mut goals = Vec::new();
+    for (n, line) in lines {
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        let mut targets = Vec::new();
+        for (p, chunk) in points.iter().zip(idx.chunks(3)) {
+            let mut t = [0.0; 3];
+            for (k, &c) in chunk.iter().enumerate() {
+                let cell = cells.get(c).with_context(|| {
+                    format!(
+                        "{}, line {}: only {} cells",
+                        path.display(),
+                        n + 1,
+                        cells.len()
+                    )
+                })?;
+                let v: f64 = cell.parse().ok().filter(|v: &f64| v.is_finite()).with_context(|| {
+                    format!(
+                        "{}, line {}, column '{}': '{cell}' is not a finite number (mm) for {p}",
+                        path.display(),
+                        n + 1,
+                        cols[c]
+                    )
+                })?;
+                t[k] = v;
+            }
+            targets.push(t);
+        }
+        goals.push(Goal { targets });
+    }
+    if goals.is_empty() {
+        bail!("{}: no target rows", path.display());
+    }
+    Ok(goals)
+}
+
+/// The wrist attractor's target for an approach direction: the palm target displaced by the
+/// palm–wrist distance of the start posture.
+fn approach_offset(kind: &str, palm: &str, d: f64) -> anyhow::Result<[f64; 3]> {
+    let left = palm.starts_with("l_");
+    match kind {
+        "above" => Ok([0.0, 0.0, d]),
+        // Beside the palm, outward: the iCub root frame's y points to the robot's right.
+        "side" => Ok([0.0, if left { -d } else { d }, 0.0]),
+        other => bail!("--approach '{other}' is not one of above, side"),
+    }
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let s = setup(&a)?;
+    let net = &s.twin.body;
+    let mut goals = if let Some(f) = &a.targets {
+        read_targets(f, &s.points)?
+    } else if !a.target.is_empty() {
+        let mut t = vec![parse_target(&a.target, "--target")?];
+        if s.points.len() == 2 {
+            if a.target_left.is_empty() {
+                bail!("--arm both needs --target-left x,y,z as well");
+            }
+            t.push(parse_target(&a.target_left, "--target-left")?);
+        }
+        vec![Goal { targets: t }]
+    } else {
+        bail!("give --target x,y,z (mm) or --targets FILE.csv");
+    };
+    let mut points = s.points.clone();
+    if let Some(kind) = &a.approach {
+        // Wrist targets from the start posture's palm–wrist distance.
+        let mut ws = s.twin.truth.workspace();
+        s.twin.truth.positions(&mut ws, &s.q0)?;
+        let mut offsets = Vec::new();
+        for p in &s.points {
+            let w = p.replace("_palm", "_wrist");
+            let (ip, iw) = (net.point_index(p)?, net.point_index(&w)?);
+            let d = (0..3)
+                .map(|k| (ws.x[3 * ip + k] - ws.x[3 * iw + k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            offsets.push(approach_offset(kind, p, d)?);
+            points.push(w);
+        }
+        for g in &mut goals {
+            let extra: Vec<[f64; 3]> = g
+                .targets
+                .iter()
+                .zip(&offsets)
+                .map(|(t, o)| [t[0] + o[0], t[1] + o[1], t[2] + o[2]])
+                .collect();
+            g.targets.extend(extra);
+        }
+    }
+    let relax = RelaxParams {
+        time_base: TimeBase::minimum_jerk(a.tau)?,
+        steps: a.steps,
+        reach_tolerance_mm: a.tolerance_mm,
+        ..Default::default()
+    };
+    let params = BatchParams {
+        relax: relax.clone(),
+        points: points.clone(),
+        stiffness: Stiffness::Isotropic(1.0),
+        joint_field: JointField::default(),
+        restarts: net.random_postures(a.restarts, 1),
+    };
+    let results = reach_all(net, &goals, &s.q0, &params)?;
+    let point_idx: Vec<usize> = points
+        .iter()
+        .map(|p| net.point_index(p))
+        .collect::<bodyschema::Result<_>>()?;
+    let csv = results_csv(&s, &points, &point_idx, &goals, &results)?;
+    match &a.out {
+        Some(f) => {
+            bodyschema::io::write_atomic(f, csv.as_bytes())?;
+            let reached = results
+                .iter()
+                .filter(|r| r.verdict == Verdict::Reached)
+                .count();
+            eprintln!(
+                "{} targets: {} reached (model residual ≤ {} mm); results in {}",
+                results.len(),
+                reached,
+                a.tolerance_mm,
+                f.display()
+            );
+        }
+        None if goals.len() == 1 => print_single(&s, &points, &point_idx, &goals[0], &results[0])?,
+        None => print!("{csv}"),
+    }
+    if a.trajectory.is_some() || a.plot.is_some() {
+        if goals.len() != 1 {
+            bail!("--trajectory and --plot are for a single target");
+        }
+        let attractors = points
+            .iter()
+            .zip(&goals[0].targets)
+            .map(|(p, t)| Attractor::new(net, p, *t, Stiffness::Isotropic(1.0)))
+            .collect::<bodyschema::Result<Vec<_>>>()?;
+        let fields = Fields {
+            attractors,
+            joint: JointField::default(),
+        };
+        let mut rp = relax.clone();
+        rp.steps = a.trajectory_steps;
+        let mut traj = Trajectory::default();
+        // The recorded run starts where the reported one did (a restart's posture if one won).
+        let start = if results[0].restarts > 0 {
+            best_start(net, &fields, &s.q0, &rp, &params.restarts)?
+        } else {
+            s.q0.clone()
+        };
+        Relaxation::new(net).relax(&fields, &start, &rp, Some(&mut traj))?;
+        if let Some(f) = &a.trajectory {
+            write_trajectory(f, net, &traj)?;
+            eprintln!("trajectory: {}", f.display());
+        }
+        if let Some(f) = &a.plot {
+            plot_trajectory(f, net, &traj, &point_idx[..s.points.len()])?;
+            eprintln!("plot: {}", f.display());
+        }
+    }
+    Ok(())
+}
+
+fn best_start(
+    net: &PmpNetwork,
+    fields: &Fields,
+    q0: &[f64],
+    params: &RelaxParams,
+    restarts: &[Vec<f64>],
+) -> anyhow::Result<Vec<f64>> {
+    let mut relax = Relaxation::new(net);
+    let mut best = (
+        relax.relax(fields, q0, params, None)?.residual_mm,
+        q0.to_vec(),
+    );
+    for r in restarts {
+        if best.0 <= params.reach_tolerance_mm {
+            break;
+        }
+        let s = relax.relax(fields, r, params, None)?;
+        if s.residual_mm < best.0 {
+            best = (s.residual_mm, r.clone());
+        }
+    }
+    Ok(best.1)
+}
+
+fn results_csv(
+    s: &Setup,
+    points: &[String],
+    point_idx: &[usize],
+    goals: &[Goal],
+    results: &[ReachResult],
+) -> anyhow::Result<String> {
+    let net = &s.twin.body;
+    let mut header: Vec<String> = vec!["target".into()];
+    for p in points {
+        for ax in ["x", "y", "z"] {
+            header.push(format!("{p}_target_{ax}_mm"));
+        }
+    }
+    for j in &net.joints {
+        header.push(format!("{j}_deg"));
+    }
+    for p in points {
+        for ax in ["x", "y", "z"] {
+            header.push(format!("{p}_reached_{ax}_mm"));
+        }
+    }
+    for p in points {
+        header.push(format!("{p}_true_error_mm"));
+    }
+    for h in ["residual_mm", "verdict", "steps", "restarts", "time_us"] {
+        header.push(h.into());
+    }
+    let hs: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut csv = Csv::new(&hs);
+    for (i, (g, r)) in goals.iter().zip(results).enumerate() {
+        let truth = s.twin.true_positions(&r.q, point_idx)?;
+        let mut row = vec![i.to_string()];
+        row.extend(g.targets.iter().flatten().map(|v| format!("{v:.4}")));
+        row.extend(r.q.iter().map(|v| format!("{:.5}", v.to_degrees())));
+        row.extend(r.reached.iter().map(|v| format!("{v:.4}")));
+        for (k, t) in g.targets.iter().enumerate() {
+            let d = (0..3)
+                .map(|a| (truth[3 * k + a] - t[a]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            row.push(format!("{d:.4}"));
+        }
+        row.push(format!("{:.4}", r.residual_mm));
+        row.push(
+            match r.verdict {
+                Verdict::Reached => "reached",
+                Verdict::OutOfReach { .. } => "out_of_reach",
+            }
+            .into(),
+        );
+        row.push(r.steps.to_string());
+        row.push(r.restarts.to_string());
+        row.push(format!("{:.1}", r.time_us));
+        csv.row(&row);
+    }
+    Ok(csv.finish())
+}
+
+fn print_single(
+    s: &Setup,
+    points: &[String],
+    point_idx: &[usize],
+    g: &Goal,
+    r: &ReachResult,
+) -> anyhow::Result<()> {
+    let net = &s.twin.body;
+    let truth = s.twin.true_positions(&r.q, point_idx)?;
+    match r.verdict {
+        Verdict::Reached => println!("reached (body model residual {:.4} mm)", r.residual_mm),
+        Verdict::OutOfReach { residual_mm } => {
+            println!("out of reach: the body's best is {residual_mm:.2} mm from the goal (model)")
+        }
+    }
+    for (k, p) in points.iter().enumerate() {
+        let t = g.targets[k];
+        let m = &r.reached[3 * k..3 * k + 3];
+        let tr = &truth[3 * k..3 * k + 3];
+        let d = (0..3).map(|a| (tr[a] - t[a]).powi(2)).sum::<f64>().sqrt();
+        println!(
+            "  {p}: target ({:.2}, {:.2}, {:.2}) mm, {} ({:.2}, {:.2}, {:.2}){}",
+            t[0],
+            t[1],
+            t[2],
+            if s.learnt { "schema" } else { "reached" },
+            m[0],
+            m[1],
+            m[2],
+            if s.learnt {
+                format!(
+                    ", true ({:.2}, {:.2}, {:.2}): {d:.3} mm from the target",
+                    tr[0], tr[1], tr[2]
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
+    println!("  final joints (deg):");
+    for (j, v) in net.joints.iter().zip(&r.q) {
+        println!("    {j:<18} {:9.3}", v.to_degrees());
+    }
+    println!(
+        "  {} steps, {} imagined restarts, {:.1} µs",
+        r.steps, r.restarts, r.time_us
+    );
+    Ok(())
+}
+
+pub fn write_trajectory(path: &Path, net: &PmpNetwork, traj: &Trajectory) -> anyhow::Result<()> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    let text = match ext {
+        "json" => {
+            let samples: Vec<serde_json::Value> = (0..traj.len())
+                .map(|i| {
+                    let pts: serde_json::Map<String, serde_json::Value> = net
+                        .points
+                        .iter()
+                        .enumerate()
+                        .map(|(p, name)| (name.clone(), serde_json::json!(traj.point_at(i, p))))
+                        .collect();
+                    serde_json::json!({
+                        "t": traj.t[i],
+                        "q_rad": traj.q_at(i),
+                        "points_mm": pts,
+                    })
+                })
+                .collect();
+            serde_json::to_string_pretty(&serde_json::json!({
+                "format": "bodyschema-trajectory/1",
+                "joints": net.joints,
+                "points": net.points,
+                "samples": samples,
+            }))?
+        }
+        "csv" => {
+            let mut header = vec!["t_s".to_string()];
+            header.extend(net.joints.iter().map(|j| format!("{j}_rad")));
+            for p in &net.points {
+                for ax in ["x", "y", "z"] {
+                    header.push(format!("{p}_{ax}_mm"));
+                }
+            }
+            let hs: Vec<&str> = header.iter().map(String::as_str).collect();
+            let mut csv = Csv::new(&hs);
+            for i in 0..traj.len() {
+                let mut row = vec![format!("{:.6}", traj.t[i])];
+                row.extend(traj.q_at(i).iter().map(|v| format!("{v:.7}")));
+                for p in 0..net.n_points() {
+                    row.extend(traj.point_at(i, p).iter().map(|v| format!("{v:.4}")));
+                }
+                csv.row(&row);
+            }
+            csv.finish()
+        }
+        other => bail!(
+            "--trajectory {}: extension '{other}' is not csv or json",
+            path.display()
+        ),
+    };
+    bodyschema::io::write_atomic(path, text.as_bytes())?;
+    Ok(())
+}
+
+/// Hand path (x–y and x–z views) and joints over time, as three SVGs: `FILE`, `FILE` with
+/// `-joints` and `-xyz` before the extension.
+pub fn plot_trajectory(
+    path: &Path,
+    net: &PmpNetwork,
+    traj: &Trajectory,
+    points: &[usize],
+) -> anyhow::Result<()> {
+    let mut series = Vec::new();
+    for &p in points {
+        let xy: Vec<(f64, f64)> = (0..traj.len())
+            .map(|i| {
+                let v = traj.point_at(i, p);
+                (v[0], v[1])
+            })
+            .collect();
+        let xz: Vec<(f64, f64)> = (0..traj.len())
+            .map(|i| {
+                let v = traj.point_at(i, p);
+                (v[0], v[2])
+            })
+            .collect();
+        series.push((format!("{} (x, y)", net.points[p]), xy));
+        series.push((format!("{} (x, z)", net.points[p]), xz));
+    }
+    let s: Vec<(&str, Vec<(f64, f64)>)> = series
+        .iter()
+        .map(|(n, v)| (n.as_str(), v.clone()))
+        .collect();
+    plot::lines(path, "hand path", "x (mm)", "y or z (mm)", &s, false)?;
+    let with = |suffix: &str| {
+        let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("plot");
+        path.with_file_name(format!("{stem}-{suffix}.svg"))
+    };
+    let joints: Vec<(String, Vec<(f64, f64)>)> = net
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(j, name)| {
+            (
+                name.clone(),
+                (0..traj.len())
+                    .map(|i| (traj.t[i], traj.q_at(i)[j].to_degrees()))
+                    .collect(),
+            )
+        })
+        .collect();
+    let js: Vec<(&str, Vec<(f64, f64)>)> = joints
+        .iter()
+        .map(|(n, v)| (n.as_str(), v.clone()))
+        .collect();
+    plot::lines(&with("joints"), "joint angles", "t (s)", "deg", &js, false)?;
+    let mut xyz = Vec::new();
+    for &p in points {
+        for (k, ax) in ["x", "y", "z"].iter().enumerate() {
+            xyz.push((
+                format!("{} {ax}", net.points[p]),
+                (0..traj.len())
+                    .map(|i| (traj.t[i], traj.point_at(i, p)[k]))
+                    .collect::<Vec<_>>(),
+            ));
+        }
+    }
+    let xs: Vec<(&str, Vec<(f64, f64)>)> =
+        xyz.iter().map(|(n, v)| (n.as_str(), v.clone())).collect();
+    plot::lines(
+        &with("xyz"),
+        "hand position over time",
+        "t (s)",
+        "mm",
+        &xs,
+        false,
+    )?;
+    Ok(())
+}
