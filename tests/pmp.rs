@@ -70,7 +70,11 @@ fn compiled_network_equals_the_network_and_finite_differences() {
         ),
         (vec![5, 9, 6], vec![Activation::Tanh, Activation::Tanh]),
     ] {
-        let net = Network::new(&sizes, &acts, 3).unwrap();
+        let mut net = Network::new(&sizes, &acts, 3).unwrap();
+        if sizes[0] == 5 {
+            // Pre-activations far into tanh's tails (|h| up to ~40) and across 0.
+            net.layers[0].weights *= 25.0;
+        }
         let c = CompiledNetwork::new(&net);
         let (ni, no) = (sizes[0], *sizes.last().unwrap());
         let mut ws = c.workspace();

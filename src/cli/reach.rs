@@ -6,7 +6,8 @@ use anyhow::{Context, bail};
 use bodyschema::pmp::batch::{BatchParams, Goal, ReachResult, reach_all};
 use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
 use bodyschema::pmp::*;
-use bodyschema::report::{Csv, plot};
+use bodyschema::report::Csv;
+use bodyschema::report::reach_tables;
 use bodyschema::schema::{Schema, shipped};
 
 use super::robot::RobotArgs;
@@ -57,10 +58,10 @@ pub struct Args {
     #[arg(long, default_value_t = 1.0)]
     pub tau: f64,
     /// Integration steps over the motion.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 4)]
     pub steps: usize,
     /// Imagined restarts (random start postures, seeded) tried while a goal is not reached.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 10)]
     pub restarts: usize,
     /// Start posture (deg, one value per joint); default: the robot's start posture.
     #[arg(
@@ -388,7 +389,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             eprintln!("trajectory: {}", f.display());
         }
         if let Some(f) = &a.plot {
-            plot_trajectory(f, net, &traj, &point_idx[..s.points.len()])?;
+            reach_tables::trajectory_plots(f, net, &traj, &point_idx[..s.points.len()], "reach")?;
             eprintln!("plot: {}", f.display());
         }
     }
@@ -554,107 +555,12 @@ pub fn write_trajectory(path: &Path, net: &PmpNetwork, traj: &Trajectory) -> any
                 "samples": samples,
             }))?
         }
-        "csv" => {
-            let mut header = vec!["t_s".to_string()];
-            header.extend(net.joints.iter().map(|j| format!("{j}_rad")));
-            for p in &net.points {
-                for ax in ["x", "y", "z"] {
-                    header.push(format!("{p}_{ax}_mm"));
-                }
-            }
-            let hs: Vec<&str> = header.iter().map(String::as_str).collect();
-            let mut csv = Csv::new(&hs);
-            for i in 0..traj.len() {
-                let mut row = vec![format!("{:.6}", traj.t[i])];
-                row.extend(traj.q_at(i).iter().map(|v| format!("{v:.7}")));
-                for p in 0..net.n_points() {
-                    row.extend(traj.point_at(i, p).iter().map(|v| format!("{v:.4}")));
-                }
-                csv.row(&row);
-            }
-            csv.finish()
-        }
+        "csv" => reach_tables::trajectory_csv(net, traj),
         other => bail!(
             "--trajectory {}: extension '{other}' is not csv or json",
             path.display()
         ),
     };
     bodyschema::io::write_atomic(path, text.as_bytes())?;
-    Ok(())
-}
-
-/// Hand path (x–y and x–z views) and joints over time, as three SVGs: `FILE`, `FILE` with
-/// `-joints` and `-xyz` before the extension.
-pub fn plot_trajectory(
-    path: &Path,
-    net: &PmpNetwork,
-    traj: &Trajectory,
-    points: &[usize],
-) -> anyhow::Result<()> {
-    let mut series = Vec::new();
-    for &p in points {
-        let xy: Vec<(f64, f64)> = (0..traj.len())
-            .map(|i| {
-                let v = traj.point_at(i, p);
-                (v[0], v[1])
-            })
-            .collect();
-        let xz: Vec<(f64, f64)> = (0..traj.len())
-            .map(|i| {
-                let v = traj.point_at(i, p);
-                (v[0], v[2])
-            })
-            .collect();
-        series.push((format!("{} (x, y)", net.points[p]), xy));
-        series.push((format!("{} (x, z)", net.points[p]), xz));
-    }
-    let s: Vec<(&str, Vec<(f64, f64)>)> = series
-        .iter()
-        .map(|(n, v)| (n.as_str(), v.clone()))
-        .collect();
-    plot::lines(path, "hand path", "x (mm)", "y or z (mm)", &s, false)?;
-    let with = |suffix: &str| {
-        let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("plot");
-        path.with_file_name(format!("{stem}-{suffix}.svg"))
-    };
-    let joints: Vec<(String, Vec<(f64, f64)>)> = net
-        .joints
-        .iter()
-        .enumerate()
-        .map(|(j, name)| {
-            (
-                name.clone(),
-                (0..traj.len())
-                    .map(|i| (traj.t[i], traj.q_at(i)[j].to_degrees()))
-                    .collect(),
-            )
-        })
-        .collect();
-    let js: Vec<(&str, Vec<(f64, f64)>)> = joints
-        .iter()
-        .map(|(n, v)| (n.as_str(), v.clone()))
-        .collect();
-    plot::lines(&with("joints"), "joint angles", "t (s)", "deg", &js, false)?;
-    let mut xyz = Vec::new();
-    for &p in points {
-        for (k, ax) in ["x", "y", "z"].iter().enumerate() {
-            xyz.push((
-                format!("{} {ax}", net.points[p]),
-                (0..traj.len())
-                    .map(|i| (traj.t[i], traj.point_at(i, p)[k]))
-                    .collect::<Vec<_>>(),
-            ));
-        }
-    }
-    let xs: Vec<(&str, Vec<(f64, f64)>)> =
-        xyz.iter().map(|(n, v)| (n.as_str(), v.clone())).collect();
-    plot::lines(
-        &with("xyz"),
-        "hand position over time",
-        "t (s)",
-        "mm",
-        &xs,
-        false,
-    )?;
     Ok(())
 }

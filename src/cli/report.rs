@@ -2,11 +2,14 @@ use std::path::PathBuf;
 
 use anyhow::bail;
 use bodyschema::report::ReportDir;
+use bodyschema::report::reach_tables::{self, ReachReportConfig};
 use bodyschema::report::schema_tables::{self, SchemaReportConfig};
+use bodyschema::schema::{Schema, shipped};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// table1 (five draws, with Fig. 4) or table2 (training-set sizes).
+    /// table1 (five draws, with Fig. 4), table2 (training-set sizes), or table3 (reaching:
+    /// Table 3, the whole joint range, timing; for the iCub also Figs. 5 and 7).
     pub which: String,
     /// icub (the paper's 10-DoF arm + torso) or staubli-tx90l.
     #[arg(long, default_value = "icub")]
@@ -26,9 +29,18 @@ pub struct Args {
     /// Small sizes (seconds), to check the pipeline.
     #[arg(long)]
     pub quick: bool,
+    /// table3: the learnt schema to reach with (default for the iCub: the shipped one).
+    #[arg(long, value_name = "FILE")]
+    pub schema: Option<PathBuf>,
+    /// table3: targets per set (default 24,000).
+    #[arg(long)]
+    pub targets: Option<usize>,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    if a.which == "table3" {
+        return table3(a);
+    }
     let mut cfg = match a.robot.as_str() {
         "icub" => SchemaReportConfig::icub(),
         "staubli-tx90l" => SchemaReportConfig::tx90l(),
@@ -56,8 +68,36 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "table2" => {
             schema_tables::table2(&cfg, &dir, &command, &mut log)?;
         }
-        w => bail!("unknown report '{w}' (table1, table2)"),
+        w => bail!("unknown report '{w}' (table1, table2, table3)"),
     }
+    println!("wrote {}", dir.dir.display());
+    Ok(())
+}
+
+fn table3(a: Args) -> anyhow::Result<()> {
+    let mut cfg = match a.robot.as_str() {
+        "icub" => ReachReportConfig::icub(),
+        "staubli-tx90l" => ReachReportConfig::tx90l(),
+        r => bail!("no reaching report for robot '{r}' (icub, staubli-tx90l)"),
+    };
+    if a.quick {
+        cfg = cfg.quick();
+    }
+    if let Some(n) = a.targets {
+        cfg.targets = n;
+    }
+    let schema = match (&a.schema, a.robot.as_str()) {
+        (Some(f), _) => Schema::load(f)?,
+        (None, "icub") => shipped::load("icub-right_arm_torso")?,
+        (None, r) => bail!(
+            "table3 for '{r}' needs --schema FILE (e.g. reports/schema-{r}/best.safetensors from \
+             `bodyschema report table1 --robot {r}`)"
+        ),
+    };
+    let dir = ReportDir::create(&a.out.join(format!("reach-{}", a.robot)))?;
+    let command = super::command_line();
+    let mut log = |s: &str| eprintln!("{s}");
+    reach_tables::reach_report(&cfg, &schema, &dir, &command, &mut log)?;
     println!("wrote {}", dir.dir.display());
     Ok(())
 }

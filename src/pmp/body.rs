@@ -17,8 +17,9 @@ use crate::schema::{Network, Schema};
 pub struct LearntMap {
     pub network: Arc<Network>,
     pub compiled: Arc<CompiledNetwork>,
-    /// The map's input k times `input_signs[k]` is the network's input k.
-    pub input_signs: Vec<f64>,
+    /// The map's input k times `input_gains[k]` is the network's input k: the unit conversion
+    /// (a tool's inputs are hand positions in mm), with the sign of the mirror rule.
+    pub input_gains: Vec<f64>,
     /// The network's output k times `output_gains[k]` is the map's output k in mm: the unit
     /// conversion, with the sign of the mirror rule.
     pub output_gains: Vec<f64>,
@@ -32,10 +33,11 @@ impl LearntMap {
         let n = schema.network.n_inputs();
         let m = schema.network.n_outputs();
         let unit = unit_to_mm(&schema.meta.output_unit)?;
+        let input = input_gain(&schema.meta.input_unit)?;
         Ok(LearntMap {
             network: Arc::new(schema.network.clone()),
             compiled: Arc::new(CompiledNetwork::new(&schema.network)),
-            input_signs: vec![1.0; n],
+            input_gains: vec![input; n],
             output_gains: vec![unit; m],
             inputs: schema.meta.joints.clone(),
             points: schema.points(),
@@ -46,17 +48,29 @@ impl LearntMap {
     pub fn mirrored(mirror: &MirroredSchema) -> Result<LearntMap> {
         let net = &mirror.schema.network;
         let unit = unit_to_mm(&mirror.schema.meta.output_unit)?;
+        let input = input_gain(&mirror.schema.meta.input_unit)?;
         let output_gains = (0..net.n_outputs())
             .map(|k| if k % 3 == 1 { -unit } else { unit })
             .collect();
         Ok(LearntMap {
             network: Arc::new(net.clone()),
             compiled: Arc::new(CompiledNetwork::new(net)),
-            input_signs: mirror.input_signs.clone(),
+            input_gains: mirror.input_signs.iter().map(|s| s * input).collect(),
             output_gains,
             inputs: mirror.joints.clone(),
             points: mirror.schema.points(),
         })
+    }
+}
+
+/// Factor from the map's input unit (rad for joints, mm for positions) to the schema's.
+fn input_gain(unit: &str) -> Result<f64> {
+    match unit {
+        "rad" | "mm" => Ok(1.0),
+        "m" => Ok(1e-3),
+        other => Err(Error::Invalid(format!(
+            "schema input unit '{other}' is not one of rad, m, mm"
+        ))),
     }
 }
 
@@ -70,9 +84,20 @@ fn unit_to_mm(unit: &str) -> Result<f64> {
     }
 }
 
+/// An exact affine map `x = M u + c` (e.g. the grip of a two-handed tool: right hand minus left).
+#[derive(Debug, Clone)]
+pub struct AffineMap {
+    pub matrix: DMatrix<f64>,
+    pub offset: Vec<f64>,
+    pub inputs: Vec<String>,
+    pub points: Vec<String>,
+}
+
 /// Joint space (or hand space, for a tool) → point positions in mm.
 #[derive(Debug, Clone)]
 pub enum BodyMap {
+    /// An exact affine map.
+    Affine(AffineMap),
     /// The true kinematics of a chain (its points; metres converted to mm).
     Exact(Chain),
     /// A learnt schema (or a learnt tool).
@@ -82,6 +107,9 @@ pub enum BodyMap {
 /// Scratch state of one map's evaluation.
 #[derive(Debug, Clone)]
 pub enum MapWorkspace {
+    Affine {
+        jac: DMatrix<f64>,
+    },
     Exact {
         ws: ChainWorkspace,
         jac: DMatrix<f64>,
@@ -97,6 +125,7 @@ pub enum MapWorkspace {
 impl BodyMap {
     pub fn n_inputs(&self) -> usize {
         match self {
+            BodyMap::Affine(a) => a.matrix.ncols(),
             BodyMap::Exact(c) => c.dof(),
             BodyMap::Learnt(l) => l.network.n_inputs(),
         }
@@ -104,6 +133,7 @@ impl BodyMap {
 
     pub fn n_outputs(&self) -> usize {
         match self {
+            BodyMap::Affine(a) => a.matrix.nrows(),
             BodyMap::Exact(c) => c.n_outputs(),
             BodyMap::Learnt(l) => l.network.n_outputs(),
         }
@@ -111,6 +141,7 @@ impl BodyMap {
 
     pub fn input_names(&self) -> Vec<String> {
         match self {
+            BodyMap::Affine(a) => a.inputs.clone(),
             BodyMap::Exact(c) => c.joint_names().map(str::to_string).collect(),
             BodyMap::Learnt(l) => l.inputs.clone(),
         }
@@ -118,18 +149,23 @@ impl BodyMap {
 
     pub fn point_names(&self) -> Vec<String> {
         match self {
+            BodyMap::Affine(a) => a.points.clone(),
             BodyMap::Exact(c) => c.point_names().map(str::to_string).collect(),
             BodyMap::Learnt(l) => l.points.clone(),
         }
     }
 
+    /// Whether the map is known exactly (not learnt).
     pub fn is_exact(&self) -> bool {
-        matches!(self, BodyMap::Exact(_))
+        !matches!(self, BodyMap::Learnt(_))
     }
 
     pub fn workspace(&self) -> MapWorkspace {
         let (m, n) = (self.n_outputs(), self.n_inputs());
         match self {
+            BodyMap::Affine(a) => MapWorkspace::Affine {
+                jac: a.matrix.clone(),
+            },
             BodyMap::Exact(c) => MapWorkspace::Exact {
                 ws: c.workspace(),
                 jac: DMatrix::zeros(m, n),
@@ -151,6 +187,10 @@ impl BodyMap {
         x: &mut [f64],
     ) -> Result<&'w DMatrix<f64>> {
         match (self, mws) {
+            (BodyMap::Affine(a), MapWorkspace::Affine { jac }) => {
+                affine(a, q, x);
+                Ok(jac)
+            }
             (BodyMap::Exact(c), MapWorkspace::Exact { ws, jac }) => {
                 c.jacobian(ws, q, x, jac)?;
                 for v in x.iter_mut() {
@@ -168,14 +208,14 @@ impl BodyMap {
                     jac,
                 },
             ) => {
-                for ((u, v), s) in input.iter_mut().zip(q).zip(&l.input_signs) {
+                for ((u, v), s) in input.iter_mut().zip(q).zip(&l.input_gains) {
                     *u = v * s;
                 }
                 l.compiled.jacobian(ws, input, x, rows);
                 let n = input.len();
                 for (r, g) in l.output_gains.iter().enumerate() {
                     x[r] *= g;
-                    for (c, s) in l.input_signs.iter().enumerate() {
+                    for (c, s) in l.input_gains.iter().enumerate() {
                         jac[(r, c)] = rows[r * n + c] * g * s;
                     }
                 }
@@ -190,6 +230,10 @@ impl BodyMap {
     /// Positions only (mm).
     pub fn positions(&self, mws: &mut MapWorkspace, q: &[f64], x: &mut [f64]) -> Result<()> {
         match (self, mws) {
+            (BodyMap::Affine(a), MapWorkspace::Affine { .. }) => {
+                affine(a, q, x);
+                Ok(())
+            }
             (BodyMap::Exact(c), MapWorkspace::Exact { ws, .. }) => {
                 c.positions(ws, q, x)?;
                 for v in x.iter_mut() {
@@ -198,7 +242,7 @@ impl BodyMap {
                 Ok(())
             }
             (BodyMap::Learnt(l), MapWorkspace::Learnt { ws, input, .. }) => {
-                for ((u, v), s) in input.iter_mut().zip(q).zip(&l.input_signs) {
+                for ((u, v), s) in input.iter_mut().zip(q).zip(&l.input_gains) {
                     *u = v * s;
                 }
                 l.compiled.forward(ws, input, x);
@@ -211,5 +255,11 @@ impl BodyMap {
                 "internal: a map evaluated with another map's workspace".into(),
             )),
         }
+    }
+}
+
+fn affine(a: &AffineMap, u: &[f64], x: &mut [f64]) {
+    for (r, v) in x.iter_mut().enumerate() {
+        *v = a.offset[r] + (0..u.len()).map(|c| a.matrix[(r, c)] * u[c]).sum::<f64>();
     }
 }

@@ -16,6 +16,7 @@ pub mod network;
 pub mod preset;
 pub mod relax;
 pub mod timebase;
+pub mod tool;
 
 pub use body::{BodyMap, LearntMap};
 pub use field::{Attractor, Fields, JointField, RestPosture, Stiffness};

@@ -80,7 +80,7 @@ impl Default for RelaxParams {
     fn default() -> Self {
         RelaxParams {
             time_base: TimeBase::MinimumJerk { tau: 1.0 },
-            steps: 8,
+            steps: 4,
             equilibrium_steps: 30,
             tolerance_mm: 1e-3,
             reach_tolerance_mm: 1.0,

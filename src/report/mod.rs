@@ -2,6 +2,7 @@
 //! paper's, as Markdown + CSV + SVG in a folder.
 
 pub mod plot;
+pub mod reach_tables;
 pub mod schema_tables;
 
 use std::path::{Path, PathBuf};

@@ -153,3 +153,63 @@ pub fn regression(path: &Path, title: &str, axis_label: &str, pts: &[(f64, f64)]
     }
     crate::io::write_atomic(path, svg.as_bytes())
 }
+
+/// Scatter of several point sets, with optional reference lines. Written atomically.
+pub fn scatter(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    sets: &[(&str, Vec<(f64, f64)>)],
+    lines: &[(&str, Vec<(f64, f64)>)],
+) -> Result<()> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, 600)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let all = || sets.iter().chain(lines).flat_map(|s| s.1.iter());
+        let (x0, x1) = range(all().map(|p| p.0));
+        let (y0, y1) = range(all().map(|p| p.1));
+        let (px, py) = (0.03 * (x1 - x0), 0.03 * (y1 - y0));
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 16))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0 - px..x1 + px, y0 - py..y1 + py)
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .draw()
+            .map_err(plot_err)?;
+        for (k, (name, pts)) in sets.iter().enumerate() {
+            let c = COLOURS[k % COLOURS.len()];
+            chart
+                .draw_series(
+                    pts.iter()
+                        .map(move |&(x, y)| Circle::new((x, y), 2, c.mix(0.6).filled())),
+                )
+                .map_err(plot_err)?
+                .label(*name)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+        }
+        for (k, (name, pts)) in lines.iter().enumerate() {
+            let c = COLOURS[(sets.len() + k) % COLOURS.len()];
+            chart
+                .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(1)))
+                .map_err(plot_err)?
+                .label(*name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(plot_err)?;
+        root.present().map_err(plot_err)?;
+    }
+    crate::io::write_atomic(path, svg.as_bytes())
+}

@@ -202,9 +202,15 @@ impl CompiledNetwork {
             }
             #[cfg(not(target_arch = "x86_64"))]
             forward_layer(layer, a_in, out);
-            if layer.activation != Activation::Linear {
-                for o in out.iter_mut() {
-                    *o = activate(layer.activation, *o);
+            match layer.activation {
+                Activation::Linear => {}
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `avx2` was checked when the network was compiled.
+                Activation::Tanh if self.avx2 => unsafe { tanh_avx2(out) },
+                act => {
+                    for o in out.iter_mut() {
+                        *o = activate(act, *o);
+                    }
                 }
             }
         }
@@ -256,6 +262,82 @@ impl CompiledNetwork {
             for i in 0..ni {
                 jac[k * ni + i] = self.out_scale[k] * ws.delta[i * no + k] * self.in_scale[i];
             }
+        }
+    }
+}
+
+/// tanh of every value in place (length a multiple of four), four lanes at a time: e = e^(2h)
+/// by Cody–Waite reduction (2h = n ln 2 + r, |r| ≤ ln2/2) and a degree-13 Taylor polynomial
+/// (relative error below 1e-16 on that interval), then tanh = (e − 1)/(e + 1). Absolute error is
+/// a few 1e-16, like `f64::tanh` (relative precision is lower only where |tanh h| < 1e-8, which
+/// no sum in a network notices).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn tanh_avx2(v: &mut [f64]) {
+    use std::arch::x86_64::*;
+    // fdlibm's split of ln 2: the high part has trailing zero bits, so n·LN2_HI is exact.
+    let ln2_hi = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    let ln2_lo = f64::from_bits(0x3dea_39ef_3579_3c76);
+    // 1/k! for k = 13 down to 2.
+    const C: [f64; 12] = [
+        1.0 / 6_227_020_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+    ];
+    for chunk in v.chunks_exact_mut(LANES) {
+        // SAFETY: `chunk` holds four f64.
+        unsafe {
+            let h = _mm256_loadu_pd(chunk.as_ptr());
+            // Beyond |h| = 19, tanh is ±1 to the last bit.
+            let x = _mm256_mul_pd(
+                _mm256_set1_pd(2.0),
+                _mm256_max_pd(
+                    _mm256_min_pd(h, _mm256_set1_pd(19.0)),
+                    _mm256_set1_pd(-19.0),
+                ),
+            );
+            let n = _mm256_round_pd(
+                _mm256_mul_pd(x, _mm256_set1_pd(std::f64::consts::LOG2_E)),
+                _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC,
+            );
+            let r = _mm256_fnmadd_pd(
+                n,
+                _mm256_set1_pd(ln2_lo),
+                _mm256_fnmadd_pd(n, _mm256_set1_pd(ln2_hi), x),
+            );
+            let mut p = _mm256_set1_pd(C[0]);
+            for c in &C[1..] {
+                p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(*c));
+            }
+            // e^r = 1 + r + r² p(r)
+            let er = _mm256_add_pd(
+                _mm256_set1_pd(1.0),
+                _mm256_fmadd_pd(_mm256_mul_pd(r, r), p, r),
+            );
+            // 2^n through the exponent bits (|n| ≤ 55, so n + 1023 is a valid exponent).
+            let ni = _mm256_cvtpd_epi32(n);
+            let bits = _mm256_slli_epi64(
+                _mm256_add_epi64(_mm256_cvtepi32_epi64(ni), _mm256_set1_epi64x(1023)),
+                52,
+            );
+            let e = _mm256_mul_pd(er, _mm256_castsi256_pd(bits));
+            let t = _mm256_div_pd(
+                _mm256_sub_pd(e, _mm256_set1_pd(1.0)),
+                _mm256_add_pd(e, _mm256_set1_pd(1.0)),
+            );
+            _mm256_storeu_pd(chunk.as_mut_ptr(), t);
         }
     }
 }
