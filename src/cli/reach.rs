@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use bodyschema::pmp::batch::{BatchParams, Goal, ReachResult, reach_all};
 use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use bodyschema::pmp::task::Task;
 use bodyschema::pmp::*;
 use bodyschema::report::Csv;
 use bodyschema::report::reach_tables;
@@ -50,6 +51,10 @@ pub struct Args {
     /// <point>_z for every goal point (two hands: r_palm_x,...,l_palm_z).
     #[arg(long, value_name = "FILE", conflicts_with = "target")]
     pub targets: Option<PathBuf>,
+    /// A task file (TOML, format bodyschema-task/1): the network, goals and timing (see
+    /// examples/tasks/). Replaces the robot, body and target options.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["target", "targets", "schema", "exact"])]
+    pub task: Option<PathBuf>,
     /// Hand approach: a second attractor on the wrist, above the palm target ("above") or beside
     /// it ("side"). Needs the wrist point (exact body, or a schema learnt with it).
     #[arg(long, value_name = "above|side")]
@@ -281,7 +286,76 @@ fn approach_offset(kind: &str, palm: &str, d: f64) -> anyhow::Result<[f64; 3]> {
     }
 }
 
+fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
+    let task = Task::load(file)?;
+    let net = &task.network;
+    let truth = task.exact_twin()?;
+    let mut relax = Relaxation::new(net);
+    let mut traj = Trajectory::default();
+    let mut params = task.params.clone();
+    let record = a.trajectory.is_some() || a.plot.is_some();
+    if record {
+        params.steps = a.trajectory_steps;
+    }
+    let t = std::time::Instant::now();
+    let s = relax.relax(
+        &task.fields,
+        &task.start,
+        &params,
+        record.then_some(&mut traj),
+    )?;
+    let us = t.elapsed().as_secs_f64() * 1e6;
+    let mut tws = truth.workspace();
+    truth.positions(&mut tws, relax.posture())?;
+    match s.verdict {
+        Verdict::Reached => println!("reached (body model residual {:.4} mm)", s.residual_mm),
+        Verdict::OutOfReach { residual_mm } => {
+            println!("out of reach: the body's best is {residual_mm:.2} mm from a goal (model)")
+        }
+    }
+    for g in &task.fields.attractors {
+        let p = g.point;
+        let m = &relax.points()[3 * p..3 * p + 3];
+        let tr = &tws.x[3 * p..3 * p + 3];
+        let d = (0..3)
+            .map(|k| (tr[k] - g.target[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        println!(
+            "  {}: target ({:.2}, {:.2}, {:.2}) mm, model ({:.2}, {:.2}, {:.2}), true ({:.2}, {:.2}, {:.2}): {d:.3} mm",
+            net.points[p],
+            g.target[0],
+            g.target[1],
+            g.target[2],
+            m[0],
+            m[1],
+            m[2],
+            tr[0],
+            tr[1],
+            tr[2]
+        );
+    }
+    println!("  final joints (deg):");
+    for (j, v) in net.joints.iter().zip(relax.posture()) {
+        println!("    {j:<18} {:9.3}", v.to_degrees());
+    }
+    println!("  {} steps, {us:.1} µs", s.steps);
+    if let Some(f) = &a.trajectory {
+        write_trajectory(f, net, &traj)?;
+        eprintln!("trajectory: {}", f.display());
+    }
+    if let Some(f) = &a.plot {
+        let pts: Vec<usize> = task.fields.attractors.iter().map(|g| g.point).collect();
+        reach_tables::trajectory_plots(f, net, &traj, &pts, "reach")?;
+        eprintln!("plot: {}", f.display());
+    }
+    Ok(())
+}
+
 pub fn run(a: Args) -> anyhow::Result<()> {
+    if let Some(f) = a.task.clone() {
+        return run_task(&a, &f);
+    }
     let s = setup(&a)?;
     let net = &s.twin.body;
     let mut goals = if let Some(f) = &a.targets {

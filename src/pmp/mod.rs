@@ -15,6 +15,7 @@ pub mod field;
 pub mod network;
 pub mod preset;
 pub mod relax;
+pub mod task;
 pub mod timebase;
 pub mod tool;
 
