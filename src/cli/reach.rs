@@ -6,9 +6,11 @@ use anyhow::{Context, bail};
 use bodyschema::pmp::batch::{BatchParams, Goal, ReachResult, reach_all};
 use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
 use bodyschema::pmp::task::Task;
+use bodyschema::pmp::tool::{RigidTool, grip_map, tool_map};
 use bodyschema::pmp::*;
 use bodyschema::report::Csv;
 use bodyschema::report::reach_tables;
+use bodyschema::schema::train::TrainParams;
 use bodyschema::schema::{Schema, shipped};
 
 use super::robot::RobotArgs;
@@ -59,6 +61,18 @@ pub struct Args {
     /// it ("side"). Needs the wrist point (exact body, or a schema learnt with it).
     #[arg(long, value_name = "above|side")]
     pub approach: Option<String>,
+    /// Reach with a tool tip: "stick" (held in both hands; needs --arm both) or "rod" (right hand;
+    /// needs the wrist point), with an optional length in mm ("stick:250"). The tool map is
+    /// learnt on the fly (babbling with the tool, one hidden layer of logistic units) unless
+    /// --tool-schema gives it.
+    #[arg(long, value_name = "stick|rod[:MM]")]
+    pub tool: Option<String>,
+    /// A learnt tool map (safetensors) to use with --tool.
+    #[arg(long, value_name = "FILE", requires = "tool")]
+    pub tool_schema: Option<PathBuf>,
+    /// Save the tool map learnt on the fly.
+    #[arg(long, value_name = "FILE", requires = "tool")]
+    pub save_tool: Option<PathBuf>,
     /// Duration of the motion (s).
     #[arg(long, default_value_t = 1.0)]
     pub tau: f64,
@@ -121,7 +135,8 @@ pub fn setup(a: &Args) -> anyhow::Result<Setup> {
             model.name
         )
     };
-    let wants_wrist = a.approach.is_some();
+    let wants_wrist =
+        a.approach.is_some() || a.tool.as_deref().is_some_and(|t| t.starts_with("rod"));
     let (twin, points) = if is_icub && robot.chain.is_none() {
         let arms = Arms::parse(&a.arm)?;
         let sides: &[char] = match arms {
@@ -161,8 +176,9 @@ pub fn setup(a: &Args) -> anyhow::Result<Setup> {
             let w = p.replace("_palm", "_wrist");
             if !twin.body.points.contains(&w) {
                 bail!(
-                    "--approach needs the wrist point '{w}', which the body does not give (its \
-                     points: {}); use --exact or a schema learnt with --points {p},{w}",
+                    "--approach and --tool rod need the wrist point '{w}', which the body does \
+                     not give (its points: {}); use --exact or a schema learnt with --points \
+                     {p},{w}",
                     twin.body.points.join(", ")
                 );
             }
@@ -356,13 +372,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(f) = a.task.clone() {
         return run_task(&a, &f);
     }
-    let s = setup(&a)?;
-    let net = &s.twin.body;
+    let mut s = setup(&a)?;
     let mut goals = if let Some(f) = &a.targets {
         read_targets(f, &s.points)?
     } else if !a.target.is_empty() {
         let mut t = vec![parse_target(&a.target, "--target")?];
-        if s.points.len() == 2 {
+        if s.points.len() == 2 && a.tool.is_none() {
             if a.target_left.is_empty() {
                 bail!("--arm both needs --target-left x,y,z as well");
             }
@@ -372,6 +387,22 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     } else {
         bail!("give --target x,y,z (mm) or --targets FILE.csv");
     };
+    if let Some(spec) = &a.tool {
+        let (tool, grip) = attach_tool(&a, &mut s, spec)?;
+        for g in &mut goals {
+            if g.targets.len() != 1 {
+                bail!("with --tool, give one target: the tool tip's");
+            }
+            if let Some(gr) = grip {
+                g.targets.push(gr);
+            }
+        }
+        s.points = vec![tool.tip_point()];
+        if grip.is_some() {
+            s.points.push("grip".into());
+        }
+    }
+    let net = &s.twin.body;
     let mut points = s.points.clone();
     if let Some(kind) = &a.approach {
         // Wrist targets from the start posture's palm–wrist distance.
@@ -468,6 +499,112 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// Adds the tool (and, for the stick, the grip) to the body and its twin; returns the tool and the
+/// grip vector to hold.
+fn attach_tool(
+    a: &Args,
+    s: &mut Setup,
+    spec: &str,
+) -> anyhow::Result<(RigidTool, Option<[f64; 3]>)> {
+    let (kind, len) = match spec.split_once(':') {
+        Some((k, l)) => (
+            k,
+            Some(
+                l.parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite() && *v > 0.0)
+                    .with_context(|| format!("--tool {spec}: '{l}' is not a length in mm"))?,
+            ),
+        ),
+        None => (spec, None),
+    };
+    let tool = match kind {
+        "stick" => RigidTool::Stick {
+            beyond_mm: len.unwrap_or(200.0),
+        },
+        "rod" => RigidTool::Rod {
+            length_mm: len.unwrap_or(150.0),
+        },
+        other => bail!("--tool '{other}' is not stick or rod"),
+    };
+    for p in tool.held_at() {
+        if !s.twin.body.points.iter().any(|x| x == p) {
+            bail!(
+                "--tool {kind} is held at '{p}', which the body does not give (points: {}){}",
+                s.twin.body.points.join(", "),
+                if kind == "stick" {
+                    "; use --arm both"
+                } else {
+                    "; use --exact or a schema with the wrist"
+                }
+            );
+        }
+    }
+    let mut ws = s.twin.truth.workspace();
+    s.twin.truth.positions(&mut ws, &s.q0)?;
+    let idx = |p: &str| s.twin.body.point_index(p);
+    let (i0, i1) = (idx(tool.held_at()[0])?, idx(tool.held_at()[1])?);
+    let grip: [f64; 3] = std::array::from_fn(|k| ws.x[3 * i0 + k] - ws.x[3 * i1 + k]);
+    let schema = match &a.tool_schema {
+        Some(f) => Schema::load(f)?,
+        None => {
+            let grip_len = grip.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let t = std::time::Instant::now();
+            let data = tool.babble(&s.twin.truth, 4000, 1, 0.0, grip_len)?;
+            let params = TrainParams {
+                lm_epochs: 60,
+                max_fail: 20,
+                ..Default::default()
+            };
+            let schema = tool.learn(&data, 16, &params, &mut |_: &_, _: &_| Ok(true))?;
+            let rmse = schema.meta.training["history"]
+                .as_array()
+                .and_then(|h| h.last())
+                .and_then(|e| e["test_rmse_mm"].as_f64())
+                .unwrap_or(f64::NAN);
+            eprintln!(
+                "learnt the {} map (6-16-3 logistic) from 4000 practice samples in {:.1} s: test RMSE {rmse:.2} mm",
+                tool.name(),
+                t.elapsed().as_secs_f64()
+            );
+            if let Some(f) = &a.save_tool {
+                schema.save(f)?;
+            }
+            schema
+        }
+    };
+    let rebuild = |net: &PmpNetwork| -> anyhow::Result<PmpNetwork> {
+        let mut b = PmpNetwork::builder();
+        for seg in &net.segments {
+            b = b.segment(seg.clone());
+        }
+        for e in &net.effectors {
+            let segs: Vec<&str> = net
+                .segments
+                .iter()
+                .filter(|seg| {
+                    e.columns
+                        .iter()
+                        .any(|&c| seg.joints.contains(&net.joints[c]))
+                })
+                .map(|seg| seg.name.as_str())
+                .collect();
+            b = b.effector(&e.name, e.map.clone(), &segs);
+        }
+        b = b.tool(tool.name(), tool_map(&schema)?, &tool.held_at());
+        if matches!(tool, RigidTool::Stick { .. }) {
+            b = b.tool("grip", grip_map("r_palm", "l_palm"), &["r_palm", "l_palm"]);
+        }
+        Ok(b.build()?)
+    };
+    s.twin.body = rebuild(&s.twin.body)?;
+    s.twin.truth = rebuild(&s.twin.truth)?;
+    Ok((
+        tool,
+        matches!(tool, RigidTool::Stick { .. }).then_some(grip),
+    ))
 }
 
 fn best_start(

@@ -302,16 +302,30 @@ pub fn reach_report(
     let q0 = if icub {
         preset::icub_start(&twin_l.body)
     } else {
-        twin_l
-            .body
-            .joints
-            .iter()
-            .zip(&twin_l.body.limits)
-            .map(|(j, l)| {
-                let h = model.joints[model.joint_index(j).expect("joint")].home;
-                if l.contains(h) { h } else { l.mid() }
+        // A posture in the workspace: of 2,000 babbled in the box, the one whose point lies
+        // nearest the box centre (a learnt schema is valid where it was trained).
+        let data = babble(
+            &chain,
+            &BabbleParams {
+                samples: 2000,
+                seed: cfg.seed + 4,
+                noise_mm: 0.0,
+                workspace: Some(cfg.aabb()?),
+                max_draws_per_sample: 100_000,
+            },
+        )?;
+        let b = cfg.box_mm;
+        let c = [
+            0.5e-3 * (b[0] + b[1]),
+            0.5e-3 * (b[2] + b[3]),
+            0.5e-3 * (b[4] + b[5]),
+        ];
+        let best = (0..data.len())
+            .min_by(|&i, &j| {
+                dist(data.positions_of(i), &c).total_cmp(&dist(data.positions_of(j), &c))
             })
-            .collect()
+            .ok_or_else(|| Error::Invalid("no start posture in the box".into()))?;
+        data.joints_of(best).to_vec()
     };
     let point = twin_l.body.points[0].clone();
     let params = BatchParams {
@@ -436,7 +450,8 @@ pub fn reach_report(
          by construction: the true forward kinematics of random in-limit postures (seeded), kept \
          when the point lies in the box x [{:.0}, {:.0}], y [{:.0}, {:.0}], z [{:.0}, {:.0}] mm \
          (the paper's workspace volume, {:.0} × {:.0} × {:.0} mm) or anywhere (whole joint range). \
-         Every reach starts from the same posture ({} deg), relaxes with a minimum-jerk virtual \
+         Every reach starts from the same posture ({} deg; for the iCub DARWIN's initial posture, \
+         for an industrial arm the babbled posture nearest the box centre), relaxes with a minimum-jerk virtual \
          target in {} steps and an equilibrium phase, and may run up to {} imagined restarts \
          (seeded random start postures) while the body model says the goal is not reached; their \
          time is counted. **The error is the distance from the target to the TRUE forward \
