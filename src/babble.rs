@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::kinematics::Chain;
+use crate::kinematics::{Chain, Limits};
 
 pub const FORMAT: &str = "bodyschema-babble/1";
 
@@ -61,6 +61,10 @@ pub struct BabbleParams {
     pub workspace: Option<Aabb>,
     /// Give up when a chunk needs more than this many draws per accepted sample.
     pub max_draws_per_sample: usize,
+    /// Sample each joint in this range instead of its full limits (inside the limits; a range
+    /// with min = max holds the joint still).
+    #[serde(default)]
+    pub ranges: Option<Vec<Limits>>,
 }
 
 impl Default for BabbleParams {
@@ -71,6 +75,7 @@ impl Default for BabbleParams {
             noise_mm: 0.0,
             workspace: None,
             max_draws_per_sample: 10_000,
+            ranges: None,
         }
     }
 }
@@ -89,6 +94,9 @@ pub struct DatasetMeta {
     pub seed: Option<u64>,
     pub noise_mm: f64,
     pub workspace_box_m: Option<Aabb>,
+    /// Joint ranges sampled, where narrower than the limits (rad or m).
+    #[serde(default)]
+    pub joint_ranges: Option<Vec<Limits>>,
     /// Configurations drawn in all (more than `samples` when a box rejects some).
     pub draws: Option<u64>,
     pub command: Option<String>,
@@ -313,10 +321,61 @@ fn infer_meta(header: &[&str]) -> Result<DatasetMeta, String> {
         seed: None,
         noise_mm: 0.0,
         workspace_box_m: None,
+        joint_ranges: None,
         draws: None,
         command: None,
         crate_version: env!("CARGO_PKG_VERSION").into(),
     })
+}
+
+/// Parses per-joint babbling ranges in degrees (mm for prismatic joints): one comma-separated
+/// entry per joint of `chain`, `MIN:MAX` or `full`.
+pub fn parse_ranges_deg(spec: &str, chain: &Chain) -> Result<Vec<Limits>> {
+    let names: Vec<&str> = chain.joint_names().collect();
+    let parts: Vec<&str> = spec.split(',').map(str::trim).collect();
+    if parts.len() != names.len() {
+        return Err(Error::Invalid(format!(
+            "ranges '{spec}': {} entries for the {} joints of chain '{}' ({})",
+            parts.len(),
+            names.len(),
+            chain.name(),
+            names.join(", ")
+        )));
+    }
+    let limits = chain.limits();
+    let model = chain.model();
+    parts
+        .iter()
+        .zip(&names)
+        .zip(&limits)
+        .map(|((p, name), lim)| {
+            if *p == "full" {
+                return Ok(*lim);
+            }
+            let rotational = model.joints[model.joint_index(name)?].kind.is_rotational();
+            let unit = if rotational { 1f64.to_radians() } else { 1e-3 };
+            let (a, b) = p.split_once(':').ok_or_else(|| {
+                Error::Invalid(format!(
+                    "ranges: '{p}' for joint '{name}' is not MIN:MAX or full"
+                ))
+            })?;
+            let parse = |v: &str| {
+                v.trim()
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| {
+                        Error::Invalid(format!(
+                            "ranges: '{v}' for joint '{name}' is not a finite number"
+                        ))
+                    })
+            };
+            Ok(Limits {
+                min: parse(a)? * unit,
+                max: parse(b)? * unit,
+            })
+        })
+        .collect()
 }
 
 /// Babble `params.samples` configurations of `chain` and record its points.
@@ -329,7 +388,35 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
     }
     let dof = chain.dof();
     let nout = chain.n_outputs();
-    let limits = chain.limits();
+    let limits = match &params.ranges {
+        None => chain.limits(),
+        Some(r) => {
+            let names: Vec<&str> = chain.joint_names().collect();
+            if r.len() != dof {
+                return Err(Error::Invalid(format!(
+                    "babbling ranges: {} given for the {dof} joints of chain '{}' ({})",
+                    r.len(),
+                    chain.name(),
+                    names.join(", ")
+                )));
+            }
+            for ((range, lim), name) in r.iter().zip(chain.limits()).zip(&names) {
+                let ok = range.min.is_finite()
+                    && range.max.is_finite()
+                    && range.min <= range.max
+                    && range.min >= lim.min
+                    && range.max <= lim.max;
+                if !ok {
+                    return Err(Error::Invalid(format!(
+                        "babbling range of joint '{name}' [{}, {}] is not an interval inside its \
+                         limits [{}, {}]",
+                        range.min, range.max, lim.min, lim.max
+                    )));
+                }
+            }
+            r.clone()
+        }
+    };
     let sigma = params.noise_mm * 1e-3;
     let n_chunks = params.samples.div_ceil(CHUNK);
     let chunks: Vec<(Vec<f64>, Vec<f64>, u64)> = (0..n_chunks)
@@ -405,6 +492,7 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
         seed: Some(params.seed),
         noise_mm: params.noise_mm,
         workspace_box_m: params.workspace,
+        joint_ranges: params.ranges.clone(),
         draws: Some(draws),
         command: None,
         crate_version: env!("CARGO_PKG_VERSION").into(),

@@ -96,6 +96,7 @@ fn an_unreachable_box_is_an_error_not_a_hang() {
         &BabbleParams {
             workspace: Some(far),
             max_draws_per_sample: 10,
+            ranges: None,
             ..params(100, 1)
         },
     )

@@ -134,6 +134,164 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "  20,000 fresh postures in its training volume: RMSE {:.3} mm, max {:.2} mm (against the true kinematics)",
         stats.rmse_mm, stats.max_mm
     );
+    reaching(&a, &schema, &model)?;
     println!("\nDone in {:.1} s.", t0.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// The schema moves the body: a batch of reaches judged against the true body, the torso
+/// recruited for a target the arm alone cannot reach, and a bimanual reach with plots.
+fn reaching(
+    a: &Args,
+    schema: &bodyschema::schema::Schema,
+    model: &std::sync::Arc<bodyschema::kinematics::Model>,
+) -> anyhow::Result<()> {
+    use bodyschema::pmp::batch::{BatchParams, Goal, reach_all};
+    use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
+    use bodyschema::pmp::*;
+    use bodyschema::report::reach_tables::{trajectory_csv, trajectory_plots};
+
+    let learnt = Knowledge::Schema(Box::new(schema.clone()));
+    let twin = preset::icub_twin(
+        model,
+        Arms::Right,
+        &learnt,
+        IcubAdmittance::default(),
+        true,
+        &[],
+    )?;
+    let q0 = preset::icub_start(&twin.body);
+    // Reachable targets: true palm positions of random postures in the training volume.
+    let chain = Chain::named(model.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
+    let data = babble(
+        &chain,
+        &BabbleParams {
+            samples: 2000,
+            seed: 5,
+            workspace: Some(bodyschema::babble::Aabb::new(
+                [-0.44, -0.05, -0.037],
+                [-0.165, 0.15, 0.083],
+            )?),
+            ..BabbleParams::default()
+        },
+    )?;
+    let goals: Vec<Goal> = (0..data.len())
+        .map(|i| {
+            let x = data.positions_of(i);
+            Goal {
+                targets: vec![[x[0] * 1e3, x[1] * 1e3, x[2] * 1e3]],
+            }
+        })
+        .collect();
+    let params = BatchParams {
+        relax: RelaxParams::default(),
+        points: vec!["r_palm".into()],
+        stiffness: Stiffness::Isotropic(1.0),
+        joint_field: JointField::default(),
+        restarts: twin.body.random_postures(10, 1),
+    };
+    let t = Instant::now();
+    let results = reach_all(&twin.body, &goals, &q0, &params)?;
+    let wall = t.elapsed().as_secs_f64();
+    let mut sq = 0.0;
+    for (g, r) in goals.iter().zip(&results) {
+        let p = twin.true_positions(&r.q, &[0])?;
+        sq += (0..3)
+            .map(|k| (p[k] - g.targets[0][k]).powi(2))
+            .sum::<f64>();
+    }
+    println!(
+        "\nReaching with the schema (PMP, no matrix inversion): {} targets in the workspace in {:.0} ms \
+         ({:.0} reaches/s); RMSE against the TRUE body {:.3} mm (paper: 3.073 mm)",
+        goals.len(),
+        wall * 1e3,
+        goals.len() as f64 / wall,
+        (sq / goals.len() as f64).sqrt()
+    );
+    // The torso recruited: a far, low target.
+    let target = [-420.0, 24.0, -30.0];
+    for (torso, label) in [(false, "arm alone (torso frozen)"), (true, "arm + torso")] {
+        let net = preset::icub(
+            model,
+            Arms::Right,
+            &learnt,
+            IcubAdmittance::default(),
+            torso,
+            &[],
+        )?;
+        let fields = Fields {
+            attractors: vec![Attractor::new(
+                &net,
+                "r_palm",
+                target,
+                Stiffness::Isotropic(1.0),
+            )?],
+            joint: JointField::default(),
+        };
+        let mut relax = Relaxation::new(&net);
+        let s = relax.relax(&fields, &q0, &RelaxParams::default(), None)?;
+        let p = twin.true_positions(relax.posture(), &[0])?;
+        let d = (0..3)
+            .map(|k| (p[k] - target[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        println!(
+            "  target ({:.0}, {:.0}, {:.0}) mm, {label:<26}: {}, true distance {d:.2} mm",
+            target[0],
+            target[1],
+            target[2],
+            match s.verdict {
+                Verdict::Reached => "reached".to_string(),
+                Verdict::OutOfReach { residual_mm } =>
+                    format!("out of reach, the body's best {residual_mm:.1} mm away"),
+            }
+        );
+    }
+    // Both hands at once, the left arm by the mirror rule, the torso shared.
+    let both = preset::icub(
+        model,
+        Arms::Both,
+        &learnt,
+        IcubAdmittance::default(),
+        true,
+        &[],
+    )?;
+    let fields = Fields {
+        attractors: vec![
+            Attractor::new(
+                &both,
+                "r_palm",
+                [-300.0, 80.0, 40.0],
+                Stiffness::Isotropic(1.0),
+            )?,
+            Attractor::new(
+                &both,
+                "l_palm",
+                [-300.0, -80.0, 40.0],
+                Stiffness::Isotropic(1.0),
+            )?,
+        ],
+        joint: JointField::default(),
+    };
+    let mut traj = Trajectory::default();
+    let rp = RelaxParams {
+        steps: 100,
+        ..Default::default()
+    };
+    let s =
+        Relaxation::new(&both).relax(&fields, &preset::icub_start(&both), &rp, Some(&mut traj))?;
+    let plot = a.out.join("bimanual_reach.svg");
+    trajectory_plots(&plot, &both, &traj, &[0, 1], "bimanual reach")?;
+    bodyschema::io::write_atomic(
+        &a.out.join("bimanual_reach.csv"),
+        trajectory_csv(&both, &traj).as_bytes(),
+    )?;
+    println!(
+        "  bimanual mirror reach to (-300, ±80, 40) mm in τ = 1 s: {:?}, model residual {:.4} mm; \
+         {} (+ -xyz, -joints), bimanual_reach.csv",
+        s.verdict,
+        s.residual_mm,
+        plot.display()
+    );
     Ok(())
 }

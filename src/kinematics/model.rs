@@ -32,7 +32,7 @@ impl JointKind {
 }
 
 /// Closed interval of allowed joint positions (rad or m).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Limits {
     pub min: f64,
     pub max: f64,

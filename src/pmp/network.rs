@@ -335,6 +335,35 @@ impl PmpNetwork {
         }
     }
 
+    /// Narrows every joint's limits to `ranges` (one per joint, inside the limits): a learnt
+    /// schema is valid where its data was babbled.
+    pub fn restrict_limits(&mut self, ranges: &[Limits]) -> Result<()> {
+        if ranges.len() != self.dof() {
+            return Err(Error::Invalid(format!(
+                "{} ranges for the network's {} joints",
+                ranges.len(),
+                self.dof()
+            )));
+        }
+        for ((l, r), name) in self.limits.iter_mut().zip(ranges).zip(&self.joints) {
+            if !(r.min >= l.min && r.max <= l.max && r.min <= r.max) {
+                return Err(Error::Invalid(format!(
+                    "range [{}, {}] of joint '{name}' is not inside its limits [{}, {}]",
+                    r.min, r.max, l.min, l.max
+                )));
+            }
+            *l = *r;
+        }
+        let mut k = 0;
+        for s in &mut self.segments {
+            for l in &mut s.limits {
+                *l = ranges[k];
+                k += 1;
+            }
+        }
+        Ok(())
+    }
+
     /// `count` postures drawn uniformly inside the limits (seeded): start points for imagined
     /// restarts.
     pub fn random_postures(&self, count: usize, seed: u64) -> Vec<Vec<f64>> {

@@ -136,6 +136,7 @@ impl RigidTool {
                 seed: Some(seed),
                 noise_mm,
                 workspace_box_m: None,
+                joint_ranges: None,
                 draws: Some(draws),
                 command: None,
                 crate_version: env!("CARGO_PKG_VERSION").into(),

@@ -195,7 +195,13 @@ fn timed_batch(
     Ok((results, (times, wall)))
 }
 
-fn targets_from(chain: &Chain, n: usize, seed: u64, workspace: Option<Aabb>) -> Result<Vec<Goal>> {
+fn targets_from(
+    chain: &Chain,
+    n: usize,
+    seed: u64,
+    workspace: Option<Aabb>,
+    ranges: Option<Vec<crate::kinematics::Limits>>,
+) -> Result<Vec<Goal>> {
     let data = babble(
         chain,
         &BabbleParams {
@@ -204,6 +210,7 @@ fn targets_from(chain: &Chain, n: usize, seed: u64, workspace: Option<Aabb>) -> 
             noise_mm: 0.0,
             workspace,
             max_draws_per_sample: 100_000,
+            ranges,
         },
     )?;
     Ok((0..data.len())
@@ -293,11 +300,18 @@ pub fn reach_report(
         (mk(&learnt)?, mk(&Knowledge::Exact)?, chain)
     } else {
         let chain = Chain::named(model.clone(), &schema.meta.chain)?;
-        let t_l = preset::chain_twin(&chain, &learnt)?;
+        let mut t_l = preset::chain_twin(&chain, &learnt)?;
         let pts = schema.points();
         let pts: Vec<&str> = pts.iter().map(String::as_str).collect();
         let chain = chain.with_points(&pts)?;
-        (t_l, preset::chain_twin(&chain, &Knowledge::Exact)?, chain)
+        let mut t_e = preset::chain_twin(&chain, &Knowledge::Exact)?;
+        // A schema learnt in narrower joint ranges is valid there: the reach keeps to them.
+        if let Some(r) = crate::schema::eval::training_ranges(schema) {
+            for net in [&mut t_l.body, &mut t_l.truth, &mut t_e.body, &mut t_e.truth] {
+                net.restrict_limits(&r)?;
+            }
+        }
+        (t_l, t_e, chain)
     };
     let q0 = if icub {
         preset::icub_start(&twin_l.body)
@@ -312,6 +326,7 @@ pub fn reach_report(
                 noise_mm: 0.0,
                 workspace: Some(cfg.aabb()?),
                 max_draws_per_sample: 100_000,
+                ranges: crate::schema::eval::training_ranges(schema),
             },
         )?;
         let b = cfg.box_mm;
@@ -339,8 +354,19 @@ pub fn reach_report(
         restarts: twin_l.body.random_postures(cfg.restarts, 1),
     };
     let t = Instant::now();
-    let in_box = targets_from(&chain, cfg.targets, cfg.seed, Some(cfg.aabb()?))?;
-    let whole = targets_from(&chain, cfg.targets, cfg.seed + 1, None)?;
+    // Targets from the postures the body may take: the joint limits, or the schema's training
+    // ranges where the reach keeps to them.
+    let ranges = (!icub)
+        .then(|| crate::schema::eval::training_ranges(schema))
+        .flatten();
+    let in_box = targets_from(
+        &chain,
+        cfg.targets,
+        cfg.seed,
+        Some(cfg.aabb()?),
+        ranges.clone(),
+    )?;
+    let whole = targets_from(&chain, cfg.targets, cfg.seed + 1, None, ranges.clone())?;
     log(&format!(
         "targets: {} in the box, {} over the whole range ({:.1} s)",
         in_box.len(),
@@ -559,7 +585,7 @@ fn figures_icub(
     let mut md = String::from("\n## Figures\n\n");
     // Fig. 5d: a grid around the workspace; the distance of each target to the reachable set is
     // estimated from a cloud of true palm positions over the whole joint range.
-    let cloud = targets_from(&chain, cfg.cloud, cfg.seed + 2, None)?;
+    let cloud = targets_from(&chain, cfg.cloud, cfg.seed + 2, None, None)?;
     let cloud: Vec<[f64; 3]> = cloud.iter().map(|g| g.targets[0]).collect();
     let b = cfg.box_mm;
     let lo = [b[0] - 250.0, b[2] - 200.0, b[4] - 150.0];
@@ -747,7 +773,7 @@ fn figures_icub(
         false,
         &[],
     )?;
-    let cand = targets_from(&chain, 2000, cfg.seed + 3, Some(cfg.aabb()?))?;
+    let cand = targets_from(&chain, 2000, cfg.seed + 3, Some(cfg.aabb()?), None)?;
     let p0 = BatchParams {
         restarts: Vec::new(),
         ..params.clone()

@@ -22,6 +22,8 @@ pub struct SchemaReportConfig {
     pub point: String,
     /// Babbling box in the root frame (mm): xmin, xmax, ymin, ymax, zmin, zmax.
     pub box_mm: Option<[f64; 6]>,
+    /// Per-joint babbling ranges (deg, `MIN:MAX` or `full`, comma-separated), if narrower.
+    pub ranges_deg: Option<String>,
     /// Samples babbled once; every draw splits this pool.
     pub pool: usize,
     pub babble_seed: u64,
@@ -59,6 +61,7 @@ impl SchemaReportConfig {
             // centred on the hand of the original code's reaching start, (-303, 9, 23) mm,
             // shifted 41 mm to the right (the paper does not give the placement).
             box_mm: Some([-440.0, -165.0, -50.0, 150.0, -37.0, 83.0]),
+            ranges_deg: None,
             pool: 200_000,
             babble_seed: 1,
             draws: 5,
@@ -104,6 +107,10 @@ impl SchemaReportConfig {
             chain: "arm".into(),
             point: "tcp".into(),
             box_mm: Some([450.0, 770.0, -155.0, 155.0, 250.0, 450.0]),
+            // The wrist folded one way (j4 within ±90°, not ±270°; j6, which does not move the
+            // TCP, held at 0): the original's industrial data sets also sampled sub-ranges
+            // (facts §3.4). The reaching report keeps the arm in these ranges.
+            ranges_deg: Some("-60:60,full,full,-90:90,full,0:0".into()),
             hidden: vec![32, 41],
             paper: PaperFigures {
                 table1: None,
@@ -154,6 +161,11 @@ impl SchemaReportConfig {
                 samples: self.pool,
                 seed: self.babble_seed,
                 workspace: self.workspace()?,
+                ranges: self
+                    .ranges_deg
+                    .as_deref()
+                    .map(|r| crate::babble::parse_ranges_deg(r, &self.chain()?))
+                    .transpose()?,
                 ..BabbleParams::default()
             },
         )
@@ -275,7 +287,7 @@ fn run_draw(
 
 fn header(title: &str, cfg: &SchemaReportConfig, command: &str) -> Result<String> {
     Ok(format!(
-        "# {title}\n\nRegenerate: `{command}`\n\nRobot `{}`, chain `{}`, point `{}`; babbling box (mm, root frame) {}; pool {} samples (seed {}); network {}-{}-{} {} hidden, linear output; training parameters `{}`.\n\nRMSE is the root mean square of the Euclidean error of the point (mm); std is the standard deviation of that error. The per-coordinate RMSE (MATLAB's `mse` convention, which the paper probably used) is RMSE/√3. The paper's \"std\" is larger than its RMSE, which no standard deviation of an error norm can be (RMSE² = mean² + std²), so it measures something the paper does not define; compare RMSEs.\n\n",
+        "# {title}\n\nRegenerate: `{command}`\n\nRobot `{}`, chain `{}`, point `{}`; babbling box (mm, root frame) {}; joint ranges (deg) {}; pool {} samples (seed {}); network {}-{}-{} {} hidden, linear output; training parameters `{}`.\n\nRMSE is the root mean square of the Euclidean error of the point (mm); std is the standard deviation of that error. The per-coordinate RMSE (MATLAB's `mse` convention, which the paper probably used) is RMSE/√3. The paper's \"std\" is larger than its RMSE, which no standard deviation of an error norm can be (RMSE² = mean² + std²), so it measures something the paper does not define; compare RMSEs.\n\n",
         cfg.robot,
         cfg.chain,
         cfg.point,
@@ -284,6 +296,7 @@ fn header(title: &str, cfg: &SchemaReportConfig, command: &str) -> Result<String
                 "x [{}, {}], y [{}, {}], z [{}, {}]",
                 b[0], b[1], b[2], b[3], b[4], b[5]
             )),
+        cfg.ranges_deg.as_deref().unwrap_or("the joint limits"),
         cfg.pool,
         cfg.babble_seed,
         cfg.chain()?.dof(),

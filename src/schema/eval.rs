@@ -78,8 +78,8 @@ pub fn predict(schema: &Schema, q: &[f64]) -> Vec<f64> {
     out
 }
 
-/// Accuracy on `samples` fresh postures of the true body (uniform in the limits, kept inside
-/// `workspace` if given, seeded).
+/// Accuracy on `samples` fresh postures of the true body (uniform in the limits, or in the joint
+/// ranges the schema's training data was babbled in; kept inside `workspace` if given; seeded).
 pub fn evaluate(
     schema: &Schema,
     chain: &Chain,
@@ -94,6 +94,7 @@ pub fn evaluate(
             samples,
             seed,
             workspace,
+            ranges: training_ranges(schema),
             ..BabbleParams::default()
         },
     )?;
@@ -101,4 +102,11 @@ pub fn evaluate(
         &predict(schema, &data.q),
         &data.x,
     ))
+}
+
+/// The joint ranges a schema's training data was babbled in, if narrower than the limits.
+pub fn training_ranges(schema: &Schema) -> Option<Vec<crate::kinematics::Limits>> {
+    serde_json::from_value(schema.meta.training["data_meta"]["joint_ranges"].clone())
+        .ok()
+        .flatten()
 }
