@@ -191,3 +191,50 @@ fn a_truncated_or_corrupt_dataset_is_an_error_naming_the_line() {
         "{e}"
     );
 }
+
+#[test]
+fn babbling_in_joint_ranges_keeps_every_joint_inside_them() {
+    let chain = common::chain("staubli-tx90l", "arm");
+    let ranges =
+        bodyschema::babble::parse_ranges_deg("-60:60,full,full,-90:90,full,0:0", &chain).unwrap();
+    let data = babble(
+        &chain,
+        &BabbleParams {
+            samples: 500,
+            seed: 3,
+            ranges: Some(ranges.clone()),
+            ..BabbleParams::default()
+        },
+    )
+    .unwrap();
+    for i in 0..data.len() {
+        for (v, r) in data.joints_of(i).iter().zip(&ranges) {
+            assert!(*v >= r.min && *v <= r.max);
+        }
+        assert_eq!(data.joints_of(i)[5], 0.0);
+    }
+    assert_eq!(data.meta.joint_ranges.as_ref(), Some(&ranges));
+    for bad in [
+        "-60:60",
+        "-60:60,full,full,-90:90,full,zero",
+        "-200:60,full,full,full,full,full",
+    ] {
+        let e = bodyschema::babble::parse_ranges_deg(bad, &chain)
+            .and_then(|r| {
+                babble(
+                    &chain,
+                    &BabbleParams {
+                        samples: 10,
+                        ranges: Some(r),
+                        ..BabbleParams::default()
+                    },
+                )
+            })
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("j1") || e.contains("j6") || e.contains("joints"),
+            "{e}"
+        );
+    }
+}

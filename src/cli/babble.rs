@@ -21,6 +21,8 @@ pub struct Args {
     pub noise_mm: f64,
     #[command(flatten)]
     pub workspace: BoxArgs,
+    #[command(flatten)]
+    pub ranges: RangeArgs,
     /// Output CSV file; its provenance goes to FILE.json.
     #[arg(long, short)]
     pub out: PathBuf,
@@ -37,6 +39,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         seed: a.seed,
         noise_mm: a.noise_mm,
         workspace,
+        ranges: a.ranges.ranges(&chain)?,
         ..BabbleParams::default()
     };
     let t = Instant::now();
@@ -60,6 +63,27 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 }
 
 /// A workspace box on the command line.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RangeArgs {
+    /// Babble each joint in a sub-range (deg; mm for prismatic joints): one comma-separated entry
+    /// per joint, MIN:MAX or full, e.g. -60:60,full,full,-90:90,full,0:0.
+    #[arg(long, allow_hyphen_values = true, value_name = "RANGES")]
+    pub ranges_deg: Option<String>,
+}
+
+impl RangeArgs {
+    pub fn ranges(
+        &self,
+        chain: &bodyschema::kinematics::Chain,
+    ) -> anyhow::Result<Option<Vec<bodyschema::kinematics::Limits>>> {
+        Ok(self
+            .ranges_deg
+            .as_deref()
+            .map(|r| bodyschema::babble::parse_ranges_deg(r, chain))
+            .transpose()?)
+    }
+}
+
 #[derive(clap::Args, Debug, Clone)]
 pub struct BoxArgs {
     /// Keep only postures whose points all lie in this box of the root frame (mm):

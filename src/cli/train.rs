@@ -30,6 +30,9 @@ pub struct Args {
     /// When babbling on the fly (see `babble --box-mm`).
     #[command(flatten)]
     pub workspace: super::babble::BoxArgs,
+    /// When babbling on the fly (see `babble --ranges-deg`).
+    #[command(flatten)]
+    pub ranges: super::babble::RangeArgs,
     /// train,validation,test sample counts drawn at random from the data (default: 5/7, 1/7, 1/7).
     #[arg(long, value_delimiter = ',')]
     pub split: Vec<usize>,
@@ -104,6 +107,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     samples: a.samples,
                     seed: a.babble_seed,
                     workspace: a.workspace.aabb()?,
+                    ranges: a.ranges.ranges(&chain)?,
                     ..BabbleParams::default()
                 },
             )?;
