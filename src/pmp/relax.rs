@@ -68,6 +68,8 @@ pub struct RelaxParams {
     pub max_joint_step: f64,
     /// Δu of each substep of the terminal step.
     pub equilibrium_gain: f64,
+    /// Δu of each step tracking the virtual target.
+    pub tracking_gain: f64,
     pub integrator: Integrator,
     pub guidance: Guidance,
     pub shaping: bool,
@@ -86,6 +88,7 @@ impl Default for RelaxParams {
             reach_tolerance_mm: 1.0,
             max_joint_step: 0.35,
             equilibrium_gain: 1e3,
+            tracking_gain: 30.0,
             integrator: Integrator::Exponential,
             guidance: Guidance::VirtualTarget,
             shaping: true,
@@ -118,6 +121,13 @@ impl RelaxParams {
                 "max_joint_step",
                 self.max_joint_step.to_string(),
                 "must be > 0 (rad)",
+            );
+        }
+        if !pos(self.tracking_gain) {
+            return bad(
+                "tracking_gain",
+                self.tracking_gain.to_string(),
+                "must be > 0",
             );
         }
         if !pos(self.equilibrium_gain) {
@@ -549,10 +559,11 @@ impl<'n> Relaxation<'n> {
             {
                 break;
             }
-            let du = if virtual_target {
-                // Tracking the virtual target: each step relaxes to it (Γ's role is played by the
-                // target's minimum-jerk motion).
-                f64::INFINITY
+            let du = if virtual_target && k < params.steps {
+                // Tracking the virtual target (Γ's role is played by its minimum-jerk motion):
+                // a bounded Δu, so weak modes of S (near-singular directions, an unreachable
+                // target) do not make the step jump and chatter against the joint stops.
+                params.tracking_gain
             } else if k < params.steps {
                 tb.gain_integral(t0, t1)
             } else {
