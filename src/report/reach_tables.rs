@@ -424,7 +424,7 @@ pub fn reach_report(
         (
             "whole joint range",
             &whole,
-            "exact kinematics, single start",
+            "exact kinematics (single start)",
             &twin_e,
             &single,
         ),
