@@ -576,24 +576,11 @@ fn attach_tool(
         }
     };
     let rebuild = |net: &PmpNetwork| -> anyhow::Result<PmpNetwork> {
-        let mut b = PmpNetwork::builder();
-        for seg in &net.segments {
-            b = b.segment(seg.clone());
-        }
-        for e in &net.effectors {
-            let segs: Vec<&str> = net
-                .segments
-                .iter()
-                .filter(|seg| {
-                    e.columns
-                        .iter()
-                        .any(|&c| seg.joints.contains(&net.joints[c]))
-                })
-                .map(|seg| seg.name.as_str())
-                .collect();
-            b = b.effector(&e.name, e.map.clone(), &segs);
-        }
-        b = b.tool(tool.name(), tool_map(&schema)?, &tool.held_at());
+        let mut b = net.rebuild(|e| Ok(e.map.clone()))?.tool(
+            tool.name(),
+            tool_map(&schema)?,
+            &tool.held_at(),
+        );
         if matches!(tool, RigidTool::Stick { .. }) {
             b = b.tool("grip", grip_map("r_palm", "l_palm"), &["r_palm", "l_palm"]);
         }

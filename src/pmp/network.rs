@@ -60,6 +60,8 @@ impl Segment {
 pub struct Effector {
     pub name: String,
     pub map: BodyMap,
+    /// The segments it reads, in input order.
+    pub segments: Vec<String>,
     /// Global joint index of each map input.
     pub columns: Vec<usize>,
     /// Global point index of each map output point.
@@ -209,6 +211,7 @@ impl NetworkBuilder {
             effectors.push(Effector {
                 name,
                 map,
+                segments: segs,
                 columns,
                 points: pts,
             });
@@ -272,6 +275,27 @@ pub struct NetworkWorkspace {
 impl PmpNetwork {
     pub fn builder() -> NetworkBuilder {
         NetworkBuilder::default()
+    }
+
+    /// A builder holding this network's segments, effectors (their maps replaced by `map_for`)
+    /// and tools: to derive a twin, or to add a tool.
+    pub fn rebuild(
+        &self,
+        map_for: impl Fn(&Effector) -> Result<BodyMap>,
+    ) -> Result<NetworkBuilder> {
+        let mut b = NetworkBuilder::default();
+        for s in &self.segments {
+            b = b.segment(s.clone());
+        }
+        for e in &self.effectors {
+            let segs: Vec<&str> = e.segments.iter().map(String::as_str).collect();
+            b = b.effector(&e.name, map_for(e)?, &segs);
+        }
+        for t in &self.tools {
+            let held: Vec<&str> = t.inputs.iter().map(|&p| self.points[p].as_str()).collect();
+            b = b.tool(&t.name, t.map.clone(), &held);
+        }
+        Ok(b)
     }
 
     pub fn dof(&self) -> usize {

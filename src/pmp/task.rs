@@ -317,27 +317,20 @@ impl Task {
     /// The same network with every learnt effector replaced by the exact kinematics of its joints
     /// and points: it judges where a learnt body really put its points.
     pub fn exact_twin(&self) -> Result<PmpNetwork> {
-        let mut b = PmpNetwork::builder();
-        for s in &self.network.segments {
-            b = b.segment(s.clone());
-        }
-        for e in &self.network.effectors {
-            let joints = e.map.input_names();
-            let jn: Vec<&str> = joints.iter().map(String::as_str).collect();
-            let points = e.map.point_names();
-            let pts: Vec<&str> = points.iter().map(String::as_str).collect();
-            let segs: Vec<String> = self
-                .network
-                .segments
-                .iter()
-                .filter(|s| s.joints.iter().any(|j| joints.contains(j)))
-                .map(|s| s.name.clone())
-                .collect();
-            let segs: Vec<&str> = segs.iter().map(String::as_str).collect();
-            let map = BodyMap::Exact(Chain::new(self.model.clone(), &e.name, &jn, &pts)?);
-            b = b.effector(&e.name, map, &segs);
-        }
-        b.build()
+        self.network
+            .rebuild(|e| {
+                let joints = e.map.input_names();
+                let jn: Vec<&str> = joints.iter().map(String::as_str).collect();
+                let points = e.map.point_names();
+                let pts: Vec<&str> = points.iter().map(String::as_str).collect();
+                Ok(BodyMap::Exact(Chain::new(
+                    self.model.clone(),
+                    &e.name,
+                    &jn,
+                    &pts,
+                )?))
+            })?
+            .build()
     }
 }
 
