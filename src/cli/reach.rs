@@ -483,10 +483,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         rp.steps = a.trajectory_steps;
         let mut traj = Trajectory::default();
         // The recorded run starts where the reported one did (a restart's posture if one won).
-        let start = if results[0].restarts > 0 {
-            best_start(net, &fields, &s.q0, &rp, &params.restarts)?
-        } else {
-            s.q0.clone()
+        let start = match results[0].start {
+            Some(i) => params.restarts[i].clone(),
+            None => s.q0.clone(),
         };
         Relaxation::new(net).relax(&fields, &start, &rp, Some(&mut traj))?;
         if let Some(f) = &a.trajectory {
@@ -592,30 +591,6 @@ fn attach_tool(
         tool,
         matches!(tool, RigidTool::Stick { .. }).then_some(grip),
     ))
-}
-
-fn best_start(
-    net: &PmpNetwork,
-    fields: &Fields,
-    q0: &[f64],
-    params: &RelaxParams,
-    restarts: &[Vec<f64>],
-) -> anyhow::Result<Vec<f64>> {
-    let mut relax = Relaxation::new(net);
-    let mut best = (
-        relax.relax(fields, q0, params, None)?.residual_mm,
-        q0.to_vec(),
-    );
-    for r in restarts {
-        if best.0 <= params.reach_tolerance_mm {
-            break;
-        }
-        let s = relax.relax(fields, r, params, None)?;
-        if s.residual_mm < best.0 {
-            best = (s.residual_mm, r.clone());
-        }
-    }
-    Ok(best.1)
 }
 
 fn results_csv(

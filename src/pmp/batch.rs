@@ -36,6 +36,8 @@ pub struct ReachResult {
     pub verdict: Verdict,
     pub steps: usize,
     pub restarts: usize,
+    /// The restart (index into the batch's restarts) whose posture was kept; `None`: the start.
+    pub start: Option<usize>,
     /// Wall time of this reach, restarts included (µs).
     pub time_us: f64,
 }
@@ -87,7 +89,7 @@ fn reach_one(
         joint: params.joint_field.clone(),
     };
     let start = std::time::Instant::now();
-    let (s, used) =
+    let (s, used, winner) =
         relax.relax_with_restarts(&fields, q0, &params.relax, &params.restarts, best)?;
     let time_us = start.elapsed().as_secs_f64() * 1e6;
     let x = relax.points();
@@ -102,6 +104,7 @@ fn reach_one(
         verdict: s.verdict,
         steps: s.steps,
         restarts: used,
+        start: winner,
         time_us,
     })
 }

@@ -289,11 +289,15 @@ impl<'n> Relaxation<'n> {
     ///
     /// With `progress` = ξ, each attractor pulls toward its virtual target
     /// `x_start + ξ (x_T − x_start)` instead of x_T; the residual is always to x_T.
-    fn load_goals(&mut self, fields: &Fields, progress: Option<f64>) -> Result<f64> {
+    /// With `first`, the goal points' current positions become the virtual targets' origins.
+    fn load_goals(&mut self, fields: &Fields, progress: Option<f64>, first: bool) -> Result<f64> {
         self.net.eval(&mut self.ws, &self.q)?;
         let mut worst: f64 = 0.0;
         for (g, a) in fields.attractors.iter().enumerate() {
             let p = a.point;
+            if first {
+                self.start[3 * g..3 * g + 3].copy_from_slice(&self.ws.x[3 * p..3 * p + 3]);
+            }
             let mut err = [0.0; 3];
             let mut res = 0.0;
             for (r, v) in err.iter_mut().enumerate() {
@@ -520,11 +524,6 @@ impl<'n> Relaxation<'n> {
             tr.q.clear();
             tr.x.clear();
         }
-        // Start positions of the goal points: origins of the virtual targets.
-        self.net.positions(&mut self.ws, &self.q)?;
-        for (g, a) in fields.attractors.iter().enumerate() {
-            self.start[3 * g..3 * g + 3].copy_from_slice(&self.ws.x[3 * a.point..3 * a.point + 3]);
-        }
         let virtual_target = params.guidance == Guidance::VirtualTarget && tb.is_terminal();
         let xi_start = tb.xi(0.0);
         let mut steps = 0;
@@ -543,7 +542,7 @@ impl<'n> Relaxation<'n> {
             // The virtual target's progress, from 0 at the start (a neural TBG starts at ξ₀ > 0).
             let progress = (virtual_target && k < params.steps)
                 .then(|| (tb.xi(t1) - xi_start) / (1.0 - xi_start));
-            residual = self.load_goals(fields, progress)?;
+            residual = self.load_goals(fields, progress, k == 0)?;
             if let Some(tr) = record.as_deref_mut() {
                 if k <= params.steps {
                     tr.push(t0, &self.q, &self.ws.x);
@@ -581,7 +580,7 @@ impl<'n> Relaxation<'n> {
             steps += 1;
             k += 1;
             if !tb.is_terminal() && k >= params.steps {
-                residual = self.load_goals(fields, None)?;
+                residual = self.load_goals(fields, None, false)?;
                 if let Some(tr) = record.as_deref_mut() {
                     tr.push(duration, &self.q, &self.ws.x);
                 }
@@ -607,7 +606,8 @@ impl<'n> Relaxation<'n> {
 impl Relaxation<'_> {
     /// [`Relaxation::relax`] from `q0`, then, while the goal is not reached, imagined restarts
     /// from the postures in `restarts` (in order); the posture left behind is the best found.
-    /// Returns the best summary and the number of restarts run.
+    /// Returns the best summary, the number of restarts run and the index of the restart whose
+    /// posture was kept (`None`: the relaxation from `q0`).
     pub fn relax_with_restarts(
         &mut self,
         fields: &Fields,
@@ -615,12 +615,13 @@ impl Relaxation<'_> {
         params: &RelaxParams,
         restarts: &[Vec<f64>],
         best_q: &mut Vec<f64>,
-    ) -> Result<(Summary, usize)> {
+    ) -> Result<(Summary, usize, Option<usize>)> {
         let mut best = self.relax(fields, q0, params, None)?;
+        let mut winner = None;
         best_q.clear();
         best_q.extend_from_slice(&self.q);
         let mut used = 0;
-        for r in restarts {
+        for (i, r) in restarts.iter().enumerate() {
             if best.verdict == Verdict::Reached {
                 break;
             }
@@ -628,6 +629,7 @@ impl Relaxation<'_> {
             let s = self.relax(fields, r, params, None)?;
             if s.residual_mm < best.residual_mm {
                 best = s;
+                winner = Some(i);
                 best_q.clear();
                 best_q.extend_from_slice(&self.q);
             }
@@ -636,7 +638,7 @@ impl Relaxation<'_> {
             self.q.copy_from_slice(best_q);
             self.net.positions(&mut self.ws, &self.q)?;
         }
-        Ok((best, used))
+        Ok((best, used, winner))
     }
 }
 
