@@ -10,5 +10,6 @@ pub mod kinematics;
 pub mod pmp;
 pub mod report;
 pub mod schema;
+pub mod service;
 
 pub use error::{Error, Result};

@@ -8,6 +8,8 @@ mod reach;
 mod report;
 mod robot;
 mod robots;
+#[cfg(feature = "service")]
+mod serve;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -42,6 +44,12 @@ pub enum Command {
     Reach(reach::Args),
     /// Regenerate the paper's tables and figures (Markdown + CSV + SVG).
     Report(report::Args),
+    /// Serve reach, imagine, fk and info over Zenoh; follow joint_states; stream trajectories.
+    #[cfg(feature = "service")]
+    Serve(serve::Args),
+    /// Reach queries per second and latency percentiles of the service (1, 4, 16 clients).
+    #[cfg(feature = "service")]
+    BenchService(serve::BenchArgs),
     /// The main demo on the built-in iCub (no download, no file to prepare).
     Demo(demo::Args),
 }
@@ -56,6 +64,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Reach(a) => reach::run(a),
         Command::Report(a) => report::run(a),
         Command::Demo(a) => demo::run(a),
+        #[cfg(feature = "service")]
+        Command::Serve(a) => serve::run(a),
+        #[cfg(feature = "service")]
+        Command::BenchService(a) => serve::bench(a),
     }
 }
 

@@ -71,7 +71,7 @@ impl ReachReportConfig {
         self
     }
 
-    fn aabb(&self) -> Result<Aabb> {
+    pub fn aabb(&self) -> Result<Aabb> {
         let b = self.box_mm.map(|v| v * 1e-3);
         Aabb::new([b[0], b[2], b[4]], [b[1], b[3], b[5]])
     }

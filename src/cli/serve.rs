@@ -1,0 +1,261 @@
+//! `bodyschema serve`: the motor-control service over Zenoh; `bodyschema bench-service`: its
+//! throughput and latency with 1, 4 and 16 concurrent clients.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::mpsc;
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use bodyschema::kinematics::Chain;
+use bodyschema::pmp::preset::Knowledge;
+use bodyschema::schema::{Schema, shipped};
+use bodyschema::service::Engine;
+use bodyschema::service::bench;
+use bodyschema::service::server::{Service, ServiceConfig, zenoh_config};
+
+use super::robot::RobotArgs;
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct BodyArgs {
+    /// Robot (default icub: both arms and the torso).
+    #[command(flatten)]
+    pub robot: RobotArgs,
+    /// Relax through this learnt schema (safetensors).
+    #[arg(long, value_name = "FILE", conflicts_with = "exact")]
+    pub schema: Option<PathBuf>,
+    /// Relax through the exact kinematics (default for robots without a shipped schema).
+    #[arg(long)]
+    pub exact: bool,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct ZenohArgs {
+    /// A Zenoh configuration file (JSON5); the options below are applied on top.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Endpoints to listen on (comma-separated), e.g. tcp/0.0.0.0:7447.
+    #[arg(long, value_name = "ENDPOINT", value_delimiter = ',')]
+    pub listen: Vec<String>,
+    /// Endpoints to connect to (routers or peers), e.g. tcp/192.168.1.10:7447.
+    #[arg(long, value_name = "ENDPOINT", value_delimiter = ',')]
+    pub connect: Vec<String>,
+    /// Switch multicast scouting off (peers are then found only through --connect).
+    #[arg(long)]
+    pub no_multicast: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub body: BodyArgs,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    /// Key expressions' prefix (default bodyschema/<robot>).
+    #[arg(long, value_name = "KEY")]
+    pub prefix: Option<String>,
+    /// Rate of the trajectory stream (Hz).
+    #[arg(long, default_value_t = 100.0)]
+    pub rate_hz: f64,
+    /// Write the protocol's JSON Schema to FILE and exit.
+    #[arg(long, value_name = "FILE")]
+    pub write_schema: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    #[command(flatten)]
+    pub body: BodyArgs,
+    /// Concurrent clients per run (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "1,4,16")]
+    pub clients: Vec<usize>,
+    /// Measured seconds per run (after one second of warm-up).
+    #[arg(long, default_value_t = 5.0)]
+    pub seconds: f64,
+    /// Loopback endpoint of the service started for the benchmark.
+    #[arg(long, default_value = "tcp/127.0.0.1:7461")]
+    pub endpoint: String,
+    /// Benchmark a service already running at this endpoint instead (with --prefix).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Option<String>,
+    #[arg(long, value_name = "KEY")]
+    pub prefix: Option<String>,
+    /// Write the results (Markdown and JSON) into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+pub fn engine(b: &BodyArgs) -> anyhow::Result<Engine> {
+    let mut robot = b.robot.clone();
+    if robot.robot.is_none() && robot.urdf.is_none() {
+        robot.robot = Some("icub".into());
+    }
+    let model = robot.model()?;
+    let is_icub = model.name.starts_with("icub") && robot.urdf.is_none();
+    let knowledge = if b.exact {
+        Knowledge::Exact
+    } else if let Some(f) = &b.schema {
+        Knowledge::Schema(Box::new(Schema::load(f)?))
+    } else if is_icub {
+        Knowledge::Schema(Box::new(shipped::load("icub-right_arm_torso")?))
+    } else {
+        bail!(
+            "robot '{}' has no shipped schema: give --schema FILE or --exact",
+            model.name
+        )
+    };
+    Ok(if is_icub && robot.chain.is_none() {
+        Engine::icub(&model, &knowledge)?
+    } else {
+        let chain: Chain = robot.chain()?;
+        Engine::chain(&chain, &knowledge)?
+    })
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    if let Some(f) = &a.write_schema {
+        bodyschema::io::write_atomic(f, bodyschema::service::protocol::json_schema().as_bytes())?;
+        eprintln!("JSON Schema: {}", f.display());
+        return Ok(());
+    }
+    let engine = engine(&a.body)?;
+    let z = &a.zenoh;
+    let zc = zenoh_config(
+        z.zenoh_config.as_deref(),
+        &z.listen,
+        &z.connect,
+        !z.no_multicast,
+    )?;
+    let mut cfg = ServiceConfig::new(zc);
+    cfg.prefix = a.prefix.clone();
+    cfg.trajectory_rate_hz = a.rate_hz;
+    let (tx, rx) = mpsc::channel();
+    ctrlc::set_handler(move || {
+        let _ = tx.send(());
+    })
+    .context("installing the SIGINT/SIGTERM handler")?;
+    let service = Service::start(engine, cfg)?;
+    let p = service.prefix().to_string();
+    eprintln!(
+        "serving {} ({} joints) on {p}/{{reach,imagine,fk,info}}, subscribed to {p}/joint_states, \
+         publishing {p}/trajectory at {} Hz; Ctrl-C stops",
+        service.engine().robot(),
+        service.engine().joints().len(),
+        a.rate_hz
+    );
+    rx.recv().ok();
+    eprintln!("stopping: finishing the queries in flight");
+    let r = service.shutdown(Duration::from_secs(5));
+    eprintln!(
+        "stopped: {} answered, {} rejected, {} cancelled, {} busy, {} abandoned",
+        r.stats.answered, r.stats.rejected, r.stats.cancelled, r.stats.busy, r.abandoned
+    );
+    Ok(())
+}
+
+/// Reachable iCub right-palm targets (FK of random in-limit postures in the Table 3 box), or the
+/// first point of a chain robot.
+fn bench_targets(engine: &Engine, b: &BodyArgs) -> anyhow::Result<Vec<BTreeMap<String, [f64; 3]>>> {
+    let info = engine.info("");
+    let point = info
+        .points
+        .first()
+        .context("the body has no point")?
+        .clone();
+    let mut robot = b.robot.clone();
+    if robot.robot.is_none() && robot.urdf.is_none() {
+        robot.robot = Some("icub".into());
+    }
+    let is_icub = engine.robot().starts_with("icub") && robot.chain.is_none();
+    let chain = if is_icub {
+        Chain::named(robot.model()?, "right_arm_torso")?
+    } else {
+        robot.chain()?
+    };
+    let cfg = bodyschema::report::reach_tables::ReachReportConfig::icub();
+    let data = bodyschema::babble::babble(
+        &chain,
+        &bodyschema::babble::BabbleParams {
+            samples: 500,
+            seed: 5,
+            noise_mm: 0.0,
+            workspace: if is_icub { Some(cfg.aabb()?) } else { None },
+            max_draws_per_sample: 100_000,
+            ranges: None,
+        },
+    )?;
+    Ok((0..data.len())
+        .map(|i| {
+            let x = data.positions_of(i);
+            BTreeMap::from([(point.clone(), [x[0] * 1e3, x[1] * 1e3, x[2] * 1e3])])
+        })
+        .collect())
+}
+
+pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
+    let engine = engine(&a.body)?;
+    let targets = bench_targets(&engine, &a.body)?;
+    let (service, connect, prefix) = match &a.connect {
+        Some(ep) => {
+            let prefix = a
+                .prefix
+                .clone()
+                .unwrap_or_else(|| format!("bodyschema/{}", engine.robot()));
+            (None, ep.clone(), prefix)
+        }
+        None => {
+            let zc = zenoh_config(None, std::slice::from_ref(&a.endpoint), &[], false)?;
+            let mut cfg = ServiceConfig::new(zc);
+            cfg.prefix = a.prefix.clone();
+            let s = Service::start(engine, cfg)?;
+            let p = s.prefix().to_string();
+            (Some(s), a.endpoint.clone(), p)
+        }
+    };
+    let client = zenoh_config(None, &[], std::slice::from_ref(&connect), false)?;
+    let mut rows = Vec::new();
+    for &c in &a.clients {
+        let r = bench::run_level(&client, &prefix, &targets, c, a.seconds, 1.0)?;
+        eprintln!(
+            "{:>3} clients: {:>8.0} reach queries/s, p50 {:.3} ms, p90 {:.3} ms, p99 {:.3} ms, max {:.3} ms ({} errors)",
+            r.clients, r.queries_per_s, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms, r.errors
+        );
+        rows.push(r);
+    }
+    if let Some(s) = service {
+        s.shutdown(Duration::from_secs(2));
+    }
+    let mut md = String::from("# Service benchmark: reach queries over Zenoh on loopback\n\n");
+    md += &format!(
+        "Command: `{}`\n\nEach client is its own Zenoh session (TCP loopback, peer mode) sending one \
+         reach query at a time, cycling through {} reachable right-palm targets; service and \
+         clients share this machine's {} cores. Latency is from sending the query to the first \
+         reply.\n\n",
+        super::command_line(),
+        targets.len(),
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    );
+    md += "| clients | queries | errors | queries/s | p50 (ms) | p90 (ms) | p99 (ms) | max (ms) |\n|---|---|---|---|---|---|---|---|\n";
+    for r in &rows {
+        md += &format!(
+            "| {} | {} | {} | {:.0} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+            r.clients, r.queries, r.errors, r.queries_per_s, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms
+        );
+    }
+    md += "\nGoals (issue 6): p50 ≤ 1 ms; ≥ 5,000 reach queries/s with 16 clients on 2 cores.\n";
+    match &a.out {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            bodyschema::io::write_atomic(&dir.join("bench.md"), md.as_bytes())?;
+            bodyschema::io::write_atomic(
+                &dir.join("bench.json"),
+                serde_json::to_string_pretty(&rows)?.as_bytes(),
+            )?;
+            eprintln!("results: {}", dir.join("bench.md").display());
+        }
+        None => print!("{md}"),
+    }
+    Ok(())
+}

@@ -1,0 +1,676 @@
+//! What the service computes, apart from the middleware: one robot's reach, imagine, fk and info
+//! answers, and its current posture. Every network a request may need is built once at start
+//! (iCub: each arm and both, with the torso frozen or recruited); a request only relaxes.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex, RwLock};
+
+use super::protocol::*;
+use crate::kinematics::{Chain, Model};
+use crate::pmp::batch::{BatchParams, Goal, reach_all};
+use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use crate::pmp::{
+    Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness, TimeBase, Trajectory,
+    Verdict,
+};
+use crate::{Error, Result};
+
+/// One way the body can move: a network, its exact twin, and which of the robot's joints it has.
+struct Config {
+    /// Chains that move (segments with a non-zero admittance).
+    chains: Vec<String>,
+    torso: bool,
+    twin: Twin,
+    /// Index of each network joint in the robot's joint list.
+    index: Vec<usize>,
+    /// Imagined restart postures (network joints), seeded.
+    restarts: Vec<Vec<f64>>,
+}
+
+/// The current posture and where it came from.
+struct Posture {
+    q: Vec<f64>,
+    source: StartSource,
+}
+
+#[derive(Default)]
+struct JointStateStats {
+    received: u64,
+    rejected: u64,
+    last_error: Option<String>,
+}
+
+/// A robot's answers. Shared by every worker (`&self` everywhere).
+pub struct Engine {
+    robot: String,
+    joints: Vec<String>,
+    limits: Vec<crate::kinematics::Limits>,
+    default_start: Vec<f64>,
+    configs: Vec<Config>,
+    /// The config with every joint and point (fk, info).
+    full: usize,
+    schema: Option<serde_json::Value>,
+    learnt: bool,
+    posture: RwLock<Posture>,
+    stats: Mutex<JointStateStats>,
+    pub trajectory_rate_hz: f64,
+}
+
+/// A reach's full result: the reply and, when asked for, the sampled motion.
+pub struct ReachOutcome {
+    pub reply: ReachReply,
+    /// Samples over the robot's joints, for the trajectory stream.
+    pub motion: Option<TrajectoryReply>,
+}
+
+fn verdict_name(v: Verdict) -> VerdictName {
+    match v {
+        Verdict::Reached => VerdictName::Reached,
+        Verdict::OutOfReach { .. } => VerdictName::OutOfReach,
+    }
+}
+
+impl Engine {
+    /// The iCub (any built-in version): both arms and the torso, through `knowledge`.
+    pub fn icub(model: &Arc<Model>, knowledge: &Knowledge) -> Result<Engine> {
+        let mut configs = Vec::new();
+        for torso in [false, true] {
+            for arms in [Arms::Right, Arms::Left, Arms::Both] {
+                let twin = preset::icub_twin(
+                    model,
+                    arms,
+                    knowledge,
+                    IcubAdmittance::default(),
+                    torso,
+                    &[],
+                )?;
+                let mut chains: Vec<String> = match arms {
+                    Arms::Right => vec!["right_arm".into()],
+                    Arms::Left => vec!["left_arm".into()],
+                    Arms::Both => vec!["right_arm".into(), "left_arm".into()],
+                };
+                if torso {
+                    chains.push("torso".into());
+                }
+                configs.push((chains, torso, twin));
+            }
+        }
+        let full = configs.len() - 1;
+        let start = preset::icub_start(&configs[full].2.body);
+        Engine::assemble(&model.name, configs, full, start, knowledge)
+    }
+
+    /// One chain of any robot.
+    pub fn chain(chain: &Chain, knowledge: &Knowledge) -> Result<Engine> {
+        let mut twin = preset::chain_twin(chain, knowledge)?;
+        if let Knowledge::Schema(s) = knowledge
+            && let Some(r) = crate::schema::eval::training_ranges(s)
+        {
+            // The schema is only right where it was babbled.
+            twin.body.restrict_limits(&r)?;
+            twin.truth.restrict_limits(&r)?;
+        }
+        let model = chain.model();
+        let start = twin
+            .body
+            .joints
+            .iter()
+            .zip(&twin.body.limits)
+            .map(|(j, l)| {
+                let h = model.joints[model.joint_index(j)?].home;
+                Ok(if l.contains(h) { h } else { l.mid() })
+            })
+            .collect::<Result<Vec<f64>>>()?;
+        let configs = vec![(vec![chain.name().to_string()], false, twin)];
+        Engine::assemble(&model.name, configs, 0, start, knowledge)
+    }
+
+    fn assemble(
+        robot: &str,
+        configs: Vec<(Vec<String>, bool, Twin)>,
+        full: usize,
+        default_start: Vec<f64>,
+        knowledge: &Knowledge,
+    ) -> Result<Engine> {
+        let joints = configs[full].2.body.joints.clone();
+        let limits = configs[full].2.body.limits.clone();
+        let configs = configs
+            .into_iter()
+            .enumerate()
+            .map(|(i, (chains, torso, twin))| {
+                let index = twin
+                    .body
+                    .joints
+                    .iter()
+                    .map(|j| {
+                        joints.iter().position(|k| k == j).ok_or_else(|| {
+                            Error::Invalid(format!("joint '{j}' is not in the full network"))
+                        })
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                let restarts = twin.body.random_postures(MAX_RESTARTS, 1 + i as u64);
+                Ok(Config {
+                    chains,
+                    torso,
+                    twin,
+                    index,
+                    restarts,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let (schema, learnt) = match knowledge {
+            Knowledge::Exact => (None, false),
+            Knowledge::Schema(s) => (
+                Some(serde_json::json!({
+                    "robot": s.meta.robot,
+                    "chain": s.meta.chain,
+                    "joints": s.meta.joints,
+                    "outputs": s.meta.outputs,
+                    "layers": s.network.sizes(),
+                    "training": s.meta.training,
+                })),
+                true,
+            ),
+        };
+        Ok(Engine {
+            robot: robot.to_string(),
+            posture: RwLock::new(Posture {
+                q: default_start.clone(),
+                source: StartSource::Default,
+            }),
+            joints,
+            limits,
+            default_start,
+            configs,
+            full,
+            schema,
+            learnt,
+            stats: Mutex::new(JointStateStats::default()),
+            trajectory_rate_hz: 100.0,
+        })
+    }
+
+    pub fn robot(&self) -> &str {
+        &self.robot
+    }
+
+    pub fn joints(&self) -> &[String] {
+        &self.joints
+    }
+
+    /// The current posture (rad, `info.joints` order).
+    pub fn current(&self) -> Vec<f64> {
+        self.posture.read().expect("posture lock").q.clone()
+    }
+
+    /// Checks a full posture against the limits; `field` names it in errors.
+    fn check_full(&self, field: &str, q: &[f64]) -> std::result::Result<(), FieldError> {
+        if q.len() != self.joints.len() {
+            return Err(FieldError::new(
+                field,
+                format!(
+                    "{} values given; the robot's joints are {} ({})",
+                    q.len(),
+                    self.joints.len(),
+                    self.joints.join(", ")
+                ),
+            ));
+        }
+        for (i, ((v, l), name)) in q.iter().zip(&self.limits).zip(&self.joints).enumerate() {
+            if !v.is_finite() || !l.contains(*v) {
+                return Err(FieldError::new(
+                    format!("{field}[{i}]"),
+                    format!(
+                        "{v} rad for {name} is outside its limits [{:.4}, {:.4}] rad",
+                        l.min, l.max
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn start(
+        &self,
+        given: &Option<Vec<f64>>,
+    ) -> std::result::Result<(Vec<f64>, StartSource), FieldError> {
+        match given {
+            Some(q) => {
+                self.check_full("start_rad", q)?;
+                Ok((q.clone(), StartSource::Request))
+            }
+            None => {
+                let p = self.posture.read().expect("posture lock");
+                Ok((p.q.clone(), p.source))
+            }
+        }
+    }
+
+    /// Applies a joint state message; a bad one changes nothing and is counted.
+    pub fn joint_states(&self, payload: &[u8]) -> std::result::Result<(), FieldError> {
+        let r = self.apply_joint_states(payload);
+        let mut st = self.stats.lock().expect("stats lock");
+        match &r {
+            Ok(()) => st.received += 1,
+            Err(e) => {
+                st.rejected += 1;
+                st.last_error = Some(e.to_string());
+            }
+        }
+        r
+    }
+
+    fn apply_joint_states(&self, payload: &[u8]) -> std::result::Result<(), FieldError> {
+        let js: JointStates = parse(payload)?;
+        let mut q = self.current();
+        match &js.name {
+            None => {
+                self.check_full("position_rad", &js.position_rad)?;
+                q = js.position_rad;
+            }
+            Some(names) => {
+                if names.len() != js.position_rad.len() {
+                    return Err(FieldError::new(
+                        "position_rad",
+                        format!(
+                            "{} positions for {} names",
+                            js.position_rad.len(),
+                            names.len()
+                        ),
+                    ));
+                }
+                for (k, (n, v)) in names.iter().zip(&js.position_rad).enumerate() {
+                    let i = self.joints.iter().position(|j| j == n).ok_or_else(|| {
+                        FieldError::new(
+                            format!("name[{k}]"),
+                            format!("'{n}' is not a joint of {}", self.robot),
+                        )
+                    })?;
+                    let l = self.limits[i];
+                    if !v.is_finite() || !l.contains(*v) {
+                        return Err(FieldError::new(
+                            format!("position_rad[{k}]"),
+                            format!(
+                                "{v} rad for {n} is outside its limits [{:.4}, {:.4}] rad",
+                                l.min, l.max
+                            ),
+                        ));
+                    }
+                    q[i] = *v;
+                }
+            }
+        }
+        let mut p = self.posture.write().expect("posture lock");
+        p.q = q;
+        p.source = StartSource::JointStates;
+        Ok(())
+    }
+
+    /// The config whose points cover `keys` with the fewest points, torso as asked.
+    fn config_for(
+        &self,
+        keys: &[&String],
+        torso: bool,
+        field: &str,
+    ) -> std::result::Result<usize, FieldError> {
+        if keys.is_empty() {
+            return Err(FieldError::new(field, "no target given"));
+        }
+        let mut best: Option<usize> = None;
+        for (i, c) in self.configs.iter().enumerate() {
+            if c.torso != torso && self.configs.iter().any(|d| d.torso == torso) {
+                continue;
+            }
+            if keys.iter().all(|k| c.twin.body.points.contains(k))
+                && best.is_none_or(|b| {
+                    self.configs[b].twin.body.points.len() > c.twin.body.points.len()
+                })
+            {
+                best = Some(i);
+            }
+        }
+        best.ok_or_else(|| {
+            let known = &self.configs[self.full].twin.body.points;
+            let bad = keys
+                .iter()
+                .find(|k| !known.contains(k))
+                .map(|k| k.as_str())
+                .unwrap_or("");
+            FieldError::new(
+                format!("{field}.{bad}"),
+                format!(
+                    "'{bad}' is not a point the body can reach with (points: {})",
+                    known.join(", ")
+                ),
+            )
+        })
+    }
+
+    fn relax_params(&self, tau: f64, tolerance: f64, steps: usize) -> RelaxParams {
+        RelaxParams {
+            time_base: TimeBase::minimum_jerk(tau).expect("tau checked"),
+            steps,
+            reach_tolerance_mm: tolerance,
+            ..Default::default()
+        }
+    }
+
+    /// Relaxes config `ci` from the full posture `q_full`; the result over the full joints.
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &self,
+        ci: usize,
+        targets: &BTreeMap<String, [f64; 3]>,
+        q_full: &[f64],
+        tau: f64,
+        tolerance: f64,
+        restarts: usize,
+        sample_rate: Option<f64>,
+    ) -> Result<RunResult> {
+        let c = &self.configs[ci];
+        let net = &c.twin.body;
+        let q0: Vec<f64> = c.index.iter().map(|&i| q_full[i]).collect();
+        let points: Vec<String> = targets.keys().cloned().collect();
+        let goal = Goal {
+            targets: targets.values().copied().collect(),
+        };
+        let t0 = std::time::Instant::now();
+        let (q, reached, residual, verdict, steps, used, traj) = match sample_rate {
+            None => {
+                let params = BatchParams {
+                    relax: self.relax_params(tau, tolerance, 4),
+                    points: points.clone(),
+                    stiffness: Stiffness::Isotropic(1.0),
+                    joint_field: JointField::default(),
+                    restarts: c.restarts[..restarts].to_vec(),
+                };
+                let r = reach_all(net, std::slice::from_ref(&goal), &q0, &params)?
+                    .pop()
+                    .expect("one goal, one result");
+                (
+                    r.q,
+                    r.reached,
+                    r.residual_mm,
+                    r.verdict,
+                    r.steps,
+                    r.restarts,
+                    None,
+                )
+            }
+            Some(rate) => {
+                let steps = ((tau * rate).ceil() as usize).clamp(4, MAX_TRAJECTORY_SAMPLES - 1);
+                let params = self.relax_params(tau, tolerance, steps);
+                let attractors = points
+                    .iter()
+                    .zip(&goal.targets)
+                    .map(|(p, t)| Attractor::new(net, p, *t, Stiffness::Isotropic(1.0)))
+                    .collect::<Result<Vec<_>>>()?;
+                let fields = Fields {
+                    attractors,
+                    joint: JointField::default(),
+                };
+                let mut relax = Relaxation::new(net);
+                let mut tr = Trajectory::default();
+                let s = relax.relax(&fields, &q0, &params, Some(&mut tr))?;
+                let x = relax.points();
+                let reached = points
+                    .iter()
+                    .flat_map(|p| {
+                        let i = net.point_index(p).expect("point checked");
+                        x[3 * i..3 * i + 3].to_vec()
+                    })
+                    .collect();
+                (
+                    relax.posture().to_vec(),
+                    reached,
+                    s.residual_mm,
+                    s.verdict,
+                    s.steps,
+                    0,
+                    Some(tr),
+                )
+            }
+        };
+        let time_us = t0.elapsed().as_secs_f64() * 1e6;
+        let mut full = q_full.to_vec();
+        for (&i, v) in c.index.iter().zip(&q) {
+            full[i] = *v;
+        }
+        let pidx: Vec<usize> = points
+            .iter()
+            .map(|p| c.twin.truth.point_index(p))
+            .collect::<Result<_>>()?;
+        let truth = c.twin.true_positions(&q, &pidx)?;
+        let triple = |v: &[f64], k: usize| [v[3 * k], v[3 * k + 1], v[3 * k + 2]];
+        let predicted = points
+            .iter()
+            .enumerate()
+            .map(|(k, p)| (p.clone(), triple(&reached, k)))
+            .collect();
+        let kinematics = points
+            .iter()
+            .enumerate()
+            .map(|(k, p)| (p.clone(), triple(&truth, k)))
+            .collect();
+        let motion = traj.map(|tr| {
+            let q_rad = (0..tr.len())
+                .map(|i| {
+                    let mut f = q_full.to_vec();
+                    for (&j, v) in c.index.iter().zip(tr.q_at(i)) {
+                        f[j] = *v;
+                    }
+                    f
+                })
+                .collect();
+            TrajectoryReply {
+                t_s: tr.t.clone(),
+                q_rad,
+            }
+        });
+        Ok(RunResult {
+            q: full,
+            predicted,
+            kinematics,
+            residual,
+            verdict,
+            steps,
+            restarts: used,
+            time_us,
+            motion,
+        })
+    }
+
+    pub fn reach(&self, req: &ReachRequest) -> std::result::Result<ReachOutcome, FieldError> {
+        for (p, t) in &req.targets {
+            check_target(&format!("targets.{p}"), t)?;
+        }
+        let tau = check_tau(req.tau_s)?;
+        let tolerance = check_tolerance(req.tolerance_mm)?;
+        let restarts = check_restarts(req.restarts)?;
+        let (q0, source) = self.start(&req.start_rad)?;
+        let keys: Vec<&String> = req.targets.keys().collect();
+        let ci = self.config_for(&keys, req.torso.unwrap_or(true), "targets")?;
+        let sampled = req.trajectory == Some(true) || req.execute == Some(true);
+        let r = self
+            .run(
+                ci,
+                &req.targets,
+                &q0,
+                tau,
+                tolerance,
+                restarts,
+                sampled.then_some(self.trajectory_rate_hz),
+            )
+            .map_err(|e| FieldError::new("request", e.to_string()))?;
+        let reply = ReachReply {
+            verdict: verdict_name(r.verdict),
+            residual_mm: r.residual,
+            joints: self.joints.clone(),
+            q_rad: r.q,
+            predicted_mm: r.predicted,
+            kinematics_mm: r.kinematics,
+            steps: r.steps,
+            restarts: r.restarts,
+            start: source,
+            time_us: r.time_us,
+            trajectory: if req.trajectory == Some(true) {
+                r.motion.clone()
+            } else {
+                None
+            },
+            motion: None,
+        };
+        Ok(ReachOutcome {
+            reply,
+            motion: r.motion,
+        })
+    }
+
+    pub fn imagine(&self, req: &ImagineRequest) -> std::result::Result<ImagineReply, FieldError> {
+        let tau = check_tau(req.tau_s)?;
+        let tolerance = check_tolerance(req.tolerance_mm)?;
+        let restarts = check_restarts(req.restarts)?;
+        let (q0, source) = self.start(&req.start_rad)?;
+        // (config, targets) to try, cheapest first.
+        let mut tries: Vec<(usize, BTreeMap<String, [f64; 3]>)> = Vec::new();
+        match (&req.target_mm, &req.targets) {
+            (Some(t), None) => {
+                check_target("target_mm", t)?;
+                for torso in [false, true] {
+                    for (i, c) in self.configs.iter().enumerate() {
+                        if c.torso == torso && c.twin.body.effectors.len() == 1 {
+                            let p = c.twin.body.effectors[0].points[0];
+                            let name = c.twin.body.points[p].clone();
+                            tries.push((i, BTreeMap::from([(name, *t)])));
+                        }
+                    }
+                }
+            }
+            (None, Some(targets)) => {
+                for (p, t) in targets {
+                    check_target(&format!("targets.{p}"), t)?;
+                }
+                let keys: Vec<&String> = targets.keys().collect();
+                for torso in [false, true] {
+                    let ci = self.config_for(&keys, torso, "targets")?;
+                    if !tries.iter().any(|(c, _)| *c == ci) {
+                        tries.push((ci, targets.clone()));
+                    }
+                }
+            }
+            _ => {
+                return Err(FieldError::new(
+                    "target_mm",
+                    "give either target_mm (one hand, any chain) or targets (a goal per point)",
+                ));
+            }
+        }
+        let mut options = Vec::new();
+        for (ci, targets) in tries {
+            let r = self
+                .run(ci, &targets, &q0, tau, tolerance, restarts, None)
+                .map_err(|e| FieldError::new("request", e.to_string()))?;
+            options.push(ImaginedOption {
+                chains: self.configs[ci].chains.clone(),
+                targets,
+                verdict: verdict_name(r.verdict),
+                residual_mm: r.residual,
+                q_rad: r.q,
+                restarts: r.restarts,
+                time_us: r.time_us,
+            });
+        }
+        let plan = options
+            .iter()
+            .position(|o| o.verdict == VerdictName::Reached);
+        Ok(ImagineReply {
+            reachable: plan.is_some(),
+            plan,
+            joints: self.joints.clone(),
+            options,
+            start: source,
+        })
+    }
+
+    pub fn fk(&self, req: &FkRequest) -> std::result::Result<FkReply, FieldError> {
+        let q = match &req.q_rad {
+            Some(q) => {
+                self.check_full("q_rad", q)?;
+                q.clone()
+            }
+            None => self.current(),
+        };
+        let c = &self.configs[self.full];
+        let err = |e: Error| FieldError::new("q_rad", e.to_string());
+        let qn: Vec<f64> = c.index.iter().map(|&i| q[i]).collect();
+        let named = |net: &crate::pmp::PmpNetwork| -> Result<BTreeMap<String, [f64; 3]>> {
+            let mut ws = net.workspace();
+            net.positions(&mut ws, &qn)?;
+            Ok(net
+                .points
+                .iter()
+                .enumerate()
+                .map(|(k, p)| (p.clone(), [ws.x[3 * k], ws.x[3 * k + 1], ws.x[3 * k + 2]]))
+                .collect())
+        };
+        Ok(FkReply {
+            joints: self.joints.clone(),
+            kinematics_mm: named(&c.twin.truth).map_err(err)?,
+            schema_mm: if self.learnt {
+                named(&c.twin.body).map_err(err)?
+            } else {
+                BTreeMap::new()
+            },
+            q_rad: q,
+        })
+    }
+
+    pub fn info(&self, prefix: &str) -> InfoReply {
+        let full = &self.configs[self.full].twin.body;
+        let st = self.stats.lock().expect("stats lock");
+        InfoReply {
+            robot: self.robot.clone(),
+            prefix: prefix.to_string(),
+            body: if self.learnt { "schema" } else { "exact" }.into(),
+            joints: self
+                .joints
+                .iter()
+                .zip(&self.limits)
+                .map(|(n, l)| JointInfo {
+                    name: n.clone(),
+                    min_rad: l.min,
+                    max_rad: l.max,
+                })
+                .collect(),
+            chains: full
+                .segments
+                .iter()
+                .map(|s| ChainInfo {
+                    name: s.name.clone(),
+                    joints: s.joints.clone(),
+                })
+                .collect(),
+            points: full.points.clone(),
+            default_start_rad: self.default_start.clone(),
+            current_rad: self.current(),
+            schema: self.schema.clone(),
+            trajectory_rate_hz: self.trajectory_rate_hz,
+            joint_states_received: st.received,
+            joint_states_rejected: st.rejected,
+            last_joint_states_error: st.last_error.clone(),
+            version: env!("CARGO_PKG_VERSION").into(),
+        }
+    }
+}
+
+struct RunResult {
+    q: Vec<f64>,
+    predicted: BTreeMap<String, [f64; 3]>,
+    kinematics: BTreeMap<String, [f64; 3]>,
+    residual: f64,
+    verdict: Verdict,
+    steps: usize,
+    restarts: usize,
+    time_us: f64,
+    motion: Option<TrajectoryReply>,
+}

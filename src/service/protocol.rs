@@ -1,0 +1,380 @@
+//! The service's messages, in JSON: what a client sends and what it gets back. Angles are in
+//! radians (as ROS's `sensor_msgs/JointState`), positions in millimetres (the schema's unit), times
+//! in seconds. Field names carry their unit.
+//!
+//! Requests are parsed strictly (unknown fields are errors) and then checked against the robot;
+//! every rejection names the field it is about (`targets.r_palm[2]`, `start_rad[4]`).
+
+use std::collections::BTreeMap;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// Largest request accepted (bytes): far above any real request, small enough that a hostile
+/// one costs nothing to refuse.
+pub const MAX_REQUEST_BYTES: usize = 64 * 1024;
+/// Largest |coordinate| of a target (mm): 100 m, well beyond any arm, so the relaxation's forces
+/// stay finite.
+pub const MAX_TARGET_MM: f64 = 1e5;
+/// Longest motion (s).
+pub const MAX_TAU_S: f64 = 600.0;
+/// Most imagined restarts one request may ask for.
+pub const MAX_RESTARTS: usize = 100;
+/// Most trajectory samples one reply may carry.
+pub const MAX_TRAJECTORY_SAMPLES: usize = 10_000;
+
+/// `.../reach`: relax the body to goals, from the current posture (the last `joint_states`) or a
+/// given one.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ReachRequest {
+    /// A target per effector point (mm, the robot's root frame), e.g. `{"r_palm": [-300, 100,
+    /// 50]}`; both palms for a bimanual reach. The points are the ones `info` lists.
+    pub targets: BTreeMap<String, [f64; 3]>,
+    /// Recruit the torso (iCub; default true). False freezes it: the arms alone reach.
+    #[serde(default)]
+    pub torso: Option<bool>,
+    /// Start posture, one angle per joint of `info.joints` (rad). Default: the current posture.
+    #[serde(default)]
+    pub start_rad: Option<Vec<f64>>,
+    /// Duration of the motion (s, default 1).
+    #[serde(default)]
+    pub tau_s: Option<f64>,
+    /// Imagined restarts (seeded random postures) tried while the goal is not reached (default
+    /// 10). Not used when the motion is executed or returned: a restart would jump.
+    #[serde(default)]
+    pub restarts: Option<usize>,
+    /// Reached when the body model's residual is at most this (mm, default 1).
+    #[serde(default)]
+    pub tolerance_mm: Option<f64>,
+    /// Return the sampled motion in the reply (at the service's trajectory rate).
+    #[serde(default)]
+    pub trajectory: Option<bool>,
+    /// Stream the motion on `.../trajectory`, time-stamped, at the service's rate.
+    #[serde(default)]
+    pub execute: Option<bool>,
+}
+
+/// `.../imagine`: which way of reaching a target works, judged on the body model alone; nothing
+/// moves.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ImagineRequest {
+    /// One hand target (mm): every chain that could take it is tried, cheapest first (iCub: the
+    /// right arm alone, the left arm alone, then each with the torso).
+    #[serde(default)]
+    pub target_mm: Option<[f64; 3]>,
+    /// Or a goal per point (as in `reach`), tried with the torso frozen, then recruited.
+    #[serde(default)]
+    pub targets: Option<BTreeMap<String, [f64; 3]>>,
+    #[serde(default)]
+    pub start_rad: Option<Vec<f64>>,
+    #[serde(default)]
+    pub tau_s: Option<f64>,
+    #[serde(default)]
+    pub restarts: Option<usize>,
+    #[serde(default)]
+    pub tolerance_mm: Option<f64>,
+}
+
+/// `.../fk`: the positions a posture gives.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FkRequest {
+    /// One angle per joint of `info.joints` (rad). Default: the current posture.
+    #[serde(default)]
+    pub q_rad: Option<Vec<f64>>,
+}
+
+/// `.../joint_states` (published by the robot's joint server): the current posture. Without
+/// `name`, one position per joint of `info.joints`; with it, the named joints only.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct JointStates {
+    #[serde(default)]
+    pub name: Option<Vec<String>>,
+    pub position_rad: Vec<f64>,
+}
+
+/// A rejected request: the field it is about and why. Sent as the query's error reply.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct ErrorReply {
+    /// The request kind (`reach`, `imagine`, `fk`, `info`).
+    pub request: String,
+    /// Path of the offending field (`targets.r_palm[1]`), or `request` for the whole payload.
+    pub field: String,
+    pub message: String,
+    /// True when the service is shutting down and did not run the request.
+    #[serde(default)]
+    pub cancelled: bool,
+}
+
+/// How a relaxation ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum VerdictName {
+    Reached,
+    OutOfReach,
+}
+
+/// A sampled motion: `q_rad[i]` is the posture at `t_s[i]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct TrajectoryReply {
+    pub t_s: Vec<f64>,
+    pub q_rad: Vec<Vec<f64>>,
+}
+
+/// Where a reach started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum StartSource {
+    /// `start_rad` of the request.
+    Request,
+    /// The last `joint_states` received.
+    JointStates,
+    /// The robot's start posture (no joint state received yet).
+    Default,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct ReachReply {
+    pub verdict: VerdictName,
+    /// Largest goal residual in the body model (mm).
+    pub residual_mm: f64,
+    /// The network's joints (all of `info.joints`), and the final posture.
+    pub joints: Vec<String>,
+    pub q_rad: Vec<f64>,
+    /// Each goal point's final position in the body model (the schema's prediction, mm).
+    pub predicted_mm: BTreeMap<String, [f64; 3]>,
+    /// Each goal point's position by the robot's kinematic description at the final posture
+    /// (mm): what the real body would do, if its description is right.
+    pub kinematics_mm: BTreeMap<String, [f64; 3]>,
+    pub steps: usize,
+    pub restarts: usize,
+    pub start: StartSource,
+    /// Compute time of the reach (µs), restarts included.
+    pub time_us: f64,
+    /// Present when the request asked for it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<TrajectoryReply>,
+    /// Id of the motion streamed on `.../trajectory` (when executed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motion: Option<u64>,
+}
+
+/// One way of reaching tried by `imagine`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct ImaginedOption {
+    /// The chains that move (`right_arm`, `left_arm`, `torso`, or a robot's chain).
+    pub chains: Vec<String>,
+    /// The goal points of this option and their targets.
+    pub targets: BTreeMap<String, [f64; 3]>,
+    pub verdict: VerdictName,
+    pub residual_mm: f64,
+    pub q_rad: Vec<f64>,
+    pub restarts: usize,
+    pub time_us: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct ImagineReply {
+    /// Some option reaches.
+    pub reachable: bool,
+    /// Index into `options` of the first (cheapest) one that reaches.
+    pub plan: Option<usize>,
+    /// The joints the options' postures are over (`info.joints`).
+    pub joints: Vec<String>,
+    pub options: Vec<ImaginedOption>,
+    pub start: StartSource,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct FkReply {
+    pub joints: Vec<String>,
+    pub q_rad: Vec<f64>,
+    /// Every point by the robot's kinematic description (mm).
+    pub kinematics_mm: BTreeMap<String, [f64; 3]>,
+    /// Every point the schema gives, by the schema (mm); empty with an exact body.
+    pub schema_mm: BTreeMap<String, [f64; 3]>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct JointInfo {
+    pub name: String,
+    pub min_rad: f64,
+    pub max_rad: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct ChainInfo {
+    pub name: String,
+    pub joints: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct InfoReply {
+    pub robot: String,
+    /// The key expressions' prefix (`bodyschema/<robot>`).
+    pub prefix: String,
+    /// "schema" (a learnt body schema) or "exact" (the kinematic description).
+    pub body: String,
+    /// Every joint a posture lists, in order, with its limits.
+    pub joints: Vec<JointInfo>,
+    pub chains: Vec<ChainInfo>,
+    /// Points a reach may target.
+    pub points: Vec<String>,
+    /// The robot's start posture (rad), used until a joint state arrives.
+    pub default_start_rad: Vec<f64>,
+    pub current_rad: Vec<f64>,
+    /// The schema's description (robot, chain, training, RMSE figures); null with an exact body.
+    pub schema: Option<serde_json::Value>,
+    /// Rate of the trajectory stream (Hz).
+    pub trajectory_rate_hz: f64,
+    pub joint_states_received: u64,
+    pub joint_states_rejected: u64,
+    /// Why the last rejected joint state was rejected.
+    pub last_joint_states_error: Option<String>,
+    pub version: String,
+}
+
+/// One sample of `.../trajectory`, the command stream of an executed motion.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct TrajectorySample {
+    /// The motion this sample belongs to (the reach reply's `motion`).
+    pub motion: u64,
+    /// Sample number within the motion, from 0.
+    pub seq: u64,
+    /// Wall-clock time the sample is for (s since the Unix epoch).
+    pub stamp_s: f64,
+    /// Time since the motion's start (s).
+    pub t_s: f64,
+    pub name: Vec<String>,
+    pub position_rad: Vec<f64>,
+    /// The motion's last sample (at t = tau), or the stream was cut short.
+    pub last: bool,
+    /// The stream was cut short (a newer motion replaced it, or the service is stopping).
+    #[serde(default)]
+    pub cancelled: bool,
+}
+
+/// Every message, for the JSON Schema file.
+#[derive(JsonSchema)]
+#[allow(dead_code)]
+pub struct Protocol {
+    pub reach_request: ReachRequest,
+    pub reach_reply: ReachReply,
+    pub imagine_request: ImagineRequest,
+    pub imagine_reply: ImagineReply,
+    pub fk_request: FkRequest,
+    pub fk_reply: FkReply,
+    pub info_reply: InfoReply,
+    pub joint_states: JointStates,
+    pub trajectory_sample: TrajectorySample,
+    pub error_reply: ErrorReply,
+}
+
+/// The protocol's JSON Schema (draft 2020-12), as the repository's
+/// `protocol/bodyschema-service.schema.json` holds it.
+pub fn json_schema() -> String {
+    let schema = schemars::schema_for!(Protocol);
+    let mut s = serde_json::to_string_pretty(&schema).expect("a schema serialises");
+    s.push('\n');
+    s
+}
+
+/// A request that cannot be run: which field, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldError {
+    pub field: String,
+    pub message: String,
+}
+
+impl FieldError {
+    pub fn new(field: impl Into<String>, message: impl Into<String>) -> FieldError {
+        FieldError {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for FieldError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.field, self.message)
+    }
+}
+
+/// Parses a JSON payload strictly. An empty payload reads as `{}` (a request with every field
+/// defaulted, e.g. `info` or `fk` of the current posture).
+pub fn parse<T: serde::de::DeserializeOwned>(payload: &[u8]) -> Result<T, FieldError> {
+    if payload.len() > MAX_REQUEST_BYTES {
+        return Err(FieldError::new(
+            "request",
+            format!(
+                "{} bytes is more than the {MAX_REQUEST_BYTES} accepted",
+                payload.len()
+            ),
+        ));
+    }
+    let text = std::str::from_utf8(payload)
+        .map_err(|e| FieldError::new("request", format!("not UTF-8 text: {e}")))?;
+    let text = if text.trim().is_empty() { "{}" } else { text };
+    let de = &mut serde_json::Deserializer::from_str(text);
+    let value = serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let field = if path == "." || path.is_empty() {
+            "request".to_string()
+        } else {
+            path
+        };
+        FieldError::new(field, e.into_inner().to_string())
+    })?;
+    Ok(value)
+}
+
+/// Checks a target (mm): finite and within [`MAX_TARGET_MM`].
+pub fn check_target(field: &str, t: &[f64; 3]) -> Result<(), FieldError> {
+    for (k, v) in t.iter().enumerate() {
+        if !v.is_finite() || v.abs() > MAX_TARGET_MM {
+            return Err(FieldError::new(
+                format!("{field}[{k}]"),
+                format!("{v} mm is not a finite coordinate within ±{MAX_TARGET_MM} mm"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The motion's duration: default 1 s, within (0, [`MAX_TAU_S`]].
+pub fn check_tau(tau: Option<f64>) -> Result<f64, FieldError> {
+    let tau = tau.unwrap_or(1.0);
+    if !(tau.is_finite() && tau > 0.0 && tau <= MAX_TAU_S) {
+        return Err(FieldError::new(
+            "tau_s",
+            format!("{tau} s is not a duration in (0, {MAX_TAU_S}] s"),
+        ));
+    }
+    Ok(tau)
+}
+
+pub fn check_restarts(r: Option<usize>) -> Result<usize, FieldError> {
+    let r = r.unwrap_or(10);
+    if r > MAX_RESTARTS {
+        return Err(FieldError::new(
+            "restarts",
+            format!("{r} is more than the {MAX_RESTARTS} allowed"),
+        ));
+    }
+    Ok(r)
+}
+
+pub fn check_tolerance(t: Option<f64>) -> Result<f64, FieldError> {
+    let t = t.unwrap_or(1.0);
+    if !(t.is_finite() && t > 0.0 && t <= 1000.0) {
+        return Err(FieldError::new(
+            "tolerance_mm",
+            format!("{t} mm is not a tolerance in (0, 1000] mm"),
+        ));
+    }
+    Ok(t)
+}
