@@ -322,7 +322,8 @@ pub fn parse<T: serde::de::DeserializeOwned>(payload: &[u8]) -> Result<T, FieldE
     let de = &mut serde_json::Deserializer::from_str(text);
     let value = serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
-        let field = if path == "." || path.is_empty() {
+        // A top-level array's path ("[0]") is not a field: the request itself is wrong.
+        let field = if path == "." || path.is_empty() || path.starts_with('[') {
             "request".to_string()
         } else {
             path

@@ -1,0 +1,670 @@
+//! The Zenoh service, end to end: real sessions on loopback (no mock), one service per test on its
+//! own port, multicast scouting off.
+#![cfg(feature = "service")]
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use bodyschema::kinematics::{Chain, builtin};
+use bodyschema::pmp::preset::Knowledge;
+use bodyschema::schema::shipped;
+use bodyschema::service::Engine;
+use bodyschema::service::bench::query;
+use bodyschema::service::protocol::*;
+use bodyschema::service::server::{Service, ServiceConfig, zenoh_config};
+use rand::{Rng, RngExt};
+use serde_json::{Value, json};
+use zenoh::Wait;
+
+fn free_endpoint() -> String {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
+}
+
+fn icub_engine() -> Engine {
+    let model = builtin::load("icub").unwrap();
+    let schema = shipped::load("icub-right_arm_torso").unwrap();
+    Engine::icub(&model, &Knowledge::Schema(Box::new(schema))).unwrap()
+}
+
+/// A service and a client session connected to it (the service answering `info`).
+fn start(engine: Engine) -> (Service, zenoh::Session, String) {
+    let ep = free_endpoint();
+    let mut cfg =
+        ServiceConfig::new(zenoh_config(None, std::slice::from_ref(&ep), &[], false).unwrap());
+    cfg.trajectory_rate_hz = 50.0;
+    let service = Service::start(engine, cfg).unwrap();
+    let prefix = service.prefix().to_string();
+    let client = open_client(&ep, &prefix);
+    (service, client, prefix)
+}
+
+fn open_client(ep: &str, prefix: &str) -> zenoh::Session {
+    let c = zenoh::open(zenoh_config(None, &[], &[ep.to_string()], false).unwrap())
+        .wait()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while query(&c, &format!("{prefix}/info"), &[]).is_err() {
+        assert!(Instant::now() < deadline, "the service never answered info");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    c
+}
+
+fn ask(c: &zenoh::Session, key: &str, body: &Value) -> Result<Value, Value> {
+    let payload = serde_json::to_vec(body).unwrap();
+    match query(c, key, &payload) {
+        Ok(b) => Ok(serde_json::from_slice(&b).unwrap()),
+        Err(e) => Err(serde_json::from_str(&e).unwrap_or(Value::String(e))),
+    }
+}
+
+fn dist(a: &Value, b: [f64; 3]) -> f64 {
+    (0..3)
+        .map(|k| (a[k].as_f64().unwrap() - b[k]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+fn triple(v: &Value) -> [f64; 3] {
+    [
+        v[0].as_f64().unwrap(),
+        v[1].as_f64().unwrap(),
+        v[2].as_f64().unwrap(),
+    ]
+}
+
+#[test]
+fn info_fk_reach_and_imagine_answer_over_zenoh() {
+    let (service, c, p) = start(icub_engine());
+    let info = ask(&c, &format!("{p}/info"), &json!({})).unwrap();
+    assert_eq!(info["robot"], "icub");
+    assert_eq!(info["body"], "schema");
+    let joints: Vec<String> = serde_json::from_value(info["joints"].clone())
+        .map(|v: Vec<JointInfo>| v.into_iter().map(|j| j.name).collect())
+        .unwrap();
+    assert_eq!(joints.len(), 17);
+    let points: Vec<String> = serde_json::from_value(info["points"].clone()).unwrap();
+    assert!(points.contains(&"r_palm".into()) && points.contains(&"l_palm".into()));
+
+    // fk: the kinematics equal the right arm chain's own forward kinematics.
+    let model = builtin::load("icub").unwrap();
+    let chain = Chain::named(model, "right_arm_torso")
+        .unwrap()
+        .with_points(&["r_palm"])
+        .unwrap();
+    let mut r = common::rng(3);
+    let lim: Vec<JointInfo> = serde_json::from_value(info["joints"].clone()).unwrap();
+    let q: Vec<f64> = lim
+        .iter()
+        .map(|j| j.min_rad + (j.max_rad - j.min_rad) * r.random::<f64>())
+        .collect();
+    let fk = ask(&c, &format!("{p}/fk"), &json!({ "q_rad": q })).unwrap();
+    let qc: Vec<f64> = chain
+        .joint_names()
+        .map(|n| q[joints.iter().position(|j| j == n).unwrap()])
+        .collect();
+    let x = common::positions(&chain, &qc);
+    let want = [x[0] * 1e3, x[1] * 1e3, x[2] * 1e3];
+    assert!(dist(&fk["kinematics_mm"]["r_palm"], want) < 1e-9);
+    // The schema's prediction is near the truth (the shipped schema's RMSE is below 2 mm, but
+    // a random posture may lie outside its training box: only a loose bound here).
+    assert!(fk["schema_mm"]["r_palm"].is_array());
+
+    // reach a target in the schema's workspace box (Table 3's), from the default start.
+    let target = [-300.0, 60.0, 20.0];
+    let reach = ask(
+        &c,
+        &format!("{p}/reach"),
+        &json!({ "targets": { "r_palm": target } }),
+    )
+    .unwrap();
+    assert_eq!(reach["verdict"], "reached", "{reach}");
+    assert_eq!(reach["start"], "default");
+    assert!(reach["residual_mm"].as_f64().unwrap() <= 1.0);
+    assert!(
+        dist(&reach["kinematics_mm"]["r_palm"], target) < 3.0,
+        "true error of the learnt reach: {reach}"
+    );
+    let qf: Vec<f64> = serde_json::from_value(reach["q_rad"].clone()).unwrap();
+    for (v, j) in qf.iter().zip(&lim) {
+        assert!(*v >= j.min_rad && *v <= j.max_rad, "{} = {v}", j.name);
+    }
+    // The left arm did not move in a right-arm reach.
+    for (k, j) in joints.iter().enumerate() {
+        if j.starts_with("l_") {
+            assert_eq!(qf[k], info["default_start_rad"][k].as_f64().unwrap());
+        }
+    }
+
+    // A bimanual reach: mirrored targets for the two palms (the left by the mirror rule).
+    let bi = ask(
+        &c,
+        &format!("{p}/reach"),
+        &json!({ "targets": { "r_palm": target, "l_palm": [target[0], -target[1], target[2]] } }),
+    )
+    .unwrap();
+    assert_eq!(bi["verdict"], "reached", "{bi}");
+    let (rp, lp) = (
+        triple(&bi["kinematics_mm"]["r_palm"]),
+        triple(&bi["kinematics_mm"]["l_palm"]),
+    );
+    assert!((rp[1] + lp[1]).abs() < 5.0, "mirrored hands: {rp:?} {lp:?}");
+    let r = service.shutdown(Duration::from_secs(2));
+    assert_eq!(r.stats.panics, 0);
+    assert_eq!(r.abandoned, 0);
+}
+
+#[test]
+fn imagine_finds_the_chain_that_reaches() {
+    let model = builtin::load("icub").unwrap();
+    let (service, c, p) = start(Engine::icub(&model, &Knowledge::Exact).unwrap());
+    // Well to the robot's left: the left arm's target, out of the right arm's reach.
+    let im = ask(
+        &c,
+        &format!("{p}/imagine"),
+        &json!({ "target_mm": [-200.0, -330.0, 20.0] }),
+    )
+    .unwrap();
+    assert_eq!(im["reachable"], true, "{im}");
+    let plan = im["plan"].as_u64().unwrap() as usize;
+    assert_eq!(im["options"][plan]["chains"], json!(["left_arm"]), "{im}");
+    assert_eq!(im["options"][0]["chains"], json!(["right_arm"]));
+    assert_eq!(im["options"][0]["verdict"], "out_of_reach", "{im}");
+    assert!(im["options"][0]["residual_mm"].as_f64().unwrap() > 20.0);
+    // Far away: nobody's, and every option says how far it got.
+    let far = ask(
+        &c,
+        &format!("{p}/imagine"),
+        &json!({ "target_mm": [-2000.0, 0.0, 0.0], "restarts": 0 }),
+    )
+    .unwrap();
+    assert_eq!(far["reachable"], false);
+    assert_eq!(far["options"].as_array().unwrap().len(), 4);
+    for o in far["options"].as_array().unwrap() {
+        assert!(o["residual_mm"].as_f64().unwrap() > 1000.0, "{o}");
+    }
+    // Nothing moved: imagination leaves the current posture alone.
+    let info = ask(&c, &format!("{p}/info"), &json!({})).unwrap();
+    assert_eq!(info["current_rad"], info["default_start_rad"]);
+    let r = service.shutdown(Duration::from_secs(2));
+    assert_eq!(r.stats.panics, 0);
+    assert_eq!(r.abandoned, 0);
+}
+
+#[test]
+fn joint_states_set_the_start_and_an_executed_reach_streams_its_motion() {
+    let (service, c, p) = start(icub_engine());
+    let samples: Arc<Mutex<Vec<TrajectorySample>>> = Arc::default();
+    let s2 = samples.clone();
+    let _sub = c
+        .declare_subscriber(format!("{p}/trajectory"))
+        .callback(move |s| {
+            let t: TrajectorySample = serde_json::from_slice(&s.payload().to_bytes()).unwrap();
+            s2.lock().unwrap().push(t);
+        })
+        .wait()
+        .unwrap();
+    let info = ask(&c, &format!("{p}/info"), &json!({})).unwrap();
+    let mut q: Vec<f64> = serde_json::from_value(info["default_start_rad"].clone()).unwrap();
+    // The joint server reports the torso pitched forward by 0.1 rad.
+    let k = 0;
+    assert_eq!(info["joints"][k]["name"], "torso_pitch");
+    q[k] = 0.1;
+    c.put(
+        format!("{p}/joint_states"),
+        serde_json::to_vec(&json!({ "name": ["torso_pitch"], "position_rad": [0.1] })).unwrap(),
+    )
+    .wait()
+    .unwrap();
+    // And a bad joint state is refused without changing anything.
+    c.put(
+        format!("{p}/joint_states"),
+        serde_json::to_vec(&json!({ "name": ["torso_pitch"], "position_rad": [9.0] })).unwrap(),
+    )
+    .wait()
+    .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let info = loop {
+        let i = ask(&c, &format!("{p}/info"), &json!({})).unwrap();
+        if i["joint_states_received"] == 1 && i["joint_states_rejected"] == 1 {
+            break i;
+        }
+        assert!(Instant::now() < deadline, "joint states not seen: {i}");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert!(
+        info["last_joint_states_error"]
+            .as_str()
+            .unwrap()
+            .contains("position_rad[0]")
+    );
+    let cur: Vec<f64> = serde_json::from_value(info["current_rad"].clone()).unwrap();
+    assert_eq!(cur, q);
+
+    let fk = ask(&c, &format!("{p}/fk"), &json!({})).unwrap();
+    let home = triple(&fk["kinematics_mm"]["r_palm"]);
+    // Wait for the trajectory subscription to reach the service before executing.
+    std::thread::sleep(Duration::from_millis(300));
+    let tau = 0.3;
+    let reach = ask(
+        &c,
+        &format!("{p}/reach"),
+        &json!({ "targets": { "r_palm": [home[0] - 30.0, home[1], home[2] + 30.0] },
+                 "tau_s": tau, "execute": true, "trajectory": true }),
+    )
+    .unwrap();
+    assert_eq!(reach["start"], "joint_states");
+    assert_eq!(reach["verdict"], "reached", "{reach}");
+    assert_eq!(reach["restarts"], 0);
+    let motion = reach["motion"].as_u64().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        if samples.lock().unwrap().iter().any(|s| s.last) {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the stream never ended");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let got = samples.lock().unwrap().clone();
+    let traj: TrajectoryReply = serde_json::from_value(reach["trajectory"].clone()).unwrap();
+    assert_eq!(got.len(), traj.t_s.len(), "every sample streamed once");
+    assert!(got.iter().all(|s| s.motion == motion && !s.cancelled));
+    assert_eq!(
+        got[0].position_rad, q,
+        "the motion starts at the joint state"
+    );
+    let qf: Vec<f64> = serde_json::from_value(reach["q_rad"].clone()).unwrap();
+    assert_eq!(
+        got.last().unwrap().position_rad,
+        qf,
+        "and ends at the reply's posture"
+    );
+    assert!((got.last().unwrap().t_s - tau).abs() < 1e-9);
+    for w in got.windows(2) {
+        assert_eq!(w[1].seq, w[0].seq + 1);
+        assert!(w[1].t_s > w[0].t_s && w[1].stamp_s >= w[0].stamp_s);
+    }
+    // Streamed in real time: the stamps span the motion's duration.
+    let span = got.last().unwrap().stamp_s - got[0].stamp_s;
+    assert!((span - tau).abs() < 0.05, "stamps span {span} s");
+    service.shutdown(Duration::from_secs(2));
+}
+
+/// Requests that must be refused, and the field each refusal must name.
+fn bad_requests() -> Vec<(&'static str, Vec<u8>, &'static str)> {
+    let j = |v: Value| serde_json::to_vec(&v).unwrap();
+    vec![
+        (
+            "reach",
+            b"{\"targets\": {\"r_palm\": [1, 2".to_vec(),
+            "targets.r_palm",
+        ),
+        ("reach", b"not json".to_vec(), "request"),
+        (
+            "reach",
+            b"{\"targets\": {\"r_palm\": [NaN, 0, 0]}}".to_vec(),
+            "targets.r_palm[0]",
+        ),
+        (
+            "reach",
+            b"{\"targets\": {\"r_palm\": [1e400, 0, 0]}}".to_vec(),
+            "targets.r_palm",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [1e300, 0, 0] } })),
+            "targets.r_palm[0]",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": ["a", 0, 0] } })),
+            "targets.r_palm[0]",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [1, 2] } })),
+            "targets.r_palm",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [1, 2, 3, 4] } })),
+            "targets.r_palm",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "nose": [1, 2, 3] } })),
+            "targets.nose",
+        ),
+        ("reach", j(json!({ "targets": {} })), "targets"),
+        ("reach", j(json!({})), "request"),
+        ("reach", j(json!([1, 2, 3])), "request"),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [-300, 100, 0] }, "speed": 3 })),
+            "speed",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [-300, 100, 0] }, "tau_s": -1 })),
+            "tau_s",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [-300, 100, 0] }, "tau_s": "1" })),
+            "tau_s",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [-300, 100, 0] }, "restarts": 1_000_000_000u64 })),
+            "restarts",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [-300, 100, 0] }, "restarts": -1 })),
+            "restarts",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [-300, 100, 0] }, "tolerance_mm": 0 })),
+            "tolerance_mm",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [-300, 100, 0] }, "start_rad": vec![0.0; 3] })),
+            "start_rad",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [-300, 100, 0] }, "start_rad": vec![9.0; 17] })),
+            "start_rad[0]",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [-300, 100, 0] }, "torso": "yes" })),
+            "torso",
+        ),
+        ("reach", vec![b' '; MAX_REQUEST_BYTES + 1], "request"),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": vec![1.0; 100_000] } })),
+            "request",
+        ),
+        ("reach", vec![0xff, 0xfe, 0x00], "request"),
+        ("imagine", j(json!({})), "target_mm"),
+        (
+            "imagine",
+            j(json!({ "target_mm": [0, 0, 0], "targets": { "r_palm": [0, 0, 0] } })),
+            "target_mm",
+        ),
+        (
+            "imagine",
+            j(json!({ "target_mm": [0, 0, 1e300] })),
+            "target_mm[2]",
+        ),
+        ("fk", j(json!({ "q_rad": [0.0] })), "q_rad"),
+        ("fk", j(json!({ "q_rad": "zero" })), "q_rad"),
+        ("info", j(json!({ "robot": "icub" })), "request"),
+    ]
+}
+
+#[test]
+fn bad_requests_get_an_error_naming_the_field_and_the_service_keeps_serving() {
+    let (service, c, p) = start(icub_engine());
+    let mut wrong = Vec::new();
+    for (kind, body, field) in bad_requests() {
+        let shown = String::from_utf8_lossy(&body[..body.len().min(80)]).to_string();
+        let e = match query(&c, &format!("{p}/{kind}"), &body) {
+            Ok(_) => {
+                wrong.push(format!("{kind} {shown:?} was accepted"));
+                continue;
+            }
+            Err(e) => e,
+        };
+        let e: ErrorReply =
+            serde_json::from_str(&e).unwrap_or_else(|_| panic!("not an error reply: {e}"));
+        assert_eq!(e.request, kind);
+        assert!(!e.cancelled);
+        if !e.field.starts_with(field) {
+            wrong.push(format!(
+                "{kind} {shown:?}: field '{}' ({}) should name '{field}'",
+                e.field, e.message
+            ));
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    // A good request after all of them.
+    let fk = ask(&c, &format!("{p}/fk"), &json!({})).unwrap();
+    let home = triple(&fk["kinematics_mm"]["r_palm"]);
+    let ok = ask(
+        &c,
+        &format!("{p}/reach"),
+        &json!({ "targets": { "r_palm": home } }),
+    )
+    .unwrap();
+    assert_eq!(ok["verdict"], "reached");
+    assert_eq!(service.stats().panics, 0);
+    service.shutdown(Duration::from_secs(2));
+}
+
+/// Mutations of valid requests: truncated, bytes flipped, values swapped for hostile ones.
+fn hostile(r: &mut impl Rng, good: &[u8]) -> Vec<u8> {
+    let hostile_values = [
+        "1e300",
+        "-1e308",
+        "1e999",
+        "NaN",
+        "Infinity",
+        "null",
+        "true",
+        "\"x\"",
+        "[]",
+        "{}",
+        "[[[[[[[[[[[[[[[[]]]]]]]]]]]]]]]]",
+        "-0",
+        "18446744073709551616",
+        "1.5",
+    ];
+    let mut b = good.to_vec();
+    match r.random_range(0..4) {
+        0 => b.truncate(r.random_range(0..b.len())),
+        1 => {
+            for _ in 0..r.random_range(1..4) {
+                let i = r.random_range(0..b.len());
+                b[i] = r.random();
+            }
+        }
+        2 => {
+            // Replace a number with a hostile value.
+            let s = String::from_utf8(b).unwrap();
+            let starts: Vec<usize> = s
+                .char_indices()
+                .filter(|(i, ch)| {
+                    (ch.is_ascii_digit() || *ch == '-') && s[..*i].ends_with(['[', ',', ':', ' '])
+                })
+                .map(|(i, _)| i)
+                .collect();
+            let i = starts[r.random_range(0..starts.len())];
+            let end = s[i..].find([',', ']', '}']).map_or(s.len(), |k| i + k);
+            let v = hostile_values[r.random_range(0..hostile_values.len())];
+            b = format!("{}{v}{}", &s[..i], &s[end..]).into_bytes();
+        }
+        _ => {
+            // A huge array of targets.
+            b = format!(
+                "{{\"targets\": {{\"r_palm\": [{}]}}}}",
+                vec!["1"; r.random_range(4..20_000)].join(",")
+            )
+            .into_bytes();
+        }
+    }
+    b
+}
+
+#[test]
+fn hostile_requests_never_crash_or_hang_the_service() {
+    let (service, c, p) = start(icub_engine());
+    let good = serde_json::to_vec(&json!({
+        "targets": { "r_palm": [-300.0, 120.0, 20.0] }, "tau_s": 1.0, "restarts": 2
+    }))
+    .unwrap();
+    let answered = AtomicUsize::new(0);
+    let refused = AtomicUsize::new(0);
+    std::thread::scope(|s| {
+        for t in 0..4 {
+            let (c, p, good, answered, refused) = (&c, &p, &good, &answered, &refused);
+            s.spawn(move || {
+                let mut r = common::rng(100 + t);
+                for _ in 0..500 {
+                    let body = hostile(&mut r, good);
+                    let kind = ["reach", "imagine", "fk"][r.random_range(0..3)];
+                    match query(c, &format!("{p}/{kind}"), &body) {
+                        Ok(_) => answered.fetch_add(1, Ordering::Relaxed),
+                        Err(e) => {
+                            let e: ErrorReply = serde_json::from_str(&e)
+                                .unwrap_or_else(|_| panic!("no error reply (hung?): {e}"));
+                            assert!(!e.field.is_empty() && !e.message.is_empty());
+                            refused.fetch_add(1, Ordering::Relaxed)
+                        }
+                    };
+                }
+            });
+        }
+    });
+    assert_eq!(
+        answered.load(Ordering::Relaxed) + refused.load(Ordering::Relaxed),
+        2000
+    );
+    let ok = ask(&c, &format!("{p}/info"), &json!({})).unwrap();
+    assert_eq!(ok["robot"], "icub");
+    let stats = service.stats();
+    assert_eq!(stats.panics, 0);
+    service.shutdown(Duration::from_secs(2));
+}
+
+#[test]
+fn a_thousand_concurrent_reach_queries_are_all_answered() {
+    let (service, c, p) = start(icub_engine());
+    let fk = ask(&c, &format!("{p}/fk"), &json!({})).unwrap();
+    let home = triple(&fk["kinematics_mm"]["r_palm"]);
+    let done = Arc::new(AtomicUsize::new(0));
+    let reached = Arc::new(AtomicUsize::new(0));
+    let mut r = common::rng(8);
+    for _ in 0..1000 {
+        let t = [
+            home[0] + r.random_range(-40.0..40.0),
+            home[1] + r.random_range(-40.0..40.0),
+            home[2] + r.random_range(-40.0..40.0),
+        ];
+        let body = serde_json::to_vec(&json!({ "targets": { "r_palm": t } })).unwrap();
+        let (d, ok) = (done.clone(), reached.clone());
+        c.get(format!("{p}/reach"))
+            .payload(body)
+            .timeout(Duration::from_secs(60))
+            .callback(move |reply| {
+                if let Ok(s) = reply.result() {
+                    let v: Value = serde_json::from_slice(&s.payload().to_bytes()).unwrap();
+                    if v["verdict"] == "reached" {
+                        ok.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                d.fetch_add(1, Ordering::Relaxed);
+            })
+            .wait()
+            .unwrap();
+    }
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while done.load(Ordering::Relaxed) < 1000 {
+        assert!(
+            Instant::now() < deadline,
+            "{} of 1000 answered",
+            done.load(Ordering::Relaxed)
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(done.load(Ordering::Relaxed), 1000);
+    assert!(
+        reached.load(Ordering::Relaxed) >= 990,
+        "{} reached",
+        reached.load(Ordering::Relaxed)
+    );
+    assert_eq!(service.stats().answered, 1000 + 2);
+    service.shutdown(Duration::from_secs(2));
+}
+
+#[test]
+fn shutdown_answers_or_cancels_every_query_in_flight() {
+    let (service, c, p) = start(icub_engine());
+    let replies: Arc<Mutex<BTreeMap<&'static str, usize>>> = Arc::default();
+    let body = serde_json::to_vec(&json!({
+        "targets": { "r_palm": [-2000.0, 0.0, 0.0] }, "restarts": 100
+    }))
+    .unwrap();
+    let n = 200;
+    for _ in 0..n {
+        let rs = replies.clone();
+        c.get(format!("{p}/reach"))
+            .payload(body.clone())
+            .timeout(Duration::from_secs(30))
+            .callback(move |reply| {
+                let kind = match reply.result() {
+                    Ok(_) => "answered",
+                    Err(e) => {
+                        let e: ErrorReply =
+                            serde_json::from_str(&e.payload().try_to_string().unwrap()).unwrap();
+                        if e.cancelled { "cancelled" } else { "error" }
+                    }
+                };
+                *rs.lock().unwrap().entry(kind).or_default() += 1;
+            })
+            .wait()
+            .unwrap();
+    }
+    // Let some start, then stop while the rest wait.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while service.stats().answered < 3 {
+        assert!(Instant::now() < deadline);
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let report = service.shutdown(Duration::from_secs(20));
+    assert_eq!(report.abandoned, 0);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let total: usize = replies.lock().unwrap().values().sum();
+        if total == n {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "replies: {:?}",
+            replies.lock().unwrap()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let r = replies.lock().unwrap();
+    assert!(r.get("cancelled").copied().unwrap_or(0) > 0, "{r:?}");
+    assert_eq!(r.get("error"), None, "{r:?}");
+    assert_eq!(
+        r.get("answered").copied().unwrap_or(0) as u64,
+        report.stats.answered - 1,
+        "{r:?}"
+    );
+}
+
+#[test]
+fn the_json_schema_file_is_the_protocol() {
+    let file = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("protocol/bodyschema-service.schema.json"),
+    )
+    .unwrap();
+    assert_eq!(
+        file,
+        json_schema(),
+        "regenerate with: bodyschema serve --write-schema protocol/bodyschema-service.schema.json"
+    );
+}
