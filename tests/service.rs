@@ -13,7 +13,7 @@ use bodyschema::kinematics::{Chain, builtin};
 use bodyschema::pmp::preset::Knowledge;
 use bodyschema::schema::shipped;
 use bodyschema::service::Engine;
-use bodyschema::service::bench::query;
+use bodyschema::service::bench::{hostile_request, query};
 use bodyschema::service::protocol::*;
 use bodyschema::service::server::{Service, ServiceConfig, zenoh_config};
 use rand::{Rng, RngExt};
@@ -451,60 +451,6 @@ fn bad_requests_get_an_error_naming_the_field_and_the_service_keeps_serving() {
     service.shutdown(Duration::from_secs(2));
 }
 
-/// Mutations of valid requests: truncated, bytes flipped, values swapped for hostile ones.
-fn hostile(r: &mut impl Rng, good: &[u8]) -> Vec<u8> {
-    let hostile_values = [
-        "1e300",
-        "-1e308",
-        "1e999",
-        "NaN",
-        "Infinity",
-        "null",
-        "true",
-        "\"x\"",
-        "[]",
-        "{}",
-        "[[[[[[[[[[[[[[[[]]]]]]]]]]]]]]]]",
-        "-0",
-        "18446744073709551616",
-        "1.5",
-    ];
-    let mut b = good.to_vec();
-    match r.random_range(0..4) {
-        0 => b.truncate(r.random_range(0..b.len())),
-        1 => {
-            for _ in 0..r.random_range(1..4) {
-                let i = r.random_range(0..b.len());
-                b[i] = r.random();
-            }
-        }
-        2 => {
-            // Replace a number with a hostile value.
-            let s = String::from_utf8(b).unwrap();
-            let starts: Vec<usize> = s
-                .char_indices()
-                .filter(|(i, ch)| {
-                    (ch.is_ascii_digit() || *ch == '-') && s[..*i].ends_with(['[', ',', ':', ' '])
-                })
-                .map(|(i, _)| i)
-                .collect();
-            let i = starts[r.random_range(0..starts.len())];
-            let end = s[i..].find([',', ']', '}']).map_or(s.len(), |k| i + k);
-            let v = hostile_values[r.random_range(0..hostile_values.len())];
-            b = format!("{}{v}{}", &s[..i], &s[end..]).into_bytes();
-        }
-        _ => {
-            // A huge array of targets.
-            b = format!(
-                "{{\"targets\": {{\"r_palm\": [{}]}}}}",
-                vec!["1"; r.random_range(4..20_000)].join(",")
-            )
-            .into_bytes();
-        }
-    }
-    b
-}
-
 #[test]
 fn hostile_requests_never_crash_or_hang_the_service() {
     let (service, c, p) = start(icub_engine());
@@ -520,7 +466,7 @@ fn hostile_requests_never_crash_or_hang_the_service() {
             s.spawn(move || {
                 let mut r = common::rng(100 + t);
                 for _ in 0..500 {
-                    let body = hostile(&mut r, good);
+                    let body = hostile_request(&mut r, good);
                     let kind = ["reach", "imagine", "fk"][r.random_range(0..3)];
                     match query(c, &format!("{p}/{kind}"), &body) {
                         Ok(_) => answered.fetch_add(1, Ordering::Relaxed),

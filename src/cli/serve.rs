@@ -80,6 +80,10 @@ pub struct BenchArgs {
     pub connect: Option<String>,
     #[arg(long, value_name = "KEY")]
     pub prefix: Option<String>,
+    /// Also send this many hostile requests (truncated, corrupted, NaN/inf, huge arrays, 1e300)
+    /// and check that every one gets an error reply and the service still answers.
+    #[arg(long, default_value_t = 0)]
+    pub hostile: usize,
     /// Write the results (Markdown and JSON) into this folder.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -222,9 +226,33 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         );
         rows.push(r);
     }
-    if let Some(s) = service {
-        s.shutdown(Duration::from_secs(2));
-    }
+    let hostile = if a.hostile > 0 {
+        let good = serde_json::to_vec(&serde_json::json!({
+            "targets": targets[0], "restarts": 2
+        }))?;
+        let h = bench::run_hostile(&client, &prefix, &good, a.hostile, 4)?;
+        eprintln!(
+            "{} hostile requests in {:.1} s: {} answered (still valid), {} refused with an error \
+             naming the field, {} unanswered; a good request afterwards: {}",
+            h.requests,
+            h.seconds,
+            h.answered,
+            h.refused,
+            h.unanswered,
+            if h.still_serving {
+                "answered"
+            } else {
+                "NOT answered"
+            }
+        );
+        Some(h)
+    } else {
+        None
+    };
+    let panics = match service {
+        Some(s) => Some(s.shutdown(Duration::from_secs(2)).stats.panics),
+        None => None,
+    };
     let mut md = String::from("# Service benchmark: reach queries over Zenoh on loopback\n\n");
     md += &format!(
         "Command: `{}`\n\nEach client is its own Zenoh session (TCP loopback, peer mode) sending one \
@@ -244,6 +272,29 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             r.clients, r.queries, r.errors, r.queries_per_s, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms
         );
     }
+    if let Some(h) = &hostile {
+        md += &format!(
+            "\nHostile requests (truncated or corrupted JSON, numbers replaced by 1e300, NaN, \
+             1e999, deep nesting; arrays of up to 20,000 values), from 4 clients to reach, imagine \
+             and fk: {} sent in {:.1} s; {} answered (the mutation left them valid), {} refused \
+             with an error reply naming the field, **{} unanswered**; a good request afterwards \
+             was {}.{}\n",
+            h.requests,
+            h.seconds,
+            h.answered,
+            h.refused,
+            h.unanswered,
+            if h.still_serving {
+                "answered"
+            } else {
+                "NOT answered"
+            },
+            match panics {
+                Some(p) => format!(" Panics caught in the service: {p}."),
+                None => String::new(),
+            }
+        );
+    }
     md += "\nGoals (issue 6): p50 ≤ 1 ms; ≥ 5,000 reach queries/s with 16 clients on 2 cores.\n";
     match &a.out {
         Some(dir) => {
@@ -251,7 +302,10 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             bodyschema::io::write_atomic(&dir.join("bench.md"), md.as_bytes())?;
             bodyschema::io::write_atomic(
                 &dir.join("bench.json"),
-                serde_json::to_string_pretty(&rows)?.as_bytes(),
+                serde_json::to_string_pretty(&serde_json::json!({
+                    "levels": rows, "hostile": hostile
+                }))?
+                .as_bytes(),
             )?;
             eprintln!("results: {}", dir.join("bench.md").display());
         }

@@ -158,3 +158,139 @@ pub fn query(
         Err(e) => Err(e.payload().try_to_string().unwrap_or_default().into_owned()),
     }
 }
+
+/// A hostile variant of a valid request: truncated, bytes flipped, a number swapped for a
+/// hostile value (1e300, NaN, deep nesting, ...), or a huge array.
+pub fn hostile_request(r: &mut impl rand::Rng, good: &[u8]) -> Vec<u8> {
+    use rand::RngExt;
+    let hostile_values = [
+        "1e300",
+        "-1e308",
+        "1e999",
+        "NaN",
+        "Infinity",
+        "null",
+        "true",
+        "\"x\"",
+        "[]",
+        "{}",
+        "[[[[[[[[[[[[[[[[]]]]]]]]]]]]]]]]",
+        "-0",
+        "18446744073709551616",
+        "1.5",
+    ];
+    let mut b = good.to_vec();
+    match r.random_range(0..4) {
+        0 => b.truncate(r.random_range(0..b.len())),
+        1 => {
+            for _ in 0..r.random_range(1..4) {
+                let i = r.random_range(0..b.len());
+                b[i] = r.random();
+            }
+        }
+        2 => {
+            // Replace a number with a hostile value.
+            let s = String::from_utf8(b).unwrap();
+            let starts: Vec<usize> = s
+                .char_indices()
+                .filter(|(i, ch)| {
+                    (ch.is_ascii_digit() || *ch == '-') && s[..*i].ends_with(['[', ',', ':', ' '])
+                })
+                .map(|(i, _)| i)
+                .collect();
+            let i = starts[r.random_range(0..starts.len())];
+            let end = s[i..].find([',', ']', '}']).map_or(s.len(), |k| i + k);
+            let v = hostile_values[r.random_range(0..hostile_values.len())];
+            b = format!("{}{v}{}", &s[..i], &s[end..]).into_bytes();
+        }
+        _ => {
+            // A huge array of targets.
+            b = format!(
+                "{{\"targets\": {{\"r_palm\": [{}]}}}}",
+                vec!["1"; r.random_range(4..20_000)].join(",")
+            )
+            .into_bytes();
+        }
+    }
+    b
+}
+
+/// What a run of hostile requests got back.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct HostileRow {
+    pub requests: usize,
+    /// Valid after all (a mutation can leave a request valid) and answered.
+    pub answered: usize,
+    /// Refused with an error reply naming a field.
+    pub refused: usize,
+    /// No reply within the timeout, or a reply that is not an error reply.
+    pub unanswered: usize,
+    /// A good request was answered after all of them.
+    pub still_serving: bool,
+    pub seconds: f64,
+}
+
+/// Sends `n` hostile variants of `good` (a valid reach request) to reach, imagine and fk from
+/// `clients` sessions, then one good request.
+pub fn run_hostile(
+    config: &zenoh::Config,
+    prefix: &str,
+    good: &[u8],
+    n: usize,
+    clients: usize,
+) -> Result<HostileRow> {
+    use rand::{RngExt, SeedableRng};
+    let clients = clients.max(1);
+    let sessions = (0..clients)
+        .map(|_| {
+            zenoh::open(config.clone())
+                .wait()
+                .map_err(|e| Error::Invalid(format!("bench client session: {e}")))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    std::thread::sleep(Duration::from_millis(500));
+    let t0 = Instant::now();
+    let counts: Vec<[usize; 3]> = std::thread::scope(|sc| {
+        let hs: Vec<_> = sessions
+            .iter()
+            .enumerate()
+            .map(|(c, s)| {
+                sc.spawn(move || {
+                    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + c as u64);
+                    let mut k = [0usize; 3];
+                    for _ in (c..n).step_by(clients) {
+                        let body = hostile_request(&mut r, good);
+                        let kind = ["reach", "imagine", "fk"][r.random_range(0..3)];
+                        match query(s, &format!("{prefix}/{kind}"), &body) {
+                            Ok(_) => k[0] += 1,
+                            Err(e) => {
+                                match serde_json::from_str::<super::protocol::ErrorReply>(&e) {
+                                    Ok(er) if !er.field.is_empty() => k[1] += 1,
+                                    _ => k[2] += 1,
+                                }
+                            }
+                        }
+                    }
+                    k
+                })
+            })
+            .collect();
+        hs.into_iter()
+            .map(|h| h.join().expect("hostile client"))
+            .collect()
+    });
+    let seconds = t0.elapsed().as_secs_f64();
+    let still_serving = query(&sessions[0], &format!("{prefix}/reach"), good).is_ok();
+    for s in sessions {
+        let _ = s.close().wait();
+    }
+    let sum = |i: usize| counts.iter().map(|k| k[i]).sum();
+    Ok(HostileRow {
+        requests: n,
+        answered: sum(0),
+        refused: sum(1),
+        unanswered: sum(2),
+        still_serving,
+        seconds,
+    })
+}

@@ -339,7 +339,7 @@ pub fn check_target(field: &str, t: &[f64; 3]) -> Result<(), FieldError> {
         if !v.is_finite() || v.abs() > MAX_TARGET_MM {
             return Err(FieldError::new(
                 format!("{field}[{k}]"),
-                format!("{v} mm is not a finite coordinate within ±{MAX_TARGET_MM} mm"),
+                format!("{v:e} mm is not a finite coordinate within ±{MAX_TARGET_MM:e} mm"),
             ));
         }
     }
@@ -352,7 +352,7 @@ pub fn check_tau(tau: Option<f64>) -> Result<f64, FieldError> {
     if !(tau.is_finite() && tau > 0.0 && tau <= MAX_TAU_S) {
         return Err(FieldError::new(
             "tau_s",
-            format!("{tau} s is not a duration in (0, {MAX_TAU_S}] s"),
+            format!("{tau:e} s is not a duration in (0, {MAX_TAU_S}] s"),
         ));
     }
     Ok(tau)
@@ -374,7 +374,7 @@ pub fn check_tolerance(t: Option<f64>) -> Result<f64, FieldError> {
     if !(t.is_finite() && t > 0.0 && t <= 1000.0) {
         return Err(FieldError::new(
             "tolerance_mm",
-            format!("{t} mm is not a tolerance in (0, 1000] mm"),
+            format!("{t:e} mm is not a tolerance in (0, 1000] mm"),
         ));
     }
     Ok(t)
