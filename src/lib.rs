@@ -11,5 +11,6 @@ pub mod pmp;
 pub mod report;
 pub mod schema;
 pub mod service;
+pub mod tasks;
 
 pub use error::{Error, Result};

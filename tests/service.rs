@@ -16,7 +16,7 @@ use bodyschema::service::Engine;
 use bodyschema::service::bench::{hostile_request, query};
 use bodyschema::service::protocol::*;
 use bodyschema::service::server::{Service, ServiceConfig, zenoh_config};
-use rand::{Rng, RngExt};
+use rand::RngExt;
 use serde_json::{Value, json};
 use zenoh::Wait;
 

@@ -8,8 +8,9 @@ use bodyschema::schema::{Schema, shipped};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// table1 (five draws, with Fig. 4), table2 (training-set sizes), or table3 (reaching:
-    /// Table 3, the whole joint range, timing; for the iCub also Figs. 5 and 7).
+    /// table1 (five draws, with Fig. 4), table2 (training-set sizes), table3 (reaching:
+    /// Table 3, the whole joint range, timing; for the iCub also Figs. 5 and 7), align (the
+    /// alignment loop, Fig. 8) or obstacles (bump paths, Fig. 10).
     pub which: String,
     /// icub (the paper's 10-DoF arm + torso) or staubli-tx90l.
     #[arg(long, default_value = "icub")]
@@ -41,6 +42,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.which == "table3" {
         return table3(a);
     }
+    if a.which == "align" || a.which == "obstacles" {
+        return act(a);
+    }
     let mut cfg = match a.robot.as_str() {
         "icub" => SchemaReportConfig::icub(),
         "staubli-tx90l" => SchemaReportConfig::tx90l(),
@@ -68,7 +72,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "table2" => {
             schema_tables::table2(&cfg, &dir, &command, &mut log)?;
         }
-        w => bail!("unknown report '{w}' (table1, table2, table3)"),
+        w => bail!("unknown report '{w}' (table1, table2, table3, align, obstacles)"),
     }
     println!("wrote {}", dir.dir.display());
     Ok(())
@@ -98,6 +102,31 @@ fn table3(a: Args) -> anyhow::Result<()> {
     let command = super::command_line();
     let mut log = |s: &str| eprintln!("{s}");
     reach_tables::reach_report(&cfg, &schema, &dir, &command, &mut log)?;
+    println!("wrote {}", dir.dir.display());
+    Ok(())
+}
+
+fn act(a: Args) -> anyhow::Result<()> {
+    use bodyschema::report::act_tables::{self, ActReportConfig};
+    if a.robot != "icub" {
+        bail!("the {} report runs on the iCub (--robot icub)", a.which);
+    }
+    let mut cfg = ActReportConfig::icub();
+    if a.quick {
+        cfg = cfg.quick();
+    }
+    let schema = match &a.schema {
+        Some(f) => Schema::load(f)?,
+        None => shipped::load("icub-right_arm_torso")?,
+    };
+    let dir = ReportDir::create(&a.out.join("act-icub"))?;
+    let command = super::command_line();
+    let mut log = |s: &str| eprintln!("{s}");
+    if a.which == "align" {
+        act_tables::align_report(&cfg, &schema, &dir, &command, &mut log)?;
+    } else {
+        act_tables::avoid_report(&cfg, &schema, &dir, &command, &mut log)?;
+    }
     println!("wrote {}", dir.dir.display());
     Ok(())
 }

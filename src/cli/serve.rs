@@ -249,10 +249,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let panics = match service {
-        Some(s) => Some(s.shutdown(Duration::from_secs(2)).stats.panics),
-        None => None,
-    };
+    let panics = service.map(|s| s.shutdown(Duration::from_secs(2)).stats.panics);
     let mut md = String::from("# Service benchmark: reach queries over Zenoh on loopback\n\n");
     md += &format!(
         "Command: `{}`\n\nEach client is its own Zenoh session (TCP loopback, peer mode) sending one \

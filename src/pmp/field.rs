@@ -3,6 +3,7 @@
 use nalgebra::{Cholesky, Matrix3, Vector3};
 
 use super::network::PmpNetwork;
+use super::path::VirtualPath;
 use crate::error::{Error, Result};
 
 /// Virtual stiffness of an attractor (per mm).
@@ -30,6 +31,8 @@ pub struct Attractor {
     pub stiffness: Matrix3<f64>,
     /// Lower Cholesky factor L of the stiffness (K = L Lᵀ): the relaxation works with Lᵀ J.
     pub(crate) chol: Matrix3<f64>,
+    /// The virtual trajectory the target follows from the point's start (default: straight).
+    pub path: Option<VirtualPath>,
 }
 
 impl Attractor {
@@ -60,7 +63,15 @@ impl Attractor {
             target: Vector3::from(target),
             stiffness: k,
             chol: chol.l(),
+            path: None,
         })
+    }
+
+    /// The attractor with its virtual target moving along `path` (checked) instead of straight.
+    pub fn along(mut self, path: VirtualPath) -> Result<Attractor> {
+        path.validate()?;
+        self.path = Some(path);
+        Ok(self)
     }
 }
 

@@ -300,13 +300,21 @@ impl<'n> Relaxation<'n> {
             }
             let mut err = [0.0; 3];
             let mut res = 0.0;
+            let goal = [a.target[0], a.target[1], a.target[2]];
+            let virtual_target = match (progress, &a.path) {
+                (Some(xi), Some(path)) => {
+                    let s = &self.start[3 * g..3 * g + 3];
+                    path.point([s[0], s[1], s[2]], goal, xi)
+                }
+                (Some(xi), None) => {
+                    let s = &self.start[3 * g..3 * g + 3];
+                    [0, 1, 2].map(|r| s[r] + xi * (goal[r] - s[r]))
+                }
+                (None, _) => goal,
+            };
             for (r, v) in err.iter_mut().enumerate() {
                 let x = self.ws.x[3 * p + r];
-                let target = match progress {
-                    Some(xi) => self.start[3 * g + r] + xi * (a.target[r] - self.start[3 * g + r]),
-                    None => a.target[r],
-                };
-                *v = target - x;
+                *v = virtual_target[r] - x;
                 res += (a.target[r] - x).powi(2);
             }
             worst = worst.max(res.sqrt());

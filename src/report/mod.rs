@@ -1,6 +1,7 @@
 //! Reports: commands that regenerate the paper's tables and figures with our numbers beside the
 //! paper's, as Markdown + CSV + SVG in a folder.
 
+pub mod act_tables;
 pub mod plot;
 pub mod reach_tables;
 pub mod schema_tables;

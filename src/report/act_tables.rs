@@ -1,0 +1,646 @@
+//! Acting reports (issue 5) on the iCub's right arm + torso through the shipped schema, judged
+//! on the exact body: the alignment loop (Fig. 8) with its Monte-Carlo success rates at several
+//! perception noise levels, and bump paths over obstacles (Fig. 10) over random layouts.
+
+use std::sync::Arc;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use super::{Csv, ReportDir, plot};
+use crate::babble::{BabbleParams, babble};
+use crate::error::{Error, Result};
+use crate::kinematics::{Chain, Model, builtin};
+use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use crate::pmp::*;
+use crate::report::reach_tables::ReachReportConfig;
+use crate::schema::Schema;
+use crate::tasks::align::{AlignParams, AlignRig};
+use crate::tasks::avoid::{self, AvoidParams};
+use crate::tasks::geometry::{P3, Shape};
+use crate::tasks::perception::{Eye, PerceptionParams};
+
+/// Sizes of the acting reports.
+#[derive(Debug, Clone)]
+pub struct ActReportConfig {
+    pub trials: usize,
+    pub layouts: usize,
+    pub seed: u64,
+    /// Height of the table top in the iCub root frame (mm).
+    pub table_z_mm: f64,
+}
+
+impl ActReportConfig {
+    pub fn icub() -> ActReportConfig {
+        ActReportConfig {
+            trials: 1000,
+            layouts: 1000,
+            seed: 21,
+            table_z_mm: -60.0,
+        }
+    }
+    pub fn quick(mut self) -> Self {
+        self.trials = 100;
+        self.layouts = 100;
+        self
+    }
+}
+
+struct Rig {
+    twin: Twin,
+    hand: Chain,
+    /// In-box postures (exact chain order = body order), their palms (mm).
+    starts: Vec<(Vec<f64>, P3)>,
+}
+
+fn rig(model: &Arc<Model>, schema: &Schema, n: usize, seed: u64) -> Result<Rig> {
+    let twin = preset::icub_twin(
+        model,
+        Arms::Right,
+        &Knowledge::Schema(Box::new(schema.clone())),
+        IcubAdmittance::default(),
+        true,
+        &[],
+    )?;
+    let hand = Chain::named(model.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
+    let names: Vec<&str> = hand.joint_names().collect();
+    if names
+        != twin
+            .body
+            .joints
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>()
+    {
+        return Err(Error::Invalid(
+            "the right arm chain and the body network list their joints differently".into(),
+        ));
+    }
+    let data = babble(
+        &hand,
+        &BabbleParams {
+            samples: n,
+            seed,
+            noise_mm: 0.0,
+            workspace: Some(ReachReportConfig::icub().aabb()?),
+            max_draws_per_sample: 100_000,
+            ranges: None,
+        },
+    )?;
+    let starts = (0..data.len())
+        .map(|i| {
+            let x = data.positions_of(i);
+            (
+                data.joints_of(i).to_vec(),
+                [x[0] * 1e3, x[1] * 1e3, x[2] * 1e3],
+            )
+        })
+        .collect();
+    Ok(Rig { twin, hand, starts })
+}
+
+/// One Monte-Carlo row of the alignment loop.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct AlignRow {
+    pub bias_mm: f64,
+    pub gradient: f64,
+    pub noise_mm: f64,
+    pub pooled: bool,
+    pub trials: usize,
+    /// Layouts imagination turned down (hole out of reach) before these trials.
+    pub rejected: usize,
+    pub success: f64,
+    pub converged: f64,
+    pub mean_loops: f64,
+    pub max_loops: usize,
+    pub mean_error_mm: f64,
+    pub p95_error_mm: f64,
+    pub max_error_mm: f64,
+}
+
+/// A hole on a 25 mm fuse box on the table, in the right arm's part of the workspace, drawn
+/// until imagination (the schema, from the start posture) says the hand can bring the fuse
+/// over it. Returns the hole and the number of layouts imagination turned down.
+fn hole_for(
+    rig: &Rig,
+    q0: &[f64],
+    grasp_down_mm: f64,
+    r: &mut ChaCha8Rng,
+    table_z: f64,
+) -> Result<(P3, usize)> {
+    let mut relax = Relaxation::new(&rig.twin.body);
+    let mut rejected = 0;
+    loop {
+        let hole = [
+            r.random_range(-400.0..-220.0),
+            r.random_range(0.0..130.0),
+            table_z + 25.0,
+        ];
+        let palm = [hole[0], hole[1], hole[2] + 30.0 + grasp_down_mm];
+        let fields = Fields {
+            attractors: vec![Attractor::new(
+                &rig.twin.body,
+                "r_palm",
+                palm,
+                Stiffness::Isotropic(1.0),
+            )?],
+            joint: JointField::default(),
+        };
+        let s = relax.relax(&fields, q0, &RelaxParams::default(), None)?;
+        if s.verdict == Verdict::Reached {
+            return Ok((hole, rejected));
+        }
+        rejected += 1;
+        if rejected > 1000 {
+            return Err(Error::Invalid("no reachable hole in 1,000 draws".into()));
+        }
+    }
+}
+
+fn align_row(
+    rig: &Rig,
+    cfg: &ActReportConfig,
+    perception: PerceptionParams,
+    pooled: bool,
+) -> Result<AlignRow> {
+    let params = AlignParams {
+        pool: pooled,
+        ..Default::default()
+    };
+    let outcomes: Vec<_> = (0..cfg.trials)
+        .into_par_iter()
+        .map(|i| {
+            let mut r = ChaCha8Rng::seed_from_u64(cfg.seed * 1000 + i as u64);
+            let (q0, _) = &rig.starts[i % rig.starts.len()];
+            let grasp = AlignRig::grasp_below(&rig.hand, &rig.twin.body, q0, 40.0)?;
+            let a = AlignRig {
+                body: &rig.twin.body,
+                hand: &rig.hand,
+                grasp_mm: grasp,
+            };
+            let (hole, rejected) = hole_for(rig, q0, 40.0, &mut r, cfg.table_z_mm)?;
+            let mut eye = Eye::new(&perception, [-300.0, 60.0, 0.0], r.random())?;
+            Ok((
+                a.align(q0, hole, &mut eye, perception.noise_mm, &params)?,
+                rejected,
+            ))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let rejected = outcomes.iter().map(|o| o.1).sum();
+    let outcomes: Vec<_> = outcomes.into_iter().map(|o| o.0).collect();
+    let n = outcomes.len() as f64;
+    let mut errs: Vec<f64> = outcomes.iter().map(|o| o.true_error_mm).collect();
+    errs.sort_by(f64::total_cmp);
+    Ok(AlignRow {
+        bias_mm: perception.bias_mm,
+        gradient: perception.bias_gradient,
+        noise_mm: perception.noise_mm,
+        pooled,
+        trials: outcomes.len(),
+        rejected,
+        success: outcomes
+            .iter()
+            .filter(|o| o.true_error_mm <= params.tolerance_mm)
+            .count() as f64
+            / n,
+        converged: outcomes.iter().filter(|o| o.converged).count() as f64 / n,
+        mean_loops: outcomes.iter().map(|o| o.loops.len() as f64).sum::<f64>() / n,
+        max_loops: outcomes.iter().map(|o| o.loops.len()).max().unwrap_or(0),
+        mean_error_mm: errs.iter().sum::<f64>() / n,
+        p95_error_mm: errs[((errs.len() - 1) as f64 * 0.95) as usize],
+        max_error_mm: *errs.last().unwrap_or(&f64::NAN),
+    })
+}
+
+/// The alignment report: Fig. 8 (one trial) and the success table.
+pub fn align_report(
+    cfg: &ActReportConfig,
+    schema: &Schema,
+    dir: &ReportDir,
+    command: &str,
+    log: &mut dyn FnMut(&str),
+) -> Result<Vec<AlignRow>> {
+    let model = builtin::load("icub")?;
+    let rig = rig(&model, schema, 500, cfg.seed)?;
+    let levels = [
+        (0.0, 0.0, 0.0),
+        (15.0, 0.01, 0.0),
+        (15.0, 0.01, 1.0),
+        (15.0, 0.01, 2.0),
+        (30.0, 0.02, 2.0),
+        (15.0, 0.01, 4.0),
+    ];
+    let mut rows = Vec::new();
+    for (b, g, n) in levels {
+        for pooled in [true, false] {
+            let p = PerceptionParams {
+                bias_mm: b,
+                bias_gradient: g,
+                noise_mm: n,
+            };
+            let row = align_row(&rig, cfg, p, pooled)?;
+            log(&format!(
+                "align: bias {b} mm, gradient {g}, noise {n} mm, {}: {:.1} % within 5 mm, {:.2} \
+                 loops",
+                if pooled { "pooled" } else { "single looks" },
+                100.0 * row.success,
+                row.mean_loops
+            ));
+            rows.push(row);
+        }
+    }
+    // Fig. 8: one trial at the test setting.
+    let perception = PerceptionParams::default();
+    let mut r = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let (q0, _) = &rig.starts[0];
+    let a = AlignRig {
+        body: &rig.twin.body,
+        hand: &rig.hand,
+        grasp_mm: AlignRig::grasp_below(&rig.hand, &rig.twin.body, q0, 40.0)?,
+    };
+    let (hole, _) = hole_for(&rig, q0, 40.0, &mut r, cfg.table_z_mm)?;
+    let mut eye = Eye::new(&perception, [-300.0, 60.0, 0.0], 7)?;
+    let one = a.align(
+        q0,
+        hole,
+        &mut eye,
+        perception.noise_mm,
+        &AlignParams::default(),
+    )?;
+    let k = |f: &dyn Fn(&crate::tasks::align::LoopRecord) -> f64| -> Vec<(f64, f64)> {
+        one.loops
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (i as f64, f(l)))
+            .collect()
+    };
+    plot::lines(
+        &dir.path("fig8-alignment-loop.svg"),
+        "Fig. 8: alignment loop (15 mm bias, 2 mm noise)",
+        "loop",
+        "distance (mm)",
+        &[
+            ("true distance", k(&|l| l.true_distance_mm)),
+            ("seen (single look)", k(&|l| l.seen_distance_mm)),
+            ("seen (pooled)", k(&|l| l.pooled_distance_mm)),
+            (
+                "pooled + 99 % radius",
+                k(&|l| l.pooled_distance_mm + l.uncertainty_mm),
+            ),
+        ],
+        false,
+    )?;
+    let want = [hole[0], hole[1], hole[2] + 30.0];
+    plot::scatter(
+        &dir.path("fig8-fuse-path.svg"),
+        "Fig. 8: the fuse seen and true, loop by loop (top view)",
+        "x (mm)",
+        "y (mm)",
+        &[
+            (
+                "seen fuse",
+                one.loops
+                    .iter()
+                    .map(|l| (l.seen_fuse[0], l.seen_fuse[1]))
+                    .collect(),
+            ),
+            (
+                "seen hole",
+                one.loops
+                    .iter()
+                    .map(|l| (l.seen_hole[0], l.seen_hole[1]))
+                    .collect(),
+            ),
+            ("true hole", vec![(want[0], want[1])]),
+        ],
+        &[(
+            "true fuse",
+            one.loops
+                .iter()
+                .map(|l| (l.true_fuse[0], l.true_fuse[1]))
+                .collect(),
+        )],
+    )?;
+    let mut csv = Csv::new(&[
+        "bias_mm",
+        "bias_gradient",
+        "noise_mm",
+        "pooled",
+        "trials",
+        "rejected_layouts",
+        "success",
+        "converged",
+        "mean_loops",
+        "max_loops",
+        "mean_error_mm",
+        "p95_error_mm",
+        "max_error_mm",
+    ]);
+    for r in &rows {
+        csv.row(&[
+            r.bias_mm.to_string(),
+            r.gradient.to_string(),
+            r.noise_mm.to_string(),
+            r.pooled.to_string(),
+            r.trials.to_string(),
+            r.rejected.to_string(),
+            format!("{:.4}", r.success),
+            format!("{:.4}", r.converged),
+            format!("{:.3}", r.mean_loops),
+            r.max_loops.to_string(),
+            format!("{:.3}", r.mean_error_mm),
+            format!("{:.3}", r.p95_error_mm),
+            format!("{:.3}", r.max_error_mm),
+        ]);
+    }
+    dir.write("alignment.csv", &csv.finish())?;
+    let mut md = format!(
+        "# The alignment loop (Fig. 8)\n\nCommand: `{command}`\n\n\
+         The iCub's right arm + torso, moved through the shipped schema, holds a fuse 40 mm \
+         under the palm (a rigid grasp, fixed in the palm frame) and aligns it 30 mm above a \
+         hole. Each loop looks at the fuse and the hole (seen = true + shared bias + noise) and \
+         moves the hand to forward-model hand + (seen hole + approach − seen fuse). Success: \
+         the TRUE fuse within 5 mm of its place. Holes uniform over x ∈ [−400, −220], \
+         y ∈ [0, 130] mm on a 25 mm fuse box, kept when imagination (the schema relaxed from \
+         the start) says the hand reaches over it (layouts turned down: {} over all rows); \
+         starts: in-box postures; {} trials per row.\n\n\
+         Bias: a shared offset of the stated size in a random direction per trial plus a \
+         gradient (mm of bias per mm across the scene); noise: independent per axis and look. \
+         Pooled: the hole's looks and the fuse's offset from the forward-model hand are \
+         averaged while the hand stays within 10 mm, and the loop stops when the pooled seen \
+         distance plus its 99 % radius is under 5 mm; single looks: the plain loop, stopping \
+         on one look's seen distance.\n\n\
+         | bias (mm) | gradient | noise (mm) | looks | success (true ≤ 5 mm) | converged | mean loops | max loops | mean error (mm) | p95 (mm) | max (mm) |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
+        rows.iter().map(|r| r.rejected).sum::<usize>(),
+        cfg.trials
+    );
+    for r in &rows {
+        md += &format!(
+            "| {} | {} | {} | {} | **{:.1} %** | {:.1} % | {:.2} | {} | {:.2} | {:.2} | {:.2} |\n",
+            r.bias_mm,
+            r.gradient,
+            r.noise_mm,
+            if r.pooled { "pooled" } else { "single" },
+            100.0 * r.success,
+            100.0 * r.converged,
+            r.mean_loops,
+            r.max_loops,
+            r.mean_error_mm,
+            r.p95_error_mm,
+            r.max_error_mm
+        );
+    }
+    md += &format!(
+        "\nGoal (issue 5): true error ≤ 5 mm in ≥ 99 % of 1,000 trials at 15 mm bias and 2 mm \
+         noise.\n\nFig. 8 trial: {} loops, true final error {:.2} mm \
+         (`fig8-alignment-loop.svg`, `fig8-fuse-path.svg`).\n",
+        one.loops.len(),
+        one.true_error_mm
+    );
+    dir.write("alignment.md", &md)?;
+    Ok(rows)
+}
+
+/// The obstacle report's figures.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct AvoidSummary {
+    pub layouts: usize,
+    pub with_path: usize,
+    pub straight: usize,
+    pub collisions: usize,
+    pub min_true_clearance_mm: f64,
+    pub min_planned_clearance_mm: f64,
+    pub mean_bump_mm: f64,
+    pub max_tracking_error_mm: f64,
+    pub mean_final_error_mm: f64,
+}
+
+fn random_obstacle(r: &mut ChaCha8Rng, at: P3, table_z: f64) -> Shape {
+    let h = r.random_range(20.0..50.0);
+    match r.random_range(0..3) {
+        0 => Shape::Box {
+            center_mm: [at[0], at[1], table_z + 0.5 * h],
+            size_mm: [r.random_range(20.0..60.0), r.random_range(20.0..60.0), h],
+        },
+        1 => {
+            let rad = r.random_range(10.0..25.0);
+            Shape::Sphere {
+                center_mm: [at[0], at[1], table_z + rad],
+                radius_mm: rad,
+            }
+        }
+        _ => Shape::Cylinder {
+            base_mm: [at[0], at[1], table_z],
+            radius_mm: r.random_range(10.0..25.0),
+            height_mm: h,
+        },
+    }
+}
+
+/// Bump paths over obstacles (Fig. 10) and the Monte-Carlo count of collisions.
+pub fn avoid_report(
+    cfg: &ActReportConfig,
+    schema: &Schema,
+    dir: &ReportDir,
+    command: &str,
+    log: &mut dyn FnMut(&str),
+) -> Result<AvoidSummary> {
+    let model = builtin::load("icub")?;
+    let rig = rig(&model, schema, 200, cfg.seed + 1)?;
+    let params = AvoidParams::default();
+    let relax = RelaxParams {
+        steps: 100,
+        ..Default::default()
+    };
+    let table = cfg.table_z_mm;
+    // Start and goal points in the hand's workspace, 30–60 mm above the table.
+    let layouts: Vec<_> = (0..cfg.layouts)
+        .into_par_iter()
+        .map(|i| -> Result<_> {
+            let mut r = ChaCha8Rng::seed_from_u64(cfg.seed * 7919 + i as u64);
+            let pick = |r: &mut ChaCha8Rng| {
+                [
+                    r.random_range(-400.0..-200.0),
+                    r.random_range(-20.0..140.0),
+                    table + r.random_range(30.0..60.0),
+                ]
+            };
+            let (start, goal) = loop {
+                let (s, g) = (pick(&mut r), pick(&mut r));
+                if crate::tasks::geometry::dist(s, g) > 120.0 {
+                    break (s, g);
+                }
+            };
+            let n_obs = r.random_range(1..=2);
+            let obstacles: Vec<Shape> = (0..n_obs)
+                .map(|_| {
+                    let s = r.random_range(0.35..0.65);
+                    let mut at = crate::tasks::geometry::lerp(start, goal, s);
+                    at[0] += r.random_range(-15.0..15.0);
+                    at[1] += r.random_range(-15.0..15.0);
+                    random_obstacle(&mut r, at, table)
+                })
+                .collect();
+            let Some(plan) = avoid::plan(start, goal, &obstacles, &params)? else {
+                return Ok(None);
+            };
+            // Bring the hand to the start, then track the path.
+            let (q_in, _) = &rig.starts[i % rig.starts.len()];
+            let to_start = Fields {
+                attractors: vec![Attractor::new(
+                    &rig.twin.body,
+                    "r_palm",
+                    start,
+                    Stiffness::Isotropic(1.0),
+                )?],
+                joint: JointField::default(),
+            };
+            let mut rl = Relaxation::new(&rig.twin.body);
+            rl.relax(&to_start, q_in, &RelaxParams::default(), None)?;
+            let q0 = rl.posture().to_vec();
+            let ex = avoid::execute(
+                &rig.twin.body,
+                &rig.twin.truth,
+                "r_palm",
+                &q0,
+                goal,
+                &plan.path,
+                &obstacles,
+                params.hand_radius_mm,
+                &relax,
+            )?;
+            Ok(Some((start, goal, obstacles, plan, ex)))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let done: Vec<_> = layouts.iter().flatten().collect();
+    let bumps: Vec<f64> = done
+        .iter()
+        .map(|d| d.3.path.legs[0].bump_mm)
+        .filter(|h| *h > 0.0)
+        .collect();
+    let s = AvoidSummary {
+        layouts: cfg.layouts,
+        with_path: done.len(),
+        straight: done.len() - bumps.len(),
+        collisions: done.iter().filter(|d| d.4.true_clearance_mm < 0.0).count(),
+        min_true_clearance_mm: done
+            .iter()
+            .map(|d| d.4.true_clearance_mm)
+            .fold(f64::INFINITY, f64::min),
+        min_planned_clearance_mm: done
+            .iter()
+            .map(|d| d.3.clearance_mm)
+            .fold(f64::INFINITY, f64::min),
+        mean_bump_mm: bumps.iter().sum::<f64>() / bumps.len().max(1) as f64,
+        max_tracking_error_mm: done
+            .iter()
+            .map(|d| d.4.tracking_error_mm)
+            .fold(0.0, f64::max),
+        mean_final_error_mm: done.iter().map(|d| d.4.final_error_mm).sum::<f64>()
+            / done.len().max(1) as f64,
+    };
+    log(&format!(
+        "obstacles: {} of {} layouts have a bump path; {} collisions; min true clearance {:.2} mm",
+        s.with_path, s.layouts, s.collisions, s.min_true_clearance_mm
+    ));
+    // Fig. 10: the first bumped layout, side view along the path.
+    if let Some((start, goal, obstacles, plan, ex)) = done
+        .iter()
+        .find(|d| d.3.path.legs[0].bump_mm > 0.0)
+        .map(|d| &**d)
+    {
+        let len = crate::tasks::geometry::dist(*start, *goal);
+        let along = |p: &P3| {
+            (0..3)
+                .map(|k| (p[k] - start[k]) * (goal[k] - start[k]))
+                .sum::<f64>()
+                / len
+        };
+        let planned: Vec<(f64, f64)> = (0..=100)
+            .map(|i| {
+                let p = plan.path.point(*start, *goal, i as f64 / 100.0);
+                (along(&p), p[2])
+            })
+            .collect();
+        let truth: Vec<(f64, f64)> = ex.true_path.iter().map(|p| (along(p), p[2])).collect();
+        // Obstacle outlines: the points of a vertical slice through the path within the shape.
+        let mut outline = Vec::new();
+        for i in 0..=200 {
+            let s = -0.1 + 1.2 * i as f64 / 200.0;
+            let base = crate::tasks::geometry::lerp(*start, *goal, s);
+            for j in 0..=80 {
+                let z = table + j as f64;
+                let p = [base[0], base[1], z];
+                if obstacles.iter().any(|o| o.distance(p) <= 0.0) {
+                    outline.push((along(&p), z));
+                }
+            }
+        }
+        plot::scatter(
+            &dir.path("fig10-bump-path.svg"),
+            &format!(
+                "Fig. 10: bump path ({:.0} mm) over the obstacles, side view",
+                plan.path.legs[0].bump_mm
+            ),
+            "along the way (mm)",
+            "z (mm)",
+            &[("obstacle (slice)", outline)],
+            &[("planned virtual target", planned), ("true palm", truth)],
+        )?;
+    }
+    let mut csv = Csv::new(&[
+        "layout",
+        "bump_mm",
+        "planned_clearance_mm",
+        "true_clearance_mm",
+        "tracking_error_mm",
+        "final_error_mm",
+    ]);
+    for (i, d) in layouts.iter().enumerate() {
+        if let Some(d) = d {
+            csv.row(&[
+                i.to_string(),
+                format!("{:.2}", d.3.path.legs[0].bump_mm),
+                format!("{:.3}", d.3.clearance_mm),
+                format!("{:.3}", d.4.true_clearance_mm),
+                format!("{:.3}", d.4.tracking_error_mm),
+                format!("{:.3}", d.4.final_error_mm),
+            ]);
+        }
+    }
+    dir.write("obstacles.csv", &csv.finish())?;
+    let md = format!(
+        "# Virtual trajectories over obstacles (Fig. 10)\n\nCommand: `{command}`\n\n\
+         The iCub's right palm moves, through the shipped schema, between two random points \
+         30–60 mm above the table (more than 120 mm apart), past 1–2 random obstacles (boxes, \
+         spheres, upright cylinders, 20–50 mm tall) placed near the straight line. The path \
+         generator keeps the palm {:.0} mm (hand radius) + {:.0} mm (margin) from every \
+         obstacle: straight if that clears, else the lowest bump (up to {:.0} mm) peaking over \
+         the blocking obstacles. The palm tracks the moving virtual target through the \
+         relaxation ({} steps); the TRUE palm path (exact kinematics of every posture) is \
+         checked against the obstacles (certified segment distances).\n\n\
+         | layouts | with a path | straight | bumped | collisions (true palm) | min true clearance | min planned clearance | mean bump | max tracking error | mean final error |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n\
+         | {} | {} | {} | {} | **{}** | {:.2} mm | {:.2} mm | {:.1} mm | {:.2} mm | {:.2} mm |\n\n\
+         Clearances are beyond the hand's radius. Goal (issue 5): zero collisions over 1,000 \
+         layouts where a bump path exists; the minimum clearance reported.\n",
+        params.hand_radius_mm,
+        params.margin_mm,
+        params.max_bump_mm,
+        relax.steps,
+        s.layouts,
+        s.with_path,
+        s.straight,
+        s.with_path - s.straight,
+        s.collisions,
+        s.min_true_clearance_mm,
+        s.min_planned_clearance_mm,
+        s.mean_bump_mm,
+        s.max_tracking_error_mm,
+        s.mean_final_error_mm
+    );
+    dir.write("obstacles.md", &md)?;
+    Ok(s)
+}

@@ -1,0 +1,210 @@
+//! Solid shapes of a scene (mm, the world frame) and the distances the planners need: point to
+//! shape (signed), segment to shape (a certified lower bound), segment to segment (capsules).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+pub type P3 = [f64; 3];
+
+fn sub(a: P3, b: P3) -> P3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: P3, b: P3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+pub fn norm(a: P3) -> f64 {
+    dot(a, a).sqrt()
+}
+pub fn dist(a: P3, b: P3) -> f64 {
+    norm(sub(a, b))
+}
+pub fn lerp(a: P3, b: P3, s: f64) -> P3 {
+    [
+        a[0] + s * (b[0] - a[0]),
+        a[1] + s * (b[1] - a[1]),
+        a[2] + s * (b[2] - a[2]),
+    ]
+}
+
+/// A solid: axis-aligned box, sphere, or upright cylinder (axis along z).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Shape {
+    Box {
+        /// Centre (mm).
+        center_mm: P3,
+        /// Edge lengths along x, y, z (mm).
+        size_mm: P3,
+    },
+    Sphere {
+        center_mm: P3,
+        radius_mm: f64,
+    },
+    Cylinder {
+        /// Centre of the bottom face (mm).
+        base_mm: P3,
+        radius_mm: f64,
+        height_mm: f64,
+    },
+}
+
+impl Shape {
+    pub fn validate(&self, what: &str) -> Result<()> {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let ok = match self {
+            Shape::Box { center_mm, size_mm } => {
+                finite(center_mm) && finite(size_mm) && size_mm.iter().all(|s| *s > 0.0)
+            }
+            Shape::Sphere {
+                center_mm,
+                radius_mm,
+            } => finite(center_mm) && radius_mm.is_finite() && *radius_mm > 0.0,
+            Shape::Cylinder {
+                base_mm,
+                radius_mm,
+                height_mm,
+            } => {
+                finite(base_mm)
+                    && radius_mm.is_finite()
+                    && *radius_mm > 0.0
+                    && height_mm.is_finite()
+                    && *height_mm > 0.0
+            }
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::Invalid(format!(
+                "{what}: {self:?} needs finite coordinates and positive sizes"
+            )))
+        }
+    }
+
+    /// Signed distance from `p` to the surface (mm): negative inside.
+    pub fn distance(&self, p: P3) -> f64 {
+        match self {
+            Shape::Box { center_mm, size_mm } => {
+                let q: P3 = [0, 1, 2].map(|k| (p[k] - center_mm[k]).abs() - 0.5 * size_mm[k]);
+                let outside = norm(q.map(|v| v.max(0.0)));
+                let inside = q[0].max(q[1]).max(q[2]).min(0.0);
+                outside + inside
+            }
+            Shape::Sphere {
+                center_mm,
+                radius_mm,
+            } => dist(p, *center_mm) - radius_mm,
+            Shape::Cylinder {
+                base_mm,
+                radius_mm,
+                height_mm,
+            } => {
+                let r = ((p[0] - base_mm[0]).powi(2) + (p[1] - base_mm[1]).powi(2)).sqrt();
+                let dr = r - radius_mm;
+                let dz = (p[2] - base_mm[2] - 0.5 * height_mm).abs() - 0.5 * height_mm;
+                let outside = (dr.max(0.0).powi(2) + dz.max(0.0).powi(2)).sqrt();
+                outside + dr.max(dz).min(0.0)
+            }
+        }
+    }
+
+    /// Highest point of the shape (mm).
+    pub fn top(&self) -> f64 {
+        match self {
+            Shape::Box { center_mm, size_mm } => center_mm[2] + 0.5 * size_mm[2],
+            Shape::Sphere {
+                center_mm,
+                radius_mm,
+            } => center_mm[2] + radius_mm,
+            Shape::Cylinder {
+                base_mm, height_mm, ..
+            } => base_mm[2] + height_mm,
+        }
+    }
+
+    /// A point of the shape's footprint centre (mm), for placing a bump's peak.
+    pub fn center(&self) -> P3 {
+        match self {
+            Shape::Box { center_mm, .. } | Shape::Sphere { center_mm, .. } => *center_mm,
+            Shape::Cylinder {
+                base_mm, height_mm, ..
+            } => [base_mm[0], base_mm[1], base_mm[2] + 0.5 * height_mm],
+        }
+    }
+
+    /// A lower bound on the distance from the segment a–b to the shape: the signed distance is
+    /// 1-Lipschitz, so sampling every `step` mm loses at most step/2.
+    pub fn segment_distance(&self, a: P3, b: P3, step: f64) -> f64 {
+        if let Shape::Sphere {
+            center_mm,
+            radius_mm,
+        } = self
+        {
+            return point_segment_distance(*center_mm, a, b) - radius_mm;
+        }
+        let len = dist(a, b);
+        let n = ((len / step).ceil() as usize).max(1);
+        let mut best = f64::INFINITY;
+        for i in 0..=n {
+            best = best.min(self.distance(lerp(a, b, i as f64 / n as f64)));
+        }
+        best - 0.5 * len / n as f64
+    }
+}
+
+/// Distance from `p` to the segment a–b.
+pub fn point_segment_distance(p: P3, a: P3, b: P3) -> f64 {
+    let ab = sub(b, a);
+    let l2 = dot(ab, ab);
+    let s = if l2 > 0.0 {
+        (dot(sub(p, a), ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    dist(p, lerp(a, b, s))
+}
+
+/// Distance between the segments p0–p1 and q0–q1 (exact; the closest points by clamped
+/// parameters, after Lumelsky / Ericson's formulation).
+pub fn segment_segment_distance(p0: P3, p1: P3, q0: P3, q1: P3) -> f64 {
+    let d1 = sub(p1, p0);
+    let d2 = sub(q1, q0);
+    let r = sub(p0, q0);
+    let a = dot(d1, d1);
+    let e = dot(d2, d2);
+    let f = dot(d2, r);
+    let eps = 1e-12;
+    let (s, t);
+    if a <= eps && e <= eps {
+        return norm(r);
+    }
+    if a <= eps {
+        s = 0.0;
+        t = (f / e).clamp(0.0, 1.0);
+    } else {
+        let c = dot(d1, r);
+        if e <= eps {
+            t = 0.0;
+            s = (-c / a).clamp(0.0, 1.0);
+        } else {
+            let b = dot(d1, d2);
+            let denom = a * e - b * b;
+            let mut s0 = if denom > eps {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t0 = (b * s0 + f) / e;
+            if t0 < 0.0 {
+                t0 = 0.0;
+                s0 = (-c / a).clamp(0.0, 1.0);
+            } else if t0 > 1.0 {
+                t0 = 1.0;
+                s0 = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            s = s0;
+            t = t0;
+        }
+    }
+    dist(lerp(p0, p1, s), lerp(q0, q1, t))
+}

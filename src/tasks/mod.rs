@@ -1,0 +1,12 @@
+//! Acting in the world (SPEC §6): scenes, simulated perception, the perception–action loop,
+//! virtual trajectories around obstacles, and imagined actions.
+//!
+//! - [`geometry`]: shapes and distances (point, segment, capsule);
+//! - [`perception`]: seen positions with a shared bias and independent noise;
+//! - [`align`]: the alignment loop (Fig. 8);
+//! - [`avoid`]: bump paths chosen from the obstacles, and their execution (Fig. 10).
+
+pub mod align;
+pub mod avoid;
+pub mod geometry;
+pub mod perception;
