@@ -406,7 +406,12 @@ pub fn align_report(
 /// The obstacle report's figures.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct AvoidSummary {
+    /// Layouts drawn (to get the requested number with a path).
     pub layouts: usize,
+    /// Paths re-planned with a wider margin after imagination predicted a near miss.
+    pub replanned: usize,
+    /// Smallest clearance of the imagined (schema) palm path.
+    pub min_model_clearance_mm: f64,
     pub with_path: usize,
     pub straight: usize,
     pub collisions: usize,
@@ -416,6 +421,12 @@ pub struct AvoidSummary {
     pub max_tracking_error_mm: f64,
     pub mean_final_error_mm: f64,
 }
+
+/// Pull of the imagined goal posture during tracking (fraction per unit of progress).
+const REST_GAIN: f64 = 0.01;
+/// The imagined palm path must keep this clear of obstacles (beyond the hand's radius, mm): an
+/// allowance for the schema's error against the true body.
+const PREDICTED_CLEARANCE_MM: f64 = 5.0;
 
 fn random_obstacle(r: &mut ChaCha8Rng, at: P3, table_z: f64) -> Shape {
     let h = r.random_range(20.0..50.0);
@@ -448,58 +459,102 @@ pub fn avoid_report(
     log: &mut dyn FnMut(&str),
 ) -> Result<AvoidSummary> {
     let model = builtin::load("icub")?;
-    let rig = rig(&model, schema, 200, cfg.seed + 1)?;
+    let rig = rig(&model, schema, 4000, cfg.seed + 1)?;
     let params = AvoidParams::default();
+    let table = cfg.table_z_mm;
+    let low: Vec<(Vec<f64>, P3)> = rig
+        .starts
+        .iter()
+        .filter(|(_, x)| x[2] >= table + 30.0 && x[2] <= table + 60.0)
+        .cloned()
+        .collect();
+    if low.len() < 10 {
+        return Err(Error::Invalid(
+            "too few in-box postures with the palm 30–60 mm above the table".into(),
+        ));
+    }
     let relax = RelaxParams {
         steps: 100,
         ..Default::default()
     };
-    let table = cfg.table_z_mm;
     // Start and goal points in the hand's workspace, 30–60 mm above the table.
-    let layouts: Vec<_> = (0..cfg.layouts)
-        .into_par_iter()
-        .map(|i| -> Result<_> {
-            let mut r = ChaCha8Rng::seed_from_u64(cfg.seed * 7919 + i as u64);
-            let pick = |r: &mut ChaCha8Rng| {
-                [
-                    r.random_range(-400.0..-200.0),
-                    r.random_range(-20.0..140.0),
-                    table + r.random_range(30.0..60.0),
-                ]
+    let restarts = rig.twin.body.random_postures(10, cfg.seed);
+    type Layout = (
+        P3,
+        P3,
+        Vec<Shape>,
+        avoid::PlannedPath,
+        avoid::Executed,
+        usize,
+    );
+    let one = |i: usize| -> Result<Option<Layout>> {
+        let mut r = ChaCha8Rng::seed_from_u64(cfg.seed * 7919 + i as u64);
+        // Reachable by construction: palms of in-box postures near the table.
+        let pick = |r: &mut ChaCha8Rng| low[r.random_range(0..low.len())].1;
+        let (start, goal) = loop {
+            let (s, g) = (pick(&mut r), pick(&mut r));
+            if crate::tasks::geometry::dist(s, g) > 180.0 {
+                break (s, g);
+            }
+        };
+        let n_obs = r.random_range(1..=2);
+        let obstacles: Vec<Shape> = (0..n_obs)
+            .map(|_| {
+                let s = r.random_range(0.4..0.6);
+                let mut at = crate::tasks::geometry::lerp(start, goal, s);
+                at[0] += r.random_range(-15.0..15.0);
+                at[1] += r.random_range(-15.0..15.0);
+                random_obstacle(&mut r, at, table)
+            })
+            .collect();
+        // Bring the hand to the start, then track the path.
+        let (q_in, _) = &rig.starts[i % rig.starts.len()];
+        let to_start = Fields {
+            attractors: vec![Attractor::new(
+                &rig.twin.body,
+                "r_palm",
+                start,
+                Stiffness::Isotropic(1.0),
+            )?],
+            joint: JointField::default(),
+        };
+        let mut rl = Relaxation::new(&rig.twin.body);
+        rl.relax(&to_start, q_in, &RelaxParams::default(), None)?;
+        let q0 = rl.posture().to_vec();
+        // Imagine the reach first (with restarts): its final posture guides the tracking's
+        // redundancy; a goal imagination cannot reach has no path.
+        let direct = Fields {
+            attractors: vec![Attractor::new(
+                &rig.twin.body,
+                "r_palm",
+                goal,
+                Stiffness::Isotropic(1.0),
+            )?],
+            joint: JointField::default(),
+        };
+        let mut best = Vec::new();
+        let (sum, _, _) =
+            rl.relax_with_restarts(&direct, &q0, &RelaxParams::default(), &restarts, &mut best)?;
+        if sum.verdict != Verdict::Reached {
+            return Ok(None);
+        }
+        let joint = JointField {
+            rest: Some(RestPosture {
+                posture: rl.posture().to_vec(),
+                gain: REST_GAIN,
+            }),
+            ..Default::default()
+        };
+        // Plan, imagine the motion on the schema, and re-plan with a wider margin while the
+        // imagined palm comes closer than the schema's error allowance.
+        for k in 0..4 {
+            let p = AvoidParams {
+                margin_mm: params.margin_mm + 10.0 * k as f64,
+                ..params.clone()
             };
-            let (start, goal) = loop {
-                let (s, g) = (pick(&mut r), pick(&mut r));
-                if crate::tasks::geometry::dist(s, g) > 120.0 {
-                    break (s, g);
-                }
-            };
-            let n_obs = r.random_range(1..=2);
-            let obstacles: Vec<Shape> = (0..n_obs)
-                .map(|_| {
-                    let s = r.random_range(0.35..0.65);
-                    let mut at = crate::tasks::geometry::lerp(start, goal, s);
-                    at[0] += r.random_range(-15.0..15.0);
-                    at[1] += r.random_range(-15.0..15.0);
-                    random_obstacle(&mut r, at, table)
-                })
-                .collect();
-            let Some(plan) = avoid::plan(start, goal, &obstacles, &params)? else {
+            let Some(plan) = avoid::plan(start, goal, &obstacles, &p)? else {
                 return Ok(None);
             };
-            // Bring the hand to the start, then track the path.
-            let (q_in, _) = &rig.starts[i % rig.starts.len()];
-            let to_start = Fields {
-                attractors: vec![Attractor::new(
-                    &rig.twin.body,
-                    "r_palm",
-                    start,
-                    Stiffness::Isotropic(1.0),
-                )?],
-                joint: JointField::default(),
-            };
-            let mut rl = Relaxation::new(&rig.twin.body);
-            rl.relax(&to_start, q_in, &RelaxParams::default(), None)?;
-            let q0 = rl.posture().to_vec();
             let ex = avoid::execute(
                 &rig.twin.body,
                 &rig.twin.truth,
@@ -509,19 +564,48 @@ pub fn avoid_report(
                 &plan.path,
                 &obstacles,
                 params.hand_radius_mm,
+                &joint,
                 &relax,
             )?;
-            Ok(Some((start, goal, obstacles, plan, ex)))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let done: Vec<_> = layouts.iter().flatten().collect();
+            if ex.model_residual_mm > 1.0 {
+                // Imagination: the tracking does not get there from this start.
+                return Ok(None);
+            }
+            if ex.model_clearance_mm >= PREDICTED_CLEARANCE_MM {
+                return Ok(Some((start, goal, obstacles, plan, ex, k)));
+            }
+        }
+        Ok(None)
+    };
+    // Draw layouts until `cfg.layouts` of them have a path imagination accepts.
+    let mut layouts: Vec<Option<Layout>> = Vec::new();
+    while layouts.iter().flatten().count() < cfg.layouts {
+        let from = layouts.len();
+        let chunk: Vec<_> = (from..from + 256)
+            .into_par_iter()
+            .map(one)
+            .collect::<Result<_>>()?;
+        layouts.extend(chunk);
+    }
+    let mut kept = 0;
+    layouts.retain(|l| {
+        let keep = kept < cfg.layouts;
+        kept += l.is_some() as usize;
+        keep
+    });
+    let done: Vec<&Layout> = layouts.iter().flatten().collect();
     let bumps: Vec<f64> = done
         .iter()
         .map(|d| d.3.path.legs[0].bump_mm)
         .filter(|h| *h > 0.0)
         .collect();
     let s = AvoidSummary {
-        layouts: cfg.layouts,
+        layouts: layouts.len(),
+        replanned: done.iter().filter(|d| d.5 > 0).count(),
+        min_model_clearance_mm: done
+            .iter()
+            .map(|d| d.4.model_clearance_mm)
+            .fold(f64::INFINITY, f64::min),
         with_path: done.len(),
         straight: done.len() - bumps.len(),
         collisions: done.iter().filter(|d| d.4.true_clearance_mm < 0.0).count(),
@@ -546,10 +630,10 @@ pub fn avoid_report(
         s.with_path, s.layouts, s.collisions, s.min_true_clearance_mm
     ));
     // Fig. 10: the first bumped layout, side view along the path.
-    if let Some((start, goal, obstacles, plan, ex)) = done
+    if let Some((start, goal, obstacles, plan, ex, _)) = done
         .iter()
         .find(|d| d.3.path.legs[0].bump_mm > 0.0)
-        .map(|d| &**d)
+        .copied()
     {
         let len = crate::tasks::geometry::dist(*start, *goal);
         let along = |p: &P3| {
@@ -613,18 +697,24 @@ pub fn avoid_report(
     dir.write("obstacles.csv", &csv.finish())?;
     let md = format!(
         "# Virtual trajectories over obstacles (Fig. 10)\n\nCommand: `{command}`\n\n\
-         The iCub's right palm moves, through the shipped schema, between two random points \
-         30–60 mm above the table (more than 120 mm apart), past 1–2 random obstacles (boxes, \
-         spheres, upright cylinders, 20–50 mm tall) placed near the straight line. The path \
-         generator keeps the palm {:.0} mm (hand radius) + {:.0} mm (margin) from every \
-         obstacle: straight if that clears, else the lowest bump (up to {:.0} mm) peaking over \
-         the blocking obstacles. The palm tracks the moving virtual target through the \
-         relaxation ({} steps); the TRUE palm path (exact kinematics of every posture) is \
-         checked against the obstacles (certified segment distances).\n\n\
-         | layouts | with a path | straight | bumped | collisions (true palm) | min true clearance | min planned clearance | mean bump | max tracking error | mean final error |\n\
+         The iCub's right palm moves, through the shipped schema, between two reachable points \
+         (palms of random in-box postures) 30–60 mm above the table, more than 180 mm apart, \
+         past 1–2 random obstacles (boxes, spheres, upright cylinders, 20–50 mm tall) placed \
+         near the middle of the straight line. The path generator keeps the palm {:.0} mm \
+         (hand radius) + {:.0} mm (margin) from every obstacle: straight if that clears, else \
+         the lowest bump (up to {:.0} mm) peaking over the blocking obstacles. Imagination \
+         runs the motion on the schema first: the reach with restarts gives the goal posture, \
+         which weakly pulls the joints during the tracking (rest-posture field, gain {REST_GAIN}); \
+         the palm tracks the moving virtual target ({} steps); if the imagined palm comes \
+         within {PREDICTED_CLEARANCE_MM} mm (beyond the hand radius) of an obstacle the path is \
+         re-planned with a 10 mm wider margin (up to 3 times); a layout whose imagined motion \
+         does not arrive has no path. The executed motion is the same joint trajectory judged \
+         on the TRUE body (exact kinematics of every posture; certified segment distances).\n\n\
+         | layouts drawn | with a path | bumped | re-planned | collisions (true palm) | min true clearance | min imagined clearance | mean bump | max tracking error | mean final error |\n\
          |---|---|---|---|---|---|---|---|---|---|\n\
          | {} | {} | {} | {} | **{}** | {:.2} mm | {:.2} mm | {:.1} mm | {:.2} mm | {:.2} mm |\n\n\
-         Clearances are beyond the hand's radius. Goal (issue 5): zero collisions over 1,000 \
+         Clearances are beyond the hand's radius; tracking error: the true palm's largest \
+         distance from the moving virtual target. Goal (issue 5): zero collisions over 1,000 \
          layouts where a bump path exists; the minimum clearance reported.\n",
         params.hand_radius_mm,
         params.margin_mm,
@@ -632,11 +722,11 @@ pub fn avoid_report(
         relax.steps,
         s.layouts,
         s.with_path,
-        s.straight,
         s.with_path - s.straight,
+        s.replanned,
         s.collisions,
         s.min_true_clearance_mm,
-        s.min_planned_clearance_mm,
+        s.min_model_clearance_mm,
         s.mean_bump_mm,
         s.max_tracking_error_mm,
         s.mean_final_error_mm

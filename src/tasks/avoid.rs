@@ -173,14 +173,19 @@ pub struct Executed {
     pub true_path: Vec<P3>,
     /// Clearance of the true path beyond the hand's radius (mm); < 0 is a collision.
     pub true_clearance_mm: f64,
+    /// The same through the body model: what imagination predicts (mm).
+    pub model_clearance_mm: f64,
+    /// Distance of the final effector from the goal in the body model (mm).
+    pub model_residual_mm: f64,
     /// Largest distance between the true effector and the virtual target (mm).
     pub tracking_error_mm: f64,
     /// True distance of the final effector from the goal (mm).
     pub final_error_mm: f64,
 }
 
-/// Relaxes `body` from `q0` with its `point` tracking `path` to `goal`, and judges the motion
-/// on `truth` (same joints and points).
+/// Relaxes `body` from `q0` with its `point` tracking `path` to `goal` under the joint field
+/// `joint` (e.g. a pull toward the goal posture imagination found), and judges the motion on
+/// `truth` (same joints and points).
 #[allow(clippy::too_many_arguments)]
 pub fn execute(
     body: &PmpNetwork,
@@ -191,13 +196,14 @@ pub fn execute(
     path: &VirtualPath,
     obstacles: &[Shape],
     hand_radius_mm: f64,
+    joint: &JointField,
     relax: &RelaxParams,
 ) -> Result<Executed> {
     let fields = Fields {
         attractors: vec![
             Attractor::new(body, point, goal, Stiffness::Isotropic(1.0))?.along(path.clone())?,
         ],
-        joint: JointField::default(),
+        joint: joint.clone(),
     };
     let mut r = Relaxation::new(body);
     let mut tr = Trajectory::default();
@@ -225,6 +231,8 @@ pub fn execute(
     }
     Ok(Executed {
         true_clearance_mm: polyline_clearance(&true_path, obstacles, hand_radius_mm),
+        model_clearance_mm: polyline_clearance(&model_path, obstacles, hand_radius_mm),
+        model_residual_mm: dist(*model_path.last().expect("a recorded motion"), goal),
         tracking_error_mm: tracking,
         final_error_mm: dist(*true_path.last().expect("a recorded motion"), goal),
         trajectory: tr,
