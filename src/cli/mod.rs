@@ -10,6 +10,7 @@ mod robot;
 mod robots;
 #[cfg(feature = "service")]
 mod serve;
+mod task;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -50,6 +51,8 @@ pub enum Command {
     /// Reach queries per second and latency percentiles of the service (1, 4, 16 clients).
     #[cfg(feature = "service")]
     BenchService(serve::BenchArgs),
+    /// The fuse-box assembly on a scene (TOML or built in), once or over random layouts.
+    Task(task::Args),
     /// The main demo on the built-in iCub (no download, no file to prepare).
     Demo(demo::Args),
 }
@@ -64,6 +67,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Reach(a) => reach::run(a),
         Command::Report(a) => report::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Task(a) => task::run(a),
         #[cfg(feature = "service")]
         Command::Serve(a) => serve::run(a),
         #[cfg(feature = "service")]

@@ -734,3 +734,182 @@ pub fn avoid_report(
     dir.write("obstacles.md", &md)?;
     Ok(s)
 }
+
+/// Success rates of the assembly over random layouts of a scene.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct AssemblySummary {
+    pub scene: String,
+    pub trials: usize,
+    pub pick: f64,
+    pub insertion: f64,
+    pub overall: f64,
+    pub pushed: f64,
+    pub mean_align_loops: f64,
+    pub mean_grasp_error_mm: f64,
+    pub mean_insertion_error_mm: f64,
+    /// Failure reasons and their counts.
+    pub failures: Vec<(String, usize)>,
+}
+
+/// Runs the assembly `trials` times (random layouts of `scene` when it has layout ranges and
+/// `trials` > 1, else the scene as written), writes the table, the per-trial CSV and the first
+/// trial's hand paths into `dir`.
+pub fn assembly_report(
+    scene: &crate::tasks::scene::Scene,
+    schema: &Schema,
+    trials: usize,
+    seed: u64,
+    dir: &ReportDir,
+    command: &str,
+) -> Result<AssemblySummary> {
+    use crate::tasks::assembly::{self, AssemblyParams, Cell};
+    let model = builtin::load(&scene.robot)?;
+    let cell = Cell::icub(&model, &Knowledge::Schema(Box::new(schema.clone())))?;
+    let params = AssemblyParams::default();
+    let random = trials > 1 && scene.layouts.is_some();
+    let outcomes: Vec<_> = (0..trials)
+        .into_par_iter()
+        .map(|i| {
+            let s = if random {
+                assembly::random_layout(scene, seed * 10_007 + i as u64)?
+            } else {
+                scene.clone()
+            };
+            let o = assembly::run(&cell, &s, seed * 7 + i as u64, &params)?;
+            Ok((s, o))
+        })
+        .collect::<Result<_>>()?;
+    let n = trials.max(1) as f64;
+    let rate = |f: &dyn Fn(&assembly::AssemblyOutcome) -> bool| {
+        outcomes.iter().filter(|(_, o)| f(o)).count() as f64 / n
+    };
+    let mean = |f: &dyn Fn(&assembly::AssemblyOutcome) -> f64| {
+        let v: Vec<f64> = outcomes
+            .iter()
+            .map(|(_, o)| f(o))
+            .filter(|v| v.is_finite())
+            .collect();
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
+    for (_, o) in &outcomes {
+        if let Some(f) = &o.failure {
+            let key = f.split(':').next().unwrap_or(f).to_string();
+            *failures.entry(key).or_default() += 1;
+        }
+    }
+    let s = AssemblySummary {
+        scene: scene.name.clone(),
+        trials,
+        pick: rate(&|o| o.pick),
+        insertion: rate(&|o| o.insertion),
+        overall: rate(&|o| o.pick && o.insertion),
+        pushed: rate(&|o| o.pushed),
+        mean_align_loops: mean(&|o| o.align_loops as f64),
+        mean_grasp_error_mm: mean(&|o| o.grasp_error_mm),
+        mean_insertion_error_mm: mean(&|o| o.insertion_error_mm),
+        failures: failures.into_iter().collect(),
+    };
+    let mut csv = Csv::new(&[
+        "trial",
+        "fuse_x_mm",
+        "fuse_y_mm",
+        "box_x_mm",
+        "box_y_mm",
+        "pick",
+        "pushed",
+        "push_mm",
+        "insertion",
+        "grasp_error_mm",
+        "insertion_error_mm",
+        "align_loops",
+        "failure",
+    ]);
+    for (i, (sc, o)) in outcomes.iter().enumerate() {
+        csv.row(&[
+            i.to_string(),
+            format!("{:.1}", sc.fuse.position_mm[0]),
+            format!("{:.1}", sc.fuse.position_mm[1]),
+            format!("{:.1}", sc.fuse_box.position_mm[0]),
+            format!("{:.1}", sc.fuse_box.position_mm[1]),
+            o.pick.to_string(),
+            o.pushed.to_string(),
+            format!("{:.1}", o.push_mm),
+            o.insertion.to_string(),
+            format!("{:.2}", o.grasp_error_mm),
+            format!("{:.2}", o.insertion_error_mm),
+            o.align_loops.to_string(),
+            o.failure.clone().unwrap_or_default().replace(',', ";"),
+        ]);
+    }
+    dir.write("assembly.csv", &csv.finish())?;
+    // The first trial's hand paths, top view.
+    if let Some((sc, o)) = outcomes.first() {
+        let sets: Vec<(&str, Vec<(f64, f64)>)> = o
+            .steps
+            .iter()
+            .map(|st| {
+                (
+                    st.name.as_str(),
+                    st.palm_path.iter().map(|p| (p[0], p[1])).collect(),
+                )
+            })
+            .collect();
+        let h = sc.hole();
+        let f = sc.fuse_center();
+        plot::scatter(
+            &dir.path("assembly-trial0.svg"),
+            "Assembly, trial 0: true hand (and fuse) paths, top view",
+            "x (mm)",
+            "y (mm)",
+            &[
+                ("fuse (start)", vec![(f[0], f[1])]),
+                ("hole (start)", vec![(h[0], h[1])]),
+            ],
+            &sets,
+        )?;
+    }
+    let p = &scene.perception;
+    let mut md = format!(
+        "# The fuse-box assembly: {}\n\nCommand: `{command}`\n\n\
+         The iCub (shipped right arm + torso schema; the left arm by the mirror rule) picks a \
+         fuse, pushes the fuse box with the left hand when imagination says the right hand \
+         cannot reach it, carries the fuse over the box on a bump path, aligns it with the \
+         perception loop and inserts it. Perception: shared bias {} mm (gradient {} mm/mm), \
+         independent noise {} mm per axis; {} trials{}.\n\n\
+         Success criteria: pick — the true palm within {} mm of the grasp point above the true \
+         fuse; insertion — the true fuse's axis within the hole's clearance ({:.1} mm) of the \
+         true hole's centre.\n\n\
+         | | pick | insertion | overall | box pushed | mean align loops | mean grasp error | mean insertion error |\n\
+         |---|---|---|---|---|---|---|---|\n\
+         | ours (simulated perception) | **{:.1} %** | **{:.1} %** | **{:.1} %** | {:.1} % | {:.2} | {:.2} mm | {:.2} mm |\n\
+         | paper (real iCub, real vision) | 70 % | 70 % | 60 % | | | | |\n\n",
+        scene.name,
+        p.bias_mm,
+        p.bias_gradient,
+        p.noise_mm,
+        trials,
+        if random {
+            " over random layouts of the scene's ranges"
+        } else {
+            " on the scene as written"
+        },
+        params.grasp_tolerance_mm,
+        0.5 * (scene.fuse_box.hole_diameter_mm - scene.fuse.diameter_mm),
+        100.0 * s.pick,
+        100.0 * s.insertion,
+        100.0 * s.overall,
+        100.0 * s.pushed,
+        s.mean_align_loops,
+        s.mean_grasp_error_mm,
+        s.mean_insertion_error_mm,
+    );
+    if !s.failures.is_empty() {
+        md += "Failures:\n\n";
+        for (k, c) in &s.failures {
+            md += &format!("- {k}: {c}\n");
+        }
+    }
+    dir.write("assembly.md", &md)?;
+    Ok(s)
+}

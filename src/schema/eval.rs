@@ -110,3 +110,18 @@ pub fn training_ranges(schema: &Schema) -> Option<Vec<crate::kinematics::Limits>
         .ok()
         .flatten()
 }
+
+/// The workspace box (mm: xmin, xmax, ymin, ymax, zmin, zmax) a schema's training data was
+/// babbled in, if its data were kept to one: outside it the schema extrapolates.
+pub fn training_box_mm(schema: &Schema) -> Option<[f64; 6]> {
+    let b = &schema.meta.training["data_meta"]["workspace_box_m"];
+    let v = |k: &str, i: usize| b[k][i].as_f64().map(|x| x * 1e3);
+    Some([
+        v("min", 0)?,
+        v("max", 0)?,
+        v("min", 1)?,
+        v("max", 1)?,
+        v("min", 2)?,
+        v("max", 2)?,
+    ])
+}

@@ -4,9 +4,13 @@
 //! - [`geometry`]: shapes and distances (point, segment, capsule);
 //! - [`perception`]: seen positions with a shared bias and independent noise;
 //! - [`align`]: the alignment loop (Fig. 8);
-//! - [`avoid`]: bump paths chosen from the obstacles, and their execution (Fig. 10).
+//! - [`avoid`]: bump paths chosen from the obstacles, and their execution (Fig. 10);
+//! - [`scene`]: scenes in TOML (table, fuse, fuse box, obstacles, perception, layouts);
+//! - [`assembly`]: the fuse-box assembly as a planned, imagined, executed sequence.
 
 pub mod align;
+pub mod assembly;
 pub mod avoid;
 pub mod geometry;
 pub mod perception;
+pub mod scene;

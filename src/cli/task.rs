@@ -1,0 +1,82 @@
+//! `bodyschema task`: run the fuse-box assembly on a scene, once or over random layouts.
+
+use std::path::PathBuf;
+
+use bodyschema::report::ReportDir;
+use bodyschema::report::act_tables;
+use bodyschema::schema::{Schema, shipped};
+use bodyschema::tasks::scene::Scene;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// A scene file (TOML, bodyschema-scene/1) or a built-in scene (icub-fuse-box).
+    #[arg(default_value = "icub-fuse-box")]
+    pub scene: String,
+    /// Trials: more than one draws random layouts from the scene's [layouts] ranges.
+    #[arg(long, default_value_t = 1)]
+    pub trials: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The right arm + torso schema (default: the shipped one).
+    #[arg(long, value_name = "FILE")]
+    pub schema: Option<PathBuf>,
+    /// Output folder (default reports/task-<scene>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Write the scene (TOML) to this file and exit: a starting point for your own.
+    #[arg(long, value_name = "FILE")]
+    pub write_scene: Option<PathBuf>,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let path = PathBuf::from(&a.scene);
+    let scene = if path.extension().is_some_and(|e| e == "toml") || path.exists() {
+        Scene::load(&path)?
+    } else {
+        Scene::builtin(&a.scene)?
+    };
+    if let Some(f) = &a.write_scene {
+        bodyschema::io::write_atomic(f, scene.to_toml().as_bytes())?;
+        eprintln!("scene: {}", f.display());
+        return Ok(());
+    }
+    if a.trials == 0 {
+        anyhow::bail!("--trials must be at least 1");
+    }
+    let schema = match &a.schema {
+        Some(f) => Schema::load(f)?,
+        None => shipped::load("icub-right_arm_torso")?,
+    };
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("reports").join(format!("task-{}", scene.name)));
+    let dir = ReportDir::create(&out)?;
+    let t = std::time::Instant::now();
+    let s = act_tables::assembly_report(
+        &scene,
+        &schema,
+        a.trials,
+        a.seed,
+        &dir,
+        &super::command_line(),
+    )?;
+    println!(
+        "{}: {} trial(s) in {:.1} s: pick {:.1} %, insertion {:.1} %, overall {:.1} % (box pushed in {:.1} %); \
+         perception bias {} mm, noise {} mm",
+        s.scene,
+        s.trials,
+        t.elapsed().as_secs_f64(),
+        100.0 * s.pick,
+        100.0 * s.insertion,
+        100.0 * s.overall,
+        100.0 * s.pushed,
+        scene.perception.bias_mm,
+        scene.perception.noise_mm
+    );
+    for (k, c) in &s.failures {
+        println!("  failed: {k}: {c}");
+    }
+    println!("wrote {}", dir.dir.display());
+    Ok(())
+}

@@ -1,0 +1,669 @@
+//! The fuse-box assembly on the iCub (SPEC §6, the paper's §3.2) as a planned sequence, every
+//! step imagined on the body schema before it runs, judged on the true body and the true
+//! objects:
+//!
+//! 1. pick: the right hand goes above the seen fuse, then closes in with the perception loop on
+//!    the hand and the fuse seen together (their shared bias cancels) and grasps;
+//! 2. if imagination says the right hand cannot bring the fuse over the seen hole, the left hand
+//!    pushes the fuse box toward the right by the smallest shift imagination accepts;
+//! 3. transport: a bump path over the fuse box and the obstacles, for the fuse hanging under the
+//!    palm;
+//! 4. align: the pooled alignment loop brings the fuse 30 mm over the hole;
+//! 5. insert: straight down.
+//!
+//! Success criteria: pick — the true palm within [`AssemblyParams::grasp_tolerance_mm`] of the
+//! grasp point over the true fuse; insertion — the true fuse's axis within the hole's clearance
+//! ((hole − fuse diameter) / 2) of the true hole's centre at the end.
+
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::align::{AlignParams, AlignRig};
+use super::avoid::{self, AvoidParams};
+use super::geometry::{P3, Shape, dist};
+use super::perception::Eye;
+use super::scene::Scene;
+use crate::error::{Error, Result};
+use crate::kinematics::{Chain, Model};
+use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use crate::pmp::*;
+
+/// How the assembly runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AssemblyParams {
+    /// The palm this far above the fuse's centre holds it (mm).
+    pub grasp_height_mm: f64,
+    /// Pick succeeds with the true palm this close to the grasp point (mm).
+    pub grasp_tolerance_mm: f64,
+    /// The fuse is aligned this far above the hole before insertion (mm).
+    pub approach_mm: f64,
+    /// Largest push imagination may choose (mm).
+    pub max_push_mm: f64,
+    /// Pushes tried before giving up (each one seen and imagined again).
+    pub max_pushes: usize,
+    /// Insertion: a second alignment just above the hole, to this tolerance (mm), then down.
+    pub insert_tolerance_mm: f64,
+    pub hand_radius_mm: f64,
+    /// Imagined restarts for the reachability checks.
+    pub restarts: usize,
+}
+
+impl Default for AssemblyParams {
+    fn default() -> Self {
+        AssemblyParams {
+            grasp_height_mm: 40.0,
+            grasp_tolerance_mm: 8.0,
+            approach_mm: 30.0,
+            max_push_mm: 240.0,
+            max_pushes: 3,
+            insert_tolerance_mm: 4.0,
+            hand_radius_mm: 25.0,
+            restarts: 10,
+        }
+    }
+}
+
+/// The bodies an assembly works with.
+pub struct Cell {
+    pub right: Twin,
+    /// The left arm with the torso frozen (it only pushes).
+    pub left: Twin,
+    right_hand: Chain,
+    right_restarts: Vec<Vec<f64>>,
+    left_restarts: Vec<Vec<f64>>,
+    /// Where each arm's schema was learnt (mm; the left by the mirror rule): imagination does
+    /// not trust a goal outside it.
+    right_known: Option<[f64; 6]>,
+    left_known: Option<[f64; 6]>,
+}
+
+/// How far outside the schema's training box a goal may lie and still be trusted (mm).
+const KNOWN_MARGIN_MM: f64 = 10.0;
+
+fn known(b: &Option<[f64; 6]>, x: P3) -> bool {
+    b.is_none_or(|b| {
+        (0..3).all(|k| x[k] >= b[2 * k] - KNOWN_MARGIN_MM && x[k] <= b[2 * k + 1] + KNOWN_MARGIN_MM)
+    })
+}
+
+impl Cell {
+    pub fn icub(model: &Arc<Model>, knowledge: &Knowledge) -> Result<Cell> {
+        let mk = |arms, torso| {
+            preset::icub_twin(
+                model,
+                arms,
+                knowledge,
+                IcubAdmittance::default(),
+                torso,
+                &[],
+            )
+        };
+        let right = mk(Arms::Right, true)?;
+        let left = mk(Arms::Left, false)?;
+        let right_hand =
+            Chain::named(model.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
+        let names: Vec<&str> = right_hand.joint_names().collect();
+        if names
+            != right
+                .body
+                .joints
+                .iter()
+                .map(String::as_str)
+                .collect::<Vec<_>>()
+        {
+            return Err(Error::Invalid(
+                "the right arm chain and its network list their joints differently".into(),
+            ));
+        }
+        let (right_known, left_known) = match knowledge {
+            Knowledge::Schema(s) => {
+                let b = crate::schema::eval::training_box_mm(s);
+                let own_right = s.meta.joints.iter().any(|j| j.starts_with("r_"));
+                let mirror = b.map(|b| [b[0], b[1], -b[3], -b[2], b[4], b[5]]);
+                if own_right { (b, mirror) } else { (mirror, b) }
+            }
+            Knowledge::Exact => (None, None),
+        };
+        Ok(Cell {
+            right_known,
+            left_known,
+            right_restarts: right.body.random_postures(10, 3),
+            left_restarts: left.body.random_postures(10, 4),
+            right,
+            left,
+            right_hand,
+        })
+    }
+}
+
+/// One step of a trial, for the report and the plots.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub name: String,
+    /// Imagination's verdict before the step ran.
+    pub imagined: bool,
+    /// The true palm path of the arm that moved (mm).
+    pub palm_path: Vec<P3>,
+}
+
+/// A trial's outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AssemblyOutcome {
+    pub pick: bool,
+    pub pushed: bool,
+    /// The shift the box got (mm).
+    pub push_mm: f64,
+    pub insertion: bool,
+    /// True palm distance to the grasp point at the grasp (mm).
+    pub grasp_error_mm: f64,
+    /// True horizontal distance of the fuse's axis from the hole's centre at the end (mm).
+    pub insertion_error_mm: f64,
+    pub align_loops: usize,
+    /// Why the trial stopped early, if it did.
+    pub failure: Option<String>,
+    pub steps: Vec<Step>,
+}
+
+/// Relaxes `twin.body` from `q` to `goal` for `point` along `path` (imagined), returning the
+/// final posture, the model residual and the true palm path.
+fn move_along(
+    twin: &Twin,
+    point: &str,
+    q: &[f64],
+    goal: P3,
+    path: Option<&VirtualPath>,
+    joint: &JointField,
+    steps: usize,
+) -> Result<(Vec<f64>, f64, Vec<P3>)> {
+    let mut a = Attractor::new(&twin.body, point, goal, Stiffness::Isotropic(1.0))?;
+    if let Some(p) = path {
+        a = a.along(p.clone())?;
+    }
+    let fields = Fields {
+        attractors: vec![a],
+        joint: joint.clone(),
+    };
+    let mut r = Relaxation::new(&twin.body);
+    let mut tr = Trajectory::default();
+    let params = RelaxParams {
+        steps,
+        ..Default::default()
+    };
+    let s = r.relax(&fields, q, &params, Some(&mut tr))?;
+    let pt = twin.truth.point_index(point)?;
+    let mut ws = twin.truth.workspace();
+    let mut truth = Vec::with_capacity(tr.len());
+    for i in 0..tr.len() {
+        twin.truth.positions(&mut ws, tr.q_at(i))?;
+        truth.push([ws.x[3 * pt], ws.x[3 * pt + 1], ws.x[3 * pt + 2]]);
+    }
+    Ok((r.posture().to_vec(), s.residual_mm, truth))
+}
+
+/// Imagines reaching `goal` with restarts: the posture that gets there, if one does.
+fn imagine(
+    twin: &Twin,
+    point: &str,
+    q: &[f64],
+    goal: P3,
+    restarts: &[Vec<f64>],
+    box_mm: &Option<[f64; 6]>,
+) -> Result<Option<Vec<f64>>> {
+    if !known(box_mm, goal) {
+        return Ok(None);
+    }
+    let fields = Fields {
+        attractors: vec![Attractor::new(
+            &twin.body,
+            point,
+            goal,
+            Stiffness::Isotropic(1.0),
+        )?],
+        joint: JointField::default(),
+    };
+    let mut r = Relaxation::new(&twin.body);
+    let mut best = Vec::new();
+    let (s, _, _) =
+        r.relax_with_restarts(&fields, q, &RelaxParams::default(), restarts, &mut best)?;
+    Ok((s.verdict == Verdict::Reached).then(|| r.posture().to_vec()))
+}
+
+fn palm_pose(hand: &Chain, q: &[f64]) -> Result<Isometry3<f64>> {
+    let mut ws = hand.workspace();
+    let mut pose = [Isometry3::identity()];
+    hand.poses(&mut ws, q, &mut pose)?;
+    Ok(pose[0])
+}
+
+fn to_mm(p: Point3<f64>) -> P3 {
+    [p.x * 1e3, p.y * 1e3, p.z * 1e3]
+}
+
+/// A random layout of `scene` (fuse and box positions drawn from its ranges), seeded.
+pub fn random_layout(scene: &Scene, seed: u64) -> Result<Scene> {
+    let l = scene.layouts.as_ref().ok_or_else(|| {
+        Error::Invalid(format!(
+            "scene '{}' has no [layouts] ranges to draw random layouts from",
+            scene.name
+        ))
+    })?;
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    let u = |r: &mut ChaCha8Rng, a: [f64; 2]| {
+        if a[1] > a[0] {
+            r.random_range(a[0]..a[1])
+        } else {
+            a[0]
+        }
+    };
+    let mut s = scene.clone();
+    for _ in 0..10_000 {
+        s.fuse.position_mm = [u(&mut r, l.fuse_x_mm), u(&mut r, l.fuse_y_mm)];
+        s.fuse_box.position_mm = [u(&mut r, l.box_x_mm), u(&mut r, l.box_y_mm)];
+        let d = ((s.fuse.position_mm[0] - s.fuse_box.position_mm[0]).powi(2)
+            + (s.fuse.position_mm[1] - s.fuse_box.position_mm[1]).powi(2))
+        .sqrt();
+        if d >= l.min_separation_mm {
+            return Ok(s);
+        }
+    }
+    Err(Error::Invalid(format!(
+        "scene '{}': no layout keeps the fuse {} mm from the box",
+        scene.name, l.min_separation_mm
+    )))
+}
+
+/// Runs the assembly once on `scene`, with perception seeded by `seed`.
+pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<AssemblyOutcome> {
+    scene.validate()?;
+    let mut eye = Eye::new(&scene.perception, [-300.0, 0.0, 0.0], seed)?;
+    let noise = scene.perception.noise_mm;
+    let mut out = AssemblyOutcome {
+        pick: false,
+        pushed: false,
+        push_mm: 0.0,
+        insertion: false,
+        grasp_error_mm: f64::NAN,
+        insertion_error_mm: f64::NAN,
+        align_loops: 0,
+        failure: None,
+        steps: Vec::new(),
+    };
+    let fail = |mut o: AssemblyOutcome, why: &str| {
+        o.failure = Some(why.to_string());
+        Ok(o)
+    };
+    let up = |x: P3, h: f64| [x[0], x[1], x[2] + h];
+    let right = &cell.right;
+    let mut q = preset::icub_start(&right.body);
+    let fuse = scene.fuse_center();
+    let grasp_point = up(fuse, p.grasp_height_mm);
+
+    // 1. Pick: above the seen fuse, then the hand–fuse loop.
+    let seen_fuse = eye.see(fuse);
+    let above = up(seen_fuse, p.grasp_height_mm + 60.0);
+    let ok = imagine(
+        right,
+        "r_palm",
+        &q,
+        above,
+        &cell.right_restarts,
+        &cell.right_known,
+    )?;
+    let Some(q_above) = ok else {
+        return fail(
+            out,
+            "imagination: the fuse is out of the right hand's reach",
+        );
+    };
+    let (q1, _, path) = move_along(
+        right,
+        "r_palm",
+        &q,
+        above,
+        None,
+        &JointField {
+            rest: Some(RestPosture {
+                posture: q_above,
+                gain: 0.01,
+            }),
+            ..Default::default()
+        },
+        60,
+    )?;
+    out.steps.push(Step {
+        name: "reach above the fuse".into(),
+        imagined: true,
+        palm_path: path,
+    });
+    q = q1;
+    let pick = AlignRig {
+        body: &right.body,
+        hand: &cell.right_hand,
+        grasp_mm: [0.0; 3],
+    };
+    let a = pick.align(
+        &q,
+        fuse,
+        &mut eye,
+        noise,
+        &AlignParams {
+            tolerance_mm: p.grasp_tolerance_mm,
+            approach_mm: [0.0, 0.0, p.grasp_height_mm],
+            ..Default::default()
+        },
+    )?;
+    q = a.q.clone();
+    out.steps.push(Step {
+        name: "close in on the fuse (hand–fuse loop)".into(),
+        imagined: true,
+        palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
+    });
+    let pose = palm_pose(&cell.right_hand, &q)?;
+    let palm = to_mm(pose * Point3::origin());
+    out.grasp_error_mm = dist(palm, grasp_point);
+    out.pick = out.grasp_error_mm <= p.grasp_tolerance_mm;
+    if !out.pick {
+        return fail(out, "pick: the hand missed the fuse");
+    }
+    // The fuse now hangs where the hand truly holds it, fixed in the palm frame.
+    let grasp_local =
+        pose.inverse_transform_point(&Point3::new(fuse[0] * 1e-3, fuse[1] * 1e-3, fuse[2] * 1e-3));
+    let grasp_mm = [
+        grasp_local.x * 1e3,
+        grasp_local.y * 1e3,
+        grasp_local.z * 1e3,
+    ];
+
+    // 2. Can the right hand bring the fuse over the seen hole? Else push the box.
+    let mut scene = scene.clone();
+    let mut seen_hole = eye.see(scene.hole());
+    let hang = p.grasp_height_mm;
+    let over = |h: P3| up(h, p.approach_mm + hang);
+    // Push, look again, and push again while imagination still says it is out of reach.
+    let mut pushes = 0;
+    while imagine(
+        right,
+        "r_palm",
+        &q,
+        over(seen_hole),
+        &cell.right_restarts,
+        &cell.right_known,
+    )?
+    .is_none()
+    {
+        pushes += 1;
+        if pushes > p.max_pushes {
+            return fail(
+                out,
+                "imagination: the box is still out of reach after the pushes",
+            );
+        }
+        let dir = [0.0, 1.0, 0.0];
+        let mut shift = None;
+        let mut s = 20.0;
+        while s <= p.max_push_mm {
+            let h = [seen_hole[0], seen_hole[1] + s, seen_hole[2]];
+            if imagine(
+                right,
+                "r_palm",
+                &q,
+                over(h),
+                &cell.right_restarts,
+                &cell.right_known,
+            )?
+            .is_some()
+            {
+                shift = Some(s);
+                break;
+            }
+            s += 20.0;
+        }
+        let Some(shift) = shift else {
+            return fail(
+                out,
+                "imagination: no push brings the box into the right hand's reach",
+            );
+        };
+        // The left palm at the box's far side, mid-height, then along the push.
+        let b = scene.fuse_box.clone();
+        let seen_center = [
+            seen_hole[0],
+            seen_hole[1],
+            scene.table_z_mm + 0.5 * b.size_mm[2],
+        ];
+        let contact = [
+            seen_center[0],
+            seen_center[1] - 0.5 * b.size_mm[1] - p.hand_radius_mm,
+            seen_center[2] + 10.0,
+        ];
+        let pre = [contact[0], contact[1] - 15.0, contact[2] + 40.0];
+        let end = [contact[0], contact[1] + shift, contact[2]];
+        let left = &cell.left;
+        let mut ql: Vec<f64> = preset::icub_start(&left.body);
+        // The torso is shared: the left arm pushes with it where the right arm left it.
+        for (k, j) in left.body.joints.iter().enumerate() {
+            if let Ok(i) = right.body.joint_index(j) {
+                ql[k] = q[i];
+            }
+        }
+        for (goal, name) in [(pre, "left hand behind the box"), (end, "push the box")] {
+            let Some(q_goal) = imagine(
+                left,
+                "l_palm",
+                &ql,
+                goal,
+                &cell.left_restarts,
+                &cell.left_known,
+            )?
+            else {
+                return fail(
+                    out,
+                    &format!("imagination: {name}: out of the left hand's reach"),
+                );
+            };
+            let (q2, _, path) = move_along(
+                left,
+                "l_palm",
+                &ql,
+                goal,
+                None,
+                &JointField {
+                    rest: Some(RestPosture {
+                        posture: q_goal,
+                        gain: 0.01,
+                    }),
+                    ..Default::default()
+                },
+                60,
+            )?;
+            ql = q2;
+            if name == "push the box" {
+                // The box moves where the true palm's front pushes its near face.
+                let face = scene.fuse_box.position_mm[1] - 0.5 * b.size_mm[1];
+                let reach = path
+                    .iter()
+                    .map(|x| x[1] + p.hand_radius_mm)
+                    .fold(f64::MIN, f64::max);
+                let moved = (reach - face).max(0.0);
+                scene.fuse_box.position_mm[1] += moved * dir[1];
+                out.push_mm += moved;
+            }
+            out.steps.push(Step {
+                name: name.into(),
+                imagined: true,
+                palm_path: path,
+            });
+        }
+        out.pushed = true;
+        seen_hole = eye.see(scene.hole());
+    }
+
+    // 3. Transport: over the box and the obstacles, planned for the hanging fuse.
+    // Everything as seen: the box where its hole is seen, each obstacle where its centre is.
+    let mut obstacles: Vec<Shape> = Vec::new();
+    for o in &scene.obstacle {
+        let c = o.center();
+        let seen = eye.see(c);
+        obstacles.push(shift(o, [seen[0] - c[0], seen[1] - c[1], seen[2] - c[2]]));
+    }
+    let h = scene.hole();
+    obstacles.push(shift(
+        &scene.box_shape(),
+        [
+            seen_hole[0] - h[0],
+            seen_hole[1] - h[1],
+            seen_hole[2] - h[2],
+        ],
+    ));
+    let raised: Vec<Shape> = obstacles
+        .iter()
+        .map(|o| shift(o, [0.0, 0.0, hang]))
+        .collect();
+    let mut ws = right.body.workspace();
+    right.body.positions(&mut ws, &q)?;
+    let hand_fm = [ws.x[0], ws.x[1], ws.x[2]];
+    let goal = over(seen_hole);
+    let lift = up(hand_fm, 40.0);
+    // The carried fuse, as a sphere of its half height, keeps a 10 mm margin.
+    let avoid_p = AvoidParams {
+        hand_radius_mm: 0.5 * scene.fuse.height_mm,
+        margin_mm: 10.0,
+        ..Default::default()
+    };
+    let Some(q_goal) = imagine(
+        right,
+        "r_palm",
+        &q,
+        goal,
+        &cell.right_restarts,
+        &cell.right_known,
+    )?
+    else {
+        return fail(
+            out,
+            "imagination: the hole is out of the right hand's reach",
+        );
+    };
+    let joint = JointField {
+        rest: Some(RestPosture {
+            posture: q_goal,
+            gain: 0.01,
+        }),
+        ..Default::default()
+    };
+    // Lift the fuse off the table first, then the bump path.
+    let (q2, _, path) = move_along(right, "r_palm", &q, lift, None, &JointField::default(), 20)?;
+    q = q2;
+    out.steps.push(Step {
+        name: "lift the fuse".into(),
+        imagined: true,
+        palm_path: path,
+    });
+    let plan = avoid::plan(lift, goal, &raised, &avoid_p)?;
+    let Some(plan) = plan else {
+        return fail(out, "no path over the obstacles to the hole");
+    };
+    let (q2, _, path) = move_along(right, "r_palm", &q, goal, Some(&plan.path), &joint, 100)?;
+    q = q2;
+    out.steps.push(Step {
+        name: "carry the fuse over the hole".into(),
+        imagined: true,
+        palm_path: path,
+    });
+
+    // 4. Align with the loop.
+    let rig = AlignRig {
+        body: &right.body,
+        hand: &cell.right_hand,
+        grasp_mm,
+    };
+    let a = rig.align(
+        &q,
+        scene.hole(),
+        &mut eye,
+        noise,
+        &AlignParams {
+            approach_mm: [0.0, 0.0, p.approach_mm],
+            ..Default::default()
+        },
+    )?;
+    out.align_loops = a.loops.len();
+    q = a.q.clone();
+    out.steps.push(Step {
+        name: "align (perception loop)".into(),
+        imagined: true,
+        palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
+    });
+
+    // 5. Insert: align again just above the hole (the fuse's bottom 2 mm over it), to the
+    // hole's clearance, then straight down.
+    let low = 0.5 * scene.fuse.height_mm + 2.0;
+    let a = rig.align(
+        &q,
+        scene.hole(),
+        &mut eye,
+        noise,
+        &AlignParams {
+            approach_mm: [0.0, 0.0, low],
+            tolerance_mm: p.insert_tolerance_mm,
+            ..Default::default()
+        },
+    )?;
+    out.align_loops += a.loops.len();
+    q = a.q.clone();
+    let mut ws = right.body.workspace();
+    right.body.positions(&mut ws, &q)?;
+    let down = [ws.x[0], ws.x[1], ws.x[2] - low];
+    let (q2, _, path) = move_along(right, "r_palm", &q, down, None, &JointField::default(), 20)?;
+    q = q2;
+    out.steps.push(Step {
+        name: "insert".into(),
+        imagined: true,
+        palm_path: path,
+    });
+    let pose = palm_pose(&cell.right_hand, &q)?;
+    let fuse_now =
+        to_mm(pose * Point3::new(grasp_mm[0] * 1e-3, grasp_mm[1] * 1e-3, grasp_mm[2] * 1e-3));
+    let hole = scene.hole();
+    out.insertion_error_mm =
+        ((fuse_now[0] - hole[0]).powi(2) + (fuse_now[1] - hole[1]).powi(2)).sqrt();
+    let clearance = 0.5 * (scene.fuse_box.hole_diameter_mm - scene.fuse.diameter_mm);
+    out.insertion = out.insertion_error_mm <= clearance;
+    if !out.insertion {
+        out.failure = Some(format!(
+            "insertion: the fuse is {:.1} mm off the hole's centre (clearance {clearance:.1} mm)",
+            out.insertion_error_mm
+        ));
+    }
+    Ok(out)
+}
+
+/// The shape moved by `d` (mm).
+fn shift(s: &Shape, d: P3) -> Shape {
+    let m = |p: P3| [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
+    match s.clone() {
+        Shape::Box { center_mm, size_mm } => Shape::Box {
+            center_mm: m(center_mm),
+            size_mm,
+        },
+        Shape::Sphere {
+            center_mm,
+            radius_mm,
+        } => Shape::Sphere {
+            center_mm: m(center_mm),
+            radius_mm,
+        },
+        Shape::Cylinder {
+            base_mm,
+            radius_mm,
+            height_mm,
+        } => Shape::Cylinder {
+            base_mm: m(base_mm),
+            radius_mm,
+            height_mm,
+        },
+    }
+}

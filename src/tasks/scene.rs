@@ -1,0 +1,232 @@
+//! Scenes users write (TOML, `bodyschema-scene/1`): the table, a fuse, a fuse box with its hole,
+//! obstacles, the robot, the perception settings and the ranges random layouts are drawn from.
+//! Lengths in mm, in the robot's root frame.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::geometry::{P3, Shape};
+use super::perception::PerceptionParams;
+use crate::error::{Error, Result};
+
+pub const FORMAT: &str = "bodyschema-scene/1";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fuse {
+    /// Where the fuse stands on the table (x, y; mm).
+    pub position_mm: [f64; 2],
+    pub diameter_mm: f64,
+    pub height_mm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FuseBox {
+    /// Centre of the box's footprint on the table (x, y; mm); the hole is in the middle of
+    /// its top.
+    pub position_mm: [f64; 2],
+    /// Edge lengths x, y, z (mm).
+    pub size_mm: P3,
+    pub hole_diameter_mm: f64,
+}
+
+/// Ranges random layouts are drawn from (each [min, max], mm), for Monte-Carlo trials.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Layouts {
+    pub fuse_x_mm: [f64; 2],
+    pub fuse_y_mm: [f64; 2],
+    pub box_x_mm: [f64; 2],
+    pub box_y_mm: [f64; 2],
+    /// Smallest distance between the fuse and the box centre (mm).
+    #[serde(default = "default_separation")]
+    pub min_separation_mm: f64,
+}
+
+fn default_separation() -> f64 {
+    100.0
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    pub format: String,
+    pub name: String,
+    /// The robot (built in); the iCub cell uses both arms and the torso.
+    pub robot: String,
+    /// Height of the table top (mm).
+    pub table_z_mm: f64,
+    pub fuse: Fuse,
+    pub fuse_box: FuseBox,
+    #[serde(default)]
+    pub obstacle: Vec<Shape>,
+    #[serde(default)]
+    pub perception: PerceptionParams,
+    #[serde(default)]
+    pub layouts: Option<Layouts>,
+}
+
+impl Scene {
+    /// The paper's iCub cell: a fuse on the right, a fuse box that may lie out of the right
+    /// hand's reach (then the left hand pushes it closer).
+    pub fn icub_cell() -> Scene {
+        Scene {
+            format: FORMAT.into(),
+            name: "icub-fuse-box".into(),
+            robot: "icub".into(),
+            table_z_mm: -60.0,
+            fuse: Fuse {
+                position_mm: [-330.0, 110.0],
+                diameter_mm: 15.0,
+                height_mm: 30.0,
+            },
+            fuse_box: FuseBox {
+                position_mm: [-300.0, -90.0],
+                size_mm: [60.0, 60.0, 25.0],
+                hole_diameter_mm: 25.0,
+            },
+            obstacle: Vec::new(),
+            perception: PerceptionParams::default(),
+            layouts: Some(Layouts {
+                fuse_x_mm: [-380.0, -260.0],
+                fuse_y_mm: [60.0, 140.0],
+                box_x_mm: [-360.0, -240.0],
+                box_y_mm: [-85.0, 80.0],
+                min_separation_mm: 100.0,
+            }),
+        }
+    }
+
+    /// A built-in scene by name.
+    pub fn builtin(name: &str) -> Result<Scene> {
+        match name {
+            "icub-fuse-box" => Ok(Scene::icub_cell()),
+            _ => Err(Error::Invalid(format!(
+                "no built-in scene '{name}' (built in: icub-fuse-box)"
+            ))),
+        }
+    }
+
+    pub fn load(path: &Path) -> Result<Scene> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Scene::parse(&text).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))
+    }
+
+    pub fn parse(text: &str) -> Result<Scene> {
+        let s: Scene = toml::from_str(text).map_err(|e| Error::Invalid(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a scene serialises")
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if self.format != FORMAT {
+            return Err(Error::Invalid(format!(
+                "format '{}': expected '{FORMAT}'",
+                self.format
+            )));
+        }
+        if self.robot != "icub" {
+            return Err(Error::Invalid(format!(
+                "robot '{}': scenes run on the iCub cell for now (robot = \"icub\")",
+                self.robot
+            )));
+        }
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::Invalid(format!(
+                    "{name} = {v}: must be a positive length (mm)"
+                )))
+            }
+        };
+        if !self.table_z_mm.is_finite() {
+            return Err(Error::Invalid("table_z_mm must be finite".into()));
+        }
+        pos("fuse.diameter_mm", self.fuse.diameter_mm)?;
+        pos("fuse.height_mm", self.fuse.height_mm)?;
+        for (k, v) in self.fuse_box.size_mm.iter().enumerate() {
+            pos(&format!("fuse_box.size_mm[{k}]"), *v)?;
+        }
+        pos("fuse_box.hole_diameter_mm", self.fuse_box.hole_diameter_mm)?;
+        if self.fuse_box.hole_diameter_mm <= self.fuse.diameter_mm {
+            return Err(Error::Invalid(format!(
+                "fuse_box.hole_diameter_mm = {}: the hole must be wider than the fuse ({} mm)",
+                self.fuse_box.hole_diameter_mm, self.fuse.diameter_mm
+            )));
+        }
+        if self.fuse_box.hole_diameter_mm >= self.fuse_box.size_mm[0].min(self.fuse_box.size_mm[1])
+        {
+            return Err(Error::Invalid(
+                "fuse_box.hole_diameter_mm: the hole must fit in the box's top".into(),
+            ));
+        }
+        for v in self
+            .fuse
+            .position_mm
+            .iter()
+            .chain(&self.fuse_box.position_mm)
+        {
+            if !v.is_finite() {
+                return Err(Error::Invalid("positions must be finite (mm)".into()));
+            }
+        }
+        for (i, o) in self.obstacle.iter().enumerate() {
+            o.validate(&format!("obstacle[{i}]"))?;
+        }
+        self.perception.validate()?;
+        if let Some(l) = &self.layouts {
+            for (name, r) in [
+                ("fuse_x_mm", l.fuse_x_mm),
+                ("fuse_y_mm", l.fuse_y_mm),
+                ("box_x_mm", l.box_x_mm),
+                ("box_y_mm", l.box_y_mm),
+            ] {
+                if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
+                    return Err(Error::Invalid(format!(
+                        "layouts.{name} = {r:?}: must be [min, max] with min ≤ max"
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The hole's centre, on top of the box (mm).
+    pub fn hole(&self) -> P3 {
+        let b = &self.fuse_box;
+        [
+            b.position_mm[0],
+            b.position_mm[1],
+            self.table_z_mm + b.size_mm[2],
+        ]
+    }
+
+    /// The fuse's centre (mm).
+    pub fn fuse_center(&self) -> P3 {
+        [
+            self.fuse.position_mm[0],
+            self.fuse.position_mm[1],
+            self.table_z_mm + 0.5 * self.fuse.height_mm,
+        ]
+    }
+
+    /// The fuse box as a solid.
+    pub fn box_shape(&self) -> Shape {
+        let b = &self.fuse_box;
+        Shape::Box {
+            center_mm: [
+                b.position_mm[0],
+                b.position_mm[1],
+                self.table_z_mm + 0.5 * b.size_mm[2],
+            ],
+            size_mm: b.size_mm,
+        }
+    }
+}
