@@ -318,3 +318,74 @@ fn a_bump_path_carries_the_palm_over_an_obstacle_the_straight_path_would_hit() {
             .is_none()
     );
 }
+
+#[test]
+fn scenes_parse_validate_and_round_trip() {
+    use bodyschema::tasks::scene::Scene;
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenes/icub-fuse-box.toml"),
+    )
+    .unwrap();
+    let s = Scene::parse(&text).unwrap();
+    assert_eq!(s.obstacle.len(), 1);
+    assert_eq!(Scene::parse(&s.to_toml()).unwrap(), s);
+    let builtin = Scene::icub_cell();
+    assert_eq!(Scene::parse(&builtin.to_toml()).unwrap(), builtin);
+    // Bad scenes name what is wrong.
+    for (bad, want) in [
+        (
+            text.replace("hole_diameter_mm = 25.0", "hole_diameter_mm = 10.0"),
+            "hole_diameter_mm",
+        ),
+        (
+            text.replace("noise_mm = 2.0", "noise_mm = -2.0"),
+            "noise_mm",
+        ),
+        (
+            text.replace("radius_mm = 15.0", "radius_mm = 0.0"),
+            "obstacle[0]",
+        ),
+        (
+            text.replace("format = \"bodyschema-scene/1\"", "format = \"x\""),
+            "format",
+        ),
+        (text.replace("[fuse]", "[fuse]\ncolour = \"red\""), "colour"),
+        (
+            text.replace("box_y_mm = [-85.0, 80.0]", "box_y_mm = [80.0, -85.0]"),
+            "box_y_mm",
+        ),
+    ] {
+        let e = Scene::parse(&bad).unwrap_err().to_string();
+        assert!(e.contains(want), "{want}: {e}");
+    }
+}
+
+#[test]
+fn the_assembly_picks_pushes_when_needed_and_inserts_on_most_layouts() {
+    use bodyschema::tasks::assembly::{self, AssemblyParams, Cell};
+    use bodyschema::tasks::scene::Scene;
+    let model = builtin::load("icub").unwrap();
+    let schema = shipped::load("icub-right_arm_torso").unwrap();
+    let cell = Cell::icub(&model, &Knowledge::Schema(Box::new(schema))).unwrap();
+    let scene = Scene::icub_cell();
+    let p = AssemblyParams::default();
+    // The built-in layout: the box is out of the right hand's reach, so it is pushed.
+    let o = assembly::run(&cell, &scene, 3, &p).unwrap();
+    assert!(o.pick && o.pushed && o.insertion, "{o:?}");
+    assert!(o.push_mm > 0.0);
+    let clearance = 0.5 * (scene.fuse_box.hole_diameter_mm - scene.fuse.diameter_mm);
+    assert!(o.insertion_error_mm <= clearance);
+    let mut ok = 0;
+    let n = 30;
+    for i in 0..n {
+        let s = assembly::random_layout(&scene, 100 + i).unwrap();
+        let o = assembly::run(&cell, &s, i, &p).unwrap();
+        if o.pick && o.insertion {
+            ok += 1;
+        }
+        // A failed trial says why.
+        assert_eq!(o.pick && o.insertion, o.failure.is_none(), "{o:?}");
+    }
+    // The full run is 97.6 % over 1,000 layouts (`bodyschema task --trials 1000`); 30 here.
+    assert!(ok >= n * 4 / 5, "{ok} of {n} assembled");
+}

@@ -135,6 +135,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         stats.rmse_mm, stats.max_mm
     );
     reaching(&a, &schema, &model)?;
+    acting(&a, &schema)?;
     println!("\nDone in {:.1} s.", t0.elapsed().as_secs_f64());
     Ok(())
 }
@@ -293,5 +294,88 @@ fn reaching(
         s.residual_mm,
         plot.display()
     );
+    Ok(())
+}
+
+/// Acting in the world: the fuse-box assembly (with a push and the alignment loop), its success
+/// over random layouts, and the alignment loop and obstacle figures at small sizes.
+fn acting(a: &Args, schema: &bodyschema::schema::Schema) -> anyhow::Result<()> {
+    use bodyschema::report::ReportDir;
+    use bodyschema::report::act_tables::{self, ActReportConfig};
+    use bodyschema::tasks::scene::Scene;
+
+    let scene = Scene::icub_cell();
+    let command = super::command_line();
+    let one = ReportDir::create(&a.out.join("assembly"))?;
+    let s1 = act_tables::assembly_report(&scene, schema, 1, 3, &one, &command)?;
+    println!(
+        "\nThe fuse-box assembly (scene icub-fuse-box; seen positions: 15 mm shared bias, 2 mm \
+         noise): {}; the fuse is picked, carried over the box on a bump path, aligned by the \
+         perception loop and inserted: pick {}, insertion {}; {}",
+        if s1.pushed > 0.0 {
+            "imagination finds the box out of the right hand's reach, so the left hand pushes it"
+        } else {
+            "the box is within the right hand's reach"
+        },
+        if s1.pick > 0.0 { "yes" } else { "no" },
+        if s1.insertion > 0.0 { "yes" } else { "no" },
+        one.path("assembly-trial0.svg").display()
+    );
+    let many = ReportDir::create(&a.out.join("assembly-200"))?;
+    let s = act_tables::assembly_report(&scene, schema, 200, 1, &many, &command)?;
+    println!(
+        "  200 random layouts: pick {:.1} %, insertion {:.1} %, overall {:.1} % (box pushed in \
+         {:.1} %; paper, real iCub: 70 / 70 / 60 %)",
+        100.0 * s.pick,
+        100.0 * s.insertion,
+        100.0 * s.overall,
+        100.0 * s.pushed
+    );
+    let act = ReportDir::create(&a.out.join("act"))?;
+    let cfg = ActReportConfig::icub().quick();
+    let mut quiet = |_: &str| {};
+    let rows = act_tables::align_report(&cfg, schema, &act, &command, &mut quiet)?;
+    if let Some(r) = rows
+        .iter()
+        .find(|r| r.bias_mm == 15.0 && r.noise_mm == 2.0 && r.pooled)
+    {
+        println!(
+            "  alignment loop, {} trials at 15 mm bias / 2 mm noise: {:.1} % within 5 mm in {:.1} \
+             loops; {}",
+            r.trials,
+            100.0 * r.success,
+            r.mean_loops,
+            act.path("fig8-alignment-loop.svg").display()
+        );
+    }
+    let o = act_tables::avoid_report(&cfg, schema, &act, &command, &mut quiet)?;
+    println!(
+        "  bump paths over obstacles, {} layouts: {} collisions, min true clearance {:.1} mm; {}",
+        o.with_path,
+        o.collisions,
+        o.min_true_clearance_mm,
+        act.path("fig10-bump-path.svg").display()
+    );
+    let summary = format!(
+        "# bodyschema demo summary\n\nCommand: `{command}`\n\n\
+         | what | figure |\n|---|---|\n\
+         | assembly, 200 random layouts: pick / insertion / overall | {:.1} / {:.1} / {:.1} % (paper, real iCub: 70 / 70 / 60 %) |\n\
+         | alignment loop, 15 mm bias / 2 mm noise, {} trials | {:.1} % within 5 mm |\n\
+         | bump paths, {} layouts | {} collisions, min clearance {:.1} mm |\n\n\
+         Images: `assembly/assembly-trial0.svg`, `act/fig8-alignment-loop.svg`, \
+         `act/fig8-fuse-path.svg`, `act/fig10-bump-path.svg`, `bimanual_reach*.svg`.\n",
+        100.0 * s.pick,
+        100.0 * s.insertion,
+        100.0 * s.overall,
+        cfg.trials,
+        rows.iter()
+            .find(|r| r.bias_mm == 15.0 && r.noise_mm == 2.0 && r.pooled)
+            .map_or(f64::NAN, |r| 100.0 * r.success),
+        o.with_path,
+        o.collisions,
+        o.min_true_clearance_mm
+    );
+    bodyschema::io::write_atomic(&a.out.join("summary.md"), summary.as_bytes())?;
+    println!("  summary: {}", a.out.join("summary.md").display());
     Ok(())
 }

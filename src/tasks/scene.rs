@@ -83,7 +83,7 @@ impl Scene {
                 height_mm: 30.0,
             },
             fuse_box: FuseBox {
-                position_mm: [-300.0, -90.0],
+                position_mm: [-300.0, -70.0],
                 size_mm: [60.0, 60.0, 25.0],
                 hole_diameter_mm: 25.0,
             },
