@@ -10,7 +10,8 @@ use bodyschema::schema::{Schema, shipped};
 pub struct Args {
     /// table1 (five draws, with Fig. 4), table2 (training-set sizes), table3 (reaching:
     /// Table 3, the whole joint range, timing; for the iCub also Figs. 5 and 7), align (the
-    /// alignment loop, Fig. 8) or obstacles (bump paths, Fig. 10).
+    /// alignment loop, Fig. 8), obstacles (bump paths, Fig. 10) or two-robots (Fig. 11; --schema:
+    /// a TX90L schema of the points elbow, wrist, tcp, default the shipped one).
     pub which: String,
     /// icub (the paper's 10-DoF arm + torso) or staubli-tx90l.
     #[arg(long, default_value = "icub")]
@@ -44,6 +45,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if a.which == "align" || a.which == "obstacles" {
         return act(a);
+    }
+    if a.which == "two-robots" {
+        return two_robots(a);
     }
     let mut cfg = match a.robot.as_str() {
         "icub" => SchemaReportConfig::icub(),
@@ -127,6 +131,21 @@ fn act(a: Args) -> anyhow::Result<()> {
     } else {
         act_tables::avoid_report(&cfg, &schema, &dir, &command, &mut log)?;
     }
+    println!("wrote {}", dir.dir.display());
+    Ok(())
+}
+
+fn two_robots(a: Args) -> anyhow::Result<()> {
+    use bodyschema::report::act_tables;
+    // A TX90L schema of the points elbow, wrist, tcp; default: the shipped one.
+    let schema = match &a.schema {
+        Some(f) => Schema::load(f)?,
+        None => shipped::load("staubli-tx90l-links")?,
+    };
+    let dir = ReportDir::create(&a.out.join("two-robots"))?;
+    let mut log = |s: &str| eprintln!("{s}");
+    let pairs = a.targets.unwrap_or(if a.quick { 100 } else { 1000 });
+    act_tables::two_robots_report(&schema, pairs, 5, &dir, &super::command_line(), &mut log)?;
     println!("wrote {}", dir.dir.display());
     Ok(())
 }

@@ -913,3 +913,289 @@ pub fn assembly_report(
     dir.write("assembly.md", &md)?;
     Ok(s)
 }
+
+/// The two-robot figures (Fig. 11).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TwoRobotSummary {
+    pub pairs: usize,
+    pub safety_mm: f64,
+    pub link_rmse_mm: f64,
+    pub link_max_mm: f64,
+    /// Largest link error along the calibration motions (mm).
+    pub calibration_max_mm: f64,
+    pub executed_collisions: usize,
+    pub predicted_collisions: usize,
+    pub false_negatives: usize,
+    pub false_positives: usize,
+    pub false_positive_rate: f64,
+    pub collisions_after_replanning: usize,
+    pub plans: Vec<(String, usize)>,
+}
+
+/// Two TX90L arms facing each other 1.3 m apart reach random goals in their shared workspace at
+/// once; imagination predicts their closest approach through a links schema (points elbow,
+/// wrist, tcp), and re-plans by waiting.
+pub fn two_robots_report(
+    links: &Schema,
+    pairs: usize,
+    seed: u64,
+    dir: &ReportDir,
+    command: &str,
+    log: &mut dyn FnMut(&str),
+) -> Result<TwoRobotSummary> {
+    use crate::tasks::two_robots::{self, Robot, TX90_RADII_MM};
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    let model = builtin::load("staubli-tx90l")?;
+    let pts = links.points();
+    if pts != ["elbow", "wrist", "tcp"] {
+        return Err(Error::Invalid(format!(
+            "the two-robot report needs a schema of the points elbow, wrist, tcp (this one: {})",
+            pts.join(", ")
+        )));
+    }
+    let chain = Chain::named(model.clone(), "arm")?.with_points(&["elbow", "wrist", "tcp"])?;
+    let knowledge = Knowledge::Schema(Box::new(links.clone()));
+    let mut twin = preset::chain_twin(&chain, &knowledge)?;
+    let ranges = crate::schema::eval::training_ranges(links);
+    if let Some(r) = &ranges {
+        twin.body.restrict_limits(r)?;
+        twin.truth.restrict_limits(r)?;
+    }
+    // The shared workspace, the same box in each base frame (mm).
+    let shared = crate::babble::Aabb::new([0.45, -0.3, 0.3], [0.85, 0.3, 0.8])?;
+    // The schema's error on fresh postures of its training ranges (every point).
+    let stats = crate::schema::eval::evaluate(links, &chain, 20_000, seed + 1, None)?;
+    let data = babble(
+        &chain.with_points(&["tcp"])?,
+        &BabbleParams {
+            samples: 4000,
+            seed,
+            noise_mm: 0.0,
+            workspace: Some(shared),
+            max_draws_per_sample: 1_000_000,
+            ranges: ranges.clone(),
+        },
+    )?;
+    // The start, the arm drawn back: of 4,000 random postures of the training ranges, the one
+    // whose TCP is nearest (300, 0, 900) mm, above the robot's own side of the cell.
+    let free = babble(
+        &chain.with_points(&["tcp"])?,
+        &BabbleParams {
+            samples: 4000,
+            seed: seed + 2,
+            noise_mm: 0.0,
+            workspace: None,
+            max_draws_per_sample: 1,
+            ranges: ranges.clone(),
+        },
+    )?;
+    let start = (0..free.len())
+        .min_by(|&i, &j| {
+            let d = |k: usize| {
+                let x = free.positions_of(k);
+                (x[0] - 0.3).powi(2) + x[1].powi(2) + (x[2] - 0.9).powi(2)
+            };
+            d(i).total_cmp(&d(j))
+        })
+        .map(|i| free.joints_of(i).to_vec())
+        .ok_or_else(|| Error::Invalid("no start posture".into()))?;
+    let mk = |base: Isometry3<f64>| Robot {
+        twin: twin.clone(),
+        base,
+        shoulder_mm: [0.0, 0.0, 478.0],
+        radii_mm: TX90_RADII_MM,
+        start: start.clone(),
+    };
+    let a = mk(Isometry3::identity());
+    let b = mk(Isometry3::from_parts(
+        Translation3::new(1300.0, 0.0, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
+    ));
+    let goal = |i: usize, robot: &Robot| {
+        let x = data.positions_of(i % data.len());
+        let p = robot.base * nalgebra::Point3::new(x[0] * 1e3, x[1] * 1e3, x[2] * 1e3);
+        [p.x, p.y, p.z]
+    };
+    let (tau, steps, dt) = (1.0, 50, 0.01);
+    // Calibration: the links schema's largest error along imagined motions of this cell (a
+    // separate draw of goals); the safety margin covers both robots' errors at once.
+    let calib = 200;
+    let errs: Vec<f64> = (0..calib)
+        .into_par_iter()
+        .map(|k| {
+            let mut r = ChaCha8Rng::seed_from_u64(seed * 977 + 1_000_000 + k as u64);
+            let g = goal(r.random_range(0..data.len()), &a);
+            let (m, _) = a.imagine(&a.start, g, tau, steps)?;
+            two_robots::link_error(&a, &m)
+        })
+        .collect::<Result<_>>()?;
+    let calib_max = errs.iter().cloned().fold(0.0, f64::max);
+    let safety = 2.0 * calib_max;
+    let outcomes: Vec<_> = (0..pairs)
+        .into_par_iter()
+        .map(|k| {
+            let mut r = ChaCha8Rng::seed_from_u64(seed * 31 + k as u64);
+            let (ia, ib) = (r.random_range(0..data.len()), r.random_range(0..data.len()));
+            let (ga, gb) = (goal(ia, &a), goal(ib, &b));
+            let o = two_robots::plan_pair(&a, ga, &b, gb, tau, steps, safety, dt)?;
+            Ok((ga, gb, o))
+        })
+        .collect::<Result<_>>()?;
+    let count = |f: &dyn Fn(&two_robots::PairOutcome) -> bool| {
+        outcomes.iter().filter(|(_, _, o)| f(o)).count()
+    };
+    let mut plans: std::collections::BTreeMap<String, usize> = Default::default();
+    for (_, _, o) in &outcomes {
+        *plans.entry(o.plan.clone()).or_default() += 1;
+    }
+    let predicted = count(&|o| o.predicted_collision);
+    let fp = count(&|o| o.predicted_collision && !o.executed_collision);
+    let s = TwoRobotSummary {
+        pairs,
+        safety_mm: safety,
+        link_rmse_mm: stats.rmse_mm,
+        link_max_mm: stats.max_mm,
+        calibration_max_mm: calib_max,
+        executed_collisions: count(&|o| o.executed_collision),
+        predicted_collisions: predicted,
+        false_negatives: count(&|o| o.executed_collision && !o.predicted_collision),
+        false_positives: fp,
+        false_positive_rate: fp as f64 / predicted.max(1) as f64,
+        collisions_after_replanning: count(&|o| o.replanned_executed_mm < 0.0),
+        plans: plans.into_iter().collect(),
+    };
+    log(&format!(
+        "two robots: {} pairs, {} collide if run at once, {} predicted, {} missed, {} after re-planning",
+        s.pairs,
+        s.executed_collisions,
+        s.predicted_collisions,
+        s.false_negatives,
+        s.collisions_after_replanning
+    ));
+    let mut csv = Csv::new(&[
+        "pair",
+        "predicted_mm",
+        "executed_mm",
+        "predicted_collision",
+        "executed_collision",
+        "plan",
+        "replanned_executed_mm",
+    ]);
+    for (k, (_, _, o)) in outcomes.iter().enumerate() {
+        csv.row(&[
+            k.to_string(),
+            format!("{:.2}", o.predicted_mm),
+            format!("{:.2}", o.executed_mm),
+            o.predicted_collision.to_string(),
+            o.executed_collision.to_string(),
+            o.plan.clone(),
+            format!("{:.2}", o.replanned_executed_mm),
+        ]);
+    }
+    dir.write("two-robots.csv", &csv.finish())?;
+    // Fig. 11: the first pair that would collide; TCP paths (top view) and clearance over time.
+    if let Some((ga, gb, o)) = outcomes.iter().find(|(_, _, o)| o.executed_collision) {
+        let (ma, _) = a.imagine(&a.start, *ga, tau, steps)?;
+        let (mb, _) = b.imagine(&b.start, *gb, tau, steps)?;
+        let tcp_path = |rob: &Robot, m: &two_robots::Motion| -> Result<Vec<(f64, f64)>> {
+            let mut ws = rob.twin.body.workspace();
+            m.q.iter()
+                .map(|q| {
+                    let l = rob.links(q, true, &mut ws)?;
+                    Ok((l[3].1[0], l[3].1[1]))
+                })
+                .collect()
+        };
+        let mut ws = a.twin.body.workspace();
+        let mut q = vec![0.0; a.start.len()];
+        ma.at(o.predicted_t_s, &mut q);
+        let hit = a.links(&q, true, &mut ws)?[3].1;
+        plot::scatter(
+            &dir.path("fig11-anticipated-paths.svg"),
+            "Fig. 11: anticipated TCP paths of two TX90L (top view), predicted collision",
+            "x (mm)",
+            "y (mm)",
+            &[("predicted collision (A's TCP then)", vec![(hit[0], hit[1])])],
+            &[
+                ("robot A (imagined)", tcp_path(&a, &ma)?),
+                ("robot B (imagined)", tcp_path(&b, &mb)?),
+            ],
+        )?;
+        let series = |x: &two_robots::Motion, y: &two_robots::Motion, imagined: bool| {
+            let end = x.end_s().max(y.end_s());
+            (0..=((end / 0.02).ceil() as usize))
+                .map(|i| {
+                    let t = (i as f64 * 0.02).min(end);
+                    let cut = |m: &two_robots::Motion| {
+                        let mut c = m.clone();
+                        // A motion frozen at time t: its posture then, held.
+                        let mut q = vec![0.0; m.q[0].len()];
+                        m.at(t, &mut q);
+                        c.q = vec![q];
+                        c.delay_s = 0.0;
+                        c
+                    };
+                    let d = two_robots::closest_approach(&a, &cut(x), &b, &cut(y), imagined, 1.0)
+                        .map(|v| v.0)
+                        .unwrap_or(f64::NAN);
+                    (t, d)
+                })
+                .collect::<Vec<_>>()
+        };
+        plot::lines(
+            &dir.path("fig11-clearance.svg"),
+            &format!("Fig. 11: link clearance over time; re-planned: {}", o.plan),
+            "t (s)",
+            "closest link distance (mm)",
+            &[
+                ("together, imagined", series(&ma, &mb, true)),
+                ("together, executed", series(&ma, &mb, false)),
+                (
+                    "re-planned, executed",
+                    series(&o.motions.0, &o.motions.1, false),
+                ),
+            ],
+            false,
+        )?;
+    }
+    let mut md = format!(
+        "# Two robots in one workspace (Fig. 11)\n\nCommand: `{command}`\n\n\
+         Two Staubli TX90L arms, bases 1.3 m apart facing each other, reach random goals in \
+         their shared workspace (the TCP in x ∈ [450, 850], y ∈ [−300, 300], z ∈ [300, 800] mm \
+         of each base; goals are TCP positions of random postures, so reachable) at the same \
+         time, τ = {tau} s. Links are capsules (radii {:?} mm: column, upper arm, forearm, hand \
+         + tool). Imagination relaxes each arm's links schema (elbow, wrist, TCP; RMSE {:.2} mm, \
+         max {:.2} mm on 20,000 fresh postures of its whole training ranges) and checks the \
+         anticipated links every {dt} s. A collision is predicted when the closest approach is \
+         under the safety margin: twice the schema's largest link error along {calib} \
+         calibration motions of this cell (separate goals; largest error {:.1} mm, margin \
+         {:.1} mm). A predicted collision \
+         is re-planned by waiting: A first, else B first, else B stays. Executed: the same \
+         joint trajectories on the true bodies.\n\n\
+         | pairs | collide if run at once (executed) | predicted | missed (false negatives) | false positives | false-positive rate | collisions after re-planning |\n\
+         |---|---|---|---|---|---|---|\n\
+         | {} | {} | {} | **{}** | {} | {:.1} % | **{}** |\n\nPlans kept: ",
+        TX90_RADII_MM,
+        s.link_rmse_mm,
+        s.link_max_mm,
+        s.calibration_max_mm,
+        s.safety_mm,
+        s.pairs,
+        s.executed_collisions,
+        s.predicted_collisions,
+        s.false_negatives,
+        s.false_positives,
+        100.0 * s.false_positive_rate,
+        s.collisions_after_replanning
+    );
+    md += &s
+        .plans
+        .iter()
+        .map(|(k, v)| format!("{k} {v}"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    md += ".\n\nGoal (issue 5): no false negatives over 1,000 random pairs of goals; the \
+           false-positive rate reported.\n";
+    dir.write("two-robots.md", &md)?;
+    Ok(s)
+}

@@ -4,11 +4,18 @@ use super::file::Schema;
 use crate::error::{Error, Result};
 
 /// (name, file, bytes) of every shipped schema.
-pub const SHIPPED: &[(&str, &str, &[u8])] = &[(
-    "icub-right_arm_torso",
-    "schemas/icub-right_arm_torso.safetensors",
-    include_bytes!("../../schemas/icub-right_arm_torso.safetensors"),
-)];
+pub const SHIPPED: &[(&str, &str, &[u8])] = &[
+    (
+        "icub-right_arm_torso",
+        "schemas/icub-right_arm_torso.safetensors",
+        include_bytes!("../../schemas/icub-right_arm_torso.safetensors"),
+    ),
+    (
+        "staubli-tx90l-links",
+        "schemas/staubli-tx90l-links.safetensors",
+        include_bytes!("../../schemas/staubli-tx90l-links.safetensors"),
+    ),
+];
 
 /// Load a shipped schema by name.
 pub fn load(name: &str) -> Result<Schema> {

@@ -51,6 +51,9 @@ pub struct Engine {
     full: usize,
     schema: Option<serde_json::Value>,
     learnt: bool,
+    /// The schema's training box (mm) and the side it was learnt on ("r_"/"l_"; iCub).
+    schema_box: Option<[f64; 6]>,
+    schema_side: Option<&'static str>,
     posture: RwLock<Posture>,
     stats: Mutex<JointStateStats>,
     pub trajectory_rate_hz: f64,
@@ -158,6 +161,19 @@ impl Engine {
                 })
             })
             .collect::<Result<Vec<_>>>()?;
+        let (schema_box, schema_side) = match knowledge {
+            Knowledge::Exact => (None, None),
+            Knowledge::Schema(s) => (
+                crate::schema::eval::training_box_mm(s),
+                if s.meta.joints.iter().any(|j| j.starts_with("r_")) {
+                    Some("r_")
+                } else if s.meta.joints.iter().any(|j| j.starts_with("l_")) {
+                    Some("l_")
+                } else {
+                    None
+                },
+            ),
+        };
         let (schema, learnt) = match knowledge {
             Knowledge::Exact => (None, false),
             Knowledge::Schema(s) => (
@@ -185,9 +201,28 @@ impl Engine {
             full,
             schema,
             learnt,
+            schema_box,
+            schema_side,
             stats: Mutex::new(JointStateStats::default()),
             trajectory_rate_hz: 100.0,
         })
+    }
+
+    /// Whether the target of `point` lies in the schema's training volume (within 10 mm; the
+    /// other arm's by the mirror rule). Always true with an exact body or an unknown volume.
+    fn within_schema(&self, point: &str, t: &[f64; 3]) -> bool {
+        let Some(b) = self.schema_box else {
+            return true;
+        };
+        let b = if self
+            .schema_side
+            .is_some_and(|side| !point.starts_with(side))
+        {
+            [b[0], b[1], -b[3], -b[2], b[4], b[5]]
+        } else {
+            b
+        };
+        (0..3).all(|k| t[k] >= b[2 * k] - 10.0 && t[k] <= b[2 * k + 1] + 10.0)
     }
 
     pub fn robot(&self) -> &str {
@@ -570,11 +605,13 @@ impl Engine {
             let r = self
                 .run(ci, &targets, &q0, tau, tolerance, restarts, None)
                 .map_err(|e| FieldError::new("request", e.to_string()))?;
+            let within_schema = targets.iter().all(|(p, t)| self.within_schema(p, t));
             options.push(ImaginedOption {
                 chains: self.configs[ci].chains.clone(),
                 targets,
                 verdict: verdict_name(r.verdict),
                 residual_mm: r.residual,
+                within_schema,
                 q_rad: r.q,
                 restarts: r.restarts,
                 time_us: r.time_us,
@@ -582,7 +619,7 @@ impl Engine {
         }
         let plan = options
             .iter()
-            .position(|o| o.verdict == VerdictName::Reached);
+            .position(|o| o.verdict == VerdictName::Reached && o.within_schema);
         Ok(ImagineReply {
             reachable: plan.is_some(),
             plan,

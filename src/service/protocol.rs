@@ -171,6 +171,10 @@ pub struct ImaginedOption {
     pub targets: BTreeMap<String, [f64; 3]>,
     pub verdict: VerdictName,
     pub residual_mm: f64,
+    /// Every target lies in the volume the schema was learnt in (within 10 mm; always true
+    /// with an exact body). Outside it the schema extrapolates, and a "reached" cannot be
+    /// trusted: such an option is never the plan.
+    pub within_schema: bool,
     pub q_rad: Vec<f64>,
     pub restarts: usize,
     pub time_us: f64,
@@ -178,9 +182,9 @@ pub struct ImaginedOption {
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
 pub struct ImagineReply {
-    /// Some option reaches.
+    /// Some option reaches (within the schema's volume).
     pub reachable: bool,
-    /// Index into `options` of the first (cheapest) one that reaches.
+    /// Index into `options` of the first (cheapest) one that reaches within the schema's volume.
     pub plan: Option<usize>,
     /// The joints the options' postures are over (`info.joints`).
     pub joints: Vec<String>,

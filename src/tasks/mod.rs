@@ -6,7 +6,8 @@
 //! - [`align`]: the alignment loop (Fig. 8);
 //! - [`avoid`]: bump paths chosen from the obstacles, and their execution (Fig. 10);
 //! - [`scene`]: scenes in TOML (table, fuse, fuse box, obstacles, perception, layouts);
-//! - [`assembly`]: the fuse-box assembly as a planned, imagined, executed sequence.
+//! - [`assembly`]: the fuse-box assembly as a planned, imagined, executed sequence;
+//! - [`two_robots`]: two arms' anticipated links checked over time, re-planned by waiting.
 
 pub mod align;
 pub mod assembly;
@@ -14,3 +15,4 @@ pub mod avoid;
 pub mod geometry;
 pub mod perception;
 pub mod scene;
+pub mod two_robots;
