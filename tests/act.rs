@@ -375,6 +375,20 @@ fn the_assembly_picks_pushes_when_needed_and_inserts_on_most_layouts() {
     assert!(o.push_mm > 0.0);
     let clearance = 0.5 * (scene.fuse_box.hole_diameter_mm - scene.fuse.diameter_mm);
     assert!(o.insertion_error_mm <= clearance);
+    // Imagination alone, before anything moves, plans the push and predicts success.
+    let plan = assembly::imagine_plan(&cell, &scene, 3, &p).unwrap();
+    assert!(
+        plan.feasible && plan.pick_reachable && plan.push_reachable,
+        "{plan:?}"
+    );
+    assert!(plan.push_mm.unwrap() > 0.0);
+    // A box far out of both hands' learnt volumes: no push helps, and imagination says so.
+    let mut far = scene.clone();
+    far.fuse_box.position_mm = [-300.0, -400.0];
+    let plan = assembly::imagine_plan(&cell, &far, 3, &p).unwrap();
+    assert!(!plan.feasible, "{plan:?}");
+    let o = assembly::run(&cell, &far, 3, &p).unwrap();
+    assert!(!o.insertion && o.failure.unwrap().starts_with("imagination"));
     let mut ok = 0;
     let n = 30;
     for i in 0..n {

@@ -23,6 +23,10 @@ pub struct Args {
     /// Output folder (default reports/task-<scene>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Imagine only: decide the plan on the body schema from one look (reach above the fuse,
+    /// the push and the left hand for it, the path over the box) and print it; nothing moves.
+    #[arg(long)]
+    pub imagine: bool,
     /// Write the scene (TOML) to this file and exit: a starting point for your own.
     #[arg(long, value_name = "FILE")]
     pub write_scene: Option<PathBuf>,
@@ -47,6 +51,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Some(f) => Schema::load(f)?,
         None => shipped::load("icub-right_arm_torso")?,
     };
+    if a.imagine {
+        return imagine(&a, &scene, &schema);
+    }
     let out = a
         .out
         .clone()
@@ -74,9 +81,75 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         scene.perception.bias_mm,
         scene.perception.noise_mm
     );
+    println!(
+        "  imagination predicted success in {:.1} % and agreed with the outcome in {:.1} %",
+        100.0 * s.predicted,
+        100.0 * s.agreement
+    );
     for (k, c) in &s.failures {
         println!("  failed: {k}: {c}");
     }
     println!("wrote {}", dir.dir.display());
+    Ok(())
+}
+
+fn imagine(a: &Args, scene: &Scene, schema: &Schema) -> anyhow::Result<()> {
+    use bodyschema::pmp::preset::Knowledge;
+    use bodyschema::tasks::assembly::{self, AssemblyParams, Cell};
+    let model = bodyschema::kinematics::builtin::load(&scene.robot)?;
+    let cell = Cell::icub(&model, &Knowledge::Schema(Box::new(schema.clone())))?;
+    let p = AssemblyParams::default();
+    let random = a.trials > 1 && scene.layouts.is_some();
+    let mut feasible = 0;
+    for i in 0..a.trials {
+        let s = if random {
+            assembly::random_layout(scene, a.seed * 10_007 + i as u64)?
+        } else {
+            scene.clone()
+        };
+        let plan = assembly::imagine_plan(&cell, &s, a.seed * 7 + i as u64, &p)?;
+        feasible += plan.feasible as usize;
+        if i < 5 {
+            println!(
+                "trial {i}: fuse ({:.0}, {:.0}), box ({:.0}, {:.0}) mm: pick {}, push {}, {}, path {} => {}",
+                s.fuse.position_mm[0],
+                s.fuse.position_mm[1],
+                s.fuse_box.position_mm[0],
+                s.fuse_box.position_mm[1],
+                if plan.pick_reachable {
+                    "reachable"
+                } else {
+                    "out of reach"
+                },
+                match plan.push_mm {
+                    Some(0.0) => "not needed".to_string(),
+                    Some(v) => format!("{v:.0} mm"),
+                    None => "none brings the box into reach".to_string(),
+                },
+                if plan.push_reachable {
+                    "the left hand can push"
+                } else {
+                    "the left hand cannot push"
+                },
+                match plan.bump_mm {
+                    Some(0.0) => "straight".to_string(),
+                    Some(h) => format!("bump {h:.0} mm"),
+                    None => "none".to_string(),
+                },
+                if plan.feasible {
+                    "feasible"
+                } else {
+                    "not feasible"
+                }
+            );
+        }
+    }
+    println!(
+        "{}: imagination finds {} of {} trial(s) feasible ({:.1} %); nothing moved",
+        scene.name,
+        feasible,
+        a.trials,
+        100.0 * feasible as f64 / a.trials as f64
+    );
     Ok(())
 }

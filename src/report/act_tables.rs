@@ -747,6 +747,10 @@ pub struct AssemblySummary {
     pub mean_align_loops: f64,
     pub mean_grasp_error_mm: f64,
     pub mean_insertion_error_mm: f64,
+    /// Imagination's plan (one look, no motion) predicted success.
+    pub predicted: f64,
+    /// Imagination's prediction agreed with the executed outcome.
+    pub agreement: f64,
     /// Failure reasons and their counts.
     pub failures: Vec<(String, usize)>,
 }
@@ -776,10 +780,17 @@ pub fn assembly_report(
                 scene.clone()
             };
             let o = assembly::run(&cell, &s, seed * 7 + i as u64, &params)?;
-            Ok((s, o))
+            let plan = assembly::imagine_plan(&cell, &s, seed * 7 + i as u64, &params)?;
+            Ok((s, o, plan))
         })
         .collect::<Result<_>>()?;
     let n = trials.max(1) as f64;
+    let predicted = outcomes.iter().filter(|(_, _, p)| p.feasible).count();
+    let agree = outcomes
+        .iter()
+        .filter(|(_, o, p)| p.feasible == (o.pick && o.insertion))
+        .count();
+    let outcomes: Vec<_> = outcomes.into_iter().map(|(s, o, _)| (s, o)).collect();
     let rate = |f: &dyn Fn(&assembly::AssemblyOutcome) -> bool| {
         outcomes.iter().filter(|(_, o)| f(o)).count() as f64 / n
     };
@@ -808,6 +819,8 @@ pub fn assembly_report(
         mean_align_loops: mean(&|o| o.align_loops as f64),
         mean_grasp_error_mm: mean(&|o| o.grasp_error_mm),
         mean_insertion_error_mm: mean(&|o| o.insertion_error_mm),
+        predicted: predicted as f64 / n,
+        agreement: agree as f64 / n,
         failures: failures.into_iter().collect(),
     };
     let mut csv = Csv::new(&[
@@ -903,6 +916,14 @@ pub fn assembly_report(
         s.mean_align_loops,
         s.mean_grasp_error_mm,
         s.mean_insertion_error_mm,
+    );
+    md += &format!(
+        "Imagination (the whole plan decided on the schema from one look, before anything \
+         moves: reach above the fuse, the push and the left hand for it, the path over the box) \
+         predicted success in {:.1} % of the trials and agreed with the executed outcome in \
+         {:.1} %.\n\n",
+        100.0 * s.predicted,
+        100.0 * s.agreement
     );
     if !s.failures.is_empty() {
         md += "Failures:\n\n";

@@ -667,3 +667,126 @@ fn shift(s: &Shape, d: P3) -> Shape {
         },
     }
 }
+
+/// The plan imagination makes before anything moves: every decision of [`run`] taken on the
+/// body schema from one look at the scene, with no motion and no truth.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImaginedPlan {
+    /// The right hand reaches above the seen fuse.
+    pub pick_reachable: bool,
+    /// The push the box needs (mm): 0 when the hole is already in reach; `None` when no push up
+    /// to the largest allowed brings it there.
+    pub push_mm: Option<f64>,
+    /// The left hand reaches the far side of the box for that push.
+    pub push_reachable: bool,
+    /// Height of the bump over the box (mm; 0 straight); `None` when no path clears it.
+    pub bump_mm: Option<f64>,
+    /// Every step is feasible: imagination predicts success.
+    pub feasible: bool,
+}
+
+/// Imagines the assembly of `scene` from one look (seeded by `seed`, as [`run`]'s first look).
+pub fn imagine_plan(
+    cell: &Cell,
+    scene: &Scene,
+    seed: u64,
+    p: &AssemblyParams,
+) -> Result<ImaginedPlan> {
+    scene.validate()?;
+    let mut eye = Eye::new(&scene.perception, [-300.0, 0.0, 0.0], seed)?;
+    let up = |x: P3, h: f64| [x[0], x[1], x[2] + h];
+    let right = &cell.right;
+    let q = preset::icub_start(&right.body);
+    let seen_fuse = eye.see(scene.fuse_center());
+    let seen_hole = eye.see(scene.hole());
+    let pick_q = imagine(
+        right,
+        "r_palm",
+        &q,
+        up(seen_fuse, p.grasp_height_mm),
+        &cell.right_restarts,
+        &cell.right_known,
+    )?;
+    let mut plan = ImaginedPlan {
+        pick_reachable: pick_q.is_some(),
+        push_mm: None,
+        push_reachable: false,
+        bump_mm: None,
+        feasible: false,
+    };
+    let Some(q) = pick_q else {
+        return Ok(plan);
+    };
+    let over = |h: P3| up(h, p.approach_mm + p.grasp_height_mm);
+    let mut s = 0.0;
+    while s <= p.max_push_mm {
+        let h = [seen_hole[0], seen_hole[1] + s, seen_hole[2]];
+        if imagine(
+            right,
+            "r_palm",
+            &q,
+            over(h),
+            &cell.right_restarts,
+            &cell.right_known,
+        )?
+        .is_some()
+        {
+            plan.push_mm = Some(s);
+            break;
+        }
+        s += 20.0;
+    }
+    let Some(push) = plan.push_mm else {
+        return Ok(plan);
+    };
+    plan.push_reachable = push == 0.0 || {
+        let b = &scene.fuse_box;
+        let contact = [
+            seen_hole[0],
+            seen_hole[1] - 0.5 * b.size_mm[1] - p.hand_radius_mm,
+            scene.table_z_mm + 0.5 * b.size_mm[2] + 10.0,
+        ];
+        let ql = preset::icub_start(&cell.left.body);
+        let pre = [contact[0], contact[1] - 15.0, contact[2] + 40.0];
+        let end = [contact[0], contact[1] + push, contact[2]];
+        let mut ok = true;
+        for g in [pre, end] {
+            ok &= imagine(
+                &cell.left,
+                "l_palm",
+                &ql,
+                g,
+                &cell.left_restarts,
+                &cell.left_known,
+            )?
+            .is_some();
+        }
+        ok
+    };
+    let hole = [seen_hole[0], seen_hole[1] + push, seen_hole[2]];
+    let h = scene.hole();
+    let boxed = shift(
+        &scene.box_shape(),
+        [
+            hole[0] - h[0],
+            hole[1] - h[1],
+            hole[2] - h[2] + p.grasp_height_mm,
+        ],
+    );
+    let mut obstacles: Vec<Shape> = scene
+        .obstacle
+        .iter()
+        .map(|o| shift(o, [0.0, 0.0, p.grasp_height_mm]))
+        .collect();
+    obstacles.push(boxed);
+    let avoid_p = AvoidParams {
+        hand_radius_mm: 0.5 * scene.fuse.height_mm,
+        margin_mm: 10.0,
+        ..Default::default()
+    };
+    let lift = up(seen_fuse, 2.0 * p.grasp_height_mm);
+    plan.bump_mm =
+        avoid::plan(lift, over(hole), &obstacles, &avoid_p)?.map(|pl| pl.path.legs[0].bump_mm);
+    plan.feasible = plan.pick_reachable && plan.push_reachable && plan.bump_mm.is_some();
+    Ok(plan)
+}
