@@ -10,8 +10,8 @@ use bodyschema::pmp::tool::{RigidTool, grip_map, tool_map};
 use bodyschema::pmp::*;
 use bodyschema::report::Csv;
 use bodyschema::report::reach_tables;
+use bodyschema::schema::Schema;
 use bodyschema::schema::train::TrainParams;
-use bodyschema::schema::{Schema, shipped};
 
 use super::robot::RobotArgs;
 
@@ -116,25 +116,12 @@ pub struct Setup {
 }
 
 pub fn setup(a: &Args) -> anyhow::Result<Setup> {
-    let mut robot = a.robot.clone();
-    if robot.robot.is_none() && robot.urdf.is_none() {
-        robot.robot = Some("icub".into());
-    }
-    let model = robot.model()?;
-    let is_icub = model.name.starts_with("icub") && robot.urdf.is_none();
-    let knowledge = if a.exact {
-        Knowledge::Exact
-    } else if let Some(f) = &a.schema {
-        Knowledge::Schema(Box::new(Schema::load(f)?))
-    } else if is_icub {
-        Knowledge::Schema(Box::new(shipped::load("icub-right_arm_torso")?))
-    } else {
-        bail!(
-            "robot '{}' has no shipped schema: give --schema FILE (see `bodyschema train`) or \
-             --exact",
-            model.name
-        )
-    };
+    let super::robot::Body {
+        robot,
+        model,
+        is_icub,
+        knowledge,
+    } = super::robot::body(&a.robot, a.schema.as_deref(), a.exact)?;
     let wants_wrist =
         a.approach.is_some() || a.tool.as_deref().is_some_and(|t| t.starts_with("rod"));
     let (twin, points) = if is_icub && robot.chain.is_none() {

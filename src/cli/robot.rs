@@ -68,3 +68,48 @@ impl RobotArgs {
         }
     }
 }
+
+/// A robot named on the command line (default: the iCub) and how its body is known.
+pub struct Body {
+    /// The robot arguments, with the default robot filled in.
+    pub robot: RobotArgs,
+    pub model: Arc<Model>,
+    /// A built-in iCub (both arms and the torso available).
+    pub is_icub: bool,
+    pub knowledge: bodyschema::pmp::preset::Knowledge,
+}
+
+/// The body for `--exact`, `--schema FILE` or, for the iCub, its shipped schema.
+pub fn body(
+    robot: &RobotArgs,
+    schema: Option<&std::path::Path>,
+    exact: bool,
+) -> anyhow::Result<Body> {
+    use bodyschema::pmp::preset::Knowledge;
+    use bodyschema::schema::{Schema, shipped};
+    let mut robot = robot.clone();
+    if robot.robot.is_none() && robot.urdf.is_none() {
+        robot.robot = Some("icub".into());
+    }
+    let model = robot.model()?;
+    let is_icub = model.name.starts_with("icub") && robot.urdf.is_none();
+    let knowledge = if exact {
+        Knowledge::Exact
+    } else if let Some(f) = schema {
+        Knowledge::Schema(Box::new(Schema::load(f)?))
+    } else if is_icub {
+        Knowledge::Schema(Box::new(shipped::load("icub-right_arm_torso")?))
+    } else {
+        bail!(
+            "robot '{}' has no shipped schema: give --schema FILE (see `bodyschema train`) or \
+             --exact",
+            model.name
+        )
+    };
+    Ok(Body {
+        robot,
+        model,
+        is_icub,
+        knowledge,
+    })
+}

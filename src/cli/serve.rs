@@ -6,10 +6,8 @@ use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::Duration;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use bodyschema::kinematics::Chain;
-use bodyschema::pmp::preset::Knowledge;
-use bodyschema::schema::{Schema, shipped};
 use bodyschema::service::Engine;
 use bodyschema::service::bench;
 use bodyschema::service::server::{Service, ServiceConfig, zenoh_config};
@@ -90,24 +88,12 @@ pub struct BenchArgs {
 }
 
 pub fn engine(b: &BodyArgs) -> anyhow::Result<Engine> {
-    let mut robot = b.robot.clone();
-    if robot.robot.is_none() && robot.urdf.is_none() {
-        robot.robot = Some("icub".into());
-    }
-    let model = robot.model()?;
-    let is_icub = model.name.starts_with("icub") && robot.urdf.is_none();
-    let knowledge = if b.exact {
-        Knowledge::Exact
-    } else if let Some(f) = &b.schema {
-        Knowledge::Schema(Box::new(Schema::load(f)?))
-    } else if is_icub {
-        Knowledge::Schema(Box::new(shipped::load("icub-right_arm_torso")?))
-    } else {
-        bail!(
-            "robot '{}' has no shipped schema: give --schema FILE or --exact",
-            model.name
-        )
-    };
+    let super::robot::Body {
+        robot,
+        model,
+        is_icub,
+        knowledge,
+    } = super::robot::body(&b.robot, b.schema.as_deref(), b.exact)?;
     Ok(if is_icub && robot.chain.is_none() {
         Engine::icub(&model, &knowledge)?
     } else {

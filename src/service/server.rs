@@ -443,6 +443,17 @@ fn stream_motions(rx: mpsc::Receiver<Motion>, publisher: Publisher<'static>, nam
         let t0 = Instant::now();
         let stamp0 = now_s();
         let n = m.traj.t_s.len();
+        // The sample that ends the motion early, holding the last commanded posture.
+        let cut_short = |i: usize| TrajectorySample {
+            motion: m.id,
+            seq: i as u64,
+            stamp_s: now_s(),
+            t_s: t0.elapsed().as_secs_f64(),
+            name: names.clone(),
+            position_rad: m.traj.q_rad[i.saturating_sub(1)].clone(),
+            last: true,
+            cancelled: true,
+        };
         let mut i = 0;
         while i < n {
             let t = m.traj.t_s[i];
@@ -451,33 +462,13 @@ fn stream_motions(rx: mpsc::Receiver<Motion>, publisher: Publisher<'static>, nam
             match rx.recv_timeout(wait) {
                 Ok(newer) => {
                     // Replaced: end this motion where it is, then stream the newer one.
-                    let k = i.saturating_sub(1);
-                    put(&TrajectorySample {
-                        motion: m.id,
-                        seq: i as u64,
-                        stamp_s: now_s(),
-                        t_s: t0.elapsed().as_secs_f64(),
-                        name: names.clone(),
-                        position_rad: m.traj.q_rad[k].clone(),
-                        last: true,
-                        cancelled: true,
-                    });
+                    put(&cut_short(i));
                     next = Some(newer);
                     break;
                 }
                 Err(mpsc::RecvTimeoutError::Disconnected) if i + 1 < n => {
                     // Stopping: say so with the last commanded posture.
-                    let k = i.saturating_sub(1);
-                    put(&TrajectorySample {
-                        motion: m.id,
-                        seq: i as u64,
-                        stamp_s: now_s(),
-                        t_s: t0.elapsed().as_secs_f64(),
-                        name: names.clone(),
-                        position_rad: m.traj.q_rad[k].clone(),
-                        last: true,
-                        cancelled: true,
-                    });
+                    put(&cut_short(i));
                     return;
                 }
                 Err(_) => {

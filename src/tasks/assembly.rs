@@ -429,18 +429,7 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
         };
         // The left palm at the box's far side, mid-height, then along the push.
         let b = scene.fuse_box.clone();
-        let seen_center = [
-            seen_hole[0],
-            seen_hole[1],
-            scene.table_z_mm + 0.5 * b.size_mm[2],
-        ];
-        let contact = [
-            seen_center[0],
-            seen_center[1] - 0.5 * b.size_mm[1] - p.hand_radius_mm,
-            seen_center[2] + 10.0,
-        ];
-        let pre = [contact[0], contact[1] - 15.0, contact[2] + 40.0];
-        let end = [contact[0], contact[1] + shift, contact[2]];
+        let (pre, end) = push_points(&scene, seen_hole, shift, p);
         let left = &cell.left;
         let mut ql: Vec<f64> = preset::icub_start(&left.body);
         // The torso is shared: the left arm pushes with it where the right arm left it.
@@ -641,6 +630,19 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     Ok(out)
 }
 
+/// Where the left palm goes to push the box (seen through its hole) by `shift` mm toward the
+/// right: first above and behind the far side, then along the push, at mid-height.
+fn push_points(scene: &Scene, seen_hole: P3, shift: f64, p: &AssemblyParams) -> (P3, P3) {
+    let b = &scene.fuse_box;
+    let contact = [
+        seen_hole[0],
+        seen_hole[1] - 0.5 * b.size_mm[1] - p.hand_radius_mm,
+        scene.table_z_mm + 0.5 * b.size_mm[2] + 10.0,
+    ];
+    let pre = [contact[0], contact[1] - 15.0, contact[2] + 40.0];
+    (pre, [contact[0], contact[1] + shift, contact[2]])
+}
+
 /// The shape moved by `d` (mm).
 fn shift(s: &Shape, d: P3) -> Shape {
     let m = |p: P3| [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
@@ -740,15 +742,8 @@ pub fn imagine_plan(
         return Ok(plan);
     };
     plan.push_reachable = push == 0.0 || {
-        let b = &scene.fuse_box;
-        let contact = [
-            seen_hole[0],
-            seen_hole[1] - 0.5 * b.size_mm[1] - p.hand_radius_mm,
-            scene.table_z_mm + 0.5 * b.size_mm[2] + 10.0,
-        ];
         let ql = preset::icub_start(&cell.left.body);
-        let pre = [contact[0], contact[1] - 15.0, contact[2] + 40.0];
-        let end = [contact[0], contact[1] + push, contact[2]];
+        let (pre, end) = push_points(scene, seen_hole, push, p);
         let mut ok = true;
         for g in [pre, end] {
             ok &= imagine(
