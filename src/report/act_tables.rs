@@ -12,7 +12,7 @@ use super::{Csv, ReportDir, plot};
 use crate::babble::{BabbleParams, babble};
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model, builtin};
-use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use crate::pmp::preset::{self, Knowledge, Twin};
 use crate::pmp::*;
 use crate::report::reach_tables::ReachReportConfig;
 use crate::schema::Schema;
@@ -55,28 +55,10 @@ struct Rig {
 }
 
 fn rig(model: &Arc<Model>, schema: &Schema, n: usize, seed: u64) -> Result<Rig> {
-    let twin = preset::icub_twin(
-        model,
-        Arms::Right,
-        &Knowledge::Schema(Box::new(schema.clone())),
-        IcubAdmittance::default(),
-        true,
-        &[],
-    )?;
-    let hand = Chain::named(model.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
-    let names: Vec<&str> = hand.joint_names().collect();
-    if names
-        != twin
-            .body
-            .joints
-            .iter()
-            .map(String::as_str)
-            .collect::<Vec<_>>()
-    {
-        return Err(Error::Invalid(
-            "the right arm chain and the body network list their joints differently".into(),
-        ));
-    }
+    // The assembly cell's right arm + torso and its exact hand chain (checked to share joints).
+    let cell =
+        crate::tasks::assembly::Cell::icub(model, &Knowledge::Schema(Box::new(schema.clone())))?;
+    let (twin, hand) = (cell.right, cell.right_hand);
     let data = babble(
         &hand,
         &BabbleParams {

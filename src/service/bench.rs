@@ -53,28 +53,7 @@ pub fn run_level(
         })
         .collect();
     let key = format!("{prefix}/reach");
-    let sessions = (0..clients)
-        .map(|_| {
-            zenoh::open(config.clone())
-                .wait()
-                .map_err(|e| Error::Invalid(format!("bench client session: {e}")))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    // Wait until every client sees the service.
-    for s in &sessions {
-        let deadline = Instant::now() + Duration::from_secs(10);
-        loop {
-            if query(s, &format!("{prefix}/info"), &[]).is_ok() {
-                break;
-            }
-            if Instant::now() > deadline {
-                return Err(Error::Invalid(format!(
-                    "bench: no service answers on {prefix}/info"
-                )));
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
+    let sessions = connect_clients(config, prefix, clients)?;
     let start = Instant::now() + Duration::from_secs_f64(warmup);
     let end = start + Duration::from_secs_f64(seconds);
     let results: Vec<(Vec<f64>, usize)> = std::thread::scope(|sc| {
@@ -137,6 +116,29 @@ pub fn run_level(
         p99_ms: pct(0.99),
         max_ms: pct(1.0),
     })
+}
+
+/// Opens `n` client sessions and waits until each sees the service (`<prefix>/info` answers).
+fn connect_clients(config: &zenoh::Config, prefix: &str, n: usize) -> Result<Vec<zenoh::Session>> {
+    let sessions = (0..n)
+        .map(|_| {
+            zenoh::open(config.clone())
+                .wait()
+                .map_err(|e| Error::Invalid(format!("bench client session: {e}")))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    for s in &sessions {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while query(s, &format!("{prefix}/info"), &[]).is_err() {
+            if Instant::now() > deadline {
+                return Err(Error::Invalid(format!(
+                    "bench: no service answers on {prefix}/info"
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    Ok(sessions)
 }
 
 /// One query: the first reply's payload, or why there is none.
@@ -241,14 +243,7 @@ pub fn run_hostile(
 ) -> Result<HostileRow> {
     use rand::{RngExt, SeedableRng};
     let clients = clients.max(1);
-    let sessions = (0..clients)
-        .map(|_| {
-            zenoh::open(config.clone())
-                .wait()
-                .map_err(|e| Error::Invalid(format!("bench client session: {e}")))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    std::thread::sleep(Duration::from_millis(500));
+    let sessions = connect_clients(config, prefix, clients)?;
     let t0 = Instant::now();
     let counts: Vec<[usize; 3]> = std::thread::scope(|sc| {
         let hs: Vec<_> = sessions

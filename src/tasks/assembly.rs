@@ -71,7 +71,8 @@ pub struct Cell {
     pub right: Twin,
     /// The left arm with the torso frozen (it only pushes).
     pub left: Twin,
-    right_hand: Chain,
+    /// The exact right arm + torso chain with the palm: the true palm pose.
+    pub right_hand: Chain,
     right_restarts: Vec<Vec<f64>>,
     left_restarts: Vec<Vec<f64>>,
     /// Where each arm's schema was learnt (mm; the left by the mirror rule): imagination does
@@ -143,8 +144,6 @@ impl Cell {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Step {
     pub name: String,
-    /// Imagination's verdict before the step ran.
-    pub imagined: bool,
     /// The true palm path of the arm that moved (mm).
     pub palm_path: Vec<P3>,
 }
@@ -335,7 +334,6 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     )?;
     out.steps.push(Step {
         name: "reach above the fuse".into(),
-        imagined: true,
         palm_path: path,
     });
     q = q1;
@@ -358,7 +356,6 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     q = a.q.clone();
     out.steps.push(Step {
         name: "close in on the fuse (hand–fuse loop)".into(),
-        imagined: true,
         palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
     });
     let pose = palm_pose(&cell.right_hand, &q)?;
@@ -482,7 +479,6 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
             }
             out.steps.push(Step {
                 name: name.into(),
-                imagined: true,
                 palm_path: path,
             });
         }
@@ -548,7 +544,6 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     q = q2;
     out.steps.push(Step {
         name: "lift the fuse".into(),
-        imagined: true,
         palm_path: path,
     });
     let plan = avoid::plan(lift, goal, &raised, &avoid_p)?;
@@ -559,7 +554,6 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     q = q2;
     out.steps.push(Step {
         name: "carry the fuse over the hole".into(),
-        imagined: true,
         palm_path: path,
     });
 
@@ -583,7 +577,6 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     q = a.q.clone();
     out.steps.push(Step {
         name: "align (perception loop)".into(),
-        imagined: true,
         palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
     });
 
@@ -610,7 +603,6 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     q = q2;
     out.steps.push(Step {
         name: "insert".into(),
-        imagined: true,
         palm_path: path,
     });
     let pose = palm_pose(&cell.right_hand, &q)?;
