@@ -218,6 +218,7 @@ fn the_alignment_loop_brings_the_true_fuse_over_the_hole_despite_bias_and_noise(
         body: &twin.body,
         hand: &hand,
         grasp_mm: AlignRig::grasp_below(&hand, &twin.body, &q0, 40.0).unwrap(),
+        upright: None,
     };
     let perception = PerceptionParams::default();
     let mut ok = 0;

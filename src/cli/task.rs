@@ -4,12 +4,14 @@ use std::path::PathBuf;
 
 use bodyschema::report::ReportDir;
 use bodyschema::report::act_tables;
-use bodyschema::schema::{Schema, shipped};
+use bodyschema::schema::Schema;
+use bodyschema::tasks::assembly::{self, Workcell};
 use bodyschema::tasks::scene::Scene;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// A scene file (TOML, bodyschema-scene/1) or a built-in scene (icub-fuse-box).
+    /// A scene file (TOML, bodyschema-scene/1) or a built-in scene (icub-fuse-box,
+    /// staubli-fuse-box).
     #[arg(default_value = "icub-fuse-box")]
     pub scene: String,
     /// Trials: more than one draws random layouts from the scene's [layouts] ranges.
@@ -17,7 +19,8 @@ pub struct Args {
     pub trials: usize,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// The right arm + torso schema (default: the shipped one).
+    /// The schema (default: the shipped one for the scene's robot: the iCub's right arm + torso,
+    /// the TX90L links schema).
     #[arg(long, value_name = "FILE")]
     pub schema: Option<PathBuf>,
     /// Output folder (default reports/task-<scene>).
@@ -27,6 +30,10 @@ pub struct Args {
     /// the push and the left hand for it, the path over the box) and print it; nothing moves.
     #[arg(long)]
     pub imagine: bool,
+    /// Also measure success against perception noise: these noise levels (mm, comma
+    /// separated), --trials random layouts each.
+    #[arg(long, value_delimiter = ',', value_name = "MM")]
+    pub noise_curve: Vec<f64>,
     /// Write the scene (TOML) to this file and exit: a starting point for your own.
     #[arg(long, value_name = "FILE")]
     pub write_scene: Option<PathBuf>,
@@ -47,22 +54,20 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.trials == 0 {
         anyhow::bail!("--trials must be at least 1");
     }
-    let schema = match &a.schema {
-        Some(f) => Schema::load(f)?,
-        None => shipped::load("icub-right_arm_torso")?,
-    };
+    let schema = a.schema.as_ref().map(|f| Schema::load(f)).transpose()?;
+    let t = std::time::Instant::now();
+    let cell = Workcell::for_scene(&scene, schema.as_ref())?;
     if a.imagine {
-        return imagine(&a, &scene, &schema);
+        return imagine(&a, &scene, &cell);
     }
     let out = a
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("reports").join(format!("task-{}", scene.name)));
     let dir = ReportDir::create(&out)?;
-    let t = std::time::Instant::now();
     let s = act_tables::assembly_report(
         &scene,
-        &schema,
+        &cell,
         a.trials,
         a.seed,
         &dir,
@@ -86,19 +91,50 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         100.0 * s.predicted,
         100.0 * s.agreement
     );
+    if let Some(arms) = &s.arms {
+        println!(
+            "  arms: {} collision(s) executed; smallest clearance {:.1} mm executed, {:.1} mm \
+             imagined (safety {:.1} mm); schedules {}",
+            arms.collisions,
+            arms.min_executed_mm,
+            arms.min_predicted_mm,
+            arms.safety_mm,
+            arms.schedules
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     for (k, c) in &s.failures {
         println!("  failed: {k}: {c}");
+    }
+    if !a.noise_curve.is_empty() {
+        let rows = act_tables::assembly_noise_curve(
+            &scene,
+            &cell,
+            &a.noise_curve,
+            a.trials,
+            a.seed,
+            &dir,
+            &super::command_line(),
+        )?;
+        for r in rows {
+            println!(
+                "  noise {} mm: pick {:.1} %, insertion {:.1} %, overall {:.1} %",
+                r.noise_mm,
+                100.0 * r.pick,
+                100.0 * r.insertion,
+                100.0 * r.overall
+            );
+        }
     }
     println!("wrote {}", dir.dir.display());
     Ok(())
 }
 
-fn imagine(a: &Args, scene: &Scene, schema: &Schema) -> anyhow::Result<()> {
-    use bodyschema::pmp::preset::Knowledge;
-    use bodyschema::tasks::assembly::{self, AssemblyParams, Cell};
-    let model = bodyschema::kinematics::builtin::load(&scene.robot)?;
-    let cell = Cell::icub(&model, &Knowledge::Schema(Box::new(schema.clone())))?;
-    let p = AssemblyParams::default();
+fn imagine(a: &Args, scene: &Scene, cell: &Workcell) -> anyhow::Result<()> {
+    let p = cell.params();
     let random = a.trials > 1 && scene.layouts.is_some();
     let mut feasible = 0;
     for i in 0..a.trials {
@@ -107,7 +143,7 @@ fn imagine(a: &Args, scene: &Scene, schema: &Schema) -> anyhow::Result<()> {
         } else {
             scene.clone()
         };
-        let plan = assembly::imagine_plan(&cell, &s, a.seed * 7 + i as u64, &p)?;
+        let plan = cell.imagine_plan(&s, a.seed * 7 + i as u64, &p)?;
         feasible += plan.feasible as usize;
         if i < 5 {
             println!(
@@ -127,9 +163,9 @@ fn imagine(a: &Args, scene: &Scene, schema: &Schema) -> anyhow::Result<()> {
                     None => "none brings the box into reach".to_string(),
                 },
                 if plan.push_reachable {
-                    "the left hand can push"
+                    "the other arm can push"
                 } else {
-                    "the left hand cannot push"
+                    "the other arm cannot push"
                 },
                 match plan.bump_mm {
                     Some(0.0) => "straight".to_string(),

@@ -33,6 +33,10 @@ pub struct Attractor {
     pub(crate) chol: Matrix3<f64>,
     /// The virtual trajectory the target follows from the point's start (default: straight).
     pub path: Option<VirtualPath>,
+    /// Whether the verdict waits for this point (default). An attractor that only shapes the
+    /// posture (a wrist above the tool tip for the approach direction) does not: a learnt body's
+    /// small error in the wrist–tip distance must not turn a reached goal into "out of reach".
+    pub judged: bool,
 }
 
 impl Attractor {
@@ -64,7 +68,14 @@ impl Attractor {
             stiffness: k,
             chol: chol.l(),
             path: None,
+            judged: true,
         })
+    }
+
+    /// The attractor as a shaping one: it pulls, but the verdict does not wait for its point.
+    pub fn shaping(mut self) -> Attractor {
+        self.judged = false;
+        self
     }
 
     /// The attractor with its virtual target moving along `path` (checked) instead of straight.

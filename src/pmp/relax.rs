@@ -317,7 +317,9 @@ impl<'n> Relaxation<'n> {
                 *v = virtual_target[r] - x;
                 res += (a.target[r] - x).powi(2);
             }
-            worst = worst.max(res.sqrt());
+            if a.judged {
+                worst = worst.max(res.sqrt());
+            }
             // Lᵀ rows: (Lᵀ)[r][k] = L[k][r].
             for r in 0..3 {
                 let mut ev = 0.0;

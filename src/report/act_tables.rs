@@ -160,6 +160,7 @@ fn align_row(
                 body: &rig.twin.body,
                 hand: &rig.hand,
                 grasp_mm: grasp,
+                upright: None,
             };
             let (hole, rejected) = hole_for(rig, q0, 40.0, &mut r, cfg.table_z_mm)?;
             let mut eye = Eye::new(&perception, [-300.0, 60.0, 0.0], r.random())?;
@@ -240,6 +241,7 @@ pub fn align_report(
         body: &rig.twin.body,
         hand: &rig.hand,
         grasp_mm: AlignRig::grasp_below(&rig.hand, &rig.twin.body, q0, 40.0)?,
+        upright: None,
     };
     let (hole, _) = hole_for(&rig, q0, 40.0, &mut r, cfg.table_z_mm)?;
     let mut eye = Eye::new(&perception, [-300.0, 60.0, 0.0], 7)?;
@@ -735,25 +737,45 @@ pub struct AssemblySummary {
     pub agreement: f64,
     /// Failure reasons and their counts.
     pub failures: Vec<(String, usize)>,
+    /// Two-arm cells: the arms' figures.
+    pub arms: Option<ArmsSummary>,
 }
 
-/// Runs the assembly `trials` times (random layouts of `scene` when it has layout ranges and
-/// `trials` > 1, else the scene as written), writes the table, the per-trial CSV and the first
-/// trial's hand paths into `dir`.
-pub fn assembly_report(
+/// What the two arms of an industrial cell did to each other over the trials.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ArmsSummary {
+    pub safety_mm: f64,
+    /// Schedules kept for pick and push, and their counts.
+    pub schedules: Vec<(String, usize)>,
+    /// Trials where the executed motions (true bodies, kept schedule) collided.
+    pub collisions: usize,
+    /// Smallest executed clearance over all trials (mm), and the smallest imagined one.
+    pub min_executed_mm: f64,
+    pub min_predicted_mm: f64,
+    /// Trials where pick and push would have collided had they run together (true bodies).
+    pub together_collisions: usize,
+    /// Of those, how many imagination did not predict (it would have run them together).
+    pub missed: usize,
+}
+
+/// Runs `trials` assemblies of `scene` (random layouts when it has layout ranges and `trials`
+/// > 1), each with its imagined plan.
+fn assembly_trials(
     scene: &crate::tasks::scene::Scene,
-    schema: &Schema,
+    cell: &crate::tasks::assembly::Workcell,
+    params: &crate::tasks::assembly::AssemblyParams,
     trials: usize,
     seed: u64,
-    dir: &ReportDir,
-    command: &str,
-) -> Result<AssemblySummary> {
-    use crate::tasks::assembly::{self, AssemblyParams, Cell};
-    let model = builtin::load(&scene.robot)?;
-    let cell = Cell::icub(&model, &Knowledge::Schema(Box::new(schema.clone())))?;
-    let params = AssemblyParams::default();
+) -> Result<
+    Vec<(
+        crate::tasks::scene::Scene,
+        crate::tasks::assembly::AssemblyOutcome,
+        crate::tasks::assembly::ImaginedPlan,
+    )>,
+> {
+    use crate::tasks::assembly;
     let random = trials > 1 && scene.layouts.is_some();
-    let outcomes: Vec<_> = (0..trials)
+    (0..trials)
         .into_par_iter()
         .map(|i| {
             let s = if random {
@@ -761,11 +783,39 @@ pub fn assembly_report(
             } else {
                 scene.clone()
             };
-            let o = assembly::run(&cell, &s, seed * 7 + i as u64, &params)?;
-            let plan = assembly::imagine_plan(&cell, &s, seed * 7 + i as u64, &params)?;
+            let o = cell.run(&s, seed * 7 + i as u64, params)?;
+            let plan = cell.imagine_plan(&s, seed * 7 + i as u64, params)?;
             Ok((s, o, plan))
         })
-        .collect::<Result<_>>()?;
+        .collect()
+}
+
+/// The paper's success rates for a cell (pick, insertion, overall, %) and what they were
+/// measured on.
+fn paper_assembly(cell: &crate::tasks::assembly::Workcell) -> ([u32; 3], &'static str) {
+    match cell {
+        crate::tasks::assembly::Workcell::Icub(_) => ([70, 70, 60], "real iCub, real vision"),
+        crate::tasks::assembly::Workcell::Pair(_) => {
+            ([81, 98, 95], "two real Staubli arms, real vision")
+        }
+    }
+}
+
+/// Runs the assembly `trials` times (random layouts of `scene` when it has layout ranges and
+/// `trials` > 1, else the scene as written), writes the table, the per-trial CSV and the first
+/// trial's hand paths into `dir`.
+pub fn assembly_report(
+    scene: &crate::tasks::scene::Scene,
+    cell: &crate::tasks::assembly::Workcell,
+    trials: usize,
+    seed: u64,
+    dir: &ReportDir,
+    command: &str,
+) -> Result<AssemblySummary> {
+    use crate::tasks::assembly::{self, Workcell};
+    let params = cell.params();
+    let random = trials > 1 && scene.layouts.is_some();
+    let outcomes = assembly_trials(scene, cell, &params, trials, seed)?;
     let n = trials.max(1) as f64;
     let predicted = outcomes.iter().filter(|(_, _, p)| p.feasible).count();
     let agree = outcomes
@@ -791,6 +841,37 @@ pub fn assembly_report(
             *failures.entry(key).or_default() += 1;
         }
     }
+    let arms_of: Vec<_> = outcomes
+        .iter()
+        .filter_map(|(_, o)| o.arms.as_ref())
+        .collect();
+    let arms = (!arms_of.is_empty()).then(|| {
+        let mut schedules: std::collections::BTreeMap<String, usize> = Default::default();
+        for a in &arms_of {
+            *schedules.entry(a.schedule.clone()).or_default() += 1;
+        }
+        let together = |a: &crate::tasks::arm_pair::ArmsOutcome| {
+            a.schedule != "inserter alone" && a.executed_together_mm < 0.0
+        };
+        ArmsSummary {
+            safety_mm: arms_of[0].safety_mm,
+            schedules: schedules.into_iter().collect(),
+            collisions: arms_of.iter().filter(|a| a.collided()).count(),
+            min_executed_mm: arms_of
+                .iter()
+                .map(|a| a.executed_mm)
+                .fold(f64::INFINITY, f64::min),
+            min_predicted_mm: arms_of
+                .iter()
+                .map(|a| a.predicted_mm)
+                .fold(f64::INFINITY, f64::min),
+            together_collisions: arms_of.iter().filter(|a| together(a)).count(),
+            missed: arms_of
+                .iter()
+                .filter(|a| together(a) && a.schedule == "together")
+                .count(),
+        }
+    });
     let s = AssemblySummary {
         scene: scene.name.clone(),
         trials,
@@ -804,6 +885,7 @@ pub fn assembly_report(
         predicted: predicted as f64 / n,
         agreement: agree as f64 / n,
         failures: failures.into_iter().collect(),
+        arms,
     };
     let mut csv = Csv::new(&[
         "trial",
@@ -818,9 +900,13 @@ pub fn assembly_report(
         "grasp_error_mm",
         "insertion_error_mm",
         "align_loops",
+        "schedule",
+        "arms_predicted_mm",
+        "arms_executed_mm",
         "failure",
     ]);
     for (i, (sc, o)) in outcomes.iter().enumerate() {
+        let a = o.arms.as_ref();
         csv.row(&[
             i.to_string(),
             format!("{:.1}", sc.fuse.position_mm[0]),
@@ -834,6 +920,11 @@ pub fn assembly_report(
             format!("{:.2}", o.grasp_error_mm),
             format!("{:.2}", o.insertion_error_mm),
             o.align_loops.to_string(),
+            a.map(|a| a.schedule.clone()).unwrap_or_default(),
+            a.map(|a| format!("{:.1}", a.predicted_mm))
+                .unwrap_or_default(),
+            a.map(|a| format!("{:.1}", a.executed_mm))
+                .unwrap_or_default(),
             o.failure.clone().unwrap_or_default().replace(',', ";"),
         ]);
     }
@@ -865,20 +956,40 @@ pub fn assembly_report(
         )?;
     }
     let p = &scene.perception;
+    let (paper, paper_on) = paper_assembly(cell);
+    let story = match cell {
+        Workcell::Icub(_) => "The iCub (shipped right arm + torso schema; the left arm by the \
+             mirror rule) picks a fuse, pushes the fuse box with the left hand when imagination \
+             says the right hand cannot reach it, carries the fuse over the box on a bump path, \
+             aligns it with the perception loop and inserts it."
+            .to_string(),
+        Workcell::Pair(c) => format!(
+            "Two Staubli TX90L arms (one shipped links schema: elbow, wrist, TCP), the pusher's \
+             base at {:?} mm in the inserter's frame, both grippers kept pointing down (a wrist \
+             attractor {:.0} mm above the TCP goal; reached = TCP within 1 mm in the schema and \
+             tilt ≤ {} deg). The inserter picks the fuse with the TCP–fuse loop; when imagination \
+             says it cannot bring it over the seen hole, the pusher pushes the box toward it by \
+             the smallest shift imagination accepts, scheduled against the pick from both arms' \
+             anticipated links (together when they keep the {:.1} mm safety margin, twice the \
+             schema's largest link error along 40 calibration reaches; else one after the \
+             other). Then the inserter carries the fuse over the box on a bump path, aligns it \
+             with the perception loop and inserts it.",
+            scene.pusher.as_ref().map(|p| p.base_mm).unwrap_or_default(),
+            c.upright.height_mm,
+            crate::tasks::arm_pair::UPRIGHT_TILT_DEG,
+            c.safety_mm
+        ),
+    };
     let mut md = format!(
-        "# The fuse-box assembly: {}\n\nCommand: `{command}`\n\n\
-         The iCub (shipped right arm + torso schema; the left arm by the mirror rule) picks a \
-         fuse, pushes the fuse box with the left hand when imagination says the right hand \
-         cannot reach it, carries the fuse over the box on a bump path, aligns it with the \
-         perception loop and inserts it. Perception: shared bias {} mm (gradient {} mm/mm), \
-         independent noise {} mm per axis; {} trials{}.\n\n\
-         Success criteria: pick — the true palm within {} mm of the grasp point above the true \
-         fuse; insertion — the true fuse's axis within the hole's clearance ({:.1} mm) of the \
-         true hole's centre.\n\n\
+        "# The fuse-box assembly: {}\n\nCommand: `{command}`\n\n{story} Perception: shared bias \
+         {} mm (gradient {} mm/mm), independent noise {} mm per axis; {} trials{}.\n\n\
+         Success criteria: pick — the true hand point (palm / TCP) within {} mm of the grasp \
+         point of the true fuse; insertion — the true fuse's axis within the hole's clearance \
+         ({:.1} mm) of the true hole's centre.\n\n\
          | | pick | insertion | overall | box pushed | mean align loops | mean grasp error | mean insertion error |\n\
          |---|---|---|---|---|---|---|---|\n\
          | ours (simulated perception) | **{:.1} %** | **{:.1} %** | **{:.1} %** | {:.1} % | {:.2} | {:.2} mm | {:.2} mm |\n\
-         | paper (real iCub, real vision) | 70 % | 70 % | 60 % | | | | |\n\n",
+         | paper ({paper_on}) | {} % | {} % | {} % | | | | |\n\n",
         scene.name,
         p.bias_mm,
         p.bias_gradient,
@@ -898,15 +1009,35 @@ pub fn assembly_report(
         s.mean_align_loops,
         s.mean_grasp_error_mm,
         s.mean_insertion_error_mm,
+        paper[0],
+        paper[1],
+        paper[2],
     );
     md += &format!(
         "Imagination (the whole plan decided on the schema from one look, before anything \
-         moves: reach above the fuse, the push and the left hand for it, the path over the box) \
+         moves: reach above the fuse, the push and the other arm for it, the path over the box) \
          predicted success in {:.1} % of the trials and agreed with the executed outcome in \
          {:.1} %.\n\n",
         100.0 * s.predicted,
         100.0 * s.agreement
     );
+    if let Some(a) = &s.arms {
+        md += &format!(
+            "The arms: schedules {}; executed collisions **{}**; smallest executed clearance \
+             {:.1} mm (imagined {:.1} mm); pick and push would have collided run together in {} \
+             trials, of which imagination missed **{}**.\n\n",
+            a.schedules
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            a.collisions,
+            a.min_executed_mm,
+            a.min_predicted_mm,
+            a.together_collisions,
+            a.missed
+        );
+    }
     if !s.failures.is_empty() {
         md += "Failures:\n\n";
         for (k, c) in &s.failures {
@@ -915,6 +1046,98 @@ pub fn assembly_report(
     }
     dir.write("assembly.md", &md)?;
     Ok(s)
+}
+
+/// One noise level of the success curve.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct NoiseRow {
+    pub noise_mm: f64,
+    pub pick: f64,
+    pub insertion: f64,
+    pub overall: f64,
+}
+
+/// Success against independent perception noise (the scene's shared bias kept): `trials`
+/// random layouts per level; writes assembly-noise.{md,csv,svg} into `dir`.
+pub fn assembly_noise_curve(
+    scene: &crate::tasks::scene::Scene,
+    cell: &crate::tasks::assembly::Workcell,
+    noise_mm: &[f64],
+    trials: usize,
+    seed: u64,
+    dir: &ReportDir,
+    command: &str,
+) -> Result<Vec<NoiseRow>> {
+    let params = cell.params();
+    let mut rows = Vec::new();
+    for &noise in noise_mm {
+        let mut s = scene.clone();
+        s.perception.noise_mm = noise;
+        s.perception.validate()?;
+        let out = assembly_trials(&s, cell, &params, trials, seed)?;
+        let n = trials.max(1) as f64;
+        let rate = |f: &dyn Fn(&crate::tasks::assembly::AssemblyOutcome) -> bool| {
+            out.iter().filter(|(_, o, _)| f(o)).count() as f64 / n
+        };
+        rows.push(NoiseRow {
+            noise_mm: noise,
+            pick: rate(&|o| o.pick),
+            insertion: rate(&|o| o.insertion),
+            overall: rate(&|o| o.pick && o.insertion),
+        });
+    }
+    let mut csv = Csv::new(&["noise_mm", "pick", "insertion", "overall"]);
+    for r in &rows {
+        csv.row(&[
+            format!("{}", r.noise_mm),
+            format!("{:.4}", r.pick),
+            format!("{:.4}", r.insertion),
+            format!("{:.4}", r.overall),
+        ]);
+    }
+    dir.write("assembly-noise.csv", &csv.finish())?;
+    let series = |f: &dyn Fn(&NoiseRow) -> f64| -> Vec<(f64, f64)> {
+        rows.iter().map(|r| (r.noise_mm, 100.0 * f(r))).collect()
+    };
+    plot::lines(
+        &dir.path("assembly-noise.svg"),
+        &format!(
+            "{}: success against perception noise (bias {} mm)",
+            scene.name, scene.perception.bias_mm
+        ),
+        "independent noise per axis (mm)",
+        "success (%)",
+        &[
+            ("pick", series(&|r| r.pick)),
+            ("insertion", series(&|r| r.insertion)),
+            ("overall", series(&|r| r.overall)),
+        ],
+        false,
+    )?;
+    let (paper, paper_on) = paper_assembly(cell);
+    let mut md = format!(
+        "# Assembly success against perception noise: {}\n\nCommand: `{command}`\n\n\
+         {trials} random layouts per level; shared bias {} mm (gradient {} mm/mm); the \
+         independent noise per axis varies. Paper ({paper_on}): {} / {} / {} %.\n\n\
+         | noise (mm) | pick | insertion | overall |\n|---|---|---|---|\n",
+        scene.name,
+        scene.perception.bias_mm,
+        scene.perception.bias_gradient,
+        paper[0],
+        paper[1],
+        paper[2]
+    );
+    for r in &rows {
+        md += &format!(
+            "| {} | {:.1} % | {:.1} % | {:.1} % |\n",
+            r.noise_mm,
+            100.0 * r.pick,
+            100.0 * r.insertion,
+            100.0 * r.overall
+        );
+    }
+    dir.write("assembly-noise.md", &md)?;
+    Ok(rows)
 }
 
 /// The two-robot figures (Fig. 11).

@@ -114,16 +114,57 @@ pub struct AlignOutcome {
     pub true_error_mm: f64,
     /// The final posture.
     pub q: Vec<f64>,
+    /// The posture at the start and after each loop's move.
+    pub postures: Vec<Vec<f64>>,
 }
 
-/// What a trial works with: the learnt body (one effector point, the palm) and the exact hand
-/// chain that gives the true palm pose, with the same joints.
+/// What a trial works with: the learnt body and the exact hand chain that gives the true pose of
+/// the hand's point (the palm, a tool centre point), with the same joints.
 pub struct AlignRig<'a> {
+    /// The learnt body; it has the hand's point, and the upright point if there is one.
     pub body: &'a PmpNetwork,
-    /// Exact chain with the palm frame as its only point.
+    /// Exact chain with the hand's frame as its only point.
     pub hand: &'a Chain,
-    /// The fuse's position in the palm frame (mm): where the grasp holds it.
+    /// The fuse's position in the hand's frame (mm): where the grasp holds it.
     pub grasp_mm: P3,
+    /// Keep the hand upright while it moves: a second attractor holds this point straight above
+    /// the hand's goal (an industrial gripper pointing down).
+    pub upright: Option<Upright>,
+}
+
+/// A point held a fixed height above the hand's goal (a wrist above the tool tip): the second
+/// attractor that sets the approach direction. It shapes and is not judged (see
+/// [`Attractor::judged`]); its stiffness, small beside the hand's 1, makes the hand's goal win
+/// where a learnt body's wrist–tip distance is a little off.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Upright {
+    pub point: String,
+    pub height_mm: f64,
+    pub stiffness: f64,
+}
+
+impl Upright {
+    /// The attractors that bring `hand` to `goal` upright: the hand's, then this point's.
+    pub fn attractors(
+        up: Option<&Upright>,
+        body: &PmpNetwork,
+        hand: &str,
+        goal: P3,
+    ) -> Result<Vec<Attractor>> {
+        let mut v = vec![Attractor::new(body, hand, goal, Stiffness::Isotropic(1.0))?];
+        if let Some(u) = up {
+            v.push(
+                Attractor::new(
+                    body,
+                    &u.point,
+                    [goal[0], goal[1], goal[2] + u.height_mm],
+                    Stiffness::Isotropic(u.stiffness),
+                )?
+                .shaping(),
+            );
+        }
+        Ok(v)
+    }
 }
 
 struct Scratch<'a> {
@@ -136,16 +177,24 @@ struct Scratch<'a> {
 }
 
 impl AlignRig<'_> {
-    fn check(&self) -> Result<Vec<usize>> {
-        if self.body.points.len() != 1 || self.hand.n_points() != 1 {
+    /// The body's joint for each of the hand chain's, and the body's index of the hand's point.
+    fn check(&self) -> Result<(Vec<usize>, usize)> {
+        if self.hand.n_points() != 1 {
             return Err(Error::Invalid(
-                "alignment: the body and the hand chain must each have one point (the palm)".into(),
+                "alignment: the hand chain must have one point (the palm or tool centre)".into(),
             ));
         }
-        self.hand
+        let name = self.hand.point_names().next().unwrap_or_default();
+        let point = self.body.point_index(name)?;
+        if let Some(u) = &self.upright {
+            self.body.point_index(&u.point)?;
+        }
+        let index = self
+            .hand
             .joint_names()
             .map(|j| self.body.joint_index(j))
-            .collect()
+            .collect::<Result<_>>()?;
+        Ok((index, point))
     }
 
     /// The fuse's true position at posture `q` (mm).
@@ -187,7 +236,7 @@ impl AlignRig<'_> {
         noise_mm: f64,
         params: &AlignParams,
     ) -> Result<AlignOutcome> {
-        let index = self.check()?;
+        let (index, hand_point) = self.check()?;
         self.body.check_posture(q0)?;
         let mut s = Scratch {
             relax: Relaxation::new(self.body),
@@ -201,15 +250,17 @@ impl AlignRig<'_> {
         let ap = params.approach_mm;
         let want = [hole[0] + ap[0], hole[1] + ap[1], hole[2] + ap[2]];
         let mut q = q0.to_vec();
+        let mut postures = vec![q.clone()];
         let mut loops = Vec::new();
         let (mut hole_sum, mut n_hole) = ([0.0; 3], 0usize);
         let (mut off_sum, mut n_off) = ([0.0; 3], 0usize);
         let mut pool_origin: Option<P3> = None;
         let mut converged = false;
-        let point = self.body.points[0].clone();
+        let point = self.body.points[hand_point].clone();
         for _ in 0..params.max_loops {
             self.body.positions(&mut s.ws, &q)?;
-            let hand = [s.ws.x[0], s.ws.x[1], s.ws.x[2]];
+            let x = &s.ws.x[3 * hand_point..3 * hand_point + 3];
+            let hand = [x[0], x[1], x[2]];
             let true_fuse = self.true_fuse(&mut s, &q)?;
             let seen_fuse = eye.see(true_fuse);
             let seen_hole = eye.see(hole);
@@ -262,17 +313,13 @@ impl AlignRig<'_> {
             // Move the hand by the seen difference, relaxing the schema from where it is.
             let goal = [hand[0] + d[0], hand[1] + d[1], hand[2] + d[2]];
             let fields = Fields {
-                attractors: vec![Attractor::new(
-                    self.body,
-                    &point,
-                    goal,
-                    Stiffness::Isotropic(1.0),
-                )?],
+                attractors: Upright::attractors(self.upright.as_ref(), self.body, &point, goal)?,
                 joint: JointField::default(),
             };
             // Out of reach, the body goes as far as it can; the next look tells how far that is.
             s.relax.relax(&fields, &q, &params.relax, None)?;
             q.copy_from_slice(s.relax.posture());
+            postures.push(q.clone());
         }
         let true_fuse = self.true_fuse(&mut s, &q)?;
         Ok(AlignOutcome {
@@ -280,6 +327,7 @@ impl AlignRig<'_> {
             true_error_mm: dist(true_fuse, want),
             loops,
             q,
+            postures,
         })
     }
 }

@@ -164,6 +164,26 @@ pub struct AssemblyOutcome {
     /// Why the trial stopped early, if it did.
     pub failure: Option<String>,
     pub steps: Vec<Step>,
+    /// The two arms of an industrial cell: their schedule and closest approach.
+    pub arms: Option<super::arm_pair::ArmsOutcome>,
+}
+
+impl AssemblyOutcome {
+    /// Nothing done yet.
+    pub fn empty() -> AssemblyOutcome {
+        AssemblyOutcome {
+            pick: false,
+            pushed: false,
+            push_mm: 0.0,
+            insertion: false,
+            grasp_error_mm: f64::NAN,
+            insertion_error_mm: f64::NAN,
+            align_loops: 0,
+            failure: None,
+            steps: Vec::new(),
+            arms: None,
+        }
+    }
 }
 
 /// Relaxes `twin.body` from `q` to `goal` for `point` along `path` (imagined), returning the
@@ -277,19 +297,9 @@ pub fn random_layout(scene: &Scene, seed: u64) -> Result<Scene> {
 /// Runs the assembly once on `scene`, with perception seeded by `seed`.
 pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<AssemblyOutcome> {
     scene.validate()?;
-    let mut eye = Eye::new(&scene.perception, [-300.0, 0.0, 0.0], seed)?;
+    let mut eye = Eye::new(&scene.perception, scene.view_center(), seed)?;
     let noise = scene.perception.noise_mm;
-    let mut out = AssemblyOutcome {
-        pick: false,
-        pushed: false,
-        push_mm: 0.0,
-        insertion: false,
-        grasp_error_mm: f64::NAN,
-        insertion_error_mm: f64::NAN,
-        align_loops: 0,
-        failure: None,
-        steps: Vec::new(),
-    };
+    let mut out = AssemblyOutcome::empty();
     let fail = |mut o: AssemblyOutcome, why: &str| {
         o.failure = Some(why.to_string());
         Ok(o)
@@ -341,6 +351,7 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
         body: &right.body,
         hand: &cell.right_hand,
         grasp_mm: [0.0; 3],
+        upright: None,
     };
     let a = pick.align(
         &q,
@@ -492,10 +503,13 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     for o in &scene.obstacle {
         let c = o.center();
         let seen = eye.see(c);
-        obstacles.push(shift(o, [seen[0] - c[0], seen[1] - c[1], seen[2] - c[2]]));
+        obstacles.push(shift_shape(
+            o,
+            [seen[0] - c[0], seen[1] - c[1], seen[2] - c[2]],
+        ));
     }
     let h = scene.hole();
-    obstacles.push(shift(
+    obstacles.push(shift_shape(
         &scene.box_shape(),
         [
             seen_hole[0] - h[0],
@@ -505,7 +519,7 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     ));
     let raised: Vec<Shape> = obstacles
         .iter()
-        .map(|o| shift(o, [0.0, 0.0, hang]))
+        .map(|o| shift_shape(o, [0.0, 0.0, hang]))
         .collect();
     let mut ws = right.body.workspace();
     right.body.positions(&mut ws, &q)?;
@@ -562,6 +576,7 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
         body: &right.body,
         hand: &cell.right_hand,
         grasp_mm,
+        upright: None,
     };
     let a = rig.align(
         &q,
@@ -636,7 +651,7 @@ fn push_points(scene: &Scene, seen_hole: P3, shift: f64, p: &AssemblyParams) -> 
 }
 
 /// The shape moved by `d` (mm).
-fn shift(s: &Shape, d: P3) -> Shape {
+pub(crate) fn shift_shape(s: &Shape, d: P3) -> Shape {
     let m = |p: P3| [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
     match s.clone() {
         Shape::Box { center_mm, size_mm } => Shape::Box {
@@ -687,7 +702,7 @@ pub fn imagine_plan(
     p: &AssemblyParams,
 ) -> Result<ImaginedPlan> {
     scene.validate()?;
-    let mut eye = Eye::new(&scene.perception, [-300.0, 0.0, 0.0], seed)?;
+    let mut eye = Eye::new(&scene.perception, scene.view_center(), seed)?;
     let up = |x: P3, h: f64| [x[0], x[1], x[2] + h];
     let right = &cell.right;
     let q = preset::icub_start(&right.body);
@@ -752,7 +767,7 @@ pub fn imagine_plan(
     };
     let hole = [seen_hole[0], seen_hole[1] + push, seen_hole[2]];
     let h = scene.hole();
-    let boxed = shift(
+    let boxed = shift_shape(
         &scene.box_shape(),
         [
             hole[0] - h[0],
@@ -763,7 +778,7 @@ pub fn imagine_plan(
     let mut obstacles: Vec<Shape> = scene
         .obstacle
         .iter()
-        .map(|o| shift(o, [0.0, 0.0, p.grasp_height_mm]))
+        .map(|o| shift_shape(o, [0.0, 0.0, p.grasp_height_mm]))
         .collect();
     obstacles.push(boxed);
     let avoid_p = AvoidParams {
@@ -776,4 +791,74 @@ pub fn imagine_plan(
         avoid::plan(lift, over(hole), &obstacles, &avoid_p)?.map(|pl| pl.path.legs[0].bump_mm);
     plan.feasible = plan.pick_reachable && plan.push_reachable && plan.bump_mm.is_some();
     Ok(plan)
+}
+
+/// The cell a scene describes, ready to run: the iCub (right hand inserts, left pushes) or two
+/// industrial arms (one inserts, one pushes).
+pub enum Workcell {
+    Icub(Box<Cell>),
+    Pair(Box<super::arm_pair::PairCell>),
+}
+
+impl Workcell {
+    /// The cell of `scene` with `schema` (default: the shipped one for its robot: the iCub's
+    /// right arm + torso, or the TX90L links schema).
+    pub fn for_scene(scene: &Scene, schema: Option<&crate::schema::Schema>) -> Result<Workcell> {
+        scene.validate()?;
+        let model = crate::kinematics::builtin::load(&scene.robot)?;
+        let shipped_name = match scene.robot.as_str() {
+            "icub" => "icub-right_arm_torso",
+            _ => "staubli-tx90l-links",
+        };
+        let own;
+        let schema = match schema {
+            Some(s) => s,
+            None => {
+                own = crate::schema::shipped::load(shipped_name)?;
+                &own
+            }
+        };
+        if schema.meta.robot != scene.robot {
+            return Err(Error::Invalid(format!(
+                "scene '{}' is for robot '{}' but the schema was learnt on '{}'",
+                scene.name, scene.robot, schema.meta.robot
+            )));
+        }
+        Ok(match scene.pusher {
+            None => Workcell::Icub(Box::new(Cell::icub(
+                &model,
+                &Knowledge::Schema(Box::new(schema.clone())),
+            )?)),
+            Some(_) => Workcell::Pair(Box::new(super::arm_pair::PairCell::staubli(
+                &model, schema, scene,
+            )?)),
+        })
+    }
+
+    /// The assembly's defaults for this cell.
+    pub fn params(&self) -> AssemblyParams {
+        match self {
+            Workcell::Icub(_) => AssemblyParams::default(),
+            Workcell::Pair(_) => super::arm_pair::params(),
+        }
+    }
+
+    pub fn run(&self, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<AssemblyOutcome> {
+        match self {
+            Workcell::Icub(c) => run(c, scene, seed, p),
+            Workcell::Pair(c) => super::arm_pair::run(c, scene, seed, p),
+        }
+    }
+
+    pub fn imagine_plan(
+        &self,
+        scene: &Scene,
+        seed: u64,
+        p: &AssemblyParams,
+    ) -> Result<ImaginedPlan> {
+        match self {
+            Workcell::Icub(c) => imagine_plan(c, scene, seed, p),
+            Workcell::Pair(c) => super::arm_pair::imagine_plan(c, scene, seed, p),
+        }
+    }
 }

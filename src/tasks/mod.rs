@@ -7,9 +7,11 @@
 //! - [`avoid`]: bump paths chosen from the obstacles, and their execution (Fig. 10);
 //! - [`scene`]: scenes in TOML (table, fuse, fuse box, obstacles, perception, layouts);
 //! - [`assembly`]: the fuse-box assembly as a planned, imagined, executed sequence;
+//! - [`arm_pair`]: the assembly in a two-arm industrial cell (one inserts, one pushes);
 //! - [`two_robots`]: two arms' anticipated links checked over time, re-planned by waiting.
 
 pub mod align;
+pub mod arm_pair;
 pub mod assembly;
 pub mod avoid;
 pub mod geometry;

@@ -1,6 +1,9 @@
 //! Scenes users write (TOML, `bodyschema-scene/1`): the table, a fuse, a fuse box with its hole,
 //! obstacles, the robot, the perception settings and the ranges random layouts are drawn from.
-//! Lengths in mm, in the robot's root frame.
+//! Two cells: the iCub alone (`robot = "icub"`: the right hand inserts, the left pushes; lengths
+//! in mm in the iCub's root frame), and two industrial arms (`robot = "staubli-tx90l"` with a
+//! `[pusher]`: one arm inserts, the other pushes; lengths in mm in the inserting arm's base
+//! frame).
 
 use std::path::Path;
 
@@ -11,6 +14,9 @@ use super::perception::PerceptionParams;
 use crate::error::{Error, Result};
 
 pub const FORMAT: &str = "bodyschema-scene/1";
+
+/// The built-in scenes.
+pub const BUILTIN: [&str; 2] = ["icub-fuse-box", "staubli-fuse-box"];
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -49,13 +55,31 @@ fn default_separation() -> f64 {
     100.0
 }
 
+/// The second arm of an industrial cell, the one that pushes: where its base stands in the
+/// inserting arm's base frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pusher {
+    /// Its base's origin (mm).
+    pub base_mm: P3,
+    /// Its base's turn about the vertical (deg).
+    pub yaw_deg: f64,
+}
+
+/// The robots a cell can be built from.
+pub const CELL_ROBOTS: [&str; 2] = ["icub", "staubli-tx90l"];
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
     pub format: String,
     pub name: String,
-    /// The robot (built in); the iCub cell uses both arms and the torso.
+    /// The robot (built in): "icub" (both arms and the torso) or "staubli-tx90l" (two arms,
+    /// with `[pusher]`).
     pub robot: String,
+    /// The pushing arm of a two-arm industrial cell; absent for the iCub.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pusher: Option<Pusher>,
     /// Height of the table top (mm).
     pub table_z_mm: f64,
     pub fuse: Fuse,
@@ -76,6 +100,7 @@ impl Scene {
             format: FORMAT.into(),
             name: "icub-fuse-box".into(),
             robot: "icub".into(),
+            pusher: None,
             table_z_mm: -60.0,
             fuse: Fuse {
                 position_mm: [-330.0, 110.0],
@@ -99,12 +124,58 @@ impl Scene {
         }
     }
 
+    /// The paper's second cell: two Staubli TX90L arms on one bench, 1.6 m apart and facing
+    /// each other. The fuse lies on the inserting arm's side; the fuse box may lie out of its
+    /// reach toward the other arm, which then pushes it closer.
+    pub fn staubli_cell() -> Scene {
+        Scene {
+            format: FORMAT.into(),
+            name: "staubli-fuse-box".into(),
+            robot: "staubli-tx90l".into(),
+            pusher: Some(Pusher {
+                base_mm: [1800.0, 0.0, 0.0],
+                yaw_deg: 180.0,
+            }),
+            table_z_mm: 0.0,
+            fuse: Fuse {
+                position_mm: [700.0, -200.0],
+                diameter_mm: 15.0,
+                height_mm: 30.0,
+            },
+            fuse_box: FuseBox {
+                position_mm: [1250.0, 150.0],
+                size_mm: [60.0, 60.0, 25.0],
+                hole_diameter_mm: 25.0,
+            },
+            obstacle: Vec::new(),
+            perception: PerceptionParams::default(),
+            layouts: Some(Layouts {
+                fuse_x_mm: [500.0, 900.0],
+                fuse_y_mm: [-300.0, 300.0],
+                box_x_mm: [900.0, 1400.0],
+                box_y_mm: [-300.0, 300.0],
+                min_separation_mm: 150.0,
+            }),
+        }
+    }
+
+    /// Where the eye's bias is its nominal size: in front of the iCub, or midway between the
+    /// two arms of an industrial cell, on the table (mm).
+    pub fn view_center(&self) -> P3 {
+        match &self.pusher {
+            Some(p) => [0.5 * p.base_mm[0], 0.5 * p.base_mm[1], self.table_z_mm],
+            None => [-300.0, 0.0, 0.0],
+        }
+    }
+
     /// A built-in scene by name.
     pub fn builtin(name: &str) -> Result<Scene> {
         match name {
             "icub-fuse-box" => Ok(Scene::icub_cell()),
+            "staubli-fuse-box" => Ok(Scene::staubli_cell()),
             _ => Err(Error::Invalid(format!(
-                "no built-in scene '{name}' (built in: icub-fuse-box)"
+                "no built-in scene '{name}' (built in: {})",
+                BUILTIN.join(", ")
             ))),
         }
     }
@@ -131,11 +202,41 @@ impl Scene {
                 self.format
             )));
         }
-        if self.robot != "icub" {
-            return Err(Error::Invalid(format!(
-                "robot '{}': scenes run on the iCub cell for now (robot = \"icub\")",
-                self.robot
-            )));
+        match (self.robot.as_str(), &self.pusher) {
+            ("icub", None) => {}
+            ("icub", Some(_)) => {
+                return Err(Error::Invalid(
+                    "pusher: the iCub pushes with its own left arm; [pusher] is for two-arm cells"
+                        .into(),
+                ));
+            }
+            ("staubli-tx90l", Some(p)) => {
+                if !(p.base_mm.iter().all(|v| v.is_finite()) && p.yaw_deg.is_finite()) {
+                    return Err(Error::Invalid(
+                        "pusher.base_mm and pusher.yaw_deg must be finite".into(),
+                    ));
+                }
+                let d = (p.base_mm[0].powi(2) + p.base_mm[1].powi(2)).sqrt();
+                if d < 500.0 {
+                    return Err(Error::Invalid(format!(
+                        "pusher.base_mm = {:?}: the two bases stand {d:.0} mm apart; their columns \
+                         need at least 500 mm",
+                        p.base_mm
+                    )));
+                }
+            }
+            ("staubli-tx90l", None) => {
+                return Err(Error::Invalid(
+                    "robot 'staubli-tx90l': a two-arm cell needs [pusher] (base_mm, yaw_deg)"
+                        .into(),
+                ));
+            }
+            (r, _) => {
+                return Err(Error::Invalid(format!(
+                    "robot '{r}': cells are built from {}",
+                    CELL_ROBOTS.join(" or ")
+                )));
+            }
         }
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
