@@ -21,6 +21,17 @@ fn err(text: &str) -> String {
 fn two_arm_scenes_are_checked() {
     let good = Scene::staubli_cell().to_toml();
     assert_eq!(Scene::parse(&good).unwrap(), Scene::staubli_cell());
+    // The commented example is the built-in cell with an obstacle.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples/scenes/staubli-fuse-box.toml");
+    let mut example = Scene::load(&path).unwrap();
+    assert_eq!(example.obstacle.len(), 1);
+    example.obstacle.clear();
+    example.name = "staubli-fuse-box".into();
+    assert_eq!(example, Scene::staubli_cell());
+    let text = std::fs::read_to_string(&path).unwrap();
+    let bad = text.replace("yaw_deg = 180.0", "yaw = 180.0");
+    assert!(err(&bad).contains("yaw"), "{}", err(&bad));
     // No pusher for a two-arm robot, a pusher for the iCub, bases too close, a robot we have
     // no cell for.
     let with = |f: &dyn Fn(&mut Scene)| {

@@ -36,8 +36,12 @@ pub struct AlignParams {
     /// The loop stops this much inside the tolerance (mm): room for what the looks cannot
     /// average away (the bias gradient over the approach offset, the last motion's error).
     pub margin_mm: f64,
-    /// A hand motion longer than this (mm) starts a new pool of fuse looks.
+    /// A hand motion longer than this, or than 3√2 noise deviations if more (mm; a move driven
+    /// by noisy looks jumps that far), starts a new pool of fuse looks.
     pub pool_reset_mm: f64,
+    /// With pooling, the loop also keeps correcting a pooled error larger than its uncertainty,
+    /// down to this (mm): with little noise it does not stop just inside the tolerance.
+    pub correct_below_mm: f64,
     pub max_loops: usize,
     /// Where the fuse should be relative to the hole (mm): above it, ready to insert.
     pub approach_mm: P3,
@@ -52,6 +56,7 @@ impl Default for AlignParams {
             confidence: 0.99,
             margin_mm: 1.0,
             pool_reset_mm: 10.0,
+            correct_below_mm: 1.0,
             max_loops: 30,
             approach_mm: [0.0, 0.0, 30.0],
             relax: RelaxParams::default(),
@@ -247,6 +252,9 @@ impl AlignRig<'_> {
             index,
         };
         let radius = chi3_quantile(params.confidence);
+        let reset_mm = params
+            .pool_reset_mm
+            .max(3.0 * std::f64::consts::SQRT_2 * noise_mm);
         let ap = params.approach_mm;
         let want = [hole[0] + ap[0], hole[1] + ap[1], hole[2] + ap[2]];
         let mut q = q0.to_vec();
@@ -265,7 +273,7 @@ impl AlignRig<'_> {
             let seen_fuse = eye.see(true_fuse);
             let seen_hole = eye.see(hole);
             // Pool the looks while the hand stays near where the pool began.
-            if !params.pool || pool_origin.is_none_or(|o| dist(o, hand) > params.pool_reset_mm) {
+            if !params.pool || pool_origin.is_none_or(|o| dist(o, hand) > reset_mm) {
                 off_sum = [0.0; 3];
                 n_off = 0;
                 pool_origin = Some(hand);
@@ -306,7 +314,8 @@ impl AlignRig<'_> {
                 uncertainty_mm: uncertainty,
                 true_distance_mm: dist(true_fuse, want),
             });
-            if pooled + uncertainty < params.tolerance_mm - params.margin_mm {
+            let settled = !params.pool || pooled <= uncertainty || pooled < params.correct_below_mm;
+            if pooled + uncertainty < params.tolerance_mm - params.margin_mm && settled {
                 converged = true;
                 break;
             }
