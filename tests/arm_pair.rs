@@ -118,3 +118,26 @@ fn pick_and_push_that_would_collide_are_run_one_after_the_other() {
     );
     assert!(o.pick && o.pushed && o.insertion, "{o:?}");
 }
+
+#[test]
+fn crowded_layouts_never_bring_the_arms_together() {
+    // The fuse near the far box: pick and push are scheduled, a second push waits for the
+    // inserter to lift clear, and the true arms never touch.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples/scenes/staubli-crowded.toml");
+    let scene = Scene::load(&path).unwrap();
+    let c = cell(&scene);
+    let p = arm_pair::params();
+    let mut ok = 0;
+    for i in 0..12 {
+        let s = assembly::random_layout(&scene, 500 + i).unwrap();
+        let o = arm_pair::run(&c, &s, i, &p).unwrap();
+        let a = o.arms.clone().unwrap();
+        assert!(!a.collided(), "{a:?}");
+        if a.schedule == "together" {
+            assert!(a.predicted_together_mm >= a.safety_mm, "{a:?}");
+        }
+        ok += usize::from(o.pick && o.insertion);
+    }
+    assert!(ok >= 10, "{ok} of 12");
+}

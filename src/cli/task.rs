@@ -162,7 +162,9 @@ fn imagine(a: &Args, scene: &Scene, cell: &Workcell) -> anyhow::Result<()> {
                     Some(v) => format!("{v:.0} mm"),
                     None => "none brings the box into reach".to_string(),
                 },
-                if plan.push_reachable {
+                if plan.push_mm == Some(0.0) {
+                    "nothing to push"
+                } else if plan.push_reachable {
                     "the other arm can push"
                 } else {
                     "the other arm cannot push"

@@ -40,6 +40,8 @@ pub const REST_DEG: [f64; 6] = [0.0, -30.0, 130.0, 0.0, 80.0, 0.0];
 pub const UPRIGHT_TILT_DEG: f64 = 10.0;
 /// Each relaxation of the cell lasts this long (s); timelines are sampled at [`DT_S`].
 const MOVE_S: f64 = 1.0;
+/// How high the inserter lifts the fuse out of the pusher's way (mm).
+const CLEAR_LIFT_MM: f64 = 200.0;
 const DT_S: f64 = 0.02;
 
 /// The assembly's defaults for this cell: the TCP holds the fuse at its centre, a 30 mm
@@ -549,6 +551,14 @@ pub fn run(
         if a >= cell.safety_mm {
             ("inserter first", 0.0, m_pick.end_s())
         } else {
+            let later = pick_imagined.motion(m_push.end_s(), &ins.start);
+            let (b, _) = two_robots::closest_approach(ins, &later, pus, &m_push, true, DT_S)?;
+            if b < cell.safety_mm {
+                return fail(
+                    out,
+                    "imagination: no schedule of pick and push keeps the arms apart",
+                );
+            }
             ("pusher first", m_push.end_s(), 0.0)
         }
     };
@@ -652,6 +662,7 @@ pub fn run(
 
     // 3. Look again; push again while the hole is still out of reach (the inserter holds).
     let mut pushes = usize::from(push > 0.0);
+    let mut lifted = false;
     seen_hole = eye.see(scene.hole());
     loop {
         match push_for(&scene, seen_hole, &q)? {
@@ -675,6 +686,56 @@ pub fn run(
         for m in planned {
             line.push(m.path, MOVE_S);
         }
+        let held = |q: &[f64]| Motion {
+            delay_s: 0.0,
+            tau_s: DT_S,
+            q: vec![q.to_vec()],
+        };
+        let planned_push = line.motion(0.0, &pus.start);
+        let mut clear =
+            two_robots::closest_approach(ins, &held(&q), pus, &planned_push, true, DT_S)?.0;
+        if clear < cell.safety_mm && !lifted {
+            // Re-route: the inserter lifts the fuse out of the pusher's way first.
+            let mut ws = ins.twin.body.workspace();
+            ins.twin.body.positions(&mut ws, &q)?;
+            let t = ins.twin.body.point_index("tcp")?;
+            let goal = up(
+                [ws.x[3 * t], ws.x[3 * t + 1], ws.x[3 * t + 2]],
+                CLEAR_LIFT_MM,
+            );
+            let Some(m) = cell.reach(ins, &q, goal, None, 30)? else {
+                out.arms = Some(arms);
+                return fail(
+                    out,
+                    "imagination: push again: the inserter cannot lift clear",
+                );
+            };
+            let (mi, still) = (
+                Timeline {
+                    segments: vec![(m.path.clone(), MOVE_S)],
+                }
+                .motion(0.0, &ins.start),
+                held(&qp),
+            );
+            predicted =
+                predicted.min(two_robots::closest_approach(ins, &mi, pus, &still, true, DT_S)?.0);
+            executed =
+                executed.min(two_robots::closest_approach(ins, &mi, pus, &still, false, DT_S)?.0);
+            q = m.q.clone();
+            out.steps.push(Step {
+                name: "lift the fuse out of the pusher's way".into(),
+                palm_path: m.true_tcp,
+            });
+            lifted = true;
+            clear = two_robots::closest_approach(ins, &held(&q), pus, &planned_push, true, DT_S)?.0;
+        }
+        if clear < cell.safety_mm {
+            out.arms = Some(arms);
+            return fail(
+                out,
+                "imagination: push again: the arms would come within the safety margin",
+            );
+        }
         let Some(moves) = execute_push(cell, &scene, &mut eye, &qp, seen_hole, push, p)? else {
             out.arms = Some(arms);
             return fail(
@@ -687,14 +748,10 @@ pub fn run(
             done.push(m.path.clone(), MOVE_S);
         }
         qp = moves.last().map_or(qp, |m| m.q.clone());
-        let held = Motion {
-            delay_s: 0.0,
-            tau_s: DT_S,
-            q: vec![q.clone()],
-        };
-        let (m, e) = (line.motion(0.0, &pus.start), done.motion(0.0, &pus.start));
-        predicted = predicted.min(two_robots::closest_approach(ins, &held, pus, &m, true, DT_S)?.0);
-        executed = executed.min(two_robots::closest_approach(ins, &held, pus, &e, false, DT_S)?.0);
+        let e = done.motion(0.0, &pus.start);
+        predicted = predicted.min(clear);
+        executed =
+            executed.min(two_robots::closest_approach(ins, &held(&q), pus, &e, false, DT_S)?.0);
         push_box(&mut scene, cell, seen_hole, &moves, p, &mut out);
         seen_hole = eye.see(scene.hole());
     }
@@ -748,6 +805,23 @@ pub fn run(
         out.arms = Some(arms);
         return fail(out, "imagination: the hole is out of the inserter's reach");
     };
+    // The carry is checked against the waiting pusher before it runs.
+    let carry = Timeline {
+        segments: vec![(m.path.clone(), 2.0 * MOVE_S)],
+    }
+    .motion(0.0, &ins.start);
+    let waiting = Motion {
+        delay_s: 0.0,
+        tau_s: DT_S,
+        q: vec![qp.clone()],
+    };
+    if two_robots::closest_approach(ins, &carry, pus, &waiting, true, DT_S)?.0 < cell.safety_mm {
+        out.arms = Some(arms);
+        return fail(
+            out,
+            "imagination: the carry would come within the safety margin of the pusher",
+        );
+    }
     q = m.q.clone();
     phase2.push(m.path.clone(), 2.0 * MOVE_S);
     phase2_imagined.push(m.path, 2.0 * MOVE_S);
