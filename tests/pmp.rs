@@ -441,3 +441,56 @@ fn bad_goals_and_postures_are_errors_naming_the_value() {
     };
     assert!(bad.validate().unwrap_err().to_string().contains("steps"));
 }
+
+#[test]
+fn imagined_restarts_keep_frozen_joints_where_the_start_holds_them() {
+    // The arm alone (torso frozen) toward a far, low target it cannot reach: every restart
+    // posture draws the torso at random, but the torso may not move, so it stays at the start.
+    let net = right_arm(&Knowledge::Exact, false);
+    let q0 = preset::icub_start(&net);
+    let fields = goal(&net, "r_palm", [-420.0, 24.0, -30.0]);
+    let restarts = net.random_postures(10, 3);
+    let mut r = Relaxation::new(&net);
+    let mut best = Vec::new();
+    let (s, used, _) = r
+        .relax_with_restarts(&fields, &q0, &RelaxParams::default(), &restarts, &mut best)
+        .unwrap();
+    assert!(used > 0, "the start alone should not reach it");
+    assert!(s.verdict != Verdict::Reached, "{s:?}");
+    for (k, a) in net.admittance.iter().enumerate() {
+        if *a == 0.0 {
+            assert_eq!(
+                r.posture()[k],
+                q0[k],
+                "frozen joint {} moved",
+                net.joints[k]
+            );
+        }
+    }
+    // With the torso recruited the same target is reached.
+    let net = right_arm(&Knowledge::Exact, true);
+    let fields = goal(&net, "r_palm", [-420.0, 24.0, -30.0]);
+    let mut r = Relaxation::new(&net);
+    let (s, _, _) = r
+        .relax_with_restarts(&fields, &q0, &RelaxParams::default(), &restarts, &mut best)
+        .unwrap();
+    assert_eq!(s.verdict, Verdict::Reached);
+    // A restart of the wrong length is refused, by name.
+    let frozen = right_arm(&Knowledge::Exact, false);
+    let fields = goal(&frozen, "r_palm", [-420.0, 24.0, -30.0]);
+    let mut r = Relaxation::new(&frozen);
+    let e = r
+        .relax_with_restarts(
+            &fields,
+            &q0,
+            &RelaxParams::default(),
+            &[vec![0.0; 3]],
+            &mut best,
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("restart 0") && e.contains("3 joint values"),
+        "{e}"
+    );
+}

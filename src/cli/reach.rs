@@ -6,12 +6,11 @@ use anyhow::{Context, bail};
 use bodyschema::pmp::batch::{BatchParams, Goal, ReachResult, reach_all};
 use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
 use bodyschema::pmp::task::Task;
-use bodyschema::pmp::tool::{RigidTool, grip_map, tool_map};
+use bodyschema::pmp::tool::RigidTool;
 use bodyschema::pmp::*;
 use bodyschema::report::Csv;
 use bodyschema::report::reach_tables;
 use bodyschema::schema::Schema;
-use bodyschema::schema::train::TrainParams;
 
 use super::robot::RobotArgs;
 
@@ -67,6 +66,11 @@ pub struct Args {
     /// --tool-schema gives it.
     #[arg(long, value_name = "stick|rod[:MM]")]
     pub tool: Option<String>,
+    /// iCub: imagine first and choose the means — the right arm, the left arm, each with the
+    /// torso recruited, then a stick of this length past the right palm (mm; 0: no stick) — and
+    /// say which reaches --target, and where the chosen one truly ends. Nothing else runs.
+    #[arg(long, value_name = "STICK_MM", num_args = 0..=1, default_missing_value = "200")]
+    pub plan: Option<f64>,
     /// A learnt tool map (safetensors) to use with --tool.
     #[arg(long, value_name = "FILE", requires = "tool")]
     pub tool_schema: Option<PathBuf>,
@@ -359,6 +363,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(f) = a.task.clone() {
         return run_task(&a, &f);
     }
+    if let Some(stick) = a.plan {
+        return plan(&a, stick);
+    }
     let mut s = setup(&a)?;
     let mut goals = if let Some(f) = &a.targets {
         read_targets(f, &s.points)?
@@ -528,23 +535,11 @@ fn attach_tool(
             );
         }
     }
-    let mut ws = s.twin.truth.workspace();
-    s.twin.truth.positions(&mut ws, &s.q0)?;
-    let idx = |p: &str| s.twin.body.point_index(p);
-    let (i0, i1) = (idx(tool.held_at()[0])?, idx(tool.held_at()[1])?);
-    let grip: [f64; 3] = std::array::from_fn(|k| ws.x[3 * i0 + k] - ws.x[3 * i1 + k]);
     let schema = match &a.tool_schema {
         Some(f) => Schema::load(f)?,
         None => {
-            let grip_len = grip.iter().map(|v| v * v).sum::<f64>().sqrt();
             let t = std::time::Instant::now();
-            let data = tool.babble(&s.twin.truth, 4000, 1, 0.0, grip_len)?;
-            let params = TrainParams {
-                lm_epochs: 60,
-                max_fail: 20,
-                ..Default::default()
-            };
-            let schema = tool.learn(&data, 16, &params, &mut |_: &_, _: &_| Ok(true))?;
+            let schema = bodyschema::pmp::tool::learn_on(tool, &s.twin.truth, &s.q0, 1)?;
             let rmse = schema.meta.training["history"]
                 .as_array()
                 .and_then(|h| h.last())
@@ -561,23 +556,8 @@ fn attach_tool(
             schema
         }
     };
-    let rebuild = |net: &PmpNetwork| -> anyhow::Result<PmpNetwork> {
-        let mut b = net.rebuild(|e| Ok(e.map.clone()))?.tool(
-            tool.name(),
-            tool_map(&schema)?,
-            &tool.held_at(),
-        );
-        if matches!(tool, RigidTool::Stick { .. }) {
-            b = b.tool("grip", grip_map("r_palm", "l_palm"), &["r_palm", "l_palm"]);
-        }
-        Ok(b.build()?)
-    };
-    s.twin.body = rebuild(&s.twin.body)?;
-    s.twin.truth = rebuild(&s.twin.truth)?;
-    Ok((
-        tool,
-        matches!(tool, RigidTool::Stick { .. }).then_some(grip),
-    ))
+    let grip = bodyschema::pmp::tool::attach(&mut s.twin, tool, &schema, &s.q0)?;
+    Ok((tool, grip))
 }
 
 fn results_csv(
@@ -722,5 +702,64 @@ pub fn write_trajectory(path: &Path, net: &PmpNetwork, traj: &Trajectory) -> any
         ),
     };
     bodyschema::io::write_atomic(path, text.as_bytes())?;
+    Ok(())
+}
+
+/// `reach --plan`: which means reaches the target, imagined.
+fn plan(a: &Args, stick_mm: f64) -> anyhow::Result<()> {
+    use bodyschema::tasks::planner::ReachPlanner;
+    let super::robot::Body {
+        model,
+        is_icub,
+        knowledge,
+        ..
+    } = super::robot::body(&a.robot, a.schema.as_deref(), a.exact)?;
+    if !is_icub {
+        bail!("--plan chooses among the iCub's arms, torso and a stick; this robot has one chain");
+    }
+    if !(stick_mm.is_finite() && stick_mm >= 0.0) {
+        bail!("--plan {stick_mm}: the stick length must be 0 (no stick) or a length in mm");
+    }
+    if a.target.is_empty() {
+        bail!("--plan needs --target x,y,z (mm)");
+    }
+    let goal = parse_target(&a.target, "--target")?;
+    let planner = ReachPlanner::icub(&model, &knowledge, (stick_mm > 0.0).then_some(stick_mm), 1)?;
+    let p = planner.plan(goal)?;
+    for (i, m) in p.tried.iter().enumerate() {
+        println!(
+            "{:<40} {:>12}  residual {:>9.3} mm  {}{}",
+            m.means.describe(),
+            if m.verdict == Verdict::Reached {
+                "reached"
+            } else {
+                "out of reach"
+            },
+            m.residual_mm,
+            if m.within_schema {
+                "inside the learnt volume"
+            } else {
+                "outside the learnt volume"
+            },
+            if p.chosen == Some(i) {
+                "  <= chosen"
+            } else {
+                ""
+            }
+        );
+    }
+    match planner.executed(&p, goal)? {
+        Some((x, e)) => println!(
+            "chosen: {}; on the true body it ends at ({:.2}, {:.2}, {:.2}) mm, {e:.3} mm from the target",
+            p.tried[p.chosen.unwrap_or(0)].means.describe(),
+            x[0],
+            x[1],
+            x[2]
+        ),
+        None => println!(
+            "no means reaches ({:.1}, {:.1}, {:.1}) mm",
+            goal[0], goal[1], goal[2]
+        ),
+    }
     Ok(())
 }

@@ -91,6 +91,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         100.0 * s.predicted,
         100.0 * s.agreement
     );
+    if s.torso_recruited > 0.0 {
+        println!(
+            "  the left arm recruited the torso for its push in {:.1} %",
+            100.0 * s.torso_recruited
+        );
+    }
     if let Some(arms) = &s.arms {
         println!(
             "  arms: {} collision(s) executed; smallest clearance {:.1} mm executed, {:.1} mm \

@@ -232,6 +232,8 @@ pub struct Relaxation<'n> {
     c: DVector<f64>,
     w: DVector<f64>,
     a_max: f64,
+    /// A restart's start: its posture with the frozen joints where `q0` holds them.
+    restart_q: Vec<f64>,
 }
 
 impl<'n> Relaxation<'n> {
@@ -253,6 +255,7 @@ impl<'n> Relaxation<'n> {
             c: DVector::zeros(0),
             w: DVector::zeros(0),
             a_max: net.admittance.iter().cloned().fold(0.0, f64::max),
+            restart_q: vec![0.0; n],
         }
     }
 
@@ -616,6 +619,7 @@ impl<'n> Relaxation<'n> {
 impl Relaxation<'_> {
     /// [`Relaxation::relax`] from `q0`, then, while the goal is not reached, imagined restarts
     /// from the postures in `restarts` (in order); the posture left behind is the best found.
+    /// A frozen joint (admittance 0) keeps `q0`'s value in every restart: it cannot move there.
     /// Returns the best summary, the number of restarts run and the index of the restart whose
     /// posture was kept (`None`: the relaxation from `q0`).
     pub fn relax_with_restarts(
@@ -636,7 +640,25 @@ impl Relaxation<'_> {
                 break;
             }
             used += 1;
-            let s = self.relax(fields, r, params, None)?;
+            if r.len() != q0.len() {
+                return Err(Error::Invalid(format!(
+                    "restart {i} has {} joint values; the network has {}",
+                    r.len(),
+                    q0.len()
+                )));
+            }
+            let mut start = std::mem::take(&mut self.restart_q);
+            start.resize(q0.len(), 0.0);
+            for (k, v) in start.iter_mut().enumerate() {
+                *v = if self.net.admittance[k] == 0.0 {
+                    q0[k]
+                } else {
+                    r[k]
+                };
+            }
+            let s = self.relax(fields, &start, params, None);
+            self.restart_q = start;
+            let s = s?;
             if s.residual_mm < best.residual_mm {
                 best = s;
                 winner = Some(i);

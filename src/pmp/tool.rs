@@ -197,3 +197,67 @@ pub fn grip_map(right: &str, left: &str) -> BodyMap {
         points: vec!["grip".into()],
     })
 }
+
+/// Learns `tool`'s map by practice on `truth` (the real body holding it, at the grip `truth`
+/// gives at posture `q`): 4,000 samples, 16 logistic units, seeded.
+pub fn learn_on(tool: RigidTool, truth: &PmpNetwork, q: &[f64], seed: u64) -> Result<Schema> {
+    let grip = held_vector(tool, truth, q)?;
+    let len = grip.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let data = tool.babble(truth, 4000, seed, 0.0, len)?;
+    let params = TrainParams {
+        lm_epochs: 60,
+        max_fail: 20,
+        ..Default::default()
+    };
+    tool.learn(&data, 16, &params, &mut |_: &_, _: &_| Ok(true))
+}
+
+/// The vector between the tool's two holding points at posture `q` (mm): for the stick, the grip
+/// (right − left palm) to keep while the tip is pulled.
+fn held_vector(tool: RigidTool, net: &PmpNetwork, q: &[f64]) -> Result<[f64; 3]> {
+    let mut ws = net.workspace();
+    net.positions(&mut ws, q)?;
+    let [a, b] = tool.held_at().map(|p| net.point_index(p));
+    let (a, b) = (a?, b?);
+    Ok(std::array::from_fn(|k| ws.x[3 * a + k] - ws.x[3 * b + k]))
+}
+
+/// Makes `tool` (its learnt map `schema`) part of the body and of its exact twin, distal to the
+/// points holding it; a stick also gets its grip (an exact map). Returns, for the stick, the grip
+/// to hold: its value on the true body at posture `q` (mm).
+pub fn attach(
+    twin: &mut super::preset::Twin,
+    tool: RigidTool,
+    schema: &Schema,
+    q: &[f64],
+) -> Result<Option<[f64; 3]>> {
+    for p in tool.held_at() {
+        twin.body.point_index(p).map_err(|_| {
+            Error::Invalid(format!(
+                "the {} is held at '{p}', which the body does not give (points: {})",
+                tool.name(),
+                twin.body.points.join(", ")
+            ))
+        })?;
+    }
+    let stick = matches!(tool, RigidTool::Stick { .. });
+    let grip = if stick {
+        Some(held_vector(tool, &twin.truth, q)?)
+    } else {
+        None
+    };
+    let rebuild = |net: &PmpNetwork| -> Result<PmpNetwork> {
+        let mut b = net.rebuild(|e| Ok(e.map.clone()))?.tool(
+            tool.name(),
+            tool_map(schema)?,
+            &tool.held_at(),
+        );
+        if stick {
+            b = b.tool("grip", grip_map("r_palm", "l_palm"), &["r_palm", "l_palm"]);
+        }
+        b.build()
+    };
+    twin.body = rebuild(&twin.body)?;
+    twin.truth = rebuild(&twin.truth)?;
+    Ok(grip)
+}

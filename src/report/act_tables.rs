@@ -739,6 +739,8 @@ pub struct AssemblySummary {
     pub failures: Vec<(String, usize)>,
     /// Two-arm cells: the arms' figures.
     pub arms: Option<ArmsSummary>,
+    /// The iCub: pushes the left arm made with the torso recruited (the arm alone could not).
+    pub torso_recruited: f64,
 }
 
 /// What the two arms of an industrial cell did to each other over the trials.
@@ -886,6 +888,11 @@ pub fn assembly_report(
         agreement: agree as f64 / n,
         failures: failures.into_iter().collect(),
         arms,
+        torso_recruited: rate(&|o| {
+            o.steps
+                .iter()
+                .any(|s| s.name.ends_with("(torso recruited)"))
+        }),
     };
     let mut csv = Csv::new(&[
         "trial",
@@ -1021,6 +1028,13 @@ pub fn assembly_report(
         100.0 * s.predicted,
         100.0 * s.agreement
     );
+    if s.torso_recruited > 0.0 {
+        md += &format!(
+            "The left arm recruited the torso for its push (the arm alone, the torso frozen where \
+             the right arm held it, could not reach) in {:.1} % of the trials.\n\n",
+            100.0 * s.torso_recruited
+        );
+    }
     if let Some(a) = &s.arms {
         md += &format!(
             "The arms: schedules {}; executed collisions **{}**; smallest executed clearance \

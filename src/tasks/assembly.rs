@@ -71,10 +71,13 @@ pub struct Cell {
     pub right: Twin,
     /// The left arm with the torso frozen (it only pushes).
     pub left: Twin,
+    /// The left arm with the torso recruited: for a push the arm alone cannot make.
+    pub left_torso: Twin,
     /// The exact right arm + torso chain with the palm: the true palm pose.
     pub right_hand: Chain,
     right_restarts: Vec<Vec<f64>>,
     left_restarts: Vec<Vec<f64>>,
+    left_torso_restarts: Vec<Vec<f64>>,
     /// Where each arm's schema was learnt (mm; the left by the mirror rule): imagination does
     /// not trust a goal outside it.
     right_known: Option<[f64; 6]>,
@@ -104,6 +107,7 @@ impl Cell {
         };
         let right = mk(Arms::Right, true)?;
         let left = mk(Arms::Left, false)?;
+        let left_torso = mk(Arms::Left, true)?;
         let right_hand =
             Chain::named(model.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
         let names: Vec<&str> = right_hand.joint_names().collect();
@@ -133,6 +137,8 @@ impl Cell {
             left_known,
             right_restarts: right.body.random_postures(10, 3),
             left_restarts: left.body.random_postures(10, 4),
+            left_torso_restarts: left_torso.body.random_postures(10, 5),
+            left_torso,
             right,
             left,
             right_hand,
@@ -438,24 +444,9 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
         // The left palm at the box's far side, mid-height, then along the push.
         let b = scene.fuse_box.clone();
         let (pre, end) = push_points(&scene, seen_hole, shift, p);
-        let left = &cell.left;
-        let mut ql: Vec<f64> = preset::icub_start(&left.body);
-        // The torso is shared: the left arm pushes with it where the right arm left it.
-        for (k, j) in left.body.joints.iter().enumerate() {
-            if let Ok(i) = right.body.joint_index(j) {
-                ql[k] = q[i];
-            }
-        }
+        let mut ql = left_start(cell, &q);
         for (goal, name) in [(pre, "left hand behind the box"), (end, "push the box")] {
-            let Some(q_goal) = imagine(
-                left,
-                "l_palm",
-                &ql,
-                goal,
-                &cell.left_restarts,
-                &cell.left_known,
-            )?
-            else {
+            let Some((left, q_goal)) = imagine_left(cell, &ql, goal)? else {
                 return fail(
                     out,
                     &format!("imagination: {name}: out of the left hand's reach"),
@@ -477,6 +468,12 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
                 60,
             )?;
             ql = q2;
+            // The torso is shared: where the push left it, the right arm (and the fuse) is.
+            for (k, j) in left.body.joints.iter().enumerate() {
+                if let Ok(i) = right.body.joint_index(j) {
+                    q[i] = ql[k];
+                }
+            }
             if name == "push the box" {
                 // The box moves where the true palm's front pushes its near face.
                 let face = scene.fuse_box.position_mm[1] - 0.5 * b.size_mm[1];
@@ -488,8 +485,13 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
                 scene.fuse_box.position_mm[1] += moved * dir[1];
                 out.push_mm += moved;
             }
+            let recruited = std::ptr::eq(left, &cell.left_torso);
             out.steps.push(Step {
-                name: name.into(),
+                name: if recruited {
+                    format!("{name} (torso recruited)")
+                } else {
+                    name.into()
+                },
                 palm_path: path,
             });
         }
@@ -637,6 +639,32 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     Ok(out)
 }
 
+/// Imagines the left palm reaching `goal` from `ql`: the arm alone (the torso frozen where the
+/// right arm holds it), else with the torso recruited. The body that gets there and its posture.
+fn imagine_left<'c>(cell: &'c Cell, ql: &[f64], goal: P3) -> Result<Option<(&'c Twin, Vec<f64>)>> {
+    for (twin, restarts) in [
+        (&cell.left, &cell.left_restarts),
+        (&cell.left_torso, &cell.left_torso_restarts),
+    ] {
+        if let Some(q) = imagine(twin, "l_palm", ql, goal, restarts, &cell.left_known)? {
+            return Ok(Some((twin, q)));
+        }
+    }
+    Ok(None)
+}
+
+/// The left arm's start: its rest posture, with the shared torso (frozen for the push) where
+/// the right arm's posture `q` holds it.
+fn left_start(cell: &Cell, q: &[f64]) -> Vec<f64> {
+    let mut ql = preset::icub_start(&cell.left.body);
+    for (k, j) in cell.left.body.joints.iter().enumerate() {
+        if let Ok(i) = cell.right.body.joint_index(j) {
+            ql[k] = q[i];
+        }
+    }
+    ql
+}
+
 /// Where the left palm goes to push the box (seen through its hole) by `shift` mm toward the
 /// right: first above and behind the far side, then along the push, at mid-height.
 fn push_points(scene: &Scene, seen_hole: P3, shift: f64, p: &AssemblyParams) -> (P3, P3) {
@@ -749,19 +777,14 @@ pub fn imagine_plan(
         return Ok(plan);
     };
     plan.push_reachable = push == 0.0 || {
-        let ql = preset::icub_start(&cell.left.body);
+        let mut ql = left_start(cell, &q);
         let (pre, end) = push_points(scene, seen_hole, push, p);
         let mut ok = true;
         for g in [pre, end] {
-            ok &= imagine(
-                &cell.left,
-                "l_palm",
-                &ql,
-                g,
-                &cell.left_restarts,
-                &cell.left_known,
-            )?
-            .is_some();
+            match imagine_left(cell, &ql, g)? {
+                Some((_, qg)) => ql = qg,
+                None => ok = false,
+            }
         }
         ok
     };

@@ -8,6 +8,7 @@
 //! - [`scene`]: scenes in TOML (table, fuse, fuse box, obstacles, perception, layouts);
 //! - [`assembly`]: the fuse-box assembly as a planned, imagined, executed sequence;
 //! - [`arm_pair`]: the assembly in a two-arm industrial cell (one inserts, one pushes);
+//! - [`planner`]: which means reaches a goal (an arm, the torso recruited, a stick), imagined;
 //! - [`two_robots`]: two arms' anticipated links checked over time, re-planned by waiting.
 
 pub mod align;
@@ -16,5 +17,6 @@ pub mod assembly;
 pub mod avoid;
 pub mod geometry;
 pub mod perception;
+pub mod planner;
 pub mod scene;
 pub mod two_robots;
