@@ -10,8 +10,9 @@ use bodyschema::schema::{Schema, shipped};
 pub struct Args {
     /// table1 (five draws, with Fig. 4), table2 (training-set sizes), table3 (reaching:
     /// Table 3, the whole joint range, timing; for the iCub also Figs. 5 and 7), align (the
-    /// alignment loop, Fig. 8), obstacles (bump paths, Fig. 10) or two-robots (Fig. 11; --schema:
-    /// a TX90L schema of the points elbow, wrist, tcp, default the shipped one).
+    /// alignment loop, Fig. 8), obstacles (bump paths, Fig. 10), two-robots (Fig. 11; --schema:
+    /// a TX90L schema of the points elbow, wrist, tcp, default the shipped one) or planner (the
+    /// means of a reach chosen by imagination: arm, other arm, torso, stick).
     pub which: String,
     /// icub (the paper's 10-DoF arm + torso) or staubli-tx90l.
     #[arg(long, default_value = "icub")]
@@ -34,7 +35,7 @@ pub struct Args {
     /// table3: the learnt schema to reach with (default for the iCub: the shipped one).
     #[arg(long, value_name = "FILE")]
     pub schema: Option<PathBuf>,
-    /// table3: targets per set (default 24,000).
+    /// table3: targets per set (default 24,000); two-robots: pairs; planner: goals.
     #[arg(long)]
     pub targets: Option<usize>,
 }
@@ -48,6 +49,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if a.which == "two-robots" {
         return two_robots(a);
+    }
+    if a.which == "planner" {
+        return planner(a);
     }
     let mut cfg = match a.robot.as_str() {
         "icub" => SchemaReportConfig::icub(),
@@ -76,7 +80,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "table2" => {
             schema_tables::table2(&cfg, &dir, &command, &mut log)?;
         }
-        w => bail!("unknown report '{w}' (table1, table2, table3, align, obstacles)"),
+        w => bail!(
+            "unknown report '{w}' (table1, table2, table3, align, obstacles, two-robots, planner)"
+        ),
     }
     println!("wrote {}", dir.dir.display());
     Ok(())
@@ -130,6 +136,36 @@ fn act(a: Args) -> anyhow::Result<()> {
         act_tables::align_report(&cfg, &schema, &dir, &command, &mut log)?;
     } else {
         act_tables::avoid_report(&cfg, &schema, &dir, &command, &mut log)?;
+    }
+    println!("wrote {}", dir.dir.display());
+    Ok(())
+}
+
+fn planner(a: Args) -> anyhow::Result<()> {
+    use bodyschema::report::act_tables;
+    if a.robot != "icub" {
+        bail!("the planner report runs on the iCub (--robot icub)");
+    }
+    let schema = match &a.schema {
+        Some(f) => Schema::load(f)?,
+        None => shipped::load("icub-right_arm_torso")?,
+    };
+    let dir = ReportDir::create(&a.out.join("planner-icub"))?;
+    let goals = a.targets.unwrap_or(if a.quick { 100 } else { 1000 });
+    let rows = act_tables::planner_report(&schema, goals, 1, &dir, &super::command_line())?;
+    for r in rows {
+        eprintln!(
+            "planner, {}: {} goals: {}; true RMSE {:.2} mm, {} chosen but > 5 mm off",
+            r.knowledge,
+            r.goals,
+            r.chosen
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            r.rmse_mm,
+            r.false_accepts
+        );
     }
     println!("wrote {}", dir.dir.display());
     Ok(())

@@ -1439,3 +1439,151 @@ pub fn two_robots_report(
     dir.write("two-robots.md", &md)?;
     Ok(s)
 }
+
+/// One knowledge's row of the planner report.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PlannerRow {
+    pub knowledge: String,
+    pub goals: usize,
+    /// How often each means was chosen, and "none".
+    pub chosen: Vec<(String, usize)>,
+    /// Chosen means whose true end lies more than 5 mm from the goal.
+    pub false_accepts: usize,
+    /// RMSE and largest true error of the chosen means (mm).
+    pub rmse_mm: f64,
+    pub max_mm: f64,
+}
+
+/// The means a reach needs, chosen by imagination (`tasks::planner`), over `goals` random goals
+/// in a box around the iCub's hands: with the shipped schema (arms and torso; the stick's hands
+/// leave the learnt volume, so it is not offered) and with the exact kinematics (plus a 200 mm
+/// stick). Writes planner.{md,csv,svg}.
+pub fn planner_report(
+    schema: &Schema,
+    goals: usize,
+    seed: u64,
+    dir: &ReportDir,
+    command: &str,
+) -> Result<Vec<PlannerRow>> {
+    use crate::tasks::planner::ReachPlanner;
+    let model = builtin::load("icub")?;
+    let lo = [-500.0, -450.0, -150.0];
+    let hi = [-100.0, 650.0, 250.0];
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    let pts: Vec<P3> = (0..goals)
+        .map(|_| std::array::from_fn(|k| r.random_range(lo[k]..hi[k])))
+        .collect();
+    let mut rows = Vec::new();
+    let mut csv = Csv::new(&[
+        "knowledge",
+        "x_mm",
+        "y_mm",
+        "z_mm",
+        "chosen",
+        "tried",
+        "true_error_mm",
+    ]);
+    let mut sets: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for (name, knowledge, stick) in [
+        (
+            "shipped schema",
+            Knowledge::Schema(Box::new(schema.clone())),
+            None,
+        ),
+        ("exact kinematics", Knowledge::Exact, Some(200.0)),
+    ] {
+        let planner = ReachPlanner::icub(&model, &knowledge, stick, seed)?;
+        let out: Vec<(Option<String>, usize, Option<f64>)> = pts
+            .par_iter()
+            .map(|g| {
+                let plan = planner.plan(*g)?;
+                let e = planner.executed(&plan, *g)?.map(|(_, e)| e);
+                Ok((
+                    plan.chosen.map(|c| plan.tried[c].means.describe()),
+                    plan.tried.len(),
+                    e,
+                ))
+            })
+            .collect::<Result<_>>()?;
+        let mut chosen: std::collections::BTreeMap<String, usize> = Default::default();
+        for (c, _, _) in &out {
+            *chosen
+                .entry(c.clone().unwrap_or_else(|| "none".into()))
+                .or_default() += 1;
+        }
+        let errs: Vec<f64> = out.iter().filter_map(|o| o.2).collect();
+        let rmse = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len().max(1) as f64).sqrt();
+        for (g, (c, n, e)) in pts.iter().zip(&out) {
+            csv.row(&[
+                name.to_string(),
+                format!("{:.1}", g[0]),
+                format!("{:.1}", g[1]),
+                format!("{:.1}", g[2]),
+                c.clone().unwrap_or_else(|| "none".into()),
+                n.to_string(),
+                e.map(|v| format!("{v:.3}")).unwrap_or_default(),
+            ]);
+        }
+        if name == "exact kinematics" {
+            for (g, (c, _, _)) in pts.iter().zip(&out) {
+                let label = c.clone().unwrap_or_else(|| "none".into());
+                match sets.iter_mut().find(|s| s.0 == label) {
+                    Some(s) => s.1.push((g[1], g[0])),
+                    None => sets.push((label, vec![(g[1], g[0])])),
+                }
+            }
+        }
+        rows.push(PlannerRow {
+            knowledge: name.into(),
+            goals,
+            chosen: chosen.into_iter().collect(),
+            false_accepts: errs.iter().filter(|e| **e > 5.0).count(),
+            rmse_mm: rmse,
+            max_mm: errs.iter().cloned().fold(0.0, f64::max),
+        });
+    }
+    dir.write("planner.csv", &csv.finish())?;
+    let refs: Vec<(&str, Vec<(f64, f64)>)> =
+        sets.iter().map(|(k, v)| (k.as_str(), v.clone())).collect();
+    plot::scatter(
+        &dir.path("planner.svg"),
+        "Means chosen by imagination (exact kinematics), top view",
+        "y (mm, the robot's right +)",
+        "x (mm, forward −)",
+        &refs,
+        &[],
+    )?;
+    let mut md = format!(
+        "# Choosing the means of a reach by imagination\n\nCommand: `{command}`\n\n\
+         {goals} goals drawn uniformly in x ∈ [{}, {}], y ∈ [{}, {}], z ∈ [{}, {}] mm (the \
+         iCub's root frame). Each is imagined with the means in turn — the right arm, the left \
+         arm (torso frozen), each with the torso recruited, then (exact kinematics only) a stick \
+         held in both hands, its tip 200 mm past the right palm, its map learnt by practice — \
+         and the first that reaches it in the body model with every hand inside the volume its \
+         schema was learnt in is chosen (10 imagined restarts per means). The true error is the \
+         distance from the goal to where the chosen means truly ends (the true body at the \
+         imagined posture; for the stick, the real stick's tip from the true hands).\n\n\
+         | knowledge | chosen | true RMSE | true max | chosen but > 5 mm off |\n|---|---|---|---|---|\n",
+        lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
+    );
+    for r in &rows {
+        md += &format!(
+            "| {} | {} | {:.2} mm | {:.2} mm | {} |\n",
+            r.knowledge,
+            r.chosen
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            r.rmse_mm,
+            r.max_mm,
+            r.false_accepts
+        );
+    }
+    md += "\nThe learnt schema declines what lies outside the volume it was learnt in (its \
+           extrapolation there is not trusted), which is most of this box; the stick is not \
+           offered with it because holding the stick puts the hands 380 mm apart, outside that \
+           volume. `planner.svg`: the means chosen per goal with the exact kinematics.\n";
+    dir.write("planner.md", &md)?;
+    Ok(rows)
+}
