@@ -21,8 +21,11 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use super::align::{AlignParams, AlignRig, Upright};
-use super::assembly::{AssemblyOutcome, AssemblyParams, ImaginedPlan, Step, shift_shape};
-use super::avoid::{self, AvoidParams};
+use super::assembly::{
+    AssemblyOutcome, AssemblyParams, ImaginedPlan, Step, carry_params, judge_insertion,
+    seen_obstacles, shift_shape,
+};
+use super::avoid;
 use super::geometry::{P3, Shape, dist};
 use super::perception::Eye;
 use super::scene::Scene;
@@ -68,9 +71,6 @@ pub struct PairCell {
     restarts: Vec<Vec<f64>>,
     known: Option<[f64; 6]>,
 }
-
-/// How far outside the schema's training box a goal may lie and still be trusted (mm).
-const KNOWN_MARGIN_MM: f64 = 10.0;
 
 impl PairCell {
     /// The Staubli TX90L cell of `scene` (its `[pusher]` base) from a links schema.
@@ -194,11 +194,7 @@ impl PairCell {
     /// that gets there, if one does.
     pub fn imagine_reach(&self, robot: &Robot, q: &[f64], goal: P3) -> Result<Option<Vec<f64>>> {
         let local = Self::to_base(robot, goal);
-        let trusted = self.known.is_none_or(|b| {
-            (0..3).all(|k| {
-                local[k] >= b[2 * k] - KNOWN_MARGIN_MM && local[k] <= b[2 * k + 1] + KNOWN_MARGIN_MM
-            })
-        });
+        let trusted = super::known::within(&self.known, local);
         if !trusted {
             return Ok(None);
         }
@@ -482,23 +478,7 @@ pub fn run(
     // 1. Look; does the hole need a push?
     let seen_fuse = eye.see(fuse);
     let mut seen_hole = eye.see(scene.hole());
-    let push_for = |scene: &Scene, seen_hole: P3, q: &[f64]| -> Result<Option<f64>> {
-        let (_, d, _) = push_geometry(scene, cell, seen_hole, p.hand_radius_mm);
-        let mut s = 0.0;
-        while s <= p.max_push_mm {
-            let h = [
-                seen_hole[0] + d[0] * s,
-                seen_hole[1] + d[1] * s,
-                seen_hole[2],
-            ];
-            if cell.imagine_reach(ins, q, over(h))?.is_some() {
-                return Ok(Some(s));
-            }
-            s += 20.0;
-        }
-        Ok(None)
-    };
-    let Some(mut push) = push_for(&scene, seen_hole, &q)? else {
+    let Some(mut push) = smallest_push(cell, &scene, seen_hole, &q, p)? else {
         return fail(
             out,
             "imagination: no push brings the box into the inserter's reach",
@@ -540,19 +520,19 @@ pub fn run(
     }
     let m_pick = pick_imagined.motion(0.0, &ins.start);
     let m_push = push_line.motion(0.0, &pus.start);
-    let (together, _) = two_robots::closest_approach(ins, &m_pick, pus, &m_push, true, DT_S)?;
+    let together = clearance(cell, &m_pick, &m_push, true)?;
     let (schedule, pick_delay, push_delay) = if push == 0.0 {
         ("inserter alone", 0.0, 0.0)
     } else if together >= cell.safety_mm {
         ("together", 0.0, 0.0)
     } else {
         let later = push_line.motion(m_pick.end_s(), &pus.start);
-        let (a, _) = two_robots::closest_approach(ins, &m_pick, pus, &later, true, DT_S)?;
+        let a = clearance(cell, &m_pick, &later, true)?;
         if a >= cell.safety_mm {
             ("inserter first", 0.0, m_pick.end_s())
         } else {
             let later = pick_imagined.motion(m_push.end_s(), &ins.start);
-            let (b, _) = two_robots::closest_approach(ins, &later, pus, &m_push, true, DT_S)?;
+            let b = clearance(cell, &later, &m_push, true)?;
             if b < cell.safety_mm {
                 return fail(
                     out,
@@ -562,15 +542,12 @@ pub fn run(
             ("pusher first", m_push.end_s(), 0.0)
         }
     };
-    let mut predicted = two_robots::closest_approach(
-        ins,
+    let mut predicted = clearance(
+        cell,
         &pick_imagined.motion(pick_delay, &ins.start),
-        pus,
         &push_line.motion(push_delay, &pus.start),
         true,
-        DT_S,
-    )?
-    .0;
+    )?;
 
     // Execute the pick.
     let mut ins_line = Timeline::default();
@@ -625,24 +602,18 @@ pub fn run(
         push_box(&mut scene, cell, seen_hole, &moves, p, &mut out);
         out.pushed = true;
     }
-    let mut executed = two_robots::closest_approach(
-        ins,
+    let mut executed = clearance(
+        cell,
         &ins_line.motion(pick_delay, &ins.start),
-        pus,
         &push_done.motion(push_delay, &pus.start),
         false,
-        DT_S,
-    )?
-    .0;
-    let executed_together = two_robots::closest_approach(
-        ins,
+    )?;
+    let executed_together = clearance(
+        cell,
         &ins_line.motion(0.0, &ins.start),
-        pus,
         &push_done.motion(0.0, &pus.start),
         false,
-        DT_S,
-    )?
-    .0;
+    )?;
     let mut arms = ArmsOutcome {
         schedule: schedule.into(),
         predicted_mm: predicted,
@@ -665,7 +636,7 @@ pub fn run(
     let mut lifted = false;
     seen_hole = eye.see(scene.hole());
     loop {
-        match push_for(&scene, seen_hole, &q)? {
+        match smallest_push(cell, &scene, seen_hole, &q, p)? {
             Some(0.0) => break,
             Some(s) if pushes < p.max_pushes => push = s,
             _ => {
@@ -692,8 +663,7 @@ pub fn run(
             q: vec![q.to_vec()],
         };
         let planned_push = line.motion(0.0, &pus.start);
-        let mut clear =
-            two_robots::closest_approach(ins, &held(&q), pus, &planned_push, true, DT_S)?.0;
+        let mut clear = clearance(cell, &held(&q), &planned_push, true)?;
         if clear < cell.safety_mm && !lifted {
             // Re-route: the inserter lifts the fuse out of the pusher's way first.
             let mut ws = ins.twin.body.workspace();
@@ -717,17 +687,15 @@ pub fn run(
                 .motion(0.0, &ins.start),
                 held(&qp),
             );
-            predicted =
-                predicted.min(two_robots::closest_approach(ins, &mi, pus, &still, true, DT_S)?.0);
-            executed =
-                executed.min(two_robots::closest_approach(ins, &mi, pus, &still, false, DT_S)?.0);
+            predicted = predicted.min(clearance(cell, &mi, &still, true)?);
+            executed = executed.min(clearance(cell, &mi, &still, false)?);
             q = m.q.clone();
             out.steps.push(Step {
                 name: "lift the fuse out of the pusher's way".into(),
                 palm_path: m.true_tcp,
             });
             lifted = true;
-            clear = two_robots::closest_approach(ins, &held(&q), pus, &planned_push, true, DT_S)?.0;
+            clear = clearance(cell, &held(&q), &planned_push, true)?;
         }
         if clear < cell.safety_mm {
             out.arms = Some(arms);
@@ -750,32 +718,13 @@ pub fn run(
         qp = moves.last().map_or(qp, |m| m.q.clone());
         let e = done.motion(0.0, &pus.start);
         predicted = predicted.min(clear);
-        executed =
-            executed.min(two_robots::closest_approach(ins, &held(&q), pus, &e, false, DT_S)?.0);
+        executed = executed.min(clearance(cell, &held(&q), &e, false)?);
         push_box(&mut scene, cell, seen_hole, &moves, p, &mut out);
         seen_hole = eye.see(scene.hole());
     }
 
     // Lift, then carry over the box and the obstacles (as seen), for the fuse at the TCP.
-    let mut obstacles: Vec<Shape> = Vec::new();
-    for o in &scene.obstacle {
-        let c = o.center();
-        let s = eye.see(c);
-        obstacles.push(shift_shape(o, [s[0] - c[0], s[1] - c[1], s[2] - c[2]]));
-    }
-    let h = scene.hole();
-    obstacles.push(shift_shape(
-        &scene.box_shape(),
-        [
-            seen_hole[0] - h[0],
-            seen_hole[1] - h[1],
-            seen_hole[2] - h[2],
-        ],
-    ));
-    let raised: Vec<Shape> = obstacles
-        .iter()
-        .map(|o| shift_shape(o, [0.0, 0.0, p.grasp_height_mm]))
-        .collect();
+    let raised = seen_obstacles(&scene, &mut eye, seen_hole, p.grasp_height_mm);
     let mut phase2 = Timeline::default();
     let mut phase2_imagined = Timeline::default();
     let mut ws = ins.twin.body.workspace();
@@ -791,11 +740,7 @@ pub fn run(
         name: "lift the fuse".into(),
         palm_path: m.true_tcp,
     });
-    let avoid_p = AvoidParams {
-        hand_radius_mm: 0.5 * scene.fuse.height_mm,
-        margin_mm: 10.0,
-        ..Default::default()
-    };
+    let avoid_p = carry_params(&scene);
     let goal = over(seen_hole);
     let Some(plan) = avoid::plan(lift, goal, &raised, &avoid_p)? else {
         out.arms = Some(arms);
@@ -815,7 +760,7 @@ pub fn run(
         tau_s: DT_S,
         q: vec![qp.clone()],
     };
-    if two_robots::closest_approach(ins, &carry, pus, &waiting, true, DT_S)?.0 < cell.safety_mm {
+    if clearance(cell, &carry, &waiting, true)? < cell.safety_mm {
         out.arms = Some(arms);
         return fail(
             out,
@@ -878,39 +823,51 @@ pub fn run(
         q: vec![qp.clone()],
     };
     let rest = ins.start.clone();
-    predicted = predicted.min(
-        two_robots::closest_approach(
-            ins,
-            &phase2_imagined.motion(0.0, &rest),
-            pus,
-            &still,
-            true,
-            DT_S,
-        )?
-        .0,
-    );
-    executed = executed.min(
-        two_robots::closest_approach(ins, &phase2.motion(0.0, &rest), pus, &still, false, DT_S)?.0,
-    );
+    predicted = predicted.min(clearance(
+        cell,
+        &phase2_imagined.motion(0.0, &rest),
+        &still,
+        true,
+    )?);
+    executed = executed.min(clearance(cell, &phase2.motion(0.0, &rest), &still, false)?);
     arms.predicted_mm = predicted;
     arms.executed_mm = executed;
     out.arms = Some(arms);
 
     let pose = cell.tcp_pose(&q)?;
-    let fuse_now =
-        to_mm(pose * Point3::new(grasp_mm[0] * 1e-3, grasp_mm[1] * 1e-3, grasp_mm[2] * 1e-3));
-    let hole = scene.hole();
-    out.insertion_error_mm =
-        ((fuse_now[0] - hole[0]).powi(2) + (fuse_now[1] - hole[1]).powi(2)).sqrt();
-    let clearance = 0.5 * (scene.fuse_box.hole_diameter_mm - scene.fuse.diameter_mm);
-    out.insertion = out.insertion_error_mm <= clearance;
-    if !out.insertion {
-        out.failure = Some(format!(
-            "insertion: the fuse is {:.1} mm off the hole's centre (clearance {clearance:.1} mm)",
-            out.insertion_error_mm
-        ));
-    }
+    judge_insertion(&mut out, &scene, &pose, grasp_mm);
     Ok(out)
+}
+
+/// The smallest push (a multiple of 20 mm up to the largest allowed; 0: none needed) that
+/// brings the hole seen at `seen_hole` within the inserter's upright reach from `q`, imagined.
+fn smallest_push(
+    cell: &PairCell,
+    scene: &Scene,
+    seen_hole: P3,
+    q: &[f64],
+    p: &AssemblyParams,
+) -> Result<Option<f64>> {
+    let (_, d, _) = push_geometry(scene, cell, seen_hole, p.hand_radius_mm);
+    let mut s = 0.0;
+    while s <= p.max_push_mm {
+        let h = [
+            seen_hole[0] + d[0] * s,
+            seen_hole[1] + d[1] * s,
+            seen_hole[2] + p.approach_mm + p.grasp_height_mm,
+        ];
+        if cell.imagine_reach(&cell.inserter, q, h)?.is_some() {
+            return Ok(Some(s));
+        }
+        s += 20.0;
+    }
+    Ok(None)
+}
+
+/// The closest approach of the inserter's motion `a` and the pusher's `b` (mm), through the
+/// schema (`imagined`) or the true bodies.
+fn clearance(cell: &PairCell, a: &Motion, b: &Motion, imagined: bool) -> Result<f64> {
+    Ok(two_robots::closest_approach(&cell.inserter, a, &cell.pusher, b, imagined, DT_S)?.0)
 }
 
 /// Imagines the pusher's push of `s` mm from `q` (every waypoint, then back to rest): the
@@ -938,7 +895,7 @@ fn plan_push(
 
 fn back_to_rest(cell: &PairCell, q: &[f64]) -> Result<Moved> {
     let pus = &cell.pusher;
-    let home = PairCell::to_world(pus, home_tcp(cell, pus)?);
+    let home = PairCell::to_world(pus, home_tcp(pus)?);
     cell.relax(pus, q, home, Some(pus.start.clone()), None, 40)
 }
 
@@ -989,7 +946,7 @@ fn execute_push(
 }
 
 /// The pusher's TCP at rest, in its base frame (mm, from its schema).
-fn home_tcp(_cell: &PairCell, robot: &Robot) -> Result<P3> {
+fn home_tcp(robot: &Robot) -> Result<P3> {
     let mut ws = robot.twin.body.workspace();
     robot.twin.body.positions(&mut ws, &robot.start)?;
     let t = robot.twin.body.point_index("tcp")?;
@@ -1060,19 +1017,7 @@ pub fn imagine_plan(
         feasible: false,
     };
     let (contact, d, _) = push_geometry(scene, cell, seen_hole, p.hand_radius_mm);
-    let mut s = 0.0;
-    while s <= p.max_push_mm {
-        let h = [
-            seen_hole[0] + d[0] * s,
-            seen_hole[1] + d[1] * s,
-            seen_hole[2],
-        ];
-        if cell.imagine_reach(ins, &ins.start, over(h))?.is_some() {
-            plan.push_mm = Some(s);
-            break;
-        }
-        s += 20.0;
-    }
+    plan.push_mm = smallest_push(cell, scene, seen_hole, &ins.start, p)?;
     let Some(push) = plan.push_mm else {
         return Ok(plan);
     };
@@ -1105,11 +1050,7 @@ pub fn imagine_plan(
         .iter()
         .map(|o| shift_shape(o, [0.0, 0.0, p.grasp_height_mm]))
         .collect();
-    let avoid_p = AvoidParams {
-        hand_radius_mm: 0.5 * scene.fuse.height_mm,
-        margin_mm: 10.0,
-        ..Default::default()
-    };
+    let avoid_p = carry_params(scene);
     let lift = up(seen_fuse, p.grasp_height_mm + 40.0);
     plan.bump_mm =
         avoid::plan(lift, over(hole), &raised, &avoid_p)?.map(|pl| pl.path.legs[0].bump_mm);

@@ -24,6 +24,7 @@ use rand_chacha::ChaCha8Rng;
 use super::align::{AlignParams, AlignRig};
 use super::avoid::{self, AvoidParams};
 use super::geometry::{P3, Shape, dist};
+use super::known;
 use super::perception::Eye;
 use super::scene::Scene;
 use crate::error::{Error, Result};
@@ -84,15 +85,6 @@ pub struct Cell {
     left_known: Option<[f64; 6]>,
 }
 
-/// How far outside the schema's training box a goal may lie and still be trusted (mm).
-const KNOWN_MARGIN_MM: f64 = 10.0;
-
-fn known(b: &Option<[f64; 6]>, x: P3) -> bool {
-    b.is_none_or(|b| {
-        (0..3).all(|k| x[k] >= b[2 * k] - KNOWN_MARGIN_MM && x[k] <= b[2 * k + 1] + KNOWN_MARGIN_MM)
-    })
-}
-
 impl Cell {
     pub fn icub(model: &Arc<Model>, knowledge: &Knowledge) -> Result<Cell> {
         let mk = |arms, torso| {
@@ -123,15 +115,7 @@ impl Cell {
                 "the right arm chain and its network list their joints differently".into(),
             ));
         }
-        let (right_known, left_known) = match knowledge {
-            Knowledge::Schema(s) => {
-                let b = crate::schema::eval::training_box_mm(s);
-                let own_right = s.meta.joints.iter().any(|j| j.starts_with("r_"));
-                let mirror = b.map(|b| [b[0], b[1], -b[3], -b[2], b[4], b[5]]);
-                if own_right { (b, mirror) } else { (mirror, b) }
-            }
-            Knowledge::Exact => (None, None),
-        };
+        let (right_known, left_known) = known::icub_arms(knowledge);
         Ok(Cell {
             right_known,
             left_known,
@@ -237,7 +221,7 @@ fn imagine(
     restarts: &[Vec<f64>],
     box_mm: &Option<[f64; 6]>,
 ) -> Result<Option<Vec<f64>>> {
-    if !known(box_mm, goal) {
+    if !known::within(box_mm, goal) {
         return Ok(None);
     }
     let fields = Fields {
@@ -501,39 +485,13 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
 
     // 3. Transport: over the box and the obstacles, planned for the hanging fuse.
     // Everything as seen: the box where its hole is seen, each obstacle where its centre is.
-    let mut obstacles: Vec<Shape> = Vec::new();
-    for o in &scene.obstacle {
-        let c = o.center();
-        let seen = eye.see(c);
-        obstacles.push(shift_shape(
-            o,
-            [seen[0] - c[0], seen[1] - c[1], seen[2] - c[2]],
-        ));
-    }
-    let h = scene.hole();
-    obstacles.push(shift_shape(
-        &scene.box_shape(),
-        [
-            seen_hole[0] - h[0],
-            seen_hole[1] - h[1],
-            seen_hole[2] - h[2],
-        ],
-    ));
-    let raised: Vec<Shape> = obstacles
-        .iter()
-        .map(|o| shift_shape(o, [0.0, 0.0, hang]))
-        .collect();
+    let raised = seen_obstacles(&scene, &mut eye, seen_hole, hang);
     let mut ws = right.body.workspace();
     right.body.positions(&mut ws, &q)?;
     let hand_fm = [ws.x[0], ws.x[1], ws.x[2]];
     let goal = over(seen_hole);
     let lift = up(hand_fm, 40.0);
-    // The carried fuse, as a sphere of its half height, keeps a 10 mm margin.
-    let avoid_p = AvoidParams {
-        hand_radius_mm: 0.5 * scene.fuse.height_mm,
-        margin_mm: 10.0,
-        ..Default::default()
-    };
+    let avoid_p = carry_params(&scene);
     let Some(q_goal) = imagine(
         right,
         "r_palm",
@@ -623,6 +581,61 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
         palm_path: path,
     });
     let pose = palm_pose(&cell.right_hand, &q)?;
+    judge_insertion(&mut out, &scene, &pose, grasp_mm);
+    Ok(out)
+}
+
+/// The obstacles and the fuse box as seen (each shifted by where its centre, or the box's hole,
+/// is seen), raised by `hang_mm`: what the point holding a fuse that hangs that far below it
+/// must carry it over.
+pub(crate) fn seen_obstacles(
+    scene: &Scene,
+    eye: &mut Eye,
+    seen_hole: P3,
+    hang_mm: f64,
+) -> Vec<Shape> {
+    let mut obstacles: Vec<Shape> = Vec::new();
+    for o in &scene.obstacle {
+        let c = o.center();
+        let seen = eye.see(c);
+        obstacles.push(shift_shape(
+            o,
+            [seen[0] - c[0], seen[1] - c[1], seen[2] - c[2]],
+        ));
+    }
+    let h = scene.hole();
+    obstacles.push(shift_shape(
+        &scene.box_shape(),
+        [
+            seen_hole[0] - h[0],
+            seen_hole[1] - h[1],
+            seen_hole[2] - h[2],
+        ],
+    ));
+    obstacles
+        .iter()
+        .map(|o| shift_shape(o, [0.0, 0.0, hang_mm]))
+        .collect()
+}
+
+/// The carry's path parameters: the carried fuse, as a sphere of its half height, keeps a 10 mm
+/// margin.
+pub(crate) fn carry_params(scene: &Scene) -> AvoidParams {
+    AvoidParams {
+        hand_radius_mm: 0.5 * scene.fuse.height_mm,
+        margin_mm: 10.0,
+        ..Default::default()
+    }
+}
+
+/// Judges the insertion: the true fuse (held at `grasp_mm` in the hand frame `pose`) within the
+/// hole's clearance of the true hole's centre.
+pub(crate) fn judge_insertion(
+    out: &mut AssemblyOutcome,
+    scene: &Scene,
+    pose: &Isometry3<f64>,
+    grasp_mm: P3,
+) {
     let fuse_now =
         to_mm(pose * Point3::new(grasp_mm[0] * 1e-3, grasp_mm[1] * 1e-3, grasp_mm[2] * 1e-3));
     let hole = scene.hole();
@@ -636,7 +649,6 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
             out.insertion_error_mm
         ));
     }
-    Ok(out)
 }
 
 /// Imagines the left palm reaching `goal` from `ql`: the arm alone (the torso frozen where the
@@ -804,11 +816,7 @@ pub fn imagine_plan(
         .map(|o| shift_shape(o, [0.0, 0.0, p.grasp_height_mm]))
         .collect();
     obstacles.push(boxed);
-    let avoid_p = AvoidParams {
-        hand_radius_mm: 0.5 * scene.fuse.height_mm,
-        margin_mm: 10.0,
-        ..Default::default()
-    };
+    let avoid_p = carry_params(scene);
     let lift = up(seen_fuse, 2.0 * p.grasp_height_mm);
     plan.bump_mm =
         avoid::plan(lift, over(hole), &obstacles, &avoid_p)?.map(|pl| pl.path.legs[0].bump_mm);

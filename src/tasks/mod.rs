@@ -5,6 +5,7 @@
 //! - [`perception`]: seen positions with a shared bias and independent noise;
 //! - [`align`]: the alignment loop (Fig. 8);
 //! - [`avoid`]: bump paths chosen from the obstacles, and their execution (Fig. 10);
+//! - [`known`]: the volume a schema was learnt in, where imagination trusts it;
 //! - [`scene`]: scenes in TOML (table, fuse, fuse box, obstacles, perception, layouts);
 //! - [`assembly`]: the fuse-box assembly as a planned, imagined, executed sequence;
 //! - [`arm_pair`]: the assembly in a two-arm industrial cell (one inserts, one pushes);
@@ -16,6 +17,7 @@ pub mod arm_pair;
 pub mod assembly;
 pub mod avoid;
 pub mod geometry;
+pub mod known;
 pub mod perception;
 pub mod planner;
 pub mod scene;

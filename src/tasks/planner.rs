@@ -85,15 +85,6 @@ pub struct ReachPlanner {
     options: Vec<Option_>,
 }
 
-/// How far outside the schema's training box a hand may end and still be trusted (mm).
-const KNOWN_MARGIN_MM: f64 = 10.0;
-
-fn inside(b: &Option<[f64; 6]>, x: P3) -> bool {
-    b.is_none_or(|b| {
-        (0..3).all(|k| x[k] >= b[2 * k] - KNOWN_MARGIN_MM && x[k] <= b[2 * k + 1] + KNOWN_MARGIN_MM)
-    })
-}
-
 impl ReachPlanner {
     /// The iCub's arms (and, with `stick`, a stick `beyond_mm` long past the right palm, its map
     /// learnt by practice on the true body) through `knowledge`.
@@ -103,15 +94,7 @@ impl ReachPlanner {
         stick: Option<f64>,
         seed: u64,
     ) -> Result<ReachPlanner> {
-        let (right_box, left_box) = match knowledge {
-            Knowledge::Schema(s) => {
-                let b = crate::schema::eval::training_box_mm(s);
-                let own_right = s.meta.joints.iter().any(|j| j.starts_with("r_"));
-                let mirror = b.map(|b| [b[0], b[1], -b[3], -b[2], b[4], b[5]]);
-                if own_right { (b, mirror) } else { (mirror, b) }
-            }
-            Knowledge::Exact => (None, None),
-        };
+        let (right_box, left_box) = super::known::icub_arms(knowledge);
         let mk = |arms, torso| {
             preset::icub_twin(
                 model,
@@ -217,7 +200,7 @@ impl ReachPlanner {
             let within_schema = o
                 .hands
                 .iter()
-                .all(|(h, b)| inside(b, [x[3 * h], x[3 * h + 1], x[3 * h + 2]]));
+                .all(|(h, b)| super::known::within(b, [x[3 * h], x[3 * h + 1], x[3 * h + 2]]));
             let m = MeansOutcome {
                 means: o.means,
                 verdict: s.verdict,
