@@ -241,3 +241,36 @@ fn eval_schema_scores_the_shipped_schema_in_its_training_box() {
         "'icub'",
     );
 }
+
+#[test]
+fn reach_says_when_the_schema_extrapolates_and_plan_chooses_the_means() {
+    // Far above the shipped schema's learnt volume: the reach notes it.
+    let o = run(&["reach", "--target=-250,0,250"]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}{err}");
+    assert!(
+        out.contains("outside the volume its schema was learnt in"),
+        "{out}"
+    );
+    let o = run(&["reach", "--target=-300,50,20"]);
+    assert!(!text(&o).0.contains("outside the volume"));
+    // --plan: far and low needs the torso.
+    let o = run(&["reach", "--plan", "0", "--target=-420,24,-30"]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}{err}");
+    assert!(out.contains("chosen: right arm + torso"), "{out}");
+    fails_with(
+        &[
+            "reach",
+            "--plan",
+            "--robot",
+            "staubli-tx90l",
+            "--target=500,0,400",
+        ],
+        "--plan",
+    );
+    fails_with(
+        &["reach", "--plan=-3", "--target=-300,50,20"],
+        "stick length",
+    );
+}

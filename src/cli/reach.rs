@@ -117,6 +117,8 @@ pub struct Setup {
     pub points: Vec<String>,
     pub q0: Vec<f64>,
     pub learnt: bool,
+    /// The hands (body point index) and the volume each one's schema was learnt in (mm).
+    pub known: Vec<(usize, Option<bodyschema::tasks::known::Box6>)>,
 }
 
 pub fn setup(a: &Args) -> anyhow::Result<Setup> {
@@ -194,11 +196,28 @@ pub fn setup(a: &Args) -> anyhow::Result<Setup> {
         a.start.iter().map(|d| d.to_radians()).collect()
     };
     twin.body.check_posture(&q0).context("--start")?;
+    let mut known = Vec::new();
+    if let Knowledge::Schema(schema) = &knowledge {
+        let (right, left) = bodyschema::tasks::known::icub_arms(&knowledge);
+        for (k, p) in twin.body.points.iter().enumerate() {
+            let b = if !is_icub {
+                bodyschema::schema::eval::training_box_mm(schema)
+            } else if p.starts_with("r_") {
+                right
+            } else if p.starts_with("l_") {
+                left
+            } else {
+                continue;
+            };
+            known.push((k, b));
+        }
+    }
     Ok(Setup {
         learnt: !matches!(knowledge, Knowledge::Exact),
         twin,
         points,
         q0,
+        known,
     })
 }
 
@@ -657,6 +676,23 @@ fn print_single(
                 String::new()
             }
         );
+    }
+    // Where the network extrapolates, its "reached" is not to be trusted: say so.
+    let mut ws = net.workspace();
+    net.positions(&mut ws, &r.q)?;
+    for (k, b) in &s.known {
+        let x = [ws.x[3 * k], ws.x[3 * k + 1], ws.x[3 * k + 2]];
+        if !bodyschema::tasks::known::within(b, x) {
+            println!(
+                "  note: {} ends at ({:.0}, {:.0}, {:.0}) mm, outside the volume its schema was \
+                 learnt in ({:?} mm): the schema extrapolates there (reach --plan declines such goals)",
+                net.points[*k],
+                x[0],
+                x[1],
+                x[2],
+                b.unwrap_or_default()
+            );
+        }
     }
     println!("  final joints (deg):");
     for (j, v) in net.joints.iter().zip(&r.q) {
