@@ -24,9 +24,9 @@ fn shipped_icub_schema_matches_the_true_body() {
     );
     let volume = Aabb::new([-0.44, -0.05, -0.037], [-0.165, 0.15, 0.083]).unwrap();
     let s = evaluate(&schema, &chain, 5_000, 4242, Some(volume)).unwrap();
-    // Measured at training time: test RMSE 1.62 mm (Euclidean).
-    assert!(s.rmse_mm < 1.8, "RMSE {} mm", s.rmse_mm);
-    assert!(s.rmse_mm > 0.0 && s.max_mm < 30.0, "max {} mm", s.max_mm);
+    // Measured at training time: test RMSE 1.035 mm (Euclidean); 1.05 mm on 20,000 fresh postures.
+    assert!(s.rmse_mm < 1.2, "RMSE {} mm", s.rmse_mm);
+    assert!(s.rmse_mm > 0.0 && s.max_mm < 15.0, "max {} mm", s.max_mm);
 }
 
 #[test]
@@ -96,6 +96,6 @@ fn right_arm_schema_drives_the_left_arm_by_the_mirror_rule() {
         (mirrored - on_right).abs() < 1e-9,
         "left {mirrored} m vs right {on_right} m"
     );
-    assert!(mirrored < 2e-3, "left-arm RMSE {} mm", mirrored * 1e3);
+    assert!(mirrored < 1.3e-3, "left-arm RMSE {} mm", mirrored * 1e3);
     assert!(jac_err < 0.2, "Jacobian relative error {jac_err}");
 }

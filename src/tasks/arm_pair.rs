@@ -6,10 +6,12 @@
 //! 1. look; imagine the inserter above the seen hole; if it cannot get there, imagine the
 //!    smallest push toward it that brings the hole into reach;
 //! 2. pick (inserter: above the seen fuse, then the TCP–fuse loop) and push (pusher: behind
-//!    the box, along the push, back to rest), scheduled from their imagined motions: together
-//!    when the anticipated links keep the safety margin, else one after the other;
-//! 3. look again (push again if still out of reach), lift, carry on a bump path over the box,
-//!    align with the loop, insert; the pusher waits at rest.
+//!    the seen box; one look at its finger and the box together sets how far it pushes; back
+//!    to rest), scheduled from their imagined motions: together when the anticipated links keep
+//!    the safety margin, else one after the other, else declined;
+//! 3. look again; a further push first lifts the fuse clear of the pusher (declined if the
+//!    arms would still come too close); lift, carry on a bump path over the box (checked
+//!    against the waiting pusher), align with the loop, insert.
 //!
 //! Success criteria as in [`super::assembly`]: pick — the true TCP within
 //! [`AssemblyParams::grasp_tolerance_mm`] of the true fuse's centre; insertion — the true fuse's
