@@ -400,25 +400,7 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
             );
         }
         let dir = [0.0, 1.0, 0.0];
-        let mut shift = None;
-        let mut s = 20.0;
-        while s <= p.max_push_mm {
-            let h = [seen_hole[0], seen_hole[1] + s, seen_hole[2]];
-            if imagine(
-                right,
-                "r_palm",
-                &q,
-                over(h),
-                &cell.right_restarts,
-                &cell.right_known,
-            )?
-            .is_some()
-            {
-                shift = Some(s);
-                break;
-            }
-            s += 20.0;
-        }
+        let shift = smallest_push(cell, &q, seen_hole, p, 20.0)?;
         let Some(shift) = shift else {
             return fail(
                 out,
@@ -651,6 +633,40 @@ pub(crate) fn judge_insertion(
     }
 }
 
+/// The smallest shift toward the right (from `from_mm` in 20 mm steps, up to the largest push
+/// allowed) that brings the fuse, held in the right hand at posture `q`, over the hole seen at
+/// `seen_hole`, imagined.
+fn smallest_push(
+    cell: &Cell,
+    q: &[f64],
+    seen_hole: P3,
+    p: &AssemblyParams,
+    from_mm: f64,
+) -> Result<Option<f64>> {
+    let mut s = from_mm;
+    while s <= p.max_push_mm {
+        let over = [
+            seen_hole[0],
+            seen_hole[1] + s,
+            seen_hole[2] + p.approach_mm + p.grasp_height_mm,
+        ];
+        if imagine(
+            &cell.right,
+            "r_palm",
+            q,
+            over,
+            &cell.right_restarts,
+            &cell.right_known,
+        )?
+        .is_some()
+        {
+            return Ok(Some(s));
+        }
+        s += 20.0;
+    }
+    Ok(None)
+}
+
 /// Imagines the left palm reaching `goal` from `ql`: the arm alone (the torso frozen where the
 /// right arm holds it), else with the torso recruited. The body that gets there and its posture.
 fn imagine_left<'c>(cell: &'c Cell, ql: &[f64], goal: P3) -> Result<Option<(&'c Twin, Vec<f64>)>> {
@@ -767,24 +783,7 @@ pub fn imagine_plan(
         return Ok(plan);
     };
     let over = |h: P3| up(h, p.approach_mm + p.grasp_height_mm);
-    let mut s = 0.0;
-    while s <= p.max_push_mm {
-        let h = [seen_hole[0], seen_hole[1] + s, seen_hole[2]];
-        if imagine(
-            right,
-            "r_palm",
-            &q,
-            over(h),
-            &cell.right_restarts,
-            &cell.right_known,
-        )?
-        .is_some()
-        {
-            plan.push_mm = Some(s);
-            break;
-        }
-        s += 20.0;
-    }
+    plan.push_mm = smallest_push(cell, &q, seen_hole, p, 0.0)?;
     let Some(push) = plan.push_mm else {
         return Ok(plan);
     };
