@@ -29,6 +29,9 @@ pub struct Args {
     /// Hidden layer sizes (default: the paper's).
     #[arg(long, value_delimiter = ',')]
     pub hidden: Vec<usize>,
+    /// Adam epochs before Levenberg–Marquardt (table1, table2; default 150).
+    #[arg(long)]
+    pub adam_epochs: Option<usize>,
     /// Small sizes (seconds), to check the pipeline.
     #[arg(long)]
     pub quick: bool,
@@ -69,6 +72,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if !a.hidden.is_empty() {
         cfg.hidden = a.hidden.clone();
+    }
+    if let Some(n) = a.adam_epochs {
+        cfg.params.adam_epochs = n;
     }
     let dir = ReportDir::create(&a.out.join(format!("schema-{}", a.robot)))?;
     let command = super::command_line();
