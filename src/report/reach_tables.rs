@@ -359,6 +359,26 @@ pub fn reach_report(
     let ranges = (!icub)
         .then(|| crate::schema::eval::training_ranges(schema))
         .flatten();
+    // The learnt schema's restarts start where it was learnt (postures whose point lies in the
+    // box): from a random posture anywhere it extrapolates, and its "reached" there can be far
+    // from the truth.
+    let trusted = babble(
+        &chain,
+        &BabbleParams {
+            samples: cfg.restarts,
+            seed: cfg.seed + 5,
+            noise_mm: 0.0,
+            workspace: Some(cfg.aabb()?),
+            max_draws_per_sample: 100_000,
+            ranges: ranges.clone(),
+        },
+    )?;
+    let params_l = BatchParams {
+        restarts: (0..trusted.len())
+            .map(|i| trusted.joints_of(i).to_vec())
+            .collect(),
+        ..params.clone()
+    };
     let in_box = targets_from(
         &chain,
         cfg.targets,
@@ -399,7 +419,13 @@ pub fn reach_report(
         ..params.clone()
     };
     let runs: [(&str, &Vec<Goal>, &str, &Twin, &BatchParams); 5] = [
-        ("workspace box", &in_box, "learnt schema", &twin_l, &params),
+        (
+            "workspace box",
+            &in_box,
+            "learnt schema",
+            &twin_l,
+            &params_l,
+        ),
         (
             "workspace box",
             &in_box,
@@ -412,7 +438,7 @@ pub fn reach_report(
             &whole,
             "learnt schema",
             &twin_l,
-            &params,
+            &params_l,
         ),
         (
             "whole joint range",
@@ -479,8 +505,9 @@ pub fn reach_report(
          Every reach starts from the same posture ({} deg; for the iCub DARWIN's initial posture, \
          for an industrial arm the babbled posture nearest the box centre), relaxes with a minimum-jerk virtual \
          target in {} steps and an equilibrium phase, and may run up to {} imagined restarts \
-         (seeded random start postures) while the body model says the goal is not reached; their \
-         time is counted. **The error is the distance from the target to the TRUE forward \
+         (seeded start postures: for the learnt schema, postures whose point lies in the box, \
+         where it was learnt; for the exact body, anywhere in the limits) while the body model \
+         says the goal is not reached; their time is counted. **The error is the distance from the target to the TRUE forward \
          kinematics of the final joint angles.**\n\n",
         cfg.robot,
         schema.meta.chain,
