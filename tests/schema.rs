@@ -96,6 +96,47 @@ fn parameter_jacobian_and_gradient_equal_finite_differences() {
     }
 }
 
+#[test]
+fn batched_loss_and_gradient_equal_the_per_sample_sums() {
+    // Training's batched pass (matrix products over rows of samples) against the per-sample
+    // reverse pass already checked against finite differences above, with a partial batch.
+    let net = Network::new(
+        &[4, 7, 5, 3],
+        &[Activation::Tanh, Activation::Logistic, Activation::Linear],
+        11,
+    )
+    .unwrap();
+    let mut rng = rng(5);
+    let n = 37;
+    let u: Vec<Vec<f64>> = (0..n)
+        .map(|_| (0..4).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect())
+        .collect();
+    let z: Vec<Vec<f64>> = (0..n)
+        .map(|_| (0..3).map(|_| rng.random::<f64>() - 0.5).collect())
+        .collect();
+    let p = net.n_params();
+    let (mut ws, mut g, mut scratch) = (net.workspace(), vec![0.0; p], vec![0.0; p]);
+    let mut loss = 0.0;
+    for i in 0..n {
+        loss += net.accumulate_gradient(&mut ws, &u[i], &z[i], &mut g, &mut scratch);
+    }
+    let mut bws = net.batch_workspace(64);
+    let mut bg = vec![0.0; p];
+    let bloss = net.batch_loss_and_gradient(&mut bws, n, |i| (&u[i], &z[i]), &mut bg);
+    assert!((bloss - loss).abs() <= 1e-12 * loss, "{bloss} vs {loss}");
+    let scale = g.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    for k in 0..p {
+        assert!(
+            (bg[k] - g[k]).abs() <= 1e-12 * scale,
+            "gradient {k}: {} vs {}",
+            bg[k],
+            g[k]
+        );
+    }
+    let only = net.batch_loss(&mut bws, n, |i| (&u[i], &z[i]));
+    assert!((only - loss).abs() <= 1e-12 * loss);
+}
+
 fn meta(robot: &str, chain: &str, joints: Vec<String>, points: &[&str]) -> SchemaMeta {
     SchemaMeta {
         robot: robot.into(),

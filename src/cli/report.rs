@@ -29,9 +29,12 @@ pub struct Args {
     /// Hidden layer sizes (default: the paper's).
     #[arg(long, value_delimiter = ',')]
     pub hidden: Vec<usize>,
-    /// Adam epochs before Levenberg–Marquardt (table1, table2; default 150).
+    /// Adam epochs before Levenberg–Marquardt (table1, table2; default 30).
     #[arg(long)]
     pub adam_epochs: Option<usize>,
+    /// Samples in each epoch's JᵀJ (table1, table2; default 10,000 of the training set).
+    #[arg(long)]
+    pub curvature_samples: Option<usize>,
     /// Small sizes (seconds), to check the pipeline.
     #[arg(long)]
     pub quick: bool,
@@ -75,6 +78,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if let Some(n) = a.adam_epochs {
         cfg.params.adam_epochs = n;
+    }
+    if let Some(n) = a.curvature_samples {
+        if n == 0 {
+            bail!("--curvature-samples must be at least 1");
+        }
+        cfg.params.curvature_samples = Some(n);
     }
     let dir = ReportDir::create(&a.out.join(format!("schema-{}", a.robot)))?;
     let command = super::command_line();

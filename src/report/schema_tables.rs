@@ -75,9 +75,9 @@ impl SchemaReportConfig {
             activation: Activation::Tanh,
             params: TrainParams {
                 method: crate::schema::train::Method::AdamLm,
-                adam_epochs: 150,
+                adam_epochs: 30,
                 lm_epochs: 1000,
-                curvature_samples: Some(20_000),
+                curvature_samples: Some(10_000),
                 max_fail: 8,
                 time_limit_s: Some(14.5 * 60.0),
                 ..TrainParams::default()

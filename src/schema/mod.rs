@@ -11,4 +11,4 @@ pub mod shipped;
 pub mod train;
 
 pub use file::{Schema, SchemaMeta};
-pub use network::{Activation, Layer, NetWorkspace, Network, Scaling};
+pub use network::{Activation, BatchWorkspace, Layer, NetWorkspace, Network, Scaling};

@@ -291,24 +291,17 @@ fn rmse_mm(half_sq: f64, n: usize, n_out: usize, scale: f64) -> f64 {
     (2.0 * half_sq / (n as f64 * points)).sqrt() * scale * 1e3
 }
 
-/// Sum of ½‖a_L − z‖² over a set.
+/// Sum of ½‖a_L − z‖² over a set (batched, in fixed chunks summed in order: deterministic).
 pub fn half_squared_error(net: &Network, s: &Samples) -> f64 {
     let n = s.len();
     let parts: Vec<f64> = (0..n.div_ceil(SUM_CHUNK))
         .into_par_iter()
         .map_init(
-            || net.workspace(),
+            || net.batch_workspace(SUM_CHUNK),
             |ws, c| {
-                let mut sum = 0.0;
-                for i in c * SUM_CHUNK..((c + 1) * SUM_CHUNK).min(n) {
-                    let a = net.forward_normalized(ws, s.u(i));
-                    sum += a
-                        .iter()
-                        .zip(s.z(i))
-                        .map(|(x, t)| 0.5 * (x - t) * (x - t))
-                        .sum::<f64>();
-                }
-                sum
+                let start = c * SUM_CHUNK;
+                let len = SUM_CHUNK.min(n - start);
+                net.batch_loss(ws, len, |i| (s.u(start + i), s.z(start + i)))
             },
         )
         .collect();
@@ -321,13 +314,15 @@ fn loss_and_gradient(net: &Network, s: &Samples, ids: &[usize]) -> (f64, Vec<f64
     let parts: Vec<(f64, Vec<f64>)> = ids
         .par_chunks(SUM_CHUNK)
         .map_init(
-            || (net.workspace(), vec![0.0; p]),
-            |(ws, scratch), chunk| {
+            || net.batch_workspace(SUM_CHUNK),
+            |ws, chunk| {
                 let mut g = vec![0.0; p];
-                let mut loss = 0.0;
-                for &i in chunk {
-                    loss += net.accumulate_gradient(ws, s.u(i), s.z(i), &mut g, scratch);
-                }
+                let loss = net.batch_loss_and_gradient(
+                    ws,
+                    chunk.len(),
+                    |i| (s.u(chunk[i]), s.z(chunk[i])),
+                    &mut g,
+                );
                 (loss, g)
             },
         )
@@ -481,6 +476,11 @@ pub fn train(
             state.params.len(),
             net.n_params()
         )));
+    }
+    if params.curvature_samples == Some(0) {
+        return Err(Error::Invalid(
+            "curvature_samples must be at least 1 (or unset: all training samples)".into(),
+        ));
     }
     net.input = data.input.clone();
     net.output = data.output.clone();
