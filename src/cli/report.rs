@@ -80,9 +80,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         cfg.params.adam_epochs = n;
     }
     if let Some(n) = a.curvature_samples {
-        if n == 0 {
-            bail!("--curvature-samples must be at least 1");
-        }
+        // 0 is refused by the trainer, with the same message as for `train`.
         cfg.params.curvature_samples = Some(n);
     }
     let dir = ReportDir::create(&a.out.join(format!("schema-{}", a.robot)))?;
