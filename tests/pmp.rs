@@ -69,10 +69,16 @@ fn compiled_network_equals_the_network_and_finite_differences() {
             vec![Activation::Logistic, Activation::Linear],
         ),
         (vec![5, 9, 6], vec![Activation::Tanh, Activation::Tanh]),
+        (
+            vec![10, 13, 7, 3],
+            vec![Activation::Sin, Activation::Tanh, Activation::Linear],
+        ),
+        (vec![4, 6, 3], vec![Activation::Sin, Activation::Sin]),
     ] {
         let mut net = Network::new(&sizes, &acts, 3).unwrap();
-        if sizes[0] == 5 {
-            // Pre-activations far into tanh's tails (|h| up to ~40) and across 0.
+        if sizes[0] == 5 || sizes[0] == 4 {
+            // Pre-activations far into tanh's tails (|h| up to ~40) and across 0; for sin, many
+            // periods (every quadrant of the range reduction).
             net.layers[0].weights *= 25.0;
         }
         let c = CompiledNetwork::new(&net);

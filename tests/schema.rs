@@ -25,7 +25,7 @@ fn scaled_net(act: Activation, seed: u64) -> Network {
 #[test]
 fn network_jacobian_equals_finite_differences() {
     let mut rng = rng(1);
-    for act in [Activation::Tanh, Activation::Logistic] {
+    for act in [Activation::Tanh, Activation::Logistic, Activation::Sin] {
         let net = scaled_net(act, 3);
         let mut ws = net.workspace();
         for _ in 0..20 {
@@ -61,8 +61,13 @@ fn vector_jacobian_product_equals_jacobian_transpose_times_force() {
 #[test]
 fn parameter_jacobian_and_gradient_equal_finite_differences() {
     let mut net = Network::new(
-        &[4, 5, 6, 3],
-        &[Activation::Tanh, Activation::Logistic, Activation::Linear],
+        &[4, 5, 6, 4, 3],
+        &[
+            Activation::Sin,
+            Activation::Tanh,
+            Activation::Logistic,
+            Activation::Linear,
+        ],
         9,
     )
     .unwrap();
@@ -101,8 +106,13 @@ fn batched_loss_and_gradient_equal_the_per_sample_sums() {
     // Training's batched pass (matrix products over rows of samples) against the per-sample
     // reverse pass already checked against finite differences above, with a partial batch.
     let net = Network::new(
-        &[4, 7, 5, 3],
-        &[Activation::Tanh, Activation::Logistic, Activation::Linear],
+        &[4, 6, 7, 5, 3],
+        &[
+            Activation::Sin,
+            Activation::Tanh,
+            Activation::Logistic,
+            Activation::Linear,
+        ],
         11,
     )
     .unwrap();
@@ -278,6 +288,51 @@ fn levenberg_marquardt_learns_and_is_reproducible() {
     assert_eq!(net.params(), state.best_params);
     let (again, _) = run(Method::Lm, 25);
     assert_eq!(net.params(), again.params());
+}
+
+#[test]
+fn sin_hidden_layers_learn_and_activation_lists_are_checked() {
+    use bodyschema::schema::fit::network_for;
+    let c = chain("icub", "right_arm").with_points(&["r_palm"]).unwrap();
+    let d = babble(
+        &c,
+        &BabbleParams {
+            samples: 1400,
+            seed: 2,
+            ..BabbleParams::default()
+        },
+    )
+    .unwrap();
+    let e = network_for(&d, &[8, 8, 8], &[Activation::Sin, Activation::Tanh], 1)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("2 hidden activations for 3 hidden layers"),
+        "{e}"
+    );
+    let e = network_for(&d, &[8], &[Activation::Linear], 1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("linear"), "{e}");
+    let mut net = network_for(&d, &[16, 12], &[Activation::Sin, Activation::Tanh], 1).unwrap();
+    let acts: Vec<Activation> = net.layers.iter().map(|l| l.activation).collect();
+    assert_eq!(
+        acts,
+        [Activation::Sin, Activation::Tanh, Activation::Linear]
+    );
+    let (_, data) = small_problem();
+    let params = TrainParams {
+        lm_epochs: 25,
+        max_fail: 100,
+        ..TrainParams::default()
+    };
+    let state = train_quietly(&mut net, &data, &params);
+    let first = state.history[0].val_rmse_mm;
+    assert!(
+        state.best_val < first / 5.0,
+        "val {first} -> {}",
+        state.best_val
+    );
 }
 
 #[test]

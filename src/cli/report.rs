@@ -29,6 +29,10 @@ pub struct Args {
     /// Hidden layer sizes (default: the paper's).
     #[arg(long, value_delimiter = ',')]
     pub hidden: Vec<usize>,
+    /// Hidden activations, one for all layers or one per layer (e.g. sin,tanh; default the
+    /// paper's tanh).
+    #[arg(long, value_delimiter = ',')]
+    pub activation: Vec<String>,
     /// Adam epochs before Levenberg–Marquardt (table1, table2; default 30).
     #[arg(long)]
     pub adam_epochs: Option<usize>,
@@ -75,6 +79,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if !a.hidden.is_empty() {
         cfg.hidden = a.hidden.clone();
+    }
+    if !a.activation.is_empty() {
+        cfg.activations = a
+            .activation
+            .iter()
+            .map(|s| bodyschema::schema::Activation::parse(s))
+            .collect::<Result<_, _>>()?;
     }
     if let Some(n) = a.adam_epochs {
         cfg.params.adam_epochs = n;

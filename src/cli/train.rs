@@ -39,9 +39,10 @@ pub struct Args {
     /// Hidden layer sizes.
     #[arg(long, value_delimiter = ',', default_value = "48,55")]
     pub hidden: Vec<usize>,
-    /// Hidden activation: tanh or logistic (the output layer is linear).
-    #[arg(long, default_value = "tanh")]
-    pub activation: String,
+    /// Hidden activation: tanh, logistic or sin, one for all hidden layers or one per layer
+    /// (e.g. sin,tanh); the output layer is linear.
+    #[arg(long, value_delimiter = ',', default_value = "tanh")]
+    pub activation: Vec<String>,
     /// lm (Levenberg-Marquardt, the paper's), adam, or adam-lm (Adam warm start, then LM).
     #[arg(long, default_value = "lm")]
     pub method: String,
@@ -150,8 +151,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         k => bail!("--split takes train,validation,test (3 numbers), got {k}"),
     };
     let prepared = Prepared::split(&data, split, a.seed)?;
-    let act = Activation::parse(&a.activation)?;
-    let mut net = network_for(&data, &a.hidden, act, a.seed)?;
+    let act = a
+        .activation
+        .iter()
+        .map(|s| Activation::parse(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut net = network_for(&data, &a.hidden, &act, a.seed)?;
     let sizes = net.sizes();
     let acts: Vec<Activation> = net.layers.iter().map(|l| l.activation).collect();
     let method = match a.method.as_str() {

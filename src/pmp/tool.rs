@@ -165,7 +165,7 @@ impl RigidTool {
             data,
             split,
             &[hidden],
-            Activation::Logistic,
+            &[Activation::Logistic],
             params,
             observer,
         )?;

@@ -32,7 +32,8 @@ pub struct SchemaReportConfig {
     /// Training-set sizes of Table 2 (validation and test as in `split`).
     pub table2_sizes: Vec<usize>,
     pub hidden: Vec<usize>,
-    pub activation: Activation,
+    /// Hidden activations: one for all layers, or one per layer.
+    pub activations: Vec<Activation>,
     pub params: TrainParams,
     /// Fresh postures (uniform in the limits, inside the box) to check against the true body.
     pub fresh_samples: usize,
@@ -72,7 +73,7 @@ impl SchemaReportConfig {
             },
             table2_sizes: vec![100_000, 60_000, 30_000, 10_000, 5_000],
             hidden: vec![48, 55],
-            activation: Activation::Tanh,
+            activations: vec![Activation::Tanh],
             params: TrainParams {
                 method: crate::schema::train::Method::AdamLm,
                 adam_epochs: 30,
@@ -236,7 +237,7 @@ fn run_draw(
         pool,
         split,
         &cfg.hidden,
-        cfg.activation,
+        &cfg.activations,
         &params,
         &mut observer,
     )?;
@@ -306,7 +307,11 @@ fn header(title: &str, cfg: &SchemaReportConfig, command: &str) -> Result<String
             .collect::<Vec<_>>()
             .join("-"),
         3,
-        cfg.activation.name(),
+        cfg.activations
+            .iter()
+            .map(|a| a.name())
+            .collect::<Vec<_>>()
+            .join(","),
         serde_json::to_string(&cfg.params).expect("json"),
     ))
 }

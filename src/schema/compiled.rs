@@ -59,6 +59,8 @@ pub struct CompiledNetwork {
 pub struct CompiledWorkspace {
     /// Activations per layer (`acts[0]` = scaled input), padded.
     acts: Vec<Vec<f64>>,
+    /// cos h of sin layers' units (the value does not give the derivative); empty otherwise.
+    ders: Vec<Vec<f64>>,
     /// Backward signals for every output at once, unit-major: `delta[a * n_outputs + k]`.
     delta: Vec<f64>,
     delta_next: Vec<f64>,
@@ -73,6 +75,18 @@ fn tanh_fast(h: f64) -> f64 {
     }
     let t = (2.0 * h).exp_m1();
     t / (t + 2.0)
+}
+
+/// g'(h) of unit `a` of layer `l` after a forward pass.
+#[inline(always)]
+fn derivative(act: Activation, ws: &CompiledWorkspace, l: usize, a: usize) -> f64 {
+    let v = ws.acts[l + 1][a];
+    match act {
+        Activation::Tanh => 1.0 - v * v,
+        Activation::Logistic => v * (1.0 - v),
+        Activation::Linear => 1.0,
+        Activation::Sin => ws.ders[l][a],
+    }
 }
 
 #[inline(always)]
@@ -139,8 +153,17 @@ impl CompiledNetwork {
     pub fn workspace(&self) -> CompiledWorkspace {
         let mut acts = vec![vec![0.0; padded(self.n_inputs())]];
         acts.extend(self.layers.iter().map(|l| vec![0.0; l.n_out]));
+        let ders = self
+            .layers
+            .iter()
+            .map(|l| match l.activation {
+                Activation::Sin => vec![0.0; l.n_out],
+                _ => Vec::new(),
+            })
+            .collect();
         CompiledWorkspace {
             acts,
+            ders,
             delta: vec![0.0; self.n_outputs() * self.max_width],
             delta_next: vec![0.0; self.n_outputs() * self.max_width],
         }
@@ -207,6 +230,14 @@ impl CompiledNetwork {
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: `avx2` was checked when the network was compiled.
                 Activation::Tanh if self.avx2 => unsafe { tanh_avx2(out) },
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `avx2` was checked when the network was compiled.
+                Activation::Sin if self.avx2 => unsafe { sin_cos_avx2(out, &mut ws.ders[l]) },
+                Activation::Sin => {
+                    for (o, d) in out.iter_mut().zip(ws.ders[l].iter_mut()) {
+                        (*o, *d) = o.sin_cos();
+                    }
+                }
                 act => {
                     for o in out.iter_mut() {
                         *o = activate(act, *o);
@@ -228,12 +259,11 @@ impl CompiledNetwork {
         // δ at the last pre-activation, one column per output.
         {
             let last = &self.layers[nl - 1];
-            let a = &ws.acts[nl];
             ws.delta[..last.n_out * no]
                 .iter_mut()
                 .for_each(|v| *v = 0.0);
             for k in 0..no {
-                ws.delta[k * no + k] = last.activation.derivative_from_output(a[k]);
+                ws.delta[k * no + k] = derivative(last.activation, ws, nl - 1, k);
             }
         }
         for l in (0..nl).rev() {
@@ -249,10 +279,11 @@ impl CompiledNetwork {
             }
             if l > 0 {
                 let act = self.layers[l - 1].activation;
-                let a = &ws.acts[l];
-                for (row, av) in ws.delta_next.chunks_exact_mut(no).zip(a) {
-                    let g = act.derivative_from_output(*av);
-                    row.iter_mut().for_each(|v| *v *= g);
+                for a in 0..self.layers[l - 1].n_out {
+                    let g = derivative(act, ws, l - 1, a);
+                    ws.delta_next[a * no..(a + 1) * no]
+                        .iter_mut()
+                        .for_each(|v| *v *= g);
                 }
             }
             std::mem::swap(&mut ws.delta, &mut ws.delta_next);
@@ -262,6 +293,99 @@ impl CompiledNetwork {
             for i in 0..ni {
                 jac[k * ni + i] = self.out_scale[k] * ws.delta[i * no + k] * self.in_scale[i];
             }
+        }
+    }
+}
+
+/// Pre-activations beyond which [`sin_cos_avx2`] hands a block to `f64::sin_cos` (its
+/// two-term reduction by π/2 loses accuracy past about 1e5; trained networks stay far below).
+const SIN_FAST_LIMIT: f64 = 1.0e5;
+
+/// `v ← sin v`, `c ← cos v` (lengths a multiple of four), four lanes at a time: h = nπ/2 + r with
+/// |r| ≤ π/4 (π/2 as a double-double, FMA), Taylor polynomials of degree 15 (sin) and 16 (cos),
+/// whose truncation error is below 5e-17 there, then the quadrant n mod 4 swaps and signs them.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn sin_cos_avx2(v: &mut [f64], c: &mut [f64]) {
+    use std::arch::x86_64::*;
+    let pio2_hi = std::f64::consts::FRAC_PI_2;
+    let pio2_lo = 6.123_233_995_736_766e-17;
+    // (-1)^k / (2k+1)! for k = 7 down to 1, and (-1)^k / (2k)! for k = 8 down to 1.
+    const S: [f64; 7] = [
+        -1.0 / 1_307_674_368_000.0,
+        1.0 / 6_227_020_800.0,
+        -1.0 / 39_916_800.0,
+        1.0 / 362_880.0,
+        -1.0 / 5_040.0,
+        1.0 / 120.0,
+        -1.0 / 6.0,
+    ];
+    const C: [f64; 8] = [
+        1.0 / 20_922_789_888_000.0,
+        -1.0 / 87_178_291_200.0,
+        1.0 / 479_001_600.0,
+        -1.0 / 3_628_800.0,
+        1.0 / 40_320.0,
+        -1.0 / 720.0,
+        1.0 / 24.0,
+        -0.5,
+    ];
+    // Adding 1.5·2^52 leaves round(n) as an integer in the low mantissa bits.
+    let shifter = 6_755_399_441_055_744.0;
+    for (vc, cc) in v.chunks_exact_mut(LANES).zip(c.chunks_exact_mut(LANES)) {
+        if vc.iter().any(|h| h.abs() > SIN_FAST_LIMIT) {
+            for (h, c) in vc.iter_mut().zip(cc.iter_mut()) {
+                (*h, *c) = h.sin_cos();
+            }
+            continue;
+        }
+        // SAFETY: `vc` and `cc` hold four f64 each.
+        unsafe {
+            let h = _mm256_loadu_pd(vc.as_ptr());
+            let n = _mm256_round_pd(
+                _mm256_mul_pd(h, _mm256_set1_pd(std::f64::consts::FRAC_2_PI)),
+                _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC,
+            );
+            let r = _mm256_fnmadd_pd(
+                n,
+                _mm256_set1_pd(pio2_lo),
+                _mm256_fnmadd_pd(n, _mm256_set1_pd(pio2_hi), h),
+            );
+            let r2 = _mm256_mul_pd(r, r);
+            let mut ps = _mm256_set1_pd(S[0]);
+            for k in &S[1..] {
+                ps = _mm256_fmadd_pd(ps, r2, _mm256_set1_pd(*k));
+            }
+            // sin r = r + r·r²·p(r²)
+            let sr = _mm256_fmadd_pd(_mm256_mul_pd(r, r2), ps, r);
+            let mut pc = _mm256_set1_pd(C[0]);
+            for k in &C[1..] {
+                pc = _mm256_fmadd_pd(pc, r2, _mm256_set1_pd(*k));
+            }
+            // cos r = 1 + r²·p(r²)
+            let cr = _mm256_fmadd_pd(r2, pc, _mm256_set1_pd(1.0));
+            let q = _mm256_castpd_si256(_mm256_add_pd(n, _mm256_set1_pd(shifter)));
+            let one = _mm256_set1_epi64x(1);
+            let two = _mm256_set1_epi64x(2);
+            // Odd quadrants swap sine and cosine.
+            let swap = _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_and_si256(q, one), one));
+            let s1 = _mm256_blendv_pd(sr, cr, swap);
+            let c1 = _mm256_blendv_pd(cr, sr, swap);
+            // sin is negative in quadrants 2, 3; cos in quadrants 1, 2: bit 1 of q and of q + 1
+            // moved to the sign bit.
+            let s_sign = _mm256_slli_epi64(_mm256_and_si256(q, two), 62);
+            let c_sign = _mm256_slli_epi64(_mm256_and_si256(_mm256_add_epi64(q, one), two), 62);
+            _mm256_storeu_pd(
+                vc.as_mut_ptr(),
+                _mm256_xor_pd(s1, _mm256_castsi256_pd(s_sign)),
+            );
+            _mm256_storeu_pd(
+                cc.as_mut_ptr(),
+                _mm256_xor_pd(c1, _mm256_castsi256_pd(c_sign)),
+            );
         }
     }
 }

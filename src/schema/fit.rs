@@ -6,22 +6,34 @@ use super::train::{Observer, Prepared, SplitSizes, TrainParams, TrainState, trai
 use crate::babble::Dataset;
 use crate::error::{Error, Result};
 
-/// A network `joints → hidden... → outputs` with `activation` hidden layers and a linear output.
+/// A network `joints → hidden... → outputs` with a linear output; `activations` gives the hidden
+/// layers' activation, one for all or one per layer.
 pub fn network_for(
     data: &Dataset,
     hidden: &[usize],
-    activation: Activation,
+    activations: &[Activation],
     seed: u64,
 ) -> Result<Network> {
-    if activation == Activation::Linear {
+    let per_layer: Vec<Activation> = match activations.len() {
+        1 => vec![activations[0]; hidden.len()],
+        n if n == hidden.len() => activations.to_vec(),
+        n => {
+            return Err(Error::Invalid(format!(
+                "{n} hidden activations for {} hidden layers (give one, or one per layer)",
+                hidden.len()
+            )));
+        }
+    };
+    if per_layer.contains(&Activation::Linear) {
         return Err(Error::Invalid(
-            "a linear hidden activation makes the network linear; use tanh or logistic".into(),
+            "a linear hidden layer adds nothing a linear output does not; use tanh, logistic or sin"
+                .into(),
         ));
     }
     let mut sizes = vec![data.n_joints()];
     sizes.extend(hidden);
     sizes.push(data.n_outputs());
-    let mut acts = vec![activation; hidden.len()];
+    let mut acts = per_layer;
     acts.push(Activation::Linear);
     Network::new(&sizes, &acts, seed)
 }
@@ -50,12 +62,12 @@ pub fn fit(
     data: &Dataset,
     split: SplitSizes,
     hidden: &[usize],
-    activation: Activation,
+    activations: &[Activation],
     params: &TrainParams,
     observer: &mut dyn Observer,
 ) -> Result<(Schema, TrainState, Prepared)> {
     let prepared = Prepared::split(data, split, params.seed)?;
-    let mut net = network_for(data, hidden, activation, params.seed)?;
+    let mut net = network_for(data, hidden, activations, params.seed)?;
     let mut state = TrainState::new(&net, params);
     train(&mut net, &prepared, params, &mut state, observer)?;
     let mut meta = meta_for(data);

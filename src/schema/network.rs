@@ -16,6 +16,9 @@ pub enum Activation {
     Tanh,
     Logistic,
     Linear,
+    /// `sin h`: a unit of a serial chain's forward kinematics, which is a sum of sines of
+    /// sums of joint angles (product-to-sum of the joint rotations).
+    Sin,
 }
 
 impl Activation {
@@ -25,15 +28,23 @@ impl Activation {
             Activation::Tanh => h.tanh(),
             Activation::Logistic => 1.0 / (1.0 + (-h).exp()),
             Activation::Linear => h,
+            Activation::Sin => h.sin(),
         }
     }
-    /// Derivative, from the activation value `a = g(h)` (cheaper than from h).
+    /// `(g(h), g'(h))`.
     #[inline]
-    pub fn derivative_from_output(self, a: f64) -> f64 {
+    pub fn value_and_derivative(self, h: f64) -> (f64, f64) {
         match self {
-            Activation::Tanh => 1.0 - a * a,
-            Activation::Logistic => a * (1.0 - a),
-            Activation::Linear => 1.0,
+            Activation::Tanh => {
+                let a = h.tanh();
+                (a, 1.0 - a * a)
+            }
+            Activation::Logistic => {
+                let a = 1.0 / (1.0 + (-h).exp());
+                (a, a * (1.0 - a))
+            }
+            Activation::Linear => (h, 1.0),
+            Activation::Sin => h.sin_cos(),
         }
     }
     pub fn parse(s: &str) -> Result<Activation> {
@@ -41,8 +52,9 @@ impl Activation {
             "tanh" => Ok(Activation::Tanh),
             "logistic" | "sigmoid" => Ok(Activation::Logistic),
             "linear" => Ok(Activation::Linear),
+            "sin" => Ok(Activation::Sin),
             _ => Err(Error::Invalid(format!(
-                "unknown activation '{s}' (tanh, logistic, linear)"
+                "unknown activation '{s}' (tanh, logistic, linear, sin)"
             ))),
         }
     }
@@ -51,6 +63,7 @@ impl Activation {
             Activation::Tanh => "tanh",
             Activation::Logistic => "logistic",
             Activation::Linear => "linear",
+            Activation::Sin => "sin",
         }
     }
 }
@@ -94,6 +107,8 @@ pub struct Network {
 pub struct NetWorkspace {
     /// `acts[0]` is the scaled input, `acts[l]` the output of layer l.
     acts: Vec<DVector<f64>>,
+    /// `ders[l]` = g'(h) of layer l's units at the last forward pass.
+    ders: Vec<DVector<f64>>,
     /// Backward signal at the pre-activation of each layer.
     deltas: Vec<DVector<f64>>,
     grad_in: DVector<f64>,
@@ -113,6 +128,8 @@ impl NetWorkspace {
 pub struct BatchWorkspace {
     /// `acts[0]` the scaled inputs, `acts[l]` the output of layer l, `batch × units`.
     acts: Vec<DMatrix<f64>>,
+    /// g'(h) of every unit, like `acts[1..]`.
+    ders: Vec<DMatrix<f64>>,
     deltas: Vec<DMatrix<f64>>,
     /// `W_lᵀ`, refreshed at every pass (the weights change between calls).
     wt: Vec<DMatrix<f64>>,
@@ -147,7 +164,13 @@ impl Network {
                         r * (2.0 * rng.random::<f64>() - 1.0)
                     }),
                     bias: DVector::from_fn(nout, |_, _| {
-                        0.5 * r * (2.0 * rng.random::<f64>() - 1.0)
+                        let u = 2.0 * rng.random::<f64>() - 1.0;
+                        // Sin units get every phase, so both sines and cosines are there.
+                        if activation == Activation::Sin {
+                            std::f64::consts::PI * u
+                        } else {
+                            0.5 * r * u
+                        }
                     }),
                     activation,
                 }
@@ -231,6 +254,7 @@ impl Network {
         let sizes = self.sizes();
         NetWorkspace {
             acts: sizes.iter().map(|&n| DVector::zeros(n)).collect(),
+            ders: sizes[1..].iter().map(|&n| DVector::zeros(n)).collect(),
             deltas: sizes[1..].iter().map(|&n| DVector::zeros(n)).collect(),
             grad_in: DVector::zeros(sizes[0]),
             err: DVector::zeros(*sizes.last().expect("output size")),
@@ -242,6 +266,10 @@ impl Network {
         let sizes = self.sizes();
         BatchWorkspace {
             acts: sizes.iter().map(|&n| DMatrix::zeros(batch, n)).collect(),
+            ders: sizes[1..]
+                .iter()
+                .map(|&n| DMatrix::zeros(batch, n))
+                .collect(),
             deltas: sizes[1..]
                 .iter()
                 .map(|&n| DMatrix::zeros(batch, n))
@@ -279,12 +307,19 @@ impl Network {
             let (lo, hi) = ws.acts.split_at_mut(l + 1);
             let out = &mut hi[0];
             out.gemm(1.0, &lo[l], &ws.wt[l], 0.0);
-            for (j, mut col) in out.column_iter_mut().enumerate() {
+            let act = layer.activation;
+            for (j, (mut col, mut der)) in out
+                .column_iter_mut()
+                .zip(ws.ders[l].column_iter_mut())
+                .enumerate()
+            {
                 let b = layer.bias[j];
-                if layer.activation == Activation::Linear {
+                if act == Activation::Linear {
                     col.apply(|v| *v += b);
                 } else {
-                    col.apply(|v| *v = layer.activation.apply(*v + b));
+                    for (v, d) in col.iter_mut().zip(der.iter_mut()) {
+                        (*v, *d) = act.value_and_derivative(*v + b);
+                    }
                 }
             }
         }
@@ -324,10 +359,8 @@ impl Network {
         let loss = self.forward_rows(ws, n, &sample);
         let nl = self.layers.len();
         for l in (0..nl).rev() {
-            let act = self.layers[l].activation;
-            if act != Activation::Linear {
-                let a = &ws.acts[l + 1];
-                ws.deltas[l].zip_apply(a, |d, a| *d *= act.derivative_from_output(a));
+            if self.layers[l].activation != Activation::Linear {
+                ws.deltas[l].component_mul_assign(&ws.ders[l]);
             }
             if l > 0 {
                 let (lo, hi) = ws.deltas.split_at_mut(l);
@@ -391,8 +424,13 @@ impl Network {
             let out = &mut after[0];
             out.copy_from(&layer.bias);
             out.gemv(1.0, &layer.weights, &before[l], 1.0);
-            if layer.activation != Activation::Linear {
-                out.apply(|v| *v = layer.activation.apply(*v));
+            let act = layer.activation;
+            if act == Activation::Linear {
+                ws.ders[l].fill(1.0);
+            } else {
+                for (v, d) in out.iter_mut().zip(ws.ders[l].iter_mut()) {
+                    (*v, *d) = act.value_and_derivative(*v);
+                }
             }
         }
     }
@@ -428,20 +466,16 @@ impl Network {
     fn backward(&self, ws: &mut NetWorkspace, seed: impl Fn(usize) -> f64) {
         let nl = self.layers.len();
         {
-            let last = &self.layers[nl - 1];
-            let a = &ws.acts[nl];
+            let g = &ws.ders[nl - 1];
             for (k, d) in ws.deltas[nl - 1].iter_mut().enumerate() {
-                *d = seed(k) * last.activation.derivative_from_output(a[k]);
+                *d = seed(k) * g[k];
             }
         }
         for l in (1..nl).rev() {
             let (lo, hi) = ws.deltas.split_at_mut(l);
             let below = &mut lo[l - 1];
             below.gemv_tr(1.0, &self.layers[l].weights, &hi[0], 0.0);
-            let act = self.layers[l - 1].activation;
-            for (d, a) in below.iter_mut().zip(ws.acts[l].iter()) {
-                *d *= act.derivative_from_output(*a);
-            }
+            below.component_mul_assign(&ws.ders[l - 1]);
         }
         ws.grad_in
             .gemv_tr(1.0, &self.layers[0].weights, &ws.deltas[0], 0.0);
