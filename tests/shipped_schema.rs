@@ -30,6 +30,23 @@ fn shipped_icub_schema_matches_the_true_body() {
 }
 
 #[test]
+fn shipped_whole_range_schema_matches_the_true_body_everywhere() {
+    use bodyschema::schema::Activation;
+    let schema = shipped::load("icub-right_arm_torso-whole-range").unwrap();
+    assert_eq!(schema.network.sizes(), vec![10, 48, 55, 3]);
+    let acts: Vec<Activation> = schema.network.layers.iter().map(|l| l.activation).collect();
+    assert_eq!(acts, [Activation::Sin, Activation::Sin, Activation::Linear]);
+    let chain = chain("icub", "right_arm_torso")
+        .with_points(&["r_palm"])
+        .unwrap();
+    schema.check_chain(&chain).unwrap();
+    let s = evaluate(&schema, &chain, 5_000, 4243, None).unwrap();
+    // Measured at training time: test RMSE 3.13 mm; 3.08 mm on 20,000 fresh postures.
+    assert!(s.rmse_mm < 3.5, "RMSE {} mm", s.rmse_mm);
+    assert!(s.max_mm < 40.0, "max {} mm", s.max_mm);
+}
+
+#[test]
 fn unknown_shipped_schema_is_an_error() {
     let e = shipped::load("nao").unwrap_err().to_string();
     assert!(

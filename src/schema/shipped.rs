@@ -11,6 +11,11 @@ pub const SHIPPED: &[(&str, &str, &[u8])] = &[
         include_bytes!("../../schemas/icub-right_arm_torso.safetensors"),
     ),
     (
+        "icub-right_arm_torso-whole-range",
+        "schemas/icub-right_arm_torso-whole-range.safetensors",
+        include_bytes!("../../schemas/icub-right_arm_torso-whole-range.safetensors"),
+    ),
+    (
         "staubli-tx90l-links",
         "schemas/staubli-tx90l-links.safetensors",
         include_bytes!("../../schemas/staubli-tx90l-links.safetensors"),
