@@ -220,9 +220,10 @@ fn schema_file_round_trips_and_rejects_bad_files() {
     assert!(e.contains("points"), "{e}");
 }
 
-fn small_problem() -> (Network, Prepared) {
+/// 1,400 babbled samples of the iCub right arm's palm.
+fn small_data() -> bodyschema::babble::Dataset {
     let c = chain("icub", "right_arm").with_points(&["r_palm"]).unwrap();
-    let d = babble(
+    babble(
         &c,
         &BabbleParams {
             samples: 1400,
@@ -230,7 +231,11 @@ fn small_problem() -> (Network, Prepared) {
             ..BabbleParams::default()
         },
     )
-    .unwrap();
+    .unwrap()
+}
+
+fn small_problem() -> (Network, Prepared) {
+    let d = small_data();
     let prepared = Prepared::split(
         &d,
         SplitSizes {
@@ -293,16 +298,7 @@ fn levenberg_marquardt_learns_and_is_reproducible() {
 #[test]
 fn sin_hidden_layers_learn_and_activation_lists_are_checked() {
     use bodyschema::schema::fit::network_for;
-    let c = chain("icub", "right_arm").with_points(&["r_palm"]).unwrap();
-    let d = babble(
-        &c,
-        &BabbleParams {
-            samples: 1400,
-            seed: 2,
-            ..BabbleParams::default()
-        },
-    )
-    .unwrap();
+    let d = small_data();
     let e = network_for(&d, &[8, 8, 8], &[Activation::Sin, Activation::Tanh], 1)
         .unwrap_err()
         .to_string();
