@@ -205,6 +205,38 @@ fn demo_writes_into_the_folder_it_names() {
 }
 
 #[test]
+fn activation_lists_are_checked_before_any_work() {
+    fails_with(
+        &[
+            "report",
+            "table1",
+            "--hidden",
+            "10,10,10",
+            "--activation",
+            "sin,tanh",
+            "--out",
+            "/nonexistent/never-written",
+        ],
+        "2 activations for 3 hidden layers",
+    );
+    fails_with(
+        &[
+            "train",
+            "icub",
+            "--samples",
+            "700",
+            "--hidden",
+            "8",
+            "--activation",
+            "cosh",
+            "--out",
+            "/nonexistent/x.safetensors",
+        ],
+        "unknown activation 'cosh'",
+    );
+}
+
+#[test]
 fn eval_schema_scores_the_shipped_schema_in_its_training_box() {
     let o = run(&[
         "eval-schema",

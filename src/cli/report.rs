@@ -87,6 +87,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .map(|s| bodyschema::schema::Activation::parse(s))
             .collect::<Result<_, _>>()?;
     }
+    // Checked here, not after babbling the pool.
+    if cfg.activations.len() != 1 && cfg.activations.len() != cfg.hidden.len() {
+        bail!(
+            "--activation gives {} activations for {} hidden layers (give one, or one per layer)",
+            cfg.activations.len(),
+            cfg.hidden.len()
+        );
+    }
     if let Some(n) = a.adam_epochs {
         cfg.params.adam_epochs = n;
     }
