@@ -217,7 +217,7 @@ fn activation_lists_are_checked_before_any_work() {
             "--out",
             "/nonexistent/never-written",
         ],
-        "2 activations for 3 hidden layers",
+        "--activation: 2 hidden activations for 3 hidden layers",
     );
     fails_with(
         &[

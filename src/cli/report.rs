@@ -1,6 +1,6 @@
 use std::path::PathBuf;
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 use bodyschema::report::ReportDir;
 use bodyschema::report::reach_tables::{self, ReachReportConfig};
 use bodyschema::report::schema_tables::{self, SchemaReportConfig};
@@ -88,13 +88,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .collect::<Result<_, _>>()?;
     }
     // Checked here, not after babbling the pool.
-    if cfg.activations.len() != 1 && cfg.activations.len() != cfg.hidden.len() {
-        bail!(
-            "--activation gives {} activations for {} hidden layers (give one, or one per layer)",
-            cfg.activations.len(),
-            cfg.hidden.len()
-        );
-    }
+    bodyschema::schema::fit::hidden_activations(cfg.hidden.len(), &cfg.activations)
+        .context("--activation")?;
     if let Some(n) = a.adam_epochs {
         cfg.params.adam_epochs = n;
     }

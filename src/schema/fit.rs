@@ -6,21 +6,15 @@ use super::train::{Observer, Prepared, SplitSizes, TrainParams, TrainState, trai
 use crate::babble::Dataset;
 use crate::error::{Error, Result};
 
-/// A network `joints → hidden... → outputs` with a linear output; `activations` gives the hidden
-/// layers' activation, one for all or one per layer.
-pub fn network_for(
-    data: &Dataset,
-    hidden: &[usize],
-    activations: &[Activation],
-    seed: u64,
-) -> Result<Network> {
-    let per_layer: Vec<Activation> = match activations.len() {
-        1 => vec![activations[0]; hidden.len()],
-        n if n == hidden.len() => activations.to_vec(),
+/// The activation of each of `n_hidden` hidden layers from one for all, or one per layer;
+/// a linear hidden layer is refused.
+pub fn hidden_activations(n_hidden: usize, activations: &[Activation]) -> Result<Vec<Activation>> {
+    let per_layer = match activations.len() {
+        1 => vec![activations[0]; n_hidden],
+        n if n == n_hidden => activations.to_vec(),
         n => {
             return Err(Error::Invalid(format!(
-                "{n} hidden activations for {} hidden layers (give one, or one per layer)",
-                hidden.len()
+                "{n} hidden activations for {n_hidden} hidden layers (give one, or one per layer)"
             )));
         }
     };
@@ -30,10 +24,21 @@ pub fn network_for(
                 .into(),
         ));
     }
+    Ok(per_layer)
+}
+
+/// A network `joints → hidden... → outputs` with a linear output; `activations` as in
+/// [`hidden_activations`].
+pub fn network_for(
+    data: &Dataset,
+    hidden: &[usize],
+    activations: &[Activation],
+    seed: u64,
+) -> Result<Network> {
+    let mut acts = hidden_activations(hidden.len(), activations)?;
     let mut sizes = vec![data.n_joints()];
     sizes.extend(hidden);
     sizes.push(data.n_outputs());
-    let mut acts = per_layer;
     acts.push(Activation::Linear);
     Network::new(&sizes, &acts, seed)
 }
