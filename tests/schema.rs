@@ -295,6 +295,59 @@ fn levenberg_marquardt_learns_and_is_reproducible() {
     assert_eq!(net.params(), again.params());
 }
 
+/// The gain-ratio damping rule: every LM epoch lowers the training error, it learns as the
+/// classic rule does, and an impossible damping schedule is refused by name.
+#[test]
+fn gain_ratio_damping_learns_and_bad_schedules_are_refused() {
+    use bodyschema::schema::train::MuUpdate;
+    let (mut net, data) = small_problem();
+    let params = TrainParams {
+        lm_epochs: 25,
+        max_fail: 100,
+        mu_update: MuUpdate::GainRatio,
+        ..TrainParams::default()
+    };
+    let state = train_quietly(&mut net, &data, &params);
+    assert_eq!(state.history.len(), 25);
+    for w in state.history.windows(2) {
+        assert!(w[1].train_rmse_mm < w[0].train_rmse_mm, "{w:?}");
+    }
+    let (mut net, data) = small_problem();
+    let classic = train_quietly(
+        &mut net,
+        &data,
+        &TrainParams {
+            mu_update: MuUpdate::Classic,
+            ..params.clone()
+        },
+    );
+    let (g, c) = (state.best_val, classic.best_val);
+    assert!(
+        g < state.history[0].val_rmse_mm / 5.0 && g < 1.5 * c,
+        "{g} vs classic {c}"
+    );
+
+    for (mu_dec, mu_inc) in [(0.0, 10.0), (1.5, 10.0), (0.1, 1.0), (0.1, f64::NAN)] {
+        let (mut net, data) = small_problem();
+        let bad = TrainParams {
+            mu_dec,
+            mu_inc,
+            ..params.clone()
+        };
+        let mut st = TrainState::new(&net, &bad);
+        let e = train(
+            &mut net,
+            &data,
+            &bad,
+            &mut st,
+            &mut |_: &Network, _: &TrainState| Ok(true),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("mu_dec") && e.contains("mu_inc"), "{e}");
+    }
+}
+
 #[test]
 fn sin_hidden_layers_learn_and_activation_lists_are_checked() {
     use bodyschema::schema::fit::network_for;
@@ -466,6 +519,80 @@ fn resume_after_kill_gives_the_same_weights_as_an_uninterrupted_run() {
         err.contains("checkpoint") && err.contains("run_identity"),
         "{err}"
     );
+}
+
+/// train --init continues a schema: same scaling, and its first accepted LM step improves on
+/// the weights it started from; mismatched schemas and architecture flags are refused.
+#[test]
+fn init_continues_a_schema_from_its_weights() {
+    use std::process::Command;
+    let dir = tempfile::tempdir().unwrap();
+    let exe = env!("CARGO_BIN_EXE_bodyschema");
+    let base = |chain: &str, out: &std::path::Path, extra: &[&str]| -> std::process::Output {
+        let mut args: Vec<String> = [
+            "train",
+            "icub",
+            "--chain",
+            chain,
+            "--samples",
+            "2500",
+            "--split",
+            "1500,500,500",
+            "--method",
+            "lm",
+            "--epochs",
+            "5",
+            "--max-fail",
+            "100",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        args.extend(extra.iter().map(|s| s.to_string()));
+        args.push("--out".into());
+        args.push(out.display().to_string());
+        Command::new(exe).args(&args).output().unwrap()
+    };
+    let first = dir.path().join("first.safetensors");
+    let o = base("right_arm", &first, &["--hidden", "16"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let more = dir.path().join("more.safetensors");
+    let init = first.display().to_string();
+    let o = base("right_arm", &more, &["--init", &init]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let (a, b) = (Schema::load(&first).unwrap(), Schema::load(&more).unwrap());
+    assert_eq!(a.network.sizes(), b.network.sizes());
+    assert_eq!(a.network.input, b.network.input);
+    assert_eq!(a.network.output, b.network.output);
+    let train_mm = |s: &Schema, at: &str| s.meta.training[at]["train_rmse_mm"].as_f64().unwrap();
+    let started = train_mm(&a, "best_epoch");
+    let first_step = b.meta.training["history"][0]["train_rmse_mm"]
+        .as_f64()
+        .unwrap();
+    assert!(first_step < started, "{first_step} vs {started} mm");
+    assert_eq!(
+        b.meta.training["init"]["schema"].as_str(),
+        Some(init.as_str())
+    );
+
+    let err = |o: std::process::Output| {
+        assert_eq!(o.status.code(), Some(2));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let bad = dir.path().join("bad.safetensors");
+    let e = err(base(
+        "right_arm",
+        &bad,
+        &["--init", &init, "--hidden", "16"],
+    ));
+    assert!(e.contains("leave out --hidden and --activation"), "{e}");
+    let e = err(base("right_arm_torso", &bad, &["--init", &init]));
+    assert!(
+        e.contains("the schema's joints") && e.contains("torso_pitch"),
+        "{e}"
+    );
+    assert!(!bad.exists());
 }
 
 #[test]

@@ -39,6 +39,10 @@ pub struct Args {
     /// Samples in each epoch's JᵀJ (table1, table2; default 10,000 of the training set).
     #[arg(long)]
     pub curvature_samples: Option<usize>,
+    /// How the LM damping follows each step: gain-ratio or classic (table1, table2; default
+    /// as train's).
+    #[arg(long)]
+    pub mu_update: Option<String>,
     /// Small sizes (seconds), to check the pipeline.
     #[arg(long)]
     pub quick: bool,
@@ -96,6 +100,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(n) = a.curvature_samples {
         // 0 is refused by the trainer, with the same message as for `train`.
         cfg.params.curvature_samples = Some(n);
+    }
+    if let Some(u) = &a.mu_update {
+        cfg.params.mu_update =
+            bodyschema::schema::train::MuUpdate::parse(u).context("--mu-update")?;
     }
     let dir = ReportDir::create(&a.out.join(format!("schema-{}", a.robot)))?;
     let command = super::command_line();

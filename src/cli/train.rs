@@ -7,7 +7,7 @@ use bodyschema::kinematics::Chain;
 use bodyschema::schema::checkpoint::{self, RunIdentity, data_hash};
 use bodyschema::schema::fit::{meta_for, network_for};
 use bodyschema::schema::train::{
-    Damping, Method, Prepared, SplitSizes, TrainParams, TrainState, train,
+    Damping, Method, MuUpdate, Prepared, SplitSizes, TrainParams, TrainState, train,
 };
 use bodyschema::schema::{Activation, Network, Schema};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -36,13 +36,18 @@ pub struct Args {
     /// train,validation,test sample counts drawn at random from the data (default: 5/7, 1/7, 1/7).
     #[arg(long, value_delimiter = ',')]
     pub split: Vec<usize>,
-    /// Hidden layer sizes.
-    #[arg(long, value_delimiter = ',', default_value = "48,55")]
-    pub hidden: Vec<usize>,
+    /// Hidden layer sizes [default: 48,55].
+    #[arg(long, value_delimiter = ',')]
+    pub hidden: Option<Vec<usize>>,
     /// Hidden activation: tanh, logistic or sin, one for all hidden layers or one per layer
-    /// (e.g. sin,tanh); the output layer is linear.
-    #[arg(long, value_delimiter = ',', default_value = "tanh")]
-    pub activation: Vec<String>,
+    /// (e.g. sin,tanh); the output layer is linear [default: tanh].
+    #[arg(long, value_delimiter = ',')]
+    pub activation: Option<Vec<String>>,
+    /// Start from this schema's weights instead of a random initialisation (continue or
+    /// fine-tune a schema): its layers, activations and scaling are kept, so --hidden and
+    /// --activation must be left out; its robot, joints and outputs must be the data's.
+    #[arg(long, value_name = "SCHEMA")]
+    pub init: Option<PathBuf>,
     /// lm (Levenberg-Marquardt, the paper's), adam, or adam-lm (Adam warm start, then LM).
     #[arg(long, default_value = "lm")]
     pub method: String,
@@ -60,6 +65,20 @@ pub struct Args {
     /// Form JᵀJ in f64 throughout (default: f32 per chunk, summed in f64, about 1.6x faster).
     #[arg(long)]
     pub curvature_f64: bool,
+    /// LM damping at the start (MATLAB trainlm's mu).
+    #[arg(long, default_value_t = 1e-3)]
+    pub mu_init: f64,
+    /// Factor on the damping after an accepted step (in (0, 1]; --mu-update classic).
+    #[arg(long, default_value_t = 0.1)]
+    pub mu_dec: f64,
+    /// Factor on the damping after a rejected step (> 1; --mu-update classic).
+    #[arg(long, default_value_t = 10.0)]
+    pub mu_inc: f64,
+    /// How the damping follows each step: gain-ratio (from the actual over the predicted
+    /// decrease, Nielsen's rule) or classic (×mu-dec / ×mu-inc, MATLAB trainlm; the shipped
+    /// schemas were made with it).
+    #[arg(long, default_value = "gain-ratio")]
+    pub mu_update: String,
     /// LM damping: levenberg (μI, as MATLAB's trainlm) or marquardt (μ·diag(JᵀJ)).
     #[arg(long, default_value = "levenberg")]
     pub damping: String,
@@ -150,13 +169,54 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         },
         k => bail!("--split takes train,validation,test (3 numbers), got {k}"),
     };
-    let prepared = Prepared::split(&data, split, a.seed)?;
-    let act = a
-        .activation
-        .iter()
-        .map(|s| Activation::parse(s))
-        .collect::<Result<Vec<_>, _>>()?;
-    let mut net = network_for(&data, &a.hidden, &act, a.seed)?;
+    let (mut net, prepared, init_hash) = match &a.init {
+        Some(path) => {
+            if a.hidden.is_some() || a.activation.is_some() {
+                bail!(
+                    "--init takes the layers and activations from {}: leave out --hidden and --activation",
+                    path.display()
+                );
+            }
+            let init = Schema::load(path)?;
+            let want = meta_for(&data);
+            for (what, has, wanted) in [
+                (
+                    "robot",
+                    vec![init.meta.robot.clone()],
+                    vec![want.robot.clone()],
+                ),
+                ("joints", init.meta.joints.clone(), want.joints.clone()),
+                ("outputs", init.meta.outputs.clone(), want.outputs.clone()),
+            ] {
+                if has != wanted {
+                    bail!(
+                        "--init {}: the schema's {what} [{}] are not the data's [{}]",
+                        path.display(),
+                        has.join(", "),
+                        wanted.join(", ")
+                    );
+                }
+            }
+            let net = init.network;
+            let prepared =
+                Prepared::split_scaled(&data, split, a.seed, Some((&net.input, &net.output)))
+                    .with_context(|| format!("--init {}", path.display()))?;
+            let hash = data_hash(net.params());
+            (net, prepared, Some(hash))
+        }
+        None => {
+            let act = a
+                .activation
+                .as_deref()
+                .unwrap_or(&["tanh".to_string()])
+                .iter()
+                .map(|s| Activation::parse(s))
+                .collect::<Result<Vec<_>, _>>()?;
+            let hidden = a.hidden.as_deref().unwrap_or(&[48, 55]);
+            let net = network_for(&data, hidden, &act, a.seed)?;
+            (net, Prepared::split(&data, split, a.seed)?, None)
+        }
+    };
     let sizes = net.sizes();
     let acts: Vec<Activation> = net.layers.iter().map(|l| l.activation).collect();
     let method = match a.method.as_str() {
@@ -170,12 +230,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "marquardt" => Damping::Marquardt,
         d => bail!("unknown --damping '{d}' (levenberg, marquardt)"),
     };
+    let mu_update = MuUpdate::parse(&a.mu_update).context("--mu-update")?;
     let params = TrainParams {
+        mu_update,
         method,
         damping,
         lm_epochs: a.epochs,
         adam_epochs: a.adam_epochs,
         max_fail: a.max_fail,
+        mu_init: a.mu_init,
+        mu_dec: a.mu_dec,
+        mu_inc: a.mu_inc,
         curvature_samples: a.curvature_samples,
         curvature_f32: !a.curvature_f64,
         steps_per_curvature: a.steps_per_curvature,
@@ -190,6 +255,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         split,
         split_seed: a.seed,
         data_hash: data_hash(data.q.iter().chain(&data.x).copied()),
+        init: init_hash.clone(),
     };
     let mut schema = Schema {
         network: net.clone(),
@@ -280,6 +346,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "data_meta": data.meta,
         "split": split,
         "split_seed": a.seed,
+        "init": a.init.as_ref().map(|p| serde_json::json!({
+            "schema": p.display().to_string(),
+            "params_hash": init_hash,
+        })),
         "params": params,
         "epochs": state.history.len(),
         "stop_reason": state.stop_reason,

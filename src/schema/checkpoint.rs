@@ -19,6 +19,9 @@ pub struct RunIdentity {
     pub split_seed: u64,
     /// FNV-1a hash of the data set's numbers.
     pub data_hash: String,
+    /// FNV-1a hash of the starting weights when the run continues a schema (`train --init`).
+    #[serde(default)]
+    pub init: Option<String>,
 }
 
 /// FNV-1a over the bit patterns of the values: identifies a data set.

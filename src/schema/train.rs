@@ -73,6 +73,17 @@ impl Prepared {
     /// Draw a random split of `data` (seeded) and scale it: inputs to [-1, 1] over the training
     /// range, outputs centred with one common scale (so the loss is isotropic in metres).
     pub fn split(data: &Dataset, sizes: SplitSizes, seed: u64) -> Result<Prepared> {
+        Prepared::split_scaled(data, sizes, seed, None)
+    }
+
+    /// The same split in a given (input, output) scaling, e.g. that of a network to continue
+    /// training from, whose weights only mean something in their own units.
+    pub fn split_scaled(
+        data: &Dataset,
+        sizes: SplitSizes,
+        seed: u64,
+        scaling: Option<(&Scaling, &Scaling)>,
+    ) -> Result<Prepared> {
         let n = data.len();
         let need = sizes.train + sizes.val + sizes.test;
         if sizes.train == 0 || need > n {
@@ -109,17 +120,38 @@ impl Prepared {
             var = var.max(v);
         }
         let sd = var.sqrt().max(1e-9);
-        let input = Scaling {
-            offset: lo.iter().zip(&hi).map(|(a, b)| 0.5 * (a + b)).collect(),
-            scale: lo
-                .iter()
-                .zip(&hi)
-                .map(|(a, b)| if b > a { 2.0 / (b - a) } else { 1.0 })
-                .collect(),
-        };
-        let output = Scaling {
-            offset: mean,
-            scale: vec![sd; no],
+        let (input, output) = match scaling {
+            Some((i, o)) => {
+                if i.offset.len() != nj || o.offset.len() != no {
+                    return Err(Error::Invalid(format!(
+                        "a scaling for {} inputs and {} outputs, but the data set has {nj} and {no}",
+                        i.offset.len(),
+                        o.offset.len()
+                    )));
+                }
+                if o.scale.iter().any(|&v| v != o.scale[0]) {
+                    return Err(Error::Invalid(format!(
+                        "the output scaling {:?} is not one common scale, so the loss would not be \
+                         isotropic in metres",
+                        o.scale
+                    )));
+                }
+                (i.clone(), o.clone())
+            }
+            None => (
+                Scaling {
+                    offset: lo.iter().zip(&hi).map(|(a, b)| 0.5 * (a + b)).collect(),
+                    scale: lo
+                        .iter()
+                        .zip(&hi)
+                        .map(|(a, b)| if b > a { 2.0 / (b - a) } else { 1.0 })
+                        .collect(),
+                },
+                Scaling {
+                    offset: mean,
+                    scale: vec![sd; no],
+                },
+            ),
         };
         let take = |ids: &[usize]| Samples {
             u: ids
@@ -173,6 +205,36 @@ pub enum Damping {
     Marquardt,
 }
 
+/// How the LM damping follows each trial step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MuUpdate {
+    /// ×`mu_dec` after an accepted step, ×`mu_inc` after a rejected one (MATLAB trainlm).
+    Classic,
+    /// From the gain ratio ρ = actual / predicted decrease of the loss (Nielsen 1999; Madsen,
+    /// Nielsen & Tingleff 2004, §3.2): accepted: μ·max(1/3, 1 − (2ρ − 1)³); rejected: μ·ν with
+    /// ν = 2, 4, 8, ... . The damping settles where the local model holds instead of jumping
+    /// between decades.
+    GainRatio,
+}
+
+impl MuUpdate {
+    /// What a file written before the choice existed used.
+    fn classic() -> MuUpdate {
+        MuUpdate::Classic
+    }
+
+    pub fn parse(s: &str) -> Result<MuUpdate> {
+        match s {
+            "gain-ratio" => Ok(MuUpdate::GainRatio),
+            "classic" => Ok(MuUpdate::Classic),
+            u => Err(Error::Invalid(format!(
+                "unknown damping update '{u}' (gain-ratio, classic)"
+            ))),
+        }
+    }
+}
+
 /// One parameters struct for the trainer.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct TrainParams {
@@ -186,6 +248,8 @@ pub struct TrainParams {
     /// Damping of the normal equations: `μI` (Levenberg, MATLAB trainlm) or `μ·diag(JᵀJ)`
     /// (Marquardt: each parameter damped relative to its own curvature).
     pub damping: Damping,
+    #[serde(default = "MuUpdate::classic")]
+    pub mu_update: MuUpdate,
     /// Stop after this many epochs without a better validation error.
     pub max_fail: usize,
     /// Samples used for JᵀJ per epoch (a fresh random subset each epoch); `None` = all.
@@ -214,6 +278,7 @@ impl Default for TrainParams {
             mu_inc: 10.0,
             mu_max: 1e10,
             damping: Damping::Levenberg,
+            mu_update: MuUpdate::GainRatio,
             max_fail: 6,
             curvature_samples: None,
             curvature_f32: true,
@@ -440,6 +505,26 @@ fn damped_factor(
     a.as_ref().llt(Side::Lower).ok()
 }
 
+/// Decrease of the loss the Gauss–Newton model predicts for a step h with (H + μD)h = −g:
+/// L(0) − L(h) = ½ hᵀ(μDh − g), positive for a positive definite H + μD.
+fn predicted_decrease(
+    hess: &Mat<f64>,
+    mu: f64,
+    damping: Damping,
+    step: &[f64],
+    grad: &[f64],
+) -> f64 {
+    (0..step.len())
+        .map(|i| {
+            let d = match damping {
+                Damping::Levenberg => 1.0,
+                Damping::Marquardt => hess[(i, i)].max(1e-12),
+            };
+            0.5 * step[i] * (mu * d * step[i] - grad[i])
+        })
+        .sum()
+}
+
 /// The step δ = −(H + μD)⁻¹ g from a factor.
 fn solve(llt: &faer::linalg::solvers::Llt<f64>, grad: &[f64]) -> Option<Vec<f64>> {
     use faer::linalg::solvers::SolveCore;
@@ -481,6 +566,20 @@ pub fn train(
         return Err(Error::Invalid(
             "curvature_samples must be at least 1 (or unset: all training samples)".into(),
         ));
+    }
+    let damping_ok = params.mu_init > 0.0
+        && params.mu_init.is_finite()
+        && params.mu_dec > 0.0
+        && params.mu_dec <= 1.0
+        && params.mu_inc > 1.0
+        && params.mu_inc.is_finite()
+        && params.mu_max >= params.mu_init;
+    if !damping_ok {
+        return Err(Error::Invalid(format!(
+            "damping schedule mu_init {:e}, mu_dec {}, mu_inc {}, mu_max {:e}: needs mu_init > 0, \
+             0 < mu_dec <= 1, mu_inc > 1 and mu_max >= mu_init",
+            params.mu_init, params.mu_dec, params.mu_inc, params.mu_max
+        )));
     }
     net.input = data.input.clone();
     net.output = data.output.clone();
@@ -630,6 +729,7 @@ pub fn train(
             let theta = net.params();
             let mu_before = state.mu;
             let mut ok = false;
+            let mut nu = 2.0;
             while state.mu <= params.mu_max {
                 if factor.as_ref().map(|f| f.0) != Some(state.mu) {
                     factor = damped_factor(&hess, state.mu, params.damping).map(|l| (state.mu, l));
@@ -640,12 +740,31 @@ pub fn train(
                     let new_loss = half_squared_error(net, &data.train);
                     if new_loss < loss {
                         accepted = Some(new_loss);
-                        state.mu *= params.mu_dec;
+                        state.mu *= match params.mu_update {
+                            MuUpdate::Classic => params.mu_dec,
+                            MuUpdate::GainRatio => {
+                                let pred = predicted_decrease(
+                                    &hess,
+                                    state.mu,
+                                    params.damping,
+                                    &step,
+                                    &grad,
+                                );
+                                let rho = (loss - new_loss) / pred;
+                                (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3))
+                            }
+                        };
                         ok = true;
                         break;
                     }
                 }
-                state.mu *= params.mu_inc;
+                match params.mu_update {
+                    MuUpdate::Classic => state.mu *= params.mu_inc,
+                    MuUpdate::GainRatio => {
+                        state.mu *= nu;
+                        nu *= 2.0;
+                    }
+                }
             }
             if !ok {
                 net.set_params(&theta);
