@@ -47,6 +47,24 @@ fn shipped_whole_range_schema_matches_the_true_body_everywhere() {
 }
 
 #[test]
+fn shipped_sin3_schema_is_within_half_a_millimetre_in_its_box() {
+    use bodyschema::schema::Activation;
+    let schema = shipped::load("icub-right_arm_torso-sin3").unwrap();
+    assert_eq!(schema.network.sizes(), vec![10, 40, 40, 40, 3]);
+    let acts: Vec<Activation> = schema.network.layers.iter().map(|l| l.activation).collect();
+    assert_eq!(acts[..3], [Activation::Sin; 3]);
+    let chain = chain("icub", "right_arm_torso")
+        .with_points(&["r_palm"])
+        .unwrap();
+    schema.check_chain(&chain).unwrap();
+    let volume = Aabb::new([-0.44, -0.05, -0.037], [-0.165, 0.15, 0.083]).unwrap();
+    let s = evaluate(&schema, &chain, 5_000, 4244, Some(volume)).unwrap();
+    // Measured at training time: test RMSE 0.494 mm; 0.491 mm on 20,000 fresh postures.
+    assert!(s.rmse_mm < 0.55, "RMSE {} mm", s.rmse_mm);
+    assert!(s.max_mm < 10.0, "max {} mm", s.max_mm);
+}
+
+#[test]
 fn unknown_shipped_schema_is_an_error() {
     let e = shipped::load("nao").unwrap_err().to_string();
     assert!(

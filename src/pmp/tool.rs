@@ -204,9 +204,12 @@ pub fn learn_on(tool: RigidTool, truth: &PmpNetwork, q: &[f64], seed: u64) -> Re
     let grip = held_vector(tool, truth, q)?;
     let len = grip.iter().map(|v| v * v).sum::<f64>().sqrt();
     let data = tool.babble(truth, 4000, seed, 0.0, len)?;
+    // The tool figures (reports, demo) were measured with trainlm's damping rule; the gain
+    // ratio has only been measured on body schemas.
     let params = TrainParams {
         lm_epochs: 60,
         max_fail: 20,
+        mu_update: crate::schema::train::MuUpdate::Classic,
         ..Default::default()
     };
     tool.learn(&data, 16, &params, &mut |_: &_, _: &_| Ok(true))

@@ -16,6 +16,11 @@ pub const SHIPPED: &[(&str, &str, &[u8])] = &[
         include_bytes!("../../schemas/icub-right_arm_torso-whole-range.safetensors"),
     ),
     (
+        "icub-right_arm_torso-sin3",
+        "schemas/icub-right_arm_torso-sin3.safetensors",
+        include_bytes!("../../schemas/icub-right_arm_torso-sin3.safetensors"),
+    ),
+    (
         "staubli-tx90l-links",
         "schemas/staubli-tx90l-links.safetensors",
         include_bytes!("../../schemas/staubli-tx90l-links.safetensors"),
