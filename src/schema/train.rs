@@ -487,6 +487,14 @@ fn accumulate_curvature(
     flops / product_time.max(1e-12)
 }
 
+/// D_ii of the damping μD: 1 (Levenberg) or H_ii (Marquardt).
+fn damping_weight(hess: &Mat<f64>, i: usize, damping: Damping) -> f64 {
+    match damping {
+        Damping::Levenberg => 1.0,
+        Damping::Marquardt => hess[(i, i)].max(1e-12),
+    }
+}
+
 /// Cholesky factor of H + μD (D = I or diag(H)) from H's lower triangle; `None` if not
 /// positive definite.
 fn damped_factor(
@@ -497,10 +505,7 @@ fn damped_factor(
     let p = hess.nrows();
     let mut a = hess.clone();
     for i in 0..p {
-        a[(i, i)] += match damping {
-            Damping::Levenberg => mu,
-            Damping::Marquardt => mu * hess[(i, i)].max(1e-12),
-        };
+        a[(i, i)] += mu * damping_weight(hess, i, damping);
     }
     a.as_ref().llt(Side::Lower).ok()
 }
@@ -516,10 +521,7 @@ fn predicted_decrease(
 ) -> f64 {
     (0..step.len())
         .map(|i| {
-            let d = match damping {
-                Damping::Levenberg => 1.0,
-                Damping::Marquardt => hess[(i, i)].max(1e-12),
-            };
+            let d = damping_weight(hess, i, damping);
             0.5 * step[i] * (mu * d * step[i] - grad[i])
         })
         .sum()
