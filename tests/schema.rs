@@ -349,6 +349,36 @@ fn gain_ratio_damping_learns_and_bad_schedules_are_refused() {
 }
 
 #[test]
+fn geodesic_acceleration_learns_at_least_as_well_per_epoch() {
+    let (mut net, data) = small_problem();
+    let params = TrainParams {
+        lm_epochs: 25,
+        max_fail: 100,
+        geodesic_acceleration: true,
+        ..TrainParams::default()
+    };
+    let state = train_quietly(&mut net, &data, &params);
+    assert_eq!(state.history.len(), 25);
+    for w in state.history.windows(2) {
+        assert!(w[1].train_rmse_mm < w[0].train_rmse_mm, "{w:?}");
+    }
+    let (mut net, data) = small_problem();
+    let plain = train_quietly(
+        &mut net,
+        &data,
+        &TrainParams {
+            geodesic_acceleration: false,
+            ..params.clone()
+        },
+    );
+    let (g, p) = (state.best_val, plain.best_val);
+    assert!(
+        g < state.history[0].val_rmse_mm / 5.0 && g < 1.5 * p,
+        "{g} vs plain {p}"
+    );
+}
+
+#[test]
 fn sin_hidden_layers_learn_and_activation_lists_are_checked() {
     use bodyschema::schema::fit::network_for;
     let d = small_data();

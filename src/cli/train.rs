@@ -62,6 +62,10 @@ pub struct Args {
     /// LM steps per JᵀJ: the curvature is reused, the gradient is exact at every step.
     #[arg(long, default_value_t = 1)]
     pub steps_per_curvature: usize,
+    /// Bend each LM step with its geodesic acceleration (Transtrum & Sethna 2012): three more
+    /// passes over the training set per trial.
+    #[arg(long)]
+    pub geodesic: bool,
     /// Form JᵀJ in f64 throughout (default: f32 per chunk, summed in f64, about 1.6x faster).
     #[arg(long)]
     pub curvature_f64: bool,
@@ -244,6 +248,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         curvature_samples: a.curvature_samples,
         curvature_f32: !a.curvature_f64,
         steps_per_curvature: a.steps_per_curvature,
+        geodesic_acceleration: a.geodesic,
         time_limit_s: a.time_limit_min.map(|m| m * 60.0),
         seed: a.seed,
         ..TrainParams::default()

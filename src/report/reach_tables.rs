@@ -359,16 +359,24 @@ pub fn reach_report(
     let ranges = (!icub)
         .then(|| crate::schema::eval::training_ranges(schema))
         .flatten();
-    // The learnt schema's restarts start where it was learnt (postures whose point lies in the
-    // box): from a random posture anywhere it extrapolates, and its "reached" there can be far
-    // from the truth.
+    // The learnt schema's restarts start where it was learnt (for a schema learnt in a box,
+    // postures whose point lies in that box): from a posture outside it extrapolates, and its
+    // "reached" there can be far from the truth. A schema learnt over the whole range restarts
+    // anywhere.
+    let learnt_region = match crate::schema::eval::training_box_mm(schema) {
+        Some(b) => Some(Aabb::new(
+            [b[0] * 1e-3, b[2] * 1e-3, b[4] * 1e-3],
+            [b[1] * 1e-3, b[3] * 1e-3, b[5] * 1e-3],
+        )?),
+        None => None,
+    };
     let trusted = babble(
         &chain,
         &BabbleParams {
             samples: cfg.restarts,
             seed: cfg.seed + 5,
             noise_mm: 0.0,
-            workspace: Some(cfg.aabb()?),
+            workspace: learnt_region,
             max_draws_per_sample: 100_000,
             ranges: ranges.clone(),
         },
@@ -505,8 +513,8 @@ pub fn reach_report(
          Every reach starts from the same posture ({} deg; for the iCub DARWIN's initial posture, \
          for an industrial arm the babbled posture nearest the box centre), relaxes with a minimum-jerk virtual \
          target in {} steps and an equilibrium phase, and may run up to {} imagined restarts \
-         (seeded start postures: for the learnt schema, postures whose point lies in the box, \
-         where it was learnt; for the exact body, anywhere in the limits) while the body model \
+         (seeded start postures: for the learnt schema, postures where it was learnt ({}); \
+         for the exact body, anywhere in the limits) while the body model \
          says the goal is not reached; their time is counted. **The error is the distance from the target to the TRUE forward \
          kinematics of the final joint angles.**\n\n",
         cfg.robot,
@@ -527,7 +535,12 @@ pub fn reach_report(
             .collect::<Vec<_>>()
             .join(", "),
         cfg.steps,
-        cfg.restarts
+        cfg.restarts,
+        if learnt_region.is_some() {
+            "its point in the box it was learnt in"
+        } else {
+            "anywhere in the limits: it was learnt over the whole range"
+        }
     ));
     md.push_str(
         "| set | body | targets | RMSE (mm) | std (mm) | RMSE x / y / z (mm) | median | p99 | max | ≤ 1 mm | reached (model) | restarts | steps | µs/reach (1 thread, median) | reaches/s (all cores) |\n\

@@ -347,6 +347,26 @@ impl Network {
         self.forward_rows(ws, n, &sample)
     }
 
+    /// Outputs `a_L` (network units) of samples `0..n`, `input(i)` giving the scaled input of
+    /// sample i, written row by row into `out`.
+    pub fn batch_outputs<'s>(
+        &self,
+        ws: &mut BatchWorkspace,
+        n: usize,
+        input: impl Fn(usize) -> &'s [f64],
+        out: &mut [f64],
+    ) {
+        let m = self.n_outputs();
+        let zero = vec![0.0; m];
+        self.forward_rows(ws, n, &|i| (input(i), &zero[..]));
+        let last = &ws.acts[self.layers.len()];
+        for i in 0..n {
+            for k in 0..m {
+                out[i * m + k] = last[(i, k)];
+            }
+        }
+    }
+
     /// Like [`Network::accumulate_gradient`] for samples `0..n` at once: adds the gradient of
     /// `Σ ½‖a_L − z‖²` (the `params()` layout) to `grad`, returns the loss.
     pub fn batch_loss_and_gradient<'s>(

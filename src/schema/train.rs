@@ -260,6 +260,11 @@ pub struct TrainParams {
     /// Form each chunk's JᵀJ in f32 (about 1.6x faster here, same steps to 4 digits in a
     /// measured run) and add it to the f64 sum.
     pub curvature_f32: bool,
+    /// Add the geodesic acceleration to each LM step (Transtrum & Sethna 2012): the second
+    /// derivative of the outputs along the step, by a central difference, carried back through
+    /// the same factor; the step bends along the curved valley of the loss.
+    #[serde(default)]
+    pub geodesic_acceleration: bool,
     pub adam_epochs: usize,
     pub adam_batch: usize,
     pub adam_lr: f64,
@@ -283,6 +288,7 @@ impl Default for TrainParams {
             curvature_samples: None,
             curvature_f32: true,
             steps_per_curvature: 1,
+            geodesic_acceleration: false,
             adam_epochs: 0,
             adam_batch: 256,
             adam_lr: 3e-3,
@@ -401,6 +407,85 @@ fn loss_and_gradient(net: &Network, s: &Samples, ids: &[usize]) -> (f64, Vec<f64
         }
     }
     (loss, grad)
+}
+
+/// Outputs (network units) of every sample of a set at the network's weights, row-major.
+fn outputs(net: &Network, s: &Samples) -> Vec<f64> {
+    let m = s.n_out;
+    let mut out = vec![0.0; s.len() * m];
+    out.par_chunks_mut(SUM_CHUNK * m).enumerate().for_each_init(
+        || net.batch_workspace(SUM_CHUNK),
+        |ws, (c, dst)| {
+            let start = c * SUM_CHUNK;
+            net.batch_outputs(ws, dst.len() / m, |i| s.u(start + i), dst);
+        },
+    );
+    out
+}
+
+/// Σᵢ Jᵢᵀ vᵢ over every sample of a set (Jᵢ: the outputs' Jacobian in the weights), from the
+/// gradient of ½‖f − t‖² with targets t = f − v.
+fn jacobian_transpose_times(net: &Network, s: &Samples, f: &[f64], v: &[f64]) -> Vec<f64> {
+    let (p, m) = (net.n_params(), s.n_out);
+    let targets: Vec<f64> = f.iter().zip(v).map(|(a, b)| a - b).collect();
+    let n = s.len();
+    let parts: Vec<Vec<f64>> = (0..n.div_ceil(SUM_CHUNK))
+        .into_par_iter()
+        .map_init(
+            || net.batch_workspace(SUM_CHUNK),
+            |ws, c| {
+                let start = c * SUM_CHUNK;
+                let len = SUM_CHUNK.min(n - start);
+                let mut g = vec![0.0; p];
+                net.batch_loss_and_gradient(
+                    ws,
+                    len,
+                    |i| {
+                        let k = start + i;
+                        (s.u(k), &targets[k * m..(k + 1) * m])
+                    },
+                    &mut g,
+                );
+                g
+            },
+        )
+        .collect();
+    let mut out = vec![0.0; p];
+    for g in parts {
+        for (a, b) in out.iter_mut().zip(&g) {
+            *a += b;
+        }
+    }
+    out
+}
+
+/// The geodesic acceleration of an LM step δ (Transtrum & Sethna 2012, eq. 15): with f'' the
+/// second derivative of the outputs along δ (central difference, h = 0.1),
+/// a = −(H + μD)⁻¹ Jᵀ f''. Leaves the network at `theta`. `None` if the solve fails.
+fn geodesic_acceleration(
+    net: &mut Network,
+    s: &Samples,
+    theta: &[f64],
+    f0: &[f64],
+    step: &[f64],
+    llt: &faer::linalg::solvers::Llt<f64>,
+) -> Option<Vec<f64>> {
+    let h = 0.1;
+    let at = |net: &mut Network, sign: f64| {
+        let t: Vec<f64> = theta
+            .iter()
+            .zip(step)
+            .map(|(a, d)| a + sign * h * d)
+            .collect();
+        net.set_params(&t);
+        outputs(net, s)
+    };
+    let (fp, fm) = (at(net, 1.0), at(net, -1.0));
+    let second: Vec<f64> = (0..f0.len())
+        .map(|i| (fp[i] - 2.0 * f0[i] + fm[i]) / (h * h))
+        .collect();
+    net.set_params(theta);
+    solve(llt, &jacobian_transpose_times(net, s, f0, &second))
 }
 
 /// Reused buffers of the JᵀJ accumulation.
@@ -729,6 +814,9 @@ pub fn train(
         for inner in 0..params.steps_per_curvature.max(1) {
             let (loss, grad) = loss_and_gradient(net, &data.train, &all);
             let theta = net.params();
+            let f0 = params
+                .geodesic_acceleration
+                .then(|| outputs(net, &data.train));
             let mu_before = state.mu;
             let mut ok = false;
             let mut nu = 2.0;
@@ -736,7 +824,30 @@ pub fn train(
                 if factor.as_ref().map(|f| f.0) != Some(state.mu) {
                     factor = damped_factor(&hess, state.mu, params.damping).map(|l| (state.mu, l));
                 }
-                if let Some(step) = factor.as_ref().and_then(|(_, l)| solve(l, &grad)) {
+                // δv solves (H + μD)δv = −g; the trial step is δv, plus ½a with the
+                // geodesic acceleration.
+                let mut step = factor
+                    .as_ref()
+                    .and_then(|(_, l)| solve(l, &grad))
+                    .map(|v| (v.clone(), v));
+                if let (Some(f0), Some((v, _)), Some((_, l))) = (&f0, &step, &factor) {
+                    // Keep the acceleration only while it is small beside the step
+                    // (2‖a‖/‖δv‖ ≤ 0.75, Transtrum & Sethna): else the quadratic model is
+                    // poor here and the trial fails, as a rejected step.
+                    let norm = |x: &[f64]| {
+                        (0..x.len())
+                            .map(|i| damping_weight(&hess, i, params.damping) * x[i] * x[i])
+                            .sum::<f64>()
+                            .sqrt()
+                    };
+                    step = geodesic_acceleration(net, &data.train, &theta, f0, v, l)
+                        .filter(|a| 2.0 * norm(a) <= 0.75 * norm(v))
+                        .map(|a| {
+                            let full = v.iter().zip(&a).map(|(d, a)| d + 0.5 * a).collect();
+                            (v.clone(), full)
+                        });
+                }
+                if let Some((velocity, step)) = step {
                     let trial: Vec<f64> = theta.iter().zip(&step).map(|(a, b)| a + b).collect();
                     net.set_params(&trial);
                     let new_loss = half_squared_error(net, &data.train);
@@ -749,7 +860,7 @@ pub fn train(
                                     &hess,
                                     state.mu,
                                     params.damping,
-                                    &step,
+                                    &velocity,
                                     &grad,
                                 );
                                 let rho = (loss - new_loss) / pred;
@@ -795,4 +906,92 @@ pub fn train(
     }
     net.set_params(&state.best_params);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::schema::network::Activation;
+
+    fn samples(n: usize, n_in: usize, n_out: usize) -> Samples {
+        let u = (0..n * n_in).map(|i| ((i * 7919) % 101) as f64 / 50.0 - 1.0);
+        let z = (0..n * n_out).map(|i| ((i * 104729) % 97) as f64 / 48.0 - 1.0);
+        Samples {
+            u: u.collect(),
+            z: z.collect(),
+            n_in,
+            n_out,
+        }
+    }
+
+    /// The identity of the factor does not matter for these checks: a = −(JᵀJ + I)⁻¹ Jᵀf''.
+    fn factor(net: &Network, s: &Samples) -> faer::linalg::solvers::Llt<f64> {
+        let p = net.n_params();
+        let mut hess = Mat::<f64>::zeros(p, p);
+        let ids: Vec<usize> = (0..s.len()).collect();
+        accumulate_curvature(
+            net,
+            s,
+            &ids,
+            &mut hess,
+            &mut CurvatureBuffers::default(),
+            false,
+        );
+        damped_factor(&hess, 1.0, Damping::Levenberg).unwrap()
+    }
+
+    #[test]
+    fn outputs_linear_in_the_weights_have_no_geodesic_acceleration() {
+        // One linear layer: the outputs are linear in the weights, f'' = 0 along any step.
+        let s = samples(700, 4, 3);
+        let mut net = Network::new(&[4, 3], &[Activation::Linear], 3).unwrap();
+        let theta = net.params();
+        let step: Vec<f64> = (0..theta.len()).map(|i| 0.3 - 0.05 * i as f64).collect();
+        let f0 = outputs(&net, &s);
+        let llt = factor(&net, &s);
+        let a = geodesic_acceleration(&mut net, &s, &theta, &f0, &step, &llt).unwrap();
+        assert!(a.iter().all(|v| v.abs() < 1e-9), "{a:?}");
+        assert_eq!(net.params(), theta);
+    }
+
+    #[test]
+    fn geodesic_acceleration_matches_the_curvature_of_the_outputs() {
+        // For a tanh network, the central difference with h = 0.1 agrees with a much finer
+        // one: Jᵀf'' is the second derivative of the outputs along the step, carried back.
+        let s = samples(600, 3, 2);
+        let mut net = Network::new(&[3, 6, 2], &[Activation::Tanh, Activation::Linear], 5).unwrap();
+        let theta = net.params();
+        let step: Vec<f64> = (0..theta.len())
+            .map(|i| 0.02 * (i as f64 * 0.7).sin())
+            .collect();
+        let f0 = outputs(&net, &s);
+        let llt = factor(&net, &s);
+        let a = geodesic_acceleration(&mut net, &s, &theta, &f0, &step, &llt).unwrap();
+        // The same with an exact-enough second difference (h = 1e-3).
+        let h = 1e-3;
+        let at = |net: &mut Network, sign: f64| {
+            let t: Vec<f64> = theta
+                .iter()
+                .zip(&step)
+                .map(|(a, d)| a + sign * h * d)
+                .collect();
+            net.set_params(&t);
+            outputs(net, &s)
+        };
+        let (fp, fm) = (at(&mut net, 1.0), at(&mut net, -1.0));
+        net.set_params(&theta);
+        let second: Vec<f64> = (0..f0.len())
+            .map(|i| (fp[i] - 2.0 * f0[i] + fm[i]) / (h * h))
+            .collect();
+        let fine = solve(&llt, &jacobian_transpose_times(&net, &s, &f0, &second)).unwrap();
+        let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let diff: Vec<f64> = a.iter().zip(&fine).map(|(x, y)| x - y).collect();
+        assert!(norm(&fine) > 1e-8, "{fine:?}");
+        assert!(
+            norm(&diff) < 1e-3 * norm(&fine),
+            "{} vs {}",
+            norm(&diff),
+            norm(&fine)
+        );
+    }
 }
