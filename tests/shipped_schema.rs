@@ -33,17 +33,17 @@ fn shipped_icub_schema_matches_the_true_body() {
 fn shipped_whole_range_schema_matches_the_true_body_everywhere() {
     use bodyschema::schema::Activation;
     let schema = shipped::load("icub-right_arm_torso-whole-range").unwrap();
-    assert_eq!(schema.network.sizes(), vec![10, 48, 55, 3]);
+    assert_eq!(schema.network.sizes(), vec![10, 40, 40, 40, 40, 3]);
     let acts: Vec<Activation> = schema.network.layers.iter().map(|l| l.activation).collect();
-    assert_eq!(acts, [Activation::Sin, Activation::Sin, Activation::Linear]);
+    assert_eq!(acts[..4], [Activation::Sin; 4]);
     let chain = chain("icub", "right_arm_torso")
         .with_points(&["r_palm"])
         .unwrap();
     schema.check_chain(&chain).unwrap();
     let s = evaluate(&schema, &chain, 5_000, 4243, None).unwrap();
-    // Measured at training time: test RMSE 3.13 mm; 3.08 mm on 20,000 fresh postures.
-    assert!(s.rmse_mm < 3.5, "RMSE {} mm", s.rmse_mm);
-    assert!(s.max_mm < 40.0, "max {} mm", s.max_mm);
+    // Measured at training time: test RMSE 0.710 mm; 0.701 mm (max 5.2) on 20,000 fresh postures.
+    assert!(s.rmse_mm < 0.8, "RMSE {} mm", s.rmse_mm);
+    assert!(s.max_mm < 8.0, "max {} mm", s.max_mm);
 }
 
 #[test]
@@ -133,4 +133,19 @@ fn right_arm_schema_drives_the_left_arm_by_the_mirror_rule() {
     );
     assert!(mirrored < 1.3e-3, "left-arm RMSE {} mm", mirrored * 1e3);
     assert!(jac_err < 0.2, "Jacobian relative error {jac_err}");
+}
+
+#[test]
+fn a_schema_knows_the_box_it_was_learnt_in() {
+    // The reach report's imagined restarts start where the schema was learnt: inside the box
+    // for a box schema, anywhere for a whole-range one.
+    use bodyschema::schema::eval::training_box;
+    let b = training_box(&shipped::load("icub-right_arm_torso").unwrap())
+        .unwrap()
+        .expect("the box schema was learnt in a box");
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+    assert!(close(b.min[0], -0.44) && close(b.max[0], -0.165), "{b:?}");
+    assert!(close(b.min[2], -0.037) && close(b.max[2], 0.083), "{b:?}");
+    let whole = shipped::load("icub-right_arm_torso-whole-range").unwrap();
+    assert!(training_box(&whole).unwrap().is_none());
 }

@@ -363,13 +363,7 @@ pub fn reach_report(
     // postures whose point lies in that box): from a posture outside it extrapolates, and its
     // "reached" there can be far from the truth. A schema learnt over the whole range restarts
     // anywhere.
-    let learnt_region = match crate::schema::eval::training_box_mm(schema) {
-        Some(b) => Some(Aabb::new(
-            [b[0] * 1e-3, b[2] * 1e-3, b[4] * 1e-3],
-            [b[1] * 1e-3, b[3] * 1e-3, b[5] * 1e-3],
-        )?),
-        None => None,
-    };
+    let learnt_region = crate::schema::eval::training_box(schema)?;
     let trusted = babble(
         &chain,
         &BabbleParams {

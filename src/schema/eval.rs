@@ -111,6 +111,19 @@ pub fn training_ranges(schema: &Schema) -> Option<Vec<crate::kinematics::Limits>
         .flatten()
 }
 
+/// The box a schema's training data was kept to, as an [`Aabb`] in metres; `None` for a schema
+/// learnt over the whole range.
+pub fn training_box(schema: &Schema) -> Result<Option<Aabb>> {
+    training_box_mm(schema)
+        .map(|b| {
+            Aabb::new(
+                [b[0] * 1e-3, b[2] * 1e-3, b[4] * 1e-3],
+                [b[1] * 1e-3, b[3] * 1e-3, b[5] * 1e-3],
+            )
+        })
+        .transpose()
+}
+
 /// The workspace box (mm: xmin, xmax, ymin, ymax, zmin, zmax) a schema's training data was
 /// babbled in, if its data were kept to one: outside it the schema extrapolates.
 pub fn training_box_mm(schema: &Schema) -> Option<[f64; 6]> {
