@@ -381,6 +381,16 @@ pub fn half_squared_error(net: &Network, s: &Samples) -> f64 {
 
 /// Loss and its gradient over the samples `ids` of a set.
 fn loss_and_gradient(net: &Network, s: &Samples, ids: &[usize]) -> (f64, Vec<f64>) {
+    loss_and_gradient_toward(net, s, ids, |i| s.z(i))
+}
+
+/// Loss `Σ ½‖f − t‖²` and its gradient over the samples `ids`, with targets `target(i)`.
+fn loss_and_gradient_toward<'s>(
+    net: &Network,
+    s: &'s Samples,
+    ids: &[usize],
+    target: impl Fn(usize) -> &'s [f64] + Sync,
+) -> (f64, Vec<f64>) {
     let p = net.n_params();
     let parts: Vec<(f64, Vec<f64>)> = ids
         .par_chunks(SUM_CHUNK)
@@ -391,7 +401,7 @@ fn loss_and_gradient(net: &Network, s: &Samples, ids: &[usize]) -> (f64, Vec<f64
                 let loss = net.batch_loss_and_gradient(
                     ws,
                     chunk.len(),
-                    |i| (s.u(chunk[i]), s.z(chunk[i])),
+                    |i| (s.u(chunk[i]), target(chunk[i])),
                     &mut g,
                 );
                 (loss, g)
@@ -426,37 +436,10 @@ fn outputs(net: &Network, s: &Samples) -> Vec<f64> {
 /// Σᵢ Jᵢᵀ vᵢ over every sample of a set (Jᵢ: the outputs' Jacobian in the weights), from the
 /// gradient of ½‖f − t‖² with targets t = f − v.
 fn jacobian_transpose_times(net: &Network, s: &Samples, f: &[f64], v: &[f64]) -> Vec<f64> {
-    let (p, m) = (net.n_params(), s.n_out);
+    let m = s.n_out;
     let targets: Vec<f64> = f.iter().zip(v).map(|(a, b)| a - b).collect();
-    let n = s.len();
-    let parts: Vec<Vec<f64>> = (0..n.div_ceil(SUM_CHUNK))
-        .into_par_iter()
-        .map_init(
-            || net.batch_workspace(SUM_CHUNK),
-            |ws, c| {
-                let start = c * SUM_CHUNK;
-                let len = SUM_CHUNK.min(n - start);
-                let mut g = vec![0.0; p];
-                net.batch_loss_and_gradient(
-                    ws,
-                    len,
-                    |i| {
-                        let k = start + i;
-                        (s.u(k), &targets[k * m..(k + 1) * m])
-                    },
-                    &mut g,
-                );
-                g
-            },
-        )
-        .collect();
-    let mut out = vec![0.0; p];
-    for g in parts {
-        for (a, b) in out.iter_mut().zip(&g) {
-            *a += b;
-        }
-    }
-    out
+    let all: Vec<usize> = (0..s.len()).collect();
+    loss_and_gradient_toward(net, s, &all, |k| &targets[k * m..(k + 1) * m]).1
 }
 
 /// The geodesic acceleration of an LM step δ (Transtrum & Sethna 2012, eq. 15): with f'' the
