@@ -62,8 +62,8 @@ pub struct Args {
     /// LM steps per JᵀJ: the curvature is reused, the gradient is exact at every step.
     #[arg(long, default_value_t = 1)]
     pub steps_per_curvature: usize,
-    /// Bend each LM step with its geodesic acceleration (Transtrum & Sethna 2012): three more
-    /// passes over the training set per trial.
+    /// Bend each LM step with its geodesic acceleration (Transtrum & Sethna 2012): over the
+    /// training set, two more forward passes and a gradient pass per trial, one forward per step.
     #[arg(long)]
     pub geodesic: bool,
     /// Form JᵀJ in f64 throughout (default: f32 per chunk, summed in f64, about 1.6x faster).

@@ -442,7 +442,7 @@ fn jacobian_transpose_times(net: &Network, s: &Samples, f: &[f64], v: &[f64]) ->
     loss_and_gradient_toward(net, s, &all, |k| &targets[k * m..(k + 1) * m]).1
 }
 
-/// The geodesic acceleration of an LM step δ (Transtrum & Sethna 2012, eq. 15): with f'' the
+/// The geodesic acceleration of an LM step δ (Transtrum & Sethna 2012): with f'' the
 /// second derivative of the outputs along δ (central difference, h = 0.1),
 /// a = −(H + μD)⁻¹ Jᵀ f''. Leaves the network at `theta`. `None` if the solve fails.
 fn geodesic_acceleration(
