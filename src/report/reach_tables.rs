@@ -558,6 +558,13 @@ pub fn reach_report(
              the text: 0.377 mm).\n",
         );
     }
+    // The largest weight matrix of the network (rows × columns).
+    let sizes = schema.network.sizes();
+    let widest = sizes
+        .windows(2)
+        .max_by_key(|w| w[0] * w[1])
+        .map(|w| format!("{} × {}", w[1], w[0]))
+        .unwrap_or_default();
     md.push_str(&format!(
         "\n## Timing\n\n\
          One relaxation step through the learnt map costs {flops:.0} floating-point operations \
@@ -567,7 +574,7 @@ pub fn reach_report(
          {:.1} steps in {:.1} µs median, i.e. {achieved:.1} GFLOP/s including the eigen-solve and \
          bookkeeping. For scale, this machine's measured single-thread 2000×2000 matrix multiply \
          reaches 48–52 GFLOP/s (facts/rust-deps.md): the small matrices of one step (at most \
-         55 × 48) keep a reach latency-bound, far from that peak. The machine is shared and noisy \
+         {widest}) keep a reach latency-bound, far from that peak. The machine is shared and noisy \
          (the same run varies by up to 2× from one minute to the next): each set ran three times \
          on one thread and three times on every core, and the least disturbed run of each is \
          reported.\n",
