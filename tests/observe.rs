@@ -229,3 +229,71 @@ fn a_hybrid_schema_learns_the_sag_no_rigid_chain_explains() {
         }
     }
 }
+
+#[test]
+fn the_true_model_is_the_real_body_with_its_offsets_folded_in() {
+    let mut b = body();
+    b.grasp([0.0, 30.0, 60.0]).unwrap();
+    b.slip(2, 1.5).unwrap();
+    let model = b.true_model().unwrap();
+    let pts: Vec<&str> = b.truth.point_names().collect();
+    let joints: Vec<&str> = b.truth.joint_names().collect();
+    let c = bodyschema::kinematics::Chain::new(model, b.truth.name(), &joints, &pts).unwrap();
+    let check = babble(
+        &b.nominal,
+        &BabbleParams {
+            samples: 50,
+            seed: 3,
+            ..BabbleParams::default()
+        },
+    )
+    .unwrap();
+    let (mut ws, mut cws) = (b.workspace(), c.workspace());
+    let (mut x, mut y) = ([0.0; 3], [0.0; 3]);
+    for q in check.q.chunks_exact(b.nominal.dof()) {
+        b.positions(&mut ws, q, &mut x).unwrap();
+        c.positions(&mut cws, q, &mut y).unwrap();
+        assert!(
+            (0..3).all(|k| (x[k] - y[k]).abs() < 1e-12),
+            "{x:?} vs {y:?}"
+        );
+    }
+}
+
+#[test]
+fn an_eye_of_a_camera_sees_where_the_camera_does() {
+    let cam = camera(0.0).clean();
+    let mut eye = bodyschema::tasks::perception::Eye::of_camera(&cam, 1).unwrap();
+    for p in [[0.3, -0.2, 0.5], [-0.4, 0.1, 0.0]] {
+        let seen = eye.see(p.map(|v| v * 1e3));
+        let want = cam.ideal(&p);
+        assert!((0..3).all(|k| (seen[k] - want[k] * 1e3).abs() < 1e-9));
+    }
+}
+
+#[test]
+fn reaching_through_a_grasp_a_followed_schema_recovers_where_a_kept_one_misses() {
+    use bodyschema::tasks::real::{Change, Knower, MidRun, reach_run};
+    let b = body();
+    let cam = camera(0.01);
+    let seen = babble_seen(&b, &cam, 600, 1, None).unwrap();
+    let schema = fit(&seen.data, &b);
+    let SchemaMap::Chain(c) = schema.map.clone() else {
+        panic!("a chain schema")
+    };
+    let ad =
+        ChainAdapter::after_fit(c, AdaptParams::default(), &seen.data.q, &seen.data.x).unwrap();
+    let grasp = MidRun {
+        at: 20,
+        change: Change::Grasp([0.0, 0.0, 150.0]),
+    };
+    let mut kept = Knower::Learnt(Box::new(schema.clone()));
+    let mut followed = Knower::adapted(schema, ad).unwrap();
+    let k = reach_run(&b, &cam, &mut kept, 80, Some(&grasp), 5).unwrap();
+    let f = reach_run(&b, &cam, &mut followed, 80, Some(&grasp), 5).unwrap();
+    let rms = |e: &[f64]| (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt();
+    // Before the grasp both reach the seen targets; after it only the followed one does.
+    assert!(rms(&k[..20]) < 1.5 && rms(&f[..20]) < 1.5);
+    assert!(rms(&k[60..]) > 50.0, "kept: {} mm", rms(&k[60..]));
+    assert!(rms(&f[60..]) < 2.0, "followed: {} mm", rms(&f[60..]));
+}

@@ -620,7 +620,7 @@ fn init_continues_a_schema_from_its_weights() {
         &bad,
         &["--init", &init, "--hidden", "16"],
     ));
-    assert!(e.contains("leave out --hidden and --activation"), "{e}");
+    assert!(e.contains("leave out --hidden, --activation"), "{e}");
     let e = err(base("right_arm_torso", &bad, &["--init", &init]));
     assert!(
         e.contains("the schema's joints") && e.contains("torso_pitch"),
@@ -692,4 +692,134 @@ fn batched_forward_and_jacobian_equal_the_single_sample_ones() {
             }
         }
     }
+}
+
+/// Joints 0 and 2 of five as (sin, cos), the others linear and scaled.
+fn encoded_net(seed: u64) -> Network {
+    use bodyschema::schema::JointEncoding::{Linear, Periodic};
+    let enc = [Periodic, Linear, Periodic, Linear, Linear];
+    let mut net = Network::with_encoding(
+        &[7, 11, 9, 3],
+        &[Activation::Sin, Activation::Tanh, Activation::Linear],
+        &enc,
+        seed,
+    )
+    .unwrap();
+    net.input.offset[1] = 0.3;
+    net.input.scale[3] = 0.7;
+    net.output.scale = vec![0.4; 3];
+    net
+}
+
+#[test]
+fn encoded_network_jacobian_equals_finite_differences_and_is_periodic() {
+    use bodyschema::schema::compiled::CompiledNetwork;
+    let net = encoded_net(7);
+    net.validate().unwrap();
+    assert_eq!((net.n_inputs(), net.n_features()), (5, 7));
+    let c = CompiledNetwork::new(&net);
+    let (mut ws, mut cws) = (net.workspace(), c.workspace());
+    let mut r = rng(3);
+    for _ in 0..20 {
+        let q: Vec<f64> = (0..5).map(|_| 8.0 * r.random::<f64>() - 4.0).collect();
+        let (mut x, mut xc) = ([0.0; 3], [0.0; 3]);
+        let mut j = DMatrix::zeros(3, 5);
+        net.jacobian(&mut ws, &q, &mut x, &mut j);
+        let fd = finite_difference_jacobian(|q, x| net.forward(&mut ws, q, x), &q, 3, 1e-5);
+        let e = (&j - &fd).norm() / j.norm();
+        assert!(e <= 1e-7, "relative error {e}");
+        let mut jc = [0.0; 15];
+        c.jacobian(&mut cws, &q, &mut xc, &mut jc);
+        for k in 0..3 {
+            assert!((x[k] - xc[k]).abs() <= 1e-12);
+            for i in 0..5 {
+                assert!((j[(k, i)] - jc[k * 5 + i]).abs() <= 1e-10 * j.norm());
+            }
+        }
+        // A periodic joint one turn on gives the same point; a linear one does not.
+        let mut q2 = q.clone();
+        q2[0] += std::f64::consts::TAU;
+        q2[2] -= std::f64::consts::TAU;
+        let mut x2 = [0.0; 3];
+        net.forward(&mut ws, &q2, &mut x2);
+        assert!((0..3).all(|k| (x[k] - x2[k]).abs() <= 1e-9));
+        q2[1] += std::f64::consts::TAU;
+        net.forward(&mut ws, &q2, &mut x2);
+        assert!((0..3).any(|k| (x[k] - x2[k]).abs() > 1e-6));
+    }
+    // The vector–Jacobian product agrees with Jᵀ f.
+    let q = [0.3, -0.2, 2.5, 0.1, 0.9];
+    let f = [1.5, -0.3, 2.0];
+    let mut j = DMatrix::zeros(3, 5);
+    let (mut x, mut t) = ([0.0; 3], [0.0; 5]);
+    net.jacobian(&mut ws, &q, &mut x, &mut j);
+    net.vjp(&mut ws, &q, &f, &mut x, &mut t);
+    let jt_f = j.transpose() * nalgebra::DVector::from_row_slice(&f);
+    assert!((0..5).all(|i| (t[i] - jt_f[i]).abs() <= 1e-12 * jt_f.norm()));
+}
+
+#[test]
+fn encoded_schema_file_round_trips_and_an_inconsistent_encoding_is_refused() {
+    let joints: Vec<String> = (0..5).map(|i| format!("j{i}")).collect();
+    let schema = Schema::mlp_schema(encoded_net(2), meta("r", "c", joints.clone(), &["p"]));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("e.safetensors");
+    schema.save(&path).unwrap();
+    let back = Schema::load(&path).unwrap();
+    assert_eq!(back, schema);
+    assert_eq!(back.n_inputs(), 5);
+    // A first layer of the wrong width for the encoding, and an unknown encoding name.
+    let mut wrong = encoded_net(2);
+    wrong.encoding[1] = bodyschema::schema::JointEncoding::Periodic;
+    assert!(
+        wrong
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("encoding")
+    );
+    let bytes = std::fs::read(&path).unwrap();
+    let text = String::from_utf8_lossy(&bytes);
+    let at = text.find("periodic").unwrap();
+    let mut bad = bytes.clone();
+    bad[at..at + 8].copy_from_slice(b"circular");
+    let bad_path = dir.path().join("bad.safetensors");
+    std::fs::write(&bad_path, &bad).unwrap();
+    let e = Schema::load(&bad_path).unwrap_err().to_string();
+    assert!(
+        e.contains("input_encoding") && e.contains("circular"),
+        "{e}"
+    );
+}
+
+#[test]
+fn the_automatic_recipe_wraps_only_joints_that_turn_a_full_circle() {
+    use bodyschema::schema::JointEncoding::{Linear, Periodic};
+    use bodyschema::schema::fit::{MlpRecipe, wrapping_encoding};
+    // The UR5's joints turn ±2π; the iCub arm's less than a turn.
+    let model = bodyschema::kinematics::urdf::load_file(
+        std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/urdf/ur5.urdf"
+        )),
+        "base_link",
+        &["tool0"],
+    )
+    .unwrap();
+    let name = model.chains[0].name.clone();
+    let ur5 = bodyschema::kinematics::Chain::named(std::sync::Arc::new(model), &name).unwrap();
+    let d = babble(
+        &ur5,
+        &BabbleParams {
+            samples: 500,
+            ..BabbleParams::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(wrapping_encoding(&d), vec![Periodic; 6]);
+    let r = MlpRecipe::automatic(&d);
+    assert_eq!(r.hidden.len(), 4);
+    assert!(r.hidden.iter().all(|&h| h >= 40));
+    assert_eq!(wrapping_encoding(&small_data()), vec![Linear; 7]);
+    assert_eq!(MlpRecipe::paper(&d).hidden, vec![48, 55]);
 }

@@ -7,11 +7,13 @@ use bodyschema::kinematics::Chain;
 use bodyschema::schema::chain_fit::{ChainFitParams, StartReport};
 use bodyschema::schema::checkpoint::{self, RunIdentity, data_hash};
 use bodyschema::schema::eval::evaluate;
-use bodyschema::schema::fit::{fit_chain_schema, meta_for, network_for};
+use bodyschema::schema::fit::{
+    MlpRecipe, encoded_network_for, fit_chain_schema, meta_for, wrapping_encoding,
+};
 use bodyschema::schema::train::{
     Damping, Method, MuUpdate, Prepared, SplitSizes, TrainParams, TrainState, train,
 };
-use bodyschema::schema::{Activation, Network, Schema, SchemaKind, SchemaMap};
+use bodyschema::schema::{Activation, JointEncoding, Network, Schema, SchemaKind, SchemaMap};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::robot::RobotArgs;
@@ -29,7 +31,8 @@ pub struct Args {
     /// schema plus a small MLP of what it leaves, e.g. an elastic sag; 1 min by default).
     #[arg(long, default_value = "chain")]
     pub kind: String,
-    /// Samples to babble when no --data is given [default: 2,000 for a chain, 140,000 for an MLP].
+    /// Samples to babble when no --data is given [default: 2,000 for a chain, 5,000 for a
+    /// hybrid, 140,000 for an MLP].
     #[arg(long)]
     pub samples: Option<usize>,
     /// Chain: random initialisations at most (tried until two agree on the best fit).
@@ -49,27 +52,39 @@ pub struct Args {
     /// train,validation,test sample counts drawn at random from the data (default: 5/7, 1/7, 1/7).
     #[arg(long, value_delimiter = ',')]
     pub split: Vec<usize>,
-    /// Hidden layer sizes [default: 48,55].
+    /// MLP: where the settings not given come from: auto (chosen from the data: joints that
+    /// turn a full circle as sin/cos, four sin layers 40 wide or wider, Adam then LM on a
+    /// 10,000-sample JᵀJ, 15 min at most) or paper (48-55 tanh, LM over all samples, 100 epochs).
+    #[arg(long, default_value = "auto")]
+    pub recipe: String,
+    /// Hidden layer sizes [default: the recipe's].
     #[arg(long, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
     /// Hidden activation: tanh, logistic or sin, one for all hidden layers or one per layer
-    /// (e.g. sin,tanh); the output layer is linear [default: tanh].
+    /// (e.g. sin,tanh); the output layer is linear [default: the recipe's].
     #[arg(long, value_delimiter = ',')]
     pub activation: Option<Vec<String>>,
+    /// How the joints enter the MLP: auto (sin/cos for a revolute joint whose data span a full
+    /// turn, linear otherwise), linear (the paper's) or periodic (sin/cos for every revolute
+    /// joint) [default: the recipe's].
+    #[arg(long)]
+    pub encoding: Option<String>,
     /// Start from this schema's weights instead of a random initialisation (continue or
     /// fine-tune a schema): its layers, activations and scaling are kept, so --hidden and
     /// --activation must be left out; its robot, joints and outputs must be the data's.
     #[arg(long, value_name = "SCHEMA")]
     pub init: Option<PathBuf>,
-    /// lm (Levenberg-Marquardt, the paper's), adam, or adam-lm (Adam warm start, then LM).
-    #[arg(long, default_value = "lm")]
-    pub method: String,
-    /// Levenberg-Marquardt epochs at most.
-    #[arg(long, default_value_t = 100)]
-    pub epochs: usize,
+    /// lm (Levenberg-Marquardt, the paper's), adam, or adam-lm (Adam warm start, then LM)
+    /// [default: the recipe's].
+    #[arg(long)]
+    pub method: Option<String>,
+    /// Levenberg-Marquardt epochs at most [default: the recipe's; 100 for a hybrid].
+    #[arg(long)]
+    pub epochs: Option<usize>,
     #[arg(long, default_value_t = 30)]
     pub adam_epochs: usize,
-    /// Samples per epoch used for JᵀJ (a fresh random subset each epoch; default all).
+    /// Samples per epoch used for JᵀJ (a fresh random subset each epoch) [default: the
+    /// recipe's; all for the paper's].
     #[arg(long)]
     pub curvature_samples: Option<usize>,
     /// LM steps per JᵀJ: the curvature is reused, the gradient is exact at every step.
@@ -99,10 +114,12 @@ pub struct Args {
     /// LM damping: levenberg (μI, as MATLAB's trainlm) or marquardt (μ·diag(JᵀJ)).
     #[arg(long, default_value = "levenberg")]
     pub damping: String,
-    /// Early stopping: epochs without a better validation error.
-    #[arg(long, default_value_t = 6)]
-    pub max_fail: usize,
-    /// Stop after this many minutes of training (keeping the best weights).
+    /// Early stopping: epochs without a better validation error [default: the recipe's; 6 for
+    /// a hybrid].
+    #[arg(long)]
+    pub max_fail: Option<usize>,
+    /// Stop after this many minutes of training, keeping the best weights [default: the
+    /// recipe's (15 for auto, none for paper); 1 for a hybrid].
     #[arg(long)]
     pub time_limit_min: Option<f64>,
     /// Seed of the weight initialisation, the split and the sampling.
@@ -234,6 +251,11 @@ fn run_chain(a: Args) -> anyhow::Result<()> {
         ("--split", !a.split.is_empty()),
         ("--curvature-samples", a.curvature_samples.is_some()),
         ("--geodesic", a.geodesic),
+        ("--encoding", a.encoding.is_some()),
+        ("--method", a.method.is_some()),
+        ("--epochs", a.epochs.is_some()),
+        ("--max-fail", a.max_fail.is_some()),
+        ("--recipe", a.recipe != "auto"),
     ] {
         if given {
             bail!("{flag} is a setting of the MLP (--kind mlp); a chain schema does not take it");
@@ -346,10 +368,14 @@ fn run_hybrid(a: Args) -> anyhow::Result<()> {
         ("--resume", a.resume),
         ("--split", !a.split.is_empty()),
         ("--activation", a.activation.is_some()),
+        ("--encoding", a.encoding.is_some()),
+        ("--method", a.method.is_some()),
+        ("--recipe", a.recipe != "auto"),
     ] {
         if given {
             bail!(
-                "{flag} is not a setting of the hybrid schema (its residual MLP is tanh, split 80/10/10)"
+                "{flag} is not a setting of the hybrid schema (its residual MLP is tanh with linear \
+                 joints, trained by Adam then LM, split 80/10/10)"
             );
         }
     }
@@ -358,9 +384,9 @@ fn run_hybrid(a: Args) -> anyhow::Result<()> {
     let hidden = a.hidden.clone().unwrap_or_else(|| vec![16, 16]);
     let params = TrainParams {
         method: Method::AdamLm,
-        lm_epochs: a.epochs,
+        lm_epochs: a.epochs.unwrap_or(100),
         adam_epochs: a.adam_epochs,
-        max_fail: a.max_fail,
+        max_fail: a.max_fail.unwrap_or(6),
         curvature_samples: a.curvature_samples,
         time_limit_s: Some(a.time_limit_min.unwrap_or(1.0) * 60.0),
         seed: a.seed,
@@ -415,7 +441,7 @@ fn run_mlp(a: Args) -> anyhow::Result<()> {
     if a.warm_start {
         bail!("--warm-start is a setting of the chain schema (--kind chain)");
     }
-    let (data, chain_desc, _) = data_of(&a, 140_000)?;
+    let (data, chain_desc, description) = data_of(&a, 140_000)?;
     let n = data.len();
     let split = match a.split.len() {
         0 => SplitSizes {
@@ -430,11 +456,46 @@ fn run_mlp(a: Args) -> anyhow::Result<()> {
         },
         k => bail!("--split takes train,validation,test (3 numbers), got {k}"),
     };
+    let mut recipe = match a.recipe.as_str() {
+        "auto" => MlpRecipe::automatic(&data),
+        "paper" => MlpRecipe::paper(&data),
+        r => bail!("unknown --recipe '{r}' (auto, paper)"),
+    };
+    if let Some(h) = &a.hidden {
+        recipe.hidden = h.clone();
+    }
+    if let Some(act) = &a.activation {
+        recipe.activations = act
+            .iter()
+            .map(|s| Activation::parse(s))
+            .collect::<Result<Vec<_>, _>>()?;
+    }
+    match a.encoding.as_deref() {
+        None => {}
+        Some("auto") => recipe.encoding = wrapping_encoding(&data),
+        Some("linear") => recipe.encoding = vec![JointEncoding::Linear; data.n_joints()],
+        Some("periodic") => {
+            recipe.encoding = data
+                .meta
+                .joint_units
+                .iter()
+                .map(|u| match u.as_str() {
+                    "rad" => JointEncoding::Periodic,
+                    _ => JointEncoding::Linear,
+                })
+                .collect();
+            recipe
+                .encoding
+                .resize(data.n_joints(), JointEncoding::Periodic);
+        }
+        Some(e) => bail!("unknown --encoding '{e}' (auto, linear, periodic)"),
+    }
     let (mut net, prepared, init_hash) = match &a.init {
         Some(path) => {
-            if a.hidden.is_some() || a.activation.is_some() {
+            if a.hidden.is_some() || a.activation.is_some() || a.encoding.is_some() {
                 bail!(
-                    "--init takes the layers and activations from {}: leave out --hidden and --activation",
+                    "--init takes the layers, activations and input encoding from {}: leave out \
+                     --hidden, --activation and --encoding",
                     path.display()
                 );
             }
@@ -462,32 +523,37 @@ fn run_mlp(a: Args) -> anyhow::Result<()> {
                 .mlp()
                 .with_context(|| format!("--init {}", path.display()))?
                 .clone();
-            let prepared =
-                Prepared::split_scaled(&data, split, a.seed, Some((&net.input, &net.output)))
-                    .with_context(|| format!("--init {}", path.display()))?;
+            let prepared = Prepared::split_scaled(
+                &data,
+                split,
+                a.seed,
+                Some((&net.input, &net.output)),
+                &net.encoding,
+            )
+            .with_context(|| format!("--init {}", path.display()))?;
             let hash = data_hash(net.params());
             (net, prepared, Some(hash))
         }
         None => {
-            let act = a
-                .activation
-                .as_deref()
-                .unwrap_or(&["tanh".to_string()])
-                .iter()
-                .map(|s| Activation::parse(s))
-                .collect::<Result<Vec<_>, _>>()?;
-            let hidden = a.hidden.as_deref().unwrap_or(&[48, 55]);
-            let net = network_for(&data, hidden, &act, a.seed)?;
-            (net, Prepared::split(&data, split, a.seed)?, None)
+            let net = encoded_network_for(
+                &data,
+                &recipe.hidden,
+                &recipe.activations,
+                &recipe.encoding,
+                a.seed,
+            )?;
+            let prepared = Prepared::split_scaled(&data, split, a.seed, None, &recipe.encoding)?;
+            (net, prepared, None)
         }
     };
     let sizes = net.sizes();
     let acts: Vec<Activation> = net.layers.iter().map(|l| l.activation).collect();
-    let method = match a.method.as_str() {
-        "lm" => Method::Lm,
-        "adam" => Method::Adam,
-        "adam-lm" => Method::AdamLm,
-        m => bail!("unknown --method '{m}' (lm, adam, adam-lm)"),
+    let method = match a.method.as_deref() {
+        None => recipe.params.method,
+        Some("lm") => Method::Lm,
+        Some("adam") => Method::Adam,
+        Some("adam-lm") => Method::AdamLm,
+        Some(m) => bail!("unknown --method '{m}' (lm, adam, adam-lm)"),
     };
     let damping = match a.damping.as_str() {
         "levenberg" => Damping::Levenberg,
@@ -495,21 +561,28 @@ fn run_mlp(a: Args) -> anyhow::Result<()> {
         d => bail!("unknown --damping '{d}' (levenberg, marquardt)"),
     };
     let mu_update = MuUpdate::parse(&a.mu_update).context("--mu-update")?;
+    let lm_epochs = a.epochs.unwrap_or(recipe.params.lm_epochs);
     let params = TrainParams {
         mu_update,
         method,
         damping,
-        lm_epochs: a.epochs,
+        lm_epochs,
         adam_epochs: a.adam_epochs,
-        max_fail: a.max_fail,
+        max_fail: a.max_fail.unwrap_or(recipe.params.max_fail),
         mu_init: a.mu_init,
         mu_dec: a.mu_dec,
         mu_inc: a.mu_inc,
-        curvature_samples: a.curvature_samples,
+        curvature_samples: a
+            .curvature_samples
+            .or(recipe.params.curvature_samples)
+            .filter(|&c| c < split.train),
         curvature_f32: !a.curvature_f64,
         steps_per_curvature: a.steps_per_curvature,
         geodesic_acceleration: a.geodesic,
-        time_limit_s: a.time_limit_min.map(|m| m * 60.0),
+        time_limit_s: a
+            .time_limit_min
+            .map(|m| m * 60.0)
+            .or(recipe.params.time_limit_s),
         seed: a.seed,
         ..TrainParams::default()
     };
@@ -543,9 +616,9 @@ fn run_mlp(a: Args) -> anyhow::Result<()> {
     };
 
     let total = match method {
-        Method::Lm => a.epochs,
+        Method::Lm => lm_epochs,
         Method::Adam => a.adam_epochs,
-        Method::AdamLm => a.adam_epochs + a.epochs,
+        Method::AdamLm => a.adam_epochs + lm_epochs,
     } as u64;
     let pb = ProgressBar::new(total);
     pb.set_style(
@@ -556,13 +629,17 @@ fn run_mlp(a: Args) -> anyhow::Result<()> {
     );
     pb.set_position(state.history.len() as u64);
     eprintln!(
-        "training {:?} network {} on {} (train/val/test {}/{}/{}), {} parameters",
+        "training {:?} network {} ({} joints as sin/cos) on {} (train/val/test {}/{}/{}), {} parameters",
         method,
         sizes
             .iter()
             .map(|s| s.to_string())
             .collect::<Vec<_>>()
             .join("-"),
+        net.encoding
+            .iter()
+            .filter(|&&e| e == JointEncoding::Periodic)
+            .count(),
         chain_desc,
         split.train,
         split.val,
@@ -621,18 +698,32 @@ fn run_mlp(a: Args) -> anyhow::Result<()> {
         "history": state.history,
         "command": super::command_line(),
     });
+    let whole = score_and_record(&mut schema, description.as_ref(), &chain_desc)?;
     schema.save(&a.out)?;
     if !a.keep_checkpoint {
         let _ = std::fs::remove_file(&ckpt);
     }
     if let Some(b) = best {
         println!(
-            "{}: best epoch {} — RMSE train {:.4} mm, validation {:.4} mm, test {:.4} mm; {} epochs, {:.1} s ({}), this run {:.1} s",
+            "{}: best epoch {} — RMSE train {:.4} mm, validation {:.4} mm, test {:.4} mm; {}; {} epochs, {:.1} s ({}), this run {:.1} s",
             a.out.display(),
             b.epoch,
             b.train_rmse_mm,
             b.val_rmse_mm,
             b.test_rmse_mm,
+            match &whole {
+                Some(w) => format!(
+                    "RMSE against the description's kinematics over {} {} mm (max {} mm, 20,000 fresh postures)",
+                    if data.meta.joint_ranges.is_some() {
+                        "its babbling ranges"
+                    } else {
+                        "the whole joint range"
+                    },
+                    mm(w.rmse_mm),
+                    mm(w.max_mm)
+                ),
+                None => "no description to test against".to_string(),
+            },
             state.history.len(),
             state.elapsed_s,
             state.stop_reason,

@@ -34,7 +34,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::kinematics::{Chain, ChainWorkspace, Model, builtin, urdf};
+use crate::kinematics::{Chain, ChainWorkspace, JointKind, Model, builtin, urdf};
 
 /// The deviations section of a real-body file.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -310,6 +310,40 @@ impl RealBody {
         })?;
         *o += deg.to_radians();
         Ok(())
+    }
+
+    /// The whole robot as it really is: the truth's model with each chain joint's zero offset
+    /// folded into its origin (a joint read at q sits at q + offset), so every exact chain of
+    /// it (the other arm, a twin, the hand's frame) is the real body. A sag bends no joint and
+    /// has no such model: refused.
+    pub fn true_model(&self) -> Result<Arc<Model>> {
+        if self.sag != 0.0 {
+            return Err(Error::Invalid(
+                "the real body sags, which no rigid description holds; its true model exists \
+                 only without [sag]"
+                    .into(),
+            ));
+        }
+        let mut m = (**self.truth.model()).clone();
+        for (c, &j) in self.truth.joint_indices().iter().enumerate() {
+            let o = self.zero_offset[c];
+            if o == 0.0 {
+                continue;
+            }
+            let joint = &mut m.joints[j];
+            let shift = match joint.kind {
+                JointKind::Prismatic => Isometry3::from_parts(
+                    Translation3::from(joint.axis.into_inner() * o),
+                    UnitQuaternion::identity(),
+                ),
+                JointKind::Revolute | JointKind::Continuous => Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&joint.axis, o),
+                ),
+            };
+            joint.origin *= shift;
+        }
+        Ok(Arc::new(m))
     }
 
     pub fn workspace(&self) -> RealWorkspace {

@@ -31,6 +31,12 @@ pub struct RealReportConfig {
     pub after_change: usize,
     /// The folder of the example body and camera files.
     pub examples: std::path::PathBuf,
+    /// Acting on the real iCub: reaches, alignment trials and assembly trials per way.
+    pub acting_reaches: usize,
+    pub acting_aligns: usize,
+    pub acting_assemblies: usize,
+    /// The scene of the iCub cell.
+    pub icub_scene: std::path::PathBuf,
 }
 
 impl Default for RealReportConfig {
@@ -41,6 +47,10 @@ impl Default for RealReportConfig {
             targets: 1000,
             after_change: 300,
             examples: "examples/real".into(),
+            acting_reaches: 1000,
+            acting_aligns: 200,
+            acting_assemblies: 200,
+            icub_scene: "examples/scenes/icub-fuse-box.toml".into(),
         }
     }
 }
@@ -51,6 +61,9 @@ impl RealReportConfig {
         self.eval_samples = 2000;
         self.targets = 100;
         self.after_change = 80;
+        self.acting_reaches = 60;
+        self.acting_aligns = 6;
+        self.acting_assemblies = 6;
         self
     }
 }
@@ -239,6 +252,7 @@ pub fn real_report(
         ));
     }
     changes(cfg, &camera, dir, &mut md, log)?;
+    acting(cfg, &camera, dir, &mut md, log)?;
     dir.write("real_body.csv", &csv.finish())?;
     dir.write("real_body.md", &md)?;
     Ok(())
@@ -355,4 +369,222 @@ fn changes(
     )?;
     dir.write("changes.csv", &csv.finish())?;
     Ok(())
+}
+
+/// The tasks on the real iCub, three ways side by side, with the forearm bent 3° half-way.
+fn acting(
+    cfg: &RealReportConfig,
+    camera: &Camera,
+    dir: &ReportDir,
+    md: &mut String,
+    log: &mut dyn FnMut(&str),
+) -> Result<()> {
+    use crate::tasks::real::{Change, Knower, MidRun, align_run, icub_assembly_run, reach_run};
+    let body = RealBody::load(&cfg.examples.join("icub-real.toml"))?;
+    let scene = crate::tasks::scene::Scene::load(&cfg.icub_scene)?;
+    let seen = babble_seen(&body, camera, 2000, 1, None)?;
+    let schema = chain_schema_of(&seen.data, Some(&body.nominal))?;
+    let SchemaMap::Chain(c) = schema.map.clone() else {
+        unreachable!("a chain fit gives a chain schema")
+    };
+    let adapter = ChainAdapter::after_fit(c, AdaptParams::default(), &seen.data.q, &seen.data.x)?;
+    let bend = Change::Bend {
+        joint: 7,
+        axis: [0.0, 1.0, 0.0],
+        deg: 3.0,
+    };
+    let ways = || -> Result<Vec<Knower>> {
+        Ok(vec![
+            Knower::Nominal,
+            Knower::Learnt(Box::new(schema.clone())),
+            Knower::adapted(schema.clone(), adapter.clone())?,
+        ])
+    };
+    md.push_str(&format!(
+        "\n## Acting with a body that is not its description (iCub, `{}`)\n\n\
+         Three ways side by side: the description; the chain schema learnt from 2,000 camera \
+         observations before the run, kept as it is; and that schema followed online through \
+         the run (`tasks::real`: every look the camera takes at the hand goes to \
+         `schema::adapt`). Half-way through each run the forearm bends 3° (the link before the \
+         wrist). The camera is the real one (pose 2° and 20 mm off, 2 mm noise; its wrong \
+         detections and dropped frames reach the filter but not the task loops). Errors are \
+         against the true body.\n\n\
+         - reaching: {} camera-seen targets one after the other (Table 3-style; the error is the \
+           true hand from the target);\n\
+         - alignment (Fig. 8): {} trials of the perception–action loop bringing a fuse held \
+           40 mm below the palm over a hole, tolerance 5 mm;\n\
+         - assembly: {} random layouts of `{}` (pick, push when needed, insert).\n\n\
+         | way | reach RMSE, first half | ≤ 1 mm | reach RMSE after the bend | ≤ 1 mm | alignment success | mean loops | assembly success (first / second half) | looks followed (rejected) |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
+        cfg.examples.join("icub-real.toml").display(),
+        cfg.acting_reaches,
+        cfg.acting_aligns,
+        cfg.acting_assemblies,
+        cfg.icub_scene.display()
+    ));
+    let mut csv = Csv::new(&["way", "task", "trial", "error_mm", "success"]);
+    let mut series = Vec::new();
+    for mut k in ways()? {
+        let name = k.name();
+        let t0 = Instant::now();
+        let half = cfg.acting_reaches / 2;
+        let reach = reach_run(
+            &body,
+            camera,
+            &mut k,
+            cfg.acting_reaches,
+            Some(&MidRun {
+                at: half,
+                change: bend.clone(),
+            }),
+            31,
+        )?;
+        let stats = |e: &[f64]| {
+            let n = e.len().max(1) as f64;
+            (
+                (e.iter().map(|v| v * v).sum::<f64>() / n).sqrt(),
+                e.iter().filter(|v| **v <= 1.0).count() as f64 / n,
+            )
+        };
+        let (r1, w1) = stats(&reach[..half]);
+        let (r2, w2) = stats(&reach[half..]);
+        let reach_s = t0.elapsed().as_secs_f64();
+        // Each task starts from what the schema knew before the run.
+        let mut k2 = fresh(&k, &schema, &adapter)?;
+        let ah = cfg.acting_aligns / 2;
+        let aligns = align_run(
+            &body,
+            camera,
+            &mut k2,
+            cfg.acting_aligns,
+            Some(&MidRun {
+                at: ah,
+                change: bend.clone(),
+            }),
+            -60.0,
+            32,
+        )?;
+        let align_ok =
+            aligns.iter().filter(|a| a.error_mm <= 5.0).count() as f64 / aligns.len().max(1) as f64;
+        let loops = aligns.iter().map(|a| a.loops as f64).sum::<f64>() / aligns.len().max(1) as f64;
+        let mut k3 = fresh(&k, &schema, &adapter)?;
+        let sh = cfg.acting_assemblies / 2;
+        let runs = icub_assembly_run(
+            &body,
+            camera,
+            &mut k3,
+            &scene,
+            cfg.acting_assemblies,
+            Some(&MidRun {
+                at: sh,
+                change: bend.clone(),
+            }),
+            33,
+        )?;
+        let ok = |o: &crate::tasks::assembly::AssemblyOutcome| o.pick && o.insertion;
+        let rate = |r: &[crate::tasks::assembly::AssemblyOutcome]| {
+            r.iter().filter(|o| ok(o)).count() as f64 / r.len().max(1) as f64
+        };
+        let (s1, s2) = (rate(&runs[..sh]), rate(&runs[sh..]));
+        let looks = match (&k, &k2, &k3) {
+            (
+                Knower::Adapted {
+                    accepted: a1,
+                    rejected: r1,
+                    ..
+                },
+                Knower::Adapted {
+                    accepted: a2,
+                    rejected: r2,
+                    ..
+                },
+                Knower::Adapted {
+                    accepted: a3,
+                    rejected: r3,
+                    ..
+                },
+            ) => format!("{} ({})", a1 + a2 + a3 + r1 + r2 + r3, r1 + r2 + r3),
+            _ => "-".into(),
+        };
+        log(&format!(
+            "acting, {name}: reach {r1:.3} / {r2:.3} mm; alignment {:.1} %, {loops:.1} loops; assembly {:.1} / {:.1} % ({:.1} s)",
+            100.0 * align_ok,
+            100.0 * s1,
+            100.0 * s2,
+            t0.elapsed().as_secs_f64()
+        ));
+        md.push_str(&format!(
+            "| {name} | {r1:.3} mm | {:.1} % | {r2:.3} mm | {:.1} % | {:.1} % | {loops:.1} | {:.1} % / {:.1} % | {looks} |\n",
+            100.0 * w1,
+            100.0 * w2,
+            100.0 * align_ok,
+            100.0 * s1,
+            100.0 * s2
+        ));
+        let _ = reach_s;
+        for (i, e) in reach.iter().enumerate() {
+            csv.row(&[
+                name.into(),
+                "reach".into(),
+                i.to_string(),
+                e.to_string(),
+                u8::from(*e <= 1.0).to_string(),
+            ]);
+        }
+        for (i, a) in aligns.iter().enumerate() {
+            csv.row(&[
+                name.into(),
+                "align".into(),
+                i.to_string(),
+                a.error_mm.to_string(),
+                u8::from(a.error_mm <= 5.0).to_string(),
+            ]);
+        }
+        for (i, o) in runs.iter().enumerate() {
+            csv.row(&[
+                name.into(),
+                "assembly".into(),
+                i.to_string(),
+                o.insertion_error_mm.to_string(),
+                u8::from(ok(o)).to_string(),
+            ]);
+        }
+        // The reach error over the run, RMSE over windows of 20.
+        series.push((
+            name.to_string(),
+            reach
+                .chunks(20)
+                .enumerate()
+                .map(|(i, w)| ((i * 20 + w.len() / 2) as f64, stats(w).0.max(1e-3)))
+                .collect::<Vec<_>>(),
+        ));
+    }
+    md.push_str(
+        "\nThe description misses by the body's deviations and the camera's pose error together; \
+         the alignment loop corrects what it sees, so it pays in loops, not in success. \
+         ![reach error over the run](acting_reach.svg)\n",
+    );
+    plot_series(
+        dir,
+        "acting_reach.svg",
+        "Reaching camera-seen targets on the real iCub; forearm bent 3° half-way",
+        "reach",
+        &series,
+    )?;
+    dir.write("acting.csv", &csv.finish())?;
+    Ok(())
+}
+
+/// `k`'s way as it was before the run.
+fn fresh(
+    k: &crate::tasks::real::Knower,
+    schema: &Schema,
+    adapter: &ChainAdapter,
+) -> Result<crate::tasks::real::Knower> {
+    use crate::tasks::real::Knower;
+    Ok(match k {
+        Knower::Nominal => Knower::Nominal,
+        Knower::Learnt(_) => Knower::Learnt(Box::new(schema.clone())),
+        Knower::Adapted { .. } => Knower::adapted(schema.clone(), adapter.clone())?,
+    })
 }

@@ -8,7 +8,7 @@
 // Index loops over several parallel arrays read clearer than zipped iterators in these kernels.
 #![allow(clippy::needless_range_loop)]
 
-use super::network::{Activation, Network};
+use super::network::{Activation, Encoder, JointEncoding, Network};
 
 const LANES: usize = 4;
 
@@ -45,6 +45,7 @@ struct CLayer {
 #[derive(Debug, Clone)]
 pub struct CompiledNetwork {
     layers: Vec<CLayer>,
+    encoding: Vec<JointEncoding>,
     in_offset: Vec<f64>,
     in_scale: Vec<f64>,
     out_offset: Vec<f64>,
@@ -133,6 +134,7 @@ impl CompiledNetwork {
             .unwrap_or(0);
         CompiledNetwork {
             layers,
+            encoding: net.encoding.clone(),
             in_offset: net.input.offset.clone(),
             in_scale: net.input.scale.clone(),
             out_offset: net.output.offset.clone(),
@@ -150,8 +152,16 @@ impl CompiledNetwork {
         self.out_scale.len()
     }
 
+    fn encoder(&self) -> Encoder<'_> {
+        Encoder {
+            encoding: &self.encoding,
+            offset: &self.in_offset,
+            scale: &self.in_scale,
+        }
+    }
+
     pub fn workspace(&self) -> CompiledWorkspace {
-        let mut acts = vec![vec![0.0; padded(self.n_inputs())]];
+        let mut acts = vec![vec![0.0; self.layers[0].n_in]];
         acts.extend(self.layers.iter().map(|l| vec![0.0; l.n_out]));
         let ders = self
             .layers
@@ -209,9 +219,7 @@ impl CompiledNetwork {
 
     #[inline(always)]
     fn forward_impl(&self, ws: &mut CompiledWorkspace, q: &[f64], x: &mut [f64]) {
-        for (k, &v) in q.iter().enumerate() {
-            ws.acts[0][k] = (v - self.in_offset[k]) * self.in_scale[k];
-        }
+        self.encoder().encode(q, &mut ws.acts[0]);
         for (l, layer) in self.layers.iter().enumerate() {
             let (lo, hi) = ws.acts.split_at_mut(l + 1);
             let a_in = &lo[l];
@@ -289,10 +297,10 @@ impl CompiledNetwork {
             std::mem::swap(&mut ws.delta, &mut ws.delta_next);
         }
         let ni = self.n_inputs();
+        let enc = self.encoder();
         for k in 0..no {
-            for i in 0..ni {
-                jac[k * ni + i] = self.out_scale[k] * ws.delta[i * no + k] * self.in_scale[i];
-            }
+            let so = self.out_scale[k];
+            enc.gradient(q, |f| ws.delta[f * no + k], |i, g| jac[k * ni + i] = so * g);
         }
     }
 }

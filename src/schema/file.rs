@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use super::chain::{ChainSchema, EffectorUnit, JointUnit, UnitKind};
 use super::hybrid::HybridSchema;
-use super::network::{Activation, Layer, Network, Scaling};
+use super::network::{Activation, JointEncoding, Layer, Network, Scaling, encoded_width};
 use crate::error::{Error, Result};
 use crate::kinematics::Chain;
 
@@ -370,6 +370,9 @@ impl SchemaFile {
         let strings = |k: &str| -> Result<Vec<String>> {
             serde_json::from_value(parse_json(k)?).map_err(|e| err(format!("metadata '{k}': {e}")))
         };
+        let optional_strings = |k: &str| -> Result<Option<Vec<String>>> {
+            meta.contains_key(k).then(|| strings(k)).transpose()
+        };
         let tensor = |name: &str, shape: &[usize]| -> Result<Vec<f64>> {
             let t = st
                 .tensor(name)
@@ -406,7 +409,7 @@ impl SchemaFile {
         let outputs = strings("outputs")?;
         let (map, known) = match kind {
             SchemaKind::Mlp => {
-                let (net, known) = parse_mlp("", &parse_json, &strings, &tensor, &err)?;
+                let (net, known) = parse_mlp("", &parse_json, &optional_strings, &tensor, &err)?;
                 (SchemaMap::Mlp(net), known)
             }
             SchemaKind::Chain => {
@@ -416,7 +419,7 @@ impl SchemaFile {
             SchemaKind::Hybrid => {
                 let (chain, mut known) = parse_chain(&parse_json, &tensor, &err, joints.len())?;
                 let (residual, more) =
-                    parse_mlp("residual.", &parse_json, &strings, &tensor, &err)?;
+                    parse_mlp("residual.", &parse_json, &optional_strings, &tensor, &err)?;
                 if residual.n_inputs() != chain.dof() || residual.n_outputs() != chain.n_outputs() {
                     return Err(err(format!(
                         "the residual network maps {} -> {}, the chain {} joints -> {} coordinates",
@@ -488,13 +491,14 @@ type JsonReader<'a> = dyn Fn(&str) -> Result<serde_json::Value> + 'a;
 fn parse_mlp(
     prefix: &str,
     parse_json: &JsonReader,
-    strings: &dyn Fn(&str) -> Result<Vec<String>>,
+    strings: &dyn Fn(&str) -> Result<Option<Vec<String>>>,
     tensor: &TensorReader,
     err: &dyn Fn(String) -> Error,
 ) -> Result<(Network, Vec<String>)> {
     let sizes: Vec<usize> = serde_json::from_value(parse_json(&format!("{prefix}layers"))?)
         .map_err(|e| err(format!("metadata '{prefix}layers': {e}")))?;
     let acts = strings(&format!("{prefix}activations"))?
+        .ok_or_else(|| err(format!("metadata has no '{prefix}activations'")))?
         .iter()
         .map(|a| Activation::parse(a))
         .collect::<Result<Vec<_>>>()
@@ -517,9 +521,27 @@ fn parse_mlp(
             activation,
         });
     }
-    let (nin, nout) = (sizes[0], *sizes.last().expect("sizes"));
+    // Files before the encoding existed take every joint linearly.
+    let encoding = match strings(&format!("{prefix}input_encoding"))? {
+        Some(names) => names
+            .iter()
+            .map(|n| JointEncoding::parse(n))
+            .collect::<Result<Vec<_>>>()
+            .map_err(|e| err(format!("metadata '{prefix}input_encoding': {e}")))?,
+        None => vec![JointEncoding::Linear; sizes[0]],
+    };
+    if encoded_width(&encoding) != sizes[0] {
+        return Err(err(format!(
+            "metadata '{prefix}input_encoding': {} joints taking {} network inputs, but '{prefix}layers' starts with {}",
+            encoding.len(),
+            encoded_width(&encoding),
+            sizes[0]
+        )));
+    }
+    let (nin, nout) = (encoding.len(), *sizes.last().expect("sizes"));
     let network = Network {
         layers,
+        encoding,
         input: Scaling {
             offset: tensor(&format!("{prefix}input.offset"), &[nin])?,
             scale: tensor(&format!("{prefix}input.scale"), &[nin])?,
@@ -639,6 +661,10 @@ fn mlp_tensors(
     let acts: Vec<&str> = net.layers.iter().map(|l| l.activation.name()).collect();
     meta.insert(format!("{prefix}activations"), json(&acts));
     meta.insert(format!("{prefix}layers"), json(&net.sizes()));
+    if net.encoding.iter().any(|&e| e != JointEncoding::Linear) {
+        let enc: Vec<&str> = net.encoding.iter().map(|e| e.name()).collect();
+        meta.insert(format!("{prefix}input_encoding"), json(&enc));
+    }
 }
 
 fn chain_tensors(c: &ChainSchema, tensors: &mut Tensors, meta: &mut HashMap<String, String>) {

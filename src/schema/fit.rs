@@ -6,8 +6,8 @@ use super::chain_fit::{
     ChainFit, ChainFitParams, ChainShape, Observations, StartReport, fit_chain,
 };
 use super::file::{Schema, SchemaMap, SchemaMeta};
-use super::network::{Activation, Network};
-use super::train::{Observer, Prepared, SplitSizes, TrainParams, TrainState, train};
+use super::network::{Activation, JointEncoding, Network, encoded_width};
+use super::train::{Method, Observer, Prepared, SplitSizes, TrainParams, TrainState, train};
 use crate::babble::Dataset;
 use crate::error::{Error, Result};
 use crate::kinematics::Chain;
@@ -33,20 +33,55 @@ pub fn hidden_activations(n_hidden: usize, activations: &[Activation]) -> Result
     Ok(per_layer)
 }
 
-/// A network `joints → hidden... → outputs` with a linear output; `activations` as in
-/// [`hidden_activations`].
+/// A network `joints → hidden... → outputs` with a linear output, every joint entering
+/// linearly (the paper's); `activations` as in [`hidden_activations`].
 pub fn network_for(
     data: &Dataset,
     hidden: &[usize],
     activations: &[Activation],
     seed: u64,
 ) -> Result<Network> {
+    let linear = vec![JointEncoding::Linear; data.n_joints()];
+    encoded_network_for(data, hidden, activations, &linear, seed)
+}
+
+/// [`network_for`] with the joints entering as `encoding` says.
+pub fn encoded_network_for(
+    data: &Dataset,
+    hidden: &[usize],
+    activations: &[Activation],
+    encoding: &[JointEncoding],
+    seed: u64,
+) -> Result<Network> {
+    if encoding.len() != data.n_joints() {
+        return Err(Error::Invalid(format!(
+            "an input encoding of {} joints for a data set of {}",
+            encoding.len(),
+            data.n_joints()
+        )));
+    }
     let mut acts = hidden_activations(hidden.len(), activations)?;
-    let mut sizes = vec![data.n_joints()];
+    let mut sizes = vec![encoded_width(encoding)];
     sizes.extend(hidden);
     sizes.push(data.n_outputs());
     acts.push(Activation::Linear);
-    Network::new(&sizes, &acts, seed)
+    Network::with_encoding(&sizes, &acts, encoding, seed)
+}
+
+/// Periodic for each revolute joint (unit rad) whose values in `data` span a full turn (to
+/// within 1 %, for a finite sample of it), linear otherwise.
+pub fn wrapping_encoding(data: &Dataset) -> Vec<JointEncoding> {
+    (0..data.n_joints())
+        .map(|k| {
+            let (lo, hi) = (0..data.len())
+                .map(|i| data.joints_of(i)[k])
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                    (a.min(v), b.max(v))
+                });
+            let revolute = data.meta.joint_units.get(k).is_none_or(|u| u == "rad");
+            JointEncoding::for_range(revolute, lo, hi + 0.01 * std::f64::consts::TAU)
+        })
+        .collect()
 }
 
 /// Schema metadata for a network learnt on `data` (training description left empty).
@@ -64,6 +99,59 @@ pub fn meta_for(data: &Dataset) -> SchemaMeta {
         input_unit: "rad".into(),
         output_unit: "m".into(),
         training: serde_json::Value::Null,
+    }
+}
+
+/// How an MLP schema is learnt: its shape, how the joints enter, and the training schedule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MlpRecipe {
+    pub hidden: Vec<usize>,
+    /// One for all hidden layers, or one per layer.
+    pub activations: Vec<Activation>,
+    pub encoding: Vec<JointEncoding>,
+    pub params: TrainParams,
+    /// Samples to babble when there is no data set.
+    pub samples: usize,
+}
+
+impl MlpRecipe {
+    /// Chosen from the data's shape with no tuning: every joint that turns a full circle
+    /// enters as (sin, cos); four sin hidden layers, 40 wide, wider for more inputs or
+    /// points; 30 Adam epochs then Levenberg–Marquardt with JᵀJ on a fresh 10,000-sample subset
+    /// each epoch and gain-ratio damping; at most 15 min.
+    pub fn automatic(data: &Dataset) -> MlpRecipe {
+        let encoding = wrapping_encoding(data);
+        let width = (40usize)
+            .max(3 * encoded_width(&encoding))
+            .max(4 * data.n_outputs())
+            .next_multiple_of(4);
+        MlpRecipe {
+            hidden: vec![width; 4],
+            activations: vec![Activation::Sin],
+            encoding,
+            params: TrainParams {
+                method: Method::AdamLm,
+                adam_epochs: 30,
+                lm_epochs: 1000,
+                max_fail: 8,
+                curvature_samples: Some(10_000),
+                time_limit_s: Some(15.0 * 60.0),
+                ..TrainParams::default()
+            },
+            samples: 140_000,
+        }
+    }
+
+    /// The paper's: a 48-55 tanh network, joints scaled linearly, Levenberg–Marquardt over all
+    /// training samples, 100 epochs at most.
+    pub fn paper(data: &Dataset) -> MlpRecipe {
+        MlpRecipe {
+            hidden: vec![48, 55],
+            activations: vec![Activation::Tanh],
+            encoding: vec![JointEncoding::Linear; data.n_joints()],
+            params: TrainParams::default(),
+            samples: 140_000,
+        }
     }
 }
 

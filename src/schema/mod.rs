@@ -18,4 +18,6 @@ pub mod train;
 pub use chain::{ChainSchema, ChainSchemaWorkspace, EffectorUnit, JointUnit, UnitKind};
 pub use file::{Schema, SchemaKind, SchemaMap, SchemaMeta};
 pub use hybrid::{HybridSchema, HybridWorkspace};
-pub use network::{Activation, BatchWorkspace, Layer, NetWorkspace, Network, Scaling};
+pub use network::{
+    Activation, BatchWorkspace, JointEncoding, Layer, NetWorkspace, Network, Scaling, encoded_width,
+};

@@ -1,9 +1,11 @@
 //! The body schema's network: a feed-forward net from joint angles to effector positions, with
 //! input and output scaling, and its exact Jacobian dx/dq taken from the weights.
 //!
-//! `u = (q - in.offset) * in.scale`, `a_0 = u`, `a_l = g_l(W_l a_{l-1} + b_l)`,
-//! `x = a_L * out.scale + out.offset`. The Jacobian is `diag(out.scale) ∂a_L/∂u diag(in.scale)`,
-//! computed by reverse accumulation (one backward pass per output, or one for Jᵀ·F).
+//! `u = e(q)`, `a_0 = u`, `a_l = g_l(W_l a_{l-1} + b_l)`, `x = a_L * out.scale + out.offset`,
+//! where the input encoding `e` takes each joint either linearly, `(q - in.offset) * in.scale`
+//! (the paper's), or as `(sin q, cos q)` for a joint whose kinematics repeat every turn. The
+//! Jacobian is `diag(out.scale) ∂a_L/∂u ∂u/∂q`, computed by reverse accumulation (one backward
+//! pass per output, or one for Jᵀ·F).
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -92,11 +94,107 @@ impl Scaling {
     }
 }
 
+/// How one joint enters the network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointEncoding {
+    /// One input, `(q - offset) * scale` (the paper's).
+    Linear,
+    /// Two inputs, `(sin q, cos q)`: the forward kinematics of a revolute joint are periodic in
+    /// its angle, so a joint that can turn a full circle (a continuous joint, or a range of 2π or
+    /// more) is learnt once, not once per turn.
+    Periodic,
+}
+
+impl JointEncoding {
+    /// Network inputs this joint takes.
+    pub fn width(self) -> usize {
+        match self {
+            JointEncoding::Linear => 1,
+            JointEncoding::Periodic => 2,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            JointEncoding::Linear => "linear",
+            JointEncoding::Periodic => "periodic",
+        }
+    }
+    pub fn parse(s: &str) -> Result<JointEncoding> {
+        match s {
+            "linear" => Ok(JointEncoding::Linear),
+            "periodic" => Ok(JointEncoding::Periodic),
+            _ => Err(Error::Invalid(format!(
+                "unknown input encoding '{s}' (linear, periodic)"
+            ))),
+        }
+    }
+    /// Periodic for a revolute joint that can turn a full circle (range ≥ 2π), linear otherwise.
+    pub fn for_range(revolute: bool, lo: f64, hi: f64) -> JointEncoding {
+        if revolute && hi - lo >= std::f64::consts::TAU - 1e-9 {
+            JointEncoding::Periodic
+        } else {
+            JointEncoding::Linear
+        }
+    }
+}
+
+/// The input encoding `u = e(q)` of [`Network`] and [`super::CompiledNetwork`], borrowed from
+/// their fields (nothing allocated per evaluation).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Encoder<'a> {
+    pub(crate) encoding: &'a [JointEncoding],
+    pub(crate) offset: &'a [f64],
+    pub(crate) scale: &'a [f64],
+}
+
+impl Encoder<'_> {
+    #[inline]
+    pub(crate) fn encode(&self, q: &[f64], u: &mut [f64]) {
+        let mut at = 0;
+        for (k, &e) in self.encoding.iter().enumerate() {
+            match e {
+                JointEncoding::Linear => u[at] = (q[k] - self.offset[k]) * self.scale[k],
+                JointEncoding::Periodic => (u[at], u[at + 1]) = q[k].sin_cos(),
+            }
+            at += e.width();
+        }
+    }
+    /// `out(k, ∂f/∂q_k)` for every joint k, from `g(i) = ∂f/∂u_i`.
+    #[inline]
+    pub(crate) fn gradient(
+        &self,
+        q: &[f64],
+        g: impl Fn(usize) -> f64,
+        mut out: impl FnMut(usize, f64),
+    ) {
+        let mut at = 0;
+        for (k, &e) in self.encoding.iter().enumerate() {
+            match e {
+                JointEncoding::Linear => out(k, g(at) * self.scale[k]),
+                JointEncoding::Periodic => {
+                    let (s, c) = q[k].sin_cos();
+                    out(k, g(at) * c - g(at + 1) * s)
+                }
+            }
+            at += e.width();
+        }
+    }
+}
+
+/// Network inputs of an encoding.
+pub fn encoded_width(encoding: &[JointEncoding]) -> usize {
+    encoding.iter().map(|e| e.width()).sum()
+}
+
 /// A feed-forward network with scaling. Immutable during use; share it behind an `Arc`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Network {
     pub layers: Vec<Layer>,
-    /// `u = (q - offset) * scale`.
+    /// How each joint enters (one per joint; all linear for the paper's network).
+    pub encoding: Vec<JointEncoding>,
+    /// Per joint, `u = (q - offset) * scale` for a linear joint; identity (unused) for a
+    /// periodic one.
     pub input: Scaling,
     /// `x = a_L * scale + offset`.
     pub output: Scaling,
@@ -178,20 +276,59 @@ impl Network {
             .collect();
         Ok(Network {
             layers,
+            encoding: vec![JointEncoding::Linear; sizes[0]],
             input: Scaling::identity(sizes[0]),
             output: Scaling::identity(*sizes.last().expect("two sizes")),
         })
     }
 
+    /// A network of `sizes` `[network inputs, hidden..., outputs]` whose joints enter as
+    /// `encoding` says (the network inputs must be [`encoded_width`] of it).
+    pub fn with_encoding(
+        sizes: &[usize],
+        activations: &[Activation],
+        encoding: &[JointEncoding],
+        seed: u64,
+    ) -> Result<Network> {
+        let mut net = Network::new(sizes, activations, seed)?;
+        if sizes[0] != encoded_width(encoding) {
+            return Err(Error::Invalid(format!(
+                "{} network inputs, but the encoding of {} joints takes {}",
+                sizes[0],
+                encoding.len(),
+                encoded_width(encoding)
+            )));
+        }
+        net.encoding = encoding.to_vec();
+        net.input = Scaling::identity(encoding.len());
+        Ok(net)
+    }
+
+    /// Joints (one per joint; the network may take more inputs, see [`JointEncoding`]).
     pub fn n_inputs(&self) -> usize {
+        self.encoding.len()
+    }
+    /// Network inputs: the width of the first layer.
+    pub fn n_features(&self) -> usize {
         self.layers[0].weights.ncols()
+    }
+    pub(crate) fn encoder(&self) -> Encoder<'_> {
+        Encoder {
+            encoding: &self.encoding,
+            offset: &self.input.offset,
+            scale: &self.input.scale,
+        }
+    }
+    /// The network's inputs `u = e(q)` for joint vector `q`.
+    pub fn encode(&self, q: &[f64], u: &mut [f64]) {
+        self.encoder().encode(q, u)
     }
     pub fn n_outputs(&self) -> usize {
         self.layers.last().expect("a layer").weights.nrows()
     }
-    /// `[inputs, hidden..., outputs]`.
+    /// `[network inputs, hidden..., outputs]`.
     pub fn sizes(&self) -> Vec<usize> {
-        std::iter::once(self.n_inputs())
+        std::iter::once(self.n_features())
             .chain(self.layers.iter().map(|l| l.weights.nrows()))
             .collect()
     }
@@ -229,6 +366,14 @@ impl Network {
             if !l.weights.iter().chain(l.bias.iter()).all(|v| v.is_finite()) {
                 return Err(Error::Invalid(format!("layer {i} has non-finite weights")));
             }
+        }
+        if encoded_width(&self.encoding) != self.n_features() {
+            return Err(Error::Invalid(format!(
+                "the input encoding of {} joints takes {} inputs, but the first layer has {}",
+                self.encoding.len(),
+                encoded_width(&self.encoding),
+                self.n_features()
+            )));
         }
         for (what, s, n) in [
             ("input", &self.input, self.n_inputs()),
@@ -457,9 +602,13 @@ impl Network {
 
     #[inline]
     fn load_input(&self, ws: &mut NetWorkspace, q: &[f64]) {
-        for (k, u) in ws.acts[0].iter_mut().enumerate() {
-            *u = (q[k] - self.input.offset[k]) * self.input.scale[k];
-        }
+        self.encoder().encode(q, ws.acts[0].as_mut_slice());
+    }
+
+    /// `out[k] = ∂/∂q_k` from `ws.grad_in` (the gradient with respect to the network inputs).
+    #[inline]
+    fn joint_gradient(&self, ws: &NetWorkspace, q: &[f64], out: impl FnMut(usize, f64)) {
+        self.encoder().gradient(q, |f| ws.grad_in[f], out);
     }
 
     /// Forward pass in network units: the scaled output `a_L` for a scaled input (training).
@@ -514,9 +663,7 @@ impl Network {
         for k in 0..self.n_outputs() {
             self.backward(ws, |i| if i == k { 1.0 } else { 0.0 });
             let so = self.output.scale[k];
-            for i in 0..self.n_inputs() {
-                jac[(k, i)] = so * ws.grad_in[i] * self.input.scale[i];
-            }
+            self.joint_gradient(ws, q, |i, g| jac[(k, i)] = so * g);
         }
     }
 
@@ -573,9 +720,7 @@ impl Network {
         self.forward(ws, q, x);
         let so = &self.output.scale;
         self.backward(ws, |k| force[k] * so[k]);
-        for (i, t) in torque.iter_mut().enumerate() {
-            *t = ws.grad_in[i] * self.input.scale[i];
-        }
+        self.joint_gradient(ws, q, |i, g| torque[i] = g);
     }
 
     /// Rows of ∂a_L/∂θ (network units) for a scaled input `u`, one row of `n_params` per output,

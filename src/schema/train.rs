@@ -18,7 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::network::{Network, Scaling};
+use super::network::{Encoder, JointEncoding, Network, Scaling, encoded_width};
 use crate::babble::Dataset;
 use crate::error::{Error, Result};
 
@@ -59,6 +59,8 @@ pub struct Prepared {
     pub test: Samples,
     pub input: Scaling,
     pub output: Scaling,
+    /// How each joint enters the network (the inputs in `Samples` are encoded).
+    pub encoding: Vec<JointEncoding>,
 }
 
 /// Sizes of a random split of a data set.
@@ -73,18 +75,28 @@ impl Prepared {
     /// Draw a random split of `data` (seeded) and scale it: inputs to [-1, 1] over the training
     /// range, outputs centred with one common scale (so the loss is isotropic in metres).
     pub fn split(data: &Dataset, sizes: SplitSizes, seed: u64) -> Result<Prepared> {
-        Prepared::split_scaled(data, sizes, seed, None)
+        let linear = vec![JointEncoding::Linear; data.n_joints()];
+        Prepared::split_scaled(data, sizes, seed, None, &linear)
     }
 
-    /// The same split in a given (input, output) scaling, e.g. that of a network to continue
-    /// training from, whose weights only mean something in their own units.
+    /// The same split with the joints entering as `encoding` says, and in a given (input,
+    /// output) scaling when there is one, e.g. that of a network to continue training from,
+    /// whose weights only mean something in their own units.
     pub fn split_scaled(
         data: &Dataset,
         sizes: SplitSizes,
         seed: u64,
         scaling: Option<(&Scaling, &Scaling)>,
+        encoding: &[JointEncoding],
     ) -> Result<Prepared> {
         let n = data.len();
+        if encoding.len() != data.n_joints() {
+            return Err(Error::Invalid(format!(
+                "an input encoding of {} joints for a data set of {}",
+                encoding.len(),
+                data.n_joints()
+            )));
+        }
         let need = sizes.train + sizes.val + sizes.test;
         if sizes.train == 0 || need > n {
             return Err(Error::Invalid(format!(
@@ -140,11 +152,23 @@ impl Prepared {
             }
             None => (
                 Scaling {
-                    offset: lo.iter().zip(&hi).map(|(a, b)| 0.5 * (a + b)).collect(),
+                    offset: lo
+                        .iter()
+                        .zip(&hi)
+                        .zip(encoding)
+                        .map(|((a, b), e)| match e {
+                            JointEncoding::Linear => 0.5 * (a + b),
+                            JointEncoding::Periodic => 0.0,
+                        })
+                        .collect(),
                     scale: lo
                         .iter()
                         .zip(&hi)
-                        .map(|(a, b)| if b > a { 2.0 / (b - a) } else { 1.0 })
+                        .zip(encoding)
+                        .map(|((a, b), e)| match e {
+                            JointEncoding::Linear if b > a => 2.0 / (b - a),
+                            _ => 1.0,
+                        })
                         .collect(),
                 },
                 Scaling {
@@ -153,15 +177,19 @@ impl Prepared {
                 },
             ),
         };
+        let enc = Encoder {
+            encoding,
+            offset: &input.offset,
+            scale: &input.scale,
+        };
+        let nf = encoded_width(encoding);
         let take = |ids: &[usize]| Samples {
             u: ids
                 .iter()
                 .flat_map(|&i| {
-                    data.joints_of(i)
-                        .iter()
-                        .enumerate()
-                        .map(|(k, v)| (v - input.offset[k]) * input.scale[k])
-                        .collect::<Vec<_>>()
+                    let mut u = vec![0.0; nf];
+                    enc.encode(data.joints_of(i), &mut u);
+                    u
                 })
                 .collect(),
             z: ids
@@ -174,7 +202,7 @@ impl Prepared {
                         .collect::<Vec<_>>()
                 })
                 .collect(),
-            n_in: nj,
+            n_in: nf,
             n_out: no,
         };
         Ok(Prepared {
@@ -183,6 +211,7 @@ impl Prepared {
             test: take(te),
             input,
             output,
+            encoding: encoding.to_vec(),
         })
     }
 }
@@ -649,6 +678,21 @@ pub fn train(
             "damping schedule mu_init {:e}, mu_dec {}, mu_inc {}, mu_max {:e}: needs mu_init > 0, \
              0 < mu_dec <= 1, mu_inc > 1 and mu_max >= mu_init",
             params.mu_init, params.mu_dec, params.mu_inc, params.mu_max
+        )));
+    }
+    if net.encoding != data.encoding {
+        return Err(Error::Invalid(format!(
+            "the network's input encoding [{}] is not the prepared data's [{}]",
+            net.encoding
+                .iter()
+                .map(|e| e.name())
+                .collect::<Vec<_>>()
+                .join(", "),
+            data.encoding
+                .iter()
+                .map(|e| e.name())
+                .collect::<Vec<_>>()
+                .join(", ")
         )));
     }
     net.input = data.input.clone();

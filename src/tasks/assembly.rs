@@ -87,21 +87,44 @@ pub struct Cell {
 
 impl Cell {
     pub fn icub(model: &Arc<Model>, knowledge: &Knowledge) -> Result<Cell> {
-        let mk = |arms, torso| {
-            preset::icub_twin(
+        Cell::icub_real(model, model, knowledge)
+    }
+
+    /// The cell on a robot that is not its description: `knowledge` (the description `model`,
+    /// or a schema) drives it, `truth` is the robot as it really is (the true palm, the true
+    /// effect of every motion).
+    pub fn icub_real(
+        model: &Arc<Model>,
+        truth: &Arc<Model>,
+        knowledge: &Knowledge,
+    ) -> Result<Cell> {
+        let mk = |arms, torso| -> Result<Twin> {
+            let mut twin = preset::icub_twin(
                 model,
                 arms,
                 knowledge,
                 IcubAdmittance::default(),
                 torso,
                 &[],
-            )
+            )?;
+            if !Arc::ptr_eq(model, truth) {
+                let pts: Vec<&str> = twin.body.points.iter().map(String::as_str).collect();
+                twin.truth = preset::icub(
+                    truth,
+                    arms,
+                    &Knowledge::Exact,
+                    IcubAdmittance::default(),
+                    torso,
+                    &pts,
+                )?;
+            }
+            Ok(twin)
         };
         let right = mk(Arms::Right, true)?;
         let left = mk(Arms::Left, false)?;
         let left_torso = mk(Arms::Left, true)?;
         let right_hand =
-            Chain::named(model.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
+            Chain::named(truth.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
         let names: Vec<&str> = right_hand.joint_names().collect();
         if names
             != right
@@ -156,6 +179,9 @@ pub struct AssemblyOutcome {
     pub steps: Vec<Step>,
     /// The two arms of an industrial cell: their schedule and closest approach.
     pub arms: Option<super::arm_pair::ArmsOutcome>,
+    /// What the eye saw of the hand itself, with the posture of each look (the iCub's
+    /// hand–fuse loop): observations for a body schema that follows the body.
+    pub hand_sightings: Vec<(Vec<f64>, P3)>,
 }
 
 impl AssemblyOutcome {
@@ -171,6 +197,7 @@ impl AssemblyOutcome {
             align_loops: 0,
             failure: None,
             steps: Vec::new(),
+            hand_sightings: Vec::new(),
             arms: None,
         }
     }
@@ -288,7 +315,18 @@ pub fn random_layout(scene: &Scene, seed: u64) -> Result<Scene> {
 pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<AssemblyOutcome> {
     scene.validate()?;
     let mut eye = Eye::new(&scene.perception, scene.view_center(), seed)?;
-    let noise = scene.perception.noise_mm;
+    run_seen(cell, scene, &mut eye, scene.perception.noise_mm, p)
+}
+
+/// [`run`] seen by a given eye of noise `noise` mm per axis (a camera kept across trials).
+pub fn run_seen(
+    cell: &Cell,
+    scene: &Scene,
+    eye: &mut Eye,
+    noise: f64,
+    p: &AssemblyParams,
+) -> Result<AssemblyOutcome> {
+    scene.validate()?;
     let mut out = AssemblyOutcome::empty();
     let fail = |mut o: AssemblyOutcome, why: &str| {
         o.failure = Some(why.to_string());
@@ -346,7 +384,7 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     let a = pick.align(
         &q,
         fuse,
-        &mut eye,
+        eye,
         noise,
         &AlignParams {
             tolerance_mm: p.grasp_tolerance_mm,
@@ -355,6 +393,12 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
         },
     )?;
     q = a.q.clone();
+    out.hand_sightings = a
+        .postures
+        .iter()
+        .zip(&a.loops)
+        .map(|(q, l)| (q.clone(), l.seen_fuse))
+        .collect();
     out.steps.push(Step {
         name: "close in on the fuse (hand–fuse loop)".into(),
         palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
@@ -467,7 +511,7 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
 
     // 3. Transport: over the box and the obstacles, planned for the hanging fuse.
     // Everything as seen: the box where its hole is seen, each obstacle where its centre is.
-    let raised = seen_obstacles(&scene, &mut eye, seen_hole, hang);
+    let raised = seen_obstacles(&scene, eye, seen_hole, hang);
     let mut ws = right.body.workspace();
     right.body.positions(&mut ws, &q)?;
     let hand_fm = [ws.x[0], ws.x[1], ws.x[2]];
@@ -523,7 +567,7 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     let a = rig.align(
         &q,
         scene.hole(),
-        &mut eye,
+        eye,
         noise,
         &AlignParams {
             approach_mm: [0.0, 0.0, p.approach_mm],
@@ -543,7 +587,7 @@ pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<
     let a = rig.align(
         &q,
         scene.hole(),
-        &mut eye,
+        eye,
         noise,
         &AlignParams {
             approach_mm: [0.0, 0.0, low],

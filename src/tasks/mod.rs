@@ -10,7 +10,9 @@
 //! - [`assembly`]: the fuse-box assembly as a planned, imagined, executed sequence;
 //! - [`arm_pair`]: the assembly in a two-arm industrial cell (one inserts, one pushes);
 //! - [`planner`]: which means reaches a goal (an arm, the torso recruited, a stick), imagined;
-//! - [`two_robots`]: two arms' anticipated links checked over time, re-planned by waiting.
+//! - [`two_robots`]: two arms' anticipated links checked over time, re-planned by waiting;
+//! - [`real`]: the tasks on a body that is not its description, driven by the description, a
+//!   learnt schema, or that schema followed online.
 
 pub mod align;
 pub mod arm_pair;
@@ -20,5 +22,6 @@ pub mod geometry;
 pub mod known;
 pub mod perception;
 pub mod planner;
+pub mod real;
 pub mod scene;
 pub mod two_robots;

@@ -62,7 +62,7 @@ pub struct Eye {
     offset: P3,
     gradient: [[f64; 3]; 3],
     center: P3,
-    noise: Normal<f64>,
+    noise: [Normal<f64>; 3],
     rng: ChaCha8Rng,
 }
 
@@ -80,13 +80,41 @@ impl Eye {
                 *v = g.sample(&mut rng);
             }
         }
+        let noise = Normal::new(0.0, params.noise_mm)
+            .map_err(|e| Error::Invalid(format!("perception noise: {e}")))?;
         Ok(Eye {
             offset: dir.map(|d| d * params.bias_mm),
             gradient,
             center,
-            noise: Normal::new(0.0, params.noise_mm)
-                .map_err(|e| Error::Invalid(format!("perception noise: {e}")))?,
+            noise: [noise; 3],
             rng,
+        })
+    }
+
+    /// The eye of a camera whose pose in the robot's frame is off (one camera kept across
+    /// trials, the frame a schema learnt from it lives in): seen = pose · x + noise, an affine
+    /// bias `(R − I) x + t`. Its wrong detections and dropped frames are not simulated here:
+    /// every look sees.
+    pub fn of_camera(camera: &crate::observe::camera::Camera, seed: u64) -> Result<Eye> {
+        let r = camera.pose.rotation.to_rotation_matrix();
+        let t = camera.pose.translation.vector * 1e3;
+        let mut gradient = [[0.0; 3]; 3];
+        for (i, row) in gradient.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = r[(i, j)] - if i == j { 1.0 } else { 0.0 };
+            }
+        }
+        let mut noise = [Normal::new(0.0, 0.0).expect("zero deviation"); 3];
+        for (n, s) in noise.iter_mut().zip(camera.noise) {
+            *n = Normal::new(0.0, s * 1e3)
+                .map_err(|e| Error::Invalid(format!("camera noise {} mm: {e}", s * 1e3)))?;
+        }
+        Ok(Eye {
+            offset: [t.x, t.y, t.z],
+            gradient,
+            center: [0.0; 3],
+            noise,
+            rng: ChaCha8Rng::seed_from_u64(seed),
         })
     }
 
@@ -104,6 +132,6 @@ impl Eye {
     /// One look at an object truly at `x`.
     pub fn see(&mut self, x: P3) -> P3 {
         let b = self.bias(x);
-        [0, 1, 2].map(|k| x[k] + b[k] + self.noise.sample(&mut self.rng))
+        [0, 1, 2].map(|k| x[k] + b[k] + self.noise[k].sample(&mut self.rng))
     }
 }

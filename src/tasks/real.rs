@@ -1,0 +1,386 @@
+//! Acting with a body that is not its description (SPEC §10): the same tasks on a real body
+//! (a description plus deviations, [`RealBody`]) seen by a real camera, driven three ways: by the
+//! description, by a schema learnt from what the camera saw, and by that schema followed online
+//! through the run ([`ChainAdapter`] fed with every look at the hand). A change can strike
+//! mid-run (a tool grasped, a link bent, an encoder slipped).
+//!
+//! Errors are judged against the true body as a perfect camera at the real camera's pose sees
+//! it: the schema's frame, and the frame the seen targets are given in.
+
+use std::sync::Arc;
+
+use nalgebra::Isometry3;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::align::{AlignParams, AlignRig};
+use super::assembly::{self, AssemblyOutcome, AssemblyParams, Cell};
+use super::geometry::P3;
+use super::perception::Eye;
+use super::scene::Scene;
+use crate::error::{Error, Result};
+use crate::kinematics::{Chain, Model};
+use crate::observe::camera::{Camera, Sighting};
+use crate::observe::real::RealBody;
+use crate::pmp::batch::{BatchParams, Goal, reach_all};
+use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
+use crate::pmp::{
+    Attractor, Fields, JointField, PmpNetwork, RelaxParams, Relaxation, Stiffness, Verdict,
+};
+use crate::schema::adapt::ChainAdapter;
+use crate::schema::{Schema, SchemaMap};
+
+/// How the robot knows its body during a run.
+#[derive(Debug, Clone)]
+pub enum Knower {
+    /// The description: what the robot was built to be.
+    Nominal,
+    /// A schema learnt from the camera before the run, kept as it is.
+    Learnt(Box<Schema>),
+    /// That schema, followed online: every look at the hand updates it.
+    Adapted {
+        schema: Box<Schema>,
+        adapter: Box<ChainAdapter>,
+        /// Looks the filter took in and turned down.
+        accepted: usize,
+        rejected: usize,
+    },
+}
+
+impl Knower {
+    /// A learnt chain schema followed online from `adapter` (its state after the fit).
+    pub fn adapted(schema: Schema, adapter: ChainAdapter) -> Result<Knower> {
+        if !matches!(schema.map, SchemaMap::Chain(_)) {
+            return Err(Error::Invalid(format!(
+                "following the body online needs a kinematic-chain schema, not {}",
+                schema.summary()
+            )));
+        }
+        Ok(Knower::Adapted {
+            schema: Box::new(schema),
+            adapter: Box::new(adapter),
+            accepted: 0,
+            rejected: 0,
+        })
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Knower::Nominal => "description",
+            Knower::Learnt(_) => "learnt",
+            Knower::Adapted { .. } => "learnt, followed online",
+        }
+    }
+
+    /// What drives the body now.
+    pub fn knowledge(&self) -> Knowledge {
+        match self {
+            Knower::Nominal => Knowledge::Exact,
+            Knower::Learnt(s) => Knowledge::Schema(s.clone()),
+            Knower::Adapted {
+                schema, adapter, ..
+            } => Knowledge::Schema(Box::new(Schema {
+                map: SchemaMap::Chain(adapter.schema().clone()),
+                meta: schema.meta.clone(),
+            })),
+        }
+    }
+
+    /// One look at the hand (m, the camera's frame) at posture `q`; only a followed schema
+    /// learns from it.
+    pub fn observe(&mut self, q: &[f64], seen_m: &[f64]) -> Result<()> {
+        if let Knower::Adapted {
+            adapter,
+            accepted,
+            rejected,
+            ..
+        } = self
+        {
+            if adapter.observe(q, seen_m)?.accepted {
+                *accepted += 1;
+            } else {
+                *rejected += 1;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A change of the real body.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Change {
+    /// A rigid tool grasped: the hand's point moves by this in the hand's frame (mm).
+    Grasp([f64; 3]),
+    /// The link before chain joint `joint` bent by `deg` about `axis`.
+    Bend {
+        joint: usize,
+        axis: [f64; 3],
+        deg: f64,
+    },
+    /// Chain joint `joint`'s encoder slipped by `deg`.
+    Slip { joint: usize, deg: f64 },
+}
+
+impl Change {
+    pub fn apply(&self, body: &mut RealBody) -> Result<()> {
+        match *self {
+            Change::Grasp(o) => body.grasp(o),
+            Change::Bend { joint, axis, deg } => body.bend(joint, axis, deg),
+            Change::Slip { joint, deg } => body.slip(joint, deg),
+        }
+    }
+}
+
+/// A change that strikes before trial `at`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MidRun {
+    pub at: usize,
+    pub change: Change,
+}
+
+fn to_mm(p: &[f64]) -> P3 {
+    [p[0] * 1e3, p[1] * 1e3, p[2] * 1e3]
+}
+
+/// The real body's point as the real camera sees it in one frame (m), if it is seen.
+fn sighting(camera: &Camera, rng: &mut ChaCha8Rng, x_m: &[f64]) -> Option<[f64; 3]> {
+    match camera.sight(rng, x_m) {
+        Sighting::Seen(p) | Sighting::Outlier(p) => Some(p),
+        Sighting::Dropped => None,
+    }
+}
+
+/// Reaching camera-seen targets one after the other (a Table 3-style set on the real body):
+/// each target is the hand's point at a random true posture as a perfect camera sees it; the
+/// body model relaxes to it (10 imagined restarts), the real camera then sees where the hand
+/// truly is, and a followed schema learns from that look. Returns the error of each reach (mm):
+/// the true hand, as seen by a perfect camera, from the target.
+pub fn reach_run(
+    body: &RealBody,
+    camera: &Camera,
+    knower: &mut Knower,
+    targets: usize,
+    change: Option<&MidRun>,
+    seed: u64,
+) -> Result<Vec<f64>> {
+    const BATCH: usize = 10;
+    let mut body = body.clone();
+    let perfect = camera.clean();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut eye_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    let limits = body.nominal.limits();
+    let mut ws = body.workspace();
+    let mut x = vec![0.0; 3 * body.truth.n_points()];
+    let mut errors = Vec::with_capacity(targets);
+    let mut done = 0;
+    while done < targets {
+        let n = BATCH.min(targets - done);
+        let mut goals = Vec::with_capacity(n);
+        for i in done..done + n {
+            if change.is_some_and(|c| c.at == i) {
+                change.expect("checked").change.apply(&mut body)?;
+                ws = body.workspace();
+            }
+            let q: Vec<f64> = limits
+                .iter()
+                .map(|l| rng.random_range(l.min..=l.max))
+                .collect();
+            body.positions(&mut ws, &q, &mut x)?;
+            goals.push(Goal {
+                targets: vec![to_mm(&perfect.ideal(&x[..3]))],
+            });
+        }
+        let net = preset::single_chain(&body.nominal, &knower.knowledge(), 1.0)?;
+        let q0: Vec<f64> = if body.nominal.model().name.starts_with("icub") {
+            preset::icub_start(&net)
+        } else {
+            net.limits.iter().map(|l| l.mid()).collect()
+        };
+        let params = BatchParams {
+            relax: RelaxParams::default(),
+            points: vec![net.points[0].clone()],
+            stiffness: Stiffness::Isotropic(1.0),
+            joint_field: JointField::default(),
+            restarts: net.random_postures(10, 1),
+        };
+        for (g, r) in goals.iter().zip(reach_all(&net, &goals, &q0, &params)?) {
+            body.positions(&mut ws, &r.q, &mut x)?;
+            let p = to_mm(&perfect.ideal(&x[..3]));
+            errors.push(super::geometry::dist(p, g.targets[0]));
+            if let Some(seen) = sighting(camera, &mut eye_rng, &x[..3]) {
+                knower.observe(&r.q, &seen)?;
+            }
+        }
+        done += n;
+    }
+    Ok(errors)
+}
+
+/// One trial of the perception–action–proprioception loop on the real iCub.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AlignTrial {
+    /// True distance of the fuse from where it should be at the end (mm).
+    pub error_mm: f64,
+    pub loops: usize,
+    pub converged: bool,
+}
+
+/// The iCub's right arm + torso driven by `knowledge`, with the exact hand of `truth`.
+fn icub_right(
+    nominal: &Arc<Model>,
+    truth: &Arc<Model>,
+    knowledge: &Knowledge,
+) -> Result<(PmpNetwork, Chain)> {
+    let body = preset::icub(
+        nominal,
+        Arms::Right,
+        knowledge,
+        IcubAdmittance::default(),
+        true,
+        &[],
+    )?;
+    let hand = Chain::named(truth.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
+    Ok((body, hand))
+}
+
+/// The alignment loop (Fig. 8) on the real iCub, `trials` times one after the other: a fuse held
+/// 40 mm below the true palm is brought over a hole on the table (z = `table_z_mm`), seen by the
+/// real camera (its pose error, its noise); after each trial a followed schema learns from the
+/// camera's look at the hand at every loop. The hole is drawn where the TRUE body can bring the
+/// fuse.
+pub fn align_run(
+    body: &RealBody,
+    camera: &Camera,
+    knower: &mut Knower,
+    trials: usize,
+    change: Option<&MidRun>,
+    table_z_mm: f64,
+    seed: u64,
+) -> Result<Vec<AlignTrial>> {
+    if !body.nominal.model().name.starts_with("icub") || body.nominal.name() != "right_arm_torso" {
+        return Err(Error::Invalid(format!(
+            "the alignment runs on the iCub's right_arm_torso, not {} / {}",
+            body.nominal.model().name,
+            body.nominal.name()
+        )));
+    }
+    let mut body = body.clone();
+    let nominal = body.nominal.model().clone();
+    let mut truth = body.true_model()?;
+    let noise_mm = camera.noise.iter().sum::<f64>() / 3.0 * 1e3;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::with_capacity(trials);
+    for i in 0..trials {
+        if let Some(c) = change.filter(|c| c.at == i) {
+            c.change.apply(&mut body)?;
+            truth = body.true_model()?;
+        }
+        let (net, hand) = icub_right(&nominal, &truth, &knower.knowledge())?;
+        let (true_net, _) = icub_right(&truth, &truth, &Knowledge::Exact)?;
+        let q0 = preset::icub_start(&net);
+        let grasp = AlignRig::grasp_below(&hand, &net, &q0, 40.0)?;
+        let hole = reachable_hole(&true_net, &q0, 40.0, table_z_mm, &mut rng)?;
+        let rig = AlignRig {
+            body: &net,
+            hand: &hand,
+            grasp_mm: grasp,
+            upright: None,
+        };
+        let mut eye = Eye::of_camera(camera, rng.random())?;
+        let a = rig.align(&q0, hole, &mut eye, noise_mm, &AlignParams::default())?;
+        let mut hws = hand.workspace();
+        let mut pose = [Isometry3::identity()];
+        for q in a.postures.iter().take(a.loops.len()) {
+            hand.poses(&mut hws, q, &mut pose)?;
+            let t = pose[0].translation.vector;
+            if let Some(seen) = sighting(camera, &mut rng, &[t.x, t.y, t.z]) {
+                knower.observe(q, &seen)?;
+            }
+        }
+        out.push(AlignTrial {
+            error_mm: a.true_error_mm,
+            loops: a.loops.len(),
+            converged: a.converged,
+        });
+    }
+    Ok(out)
+}
+
+/// A hole on a 25 mm box on the table in the right arm's part of the workspace, drawn until the
+/// true body (`truth`, the exact right arm + torso) brings the palm over it from `q0`, holding
+/// the fuse `below_mm` under the palm 30 mm above the hole.
+fn reachable_hole(
+    truth: &PmpNetwork,
+    q0: &[f64],
+    below_mm: f64,
+    table_z_mm: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<P3> {
+    let mut relax = Relaxation::new(truth);
+    for _ in 0..1000 {
+        let hole = [
+            rng.random_range(-400.0..-220.0),
+            rng.random_range(0.0..130.0),
+            table_z_mm + 25.0,
+        ];
+        let palm = [hole[0], hole[1], hole[2] + 30.0 + below_mm];
+        let fields = Fields {
+            attractors: vec![Attractor::new(
+                truth,
+                "r_palm",
+                palm,
+                Stiffness::Isotropic(1.0),
+            )?],
+            joint: JointField::default(),
+        };
+        if relax
+            .relax(&fields, q0, &RelaxParams::default(), None)?
+            .verdict
+            == Verdict::Reached
+        {
+            return Ok(hole);
+        }
+    }
+    Err(Error::Invalid(
+        "no hole the true body reaches in 1,000 draws".into(),
+    ))
+}
+
+/// The fuse-box assembly (the iCub cell) on the real body, `trials` random layouts of `scene`
+/// one after the other, seen by the real camera; after each trial a followed schema learns from
+/// the camera's looks at the hand in the hand–fuse loop.
+pub fn icub_assembly_run(
+    body: &RealBody,
+    camera: &Camera,
+    knower: &mut Knower,
+    scene: &Scene,
+    trials: usize,
+    change: Option<&MidRun>,
+    seed: u64,
+) -> Result<Vec<AssemblyOutcome>> {
+    let mut body = body.clone();
+    let nominal = body.nominal.model().clone();
+    let mut truth = body.true_model()?;
+    let noise_mm = camera.noise.iter().sum::<f64>() / 3.0 * 1e3;
+    let params = AssemblyParams::default();
+    let mut out = Vec::with_capacity(trials);
+    for i in 0..trials {
+        if let Some(c) = change.filter(|c| c.at == i) {
+            c.change.apply(&mut body)?;
+            truth = body.true_model()?;
+        }
+        let cell = Cell::icub_real(&nominal, &truth, &knower.knowledge())?;
+        let s = if scene.layouts.is_some() {
+            assembly::random_layout(scene, seed * 10_007 + i as u64)?
+        } else {
+            scene.clone()
+        };
+        let mut eye = Eye::of_camera(camera, seed * 7 + i as u64)?;
+        let o = assembly::run_seen(&cell, &s, &mut eye, noise_mm, &params)?;
+        for (q, seen) in &o.hand_sightings {
+            knower.observe(q, &seen.map(|v| v * 1e-3))?;
+        }
+        out.push(o);
+    }
+    Ok(out)
+}
