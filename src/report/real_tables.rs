@@ -35,8 +35,8 @@ pub struct RealReportConfig {
     pub acting_reaches: usize,
     pub acting_aligns: usize,
     pub acting_assemblies: usize,
-    /// The scene of the iCub cell.
-    pub icub_scene: std::path::PathBuf,
+    /// The built-in scene of the iCub cell (the one `bodyschema task` runs).
+    pub icub_scene: String,
 }
 
 impl Default for RealReportConfig {
@@ -48,9 +48,9 @@ impl Default for RealReportConfig {
             after_change: 300,
             examples: "examples/real".into(),
             acting_reaches: 1000,
-            acting_aligns: 200,
-            acting_assemblies: 200,
-            icub_scene: "examples/scenes/icub-fuse-box.toml".into(),
+            acting_aligns: 500,
+            acting_assemblies: 1000,
+            icub_scene: "icub-fuse-box".into(),
         }
     }
 }
@@ -381,7 +381,7 @@ fn acting(
 ) -> Result<()> {
     use crate::tasks::real::{Change, Knower, MidRun, align_run, icub_assembly_run, reach_run};
     let body = RealBody::load(&cfg.examples.join("icub-real.toml"))?;
-    let scene = crate::tasks::scene::Scene::load(&cfg.icub_scene)?;
+    let scene = crate::tasks::scene::Scene::builtin(&cfg.icub_scene)?;
     let seen = babble_seen(&body, camera, 2000, 1, None)?;
     let schema = chain_schema_of(&seen.data, Some(&body.nominal))?;
     let SchemaMap::Chain(c) = schema.map.clone() else {
@@ -413,17 +413,19 @@ fn acting(
            true hand from the target);\n\
          - alignment (Fig. 8): {} trials of the perception–action loop bringing a fuse held \
            40 mm below the palm over a hole, tolerance 5 mm;\n\
-         - assembly: {} random layouts of `{}` (pick, push when needed, insert).\n\n\
+         - assembly: {} random layouts of the built-in scene `{}` (pick, push when needed, \
+           insert; success as in `bodyschema task`).\n\n\
          | way | reach RMSE, first half | ≤ 1 mm | reach RMSE after the bend | ≤ 1 mm | alignment success | mean loops | assembly success (first / second half) | looks followed (rejected) |\n\
          |---|---|---|---|---|---|---|---|---|\n",
         cfg.examples.join("icub-real.toml").display(),
         cfg.acting_reaches,
         cfg.acting_aligns,
         cfg.acting_assemblies,
-        cfg.icub_scene.display()
+        cfg.icub_scene
     ));
     let mut csv = Csv::new(&["way", "task", "trial", "error_mm", "success"]);
     let mut series = Vec::new();
+    let mut failures = Vec::new();
     for mut k in ways()? {
         let name = k.name();
         let t0 = Instant::now();
@@ -486,6 +488,19 @@ fn acting(
             r.iter().filter(|o| ok(o)).count() as f64 / r.len().max(1) as f64
         };
         let (s1, s2) = (rate(&runs[..sh]), rate(&runs[sh..]));
+        let mut why: std::collections::BTreeMap<String, usize> = Default::default();
+        for o in &runs {
+            if !ok(o) {
+                // The kind of failure: a message's text before its details.
+                let reason = o
+                    .failure
+                    .as_deref()
+                    .map_or("unknown", |f| f.split(':').next().unwrap_or(f))
+                    .to_string();
+                *why.entry(reason).or_default() += 1;
+            }
+        }
+        failures.push((name, why));
         let looks = match (&k, &k2, &k3) {
             (
                 Knower::Adapted {
@@ -557,6 +572,18 @@ fn acting(
                 .enumerate()
                 .map(|(i, w)| ((i * 20 + w.len() / 2) as f64, stats(w).0.max(1e-3)))
                 .collect::<Vec<_>>(),
+        ));
+    }
+    md.push_str("\nWhy assembly trials failed:\n\n");
+    for (name, why) in &failures {
+        let list: Vec<String> = why.iter().map(|(w, n)| format!("{w}: {n}")).collect();
+        md.push_str(&format!(
+            "- {name}: {}\n",
+            if list.is_empty() {
+                "none".to_string()
+            } else {
+                list.join("; ")
+            }
         ));
     }
     md.push_str(
