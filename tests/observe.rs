@@ -297,3 +297,28 @@ fn reaching_through_a_grasp_a_followed_schema_recovers_where_a_kept_one_misses()
     assert!(rms(&k[60..]) > 50.0, "kept: {} mm", rms(&k[60..]));
     assert!(rms(&f[60..]) < 2.0, "followed: {} mm", rms(&f[60..]));
 }
+
+#[test]
+fn the_pusher_sees_through_the_camera_in_its_own_base_frame() {
+    let cam = camera(0.0).clean();
+    let scene = bodyschema::tasks::scene::Scene::builtin("staubli-fuse-box").unwrap();
+    let p = scene.pusher.clone().unwrap();
+    let cp = bodyschema::tasks::real::camera_of_pusher(&cam, &scene).unwrap();
+    let b = nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(
+            p.base_mm[0] * 1e-3,
+            p.base_mm[1] * 1e-3,
+            p.base_mm[2] * 1e-3,
+        ),
+        nalgebra::UnitQuaternion::from_axis_angle(
+            &nalgebra::Vector3::z_axis(),
+            p.yaw_deg.to_radians(),
+        ),
+    );
+    // A point of the pusher's, in its base frame: seen in the world, then taken to the base.
+    let local = nalgebra::Point3::new(0.4, -0.1, 0.6);
+    let w = cam.ideal((b * local).coords.as_slice());
+    let back = b.inverse() * nalgebra::Point3::new(w[0], w[1], w[2]);
+    let direct = cp.ideal(local.coords.as_slice());
+    assert!((0..3).all(|k| (back[k] - direct[k]).abs() < 1e-12));
+}

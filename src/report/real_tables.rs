@@ -35,6 +35,8 @@ pub struct RealReportConfig {
     pub acting_reaches: usize,
     pub acting_aligns: usize,
     pub acting_assemblies: usize,
+    /// Assembly trials per way in the two-arm Staubli cell.
+    pub acting_pair_assemblies: usize,
     /// The built-in scene of the iCub cell (the one `bodyschema task` runs).
     pub icub_scene: String,
 }
@@ -50,6 +52,7 @@ impl Default for RealReportConfig {
             acting_reaches: 1000,
             acting_aligns: 500,
             acting_assemblies: 1000,
+            acting_pair_assemblies: 200,
             icub_scene: "icub-fuse-box".into(),
         }
     }
@@ -64,6 +67,7 @@ impl RealReportConfig {
         self.acting_reaches = 60;
         self.acting_aligns = 6;
         self.acting_assemblies = 6;
+        self.acting_pair_assemblies = 4;
         self
     }
 }
@@ -598,7 +602,129 @@ fn acting(
         "reach",
         &series,
     )?;
+    pair_acting(cfg, camera, md, &mut csv, log)?;
     dir.write("acting.csv", &csv.finish())?;
+    Ok(())
+}
+
+/// The two-arm Staubli cell on real arms, three ways, an elbow encoder slipping 2° half-way.
+fn pair_acting(
+    cfg: &RealReportConfig,
+    camera: &Camera,
+    md: &mut String,
+    csv: &mut Csv,
+    log: &mut dyn FnMut(&str),
+) -> Result<()> {
+    use crate::tasks::real::{Change, Knower, MidRun, pair_assembly_run};
+    let file = cfg.examples.join("staubli-tx90l-real.toml");
+    let body = RealBody::load(&file)?;
+    let scene = crate::tasks::scene::Scene::builtin("staubli-fuse-box")?;
+    // The cell's joint ranges: those the shipped links schema was babbled in.
+    let shipped = crate::schema::shipped::load(crate::schema::shipped::TX90L_LINKS)?;
+    let ranges = crate::schema::eval::training_ranges(&shipped).ok_or_else(|| {
+        crate::error::Error::Invalid("the shipped TX90L links schema records no ranges".into())
+    })?;
+    let seen = babble_seen(&body, camera, 2000, 1, Some(ranges.clone()))?;
+    let schema = chain_schema_of(&seen.data, Some(&body.nominal))?;
+    let SchemaMap::Chain(c) = schema.map.clone() else {
+        unreachable!("a chain fit gives a chain schema")
+    };
+    let adapter = ChainAdapter::after_fit(c, AdaptParams::default(), &seen.data.q, &seen.data.x)?;
+    // The pusher's schema: the camera's view of it, in its own base frame.
+    let pusher_seen = babble_seen(
+        &body,
+        &crate::tasks::real::camera_of_pusher(camera, &scene)?,
+        2000,
+        2,
+        Some(ranges.clone()),
+    )?;
+    let pusher_schema = chain_schema_of(&pusher_seen.data, Some(&body.nominal))?;
+    let slip = MidRun {
+        at: cfg.acting_pair_assemblies / 2,
+        change: Change::Slip { joint: 2, deg: 2.0 },
+    };
+    md.push_str(&format!(
+        "\n### The two-arm Staubli cell on real arms (`{}`)\n\n\
+         Both TX90L arms are that body (encoder offsets, joint origins off), driven by one links \
+         schema (elbow, wrist, tcp) as the cell's imagination needs, learnt from 2,000 camera \
+         observations in the cell's joint ranges, in the camera's frame for the inserter and in \
+         its own base frame for the pusher (the camera's view of it, moved by its known base). \
+         Half-way the elbow encoders slip 2°. {} random layouts of the built-in scene \
+         `staubli-fuse-box` per way; a followed schema learns from the camera's look at the \
+         inserter's links at each loop of its TCP–fuse loop (the pusher's schema is kept as \
+         learnt: its looks are not fed yet).\n\n\
+         | way | success, first half | second half | pick | insertion | collisions | why the others failed |\n\
+         |---|---|---|---|---|---|---|\n",
+        file.display(),
+        cfg.acting_pair_assemblies
+    ));
+    let half = cfg.acting_pair_assemblies / 2;
+    for mut k in [
+        Knower::Nominal,
+        Knower::Learnt(Box::new(schema.clone())),
+        Knower::adapted(schema.clone(), adapter.clone())?,
+    ] {
+        let name = k.name();
+        let pusher = match k {
+            Knower::Nominal => Knower::Nominal,
+            _ => Knower::Learnt(Box::new(pusher_schema.clone())),
+        };
+        let runs = pair_assembly_run(
+            &body,
+            camera,
+            &mut k,
+            &pusher,
+            &scene,
+            &ranges,
+            cfg.acting_pair_assemblies,
+            Some(&slip),
+            41,
+        )?;
+        let ok = |o: &crate::tasks::assembly::AssemblyOutcome| o.pick && o.insertion;
+        let rate =
+            |r: &[crate::tasks::assembly::AssemblyOutcome],
+             f: &dyn Fn(&crate::tasks::assembly::AssemblyOutcome) -> bool| {
+                r.iter().filter(|o| f(o)).count() as f64 / r.len().max(1) as f64
+            };
+        let collided = runs
+            .iter()
+            .filter(|o| o.arms.as_ref().is_some_and(|a| a.collided()))
+            .count();
+        let mut why: std::collections::BTreeMap<String, usize> = Default::default();
+        for o in runs.iter().filter(|o| !ok(o)) {
+            let f = o.failure.as_deref().unwrap_or("unknown");
+            *why.entry(f.split(':').next().unwrap_or(f).to_string())
+                .or_default() += 1;
+        }
+        let why: Vec<String> = why.iter().map(|(w, n)| format!("{w}: {n}")).collect();
+        let (s1, s2) = (rate(&runs[..half], &ok), rate(&runs[half..], &ok));
+        log(&format!(
+            "acting, Staubli pair, {name}: {:.1} / {:.1} %, {collided} collisions",
+            100.0 * s1,
+            100.0 * s2
+        ));
+        md.push_str(&format!(
+            "| {name} | {:.1} % | {:.1} % | {:.1} % | {:.1} % | {collided} | {} |\n",
+            100.0 * s1,
+            100.0 * s2,
+            100.0 * rate(&runs, &|o| o.pick),
+            100.0 * rate(&runs, &|o| o.insertion),
+            if why.is_empty() {
+                "-".to_string()
+            } else {
+                why.join("; ")
+            }
+        ));
+        for (i, o) in runs.iter().enumerate() {
+            csv.row(&[
+                name.into(),
+                "pair assembly".into(),
+                i.to_string(),
+                o.insertion_error_mm.to_string(),
+                u8::from(ok(o)).to_string(),
+            ]);
+        }
+    }
     Ok(())
 }
 

@@ -34,7 +34,7 @@ use super::scene::Scene;
 use super::two_robots::{self, Motion, Robot, TX90_RADII_MM};
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
-use crate::pmp::preset::{self, Knowledge};
+use crate::pmp::preset::{self, Knowledge, Twin};
 use crate::pmp::*;
 use crate::schema::Schema;
 
@@ -77,28 +77,68 @@ pub struct PairCell {
 impl PairCell {
     /// The Staubli TX90L cell of `scene` (its `[pusher]` base) from a links schema.
     pub fn staubli(model: &Arc<Model>, links: &Schema, scene: &Scene) -> Result<PairCell> {
+        PairCell::staubli_real(
+            model,
+            model,
+            &Knowledge::Schema(Box::new(links.clone())),
+            None,
+            crate::schema::eval::training_ranges(links),
+            scene,
+        )
+    }
+
+    /// The cell on arms that are not their description: `knowledge` (the description `model`,
+    /// or a links schema of the points elbow, wrist, tcp) drives the inserter, and the pusher too
+    /// unless `pusher_knowledge` is given (a schema learnt in the pusher's own base frame);
+    /// `truth` is what both really are; both arms work in `ranges` (a schema's training ranges)
+    /// when given.
+    pub fn staubli_real(
+        model: &Arc<Model>,
+        truth: &Arc<Model>,
+        knowledge: &Knowledge,
+        pusher_knowledge: Option<&Knowledge>,
+        ranges: Option<Vec<crate::kinematics::Limits>>,
+        scene: &Scene,
+    ) -> Result<PairCell> {
         let pusher = scene.pusher.as_ref().ok_or_else(|| {
             Error::Invalid(format!(
                 "scene '{}': a two-arm cell needs [pusher] (its base in the inserter's frame)",
                 scene.name
             ))
         })?;
-        if links.points() != ["elbow", "wrist", "tcp"] {
-            return Err(Error::Invalid(format!(
-                "the two-arm cell needs a schema of the points elbow, wrist, tcp (this one: {})",
-                links.points().join(", ")
-            )));
+        for k in std::iter::once(knowledge).chain(pusher_knowledge) {
+            if let Knowledge::Schema(links) = k
+                && links.points() != ["elbow", "wrist", "tcp"]
+            {
+                return Err(Error::Invalid(format!(
+                    "the two-arm cell needs a schema of the points elbow, wrist, tcp (this one: {})",
+                    links.points().join(", ")
+                )));
+            }
         }
-        let chain = Chain::named(model.clone(), "arm")?;
-        let mut twin = preset::chain_twin(&chain, &Knowledge::Schema(Box::new(links.clone())))?;
-        // Only where the schema was learnt: its training ranges are the arms' limits.
-        if let Some(r) = crate::schema::eval::training_ranges(links) {
-            twin.body.restrict_limits(&r)?;
-            twin.truth.restrict_limits(&r)?;
-        }
+        let chain = Chain::named(model.clone(), "arm")?.with_points(&["elbow", "wrist", "tcp"])?;
+        let true_chain = Chain::named(truth.clone(), "arm")?;
+        let twin_of = |k: &Knowledge| -> Result<Twin> {
+            let mut twin = preset::chain_twin(&chain, k)?;
+            if !Arc::ptr_eq(model, truth) {
+                twin.truth = preset::single_chain(
+                    &true_chain.with_points(&["elbow", "wrist", "tcp"])?,
+                    &Knowledge::Exact,
+                    1.0,
+                )?;
+            }
+            // Only where the schema was learnt: its training ranges are the arms' limits.
+            if let Some(r) = &ranges {
+                twin.body.restrict_limits(r)?;
+                twin.truth.restrict_limits(r)?;
+            }
+            Ok(twin)
+        };
+        let twin = twin_of(knowledge)?;
+        let pusher_twin = pusher_knowledge.map(twin_of).transpose()?;
         let rest: Vec<f64> = REST_DEG.iter().map(|d| d.to_radians()).collect();
         twin.body.check_posture(&rest)?;
-        let hand = chain.with_points(&["tcp"])?;
+        let hand = true_chain.with_points(&["tcp"])?;
         // The hand's height above the TCP, from the exact body at rest.
         let mut ws = twin.truth.workspace();
         twin.truth.positions(&mut ws, &rest)?;
@@ -110,7 +150,7 @@ impl PairCell {
             [ws.x[3 * w], ws.x[3 * w + 1], ws.x[3 * w + 2]],
             [ws.x[3 * t], ws.x[3 * t + 1], ws.x[3 * t + 2]],
         );
-        let mk = |base: Isometry3<f64>| Robot {
+        let mk = |base: Isometry3<f64>, twin: &Twin| Robot {
             twin: twin.clone(),
             base,
             shoulder_mm: [0.0, 0.0, 478.0],
@@ -119,11 +159,17 @@ impl PairCell {
         };
         let b = pusher.base_mm;
         let mut cell = PairCell {
-            inserter: mk(Isometry3::identity()),
-            pusher: mk(Isometry3::from_parts(
-                Translation3::new(b[0], b[1], b[2]),
-                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), pusher.yaw_deg.to_radians()),
-            )),
+            inserter: mk(Isometry3::identity(), &twin),
+            pusher: mk(
+                Isometry3::from_parts(
+                    Translation3::new(b[0], b[1], b[2]),
+                    UnitQuaternion::from_axis_angle(
+                        &Vector3::z_axis(),
+                        pusher.yaw_deg.to_radians(),
+                    ),
+                ),
+                pusher_twin.as_ref().unwrap_or(&twin),
+            ),
             hand,
             upright: Upright {
                 point: "wrist".into(),
@@ -132,7 +178,10 @@ impl PairCell {
             },
             safety_mm: 0.0,
             restarts: twin.body.random_postures(10, 5),
-            known: crate::schema::eval::training_box_mm(links),
+            known: match knowledge {
+                Knowledge::Schema(links) => crate::schema::eval::training_box_mm(links),
+                Knowledge::Exact => None,
+            },
         };
         // The executed motion departs from the imagined one by the schema's link error and by
         // what the perception loop corrects once the arm moves (the eye's bias, noise at 3σ).
@@ -467,7 +516,18 @@ pub fn run(
 ) -> Result<AssemblyOutcome> {
     scene.validate()?;
     let mut eye = Eye::new(&scene.perception, scene.view_center(), seed)?;
-    let noise = scene.perception.noise_mm;
+    run_seen(cell, scene, &mut eye, scene.perception.noise_mm, p)
+}
+
+/// [`run`] seen by a given eye of noise `noise` mm per axis (a camera kept across trials).
+pub fn run_seen(
+    cell: &PairCell,
+    scene: &Scene,
+    eye: &mut Eye,
+    noise: f64,
+    p: &AssemblyParams,
+) -> Result<AssemblyOutcome> {
+    scene.validate()?;
     let mut out = AssemblyOutcome::empty();
     let fail = |mut o: AssemblyOutcome, why: &str| {
         o.failure = Some(why.to_string());
@@ -572,7 +632,7 @@ pub fn run(
     let a = pick_rig.align(
         &q,
         fuse,
-        &mut eye,
+        eye,
         noise,
         &AlignParams {
             tolerance_mm: p.grasp_tolerance_mm,
@@ -584,6 +644,12 @@ pub fn run(
         ins_line.push(w.to_vec(), MOVE_S);
     }
     q = a.q.clone();
+    out.hand_sightings = a
+        .postures
+        .iter()
+        .zip(&a.loops)
+        .map(|(q, l)| (q.clone(), l.seen_fuse))
+        .collect();
     out.steps.push(Step {
         name: "close in on the fuse (TCP–fuse loop)".into(),
         palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
@@ -595,7 +661,7 @@ pub fn run(
     // Execute the push.
     let mut push_done = Timeline::default();
     if push > 0.0 {
-        let Some(moves) = execute_push(cell, &scene, &mut eye, &qp, seen_hole, push, p)? else {
+        let Some(moves) = execute_push(cell, &scene, eye, &qp, seen_hole, push, p)? else {
             return fail(
                 out,
                 "imagination: push: the contact seen is out of the pusher's reach",
@@ -710,7 +776,7 @@ pub fn run(
                 "imagination: push again: the arms would come within the safety margin",
             );
         }
-        let Some(moves) = execute_push(cell, &scene, &mut eye, &qp, seen_hole, push, p)? else {
+        let Some(moves) = execute_push(cell, &scene, eye, &qp, seen_hole, push, p)? else {
             out.arms = Some(arms);
             return fail(
                 out,
@@ -730,7 +796,7 @@ pub fn run(
     }
 
     // Lift, then carry over the box and the obstacles (as seen), for the fuse at the TCP.
-    let raised = seen_obstacles(&scene, &mut eye, seen_hole, p.grasp_height_mm);
+    let raised = seen_obstacles(&scene, eye, seen_hole, p.grasp_height_mm);
     let mut phase2 = Timeline::default();
     let mut phase2_imagined = Timeline::default();
     let mut ws = ins.twin.body.workspace();
@@ -793,7 +859,7 @@ pub fn run(
         let a = rig.align(
             &q,
             scene.hole(),
-            &mut eye,
+            eye,
             noise,
             &AlignParams {
                 approach_mm: [0.0, 0.0, approach],

@@ -384,3 +384,94 @@ pub fn icub_assembly_run(
     }
     Ok(out)
 }
+
+/// The fuse-box assembly in the two-arm Staubli cell on real arms (both as `body` says, the
+/// points elbow, wrist and tcp), `trials` random layouts of `scene` one after the other, seen by
+/// the real camera in the inserter's frame; both arms work in `ranges`. `knower` drives the
+/// inserter, `pusher` the pusher (a schema learnt in the pusher's base frame, see
+/// [`camera_of_pusher`]; the description when `knower` is). After each trial a followed links
+/// schema learns from the camera's look at the inserter's links at every loop of its TCP–fuse
+/// loop; the pusher's is kept as it is.
+#[allow(clippy::too_many_arguments)]
+pub fn pair_assembly_run(
+    body: &RealBody,
+    camera: &Camera,
+    knower: &mut Knower,
+    pusher: &Knower,
+    scene: &Scene,
+    ranges: &[crate::kinematics::Limits],
+    trials: usize,
+    change: Option<&MidRun>,
+    seed: u64,
+) -> Result<Vec<AssemblyOutcome>> {
+    use super::arm_pair::{self, PairCell};
+    let mut body = body.clone();
+    let nominal = body.nominal.model().clone();
+    let mut truth = body.true_model()?;
+    let noise_mm = camera.noise.iter().sum::<f64>() / 3.0 * 1e3;
+    let params = arm_pair::params();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9a1e);
+    let mut out = Vec::with_capacity(trials);
+    for i in 0..trials {
+        if let Some(c) = change.filter(|c| c.at == i) {
+            c.change.apply(&mut body)?;
+            truth = body.true_model()?;
+        }
+        let cell = PairCell::staubli_real(
+            &nominal,
+            &truth,
+            &knower.knowledge(),
+            Some(&pusher.knowledge()),
+            Some(ranges.to_vec()),
+            scene,
+        )?;
+        let s = if scene.layouts.is_some() {
+            assembly::random_layout(scene, seed * 10_007 + i as u64)?
+        } else {
+            scene.clone()
+        };
+        let mut eye = Eye::of_camera(camera, seed * 7 + i as u64)?;
+        let o = arm_pair::run_seen(&cell, &s, &mut eye, noise_mm, &params)?;
+        let links = &cell.inserter.twin.truth;
+        let mut ws = links.workspace();
+        for (q, _) in &o.hand_sightings {
+            links.positions(&mut ws, q)?;
+            let mut seen = Vec::with_capacity(ws.x.len());
+            for p in ws.x.chunks_exact(3) {
+                match sighting(camera, &mut rng, &[p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3]) {
+                    Some(s) => seen.extend_from_slice(&s),
+                    None => break,
+                }
+            }
+            if seen.len() == ws.x.len() {
+                knower.observe(q, &seen)?;
+            }
+        }
+        out.push(o);
+    }
+    Ok(out)
+}
+
+/// The camera as the pusher of `scene` sees through it in its own base frame B (seen there =
+/// B⁻¹ · C · B · x): what a schema of the pusher is learnt from.
+pub fn camera_of_pusher(camera: &Camera, scene: &Scene) -> Result<Camera> {
+    let p = scene
+        .pusher
+        .as_ref()
+        .ok_or_else(|| Error::Invalid(format!("scene '{}' has no [pusher]", scene.name)))?;
+    let b = Isometry3::from_parts(
+        nalgebra::Translation3::new(
+            p.base_mm[0] * 1e-3,
+            p.base_mm[1] * 1e-3,
+            p.base_mm[2] * 1e-3,
+        ),
+        nalgebra::UnitQuaternion::from_axis_angle(
+            &nalgebra::Vector3::z_axis(),
+            p.yaw_deg.to_radians(),
+        ),
+    );
+    Ok(Camera {
+        pose: b.inverse() * camera.pose * b,
+        ..camera.clone()
+    })
+}
