@@ -1,48 +1,20 @@
 //! Reach with the iCub's shipped kinematic-chain schema and check where the true hand ends.
 //! `cargo run --release --example reach`
 
-use bodyschema::kinematics::builtin;
-use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
-use bodyschema::pmp::{Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness};
-use bodyschema::schema::shipped;
+use bodyschema::body::Body;
 
 fn main() -> bodyschema::Result<()> {
-    let model = builtin::load("icub")?;
-    let schema = shipped::load(shipped::ICUB)?;
-    let knowledge = Knowledge::Schema(Box::new(schema));
-    // The right arm with the torso; `truth` is the exact body that judges the result.
-    let twin = preset::icub_twin(
-        &model,
-        Arms::Right,
-        &knowledge,
-        IcubAdmittance::default(),
-        true,
-        &[],
-    )?;
-    let target = [-300.0, 100.0, 50.0]; // mm, the iCub's root frame
-    let fields = Fields {
-        attractors: vec![Attractor::new(
-            &twin.body,
-            "r_palm",
-            target,
-            Stiffness::Isotropic(1.0),
-        )?],
-        joint: JointField::default(),
-    };
-    let mut relax = Relaxation::new(&twin.body);
-    let summary = relax.relax(
-        &fields,
-        &preset::icub_start(&twin.body),
-        &RelaxParams::default(),
-        None,
-    )?;
-    let x = twin.true_positions(relax.posture(), &[0])?;
-    let miss =
-        ((x[0] - target[0]).powi(2) + (x[1] - target[1]).powi(2) + (x[2] - target[2]).powi(2))
-            .sqrt();
+    // The right arm and torso, known by the shipped schema; the description judges the result.
+    let body = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .shipped()
+        .build()?;
+    let target = [-0.30, 0.10, 0.05]; // m, the iCub's root frame
+    let r = body.reach(target)?;
     println!(
-        "{:?}; the true palm is {miss:.4} mm from the target",
-        summary.verdict
+        "{:?}; the true palm is {:.4} mm from the target",
+        r.verdict,
+        r.true_miss_m(target) * 1e3
     );
     Ok(())
 }

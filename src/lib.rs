@@ -4,6 +4,7 @@
 //! from which the schema is learnt; the schema relaxes to goals; the relaxation yields trajectories.
 
 pub mod babble;
+pub mod body;
 pub mod error;
 pub mod io;
 pub mod kinematics;

@@ -1,0 +1,349 @@
+//! The front door: a robot's body as it knows itself (its description, or a learnt schema),
+//! beside the exact description that judges it, with what a reach needs (start posture,
+//! imagined restarts, relaxation settings) in one place.
+//!
+//! Units here are SI throughout: metres and radians in and out (the PMP core works in mm).
+//!
+//! ```
+//! use bodyschema::body::Body;
+//!
+//! // The iCub's right arm and torso, driven by its shipped kinematic-chain schema.
+//! let body = Body::builtin("icub").chain("right_arm_torso").shipped().build()?;
+//! let r = body.reach([-0.30, 0.10, 0.05])?;
+//! assert!(r.reached());
+//! // Where the true hand ends, from the description.
+//! let miss = r.true_miss_m([-0.30, 0.10, 0.05]);
+//! assert!(miss < 1e-3, "{miss} m");
+//! # Ok::<(), bodyschema::Error>(())
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use nalgebra::DMatrix;
+
+use crate::error::{Error, Result};
+use crate::kinematics::{Chain, Model, builtin, urdf};
+use crate::pmp::batch::{BatchParams, Goal, reach_all};
+use crate::pmp::preset::{self, Knowledge, Twin};
+use crate::pmp::{JointField, RelaxParams, Stiffness, Verdict};
+use crate::schema::{Schema, shipped};
+
+/// Where the robot's description comes from.
+#[derive(Debug, Clone)]
+enum Source {
+    Builtin(String),
+    Urdf {
+        path: PathBuf,
+        base: String,
+        tip: String,
+    },
+}
+
+/// How the body knows itself.
+#[derive(Debug, Clone)]
+enum Knows {
+    Exact,
+    Shipped,
+    File(PathBuf),
+    Schema(Box<Schema>),
+}
+
+/// Builds a [`Body`]: the robot, its chain and points, and how it knows itself.
+#[derive(Debug, Clone)]
+pub struct BodyBuilder {
+    source: Source,
+    chain: Option<String>,
+    points: Vec<String>,
+    knows: Knows,
+    restarts: usize,
+    seed: u64,
+}
+
+impl BodyBuilder {
+    /// The chain to drive (default: the robot's first).
+    pub fn chain(mut self, name: &str) -> Self {
+        self.chain = Some(name.to_string());
+        self
+    }
+    /// The points it reaches with (default: a schema's points, else the chain's first).
+    pub fn points(mut self, names: &[&str]) -> Self {
+        self.points = names.iter().map(|s| s.to_string()).collect();
+        self
+    }
+    /// Know the body by its description (exact kinematics; the default).
+    pub fn exact(mut self) -> Self {
+        self.knows = Knows::Exact;
+        self
+    }
+    /// Know it by the schema shipped for this robot ([`shipped::default_for`]).
+    pub fn shipped(mut self) -> Self {
+        self.knows = Knows::Shipped;
+        self
+    }
+    /// Know it by a schema file (either kind).
+    pub fn schema_file(mut self, path: impl AsRef<Path>) -> Self {
+        self.knows = Knows::File(path.as_ref().to_path_buf());
+        self
+    }
+    /// Know it by a schema already loaded or learnt.
+    pub fn schema(mut self, schema: Schema) -> Self {
+        self.knows = Knows::Schema(Box::new(schema));
+        self
+    }
+    /// Imagined restarts tried while a goal is not reached (default 10).
+    pub fn restarts(mut self, n: usize) -> Self {
+        self.restarts = n;
+        self
+    }
+    /// Seed of the restart postures (default 1).
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+
+    pub fn build(self) -> Result<Body> {
+        const MAX_RESTARTS: usize = 10_000;
+        if self.restarts > MAX_RESTARTS {
+            return Err(Error::Invalid(format!(
+                "{} restarts: at most {MAX_RESTARTS}",
+                self.restarts
+            )));
+        }
+        let model: Arc<Model> = match &self.source {
+            Source::Builtin(name) => builtin::load(name)?,
+            Source::Urdf { path, base, tip } => Arc::new(urdf::load_file(path, base, &[tip])?),
+        };
+        let chain_name = match &self.chain {
+            Some(c) => c.clone(),
+            None => model
+                .chains
+                .first()
+                .map(|c| c.name.clone())
+                .ok_or_else(|| Error::Invalid(format!("robot '{}' has no chain", model.name)))?,
+        };
+        let chain = Chain::named(model.clone(), &chain_name)?;
+        let knowledge = match self.knows {
+            Knows::Exact => Knowledge::Exact,
+            Knows::Shipped => {
+                let name = shipped::default_for(&model.name).ok_or_else(|| {
+                    Error::Invalid(format!(
+                        "no schema is shipped for robot '{}' (shipped: icub, staubli-tx90l); \
+                         learn one with `bodyschema train` or use .exact()",
+                        model.name
+                    ))
+                })?;
+                Knowledge::Schema(Box::new(shipped::load(name)?))
+            }
+            Knows::File(p) => Knowledge::Schema(Box::new(Schema::load(&p)?)),
+            Knows::Schema(s) => Knowledge::Schema(s),
+        };
+        let points: Vec<String> = match (&knowledge, self.points.is_empty()) {
+            (_, false) => self.points.clone(),
+            (Knowledge::Schema(s), true) => s.points(),
+            (Knowledge::Exact, true) => chain.point_names().take(1).map(String::from).collect(),
+        };
+        let pts: Vec<&str> = points.iter().map(String::as_str).collect();
+        let chain = chain.with_points(&pts)?;
+        let twin = preset::chain_twin(&chain, &knowledge)?;
+        let start = if model.name.starts_with("icub") {
+            preset::icub_start(&twin.body)
+        } else {
+            twin.body.limits.iter().map(|l| l.mid()).collect()
+        };
+        let restarts = twin.body.random_postures(self.restarts, self.seed);
+        Ok(Body {
+            chain,
+            knowledge,
+            twin,
+            start,
+            restarts,
+            relax: RelaxParams::default(),
+        })
+    }
+}
+
+/// A robot's body as it knows itself, and the exact description beside it. Immutable; reaches
+/// keep their scratch state to themselves, so one `Body` serves many threads.
+pub struct Body {
+    chain: Chain,
+    knowledge: Knowledge,
+    twin: Twin,
+    start: Vec<f64>,
+    restarts: Vec<Vec<f64>>,
+    relax: RelaxParams,
+}
+
+/// One reach's outcome, in metres and radians.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reach {
+    /// The final posture (rad, or m for a prismatic joint), in [`Body::joint_names`] order.
+    pub q: Vec<f64>,
+    /// Where the body model puts the reaching point at `q` (m).
+    pub point: [f64; 3],
+    /// Where the description puts it (m): the truth for an exact body, the check for a schema.
+    pub true_point: [f64; 3],
+    /// The body model's distance from the target at the end (m).
+    pub residual_m: f64,
+    pub verdict: Verdict,
+    /// Imagined restarts it took (0: reached from the start posture).
+    pub restarts: usize,
+}
+
+impl Reach {
+    pub fn reached(&self) -> bool {
+        self.verdict == Verdict::Reached
+    }
+    /// The description's point from `target` (m).
+    pub fn true_miss_m(&self, target: [f64; 3]) -> f64 {
+        (0..3)
+            .map(|k| (self.true_point[k] - target[k]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+}
+
+impl Body {
+    /// A built-in robot (`icub`, `icub-v2`, `staubli-tx90l`, `staubli-rx130b`, ...).
+    pub fn builtin(name: &str) -> BodyBuilder {
+        BodyBuilder::new(Source::Builtin(name.to_string()))
+    }
+    /// A URDF robot: the chain from link `base` to link `tip`.
+    pub fn urdf(path: impl AsRef<Path>, base: &str, tip: &str) -> BodyBuilder {
+        BodyBuilder::new(Source::Urdf {
+            path: path.as_ref().to_path_buf(),
+            base: base.to_string(),
+            tip: tip.to_string(),
+        })
+    }
+
+    pub fn dof(&self) -> usize {
+        self.chain.dof()
+    }
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.chain.joint_names().collect()
+    }
+    pub fn point_names(&self) -> Vec<&str> {
+        self.chain.point_names().collect()
+    }
+    /// The exact chain (the description).
+    pub fn chain(&self) -> &Chain {
+        &self.chain
+    }
+    /// How the body knows itself.
+    pub fn knowledge(&self) -> &Knowledge {
+        &self.knowledge
+    }
+    /// The PMP network of the body model and of the description (mm inside).
+    pub fn twin(&self) -> &Twin {
+        &self.twin
+    }
+    /// Where reaches start (rad).
+    pub fn start(&self) -> &[f64] {
+        &self.start
+    }
+    /// Reaches start from `q` from now on (within the joint limits).
+    pub fn set_start(&mut self, q: &[f64]) -> Result<()> {
+        self.twin.body.check_posture(q)?;
+        self.start = q.to_vec();
+        Ok(())
+    }
+    /// The relaxation settings (time base, tolerance) every reach uses.
+    pub fn relax_params(&self) -> &RelaxParams {
+        &self.relax
+    }
+    pub fn set_relax_params(&mut self, p: RelaxParams) -> Result<()> {
+        p.validate()?;
+        self.relax = p;
+        Ok(())
+    }
+
+    /// Every point's position by the body model at `q` (m).
+    pub fn fk(&self, q: &[f64]) -> Result<Vec<[f64; 3]>> {
+        positions_m(&self.twin.body, q)
+    }
+    /// Every point's position by the description at `q` (m).
+    pub fn true_fk(&self, q: &[f64]) -> Result<Vec<[f64; 3]>> {
+        positions_m(&self.twin.truth, q)
+    }
+    /// The body model's Jacobian at `q`: 3 rows per point (m), one column per joint (rad).
+    pub fn jacobian(&self, q: &[f64]) -> Result<DMatrix<f64>> {
+        let net = &self.twin.body;
+        let mut ws = net.workspace();
+        net.eval(&mut ws, q)?;
+        Ok(&ws.jac * 1e-3)
+    }
+
+    /// Reaches `target` (m, the root frame) with the first point, from the start posture.
+    pub fn reach(&self, target: [f64; 3]) -> Result<Reach> {
+        Ok(self
+            .reach_many(&[target])?
+            .pop()
+            .expect("one reach per target"))
+    }
+
+    /// Reaches every target (m), each from the start posture, in parallel on all cores.
+    pub fn reach_many(&self, targets: &[[f64; 3]]) -> Result<Vec<Reach>> {
+        for (i, t) in targets.iter().enumerate() {
+            if !t.iter().all(|v| v.is_finite() && v.abs() <= 1e3) {
+                return Err(Error::Invalid(format!(
+                    "target {i} {t:?} m: each coordinate must be finite and within ±1000 m"
+                )));
+            }
+        }
+        let net = &self.twin.body;
+        let goals: Vec<Goal> = targets
+            .iter()
+            .map(|t| Goal {
+                targets: vec![t.map(|v| v * 1e3)],
+            })
+            .collect();
+        let params = BatchParams {
+            relax: self.relax.clone(),
+            points: vec![net.points[0].clone()],
+            stiffness: Stiffness::Isotropic(1.0),
+            joint_field: JointField::default(),
+            restarts: self.restarts.clone(),
+        };
+        let results = reach_all(net, &goals, &self.start, &params)?;
+        let mut tws = self.twin.truth.workspace();
+        results
+            .into_iter()
+            .map(|r| {
+                self.twin.truth.positions(&mut tws, &r.q)?;
+                let t = &tws.x;
+                Ok(Reach {
+                    point: [r.reached[0], r.reached[1], r.reached[2]].map(|v| v * 1e-3),
+                    true_point: [t[0], t[1], t[2]].map(|v| v * 1e-3),
+                    residual_m: r.residual_mm * 1e-3,
+                    verdict: r.verdict,
+                    restarts: r.restarts,
+                    q: r.q,
+                })
+            })
+            .collect()
+    }
+}
+
+impl BodyBuilder {
+    fn new(source: Source) -> BodyBuilder {
+        BodyBuilder {
+            source,
+            chain: None,
+            points: Vec::new(),
+            knows: Knows::Exact,
+            restarts: 10,
+            seed: 1,
+        }
+    }
+}
+
+fn positions_m(net: &crate::pmp::PmpNetwork, q: &[f64]) -> Result<Vec<[f64; 3]>> {
+    let mut ws = net.workspace();
+    net.positions(&mut ws, q)?;
+    Ok(ws
+        .x
+        .chunks_exact(3)
+        .map(|p| [p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3])
+        .collect())
+}
