@@ -430,6 +430,7 @@ fn acting(
     let mut csv = Csv::new(&["way", "task", "trial", "error_mm", "success"]);
     let mut series = Vec::new();
     let mut failures = Vec::new();
+    let mut success = Vec::new();
     for mut k in ways()? {
         let name = k.name();
         let t0 = Instant::now();
@@ -568,6 +569,15 @@ fn acting(
                 u8::from(ok(o)).to_string(),
             ]);
         }
+        // Assembly success over the run, in windows of a tenth of it.
+        let w = (runs.len() / 10).max(1);
+        success.push((
+            name.to_string(),
+            runs.chunks(w)
+                .enumerate()
+                .map(|(i, c)| ((i * w + c.len() / 2) as f64, 100.0 * rate(c)))
+                .collect::<Vec<_>>(),
+        ));
         // The reach error over the run, RMSE over windows of 20.
         series.push((
             name.to_string(),
@@ -595,6 +605,19 @@ fn acting(
          the alignment loop corrects what it sees, so it pays in loops, not in success. \
          ![reach error over the run](acting_reach.svg)\n",
     );
+    let named: Vec<(&str, Vec<(f64, f64)>)> = success
+        .iter()
+        .map(|(n, p)| (n.as_str(), p.clone()))
+        .collect();
+    plot::lines(
+        &dir.path("acting_assembly.svg"),
+        "iCub fuse-box assembly on the real body, success side by side; forearm bent 3° half-way",
+        "trial",
+        "success (%, per tenth of the run)",
+        &named,
+        false,
+    )?;
+    md.push_str("![assembly success side by side](acting_assembly.svg)\n");
     plot_series(
         dir,
         "acting_reach.svg",
