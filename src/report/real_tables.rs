@@ -29,6 +29,8 @@ pub struct RealReportConfig {
     pub targets: usize,
     /// Observations streamed after each change.
     pub after_change: usize,
+    /// Streams per change for its statistics.
+    pub change_streams: usize,
     /// The folder of the example body and camera files.
     pub examples: std::path::PathBuf,
     /// Acting on the real iCub: reaches, alignment trials and assembly trials per way.
@@ -48,6 +50,7 @@ impl Default for RealReportConfig {
             eval_samples: 20_000,
             targets: 1000,
             after_change: 300,
+            change_streams: 20,
             examples: "examples/real".into(),
             acting_reaches: 1000,
             acting_aligns: 500,
@@ -64,6 +67,7 @@ impl RealReportConfig {
         self.eval_samples = 2000;
         self.targets = 100;
         self.after_change = 80;
+        self.change_streams = 3;
         self.acting_reaches = 60;
         self.acting_aligns = 6;
         self.acting_assemblies = 6;
@@ -361,6 +365,52 @@ fn changes(
                 .enumerate()
                 .map(|(i, e)| (i as f64, *e))
                 .collect::<Vec<_>>(),
+        ));
+    }
+    // The same changes over several observation streams: one stream is one draw.
+    let streams = cfg.change_streams;
+    md.push_str(&format!(
+        "\nOver {streams} observation streams per change (seeds 100…), {} observations each:\n\n\
+         | change | first < 1 mm, median | worst | streams under 1 mm after 50 | worst at the end |\n\
+         |---|---|---|---|---|\n",
+        cfg.after_change
+    ));
+    for (name, k) in [
+        ("a 150 mm tool grasped", 0),
+        ("the forearm bent 3°", 1),
+        ("the elbow encoder slipped 2°", 2),
+    ] {
+        let mut firsts = Vec::new();
+        let (mut under, mut worst_end) = (0, 0.0f64);
+        for seed in 0..streams as u64 {
+            let mut b = body.clone();
+            match k {
+                0 => b.grasp([0.0, 0.0, 150.0])?,
+                1 => b.bend(7, [0.0, 1.0, 0.0], 3.0)?,
+                _ => b.slip(6, 2.0)?,
+            }
+            let mut ad = adapter.clone();
+            let t = track(&mut ad, &b, camera, cfg.after_change, 100 + seed, &check.q)?;
+            firsts.push(t.error_mm.iter().position(|e| *e < 1.0));
+            under += usize::from(t.error_mm.get(50).is_some_and(|e| *e < 1.0));
+            worst_end = worst_end.max(t.error_mm.last().copied().unwrap_or(f64::NAN));
+        }
+        let mut reached: Vec<usize> = firsts.iter().flatten().copied().collect();
+        reached.sort_unstable();
+        let never = firsts.len() - reached.len();
+        let median = firsts.len() / 2;
+        let show = |i: Option<&usize>| i.map_or("never".to_string(), |v| format!("{v} obs."));
+        log(&format!(
+            "{name}: over {streams} streams, under 1 mm after 50 in {under}, {never} never"
+        ));
+        md.push_str(&format!(
+            "| {name} | {} | {} | {under} / {streams} | {worst_end:.2} mm |\n",
+            show(reached.get(median)),
+            if never > 0 {
+                format!("never in {never}")
+            } else {
+                show(reached.last())
+            }
         ));
     }
     md.push_str("\n![error over time across a change](changes.svg)\n");
