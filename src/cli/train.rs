@@ -320,19 +320,7 @@ fn run_chain(a: Args) -> anyhow::Result<()> {
         a.out.display(),
         schema.n_params(),
         mm(fit.train_rmse_mm),
-        match &whole {
-            Some(w) => format!(
-                "RMSE against the description's kinematics over {} {} mm (max {} mm, 20,000 fresh postures)",
-                if data.meta.joint_ranges.is_some() {
-                    "its babbling ranges"
-                } else {
-                    "the whole joint range"
-                },
-                mm(w.rmse_mm),
-                mm(w.max_mm)
-            ),
-            None => "no description to test against".to_string(),
-        },
+        whole_line(whole.as_ref(), &data),
         fit.starts.len(),
         global,
         t0.elapsed().as_secs_f64()
@@ -425,6 +413,23 @@ fn run_hybrid(a: Args) -> anyhow::Result<()> {
         t0.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// The summary line's error against the description over the data's ranges.
+fn whole_line(whole: Option<&bodyschema::schema::eval::ErrorStats>, data: &Dataset) -> String {
+    match whole {
+        Some(w) => format!(
+            "RMSE against the description's kinematics over {} {} mm (max {} mm, 20,000 fresh postures)",
+            if data.meta.joint_ranges.is_some() {
+                "its babbling ranges"
+            } else {
+                "the whole joint range"
+            },
+            mm(w.rmse_mm),
+            mm(w.max_mm)
+        ),
+        None => "no description to test against".to_string(),
+    }
 }
 
 /// A length in mm with four decimals, or in scientific notation below 0.001 mm.
@@ -711,19 +716,7 @@ fn run_mlp(a: Args) -> anyhow::Result<()> {
             b.train_rmse_mm,
             b.val_rmse_mm,
             b.test_rmse_mm,
-            match &whole {
-                Some(w) => format!(
-                    "RMSE against the description's kinematics over {} {} mm (max {} mm, 20,000 fresh postures)",
-                    if data.meta.joint_ranges.is_some() {
-                        "its babbling ranges"
-                    } else {
-                        "the whole joint range"
-                    },
-                    mm(w.rmse_mm),
-                    mm(w.max_mm)
-                ),
-                None => "no description to test against".to_string(),
-            },
+            whole_line(whole.as_ref(), &data),
             state.history.len(),
             state.elapsed_s,
             state.stop_reason,

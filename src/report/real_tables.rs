@@ -266,6 +266,22 @@ pub fn real_report(
     Ok(())
 }
 
+/// The chain schema learnt from 2,000 of `camera`'s observations of `body` (in `ranges` when
+/// given), and its filter after the fit.
+fn learnt_and_filter(
+    body: &RealBody,
+    camera: &Camera,
+    ranges: Option<Vec<crate::kinematics::Limits>>,
+) -> Result<(Schema, ChainAdapter)> {
+    let seen = babble_seen(body, camera, 2000, 1, ranges)?;
+    let schema = chain_schema_of(&seen.data, Some(&body.nominal))?;
+    let SchemaMap::Chain(c) = schema.map.clone() else {
+        unreachable!("a chain fit gives a chain schema")
+    };
+    let adapter = ChainAdapter::after_fit(c, AdaptParams::default(), &seen.data.q, &seen.data.x)?;
+    Ok((schema, adapter))
+}
+
 /// Changes mid-run on the iCub: a tool grasped, the forearm bent, an encoder slipped.
 fn changes(
     cfg: &RealReportConfig,
@@ -275,12 +291,7 @@ fn changes(
     log: &mut dyn FnMut(&str),
 ) -> Result<()> {
     let body = RealBody::load(&cfg.examples.join("icub-real.toml"))?;
-    let seen = babble_seen(&body, camera, 2000, 1, None)?;
-    let schema = chain_schema_of(&seen.data, Some(&body.nominal))?;
-    let SchemaMap::Chain(c) = schema.map.clone() else {
-        unreachable!("a chain fit gives a chain schema")
-    };
-    let adapter = ChainAdapter::after_fit(c, AdaptParams::default(), &seen.data.q, &seen.data.x)?;
+    let (_, adapter) = learnt_and_filter(&body, camera, None)?;
     let check = babble(
         &body.nominal,
         &BabbleParams {
@@ -436,12 +447,7 @@ fn acting(
     use crate::tasks::real::{Change, Knower, MidRun, align_run, icub_assembly_run, reach_run};
     let body = RealBody::load(&cfg.examples.join("icub-real.toml"))?;
     let scene = crate::tasks::scene::Scene::builtin(&cfg.icub_scene)?;
-    let seen = babble_seen(&body, camera, 2000, 1, None)?;
-    let schema = chain_schema_of(&seen.data, Some(&body.nominal))?;
-    let SchemaMap::Chain(c) = schema.map.clone() else {
-        unreachable!("a chain fit gives a chain schema")
-    };
-    let adapter = ChainAdapter::after_fit(c, AdaptParams::default(), &seen.data.q, &seen.data.x)?;
+    let (schema, adapter) = learnt_and_filter(&body, camera, None)?;
     let bend = Change::Bend {
         joint: 7,
         axis: [0.0, 1.0, 0.0],
@@ -505,7 +511,6 @@ fn acting(
         };
         let (r1, w1) = stats(&reach[..half]);
         let (r2, w2) = stats(&reach[half..]);
-        let reach_s = t0.elapsed().as_secs_f64();
         // Each task starts from what the schema knew before the run.
         let mut k2 = fresh(&k, &schema, &adapter)?;
         let ah = cfg.acting_aligns / 2;
@@ -591,7 +596,6 @@ fn acting(
             100.0 * s1,
             100.0 * s2
         ));
-        let _ = reach_s;
         for (i, e) in reach.iter().enumerate() {
             csv.row(&[
                 name.into(),
@@ -697,12 +701,7 @@ fn pair_acting(
     let ranges = crate::schema::eval::training_ranges(&shipped).ok_or_else(|| {
         crate::error::Error::Invalid("the shipped TX90L links schema records no ranges".into())
     })?;
-    let seen = babble_seen(&body, camera, 2000, 1, Some(ranges.clone()))?;
-    let schema = chain_schema_of(&seen.data, Some(&body.nominal))?;
-    let SchemaMap::Chain(c) = schema.map.clone() else {
-        unreachable!("a chain fit gives a chain schema")
-    };
-    let adapter = ChainAdapter::after_fit(c, AdaptParams::default(), &seen.data.q, &seen.data.x)?;
+    let (schema, adapter) = learnt_and_filter(&body, camera, Some(ranges.clone()))?;
     // The pusher's schema: the camera's view of it, in its own base frame.
     let pusher_seen = babble_seen(
         &body,
