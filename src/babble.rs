@@ -382,6 +382,9 @@ pub fn parse_ranges_deg(spec: &str, chain: &Chain) -> Result<Vec<Limits>> {
 }
 
 /// Babble `params.samples` configurations of `chain` and record its points.
+/// The largest data set babbling holds in memory (bytes of joint values and positions).
+pub const MAX_DATA_BYTES: u64 = 8 << 30;
+
 pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
     if !(params.noise_mm.is_finite() && params.noise_mm >= 0.0) {
         return Err(Error::Invalid(format!(
@@ -391,6 +394,17 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
     }
     let dof = chain.dof();
     let nout = chain.n_outputs();
+    // The data set is held in memory: refuse a size that cannot be, before allocating it.
+    let bytes = (params.samples as u128) * ((dof + nout) as u128) * 8;
+    if bytes > MAX_DATA_BYTES as u128 {
+        return Err(Error::Invalid(format!(
+            "{} samples of {dof} joints and {nout} coordinates would take {:.1} GiB in memory; \
+             at most {} GiB",
+            params.samples,
+            bytes as f64 / (1u64 << 30) as f64,
+            MAX_DATA_BYTES >> 30
+        )));
+    }
     let limits = match &params.ranges {
         None => chain.limits(),
         Some(r) => {

@@ -368,3 +368,45 @@ fn a_bare_csv_learns_the_body_named_on_the_command_line() {
         "--kind mlp",
     );
 }
+
+#[test]
+fn sizes_and_counts_that_cannot_be_are_refused_before_anything_is_allocated_or_written() {
+    fails_with(
+        &[
+            "babble",
+            "icub",
+            "--samples",
+            "100000000000",
+            "--out",
+            "/nonexistent/big.csv",
+        ],
+        "GiB in memory",
+    );
+    fails_with(
+        &["reach", "--restarts", "1000000000", "--target=-300,50,20"],
+        "--restarts 1000000000: at most 10000",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("untrained.safetensors");
+    let out_s = out.display().to_string();
+    fails_with(
+        &[
+            "train",
+            "--kind",
+            "mlp",
+            "icub",
+            "--samples",
+            "700",
+            "--hidden",
+            "8",
+            "--method",
+            "lm",
+            "--epochs",
+            "0",
+            "--out",
+            &out_s,
+        ],
+        "untrained schema",
+    );
+    assert!(!out.exists());
+}

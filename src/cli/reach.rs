@@ -379,6 +379,13 @@ fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    const MAX_RESTARTS: usize = 10_000;
+    if a.restarts > MAX_RESTARTS {
+        bail!(
+            "--restarts {}: at most {MAX_RESTARTS} (each is a posture held in memory and tried in turn)",
+            a.restarts
+        );
+    }
     if let Some(f) = a.task.clone() {
         return run_task(&a, &f);
     }

@@ -567,6 +567,16 @@ fn run_mlp(a: Args) -> anyhow::Result<()> {
     };
     let mu_update = MuUpdate::parse(&a.mu_update).context("--mu-update")?;
     let lm_epochs = a.epochs.unwrap_or(recipe.params.lm_epochs);
+    let trained = match method {
+        Method::Lm => lm_epochs,
+        Method::Adam => a.adam_epochs,
+        Method::AdamLm => lm_epochs + a.adam_epochs,
+    };
+    if trained == 0 {
+        bail!(
+            "--epochs 0 (and --adam-epochs 0 for adam) would write an untrained schema; give at least 1"
+        );
+    }
     let params = TrainParams {
         mu_update,
         method,
