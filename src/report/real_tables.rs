@@ -548,19 +548,7 @@ fn acting(
             r.iter().filter(|o| ok(o)).count() as f64 / r.len().max(1) as f64
         };
         let (s1, s2) = (rate(&runs[..sh]), rate(&runs[sh..]));
-        let mut why: std::collections::BTreeMap<String, usize> = Default::default();
-        for o in &runs {
-            if !ok(o) {
-                // The kind of failure: a message's text before its details.
-                let reason = o
-                    .failure
-                    .as_deref()
-                    .map_or("unknown", |f| f.split(':').next().unwrap_or(f))
-                    .to_string();
-                *why.entry(reason).or_default() += 1;
-            }
-        }
-        failures.push((name, why));
+        failures.push((name, failure_kinds(&runs)));
         let looks = match (&k, &k2, &k3) {
             (
                 Knower::Adapted {
@@ -762,13 +750,10 @@ fn pair_acting(
             .iter()
             .filter(|o| o.arms.as_ref().is_some_and(|a| a.collided()))
             .count();
-        let mut why: std::collections::BTreeMap<String, usize> = Default::default();
-        for o in runs.iter().filter(|o| !ok(o)) {
-            let f = o.failure.as_deref().unwrap_or("unknown");
-            *why.entry(f.split(':').next().unwrap_or(f).to_string())
-                .or_default() += 1;
-        }
-        let why: Vec<String> = why.iter().map(|(w, n)| format!("{w}: {n}")).collect();
+        let why: Vec<String> = failure_kinds(&runs)
+            .iter()
+            .map(|(w, n)| format!("{w}: {n}"))
+            .collect();
         let (s1, s2) = (rate(&runs[..half], &ok), rate(&runs[half..], &ok));
         log(&format!(
             "acting, Staubli pair, {name}: {:.1} / {:.1} %, {collided} collisions",
@@ -798,6 +783,19 @@ fn pair_acting(
         }
     }
     Ok(())
+}
+
+/// How many trials failed of each kind (a failure message's text before its details).
+fn failure_kinds(
+    runs: &[crate::tasks::assembly::AssemblyOutcome],
+) -> std::collections::BTreeMap<String, usize> {
+    let mut why = std::collections::BTreeMap::new();
+    for o in runs.iter().filter(|o| !(o.pick && o.insertion)) {
+        let f = o.failure.as_deref().unwrap_or("unknown");
+        *why.entry(f.split(':').next().unwrap_or(f).to_string())
+            .or_default() += 1;
+    }
+    why
 }
 
 /// `k`'s way as it was before the run.

@@ -123,6 +123,18 @@ pub struct AlignOutcome {
     pub postures: Vec<Vec<f64>>,
 }
 
+impl AlignOutcome {
+    /// Each look at the hand's point with the posture it was taken at (what the eye saw of the
+    /// hand itself when the loop's grasp offset is zero).
+    pub fn sightings(&self) -> Vec<(Vec<f64>, P3)> {
+        self.postures
+            .iter()
+            .zip(&self.loops)
+            .map(|(q, l)| (q.clone(), l.seen_fuse))
+            .collect()
+    }
+}
+
 /// What a trial works with: the learnt body and the exact hand chain that gives the true pose of
 /// the hand's point (the palm, a tool centre point), with the same joints.
 pub struct AlignRig<'a> {

@@ -393,12 +393,7 @@ pub fn run_seen(
         },
     )?;
     q = a.q.clone();
-    out.hand_sightings = a
-        .postures
-        .iter()
-        .zip(&a.loops)
-        .map(|(q, l)| (q.clone(), l.seen_fuse))
-        .collect();
+    out.hand_sightings = a.sightings();
     out.steps.push(Step {
         name: "close in on the fuse (hand–fuse loop)".into(),
         palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),

@@ -138,6 +138,42 @@ pub struct MidRun {
     pub change: Change,
 }
 
+/// The real body through a run: the change strikes before its trial, and the true model
+/// follows it.
+struct Run {
+    body: RealBody,
+    truth: Arc<Model>,
+    /// The camera's noise per axis, averaged (mm): what the task loops are told.
+    noise_mm: f64,
+}
+
+impl Run {
+    fn new(body: &RealBody, camera: &Camera) -> Result<Run> {
+        Ok(Run {
+            truth: body.true_model()?,
+            body: body.clone(),
+            noise_mm: camera.noise.iter().sum::<f64>() / 3.0 * 1e3,
+        })
+    }
+    /// Before trial `i`.
+    fn before(&mut self, i: usize, change: Option<&MidRun>) -> Result<()> {
+        if let Some(c) = change.filter(|c| c.at == i) {
+            c.change.apply(&mut self.body)?;
+            self.truth = self.body.true_model()?;
+        }
+        Ok(())
+    }
+}
+
+/// Trial `i`'s layout of `scene` (the scene itself when it has no layout ranges).
+fn layout(scene: &Scene, seed: u64, i: usize) -> Result<Scene> {
+    if scene.layouts.is_some() {
+        assembly::random_layout(scene, seed * 10_007 + i as u64)
+    } else {
+        Ok(scene.clone())
+    }
+}
+
 fn to_mm(p: &[f64]) -> P3 {
     [p[0] * 1e3, p[1] * 1e3, p[2] * 1e3]
 }
@@ -264,19 +300,15 @@ pub fn align_run(
             body.nominal.name()
         )));
     }
-    let mut body = body.clone();
     let nominal = body.nominal.model().clone();
-    let mut truth = body.true_model()?;
-    let noise_mm = camera.noise.iter().sum::<f64>() / 3.0 * 1e3;
+    let mut run = Run::new(body, camera)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut out = Vec::with_capacity(trials);
     for i in 0..trials {
-        if let Some(c) = change.filter(|c| c.at == i) {
-            c.change.apply(&mut body)?;
-            truth = body.true_model()?;
-        }
-        let (net, hand) = icub_right(&nominal, &truth, &knower.knowledge())?;
-        let (true_net, _) = icub_right(&truth, &truth, &Knowledge::Exact)?;
+        run.before(i, change)?;
+        let truth = &run.truth;
+        let (net, hand) = icub_right(&nominal, truth, &knower.knowledge())?;
+        let (true_net, _) = icub_right(truth, truth, &Knowledge::Exact)?;
         let q0 = preset::icub_start(&net);
         let grasp = AlignRig::grasp_below(&hand, &net, &q0, 40.0)?;
         let hole = reachable_hole(&true_net, &q0, 40.0, table_z_mm, &mut rng)?;
@@ -287,7 +319,7 @@ pub fn align_run(
             upright: None,
         };
         let mut eye = Eye::of_camera(camera, rng.random())?;
-        let a = rig.align(&q0, hole, &mut eye, noise_mm, &AlignParams::default())?;
+        let a = rig.align(&q0, hole, &mut eye, run.noise_mm, &AlignParams::default())?;
         let mut hws = hand.workspace();
         let mut pose = [Isometry3::identity()];
         for q in a.postures.iter().take(a.loops.len()) {
@@ -358,25 +390,21 @@ pub fn icub_assembly_run(
     change: Option<&MidRun>,
     seed: u64,
 ) -> Result<Vec<AssemblyOutcome>> {
-    let mut body = body.clone();
     let nominal = body.nominal.model().clone();
-    let mut truth = body.true_model()?;
-    let noise_mm = camera.noise.iter().sum::<f64>() / 3.0 * 1e3;
+    let mut run = Run::new(body, camera)?;
     let params = AssemblyParams::default();
     let mut out = Vec::with_capacity(trials);
     for i in 0..trials {
-        if let Some(c) = change.filter(|c| c.at == i) {
-            c.change.apply(&mut body)?;
-            truth = body.true_model()?;
-        }
-        let cell = Cell::icub_real(&nominal, &truth, &knower.knowledge())?;
-        let s = if scene.layouts.is_some() {
-            assembly::random_layout(scene, seed * 10_007 + i as u64)?
-        } else {
-            scene.clone()
-        };
+        run.before(i, change)?;
+        let cell = Cell::icub_real(&nominal, &run.truth, &knower.knowledge())?;
         let mut eye = Eye::of_camera(camera, seed * 7 + i as u64)?;
-        let o = assembly::run_seen(&cell, &s, &mut eye, noise_mm, &params)?;
+        let o = assembly::run_seen(
+            &cell,
+            &layout(scene, seed, i)?,
+            &mut eye,
+            run.noise_mm,
+            &params,
+        )?;
         for (q, seen) in &o.hand_sightings {
             knower.observe(q, &seen.map(|v| v * 1e-3))?;
         }
@@ -405,33 +433,29 @@ pub fn pair_assembly_run(
     seed: u64,
 ) -> Result<Vec<AssemblyOutcome>> {
     use super::arm_pair::{self, PairCell};
-    let mut body = body.clone();
     let nominal = body.nominal.model().clone();
-    let mut truth = body.true_model()?;
-    let noise_mm = camera.noise.iter().sum::<f64>() / 3.0 * 1e3;
+    let mut run = Run::new(body, camera)?;
     let params = arm_pair::params();
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9a1e);
     let mut out = Vec::with_capacity(trials);
     for i in 0..trials {
-        if let Some(c) = change.filter(|c| c.at == i) {
-            c.change.apply(&mut body)?;
-            truth = body.true_model()?;
-        }
+        run.before(i, change)?;
         let cell = PairCell::staubli_real(
             &nominal,
-            &truth,
+            &run.truth,
             &knower.knowledge(),
             Some(&pusher.knowledge()),
             Some(ranges.to_vec()),
             scene,
         )?;
-        let s = if scene.layouts.is_some() {
-            assembly::random_layout(scene, seed * 10_007 + i as u64)?
-        } else {
-            scene.clone()
-        };
         let mut eye = Eye::of_camera(camera, seed * 7 + i as u64)?;
-        let o = arm_pair::run_seen(&cell, &s, &mut eye, noise_mm, &params)?;
+        let o = arm_pair::run_seen(
+            &cell,
+            &layout(scene, seed, i)?,
+            &mut eye,
+            run.noise_mm,
+            &params,
+        )?;
         let links = &cell.inserter.twin.truth;
         let mut ws = links.workspace();
         for (q, _) in &o.hand_sightings {
