@@ -322,3 +322,44 @@ fn the_pusher_sees_through_the_camera_in_its_own_base_frame() {
     let direct = cp.ideal(local.coords.as_slice());
     assert!((0..3).all(|k| (back[k] - direct[k]).abs() < 1e-12));
 }
+
+#[test]
+fn a_small_bend_is_weighed_from_before_it_was_noticed() {
+    // The evidence that builds up before a small change is detected is replayed, so most
+    // streams are back under 1 mm within 50 observations, and none goes astray.
+    let b = body();
+    let (ad, check) = adapter(&b, 0.01);
+    let mut bent = b.clone();
+    bent.bend(3, [0.0, 1.0, 0.0], 3.0).unwrap();
+    let mut at_50 = Vec::new();
+    for seed in 0..6 {
+        let t = track(&mut ad.clone(), &bent, &camera(0.01), 60, 30 + seed, &check).unwrap();
+        assert!(t.error_mm[0] > 2.0, "the bend shows: {} mm", t.error_mm[0]);
+        at_50.push(t.error_mm[50]);
+    }
+    let under = at_50.iter().filter(|e| **e < 1.0).count();
+    assert!(under >= 5, "after 50 observations: {at_50:?} mm");
+    assert!(at_50.iter().all(|e| *e < 3.0), "{at_50:?} mm");
+}
+
+#[test]
+fn a_second_change_while_the_first_is_weighed_is_taken() {
+    let b = body();
+    let (ad, check) = adapter(&b, 0.01);
+    let mut slipped = b.clone();
+    slipped.slip(1, 2.0).unwrap();
+    let mut both = slipped.clone();
+    both.grasp([0.0, 0.0, 150.0]).unwrap();
+    for seed in [40, 42, 44] {
+        let mut ad = ad.clone();
+        let first = track(&mut ad, &slipped, &camera(0.01), 10, seed, &check).unwrap();
+        assert!(first.steps.iter().any(|s| s.change));
+        // The tool is grasped while the slip is still being weighed.
+        let t = track(&mut ad, &both, &camera(0.01), 250, seed + 1, &check).unwrap();
+        assert!(t.error_mm[0] > 100.0, "{}", t.error_mm[0]);
+        assert!(t.steps.iter().any(|s| s.change));
+        // Taken, though what the slip's weighing left unlearnt stays (about 1-1.5 mm).
+        let end = t.error_mm[249];
+        assert!(end < 2.5, "after 250: {end} mm");
+    }
+}

@@ -7,7 +7,9 @@
 //!   rejected, so one wild detection cannot throw it off.
 //! - When `change_after` observations in a row are rejected, or the accepted ones stay surprising
 //!   (their running mean squared innovation beyond `drift_sigmas`², or its CUSUM beyond
-//!   `cusum_alarm`), the body has changed. A
+//!   `cusum_alarm`), the body has changed. It is weighed from the last quiet moment (the CUSUM
+//!   at zero): the filter goes back to where it stood then and the observations since are
+//!   replayed, so what was seen while the evidence grew is not lost. A
 //!   grasped tool, a bent link and a slipped encoder all move the part of the body beyond one
 //!   joint rigidly, so the filter weighs one hypothesis per joint (that part moved by an unknown
 //!   rigid motion: six numbers) and one for the tool (the effector points shifted: three), each
@@ -24,6 +26,7 @@ use crate::error::{Error, Result};
 
 /// Settings of the online adaptation.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default)]
 pub struct AdaptParams {
     /// Noise per axis of the seen positions (mm).
     pub noise_mm: f64,
@@ -48,11 +51,14 @@ pub struct AdaptParams {
     /// Observations weighed at most before the likeliest change is kept.
     pub select_after: usize,
     /// The likeliest change is kept sooner, once its score (−2 ln likelihood) leads the next by
-    /// this much (after at least 5 observations).
+    /// this much (after at least 10 observations).
     pub select_margin: f64,
     /// Observations after a change (from its detection) that the kept change's own small
     /// filter learns alone, before the full filter takes over.
     pub settle_after: usize,
+    /// Observations kept since the last quiet moment, replayed when a change is detected (the
+    /// oldest are dropped beyond this).
+    pub recall: usize,
 }
 
 impl Default for AdaptParams {
@@ -71,6 +77,7 @@ impl Default for AdaptParams {
             select_after: 60,
             select_margin: 10.0,
             settle_after: 100,
+            recall: 64,
         }
     }
 }
@@ -108,6 +115,12 @@ impl AdaptParams {
             self.select_margin,
             self.select_margin >= 0.0,
         )?;
+        if self.recall < self.change_after || self.recall >= self.settle_after {
+            return Err(Error::Invalid(format!(
+                "adaptation recall = {} must lie in [change_after = {}, settle_after = {})",
+                self.recall, self.change_after, self.settle_after
+            )));
+        }
         if self.settle_after < self.select_after {
             return Err(Error::Invalid(format!(
                 "adaptation settle_after = {} is before select_after = {}",
@@ -179,8 +192,11 @@ pub struct ChainAdapter {
     ws: ChainSchemaWorkspace,
     x: Vec<f64>,
     rows: Vec<f64>,
-    /// Observations of the current run of rejections (replayed when it means a change).
-    held: Vec<(Vec<f64>, Vec<f64>)>,
+    /// The filter at the last quiet moment, and the observations since (flat joints and points).
+    anchor_params: Vec<f64>,
+    anchor_cov: DMatrix<f64>,
+    since_q: Vec<f64>,
+    since_x: Vec<f64>,
     weighing: Vec<Hypothesis>,
     weighed: usize,
 }
@@ -224,7 +240,12 @@ impl ChainAdapter {
         schema.validate()?;
         let np = schema.n_params();
         let m = schema.n_outputs();
+        let n = schema.dof();
         Ok(ChainAdapter {
+            anchor_params: schema.params(),
+            anchor_cov: cov.clone(),
+            since_q: Vec::with_capacity(params.recall * n),
+            since_x: Vec::with_capacity(params.recall * m),
             ws: schema.workspace(),
             x: vec![0.0; m],
             rows: vec![0.0; m * np],
@@ -236,7 +257,6 @@ impl ChainAdapter {
             rejected_in_a_row: 0,
             surprise: 1.0,
             cusum: 0.0,
-            held: Vec::new(),
             weighing: Vec::new(),
             weighed: 0,
         })
@@ -266,43 +286,142 @@ impl ChainAdapter {
             )));
         }
         if !self.weighing.is_empty() {
-            return Ok(self.weigh(q, seen));
+            let step = self.weigh(q, seen);
+            if step.accepted {
+                self.rejected_in_a_row = 0;
+                self.forget_since();
+                return Ok(step);
+            }
+            if self.weighing.is_empty() {
+                // It settled at this observation: the full filter counts the run from here.
+                self.rejected_in_a_row = 1;
+                self.remember(q, seen);
+                return Ok(step);
+            }
+            // Every hypothesis rejects it: a run of these is another change, weighed afresh from
+            // the likeliest so far.
+            self.rejected_in_a_row += 1;
+            self.remember(q, seen);
+            if self.rejected_in_a_row < self.params.change_after {
+                return Ok(step);
+            }
+            let h = self
+                .weighing
+                .drain(..)
+                .min_by(|a, b| a.score.total_cmp(&b.score))
+                .expect("hypotheses");
+            self.schema = h.schema;
+            let kept = self.weigh_recent(self.rejected_in_a_row);
+            return Ok(AdaptStep {
+                change: true,
+                kept,
+                ..step
+            });
         }
         let step = self.update(q, seen);
         if step.accepted {
             self.rejected_in_a_row = 0;
-            self.held.clear();
             // Capped, so that one accepted stray does not read as a change.
             let s2 = step.sigmas.powi(2).min(9.0);
             self.surprise = 0.9 * self.surprise + 0.1 * s2;
             self.cusum = (self.cusum + s2 - 1.0 - self.params.cusum_allowance).max(0.0);
-            if self.surprise > self.params.drift_sigmas.powi(2)
-                || self.cusum > self.params.cusum_alarm
-            {
-                self.start_weighing(&[(q.to_vec(), seen.to_vec())]);
-                return Ok(AdaptStep {
-                    change: true,
-                    ..step
-                });
+            if self.cusum == 0.0 {
+                self.anchor();
+                return Ok(step);
             }
+        } else {
+            self.rejected_in_a_row += 1;
+        }
+        self.remember(q, seen);
+        let drifted = self.surprise > self.params.drift_sigmas.powi(2)
+            || self.cusum > self.params.cusum_alarm;
+        if !drifted && self.rejected_in_a_row < self.params.change_after {
             return Ok(step);
         }
-        self.rejected_in_a_row += 1;
-        self.held.push((q.to_vec(), seen.to_vec()));
-        if self.rejected_in_a_row < self.params.change_after {
-            return Ok(step);
-        }
-        // A run of rejections is a changed body, not wild detections.
-        let held = std::mem::take(&mut self.held);
-        self.start_weighing(&held);
+        // A run of rejections, or surprise that lasts, is a changed body, not wild detections.
+        // The run began where it struck; lasting surprise, at the last quiet moment.
+        let kept = if self.rejected_in_a_row >= self.params.change_after {
+            self.weigh_recent(self.rejected_in_a_row)
+        } else {
+            self.schema.set_params(&self.anchor_params);
+            self.cov.copy_from(&self.anchor_cov);
+            self.weigh_recent(usize::MAX)
+        };
         Ok(AdaptStep {
             change: true,
+            kept,
             ..step
         })
     }
 
+    /// A quiet moment: the filter as it stands is where a later change is weighed from.
+    fn anchor(&mut self) {
+        self.schema.write_params(&mut self.anchor_params);
+        self.anchor_cov.copy_from(&self.cov);
+        self.forget_since();
+    }
+
+    fn forget_since(&mut self) {
+        self.since_q.clear();
+        self.since_x.clear();
+    }
+
+    fn remember(&mut self, q: &[f64], seen: &[f64]) {
+        if self.since_q.len() >= self.params.recall * q.len() {
+            self.since_q.drain(..q.len());
+            self.since_x.drain(..seen.len());
+        }
+        self.since_q.extend_from_slice(q);
+        self.since_x.extend_from_slice(seen);
+    }
+
+    /// Weigh the changes from the filter as it stands over the last `count` remembered
+    /// observations; returns the change kept if the replay already decided one.
+    fn weigh_recent(&mut self, count: usize) -> Option<ChangedPart> {
+        let (since_q, since_x) = (
+            std::mem::take(&mut self.since_q),
+            std::mem::take(&mut self.since_x),
+        );
+        let (n, m) = (self.schema.dof(), self.schema.n_outputs());
+        let skip = (since_q.len() / n).saturating_sub(count);
+        let replay = || {
+            since_q
+                .chunks_exact(n)
+                .zip(since_x.chunks_exact(m))
+                .skip(skip)
+        };
+        // A change moves every observation alike; a wild detection among them would be taken
+        // by the hypotheses' wide priors, so those far beyond the others are left out.
+        let mut misses: Vec<f64> = replay()
+            .map(|(q, seen)| {
+                self.schema.forward(&mut self.ws, q, &mut self.x);
+                seen.iter()
+                    .zip(&self.x)
+                    .map(|(s, p)| (s - p).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        let mut sorted = misses.clone();
+        sorted.sort_by(f64::total_cmp);
+        let wild = 4.0 * sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+        self.start_weighing();
+        let mut kept = None;
+        for ((q, seen), miss) in replay().zip(misses.drain(..)) {
+            if miss > wild {
+                continue;
+            }
+            // `recall` < `settle_after`, so the weighing outlasts the replay.
+            kept = self.weigh(q, seen).kept.or(kept);
+        }
+        self.since_q = since_q;
+        self.since_x = since_x;
+        self.forget_since();
+        kept
+    }
+
     /// One hypothesis per joint (the part beyond it moved rigidly) and one for the tool.
-    fn start_weighing(&mut self, held: &[(Vec<f64>, Vec<f64>)]) {
+    fn start_weighing(&mut self) {
         let n = self.schema.dof();
         let turn = self.params.change_deg.to_radians().powi(2);
         let shift = (self.params.change_mm * 1e-3).powi(2);
@@ -327,15 +446,13 @@ impl ChainAdapter {
         self.rejected_in_a_row = 0;
         self.surprise = 1.0;
         self.cusum = 0.0;
-        for (q, s) in held {
-            self.weigh(q, s);
-        }
     }
 
     fn weigh(&mut self, q: &[f64], seen: &[f64]) -> AdaptStep {
         let r = (self.params.noise_mm * 1e-3).powi(2);
         let gate = self.params.gate_sigmas;
         let mut best: Option<(f64, f64, f64)> = None;
+        let mut least_sigmas = f64::INFINITY;
         for h in &mut self.weighing {
             let (innovation_mm, sigmas) = hypothesis_update(
                 h,
@@ -347,6 +464,7 @@ impl ChainAdapter {
                 &mut self.x,
                 &mut self.rows,
             );
+            least_sigmas = least_sigmas.min(sigmas);
             if best.is_none_or(|b| h.score < b.0) {
                 best = Some((h.score, innovation_mm, sigmas));
             }
@@ -357,7 +475,7 @@ impl ChainAdapter {
         let mut scores: Vec<f64> = self.weighing.iter().map(|h| h.score).collect();
         scores.sort_by(f64::total_cmp);
         let decided = scores.len() > 1
-            && self.weighed >= 5
+            && self.weighed >= 10
             && scores[1] - scores[0] >= self.params.select_margin;
         if self.weighing.len() > 1 && (decided || self.weighed >= self.params.select_after) {
             let h = self
@@ -376,11 +494,13 @@ impl ChainAdapter {
             self.cov = &self.settled + &g * &h.cov * g.transpose();
             self.schema = h.schema;
             self.weighing.clear();
+            self.anchor();
         }
         AdaptStep {
             innovation_mm,
             sigmas,
-            accepted: sigmas <= gate,
+            // Taken by some hypothesis.
+            accepted: least_sigmas <= gate,
             change: false,
             kept,
         }

@@ -350,6 +350,13 @@ impl ChainSchema {
     /// The learnt numbers as one vector: per joint its axis (and point), then effector points.
     pub fn params(&self) -> Vec<f64> {
         let mut v = Vec::with_capacity(self.n_params());
+        self.write_params(&mut v);
+        v
+    }
+
+    /// [`ChainSchema::params`] into `v` (cleared first; no allocation once it has the room).
+    pub fn write_params(&self, v: &mut Vec<f64>) {
+        v.clear();
         for u in &self.joints {
             v.extend_from_slice(u.axis.as_slice());
             if u.kind == UnitKind::Revolute {
@@ -359,7 +366,6 @@ impl ChainSchema {
         for e in &self.effectors {
             v.extend_from_slice(e.point.as_slice());
         }
-        v
     }
 
     /// Set the learnt numbers from [`ChainSchema::params`] order, normalising the axes and
