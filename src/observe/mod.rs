@@ -169,7 +169,19 @@ pub fn evaluate(
     samples: usize,
     seed: u64,
 ) -> Result<crate::schema::eval::ErrorStats> {
-    let seen = babble_seen(body, &camera.clean(), samples, seed, None)?;
+    evaluate_in(schema, body, camera, samples, seed, None)
+}
+
+/// [`evaluate`] on readings drawn in `ranges` (the body's limits when `None`).
+pub fn evaluate_in(
+    schema: &crate::schema::Schema,
+    body: &RealBody,
+    camera: &Camera,
+    samples: usize,
+    seed: u64,
+    ranges: Option<Vec<crate::kinematics::Limits>>,
+) -> Result<crate::schema::eval::ErrorStats> {
+    let seen = babble_seen(body, &camera.clean(), samples, seed, ranges)?;
     let pred = crate::schema::eval::predict(schema, &seen.data.q);
     Ok(crate::schema::eval::ErrorStats::from_positions(
         &pred,

@@ -691,17 +691,34 @@ fn pair_acting(
     })?;
     let (schema, adapter) = learnt_and_filter(&body, camera, Some(ranges.clone()))?;
     // The pusher's schema: the camera's view of it, in its own base frame.
-    let pusher_seen = babble_seen(
-        &body,
-        &crate::tasks::real::camera_of_pusher(camera, &scene)?,
-        2000,
-        2,
-        Some(ranges.clone()),
-    )?;
+    let pusher_camera = crate::tasks::real::camera_of_pusher(camera, &scene)?;
+    let pusher_seen = babble_seen(&body, &pusher_camera, 2000, 2, Some(ranges.clone()))?;
     let pusher_schema = chain_schema_of(&pusher_seen.data, Some(&body.nominal))?;
+    let SchemaMap::Chain(c) = pusher_schema.map.clone() else {
+        unreachable!("a chain fit gives a chain schema")
+    };
+    let pusher_adapter = ChainAdapter::after_fit(
+        c,
+        AdaptParams::default(),
+        &pusher_seen.data.q,
+        &pusher_seen.data.x,
+    )?;
     let slip = MidRun {
         at: cfg.acting_pair_assemblies / 2,
         change: Change::Slip { joint: 2, deg: 2.0 },
+    };
+    let mut slipped = body.clone();
+    slip.change.apply(&mut slipped)?;
+    // Each arm's schema at the end against the slipped arms, in the cell's ranges.
+    let end_error = |k: &Knower, cam: &Camera| -> Result<String> {
+        Ok(match k.knowledge() {
+            Knowledge::Schema(s) => format!(
+                "{:.2} mm",
+                crate::observe::evaluate_in(&s, &slipped, cam, 2000, 9, Some(ranges.clone()))?
+                    .rmse_mm
+            ),
+            _ => "-".into(),
+        })
     };
     md.push_str(&format!(
         "\n### The two-arm Staubli cell on real arms (`{}`)\n\n\
@@ -710,11 +727,13 @@ fn pair_acting(
          observations in the cell's joint ranges, in the camera's frame for the inserter and in \
          its own base frame for the pusher (the camera's view of it, moved by its known base). \
          Half-way the elbow encoders slip 2°. {} random layouts of the built-in scene \
-         `staubli-fuse-box` per way; a followed schema learns from the camera's look at the \
-         inserter's links at each loop of its TCP–fuse loop (the pusher's schema is kept as \
-         learnt: its looks are not fed yet).\n\n\
-         | way | success, first half | second half | pick | insertion | collisions | why the others failed |\n\
-         |---|---|---|---|---|---|---|\n",
+         `staubli-fuse-box` per way; a followed schema learns from the camera's looks at its \
+         arm's links along every motion the arm ran (ten postures per motion, and each loop of \
+         the TCP–fuse loops). The last two columns are each arm's \
+         schema at the end of the run against the slipped arms (RMSE over the three points, \
+         2,000 readings in the cell's ranges).\n\n\
+         | way | success, first half | second half | pick | insertion | collisions | why the others failed | inserter's schema at the end | pusher's |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
         file.display(),
         cfg.acting_pair_assemblies
     ));
@@ -725,15 +744,18 @@ fn pair_acting(
         Knower::adapted(schema.clone(), adapter.clone())?,
     ] {
         let name = k.name();
-        let pusher = match k {
+        let mut pusher = match k {
             Knower::Nominal => Knower::Nominal,
-            _ => Knower::Learnt(Box::new(pusher_schema.clone())),
+            Knower::Learnt(_) => Knower::Learnt(Box::new(pusher_schema.clone())),
+            Knower::Adapted { .. } => {
+                Knower::adapted(pusher_schema.clone(), pusher_adapter.clone())?
+            }
         };
         let runs = pair_assembly_run(
             &body,
             camera,
             &mut k,
-            &pusher,
+            &mut pusher,
             &scene,
             &ranges,
             cfg.acting_pair_assemblies,
@@ -760,8 +782,12 @@ fn pair_acting(
             100.0 * s1,
             100.0 * s2
         ));
+        let (ins_end, pus_end) = (end_error(&k, camera)?, end_error(&pusher, &pusher_camera)?);
+        log(&format!(
+            "acting, Staubli pair, {name}: schemas at the end {ins_end} / {pus_end}"
+        ));
         md.push_str(&format!(
-            "| {name} | {:.1} % | {:.1} % | {:.1} % | {:.1} % | {collided} | {} |\n",
+            "| {name} | {:.1} % | {:.1} % | {:.1} % | {:.1} % | {collided} | {} | {ins_end} | {pus_end} |\n",
             100.0 * s1,
             100.0 * s2,
             100.0 * rate(&runs, &|o| o.pick),

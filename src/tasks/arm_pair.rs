@@ -618,6 +618,7 @@ pub fn run_seen(
     // Execute the pick.
     let mut ins_line = Timeline::default();
     ins_line.push(to_above.path.clone(), MOVE_S);
+    passed(&mut out.inserter_postures, &to_above.path);
     out.steps.push(Step {
         name: "reach above the fuse".into(),
         palm_path: to_above.true_tcp.clone(),
@@ -643,6 +644,7 @@ pub fn run_seen(
     for w in a.postures.windows(2) {
         ins_line.push(w.to_vec(), MOVE_S);
     }
+    out.inserter_postures.extend(a.postures.iter().cloned());
     q = a.q.clone();
     out.hand_sightings = a.sightings();
     out.steps.push(Step {
@@ -756,6 +758,7 @@ pub fn run_seen(
             );
             predicted = predicted.min(clearance(cell, &mi, &still, true)?);
             executed = executed.min(clearance(cell, &mi, &still, false)?);
+            passed(&mut out.inserter_postures, &m.path);
             q = m.q.clone();
             out.steps.push(Step {
                 name: "lift the fuse out of the pusher's way".into(),
@@ -801,6 +804,7 @@ pub fn run_seen(
     let lift = up(tcp_fm, 40.0);
     let m = cell.relax(ins, &q, lift, None, None, 20)?;
     q = m.q.clone();
+    passed(&mut out.inserter_postures, &m.path);
     phase2.push(m.path.clone(), MOVE_S);
     phase2_imagined.push(m.path, MOVE_S);
     out.steps.push(Step {
@@ -835,6 +839,7 @@ pub fn run_seen(
         );
     }
     q = m.q.clone();
+    passed(&mut out.inserter_postures, &m.path);
     phase2.push(m.path.clone(), 2.0 * MOVE_S);
     phase2_imagined.push(m.path, 2.0 * MOVE_S);
     out.steps.push(Step {
@@ -866,6 +871,7 @@ pub fn run_seen(
         for w in a.postures.windows(2) {
             phase2.push(w.to_vec(), MOVE_S);
         }
+        out.inserter_postures.extend(a.postures.iter().cloned());
         q = a.q.clone();
         if approach == p.approach_mm {
             out.steps.push(Step {
@@ -878,6 +884,7 @@ pub fn run_seen(
     let down = [ws.x[3 * t], ws.x[3 * t + 1], ws.x[3 * t + 2] - low];
     let m = cell.relax(ins, &q, down, None, None, 20)?;
     q = m.q.clone();
+    passed(&mut out.inserter_postures, &m.path);
     phase2.push(m.path, MOVE_S);
     out.steps.push(Step {
         name: "insert".into(),
@@ -1020,6 +1027,13 @@ fn home_tcp(robot: &Robot) -> Result<P3> {
     Ok([ws.x[3 * t], ws.x[3 * t + 1], ws.x[3 * t + 2]])
 }
 
+/// Where the camera can look at an arm along a motion it ran: ten postures and its end.
+fn passed(postures: &mut Vec<Vec<f64>>, path: &[Vec<f64>]) {
+    let every = (path.len() / 10).max(1);
+    postures.extend(path.iter().step_by(every).cloned());
+    postures.extend(path.last().cloned());
+}
+
 /// Moves the true box by what the pusher's true TCP paths did to it; records the push.
 fn push_box(
     scene: &mut Scene,
@@ -1035,6 +1049,7 @@ fn push_box(
     let top = scene.table_z_mm + b.size_mm[2];
     let mut moved_total = 0.0;
     for m in moves {
+        passed(&mut out.pusher_postures, &m.path);
         let c = scene.fuse_box.position_mm;
         let moved = pushed_by(&m.true_tcp, c, d, half, across, top, p.hand_radius_mm);
         scene.fuse_box.position_mm = [c[0] + d[0] * moved, c[1] + d[1] * moved];

@@ -182,6 +182,10 @@ pub struct AssemblyOutcome {
     /// What the eye saw of the hand itself, with the posture of each look (the iCub's
     /// hand–fuse loop): observations for a body schema that follows the body.
     pub hand_sightings: Vec<(Vec<f64>, P3)>,
+    /// Postures each arm of a two-arm cell passed through (ten along each motion and its end):
+    /// where the camera can look at its links.
+    pub inserter_postures: Vec<Vec<f64>>,
+    pub pusher_postures: Vec<Vec<f64>>,
 }
 
 impl AssemblyOutcome {
@@ -198,6 +202,8 @@ impl AssemblyOutcome {
             failure: None,
             steps: Vec::new(),
             hand_sightings: Vec::new(),
+            inserter_postures: Vec::new(),
+            pusher_postures: Vec::new(),
             arms: None,
         }
     }

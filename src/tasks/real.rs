@@ -418,14 +418,14 @@ pub fn icub_assembly_run(
 /// the real camera in the inserter's frame; both arms work in `ranges`. `knower` drives the
 /// inserter, `pusher` the pusher (a schema learnt in the pusher's base frame, see
 /// [`camera_of_pusher`]; the description when `knower` is). After each trial a followed links
-/// schema learns from the camera's look at the inserter's links at every loop of its TCP–fuse
-/// loop; the pusher's is kept as it is.
+/// schema learns from the camera's looks at its arm's links along every motion the arm ran
+/// (the pusher's seen in its own base frame).
 #[allow(clippy::too_many_arguments)]
 pub fn pair_assembly_run(
     body: &RealBody,
     camera: &Camera,
     knower: &mut Knower,
-    pusher: &Knower,
+    pusher: &mut Knower,
     scene: &Scene,
     ranges: &[crate::kinematics::Limits],
     trials: usize,
@@ -437,6 +437,7 @@ pub fn pair_assembly_run(
     let mut run = Run::new(body, camera)?;
     let params = arm_pair::params();
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9a1e);
+    let pusher_camera = camera_of_pusher(camera, scene)?;
     let mut out = Vec::with_capacity(trials);
     for i in 0..trials {
         run.before(i, change)?;
@@ -456,24 +457,49 @@ pub fn pair_assembly_run(
             run.noise_mm,
             &params,
         )?;
-        let links = &cell.inserter.twin.truth;
-        let mut ws = links.workspace();
-        for (q, _) in &o.hand_sightings {
-            links.positions(&mut ws, q)?;
-            let mut seen = Vec::with_capacity(ws.x.len());
-            for p in ws.x.chunks_exact(3) {
-                match sighting(camera, &mut rng, &[p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3]) {
-                    Some(s) => seen.extend_from_slice(&s),
-                    None => break,
-                }
-            }
-            if seen.len() == ws.x.len() {
-                knower.observe(q, &seen)?;
-            }
-        }
+        let looks = o.inserter_postures.iter();
+        look_at_links(&cell.inserter.twin.truth, looks, camera, &mut rng, knower)?;
+        let looks = o.pusher_postures.iter();
+        look_at_links(
+            &cell.pusher.twin.truth,
+            looks,
+            &pusher_camera,
+            &mut rng,
+            pusher,
+        )?;
         out.push(o);
     }
     Ok(out)
+}
+
+/// The camera's looks at every point of `links` (its true body) at each of `postures`, fed to
+/// `knower`; a frame where one point is not seen is left out.
+fn look_at_links<'a>(
+    links: &PmpNetwork,
+    postures: impl Iterator<Item = &'a Vec<f64>>,
+    camera: &Camera,
+    rng: &mut ChaCha8Rng,
+    knower: &mut Knower,
+) -> Result<()> {
+    if !matches!(knower, Knower::Adapted { .. }) {
+        return Ok(());
+    }
+    let mut ws = links.workspace();
+    let mut seen = Vec::with_capacity(3 * links.points.len());
+    for q in postures {
+        links.positions(&mut ws, q)?;
+        seen.clear();
+        for p in ws.x.chunks_exact(3) {
+            match sighting(camera, rng, &[p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3]) {
+                Some(s) => seen.extend_from_slice(&s),
+                None => break,
+            }
+        }
+        if seen.len() == ws.x.len() {
+            knower.observe(q, &seen)?;
+        }
+    }
+    Ok(())
 }
 
 /// The camera as the pusher of `scene` sees through it in its own base frame B (seen there =
