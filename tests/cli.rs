@@ -410,3 +410,85 @@ fn sizes_and_counts_that_cannot_be_are_refused_before_anything_is_allocated_or_w
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn task_on_a_real_body_follows_it_through_a_change() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let args = |follow: bool| {
+        let mut v = vec![
+            "task",
+            "staubli-fuse-box",
+            "--trials",
+            "20",
+            "--real",
+            "examples/real/staubli-tx90l-real.toml",
+            "--camera",
+            "examples/real/camera-2deg-20mm.toml",
+            "--change",
+            "slip:2:2@10",
+            "--out",
+            out,
+        ];
+        if follow {
+            v.push("--follow");
+        }
+        v
+    };
+    // The schema's whole-range error at the end, from the line that gives it.
+    let end_error = |o: &Output| -> f64 {
+        let (out, err) = text(o);
+        assert!(o.status.success(), "{out}{err}");
+        let line = out
+            .lines()
+            .find(|l| l.trim_start().starts_with("schema at the end"))
+            .unwrap_or_else(|| panic!("{out}"));
+        line.split(':')
+            .nth(1)
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let kept = end_error(&run(&args(false)));
+    let followed = run(&args(true));
+    assert!(text(&followed).0.contains("followed online"));
+    let followed = end_error(&followed);
+    // The slip moves the hand about 18 mm; the followed schema learns it from the looks the
+    // camera had of the arm's links along its motions.
+    assert!(kept > 5.0, "kept: {kept} mm");
+    assert!(
+        followed < kept / 3.0,
+        "followed: {followed} mm, kept {kept} mm"
+    );
+    let csv = std::fs::read_to_string(dir.path().join("real_trials.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 21, "{csv}");
+    fails_with(
+        &[
+            "task",
+            "--real",
+            "examples/real/icub-real.toml",
+            "--camera",
+            "examples/real/camera-2deg-20mm.toml",
+            "--change",
+            "bend:7:0,1:3@0",
+        ],
+        "2 values where 3 are needed",
+    );
+    fails_with(
+        &[
+            "task",
+            "--trials",
+            "2",
+            "--real",
+            "examples/real/icub-real.toml",
+            "--camera",
+            "examples/real/camera-2deg-20mm.toml",
+            "--change",
+            "slip:1:2@5",
+        ],
+        "only 2 trial(s) run",
+    );
+}

@@ -37,6 +37,21 @@ pub struct Args {
     /// Write the scene (TOML) to this file and exit: a starting point for your own.
     #[arg(long, value_name = "FILE")]
     pub write_scene: Option<PathBuf>,
+    /// Run on a body that is not its description (a real-body TOML, as in examples/real/), seen
+    /// by --camera. The schema is learnt from 2,000 of the camera's observations first (or is
+    /// --schema, learnt from what that camera saw).
+    #[arg(long, value_name = "FILE", requires = "camera", conflicts_with_all = ["imagine", "noise_curve"])]
+    pub real: Option<PathBuf>,
+    /// The camera that sees the real body (a camera TOML, as in examples/real/).
+    #[arg(long, value_name = "FILE", requires = "real")]
+    pub camera: Option<PathBuf>,
+    /// With --real: follow the body online, every look at the arm updating its schema.
+    #[arg(long, requires = "real")]
+    pub follow: bool,
+    /// With --real: a change that strikes before trial N: grasp:X,Y,Z@N (mm, the hand's
+    /// frame), bend:JOINT:AX,AY,AZ:DEG@N or slip:JOINT:DEG@N (0-based chain joints).
+    #[arg(long, value_name = "CHANGE", requires = "real")]
+    pub change: Option<String>,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -55,6 +70,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         anyhow::bail!("--trials must be at least 1");
     }
     let schema = a.schema.as_ref().map(|f| Schema::load(f)).transpose()?;
+    if let Some(real) = &a.real {
+        return run_real(&a, &scene, real, schema);
+    }
     let t = std::time::Instant::now();
     let cell = Workcell::for_scene(&scene, schema.as_ref())?;
     if a.imagine {
@@ -136,6 +154,175 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
     }
     println!("wrote {}", dir.dir.display());
+    Ok(())
+}
+
+/// The assembly on a real body, learnt from the camera (or `schema`), kept or followed.
+fn run_real(
+    a: &Args,
+    scene: &Scene,
+    real: &std::path::Path,
+    schema: Option<Schema>,
+) -> anyhow::Result<()> {
+    use bodyschema::observe::{camera::Camera, evaluate_in, real::RealBody};
+    use bodyschema::tasks::real::{self, Knower, MidRun};
+    let t = std::time::Instant::now();
+    let body = RealBody::load(real)?;
+    let camera = Camera::load(a.camera.as_deref().expect("clap: --real requires --camera"))?;
+    let change: Option<MidRun> = a.change.as_deref().map(str::parse).transpose()?;
+    let mut after = body.clone();
+    if let Some(c) = &change {
+        if c.at >= a.trials {
+            anyhow::bail!(
+                "--change strikes before trial {}, but only {} trial(s) run",
+                c.at,
+                a.trials
+            );
+        }
+        c.change.apply(&mut after)?;
+    }
+    let pair = scene.pusher.is_some();
+    // The two-arm cell works where the shipped links schema was babbled.
+    let ranges = if pair {
+        let shipped = bodyschema::schema::shipped::load(bodyschema::schema::shipped::TX90L_LINKS)?;
+        Some(
+            bodyschema::schema::eval::training_ranges(&shipped).ok_or_else(|| {
+                anyhow::anyhow!("the shipped TX90L links schema records no ranges")
+            })?,
+        )
+    } else {
+        None
+    };
+    let knower_of = |cam: &Camera, given: Option<Schema>, seed: u64| -> anyhow::Result<Knower> {
+        let (learnt, adapter) = match given {
+            Some(s) => {
+                let bodyschema::schema::SchemaMap::Chain(c) = s.map.clone() else {
+                    anyhow::bail!(
+                        "--real drives the body with a kinematic-chain schema, not {}",
+                        s.summary()
+                    );
+                };
+                let ad = bodyschema::schema::adapt::ChainAdapter::new(
+                    c,
+                    bodyschema::schema::adapt::AdaptParams::default(),
+                )?;
+                (s, ad)
+            }
+            None => {
+                eprintln!("learning the schema from 2,000 of the camera's observations ...");
+                real::learn_seen(&body, cam, 2000, seed, ranges.clone())?
+            }
+        };
+        Ok(if a.follow {
+            Knower::adapted(learnt, adapter)?
+        } else {
+            Knower::Learnt(Box::new(learnt))
+        })
+    };
+    let mut knower = knower_of(&camera, schema, 1)?;
+    let pusher_camera = if pair {
+        Some(real::camera_of_pusher(&camera, scene)?)
+    } else {
+        None
+    };
+    let mut pusher = match &pusher_camera {
+        Some(c) => Some(knower_of(c, None, 2)?),
+        None => None,
+    };
+    let runs = match (&mut pusher, &ranges) {
+        (Some(p), Some(r)) => real::pair_assembly_run(
+            &body,
+            &camera,
+            &mut knower,
+            p,
+            scene,
+            r,
+            a.trials,
+            change.as_ref(),
+            a.seed,
+        )?,
+        _ => real::icub_assembly_run(
+            &body,
+            &camera,
+            &mut knower,
+            scene,
+            a.trials,
+            change.as_ref(),
+            a.seed,
+        )?,
+    };
+    let ok = |o: &assembly::AssemblyOutcome| o.pick && o.insertion;
+    let split = change.as_ref().map_or(runs.len(), |c| c.at);
+    let rate = |r: &[assembly::AssemblyOutcome]| {
+        100.0 * r.iter().filter(|o| ok(o)).count() as f64 / r.len().max(1) as f64
+    };
+    let mut csv = bodyschema::report::Csv::new(&[
+        "trial",
+        "pick",
+        "insertion",
+        "insertion_error_mm",
+        "failure",
+    ]);
+    for (i, o) in runs.iter().enumerate() {
+        csv.row(&[
+            i.to_string(),
+            u8::from(o.pick).to_string(),
+            u8::from(o.insertion).to_string(),
+            o.insertion_error_mm.to_string(),
+            o.failure.clone().unwrap_or_default(),
+        ]);
+    }
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("reports").join(format!("task-{}-real", scene.name)));
+    let dir = ReportDir::create(&out)?;
+    let file = dir.write("real_trials.csv", &csv.finish())?;
+    let way = knower.name();
+    match &change {
+        Some(c) => println!(
+            "{} on {} ({way}): {} trial(s) in {:.1} s: success {:.1} % before the change, {:.1} % after it ({:?} before trial {})",
+            scene.name,
+            real.display(),
+            runs.len(),
+            t.elapsed().as_secs_f64(),
+            rate(&runs[..split]),
+            rate(&runs[split..]),
+            c.change,
+            c.at
+        ),
+        None => println!(
+            "{} on {} ({way}): {} trial(s) in {:.1} s: success {:.1} %",
+            scene.name,
+            real.display(),
+            runs.len(),
+            t.elapsed().as_secs_f64(),
+            rate(&runs)
+        ),
+    }
+    // Each schema at the end against the body as it then is.
+    let arms = std::iter::once(("schema", &knower, &camera)).chain(
+        pusher
+            .as_ref()
+            .zip(pusher_camera.as_ref())
+            .map(|(p, c)| ("pusher's schema", p, c)),
+    );
+    for (label, k, cam) in arms {
+        if let bodyschema::pmp::preset::Knowledge::Schema(s) = k.knowledge() {
+            let e = evaluate_in(&s, &after, cam, 2000, 9, ranges.clone())?;
+            let looks = match k {
+                Knower::Adapted {
+                    accepted, rejected, ..
+                } => format!("; it took {accepted} looks and turned down {rejected}"),
+                _ => String::new(),
+            };
+            println!(
+                "  {label} at the end: {:.3} mm RMSE against the body as it then is (max {:.2} mm){looks}",
+                e.rmse_mm, e.max_mm
+            );
+        }
+    }
+    println!("wrote {}", file.display());
     Ok(())
 }
 

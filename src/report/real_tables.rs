@@ -14,9 +14,9 @@ use crate::observe::{babble_seen, evaluate, evaluate_nominal, track};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::preset::{self, Knowledge};
 use crate::pmp::{JointField, RelaxParams, Stiffness};
-use crate::schema::adapt::{AdaptParams, ChainAdapter};
+use crate::schema::Schema;
+use crate::schema::adapt::ChainAdapter;
 use crate::schema::fit::chain_schema_of;
-use crate::schema::{Schema, SchemaMap};
 
 /// What the report runs.
 #[derive(Debug, Clone)]
@@ -273,13 +273,7 @@ fn learnt_and_filter(
     camera: &Camera,
     ranges: Option<Vec<crate::kinematics::Limits>>,
 ) -> Result<(Schema, ChainAdapter)> {
-    let seen = babble_seen(body, camera, 2000, 1, ranges)?;
-    let schema = chain_schema_of(&seen.data, Some(&body.nominal))?;
-    let SchemaMap::Chain(c) = schema.map.clone() else {
-        unreachable!("a chain fit gives a chain schema")
-    };
-    let adapter = ChainAdapter::after_fit(c, AdaptParams::default(), &seen.data.q, &seen.data.x)?;
-    Ok((schema, adapter))
+    crate::tasks::real::learn_seen(body, camera, 2000, 1, ranges)
 }
 
 /// Changes mid-run on the iCub: a tool grasped, the forearm bent, an encoder slipped.
@@ -692,17 +686,8 @@ fn pair_acting(
     let (schema, adapter) = learnt_and_filter(&body, camera, Some(ranges.clone()))?;
     // The pusher's schema: the camera's view of it, in its own base frame.
     let pusher_camera = crate::tasks::real::camera_of_pusher(camera, &scene)?;
-    let pusher_seen = babble_seen(&body, &pusher_camera, 2000, 2, Some(ranges.clone()))?;
-    let pusher_schema = chain_schema_of(&pusher_seen.data, Some(&body.nominal))?;
-    let SchemaMap::Chain(c) = pusher_schema.map.clone() else {
-        unreachable!("a chain fit gives a chain schema")
-    };
-    let pusher_adapter = ChainAdapter::after_fit(
-        c,
-        AdaptParams::default(),
-        &pusher_seen.data.q,
-        &pusher_seen.data.x,
-    )?;
+    let (pusher_schema, pusher_adapter) =
+        crate::tasks::real::learn_seen(&body, &pusher_camera, 2000, 2, Some(ranges.clone()))?;
     let slip = MidRun {
         at: cfg.acting_pair_assemblies / 2,
         change: Change::Slip { joint: 2, deg: 2.0 },

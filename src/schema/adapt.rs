@@ -74,8 +74,8 @@ impl Default for AdaptParams {
             cusum_alarm: 12.0,
             change_mm: 200.0,
             change_deg: 10.0,
-            select_after: 60,
-            select_margin: 10.0,
+            select_after: 100,
+            select_margin: 40.0,
             settle_after: 100,
             recall: 64,
         }

@@ -106,6 +106,30 @@ impl Knower {
     }
 }
 
+/// A kinematic-chain schema learnt from `frames` of `camera`'s observations of `body` (joint
+/// readings uniform in `ranges`, the body's limits when `None`), and the filter that follows it
+/// from there (its prior the fit's posterior).
+pub fn learn_seen(
+    body: &RealBody,
+    camera: &Camera,
+    frames: usize,
+    seed: u64,
+    ranges: Option<Vec<crate::kinematics::Limits>>,
+) -> Result<(Schema, ChainAdapter)> {
+    let seen = crate::observe::babble_seen(body, camera, frames, seed, ranges)?;
+    let schema = crate::schema::fit::chain_schema_of(&seen.data, Some(&body.nominal))?;
+    let SchemaMap::Chain(c) = schema.map.clone() else {
+        unreachable!("a chain fit gives a chain schema")
+    };
+    let adapter = ChainAdapter::after_fit(
+        c,
+        crate::schema::adapt::AdaptParams::default(),
+        &seen.data.q,
+        &seen.data.x,
+    )?;
+    Ok((schema, adapter))
+}
+
 /// A change of the real body.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Change {
@@ -136,6 +160,63 @@ impl Change {
 pub struct MidRun {
     pub at: usize,
     pub change: Change,
+}
+
+impl std::str::FromStr for MidRun {
+    type Err = Error;
+
+    /// `grasp:X,Y,Z@N` (mm in the hand's frame), `bend:JOINT:AX,AY,AZ:DEG@N` or
+    /// `slip:JOINT:DEG@N`: the change strikes before trial N (0-based chain joints).
+    fn from_str(s: &str) -> Result<MidRun> {
+        let bad = |why: &str| {
+            Error::Invalid(format!(
+                "change '{s}': {why} (give grasp:X,Y,Z@N, bend:JOINT:AX,AY,AZ:DEG@N or \
+                 slip:JOINT:DEG@N)"
+            ))
+        };
+        let (what, at) = s.rsplit_once('@').ok_or_else(|| bad("no @N"))?;
+        let at: usize = at
+            .trim()
+            .parse()
+            .map_err(|_| bad(&format!("trial '{at}' is not a whole number")))?;
+        let num = |v: &str| -> Result<f64> {
+            match v.trim().parse::<f64>() {
+                Ok(x) if x.is_finite() => Ok(x),
+                _ => Err(bad(&format!("'{v}' is not a finite number"))),
+            }
+        };
+        let three = |v: &str| -> Result<[f64; 3]> {
+            let p: Vec<f64> = v.split(',').map(num).collect::<Result<_>>()?;
+            p.try_into()
+                .map_err(|p: Vec<f64>| bad(&format!("{} values where 3 are needed", p.len())))
+        };
+        let joint = |v: &str| -> Result<usize> {
+            v.trim()
+                .parse()
+                .map_err(|_| bad(&format!("joint '{v}' is not a whole number")))
+        };
+        let parts: Vec<&str> = what.split(':').collect();
+        let change = match parts.as_slice() {
+            ["grasp", o] => Change::Grasp(three(o)?),
+            ["bend", j, axis, deg] => {
+                let axis = three(axis)?;
+                if axis.iter().all(|v| *v == 0.0) {
+                    return Err(bad("the bend's axis is zero"));
+                }
+                Change::Bend {
+                    joint: joint(j)?,
+                    axis,
+                    deg: num(deg)?,
+                }
+            }
+            ["slip", j, deg] => Change::Slip {
+                joint: joint(j)?,
+                deg: num(deg)?,
+            },
+            _ => return Err(bad("unknown form")),
+        };
+        Ok(MidRun { at, change })
+    }
 }
 
 /// The real body through a run: the change strikes before its trial, and the true model
