@@ -492,3 +492,36 @@ fn task_on_a_real_body_follows_it_through_a_change() {
         "only 2 trial(s) run",
     );
 }
+
+#[test]
+fn scenes_that_would_overflow_or_leave_the_output_folder_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = dir.path().join("base.toml");
+    let o = run(&["task", "--write-scene", base.to_str().unwrap()]);
+    assert!(o.status.success(), "{:?}", text(&o));
+    let scene = std::fs::read_to_string(&base).unwrap();
+    let write = |name: &str, text: &str| {
+        let f = dir.path().join(name);
+        std::fs::write(&f, text).unwrap();
+        f.to_str().unwrap().to_string()
+    };
+    let escape = write(
+        "escape.toml",
+        &scene.replace(
+            "name = \"icub-fuse-box\"",
+            "name = \"x/../../../../ESCAPED\"",
+        ),
+    );
+    let out = dir.path().join("reports");
+    fails_with(&["task", &escape], "name \"x/../../../../ESCAPED\"");
+    assert!(!out.exists() && !dir.path().join("ESCAPED").exists());
+    let mut v: toml::Table = scene.parse().unwrap();
+    v["layouts"]["fuse_x_mm"] = toml::Value::try_from([-1e308, 1e308]).unwrap();
+    let huge = write("huge.toml", &toml::to_string(&v).unwrap());
+    fails_with(&["task", &huge, "--trials", "2"], "layouts.fuse_x_mm");
+    let far = write(
+        "far.toml",
+        &scene.replace("table_z_mm = -60.0", "table_z_mm = 1e300"),
+    );
+    fails_with(&["task", &far], "table_z_mm = 1e300");
+}

@@ -5,6 +5,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
+/// The largest coordinate or length a scene may hold (mm): a workcell spans metres, and numbers
+/// far beyond overflow into infinities in the geometry.
+pub const MAX_MM: f64 = 100_000.0;
+
+/// Whether `v` is a coordinate a scene can hold: finite and within ±[`MAX_MM`].
+pub fn in_scene(v: f64) -> bool {
+    v.is_finite() && v.abs() <= MAX_MM
+}
+
 pub type P3 = [f64; 3];
 
 fn sub(a: P3, b: P3) -> P3 {
@@ -51,32 +60,27 @@ pub enum Shape {
 
 impl Shape {
     pub fn validate(&self, what: &str) -> Result<()> {
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let finite = |v: &[f64]| v.iter().all(|x| in_scene(*x));
+        let length = |v: f64| in_scene(v) && v > 0.0;
         let ok = match self {
             Shape::Box { center_mm, size_mm } => {
-                finite(center_mm) && finite(size_mm) && size_mm.iter().all(|s| *s > 0.0)
+                finite(center_mm) && size_mm.iter().all(|s| length(*s))
             }
             Shape::Sphere {
                 center_mm,
                 radius_mm,
-            } => finite(center_mm) && radius_mm.is_finite() && *radius_mm > 0.0,
+            } => finite(center_mm) && length(*radius_mm),
             Shape::Cylinder {
                 base_mm,
                 radius_mm,
                 height_mm,
-            } => {
-                finite(base_mm)
-                    && radius_mm.is_finite()
-                    && *radius_mm > 0.0
-                    && height_mm.is_finite()
-                    && *height_mm > 0.0
-            }
+            } => finite(base_mm) && length(*radius_mm) && length(*height_mm),
         };
         if ok {
             Ok(())
         } else {
             Err(Error::Invalid(format!(
-                "{what}: {self:?} needs finite coordinates and positive sizes"
+                "{what}: {self:?} needs coordinates within ±{MAX_MM} mm and positive sizes"
             )))
         }
     }

@@ -41,9 +41,10 @@ impl PerceptionParams {
             ("bias_gradient", self.bias_gradient),
             ("noise_mm", self.noise_mm),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
+            if !(super::geometry::in_scene(v) && v >= 0.0) {
                 return Err(Error::Invalid(format!(
-                    "perception {name} = {v}: must be finite and ≥ 0"
+                    "perception {name} = {v:?}: must be ≥ 0 and at most {} mm",
+                    super::geometry::MAX_MM
                 )));
             }
         }

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::geometry::{P3, Shape};
+use super::geometry::{MAX_MM, P3, Shape, in_scene};
 use super::perception::PerceptionParams;
 use crate::error::{Error, Result};
 
@@ -202,6 +202,19 @@ impl Scene {
                 self.format
             )));
         }
+        // The name becomes a folder's (reports/task-NAME): one plain path component.
+        let plain = |c: char| c.is_ascii_alphanumeric() || "-_.".contains(c);
+        if self.name.is_empty()
+            || self.name.len() > 100
+            || self.name.starts_with('.')
+            || !self.name.chars().all(plain)
+        {
+            return Err(Error::Invalid(format!(
+                "name {:?}: give 1 to 100 letters, digits, '-', '_' or '.', not starting with '.' \
+                 (it names the output folder)",
+                self.name
+            )));
+        }
         match (self.robot.as_str(), &self.pusher) {
             ("icub", None) => {}
             ("icub", Some(_)) => {
@@ -211,10 +224,15 @@ impl Scene {
                 ));
             }
             ("staubli-tx90l", Some(p)) => {
-                if !(p.base_mm.iter().all(|v| v.is_finite()) && p.yaw_deg.is_finite()) {
-                    return Err(Error::Invalid(
-                        "pusher.base_mm and pusher.yaw_deg must be finite".into(),
-                    ));
+                if !(p.base_mm.iter().all(|v| in_scene(*v))
+                    && p.yaw_deg.is_finite()
+                    && p.yaw_deg.abs() <= 360.0)
+                {
+                    return Err(Error::Invalid(format!(
+                        "pusher.base_mm = {:?} and pusher.yaw_deg = {:?} must be within ±{MAX_MM} mm \
+                         and ±360°",
+                        p.base_mm, p.yaw_deg
+                    )));
                 }
                 let d = (p.base_mm[0].powi(2) + p.base_mm[1].powi(2)).sqrt();
                 if d < 500.0 {
@@ -239,16 +257,19 @@ impl Scene {
             }
         }
         let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
+            if in_scene(v) && v > 0.0 {
                 Ok(())
             } else {
                 Err(Error::Invalid(format!(
-                    "{name} = {v}: must be a positive length (mm)"
+                    "{name} = {v:?}: must be a positive length up to {MAX_MM} mm"
                 )))
             }
         };
-        if !self.table_z_mm.is_finite() {
-            return Err(Error::Invalid("table_z_mm must be finite".into()));
+        if !in_scene(self.table_z_mm) {
+            return Err(Error::Invalid(format!(
+                "table_z_mm = {:?}: must be within ±{MAX_MM} mm",
+                self.table_z_mm
+            )));
         }
         pos("fuse.diameter_mm", self.fuse.diameter_mm)?;
         pos("fuse.height_mm", self.fuse.height_mm)?;
@@ -268,14 +289,14 @@ impl Scene {
                 "fuse_box.hole_diameter_mm: the hole must fit in the box's top".into(),
             ));
         }
-        for v in self
-            .fuse
-            .position_mm
-            .iter()
-            .chain(&self.fuse_box.position_mm)
-        {
-            if !v.is_finite() {
-                return Err(Error::Invalid("positions must be finite (mm)".into()));
+        for (name, p) in [
+            ("fuse.position_mm", self.fuse.position_mm),
+            ("fuse_box.position_mm", self.fuse_box.position_mm),
+        ] {
+            if !p.iter().all(|v| in_scene(*v)) {
+                return Err(Error::Invalid(format!(
+                    "{name} = {p:?}: must be within ±{MAX_MM} mm"
+                )));
             }
         }
         for (i, o) in self.obstacle.iter().enumerate() {
@@ -289,11 +310,18 @@ impl Scene {
                 ("box_x_mm", l.box_x_mm),
                 ("box_y_mm", l.box_y_mm),
             ] {
-                if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
+                if !(in_scene(r[0]) && in_scene(r[1]) && r[0] <= r[1]) {
                     return Err(Error::Invalid(format!(
-                        "layouts.{name} = {r:?}: must be [min, max] with min ≤ max"
+                        "layouts.{name} = {r:?}: must be [min, max] with min ≤ max, within \
+                         ±{MAX_MM} mm"
                     )));
                 }
+            }
+            let d = l.min_separation_mm;
+            if !(in_scene(d) && d >= 0.0) {
+                return Err(Error::Invalid(format!(
+                    "layouts.min_separation_mm = {d:?}: must be ≥ 0 and at most {MAX_MM} mm"
+                )));
             }
         }
         Ok(())
