@@ -181,7 +181,7 @@ impl Dataset {
     /// the columns before them the joints.
     pub fn read(path: &Path) -> Result<Dataset> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::io::read_text(path, crate::io::DATA_LIMIT, "data set")?;
         let bad = |line: usize, message: String| Error::Dataset {
             file: file.clone(),
             line,
@@ -196,7 +196,7 @@ impl Dataset {
             .collect();
         let side = sidecar(path);
         let mut meta = if side.exists() {
-            let t = std::fs::read_to_string(&side).map_err(|e| Error::io(&side, e))?;
+            let t = crate::io::read_text(&side, crate::io::SETTINGS_LIMIT, "data set sidecar")?;
             let m: DatasetMeta = serde_json::from_str(&t).map_err(|e| Error::Dataset {
                 file: side.display().to_string(),
                 line: e.line(),

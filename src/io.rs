@@ -101,3 +101,40 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     }
     Ok(())
 }
+
+/// The most a settings file (a scene, a real body, a camera, a task) may hold.
+pub const SETTINGS_LIMIT: u64 = 16 << 20;
+/// The most a URDF file may hold.
+pub const URDF_LIMIT: u64 = 256 << 20;
+/// The most a data set or schema file may hold.
+pub const DATA_LIMIT: u64 = 8 << 30;
+
+/// The whole of `path`, refused when it holds more than `limit` bytes (or never ends, as
+/// `/dev/zero` does) with the file's name, what it was read as and the limit.
+pub fn read_limited(path: &Path, limit: u64, what: &str) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut bytes = Vec::new();
+    f.take(limit + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| Error::io(path, e))?;
+    if bytes.len() as u64 > limit {
+        return Err(Error::Invalid(format!(
+            "{}: larger than {} MiB, the most a {what} may hold",
+            path.display(),
+            limit >> 20
+        )));
+    }
+    Ok(bytes)
+}
+
+/// [`read_limited`] as UTF-8 text.
+pub fn read_text(path: &Path, limit: u64, what: &str) -> Result<String> {
+    String::from_utf8(read_limited(path, limit, what)?).map_err(|e| {
+        Error::Invalid(format!(
+            "{}: not UTF-8 text (a {what}): invalid byte at {}",
+            path.display(),
+            e.utf8_error().valid_up_to()
+        ))
+    })
+}

@@ -371,6 +371,34 @@ fn a_bare_csv_learns_the_body_named_on_the_command_line() {
 
 #[test]
 fn sizes_and_counts_that_cannot_be_are_refused_before_anything_is_allocated_or_written() {
+    for (hidden, method, needle) in [
+        (
+            "100000,100000,100000",
+            "adam",
+            "weights (149.0 GiB); a network holds at most 100000000",
+        ),
+        ("100000", "lm", "GiB curvature matrix (the most is 8 GiB)"),
+    ] {
+        fails_with(
+            &[
+                "train",
+                "icub",
+                "--kind",
+                "mlp",
+                "--samples",
+                "300",
+                "--hidden",
+                hidden,
+                "--method",
+                method,
+                "--epochs",
+                "1",
+                "--out",
+                "/nonexistent/h.safetensors",
+            ],
+            needle,
+        );
+    }
     fails_with(
         &[
             "babble",
@@ -524,4 +552,53 @@ fn scenes_that_would_overflow_or_leave_the_output_folder_are_refused() {
         &scene.replace("table_z_mm = -60.0", "table_z_mm = 1e300"),
     );
     fails_with(&["task", &far], "table_z_mm = 1e300");
+}
+
+#[test]
+fn inputs_that_never_end_nest_without_bound_or_overflow_are_refused() {
+    // An endless device is read only up to the limit for what it was named as.
+    fails_with(
+        &["task", "/dev/zero"],
+        "larger than 16 MiB, the most a scene may hold",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let deep = dir.path().join("deep.urdf");
+    let d = 20_000;
+    std::fs::write(
+        &deep,
+        format!(
+            "<robot name=\"r\">{}{}</robot>",
+            "<a>".repeat(d),
+            "</a>".repeat(d)
+        ),
+    )
+    .unwrap();
+    let deep = deep.to_str().unwrap();
+    fails_with(
+        &[
+            "fk", "--urdf", deep, "--base", "a", "--tip", "b", "--joints", "0",
+        ],
+        "nested more than 64 elements deep",
+    );
+    let ur5 = std::fs::read_to_string("tests/fixtures/urdf/ur5.urdf").unwrap();
+    let huge = dir.path().join("huge.urdf");
+    std::fs::write(
+        &huge,
+        ur5.replace("xyz=\"0 0 0.089159\"", "xyz=\"0 0 1e308\""),
+    )
+    .unwrap();
+    fails_with(
+        &[
+            "fk",
+            "--urdf",
+            huge.to_str().unwrap(),
+            "--base",
+            "base_link",
+            "--tip",
+            "tool0",
+            "--joints",
+            "0,0,0,0,0,0",
+        ],
+        "'1e308' is beyond ±1e6",
+    );
 }

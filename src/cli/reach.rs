@@ -233,8 +233,7 @@ fn parse_target(v: &[f64], flag: &str) -> anyhow::Result<[f64; 3]> {
 
 /// Reads a targets CSV: header, then one row per goal.
 pub fn read_targets(path: &Path, points: &[String]) -> anyhow::Result<Vec<Goal>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = bodyschema::io::read_text(path, bodyschema::io::DATA_LIMIT, "targets file")?;
     let mut lines = text
         .lines()
         .enumerate()

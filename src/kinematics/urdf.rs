@@ -19,7 +19,7 @@ pub const CHAIN: &str = "main";
 
 /// Load the tree under `base` down to `tips` from a URDF file.
 pub fn load_file(path: &Path, base: &str, tips: &[&str]) -> Result<Model> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text(path, crate::io::URDF_LIMIT, "URDF file")?;
     load_str(&text, &path.display().to_string(), base, tips)
 }
 
@@ -317,9 +317,24 @@ fn scan(text: &str) -> Result<(), String> {
         }
         if !empty {
             depth += 1;
+            // URDF nests a few levels (robot, link, visual, geometry, mesh); far deeper is not a
+            // robot, and would overflow the stack of the parser that reads it next.
+            if depth > MAX_DEPTH {
+                return Err(format!(
+                    "XML nested more than {MAX_DEPTH} elements deep (at <{tag}>, byte {})",
+                    reader.buffer_position()
+                ));
+            }
         }
     }
 }
+
+/// The deepest nesting of elements a URDF file may have.
+const MAX_DEPTH: usize = 64;
+
+/// The largest number a joint's origin, axis or limit may hold (m, rad, their rates): beyond
+/// it, products overflow into infinities.
+const MAX_NUMBER: f64 = 1e6;
 
 fn attr(e: &BytesStart, key: &str) -> Result<Option<String>, String> {
     for a in e.attributes() {
@@ -341,7 +356,10 @@ fn check_numbers(v: &str, n: usize) -> Result<(), String> {
     }
     for p in parts {
         match p.parse::<f64>() {
-            Ok(x) if x.is_finite() => {}
+            Ok(x) if x.is_finite() && x.abs() <= MAX_NUMBER => {}
+            Ok(x) if x.is_finite() => {
+                return Err(format!("'{p}' is beyond ±{MAX_NUMBER:e}"));
+            }
             Ok(_) => return Err(format!("'{p}' is not a finite number")),
             Err(_) => return Err(format!("'{p}' is not a number")),
         }

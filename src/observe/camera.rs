@@ -93,7 +93,7 @@ impl Camera {
     }
 
     pub fn load(path: &Path) -> Result<Camera> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::io::read_text(path, crate::io::SETTINGS_LIMIT, "camera file")?;
         Camera::parse(&text, &path.display().to_string())
     }
 

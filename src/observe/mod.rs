@@ -132,7 +132,7 @@ impl Observed {
     /// Read the truth sidecar of an observation file (`points` per row).
     pub fn read_truth(path: &Path, points: usize) -> Result<(Vec<f64>, Vec<bool>)> {
         let side = truth_sidecar(path);
-        let text = std::fs::read_to_string(&side).map_err(|e| Error::io(&side, e))?;
+        let text = crate::io::read_text(&side, crate::io::DATA_LIMIT, "truth sidecar")?;
         let (mut truth, mut outlier) = (Vec::new(), Vec::new());
         for (k, line) in text.lines().enumerate().skip(1) {
             let cells: Vec<&str> = line.split(',').collect();

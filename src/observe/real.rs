@@ -121,7 +121,7 @@ fn finite(file: &str, field: &str, v: f64) -> Result<f64> {
 
 impl RealBody {
     pub fn load(path: &Path) -> Result<RealBody> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::io::read_text(path, crate::io::SETTINGS_LIMIT, "real-body file")?;
         RealBody::parse(&text, path)
     }
 

@@ -174,7 +174,7 @@ fn bad(file: &Path, msg: String) -> Error {
 
 impl Task {
     pub fn load(path: &Path) -> Result<Task> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::io::read_text(path, crate::io::SETTINGS_LIMIT, "task file")?;
         Task::parse(&text, path)
     }
 

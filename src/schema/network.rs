@@ -234,6 +234,9 @@ pub struct BatchWorkspace {
     grad_w: Vec<DMatrix<f64>>,
 }
 
+/// The most weights and biases a network may have (0.8 GB of them).
+pub const MAX_PARAMS: usize = 100_000_000;
+
 impl Network {
     /// A network with the given layer sizes `[inputs, hidden..., outputs]`, weights drawn by
     /// Nguyen–Widrow-like scaled uniform initialisation from `seed`.
@@ -247,6 +250,18 @@ impl Network {
         if sizes.contains(&0) {
             return Err(Error::Invalid(format!(
                 "layer sizes {sizes:?} contain a zero"
+            )));
+        }
+        // Checked before anything is allocated, in floating point so no product overflows.
+        let weights: f64 = sizes
+            .windows(2)
+            .map(|w| (w[0] as f64 + 1.0) * w[1] as f64)
+            .sum();
+        if weights > MAX_PARAMS as f64 {
+            return Err(Error::Invalid(format!(
+                "layer sizes {sizes:?} make {weights:.3e} weights ({:.1} GiB); a network holds at \
+                 most {MAX_PARAMS}",
+                weights * 8.0 / f64::from(1u32 << 30)
             )));
         }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);

@@ -647,6 +647,9 @@ impl<F: FnMut(&Network, &TrainState) -> Result<bool>> Observer for F {
 
 /// Train `net` on `data` from `state` (fresh or resumed). On return `net` holds the best
 /// weights found (lowest validation error) and `state.finished` is set.
+/// The largest curvature matrix JᵀJ Levenberg–Marquardt may hold (GiB, f64 and its f32 copy).
+pub const MAX_CURVATURE_GIB: f64 = 8.0;
+
 pub fn train(
     net: &mut Network,
     data: &Prepared,
@@ -658,6 +661,17 @@ pub fn train(
         return Err(Error::Invalid(format!(
             "training state has {} parameters, the network {}",
             state.params.len(),
+            net.n_params()
+        )));
+    }
+    // Levenberg–Marquardt holds JᵀJ: P² numbers.
+    let p = net.n_params() as f64;
+    let curvature_gib = p * p * 12.0 / f64::from(1u32 << 30);
+    if params.method != Method::Adam && curvature_gib > MAX_CURVATURE_GIB {
+        return Err(Error::Invalid(format!(
+            "Levenberg–Marquardt on {} weights would hold a {curvature_gib:.1} GiB curvature \
+             matrix (the most is {MAX_CURVATURE_GIB} GiB): use fewer or narrower layers, or \
+             --method adam",
             net.n_params()
         )));
     }

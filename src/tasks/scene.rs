@@ -181,7 +181,7 @@ impl Scene {
     }
 
     pub fn load(path: &Path) -> Result<Scene> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::io::read_text(path, crate::io::SETTINGS_LIMIT, "scene")?;
         Scene::parse(&text).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))
     }
 
