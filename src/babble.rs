@@ -187,7 +187,8 @@ impl Dataset {
             line,
             message,
         };
-        let mut lines = text.lines();
+        // A byte-order mark (spreadsheets write one) is not part of the first column's name.
+        let mut lines = text.strip_prefix('\u{feff}').unwrap_or(&text).lines();
         let header: Vec<&str> = lines
             .next()
             .ok_or_else(|| bad(1, "the file is empty (no header line)".into()))?

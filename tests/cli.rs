@@ -602,3 +602,67 @@ fn inputs_that_never_end_nest_without_bound_or_overflow_are_refused() {
         "'1e308' is beyond ±1e6",
     );
 }
+
+#[test]
+fn values_and_data_sets_that_mean_nothing_are_refused() {
+    let target = ["reach", "--target=-300,50,20"];
+    for (extra, needle) in [
+        (
+            &["--tau", "1e308"][..],
+            "tau = 1e308 s must be a duration in (0, 600] s",
+        ),
+        (
+            &["--tolerance-mm", "1e308"],
+            "reach_tolerance_mm = 1e308 must be in (0, 1000] mm",
+        ),
+        (&["--exact", "--tool", "rod:1e308"], "rod length 1e308 mm"),
+    ] {
+        fails_with(&[&target[..], extra].concat(), needle);
+    }
+    fails_with(
+        &["reach", "--target=-300,50,1e308"],
+        "not a finite number within ±1e5 mm",
+    );
+    // Refused before the main trials run.
+    let o = run(&["task", "--trials", "2", "--noise-curve", "1,nan"]);
+    assert_eq!(o.status.code(), Some(2));
+    let (out, err) = text(&o);
+    assert!(
+        out.is_empty() && err.contains("--noise-curve NaN"),
+        "{out}{err}"
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("b.csv");
+    let o = run(&[
+        "babble",
+        "icub",
+        "--samples",
+        "40",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{:?}", text(&o));
+    let body = std::fs::read_to_string(&csv).unwrap();
+    let bare = |name: &str, text: &str| {
+        let f = dir.path().join(name);
+        std::fs::write(&f, text).unwrap();
+        f.to_str().unwrap().to_string()
+    };
+    // A spreadsheet's byte-order mark is not part of the first joint's name.
+    let bom = bare("bom.csv", &format!("\u{feff}{body}"));
+    let data = bodyschema::babble::Dataset::read(std::path::Path::new(&bom)).unwrap();
+    assert_eq!(data.meta.joints[0], "torso_pitch");
+    let rows: Vec<&str> = body.lines().collect();
+    let two = bare("two.csv", &rows[..3].join("\n"));
+    let header = bare("header.csv", rows[0]);
+    let out = dir.path().join("s.safetensors");
+    let out = out.to_str().unwrap();
+    fails_with(&["train", "--data", &two, "--out", out], "give at least 11");
+    fails_with(
+        &["train", "--kind", "mlp", "--data", &two, "--out", out],
+        "needs at least one sample in each part",
+    );
+    fails_with(&["train", "--data", &header, "--out", out], "no samples");
+    assert!(!std::path::Path::new(out).exists());
+}

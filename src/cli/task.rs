@@ -69,6 +69,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.trials == 0 {
         anyhow::bail!("--trials must be at least 1");
     }
+    // Checked before the main trials run, not after.
+    for v in &a.noise_curve {
+        let mut p = scene.perception;
+        p.noise_mm = *v;
+        p.validate()
+            .map_err(|e| anyhow::anyhow!("--noise-curve {v}: {e}"))?;
+    }
     let schema = a.schema.as_ref().map(|f| Schema::load(f)).transpose()?;
     if let Some(real) = &a.real {
         return run_real(&a, &scene, real, schema);

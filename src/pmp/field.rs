@@ -23,6 +23,9 @@ impl Stiffness {
     }
 }
 
+/// The farthest a target may lie from the root (mm): 100 m, beyond any robot this serves.
+pub const MAX_TARGET_MM: f64 = 1e5;
+
 /// `F = K (x_T − x)` on one point of the network.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Attractor {
@@ -48,9 +51,13 @@ impl Attractor {
         stiffness: Stiffness,
     ) -> Result<Attractor> {
         let idx = net.point_index(point)?;
-        if let Some(v) = target.iter().find(|v| !v.is_finite()) {
+        if let Some(v) = target
+            .iter()
+            .find(|v| !(v.is_finite() && v.abs() <= MAX_TARGET_MM))
+        {
             return Err(Error::Invalid(format!(
-                "target for point '{point}': coordinate {v} is not a finite number (mm)"
+                "target for point '{point}': coordinate {v:e} mm is not a finite number within \
+                 ±{MAX_TARGET_MM:e} mm"
             )));
         }
         let k = stiffness.matrix();

@@ -106,14 +106,19 @@ impl RelaxParams {
         if self.steps == 0 || self.steps > 1_000_000 {
             return bad("steps", self.steps.to_string(), "must be in 1 ..= 1000000");
         }
-        if !pos(self.tolerance_mm) {
-            return bad("tolerance_mm", self.tolerance_mm.to_string(), "must be > 0");
+        let tolerance = |v: f64| pos(v) && v <= MAX_TOLERANCE_MM;
+        if !tolerance(self.tolerance_mm) {
+            return bad(
+                "tolerance_mm",
+                format!("{:e}", self.tolerance_mm),
+                "must be in (0, 1000] mm",
+            );
         }
-        if !pos(self.reach_tolerance_mm) {
+        if !tolerance(self.reach_tolerance_mm) {
             return bad(
                 "reach_tolerance_mm",
-                self.reach_tolerance_mm.to_string(),
-                "must be > 0",
+                format!("{:e}", self.reach_tolerance_mm),
+                "must be in (0, 1000] mm",
             );
         }
         if !pos(self.max_joint_step) {
@@ -147,6 +152,9 @@ impl RelaxParams {
         Ok(())
     }
 }
+
+/// The widest tolerance a relaxation takes (mm): beyond it any posture "reaches".
+pub const MAX_TOLERANCE_MM: f64 = 1000.0;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Verdict {
@@ -519,6 +527,7 @@ impl<'n> Relaxation<'n> {
         params: &RelaxParams,
         mut record: Option<&mut Trajectory>,
     ) -> Result<Summary> {
+        params.validate()?;
         self.net.check_posture(q0)?;
         if fields.attractors.is_empty() {
             return Err(Error::Invalid(

@@ -8,6 +8,9 @@
 
 use crate::error::{Error, Result};
 
+/// The longest motion a time base takes (s).
+pub const MAX_TAU_S: f64 = 600.0;
+
 /// How the relaxation is timed.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TimeBase {
@@ -156,9 +159,9 @@ impl NeuralTbg {
 
 impl TimeBase {
     pub fn minimum_jerk(tau: f64) -> Result<TimeBase> {
-        if !(tau.is_finite() && tau > 0.0) {
+        if !(tau.is_finite() && tau > 0.0 && tau <= MAX_TAU_S) {
             return Err(Error::Invalid(format!(
-                "time base: tau = {tau} must be a positive duration (s)"
+                "time base: tau = {tau:e} s must be a duration in (0, {MAX_TAU_S}] s"
             )));
         }
         Ok(TimeBase::MinimumJerk { tau })

@@ -35,6 +35,21 @@ impl RigidTool {
         }
     }
 
+    /// The length is a tool's: positive and at most 10 m.
+    pub fn validate(&self) -> Result<()> {
+        let l = match self {
+            RigidTool::Stick { beyond_mm } => *beyond_mm,
+            RigidTool::Rod { length_mm } => *length_mm,
+        };
+        if !(l.is_finite() && l > 0.0 && l <= 10_000.0) {
+            return Err(Error::Invalid(format!(
+                "{} length {l:e} mm: a tool is longer than 0 and at most 10,000 mm",
+                self.name()
+            )));
+        }
+        Ok(())
+    }
+
     /// The tool tip's point name.
     pub fn tip_point(&self) -> String {
         format!("{}_tip", self.name())
@@ -76,6 +91,7 @@ impl RigidTool {
         noise_mm: f64,
         grip_mm: f64,
     ) -> Result<Dataset> {
+        self.validate()?;
         let held: Vec<usize> = self
             .held_at()
             .iter()

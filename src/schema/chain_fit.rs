@@ -205,6 +205,16 @@ pub fn fit_chain(
     if samples == 0 {
         return Err(Error::Invalid("chain fit: no samples".into()));
     }
+    // Fewer coordinates than numbers to learn fit anything exactly and mean nothing.
+    let numbers: usize = shape.kinds.iter().map(|k| k.n_params()).sum::<usize>() + m;
+    if samples * m < numbers {
+        return Err(Error::Invalid(format!(
+            "chain fit: {samples} sample(s) give {} coordinates for {numbers} numbers to learn; \
+             give at least {}",
+            samples * m,
+            numbers.div_ceil(m)
+        )));
+    }
     if let Some(v) = obs.q.iter().chain(obs.x).find(|v| !v.is_finite()) {
         return Err(Error::Invalid(format!(
             "chain fit: the data hold a value that is not finite ({v})"

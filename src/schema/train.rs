@@ -98,9 +98,13 @@ impl Prepared {
             )));
         }
         let need = sizes.train + sizes.val + sizes.test;
-        if sizes.train == 0 || need > n {
+        if n == 0 {
+            return Err(Error::Invalid("the data set has no samples".into()));
+        }
+        if sizes.train == 0 || sizes.val == 0 || sizes.test == 0 || need > n {
             return Err(Error::Invalid(format!(
-                "split {}/{}/{} (train/val/test) needs {need} samples, the data set has {n}",
+                "split {}/{}/{} (train/val/test) needs at least one sample in each part and \
+                 {need} in all; the data set has {n}",
                 sizes.train, sizes.val, sizes.test
             )));
         }

@@ -13,11 +13,8 @@ use serde::{Deserialize, Serialize};
 /// Largest request accepted (bytes): far above any real request, small enough that a hostile
 /// one costs nothing to refuse.
 pub const MAX_REQUEST_BYTES: usize = 64 * 1024;
-/// Largest |coordinate| of a target (mm): 100 m, well beyond any arm, so the relaxation's forces
-/// stay finite.
-pub const MAX_TARGET_MM: f64 = 1e5;
-/// Longest motion (s).
-pub const MAX_TAU_S: f64 = 600.0;
+pub use crate::pmp::field::MAX_TARGET_MM;
+pub use crate::pmp::timebase::MAX_TAU_S;
 /// Most imagined restarts one request may ask for.
 pub const MAX_RESTARTS: usize = 100;
 /// Most trajectory samples one reply may carry.
