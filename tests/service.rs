@@ -406,6 +406,28 @@ fn bad_requests() -> Vec<(&'static str, Vec<u8>, &'static str)> {
             j(json!({ "target_mm": [0, 0, 1e300] })),
             "target_mm[2]",
         ),
+        // One JSON value and nothing after it.
+        (
+            "reach",
+            b"{\"targets\": {\"r_palm\": [1, 2, 3]}}{}".to_vec(),
+            "request",
+        ),
+        (
+            "reach",
+            b"{\"targets\": {\"r_palm\": [1, 2, 3]}}\0".to_vec(),
+            "request",
+        ),
+        // A point named twice would otherwise take the last.
+        (
+            "reach",
+            b"{\"targets\": {\"r_palm\": [1, 2, 3], \"r_palm\": [4, 5, 6]}}".to_vec(),
+            "targets",
+        ),
+        (
+            "reach",
+            j(json!({ "targets": { "r_palm": [1, 2, 3, 4] } })),
+            "targets.r_palm",
+        ),
         ("fk", j(json!({ "q_rad": [0.0] })), "q_rad"),
         ("fk", j(json!({ "q_rad": "zero" })), "q_rad"),
         ("info", j(json!({ "robot": "icub" })), "request"),
@@ -685,4 +707,31 @@ fn observations_follow_a_grasped_tool_and_schema_reports_it() {
     );
     let r = service.shutdown(Duration::from_secs(5));
     assert_eq!(r.stats.panics, 0);
+}
+
+#[test]
+fn messages_say_what_is_wrong_and_a_prefix_names_one_service() {
+    use bodyschema::service::protocol::{ReachRequest, parse};
+    let e = parse::<ReachRequest>(br#"{"targets": {"r_palm": [1, 2, 3, 4]}}"#).unwrap_err();
+    assert!(
+        e.message.contains("expects 3 values [x, y, z], got 4"),
+        "{e}"
+    );
+    let e = parse::<ReachRequest>(br#"{"targets": {"r_palm": [1, 2, 3], "r_palm": [1, 2, 3]}}"#)
+        .unwrap_err();
+    assert!(e.message.contains("'r_palm' is given twice"), "{e}");
+    let e = parse::<ReachRequest>(b"{\"targets\": {}} {}").unwrap_err();
+    assert_eq!(e.field, "request");
+    assert!(e.message.contains("data after the JSON value"), "{e}");
+    let engine = icub_engine();
+    let e = engine
+        .joint_states(br#"{"name": ["r_elbow", "r_elbow"], "position_rad": [0.5, 0.6]}"#)
+        .unwrap_err();
+    assert_eq!(e.field, "name[1]");
+    assert!(e.message.contains("named twice"), "{e}");
+    use bodyschema::service::server::check_prefix;
+    for bad in ["**", "a/*", "robots/$*", "/lab", "lab/", "a//b", ""] {
+        assert!(check_prefix(bad).is_err(), "{bad:?} was accepted");
+    }
+    check_prefix("bodyschema/icub-lab1").unwrap();
 }

@@ -490,6 +490,15 @@ impl Engine {
                 q = js.position_rad;
             }
             Some(names) => {
+                let mut seen = std::collections::HashSet::with_capacity(names.len());
+                for (i, n) in names.iter().enumerate() {
+                    if !seen.insert(n.as_str()) {
+                        return Err(FieldError::new(
+                            format!("name[{i}]"),
+                            format!("joint '{n}' is named twice"),
+                        ));
+                    }
+                }
                 if names.len() != js.position_rad.len() {
                     return Err(FieldError::new(
                         "position_rad",

@@ -27,6 +27,7 @@ pub const MAX_TRAJECTORY_SAMPLES: usize = 10_000;
 pub struct ReachRequest {
     /// A target per effector point (mm, the robot's root frame), e.g. `{"r_palm": [-300, 100,
     /// 50]}`; both palms for a bimanual reach. The points are the ones `info` lists.
+    #[serde(deserialize_with = "unique_points")]
     pub targets: BTreeMap<String, [f64; 3]>,
     /// Recruit the torso (iCub; default true). False freezes it: the arms alone reach.
     #[serde(default)]
@@ -59,10 +60,10 @@ pub struct ReachRequest {
 pub struct ImagineRequest {
     /// One hand target (mm): every chain that could take it is tried, cheapest first (iCub: the
     /// right arm alone, the left arm alone, then each with the torso).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "point_opt")]
     pub target_mm: Option<[f64; 3]>,
     /// Or a goal per point (as in `reach`), tried with the torso frozen, then recruited.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "unique_points_opt")]
     pub targets: Option<BTreeMap<String, [f64; 3]>>,
     #[serde(default)]
     pub start_rad: Option<Vec<f64>>,
@@ -363,7 +364,7 @@ pub fn parse<T: serde::de::DeserializeOwned>(payload: &[u8]) -> Result<T, FieldE
         .map_err(|e| FieldError::new("request", format!("not UTF-8 text: {e}")))?;
     let text = if text.trim().is_empty() { "{}" } else { text };
     let de = &mut serde_json::Deserializer::from_str(text);
-    let value = serde_path_to_error::deserialize(de).map_err(|e| {
+    let value = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
         let path = e.path().to_string();
         // A top-level array's path ("[0]") is not a field: the request itself is wrong.
         let field = if path == "." || path.is_empty() || path.starts_with('[') {
@@ -373,7 +374,92 @@ pub fn parse<T: serde::de::DeserializeOwned>(payload: &[u8]) -> Result<T, FieldE
         };
         FieldError::new(field, e.into_inner().to_string())
     })?;
+    // One JSON value and nothing after it (a second object, a NUL).
+    de.end().map_err(|e| {
+        FieldError::new(
+            "request",
+            format!("data after the JSON value ({e}): send one object"),
+        )
+    })?;
     Ok(value)
+}
+
+/// A point: exactly three numbers (x, y, z).
+struct Point3([f64; 3]);
+
+impl<'de> Deserialize<'de> for Point3 {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Point3, D::Error> {
+        struct Seq;
+        impl<'de> serde::de::Visitor<'de> for Seq {
+            type Value = Point3;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a point: 3 values [x, y, z]")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut s: A) -> Result<Point3, A::Error> {
+                let mut p = [0.0; 3];
+                let mut n = 0;
+                while let Some(v) = s.next_element::<f64>()? {
+                    if n < 3 {
+                        p[n] = v;
+                    }
+                    n += 1;
+                }
+                if n != 3 {
+                    return Err(serde::de::Error::custom(format!(
+                        "a point expects 3 values [x, y, z], got {n}"
+                    )));
+                }
+                Ok(Point3(p))
+            }
+        }
+        d.deserialize_seq(Seq)
+    }
+}
+
+fn point_opt<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 3]>, D::Error> {
+    Ok(Option::<Point3>::deserialize(d)?.map(|p| p.0))
+}
+
+/// Points by name, each named once (a JSON object may repeat a key; the last would win).
+fn unique_points<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<BTreeMap<String, [f64; 3]>, D::Error> {
+    struct Points;
+    impl<'de> serde::de::Visitor<'de> for Points {
+        type Value = BTreeMap<String, [f64; 3]>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("an object of points by name, each [x, y, z] (mm)")
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(
+            self,
+            mut m: A,
+        ) -> Result<Self::Value, A::Error> {
+            let mut out = BTreeMap::new();
+            while let Some(name) = m.next_key::<String>()? {
+                let p: Point3 = m.next_value()?;
+                if out.contains_key(&name) {
+                    return Err(serde::de::Error::custom(format!(
+                        "point '{name}' is given twice"
+                    )));
+                }
+                out.insert(name, p.0);
+            }
+            Ok(out)
+        }
+    }
+    d.deserialize_map(Points)
+}
+
+fn unique_points_opt<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<BTreeMap<String, [f64; 3]>>, D::Error> {
+    struct Wrap(BTreeMap<String, [f64; 3]>);
+    impl<'de> Deserialize<'de> for Wrap {
+        fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Wrap, D::Error> {
+            unique_points(d).map(Wrap)
+        }
+    }
+    Ok(Option::<Wrap>::deserialize(d)?.map(|w| w.0))
 }
 
 /// Checks a target (mm): finite and within [`MAX_TARGET_MM`].

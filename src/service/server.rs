@@ -163,8 +163,7 @@ impl Service {
             .prefix
             .clone()
             .unwrap_or_else(|| format!("bodyschema/{}", engine.robot()));
-        zenoh::key_expr::KeyExpr::try_from(format!("{prefix}/reach"))
-            .map_err(|e| Error::Invalid(format!("key prefix '{prefix}': {e}")))?;
+        check_prefix(&prefix)?;
         let session = zenoh::open(config.zenoh).wait().map_err(zerr("session"))?;
         let publisher = session
             .declare_publisher(format!("{prefix}/trajectory"))
@@ -519,4 +518,24 @@ fn stream_motions(rx: mpsc::Receiver<Motion>, publisher: Publisher<'static>, nam
             next = rx.recv().ok();
         }
     }
+}
+
+/// A prefix names this service's keys alone: plain chunks, no wildcards (`*`, `**`, `$*`) that
+/// would declare queryables on other services' keys too.
+pub fn check_prefix(prefix: &str) -> Result<()> {
+    let bad = |why: &str| Err(Error::Invalid(format!("key prefix '{prefix}': {why}")));
+    if prefix.is_empty() || prefix.starts_with('/') || prefix.ends_with('/') {
+        return bad("give chunks like robot/lab1, without a leading or trailing '/'");
+    }
+    if let Some(c) = prefix.chars().find(|c| "*$?#".contains(*c)) {
+        return bad(&format!(
+            "'{c}' is a wildcard or reserved; a prefix names keys exactly"
+        ));
+    }
+    if prefix.split('/').any(str::is_empty) {
+        return bad("an empty chunk ('//')");
+    }
+    zenoh::key_expr::KeyExpr::try_from(format!("{prefix}/reach"))
+        .map(|_| ())
+        .map_err(|e| Error::Invalid(format!("key prefix '{prefix}': {e}")))
 }
