@@ -274,3 +274,34 @@ fn error_missing_file_names_the_path() {
         .to_string();
     assert!(e.contains("/nonexistent/robot.urdf"), "{e}");
 }
+
+#[test]
+fn a_long_chain_loads_in_time_linear_in_its_joints() {
+    let chain_of = |n: usize| {
+        let mut s = String::from("<robot name=\"r\"><link name=\"l0\"/>");
+        for i in 1..=n {
+            s.push_str(&format!(
+                "<link name=\"l{i}\"/><joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{}\"/>\
+                 <child link=\"l{i}\"/><origin xyz=\"0 0 0.001\" rpy=\"0 0 0\"/><axis xyz=\"0 0 1\"/>\
+                 <limit lower=\"-1\" upper=\"1\" velocity=\"1\" effort=\"1\"/></joint>",
+                i - 1
+            ));
+        }
+        s + "</robot>"
+    };
+    let time = |n: usize| {
+        let text = chain_of(n);
+        let t = std::time::Instant::now();
+        let model = urdf::load_str(&text, "chain.urdf", "l0", &[&format!("l{n}")]).unwrap();
+        let chain = Chain::named(Arc::new(model), urdf::CHAIN).unwrap();
+        assert_eq!(chain.dof(), n);
+        t.elapsed().as_secs_f64()
+    };
+    time(500);
+    // Ten times the joints: about ten times the time (it was over a hundred).
+    let (small, large) = (time(1_000), time(10_000));
+    assert!(
+        large < 30.0 * small,
+        "1,000 joints {small:.3} s, 10,000 {large:.3} s"
+    );
+}

@@ -174,12 +174,14 @@ impl Model {
                 return bad(format!("frame '{}' has a non-finite offset", f.name));
             }
         }
+        let joint_names: std::collections::HashSet<&str> =
+            self.joints.iter().map(|j| j.name.as_str()).collect();
         for c in &self.chains {
             if c.joints.is_empty() || c.points.is_empty() {
                 return bad(format!("chain '{}' needs joints and points", c.name));
             }
-            for j in &c.joints {
-                self.joint_index(j)?;
+            if let Some(j) = c.joints.iter().find(|j| !joint_names.contains(j.as_str())) {
+                return Err(self.no_joint(j));
             }
             for p in &c.points {
                 self.frame_index(p)?;
@@ -196,17 +198,20 @@ impl Model {
         self.joints
             .iter()
             .position(|j| j.name == name)
-            .ok_or_else(|| {
-                Error::Invalid(format!(
-                    "robot '{}' has no joint '{name}'; its joints: {}",
-                    self.name,
-                    self.joints
-                        .iter()
-                        .map(|j| j.name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ))
-            })
+            .ok_or_else(|| self.no_joint(name))
+    }
+
+    /// The error for a joint name the model does not have, listing those it has.
+    pub fn no_joint(&self, name: &str) -> Error {
+        Error::Invalid(format!(
+            "robot '{}' has no joint '{name}'; its joints: {}",
+            self.name,
+            self.joints
+                .iter()
+                .map(|j| j.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
     }
 
     pub fn frame_index(&self, name: &str) -> Result<usize> {

@@ -5,7 +5,7 @@
 //! belong to, so the text is first scanned with quick-xml (urdf-rs's own XML reader) to name the
 //! element at fault.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -57,20 +57,30 @@ pub fn load_str(text: &str, file: &str, base: &str, tips: &[&str]) -> Result<Mod
         }
         parent_joint.insert(j.child.link.as_str(), i);
     }
-    // Walking up from any link must end at a root within as many steps as there are joints.
+    // Walking up from any link must end at a root. Each link is walked once: a walk stops at a
+    // link already known to reach a root, and meeting its own path again is a loop (linear in
+    // the links, so a 100,000-joint chain loads in the time it takes to read).
+    let mut reaches_root: HashSet<&str> = HashSet::with_capacity(link_names.len());
+    let mut path: Vec<&str> = Vec::new();
+    let mut on_path: HashSet<&str> = HashSet::new();
     for start in parent_joint.keys() {
         let mut link = *start;
-        let mut steps = 0;
-        while let Some(&j) = parent_joint.get(link) {
-            steps += 1;
-            if steps > robot.joints.len() {
+        path.clear();
+        on_path.clear();
+        while !reaches_root.contains(link) {
+            let Some(&j) = parent_joint.get(link) else {
+                break;
+            };
+            if !on_path.insert(link) {
                 return Err(err(format!(
                     "joint '{}' closes a kinematic loop through link '{start}' (a URDF must be a tree)",
                     robot.joints[j].name
                 )));
             }
+            path.push(link);
             link = robot.joints[j].parent.link.as_str();
         }
+        reaches_root.extend(path.iter().copied());
     }
     let known_links = || {
         let mut v: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
@@ -88,6 +98,7 @@ pub fn load_str(text: &str, file: &str, base: &str, tips: &[&str]) -> Result<Mod
     }
     // Joints on the paths base -> tip, root side first, without repeats.
     let mut path_joints: Vec<usize> = Vec::new();
+    let mut on_chain: HashSet<usize> = HashSet::new();
     for &tip in tips {
         if !link_names.contains(tip) {
             return Err(err(format!(
@@ -111,7 +122,7 @@ pub fn load_str(text: &str, file: &str, base: &str, tips: &[&str]) -> Result<Mod
             }
         }
         for j in up.into_iter().rev() {
-            if !path_joints.contains(&j) {
+            if on_chain.insert(j) {
                 path_joints.push(j);
             }
         }
