@@ -411,6 +411,10 @@ fn sizes_and_counts_that_cannot_be_are_refused_before_anything_is_allocated_or_w
         "GiB in memory",
     );
     fails_with(
+        &["task", "--trials", "1000000000"],
+        "--trials 1000000000: at most 100000",
+    );
+    fails_with(
         &["reach", "--restarts", "1000000000", "--target=-300,50,20"],
         "--restarts 1000000000: at most 10000",
     );

@@ -305,7 +305,7 @@ fn acting(a: &Args, schema: &bodyschema::schema::Schema) -> anyhow::Result<()> {
     let command = super::command_line();
     let cell = bodyschema::tasks::assembly::Workcell::for_scene(&scene, Some(schema))?;
     let one = ReportDir::create(&a.out.join("assembly"))?;
-    let s1 = act_tables::assembly_report(&scene, &cell, 1, 3, &one, &command)?;
+    let s1 = act_tables::assembly_report(&scene, &cell, 1, 3, &one, &command, &|| {})?;
     println!(
         "\nThe fuse-box assembly (scene icub-fuse-box; seen positions: 15 mm shared bias, 2 mm \
          noise): {}; the fuse is picked, carried over the box on a bump path, aligned by the \
@@ -320,7 +320,7 @@ fn acting(a: &Args, schema: &bodyschema::schema::Schema) -> anyhow::Result<()> {
         one.path("assembly-trial0.svg").display()
     );
     let many = ReportDir::create(&a.out.join("assembly-200"))?;
-    let s = act_tables::assembly_report(&scene, &cell, 200, 1, &many, &command)?;
+    let s = act_tables::assembly_report(&scene, &cell, 200, 1, &many, &command, &|| {})?;
     println!(
         "  200 random layouts: pick {:.1} %, insertion {:.1} %, overall {:.1} % (box pushed in \
          {:.1} %; paper, real iCub: 70 / 70 / 60 %)",

@@ -69,6 +69,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.trials == 0 {
         anyhow::bail!("--trials must be at least 1");
     }
+    // Each trial's record (about 9 KB) is held for the report and its tables.
+    const MAX_TRIALS: usize = 100_000;
+    if a.trials > MAX_TRIALS {
+        anyhow::bail!(
+            "--trials {}: at most {MAX_TRIALS} (each trial's record, about 9 KB, is held for the \
+             report; {} would take about {:.0} GB)",
+            a.trials,
+            a.trials,
+            a.trials as f64 * 9e3 / 1e9
+        );
+    }
     // Checked before the main trials run, not after.
     for v in &a.noise_curve {
         let mut p = scene.perception;
@@ -90,6 +101,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("reports").join(format!("task-{}", scene.name)));
     let dir = ReportDir::create(&out)?;
+    let pb = indicatif::ProgressBar::new(a.trials as u64);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:30} trial {pos}/{len} [{elapsed} elapsed, ~{eta} left]",
+        )
+        .expect("template"),
+    );
+    if a.trials == 1 {
+        pb.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
     let s = act_tables::assembly_report(
         &scene,
         &cell,
@@ -97,7 +118,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.seed,
         &dir,
         &super::command_line(),
+        &|| pb.inc(1),
     )?;
+    pb.finish_and_clear();
     println!(
         "{}: {} trial(s) in {:.1} s: pick {:.1} %, insertion {:.1} %, overall {:.1} % (box pushed in {:.1} %); \
          perception bias {} mm, noise {} mm",

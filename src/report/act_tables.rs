@@ -768,6 +768,7 @@ fn assembly_trials(
     params: &crate::tasks::assembly::AssemblyParams,
     trials: usize,
     seed: u64,
+    done: &(dyn Fn() + Sync),
 ) -> Result<
     Vec<(
         crate::tasks::scene::Scene,
@@ -787,6 +788,7 @@ fn assembly_trials(
             };
             let o = cell.run(&s, seed * 7 + i as u64, params)?;
             let plan = cell.imagine_plan(&s, seed * 7 + i as u64, params)?;
+            done();
             Ok((s, o, plan))
         })
         .collect()
@@ -813,11 +815,12 @@ pub fn assembly_report(
     seed: u64,
     dir: &ReportDir,
     command: &str,
+    done: &(dyn Fn() + Sync),
 ) -> Result<AssemblySummary> {
     use crate::tasks::assembly::{self, Workcell};
     let params = cell.params();
     let random = trials > 1 && scene.layouts.is_some();
-    let outcomes = assembly_trials(scene, cell, &params, trials, seed)?;
+    let outcomes = assembly_trials(scene, cell, &params, trials, seed, done)?;
     let n = trials.max(1) as f64;
     let predicted = outcomes.iter().filter(|(_, _, p)| p.feasible).count();
     let agree = outcomes
@@ -1089,7 +1092,7 @@ pub fn assembly_noise_curve(
         let mut s = scene.clone();
         s.perception.noise_mm = noise;
         s.perception.validate()?;
-        let out = assembly_trials(&s, cell, &params, trials, seed)?;
+        let out = assembly_trials(&s, cell, &params, trials, seed, &|| {})?;
         let n = trials.max(1) as f64;
         let rate = |f: &dyn Fn(&crate::tasks::assembly::AssemblyOutcome) -> bool| {
             out.iter().filter(|(_, o, _)| f(o)).count() as f64 / n
