@@ -670,3 +670,26 @@ fn values_and_data_sets_that_mean_nothing_are_refused() {
     fails_with(&["train", "--data", &header, "--out", out], "no samples");
     assert!(!std::path::Path::new(out).exists());
 }
+
+#[test]
+fn a_task_with_more_goals_than_a_relaxation_holds_is_refused() {
+    let base = std::fs::read_to_string("examples/tasks/icub-reach-from-above.toml").unwrap();
+    let (head, rest) = base.split_once("[[goal]]").unwrap();
+    let tail = &rest[rest.find("[joint_field]").unwrap()..];
+    let goals: String = (0..65)
+        .map(|i| {
+            format!(
+                "[[goal]]\npoint = \"r_palm\"\ntarget_mm = [-300, {}, 20]\n\n",
+                50 + i
+            )
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("many.toml");
+    std::fs::write(&f, format!("{head}{goals}{tail}")).unwrap();
+    // Every step decomposes a matrix of three rows per goal: 1,000 goals took 715 s.
+    fails_with(
+        &["reach", "--task", f.to_str().unwrap()],
+        "65 [[goal]] sections; a task holds at most 64",
+    );
+}

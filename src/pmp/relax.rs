@@ -153,6 +153,9 @@ impl RelaxParams {
     }
 }
 
+/// The most goals one relaxation pulls toward at once.
+pub const MAX_ATTRACTORS: usize = 64;
+
 /// The widest tolerance a relaxation takes (mm): beyond it any posture "reaches".
 pub const MAX_TOLERANCE_MM: f64 = 1000.0;
 
@@ -529,6 +532,13 @@ impl<'n> Relaxation<'n> {
     ) -> Result<Summary> {
         params.validate()?;
         self.net.check_posture(q0)?;
+        if fields.attractors.len() > MAX_ATTRACTORS {
+            return Err(Error::Invalid(format!(
+                "relaxation: {} goals; at most {MAX_ATTRACTORS} (every step decomposes a square \
+                 matrix of three rows per goal, so the cost grows with the cube of their number)",
+                fields.attractors.len()
+            )));
+        }
         if fields.attractors.is_empty() {
             return Err(Error::Invalid(
                 "relaxation: no goal (attractor) is given".into(),

@@ -237,6 +237,17 @@ impl Task {
             b = b.effector(&e.name, map, &segs);
         }
         let network = b.build().map_err(|e| bad(file, e.to_string()))?;
+        if t.goal.len() > crate::pmp::relax::MAX_ATTRACTORS {
+            return Err(bad(
+                file,
+                format!(
+                    "{} [[goal]] sections; a task holds at most {} (each step's cost grows with \
+                     the cube of their number)",
+                    t.goal.len(),
+                    crate::pmp::relax::MAX_ATTRACTORS
+                ),
+            ));
+        }
         let mut attractors = Vec::new();
         for (i, g) in t.goal.iter().enumerate() {
             let k = match &g.stiffness {
