@@ -382,10 +382,10 @@ pub fn parse_ranges_deg(spec: &str, chain: &Chain) -> Result<Vec<Limits>> {
         .collect()
 }
 
-/// Babble `params.samples` configurations of `chain` and record its points.
 /// The largest data set babbling holds in memory (bytes of joint values and positions).
 pub const MAX_DATA_BYTES: u64 = 8 << 30;
 
+/// Babble `params.samples` configurations of `chain` and record its points.
 pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
     if !(params.noise_mm.is_finite() && params.noise_mm >= 0.0) {
         return Err(Error::Invalid(format!(
@@ -436,11 +436,27 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
         }
     };
     let sigma = params.noise_mm * 1e-3;
-    let n_chunks = params.samples.div_ceil(CHUNK);
-    let chunks: Vec<(Vec<f64>, Vec<f64>, u64)> = (0..n_chunks)
-        .into_par_iter()
-        .map(|k| {
-            let want = CHUNK.min(params.samples - k * CHUNK);
+    // The whole data set is taken at once, and a refusal (a memory limit) is an error, not an
+    // abort; each chunk then fills its own part.
+    let mut q: Vec<f64> = Vec::new();
+    let mut x: Vec<f64> = Vec::new();
+    q.try_reserve_exact(params.samples * dof)
+        .and_then(|_| x.try_reserve_exact(params.samples * nout))
+        .map_err(|_| {
+            Error::Invalid(format!(
+                "{} samples need {:.2} GiB of memory, which the system refused",
+                params.samples,
+                bytes as f64 / (1u64 << 30) as f64
+            ))
+        })?;
+    q.resize(params.samples * dof, 0.0);
+    x.resize(params.samples * nout, 0.0);
+    let draws: Vec<u64> = q
+        .par_chunks_mut(CHUNK * dof)
+        .zip(x.par_chunks_mut(CHUNK * nout))
+        .enumerate()
+        .map(|(k, (qs, xs))| {
+            let want = qs.len() / dof;
             // Postures and noise from separate streams: adding noise does not change the postures.
             let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
             rng.set_stream(2 * k as u64);
@@ -449,15 +465,13 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
             let mut ws = chain.workspace();
             let mut q = vec![0.0; dof];
             let mut x = vec![0.0; nout];
-            let mut qs = Vec::with_capacity(want * dof);
-            let mut xs = Vec::with_capacity(want * nout);
             let mut draws = 0u64;
+            let mut kept = 0;
             let max_draws = (params.max_draws_per_sample.max(1) * want) as u64;
-            while xs.len() < want * nout {
+            while kept < want {
                 if draws >= max_draws {
                     return Err(Error::Invalid(format!(
-                        "only {} of {draws} configurations put every point of chain '{}' inside the workspace box {:?} m; is the box reachable?",
-                        xs.len() / nout,
+                        "only {kept} of {draws} configurations put every point of chain '{}' inside the workspace box {:?} m; is the box reachable?",
                         chain.name(),
                         params.workspace.expect("only a box rejects")
                     )));
@@ -472,27 +486,21 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
                 {
                     continue;
                 }
-                qs.extend_from_slice(&q);
-                if sigma > 0.0 {
-                    xs.extend(x.iter().map(|&v| {
+                qs[kept * dof..(kept + 1) * dof].copy_from_slice(&q);
+                for (out, &v) in xs[kept * nout..(kept + 1) * nout].iter_mut().zip(&x) {
+                    *out = if sigma > 0.0 {
                         let n: f64 = noise_rng.sample(StandardNormal);
                         v + sigma * n
-                    }));
-                } else {
-                    xs.extend_from_slice(&x);
+                    } else {
+                        v
+                    };
                 }
+                kept += 1;
             }
-            Ok((qs, xs, draws))
+            Ok(draws)
         })
         .collect::<Result<_>>()?;
-    let mut q = Vec::with_capacity(params.samples * dof);
-    let mut x = Vec::with_capacity(params.samples * nout);
-    let mut draws = 0;
-    for (qs, xs, d) in chunks {
-        q.extend(qs);
-        x.extend(xs);
-        draws += d;
-    }
+    let draws: u64 = draws.iter().sum();
     let model = chain.model();
     let meta = DatasetMeta {
         format: FORMAT.into(),

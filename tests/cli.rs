@@ -693,3 +693,23 @@ fn a_task_with_more_goals_than_a_relaxation_holds_is_refused() {
         "65 [[goal]] sections; a task holds at most 64",
     );
 }
+
+#[test]
+fn under_a_memory_limit_a_large_babble_is_an_error_not_an_abort() {
+    // 50 million samples pass the 8 GiB size check; a 1 GB address-space limit refuses them.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("big.csv");
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -v 1000000 && exec {} babble icub --samples 50000000 --out {}",
+            env!("CARGO_BIN_EXE_bodyschema"),
+            out.display()
+        ))
+        .output()
+        .unwrap();
+    let (stdout, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{stdout}{err}");
+    assert!(err.contains("which the system refused"), "{err}");
+    assert!(!out.exists());
+}
