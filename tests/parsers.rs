@@ -40,8 +40,8 @@ const HOSTILE: [&str; 14] = [
     "[[[[[[[[1]]]]]]]]",
 ];
 
-/// A valid document with one mutation: a number or word replaced by a hostile value, a cut, or
-/// a line repeated.
+/// A valid document with one mutation: a number or word, from a random character of it on,
+/// replaced by a hostile value; a cut; or a line repeated.
 fn mutated(doc: &'static str) -> impl Strategy<Value = String> {
     (0..3usize, any::<prop::sample::Index>(), 0..HOSTILE.len()).prop_map(move |(how, at, h)| {
         let tokens: Vec<(usize, &str)> = doc

@@ -213,16 +213,7 @@ fn run_real(
     }
     let pair = scene.pusher.is_some();
     // The two-arm cell works where the shipped links schema was babbled.
-    let ranges = if pair {
-        let shipped = bodyschema::schema::shipped::load(bodyschema::schema::shipped::TX90L_LINKS)?;
-        Some(
-            bodyschema::schema::eval::training_ranges(&shipped).ok_or_else(|| {
-                anyhow::anyhow!("the shipped TX90L links schema records no ranges")
-            })?,
-        )
-    } else {
-        None
-    };
+    let ranges = pair.then(real::pair_cell_ranges).transpose()?;
     let knower_of = |cam: &Camera, given: Option<Schema>, seed: u64| -> anyhow::Result<Knower> {
         let (learnt, adapter) = match given {
             Some(s) => {

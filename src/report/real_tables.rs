@@ -276,6 +276,27 @@ fn learnt_and_filter(
     crate::tasks::real::learn_seen(body, camera, 2000, 1, ranges)
 }
 
+/// The changes the iCub is followed through: a tool grasped, the forearm bent, an encoder
+/// slipped.
+const CHANGES: [(&str, crate::tasks::real::Change); 3] = [
+    (
+        "a 150 mm tool grasped",
+        crate::tasks::real::Change::Grasp([0.0, 0.0, 150.0]),
+    ),
+    (
+        "the forearm bent 3°",
+        crate::tasks::real::Change::Bend {
+            joint: 7,
+            axis: [0.0, 1.0, 0.0],
+            deg: 3.0,
+        },
+    ),
+    (
+        "the elbow encoder slipped 2°",
+        crate::tasks::real::Change::Slip { joint: 6, deg: 2.0 },
+    ),
+];
+
 /// Changes mid-run on the iCub: a tool grasped, the forearm bent, an encoder slipped.
 fn changes(
     cfg: &RealReportConfig,
@@ -312,17 +333,9 @@ fn changes(
         "accepted",
         "change_detected",
     ]);
-    for (name, k) in [
-        ("a 150 mm tool grasped", 0),
-        ("the forearm bent 3°", 1),
-        ("the elbow encoder slipped 2°", 2),
-    ] {
+    for (k, (name, change)) in CHANGES.iter().enumerate() {
         let mut b = body.clone();
-        match k {
-            0 => b.grasp([0.0, 0.0, 150.0])?,
-            1 => b.bend(7, [0.0, 1.0, 0.0], 3.0)?,
-            _ => b.slip(6, 2.0)?,
-        }
+        change.apply(&mut b)?;
         let mut ad = adapter.clone();
         let t0 = Instant::now();
         let t = track(
@@ -356,7 +369,7 @@ fn changes(
         ));
         for (i, (e, s)) in t.error_mm.iter().zip(&t.steps).enumerate() {
             csv.row(&[
-                name.into(),
+                (*name).into(),
                 i.to_string(),
                 e.to_string(),
                 (s.accepted as u8).to_string(),
@@ -380,20 +393,12 @@ fn changes(
          |---|---|---|---|---|\n",
         cfg.after_change
     ));
-    for (name, k) in [
-        ("a 150 mm tool grasped", 0),
-        ("the forearm bent 3°", 1),
-        ("the elbow encoder slipped 2°", 2),
-    ] {
+    for (name, change) in &CHANGES {
         let mut firsts = Vec::new();
         let (mut under, mut worst_end) = (0, 0.0f64);
         for seed in 0..streams as u64 {
             let mut b = body.clone();
-            match k {
-                0 => b.grasp([0.0, 0.0, 150.0])?,
-                1 => b.bend(7, [0.0, 1.0, 0.0], 3.0)?,
-                _ => b.slip(6, 2.0)?,
-            }
+            change.apply(&mut b)?;
             let mut ad = adapter.clone();
             let t = track(&mut ad, &b, camera, cfg.after_change, 100 + seed, &check.q)?;
             firsts.push(t.error_mm.iter().position(|e| *e < 1.0));
@@ -678,11 +683,7 @@ fn pair_acting(
     let file = cfg.examples.join("staubli-tx90l-real.toml");
     let body = RealBody::load(&file)?;
     let scene = crate::tasks::scene::Scene::builtin("staubli-fuse-box")?;
-    // The cell's joint ranges: those the shipped links schema was babbled in.
-    let shipped = crate::schema::shipped::load(crate::schema::shipped::TX90L_LINKS)?;
-    let ranges = crate::schema::eval::training_ranges(&shipped).ok_or_else(|| {
-        crate::error::Error::Invalid("the shipped TX90L links schema records no ranges".into())
-    })?;
+    let ranges = crate::tasks::real::pair_cell_ranges()?;
     let (schema, adapter) = learnt_and_filter(&body, camera, Some(ranges.clone()))?;
     // The pusher's schema: the camera's view of it, in its own base frame.
     let pusher_camera = crate::tasks::real::camera_of_pusher(camera, &scene)?;

@@ -583,6 +583,14 @@ fn look_at_links<'a>(
     Ok(())
 }
 
+/// The joint ranges the two-arm cell works in on a real body: those the shipped TX90L links
+/// schema was babbled in.
+pub fn pair_cell_ranges() -> Result<Vec<crate::kinematics::Limits>> {
+    let shipped = crate::schema::shipped::load(crate::schema::shipped::TX90L_LINKS)?;
+    crate::schema::eval::training_ranges(&shipped)
+        .ok_or_else(|| Error::Invalid("the shipped TX90L links schema records no ranges".into()))
+}
+
 /// The camera as the pusher of `scene` sees through it in its own base frame B (seen there =
 /// B⁻¹ · C · B · x): what a schema of the pusher is learnt from.
 pub fn camera_of_pusher(camera: &Camera, scene: &Scene) -> Result<Camera> {
