@@ -37,6 +37,10 @@ pub enum Error {
         names: String,
     },
 
+    /// A computation given a deadline ([`crate::pmp::relax::RelaxParams::deadline`]) was cut off.
+    #[error("the deadline passed before the relaxation ended")]
+    DeadlinePassed,
+
     #[error("joint '{joint}' = {value} is not a finite number")]
     NonFinite { joint: String, value: f64 },
 

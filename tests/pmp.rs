@@ -500,3 +500,50 @@ fn imagined_restarts_keep_frozen_joints_where_the_start_holds_them() {
         "{e}"
     );
 }
+
+/// A relaxation given a deadline stops at it with an error, and one with a deadline it does not
+/// reach gives the same result as one without.
+#[test]
+fn a_deadline_stops_a_relaxation_and_otherwise_changes_nothing() {
+    use std::time::{Duration, Instant};
+    let net = right_arm(&Knowledge::Exact, true);
+    let q0 = preset::icub_start(&net);
+    let far = goal(&net, "r_palm", [-3000.0, 200.0, 100.0]);
+    let long = RelaxParams {
+        steps: 1_000_000,
+        deadline: Some(Instant::now() + Duration::from_millis(30)),
+        ..Default::default()
+    };
+    let t = Instant::now();
+    let e = Relaxation::new(&net)
+        .relax(&far, &q0, &long, None)
+        .unwrap_err();
+    assert!(matches!(e, bodyschema::Error::DeadlinePassed), "{e}");
+    assert!(
+        t.elapsed() < Duration::from_millis(500),
+        "{:?}",
+        t.elapsed()
+    );
+    let near = goal(&net, "r_palm", [-300.0, 120.0, 20.0]);
+    let free = RelaxParams::default();
+    let bounded = RelaxParams {
+        deadline: Some(Instant::now() + Duration::from_secs(60)),
+        ..Default::default()
+    };
+    let mut a = Relaxation::new(&net);
+    let mut b = Relaxation::new(&net);
+    let sa = a.relax(&near, &q0, &free, None).unwrap();
+    let sb = b.relax(&near, &q0, &bounded, None).unwrap();
+    assert_eq!(sa, sb);
+    assert_eq!(a.posture(), b.posture());
+    // Restarts stop at the deadline too.
+    let past = RelaxParams {
+        deadline: Some(Instant::now()),
+        ..Default::default()
+    };
+    let restarts = vec![q0.clone(); 50];
+    let e = Relaxation::new(&net)
+        .relax_with_restarts(&far, &q0, &past, &restarts, &mut Vec::new())
+        .unwrap_err();
+    assert!(matches!(e, bodyschema::Error::DeadlinePassed), "{e}");
+}

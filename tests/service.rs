@@ -33,10 +33,19 @@ fn icub_engine() -> Engine {
 
 /// A service and a client session connected to it (the service answering `info`).
 fn start(engine: Engine) -> (Service, zenoh::Session, String) {
+    start_with(engine, |_| {})
+}
+
+/// [`start`] with the service's configuration changed by `tweak`.
+fn start_with(
+    engine: Engine,
+    tweak: impl FnOnce(&mut ServiceConfig),
+) -> (Service, zenoh::Session, String) {
     let ep = free_endpoint();
     let mut cfg =
         ServiceConfig::new(zenoh_config(None, std::slice::from_ref(&ep), &[], false).unwrap());
     cfg.trajectory_rate_hz = 50.0;
+    tweak(&mut cfg);
     let service = Service::start(engine, cfg).unwrap();
     let prefix = service.prefix().to_string();
     let client = open_client(&ep, &prefix);
@@ -734,4 +743,75 @@ fn messages_say_what_is_wrong_and_a_prefix_names_one_service() {
         assert!(check_prefix(bad).is_err(), "{bad:?} was accepted");
     }
     check_prefix("bodyschema/icub-lab1").unwrap();
+}
+
+/// A query's work is cut off at its deadline and named so; a reply larger than the cap and a
+/// motion longer than a reply carries are refused naming their size; info reports the counts.
+#[test]
+fn deadlines_cut_heavy_work_and_replies_are_capped() {
+    let (service, c, p) = start_with(icub_engine(), |cfg| {
+        cfg.deadline = Duration::from_millis(20);
+        cfg.max_reply_bytes = 64 * 1024;
+    });
+    let far = json!({ "r_palm": [-3000.0, 200.0, 100.0] });
+    // About 50 ms of work unhindered (100 restarts from an unreachable goal).
+    let t = Instant::now();
+    let e = ask(
+        &c,
+        &format!("{p}/reach"),
+        &json!({ "targets": far, "restarts": 100 }),
+    )
+    .unwrap_err();
+    let took = t.elapsed();
+    assert_eq!(e["field"], "deadline", "{e}");
+    assert!(e["message"].as_str().unwrap().contains("20 ms"), "{e}");
+    assert!(took < Duration::from_millis(500), "cut off after {took:?}");
+    let e = ask(
+        &c,
+        &format!("{p}/imagine"),
+        &json!({ "target_mm": [-3000.0, 200.0, 100.0], "restarts": 100 }),
+    )
+    .unwrap_err();
+    assert_eq!(e["field"], "deadline", "{e}");
+    // 10 s at 50 Hz: 500 samples of 17 joints, more than 64 KiB of JSON.
+    let e = ask(
+        &c,
+        &format!("{p}/reach"),
+        &json!({ "targets": { "r_palm": [-300.0, 120.0, 20.0] }, "tau_s": 10.0,
+                 "trajectory": true }),
+    )
+    .unwrap_err();
+    if e["field"] != "deadline" {
+        assert_eq!(e["field"], "reply", "{e}");
+        assert!(e["message"].as_str().unwrap().contains("65536"), "{e}");
+    }
+    // 600 s at 50 Hz is 30,000 samples: refused before any work, naming the count.
+    let e = ask(
+        &c,
+        &format!("{p}/reach"),
+        &json!({ "targets": { "r_palm": [-300.0, 120.0, 20.0] }, "tau_s": 600.0,
+                 "trajectory": true }),
+    )
+    .unwrap_err();
+    assert_eq!(e["field"], "tau_s", "{e}");
+    assert!(
+        e["message"].as_str().unwrap().contains("30000 samples"),
+        "{e}"
+    );
+    // A light query still answers well within the deadline.
+    let ok = ask(
+        &c,
+        &format!("{p}/reach"),
+        &json!({ "targets": { "r_palm": [-300.0, 120.0, 20.0] }, "restarts": 0 }),
+    )
+    .unwrap();
+    assert!(ok["residual_mm"].as_f64().unwrap().is_finite());
+    let info = ask(&c, &format!("{p}/info"), &json!({})).unwrap();
+    let q = &info["queries"];
+    assert_eq!(q["deadline_ms"], 20, "{q}");
+    assert!(q["cut"].as_u64().unwrap() >= 2, "{q}");
+    assert!(q["heavy"].as_u64().unwrap() >= 2, "{q}");
+    assert_eq!(q["panics"], 0, "{q}");
+    let r = service.shutdown(Duration::from_secs(2));
+    assert!(r.stats.cut >= 2);
 }

@@ -55,6 +55,12 @@ pub struct Args {
     /// Rate of the trajectory stream (Hz).
     #[arg(long, default_value_t = 100.0)]
     pub rate_hz: f64,
+    /// Each query's deadline (ms) from its arrival: work past it is cut off.
+    #[arg(long, value_name = "MS", default_value_t = 1000)]
+    pub deadline_ms: u64,
+    /// Largest reply (bytes): a larger one (a long trajectory) is refused naming its size.
+    #[arg(long, value_name = "BYTES", default_value_t = 4 << 20)]
+    pub max_reply_bytes: usize,
     /// Write the protocol's JSON Schema to FILE and exit.
     #[arg(long, value_name = "FILE")]
     pub write_schema: Option<PathBuf>,
@@ -82,6 +88,16 @@ pub struct BenchArgs {
     /// and check that every one gets an error reply and the service still answers.
     #[arg(long, default_value_t = 0)]
     pub hostile: usize,
+    /// Also run a mixed load for this many seconds: one client's good reaches while 2 clients
+    /// fire bursts of heavy queries (100 restarts, imaginations, long motions) without waiting.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
+    pub mixed: f64,
+    /// Heavy queries each heavy client fires at once in the mixed load.
+    #[arg(long, value_name = "N", default_value_t = 32, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    pub burst: u64,
+    /// The service's query deadline (ms) in this benchmark.
+    #[arg(long, value_name = "MS", default_value_t = 1000)]
+    pub deadline_ms: u64,
     /// Write the results (Markdown and JSON) into this folder.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -119,6 +135,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut cfg = ServiceConfig::new(zc);
     cfg.prefix = a.prefix.clone();
     cfg.trajectory_rate_hz = a.rate_hz;
+    cfg.deadline = Duration::from_millis(a.deadline_ms);
+    cfg.max_reply_bytes = a.max_reply_bytes;
     let (tx, rx) = mpsc::channel();
     ctrlc::set_handler(move || {
         let _ = tx.send(());
@@ -137,8 +155,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     eprintln!("stopping: finishing the queries in flight");
     let r = service.shutdown(Duration::from_secs(5));
     eprintln!(
-        "stopped: {} answered, {} rejected, {} cancelled, {} busy, {} abandoned",
-        r.stats.answered, r.stats.rejected, r.stats.cancelled, r.stats.busy, r.abandoned
+        "stopped: {} answered, {} rejected, {} cut off by their deadline, {} replies too large, \
+         {} on the heavy lane, {} cancelled, {} busy, {} abandoned",
+        r.stats.answered,
+        r.stats.rejected,
+        r.stats.cut,
+        r.stats.too_large,
+        r.stats.heavy,
+        r.stats.cancelled,
+        r.stats.busy,
+        r.abandoned
     );
     Ok(())
 }
@@ -197,6 +223,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             let zc = zenoh_config(None, std::slice::from_ref(&a.endpoint), &[], false)?;
             let mut cfg = ServiceConfig::new(zc);
             cfg.prefix = a.prefix.clone();
+            cfg.deadline = Duration::from_millis(a.deadline_ms);
             let s = Service::start(engine, cfg)?;
             let p = s.prefix().to_string();
             (Some(s), a.endpoint.clone(), p)
@@ -235,7 +262,51 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let panics = service.map(|s| s.shutdown(Duration::from_secs(2)).stats.panics);
+    let mixed = if a.mixed > 0.0 {
+        if !(a.mixed.is_finite() && a.mixed <= 3600.0) {
+            anyhow::bail!("--mixed {}: give seconds in (0, 3600]", a.mixed);
+        }
+        let point = targets[0]
+            .keys()
+            .next()
+            .context("a target names its point")?;
+        let good: Vec<Vec<u8>> = targets
+            .iter()
+            .map(|t| serde_json::to_vec(&serde_json::json!({ "targets": t })))
+            .collect::<Result<_, _>>()?;
+        let m = bench::run_mixed(
+            &client,
+            &prefix,
+            &good,
+            &bench::heavy_requests(point),
+            2,
+            a.burst as usize,
+            a.mixed,
+        )?;
+        eprintln!(
+            "mixed load, {:.1} s: {} good reaches p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms ({} errors); \
+             {} heavy: {} answered, {} cut off, {} refused, {} unanswered, slowest {:.0} ms; \
+             serving good queries again {:.1} ms after the load",
+            m.seconds,
+            m.good,
+            m.good_p50_ms,
+            m.good_p99_ms,
+            m.good_max_ms,
+            m.good_errors,
+            m.heavy_sent,
+            m.heavy_answered,
+            m.heavy_cut,
+            m.heavy_refused,
+            m.heavy_unanswered,
+            m.heavy_max_ms,
+            m.idle_after_ms
+        );
+        Some(m)
+    } else {
+        None
+    };
+    let report = service.map(|s| s.shutdown(Duration::from_secs(2)).stats);
+    let panics = report.map(|r| r.panics);
     let mut md = String::from("# Service benchmark: reach queries over Zenoh on loopback\n\n");
     md += &format!(
         "Command: `{}`\n\nEach client is its own Zenoh session (TCP loopback, peer mode) sending one \
@@ -278,6 +349,41 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             }
         );
     }
+    if let Some(m) = &mixed {
+        md += &format!(
+            "\nMixed load for {:.1} s: one client sends good reaches one at a time (2 ms apart) \
+             while 2 clients fire bursts of {} heavy queries each without waiting (unreachable \
+             goals with 100 restarts, imaginations with 100 restarts, 90 s motions sampled into \
+             the reply, 60 s executed motions), then collect the replies. The service's deadline \
+             is {} ms.\n\n\
+             | good reaches | errors | p50 (ms) | p99 (ms) | max (ms) | heavy sent | answered | \
+             cut off | refused | unanswered | slowest heavy (ms) | good again after (ms) |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|\n\
+             | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {:.0} | {:.1} |\n",
+            m.seconds,
+            a.burst,
+            a.deadline_ms,
+            m.good,
+            m.good_errors,
+            m.good_p50_ms,
+            m.good_p99_ms,
+            m.good_max_ms,
+            m.heavy_sent,
+            m.heavy_answered,
+            m.heavy_cut,
+            m.heavy_refused,
+            m.heavy_unanswered,
+            m.heavy_max_ms,
+            m.idle_after_ms
+        );
+        if let Some(r) = &report {
+            md += &format!(
+                "\nThe service's own counts: {} answered, {} cut off by the deadline, {} replies \
+                 too large, {} run on the heavy lane, {} busy.\n",
+                r.answered, r.cut, r.too_large, r.heavy, r.busy
+            );
+        }
+    }
     md += "\nGoals (issue 6): p50 ≤ 1 ms; ≥ 5,000 reach queries/s with 16 clients on 2 cores.\n";
     match &a.out {
         Some(dir) => {
@@ -286,7 +392,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             bodyschema::io::write_atomic(
                 &dir.join("bench.json"),
                 serde_json::to_string_pretty(&serde_json::json!({
-                    "levels": rows, "hostile": hostile
+                    "levels": rows, "hostile": hostile, "mixed": mixed
                 }))?
                 .as_bytes(),
             )?;

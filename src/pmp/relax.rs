@@ -76,6 +76,9 @@ pub struct RelaxParams {
     /// Admittance shaping near the limits: width of the band (fraction of each joint's range)
     /// in which a joint moving toward its limit yields; 0 turns it off.
     pub limit_band: f64,
+    /// Stop with [`Error::DeadlinePassed`] once this instant has passed (checked every few
+    /// steps); `None`: no deadline. A service bounds each query's work with it.
+    pub deadline: Option<std::time::Instant>,
 }
 
 impl Default for RelaxParams {
@@ -93,6 +96,7 @@ impl Default for RelaxParams {
             guidance: Guidance::VirtualTarget,
             shaping: true,
             limit_band: 0.1,
+            deadline: None,
         }
     }
 }
@@ -155,6 +159,9 @@ impl RelaxParams {
 
 /// The most goals one relaxation pulls toward at once.
 pub const MAX_ATTRACTORS: usize = 64;
+
+/// Steps between two looks at the clock when a deadline is set.
+const DEADLINE_EVERY: usize = 16;
 
 /// The widest tolerance a relaxation takes (mm): beyond it any posture "reaches".
 pub const MAX_TOLERANCE_MM: f64 = 1000.0;
@@ -611,6 +618,12 @@ impl<'n> Relaxation<'n> {
             }
             steps += 1;
             k += 1;
+            if let Some(d) = params.deadline
+                && steps % DEADLINE_EVERY == 0
+                && std::time::Instant::now() >= d
+            {
+                return Err(Error::DeadlinePassed);
+            }
             if !tb.is_terminal() && k >= params.steps {
                 residual = self.load_goals(fields, None, false)?;
                 if let Some(tr) = record.as_deref_mut() {
@@ -651,12 +664,20 @@ impl Relaxation<'_> {
     ) -> Result<(Summary, usize, Option<usize>)> {
         let mut best = self.relax(fields, q0, params, None)?;
         let mut winner = None;
+        let past_deadline = || {
+            params
+                .deadline
+                .is_some_and(|d| std::time::Instant::now() >= d)
+        };
         best_q.clear();
         best_q.extend_from_slice(&self.q);
         let mut used = 0;
         for (i, r) in restarts.iter().enumerate() {
             if best.verdict == Verdict::Reached {
                 break;
+            }
+            if past_deadline() {
+                return Err(Error::DeadlinePassed);
             }
             used += 1;
             if r.len() != q0.len() {

@@ -98,13 +98,7 @@ pub fn run_level(
     let errors = results.iter().map(|r| r.1).sum();
     let mut lat: Vec<f64> = results.into_iter().flat_map(|r| r.0).collect();
     lat.sort_by(f64::total_cmp);
-    let pct = |p: f64| {
-        if lat.is_empty() {
-            f64::NAN
-        } else {
-            lat[((lat.len() - 1) as f64 * p).round() as usize]
-        }
-    };
+    let pct = |p: f64| percentile(&lat, p);
     Ok(BenchRow {
         clients,
         queries: lat.len(),
@@ -288,4 +282,208 @@ pub fn run_hostile(
         still_serving,
         seconds,
     })
+}
+
+/// Heavy queries of a mixed load: each may run for 50–200 ms (unreachable goals with 100
+/// restarts, an imagination over every chain, a 90 s motion sampled into its reply).
+pub fn heavy_requests(point: &str) -> Vec<(&'static str, Vec<u8>)> {
+    let far = serde_json::json!({ point: [-3000.0, 200.0, 100.0] });
+    [
+        (
+            "reach",
+            serde_json::json!({ "targets": far, "restarts": 100 }),
+        ),
+        (
+            "imagine",
+            serde_json::json!({ "target_mm": [-3000.0, 200.0, 100.0], "restarts": 100 }),
+        ),
+        (
+            "reach",
+            serde_json::json!({ "targets": far, "tau_s": 90.0, "trajectory": true }),
+        ),
+        (
+            "reach",
+            serde_json::json!({ "targets": far, "tau_s": 60.0, "execute": true }),
+        ),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k, serde_json::to_vec(&v).expect("a request serialises")))
+    .collect()
+}
+
+/// What a mixed load got back.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct MixedRow {
+    pub seconds: f64,
+    /// Good reach queries sent one at a time by one client, and their latency.
+    pub good: usize,
+    pub good_errors: usize,
+    pub good_p50_ms: f64,
+    pub good_p99_ms: f64,
+    pub good_max_ms: f64,
+    /// Heavy queries fired in bursts (without waiting for the replies).
+    pub heavy_sent: usize,
+    pub heavy_answered: usize,
+    /// Cut off by the service's deadline (an error reply on the field `deadline`).
+    pub heavy_cut: usize,
+    /// Refused on another field (a reply too large, busy).
+    pub heavy_refused: usize,
+    /// No reply within the client's timeout.
+    pub heavy_unanswered: usize,
+    /// Slowest reply to a heavy query, from its sending (ms).
+    pub heavy_max_ms: f64,
+    /// From the end of the load until a good query was answered again within 5 ms (ms).
+    pub idle_after_ms: f64,
+}
+
+/// For `seconds`, one client sends good `reach` queries (cycling through `good`) one at a time
+/// while `heavy_clients` clients each fire bursts of `burst` heavy queries without waiting and
+/// then collect the replies (with a 10 s timeout, as a client that gives up).
+pub fn run_mixed(
+    config: &zenoh::Config,
+    prefix: &str,
+    good: &[Vec<u8>],
+    heavy: &[(&str, Vec<u8>)],
+    heavy_clients: usize,
+    burst: usize,
+    seconds: f64,
+) -> Result<MixedRow> {
+    if good.is_empty() || heavy.is_empty() {
+        return Err(Error::Invalid(
+            "mixed load: no good or no heavy queries".into(),
+        ));
+    }
+    let sessions = connect_clients(config, prefix, heavy_clients + 1)?;
+    let reach = format!("{prefix}/reach");
+    let t0 = Instant::now();
+    let end = t0 + Duration::from_secs_f64(seconds);
+    let (lat, good_errors, heavy_counts) = std::thread::scope(|sc| {
+        let good_client = {
+            let s = &sessions[0];
+            let reach = &reach;
+            sc.spawn(move || {
+                let mut lat = Vec::new();
+                let mut errors = 0;
+                let mut i = 0;
+                while Instant::now() < end {
+                    let t = Instant::now();
+                    match query(s, reach, &good[i % good.len()]) {
+                        Ok(_) => lat.push(t.elapsed().as_secs_f64() * 1e3),
+                        Err(_) => errors += 1,
+                    }
+                    i += 1;
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+                (lat, errors)
+            })
+        };
+        let heavy_handles: Vec<_> = sessions[1..]
+            .iter()
+            .enumerate()
+            .map(|(c, s)| {
+                sc.spawn(move || {
+                    let mut k = [0usize; 5];
+                    let mut slowest = 0.0f64;
+                    let mut i = c;
+                    while Instant::now() < end {
+                        let sent = Instant::now();
+                        let pending: Vec<_> = (0..burst)
+                            .filter_map(|_| {
+                                let (kind, body) = &heavy[i % heavy.len()];
+                                i += 1;
+                                s.get(format!("{prefix}/{kind}"))
+                                    .payload(body.clone())
+                                    .consolidation(ConsolidationMode::None)
+                                    .timeout(Duration::from_secs(10))
+                                    .wait()
+                                    .ok()
+                            })
+                            .collect();
+                        k[0] += burst;
+                        for p in pending {
+                            match p.recv() {
+                                Ok(reply) => {
+                                    slowest = slowest.max(sent.elapsed().as_secs_f64() * 1e3);
+                                    match reply.result() {
+                                        Ok(_) => k[1] += 1,
+                                        Err(e) => {
+                                            let text = e.payload().try_to_string();
+                                            let field = text
+                                                .ok()
+                                                .and_then(|t| {
+                                                    serde_json::from_str::<
+                                                        super::protocol::ErrorReply,
+                                                    >(
+                                                        &t
+                                                    )
+                                                    .ok()
+                                                })
+                                                .map(|e| e.field);
+                                            match field.as_deref() {
+                                                Some("deadline") => k[2] += 1,
+                                                Some(_) => k[3] += 1,
+                                                None => k[4] += 1,
+                                            }
+                                        }
+                                    }
+                                }
+                                Err(_) => k[4] += 1,
+                            }
+                        }
+                    }
+                    (k, slowest)
+                })
+            })
+            .collect();
+        let (lat, errors) = good_client.join().expect("good client");
+        let heavy: Vec<([usize; 5], f64)> = heavy_handles
+            .into_iter()
+            .map(|h| h.join().expect("heavy client"))
+            .collect();
+        (lat, errors, heavy)
+    });
+    let load_end = Instant::now();
+    let idle_after_ms = loop {
+        let t = Instant::now();
+        let ok = query(&sessions[0], &reach, &good[0]).is_ok();
+        if ok && t.elapsed() < Duration::from_millis(5) {
+            break t.duration_since(load_end).as_secs_f64() * 1e3;
+        }
+        if load_end.elapsed() > Duration::from_secs(60) {
+            break f64::INFINITY;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    let seconds = t0.elapsed().as_secs_f64();
+    for s in sessions {
+        let _ = s.close().wait();
+    }
+    let mut lat = lat;
+    lat.sort_by(f64::total_cmp);
+    let pct = |p: f64| percentile(&lat, p);
+    let sum = |i: usize| heavy_counts.iter().map(|(k, _)| k[i]).sum();
+    Ok(MixedRow {
+        seconds,
+        good: lat.len(),
+        good_errors,
+        good_p50_ms: pct(0.5),
+        good_p99_ms: pct(0.99),
+        good_max_ms: pct(1.0),
+        heavy_sent: sum(0),
+        heavy_answered: sum(1),
+        heavy_cut: sum(2),
+        heavy_refused: sum(3),
+        heavy_unanswered: sum(4),
+        heavy_max_ms: heavy_counts.iter().map(|(_, m)| *m).fold(0.0, f64::max),
+        idle_after_ms,
+    })
+}
+
+/// The `p` quantile (0 … 1) of sorted values, NaN when there are none.
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        f64::NAN
+    } else {
+        sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+    }
 }

@@ -4,6 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex, RwLock};
+use std::time::Instant;
 
 use super::protocol::*;
 use crate::kinematics::{Chain, Model};
@@ -575,13 +576,64 @@ impl Engine {
         })
     }
 
-    fn relax_params(&self, tau: f64, tolerance: f64, steps: usize) -> RelaxParams {
+    fn relax_params(
+        &self,
+        tau: f64,
+        tolerance: f64,
+        steps: usize,
+        deadline: Option<Instant>,
+    ) -> RelaxParams {
         RelaxParams {
             time_base: TimeBase::minimum_jerk(tau).expect("tau checked"),
             steps,
             reach_tolerance_mm: tolerance,
+            deadline,
             ..Default::default()
         }
+    }
+
+    /// Samples of a motion of `tau` s at `rate` Hz, refused beyond what one motion may carry.
+    fn motion_steps(tau: f64, rate: f64) -> std::result::Result<usize, FieldError> {
+        let samples = (tau * rate).ceil();
+        if samples >= MAX_TRAJECTORY_SAMPLES as f64 {
+            return Err(FieldError::new(
+                "tau_s",
+                format!(
+                    "{tau} s at {rate} Hz is {samples} samples; a motion carries fewer than \
+                     {MAX_TRAJECTORY_SAMPLES} (shorten tau_s)"
+                ),
+            ));
+        }
+        Ok((samples as usize).max(4))
+    }
+
+    /// Most relaxation steps a reach may take (its restarts and equilibrium included): the
+    /// service sorts queries into light and heavy work by it before running them.
+    pub fn reach_work(&self, req: &ReachRequest) -> usize {
+        let restarts = req.restarts.unwrap_or(DEFAULT_RESTARTS).min(MAX_RESTARTS);
+        let sampled = req.trajectory == Some(true) || req.execute == Some(true);
+        let steps = if sampled {
+            let tau = req.tau_s.unwrap_or(1.0);
+            (tau * self.trajectory_rate_hz)
+                .ceil()
+                .clamp(4.0, MAX_TRAJECTORY_SAMPLES as f64) as usize
+        } else {
+            4
+        };
+        let per_try = steps + RelaxParams::default().equilibrium_steps;
+        if sampled {
+            per_try
+        } else {
+            per_try * (restarts + 1)
+        }
+    }
+
+    /// Most relaxation steps an imagination may take: each chain set it may try, restarts
+    /// and equilibrium included.
+    pub fn imagine_work(&self, req: &ImagineRequest) -> usize {
+        let restarts = req.restarts.unwrap_or(DEFAULT_RESTARTS).min(MAX_RESTARTS);
+        let tries = 2 * self.configs().len();
+        tries * (restarts + 1) * (4 + RelaxParams::default().equilibrium_steps)
     }
 
     /// Relaxes config `ci` from the full posture `q_full`; the result over the full joints.
@@ -595,6 +647,7 @@ impl Engine {
         tolerance: f64,
         restarts: usize,
         sample_rate: Option<f64>,
+        deadline: Option<Instant>,
     ) -> Result<RunResult> {
         let configs = self.configs();
         let c = &configs[ci];
@@ -608,7 +661,7 @@ impl Engine {
         let (q, reached, residual, verdict, steps, used, traj) = match sample_rate {
             None => {
                 let params = BatchParams {
-                    relax: self.relax_params(tau, tolerance, 4),
+                    relax: self.relax_params(tau, tolerance, 4, deadline),
                     points: points.clone(),
                     stiffness: Stiffness::Isotropic(1.0),
                     joint_field: JointField::default(),
@@ -628,8 +681,8 @@ impl Engine {
                 )
             }
             Some(rate) => {
-                let steps = ((tau * rate).ceil() as usize).clamp(4, MAX_TRAJECTORY_SAMPLES - 1);
-                let params = self.relax_params(tau, tolerance, steps);
+                let steps = Self::motion_steps(tau, rate).map_err(|e| Error::Invalid(e.message))?;
+                let params = self.relax_params(tau, tolerance, steps, deadline);
                 let attractors = points
                     .iter()
                     .zip(&goal.targets)
@@ -710,7 +763,12 @@ impl Engine {
         })
     }
 
-    pub fn reach(&self, req: &ReachRequest) -> std::result::Result<ReachOutcome, FieldError> {
+    /// Answers a reach; work past `deadline` is cut off with an error on the field `deadline`.
+    pub fn reach(
+        &self,
+        req: &ReachRequest,
+        deadline: Option<Instant>,
+    ) -> std::result::Result<ReachOutcome, FieldError> {
         for (p, t) in &req.targets {
             check_target(&format!("targets.{p}"), t)?;
         }
@@ -721,6 +779,9 @@ impl Engine {
         let keys: Vec<&String> = req.targets.keys().collect();
         let ci = self.config_for(&keys, req.torso.unwrap_or(true), "targets")?;
         let sampled = req.trajectory == Some(true) || req.execute == Some(true);
+        if sampled {
+            Self::motion_steps(tau, self.trajectory_rate_hz)?;
+        }
         let r = self
             .run(
                 ci,
@@ -730,8 +791,9 @@ impl Engine {
                 tolerance,
                 restarts,
                 sampled.then_some(self.trajectory_rate_hz),
+                deadline,
             )
-            .map_err(|e| FieldError::new("request", e.to_string()))?;
+            .map_err(run_error)?;
         let reply = ReachReply {
             verdict: verdict_name(r.verdict),
             residual_mm: r.residual,
@@ -756,7 +818,12 @@ impl Engine {
         })
     }
 
-    pub fn imagine(&self, req: &ImagineRequest) -> std::result::Result<ImagineReply, FieldError> {
+    /// Answers an imagination; work past `deadline` is cut off as for [`Engine::reach`].
+    pub fn imagine(
+        &self,
+        req: &ImagineRequest,
+        deadline: Option<Instant>,
+    ) -> std::result::Result<ImagineReply, FieldError> {
         let configs = self.configs();
         let tau = check_tau(req.tau_s)?;
         let tolerance = check_tolerance(req.tolerance_mm)?;
@@ -799,8 +866,8 @@ impl Engine {
         let mut options = Vec::new();
         for (ci, targets) in tries {
             let r = self
-                .run(ci, &targets, &q0, tau, tolerance, restarts, None)
-                .map_err(|e| FieldError::new("request", e.to_string()))?;
+                .run(ci, &targets, &q0, tau, tolerance, restarts, None, deadline)
+                .map_err(run_error)?;
             let within_schema = targets.iter().all(|(p, t)| self.within_schema(p, t));
             options.push(ImaginedOption {
                 chains: configs[ci].chains.clone(),
@@ -894,6 +961,7 @@ impl Engine {
             joint_states_rejected: st.rejected,
             last_joint_states_error: st.last_error.clone(),
             version: env!("CARGO_PKG_VERSION").into(),
+            queries: None,
         }
     }
 }
@@ -908,4 +976,16 @@ struct RunResult {
     restarts: usize,
     time_us: f64,
     motion: Option<TrajectoryReply>,
+}
+
+/// A relaxation's error as a reply's: a deadline names the field `deadline`.
+fn run_error(e: Error) -> FieldError {
+    match e {
+        Error::DeadlinePassed => FieldError::new(
+            "deadline",
+            "cut off: the query's work ran past the service's deadline (fewer restarts or a \
+             shorter tau_s need less)",
+        ),
+        e => FieldError::new("request", e.to_string()),
+    }
 }

@@ -17,6 +17,8 @@ pub use crate::pmp::field::MAX_TARGET_MM;
 pub use crate::pmp::timebase::MAX_TAU_S;
 /// Most imagined restarts one request may ask for.
 pub const MAX_RESTARTS: usize = 100;
+/// Restarts tried while a goal is not reached, when a request does not say.
+pub const DEFAULT_RESTARTS: usize = 10;
 /// Most trajectory samples one reply may carry.
 pub const MAX_TRAJECTORY_SAMPLES: usize = 10_000;
 
@@ -237,6 +239,34 @@ pub struct InfoReply {
     /// Why the last rejected joint state was rejected.
     pub last_joint_states_error: Option<String>,
     pub version: String,
+    /// How the service bounds each query, and what it answered, refused and cut since it
+    /// started (null from an engine that no service runs).
+    pub queries: Option<QueryStats>,
+}
+
+/// The service's bounds on a query and its counts since start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
+pub struct QueryStats {
+    /// Each query's deadline from its arrival (ms): work past it is cut off.
+    pub deadline_ms: u64,
+    /// Largest reply (bytes); a larger one is refused on the field `reply`.
+    pub max_reply_bytes: u64,
+    /// Queries whose work may exceed this many relaxation steps run on the heavy lane.
+    pub heavy_steps: u64,
+    pub answered: u64,
+    /// Refused with an error naming a field (a deadline or a reply cap excluded).
+    pub rejected: u64,
+    /// Cut off by their deadline, while waiting or while running.
+    pub cut: u64,
+    /// Replies refused for their size.
+    pub too_large: u64,
+    /// Queries run on the heavy lane.
+    pub heavy: u64,
+    /// Answered "cancelled" while the service was shutting down.
+    pub cancelled: u64,
+    /// Answered "busy": too many were waiting.
+    pub busy: u64,
+    pub panics: u64,
 }
 
 /// One sample of `.../trajectory`, the command stream of an executed motion.
@@ -488,7 +518,7 @@ pub fn check_tau(tau: Option<f64>) -> Result<f64, FieldError> {
 }
 
 pub fn check_restarts(r: Option<usize>) -> Result<usize, FieldError> {
-    let r = r.unwrap_or(10);
+    let r = r.unwrap_or(DEFAULT_RESTARTS);
     if r > MAX_RESTARTS {
         return Err(FieldError::new(
             "restarts",

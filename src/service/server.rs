@@ -24,8 +24,19 @@ pub struct ServiceConfig {
     pub prefix: Option<String>,
     /// Rate of the trajectory stream and of returned trajectories (Hz).
     pub trajectory_rate_hz: f64,
-    /// Queries waiting or running at once; more get a "busy" error reply.
+    /// Queries waiting or running at once; more get a "busy" error reply. Each holds at most
+    /// [`MAX_REQUEST_BYTES`], so this bounds the memory of a burst.
     pub max_in_flight: usize,
+    /// Each query's deadline from its arrival: one still waiting then is answered "cut off"
+    /// without running, and a running one stops within a few relaxation steps.
+    pub deadline: Duration,
+    /// Largest reply; a larger one (a long trajectory of many joints) is refused on `reply`.
+    pub max_reply_bytes: usize,
+    /// Queries whose work may exceed this many relaxation steps ([`Engine::reach_work`]) run on
+    /// a lane of their own, so that light queries never wait behind them.
+    pub heavy_steps: usize,
+    /// Threads of the heavy lane; the light lane is rayon's global pool.
+    pub heavy_threads: usize,
 }
 
 impl ServiceConfig {
@@ -34,7 +45,11 @@ impl ServiceConfig {
             zenoh,
             prefix: None,
             trajectory_rate_hz: 100.0,
-            max_in_flight: 100_000,
+            max_in_flight: 4096,
+            deadline: Duration::from_secs(1),
+            max_reply_bytes: 4 << 20,
+            heavy_steps: 500,
+            heavy_threads: std::thread::available_parallelism().map_or(1, |n| (n.get() / 2).max(1)),
         }
     }
 }
@@ -103,16 +118,6 @@ struct Motion {
     traj: TrajectoryReply,
 }
 
-/// Counts since start.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct ServiceStats {
-    pub answered: u64,
-    pub rejected: u64,
-    pub cancelled: u64,
-    pub busy: u64,
-    pub panics: u64,
-}
-
 struct Shared {
     engine: Engine,
     prefix: String,
@@ -121,11 +126,37 @@ struct Shared {
     max_in_flight: usize,
     motions: AtomicU64,
     stream: Mutex<mpsc::Sender<Motion>>,
+    deadline: Duration,
+    max_reply_bytes: usize,
+    heavy_steps: usize,
+    heavy_lane: rayon::ThreadPool,
     answered: AtomicU64,
     rejected: AtomicU64,
+    cut: AtomicU64,
+    too_large: AtomicU64,
+    heavy: AtomicU64,
     cancelled: AtomicU64,
     busy: AtomicU64,
     panics: AtomicU64,
+}
+
+impl Shared {
+    fn stats(&self) -> QueryStats {
+        let n = |c: &AtomicU64| c.load(Ordering::Relaxed);
+        QueryStats {
+            deadline_ms: self.deadline.as_millis() as u64,
+            max_reply_bytes: self.max_reply_bytes as u64,
+            heavy_steps: self.heavy_steps as u64,
+            answered: n(&self.answered),
+            rejected: n(&self.rejected),
+            cut: n(&self.cut),
+            too_large: n(&self.too_large),
+            heavy: n(&self.heavy),
+            cancelled: n(&self.cancelled),
+            busy: n(&self.busy),
+            panics: n(&self.panics),
+        }
+    }
 }
 
 /// A running service. [`Service::shutdown`] stops it cleanly; dropping it does too.
@@ -141,7 +172,7 @@ pub struct Service {
 /// What a shutdown did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ShutdownReport {
-    pub stats: ServiceStats,
+    pub stats: QueryStats,
     /// Queries still running when the grace period ended (their replies may be lost).
     pub abandoned: usize,
 }
@@ -159,6 +190,24 @@ impl Service {
             )));
         }
         engine.trajectory_rate_hz = config.trajectory_rate_hz;
+        if config.deadline.is_zero() || config.deadline > Duration::from_secs(3600) {
+            return Err(Error::Invalid(format!(
+                "query deadline {:?} is not in (0, 3600] s",
+                config.deadline
+            )));
+        }
+        if config.max_reply_bytes < 4096 {
+            return Err(Error::Invalid(format!(
+                "largest reply {} bytes: give at least 4096",
+                config.max_reply_bytes
+            )));
+        }
+        let heavy_lane = rayon::ThreadPoolBuilder::new()
+            .num_threads(config.heavy_threads.max(1))
+            .thread_name(|i| format!("bodyschema-heavy-{i}"))
+            .start_handler(|_| lower_priority())
+            .build()
+            .map_err(|e| Error::Invalid(format!("heavy lane: {e}")))?;
         let prefix = config
             .prefix
             .clone()
@@ -179,8 +228,15 @@ impl Service {
             max_in_flight: config.max_in_flight.max(1),
             motions: AtomicU64::new(0),
             stream: Mutex::new(tx),
+            deadline: config.deadline,
+            max_reply_bytes: config.max_reply_bytes,
+            heavy_steps: config.heavy_steps,
+            heavy_lane,
             answered: AtomicU64::new(0),
             rejected: AtomicU64::new(0),
+            cut: AtomicU64::new(0),
+            too_large: AtomicU64::new(0),
+            heavy: AtomicU64::new(0),
             cancelled: AtomicU64::new(0),
             busy: AtomicU64::new(0),
             panics: AtomicU64::new(0),
@@ -242,15 +298,8 @@ impl Service {
         &self.shared.engine
     }
 
-    pub fn stats(&self) -> ServiceStats {
-        let s = &self.shared;
-        ServiceStats {
-            answered: s.answered.load(Ordering::Relaxed),
-            rejected: s.rejected.load(Ordering::Relaxed),
-            cancelled: s.cancelled.load(Ordering::Relaxed),
-            busy: s.busy.load(Ordering::Relaxed),
-            panics: s.panics.load(Ordering::Relaxed),
-        }
+    pub fn stats(&self) -> QueryStats {
+        self.shared.stats()
     }
 
     /// Stops taking queries (new ones get a "cancelled" error reply), lets the running ones
@@ -299,10 +348,31 @@ impl Drop for Service {
     }
 }
 
+/// Lowers the calling thread's scheduling priority (Linux: a nice value of 10 for this thread
+/// alone), so that light queries take the cores first when both lanes have work.
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: gettid and setpriority take no pointers; a failure leaves the priority as it was.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
+}
+
+/// Holds one query's place in `in_flight` until dropped, on whichever lane it ends.
+struct InFlight(Arc<Shared>);
+
+impl Drop for InFlight {
+    fn drop(&mut self) {
+        self.0.in_flight.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
 fn dispatch(sh: &Arc<Shared>, kind: Kind, query: Query) {
     if sh.stopping.load(Ordering::SeqCst) {
         return cancel(sh, kind, &query);
     }
+    let deadline = Instant::now() + sh.deadline;
     if sh.in_flight.fetch_add(1, Ordering::SeqCst) >= sh.max_in_flight {
         sh.in_flight.fetch_sub(1, Ordering::SeqCst);
         sh.busy.fetch_add(1, Ordering::Relaxed);
@@ -319,29 +389,72 @@ fn dispatch(sh: &Arc<Shared>, kind: Kind, query: Query) {
             },
         );
     }
-    let sh = sh.clone();
-    rayon::spawn(move || {
+    let slot = InFlight(sh.clone());
+    rayon::spawn(move || light_lane(slot, kind, query, deadline));
+}
+
+/// Parses a query and answers it here, or hands it to the heavy lane when its work may be long.
+fn light_lane(slot: InFlight, kind: Kind, query: Query, deadline: Instant) {
+    let sh = slot.0.clone();
+    let request = guarded(&sh, kind, &query, || {
         if sh.stopping.load(Ordering::SeqCst) {
             cancel(&sh, kind, &query);
-        } else {
-            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                answer(&sh, kind, &query)
-            }));
-            if r.is_err() {
-                sh.panics.fetch_add(1, Ordering::Relaxed);
-                reply_error(
-                    &query,
-                    ErrorReply {
-                        request: kind.name().into(),
-                        field: "request".into(),
-                        message: "internal error while answering (reported as a bug)".into(),
-                        cancelled: false,
-                    },
-                );
+            return None;
+        }
+        if Instant::now() >= deadline {
+            cut_off(
+                &sh,
+                kind,
+                &query,
+                "it waited past its deadline before it could run",
+            );
+            return None;
+        }
+        match parse_request(kind, &query) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                refuse(&sh, kind, &query, e);
+                None
             }
         }
-        sh.in_flight.fetch_sub(1, Ordering::SeqCst);
     });
+    let Some(request) = request.flatten() else {
+        return;
+    };
+    if request.work(&sh.engine) > sh.heavy_steps {
+        sh.heavy.fetch_add(1, Ordering::Relaxed);
+        let heavy = sh.clone();
+        heavy.heavy_lane.spawn(move || {
+            let sh = slot.0.clone();
+            guarded(&sh, kind, &query, || {
+                answer(&sh, kind, &query, request, deadline)
+            });
+        });
+    } else {
+        guarded(&sh, kind, &query, || {
+            answer(&sh, kind, &query, request, deadline)
+        });
+    }
+}
+
+/// Runs `f`; a panic becomes an "internal error" reply and is counted.
+fn guarded<T>(sh: &Shared, kind: Kind, query: &Query, f: impl FnOnce() -> T) -> Option<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(v) => Some(v),
+        Err(_) => {
+            sh.panics.fetch_add(1, Ordering::Relaxed);
+            reply_error(
+                query,
+                ErrorReply {
+                    request: kind.name().into(),
+                    field: "request".into(),
+                    message: "internal error while answering (reported as a bug)".into(),
+                    cancelled: false,
+                },
+            );
+            None
+        }
+    }
 }
 
 fn cancel(sh: &Shared, kind: Kind, query: &Query) {
@@ -357,6 +470,32 @@ fn cancel(sh: &Shared, kind: Kind, query: &Query) {
     );
 }
 
+fn cut_off(sh: &Shared, kind: Kind, query: &Query, why: &str) {
+    sh.cut.fetch_add(1, Ordering::Relaxed);
+    reply_error(
+        query,
+        ErrorReply {
+            request: kind.name().into(),
+            field: "deadline".into(),
+            message: format!("cut off after {} ms: {why}", sh.deadline.as_millis()),
+            cancelled: false,
+        },
+    );
+}
+
+fn refuse(sh: &Shared, kind: Kind, query: &Query, e: FieldError) {
+    sh.rejected.fetch_add(1, Ordering::Relaxed);
+    reply_error(
+        query,
+        ErrorReply {
+            request: kind.name().into(),
+            field: e.field,
+            message: e.message,
+            cancelled: false,
+        },
+    );
+}
+
 fn reply_error(query: &Query, e: ErrorReply) {
     let json = serde_json::to_vec(&e).expect("an error reply serialises");
     let _ = query
@@ -365,22 +504,95 @@ fn reply_error(query: &Query, e: ErrorReply) {
         .wait();
 }
 
-fn answer(sh: &Shared, kind: Kind, query: &Query) {
+/// A parsed query.
+enum Request {
+    Reach(ReachRequest),
+    Imagine(ImagineRequest),
+    Fk(FkRequest),
+    Info,
+    Schema,
+}
+
+impl Request {
+    /// Most relaxation steps answering it may take.
+    fn work(&self, engine: &Engine) -> usize {
+        match self {
+            Request::Reach(r) => engine.reach_work(r),
+            Request::Imagine(r) => engine.imagine_work(r),
+            Request::Fk(_) | Request::Info | Request::Schema => 0,
+        }
+    }
+}
+
+fn parse_request(kind: Kind, query: &Query) -> std::result::Result<Request, FieldError> {
     let empty = zenoh::bytes::ZBytes::default();
     let payload = query.payload().unwrap_or(&empty);
-    let result = if payload.len() > MAX_REQUEST_BYTES {
-        Err(FieldError::new(
+    if payload.len() > MAX_REQUEST_BYTES {
+        return Err(FieldError::new(
             "request",
             format!(
                 "{} bytes is more than the {MAX_REQUEST_BYTES} accepted",
                 payload.len()
             ),
-        ))
-    } else {
-        let bytes = payload.to_bytes();
-        run_request(sh, kind, &bytes)
+        ));
+    }
+    let bytes = payload.to_bytes();
+    let no_body = |what: &str| {
+        let text = std::str::from_utf8(&bytes).unwrap_or("?").trim();
+        if text.is_empty() || text == "{}" {
+            Ok(())
+        } else {
+            Err(FieldError::new(
+                "request",
+                format!("{what} takes no request body"),
+            ))
+        }
     };
-    match result {
+    Ok(match kind {
+        Kind::Reach => Request::Reach(parse(&bytes)?),
+        Kind::Imagine => Request::Imagine(parse(&bytes)?),
+        Kind::Fk => Request::Fk(parse(&bytes)?),
+        Kind::Info => {
+            no_body("info")?;
+            Request::Info
+        }
+        Kind::Schema => {
+            no_body("schema")?;
+            Request::Schema
+        }
+    })
+}
+
+fn answer(sh: &Shared, kind: Kind, query: &Query, request: Request, deadline: Instant) {
+    if sh.stopping.load(Ordering::SeqCst) {
+        return cancel(sh, kind, query);
+    }
+    if Instant::now() >= deadline {
+        return cut_off(
+            sh,
+            kind,
+            query,
+            "it waited past its deadline before it could run",
+        );
+    }
+    match run_request(sh, request, deadline) {
+        Ok(json) if json.len() > sh.max_reply_bytes => {
+            sh.too_large.fetch_add(1, Ordering::Relaxed);
+            reply_error(
+                query,
+                ErrorReply {
+                    request: kind.name().into(),
+                    field: "reply".into(),
+                    message: format!(
+                        "the reply would be {} bytes, more than the {} this service sends \
+                         (ask for a shorter tau_s, or execute without trajectory: true)",
+                        json.len(),
+                        sh.max_reply_bytes
+                    ),
+                    cancelled: false,
+                },
+            );
+        }
         Ok(json) => {
             sh.answered.fetch_add(1, Ordering::Relaxed);
             let key = format!("{}/{}", sh.prefix, kind.name());
@@ -389,26 +601,24 @@ fn answer(sh: &Shared, kind: Kind, query: &Query) {
                 .encoding(Encoding::APPLICATION_JSON)
                 .wait();
         }
-        Err(e) => {
-            sh.rejected.fetch_add(1, Ordering::Relaxed);
-            reply_error(
-                query,
-                ErrorReply {
-                    request: kind.name().into(),
-                    field: e.field,
-                    message: e.message,
-                    cancelled: false,
-                },
-            );
-        }
+        Err(e) if e.field == "deadline" => cut_off(
+            sh,
+            kind,
+            query,
+            "its work ran past the deadline and was stopped",
+        ),
+        Err(e) => refuse(sh, kind, query, e),
     }
 }
 
-fn run_request(sh: &Shared, kind: Kind, bytes: &[u8]) -> std::result::Result<Vec<u8>, FieldError> {
-    match kind {
-        Kind::Reach => {
-            let req: ReachRequest = parse(bytes)?;
-            let out = sh.engine.reach(&req)?;
+fn run_request(
+    sh: &Shared,
+    request: Request,
+    deadline: Instant,
+) -> std::result::Result<Vec<u8>, FieldError> {
+    match request {
+        Request::Reach(req) => {
+            let out = sh.engine.reach(&req, Some(deadline))?;
             let mut reply = out.reply;
             if req.execute == Some(true)
                 && let Some(traj) = out.motion
@@ -423,28 +633,14 @@ fn run_request(sh: &Shared, kind: Kind, bytes: &[u8]) -> std::result::Result<Vec
             }
             Ok(json(&reply))
         }
-        Kind::Imagine => {
-            let req: ImagineRequest = parse(bytes)?;
-            Ok(json(&sh.engine.imagine(&req)?))
+        Request::Imagine(req) => Ok(json(&sh.engine.imagine(&req, Some(deadline))?)),
+        Request::Fk(req) => Ok(json(&sh.engine.fk(&req)?)),
+        Request::Info => {
+            let mut info = sh.engine.info(&sh.prefix);
+            info.queries = Some(sh.stats());
+            Ok(json(&info))
         }
-        Kind::Fk => {
-            let req: FkRequest = parse(bytes)?;
-            Ok(json(&sh.engine.fk(&req)?))
-        }
-        Kind::Info => {
-            let text = std::str::from_utf8(bytes).unwrap_or("?").trim();
-            if !(text.is_empty() || text == "{}") {
-                return Err(FieldError::new("request", "info takes no request body"));
-            }
-            Ok(json(&sh.engine.info(&sh.prefix)))
-        }
-        Kind::Schema => {
-            let text = std::str::from_utf8(bytes).unwrap_or("?").trim();
-            if !(text.is_empty() || text == "{}") {
-                return Err(FieldError::new("request", "schema takes no request body"));
-            }
-            Ok(json(&sh.engine.schema_reply()))
-        }
+        Request::Schema => Ok(json(&sh.engine.schema_reply())),
     }
 }
 
