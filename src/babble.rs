@@ -195,6 +195,18 @@ impl Dataset {
             .split(',')
             .map(str::trim)
             .collect();
+        let mut seen = std::collections::HashSet::with_capacity(header.len());
+        for (i, name) in header.iter().enumerate() {
+            if name.is_empty() {
+                return Err(bad(1, format!("column {} has no name", i + 1)));
+            }
+            if !seen.insert(*name) {
+                return Err(bad(
+                    1,
+                    format!("column '{name}' appears twice in the header"),
+                ));
+            }
+        }
         let side = sidecar(path);
         let mut meta = if side.exists() {
             let t = crate::io::read_text(&side, crate::io::SETTINGS_LIMIT, "data set sidecar")?;

@@ -106,18 +106,47 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 pub const SETTINGS_LIMIT: u64 = 16 << 20;
 /// The most a URDF file may hold.
 pub const URDF_LIMIT: u64 = 256 << 20;
-/// The most a data set or schema file may hold.
+/// The most a data set may hold.
 pub const DATA_LIMIT: u64 = 8 << 30;
+/// The most a schema file may hold: a network's most parameters as f64, and its metadata.
+pub const SCHEMA_LIMIT: u64 = 1 << 30;
 
 /// The whole of `path`, refused when it holds more than `limit` bytes (or never ends, as
 /// `/dev/zero` does) with the file's name, what it was read as and the limit.
 pub fn read_limited(path: &Path, limit: u64, what: &str) -> Result<Vec<u8>> {
     use std::io::Read;
     let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut f = f.take(limit + 1);
     let mut bytes = Vec::new();
-    f.take(limit + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| Error::io(path, e))?;
+    // In chunks whose memory is reserved first, so that a memory limit gives an error.
+    const CHUNK: usize = 1 << 20;
+    loop {
+        if bytes.capacity() == bytes.len() {
+            // Doubling, but never past the limit's one byte more.
+            let room = (limit + 1).saturating_sub(bytes.len() as u64).max(1);
+            let more = (bytes.capacity().max(CHUNK) as u64).min(room) as usize;
+            bytes.try_reserve_exact(more).map_err(|_| {
+                Error::Invalid(format!(
+                    "{}: cannot hold {} MiB of it in memory (a {what})",
+                    path.display(),
+                    (bytes.len() + more) >> 20
+                ))
+            })?;
+        }
+        let start = bytes.len();
+        bytes.resize(start + CHUNK.min(bytes.capacity() - start), 0);
+        let n = loop {
+            match f.read(&mut bytes[start..]) {
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                r => break r,
+            }
+        };
+        let n = n.map_err(|e| Error::io(path, e))?;
+        bytes.truncate(start + n);
+        if n == 0 {
+            break;
+        }
+    }
     if bytes.len() as u64 > limit {
         return Err(Error::Invalid(format!(
             "{}: larger than {} MiB, the most a {what} may hold",
@@ -137,4 +166,14 @@ pub fn read_text(path: &Path, limit: u64, what: &str) -> Result<String> {
             e.utf8_error().valid_up_to()
         ))
     })
+}
+
+/// A number as a message shows it: plainly, or in exponent form when it is huge or tiny
+/// (so that 1e308 is not printed as 309 digits).
+pub fn shown(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e6).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
 }

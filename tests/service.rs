@@ -575,7 +575,8 @@ fn a_thousand_concurrent_reach_queries_are_all_answered() {
 
 #[test]
 fn shutdown_answers_or_cancels_every_query_in_flight() {
-    let (service, c, p) = start(icub_engine());
+    // A deadline long enough that every query ends answered or cancelled by the shutdown.
+    let (service, c, p) = start_with(icub_engine(), |cfg| cfg.deadline = Duration::from_secs(120));
     let replies: Arc<Mutex<BTreeMap<&'static str, usize>>> = Arc::default();
     let body = serde_json::to_vec(&json!({
         "targets": { "r_palm": [-2000.0, 0.0, 0.0] }, "restarts": 100

@@ -76,7 +76,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let chain = super::train::chain_of(&schema, &a.robot)?;
+    let chain = super::train::chain_of(&schema, &a.schema, &a.robot)?;
     let trained_in: Option<Aabb> =
         serde_json::from_value(schema.meta.training["data_meta"]["workspace_box_m"].clone())
             .ok()

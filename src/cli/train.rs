@@ -737,12 +737,27 @@ fn run_mlp(a: Args) -> anyhow::Result<()> {
 }
 
 /// Chain a schema drives: the built-in robot and chain its metadata names, with its points.
-pub fn chain_of(schema: &Schema, robot: &RobotArgs) -> anyhow::Result<Chain> {
+pub fn chain_of(
+    schema: &Schema,
+    file: &std::path::Path,
+    robot: &RobotArgs,
+) -> anyhow::Result<Chain> {
     let chain = if robot.robot.is_some() || robot.urdf.is_some() {
         robot.chain()?
     } else {
-        let model = bodyschema::kinematics::builtin::load(&schema.meta.robot)?;
-        Chain::named(model, &schema.meta.chain)?
+        let named = || -> bodyschema::Result<Chain> {
+            let model = bodyschema::kinematics::builtin::load(&schema.meta.robot)?;
+            Chain::named(model, &schema.meta.chain)
+        };
+        named().with_context(|| {
+            format!(
+                "schema {}: its metadata names robot '{}', chain '{}'; give the robot on the \
+                 command line (a built-in name, or --urdf with --base and --tip) to use it",
+                file.display(),
+                schema.meta.robot,
+                schema.meta.chain
+            )
+        })?
     };
     let pts = schema.points();
     let pts: Vec<&str> = pts.iter().map(String::as_str).collect();

@@ -105,7 +105,10 @@ impl Camera {
             if v.is_finite() && v >= lo && v <= hi {
                 Ok(v)
             } else {
-                Err(bad(field, format!("= {v} is not in [{lo}, {hi}]")))
+                Err(bad(
+                    field,
+                    format!("= {} is not in [{lo}, {hi}]", crate::io::shown(v)),
+                ))
             }
         };
         let mut rng = ChaCha8Rng::seed_from_u64(f.seed ^ 0xca11_b8a7e);

@@ -114,7 +114,8 @@ fn finite(file: &str, field: &str, v: f64) -> Result<f64> {
         Ok(v)
     } else {
         Err(Error::Invalid(format!(
-            "{file}: {field} = {v} is not a finite number"
+            "{file}: {field} = {} is not a finite number",
+            crate::io::shown(v)
         )))
     }
 }
@@ -185,7 +186,8 @@ impl RealBody {
         ] {
             if finite(&file, field, v)? < 0.0 || v > 1e4 {
                 return Err(Error::Invalid(format!(
-                    "{file}: {field} = {v} is not in [0, 10000]"
+                    "{file}: {field} = {} is not in [0, 10000]",
+                    crate::io::shown(v)
                 )));
             }
         }
@@ -194,7 +196,8 @@ impl RealBody {
                 for x in row {
                     if finite(&file, field, *x)?.abs() > limit {
                         return Err(Error::Invalid(format!(
-                            "{file}: {field}[{i}] = {x} is beyond ±{limit}"
+                            "{file}: {field}[{i}] = {} is beyond ±{limit}",
+                            crate::io::shown(*x)
                         )));
                     }
                 }

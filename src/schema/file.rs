@@ -299,7 +299,7 @@ impl Schema {
     }
 
     pub fn load(path: &Path) -> Result<Schema> {
-        let bytes = crate::io::read_limited(path, crate::io::DATA_LIMIT, "schema file")?;
+        let bytes = crate::io::read_limited(path, crate::io::SCHEMA_LIMIT, "schema file")?;
         Ok(SchemaFile::parse(&bytes, &path.display().to_string())?.schema)
     }
 
@@ -342,7 +342,7 @@ pub struct SchemaFile {
 
 impl SchemaFile {
     pub fn read(path: &Path) -> Result<SchemaFile> {
-        let bytes = crate::io::read_limited(path, crate::io::DATA_LIMIT, "schema file")?;
+        let bytes = crate::io::read_limited(path, crate::io::SCHEMA_LIMIT, "schema file")?;
         SchemaFile::parse(&bytes, &path.display().to_string())
     }
 
