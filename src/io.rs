@@ -67,39 +67,84 @@ pub fn is_stream(path: &Path) -> bool {
 
 /// Write `bytes` to `path` atomically (readers see the old file or the new one, never a part).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let file = match target(path)? {
-        Target::Stream => {
-            let mut f = std::fs::OpenOptions::new()
-                .write(true)
-                .open(path)
-                .map_err(|e| Error::io(path, e))?;
-            return f.write_all(bytes).map_err(|e| Error::io(path, e));
-        }
-        Target::File(f) => f,
-    };
-    let dir = file
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = file
-        .file_name()
-        .ok_or_else(|| Error::Invalid(format!("{} is not a file path", path.display())))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, &file)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(path, e));
+    let mut w = AtomicWriter::create(path)?;
+    w.write(bytes)?;
+    w.commit()
+}
+
+/// A file written piece by piece and replaced atomically when committed: long runs stream their
+/// results to it rather than holding them. Dropped uncommitted, it leaves the target as it was.
+/// A stream target (a device, a FIFO) is written in place as the pieces come.
+pub struct AtomicWriter {
+    path: PathBuf,
+    /// The temporary file and the file it replaces; `None` for a stream.
+    tmp: Option<(PathBuf, PathBuf)>,
+    out: std::io::BufWriter<std::fs::File>,
+    committed: bool,
+}
+
+impl AtomicWriter {
+    pub fn create(path: &Path) -> Result<AtomicWriter> {
+        let (file, tmp) = match target(path)? {
+            Target::Stream => {
+                let f = std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(path)
+                    .map_err(|e| Error::io(path, e))?;
+                (f, None)
+            }
+            Target::File(file) => {
+                let dir = file
+                    .parent()
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .unwrap_or(Path::new("."));
+                let name = file.file_name().ok_or_else(|| {
+                    Error::Invalid(format!("{} is not a file path", path.display()))
+                })?;
+                let tmp = dir.join(format!(
+                    ".{}.tmp-{}",
+                    name.to_string_lossy(),
+                    std::process::id()
+                ));
+                let f = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
+                (f, Some((tmp, file)))
+            }
+        };
+        Ok(AtomicWriter {
+            path: path.to_path_buf(),
+            tmp,
+            out: std::io::BufWriter::new(file),
+            committed: false,
+        })
     }
-    Ok(())
+
+    pub fn write(&mut self, bytes: &[u8]) -> Result<()> {
+        self.out
+            .write_all(bytes)
+            .map_err(|e| Error::io(&self.path, e))
+    }
+
+    /// Flushes, syncs and renames the temporary file over the target.
+    pub fn commit(mut self) -> Result<()> {
+        let r = (|| {
+            self.out.flush()?;
+            if let Some((tmp, file)) = &self.tmp {
+                self.out.get_ref().sync_all()?;
+                std::fs::rename(tmp, file)?;
+            }
+            Ok(())
+        })();
+        self.committed = r.is_ok();
+        r.map_err(|e| Error::io(&self.path, e))
+    }
+}
+
+impl Drop for AtomicWriter {
+    fn drop(&mut self) {
+        if let (false, Some((tmp, _))) = (self.committed, &self.tmp) {
+            let _ = std::fs::remove_file(tmp);
+        }
+    }
 }
 
 /// The most a settings file (a scene, a real body, a camera, a task) may hold.

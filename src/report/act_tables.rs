@@ -760,38 +760,131 @@ pub struct ArmsSummary {
     pub missed: usize,
 }
 
-/// Runs `trials` assemblies of `scene` (random layouts when it has layout ranges and `trials`
-/// > 1), each with its imagined plan.
-fn assembly_trials(
-    scene: &crate::tasks::scene::Scene,
-    cell: &crate::tasks::assembly::Workcell,
-    params: &crate::tasks::assembly::AssemblyParams,
-    trials: usize,
-    seed: u64,
-    done: &(dyn Fn() + Sync),
-) -> Result<
-    Vec<(
-        crate::tasks::scene::Scene,
-        crate::tasks::assembly::AssemblyOutcome,
-        crate::tasks::assembly::ImaginedPlan,
-    )>,
-> {
-    use crate::tasks::assembly;
-    let random = trials > 1 && scene.layouts.is_some();
-    (0..trials)
-        .into_par_iter()
-        .map(|i| {
-            let s = if random {
-                assembly::random_layout(scene, seed * 10_007 + i as u64)?
-            } else {
-                scene.clone()
-            };
-            let o = cell.run(&s, seed * 7 + i as u64, params)?;
-            let plan = cell.imagine_plan(&s, seed * 7 + i as u64, params)?;
-            done();
-            Ok((s, o, plan))
-        })
-        .collect()
+const ASSEMBLY_CSV_HEADER: &str = "trial,fuse_x_mm,fuse_y_mm,box_x_mm,box_y_mm,pick,pushed,push_mm,\
+insertion,grasp_error_mm,insertion_error_mm,align_loops,schedule,arms_predicted_mm,\
+arms_executed_mm,failure\n";
+
+fn assembly_csv_row(t: &crate::tasks::assembly::Trial) -> String {
+    let (sc, o) = (&t.scene, &t.outcome);
+    let a = o.arms.as_ref();
+    let opt =
+        |f: &dyn Fn(&crate::tasks::arm_pair::ArmsOutcome) -> String| a.map(f).unwrap_or_default();
+    [
+        t.index.to_string(),
+        format!("{:.1}", sc.fuse.position_mm[0]),
+        format!("{:.1}", sc.fuse.position_mm[1]),
+        format!("{:.1}", sc.fuse_box.position_mm[0]),
+        format!("{:.1}", sc.fuse_box.position_mm[1]),
+        o.pick.to_string(),
+        o.pushed.to_string(),
+        format!("{:.1}", o.push_mm),
+        o.insertion.to_string(),
+        format!("{:.2}", o.grasp_error_mm),
+        format!("{:.2}", o.insertion_error_mm),
+        o.align_loops.to_string(),
+        opt(&|a| a.schedule.clone()),
+        opt(&|a| format!("{:.1}", a.predicted_mm)),
+        opt(&|a| format!("{:.1}", a.executed_mm)),
+        o.failure.clone().unwrap_or_default().replace(',', ";"),
+    ]
+    .join(",")
+        + "\n"
+}
+
+/// Counts and sums over the trials as they stream past, for [`AssemblySummary`].
+#[derive(Default)]
+struct AssemblyTally {
+    n: usize,
+    pick: usize,
+    insertion: usize,
+    overall: usize,
+    pushed: usize,
+    torso: usize,
+    predicted: usize,
+    agree: usize,
+    /// (sum, count) over finite values.
+    align_loops: (f64, usize),
+    grasp_mm: (f64, usize),
+    insertion_mm: (f64, usize),
+    failures: std::collections::BTreeMap<String, usize>,
+    arms: Option<ArmsSummary>,
+    schedules: std::collections::BTreeMap<String, usize>,
+}
+
+impl AssemblyTally {
+    fn add(&mut self, t: &crate::tasks::assembly::Trial) {
+        let (o, p) = (&t.outcome, &t.plan);
+        let count = |c: &mut usize, yes: bool| *c += yes as usize;
+        let mean = |m: &mut (f64, usize), v: f64| {
+            if v.is_finite() {
+                m.0 += v;
+                m.1 += 1;
+            }
+        };
+        self.n += 1;
+        count(&mut self.pick, o.pick);
+        count(&mut self.insertion, o.insertion);
+        count(&mut self.overall, o.pick && o.insertion);
+        count(&mut self.pushed, o.pushed);
+        count(
+            &mut self.torso,
+            o.steps
+                .iter()
+                .any(|s| s.name.ends_with("(torso recruited)")),
+        );
+        count(&mut self.predicted, p.feasible);
+        count(&mut self.agree, p.feasible == (o.pick && o.insertion));
+        mean(&mut self.align_loops, o.align_loops as f64);
+        mean(&mut self.grasp_mm, o.grasp_error_mm);
+        mean(&mut self.insertion_mm, o.insertion_error_mm);
+        if let Some(f) = &o.failure {
+            let key = f.split(':').next().unwrap_or(f).to_string();
+            *self.failures.entry(key).or_default() += 1;
+        }
+        if let Some(a) = &o.arms {
+            let together = a.schedule != "inserter alone" && a.executed_together_mm < 0.0;
+            *self.schedules.entry(a.schedule.clone()).or_default() += 1;
+            let s = self.arms.get_or_insert(ArmsSummary {
+                safety_mm: a.safety_mm,
+                schedules: Vec::new(),
+                collisions: 0,
+                min_executed_mm: f64::INFINITY,
+                min_predicted_mm: f64::INFINITY,
+                together_collisions: 0,
+                missed: 0,
+            });
+            count(&mut s.collisions, a.collided());
+            s.min_executed_mm = s.min_executed_mm.min(a.executed_mm);
+            s.min_predicted_mm = s.min_predicted_mm.min(a.predicted_mm);
+            count(&mut s.together_collisions, together);
+            count(&mut s.missed, together && a.schedule == "together");
+        }
+    }
+
+    fn summary(self, scene: &str, trials: usize) -> AssemblySummary {
+        let n = trials.max(1) as f64;
+        let rate = |c: usize| c as f64 / n;
+        let mean = |m: (f64, usize)| m.0 / m.1.max(1) as f64;
+        AssemblySummary {
+            scene: scene.to_string(),
+            trials,
+            pick: rate(self.pick),
+            insertion: rate(self.insertion),
+            overall: rate(self.overall),
+            pushed: rate(self.pushed),
+            mean_align_loops: mean(self.align_loops),
+            mean_grasp_error_mm: mean(self.grasp_mm),
+            mean_insertion_error_mm: mean(self.insertion_mm),
+            predicted: rate(self.predicted),
+            agreement: rate(self.agree),
+            failures: self.failures.into_iter().collect(),
+            arms: self.arms.map(|mut a| {
+                a.schedules = self.schedules.into_iter().collect();
+                a
+            }),
+            torso_recruited: rate(self.torso),
+        }
+    }
 }
 
 /// The paper's success rates for a cell (pick, insertion, overall, %) and what they were
@@ -820,127 +913,36 @@ pub fn assembly_report(
     use crate::tasks::assembly::{self, Workcell};
     let params = cell.params();
     let random = trials > 1 && scene.layouts.is_some();
-    let outcomes = assembly_trials(scene, cell, &params, trials, seed, done)?;
-    let n = trials.max(1) as f64;
-    let predicted = outcomes.iter().filter(|(_, _, p)| p.feasible).count();
-    let agree = outcomes
-        .iter()
-        .filter(|(_, o, p)| p.feasible == (o.pick && o.insertion))
-        .count();
-    let outcomes: Vec<_> = outcomes.into_iter().map(|(s, o, _)| (s, o)).collect();
-    let rate = |f: &dyn Fn(&assembly::AssemblyOutcome) -> bool| {
-        outcomes.iter().filter(|(_, o)| f(o)).count() as f64 / n
-    };
-    let mean = |f: &dyn Fn(&assembly::AssemblyOutcome) -> f64| {
-        let v: Vec<f64> = outcomes
-            .iter()
-            .map(|(_, o)| f(o))
-            .filter(|v| v.is_finite())
-            .collect();
-        v.iter().sum::<f64>() / v.len().max(1) as f64
-    };
-    let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
-    for (_, o) in &outcomes {
-        if let Some(f) = &o.failure {
-            let key = f.split(':').next().unwrap_or(f).to_string();
-            *failures.entry(key).or_default() += 1;
-        }
-    }
-    let arms_of: Vec<_> = outcomes
-        .iter()
-        .filter_map(|(_, o)| o.arms.as_ref())
-        .collect();
-    let arms = (!arms_of.is_empty()).then(|| {
-        let mut schedules: std::collections::BTreeMap<String, usize> = Default::default();
-        for a in &arms_of {
-            *schedules.entry(a.schedule.clone()).or_default() += 1;
-        }
-        let together = |a: &crate::tasks::arm_pair::ArmsOutcome| {
-            a.schedule != "inserter alone" && a.executed_together_mm < 0.0
-        };
-        ArmsSummary {
-            safety_mm: arms_of[0].safety_mm,
-            schedules: schedules.into_iter().collect(),
-            collisions: arms_of.iter().filter(|a| a.collided()).count(),
-            min_executed_mm: arms_of
-                .iter()
-                .map(|a| a.executed_mm)
-                .fold(f64::INFINITY, f64::min),
-            min_predicted_mm: arms_of
-                .iter()
-                .map(|a| a.predicted_mm)
-                .fold(f64::INFINITY, f64::min),
-            together_collisions: arms_of.iter().filter(|a| together(a)).count(),
-            missed: arms_of
-                .iter()
-                .filter(|a| together(a) && a.schedule == "together")
-                .count(),
-        }
-    });
-    let s = AssemblySummary {
-        scene: scene.name.clone(),
+    // Each trial's row goes to disk as its batch ends; only the first trial is kept whole.
+    let mut csv = crate::io::AtomicWriter::create(&dir.path("assembly.csv"))?;
+    csv.write(ASSEMBLY_CSV_HEADER.as_bytes())?;
+    let mut tally = AssemblyTally::default();
+    let mut first: Option<assembly::Trial> = None;
+    assembly::run_trials(
+        scene,
+        cell,
+        &params,
         trials,
-        pick: rate(&|o| o.pick),
-        insertion: rate(&|o| o.insertion),
-        overall: rate(&|o| o.pick && o.insertion),
-        pushed: rate(&|o| o.pushed),
-        mean_align_loops: mean(&|o| o.align_loops as f64),
-        mean_grasp_error_mm: mean(&|o| o.grasp_error_mm),
-        mean_insertion_error_mm: mean(&|o| o.insertion_error_mm),
-        predicted: predicted as f64 / n,
-        agreement: agree as f64 / n,
-        failures: failures.into_iter().collect(),
-        arms,
-        torso_recruited: rate(&|o| {
-            o.steps
-                .iter()
-                .any(|s| s.name.ends_with("(torso recruited)"))
-        }),
-    };
-    let mut csv = Csv::new(&[
-        "trial",
-        "fuse_x_mm",
-        "fuse_y_mm",
-        "box_x_mm",
-        "box_y_mm",
-        "pick",
-        "pushed",
-        "push_mm",
-        "insertion",
-        "grasp_error_mm",
-        "insertion_error_mm",
-        "align_loops",
-        "schedule",
-        "arms_predicted_mm",
-        "arms_executed_mm",
-        "failure",
-    ]);
-    for (i, (sc, o)) in outcomes.iter().enumerate() {
-        let a = o.arms.as_ref();
-        csv.row(&[
-            i.to_string(),
-            format!("{:.1}", sc.fuse.position_mm[0]),
-            format!("{:.1}", sc.fuse.position_mm[1]),
-            format!("{:.1}", sc.fuse_box.position_mm[0]),
-            format!("{:.1}", sc.fuse_box.position_mm[1]),
-            o.pick.to_string(),
-            o.pushed.to_string(),
-            format!("{:.1}", o.push_mm),
-            o.insertion.to_string(),
-            format!("{:.2}", o.grasp_error_mm),
-            format!("{:.2}", o.insertion_error_mm),
-            o.align_loops.to_string(),
-            a.map(|a| a.schedule.clone()).unwrap_or_default(),
-            a.map(|a| format!("{:.1}", a.predicted_mm))
-                .unwrap_or_default(),
-            a.map(|a| format!("{:.1}", a.executed_mm))
-                .unwrap_or_default(),
-            o.failure.clone().unwrap_or_default().replace(',', ";"),
-        ]);
-    }
-    dir.write("assembly.csv", &csv.finish())?;
+        seed,
+        &mut |t| {
+            tally.add(&t);
+            csv.write(assembly_csv_row(&t).as_bytes())?;
+            if first.is_none() {
+                first = Some(t);
+            }
+            Ok(())
+        },
+        done,
+    )?;
+    csv.commit()?;
+    let s = tally.summary(&scene.name, trials);
     // The first trial's hand paths, top view.
-    if let Some((sc, o)) = outcomes.first() {
+    if let Some(assembly::Trial {
+        scene: sc,
+        outcome: o,
+        ..
+    }) = &first
+    {
         let sets: Vec<(&str, Vec<(f64, f64)>)> = o
             .steps
             .iter()
@@ -1092,16 +1094,25 @@ pub fn assembly_noise_curve(
         let mut s = scene.clone();
         s.perception.noise_mm = noise;
         s.perception.validate()?;
-        let out = assembly_trials(&s, cell, &params, trials, seed, &|| {})?;
-        let n = trials.max(1) as f64;
-        let rate = |f: &dyn Fn(&crate::tasks::assembly::AssemblyOutcome) -> bool| {
-            out.iter().filter(|(_, o, _)| f(o)).count() as f64 / n
-        };
+        let mut tally = AssemblyTally::default();
+        crate::tasks::assembly::run_trials(
+            &s,
+            cell,
+            &params,
+            trials,
+            seed,
+            &mut |t| {
+                tally.add(&t);
+                Ok(())
+            },
+            &|| {},
+        )?;
+        let t = tally.summary(&s.name, trials);
         rows.push(NoiseRow {
             noise_mm: noise,
-            pick: rate(&|o| o.pick),
-            insertion: rate(&|o| o.insertion),
-            overall: rate(&|o| o.pick && o.insertion),
+            pick: t.pick,
+            insertion: t.insertion,
+            overall: t.overall,
         });
     }
     let mut csv = Csv::new(&["noise_mm", "pick", "insertion", "overall"]);

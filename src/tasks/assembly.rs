@@ -939,3 +939,57 @@ impl Workcell {
         }
     }
 }
+
+/// One trial of [`run_trials`]: its scene (a random layout of the scene's ranges, or the scene
+/// as written), what happened, and what imagination predicted beforehand.
+pub struct Trial {
+    pub index: usize,
+    pub scene: Scene,
+    pub outcome: AssemblyOutcome,
+    pub plan: ImaginedPlan,
+}
+
+/// Runs `trials` trials on all cores, in batches, and hands each to `each` in trial order as
+/// its batch ends: the results stream out, and memory holds one batch whatever the count.
+/// With more than one trial and layout ranges in the scene, trial `i` has its own random
+/// layout (seeded from `seed` and `i`, so a run is the same however it is batched). `done` is
+/// called as each trial ends (a progress bar).
+pub fn run_trials(
+    scene: &Scene,
+    cell: &Workcell,
+    params: &AssemblyParams,
+    trials: usize,
+    seed: u64,
+    each: &mut dyn FnMut(Trial) -> Result<()>,
+    done: &(dyn Fn() + Sync),
+) -> Result<()> {
+    use rayon::prelude::*;
+    let random = trials > 1 && scene.layouts.is_some();
+    let batch = 8 * rayon::current_num_threads();
+    for start in (0..trials).step_by(batch) {
+        let end = (start + batch).min(trials);
+        let results: Vec<Result<Trial>> = (start..end)
+            .into_par_iter()
+            .map(|i| {
+                let s = if random {
+                    random_layout(scene, seed * 10_007 + i as u64)?
+                } else {
+                    scene.clone()
+                };
+                let outcome = cell.run(&s, seed * 7 + i as u64, params)?;
+                let plan = cell.imagine_plan(&s, seed * 7 + i as u64, params)?;
+                done();
+                Ok(Trial {
+                    index: i,
+                    scene: s,
+                    outcome,
+                    plan,
+                })
+            })
+            .collect();
+        for t in results {
+            each(t?)?;
+        }
+    }
+    Ok(())
+}
