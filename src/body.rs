@@ -25,6 +25,7 @@ use nalgebra::DMatrix;
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model, builtin, urdf};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
+use crate::pmp::pose::{self, Orientation};
 use crate::pmp::preset::{self, Knowledge, Twin};
 use crate::pmp::{JointField, RelaxParams, Stiffness, Verdict};
 use crate::schema::{Schema, shipped};
@@ -58,6 +59,8 @@ pub struct BodyBuilder {
     knows: Knows,
     restarts: usize,
     seed: u64,
+    /// Markers for pose goals on the first point, this far along its axes (m).
+    markers: Option<f64>,
 }
 
 impl BodyBuilder {
@@ -102,6 +105,16 @@ impl BodyBuilder {
         self
     }
 
+    /// Pose goals ([`Body::reach_pose`]) on the first point: markers `lever_m` along its frame's
+    /// axes become points of the body (`<point>+x`, `+y`, `+z`). The description gets them; a
+    /// schema must have learnt them among its points. 0.1 m weighs 1 mm of position like 0.57°.
+    /// Such a body relaxes with 100 equilibrium substeps and reaches when every pulled point is
+    /// within 0.5 mm ([`Body::set_relax_params`] changes both).
+    pub fn pose_goals(mut self, lever_m: f64) -> Self {
+        self.markers = Some(lever_m);
+        self
+    }
+
     pub fn build(self) -> Result<Body> {
         const MAX_RESTARTS: usize = 10_000;
         if self.restarts > MAX_RESTARTS {
@@ -110,7 +123,7 @@ impl BodyBuilder {
                 self.restarts
             )));
         }
-        let model: Arc<Model> = match &self.source {
+        let mut model: Arc<Model> = match &self.source {
             Source::Builtin(name) => builtin::load(name)?,
             Source::Urdf { path, base, tip } => Arc::new(urdf::load_file(path, base, &[tip])?),
         };
@@ -122,6 +135,20 @@ impl BodyBuilder {
                 .map(|c| c.name.clone())
                 .ok_or_else(|| Error::Invalid(format!("robot '{}' has no chain", model.name)))?,
         };
+        let mut points_wanted = self.points.clone();
+        if let Some(lever) = self.markers {
+            let hand = match points_wanted.first() {
+                Some(p) => p.clone(),
+                None => match &self.knows {
+                    Knows::Schema(s) => s.points()[0].clone(),
+                    _ => model.chain_spec(&chain_name)?.points[0].clone(),
+                },
+            };
+            model = Arc::new(model.with_markers(&hand, lever)?);
+            points_wanted = std::iter::once(hand.clone())
+                .chain(pose::marker_names(&hand))
+                .collect();
+        }
         let chain = Chain::named(model.clone(), &chain_name)?;
         let knowledge = match self.knows {
             Knows::Exact => Knowledge::Exact,
@@ -138,8 +165,18 @@ impl BodyBuilder {
             Knows::File(p) => Knowledge::Schema(Box::new(Schema::load(&p)?)),
             Knows::Schema(s) => Knowledge::Schema(s),
         };
-        let points: Vec<String> = match (&knowledge, self.points.is_empty()) {
-            (_, false) => self.points.clone(),
+        if let (Some(_), Knowledge::Schema(s)) = (self.markers, &knowledge) {
+            let have = s.points();
+            if let Some(m) = points_wanted.iter().find(|p| !have.contains(p)) {
+                return Err(Error::Invalid(format!(
+                    "pose goals: the schema has no point '{m}' (its points: {}); learn it with \
+                     the hand's markers among its points, or use the exact body",
+                    have.join(", ")
+                )));
+            }
+        }
+        let points: Vec<String> = match (&knowledge, points_wanted.is_empty()) {
+            (_, false) => points_wanted,
             (Knowledge::Schema(s), true) => s.points(),
             (Knowledge::Exact, true) => chain.point_names().take(1).map(String::from).collect(),
         };
@@ -152,13 +189,24 @@ impl BodyBuilder {
             twin.body.limits.iter().map(|l| l.mid()).collect()
         };
         let restarts = twin.body.random_postures(self.restarts, self.seed);
+        let relax = if self.markers.is_some() {
+            // Every pulled point within 0.5 mm puts the hand within about 0.6° over a 0.1 m
+            // lever; turning the hand far takes more equilibrium substeps than moving it.
+            RelaxParams {
+                equilibrium_steps: 100,
+                reach_tolerance_mm: 0.5,
+                ..RelaxParams::default()
+            }
+        } else {
+            RelaxParams::default()
+        };
         Ok(Body {
             chain,
             knowledge,
             twin,
             start,
             restarts,
-            relax: RelaxParams::default(),
+            relax,
         })
     }
 }
@@ -325,6 +373,132 @@ impl Body {
     }
 }
 
+/// A pose goal: where the hand point goes (m, the root frame) and which way the hand faces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseGoal {
+    pub position_m: [f64; 3],
+    pub orientation: Orientation,
+}
+
+/// One pose reach's outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseReach {
+    /// The posture, and the hand point's position by the body model and by the description.
+    pub reach: Reach,
+    /// The orientation's error by the body model, and by the description (rad).
+    pub orientation_error_rad: f64,
+    pub true_orientation_error_rad: f64,
+}
+
+impl PoseReach {
+    /// The description's hand within `mm` of the goal's position and `deg` of its orientation.
+    pub fn within(&self, goal: &PoseGoal, mm: f64, deg: f64) -> bool {
+        self.reach.true_miss_m(goal.position_m) * 1e3 <= mm
+            && self.true_orientation_error_rad.to_degrees() <= deg
+    }
+}
+
+impl Body {
+    /// Reaches every pose goal, each from the start posture, in parallel on all cores. Needs a
+    /// body built with [`BodyBuilder::pose_goals`]. A goal is reached when the hand point and
+    /// every marker it pulls are within the reach tolerance.
+    pub fn reach_pose(&self, goals: &[PoseGoal]) -> Result<Vec<PoseReach>> {
+        let Some(lever_mm) = self.marker_lever_mm() else {
+            return Err(Error::Invalid(
+                "pose goals: build the body with .pose_goals(lever_m) (markers on its hand)".into(),
+            ));
+        };
+        let net = &self.twin.body;
+        let hand = net.points[0].clone();
+        let markers = pose::marker_names(&hand);
+        // Goals pulling the same markers share one batch.
+        let mut batches: std::collections::BTreeMap<Vec<usize>, Vec<usize>> = Default::default();
+        let mut targets = Vec::with_capacity(goals.len());
+        for (i, g) in goals.iter().enumerate() {
+            if !g.position_m.iter().all(|v| v.is_finite() && v.abs() <= 1e3) {
+                return Err(Error::Invalid(format!(
+                    "pose goal {i}: position {:?} m must be finite and within ±1000 m",
+                    g.position_m
+                )));
+            }
+            let p = nalgebra::Vector3::from(g.position_m) * 1e3;
+            let offsets = g.orientation.marker_offsets(lever_mm);
+            let mut t = vec![[p.x, p.y, p.z]];
+            t.extend(
+                offsets
+                    .iter()
+                    .map(|(_, d)| [p.x + d.x, p.y + d.y, p.z + d.z]),
+            );
+            batches
+                .entry(offsets.iter().map(|(a, _)| *a).collect())
+                .or_default()
+                .push(i);
+            targets.push(t);
+        }
+        let mut out: Vec<Option<PoseReach>> = vec![None; goals.len()];
+        for (axes, members) in batches {
+            let points: Vec<String> = std::iter::once(hand.clone())
+                .chain(axes.iter().map(|&a| markers[a].clone()))
+                .collect();
+            let params = BatchParams {
+                relax: self.relax.clone(),
+                points,
+                stiffness: Stiffness::Isotropic(1.0),
+                joint_field: JointField::default(),
+                restarts: self.restarts.clone(),
+            };
+            let batch: Vec<Goal> = members
+                .iter()
+                .map(|&i| Goal {
+                    targets: targets[i].clone(),
+                })
+                .collect();
+            let results = reach_all(net, &batch, &self.start, &params)?;
+            let mut bws = net.workspace();
+            let mut tws = self.twin.truth.workspace();
+            for (&i, r) in members.iter().zip(results) {
+                net.positions(&mut bws, &r.q)?;
+                self.twin.truth.positions(&mut tws, &r.q)?;
+                let frame = |x: &[f64]| {
+                    let pt = |k: usize| [x[3 * k], x[3 * k + 1], x[3 * k + 2]];
+                    (pt(0), [pt(1), pt(2), pt(3)])
+                };
+                let (bp, bm) = frame(&bws.x);
+                let (tp, tm) = frame(&tws.x);
+                let o = &goals[i].orientation;
+                out[i] = Some(PoseReach {
+                    orientation_error_rad: o.error(bp, bm),
+                    true_orientation_error_rad: o.error(tp, tm),
+                    reach: Reach {
+                        point: bp.map(|v| v * 1e-3),
+                        true_point: tp.map(|v| v * 1e-3),
+                        residual_m: r.residual_mm * 1e-3,
+                        verdict: r.verdict,
+                        restarts: r.restarts,
+                        q: r.q,
+                    },
+                });
+            }
+        }
+        Ok(out
+            .into_iter()
+            .map(|r| r.expect("every goal in a batch"))
+            .collect())
+    }
+
+    /// The markers' lever (mm) when the body's points are a hand and its three markers.
+    fn marker_lever_mm(&self) -> Option<f64> {
+        let pts = &self.twin.truth.points;
+        if pts.len() != 4 || pts[1..] != pose::marker_names(&pts[0]) {
+            return None;
+        }
+        let mut ws = self.twin.truth.workspace();
+        self.twin.truth.positions(&mut ws, &self.start).ok()?;
+        let x = &ws.x;
+        Some(((x[3] - x[0]).powi(2) + (x[4] - x[1]).powi(2) + (x[5] - x[2]).powi(2)).sqrt())
+    }
+}
+
 impl BodyBuilder {
     fn new(source: Source) -> BodyBuilder {
         BodyBuilder {
@@ -334,6 +508,7 @@ impl BodyBuilder {
             knows: Knows::Exact,
             restarts: 10,
             seed: 1,
+            markers: None,
         }
     }
 }

@@ -14,7 +14,8 @@ pub struct Args {
     /// Table 3, the whole joint range, timing; for the iCub also Figs. 5 and 7), align (the
     /// alignment loop, Fig. 8), obstacles (bump paths, Fig. 10), two-robots (Fig. 11; --schema:
     /// a TX90L schema of the points elbow, wrist, tcp, default the shipped one) or planner (the
-    /// means of a reach chosen by imagination: arm, other arm, torso, stick).
+    /// means of a reach chosen by imagination: arm, other arm, torso, stick), pose (pose goals:
+    /// full pose and one axis, success and µs; --targets goals per row, default 1,000).
     pub which: String,
     /// icub (the paper's 10-DoF arm + torso) or staubli-tx90l.
     #[arg(long, default_value = "icub")]
@@ -54,7 +55,7 @@ pub struct Args {
     /// table3: a second schema (iCub) reached with in the same run, in rows of its own.
     #[arg(long, value_name = "FILE")]
     pub compare: Option<PathBuf>,
-    /// table3: targets per set (default 24,000); two-robots: pairs; planner: goals.
+    /// table3: targets per set (default 24,000); two-robots: pairs; planner, pose: goals.
     #[arg(long)]
     pub targets: Option<usize>,
 }
@@ -72,6 +73,25 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let dir = ReportDir::create(&a.out.join("real-body"))?;
         let mut log = |s: &str| eprintln!("{s}");
         real_report(&cfg, &dir, &super::command_line(), &mut log)?;
+        println!("wrote {}", dir.dir.display());
+        return Ok(());
+    }
+    if a.which == "pose" {
+        let n = a.targets.unwrap_or(if a.quick { 50 } else { 1000 });
+        if n == 0 || n > 1_000_000 {
+            bail!("--targets {n}: give 1 to 1000000 pose goals per row");
+        }
+        let dir = ReportDir::create(&a.out.join("pose"))?;
+        let rows = bodyschema::report::pose_tables::pose_report(n, &dir, &super::command_line())?;
+        for r in &rows {
+            eprintln!(
+                "{} / {}: {:.1} % within 1 mm and 1°, median {:.0} µs",
+                r.body,
+                r.goal,
+                100.0 * r.success,
+                r.median_us
+            );
+        }
         println!("wrote {}", dir.dir.display());
         return Ok(());
     }

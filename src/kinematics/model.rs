@@ -194,6 +194,38 @@ impl Model {
         self.joints.len()
     }
 
+    /// This model with three markers on `frame`: frames `<frame>+x`, `+y` and `+z`, `lever_m`
+    /// along its axes. A pose goal pulls them ([`crate::pmp::pose`]); a schema learns them as it
+    /// learns any point.
+    pub fn with_markers(&self, frame: &str, lever_m: f64) -> Result<Model> {
+        if !(lever_m.is_finite() && lever_m > 1e-3 && lever_m <= 10.0) {
+            return Err(Error::Invalid(format!(
+                "marker lever {lever_m} m: give a length in (0.001, 10] m"
+            )));
+        }
+        let f = self.frames[self.frame_index(frame)?].clone();
+        let mut m = self.clone();
+        for (a, name) in crate::pmp::pose::marker_names(frame)
+            .into_iter()
+            .enumerate()
+        {
+            if self.frames.iter().any(|g| g.name == name) {
+                return Err(Error::Invalid(format!(
+                    "robot '{}' already has a frame '{name}'",
+                    self.name
+                )));
+            }
+            let shift = nalgebra::Translation3::from(nalgebra::Vector3::ith(a, lever_m));
+            m.frames.push(Frame {
+                name,
+                parent: f.parent,
+                offset: f.offset * shift,
+            });
+        }
+        m.validate()?;
+        Ok(m)
+    }
+
     pub fn joint_index(&self, name: &str) -> Result<usize> {
         self.joints
             .iter()

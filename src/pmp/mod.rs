@@ -14,6 +14,7 @@ pub mod body;
 pub mod field;
 pub mod network;
 pub mod path;
+pub mod pose;
 pub mod preset;
 pub mod relax;
 pub mod task;

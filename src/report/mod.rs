@@ -4,6 +4,7 @@
 pub mod act_tables;
 pub mod chain_tables;
 pub mod plot;
+pub mod pose_tables;
 pub mod reach_tables;
 pub mod real_tables;
 pub mod schema_tables;

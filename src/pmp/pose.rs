@@ -1,0 +1,145 @@
+//! Pose goals: where a hand is and which way it faces, as PMP fields.
+//!
+//! The orientation field acts on markers: points one lever away from the hand point along its
+//! frame's axes (`r_palm+x`, `r_palm+y`, `r_palm+z`). A goal pulls each marker it constrains to
+//! where the goal's orientation puts it. The markers' forces, carried to the joints by their
+//! Jacobians, add up to a force and a torque on the hand: the rotational part of the Jacobian
+//! enters through the lever arm, and nothing is inverted. Any body that knows the markers can
+//! take a pose goal: the description (which [`crate::kinematics::Model::with_markers`] gives
+//! them), or a schema learnt with them among its points.
+//!
+//! A full orientation pulls the x and y markers (z follows); one axis ("the gripper pointing
+//! down") pulls that axis's marker alone and leaves the hand free to turn about it.
+
+use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
+
+use crate::error::{Error, Result};
+
+/// The hand frame's axes, in marker order.
+pub const AXES: [&str; 3] = ["x", "y", "z"];
+
+/// The marker `axis` (0 x, 1 y, 2 z) of `point`.
+pub fn marker_name(point: &str, axis: usize) -> String {
+    format!("{point}+{}", AXES[axis])
+}
+
+/// The three markers of `point`.
+pub fn marker_names(point: &str) -> [String; 3] {
+    [0, 1, 2].map(|a| marker_name(point, a))
+}
+
+/// Which way a hand faces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Orientation {
+    /// The hand frame's orientation in the root frame.
+    Full(UnitQuaternion<f64>),
+    /// One hand axis (0 x, 1 y, 2 z; `negative` takes its opposite) along `direction` (root
+    /// frame), the hand free to turn about it.
+    Axis {
+        axis: usize,
+        negative: bool,
+        direction: Unit<Vector3<f64>>,
+    },
+}
+
+impl Orientation {
+    /// From a quaternion `[w, x, y, z]`, which must be of unit length to within 1e-3 (then
+    /// renormalised): a quaternion far from unit length is a mistake, not a rotation.
+    pub fn quaternion(wxyz: [f64; 4]) -> Result<Orientation> {
+        let n = wxyz.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(wxyz.iter().all(|v| v.is_finite()) && (n - 1.0).abs() <= 1e-3) {
+            return Err(Error::Invalid(format!(
+                "orientation quaternion {wxyz:?} (w, x, y, z): give a unit quaternion (its \
+                 length is {n})"
+            )));
+        }
+        let q = nalgebra::Quaternion::new(wxyz[0], wxyz[1], wxyz[2], wxyz[3]);
+        Ok(Orientation::Full(UnitQuaternion::from_quaternion(q)))
+    }
+
+    /// From an axis and an angle (rad): a rotation of `angle` about `axis` (root frame).
+    pub fn axis_angle(axis: [f64; 3], angle: f64) -> Result<Orientation> {
+        let a = direction("orientation axis", axis)?;
+        if !(angle.is_finite() && angle.abs() <= 4.0 * std::f64::consts::PI) {
+            return Err(Error::Invalid(format!(
+                "orientation angle {angle} rad: give a finite angle within ±4π"
+            )));
+        }
+        Ok(Orientation::Full(UnitQuaternion::from_axis_angle(
+            &a, angle,
+        )))
+    }
+
+    /// One hand axis pointing along `toward` (root frame): `hand_axis` is `x`, `y`, `z`, `-x`,
+    /// `-y` or `-z`.
+    pub fn pointing(hand_axis: &str, toward: [f64; 3]) -> Result<Orientation> {
+        let (negative, name) = match hand_axis.strip_prefix('-') {
+            Some(n) => (true, n),
+            None => (false, hand_axis.strip_prefix('+').unwrap_or(hand_axis)),
+        };
+        let axis = AXES.iter().position(|a| *a == name).ok_or_else(|| {
+            Error::Invalid(format!(
+                "hand axis '{hand_axis}': give x, y, z, -x, -y or -z (the hand frame's axes)"
+            ))
+        })?;
+        Ok(Orientation::Axis {
+            axis,
+            negative,
+            direction: direction("pointing direction", toward)?,
+        })
+    }
+
+    /// The markers this orientation pulls (axis indices), and where each goes relative to the
+    /// hand point, `lever` away (the lever's units).
+    pub fn marker_offsets(&self, lever: f64) -> Vec<(usize, Vector3<f64>)> {
+        match self {
+            Orientation::Full(q) => (0..2)
+                .map(|a| (a, q * (lever * Vector3::ith(a, 1.0))))
+                .collect(),
+            Orientation::Axis {
+                axis,
+                negative,
+                direction,
+            } => {
+                let s = if *negative { -lever } else { lever };
+                vec![(*axis, s * direction.into_inner())]
+            }
+        }
+    }
+
+    /// The angle (rad) between this orientation and the one that the hand point and its three
+    /// markers show.
+    pub fn error(&self, point: [f64; 3], markers: [[f64; 3]; 3]) -> f64 {
+        let p = Vector3::from(point);
+        let axis = |a: usize| Vector3::from(markers[a]) - p;
+        match self {
+            Orientation::Full(q) => {
+                // The seen frame, made orthonormal from its x and y markers.
+                let x = axis(0).normalize();
+                let z = x.cross(&axis(1)).normalize();
+                let y = z.cross(&x);
+                let seen = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+                (q.to_rotation_matrix().inverse() * seen).angle()
+            }
+            Orientation::Axis {
+                axis: a,
+                negative,
+                direction,
+            } => {
+                let s = if *negative { -1.0 } else { 1.0 };
+                (s * axis(*a)).angle(&direction.into_inner())
+            }
+        }
+    }
+}
+
+fn direction(what: &str, v: [f64; 3]) -> Result<Unit<Vector3<f64>>> {
+    let d = Vector3::from(v);
+    let n = d.norm();
+    if !(v.iter().all(|x| x.is_finite()) && n > 1e-9 && n <= 1e9) {
+        return Err(Error::Invalid(format!(
+            "{what} {v:?}: give a finite, non-zero direction"
+        )));
+    }
+    Ok(Unit::new_normalize(d))
+}

@@ -1,0 +1,227 @@
+//! Pose goals: the hand's position and orientation as PMP fields on markers (`pmp::pose`),
+//! through the front door. Targets are the description's own hand poses at random postures, so
+//! every one is reachable.
+
+mod common;
+
+use bodyschema::body::{Body, PoseGoal};
+use bodyschema::pmp::pose::Orientation;
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+
+/// The hand's pose (m) by the description at `q`.
+fn hand_pose(body: &Body, q: &[f64]) -> Isometry3<f64> {
+    let chain = body.chain();
+    let mut ws = chain.workspace();
+    let mut poses = vec![Isometry3::identity(); chain.n_points()];
+    chain.poses(&mut ws, q, &mut poses).unwrap();
+    poses[0]
+}
+
+/// `n` reachable full-pose goals: the hand's poses at random in-limit postures.
+fn pose_goals(body: &Body, n: usize, seed: u64) -> Vec<PoseGoal> {
+    let mut r = common::rng(seed);
+    (0..n)
+        .map(|_| {
+            let q = common::random_posture(body.chain(), &mut r);
+            let p = hand_pose(body, &q);
+            PoseGoal {
+                position_m: p.translation.vector.into(),
+                orientation: Orientation::Full(p.rotation),
+            }
+        })
+        .collect()
+}
+
+fn success(body: &Body, goals: &[PoseGoal]) -> f64 {
+    let r = body.reach_pose(goals).unwrap();
+    let ok = r
+        .iter()
+        .zip(goals)
+        .filter(|(r, g)| r.within(g, 1.0, 1.0))
+        .count();
+    ok as f64 / goals.len() as f64
+}
+
+#[test]
+fn orientation_errors_are_angles() {
+    let q = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1);
+    let lever = 100.0;
+    let p = [10.0, 20.0, 30.0];
+    let markers = |rot: UnitQuaternion<f64>| {
+        [0, 1, 2].map(|a| {
+            let m: Vector3<f64> = Vector3::from(p) + rot * (lever * Vector3::<f64>::ith(a, 1.0));
+            [m.x, m.y, m.z]
+        })
+    };
+    let full = Orientation::Full(q);
+    assert!(full.error(p, markers(q)) < 1e-12);
+    let turned = q * UnitQuaternion::from_euler_angles(0.0, 0.0, 0.05);
+    assert!((full.error(p, markers(turned)) - 0.05).abs() < 1e-9);
+    // z down: the hand's z axis along -Z of the root; turning about it changes nothing.
+    let down = Orientation::pointing("z", [0.0, 0.0, -1.0]).unwrap();
+    let flipped = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    assert!(down.error(p, markers(flipped)) < 1e-9);
+    let spun = UnitQuaternion::from_euler_angles(0.0, 0.0, 1.0) * flipped;
+    assert!(down.error(p, markers(spun)) < 1e-9);
+    let up = Orientation::pointing("-z", [0.0, 0.0, -1.0]).unwrap();
+    assert!((up.error(p, markers(flipped)) - std::f64::consts::PI).abs() < 1e-9);
+    // Bad orientations name what is wrong.
+    for (e, needle) in [
+        (
+            Orientation::quaternion([1.0, 1.0, 0.0, 0.0]).unwrap_err(),
+            "unit quaternion",
+        ),
+        (
+            Orientation::quaternion([f64::NAN, 0.0, 0.0, 1.0]).unwrap_err(),
+            "unit quaternion",
+        ),
+        (
+            Orientation::pointing("w", [0.0, 0.0, 1.0]).unwrap_err(),
+            "hand axis 'w'",
+        ),
+        (
+            Orientation::pointing("z", [0.0, 0.0, 0.0]).unwrap_err(),
+            "non-zero direction",
+        ),
+        (
+            Orientation::axis_angle([0.0, 0.0, 1.0], f64::INFINITY).unwrap_err(),
+            "angle",
+        ),
+    ] {
+        assert!(e.to_string().contains(needle), "{e}");
+    }
+}
+
+#[test]
+fn the_exact_icub_and_a_six_axis_arm_reach_full_poses() {
+    for (robot, chain, seed, least) in [
+        ("icub", "right_arm_torso", 1, 0.9),
+        ("staubli-tx90l", "arm", 2, 0.9),
+    ] {
+        let body = Body::builtin(robot)
+            .chain(chain)
+            .exact()
+            .pose_goals(0.1)
+            .restarts(20)
+            .build()
+            .unwrap();
+        let goals = pose_goals(&body, 100, seed);
+        let s = success(&body, &goals);
+        eprintln!(
+            "{robot}: {:.0} % of 100 full poses within 1 mm and 1°",
+            100.0 * s
+        );
+        assert!(s >= least, "{robot}: {s}");
+    }
+}
+
+#[test]
+fn one_hand_axis_is_reached_with_the_hand_free_about_it() {
+    let body = Body::builtin("staubli-tx90l")
+        .chain("arm")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    // Each goal keeps a posture's position and the direction of its hand's z axis only.
+    let goals: Vec<PoseGoal> = pose_goals(&body, 100, 3)
+        .into_iter()
+        .map(|g| {
+            let Orientation::Full(q) = g.orientation else {
+                unreachable!()
+            };
+            let z = q * Vector3::z();
+            PoseGoal {
+                position_m: g.position_m,
+                orientation: Orientation::pointing("z", [z.x, z.y, z.z]).unwrap(),
+            }
+        })
+        .collect();
+    let r = body.reach_pose(&goals).unwrap();
+    let ok = r
+        .iter()
+        .zip(&goals)
+        .filter(|(r, g)| r.within(g, 1.0, 1.0))
+        .count();
+    assert!(ok >= 90, "{ok} of 100");
+}
+
+#[test]
+fn pose_goals_need_the_markers() {
+    let plain = Body::builtin("staubli-tx90l")
+        .chain("arm")
+        .exact()
+        .build()
+        .unwrap();
+    let goal = PoseGoal {
+        position_m: [0.5, 0.0, 0.5],
+        orientation: Orientation::pointing("z", [0.0, 0.0, -1.0]).unwrap(),
+    };
+    let e = plain.reach_pose(&[goal]).unwrap_err().to_string();
+    assert!(e.contains(".pose_goals("), "{e}");
+    let e = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .shipped()
+        .pose_goals(0.1)
+        .build()
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("has no point 'r_palm+x'"), "{e}");
+    let e = Body::builtin("icub")
+        .exact()
+        .pose_goals(f64::NAN)
+        .build()
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("marker lever NaN m"), "{e}");
+}
+
+/// A kinematic-chain schema learnt from babbling with the hand's markers among its points knows
+/// the hand's frame, and takes pose goals as the description does.
+#[test]
+fn a_chain_schema_learnt_with_the_markers_reaches_full_poses() {
+    use bodyschema::babble::{BabbleParams, babble};
+    use bodyschema::schema::chain_fit::ChainFitParams;
+    use bodyschema::schema::fit::fit_chain_schema;
+    let exact = Body::builtin("staubli-tx90l")
+        .chain("arm")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    let data = babble(
+        exact.chain(),
+        &BabbleParams {
+            samples: 500,
+            seed: 4,
+            noise_mm: 0.2,
+            ..BabbleParams::default()
+        },
+    )
+    .unwrap();
+    let (schema, _) = fit_chain_schema(
+        &data,
+        Some(exact.chain()),
+        false,
+        &ChainFitParams::default(),
+        &mut |_, _| true,
+    )
+    .unwrap();
+    assert_eq!(schema.points()[1], "tcp+x");
+    let body = Body::builtin("staubli-tx90l")
+        .chain("arm")
+        .schema(schema)
+        .pose_goals(0.1)
+        .restarts(20)
+        .build()
+        .unwrap();
+    let goals = pose_goals(&body, 100, 5);
+    let s = success(&body, &goals);
+    eprintln!(
+        "chain schema: {:.0} % of 100 full poses within 1 mm and 1°",
+        100.0 * s
+    );
+    assert!(s >= 0.9, "{s}");
+}
