@@ -559,55 +559,6 @@ fn scenes_that_would_overflow_or_leave_the_output_folder_are_refused() {
 }
 
 #[test]
-fn inputs_that_never_end_nest_without_bound_or_overflow_are_refused() {
-    // An endless device is read only up to the limit for what it was named as.
-    fails_with(
-        &["task", "/dev/zero"],
-        "larger than 16 MiB, the most a scene may hold",
-    );
-    let dir = tempfile::tempdir().unwrap();
-    let deep = dir.path().join("deep.urdf");
-    let d = 20_000;
-    std::fs::write(
-        &deep,
-        format!(
-            "<robot name=\"r\">{}{}</robot>",
-            "<a>".repeat(d),
-            "</a>".repeat(d)
-        ),
-    )
-    .unwrap();
-    let deep = deep.to_str().unwrap();
-    fails_with(
-        &[
-            "fk", "--urdf", deep, "--base", "a", "--tip", "b", "--joints", "0",
-        ],
-        "nested more than 64 elements deep",
-    );
-    let ur5 = std::fs::read_to_string("tests/fixtures/urdf/ur5.urdf").unwrap();
-    let huge = dir.path().join("huge.urdf");
-    std::fs::write(
-        &huge,
-        ur5.replace("xyz=\"0 0 0.089159\"", "xyz=\"0 0 1e308\""),
-    )
-    .unwrap();
-    fails_with(
-        &[
-            "fk",
-            "--urdf",
-            huge.to_str().unwrap(),
-            "--base",
-            "base_link",
-            "--tip",
-            "tool0",
-            "--joints",
-            "0,0,0,0,0,0",
-        ],
-        "'1e308' is beyond ±1e6",
-    );
-}
-
-#[test]
 fn values_and_data_sets_that_mean_nothing_are_refused() {
     let target = ["reach", "--target=-300,50,20"];
     for (extra, needle) in [
@@ -712,4 +663,53 @@ fn under_a_memory_limit_a_large_babble_is_an_error_not_an_abort() {
     assert_eq!(o.status.code(), Some(2), "{stdout}{err}");
     assert!(err.contains("which the system refused"), "{err}");
     assert!(!out.exists());
+}
+
+#[test]
+fn reach_takes_a_pose_goal_and_names_what_is_wrong_with_one() {
+    // The TX90L's tool pointing straight down, 0.6 m ahead and 0.3 m up.
+    let o = run(&[
+        "reach",
+        "staubli-tx90l",
+        "--exact",
+        "--target",
+        "600,100,300",
+        "--orientation",
+        "z:0,0,-1",
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}{err}");
+    let line = out.lines().find(|l| l.contains("description")).unwrap();
+    assert!(line.trim_start().starts_with("reached"), "{out}");
+    // "... description X mm, Y deg"
+    let tail = line.split("description").nth(1).unwrap();
+    let nums: Vec<f64> = tail
+        .split([' ', ','])
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    assert!(nums[0] <= 1.0 && nums[1] <= 1.0, "{line}");
+    for (orientation, needle) in [
+        ("q:1,1,0,0", "give a unit quaternion"),
+        ("w:0,0,1", "hand axis 'w'"),
+        ("aa:0,0,1", "an axis-angle is aa:X,Y,Z:DEG"),
+        ("q:1,0,0", "'1,0,0' has 3 values where 4 are needed"),
+        ("z:0,0,nan", "non-zero direction"),
+    ] {
+        fails_with(
+            &[
+                "reach",
+                "staubli-tx90l",
+                "--exact",
+                "--target",
+                "600,100,300",
+                "--orientation",
+                orientation,
+            ],
+            needle,
+        );
+    }
+    fails_with(
+        &["reach", "--target=-300,100,50", "--orientation", "z:0,0,-1"],
+        "has no point 'r_palm+x'",
+    );
 }

@@ -816,3 +816,91 @@ fn deadlines_cut_heavy_work_and_replies_are_capped() {
     let r = service.shutdown(Duration::from_secs(2));
     assert!(r.stats.cut >= 2);
 }
+
+/// A reach with an orientation is a pose goal on a chain with markers; without markers, or with
+/// more than one target or a bad orientation, it is refused naming the field.
+#[test]
+fn a_reach_with_an_orientation_is_a_pose_goal() {
+    let model = builtin::load("staubli-tx90l").unwrap();
+    let marked = std::sync::Arc::new(model.with_markers("tcp", 0.1).unwrap());
+    let joints: Vec<String> = Chain::named(model.clone(), "arm")
+        .unwrap()
+        .joint_names()
+        .map(String::from)
+        .collect();
+    let joints: Vec<&str> = joints.iter().map(String::as_str).collect();
+    let chain = Chain::new(marked, "arm", &joints, &["tcp", "tcp+x", "tcp+y", "tcp+z"]).unwrap();
+    let engine = Engine::chain(&chain, &Knowledge::Exact).unwrap();
+    let req = |body: Value| -> ReachRequest { serde_json::from_value(body).unwrap() };
+    // Pointing straight down, 0.6 m ahead.
+    let r = engine
+        .reach(
+            &req(json!({ "targets": { "tcp": [600.0, 100.0, 300.0] },
+                         "orientation": { "hand_axis": "z", "toward": [0.0, 0.0, -1.0] } })),
+            None,
+        )
+        .unwrap()
+        .reply;
+    assert_eq!(r.verdict, VerdictName::Reached, "{r:?}");
+    assert!(r.orientation_error_deg.unwrap() < 1.0, "{r:?}");
+    let tcp = r.kinematics_mm["tcp"];
+    let miss =
+        ((tcp[0] - 600.0).powi(2) + (tcp[1] - 100.0).powi(2) + (tcp[2] - 300.0).powi(2)).sqrt();
+    assert!(miss < 1.0, "{miss} mm");
+    // A full orientation: the hand's own at a posture, so reachable.
+    let q = vec![0.3, -0.4, 1.2, 0.2, 0.6, -0.5];
+    let fk = engine
+        .fk(&FkRequest {
+            q_rad: Some(q.clone()),
+        })
+        .unwrap();
+    let mut ws = chain.workspace();
+    let mut poses = vec![nalgebra::Isometry3::identity(); 4];
+    chain.poses(&mut ws, &q, &mut poses).unwrap();
+    let w = poses[0].rotation;
+    let r = engine
+        .reach(
+            &req(
+                json!({ "targets": { "tcp": fk.kinematics_mm["tcp"] }, "restarts": 30,
+                         "orientation": { "quaternion_wxyz": [w.w, w.i, w.j, w.k] } }),
+            ),
+            None,
+        )
+        .unwrap()
+        .reply;
+    assert_eq!(r.verdict, VerdictName::Reached, "{r:?}");
+    assert!(r.orientation_error_deg.unwrap() < 1.0, "{r:?}");
+    for (body, field, needle) in [
+        (
+            json!({ "targets": { "tcp": [600.0, 100.0, 300.0] },
+                    "orientation": { "quaternion_wxyz": [1.0, 1.0, 0.0, 0.0] } }),
+            "orientation.quaternion_wxyz",
+            "unit quaternion",
+        ),
+        (
+            json!({ "targets": { "tcp": [600.0, 100.0, 300.0] },
+                    "orientation": { "hand_axis": "z" } }),
+            "orientation",
+            "hand_axis with toward",
+        ),
+        (
+            json!({ "targets": { "tcp": [600.0, 100.0, 300.0], "tcp+x": [700.0, 100.0, 300.0] },
+                    "orientation": { "hand_axis": "z", "toward": [0.0, 0.0, -1.0] } }),
+            "orientation",
+            "one target point; got 2",
+        ),
+    ] {
+        let e = engine.reach(&req(body), None).unwrap_err();
+        assert_eq!(e.field, field, "{e:?}");
+        assert!(e.message.contains(needle), "{e:?}");
+    }
+    let plain = Engine::chain(&Chain::named(model, "arm").unwrap(), &Knowledge::Exact).unwrap();
+    let e = plain
+        .reach(
+            &req(json!({ "targets": { "tcp": [600.0, 100.0, 300.0] },
+                         "orientation": { "hand_axis": "z", "toward": [0.0, 0.0, -1.0] } })),
+            None,
+        )
+        .unwrap_err();
+    assert!(e.message.contains("--pose-goals"), "{e:?}");
+}

@@ -86,6 +86,11 @@ pub struct Args {
     /// Imagined restarts (random start postures, seeded) tried while a goal is not reached.
     #[arg(long, default_value_t = 10)]
     pub restarts: usize,
+    /// A pose goal: the hand's orientation at --target, as q:W,X,Y,Z (a unit quaternion),
+    /// aa:X,Y,Z:DEG (axis and angle) or AXIS:X,Y,Z (one hand axis pointing along X,Y,Z, e.g.
+    /// z:0,0,-1 for pointing down). Needs --exact or a schema learnt with the hand's markers.
+    #[arg(long, value_name = "ORIENTATION", requires = "target", conflicts_with_all = ["tool", "approach", "task", "targets", "plan"])]
+    pub orientation: Option<String>,
     /// Start posture (deg, one value per joint); default: the robot's start posture.
     #[arg(
         long,
@@ -377,6 +382,89 @@ fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--orientation`: one pose goal through the front door ([`bodyschema::body::Body`]).
+fn reach_pose(a: &Args, orientation: &str) -> anyhow::Result<()> {
+    use bodyschema::body::{Body, PoseGoal};
+    use bodyschema::pmp::pose::Orientation;
+    let orientation = Orientation::parse(orientation).context("--orientation")?;
+    let target = parse_target(&a.target, "--target")?;
+    let r = &a.robot;
+    let mut builder = match (&r.robot, &r.urdf) {
+        (_, Some(f)) => {
+            let base = r.base.as_deref().context("--urdf needs --base LINK")?;
+            let [tip] = r.tip.as_slice() else {
+                bail!("--orientation with --urdf takes one --tip LINK: the hand");
+            };
+            Body::urdf(f, base, tip)
+        }
+        (name, None) => {
+            let name = name.as_deref().unwrap_or("icub");
+            let mut b = Body::builtin(name);
+            if let Some(c) = &r.chain {
+                b = b.chain(c);
+            } else if name.starts_with("icub") {
+                let side = match a.arm.as_str() {
+                    "right" => "right",
+                    "left" => "left",
+                    other => bail!("--orientation: --arm {other}: one arm, right or left"),
+                };
+                b = b.chain(&if a.no_torso {
+                    format!("{side}_arm")
+                } else {
+                    format!("{side}_arm_torso")
+                });
+            }
+            b
+        }
+    };
+    builder = match (&a.schema, a.exact) {
+        (Some(f), _) => builder.schema_file(f),
+        (None, true) => builder.exact(),
+        (None, false) => builder.shipped(),
+    };
+    let body = builder.pose_goals(0.1).restarts(a.restarts).build()?;
+    let goal = PoseGoal {
+        position_m: target.map(|v| v * 1e-3),
+        orientation,
+    };
+    let p = body
+        .reach_pose(std::slice::from_ref(&goal))?
+        .pop()
+        .expect("one goal, one result");
+    let names = body.joint_names();
+    println!(
+        "{} ({} joints, {}), pose goal at {:?} mm",
+        body.chain().name(),
+        body.dof(),
+        match body.knowledge() {
+            Knowledge::Exact => "exact",
+            Knowledge::Schema(_) => "schema",
+        },
+        target
+    );
+    let verdict = match p.reach.verdict {
+        Verdict::Reached => "reached".to_string(),
+        Verdict::OutOfReach { residual_mm } => format!("out of reach ({residual_mm:.3} mm)"),
+    };
+    println!(
+        "  {verdict} after {} restart(s): body model {:.3} mm, {:.3} deg; description {:.3} mm, {:.3} deg",
+        p.reach.restarts,
+        p.reach.residual_m * 1e3,
+        p.orientation_error_rad.to_degrees(),
+        p.reach.true_miss_m(goal.position_m) * 1e3,
+        p.true_orientation_error_rad.to_degrees()
+    );
+    let chain = body.chain();
+    for ((n, q), &j) in names.iter().zip(&p.reach.q).zip(chain.joint_indices()) {
+        if chain.model().joints[j].kind.is_rotational() {
+            println!("  {n:>20} {:>9.3} deg", q.to_degrees());
+        } else {
+            println!("  {n:>20} {:>9.4} m", q);
+        }
+    }
+    Ok(())
+}
+
 pub fn run(a: Args) -> anyhow::Result<()> {
     const MAX_RESTARTS: usize = 10_000;
     if a.restarts > MAX_RESTARTS {
@@ -390,6 +478,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if let Some(stick) = a.plan {
         return plan(&a, stick);
+    }
+    if let Some(o) = &a.orientation {
+        return reach_pose(&a, o);
     }
     let mut s = setup(&a)?;
     let mut goals = if let Some(f) = &a.targets {

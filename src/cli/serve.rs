@@ -25,6 +25,10 @@ pub struct BodyArgs {
     /// Relax through the exact kinematics (default for robots without a shipped schema).
     #[arg(long)]
     pub exact: bool,
+    /// Take pose goals (a reach's `orientation`) on the chain's first point: the description
+    /// gets markers 0.1 m along its axes; a schema must have learnt them. One chain only.
+    #[arg(long)]
+    pub pose_goals: bool,
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -110,6 +114,25 @@ pub fn engine(b: &BodyArgs) -> anyhow::Result<Engine> {
         is_icub,
         knowledge,
     } = super::robot::body(&b.robot, b.schema.as_deref(), b.exact)?;
+    if b.pose_goals {
+        if is_icub && robot.chain.is_none() {
+            anyhow::bail!("--pose-goals: name one chain of the iCub (--chain right_arm_torso)");
+        }
+        let chain: Chain = robot.chain()?;
+        let hand = chain
+            .point_names()
+            .next()
+            .context("the chain has no point")?
+            .to_string();
+        let model = std::sync::Arc::new(chain.model().with_markers(&hand, 0.1)?);
+        let points: Vec<String> = std::iter::once(hand.clone())
+            .chain(bodyschema::pmp::pose::marker_names(&hand))
+            .collect();
+        let pts: Vec<&str> = points.iter().map(String::as_str).collect();
+        let joints: Vec<&str> = chain.joint_names().collect();
+        let chain = Chain::new(model, chain.name(), &joints, &pts)?;
+        return Ok(Engine::chain(&chain, &knowledge)?);
+    }
     Ok(if is_icub && robot.chain.is_none() {
         Engine::icub(&model, &knowledge)?
     } else {
@@ -284,22 +307,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             a.mixed,
         )?;
         eprintln!(
-            "mixed load, {:.1} s: {} good reaches p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms ({} errors); \
-             {} heavy: {} answered, {} cut off, {} refused, {} unanswered, slowest {:.0} ms; \
-             serving good queries again {:.1} ms after the load",
-            m.seconds,
-            m.good,
-            m.good_p50_ms,
-            m.good_p99_ms,
-            m.good_max_ms,
-            m.good_errors,
-            m.heavy_sent,
-            m.heavy_answered,
-            m.heavy_cut,
-            m.heavy_refused,
-            m.heavy_unanswered,
-            m.heavy_max_ms,
-            m.idle_after_ms
+            "mixed load, {:.1} s: good reaches' p99 {:.3} ms; {} of {} heavy queries cut off by \
+             the deadline, {} unanswered (the table has the rest)",
+            m.seconds, m.good_p99_ms, m.heavy_cut, m.heavy_sent, m.heavy_unanswered
         );
         Some(m)
     } else {

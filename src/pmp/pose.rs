@@ -89,6 +89,51 @@ impl Orientation {
         })
     }
 
+    /// From text, as the command line takes it: `q:W,X,Y,Z` (a unit quaternion),
+    /// `aa:X,Y,Z:DEG` (an axis and an angle in degrees), or `AXIS:X,Y,Z` (the hand's `x`, `y`,
+    /// `z`, `-x`, `-y` or `-z` axis pointing along X,Y,Z; e.g. `z:0,0,-1`, pointing down).
+    pub fn parse(text: &str) -> Result<Orientation> {
+        let bad = |why: &str| {
+            Error::Invalid(format!(
+                "orientation '{text}': {why} (give q:W,X,Y,Z, aa:X,Y,Z:DEG or AXIS:X,Y,Z with \
+                 AXIS one of x, y, z, -x, -y, -z)"
+            ))
+        };
+        let numbers = |s: &str, n: usize| -> Result<Vec<f64>> {
+            let v: Vec<f64> = s
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<std::result::Result<_, _>>()
+                .map_err(|e| bad(&format!("'{s}': {e}")))?;
+            if v.len() != n {
+                return Err(bad(&format!(
+                    "'{s}' has {} values where {n} are needed",
+                    v.len()
+                )));
+            }
+            Ok(v)
+        };
+        let parts: Vec<&str> = text.trim().split(':').collect();
+        match parts.as_slice() {
+            ["q", v] => {
+                let v = numbers(v, 4)?;
+                Orientation::quaternion([v[0], v[1], v[2], v[3]])
+            }
+            ["aa", axis, deg] => {
+                let a = numbers(axis, 3)?;
+                let d = numbers(deg, 1)?[0];
+                Orientation::axis_angle([a[0], a[1], a[2]], d.to_radians())
+            }
+            ["aa", ..] => Err(bad("an axis-angle is aa:X,Y,Z:DEG")),
+            ["q", ..] => Err(bad("a quaternion is q:W,X,Y,Z")),
+            [axis, v] => {
+                let d = numbers(v, 3)?;
+                Orientation::pointing(axis, [d[0], d[1], d[2]])
+            }
+            _ => Err(bad("not one of the three forms")),
+        }
+    }
+
     /// The markers this orientation pulls (axis indices), and where each goes relative to the
     /// hand point, `lever` away (the lever's units).
     pub fn marker_offsets(&self, lever: f64) -> Vec<(usize, Vector3<f64>)> {

@@ -48,6 +48,7 @@ pub fn run_level(
                 tolerance_mm: None,
                 trajectory: None,
                 execute: None,
+                orientation: None,
             })
             .expect("a request serialises")
         })

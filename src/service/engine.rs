@@ -9,6 +9,7 @@ use std::time::Instant;
 use super::protocol::*;
 use crate::kinematics::{Chain, Model};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
+use crate::pmp::pose::Orientation;
 use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
 use crate::pmp::{
     Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness, TimeBase, Trajectory,
@@ -86,6 +87,7 @@ pub struct Engine {
 }
 
 /// A reach's full result: the reply and, when asked for, the sampled motion.
+#[derive(Debug)]
 pub struct ReachOutcome {
     pub reply: ReachReply,
     /// Samples over the robot's joints, for the trajectory stream.
@@ -582,13 +584,17 @@ impl Engine {
         tolerance: f64,
         steps: usize,
         deadline: Option<Instant>,
+        pose: bool,
     ) -> RelaxParams {
+        let d = RelaxParams::default();
         RelaxParams {
             time_base: TimeBase::minimum_jerk(tau).expect("tau checked"),
             steps,
             reach_tolerance_mm: tolerance,
             deadline,
-            ..Default::default()
+            // Turning the hand far takes more equilibrium substeps than moving it.
+            equilibrium_steps: if pose { 100 } else { d.equilibrium_steps },
+            ..d
         }
     }
 
@@ -607,6 +613,54 @@ impl Engine {
         Ok((samples as usize).max(4))
     }
 
+    /// A pose goal's targets: the hand's, and its markers' where `o` puts them (the lever from
+    /// the description at `q_full`). Also the orientation and the hand point, for the reply.
+    #[allow(clippy::type_complexity)]
+    fn pose_targets(
+        &self,
+        targets: &BTreeMap<String, [f64; 3]>,
+        o: &OrientationRequest,
+        q_full: &[f64],
+        torso: bool,
+    ) -> std::result::Result<(BTreeMap<String, [f64; 3]>, (Orientation, String)), FieldError> {
+        let orientation = o.orientation()?;
+        let [(point, at)] = targets.iter().collect::<Vec<_>>()[..] else {
+            return Err(FieldError::new(
+                "orientation",
+                format!("a pose goal has one target point; got {}", targets.len()),
+            ));
+        };
+        let markers = crate::pmp::pose::marker_names(point);
+        let keys: Vec<&String> = std::iter::once(point).chain(&markers).collect();
+        let ci = self.config_for(&keys, torso, "orientation").map_err(|_| {
+            FieldError::new(
+                "orientation",
+                format!(
+                    "the body has no markers on '{point}' ({}+x, +y, +z): serve it with \
+                     --pose-goals",
+                    point
+                ),
+            )
+        })?;
+        let configs = self.configs();
+        let c = &configs[ci];
+        let q: Vec<f64> = c.index.iter().map(|&i| q_full[i]).collect();
+        let truth = &c.twin.truth;
+        let idx = [truth.point_index(point), truth.point_index(&markers[0])]
+            .map(|i| i.map_err(|e| FieldError::new("orientation", e.to_string())));
+        let [ip, ix] = [idx[0].clone()?, idx[1].clone()?];
+        let x = c
+            .twin
+            .true_positions(&q, &[ip, ix])
+            .map_err(|e| FieldError::new("orientation", e.to_string()))?;
+        let lever = ((x[3] - x[0]).powi(2) + (x[4] - x[1]).powi(2) + (x[5] - x[2]).powi(2)).sqrt();
+        let mut out = targets.clone();
+        for (a, d) in orientation.marker_offsets(lever) {
+            out.insert(markers[a].clone(), [at[0] + d.x, at[1] + d.y, at[2] + d.z]);
+        }
+        Ok((out, (orientation, point.clone())))
+    }
+
     /// Most relaxation steps a reach may take (its restarts and equilibrium included): the
     /// service sorts queries into light and heavy work by it before running them.
     pub fn reach_work(&self, req: &ReachRequest) -> usize {
@@ -620,7 +674,12 @@ impl Engine {
         } else {
             4
         };
-        let per_try = steps + RelaxParams::default().equilibrium_steps;
+        let equilibrium = if req.orientation.is_some() {
+            100
+        } else {
+            RelaxParams::default().equilibrium_steps
+        };
+        let per_try = steps + equilibrium;
         if sampled {
             per_try
         } else {
@@ -648,6 +707,7 @@ impl Engine {
         restarts: usize,
         sample_rate: Option<f64>,
         deadline: Option<Instant>,
+        pose: bool,
     ) -> Result<RunResult> {
         let configs = self.configs();
         let c = &configs[ci];
@@ -661,7 +721,7 @@ impl Engine {
         let (q, reached, residual, verdict, steps, used, traj) = match sample_rate {
             None => {
                 let params = BatchParams {
-                    relax: self.relax_params(tau, tolerance, 4, deadline),
+                    relax: self.relax_params(tau, tolerance, 4, deadline, pose),
                     points: points.clone(),
                     stiffness: Stiffness::Isotropic(1.0),
                     joint_field: JointField::default(),
@@ -682,7 +742,7 @@ impl Engine {
             }
             Some(rate) => {
                 let steps = Self::motion_steps(tau, rate).map_err(|e| Error::Invalid(e.message))?;
-                let params = self.relax_params(tau, tolerance, steps, deadline);
+                let params = self.relax_params(tau, tolerance, steps, deadline, pose);
                 let attractors = points
                     .iter()
                     .zip(&goal.targets)
@@ -773,10 +833,18 @@ impl Engine {
             check_target(&format!("targets.{p}"), t)?;
         }
         let tau = check_tau(req.tau_s)?;
-        let tolerance = check_tolerance(req.tolerance_mm)?;
+        let pose = req.orientation.is_some();
+        let tolerance = check_tolerance(req.tolerance_mm.or(pose.then_some(0.5)))?;
         let restarts = check_restarts(req.restarts)?;
         let (q0, source) = self.start(&req.start_rad)?;
-        let keys: Vec<&String> = req.targets.keys().collect();
+        let (targets, orientation) = match &req.orientation {
+            None => (req.targets.clone(), None),
+            Some(o) => {
+                let (t, o) = self.pose_targets(&req.targets, o, &q0, req.torso.unwrap_or(true))?;
+                (t, Some(o))
+            }
+        };
+        let keys: Vec<&String> = targets.keys().collect();
         let ci = self.config_for(&keys, req.torso.unwrap_or(true), "targets")?;
         let sampled = req.trajectory == Some(true) || req.execute == Some(true);
         if sampled {
@@ -785,15 +853,22 @@ impl Engine {
         let r = self
             .run(
                 ci,
-                &req.targets,
+                &targets,
                 &q0,
                 tau,
                 tolerance,
                 restarts,
                 sampled.then_some(self.trajectory_rate_hz),
                 deadline,
+                pose,
             )
             .map_err(run_error)?;
+        let orientation_error_deg = orientation.map(|(o, point): (Orientation, String)| {
+            let at = |n: &str| r.kinematics.get(n).copied();
+            let p = at(&point).expect("the hand is a goal point");
+            let m = crate::pmp::pose::marker_names(&point).map(|n| at(&n).unwrap_or(p));
+            o.error(p, m).to_degrees()
+        });
         let reply = ReachReply {
             verdict: verdict_name(r.verdict),
             residual_mm: r.residual,
@@ -811,6 +886,7 @@ impl Engine {
                 None
             },
             motion: None,
+            orientation_error_deg,
         };
         Ok(ReachOutcome {
             reply,
@@ -866,7 +942,9 @@ impl Engine {
         let mut options = Vec::new();
         for (ci, targets) in tries {
             let r = self
-                .run(ci, &targets, &q0, tau, tolerance, restarts, None, deadline)
+                .run(
+                    ci, &targets, &q0, tau, tolerance, restarts, None, deadline, false,
+                )
                 .map_err(run_error)?;
             let within_schema = targets.iter().all(|(p, t)| self.within_schema(p, t));
             options.push(ImaginedOption {

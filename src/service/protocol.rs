@@ -53,6 +53,46 @@ pub struct ReachRequest {
     /// Stream the motion on `.../trajectory`, time-stamped, at the service's rate.
     #[serde(default)]
     pub execute: Option<bool>,
+    /// A pose goal: the hand's orientation at its target (one target). The body needs markers
+    /// on that point: `info.points` lists `<point>+x`, `+y` and `+z` (`serve --pose-goals`).
+    /// Reached when the point and every marker pulled are within the tolerance (default 0.5 mm
+    /// for a pose goal, about 0.6° over the 0.1 m lever).
+    #[serde(default)]
+    pub orientation: Option<OrientationRequest>,
+}
+
+/// Which way the hand faces: `quaternion_wxyz`, or `hand_axis` with `toward`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct OrientationRequest {
+    /// The hand frame's orientation in the root frame, a unit quaternion (w, x, y, z).
+    #[serde(default)]
+    pub quaternion_wxyz: Option<[f64; 4]>,
+    /// One hand axis, `x`, `y`, `z`, `-x`, `-y` or `-z`, pointing along `toward` (root frame);
+    /// the hand is free to turn about it.
+    #[serde(default)]
+    pub hand_axis: Option<String>,
+    #[serde(default)]
+    pub toward: Option<[f64; 3]>,
+}
+
+impl OrientationRequest {
+    pub fn orientation(&self) -> Result<crate::pmp::pose::Orientation, FieldError> {
+        use crate::pmp::pose::Orientation;
+        let err = |field: &str, e: crate::Error| FieldError::new(field, e.to_string());
+        match (&self.quaternion_wxyz, &self.hand_axis, &self.toward) {
+            (Some(q), None, None) => {
+                Orientation::quaternion(*q).map_err(|e| err("orientation.quaternion_wxyz", e))
+            }
+            (None, Some(a), Some(t)) => {
+                Orientation::pointing(a, *t).map_err(|e| err("orientation.hand_axis", e))
+            }
+            _ => Err(FieldError::new(
+                "orientation",
+                "give quaternion_wxyz, or hand_axis with toward",
+            )),
+        }
+    }
 }
 
 /// `.../imagine`: which way of reaching a target works, judged on the body model alone; nothing
@@ -160,6 +200,9 @@ pub struct ReachReply {
     /// Id of the motion streamed on `.../trajectory` (when executed).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub motion: Option<u64>,
+    /// A pose goal's orientation error at the final posture by the kinematic description (deg).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation_error_deg: Option<f64>,
 }
 
 /// One way of reaching tried by `imagine`.

@@ -376,18 +376,11 @@ fn dispatch(sh: &Arc<Shared>, kind: Kind, query: Query) {
     if sh.in_flight.fetch_add(1, Ordering::SeqCst) >= sh.max_in_flight {
         sh.in_flight.fetch_sub(1, Ordering::SeqCst);
         sh.busy.fetch_add(1, Ordering::Relaxed);
-        return reply_error(
-            &query,
-            ErrorReply {
-                request: kind.name().into(),
-                field: "request".into(),
-                message: format!(
-                    "busy: {} queries are already waiting; try again",
-                    sh.max_in_flight
-                ),
-                cancelled: false,
-            },
+        let why = format!(
+            "busy: {} queries are already waiting; try again",
+            sh.max_in_flight
         );
+        return reply_failure(&query, kind, "request", why, false);
     }
     let slot = InFlight(sh.clone());
     rayon::spawn(move || light_lane(slot, kind, query, deadline));
@@ -443,15 +436,8 @@ fn guarded<T>(sh: &Shared, kind: Kind, query: &Query, f: impl FnOnce() -> T) -> 
         Ok(v) => Some(v),
         Err(_) => {
             sh.panics.fetch_add(1, Ordering::Relaxed);
-            reply_error(
-                query,
-                ErrorReply {
-                    request: kind.name().into(),
-                    field: "request".into(),
-                    message: "internal error while answering (reported as a bug)".into(),
-                    cancelled: false,
-                },
-            );
+            let why = "internal error while answering (reported as a bug)";
+            reply_failure(query, kind, "request", why.into(), false);
             None
         }
     }
@@ -459,39 +445,30 @@ fn guarded<T>(sh: &Shared, kind: Kind, query: &Query, f: impl FnOnce() -> T) -> 
 
 fn cancel(sh: &Shared, kind: Kind, query: &Query) {
     sh.cancelled.fetch_add(1, Ordering::Relaxed);
-    reply_error(
-        query,
-        ErrorReply {
-            request: kind.name().into(),
-            field: "request".into(),
-            message: "cancelled: the service is shutting down".into(),
-            cancelled: true,
-        },
-    );
+    let why = "cancelled: the service is shutting down";
+    reply_failure(query, kind, "request", why.into(), true);
 }
 
 fn cut_off(sh: &Shared, kind: Kind, query: &Query, why: &str) {
     sh.cut.fetch_add(1, Ordering::Relaxed);
-    reply_error(
-        query,
-        ErrorReply {
-            request: kind.name().into(),
-            field: "deadline".into(),
-            message: format!("cut off after {} ms: {why}", sh.deadline.as_millis()),
-            cancelled: false,
-        },
-    );
+    let message = format!("cut off after {} ms: {why}", sh.deadline.as_millis());
+    reply_failure(query, kind, "deadline", message, false);
 }
 
 fn refuse(sh: &Shared, kind: Kind, query: &Query, e: FieldError) {
     sh.rejected.fetch_add(1, Ordering::Relaxed);
+    reply_failure(query, kind, &e.field, e.message, false);
+}
+
+/// An error reply for a query of `kind`, naming `field`.
+fn reply_failure(query: &Query, kind: Kind, field: &str, message: String, cancelled: bool) {
     reply_error(
         query,
         ErrorReply {
             request: kind.name().into(),
-            field: e.field,
-            message: e.message,
-            cancelled: false,
+            field: field.into(),
+            message,
+            cancelled,
         },
     );
 }
@@ -578,20 +555,13 @@ fn answer(sh: &Shared, kind: Kind, query: &Query, request: Request, deadline: In
     match run_request(sh, request, deadline) {
         Ok(json) if json.len() > sh.max_reply_bytes => {
             sh.too_large.fetch_add(1, Ordering::Relaxed);
-            reply_error(
-                query,
-                ErrorReply {
-                    request: kind.name().into(),
-                    field: "reply".into(),
-                    message: format!(
-                        "the reply would be {} bytes, more than the {} this service sends \
-                         (ask for a shorter tau_s, or execute without trajectory: true)",
-                        json.len(),
-                        sh.max_reply_bytes
-                    ),
-                    cancelled: false,
-                },
+            let why = format!(
+                "the reply would be {} bytes, more than the {} this service sends (ask for a \
+                 shorter tau_s, or execute without trajectory: true)",
+                json.len(),
+                sh.max_reply_bytes
             );
+            reply_failure(query, kind, "reply", why, false);
         }
         Ok(json) => {
             sh.answered.fetch_add(1, Ordering::Relaxed);
