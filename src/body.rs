@@ -236,6 +236,8 @@ pub struct Reach {
     pub verdict: Verdict,
     /// Imagined restarts it took (0: reached from the start posture).
     pub restarts: usize,
+    /// Relaxation steps of the kept relaxation (its motion and equilibrium substeps).
+    pub steps: usize,
 }
 
 impl Reach {
@@ -366,6 +368,7 @@ impl Body {
                     residual_m: r.residual_mm * 1e-3,
                     verdict: r.verdict,
                     restarts: r.restarts,
+                    steps: r.steps,
                     q: r.q,
                 })
             })
@@ -475,6 +478,7 @@ impl Body {
                         residual_m: r.residual_mm * 1e-3,
                         verdict: r.verdict,
                         restarts: r.restarts,
+                        steps: r.steps,
                         q: r.q,
                     },
                 });

@@ -31,8 +31,9 @@ pub const MAX_TARGET_MM: f64 = 1e5;
 pub struct Attractor {
     pub point: usize,
     pub target: Vector3<f64>,
-    pub stiffness: Matrix3<f64>,
-    /// Lower Cholesky factor L of the stiffness (K = L Lᵀ): the relaxation works with Lᵀ J.
+    /// The stiffness K, kept with its lower Cholesky factor L (K = L Lᵀ, the relaxation works
+    /// with Lᵀ J): set both through [`Attractor::new`] or [`Attractor::with_stiffness`].
+    stiffness: Matrix3<f64>,
     pub(crate) chol: Matrix3<f64>,
     /// The virtual trajectory the target follows from the point's start (default: straight).
     pub path: Option<VirtualPath>,
@@ -60,23 +61,27 @@ impl Attractor {
                  ±{MAX_TARGET_MM:e} mm"
             )));
         }
-        let k = stiffness.matrix();
-        let sym = (k - k.transpose()).abs().max() <= 1e-12 * k.abs().max().max(1e-300);
-        let chol = Cholesky::new(k).filter(|_| sym && k.iter().all(|v| v.is_finite()));
-        let Some(chol) = chol else {
-            return Err(Error::Invalid(format!(
-                "stiffness of the attractor on '{point}' must be symmetric positive definite; \
-                 got {k}"
-            )));
-        };
+        let (stiffness, chol) = factor(stiffness, point)?;
         Ok(Attractor {
             point: idx,
             target: Vector3::from(target),
-            stiffness: k,
-            chol: chol.l(),
+            stiffness,
+            chol,
             path: None,
             judged: true,
         })
+    }
+
+    /// The stiffness K (N/mm in the paper's units: a force per mm of the point's miss).
+    pub fn stiffness(&self) -> &Matrix3<f64> {
+        &self.stiffness
+    }
+
+    /// The attractor with another stiffness (checked as in [`Attractor::new`]).
+    pub fn with_stiffness(mut self, net: &PmpNetwork, stiffness: Stiffness) -> Result<Attractor> {
+        let name = net.points.get(self.point).map_or("?", String::as_str);
+        (self.stiffness, self.chol) = factor(stiffness, name)?;
+        Ok(self)
     }
 
     /// The attractor as a shaping one: it pulls, but the verdict does not wait for its point.
@@ -91,6 +96,19 @@ impl Attractor {
         self.path = Some(path);
         Ok(self)
     }
+}
+
+/// K and its lower Cholesky factor, refused unless symmetric positive definite.
+fn factor(stiffness: Stiffness, point: &str) -> Result<(Matrix3<f64>, Matrix3<f64>)> {
+    let k = stiffness.matrix();
+    let sym = (k - k.transpose()).abs().max() <= 1e-12 * k.abs().max().max(1e-300);
+    let chol = Cholesky::new(k).filter(|_| sym && k.iter().all(|v| v.is_finite()));
+    let Some(chol) = chol else {
+        return Err(Error::Invalid(format!(
+            "stiffness of the attractor on '{point}' must be symmetric positive definite; got {k}"
+        )));
+    };
+    Ok((k, chol.l()))
 }
 
 /// The joint-space field: a repulsion from the limits and, optionally, an attraction toward a

@@ -183,8 +183,6 @@ pub struct Summary {
     pub residual_mm: f64,
     /// Integration steps taken (motion plus equilibrium substeps).
     pub steps: usize,
-    /// Time at which the motion ended (s).
-    pub time: f64,
 }
 
 /// A recorded motion: samples of time, joints and every point's position.
@@ -643,7 +641,6 @@ impl<'n> Relaxation<'n> {
             verdict,
             residual_mm: residual,
             steps,
-            time: duration,
         })
     }
 }
