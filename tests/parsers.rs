@@ -80,8 +80,17 @@ const TASK: &str = include_str!("../examples/tasks/icub-reach-from-above.toml");
 const URDF: &str = include_str!("fixtures/urdf/ur5.urdf");
 const REACH: &str = r#"{"targets": {"r_palm": [-300, 50, 20]}, "tau_s": 1.0, "restarts": 5,
 "tolerance_mm": 1.0, "start_rad": [0, 0, 0, -1.4, 0.8, 0.3, 1.2, 0, 0, 0]}"#;
+const ROBOT: &str = include_str!("../robots/staubli-tx90l.toml");
+const DATA: &str = include_str!("fixtures/data/icub-12.csv");
+const SCHEMA: &[u8] = include_bytes!("../schemas/icub-right_arm_torso-chain.safetensors");
 const IMAGINE: &str = r#"{"target_mm": [-300, 50, 20], "tau_s": 2.0}"#;
 const JOINTS: &str = r#"{"name": ["r_elbow", "r_wrist_pitch"], "position_rad": [0.5, 0.1]}"#;
+
+/// The shipped chain schema's JSON header.
+fn schema_header() -> &'static str {
+    let n = u64::from_le_bytes(SCHEMA[..8].try_into().unwrap()) as usize;
+    std::str::from_utf8(&SCHEMA[8..8 + n]).unwrap()
+}
 
 fn scene_within_limits(s: &Scene) -> bool {
     let mut v = vec![
@@ -121,6 +130,51 @@ proptest! {
     #[test]
     fn urdf_files(text in prop_oneof![mutated(URDF), ".{0,300}"]) {
         let _ = bodyschema::kinematics::urdf::load_str(&text, "robot.urdf", "base_link", &["tool0"]);
+    }
+
+    #[test]
+    fn robot_files(text in prop_oneof![mutated(ROBOT), ".{0,300}"]) {
+        if let Ok(f) = bodyschema::kinematics::robot_file::RobotFile::parse(&text, "robot.toml") {
+            // A file that parses builds a valid model or says why not.
+            if let Ok(m) = f.build(None, "robot.toml") {
+                prop_assert!(m.validate().is_ok());
+            }
+        }
+    }
+
+    #[test]
+    fn data_sets(text in prop_oneof![mutated(DATA), ".{0,300}"]) {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("d.csv");
+        std::fs::write(&f, &text).unwrap();
+        if let Ok(d) = bodyschema::babble::Dataset::read(&f) {
+            for i in 0..d.len() {
+                prop_assert!(d.positions_of(i).iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+
+    #[test]
+    fn schema_files(
+        header in mutated(schema_header()),
+        flips in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 0..4),
+    ) {
+        // The header (JSON, with the metadata) mutated as text, then bytes of the whole file
+        // flipped: a schema loads, or the error names the file.
+        let data = &SCHEMA[8 + schema_header().len()..];
+        let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+        bytes.extend_from_slice(header.as_bytes());
+        bytes.extend_from_slice(data);
+        for (at, b) in flips {
+            let i = at.index(bytes.len());
+            bytes[i] = b;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("s.safetensors");
+        std::fs::write(&f, &bytes).unwrap();
+        if let Err(e) = bodyschema::schema::Schema::load(&f) {
+            prop_assert!(e.to_string().contains("s.safetensors"), "{e}");
+        }
     }
 
     #[test]
