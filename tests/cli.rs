@@ -689,7 +689,6 @@ fn reach_takes_a_pose_goal_and_names_what_is_wrong_with_one() {
         .collect();
     assert!(nums[0] <= 1.0 && nums[1] <= 1.0, "{line}");
     for (orientation, needle) in [
-        ("q:1,1,0,0", "give a unit quaternion"),
         ("w:0,0,1", "hand axis 'w'"),
         ("aa:0,0,1", "an axis-angle is aa:X,Y,Z:DEG"),
         ("q:1,0,0", "'1,0,0' has 3 values where 4 are needed"),
@@ -708,8 +707,6 @@ fn reach_takes_a_pose_goal_and_names_what_is_wrong_with_one() {
             needle,
         );
     }
-    fails_with(
-        &["reach", "--target=-300,100,50", "--orientation", "z:0,0,-1"],
-        "has no point 'r_palm+x'",
-    );
+    // More cases (a quaternion not of unit length, a schema without markers) are in the
+    // hostile corpus.
 }
