@@ -89,7 +89,7 @@ pub struct Args {
     /// A pose goal: the hand's orientation at --target, as q:W,X,Y,Z (a unit quaternion),
     /// aa:X,Y,Z:DEG (axis and angle) or AXIS:X,Y,Z (one hand axis pointing along X,Y,Z, e.g.
     /// z:0,0,-1 for pointing down). Needs --exact or a schema learnt with the hand's markers.
-    #[arg(long, value_name = "ORIENTATION", requires = "target", conflicts_with_all = ["tool", "approach", "task", "targets", "plan"])]
+    #[arg(long, value_name = "ORIENTATION", requires = "target", conflicts_with_all = ["tool", "approach", "task", "targets", "plan", "trajectory", "plot", "target_left", "points"])]
     pub orientation: Option<String>,
     /// Start posture (deg, one value per joint); default: the robot's start posture.
     #[arg(
@@ -99,9 +99,10 @@ pub struct Args {
         value_name = "DEG"
     )]
     pub start: Vec<f64>,
-    /// Reached when the body model's residual is at most this (mm).
-    #[arg(long, default_value_t = 1.0)]
-    pub tolerance_mm: f64,
+    /// Reached when the body model's residual is at most this (mm; default 1, and 0.5 for
+    /// every point a pose goal pulls, which puts the hand within about 0.6°).
+    #[arg(long)]
+    pub tolerance_mm: Option<f64>,
     /// Results CSV (default: standard output).
     #[arg(long, value_name = "FILE")]
     pub out: Option<PathBuf>,
@@ -422,7 +423,27 @@ fn reach_pose(a: &Args, orientation: &str) -> anyhow::Result<()> {
         (None, true) => builder.exact(),
         (None, false) => builder.shipped(),
     };
-    let body = builder.pose_goals(0.1).restarts(a.restarts).build()?;
+    let mut body = builder.pose_goals(0.1).restarts(a.restarts).build()?;
+    let mut relax = body.relax_params().clone();
+    relax.time_base = TimeBase::minimum_jerk(a.tau)?;
+    relax.steps = a.steps;
+    if let Some(t) = a.tolerance_mm {
+        relax.reach_tolerance_mm = t;
+    }
+    body.set_relax_params(relax)?;
+    if !a.start.is_empty() {
+        let q: Vec<f64> = a.start.iter().map(|d| d.to_radians()).collect();
+        if q.len() != body.dof() {
+            bail!(
+                "--start has {} values; the chain {} has {} joints ({})",
+                q.len(),
+                body.chain().name(),
+                body.dof(),
+                body.joint_names().join(", ")
+            );
+        }
+        body.set_start(&q)?;
+    }
     let goal = PoseGoal {
         position_m: target.map(|v| v * 1e-3),
         orientation,
@@ -542,7 +563,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let relax = RelaxParams {
         time_base: TimeBase::minimum_jerk(a.tau)?,
         steps: a.steps,
-        reach_tolerance_mm: a.tolerance_mm,
+        reach_tolerance_mm: a.tolerance_mm.unwrap_or(1.0),
         ..Default::default()
     };
     let params = BatchParams {
@@ -569,7 +590,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 "{} targets: {} reached (model residual ≤ {} mm); results in {}",
                 results.len(),
                 reached,
-                a.tolerance_mm,
+                a.tolerance_mm.unwrap_or(1.0),
                 f.display()
             );
         }
