@@ -15,6 +15,7 @@ use crate::pmp::{
     Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness, TimeBase, Trajectory,
     Verdict,
 };
+use crate::tasks::known::{self, Box6};
 use crate::{Error, Result};
 
 /// One way the body can move: a network, its exact twin, and which of the robot's joints it has.
@@ -78,9 +79,9 @@ pub struct Engine {
     full: usize,
     schema: Option<serde_json::Value>,
     learnt: bool,
-    /// The schema's training box (mm) and the side it was learnt on ("r_"/"l_"; iCub).
-    schema_box: Option<[f64; 6]>,
-    schema_side: Option<&'static str>,
+    /// Where the schema is trusted (`tasks::known`): for the right hand's points (and those of
+    /// a robot without sides), and for the left's, by the mirror rule.
+    trusted: (Option<Box6>, Option<Box6>),
     posture: RwLock<Posture>,
     stats: Mutex<JointStateStats>,
     pub trajectory_rate_hz: f64,
@@ -227,18 +228,18 @@ impl Engine {
             },
             Knowledge::Exact => None,
         };
-        let (schema_box, schema_side) = match knowledge {
-            Knowledge::Exact => (None, None),
-            Knowledge::Schema(s) => (
-                crate::schema::eval::training_box_mm(s),
-                if s.meta.joints.iter().any(|j| j.starts_with("r_")) {
-                    Some("r_")
-                } else if s.meta.joints.iter().any(|j| j.starts_with("l_")) {
-                    Some("l_")
-                } else {
-                    None
-                },
-            ),
+        let trusted = match knowledge {
+            Knowledge::Schema(s)
+                if !s
+                    .meta
+                    .joints
+                    .iter()
+                    .any(|j| j.starts_with("r_") || j.starts_with("l_")) =>
+            {
+                let b = crate::schema::eval::training_box_mm(s);
+                (b, b)
+            }
+            _ => known::icub_arms(knowledge),
         };
         let (schema, learnt) = match knowledge {
             Knowledge::Exact => (None, false),
@@ -271,28 +272,22 @@ impl Engine {
             full,
             schema,
             learnt,
-            schema_box,
-            schema_side,
+            trusted,
             stats: Mutex::new(JointStateStats::default()),
             trajectory_rate_hz: 100.0,
         })
     }
 
-    /// Whether the target of `point` lies in the schema's training volume (within 10 mm; the
-    /// other arm's by the mirror rule). Always true with an exact body or an unknown volume.
+    /// Whether the target of `point` lies where the schema is trusted ([`known::within`]: its
+    /// training volume widened by [`known::MARGIN_MM`]; the other arm's by the mirror rule).
+    /// Always true with an exact body or an unknown volume.
     fn within_schema(&self, point: &str, t: &[f64; 3]) -> bool {
-        let Some(b) = self.schema_box else {
-            return true;
-        };
-        let b = if self
-            .schema_side
-            .is_some_and(|side| !point.starts_with(side))
-        {
-            [b[0], b[1], -b[3], -b[2], b[4], b[5]]
+        let b = if point.starts_with("l_") {
+            &self.trusted.1
         } else {
-            b
+            &self.trusted.0
         };
-        (0..3).all(|k| t[k] >= b[2 * k] - 10.0 && t[k] <= b[2 * k + 1] + 10.0)
+        known::within(b, *t)
     }
 
     pub fn robot(&self) -> &str {
