@@ -207,6 +207,7 @@ impl BodyBuilder {
             start,
             restarts,
             relax,
+            marker_lever_mm: self.markers.map(|m| m * 1e3),
         })
     }
 }
@@ -220,6 +221,8 @@ pub struct Body {
     start: Vec<f64>,
     restarts: Vec<Vec<f64>>,
     relax: RelaxParams,
+    /// The markers' lever (mm) of a body built for pose goals.
+    marker_lever_mm: Option<f64>,
 }
 
 /// One reach's outcome, in metres and radians.
@@ -406,7 +409,7 @@ impl Body {
     /// body built with [`BodyBuilder::pose_goals`]. A goal is reached when the hand point and
     /// every marker it pulls are within the reach tolerance.
     pub fn reach_pose(&self, goals: &[PoseGoal]) -> Result<Vec<PoseReach>> {
-        let Some(lever_mm) = self.marker_lever_mm() else {
+        let Some(lever_mm) = self.marker_lever_mm else {
             return Err(Error::Invalid(
                 "pose goals: build the body with .pose_goals(lever_m) (markers on its hand)".into(),
             ));
@@ -488,18 +491,6 @@ impl Body {
             .into_iter()
             .map(|r| r.expect("every goal in a batch"))
             .collect())
-    }
-
-    /// The markers' lever (mm) when the body's points are a hand and its three markers.
-    fn marker_lever_mm(&self) -> Option<f64> {
-        let pts = &self.twin.truth.points;
-        if pts.len() != 4 || pts[1..] != pose::marker_names(&pts[0]) {
-            return None;
-        }
-        let mut ws = self.twin.truth.workspace();
-        self.twin.truth.positions(&mut ws, &self.start).ok()?;
-        let x = &ws.x;
-        Some(((x[3] - x[0]).powi(2) + (x[4] - x[1]).powi(2) + (x[5] - x[2]).powi(2)).sqrt())
     }
 }
 

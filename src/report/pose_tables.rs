@@ -4,7 +4,6 @@
 //! own hand poses at random in-limit postures, so every one is reachable.
 
 use nalgebra::{Isometry3, Vector3};
-use rand::{RngExt, SeedableRng};
 
 use super::ReportDir;
 use crate::body::{Body, PoseGoal, PoseReach};
@@ -27,20 +26,21 @@ pub struct PoseRow {
     /// All goals in one batch on every core (µs of wall time per goal).
     pub batch_us: f64,
     pub mean_restarts: f64,
+    /// Steps of the kept relaxation, median over the goals reached without a restart, and the
+    /// one-thread median time divided by it (µs per step).
+    pub median_steps: usize,
+    pub us_per_step: f64,
 }
 
 fn goals(body: &Body, n: usize, seed: u64, axis_only: bool) -> Result<Vec<PoseGoal>> {
     let chain = body.chain();
-    let limits = chain.limits();
-    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut ws = chain.workspace();
     let mut poses = vec![Isometry3::identity(); chain.n_points()];
-    (0..n)
-        .map(|_| {
-            let q: Vec<f64> = limits
-                .iter()
-                .map(|l| l.min + l.span() * r.random::<f64>())
-                .collect();
+    body.twin()
+        .truth
+        .random_postures(n, seed)
+        .into_iter()
+        .map(|q| {
             chain.poses(&mut ws, &q, &mut poses)?;
             let p = poses[0];
             let orientation = if axis_only {
@@ -72,9 +72,30 @@ fn row(name: &str, body: &Body, n: usize, seed: u64, axis_only: bool) -> Result<
         one.install(|| body.reach_pose(std::slice::from_ref(g)))?;
         us.push(t.elapsed().as_secs_f64() * 1e6);
     }
-    us.sort_by(f64::total_cmp);
+    // `us` stays in goal order, beside `batch`; `sorted` gives the percentiles.
+    let mut sorted = us.clone();
+    sorted.sort_by(f64::total_cmp);
     let ok = |r: &PoseReach, g: &PoseGoal| r.within(g, 1.0, 1.0);
     let k = n.max(1) as f64;
+    let mut steps: Vec<usize> = batch
+        .iter()
+        .filter(|r| r.reach.restarts == 0)
+        .map(|r| r.reach.steps)
+        .collect();
+    steps.sort_unstable();
+    let median_steps = steps.get(steps.len() / 2).copied().unwrap_or(0);
+    let mut single: Vec<f64> = batch
+        .iter()
+        .zip(&us)
+        .filter(|(r, _)| r.reach.restarts == 0)
+        .map(|(_, t)| *t)
+        .collect();
+    let us_per_step = if steps.is_empty() {
+        f64::NAN
+    } else {
+        single.sort_by(f64::total_cmp);
+        single[single.len() / 2] / median_steps.max(1) as f64
+    };
     Ok(PoseRow {
         body: name.to_string(),
         goal: if axis_only {
@@ -95,10 +116,12 @@ fn row(name: &str, body: &Body, n: usize, seed: u64, axis_only: bool) -> Result<
             .map(|r| r.true_orientation_error_rad.to_degrees())
             .sum::<f64>()
             / k,
-        median_us: us[us.len() / 2],
-        p90_us: us[us.len() * 9 / 10],
+        median_us: sorted[sorted.len() / 2],
+        p90_us: sorted[sorted.len() * 9 / 10],
         batch_us,
         mean_restarts: batch.iter().map(|r| r.reach.restarts as f64).sum::<f64>() / k,
+        median_steps,
+        us_per_step,
     })
 }
 
@@ -163,14 +186,14 @@ pub fn pose_report(n: usize, dir: &ReportDir, command: &str) -> Result<Vec<PoseR
          in-limit postures. Success: the true hand within 1 mm and 1°. Timing: one reach at a \
          time on one thread (median, p90), and the whole batch on all {} cores (wall time per \
          goal). Up to 20 imagined restarts from seeded random postures.\n\n\
-         | body | goal | success | mean error | median | p90 | batch | mean restarts |\n\
-         |---|---|---|---|---|---|---|---|\n",
+         | body | goal | success | mean error | median | p90 | batch | mean restarts | median steps (no restart) | µs per step |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
         lever * 1e3,
         rayon::current_num_threads()
     );
     for r in &rows {
         md += &format!(
-            "| {} | {} | **{:.1} %** | {:.3} mm, {:.3}° | {:.0} µs | {:.0} µs | {:.0} µs | {:.2} |\n",
+            "| {} | {} | **{:.1} %** | {:.3} mm, {:.3}° | {:.0} µs | {:.0} µs | {:.0} µs | {:.2} | {} | {:.1} |\n",
             r.body,
             r.goal,
             100.0 * r.success,
@@ -179,7 +202,9 @@ pub fn pose_report(n: usize, dir: &ReportDir, command: &str) -> Result<Vec<PoseR
             r.median_us,
             r.p90_us,
             r.batch_us,
-            r.mean_restarts
+            r.mean_restarts,
+            r.median_steps,
+            r.us_per_step
         );
     }
     md += "\nTRAC-IK, full pose on the same official iCub chain, on this machine: 99.6 % in \

@@ -389,7 +389,7 @@ pub fn run_mixed(
                     while Instant::now() < end {
                         let sent = Instant::now();
                         let pending: Vec<_> = (0..burst)
-                            .filter_map(|_| {
+                            .map(|_| {
                                 let (kind, body) = &heavy[i % heavy.len()];
                                 i += 1;
                                 s.get(format!("{prefix}/{kind}"))
@@ -397,12 +397,12 @@ pub fn run_mixed(
                                     .consolidation(ConsolidationMode::None)
                                     .timeout(Duration::from_secs(10))
                                     .wait()
-                                    .ok()
                             })
                             .collect();
                         k[0] += burst;
+                        // A query that could not be sent counts as unanswered.
                         for p in pending {
-                            match p.recv() {
+                            match p.map_err(|_| ()).and_then(|p| p.recv().map_err(|_| ())) {
                                 Ok(reply) => {
                                     slowest = slowest.max(sent.elapsed().as_secs_f64() * 1e3);
                                     match reply.result() {

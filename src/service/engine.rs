@@ -640,14 +640,11 @@ impl Engine {
         let configs = self.configs();
         let c = &configs[ci];
         let q: Vec<f64> = c.index.iter().map(|&i| q_full[i]).collect();
+        let field = |e: Error| FieldError::new("orientation", e.to_string());
         let truth = &c.twin.truth;
-        let idx = [truth.point_index(point), truth.point_index(&markers[0])]
-            .map(|i| i.map_err(|e| FieldError::new("orientation", e.to_string())));
-        let [ip, ix] = [idx[0].clone()?, idx[1].clone()?];
-        let x = c
-            .twin
-            .true_positions(&q, &[ip, ix])
-            .map_err(|e| FieldError::new("orientation", e.to_string()))?;
+        let ip = truth.point_index(point).map_err(field)?;
+        let ix = truth.point_index(&markers[0]).map_err(field)?;
+        let x = c.twin.true_positions(&q, &[ip, ix]).map_err(field)?;
         let lever = ((x[3] - x[0]).powi(2) + (x[4] - x[1]).powi(2) + (x[5] - x[2]).powi(2)).sqrt();
         let mut out = targets.clone();
         for (a, d) in orientation.marker_offsets(lever) {
@@ -662,10 +659,9 @@ impl Engine {
         let restarts = req.restarts.unwrap_or(DEFAULT_RESTARTS).min(MAX_RESTARTS);
         let sampled = req.trajectory == Some(true) || req.execute == Some(true);
         let steps = if sampled {
-            let tau = req.tau_s.unwrap_or(1.0);
-            (tau * self.trajectory_rate_hz)
-                .ceil()
-                .clamp(4.0, MAX_TRAJECTORY_SAMPLES as f64) as usize
+            // A motion too long to run is refused before any work; bound it by the most.
+            Self::motion_steps(req.tau_s.unwrap_or(1.0), self.trajectory_rate_hz)
+                .unwrap_or(MAX_TRAJECTORY_SAMPLES)
         } else {
             4
         };
