@@ -27,7 +27,9 @@ use crate::kinematics::{Chain, Model, builtin, urdf};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::pose::{self, Orientation};
 use crate::pmp::preset::{self, Knowledge, Twin};
-use crate::pmp::{JointField, RelaxParams, Stiffness, Verdict};
+use crate::pmp::{
+    Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness, Trajectory, Verdict,
+};
 use crate::schema::{Schema, shipped};
 
 /// Where the robot's description comes from.
@@ -241,6 +243,8 @@ pub struct Reach {
     pub restarts: usize,
     /// Relaxation steps of the kept relaxation (its motion and equilibrium substeps).
     pub steps: usize,
+    /// The imagined restart whose relaxation was kept (`None`: the start posture's).
+    pub start: Option<usize>,
 }
 
 impl Reach {
@@ -337,6 +341,11 @@ impl Body {
 
     /// Reaches every target (m), each from the start posture, in parallel on all cores.
     pub fn reach_many(&self, targets: &[[f64; 3]]) -> Result<Vec<Reach>> {
+        self.reach_many_from(targets, &self.start)
+    }
+
+    /// Reaches every target (m), each from `start` (within the joint limits), in parallel.
+    pub fn reach_many_from(&self, targets: &[[f64; 3]], start: &[f64]) -> Result<Vec<Reach>> {
         for (i, t) in targets.iter().enumerate() {
             if !t.iter().all(|v| v.is_finite() && v.abs() <= 1e3) {
                 return Err(Error::Invalid(format!(
@@ -358,7 +367,7 @@ impl Body {
             joint_field: JointField::default(),
             restarts: self.restarts.clone(),
         };
-        let results = reach_all(net, &goals, &self.start, &params)?;
+        let results = reach_all(net, &goals, start, &params)?;
         let mut tws = self.twin.truth.workspace();
         results
             .into_iter()
@@ -372,10 +381,238 @@ impl Body {
                     verdict: r.verdict,
                     restarts: r.restarts,
                     steps: r.steps,
+                    start: r.start,
                     q: r.q,
                 })
             })
             .collect()
+    }
+}
+
+/// The most samples one recorded motion holds.
+pub const MAX_MOTION_SAMPLES: usize = 10_000;
+
+/// A recorded motion in SI units: one sample per relaxation step.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Motion {
+    /// Joints per sample.
+    pub dof: usize,
+    /// Points per sample, in [`Body::point_names`] order.
+    pub n_points: usize,
+    /// Time of each sample from the motion's start (s).
+    pub t_s: Vec<f64>,
+    /// `dof` joint values per sample (rad, or m for a prismatic joint).
+    pub q: Vec<f64>,
+    /// Three coordinates per point per sample, by the body model (m).
+    pub points_m: Vec<f64>,
+}
+
+impl Motion {
+    pub fn len(&self) -> usize {
+        self.t_s.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.t_s.is_empty()
+    }
+    /// The posture of sample `i`.
+    pub fn q_at(&self, i: usize) -> &[f64] {
+        &self.q[i * self.dof..(i + 1) * self.dof]
+    }
+    /// Point `p`'s position at sample `i` (m).
+    pub fn point_at(&self, i: usize, p: usize) -> [f64; 3] {
+        let o = 3 * (i * self.n_points + p);
+        [self.points_m[o], self.points_m[o + 1], self.points_m[o + 2]]
+    }
+    fn of(tr: Trajectory) -> Motion {
+        Motion {
+            dof: tr.dof,
+            n_points: tr.n_points,
+            t_s: tr.t,
+            q: tr.q,
+            points_m: tr.x.into_iter().map(|v| v * 1e-3).collect(),
+        }
+    }
+}
+
+/// What the body imagines a reach would do, without moving: the reach, its motion, and whether
+/// the target lies where the body knows itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Imagined {
+    pub reach: Reach,
+    /// The motion from the start posture to the reach's end ([`Body::motion_from`]).
+    pub motion: Motion,
+    /// The target lies in the schema's training volume widened by
+    /// [`crate::schema::eval::MARGIN_MM`] (always for an exact body). Outside it a schema's
+    /// "reached" is extrapolation.
+    pub trusted: bool,
+}
+
+impl Imagined {
+    /// Reached in the body model, where the body model is trusted: a plan to act on.
+    pub fn feasible(&self) -> bool {
+        self.reach.reached() && self.trusted
+    }
+}
+
+impl Body {
+    /// Each joint's limits (min, max), in [`Body::joint_names`] order.
+    pub fn limits(&self) -> Vec<(f64, f64)> {
+        self.twin
+            .body
+            .limits
+            .iter()
+            .map(|l| (l.min, l.max))
+            .collect()
+    }
+
+    /// `count` postures drawn uniformly within the joint limits (seeded).
+    pub fn random_postures(&self, count: usize, seed: u64) -> Vec<Vec<f64>> {
+        self.twin.body.random_postures(count, seed)
+    }
+
+    /// The volume where the body model is trusted: a schema's training box (m: min, max), or
+    /// `None` for an exact body or a schema learnt over the whole joint range.
+    pub fn trusted_box_m(&self) -> Option<([f64; 3], [f64; 3])> {
+        self.trusted_box_mm().map(|b| {
+            (
+                [b[0], b[2], b[4]].map(|v| v * 1e-3),
+                [b[1], b[3], b[5]].map(|v| v * 1e-3),
+            )
+        })
+    }
+
+    fn trusted_box_mm(&self) -> Option<crate::schema::eval::Box6> {
+        match &self.knowledge {
+            Knowledge::Schema(s) => crate::schema::eval::training_box_mm(s),
+            Knowledge::Exact => None,
+        }
+    }
+
+    /// Reaches `target` (m) like [`Body::reach`] and records the motion at `rate_hz` samples per
+    /// second of the time base (at least 4 steps; fewer than [`MAX_MOTION_SAMPLES`]).
+    pub fn motion(&self, target: [f64; 3], rate_hz: f64) -> Result<(Reach, Motion)> {
+        self.motion_from(target, &self.start, rate_hz)
+    }
+
+    /// [`Body::motion`] from `start`. The motion always starts at `start`: the relaxation's own
+    /// motion when it reaches from there; when only an imagined restart reached, a minimum-jerk
+    /// motion in joint space from `start` to the posture that restart found.
+    pub fn motion_from(
+        &self,
+        target: [f64; 3],
+        start: &[f64],
+        rate_hz: f64,
+    ) -> Result<(Reach, Motion)> {
+        let steps = self.motion_steps(rate_hz)?;
+        let kept = self
+            .reach_many_from(&[target], start)?
+            .pop()
+            .expect("one reach per target");
+        if kept.start.is_some() {
+            let m = self.joint_motion(start, &kept.q, steps)?;
+            return Ok((kept, m));
+        }
+        let hand = self.twin.body.points[0].clone();
+        let (reach, tr) = self.record(&[(hand, target.map(|v| v * 1e3))], start, steps)?;
+        Ok((
+            Reach {
+                restarts: kept.restarts,
+                ..reach
+            },
+            Motion::of(tr),
+        ))
+    }
+
+    /// A minimum-jerk motion in joint space from `q0` to `q1` over the time base's duration,
+    /// `steps` intervals, with the body model's points.
+    fn joint_motion(&self, q0: &[f64], q1: &[f64], steps: usize) -> Result<Motion> {
+        let net = &self.twin.body;
+        let tau = self.relax.time_base.duration();
+        let mut ws = net.workspace();
+        let mut m = Motion {
+            dof: net.dof(),
+            n_points: net.n_points(),
+            ..Motion::default()
+        };
+        let mut q = vec![0.0; q0.len()];
+        for k in 0..=steps {
+            let s = k as f64 / steps as f64;
+            let h = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+            for (j, v) in q.iter_mut().enumerate() {
+                *v = q0[j] + h * (q1[j] - q0[j]);
+            }
+            net.positions(&mut ws, &q)?;
+            m.t_s.push(tau * s);
+            m.q.extend_from_slice(&q);
+            m.points_m.extend(ws.x.iter().map(|v| v * 1e-3));
+        }
+        Ok(m)
+    }
+
+    /// Relaxation steps of a motion sampled at `rate_hz`.
+    fn motion_steps(&self, rate_hz: f64) -> Result<usize> {
+        let tau = self.relax.time_base.duration();
+        let samples = (tau * rate_hz).ceil();
+        if !(rate_hz.is_finite() && rate_hz > 0.0) || samples >= MAX_MOTION_SAMPLES as f64 {
+            return Err(Error::Invalid(format!(
+                "motion rate {rate_hz} Hz over {tau} s: give a rate > 0 that makes fewer than \
+                 {MAX_MOTION_SAMPLES} samples"
+            )));
+        }
+        Ok((samples as usize).max(4))
+    }
+
+    /// One relaxation from `q0` toward `targets` (point, mm) in `steps` motion steps, recorded.
+    /// The reach's first point is the first target's.
+    fn record(
+        &self,
+        targets: &[(String, [f64; 3])],
+        q0: &[f64],
+        steps: usize,
+    ) -> Result<(Reach, Trajectory)> {
+        let net = &self.twin.body;
+        let fields = Fields {
+            attractors: targets
+                .iter()
+                .map(|(p, t)| Attractor::new(net, p, *t, Stiffness::Isotropic(1.0)))
+                .collect::<Result<_>>()?,
+            joint: JointField::default(),
+        };
+        let params = RelaxParams {
+            steps,
+            ..self.relax.clone()
+        };
+        let mut tr = Trajectory::default();
+        let mut relax = Relaxation::new(net);
+        let s = relax.relax(&fields, q0, &params, Some(&mut tr))?;
+        let q = relax.posture().to_vec();
+        let h = 3 * net.point_index(&targets[0].0)?;
+        let x = &relax.points()[h..h + 3];
+        let mut tws = self.twin.truth.workspace();
+        self.twin.truth.positions(&mut tws, &q)?;
+        let reach = Reach {
+            point: [x[0], x[1], x[2]].map(|v| v * 1e-3),
+            true_point: [tws.x[h], tws.x[h + 1], tws.x[h + 2]].map(|v| v * 1e-3),
+            residual_m: s.residual_mm * 1e-3,
+            verdict: s.verdict,
+            restarts: 0,
+            steps: s.steps,
+            start: None,
+            q,
+        };
+        Ok((reach, tr))
+    }
+
+    /// The paper's imagination: the reach run in the body model only, from `start`, with its
+    /// motion and whether the target is where the model may be trusted.
+    pub fn imagine(&self, target: [f64; 3], start: &[f64], rate_hz: f64) -> Result<Imagined> {
+        let (reach, motion) = self.motion_from(target, start, rate_hz)?;
+        let trusted = crate::schema::eval::within(&self.trusted_box_mm(), target.map(|v| v * 1e3));
+        Ok(Imagined {
+            reach,
+            motion,
+            trusted,
+        })
     }
 }
 
@@ -409,11 +646,12 @@ impl Body {
     /// body built with [`BodyBuilder::pose_goals`]. A goal is reached when the hand point and
     /// every marker it pulls are within the reach tolerance.
     pub fn reach_pose(&self, goals: &[PoseGoal]) -> Result<Vec<PoseReach>> {
-        let Some(lever_mm) = self.marker_lever_mm else {
-            return Err(Error::Invalid(
-                "pose goals: build the body with .pose_goals(lever_m) (markers on its hand)".into(),
-            ));
-        };
+        self.reach_pose_from(goals, &self.start)
+    }
+
+    /// [`Body::reach_pose`] from `start`.
+    pub fn reach_pose_from(&self, goals: &[PoseGoal], start: &[f64]) -> Result<Vec<PoseReach>> {
+        let lever_mm = self.marker_lever_mm()?;
         let net = &self.twin.body;
         let hand = net.points[0].clone();
         let markers = pose::marker_names(&hand);
@@ -421,24 +659,8 @@ impl Body {
         let mut batches: std::collections::BTreeMap<Vec<usize>, Vec<usize>> = Default::default();
         let mut targets = Vec::with_capacity(goals.len());
         for (i, g) in goals.iter().enumerate() {
-            if !g.position_m.iter().all(|v| v.is_finite() && v.abs() <= 1e3) {
-                return Err(Error::Invalid(format!(
-                    "pose goal {i}: position {:?} m must be finite and within ±1000 m",
-                    g.position_m
-                )));
-            }
-            let p = nalgebra::Vector3::from(g.position_m) * 1e3;
-            let offsets = g.orientation.marker_offsets(lever_mm);
-            let mut t = vec![[p.x, p.y, p.z]];
-            t.extend(
-                offsets
-                    .iter()
-                    .map(|(_, d)| [p.x + d.x, p.y + d.y, p.z + d.z]),
-            );
-            batches
-                .entry(offsets.iter().map(|(a, _)| *a).collect())
-                .or_default()
-                .push(i);
+            let (axes, t) = pose_targets(i, g, lever_mm)?;
+            batches.entry(axes).or_default().push(i);
             targets.push(t);
         }
         let mut out: Vec<Option<PoseReach>> = vec![None; goals.len()];
@@ -459,29 +681,23 @@ impl Body {
                     targets: targets[i].clone(),
                 })
                 .collect();
-            let results = reach_all(net, &batch, &self.start, &params)?;
-            let mut bws = net.workspace();
-            let mut tws = self.twin.truth.workspace();
+            let results = reach_all(net, &batch, start, &params)?;
             for (&i, r) in members.iter().zip(results) {
-                net.positions(&mut bws, &r.q)?;
+                let (orientation_error_rad, true_orientation_error_rad) =
+                    self.orientation_errors(&goals[i].orientation, &r.q)?;
+                let mut tws = self.twin.truth.workspace();
                 self.twin.truth.positions(&mut tws, &r.q)?;
-                let frame = |x: &[f64]| {
-                    let pt = |k: usize| [x[3 * k], x[3 * k + 1], x[3 * k + 2]];
-                    (pt(0), [pt(1), pt(2), pt(3)])
-                };
-                let (bp, bm) = frame(&bws.x);
-                let (tp, tm) = frame(&tws.x);
-                let o = &goals[i].orientation;
                 out[i] = Some(PoseReach {
-                    orientation_error_rad: o.error(bp, bm),
-                    true_orientation_error_rad: o.error(tp, tm),
+                    orientation_error_rad,
+                    true_orientation_error_rad,
                     reach: Reach {
-                        point: bp.map(|v| v * 1e-3),
-                        true_point: tp.map(|v| v * 1e-3),
+                        point: [r.reached[0], r.reached[1], r.reached[2]].map(|v| v * 1e-3),
+                        true_point: [tws.x[0], tws.x[1], tws.x[2]].map(|v| v * 1e-3),
                         residual_m: r.residual_mm * 1e-3,
                         verdict: r.verdict,
                         restarts: r.restarts,
                         steps: r.steps,
+                        start: r.start,
                         q: r.q,
                     },
                 });
@@ -492,6 +708,95 @@ impl Body {
             .map(|r| r.expect("every goal in a batch"))
             .collect())
     }
+}
+
+impl Body {
+    /// Reaches one pose goal like [`Body::reach_pose`] from `start` and records the motion at
+    /// `rate_hz`, starting at `start` (as [`Body::motion_from`]).
+    pub fn pose_motion_from(
+        &self,
+        goal: &PoseGoal,
+        start: &[f64],
+        rate_hz: f64,
+    ) -> Result<(PoseReach, Motion)> {
+        let steps = self.motion_steps(rate_hz)?;
+        let lever_mm = self.marker_lever_mm()?;
+        let kept = self
+            .reach_pose_from(std::slice::from_ref(goal), start)?
+            .pop()
+            .expect("one reach per goal");
+        if kept.reach.start.is_some() {
+            let m = self.joint_motion(start, &kept.reach.q, steps)?;
+            return Ok((kept, m));
+        }
+        let (axes, targets) = pose_targets(0, goal, lever_mm)?;
+        let net = &self.twin.body;
+        let hand = net.points[0].clone();
+        let markers = pose::marker_names(&hand);
+        let named: Vec<(String, [f64; 3])> = std::iter::once(hand)
+            .chain(axes.iter().map(|&a| markers[a].clone()))
+            .zip(targets)
+            .collect();
+        let (reach, tr) = self.record(&named, start, steps)?;
+        let reach = Reach {
+            restarts: kept.reach.restarts,
+            ..reach
+        };
+        let (orientation_error_rad, true_orientation_error_rad) =
+            self.orientation_errors(&goal.orientation, &reach.q)?;
+        Ok((
+            PoseReach {
+                reach,
+                orientation_error_rad,
+                true_orientation_error_rad,
+            },
+            Motion::of(tr),
+        ))
+    }
+
+    fn marker_lever_mm(&self) -> Result<f64> {
+        self.marker_lever_mm.ok_or_else(|| {
+            Error::Invalid(
+                "pose goals: build the body with .pose_goals(lever_m) (markers on its hand)".into(),
+            )
+        })
+    }
+
+    /// The orientation's error at `q` by the body model and by the description (rad).
+    fn orientation_errors(&self, o: &Orientation, q: &[f64]) -> Result<(f64, f64)> {
+        let net = &self.twin.body;
+        let mut bws = net.workspace();
+        let mut tws = self.twin.truth.workspace();
+        net.positions(&mut bws, q)?;
+        self.twin.truth.positions(&mut tws, q)?;
+        let frame = |x: &[f64]| {
+            let pt = |k: usize| [x[3 * k], x[3 * k + 1], x[3 * k + 2]];
+            (pt(0), [pt(1), pt(2), pt(3)])
+        };
+        let (bp, bm) = frame(&bws.x);
+        let (tp, tm) = frame(&tws.x);
+        Ok((o.error(bp, bm), o.error(tp, tm)))
+    }
+}
+
+/// The hand's and its pulled markers' targets (mm) for pose goal `i`, and which marker axes
+/// it pulls.
+fn pose_targets(i: usize, g: &PoseGoal, lever_mm: f64) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
+    if !g.position_m.iter().all(|v| v.is_finite() && v.abs() <= 1e3) {
+        return Err(Error::Invalid(format!(
+            "pose goal {i}: position {:?} m must be finite and within ±1000 m",
+            g.position_m
+        )));
+    }
+    let p = nalgebra::Vector3::from(g.position_m) * 1e3;
+    let offsets = g.orientation.marker_offsets(lever_mm);
+    let mut t = vec![[p.x, p.y, p.z]];
+    t.extend(
+        offsets
+            .iter()
+            .map(|(_, d)| [p.x + d.x, p.y + d.y, p.z + d.z]),
+    );
+    Ok((offsets.iter().map(|(a, _)| *a).collect(), t))
 }
 
 impl BodyBuilder {

@@ -146,6 +146,19 @@ pub fn training_box(schema: &Schema) -> Result<Option<Aabb>> {
         .transpose()
 }
 
+/// How far outside the training box a point may lie and still be trusted (mm).
+pub const MARGIN_MM: f64 = 10.0;
+
+/// A box [x_min, x_max, y_min, y_max, z_min, z_max] (mm).
+pub type Box6 = [f64; 6];
+
+/// `x` (mm) lies inside `b` widened by [`MARGIN_MM`] (always, without a box).
+pub fn within(b: &Option<Box6>, x: [f64; 3]) -> bool {
+    b.is_none_or(|b| {
+        (0..3).all(|k| x[k] >= b[2 * k] - MARGIN_MM && x[k] <= b[2 * k + 1] + MARGIN_MM)
+    })
+}
+
 /// The workspace box (mm: xmin, xmax, ymin, ymax, zmin, zmax) a schema's training data was
 /// babbled in, if its data were kept to one: outside it the schema extrapolates.
 pub fn training_box_mm(schema: &Schema) -> Option<[f64; 6]> {

@@ -2,21 +2,8 @@
 //! metadata, mm), widened by a margin. Outside it the network extrapolates, so imagination does
 //! not take its "reached" there. `None`: no box (the exact kinematics), trusted everywhere.
 
-use super::geometry::P3;
 use crate::pmp::preset::Knowledge;
-
-/// How far outside the training box a point may lie and still be trusted (mm).
-pub const MARGIN_MM: f64 = 10.0;
-
-/// A box [x_min, x_max, y_min, y_max, z_min, z_max] (mm).
-pub type Box6 = [f64; 6];
-
-/// `x` lies inside `b` widened by [`MARGIN_MM`] (always, without a box).
-pub fn within(b: &Option<Box6>, x: P3) -> bool {
-    b.is_none_or(|b| {
-        (0..3).all(|k| x[k] >= b[2 * k] - MARGIN_MM && x[k] <= b[2 * k + 1] + MARGIN_MM)
-    })
-}
+pub use crate::schema::eval::{Box6, MARGIN_MM, within};
 
 /// The learnt volumes of the iCub's right and left palm: the schema's own box for the arm it
 /// was learnt on, mirrored (y → −y) for the other.
