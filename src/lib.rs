@@ -11,6 +11,8 @@ pub mod kinematics;
 pub mod observe;
 pub mod pmp;
 pub mod report;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 pub mod schema;
 pub mod service;
 pub mod tasks;

@@ -9,6 +9,8 @@ mod reach;
 mod report;
 mod robot;
 mod robots;
+#[cfg(feature = "ros2")]
+mod ros2;
 #[cfg(feature = "service")]
 mod serve;
 mod task;
@@ -54,6 +56,10 @@ pub enum Command {
     /// Reach queries per second and latency percentiles of the service (1, 4, 16 clients).
     #[cfg(feature = "service")]
     BenchService(serve::BenchArgs),
+    /// A ROS 2 node: /joint_states and goals in, /bodyschema/joint_trajectory out (pure-Rust DDS;
+    /// ROS_DOMAIN_ID honoured).
+    #[cfg(feature = "ros2")]
+    Ros2(ros2::Args),
     /// The fuse-box assembly on a scene (TOML or built in), once or over random layouts.
     Task(task::Args),
     /// The main demo on the built-in iCub (no download, no file to prepare).
@@ -74,6 +80,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Task(a) => task::run(a),
         #[cfg(feature = "service")]
         Command::Serve(a) => serve::run(a),
+        #[cfg(feature = "ros2")]
+        Command::Ros2(a) => ros2::run_node(a),
         #[cfg(feature = "service")]
         Command::BenchService(a) => serve::bench(a),
     }

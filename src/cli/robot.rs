@@ -69,6 +69,40 @@ impl RobotArgs {
     }
 }
 
+impl RobotArgs {
+    /// The front door's builder for this robot, chain and points (how it knows itself is the
+    /// caller's to add).
+    pub fn body_builder(&self) -> anyhow::Result<bodyschema::body::BodyBuilder> {
+        let mut b = match (&self.robot, &self.urdf) {
+            (Some(name), None) => bodyschema::body::Body::builtin(name),
+            (None, Some(file)) => {
+                let base = self
+                    .base
+                    .as_deref()
+                    .context("--urdf needs --base LINK (the chain's root link)")?;
+                let tip = match self.tip.as_slice() {
+                    [t] => t,
+                    [] => bail!("--urdf needs --tip LINK (the effector link)"),
+                    _ => bail!("this command drives one tip: give one --tip LINK"),
+                };
+                bodyschema::body::Body::urdf(file, base, tip)
+            }
+            _ => bail!(
+                "name a robot ({}) or give --urdf FILE --base LINK --tip LINK",
+                builtin::names().join(", ")
+            ),
+        };
+        if let Some(c) = &self.chain {
+            b = b.chain(c);
+        }
+        if !self.points.is_empty() {
+            let pts: Vec<&str> = self.points.iter().map(String::as_str).collect();
+            b = b.points(&pts);
+        }
+        Ok(b)
+    }
+}
+
 /// A robot named on the command line (default: the iCub) and how its body is known.
 pub struct Body {
     /// The robot arguments, with the default robot filled in.

@@ -1,0 +1,190 @@
+"""Type stubs of the compiled module. Units are SI: metres and radians (m for a prismatic joint)."""
+
+from collections.abc import Callable, Sequence
+from os import PathLike
+from typing import Literal, Optional, Union
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+ArrayLike = npt.ArrayLike
+F64 = npt.NDArray[np.float64]
+Path = Union[str, PathLike[str]]
+
+class BodySchemaError(ValueError):
+    """A bad argument or file. ``field`` names the argument, key or file at fault;
+    ``joint`` (when present) the joint whose value is wrong."""
+
+    field: str
+    joint: str
+
+class ReachResult:
+    """Reaches' outcomes, one row per target."""
+
+    q: F64
+    """(N, dof) final postures."""
+    point: F64
+    """(N, 3) where the body model puts the reaching point (m)."""
+    true_point: F64
+    """(N, 3) where the description puts it (m)."""
+    residual: F64
+    """(N,) the body model's distance from the goal at the end (m)."""
+    reached: npt.NDArray[np.bool_]
+    """(N,) the goal reached in the body model."""
+    verdict: list[Literal["reached", "out_of_reach"]]
+    restarts: npt.NDArray[np.uint64]
+    """(N,) imagined restarts each reach took."""
+    steps: npt.NDArray[np.uint64]
+    """(N,) relaxation steps of the kept relaxation."""
+    orientation_error: Optional[F64]
+    """Pose goals: (N,) orientation error by the body model (rad)."""
+    true_orientation_error: Optional[F64]
+    """Pose goals: (N,) orientation error by the description (rad)."""
+    def __len__(self) -> int: ...
+
+class Imagined:
+    """An imagined reach: the body does not move."""
+
+    result: ReachResult
+    t: F64
+    """(T,) sample times (s)."""
+    q: F64
+    """(T, dof) postures."""
+    points: F64
+    """(T, points, 3) every point by the body model (m)."""
+    trusted: bool
+    """The target lies where the body model is trusted (a schema's training volume)."""
+    feasible: bool
+    """Reached and trusted: a plan to act on."""
+
+class Schema:
+    """A learnt body schema (kinematic chain, the paper's MLP, or hybrid)."""
+
+    @staticmethod
+    def load(path: Path) -> Schema: ...
+    def save(self, path: Path) -> None: ...
+    @property
+    def kind(self) -> str: ...
+    @property
+    def robot(self) -> str: ...
+    @property
+    def chain(self) -> str: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def point_names(self) -> list[str]: ...
+    @property
+    def n_params(self) -> int: ...
+
+class Dataset:
+    """Joint values and point positions recorded from a body."""
+
+    @staticmethod
+    def load(path: Path) -> Dataset: ...
+    def save(self, path: Path) -> None: ...
+    def __len__(self) -> int: ...
+    @property
+    def q(self) -> F64:
+        """(N, dof)."""
+    @property
+    def points(self) -> F64:
+        """(N, points, 3) m."""
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def point_names(self) -> list[str]: ...
+
+class Body:
+    """A robot's body as it knows itself (its description or a learnt schema), with the exact
+    description beside it as the judge.
+
+    ``Body("icub", chain="right_arm_torso", exact=True)``, ``Body(urdf="arm.urdf",
+    base="base_link", tip="tool0")`` or ``Body("icub", schema="file.safetensors")``. Without
+    ``exact`` or ``schema`` a built-in robot uses its shipped schema where one is learnt for
+    the chain, and its description otherwise.
+    """
+
+    def __init__(
+        self,
+        robot: Optional[str] = None,
+        chain: Optional[str] = None,
+        *,
+        urdf: Optional[Path] = None,
+        base: Optional[str] = None,
+        tip: Optional[str] = None,
+        exact: Optional[bool] = None,
+        schema: Union[Path, Schema, None] = None,
+        points: Optional[Sequence[str]] = None,
+        restarts: int = 10,
+        seed: int = 1,
+        pose_goals: Optional[float] = None,
+    ) -> None: ...
+    @property
+    def dof(self) -> int: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def point_names(self) -> list[str]: ...
+    @property
+    def knowledge(self) -> Literal["exact", "schema"]: ...
+    @property
+    def limits(self) -> F64:
+        """(dof, 2) each joint's (min, max)."""
+    @property
+    def start(self) -> F64:
+        """(dof,) where reaches start by default."""
+    @property
+    def trusted_box(self) -> Optional[F64]:
+        """(2, 3) min and max corners (m) of where the schema is trusted; None: everywhere."""
+    def random_postures(self, count: int, seed: int = 1) -> F64: ...
+    def fk(self, q: ArrayLike) -> F64:
+        """(N, dof) → (N, points, 3) m; (dof,) → (points, 3). By the body model."""
+    def true_fk(self, q: ArrayLike) -> F64:
+        """As :meth:`fk`, by the description."""
+    def jacobian(self, q: ArrayLike) -> F64:
+        """(N, dof) → (N, 3·points, dof); (dof,) → (3·points, dof)."""
+    def reach(self, targets: ArrayLike, start: Optional[ArrayLike] = None) -> ReachResult:
+        """Targets (N, 3) or (3,) m, in parallel on all cores, the interpreter released."""
+    def reach_pose(
+        self,
+        positions: ArrayLike,
+        quaternions: Optional[ArrayLike] = None,
+        *,
+        axis: Optional[Literal["x", "y", "z", "-x", "-y", "-z"]] = None,
+        toward: Optional[ArrayLike] = None,
+    ) -> ReachResult:
+        """Positions (N, 3) m with quaternions (N, 4) w, x, y, z, or one hand axis pointing
+        toward (N, 3) or (3,). Needs ``Body(..., pose_goals=lever_m)``."""
+    def imagine(
+        self, target: ArrayLike, start: Optional[ArrayLike] = None, rate: float = 100.0
+    ) -> Imagined:
+        """One target (3,) m; the motion sampled at ``rate`` per second."""
+
+def robots() -> list[str]: ...
+def babble(
+    body: Body,
+    samples: int = 2000,
+    *,
+    seed: int = 1,
+    noise: float = 0.0,
+    ranges: Optional[ArrayLike] = None,
+    box: Optional[ArrayLike] = None,
+) -> Dataset:
+    """Random postures of the body's description within its limits (or ``ranges``, (dof, 2)),
+    kept where every point lies in ``box`` ((2, 3) m), with Gaussian ``noise`` (m)."""
+
+def train(
+    data: Dataset,
+    kind: Literal["chain", "mlp"] = "chain",
+    *,
+    body: Optional[Body] = None,
+    hidden: Sequence[int] = (48, 55),
+    epochs: int = 100,
+    seed: int = 1,
+    time_limit_s: Optional[float] = None,
+    progress: Optional[Callable[[dict[str, float]], Optional[bool]]] = None,
+) -> Schema:
+    """Learns a schema. ``progress(info)`` is called per start (chain) or epoch (mlp); returning
+    False stops early, keeping the best so far. Ctrl-C stops it and raises KeyboardInterrupt."""

@@ -1,0 +1,1019 @@
+//! Python bindings of bodyschema: a thin edge over [`bodyschema::body::Body`]. numpy arrays in
+//! and out, SI units (m, rad), long work done with the interpreter released.
+
+use std::path::PathBuf;
+
+use numpy::ndarray::{Array1, Array2, Array3};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use bodyschema::babble::{Aabb, BabbleParams, Dataset};
+use bodyschema::body::{Body, BodyBuilder, PoseGoal};
+use bodyschema::kinematics::Limits;
+use bodyschema::pmp::Verdict;
+use bodyschema::pmp::pose::Orientation;
+use bodyschema::schema::chain_fit::ChainFitParams;
+use bodyschema::schema::train::{SplitSizes, TrainParams};
+use bodyschema::schema::{Schema, fit, shipped};
+
+pyo3::create_exception!(
+    bodyschema,
+    BodySchemaError,
+    PyValueError,
+    "A bad argument or file; `field` names the argument, key or file at fault."
+);
+
+/// A [`BodySchemaError`] whose `field` attribute names what is wrong.
+fn field_error(field: &str, message: impl std::fmt::Display) -> PyErr {
+    Python::attach(|py| {
+        let e = BodySchemaError::new_err(format!("{field}: {message}"));
+        // Setting an attribute on a fresh exception object cannot fail in practice.
+        let _ = e.value(py).setattr("field", field);
+        e
+    })
+}
+
+/// A library error as a Python exception: file errors as `OSError`, the rest as a
+/// [`BodySchemaError`] naming `field` (or the robot, chain or joint the error names).
+fn lib_error(field: &str, e: bodyschema::Error) -> PyErr {
+    use bodyschema::Error as E;
+    let named = match &e {
+        E::Io { path, .. } => return PyOSError::new_err(format!("{e} ({})", path.display())),
+        E::UnknownRobot { .. } => "robot",
+        E::UnknownChain { .. } => "chain",
+        E::Urdf { .. } => "urdf",
+        E::Dataset { .. } => "data",
+        _ => field,
+    };
+    let err = field_error(named, &e);
+    if let E::NonFinite { joint, .. } | E::OutsideLimits { joint, .. } = &e {
+        Python::attach(|py| {
+            let _ = err.value(py).setattr("joint", joint);
+        });
+    }
+    err
+}
+
+/// `obj` as a C-contiguous float64 array (numpy converts lists and other dtypes).
+fn f64_array<'py>(
+    py: Python<'py>,
+    obj: &Bound<'py, PyAny>,
+    field: &str,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let np = py.import("numpy")?;
+    let a = np
+        .call_method1("ascontiguousarray", (obj, "float64"))
+        .map_err(|e| field_error(field, format!("not an array of numbers ({e})")))?;
+    a.cast_into::<PyArrayDyn<f64>>()
+        .map_err(|_| field_error(field, "not an array of numbers"))
+}
+
+/// Rows of `width` values from a 1-D (one row) or 2-D array; the bool says it was 1-D.
+fn rows(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
+    width: usize,
+    field: &str,
+) -> PyResult<(Vec<f64>, usize, bool)> {
+    let a = f64_array(py, obj, field)?;
+    let shape = a.shape().to_vec();
+    let (n, single) = match shape.as_slice() {
+        [w] if *w == width => (1, true),
+        [n, w] if *w == width => (*n, false),
+        _ => {
+            return Err(field_error(
+                field,
+                format!("shape {shape:?}: expected ({width},) or (N, {width})"),
+            ));
+        }
+    };
+    let v = a.to_vec().map_err(|e| field_error(field, e))?;
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(field_error(
+            field,
+            format!("value {} (row {}) is not finite", v[i], i / width.max(1)),
+        ));
+    }
+    Ok((v, n, single))
+}
+
+/// Points of a flat `[x, y, z, ...]` buffer.
+fn points3(v: &[f64]) -> Vec<[f64; 3]> {
+    v.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect()
+}
+
+fn verdict_name(v: &Verdict) -> &'static str {
+    match v {
+        Verdict::Reached => "reached",
+        Verdict::OutOfReach { .. } => "out_of_reach",
+    }
+}
+
+/// The robot, as it knows itself (its description, or a learnt schema), with the exact
+/// description beside it as the judge.
+#[pyclass(frozen, name = "Body", module = "bodyschema")]
+struct PyBody {
+    body: Body,
+    knows: &'static str,
+}
+
+#[pymethods]
+impl PyBody {
+    #[new]
+    #[pyo3(signature = (robot=None, chain=None, *, urdf=None, base=None, tip=None, exact=None,
+                        schema=None, points=None, restarts=10, seed=1, pose_goals=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        robot: Option<String>,
+        chain: Option<String>,
+        urdf: Option<PathBuf>,
+        base: Option<String>,
+        tip: Option<String>,
+        exact: Option<bool>,
+        schema: Option<Bound<'_, PyAny>>,
+        points: Option<Vec<String>>,
+        restarts: usize,
+        seed: u64,
+        pose_goals: Option<f64>,
+    ) -> PyResult<Self> {
+        if robot.is_some() && (base.is_some() || tip.is_some()) {
+            return Err(field_error("base", "base= and tip= go with urdf="));
+        }
+        let mut b: BodyBuilder = match (&robot, &urdf) {
+            (Some(r), None) => Body::builtin(r),
+            (None, Some(u)) => {
+                let base = base.ok_or_else(|| field_error("base", "a URDF body needs base="))?;
+                let tip = tip.ok_or_else(|| field_error("tip", "a URDF body needs tip="))?;
+                Body::urdf(u, &base, &tip)
+            }
+            (Some(_), Some(_)) => {
+                return Err(field_error(
+                    "urdf",
+                    "give a built-in robot or urdf=, not both",
+                ));
+            }
+            (None, None) => {
+                return Err(field_error(
+                    "robot",
+                    "give a built-in robot (e.g. \"icub\") or urdf=PATH with base= and tip=",
+                ));
+            }
+        };
+        if let Some(c) = &chain {
+            b = b.chain(c);
+        }
+        if let Some(p) = &points {
+            let p: Vec<&str> = p.iter().map(String::as_str).collect();
+            b = b.points(&p);
+        }
+        let knows = match (exact, schema) {
+            (Some(true), Some(_)) => {
+                return Err(field_error("exact", "exact=True and schema= contradict"));
+            }
+            (_, Some(s)) => {
+                if let Ok(s) = s.cast::<PySchema>() {
+                    b = b.schema(s.get().schema.clone());
+                } else {
+                    let path: PathBuf = s.extract().map_err(|_| {
+                        field_error("schema", "a schema file's path or a bodyschema.Schema")
+                    })?;
+                    b = b.schema_file(path);
+                }
+                "schema"
+            }
+            (Some(true), None) => "exact",
+            (Some(false), None) => {
+                b = b.shipped();
+                "schema"
+            }
+            // The shipped schema where one is learnt for this robot and chain, else exact.
+            (None, None) => match robot.as_deref().and_then(shipped::default_for) {
+                Some(name) => {
+                    let s = shipped::load(name).map_err(|e| lib_error("robot", e))?;
+                    if chain.as_ref().is_none_or(|c| *c == s.meta.chain) {
+                        b = b.schema(s);
+                        if chain.is_none() {
+                            b = b.chain(
+                                &shipped::load(name)
+                                    .map_err(|e| lib_error("robot", e))?
+                                    .meta
+                                    .chain,
+                            );
+                        }
+                        "schema"
+                    } else {
+                        "exact"
+                    }
+                }
+                None => "exact",
+            },
+        };
+        if let Some(lever) = pose_goals {
+            if !(lever.is_finite() && lever > 0.0 && lever <= 10.0) {
+                return Err(field_error(
+                    "pose_goals",
+                    format!("marker lever {lever} m must be in (0, 10]"),
+                ));
+            }
+            b = b.pose_goals(lever);
+        }
+        let body = b
+            .restarts(restarts)
+            .seed(seed)
+            .build()
+            .map_err(|e| lib_error("robot", e))?;
+        Ok(PyBody { body, knows })
+    }
+
+    /// Joints driven, in order.
+    #[getter]
+    fn dof(&self) -> usize {
+        self.body.dof()
+    }
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.body
+            .joint_names()
+            .into_iter()
+            .map(String::from)
+            .collect()
+    }
+    #[getter]
+    fn point_names(&self) -> Vec<String> {
+        self.body
+            .point_names()
+            .into_iter()
+            .map(String::from)
+            .collect()
+    }
+    /// "exact" (the description) or "schema" (a learnt schema).
+    #[getter]
+    fn knowledge(&self) -> &'static str {
+        self.knows
+    }
+    /// (dof, 2): each joint's (min, max) in rad (m for a prismatic joint).
+    #[getter]
+    fn limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let l = self.body.limits();
+        Array2::from_shape_fn((l.len(), 2), |(i, k)| if k == 0 { l[i].0 } else { l[i].1 })
+            .into_pyarray(py)
+    }
+    /// (dof,): the posture reaches start from by default.
+    #[getter]
+    fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        Array1::from(self.body.start().to_vec()).into_pyarray(py)
+    }
+    /// (2, 3) min and max corners (m) of where the schema is trusted, or None.
+    #[getter]
+    fn trusted_box<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<f64>>> {
+        self.body.trusted_box_m().map(|(lo, hi)| {
+            Array2::from_shape_fn((2, 3), |(r, k)| if r == 0 { lo[k] } else { hi[k] })
+                .into_pyarray(py)
+        })
+    }
+
+    /// Postures drawn uniformly within the limits, (count, dof).
+    #[pyo3(signature = (count, seed=1))]
+    fn random_postures<'py>(
+        &self,
+        py: Python<'py>,
+        count: usize,
+        seed: u64,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        const MAX: usize = 10_000_000;
+        if count > MAX {
+            return Err(field_error("count", format!("{count}: at most {MAX}")));
+        }
+        let q = py.detach(|| self.body.random_postures(count, seed));
+        let n = self.body.dof();
+        Ok(Array2::from_shape_vec((count, n), q.concat())
+            .expect("count × dof values")
+            .into_pyarray(py))
+    }
+
+    /// Every point's position by the body model: (N, dof) → (N, points, 3) m, (dof,) → (points, 3).
+    fn fk<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        self.positions(py, q, false)
+    }
+
+    /// Every point's position by the description (the truth judging a schema).
+    fn true_fk<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        self.positions(py, q, true)
+    }
+
+    /// The body model's Jacobian: (N, dof) → (N, 3·points, dof), (dof,) → (3·points, dof);
+    /// rows are x, y, z of each point (m), columns the joints (per rad).
+    fn jacobian<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.body.dof();
+        let (v, count, single) = rows(py, q, n, "q")?;
+        let m = 3 * self.body.point_names().len();
+        let out = py.detach(|| -> bodyschema::Result<Vec<f64>> {
+            let mut out = Vec::with_capacity(count * m * n);
+            for row in v.chunks_exact(n) {
+                let j = self.body.jacobian(row)?;
+                for r in 0..m {
+                    for c in 0..n {
+                        out.push(j[(r, c)]);
+                    }
+                }
+            }
+            Ok(out)
+        });
+        let out = out.map_err(|e| lib_error("q", e))?;
+        let a = Array3::from_shape_vec((count, m, n), out).expect("N × rows × dof");
+        Ok(if single {
+            a.index_axis_move(numpy::ndarray::Axis(0), 0)
+                .into_pyarray(py)
+                .into_any()
+        } else {
+            a.into_pyarray(py).into_any()
+        })
+    }
+
+    /// Reaches each target, (N, 3) or (3,) m in the root frame, from `start` (default the body's
+    /// start posture), in parallel on all cores with the interpreter released.
+    #[pyo3(signature = (targets, start=None))]
+    fn reach(
+        &self,
+        py: Python<'_>,
+        targets: &Bound<'_, PyAny>,
+        start: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<ReachResult> {
+        let (v, _, _) = rows(py, targets, 3, "targets")?;
+        let start = self.start_of(py, start)?;
+        let t = points3(&v);
+        let out = py
+            .detach(|| self.body.reach_many_from(&t, &start))
+            .map_err(|e| lib_error("targets", e))?;
+        Ok(ReachResult::of(
+            self.body.dof(),
+            out.iter().map(|r| (r, None)).collect(),
+        ))
+    }
+
+    /// Reaches pose goals: positions (N, 3) m and either quaternions (N, 4) w, x, y, z, or one
+    /// hand `axis` ("x", "y" or "z") pointing `toward` (N, 3) or (3,). Needs `pose_goals=`.
+    #[pyo3(signature = (positions, quaternions=None, *, axis=None, toward=None))]
+    fn reach_pose(
+        &self,
+        py: Python<'_>,
+        positions: &Bound<'_, PyAny>,
+        quaternions: Option<&Bound<'_, PyAny>>,
+        axis: Option<&str>,
+        toward: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<ReachResult> {
+        let (p, n, _) = rows(py, positions, 3, "positions")?;
+        let orientations: Vec<Orientation> = match (quaternions, axis, toward) {
+            (Some(q), None, None) => {
+                let (q, nq, single) = rows(py, q, 4, "quaternions")?;
+                if !single && nq != n {
+                    return Err(field_error(
+                        "quaternions",
+                        format!("{nq} rows for {n} positions"),
+                    ));
+                }
+                (0..n)
+                    .map(|i| {
+                        let o = if single { 0 } else { 4 * i };
+                        Orientation::quaternion([q[o], q[o + 1], q[o + 2], q[o + 3]])
+                            .map_err(|e| lib_error("quaternions", e))
+                    })
+                    .collect::<PyResult<_>>()?
+            }
+            (None, Some(axis), Some(toward)) => {
+                if !["x", "y", "z", "-x", "-y", "-z"].contains(&axis) {
+                    return Err(field_error(
+                        "axis",
+                        format!("'{axis}': one of x, y, z, -x, -y, -z (the hand's own axes)"),
+                    ));
+                }
+                let (d, nd, single) = rows(py, toward, 3, "toward")?;
+                if !single && nd != n {
+                    return Err(field_error(
+                        "toward",
+                        format!("{nd} rows for {n} positions"),
+                    ));
+                }
+                (0..n)
+                    .map(|i| {
+                        let o = if single { 0 } else { 3 * i };
+                        let spec = format!("{axis}:{},{},{}", d[o], d[o + 1], d[o + 2]);
+                        Orientation::parse(&spec).map_err(|e| lib_error("axis", e))
+                    })
+                    .collect::<PyResult<_>>()?
+            }
+            _ => {
+                return Err(field_error(
+                    "quaternions",
+                    "give quaternions (N, 4), or axis= with toward=",
+                ));
+            }
+        };
+        let goals: Vec<PoseGoal> = points3(&p)
+            .into_iter()
+            .zip(orientations)
+            .map(|(position_m, orientation)| PoseGoal {
+                position_m,
+                orientation,
+            })
+            .collect();
+        let out = py
+            .detach(|| self.body.reach_pose(&goals))
+            .map_err(|e| lib_error("positions", e))?;
+        Ok(ReachResult::of(
+            self.body.dof(),
+            out.iter()
+                .map(|r| {
+                    (
+                        &r.reach,
+                        Some((r.orientation_error_rad, r.true_orientation_error_rad)),
+                    )
+                })
+                .collect(),
+        ))
+    }
+
+    /// Imagines reaching `target` (3,) m without moving: the reach, its motion, and whether the
+    /// target lies where the body model is trusted.
+    #[pyo3(signature = (target, start=None, rate=100.0))]
+    fn imagine(
+        &self,
+        py: Python<'_>,
+        target: &Bound<'_, PyAny>,
+        start: Option<&Bound<'_, PyAny>>,
+        rate: f64,
+    ) -> PyResult<Imagined> {
+        let (v, n, single) = rows(py, target, 3, "target")?;
+        if !single || n != 1 {
+            return Err(field_error("target", "one target, shape (3,)"));
+        }
+        let start = self.start_of(py, start)?;
+        let tau = self.body.relax_params().time_base.duration();
+        let most = bodyschema::body::MAX_MOTION_SAMPLES as f64 / tau;
+        if !(rate.is_finite() && rate > 0.0 && (tau * rate).ceil() < most * tau) {
+            return Err(field_error(
+                "rate",
+                format!("{rate} Hz: give a rate in (0, {most:.0}) for a {tau} s motion"),
+            ));
+        }
+        let im = py
+            .detach(|| self.body.imagine([v[0], v[1], v[2]], &start, rate))
+            .map_err(|e| lib_error("target", e))?;
+        let m = &im.motion;
+        let t = Array1::from(m.t_s.clone());
+        let q = Array2::from_shape_vec((m.len(), m.dof), m.q.clone()).expect("T × dof");
+        let x = Array3::from_shape_vec((m.len(), m.n_points, 3), m.points_m.clone())
+            .expect("T × points × 3");
+        Ok(Imagined {
+            result: Py::new(
+                py,
+                ReachResult::of(self.body.dof(), vec![(&im.reach, None)]),
+            )?,
+            t: t.into_pyarray(py).unbind(),
+            q: q.into_pyarray(py).unbind(),
+            points: x.into_pyarray(py).unbind(),
+            trusted: im.trusted,
+            feasible: im.feasible(),
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Body(chain={:?}, dof={}, points={:?}, knowledge={:?})",
+            self.body.chain().name(),
+            self.body.dof(),
+            self.body.point_names(),
+            self.knows
+        )
+    }
+}
+
+impl PyBody {
+    fn positions<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        truth: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.body.dof();
+        let (v, count, single) = rows(py, q, n, "q")?;
+        let p = self.body.point_names().len();
+        let out = py.detach(|| -> bodyschema::Result<Vec<f64>> {
+            let mut out = Vec::with_capacity(count * 3 * p);
+            for row in v.chunks_exact(n) {
+                let x = if truth {
+                    self.body.true_fk(row)?
+                } else {
+                    self.body.fk(row)?
+                };
+                out.extend(x.iter().flatten());
+            }
+            Ok(out)
+        });
+        let out = out.map_err(|e| lib_error("q", e))?;
+        let a = Array3::from_shape_vec((count, p, 3), out).expect("N × points × 3");
+        Ok(if single {
+            a.index_axis_move(numpy::ndarray::Axis(0), 0)
+                .into_pyarray(py)
+                .into_any()
+        } else {
+            a.into_pyarray(py).into_any()
+        })
+    }
+
+    fn start_of(&self, py: Python<'_>, start: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<f64>> {
+        match start {
+            None => Ok(self.body.start().to_vec()),
+            Some(s) => {
+                let (v, _, single) = rows(py, s, self.body.dof(), "start")?;
+                if !single {
+                    return Err(field_error("start", "one posture, shape (dof,)"));
+                }
+                self.body
+                    .twin()
+                    .body
+                    .check_posture(&v)
+                    .map_err(|e| lib_error("start", e))?;
+                Ok(v)
+            }
+        }
+    }
+}
+
+/// Reaches' outcomes as arrays, one row per target.
+#[pyclass(frozen, name = "ReachResult", module = "bodyschema")]
+struct ReachResult {
+    /// (N, dof) final postures.
+    #[pyo3(get)]
+    q: Py<PyArray2<f64>>,
+    /// (N, 3) where the body model puts the reaching point (m).
+    #[pyo3(get)]
+    point: Py<PyArray2<f64>>,
+    /// (N, 3) where the description puts it (m).
+    #[pyo3(get)]
+    true_point: Py<PyArray2<f64>>,
+    /// (N,) the body model's distance to the goal at the end (m).
+    #[pyo3(get)]
+    residual: Py<PyArray1<f64>>,
+    /// (N,) whether the goal was reached (in the body model).
+    #[pyo3(get)]
+    reached: Py<PyArray1<bool>>,
+    /// "reached" or "out_of_reach" per target.
+    #[pyo3(get)]
+    verdict: Vec<&'static str>,
+    /// (N,) imagined restarts each took.
+    #[pyo3(get)]
+    restarts: Py<PyArray1<u64>>,
+    /// (N,) relaxation steps of the kept relaxation.
+    #[pyo3(get)]
+    steps: Py<PyArray1<u64>>,
+    /// Pose goals only: (N,) orientation error by the body model and by the description (rad).
+    #[pyo3(get)]
+    orientation_error: Option<Py<PyArray1<f64>>>,
+    #[pyo3(get)]
+    true_orientation_error: Option<Py<PyArray1<f64>>>,
+    n: usize,
+}
+
+impl ReachResult {
+    fn of(dof: usize, rs: Vec<(&bodyschema::body::Reach, Option<(f64, f64)>)>) -> ReachResult {
+        let n = rs.len();
+        Python::attach(|py| {
+            let p3 = |f: &dyn Fn(&bodyschema::body::Reach) -> [f64; 3]| {
+                Array2::from_shape_fn((n, 3), |(i, k)| f(rs[i].0)[k])
+                    .into_pyarray(py)
+                    .unbind()
+            };
+            let orient = |k: usize| {
+                rs.first().and_then(|r| r.1).map(|_| {
+                    Array1::from_iter(rs.iter().map(|r| {
+                        let (a, b) = r.1.expect("every pose reach has its errors");
+                        if k == 0 { a } else { b }
+                    }))
+                    .into_pyarray(py)
+                    .unbind()
+                })
+            };
+            ReachResult {
+                q: Array2::from_shape_fn((n, dof), |(i, j)| rs[i].0.q[j])
+                    .into_pyarray(py)
+                    .unbind(),
+                point: p3(&|r| r.point),
+                true_point: p3(&|r| r.true_point),
+                residual: Array1::from_iter(rs.iter().map(|r| r.0.residual_m))
+                    .into_pyarray(py)
+                    .unbind(),
+                reached: Array1::from_iter(rs.iter().map(|r| r.0.reached()))
+                    .into_pyarray(py)
+                    .unbind(),
+                verdict: rs.iter().map(|r| verdict_name(&r.0.verdict)).collect(),
+                restarts: Array1::from_iter(rs.iter().map(|r| r.0.restarts as u64))
+                    .into_pyarray(py)
+                    .unbind(),
+                steps: Array1::from_iter(rs.iter().map(|r| r.0.steps as u64))
+                    .into_pyarray(py)
+                    .unbind(),
+                orientation_error: orient(0),
+                true_orientation_error: orient(1),
+                n,
+            }
+        })
+    }
+}
+
+#[pymethods]
+impl ReachResult {
+    fn __len__(&self) -> usize {
+        self.n
+    }
+    fn __repr__(&self) -> String {
+        let reached = self.verdict.iter().filter(|v| **v == "reached").count();
+        format!("ReachResult({} targets, {reached} reached)", self.n)
+    }
+}
+
+/// An imagined reach: its outcome, the motion, and whether the body model is trusted there.
+#[pyclass(frozen, name = "Imagined", module = "bodyschema")]
+struct Imagined {
+    /// The reach's outcome (one row).
+    #[pyo3(get)]
+    result: Py<ReachResult>,
+    /// (T,) sample times (s).
+    #[pyo3(get)]
+    t: Py<PyArray1<f64>>,
+    /// (T, dof) postures.
+    #[pyo3(get)]
+    q: Py<PyArray2<f64>>,
+    /// (T, points, 3) every point's position by the body model (m).
+    #[pyo3(get)]
+    points: Py<PyArray3<f64>>,
+    /// The target lies where the body model is trusted.
+    #[pyo3(get)]
+    trusted: bool,
+    /// Reached, and trusted: a plan to act on.
+    #[pyo3(get)]
+    feasible: bool,
+}
+
+#[pymethods]
+impl Imagined {
+    fn __repr__(&self) -> String {
+        Python::attach(|py| {
+            format!(
+                "Imagined({} samples, feasible={}, trusted={})",
+                self.t.bind(py).len(),
+                if self.feasible { "True" } else { "False" },
+                if self.trusted { "True" } else { "False" }
+            )
+        })
+    }
+}
+
+/// A learnt body schema (the kinematic chain or the paper's MLP), as saved in safetensors.
+#[pyclass(frozen, name = "Schema", module = "bodyschema")]
+struct PySchema {
+    schema: Schema,
+}
+
+#[pymethods]
+impl PySchema {
+    /// Reads a schema file.
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<PySchema> {
+        let schema = py
+            .detach(|| Schema::load(&path))
+            .map_err(|e| lib_error("path", e))?;
+        Ok(PySchema { schema })
+    }
+    /// Writes it (atomically: a crash leaves the old file or the new one).
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        py.detach(|| self.schema.save(&path))
+            .map_err(|e| lib_error("path", e))
+    }
+    /// "chain", "mlp" or "hybrid".
+    #[getter]
+    fn kind(&self) -> &'static str {
+        self.schema.kind().describe()
+    }
+    #[getter]
+    fn robot(&self) -> String {
+        self.schema.meta.robot.clone()
+    }
+    #[getter]
+    fn chain(&self) -> String {
+        self.schema.meta.chain.clone()
+    }
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.schema.meta.joints.clone()
+    }
+    #[getter]
+    fn point_names(&self) -> Vec<String> {
+        self.schema.points()
+    }
+    /// Numbers learnt.
+    #[getter]
+    fn n_params(&self) -> usize {
+        self.schema.n_params()
+    }
+    fn __repr__(&self) -> String {
+        format!("Schema({})", self.schema.summary())
+    }
+}
+
+/// Joint values and point positions recorded from a body: babbled, or observed.
+#[pyclass(frozen, name = "Dataset", module = "bodyschema")]
+struct PyDataset {
+    data: Dataset,
+}
+
+#[pymethods]
+impl PyDataset {
+    /// Reads a data set (CSV, with its JSON sidecar when there is one).
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<PyDataset> {
+        let data = py
+            .detach(|| Dataset::read(&path))
+            .map_err(|e| lib_error("path", e))?;
+        Ok(PyDataset { data })
+    }
+    /// Writes the CSV and its sidecar, atomically.
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        py.detach(|| self.data.write(&path))
+            .map_err(|e| lib_error("path", e))
+    }
+    fn __len__(&self) -> usize {
+        self.data.len()
+    }
+    /// (N, dof) joint values (rad, or m).
+    #[getter]
+    fn q<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        Array2::from_shape_vec((self.data.len(), self.data.n_joints()), self.data.q.clone())
+            .expect("N × dof")
+            .into_pyarray(py)
+    }
+    /// (N, points, 3) positions (m).
+    #[getter]
+    fn points<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        let p = self.data.meta.points.len();
+        Array3::from_shape_vec((self.data.len(), p, 3), self.data.x.clone())
+            .expect("N × points × 3")
+            .into_pyarray(py)
+    }
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.data.meta.joints.clone()
+    }
+    #[getter]
+    fn point_names(&self) -> Vec<String> {
+        self.data.meta.points.clone()
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Dataset({} samples, robot={:?}, chain={:?}, joints={}, points={:?})",
+            self.data.len(),
+            self.data.meta.robot,
+            self.data.meta.chain,
+            self.data.n_joints(),
+            self.data.meta.points
+        )
+    }
+}
+
+/// Babbles `body`'s description: random postures within the limits (or `ranges`, (dof, 2)),
+/// kept where every point lies in `box` ((2, 3) m), recorded with Gaussian `noise` (m).
+#[pyfunction]
+#[pyo3(signature = (body, samples=2000, *, seed=1, noise=0.0, ranges=None, r#box=None))]
+fn babble(
+    py: Python<'_>,
+    body: &PyBody,
+    samples: usize,
+    seed: u64,
+    noise: f64,
+    ranges: Option<&Bound<'_, PyAny>>,
+    r#box: Option<&Bound<'_, PyAny>>,
+) -> PyResult<PyDataset> {
+    if !(noise.is_finite() && (0.0..=1.0).contains(&noise)) {
+        return Err(field_error("noise", format!("{noise} m must be in [0, 1]")));
+    }
+    let ranges = match ranges {
+        None => None,
+        Some(r) => {
+            let (v, n, _) = rows(py, r, 2, "ranges")?;
+            if n != body.body.dof() {
+                return Err(field_error(
+                    "ranges",
+                    format!("{n} rows for {} joints", body.body.dof()),
+                ));
+            }
+            Some(
+                v.chunks_exact(2)
+                    .map(|p| Limits {
+                        min: p[0],
+                        max: p[1],
+                    })
+                    .collect(),
+            )
+        }
+    };
+    let workspace = match r#box {
+        None => None,
+        Some(b) => {
+            let (v, n, _) = rows(py, b, 3, "box")?;
+            if n != 2 {
+                return Err(field_error(
+                    "box",
+                    "shape (2, 3): the min and max corners (m)",
+                ));
+            }
+            Some(
+                Aabb::new([v[0], v[1], v[2]], [v[3], v[4], v[5]])
+                    .map_err(|e| lib_error("box", e))?,
+            )
+        }
+    };
+    let params = BabbleParams {
+        samples,
+        seed,
+        noise_mm: noise * 1e3,
+        workspace,
+        ranges,
+        ..BabbleParams::default()
+    };
+    let data = py
+        .detach(|| bodyschema::babble::babble(body.body.chain(), &params))
+        .map_err(|e| lib_error("samples", e))?;
+    Ok(PyDataset { data })
+}
+
+/// Calls `progress(info)` with a dict; False stops the run (keeping the best so far), and a
+/// pending Ctrl-C raises KeyboardInterrupt after the run stops.
+struct Progress {
+    callback: Option<Py<PyAny>>,
+    failure: Option<PyErr>,
+}
+
+impl Progress {
+    fn call(&mut self, info: &[(&str, f64)]) -> bool {
+        Python::attach(|py| {
+            if let Err(e) = py.check_signals() {
+                self.failure = Some(e);
+                return false;
+            }
+            let Some(cb) = &self.callback else {
+                return true;
+            };
+            let d = PyDict::new(py);
+            for (k, v) in info {
+                if d.set_item(k, v).is_err() {
+                    return true;
+                }
+            }
+            match cb.call1(py, (d,)) {
+                Ok(r) => !matches!(r.extract::<bool>(py), Ok(false)),
+                Err(e) => {
+                    self.failure = Some(e);
+                    false
+                }
+            }
+        })
+    }
+}
+
+/// Learns a schema from `data`: kind "chain" (the kinematic-chain schema, the default) or "mlp"
+/// (the paper's network, Levenberg–Marquardt on an 80/10/10 split). `body` gives the
+/// description: which joints carry which point. `progress(info)` is called per start (chain) or
+/// per epoch (mlp); returning False stops early.
+#[pyfunction]
+#[pyo3(signature = (data, kind="chain", *, body=None, hidden=vec![48, 55], epochs=100, seed=1,
+                    time_limit_s=None, progress=None))]
+#[allow(clippy::too_many_arguments)]
+fn train(
+    py: Python<'_>,
+    data: &PyDataset,
+    kind: &str,
+    body: Option<&PyBody>,
+    hidden: Vec<usize>,
+    epochs: usize,
+    seed: u64,
+    time_limit_s: Option<f64>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<PySchema> {
+    if let Some(t) = time_limit_s
+        && !(t.is_finite() && t > 0.0)
+    {
+        return Err(field_error("time_limit_s", format!("{t} must be > 0")));
+    }
+    let mut p = Progress {
+        callback: progress,
+        failure: None,
+    };
+    let description = body.map(|b| b.body.chain());
+    let d = &data.data;
+    let result = match kind {
+        "chain" => {
+            let params = ChainFitParams {
+                seed,
+                time_limit_s,
+                ..ChainFitParams::default()
+            };
+            py.detach(|| {
+                let mut starts = 0usize;
+                fit::fit_chain_schema(d, description, false, &params, &mut |r, _| {
+                    starts += 1;
+                    p.call(&[
+                        ("start", starts as f64),
+                        ("train_rmse_mm", r.train_rmse_mm.unwrap_or(f64::NAN)),
+                        ("screen_rmse_mm", r.screen_rmse_mm.unwrap_or(f64::NAN)),
+                    ])
+                })
+                .map(|(s, _)| s)
+            })
+        }
+        "mlp" => {
+            if epochs == 0 || epochs > 100_000 {
+                return Err(field_error(
+                    "epochs",
+                    format!("{epochs}: must be in 1 ..= 100000"),
+                ));
+            }
+            if hidden.is_empty() || hidden.iter().any(|&h| h == 0 || h > 4096) {
+                return Err(field_error(
+                    "hidden",
+                    format!("{hidden:?}: one to several layers of 1 ..= 4096 units"),
+                ));
+            }
+            let n = d.len();
+            let val = n / 10;
+            let split = SplitSizes {
+                train: n - 2 * val,
+                val,
+                test: val,
+            };
+            let params = TrainParams {
+                lm_epochs: epochs,
+                time_limit_s,
+                seed,
+                ..TrainParams::default()
+            };
+            py.detach(|| {
+                let mut observe = |_: &bodyschema::schema::Network,
+                                   s: &bodyschema::schema::train::TrainState|
+                 -> bodyschema::Result<bool> {
+                    let last = s.history.last();
+                    Ok(p.call(&[
+                        ("epoch", s.history.len() as f64),
+                        ("train_rmse_mm", last.map_or(f64::NAN, |e| e.train_rmse_mm)),
+                        ("val_rmse_mm", last.map_or(f64::NAN, |e| e.val_rmse_mm)),
+                    ]))
+                };
+                fit::fit(
+                    d,
+                    split,
+                    &hidden,
+                    &[bodyschema::schema::network::Activation::Tanh],
+                    &params,
+                    &mut observe,
+                )
+                .map(|(s, _, _)| s)
+            })
+        }
+        other => {
+            return Err(field_error(
+                "kind",
+                format!("'{other}': \"chain\" or \"mlp\""),
+            ));
+        }
+    };
+    // A Ctrl-C or an exception in the callback wins over the run's own outcome.
+    if let Some(e) = p.failure.take() {
+        return Err(e);
+    }
+    let schema = result.map_err(|e| lib_error("data", e))?;
+    Ok(PySchema { schema })
+}
+
+/// Built-in robots.
+#[pyfunction]
+fn robots() -> Vec<String> {
+    bodyschema::kinematics::builtin::names()
+}
+
+#[pymodule]
+fn _bodyschema(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyBody>()?;
+    m.add_class::<ReachResult>()?;
+    m.add_class::<Imagined>()?;
+    m.add_class::<PySchema>()?;
+    m.add_class::<PyDataset>()?;
+    m.add_function(wrap_pyfunction!(babble, m)?)?;
+    m.add_function(wrap_pyfunction!(train, m)?)?;
+    m.add_function(wrap_pyfunction!(robots, m)?)?;
+    m.add("BodySchemaError", m.py().get_type::<BodySchemaError>())?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

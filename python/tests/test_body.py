@@ -1,0 +1,220 @@
+"""The Python package against the properties it promises: SI units, numpy shapes, a Jacobian
+equal to finite differences, reaches that the description confirms, schemas that recover a
+known body, errors that name their field, and the interpreter released while Rust works."""
+
+import math
+import pathlib
+import threading
+
+import numpy as np
+import pytest
+
+import bodyschema
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+UR5 = ROOT / "tests" / "fixtures" / "urdf" / "ur5.urdf"
+
+
+@pytest.fixture(scope="module")
+def icub():
+    return bodyschema.Body("icub", chain="right_arm_torso", exact=True)
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return bodyschema.Body(urdf=str(UR5), base="base_link", tip="tool0")
+
+
+def test_shapes_and_units(icub):
+    assert icub.dof == 10 and icub.knowledge == "exact"
+    assert icub.point_names == ["r_palm"]
+    assert icub.limits.shape == (10, 2)
+    assert np.all(icub.limits[:, 0] < icub.limits[:, 1])
+    q = icub.random_postures(7, seed=3)
+    assert q.shape == (7, 10)
+    assert np.all((q >= icub.limits[:, 0]) & (q <= icub.limits[:, 1]))
+    x = icub.fk(q)
+    assert x.shape == (7, 1, 3)
+    assert icub.fk(q[0]).shape == (1, 3)
+    # Metres: the iCub's hand is within 0.6 m of its root.
+    assert np.all(np.linalg.norm(x, axis=-1) < 0.6)
+    np.testing.assert_allclose(icub.fk(q), icub.true_fk(q), atol=1e-12)
+    assert icub.jacobian(q).shape == (7, 3, 10)
+    assert icub.jacobian(q[0]).shape == (3, 10)
+
+
+@pytest.mark.parametrize("which", ["icub", "ur5"])
+def test_jacobian_is_the_derivative_of_fk(which, icub, ur5):
+    body = {"icub": icub, "ur5": ur5}[which]
+    h = 1e-6
+    for q in body.random_postures(5, seed=11):
+        # Stay inside the limits for the central difference.
+        q = np.clip(q, body.limits[:, 0] + 2 * h, body.limits[:, 1] - 2 * h)
+        j = body.jacobian(q)
+        fd = np.empty_like(j)
+        for c in range(body.dof):
+            dq = np.zeros(body.dof)
+            dq[c] = h
+            fd[:, c] = (body.fk(q + dq) - body.fk(q - dq)).reshape(-1) / (2 * h)
+        np.testing.assert_allclose(j, fd, atol=1e-7)
+
+
+def test_reach_is_confirmed_by_the_description(icub):
+    targets = icub.fk(icub.random_postures(300, seed=5))[:, 0]
+    r = icub.reach(targets)
+    assert len(r) == 300
+    assert r.q.shape == (300, 10) and r.point.shape == (300, 3)
+    miss = np.linalg.norm(r.true_point - targets, axis=1)
+    ok = r.reached & (miss <= 1e-3)
+    # The exact body reaches about all of them (2,000-target runs: 99.9 %); margin left.
+    assert ok.mean() >= 0.95, ok.mean()
+    # The reported point is the body model's FK of the reported posture.
+    np.testing.assert_allclose(icub.fk(r.q)[:, 0], r.point, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(r.point - targets, axis=1)[r.reached],
+                               r.residual[r.reached], atol=1e-9)
+    assert np.all((r.q >= icub.limits[:, 0] - 1e-12) & (r.q <= icub.limits[:, 1] + 1e-12))
+    assert set(r.verdict) <= {"reached", "out_of_reach"}
+    assert all((v == "reached") == bool(k) for v, k in zip(r.verdict, r.reached))
+
+
+def test_reach_from_a_given_start_and_one_target(icub):
+    start = icub.random_postures(1, seed=9)[0]
+    target = icub.fk(icub.random_postures(1, seed=10)[0])[0]
+    r = icub.reach(target, start=start)
+    assert len(r) == 1 and r.reached[0]
+    assert np.linalg.norm(r.true_point[0] - target) <= 1e-3
+
+
+def test_urdf_body_reaches(ur5):
+    assert ur5.dof == 6 and ur5.knowledge == "exact"
+    targets = ur5.fk(ur5.random_postures(200, seed=2))[:, 0]
+    r = ur5.reach(targets)
+    miss = np.linalg.norm(r.true_point - targets, axis=1)
+    assert (r.reached & (miss <= 1e-3)).mean() >= 0.9
+
+
+def test_the_shipped_schema_is_the_default(icub):
+    body = bodyschema.Body("icub")
+    assert body.knowledge == "schema"
+    targets = icub.fk(icub.random_postures(100, seed=21))[:, 0]
+    r = body.reach(targets)
+    miss = np.linalg.norm(r.true_point - targets, axis=1)
+    # The shipped chain schema is within 0.1 mm of the description over the whole range.
+    assert (r.reached & (miss <= 1e-3)).mean() >= 0.9
+
+
+def test_imagine_returns_the_motion(icub):
+    target = icub.fk(icub.random_postures(1, seed=4)[0])[0]
+    im = icub.imagine(target, rate=200.0)
+    assert im.trusted and im.feasible
+    assert im.q.shape[1] == 10 and im.points.shape[1:] == (1, 3)
+    assert im.q.shape[0] == im.t.shape[0] >= 200
+    assert np.all(np.diff(im.t) > 0) and math.isclose(im.t[-1], 1.0)
+    np.testing.assert_allclose(im.q[-1], im.result.q[0])
+    np.testing.assert_allclose(im.points[-1, 0], im.result.point[0])
+    # The motion starts at the start posture and every sample is the model's FK of its posture.
+    np.testing.assert_allclose(im.q[0], icub.start, atol=0.1)
+    np.testing.assert_allclose(icub.fk(im.q), im.points, atol=1e-9)
+
+
+def test_pose_goals_meet_the_orientation():
+    body = bodyschema.Body("icub", chain="right_arm_torso", exact=True, pose_goals=0.1)
+    assert body.point_names == ["r_palm", "r_palm+x", "r_palm+y", "r_palm+z"]
+    x = body.fk(body.random_postures(40, seed=8))
+    p = x[:, 0]
+    # The hand frame's rotation from the markers, then its quaternion (w, x, y, z).
+    quats = []
+    for k in range(len(x)):
+        r = ((x[k, 1:] - x[k, 0]) / 0.1).T
+        w = math.sqrt(max(0.0, 1 + np.trace(r))) / 2
+        quats.append([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
+                      (r[1, 0] - r[0, 1]) / (4 * w)])
+    res = body.reach_pose(p, np.array(quats))
+    within = (np.linalg.norm(res.true_point - p, axis=1) <= 1e-3) & (
+        np.degrees(res.true_orientation_error) <= 1.0)
+    # The report's 1,000-goal run: 100 %; margin left for 40 goals.
+    assert within.mean() >= 0.85, within.mean()
+    down = body.reach_pose(p[:5], axis="z", toward=[0.0, 0.0, -1.0])
+    assert down.orientation_error.shape == (5,)
+
+
+def test_babble_train_recovers_the_body(tmp_path, icub):
+    data = bodyschema.babble(icub, 400, seed=2)
+    assert len(data) == 400 and data.q.shape == (400, 10) and data.points.shape == (400, 1, 3)
+    np.testing.assert_allclose(icub.fk(data.q), data.points, atol=1e-12)
+    seen = []
+    schema = bodyschema.train(data, body=icub, progress=seen.append)
+    assert schema.kind == "kinematic chain" or "chain" in schema.kind
+    assert seen and "start" in seen[0]
+    learnt = bodyschema.Body("icub", chain="right_arm_torso", schema=schema)
+    q = icub.random_postures(200, seed=77)
+    # Noiseless data: the chain schema recovers the body to far below a micrometre.
+    assert np.abs(learnt.fk(q) - icub.fk(q)).max() < 1e-6
+    path = tmp_path / "icub.safetensors"
+    schema.save(path)
+    again = bodyschema.Body("icub", chain="right_arm_torso", schema=str(path))
+    np.testing.assert_array_equal(again.fk(q), learnt.fk(q))
+    assert bodyschema.Schema.load(path).point_names == ["r_palm"]
+    data.save(tmp_path / "d.csv")
+    back = bodyschema.Dataset.load(tmp_path / "d.csv")
+    np.testing.assert_allclose(back.q, data.q, atol=1e-9)
+
+
+def test_mlp_training_reports_each_epoch_and_stops_when_asked(icub):
+    data = bodyschema.babble(icub, 300, seed=3)
+    epochs = []
+
+    def progress(info):
+        epochs.append(info["epoch"])
+        return len(epochs) < 3
+
+    schema = bodyschema.train(data, "mlp", hidden=[8], epochs=50, progress=progress)
+    assert epochs == [1, 2, 3]
+    assert schema.kind != "chain" and schema.n_params == 10 * 8 + 8 + 8 * 3 + 3
+
+
+def test_errors_name_their_field(icub, tmp_path):
+    def field_of(call):
+        with pytest.raises(bodyschema.BodySchemaError) as e:
+            call()
+        return e.value.field
+
+    assert field_of(lambda: icub.reach([[1.0, 2.0]])) == "targets"
+    assert field_of(lambda: icub.reach([[np.nan, 0, 0]])) == "targets"
+    assert field_of(lambda: icub.reach("abc")) == "targets"
+    assert field_of(lambda: icub.fk([np.inf] * 10)) == "q"
+    assert field_of(lambda: icub.fk(np.zeros((2, 9)))) == "q"
+    assert field_of(lambda: bodyschema.Body("icubb")) == "robot"
+    assert field_of(lambda: bodyschema.Body("icub", chain="nope")) == "chain"
+    assert field_of(lambda: bodyschema.Body(urdf=str(UR5), tip="tool0")) == "base"
+    assert field_of(lambda: bodyschema.Body("icub", exact=True, schema="x")) == "exact"
+    assert field_of(lambda: icub.imagine([0.1, 0.1, 0.1], rate=0.0)) == "rate"
+    assert field_of(lambda: icub.reach_pose([[0.1, 0.1, 0.1]], axis="z", toward=[0, 0, -1])) \
+        == "positions"
+    assert field_of(lambda: bodyschema.train(bodyschema.babble(icub, 20), "tree")) == "kind"
+    with pytest.raises(bodyschema.BodySchemaError) as e:
+        icub.reach([[-0.3, 0.1, 0.05]], start=np.full(10, 9.0))
+    assert e.value.field == "start" and e.value.joint
+    with pytest.raises(OSError):
+        bodyschema.Schema.load(tmp_path / "missing.safetensors")
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"not a schema")
+    assert field_of(lambda: bodyschema.Schema.load(bad)) == "path"
+
+
+def test_reach_releases_the_interpreter(icub):
+    targets = icub.fk(icub.random_postures(6000, seed=6))[:, 0]
+    done = threading.Event()
+
+    def work():
+        icub.reach(targets)
+        done.set()
+
+    t = threading.Thread(target=work)
+    t.start()
+    spins = 0
+    while not done.is_set():
+        spins += 1
+    t.join()
+    # With the interpreter held by the reach this loop could not run at all while it works.
+    assert spins > 10_000, spins

@@ -1,0 +1,653 @@
+//! A ROS 2 node on pure-Rust DDS (ros2-client on RustDDS): no ROS installation to build or run.
+//!
+//! It follows `/joint_states` (sensor_msgs/JointState), takes goals on `/bodyschema/goal`
+//! (geometry_msgs/PointStamped, m, the robot's root frame) and `/bodyschema/pose_goal`
+//! (geometry_msgs/PoseStamped, for a body built with pose goals), and answers each goal it can
+//! reach with the motion on `/bodyschema/joint_trajectory` (trajectory_msgs/JointTrajectory),
+//! from the last joint state. Every topic uses ROS 2's default QoS: reliable, volatile, keep
+//! last 10. A bad message is logged with its field and dropped; the node keeps running.
+//!
+//! [`Planner`] turns messages into trajectories and holds no DDS state, so it is tested alone;
+//! [`run`] is the DDS loop around it.
+
+pub mod msg;
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration as StdDuration;
+
+use ros2_client::builtin_interfaces::Duration;
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::{
+    Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
+};
+
+use crate::body::{Body, Motion, PoseGoal};
+use crate::error::{Error, Result};
+use crate::pmp::pose::Orientation;
+use msg::{Header, JointState, JointTrajectory, JointTrajectoryPoint, PointStamped, PoseStamped};
+
+/// How the node runs.
+#[derive(Debug, Clone)]
+pub struct NodeConfig {
+    /// The DDS domain (ROS_DOMAIN_ID), 0 ..= 232.
+    pub domain_id: u16,
+    /// The node's name.
+    pub name: String,
+    /// The robot's root frame: goals must name it (or leave `frame_id` empty).
+    pub frame: String,
+    /// Trajectory samples per second of motion.
+    pub rate_hz: f64,
+    /// DDS on 127.0.0.1 only: no multicast on any interface; peers on this machine are found
+    /// by unicast to the well-known ports.
+    pub loopback_only: bool,
+}
+
+/// The DDS domain named by `ROS_DOMAIN_ID` (0 when unset or empty), as every ROS 2 node reads it.
+pub fn domain_from_env() -> Result<u16> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Ok(s) if !s.trim().is_empty() => match s.trim().parse::<u16>() {
+            Ok(d) if d <= 232 => Ok(d),
+            _ => Err(Error::Invalid(format!(
+                "ROS_DOMAIN_ID = '{s}': a domain is a whole number in 0 ..= 232"
+            ))),
+        },
+        _ => Ok(0),
+    }
+}
+
+/// A message the node dropped: the field at fault and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rejected {
+    pub field: String,
+    pub message: String,
+}
+
+impl std::fmt::Display for Rejected {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.field, self.message)
+    }
+}
+
+fn rejected(field: impl Into<String>, message: impl Into<String>) -> Rejected {
+    Rejected {
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+/// Turns the node's messages into motions: the body, the last posture heard on
+/// `/joint_states`, and the frame goals must be in.
+pub struct Planner<'b> {
+    body: &'b Body,
+    frame: String,
+    rate_hz: f64,
+    q: Vec<f64>,
+    heard: bool,
+}
+
+impl<'b> Planner<'b> {
+    pub fn new(body: &'b Body, frame: &str, rate_hz: f64) -> Planner<'b> {
+        Planner {
+            body,
+            frame: frame.to_string(),
+            rate_hz,
+            q: body.start().to_vec(),
+            heard: false,
+        }
+    }
+
+    /// The posture the next motion starts from (the body's start until a joint state is heard).
+    pub fn posture(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// Whether a joint state has been taken.
+    pub fn heard(&self) -> bool {
+        self.heard
+    }
+
+    /// Takes the chain's joints from a joint state. Joints of other chains are ignored (a
+    /// whole robot's state carries them); a state naming none of the chain's joints, names and
+    /// positions of unequal count, a repeated name, a value that is not finite or outside the
+    /// joint's limits drop the whole message. Returns how many joints it took.
+    pub fn joint_state(&mut self, m: &JointState) -> std::result::Result<usize, Rejected> {
+        if m.name.len() != m.position.len() {
+            return Err(rejected(
+                "position",
+                format!("{} values for {} names", m.position.len(), m.name.len()),
+            ));
+        }
+        let joints = self.body.joint_names();
+        let limits = self.body.limits();
+        let mut q = self.q.clone();
+        let mut taken = vec![false; joints.len()];
+        for (i, (n, &v)) in m.name.iter().zip(&m.position).enumerate() {
+            let Some(j) = joints.iter().position(|x| x == n) else {
+                continue;
+            };
+            if taken[j] {
+                return Err(rejected(
+                    format!("name[{i}]"),
+                    format!("'{n}' is named twice"),
+                ));
+            }
+            let (lo, hi) = limits[j];
+            if !v.is_finite() || v < lo || v > hi {
+                return Err(rejected(
+                    format!("position[{i}]"),
+                    format!("joint '{n}' = {v}: not finite or outside its limits [{lo}, {hi}]"),
+                ));
+            }
+            taken[j] = true;
+            q[j] = v;
+        }
+        let count = taken.iter().filter(|t| **t).count();
+        if count == 0 {
+            return Err(rejected(
+                "name",
+                format!(
+                    "none of [{}] is a joint of this chain ({})",
+                    m.name.join(", "),
+                    joints.join(", ")
+                ),
+            ));
+        }
+        self.q = q;
+        self.heard = true;
+        Ok(count)
+    }
+
+    /// The motion to a position goal, from the last posture.
+    pub fn goal(&self, m: &PointStamped) -> std::result::Result<JointTrajectory, Rejected> {
+        self.check_frame(&m.header)?;
+        let p = [m.point.x, m.point.y, m.point.z];
+        if let Some(k) = p.iter().position(|v| !v.is_finite()) {
+            return Err(rejected(
+                ["point.x", "point.y", "point.z"][k],
+                format!("{} is not finite", p[k]),
+            ));
+        }
+        let im = self
+            .body
+            .imagine(p, &self.q, self.rate_hz)
+            .map_err(|e| rejected("point", e.to_string()))?;
+        if !im.reach.reached() {
+            return Err(rejected(
+                "point",
+                format!(
+                    "out of reach: the body's best is {:.1} mm away",
+                    im.reach.residual_m * 1e3
+                ),
+            ));
+        }
+        if !im.trusted {
+            return Err(rejected(
+                "point",
+                "outside the volume the schema was learnt in (it would extrapolate)",
+            ));
+        }
+        Ok(self.trajectory(&m.header, &im.motion))
+    }
+
+    /// The motion to a pose goal, from the last posture (a body built with pose goals).
+    pub fn pose_goal(&self, m: &PoseStamped) -> std::result::Result<JointTrajectory, Rejected> {
+        self.check_frame(&m.header)?;
+        let p = m.pose.position;
+        let o = m.pose.orientation;
+        let named = [
+            ("pose.position.x", p.x),
+            ("pose.position.y", p.y),
+            ("pose.position.z", p.z),
+            ("pose.orientation.x", o.x),
+            ("pose.orientation.y", o.y),
+            ("pose.orientation.z", o.z),
+            ("pose.orientation.w", o.w),
+        ];
+        if let Some((f, v)) = named.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(rejected(*f, format!("{v} is not finite")));
+        }
+        let orientation = Orientation::quaternion([o.w, o.x, o.y, o.z])
+            .map_err(|e| rejected("pose.orientation", e.to_string()))?;
+        let goal = PoseGoal {
+            position_m: [p.x, p.y, p.z],
+            orientation,
+        };
+        let (r, motion) = self
+            .body
+            .pose_motion_from(&goal, &self.q, self.rate_hz)
+            .map_err(|e| rejected("pose", e.to_string()))?;
+        if !r.reach.reached() {
+            return Err(rejected(
+                "pose",
+                format!(
+                    "out of reach: the body's best is {:.1} mm and {:.2}° away",
+                    r.reach.residual_m * 1e3,
+                    r.orientation_error_rad.to_degrees()
+                ),
+            ));
+        }
+        Ok(self.trajectory(&m.header, &motion))
+    }
+
+    fn check_frame(&self, h: &Header) -> std::result::Result<(), Rejected> {
+        if h.frame_id.is_empty() || h.frame_id == self.frame {
+            Ok(())
+        } else {
+            Err(rejected(
+                "header.frame_id",
+                format!(
+                    "unknown frame '{}': goals are in the robot's root frame '{}'",
+                    h.frame_id, self.frame
+                ),
+            ))
+        }
+    }
+
+    /// A motion as a JointTrajectory: every sample with its time, positions and velocities
+    /// (central differences; at rest at both ends). The header carries the goal's stamp, so a
+    /// client can match the reply to its goal, and the root frame.
+    fn trajectory(&self, goal: &Header, m: &Motion) -> JointTrajectory {
+        let n = m.len();
+        let points = (0..n)
+            .map(|i| {
+                let velocities = if i == 0 || i + 1 == n {
+                    vec![0.0; m.dof]
+                } else {
+                    let dt = m.t_s[i + 1] - m.t_s[i - 1];
+                    let (a, b) = (m.q_at(i - 1), m.q_at(i + 1));
+                    (0..m.dof).map(|k| (b[k] - a[k]) / dt).collect()
+                };
+                JointTrajectoryPoint {
+                    positions: m.q_at(i).to_vec(),
+                    velocities,
+                    accelerations: Vec::new(),
+                    effort: Vec::new(),
+                    time_from_start: Duration::from(StdDuration::from_secs_f64(m.t_s[i].max(0.0))),
+                }
+            })
+            .collect();
+        JointTrajectory {
+            header: Header {
+                stamp: goal.stamp,
+                frame_id: self.frame.clone(),
+            },
+            joint_names: self
+                .body
+                .joint_names()
+                .into_iter()
+                .map(String::from)
+                .collect(),
+            points,
+        }
+    }
+}
+
+/// What the node did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NodeCounts {
+    pub joint_states: u64,
+    pub goals: u64,
+    pub trajectories: u64,
+    pub dropped: u64,
+}
+
+/// ROS 2's default QoS (rmw_qos_profile_default): reliable, volatile, keep last 10.
+fn ros_default_qos() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::Wait(StdDuration::from_millis(100)))
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+fn dds(what: &str, e: impl std::fmt::Debug) -> Error {
+    Error::Invalid(format!("ROS 2 (DDS): {what}: {e:?}"))
+}
+
+/// Runs the node until `stop` is set (checked every 100 ms). `log` receives one line per
+/// event worth telling: the node ready, each dropped message with its field.
+pub fn run(
+    body: &Body,
+    cfg: &NodeConfig,
+    stop: &AtomicBool,
+    log: &mut dyn FnMut(&str),
+) -> Result<NodeCounts> {
+    if cfg.domain_id > 232 {
+        return Err(Error::Invalid(format!(
+            "ROS 2 domain {}: at most 232",
+            cfg.domain_id
+        )));
+    }
+    let mut planner = Planner::new(body, &cfg.frame, cfg.rate_hz);
+    // A rate the body refuses is an error at start, not a dropped goal per message.
+    body.imagine(body.fk(body.start())?[0], body.start(), cfg.rate_hz)?;
+    let context = if cfg.loopback_only {
+        let dp = DomainParticipantBuilder::new(cfg.domain_id)
+            .with_only_networks([std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)])
+            .build()
+            .map_err(|e| dds("participant", e))?;
+        Context::from_domain_participant(dp).map_err(|e| dds("context", e))?
+    } else {
+        Context::with_options(ContextOptions::new().domain_id(cfg.domain_id))
+            .map_err(|e| dds("context", e))?
+    };
+    let node_name = NodeName::new("/", &cfg.name).map_err(|e| dds("node name", e))?;
+    let mut node = context
+        .new_node(node_name, NodeOptions::new().enable_rosout(false))
+        .map_err(|e| dds("node", e))?;
+    let qos = ros_default_qos();
+    let topic = |ns: &str, name: &str, pkg: &str, ty: &str| {
+        let n = Name::new(ns, name).map_err(|e| dds("topic name", e))?;
+        node.create_topic(&n, MessageTypeName::new(pkg, ty), &qos)
+            .map_err(|e| dds(name, e))
+    };
+    let js_topic = topic("/", "joint_states", "sensor_msgs", "JointState")?;
+    let goal_topic = topic("/bodyschema", "goal", "geometry_msgs", "PointStamped")?;
+    let pose_topic = topic("/bodyschema", "pose_goal", "geometry_msgs", "PoseStamped")?;
+    let traj_topic = topic(
+        "/bodyschema",
+        "joint_trajectory",
+        "trajectory_msgs",
+        "JointTrajectory",
+    )?;
+    let mut js_sub = node
+        .create_subscription::<JointState>(&js_topic, None)
+        .map_err(|e| dds("joint_states", e))?;
+    let mut goal_sub = node
+        .create_subscription::<PointStamped>(&goal_topic, None)
+        .map_err(|e| dds("goal", e))?;
+    let mut pose_sub = node
+        .create_subscription::<PoseStamped>(&pose_topic, None)
+        .map_err(|e| dds("pose_goal", e))?;
+    let traj_pub = node
+        .create_publisher::<JointTrajectory>(&traj_topic, None)
+        .map_err(|e| dds("joint_trajectory", e))?;
+
+    let mut poll = Poll::new().map_err(|e| dds("poll", e))?;
+    for (sub, t) in [
+        (
+            &mut js_sub as &mut dyn ros2_client::dds::rustdds::mio1::event::Source,
+            1,
+        ),
+        (&mut goal_sub, 2),
+        (&mut pose_sub, 3),
+    ] {
+        poll.registry()
+            .register(sub, Token(t), Interest::READABLE)
+            .map_err(|e| dds("poll", e))?;
+    }
+    let mut events = Events::with_capacity(16);
+    let mut counts = NodeCounts::default();
+    log(&format!(
+        "ROS 2 node /{} on domain {}: {} joints, goals in frame '{}'",
+        cfg.name,
+        cfg.domain_id,
+        body.dof(),
+        cfg.frame
+    ));
+    while !stop.load(Ordering::SeqCst) {
+        match poll.poll(&mut events, Some(StdDuration::from_millis(100))) {
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            r => r.map_err(|e| dds("poll", e))?,
+        }
+        // Readiness is edge-triggered: drain every subscription on each wake-up.
+        while let Some(m) = take(&mut js_sub, "/joint_states", &mut counts, log) {
+            counts.joint_states += 1;
+            if let Err(r) = planner.joint_state(&m) {
+                counts.dropped += 1;
+                log(&format!("dropped /joint_states: {r}"));
+            }
+        }
+        while let Some(m) = take(&mut goal_sub, "/bodyschema/goal", &mut counts, log) {
+            let t = planner.goal(&m);
+            answer(&traj_pub, t, "/bodyschema/goal", &mut counts, log);
+        }
+        while let Some(m) = take(&mut pose_sub, "/bodyschema/pose_goal", &mut counts, log) {
+            let t = planner.pose_goal(&m);
+            answer(&traj_pub, t, "/bodyschema/pose_goal", &mut counts, log);
+        }
+    }
+    Ok(counts)
+}
+
+/// Publishes a goal's motion, or logs why it was dropped.
+fn answer(
+    publisher: &ros2_client::Publisher<JointTrajectory>,
+    t: std::result::Result<JointTrajectory, Rejected>,
+    topic: &str,
+    counts: &mut NodeCounts,
+    log: &mut dyn FnMut(&str),
+) {
+    counts.goals += 1;
+    match t {
+        Ok(t) => match publisher.publish(t) {
+            Ok(()) => counts.trajectories += 1,
+            Err(e) => log(&format!("publishing /bodyschema/joint_trajectory: {e:?}")),
+        },
+        Err(r) => {
+            counts.dropped += 1;
+            log(&format!("dropped {topic}: {r}"));
+        }
+    }
+}
+
+/// The next message of a subscription; one that cannot be decoded is counted as dropped.
+fn take<M: 'static + serde::de::DeserializeOwned>(
+    sub: &mut ros2_client::Subscription<M>,
+    topic: &str,
+    counts: &mut NodeCounts,
+    log: &mut dyn FnMut(&str),
+) -> Option<M> {
+    match sub.take() {
+        Ok(Some((m, _))) => Some(m),
+        Ok(None) => None,
+        Err(e) => {
+            counts.dropped += 1;
+            log(&format!(
+                "dropped a message on {topic}: cannot decode it ({e:?})"
+            ));
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ros2_client::builtin_interfaces::Time;
+
+    fn header(frame: &str) -> Header {
+        Header {
+            stamp: Time::new(7, 42),
+            frame_id: frame.into(),
+        }
+    }
+
+    fn body() -> Body {
+        Body::builtin("icub")
+            .chain("right_arm_torso")
+            .exact()
+            .build()
+            .unwrap()
+    }
+
+    #[test]
+    fn a_goal_becomes_a_trajectory_from_the_heard_posture() {
+        let b = body();
+        let mut p = Planner::new(&b, "root_link", 100.0);
+        let q: Vec<f64> = b.random_postures(1, 4).remove(0);
+        let mut names: Vec<String> = b.joint_names().iter().map(|s| s.to_string()).collect();
+        let mut pos = q.clone();
+        // A whole robot's state: other joints are ignored.
+        names.push("l_elbow".into());
+        pos.push(0.3);
+        let js = JointState {
+            header: header(""),
+            name: names,
+            position: pos,
+            velocity: vec![],
+            effort: vec![],
+        };
+        assert_eq!(p.joint_state(&js), Ok(b.dof()));
+        assert_eq!(p.posture(), q.as_slice());
+        let target = b.fk(&b.random_postures(1, 5)[0]).unwrap()[0];
+        let t = p
+            .goal(&PointStamped {
+                header: header("root_link"),
+                point: msg::Point {
+                    x: target[0],
+                    y: target[1],
+                    z: target[2],
+                },
+            })
+            .unwrap();
+        assert_eq!(t.header.stamp, Time::new(7, 42));
+        assert_eq!(t.joint_names.len(), b.dof());
+        assert!(t.points.len() >= 100);
+        let first = &t.points[0].positions;
+        let last = &t.points.last().unwrap().positions;
+        for (a, b) in first.iter().zip(&q) {
+            assert!((a - b).abs() < 1e-9);
+        }
+        let x = b.true_fk(last).unwrap()[0];
+        let miss = (0..3)
+            .map(|k| (x[k] - target[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(miss < 1e-3, "{miss} m");
+        let times: Vec<i64> = t
+            .points
+            .iter()
+            .map(|p| p.time_from_start.to_nanos())
+            .collect();
+        assert!(times.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(*times.last().unwrap(), 1_000_000_000);
+        // Velocities agree with the positions' slope.
+        let k = t.points.len() / 2;
+        let dt = (times[k + 1] - times[k - 1]) as f64 * 1e-9;
+        for j in 0..b.dof() {
+            let slope = (t.points[k + 1].positions[j] - t.points[k - 1].positions[j]) / dt;
+            assert!((t.points[k].velocities[j] - slope).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn bad_messages_name_their_field() {
+        let b = body();
+        let mut p = Planner::new(&b, "root_link", 100.0);
+        let names: Vec<String> = b.joint_names().iter().map(|s| s.to_string()).collect();
+        let state = |name: Vec<String>, position: Vec<f64>| JointState {
+            header: header(""),
+            name,
+            position,
+            velocity: vec![],
+            effort: vec![],
+        };
+        let field = |r: std::result::Result<usize, Rejected>| r.unwrap_err().field;
+        assert_eq!(
+            field(p.joint_state(&state(vec!["x".into()], vec![0.0]))),
+            "name"
+        );
+        assert_eq!(
+            field(p.joint_state(&state(names.clone(), vec![0.0]))),
+            "position"
+        );
+        let mut nan = b.start().to_vec();
+        nan[3] = f64::NAN;
+        assert_eq!(
+            field(p.joint_state(&state(names.clone(), nan))),
+            "position[3]"
+        );
+        let mut far = b.start().to_vec();
+        far[0] = 9.0;
+        assert_eq!(
+            field(p.joint_state(&state(names.clone(), far))),
+            "position[0]"
+        );
+        let twice = vec![names[0].clone(), names[0].clone()];
+        assert_eq!(
+            field(p.joint_state(&state(twice, vec![0.0, 0.0]))),
+            "name[1]"
+        );
+        assert!(!p.heard());
+        assert_eq!(p.posture(), b.start());
+
+        let goal = |frame: &str, x: f64| PointStamped {
+            header: header(frame),
+            point: msg::Point { x, y: 0.1, z: 0.05 },
+        };
+        assert_eq!(
+            p.goal(&goal("map", -0.3)).unwrap_err().field,
+            "header.frame_id"
+        );
+        assert_eq!(p.goal(&goal("", f64::NAN)).unwrap_err().field, "point.x");
+        assert_eq!(p.goal(&goal("", 5.0)).unwrap_err().field, "point");
+        let pose = PoseStamped {
+            header: header(""),
+            pose: msg::Pose {
+                position: msg::Point {
+                    x: -0.3,
+                    y: 0.1,
+                    z: 0.05,
+                },
+                orientation: msg::Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                },
+            },
+        };
+        // This body was not built for pose goals.
+        assert_eq!(p.pose_goal(&pose).unwrap_err().field, "pose");
+    }
+
+    #[test]
+    fn a_pose_goal_meets_position_and_orientation() {
+        let b = Body::builtin("icub")
+            .chain("right_arm_torso")
+            .exact()
+            .pose_goals(0.1)
+            .build()
+            .unwrap();
+        let p = Planner::new(&b, "root_link", 100.0);
+        // The pose of a reachable posture, by its markers.
+        let x = b.fk(&b.random_postures(1, 12)[0]).unwrap();
+        let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
+        let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
+        let q = nalgebra::UnitQuaternion::from_matrix(&r);
+        let goal = PoseStamped {
+            header: header("root_link"),
+            pose: msg::Pose {
+                position: msg::Point {
+                    x: x[0][0],
+                    y: x[0][1],
+                    z: x[0][2],
+                },
+                orientation: msg::Quaternion {
+                    x: q.i,
+                    y: q.j,
+                    z: q.k,
+                    w: q.w,
+                },
+            },
+        };
+        let t = p.pose_goal(&goal).unwrap();
+        let end = &t.points.last().unwrap().positions;
+        let y = b.true_fk(end).unwrap();
+        let miss = (0..3)
+            .map(|k| (y[0][k] - x[0][k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(miss < 1e-3, "{miss} m");
+        for k in 1..4 {
+            let d = (0..3)
+                .map(|c| (y[k][c] - x[k][c]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            // 1 mm over a 0.1 m lever is about 0.6°.
+            assert!(d < 2e-3, "marker {k} {d} m");
+        }
+    }
+}

@@ -1,0 +1,280 @@
+//! The ROS 2 node against an independent DDS: Eclipse Cyclone DDS's Python binding plays the rest
+//! of a ROS 2 system (`tests/ros2/peer.py`), over real DDS discovery.
+//!
+//! Both run in a private network namespace with multicast on its loopback (as root, or in a user
+//! namespace), so discovery is ROS 2's default and nothing leaves the machine. Where no namespace
+//! can be made they run on the host's loopback only (the node's `--loopback-only`, Cyclone told
+//! to use `lo` by unicast).
+//!
+//! `BODYSCHEMA_ROS2_HOST=1` forces the second way. The Python must have `cyclonedds`: `$BODYSCHEMA_PYTHON`, else `target/test-venv/bin/python`
+//! (which `scripts/test.sh` makes), else `python3`.
+#![cfg(feature = "ros2")]
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use bodyschema::body::Body;
+use serde_json::{Value, json};
+
+fn python() -> String {
+    let candidates = [
+        std::env::var("BODYSCHEMA_PYTHON").ok(),
+        Some(concat!(env!("CARGO_MANIFEST_DIR"), "/target/test-venv/bin/python").to_string()),
+        Some("python3".to_string()),
+    ];
+    for p in candidates.into_iter().flatten() {
+        let ok = Command::new(&p)
+            .args(["-c", "import cyclonedds"])
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if ok {
+            return p;
+        }
+    }
+    panic!(
+        "no Python with cyclonedds: run scripts/test.sh (it makes target/test-venv), or \
+         `pip install cyclonedds` and set BODYSCHEMA_PYTHON"
+    );
+}
+
+/// The prefix that runs a command in a fresh network namespace with multicast on its loopback,
+/// or `None` where none can be made here.
+fn namespace() -> Option<Vec<String>> {
+    // BODYSCHEMA_ROS2_HOST=1 tests the host's loopback path even where a namespace can be made.
+    if std::env::var_os("BODYSCHEMA_ROS2_HOST").is_some() {
+        return None;
+    }
+    let setup = "ip link set lo up && ip link set lo multicast on";
+    for flags in ["-n", "-rn"] {
+        let ok = Command::new("unshare")
+            .args([flags, "--", "sh", "-c", setup])
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if ok {
+            return Some(
+                ["unshare", flags, "--", "sh", "-c"]
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect(),
+            );
+        }
+    }
+    None
+}
+
+fn scenario(body: &Body, pose_body: &Body) -> Value {
+    let posture = body.random_postures(1, 31).remove(0);
+    let goals = std::env::var("BODYSCHEMA_ROS2_GOALS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(40);
+    let targets: Vec<[f64; 3]> = body
+        .random_postures(goals, 32)
+        .iter()
+        .map(|q| body.fk(q).unwrap()[0])
+        .collect();
+    // A pose the hand takes at some posture, by its markers.
+    let x = pose_body.fk(&pose_body.random_postures(1, 33)[0]).unwrap();
+    let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
+    let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
+    let q = nalgebra::UnitQuaternion::from_matrix(&r);
+    json!({
+        "joint_names": body.joint_names(),
+        "posture": posture,
+        "targets": targets,
+        "pose": {"position": x[0], "quaternion_xyzw": [q.i, q.j, q.k, q.w], "markers": x},
+        "frame": "root_link",
+    })
+}
+
+fn state(names: &[String], posture: &[f64]) -> bodyschema::ros2::msg::JointState {
+    bodyschema::ros2::msg::JointState {
+        header: header(),
+        name: names.to_vec(),
+        position: posture.to_vec(),
+        velocity: vec![],
+        effort: vec![],
+    }
+}
+
+fn header() -> bodyschema::ros2::msg::Header {
+    bodyschema::ros2::msg::Header {
+        stamp: bodyschema::ros2::msg::Time::ZERO,
+        frame_id: "root_link".into(),
+    }
+}
+
+fn goal_at(t: [f64; 3]) -> bodyschema::ros2::msg::PointStamped {
+    bodyschema::ros2::msg::PointStamped {
+        header: header(),
+        point: bodyschema::ros2::msg::Point {
+            x: t[0],
+            y: t[1],
+            z: t[2],
+        },
+    }
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((p / 100.0 * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
+}
+
+#[test]
+fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
+    let body = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .exact()
+        .build()
+        .unwrap();
+    let pose_body = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let sc = scenario(&body, &pose_body);
+    let file = dir.path().join("scenario.json");
+    std::fs::write(&file, sc.to_string()).unwrap();
+    let peer = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2/peer.py");
+    let node = env!("CARGO_BIN_EXE_bodyschema");
+    let domain = 1 + std::process::id() % 200;
+    let py = python();
+    let quote = |s: &str| format!("'{}'", s.replace('\'', "'\\''"));
+    // BODYSCHEMA_ROS2_GOALS and _RATE size the run for the figures (docs/ros2.md).
+    let rate = std::env::var("BODYSCHEMA_ROS2_RATE").unwrap_or_else(|_| "100".into());
+    let rate_hz: f64 = rate.parse().unwrap();
+    let mut node_args = vec![
+        node,
+        "ros2",
+        "icub",
+        "--exact",
+        "--pose-goals",
+        "--rate-hz",
+        &rate,
+    ];
+    let (mut cmd, mode) = match namespace() {
+        Some(prefix) => {
+            let inner = format!(
+                "ip link set lo up && ip link set lo multicast on && exec {} {} {} -- {}",
+                quote(&py),
+                quote(peer.to_str().unwrap()),
+                quote(file.to_str().unwrap()),
+                node_args
+                    .iter()
+                    .map(|a| quote(a))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
+            let mut c = Command::new(&prefix[0]);
+            c.args(&prefix[1..]).arg(inner);
+            (c, "a private network namespace, multicast discovery")
+        }
+        None => {
+            node_args.push("--loopback-only");
+            let xml = dir.path().join("cyclone.xml");
+            std::fs::write(
+                &xml,
+                "<CycloneDDS xmlns=\"https://cdds.io/config\"><Domain id=\"any\"><General>\
+                 <Interfaces><NetworkInterface name=\"lo\"/></Interfaces>\
+                 <AllowMulticast>false</AllowMulticast></General><Discovery>\
+                 <ParticipantIndex>auto</ParticipantIndex>\
+                 <MaxAutoParticipantIndex>20</MaxAutoParticipantIndex>\
+                 <Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>",
+            )
+            .unwrap();
+            let mut c = Command::new(&py);
+            c.arg(&peer)
+                .arg(&file)
+                .arg("--")
+                .args(&node_args)
+                .env("CYCLONEDDS_URI", format!("file://{}", xml.display()));
+            (c, "the host's loopback only, unicast discovery")
+        }
+    };
+    let out = cmd
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("RUST_LOG", "off")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "peer failed: {}\n{stdout}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: Value = serde_json::from_str(stdout.lines().last().unwrap_or(""))
+        .unwrap_or_else(|e| panic!("peer output is not JSON ({e}): {stdout}"));
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
+    // Each bad message was logged with its field and dropped; the node kept running.
+    for field in [
+        "dropped /joint_states: name:",
+        "dropped /joint_states: position[0]:",
+        "dropped /joint_states: position:",
+        "dropped /bodyschema/goal: header.frame_id:",
+        "dropped /bodyschema/goal: point.x:",
+    ] {
+        assert!(log.contains(field), "no '{field}' in the node log:\n{log}");
+    }
+    assert_eq!(r["unexpected"], json!([]), "{log}");
+    assert_eq!(r["missing"], 0, "{log}");
+    let names: Vec<String> = body.joint_names().iter().map(|s| s.to_string()).collect();
+    let posture: Vec<f64> = serde_json::from_value(sc["posture"].clone()).unwrap();
+    let targets: Vec<[f64; 3]> = serde_json::from_value(sc["targets"].clone()).unwrap();
+    let mut hits = 0;
+    for (a, t) in r["answers"].as_array().unwrap().iter().zip(&targets) {
+        assert_eq!(a["frame_id"], "root_link");
+        assert_eq!(a["joint_names"], json!(names));
+        assert_eq!(a["last_t_ns"], 1_000_000_000);
+        assert!(a["points"].as_u64().unwrap() as f64 >= rate_hz.min(100.0));
+        // Every motion starts from the joint state heard (the whole robot's, bad ones dropped).
+        let first: Vec<f64> = serde_json::from_value(a["first"].clone()).unwrap();
+        for (f, p) in first.iter().zip(&posture) {
+            assert!((f - p).abs() < 1e-12, "{first:?} vs {posture:?}");
+        }
+        let last: Vec<f64> = serde_json::from_value(a["last"].clone()).unwrap();
+        let x = body.true_fk(&last).unwrap()[0];
+        let miss = (0..3).map(|k| (x[k] - t[k]).powi(2)).sum::<f64>().sqrt();
+        hits += usize::from(miss <= 1e-3);
+        assert_eq!(a["last_velocities"], json!(vec![0.0; names.len()]));
+    }
+    // Only reached goals are answered, and the description confirms them.
+    assert_eq!(hits, targets.len());
+    let pose = &r["pose_answer"];
+    assert!(!pose.is_null(), "no reply to the pose goal:\n{log}");
+    let last: Vec<f64> = serde_json::from_value(pose["last"].clone()).unwrap();
+    let want: Vec<[f64; 3]> = serde_json::from_value(sc["pose"]["markers"].clone()).unwrap();
+    let got = pose_body.true_fk(&last).unwrap();
+    for (g, w) in got.iter().zip(&want) {
+        let d = (0..3).map(|k| (g[k] - w[k]).powi(2)).sum::<f64>().sqrt();
+        assert!(d < 2e-3, "pose marker {d} m off");
+    }
+    let mut lat: Vec<f64> = serde_json::from_value(r["latency_us"].clone()).unwrap();
+    lat.sort_by(f64::total_cmp);
+    // The planning alone, in this process, for the share DDS and the peer take.
+    let mut planner = bodyschema::ros2::Planner::new(&body, "root_link", rate_hz);
+    planner.joint_state(&state(&names, &posture)).unwrap();
+    let mut plan: Vec<f64> = targets
+        .iter()
+        .map(|t| {
+            let goal = goal_at(*t);
+            let s = std::time::Instant::now();
+            planner.goal(&goal).unwrap();
+            s.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    plan.sort_by(f64::total_cmp);
+    eprintln!(
+        "ROS 2 over {mode}, domain {domain}: discovery {:.2} s; {} goals, goal → trajectory \
+         p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; planning alone p50 {:.0} µs, p99 {:.0} µs",
+        r["discovery_s"].as_f64().unwrap(),
+        lat.len(),
+        percentile(&lat, 50.0),
+        percentile(&lat, 99.0),
+        lat.last().unwrap(),
+        percentile(&plan, 50.0),
+        percentile(&plan, 99.0),
+    );
+}
