@@ -3,7 +3,7 @@
 
 use bodyschema::kinematics::builtin;
 use bodyschema::schema::shipped;
-use bodyschema::tasks::arm_pair::{self, PairCell};
+use bodyschema::tasks::assembly::pair::{self as arm_pair, PairCell};
 use bodyschema::tasks::assembly::{self, Workcell};
 use bodyschema::tasks::scene::Scene;
 
@@ -111,7 +111,7 @@ fn pick_and_push_that_would_collide_are_run_one_after_the_other() {
     let o = arm_pair::run(&c, &s, 1, &p).unwrap();
     let a = o.arms.clone().unwrap();
     assert!(a.predicted_together_mm < a.safety_mm, "{a:?}");
-    assert_ne!(a.schedule, "together");
+    assert_ne!(a.schedule, arm_pair::Schedule::Together);
     assert!(
         a.predicted_mm >= a.safety_mm && a.executed_mm >= 0.0,
         "{a:?}"
@@ -134,7 +134,7 @@ fn crowded_layouts_never_bring_the_arms_together() {
         let o = arm_pair::run(&c, &s, i, &p).unwrap();
         let a = o.arms.clone().unwrap();
         assert!(!a.collided(), "{a:?}");
-        if a.schedule == "together" {
+        if a.schedule == arm_pair::Schedule::Together {
             assert!(a.predicted_together_mm >= a.safety_mm, "{a:?}");
         }
         ok += usize::from(o.pick && o.insertion);

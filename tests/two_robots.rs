@@ -77,7 +77,7 @@ fn a_collision_is_predicted_and_waiting_removes_it() {
     )
     .unwrap();
     assert!(o.executed_collision && o.predicted_collision, "{o:?}");
-    assert_ne!(o.plan, "together");
+    assert_ne!(o.plan, PairPlan::Together);
     assert!(o.replanned_executed_mm >= 0.0, "{o:?}");
     // Goals on either side: no collision, both move together.
     let o = plan_pair(
@@ -92,6 +92,6 @@ fn a_collision_is_predicted_and_waiting_removes_it() {
     )
     .unwrap();
     assert!(!o.predicted_collision && !o.executed_collision, "{o:?}");
-    assert_eq!(o.plan, "together");
+    assert_eq!(o.plan, PairPlan::Together);
     assert!(o.predicted_mm >= 20.0);
 }

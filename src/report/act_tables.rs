@@ -12,7 +12,7 @@ use super::{Csv, ReportDir, plot};
 use crate::babble::{BabbleParams, babble};
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model, builtin};
-use crate::pmp::preset::{self, Knowledge, Twin};
+use crate::pmp::preset::{Knowledge, Twin};
 use crate::pmp::*;
 use crate::report::reach_tables::ReachReportConfig;
 use crate::schema::Schema;
@@ -24,14 +24,18 @@ use crate::tasks::perception::{Eye, PerceptionParams};
 /// Sizes of the acting reports.
 #[derive(Debug, Clone)]
 pub struct ActReportConfig {
+    /// Monte-Carlo trials per row of the alignment table.
     pub trials: usize,
+    /// Layouts with a path the obstacle report runs (more are drawn until that many have one).
     pub layouts: usize,
+    /// Seed of the random draws (start postures, holes, layouts, perception).
     pub seed: u64,
     /// Height of the table top in the iCub root frame (mm).
     pub table_z_mm: f64,
 }
 
 impl ActReportConfig {
+    /// The full-size reports on the iCub: 1,000 trials, 1,000 layouts, the table at −60 mm.
     pub fn icub() -> ActReportConfig {
         ActReportConfig {
             trials: 1000,
@@ -40,6 +44,7 @@ impl ActReportConfig {
             table_z_mm: -60.0,
         }
     }
+    /// The same with 100 trials and 100 layouts: a fast run.
     pub fn quick(mut self) -> Self {
         self.trials = 100;
         self.layouts = 100;
@@ -85,19 +90,31 @@ fn rig(model: &Arc<Model>, schema: &Schema, n: usize, seed: u64) -> Result<Rig> 
 /// One Monte-Carlo row of the alignment loop.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct AlignRow {
+    /// Size of the shared perception bias at the scene's centre (mm).
     pub bias_mm: f64,
+    /// Change of the bias across the scene (mm of bias per mm of distance).
     pub gradient: f64,
+    /// Standard deviation of the independent perception noise per axis (mm).
     pub noise_mm: f64,
+    /// The loop pooled its looks (true) or judged each single look (false).
     pub pooled: bool,
+    /// Trials run at this setting.
     pub trials: usize,
     /// Layouts imagination turned down (hole out of reach) before these trials.
     pub rejected: usize,
+    /// Share of trials whose true final error is within the loop's tolerance (5 mm), 0–1.
     pub success: f64,
+    /// Share of trials whose loop stopped on its criterion, not on its loop limit, 0–1.
     pub converged: f64,
+    /// Loops per trial, averaged over the trials.
     pub mean_loops: f64,
+    /// Most loops any trial ran.
     pub max_loops: usize,
+    /// True final distance of the fuse from its place, averaged over the trials (mm).
     pub mean_error_mm: f64,
+    /// 95th percentile of the true final error over the trials (mm).
     pub p95_error_mm: f64,
+    /// Largest true final error over the trials (mm).
     pub max_error_mm: f64,
 }
 
@@ -396,21 +413,27 @@ pub struct AvoidSummary {
     pub replanned: usize,
     /// Smallest clearance of the imagined (schema) palm path.
     pub min_model_clearance_mm: f64,
+    /// Layouts with a path imagination accepts: the ones run.
     pub with_path: usize,
+    /// Of those, the paths that go straight (no bump).
     pub straight: usize,
+    /// Paths whose true palm entered an obstacle (true clearance < 0).
     pub collisions: usize,
+    /// Smallest clearance of the true palm path beyond the hand's radius, over the paths (mm).
     pub min_true_clearance_mm: f64,
+    /// Smallest predicted clearance of the planned virtual path beyond the hand's radius, over
+    /// the paths (mm).
     pub min_planned_clearance_mm: f64,
+    /// Bump height averaged over the bumped paths (mm).
     pub mean_bump_mm: f64,
+    /// Largest distance of the true palm from the moving virtual target, over the paths (mm).
     pub max_tracking_error_mm: f64,
+    /// True palm's final distance from the goal, averaged over the paths (mm).
     pub mean_final_error_mm: f64,
 }
 
 /// Pull of the imagined goal posture during tracking (fraction per unit of progress).
 const REST_GAIN: f64 = 0.01;
-/// The imagined palm path must keep this clear of obstacles (beyond the hand's radius, mm): an
-/// allowance for the schema's error against the true body.
-const PREDICTED_CLEARANCE_MM: f64 = 5.0;
 
 fn random_obstacle(r: &mut ChaCha8Rng, at: P3, table_z: f64) -> Shape {
     let h = r.random_range(20.0..50.0);
@@ -445,6 +468,7 @@ pub fn avoid_report(
     let model = builtin::load("icub")?;
     let rig = rig(&model, schema, 4000, cfg.seed + 1)?;
     let params = AvoidParams::default();
+    let replan = avoid::Replan::default();
     let table = cfg.table_z_mm;
     let low: Vec<(Vec<f64>, P3)> = rig
         .starts
@@ -531,35 +555,20 @@ pub fn avoid_report(
         };
         // Plan, imagine the motion on the schema, and re-plan with a wider margin while the
         // imagined palm comes closer than the schema's error allowance.
-        for k in 0..4 {
-            let p = AvoidParams {
-                margin_mm: params.margin_mm + 10.0 * k as f64,
-                ..params.clone()
-            };
-            let Some(plan) = avoid::plan(start, goal, &obstacles, &p)? else {
-                return Ok(None);
-            };
-            let ex = avoid::execute(
-                &rig.twin.body,
-                &rig.twin.truth,
-                "r_palm",
-                &q0,
-                goal,
-                &plan.path,
-                &obstacles,
-                params.hand_radius_mm,
-                &joint,
-                &relax,
-            )?;
-            if ex.model_residual_mm > 1.0 {
-                // Imagination: the tracking does not get there from this start.
-                return Ok(None);
-            }
-            if ex.model_clearance_mm >= PREDICTED_CLEARANCE_MM {
-                return Ok(Some((start, goal, obstacles, plan, ex, k)));
-            }
-        }
-        Ok(None)
+        Ok(avoid::plan_imagined(
+            &rig.twin.body,
+            &rig.twin.truth,
+            "r_palm",
+            &q0,
+            start,
+            goal,
+            &obstacles,
+            &params,
+            &replan,
+            &joint,
+            &relax,
+        )?
+        .map(|p| (start, goal, obstacles, p.plan, p.executed, p.replans)))
     };
     // Draw layouts until `cfg.layouts` of them have a path imagination accepts.
     let mut layouts: Vec<Option<Layout>> = Vec::new();
@@ -690,8 +699,8 @@ pub fn avoid_report(
          runs the motion on the schema first: the reach with restarts gives the goal posture, \
          which weakly pulls the joints during the tracking (rest-posture field, gain {REST_GAIN}); \
          the palm tracks the moving virtual target ({} steps); if the imagined palm comes \
-         within {PREDICTED_CLEARANCE_MM} mm (beyond the hand radius) of an obstacle the path is \
-         re-planned with a 10 mm wider margin (up to 3 times); a layout whose imagined motion \
+         within {} mm (beyond the hand radius) of an obstacle the path is \
+         re-planned with a {} mm wider margin (up to {} times); a layout whose imagined motion \
          does not arrive has no path. The executed motion is the same joint trajectory judged \
          on the TRUE body (exact kinematics of every posture; certified segment distances).\n\n\
          | layouts drawn | with a path | bumped | re-planned | collisions (true palm) | min true clearance | min imagined clearance | mean bump | max tracking error | mean final error |\n\
@@ -704,6 +713,9 @@ pub fn avoid_report(
         params.margin_mm,
         params.max_bump_mm,
         relax.steps,
+        replan.clearance_mm,
+        replan.widen_mm,
+        replan.max_replans,
         s.layouts,
         s.with_path,
         s.with_path - s.straight,
@@ -722,14 +734,25 @@ pub fn avoid_report(
 /// Success rates of the assembly over random layouts of a scene.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct AssemblySummary {
+    /// Name of the scene.
     pub scene: String,
+    /// Trials run.
     pub trials: usize,
+    /// Share of trials whose pick succeeded, 0–1.
     pub pick: f64,
+    /// Share of trials whose insertion succeeded, 0–1.
     pub insertion: f64,
+    /// Share of trials whose pick and insertion both succeeded, 0–1.
     pub overall: f64,
+    /// Share of trials in which the box was pushed, 0–1.
     pub pushed: f64,
+    /// Alignment loops per trial, averaged over the trials.
     pub mean_align_loops: f64,
+    /// True hand point's distance from the grasp point at the grasp, averaged over the trials
+    /// that got to the grasp (mm).
     pub mean_grasp_error_mm: f64,
+    /// True fuse axis's horizontal distance from the hole's centre at the end, averaged over
+    /// the trials that got to the insertion (mm).
     pub mean_insertion_error_mm: f64,
     /// Imagination's plan (one look, no motion) predicted success.
     pub predicted: f64,
@@ -746,13 +769,15 @@ pub struct AssemblySummary {
 /// What the two arms of an industrial cell did to each other over the trials.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ArmsSummary {
+    /// The cell's safety margin between the two arms' anticipated links (mm).
     pub safety_mm: f64,
     /// Schedules kept for pick and push, and their counts.
     pub schedules: Vec<(String, usize)>,
     /// Trials where the executed motions (true bodies, kept schedule) collided.
     pub collisions: usize,
-    /// Smallest executed clearance over all trials (mm), and the smallest imagined one.
+    /// Smallest executed clearance over all trials (mm).
     pub min_executed_mm: f64,
+    /// Smallest imagined clearance under the kept schedule over all trials (mm).
     pub min_predicted_mm: f64,
     /// Trials where pick and push would have collided had they run together (true bodies).
     pub together_collisions: usize,
@@ -767,8 +792,9 @@ arms_executed_mm,failure\n";
 fn assembly_csv_row(t: &crate::tasks::assembly::Trial) -> String {
     let (sc, o) = (&t.scene, &t.outcome);
     let a = o.arms.as_ref();
-    let opt =
-        |f: &dyn Fn(&crate::tasks::arm_pair::ArmsOutcome) -> String| a.map(f).unwrap_or_default();
+    let opt = |f: &dyn Fn(&crate::tasks::assembly::pair::ArmsOutcome) -> String| {
+        a.map(f).unwrap_or_default()
+    };
     [
         t.index.to_string(),
         format!("{:.1}", sc.fuse.position_mm[0]),
@@ -782,7 +808,7 @@ fn assembly_csv_row(t: &crate::tasks::assembly::Trial) -> String {
         format!("{:.2}", o.grasp_error_mm),
         format!("{:.2}", o.insertion_error_mm),
         o.align_loops.to_string(),
-        opt(&|a| a.schedule.clone()),
+        opt(&|a| a.schedule.label().to_string()),
         opt(&|a| format!("{:.1}", a.predicted_mm)),
         opt(&|a| format!("{:.1}", a.executed_mm)),
         o.failure.clone().unwrap_or_default().replace(',', ";"),
@@ -842,8 +868,12 @@ impl AssemblyTally {
             *self.failures.entry(key).or_default() += 1;
         }
         if let Some(a) = &o.arms {
-            let together = a.schedule != "inserter alone" && a.executed_together_mm < 0.0;
-            *self.schedules.entry(a.schedule.clone()).or_default() += 1;
+            use crate::tasks::assembly::pair::Schedule;
+            let together = a.schedule != Schedule::InserterAlone && a.executed_together_mm < 0.0;
+            *self
+                .schedules
+                .entry(a.schedule.label().to_string())
+                .or_default() += 1;
             let s = self.arms.get_or_insert(ArmsSummary {
                 safety_mm: a.safety_mm,
                 schedules: Vec::new(),
@@ -857,7 +887,7 @@ impl AssemblyTally {
             s.min_executed_mm = s.min_executed_mm.min(a.executed_mm);
             s.min_predicted_mm = s.min_predicted_mm.min(a.predicted_mm);
             count(&mut s.together_collisions, together);
-            count(&mut s.missed, together && a.schedule == "together");
+            count(&mut s.missed, together && a.schedule == Schedule::Together);
         }
     }
 
@@ -989,7 +1019,7 @@ pub fn assembly_report(
              with the perception loop and inserts it.",
             scene.pusher.as_ref().map(|p| p.base_mm).unwrap_or_default(),
             c.upright.height_mm,
-            crate::tasks::arm_pair::UPRIGHT_TILT_DEG,
+            crate::tasks::assembly::pair::UPRIGHT_TILT_DEG,
             c.safety_mm
         ),
     };
@@ -1071,9 +1101,13 @@ pub fn assembly_report(
 /// One noise level of the success curve.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct NoiseRow {
+    /// Standard deviation of the independent perception noise per axis (mm).
     pub noise_mm: f64,
+    /// Share of this level's trials whose pick succeeded, 0–1.
     pub pick: f64,
+    /// Share of this level's trials whose insertion succeeded, 0–1.
     pub insertion: f64,
+    /// Share of this level's trials whose pick and insertion both succeeded, 0–1.
     pub overall: f64,
 }
 
@@ -1172,18 +1206,31 @@ pub fn assembly_noise_curve(
 /// The two-robot figures (Fig. 11).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct TwoRobotSummary {
+    /// Pairs of random goals run.
     pub pairs: usize,
+    /// Imagined closest approaches under this predict a collision: twice
+    /// `calibration_max_mm` (mm).
     pub safety_mm: f64,
+    /// RMSE of the links schema over its points on 20,000 fresh postures of its training
+    /// ranges (mm).
     pub link_rmse_mm: f64,
+    /// Largest error of the links schema over its points on those postures (mm).
     pub link_max_mm: f64,
     /// Largest link error along the calibration motions (mm).
     pub calibration_max_mm: f64,
+    /// Pairs whose links overlap on the true bodies when both arms run at once.
     pub executed_collisions: usize,
+    /// Pairs whose imagined closest approach fell under the safety margin.
     pub predicted_collisions: usize,
+    /// Pairs that collide run at once but were not predicted to.
     pub false_negatives: usize,
+    /// Pairs predicted to collide that do not collide run at once.
     pub false_positives: usize,
+    /// False positives as a share of the predicted collisions, 0–1.
     pub false_positive_rate: f64,
+    /// Pairs whose kept plan still collides on the true bodies.
     pub collisions_after_replanning: usize,
+    /// Each plan kept (by its label) and how many pairs kept it.
     pub plans: Vec<(String, usize)>,
 }
 
@@ -1201,21 +1248,10 @@ pub fn two_robots_report(
     use crate::tasks::two_robots::{self, Robot, TX90_RADII_MM};
     use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
     let model = builtin::load("staubli-tx90l")?;
-    let pts = links.points();
-    if pts != ["elbow", "wrist", "tcp"] {
-        return Err(Error::Invalid(format!(
-            "the two-robot report needs a schema of the points elbow, wrist, tcp (this one: {})",
-            pts.join(", ")
-        )));
-    }
     let chain = Chain::named(model.clone(), "arm")?.with_points(&["elbow", "wrist", "tcp"])?;
     let knowledge = Knowledge::Schema(Box::new(links.clone()));
-    let mut twin = preset::chain_twin(&chain, &knowledge)?;
     let ranges = crate::schema::eval::training_ranges(links);
-    if let Some(r) = &ranges {
-        twin.body.restrict_limits(r)?;
-        twin.truth.restrict_limits(r)?;
-    }
+    let twin = two_robots::tx90_links_twin(&model, &knowledge, ranges.as_deref())?;
     // The shared workspace, the same box in each base frame (mm).
     let shared = crate::babble::Aabb::new([0.45, -0.3, 0.3], [0.85, 0.3, 0.8])?;
     // The schema's error on fresh postures of its training ranges (every point).
@@ -1254,13 +1290,7 @@ pub fn two_robots_report(
         })
         .map(|i| free.joints_of(i).to_vec())
         .ok_or_else(|| Error::Invalid("no start posture".into()))?;
-    let mk = |base: Isometry3<f64>| Robot {
-        twin: twin.clone(),
-        base,
-        shoulder_mm: [0.0, 0.0, 478.0],
-        radii_mm: TX90_RADII_MM,
-        start: start.clone(),
-    };
+    let mk = |base: Isometry3<f64>| two_robots::tx90(twin.clone(), base, start.clone());
     let a = mk(Isometry3::identity());
     let b = mk(Isometry3::from_parts(
         Translation3::new(1300.0, 0.0, 0.0),
@@ -1301,7 +1331,7 @@ pub fn two_robots_report(
     };
     let mut plans: std::collections::BTreeMap<String, usize> = Default::default();
     for (_, _, o) in &outcomes {
-        *plans.entry(o.plan.clone()).or_default() += 1;
+        *plans.entry(o.plan.label().to_string()).or_default() += 1;
     }
     let predicted = count(&|o| o.predicted_collision);
     let fp = count(&|o| o.predicted_collision && !o.executed_collision);
@@ -1343,7 +1373,7 @@ pub fn two_robots_report(
             format!("{:.2}", o.executed_mm),
             o.predicted_collision.to_string(),
             o.executed_collision.to_string(),
-            o.plan.clone(),
+            o.plan.label().to_string(),
             format!("{:.2}", o.replanned_executed_mm),
         ]);
     }
@@ -1458,14 +1488,17 @@ pub fn two_robots_report(
 /// One knowledge's row of the planner report.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct PlannerRow {
+    /// What imagination knew of the body: "shipped schema" or "exact kinematics".
     pub knowledge: String,
+    /// Random goals planned for.
     pub goals: usize,
     /// How often each means was chosen, and "none".
     pub chosen: Vec<(String, usize)>,
     /// Chosen means whose true end lies more than 5 mm from the goal.
     pub false_accepts: usize,
-    /// RMSE and largest true error of the chosen means (mm).
+    /// RMSE of the chosen means' true errors, over the goals with a chosen means (mm).
     pub rmse_mm: f64,
+    /// Largest true error of the chosen means (mm).
     pub max_mm: f64,
 }
 

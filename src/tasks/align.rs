@@ -42,9 +42,11 @@ pub struct AlignParams {
     /// With pooling, the loop also keeps correcting a pooled error larger than its uncertainty,
     /// down to this (mm): with little noise it does not stop just inside the tolerance.
     pub correct_below_mm: f64,
+    /// At most this many loops in a trial.
     pub max_loops: usize,
     /// Where the fuse should be relative to the hole (mm): above it, ready to insert.
     pub approach_mm: P3,
+    /// The relaxation each loop's move runs with.
     pub relax: RelaxParams,
 }
 
@@ -97,6 +99,7 @@ fn libm_erf(x: f64) -> f64 {
 pub struct LoopRecord {
     /// The loop's looks: the fuse and the hole, as seen (mm).
     pub seen_fuse: P3,
+    /// The hole as seen in the same look (mm).
     pub seen_hole: P3,
     /// The true fuse position when the looks were taken (mm).
     pub true_fuse: P3,
@@ -104,6 +107,7 @@ pub struct LoopRecord {
     pub seen_distance_mm: f64,
     /// Pooled seen distance and its confidence radius (mm).
     pub pooled_distance_mm: f64,
+    /// The confidence radius of the pooled distance (mm).
     pub uncertainty_mm: f64,
     /// True distance of the fuse from where it should be (mm).
     pub true_distance_mm: f64,
@@ -112,6 +116,7 @@ pub struct LoopRecord {
 /// A trial's outcome.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AlignOutcome {
+    /// The loops run, in order.
     pub loops: Vec<LoopRecord>,
     /// The loop stopped on its criterion (not on `max_loops`).
     pub converged: bool,
@@ -155,8 +160,11 @@ pub struct AlignRig<'a> {
 /// where a learnt body's wrist–tip distance is a little off.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Upright {
+    /// The body point held above the hand's goal (a wrist).
     pub point: String,
+    /// How far above the hand's goal it is held (mm).
     pub height_mm: f64,
+    /// The stiffness of its attractor (the hand's is 1).
     pub stiffness: f64,
 }
 

@@ -41,7 +41,9 @@ impl Default for AvoidParams {
 /// A chosen path and its predicted clearance (distance beyond the hand's radius, mm).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedPath {
+    /// The virtual trajectory the effector's attractor follows.
     pub path: VirtualPath,
+    /// The path's predicted clearance beyond the hand's radius (mm).
     pub clearance_mm: f64,
     /// The obstacles it had to clear (indices).
     pub cleared: Vec<usize>,
@@ -166,6 +168,7 @@ pub fn plan(
 /// An executed path: the recorded motion and the effector's clearance along it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Executed {
+    /// The recorded motion through the body model.
     pub trajectory: Trajectory,
     /// The effector's path through the body model (mm).
     pub model_path: Vec<P3>,
@@ -239,4 +242,91 @@ pub fn execute(
         model_path,
         true_path,
     })
+}
+
+/// How [`plan_imagined`] re-plans: while the imagined effector comes closer than
+/// `clearance_mm` to an obstacle (beyond the hand's radius), the path is planned again with
+/// `widen_mm` more margin, at most `max_replans` times.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replan {
+    /// The imagined clearance a path must keep (mm): the schema's error allowance.
+    pub clearance_mm: f64,
+    /// Margin added at each re-plan (mm).
+    pub widen_mm: f64,
+    /// Re-plans at most.
+    pub max_replans: usize,
+}
+
+impl Default for Replan {
+    fn default() -> Self {
+        Replan {
+            clearance_mm: 5.0,
+            widen_mm: 10.0,
+            max_replans: 3,
+        }
+    }
+}
+
+/// A path imagination accepted: the plan, its motion (imagined on the body model and judged
+/// on the truth), and the re-plans it took.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImaginedPath {
+    /// The path kept.
+    pub plan: PlannedPath,
+    /// Its motion, and the clearances along it.
+    pub executed: Executed,
+    /// How many times it was planned again with a wider margin.
+    pub replans: usize,
+}
+
+/// Plans a path from `start` to `goal` around `obstacles`, imagines its motion ([`execute`]
+/// from `q0`), and re-plans with a wider margin while the imagined effector comes too close
+/// ([`Replan`]). `None`: no path clears the obstacles, the tracking does not get to the goal in
+/// the body model (beyond `relax.reach_tolerance_mm`), or no re-plan keeps the clearance.
+#[allow(clippy::too_many_arguments)]
+pub fn plan_imagined(
+    body: &PmpNetwork,
+    truth: &PmpNetwork,
+    point: &str,
+    q0: &[f64],
+    start: P3,
+    goal: P3,
+    obstacles: &[Shape],
+    params: &AvoidParams,
+    replan: &Replan,
+    joint: &JointField,
+    relax: &RelaxParams,
+) -> Result<Option<ImaginedPath>> {
+    for k in 0..=replan.max_replans {
+        let p = AvoidParams {
+            margin_mm: params.margin_mm + replan.widen_mm * k as f64,
+            ..params.clone()
+        };
+        let Some(plan) = plan(start, goal, obstacles, &p)? else {
+            return Ok(None);
+        };
+        let executed = execute(
+            body,
+            truth,
+            point,
+            q0,
+            goal,
+            &plan.path,
+            obstacles,
+            params.hand_radius_mm,
+            joint,
+            relax,
+        )?;
+        if executed.model_residual_mm > relax.reach_tolerance_mm {
+            return Ok(None);
+        }
+        if executed.model_clearance_mm >= replan.clearance_mm {
+            return Ok(Some(ImaginedPath {
+                plan,
+                executed,
+                replans: k,
+            }));
+        }
+    }
+    Ok(None)
 }

@@ -14,6 +14,7 @@ pub fn in_scene(v: f64) -> bool {
     v.is_finite() && v.abs() <= MAX_MM
 }
 
+/// A point or vector in the scene (mm).
 pub type P3 = [f64; 3];
 
 fn sub(a: P3, b: P3) -> P3 {
@@ -22,12 +23,15 @@ fn sub(a: P3, b: P3) -> P3 {
 fn dot(a: P3, b: P3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
+/// Euclidean length of `a`.
 pub fn norm(a: P3) -> f64 {
     dot(a, a).sqrt()
 }
+/// Euclidean distance between `a` and `b`.
 pub fn dist(a: P3, b: P3) -> f64 {
     norm(sub(a, b))
 }
+/// The point a fraction `s` of the way from `a` to `b`.
 pub fn lerp(a: P3, b: P3, s: f64) -> P3 {
     [
         a[0] + s * (b[0] - a[0]),
@@ -40,25 +44,34 @@ pub fn lerp(a: P3, b: P3, s: f64) -> P3 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Shape {
+    /// An axis-aligned box.
     Box {
         /// Centre (mm).
         center_mm: P3,
         /// Edge lengths along x, y, z (mm).
         size_mm: P3,
     },
+    /// A sphere.
     Sphere {
+        /// Centre (mm).
         center_mm: P3,
+        /// Radius (mm).
         radius_mm: f64,
     },
+    /// An upright cylinder, its axis along z.
     Cylinder {
         /// Centre of the bottom face (mm).
         base_mm: P3,
+        /// Radius (mm).
         radius_mm: f64,
+        /// Height along z (mm).
         height_mm: f64,
     },
 }
 
 impl Shape {
+    /// Refuses coordinates beyond ±[`MAX_MM`] and sizes that are not positive; `what` names the
+    /// shape in the error.
     pub fn validate(&self, what: &str) -> Result<()> {
         let finite = |v: &[f64]| v.iter().all(|x| in_scene(*x));
         let length = |v: f64| in_scene(v) && v > 0.0;

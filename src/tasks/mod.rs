@@ -7,15 +7,14 @@
 //! - [`avoid`]: bump paths chosen from the obstacles, and their execution (Fig. 10);
 //! - [`known`]: the volume a schema was learnt in, where imagination trusts it;
 //! - [`scene`]: scenes in TOML (table, fuse, fuse box, obstacles, perception, layouts);
-//! - [`assembly`]: the fuse-box assembly as a planned, imagined, executed sequence;
-//! - [`arm_pair`]: the assembly in a two-arm industrial cell (one inserts, one pushes);
+//! - [`assembly`]: the fuse-box assembly as a planned, imagined, executed sequence, on the
+//!   iCub ([`assembly::icub`]) or in a two-arm industrial cell ([`assembly::pair`]);
 //! - [`planner`]: which means reaches a goal (an arm, the torso recruited, a stick), imagined;
 //! - [`two_robots`]: two arms' anticipated links checked over time, re-planned by waiting;
 //! - [`real`]: the tasks on a body that is not its description, driven by the description, a
 //!   learnt schema, or that schema followed online.
 
 pub mod align;
-pub mod arm_pair;
 pub mod assembly;
 pub mod avoid;
 pub mod geometry;

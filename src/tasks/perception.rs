@@ -35,6 +35,8 @@ impl Default for PerceptionParams {
 }
 
 impl PerceptionParams {
+    /// Refuses negative or non-finite errors, values beyond [`MAX_MM`](super::geometry::MAX_MM) and
+    /// a bias gradient of 0.5 mm/mm or more.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("bias_mm", self.bias_mm),

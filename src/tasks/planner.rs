@@ -19,12 +19,21 @@ use crate::schema::Schema;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Means {
     /// One arm's palm, the torso frozen or recruited.
-    Arm { arm: Arms, torso: bool },
+    Arm {
+        /// Which arm: right or left.
+        arm: Arms,
+        /// Whether the torso is recruited.
+        torso: bool,
+    },
     /// The tip of a stick held in both hands (the torso recruited).
-    Stick { beyond_mm: f64 },
+    Stick {
+        /// How far past the right palm the stick's tip lies (mm).
+        beyond_mm: f64,
+    },
 }
 
 impl Means {
+    /// A short label of the means, e.g. `right arm + torso`.
     pub fn describe(&self) -> String {
         match self {
             Means::Arm { arm, torso } => format!(
@@ -56,17 +65,22 @@ struct Option_ {
 /// What imagination found for one means.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeansOutcome {
+    /// The means imagined.
     pub means: Means,
+    /// Whether the body schema reached the goal with it.
     pub verdict: Verdict,
+    /// The largest goal residual in the body schema (mm).
     pub residual_mm: f64,
     /// Every hand ends inside the volume its schema was learnt in.
     pub within_schema: bool,
     /// The imagined final posture, in `joints` order.
     pub q: Vec<f64>,
+    /// The network's joints, the order of `q`.
     pub joints: Vec<String>,
 }
 
 impl MeansOutcome {
+    /// Whether the means reaches the goal with every hand inside its learnt volume.
     pub fn accepted(&self) -> bool {
         self.verdict == Verdict::Reached && self.within_schema
     }
@@ -75,6 +89,7 @@ impl MeansOutcome {
 /// The means tried (in order, up to the chosen one) and the choice.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReachPlan {
+    /// The outcomes, cheapest means first.
     pub tried: Vec<MeansOutcome>,
     /// Index into `tried`; `None`: no means reaches the goal.
     pub chosen: Option<usize>,

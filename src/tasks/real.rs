@@ -39,10 +39,13 @@ pub enum Knower {
     Learnt(Box<Schema>),
     /// That schema, followed online: every look at the hand updates it.
     Adapted {
+        /// The schema learnt before the run.
         schema: Box<Schema>,
+        /// The filter that updates the schema from each look.
         adapter: Box<ChainAdapter>,
-        /// Looks the filter took in and turned down.
+        /// Looks the filter took in.
         accepted: usize,
+        /// Looks the filter turned down.
         rejected: usize,
     },
 }
@@ -64,6 +67,7 @@ impl Knower {
         })
     }
 
+    /// Its label in reports: `description`, `learnt` or `learnt, followed online`.
     pub fn name(&self) -> &'static str {
         match self {
             Knower::Nominal => "description",
@@ -137,15 +141,24 @@ pub enum Change {
     Grasp([f64; 3]),
     /// The link before chain joint `joint` bent by `deg` about `axis`.
     Bend {
+        /// The chain joint whose leading link bends (0-based).
         joint: usize,
+        /// The axis of the bend, in the frame the link hangs from.
         axis: [f64; 3],
+        /// The bend's angle (deg).
         deg: f64,
     },
     /// Chain joint `joint`'s encoder slipped by `deg`.
-    Slip { joint: usize, deg: f64 },
+    Slip {
+        /// The chain joint (0-based).
+        joint: usize,
+        /// How far the joint sits from what its encoder reads (deg).
+        deg: f64,
+    },
 }
 
 impl Change {
+    /// Applies the change to `body`.
     pub fn apply(&self, body: &mut RealBody) -> Result<()> {
         match *self {
             Change::Grasp(o) => body.grasp(o),
@@ -158,7 +171,9 @@ impl Change {
 /// A change that strikes before trial `at`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MidRun {
+    /// The trial the change strikes before (0-based).
     pub at: usize,
+    /// The change.
     pub change: Change,
 }
 
@@ -338,7 +353,9 @@ pub fn reach_run(
 pub struct AlignTrial {
     /// True distance of the fuse from where it should be at the end (mm).
     pub error_mm: f64,
+    /// Loops the trial ran.
     pub loops: usize,
+    /// Whether the loop stopped on its criterion, not on its loop limit.
     pub converged: bool,
 }
 
@@ -513,7 +530,7 @@ pub fn pair_assembly_run(
     change: Option<&MidRun>,
     seed: u64,
 ) -> Result<Vec<AssemblyOutcome>> {
-    use super::arm_pair::{self, PairCell};
+    use super::assembly::pair::{self as arm_pair, PairCell};
     let nominal = body.nominal.model().clone();
     let mut run = Run::new(body, camera)?;
     let params = arm_pair::params();

@@ -13,20 +13,25 @@ use super::geometry::{MAX_MM, P3, Shape, in_scene};
 use super::perception::PerceptionParams;
 use crate::error::{Error, Result};
 
+/// The format tag a scene file must carry.
 pub const FORMAT: &str = "bodyschema-scene/1";
 
 /// The built-in scenes.
 pub const BUILTIN: [&str; 2] = ["icub-fuse-box", "staubli-fuse-box"];
 
+/// The fuse: a cylinder standing on the table, to be picked and inserted.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Fuse {
     /// Where the fuse stands on the table (x, y; mm).
     pub position_mm: [f64; 2],
+    /// Diameter (mm).
     pub diameter_mm: f64,
+    /// Height (mm).
     pub height_mm: f64,
 }
 
+/// The fuse box: a box on the table with a hole in its top, for the fuse.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FuseBox {
@@ -35,6 +40,7 @@ pub struct FuseBox {
     pub position_mm: [f64; 2],
     /// Edge lengths x, y, z (mm).
     pub size_mm: P3,
+    /// Diameter of the hole (mm).
     pub hole_diameter_mm: f64,
 }
 
@@ -42,9 +48,13 @@ pub struct FuseBox {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Layouts {
+    /// Range of the fuse's x (mm).
     pub fuse_x_mm: [f64; 2],
+    /// Range of the fuse's y (mm).
     pub fuse_y_mm: [f64; 2],
+    /// Range of the box centre's x (mm).
     pub box_x_mm: [f64; 2],
+    /// Range of the box centre's y (mm).
     pub box_y_mm: [f64; 2],
     /// Smallest distance between the fuse and the box centre (mm).
     #[serde(default = "default_separation")]
@@ -69,10 +79,13 @@ pub struct Pusher {
 /// The robots a cell can be built from.
 pub const CELL_ROBOTS: [&str; 2] = ["icub", "staubli-tx90l"];
 
+/// A scene: the cell, its objects and obstacles, how it is seen, and how random layouts vary it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
+    /// The format tag, [`FORMAT`].
     pub format: String,
+    /// The scene's name, which also names its output folder: letters, digits, `-`, `_` and `.`.
     pub name: String,
     /// The robot (built in): "icub" (both arms and the torso) or "staubli-tx90l" (two arms,
     /// with `[pusher]`).
@@ -82,12 +95,17 @@ pub struct Scene {
     pub pusher: Option<Pusher>,
     /// Height of the table top (mm).
     pub table_z_mm: f64,
+    /// The fuse.
     pub fuse: Fuse,
+    /// The fuse box.
     pub fuse_box: FuseBox,
+    /// Obstacles the paths must clear.
     #[serde(default)]
     pub obstacle: Vec<Shape>,
+    /// How the simulated vision errs: its shared bias and independent noise.
     #[serde(default)]
     pub perception: PerceptionParams,
+    /// Ranges for random layouts (Monte-Carlo trials); `None`: the scene as written only.
     #[serde(default)]
     pub layouts: Option<Layouts>,
 }
@@ -180,21 +198,26 @@ impl Scene {
         }
     }
 
+    /// Reads and checks a scene file.
     pub fn load(path: &Path) -> Result<Scene> {
         let text = crate::io::read_text(path, crate::io::SETTINGS_LIMIT, "scene")?;
         Scene::parse(&text).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))
     }
 
+    /// Parses and checks a scene's TOML text.
     pub fn parse(text: &str) -> Result<Scene> {
         let s: Scene = toml::from_str(text).map_err(|e| Error::Invalid(e.to_string()))?;
         s.validate()?;
         Ok(s)
     }
 
+    /// The scene as TOML, in the format [`Scene::parse`] reads.
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("a scene serialises")
     }
 
+    /// Refuses a wrong format tag, an unsafe name, an unknown robot, a pusher where none belongs
+    /// (or none where one must be), and lengths, positions or ranges out of bounds.
     pub fn validate(&self) -> Result<()> {
         if self.format != FORMAT {
             return Err(Error::Invalid(format!(

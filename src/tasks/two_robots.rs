@@ -26,7 +26,9 @@ pub struct Robot {
     pub base: Isometry3<f64>,
     /// Top of the column in the base frame (mm).
     pub shoulder_mm: P3,
+    /// Link radii (mm): column, upper arm, forearm, hand + tool.
     pub radii_mm: [f64; 4],
+    /// The start posture (rad).
     pub start: Vec<f64>,
 }
 
@@ -34,12 +36,16 @@ pub struct Robot {
 /// the robot holds the first, after it holds the last.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Motion {
+    /// When the motion starts (s).
     pub delay_s: f64,
+    /// How long it takes (s).
     pub tau_s: f64,
+    /// The posture samples, start to end.
     pub q: Vec<Vec<f64>>,
 }
 
 impl Motion {
+    /// When the motion ends (s).
     pub fn end_s(&self) -> f64 {
         self.delay_s + self.tau_s
     }
@@ -171,20 +177,55 @@ pub fn closest_approach(
     Ok(best)
 }
 
+/// How a pair of motions is scheduled after imagining them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairPlan {
+    /// Both move at once: no collision predicted.
+    Together,
+    /// B waits until A has arrived.
+    AFirst,
+    /// A waits until B has arrived.
+    BFirst,
+    /// B does not move.
+    BStays,
+}
+
+impl PairPlan {
+    /// The plan's name in tables and files.
+    pub fn label(self) -> &'static str {
+        match self {
+            PairPlan::Together => "together",
+            PairPlan::AFirst => "a first",
+            PairPlan::BFirst => "b first",
+            PairPlan::BStays => "b stays",
+        }
+    }
+}
+
+impl std::fmt::Display for PairPlan {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
 /// What imagination decided for a pair of motions, and what happened.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PairOutcome {
     /// Imagined closest approach of the original plan (both at once), and its time.
     pub predicted_mm: f64,
+    /// The time of that closest approach (s).
     pub predicted_t_s: f64,
     /// The same motions on the true bodies.
     pub executed_mm: f64,
+    /// Whether imagination predicted a collision: a closest approach under the safety distance.
     pub predicted_collision: bool,
+    /// Whether the true bodies collided: their links overlapped.
     pub executed_collision: bool,
-    /// The plan kept: "together", "a first", "b first" or "b stays".
-    pub plan: String,
+    /// The plan kept.
+    pub plan: PairPlan,
     /// True closest approach of the kept plan.
     pub replanned_executed_mm: f64,
+    /// The kept plan's motions of robot A and robot B.
     pub motions: (Motion, Motion),
 }
 
@@ -206,24 +247,24 @@ pub fn plan_pair(
     let (p, pt) = closest_approach(a, &ma, b, &mb, true, dt_s)?;
     let (e, _) = closest_approach(a, &ma, b, &mb, false, dt_s)?;
     let predicted_collision = p < safety_mm;
-    let mut plan = ("together".to_string(), ma.clone(), mb.clone());
+    let mut plan = (PairPlan::Together, ma.clone(), mb.clone());
     if predicted_collision {
         let mut options = Vec::new();
         let mut b_later = mb.clone();
         b_later.delay_s = ma.end_s();
-        options.push(("a first".to_string(), ma.clone(), b_later));
+        options.push((PairPlan::AFirst, ma.clone(), b_later));
         let mut a_later = ma.clone();
         a_later.delay_s = mb.end_s();
-        options.push(("b first".to_string(), a_later, mb.clone()));
+        options.push((PairPlan::BFirst, a_later, mb.clone()));
         let still = Motion {
             delay_s: 0.0,
             tau_s,
             q: vec![b.start.clone()],
         };
-        options.push(("b stays".to_string(), ma.clone(), still));
+        options.push((PairPlan::BStays, ma.clone(), still));
         for (name, x, y) in options {
             let (d, _) = closest_approach(a, &x, b, &y, true, dt_s)?;
-            if d >= safety_mm || name == "b stays" {
+            if d >= safety_mm || name == PairPlan::BStays {
                 plan = (name, x, y);
                 break;
             }
@@ -256,4 +297,43 @@ pub fn link_error(robot: &Robot, m: &Motion) -> Result<f64> {
         }
     }
     Ok(worst)
+}
+
+/// The links body of a Staubli TX90L (points elbow, wrist, tcp) known by `knowledge` (the
+/// description, or a schema of those points), beside its description, both limited to `ranges`
+/// when given (a schema's training ranges: where it was learnt). Each arm of a two-TX90L cell
+/// is one.
+pub fn tx90_links_twin(
+    model: &std::sync::Arc<crate::kinematics::Model>,
+    knowledge: &crate::pmp::preset::Knowledge,
+    ranges: Option<&[crate::kinematics::Limits]>,
+) -> Result<Twin> {
+    const POINTS: [&str; 3] = ["elbow", "wrist", "tcp"];
+    if let crate::pmp::preset::Knowledge::Schema(links) = knowledge
+        && links.points() != POINTS
+    {
+        return Err(Error::Invalid(format!(
+            "a two-arm cell needs a schema of the points elbow, wrist, tcp (this one: {})",
+            links.points().join(", ")
+        )));
+    }
+    let chain = crate::kinematics::Chain::named(model.clone(), "arm")?.with_points(&POINTS)?;
+    let mut twin = crate::pmp::preset::chain_twin(&chain, knowledge)?;
+    if let Some(r) = ranges {
+        twin.body.restrict_limits(r)?;
+        twin.truth.restrict_limits(r)?;
+    }
+    Ok(twin)
+}
+
+/// A TX90L arm of `twin` at `base` (world ← base), starting at `start`: its column top 478 mm
+/// above the base, its links [`TX90_RADII_MM`] thick.
+pub fn tx90(twin: Twin, base: Isometry3<f64>, start: Vec<f64>) -> Robot {
+    Robot {
+        twin,
+        base,
+        shoulder_mm: [0.0, 0.0, 478.0],
+        radii_mm: TX90_RADII_MM,
+        start,
+    }
 }

@@ -13,7 +13,7 @@
 //!    arms would still come too close); lift, carry on a bump path over the box (checked
 //!    against the waiting pusher), align with the loop, insert.
 //!
-//! Success criteria as in [`super::assembly`]: pick — the true TCP within
+//! Success criteria as in [`super::icub`]: pick — the true TCP within
 //! [`AssemblyParams::grasp_tolerance_mm`] of the true fuse's centre; insertion — the true fuse's
 //! axis within the hole's clearance of the true hole's centre. A trial also records the arms'
 //! closest approach, imagined and executed (true bodies, the kept schedule).
@@ -22,21 +22,21 @@ use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-use super::align::{AlignParams, AlignRig, Upright};
-use super::assembly::{
+use super::{
     AssemblyOutcome, AssemblyParams, ImaginedPlan, Step, carry_params, judge_insertion,
-    seen_obstacles, shift_shape,
+    seen_obstacles, shift_shape, to_mm,
 };
-use super::avoid;
-use super::geometry::{P3, Shape, dist};
-use super::perception::Eye;
-use super::scene::Scene;
-use super::two_robots::{self, Motion, Robot, TX90_RADII_MM};
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
 use crate::pmp::preset::{self, Knowledge, Twin};
 use crate::pmp::*;
 use crate::schema::Schema;
+use crate::tasks::align::{AlignParams, AlignRig, Upright};
+use crate::tasks::avoid;
+use crate::tasks::geometry::{P3, Shape, dist};
+use crate::tasks::perception::Eye;
+use crate::tasks::scene::Scene;
+use crate::tasks::two_robots::{self, Motion, Robot};
 
 /// The rest posture of both arms (deg): the gripper down, the TCP about 340 mm out and 690 mm
 /// up, clear of the table.
@@ -62,13 +62,17 @@ pub fn params() -> AssemblyParams {
 
 /// The two arms, what they know, and the cell's safety margin.
 pub struct PairCell {
+    /// The arm that picks, carries and inserts the fuse.
     pub inserter: Robot,
+    /// The arm that pushes the fuse box.
     pub pusher: Robot,
     /// The inserter's exact chain with the TCP: the true TCP pose.
     pub hand: Chain,
+    /// Keeps both grippers pointing down: a wrist attractor held above the TCP goal.
     pub upright: Upright,
     /// Two arms' anticipated links closer than this count as a collision (mm): twice the
-    /// schema's largest link error along imagined motions of this cell.
+    /// schema's largest link error along imagined motions of this cell plus what perception
+    /// corrects during a motion (the eye's bias and 3σ of its noise).
     pub safety_mm: f64,
     restarts: Vec<Vec<f64>>,
     known: Option<[f64; 6]>,
@@ -106,31 +110,19 @@ impl PairCell {
                 scene.name
             ))
         })?;
-        for k in std::iter::once(knowledge).chain(pusher_knowledge) {
-            if let Knowledge::Schema(links) = k
-                && links.points() != ["elbow", "wrist", "tcp"]
-            {
-                return Err(Error::Invalid(format!(
-                    "the two-arm cell needs a schema of the points elbow, wrist, tcp (this one: {})",
-                    links.points().join(", ")
-                )));
-            }
-        }
-        let chain = Chain::named(model.clone(), "arm")?.with_points(&["elbow", "wrist", "tcp"])?;
         let true_chain = Chain::named(truth.clone(), "arm")?;
         let twin_of = |k: &Knowledge| -> Result<Twin> {
-            let mut twin = preset::chain_twin(&chain, k)?;
+            let mut twin = two_robots::tx90_links_twin(model, k, ranges.as_deref())?;
             if !Arc::ptr_eq(model, truth) {
                 twin.truth = preset::single_chain(
                     &true_chain.with_points(&["elbow", "wrist", "tcp"])?,
                     &Knowledge::Exact,
                     1.0,
                 )?;
-            }
-            // Only where the schema was learnt: its training ranges are the arms' limits.
-            if let Some(r) = &ranges {
-                twin.body.restrict_limits(r)?;
-                twin.truth.restrict_limits(r)?;
+                // Only where the schema was learnt: its training ranges are the arms' limits.
+                if let Some(r) = &ranges {
+                    twin.truth.restrict_limits(r)?;
+                }
             }
             Ok(twin)
         };
@@ -150,13 +142,8 @@ impl PairCell {
             [ws.x[3 * w], ws.x[3 * w + 1], ws.x[3 * w + 2]],
             [ws.x[3 * t], ws.x[3 * t + 1], ws.x[3 * t + 2]],
         );
-        let mk = |base: Isometry3<f64>, twin: &Twin| Robot {
-            twin: twin.clone(),
-            base,
-            shoulder_mm: [0.0, 0.0, 478.0],
-            radii_mm: TX90_RADII_MM,
-            start: rest.clone(),
-        };
+        let mk =
+            |base: Isometry3<f64>, twin: &Twin| two_robots::tx90(twin.clone(), base, rest.clone());
         let b = pusher.base_mm;
         let mut cell = PairCell {
             inserter: mk(Isometry3::identity(), &twin),
@@ -249,7 +236,7 @@ impl PairCell {
     /// that gets there, if one does.
     pub fn imagine_reach(&self, robot: &Robot, q: &[f64], goal: P3) -> Result<Option<Vec<f64>>> {
         let local = Self::to_base(robot, goal);
-        let trusted = super::known::within(&self.known, local);
+        let trusted = crate::tasks::known::within(&self.known, local);
         if !trusted {
             return Ok(None);
         }
@@ -431,12 +418,42 @@ impl Timeline {
     }
 }
 
+/// How imagination scheduled the pick and the push.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Schedule {
+    /// No push was needed: the inserter works alone.
+    InserterAlone,
+    /// Both at once: their anticipated links keep the safety margin.
+    Together,
+    /// The pusher waits for the pick.
+    InserterFirst,
+    /// The inserter waits for the push.
+    PusherFirst,
+}
+
+impl Schedule {
+    /// The schedule's name in tables and files.
+    pub fn label(self) -> &'static str {
+        match self {
+            Schedule::InserterAlone => "inserter alone",
+            Schedule::Together => "together",
+            Schedule::InserterFirst => "inserter first",
+            Schedule::PusherFirst => "pusher first",
+        }
+    }
+}
+
+impl std::fmt::Display for Schedule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
 /// What the arms did to each other in a trial.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmsOutcome {
-    /// How pick and push were scheduled: "together", "pusher first" or "inserter first";
-    /// "inserter alone" when no push was needed.
-    pub schedule: String,
+    /// How pick and push were scheduled.
+    pub schedule: Schedule,
     /// Imagined closest approach of the two arms' links under the kept schedule, the whole
     /// trial (mm).
     pub predicted_mm: f64,
@@ -447,10 +464,12 @@ pub struct ArmsOutcome {
     /// The executed pick and push on the true bodies had they run together (mm): what the
     /// schedule avoided, and the check on the prediction.
     pub executed_together_mm: f64,
+    /// The cell's safety margin the schedule was chosen against (mm).
     pub safety_mm: f64,
 }
 
 impl ArmsOutcome {
+    /// The executed motions collided on the true bodies (`executed_mm` < 0).
     pub fn collided(&self) -> bool {
         self.executed_mm < 0.0
     }
@@ -588,14 +607,14 @@ pub fn run_seen(
     let m_push = push_line.motion(0.0, &pus.start);
     let together = clearance(cell, &m_pick, &m_push, true)?;
     let (schedule, pick_delay, push_delay) = if push == 0.0 {
-        ("inserter alone", 0.0, 0.0)
+        (Schedule::InserterAlone, 0.0, 0.0)
     } else if together >= cell.safety_mm {
-        ("together", 0.0, 0.0)
+        (Schedule::Together, 0.0, 0.0)
     } else {
         let later = push_line.motion(m_pick.end_s(), &pus.start);
         let a = clearance(cell, &m_pick, &later, true)?;
         if a >= cell.safety_mm {
-            ("inserter first", 0.0, m_pick.end_s())
+            (Schedule::InserterFirst, 0.0, m_pick.end_s())
         } else {
             let later = pick_imagined.motion(m_push.end_s(), &ins.start);
             let b = clearance(cell, &later, &m_push, true)?;
@@ -605,7 +624,7 @@ pub fn run_seen(
                     "imagination: no schedule of pick and push keeps the arms apart",
                 );
             }
-            ("pusher first", m_push.end_s(), 0.0)
+            (Schedule::PusherFirst, m_push.end_s(), 0.0)
         }
     };
     let mut predicted = clearance(
@@ -684,7 +703,7 @@ pub fn run_seen(
         false,
     )?;
     let mut arms = ArmsOutcome {
-        schedule: schedule.into(),
+        schedule,
         predicted_mm: predicted,
         predicted_together_mm: together,
         executed_mm: executed,
@@ -1069,10 +1088,6 @@ fn push_box(
             palm_path: m.true_tcp.clone(),
         });
     }
-}
-
-fn to_mm(p: Point3<f64>) -> P3 {
-    [p.x * 1e3, p.y * 1e3, p.z * 1e3]
 }
 
 /// Imagines the assembly of `scene` in the two-arm cell from one look (seeded by `seed`, as

@@ -18,57 +18,25 @@
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
-use super::align::{AlignParams, AlignRig};
-use super::avoid::{self, AvoidParams};
-use super::geometry::{P3, Shape, dist};
-use super::known;
-use super::perception::Eye;
-use super::scene::Scene;
+use super::{
+    AssemblyOutcome, AssemblyParams, ImaginedPlan, Step, carry_params, judge_insertion,
+    seen_obstacles, shift_shape, to_mm,
+};
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
 use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
 use crate::pmp::*;
-
-/// How the assembly runs.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AssemblyParams {
-    /// The palm this far above the fuse's centre holds it (mm).
-    pub grasp_height_mm: f64,
-    /// Pick succeeds with the true palm this close to the grasp point (mm).
-    pub grasp_tolerance_mm: f64,
-    /// The fuse is aligned this far above the hole before insertion (mm).
-    pub approach_mm: f64,
-    /// Largest push imagination may choose (mm).
-    pub max_push_mm: f64,
-    /// Pushes tried before giving up (each one seen and imagined again).
-    pub max_pushes: usize,
-    /// Insertion: a second alignment just above the hole, to this tolerance (mm), then down.
-    pub insert_tolerance_mm: f64,
-    pub hand_radius_mm: f64,
-    /// Imagined restarts for the reachability checks.
-    pub restarts: usize,
-}
-
-impl Default for AssemblyParams {
-    fn default() -> Self {
-        AssemblyParams {
-            grasp_height_mm: 40.0,
-            grasp_tolerance_mm: 8.0,
-            approach_mm: 30.0,
-            max_push_mm: 240.0,
-            max_pushes: 3,
-            insert_tolerance_mm: 4.0,
-            hand_radius_mm: 25.0,
-            restarts: 10,
-        }
-    }
-}
+use crate::tasks::align::{AlignParams, AlignRig};
+use crate::tasks::avoid;
+use crate::tasks::geometry::{P3, Shape, dist};
+use crate::tasks::known;
+use crate::tasks::perception::Eye;
+use crate::tasks::scene::Scene;
 
 /// The bodies an assembly works with.
 pub struct Cell {
+    /// The right arm + torso: it picks, carries and inserts the fuse.
     pub right: Twin,
     /// The left arm with the torso frozen (it only pushes).
     pub left: Twin,
@@ -86,6 +54,8 @@ pub struct Cell {
 }
 
 impl Cell {
+    /// The cell on an iCub that is its description `model`: `knowledge` (`model`, or a schema)
+    /// drives it, `model` is the truth.
     pub fn icub(model: &Arc<Model>, knowledge: &Knowledge) -> Result<Cell> {
         Cell::icub_real(model, model, knowledge)
     }
@@ -150,62 +120,6 @@ impl Cell {
             left,
             right_hand,
         })
-    }
-}
-
-/// One step of a trial, for the report and the plots.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Step {
-    pub name: String,
-    /// The true palm path of the arm that moved (mm).
-    pub palm_path: Vec<P3>,
-}
-
-/// A trial's outcome.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AssemblyOutcome {
-    pub pick: bool,
-    pub pushed: bool,
-    /// The shift the box got (mm).
-    pub push_mm: f64,
-    pub insertion: bool,
-    /// True palm distance to the grasp point at the grasp (mm).
-    pub grasp_error_mm: f64,
-    /// True horizontal distance of the fuse's axis from the hole's centre at the end (mm).
-    pub insertion_error_mm: f64,
-    pub align_loops: usize,
-    /// Why the trial stopped early, if it did.
-    pub failure: Option<String>,
-    pub steps: Vec<Step>,
-    /// The two arms of an industrial cell: their schedule and closest approach.
-    pub arms: Option<super::arm_pair::ArmsOutcome>,
-    /// What the eye saw of the hand itself, with the posture of each look (the iCub's
-    /// hand–fuse loop): observations for a body schema that follows the body.
-    pub hand_sightings: Vec<(Vec<f64>, P3)>,
-    /// Postures each arm of a two-arm cell passed through (ten along each motion and its end):
-    /// where the camera can look at its links.
-    pub inserter_postures: Vec<Vec<f64>>,
-    pub pusher_postures: Vec<Vec<f64>>,
-}
-
-impl AssemblyOutcome {
-    /// Nothing done yet.
-    pub fn empty() -> AssemblyOutcome {
-        AssemblyOutcome {
-            pick: false,
-            pushed: false,
-            push_mm: 0.0,
-            insertion: false,
-            grasp_error_mm: f64::NAN,
-            insertion_error_mm: f64::NAN,
-            align_loops: 0,
-            failure: None,
-            steps: Vec::new(),
-            hand_sightings: Vec::new(),
-            inserter_postures: Vec::new(),
-            pusher_postures: Vec::new(),
-            arms: None,
-        }
     }
 }
 
@@ -278,43 +192,6 @@ fn palm_pose(hand: &Chain, q: &[f64]) -> Result<Isometry3<f64>> {
     let mut pose = [Isometry3::identity()];
     hand.poses(&mut ws, q, &mut pose)?;
     Ok(pose[0])
-}
-
-fn to_mm(p: Point3<f64>) -> P3 {
-    [p.x * 1e3, p.y * 1e3, p.z * 1e3]
-}
-
-/// A random layout of `scene` (fuse and box positions drawn from its ranges), seeded.
-pub fn random_layout(scene: &Scene, seed: u64) -> Result<Scene> {
-    let l = scene.layouts.as_ref().ok_or_else(|| {
-        Error::Invalid(format!(
-            "scene '{}' has no [layouts] ranges to draw random layouts from",
-            scene.name
-        ))
-    })?;
-    let mut r = ChaCha8Rng::seed_from_u64(seed);
-    let u = |r: &mut ChaCha8Rng, a: [f64; 2]| {
-        if a[1] > a[0] {
-            r.random_range(a[0]..a[1])
-        } else {
-            a[0]
-        }
-    };
-    let mut s = scene.clone();
-    for _ in 0..10_000 {
-        s.fuse.position_mm = [u(&mut r, l.fuse_x_mm), u(&mut r, l.fuse_y_mm)];
-        s.fuse_box.position_mm = [u(&mut r, l.box_x_mm), u(&mut r, l.box_y_mm)];
-        let d = ((s.fuse.position_mm[0] - s.fuse_box.position_mm[0]).powi(2)
-            + (s.fuse.position_mm[1] - s.fuse_box.position_mm[1]).powi(2))
-        .sqrt();
-        if d >= l.min_separation_mm {
-            return Ok(s);
-        }
-    }
-    Err(Error::Invalid(format!(
-        "scene '{}': no layout keeps the fuse {} mm from the box",
-        scene.name, l.min_separation_mm
-    )))
 }
 
 /// Runs the assembly once on `scene`, with perception seeded by `seed`.
@@ -612,72 +489,6 @@ pub fn run_seen(
     Ok(out)
 }
 
-/// The obstacles and the fuse box as seen (each shifted by where its centre, or the box's hole,
-/// is seen), raised by `hang_mm`: what the point holding a fuse that hangs that far below it
-/// must carry it over.
-pub(crate) fn seen_obstacles(
-    scene: &Scene,
-    eye: &mut Eye,
-    seen_hole: P3,
-    hang_mm: f64,
-) -> Vec<Shape> {
-    let mut obstacles: Vec<Shape> = Vec::new();
-    for o in &scene.obstacle {
-        let c = o.center();
-        let seen = eye.see(c);
-        obstacles.push(shift_shape(
-            o,
-            [seen[0] - c[0], seen[1] - c[1], seen[2] - c[2]],
-        ));
-    }
-    let h = scene.hole();
-    obstacles.push(shift_shape(
-        &scene.box_shape(),
-        [
-            seen_hole[0] - h[0],
-            seen_hole[1] - h[1],
-            seen_hole[2] - h[2],
-        ],
-    ));
-    obstacles
-        .iter()
-        .map(|o| shift_shape(o, [0.0, 0.0, hang_mm]))
-        .collect()
-}
-
-/// The carry's path parameters: the carried fuse, as a sphere of its half height, keeps a 10 mm
-/// margin.
-pub(crate) fn carry_params(scene: &Scene) -> AvoidParams {
-    AvoidParams {
-        hand_radius_mm: 0.5 * scene.fuse.height_mm,
-        margin_mm: 10.0,
-        ..Default::default()
-    }
-}
-
-/// Judges the insertion: the true fuse (held at `grasp_mm` in the hand frame `pose`) within the
-/// hole's clearance of the true hole's centre.
-pub(crate) fn judge_insertion(
-    out: &mut AssemblyOutcome,
-    scene: &Scene,
-    pose: &Isometry3<f64>,
-    grasp_mm: P3,
-) {
-    let fuse_now =
-        to_mm(pose * Point3::new(grasp_mm[0] * 1e-3, grasp_mm[1] * 1e-3, grasp_mm[2] * 1e-3));
-    let hole = scene.hole();
-    out.insertion_error_mm =
-        ((fuse_now[0] - hole[0]).powi(2) + (fuse_now[1] - hole[1]).powi(2)).sqrt();
-    let clearance = 0.5 * (scene.fuse_box.hole_diameter_mm - scene.fuse.diameter_mm);
-    out.insertion = out.insertion_error_mm <= clearance;
-    if !out.insertion {
-        out.failure = Some(format!(
-            "insertion: the fuse is {:.1} mm off the hole's centre (clearance {clearance:.1} mm)",
-            out.insertion_error_mm
-        ));
-    }
-}
-
 /// The smallest shift toward the right (from `from_mm` in 20 mm steps, up to the largest push
 /// allowed) that brings the fuse, held in the right hand at posture `q`, over the hole seen at
 /// `seen_hole`, imagined.
@@ -751,50 +562,6 @@ fn push_points(scene: &Scene, seen_hole: P3, shift: f64, p: &AssemblyParams) -> 
     (pre, [contact[0], contact[1] + shift, contact[2]])
 }
 
-/// The shape moved by `d` (mm).
-pub(crate) fn shift_shape(s: &Shape, d: P3) -> Shape {
-    let m = |p: P3| [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
-    match s.clone() {
-        Shape::Box { center_mm, size_mm } => Shape::Box {
-            center_mm: m(center_mm),
-            size_mm,
-        },
-        Shape::Sphere {
-            center_mm,
-            radius_mm,
-        } => Shape::Sphere {
-            center_mm: m(center_mm),
-            radius_mm,
-        },
-        Shape::Cylinder {
-            base_mm,
-            radius_mm,
-            height_mm,
-        } => Shape::Cylinder {
-            base_mm: m(base_mm),
-            radius_mm,
-            height_mm,
-        },
-    }
-}
-
-/// The plan imagination makes before anything moves: every decision of [`run`] taken on the
-/// body schema from one look at the scene, with no motion and no truth.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ImaginedPlan {
-    /// The right hand reaches above the seen fuse.
-    pub pick_reachable: bool,
-    /// The push the box needs (mm): 0 when the hole is already in reach; `None` when no push up
-    /// to the largest allowed brings it there.
-    pub push_mm: Option<f64>,
-    /// The left hand reaches the far side of the box for that push.
-    pub push_reachable: bool,
-    /// Height of the bump over the box (mm; 0 straight); `None` when no path clears it.
-    pub bump_mm: Option<f64>,
-    /// Every step is feasible: imagination predicts success.
-    pub feasible: bool,
-}
-
 /// Imagines the assembly of `scene` from one look (seeded by `seed`, as [`run`]'s first look).
 pub fn imagine_plan(
     cell: &Cell,
@@ -866,130 +633,4 @@ pub fn imagine_plan(
         avoid::plan(lift, over(hole), &obstacles, &avoid_p)?.map(|pl| pl.path.legs[0].bump_mm);
     plan.feasible = plan.pick_reachable && plan.push_reachable && plan.bump_mm.is_some();
     Ok(plan)
-}
-
-/// The cell a scene describes, ready to run: the iCub (right hand inserts, left pushes) or two
-/// industrial arms (one inserts, one pushes).
-pub enum Workcell {
-    Icub(Box<Cell>),
-    Pair(Box<super::arm_pair::PairCell>),
-}
-
-impl Workcell {
-    /// The cell of `scene` with `schema` (default: the shipped chain schema of its robot: the
-    /// iCub's right arm + torso, or the TX90L links).
-    pub fn for_scene(scene: &Scene, schema: Option<&crate::schema::Schema>) -> Result<Workcell> {
-        scene.validate()?;
-        let model = crate::kinematics::builtin::load(&scene.robot)?;
-        let shipped_name = crate::schema::shipped::default_for(&scene.robot).ok_or_else(|| {
-            Error::Invalid(format!(
-                "scene '{}': robot '{}' has no shipped schema; give one",
-                scene.name, scene.robot
-            ))
-        })?;
-        let own;
-        let schema = match schema {
-            Some(s) => s,
-            None => {
-                own = crate::schema::shipped::load(shipped_name)?;
-                &own
-            }
-        };
-        if schema.meta.robot != scene.robot {
-            return Err(Error::Invalid(format!(
-                "scene '{}' is for robot '{}' but the schema was learnt on '{}'",
-                scene.name, scene.robot, schema.meta.robot
-            )));
-        }
-        Ok(match scene.pusher {
-            None => Workcell::Icub(Box::new(Cell::icub(
-                &model,
-                &Knowledge::Schema(Box::new(schema.clone())),
-            )?)),
-            Some(_) => Workcell::Pair(Box::new(super::arm_pair::PairCell::staubli(
-                &model, schema, scene,
-            )?)),
-        })
-    }
-
-    /// The assembly's defaults for this cell.
-    pub fn params(&self) -> AssemblyParams {
-        match self {
-            Workcell::Icub(_) => AssemblyParams::default(),
-            Workcell::Pair(_) => super::arm_pair::params(),
-        }
-    }
-
-    pub fn run(&self, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<AssemblyOutcome> {
-        match self {
-            Workcell::Icub(c) => run(c, scene, seed, p),
-            Workcell::Pair(c) => super::arm_pair::run(c, scene, seed, p),
-        }
-    }
-
-    pub fn imagine_plan(
-        &self,
-        scene: &Scene,
-        seed: u64,
-        p: &AssemblyParams,
-    ) -> Result<ImaginedPlan> {
-        match self {
-            Workcell::Icub(c) => imagine_plan(c, scene, seed, p),
-            Workcell::Pair(c) => super::arm_pair::imagine_plan(c, scene, seed, p),
-        }
-    }
-}
-
-/// One trial of [`run_trials`]: its scene (a random layout of the scene's ranges, or the scene
-/// as written), what happened, and what imagination predicted beforehand.
-pub struct Trial {
-    pub index: usize,
-    pub scene: Scene,
-    pub outcome: AssemblyOutcome,
-    pub plan: ImaginedPlan,
-}
-
-/// Runs `trials` trials on all cores, in batches, and hands each to `each` in trial order as
-/// its batch ends: the results stream out, and memory holds one batch whatever the count.
-/// With more than one trial and layout ranges in the scene, trial `i` has its own random
-/// layout (seeded from `seed` and `i`, so a run is the same however it is batched). `done` is
-/// called as each trial ends (a progress bar).
-pub fn run_trials(
-    scene: &Scene,
-    cell: &Workcell,
-    params: &AssemblyParams,
-    trials: usize,
-    seed: u64,
-    each: &mut dyn FnMut(Trial) -> Result<()>,
-    done: &(dyn Fn() + Sync),
-) -> Result<()> {
-    use rayon::prelude::*;
-    let random = trials > 1 && scene.layouts.is_some();
-    let batch = 8 * rayon::current_num_threads();
-    for start in (0..trials).step_by(batch) {
-        let end = (start + batch).min(trials);
-        let results: Vec<Result<Trial>> = (start..end)
-            .into_par_iter()
-            .map(|i| {
-                let s = if random {
-                    random_layout(scene, seed * 10_007 + i as u64)?
-                } else {
-                    scene.clone()
-                };
-                let outcome = cell.run(&s, seed * 7 + i as u64, params)?;
-                let plan = cell.imagine_plan(&s, seed * 7 + i as u64, params)?;
-                done();
-                Ok(Trial {
-                    index: i,
-                    scene: s,
-                    outcome,
-                    plan,
-                })
-            })
-            .collect();
-        for t in results {
-            each(t?)?;
-        }
-    }
-    Ok(())
 }
