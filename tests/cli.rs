@@ -710,3 +710,75 @@ fn reach_takes_a_pose_goal_and_names_what_is_wrong_with_one() {
     // More cases (a quaternion not of unit length, a schema without markers) are in the
     // hostile corpus.
 }
+
+#[test]
+fn a_targets_file_with_orientations_reaches_pose_goals() {
+    let dir = tempfile::tempdir().unwrap();
+    // Poses the TX90L's tool takes at two postures near its start: position and quaternion.
+    let body = bodyschema::body::Body::builtin("staubli-tx90l")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    let mut rows = String::from("x,y,z,qw,qx,qy,qz\n");
+    for turn in [0.3, -0.4] {
+        let mut q = body.start().to_vec();
+        q[0] += turn;
+        q[2] += 0.5 * turn;
+        q[4] -= turn;
+        let x = body.fk(&q).unwrap();
+        let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
+        let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
+        let u = nalgebra::UnitQuaternion::from_matrix(&r);
+        rows += &format!(
+            "{},{},{},{},{},{},{}\n",
+            x[0][0] * 1e3,
+            x[0][1] * 1e3,
+            x[0][2] * 1e3,
+            u.w,
+            u.i,
+            u.j,
+            u.k
+        );
+    }
+    let file = dir.path().join("poses.csv");
+    std::fs::write(&file, rows).unwrap();
+    let out = dir.path().join("r.csv");
+    let o = run(&[
+        "reach",
+        "staubli-tx90l",
+        "--exact",
+        "--targets",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let (stdout, err) = text(&o);
+    assert!(o.status.success(), "{stdout}{err}");
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    for line in csv.lines().skip(1) {
+        let c: Vec<&str> = line.split(',').collect();
+        assert_eq!(c[col("verdict")], "reached", "{line}");
+        let mm: f64 = c[col("true_error_mm")].parse().unwrap();
+        let deg: f64 = c[col("true_orientation_error_deg")].parse().unwrap();
+        assert!(mm <= 1.0 && deg <= 1.0, "{line}");
+    }
+    // A bad row is named by file and line.
+    std::fs::write(
+        &file,
+        "x,y,z,axis,toward_x,toward_y,toward_z\n600,100,300,w,0,0,-1\n",
+    )
+    .unwrap();
+    fails_with(
+        &[
+            "reach",
+            "staubli-tx90l",
+            "--exact",
+            "--targets",
+            file.to_str().unwrap(),
+        ],
+        "poses.csv, line 2: hand axis 'w'",
+    );
+}

@@ -384,17 +384,16 @@ fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
 }
 
 /// `--orientation`: one pose goal through the front door ([`bodyschema::body::Body`]).
-fn reach_pose(a: &Args, orientation: &str) -> anyhow::Result<()> {
-    use bodyschema::body::{Body, PoseGoal};
-    use bodyschema::pmp::pose::Orientation;
-    let orientation = Orientation::parse(orientation).context("--orientation")?;
-    let target = parse_target(&a.target, "--target")?;
+/// The body for pose goals: the robot and arm chosen, known as asked, with its hand's markers,
+/// the relaxation options and the start posture applied.
+fn pose_body(a: &Args) -> anyhow::Result<bodyschema::body::Body> {
+    use bodyschema::body::Body;
     let r = &a.robot;
     let mut builder = match (&r.robot, &r.urdf) {
         (_, Some(f)) => {
             let base = r.base.as_deref().context("--urdf needs --base LINK")?;
             let [tip] = r.tip.as_slice() else {
-                bail!("--orientation with --urdf takes one --tip LINK: the hand");
+                bail!("pose goals with --urdf take one --tip LINK: the hand");
             };
             Body::urdf(f, base, tip)
         }
@@ -407,7 +406,7 @@ fn reach_pose(a: &Args, orientation: &str) -> anyhow::Result<()> {
                 let side = match a.arm.as_str() {
                     "right" => "right",
                     "left" => "left",
-                    other => bail!("--orientation: --arm {other}: one arm, right or left"),
+                    other => bail!("pose goals: --arm {other}: one arm, right or left"),
                 };
                 b = b.chain(&if a.no_torso {
                     format!("{side}_arm")
@@ -444,6 +443,176 @@ fn reach_pose(a: &Args, orientation: &str) -> anyhow::Result<()> {
         }
         body.set_start(&q)?;
     }
+    Ok(body)
+}
+
+/// Reads pose goals from a targets CSV whose header has x, y, z (mm) and either qw, qx, qy,
+/// qz (a full pose) or axis, toward_x, toward_y, toward_z (one hand axis pointing); `None`
+/// when the header names no orientation (a file of positions).
+fn read_pose_targets(path: &Path) -> anyhow::Result<Option<Vec<bodyschema::body::PoseGoal>>> {
+    use bodyschema::body::PoseGoal;
+    use bodyschema::pmp::pose::Orientation;
+    let text = bodyschema::io::read_text(path, bodyschema::io::DATA_LIMIT, "targets file")?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let Some((_, header)) = lines.next() else {
+        bail!("{}: empty file (a header is needed)", path.display());
+    };
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let find = |name: &str| cols.iter().position(|c| *c == name);
+    let full = ["qw", "qx", "qy", "qz"].map(find);
+    let axis = ["axis", "toward_x", "toward_y", "toward_z"].map(find);
+    let (full, axis) = (
+        full.iter().all(Option::is_some),
+        axis.iter().all(Option::is_some),
+    );
+    if !full && !axis {
+        return Ok(None);
+    }
+    if full && axis {
+        bail!(
+            "{}: the header names both a quaternion (qw, qx, qy, qz) and an axis (axis, \
+             toward_*): give one",
+            path.display()
+        );
+    }
+    let position = ["x", "y", "z"].map(find);
+    if position.iter().any(Option::is_none) {
+        bail!(
+            "{}: a pose goal file needs the columns x, y, z (mm) beside its orientation; the \
+             header is [{}]",
+            path.display(),
+            cols.join(", ")
+        );
+    }
+    let mut goals = Vec::new();
+    for (n, line) in lines {
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        let at = |c: usize| -> anyhow::Result<&str> {
+            cells.get(c).copied().with_context(|| {
+                format!(
+                    "{}, line {}: only {} cells",
+                    path.display(),
+                    n + 1,
+                    cells.len()
+                )
+            })
+        };
+        let num = |c: usize| -> anyhow::Result<f64> {
+            let cell = at(c)?;
+            cell.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite() && v.abs() <= 1e6)
+                .with_context(|| {
+                    format!(
+                        "{}, line {}, column '{}': '{cell}' is not a finite number within ±1e6",
+                        path.display(),
+                        n + 1,
+                        cols[c]
+                    )
+                })
+        };
+        let p = position.map(|c| c.expect("checked"));
+        let position_m = [num(p[0])? * 1e-3, num(p[1])? * 1e-3, num(p[2])? * 1e-3];
+        let orientation = if full {
+            let q: Vec<f64> = ["qw", "qx", "qy", "qz"]
+                .iter()
+                .map(|c| num(find(c).expect("checked")))
+                .collect::<anyhow::Result<_>>()?;
+            Orientation::quaternion([q[0], q[1], q[2], q[3]])
+        } else {
+            let d: Vec<f64> = ["toward_x", "toward_y", "toward_z"]
+                .iter()
+                .map(|c| num(find(c).expect("checked")))
+                .collect::<anyhow::Result<_>>()?;
+            let a = at(find("axis").expect("checked"))?;
+            Orientation::parse(&format!("{a}:{},{},{}", d[0], d[1], d[2]))
+        }
+        .with_context(|| format!("{}, line {}", path.display(), n + 1))?;
+        goals.push(PoseGoal {
+            position_m,
+            orientation,
+        });
+    }
+    if goals.is_empty() {
+        bail!("{}: no target rows", path.display());
+    }
+    Ok(Some(goals))
+}
+
+/// Reaches every pose goal of a targets CSV on all cores; one result row per goal.
+fn reach_poses(a: &Args, goals: &[bodyschema::body::PoseGoal]) -> anyhow::Result<()> {
+    let body = pose_body(a)?;
+    let results = body.reach_pose(goals)?;
+    let mut header: Vec<String> = ["target", "x_mm", "y_mm", "z_mm"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    header.extend(body.joint_names().iter().map(|j| format!("{j}_deg")));
+    header.extend(
+        [
+            "residual_mm",
+            "orientation_error_deg",
+            "true_error_mm",
+            "true_orientation_error_deg",
+            "verdict",
+            "restarts",
+        ]
+        .iter()
+        .map(|s| s.to_string()),
+    );
+    let hs: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut csv = Csv::new(&hs);
+    for (i, (g, r)) in goals.iter().zip(&results).enumerate() {
+        let mut row = vec![i.to_string()];
+        row.extend(g.position_m.iter().map(|v| format!("{:.4}", v * 1e3)));
+        row.extend(r.reach.q.iter().map(|v| format!("{:.5}", v.to_degrees())));
+        row.push(format!("{:.4}", r.reach.residual_m * 1e3));
+        row.push(format!("{:.4}", r.orientation_error_rad.to_degrees()));
+        row.push(format!("{:.4}", r.reach.true_miss_m(g.position_m) * 1e3));
+        row.push(format!("{:.4}", r.true_orientation_error_rad.to_degrees()));
+        row.push(
+            if r.reach.reached() {
+                "reached"
+            } else {
+                "out_of_reach"
+            }
+            .into(),
+        );
+        row.push(r.reach.restarts.to_string());
+        csv.row(&row);
+    }
+    let text = csv.finish();
+    match &a.out {
+        Some(f) => {
+            bodyschema::io::write_atomic(f, text.as_bytes())?;
+            let within = results
+                .iter()
+                .zip(goals)
+                .filter(|(r, g)| r.within(g, 1.0, 1.0))
+                .count();
+            eprintln!(
+                "{} pose goals: {} reached in the body model, {} within 1 mm and 1° by the \
+                 description; results in {}",
+                goals.len(),
+                results.iter().filter(|r| r.reach.reached()).count(),
+                within,
+                f.display()
+            );
+        }
+        None => print!("{text}"),
+    }
+    Ok(())
+}
+
+fn reach_pose(a: &Args, orientation: &str) -> anyhow::Result<()> {
+    use bodyschema::body::PoseGoal;
+    use bodyschema::pmp::pose::Orientation;
+    let orientation = Orientation::parse(orientation).context("--orientation")?;
+    let target = parse_target(&a.target, "--target")?;
+    let body = pose_body(a)?;
     let goal = PoseGoal {
         position_m: target.map(|v| v * 1e-3),
         orientation,
@@ -502,6 +671,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if let Some(o) = &a.orientation {
         return reach_pose(&a, o);
+    }
+    if let Some(f) = &a.targets
+        && let Some(goals) = read_pose_targets(f)?
+    {
+        return reach_poses(&a, &goals);
     }
     let mut s = setup(&a)?;
     let mut goals = if let Some(f) = &a.targets {
