@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Limits};
 
+/// The format tag written into every data set's sidecar.
 pub const FORMAT: &str = "bodyschema-babble/1";
 
 /// Samples per chunk (one RNG stream each).
@@ -27,11 +28,14 @@ const CHUNK: usize = 2048;
 /// An axis-aligned box in the root frame (m).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Aabb {
+    /// Lower corner: the smallest x, y, z (m).
     pub min: [f64; 3],
+    /// Upper corner: the largest x, y, z (m).
     pub max: [f64; 3],
 }
 
 impl Aabb {
+    /// The box from its corners; an error unless every axis is a finite interval with min < max.
     pub fn new(min: [f64; 3], max: [f64; 3]) -> Result<Aabb> {
         for k in 0..3 {
             if !(min[k].is_finite() && max[k].is_finite() && min[k] < max[k]) {
@@ -45,6 +49,7 @@ impl Aabb {
         }
         Ok(Aabb { min, max })
     }
+    /// Whether the point `p` (x, y, z in m) lies in the box, faces included.
     pub fn contains(&self, p: &[f64]) -> bool {
         (0..3).all(|k| p[k] >= self.min[k] && p[k] <= self.max[k])
     }
@@ -53,7 +58,9 @@ impl Aabb {
 /// How to babble.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BabbleParams {
+    /// Postures to record (default 10,000).
     pub samples: usize,
+    /// Seed of the ChaCha streams the postures and the noise are drawn from (default 1).
     pub seed: u64,
     /// Standard deviation of Gaussian noise added to every recorded coordinate (mm).
     pub noise_mm: f64,
@@ -83,29 +90,43 @@ impl Default for BabbleParams {
 /// Provenance of a data set (the JSON sidecar).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct DatasetMeta {
+    /// The data set format tag, [`FORMAT`].
     pub format: String,
+    /// Name of the robot babbled (empty when read from a CSV file without a sidecar).
     pub robot: String,
+    /// Name of the kinematic chain babbled (empty when unknown).
     pub chain: String,
+    /// Joint names, in chain order: the first columns of the CSV file.
     pub joints: Vec<String>,
+    /// Unit of each joint value: `rad` for revolute joints, `m` for prismatic ones.
     pub joint_units: Vec<String>,
+    /// Names of the points recorded (the end effector and any others), three columns each.
     pub points: Vec<String>,
+    /// Unit of the recorded positions: `m`.
     pub position_unit: String,
+    /// Number of samples (rows) in the data set.
     pub samples: usize,
+    /// Seed the postures were drawn with, where known.
     pub seed: Option<u64>,
+    /// Standard deviation of the Gaussian noise added to every recorded coordinate (mm).
     pub noise_mm: f64,
+    /// The box every recorded point was kept inside (m), if babbling was confined to one.
     pub workspace_box_m: Option<Aabb>,
     /// Joint ranges sampled, where narrower than the limits (rad or m).
     #[serde(default)]
     pub joint_ranges: Option<Vec<Limits>>,
     /// Configurations drawn in all (more than `samples` when a box rejects some).
     pub draws: Option<u64>,
+    /// The command line that made the data set, where recorded.
     pub command: Option<String>,
+    /// Version of bodyschema that wrote the data set.
     pub crate_version: String,
 }
 
 /// Joint vectors and point positions, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
+    /// Provenance: robot, chain, joint and point names, units, seed, noise.
     pub meta: DatasetMeta,
     /// `samples × joints` values.
     pub q: Vec<f64>,
@@ -114,22 +135,28 @@ pub struct Dataset {
 }
 
 impl Dataset {
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.meta.samples
     }
+    /// Whether the data set holds no sample.
     pub fn is_empty(&self) -> bool {
         self.meta.samples == 0
     }
+    /// Number of joint values per sample.
     pub fn n_joints(&self) -> usize {
         self.meta.joints.len()
     }
+    /// Number of coordinates per sample: 3 per point.
     pub fn n_outputs(&self) -> usize {
         3 * self.meta.points.len()
     }
+    /// The joint values of sample `i` (rad, or m for prismatic joints).
     pub fn joints_of(&self, i: usize) -> &[f64] {
         let n = self.n_joints();
         &self.q[i * n..(i + 1) * n]
     }
+    /// The recorded positions of sample `i`: x, y, z of every point (m, root frame).
     pub fn positions_of(&self, i: usize) -> &[f64] {
         let n = self.n_outputs();
         &self.x[i * n..(i + 1) * n]

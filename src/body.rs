@@ -117,6 +117,8 @@ impl BodyBuilder {
         self
     }
 
+    /// Loads the description and the schema, checks that they fit, and builds the body: its
+    /// PMP networks, start posture and imagined restart postures.
     pub fn build(self) -> Result<Body> {
         const MAX_RESTARTS: usize = 10_000;
         if self.restarts > MAX_RESTARTS {
@@ -238,6 +240,7 @@ pub struct Reach {
     pub true_point: [f64; 3],
     /// The body model's distance from the target at the end (m).
     pub residual_m: f64,
+    /// How the relaxation ended: reached, or out of reach.
     pub verdict: Verdict,
     /// Imagined restarts it took (0: reached from the start posture).
     pub restarts: usize,
@@ -248,6 +251,7 @@ pub struct Reach {
 }
 
 impl Reach {
+    /// Whether the body model reached the target within the reach tolerance.
     pub fn reached(&self) -> bool {
         self.verdict == Verdict::Reached
     }
@@ -274,12 +278,15 @@ impl Body {
         })
     }
 
+    /// Number of joints the body drives.
     pub fn dof(&self) -> usize {
         self.chain.dof()
     }
+    /// The driven joints' names, in posture order.
     pub fn joint_names(&self) -> Vec<&str> {
         self.chain.joint_names().collect()
     }
+    /// The body's points' names; the first is the one that reaches.
     pub fn point_names(&self) -> Vec<&str> {
         self.chain.point_names().collect()
     }
@@ -309,6 +316,7 @@ impl Body {
     pub fn relax_params(&self) -> &RelaxParams {
         &self.relax
     }
+    /// Sets the relaxation settings every later reach uses, once they validate.
     pub fn set_relax_params(&mut self, p: RelaxParams) -> Result<()> {
         p.validate()?;
         self.relax = p;
@@ -408,9 +416,11 @@ pub struct Motion {
 }
 
 impl Motion {
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.t_s.len()
     }
+    /// Whether the motion has no samples.
     pub fn is_empty(&self) -> bool {
         self.t_s.is_empty()
     }
@@ -438,6 +448,7 @@ impl Motion {
 /// the target lies where the body knows itself.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Imagined {
+    /// The reach's outcome: the final posture, where the point ends, and the verdict.
     pub reach: Reach,
     /// The motion from the start posture to the reach's end ([`Body::motion_from`]).
     pub motion: Motion,
@@ -619,7 +630,9 @@ impl Body {
 /// A pose goal: where the hand point goes (m, the root frame) and which way the hand faces.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PoseGoal {
+    /// Where the hand point goes (m, the root frame).
     pub position_m: [f64; 3],
+    /// Which way the hand faces.
     pub orientation: Orientation,
 }
 
@@ -628,8 +641,9 @@ pub struct PoseGoal {
 pub struct PoseReach {
     /// The posture, and the hand point's position by the body model and by the description.
     pub reach: Reach,
-    /// The orientation's error by the body model, and by the description (rad).
+    /// The orientation's error by the body model (rad).
     pub orientation_error_rad: f64,
+    /// The orientation's error by the description (rad).
     pub true_orientation_error_rad: f64,
 }
 

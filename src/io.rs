@@ -84,6 +84,7 @@ pub struct AtomicWriter {
 }
 
 impl AtomicWriter {
+    /// Starts writing `path`: to a temporary file beside it, or in place for a device or FIFO.
     pub fn create(path: &Path) -> Result<AtomicWriter> {
         let (file, tmp) = match target(path)? {
             Target::Stream => {
@@ -118,6 +119,7 @@ impl AtomicWriter {
         })
     }
 
+    /// Appends `bytes` to what is written so far.
     pub fn write(&mut self, bytes: &[u8]) -> Result<()> {
         self.out
             .write_all(bytes)

@@ -3,6 +3,8 @@
 //! Data flows one way: a body description ([`kinematics`]) is babbled ([`babble`]) into a data set
 //! from which the schema is learnt; the schema relaxes to goals; the relaxation yields trajectories.
 
+#![warn(missing_docs)]
+
 pub mod babble;
 pub mod body;
 pub mod error;

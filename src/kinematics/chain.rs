@@ -101,15 +101,19 @@ impl Chain {
         Chain::new(self.model.clone(), &self.name, &joints, points)
     }
 
+    /// The model the chain computes over.
     pub fn model(&self) -> &Arc<Model> {
         &self.model
     }
+    /// The chain's name.
     pub fn name(&self) -> &str {
         &self.name
     }
+    /// Number of joints the chain drives (its inputs).
     pub fn dof(&self) -> usize {
         self.joints.len()
     }
+    /// Number of effector points (its outputs are three coordinates each).
     pub fn n_points(&self) -> usize {
         self.points.len()
     }
@@ -121,11 +125,13 @@ impl Chain {
     pub fn joint_indices(&self) -> &[usize] {
         &self.joints
     }
+    /// Names of the chain's joints, in input order.
     pub fn joint_names(&self) -> impl Iterator<Item = &str> {
         self.joints
             .iter()
             .map(|&j| self.model.joints[j].name.as_str())
     }
+    /// Names of the effector points, in output order.
     pub fn point_names(&self) -> impl Iterator<Item = &str> {
         self.points
             .iter()

@@ -21,6 +21,7 @@ pub enum JointKind {
 }
 
 impl JointKind {
+    /// Whether the joint rotates (revolute or continuous) rather than slides.
     pub fn is_rotational(self) -> bool {
         !matches!(self, JointKind::Prismatic)
     }
@@ -34,17 +35,22 @@ impl JointKind {
 /// Closed interval of allowed joint positions (rad or m).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Limits {
+    /// Lower bound (rad or m).
     pub min: f64,
+    /// Upper bound (rad or m).
     pub max: f64,
 }
 
 impl Limits {
+    /// Whether `q` lies in the interval, bounds included.
     pub fn contains(&self, q: f64) -> bool {
         q >= self.min && q <= self.max
     }
+    /// The interval's midpoint (rad or m).
     pub fn mid(&self) -> f64 {
         0.5 * (self.min + self.max)
     }
+    /// The interval's width, `max - min` (rad or m).
     pub fn span(&self) -> f64 {
         self.max - self.min
     }
@@ -53,11 +59,13 @@ impl Limits {
 /// One moving joint.
 #[derive(Debug, Clone)]
 pub struct Joint {
+    /// The joint's name, unique in the model (as the robot file or URDF names it).
     pub name: String,
     /// Parent joint (index into [`Model::joints`]); `None` means the joint hangs from the root frame.
     pub parent: Option<usize>,
     /// Pose of this joint's frame (at zero position) in its parent's moving frame.
     pub origin: Isometry3<f64>,
+    /// How the joint moves: revolute, continuous or prismatic.
     pub kind: JointKind,
     /// Axis of motion, in this joint's frame.
     pub axis: Unit<Vector3<f64>>,
@@ -97,6 +105,7 @@ impl Joint {
 /// A named point/frame rigidly attached to a joint (palm, wrist, flange, tool centre point).
 #[derive(Debug, Clone)]
 pub struct Frame {
+    /// The frame's name, unique in the model.
     pub name: String,
     /// Joint that carries the frame; `None` means the root frame.
     pub parent: Option<usize>,
@@ -107,8 +116,11 @@ pub struct Frame {
 /// A named selection of joints (the inputs) and frames (the effectors) of a model.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ChainSpec {
+    /// The chain's name, unique in the model.
     pub name: String,
+    /// What the chain is, in words.
     pub description: String,
+    /// Names of the joints the chain drives, in input order.
     pub joints: Vec<String>,
     /// Effector points; the first is the main effector.
     pub points: Vec<String>,
@@ -117,12 +129,17 @@ pub struct ChainSpec {
 /// The immutable description of one robot. Share it between threads behind an `Arc`.
 #[derive(Debug, Clone)]
 pub struct Model {
+    /// The robot's name; a variant's is `robot-variant` (`icub-v2`).
     pub name: String,
+    /// What the robot is, in words.
     pub description: String,
     /// Description of the root frame (where it is, which way the axes point).
     pub root_frame: String,
+    /// The moving joints, each after its parent.
     pub joints: Vec<Joint>,
+    /// The named frames: link frames, effector points, tool centre points, markers.
     pub frames: Vec<Frame>,
+    /// The chains the description defines.
     pub chains: Vec<ChainSpec>,
 }
 
@@ -190,6 +207,7 @@ impl Model {
         Ok(())
     }
 
+    /// Number of moving joints.
     pub fn dof(&self) -> usize {
         self.joints.len()
     }
@@ -226,6 +244,7 @@ impl Model {
         Ok(m)
     }
 
+    /// Index in [`Model::joints`] of the joint named `name`.
     pub fn joint_index(&self, name: &str) -> Result<usize> {
         self.joints
             .iter()
@@ -246,6 +265,7 @@ impl Model {
         ))
     }
 
+    /// Index in [`Model::frames`] of the frame named `name`; [`Error::UnknownFrame`] if none.
     pub fn frame_index(&self, name: &str) -> Result<usize> {
         self.frames
             .iter()
@@ -262,6 +282,7 @@ impl Model {
             })
     }
 
+    /// The chain named `name`; [`Error::UnknownChain`] if the model has none.
     pub fn chain_spec(&self, name: &str) -> Result<&ChainSpec> {
         self.chains
             .iter()

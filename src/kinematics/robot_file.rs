@@ -14,14 +14,21 @@ use serde::Deserialize;
 use super::model::{ChainSpec, Frame, Joint, JointKind, Limits, Model};
 use crate::error::{Error, Result};
 
+/// The `format` value every robot file must carry.
 pub const FORMAT: &str = "bodyschema-robot/1";
 
+/// A robot description file as written (`robots/*.toml`), before [`RobotFile::build`] makes
+/// it a [`Model`].
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotFile {
+    /// Format tag; must be [`FORMAT`].
     pub format: String,
+    /// The robot's name; each variant loads as `name-variant`.
     pub name: String,
+    /// What the robot is, in words.
     pub description: String,
+    /// Where the root frame is and which way its axes point, in words.
     pub root_frame: String,
     /// Short source tags used in the `source` fields, with what they point to.
     #[serde(default)]
@@ -29,14 +36,19 @@ pub struct RobotFile {
     /// Name of the configuration the plain robot name loads (for the listing only).
     #[serde(default)]
     pub default_variant: Option<String>,
+    /// The root frame to the first DH frame; the identity when absent.
     #[serde(default)]
     pub base: Option<BaseSpec>,
+    /// Serial runs of DH rows (`[[segment]]`), each hanging from the root or an earlier frame.
     #[serde(rename = "segment")]
     pub segments: Vec<SegmentSpec>,
+    /// Points rigidly offset from frames (`[[point]]`), such as tool centre points.
     #[serde(rename = "point", default)]
     pub points: Vec<PointSpec>,
+    /// The chains the file defines (`[[chain]]`).
     #[serde(rename = "chain")]
     pub chains: Vec<ChainFileSpec>,
+    /// Variants of the robot (`[[variant]]`): named overrides of row values.
     #[serde(rename = "variant", default)]
     pub variants: Vec<VariantSpec>,
 }
@@ -49,15 +61,19 @@ pub struct BaseSpec {
     pub rotation: [[f64; 3]; 3],
     /// Translation (m).
     pub translation: [f64; 3],
+    /// Where the values come from (a tag of `sources`, and the place in it).
     pub source: String,
 }
 
+/// A serial run of DH rows (`[[segment]]`).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SegmentSpec {
+    /// The segment's name; a chain may list it to stand for all its joints.
     pub name: String,
     /// `"root"` or the name of a frame declared earlier (a segment hangs from it).
     pub parent: String,
+    /// The DH rows, in order from the parent frame.
     pub rows: Vec<RowSpec>,
 }
 
@@ -71,12 +87,18 @@ pub struct RowSpec {
     /// Name of a fixed row (so a variant can override it).
     #[serde(default)]
     pub name: Option<String>,
+    /// DH link length a, along the new x axis (m).
     pub a: f64,
+    /// DH link offset d, along the incoming z axis (m).
     pub d: f64,
+    /// DH link twist alpha, about the new x axis (deg).
     pub alpha_deg: f64,
+    /// Angle added to the joint's q about the incoming z axis (deg).
     pub offset_deg: f64,
+    /// Lower position limit (deg); give both limits, or neither for a continuous joint.
     #[serde(default)]
     pub min_deg: Option<f64>,
+    /// Upper position limit (deg).
     #[serde(default)]
     pub max_deg: Option<f64>,
     /// Velocity limit (deg/s) where the source gives one.
@@ -88,6 +110,7 @@ pub struct RowSpec {
     /// Name of a frame placed at the end of this row.
     #[serde(default)]
     pub frame: Option<String>,
+    /// Where the row's values come from (tags of `sources`); must not be empty.
     pub source: String,
 }
 
@@ -101,32 +124,44 @@ impl RowSpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PointSpec {
+    /// The point's name, unique among frames and points.
     pub name: String,
+    /// The frame it is fixed to.
     pub parent: String,
     /// Offset in the parent frame (m).
     pub translation: [f64; 3],
+    /// Where the offset comes from (a tag of `sources`, and the place in it).
     pub source: String,
 }
 
+/// A chain as the file declares it (`[[chain]]`).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ChainFileSpec {
+    /// The chain's name.
     pub name: String,
+    /// What the chain is, in words.
     pub description: String,
     /// Joint names or segment names (a segment stands for all its joints, in order).
     pub joints: Vec<String>,
+    /// Effector points (frames or points); the first is the main effector.
     pub points: Vec<String>,
 }
 
+/// A variant of the robot (`[[variant]]`): the file's body with some row values overridden.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VariantSpec {
+    /// The variant's name; the robot loads as `name-variant` with it.
     pub name: String,
+    /// What differs from the plain robot, in words.
     pub description: String,
+    /// The row values it changes.
     #[serde(rename = "override")]
     pub overrides: Vec<OverrideSpec>,
 }
 
+/// One overridden row value of a variant.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OverrideSpec {
@@ -134,11 +169,14 @@ pub struct OverrideSpec {
     pub row: String,
     /// `a`, `d`, `alpha_deg` or `offset_deg`.
     pub field: String,
+    /// The new value (m for `a` and `d`, deg for the angles).
     pub value: f64,
+    /// Where the new value comes from (a tag of `sources`, and the place in it).
     pub source: String,
 }
 
 impl RobotFile {
+    /// Parses a robot file's TOML text and checks its format tag; `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> Result<RobotFile> {
         let rf: RobotFile = toml::from_str(text).map_err(|e| Error::RobotFile {
             file: file.to_string(),

@@ -28,7 +28,9 @@ use crate::error::{Error, Result};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum NoiseMm {
+    /// One standard deviation for all three axes (mm).
     All(f64),
+    /// One standard deviation per axis: σx, σy, σz (mm).
     PerAxis([f64; 3]),
 }
 
@@ -36,22 +38,32 @@ pub enum NoiseMm {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraFile {
+    /// Seed of the random turn axis and shift direction, and of the frames' noise (default 0).
     #[serde(default)]
     pub seed: u64,
+    /// Pose error as roll, pitch, yaw (deg, each in ±180); exclusive with `angle_deg`.
     #[serde(default)]
     pub rotation_deg: Option<[f64; 3]>,
+    /// Pose error as a turn by this angle (deg, 0 to 180) about a seeded random axis.
     #[serde(default)]
     pub angle_deg: Option<f64>,
+    /// Pose error's shift along x, y, z (mm); exclusive with `distance_mm`.
     #[serde(default)]
     pub translation_mm: Option<[f64; 3]>,
+    /// Pose error's shift as this length (mm) in a seeded random direction.
     #[serde(default)]
     pub distance_mm: Option<f64>,
+    /// Gaussian noise on every seen coordinate (mm; none by default).
     #[serde(default)]
     pub noise_mm: Option<NoiseMm>,
+    /// Share of frames that are wrong detections, 0 to 1 (default 0).
     #[serde(default)]
     pub outliers: f64,
+    /// Half-width of a wrong detection's uniform spread about the true point, per axis (mm; default
+    /// 2000).
     #[serde(default)]
     pub outlier_range_mm: Option<f64>,
+    /// Share of frames where the point is not seen, 0 to 0.99 (default 0).
     #[serde(default)]
     pub dropped: f64,
 }
@@ -63,19 +75,25 @@ pub struct Camera {
     pub pose: nalgebra::Isometry3<f64>,
     /// σ per axis (m).
     pub noise: [f64; 3],
+    /// Probability that a frame is a wrong detection.
     pub outliers: f64,
     /// Half-width of a wrong detection's spread, per axis (m).
     pub outlier_range: f64,
+    /// Probability that a frame is dropped.
     pub dropped: f64,
+    /// The camera file's seed, mixed with the babbling seed to draw the frames' noise, wrong
+    /// detections and drops.
     pub seed: u64,
 }
 
 /// What the camera made of one frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Sighting {
+    /// The point seen where the camera puts it, with its noise (m, camera frame).
     Seen([f64; 3]),
     /// A wrong detection.
     Outlier([f64; 3]),
+    /// The point was not seen; the frame is lost.
     Dropped,
 }
 
@@ -92,11 +110,13 @@ impl Camera {
         }
     }
 
+    /// Read and check a camera file (TOML, as in the module's example).
     pub fn load(path: &Path) -> Result<Camera> {
         let text = crate::io::read_text(path, crate::io::SETTINGS_LIMIT, "camera file")?;
         Camera::parse(&text, &path.display().to_string())
     }
 
+    /// Parse and check the text of a camera file; `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> Result<Camera> {
         let f: CameraFile =
             toml::from_str(text).map_err(|e| Error::Invalid(format!("{file}: {e}")))?;

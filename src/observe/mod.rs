@@ -19,6 +19,8 @@ use real::RealBody;
 /// and, for scoring only, where a perfect camera would have seen the points.
 #[derive(Debug, Clone)]
 pub struct Observed {
+    /// What the schema learns from: the joint readings (rad) and the seen positions (m, camera
+    /// frame) of every kept frame.
     pub data: Dataset,
     /// Per kept sample, `3·points` noiseless camera-frame positions (m).
     pub truth: Vec<f64>,
@@ -215,7 +217,10 @@ pub fn evaluate_nominal(
 /// adapter's schema against what a perfect camera sees of the real body on a fixed set of
 /// fresh readings `check_q`, and what the observation did.
 pub struct Tracked {
+    /// Per observation, the RMSE (mm) of the followed schema against the truth on `check_q`, after
+    /// its update.
     pub error_mm: Vec<f64>,
+    /// Per observation, what the adapter did with it.
     pub steps: Vec<crate::schema::adapt::AdaptStep>,
     /// Mean wall time of one update (µs).
     pub update_us: f64,
@@ -271,8 +276,12 @@ pub fn track(
 /// prediction for that posture was from it before the update (mm).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Replayed {
+    /// What the adapter did with the observation.
     pub step: crate::schema::adapt::AdaptStep,
+    /// RMSE over the points (mm) of the adapter's prediction for this posture against the truth,
+    /// before the update; `None` without the truth.
     pub error_mm: Option<f64>,
+    /// Wall time of the update (µs).
     pub update_us: f64,
 }
 

@@ -40,16 +40,22 @@ use crate::kinematics::{Chain, ChainWorkspace, JointKind, Model, builtin, urdf};
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Deviations {
+    /// Per chain joint, the encoder's zero offset (deg): the joint is at the reading plus this.
     #[serde(default)]
     pub zero_offset_deg: Vec<f64>,
+    /// Standard deviation of a zero offset drawn per joint, N(0, σ²) (deg).
     #[serde(default)]
     pub zero_offset_sigma_deg: f64,
+    /// Per chain joint, its origin translated in its parent's frame (mm).
     #[serde(default)]
     pub origin_mm: Vec<[f64; 3]>,
+    /// Standard deviation of an origin translation drawn per joint and axis (mm).
     #[serde(default)]
     pub origin_sigma_mm: f64,
+    /// Per chain joint, its origin turned by roll, pitch, yaw (deg).
     #[serde(default)]
     pub origin_deg: Vec<[f64; 3]>,
+    /// Standard deviation of an origin rotation drawn per joint and axis (deg).
     #[serde(default)]
     pub origin_sigma_deg: f64,
 }
@@ -58,6 +64,7 @@ pub struct Deviations {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ToolOffset {
+    /// The effector point's shift in the frame of the link carrying it (mm).
     pub offset_mm: [f64; 3],
 }
 
@@ -66,6 +73,7 @@ pub struct ToolOffset {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sag {
+    /// Sink of the point (mm) per metre of horizontal reach from the base's z axis.
     pub mm_per_m: f64,
 }
 
@@ -73,24 +81,34 @@ pub struct Sag {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RealBodyFile {
+    /// A built-in robot the body is described by; exclusive with `urdf`.
     #[serde(default)]
     pub robot: Option<String>,
+    /// A URDF description, relative to the real-body file's folder; needs `base` and `tip`.
     #[serde(default)]
     pub urdf: Option<PathBuf>,
+    /// With `urdf`: the chain's base link.
     #[serde(default)]
     pub base: Option<String>,
+    /// With `urdf`: the chain's tip link.
     #[serde(default)]
     pub tip: Option<String>,
+    /// The chain babbled (default: the robot's first chain).
     #[serde(default)]
     pub chain: Option<String>,
+    /// The points observed (default: the chain's main point).
     #[serde(default)]
     pub points: Vec<String>,
+    /// Seed of the drawn deviations (default 0).
     #[serde(default)]
     pub seed: u64,
+    /// How the real joints differ from the description (none by default).
     #[serde(default)]
     pub deviations: Deviations,
+    /// An unknown rigid tool or grasp moving the effector points.
     #[serde(default)]
     pub tool: Option<ToolOffset>,
+    /// Elastic droop of the points.
     #[serde(default)]
     pub sag: Option<Sag>,
 }
@@ -121,6 +139,7 @@ fn finite(file: &str, field: &str, v: f64) -> Result<f64> {
 }
 
 impl RealBody {
+    /// Read and parse a real-body file (TOML, as in the module's example).
     pub fn load(path: &Path) -> Result<RealBody> {
         let text = crate::io::read_text(path, crate::io::SETTINGS_LIMIT, "real-body file")?;
         RealBody::parse(&text, path)
@@ -349,6 +368,7 @@ impl RealBody {
         Ok(Arc::new(m))
     }
 
+    /// Scratch state for [`RealBody::positions`].
     pub fn workspace(&self) -> RealWorkspace {
         RealWorkspace {
             chain: self.truth.workspace(),

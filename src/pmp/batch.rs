@@ -11,16 +11,20 @@ use crate::error::Result;
 /// One goal set of a batch: a target per named point (mm).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Goal {
+    /// The targets (mm, root frame), one per point of [`BatchParams::points`], in that order.
     pub targets: Vec<[f64; 3]>,
 }
 
 /// How a batch reaches.
 #[derive(Debug, Clone)]
 pub struct BatchParams {
+    /// The relaxation settings of every reach: time base, steps, tolerances.
     pub relax: RelaxParams,
     /// Points the goals' targets are for, in order.
     pub points: Vec<String>,
+    /// The stiffness of every goal's attractors.
     pub stiffness: Stiffness,
+    /// The joint-space field (limit repulsion, rest posture) acting in every reach.
     pub joint_field: JointField,
     /// Imagined restarts tried, in order, while a goal is not reached.
     pub restarts: Vec<Vec<f64>>,
@@ -29,12 +33,17 @@ pub struct BatchParams {
 /// The outcome of one reach.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReachResult {
+    /// The final posture (one value per network joint, rad), that of the best start tried.
     pub q: Vec<f64>,
     /// The goal points' final positions in the body model (mm), three per point.
     pub reached: Vec<f64>,
+    /// The largest judged goal residual |x_T − x| in the body model (mm).
     pub residual_mm: f64,
+    /// Whether the goal was reached, or the body's best equilibrium short of it.
     pub verdict: Verdict,
+    /// Integration steps of the kept relaxation (motion plus equilibrium substeps).
     pub steps: usize,
+    /// Imagined restarts run after the relaxation from `q0` (0: none was needed).
     pub restarts: usize,
     /// The restart (index into the batch's restarts) whose posture was kept; `None`: the start.
     pub start: Option<usize>,

@@ -16,13 +16,20 @@ use crate::schema::{ChainSchema, ChainSchemaWorkspace, Network, Schema, SchemaMa
 /// kinematic-chain schema.
 #[derive(Debug, Clone)]
 pub enum Learnt {
+    /// The paper's feed-forward network.
     Mlp {
+        /// The network as trained (weights and input/output scaling).
         network: Arc<Network>,
+        /// The same network compiled for fast evaluation with its Jacobian.
         compiled: Arc<CompiledNetwork>,
     },
+    /// A kinematic-chain schema: learnt joint axes and points.
     Chain(Arc<ChainSchema>),
+    /// A kinematic-chain schema plus a residual network whose outputs add to the chain's.
     Hybrid {
+        /// The chain part.
         chain: Arc<ChainSchema>,
+        /// The residual network, compiled.
         compiled: Arc<CompiledNetwork>,
     },
 }
@@ -30,6 +37,7 @@ pub enum Learnt {
 /// A learnt schema used as a map, with sign flips on inputs and outputs (the mirror rule).
 #[derive(Debug, Clone)]
 pub struct LearntMap {
+    /// The schema evaluated.
     pub learnt: Learnt,
     /// The map's input k times `input_gains[k]` is the schema's input k: the unit conversion
     /// (a tool's inputs are hand positions in mm), with the sign of the mirror rule.
@@ -37,12 +45,15 @@ pub struct LearntMap {
     /// The schema's output k times `output_gains[k]` is the map's output k in mm: the unit
     /// conversion, with the sign of the mirror rule.
     pub output_gains: Vec<f64>,
+    /// The map's input names (joints, or a tool's hand coordinates), in input order.
     pub inputs: Vec<String>,
     /// Point names, one per three outputs.
     pub points: Vec<String>,
 }
 
 impl LearntMap {
+    /// The map of `schema`: inputs in rad (mm for a tool's hand positions) and outputs in mm,
+    /// whatever units the schema was learnt in.
     pub fn from_schema(schema: &Schema) -> Result<LearntMap> {
         let n = schema.n_inputs();
         let m = schema.n_outputs();
@@ -74,10 +85,12 @@ impl LearntMap {
         })
     }
 
+    /// Number of inputs (joints, or hand coordinates for a tool).
     pub fn n_inputs(&self) -> usize {
         self.input_gains.len()
     }
 
+    /// Number of outputs: three (mm) per point.
     pub fn n_outputs(&self) -> usize {
         self.output_gains.len()
     }
@@ -123,9 +136,13 @@ fn unit_to_mm(unit: &str) -> Result<f64> {
 /// An exact affine map `x = M u + c` (e.g. the grip of a two-handed tool: right hand minus left).
 #[derive(Debug, Clone)]
 pub struct AffineMap {
+    /// The matrix M (outputs × inputs).
     pub matrix: DMatrix<f64>,
+    /// The offset c (mm), one per output.
     pub offset: Vec<f64>,
+    /// Input names, one per column of M.
     pub inputs: Vec<String>,
+    /// Point names, one per three rows of M.
     pub points: Vec<String>,
 }
 
@@ -143,17 +160,27 @@ pub enum BodyMap {
 /// Scratch state of one map's evaluation.
 #[derive(Debug, Clone)]
 pub enum MapWorkspace {
+    /// An affine map, whose Jacobian is its constant matrix.
     Affine {
+        /// The Jacobian (mm per input unit), the map's matrix.
         jac: DMatrix<f64>,
     },
+    /// The exact kinematics of a chain.
     Exact {
+        /// The chain's forward-kinematics workspace.
         ws: ChainWorkspace,
+        /// The Jacobian (mm/rad).
         jac: DMatrix<f64>,
     },
+    /// A learnt schema.
     Learnt {
+        /// The schema's own workspace.
         ws: LearntWorkspace,
+        /// The schema's input: the map's input times the input gains.
         input: Vec<f64>,
+        /// The schema's Jacobian rows before the gains, row-major (outputs × inputs).
         rows: Vec<f64>,
+        /// The map's Jacobian (mm per input unit).
         jac: DMatrix<f64>,
     },
 }
@@ -161,13 +188,16 @@ pub enum MapWorkspace {
 /// Scratch state of a learnt map's schema.
 #[derive(Debug, Clone)]
 pub enum LearntWorkspace {
+    /// Workspace of the paper's compiled network.
     Mlp(CompiledWorkspace),
+    /// Workspace of a kinematic-chain schema.
     Chain(ChainSchemaWorkspace),
     /// The chain's, the residual network's, and the residual's positions and Jacobian rows.
     Hybrid(ChainSchemaWorkspace, CompiledWorkspace, Vec<f64>, Vec<f64>),
 }
 
 impl BodyMap {
+    /// Number of inputs: joints, or a tool's hand coordinates (three per hand point).
     pub fn n_inputs(&self) -> usize {
         match self {
             BodyMap::Affine(a) => a.matrix.ncols(),
@@ -176,6 +206,7 @@ impl BodyMap {
         }
     }
 
+    /// Number of outputs: three (mm) per point.
     pub fn n_outputs(&self) -> usize {
         match self {
             BodyMap::Affine(a) => a.matrix.nrows(),
@@ -184,6 +215,7 @@ impl BodyMap {
         }
     }
 
+    /// The input names (joints, or a tool's hand coordinates), in input order.
     pub fn input_names(&self) -> Vec<String> {
         match self {
             BodyMap::Affine(a) => a.inputs.clone(),
@@ -192,6 +224,7 @@ impl BodyMap {
         }
     }
 
+    /// The names of the points the map gives, one per three outputs.
     pub fn point_names(&self) -> Vec<String> {
         match self {
             BodyMap::Affine(a) => a.points.clone(),
@@ -205,6 +238,7 @@ impl BodyMap {
         !matches!(self, BodyMap::Learnt(_))
     }
 
+    /// A workspace sized for this map, for [`BodyMap::eval`] and [`BodyMap::positions`].
     pub fn workspace(&self) -> MapWorkspace {
         let (m, n) = (self.n_outputs(), self.n_inputs());
         match self {

@@ -9,12 +9,14 @@ use crate::error::{Error, Result};
 /// Virtual stiffness of an attractor (per mm).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Stiffness {
+    /// The same stiffness along every axis.
     Isotropic(f64),
     /// A symmetric positive-definite 3×3 matrix: shapes the path (a stiff axis converges first).
     Matrix(Matrix3<f64>),
 }
 
 impl Stiffness {
+    /// The 3×3 stiffness matrix K.
     pub fn matrix(&self) -> Matrix3<f64> {
         match self {
             Stiffness::Isotropic(k) => Matrix3::identity() * *k,
@@ -29,7 +31,9 @@ pub const MAX_TARGET_MM: f64 = 1e5;
 /// `F = K (x_T − x)` on one point of the network.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Attractor {
+    /// Index of the pulled point among the network's points.
     pub point: usize,
+    /// The goal x_T (mm, root frame).
     pub target: Vector3<f64>,
     /// The stiffness K, kept with its lower Cholesky factor L (K = L Lᵀ, the relaxation works
     /// with Lᵀ J): set both through [`Attractor::new`] or [`Attractor::with_stiffness`].
@@ -120,13 +124,18 @@ fn factor(stiffness: Stiffness, point: &str) -> Result<(Matrix3<f64>, Matrix3<f6
 pub struct JointField {
     /// Width of the repulsive band at each limit, as a fraction of the joint's range.
     pub limit_margin: f64,
+    /// Gain of the repulsion from the limits, in [0, 1].
     pub limit_gain: f64,
+    /// An attraction toward a rest posture; `None`: no rest posture.
     pub rest: Option<RestPosture>,
 }
 
+/// A posture the joint field attracts the body toward, away from strain.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RestPosture {
+    /// The rest posture (one value per network joint, rad).
     pub posture: Vec<f64>,
+    /// Gain of the attraction toward it, in [0, 1].
     pub gain: f64,
 }
 
@@ -141,6 +150,8 @@ impl Default for JointField {
 }
 
 impl JointField {
+    /// Refuses a margin outside [0, 0.5), a gain outside [0, 1] or a rest posture that does not fit
+    /// `net`.
     pub fn validate(&self, net: &PmpNetwork) -> Result<()> {
         if !(0.0..0.5).contains(&self.limit_margin) {
             return Err(Error::Invalid(format!(
@@ -171,6 +182,8 @@ impl JointField {
 /// Every field acting in one relaxation.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Fields {
+    /// The attractors in effector (or tool) space: the goals.
     pub attractors: Vec<Attractor>,
+    /// The joint-space field.
     pub joint: JointField,
 }

@@ -21,8 +21,11 @@ use crate::kinematics::{Limits, Model};
 /// A joint space taking part in the task.
 #[derive(Debug, Clone)]
 pub struct Segment {
+    /// The segment's name, which effectors list to read it.
     pub name: String,
+    /// Its joints, by the model's names.
     pub joints: Vec<String>,
+    /// Each joint's limits (rad).
     pub limits: Vec<Limits>,
     /// Joint admittance A (≥ 0); 0 freezes the joint.
     pub admittance: Vec<f64>,
@@ -56,9 +59,13 @@ impl Segment {
     }
 }
 
+/// A map from the joints of one or more segments to effector points (a hand): its Jacobian's
+/// columns carry the forces back to those joints.
 #[derive(Debug, Clone)]
 pub struct Effector {
+    /// The effector's name.
     pub name: String,
+    /// Its map: learnt schema, exact kinematics or affine.
     pub map: BodyMap,
     /// The segments it reads, in input order.
     pub segments: Vec<String>,
@@ -68,9 +75,13 @@ pub struct Effector {
     pub points: Vec<usize>,
 }
 
+/// A map from effector points (the hands) to tool points, chained distally: a force on the tip
+/// flows through `J_toolᵀ` to the hands.
 #[derive(Debug, Clone)]
 pub struct Tool {
+    /// The tool's name.
     pub name: String,
+    /// Its map, from the held points' positions (mm) to the tool points (mm).
     pub map: BodyMap,
     /// Global point index feeding each group of three map inputs.
     pub inputs: Vec<usize>,
@@ -81,12 +92,17 @@ pub struct Tool {
 /// The assembled network.
 #[derive(Debug, Clone)]
 pub struct PmpNetwork {
+    /// The joint spaces, in joint order.
     pub segments: Vec<Segment>,
+    /// The effectors over the segments.
     pub effectors: Vec<Effector>,
+    /// The tools over the effectors' points.
     pub tools: Vec<Tool>,
     /// All joints, segment after segment.
     pub joints: Vec<String>,
+    /// Each joint's limits (rad), hard stops in the relaxation.
     pub limits: Vec<Limits>,
+    /// Each joint's admittance A (≥ 0; 0 freezes the joint).
     pub admittance: Vec<f64>,
     /// All points (effector points, then tool points); point p owns rows 3p..3p+3.
     pub points: Vec<String>,
@@ -101,6 +117,7 @@ pub struct NetworkBuilder {
 }
 
 impl NetworkBuilder {
+    /// Adds a joint space; its joints follow those of the segments already added.
     pub fn segment(mut self, segment: Segment) -> Self {
         self.segments.push(segment);
         self
@@ -127,6 +144,9 @@ impl NetworkBuilder {
         self
     }
 
+    /// Assembles the network, refusing a joint in two segments, a negative admittance, a point
+    /// given twice, an unknown segment or held point, and a map whose inputs do not match what
+    /// feeds it.
     pub fn build(self) -> Result<PmpNetwork> {
         let mut joints = Vec::new();
         let mut limits = Vec::new();
@@ -273,6 +293,7 @@ pub struct NetworkWorkspace {
 }
 
 impl PmpNetwork {
+    /// An empty [`NetworkBuilder`].
     pub fn builder() -> NetworkBuilder {
         NetworkBuilder::default()
     }
@@ -298,14 +319,17 @@ impl PmpNetwork {
         Ok(b)
     }
 
+    /// Number of joints (degrees of freedom).
     pub fn dof(&self) -> usize {
         self.joints.len()
     }
 
+    /// Number of points (effector points, then tool points).
     pub fn n_points(&self) -> usize {
         self.points.len()
     }
 
+    /// The index of the point `name`, or an error listing the network's points.
     pub fn point_index(&self, name: &str) -> Result<usize> {
         self.points.iter().position(|p| p == name).ok_or_else(|| {
             Error::Invalid(format!(
@@ -315,6 +339,7 @@ impl PmpNetwork {
         })
     }
 
+    /// The index of the joint `name`, or an error listing the network's joints.
     pub fn joint_index(&self, name: &str) -> Result<usize> {
         self.joints.iter().position(|p| p == name).ok_or_else(|| {
             Error::Invalid(format!(
@@ -329,6 +354,7 @@ impl PmpNetwork {
         self.effectors.iter().all(|e| e.map.is_exact())
     }
 
+    /// A workspace sized for this network, for [`PmpNetwork::eval`] and [`PmpNetwork::positions`].
     pub fn workspace(&self) -> NetworkWorkspace {
         let np = self.n_points();
         NetworkWorkspace {

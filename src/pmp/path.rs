@@ -21,6 +21,7 @@ pub struct Leg {
 }
 
 impl Leg {
+    /// A straight leg to `to` (`None`: the goal).
     pub fn straight(to: Option<[f64; 3]>) -> Leg {
         Leg {
             to,
@@ -48,6 +49,7 @@ impl Leg {
 /// A virtual trajectory from the effector's start to its goal.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VirtualPath {
+    /// The legs in order, the last ending at the goal.
     pub legs: Vec<Leg>,
 }
 
@@ -73,6 +75,9 @@ impl VirtualPath {
         Ok(p)
     }
 
+    /// Refuses an empty path, a goal-ending leg that is not the last (or a last that is not), a
+    /// non-finite waypoint, a negative bump, a bump direction that is not a unit vector and a peak
+    /// outside (0, 1).
     pub fn validate(&self) -> Result<()> {
         if self.legs.is_empty() {
             return Err(Error::Invalid(

@@ -36,8 +36,11 @@ pub enum Orientation {
     /// One hand axis (0 x, 1 y, 2 z; `negative` takes its opposite) along `direction` (root
     /// frame), the hand free to turn about it.
     Axis {
+        /// The hand axis: 0 x, 1 y, 2 z.
         axis: usize,
+        /// Whether the axis's opposite is aligned instead.
         negative: bool,
+        /// The unit direction (root frame) the axis is aligned with.
         direction: Unit<Vector3<f64>>,
     },
 }

@@ -13,12 +13,16 @@ use crate::schema::mirror::MirroredSchema;
 /// Which arm(s) of the iCub take part.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Arms {
+    /// The right arm.
     Right,
+    /// The left arm.
     Left,
+    /// Both arms, sharing the torso.
     Both,
 }
 
 impl Arms {
+    /// Parses `right`, `left` or `both`.
     pub fn parse(s: &str) -> Result<Arms> {
         match s {
             "right" => Ok(Arms::Right),
@@ -34,11 +38,13 @@ impl Arms {
 /// How the body is known: its exact kinematics, or a learnt schema.
 #[derive(Debug, Clone)]
 pub enum Knowledge {
+    /// The exact kinematics of the description.
     Exact,
     /// A schema of one arm + torso (either side); the other side uses it by the mirror rule.
     Schema(Box<Schema>),
 }
 
+/// The iCub's torso joints, in the torso segment's order.
 pub const ICUB_TORSO: [&str; 3] = ["torso_pitch", "torso_roll", "torso_yaw"];
 const ARM: [&str; 7] = [
     "shoulder_pitch",
@@ -55,6 +61,7 @@ const ARM: [&str; 7] = [
 /// the arm's; facts §4.4, §5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IcubAdmittance {
+    /// Admittance of every arm joint (relative to the torso's).
     pub arm: f64,
     /// Per torso joint (pitch, roll, yaw); 0 freezes.
     pub torso: [f64; 3],
@@ -184,7 +191,9 @@ pub fn icub_start(net: &PmpNetwork) -> Vec<f64> {
 /// for a learnt body the twin gives the true position the final posture puts the hand at.
 #[derive(Debug, Clone)]
 pub struct Twin {
+    /// The network relaxed through (learnt or exact).
     pub body: PmpNetwork,
+    /// Its exact twin, which judges the final posture.
     pub truth: PmpNetwork,
 }
 

@@ -44,6 +44,7 @@ pub enum Guidance {
     Direct,
 }
 
+/// How each step of the relaxation is integrated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Integrator {
     /// Exact integration of the linearised flow over each step (default).
@@ -55,6 +56,7 @@ pub enum Integrator {
 /// Parameters of one relaxation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RelaxParams {
+    /// The time base generator: when the motion ends and how Γ(t) grows.
     pub time_base: TimeBase,
     /// Integration steps over the motion (0 … duration).
     pub steps: usize,
@@ -70,8 +72,12 @@ pub struct RelaxParams {
     pub equilibrium_gain: f64,
     /// Δu of each step tracking the virtual target.
     pub tracking_gain: f64,
+    /// How each step is integrated.
     pub integrator: Integrator,
+    /// What the goal field pulls toward during the motion: a virtual target or the goal.
     pub guidance: Guidance,
+    /// Stiffness shaping: each step divides `S = B A Bᵀ` by its largest eigenvalue, so the field's
+    /// strength follows the body's current stiffness.
     pub shaping: bool,
     /// Admittance shaping near the limits: width of the band (fraction of each joint's range)
     /// in which a joint moving toward its limit yields; 0 turns it off.
@@ -102,6 +108,7 @@ impl Default for RelaxParams {
 }
 
 impl RelaxParams {
+    /// Refuses out-of-range steps, tolerances, gains, joint step or time-base duration.
     pub fn validate(&self) -> Result<()> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         let bad = |field: &str, v: String, why: &str| {
@@ -166,11 +173,14 @@ const DEADLINE_EVERY: usize = 16;
 /// The widest tolerance a relaxation takes (mm): beyond it any posture "reaches".
 pub const MAX_TOLERANCE_MM: f64 = 1000.0;
 
+/// How a relaxation ended: the goal reached, or equilibrium short of it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Verdict {
+    /// Every judged goal within [`RelaxParams::reach_tolerance_mm`].
     Reached,
     /// Equilibrium with the goal not reached: the body's best, `residual_mm` away.
     OutOfReach {
+        /// The largest judged goal residual (mm).
         residual_mm: f64,
     },
 }
@@ -178,6 +188,7 @@ pub enum Verdict {
 /// What a relaxation ended with (the posture stays in the [`Relaxation`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Summary {
+    /// Whether the goal was reached.
     pub verdict: Verdict,
     /// Largest goal residual |x_T − x| in the body model (mm).
     pub residual_mm: f64,
@@ -188,8 +199,11 @@ pub struct Summary {
 /// A recorded motion: samples of time, joints and every point's position.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trajectory {
+    /// Joints per sample.
     pub dof: usize,
+    /// Points per sample.
     pub n_points: usize,
+    /// Sample times (s).
     pub t: Vec<f64>,
     /// `dof` values per sample.
     pub q: Vec<f64>,
@@ -198,15 +212,19 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.t.len()
     }
+    /// Whether nothing was recorded.
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
+    /// The posture of sample `i`.
     pub fn q_at(&self, i: usize) -> &[f64] {
         &self.q[i * self.dof..(i + 1) * self.dof]
     }
+    /// The position (mm) of point `p` at sample `i`.
     pub fn point_at(&self, i: usize, p: usize) -> [f64; 3] {
         let o = i * 3 * self.n_points + 3 * p;
         [self.x[o], self.x[o + 1], self.x[o + 2]]
@@ -253,6 +271,7 @@ pub struct Relaxation<'n> {
 }
 
 impl<'n> Relaxation<'n> {
+    /// A relaxation for `net`, its buffers sized for it.
     pub fn new(net: &'n PmpNetwork) -> Relaxation<'n> {
         let n = net.dof();
         Relaxation {
@@ -275,6 +294,7 @@ impl<'n> Relaxation<'n> {
         }
     }
 
+    /// The network relaxed through.
     pub fn network(&self) -> &PmpNetwork {
         self.net
     }

@@ -56,6 +56,7 @@ use crate::kinematics::{Chain, builtin};
 use crate::schema::mirror::MirroredSchema;
 use crate::schema::{Schema, shipped};
 
+/// The format tag a task file must carry.
 pub const FORMAT: &str = "bodyschema-task/1";
 
 #[derive(Debug, Deserialize)]
@@ -160,11 +161,17 @@ struct JointFieldSection {
 /// A task read from a file: the network, its fields, the relaxation parameters and the start.
 #[derive(Debug, Clone)]
 pub struct Task {
+    /// The assembled network.
     pub network: PmpNetwork,
+    /// The goals and the joint field.
     pub fields: Fields,
+    /// Timing and integration settings.
     pub params: RelaxParams,
+    /// The start posture (rad), one value per network joint.
     pub start: Vec<f64>,
+    /// The file the task was read from.
     pub file: PathBuf,
+    /// The built-in robot the task's segments are drawn from.
     pub model: std::sync::Arc<crate::kinematics::Model>,
 }
 
@@ -173,6 +180,7 @@ fn bad(file: &Path, msg: String) -> Error {
 }
 
 impl Task {
+    /// Reads and parses a task file (see [`Task::parse`]).
     pub fn load(path: &Path) -> Result<Task> {
         let text = crate::io::read_text(path, crate::io::SETTINGS_LIMIT, "task file")?;
         Task::parse(&text, path)

@@ -15,21 +15,32 @@ pub const MAX_TAU_S: f64 = 600.0;
 #[derive(Debug, Clone, PartialEq)]
 pub enum TimeBase {
     /// Minimum-jerk ξ(s) = 6s⁵ − 15s⁴ + 10s³, s = t/τ: equilibrium at t = τ, bell-shaped speed.
-    MinimumJerk { tau: f64 },
+    MinimumJerk {
+        /// Duration τ of the motion (s).
+        tau: f64,
+    },
     /// The neural TBG of the paper's appendix: two reciprocally inhibiting neurons ξ₁ (go) and
     /// ξ₂ = 1 − ξ₁ (stop), ξ̇₁ = −ξ̇₂ = γ (ξ₁ ξ₂)^β, β ∈ (0, 1), started at ξ₁ = `xi0`. The stop
     /// neuron is a terminal attractor (ξ̇₂ ≈ −γ ξ₂^β near the end), so ξ reaches 1 in finite
     /// time; the table of ξ(t) is integrated once, at construction.
     Neural(NeuralTbg),
     /// No time base (Γ = `gain`, constant): the plain asymptotic relaxation, run for `duration`.
-    Asymptotic { gain: f64, duration: f64 },
+    Asymptotic {
+        /// The constant gain Γ (1/s).
+        gain: f64,
+        /// How long the relaxation runs (s).
+        duration: f64,
+    },
 }
 
 /// The two-neuron TBG with its integrated ξ(t) table.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NeuralTbg {
+    /// Exponent β of the neurons' coupling, in (0, 1).
     pub beta: f64,
+    /// Rate γ (1/s).
     pub gamma: f64,
+    /// The go neuron's start ξ₁(0), in (0, 0.5).
     pub xi0: f64,
     dt: f64,
     /// The stop neuron ξ₂ = 1 − ξ at t = k·dt, ending with the first sample where it is 0.
@@ -158,6 +169,7 @@ impl NeuralTbg {
 }
 
 impl TimeBase {
+    /// A minimum-jerk time base of duration `tau` (s), refused unless 0 < τ ≤ [`MAX_TAU_S`].
     pub fn minimum_jerk(tau: f64) -> Result<TimeBase> {
         if !(tau.is_finite() && tau > 0.0 && tau <= MAX_TAU_S) {
             return Err(Error::Invalid(format!(

@@ -21,13 +21,20 @@ use crate::schema::train::{Observer, SplitSizes, TrainParams};
 pub enum RigidTool {
     /// A stick held in both hands: its tip lies `beyond_mm` past the right palm, on the line from
     /// the left palm to the right palm.
-    Stick { beyond_mm: f64 },
+    Stick {
+        /// How far past the right palm the tip lies (mm).
+        beyond_mm: f64,
+    },
     /// A rod held in the right hand, continuing the wrist → palm direction `length_mm` past the
     /// palm.
-    Rod { length_mm: f64 },
+    Rod {
+        /// How far past the palm the tip lies (mm).
+        length_mm: f64,
+    },
 }
 
 impl RigidTool {
+    /// The tool's name: `stick` or `rod`.
     pub fn name(&self) -> &'static str {
         match self {
             RigidTool::Stick { .. } => "stick",

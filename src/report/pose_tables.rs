@@ -13,22 +13,30 @@ use crate::pmp::pose::Orientation;
 /// One row of the table.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct PoseRow {
+    /// The body, as the table labels it (robot, chain, exact or learnt).
     pub body: String,
+    /// The kind of goal: `full pose` or `z axis only`.
     pub goal: &'static str,
+    /// Number of goals tried.
     pub goals: usize,
     /// The true hand within 1 mm and 1° of the goal.
     pub success: f64,
+    /// Mean distance of the true hand from the goal position (mm).
     pub mean_mm: f64,
+    /// Mean orientation error of the true hand (deg).
     pub mean_deg: f64,
     /// One reach at a time on one thread (µs).
     pub median_us: f64,
+    /// 90th percentile of the one-thread reach times (µs).
     pub p90_us: f64,
     /// All goals in one batch on every core (µs of wall time per goal).
     pub batch_us: f64,
+    /// Imagined restarts per goal, mean.
     pub mean_restarts: f64,
     /// Steps of the kept relaxation, median over the goals reached without a restart, and the
     /// one-thread median time divided by it (µs per step).
     pub median_steps: usize,
+    /// The one-thread median time of those goals divided by the median steps (µs per step).
     pub us_per_step: f64,
 }
 

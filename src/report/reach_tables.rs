@@ -20,13 +20,17 @@ use crate::schema::{Network, Schema};
 /// What a reaching report runs.
 #[derive(Debug, Clone)]
 pub struct ReachReportConfig {
+    /// The built-in robot reached with.
     pub robot: String,
     /// Reachable targets per set (the paper: 24,000).
     pub targets: usize,
     /// Workspace box (mm): xmin, xmax, ymin, ymax, zmin, zmax.
     pub box_mm: [f64; 6],
+    /// Seed of the targets, the restart postures and the other random draws.
     pub seed: u64,
+    /// Imagined restarts per reach (random postures in the limits).
     pub restarts: usize,
+    /// Relaxation steps over the motion.
     pub steps: usize,
     /// Targets of Fig. 5d (in and outside the workspace).
     pub grid: [usize; 3],
@@ -71,6 +75,7 @@ impl ReachReportConfig {
         self
     }
 
+    /// The workspace box in metres.
     pub fn aabb(&self) -> Result<Aabb> {
         let b = self.box_mm.map(|v| v * 1e-3);
         Aabb::new([b[0], b[2], b[4]], [b[1], b[3], b[5]])
@@ -80,25 +85,41 @@ impl ReachReportConfig {
 /// Error statistics of one reaching set against the true body.
 #[derive(Debug, Clone, Serialize)]
 pub struct ReachStats {
+    /// The target set: `workspace box` or `whole joint range`.
     pub set: String,
+    /// The body reached with: a learnt schema or the exact kinematics.
     pub body: String,
+    /// Number of targets.
     pub targets: usize,
+    /// RMSE of the true hand's distance from the target (mm).
     pub rmse_mm: f64,
+    /// Standard deviation of that distance (mm).
     pub std_mm: f64,
+    /// RMSE along x, y and z (mm).
     pub rmse_axis_mm: [f64; 3],
+    /// Median distance (mm).
     pub median_mm: f64,
+    /// 99th percentile of the distance (mm).
     pub p99_mm: f64,
+    /// Largest distance (mm).
     pub max_mm: f64,
+    /// Share of targets the true hand ends within 1 mm of (0–1).
     pub within_1mm: f64,
+    /// Share of targets the true hand ends within 5 mm of (0–1).
     pub within_5mm: f64,
+    /// Share of reaches the body model judged reached (0–1).
     pub reached_model: f64,
+    /// Imagined restarts run over the whole set.
     pub restarts_total: usize,
+    /// Relaxation steps per reach, mean.
     pub mean_steps: f64,
     /// Median and 90th percentile time per reach on one thread (µs), restarts included.
     pub median_us_1thread: f64,
+    /// 90th percentile of the one-thread times (µs).
     pub p90_us_1thread: f64,
     /// Reaches per second with every core (batch).
     pub reaches_per_s: f64,
+    /// Wall time of the batch on every core (s).
     pub batch_wall_s: f64,
 }
 
@@ -235,7 +256,6 @@ pub fn flops_per_step(net: &crate::schema::Network, dof: usize) -> f64 {
     2.0 * (macs * (1 + outputs)) as f64 + 2.0 * (outputs * outputs * dof + 2 * outputs * dof) as f64
 }
 
-/// Measured rate of the compiled network's Jacobian on one thread (GFLOP/s, forward + backward).
 /// The body label of a learnt schema's rows.
 fn learnt_label(s: &Schema) -> &'static str {
     match s.kind() {
@@ -245,6 +265,7 @@ fn learnt_label(s: &Schema) -> &'static str {
     }
 }
 
+/// Measured rate of the compiled network's Jacobian on one thread (GFLOP/s, forward + backward).
 fn jacobian_rate(net: &Network) -> f64 {
     let c = CompiledNetwork::new(net);
     let mut ws = c.workspace();

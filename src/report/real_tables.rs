@@ -33,9 +33,11 @@ pub struct RealReportConfig {
     pub change_streams: usize,
     /// The folder of the example body and camera files.
     pub examples: std::path::PathBuf,
-    /// Acting on the real iCub: reaches, alignment trials and assembly trials per way.
+    /// Reaches per way when acting on the real iCub.
     pub acting_reaches: usize,
+    /// Alignment trials per way when acting on the real iCub.
     pub acting_aligns: usize,
+    /// Assembly trials per way when acting on the real iCub.
     pub acting_assemblies: usize,
     /// Assembly trials per way in the two-arm Staubli cell.
     pub acting_pair_assemblies: usize,
@@ -62,6 +64,7 @@ impl Default for RealReportConfig {
 }
 
 impl RealReportConfig {
+    /// Small sizes, to check the pipeline in seconds.
     pub fn quick(mut self) -> Self {
         self.sizes = vec![100, 500];
         self.eval_samples = 2000;

@@ -17,8 +17,11 @@ use crate::schema::{Activation, Network, Schema};
 /// Everything a schema report runs with (printed into the report).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SchemaReportConfig {
+    /// The built-in robot.
     pub robot: String,
+    /// The chain learnt (its name in the robot's description).
     pub chain: String,
+    /// The point whose position the schema learns.
     pub point: String,
     /// Babbling box in the root frame (mm): xmin, xmax, ymin, ymax, zmin, zmax.
     pub box_mm: Option<[f64; 6]>,
@@ -26,14 +29,19 @@ pub struct SchemaReportConfig {
     pub ranges_deg: Option<String>,
     /// Samples babbled once; every draw splits this pool.
     pub pool: usize,
+    /// Seed of the babbling.
     pub babble_seed: u64,
+    /// Random draws of training, validation and test sets from the pool (Table 1).
     pub draws: usize,
+    /// Sizes of each draw's training, validation and test sets.
     pub split: SplitSizes,
     /// Training-set sizes of Table 2 (validation and test as in `split`).
     pub table2_sizes: Vec<usize>,
+    /// Hidden layer widths.
     pub hidden: Vec<usize>,
     /// Hidden activations: one for all layers, or one per layer.
     pub activations: Vec<Activation>,
+    /// Training parameters (Levenberg–Marquardt, and the optional Adam phase).
     pub params: TrainParams,
     /// Fresh postures (uniform in the limits, inside the box) to check against the true body.
     pub fresh_samples: usize,
@@ -41,12 +49,14 @@ pub struct SchemaReportConfig {
     pub paper: PaperFigures,
 }
 
+/// The paper's published figures for one robot, shown beside ours in Tables 1 and 2.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PaperFigures {
     /// (RMSE, std) mm for training, test, validation (Table 1), if the paper gives them.
     pub table1: Option<[(f64, f64); 3]>,
     /// (training size, training RMSE mm) (Table 2).
     pub table2: Vec<(usize, f64)>,
+    /// The figures' source and what they were measured on.
     pub note: String,
 }
 
@@ -191,16 +201,26 @@ pub fn set_stats(net: &Network, s: &Samples) -> ErrorStats {
 /// One draw's outcome.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct DrawResult {
+    /// The draw's number, from 1.
     pub draw: usize,
+    /// Training-set size.
     pub train_size: usize,
+    /// Errors on the training set.
     pub train: ErrorStats,
+    /// Errors on the validation set.
     pub val: ErrorStats,
+    /// Errors on the test set.
     pub test: ErrorStats,
     /// Fresh postures against the true kinematics.
     pub fresh: ErrorStats,
+    /// Training epochs run.
     pub epochs: usize,
+    /// Training wall time (s).
     pub seconds: f64,
+    /// Why training stopped.
     pub stop_reason: String,
+    /// Mean rate of the Levenberg–Marquardt curvature accumulation (GFLOP/s); `None` without LM
+    /// epochs.
     pub mean_curvature_gflops: Option<f64>,
 }
 

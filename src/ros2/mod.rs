@@ -60,7 +60,9 @@ pub fn domain_from_env() -> Result<u16> {
 /// A message the node dropped: the field at fault and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rejected {
+    /// The message field at fault (`point`, `position[3]`, `header.frame_id`).
     pub field: String,
+    /// Why the message was dropped.
     pub message: String,
 }
 
@@ -88,6 +90,8 @@ pub struct Planner<'b> {
 }
 
 impl<'b> Planner<'b> {
+    /// A planner for `body`, taking goals in `frame` and sampling motions at `rate_hz` (Hz);
+    /// until a joint state is heard, motions start from the body's start posture.
     pub fn new(body: &'b Body, frame: &str, rate_hz: f64) -> Planner<'b> {
         Planner {
             body,
@@ -287,9 +291,13 @@ impl<'b> Planner<'b> {
 /// What the node did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct NodeCounts {
+    /// Joint states decoded on `/joint_states`.
     pub joint_states: u64,
+    /// Goals decoded on `/bodyschema/goal` and `/bodyschema/pose_goal`.
     pub goals: u64,
+    /// Trajectories published on `/bodyschema/joint_trajectory`.
     pub trajectories: u64,
+    /// Messages dropped: undecodable, or refused (a joint state or a goal).
     pub dropped: u64,
 }
 

@@ -44,9 +44,11 @@ pub struct AdaptParams {
     /// Small changes: a CUSUM of the squared innovations (in σ², per axis) less 1 +
     /// `cusum_allowance`, alarmed beyond `cusum_alarm`.
     pub cusum_allowance: f64,
+    /// CUSUM level (σ², per axis) beyond which a small change is alarmed (default 12).
     pub cusum_alarm: f64,
     /// Prior spread of a change's shift (mm) and turn (deg).
     pub change_mm: f64,
+    /// Prior spread of a change's turn (deg; default 10).
     pub change_deg: f64,
     /// Observations weighed at most before the likeliest change is kept.
     pub select_after: usize,
@@ -83,6 +85,8 @@ impl Default for AdaptParams {
 }
 
 impl AdaptParams {
+    /// Check every setting lies in its range and the observation counts agree: `change_after` ≤
+    /// `recall` < `settle_after` and `select_after` ≤ `settle_after`.
     pub fn validate(&self) -> Result<()> {
         let check = |name: &str, v: f64, ok: bool| {
             if v.is_finite() && ok {
@@ -158,6 +162,8 @@ pub struct AdaptStep {
     pub innovation_mm: f64,
     /// The innovation in standard deviations (per axis) of what the filter expected.
     pub sigmas: f64,
+    /// Whether the observation passed the gate and updated the filter (while a change is weighed:
+    /// whether some hypothesis took it).
     pub accepted: bool,
     /// A change was detected at this observation.
     pub change: bool,

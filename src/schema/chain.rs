@@ -52,6 +52,7 @@ impl UnitKind {
 /// One joint of the chain schema, in the base frame at q = 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointUnit {
+    /// Whether the unit rotates about its axis or translates along it.
     pub kind: UnitKind,
     /// Unit axis of rotation or translation.
     pub axis: Vector3<f64>,
@@ -72,7 +73,9 @@ pub struct EffectorUnit {
 /// Positions are in metres, joint values in rad (m for a prismatic joint).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChainSchema {
+    /// The joint units in chain order, one per joint (input).
     pub joints: Vec<JointUnit>,
+    /// The effector points whose positions are the schema's outputs, three coordinates each.
     pub effectors: Vec<EffectorUnit>,
 }
 
@@ -215,6 +218,7 @@ impl ChainSchema {
         Ok(())
     }
 
+    /// Scratch state sized for this schema, to reuse across evaluations.
     pub fn workspace(&self) -> ChainSchemaWorkspace {
         ChainSchemaWorkspace {
             cumulative: vec![Rigid::IDENTITY; self.dof() + 1],

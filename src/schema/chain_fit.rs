@@ -72,6 +72,8 @@ impl Default for ChainFitParams {
 }
 
 impl ChainFitParams {
+    /// Check the settings: every count at least 1, `exact_mm` finite and ≥ 0, `agreement` ≥ 1, a
+    /// time limit positive.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("starts", self.starts),
@@ -122,6 +124,7 @@ pub enum StartFrom {
 /// How one start ended.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct StartReport {
+    /// Where the start began: the description or a seeded random initialisation.
     pub from: StartFrom,
     /// Training RMSE of a screened start on the common screening subset (none for the
     /// description's start).
@@ -135,19 +138,24 @@ pub struct StartReport {
 /// The result of a fit: the best schema, its training error and every start tried.
 #[derive(Debug, Clone)]
 pub struct ChainFit {
+    /// The learnt chain schema of the best start.
     pub schema: ChainSchema,
     /// RMSE per point of the training samples, inliers only when the loss is robust.
     pub train_rmse_mm: f64,
     /// Training samples beyond 5 robust σ of the fit (outliers; 0 when not robust).
     pub rejected: usize,
+    /// Every start tried, in the order they were run.
     pub starts: Vec<StartReport>,
+    /// Wall time of the whole fit (s).
     pub elapsed_s: f64,
 }
 
 /// Joint postures and seen positions to learn from, row-major (rad or m; m).
 #[derive(Debug, Clone, Copy)]
 pub struct Observations<'a> {
+    /// Joint values, `samples × joints` (rad, or m for prismatic joints).
     pub q: &'a [f64],
+    /// Seen positions, `samples × 3·points` (m).
     pub x: &'a [f64],
 }
 
@@ -155,11 +163,14 @@ pub struct Observations<'a> {
 /// many leading joints carry each effector point.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ChainShape {
+    /// The kind of each joint, in chain order.
     pub kinds: Vec<UnitKind>,
+    /// For each effector point, how many leading joints carry it.
     pub moved_by: Vec<usize>,
 }
 
 impl ChainShape {
+    /// The shape of an existing chain schema.
     pub fn of(schema: &ChainSchema) -> ChainShape {
         ChainShape {
             kinds: schema.joints.iter().map(|j| j.kind).collect(),
@@ -471,8 +482,7 @@ pub(crate) fn inlier_rmse(norms: &[f64], points: usize, robust: bool) -> (f64, u
     (rmse, norms.len() - inliers.len())
 }
 
-/// Which samples a schema explains to within [`INLIER_SIGMAS`] robust σ (the rest are
-/// outliers).
+/// Which samples a schema explains to within 5 robust σ (the rest are outliers).
 pub fn inliers(s: &ChainSchema, q: &[f64], x: &[f64]) -> Vec<bool> {
     let norms = residual_norms(s, Observations { q, x });
     let points = s.effectors.len();

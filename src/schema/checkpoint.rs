@@ -12,10 +12,15 @@ use crate::error::{Error, Result};
 /// What a checkpoint must agree on with the run that resumes it.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct RunIdentity {
+    /// The training settings.
     pub params: TrainParams,
+    /// The network's layer sizes `[network inputs, hidden..., outputs]`.
     pub layers: Vec<usize>,
+    /// The name of each layer's activation.
     pub activations: Vec<String>,
+    /// Sizes of the training, validation and test sets.
     pub split: super::train::SplitSizes,
+    /// Seed of the random split.
     pub split_seed: u64,
     /// FNV-1a hash of the data set's numbers.
     pub data_hash: String,
@@ -50,6 +55,8 @@ struct Scalars {
     stop_reason: String,
 }
 
+/// Write a checkpoint atomically: `schema` with the state's current weights, the rest of the
+/// trainer's state (best weights, Adam moments, μ, history) and the run's identity.
 pub fn save(path: &Path, schema: &Schema, state: &TrainState, id: &RunIdentity) -> Result<()> {
     let scalars = Scalars {
         best_val: state.best_val,

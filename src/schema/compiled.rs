@@ -99,6 +99,8 @@ fn activate(act: Activation, h: f64) -> f64 {
 }
 
 impl CompiledNetwork {
+    /// Lay out `net`'s weights for fast evaluation, padded to lanes of four; the network is
+    /// unchanged.
     pub fn new(net: &Network) -> CompiledNetwork {
         let layers: Vec<CLayer> = net
             .layers
@@ -144,10 +146,12 @@ impl CompiledNetwork {
         }
     }
 
+    /// Joints (one per joint, whatever the encoding's width).
     pub fn n_inputs(&self) -> usize {
         self.in_scale.len()
     }
 
+    /// Outputs: three per effector point.
     pub fn n_outputs(&self) -> usize {
         self.out_scale.len()
     }
@@ -160,6 +164,7 @@ impl CompiledNetwork {
         }
     }
 
+    /// Scratch buffers sized for this network, to reuse across evaluations.
     pub fn workspace(&self) -> CompiledWorkspace {
         let mut acts = vec![vec![0.0; self.layers[0].n_in]];
         acts.extend(self.layers.iter().map(|l| vec![0.0; l.n_out]));

@@ -12,17 +12,21 @@ use crate::kinematics::Chain;
 /// Errors of predicted against true positions, in mm.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct ErrorStats {
+    /// Points compared: samples × points per sample.
     pub samples: usize,
     /// Root mean square of the Euclidean error of each point.
     pub rmse_mm: f64,
     /// Root mean square over all coordinates (what MATLAB's `mse` gives): `rmse_mm / sqrt(3)`.
     pub rmse_per_coordinate_mm: f64,
+    /// Mean Euclidean error of a point.
     pub mean_mm: f64,
     /// Standard deviation of the Euclidean error.
     pub std_mm: f64,
+    /// Largest Euclidean error of a point.
     pub max_mm: f64,
     /// Per axis (x, y, z): root mean square and standard deviation of the signed error.
     pub axis_rmse_mm: [f64; 3],
+    /// Standard deviation of the signed error along x, y, z.
     pub axis_std_mm: [f64; 3],
 }
 

@@ -1,4 +1,4 @@
-//! The schema file: a learnt body in safetensors, with metadata saying what it means. Two kinds
+//! The schema file: a learnt body in safetensors, with metadata saying what it means. Three kinds
 //! share the file's metadata and differ in `format` and tensors.
 //!
 //! Common metadata (`__metadata__`, strings): `format`, `robot`, `chain`, `joints` (JSON list,
@@ -12,6 +12,8 @@
 //!   (`joints × 3`, unit vectors), `joint.point` (`joints × 3`, m; zero for a prismatic joint),
 //!   `effector.point` (`points × 3`, m); metadata `chain_schema` (JSON: `joint_kinds`, a list of
 //!   `revolute`/`prismatic`, and `moved_by`, the leading joints carrying each point).
+//! - The hybrid schema, `format` = [`HYBRID_FORMAT`]: the chain schema's tensors and metadata,
+//!   plus its residual MLP's under names prefixed `residual.`.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -33,7 +35,7 @@ pub const CHAIN_FORMAT: &str = "bodyschema-chain-schema/1";
 /// `format` of the hybrid schema.
 pub const HYBRID_FORMAT: &str = "bodyschema-hybrid-schema/1";
 
-/// The two kinds of learnt body.
+/// The kinds of learnt body.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SchemaKind {
@@ -46,6 +48,7 @@ pub enum SchemaKind {
 }
 
 impl SchemaKind {
+    /// The kind named `s`: `chain`, `mlp` or `hybrid`.
     pub fn parse(s: &str) -> Result<SchemaKind> {
         match s {
             "mlp" => Ok(SchemaKind::Mlp),
@@ -68,6 +71,7 @@ impl SchemaKind {
         }
     }
 
+    /// The `format` string a schema file of this kind carries.
     pub fn format(self) -> &'static str {
         match self {
             SchemaKind::Mlp => FORMAT,
@@ -80,8 +84,11 @@ impl SchemaKind {
 /// What a schema has learnt: a network's weights, or a chain's joints.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SchemaMap {
+    /// The paper's MLP: a feed-forward network with its scaling.
     Mlp(Network),
+    /// The kinematic-chain schema: learnt joint axes, points and effector points.
     Chain(ChainSchema),
+    /// A chain schema plus an MLP of its residual.
     Hybrid(HybridSchema),
 }
 
@@ -96,13 +103,17 @@ struct ChainHeader {
 /// What a schema file says about its network.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SchemaMeta {
+    /// Name of the robot the schema was learnt for.
     pub robot: String,
+    /// Name of the kinematic chain the schema was learnt for.
     pub chain: String,
     /// Joint names in input order.
     pub joints: Vec<String>,
     /// Output names (`<point>_x`, ...).
     pub outputs: Vec<String>,
+    /// Unit of the joint inputs (`rad` unless the file says otherwise).
     pub input_unit: String,
+    /// Unit of the position outputs (`m` unless the file says otherwise).
     pub output_unit: String,
     /// Free-form description of the training (data, command line, figures), as JSON.
     pub training: serde_json::Value,
@@ -111,7 +122,9 @@ pub struct SchemaMeta {
 /// A learnt body schema: what it has learnt and what it maps.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Schema {
+    /// The learnt forward model: network weights, chain numbers, or both.
     pub map: SchemaMap,
+    /// What the forward model maps: robot, chain, joint and output names, units, training.
     pub meta: SchemaMeta,
 }
 
@@ -128,6 +141,7 @@ impl Schema {
         }
     }
 
+    /// Which kind of schema this is.
     pub fn kind(&self) -> SchemaKind {
         match self.map {
             SchemaMap::Mlp(_) => SchemaKind::Mlp,
@@ -175,6 +189,7 @@ impl Schema {
         ))
     }
 
+    /// Joints taken (inputs), one per joint.
     pub fn n_inputs(&self) -> usize {
         match &self.map {
             SchemaMap::Mlp(n) => n.n_inputs(),
@@ -183,6 +198,7 @@ impl Schema {
         }
     }
 
+    /// Coordinates given (outputs): three per point.
     pub fn n_outputs(&self) -> usize {
         match &self.map {
             SchemaMap::Mlp(n) => n.n_outputs(),
@@ -289,6 +305,7 @@ impl Schema {
             .map_err(|e| Error::Invalid(format!("serialising the schema: {e}")))
     }
 
+    /// Write the schema file (safetensors) to `path`, atomically.
     pub fn save(&self, path: &Path) -> Result<()> {
         crate::io::write_atomic(path, &self.to_bytes(&[], &[])?)
     }
@@ -298,6 +315,8 @@ impl Schema {
         Ok(SchemaFile::parse(bytes, name)?.schema)
     }
 
+    /// Read a schema file of any kind, checking its tensors against its metadata; extra tensors
+    /// and metadata are dropped.
     pub fn load(path: &Path) -> Result<Schema> {
         let bytes = crate::io::read_limited(path, crate::io::SCHEMA_LIMIT, "schema file")?;
         Ok(SchemaFile::parse(&bytes, &path.display().to_string())?.schema)
@@ -335,17 +354,22 @@ impl Schema {
 
 /// A parsed schema file: the schema plus any extra tensors and metadata (checkpoints).
 pub struct SchemaFile {
+    /// The schema the file holds.
     pub schema: Schema,
+    /// Tensors not part of the schema (a checkpoint's state), by name, flattened.
     pub extra: HashMap<String, Vec<f64>>,
+    /// The file's whole `__metadata__` map, the schema's own entries included.
     pub metadata: HashMap<String, String>,
 }
 
 impl SchemaFile {
+    /// Read a schema file with its extra tensors and metadata.
     pub fn read(path: &Path) -> Result<SchemaFile> {
         let bytes = crate::io::read_limited(path, crate::io::SCHEMA_LIMIT, "schema file")?;
         SchemaFile::parse(&bytes, &path.display().to_string())
     }
 
+    /// Parse the bytes of a schema file; `file` names it in errors.
     pub fn parse(bytes: &[u8], file: &str) -> Result<SchemaFile> {
         let err = |m: String| Error::Invalid(format!("schema {file}: {m}"));
         let st = SafeTensors::deserialize(bytes).map_err(|e| {

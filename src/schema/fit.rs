@@ -105,10 +105,13 @@ pub fn meta_for(data: &Dataset) -> SchemaMeta {
 /// How an MLP schema is learnt: its shape, how the joints enter, and the training schedule.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MlpRecipe {
+    /// Widths of the hidden layers.
     pub hidden: Vec<usize>,
     /// One for all hidden layers, or one per layer.
     pub activations: Vec<Activation>,
+    /// How each joint enters the network, one per joint.
     pub encoding: Vec<JointEncoding>,
+    /// The training schedule and its settings.
     pub params: TrainParams,
     /// Samples to babble when there is no data set.
     pub samples: usize,

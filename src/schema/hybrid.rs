@@ -7,7 +7,9 @@ use super::network::{NetWorkspace, Network};
 /// A chain schema and the network of its residual (same joints in, same points out, m).
 #[derive(Debug, Clone, PartialEq)]
 pub struct HybridSchema {
+    /// The chain schema: what a rigid chain explains.
     pub chain: ChainSchema,
+    /// The MLP of what the chain leaves: joints in, a correction to every coordinate out (m).
     pub residual: Network,
 }
 
@@ -21,6 +23,7 @@ pub struct HybridWorkspace {
 }
 
 impl HybridSchema {
+    /// Scratch state sized for this schema, to reuse across evaluations.
     pub fn workspace(&self) -> HybridWorkspace {
         let m = self.chain.n_outputs();
         HybridWorkspace {

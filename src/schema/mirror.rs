@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 /// A schema used for the mirror-image chain: inputs whose sign flips, outputs mirrored in y.
 #[derive(Debug, Clone)]
 pub struct MirroredSchema {
+    /// The schema learnt on the other side of the body.
     pub schema: Schema,
     /// ±1 per input: the mirrored chain's joint value times this is the schema's input.
     pub input_signs: Vec<f64>,

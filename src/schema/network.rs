@@ -12,11 +12,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
+/// The transfer function `g` of a layer's units.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Activation {
+    /// `tanh h`, the paper's hidden units.
     Tanh,
+    /// The logistic sigmoid `1 / (1 + e^-h)`.
     Logistic,
+    /// `h` unchanged (the usual output layer).
     Linear,
     /// `sin h`: a unit of a serial chain's forward kinematics, which is a sum of sines of
     /// sums of joint angles (product-to-sum of the joint rotations).
@@ -24,6 +28,7 @@ pub enum Activation {
 }
 
 impl Activation {
+    /// The unit's output `g(h)` for the pre-activation `h`.
     #[inline]
     pub fn apply(self, h: f64) -> f64 {
         match self {
@@ -49,6 +54,7 @@ impl Activation {
             Activation::Sin => h.sin_cos(),
         }
     }
+    /// The activation named `s`: `tanh`, `logistic` (or `sigmoid`), `linear` or `sin`.
     pub fn parse(s: &str) -> Result<Activation> {
         match s {
             "tanh" => Ok(Activation::Tanh),
@@ -60,6 +66,7 @@ impl Activation {
             ))),
         }
     }
+    /// The name [`Activation::parse`] reads and the schema file stores.
     pub fn name(self) -> &'static str {
         match self {
             Activation::Tanh => "tanh",
@@ -70,22 +77,29 @@ impl Activation {
     }
 }
 
+/// One fully connected layer: `a_l = g_l(W_l a_{l-1} + b_l)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Layer {
     /// `outputs × inputs`.
     pub weights: DMatrix<f64>,
+    /// `b_l`, one per unit.
     pub bias: DVector<f64>,
+    /// `g_l`, the same for every unit of the layer.
     pub activation: Activation,
 }
 
 /// Per-coordinate affine map between raw and network units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scaling {
+    /// Per coordinate, the offset in raw units (rad or m).
     pub offset: Vec<f64>,
+    /// Per coordinate, the scale factor (network units per raw unit for an input, raw units per
+    /// network unit for an output).
     pub scale: Vec<f64>,
 }
 
 impl Scaling {
+    /// The identity scaling of `n` coordinates: offset 0, scale 1.
     pub fn identity(n: usize) -> Scaling {
         Scaling {
             offset: vec![0.0; n],
@@ -114,12 +128,14 @@ impl JointEncoding {
             JointEncoding::Periodic => 2,
         }
     }
+    /// The name [`JointEncoding::parse`] reads and the schema file stores.
     pub fn name(self) -> &'static str {
         match self {
             JointEncoding::Linear => "linear",
             JointEncoding::Periodic => "periodic",
         }
     }
+    /// The encoding named `s`: `linear` or `periodic`.
     pub fn parse(s: &str) -> Result<JointEncoding> {
         match s {
             "linear" => Ok(JointEncoding::Linear),
@@ -190,6 +206,7 @@ pub fn encoded_width(encoding: &[JointEncoding]) -> usize {
 /// A feed-forward network with scaling. Immutable during use; share it behind an `Arc`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Network {
+    /// The layers from input to output.
     pub layers: Vec<Layer>,
     /// How each joint enters (one per joint; all linear for the paper's network).
     pub encoding: Vec<JointEncoding>,
@@ -338,6 +355,7 @@ impl Network {
     pub fn encode(&self, q: &[f64], u: &mut [f64]) {
         self.encoder().encode(q, u)
     }
+    /// Outputs: the width of the last layer, three per effector point.
     pub fn n_outputs(&self) -> usize {
         self.layers.last().expect("a layer").weights.nrows()
     }
@@ -410,6 +428,7 @@ impl Network {
         Ok(())
     }
 
+    /// Scratch buffers sized for this network, to reuse across evaluations.
     pub fn workspace(&self) -> NetWorkspace {
         let sizes = self.sizes();
         NetWorkspace {
@@ -578,6 +597,8 @@ impl Network {
         p
     }
 
+    /// Set every weight and bias from `p`, flattened as [`Network::params`] gives them; panics on a
+    /// wrong length.
     pub fn set_params(&mut self, p: &[f64]) {
         assert_eq!(p.len(), self.n_params(), "parameter vector length");
         let mut k = 0;

@@ -30,16 +30,22 @@ const SUM_CHUNK: usize = 512;
 /// Normalised inputs and targets of one set, row-major.
 #[derive(Debug, Clone)]
 pub struct Samples {
+    /// Encoded, scaled inputs, `samples × n_in`.
     pub u: Vec<f64>,
+    /// Target positions in network units, `samples × n_out`.
     pub z: Vec<f64>,
+    /// Network inputs per sample (the encoding's width).
     pub n_in: usize,
+    /// Outputs per sample: three per point.
     pub n_out: usize,
 }
 
 impl Samples {
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.u.len() / self.n_in
     }
+    /// Whether the set holds no sample.
     pub fn is_empty(&self) -> bool {
         self.u.is_empty()
     }
@@ -54,10 +60,16 @@ impl Samples {
 /// Training, validation and test sets in network units, with the scaling that maps them.
 #[derive(Debug, Clone)]
 pub struct Prepared {
+    /// The training set: the samples the weights are fitted to.
     pub train: Samples,
+    /// The validation set: early stopping and the choice of the best weights.
     pub val: Samples,
+    /// The test set: reported only, never used for a decision.
     pub test: Samples,
+    /// Input scaling: each linear joint to [-1, 1] over its training range (unless one was given).
     pub input: Scaling,
+    /// Output scaling: centred on the training mean with one common scale, the largest coordinate's
+    /// standard deviation (unless one was given).
     pub output: Scaling,
     /// How each joint enters the network (the inputs in `Samples` are encoded).
     pub encoding: Vec<JointEncoding>,
@@ -66,8 +78,11 @@ pub struct Prepared {
 /// Sizes of a random split of a data set.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct SplitSizes {
+    /// Samples in the training set.
     pub train: usize,
+    /// Samples in the validation set.
     pub val: usize,
+    /// Samples in the test set.
     pub test: usize,
 }
 
@@ -220,6 +235,7 @@ impl Prepared {
     }
 }
 
+/// Which optimiser trains the MLP schema.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
@@ -231,10 +247,13 @@ pub enum Method {
     AdamLm,
 }
 
+/// How the Levenberg–Marquardt normal equations are damped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Damping {
+    /// `μI`, as MATLAB's trainlm.
     Levenberg,
+    /// `μ·diag(JᵀJ)`: each parameter damped relative to its own curvature.
     Marquardt,
 }
 
@@ -257,6 +276,7 @@ impl MuUpdate {
         MuUpdate::Classic
     }
 
+    /// The update named `s`: `gain-ratio` or `classic`.
     pub fn parse(s: &str) -> Result<MuUpdate> {
         match s {
             "gain-ratio" => Ok(MuUpdate::GainRatio),
@@ -271,16 +291,23 @@ impl MuUpdate {
 /// One parameters struct for the trainer.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct TrainParams {
+    /// Which optimiser runs: Levenberg–Marquardt, Adam, or Adam then LM (default LM).
     pub method: Method,
     /// Levenberg–Marquardt epochs at most.
     pub lm_epochs: usize,
+    /// Initial Levenberg–Marquardt damping μ (default 1e-3).
     pub mu_init: f64,
+    /// Factor μ is multiplied by after an accepted step with [`MuUpdate::Classic`] (default 0.1).
     pub mu_dec: f64,
+    /// Factor μ is multiplied by after a rejected step with [`MuUpdate::Classic`] (default 10).
     pub mu_inc: f64,
+    /// Training stops when μ would exceed this without an accepted step (default 1e10).
     pub mu_max: f64,
     /// Damping of the normal equations: `μI` (Levenberg, MATLAB trainlm) or `μ·diag(JᵀJ)`
     /// (Marquardt: each parameter damped relative to its own curvature).
     pub damping: Damping,
+    /// How μ follows each trial step (default gain ratio; a file without the field reads as
+    /// classic).
     #[serde(default = "MuUpdate::classic")]
     pub mu_update: MuUpdate,
     /// Stop after this many epochs without a better validation error.
@@ -298,11 +325,15 @@ pub struct TrainParams {
     /// the same factor; the step bends along the curved valley of the loss.
     #[serde(default)]
     pub geodesic_acceleration: bool,
+    /// Adam epochs (default 0).
     pub adam_epochs: usize,
+    /// Samples per Adam mini-batch (default 256).
     pub adam_batch: usize,
+    /// Adam's initial step size, decayed by a cosine over the phase to 2 % of it (default 3e-3).
     pub adam_lr: f64,
     /// Stop (keeping the best weights) once this much training time has passed.
     pub time_limit_s: Option<f64>,
+    /// Seed of the Adam batch order and of the random JᵀJ subsets (default 1).
     pub seed: u64,
 }
 
@@ -334,12 +365,19 @@ impl Default for TrainParams {
 /// Errors after one epoch, in mm: root mean square of the Euclidean error of each point.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct EpochRecord {
+    /// Epoch number, from 1, counted over both phases.
     pub epoch: usize,
+    /// Which optimiser ran the epoch: `adam` or `lm`.
     pub phase: String,
+    /// On the training set.
     pub train_rmse_mm: f64,
+    /// On the validation set (the training set's when there is none).
     pub val_rmse_mm: f64,
+    /// On the test set.
     pub test_rmse_mm: f64,
+    /// The damping μ at the end of the epoch.
     pub mu: f64,
+    /// Wall time of the epoch (s).
     pub seconds: f64,
     /// Rate of the JᵀJ accumulation (useful flops, GFLOP/s), LM epochs only.
     pub curvature_gflops: Option<f64>,
@@ -348,23 +386,39 @@ pub struct EpochRecord {
 /// Everything needed to continue a training run exactly where it stopped.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct TrainState {
+    /// The current weights and biases, flattened as [`Network::params`] gives them.
     pub params: Vec<f64>,
+    /// The weights with the lowest validation error so far.
     pub best_params: Vec<f64>,
+    /// The lowest validation RMSE so far (mm; the training RMSE when there is no validation set).
     pub best_val: f64,
+    /// Epochs in a row without a better validation error.
     pub fails: usize,
+    /// The current Levenberg–Marquardt damping μ.
     pub mu: f64,
+    /// Adam epochs run.
     pub adam_epochs_done: usize,
+    /// Levenberg–Marquardt epochs run.
     pub lm_epochs_done: usize,
+    /// Adam's first-moment estimate, one per parameter.
     pub adam_m: Vec<f64>,
+    /// Adam's second-moment estimate, one per parameter.
     pub adam_v: Vec<f64>,
+    /// Adam steps (mini-batches) taken, for the bias correction.
     pub adam_t: u64,
+    /// Training time so far, summed over resumed sessions (s).
     pub elapsed_s: f64,
+    /// One record per finished epoch.
     pub history: Vec<EpochRecord>,
+    /// Whether training has stopped.
     pub finished: bool,
+    /// Why training stopped (epoch limit, time limit, validation error rising, μ beyond `mu_max`,
+    /// the observer); empty while it runs.
     pub stop_reason: String,
 }
 
 impl TrainState {
+    /// A fresh run from `net`'s current weights: μ = `mu_init`, no epoch done.
     pub fn new(net: &Network, params: &TrainParams) -> TrainState {
         let p = net.params();
         TrainState {
@@ -640,6 +694,7 @@ fn solve(llt: &faer::linalg::solvers::Llt<f64>, grad: &[f64]) -> Option<Vec<f64>
 
 /// What the trainer reports after each epoch; returning `false` stops training.
 pub trait Observer {
+    /// Called after every epoch with the network and the state; `Ok(false)` stops training.
     fn epoch(&mut self, net: &Network, state: &TrainState) -> Result<bool>;
 }
 
@@ -649,11 +704,11 @@ impl<F: FnMut(&Network, &TrainState) -> Result<bool>> Observer for F {
     }
 }
 
-/// Train `net` on `data` from `state` (fresh or resumed). On return `net` holds the best
-/// weights found (lowest validation error) and `state.finished` is set.
 /// The largest curvature matrix JᵀJ Levenberg–Marquardt may hold (GiB, f64 and its f32 copy).
 pub const MAX_CURVATURE_GIB: f64 = 8.0;
 
+/// Train `net` on `data` from `state` (fresh or resumed). On return `net` holds the best
+/// weights found (lowest validation error) and `state.finished` is set.
 pub fn train(
     net: &mut Network,
     data: &Prepared,

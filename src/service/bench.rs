@@ -13,14 +13,23 @@ use crate::{Error, Result};
 /// One concurrency level's figures.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct BenchRow {
+    /// Concurrent clients, each its own Zenoh session with one query in flight.
     pub clients: usize,
+    /// Reach queries answered in the measured run (after the warm-up).
     pub queries: usize,
+    /// Queries in the measured run that got an error reply or none.
     pub errors: usize,
+    /// Length of the measured run (s).
     pub seconds: f64,
+    /// Answered queries per second of the measured run.
     pub queries_per_s: f64,
+    /// Median latency of an answered query (ms).
     pub p50_ms: f64,
+    /// 90th-percentile latency of an answered query (ms).
     pub p90_ms: f64,
+    /// 99th-percentile latency of an answered query (ms).
     pub p99_ms: f64,
+    /// Latency of the slowest answered query (ms).
     pub max_ms: f64,
 }
 
@@ -215,6 +224,7 @@ pub fn hostile_request(r: &mut impl rand::Rng, good: &[u8]) -> Vec<u8> {
 /// What a run of hostile requests got back.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct HostileRow {
+    /// Hostile requests sent.
     pub requests: usize,
     /// Valid after all (a mutation can leave a request valid) and answered.
     pub answered: usize,
@@ -224,6 +234,7 @@ pub struct HostileRow {
     pub unanswered: usize,
     /// A good request was answered after all of them.
     pub still_serving: bool,
+    /// Time to send the hostile requests and collect their replies (s).
     pub seconds: f64,
 }
 
@@ -315,15 +326,21 @@ pub fn heavy_requests(point: &str) -> Vec<(&'static str, Vec<u8>)> {
 /// What a mixed load got back.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct MixedRow {
+    /// The whole run: the load, then the wait until a good query is fast again (s).
     pub seconds: f64,
     /// Good reach queries sent one at a time by one client, and their latency.
     pub good: usize,
+    /// Good queries that got an error reply or none.
     pub good_errors: usize,
+    /// Median latency of an answered good query (ms).
     pub good_p50_ms: f64,
+    /// 99th-percentile latency of an answered good query (ms).
     pub good_p99_ms: f64,
+    /// Latency of the slowest answered good query (ms).
     pub good_max_ms: f64,
     /// Heavy queries fired in bursts (without waiting for the replies).
     pub heavy_sent: usize,
+    /// Heavy queries answered with a result.
     pub heavy_answered: usize,
     /// Cut off by the service's deadline (an error reply on the field `deadline`).
     pub heavy_cut: usize,

@@ -84,12 +84,14 @@ pub struct Engine {
     trusted: (Option<Box6>, Option<Box6>),
     posture: RwLock<Posture>,
     stats: Mutex<JointStateStats>,
+    /// Rate at which motions are sampled, for replies and for the trajectory stream (Hz).
     pub trajectory_rate_hz: f64,
 }
 
 /// A reach's full result: the reply and, when asked for, the sampled motion.
 #[derive(Debug)]
 pub struct ReachOutcome {
+    /// The reply to the reach query.
     pub reply: ReachReply,
     /// Samples over the robot's joints, for the trajectory stream.
     pub motion: Option<TrajectoryReply>,
@@ -290,6 +292,7 @@ impl Engine {
         known::within(b, *t)
     }
 
+    /// The robot's name.
     pub fn robot(&self) -> &str {
         &self.robot
     }
@@ -413,6 +416,7 @@ impl Engine {
         }
     }
 
+    /// Every joint of the robot, in the order postures list them (`info.joints`).
     pub fn joints(&self) -> &[String] {
         &self.joints
     }
@@ -961,6 +965,8 @@ impl Engine {
         })
     }
 
+    /// Answers an fk query: every point's position (mm) at `q_rad`, or at the current posture,
+    /// by the kinematic description and, with a learnt schema, by the schema.
     pub fn fk(&self, req: &FkRequest) -> std::result::Result<FkReply, FieldError> {
         let configs = self.configs();
         let q = match &req.q_rad {
@@ -995,6 +1001,7 @@ impl Engine {
         })
     }
 
+    /// Answers an info query; `prefix` is the key expressions' prefix the service runs under.
     pub fn info(&self, prefix: &str) -> InfoReply {
         let configs = self.configs();
         let full = &configs[self.full].twin.body;

@@ -72,11 +72,15 @@ pub struct OrientationRequest {
     /// the hand is free to turn about it.
     #[serde(default)]
     pub hand_axis: Option<String>,
+    /// The direction `hand_axis` points along (root frame): finite and non-zero, its length
+    /// ignored. Needed with `hand_axis`.
     #[serde(default)]
     pub toward: Option<[f64; 3]>,
 }
 
 impl OrientationRequest {
+    /// The orientation asked for; the error names the field when neither form (or both) is
+    /// given, or a value is refused.
     pub fn orientation(&self) -> Result<crate::pmp::pose::Orientation, FieldError> {
         use crate::pmp::pose::Orientation;
         let err = |field: &str, e: crate::Error| FieldError::new(field, e.to_string());
@@ -107,12 +111,17 @@ pub struct ImagineRequest {
     /// Or a goal per point (as in `reach`), tried with the torso frozen, then recruited.
     #[serde(default, deserialize_with = "unique_points_opt")]
     pub targets: Option<BTreeMap<String, [f64; 3]>>,
+    /// Start posture, one angle per joint of `info.joints` (rad). Default: the current posture.
     #[serde(default)]
     pub start_rad: Option<Vec<f64>>,
+    /// Duration of the motion (s, default 1).
     #[serde(default)]
     pub tau_s: Option<f64>,
+    /// Imagined restarts tried per option while its goal is not reached (default 10, at most
+    /// 100).
     #[serde(default)]
     pub restarts: Option<usize>,
+    /// Reached when the body model's residual is at most this (mm, default 1).
     #[serde(default)]
     pub tolerance_mm: Option<f64>,
 }
@@ -131,8 +140,11 @@ pub struct FkRequest {
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct JointStates {
+    /// Names of the joints `position_rad` gives, in its order. Default: every joint of
+    /// `info.joints`.
     #[serde(default)]
     pub name: Option<Vec<String>>,
+    /// Joint positions (rad), in `name` order (or `info.joints` order without it).
     pub position_rad: Vec<f64>,
 }
 
@@ -143,6 +155,7 @@ pub struct ErrorReply {
     pub request: String,
     /// Path of the offending field (`targets.r_palm[1]`), or `request` for the whole payload.
     pub field: String,
+    /// Why the request was refused.
     pub message: String,
     /// True when the service is shutting down and did not run the request.
     #[serde(default)]
@@ -153,14 +166,18 @@ pub struct ErrorReply {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum VerdictName {
+    /// Every goal point ended within the tolerance of its target, in the body model.
     Reached,
+    /// The relaxation ended with a goal point farther than the tolerance from its target.
     OutOfReach,
 }
 
 /// A sampled motion: `q_rad[i]` is the posture at `t_s[i]`.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
 pub struct TrajectoryReply {
+    /// Sample times from the motion's start (s).
     pub t_s: Vec<f64>,
+    /// The posture at each sample time, one angle per joint of `info.joints` (rad).
     pub q_rad: Vec<Vec<f64>>,
 }
 
@@ -176,21 +193,28 @@ pub enum StartSource {
     Default,
 }
 
+/// The `.../reach` reply: how the relaxation ended, the final posture, and where the goal
+/// points are by the body model and by the kinematic description.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
 pub struct ReachReply {
+    /// How the relaxation ended.
     pub verdict: VerdictName,
     /// Largest goal residual in the body model (mm).
     pub residual_mm: f64,
-    /// The network's joints (all of `info.joints`), and the final posture.
+    /// The network's joints (all of `info.joints`), in the order of `q_rad`.
     pub joints: Vec<String>,
+    /// The final posture, one angle per entry of `joints` (rad).
     pub q_rad: Vec<f64>,
     /// Each goal point's final position in the body model (the schema's prediction, mm).
     pub predicted_mm: BTreeMap<String, [f64; 3]>,
     /// Each goal point's position by the robot's kinematic description at the final posture
     /// (mm): what the real body would do, if its description is right.
     pub kinematics_mm: BTreeMap<String, [f64; 3]>,
+    /// Relaxation steps of the kept relaxation (its motion and equilibrium substeps).
     pub steps: usize,
+    /// Imagined restarts taken (0: reached from the start posture).
     pub restarts: usize,
+    /// Where the start posture came from.
     pub start: StartSource,
     /// Compute time of the reach (µs), restarts included.
     pub time_us: f64,
@@ -212,17 +236,23 @@ pub struct ImaginedOption {
     pub chains: Vec<String>,
     /// The goal points of this option and their targets.
     pub targets: BTreeMap<String, [f64; 3]>,
+    /// How this option's relaxation ended.
     pub verdict: VerdictName,
+    /// Largest goal residual in the body model (mm).
     pub residual_mm: f64,
     /// Every target lies in the volume the schema was learnt in (within 10 mm; always true
     /// with an exact body). Outside it the schema extrapolates, and a "reached" cannot be
     /// trusted: such an option is never the plan.
     pub within_schema: bool,
+    /// The option's final posture, one angle per joint of `info.joints` (rad).
     pub q_rad: Vec<f64>,
+    /// Imagined restarts this option took (0: reached from the start posture).
     pub restarts: usize,
+    /// Compute time of this option (µs), restarts included.
     pub time_us: f64,
 }
 
+/// The `.../imagine` reply: every way of reaching tried, and the plan among them.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
 pub struct ImagineReply {
     /// Some option reaches (within the schema's volume).
@@ -231,13 +261,18 @@ pub struct ImagineReply {
     pub plan: Option<usize>,
     /// The joints the options' postures are over (`info.joints`).
     pub joints: Vec<String>,
+    /// The ways of reaching tried, cheapest first.
     pub options: Vec<ImaginedOption>,
+    /// Where the start posture came from.
     pub start: StartSource,
 }
 
+/// The `.../fk` reply: where every point is at a posture.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
 pub struct FkReply {
+    /// The joints of `q_rad` (`info.joints`).
     pub joints: Vec<String>,
+    /// The posture the positions are for (rad).
     pub q_rad: Vec<f64>,
     /// Every point by the robot's kinematic description (mm).
     pub kinematics_mm: BTreeMap<String, [f64; 3]>,
@@ -245,21 +280,31 @@ pub struct FkReply {
     pub schema_mm: BTreeMap<String, [f64; 3]>,
 }
 
+/// One joint of the robot and its position limits.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
 pub struct JointInfo {
+    /// The joint's name.
     pub name: String,
+    /// Lower position limit (rad).
     pub min_rad: f64,
+    /// Upper position limit (rad).
     pub max_rad: f64,
 }
 
+/// A part of the body that moves as one (`right_arm`, `torso`) and its joints.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
 pub struct ChainInfo {
+    /// The chain's name.
     pub name: String,
+    /// Names of the chain's joints.
     pub joints: Vec<String>,
 }
 
+/// The `.../info` reply: the robot, its joints, chains and points, the schema, and what the
+/// service has received and answered.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
 pub struct InfoReply {
+    /// The robot's name (`icub`, `staubli-tx90l`, ...).
     pub robot: String,
     /// The key expressions' prefix (`bodyschema/<robot>`).
     pub prefix: String,
@@ -267,20 +312,25 @@ pub struct InfoReply {
     pub body: String,
     /// Every joint a posture lists, in order, with its limits.
     pub joints: Vec<JointInfo>,
+    /// The chains the body is made of, with their joints.
     pub chains: Vec<ChainInfo>,
     /// Points a reach may target.
     pub points: Vec<String>,
     /// The robot's start posture (rad), used until a joint state arrives.
     pub default_start_rad: Vec<f64>,
+    /// The current posture (rad): the last joint state's, else the start posture.
     pub current_rad: Vec<f64>,
     /// The schema's description (robot, chain, training, RMSE figures); null with an exact body.
     pub schema: Option<serde_json::Value>,
     /// Rate of the trajectory stream (Hz).
     pub trajectory_rate_hz: f64,
+    /// Joint state messages applied since start.
     pub joint_states_received: u64,
+    /// Joint state messages refused since start.
     pub joint_states_rejected: u64,
     /// Why the last rejected joint state was rejected.
     pub last_joint_states_error: Option<String>,
+    /// The bodyschema version the service runs.
     pub version: String,
     /// How the service bounds each query, and what it answered, refused and cut since it
     /// started (null from an engine that no service runs).
@@ -296,6 +346,7 @@ pub struct QueryStats {
     pub max_reply_bytes: u64,
     /// Queries whose work may exceed this many relaxation steps run on the heavy lane.
     pub heavy_steps: u64,
+    /// Queries answered with a result.
     pub answered: u64,
     /// Refused with an error naming a field (a deadline or a reply cap excluded).
     pub rejected: u64,
@@ -309,6 +360,7 @@ pub struct QueryStats {
     pub cancelled: u64,
     /// Answered "busy": too many were waiting.
     pub busy: u64,
+    /// Queries whose work panicked, each answered with an error reply.
     pub panics: u64,
 }
 
@@ -323,7 +375,9 @@ pub struct TrajectorySample {
     pub stamp_s: f64,
     /// Time since the motion's start (s).
     pub t_s: f64,
+    /// The joints of `position_rad` (`info.joints`).
     pub name: Vec<String>,
+    /// The commanded posture at `t_s` (rad).
     pub position_rad: Vec<f64>,
     /// The motion's last sample (at t = tau), or the stream was cut short.
     pub last: bool,
@@ -350,18 +404,25 @@ pub struct Observation {
 pub struct SchemaReply {
     /// chain, learnt (another kind of schema) or exact.
     pub kind: String,
+    /// The schema in one line (the exact kinematics, for an exact body).
     pub summary: String,
     /// Whether observations are followed.
     pub follows: bool,
+    /// The robot the schema is of (empty unless `follows`).
     pub robot: String,
+    /// The schema's joints, in order (empty unless `follows`).
     pub joints: Vec<String>,
+    /// The schema's points, in order (empty unless `follows`).
     pub points: Vec<String>,
-    /// Per joint: its unit axis, and a point on it (m), at zero posture.
+    /// Per joint: its unit axis at zero posture.
     pub axes: Vec<[f64; 3]>,
+    /// Per joint: a point on its axis at zero posture (m).
     pub axis_points_m: Vec<[f64; 3]>,
     /// Per point: where it is at zero posture (m).
     pub effectors_m: Vec<[f64; 3]>,
+    /// Observations received, malformed ones included.
     pub observations: u64,
+    /// Observations the filter accepted and learnt from.
     pub accepted: u64,
     /// Observations the filter rejected as wild.
     pub rejected: u64,
@@ -369,6 +430,7 @@ pub struct SchemaReply {
     pub changes: u64,
     /// Observations that could not be read (wrong shape, not finite).
     pub malformed: u64,
+    /// Why the last observation failed (malformed, or the networks could not be rebuilt).
     pub last_error: Option<String>,
 }
 
@@ -376,17 +438,29 @@ pub struct SchemaReply {
 #[derive(JsonSchema)]
 #[allow(dead_code)]
 pub struct Protocol {
+    /// The payload of a `.../reach` query.
     pub reach_request: ReachRequest,
+    /// The reply to `.../reach`.
     pub reach_reply: ReachReply,
+    /// The payload of an `.../imagine` query.
     pub imagine_request: ImagineRequest,
+    /// The reply to `.../imagine`.
     pub imagine_reply: ImagineReply,
+    /// The payload of an `.../fk` query.
     pub fk_request: FkRequest,
+    /// The reply to `.../fk`.
     pub fk_reply: FkReply,
+    /// The reply to `.../info` (which takes an empty payload).
     pub info_reply: InfoReply,
+    /// A message on `.../joint_states`, from the robot's joint server.
     pub joint_states: JointStates,
+    /// A message on `.../observations`.
     pub observation: Observation,
+    /// The reply to `.../schema`.
     pub schema_reply: SchemaReply,
+    /// A message on `.../trajectory`, the stream of an executed motion.
     pub trajectory_sample: TrajectorySample,
+    /// The error reply to any query.
     pub error_reply: ErrorReply,
 }
 
@@ -402,11 +476,14 @@ pub fn json_schema() -> String {
 /// A request that cannot be run: which field, and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FieldError {
+    /// Path of the offending field (`targets.r_palm[2]`), or `request` for the whole payload.
     pub field: String,
+    /// Why the request is refused.
     pub message: String,
 }
 
 impl FieldError {
+    /// A refusal of `field`, for the reason `message`.
     pub fn new(field: impl Into<String>, message: impl Into<String>) -> FieldError {
         FieldError {
             field: field.into(),
@@ -560,6 +637,8 @@ pub fn check_tau(tau: Option<f64>) -> Result<f64, FieldError> {
     Ok(tau)
 }
 
+/// The imagined restarts a request asks for: default [`DEFAULT_RESTARTS`], at most
+/// [`MAX_RESTARTS`].
 pub fn check_restarts(r: Option<usize>) -> Result<usize, FieldError> {
     let r = r.unwrap_or(DEFAULT_RESTARTS);
     if r > MAX_RESTARTS {
@@ -571,6 +650,7 @@ pub fn check_restarts(r: Option<usize>) -> Result<usize, FieldError> {
     Ok(r)
 }
 
+/// The reach tolerance (mm): default 1, within (0, 1000] mm.
 pub fn check_tolerance(t: Option<f64>) -> Result<f64, FieldError> {
     let t = t.unwrap_or(1.0);
     if !(t.is_finite() && t > 0.0 && t <= 1000.0) {

@@ -19,6 +19,7 @@ use crate::{Error, Result};
 /// How the service runs.
 #[derive(Debug, Clone)]
 pub struct ServiceConfig {
+    /// The Zenoh session's configuration ([`zenoh_config`] builds one).
     pub zenoh: zenoh::Config,
     /// Key expressions' prefix; default `bodyschema/<robot>`.
     pub prefix: Option<String>,
@@ -40,6 +41,9 @@ pub struct ServiceConfig {
 }
 
 impl ServiceConfig {
+    /// The service on `zenoh` with the default bounds: trajectories at 100 Hz, 4096 queries in
+    /// flight, a 1 s deadline, replies of at most 4 MiB, the heavy lane from 500 steps on half the
+    /// cores.
     pub fn new(zenoh: zenoh::Config) -> ServiceConfig {
         ServiceConfig {
             zenoh,
@@ -172,6 +176,7 @@ pub struct Service {
 /// What a shutdown did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ShutdownReport {
+    /// The bounds the service ran under and its query counts at shutdown.
     pub stats: QueryStats,
     /// Queries still running when the grace period ended (their replies may be lost).
     pub abandoned: usize,
@@ -290,14 +295,17 @@ impl Service {
         })
     }
 
+    /// The key expressions' prefix (`bodyschema/<robot>` unless configured).
     pub fn prefix(&self) -> &str {
         &self.shared.prefix
     }
 
+    /// The engine that answers the queries.
     pub fn engine(&self) -> &Engine {
         &self.shared.engine
     }
 
+    /// The bounds on a query and the counts so far.
     pub fn stats(&self) -> QueryStats {
         self.shared.stats()
     }
