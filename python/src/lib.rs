@@ -3,13 +3,9 @@
 
 use std::path::PathBuf;
 
-use numpy::ndarray::{Array1, Array2, Array3};
-use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods,
-};
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyByteArray, PyBytes, PyDict};
 
 use bodyschema::babble::{Aabb, BabbleParams, Dataset};
 use bodyschema::body::{Body, BodyBuilder, PoseGoal};
@@ -58,18 +54,71 @@ fn lib_error(field: &str, e: bodyschema::Error) -> PyErr {
     err
 }
 
-/// `obj` as a C-contiguous float64 array (numpy converts lists and other dtypes).
-fn f64_array<'py>(
+/// A numpy array of `values` (native byte order) with `shape`: numpy is imported at run time,
+/// not linked, so the extension builds against no numpy headers.
+fn array<'py>(
     py: Python<'py>,
-    obj: &Bound<'py, PyAny>,
+    bytes: Vec<u8>,
+    dtype: &str,
+    shape: &[usize],
+) -> PyResult<Bound<'py, PyAny>> {
+    let np = py.import("numpy")?;
+    let buf = PyByteArray::new(py, &bytes);
+    np.call_method1("frombuffer", (buf, dtype))?
+        .call_method1("reshape", (shape.to_vec(),))
+}
+
+/// A float64 array of `values` with `shape`.
+fn f64s<'py>(py: Python<'py>, values: &[f64], shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    array(
+        py,
+        values.iter().flat_map(|v| v.to_ne_bytes()).collect(),
+        "float64",
+        shape,
+    )
+}
+
+/// A uint64 array of `values`.
+fn u64s<'py>(py: Python<'py>, values: &[u64]) -> PyResult<Bound<'py, PyAny>> {
+    array(
+        py,
+        values.iter().flat_map(|v| v.to_ne_bytes()).collect(),
+        "uint64",
+        &[values.len()],
+    )
+}
+
+/// A bool array of `values`.
+fn bools<'py>(py: Python<'py>, values: &[bool]) -> PyResult<Bound<'py, PyAny>> {
+    array(
+        py,
+        values.iter().map(|&v| u8::from(v)).collect(),
+        "bool",
+        &[values.len()],
+    )
+}
+
+/// `obj` as float64 values and their shape (numpy converts lists and other dtypes).
+fn f64_values(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
     field: &str,
-) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+) -> PyResult<(Vec<f64>, Vec<usize>)> {
     let np = py.import("numpy")?;
     let a = np
         .call_method1("ascontiguousarray", (obj, "float64"))
         .map_err(|e| field_error(field, format!("not an array of numbers ({e})")))?;
-    a.cast_into::<PyArrayDyn<f64>>()
-        .map_err(|_| field_error(field, "not an array of numbers"))
+    let shape: Vec<usize> = a.getattr("shape")?.extract()?;
+    let bytes = a.call_method0("tobytes")?;
+    let bytes = bytes
+        .cast::<PyBytes>()
+        .map_err(|_| field_error(field, "not an array of numbers"))?;
+    let values = bytes
+        .as_bytes()
+        .chunks_exact(8)
+        .map(|b| f64::from_ne_bytes(b.try_into().expect("8 bytes")))
+        .collect();
+    Ok((values, shape))
 }
 
 /// Rows of `width` values from a 1-D (one row) or 2-D array; the bool says it was 1-D.
@@ -79,8 +128,7 @@ fn rows(
     width: usize,
     field: &str,
 ) -> PyResult<(Vec<f64>, usize, bool)> {
-    let a = f64_array(py, obj, field)?;
-    let shape = a.shape().to_vec();
+    let (v, shape) = f64_values(py, obj, field)?;
     let (n, single) = match shape.as_slice() {
         [w] if *w == width => (1, true),
         [n, w] if *w == width => (*n, false),
@@ -91,7 +139,6 @@ fn rows(
             ));
         }
     };
-    let v = a.to_vec().map_err(|e| field_error(field, e))?;
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
         return Err(field_error(
             field,
@@ -257,23 +304,23 @@ impl PyBody {
     }
     /// (dof, 2): each joint's (min, max) in rad (m for a prismatic joint).
     #[getter]
-    fn limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+    fn limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let l = self.body.limits();
-        Array2::from_shape_fn((l.len(), 2), |(i, k)| if k == 0 { l[i].0 } else { l[i].1 })
-            .into_pyarray(py)
+        let v: Vec<f64> = l.iter().flat_map(|&(lo, hi)| [lo, hi]).collect();
+        f64s(py, &v, &[l.len(), 2])
     }
     /// (dof,): the posture reaches start from by default.
     #[getter]
-    fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        Array1::from(self.body.start().to_vec()).into_pyarray(py)
+    fn start<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        f64s(py, self.body.start(), &[self.body.dof()])
     }
     /// (2, 3) min and max corners (m) of where the schema is trusted, or None.
     #[getter]
-    fn trusted_box<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<f64>>> {
-        self.body.trusted_box_m().map(|(lo, hi)| {
-            Array2::from_shape_fn((2, 3), |(r, k)| if r == 0 { lo[k] } else { hi[k] })
-                .into_pyarray(py)
-        })
+    fn trusted_box<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.body
+            .trusted_box_m()
+            .map(|(lo, hi)| f64s(py, &[lo, hi].concat(), &[2, 3]))
+            .transpose()
     }
 
     /// Postures drawn uniformly within the limits, (count, dof).
@@ -283,16 +330,14 @@ impl PyBody {
         py: Python<'py>,
         count: usize,
         seed: u64,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    ) -> PyResult<Bound<'py, PyAny>> {
         const MAX: usize = 10_000_000;
         if count > MAX {
             return Err(field_error("count", format!("{count}: at most {MAX}")));
         }
         let q = py.detach(|| self.body.random_postures(count, seed));
         let n = self.body.dof();
-        Ok(Array2::from_shape_vec((count, n), q.concat())
-            .expect("count × dof values")
-            .into_pyarray(py))
+        f64s(py, &q.concat(), &[count, n])
     }
 
     /// Every point's position by the body model: (N, dof) → (N, points, 3) m, (dof,) → (points, 3).
@@ -324,14 +369,11 @@ impl PyBody {
             Ok(out)
         });
         let out = out.map_err(|e| lib_error("q", e))?;
-        let a = Array3::from_shape_vec((count, m, n), out).expect("N × rows × dof");
-        Ok(if single {
-            a.index_axis_move(numpy::ndarray::Axis(0), 0)
-                .into_pyarray(py)
-                .into_any()
+        if single {
+            f64s(py, &out, &[m, n])
         } else {
-            a.into_pyarray(py).into_any()
-        })
+            f64s(py, &out, &[count, m, n])
+        }
     }
 
     /// Reaches each target, (N, 3) or (3,) m in the root frame, from `start` (default the body's
@@ -349,10 +391,7 @@ impl PyBody {
         let out = py
             .detach(|| self.body.reach_many_from(&t, &start))
             .map_err(|e| lib_error("targets", e))?;
-        Ok(ReachResult::of(
-            self.body.dof(),
-            out.iter().map(|r| (r, None)).collect(),
-        ))
+        ReachResult::of(py, self.body.dof(), out.iter().map(|r| (r, None)).collect())
     }
 
     /// Reaches pose goals: positions (N, 3) m and either quaternions (N, 4) w, x, y, z, or one
@@ -424,7 +463,8 @@ impl PyBody {
         let out = py
             .detach(|| self.body.reach_pose(&goals))
             .map_err(|e| lib_error("positions", e))?;
-        Ok(ReachResult::of(
+        ReachResult::of(
+            py,
             self.body.dof(),
             out.iter()
                 .map(|r| {
@@ -434,7 +474,7 @@ impl PyBody {
                     )
                 })
                 .collect(),
-        ))
+        )
     }
 
     /// Imagines reaching `target` (3,) m without moving: the reach, its motion, and whether the
@@ -464,18 +504,14 @@ impl PyBody {
             .detach(|| self.body.imagine([v[0], v[1], v[2]], &start, rate))
             .map_err(|e| lib_error("target", e))?;
         let m = &im.motion;
-        let t = Array1::from(m.t_s.clone());
-        let q = Array2::from_shape_vec((m.len(), m.dof), m.q.clone()).expect("T × dof");
-        let x = Array3::from_shape_vec((m.len(), m.n_points, 3), m.points_m.clone())
-            .expect("T × points × 3");
         Ok(Imagined {
             result: Py::new(
                 py,
-                ReachResult::of(self.body.dof(), vec![(&im.reach, None)]),
+                ReachResult::of(py, self.body.dof(), vec![(&im.reach, None)])?,
             )?,
-            t: t.into_pyarray(py).unbind(),
-            q: q.into_pyarray(py).unbind(),
-            points: x.into_pyarray(py).unbind(),
+            t: f64s(py, &m.t_s, &[m.len()])?.unbind(),
+            q: f64s(py, &m.q, &[m.len(), m.dof])?.unbind(),
+            points: f64s(py, &m.points_m, &[m.len(), m.n_points, 3])?.unbind(),
             trusted: im.trusted,
             feasible: im.feasible(),
         })
@@ -515,14 +551,11 @@ impl PyBody {
             Ok(out)
         });
         let out = out.map_err(|e| lib_error("q", e))?;
-        let a = Array3::from_shape_vec((count, p, 3), out).expect("N × points × 3");
-        Ok(if single {
-            a.index_axis_move(numpy::ndarray::Axis(0), 0)
-                .into_pyarray(py)
-                .into_any()
+        if single {
+            f64s(py, &out, &[p, 3])
         } else {
-            a.into_pyarray(py).into_any()
-        })
+            f64s(py, &out, &[count, p, 3])
+        }
     }
 
     fn start_of(&self, py: Python<'_>, start: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<f64>> {
@@ -549,78 +582,80 @@ impl PyBody {
 struct ReachResult {
     /// (N, dof) final postures.
     #[pyo3(get)]
-    q: Py<PyArray2<f64>>,
+    q: Py<PyAny>,
     /// (N, 3) where the body model puts the reaching point (m).
     #[pyo3(get)]
-    point: Py<PyArray2<f64>>,
+    point: Py<PyAny>,
     /// (N, 3) where the description puts it (m).
     #[pyo3(get)]
-    true_point: Py<PyArray2<f64>>,
+    true_point: Py<PyAny>,
     /// (N,) the body model's distance to the goal at the end (m).
     #[pyo3(get)]
-    residual: Py<PyArray1<f64>>,
+    residual: Py<PyAny>,
     /// (N,) whether the goal was reached (in the body model).
     #[pyo3(get)]
-    reached: Py<PyArray1<bool>>,
+    reached: Py<PyAny>,
     /// "reached" or "out_of_reach" per target.
     #[pyo3(get)]
     verdict: Vec<&'static str>,
     /// (N,) imagined restarts each took.
     #[pyo3(get)]
-    restarts: Py<PyArray1<u64>>,
+    restarts: Py<PyAny>,
     /// (N,) relaxation steps of the kept relaxation.
     #[pyo3(get)]
-    steps: Py<PyArray1<u64>>,
+    steps: Py<PyAny>,
     /// Pose goals only: (N,) orientation error by the body model and by the description (rad).
     #[pyo3(get)]
-    orientation_error: Option<Py<PyArray1<f64>>>,
+    orientation_error: Option<Py<PyAny>>,
     #[pyo3(get)]
-    true_orientation_error: Option<Py<PyArray1<f64>>>,
+    true_orientation_error: Option<Py<PyAny>>,
     n: usize,
 }
 
 impl ReachResult {
-    fn of(dof: usize, rs: Vec<(&bodyschema::body::Reach, Option<(f64, f64)>)>) -> ReachResult {
+    fn of(
+        py: Python<'_>,
+        dof: usize,
+        rs: Vec<(&bodyschema::body::Reach, Option<(f64, f64)>)>,
+    ) -> PyResult<ReachResult> {
         let n = rs.len();
-        Python::attach(|py| {
-            let p3 = |f: &dyn Fn(&bodyschema::body::Reach) -> [f64; 3]| {
-                Array2::from_shape_fn((n, 3), |(i, k)| f(rs[i].0)[k])
-                    .into_pyarray(py)
-                    .unbind()
-            };
-            let orient = |k: usize| {
-                rs.first().and_then(|r| r.1).map(|_| {
-                    Array1::from_iter(rs.iter().map(|r| {
-                        let (a, b) = r.1.expect("every pose reach has its errors");
-                        if k == 0 { a } else { b }
-                    }))
-                    .into_pyarray(py)
-                    .unbind()
-                })
-            };
-            ReachResult {
-                q: Array2::from_shape_fn((n, dof), |(i, j)| rs[i].0.q[j])
-                    .into_pyarray(py)
-                    .unbind(),
-                point: p3(&|r| r.point),
-                true_point: p3(&|r| r.true_point),
-                residual: Array1::from_iter(rs.iter().map(|r| r.0.residual_m))
-                    .into_pyarray(py)
-                    .unbind(),
-                reached: Array1::from_iter(rs.iter().map(|r| r.0.reached()))
-                    .into_pyarray(py)
-                    .unbind(),
-                verdict: rs.iter().map(|r| verdict_name(&r.0.verdict)).collect(),
-                restarts: Array1::from_iter(rs.iter().map(|r| r.0.restarts as u64))
-                    .into_pyarray(py)
-                    .unbind(),
-                steps: Array1::from_iter(rs.iter().map(|r| r.0.steps as u64))
-                    .into_pyarray(py)
-                    .unbind(),
-                orientation_error: orient(0),
-                true_orientation_error: orient(1),
-                n,
+        let p3 = |f: &dyn Fn(&bodyschema::body::Reach) -> [f64; 3]| {
+            let v: Vec<f64> = rs.iter().flat_map(|r| f(r.0)).collect();
+            f64s(py, &v, &[n, 3]).map(Bound::unbind)
+        };
+        let per = |f: &dyn Fn(&bodyschema::body::Reach) -> f64| {
+            let v: Vec<f64> = rs.iter().map(|r| f(r.0)).collect();
+            f64s(py, &v, &[n]).map(Bound::unbind)
+        };
+        let orient = |k: usize| -> PyResult<Option<Py<PyAny>>> {
+            if rs.iter().any(|r| r.1.is_none()) {
+                return Ok(None);
             }
+            let v: Vec<f64> = rs
+                .iter()
+                .map(|r| {
+                    let (a, b) = r.1.expect("checked");
+                    if k == 0 { a } else { b }
+                })
+                .collect();
+            Ok(Some(f64s(py, &v, &[n])?.unbind()))
+        };
+        let q: Vec<f64> = rs.iter().flat_map(|r| r.0.q.iter().copied()).collect();
+        let reached: Vec<bool> = rs.iter().map(|r| r.0.reached()).collect();
+        let restarts: Vec<u64> = rs.iter().map(|r| r.0.restarts as u64).collect();
+        let steps: Vec<u64> = rs.iter().map(|r| r.0.steps as u64).collect();
+        Ok(ReachResult {
+            q: f64s(py, &q, &[n, dof])?.unbind(),
+            point: p3(&|r| r.point)?,
+            true_point: p3(&|r| r.true_point)?,
+            residual: per(&|r| r.residual_m)?,
+            reached: bools(py, &reached)?.unbind(),
+            verdict: rs.iter().map(|r| verdict_name(&r.0.verdict)).collect(),
+            restarts: u64s(py, &restarts)?.unbind(),
+            steps: u64s(py, &steps)?.unbind(),
+            orientation_error: orient(0)?,
+            true_orientation_error: orient(1)?,
+            n,
         })
     }
 }
@@ -644,13 +679,13 @@ struct Imagined {
     result: Py<ReachResult>,
     /// (T,) sample times (s).
     #[pyo3(get)]
-    t: Py<PyArray1<f64>>,
+    t: Py<PyAny>,
     /// (T, dof) postures.
     #[pyo3(get)]
-    q: Py<PyArray2<f64>>,
+    q: Py<PyAny>,
     /// (T, points, 3) every point's position by the body model (m).
     #[pyo3(get)]
-    points: Py<PyArray3<f64>>,
+    points: Py<PyAny>,
     /// The target lies where the body model is trusted.
     #[pyo3(get)]
     trusted: bool,
@@ -665,7 +700,7 @@ impl Imagined {
         Python::attach(|py| {
             format!(
                 "Imagined({} samples, feasible={}, trusted={})",
-                self.t.bind(py).len(),
+                self.t.bind(py).len().unwrap_or(0),
                 if self.feasible { "True" } else { "False" },
                 if self.trusted { "True" } else { "False" }
             )
@@ -751,18 +786,14 @@ impl PyDataset {
     }
     /// (N, dof) joint values (rad, or m).
     #[getter]
-    fn q<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        Array2::from_shape_vec((self.data.len(), self.data.n_joints()), self.data.q.clone())
-            .expect("N × dof")
-            .into_pyarray(py)
+    fn q<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        f64s(py, &self.data.q, &[self.data.len(), self.data.n_joints()])
     }
     /// (N, points, 3) positions (m).
     #[getter]
-    fn points<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+    fn points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let p = self.data.meta.points.len();
-        Array3::from_shape_vec((self.data.len(), p, 3), self.data.x.clone())
-            .expect("N × points × 3")
-            .into_pyarray(py)
+        f64s(py, &self.data.x, &[self.data.len(), p, 3])
     }
     #[getter]
     fn joint_names(&self) -> Vec<String> {
