@@ -560,6 +560,12 @@ impl Body {
         Ok(m)
     }
 
+    /// Checks that motions sampled at `rate_hz` can be recorded: a rate > 0 that makes fewer
+    /// than [`MAX_MOTION_SAMPLES`] samples over the time base.
+    pub fn check_motion_rate(&self, rate_hz: f64) -> Result<()> {
+        self.motion_steps(rate_hz).map(|_| ())
+    }
+
     /// Relaxation steps of a motion sampled at `rate_hz`.
     fn motion_steps(&self, rate_hz: f64) -> Result<usize> {
         let tau = self.relax.time_base.duration();

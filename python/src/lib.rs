@@ -3,9 +3,11 @@
 
 use std::path::PathBuf;
 
+use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyByteArray, PyBytes, PyDict};
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyByteArray, PyDict, PyTuple};
 
 use bodyschema::babble::{Aabb, BabbleParams, Dataset};
 use bodyschema::body::{Body, BodyBuilder, PoseGoal};
@@ -54,18 +56,24 @@ fn lib_error(field: &str, e: bodyschema::Error) -> PyErr {
     err
 }
 
-/// A numpy array of `values` (native byte order) with `shape`: numpy is imported at run time,
-/// not linked, so the extension builds against no numpy headers.
+/// numpy's `ndarray` type, looked up once: numpy is imported at run time, not linked.
+static NDARRAY: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+
+/// A numpy array of `shape` over `bytes` (native byte order, `dtype`), in one call.
 fn array<'py>(
     py: Python<'py>,
     bytes: Vec<u8>,
     dtype: &str,
     shape: &[usize],
 ) -> PyResult<Bound<'py, PyAny>> {
-    let np = py.import("numpy")?;
-    let buf = PyByteArray::new(py, &bytes);
-    np.call_method1("frombuffer", (buf, dtype))?
-        .call_method1("reshape", (shape.to_vec(),))
+    let ndarray = NDARRAY.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
+        Ok(py.import("numpy")?.getattr("ndarray")?.unbind())
+    })?;
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("buffer", PyByteArray::new(py, &bytes))?;
+    ndarray
+        .bind(py)
+        .call((PyTuple::new(py, shape)?, dtype), Some(&kwargs))
 }
 
 /// A float64 array of `values` with `shape`.
@@ -98,27 +106,25 @@ fn bools<'py>(py: Python<'py>, values: &[bool]) -> PyResult<Bound<'py, PyAny>> {
     )
 }
 
-/// `obj` as float64 values and their shape (numpy converts lists and other dtypes).
+/// `obj` as float64 values and their shape: read straight from a C-contiguous float64 buffer
+/// (a numpy array, a row of one), else converted by numpy (lists, other dtypes).
 fn f64_values(
     py: Python<'_>,
     obj: &Bound<'_, PyAny>,
     field: &str,
 ) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    if let Ok(buf) = PyBuffer::<f64>::get(obj)
+        && buf.is_c_contiguous()
+    {
+        return Ok((buf.to_vec(py)?, buf.shape().to_vec()));
+    }
     let np = py.import("numpy")?;
     let a = np
         .call_method1("ascontiguousarray", (obj, "float64"))
         .map_err(|e| field_error(field, format!("not an array of numbers ({e})")))?;
-    let shape: Vec<usize> = a.getattr("shape")?.extract()?;
-    let bytes = a.call_method0("tobytes")?;
-    let bytes = bytes
-        .cast::<PyBytes>()
-        .map_err(|_| field_error(field, "not an array of numbers"))?;
-    let values = bytes
-        .as_bytes()
-        .chunks_exact(8)
-        .map(|b| f64::from_ne_bytes(b.try_into().expect("8 bytes")))
-        .collect();
-    Ok((values, shape))
+    let buf =
+        PyBuffer::<f64>::get(&a).map_err(|_| field_error(field, "not an array of numbers"))?;
+    Ok((buf.to_vec(py)?, buf.shape().to_vec()))
 }
 
 /// Rows of `width` values from a 1-D (one row) or 2-D array; the bool says it was 1-D.
@@ -391,7 +397,10 @@ impl PyBody {
         let out = py
             .detach(|| self.body.reach_many_from(&t, &start))
             .map_err(|e| lib_error("targets", e))?;
-        ReachResult::of(py, self.body.dof(), out.iter().map(|r| (r, None)).collect())
+        Ok(ReachResult::of(
+            out.iter().map(|r| (r, None)).collect(),
+            self.body.dof(),
+        ))
     }
 
     /// Reaches pose goals: positions (N, 3) m and either quaternions (N, 4) w, x, y, z, or one
@@ -463,9 +472,7 @@ impl PyBody {
         let out = py
             .detach(|| self.body.reach_pose(&goals))
             .map_err(|e| lib_error("positions", e))?;
-        ReachResult::of(
-            py,
-            self.body.dof(),
+        Ok(ReachResult::of(
             out.iter()
                 .map(|r| {
                     (
@@ -474,7 +481,8 @@ impl PyBody {
                     )
                 })
                 .collect(),
-        )
+            self.body.dof(),
+        ))
     }
 
     /// Imagines reaching `target` (3,) m without moving: the reach, its motion, and whether the
@@ -492,14 +500,9 @@ impl PyBody {
             return Err(field_error("target", "one target, shape (3,)"));
         }
         let start = self.start_of(py, start)?;
-        let tau = self.body.relax_params().time_base.duration();
-        let most = bodyschema::body::MAX_MOTION_SAMPLES as f64 / tau;
-        if !(rate.is_finite() && rate > 0.0 && (tau * rate).ceil() < most * tau) {
-            return Err(field_error(
-                "rate",
-                format!("{rate} Hz: give a rate in (0, {most:.0}) for a {tau} s motion"),
-            ));
-        }
+        self.body
+            .check_motion_rate(rate)
+            .map_err(|e| lib_error("rate", e))?;
         let im = py
             .detach(|| self.body.imagine([v[0], v[1], v[2]], &start, rate))
             .map_err(|e| lib_error("target", e))?;
@@ -507,7 +510,7 @@ impl PyBody {
         Ok(Imagined {
             result: Py::new(
                 py,
-                ReachResult::of(py, self.body.dof(), vec![(&im.reach, None)])?,
+                ReachResult::of(vec![(&im.reach, None)], self.body.dof()),
             )?,
             t: f64s(py, &m.t_s, &[m.len()])?.unbind(),
             q: f64s(py, &m.q, &[m.len(), m.dof])?.unbind(),
@@ -577,96 +580,125 @@ impl PyBody {
     }
 }
 
-/// Reaches' outcomes as arrays, one row per target.
+/// Reaches' outcomes as arrays, one row per target. The arrays are made on first access (a
+/// reach that reads one field pays for one array) and kept.
 #[pyclass(frozen, name = "ReachResult", module = "bodyschema")]
 struct ReachResult {
-    /// (N, dof) final postures.
-    #[pyo3(get)]
-    q: Py<PyAny>,
-    /// (N, 3) where the body model puts the reaching point (m).
-    #[pyo3(get)]
-    point: Py<PyAny>,
-    /// (N, 3) where the description puts it (m).
-    #[pyo3(get)]
-    true_point: Py<PyAny>,
-    /// (N,) the body model's distance to the goal at the end (m).
-    #[pyo3(get)]
-    residual: Py<PyAny>,
-    /// (N,) whether the goal was reached (in the body model).
-    #[pyo3(get)]
-    reached: Py<PyAny>,
-    /// "reached" or "out_of_reach" per target.
-    #[pyo3(get)]
-    verdict: Vec<&'static str>,
-    /// (N,) imagined restarts each took.
-    #[pyo3(get)]
-    restarts: Py<PyAny>,
-    /// (N,) relaxation steps of the kept relaxation.
-    #[pyo3(get)]
-    steps: Py<PyAny>,
-    /// Pose goals only: (N,) orientation error by the body model and by the description (rad).
-    #[pyo3(get)]
-    orientation_error: Option<Py<PyAny>>,
-    #[pyo3(get)]
-    true_orientation_error: Option<Py<PyAny>>,
     n: usize,
+    dof: usize,
+    q: Vec<f64>,
+    point: Vec<f64>,
+    true_point: Vec<f64>,
+    residual: Vec<f64>,
+    reached: Vec<bool>,
+    verdict: Vec<&'static str>,
+    restarts: Vec<u64>,
+    steps: Vec<u64>,
+    /// Pose goals: the orientation errors by the body model and by the description (rad).
+    orientation: Option<(Vec<f64>, Vec<f64>)>,
+    arrays: [PyOnceLock<Py<PyAny>>; 9],
 }
 
 impl ReachResult {
-    fn of(
-        py: Python<'_>,
-        dof: usize,
-        rs: Vec<(&bodyschema::body::Reach, Option<(f64, f64)>)>,
-    ) -> PyResult<ReachResult> {
-        let n = rs.len();
-        let p3 = |f: &dyn Fn(&bodyschema::body::Reach) -> [f64; 3]| {
-            let v: Vec<f64> = rs.iter().flat_map(|r| f(r.0)).collect();
-            f64s(py, &v, &[n, 3]).map(Bound::unbind)
-        };
-        let per = |f: &dyn Fn(&bodyschema::body::Reach) -> f64| {
-            let v: Vec<f64> = rs.iter().map(|r| f(r.0)).collect();
-            f64s(py, &v, &[n]).map(Bound::unbind)
-        };
-        let orient = |k: usize| -> PyResult<Option<Py<PyAny>>> {
-            if rs.iter().any(|r| r.1.is_none()) {
-                return Ok(None);
-            }
-            let v: Vec<f64> = rs
-                .iter()
-                .map(|r| {
-                    let (a, b) = r.1.expect("checked");
-                    if k == 0 { a } else { b }
-                })
-                .collect();
-            Ok(Some(f64s(py, &v, &[n])?.unbind()))
-        };
-        let q: Vec<f64> = rs.iter().flat_map(|r| r.0.q.iter().copied()).collect();
-        let reached: Vec<bool> = rs.iter().map(|r| r.0.reached()).collect();
-        let restarts: Vec<u64> = rs.iter().map(|r| r.0.restarts as u64).collect();
-        let steps: Vec<u64> = rs.iter().map(|r| r.0.steps as u64).collect();
-        Ok(ReachResult {
-            q: f64s(py, &q, &[n, dof])?.unbind(),
-            point: p3(&|r| r.point)?,
-            true_point: p3(&|r| r.true_point)?,
-            residual: per(&|r| r.residual_m)?,
-            reached: bools(py, &reached)?.unbind(),
+    fn of(rs: Vec<(&bodyschema::body::Reach, Option<(f64, f64)>)>, dof: usize) -> ReachResult {
+        let orientation = rs
+            .iter()
+            .map(|r| r.1)
+            .collect::<Option<Vec<(f64, f64)>>>()
+            .filter(|v| !v.is_empty())
+            .map(|v| v.into_iter().unzip());
+        ReachResult {
+            n: rs.len(),
+            dof,
+            q: rs.iter().flat_map(|r| r.0.q.iter().copied()).collect(),
+            point: rs.iter().flat_map(|r| r.0.point).collect(),
+            true_point: rs.iter().flat_map(|r| r.0.true_point).collect(),
+            residual: rs.iter().map(|r| r.0.residual_m).collect(),
+            reached: rs.iter().map(|r| r.0.reached()).collect(),
             verdict: rs.iter().map(|r| verdict_name(&r.0.verdict)).collect(),
-            restarts: u64s(py, &restarts)?.unbind(),
-            steps: u64s(py, &steps)?.unbind(),
-            orientation_error: orient(0)?,
-            true_orientation_error: orient(1)?,
-            n,
-        })
+            restarts: rs.iter().map(|r| r.0.restarts as u64).collect(),
+            steps: rs.iter().map(|r| r.0.steps as u64).collect(),
+            orientation,
+            arrays: std::array::from_fn(|_| PyOnceLock::new()),
+        }
+    }
+
+    /// Array `k`, made by `make` on first access.
+    fn cached<'py>(
+        &self,
+        py: Python<'py>,
+        k: usize,
+        make: impl FnOnce() -> PyResult<Bound<'py, PyAny>>,
+    ) -> PyResult<Py<PyAny>> {
+        Ok(self.arrays[k]
+            .get_or_try_init(py, || make().map(Bound::unbind))?
+            .clone_ref(py))
     }
 }
 
 #[pymethods]
 impl ReachResult {
+    /// (N, dof) final postures.
+    #[getter]
+    fn q(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.cached(py, 0, || f64s(py, &self.q, &[self.n, self.dof]))
+    }
+    /// (N, 3) where the body model puts the reaching point (m).
+    #[getter]
+    fn point(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.cached(py, 1, || f64s(py, &self.point, &[self.n, 3]))
+    }
+    /// (N, 3) where the description puts it (m).
+    #[getter]
+    fn true_point(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.cached(py, 2, || f64s(py, &self.true_point, &[self.n, 3]))
+    }
+    /// (N,) the body model's distance from the goal at the end (m).
+    #[getter]
+    fn residual(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.cached(py, 3, || f64s(py, &self.residual, &[self.n]))
+    }
+    /// (N,) whether the goal was reached (in the body model).
+    #[getter]
+    fn reached(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.cached(py, 4, || bools(py, &self.reached))
+    }
+    /// "reached" or "out_of_reach" per target.
+    #[getter]
+    fn verdict(&self) -> Vec<&'static str> {
+        self.verdict.clone()
+    }
+    /// (N,) imagined restarts each took.
+    #[getter]
+    fn restarts(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.cached(py, 5, || u64s(py, &self.restarts))
+    }
+    /// (N,) relaxation steps of the kept relaxation.
+    #[getter]
+    fn steps(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        self.cached(py, 6, || u64s(py, &self.steps))
+    }
+    /// Pose goals only: (N,) orientation error by the body model (rad).
+    #[getter]
+    fn orientation_error(&self, py: Python<'_>) -> PyResult<Option<Py<PyAny>>> {
+        self.orientation
+            .as_ref()
+            .map(|(b, _)| self.cached(py, 7, || f64s(py, b, &[self.n])))
+            .transpose()
+    }
+    /// Pose goals only: (N,) orientation error by the description (rad).
+    #[getter]
+    fn true_orientation_error(&self, py: Python<'_>) -> PyResult<Option<Py<PyAny>>> {
+        self.orientation
+            .as_ref()
+            .map(|(_, t)| self.cached(py, 8, || f64s(py, t, &[self.n])))
+            .transpose()
+    }
     fn __len__(&self) -> usize {
         self.n
     }
     fn __repr__(&self) -> String {
-        let reached = self.verdict.iter().filter(|v| **v == "reached").count();
+        let reached = self.reached.iter().filter(|r| **r).count();
         format!("ReachResult({} targets, {reached} reached)", self.n)
     }
 }

@@ -329,7 +329,7 @@ pub fn run(
     }
     let mut planner = Planner::new(body, &cfg.frame, cfg.rate_hz);
     // A rate the body refuses is an error at start, not a dropped goal per message.
-    body.imagine(body.fk(body.start())?[0], body.start(), cfg.rate_hz)?;
+    body.check_motion_rate(cfg.rate_hz)?;
     let context = if cfg.loopback_only {
         let dp = DomainParticipantBuilder::new(cfg.domain_id)
             .with_only_networks([std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)])
