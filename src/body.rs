@@ -550,7 +550,12 @@ impl Body {
             let s = k as f64 / steps as f64;
             let h = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
             for (j, v) in q.iter_mut().enumerate() {
-                *v = q0[j] + h * (q1[j] - q0[j]);
+                // The last sample is the reach's posture exactly, not within rounding.
+                *v = if k == steps {
+                    q1[j]
+                } else {
+                    q0[j] + h * (q1[j] - q0[j])
+                };
             }
             net.positions(&mut ws, &q)?;
             m.t_s.push(tau * s);

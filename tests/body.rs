@@ -101,3 +101,40 @@ fn a_urdf_body_reaches_with_its_description() {
     let r = body.reach(t).unwrap();
     assert!(r.reached() && r.true_miss_m(t) < 1e-3, "{r:?}");
 }
+
+#[test]
+fn a_motion_starts_where_it_is_told_and_ends_at_its_reach() {
+    let body = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .exact()
+        .build()
+        .unwrap();
+    let (lo, hi): (Vec<f64>, Vec<f64>) = body.limits().into_iter().unzip();
+    let mut from_restart = 0;
+    let starts = body.random_postures(10, 41);
+    let goals = body.random_postures(10, 42);
+    for (start, g) in starts.iter().zip(&goals) {
+        let target = body.fk(g).unwrap()[0];
+        let im = body.imagine(target, start, 100.0).unwrap();
+        let (r, m) = (&im.reach, &im.motion);
+        assert!(im.trusted, "an exact body is trusted everywhere");
+        from_restart += usize::from(r.start.is_some());
+        assert!(m.len() >= 101);
+        assert_eq!(m.q_at(0), start.as_slice());
+        assert_eq!(m.q_at(m.len() - 1), r.q.as_slice());
+        assert!(m.t_s.windows(2).all(|w| w[0] < w[1]) && (m.t_s[m.len() - 1] - 1.0).abs() < 1e-12);
+        for i in 0..m.len() {
+            let q = m.q_at(i);
+            assert!((0..q.len()).all(|j| q[j] >= lo[j] - 1e-12 && q[j] <= hi[j] + 1e-12));
+            let x = body.fk(q).unwrap()[0];
+            assert!((0..3).all(|k| (x[k] - m.point_at(i, 0)[k]).abs() < 1e-12));
+        }
+        if im.feasible() {
+            assert!(r.true_miss_m(target) <= 1e-3, "{} m", r.true_miss_m(target));
+        }
+    }
+    eprintln!("{from_restart} of 10 motions went to a restart's posture");
+    // Sampled at a rate that would make too many samples: refused, naming the rate.
+    let err = body.check_motion_rate(1e9).unwrap_err().to_string();
+    assert!(err.contains("1000000000 Hz"), "{err}");
+}
