@@ -337,7 +337,7 @@ impl PyBody {
         count: usize,
         seed: u64,
     ) -> PyResult<Bound<'py, PyAny>> {
-        const MAX: usize = 10_000_000;
+        const MAX: usize = 1_000_000;
         if count > MAX {
             return Err(field_error("count", format!("{count}: at most {MAX}")));
         }

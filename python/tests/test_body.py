@@ -189,6 +189,7 @@ def test_errors_name_their_field(icub, tmp_path):
     assert field_of(lambda: bodyschema.Body(urdf=str(UR5), tip="tool0")) == "base"
     assert field_of(lambda: bodyschema.Body("icub", exact=True, schema="x")) == "exact"
     assert field_of(lambda: icub.imagine([0.1, 0.1, 0.1], rate=0.0)) == "rate"
+    assert field_of(lambda: icub.random_postures(10**9)) == "count"
     assert field_of(lambda: icub.reach_pose([[0.1, 0.1, 0.1]], axis="z", toward=[0, 0, -1])) \
         == "positions"
     assert field_of(lambda: bodyschema.train(bodyschema.babble(icub, 20), "tree")) == "kind"
