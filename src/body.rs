@@ -25,6 +25,7 @@ use nalgebra::DMatrix;
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model, builtin, urdf};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
+use crate::pmp::network::NetworkWorkspace;
 use crate::pmp::pose::{self, Orientation};
 use crate::pmp::preset::{self, Knowledge, Twin};
 use crate::pmp::{
@@ -707,11 +708,11 @@ impl Body {
                 })
                 .collect();
             let results = reach_all(net, &batch, start, &params)?;
+            let mut ws = (net.workspace(), self.twin.truth.workspace());
             for (&i, r) in members.iter().zip(results) {
                 let (orientation_error_rad, true_orientation_error_rad) =
-                    self.orientation_errors(&goals[i].orientation, &r.q)?;
-                let mut tws = self.twin.truth.workspace();
-                self.twin.truth.positions(&mut tws, &r.q)?;
+                    self.orientation_errors(&goals[i].orientation, &r.q, &mut ws)?;
+                let tws = &ws.1;
                 out[i] = Some(PoseReach {
                     orientation_error_rad,
                     true_orientation_error_rad,
@@ -767,8 +768,11 @@ impl Body {
             restarts: kept.reach.restarts,
             ..reach
         };
-        let (orientation_error_rad, true_orientation_error_rad) =
-            self.orientation_errors(&goal.orientation, &reach.q)?;
+        let (orientation_error_rad, true_orientation_error_rad) = self.orientation_errors(
+            &goal.orientation,
+            &reach.q,
+            &mut (net.workspace(), self.twin.truth.workspace()),
+        )?;
         Ok((
             PoseReach {
                 reach,
@@ -787,13 +791,17 @@ impl Body {
         })
     }
 
-    /// The orientation's error at `q` by the body model and by the description (rad).
-    fn orientation_errors(&self, o: &Orientation, q: &[f64]) -> Result<(f64, f64)> {
-        let net = &self.twin.body;
-        let mut bws = net.workspace();
-        let mut tws = self.twin.truth.workspace();
-        net.positions(&mut bws, q)?;
-        self.twin.truth.positions(&mut tws, q)?;
+    /// The orientation's error at `q` by the body model and by the description (rad); `ws`
+    /// (the model's and the description's workspaces) is left holding both at `q`.
+    fn orientation_errors(
+        &self,
+        o: &Orientation,
+        q: &[f64],
+        ws: &mut (NetworkWorkspace, NetworkWorkspace),
+    ) -> Result<(f64, f64)> {
+        let (bws, tws) = ws;
+        self.twin.body.positions(bws, q)?;
+        self.twin.truth.positions(tws, q)?;
         let frame = |x: &[f64]| {
             let pt = |k: usize| [x[3 * k], x[3 * k + 1], x[3 * k + 2]];
             (pt(0), [pt(1), pt(2), pt(3)])

@@ -7,7 +7,7 @@
 //! to use `lo` by unicast).
 //!
 //! `BODYSCHEMA_ROS2_HOST=1` forces the second way. The Python must have `cyclonedds`: `$BODYSCHEMA_PYTHON`, else `target/test-venv/bin/python`
-//! (which `scripts/test.sh` makes), else `python3`.
+//! (which `scripts/test-venv.sh` makes), else `python3`.
 #![cfg(feature = "ros2")]
 
 use std::path::PathBuf;

@@ -40,7 +40,8 @@ fn field_error(field: &str, message: impl std::fmt::Display) -> PyErr {
 fn lib_error(field: &str, e: bodyschema::Error) -> PyErr {
     use bodyschema::Error as E;
     let named = match &e {
-        E::Io { path, .. } => return PyOSError::new_err(format!("{e} ({})", path.display())),
+        // The message already names the path.
+        E::Io { .. } => return PyOSError::new_err(e.to_string()),
         E::UnknownRobot { .. } => "robot",
         E::UnknownChain { .. } => "chain",
         E::Urdf { .. } => "urdf",
