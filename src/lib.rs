@@ -18,5 +18,6 @@ pub mod ros2;
 pub mod schema;
 pub mod service;
 pub mod tasks;
+pub mod view;
 
 pub use error::{Error, Result};

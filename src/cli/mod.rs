@@ -15,6 +15,7 @@ mod ros2;
 mod serve;
 mod task;
 mod train;
+mod view;
 
 use clap::{Parser, Subcommand};
 
@@ -64,6 +65,8 @@ pub enum Command {
     Task(task::Args),
     /// The main demo on the built-in iCub (no download, no file to prepare).
     Demo(demo::Args),
+    /// A 3D view of a recorded reach: one self-contained HTML page (three.js, offline).
+    View(view::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -77,6 +80,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Reach(a) => reach::run(a),
         Command::Report(a) => report::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::View(a) => view::run(a),
         Command::Task(a) => task::run(a),
         #[cfg(feature = "service")]
         Command::Serve(a) => serve::run(a),

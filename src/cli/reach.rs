@@ -112,6 +112,9 @@ pub struct Args {
     /// Single reach: plot the hand path and the joints over time (SVG).
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
+    /// Single reach: write a 3D view of it (one self-contained HTML page; see `bodyschema view`).
+    #[arg(long, value_name = "FILE.html")]
+    pub view: Option<PathBuf>,
     /// Samples of the recorded trajectory (integration steps of a single reach written out).
     #[arg(long, default_value_t = 100)]
     pub trajectory_steps: usize,
@@ -324,6 +327,11 @@ fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
     let mut relax = Relaxation::new(net);
     let mut traj = Trajectory::default();
     let mut params = task.params.clone();
+    if a.view.is_some() {
+        bail!(
+            "--view draws a reach of a named robot; for a task file, write --trajectory and run `bodyschema view FILE --robot ...`"
+        );
+    }
     let record = a.trajectory.is_some() || a.plot.is_some();
     if record {
         params.steps = a.trajectory_steps;
@@ -372,7 +380,13 @@ fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
     }
     println!("  {} steps, {us:.1} µs", s.steps);
     if let Some(f) = &a.trajectory {
-        write_trajectory(f, net, &traj)?;
+        let targets: Vec<(String, [f64; 3])> = task
+            .fields
+            .attractors
+            .iter()
+            .map(|g| (net.points[g.point].clone(), g.target.into()))
+            .collect();
+        write_trajectory(f, net, &traj, &record_of(net, &traj, None, None, &targets))?;
         eprintln!("trajectory: {}", f.display());
     }
     if let Some(f) = &a.plot {
@@ -771,9 +785,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         None if goals.len() == 1 => print_single(&s, &points, &point_idx, &goals[0], &results[0])?,
         None => print!("{csv}"),
     }
-    if a.trajectory.is_some() || a.plot.is_some() {
+    if a.trajectory.is_some() || a.plot.is_some() || a.view.is_some() {
         if goals.len() != 1 {
-            bail!("--trajectory and --plot are for a single target");
+            bail!("--trajectory, --plot and --view are for a single target");
         }
         let attractors = points
             .iter()
@@ -793,9 +807,33 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             None => s.q0.clone(),
         };
         Relaxation::new(net).relax(&fields, &start, &rp, Some(&mut traj))?;
+        let targets: Vec<(String, [f64; 3])> = points
+            .iter()
+            .cloned()
+            .zip(goals[0].targets.iter().copied())
+            .collect();
+        let knowledge = if s.learnt {
+            "its schema"
+        } else {
+            "its exact kinematics"
+        };
+        let record = record_of(
+            net,
+            &traj,
+            robot_source(&a.robot),
+            Some(knowledge.to_string()),
+            &targets,
+        );
         if let Some(f) = &a.trajectory {
-            write_trajectory(f, net, &traj)?;
+            write_trajectory(f, net, &traj, &record)?;
             eprintln!("trajectory: {}", f.display());
+        }
+        if let Some(f) = &a.view {
+            let model = super::robot::body(&a.robot, None, true)?.model;
+            let title = format!("{}: reach", model.name);
+            let v = bodyschema::view::reach::view(&model, &record, &title)?;
+            v.write_html(f)?;
+            eprintln!("view: {}", f.display());
         }
         if let Some(f) = &a.plot {
             reach_tables::trajectory_plots(f, net, &traj, &point_idx[..s.points.len()], "reach")?;
@@ -997,39 +1035,78 @@ fn print_single(
     Ok(())
 }
 
-pub fn write_trajectory(path: &Path, net: &PmpNetwork, traj: &Trajectory) -> anyhow::Result<()> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-    let text = match ext {
-        "json" => {
-            let samples: Vec<serde_json::Value> = (0..traj.len())
-                .map(|i| {
-                    let pts: serde_json::Map<String, serde_json::Value> = net
-                        .points
-                        .iter()
-                        .enumerate()
-                        .map(|(p, name)| (name.clone(), serde_json::json!(traj.point_at(i, p))))
-                        .collect();
-                    serde_json::json!({
-                        "t": traj.t[i],
-                        "q_rad": traj.q_at(i),
-                        "points_mm": pts,
-                    })
+/// The reach a relaxation recorded, as the trajectory file holds it.
+pub fn record_of(
+    net: &PmpNetwork,
+    traj: &Trajectory,
+    robot: Option<bodyschema::io::trajectory::RobotSource>,
+    knowledge: Option<String>,
+    targets: &[(String, [f64; 3])],
+) -> bodyschema::io::trajectory::TrajectoryFile {
+    use bodyschema::io::trajectory::{FORMAT, Sample, TrajectoryFile};
+    let samples = (0..traj.len())
+        .map(|i| Sample {
+            t: traj.t[i],
+            q_rad: traj.q_at(i).to_vec(),
+            points_mm: net
+                .points
+                .iter()
+                .enumerate()
+                .map(|(p, name)| {
+                    let x = traj.point_at(i, p);
+                    (name.clone(), [x[0], x[1], x[2]])
                 })
-                .collect();
-            serde_json::to_string_pretty(&serde_json::json!({
-                "format": "bodyschema-trajectory/1",
-                "joints": net.joints,
-                "points": net.points,
-                "samples": samples,
-            }))?
+                .collect(),
+        })
+        .collect();
+    TrajectoryFile {
+        format: FORMAT.into(),
+        robot,
+        knowledge,
+        joints: net.joints.clone(),
+        points: net.points.clone(),
+        targets_mm: targets.iter().cloned().collect(),
+        samples,
+    }
+}
+
+/// How a trajectory file names the robot the command line chose (the iCub by default).
+pub fn robot_source(
+    r: &super::robot::RobotArgs,
+) -> Option<bodyschema::io::trajectory::RobotSource> {
+    use bodyschema::io::trajectory::RobotSource;
+    match (&r.robot, &r.urdf) {
+        (_, Some(file)) => Some(RobotSource::Urdf {
+            urdf: file.display().to_string(),
+            base: r.base.clone().unwrap_or_default(),
+            tips: r.tip.clone(),
+        }),
+        (Some(name), None) => Some(RobotSource::Builtin {
+            builtin: name.clone(),
+        }),
+        (None, None) => Some(RobotSource::Builtin {
+            builtin: "icub".into(),
+        }),
+    }
+}
+
+/// Writes a recorded reach as `.json` (the trajectory file) or `.csv`.
+pub fn write_trajectory(
+    path: &Path,
+    net: &PmpNetwork,
+    traj: &Trajectory,
+    record: &bodyschema::io::trajectory::TrajectoryFile,
+) -> anyhow::Result<()> {
+    match path.extension().and_then(|e| e.to_str()).unwrap_or("") {
+        "json" => record.write(path)?,
+        "csv" => {
+            bodyschema::io::write_atomic(path, reach_tables::trajectory_csv(net, traj).as_bytes())?
         }
-        "csv" => reach_tables::trajectory_csv(net, traj),
         other => bail!(
             "--trajectory {}: extension '{other}' is not csv or json",
             path.display()
         ),
-    };
-    bodyschema::io::write_atomic(path, text.as_bytes())?;
+    }
     Ok(())
 }
 

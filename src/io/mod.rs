@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 
+pub mod trajectory;
+
 /// Where a write to `path` goes.
 enum Target {
     /// A regular file, or none yet: replace atomically.

@@ -1,0 +1,195 @@
+//! The trajectory file `reach --trajectory` writes (JSON, `bodyschema-trajectory/1`): the joint
+//! motion of one reach, the points the body's model predicted along it, and (since 0.1) the robot
+//! and targets, so that `bodyschema view` can draw it without being told more.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// The format tag.
+pub const FORMAT: &str = "bodyschema-trajectory/1";
+
+/// The most a trajectory file may hold.
+pub const LIMIT: u64 = 256 << 20;
+
+/// Where the robot of a trajectory comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged, deny_unknown_fields)]
+pub enum RobotSource {
+    /// A built-in robot, by name (`icub`, `staubli-tx90l`).
+    Builtin {
+        /// Its name.
+        builtin: String,
+    },
+    /// A URDF file, with the chain's base link and tip links.
+    Urdf {
+        /// The file, as it was given.
+        urdf: String,
+        /// The base link.
+        base: String,
+        /// The tip links.
+        tips: Vec<String>,
+    },
+}
+
+/// One sample of a trajectory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sample {
+    /// Time (s).
+    pub t: f64,
+    /// The posture, in [`TrajectoryFile::joints`] order (rad, or m for a prismatic joint).
+    pub q_rad: Vec<f64>,
+    /// Each point where the body's model (schema or exact) puts it (mm).
+    pub points_mm: BTreeMap<String, [f64; 3]>,
+}
+
+/// A recorded reach.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectoryFile {
+    /// [`FORMAT`].
+    pub format: String,
+    /// The robot; absent in files written before 0.1's viewer.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<RobotSource>,
+    /// How the body knew itself: `exact`, or the schema's summary.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub knowledge: Option<String>,
+    /// The joints moved, by the robot's names.
+    pub joints: Vec<String>,
+    /// The points recorded.
+    pub points: Vec<String>,
+    /// The target of each driven point (mm).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub targets_mm: BTreeMap<String, [f64; 3]>,
+    /// The samples, in time order.
+    pub samples: Vec<Sample>,
+}
+
+impl TrajectoryFile {
+    /// Checks what a reader relies on: the format tag, sample sizes, increasing finite times and
+    /// finite values. Errors name the file's field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Invalid(m));
+        if self.format != FORMAT {
+            return bad(format!("format: '{}' is not {FORMAT}", self.format));
+        }
+        if self.samples.is_empty() {
+            return bad("samples: none".into());
+        }
+        let mut last = f64::NEG_INFINITY;
+        for (i, s) in self.samples.iter().enumerate() {
+            if !s.t.is_finite() || s.t < last {
+                return bad(format!(
+                    "samples[{i}].t: {} does not follow {last} (times must be finite and increase)",
+                    s.t
+                ));
+            }
+            last = s.t;
+            if s.q_rad.len() != self.joints.len() {
+                return bad(format!(
+                    "samples[{i}].q_rad: {} values for {} joints",
+                    s.q_rad.len(),
+                    self.joints.len()
+                ));
+            }
+            if let Some(k) = s.q_rad.iter().position(|v| !v.is_finite()) {
+                return bad(format!("samples[{i}].q_rad[{k}]: not finite"));
+            }
+            for (name, p) in &s.points_mm {
+                if !self.points.contains(name) {
+                    return bad(format!("samples[{i}].points_mm.{name}: not one of points"));
+                }
+                if p.iter().any(|v| !v.is_finite()) {
+                    return bad(format!("samples[{i}].points_mm.{name}: not finite"));
+                }
+            }
+        }
+        for (name, p) in &self.targets_mm {
+            if p.iter().any(|v| !v.is_finite()) {
+                return bad(format!("targets_mm.{name}: not finite"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads and validates a trajectory file; errors name the file and the field.
+    pub fn read(path: &Path) -> Result<TrajectoryFile> {
+        let text = super::read_text(path, LIMIT, "trajectory file")?;
+        let de = &mut serde_json::Deserializer::from_str(&text);
+        let file: TrajectoryFile = serde_path_to_error::deserialize(de).map_err(|e| {
+            Error::Invalid(format!("{}: {}: {}", path.display(), e.path(), e.inner()))
+        })?;
+        file.validate()
+            .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+        Ok(file)
+    }
+
+    /// Writes the file atomically (pretty JSON).
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+        super::write_atomic(path, text.as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file() -> TrajectoryFile {
+        TrajectoryFile {
+            format: FORMAT.into(),
+            robot: Some(RobotSource::Builtin {
+                builtin: "icub".into(),
+            }),
+            knowledge: Some("exact".into()),
+            joints: vec!["a".into(), "b".into()],
+            points: vec!["p".into()],
+            targets_mm: BTreeMap::from([("p".to_string(), [1.0, 2.0, 3.0])]),
+            samples: vec![
+                Sample {
+                    t: 0.0,
+                    q_rad: vec![0.0, 0.1],
+                    points_mm: BTreeMap::from([("p".to_string(), [0.0, 0.0, 0.0])]),
+                },
+                Sample {
+                    t: 0.5,
+                    q_rad: vec![0.2, 0.1],
+                    points_mm: BTreeMap::from([("p".to_string(), [1.0, 2.0, 3.0])]),
+                },
+            ],
+        }
+    }
+
+    #[test]
+    fn a_file_reads_back_as_written_and_bad_fields_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.json");
+        let f = file();
+        f.write(&path).unwrap();
+        assert_eq!(TrajectoryFile::read(&path).unwrap(), f);
+
+        let mut g = f.clone();
+        g.samples[1].t = -1.0;
+        g.write(&path).unwrap();
+        let e = TrajectoryFile::read(&path).unwrap_err().to_string();
+        assert!(e.contains("samples[1].t"), "{e}");
+        let mut g = f.clone();
+        g.samples[0].q_rad.pop();
+        g.write(&path).unwrap();
+        let e = TrajectoryFile::read(&path).unwrap_err().to_string();
+        assert!(e.contains("samples[0].q_rad: 1 values for 2 joints"), "{e}");
+        std::fs::write(
+            &path,
+            r#"{"format":"bodyschema-trajectory/1","joints":[],"points":[],"samples":[{"t":"x"}]}"#,
+        )
+        .unwrap();
+        let e = TrajectoryFile::read(&path).unwrap_err().to_string();
+        assert!(e.contains("samples[0].t"), "{e}");
+    }
+}

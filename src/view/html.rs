@@ -1,0 +1,70 @@
+//! The page: three.js, the viewer script and the scene in one HTML file.
+
+/// three.js 0.187.0 and its orbit controls and mesh loaders, bundled by `vendor/build.sh`.
+const THREE_JS: &str = include_str!("vendor/three.min.js");
+/// three.js's MIT licence, which goes with every copy.
+const THREE_LICENSE: &str = include_str!("vendor/LICENSE-three.txt");
+const VIEWER_JS: &str = include_str!("page/viewer.js");
+const VIEWER_CSS: &str = include_str!("page/viewer.css");
+
+/// Text made safe for HTML character data and attribute values.
+pub(crate) fn escape_html(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
+/// JSON made safe inside a `<script>` element: `<` only occurs in JSON strings, where `\u003c`
+/// means the same, so no `</script>` or `<!--` can end the element early.
+fn escape_script_json(json: &str) -> String {
+    json.replace('<', "\\u003c")
+}
+
+/// The page for a scene already encoded as JSON.
+pub(crate) fn page(title: &str, scene_json: &str) -> String {
+    let licence = THREE_LICENSE.replace("*/", "* /");
+    format!(
+        "<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
+         <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n\
+         <meta name=\"generator\" content=\"bodyschema {version}\">\n\
+         <title>{title}</title>\n<style>\n{VIEWER_CSS}</style>\n</head>\n<body>\n\
+         <canvas id=\"view\"></canvas>\n\
+         <script type=\"application/json\" id=\"scene\">{scene}</script>\n\
+         <script>\n/* three.js 0.187.0 (https://threejs.org), bundled from npm.\n{licence}*/\n\
+         {THREE_JS}\n</script>\n<script>\n{VIEWER_JS}</script>\n</body>\n</html>\n",
+        version = env!("CARGO_PKG_VERSION"),
+        title = escape_html(title),
+        scene = escape_script_json(scene_json),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nothing_in_the_scene_can_close_its_script_element() {
+        let p = page("a <b> & \"c\"", r#"{"title":"</script><!--"}"#);
+        assert!(p.contains("<title>a &lt;b&gt; &amp; &quot;c&quot;</title>"));
+        let scene = p.split("id=\"scene\">").nth(1).unwrap();
+        let scene = &scene[..scene.find("</script>").unwrap()];
+        assert_eq!(scene, r#"{"title":"\u003c/script>\u003c!--"}"#);
+        let v: serde_json::Value = serde_json::from_str(scene).unwrap();
+        assert_eq!(v["title"], "</script><!--");
+    }
+
+    #[test]
+    fn the_vendored_scripts_cannot_close_their_element() {
+        assert!(!THREE_JS.contains("</script"));
+        assert!(!VIEWER_JS.contains("</script"));
+    }
+}

@@ -1,0 +1,752 @@
+//! See the body: one self-contained HTML page that draws robots in 3D, their motions over time,
+//! goals, the hand's true and predicted paths, trusted volumes, obstacles and closest approaches.
+//!
+//! A [`View`] is a scene description in SI units (m, rad, s), built from the library's own types
+//! and written by [`View::write_html`]. The page embeds three.js (vendored from npm, see
+//! `src/view/vendor/`), the viewer script and the scene as JSON, so it opens offline. The page
+//! carries the robots' descriptions and joint motions, and does the forward kinematics itself.
+//!
+//! ```
+//! use bodyschema::kinematics::builtin;
+//! use bodyschema::view::View;
+//!
+//! let model = builtin::load("staubli-tx90l")?;
+//! let mut view = View::new("TX90L at home");
+//! let arm = view.add_robot(&model, nalgebra::Isometry3::identity(), &["tcp"])?;
+//! view.add_motion(arm, "executed", &[0, 1], &[0.0, 1.0], &[0.0, 0.0, 0.5, -0.3])?;
+//! view.add_goal("goal", [0.8, 0.2, 0.6], None);
+//! let html = view.to_html()?;
+//! assert!(html.contains("bodyschema-view/1"));
+//! # Ok::<(), bodyschema::Error>(())
+//! ```
+
+mod html;
+pub mod reach;
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Point3};
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::kinematics::{JointKind, Model};
+use crate::tasks::geometry::Shape;
+
+/// The format tag of the scene a page embeds.
+pub const FORMAT: &str = "bodyschema-view/1";
+
+/// Most samples one motion or path may carry: a page stays a page (about 40 MB of JSON at most).
+pub const MAX_SAMPLES: usize = 200_000;
+
+/// A pose as the page reads it: position (m) then the quaternion `x, y, z, w`.
+pub type Pose = [f64; 7];
+
+fn pose_of(iso: &Isometry3<f64>) -> Pose {
+    let t = iso.translation.vector;
+    let q = iso.rotation.coords; // i, j, k, w
+    [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+}
+
+/// Index of a robot in its [`View`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RobotId(pub usize);
+
+/// One joint of a drawn robot, as in [`crate::kinematics::Joint`].
+#[derive(Debug, Clone, Serialize)]
+pub struct JointView {
+    /// The joint's name.
+    pub name: String,
+    /// Parent joint (index into the robot's joints); `None`: the robot's base.
+    pub parent: Option<usize>,
+    /// The joint frame at zero position, in its parent's moving frame.
+    pub origin: Pose,
+    /// `revolute`, `continuous` or `prismatic`.
+    pub kind: JointKind,
+    /// Axis of motion in the joint's frame.
+    pub axis: [f64; 3],
+    /// The position held where no motion drives the joint (rad or m).
+    pub home: f64,
+}
+
+/// A named frame of a drawn robot that ends a link (palm, flange, tool centre point).
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameView {
+    /// The frame's name.
+    pub name: String,
+    /// The joint carrying it; `None`: the base.
+    pub parent: Option<usize>,
+    /// Its pose in the parent joint's moving frame.
+    pub offset: Pose,
+}
+
+/// A robot: its description, where its base stands, and how its links are drawn.
+#[derive(Debug, Clone, Serialize)]
+pub struct RobotView {
+    /// The robot's name.
+    pub name: String,
+    /// World ← base.
+    pub base: Pose,
+    /// Moving joints, parents first.
+    pub joints: Vec<JointView>,
+    /// Frames that end links.
+    pub frames: Vec<FrameView>,
+    /// Radius of the capsules drawn along the links (m).
+    pub link_radius: f64,
+}
+
+/// Joint positions of one robot over time.
+#[derive(Debug, Clone, Serialize)]
+pub struct MotionView {
+    /// The robot that moves.
+    pub robot: usize,
+    /// Which copy of the robot moves: `executed` is drawn solid; any other layer (`imagined`,
+    /// `first plan`) is a translucent copy with its own switch.
+    pub layer: String,
+    /// The robot's joints it drives (indices into the robot's joints), in the order of `q`.
+    pub joints: Vec<usize>,
+    /// Sample times (s), increasing.
+    pub t: Vec<f64>,
+    /// `joints.len()` positions per sample (rad or m).
+    pub q: Vec<f64>,
+}
+
+/// A point moving over time: the hand's true path, the schema's prediction of it.
+#[derive(Debug, Clone, Serialize)]
+pub struct PathView {
+    /// What it is, for the legend.
+    pub label: String,
+    /// CSS colour.
+    pub colour: String,
+    /// Dashed (a prediction) or solid.
+    pub dashed: bool,
+    /// Sample times (s), increasing.
+    pub t: Vec<f64>,
+    /// `x, y, z` per sample (m).
+    pub points: Vec<f64>,
+}
+
+/// A goal: a point, and the hand axis it asks for where it asks for one.
+#[derive(Debug, Clone, Serialize)]
+pub struct GoalView {
+    /// What it is, for the legend.
+    pub label: String,
+    /// Where (m).
+    pub position: [f64; 3],
+    /// The direction a hand axis should point, unit, where the goal has one.
+    pub axis: Option<[f64; 3]>,
+}
+
+/// An axis-aligned box drawn as edges and a faint fill: a trusted or learnt volume.
+#[derive(Debug, Clone, Serialize)]
+pub struct VolumeView {
+    /// What it is, for the legend.
+    pub label: String,
+    /// Lower corner (m).
+    pub min: [f64; 3],
+    /// Upper corner (m).
+    pub max: [f64; 3],
+}
+
+/// What a solid object is.
+#[derive(Debug, Clone, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Solid {
+    /// An axis-aligned box.
+    Box {
+        /// Centre (m).
+        center: [f64; 3],
+        /// Edge lengths (m).
+        size: [f64; 3],
+    },
+    /// A sphere.
+    Sphere {
+        /// Centre (m).
+        center: [f64; 3],
+        /// Radius (m).
+        radius: f64,
+    },
+    /// An upright cylinder.
+    Cylinder {
+        /// Centre of the bottom face (m).
+        base: [f64; 3],
+        /// Radius (m).
+        radius: f64,
+        /// Height (m).
+        height: f64,
+    },
+}
+
+/// A solid object of the scene: an obstacle, the fuse, the fuse box and its hole.
+#[derive(Debug, Clone, Serialize)]
+pub struct SolidView {
+    /// What it is, for the legend.
+    pub label: String,
+    /// CSS colour.
+    pub colour: String,
+    /// The shape.
+    pub solid: Solid,
+}
+
+/// The closest approach of two bodies, as anticipated or as it happened.
+#[derive(Debug, Clone, Serialize)]
+pub struct ApproachView {
+    /// What it is, for the legend.
+    pub label: String,
+    /// The closest point on the first body (m).
+    pub a: [f64; 3],
+    /// The closest point on the second body (m).
+    pub b: [f64; 3],
+    /// The distance between the two surfaces (m).
+    pub distance: f64,
+    /// When it happens (s).
+    pub t: f64,
+}
+
+/// Where the page's camera starts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Camera {
+    /// Eye position (m).
+    pub eye: [f64; 3],
+    /// The point looked at (m).
+    pub target: [f64; 3],
+    /// The up direction.
+    pub up: [f64; 3],
+    /// Vertical field of view (deg).
+    pub fov_deg: f64,
+}
+
+/// A scene to draw: build it with the `add_*` methods, then write it as a page.
+#[derive(Debug, Clone, Serialize)]
+pub struct View {
+    /// [`FORMAT`].
+    pub format: &'static str,
+    /// The page's title.
+    pub title: String,
+    /// Lines of text shown under the title (what ran, what came of it).
+    pub notes: Vec<String>,
+    /// The robots.
+    pub robots: Vec<RobotView>,
+    /// Their motions.
+    pub motions: Vec<MotionView>,
+    /// Points moving over time.
+    pub paths: Vec<PathView>,
+    /// Goals.
+    pub goals: Vec<GoalView>,
+    /// Volumes.
+    pub volumes: Vec<VolumeView>,
+    /// Solid objects.
+    pub solids: Vec<SolidView>,
+    /// Closest approaches.
+    pub approaches: Vec<ApproachView>,
+    /// The starting camera; `None`: framed on everything drawn.
+    pub camera: Option<Camera>,
+    /// The scene's up direction (the robots' root frames are z-up).
+    pub up: [f64; 3],
+}
+
+/// To a millionth (µm, µrad): the page carries no more than a screen can show, in about half
+/// the characters of a full f64.
+fn round6(v: f64) -> f64 {
+    (v * 1e6).round() / 1e6
+}
+
+fn finite3(v: &[f64; 3], what: &str) -> Result<()> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::Invalid(format!("view: {what} {v:?} is not finite")))
+    }
+}
+
+fn check_times(t: &[f64], what: &str) -> Result<()> {
+    if t.is_empty() {
+        return Err(Error::Invalid(format!("view: {what} has no samples")));
+    }
+    if t.len() > MAX_SAMPLES {
+        return Err(Error::Invalid(format!(
+            "view: {what} has {} samples, more than a page takes ({MAX_SAMPLES})",
+            t.len()
+        )));
+    }
+    if let Some(i) = t.iter().position(|v| !v.is_finite()) {
+        return Err(Error::Invalid(format!(
+            "view: {what}: time {} at sample {i} is not finite",
+            t[i]
+        )));
+    }
+    for (i, w) in t.windows(2).enumerate() {
+        if w[1] < w[0] {
+            return Err(Error::Invalid(format!(
+                "view: {what}: time {} at sample {} does not follow {} (times must increase)",
+                w[1],
+                i + 1,
+                w[0]
+            )));
+        }
+    }
+    Ok(())
+}
+
+impl View {
+    /// An empty scene titled `title`.
+    pub fn new(title: &str) -> View {
+        View {
+            format: FORMAT,
+            title: title.to_string(),
+            notes: Vec::new(),
+            robots: Vec::new(),
+            motions: Vec::new(),
+            paths: Vec::new(),
+            goals: Vec::new(),
+            volumes: Vec::new(),
+            solids: Vec::new(),
+            approaches: Vec::new(),
+            camera: None,
+            up: [0.0, 0.0, 1.0],
+        }
+    }
+
+    /// Adds a line of text under the title.
+    pub fn note(&mut self, line: impl Into<String>) {
+        self.notes.push(line.into());
+    }
+
+    /// Adds a robot standing at `base` (world ← base). Its links run from joint to joint and
+    /// from a joint to each frame it carries; `points` names effector frames (palm, tool centre
+    /// point) that must be drawn, which are refused if the robot has no such frame.
+    pub fn add_robot(
+        &mut self,
+        model: &Model,
+        base: Isometry3<f64>,
+        points: &[&str],
+    ) -> Result<RobotId> {
+        for p in points {
+            model.frame_index(p)?;
+        }
+        let joints: Vec<JointView> = model
+            .joints
+            .iter()
+            .map(|j| JointView {
+                name: j.name.clone(),
+                parent: j.parent,
+                origin: pose_of(&j.origin),
+                kind: j.kind,
+                axis: [j.axis.x, j.axis.y, j.axis.z],
+                home: j.home,
+            })
+            .collect();
+        // Frames that end a link: away from their joint and not already a joint's position.
+        let frames: Vec<FrameView> = model
+            .frames
+            .iter()
+            .filter(|f| {
+                points.contains(&f.name.as_str()) || f.offset.translation.vector.norm() > 1e-3
+            })
+            .filter(|f| f.parent.is_some())
+            .map(|f| FrameView {
+                name: f.name.clone(),
+                parent: f.parent,
+                offset: pose_of(&f.offset),
+            })
+            .collect();
+        // Links about an eighth of the robot's longest link thick, within 1-6 cm.
+        let longest = model
+            .joints
+            .iter()
+            .map(|j| j.origin.translation.vector.norm())
+            .chain(
+                model
+                    .frames
+                    .iter()
+                    .map(|f| f.offset.translation.vector.norm()),
+            )
+            .fold(0.0, f64::max);
+        let link_radius = (longest / 8.0).clamp(0.01, 0.06);
+        self.robots.push(RobotView {
+            name: model.name.clone(),
+            base: pose_of(&base),
+            joints,
+            frames,
+            link_radius,
+        });
+        Ok(RobotId(self.robots.len() - 1))
+    }
+
+    /// Sets the radius of a robot's drawn links (m).
+    pub fn set_link_radius(&mut self, robot: RobotId, radius_m: f64) -> Result<()> {
+        if !(radius_m > 0.0 && radius_m < 1.0) {
+            return Err(Error::Invalid(format!(
+                "view: link radius {radius_m} m is not in (0, 1)"
+            )));
+        }
+        self.robot_mut(robot)?.link_radius = radius_m;
+        Ok(())
+    }
+
+    fn robot_mut(&mut self, robot: RobotId) -> Result<&mut RobotView> {
+        let n = self.robots.len();
+        self.robots
+            .get_mut(robot.0)
+            .ok_or_else(|| Error::Invalid(format!("view: robot {} of {n}", robot.0)))
+    }
+
+    /// Adds a motion of `robot`: postures `q` (`joints.len()` per sample, rad or m) at times `t`
+    /// (s) for the robot's joints `joints` (model indices). `layer` names the copy of the robot
+    /// that moves (`executed` is the solid one).
+    pub fn add_motion(
+        &mut self,
+        robot: RobotId,
+        layer: &str,
+        joints: &[usize],
+        t: &[f64],
+        q: &[f64],
+    ) -> Result<()> {
+        let r = self
+            .robots
+            .get(robot.0)
+            .ok_or_else(|| Error::Invalid(format!("view: no robot {}", robot.0)))?;
+        let what = format!("motion '{layer}' of {}", r.name);
+        check_times(t, &what)?;
+        if let Some(&j) = joints.iter().find(|&&j| j >= r.joints.len()) {
+            return Err(Error::Invalid(format!(
+                "view: {what}: joint {j}, but the robot has {} joints",
+                r.joints.len()
+            )));
+        }
+        if q.len() != t.len() * joints.len() {
+            return Err(Error::Invalid(format!(
+                "view: {what}: {} positions for {} samples of {} joints",
+                q.len(),
+                t.len(),
+                joints.len()
+            )));
+        }
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "view: {what}: position {} of sample {} is not finite",
+                i % joints.len().max(1),
+                i / joints.len().max(1)
+            )));
+        }
+        self.motions.push(MotionView {
+            robot: robot.0,
+            layer: layer.to_string(),
+            joints: joints.to_vec(),
+            t: t.to_vec(),
+            q: q.iter().map(|v| round6(*v)).collect(),
+        });
+        Ok(())
+    }
+
+    /// Adds a moving point: `points` (m, one `[x, y, z]` per sample) at times `t` (s).
+    pub fn add_path(
+        &mut self,
+        label: &str,
+        colour: &str,
+        dashed: bool,
+        t: &[f64],
+        points: &[[f64; 3]],
+    ) -> Result<()> {
+        check_times(t, &format!("path '{label}'"))?;
+        if points.len() != t.len() {
+            return Err(Error::Invalid(format!(
+                "view: path '{label}': {} points for {} times",
+                points.len(),
+                t.len()
+            )));
+        }
+        for p in points {
+            finite3(p, &format!("path '{label}' point"))?;
+        }
+        self.paths.push(PathView {
+            label: label.to_string(),
+            colour: colour.to_string(),
+            dashed,
+            t: t.to_vec(),
+            points: points.iter().flatten().map(|v| round6(*v)).collect(),
+        });
+        Ok(())
+    }
+
+    /// Adds a goal at `position` (m), with the direction a hand axis should point where the goal
+    /// asks for one.
+    pub fn add_goal(&mut self, label: &str, position: [f64; 3], axis: Option<[f64; 3]>) {
+        self.goals.push(GoalView {
+            label: label.to_string(),
+            position,
+            axis,
+        });
+    }
+
+    /// Adds an axis-aligned volume `min..max` (m).
+    pub fn add_volume(&mut self, label: &str, min: [f64; 3], max: [f64; 3]) {
+        self.volumes.push(VolumeView {
+            label: label.to_string(),
+            min,
+            max,
+        });
+    }
+
+    /// Adds a solid object.
+    pub fn add_solid(&mut self, label: &str, colour: &str, solid: Solid) {
+        self.solids.push(SolidView {
+            label: label.to_string(),
+            colour: colour.to_string(),
+            solid,
+        });
+    }
+
+    /// Adds one of the tasks' shapes (mm) as a solid.
+    pub fn add_shape(&mut self, label: &str, colour: &str, shape: &Shape) {
+        let m = |v: [f64; 3]| [v[0] * 1e-3, v[1] * 1e-3, v[2] * 1e-3];
+        let solid = match *shape {
+            Shape::Box { center_mm, size_mm } => Solid::Box {
+                center: m(center_mm),
+                size: m(size_mm),
+            },
+            Shape::Sphere {
+                center_mm,
+                radius_mm,
+            } => Solid::Sphere {
+                center: m(center_mm),
+                radius: radius_mm * 1e-3,
+            },
+            Shape::Cylinder {
+                base_mm,
+                radius_mm,
+                height_mm,
+            } => Solid::Cylinder {
+                base: m(base_mm),
+                radius: radius_mm * 1e-3,
+                height: height_mm * 1e-3,
+            },
+        };
+        self.add_solid(label, colour, solid);
+    }
+
+    /// Marks a closest approach between `a` and `b` (m), `distance` apart (m), at time `t` (s).
+    pub fn add_approach(&mut self, label: &str, a: [f64; 3], b: [f64; 3], distance: f64, t: f64) {
+        self.approaches.push(ApproachView {
+            label: label.to_string(),
+            a,
+            b,
+            distance,
+            t,
+        });
+    }
+
+    /// The camera the page starts with: the one set, or one that frames everything drawn.
+    pub fn camera(&self) -> Camera {
+        if let Some(c) = self.camera {
+            return c;
+        }
+        let pts = self.extent_points();
+        let (lo, hi) = pts.iter().fold(
+            ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+            |(mut lo, mut hi), p| {
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+                (lo, hi)
+            },
+        );
+        let (target, radius) = if pts.is_empty() {
+            ([0.0; 3], 1.0)
+        } else {
+            let c = [
+                0.5 * (lo[0] + hi[0]),
+                0.5 * (lo[1] + hi[1]),
+                0.5 * (lo[2] + hi[2]),
+            ];
+            let r = pts
+                .iter()
+                .map(|p| {
+                    ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt()
+                })
+                .fold(0.05, f64::max);
+            (c, r)
+        };
+        let fov_deg: f64 = 45.0;
+        let d = 1.1 * radius / (0.5 * fov_deg.to_radians()).sin();
+        // From the side the robots work on (their bases towards the goals and paths), turned 35
+        // degrees, looking down 25 degrees.
+        let centroid = |ps: &[[f64; 3]]| {
+            let n = ps.len().max(1) as f64;
+            ps.iter().fold([0.0; 3], |a, p| {
+                [a[0] + p[0] / n, a[1] + p[1] / n, a[2] + p[2] / n]
+            })
+        };
+        let bases: Vec<[f64; 3]> = self
+            .robots
+            .iter()
+            .map(|r| [r.base[0], r.base[1], r.base[2]])
+            .collect();
+        let mut work: Vec<[f64; 3]> = self.goals.iter().map(|g| g.position).collect();
+        for p in &self.paths {
+            work.extend(p.points.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        }
+        let front = if bases.is_empty() || work.is_empty() {
+            0.0
+        } else {
+            let (b, w) = (centroid(&bases), centroid(&work));
+            if (w[0] - b[0]).hypot(w[1] - b[1]) > 1e-3 {
+                (w[1] - b[1]).atan2(w[0] - b[0])
+            } else {
+                0.0
+            }
+        };
+        let (az, el) = (front + 35f64.to_radians(), 25f64.to_radians());
+        let dir = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
+        Camera {
+            eye: [
+                target[0] + d * dir[0],
+                target[1] + d * dir[1],
+                target[2] + d * dir[2],
+            ],
+            target,
+            up: self.up,
+            fov_deg,
+        }
+    }
+
+    /// Points the camera must see: link ends at every sample of every motion, paths, goals,
+    /// volumes and solids.
+    fn extent_points(&self) -> Vec<[f64; 3]> {
+        let mut pts = Vec::new();
+        for (ri, r) in self.robots.iter().enumerate() {
+            let mut posture: Vec<f64> = r.joints.iter().map(|j| j.home).collect();
+            let motions: Vec<&MotionView> = self.motions.iter().filter(|m| m.robot == ri).collect();
+            let mut add = |posture: &[f64]| {
+                for (a, b) in link_segments(r, posture) {
+                    pts.push(a);
+                    pts.push(b);
+                }
+            };
+            if motions.is_empty() {
+                add(&posture);
+            }
+            for m in motions {
+                let n = m.t.len();
+                let stride = (n / 20).max(1);
+                for s in (0..n).step_by(stride).chain(std::iter::once(n - 1)) {
+                    for (k, &j) in m.joints.iter().enumerate() {
+                        posture[j] = m.q[s * m.joints.len() + k];
+                    }
+                    add(&posture);
+                }
+            }
+        }
+        for p in &self.paths {
+            pts.extend(p.points.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        }
+        pts.extend(self.goals.iter().map(|g| g.position));
+        for v in &self.volumes {
+            pts.push(v.min);
+            pts.push(v.max);
+        }
+        for s in &self.solids {
+            match s.solid {
+                Solid::Box { center, size } => {
+                    pts.push([
+                        center[0] - size[0] / 2.0,
+                        center[1] - size[1] / 2.0,
+                        center[2] - size[2] / 2.0,
+                    ]);
+                    pts.push([
+                        center[0] + size[0] / 2.0,
+                        center[1] + size[1] / 2.0,
+                        center[2] + size[2] / 2.0,
+                    ]);
+                }
+                Solid::Sphere { center, radius } => {
+                    pts.push([center[0] - radius, center[1] - radius, center[2] - radius]);
+                    pts.push([center[0] + radius, center[1] + radius, center[2] + radius]);
+                }
+                Solid::Cylinder {
+                    base,
+                    radius,
+                    height,
+                } => {
+                    pts.push([base[0] - radius, base[1] - radius, base[2]]);
+                    pts.push([base[0] + radius, base[1] + radius, base[2] + height]);
+                }
+            }
+        }
+        pts
+    }
+
+    /// The scene as the page embeds it (JSON).
+    pub fn to_json(&self) -> Result<String> {
+        let mut v = serde_json::to_value(self)
+            .map_err(|e| Error::Invalid(format!("view: cannot encode the scene: {e}")))?;
+        v["camera"] = serde_json::to_value(self.camera())
+            .map_err(|e| Error::Invalid(format!("view: cannot encode the camera: {e}")))?;
+        serde_json::to_string(&v).map_err(|e| Error::Invalid(format!("view: {e}")))
+    }
+
+    /// The self-contained page.
+    pub fn to_html(&self) -> Result<String> {
+        Ok(html::page(&self.title, &self.to_json()?))
+    }
+
+    /// Writes the page to `path` atomically.
+    pub fn write_html(&self, path: &Path) -> Result<()> {
+        crate::io::write_atomic(path, self.to_html()?.as_bytes())
+    }
+}
+
+/// The segments a robot's links are drawn along at a full posture (world, m): from each joint's
+/// parent (or the base) to the joint, and from a joint to each frame that ends a link. The page
+/// draws a capsule along each in three.js; tests compare its pixels with these.
+pub fn link_segments(robot: &RobotView, posture: &[f64]) -> Vec<([f64; 3], [f64; 3])> {
+    let iso = |p: &Pose| {
+        Isometry3::from_parts(
+            nalgebra::Translation3::new(p[0], p[1], p[2]),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                p[6], p[3], p[4], p[5],
+            )),
+        )
+    };
+    let base = iso(&robot.base);
+    let mut poses: Vec<Isometry3<f64>> = Vec::with_capacity(robot.joints.len());
+    let mut out = Vec::new();
+    let mut push = |a: Point3<f64>, b: Point3<f64>| {
+        if (b - a).norm() > LINK_MIN_M {
+            out.push((to3(a), to3(b)));
+        }
+    };
+    for (i, j) in robot.joints.iter().enumerate() {
+        let axis = nalgebra::Unit::new_normalize(nalgebra::Vector3::from(j.axis));
+        let q = posture[i];
+        let motion = match j.kind {
+            JointKind::Prismatic => Isometry3::from_parts(
+                nalgebra::Translation3::from(axis.into_inner() * q),
+                nalgebra::UnitQuaternion::identity(),
+            ),
+            _ => Isometry3::from_parts(
+                nalgebra::Translation3::identity(),
+                nalgebra::UnitQuaternion::from_axis_angle(&axis, q),
+            ),
+        };
+        let parent = j.parent.map_or(base, |p| poses[p]);
+        let at_rest = parent * iso(&j.origin);
+        push(parent * Point3::origin(), at_rest * Point3::origin());
+        poses.push(at_rest * motion);
+    }
+    for f in &robot.frames {
+        let parent = f.parent.map_or(base, |p| poses[p]);
+        push(
+            parent * Point3::origin(),
+            parent * iso(&f.offset) * Point3::origin(),
+        );
+    }
+    out
+}
+
+/// Links shorter than this are not drawn (m).
+pub const LINK_MIN_M: f64 = 1e-4;
+
+fn to3(p: Point3<f64>) -> [f64; 3] {
+    [p.x, p.y, p.z]
+}

@@ -1,0 +1,360 @@
+//! The 3D view in a real browser: headless Chromium (SwiftShader WebGL) opens the pages
+//! `bodyschema reach --view` and `bodyschema view` write, and the test checks what they draw
+//! against the library's own kinematics: no console errors, a canvas that is not blank, the
+//! robot's pixels where the projection of its links says, and an animation that advances.
+//!
+//! Figures (page size, load time, frames per second): `cargo test --release --test view --
+//! --nocapture`. `BODYSCHEMA_VIEW_SHOTS=DIR` keeps the screenshots.
+
+#[path = "view/cdp.rs"]
+mod cdp;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use bodyschema::io::trajectory::TrajectoryFile;
+use bodyschema::kinematics::builtin;
+use bodyschema::view::{Camera, View, link_segments};
+use cdp::{Browser, Screenshot};
+use serde_json::json;
+
+const W: u32 = 1000;
+const H: u32 = 700;
+const BG: [u8; 3] = [0x1d, 0x21, 0x29];
+
+fn bodyschema(args: &[&str]) {
+    let out = Command::new(env!("CARGO_BIN_EXE_bodyschema"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "bodyschema {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Where the page's camera puts a world point, in CSS pixels of a `w` x `h` canvas: the test's
+/// own perspective projection, independent of three.js.
+fn project(c: &Camera, w: f64, h: f64, p: [f64; 3]) -> Option<(f64, f64, f64)> {
+    use nalgebra::{Point3, Vector3};
+    let view = nalgebra::Isometry3::look_at_rh(
+        &Point3::from(c.eye),
+        &Point3::from(c.target),
+        &Vector3::from(c.up),
+    );
+    let q = view * Point3::from(p);
+    if q.z >= -1e-6 {
+        return None;
+    }
+    let f = 1.0 / (0.5 * c.fov_deg.to_radians()).tan();
+    let (xn, yn) = (f * h / w * q.x / -q.z, f * q.y / -q.z);
+    Some(((xn + 1.0) / 2.0 * w, (1.0 - yn) / 2.0 * h, -q.z))
+}
+
+fn far(a: [u8; 3], b: [u8; 3]) -> u32 {
+    (0..3)
+        .map(|k| (a[k] as i32 - b[k] as i32).unsigned_abs())
+        .max()
+        .unwrap()
+}
+
+/// The sample of `file` nearest `t` and its full posture.
+fn posture_at(model: &bodyschema::kinematics::Model, file: &TrajectoryFile, k: usize) -> Vec<f64> {
+    let mut q = model.home();
+    for (name, v) in file.joints.iter().zip(&file.samples[k].q_rad) {
+        q[model.joint_index(name).unwrap()] = *v;
+    }
+    q
+}
+
+fn keep(shot: &Screenshot, name: &str) {
+    if let Some(dir) = std::env::var_os("BODYSCHEMA_VIEW_SHOTS") {
+        std::fs::create_dir_all(&dir).unwrap();
+        shot.save(&Path::new(&dir).join(name));
+    }
+}
+
+/// Whether the canvas itself is at each point (no legend or control bar over it).
+fn on_canvas(b: &mut Browser, pts: &[(f64, f64)]) -> Vec<bool> {
+    let js = format!(
+        "{}.map(([x, y]) => {{ const e = document.elementFromPoint(x, y); return !!e && e.id === 'view'; }})",
+        json!(pts.iter().map(|p| [p.0, p.1]).collect::<Vec<_>>())
+    );
+    b.eval(&js)
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_bool().unwrap())
+        .collect()
+}
+
+#[test]
+fn a_reach_page_draws_the_robot_where_its_links_are_and_plays() {
+    let dir = tempfile::tempdir().unwrap();
+    let traj = dir.path().join("reach.json");
+    let page = dir.path().join("reach.html");
+    let reach_page = dir.path().join("reach-direct.html");
+    let (t, p, r) = (
+        traj.to_str().unwrap(),
+        page.to_str().unwrap(),
+        reach_page.to_str().unwrap(),
+    );
+    bodyschema(&[
+        "reach",
+        "--exact",
+        "--target=-300,100,50",
+        "--trajectory",
+        t,
+        "--view",
+        r,
+    ]);
+    bodyschema(&["view", t, "-o", p]);
+    let html = std::fs::read_to_string(&page).unwrap();
+    assert!(html.contains("three.js 0.187.0") && !html.contains("src=\"http"));
+
+    // What the library says the page shows.
+    let file = TrajectoryFile::read(&traj).unwrap();
+    let model = builtin::load("icub").unwrap();
+    let view: View = bodyschema::view::reach::view(&model, &file, "x").unwrap();
+    let camera = view.camera();
+    let k = file.samples.len() / 2;
+    let posture = posture_at(&model, &file, k);
+    let segments = link_segments(&view.robots[0], &posture);
+    assert!(segments.len() >= 12, "{} links", segments.len());
+
+    let mut b = Browser::start(W, H);
+    let t0 = Instant::now();
+    b.open(&format!(
+        "file://{}?t={}",
+        page.display(),
+        file.samples[k].t
+    ));
+    b.wait_for(
+        "!!window.bodyschemaView && bodyschemaView.frames() > 2",
+        Duration::from_secs(30),
+    );
+    let opened_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let load_ms = b.eval("bodyschemaView.loadMs").as_f64().unwrap();
+    let size = b.eval("[innerWidth, innerHeight]");
+    let (w, h) = (size[0].as_f64().unwrap(), size[1].as_f64().unwrap());
+    assert_eq!((w, h), (W as f64, H as f64));
+
+    // three.js's scene graph places the links where the library's kinematics does.
+    let drawn = b.eval("bodyschemaView.linkSegments(0)");
+    let drawn = drawn.as_array().unwrap();
+    assert_eq!(drawn.len(), segments.len());
+    for (d, (a, e)) in drawn.iter().zip(&segments) {
+        for (end, want) in [(&d[0], a), (&d[1], e)] {
+            for k in 0..3 {
+                let got = end[k].as_f64().unwrap();
+                assert!(
+                    (got - want[k]).abs() < 1e-5,
+                    "link end {end} against {want:?}"
+                );
+            }
+        }
+    }
+
+    // The links alone: frames, grid, paths and goals switched off.
+    for id in ["show-frames", "show-grid", "show-paths", "show-goals"] {
+        b.eval(&format!("document.getElementById('{id}').click()"));
+    }
+    b.pump(Duration::from_millis(300));
+    let shot = b.screenshot();
+    keep(&shot, "reach-links.png");
+    let not_bg = shot.rgb.iter().filter(|c| far(**c, BG) > 12).count();
+    assert!(
+        not_bg as f64 > 0.02 * shot.rgb.len() as f64,
+        "the canvas is nearly blank: {not_bg} pixels drawn"
+    );
+
+    // Every link's pixels are the robot's, and away from the links there is only background.
+    let radius = view.robots[0].link_radius;
+    let mut along = Vec::new();
+    let mut reach_px = Vec::new(); // (x, y, radius on screen) of points along the links
+    for (a, e) in &segments {
+        for i in 0..=20 {
+            let f = i as f64 / 20.0;
+            let p = [
+                a[0] + f * (e[0] - a[0]),
+                a[1] + f * (e[1] - a[1]),
+                a[2] + f * (e[2] - a[2]),
+            ];
+            let (x, y, depth) = project(&camera, w, h, p).unwrap();
+            let px_per_m = h / 2.0 / (0.5 * camera.fov_deg.to_radians()).tan() / depth;
+            reach_px.push((x, y, radius * px_per_m));
+            if (1..20).contains(&i) && i % 4 == 0 {
+                along.push((x, y));
+            }
+        }
+    }
+    let visible = on_canvas(&mut b, &along);
+    let checked: Vec<(f64, f64)> = along
+        .iter()
+        .zip(&visible)
+        .filter(|(_, v)| **v)
+        .map(|(p, _)| *p)
+        .collect();
+    assert!(
+        checked.len() >= 30,
+        "only {} link points on the canvas",
+        checked.len()
+    );
+    let robot_like = checked
+        .iter()
+        .filter(|(x, y)| shot.at(*x, *y).is_some_and(|c| far(c, BG) > 30))
+        .count();
+    let missed: Vec<_> = checked
+        .iter()
+        .filter(|(x, y)| shot.at(*x, *y).is_none_or(|c| far(c, BG) <= 30))
+        .map(|(x, y)| (x.round(), y.round(), shot.at(*x, *y)))
+        .collect();
+    assert!(
+        robot_like as f64 >= 0.95 * checked.len() as f64,
+        "{robot_like} of {} points along the links show the robot; missed {missed:?}",
+        checked.len()
+    );
+    let mut away = Vec::new();
+    for gy in (10..H - 50).step_by(23) {
+        for gx in (10..W - 10).step_by(23) {
+            let (x, y) = (gx as f64, gy as f64);
+            let clear = reach_px
+                .iter()
+                .all(|(px, py, r)| ((x - px).powi(2) + (y - py).powi(2)).sqrt() > 1.6 * r + 14.0);
+            if clear {
+                away.push((x, y));
+            }
+        }
+    }
+    let visible = on_canvas(&mut b, &away);
+    let away: Vec<(f64, f64)> = away
+        .iter()
+        .zip(&visible)
+        .filter(|(_, v)| **v)
+        .map(|(p, _)| *p)
+        .collect();
+    assert!(away.len() > 300, "{} background points", away.len());
+    let stray = away
+        .iter()
+        .filter(|(x, y)| shot.at(*x, *y).is_some_and(|c| far(c, BG) > 12))
+        .count();
+    assert!(
+        stray as f64 <= 0.005 * away.len() as f64,
+        "{stray} of {} points away from every link are not background",
+        away.len()
+    );
+
+    // Played, time advances and the hand moves.
+    b.eval("document.getElementById('show-paths').click()");
+    let hand_before = b.eval("bodyschemaView.linkSegments(0).at(-1)[1]");
+    let time_before = b.eval("bodyschemaView.time()").as_f64().unwrap();
+    b.eval("document.getElementById('speed').value = '0.1'; document.getElementById('speed').dispatchEvent(new Event('change'))");
+    b.eval("document.getElementById('play').click()");
+    let frames0 = b.eval("bodyschemaView.frames()").as_f64().unwrap();
+    let t_play = Instant::now();
+    b.pump(Duration::from_secs(2));
+    let frames1 = b.eval("bodyschemaView.frames()").as_f64().unwrap();
+    let fps = (frames1 - frames0) / t_play.elapsed().as_secs_f64();
+    let time_after = b.eval("bodyschemaView.time()").as_f64().unwrap();
+    let hand_after = b.eval("bodyschemaView.linkSegments(0).at(-1)[1]");
+    assert!(b.eval("bodyschemaView.playing()") == json!(true));
+    assert!(
+        time_after > time_before + 0.05,
+        "time {time_before} -> {time_after} while playing"
+    );
+    let moved: f64 = (0..3)
+        .map(|k| (hand_after[k].as_f64().unwrap() - hand_before[k].as_f64().unwrap()).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(moved > 1e-3, "the hand moved {moved} m while playing");
+    let played = b.screenshot();
+    keep(&played, "reach-playing.png");
+    let changed = played
+        .rgb
+        .iter()
+        .zip(&shot.rgb)
+        .filter(|(a, c)| far(**a, **c) > 12)
+        .count();
+    assert!(changed > 500, "{changed} pixels changed while playing");
+
+    let errors: Vec<String> = serde_json::from_value(b.eval("bodyschemaView.errors")).unwrap();
+    assert!(
+        errors.is_empty() && b.errors.is_empty(),
+        "{errors:?} {:?}",
+        b.errors
+    );
+    println!(
+        "reach page: {} bytes; load (navigation to first frame) {load_ms:.0} ms, opened and \
+         drawing {opened_ms:.0} ms after the command; {fps:.1} frames/s playing \
+         (headless Chromium, SwiftShader, {W}x{H})",
+        html.len()
+    );
+}
+
+#[test]
+fn a_seventeen_dof_page_with_a_thousand_samples_loads_and_draws() {
+    let dir = tempfile::tempdir().unwrap();
+    let page = dir.path().join("both.html");
+    let traj = dir.path().join("both.json");
+    bodyschema(&[
+        "reach",
+        "--exact",
+        "--arm",
+        "both",
+        "--target=-280,120,60",
+        "--target-left=-280,-120,60",
+        "--trajectory-steps",
+        "1000",
+        "--trajectory",
+        traj.to_str().unwrap(),
+        "--view",
+        page.to_str().unwrap(),
+    ]);
+    let file = TrajectoryFile::read(&traj).unwrap();
+    assert_eq!(file.joints.len(), 17);
+    assert!(file.samples.len() >= 1000, "{} samples", file.samples.len());
+    let bytes = std::fs::metadata(&page).unwrap().len();
+
+    let mut b = Browser::start(W, H);
+    b.open(&format!("file://{}", page.display()));
+    b.wait_for(
+        "!!window.bodyschemaView && bodyschemaView.frames() > 2",
+        Duration::from_secs(30),
+    );
+    let load_ms = b.eval("bodyschemaView.loadMs").as_f64().unwrap();
+    assert!(
+        b.eval("bodyschemaView.time()").as_f64().unwrap() > 0.0,
+        "the page plays on opening"
+    );
+    b.eval("bodyschemaView.setTime(0)");
+    b.eval("document.getElementById('speed').value = '0.1'; document.getElementById('speed').dispatchEvent(new Event('change'))");
+    b.eval("document.getElementById('play').click()");
+    let f0 = b.eval("bodyschemaView.frames()").as_f64().unwrap();
+    let t = Instant::now();
+    b.pump(Duration::from_secs(2));
+    let fps =
+        (b.eval("bodyschemaView.frames()").as_f64().unwrap() - f0) / t.elapsed().as_secs_f64();
+    assert_eq!(b.eval("bodyschemaView.playing()"), json!(true));
+    let shot = b.screenshot();
+    keep(&shot, "both-arms.png");
+    let drawn = shot.rgb.iter().filter(|c| far(**c, BG) > 12).count();
+    assert!(
+        drawn as f64 > 0.02 * shot.rgb.len() as f64,
+        "{drawn} pixels drawn"
+    );
+    let errors: Vec<String> = serde_json::from_value(b.eval("bodyschemaView.errors")).unwrap();
+    assert!(
+        errors.is_empty() && b.errors.is_empty(),
+        "{errors:?} {:?}",
+        b.errors
+    );
+    println!(
+        "17-DoF iCub, {} samples: page {bytes} bytes ({:.0} KB of it three.js); load {load_ms:.0} \
+         ms; {fps:.1} frames/s playing",
+        file.samples.len(),
+        652.0
+    );
+}
