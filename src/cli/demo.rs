@@ -133,6 +133,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     );
     reaching(&a, &schema, &model)?;
     acting(&a, &schema)?;
+    write_index(&a)?;
     println!("\nDone in {:.1} s.", t0.elapsed().as_secs_f64());
     Ok(())
 }
@@ -208,6 +209,7 @@ fn reaching(
     );
     // The torso recruited: a far, low target.
     let target = [-420.0, 24.0, -30.0];
+    let mut recorded = Vec::new();
     for (torso, label) in [(false, "arm alone (torso frozen)"), (true, "arm + torso")] {
         let net = preset::icub(
             model,
@@ -227,7 +229,9 @@ fn reaching(
             joint: JointField::default(),
         };
         let mut relax = Relaxation::new(&net);
-        let s = relax.relax(&fields, &q0, &RelaxParams::default(), None)?;
+        let mut traj = Trajectory::default();
+        let s = relax.relax(&fields, &q0, &RelaxParams::default(), Some(&mut traj))?;
+        recorded.push((label, record(&net, &traj, &[("r_palm", target)])));
         let p = twin.true_positions(relax.posture(), &[0])?;
         let d = (0..3)
             .map(|k| (p[k] - target[k]).powi(2))
@@ -278,6 +282,36 @@ fn reaching(
     };
     let s =
         Relaxation::new(&both).relax(&fields, &preset::icub_start(&both), &rp, Some(&mut traj))?;
+    let views = a.out.join("views");
+    std::fs::create_dir_all(&views).with_context(|| format!("creating {}", views.display()))?;
+    let mut torso_view = bodyschema::view::View::new("iCub: the torso recruited");
+    let icub = torso_view.add_robot(model, nalgebra::Isometry3::identity(), &["r_palm"])?;
+    for (label, rec) in &recorded {
+        let layer = if label.starts_with("arm +") {
+            "executed"
+        } else {
+            *label
+        };
+        bodyschema::view::reach::add_reach(
+            &mut torso_view,
+            icub,
+            model,
+            rec,
+            layer,
+            &format!("{label}: "),
+        )?;
+    }
+    torso_view.write_html(&views.join("torso-recruited.html"))?;
+    let bimanual = record(
+        &both,
+        &traj,
+        &[
+            ("r_palm", [-300.0, 80.0, 40.0]),
+            ("l_palm", [-300.0, -80.0, 40.0]),
+        ],
+    );
+    bodyschema::view::reach::view(model, &bimanual, "iCub: a bimanual mirror reach")?
+        .write_html(&views.join("bimanual-reach.html"))?;
     let plot = a.out.join("bimanual_reach.svg");
     trajectory_plots(&plot, &both, &traj, &[0, 1], "bimanual reach")?;
     bodyschema::io::write_atomic(
@@ -292,6 +326,79 @@ fn reaching(
         plot.display()
     );
     Ok(())
+}
+
+/// `index.html`: the demo's 3D views and figures, one link each.
+fn write_index(a: &Args) -> anyhow::Result<()> {
+    use bodyschema::view::IndexEntry;
+    let entry = |href: &str, title: &str, description: &str| IndexEntry {
+        href: href.into(),
+        title: title.into(),
+        description: description.into(),
+    };
+    let entries = [
+        entry(
+            "views/torso-recruited.html",
+            "The torso recruited (3D)",
+            "A far, low target: the arm alone (translucent) stops short; arm and torso together \
+             reach it. The schema's predicted palm (dashed) beside the true one.",
+        ),
+        entry(
+            "views/bimanual-reach.html",
+            "A bimanual mirror reach (3D)",
+            "Both palms to targets 160 mm apart, the torso shared, 17 joints.",
+        ),
+        entry(
+            "bimanual_reach.svg",
+            "Bimanual reach paths (SVG)",
+            "x-y and x-z paths of both palms.",
+        ),
+        entry(
+            "assembly/assembly-trial0.svg",
+            "The fuse-box assembly (SVG)",
+            "One trial: reach, grasp, push, carry over the box, align, insert.",
+        ),
+        entry(
+            "act/fig8-alignment-loop.svg",
+            "Alignment loop (SVG)",
+            "Fig. 8: the perception loop.",
+        ),
+        entry(
+            "act/fig10-bump-path.svg",
+            "Bump paths (SVG)",
+            "Fig. 10: paths over obstacles.",
+        ),
+        entry("summary.md", "Summary (Markdown)", "The demo's figures."),
+    ];
+    let html = bodyschema::view::index(
+        "bodyschema demo",
+        "What the demo wrote. The 3D views open offline in any browser with WebGL: drag to turn, \
+         scroll to zoom, play to replay.",
+        &entries,
+    );
+    let path = a.out.join("index.html");
+    bodyschema::io::write_atomic(&path, html.as_bytes())?;
+    println!("  index: {}", path.display());
+    Ok(())
+}
+
+/// A relaxation of the built-in iCub known by its shipped schema, as a trajectory file holds it.
+fn record(
+    net: &bodyschema::pmp::PmpNetwork,
+    traj: &bodyschema::pmp::Trajectory,
+    targets: &[(&str, [f64; 3])],
+) -> bodyschema::io::trajectory::TrajectoryFile {
+    let targets: Vec<(String, [f64; 3])> =
+        targets.iter().map(|(p, t)| (p.to_string(), *t)).collect();
+    bodyschema::io::trajectory::TrajectoryFile::of_relaxation(
+        net,
+        traj,
+        Some(bodyschema::io::trajectory::RobotSource::Builtin {
+            builtin: "icub".into(),
+        }),
+        Some("its shipped chain schema".into()),
+        &targets,
+    )
 }
 
 /// Acting in the world: the fuse-box assembly (with a push and the alignment loop), its success

@@ -817,13 +817,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         } else {
             "its exact kinematics"
         };
-        let record = record_of(
+        let mut record = record_of(
             net,
             &traj,
             robot_source(&a.robot),
             Some(knowledge.to_string()),
             &targets,
         );
+        for (k, b) in &s.known {
+            if let Some(b) = b {
+                record.trusted_box_mm.insert(net.points[*k].clone(), *b);
+            }
+        }
         if let Some(f) = &a.trajectory {
             write_trajectory(f, net, &traj, &record)?;
             eprintln!("trajectory: {}", f.display());
@@ -1043,31 +1048,7 @@ pub fn record_of(
     knowledge: Option<String>,
     targets: &[(String, [f64; 3])],
 ) -> bodyschema::io::trajectory::TrajectoryFile {
-    use bodyschema::io::trajectory::{FORMAT, Sample, TrajectoryFile};
-    let samples = (0..traj.len())
-        .map(|i| Sample {
-            t: traj.t[i],
-            q_rad: traj.q_at(i).to_vec(),
-            points_mm: net
-                .points
-                .iter()
-                .enumerate()
-                .map(|(p, name)| {
-                    let x = traj.point_at(i, p);
-                    (name.clone(), [x[0], x[1], x[2]])
-                })
-                .collect(),
-        })
-        .collect();
-    TrajectoryFile {
-        format: FORMAT.into(),
-        robot,
-        knowledge,
-        joints: net.joints.clone(),
-        points: net.points.clone(),
-        targets_mm: targets.iter().cloned().collect(),
-        samples,
-    }
+    bodyschema::io::trajectory::TrajectoryFile::of_relaxation(net, traj, robot, knowledge, targets)
 }
 
 /// How a trajectory file names the robot the command line chose (the iCub by default).

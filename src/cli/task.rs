@@ -48,6 +48,11 @@ pub struct Args {
     /// With --real: follow the body online, every look at the arm updating its schema.
     #[arg(long, requires = "real")]
     pub follow: bool,
+    /// Also write a 3D view of the run (one self-contained HTML page): the robots replaying
+    /// every step, the scene, the hand paths and, for two arms, their closest approach. One
+    /// trial only.
+    #[arg(long, value_name = "FILE.html")]
+    pub view: Option<PathBuf>,
     /// With --real: a change that strikes before trial N: grasp:X,Y,Z@N (mm, the hand's
     /// frame), bend:JOINT:AX,AY,AZ:DEG@N or slip:JOINT:DEG@N (0-based chain joints).
     #[arg(long, value_name = "CHANGE", requires = "real")]
@@ -86,6 +91,22 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         p.noise_mm = *v;
         p.validate()
             .map_err(|e| anyhow::anyhow!("--noise-curve {v}: {e}"))?;
+    }
+    if a.view.is_some() {
+        let clash = if a.trials > 1 {
+            Some(format!("--trials {}", a.trials))
+        } else if a.imagine {
+            Some("--imagine (nothing moves)".into())
+        } else if !a.noise_curve.is_empty() {
+            Some("--noise-curve".into())
+        } else if a.real.is_some() {
+            Some("--real".into())
+        } else {
+            None
+        };
+        if let Some(c) = clash {
+            anyhow::bail!("--view draws one trial of the scene's own robots; not with {c}");
+        }
     }
     let schema = a.schema.as_ref().map(|f| Schema::load(f)).transpose()?;
     if let Some(real) = &a.real {
@@ -162,6 +183,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     for (k, c) in &s.failures {
         println!("  failed: {k}: {c}");
+    }
+    if let Some(file) = &a.view {
+        // The one trial again (run_trials' seed for trial 0): the report keeps no motions.
+        let o = cell.run(&scene, a.seed * 7, &cell.params())?;
+        let title = format!("bodyschema task {}", scene.name);
+        bodyschema::view::task::view(&scene, &cell, &o, &title)?.write_html(file)?;
+        println!("view: {}", file.display());
     }
     if !a.noise_curve.is_empty() {
         let rows = act_tables::assembly_noise_curve(

@@ -66,11 +66,51 @@ pub struct TrajectoryFile {
     /// The target of each driven point (mm).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub targets_mm: BTreeMap<String, [f64; 3]>,
+    /// Where each point's schema was learnt (mm: x min, x max, y min, y max, z min, z max): the
+    /// volume a learnt reach is trusted in.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub trusted_box_mm: BTreeMap<String, [f64; 6]>,
     /// The samples, in time order.
     pub samples: Vec<Sample>,
 }
 
 impl TrajectoryFile {
+    /// The reach `net` recorded in `traj`, with the robot, how the body knew itself and the
+    /// target of each driven point (mm).
+    pub fn of_relaxation(
+        net: &crate::pmp::PmpNetwork,
+        traj: &crate::pmp::Trajectory,
+        robot: Option<RobotSource>,
+        knowledge: Option<String>,
+        targets: &[(String, [f64; 3])],
+    ) -> TrajectoryFile {
+        let samples = (0..traj.len())
+            .map(|i| Sample {
+                t: traj.t[i],
+                q_rad: traj.q_at(i).to_vec(),
+                points_mm: net
+                    .points
+                    .iter()
+                    .enumerate()
+                    .map(|(p, name)| {
+                        let x = traj.point_at(i, p);
+                        (name.clone(), [x[0], x[1], x[2]])
+                    })
+                    .collect(),
+            })
+            .collect();
+        TrajectoryFile {
+            format: FORMAT.into(),
+            robot,
+            knowledge,
+            joints: net.joints.clone(),
+            points: net.points.clone(),
+            targets_mm: targets.iter().cloned().collect(),
+            trusted_box_mm: BTreeMap::new(),
+            samples,
+        }
+    }
+
     /// Checks what a reader relies on: the format tag, sample sizes, increasing finite times and
     /// finite values. Errors name the file's field.
     pub fn validate(&self) -> Result<()> {
@@ -114,6 +154,14 @@ impl TrajectoryFile {
                 return bad(format!("targets_mm.{name}: not finite"));
             }
         }
+        for (name, b) in &self.trusted_box_mm {
+            if b.iter().any(|v| !v.is_finite()) || (0..3).any(|k| b[2 * k] > b[2 * k + 1]) {
+                return bad(format!(
+                    "trusted_box_mm.{name}: {b:?} is not a box (x min, x max, y min, y max, z \
+                     min, z max; finite, each min at most its max)"
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -151,6 +199,7 @@ mod tests {
             joints: vec!["a".into(), "b".into()],
             points: vec!["p".into()],
             targets_mm: BTreeMap::from([("p".to_string(), [1.0, 2.0, 3.0])]),
+            trusted_box_mm: BTreeMap::from([("p".to_string(), [0.0, 1.0, 0.0, 1.0, 0.0, 1.0])]),
             samples: vec![
                 Sample {
                     t: 0.0,

@@ -4,7 +4,8 @@
 //! - [`protocol`]: the JSON messages, their limits and the JSON Schema;
 //! - [`engine`]: the answers (reach, imagine, fk, info) and the current posture, middleware-free;
 //! - `server` (feature `service`): the Zenoh session, queryables, subscriber and publisher;
-//! - `bench` (feature `service`): reach queries per second and latency percentiles.
+//! - `bench` (feature `service`): reach queries per second and latency percentiles;
+//! - `web` (feature `service`): the live 3D page and its WebSocket stream (`serve --web`).
 
 #[cfg(feature = "service")]
 pub mod bench;
@@ -12,5 +13,7 @@ pub mod engine;
 pub mod protocol;
 #[cfg(feature = "service")]
 pub mod server;
+#[cfg(feature = "service")]
+pub mod web;
 
 pub use engine::Engine;

@@ -122,8 +122,39 @@ struct Motion {
     traj: TrajectoryReply,
 }
 
+/// A message the service sent or accepted, for a watcher in this process (the web page's bridge).
+#[derive(Debug, Clone)]
+pub struct Tap {
+    /// `trajectory` (a sample the service published) or `joint_states` (one it accepted).
+    pub topic: &'static str,
+    /// The message's JSON, as on the Zenoh key.
+    pub payload: Arc<[u8]>,
+}
+
+/// The watchers' channels; a watcher that has gone is dropped at the next message.
+#[derive(Default)]
+struct Taps(Mutex<Vec<mpsc::Sender<Tap>>>);
+
+impl Taps {
+    fn send(&self, topic: &'static str, payload: &[u8]) {
+        let mut taps = self.0.lock().expect("taps lock");
+        if taps.is_empty() {
+            return;
+        }
+        let payload: Arc<[u8]> = Arc::from(payload);
+        taps.retain(|t| {
+            t.send(Tap {
+                topic,
+                payload: payload.clone(),
+            })
+            .is_ok()
+        });
+    }
+}
+
 struct Shared {
     engine: Engine,
+    taps: Arc<Taps>,
     prefix: String,
     stopping: AtomicBool,
     in_flight: AtomicUsize,
@@ -225,8 +256,10 @@ impl Service {
             .wait()
             .map_err(zerr("trajectory publisher"))?;
         let (tx, rx) = mpsc::channel();
+        let taps = Arc::new(Taps::default());
         let shared = Arc::new(Shared {
             engine,
+            taps: taps.clone(),
             prefix: prefix.clone(),
             stopping: AtomicBool::new(false),
             in_flight: AtomicUsize::new(0),
@@ -249,7 +282,7 @@ impl Service {
         let names = shared.engine.joints().to_vec();
         let streamer = std::thread::Builder::new()
             .name("bodyschema-trajectory".into())
-            .spawn(move || stream_motions(rx, publisher, names))
+            .spawn(move || stream_motions(rx, publisher, names, &taps))
             .map_err(|e| Error::Invalid(format!("trajectory thread: {e}")))?;
         let mut queryables = Vec::new();
         for kind in [
@@ -272,7 +305,10 @@ impl Service {
             .declare_subscriber(format!("{prefix}/joint_states"))
             .callback(move |sample| {
                 // A bad joint state is counted and reported by `info`; the posture is kept.
-                let _ = sh.engine.joint_states(&sample.payload().to_bytes());
+                let payload = sample.payload().to_bytes();
+                if sh.engine.joint_states(&payload).is_ok() {
+                    sh.taps.send("joint_states", &payload);
+                }
             })
             .wait()
             .map_err(zerr("joint_states subscriber"))?;
@@ -298,6 +334,14 @@ impl Service {
     /// The key expressions' prefix (`bodyschema/<robot>` unless configured).
     pub fn prefix(&self) -> &str {
         &self.shared.prefix
+    }
+
+    /// Every trajectory sample the service publishes and every joint state it accepts from now
+    /// on, as JSON, until the receiver is dropped.
+    pub fn tap(&self) -> mpsc::Receiver<Tap> {
+        let (tx, rx) = mpsc::channel();
+        self.shared.taps.0.lock().expect("taps lock").push(tx);
+        rx
     }
 
     /// The engine that answers the queries.
@@ -634,11 +678,16 @@ fn now_s() -> f64 {
 }
 
 /// Publishes each motion's samples at their times; a newer motion cuts the current one short.
-fn stream_motions(rx: mpsc::Receiver<Motion>, publisher: Publisher<'static>, names: Vec<String>) {
+fn stream_motions(
+    rx: mpsc::Receiver<Motion>,
+    publisher: Publisher<'static>,
+    names: Vec<String>,
+    taps: &Taps,
+) {
     let put = |s: &TrajectorySample| {
-        let _ = publisher
-            .put(serde_json::to_vec(s).expect("a sample serialises"))
-            .wait();
+        let bytes = serde_json::to_vec(s).expect("a sample serialises");
+        taps.send("trajectory", &bytes);
+        let _ = publisher.put(bytes).wait();
     };
     let mut next = rx.recv().ok();
     while let Some(m) = next.take() {

@@ -184,6 +184,11 @@ pub fn point_segment_distance(p: P3, a: P3, b: P3) -> f64 {
 /// Distance between the segments p0–p1 and q0–q1 (exact; the closest points by clamped
 /// parameters, after Lumelsky / Ericson's formulation).
 pub fn segment_segment_distance(p0: P3, p1: P3, q0: P3, q1: P3) -> f64 {
+    segment_segment_closest(p0, p1, q0, q1).0
+}
+
+/// [`segment_segment_distance`] and the closest points on p0–p1 and on q0–q1.
+pub fn segment_segment_closest(p0: P3, p1: P3, q0: P3, q1: P3) -> (f64, P3, P3) {
     let d1 = sub(p1, p0);
     let d2 = sub(q1, q0);
     let r = sub(p0, q0);
@@ -193,7 +198,7 @@ pub fn segment_segment_distance(p0: P3, p1: P3, q0: P3, q1: P3) -> f64 {
     let eps = 1e-12;
     let (s, t);
     if a <= eps && e <= eps {
-        return norm(r);
+        return (norm(r), p0, q0);
     }
     if a <= eps {
         s = 0.0;
@@ -223,5 +228,6 @@ pub fn segment_segment_distance(p0: P3, p1: P3, q0: P3, q1: P3) -> f64 {
             t = t0;
         }
     }
-    dist(lerp(p0, p1, s), lerp(q0, q1, t))
+    let (a, b) = (lerp(p0, p1, s), lerp(q0, q1, t));
+    (dist(a, b), a, b)
 }

@@ -10,7 +10,7 @@
 
 use nalgebra::{Isometry3, Point3};
 
-use super::geometry::{P3, segment_segment_distance};
+use super::geometry::{P3, segment_segment_closest};
 use crate::error::{Error, Result};
 use crate::pmp::preset::Twin;
 use crate::pmp::*;
@@ -148,6 +148,19 @@ pub fn closest_approach(
     imagined: bool,
     dt_s: f64,
 ) -> Result<(f64, f64)> {
+    closest_approach_points(a, ma, b, mb, imagined, dt_s).map(|(d, t, _, _)| (d, t))
+}
+
+/// [`closest_approach`] with where it happens: the distance (mm), the time (s), and the
+/// closest points on the surfaces of `a`'s and `b`'s links (world, mm).
+pub fn closest_approach_points(
+    a: &Robot,
+    ma: &Motion,
+    b: &Robot,
+    mb: &Motion,
+    imagined: bool,
+    dt_s: f64,
+) -> Result<(f64, f64, P3, P3)> {
     if dt_s.is_nan() || dt_s <= 0.0 {
         return Err(Error::Invalid(format!(
             "time step {dt_s} s must be positive"
@@ -157,7 +170,7 @@ pub fn closest_approach(
     let (mut qa, mut qb) = (vec![0.0; a.start.len()], vec![0.0; b.start.len()]);
     let (mut wa, mut wb) = (a.twin.body.workspace(), b.twin.body.workspace());
     let (mut wta, mut wtb) = (a.twin.truth.workspace(), b.twin.truth.workspace());
-    let mut best = (f64::INFINITY, 0.0);
+    let mut best = (f64::INFINITY, 0.0, [0.0; 3], [0.0; 3]);
     let n = (end / dt_s).ceil() as usize;
     for i in 0..=n {
         let t = (i as f64 * dt_s).min(end);
@@ -167,9 +180,21 @@ pub fn closest_approach(
         let lb = b.links(&qb, imagined, if imagined { &mut wb } else { &mut wtb })?;
         for (p0, p1, ra) in &la {
             for (q0, q1, rb) in &lb {
-                let d = segment_segment_distance(*p0, *p1, *q0, *q1) - ra - rb;
+                let (axes, pa, pb) = segment_segment_closest(*p0, *p1, *q0, *q1);
+                let d = axes - ra - rb;
                 if d < best.0 {
-                    best = (d, t);
+                    // From the axes out to the surfaces, along the line joining them.
+                    let u = if axes > 0.0 {
+                        [0, 1, 2].map(|k| (pb[k] - pa[k]) / axes)
+                    } else {
+                        [0.0; 3]
+                    };
+                    best = (
+                        d,
+                        t,
+                        [0, 1, 2].map(|k| pa[k] + ra * u[k]),
+                        [0, 1, 2].map(|k| pb[k] - rb * u[k]),
+                    );
                 }
             }
         }

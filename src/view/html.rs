@@ -47,6 +47,39 @@ pub(crate) fn page(title: &str, scene_json: &str) -> String {
     )
 }
 
+/// One entry of an index page.
+pub struct IndexEntry {
+    /// The link, relative to the index.
+    pub href: String,
+    /// The entry's title.
+    pub title: String,
+    /// What it shows.
+    pub description: String,
+}
+
+/// A plain page of links (no script): the demo's index of its views and figures.
+pub fn index(title: &str, intro: &str, entries: &[IndexEntry]) -> String {
+    let items: String = entries
+        .iter()
+        .map(|e| {
+            format!(
+                "<li><a href=\"{}\">{}</a><br>{}</li>\n",
+                escape_html(&e.href),
+                escape_html(&e.title),
+                escape_html(&e.description)
+            )
+        })
+        .collect();
+    format!(
+        "<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
+         <title>{t}</title>\n<style>body {{ font: 15px/1.5 system-ui, sans-serif; max-width: \
+         46em; margin: 2em auto; padding: 0 1em; }} li {{ margin: 0.8em 0; }}</style>\n</head>\n\
+         <body>\n<h1>{t}</h1>\n<p>{intro}</p>\n<ul>\n{items}</ul>\n</body>\n</html>\n",
+        t = escape_html(title),
+        intro = escape_html(intro),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

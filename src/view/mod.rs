@@ -21,7 +21,9 @@
 //! ```
 
 mod html;
+pub use html::{IndexEntry, index};
 pub mod reach;
+pub mod task;
 
 use std::path::Path;
 
@@ -202,6 +204,19 @@ pub struct ApproachView {
     pub t: f64,
 }
 
+/// A page that follows a service: the robot moves with what arrives on its WebSocket.
+#[derive(Debug, Clone, Serialize)]
+pub struct Live {
+    /// The robot that follows (index into the view's robots).
+    pub robot: usize,
+    /// The socket's path on the page's own host (`/ws`).
+    pub path: String,
+    /// The joints of a message without names, in order (the service's `info.joints`).
+    pub joints: Vec<String>,
+    /// Their positions until the first message (rad or m).
+    pub initial: Vec<f64>,
+}
+
 /// Where the page's camera starts.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Camera {
@@ -242,6 +257,8 @@ pub struct View {
     pub camera: Option<Camera>,
     /// The scene's up direction (the robots' root frames are z-up).
     pub up: [f64; 3],
+    /// Set for a page that follows a service (`serve --web`).
+    pub live: Option<Live>,
 }
 
 /// To a millionth (µm, µrad): the page carries no more than a screen can show, in about half
@@ -303,6 +320,7 @@ impl View {
             approaches: Vec::new(),
             camera: None,
             up: [0.0, 0.0, 1.0],
+            live: None,
         }
     }
 
@@ -522,6 +540,44 @@ impl View {
             },
         };
         self.add_solid(label, colour, solid);
+    }
+
+    /// Makes the page follow a service: `robot` takes the positions of `joints` (by name) from
+    /// each message on the WebSocket at `path` of the page's host, starting at `initial`.
+    pub fn follow(
+        &mut self,
+        robot: RobotId,
+        path: &str,
+        joints: &[String],
+        initial: &[f64],
+    ) -> Result<()> {
+        let r = self
+            .robots
+            .get(robot.0)
+            .ok_or_else(|| Error::Invalid(format!("view: no robot {}", robot.0)))?;
+        if let Some(j) = joints
+            .iter()
+            .find(|j| !r.joints.iter().any(|x| &x.name == *j))
+        {
+            return Err(Error::Invalid(format!(
+                "view: live joint '{j}' is not a joint of {}",
+                r.name
+            )));
+        }
+        if initial.len() != joints.len() || initial.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "view: {} live initial positions for {} joints (all finite)",
+                initial.len(),
+                joints.len()
+            )));
+        }
+        self.live = Some(Live {
+            robot: robot.0,
+            path: path.to_string(),
+            joints: joints.to_vec(),
+            initial: initial.to_vec(),
+        });
+        Ok(())
     }
 
     /// Marks a closest approach between `a` and `b` (m), `distance` apart (m), at time `t` (s).

@@ -20,8 +20,8 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3};
 
 use super::{
-    AssemblyOutcome, AssemblyParams, ImaginedPlan, Step, carry_params, judge_insertion,
-    seen_obstacles, shift_shape, to_mm,
+    AssemblyOutcome, AssemblyParams, Grasp, ImaginedPlan, Step, StepMotion, carry_params,
+    judge_insertion, seen_obstacles, shift_shape, to_mm,
 };
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
@@ -33,6 +33,9 @@ use crate::tasks::geometry::{P3, Shape, dist};
 use crate::tasks::known;
 use crate::tasks::perception::Eye;
 use crate::tasks::scene::Scene;
+
+/// Each relaxation lasts this long on a trial's timeline (s), and each perception loop's move.
+const MOVE_S: f64 = 1.0;
 
 /// The bodies an assembly works with.
 pub struct Cell {
@@ -123,8 +126,12 @@ impl Cell {
     }
 }
 
+/// A relaxation's end: the final posture, the model residual, the true palm path and the
+/// postures along it.
+type Moved = (Vec<f64>, f64, Vec<P3>, Vec<Vec<f64>>);
+
 /// Relaxes `twin.body` from `q` to `goal` for `point` along `path` (imagined), returning the
-/// final posture, the model residual and the true palm path.
+/// final posture, the model residual, the true palm path and the postures along it.
 fn move_along(
     twin: &Twin,
     point: &str,
@@ -133,7 +140,7 @@ fn move_along(
     path: Option<&VirtualPath>,
     joint: &JointField,
     steps: usize,
-) -> Result<(Vec<f64>, f64, Vec<P3>)> {
+) -> Result<Moved> {
     let mut a = Attractor::new(&twin.body, point, goal, Stiffness::Isotropic(1.0))?;
     if let Some(p) = path {
         a = a.along(p.clone())?;
@@ -156,7 +163,8 @@ fn move_along(
         twin.truth.positions(&mut ws, tr.q_at(i))?;
         truth.push([ws.x[3 * pt], ws.x[3 * pt + 1], ws.x[3 * pt + 2]]);
     }
-    Ok((r.posture().to_vec(), s.residual_mm, truth))
+    let postures = (0..tr.len()).map(|i| tr.q_at(i).to_vec()).collect();
+    Ok((r.posture().to_vec(), s.residual_mm, truth, postures))
 }
 
 /// Imagines reaching `goal` with restarts: the posture that gets there, if one does.
@@ -238,7 +246,9 @@ pub fn run_seen(
             "imagination: the fuse is out of the right hand's reach",
         );
     };
-    let (q1, _, path) = move_along(
+    const RIGHT: &str = "right arm + torso";
+    let right_motion = |start: f64| StepMotion::new(0, RIGHT, &right.body.joints, start);
+    let (q1, _, path, qs) = move_along(
         right,
         "r_palm",
         &q,
@@ -253,9 +263,13 @@ pub fn run_seen(
         },
         60,
     )?;
+    let mut motion = right_motion(0.0);
+    motion.segment(&qs, MOVE_S);
+    let mut clock = motion.end_s();
     out.steps.push(Step {
         name: "reach above the fuse".into(),
         palm_path: path,
+        motion,
     });
     q = q1;
     let pick = AlignRig {
@@ -277,9 +291,13 @@ pub fn run_seen(
     )?;
     q = a.q.clone();
     out.hand_sightings = a.sightings();
+    let mut motion = right_motion(clock);
+    motion.segment(&a.postures, loops_s(&a.postures));
+    clock = motion.end_s();
     out.steps.push(Step {
         name: "close in on the fuse (hand–fuse loop)".into(),
         palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
+        motion,
     });
     let pose = palm_pose(&cell.right_hand, &q)?;
     let palm = to_mm(pose * Point3::origin());
@@ -296,6 +314,11 @@ pub fn run_seen(
         grasp_local.y * 1e3,
         grasp_local.z * 1e3,
     ];
+    out.grasp = Some(Grasp {
+        at_s: clock,
+        hand: "r_palm".into(),
+        fuse_in_hand_mm: grasp_mm,
+    });
 
     // 2. Can the right hand bring the fuse over the seen hole? Else push the box.
     let mut scene = scene.clone();
@@ -340,7 +363,7 @@ pub fn run_seen(
                     &format!("imagination: {name}: out of the left hand's reach"),
                 );
             };
-            let (q2, _, path) = move_along(
+            let (q2, _, path, qs) = move_along(
                 left,
                 "l_palm",
                 &ql,
@@ -372,8 +395,17 @@ pub fn run_seen(
                 let moved = (reach - face).max(0.0);
                 scene.fuse_box.position_mm[1] += moved * dir[1];
                 out.push_mm += moved;
+                out.box_end_mm = Some(scene.fuse_box.position_mm);
             }
             let recruited = std::ptr::eq(left, &cell.left_torso);
+            let arm = if recruited {
+                "left arm + torso"
+            } else {
+                "left arm"
+            };
+            let mut motion = StepMotion::new(0, arm, &left.body.joints, clock);
+            motion.segment(&qs, MOVE_S);
+            clock = motion.end_s();
             out.steps.push(Step {
                 name: if recruited {
                     format!("{name} (torso recruited)")
@@ -381,6 +413,7 @@ pub fn run_seen(
                     name.into()
                 },
                 palm_path: path,
+                motion,
             });
         }
         out.pushed = true;
@@ -418,21 +451,30 @@ pub fn run_seen(
         ..Default::default()
     };
     // Lift the fuse off the table first, then the bump path.
-    let (q2, _, path) = move_along(right, "r_palm", &q, lift, None, &JointField::default(), 20)?;
+    let (q2, _, path, qs) =
+        move_along(right, "r_palm", &q, lift, None, &JointField::default(), 20)?;
     q = q2;
+    let mut motion = right_motion(clock);
+    motion.segment(&qs, MOVE_S);
+    clock = motion.end_s();
     out.steps.push(Step {
         name: "lift the fuse".into(),
         palm_path: path,
+        motion,
     });
     let plan = avoid::plan(lift, goal, &raised, &avoid_p)?;
     let Some(plan) = plan else {
         return fail(out, "no path over the obstacles to the hole");
     };
-    let (q2, _, path) = move_along(right, "r_palm", &q, goal, Some(&plan.path), &joint, 100)?;
+    let (q2, _, path, qs) = move_along(right, "r_palm", &q, goal, Some(&plan.path), &joint, 100)?;
     q = q2;
+    let mut motion = right_motion(clock);
+    motion.segment(&qs, 2.0 * MOVE_S);
+    clock = motion.end_s();
     out.steps.push(Step {
         name: "carry the fuse over the hole".into(),
         palm_path: path,
+        motion,
     });
 
     // 4. Align with the loop.
@@ -454,9 +496,13 @@ pub fn run_seen(
     )?;
     out.align_loops = a.loops.len();
     q = a.q.clone();
+    let mut motion = right_motion(clock);
+    motion.segment(&a.postures, loops_s(&a.postures));
+    clock = motion.end_s();
     out.steps.push(Step {
         name: "align (perception loop)".into(),
         palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
+        motion,
     });
 
     // 5. Insert: align again just above the hole (the fuse's bottom 2 mm over it), to the
@@ -475,18 +521,29 @@ pub fn run_seen(
     )?;
     out.align_loops += a.loops.len();
     q = a.q.clone();
+    // The step replays the second alignment, then the way down.
+    let mut motion = right_motion(clock);
+    motion.segment(&a.postures, loops_s(&a.postures));
     let mut ws = right.body.workspace();
     right.body.positions(&mut ws, &q)?;
     let down = [ws.x[0], ws.x[1], ws.x[2] - low];
-    let (q2, _, path) = move_along(right, "r_palm", &q, down, None, &JointField::default(), 20)?;
+    let (q2, _, path, qs) =
+        move_along(right, "r_palm", &q, down, None, &JointField::default(), 20)?;
     q = q2;
+    motion.segment(&qs, MOVE_S);
     out.steps.push(Step {
         name: "insert".into(),
         palm_path: path,
+        motion,
     });
     let pose = palm_pose(&cell.right_hand, &q)?;
     judge_insertion(&mut out, &scene, &pose, grasp_mm);
     Ok(out)
+}
+
+/// How long a perception loop's moves take on the timeline: [`MOVE_S`] each.
+fn loops_s(postures: &[Vec<f64>]) -> f64 {
+    MOVE_S * postures.len().saturating_sub(1) as f64
 }
 
 /// The smallest shift toward the right (from `from_mm` in 20 mm steps, up to the largest push

@@ -61,13 +61,107 @@ impl Default for AssemblyParams {
     }
 }
 
-/// One step of a trial, for the report and the plots.
+/// One step of a trial, for the report, the plots and the 3D view.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Step {
     /// What the step did, as the report names it (e.g. "push the box").
     pub name: String,
     /// The true palm path of the arm that moved (mm).
     pub palm_path: Vec<P3>,
+    /// The joint motion of the step, to replay it.
+    pub motion: StepMotion,
+}
+
+/// Most postures a [`StepMotion`] keeps of one relaxation: smooth enough to replay, small
+/// enough to keep every trial's.
+pub const REPLAY_SAMPLES: usize = 40;
+
+/// The joint motion of one step on the trial's timeline: which body moved, the model joints it
+/// drives, and postures along it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepMotion {
+    /// The body that moved: 0 the iCub (or the inserting arm), 1 the pushing arm.
+    pub robot: usize,
+    /// The arm that moved, in words ("right arm + torso", "pusher").
+    pub arm: String,
+    /// The model joints it drives, in the order of each posture.
+    pub joints: Vec<String>,
+    /// Sample times on the trial's timeline (s), increasing.
+    pub t_s: Vec<f64>,
+    /// One posture per sample (rad).
+    pub q: Vec<Vec<f64>>,
+}
+
+impl StepMotion {
+    /// An empty motion of `robot` starting at `start_s`.
+    pub(crate) fn new(robot: usize, arm: &str, joints: &[String], start_s: f64) -> StepMotion {
+        StepMotion {
+            robot,
+            arm: arm.to_string(),
+            joints: joints.to_vec(),
+            t_s: vec![start_s],
+            q: Vec::new(),
+        }
+    }
+
+    /// When the motion ends (s).
+    pub fn end_s(&self) -> f64 {
+        self.t_s.last().copied().unwrap_or(0.0)
+    }
+
+    /// Appends `path` (postures evenly spread over `duration_s`, from the current end),
+    /// thinned to at most [`REPLAY_SAMPLES`] (its last always kept). A sample no later than
+    /// the motion's end is left out: a segment starting where the last ended does not repeat it.
+    pub(crate) fn segment(&mut self, path: &[Vec<f64>], duration_s: f64) -> &mut Self {
+        let n = path.len();
+        if n == 0 {
+            return self;
+        }
+        let t0 = self.end_s();
+        if self.q.is_empty() {
+            // Until the first posture, the one time held is the start.
+            self.t_s.clear();
+        }
+        let k = REPLAY_SAMPLES.clamp(2, n.max(2));
+        let mut picks: Vec<usize> = (0..k)
+            .map(|i| ((i * (n - 1)) as f64 / (k - 1) as f64).round() as usize)
+            .collect();
+        picks.dedup();
+        for i in picks {
+            let t = t0 + duration_s * i as f64 / (n - 1).max(1) as f64;
+            if !self.q.is_empty() && t <= self.end_s() {
+                continue;
+            }
+            self.t_s.push(t);
+            self.q.push(path[i].clone());
+        }
+        self
+    }
+}
+
+/// Where the grasp holds the fuse, for drawing it carried.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grasp {
+    /// When the hand closed on it, on the trial's timeline (s).
+    pub at_s: f64,
+    /// The hand's frame in the model that holds it ("r_palm", "tcp").
+    pub hand: String,
+    /// The fuse's centre in that frame (mm).
+    pub fuse_in_hand_mm: P3,
+}
+
+/// A closest approach of the two arms' links: the distance between their surfaces, when, and
+/// the closest points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Approach {
+    /// The distance between the capsules' surfaces (mm; < 0: they overlap).
+    pub distance_mm: f64,
+    /// When, on the trial's timeline (s).
+    pub t_s: f64,
+    /// The closest point on the inserter's links (world, mm).
+    pub inserter_mm: P3,
+    /// The closest point on the pusher's links (world, mm).
+    pub pusher_mm: P3,
 }
 
 /// A trial's outcome.
@@ -102,6 +196,10 @@ pub struct AssemblyOutcome {
     pub inserter_postures: Vec<Vec<f64>>,
     /// The same for the pusher of a two-arm cell.
     pub pusher_postures: Vec<Vec<f64>>,
+    /// How the fuse was held once picked; `None`: it was not picked.
+    pub grasp: Option<Grasp>,
+    /// Where the true box ended (x, y; mm) when it was pushed.
+    pub box_end_mm: Option<[f64; 2]>,
 }
 
 impl AssemblyOutcome {
@@ -121,6 +219,8 @@ impl AssemblyOutcome {
             inserter_postures: Vec::new(),
             pusher_postures: Vec::new(),
             arms: None,
+            grasp: None,
+            box_end_mm: None,
         }
     }
 }

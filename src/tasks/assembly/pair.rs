@@ -23,8 +23,8 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use super::{
-    AssemblyOutcome, AssemblyParams, ImaginedPlan, Step, carry_params, judge_insertion,
-    seen_obstacles, shift_shape, to_mm,
+    Approach, AssemblyOutcome, AssemblyParams, Grasp, ImaginedPlan, Step, StepMotion, carry_params,
+    judge_insertion, seen_obstacles, shift_shape, to_mm,
 };
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
@@ -48,6 +48,9 @@ const MOVE_S: f64 = 1.0;
 /// How high the inserter lifts the fuse out of the pusher's way (mm).
 const CLEAR_LIFT_MM: f64 = 200.0;
 const DT_S: f64 = 0.02;
+/// The arms' names in a replay.
+const INSERTER: &str = "inserter";
+const PUSHER: &str = "pusher";
 
 /// The assembly's defaults for this cell: the TCP holds the fuse at its centre, a 30 mm
 /// finger radius pushes, pushes up to 300 mm.
@@ -381,6 +384,15 @@ impl Timeline {
         self.segments.iter().map(|s| s.1).sum()
     }
 
+    /// The timeline as a replay of `robot` from `start_s`.
+    fn replay(&self, robot: usize, arm: &str, joints: &[String], start_s: f64) -> StepMotion {
+        let mut m = StepMotion::new(robot, arm, joints, start_s);
+        for (postures, d) in &self.segments {
+            m.segment(postures, *d);
+        }
+        m
+    }
+
     /// The timeline as a [`Motion`] sampled every [`DT_S`], starting after `delay_s`.
     fn motion(&self, delay_s: f64, rest: &[f64]) -> Motion {
         let total = self.duration_s();
@@ -466,6 +478,15 @@ pub struct ArmsOutcome {
     pub executed_together_mm: f64,
     /// The cell's safety margin the schedule was chosen against (mm).
     pub safety_mm: f64,
+    /// Where the imagined closest approach under the kept schedule happens
+    /// (`predicted_mm`), on the trial's timeline.
+    pub predicted: Option<Approach>,
+    /// Where the imagined closest approach of pick and push together happens
+    /// (`predicted_together_mm`).
+    pub predicted_together: Option<Approach>,
+    /// The first plan, pick and push together as imagined, where it was re-planned: the
+    /// inserter's and the pusher's imagined motions.
+    pub first_plan: Vec<StepMotion>,
 }
 
 impl ArmsOutcome {
@@ -605,7 +626,8 @@ pub fn run_seen(
     }
     let m_pick = pick_imagined.motion(0.0, &ins.start);
     let m_push = push_line.motion(0.0, &pus.start);
-    let together = clearance(cell, &m_pick, &m_push, true)?;
+    let together_at = approach_at(cell, &m_pick, &m_push, true, 0.0)?;
+    let together = together_at.distance_mm;
     let (schedule, pick_delay, push_delay) = if push == 0.0 {
         (Schedule::InserterAlone, 0.0, 0.0)
     } else if together >= cell.safety_mm {
@@ -627,20 +649,36 @@ pub fn run_seen(
             (Schedule::PusherFirst, m_push.end_s(), 0.0)
         }
     };
-    let mut predicted = clearance(
+    let mut predicted_at = approach_at(
         cell,
         &pick_imagined.motion(pick_delay, &ins.start),
         &push_line.motion(push_delay, &pus.start),
         true,
+        0.0,
     )?;
+    let mut predicted = predicted_at.distance_mm;
+    // The plan imagined first, kept to show beside the schedule that replaced it.
+    let first_plan = if matches!(schedule, Schedule::InserterFirst | Schedule::PusherFirst) {
+        vec![
+            pick_imagined.replay(0, INSERTER, &ins.twin.body.joints, 0.0),
+            push_line.replay(1, PUSHER, &pus.twin.body.joints, 0.0),
+        ]
+    } else {
+        Vec::new()
+    };
 
     // Execute the pick.
     let mut ins_line = Timeline::default();
     ins_line.push(to_above.path.clone(), MOVE_S);
     passed(&mut out.inserter_postures, &to_above.path);
+    let ins_motion = |start: f64| StepMotion::new(0, INSERTER, &ins.twin.body.joints, start);
+    let mut motion = ins_motion(pick_delay);
+    motion.segment(&to_above.path, MOVE_S);
+    let mut clock = motion.end_s();
     out.steps.push(Step {
         name: "reach above the fuse".into(),
         palm_path: to_above.true_tcp.clone(),
+        motion,
     });
     q = to_above.q.clone();
     let pick_rig = AlignRig {
@@ -666,10 +704,15 @@ pub fn run_seen(
     out.inserter_postures.extend(a.postures.iter().cloned());
     q = a.q.clone();
     out.hand_sightings = a.sightings();
+    let mut motion = ins_motion(clock);
+    motion.segment(&a.postures, loops_s(&a.postures));
+    clock = motion.end_s();
     out.steps.push(Step {
         name: "close in on the fuse (TCP–fuse loop)".into(),
         palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
+        motion,
     });
+    let grasped_at = clock;
     let pose = cell.tcp_pose(&q)?;
     let tcp = to_mm(pose * Point3::origin());
     out.grasp_error_mm = dist(tcp, up(fuse, p.grasp_height_mm));
@@ -687,7 +730,8 @@ pub fn run_seen(
             push_done.push(m.path.clone(), MOVE_S);
         }
         qp = moves.last().map_or(qp, |m| m.q.clone());
-        push_box(&mut scene, cell, seen_hole, &moves, p, &mut out);
+        let end = push_box(&mut scene, cell, seen_hole, &moves, p, &mut out, push_delay);
+        clock = clock.max(end);
         out.pushed = true;
     }
     let mut executed = clearance(
@@ -709,6 +753,9 @@ pub fn run_seen(
         executed_mm: executed,
         executed_together_mm: executed_together,
         safety_mm: cell.safety_mm,
+        predicted: Some(predicted_at),
+        predicted_together: (push > 0.0).then_some(together_at),
+        first_plan,
     };
     if !out.pick {
         out.arms = Some(arms);
@@ -718,6 +765,11 @@ pub fn run_seen(
     let local =
         pose.inverse_transform_point(&Point3::new(fuse[0] * 1e-3, fuse[1] * 1e-3, fuse[2] * 1e-3));
     let grasp_mm = [local.x * 1e3, local.y * 1e3, local.z * 1e3];
+    out.grasp = Some(Grasp {
+        at_s: grasped_at,
+        hand: "tcp".into(),
+        fuse_in_hand_mm: grasp_mm,
+    });
 
     // 3. Look again; push again while the hole is still out of reach (the inserter holds).
     let mut pushes = usize::from(push > 0.0);
@@ -751,7 +803,8 @@ pub fn run_seen(
             q: vec![q.to_vec()],
         };
         let planned_push = line.motion(0.0, &pus.start);
-        let mut clear = clearance(cell, &held(&q), &planned_push, true)?;
+        let mut clear_at = approach_at(cell, &held(&q), &planned_push, true, clock)?;
+        let mut clear = clear_at.distance_mm;
         if clear < cell.safety_mm && !lifted {
             // Re-route: the inserter lifts the fuse out of the pusher's way first.
             let mut ws = ins.twin.body.workspace();
@@ -775,16 +828,23 @@ pub fn run_seen(
                 .motion(0.0, &ins.start),
                 held(&qp),
             );
-            predicted = predicted.min(clearance(cell, &mi, &still, true)?);
+            let lift_at = approach_at(cell, &mi, &still, true, clock)?;
+            predicted = predicted.min(lift_at.distance_mm);
+            closer(&mut predicted_at, lift_at);
             executed = executed.min(clearance(cell, &mi, &still, false)?);
             passed(&mut out.inserter_postures, &m.path);
             q = m.q.clone();
+            let mut motion = ins_motion(clock);
+            motion.segment(&m.path, MOVE_S);
+            clock = motion.end_s();
             out.steps.push(Step {
                 name: "lift the fuse out of the pusher's way".into(),
                 palm_path: m.true_tcp,
+                motion,
             });
             lifted = true;
-            clear = clearance(cell, &held(&q), &planned_push, true)?;
+            clear_at = approach_at(cell, &held(&q), &planned_push, true, clock)?;
+            clear = clear_at.distance_mm;
         }
         if clear < cell.safety_mm {
             out.arms = Some(arms);
@@ -807,8 +867,9 @@ pub fn run_seen(
         qp = moves.last().map_or(qp, |m| m.q.clone());
         let e = done.motion(0.0, &pus.start);
         predicted = predicted.min(clear);
+        closer(&mut predicted_at, clear_at);
         executed = executed.min(clearance(cell, &held(&q), &e, false)?);
-        push_box(&mut scene, cell, seen_hole, &moves, p, &mut out);
+        clock = push_box(&mut scene, cell, seen_hole, &moves, p, &mut out, clock);
         seen_hole = eye.see(scene.hole());
     }
 
@@ -824,11 +885,16 @@ pub fn run_seen(
     let m = cell.relax(ins, &q, lift, None, None, 20)?;
     q = m.q.clone();
     passed(&mut out.inserter_postures, &m.path);
+    let phase2_s = clock;
+    let mut motion = ins_motion(clock);
+    motion.segment(&m.path, MOVE_S);
+    clock = motion.end_s();
     phase2.push(m.path.clone(), MOVE_S);
     phase2_imagined.push(m.path, MOVE_S);
     out.steps.push(Step {
         name: "lift the fuse".into(),
         palm_path: m.true_tcp,
+        motion,
     });
     let avoid_p = carry_params(&scene);
     let goal = over(seen_hole);
@@ -859,11 +925,15 @@ pub fn run_seen(
     }
     q = m.q.clone();
     passed(&mut out.inserter_postures, &m.path);
+    let mut motion = ins_motion(clock);
+    motion.segment(&m.path, 2.0 * MOVE_S);
+    clock = motion.end_s();
     phase2.push(m.path.clone(), 2.0 * MOVE_S);
     phase2_imagined.push(m.path, 2.0 * MOVE_S);
     out.steps.push(Step {
         name: "carry the fuse over the hole".into(),
         palm_path: m.true_tcp,
+        motion,
     });
 
     // Align, then insert: a second alignment just above the hole, then straight down.
@@ -874,6 +944,8 @@ pub fn run_seen(
         upright: Some(cell.upright.clone()),
     };
     let low = 0.5 * scene.fuse.height_mm + 2.0;
+    // The insert step replays the second alignment, then the way down.
+    let mut insert_motion = ins_motion(clock);
     for (approach, tol) in [(p.approach_mm, 5.0), (low, p.insert_tolerance_mm)] {
         let a = rig.align(
             &q,
@@ -893,10 +965,17 @@ pub fn run_seen(
         out.inserter_postures.extend(a.postures.iter().cloned());
         q = a.q.clone();
         if approach == p.approach_mm {
+            let mut motion = ins_motion(clock);
+            motion.segment(&a.postures, loops_s(&a.postures));
+            clock = motion.end_s();
+            insert_motion = ins_motion(clock);
             out.steps.push(Step {
                 name: "align (perception loop)".into(),
                 palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
+                motion,
             });
+        } else {
+            insert_motion.segment(&a.postures, loops_s(&a.postures));
         }
     }
     ins.twin.body.positions(&mut ws, &q)?;
@@ -904,10 +983,12 @@ pub fn run_seen(
     let m = cell.relax(ins, &q, down, None, None, 20)?;
     q = m.q.clone();
     passed(&mut out.inserter_postures, &m.path);
+    insert_motion.segment(&m.path, MOVE_S);
     phase2.push(m.path, MOVE_S);
     out.steps.push(Step {
         name: "insert".into(),
         palm_path: m.true_tcp,
+        motion: insert_motion,
     });
     // The pusher waits at rest through the insertion.
     let still = Motion {
@@ -916,14 +997,18 @@ pub fn run_seen(
         q: vec![qp.clone()],
     };
     let rest = ins.start.clone();
-    predicted = predicted.min(clearance(
+    let phase2_at = approach_at(
         cell,
         &phase2_imagined.motion(0.0, &rest),
         &still,
         true,
-    )?);
+        phase2_s,
+    )?;
+    predicted = predicted.min(phase2_at.distance_mm);
+    closer(&mut predicted_at, phase2_at);
     executed = executed.min(clearance(cell, &phase2.motion(0.0, &rest), &still, false)?);
     arms.predicted_mm = predicted;
+    arms.predicted = Some(predicted_at);
     arms.executed_mm = executed;
     out.arms = Some(arms);
 
@@ -961,6 +1046,37 @@ fn smallest_push(
 /// schema (`imagined`) or the true bodies.
 fn clearance(cell: &PairCell, a: &Motion, b: &Motion, imagined: bool) -> Result<f64> {
     Ok(two_robots::closest_approach(&cell.inserter, a, &cell.pusher, b, imagined, DT_S)?.0)
+}
+
+/// [`clearance`] with when and where, for motions that start `start_s` into the trial.
+fn approach_at(
+    cell: &PairCell,
+    a: &Motion,
+    b: &Motion,
+    imagined: bool,
+    start_s: f64,
+) -> Result<Approach> {
+    let (d, t, pa, pb) =
+        two_robots::closest_approach_points(&cell.inserter, a, &cell.pusher, b, imagined, DT_S)?;
+    Ok(Approach {
+        distance_mm: d,
+        t_s: start_s + t,
+        inserter_mm: pa,
+        pusher_mm: pb,
+    })
+}
+
+/// Keeps the closer of `best` and `a` (the earlier where they tie, as `f64::min` keeps the
+/// distance).
+fn closer(best: &mut Approach, a: Approach) {
+    if a.distance_mm < best.distance_mm {
+        *best = a;
+    }
+}
+
+/// How long a perception loop's moves take on the timeline: [`MOVE_S`] each.
+fn loops_s(postures: &[Vec<f64>]) -> f64 {
+    MOVE_S * postures.len().saturating_sub(1) as f64
 }
 
 /// Imagines the pusher's push of `s` mm from `q` (every waypoint, then back to rest): the
@@ -1061,7 +1177,8 @@ fn push_box(
     moves: &[Moved],
     p: &AssemblyParams,
     out: &mut AssemblyOutcome,
-) {
+    start_s: f64,
+) -> f64 {
     let (_, d, half) = push_geometry(scene, cell, seen_hole, p.hand_radius_mm);
     let b = &scene.fuse_box;
     let across = 0.5 * (b.size_mm[0] * d[1].abs() + b.size_mm[1] * d[0].abs());
@@ -1075,6 +1192,7 @@ fn push_box(
         moved_total += moved;
     }
     out.push_mm += moved_total;
+    out.box_end_mm = Some(scene.fuse_box.position_mm);
     let names = [
         "pusher above behind the box",
         "pusher behind the box",
@@ -1082,12 +1200,18 @@ fn push_box(
         "pusher backs off",
         "pusher back to rest",
     ];
+    let mut clock = start_s;
     for (k, m) in moves.iter().enumerate() {
+        let mut motion = StepMotion::new(1, PUSHER, &cell.pusher.twin.body.joints, clock);
+        motion.segment(&m.path, MOVE_S);
+        clock = motion.end_s();
         out.steps.push(Step {
             name: names.get(k).copied().unwrap_or("pusher").into(),
             palm_path: m.true_tcp.clone(),
+            motion,
         });
     }
+    clock
 }
 
 /// Imagines the assembly of `scene` in the two-arm cell from one look (seeded by `seed`, as

@@ -130,12 +130,49 @@
       const i1 = Math.min(i + 1, m.t.length - 1);
       m.joints.forEach((j, c) => { q[j] = m.q[i * n + c] + f * (m.q[i1 * n + c] - m.q[i * n + c]); });
     });
+    place(inst);
+  }
+  function place(inst) {
+    const r = data.robots[inst.ri];
     r.joints.forEach((j, i) => {
       const node = inst.moving[i];
       axis.set(j.axis[0], j.axis[1], j.axis[2]);
-      if (j.kind === 'prismatic') { node.position.copy(axis).multiplyScalar(q[i]); }
-      else { node.quaternion.setFromAxisAngle(axis, q[i]); }
+      if (j.kind === 'prismatic') { node.position.copy(axis).multiplyScalar(inst.posture[i]); }
+      else { node.quaternion.setFromAxisAngle(axis, inst.posture[i]); }
     });
+  }
+
+  // Live: the service's trajectory samples and joint states over a WebSocket move the robot.
+  const live = data.live ? {
+    connected: false, received: 0, trajectory: 0, jointStates: 0, latenciesMs: [], last: null,
+    pending: [], instance: instances.find((i) => i.ri === data.live.robot && i.layer === 'executed'),
+  } : null;
+  if (live) {
+    const index = new Map(data.robots[data.live.robot].joints.map((j, i) => [j.name, i]));
+    const set = (names, values) => names.forEach((n, k) => {
+      const i = index.get(n);
+      if (i !== undefined && Number.isFinite(values[k])) live.instance.posture[i] = values[k];
+    });
+    set(data.live.joints, data.live.initial);
+    const url = (location.protocol === 'https:' ? 'wss://' : 'ws://') + location.host + data.live.path;
+    const connect = () => {
+      const ws = new WebSocket(url);
+      ws.onopen = () => { live.connected = true; };
+      ws.onclose = () => { live.connected = false; setTimeout(connect, 1000); };
+      ws.onmessage = (e) => {
+        const m = JSON.parse(e.data);
+        const d = m.data;
+        set(d.name || data.live.joints, d.position_rad);
+        live.received += 1;
+        if (m.topic === 'trajectory') {
+          live.trajectory += 1;
+          live.pending.push({ motion: d.motion, seq: d.seq, stamp_s: d.stamp_s, last: d.last });
+        } else {
+          live.jointStates += 1;
+        }
+      };
+    };
+    connect();
   }
 
   // Paths: the whole path faint, the part travelled so far bright, and a ball at the point now.
@@ -272,7 +309,9 @@
   [...layers].filter((l) => l !== 'executed').forEach((l, k) =>
     toggle('show-layer-' + k, l + ' (translucent)', () => [group('layer:' + l)], true));
   legend.appendChild(show);
-  const items = el('details', { open: '' });
+  const entries = data.robots.length + data.paths.length + data.goals.length + data.volumes.length
+    + data.solids.length + data.approaches.length;
+  const items = el('details', entries <= 10 ? { open: '' } : {});
   items.appendChild(el('summary', {}, 'legend'));
   const item = (colour, text) => {
     const row = el('div', { class: 'item' });
@@ -315,10 +354,13 @@
   label();
 
   function update() {
-    instances.forEach((inst) => pose(inst, now));
+    instances.forEach((inst) => { if (!live || inst !== live.instance) pose(inst, now); });
+    if (live) place(live.instance);
     movePaths(now);
     if (document.activeElement !== slider) slider.value = String(t1 > t0 ? Math.round(1000 * (now - t0) / (t1 - t0)) : 0);
-    clock.textContent = now.toFixed(2) + ' / ' + t1.toFixed(2) + ' s';
+    clock.textContent = live
+      ? (live.connected ? 'live, ' + live.received + ' received' : 'live: connecting')
+      : now.toFixed(2) + ' / ' + t1.toFixed(2) + ' s';
   }
   function resize() {
     const w = window.innerWidth, h = window.innerHeight;
@@ -337,6 +379,10 @@
     loadMs: null,
     time: () => now,
     range: () => [t0, t1],
+    live: () => live && {
+      connected: live.connected, received: live.received, trajectory: live.trajectory,
+      jointStates: live.jointStates, last: live.last, latenciesMs: live.latenciesMs,
+    },
     playing: () => playing,
     setTime: (t) => { now = Math.min(t1, Math.max(t0, t)); playing = false; label(); update(); renderer.render(scene, camera); },
     // The world segments each copy's links are drawn along, as three.js placed them.
@@ -365,6 +411,12 @@
     controls.update();
     update();
     renderer.render(scene, camera);
+    if (live && live.pending.length) {
+      // The samples this frame drew: from the time each was published for to now.
+      const wall = (performance.timeOrigin + performance.now()) / 1000;
+      live.pending.forEach((p) => { live.latenciesMs.push(1000 * (wall - p.stamp_s)); live.last = p; });
+      live.pending = [];
+    }
     frames += 1;
     if (api.loadMs === null) api.loadMs = performance.now();
     requestAnimationFrame(frame);

@@ -1,0 +1,381 @@
+//! The view of one run of the fuse-box assembly (`bodyschema task ... --view`): the robots
+//! replaying every step on one timeline, the table, the fuse, the fuse box and its hole, the
+//! obstacles, the true hand paths, the grasp and insertion points, and for a two-arm cell the
+//! arms' anticipated closest approach and the first plan beside the one that replaced it.
+
+use nalgebra::{Isometry3, Point3, Translation3};
+
+use super::reach::{TRUE_COLOUR, joint_indices};
+use super::{RobotId, Solid, View};
+use crate::error::{Error, Result};
+use crate::kinematics::Model;
+use crate::pmp::preset;
+use crate::tasks::assembly::{AssemblyOutcome, StepMotion, Workcell};
+use crate::tasks::scene::Scene;
+
+/// The layer of the executed motions (drawn solid).
+pub const EXECUTED: &str = "executed";
+/// The layer of a two-arm cell's first plan where it was re-planned (drawn translucent).
+pub const FIRST_PLAN: &str = "first plan (imagined)";
+
+/// Colour of the paths of the arm that pushes.
+const PUSHER_COLOUR: &str = "#5ab4ff";
+/// Colour of the fuse's path.
+const FUSE_COLOUR: &str = "#ff6b3d";
+/// Most points a drawn palm path keeps.
+const PATH_POINTS: usize = 60;
+
+fn m3(p: [f64; 3]) -> [f64; 3] {
+    [p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3]
+}
+
+/// A base pose in mm as the view's (m).
+fn base_m(base_mm: &Isometry3<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(base_mm.translation.vector * 1e-3),
+        base_mm.rotation,
+    )
+}
+
+/// One robot as drawn: its base (world ← base, m), the hand frames drawn, and its start
+/// posture (model joint names and positions).
+type RobotStart = (Isometry3<f64>, Vec<&'static str>, Vec<String>, Vec<f64>);
+
+/// The cell's model and robots.
+struct Drawn<'a> {
+    model: &'a Model,
+    robots: Vec<RobotStart>,
+}
+
+fn drawn(cell: &Workcell) -> Drawn<'_> {
+    match cell {
+        Workcell::Icub(c) => {
+            let mut joints = c.right.body.joints.clone();
+            let mut q = preset::icub_start(&c.right.body);
+            // The left arm rests where it starts its push; the torso is the right arm's.
+            let left = preset::icub_start(&c.left.body);
+            for (j, v) in c.left.body.joints.iter().zip(left) {
+                if !joints.contains(j) {
+                    joints.push(j.clone());
+                    q.push(v);
+                }
+            }
+            Drawn {
+                model: c.right_hand.model(),
+                robots: vec![(Isometry3::identity(), vec!["r_palm", "l_palm"], joints, q)],
+            }
+        }
+        Workcell::Pair(c) => Drawn {
+            model: c.hand.model(),
+            robots: [&c.inserter, &c.pusher]
+                .iter()
+                .map(|r| {
+                    (
+                        base_m(&r.base),
+                        vec!["tcp"],
+                        r.twin.body.joints.clone(),
+                        r.start.clone(),
+                    )
+                })
+                .collect(),
+        },
+    }
+}
+
+/// The posture the page draws robot `robot` of `view` in at time `t` (s), on `layer`: each
+/// motion, in order of start, sets its joints from its start on (the first one also before);
+/// the others hold home.
+pub fn posture_at(view: &View, robot: RobotId, layer: &str, t: f64) -> Vec<f64> {
+    let r = &view.robots[robot.0];
+    let mut q: Vec<f64> = r.joints.iter().map(|j| j.home).collect();
+    let mut motions: Vec<_> = view
+        .motions
+        .iter()
+        .filter(|m| m.robot == robot.0 && m.layer == layer)
+        .collect();
+    motions.sort_by(|a, b| a.t[0].total_cmp(&b.t[0]));
+    for (k, m) in motions.iter().enumerate() {
+        if k > 0 && t < m.t[0] {
+            continue;
+        }
+        let n = m.t.len();
+        let i =
+            m.t.partition_point(|&s| s <= t)
+                .saturating_sub(1)
+                .min(n - 1);
+        let i1 = (i + 1).min(n - 1);
+        let span = m.t[i1] - m.t[i];
+        let f = if span > 0.0 && t > m.t[i] {
+            ((t - m.t[i]) / span).min(1.0)
+        } else {
+            0.0
+        };
+        let c = m.joints.len();
+        for (k, &j) in m.joints.iter().enumerate() {
+            let (a, b) = (m.q[i * c + k], m.q[i1 * c + k]);
+            q[j] = a + f * (b - a);
+        }
+    }
+    q
+}
+
+fn add_step_motion(
+    view: &mut View,
+    model: &Model,
+    ids: &[RobotId],
+    layer: &str,
+    m: &StepMotion,
+) -> Result<()> {
+    let robot = *ids.get(m.robot).ok_or_else(|| {
+        Error::Invalid(format!(
+            "view: a step moves robot {} of {}",
+            m.robot,
+            ids.len()
+        ))
+    })?;
+    let joints = joint_indices(model, &m.joints)?;
+    let q: Vec<f64> = m.q.iter().flatten().copied().collect();
+    view.add_motion(robot, layer, &joints, &m.t_s, &q)
+}
+
+/// Every `step`-th of `n` indices and the last.
+fn thin(n: usize, most: usize) -> Vec<usize> {
+    let every = n.div_ceil(most.max(1)).max(1);
+    let mut v: Vec<usize> = (0..n).step_by(every).collect();
+    if n > 0 && v.last() != Some(&(n - 1)) {
+        v.push(n - 1);
+    }
+    v
+}
+
+/// The view of `outcome`, one run of the assembly on `scene` (as written, before any push) in
+/// `cell`, titled `title`. Steps last as their motions do on the trial's timeline (1 s per
+/// relaxation and per perception loop; the carry 2 s).
+pub fn view(
+    scene: &Scene,
+    cell: &Workcell,
+    outcome: &AssemblyOutcome,
+    title: &str,
+) -> Result<View> {
+    let d = drawn(cell);
+    let model = d.model;
+    let mut v = View::new(title);
+    let mut ids = Vec::new();
+    for (base, points, joints, q) in &d.robots {
+        let id = v.add_robot(model, *base, points)?;
+        // The start posture, held until each joint's first step.
+        let j = joint_indices(model, joints)?;
+        v.add_motion(id, EXECUTED, &j, &[0.0], q)?;
+        ids.push(id);
+    }
+    for s in &outcome.steps {
+        add_step_motion(&mut v, model, &ids, EXECUTED, &s.motion)?;
+    }
+    if let Some(arms) = &outcome.arms {
+        for m in &arms.first_plan {
+            add_step_motion(&mut v, model, &ids, FIRST_PLAN, m)?;
+        }
+    }
+
+    // The table under everything on it, as a slab 20 mm thick.
+    let pair = matches!(cell, Workcell::Pair(_));
+    let moved = outcome.box_end_mm.map(|b| {
+        let mut s = scene.clone();
+        s.fuse_box.position_mm = b;
+        s
+    });
+    let end_scene = moved.as_ref().unwrap_or(scene);
+    let (fuse, f) = (scene.fuse_center(), &scene.fuse);
+    let mut lo = [fuse[0], fuse[1]];
+    let mut hi = lo;
+    let mut cover = |x: f64, y: f64, r: f64| {
+        lo = [lo[0].min(x - r), lo[1].min(y - r)];
+        hi = [hi[0].max(x + r), hi[1].max(y + r)];
+    };
+    for s in [scene, end_scene] {
+        let b = &s.fuse_box;
+        cover(
+            b.position_mm[0],
+            b.position_mm[1],
+            0.5 * b.size_mm[0].max(b.size_mm[1]),
+        );
+    }
+    for o in &scene.obstacle {
+        let c = o.center();
+        cover(c[0], c[1], 0.0);
+    }
+    let margin = 200.0;
+    v.add_shape(
+        "table",
+        "#8a7560",
+        &crate::tasks::geometry::Shape::Box {
+            center_mm: [
+                0.5 * (lo[0] + hi[0]),
+                0.5 * (lo[1] + hi[1]),
+                scene.table_z_mm - 10.0,
+            ],
+            size_mm: [
+                hi[0] - lo[0] + 2.0 * margin,
+                hi[1] - lo[1] + 2.0 * margin,
+                20.0,
+            ],
+        },
+    );
+    for (i, o) in scene.obstacle.iter().enumerate() {
+        v.add_shape(&format!("obstacle {}", i + 1), "#b0b7c3", o);
+    }
+    let box_colour = "#c9a227";
+    if moved.is_some() {
+        v.add_shape("fuse box, before the push", "#6b5a1e", &scene.box_shape());
+        v.add_shape("fuse box, pushed", box_colour, &end_scene.box_shape());
+    } else {
+        v.add_shape("fuse box", box_colour, &scene.box_shape());
+    }
+    let hole = end_scene.hole();
+    v.add_solid(
+        "hole",
+        "#1b1b1f",
+        Solid::Cylinder {
+            base: m3(hole),
+            radius: 0.5e-3 * end_scene.fuse_box.hole_diameter_mm,
+            height: 1e-3,
+        },
+    );
+    let fuse_solid = |c: [f64; 3]| Solid::Cylinder {
+        base: m3([c[0], c[1], c[2] - 0.5 * f.height_mm]),
+        radius: 0.5e-3 * f.diameter_mm,
+        height: 1e-3 * f.height_mm,
+    };
+    v.add_solid("fuse, at the start", "#e03c31", fuse_solid(fuse));
+
+    // The true hand paths, each spread over its step's time.
+    for s in &outcome.steps {
+        let n = s.palm_path.len();
+        if n == 0 || s.motion.t_s.is_empty() {
+            continue;
+        }
+        let (t0, t1) = (s.motion.t_s[0], s.motion.end_s());
+        let keep = thin(n, PATH_POINTS);
+        let t: Vec<f64> = keep
+            .iter()
+            .map(|&i| t0 + (t1 - t0) * i as f64 / (n - 1).max(1) as f64)
+            .collect();
+        let pts: Vec<[f64; 3]> = keep.iter().map(|&i| m3(s.palm_path[i])).collect();
+        let colour = if s.motion.robot == 1 || s.motion.arm.starts_with("left") {
+            PUSHER_COLOUR
+        } else {
+            TRUE_COLOUR
+        };
+        v.add_path(&format!("{}, true", s.name), colour, false, &t, &pts)?;
+    }
+
+    // The fuse, carried from the grasp on: the hand's true pose times the grasp.
+    if let Some(g) = &outcome.grasp {
+        let frame = model.frame_index(&g.hand)?;
+        let base = d.robots[0].0;
+        let mut times: Vec<f64> = v
+            .motions
+            .iter()
+            .filter(|m| m.robot == ids[0].0 && m.layer == EXECUTED)
+            .flat_map(|m| m.t.iter().copied())
+            .filter(|&t| t >= g.at_s)
+            .chain(std::iter::once(g.at_s))
+            .collect();
+        times.sort_by(f64::total_cmp);
+        times.dedup();
+        let held = Point3::from(m3(g.fuse_in_hand_mm));
+        let mut poses = vec![Isometry3::identity(); model.joints.len()];
+        let pts: Vec<[f64; 3]> = times
+            .iter()
+            .map(|&t| {
+                model.forward_joints(&posture_at(&v, ids[0], EXECUTED, t), &mut poses);
+                let p = base * model.frame_pose(frame, &poses) * held;
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        if let Some(end) = pts.last() {
+            let e = [end[0] * 1e3, end[1] * 1e3, end[2] * 1e3];
+            v.add_solid("fuse, where it ends", "#e03c31", fuse_solid(e));
+        }
+        v.add_path("fuse, true (carried)", FUSE_COLOUR, false, &times, &pts)?;
+    }
+
+    // Goals: where the hand grasps, and the hole it inserts into (a gripper pointing down).
+    let p = cell.params();
+    let down = pair.then_some([0.0, 0.0, -1.0]);
+    v.add_goal(
+        "grasp point",
+        m3([fuse[0], fuse[1], fuse[2] + p.grasp_height_mm]),
+        down,
+    );
+    v.add_goal("insertion: the hole's centre", m3(hole), down);
+
+    // The arms' anticipated closest approaches.
+    if let Some(a) = &outcome.arms {
+        let mark = |v: &mut View, label: &str, x: &crate::tasks::assembly::Approach| {
+            v.add_approach(
+                &format!("{label}: {:.0} mm", x.distance_mm),
+                m3(x.inserter_mm),
+                m3(x.pusher_mm),
+                x.distance_mm * 1e-3,
+                x.t_s,
+            );
+        };
+        if !a.first_plan.is_empty()
+            && let Some(x) = &a.predicted_together
+        {
+            mark(
+                &mut v,
+                "anticipated closest approach, pick and push together (first plan)",
+                x,
+            );
+        }
+        if let Some(x) = &a.predicted {
+            mark(&mut v, "anticipated closest approach, as scheduled", x);
+        }
+    }
+
+    notes(&mut v, scene, cell, outcome);
+    Ok(v)
+}
+
+fn notes(v: &mut View, scene: &Scene, cell: &Workcell, o: &AssemblyOutcome) {
+    let cell_name = match cell {
+        Workcell::Icub(_) => "the iCub: the right hand inserts, the left pushes",
+        Workcell::Pair(_) => "two Staubli TX90L arms: one inserts, the other pushes",
+    };
+    v.note(format!("scene {}, {cell_name}", scene.name));
+    v.note(format!(
+        "pick: {} (the hand {:.1} mm from the grasp point)",
+        if o.pick { "yes" } else { "no" },
+        o.grasp_error_mm
+    ));
+    if o.pushed {
+        v.note(format!("box pushed {:.1} mm", o.push_mm));
+    } else {
+        v.note("box not pushed");
+    }
+    v.note(format!(
+        "insertion: {} (the fuse's axis {:.1} mm from the hole's centre; {} perception loops)",
+        if o.insertion { "yes" } else { "no" },
+        o.insertion_error_mm,
+        o.align_loops
+    ));
+    if let Some(a) = &o.arms {
+        v.note(format!(
+            "arms: {}; closest approach {:.0} mm anticipated, {:.0} mm executed (pick and push \
+             together: {:.0} mm anticipated); safety {:.0} mm",
+            a.schedule, a.predicted_mm, a.executed_mm, a.predicted_together_mm, a.safety_mm
+        ));
+        if !a.first_plan.is_empty() {
+            v.note(
+                "re-planned: the translucent arms replay the first plan (imagined), pick and \
+                 push together",
+            );
+        }
+    }
+    if let Some(f) = &o.failure {
+        v.note(format!("failed: {f}"));
+    }
+    v.note("time: 1 s per relaxation and per perception loop's move, 2 s for the carry");
+}
