@@ -133,7 +133,7 @@ fn a_reach_page_draws_the_robot_where_its_links_are_and_plays() {
         file.samples[k].t
     ));
     b.wait_for(
-        "!!window.bodyschemaView && bodyschemaView.frames() > 2",
+        "!!window.bodyschemaView && bodyschemaView.frames() >= 1",
         Duration::from_secs(30),
     );
     let opened_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -321,7 +321,7 @@ fn a_seventeen_dof_page_with_a_thousand_samples_loads_and_draws() {
     let mut b = Browser::start(W, H);
     b.open(&format!("file://{}", page.display()));
     b.wait_for(
-        "!!window.bodyschemaView && bodyschemaView.frames() > 2",
+        "!!window.bodyschemaView && bodyschemaView.frames() >= 1",
         Duration::from_secs(30),
     );
     let load_ms = b.eval("bodyschemaView.loadMs").as_f64().unwrap();
@@ -357,4 +357,220 @@ fn a_seventeen_dof_page_with_a_thousand_samples_loads_and_draws() {
         file.samples.len(),
         652.0
     );
+}
+
+/// The full posture of `model` with the service's joints `names` at `q` (others at home).
+#[cfg(feature = "service")]
+fn full_posture(model: &bodyschema::kinematics::Model, names: &[String], q: &[f64]) -> Vec<f64> {
+    let mut p = model.home();
+    for (n, v) in names.iter().zip(q) {
+        p[model.joint_index(n).unwrap()] = *v;
+    }
+    p
+}
+
+#[cfg(feature = "service")]
+fn assert_drawn_at(
+    b: &mut Browser,
+    robot: &bodyschema::view::RobotView,
+    posture: &[f64],
+    what: &str,
+) {
+    let drawn = b.eval("bodyschemaView.linkSegments(0)");
+    let want = link_segments(robot, posture);
+    let drawn = drawn.as_array().unwrap();
+    assert_eq!(drawn.len(), want.len(), "{what}");
+    for (d, (a, e)) in drawn.iter().zip(&want) {
+        for (end, w) in [(&d[0], a), (&d[1], e)] {
+            for k in 0..3 {
+                let got = end[k].as_f64().unwrap();
+                assert!(
+                    (got - w[k]).abs() < 1e-5,
+                    "{what}: link end {end} against {w:?}"
+                );
+            }
+        }
+    }
+}
+
+#[cfg(feature = "service")]
+#[test]
+fn the_live_page_moves_with_the_services_stream() {
+    use bodyschema::pmp::preset::Knowledge;
+    use bodyschema::service::Engine;
+    use bodyschema::service::bench::query;
+    use bodyschema::service::server::{Service, ServiceConfig, zenoh_config};
+    use bodyschema::service::web::{WebServer, live_page};
+    use zenoh::Wait;
+
+    let model = builtin::load("icub").unwrap();
+    let engine = Engine::icub(&model, &Knowledge::Exact).unwrap();
+    let ep = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
+    };
+    let mut cfg =
+        ServiceConfig::new(zenoh_config(None, std::slice::from_ref(&ep), &[], false).unwrap());
+    cfg.trajectory_rate_hz = 100.0;
+    let service = Service::start(engine, cfg).unwrap();
+    let prefix = service.prefix().to_string();
+    let page = live_page(&model, &service).unwrap();
+    let web = WebServer::start("127.0.0.1:0", page, service.tap()).unwrap();
+    let names = service.engine().joints().to_vec();
+    let start = service.engine().current();
+
+    // What the library draws for the service's robot.
+    let mut v = View::new("x");
+    let robot = v
+        .add_robot(&model, nalgebra::Isometry3::identity(), &[])
+        .unwrap();
+    let robot = v.robots[robot.0].clone();
+
+    let mut b = Browser::start(W, H);
+    b.open(&format!("http://{}/", web.local_addr()));
+    b.wait_for(
+        "!!window.bodyschemaView && bodyschemaView.live().connected",
+        Duration::from_secs(30),
+    );
+    assert_drawn_at(
+        &mut b,
+        &robot,
+        &full_posture(&model, &names, &start),
+        "before any message",
+    );
+
+    let c = zenoh::open(zenoh_config(None, &[], std::slice::from_ref(&ep), false).unwrap())
+        .wait()
+        .unwrap();
+    let t = Instant::now();
+    while query(&c, &format!("{prefix}/info"), &[]).is_err() {
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "the service never answered"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // A joint state moves the page's robot.
+    let mut q = start.clone();
+    q[0] = 0.1;
+    c.put(
+        format!("{prefix}/joint_states"),
+        serde_json::to_vec(&json!({ "name": [names[0].clone()], "position_rad": [0.1] })).unwrap(),
+    )
+    .wait()
+    .unwrap();
+    b.wait_for(
+        "bodyschemaView.live().jointStates === 1",
+        Duration::from_secs(10),
+    );
+    b.pump(Duration::from_millis(100));
+    assert_drawn_at(
+        &mut b,
+        &robot,
+        &full_posture(&model, &names, &q),
+        "after a joint state",
+    );
+
+    // A plain WebSocket client beside the page: the stream's own latency, without a browser.
+    let (mut sock, _) = tungstenite::connect(format!("ws://{}/ws", web.local_addr())).unwrap();
+    let plain = std::thread::spawn(move || {
+        let mut lat = Vec::new();
+        while lat.len() < 101 {
+            let Ok(tungstenite::Message::Text(m)) = sock.read() else {
+                continue;
+            };
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .unwrap()
+                .as_secs_f64();
+            let v: serde_json::Value = serde_json::from_str(m.as_str()).unwrap();
+            if v["topic"] == "trajectory" {
+                lat.push(1e3 * (now - v["data"]["stamp_s"].as_f64().unwrap()));
+            }
+        }
+        lat
+    });
+    let t = Instant::now();
+    while web.clients() < 2 {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "the plain client did not connect"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+
+    // An executed reach streams its motion; the page follows it to its end.
+    let hand0 = b.eval("bodyschemaView.linkSegments(0)");
+    let reply = query(
+        &c,
+        &format!("{prefix}/reach"),
+        &serde_json::to_vec(&json!({
+            "targets": { "r_palm": [-300.0, 100.0, 50.0] }, "tau_s": 1.0, "execute": true
+        }))
+        .unwrap(),
+    )
+    .unwrap();
+    let reply: serde_json::Value = serde_json::from_slice(&reply).unwrap();
+    assert_eq!(reply["verdict"], "reached", "{reply}");
+    let qf: Vec<f64> = serde_json::from_value(reply["q_rad"].clone()).unwrap();
+    b.wait_for(
+        "!!bodyschemaView.live().last && bodyschemaView.live().last.last",
+        Duration::from_secs(20),
+    );
+    b.pump(Duration::from_millis(100));
+    assert_drawn_at(
+        &mut b,
+        &robot,
+        &full_posture(&model, &names, &qf),
+        "at the motion's end",
+    );
+    let hand1 = b.eval("bodyschemaView.linkSegments(0)");
+    assert_ne!(hand0, hand1, "the robot moved");
+    let live = b.eval("bodyschemaView.live()");
+    let n = live["trajectory"].as_u64().unwrap();
+    assert_eq!(
+        n, 101,
+        "every sample of the 1 s motion at 100 Hz reached the page"
+    );
+    let mut lat: Vec<f64> = serde_json::from_value(live["latenciesMs"].clone()).unwrap();
+    assert_eq!(lat.len(), 101, "and each was drawn");
+    lat.sort_by(f64::total_cmp);
+    let pct = |p: f64| lat[((p / 100.0) * (lat.len() - 1) as f64).round() as usize];
+    let mut arr: Vec<f64> = serde_json::from_value(live["arrivalsMs"].clone()).unwrap();
+    arr.sort_by(f64::total_cmp);
+    let arrived = |p: f64| arr[((p / 100.0) * (arr.len() - 1) as f64).round() as usize];
+    let errors: Vec<String> = serde_json::from_value(b.eval("bodyschemaView.errors")).unwrap();
+    assert!(
+        errors.is_empty() && b.errors.is_empty(),
+        "{errors:?} {:?}",
+        b.errors
+    );
+    assert!(
+        pct(50.0) > 0.0 && pct(50.0) < 1000.0,
+        "p50 {} ms",
+        pct(50.0)
+    );
+    let mut plain = plain.join().unwrap();
+    plain.sort_by(f64::total_cmp);
+    let socket = |p: f64| plain[((p / 100.0) * (plain.len() - 1) as f64).round() as usize];
+    println!(
+        "plain WebSocket client: trajectory sample to its arrival p50 {:.2} ms, p99 {:.2} ms",
+        socket(50.0),
+        socket(99.0)
+    );
+    println!(
+        "live page: trajectory sample (its publish time) to the frame that drew it, {} samples: \
+         p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms; to its arrival in the page p50 {:.1} ms, p99 \
+         {:.1} ms (antialias {})",
+        lat.len(),
+        pct(50.0),
+        pct(99.0),
+        lat[lat.len() - 1],
+        arrived(50.0),
+        arrived(99.0),
+        b.eval("bodyschemaView.antialias")
+    );
+    drop(b);
+    drop(web);
+    service.shutdown(Duration::from_secs(2));
 }

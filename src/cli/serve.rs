@@ -68,6 +68,10 @@ pub struct Args {
     /// Write the protocol's JSON Schema to FILE and exit.
     #[arg(long, value_name = "FILE")]
     pub write_schema: Option<PathBuf>,
+    /// Also serve the live 3D page at http://ADDR/ (e.g. 127.0.0.1:8080; port 0 picks one): the
+    /// robot moves with the trajectory stream and the joint states, over a WebSocket.
+    #[arg(long, value_name = "ADDR")]
+    pub web: Option<String>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -166,6 +170,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     })
     .context("installing the SIGINT/SIGTERM handler")?;
     let service = Service::start(engine, cfg)?;
+    let web = match &a.web {
+        Some(addr) => {
+            let model = super::robot::body(&a.body.robot, None, true)?.model;
+            let page = bodyschema::service::web::live_page(&model, &service)?;
+            let w = bodyschema::service::web::WebServer::start(addr, page, service.tap())?;
+            eprintln!("web: http://{}/", w.local_addr());
+            Some(w)
+        }
+        None => None,
+    };
     let p = service.prefix().to_string();
     eprintln!(
         "serving {} ({} joints) on {p}/{{reach,imagine,fk,info,schema}}, subscribed to \
@@ -176,6 +190,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     );
     rx.recv().ok();
     eprintln!("stopping: finishing the queries in flight");
+    drop(web);
     let r = service.shutdown(Duration::from_secs(5));
     eprintln!(
         "stopped: {} answered, {} rejected, {} cut off by their deadline, {} replies too large, \

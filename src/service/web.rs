@@ -22,6 +22,23 @@ const MAX_HEAD: usize = 16 << 10;
 /// Messages queued for a slow page before it is dropped.
 const QUEUE: usize = 4096;
 
+/// The page for `service`: its robot (`model`, the service's own description), following the
+/// stream from the service's current posture.
+pub fn live_page(
+    model: &crate::kinematics::Model,
+    service: &super::server::Service,
+) -> Result<String> {
+    let e = service.engine();
+    let mut v = crate::view::View::new(&format!("{} live: {}", e.robot(), service.prefix()));
+    v.note(format!(
+        "following {p}/trajectory and {p}/joint_states",
+        p = service.prefix()
+    ));
+    let robot = v.add_robot(model, nalgebra::Isometry3::identity(), &[])?;
+    v.follow(robot, "/ws", e.joints(), &e.current())?;
+    v.to_html()
+}
+
 type Clients = Arc<Mutex<Vec<mpsc::SyncSender<Arc<str>>>>>;
 
 /// The running web server. Dropped, it stops accepting and closes every page's socket.

@@ -36,6 +36,7 @@ pub(crate) fn page(title: &str, scene_json: &str) -> String {
         "<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
          <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n\
          <meta name=\"generator\" content=\"bodyschema {version}\">\n\
+         <link rel=\"icon\" href=\"data:,\">\n\
          <title>{title}</title>\n<style>\n{VIEWER_CSS}</style>\n</head>\n<body>\n\
          <canvas id=\"view\"></canvas>\n\
          <script type=\"application/json\" id=\"scene\">{scene}</script>\n\

@@ -14,7 +14,18 @@
   const GHOST = 0x7fa8ff;
 
   const canvas = document.getElementById('view');
-  const renderer = new T.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+  // A software rasteriser (SwiftShader, llvmpipe) draws about twice as fast without MSAA;
+  // ?aa=1 or ?aa=0 decides instead.
+  const software = (() => {
+    try {
+      const gl = document.createElement('canvas').getContext('webgl2');
+      const info = gl && gl.getExtension('WEBGL_debug_renderer_info');
+      const name = info ? String(gl.getParameter(info.UNMASKED_RENDERER_WEBGL)) : '';
+      return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+    } catch (e) { return false; }
+  })();
+  const antialias = params.has('aa') ? params.get('aa') !== '0' : !software;
+  const renderer = new T.WebGLRenderer({ canvas, antialias, preserveDrawingBuffer: true });
   renderer.setPixelRatio(window.devicePixelRatio || 1);
   const scene = new T.Scene();
   scene.background = new T.Color(BG);
@@ -144,7 +155,7 @@
 
   // Live: the service's trajectory samples and joint states over a WebSocket move the robot.
   const live = data.live ? {
-    connected: false, received: 0, trajectory: 0, jointStates: 0, latenciesMs: [], last: null,
+    connected: false, received: 0, trajectory: 0, jointStates: 0, latenciesMs: [], arrivalsMs: [], last: null,
     pending: [], instance: instances.find((i) => i.ri === data.live.robot && i.layer === 'executed'),
   } : null;
   if (live) {
@@ -164,9 +175,11 @@
         const d = m.data;
         set(d.name || data.live.joints, d.position_rad);
         live.received += 1;
+        dirty = true;
         if (m.topic === 'trajectory') {
           live.trajectory += 1;
           live.pending.push({ motion: d.motion, seq: d.seq, stamp_s: d.stamp_s, last: d.last });
+          live.arrivalsMs.push(performance.timeOrigin + performance.now() - 1000 * d.stamp_s);
         } else {
           live.jointStates += 1;
         }
@@ -275,6 +288,11 @@
   let now = params.has('t') ? Math.min(t1, Math.max(t0, Number(params.get('t')) || 0)) : t0;
   let playing = !params.has('t') && !params.has('paused') && t1 > t0;
   let speed = 1;
+  // Frames are drawn when something changed (time, camera, a switch, a live message, the
+  // window), so an idle page costs nothing and a live sample never waits behind a redundant frame.
+  let dirty = true;
+  const redraw = () => { dirty = true; };
+  controls.addEventListener('change', redraw);
 
   // The legend and the controls.
   const el = (tag, attrs, text) => {
@@ -291,7 +309,7 @@
   function toggle(id, label, objects, on) {
     const box = el('input', { type: 'checkbox', id });
     box.checked = on;
-    const apply = () => objects().forEach((o) => { o.visible = box.checked; });
+    const apply = () => { objects().forEach((o) => { o.visible = box.checked; }); dirty = true; };
     box.addEventListener('change', apply);
     apply();
     const l = el('label');
@@ -348,8 +366,9 @@
     if (!playing && now >= t1) now = t0;
     playing = !playing && t1 > t0;
     label();
+    dirty = true;
   });
-  slider.addEventListener('input', () => { now = t0 + (t1 - t0) * Number(slider.value) / 1000; playing = false; label(); });
+  slider.addEventListener('input', () => { now = t0 + (t1 - t0) * Number(slider.value) / 1000; playing = false; label(); dirty = true; });
   speeds.addEventListener('change', () => { speed = Number(speeds.value); });
   label();
 
@@ -367,6 +386,7 @@
     renderer.setSize(w, h, false);
     camera.aspect = w / h;
     camera.updateProjectionMatrix();
+    dirty = true;
   }
   window.addEventListener('resize', resize);
   resize();
@@ -375,6 +395,7 @@
   let last = null;
   const api = {
     errors,
+    antialias,
     frames: () => frames,
     loadMs: null,
     time: () => now,
@@ -382,6 +403,7 @@
     live: () => live && {
       connected: live.connected, received: live.received, trajectory: live.trajectory,
       jointStates: live.jointStates, last: live.last, latenciesMs: live.latenciesMs,
+      arrivalsMs: live.arrivalsMs,
     },
     playing: () => playing,
     setTime: (t) => { now = Math.min(t1, Math.max(t0, t)); playing = false; label(); update(); renderer.render(scene, camera); },
@@ -409,6 +431,8 @@
     }
     last = ms;
     controls.update();
+    if (!dirty && !playing) { requestAnimationFrame(frame); return; }
+    dirty = false;
     update();
     renderer.render(scene, camera);
     if (live && live.pending.length) {
