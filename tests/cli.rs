@@ -202,6 +202,28 @@ fn demo_writes_into_the_folder_it_names() {
     assert!(o.status.success(), "{err}");
     assert!(out.contains(d.to_str().unwrap()));
     assert!(d.join("icub_right_arm_torso_babble.csv").exists());
+    // The index links every view and figure the demo wrote, and each exists.
+    let index = std::fs::read_to_string(d.join("index.html")).unwrap();
+    let links: Vec<&str> = index
+        .split("href=\"")
+        .skip(1)
+        .map(|s| &s[..s.find('"').unwrap()])
+        .collect();
+    assert!(links.len() >= 6, "{links:?}");
+    for l in &links {
+        assert!(
+            d.join(l).is_file(),
+            "index.html links {l}, which the demo did not write"
+        );
+    }
+    for v in ["torso-recruited", "bimanual-reach", "assembly"] {
+        assert!(
+            links.contains(&format!("views/{v}.html").as_str()),
+            "{links:?}"
+        );
+        let page = std::fs::read_to_string(d.join(format!("views/{v}.html"))).unwrap();
+        assert!(page.contains("bodyschema-view/1") && !page.contains("src=\"http"));
+    }
 }
 
 #[test]
@@ -781,4 +803,35 @@ fn a_targets_file_with_orientations_reaches_pose_goals() {
         ],
         "poses.csv, line 2: hand axis 'w'",
     );
+}
+
+#[test]
+fn the_reaching_report_writes_figs_5_and_7_in_3d() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&[
+        "report",
+        "table3",
+        "--quick",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    let (_, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let scene = |name: &str| -> serde_json::Value {
+        let page = std::fs::read_to_string(dir.path().join("reach-icub").join(name)).unwrap();
+        let json = page.split("id=\"scene\">").nth(1).unwrap();
+        serde_json::from_str(&json[..json.find("</script>").unwrap()]).unwrap()
+    };
+    let f5 = scene("fig5abc.html");
+    assert_eq!(f5["format"], "bodyschema-view/1");
+    assert_eq!(f5["motions"][0]["joints"].as_array().unwrap().len(), 17);
+    assert_eq!(f5["goals"].as_array().unwrap().len(), 2);
+    let f7 = scene("fig7.html");
+    let layers: Vec<&str> = f7["motions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["layer"].as_str().unwrap())
+        .collect();
+    assert_eq!(layers, ["arm alone (torso frozen)", "executed"]);
 }

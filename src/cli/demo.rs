@@ -349,6 +349,12 @@ fn write_index(a: &Args) -> anyhow::Result<()> {
             "Both palms to targets 160 mm apart, the torso shared, 17 joints.",
         ),
         entry(
+            "views/assembly.html",
+            "The fuse-box assembly (3D)",
+            "One trial on the iCub: reach above the fuse, close in by the hand-fuse loop, lift, \
+             carry over the box, align by the perception loop, insert.",
+        ),
+        entry(
             "bimanual_reach.svg",
             "Bimanual reach paths (SVG)",
             "x-y and x-z paths of both palms.",

@@ -834,6 +834,23 @@ fn figures_icub(
         "Fig. 5a–c, bimanual",
     )?;
     dir.write("fig5abc.csv", &trajectory_csv(&both, &traj))?;
+    let record = |net: &PmpNetwork, tr: &Trajectory, targets: &[(&str, [f64; 3])]| {
+        let targets: Vec<(String, [f64; 3])> =
+            targets.iter().map(|(p, t)| (p.to_string(), *t)).collect();
+        crate::io::trajectory::TrajectoryFile::of_relaxation(
+            net,
+            tr,
+            None,
+            Some("the learnt schema".into()),
+            &targets,
+        )
+    };
+    crate::view::reach::view(
+        &model,
+        &record(&both, &traj, &[("r_palm", right), ("l_palm", left)]),
+        "Fig. 5a-c: a bimanual mirror reach",
+    )?
+    .write_html(&dir.path("fig5abc.html"))?;
     let qf = traj.q_at(traj.len() - 1);
     let asym = (0..7)
         .map(|k| (qf[3 + k] - qf[10 + k]).abs())
@@ -841,7 +858,7 @@ fn figures_icub(
         .to_degrees();
     md.push_str(&format!(
         "**Fig. 5a–c** (`fig5abc.svg` hand paths, `fig5abc-xyz.svg` x/y/z over time, \
-         `fig5abc-joints.svg` the 17 joint angles, `fig5abc.csv`): both hands reach mirror \
+         `fig5abc-joints.svg` the 17 joint angles, `fig5abc.csv`, `fig5abc.html` in 3D): both hands reach mirror \
          targets ({:.0}, ±{:.0}, {:.0}) mm at once, the torso shared (sum node) and the left arm \
          driven by the right arm's schema through the mirror rule. Verdict {:?}, residual \
          {:.4} mm (model); largest left/right joint difference {asym:.4}°; torso roll and yaw \
@@ -948,6 +965,21 @@ fn figures_icub(
         &ts,
         false,
     )?;
+    let mut v7 = crate::view::View::new("Fig. 7: the torso recruited");
+    let icub = v7.add_robot(&model, nalgebra::Isometry3::identity(), &["r_palm"])?;
+    for (net, tr, layer, label) in [
+        (
+            &learnt_alone,
+            &tr_alone,
+            "arm alone (torso frozen)",
+            "arm alone: ",
+        ),
+        (&twin_l.body, &tr_with, "executed", "arm + torso: "),
+    ] {
+        let rec = record(net, tr, &[("r_palm", target)]);
+        crate::view::reach::add_reach(&mut v7, icub, &model, &rec, layer, label)?;
+    }
+    v7.write_html(&dir.path("fig7.html"))?;
     let true_alone = dist(
         &twin_l.true_positions(tr_alone.q_at(tr_alone.len() - 1), &[0])?,
         &target,
@@ -957,7 +989,7 @@ fn figures_icub(
         &target,
     );
     md.push_str(&format!(
-        "**Fig. 7** (`fig7_paths.svg`, `fig7_torso.svg`): target ({:.1}, {:.1}, {:.1}) mm, the \
+        "**Fig. 7** (`fig7_paths.svg`, `fig7_torso.svg`, `fig7.html` in 3D): target ({:.1}, {:.1}, {:.1}) mm, the \
          one of 2,000 workspace targets the arm alone (exact body, torso frozen) misses by the \
          most while arm + torso reach it. Learnt schema, arm alone: {:?}, true distance \
          {true_alone:.1} mm. Arm + torso: {:?}, true distance {true_with:.2} mm.\n",
