@@ -77,18 +77,42 @@ fn keep(shot: &Screenshot, name: &str) {
     }
 }
 
-/// Whether the canvas itself is at each point (no legend or control bar over it).
-fn on_canvas(b: &mut Browser, pts: &[(f64, f64)]) -> Vec<bool> {
+/// The points where the canvas itself is (no legend or control bar over it).
+fn on_canvas(b: &mut Browser, pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let js = format!(
         "{}.map(([x, y]) => {{ const e = document.elementFromPoint(x, y); return !!e && e.id === 'view'; }})",
         json!(pts.iter().map(|p| [p.0, p.1]).collect::<Vec<_>>())
     );
-    b.eval(&js)
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_bool().unwrap())
+    let visible = b.eval(&js);
+    pts.iter()
+        .zip(visible.as_array().unwrap())
+        .filter(|(_, v)| v.as_bool().unwrap())
+        .map(|(p, _)| *p)
         .collect()
+}
+
+/// three.js's scene graph places robot 0's links where the library's kinematics does.
+fn assert_drawn_at(
+    b: &mut Browser,
+    robot: &bodyschema::view::RobotView,
+    posture: &[f64],
+    what: &str,
+) {
+    let drawn = b.eval("bodyschemaView.linkSegments(0)");
+    let want = link_segments(robot, posture);
+    let drawn = drawn.as_array().unwrap();
+    assert_eq!(drawn.len(), want.len(), "{what}");
+    for (d, (a, e)) in drawn.iter().zip(&want) {
+        for (end, w) in [(&d[0], a), (&d[1], e)] {
+            for k in 0..3 {
+                let got = end[k].as_f64().unwrap();
+                assert!(
+                    (got - w[k]).abs() < 1e-5,
+                    "{what}: link end {end} against {w:?}"
+                );
+            }
+        }
+    }
 }
 
 #[test]
@@ -142,21 +166,7 @@ fn a_reach_page_draws_the_robot_where_its_links_are_and_plays() {
     let (w, h) = (size[0].as_f64().unwrap(), size[1].as_f64().unwrap());
     assert_eq!((w, h), (W as f64, H as f64));
 
-    // three.js's scene graph places the links where the library's kinematics does.
-    let drawn = b.eval("bodyschemaView.linkSegments(0)");
-    let drawn = drawn.as_array().unwrap();
-    assert_eq!(drawn.len(), segments.len());
-    for (d, (a, e)) in drawn.iter().zip(&segments) {
-        for (end, want) in [(&d[0], a), (&d[1], e)] {
-            for k in 0..3 {
-                let got = end[k].as_f64().unwrap();
-                assert!(
-                    (got - want[k]).abs() < 1e-5,
-                    "link end {end} against {want:?}"
-                );
-            }
-        }
-    }
+    assert_drawn_at(&mut b, &view.robots[0], &posture, "mid-reach");
 
     // The links alone: frames, grid, paths and goals switched off.
     for id in ["show-frames", "show-grid", "show-paths", "show-goals"] {
@@ -191,13 +201,7 @@ fn a_reach_page_draws_the_robot_where_its_links_are_and_plays() {
             }
         }
     }
-    let visible = on_canvas(&mut b, &along);
-    let checked: Vec<(f64, f64)> = along
-        .iter()
-        .zip(&visible)
-        .filter(|(_, v)| **v)
-        .map(|(p, _)| *p)
-        .collect();
+    let checked = on_canvas(&mut b, &along);
     assert!(
         checked.len() >= 30,
         "only {} link points on the canvas",
@@ -229,13 +233,7 @@ fn a_reach_page_draws_the_robot_where_its_links_are_and_plays() {
             }
         }
     }
-    let visible = on_canvas(&mut b, &away);
-    let away: Vec<(f64, f64)> = away
-        .iter()
-        .zip(&visible)
-        .filter(|(_, v)| **v)
-        .map(|(p, _)| *p)
-        .collect();
+    let away = on_canvas(&mut b, &away);
     assert!(away.len() > 300, "{} background points", away.len());
     let stray = away
         .iter()
@@ -367,30 +365,6 @@ fn full_posture(model: &bodyschema::kinematics::Model, names: &[String], q: &[f6
         p[model.joint_index(n).unwrap()] = *v;
     }
     p
-}
-
-#[cfg(feature = "service")]
-fn assert_drawn_at(
-    b: &mut Browser,
-    robot: &bodyschema::view::RobotView,
-    posture: &[f64],
-    what: &str,
-) {
-    let drawn = b.eval("bodyschemaView.linkSegments(0)");
-    let want = link_segments(robot, posture);
-    let drawn = drawn.as_array().unwrap();
-    assert_eq!(drawn.len(), want.len(), "{what}");
-    for (d, (a, e)) in drawn.iter().zip(&want) {
-        for (end, w) in [(&d[0], a), (&d[1], e)] {
-            for k in 0..3 {
-                let got = end[k].as_f64().unwrap();
-                assert!(
-                    (got - w[k]).abs() < 1e-5,
-                    "{what}: link end {end} against {w:?}"
-                );
-            }
-        }
-    }
 }
 
 #[cfg(feature = "service")]
