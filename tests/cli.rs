@@ -835,3 +835,59 @@ fn the_reaching_report_writes_figs_5_and_7_in_3d() {
         .collect();
     assert_eq!(layers, ["arm alone (torso frozen)", "executed"]);
 }
+
+#[test]
+fn the_act_reports_write_figs_8_10_and_11_in_3d() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = |rel: &str| -> serde_json::Value {
+        let page = std::fs::read_to_string(dir.path().join(rel)).unwrap();
+        let json = page.split("id=\"scene\">").nth(1).unwrap();
+        serde_json::from_str(&json[..json.find("</script>").unwrap()]).unwrap()
+    };
+    for which in ["align", "obstacles", "two-robots"] {
+        let o = run(&[
+            "report",
+            which,
+            "--quick",
+            "--out",
+            dir.path().to_str().unwrap(),
+        ]);
+        let (_, err) = text(&o);
+        assert!(o.status.success(), "{which}: {err}");
+    }
+    // Fig. 8: one posture per loop and the start, the fuse's paths, the hole.
+    let f8 = scene("act-icub/fig8.html");
+    let n = f8["motions"][0]["t"].as_array().unwrap().len();
+    let loops = f8["paths"][0]["t"].as_array().unwrap().len();
+    // The start and the posture after each loop's move; the last loop may stop without one.
+    assert!(
+        n == loops || n == loops + 1,
+        "{n} postures for {loops} loops"
+    );
+    assert_eq!(f8["goals"].as_array().unwrap().len(), 2);
+    // Fig. 10: the arm, the planned virtual target beside the true palm, and the obstacles.
+    let f10 = scene("act-icub/fig10.html");
+    let labels: Vec<&str> = f10["paths"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["label"].as_str().unwrap())
+        .collect();
+    assert!(labels.contains(&"planned virtual target") && labels.contains(&"r_palm, true"));
+    assert!(!f10["solids"].as_array().unwrap().is_empty());
+    // Fig. 11: two arms, the motions run and those imagined together, both approaches; the
+    // imagined one is the predicted collision the re-plan avoided.
+    let f11 = scene("two-robots/fig11.html");
+    assert_eq!(f11["robots"].as_array().unwrap().len(), 2);
+    let mut layers: Vec<&str> = f11["motions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["layer"].as_str().unwrap())
+        .collect();
+    layers.dedup();
+    assert_eq!(layers, ["executed", "imagined together"]);
+    let a = f11["approaches"].as_array().unwrap();
+    assert_eq!(a.len(), 2);
+    assert!(a[1]["distance"].as_f64().unwrap() < 0.0, "{}", a[1]);
+}

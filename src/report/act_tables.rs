@@ -323,6 +323,42 @@ pub fn align_report(
                 .collect(),
         )],
     )?;
+    // The same trial in 3D: the arm loop by loop (1 s per move), the fuse true and seen, the
+    // hole and where the fuse should end.
+    {
+        let m3 = |p: &P3| [p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3];
+        let mut v8 = crate::view::View::new("Fig. 8: the alignment loop (15 mm bias, 2 mm noise)");
+        let icub = v8.add_robot(&model, nalgebra::Isometry3::identity(), &["r_palm"])?;
+        let joints = crate::view::reach::joint_indices(&model, &rig.twin.body.joints)?;
+        let t: Vec<f64> = (0..one.postures.len()).map(|i| i as f64).collect();
+        let q: Vec<f64> = one.postures.iter().flatten().copied().collect();
+        v8.add_motion(icub, "executed", &joints, &t, &q)?;
+        let lt: Vec<f64> = (0..one.loops.len()).map(|i| i as f64).collect();
+        if !lt.is_empty() {
+            let true_fuse: Vec<[f64; 3]> = one.loops.iter().map(|l| m3(&l.true_fuse)).collect();
+            let seen_fuse: Vec<[f64; 3]> = one.loops.iter().map(|l| m3(&l.seen_fuse)).collect();
+            v8.add_path(
+                "fuse, true",
+                crate::view::reach::TRUE_COLOUR,
+                false,
+                &lt,
+                &true_fuse,
+            )?;
+            v8.add_path("fuse, seen (single look)", "#ffb347", true, &lt, &seen_fuse)?;
+        }
+        v8.add_goal("the hole", m3(&hole), None);
+        v8.add_goal(
+            "where the fuse should be (30 mm above the hole)",
+            m3(&want),
+            None,
+        );
+        v8.note(format!(
+            "{} loops; the fuse ends {:.2} mm from where it should be (true)",
+            one.loops.len(),
+            one.true_error_mm
+        ));
+        v8.write_html(&dir.path("fig8.html"))?;
+    }
     let mut csv = Csv::new(&[
         "bias_mm",
         "bias_gradient",
@@ -655,6 +691,42 @@ pub fn avoid_report(
                 }
             }
         }
+        // The same in 3D: the arm moving, the planned virtual target and the obstacles.
+        let record = crate::io::trajectory::TrajectoryFile::of_relaxation(
+            &rig.twin.body,
+            &ex.trajectory,
+            None,
+            Some("the learnt schema".into()),
+            &[("r_palm".to_string(), *goal)],
+        );
+        let mut v10 = crate::view::reach::view(
+            &model,
+            &record,
+            &format!(
+                "Fig. 10: a bump path ({:.0} mm) over the obstacles",
+                plan.path.legs[0].bump_mm
+            ),
+        )?;
+        // Where the virtual target was at each sample: the time base as `avoid::execute` reads it.
+        let t: Vec<f64> = ex.trajectory.t.clone();
+        let duration = relax.time_base.duration();
+        let planned_m: Vec<[f64; 3]> = t
+            .iter()
+            .map(|ti| {
+                let xi = if duration.is_finite() && duration > 0.0 {
+                    relax.time_base.xi(ti.min(duration))
+                } else {
+                    1.0
+                };
+                let p = plan.path.point(*start, *goal, xi);
+                [p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3]
+            })
+            .collect();
+        v10.add_path("planned virtual target", "#c3a6ff", true, &t, &planned_m)?;
+        for (i, o) in obstacles.iter().enumerate() {
+            v10.add_shape(&format!("obstacle {}", i + 1), "#8a5a44", o);
+        }
+        v10.write_html(&dir.path("fig10.html"))?;
         plot::scatter(
             &dir.path("fig10-bump-path.svg"),
             &format!(
@@ -1395,6 +1467,14 @@ pub fn two_robots_report(
         let mut q = vec![0.0; a.start.len()];
         ma.at(o.predicted_t_s, &mut q);
         let hit = a.links(&q, true, &mut ws)?[3].1;
+        crate::view::two_robots::view(
+            &format!("Fig. 11: two TX90L, re-planned: {}", o.plan),
+            &model,
+            [&a, &b],
+            [&o.motions.0, &o.motions.1],
+            Some([&ma, &mb]),
+        )?
+        .write_html(&dir.path("fig11.html"))?;
         plot::scatter(
             &dir.path("fig11-anticipated-paths.svg"),
             "Fig. 11: anticipated TCP paths of two TX90L (top view), predicted collision",

@@ -24,6 +24,7 @@ mod html;
 pub use html::{IndexEntry, index};
 pub mod reach;
 pub mod task;
+pub mod two_robots;
 
 use std::path::Path;
 
