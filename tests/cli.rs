@@ -805,6 +805,13 @@ fn a_targets_file_with_orientations_reaches_pose_goals() {
     );
 }
 
+/// The scene a view page embeds (its `bodyschema-view/1` JSON).
+fn page_scene(path: &std::path::Path) -> serde_json::Value {
+    let page = std::fs::read_to_string(path).unwrap();
+    let json = page.split("id=\"scene\">").nth(1).unwrap();
+    serde_json::from_str(&json[..json.find("</script>").unwrap()]).unwrap()
+}
+
 #[test]
 fn the_reaching_report_writes_figs_5_and_7_in_3d() {
     let dir = tempfile::tempdir().unwrap();
@@ -817,11 +824,7 @@ fn the_reaching_report_writes_figs_5_and_7_in_3d() {
     ]);
     let (_, err) = text(&o);
     assert!(o.status.success(), "{err}");
-    let scene = |name: &str| -> serde_json::Value {
-        let page = std::fs::read_to_string(dir.path().join("reach-icub").join(name)).unwrap();
-        let json = page.split("id=\"scene\">").nth(1).unwrap();
-        serde_json::from_str(&json[..json.find("</script>").unwrap()]).unwrap()
-    };
+    let scene = |name: &str| page_scene(&dir.path().join("reach-icub").join(name));
     let f5 = scene("fig5abc.html");
     assert_eq!(f5["format"], "bodyschema-view/1");
     assert_eq!(f5["motions"][0]["joints"].as_array().unwrap().len(), 17);
@@ -839,11 +842,7 @@ fn the_reaching_report_writes_figs_5_and_7_in_3d() {
 #[test]
 fn the_act_reports_write_figs_8_10_and_11_in_3d() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = |rel: &str| -> serde_json::Value {
-        let page = std::fs::read_to_string(dir.path().join(rel)).unwrap();
-        let json = page.split("id=\"scene\">").nth(1).unwrap();
-        serde_json::from_str(&json[..json.find("</script>").unwrap()]).unwrap()
-    };
+    let scene = |rel: &str| page_scene(&dir.path().join(rel));
     for which in ["align", "obstacles", "two-robots"] {
         let o = run(&[
             "report",

@@ -54,6 +54,11 @@ fn project(c: &Camera, w: f64, h: f64, p: [f64; 3]) -> Option<(f64, f64, f64)> {
     Some(((xn + 1.0) / 2.0 * w, (1.0 - yn) / 2.0 * h, -q.z))
 }
 
+/// The `p`-th percentile of sorted values (nearest rank).
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((p / 100.0) * (sorted.len() - 1) as f64).round() as usize]
+}
+
 fn far(a: [u8; 3], b: [u8; 3]) -> u32 {
     (0..3)
         .map(|k| (a[k] as i32 - b[k] as i32).unsigned_abs())
@@ -509,10 +514,10 @@ fn the_live_page_moves_with_the_services_stream() {
     let mut lat: Vec<f64> = serde_json::from_value(live["latenciesMs"].clone()).unwrap();
     assert_eq!(lat.len(), 101, "and each was drawn");
     lat.sort_by(f64::total_cmp);
-    let pct = |p: f64| lat[((p / 100.0) * (lat.len() - 1) as f64).round() as usize];
+    let pct = |p: f64| percentile(&lat, p);
     let mut arr: Vec<f64> = serde_json::from_value(live["arrivalsMs"].clone()).unwrap();
     arr.sort_by(f64::total_cmp);
-    let arrived = |p: f64| arr[((p / 100.0) * (arr.len() - 1) as f64).round() as usize];
+    let arrived = |p: f64| percentile(&arr, p);
     let errors: Vec<String> = serde_json::from_value(b.eval("bodyschemaView.errors")).unwrap();
     assert!(
         errors.is_empty() && b.errors.is_empty(),
@@ -526,7 +531,7 @@ fn the_live_page_moves_with_the_services_stream() {
     );
     let mut plain = plain.join().unwrap();
     plain.sort_by(f64::total_cmp);
-    let socket = |p: f64| plain[((p / 100.0) * (plain.len() - 1) as f64).round() as usize];
+    let socket = |p: f64| percentile(&plain, p);
     println!(
         "plain WebSocket client: trajectory sample to its arrival p50 {:.2} ms, p99 {:.2} ms",
         socket(50.0),
