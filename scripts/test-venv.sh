@@ -1,9 +1,19 @@
 #!/usr/bin/env bash
-# A fresh virtual environment for the tests (target/test-venv): Cyclone DDS's Python binding,
-# the ROS 2 test's peer (tests/ros2.rs finds it there), and numpy and pytest for the Python
-# package. Needs python3 with venv, and PyPI.
+# The virtual environment for the tests (target/test-venv): Cyclone DDS's Python binding, the
+# ROS 2 test's peer (tests/edges/ros2.rs finds it there), and numpy and pytest for the Python
+# package. Needs python3 with venv, and PyPI. An environment this script already made with the
+# same packages is kept (a stamp names them); otherwise it is made afresh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-python3 -m venv --clear target/test-venv
-target/test-venv/bin/python -m pip install -q --disable-pip-version-check \
-  "cyclonedds==11.0.1" "numpy>=1.21" "pytest>=7"
+packages=("cyclonedds==11.0.1" "numpy>=1.21" "pytest>=7")
+venv=target/test-venv
+stamp="$venv/bodyschema-packages"
+want="$(python3 --version 2>&1) ${packages[*]}"
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] \
+  && "$venv/bin/python" -c 'import cyclonedds, numpy, pytest' 2>/dev/null; then
+  echo "$venv is ready (${packages[*]})"
+  exit 0
+fi
+python3 -m venv --clear "$venv"
+"$venv/bin/python" -m pip install -q --disable-pip-version-check "${packages[@]}"
+printf '%s' "$want" >"$stamp"

@@ -242,6 +242,7 @@ impl Dataset {
                 line: e.line(),
                 message: e.to_string(),
             })?;
+            m.validate().map_err(|message| bad_side(&side, message))?;
             let expected = m.joints.len() + 3 * m.points.len();
             if header.len() != expected {
                 return Err(bad(
@@ -254,6 +255,23 @@ impl Dataset {
                         m.points.len()
                     ),
                 ));
+            }
+            let named = m.joints.iter().cloned().chain(
+                m.points
+                    .iter()
+                    .flat_map(|p| ["x", "y", "z"].map(|a| format!("{p}_{a}"))),
+            );
+            for (i, (col, want)) in header.iter().zip(named).enumerate() {
+                if *col != want {
+                    return Err(bad(
+                        1,
+                        format!(
+                            "column {} is '{col}', but {} makes it '{want}'",
+                            i + 1,
+                            side.display()
+                        ),
+                    ));
+                }
             }
             m
         } else {
@@ -317,6 +335,75 @@ impl Dataset {
             meta.samples = samples;
         }
         Ok(Dataset { meta, q, x })
+    }
+}
+
+fn bad_side(side: &Path, message: String) -> Error {
+    Error::Dataset {
+        file: side.display().to_string(),
+        line: 0,
+        message,
+    }
+}
+
+impl DatasetMeta {
+    /// Checks what a reader relies on: the format tag, a unit per joint (`rad` or `m`), positions
+    /// in `m`, finite noise, and finite joint ranges (min ≤ max) and box, which say where a
+    /// schema learnt from the data is trusted. The message names the field.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if self.format != FORMAT {
+            return Err(format!("format: '{}' is not {FORMAT}", self.format));
+        }
+        if self.joint_units.len() != self.joints.len() {
+            return Err(format!(
+                "joint_units: {} units for {} joints",
+                self.joint_units.len(),
+                self.joints.len()
+            ));
+        }
+        if let Some((i, u)) = self
+            .joint_units
+            .iter()
+            .enumerate()
+            .find(|(_, u)| !matches!(u.as_str(), "rad" | "m"))
+        {
+            return Err(format!("joint_units[{i}]: '{u}' is not rad or m"));
+        }
+        if self.position_unit != "m" {
+            return Err(format!(
+                "position_unit: '{}' is not m (positions are read in metres)",
+                self.position_unit
+            ));
+        }
+        if !(self.noise_mm.is_finite() && self.noise_mm >= 0.0) {
+            return Err(format!(
+                "noise_mm: {} is not a finite noise ≥ 0",
+                self.noise_mm
+            ));
+        }
+        if let Some(r) = &self.joint_ranges {
+            if r.len() != self.joints.len() {
+                return Err(format!(
+                    "joint_ranges: {} ranges for {} joints",
+                    r.len(),
+                    self.joints.len()
+                ));
+            }
+            if let Some((i, l)) = r
+                .iter()
+                .enumerate()
+                .find(|(_, l)| !(l.min.is_finite() && l.max.is_finite() && l.min <= l.max))
+            {
+                return Err(format!(
+                    "joint_ranges[{i}]: [{}, {}] is not a finite range",
+                    l.min, l.max
+                ));
+            }
+        }
+        if let Some(b) = &self.workspace_box_m {
+            Aabb::new(b.min, b.max).map_err(|e| format!("workspace_box_m: {e}"))?;
+        }
+        Ok(())
     }
 }
 

@@ -765,7 +765,7 @@ impl PySchema {
     /// "chain", "mlp" or "hybrid".
     #[getter]
     fn kind(&self) -> &'static str {
-        self.schema.kind().describe()
+        self.schema.kind().name()
     }
     #[getter]
     fn robot(&self) -> String {

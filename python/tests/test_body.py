@@ -144,7 +144,7 @@ def test_babble_train_recovers_the_body(tmp_path, icub):
     np.testing.assert_allclose(icub.fk(data.q), data.points, atol=1e-12)
     seen = []
     schema = bodyschema.train(data, body=icub, progress=seen.append)
-    assert schema.kind == "kinematic chain" or "chain" in schema.kind
+    assert schema.kind == "chain"
     assert seen and "start" in seen[0]
     learnt = bodyschema.Body("icub", chain="right_arm_torso", schema=schema)
     q = icub.random_postures(200, seed=77)
@@ -170,7 +170,7 @@ def test_mlp_training_reports_each_epoch_and_stops_when_asked(icub):
 
     schema = bodyschema.train(data, "mlp", hidden=[8], epochs=50, progress=progress)
     assert epochs == [1, 2, 3]
-    assert schema.kind != "chain" and schema.n_params == 10 * 8 + 8 + 8 * 3 + 3
+    assert schema.kind == "mlp" and schema.n_params == 10 * 8 + 8 + 8 * 3 + 3
 
 
 def test_errors_name_their_field(icub, tmp_path):

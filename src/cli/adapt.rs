@@ -80,17 +80,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let rows = replay(&mut adapter, &data, truth.as_deref())?;
     let mut adapted = schema.clone();
     adapted.map = SchemaMap::Chain(adapter.schema().clone());
-    if let serde_json::Value::Object(t) = &mut adapted.meta.training {
-        t.insert(
-            "adapted".into(),
-            serde_json::json!({
-                "from": a.schema.display().to_string(),
-                "observations": a.data.display().to_string(),
-                "params": params,
-                "command": super::command_line(),
-            }),
-        );
-    }
+    adapted.meta.training.record(
+        "adapted",
+        serde_json::json!({
+            "from": a.schema.display().to_string(),
+            "observations": a.data.display().to_string(),
+            "params": params,
+            "command": super::command_line(),
+        }),
+    );
     adapted.save(&a.out)?;
     if let Some(path) = &a.errors {
         let mut text = String::from(
@@ -103,7 +101,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 r.step.sigmas,
                 r.step.accepted as u8,
                 r.step.change as u8,
-                r.step.kept.map_or(String::new(), |k| format!("{k:?}")),
+                r.step.kept.map_or(String::new(), |k| k.to_string()),
                 r.error_mm.map_or(String::new(), |e| format!("{e:.4}")),
                 r.update_us
             ));

@@ -145,21 +145,17 @@ fn reaching(
     schema: &bodyschema::schema::Schema,
     model: &std::sync::Arc<bodyschema::kinematics::Model>,
 ) -> anyhow::Result<()> {
-    use bodyschema::pmp::batch::{BatchParams, Goal, reach_all};
-    use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
-    use bodyschema::pmp::*;
-    use bodyschema::report::reach_tables::{trajectory_csv, trajectory_plots};
+    use bodyschema::body::{Body, PointGoals};
+    use bodyschema::pmp::Verdict;
+    use bodyschema::pmp::preset::Arms;
+    use bodyschema::report::reach_tables::trajectory_plots;
 
-    let learnt = Knowledge::Schema(Box::new(schema.clone()));
-    let twin = preset::icub_twin(
-        model,
-        Arms::Right,
-        &learnt,
-        IcubAdmittance::default(),
-        true,
-        &[],
-    )?;
-    let q0 = preset::icub_start(&twin.body);
+    let arm = |torso: bool| {
+        Body::builtin("icub")
+            .schema(schema.clone())
+            .arms(Arms::Right, torso)
+    };
+    let body = arm(true).build()?;
     // Reachable targets: true palm positions of random postures in the training volume.
     let chain = Chain::named(model.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
     let data = babble(
@@ -174,114 +170,65 @@ fn reaching(
             ..BabbleParams::default()
         },
     )?;
-    let goals: Vec<Goal> = (0..data.len())
+    let targets: Vec<[f64; 3]> = (0..data.len())
         .map(|i| {
             let x = data.positions_of(i);
-            Goal {
-                targets: vec![[x[0] * 1e3, x[1] * 1e3, x[2] * 1e3]],
-            }
+            [x[0], x[1], x[2]]
         })
         .collect();
-    let params = BatchParams {
-        relax: RelaxParams::default(),
-        points: vec!["r_palm".into()],
-        stiffness: Stiffness::Isotropic(1.0),
-        joint_field: JointField::default(),
-        restarts: twin.body.random_postures(10, 1),
-    };
     let t = Instant::now();
-    let results = reach_all(&twin.body, &goals, &q0, &params)?;
+    let results = body.reach_many(&targets)?;
     let wall = t.elapsed().as_secs_f64();
-    let mut sq = 0.0;
-    for (g, r) in goals.iter().zip(&results) {
-        let p = twin.true_positions(&r.q, &[0])?;
-        sq += (0..3)
-            .map(|k| (p[k] - g.targets[0][k]).powi(2))
-            .sum::<f64>();
-    }
+    let sq: f64 = targets
+        .iter()
+        .zip(&results)
+        .map(|(t, r)| r.true_miss_m(*t).powi(2))
+        .sum();
     println!(
         "\nReaching with the schema (PMP, no matrix inversion): {} targets in the workspace in {:.0} ms \
          ({:.0} reaches/s); RMSE against the TRUE body {:.3} mm (paper: 3.073 mm)",
-        goals.len(),
+        targets.len(),
         wall * 1e3,
-        goals.len() as f64 / wall,
-        (sq / goals.len() as f64).sqrt()
+        targets.len() as f64 / wall,
+        (sq / targets.len() as f64).sqrt() * 1e3
     );
-    // The torso recruited: a far, low target.
-    let target = [-420.0, 24.0, -30.0];
+    // The torso recruited: a far, low target, one relaxation each (no restarts).
+    let target_mm = [-420.0, 24.0, -30.0];
     let mut recorded = Vec::new();
     for (torso, label) in [(false, "arm alone (torso frozen)"), (true, "arm + torso")] {
-        let net = preset::icub(
-            model,
-            Arms::Right,
-            &learnt,
-            IcubAdmittance::default(),
-            torso,
-            &[],
-        )?;
-        let fields = Fields {
-            attractors: vec![Attractor::new(
-                &net,
-                "r_palm",
-                target,
-                Stiffness::Isotropic(1.0),
-            )?],
-            joint: JointField::default(),
-        };
-        let mut relax = Relaxation::new(&net);
-        let mut traj = Trajectory::default();
-        let s = relax.relax(&fields, &q0, &RelaxParams::default(), Some(&mut traj))?;
-        recorded.push((label, record(&net, &traj, &[("r_palm", target)])));
-        let p = twin.true_positions(relax.posture(), &[0])?;
-        let d = (0..3)
-            .map(|k| (p[k] - target[k]).powi(2))
-            .sum::<f64>()
-            .sqrt();
+        let body = arm(torso).restarts(0).build()?;
+        let goals = PointGoals::mm(&["r_palm"], vec![vec![target_mm]])?;
+        let r = &body.reach_points(&goals)?[0];
+        let rec = body.record_points(&goals, 0, r, body.relax_params().steps)?;
+        recorded.push((label, rec.file));
+        let d = r.true_miss_m(0, target_mm.map(|v| v * 1e-3)) * 1e3;
         println!(
             "  target ({:.0}, {:.0}, {:.0}) mm, {label:<26}: {}, true distance {d:.2} mm",
-            target[0],
-            target[1],
-            target[2],
-            match s.verdict {
+            target_mm[0],
+            target_mm[1],
+            target_mm[2],
+            match r.verdict {
                 Verdict::Reached => "reached".to_string(),
                 Verdict::OutOfReach { residual_mm } =>
                     format!("out of reach, the body's best {residual_mm:.1} mm away"),
             }
         );
     }
-    // Both hands at once, the left arm by the mirror rule, the torso shared.
-    let both = preset::icub(
-        model,
-        Arms::Both,
-        &learnt,
-        IcubAdmittance::default(),
-        true,
-        &[],
+    // Both hands at once, the left arm by the mirror rule, the torso shared, in 100 steps.
+    let mut both = Body::builtin("icub")
+        .schema(schema.clone())
+        .arms(Arms::Both, true)
+        .restarts(0)
+        .build()?;
+    let mut rp = both.relax_params().clone();
+    rp.steps = 100;
+    both.set_relax_params(rp)?;
+    let goals = PointGoals::mm(
+        &["r_palm", "l_palm"],
+        vec![vec![[-300.0, 80.0, 40.0], [-300.0, -80.0, 40.0]]],
     )?;
-    let fields = Fields {
-        attractors: vec![
-            Attractor::new(
-                &both,
-                "r_palm",
-                [-300.0, 80.0, 40.0],
-                Stiffness::Isotropic(1.0),
-            )?,
-            Attractor::new(
-                &both,
-                "l_palm",
-                [-300.0, -80.0, 40.0],
-                Stiffness::Isotropic(1.0),
-            )?,
-        ],
-        joint: JointField::default(),
-    };
-    let mut traj = Trajectory::default();
-    let rp = RelaxParams {
-        steps: 100,
-        ..Default::default()
-    };
-    let s =
-        Relaxation::new(&both).relax(&fields, &preset::icub_start(&both), &rp, Some(&mut traj))?;
+    let r = &both.reach_points(&goals)?[0];
+    let bimanual = both.record_points(&goals, 0, r, 100)?;
     let views = a.out.join("views");
     std::fs::create_dir_all(&views).with_context(|| format!("creating {}", views.display()))?;
     let mut torso_view = bodyschema::view::View::new("iCub: the torso recruited");
@@ -302,27 +249,21 @@ fn reaching(
         )?;
     }
     torso_view.write_html(&views.join("torso-recruited.html"))?;
-    let bimanual = record(
-        &both,
-        &traj,
-        &[
-            ("r_palm", [-300.0, 80.0, 40.0]),
-            ("l_palm", [-300.0, -80.0, 40.0]),
-        ],
-    );
-    bodyschema::view::reach::view(model, &bimanual, "iCub: a bimanual mirror reach")?
+    bodyschema::view::reach::view(model, &bimanual.file, "iCub: a bimanual mirror reach")?
         .write_html(&views.join("bimanual-reach.html"))?;
     let plot = a.out.join("bimanual_reach.svg");
-    trajectory_plots(&plot, &both, &traj, &[0, 1], "bimanual reach")?;
+    let net = &both.twin().body;
+    let palms = [net.point_index("r_palm")?, net.point_index("l_palm")?];
+    trajectory_plots(&plot, net, &bimanual.trajectory, &palms, "bimanual reach")?;
     bodyschema::io::write_atomic(
         &a.out.join("bimanual_reach.csv"),
-        trajectory_csv(&both, &traj).as_bytes(),
+        bimanual.file.to_csv().as_bytes(),
     )?;
     println!(
         "  bimanual mirror reach to (-300, ±80, 40) mm in τ = 1 s: {:?}, model residual {:.4} mm; \
          {} (+ -xyz, -joints), bimanual_reach.csv",
-        s.verdict,
-        s.residual_mm,
+        r.verdict,
+        r.residual_m * 1e3,
         plot.display()
     );
     Ok(())
@@ -389,24 +330,6 @@ fn write_index(a: &Args) -> anyhow::Result<()> {
 }
 
 /// A relaxation of the built-in iCub known by its shipped schema, as a trajectory file holds it.
-fn record(
-    net: &bodyschema::pmp::PmpNetwork,
-    traj: &bodyschema::pmp::Trajectory,
-    targets: &[(&str, [f64; 3])],
-) -> bodyschema::io::trajectory::TrajectoryFile {
-    let targets: Vec<(String, [f64; 3])> =
-        targets.iter().map(|(p, t)| (p.to_string(), *t)).collect();
-    bodyschema::io::trajectory::TrajectoryFile::of_relaxation(
-        net,
-        traj,
-        Some(bodyschema::io::trajectory::RobotSource::Builtin {
-            builtin: "icub".into(),
-        }),
-        Some("its shipped chain schema".into()),
-        &targets,
-    )
-}
-
 /// Acting in the world: the fuse-box assembly (with a push and the alignment loop), its success
 /// over random layouts, and the alignment loop and obstacle figures at small sizes.
 fn acting(a: &Args, schema: &bodyschema::schema::Schema) -> anyhow::Result<()> {

@@ -77,10 +77,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     let chain = super::train::chain_of(&schema, &a.schema, &a.robot)?;
-    let trained_in: Option<Aabb> =
-        serde_json::from_value(schema.meta.training["data_meta"]["workspace_box_m"].clone())
-            .ok()
-            .flatten();
+    let trained_in: Option<Aabb> = schema.meta.training.workspace_box_m();
     let workspace = match (a.workspace.aabb()?, a.whole_range) {
         (Some(b), _) => Some(b),
         (None, true) => None,

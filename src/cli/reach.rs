@@ -1,10 +1,13 @@
-//! `bodyschema reach`: relax the body to one target or to every target of a CSV file.
+//! `bodyschema reach`: relax the body to one target or to every target of a CSV file. A thin
+//! edge over [`bodyschema::body::Body`]: it parses the flags and targets, and prints.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
-use bodyschema::pmp::batch::{BatchParams, Goal, ReachResult, reach_all};
-use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use bodyschema::body::{Approach, Body, PointGoals, PointsReach};
+use bodyschema::io::trajectory::TrajectoryFile;
+use bodyschema::pmp::field::MAX_TARGET_MM;
+use bodyschema::pmp::preset::{Arms, Knowledge};
 use bodyschema::pmp::task::Task;
 use bodyschema::pmp::tool::RigidTool;
 use bodyschema::pmp::*;
@@ -22,8 +25,9 @@ pub struct Args {
     /// Relax through this learnt schema (safetensors).
     #[arg(long, value_name = "FILE", conflicts_with = "exact")]
     pub schema: Option<PathBuf>,
-    /// Relax through the exact kinematics instead of a learnt schema. Default for robots without
-    /// a shipped schema; the iCub's default is its shipped right arm + torso schema.
+    /// Relax through the exact kinematics instead of a learnt schema. Without it a built-in
+    /// robot uses its shipped schema (the iCub's right arm + torso, the TX90L's links); other
+    /// robots need --schema or --exact.
     #[arg(long)]
     pub exact: bool,
     /// iCub: right, left or both (two goals, the torso shared).
@@ -69,7 +73,8 @@ pub struct Args {
     /// iCub: imagine first and choose the means — the right arm, the left arm, each with the
     /// torso recruited, then a stick of this length past the right palm (mm; 0: no stick) — and
     /// say which reaches --target, and where the chosen one truly ends. Nothing else runs.
-    #[arg(long, value_name = "STICK_MM", num_args = 0..=1, default_missing_value = "200")]
+    /// Refuses --trajectory, --plot and --view, which it does not write.
+    #[arg(long, value_name = "STICK_MM", num_args = 0..=1, default_missing_value = "200", conflicts_with_all = ["trajectory", "plot", "view"])]
     pub plan: Option<f64>,
     /// A learnt tool map (safetensors) to use with --tool.
     #[arg(long, value_name = "FILE", requires = "tool")]
@@ -89,7 +94,7 @@ pub struct Args {
     /// A pose goal: the hand's orientation at --target, as q:W,X,Y,Z (a unit quaternion),
     /// aa:X,Y,Z:DEG (axis and angle) or AXIS:X,Y,Z (one hand axis pointing along X,Y,Z, e.g.
     /// z:0,0,-1 for pointing down). Needs --exact or a schema learnt with the hand's markers.
-    #[arg(long, value_name = "ORIENTATION", requires = "target", conflicts_with_all = ["tool", "approach", "task", "targets", "plan", "trajectory", "plot", "target_left", "points"])]
+    #[arg(long, value_name = "ORIENTATION", requires = "target", conflicts_with_all = ["tool", "approach", "task", "targets", "plan", "trajectory", "plot", "view", "target_left", "points"])]
     pub orientation: Option<String>,
     /// Start posture (deg, one value per joint); default: the robot's start posture.
     #[arg(
@@ -115,133 +120,124 @@ pub struct Args {
     /// Single reach: write a 3D view of it (one self-contained HTML page; see `bodyschema view`).
     #[arg(long, value_name = "FILE.html")]
     pub view: Option<PathBuf>,
-    /// Samples of the recorded trajectory (integration steps of a single reach written out).
+    /// With --view and --urdf: draw the robot as capsules, not by its visual meshes.
+    #[arg(long, requires = "view")]
+    pub no_meshes: bool,
+    /// Samples of the recorded trajectory (integration steps of a single reach written out). With
+    /// --trajectory, --plot or --view the reach takes this many steps instead of --steps, so
+    /// the reach printed is the one written.
     #[arg(long, default_value_t = 100)]
     pub trajectory_steps: usize,
 }
 
-/// What `reach` relaxes: the body, its exact twin, the goal points and the start posture.
-pub struct Setup {
-    pub twin: Twin,
-    pub points: Vec<String>,
-    pub q0: Vec<f64>,
-    pub learnt: bool,
-    /// The hands (body point index) and the volume each one's schema was learnt in (mm).
-    pub known: Vec<(usize, Option<bodyschema::tasks::known::Box6>)>,
-}
-
-pub fn setup(a: &Args) -> anyhow::Result<Setup> {
-    let super::robot::Body {
-        robot,
-        model,
-        is_icub,
-        knowledge,
-    } = super::robot::body(&a.robot, a.schema.as_deref(), a.exact)?;
+/// The body `reach` moves, from the command line: the robot (the iCub by default), how it knows
+/// itself, the iCub's arms or a chain, the wrists the approach and the rod need, the start
+/// posture, the restarts and the relaxation.
+fn body(a: &Args) -> anyhow::Result<Body> {
+    let r = &a.robot;
+    let name = r.robot.as_deref().unwrap_or("icub");
+    let mut b = match &r.urdf {
+        Some(file) => {
+            let base = r
+                .base
+                .as_deref()
+                .context("--urdf needs --base LINK (the chain's root link)")?;
+            if r.tip.is_empty() {
+                bail!("--urdf needs --tip LINK (the effector link)");
+            }
+            let tips: Vec<&str> = r.tip.iter().map(String::as_str).collect();
+            Body::urdf_tips(file, base, &tips)
+        }
+        None => Body::builtin(name),
+    };
+    let is_icub = r.urdf.is_none() && bodyschema::body::start::is_icub(name);
+    b = match (&a.schema, a.exact) {
+        (_, true) => b.exact(),
+        (Some(f), false) => b.schema_file(f),
+        (None, false)
+            if r.urdf.is_none() && bodyschema::schema::shipped::default_for(name).is_some() =>
+        {
+            b.shipped()
+        }
+        (None, false) => {
+            let robot = RobotArgs {
+                robot: Some(name.to_string()),
+                ..r.clone()
+            };
+            bail!(
+                "robot '{}' has no shipped schema: give --schema FILE (see `bodyschema train`) or \
+                 --exact",
+                robot.model()?.name
+            )
+        }
+    };
     let wants_wrist =
         a.approach.is_some() || a.tool.as_deref().is_some_and(|t| t.starts_with("rod"));
-    let (twin, points) = if is_icub && robot.chain.is_none() {
+    let arms = is_icub && r.chain.is_none();
+    if arms {
         let arms = Arms::parse(&a.arm)?;
-        let sides: &[char] = match arms {
-            Arms::Right => &['r'],
-            Arms::Left => &['l'],
-            Arms::Both => &['r', 'l'],
-        };
-        let mut exact_pts = Vec::new();
-        for s in sides {
-            exact_pts.push(format!("{s}_palm"));
-            if wants_wrist {
-                exact_pts.push(format!("{s}_wrist"));
-            }
+        b = b.arms(arms, !a.no_torso);
+        if wants_wrist {
+            let sides: &[&str] = match arms {
+                Arms::Right => &["r"],
+                Arms::Left => &["l"],
+                Arms::Both => &["r", "l"],
+            };
+            let pts: Vec<String> = sides
+                .iter()
+                .flat_map(|s| [format!("{s}_palm"), format!("{s}_wrist")])
+                .collect();
+            b = b.points(&pts.iter().map(String::as_str).collect::<Vec<_>>());
         }
-        let ep: Vec<&str> = exact_pts.iter().map(String::as_str).collect();
-        let twin = preset::icub_twin(
-            &model,
-            arms,
-            &knowledge,
-            IcubAdmittance::default(),
-            !a.no_torso,
-            &ep,
-        )?;
-        let palms: Vec<String> = sides.iter().map(|s| format!("{s}_palm")).collect();
-        (twin, palms)
     } else {
         if a.arm != "right" || a.no_torso {
             bail!("--arm and --no-torso choose the iCub's chains; for other robots use --chain");
         }
-        let chain = robot.chain()?;
-        let twin = preset::chain_twin(&chain, &knowledge)?;
-        let first = twin.body.points[0].clone();
-        (twin, vec![first])
-    };
-    if wants_wrist {
-        for p in &points {
-            let w = p.replace("_palm", "_wrist");
-            if !twin.body.points.contains(&w) {
-                bail!(
-                    "--approach and --tool rod need the wrist point '{w}', which the body does \
-                     not give (its points: {}); use --exact or a schema learnt with --points \
-                     {p},{w}",
-                    twin.body.points.join(", ")
-                );
-            }
+        if let Some(c) = &r.chain {
+            b = b.chain(c);
         }
+        if !r.points.is_empty() {
+            b = b.points(&r.points.iter().map(String::as_str).collect::<Vec<_>>());
+        }
+        b = b.every_chain_point();
     }
-    let q0 = if a.start.is_empty() {
-        if is_icub {
-            preset::icub_start(&twin.body)
-        } else {
-            twin.body
-                .limits
-                .iter()
-                .zip(&twin.body.joints)
-                .map(|(l, j)| {
-                    let idx = model.joint_index(j).expect("joint of the model");
-                    let h = model.joints[idx].home;
-                    if l.contains(h) { h } else { l.mid() }
-                })
-                .collect()
-        }
-    } else {
-        a.start.iter().map(|d| d.to_radians()).collect()
-    };
-    twin.body.check_posture(&q0).context("--start")?;
-    let mut known = Vec::new();
-    if let Knowledge::Schema(schema) = &knowledge {
-        let (right, left) = bodyschema::tasks::known::icub_arms(&knowledge);
-        for (k, p) in twin.body.points.iter().enumerate() {
-            let b = if !is_icub {
-                bodyschema::schema::eval::training_box_mm(schema)
-            } else if p.starts_with("r_") {
-                right
-            } else if p.starts_with("l_") {
-                left
-            } else {
-                continue;
-            };
-            known.push((k, b));
-        }
+    let mut body = b.restarts(a.restarts).build()?;
+    start_and_timing(a, &mut body)?;
+    Ok(body)
+}
+
+/// `--start` (deg; the body checks it) and the relaxation's duration, steps and tolerance
+/// (the body's own tolerance unless `--tolerance-mm`).
+fn start_and_timing(a: &Args, body: &mut Body) -> anyhow::Result<()> {
+    if !a.start.is_empty() {
+        let q: Vec<f64> = a.start.iter().map(|d| d.to_radians()).collect();
+        body.set_start(&q).context("--start")?;
     }
-    Ok(Setup {
-        learnt: !matches!(knowledge, Knowledge::Exact),
-        twin,
-        points,
-        q0,
-        known,
-    })
+    let mut relax = body.relax_params().clone();
+    relax.time_base = TimeBase::minimum_jerk(a.tau)?;
+    relax.steps = a.steps;
+    if let Some(t) = a.tolerance_mm {
+        relax.reach_tolerance_mm = t;
+    }
+    body.set_relax_params(relax)?;
+    Ok(())
 }
 
 fn parse_target(v: &[f64], flag: &str) -> anyhow::Result<[f64; 3]> {
     if v.len() != 3 {
         bail!("{flag} takes x,y,z in mm (3 values), got {}", v.len());
     }
-    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        bail!("{flag}: {x} is not a finite number");
+    if let Some(x) = v
+        .iter()
+        .find(|x| !(x.is_finite() && x.abs() <= MAX_TARGET_MM))
+    {
+        bail!("{flag}: {x} is not a finite number within ±{MAX_TARGET_MM:e} mm");
     }
     Ok([v[0], v[1], v[2]])
 }
 
-/// Reads a targets CSV: header, then one row per goal.
-pub fn read_targets(path: &Path, points: &[String]) -> anyhow::Result<Vec<Goal>> {
+/// Reads a targets CSV: header, then one row per goal, a target (mm) per point.
+pub fn read_targets(path: &Path, points: &[String]) -> anyhow::Result<Vec<Vec<[f64; 3]>>> {
     let text = bodyschema::io::read_text(path, bodyschema::io::DATA_LIMIT, "targets file")?;
     let mut lines = text
         .lines()
@@ -288,36 +284,29 @@ pub fn read_targets(path: &Path, points: &[String]) -> anyhow::Result<Vec<Goal>>
                         cells.len()
                     )
                 })?;
-                let v: f64 = cell.parse().ok().filter(|v: &f64| v.is_finite()).with_context(|| {
-                    format!(
-                        "{}, line {}, column '{}': '{cell}' is not a finite number (mm) for {p}",
-                        path.display(),
-                        n + 1,
-                        cols[c]
-                    )
-                })?;
+                let v: f64 = cell
+                    .parse()
+                    .ok()
+                    .filter(|v: &f64| v.is_finite() && v.abs() <= MAX_TARGET_MM)
+                    .with_context(|| {
+                        format!(
+                            "{}, line {}, column '{}': '{cell}' is not a finite number within \
+                             ±{MAX_TARGET_MM:e} mm for {p}",
+                            path.display(),
+                            n + 1,
+                            cols[c]
+                        )
+                    })?;
                 t[k] = v;
             }
             targets.push(t);
         }
-        goals.push(Goal { targets });
+        goals.push(targets);
     }
     if goals.is_empty() {
         bail!("{}: no target rows", path.display());
     }
     Ok(goals)
-}
-
-/// The wrist attractor's target for an approach direction: the palm target displaced by the
-/// palm–wrist distance of the start posture.
-fn approach_offset(kind: &str, palm: &str, d: f64) -> anyhow::Result<[f64; 3]> {
-    let left = palm.starts_with("l_");
-    match kind {
-        "above" => Ok([0.0, 0.0, d]),
-        // Beside the palm, outward: the iCub root frame's y points to the robot's right.
-        "side" => Ok([0.0, if left { -d } else { d }, 0.0]),
-        other => bail!("--approach '{other}' is not one of above, side"),
-    }
 }
 
 fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
@@ -386,7 +375,9 @@ fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
             .iter()
             .map(|g| (net.points[g.point].clone(), g.target.into()))
             .collect();
-        write_trajectory(f, net, &traj, &record_of(net, &traj, None, None, &targets))?;
+        TrajectoryFile::of_relaxation(net, &traj, None, None, &targets)
+            .write_as(f)
+            .map_err(|e| anyhow::anyhow!("--trajectory {e}"))?;
         eprintln!("trajectory: {}", f.display());
     }
     if let Some(f) = &a.plot {
@@ -437,26 +428,7 @@ fn pose_body(a: &Args) -> anyhow::Result<bodyschema::body::Body> {
         (None, false) => builder.shipped(),
     };
     let mut body = builder.pose_goals(0.1).restarts(a.restarts).build()?;
-    let mut relax = body.relax_params().clone();
-    relax.time_base = TimeBase::minimum_jerk(a.tau)?;
-    relax.steps = a.steps;
-    if let Some(t) = a.tolerance_mm {
-        relax.reach_tolerance_mm = t;
-    }
-    body.set_relax_params(relax)?;
-    if !a.start.is_empty() {
-        let q: Vec<f64> = a.start.iter().map(|d| d.to_radians()).collect();
-        if q.len() != body.dof() {
-            bail!(
-                "--start has {} values; the chain {} has {} joints ({})",
-                q.len(),
-                body.chain().name(),
-                body.dof(),
-                body.joint_names().join(", ")
-            );
-        }
-        body.set_start(&q)?;
-    }
+    start_and_timing(a, &mut body)?;
     Ok(body)
 }
 
@@ -514,22 +486,25 @@ fn read_pose_targets(path: &Path) -> anyhow::Result<Option<Vec<bodyschema::body:
                 )
             })
         };
-        let num = |c: usize| -> anyhow::Result<f64> {
+        // Positions (mm) as far as a field may pull; the orientation's numbers within ±1e6.
+        let within = |c: usize, max: f64| -> anyhow::Result<f64> {
             let cell = at(c)?;
             cell.parse::<f64>()
                 .ok()
-                .filter(|v| v.is_finite() && v.abs() <= 1e6)
+                .filter(|v| v.is_finite() && v.abs() <= max)
                 .with_context(|| {
                     format!(
-                        "{}, line {}, column '{}': '{cell}' is not a finite number within ±1e6",
+                        "{}, line {}, column '{}': '{cell}' is not a finite number within ±{max:e}",
                         path.display(),
                         n + 1,
                         cols[c]
                     )
                 })
         };
+        let num = |c: usize| within(c, 1e6);
         let p = position.map(|c| c.expect("checked"));
-        let position_m = [num(p[0])? * 1e-3, num(p[1])? * 1e-3, num(p[2])? * 1e-3];
+        let mm = |c: usize| within(c, MAX_TARGET_MM).map(|v| v * 1e-3);
+        let position_m = [mm(p[0])?, mm(p[1])?, mm(p[2])?];
         let orientation = if full {
             let q: Vec<f64> = ["qw", "qx", "qy", "qz"]
                 .iter()
@@ -691,89 +666,72 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     {
         return reach_poses(&a, &goals);
     }
-    let mut s = setup(&a)?;
-    let mut goals = if let Some(f) = &a.targets {
-        read_targets(f, &s.points)?
+    let mut body = body(&a)?;
+    let hands: Vec<String> = body.goal_points().iter().map(|p| p.to_string()).collect();
+    let rows = if let Some(f) = &a.targets {
+        read_targets(f, &hands)?
     } else if !a.target.is_empty() {
         let mut t = vec![parse_target(&a.target, "--target")?];
-        if s.points.len() == 2 && a.tool.is_none() {
+        if hands.len() == 2 && a.tool.is_none() {
             if a.target_left.is_empty() {
                 bail!("--arm both needs --target-left x,y,z as well");
             }
             t.push(parse_target(&a.target_left, "--target-left")?);
         }
-        vec![Goal { targets: t }]
+        vec![t]
     } else {
         bail!("give --target x,y,z (mm) or --targets FILE.csv");
     };
     if let Some(spec) = &a.tool {
-        let (tool, grip) = attach_tool(&a, &mut s, spec)?;
-        for g in &mut goals {
-            if g.targets.len() != 1 {
-                bail!("with --tool, give one target: the tool tip's");
+        let tool = parse_tool(spec)?;
+        body.check_tool(tool)
+            .with_context(|| format!("--tool {}", tool.name()))?;
+        if rows.iter().any(|r| r.len() != 1) {
+            bail!("with --tool, give one target: the tool tip's");
+        }
+        let map = match &a.tool_schema {
+            Some(f) => Schema::load(f)?,
+            None => {
+                let t = std::time::Instant::now();
+                let map = body.learn_tool(tool)?;
+                let rmse = map.meta.training.last_test_rmse_mm().unwrap_or(f64::NAN);
+                eprintln!(
+                    "learnt the {} map (6-16-3 logistic) from 4000 practice samples in {:.1} s: test RMSE {rmse:.2} mm",
+                    tool.name(),
+                    t.elapsed().as_secs_f64()
+                );
+                if let Some(f) = &a.save_tool {
+                    map.save(f)?;
+                }
+                map
             }
-            if let Some(gr) = grip {
-                g.targets.push(gr);
-            }
-        }
-        s.points = vec![tool.tip_point()];
-        if grip.is_some() {
-            s.points.push("grip".into());
-        }
+        };
+        body.attach_tool(tool, &map)?;
     }
-    let net = &s.twin.body;
-    let mut points = s.points.clone();
-    if let Some(kind) = &a.approach {
-        // Wrist targets from the start posture's palm–wrist distance.
-        let mut ws = s.twin.truth.workspace();
-        s.twin.truth.positions(&mut ws, &s.q0)?;
-        let mut offsets = Vec::new();
-        for p in &s.points {
-            let w = p.replace("_palm", "_wrist");
-            let (ip, iw) = (net.point_index(p)?, net.point_index(&w)?);
-            let d = (0..3)
-                .map(|k| (ws.x[3 * ip + k] - ws.x[3 * iw + k]).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            offsets.push(approach_offset(kind, p, d)?);
-            points.push(w);
+    // The goals as given (the palms, or the tool's tip and grip), then the approach's wrists.
+    let given = body.goals_mm(rows)?;
+    let goals = match a.approach.as_deref() {
+        None => given.clone(),
+        Some("above") => body.with_approach(&given, Approach::Above)?,
+        Some("side") => body.with_approach(&given, Approach::Side)?,
+        Some(other) => bail!("--approach '{other}' is not one of above, side"),
+    };
+    let record = a.trajectory.is_some() || a.plot.is_some() || a.view.is_some();
+    if record {
+        if goals.len() != 1 {
+            bail!("--trajectory, --plot and --view are for a single target");
         }
-        for g in &mut goals {
-            let extra: Vec<[f64; 3]> = g
-                .targets
-                .iter()
-                .zip(&offsets)
-                .map(|(t, o)| [t[0] + o[0], t[1] + o[1], t[2] + o[2]])
-                .collect();
-            g.targets.extend(extra);
-        }
+        // The reach printed is the one recorded: both take --trajectory-steps.
+        let mut relax = body.relax_params().clone();
+        relax.steps = a.trajectory_steps;
+        body.set_relax_params(relax).context("--trajectory-steps")?;
     }
-    let relax = RelaxParams {
-        time_base: TimeBase::minimum_jerk(a.tau)?,
-        steps: a.steps,
-        reach_tolerance_mm: a.tolerance_mm.unwrap_or(1.0),
-        ..Default::default()
-    };
-    let params = BatchParams {
-        relax: relax.clone(),
-        points: points.clone(),
-        stiffness: Stiffness::Isotropic(1.0),
-        joint_field: JointField::default(),
-        restarts: net.random_postures(a.restarts, 1),
-    };
-    let results = reach_all(net, &goals, &s.q0, &params)?;
-    let point_idx: Vec<usize> = points
-        .iter()
-        .map(|p| net.point_index(p))
-        .collect::<bodyschema::Result<_>>()?;
-    let csv = results_csv(&s, &points, &point_idx, &goals, &results)?;
+    let results = body.reach_points(&goals)?;
+    let csv = results_csv(&body, &goals, &results);
     match &a.out {
         Some(f) => {
             bodyschema::io::write_atomic(f, csv.as_bytes())?;
-            let reached = results
-                .iter()
-                .filter(|r| r.verdict == Verdict::Reached)
-                .count();
+            let reached = results.iter().filter(|r| r.reached()).count();
             eprintln!(
                 "{} targets: {} reached (model residual ≤ {} mm); results in {}",
                 results.len(),
@@ -782,79 +740,43 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 f.display()
             );
         }
-        None if goals.len() == 1 => print_single(&s, &points, &point_idx, &goals[0], &results[0])?,
+        None if goals.len() == 1 => print_single(&body, &goals, &results[0])?,
         None => print!("{csv}"),
     }
-    if a.trajectory.is_some() || a.plot.is_some() || a.view.is_some() {
-        if goals.len() != 1 {
-            bail!("--trajectory, --plot and --view are for a single target");
-        }
-        let attractors = points
-            .iter()
-            .zip(&goals[0].targets)
-            .map(|(p, t)| Attractor::new(net, p, *t, Stiffness::Isotropic(1.0)))
-            .collect::<bodyschema::Result<Vec<_>>>()?;
-        let fields = Fields {
-            attractors,
-            joint: JointField::default(),
-        };
-        let mut rp = relax.clone();
-        rp.steps = a.trajectory_steps;
-        let mut traj = Trajectory::default();
-        // The recorded run starts where the reported one did (a restart's posture if one won).
-        let start = match results[0].start {
-            Some(i) => params.restarts[i].clone(),
-            None => s.q0.clone(),
-        };
-        Relaxation::new(net).relax(&fields, &start, &rp, Some(&mut traj))?;
-        let targets: Vec<(String, [f64; 3])> = points
-            .iter()
-            .cloned()
-            .zip(goals[0].targets.iter().copied())
-            .collect();
-        let knowledge = if s.learnt {
-            "its schema"
-        } else {
-            "its exact kinematics"
-        };
-        let mut record = record_of(
-            net,
-            &traj,
-            robot_source(&a.robot),
-            Some(knowledge.to_string()),
-            &targets,
-        );
-        for (k, b) in &s.known {
-            if let Some(b) = b {
-                record.trusted_box_mm.insert(net.points[*k].clone(), *b);
-            }
-        }
+    if record {
+        let rec = body.record_points(&goals, 0, &results[0], a.trajectory_steps)?;
         if let Some(f) = &a.trajectory {
-            write_trajectory(f, net, &traj, &record)?;
+            rec.file
+                .write_as(f)
+                .map_err(|e| anyhow::anyhow!("--trajectory {e}"))?;
             eprintln!("trajectory: {}", f.display());
         }
         if let Some(f) = &a.view {
-            let model = super::robot::body(&a.robot, None, true)?.model;
+            let (model, visuals) = a.robot.view_model(a.no_meshes)?;
             let title = format!("{}: reach", model.name);
-            let v = bodyschema::view::reach::view(&model, &record, &title)?;
+            let mut v = bodyschema::view::reach::view(&model, &rec.file, &title)?;
+            if let Some(vis) = visuals {
+                v.add_robot_visuals(bodyschema::view::RobotId(0), &vis)?;
+            }
             v.write_html(f)?;
             eprintln!("view: {}", f.display());
         }
         if let Some(f) = &a.plot {
-            reach_tables::trajectory_plots(f, net, &traj, &point_idx[..s.points.len()], "reach")?;
+            let net = &body.twin().body;
+            let pts = given
+                .points()
+                .iter()
+                .map(|p| net.point_index(p))
+                .collect::<bodyschema::Result<Vec<_>>>()?;
+            reach_tables::trajectory_plots(f, net, &rec.trajectory, &pts, "reach")?;
             eprintln!("plot: {}", f.display());
         }
     }
     Ok(())
 }
 
-/// Adds the tool (and, for the stick, the grip) to the body and its twin; returns the tool and the
-/// grip vector to hold.
-fn attach_tool(
-    a: &Args,
-    s: &mut Setup,
-    spec: &str,
-) -> anyhow::Result<(RigidTool, Option<[f64; 3]>)> {
+/// Parses `--tool stick|rod[:MM]`.
+fn parse_tool(spec: &str) -> anyhow::Result<RigidTool> {
     let (kind, len) = match spec.split_once(':') {
         Some((k, l)) => (
             k,
@@ -867,7 +789,7 @@ fn attach_tool(
         ),
         None => (spec, None),
     };
-    let tool = match kind {
+    Ok(match kind {
         "stick" => RigidTool::Stick {
             beyond_mm: len.unwrap_or(200.0),
         },
@@ -875,60 +797,26 @@ fn attach_tool(
             length_mm: len.unwrap_or(150.0),
         },
         other => bail!("--tool '{other}' is not stick or rod"),
-    };
-    for p in tool.held_at() {
-        if !s.twin.body.points.iter().any(|x| x == p) {
-            bail!(
-                "--tool {kind} is held at '{p}', which the body does not give (points: {}){}",
-                s.twin.body.points.join(", "),
-                if kind == "stick" {
-                    "; use --arm both"
-                } else {
-                    "; use --exact or a schema with the wrist"
-                }
-            );
-        }
-    }
-    let schema = match &a.tool_schema {
-        Some(f) => Schema::load(f)?,
-        None => {
-            let t = std::time::Instant::now();
-            let schema = bodyschema::pmp::tool::learn_on(tool, &s.twin.truth, &s.q0, 1)?;
-            let rmse = schema.meta.training["history"]
-                .as_array()
-                .and_then(|h| h.last())
-                .and_then(|e| e["test_rmse_mm"].as_f64())
-                .unwrap_or(f64::NAN);
-            eprintln!(
-                "learnt the {} map (6-16-3 logistic) from 4000 practice samples in {:.1} s: test RMSE {rmse:.2} mm",
-                tool.name(),
-                t.elapsed().as_secs_f64()
-            );
-            if let Some(f) = &a.save_tool {
-                schema.save(f)?;
-            }
-            schema
-        }
-    };
-    let grip = bodyschema::pmp::tool::attach(&mut s.twin, tool, &schema, &s.q0)?;
-    Ok((tool, grip))
+    })
 }
 
-fn results_csv(
-    s: &Setup,
-    points: &[String],
-    point_idx: &[usize],
-    goals: &[Goal],
-    results: &[ReachResult],
-) -> anyhow::Result<String> {
-    let net = &s.twin.body;
+fn mm(x: [f64; 3]) -> [f64; 3] {
+    x.map(|v| v * 1e3)
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+}
+
+fn results_csv(body: &Body, goals: &PointGoals, results: &[PointsReach]) -> String {
+    let points = goals.points();
     let mut header: Vec<String> = vec!["target".into()];
     for p in points {
         for ax in ["x", "y", "z"] {
             header.push(format!("{p}_target_{ax}_mm"));
         }
     }
-    for j in &net.joints {
+    for j in body.joint_names() {
         header.push(format!("{j}_deg"));
     }
     for p in points {
@@ -944,68 +832,64 @@ fn results_csv(
     }
     let hs: Vec<&str> = header.iter().map(String::as_str).collect();
     let mut csv = Csv::new(&hs);
-    for (i, (g, r)) in goals.iter().zip(results).enumerate() {
-        let truth = s.twin.true_positions(&r.q, point_idx)?;
+    for (i, r) in results.iter().enumerate() {
+        let targets = goals.targets_mm(i);
         let mut row = vec![i.to_string()];
-        row.extend(g.targets.iter().flatten().map(|v| format!("{v:.4}")));
+        row.extend(targets.iter().flatten().map(|v| format!("{v:.4}")));
         row.extend(r.q.iter().map(|v| format!("{:.5}", v.to_degrees())));
-        row.extend(r.reached.iter().map(|v| format!("{v:.4}")));
-        for (k, t) in g.targets.iter().enumerate() {
-            let d = (0..3)
-                .map(|a| (truth[3 * k + a] - t[a]).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            row.push(format!("{d:.4}"));
+        row.extend(
+            r.points_m
+                .iter()
+                .flat_map(|x| mm(*x))
+                .map(|v| format!("{v:.4}")),
+        );
+        for (t, x) in targets.iter().zip(&r.true_points_m) {
+            row.push(format!("{:.4}", dist(mm(*x), *t)));
         }
-        row.push(format!("{:.4}", r.residual_mm));
+        row.push(format!("{:.4}", r.residual_m * 1e3));
         row.push(
-            match r.verdict {
-                Verdict::Reached => "reached",
-                Verdict::OutOfReach { .. } => "out_of_reach",
+            if r.reached() {
+                "reached"
+            } else {
+                "out_of_reach"
             }
             .into(),
         );
         row.push(r.steps.to_string());
         row.push(r.restarts.to_string());
-        row.push(format!("{:.1}", r.time_us));
+        row.push(format!("{:.1}", r.time_s * 1e6));
         csv.row(&row);
     }
-    Ok(csv.finish())
+    csv.finish()
 }
 
-fn print_single(
-    s: &Setup,
-    points: &[String],
-    point_idx: &[usize],
-    g: &Goal,
-    r: &ReachResult,
-) -> anyhow::Result<()> {
-    let net = &s.twin.body;
-    let truth = s.twin.true_positions(&r.q, point_idx)?;
+fn print_single(body: &Body, goals: &PointGoals, r: &PointsReach) -> anyhow::Result<()> {
+    let learnt = matches!(body.knowledge(), Knowledge::Schema(_));
     match r.verdict {
-        Verdict::Reached => println!("reached (body model residual {:.4} mm)", r.residual_mm),
+        Verdict::Reached => println!("reached (body model residual {:.4} mm)", r.residual_m * 1e3),
         Verdict::OutOfReach { residual_mm } => {
             println!("out of reach: the body's best is {residual_mm:.2} mm from the goal (model)")
         }
     }
-    for (k, p) in points.iter().enumerate() {
-        let t = g.targets[k];
-        let m = &r.reached[3 * k..3 * k + 3];
-        let tr = &truth[3 * k..3 * k + 3];
-        let d = (0..3).map(|a| (tr[a] - t[a]).powi(2)).sum::<f64>().sqrt();
+    for (k, p) in goals.points().iter().enumerate() {
+        let t = goals.targets_mm(0)[k];
+        let (m, tr) = (mm(r.points_m[k]), mm(r.true_points_m[k]));
         println!(
             "  {p}: target ({:.2}, {:.2}, {:.2}) mm, {} ({:.2}, {:.2}, {:.2}){}",
             t[0],
             t[1],
             t[2],
-            if s.learnt { "schema" } else { "reached" },
+            if learnt { "schema" } else { "reached" },
             m[0],
             m[1],
             m[2],
-            if s.learnt {
+            if learnt {
                 format!(
-                    ", true ({:.2}, {:.2}, {:.2}): {d:.3} mm from the target",
-                    tr[0], tr[1], tr[2]
+                    ", true ({:.2}, {:.2}, {:.2}): {:.3} mm from the target",
+                    tr[0],
+                    tr[1],
+                    tr[2],
+                    dist(tr, t)
                 )
             } else {
                 String::new()
@@ -1013,81 +897,24 @@ fn print_single(
         );
     }
     // Where the network extrapolates, its "reached" is not to be trusted: say so.
-    let mut ws = net.workspace();
-    net.positions(&mut ws, &r.q)?;
-    for (k, b) in &s.known {
-        let x = [ws.x[3 * k], ws.x[3 * k + 1], ws.x[3 * k + 2]];
-        if !bodyschema::tasks::known::within(b, x) {
-            println!(
-                "  note: {} ends at ({:.0}, {:.0}, {:.0}) mm, outside the volume its schema was \
-                 learnt in ({:?} mm): the schema extrapolates there (reach --plan declines such goals)",
-                net.points[*k],
-                x[0],
-                x[1],
-                x[2],
-                b.unwrap_or_default()
-            );
-        }
+    for e in body.extrapolations(&r.q)? {
+        let x = e.at_mm;
+        println!(
+            "  note: {} ends at ({:.0}, {:.0}, {:.0}) mm, outside the volume its schema was \
+             learnt in ({:?} mm): the schema extrapolates there (reach --plan declines such goals)",
+            e.point, x[0], x[1], x[2], e.box_mm
+        );
     }
     println!("  final joints (deg):");
-    for (j, v) in net.joints.iter().zip(&r.q) {
+    for (j, v) in body.joint_names().iter().zip(&r.q) {
         println!("    {j:<18} {:9.3}", v.to_degrees());
     }
     println!(
         "  {} steps, {} imagined restarts, {:.1} µs",
-        r.steps, r.restarts, r.time_us
+        r.steps,
+        r.restarts,
+        r.time_s * 1e6
     );
-    Ok(())
-}
-
-/// The reach a relaxation recorded, as the trajectory file holds it.
-pub fn record_of(
-    net: &PmpNetwork,
-    traj: &Trajectory,
-    robot: Option<bodyschema::io::trajectory::RobotSource>,
-    knowledge: Option<String>,
-    targets: &[(String, [f64; 3])],
-) -> bodyschema::io::trajectory::TrajectoryFile {
-    bodyschema::io::trajectory::TrajectoryFile::of_relaxation(net, traj, robot, knowledge, targets)
-}
-
-/// How a trajectory file names the robot the command line chose (the iCub by default).
-pub fn robot_source(
-    r: &super::robot::RobotArgs,
-) -> Option<bodyschema::io::trajectory::RobotSource> {
-    use bodyschema::io::trajectory::RobotSource;
-    match (&r.robot, &r.urdf) {
-        (_, Some(file)) => Some(RobotSource::Urdf {
-            urdf: file.display().to_string(),
-            base: r.base.clone().unwrap_or_default(),
-            tips: r.tip.clone(),
-        }),
-        (Some(name), None) => Some(RobotSource::Builtin {
-            builtin: name.clone(),
-        }),
-        (None, None) => Some(RobotSource::Builtin {
-            builtin: "icub".into(),
-        }),
-    }
-}
-
-/// Writes a recorded reach as `.json` (the trajectory file) or `.csv`.
-pub fn write_trajectory(
-    path: &Path,
-    net: &PmpNetwork,
-    traj: &Trajectory,
-    record: &bodyschema::io::trajectory::TrajectoryFile,
-) -> anyhow::Result<()> {
-    match path.extension().and_then(|e| e.to_str()).unwrap_or("") {
-        "json" => record.write(path)?,
-        "csv" => {
-            bodyschema::io::write_atomic(path, reach_tables::trajectory_csv(net, traj).as_bytes())?
-        }
-        other => bail!(
-            "--trajectory {}: extension '{other}' is not csv or json",
-            path.display()
-        ),
-    }
     Ok(())
 }
 

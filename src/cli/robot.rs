@@ -49,6 +49,30 @@ impl RobotArgs {
         }
     }
 
+    /// The model to draw, with its URDF visual meshes unless `no_meshes` (a built-in robot has
+    /// none: it is drawn as capsules).
+    pub fn view_model(
+        &self,
+        no_meshes: bool,
+    ) -> anyhow::Result<(Arc<Model>, Option<bodyschema::kinematics::visual::Visuals>)> {
+        match (&self.urdf, no_meshes) {
+            (Some(file), false) => {
+                let base = self
+                    .base
+                    .as_deref()
+                    .context("--urdf needs --base LINK (the chain's root link)")?;
+                if self.tip.is_empty() {
+                    bail!("--urdf needs --tip LINK (the effector link)");
+                }
+                let tips: Vec<&str> = self.tip.iter().map(String::as_str).collect();
+                let (m, v) = urdf::load_file_with_visuals(file, base, &tips)?;
+                Ok((Arc::new(m), Some(v).filter(|v| !v.is_empty())))
+            }
+            _ if self.robot.is_none() && self.urdf.is_none() => Ok((builtin::load("icub")?, None)),
+            _ => Ok((self.model()?, None)),
+        }
+    }
+
     pub fn chain(&self) -> anyhow::Result<Chain> {
         let model = self.model()?;
         let name = match &self.chain {
@@ -113,7 +137,7 @@ pub struct Body {
     pub knowledge: bodyschema::pmp::preset::Knowledge,
 }
 
-/// The body for `--exact`, `--schema FILE` or, for the iCub, its shipped chain schema.
+/// The body for `--exact`, `--schema FILE` or, for a built-in robot with one, its shipped schema.
 pub fn body(
     robot: &RobotArgs,
     schema: Option<&std::path::Path>,
@@ -131,7 +155,7 @@ pub fn body(
         Knowledge::Exact
     } else if let Some(f) = schema {
         Knowledge::Schema(Box::new(Schema::load(f)?))
-    } else if let Some(name) = shipped::default_for(&model.name).filter(|_| is_icub) {
+    } else if let Some(name) = shipped::default_for(&model.name).filter(|_| robot.urdf.is_none()) {
         Knowledge::Schema(Box::new(shipped::load(name)?))
     } else {
         bail!(

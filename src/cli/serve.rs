@@ -72,6 +72,9 @@ pub struct Args {
     /// robot moves with the trajectory stream and the joint states, over a WebSocket.
     #[arg(long, value_name = "ADDR")]
     pub web: Option<String>,
+    /// Draw a URDF robot on the live page as capsules, not its visual meshes.
+    #[arg(long, requires = "web")]
+    pub no_meshes: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -172,8 +175,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let service = Service::start(engine, cfg)?;
     let web = match &a.web {
         Some(addr) => {
-            let model = super::robot::body(&a.body.robot, None, true)?.model;
-            let page = bodyschema::service::web::live_page(&model, &service)?;
+            let (model, visuals) = a.body.robot.view_model(a.no_meshes)?;
+            let page = bodyschema::service::web::live_page(&model, visuals.as_ref(), &service)?;
             let w = bodyschema::service::web::WebServer::start(addr, page, service.tap())?;
             eprintln!("web: http://{}/", w.local_addr());
             Some(w)

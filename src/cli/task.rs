@@ -318,7 +318,7 @@ fn run_real(
             u8::from(o.pick).to_string(),
             u8::from(o.insertion).to_string(),
             o.insertion_error_mm.to_string(),
-            o.failure.clone().unwrap_or_default(),
+            o.failure.as_ref().map_or(String::new(), |f| f.to_string()),
         ]);
     }
     let out = a

@@ -25,6 +25,9 @@ pub struct Args {
     /// URDF tip link(s), comma-separated.
     #[arg(long, value_name = "LINK", value_delimiter = ',', requires = "urdf")]
     pub tip: Vec<String>,
+    /// Draw a URDF robot as capsules, not by its visual meshes.
+    #[arg(long)]
+    pub no_meshes: bool,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -52,15 +55,21 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             )
         })?,
     };
-    let model = match &source {
-        RobotSource::Builtin { builtin: name } => builtin::load(name)?,
+    let (model, visuals) = match &source {
+        RobotSource::Builtin { builtin: name } => (builtin::load(name)?, None),
         RobotSource::Urdf {
             urdf: f,
             base,
             tips,
         } => {
             let tips: Vec<&str> = tips.iter().map(String::as_str).collect();
-            std::sync::Arc::new(urdf::load_file(std::path::Path::new(f), base, &tips)?)
+            let f = std::path::Path::new(f);
+            if a.no_meshes {
+                (std::sync::Arc::new(urdf::load_file(f, base, &tips)?), None)
+            } else {
+                let (m, v) = urdf::load_file_with_visuals(f, base, &tips)?;
+                (std::sync::Arc::new(m), Some(v))
+            }
         }
     };
     let title = format!(
@@ -70,8 +79,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .file_name()
             .map_or("reach".into(), |n| n.to_string_lossy().into_owned())
     );
-    let view = bodyschema::view::reach::view(&model, &file, &title)
+    let mut view = bodyschema::view::reach::view(&model, &file, &title)
         .with_context(|| format!("{}", a.file.display()))?;
+    if let Some(v) = visuals.filter(|v| !v.is_empty()) {
+        view.add_robot_visuals(bodyschema::view::RobotId(0), &v)?;
+    }
     let out = a.out.unwrap_or_else(|| a.file.with_extension("html"));
     view.write_html(&out)?;
     println!("view: {}", out.display());

@@ -1,6 +1,7 @@
 //! The trajectory file `reach --trajectory` writes (JSON, `bodyschema-trajectory/1`): the joint
 //! motion of one reach, the points the body's model predicted along it, and (since 0.1) the robot
-//! and targets, so that `bodyschema view` can draw it without being told more.
+//! and targets, so that `bodyschema view` can draw it without being told more. The same motion
+//! can be written as a table (`.csv`, [`TrajectoryFile::to_csv`]), which nothing reads back.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -183,62 +184,47 @@ impl TrajectoryFile {
             .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
         super::write_atomic(path, text.as_bytes())
     }
-}
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn file() -> TrajectoryFile {
-        TrajectoryFile {
-            format: FORMAT.into(),
-            robot: Some(RobotSource::Builtin {
-                builtin: "icub".into(),
-            }),
-            knowledge: Some("exact".into()),
-            joints: vec!["a".into(), "b".into()],
-            points: vec!["p".into()],
-            targets_mm: BTreeMap::from([("p".to_string(), [1.0, 2.0, 3.0])]),
-            trusted_box_mm: BTreeMap::from([("p".to_string(), [0.0, 1.0, 0.0, 1.0, 0.0, 1.0])]),
-            samples: vec![
-                Sample {
-                    t: 0.0,
-                    q_rad: vec![0.0, 0.1],
-                    points_mm: BTreeMap::from([("p".to_string(), [0.0, 0.0, 0.0])]),
-                },
-                Sample {
-                    t: 0.5,
-                    q_rad: vec![0.2, 0.1],
-                    points_mm: BTreeMap::from([("p".to_string(), [1.0, 2.0, 3.0])]),
-                },
-            ],
+    /// The motion as a table: `t_s`, `<joint>_rad` per joint, then `<point>_x_mm`, `_y_mm`,
+    /// `_z_mm` per point, one row per sample (6, 7 and 4 decimals). Prismatic joints are in m,
+    /// though the column still ends in `_rad`.
+    pub fn to_csv(&self) -> String {
+        let mut text = String::from("t_s");
+        for j in &self.joints {
+            text += &format!(",{j}_rad");
         }
+        for p in &self.points {
+            for ax in ["x", "y", "z"] {
+                text += &format!(",{p}_{ax}_mm");
+            }
+        }
+        text.push('\n');
+        for s in &self.samples {
+            text += &format!("{:.6}", s.t);
+            for v in &s.q_rad {
+                text += &format!(",{v:.7}");
+            }
+            for p in &self.points {
+                let x = s.points_mm.get(p).copied().unwrap_or([f64::NAN; 3]);
+                for v in x {
+                    text += &format!(",{v:.4}");
+                }
+            }
+            text.push('\n');
+        }
+        text
     }
 
-    #[test]
-    fn a_file_reads_back_as_written_and_bad_fields_are_named() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("t.json");
-        let f = file();
-        f.write(&path).unwrap();
-        assert_eq!(TrajectoryFile::read(&path).unwrap(), f);
-
-        let mut g = f.clone();
-        g.samples[1].t = -1.0;
-        g.write(&path).unwrap();
-        let e = TrajectoryFile::read(&path).unwrap_err().to_string();
-        assert!(e.contains("samples[1].t"), "{e}");
-        let mut g = f.clone();
-        g.samples[0].q_rad.pop();
-        g.write(&path).unwrap();
-        let e = TrajectoryFile::read(&path).unwrap_err().to_string();
-        assert!(e.contains("samples[0].q_rad: 1 values for 2 joints"), "{e}");
-        std::fs::write(
-            &path,
-            r#"{"format":"bodyschema-trajectory/1","joints":[],"points":[],"samples":[{"t":"x"}]}"#,
-        )
-        .unwrap();
-        let e = TrajectoryFile::read(&path).unwrap_err().to_string();
-        assert!(e.contains("samples[0].t"), "{e}");
+    /// Writes the motion by `path`'s extension: `.json` the trajectory file, `.csv` the table
+    /// ([`TrajectoryFile::to_csv`]); any other extension is refused before anything is written.
+    pub fn write_as(&self, path: &Path) -> Result<()> {
+        match path.extension().and_then(|e| e.to_str()).unwrap_or("") {
+            "json" => self.write(path),
+            "csv" => super::write_atomic(path, self.to_csv().as_bytes()),
+            other => Err(Error::Invalid(format!(
+                "{}: extension '{other}' is not csv or json",
+                path.display()
+            ))),
+        }
     }
 }

@@ -101,6 +101,14 @@ impl Chain {
         Chain::new(self.model.clone(), &self.name, &joints, points)
     }
 
+    /// The main effector its description names for this chain (the chain's first point in the
+    /// robot file or URDF), whichever points this chain carries; `None` when the description
+    /// has no chain of this name.
+    pub fn main_effector(&self) -> Option<&str> {
+        let spec = self.model.chain_spec(&self.name).ok()?;
+        spec.points.first().map(String::as_str)
+    }
+
     /// The model the chain computes over.
     pub fn model(&self) -> &Arc<Model> {
         &self.model

@@ -5,6 +5,10 @@ mod chain;
 mod model;
 pub mod robot_file;
 pub mod urdf;
+pub mod visual;
 
 pub use chain::{Chain, ChainWorkspace};
-pub use model::{ChainSpec, Frame, Joint, JointKind, Limits, Model};
+pub use model::{
+    AXES, ChainSpec, Frame, Joint, JointKind, Limits, Model, marker_name, marker_names,
+};
+pub use visual::Visuals;

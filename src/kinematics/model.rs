@@ -75,6 +75,9 @@ pub struct Joint {
     pub velocity_limit: Option<f64>,
     /// Position the joint holds when it is not part of the chain being driven.
     pub home: f64,
+    /// Where reaches start unless told otherwise (the robot file's `[start]`); `None`: the
+    /// middle of the limits.
+    pub start: Option<f64>,
 }
 
 impl Joint {
@@ -181,6 +184,14 @@ impl Model {
             if !j.home.is_finite() {
                 return bad(format!("joint '{}' has a non-finite home position", j.name));
             }
+            if let Some(v) = j.start
+                && !(v.is_finite() && j.limits.is_none_or(|l| l.contains(v)))
+            {
+                return bad(format!(
+                    "joint '{}': start {v} is outside its limits {:?}",
+                    j.name, j.limits
+                ));
+            }
         }
         let mut seen = std::collections::HashSet::new();
         for f in &self.frames {
@@ -223,10 +234,7 @@ impl Model {
         }
         let f = self.frames[self.frame_index(frame)?].clone();
         let mut m = self.clone();
-        for (a, name) in crate::pmp::pose::marker_names(frame)
-            .into_iter()
-            .enumerate()
-        {
+        for (a, name) in marker_names(frame).into_iter().enumerate() {
             if self.frames.iter().any(|g| g.name == name) {
                 return Err(Error::Invalid(format!(
                     "robot '{}' already has a frame '{name}'",
@@ -344,4 +352,17 @@ impl Model {
 fn iso_is_finite(iso: &Isometry3<f64>) -> bool {
     iso.translation.vector.iter().all(|v| v.is_finite())
         && iso.rotation.coords.iter().all(|v| v.is_finite())
+}
+
+/// The hand frame's axes, in marker order.
+pub const AXES: [&str; 3] = ["x", "y", "z"];
+
+/// The marker `axis` (0 x, 1 y, 2 z) of `point`, as [`Model::with_markers`] names it.
+pub fn marker_name(point: &str, axis: usize) -> String {
+    format!("{point}+{}", AXES[axis])
+}
+
+/// The three markers of `point`.
+pub fn marker_names(point: &str) -> [String; 3] {
+    [0, 1, 2].map(|a| marker_name(point, a))
 }

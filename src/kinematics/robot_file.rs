@@ -51,6 +51,20 @@ pub struct RobotFile {
     /// Variants of the robot (`[[variant]]`): named overrides of row values.
     #[serde(rename = "variant", default)]
     pub variants: Vec<VariantSpec>,
+    /// Where reaches start unless told otherwise (`[start]`); joints it does not name start at
+    /// the middle of their limits.
+    #[serde(default)]
+    pub start: Option<StartSpec>,
+}
+
+/// A start posture (`[start]`): joint angles by name, with their source.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartSpec {
+    /// Angle of each named joint (deg), inside its limits.
+    pub deg: BTreeMap<String, f64>,
+    /// Where the posture comes from (a tag of `sources`).
+    pub source: String,
 }
 
 /// Root frame ← first DH frame (iKin's H0).
@@ -208,6 +222,50 @@ impl RobotFile {
             file: file.to_string(),
             message,
         };
+        // Every value is traced: a source begins with a tag the file's [sources] explains.
+        let check_source = |at: &str, source: &str| -> Result<()> {
+            let tag = source
+                .trim_start()
+                .split(|c: char| c.is_whitespace() || ",;:(".contains(c))
+                .next()
+                .unwrap_or("");
+            if self.sources.contains_key(tag) {
+                return Ok(());
+            }
+            let tags: Vec<&str> = self.sources.keys().map(String::as_str).collect();
+            Err(err(if source.trim().is_empty() {
+                format!("{at}: source is empty")
+            } else {
+                format!(
+                    "{at}: source '{source}' does not begin with a tag of [sources] (tags: {})",
+                    if tags.is_empty() {
+                        "none: the file has no [sources] table".to_string()
+                    } else {
+                        tags.join(", ")
+                    }
+                )
+            }))
+        };
+        if let Some(d) = &self.default_variant
+            && self.variants.iter().any(|v| &v.name == d)
+        {
+            return Err(err(format!(
+                "default_variant '{d}' is one of the variants, but the plain name '{}' loads \
+                 the file's own rows, not a variant",
+                self.name
+            )));
+        }
+        if let Some(b) = &self.base {
+            check_source("base", &b.source)?;
+        }
+        for p in &self.points {
+            check_source(&format!("point '{}'", p.name), &p.source)?;
+        }
+        for v in &self.variants {
+            for o in &v.overrides {
+                check_source(&format!("variant '{}' row '{}'", v.name, o.row), &o.source)?;
+            }
+        }
         let mut segments: Vec<Vec<RowSpec>> =
             self.segments.iter().map(|s| s.rows.clone()).collect();
         let mut name = self.name.clone();
@@ -304,9 +362,7 @@ impl RobotFile {
                     &at,
                     &err,
                 )?;
-                if row.source.trim().is_empty() {
-                    return Err(err(format!("{at}: source is empty")));
-                }
+                check_source(&at, &row.source)?;
                 let fixed = Isometry3::rotation(Vector3::z() * row.offset_deg.to_radians())
                     * Isometry3::translation(row.a, 0.0, row.d)
                     * Isometry3::rotation(Vector3::x() * row.alpha_deg.to_radians());
@@ -336,6 +392,7 @@ impl RobotFile {
                         limits,
                         velocity_limit: row.vmax_deg_s.map(f64::to_radians),
                         home: row.home_deg.unwrap_or(0.0).to_radians(),
+                        start: None,
                     });
                     last = Some(joints.len() - 1);
                     pending = fixed;
@@ -343,6 +400,9 @@ impl RobotFile {
                 } else {
                     if row.min_deg.is_some() || row.max_deg.is_some() || row.vmax_deg_s.is_some() {
                         return Err(err(format!("{at}: a fixed row has no limits")));
+                    }
+                    if row.home_deg.is_some() {
+                        return Err(err(format!("{at}: a fixed row has no home_deg (no joint)")));
                     }
                     pending *= fixed;
                 }
@@ -397,6 +457,28 @@ impl RobotFile {
                 points: c.points.clone(),
             })
             .collect();
+        if let Some(st) = &self.start {
+            check_source("[start]", &st.source)?;
+            for (name, &deg) in &st.deg {
+                let at = format!("[start] deg.{name}");
+                let j = joints
+                    .iter_mut()
+                    .find(|j| &j.name == name)
+                    .ok_or_else(|| err(format!("{at}: the robot has no joint '{name}'")))?;
+                check_finite([deg].iter(), &at, &err)?;
+                let q = deg.to_radians();
+                if let Some(l) = j.limits
+                    && !l.contains(q)
+                {
+                    return Err(err(format!(
+                        "{at} = {deg}: outside the joint's limits [{}, {}] deg",
+                        l.min.to_degrees(),
+                        l.max.to_degrees()
+                    )));
+                }
+                j.start = Some(q);
+            }
+        }
         let model = Model {
             name,
             description,

@@ -12,6 +12,7 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use quick_xml::events::{BytesStart, Event};
 
 use super::model::{ChainSpec, Frame, Joint, JointKind, Limits, Model};
+use super::visual::Visuals;
 use crate::error::{Error, Result};
 
 /// Name of the one chain of a URDF model (base to tips).
@@ -29,8 +30,63 @@ pub fn load_str(text: &str, file: &str, base: &str, tips: &[&str]) -> Result<Mod
         file: file.to_string(),
         message,
     };
-    scan(text).map_err(&err)?;
+    scan(text, false).map_err(&err)?;
     let robot = urdf_rs::read_from_string(text).map_err(|e| err(e.to_string()))?;
+    Ok(build(&robot, file, base, tips)?.0)
+}
+
+/// [`load_file`], and the links' `<visual>` elements on the model's joints. Mesh filenames are
+/// resolved from the URDF's folder ([`super::visual::resolve_mesh`]); a mesh that is missing or
+/// of a format the view does not draw is [skipped](Visuals::skipped) with the reason. Malformed
+/// or out-of-range geometry (a negative size, a colour beyond 1) is an error naming the link and
+/// the attribute.
+pub fn load_file_with_visuals(path: &Path, base: &str, tips: &[&str]) -> Result<(Model, Visuals)> {
+    let text = crate::io::read_text(path, crate::io::URDF_LIMIT, "URDF file")?;
+    // Upward search for package:// folders needs the absolute folder.
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+    load_str_with_visuals(&text, &path.display().to_string(), &dir, base, tips)
+}
+
+/// [`load_str`] and the visuals; mesh filenames are resolved from folder `dir`.
+pub fn load_str_with_visuals(
+    text: &str,
+    file: &str,
+    dir: &Path,
+    base: &str,
+    tips: &[&str],
+) -> Result<(Model, Visuals)> {
+    let err = |message: String| Error::Urdf {
+        file: file.to_string(),
+        message,
+    };
+    scan(text, true).map_err(&err)?;
+    let robot = urdf_rs::read_from_string(text).map_err(|e| err(e.to_string()))?;
+    let (model, anchor) = build(&robot, file, base, tips)?;
+    let visuals = visuals(&robot, anchor, dir);
+    Ok((model, visuals))
+}
+
+/// Where each link is: the moving joint that carries it (`None`: the base) and its pose in that
+/// joint's moving frame.
+type Anchors<'a> = HashMap<&'a str, (Option<usize>, Isometry3<f64>)>;
+
+/// The model, and where each of its links sits.
+fn build<'a>(
+    robot: &'a urdf_rs::Robot,
+    file: &str,
+    base: &'a str,
+    tips: &[&str],
+) -> Result<(Model, Anchors<'a>)> {
+    let err = |message: String| Error::Urdf {
+        file: file.to_string(),
+        message,
+    };
 
     let mut link_names = std::collections::HashSet::new();
     for l in &robot.links {
@@ -195,6 +251,7 @@ pub fn load_str(text: &str, file: &str, base: &str, tips: &[&str]) -> Result<Mod
             limits,
             velocity_limit: (v.is_finite() && v > 0.0).then_some(v),
             home,
+            start: None,
         });
         let idx = joints.len() - 1;
         anchor.insert(uj.child.link.as_str(), (Some(idx), Isometry3::identity()));
@@ -234,7 +291,114 @@ pub fn load_str(text: &str, file: &str, base: &str, tips: &[&str]) -> Result<Mod
         frames,
     };
     model.validate().map_err(|e| err(e.to_string()))?;
-    Ok(model)
+    Ok((model, anchor))
+}
+
+/// The visual elements of the model's links, and of the links fixed to them off the base-tip
+/// paths (covers, sensors), meshes resolved from `dir`.
+fn visuals<'a>(robot: &'a urdf_rs::Robot, mut anchors: Anchors<'a>, dir: &Path) -> Visuals {
+    use super::visual::{Geometry, MeshFormat, SkippedVisual, Visual};
+    let mut fixed_below: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
+    for j in robot
+        .joints
+        .iter()
+        .filter(|j| j.joint_type == urdf_rs::JointType::Fixed)
+    {
+        fixed_below
+            .entry(j.parent.link.as_str())
+            .or_default()
+            .push(j);
+    }
+    let mut todo: Vec<&str> = anchors.keys().copied().collect();
+    while let Some(link) = todo.pop() {
+        for uj in fixed_below.get(link).into_iter().flatten() {
+            let child = uj.child.link.as_str();
+            if !anchors.contains_key(child) {
+                let (parent, offset) = anchors[link];
+                anchors.insert(
+                    child,
+                    (parent, offset * pose(&uj.origin.xyz, &uj.origin.rpy)),
+                );
+                todo.push(child);
+            }
+        }
+    }
+    let mut out = Visuals::default();
+    for link in &robot.links {
+        let Some(&(parent, offset)) = anchors.get(link.name.as_str()) else {
+            continue;
+        };
+        for v in &link.visual {
+            let origin = offset * pose(&v.origin.xyz, &v.origin.rpy);
+            let skip = |what: &str, reason: String| SkippedVisual {
+                link: link.name.clone(),
+                parent,
+                what: what.to_string(),
+                reason,
+            };
+            use urdf_rs::Geometry as G;
+            let geometry = match &v.geometry {
+                G::Box { size } => Geometry::Box { size: size.0 },
+                G::Cylinder { radius, length } => Geometry::Cylinder {
+                    radius: *radius,
+                    length: *length,
+                },
+                G::Capsule { radius, length } => Geometry::Capsule {
+                    radius: *radius,
+                    length: *length,
+                },
+                G::Sphere { radius } => Geometry::Sphere { radius: *radius },
+                G::Mesh { filename, scale } => {
+                    let file = match super::visual::resolve_mesh(filename, dir) {
+                        Ok(f) => f,
+                        Err(reason) => {
+                            out.skipped.push(skip(filename, reason));
+                            continue;
+                        }
+                    };
+                    let Some(format) = MeshFormat::of_path(&file) else {
+                        out.skipped.push(skip(
+                            filename,
+                            format!(
+                                "{}: not a format the view draws (STL, OBJ, DAE)",
+                                file.display()
+                            ),
+                        ));
+                        continue;
+                    };
+                    if !file.is_file() {
+                        out.skipped
+                            .push(skip(filename, format!("{}: no such file", file.display())));
+                        continue;
+                    }
+                    Geometry::Mesh {
+                        file,
+                        uri: filename.clone(),
+                        format,
+                        scale: scale.map_or([1.0; 3], |s| s.0),
+                    }
+                }
+            };
+            // The visual's own colour, else the robot-level material it names.
+            let rgba = v.material.as_ref().and_then(|m| {
+                m.color.as_ref().map(|c| c.rgba.0).or_else(|| {
+                    robot
+                        .materials
+                        .iter()
+                        .find(|g| g.name == m.name && !m.name.is_empty())
+                        .and_then(|g| g.color.as_ref().map(|c| c.rgba.0))
+                })
+            });
+            out.elements.push(Visual {
+                link: link.name.clone(),
+                parent,
+                origin,
+                geometry,
+                rgba,
+            });
+        }
+    }
+    out
 }
 
 /// URDF origin: translation, then fixed-axis roll-pitch-yaw, R = Rz(yaw) Ry(pitch) Rx(roll).
@@ -255,11 +419,16 @@ const JOINT_TYPES: &[&str] = &[
     "spherical",
 ];
 
-/// Scan the XML and name the joint or link whose attributes are malformed.
-fn scan(text: &str) -> Result<(), String> {
+/// Scan the XML and name the joint or link whose attributes are malformed; with `visuals`, the
+/// links' `<visual>` geometry and the colours too.
+fn scan(text: &str, visuals: bool) -> Result<(), String> {
     let mut reader = quick_xml::Reader::from_str(text);
     let mut depth = 0usize;
     let mut joint: Option<(String, String, bool)> = None; // name, type, has <limit>
+    let mut open: Vec<String> = Vec::new(); // the elements around the one read
+    let mut link = String::new();
+    let mut material = String::new(); // the robot-level <material> read
+    let mut visual_k = 0usize;
     loop {
         let ev = reader
             .read_event()
@@ -269,6 +438,7 @@ fn scan(text: &str) -> Result<(), String> {
             Event::Empty(e) => (Some(e), true),
             Event::End(_) => {
                 depth = depth.saturating_sub(1);
+                open.pop();
                 if depth == 1
                     && let Some((name, ty, has_limit)) = joint.take()
                     && (ty == "revolute" || ty == "prismatic")
@@ -301,7 +471,21 @@ fn scan(text: &str) -> Result<(), String> {
                 }
             }
         } else if depth == 1 && tag == "link" {
-            attr(e, "name")?.ok_or("a <link> has no name attribute")?;
+            link = attr(e, "name")?.ok_or("a <link> has no name attribute")?;
+            visual_k = 0;
+        } else if depth == 1 && tag == "material" {
+            material = attr(e, "name")?.unwrap_or_default();
+        } else if visuals && depth >= 2 && (open[1] == "link" || open[1] == "material") {
+            if depth == 2 && tag == "visual" && open[1] == "link" {
+                visual_k += 1;
+            }
+            let inner: Vec<&str> = open.iter().skip(1).map(String::as_str).collect();
+            let whose = if open[1] == "material" {
+                format!("material '{material}'")
+            } else {
+                format!("link '{link}': <visual> {visual_k}")
+            };
+            check_visual(e, &tag, &inner, &whose)?;
         } else if depth == 2
             && let Some((jname, _, has_limit)) = joint.as_mut()
         {
@@ -328,6 +512,7 @@ fn scan(text: &str) -> Result<(), String> {
         }
         if !empty {
             depth += 1;
+            open.push(tag.clone());
             // URDF nests a few levels (robot, link, visual, geometry, mesh); far deeper is not a
             // robot, and would overflow the stack of the parser that reads it next.
             if depth > MAX_DEPTH {
@@ -338,6 +523,66 @@ fn scan(text: &str) -> Result<(), String> {
             }
         }
     }
+}
+
+/// What the values of an attribute may be.
+#[derive(Clone, Copy)]
+enum Values {
+    /// Any finite number within ±[`MAX_NUMBER`].
+    Any,
+    /// Above zero (sizes, radii).
+    Positive,
+    /// Not zero (a scale: negative mirrors).
+    NonZero,
+    /// In [0, 1] (colour channels).
+    Unit,
+}
+
+/// Checks a visual's origin, geometry or colour (`inside`: the elements around `tag` below
+/// `<robot>`); errors start with `whose` (the link and visual, or the robot-level material).
+fn check_visual(e: &BytesStart, tag: &str, inside: &[&str], whose: &str) -> Result<(), String> {
+    use Values::*;
+    let fields: &[(&str, usize, Values, bool)] = match (inside, tag) {
+        (["link", "visual"], "origin") => &[("xyz", 3, Any, false), ("rpy", 3, Any, false)],
+        (["link", "visual", "geometry"], "box") => &[("size", 3, Positive, true)],
+        (["link", "visual", "geometry"], "cylinder" | "capsule") => {
+            &[("radius", 1, Positive, true), ("length", 1, Positive, true)]
+        }
+        (["link", "visual", "geometry"], "sphere") => &[("radius", 1, Positive, true)],
+        (["link", "visual", "geometry"], "mesh") => &[("scale", 3, NonZero, false)],
+        (["link", "visual", "material"] | ["material"], "color") => &[("rgba", 4, Unit, true)],
+        _ => &[],
+    };
+    if (inside, tag) == (&["link", "visual", "geometry"][..], "mesh") {
+        match attr(e, "filename")? {
+            Some(f) if !f.trim().is_empty() => {}
+            _ => return Err(format!("{whose}: <mesh> has no filename")),
+        }
+    }
+    for &(key, n, rule, required) in fields {
+        let Some(v) = attr(e, key)? else {
+            if required {
+                return Err(format!("{whose}: <{tag}> has no {key} attribute"));
+            }
+            continue;
+        };
+        let bad = |m: String| format!("{whose}: <{tag} {key}=\"{v}\">: {m}");
+        check_numbers(&v, n).map_err(bad)?;
+        for p in v.split_whitespace() {
+            let Ok(x) = p.parse::<f64>() else { continue };
+            let fault = match rule {
+                Any => None,
+                Positive if x <= 0.0 => Some("is not above zero"),
+                NonZero if x == 0.0 => Some("is zero"),
+                Unit if !(0.0..=1.0).contains(&x) => Some("is not in [0, 1]"),
+                _ => None,
+            };
+            if let Some(f) = fault {
+                return Err(bad(format!("'{p}' {f}")));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The deepest nesting of elements a URDF file may have.

@@ -148,15 +148,31 @@ impl Observed {
                 )));
             }
             for c in &cells[..3 * points] {
-                truth.push(c.trim().parse::<f64>().map_err(|_| {
-                    Error::Invalid(format!(
-                        "{} line {}: '{c}' is not a number",
+                truth.push(
+                    c.trim()
+                        .parse::<f64>()
+                        .ok()
+                        .filter(|v| v.is_finite())
+                        .ok_or_else(|| {
+                            Error::Invalid(format!(
+                                "{} line {}: '{c}' is not a finite number",
+                                side.display(),
+                                k + 1
+                            ))
+                        })?,
+                );
+            }
+            outlier.push(match cells[3 * points].trim() {
+                "1" => true,
+                "0" => false,
+                other => {
+                    return Err(Error::Invalid(format!(
+                        "{} line {}: outlier '{other}' is not 0 or 1",
                         side.display(),
                         k + 1
-                    ))
-                })?);
-            }
-            outlier.push(cells[3 * points].trim() == "1");
+                    )));
+                }
+            });
         }
         Ok((truth, outlier))
     }

@@ -9,7 +9,8 @@
 //!
 //! [deviations]
 //! zero_offset_deg = [0.5, 0, ...] # per joint: the encoder reads q, the joint is at q + offset
-//! zero_offset_sigma_deg = 0.5     # or drawn per joint, N(0, σ²)
+//! zero_offset_sigma_deg = 0.5     # or drawn per rotating joint, N(0, σ²)
+//! zero_offset_mm = [0, 0, 1.5]    # a sliding joint's offset (mm)
 //! origin_mm = [[1, 0, -2], ...]   # per joint: its origin translated in its parent's frame
 //! origin_sigma_mm = 2.0           # or drawn per joint and axis
 //! origin_deg = [[0.1, 0, 0], ...] # per joint: its origin turned (roll, pitch, yaw)
@@ -43,9 +44,12 @@ pub struct Deviations {
     /// Per chain joint, the encoder's zero offset (deg): the joint is at the reading plus this.
     #[serde(default)]
     pub zero_offset_deg: Vec<f64>,
-    /// Standard deviation of a zero offset drawn per joint, N(0, σ²) (deg).
+    /// Standard deviation of a zero offset drawn per rotating joint, N(0, σ²) (deg).
     #[serde(default)]
     pub zero_offset_sigma_deg: f64,
+    /// Per chain joint, a sliding (prismatic) joint's zero offset (mm); 0 for a rotating one.
+    #[serde(default)]
+    pub zero_offset_mm: Vec<f64>,
     /// Per chain joint, its origin translated in its parent's frame (mm).
     #[serde(default)]
     pub origin_mm: Vec<[f64; 3]>,
@@ -189,6 +193,7 @@ impl RealBody {
         let d = &f.deviations;
         for (field, len) in [
             ("deviations.zero_offset_deg", d.zero_offset_deg.len()),
+            ("deviations.zero_offset_mm", d.zero_offset_mm.len()),
             ("deviations.origin_mm", d.origin_mm.len()),
             ("deviations.origin_deg", d.origin_deg.len()),
         ] {
@@ -232,6 +237,38 @@ impl RealBody {
                 )));
             }
         }
+        for (i, v) in d.zero_offset_mm.iter().enumerate() {
+            if finite(&file, "deviations.zero_offset_mm", *v)?.abs() > 1e4 {
+                return Err(Error::Invalid(format!(
+                    "{file}: deviations.zero_offset_mm[{i}] = {v} is beyond ±10000"
+                )));
+            }
+        }
+        // An offset in the other joint kind's unit is a mistake, not something to convert.
+        let kinds: Vec<JointKind> = nominal
+            .joint_indices()
+            .iter()
+            .map(|&j| nominal.model().joints[j].kind)
+            .collect();
+        for (i, kind) in kinds.iter().enumerate() {
+            let name = &nominal.model().joints[nominal.joint_indices()[i]].name;
+            let (field, v) = if kind.is_rotational() {
+                ("zero_offset_mm", d.zero_offset_mm.get(i))
+            } else {
+                ("zero_offset_deg", d.zero_offset_deg.get(i))
+            };
+            if let Some(v) = v.filter(|v| **v != 0.0) {
+                let (what, unit) = if kind.is_rotational() {
+                    ("turns", "zero_offset_deg")
+                } else {
+                    ("slides", "zero_offset_mm")
+                };
+                return Err(Error::Invalid(format!(
+                    "{file}: deviations.{field}[{i}] = {v}, but joint '{name}' {what}: give its \
+                     offset in deviations.{unit}"
+                )));
+            }
+        }
         if let Some(t) = &f.tool {
             check3("tool.offset_mm", &[t.offset_mm], 1e4)?;
         }
@@ -252,9 +289,13 @@ impl RealBody {
         let mut zero_offset = vec![0.0; n];
         let mut origin = vec![([0.0; 3], [0.0; 3]); n];
         for j in 0..n {
-            zero_offset[j] = (d.zero_offset_deg.get(j).copied().unwrap_or(0.0)
-                + gauss(d.zero_offset_sigma_deg))
-            .to_radians();
+            // The draw is made for every joint so a chain's offsets do not depend on its kinds.
+            let drawn = gauss(d.zero_offset_sigma_deg);
+            zero_offset[j] = if kinds[j].is_rotational() {
+                (d.zero_offset_deg.get(j).copied().unwrap_or(0.0) + drawn).to_radians()
+            } else {
+                d.zero_offset_mm.get(j).copied().unwrap_or(0.0) * 1e-3
+            };
             for k in 0..3 {
                 origin[j].0[k] =
                     d.origin_mm.get(j).map_or(0.0, |v| v[k]) + gauss(d.origin_sigma_mm);
@@ -311,11 +352,16 @@ impl RealBody {
                 self.truth.dof()
             ))
         })?;
+        let axis = Vector3::from(axis);
+        if !(axis.iter().all(|v| v.is_finite()) && axis.norm() > 1e-9 && deg.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "bend: axis {:?} and angle {deg}° must be finite, the axis not zero",
+                axis.as_slice()
+            )));
+        }
         let mut m = (**self.truth.model()).clone();
-        let r = UnitQuaternion::from_axis_angle(
-            &nalgebra::Unit::new_normalize(Vector3::from(axis)),
-            deg.to_radians(),
-        );
+        let r =
+            UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), deg.to_radians());
         m.joints[j].origin =
             Isometry3::from_parts(Translation3::identity(), r) * m.joints[j].origin;
         self.truth = rebuild(&self.truth, m)?;
@@ -324,13 +370,19 @@ impl RealBody {
 
     /// An encoder slipped: chain joint `joint` now sits `deg` away from what it reads.
     pub fn slip(&mut self, joint: usize, deg: f64) -> Result<()> {
-        let o = self.zero_offset.get_mut(joint).ok_or_else(|| {
-            Error::Invalid(format!(
-                "slip: joint {joint} of a {}-joint chain",
-                self.truth.dof()
-            ))
-        })?;
-        *o += deg.to_radians();
+        let dof = self.truth.dof();
+        let j =
+            *self.truth.joint_indices().get(joint).ok_or_else(|| {
+                Error::Invalid(format!("slip: joint {joint} of a {dof}-joint chain"))
+            })?;
+        let kind = self.truth.model().joints[j].kind;
+        if !kind.is_rotational() || !deg.is_finite() {
+            return Err(Error::Invalid(format!(
+                "slip: {deg}° on joint '{}', which must turn and the angle be finite",
+                self.truth.model().joints[j].name
+            )));
+        }
+        self.zero_offset[joint] += deg.to_radians();
         Ok(())
     }
 

@@ -15,18 +15,7 @@ use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
 
 use crate::error::{Error, Result};
 
-/// The hand frame's axes, in marker order.
-pub const AXES: [&str; 3] = ["x", "y", "z"];
-
-/// The marker `axis` (0 x, 1 y, 2 z) of `point`.
-pub fn marker_name(point: &str, axis: usize) -> String {
-    format!("{point}+{}", AXES[axis])
-}
-
-/// The three markers of `point`.
-pub fn marker_names(point: &str) -> [String; 3] {
-    [0, 1, 2].map(|a| marker_name(point, a))
-}
+pub use crate::kinematics::{AXES, marker_name, marker_names};
 
 /// Which way a hand faces.
 #[derive(Debug, Clone, Copy, PartialEq)]

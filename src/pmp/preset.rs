@@ -169,22 +169,55 @@ pub fn single_chain(chain: &Chain, knowledge: &Knowledge, admittance: f64) -> Re
         .build()
 }
 
-/// The iCub start posture of the reaching reports: DARWIN's initial posture (facts §5: torso 0,
-/// shoulder pitch −80°, roll 45°, yaw 20°, elbow 70°, wrist 0), the hand in front of the body.
+/// The iCub start posture of the reaching reports: DARWIN's initial posture, the hands in front
+/// of the body, as the iCub's robot file gives it (`[start]` in `robots/icub.toml`: torso 0,
+/// shoulder pitch −80°, roll 45°, yaw 20°, elbow 70°, wrist 0; facts §5). A joint the iCub does
+/// not have starts at 0.
 pub fn icub_start(net: &PmpNetwork) -> Vec<f64> {
+    static ICUB: std::sync::OnceLock<Option<Arc<Model>>> = std::sync::OnceLock::new();
+    let icub = ICUB.get_or_init(|| crate::kinematics::builtin::load("icub").ok());
     net.joints
         .iter()
         .map(|j| {
-            let deg: f64 = match j.get(2..) {
-                Some("shoulder_pitch") => -80.0,
-                Some("shoulder_roll") => 45.0,
-                Some("shoulder_yaw") => 20.0,
-                Some("elbow") => 70.0,
-                _ => 0.0,
-            };
-            deg.to_radians()
+            icub.as_ref()
+                .and_then(|m| m.joints.iter().find(|mj| &mj.name == j))
+                .and_then(|mj| mj.start)
+                .unwrap_or(0.0)
         })
         .collect()
+}
+
+/// Whether a robot of this name is the iCub (or one of its versions), which starts at DARWIN's
+/// posture.
+pub fn is_icub(robot: &str) -> bool {
+    robot.starts_with("icub")
+}
+
+/// Where a reach of `net`'s joints (rad, or m for a prismatic joint) on the robot `model`
+/// starts unless told otherwise, for every caller (the front door, the service, task files):
+/// each joint where the robot file's `[start]` puts it (the iCub's is DARWIN's posture, the
+/// hands in front of the body), else at the middle of its limits, away from both stops (a
+/// joint's home, 0 for a URDF, can sit on a limit or on a wrist singularity). Where that
+/// posture is outside `net`'s limits (a schema's babbling ranges), every joint starts at the
+/// middle of its limits.
+pub fn default_start(model: &Model, net: &PmpNetwork) -> Vec<f64> {
+    let q: Vec<f64> = net
+        .joints
+        .iter()
+        .zip(&net.limits)
+        .map(|(j, l)| {
+            model
+                .joints
+                .iter()
+                .find(|mj| &mj.name == j)
+                .and_then(|mj| mj.start)
+                .unwrap_or(l.mid())
+        })
+        .collect();
+    if net.check_posture(&q).is_ok() {
+        return q;
+    }
+    net.limits.iter().map(|l| l.mid()).collect()
 }
 
 /// A body to relax through and its exact twin (same joints and points), which judges the result:
@@ -229,6 +262,18 @@ pub fn chain_twin(chain: &Chain, knowledge: &Knowledge) -> Result<Twin> {
 }
 
 impl Twin {
+    /// Keeps both networks' joints within the ranges a schema was babbled in, where it is right
+    /// (no change for the exact body or a schema learnt over the whole limits).
+    pub fn within_training_ranges(mut self, knowledge: &Knowledge) -> Result<Twin> {
+        if let Knowledge::Schema(s) = knowledge
+            && let Some(r) = crate::schema::eval::training_ranges(s)
+        {
+            self.body.restrict_limits(&r)?;
+            self.truth.restrict_limits(&r)?;
+        }
+        Ok(self)
+    }
+
     /// True positions (mm) of the named points at posture `q`, three per point.
     pub fn true_positions(&self, q: &[f64], points: &[usize]) -> Result<Vec<f64>> {
         let mut ws = self.truth.workspace();

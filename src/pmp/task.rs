@@ -310,15 +310,7 @@ impl Task {
             .map_err(|e| bad(file, format!("time: {e}")))?;
         let start: Vec<f64> = match &t.start_deg {
             Some(v) => v.iter().map(|d| d.to_radians()).collect(),
-            None => network
-                .joints
-                .iter()
-                .zip(&network.limits)
-                .map(|(j, l)| {
-                    let h = model.joints[model.joint_index(j).expect("joint")].home;
-                    if l.contains(h) { h } else { l.mid() }
-                })
-                .collect(),
+            None => super::preset::default_start(&model, &network),
         };
         network
             .check_posture(&start)

@@ -68,6 +68,12 @@ impl NeuralTbg {
             )));
         }
         let total = Self::predicted_duration(beta, gamma, xi0);
+        if !(total.is_finite() && total > 0.0 && total <= MAX_TAU_S) {
+            return Err(Error::Invalid(format!(
+                "neural TBG: beta = {beta}, gamma = {gamma}, xi0 = {xi0} give a motion of {total:e} \
+                 s, not a duration in (0, {MAX_TAU_S}] s (raise gamma)"
+            )));
+        }
         let dt = total / 20_000.0;
         // Both neurons are integrated, so the stop neuron keeps full precision near 0 (ξ itself
         // cannot resolve 1 − ξ below 1e-16, where a terminal attractor still has time to run).

@@ -831,7 +831,7 @@ pub struct AssemblySummary {
     /// Imagination's prediction agreed with the executed outcome.
     pub agreement: f64,
     /// Failure reasons and their counts.
-    pub failures: Vec<(String, usize)>,
+    pub failures: Vec<(crate::tasks::assembly::Stage, usize)>,
     /// Two-arm cells: the arms' figures.
     pub arms: Option<ArmsSummary>,
     /// The iCub: pushes the left arm made with the torso recruited (the arm alone could not).
@@ -883,7 +883,9 @@ fn assembly_csv_row(t: &crate::tasks::assembly::Trial) -> String {
         opt(&|a| a.schedule.label().to_string()),
         opt(&|a| format!("{:.1}", a.predicted_mm)),
         opt(&|a| format!("{:.1}", a.executed_mm)),
-        o.failure.clone().unwrap_or_default().replace(',', ";"),
+        o.failure
+            .as_ref()
+            .map_or(String::new(), |f| f.to_string().replace(',', ";")),
     ]
     .join(",")
         + "\n"
@@ -904,7 +906,7 @@ struct AssemblyTally {
     align_loops: (f64, usize),
     grasp_mm: (f64, usize),
     insertion_mm: (f64, usize),
-    failures: std::collections::BTreeMap<String, usize>,
+    failures: std::collections::BTreeMap<crate::tasks::assembly::Stage, usize>,
     arms: Option<ArmsSummary>,
     schedules: std::collections::BTreeMap<String, usize>,
 }
@@ -924,20 +926,14 @@ impl AssemblyTally {
         count(&mut self.insertion, o.insertion);
         count(&mut self.overall, o.pick && o.insertion);
         count(&mut self.pushed, o.pushed);
-        count(
-            &mut self.torso,
-            o.steps
-                .iter()
-                .any(|s| s.name.ends_with("(torso recruited)")),
-        );
+        count(&mut self.torso, o.torso_recruited);
         count(&mut self.predicted, p.feasible);
         count(&mut self.agree, p.feasible == (o.pick && o.insertion));
         mean(&mut self.align_loops, o.align_loops as f64);
         mean(&mut self.grasp_mm, o.grasp_error_mm);
         mean(&mut self.insertion_mm, o.insertion_error_mm);
         if let Some(f) = &o.failure {
-            let key = f.split(':').next().unwrap_or(f).to_string();
-            *self.failures.entry(key).or_default() += 1;
+            *self.failures.entry(f.stage).or_default() += 1;
         }
         if let Some(a) = &o.arms {
             use crate::tasks::assembly::pair::Schedule;

@@ -999,26 +999,10 @@ fn figures_icub(
     Ok(md)
 }
 
-/// A trajectory as CSV: time, joints (rad), every point (mm).
+/// A trajectory as CSV: time, joints (rad), every point (mm); the trajectory file's table
+/// ([`crate::io::trajectory::TrajectoryFile::to_csv`]).
 pub fn trajectory_csv(net: &PmpNetwork, traj: &Trajectory) -> String {
-    let mut header = vec!["t_s".to_string()];
-    header.extend(net.joints.iter().map(|j| format!("{j}_rad")));
-    for p in &net.points {
-        for ax in ["x", "y", "z"] {
-            header.push(format!("{p}_{ax}_mm"));
-        }
-    }
-    let hs: Vec<&str> = header.iter().map(String::as_str).collect();
-    let mut csv = Csv::new(&hs);
-    for i in 0..traj.len() {
-        let mut row = vec![format!("{:.6}", traj.t[i])];
-        row.extend(traj.q_at(i).iter().map(|v| format!("{v:.7}")));
-        for p in 0..net.n_points() {
-            row.extend(traj.point_at(i, p).iter().map(|v| format!("{v:.4}")));
-        }
-        csv.row(&row);
-    }
-    csv.finish()
+    crate::io::trajectory::TrajectoryFile::of_relaxation(net, traj, None, None, &[]).to_csv()
 }
 
 /// Three SVGs of a motion: the points' paths (x–y and x–z) at `path`, and `-xyz` (coordinates over

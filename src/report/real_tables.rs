@@ -800,15 +800,17 @@ fn pair_acting(
     Ok(())
 }
 
-/// How many trials failed of each kind (a failure message's text before its details).
+/// How many trials failed at each stage.
 fn failure_kinds(
     runs: &[crate::tasks::assembly::AssemblyOutcome],
 ) -> std::collections::BTreeMap<String, usize> {
     let mut why = std::collections::BTreeMap::new();
     for o in runs.iter().filter(|o| !(o.pick && o.insertion)) {
-        let f = o.failure.as_deref().unwrap_or("unknown");
-        *why.entry(f.split(':').next().unwrap_or(f).to_string())
-            .or_default() += 1;
+        let stage = o
+            .failure
+            .as_ref()
+            .map_or("unknown".to_string(), |f| f.stage.to_string());
+        *why.entry(stage).or_default() += 1;
     }
     why
 }

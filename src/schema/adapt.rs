@@ -155,6 +155,16 @@ pub enum ChangedPart {
     Tool,
 }
 
+impl std::fmt::Display for ChangedPart {
+    /// `beyond_joint_K` or `tool`, as the `adapt --errors` CSV writes it.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ChangedPart::Beyond(k) => write!(f, "beyond_joint_{k}"),
+            ChangedPart::Tool => f.write_str("tool"),
+        }
+    }
+}
+
 /// What one observation did.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AdaptStep {

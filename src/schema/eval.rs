@@ -132,9 +132,7 @@ pub fn evaluate(
 
 /// The joint ranges a schema's training data was babbled in, if narrower than the limits.
 pub fn training_ranges(schema: &Schema) -> Option<Vec<crate::kinematics::Limits>> {
-    serde_json::from_value(schema.meta.training["data_meta"]["joint_ranges"].clone())
-        .ok()
-        .flatten()
+    schema.meta.training.joint_ranges().map(<[_]>::to_vec)
 }
 
 /// The box a schema's training data was kept to, as an [`Aabb`] in metres; `None` for a schema
@@ -163,17 +161,19 @@ pub fn within(b: &Option<Box6>, x: [f64; 3]) -> bool {
     })
 }
 
+/// The learnt volumes (mm) of the iCub's right and left palm through schema `s`: its own
+/// training box for the arm it was learnt on, mirrored (y → −y) for the other.
+pub fn icub_arm_boxes_mm(s: &Schema) -> (Option<Box6>, Option<Box6>) {
+    let b = training_box_mm(s);
+    let own_right = s.meta.joints.iter().any(|j| j.starts_with("r_"));
+    let mirror = b.map(|b| [b[0], b[1], -b[3], -b[2], b[4], b[5]]);
+    if own_right { (b, mirror) } else { (mirror, b) }
+}
+
 /// The workspace box (mm: xmin, xmax, ymin, ymax, zmin, zmax) a schema's training data was
 /// babbled in, if its data were kept to one: outside it the schema extrapolates.
 pub fn training_box_mm(schema: &Schema) -> Option<[f64; 6]> {
-    let b = &schema.meta.training["data_meta"]["workspace_box_m"];
-    let v = |k: &str, i: usize| b[k][i].as_f64().map(|x| x * 1e3);
-    Some([
-        v("min", 0)?,
-        v("max", 0)?,
-        v("min", 1)?,
-        v("max", 1)?,
-        v("min", 2)?,
-        v("max", 2)?,
-    ])
+    let b = schema.meta.training.workspace_box_m()?;
+    let (lo, hi) = (b.min.map(|x| x * 1e3), b.max.map(|x| x * 1e3));
+    Some([lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]])
 }

@@ -60,7 +60,16 @@ impl SchemaKind {
         }
     }
 
-    /// What users call it, with its file format.
+    /// Its short name, as `parse` reads it: `mlp`, `chain` or `hybrid`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SchemaKind::Mlp => "mlp",
+            SchemaKind::Chain => "chain",
+            SchemaKind::Hybrid => "hybrid",
+        }
+    }
+
+    /// The kind in words, with its file format.
     pub fn describe(self) -> &'static str {
         match self {
             SchemaKind::Mlp => "the paper's MLP schema (format bodyschema-schema/1)",
@@ -115,8 +124,69 @@ pub struct SchemaMeta {
     pub input_unit: String,
     /// Unit of the position outputs (`m` unless the file says otherwise).
     pub output_unit: String,
-    /// Free-form description of the training (data, command line, figures), as JSON.
-    pub training: serde_json::Value,
+    /// How the schema was learnt: the data, the command, the learner's record.
+    pub training: Training,
+}
+
+/// How a schema was learnt (the file's `training` metadata). What readers rely on is typed:
+/// the babbling's provenance (its joint ranges and workspace box: where the schema may be
+/// trusted), the per-epoch record and the command line. Whatever else a learner records (its
+/// parameters, split, timings, figures) is kept in `details` as written.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Training {
+    /// The learner (absent in files from before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kind: Option<SchemaKind>,
+    /// What the training data was, in words (a file, or the robot and chain babbled).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data: Option<String>,
+    /// The training data's provenance: robot, joints, ranges and box it was babbled in.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data_meta: Option<crate::babble::DatasetMeta>,
+    /// The errors after each epoch of an MLP's training (mm).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub history: Vec<super::train::EpochRecord>,
+    /// The command line that learnt it, where one did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command: Option<String>,
+    /// The lever (m) of the hand's three pose markers among the points, when they were babbled
+    /// with them: a body taking pose goals through the schema must place its markers there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose_markers_m: Option<f64>,
+    /// Everything else the learner recorded, by name.
+    #[serde(flatten)]
+    pub details: serde_json::Map<String, serde_json::Value>,
+}
+
+impl Training {
+    /// A record of a `kind` learner's training on data of provenance `data_meta`.
+    pub fn new(kind: SchemaKind, data_meta: &crate::babble::DatasetMeta) -> Training {
+        Training {
+            kind: Some(kind),
+            data_meta: Some(data_meta.clone()),
+            ..Training::default()
+        }
+    }
+
+    /// Records `value` under `name` among the details (replacing an earlier one).
+    pub fn record(&mut self, name: &str, value: serde_json::Value) {
+        self.details.insert(name.into(), value);
+    }
+
+    /// The joint ranges the training data was babbled in, where narrower than the limits.
+    pub fn joint_ranges(&self) -> Option<&[crate::kinematics::Limits]> {
+        self.data_meta.as_ref()?.joint_ranges.as_deref()
+    }
+
+    /// The box (m) every training point was kept inside, if the babbling was confined to one.
+    pub fn workspace_box_m(&self) -> Option<crate::babble::Aabb> {
+        self.data_meta.as_ref()?.workspace_box_m
+    }
+
+    /// The test-set error after the last epoch (mm), for an MLP.
+    pub fn last_test_rmse_mm(&self) -> Option<f64> {
+        self.history.last().map(|e| e.test_rmse_mm)
+    }
 }
 
 /// A learnt body schema: what it has learnt and what it maps.
@@ -276,7 +346,7 @@ impl Schema {
                 "units".into(),
                 serde_json::json!({"input": m.input_unit, "output": m.output_unit}).to_string(),
             ),
-            ("training".into(), m.training.to_string()),
+            ("training".into(), json(&m.training)),
             ("crate_version".into(), env!("CARGO_PKG_VERSION").into()),
         ]);
         match &self.map {
@@ -488,7 +558,11 @@ impl SchemaFile {
                 outputs,
                 input_unit: unit("input", "rad")?,
                 output_unit: unit("output", "m")?,
-                training: parse_json("training")?,
+                training: match parse_json("training")? {
+                    serde_json::Value::Null => Training::default(),
+                    v => serde_json::from_value(v)
+                        .map_err(|e| err(format!("metadata 'training': {e}")))?,
+                },
             },
         };
         let mut extra = HashMap::new();

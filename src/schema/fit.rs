@@ -5,7 +5,7 @@ use super::chain::{ChainSchema, UnitKind};
 use super::chain_fit::{
     ChainFit, ChainFitParams, ChainShape, Observations, StartReport, fit_chain,
 };
-use super::file::{Schema, SchemaMap, SchemaMeta};
+use super::file::{Schema, SchemaKind, SchemaMap, SchemaMeta, Training};
 use super::network::{Activation, JointEncoding, Network, encoded_width};
 use super::train::{Method, Observer, Prepared, SplitSizes, TrainParams, TrainState, train};
 use crate::babble::Dataset;
@@ -98,7 +98,7 @@ pub fn meta_for(data: &Dataset) -> SchemaMeta {
             .collect(),
         input_unit: "rad".into(),
         output_unit: "m".into(),
-        training: serde_json::Value::Null,
+        training: Training::default(),
     }
 }
 
@@ -132,16 +132,8 @@ impl MlpRecipe {
             hidden: vec![width; 4],
             activations: vec![Activation::Sin],
             encoding,
-            params: TrainParams {
-                method: Method::AdamLm,
-                adam_epochs: 30,
-                lm_epochs: 1000,
-                max_fail: 8,
-                curvature_samples: Some(10_000),
-                time_limit_s: Some(15.0 * 60.0),
-                ..TrainParams::default()
-            },
-            samples: 140_000,
+            params: Recipe::Auto.params(),
+            samples: Recipe::Auto.samples(),
         }
     }
 
@@ -152,9 +144,96 @@ impl MlpRecipe {
             hidden: vec![48, 55],
             activations: vec![Activation::Tanh],
             encoding: vec![JointEncoding::Linear; data.n_joints()],
-            params: TrainParams::default(),
-            samples: 140_000,
+            params: Recipe::Paper.params(),
+            samples: Recipe::Paper.samples(),
         }
+    }
+}
+
+/// Which [`MlpRecipe`] the settings not given come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Recipe {
+    /// [`MlpRecipe::automatic`].
+    #[default]
+    Auto,
+    /// [`MlpRecipe::paper`].
+    Paper,
+}
+
+impl Recipe {
+    /// The recipe for `data`.
+    pub fn for_data(self, data: &Dataset) -> MlpRecipe {
+        match self {
+            Recipe::Auto => MlpRecipe::automatic(data),
+            Recipe::Paper => MlpRecipe::paper(data),
+        }
+    }
+
+    /// The recipe's training schedule, which does not depend on the data.
+    pub fn params(self) -> TrainParams {
+        match self {
+            Recipe::Auto => TrainParams {
+                method: Method::AdamLm,
+                adam_epochs: 30,
+                lm_epochs: 1000,
+                max_fail: 8,
+                curvature_samples: Some(10_000),
+                time_limit_s: Some(15.0 * 60.0),
+                ..TrainParams::default()
+            },
+            Recipe::Paper => TrainParams::default(),
+        }
+    }
+
+    /// Samples to babble when there is no data set.
+    pub fn samples(self) -> usize {
+        140_000
+    }
+}
+
+/// How the joints enter an MLP, chosen for the data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EncodingChoice {
+    /// (sin, cos) for a revolute joint whose data span a full turn, linear otherwise
+    /// ([`wrapping_encoding`]).
+    Auto,
+    /// Every joint scaled linearly (the paper's).
+    Linear,
+    /// (sin, cos) for every revolute joint (unit rad; a joint of unknown unit counts as one).
+    Periodic,
+}
+
+impl EncodingChoice {
+    /// One encoding per joint of `data`.
+    pub fn for_data(self, data: &Dataset) -> Vec<JointEncoding> {
+        match self {
+            EncodingChoice::Auto => wrapping_encoding(data),
+            EncodingChoice::Linear => vec![JointEncoding::Linear; data.n_joints()],
+            EncodingChoice::Periodic => {
+                let mut e: Vec<JointEncoding> = data
+                    .meta
+                    .joint_units
+                    .iter()
+                    .map(|u| match u.as_str() {
+                        "rad" => JointEncoding::Periodic,
+                        _ => JointEncoding::Linear,
+                    })
+                    .collect();
+                e.resize(data.n_joints(), JointEncoding::Periodic);
+                e
+            }
+        }
+    }
+}
+
+/// The default split of `n` samples: 5/7 to train, 1/7 to validate, 1/7 to test (rounded down).
+pub fn default_split(n: usize) -> SplitSizes {
+    SplitSizes {
+        train: n * 5 / 7,
+        val: n / 7,
+        test: n / 7,
     }
 }
 
@@ -173,16 +252,26 @@ pub fn fit(
     let mut state = TrainState::new(&net, params);
     train(&mut net, &prepared, params, &mut state, observer)?;
     let mut meta = meta_for(data);
-    meta.training = serde_json::json!({
-        "data_meta": data.meta,
-        "split": split,
-        "params": params,
-        "epochs": state.history.len(),
-        "stop_reason": state.stop_reason,
-        "train_seconds": state.elapsed_s,
-        "history": state.history,
-    });
+    meta.training = mlp_training(data, split, params, &state);
     Ok((Schema::mlp_schema(net, meta), state, prepared))
+}
+
+/// The training record of an MLP learnt on `data`: the one writer for [`fit`] and the
+/// command line's `train`, which adds its own details (the data's description, checkpoints).
+pub fn mlp_training(
+    data: &Dataset,
+    split: SplitSizes,
+    params: &TrainParams,
+    state: &TrainState,
+) -> Training {
+    let mut t = Training::new(SchemaKind::Mlp, &data.meta);
+    t.history = state.history.clone();
+    t.record("split", serde_json::json!(split));
+    t.record("params", serde_json::json!(params));
+    t.record("epochs", serde_json::json!(state.history.len()));
+    t.record("stop_reason", serde_json::json!(state.stop_reason));
+    t.record("train_seconds", serde_json::json!(state.elapsed_s));
+    t
 }
 
 /// What the chain schema is told about the data's body: each joint's kind (from its unit: rad
@@ -274,15 +363,13 @@ pub fn fit_chain_schema(
         progress,
     )?;
     let mut meta = meta_for(data);
-    meta.training = serde_json::json!({
-        "kind": "chain",
-        "data_meta": data.meta,
-        "params": params,
-        "warm_start": warm_start,
-        "train_rmse_mm": fit.train_rmse_mm,
-        "starts": fit.starts,
-        "train_seconds": fit.elapsed_s,
-    });
+    let t = &mut meta.training;
+    *t = Training::new(SchemaKind::Chain, &data.meta);
+    t.record("params", serde_json::json!(params));
+    t.record("warm_start", serde_json::json!(warm_start));
+    t.record("train_rmse_mm", serde_json::json!(fit.train_rmse_mm));
+    t.record("starts", serde_json::json!(fit.starts));
+    t.record("train_seconds", serde_json::json!(fit.elapsed_s));
     Ok((
         Schema {
             map: SchemaMap::Chain(fit.schema.clone()),
@@ -358,19 +445,17 @@ pub fn hybrid_schema_of(
         observer,
     )?;
     let mut meta = chain_schema.meta.clone();
-    if let serde_json::Value::Object(t) = &mut meta.training {
-        t.insert("kind".into(), "hybrid".into());
-        t.insert(
-            "residual".into(),
-            serde_json::json!({
-                "hidden": hidden,
-                "params": params,
-                "epochs": state.history.len(),
-                "train_seconds": state.elapsed_s,
-                "inliers": total,
-            }),
-        );
-    }
+    meta.training.kind = Some(SchemaKind::Hybrid);
+    meta.training.record(
+        "residual",
+        serde_json::json!({
+            "hidden": hidden,
+            "params": params,
+            "epochs": state.history.len(),
+            "train_seconds": state.elapsed_s,
+            "inliers": total,
+        }),
+    );
     Ok(Schema {
         map: SchemaMap::Hybrid(super::hybrid::HybridSchema {
             chain,

@@ -10,13 +10,16 @@ pub mod eval;
 pub mod file;
 pub mod fit;
 pub mod hybrid;
+pub mod learn;
 pub mod mirror;
 pub mod network;
+pub mod settings;
 pub mod shipped;
+pub mod source;
 pub mod train;
 
 pub use chain::{ChainSchema, ChainSchemaWorkspace, EffectorUnit, JointUnit, UnitKind};
-pub use file::{Schema, SchemaKind, SchemaMap, SchemaMeta};
+pub use file::{Schema, SchemaKind, SchemaMap, SchemaMeta, Training};
 pub use hybrid::{HybridSchema, HybridWorkspace};
 pub use network::{
     Activation, BatchWorkspace, JointEncoding, Layer, NetWorkspace, Network, Scaling, encoded_width,

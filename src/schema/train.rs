@@ -529,6 +529,71 @@ fn jacobian_transpose_times(net: &Network, s: &Samples, f: &[f64], v: &[f64]) ->
     loss_and_gradient_toward(net, s, &all, |k| &targets[k * m..(k + 1) * m]).1
 }
 
+/// The second derivative of a network's outputs along a weight step δ, d²f(θ + tδ)/dt² at
+/// t = 0, by a central difference of width `h`: one row of `n_out` values per sample, in network
+/// units. The network is left at its weights θ. Geodesic acceleration (Transtrum & Sethna 2012)
+/// carries this back through the damped normal equations.
+///
+/// Fails if `step` does not have one value per weight, or `h` is not positive and finite.
+pub fn output_curvature(net: &mut Network, s: &Samples, step: &[f64], h: f64) -> Result<Vec<f64>> {
+    if step.len() != net.n_params() {
+        return Err(Error::Invalid(format!(
+            "output_curvature: step has {} values for {} weights",
+            step.len(),
+            net.n_params()
+        )));
+    }
+    if !(h.is_finite() && h > 0.0) {
+        return Err(Error::Invalid(format!(
+            "output_curvature: h = {h}, want a positive finite width"
+        )));
+    }
+    if s.n_in != net.n_features()
+        || s.n_out != net.n_outputs()
+        || !s.u.len().is_multiple_of(s.n_in)
+        || s.z.len() != s.len() * s.n_out
+    {
+        return Err(Error::Invalid(format!(
+            "output_curvature: samples of {} inputs and {} outputs ({} and {} values) do not fit \
+             a network of {} inputs and {} outputs",
+            s.n_in,
+            s.n_out,
+            s.u.len(),
+            s.z.len(),
+            net.n_features(),
+            net.n_outputs()
+        )));
+    }
+    let theta = net.params();
+    let f0 = outputs(net, s);
+    Ok(curvature_along(net, s, &theta, &f0, step, h))
+}
+
+/// [`output_curvature`] from the outputs `f0` at `theta`, already computed.
+fn curvature_along(
+    net: &mut Network,
+    s: &Samples,
+    theta: &[f64],
+    f0: &[f64],
+    step: &[f64],
+    h: f64,
+) -> Vec<f64> {
+    let at = |net: &mut Network, sign: f64| {
+        let t: Vec<f64> = theta
+            .iter()
+            .zip(step)
+            .map(|(a, d)| a + sign * h * d)
+            .collect();
+        net.set_params(&t);
+        outputs(net, s)
+    };
+    let (fp, fm) = (at(net, 1.0), at(net, -1.0));
+    net.set_params(theta);
+    (0..f0.len())
+        .map(|i| (fp[i] - 2.0 * f0[i] + fm[i]) / (h * h))
+        .collect()
+}
+
 /// The geodesic acceleration of an LM step δ (Transtrum & Sethna 2012): with f'' the
 /// second derivative of the outputs along δ (central difference, h = 0.1),
 /// a = −(H + μD)⁻¹ Jᵀ f''. Leaves the network at `theta`. `None` if the solve fails.
@@ -540,21 +605,7 @@ fn geodesic_acceleration(
     step: &[f64],
     llt: &faer::linalg::solvers::Llt<f64>,
 ) -> Option<Vec<f64>> {
-    let h = 0.1;
-    let at = |net: &mut Network, sign: f64| {
-        let t: Vec<f64> = theta
-            .iter()
-            .zip(step)
-            .map(|(a, d)| a + sign * h * d)
-            .collect();
-        net.set_params(&t);
-        outputs(net, s)
-    };
-    let (fp, fm) = (at(net, 1.0), at(net, -1.0));
-    let second: Vec<f64> = (0..f0.len())
-        .map(|i| (fp[i] - 2.0 * f0[i] + fm[i]) / (h * h))
-        .collect();
-    net.set_params(theta);
+    let second = curvature_along(net, s, theta, f0, step, 0.1);
     solve(llt, &jacobian_transpose_times(net, s, f0, &second))
 }
 
@@ -1006,92 +1057,4 @@ pub fn train(
     }
     net.set_params(&state.best_params);
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::schema::network::Activation;
-
-    fn samples(n: usize, n_in: usize, n_out: usize) -> Samples {
-        let u = (0..n * n_in).map(|i| ((i * 7919) % 101) as f64 / 50.0 - 1.0);
-        let z = (0..n * n_out).map(|i| ((i * 104729) % 97) as f64 / 48.0 - 1.0);
-        Samples {
-            u: u.collect(),
-            z: z.collect(),
-            n_in,
-            n_out,
-        }
-    }
-
-    /// The identity of the factor does not matter for these checks: a = −(JᵀJ + I)⁻¹ Jᵀf''.
-    fn factor(net: &Network, s: &Samples) -> faer::linalg::solvers::Llt<f64> {
-        let p = net.n_params();
-        let mut hess = Mat::<f64>::zeros(p, p);
-        let ids: Vec<usize> = (0..s.len()).collect();
-        accumulate_curvature(
-            net,
-            s,
-            &ids,
-            &mut hess,
-            &mut CurvatureBuffers::default(),
-            false,
-        );
-        damped_factor(&hess, 1.0, Damping::Levenberg).unwrap()
-    }
-
-    #[test]
-    fn outputs_linear_in_the_weights_have_no_geodesic_acceleration() {
-        // One linear layer: the outputs are linear in the weights, f'' = 0 along any step.
-        let s = samples(700, 4, 3);
-        let mut net = Network::new(&[4, 3], &[Activation::Linear], 3).unwrap();
-        let theta = net.params();
-        let step: Vec<f64> = (0..theta.len()).map(|i| 0.3 - 0.05 * i as f64).collect();
-        let f0 = outputs(&net, &s);
-        let llt = factor(&net, &s);
-        let a = geodesic_acceleration(&mut net, &s, &theta, &f0, &step, &llt).unwrap();
-        assert!(a.iter().all(|v| v.abs() < 1e-9), "{a:?}");
-        assert_eq!(net.params(), theta);
-    }
-
-    #[test]
-    fn geodesic_acceleration_matches_the_curvature_of_the_outputs() {
-        // For a tanh network, the central difference with h = 0.1 agrees with a much finer
-        // one: Jᵀf'' is the second derivative of the outputs along the step, carried back.
-        let s = samples(600, 3, 2);
-        let mut net = Network::new(&[3, 6, 2], &[Activation::Tanh, Activation::Linear], 5).unwrap();
-        let theta = net.params();
-        let step: Vec<f64> = (0..theta.len())
-            .map(|i| 0.02 * (i as f64 * 0.7).sin())
-            .collect();
-        let f0 = outputs(&net, &s);
-        let llt = factor(&net, &s);
-        let a = geodesic_acceleration(&mut net, &s, &theta, &f0, &step, &llt).unwrap();
-        // The same with an exact-enough second difference (h = 1e-3).
-        let h = 1e-3;
-        let at = |net: &mut Network, sign: f64| {
-            let t: Vec<f64> = theta
-                .iter()
-                .zip(&step)
-                .map(|(a, d)| a + sign * h * d)
-                .collect();
-            net.set_params(&t);
-            outputs(net, &s)
-        };
-        let (fp, fm) = (at(&mut net, 1.0), at(&mut net, -1.0));
-        net.set_params(&theta);
-        let second: Vec<f64> = (0..f0.len())
-            .map(|i| (fp[i] - 2.0 * f0[i] + fm[i]) / (h * h))
-            .collect();
-        let fine = solve(&llt, &jacobian_transpose_times(&net, &s, &f0, &second)).unwrap();
-        let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let diff: Vec<f64> = a.iter().zip(&fine).map(|(x, y)| x - y).collect();
-        assert!(norm(&fine) > 1e-8, "{fine:?}");
-        assert!(
-            norm(&diff) < 1e-3 * norm(&fine),
-            "{} vs {}",
-            norm(&diff),
-            norm(&fine)
-        );
-    }
 }

@@ -16,6 +16,7 @@ use crate::pmp::{
     Verdict,
 };
 use crate::tasks::known::{self, Box6};
+use crate::tasks::planner::{PlanParams, ReachOption, ReachPlanner, Trust};
 use crate::{Error, Result};
 
 /// One way the body can move: a network, its exact twin, and which of the robot's joints it has.
@@ -23,11 +24,12 @@ struct Config {
     /// Chains that move (segments with a non-zero admittance).
     chains: Vec<String>,
     torso: bool,
-    twin: Twin,
+    /// Shared with the planner's options of each imagination.
+    twin: Arc<Twin>,
     /// Index of each network joint in the robot's joint list.
     index: Vec<usize>,
     /// Imagined restart postures (network joints), seeded.
-    restarts: Vec<Vec<f64>>,
+    restarts: Arc<[Vec<f64>]>,
 }
 
 /// The current posture and where it came from.
@@ -146,25 +148,9 @@ impl Engine {
                 Ok((configs, full, start))
             }
             EngineBody::Chain(chain) => {
-                let mut twin = preset::chain_twin(chain, knowledge)?;
-                if let Knowledge::Schema(s) = knowledge
-                    && let Some(r) = crate::schema::eval::training_ranges(s)
-                {
-                    // The schema is only right where it was babbled.
-                    twin.body.restrict_limits(&r)?;
-                    twin.truth.restrict_limits(&r)?;
-                }
-                let model = chain.model();
-                let start = twin
-                    .body
-                    .joints
-                    .iter()
-                    .zip(&twin.body.limits)
-                    .map(|(j, l)| {
-                        let h = model.joints[model.joint_index(j)?].home;
-                        Ok(if l.contains(h) { h } else { l.mid() })
-                    })
-                    .collect::<Result<Vec<f64>>>()?;
+                let twin =
+                    preset::chain_twin(chain, knowledge)?.within_training_ranges(knowledge)?;
+                let start = preset::default_start(chain.model(), &twin.body);
                 Ok((
                     vec![(vec![chain.name().to_string()], false, twin)],
                     0,
@@ -190,11 +176,11 @@ impl Engine {
                         })
                     })
                     .collect::<Result<Vec<_>>>()?;
-                let restarts = twin.body.random_postures(MAX_RESTARTS, 1 + i as u64);
+                let restarts = twin.body.random_postures(MAX_RESTARTS, 1 + i as u64).into();
                 Ok(Config {
                     chains,
                     torso,
-                    twin,
+                    twin: Arc::new(twin),
                     index,
                     restarts,
                 })
@@ -280,16 +266,15 @@ impl Engine {
         })
     }
 
-    /// Whether the target of `point` lies where the schema is trusted ([`known::within`]: its
-    /// training volume widened by [`known::MARGIN_MM`]; the other arm's by the mirror rule).
-    /// Always true with an exact body or an unknown volume.
-    fn within_schema(&self, point: &str, t: &[f64; 3]) -> bool {
-        let b = if point.starts_with("l_") {
-            &self.trusted.1
+    /// Where the schema is trusted for `point` (its training volume, [`known::within`] widens
+    /// it by [`known::MARGIN_MM`]; the left arm's by the mirror rule). `None`: everywhere (an
+    /// exact body or an unknown volume).
+    fn trusted_for(&self, point: &str) -> Option<Box6> {
+        if point.starts_with("l_") {
+            self.trusted.1
         } else {
-            &self.trusted.0
-        };
-        known::within(b, *t)
+            self.trusted.0
+        }
     }
 
     /// The robot's name.
@@ -631,41 +616,62 @@ impl Engine {
         };
         let markers = crate::pmp::pose::marker_names(point);
         let keys: Vec<&String> = std::iter::once(point).chain(&markers).collect();
-        let ci = self.config_for(&keys, torso, "orientation").map_err(|_| {
-            FieldError::new(
-                "orientation",
-                format!(
-                    "the body has no markers on '{point}' ({}+x, +y, +z): serve it with \
-                     --pose-goals",
-                    point
-                ),
-            )
-        })?;
-        let configs = self.configs();
-        let c = &configs[ci];
-        let q: Vec<f64> = c.index.iter().map(|&i| q_full[i]).collect();
-        let field = |e: Error| FieldError::new("orientation", e.to_string());
-        let truth = &c.twin.truth;
-        let ip = truth.point_index(point).map_err(field)?;
-        let ix = truth.point_index(&markers[0]).map_err(field)?;
-        let x = c.twin.true_positions(&q, &[ip, ix]).map_err(field)?;
-        let lever = ((x[3] - x[0]).powi(2) + (x[4] - x[1]).powi(2) + (x[5] - x[2]).powi(2)).sqrt();
-        let mut out = targets.clone();
-        for (a, d) in orientation.marker_offsets(lever) {
-            out.insert(markers[a].clone(), [at[0] + d.x, at[1] + d.y, at[2] + d.z]);
-        }
+        let ci = self
+            .config_for(&keys, torso, "orientation")
+            .map_err(|_| no_markers(point))?;
+        let out = self.marker_targets(ci, point, at, orientation, q_full)?;
         Ok((out, (orientation, point.clone())))
     }
 
+    /// The targets of a pose goal on config `ci`: `point` at `at` and its markers where
+    /// `orientation` puts them, at the lever the description has at `q_full`.
+    fn marker_targets(
+        &self,
+        ci: usize,
+        point: &str,
+        at: &[f64; 3],
+        orientation: Orientation,
+        q_full: &[f64],
+    ) -> std::result::Result<BTreeMap<String, [f64; 3]>, FieldError> {
+        let configs = self.configs();
+        let c = &configs[ci];
+        let q: Vec<f64> = c.index.iter().map(|&i| q_full[i]).collect();
+        crate::tasks::planner::pose_targets(&c.twin, &q, point, *at, orientation)
+            .map(|t| t.into_iter().collect())
+            .map_err(|e| FieldError::new("orientation", e.to_string()))
+    }
+
+    /// Whether config `ci` carries `point`'s three markers.
+    fn has_markers(&self, ci: usize, point: &str) -> bool {
+        let configs = self.configs();
+        let points = &configs[ci].twin.body.points;
+        crate::pmp::pose::marker_names(point)
+            .iter()
+            .all(|m| points.contains(m))
+    }
+
+    /// The point a single `target_mm` pulls in `c`: the chain's main effector (a schema may list
+    /// it after other points), else the first effector's first point (the iCub's palm).
+    fn hand_of(&self, c: &Config) -> String {
+        let net = &c.twin.body;
+        if let EngineBody::Chain(chain) = &self.body
+            && let Some(main) = chain
+                .main_effector()
+                .filter(|m| net.points.iter().any(|p| p == m))
+        {
+            return main.to_string();
+        }
+        net.points[net.effectors[0].points[0]].clone()
+    }
+
     /// Most relaxation steps a reach may take (its restarts and equilibrium included): the
-    /// service sorts queries into light and heavy work by it before running them.
-    pub fn reach_work(&self, req: &ReachRequest) -> usize {
+    /// service sorts queries into light and heavy work by it before running them. A sampled
+    /// motion longer than a reply may carry is refused here, before any work.
+    pub fn reach_work(&self, req: &ReachRequest) -> std::result::Result<usize, FieldError> {
         let restarts = req.restarts.unwrap_or(DEFAULT_RESTARTS).min(MAX_RESTARTS);
         let sampled = req.trajectory == Some(true) || req.execute == Some(true);
         let steps = if sampled {
-            // A motion too long to run is refused before any work; bound it by the most.
-            Self::motion_steps(req.tau_s.unwrap_or(1.0), self.trajectory_rate_hz)
-                .unwrap_or(MAX_TRAJECTORY_SAMPLES)
+            Self::motion_steps(check_tau(req.tau_s)?, self.trajectory_rate_hz)?
         } else {
             4
         };
@@ -675,11 +681,11 @@ impl Engine {
             RelaxParams::default().equilibrium_steps
         };
         let per_try = steps + equilibrium;
-        if sampled {
+        Ok(if sampled {
             per_try
         } else {
             per_try * (restarts + 1)
-        }
+        })
     }
 
     /// Most relaxation steps an imagination may take: each chain set it may try, restarts
@@ -687,7 +693,12 @@ impl Engine {
     pub fn imagine_work(&self, req: &ImagineRequest) -> usize {
         let restarts = req.restarts.unwrap_or(DEFAULT_RESTARTS).min(MAX_RESTARTS);
         let tries = 2 * self.configs().len();
-        tries * (restarts + 1) * (4 + RelaxParams::default().equilibrium_steps)
+        let equilibrium = if req.orientation.is_some() {
+            100
+        } else {
+            RelaxParams::default().equilibrium_steps
+        };
+        tries * (restarts + 1) * (4 + equilibrium)
     }
 
     /// Relaxes config `ci` from the full posture `q_full`; the result over the full joints.
@@ -858,12 +869,8 @@ impl Engine {
                 pose,
             )
             .map_err(run_error)?;
-        let orientation_error_deg = orientation.map(|(o, point): (Orientation, String)| {
-            let at = |n: &str| r.kinematics.get(n).copied();
-            let p = at(&point).expect("the hand is a goal point");
-            let m = crate::pmp::pose::marker_names(&point).map(|n| at(&n).unwrap_or(p));
-            o.error(p, m).to_degrees()
-        });
+        let orientation_error_deg =
+            orientation.map(|(o, point): (Orientation, String)| orientation_error(o, &point, &r));
         let reply = ReachReply {
             verdict: verdict_name(r.verdict),
             residual_mm: r.residual,
@@ -897,10 +904,16 @@ impl Engine {
     ) -> std::result::Result<ImagineReply, FieldError> {
         let configs = self.configs();
         let tau = check_tau(req.tau_s)?;
-        let tolerance = check_tolerance(req.tolerance_mm)?;
+        let pose = req.orientation.is_some();
+        let tolerance = check_tolerance(req.tolerance_mm.or(pose.then_some(0.5)))?;
         let restarts = check_restarts(req.restarts)?;
         let (q0, source) = self.start(&req.start_rad)?;
-        // (config, targets) to try, cheapest first.
+        let orientation = req
+            .orientation
+            .as_ref()
+            .map(OrientationRequest::orientation)
+            .transpose()?;
+        // (config, goal) to try, cheapest first; a pose goal's markers are added per config below.
         let mut tries: Vec<(usize, BTreeMap<String, [f64; 3]>)> = Vec::new();
         match (&req.target_mm, &req.targets) {
             (Some(t), None) => {
@@ -908,11 +921,18 @@ impl Engine {
                 for torso in [false, true] {
                     for (i, c) in configs.iter().enumerate() {
                         if c.torso == torso && c.twin.body.effectors.len() == 1 {
-                            let p = c.twin.body.effectors[0].points[0];
-                            let name = c.twin.body.points[p].clone();
-                            tries.push((i, BTreeMap::from([(name, *t)])));
+                            let name = self.hand_of(c);
+                            if !pose || self.has_markers(i, &name) {
+                                tries.push((i, BTreeMap::from([(name, *t)])));
+                            }
                         }
                     }
+                }
+                if tries.is_empty() {
+                    return Err(FieldError::new(
+                        "orientation",
+                        "no hand of the body has markers: serve it with --pose-goals",
+                    ));
                 }
             }
             (None, Some(targets)) => {
@@ -920,8 +940,24 @@ impl Engine {
                     check_target(&format!("targets.{p}"), t)?;
                 }
                 let keys: Vec<&String> = targets.keys().collect();
+                if pose && targets.len() != 1 {
+                    return Err(FieldError::new(
+                        "orientation",
+                        format!("a pose goal has one target point; got {}", targets.len()),
+                    ));
+                }
                 for torso in [false, true] {
-                    let ci = self.config_for(&keys, torso, "targets")?;
+                    // An unknown point is named as such before any marker is looked for.
+                    let plain = self.config_for(&keys, torso, "targets")?;
+                    let ci = if pose {
+                        let point = keys[0];
+                        let markers = crate::pmp::pose::marker_names(point);
+                        let with: Vec<&String> = std::iter::once(point).chain(&markers).collect();
+                        self.config_for(&with, torso, "orientation")
+                            .map_err(|_| no_markers(point))?
+                    } else {
+                        plain
+                    };
                     if !tries.iter().any(|(c, _)| *c == ci) {
                         tries.push((ci, targets.clone()));
                     }
@@ -934,28 +970,68 @@ impl Engine {
                 ));
             }
         }
-        let mut options = Vec::new();
-        for (ci, targets) in tries {
-            let r = self
-                .run(
-                    ci, &targets, &q0, tau, tolerance, restarts, None, deadline, false,
-                )
-                .map_err(run_error)?;
-            let within_schema = targets.iter().all(|(p, t)| self.within_schema(p, t));
-            options.push(ImaginedOption {
-                chains: configs[ci].chains.clone(),
-                targets,
-                verdict: verdict_name(r.verdict),
-                residual_mm: r.residual,
-                within_schema,
-                q_rad: r.q,
-                restarts: r.restarts,
-                time_us: r.time_us,
-            });
-        }
-        let plan = options
+        // Each (config, goal) is a means for the planner, imagined all; the plan is its choice.
+        let means = tries
             .iter()
-            .position(|o| o.verdict == VerdictName::Reached && o.within_schema);
+            .map(|(ci, hand)| {
+                let c = &configs[*ci];
+                ReachOption {
+                    label: *ci,
+                    twin: c.twin.clone(),
+                    points: hand.keys().cloned().collect(),
+                    grip: None,
+                    tool: None,
+                    hands: hand
+                        .keys()
+                        .map(|p| (p.clone(), self.trusted_for(p)))
+                        .collect(),
+                    restarts: c.restarts.clone(),
+                }
+            })
+            .collect();
+        let goal: Vec<[f64; 3]> = tries[0].1.values().copied().collect();
+        let planner = ReachPlanner::new(self.joints.clone(), self.default_start.clone(), means)
+            .map_err(run_error)?;
+        let params = PlanParams {
+            start: Some(q0.clone()),
+            restarts,
+            relax: self.relax_params(tau, tolerance, 4, deadline, pose),
+            imagine_all: true,
+            orientation,
+            // A target outside the learnt volume is reported, reached or not.
+            trust: Trust::Goals,
+        };
+        let plan = planner.imagine(&goal, &params).map_err(run_error)?;
+        let options = tries
+            .into_iter()
+            .zip(plan.tried)
+            .map(|((ci, hand), m)| {
+                let c = &configs[ci];
+                let mut q = q0.clone();
+                for (&i, v) in c.index.iter().zip(&m.q) {
+                    q[i] = *v;
+                }
+                let orientation_error_deg = match orientation {
+                    Some(o) => {
+                        let point = hand.keys().next().expect("one target at least");
+                        Some(hand_error(&c.twin, o, point, &m.q).map_err(run_error)?)
+                    }
+                    None => None,
+                };
+                Ok(ImaginedOption {
+                    chains: c.chains.clone(),
+                    targets: hand,
+                    verdict: verdict_name(m.verdict),
+                    residual_mm: m.residual_mm,
+                    within_schema: m.within_schema,
+                    q_rad: q,
+                    restarts: m.restarts,
+                    time_us: m.time_us,
+                    orientation_error_deg,
+                })
+            })
+            .collect::<std::result::Result<Vec<_>, FieldError>>()?;
+        let plan = plan.chosen;
         Ok(ImagineReply {
             reachable: plan.is_some(),
             plan,
@@ -1055,6 +1131,41 @@ struct RunResult {
 }
 
 /// A relaxation's error as a reply's: a deadline names the field `deadline`.
+/// The refusal of a pose goal on a point without markers.
+fn no_markers(point: &str) -> FieldError {
+    FieldError::new(
+        "orientation",
+        format!(
+            "the body has no markers on '{point}' ({point}+x, +y, +z): serve it with --pose-goals"
+        ),
+    )
+}
+
+/// The angle (degrees) between the hand's orientation after a run, by its markers on the
+/// kinematic description, and the goal's.
+fn orientation_error(o: Orientation, point: &str, r: &RunResult) -> f64 {
+    let at = |n: &str| r.kinematics.get(n).copied();
+    let p = at(point).expect("the hand is a goal point");
+    let m = crate::pmp::pose::marker_names(point).map(|n| at(&n).unwrap_or(p));
+    o.error(p, m).to_degrees()
+}
+
+/// [`orientation_error`] of an imagined posture `q` (the twin's joints), on the description.
+fn hand_error(twin: &Twin, o: Orientation, point: &str, q: &[f64]) -> Result<f64> {
+    let hand = twin.truth.point_index(point)?;
+    // A marker the body lacks is one the orientation does not use: it stands at the hand.
+    let idx: Vec<usize> = std::iter::once(hand)
+        .chain(
+            crate::pmp::pose::marker_names(point)
+                .iter()
+                .map(|m| twin.truth.point_index(m).unwrap_or(hand)),
+        )
+        .collect();
+    let x = twin.true_positions(q, &idx)?;
+    let at = |k: usize| [x[3 * k], x[3 * k + 1], x[3 * k + 2]];
+    Ok(o.error(at(0), [at(1), at(2), at(3)]).to_degrees())
+}
+
 fn run_error(e: Error) -> FieldError {
     match e {
         Error::DeadlinePassed => FieldError::new(

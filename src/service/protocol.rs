@@ -121,9 +121,14 @@ pub struct ImagineRequest {
     /// 100).
     #[serde(default)]
     pub restarts: Option<usize>,
-    /// Reached when the body model's residual is at most this (mm, default 1).
+    /// Reached when the body model's residual is at most this (mm, default 1; 0.5 for a pose
+    /// goal, as in `reach`).
     #[serde(default)]
     pub tolerance_mm: Option<f64>,
+    /// A pose goal, as in `reach`: the hand's orientation at its target. Each option's hand
+    /// needs markers (`serve --pose-goals`); with `target_mm`, hands without them are not tried.
+    #[serde(default)]
+    pub orientation: Option<OrientationRequest>,
 }
 
 /// `.../fk`: the positions a posture gives.
@@ -250,6 +255,10 @@ pub struct ImaginedOption {
     pub restarts: usize,
     /// Compute time of this option (µs), restarts included.
     pub time_us: f64,
+    /// For a pose goal: the angle between the hand's orientation and the goal's, by the
+    /// kinematic description at `q_rad` (degrees).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation_error_deg: Option<f64>,
 }
 
 /// The `.../imagine` reply: every way of reaching tried, and the plan among them.

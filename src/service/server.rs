@@ -441,32 +441,36 @@ fn dispatch(sh: &Arc<Shared>, kind: Kind, query: Query) {
 /// Parses a query and answers it here, or hands it to the heavy lane when its work may be long.
 fn light_lane(slot: InFlight, kind: Kind, query: Query, deadline: Instant) {
     let sh = slot.0.clone();
-    let request = guarded(&sh, kind, &query, || {
+    // A request that can be refused without work is refused even when late: the field at
+    // fault says more than a deadline.
+    let admitted = guarded(&sh, kind, &query, || {
         if sh.stopping.load(Ordering::SeqCst) {
             cancel(&sh, kind, &query);
             return None;
         }
-        if Instant::now() >= deadline {
-            cut_off(
-                &sh,
-                kind,
-                &query,
-                "it waited past its deadline before it could run",
-            );
-            return None;
-        }
-        match parse_request(kind, &query) {
-            Ok(r) => Some(r),
+        let admitted =
+            parse_request(kind, &query).and_then(|r| r.work(&sh.engine).map(|work| (r, work)));
+        match admitted {
             Err(e) => {
                 refuse(&sh, kind, &query, e);
                 None
             }
+            Ok(_) if Instant::now() >= deadline => {
+                cut_off(
+                    &sh,
+                    kind,
+                    &query,
+                    "it waited past its deadline before it could run",
+                );
+                None
+            }
+            Ok(a) => Some(a),
         }
     });
-    let Some(request) = request.flatten() else {
+    let Some((request, work)) = admitted.flatten() else {
         return;
     };
-    if request.work(&sh.engine) > sh.heavy_steps {
+    if work > sh.heavy_steps {
         sh.heavy.fetch_add(1, Ordering::Relaxed);
         let heavy = sh.clone();
         heavy.heavy_lane.spawn(move || {
@@ -543,12 +547,13 @@ enum Request {
 }
 
 impl Request {
-    /// Most relaxation steps answering it may take.
-    fn work(&self, engine: &Engine) -> usize {
+    /// Most relaxation steps answering it may take; refused if it asks for more than one
+    /// reply may carry.
+    fn work(&self, engine: &Engine) -> std::result::Result<usize, FieldError> {
         match self {
             Request::Reach(r) => engine.reach_work(r),
-            Request::Imagine(r) => engine.imagine_work(r),
-            Request::Fk(_) | Request::Info | Request::Schema => 0,
+            Request::Imagine(r) => Ok(engine.imagine_work(r)),
+            Request::Fk(_) | Request::Info | Request::Schema => Ok(0),
         }
     }
 }

@@ -22,10 +22,11 @@ const MAX_HEAD: usize = 16 << 10;
 /// Messages queued for a slow page before it is dropped.
 const QUEUE: usize = 4096;
 
-/// The page for `service`: its robot (`model`, the service's own description), following the
-/// stream from the service's current posture.
+/// The page for `service`: its robot (`model`, the service's own description, drawn by its URDF
+/// `visuals` when given), following the stream from the service's current posture.
 pub fn live_page(
     model: &crate::kinematics::Model,
+    visuals: Option<&crate::kinematics::visual::Visuals>,
     service: &super::server::Service,
 ) -> Result<String> {
     let e = service.engine();
@@ -35,6 +36,9 @@ pub fn live_page(
         p = service.prefix()
     ));
     let robot = v.add_robot(model, nalgebra::Isometry3::identity(), &[])?;
+    if let Some(visuals) = visuals {
+        v.add_robot_visuals(robot, visuals)?;
+    }
     v.follow(robot, "/ws", e.joints(), &e.current())?;
     v.to_html()
 }

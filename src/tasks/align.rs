@@ -67,8 +67,13 @@ impl Default for AlignParams {
 }
 
 /// The radius holding `p` of a 3-D isotropic Gaussian with unit deviation (the χ₃ quantile),
-/// for the usual confidences; others by bisection on the χ₃ distribution function.
-fn chi3_quantile(p: f64) -> f64 {
+/// by bisection on the χ₃ distribution function. Used for the pooled distance's confidence radius.
+///
+/// ```
+/// let r = bodyschema::tasks::align::chi3_quantile(0.95);
+/// assert!((r - 2.7955).abs() < 1e-3);
+/// ```
+pub fn chi3_quantile(p: f64) -> f64 {
     let cdf = |r: f64| {
         libm_erf(r / std::f64::consts::SQRT_2)
             - (2.0 / std::f64::consts::PI).sqrt() * r * (-0.5 * r * r).exp()
@@ -358,18 +363,5 @@ impl AlignRig<'_> {
             q,
             postures,
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn chi3_quantiles_match_the_tables() {
-        // χ₃ (Maxwell) quantiles: 0.5 → 1.5382, 0.95 → 2.7955, 0.99 → 3.3682.
-        assert!((chi3_quantile(0.5) - 1.5382).abs() < 1e-3);
-        assert!((chi3_quantile(0.95) - 2.7955).abs() < 1e-3);
-        assert!((chi3_quantile(0.99) - 3.3682).abs() < 1e-3);
     }
 }

@@ -6,15 +6,11 @@ use crate::pmp::preset::Knowledge;
 pub use crate::schema::eval::{Box6, MARGIN_MM, within};
 
 /// The learnt volumes of the iCub's right and left palm: the schema's own box for the arm it
-/// was learnt on, mirrored (y → −y) for the other.
+/// was learnt on, mirrored (y → −y) for the other
+/// ([`crate::schema::eval::icub_arm_boxes_mm`]).
 pub fn icub_arms(knowledge: &Knowledge) -> (Option<Box6>, Option<Box6>) {
     match knowledge {
-        Knowledge::Schema(s) => {
-            let b = crate::schema::eval::training_box_mm(s);
-            let own_right = s.meta.joints.iter().any(|j| j.starts_with("r_"));
-            let mirror = b.map(|b| [b[0], b[1], -b[3], -b[2], b[4], b[5]]);
-            if own_right { (b, mirror) } else { (mirror, b) }
-        }
+        Knowledge::Schema(s) => crate::schema::eval::icub_arm_boxes_mm(s),
         Knowledge::Exact => (None, None),
     }
 }

@@ -80,25 +80,3 @@ pub fn index(title: &str, intro: &str, entries: &[IndexEntry]) -> String {
         intro = escape_html(intro),
     )
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn nothing_in_the_scene_can_close_its_script_element() {
-        let p = page("a <b> & \"c\"", r#"{"title":"</script><!--"}"#);
-        assert!(p.contains("<title>a &lt;b&gt; &amp; &quot;c&quot;</title>"));
-        let scene = p.split("id=\"scene\">").nth(1).unwrap();
-        let scene = &scene[..scene.find("</script>").unwrap()];
-        assert_eq!(scene, r#"{"title":"\u003c/script>\u003c!--"}"#);
-        let v: serde_json::Value = serde_json::from_str(scene).unwrap();
-        assert_eq!(v["title"], "</script><!--");
-    }
-
-    #[test]
-    fn the_vendored_scripts_cannot_close_their_element() {
-        assert!(!THREE_JS.contains("</script"));
-        assert!(!VIEWER_JS.contains("</script"));
-    }
-}

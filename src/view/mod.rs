@@ -5,6 +5,8 @@
 //! and written by [`View::write_html`]. The page embeds three.js (vendored from npm, see
 //! `src/view/vendor/`), the viewer script and the scene as JSON, so it opens offline. The page
 //! carries the robots' descriptions and joint motions, and does the forward kinematics itself.
+//! A robot is drawn as capsules along its links, or by its URDF visuals (meshes and primitives,
+//! [`View::add_robot_visuals`]) where it has them.
 //!
 //! ```
 //! use bodyschema::kinematics::builtin;
@@ -25,10 +27,12 @@ pub use html::{IndexEntry, index};
 pub mod reach;
 pub mod task;
 pub mod two_robots;
+mod visuals;
+pub use visuals::{GeometryView, MESH_BYTES_LIMIT, MeshAsset, VisualView};
 
 use std::path::Path;
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Quaternion, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
@@ -95,6 +99,12 @@ pub struct RobotView {
     pub frames: Vec<FrameView>,
     /// Radius of the capsules drawn along the links (m).
     pub link_radius: f64,
+    /// Visual elements (URDF `<visual>`), set by [`View::add_robot_visuals`]; empty: capsules.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub visuals: Vec<VisualView>,
+    /// The joints (`None`: the base) whose links are drawn by their visuals, not as capsules.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub drawn_by_visuals: Vec<Option<usize>>,
 }
 
 /// Joint positions of one robot over time.
@@ -188,6 +198,165 @@ pub struct SolidView {
     pub colour: String,
     /// The shape.
     pub solid: Solid,
+    /// How it moves; `None`: it stands still.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub track: Option<SolidTrack>,
+}
+
+/// A solid's motion: turned by `rotation` about its [centre](Solid::centre), then moved by
+/// `offset`, each linear (the turn spherical) between samples, held at the first before them
+/// and at the last after them.
+#[derive(Debug, Clone, Serialize)]
+pub struct SolidTrack {
+    /// Sample times (s), not decreasing.
+    pub t: Vec<f64>,
+    /// The displacement of its centre at each sample (m), `[x, y, z]` after one another.
+    pub offset: Vec<f64>,
+    /// Its turn at each sample, a unit quaternion `[x, y, z, w]` after one another, each on the
+    /// same side as the one before (so that the page turns it the short way); `None`: it keeps
+    /// its orientation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotation: Option<Vec<f64>>,
+}
+
+impl Solid {
+    /// One of the tasks' shapes (mm), in m.
+    pub fn from_shape(shape: &Shape) -> Solid {
+        let m = |v: [f64; 3]| [v[0] * 1e-3, v[1] * 1e-3, v[2] * 1e-3];
+        match *shape {
+            Shape::Box { center_mm, size_mm } => Solid::Box {
+                center: m(center_mm),
+                size: m(size_mm),
+            },
+            Shape::Sphere {
+                center_mm,
+                radius_mm,
+            } => Solid::Sphere {
+                center: m(center_mm),
+                radius: radius_mm * 1e-3,
+            },
+            Shape::Cylinder {
+                base_mm,
+                radius_mm,
+                height_mm,
+            } => Solid::Cylinder {
+                base: m(base_mm),
+                radius: radius_mm * 1e-3,
+                height: height_mm * 1e-3,
+            },
+        }
+    }
+
+    /// The point its position is given by: a box's or sphere's centre, a cylinder's base (m).
+    pub fn reference(&self) -> [f64; 3] {
+        match *self {
+            Solid::Box { center, .. } | Solid::Sphere { center, .. } => center,
+            Solid::Cylinder { base, .. } => base,
+        }
+    }
+
+    /// Its centre, which it turns about (m): a box's or sphere's centre, half way up a
+    /// cylinder.
+    pub fn centre(&self) -> [f64; 3] {
+        match *self {
+            Solid::Box { center, .. } | Solid::Sphere { center, .. } => center,
+            Solid::Cylinder { base, height, .. } => [base[0], base[1], base[2] + 0.5 * height],
+        }
+    }
+
+    /// Its axis-aligned bounds (m).
+    fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        match *self {
+            Solid::Box { center: c, size: s } => (
+                [c[0] - s[0] / 2.0, c[1] - s[1] / 2.0, c[2] - s[2] / 2.0],
+                [c[0] + s[0] / 2.0, c[1] + s[1] / 2.0, c[2] + s[2] / 2.0],
+            ),
+            Solid::Sphere {
+                center: c,
+                radius: r,
+            } => (
+                [c[0] - r, c[1] - r, c[2] - r],
+                [c[0] + r, c[1] + r, c[2] + r],
+            ),
+            Solid::Cylinder {
+                base: b,
+                radius: r,
+                height: h,
+            } => ([b[0] - r, b[1] - r, b[2]], [b[0] + r, b[1] + r, b[2] + h]),
+        }
+    }
+}
+
+impl SolidView {
+    /// The sample before or at `t` and the fraction of the way to the next, as the page reads
+    /// its track.
+    fn locate(tr: &SolidTrack, t: f64) -> (usize, usize, f64) {
+        let n = tr.t.len();
+        let i =
+            tr.t.partition_point(|&s| s <= t)
+                .saturating_sub(1)
+                .min(n - 1);
+        let i1 = (i + 1).min(n - 1);
+        let span = tr.t[i1] - tr.t[i];
+        let f = if span > 0.0 && t > tr.t[i] {
+            ((t - tr.t[i]) / span).min(1.0)
+        } else {
+            0.0
+        };
+        (i, i1, f)
+    }
+
+    /// The displacement of its centre at time `t` (s), as the page draws it (m).
+    pub fn offset_at(&self, t: f64) -> [f64; 3] {
+        let Some(tr) = &self.track else {
+            return [0.0; 3];
+        };
+        let (i, i1, f) = Self::locate(tr, t);
+        let o = &tr.offset;
+        std::array::from_fn(|k| o[3 * i + k] + f * (o[3 * i1 + k] - o[3 * i + k]))
+    }
+
+    /// Its turn about its centre at time `t` (s), as the page draws it: spherical between
+    /// samples.
+    pub fn rotation_at(&self, t: f64) -> UnitQuaternion<f64> {
+        let Some((tr, r)) = self
+            .track
+            .as_ref()
+            .and_then(|tr| tr.rotation.as_ref().map(|r| (tr, r)))
+        else {
+            return UnitQuaternion::identity();
+        };
+        let (i, i1, f) = Self::locate(tr, t);
+        let q = |k: usize| {
+            UnitQuaternion::from_quaternion(Quaternion::new(
+                r[4 * k + 3],
+                r[4 * k],
+                r[4 * k + 1],
+                r[4 * k + 2],
+            ))
+        };
+        let (a, b) = (q(i), q(i1));
+        if f == 0.0 {
+            return a;
+        }
+        // Samples lie on the same side, so this is the short way, as three.js's slerp takes.
+        a.try_slerp(&b, f, 1e-12).unwrap_or(b)
+    }
+
+    /// Where its centre is at time `t` (s), m.
+    pub fn centre_at(&self, t: f64) -> [f64; 3] {
+        let (c, o) = (self.solid.centre(), self.offset_at(t));
+        [c[0] + o[0], c[1] + o[1], c[2] + o[2]]
+    }
+
+    /// Where its [reference point](Solid::reference) is at time `t` (s), m: turned about the
+    /// centre with it.
+    pub fn position_at(&self, t: f64) -> [f64; 3] {
+        let (r, c) = (self.solid.reference(), self.solid.centre());
+        let arm = self.rotation_at(t) * Vector3::new(r[0] - c[0], r[1] - c[1], r[2] - c[2]);
+        let at = self.centre_at(t);
+        [at[0] + arm.x, at[1] + arm.y, at[2] + arm.z]
+    }
 }
 
 /// The closest approach of two bodies, as anticipated or as it happened.
@@ -260,6 +429,9 @@ pub struct View {
     pub up: [f64; 3],
     /// Set for a page that follows a service (`serve --web`).
     pub live: Option<Live>,
+    /// Mesh files the robots' visuals draw, each once.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub meshes: Vec<MeshAsset>,
 }
 
 /// To a millionth (µm, µrad): the page carries no more than a screen can show, in about half
@@ -305,6 +477,129 @@ fn check_times(t: &[f64], what: &str) -> Result<()> {
     Ok(())
 }
 
+fn no_robot(i: usize, n: usize) -> Error {
+    Error::Invalid(format!("view: robot {i}, but the view has {n} robots"))
+}
+
+fn check_goal(g: &GoalView) -> Result<()> {
+    finite3(&g.position, &format!("goal '{}' position", g.label))?;
+    if let Some(a) = &g.axis {
+        finite3(a, &format!("goal '{}' axis", g.label))?;
+        if a.iter().all(|v| *v == 0.0) {
+            return Err(Error::Invalid(format!(
+                "view: goal '{}' axis {a:?} is zero",
+                g.label
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn check_volume(v: &VolumeView) -> Result<()> {
+    finite3(&v.min, &format!("volume '{}' min", v.label))?;
+    finite3(&v.max, &format!("volume '{}' max", v.label))?;
+    if let Some(k) = (0..3).find(|&k| v.min[k] > v.max[k]) {
+        return Err(Error::Invalid(format!(
+            "view: volume '{}': min {:?} is above max {:?} along {}",
+            v.label,
+            v.min,
+            v.max,
+            ["x", "y", "z"][k]
+        )));
+    }
+    Ok(())
+}
+
+fn check_solid(label: &str, s: &Solid) -> Result<()> {
+    let what = |f: &str| format!("solid '{label}' {f}");
+    let positive = |v: f64, f: &str| {
+        if v > 0.0 && v.is_finite() {
+            Ok(())
+        } else {
+            Err(Error::Invalid(format!(
+                "view: solid '{label}': {f} {v} is not above zero (and finite)"
+            )))
+        }
+    };
+    match *s {
+        Solid::Box { center, size } => {
+            finite3(&center, &what("centre"))?;
+            for v in size {
+                positive(v, &format!("size {size:?}: edge"))?;
+            }
+        }
+        Solid::Sphere { center, radius } => {
+            finite3(&center, &what("centre"))?;
+            positive(radius, "radius")?;
+        }
+        Solid::Cylinder {
+            base,
+            radius,
+            height,
+        } => {
+            finite3(&base, &what("base"))?;
+            positive(radius, "radius")?;
+            positive(height, "height")?;
+        }
+    }
+    Ok(())
+}
+
+fn check_track(label: &str, tr: &SolidTrack) -> Result<()> {
+    let what = format!("solid '{label}'");
+    check_times(&tr.t, &what)?;
+    if tr.offset.len() != 3 * tr.t.len() || tr.offset.iter().any(|v| !v.is_finite()) {
+        return Err(Error::Invalid(format!(
+            "view: {what}: {} offset coordinates for {} times (all finite)",
+            tr.offset.len(),
+            tr.t.len()
+        )));
+    }
+    if let Some(r) = &tr.rotation
+        && (r.len() != 4 * tr.t.len()
+            || r.iter().any(|v| !v.is_finite())
+            || r.chunks_exact(4)
+                .any(|q| q.iter().map(|v| v * v).sum::<f64>() < 0.25))
+    {
+        return Err(Error::Invalid(format!(
+            "view: {what}: {} rotation numbers for {} times (unit quaternions, finite)",
+            r.len(),
+            tr.t.len()
+        )));
+    }
+    Ok(())
+}
+
+/// An approach's numbers, and its time within `timeline` where the page has one.
+fn check_approach(x: &ApproachView, timeline: Option<(f64, f64)>) -> Result<()> {
+    let label = &x.label;
+    finite3(&x.a, &format!("approach '{label}' point a"))?;
+    finite3(&x.b, &format!("approach '{label}' point b"))?;
+    if !x.distance.is_finite() {
+        return Err(Error::Invalid(format!(
+            "view: approach '{label}': distance {} m is not finite",
+            x.distance
+        )));
+    }
+    if !x.t.is_finite() {
+        return Err(Error::Invalid(format!(
+            "view: approach '{label}': time {} s is not finite",
+            x.t
+        )));
+    }
+    if let Some((t0, t1)) = timeline {
+        // A margin for times summed in another order than the timeline's.
+        let eps = 1e-9 * (1.0 + t0.abs().max(t1.abs()));
+        if x.t < t0 - eps || x.t > t1 + eps {
+            return Err(Error::Invalid(format!(
+                "view: approach '{label}': time {} s is outside the timeline [{t0}, {t1}] s",
+                x.t
+            )));
+        }
+    }
+    Ok(())
+}
+
 impl View {
     /// An empty scene titled `title`.
     pub fn new(title: &str) -> View {
@@ -322,6 +617,7 @@ impl View {
             camera: None,
             up: [0.0, 0.0, 1.0],
             live: None,
+            meshes: Vec::new(),
         }
     }
 
@@ -341,6 +637,13 @@ impl View {
     ) -> Result<RobotId> {
         for p in points {
             model.frame_index(p)?;
+        }
+        let base_pose = pose_of(&base);
+        if !base_pose.iter().all(|v| v.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "view: robot {}: base pose {base_pose:?} is not finite",
+                model.name
+            )));
         }
         let joints: Vec<JointView> = model
             .joints
@@ -383,10 +686,12 @@ impl View {
         let link_radius = (longest / 8.0).clamp(0.01, 0.06);
         self.robots.push(RobotView {
             name: model.name.clone(),
-            base: pose_of(&base),
+            base: base_pose,
             joints,
             frames,
             link_radius,
+            visuals: Vec::new(),
+            drawn_by_visuals: Vec::new(),
         });
         Ok(RobotId(self.robots.len() - 1))
     }
@@ -406,7 +711,7 @@ impl View {
         let n = self.robots.len();
         self.robots
             .get_mut(robot.0)
-            .ok_or_else(|| Error::Invalid(format!("view: robot {} of {n}", robot.0)))
+            .ok_or_else(|| no_robot(robot.0, n))
     }
 
     /// Adds a motion of `robot`: postures `q` (`joints.len()` per sample, rad or m) at times `t`
@@ -423,7 +728,7 @@ impl View {
         let r = self
             .robots
             .get(robot.0)
-            .ok_or_else(|| Error::Invalid(format!("view: no robot {}", robot.0)))?;
+            .ok_or_else(|| no_robot(robot.0, self.robots.len()))?;
         let what = format!("motion '{layer}' of {}", r.name);
         check_times(t, &what)?;
         if let Some(&j) = joints.iter().find(|&&j| j >= r.joints.len()) {
@@ -488,8 +793,18 @@ impl View {
     }
 
     /// Adds a goal at `position` (m), with the direction a hand axis should point where the goal
-    /// asks for one.
+    /// asks for one (normalised here). It returns nothing, so that callers can add goals as
+    /// statements; a non-finite position or a zero or non-finite axis is refused when the page
+    /// is made ([`View::validate`]).
     pub fn add_goal(&mut self, label: &str, position: [f64; 3], axis: Option<[f64; 3]>) {
+        let axis = axis.map(|a| {
+            let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+            if n > 0.0 && n.is_finite() {
+                [a[0] / n, a[1] / n, a[2] / n]
+            } else {
+                a
+            }
+        });
         self.goals.push(GoalView {
             label: label.to_string(),
             position,
@@ -497,50 +812,121 @@ impl View {
         });
     }
 
-    /// Adds an axis-aligned volume `min..max` (m).
-    pub fn add_volume(&mut self, label: &str, min: [f64; 3], max: [f64; 3]) {
-        self.volumes.push(VolumeView {
+    /// Adds an axis-aligned volume `min..max` (m); non-finite corners, or a `min` above `max`,
+    /// are refused.
+    pub fn add_volume(&mut self, label: &str, min: [f64; 3], max: [f64; 3]) -> Result<()> {
+        let v = VolumeView {
             label: label.to_string(),
             min,
             max,
-        });
+        };
+        check_volume(&v)?;
+        self.volumes.push(v);
+        Ok(())
     }
 
-    /// Adds a solid object.
-    pub fn add_solid(&mut self, label: &str, colour: &str, solid: Solid) {
+    /// Adds a solid object; non-finite numbers and sizes not above zero are refused.
+    pub fn add_solid(&mut self, label: &str, colour: &str, solid: Solid) -> Result<()> {
+        check_solid(label, &solid)?;
         self.solids.push(SolidView {
             label: label.to_string(),
             colour: colour.to_string(),
             solid,
+            track: None,
         });
+        Ok(())
     }
 
-    /// Adds one of the tasks' shapes (mm) as a solid.
-    pub fn add_shape(&mut self, label: &str, colour: &str, shape: &Shape) {
-        let m = |v: [f64; 3]| [v[0] * 1e-3, v[1] * 1e-3, v[2] * 1e-3];
-        let solid = match *shape {
-            Shape::Box { center_mm, size_mm } => Solid::Box {
-                center: m(center_mm),
-                size: m(size_mm),
-            },
-            Shape::Sphere {
-                center_mm,
-                radius_mm,
-            } => Solid::Sphere {
-                center: m(center_mm),
-                radius: radius_mm * 1e-3,
-            },
-            Shape::Cylinder {
-                base_mm,
-                radius_mm,
-                height_mm,
-            } => Solid::Cylinder {
-                base: m(base_mm),
-                radius: radius_mm * 1e-3,
-                height: height_mm * 1e-3,
-            },
+    /// Adds a solid that moves: at time `t[i]` (s) it is displaced by `offsets[i]` (m) from
+    /// where `solid` places it, in between linearly, before and after held at the ends.
+    pub fn add_solid_track(
+        &mut self,
+        label: &str,
+        colour: &str,
+        solid: Solid,
+        t: &[f64],
+        offsets: &[[f64; 3]],
+    ) -> Result<()> {
+        self.add_solid_motion(label, colour, solid, t, offsets, None)
+    }
+
+    /// Adds a solid that moves and turns: at time `t[i]` (s) it is turned by `rotations[i]`
+    /// about its [centre](Solid::centre) and its centre moved by `offsets[i]` (m) from where
+    /// `solid` places it; in between linearly (the turn spherically, the short way), before and
+    /// after held at the ends. `rotations: None` keeps its orientation.
+    pub fn add_solid_motion(
+        &mut self,
+        label: &str,
+        colour: &str,
+        solid: Solid,
+        t: &[f64],
+        offsets: &[[f64; 3]],
+        rotations: Option<&[UnitQuaternion<f64>]>,
+    ) -> Result<()> {
+        check_times(t, &format!("solid '{label}'"))?;
+        if offsets.len() != t.len() {
+            return Err(Error::Invalid(format!(
+                "view: solid '{label}': {} offsets for {} times",
+                offsets.len(),
+                t.len()
+            )));
+        }
+        for o in offsets {
+            finite3(o, &format!("solid '{label}' offset"))?;
+        }
+        check_solid(label, &solid)?;
+        let rotation = match rotations {
+            None => None,
+            Some(r) => {
+                if r.len() != t.len() {
+                    return Err(Error::Invalid(format!(
+                        "view: solid '{label}': {} rotations for {} times",
+                        r.len(),
+                        t.len()
+                    )));
+                }
+                let mut out: Vec<f64> = Vec::with_capacity(4 * r.len());
+                let mut last: Option<Quaternion<f64>> = None;
+                for (i, q) in r.iter().enumerate() {
+                    let mut c = *q.quaternion();
+                    if !c.coords.iter().all(|v| v.is_finite()) {
+                        return Err(Error::Invalid(format!(
+                            "view: solid '{label}': rotation {:?} at sample {i} is not finite",
+                            c.coords.as_slice()
+                        )));
+                    }
+                    if last.is_some_and(|l| l.dot(&c) < 0.0) {
+                        c = -c;
+                    }
+                    last = Some(c);
+                    out.extend([c.i, c.j, c.k, c.w].map(round6));
+                }
+                Some(out)
+            }
         };
-        self.add_solid(label, colour, solid);
+        self.solids.push(SolidView {
+            label: label.to_string(),
+            colour: colour.to_string(),
+            solid,
+            track: Some(SolidTrack {
+                t: t.to_vec(),
+                offset: offsets.iter().flatten().map(|v| round6(*v)).collect(),
+                rotation,
+            }),
+        });
+        Ok(())
+    }
+
+    /// Adds one of the tasks' shapes (mm) as a solid. It returns nothing, so that callers can
+    /// add shapes as statements; bad numbers are refused when the page is made
+    /// ([`View::validate`]).
+    pub fn add_shape(&mut self, label: &str, colour: &str, shape: &Shape) {
+        self.solids.push(SolidView {
+            label: label.to_string(),
+            colour: colour.to_string(),
+            solid: Solid::from_shape(shape),
+            track: None,
+        });
     }
 
     /// Makes the page follow a service: `robot` takes the positions of `joints` (by name) from
@@ -555,7 +941,7 @@ impl View {
         let r = self
             .robots
             .get(robot.0)
-            .ok_or_else(|| Error::Invalid(format!("view: no robot {}", robot.0)))?;
+            .ok_or_else(|| no_robot(robot.0, self.robots.len()))?;
         if let Some(j) = joints
             .iter()
             .find(|j| !r.joints.iter().any(|x| &x.name == *j))
@@ -581,15 +967,115 @@ impl View {
         Ok(())
     }
 
-    /// Marks a closest approach between `a` and `b` (m), `distance` apart (m), at time `t` (s).
-    pub fn add_approach(&mut self, label: &str, a: [f64; 3], b: [f64; 3], distance: f64, t: f64) {
-        self.approaches.push(ApproachView {
+    /// Marks a closest approach between `a` and `b` (m), `distance` apart (m; below zero: into
+    /// each other), at time `t` (s). Non-finite numbers are refused here; a time outside the
+    /// page's timeline (its motions, paths and moving solids) when the page is made, since the
+    /// timeline may still grow ([`View::validate`]).
+    pub fn add_approach(
+        &mut self,
+        label: &str,
+        a: [f64; 3],
+        b: [f64; 3],
+        distance: f64,
+        t: f64,
+    ) -> Result<()> {
+        let x = ApproachView {
             label: label.to_string(),
             a,
             b,
             distance,
             t,
-        });
+        };
+        check_approach(&x, None)?;
+        self.approaches.push(x);
+        Ok(())
+    }
+
+    /// The first and last time of the motions, paths and moving solids; `None`: the page has no
+    /// timeline.
+    pub fn timeline(&self) -> Option<(f64, f64)> {
+        let spans = self
+            .motions
+            .iter()
+            .map(|m| &m.t)
+            .chain(self.paths.iter().map(|p| &p.t))
+            .chain(
+                self.solids
+                    .iter()
+                    .filter_map(|s| s.track.as_ref().map(|tr| &tr.t)),
+            )
+            .filter(|t| !t.is_empty());
+        spans.fold(None, |acc, t| {
+            let (a, b) = (t[0], t[t.len() - 1]);
+            Some(acc.map_or((a, b), |(lo, hi): (f64, f64)| (lo.min(a), hi.max(b))))
+        })
+    }
+
+    /// Checks everything the page will draw, as the `add_*` methods do and more (the fields are
+    /// public, and some checks need the whole scene): robots, joints and layers named by
+    /// motions and the live link exist; every number is finite; sizes are above zero; volumes'
+    /// corners are in order; goals' axes are not zero; approaches happen within the timeline.
+    /// [`View::to_json`] (and so every page written) calls it first.
+    pub fn validate(&self) -> Result<()> {
+        let n = self.robots.len();
+        for r in &self.robots {
+            if !r.base.iter().all(|v| v.is_finite()) {
+                return Err(Error::Invalid(format!(
+                    "view: robot {}: base pose {:?} is not finite",
+                    r.name, r.base
+                )));
+            }
+        }
+        for m in &self.motions {
+            let r = self
+                .robots
+                .get(m.robot)
+                .ok_or_else(|| no_robot(m.robot, n))?;
+            let what = format!("motion '{}' of {}", m.layer, r.name);
+            check_times(&m.t, &what)?;
+            if m.joints.iter().any(|&j| j >= r.joints.len())
+                || m.q.len() != m.t.len() * m.joints.len()
+                || m.q.iter().any(|v| !v.is_finite())
+            {
+                return Err(Error::Invalid(format!(
+                    "view: {what}: its joints or positions do not fit the robot's {} joints",
+                    r.joints.len()
+                )));
+            }
+        }
+        for p in &self.paths {
+            check_times(&p.t, &format!("path '{}'", p.label))?;
+            if p.points.len() != 3 * p.t.len() || p.points.iter().any(|v| !v.is_finite()) {
+                return Err(Error::Invalid(format!(
+                    "view: path '{}': {} coordinates for {} times (all finite)",
+                    p.label,
+                    p.points.len(),
+                    p.t.len()
+                )));
+            }
+        }
+        for g in &self.goals {
+            check_goal(g)?;
+        }
+        for v in &self.volumes {
+            check_volume(v)?;
+        }
+        for s in &self.solids {
+            check_solid(&s.label, &s.solid)?;
+            if let Some(tr) = &s.track {
+                check_track(&s.label, tr)?;
+            }
+        }
+        let timeline = self.timeline();
+        for a in &self.approaches {
+            check_approach(a, timeline)?;
+        }
+        if let Some(l) = &self.live
+            && l.robot >= n
+        {
+            return Err(no_robot(l.robot, n));
+        }
+        Ok(())
     }
 
     /// The camera the page starts with: the one set, or one that frames everything drawn.
@@ -668,14 +1154,14 @@ impl View {
     }
 
     /// Points the camera must see: link ends at every sample of every motion, paths, goals,
-    /// volumes and solids.
+    /// volumes, solids (along their tracks) and closest approaches.
     fn extent_points(&self) -> Vec<[f64; 3]> {
         let mut pts = Vec::new();
         for (ri, r) in self.robots.iter().enumerate() {
             let mut posture: Vec<f64> = r.joints.iter().map(|j| j.home).collect();
             let motions: Vec<&MotionView> = self.motions.iter().filter(|m| m.robot == ri).collect();
             let mut add = |posture: &[f64]| {
-                for (a, b) in link_segments(r, posture) {
+                for (a, b) in segments(r, posture, false) {
                     pts.push(a);
                     pts.push(b);
                 }
@@ -698,43 +1184,43 @@ impl View {
             pts.extend(p.points.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
         }
         pts.extend(self.goals.iter().map(|g| g.position));
+        for a in &self.approaches {
+            pts.push(a.a);
+            pts.push(a.b);
+        }
         for v in &self.volumes {
             pts.push(v.min);
             pts.push(v.max);
         }
         for s in &self.solids {
-            match s.solid {
-                Solid::Box { center, size } => {
-                    pts.push([
-                        center[0] - size[0] / 2.0,
-                        center[1] - size[1] / 2.0,
-                        center[2] - size[2] / 2.0,
-                    ]);
-                    pts.push([
-                        center[0] + size[0] / 2.0,
-                        center[1] + size[1] / 2.0,
-                        center[2] + size[2] / 2.0,
-                    ]);
-                }
-                Solid::Sphere { center, radius } => {
-                    pts.push([center[0] - radius, center[1] - radius, center[2] - radius]);
-                    pts.push([center[0] + radius, center[1] + radius, center[2] + radius]);
-                }
-                Solid::Cylinder {
-                    base,
-                    radius,
-                    height,
-                } => {
-                    pts.push([base[0] - radius, base[1] - radius, base[2]]);
-                    pts.push([base[0] + radius, base[1] + radius, base[2] + height]);
-                }
+            let (mut lo, mut hi) = s.solid.bounds();
+            if s.track.as_ref().is_some_and(|tr| tr.rotation.is_some()) {
+                // Turned, it stays within the sphere about its centre through its corners.
+                let c = s.solid.centre();
+                let r = (0..3)
+                    .map(|k| (hi[k] - c[k]).max(c[k] - lo[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                lo = [c[0] - r, c[1] - r, c[2] - r];
+                hi = [c[0] + r, c[1] + r, c[2] + r];
+            }
+            let offsets: Vec<[f64; 3]> = match &s.track {
+                None => vec![[0.0; 3]],
+                Some(tr) => thin_indices(tr.t.len(), 20)
+                    .map(|i| [tr.offset[3 * i], tr.offset[3 * i + 1], tr.offset[3 * i + 2]])
+                    .collect(),
+            };
+            for o in offsets {
+                pts.push([lo[0] + o[0], lo[1] + o[1], lo[2] + o[2]]);
+                pts.push([hi[0] + o[0], hi[1] + o[1], hi[2] + o[2]]);
             }
         }
         pts
     }
 
-    /// The scene as the page embeds it (JSON).
+    /// The scene as the page embeds it (JSON), after [`View::validate`].
     pub fn to_json(&self) -> Result<String> {
+        self.validate()?;
         let mut v = serde_json::to_value(self)
             .map_err(|e| Error::Invalid(format!("view: cannot encode the scene: {e}")))?;
         v["camera"] = serde_json::to_value(self.camera())
@@ -754,9 +1240,16 @@ impl View {
 }
 
 /// The segments a robot's links are drawn along at a full posture (world, m): from each joint's
-/// parent (or the base) to the joint, and from a joint to each frame that ends a link. The page
-/// draws a capsule along each in three.js; tests compare its pixels with these.
+/// parent (or the base) to the joint, and from a joint to each frame that ends a link, except
+/// where the links are [drawn by their visuals](RobotView::drawn_by_visuals). The page draws a
+/// capsule along each in three.js; tests compare its pixels with these.
 pub fn link_segments(robot: &RobotView, posture: &[f64]) -> Vec<([f64; 3], [f64; 3])> {
+    segments(robot, posture, true)
+}
+
+/// The links' segments; `drawn`: only those drawn as capsules.
+fn segments(robot: &RobotView, posture: &[f64], drawn: bool) -> Vec<([f64; 3], [f64; 3])> {
+    let capsule = |carrier: Option<usize>| !drawn || !robot.drawn_by_visuals.contains(&carrier);
     let iso = |p: &Pose| {
         Isometry3::from_parts(
             nalgebra::Translation3::new(p[0], p[1], p[2]),
@@ -788,10 +1281,12 @@ pub fn link_segments(robot: &RobotView, posture: &[f64]) -> Vec<([f64; 3], [f64;
         };
         let parent = j.parent.map_or(base, |p| poses[p]);
         let at_rest = parent * iso(&j.origin);
-        push(parent * Point3::origin(), at_rest * Point3::origin());
+        if capsule(j.parent) {
+            push(parent * Point3::origin(), at_rest * Point3::origin());
+        }
         poses.push(at_rest * motion);
     }
-    for f in &robot.frames {
+    for f in robot.frames.iter().filter(|f| capsule(f.parent)) {
         let parent = f.parent.map_or(base, |p| poses[p]);
         push(
             parent * Point3::origin(),
@@ -799,6 +1294,14 @@ pub fn link_segments(robot: &RobotView, posture: &[f64]) -> Vec<([f64; 3], [f64;
         );
     }
     out
+}
+
+/// About `most` of `0..n`, evenly spread, always with the last.
+fn thin_indices(n: usize, most: usize) -> impl Iterator<Item = usize> {
+    let stride = (n / most.max(1)).max(1);
+    (0..n)
+        .step_by(stride)
+        .chain((n > 0 && !(n - 1).is_multiple_of(stride)).then(|| n - 1))
 }
 
 /// Links shorter than this are not drawn (m).

@@ -131,7 +131,7 @@ pub fn add_reach(
                 [b[1] * 1e-3, b[3] * 1e-3, b[5] * 1e-3],
             );
             if !v.volumes.iter().any(|x| x.min == lo && x.max == hi) {
-                v.add_volume(&format!("where {p}'s schema was learnt (trusted)"), lo, hi);
+                v.add_volume(&format!("where {p}'s schema was learnt (trusted)"), lo, hi)?;
             }
         }
         if let Some(target) = file.targets_mm.get(p) {

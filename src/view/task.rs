@@ -3,7 +3,7 @@
 //! obstacles, the true hand paths, the grasp and insertion points, and for a two-arm cell the
 //! arms' anticipated closest approach and the first plan beside the one that replaced it.
 
-use nalgebra::{Isometry3, Point3, Translation3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 
 use super::reach::{TRUE_COLOUR, joint_indices};
 use super::{RobotId, Solid, View};
@@ -148,6 +148,53 @@ fn thin(n: usize, most: usize) -> Vec<usize> {
     v
 }
 
+/// A step's true hand points `keep` (mm), each at its share of the step's time (s).
+fn step_samples(s: &crate::tasks::assembly::Step, keep: Vec<usize>) -> (Vec<f64>, Vec<[f64; 3]>) {
+    let n = s.palm_path.len();
+    let (t0, t1) = (s.motion.t_s[0], s.motion.end_s());
+    let t = keep
+        .iter()
+        .map(|&i| t0 + (t1 - t0) * i as f64 / (n - 1).max(1) as f64)
+        .collect();
+    (t, keep.iter().map(|&i| s.palm_path[i]).collect())
+}
+
+/// The box's displacement over the pushes (times s, offsets m), as the task moves it: its near
+/// face goes where the pushing hand has come furthest along the push, so it follows the hand's
+/// advance after contact, and it ends at the outcome's `box_end_mm`.
+fn box_track(scene: &Scene, o: &AssemblyOutcome) -> Option<(Vec<f64>, Vec<[f64; 3]>)> {
+    let end = o.box_end_mm?;
+    let start = scene.fuse_box.position_mm;
+    let d = [end[0] - start[0], end[1] - start[1]];
+    let total = d[0].hypot(d[1]);
+    if total.is_nan() || total < 1e-9 {
+        return None;
+    }
+    let u = [d[0] / total, d[1] / total];
+    let (mut t, mut along) = (Vec::new(), Vec::new());
+    for s in o.steps.iter().filter(|s| {
+        s.name.starts_with("push the box") && !s.palm_path.is_empty() && !s.motion.t_s.is_empty()
+    }) {
+        let (ts, ps) = step_samples(s, thin(s.palm_path.len(), 2 * PATH_POINTS));
+        t.extend(ts);
+        along.extend(ps.iter().map(|p| p[0] * u[0] + p[1] * u[1]));
+    }
+    let furthest = along.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if t.is_empty() || !furthest.is_finite() {
+        return None;
+    }
+    let mut reached = f64::NEG_INFINITY;
+    let offsets = along
+        .iter()
+        .map(|&a| {
+            reached = reached.max(a);
+            let shift = 1e-3 * (reached - (furthest - total)).max(0.0);
+            [u[0] * shift, u[1] * shift, 0.0]
+        })
+        .collect();
+    Some((t, offsets))
+}
+
 /// The view of `outcome`, one run of the assembly on `scene` (as written, before any push) in
 /// `cell`, titled `title`. Steps last as their motions do on the trial's timeline (1 s per
 /// relaxation and per perception loop; the carry 2 s).
@@ -224,29 +271,31 @@ pub fn view(
     for (i, o) in scene.obstacle.iter().enumerate() {
         v.add_shape(&format!("obstacle {}", i + 1), "#b0b7c3", o);
     }
+    // The fuse box, with its hole, slides where the push took it.
     let box_colour = "#c9a227";
-    if moved.is_some() {
-        v.add_shape("fuse box, before the push", "#6b5a1e", &scene.box_shape());
-        v.add_shape("fuse box, pushed", box_colour, &end_scene.box_shape());
-    } else {
-        v.add_shape("fuse box", box_colour, &scene.box_shape());
+    let hole = scene.hole();
+    let hole_solid = Solid::Cylinder {
+        base: m3(hole),
+        radius: 0.5e-3 * scene.fuse_box.hole_diameter_mm,
+        height: 1e-3,
+    };
+    let box_solid = Solid::from_shape(&scene.box_shape());
+    match box_track(scene, outcome) {
+        Some((t, offsets)) => {
+            v.add_solid_track("fuse box (pushed)", box_colour, box_solid, &t, &offsets)?;
+            v.add_solid_track("hole", "#1b1b1f", hole_solid, &t, &offsets)?;
+        }
+        None => {
+            v.add_solid("fuse box", box_colour, box_solid)?;
+            v.add_solid("hole", "#1b1b1f", hole_solid)?;
+        }
     }
     let hole = end_scene.hole();
-    v.add_solid(
-        "hole",
-        "#1b1b1f",
-        Solid::Cylinder {
-            base: m3(hole),
-            radius: 0.5e-3 * end_scene.fuse_box.hole_diameter_mm,
-            height: 1e-3,
-        },
-    );
-    let fuse_solid = |c: [f64; 3]| Solid::Cylinder {
-        base: m3([c[0], c[1], c[2] - 0.5 * f.height_mm]),
+    let fuse_solid = Solid::Cylinder {
+        base: m3([fuse[0], fuse[1], fuse[2] - 0.5 * f.height_mm]),
         radius: 0.5e-3 * f.diameter_mm,
         height: 1e-3 * f.height_mm,
     };
-    v.add_solid("fuse, at the start", "#e03c31", fuse_solid(fuse));
 
     // The true hand paths, each spread over its step's time.
     for s in &outcome.steps {
@@ -254,50 +303,81 @@ pub fn view(
         if n == 0 || s.motion.t_s.is_empty() {
             continue;
         }
-        let (t0, t1) = (s.motion.t_s[0], s.motion.end_s());
-        let keep = thin(n, PATH_POINTS);
-        let t: Vec<f64> = keep
-            .iter()
-            .map(|&i| t0 + (t1 - t0) * i as f64 / (n - 1).max(1) as f64)
-            .collect();
-        let pts: Vec<[f64; 3]> = keep.iter().map(|&i| m3(s.palm_path[i])).collect();
+        let (t, pts) = step_samples(s, thin(n, PATH_POINTS));
         let colour = if s.motion.robot == 1 || s.motion.arm.starts_with("left") {
             PUSHER_COLOUR
         } else {
             TRUE_COLOUR
         };
+        let pts: Vec<[f64; 3]> = pts.into_iter().map(m3).collect();
         v.add_path(&format!("{}, true", s.name), colour, false, &t, &pts)?;
     }
 
-    // The fuse, carried from the grasp on: the hand's true pose times the grasp.
-    if let Some(g) = &outcome.grasp {
-        let frame = model.frame_index(&g.hand)?;
-        let base = d.robots[0].0;
-        let mut times: Vec<f64> = v
-            .motions
-            .iter()
-            .filter(|m| m.robot == ids[0].0 && m.layer == EXECUTED)
-            .flat_map(|m| m.t.iter().copied())
-            .filter(|&t| t >= g.at_s)
-            .chain(std::iter::once(g.at_s))
-            .collect();
-        times.sort_by(f64::total_cmp);
-        times.dedup();
-        let held = Point3::from(m3(g.fuse_in_hand_mm));
-        let mut poses = vec![Isometry3::identity(); model.joints.len()];
-        let pts: Vec<[f64; 3]> = times
-            .iter()
-            .map(|&t| {
-                model.forward_joints(&posture_at(&v, ids[0], EXECUTED, t), &mut poses);
-                let p = base * model.frame_pose(frame, &poses) * held;
-                [p.x, p.y, p.z]
-            })
-            .collect();
-        if let Some(end) = pts.last() {
-            let e = [end[0] * 1e3, end[1] * 1e3, end[2] * 1e3];
-            v.add_solid("fuse, where it ends", "#e03c31", fuse_solid(e));
+    // The fuse, carried from the grasp to the end of the insertion: the hand's true pose times
+    // the grasp, position and turn.
+    let carried = match &outcome.grasp {
+        None => None,
+        Some(g) => {
+            let frame = model.frame_index(&g.hand)?;
+            let base = d.robots[0].0;
+            // The hand lets go at the end of the insertion (of the last step where there is none).
+            let until = outcome
+                .steps
+                .iter()
+                .rev()
+                .find(|s| s.motion.robot == 0 && s.name.starts_with("insert"))
+                .map_or(f64::INFINITY, |s| s.motion.end_s());
+            let mut times: Vec<f64> = v
+                .motions
+                .iter()
+                .filter(|m| m.robot == ids[0].0 && m.layer == EXECUTED)
+                .flat_map(|m| m.t.iter().copied())
+                .filter(|&t| t >= g.at_s && t <= until)
+                .chain(std::iter::once(g.at_s))
+                .collect();
+            times.sort_by(f64::total_cmp);
+            times.dedup();
+            let held = Point3::from(m3(g.fuse_in_hand_mm));
+            let mut poses = vec![Isometry3::identity(); model.joints.len()];
+            let hands: Vec<Isometry3<f64>> = times
+                .iter()
+                .map(|&t| {
+                    model.forward_joints(&posture_at(&v, ids[0], EXECUTED, t), &mut poses);
+                    base * model.frame_pose(frame, &poses)
+                })
+                .collect();
+            let pts: Vec<[f64; 3]> = hands
+                .iter()
+                .map(|h| {
+                    let p = h * held;
+                    [p.x, p.y, p.z]
+                })
+                .collect();
+            // Upright at the grasp (the first time), then turning as the hand turns.
+            let grasped = hands[0].rotation.inverse();
+            let turns: Vec<UnitQuaternion<f64>> =
+                hands.iter().map(|h| h.rotation * grasped).collect();
+            Some((times, pts, turns))
         }
-        v.add_path("fuse, true (carried)", FUSE_COLOUR, false, &times, &pts)?;
+    };
+    match carried {
+        Some((times, pts, turns)) => {
+            let c = m3(fuse);
+            let offsets: Vec<[f64; 3]> = pts
+                .iter()
+                .map(|p| [p[0] - c[0], p[1] - c[1], p[2] - c[2]])
+                .collect();
+            v.add_solid_motion(
+                "fuse (carried)",
+                "#e03c31",
+                fuse_solid,
+                &times,
+                &offsets,
+                Some(&turns),
+            )?;
+            v.add_path("fuse, true (carried)", FUSE_COLOUR, false, &times, &pts)?;
+        }
+        None => v.add_solid("fuse", "#e03c31", fuse_solid)?,
     }
 
     // Goals: where the hand grasps, and the hole it inserts into (a gripper pointing down).
@@ -319,7 +399,7 @@ pub fn view(
                 m3(x.pusher_mm),
                 x.distance_mm * 1e-3,
                 x.t_s,
-            );
+            )
         };
         if !a.first_plan.is_empty()
             && let Some(x) = &a.predicted_together
@@ -328,10 +408,10 @@ pub fn view(
                 &mut v,
                 "anticipated closest approach, pick and push together (first plan)",
                 x,
-            );
+            )?;
         }
         if let Some(x) = &a.predicted {
-            mark(&mut v, "anticipated closest approach, as scheduled", x);
+            mark(&mut v, "anticipated closest approach, as scheduled", x)?;
         }
     }
 

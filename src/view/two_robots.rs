@@ -81,7 +81,7 @@ pub fn view(
         m3(b),
         d * 1e-3,
         t,
-    );
+    )?;
     v.note(format!(
         "as run: closest link distance {d:.1} mm at {t:.2} s"
     ));
@@ -104,7 +104,7 @@ pub fn view(
             m3(b),
             d * 1e-3,
             t,
-        );
+        )?;
         v.note(format!(
             "imagined together: closest link distance {d:.1} mm at {t:.2} s (translucent)"
         ));

@@ -20,8 +20,8 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3};
 
 use super::{
-    AssemblyOutcome, AssemblyParams, Grasp, ImaginedPlan, Step, StepMotion, carry_params,
-    judge_insertion, seen_obstacles, shift_shape, to_mm,
+    AssemblyOutcome, AssemblyParams, Failure, Grasp, ImaginedPlan, Stage, Step, StepMotion,
+    carry_params, judge_insertion, seen_obstacles, shift_shape, to_mm,
 };
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
@@ -219,8 +219,8 @@ pub fn run_seen(
 ) -> Result<AssemblyOutcome> {
     scene.validate()?;
     let mut out = AssemblyOutcome::empty();
-    let fail = |mut o: AssemblyOutcome, why: &str| {
-        o.failure = Some(why.to_string());
+    let fail = |mut o: AssemblyOutcome, stage: Stage, why: &str| {
+        o.failure = Some(Failure::new(stage, why));
         Ok(o)
     };
     let up = |x: P3, h: f64| [x[0], x[1], x[2] + h];
@@ -243,7 +243,8 @@ pub fn run_seen(
     let Some(q_above) = ok else {
         return fail(
             out,
-            "imagination: the fuse is out of the right hand's reach",
+            Stage::Imagination,
+            "the fuse is out of the right hand's reach",
         );
     };
     const RIGHT: &str = "right arm + torso";
@@ -304,7 +305,7 @@ pub fn run_seen(
     out.grasp_error_mm = dist(palm, grasp_point);
     out.pick = out.grasp_error_mm <= p.grasp_tolerance_mm;
     if !out.pick {
-        return fail(out, "pick: the hand missed the fuse");
+        return fail(out, Stage::Pick, "the hand missed the fuse");
     }
     // The fuse now hangs where the hand truly holds it, fixed in the palm frame.
     let grasp_local =
@@ -341,7 +342,8 @@ pub fn run_seen(
         if pushes > p.max_pushes {
             return fail(
                 out,
-                "imagination: the box is still out of reach after the pushes",
+                Stage::Imagination,
+                "the box is still out of reach after the pushes",
             );
         }
         let dir = [0.0, 1.0, 0.0];
@@ -349,7 +351,8 @@ pub fn run_seen(
         let Some(shift) = shift else {
             return fail(
                 out,
-                "imagination: no push brings the box into the right hand's reach",
+                Stage::Imagination,
+                "no push brings the box into the right hand's reach",
             );
         };
         // The left palm at the box's far side, mid-height, then along the push.
@@ -360,7 +363,8 @@ pub fn run_seen(
             let Some((left, q_goal)) = imagine_left(cell, &ql, goal)? else {
                 return fail(
                     out,
-                    &format!("imagination: {name}: out of the left hand's reach"),
+                    Stage::Imagination,
+                    &format!("{name}: out of the left hand's reach"),
                 );
             };
             let (q2, _, path, qs) = move_along(
@@ -406,6 +410,7 @@ pub fn run_seen(
             let mut motion = StepMotion::new(0, arm, &left.body.joints, clock);
             motion.segment(&qs, MOVE_S);
             clock = motion.end_s();
+            out.torso_recruited |= recruited;
             out.steps.push(Step {
                 name: if recruited {
                     format!("{name} (torso recruited)")
@@ -440,7 +445,8 @@ pub fn run_seen(
     else {
         return fail(
             out,
-            "imagination: the hole is out of the right hand's reach",
+            Stage::Imagination,
+            "the hole is out of the right hand's reach",
         );
     };
     let joint = JointField {
@@ -464,7 +470,7 @@ pub fn run_seen(
     });
     let plan = avoid::plan(lift, goal, &raised, &avoid_p)?;
     let Some(plan) = plan else {
-        return fail(out, "no path over the obstacles to the hole");
+        return fail(out, Stage::Path, "no path over the obstacles to the hole");
     };
     let (q2, _, path, qs) = move_along(right, "r_palm", &q, goal, Some(&plan.path), &joint, 100)?;
     q = q2;

@@ -164,6 +164,55 @@ pub struct Approach {
     pub pusher_mm: P3,
 }
 
+/// The stage of a trial at which it stopped early.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    /// An imagined motion did not reach, or would bring the arms too close.
+    Imagination,
+    /// The hand missed the fuse.
+    Pick,
+    /// No path over the obstacles to the hole.
+    Path,
+    /// The fuse ended off the hole.
+    Insertion,
+}
+
+impl std::fmt::Display for Stage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Stage::Imagination => "imagination",
+            Stage::Pick => "pick",
+            Stage::Path => "path",
+            Stage::Insertion => "insertion",
+        })
+    }
+}
+
+/// Why a trial stopped early: its stage, which the reports count, and the details in words.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Failure {
+    /// Where it stopped.
+    pub stage: Stage,
+    /// What happened, in words (for people; no report reads it).
+    pub why: String,
+}
+
+impl Failure {
+    pub(crate) fn new(stage: Stage, why: impl Into<String>) -> Failure {
+        Failure {
+            stage,
+            why: why.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.stage, self.why)
+    }
+}
+
 /// A trial's outcome.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AssemblyOutcome {
@@ -183,7 +232,9 @@ pub struct AssemblyOutcome {
     /// Perception loops run aligning the fuse over the hole, then again just above it.
     pub align_loops: usize,
     /// Why the trial stopped early, if it did.
-    pub failure: Option<String>,
+    pub failure: Option<Failure>,
+    /// A push was made with the torso recruited (the iCub's left arm alone could not make it).
+    pub torso_recruited: bool,
     /// The steps run, in order.
     pub steps: Vec<Step>,
     /// The two arms of an industrial cell: their schedule and closest approach.
@@ -214,6 +265,7 @@ impl AssemblyOutcome {
             insertion_error_mm: f64::NAN,
             align_loops: 0,
             failure: None,
+            torso_recruited: false,
             steps: Vec::new(),
             hand_sightings: Vec::new(),
             inserter_postures: Vec::new(),
@@ -322,9 +374,12 @@ pub(crate) fn judge_insertion(
     let clearance = 0.5 * (scene.fuse_box.hole_diameter_mm - scene.fuse.diameter_mm);
     out.insertion = out.insertion_error_mm <= clearance;
     if !out.insertion {
-        out.failure = Some(format!(
-            "insertion: the fuse is {:.1} mm off the hole's centre (clearance {clearance:.1} mm)",
-            out.insertion_error_mm
+        out.failure = Some(Failure::new(
+            Stage::Insertion,
+            format!(
+                "the fuse is {:.1} mm off the hole's centre (clearance {clearance:.1} mm)",
+                out.insertion_error_mm
+            ),
         ));
     }
 }

@@ -23,8 +23,8 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use super::{
-    Approach, AssemblyOutcome, AssemblyParams, Grasp, ImaginedPlan, Step, StepMotion, carry_params,
-    judge_insertion, seen_obstacles, shift_shape, to_mm,
+    Approach, AssemblyOutcome, AssemblyParams, Failure, Grasp, ImaginedPlan, Stage, Step,
+    StepMotion, carry_params, judge_insertion, seen_obstacles, shift_shape, to_mm,
 };
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
@@ -569,8 +569,8 @@ pub fn run_seen(
 ) -> Result<AssemblyOutcome> {
     scene.validate()?;
     let mut out = AssemblyOutcome::empty();
-    let fail = |mut o: AssemblyOutcome, why: &str| {
-        o.failure = Some(why.to_string());
+    let fail = |mut o: AssemblyOutcome, stage: Stage, why: &str| {
+        o.failure = Some(Failure::new(stage, why));
         Ok(o)
     };
     let (ins, pus) = (&cell.inserter, &cell.pusher);
@@ -587,14 +587,19 @@ pub fn run_seen(
     let Some(mut push) = smallest_push(cell, &scene, seen_hole, &q, p)? else {
         return fail(
             out,
-            "imagination: no push brings the box into the inserter's reach",
+            Stage::Imagination,
+            "no push brings the box into the inserter's reach",
         );
     };
 
     // 2. Pick (inserter) and push (pusher), imagined first to schedule them.
     let above = up(seen_fuse, p.grasp_height_mm + 60.0);
     let Some(to_above) = cell.reach(ins, &q, above, None, 60)? else {
-        return fail(out, "imagination: the fuse is out of the inserter's reach");
+        return fail(
+            out,
+            Stage::Imagination,
+            "the fuse is out of the inserter's reach",
+        );
     };
     let mut pick_imagined = Timeline::default();
     pick_imagined.push(to_above.path.clone(), MOVE_S);
@@ -619,7 +624,8 @@ pub fn run_seen(
             Err(k) => {
                 return fail(
                     out,
-                    &format!("imagination: push: waypoint {k} out of the pusher's reach"),
+                    Stage::Imagination,
+                    &format!("push: waypoint {k} out of the pusher's reach"),
                 );
             }
         }
@@ -643,7 +649,8 @@ pub fn run_seen(
             if b < cell.safety_mm {
                 return fail(
                     out,
-                    "imagination: no schedule of pick and push keeps the arms apart",
+                    Stage::Imagination,
+                    "no schedule of pick and push keeps the arms apart",
                 );
             }
             (Schedule::PusherFirst, m_push.end_s(), 0.0)
@@ -723,7 +730,8 @@ pub fn run_seen(
         let Some(moves) = execute_push(cell, &scene, eye, &qp, seen_hole, push, p)? else {
             return fail(
                 out,
-                "imagination: push: the contact seen is out of the pusher's reach",
+                Stage::Imagination,
+                "push: the contact seen is out of the pusher's reach",
             );
         };
         for m in &moves {
@@ -759,7 +767,7 @@ pub fn run_seen(
     };
     if !out.pick {
         out.arms = Some(arms);
-        return fail(out, "pick: the TCP missed the fuse");
+        return fail(out, Stage::Pick, "the TCP missed the fuse");
     }
     // The fuse now sits where the TCP truly holds it, fixed in the TCP frame.
     let local =
@@ -783,7 +791,8 @@ pub fn run_seen(
                 out.arms = Some(arms);
                 return fail(
                     out,
-                    "imagination: the box is still out of reach after the pushes",
+                    Stage::Imagination,
+                    "the box is still out of reach after the pushes",
                 );
             }
         }
@@ -792,7 +801,11 @@ pub fn run_seen(
         let mut line = Timeline::default();
         let Ok(planned) = plan_push(cell, &qp, contact, d, push)? else {
             out.arms = Some(arms);
-            return fail(out, "imagination: push again: out of the pusher's reach");
+            return fail(
+                out,
+                Stage::Imagination,
+                "push again: out of the pusher's reach",
+            );
         };
         for m in planned {
             line.push(m.path, MOVE_S);
@@ -818,7 +831,8 @@ pub fn run_seen(
                 out.arms = Some(arms);
                 return fail(
                     out,
-                    "imagination: push again: the inserter cannot lift clear",
+                    Stage::Imagination,
+                    "push again: the inserter cannot lift clear",
                 );
             };
             let (mi, still) = (
@@ -850,14 +864,16 @@ pub fn run_seen(
             out.arms = Some(arms);
             return fail(
                 out,
-                "imagination: push again: the arms would come within the safety margin",
+                Stage::Imagination,
+                "push again: the arms would come within the safety margin",
             );
         }
         let Some(moves) = execute_push(cell, &scene, eye, &qp, seen_hole, push, p)? else {
             out.arms = Some(arms);
             return fail(
                 out,
-                "imagination: push again: the contact seen is out of the pusher's reach",
+                Stage::Imagination,
+                "push again: the contact seen is out of the pusher's reach",
             );
         };
         let mut done = Timeline::default();
@@ -900,11 +916,15 @@ pub fn run_seen(
     let goal = over(seen_hole);
     let Some(plan) = avoid::plan(lift, goal, &raised, &avoid_p)? else {
         out.arms = Some(arms);
-        return fail(out, "no path over the obstacles to the hole");
+        return fail(out, Stage::Path, "no path over the obstacles to the hole");
     };
     let Some(m) = cell.reach(ins, &q, goal, Some(&plan.path), 100)? else {
         out.arms = Some(arms);
-        return fail(out, "imagination: the hole is out of the inserter's reach");
+        return fail(
+            out,
+            Stage::Imagination,
+            "the hole is out of the inserter's reach",
+        );
     };
     // The carry is checked against the waiting pusher before it runs.
     let carry = Timeline {
@@ -920,7 +940,8 @@ pub fn run_seen(
         out.arms = Some(arms);
         return fail(
             out,
-            "imagination: the carry would come within the safety margin of the pusher",
+            Stage::Imagination,
+            "the carry would come within the safety margin of the pusher",
         );
     }
     q = m.q.clone();

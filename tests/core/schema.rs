@@ -1,10 +1,10 @@
 //! The network's Jacobians against finite differences, the schema file, and training.
 
-mod common;
+use crate::common;
 
 use bodyschema::babble::{BabbleParams, babble};
 use bodyschema::schema::train::{Method, Prepared, SplitSizes, TrainParams, TrainState, train};
-use bodyschema::schema::{Activation, Network, Scaling, Schema, SchemaMeta};
+use bodyschema::schema::{Activation, Network, Scaling, Schema, SchemaMeta, Training};
 use common::*;
 use nalgebra::DMatrix;
 use rand::RngExt;
@@ -158,7 +158,11 @@ fn meta(robot: &str, chain: &str, joints: Vec<String>, points: &[&str]) -> Schem
             .collect(),
         input_unit: "rad".into(),
         output_unit: "m".into(),
-        training: serde_json::json!({"note": "test"}),
+        training: {
+            let mut t = Training::default();
+            t.record("note", serde_json::json!("test"));
+            t
+        },
     }
 }
 
@@ -599,14 +603,13 @@ fn init_continues_a_schema_from_its_weights() {
     assert_eq!(a.mlp().unwrap().sizes(), b.mlp().unwrap().sizes());
     assert_eq!(a.mlp().unwrap().input, b.mlp().unwrap().input);
     assert_eq!(a.mlp().unwrap().output, b.mlp().unwrap().output);
-    let train_mm = |s: &Schema, at: &str| s.meta.training[at]["train_rmse_mm"].as_f64().unwrap();
-    let started = train_mm(&a, "best_epoch");
-    let first_step = b.meta.training["history"][0]["train_rmse_mm"]
+    let started = a.meta.training.details["best_epoch"]["train_rmse_mm"]
         .as_f64()
         .unwrap();
+    let first_step = b.meta.training.history[0].train_rmse_mm;
     assert!(first_step < started, "{first_step} vs {started} mm");
     assert_eq!(
-        b.meta.training["init"]["schema"].as_str(),
+        b.meta.training.details["init"]["schema"].as_str(),
         Some(init.as_str())
     );
 
@@ -822,4 +825,87 @@ fn the_automatic_recipe_wraps_only_joints_that_turn_a_full_circle() {
     assert!(r.hidden.iter().all(|&h| h >= 40));
     assert_eq!(wrapping_encoding(&small_data()), vec![Linear; 7]);
     assert_eq!(MlpRecipe::paper(&d).hidden, vec![48, 55]);
+}
+
+/// Inputs and targets in network units, spread over [−1, 1].
+fn plain_samples(n: usize, n_in: usize, n_out: usize) -> bodyschema::schema::train::Samples {
+    let u = (0..n * n_in).map(|i| ((i * 7919) % 101) as f64 / 50.0 - 1.0);
+    let z = (0..n * n_out).map(|i| ((i * 104729) % 97) as f64 / 48.0 - 1.0);
+    bodyschema::schema::train::Samples {
+        u: u.collect(),
+        z: z.collect(),
+        n_in,
+        n_out,
+    }
+}
+
+#[test]
+fn outputs_linear_in_the_weights_have_no_curvature() {
+    // One linear layer: the outputs are linear in the weights, so f'' = 0 along any step, and
+    // the geodesic acceleration built from it is zero.
+    use bodyschema::schema::train::output_curvature;
+    let s = plain_samples(700, 4, 3);
+    let mut net = Network::new(&[4, 3], &[Activation::Linear], 3).unwrap();
+    let theta = net.params();
+    let step: Vec<f64> = (0..theta.len()).map(|i| 0.3 - 0.05 * i as f64).collect();
+    let a = output_curvature(&mut net, &s, &step, 0.1).unwrap();
+    assert_eq!(a.len(), 700 * 3);
+    assert!(a.iter().all(|v| v.abs() < 1e-9), "{a:?}");
+    assert_eq!(net.params(), theta);
+}
+
+#[test]
+fn the_curvature_of_the_outputs_matches_a_fine_difference() {
+    // For a tanh network, the width training uses (h = 0.1) agrees with a much finer one.
+    use bodyschema::schema::train::output_curvature;
+    let s = plain_samples(600, 3, 2);
+    let mut net = Network::new(&[3, 6, 2], &[Activation::Tanh, Activation::Linear], 5).unwrap();
+    let theta = net.params();
+    let step: Vec<f64> = (0..theta.len())
+        .map(|i| 0.02 * (i as f64 * 0.7).sin())
+        .collect();
+    let coarse = output_curvature(&mut net, &s, &step, 0.1).unwrap();
+    let fine = output_curvature(&mut net, &s, &step, 1e-3).unwrap();
+    assert_eq!(net.params(), theta);
+    let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let diff: Vec<f64> = coarse.iter().zip(&fine).map(|(x, y)| x - y).collect();
+    assert!(norm(&fine) > 1e-8, "{fine:?}");
+    assert!(
+        norm(&diff) < 1e-3 * norm(&fine),
+        "{} vs {}",
+        norm(&diff),
+        norm(&fine)
+    );
+    // Bad sizes are refused, not read out of bounds.
+    assert!(output_curvature(&mut net, &s, &step[1..], 0.1).is_err());
+    assert!(output_curvature(&mut net, &s, &step, 0.0).is_err());
+    assert!(output_curvature(&mut net, &plain_samples(10, 4, 2), &step, 0.1).is_err());
+}
+
+/// Every committed schema file reads with its training record typed, and the record writes
+/// back as the same JSON: nothing a learner recorded is lost.
+#[test]
+fn every_shipped_training_record_is_typed_and_kept_whole() {
+    use bodyschema::schema::file::SchemaFile;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas");
+    let mut files = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("safetensors") {
+            continue;
+        }
+        files += 1;
+        let f = SchemaFile::read(&path).unwrap();
+        let raw: serde_json::Value = serde_json::from_str(&f.metadata["training"]).unwrap();
+        let typed = serde_json::to_value(&f.schema.meta.training).unwrap();
+        assert_eq!(typed, raw, "{}", path.display());
+        let t = &f.schema.meta.training;
+        assert!(
+            t.data_meta.is_some(),
+            "{}: no data provenance",
+            path.display()
+        );
+        assert!(t.command.is_some(), "{}: no command line", path.display());
+    }
+    assert!(files >= 6, "{files} schema files");
 }

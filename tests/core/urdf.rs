@@ -1,6 +1,6 @@
 //! URDF import: equivalence with the built-in DH tables, Jacobians, and errors that name the element.
 
-mod common;
+use crate::common;
 
 use bodyschema::kinematics::{Chain, builtin, urdf};
 use common::*;

@@ -363,3 +363,92 @@ fn a_second_change_while_the_first_is_weighed_is_taken() {
         assert!(end < 2.5, "after 250: {end} mm");
     }
 }
+
+/// A sliding joint's zero offset is a length (`zero_offset_mm`), a turning joint's an angle:
+/// either given in the other's unit is refused naming the joint, and a slid offset moves the
+/// true point as the reading plus the offset does.
+#[test]
+fn a_sliding_joints_offset_is_in_mm_and_units_are_not_mixed() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("slider.urdf"),
+        r#"<robot name="slider">
+  <link name="base"/><link name="a"/><link name="b"/><link name="tip"/>
+  <joint name="turn" type="revolute"><parent link="base"/><child link="a"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+  <joint name="slide" type="prismatic"><parent link="a"/><child link="b"/>
+    <origin xyz="0.2 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.3" effort="1" velocity="0.5"/></joint>
+  <joint name="end" type="fixed"><parent link="b"/><child link="tip"/>
+    <origin xyz="0.05 0 0"/></joint>
+</robot>"#,
+    )
+    .unwrap();
+    let toml = dir.path().join("real.toml");
+    let head = "urdf = \"slider.urdf\"\nbase = \"base\"\ntip = \"tip\"\n[deviations]\n";
+    let err = |dev: &str| {
+        RealBody::parse(&format!("{head}{dev}\n"), &toml)
+            .unwrap_err()
+            .to_string()
+    };
+    let m = err("zero_offset_deg = [0, 1]");
+    assert!(m.contains("'slide'") && m.contains("zero_offset_mm"), "{m}");
+    let m = err("zero_offset_mm = [2, 0]");
+    assert!(m.contains("'turn'") && m.contains("zero_offset_deg"), "{m}");
+    let m = err("zero_offset_mm = [0, nan]");
+    assert!(m.contains("zero_offset_mm"), "{m}");
+
+    let mut real = RealBody::parse(&format!("{head}zero_offset_mm = [0, 5]\n"), &toml).unwrap();
+    let plain = RealBody::parse(head, &toml).unwrap();
+    let (mut w, mut w0) = (real.workspace(), plain.workspace());
+    let (mut x, mut x0) = ([0.0; 3], [0.0; 3]);
+    for q in [[0.0, 0.1], [0.7, 0.25], [-1.2, 0.0]] {
+        real.positions(&mut w, &q, &mut x).unwrap();
+        plain
+            .positions(&mut w0, &[q[0], q[1] + 0.005], &mut x0)
+            .unwrap();
+        let d = (0..3).map(|k| (x[k] - x0[k]).powi(2)).sum::<f64>().sqrt();
+        assert!(d < 1e-12, "{d} m at {q:?}");
+    }
+    let m = real.slip(1, 2.0).unwrap_err().to_string();
+    assert!(m.contains("'slide'"), "{m}");
+    real.slip(0, 2.0).unwrap();
+    let m = real.bend(0, [0.0; 3], 1.0).unwrap_err().to_string();
+    assert!(m.contains("axis"), "{m}");
+}
+
+/// The `adapt --errors` CSV names a kept change in words, not in Rust's debug form.
+#[test]
+fn a_kept_change_is_named_in_words() {
+    use bodyschema::schema::adapt::ChangedPart;
+    assert_eq!(ChangedPart::Beyond(3).to_string(), "beyond_joint_3");
+    assert_eq!(ChangedPart::Tool.to_string(), "tool");
+}
+
+/// A truth sidecar (`<file>.truth.csv`) holds finite numbers and 0/1 outlier flags; anything
+/// else is refused naming the file and the line, never read as NaN or as "not an outlier".
+#[test]
+fn a_truth_sidecar_with_nan_or_a_bad_flag_is_refused_naming_the_line() {
+    use bodyschema::observe::{Observed, truth_sidecar};
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("seen.csv");
+    let side = truth_sidecar(&p);
+    std::fs::write(
+        &side,
+        "tcp_x_true,tcp_y_true,tcp_z_true,outlier\n0.1,0.2,0.3,0\n0.4,0.5,0.6,1\n",
+    )
+    .unwrap();
+    let (truth, outlier) = Observed::read_truth(&p, 1).unwrap();
+    assert_eq!(truth, [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]);
+    assert_eq!(outlier, [false, true]);
+    std::fs::write(&side, "h\n0.1,NaN,0.3,0\n").unwrap();
+    let e = Observed::read_truth(&p, 1).unwrap_err().to_string();
+    assert!(
+        e.contains("line 2") && e.contains("'NaN' is not a finite number"),
+        "{e}"
+    );
+    std::fs::write(&side, "h\n0.1,0.2,0.3,yes\n").unwrap();
+    let e = Observed::read_truth(&p, 1).unwrap_err().to_string();
+    assert!(e.contains("line 2") && e.contains("outlier 'yes'"), "{e}");
+}

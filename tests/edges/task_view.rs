@@ -165,15 +165,125 @@ fn check(scene: &Scene, o: &AssemblyOutcome, v: &View, bases: &[Isometry3<f64>])
         "fuse path ends {off} mm off, the outcome says {}",
         o.insertion_error_mm
     );
+    // The fuse itself moves: it stands where the scene puts it until the grasp, then goes with
+    // the hand and ends where the outcome's true fuse does (the insertion error off the hole).
+    let solid = |label: &str| {
+        v.solids
+            .iter()
+            .find(|s| s.label.starts_with(label))
+            .unwrap_or_else(|| panic!("no solid '{label}'"))
+    };
+    let fuse_solid = solid("fuse (carried)");
+    let track = fuse_solid.track.as_ref().expect("the fuse moves");
+    let (first, last) = (track.t[0], *track.t.last().unwrap());
+    assert!((first - grasp.at_s).abs() < 1e-9, "carried from {first}");
+    let insert = o.steps.iter().rev().find(|s| s.name == "insert").unwrap();
+    assert!(
+        (last - insert.motion.end_s()).abs() < 1e-9,
+        "carried until {last}"
+    );
+    let mm = |p: [f64; 3]| [p[0] * 1e3, p[1] * 1e3, p[2] * 1e3];
+    let fuse_height = scene.fuse.height_mm;
+    let at_start = mm(fuse_solid.position_at(0.0));
+    assert!(
+        dist(at_start, [fuse[0], fuse[1], fuse[2] - 0.5 * fuse_height]) < 1e-3,
+        "{at_start:?}"
+    );
+    let at_end = mm(fuse_solid.centre_at(last + 10.0));
+    let off = (at_end[0] - hole[0]).hypot(at_end[1] - hole[1]);
+    assert!(
+        (off - o.insertion_error_mm).abs() < 0.01,
+        "the moving fuse ends {off} mm off, the outcome says {}",
+        o.insertion_error_mm
+    );
+    assert!(dist(at_end, end) < 1e-3);
+    // It turns as the hand does: at each sample its turn is the hand frame's rotation then
+    // less its rotation at the grasp (upright there), and its centre is the grasp's point in
+    // the hand, both from the model's own forward kinematics.
+    let turns = track.rotation.as_ref().expect("the carried fuse turns");
+    assert_eq!(turns.len(), 4 * track.t.len());
+    let hand_at = |t: f64| {
+        let posture = task::posture_at(v, bodyschema::view::RobotId(0), EXECUTED, t);
+        let mut poses = vec![Isometry3::identity(); model.joints.len()];
+        model.forward_joints(&posture, &mut poses);
+        let f = model.frame_index(&grasp.hand).unwrap();
+        let h = model.frame_pose(f, &poses);
+        // World (mm) <- hand.
+        bases[0] * Isometry3::from_parts(Translation3::from(h.translation.vector * 1e3), h.rotation)
+    };
+    let grasped = hand_at(grasp.at_s).rotation;
+    let mut most: f64 = 0.0;
+    for (i, &t) in track.t.iter().enumerate() {
+        let q = &turns[4 * i..4 * i + 4];
+        let stored = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            q[3], q[0], q[1], q[2],
+        ));
+        let h = hand_at(t);
+        let want = h.rotation * grasped.inverse();
+        assert!(
+            stored.angle_to(&want) < 1e-5 && fuse_solid.rotation_at(t).angle_to(&want) < 1e-5,
+            "at {t} s the fuse is turned {stored:?}, the hand {want:?}"
+        );
+        let held = h * Point3::from(grasp.fuse_in_hand_mm);
+        assert!(
+            dist(mm(fuse_solid.centre_at(t)), [held.x, held.y, held.z]) < 1e-3,
+            "at {t} s"
+        );
+        most = most.max(want.angle());
+    }
+    // Upright until the grasp.
+    assert!(fuse_solid.rotation_at(0.0).angle() < 1e-9);
+    assert!(
+        most > 1f64.to_radians(),
+        "the hand turned only {most} rad while carrying: the test shows nothing"
+    );
+    println!(
+        "the carried fuse turns up to {:.1} degrees",
+        most.to_degrees()
+    );
+    // The box, and its hole, move only where it was pushed, and end where the outcome says.
+    let fuse_box = solid("fuse box");
+    let hole_solid = solid("hole");
+    match o.box_end_mm {
+        Some(b) => {
+            let tr = fuse_box.track.as_ref().expect("the pushed box moves");
+            let t_end = *tr.t.last().unwrap();
+            let push = o
+                .steps
+                .iter()
+                .rev()
+                .find(|s| s.name.starts_with("push the box"))
+                .unwrap();
+            assert!((t_end - push.motion.end_s()).abs() < 1e-9);
+            let p0 = mm(fuse_box.position_at(0.0));
+            let p1 = mm(fuse_box.position_at(t_end));
+            let s0 = scene.fuse_box.position_mm;
+            assert!((p0[0] - s0[0]).hypot(p0[1] - s0[1]) < 1e-3, "{p0:?}");
+            assert!(
+                (p1[0] - b[0]).hypot(p1[1] - b[1]) < 1e-3,
+                "{p1:?} against {b:?}"
+            );
+            // It never moves back, and it moves with the hole.
+            let mut shift = 0.0;
+            for &t in &tr.t {
+                let p = mm(fuse_box.position_at(t));
+                let s = (p[0] - s0[0]).hypot(p[1] - s0[1]);
+                assert!(s >= shift - 1e-6, "the box went back at {t} s");
+                shift = s;
+                let h = mm(hole_solid.position_at(t));
+                let h0 = scene.hole();
+                assert!(
+                    ((h[0] - h0[0]) - (p[0] - s0[0])).abs() < 1e-6
+                        && ((h[1] - h0[1]) - (p[1] - s0[1])).abs() < 1e-6
+                );
+            }
+        }
+        None => assert!(fuse_box.track.is_none() && hole_solid.track.is_none()),
+    }
     // The page carries the scene's solids.
     let html = v.to_html().unwrap();
-    for solid in [
-        "table",
-        "fuse, at the start",
-        "fuse, where it ends",
-        "hole",
-        "fuse box",
-    ] {
+    assert!(html.contains("\"track\":{") && html.contains("\"rotation\":["));
+    for solid in ["table", "fuse (carried)", "hole", "fuse box"] {
         assert!(
             v.solids.iter().any(|s| s.label.starts_with(solid)),
             "{solid}"
@@ -186,20 +296,24 @@ fn check(scene: &Scene, o: &AssemblyOutcome, v: &View, bases: &[Isometry3<f64>])
 #[test]
 fn the_icub_run_replays_its_steps_and_carries_the_fuse_into_the_hole() {
     let scene = Scene::icub_cell();
-    // As in tests/act.rs (the MLP schema, seed 3): the box lies out of the right hand's reach
+    // As in tests/core/act.rs (the MLP schema, seed 3): the box lies out of the right hand's reach
     // and the left hand pushes it.
     let (_, o, v) = run(&scene, Some("icub-right_arm_torso"), 3);
     assert!(o.pushed, "{:?}", o.failure);
     assert!(o.steps.iter().any(|s| s.motion.arm.starts_with("left")));
     check(&scene, &o, &v, &[Isometry3::identity()]);
     assert_eq!(v.robots.len(), 1);
-    assert!(v.solids.iter().any(|s| s.label == "fuse box, pushed"));
+    assert!(
+        v.solids
+            .iter()
+            .any(|s| s.label == "fuse box (pushed)" && s.track.is_some())
+    );
     assert!(v.approaches.is_empty());
 }
 
 #[test]
 fn the_staubli_run_marks_the_anticipated_approach_and_the_first_plan() {
-    // The fuse next to a far box (as in tests/arm_pair.rs): pick and push together would bring
+    // The fuse next to a far box (as in tests/core/arm_pair.rs): pick and push together would bring
     // the arms too close, so they are re-planned one after the other.
     let mut scene = Scene::staubli_cell();
     scene.fuse.position_mm = [1050.0, 60.0];
@@ -278,7 +392,7 @@ fn the_cli_writes_one_trials_view_and_refuses_more() {
         "{stdout}"
     );
     let html = std::fs::read_to_string(&file).unwrap();
-    assert!(html.contains("fuse, at the start"));
+    assert!(html.contains("fuse (carried)"));
     for extra in [
         &["--trials", "2"][..],
         &["--imagine"],

@@ -890,3 +890,90 @@ fn the_act_reports_write_figs_8_10_and_11_in_3d() {
     assert_eq!(a.len(), 2);
     assert!(a[1]["distance"].as_f64().unwrap() < 0.0, "{}", a[1]);
 }
+
+/// The reach `reach --trajectory` prints is the one it writes: the file's last posture is the
+/// printed final joints, for the iCub's schema and for a 6-DoF arm's exact body, and the file's
+/// last hand position is the printed true one.
+#[test]
+fn the_reach_printed_is_the_reach_written() {
+    let dir = tempfile::tempdir().unwrap();
+    for (i, args) in [
+        &["reach", "--target", "-300,100,20"][..],
+        &[
+            "reach",
+            "staubli-tx90l",
+            "--exact",
+            "--target",
+            "600,200,700",
+            "--trajectory-steps",
+            "37",
+        ][..],
+    ]
+    .iter()
+    .enumerate()
+    {
+        let file = dir.path().join(format!("t{i}.json"));
+        let mut a = args.to_vec();
+        a.extend(["--trajectory", file.to_str().unwrap()]);
+        let o = run(&a);
+        let (out, err) = text(&o);
+        assert!(o.status.success(), "{a:?}: {out}{err}");
+        let printed: Vec<f64> = out
+            .lines()
+            .skip_while(|l| !l.contains("final joints"))
+            .skip(1)
+            .map_while(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+            .collect();
+        let t: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+        let samples = t["samples"].as_array().unwrap();
+        let last: Vec<f64> = samples.last().unwrap()["q_rad"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap().to_degrees())
+            .collect();
+        assert_eq!(printed.len(), last.len(), "{out}");
+        for (p, l) in printed.iter().zip(&last) {
+            assert!((p - l).abs() < 1e-3, "{a:?}: printed {p}°, written {l}°");
+        }
+        if i == 1 {
+            assert_eq!(samples.len(), 38, "37 steps and the start");
+        }
+    }
+}
+
+/// A target is as far as a field may pull (`pmp::field::MAX_TARGET_MM`) whichever way it comes:
+/// `--target`, a position file (naming its line and column) or a pose file.
+#[test]
+fn targets_beyond_what_a_field_pulls_are_refused_by_every_door() {
+    let dir = tempfile::tempdir().unwrap();
+    let points = dir.path().join("far.csv");
+    std::fs::write(&points, "x,y,z\n600,200,700\n600,2e5,700\n").unwrap();
+    let poses = dir.path().join("far-pose.csv");
+    std::fs::write(
+        &poses,
+        "x,y,z,axis,toward_x,toward_y,toward_z\n600,200,2e5,z,0,0,-1\n",
+    )
+    .unwrap();
+    let p = points.to_str().unwrap();
+    let q = poses.to_str().unwrap();
+    fails_with(
+        &[
+            "reach",
+            "staubli-tx90l",
+            "--exact",
+            "--target",
+            "600,200,2e5",
+        ],
+        "within ±1e5 mm",
+    );
+    fails_with(
+        &["reach", "staubli-tx90l", "--exact", "--targets", p],
+        "line 3, column 'y': '2e5' is not a finite number within ±1e5 mm",
+    );
+    fails_with(
+        &["reach", "staubli-tx90l", "--exact", "--targets", q],
+        "line 2, column 'z': '2e5' is not a finite number within ±1e5",
+    );
+}

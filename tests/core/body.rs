@@ -51,6 +51,32 @@ fn the_shipped_schema_reaches_where_the_true_hand_ends() {
     }
 }
 
+/// The TX90L's shipped schema knows the elbow, the wrist and the tool centre point, in that
+/// order: a goal pulls the chain's main effector (the TCP), not the schema's first point, and the
+/// joints stay in the ranges it was babbled in (j1 within ±60°, j6 held at 0), where it is right.
+#[test]
+fn a_shipped_schema_listing_other_points_first_still_reaches_with_the_tool() {
+    let body = Body::builtin("staubli-tx90l").shipped().build().unwrap();
+    assert_eq!(body.point_names(), ["elbow", "wrist", "tcp"]);
+    assert_eq!(body.goal_points(), ["tcp"]);
+    let targets = [[0.6, 0.2, 0.7], [0.8, -0.3, 0.5], [0.5, 0.4, 1.0]];
+    for (t, r) in targets.iter().zip(body.reach_many(&targets).unwrap()) {
+        assert!(r.reached(), "{t:?}: {:?}", r.verdict);
+        assert!(r.true_miss_m(*t) < 1e-3, "{t:?}: {} m", r.true_miss_m(*t));
+        assert!(
+            r.q[0].abs() <= 60f64.to_radians() + 1e-12 && r.q[5] == 0.0,
+            "{:?}",
+            r.q
+        );
+        let tcp = body.true_fk(&r.q).unwrap()[2];
+        let d = (0..3).map(|k| (tcp[k] - t[k]).powi(2)).sum::<f64>().sqrt();
+        assert!(d < 1e-3, "{t:?}: the true TCP is {d} m away");
+    }
+    let (reach, motion) = body.motion([0.6, 0.2, 0.7], 100.0).unwrap();
+    assert!(reach.true_miss_m([0.6, 0.2, 0.7]) < 1e-3);
+    assert!(!motion.is_empty());
+}
+
 #[test]
 fn bad_bodies_and_targets_are_refused_naming_what_is_wrong() {
     let e = Body::builtin("ur5")
@@ -137,4 +163,61 @@ fn a_motion_starts_where_it_is_told_and_ends_at_its_reach() {
     // Sampled at a rate that would make too many samples: refused, naming the rate.
     let err = body.check_motion_rate(1e9).unwrap_err().to_string();
     assert!(err.contains("1000000000 Hz"), "{err}");
+}
+
+/// The front door takes targets as far as a field pulls (100 m), and refuses farther ones by
+/// name, for positions and pose goals alike.
+#[test]
+fn targets_beyond_a_fields_reach_are_refused_in_metres() {
+    use bodyschema::body::PoseGoal;
+    use bodyschema::pmp::pose::Orientation;
+    let body = Body::builtin("staubli-tx90l").exact().build().unwrap();
+    let err = body.reach([0.6, 0.2, 150.0]).unwrap_err().to_string();
+    assert!(err.contains("within ±100 m"), "{err}");
+    let pose = Body::builtin("staubli-tx90l")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    let goal = PoseGoal {
+        position_m: [0.6, -150.0, 0.7],
+        orientation: Orientation::parse("z:0,0,-1").unwrap(),
+    };
+    let err = pose.reach_pose(&[goal]).unwrap_err().to_string();
+    assert!(err.contains("within ±100 m"), "{err}");
+}
+
+/// The start rule: where the robot file's `[start]` puts each joint (DARWIN's posture for the
+/// iCub) when the limits hold it, else the middle of each joint's limits (an iCub kept to
+/// ranges that leave the elbow below 70°), never a posture outside the limits; a robot without
+/// `[start]` starts at the middle of its limits.
+#[test]
+fn the_icub_starts_at_darwins_posture_only_where_its_limits_hold_it() {
+    use bodyschema::kinematics::{Chain, Limits, builtin};
+    use bodyschema::pmp::preset::{self, Knowledge};
+    let model = builtin::load("icub").unwrap();
+    let chain = Chain::named(model.clone(), "right_arm").unwrap();
+    let mut twin = preset::chain_twin(&chain, &Knowledge::Exact).unwrap();
+    let q = preset::default_start(&model, &twin.body);
+    assert_eq!(q, preset::icub_start(&twin.body));
+    let elbow = twin
+        .body
+        .joints
+        .iter()
+        .position(|j| j == "r_elbow")
+        .unwrap();
+    assert!((q[elbow].to_degrees() - 70.0).abs() < 1e-9);
+    let mut ranges = twin.body.limits.clone();
+    ranges[elbow] = Limits {
+        min: 10f64.to_radians(),
+        max: 20f64.to_radians(),
+    };
+    twin.body.restrict_limits(&ranges).unwrap();
+    let q = preset::default_start(&model, &twin.body);
+    twin.body.check_posture(&q).unwrap();
+    assert!(
+        (q[elbow].to_degrees() - 15.0).abs() < 1e-9,
+        "{}",
+        q[elbow].to_degrees()
+    );
 }

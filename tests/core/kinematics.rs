@@ -1,7 +1,7 @@
 //! Ground-truth kinematics against the published test vectors (facts/kinematics.md §1.8, §2.2, §3.2),
 //! mirror symmetry, and the analytic Jacobian against finite differences.
 
-mod common;
+use crate::common;
 
 use bodyschema::kinematics::{Chain, builtin};
 use common::*;
@@ -253,4 +253,106 @@ fn unknown_robot_chain_and_point_are_errors() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("'nose'"), "{e}");
+}
+
+/// Every value of a robot file is traced to a tag of its `[sources]`, a fixed row carries no
+/// joint settings, and `default_variant` cannot claim a variant: each refused naming the row.
+#[test]
+fn robot_files_trace_every_value_and_refuse_settings_without_a_joint() {
+    use bodyschema::kinematics::robot_file::RobotFile;
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/robots/staubli-tx90l.toml"
+    ))
+    .unwrap();
+    RobotFile::parse(&text, "tx.toml")
+        .unwrap()
+        .build(None, "tx.toml")
+        .unwrap();
+    let refused = |from: &str, to: &str| {
+        assert!(text.contains(from), "{from}");
+        let t = text.replacen(from, to, 1);
+        RobotFile::parse(&t, "tx.toml")
+            .and_then(|f| f.build(None, "tx.toml"))
+            .unwrap_err()
+            .to_string()
+    };
+    let m = refused("source = \"FACTS row 2;", "source = \"NOPE row 2;");
+    assert!(
+        m.contains("tx.toml") && m.contains("j2") && m.contains("NOPE") && m.contains("FACTS"),
+        "{m}"
+    );
+    let m = refused("source = \"MG training-data", "source = \"  training-data");
+    assert!(m.contains("point 'tcp'") && m.contains("tags:"), "{m}");
+    let m = refused(
+        "source = \"FACTS row 1; limits TXURDF joint_1; shoulder = joint 2 axis\"",
+        "source = \" \"",
+    );
+    assert!(m.contains("j1") && m.contains("empty"), "{m}");
+    let m = refused(
+        "[[point]]",
+        "[[segment]]\nname = \"stub\"\nparent = \"flange\"\nrows = [{ a = 0.0, d = 0.1, \
+         alpha_deg = 0, offset_deg = 0, home_deg = 3, source = \"FACTS\" }]\n\n[[point]]",
+    );
+    assert!(m.contains("stub") && m.contains("home_deg"), "{m}");
+    // The iCub file names v1 as what its plain name loads; naming a variant is a contradiction.
+    let icub =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/icub.toml")).unwrap();
+    let t = icub.replacen("default_variant = \"v1\"", "default_variant = \"v2\"", 1);
+    let m = RobotFile::parse(&t, "icub.toml")
+        .unwrap()
+        .build(None, "icub.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(m.contains("default_variant 'v2'"), "{m}");
+}
+
+/// A robot file's `[start]` sets where each joint's reaches start: the iCub's is DARWIN's posture
+/// for every variant, an unknown joint, an angle outside its limits or an untraced source are
+/// refused naming them, and robots without one have no start.
+#[test]
+fn the_start_posture_comes_from_the_robot_file_and_is_checked() {
+    use bodyschema::kinematics::robot_file::RobotFile;
+    for name in ["icub", "icub-v2"] {
+        let m = builtin::load(name).unwrap();
+        let deg = |j: &str| {
+            m.joints[m.joint_index(j).unwrap()]
+                .start
+                .unwrap()
+                .to_degrees()
+        };
+        for (j, d) in [
+            ("torso_pitch", 0.0),
+            ("r_shoulder_pitch", -80.0),
+            ("l_shoulder_roll", 45.0),
+            ("r_shoulder_yaw", 20.0),
+            ("l_elbow", 70.0),
+            ("r_wrist_yaw", 0.0),
+        ] {
+            assert!((deg(j) - d).abs() < 1e-9, "{name} {j}: {}", deg(j));
+        }
+        assert!(m.joints.iter().all(|j| j.start.is_some()), "{name}");
+    }
+    let tx = builtin::load("staubli-tx90l").unwrap();
+    assert!(tx.joints.iter().all(|j| j.start.is_none()));
+    let icub =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/icub.toml")).unwrap();
+    let refused = |from: &str, to: &str| {
+        assert!(icub.contains(from), "{from}");
+        RobotFile::parse(&icub.replacen(from, to, 1), "icub.toml")
+            .and_then(|f| f.build(None, "icub.toml"))
+            .unwrap_err()
+            .to_string()
+    };
+    let m = refused("r_elbow = 70", "r_elbow = 200");
+    assert!(
+        m.contains("icub.toml") && m.contains("deg.r_elbow = 200") && m.contains("limits"),
+        "{m}"
+    );
+    let m = refused("r_elbow = 70", "r_elbo = 70");
+    assert!(m.contains("no joint 'r_elbo'"), "{m}");
+    let m = refused("source = \"DARWIN initial", "source = \"NOPE initial");
+    assert!(m.contains("[start]") && m.contains("NOPE"), "{m}");
+    let m = refused("r_elbow = 70", "r_elbow = inf");
+    assert!(m.contains("r_elbow") && m.contains("not finite"), "{m}");
 }

@@ -1,7 +1,7 @@
 //! The PMP engine: time bases, the relaxation's promises (ends at τ, bell-shaped speed, limits
 //! never crossed, frozen joints still), composite networks and the learnt body.
 
-mod common;
+use crate::common;
 
 use std::sync::Arc;
 
@@ -160,6 +160,11 @@ fn neural_tbg_converges_in_finite_time() {
     assert!(NeuralTbg::new(1.0, 1.0, 1e-3).is_err());
     assert!(NeuralTbg::new(0.5, -1.0, 1e-3).is_err());
     assert!(NeuralTbg::new(0.5, 1.0, 0.0).is_err());
+    // A rate so slow the motion would outlast the longest one allowed (600 s), or never end.
+    for gamma in [1e-3, 1e-300] {
+        let e = NeuralTbg::new(0.75, gamma, 1e-3).unwrap_err().to_string();
+        assert!(e.contains("gamma") && e.contains("600"), "{e}");
+    }
 }
 
 #[test]

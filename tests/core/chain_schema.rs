@@ -1,7 +1,7 @@
 //! The kinematic-chain schema: exact Jacobians, fits that recover a known body, its file, and
 //! PMP through it (one arm and the other by the mirror rule).
 
-mod common;
+use crate::common;
 
 use std::sync::Arc;
 

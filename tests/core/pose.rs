@@ -2,7 +2,7 @@
 //! through the front door. Targets are the description's own hand poses at random postures, so
 //! every one is reachable.
 
-mod common;
+use crate::common;
 
 use bodyschema::body::{Body, PoseGoal};
 use bodyschema::pmp::pose::Orientation;

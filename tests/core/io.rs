@@ -3,6 +3,9 @@
 use std::os::unix::fs::FileTypeExt;
 use std::path::Path;
 
+use std::collections::BTreeMap;
+
+use bodyschema::io::trajectory::{FORMAT, RobotSource, Sample, TrajectoryFile};
 use bodyschema::io::write_atomic;
 
 #[test]
@@ -72,4 +75,58 @@ fn common_chain() -> bodyschema::kinematics::Chain {
         "arm",
     )
     .unwrap()
+}
+
+/// A small trajectory file with every optional field.
+fn file() -> TrajectoryFile {
+    TrajectoryFile {
+        format: FORMAT.into(),
+        robot: Some(RobotSource::Builtin {
+            builtin: "icub".into(),
+        }),
+        knowledge: Some("exact".into()),
+        joints: vec!["a".into(), "b".into()],
+        points: vec!["p".into()],
+        targets_mm: BTreeMap::from([("p".to_string(), [1.0, 2.0, 3.0])]),
+        trusted_box_mm: BTreeMap::from([("p".to_string(), [0.0, 1.0, 0.0, 1.0, 0.0, 1.0])]),
+        samples: vec![
+            Sample {
+                t: 0.0,
+                q_rad: vec![0.0, 0.1],
+                points_mm: BTreeMap::from([("p".to_string(), [0.0, 0.0, 0.0])]),
+            },
+            Sample {
+                t: 0.5,
+                q_rad: vec![0.2, 0.1],
+                points_mm: BTreeMap::from([("p".to_string(), [1.0, 2.0, 3.0])]),
+            },
+        ],
+    }
+}
+
+#[test]
+fn a_file_reads_back_as_written_and_bad_fields_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("t.json");
+    let f = file();
+    f.write(&path).unwrap();
+    assert_eq!(TrajectoryFile::read(&path).unwrap(), f);
+
+    let mut g = f.clone();
+    g.samples[1].t = -1.0;
+    g.write(&path).unwrap();
+    let e = TrajectoryFile::read(&path).unwrap_err().to_string();
+    assert!(e.contains("samples[1].t"), "{e}");
+    let mut g = f.clone();
+    g.samples[0].q_rad.pop();
+    g.write(&path).unwrap();
+    let e = TrajectoryFile::read(&path).unwrap_err().to_string();
+    assert!(e.contains("samples[0].q_rad: 1 values for 2 joints"), "{e}");
+    std::fs::write(
+        &path,
+        r#"{"format":"bodyschema-trajectory/1","joints":[],"points":[],"samples":[{"t":"x"}]}"#,
+    )
+    .unwrap();
+    let e = TrajectoryFile::read(&path).unwrap_err().to_string();
+    assert!(e.contains("samples[0].t"), "{e}");
 }

@@ -1,7 +1,7 @@
 //! The acting layer: distances against brute force, virtual paths, perception, the alignment
 //! loop and bump paths over obstacles, on small sets.
 
-mod common;
+use crate::common;
 
 use bodyschema::kinematics::{Chain, builtin};
 use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
@@ -389,7 +389,9 @@ fn the_assembly_picks_pushes_when_needed_and_inserts_on_most_layouts() {
     let plan = assembly::imagine_plan(&cell, &far, 3, &p).unwrap();
     assert!(!plan.feasible, "{plan:?}");
     let o = assembly::run(&cell, &far, 3, &p).unwrap();
-    assert!(!o.insertion && o.failure.unwrap().starts_with("imagination"));
+    assert!(
+        !o.insertion && o.failure.unwrap().stage == bodyschema::tasks::assembly::Stage::Imagination
+    );
     let mut ok = 0;
     let n = 30;
     for i in 0..n {
@@ -398,9 +400,31 @@ fn the_assembly_picks_pushes_when_needed_and_inserts_on_most_layouts() {
         if o.pick && o.insertion {
             ok += 1;
         }
-        // A failed trial says why.
+        // A failed trial says why, at the stage it stopped; a picked fuse is not a pick failure.
         assert_eq!(o.pick && o.insertion, o.failure.is_none(), "{o:?}");
+        if let Some(f) = &o.failure {
+            assert!(
+                !(o.pick && f.stage == bodyschema::tasks::assembly::Stage::Pick),
+                "{f}"
+            );
+            assert!(f.to_string().starts_with(&f.stage.to_string()), "{f}");
+        }
+        // The flag the reports count is the push the steps name.
+        let named = o
+            .steps
+            .iter()
+            .any(|s| s.name.ends_with("(torso recruited)"));
+        assert_eq!(o.torso_recruited, named);
     }
     // The full run is 97.6 % over 1,000 layouts (`bodyschema task --trials 1000`); 30 here.
     assert!(ok >= n * 4 / 5, "{ok} of {n} assembled");
+}
+
+#[test]
+fn chi3_quantiles_match_the_tables() {
+    // χ₃ (Maxwell) quantiles: 0.5 → 1.5382, 0.95 → 2.7955, 0.99 → 3.3682.
+    use bodyschema::tasks::align::chi3_quantile;
+    assert!((chi3_quantile(0.5) - 1.5382).abs() < 1e-3);
+    assert!((chi3_quantile(0.95) - 2.7955).abs() < 1e-3);
+    assert!((chi3_quantile(0.99) - 3.3682).abs() < 1e-3);
 }

@@ -1,6 +1,6 @@
 //! Tools become part of the body: a learnt tool map attached distally, the tip pulled to a goal.
 
-mod common;
+use crate::common;
 
 use bodyschema::kinematics::builtin;
 use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};

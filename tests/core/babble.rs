@@ -1,6 +1,6 @@
 //! Motor babbling: reproducible, inside the limits, inside the workspace box, readable back.
 
-mod common;
+use crate::common;
 
 use bodyschema::babble::{Aabb, BabbleParams, Dataset, babble};
 use common::*;
@@ -237,4 +237,51 @@ fn babbling_in_joint_ranges_keeps_every_joint_inside_them() {
             "{e}"
         );
     }
+}
+
+/// A sidecar is checked before its data are used: its format, units, noise, joint ranges and box
+/// (which say where a schema learnt from the data is trusted), and that its joints and points
+/// name the CSV's columns in order. Each error names the sidecar and the field.
+#[test]
+fn a_sidecar_that_does_not_describe_its_data_is_refused_by_field() {
+    let c = chain("staubli-tx90l", "arm");
+    let ranges =
+        bodyschema::babble::parse_ranges_deg("-60:60,full,full,full,full,full", &c).unwrap();
+    let d = babble(
+        &c,
+        &BabbleParams {
+            ranges: Some(ranges),
+            ..params(20, 3)
+        },
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("d.csv");
+    d.write(&p).unwrap();
+    let side = bodyschema::babble::sidecar(&p);
+    let original = std::fs::read_to_string(&side).unwrap();
+    let good: serde_json::Value = serde_json::from_str(&original).unwrap();
+    let refused = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut v = good.clone();
+        edit(&mut v);
+        std::fs::write(&side, v.to_string()).unwrap();
+        let e = Dataset::read(&p).unwrap_err().to_string();
+        assert!(e.contains("d.csv.json") || e.contains("d.csv"), "{e}");
+        e
+    };
+    let e = refused(&|v| v["format"] = "bodyschema-babble/9".into());
+    assert!(e.contains("format"), "{e}");
+    let e = refused(&|v| v["position_unit"] = "mm".into());
+    assert!(e.contains("position_unit: 'mm'"), "{e}");
+    let e = refused(&|v| v["joint_units"][2] = "deg".into());
+    assert!(e.contains("joint_units[2]: 'deg'"), "{e}");
+    let e = refused(&|v| v["joint_ranges"][0]["min"] = 2.0.into());
+    assert!(e.contains("joint_ranges[0]"), "{e}");
+    let e = refused(&|v| v["noise_mm"] = (-1.0).into());
+    assert!(e.contains("noise_mm"), "{e}");
+    let e = refused(&|v| v["joints"][1] = "j9".into());
+    assert!(e.contains("column 2 is 'j2'") && e.contains("'j9'"), "{e}");
+    // Read back exactly, the ranges' last bits included (serde_json's float_roundtrip).
+    std::fs::write(&side, original).unwrap();
+    assert_eq!(Dataset::read(&p).unwrap(), d);
 }

@@ -2,7 +2,7 @@
 //! own port, multicast scouting off.
 #![cfg(feature = "service")]
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -750,22 +750,25 @@ fn messages_say_what_is_wrong_and_a_prefix_names_one_service() {
 /// motion longer than a reply carries are refused naming their size; info reports the counts.
 #[test]
 fn deadlines_cut_heavy_work_and_replies_are_capped() {
-    let (service, c, p) = start_with(icub_engine(), |cfg| {
-        cfg.deadline = Duration::from_millis(20);
+    let far = json!({ "r_palm": [-3000.0, 200.0, 100.0] });
+    let heavy = json!({ "targets": far, "restarts": 100 });
+    // The deadline is a quarter of what the heavy query takes unhindered on this machine (100
+    // restarts from an unreachable goal), so the cut does not depend on the machine's speed.
+    let engine = icub_engine();
+    let req: ReachRequest = parse(heavy.to_string().as_bytes()).unwrap();
+    let t = Instant::now();
+    engine.reach(&req, None).unwrap();
+    let deadline_ms = (t.elapsed().as_millis() as u64 / 4).max(1);
+    let (service, c, p) = start_with(engine, |cfg| {
+        cfg.deadline = Duration::from_millis(deadline_ms);
         cfg.max_reply_bytes = 64 * 1024;
     });
-    let far = json!({ "r_palm": [-3000.0, 200.0, 100.0] });
-    // About 50 ms of work unhindered (100 restarts from an unreachable goal).
     let t = Instant::now();
-    let e = ask(
-        &c,
-        &format!("{p}/reach"),
-        &json!({ "targets": far, "restarts": 100 }),
-    )
-    .unwrap_err();
+    let e = ask(&c, &format!("{p}/reach"), &heavy).unwrap_err();
     let took = t.elapsed();
     assert_eq!(e["field"], "deadline", "{e}");
-    assert!(e["message"].as_str().unwrap().contains("20 ms"), "{e}");
+    let said = format!("{deadline_ms} ms");
+    assert!(e["message"].as_str().unwrap().contains(&said), "{e}");
     assert!(took < Duration::from_millis(500), "cut off after {took:?}");
     let e = ask(
         &c,
@@ -809,7 +812,7 @@ fn deadlines_cut_heavy_work_and_replies_are_capped() {
     assert!(ok["residual_mm"].as_f64().unwrap().is_finite());
     let info = ask(&c, &format!("{p}/info"), &json!({})).unwrap();
     let q = &info["queries"];
-    assert_eq!(q["deadline_ms"], 20, "{q}");
+    assert_eq!(q["deadline_ms"], deadline_ms, "{q}");
     assert!(q["cut"].as_u64().unwrap() >= 2, "{q}");
     assert!(q["heavy"].as_u64().unwrap() >= 2, "{q}");
     assert_eq!(q["panics"], 0, "{q}");
@@ -817,10 +820,9 @@ fn deadlines_cut_heavy_work_and_replies_are_capped() {
     assert!(r.stats.cut >= 2);
 }
 
-/// A reach with an orientation is a pose goal on a chain with markers; without markers, or with
-/// more than one target or a bad orientation, it is refused naming the field.
-#[test]
-fn a_reach_with_an_orientation_is_a_pose_goal() {
+/// The TX90L arm with markers on its TCP (a body for pose goals), its exact engine, and the
+/// unmarked model.
+fn marked_tx90l() -> (std::sync::Arc<bodyschema::kinematics::Model>, Chain, Engine) {
     let model = builtin::load("staubli-tx90l").unwrap();
     let marked = std::sync::Arc::new(model.with_markers("tcp", 0.1).unwrap());
     let joints: Vec<String> = Chain::named(model.clone(), "arm")
@@ -831,6 +833,14 @@ fn a_reach_with_an_orientation_is_a_pose_goal() {
     let joints: Vec<&str> = joints.iter().map(String::as_str).collect();
     let chain = Chain::new(marked, "arm", &joints, &["tcp", "tcp+x", "tcp+y", "tcp+z"]).unwrap();
     let engine = Engine::chain(&chain, &Knowledge::Exact).unwrap();
+    (model, chain, engine)
+}
+
+/// A reach with an orientation is a pose goal on a chain with markers; without markers, or with
+/// more than one target or a bad orientation, it is refused naming the field.
+#[test]
+fn a_reach_with_an_orientation_is_a_pose_goal() {
+    let (model, chain, engine) = marked_tx90l();
     let req = |body: Value| -> ReachRequest { serde_json::from_value(body).unwrap() };
     // Pointing straight down, 0.6 m ahead.
     let r = engine
@@ -903,4 +913,131 @@ fn a_reach_with_an_orientation_is_a_pose_goal() {
         )
         .unwrap_err();
     assert!(e.message.contains("--pose-goals"), "{e:?}");
+}
+
+/// Imagination takes a pose goal too: each option is judged on position and orientation, and
+/// a body without markers on the hand refuses it naming the field.
+#[test]
+fn an_imagined_pose_goal_judges_the_orientation() {
+    let (model, _, engine) = marked_tx90l();
+    let req = |body: Value| -> ImagineRequest { serde_json::from_value(body).unwrap() };
+    let down = json!({ "hand_axis": "z", "toward": [0.0, 0.0, -1.0] });
+    for body in [
+        json!({ "targets": { "tcp": [600.0, 100.0, 300.0] }, "orientation": down }),
+        json!({ "target_mm": [600.0, 100.0, 300.0], "orientation": down }),
+    ] {
+        let r = engine.imagine(&req(body.clone()), None).unwrap();
+        assert!(r.reachable, "{body}: {r:?}");
+        let o = &r.options[r.plan.unwrap()];
+        assert_eq!(o.verdict, VerdictName::Reached, "{o:?}");
+        // The reply names the hand's target, not the markers the service added.
+        assert_eq!(o.targets.keys().collect::<Vec<_>>(), ["tcp"]);
+        assert!(o.orientation_error_deg.unwrap() < 1.0, "{o:?}");
+        // The imagined posture really points the tool down, on the description.
+        let fk = engine
+            .fk(&FkRequest {
+                q_rad: Some(o.q_rad.clone()),
+            })
+            .unwrap();
+        let (tcp, z) = (fk.kinematics_mm["tcp"], fk.kinematics_mm["tcp+z"]);
+        let axis: Vec<f64> = (0..3).map(|k| z[k] - tcp[k]).collect();
+        let norm = axis.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!(-axis[2] / norm > 1.0_f64.to_radians().cos(), "{axis:?}");
+    }
+    // Pointing straight up from below the base is out of reach: imagined, not reached.
+    let r = engine
+        .imagine(
+            &req(
+                json!({ "targets": { "tcp": [0.0, 0.0, -900.0] }, "restarts": 2,
+                         "orientation": { "hand_axis": "z", "toward": [0.0, 0.0, 1.0] } }),
+            ),
+            None,
+        )
+        .unwrap();
+    assert!(!r.reachable, "{r:?}");
+    // Refusals name the field.
+    let e = engine
+        .imagine(
+            &req(
+                json!({ "targets": { "tcp": [600.0, 100.0, 300.0], "tcp+x": [700.0, 100.0, 300.0] },
+                         "orientation": down }),
+            ),
+            None,
+        )
+        .unwrap_err();
+    assert_eq!(e.field, "orientation", "{e:?}");
+    assert!(e.message.contains("one target point; got 2"), "{e:?}");
+    let plain = Engine::chain(&Chain::named(model, "arm").unwrap(), &Knowledge::Exact).unwrap();
+    for body in [
+        json!({ "targets": { "tcp": [600.0, 100.0, 300.0] }, "orientation": down }),
+        json!({ "target_mm": [600.0, 100.0, 300.0], "orientation": down }),
+    ] {
+        let e = plain.imagine(&req(body), None).unwrap_err();
+        assert_eq!(e.field, "orientation", "{e:?}");
+        assert!(e.message.contains("--pose-goals"), "{e:?}");
+    }
+}
+
+/// Imagination goes through the planner with every option imagined: the plan is the first that
+/// reaches inside the learnt volume, and an option is judged on where its goal lies, so a goal
+/// outside the volume is reported so even by the options that stopped short of it.
+#[test]
+fn imagine_reports_every_option_and_judges_the_goal_against_the_learnt_volume() {
+    let engine = icub_engine();
+    let req = |body: Value| -> ImagineRequest { serde_json::from_value(body).unwrap() };
+    let near = engine
+        .imagine(&req(json!({ "target_mm": [-300.0, 100.0, 20.0] })), None)
+        .unwrap();
+    assert_eq!(near.plan, Some(0), "{near:?}");
+    assert_eq!(near.options.len(), 4, "every option is imagined: {near:?}");
+    assert!(near.options[0].within_schema && near.options[0].verdict == VerdictName::Reached);
+    let far = engine
+        .imagine(
+            &req(json!({ "target_mm": [-2000.0, 0.0, 0.0], "restarts": 0 })),
+            None,
+        )
+        .unwrap();
+    assert!(!far.reachable && far.plan.is_none(), "{far:?}");
+    for o in &far.options {
+        assert_eq!(o.verdict, VerdictName::OutOfReach, "{o:?}");
+        assert!(!o.within_schema, "{o:?}");
+        assert_eq!(o.restarts, 0, "{o:?}");
+    }
+    // A posture with too few values is refused naming the field, before any imagination.
+    let e = engine
+        .imagine(
+            &req(json!({ "target_mm": [-300.0, 100.0, 20.0], "start_rad": [0.0] })),
+            None,
+        )
+        .unwrap_err();
+    assert_eq!(e.field, "start_rad", "{e:?}");
+}
+
+/// A schema that lists other points first (the TX90L's shipped links schema: elbow, wrist, tcp)
+/// imagines a single `target_mm` with the chain's main effector, the TCP, and truly gets there.
+#[test]
+fn a_single_target_pulls_the_chains_main_effector() {
+    let model = builtin::load("staubli-tx90l").unwrap();
+    let chain = Chain::named(model.clone(), "arm").unwrap();
+    let links = shipped::load(shipped::TX90L_LINKS).unwrap();
+    let engine = Engine::chain(&chain, &Knowledge::Schema(Box::new(links))).unwrap();
+    let req: ImagineRequest =
+        serde_json::from_value(json!({ "target_mm": [600.0, 200.0, 700.0] })).unwrap();
+    let r = engine.imagine(&req, None).unwrap();
+    assert_eq!(r.plan, Some(0), "{r:?}");
+    let o = &r.options[0];
+    assert_eq!(o.targets.keys().collect::<Vec<_>>(), ["tcp"], "{o:?}");
+    let mut q = vec![0.0; 6];
+    for (j, v) in r.joints.iter().zip(&o.q_rad) {
+        q[chain.joint_names().position(|n| n == j).unwrap()] = *v;
+    }
+    let mut ws = chain.workspace();
+    let mut x = vec![0.0; 3 * chain.point_names().count()];
+    chain.positions(&mut ws, &q, &mut x).unwrap();
+    let tcp = chain.point_names().position(|p| p == "tcp").unwrap();
+    let d = dist(
+        &json!([x[3 * tcp] * 1e3, x[3 * tcp + 1] * 1e3, x[3 * tcp + 2] * 1e3]),
+        [600.0, 200.0, 700.0],
+    );
+    assert!(d < 1.0, "the true TCP is {d} mm from the target");
 }

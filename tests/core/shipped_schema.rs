@@ -1,7 +1,7 @@
 //! The shipped iCub schema: it loads, it is the paper's network, and it is accurate against the
 //! true kinematics on fresh postures of its training volume.
 
-mod common;
+use crate::common;
 
 use bodyschema::babble::Aabb;
 use bodyschema::schema::eval::evaluate;
@@ -17,7 +17,7 @@ fn shipped_icub_schema_matches_the_true_body() {
         .unwrap();
     schema.check_chain(&chain).unwrap();
     // Its command line is in its metadata.
-    let cmd = schema.meta.training["command"].as_str().unwrap();
+    let cmd = schema.meta.training.command.as_deref().unwrap();
     assert!(
         cmd.contains("train icub") && cmd.contains("--box-mm"),
         "{cmd}"

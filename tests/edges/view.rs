@@ -3,11 +3,13 @@
 //! against the library's own kinematics: no console errors, a canvas that is not blank, the
 //! robot's pixels where the projection of its links says, and an animation that advances.
 //!
-//! Figures (page size, load time, frames per second): `cargo test --release --test view --
+//! Figures (page size, load time, frames per second): `cargo test --release --test edges view:: --
 //! --nocapture`. `BODYSCHEMA_VIEW_SHOTS=DIR` keeps the screenshots.
 
-#[path = "view/cdp.rs"]
 mod cdp;
+mod input;
+mod meshes;
+mod timed;
 
 use std::path::Path;
 use std::process::Command;
@@ -393,7 +395,7 @@ fn the_live_page_moves_with_the_services_stream() {
     cfg.trajectory_rate_hz = 100.0;
     let service = Service::start(engine, cfg).unwrap();
     let prefix = service.prefix().to_string();
-    let page = live_page(&model, &service).unwrap();
+    let page = live_page(&model, None, &service).unwrap();
     let web = WebServer::start("127.0.0.1:0", page, service.tap()).unwrap();
     let names = service.engine().joints().to_vec();
     let start = service.engine().current();
@@ -552,4 +554,32 @@ fn the_live_page_moves_with_the_services_stream() {
     drop(b);
     drop(web);
     service.shutdown(Duration::from_secs(2));
+}
+
+#[test]
+fn reach_refuses_a_view_it_would_not_write() {
+    // A pose goal and a plan write no trajectory: asked for a view, they say so and write none.
+    let dir = tempfile::tempdir().unwrap();
+    let page = dir.path().join("no.html");
+    for (extra, flag) in [
+        (
+            &["--exact", "--orientation", "z:0,0,-1"][..],
+            "--orientation",
+        ),
+        (&["--plan", "0"], "--plan"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_bodyschema"))
+            .args(["reach", "--target=-300,100,50"])
+            .args(extra)
+            .arg("--view")
+            .arg(&page)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains("--view") && err.contains(flag),
+            "{flag}: {err}"
+        );
+        assert!(!page.exists(), "{flag}");
+    }
 }

@@ -1,0 +1,29 @@
+//! The library's integration tests in one binary (one compile and one link instead of one per
+//! file): kinematics, schemas, PMP, tasks and the file formats, through the public API.
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod act;
+mod arm_pair;
+mod babble;
+mod body;
+mod body_arms;
+mod chain_schema;
+mod io;
+mod kinematics;
+mod learn;
+mod observe;
+mod parsers;
+mod planner;
+mod pmp;
+mod pose;
+mod pose_mlp;
+mod ros2_planner;
+mod schema;
+mod shipped_schema;
+mod task;
+mod tool;
+mod two_robots;
+mod urdf;
+mod view_page;

@@ -1,0 +1,200 @@
+//! The ROS 2 node's planner without DDS: messages in, trajectories out, bad fields named.
+#![cfg(feature = "ros2")]
+
+use bodyschema::body::Body;
+use bodyschema::ros2::msg::{self, Header, JointState, PointStamped, PoseStamped, Time};
+use bodyschema::ros2::{Planner, Rejected};
+
+fn header(frame: &str) -> Header {
+    Header {
+        stamp: Time::new(7, 42),
+        frame_id: frame.into(),
+    }
+}
+
+fn body() -> Body {
+    Body::builtin("icub")
+        .chain("right_arm_torso")
+        .exact()
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn a_goal_becomes_a_trajectory_from_the_heard_posture() {
+    let b = body();
+    let mut p = Planner::new(&b, "root_link", 100.0);
+    let q: Vec<f64> = b.random_postures(1, 4).remove(0);
+    let mut names: Vec<String> = b.joint_names().iter().map(|s| s.to_string()).collect();
+    let mut pos = q.clone();
+    // A whole robot's state: other joints are ignored.
+    names.push("l_elbow".into());
+    pos.push(0.3);
+    let js = JointState {
+        header: header(""),
+        name: names,
+        position: pos,
+        velocity: vec![],
+        effort: vec![],
+    };
+    assert_eq!(p.joint_state(&js), Ok(b.dof()));
+    assert_eq!(p.posture(), q.as_slice());
+    let target = b.fk(&b.random_postures(1, 5)[0]).unwrap()[0];
+    let t = p
+        .goal(&PointStamped {
+            header: header("root_link"),
+            point: msg::Point {
+                x: target[0],
+                y: target[1],
+                z: target[2],
+            },
+        })
+        .unwrap();
+    assert_eq!(t.header.stamp, Time::new(7, 42));
+    assert_eq!(t.joint_names.len(), b.dof());
+    assert!(t.points.len() >= 100);
+    let first = &t.points[0].positions;
+    let last = &t.points.last().unwrap().positions;
+    for (a, b) in first.iter().zip(&q) {
+        assert!((a - b).abs() < 1e-9);
+    }
+    let x = b.true_fk(last).unwrap()[0];
+    let miss = (0..3)
+        .map(|k| (x[k] - target[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(miss < 1e-3, "{miss} m");
+    let times: Vec<i64> = t
+        .points
+        .iter()
+        .map(|p| p.time_from_start.to_nanos())
+        .collect();
+    assert!(times.windows(2).all(|w| w[0] < w[1]));
+    assert_eq!(*times.last().unwrap(), 1_000_000_000);
+    // Velocities agree with the positions' slope.
+    let k = t.points.len() / 2;
+    let dt = (times[k + 1] - times[k - 1]) as f64 * 1e-9;
+    for j in 0..b.dof() {
+        let slope = (t.points[k + 1].positions[j] - t.points[k - 1].positions[j]) / dt;
+        assert!((t.points[k].velocities[j] - slope).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn bad_messages_name_their_field() {
+    let b = body();
+    let mut p = Planner::new(&b, "root_link", 100.0);
+    let names: Vec<String> = b.joint_names().iter().map(|s| s.to_string()).collect();
+    let state = |name: Vec<String>, position: Vec<f64>| JointState {
+        header: header(""),
+        name,
+        position,
+        velocity: vec![],
+        effort: vec![],
+    };
+    let field = |r: Result<usize, Rejected>| r.unwrap_err().field;
+    assert_eq!(
+        field(p.joint_state(&state(vec!["x".into()], vec![0.0]))),
+        "name"
+    );
+    assert_eq!(
+        field(p.joint_state(&state(names.clone(), vec![0.0]))),
+        "position"
+    );
+    let mut nan = b.start().to_vec();
+    nan[3] = f64::NAN;
+    assert_eq!(
+        field(p.joint_state(&state(names.clone(), nan))),
+        "position[3]"
+    );
+    let mut far = b.start().to_vec();
+    far[0] = 9.0;
+    assert_eq!(
+        field(p.joint_state(&state(names.clone(), far))),
+        "position[0]"
+    );
+    let twice = vec![names[0].clone(), names[0].clone()];
+    assert_eq!(
+        field(p.joint_state(&state(twice, vec![0.0, 0.0]))),
+        "name[1]"
+    );
+    assert!(!p.heard());
+    assert_eq!(p.posture(), b.start());
+
+    let goal = |frame: &str, x: f64| PointStamped {
+        header: header(frame),
+        point: msg::Point { x, y: 0.1, z: 0.05 },
+    };
+    assert_eq!(
+        p.goal(&goal("map", -0.3)).unwrap_err().field,
+        "header.frame_id"
+    );
+    assert_eq!(p.goal(&goal("", f64::NAN)).unwrap_err().field, "point.x");
+    assert_eq!(p.goal(&goal("", 5.0)).unwrap_err().field, "point");
+    let pose = PoseStamped {
+        header: header(""),
+        pose: msg::Pose {
+            position: msg::Point {
+                x: -0.3,
+                y: 0.1,
+                z: 0.05,
+            },
+            orientation: msg::Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            },
+        },
+    };
+    // This body was not built for pose goals.
+    assert_eq!(p.pose_goal(&pose).unwrap_err().field, "pose");
+}
+
+#[test]
+fn a_pose_goal_meets_position_and_orientation() {
+    let b = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    let p = Planner::new(&b, "root_link", 100.0);
+    // The pose of a reachable posture, by its markers.
+    let x = b.fk(&b.random_postures(1, 12)[0]).unwrap();
+    let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
+    let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
+    let q = nalgebra::UnitQuaternion::from_matrix(&r);
+    let goal = PoseStamped {
+        header: header("root_link"),
+        pose: msg::Pose {
+            position: msg::Point {
+                x: x[0][0],
+                y: x[0][1],
+                z: x[0][2],
+            },
+            orientation: msg::Quaternion {
+                x: q.i,
+                y: q.j,
+                z: q.k,
+                w: q.w,
+            },
+        },
+    };
+    let t = p.pose_goal(&goal).unwrap();
+    let end = &t.points.last().unwrap().positions;
+    let y = b.true_fk(end).unwrap();
+    let miss = (0..3)
+        .map(|k| (y[0][k] - x[0][k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(miss < 1e-3, "{miss} m");
+    for k in 1..4 {
+        let d = (0..3)
+            .map(|c| (y[k][c] - x[k][c]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        // 1 mm over a 0.1 m lever is about 0.6°.
+        assert!(d < 2e-3, "marker {k} {d} m");
+    }
+}

@@ -1,0 +1,13 @@
+//! The edges' tests in one binary: the command line, the Zenoh service, the ROS 2 node (with a
+//! Cyclone DDS peer), the 3D pages in headless Chromium, and hostile input to the binary.
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod cli;
+mod hostile;
+mod ros2;
+mod service;
+mod service_load;
+mod task_view;
+mod view;
