@@ -5,7 +5,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use bodyschema::kinematics::builtin;
-use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
+use bodyschema::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge};
 use bodyschema::pmp::*;
 use bodyschema::schema::shipped;
 
@@ -43,11 +43,11 @@ fn a_warm_reach_allocates_nothing() {
         (Arms::Right, Knowledge::Exact),
         (Arms::Both, Knowledge::Schema(Box::new(schema.clone()))),
     ] {
-        let net = preset::icub(
+        let net = preset::two_arms(
             &model,
             arms,
             &knowledge,
-            IcubAdmittance::default(),
+            ArmsAdmittance::default(),
             true,
             &[],
         )

@@ -6,10 +6,10 @@ use std::sync::Arc;
 
 use super::{Body, start};
 use crate::error::{Error, Result};
-use crate::kinematics::{Chain, Model, builtin, urdf};
+use crate::kinematics::{Chain, Model, Side, TwoArms, builtin, urdf};
 use crate::pmp::RelaxParams;
 use crate::pmp::pose;
-use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
 use crate::schema::eval::Box6;
 use crate::schema::{Schema, shipped};
 
@@ -157,9 +157,8 @@ impl BodyBuilder {
             Knows::File(p) => Knowledge::Schema(Box::new(Schema::load(p)?)),
             Knows::Schema(s) => Knowledge::Schema(s.clone()),
         };
-        let icub = matches!(&self.source, Source::Builtin(_)) && start::is_icub(&model.name);
         let (chain, twin) = match self.arms {
-            Some(arms) => self.icub_arms(&model, icub, arms, &knowledge)?,
+            Some(arms) => self.two_arms(&model, arms, &knowledge)?,
             None => self.one_chain(model.clone(), &knowledge)?,
         };
         let start = match &self.start {
@@ -181,11 +180,17 @@ impl BodyBuilder {
         } else {
             RelaxParams::default()
         };
-        let trusted = trusted_boxes(&knowledge, icub, &twin.body.points);
+        let trusted = trusted_boxes(&knowledge, &model, &twin.body.points);
+        let hand = |side| {
+            model
+                .arms
+                .as_ref()
+                .map_or(String::new(), |a: &TwoArms| a.arm(side).hand().to_string())
+        };
         let hands = match self.arms {
-            Some((Arms::Right, _)) => vec!["r_palm".to_string()],
-            Some((Arms::Left, _)) => vec!["l_palm".to_string()],
-            Some((Arms::Both, _)) => vec!["r_palm".to_string(), "l_palm".to_string()],
+            Some((Arms::Right, _)) => vec![hand(Side::Right)],
+            Some((Arms::Left, _)) => vec![hand(Side::Left)],
+            Some((Arms::Both, _)) => vec![hand(Side::Right), hand(Side::Left)],
             // The first point asked for, else the chain's main effector, though a schema may
             // list it after other points.
             None => {
@@ -278,21 +283,17 @@ impl BodyBuilder {
         Ok((chain, twin))
     }
 
-    /// The iCub's arms over the torso ([`preset::icub_twin`]), and the chain of the same joints
-    /// and points (the description).
-    fn icub_arms(
+    /// The robot's two arms over its torso ([`preset::two_arms_twin`]), and the chain of the
+    /// same joints and points (the description).
+    fn two_arms(
         &self,
         model: &Arc<Model>,
-        icub: bool,
         (arms, torso): (Arms, bool),
         knowledge: &Knowledge,
     ) -> Result<(Chain, Twin)> {
-        if !icub {
-            return Err(Error::Invalid(format!(
-                "arms: robot '{}' is not the built-in iCub; choose one of its chains",
-                model.name
-            )));
-        }
+        model
+            .two_arms()
+            .map_err(|e| Error::Invalid(format!("arms: {e}")))?;
         if let Some(c) = &self.chain {
             return Err(Error::Invalid(format!(
                 "arms and chain '{c}' both choose what moves: give one"
@@ -304,11 +305,11 @@ impl BodyBuilder {
             ));
         }
         let pts: Vec<&str> = self.points.iter().map(String::as_str).collect();
-        let twin = preset::icub_twin(
+        let twin = preset::two_arms_twin(
             model,
             arms,
             knowledge,
-            IcubAdmittance::default(),
+            ArmsAdmittance::default(),
             torso,
             &pts,
         )?;
@@ -334,20 +335,23 @@ impl BodyBuilder {
 }
 
 /// Where each point's body model is trusted (mm): none for the exact body; for a schema, its
-/// training box, the iCub's other arm by the mirror rule
-/// ([`crate::schema::eval::icub_arm_boxes_mm`]).
-fn trusted_boxes(knowledge: &Knowledge, icub: bool, points: &[String]) -> Vec<Option<Box6>> {
+/// training box, and on a robot with two arms the other arm's by the mirror rule
+/// ([`crate::schema::eval::arm_boxes_mm`]).
+fn trusted_boxes(knowledge: &Knowledge, model: &Model, points: &[String]) -> Vec<Option<Box6>> {
     let Knowledge::Schema(s) = knowledge else {
         return vec![None; points.len()];
     };
     let own = crate::schema::eval::training_box_mm(s);
-    let (right, left) = crate::schema::eval::icub_arm_boxes_mm(s);
+    let (right, left) = match &model.arms {
+        Some(arms) => crate::schema::eval::arm_boxes_mm(s, arms),
+        None => (own, own),
+    };
     points
         .iter()
-        .map(|p| match (icub, p.get(..2)) {
-            (true, Some("r_")) => right,
-            (true, Some("l_")) => left,
-            _ => own,
+        .map(|p| match model.side_of_frame(p) {
+            Some(Side::Right) => right,
+            Some(Side::Left) => left,
+            None => own,
         })
         .collect()
 }

@@ -141,7 +141,7 @@ pub fn engine(b: &BodyArgs) -> anyhow::Result<Engine> {
         return Ok(Engine::chain(&chain, &knowledge)?);
     }
     Ok(if is_icub && robot.chain.is_none() {
-        Engine::icub(&model, &knowledge)?
+        Engine::two_arms(&model, &knowledge)?
     } else {
         let chain: Chain = robot.chain()?;
         Engine::chain(&chain, &knowledge)?

@@ -6,6 +6,7 @@
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
+use super::arms::{Side, TwoArms};
 use crate::error::{Error, Result};
 
 /// How a joint moves about (or along) its axis.
@@ -144,6 +145,8 @@ pub struct Model {
     pub frames: Vec<Frame>,
     /// The chains the description defines.
     pub chains: Vec<ChainSpec>,
+    /// Two arms over a shared torso, when the description declares them (`[arms]`).
+    pub arms: Option<TwoArms>,
 }
 
 impl Model {
@@ -305,6 +308,33 @@ impl Model {
                     .collect::<Vec<_>>()
                     .join(", "),
             })
+    }
+
+    /// The two arms over a shared torso the description declares (`[arms]` in a robot file).
+    pub fn two_arms(&self) -> Result<&TwoArms> {
+        self.arms.as_ref().ok_or_else(|| {
+            Error::Invalid(format!(
+                "robot '{}' declares no two arms over a torso ([arms] in its robot file); \
+                 choose one of its chains",
+                self.name
+            ))
+        })
+    }
+
+    /// The arm a frame is on: one of its points, or a frame an arm's joint moves (`None`: the
+    /// torso's, the root's, or a robot without arms).
+    pub fn side_of_frame(&self, frame: &str) -> Option<Side> {
+        let arms = self.arms.as_ref()?;
+        if let Some(s) = arms.side_of(frame) {
+            return Some(s);
+        }
+        let parent = self.frames.iter().find(|f| f.name == frame)?.parent;
+        [Side::Right, Side::Left].into_iter().find(|&s| {
+            arms.arm(s).joints.iter().any(|j| {
+                self.joint_index(j)
+                    .is_ok_and(|i| self.is_ancestor(i, parent))
+            })
+        })
     }
 
     /// The home posture of every joint (model order).

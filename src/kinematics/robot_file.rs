@@ -11,6 +11,7 @@ use std::collections::{BTreeMap, HashMap};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
+use super::arms::{Arm, TwoArms};
 use super::model::{ChainSpec, Frame, Joint, JointKind, Limits, Model};
 use crate::error::{Error, Result};
 
@@ -55,6 +56,28 @@ pub struct RobotFile {
     /// the middle of their limits.
     #[serde(default)]
     pub start: Option<StartSpec>,
+    /// Two arms over a shared torso (`[arms]`), for the arms preset and the mirror rule.
+    #[serde(default)]
+    pub arms: Option<ArmsSpec>,
+}
+
+/// Two arms over a shared torso (`[arms]`), each named by a chain of the file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmsSpec {
+    /// The chain of the torso's joints, shared by both arms.
+    pub torso: String,
+    /// The chain of the right arm's own joints; its first point is the hand.
+    pub right: String,
+    /// The chain of the left arm's own joints, joint for joint and point for point the right's
+    /// mirror image.
+    pub left: String,
+    /// The mirror rule, when the arms are mirror images: the joints whose sign flips between a
+    /// posture and its mirror image (y mirrored).
+    #[serde(default)]
+    pub mirror_negates: Option<Vec<String>>,
+    /// Where the arrangement and the rule come from (a tag of `sources`).
+    pub source: String,
 }
 
 /// A start posture (`[start]`): joint angles by name, with their source.
@@ -438,7 +461,7 @@ impl RobotFile {
                 offset,
             });
         }
-        let chains = self
+        let chains: Vec<ChainSpec> = self
             .chains
             .iter()
             .map(|c| ChainSpec {
@@ -479,6 +502,35 @@ impl RobotFile {
                 j.start = Some(q);
             }
         }
+        let arms = match &self.arms {
+            None => None,
+            Some(a) => {
+                check_source("[arms]", &a.source)?;
+                let chain = |field: &str, name: &str| {
+                    chains.iter().find(|c| c.name == name).ok_or_else(|| {
+                        err(format!(
+                            "[arms] {field} = '{name}': the file has no such chain"
+                        ))
+                    })
+                };
+                let arm = |field: &str, name: &str| -> Result<Arm> {
+                    let c = chain(field, name)?;
+                    Ok(Arm {
+                        chain: c.name.clone(),
+                        joints: c.joints.clone(),
+                        points: c.points.clone(),
+                    })
+                };
+                let two = TwoArms {
+                    torso: chain("torso", &a.torso)?.joints.clone(),
+                    right: arm("right", &a.right)?,
+                    left: arm("left", &a.left)?,
+                    mirror_negates: a.mirror_negates.clone(),
+                };
+                two.validate().map_err(|e| err(e.to_string()))?;
+                Some(two)
+            }
+        };
         let model = Model {
             name,
             description,
@@ -486,6 +538,7 @@ impl RobotFile {
             joints,
             frames,
             chains,
+            arms,
         };
         model.validate().map_err(|e| err(e.to_string()))?;
         Ok(model)

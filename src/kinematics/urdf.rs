@@ -287,6 +287,7 @@ fn build<'a>(
             joints: joints.iter().map(|j| j.name.clone()).collect(),
             points: tips.iter().map(|t| t.to_string()).collect(),
         }],
+        arms: None,
         joints,
         frames,
     };

@@ -1,12 +1,13 @@
-//! Ready-made networks for the built-in bodies: one chain of any robot, and the iCub's arms with
-//! the shared torso (one arm, or both with the sum and assignment nodes on the torso).
+//! Ready-made networks: one chain of any robot, and a robot's two arms over its shared torso as
+//! its description declares them (one arm, or both with the sum and assignment nodes on the
+//! torso).
 
 use std::sync::Arc;
 
 use super::body::{BodyMap, LearntMap};
 use super::network::{PmpNetwork, Segment};
 use crate::error::{Error, Result};
-use crate::kinematics::{Chain, Model};
+use crate::kinematics::{Chain, Model, Side};
 use crate::schema::Schema;
 use crate::schema::mirror::MirroredSchema;
 
@@ -44,54 +45,50 @@ pub enum Knowledge {
     Schema(Box<Schema>),
 }
 
-/// The iCub's torso joints, in the torso segment's order.
-pub const ICUB_TORSO: [&str; 3] = ["torso_pitch", "torso_roll", "torso_yaw"];
-const ARM: [&str; 7] = [
-    "shoulder_pitch",
-    "shoulder_roll",
-    "shoulder_yaw",
-    "elbow",
-    "wrist_prosup",
-    "wrist_pitch",
-    "wrist_yaw",
-];
-
-/// Relative admittances of the iCub preset: the arms take most of the motion and the torso
-/// follows when the arm alone cannot reach (the original code's torso admittances are 1–10 % of
-/// the arm's; facts §4.4, §5).
+/// Relative admittances of the arms preset: the arms take most of the motion and the torso
+/// follows when the arm alone cannot reach (the iCub's original code's torso admittances are
+/// 1–10 % of the arm's; facts §4.4, §5).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct IcubAdmittance {
+pub struct ArmsAdmittance {
     /// Admittance of every arm joint (relative to the torso's).
     pub arm: f64,
-    /// Per torso joint (pitch, roll, yaw); 0 freezes.
+    /// Per torso joint, in the torso's order (the iCub's pitch, roll, yaw); 0 freezes. A torso
+    /// of other than three joints takes the first value for all.
     pub torso: [f64; 3],
 }
 
-impl Default for IcubAdmittance {
+impl Default for ArmsAdmittance {
     fn default() -> Self {
-        IcubAdmittance {
+        ArmsAdmittance {
             arm: 1.0,
             torso: [1.0, 1.0, 1.0],
         }
     }
 }
 
-fn side_joints(side: char) -> Vec<String> {
-    ARM.iter().map(|j| format!("{side}_{j}")).collect()
+/// The sides that take part.
+fn sides(arms: Arms) -> &'static [Side] {
+    match arms {
+        Arms::Right => &[Side::Right],
+        Arms::Left => &[Side::Left],
+        Arms::Both => &[Side::Right, Side::Left],
+    }
 }
 
-/// The iCub network: segment `torso` and one segment per arm (`right_arm`, `left_arm`), one
-/// effector per arm over torso + arm. With both arms, the torso is the shared segment.
-/// `points` selects the effector points of an exact body (default: the palm); a schema gives the
-/// points it was trained on.
-pub fn icub(
+/// A robot's two arms over its torso, as its description declares them ([`Model::arms`]):
+/// segment `torso` and one segment per arm (`right_arm`, `left_arm`), one effector per arm over
+/// torso + arm. With both arms, the torso is the shared segment. `exact_points` selects the
+/// effector points of an exact body (default: each arm's hand); a schema gives the points it was
+/// trained on, and a schema of one arm drives the other by the description's mirror rule.
+pub fn two_arms(
     model: &Arc<Model>,
     arms: Arms,
     knowledge: &Knowledge,
-    admittance: IcubAdmittance,
+    admittance: ArmsAdmittance,
     torso_on: bool,
     exact_points: &[&str],
 ) -> Result<PmpNetwork> {
+    let anatomy = model.two_arms()?;
     if let Knowledge::Schema(s) = knowledge
         && s.meta.robot != model.name
     {
@@ -100,53 +97,55 @@ pub fn icub(
             s.meta.robot, model.name
         )));
     }
-    let mut torso = Segment::of_model(model, "torso", &ICUB_TORSO, 1.0)?;
-    for (a, v) in torso.admittance.iter_mut().zip(admittance.torso) {
+    let torso_joints: Vec<&str> = anatomy.torso.iter().map(String::as_str).collect();
+    let mut torso = Segment::of_model(model, "torso", &torso_joints, 1.0)?;
+    for (i, a) in torso.admittance.iter_mut().enumerate() {
+        let v = admittance
+            .torso
+            .get(i)
+            .copied()
+            .unwrap_or(admittance.torso[0]);
         *a = if torso_on { v } else { 0.0 };
     }
     let mut b = PmpNetwork::builder().segment(torso);
-    let sides: &[char] = match arms {
-        Arms::Right => &['r'],
-        Arms::Left => &['l'],
-        Arms::Both => &['r', 'l'],
-    };
-    for &side in sides {
-        let joints = side_joints(side);
-        let names: Vec<&str> = joints.iter().map(String::as_str).collect();
-        let seg_name = if side == 'r' { "right_arm" } else { "left_arm" };
-        b = b.segment(Segment::of_model(model, seg_name, &names, admittance.arm)?);
+    for &side in sides(arms) {
+        let arm = anatomy.arm(side);
+        let names: Vec<&str> = arm.joints.iter().map(String::as_str).collect();
+        let seg_name = format!("{}_arm", side.name());
+        b = b.segment(Segment::of_model(model, &seg_name, &names, admittance.arm)?);
         let map = match knowledge {
             Knowledge::Exact => {
-                let chain_name = if side == 'r' {
-                    "right_arm_torso"
-                } else {
-                    "left_arm_torso"
-                };
-                let chain = Chain::named(model.clone(), chain_name)?;
-                let pts: Vec<String> = if exact_points.is_empty() {
-                    vec![format!("{side}_palm")]
+                let pts: Vec<&str> = if exact_points.is_empty() {
+                    vec![arm.hand()]
                 } else {
                     exact_points
                         .iter()
-                        .filter(|p| p.starts_with(&format!("{side}_")))
-                        .map(|p| p.to_string())
+                        .copied()
+                        .filter(|p| model.side_of_frame(p) == Some(side))
                         .collect()
                 };
-                let pts: Vec<&str> = pts.iter().map(String::as_str).collect();
-                BodyMap::Exact(chain.with_points(&pts)?)
+                let joints = anatomy.arm_with_torso(side);
+                let joints: Vec<&str> = joints.iter().map(String::as_str).collect();
+                let chain_name = format!("{}_arm_torso", side.name());
+                BodyMap::Exact(Chain::new(model.clone(), &chain_name, &joints, &pts)?)
             }
             Knowledge::Schema(schema) => {
-                let own = schema.meta.joints.iter().any(|j| j.starts_with(side));
+                let own = schema
+                    .meta
+                    .joints
+                    .iter()
+                    .any(|j| anatomy.side_of(j) == Some(side));
                 if own {
                     BodyMap::Learnt(LearntMap::from_schema(schema)?)
                 } else {
-                    BodyMap::Learnt(LearntMap::mirrored(&MirroredSchema::icub_other_arm(
+                    BodyMap::Learnt(LearntMap::mirrored(&MirroredSchema::other_arm(
                         (**schema).clone(),
+                        model,
                     )?)?)
                 }
             }
         };
-        b = b.effector(seg_name, map, &["torso", seg_name]);
+        b = b.effector(&seg_name, map, &["torso", &seg_name]);
     }
     b.build()
 }
@@ -187,12 +186,6 @@ pub fn icub_start(net: &PmpNetwork) -> Vec<f64> {
         .collect()
 }
 
-/// Whether a robot of this name is the iCub (or one of its versions), which starts at DARWIN's
-/// posture.
-pub fn is_icub(robot: &str) -> bool {
-    robot.starts_with("icub")
-}
-
 /// Where a reach of `net`'s joints (rad, or m for a prismatic joint) on the robot `model`
 /// starts unless told otherwise, for every caller (the front door, the service, task files):
 /// each joint where the robot file's `[start]` puts it (the iCub's is DARWIN's posture, the
@@ -230,18 +223,18 @@ pub struct Twin {
     pub truth: PmpNetwork,
 }
 
-/// [`icub`] and its exact twin.
-pub fn icub_twin(
+/// [`two_arms`] and its exact twin.
+pub fn two_arms_twin(
     model: &Arc<Model>,
     arms: Arms,
     knowledge: &Knowledge,
-    admittance: IcubAdmittance,
+    admittance: ArmsAdmittance,
     torso_on: bool,
     exact_points: &[&str],
 ) -> Result<Twin> {
-    let body = icub(model, arms, knowledge, admittance, torso_on, exact_points)?;
+    let body = two_arms(model, arms, knowledge, admittance, torso_on, exact_points)?;
     let pts: Vec<&str> = body.points.iter().map(String::as_str).collect();
-    let truth = icub(model, arms, &Knowledge::Exact, admittance, torso_on, &pts)?;
+    let truth = two_arms(model, arms, &Knowledge::Exact, admittance, torso_on, &pts)?;
     Ok(Twin { body, truth })
 }
 

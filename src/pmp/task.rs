@@ -386,7 +386,7 @@ fn effector_map(
     }
     if !e.points.is_empty() && e.points != schema.points() {
         // The schema decides its points; a mismatch is the user's mistake worth naming.
-        let mirrored = MirroredSchema::icub_other_arm(schema.clone())
+        let mirrored = MirroredSchema::other_arm(schema.clone(), model)
             .map(|m| m.schema.points())
             .unwrap_or_default();
         if e.points != mirrored {
@@ -400,7 +400,7 @@ fn effector_map(
     if schema.meta.joints == joints {
         return LearntMap::from_schema(&schema).map(BodyMap::Learnt);
     }
-    if let Ok(m) = MirroredSchema::icub_other_arm(schema.clone())
+    if let Ok(m) = MirroredSchema::other_arm(schema.clone(), model)
         && m.joints == joints
     {
         return LearntMap::mirrored(&m).map(BodyMap::Learnt);

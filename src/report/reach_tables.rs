@@ -12,7 +12,7 @@ use crate::babble::{Aabb, BabbleParams, babble};
 use crate::error::{Error, Result};
 use crate::kinematics::Chain;
 use crate::pmp::batch::{BatchParams, Goal, ReachResult, reach_all};
-use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
 use crate::pmp::*;
 use crate::schema::compiled::CompiledNetwork;
 use crate::schema::{Network, Schema};
@@ -331,7 +331,7 @@ pub fn reach_report(
     let (twin_l, twin_e, chain) = if icub {
         let chain = Chain::named(model.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
         let mk = |k: &Knowledge| {
-            preset::icub_twin(&model, Arms::Right, k, IcubAdmittance::default(), true, &[])
+            preset::two_arms_twin(&model, Arms::Right, k, ArmsAdmittance::default(), true, &[])
         };
         (mk(&learnt)?, mk(&Knowledge::Exact)?, chain)
     } else {
@@ -423,11 +423,11 @@ pub fn reach_report(
     let learnt_name = learnt_label(schema);
     let compared = match compare {
         Some(c) => {
-            let twin = preset::icub_twin(
+            let twin = preset::two_arms_twin(
                 &model,
                 Arms::Right,
                 &Knowledge::Schema(Box::new(c.clone())),
-                IcubAdmittance::default(),
+                ArmsAdmittance::default(),
                 true,
                 &[],
             )?;
@@ -802,11 +802,11 @@ fn figures_icub(
     ));
     // Fig. 5a–c: mirror-symmetric bimanual reach with the learnt schema (left arm by the mirror
     // rule).
-    let both = preset::icub(
+    let both = preset::two_arms(
         &model,
         Arms::Both,
         &Knowledge::Schema(Box::new(schema.clone())),
-        IcubAdmittance::default(),
+        ArmsAdmittance::default(),
         true,
         &[],
     )?;
@@ -872,11 +872,11 @@ fn figures_icub(
         qf[2].to_degrees()
     ));
     // Fig. 7: the box target the arm alone misses by the most, which the torso makes reachable.
-    let alone = preset::icub(
+    let alone = preset::two_arms(
         &model,
         Arms::Right,
         &Knowledge::Exact,
-        IcubAdmittance::default(),
+        ArmsAdmittance::default(),
         false,
         &[],
     )?;
@@ -896,11 +896,11 @@ fn figures_icub(
         .map(|(i, _)| i)
         .ok_or_else(|| Error::Invalid("fig 7: no candidate target".into()))?;
     let target = cand[pick].targets[0];
-    let learnt_alone = preset::icub(
+    let learnt_alone = preset::two_arms(
         &model,
         Arms::Right,
         &Knowledge::Schema(Box::new(schema.clone())),
-        IcubAdmittance::default(),
+        ArmsAdmittance::default(),
         false,
         &[],
     )?;

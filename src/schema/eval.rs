@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use super::file::{Schema, SchemaMap};
 use crate::babble::{Aabb, BabbleParams, babble};
 use crate::error::Result;
-use crate::kinematics::Chain;
+use crate::kinematics::{Chain, Side, TwoArms};
 
 /// Errors of predicted against true positions, in mm.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -161,11 +161,15 @@ pub fn within(b: &Option<Box6>, x: [f64; 3]) -> bool {
     })
 }
 
-/// The learnt volumes (mm) of the iCub's right and left palm through schema `s`: its own
+/// The learnt volumes (mm) of the right and left hands of `arms` through schema `s`: its own
 /// training box for the arm it was learnt on, mirrored (y → −y) for the other.
-pub fn icub_arm_boxes_mm(s: &Schema) -> (Option<Box6>, Option<Box6>) {
+pub fn arm_boxes_mm(s: &Schema, arms: &TwoArms) -> (Option<Box6>, Option<Box6>) {
     let b = training_box_mm(s);
-    let own_right = s.meta.joints.iter().any(|j| j.starts_with("r_"));
+    let own_right = s
+        .meta
+        .joints
+        .iter()
+        .any(|j| arms.side_of(j) == Some(Side::Right));
     let mirror = b.map(|b| [b[0], b[1], -b[3], -b[2], b[4], b[5]]);
     if own_right { (b, mirror) } else { (mirror, b) }
 }

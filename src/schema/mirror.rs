@@ -1,12 +1,14 @@
-//! One half of the body serves the other by mirror symmetry (facts/kinematics.md §1.7): for the
-//! iCub, the left palm at (pitch, roll, yaw, arm) equals diag(1, −1, 1) times the right palm at
-//! (pitch, −roll, −yaw, arm). A schema learnt on one side drives the other through this map.
+//! One half of the body serves the other by mirror symmetry, as the robot file's `[arms]`
+//! declares it: for the iCub (facts/kinematics.md §1.7), the left palm at (pitch, roll, yaw,
+//! arm) equals diag(1, −1, 1) times the right palm at (pitch, −roll, −yaw, arm). A schema learnt
+//! on one side drives the other through this map.
 
 use nalgebra::DMatrix;
 
 use super::file::Schema;
 use super::network::NetWorkspace;
 use crate::error::{Error, Result};
+use crate::kinematics::{Model, TwoArms};
 
 /// A schema used for the mirror-image chain: inputs whose sign flips, outputs mirrored in y.
 #[derive(Debug, Clone)]
@@ -20,44 +22,44 @@ pub struct MirroredSchema {
 }
 
 impl MirroredSchema {
-    /// The iCub rule: a right (or left) arm + torso schema drives the other arm + torso. Torso roll
-    /// and yaw change sign, arm joints keep theirs, and y is mirrored.
-    pub fn icub_other_arm(schema: Schema) -> Result<MirroredSchema> {
+    /// A schema of one arm (with or without the torso) drives the other arm, by the mirror rule
+    /// `model`'s description declares (`[arms]` with `mirror_negates`): the negated joints
+    /// change sign, the other joints keep theirs, and y is mirrored. For the iCub, torso roll
+    /// and yaw change sign.
+    pub fn other_arm(schema: Schema, model: &Model) -> Result<MirroredSchema> {
+        let arms = model.two_arms()?;
+        let negates = arms.mirror_negates.as_ref().ok_or_else(|| {
+            Error::Invalid(format!(
+                "robot '{}' declares no mirror rule for its arms (mirror_negates in [arms]): \
+                 each arm needs its own schema",
+                model.name
+            ))
+        })?;
         let joints = &schema.meta.joints;
-        let swap = |j: &str| {
-            if let Some(rest) = j.strip_prefix("r_") {
-                format!("l_{rest}")
-            } else if let Some(rest) = j.strip_prefix("l_") {
-                format!("r_{rest}")
-            } else {
-                j.to_string()
-            }
-        };
-        if !schema.meta.robot.starts_with("icub")
-            || !joints
-                .iter()
-                .any(|j| j.starts_with("r_") || j.starts_with("l_"))
-        {
+        if schema.meta.robot != model.name || !joints.iter().any(|j| arms.side_of(j).is_some()) {
             return Err(Error::Invalid(format!(
-                "the mirror rule is the iCub's; schema is for robot '{}' with joints [{}]",
+                "the mirror rule is robot '{}''s arms'; schema is for robot '{}' with joints [{}]",
+                model.name,
                 schema.meta.robot,
                 joints.join(", ")
             )));
         }
         let input_signs = joints
             .iter()
-            .map(|j| {
-                if j == "torso_roll" || j == "torso_yaw" {
-                    -1.0
-                } else {
-                    1.0
-                }
-            })
+            .map(|j| if negates.contains(j) { -1.0 } else { 1.0 })
             .collect();
-        let mirrored: Vec<String> = joints.iter().map(|j| swap(j)).collect();
+        let mirrored: Vec<String> = joints.iter().map(|j| arms.mirrored_name(j)).collect();
         let mut schema = schema;
-        schema.meta.outputs = schema.meta.outputs.iter().map(|o| swap(o)).collect();
-        schema.meta.chain = swap_side(&schema.meta.chain);
+        schema.meta.outputs = schema
+            .meta
+            .outputs
+            .iter()
+            .map(|o| mirrored_output(arms, o))
+            .collect();
+        // The chain of the mirrored joints, where the description names one.
+        if let Some(c) = model.chains.iter().find(|c| c.joints == mirrored) {
+            schema.meta.chain = c.name.clone();
+        }
         Ok(MirroredSchema {
             schema,
             input_signs,
@@ -114,10 +116,10 @@ impl MirroredSchema {
     }
 }
 
-fn swap_side(chain: &str) -> String {
-    if chain.contains("right") {
-        chain.replace("right", "left")
-    } else {
-        chain.replace("left", "right")
+/// An output's name on the other side: `point_x` becomes `other_point_x`.
+fn mirrored_output(arms: &TwoArms, output: &str) -> String {
+    match output.rsplit_once('_') {
+        Some((point, axis @ ("x" | "y" | "z"))) => format!("{}_{axis}", arms.mirrored_name(point)),
+        _ => arms.mirrored_name(output),
     }
 }

@@ -10,7 +10,7 @@ use super::protocol::*;
 use crate::kinematics::{Chain, Model};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::pose::Orientation;
-use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
 use crate::pmp::{
     Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness, TimeBase, Trajectory,
     Verdict,
@@ -51,7 +51,7 @@ type Moving = (Vec<String>, bool, Twin);
 /// What the engine's networks are built from, to rebuild them when the schema follows the body.
 #[derive(Clone)]
 enum EngineBody {
-    Icub(Arc<Model>),
+    TwoArms(Arc<Model>),
     Chain(Chain),
 }
 
@@ -107,9 +107,10 @@ fn verdict_name(v: Verdict) -> VerdictName {
 }
 
 impl Engine {
-    /// The iCub (any built-in version): both arms and the torso, through `knowledge`.
-    pub fn icub(model: &Arc<Model>, knowledge: &Knowledge) -> Result<Engine> {
-        Engine::assemble(EngineBody::Icub(model.clone()), knowledge)
+    /// A robot's two arms and its torso ([`Model::two_arms`], the iCub's in any version),
+    /// through `knowledge`.
+    pub fn two_arms(model: &Arc<Model>, knowledge: &Knowledge) -> Result<Engine> {
+        Engine::assemble(EngineBody::TwoArms(model.clone()), knowledge)
     }
 
     /// One chain of any robot.
@@ -120,15 +121,15 @@ impl Engine {
     /// The networks a body may move with, which of them has every joint, and the default start.
     fn twins(body: &EngineBody, knowledge: &Knowledge) -> Result<(Vec<Moving>, usize, Vec<f64>)> {
         match body {
-            EngineBody::Icub(model) => {
+            EngineBody::TwoArms(model) => {
                 let mut configs = Vec::new();
                 for torso in [false, true] {
                     for arms in [Arms::Right, Arms::Left, Arms::Both] {
-                        let twin = preset::icub_twin(
+                        let twin = preset::two_arms_twin(
                             model,
                             arms,
                             knowledge,
-                            IcubAdmittance::default(),
+                            ArmsAdmittance::default(),
                             torso,
                             &[],
                         )?;
@@ -193,7 +194,7 @@ impl Engine {
         let joints = twins[full].2.body.joints.clone();
         let limits = twins[full].2.body.limits.clone();
         let robot = match &body {
-            EngineBody::Icub(m) => m.name.clone(),
+            EngineBody::TwoArms(m) => m.name.clone(),
             EngineBody::Chain(c) => c.model().name.clone(),
         };
         let configs = Engine::configs_of(twins, &joints)?;
@@ -216,18 +217,15 @@ impl Engine {
             },
             Knowledge::Exact => None,
         };
-        let trusted = match knowledge {
-            Knowledge::Schema(s)
-                if !s
-                    .meta
-                    .joints
-                    .iter()
-                    .any(|j| j.starts_with("r_") || j.starts_with("l_")) =>
-            {
+        let trusted = match (&body, knowledge) {
+            (EngineBody::TwoArms(m), Knowledge::Schema(_)) => {
+                known::arm_boxes(knowledge, m.two_arms()?)
+            }
+            (EngineBody::Chain(_), Knowledge::Schema(s)) => {
                 let b = crate::schema::eval::training_box_mm(s);
                 (b, b)
             }
-            _ => known::icub_arms(knowledge),
+            (_, Knowledge::Exact) => (None, None),
         };
         let (schema, learnt) = match knowledge {
             Knowledge::Exact => (None, false),

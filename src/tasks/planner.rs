@@ -16,7 +16,7 @@ use super::known::{self, Box6};
 use crate::error::{Error, Result};
 use crate::kinematics::Model;
 use crate::pmp::pose::{self, Orientation};
-use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
 use crate::pmp::tool::{self, RigidTool};
 use crate::pmp::*;
 use crate::schema::Schema;
@@ -232,13 +232,15 @@ impl ReachPlanner<Means> {
         stick: Option<f64>,
         seed: u64,
     ) -> Result<ReachPlanner> {
-        let (right_box, left_box) = known::icub_arms(knowledge);
+        let arms = model.two_arms()?;
+        let (right_box, left_box) = known::arm_boxes(knowledge, arms);
+        let (right_hand, left_hand) = (arms.right.hand(), arms.left.hand());
         let mk = |arms, torso| {
-            preset::icub_twin(
+            preset::two_arms_twin(
                 model,
                 arms,
                 knowledge,
-                IcubAdmittance::default(),
+                ArmsAdmittance::default(),
                 torso,
                 &[],
             )
@@ -246,8 +248,8 @@ impl ReachPlanner<Means> {
         let mut options = Vec::new();
         for torso in [false, true] {
             for (arm, point, b) in [
-                (Arms::Right, "r_palm", right_box),
-                (Arms::Left, "l_palm", left_box),
+                (Arms::Right, right_hand, right_box),
+                (Arms::Left, left_hand, left_box),
             ] {
                 let twin = mk(arm, torso)?;
                 options.push(ReachOption {
@@ -281,7 +283,7 @@ impl ReachPlanner<Means> {
                 points: vec![t.tip_point()],
                 grip,
                 tool: Some(t),
-                hands: vec![("r_palm".into(), right_box), ("l_palm".into(), left_box)],
+                hands: vec![(right_hand.into(), right_box), (left_hand.into(), left_box)],
                 twin: Arc::new(twin),
             });
         }

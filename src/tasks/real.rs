@@ -23,7 +23,7 @@ use crate::kinematics::{Chain, Model};
 use crate::observe::camera::{Camera, Sighting};
 use crate::observe::real::RealBody;
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
-use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
+use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge};
 use crate::pmp::{
     Attractor, Fields, JointField, PmpNetwork, RelaxParams, Relaxation, Stiffness, Verdict,
 };
@@ -365,11 +365,11 @@ fn icub_right(
     truth: &Arc<Model>,
     knowledge: &Knowledge,
 ) -> Result<(PmpNetwork, Chain)> {
-    let body = preset::icub(
+    let body = preset::two_arms(
         nominal,
         Arms::Right,
         knowledge,
-        IcubAdmittance::default(),
+        ArmsAdmittance::default(),
         true,
         &[],
     )?;

@@ -4,7 +4,7 @@
 use crate::common;
 
 use bodyschema::kinematics::{Chain, builtin};
-use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
+use bodyschema::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge};
 use bodyschema::pmp::*;
 use bodyschema::schema::shipped;
 use bodyschema::tasks::align::{AlignParams, AlignRig};
@@ -174,11 +174,11 @@ fn the_shared_bias_cancels_between_nearby_objects_and_the_noise_is_as_set() {
 fn right_arm_twin() -> (preset::Twin, Chain) {
     let model = builtin::load("icub").unwrap();
     let schema = shipped::load("icub-right_arm_torso").unwrap();
-    let twin = preset::icub_twin(
+    let twin = preset::two_arms_twin(
         &model,
         Arms::Right,
         &Knowledge::Schema(Box::new(schema)),
-        IcubAdmittance::default(),
+        ArmsAdmittance::default(),
         true,
         &[],
     )

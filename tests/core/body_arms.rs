@@ -35,7 +35,10 @@ fn a_both_arm_icub_reaches_two_targets_with_a_shared_torso() {
         let boxes = body.trusted_boxes_mm();
         assert_eq!(boxes.len(), 2);
         if shipped {
-            let (r, l) = bodyschema::tasks::known::icub_arms(body.knowledge());
+            let (r, l) = bodyschema::tasks::known::arm_boxes(
+                body.knowledge(),
+                body.chain().model().two_arms().unwrap(),
+            );
             assert_eq!((boxes[0].1, boxes[1].1), (r, l));
         } else {
             assert!(boxes.iter().all(|(_, b)| b.is_none()));

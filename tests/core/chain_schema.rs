@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use bodyschema::babble::{BabbleParams, babble};
 use bodyschema::kinematics::{Chain, urdf};
-use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
+use bodyschema::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge};
 use bodyschema::pmp::{Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness, Verdict};
 use bodyschema::schema::chain_fit::ChainFitParams;
 use bodyschema::schema::eval::evaluate;
@@ -250,11 +250,11 @@ fn a_chain_schema_drives_pmp_to_a_goal_and_through_the_mirror_rule() {
     let knowledge = Knowledge::Schema(Box::new(schema));
     let mut r = rng(11);
     for arms in [Arms::Right, Arms::Left] {
-        let twin = preset::icub_twin(
+        let twin = preset::two_arms_twin(
             &model,
             arms,
             &knowledge,
-            IcubAdmittance::default(),
+            ArmsAdmittance::default(),
             true,
             &[],
         )
@@ -302,11 +302,11 @@ fn a_schema_of_another_robot_or_version_is_refused() {
         meta: meta_for(&data),
     };
     let v2 = bodyschema::kinematics::builtin::load("icub-v2").unwrap();
-    let e = preset::icub(
+    let e = preset::two_arms(
         &v2,
         Arms::Right,
         &Knowledge::Schema(Box::new(schema.clone())),
-        IcubAdmittance::default(),
+        ArmsAdmittance::default(),
         true,
         &[],
     )

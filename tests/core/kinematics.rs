@@ -356,3 +356,89 @@ fn the_start_posture_comes_from_the_robot_file_and_is_checked() {
     let m = refused("r_elbow = 70", "r_elbow = inf");
     assert!(m.contains("r_elbow") && m.contains("not finite"), "{m}");
 }
+
+#[test]
+fn the_arms_and_their_mirror_rule_come_from_the_robot_file_and_are_checked() {
+    use bodyschema::kinematics::Side;
+    use bodyschema::kinematics::robot_file::RobotFile;
+    let m = builtin::load("icub").unwrap();
+    let a = m.two_arms().unwrap();
+    assert_eq!(a.torso, ["torso_pitch", "torso_roll", "torso_yaw"]);
+    assert_eq!(a.right.hand(), "r_palm");
+    assert_eq!(a.left.points, ["l_palm", "l_wrist"]);
+    assert_eq!(a.right.joints.len(), 7);
+    assert_eq!(a.mirrored_name("r_elbow"), "l_elbow");
+    assert_eq!(a.mirrored_name("l_wrist"), "r_wrist");
+    assert_eq!(a.mirrored_name("torso_roll"), "torso_roll");
+    assert_eq!(
+        a.mirror_negates.as_deref(),
+        Some(&["torso_roll".to_string(), "torso_yaw".to_string()][..])
+    );
+    // A frame an arm's joint moves is on that arm; the torso's are on neither.
+    assert_eq!(m.side_of_frame("r_wrist"), Some(Side::Right));
+    assert_eq!(m.side_of_frame("l_torso_yaw_link"), None);
+    assert_eq!(m.side_of_frame("neck_base"), None);
+    // The mirror rule as declared is the iCub's symmetry: the left palm at q is the right palm
+    // at q with torso roll and yaw negated, y mirrored (facts/kinematics.md §1.7).
+    let right = Chain::named(m.clone(), "right_arm_torso")
+        .unwrap()
+        .with_points(&["r_palm"])
+        .unwrap();
+    let left = Chain::named(m.clone(), "left_arm_torso")
+        .unwrap()
+        .with_points(&["l_palm"])
+        .unwrap();
+    let q = [0.2, 0.3, -0.25, -0.9, 0.8, 0.4, 1.1, 0.2, -0.3, 0.1];
+    let flipped: Vec<f64> = left
+        .joint_names()
+        .zip(q)
+        .map(|(j, v)| {
+            let v = if a.mirror_negates.as_ref().unwrap().iter().any(|n| n == j) {
+                -v
+            } else {
+                v
+            };
+            v
+        })
+        .collect();
+    let (mut wr, mut wl) = (right.workspace(), left.workspace());
+    let (mut xr, mut xl) = ([0.0; 3], [0.0; 3]);
+    right.positions(&mut wr, &flipped, &mut xr).unwrap();
+    left.positions(&mut wl, &q, &mut xl).unwrap();
+    assert!(
+        (xl[0] - xr[0]).abs() < 1e-12
+            && (xl[1] + xr[1]).abs() < 1e-12
+            && (xl[2] - xr[2]).abs() < 1e-12,
+        "{xl:?} {xr:?}"
+    );
+    // A robot without the table has no arms, and says so.
+    let tx = builtin::load("staubli-tx90l").unwrap();
+    let e = tx.two_arms().unwrap_err().to_string();
+    assert!(e.contains("staubli-tx90l") && e.contains("[arms]"), "{e}");
+    let icub =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/icub.toml")).unwrap();
+    let refused = |from: &str, to: &str| {
+        assert!(icub.contains(from), "{from}");
+        RobotFile::parse(&icub.replacen(from, to, 1), "icub.toml")
+            .and_then(|f| f.build(None, "icub.toml"))
+            .unwrap_err()
+            .to_string()
+    };
+    let e = refused("left = \"left_arm\"", "left = \"left_leg\"");
+    assert!(
+        e.contains("icub.toml") && e.contains("left = 'left_leg'"),
+        "{e}"
+    );
+    let e = refused("left = \"left_arm\"", "left = \"left_arm_torso\"");
+    assert!(e.contains("[arms]") && e.contains("arms differ"), "{e}");
+    let e = refused("torso = \"torso\"\nright", "torso = \"right_arm\"\nright");
+    assert!(e.contains("more than one"), "{e}");
+    let e = refused(
+        "mirror_negates = [\"torso_roll\"",
+        "mirror_negates = [\"neck_roll\"",
+    );
+    assert!(
+        e.contains("mirror_negates") && e.contains("neck_roll"),
+        "{e}"
+    );
+}

@@ -6,7 +6,7 @@ use crate::common;
 use std::sync::Arc;
 
 use bodyschema::kinematics::{Chain, builtin};
-use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
+use bodyschema::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge};
 use bodyschema::pmp::*;
 use bodyschema::schema::compiled::CompiledNetwork;
 use bodyschema::schema::{Activation, Network, shipped};
@@ -18,11 +18,11 @@ fn icub() -> Arc<bodyschema::kinematics::Model> {
 }
 
 fn right_arm(knowledge: &Knowledge, torso: bool) -> PmpNetwork {
-    preset::icub(
+    preset::two_arms(
         &icub(),
         Arms::Right,
         knowledge,
-        IcubAdmittance::default(),
+        ArmsAdmittance::default(),
         torso,
         &[],
     )
@@ -225,7 +225,11 @@ fn relaxation_ends_at_tau_with_zero_speed_and_a_bell_shaped_profile() {
 #[test]
 fn joint_limits_are_never_crossed_and_frozen_joints_never_move() {
     let net = right_arm(&Knowledge::Exact, false);
-    let torso: Vec<usize> = preset::ICUB_TORSO
+    let icub = bodyschema::kinematics::builtin::load("icub").unwrap();
+    let torso: Vec<usize> = icub
+        .two_arms()
+        .unwrap()
+        .torso
         .iter()
         .map(|j| net.joint_index(j).unwrap())
         .collect();
@@ -289,11 +293,11 @@ fn torso_recruitment_reaches_what_the_arm_alone_cannot() {
 
 #[test]
 fn both_hands_forces_add_in_the_shared_torso() {
-    let net = preset::icub(
+    let net = preset::two_arms(
         &icub(),
         Arms::Both,
         &Knowledge::Exact,
-        IcubAdmittance::default(),
+        ArmsAdmittance::default(),
         true,
         &[],
     )
@@ -351,11 +355,11 @@ fn network_jacobian_equals_finite_differences() {
         Knowledge::Exact,
         Knowledge::Schema(Box::new(shipped::load("icub-right_arm_torso").unwrap())),
     ] {
-        let net = preset::icub(
+        let net = preset::two_arms(
             &model,
             Arms::Both,
             &knowledge,
-            IcubAdmittance::default(),
+            ArmsAdmittance::default(),
             true,
             &[],
         )

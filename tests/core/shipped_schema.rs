@@ -90,7 +90,8 @@ fn right_arm_schema_drives_the_left_arm_by_the_mirror_rule() {
     use bodyschema::schema::mirror::MirroredSchema;
     use nalgebra::DMatrix;
     let right = shipped::load("icub-right_arm_torso").unwrap();
-    let m = MirroredSchema::icub_other_arm(right.clone()).unwrap();
+    let icub = bodyschema::kinematics::builtin::load("icub").unwrap();
+    let m = MirroredSchema::other_arm(right.clone(), &icub).unwrap();
     let left = chain("icub", "left_arm_torso")
         .with_points(&["l_palm"])
         .unwrap();

@@ -3,7 +3,7 @@
 use crate::common;
 
 use bodyschema::kinematics::builtin;
-use bodyschema::pmp::preset::{self, Arms, IcubAdmittance, Knowledge};
+use bodyschema::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge};
 use bodyschema::pmp::tool::{RigidTool, grip_map, tool_map};
 use bodyschema::pmp::*;
 use bodyschema::schema::train::TrainParams;
@@ -28,11 +28,11 @@ fn quick_params() -> TrainParams {
 fn one_hand_rod_tip_reaches_its_goal() {
     let model = builtin::load("icub").unwrap();
     let tool = RigidTool::Rod { length_mm: 150.0 };
-    let body = preset::icub(
+    let body = preset::two_arms(
         &model,
         Arms::Right,
         &Knowledge::Exact,
-        IcubAdmittance::default(),
+        ArmsAdmittance::default(),
         true,
         &["r_palm", "r_wrist"],
     )
@@ -95,11 +95,11 @@ fn one_hand_rod_tip_reaches_its_goal() {
 fn two_hand_stick_tip_reaches_its_goal_and_the_grip_holds() {
     let model = builtin::load("icub").unwrap();
     let tool = RigidTool::Stick { beyond_mm: 200.0 };
-    let body = preset::icub(
+    let body = preset::two_arms(
         &model,
         Arms::Both,
         &Knowledge::Exact,
-        IcubAdmittance::default(),
+        ArmsAdmittance::default(),
         true,
         &[],
     )

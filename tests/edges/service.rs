@@ -28,7 +28,7 @@ fn free_endpoint() -> String {
 fn icub_engine() -> Engine {
     let model = builtin::load("icub").unwrap();
     let schema = shipped::load("icub-right_arm_torso").unwrap();
-    Engine::icub(&model, &Knowledge::Schema(Box::new(schema))).unwrap()
+    Engine::two_arms(&model, &Knowledge::Schema(Box::new(schema))).unwrap()
 }
 
 /// A service and a client session connected to it (the service answering `info`).
@@ -171,7 +171,7 @@ fn info_fk_reach_and_imagine_answer_over_zenoh() {
 #[test]
 fn imagine_finds_the_chain_that_reaches() {
     let model = builtin::load("icub").unwrap();
-    let (service, c, p) = start(Engine::icub(&model, &Knowledge::Exact).unwrap());
+    let (service, c, p) = start(Engine::two_arms(&model, &Knowledge::Exact).unwrap());
     // Well to the robot's left: the left arm's target, out of the right arm's reach.
     let im = ask(
         &c,
@@ -654,7 +654,7 @@ fn observations_follow_a_grasped_tool_and_schema_reports_it() {
     use bodyschema::observe::{babble_seen, camera::Camera, real::RealBody};
     let model = builtin::load("icub").unwrap();
     let schema = shipped::load(shipped::ICUB).unwrap();
-    let engine = Engine::icub(&model, &Knowledge::Schema(Box::new(schema))).unwrap();
+    let engine = Engine::two_arms(&model, &Knowledge::Schema(Box::new(schema))).unwrap();
     let (service, c, p) = start(engine);
     let s0 = ask(&c, &format!("{p}/schema"), &json!({})).unwrap();
     assert_eq!(s0["kind"], "chain");

@@ -16,7 +16,7 @@ use bodyschema::service::server::{Service, ServiceConfig, zenoh_config};
 fn good_queries_stay_fast_while_heavy_ones_are_cut_off() {
     let model = builtin::load("icub").unwrap();
     let schema = shipped::load("icub-right_arm_torso").unwrap();
-    let engine = Engine::icub(&model, &Knowledge::Schema(Box::new(schema))).unwrap();
+    let engine = Engine::two_arms(&model, &Knowledge::Schema(Box::new(schema))).unwrap();
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()

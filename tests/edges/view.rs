@@ -385,7 +385,7 @@ fn the_live_page_moves_with_the_services_stream() {
     use zenoh::Wait;
 
     let model = builtin::load("icub").unwrap();
-    let engine = Engine::icub(&model, &Knowledge::Exact).unwrap();
+    let engine = Engine::two_arms(&model, &Knowledge::Exact).unwrap();
     let ep = {
         let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
         format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())

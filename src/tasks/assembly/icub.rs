@@ -25,7 +25,7 @@ use super::{
 };
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
-use crate::pmp::preset::{self, Arms, IcubAdmittance, Knowledge, Twin};
+use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
 use crate::pmp::*;
 use crate::tasks::align::{AlignParams, AlignRig};
 use crate::tasks::avoid;
@@ -72,21 +72,21 @@ impl Cell {
         knowledge: &Knowledge,
     ) -> Result<Cell> {
         let mk = |arms, torso| -> Result<Twin> {
-            let mut twin = preset::icub_twin(
+            let mut twin = preset::two_arms_twin(
                 model,
                 arms,
                 knowledge,
-                IcubAdmittance::default(),
+                ArmsAdmittance::default(),
                 torso,
                 &[],
             )?;
             if !Arc::ptr_eq(model, truth) {
                 let pts: Vec<&str> = twin.body.points.iter().map(String::as_str).collect();
-                twin.truth = preset::icub(
+                twin.truth = preset::two_arms(
                     truth,
                     arms,
                     &Knowledge::Exact,
-                    IcubAdmittance::default(),
+                    ArmsAdmittance::default(),
                     torso,
                     &pts,
                 )?;
@@ -111,7 +111,7 @@ impl Cell {
                 "the right arm chain and its network list their joints differently".into(),
             ));
         }
-        let (right_known, left_known) = known::icub_arms(knowledge);
+        let (right_known, left_known) = known::arm_boxes(knowledge, model.two_arms()?);
         Ok(Cell {
             right_known,
             left_known,
