@@ -16,6 +16,10 @@ use crate::schema::{Schema, shipped};
 /// Where the robot's description comes from.
 #[derive(Debug, Clone)]
 pub(super) enum Source {
+    /// A description already loaded, named by the caller.
+    Model(Arc<Model>),
+    /// One chain of a description already loaded.
+    Chain(Chain),
     Builtin(String),
     Urdf {
         path: PathBuf,
@@ -97,6 +101,14 @@ impl BodyBuilder {
         self.knows = Knows::Schema(Box::new(schema));
         self
     }
+    /// Know it as `knowledge` says (exact, or a schema already loaded).
+    pub fn knowledge(mut self, knowledge: &Knowledge) -> Self {
+        self.knows = match knowledge {
+            Knowledge::Exact => Knows::Exact,
+            Knowledge::Schema(s) => Knows::Schema(s.clone()),
+        };
+        self
+    }
     /// Imagined restarts tried while a goal is not reached (default 10).
     pub fn restarts(mut self, n: usize) -> Self {
         self.restarts = n;
@@ -136,6 +148,8 @@ impl BodyBuilder {
             )));
         }
         let model: Arc<Model> = match &self.source {
+            Source::Model(m) => m.clone(),
+            Source::Chain(c) => c.model().clone(),
             Source::Builtin(name) => builtin::load(name)?,
             Source::Urdf { path, base, tips } => {
                 let tips: Vec<&str> = tips.iter().map(String::as_str).collect();
@@ -223,20 +237,35 @@ impl BodyBuilder {
 
     /// One chain of the robot, with the pose markers if asked for.
     fn one_chain(&self, mut model: Arc<Model>, knowledge: &Knowledge) -> Result<(Chain, Twin)> {
-        let chain_name = match &self.chain {
-            Some(c) => c.clone(),
-            None => model
-                .chains
-                .first()
-                .map(|c| c.name.clone())
-                .ok_or_else(|| Error::Invalid(format!("robot '{}' has no chain", model.name)))?,
+        // The chain given ([`Body::of_chain`]) with all its points, else the one named.
+        let base = match (&self.source, &self.chain) {
+            (Source::Chain(c), None) => c.clone(),
+            (_, Some(name)) => Chain::named(model.clone(), name)?,
+            (_, None) => {
+                let first = model
+                    .chains
+                    .first()
+                    .map(|c| c.name.clone())
+                    .ok_or_else(|| {
+                        Error::Invalid(format!("robot '{}' has no chain", model.name))
+                    })?;
+                Chain::named(model.clone(), &first)?
+            }
         };
+        let chain_name = base.name().to_string();
         let mut points_wanted = self.points.clone();
+        if points_wanted.is_empty() && matches!(self.source, Source::Chain(_)) {
+            points_wanted = base.point_names().map(String::from).collect();
+        }
         if let Some(lever) = self.markers {
             let hand = match points_wanted.first() {
                 Some(p) => p.clone(),
                 None => {
-                    let main = model.chain_spec(&chain_name)?.points[0].clone();
+                    let main = base
+                        .main_effector()
+                        .or_else(|| base.point_names().next())
+                        .expect("a chain has a point")
+                        .to_string();
                     match knowledge {
                         Knowledge::Schema(s) if !s.points().contains(&main) => {
                             s.points()[0].clone()
@@ -268,7 +297,9 @@ impl BodyBuilder {
                 }
             }
         }
-        let chain = Chain::named(model, &chain_name)?;
+        let joints: Vec<&str> = base.joint_names().collect();
+        let base_points: Vec<&str> = base.point_names().collect();
+        let chain = Chain::new(model, &chain_name, &joints, &base_points)?;
         let points: Vec<String> = match (knowledge, points_wanted.is_empty()) {
             (_, false) => points_wanted,
             (Knowledge::Schema(s), true) => s.points(),

@@ -369,17 +369,18 @@ impl Body {
             .collect())
     }
 
-    /// How the trajectory file names the robot.
-    pub fn robot_source(&self) -> RobotSource {
+    /// How the trajectory file names the robot (`None`: a description the caller loaded).
+    pub fn robot_source(&self) -> Option<RobotSource> {
         match &self.source {
-            Source::Builtin(name) => RobotSource::Builtin {
+            Source::Builtin(name) => Some(RobotSource::Builtin {
                 builtin: name.clone(),
-            },
-            Source::Urdf { path, base, tips } => RobotSource::Urdf {
+            }),
+            Source::Urdf { path, base, tips } => Some(RobotSource::Urdf {
                 urdf: path.display().to_string(),
                 base: base.clone(),
                 tips: tips.clone(),
-            },
+            }),
+            Source::Model(_) | Source::Chain(_) => None,
         }
     }
 
@@ -430,7 +431,7 @@ impl Body {
         let mut file = TrajectoryFile::of_relaxation(
             net,
             &trajectory,
-            Some(self.robot_source()),
+            self.robot_source(),
             Some(knowledge.to_string()),
             &targets,
         );

@@ -103,6 +103,16 @@ impl Body {
     pub fn builtin(name: &str) -> BodyBuilder {
         BodyBuilder::new(Source::Builtin(name.to_string()))
     }
+    /// A description already loaded (a built-in robot's, a URDF's, a body as it really is). A
+    /// trajectory file of such a body names no robot: the caller knows where it came from.
+    pub fn of_model(model: &std::sync::Arc<crate::kinematics::Model>) -> BodyBuilder {
+        BodyBuilder::new(Source::Model(model.clone()))
+    }
+    /// One chain of a description already loaded, with the chain's points (unless
+    /// [`BodyBuilder::points`] names others). Its trajectory files name no robot.
+    pub fn of_chain(chain: &Chain) -> BodyBuilder {
+        BodyBuilder::new(Source::Chain(chain.clone()))
+    }
     /// A URDF robot: the chain from link `base` to link `tip`.
     pub fn urdf(path: impl AsRef<Path>, base: &str, tip: &str) -> BodyBuilder {
         Body::urdf_tips(path, base, &[tip])
@@ -140,6 +150,10 @@ impl Body {
     /// The PMP network of the body model and of the description (mm inside).
     pub fn twin(&self) -> &Twin {
         &self.twin
+    }
+    /// The imagined restart postures a reach tries, in order, while its goal is not reached.
+    pub fn restart_postures(&self) -> &[Vec<f64>] {
+        &self.restarts
     }
     /// Where reaches start (rad).
     pub fn start(&self) -> &[f64] {

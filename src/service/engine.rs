@@ -7,10 +7,11 @@ use std::sync::{Arc, Mutex, RwLock};
 use std::time::Instant;
 
 use super::protocol::*;
-use crate::kinematics::{Chain, Model};
+use crate::body::Body;
+use crate::kinematics::{Chain, Model, Side};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::pose::Orientation;
-use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
+use crate::pmp::preset::{Arms, Knowledge, Twin};
 use crate::pmp::{
     Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness, TimeBase, Trajectory,
     Verdict,
@@ -46,7 +47,7 @@ struct JointStateStats {
 }
 
 /// One way to move before it is a [`Config`]: the chains that move, the torso, the networks.
-type Moving = (Vec<String>, bool, Twin);
+type Moving = (Vec<String>, bool, Body);
 
 /// What the engine's networks are built from, to rebuild them when the schema follows the body.
 #[derive(Clone)]
@@ -118,21 +119,22 @@ impl Engine {
         Engine::assemble(EngineBody::Chain(chain.clone()), knowledge)
     }
 
-    /// The networks a body may move with, which of them has every joint, and the default start.
-    fn twins(body: &EngineBody, knowledge: &Knowledge) -> Result<(Vec<Moving>, usize, Vec<f64>)> {
+    /// The bodies it may move with, which of them has every joint, and the default start: each
+    /// built by the front door ([`Body`]), which sets the start posture, the babbling ranges and
+    /// the restarts (seeded per body).
+    fn bodies(body: &EngineBody, knowledge: &Knowledge) -> Result<(Vec<Moving>, usize, Vec<f64>)> {
+        let restarts = |b: crate::body::BodyBuilder, i: usize| {
+            b.knowledge(knowledge)
+                .restarts(MAX_RESTARTS)
+                .seed(1 + i as u64)
+                .build()
+        };
         match body {
             EngineBody::TwoArms(model) => {
-                let mut configs = Vec::new();
+                let mut configs: Vec<Moving> = Vec::new();
                 for torso in [false, true] {
                     for arms in [Arms::Right, Arms::Left, Arms::Both] {
-                        let twin = preset::two_arms_twin(
-                            model,
-                            arms,
-                            knowledge,
-                            ArmsAdmittance::default(),
-                            torso,
-                            &[],
-                        )?;
+                        let b = restarts(Body::of_model(model).arms(arms, torso), configs.len())?;
                         let mut chains: Vec<String> = match arms {
                             Arms::Right => vec!["right_arm".into()],
                             Arms::Left => vec!["left_arm".into()],
@@ -141,32 +143,27 @@ impl Engine {
                         if torso {
                             chains.push("torso".into());
                         }
-                        configs.push((chains, torso, twin));
+                        configs.push((chains, torso, b));
                     }
                 }
                 let full = configs.len() - 1;
-                let start = preset::icub_start(&configs[full].2.body);
+                let start = configs[full].2.start().to_vec();
                 Ok((configs, full, start))
             }
             EngineBody::Chain(chain) => {
-                let twin =
-                    preset::chain_twin(chain, knowledge)?.within_training_ranges(knowledge)?;
-                let start = preset::default_start(chain.model(), &twin.body);
-                Ok((
-                    vec![(vec![chain.name().to_string()], false, twin)],
-                    0,
-                    start,
-                ))
+                let b = restarts(Body::of_chain(chain), 0)?;
+                let start = b.start().to_vec();
+                Ok((vec![(vec![chain.name().to_string()], false, b)], 0, start))
             }
         }
     }
 
-    /// The configs of `twins`, each with its joints' places in `joints` and its restarts.
-    fn configs_of(twins: Vec<Moving>, joints: &[String]) -> Result<Vec<Config>> {
-        twins
+    /// The configs of `bodies`, each with its joints' places in `joints` and its restarts.
+    fn configs_of(bodies: Vec<Moving>, joints: &[String]) -> Result<Vec<Config>> {
+        bodies
             .into_iter()
-            .enumerate()
-            .map(|(i, (chains, torso, twin))| {
+            .map(|(chains, torso, body)| {
+                let twin = body.twin().clone();
                 let index = twin
                     .body
                     .joints
@@ -177,27 +174,26 @@ impl Engine {
                         })
                     })
                     .collect::<Result<Vec<_>>>()?;
-                let restarts = twin.body.random_postures(MAX_RESTARTS, 1 + i as u64).into();
                 Ok(Config {
                     chains,
                     torso,
                     twin: Arc::new(twin),
                     index,
-                    restarts,
+                    restarts: body.restart_postures().to_vec().into(),
                 })
             })
             .collect()
     }
 
     fn assemble(body: EngineBody, knowledge: &Knowledge) -> Result<Engine> {
-        let (twins, full, default_start) = Engine::twins(&body, knowledge)?;
-        let joints = twins[full].2.body.joints.clone();
-        let limits = twins[full].2.body.limits.clone();
+        let (bodies, full, default_start) = Engine::bodies(&body, knowledge)?;
+        let joints = bodies[full].2.twin().body.joints.clone();
+        let limits = bodies[full].2.twin().body.limits.clone();
         let robot = match &body {
             EngineBody::TwoArms(m) => m.name.clone(),
             EngineBody::Chain(c) => c.model().name.clone(),
         };
-        let configs = Engine::configs_of(twins, &joints)?;
+        let configs = Engine::configs_of(bodies, &joints)?;
         let follow = match knowledge {
             Knowledge::Schema(s) => match &s.map {
                 crate::schema::SchemaMap::Chain(c) => Some(Mutex::new(Follow {
@@ -268,10 +264,9 @@ impl Engine {
     /// it by [`known::MARGIN_MM`]; the left arm's by the mirror rule). `None`: everywhere (an
     /// exact body or an unknown volume).
     fn trusted_for(&self, point: &str) -> Option<Box6> {
-        if point.starts_with("l_") {
-            self.trusted.1
-        } else {
-            self.trusted.0
+        match &self.body {
+            EngineBody::TwoArms(m) if m.side_of_frame(point) == Some(Side::Left) => self.trusted.1,
+            _ => self.trusted.0,
         }
     }
 
@@ -344,7 +339,7 @@ impl Engine {
         let mut schema = f.schema.clone();
         schema.map = crate::schema::SchemaMap::Chain(f.adapter.schema().clone());
         let knowledge = Knowledge::Schema(Box::new(schema.clone()));
-        let rebuilt = Engine::twins(&self.body, &knowledge)
+        let rebuilt = Engine::bodies(&self.body, &knowledge)
             .and_then(|(t, _, _)| Engine::configs_of(t, &self.joints));
         match rebuilt {
             Ok(configs) => {

@@ -1041,3 +1041,43 @@ fn a_single_target_pulls_the_chains_main_effector() {
     );
     assert!(d < 1.0, "the true TCP is {d} mm from the target");
 }
+
+#[test]
+fn the_engine_builds_its_bodies_through_the_front_door() {
+    use bodyschema::body::Body;
+    use bodyschema::pmp::preset::Arms;
+    let icub = builtin::load("icub").unwrap();
+    let schema = shipped::load("icub-right_arm_torso").unwrap();
+    for k in [Knowledge::Exact, Knowledge::Schema(Box::new(schema))] {
+        let e = Engine::two_arms(&icub, &k).unwrap();
+        let b = Body::of_model(&icub)
+            .arms(Arms::Both, true)
+            .knowledge(&k)
+            .build()
+            .unwrap();
+        assert_eq!(e.joints(), b.joint_names());
+        let info = e.info("bodyschema");
+        assert_eq!(info.default_start_rad, b.start());
+        assert_eq!(e.current(), b.start());
+    }
+    // A chain schema babbled in joint sub-ranges: the service keeps to them as Body does, and
+    // starts where Body starts.
+    let links = shipped::load("staubli-tx90l-links-chain").unwrap();
+    let tx = builtin::load("staubli-tx90l").unwrap();
+    let chain = Chain::named(tx, &links.meta.chain).unwrap();
+    let k = Knowledge::Schema(Box::new(links));
+    let e = Engine::chain(&chain, &k).unwrap();
+    let b = Body::of_chain(&chain).knowledge(&k).build().unwrap();
+    let info = e.info("bodyschema");
+    let limits: Vec<(f64, f64)> = info.joints.iter().map(|j| (j.min_rad, j.max_rad)).collect();
+    assert_eq!(limits, b.limits());
+    let whole = chain.limits();
+    assert!(
+        limits
+            .iter()
+            .zip(&whole)
+            .any(|(l, w)| l.0 > w.min + 1e-9 || l.1 < w.max - 1e-9),
+        "the schema's babbling ranges are narrower than the joint limits"
+    );
+    assert_eq!(info.default_start_rad, b.start());
+}
