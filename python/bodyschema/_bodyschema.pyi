@@ -2,7 +2,7 @@
 
 from collections.abc import Callable, Sequence
 from os import PathLike
-from typing import Literal, Optional, Union
+from typing import Any, Literal, Optional, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -77,6 +77,10 @@ class Schema:
     def point_names(self) -> list[str]: ...
     @property
     def n_params(self) -> int: ...
+    @property
+    def training(self) -> dict[str, Any]:
+        """The training record: data, settings, epochs, score, command."""
+        ...
 
 class Dataset:
     """Joint values and point positions recorded from a body."""
@@ -180,11 +184,14 @@ def train(
     kind: Literal["chain", "mlp"] = "chain",
     *,
     body: Optional[Body] = None,
-    hidden: Sequence[int] = (48, 55),
-    epochs: int = 100,
+    hidden: Optional[Sequence[int]] = None,
+    epochs: Optional[int] = None,
     seed: int = 1,
     time_limit_s: Optional[float] = None,
     progress: Optional[Callable[[dict[str, float]], Optional[bool]]] = None,
 ) -> Schema:
-    """Learns a schema. ``progress(info)`` is called per start (chain) or epoch (mlp); returning
-    False stops early, keeping the best so far. Ctrl-C stops it and raises KeyboardInterrupt."""
+    """Learns a schema as ``bodyschema train`` does: for "mlp", the layers and epochs come from
+    the command's recipe unless given. The schema's ``training`` record holds the data, the
+    settings and the score against the description (``whole_range_rmse_mm``).
+    ``progress(info)`` is called per start (chain) or epoch (mlp); returning False stops early,
+    keeping the best so far. Ctrl-C stops it and raises KeyboardInterrupt."""

@@ -14,9 +14,9 @@ use bodyschema::body::{Body, BodyBuilder, PoseGoal};
 use bodyschema::kinematics::Limits;
 use bodyschema::pmp::Verdict;
 use bodyschema::pmp::pose::Orientation;
-use bodyschema::schema::chain_fit::ChainFitParams;
-use bodyschema::schema::train::{SplitSizes, TrainParams};
-use bodyschema::schema::{Schema, fit, shipped};
+use bodyschema::schema::learn::{self, ChainSettings, KindSettings, MlpSettings};
+use bodyschema::schema::source::LearningData;
+use bodyschema::schema::{Schema, shipped};
 
 pyo3::create_exception!(
     bodyschema,
@@ -788,6 +788,14 @@ impl PySchema {
     fn n_params(&self) -> usize {
         self.schema.n_params()
     }
+    /// The training record (a dict): the data, the settings, the epochs, the score
+    /// (`whole_range_rmse_mm`, against the description on fresh postures) and the command.
+    #[getter]
+    fn training<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let text = serde_json::to_string(&self.schema.meta.training)
+            .map_err(|e| field_error("training", e))?;
+        py.import("json")?.call_method1("loads", (text,))
+    }
     fn __repr__(&self) -> String {
         format!("Schema({})", self.schema.summary())
     }
@@ -948,12 +956,14 @@ impl Progress {
     }
 }
 
-/// Learns a schema from `data`: kind "chain" (the kinematic-chain schema, the default) or "mlp"
-/// (the paper's network, Levenberg–Marquardt on an 80/10/10 split). `body` gives the
-/// description: which joints carry which point. `progress(info)` is called per start (chain) or
-/// per epoch (mlp); returning False stops early.
+/// Learns a schema from `data` as `bodyschema train` does ([`learn`]): kind "chain" (the
+/// kinematic-chain schema, the default) or "mlp" (the paper's network; layers, split and epochs
+/// from the command's recipe unless given). `body` gives the description: which joints carry
+/// which point, and the body the schema is scored against (without it, the built-in robot the
+/// data name). `progress(info)` is called per start (chain) or per epoch (mlp); returning False
+/// stops early. The schema's training record holds the data, the settings and the score.
 #[pyfunction]
-#[pyo3(signature = (data, kind="chain", *, body=None, hidden=vec![48, 55], epochs=100, seed=1,
+#[pyo3(signature = (data, kind="chain", *, body=None, hidden=None, epochs=None, seed=1,
                     time_limit_s=None, progress=None))]
 #[allow(clippy::too_many_arguments)]
 fn train(
@@ -961,8 +971,8 @@ fn train(
     data: &PyDataset,
     kind: &str,
     body: Option<&PyBody>,
-    hidden: Vec<usize>,
-    epochs: usize,
+    hidden: Option<Vec<usize>>,
+    epochs: Option<usize>,
     seed: u64,
     time_limit_s: Option<f64>,
     progress: Option<Py<PyAny>>,
@@ -972,78 +982,44 @@ fn train(
     {
         return Err(field_error("time_limit_s", format!("{t} must be > 0")));
     }
-    let mut p = Progress {
-        callback: progress,
-        failure: None,
-    };
-    let description = body.map(|b| b.body.chain());
-    let d = &data.data;
-    let result = match kind {
+    let time_limit_min = time_limit_s.map(|t| t / 60.0);
+    let settings = match kind {
         "chain" => {
-            let params = ChainFitParams {
+            if hidden.is_some() || epochs.is_some() {
+                return Err(field_error(
+                    if hidden.is_some() { "hidden" } else { "epochs" },
+                    "a chain schema has no layers or epochs (those are the mlp's)",
+                ));
+            }
+            KindSettings::Chain(ChainSettings {
                 seed,
-                time_limit_s,
-                ..ChainFitParams::default()
-            };
-            py.detach(|| {
-                let mut starts = 0usize;
-                fit::fit_chain_schema(d, description, false, &params, &mut |r, _| {
-                    starts += 1;
-                    p.call(&[
-                        ("start", starts as f64),
-                        ("train_rmse_mm", r.train_rmse_mm.unwrap_or(f64::NAN)),
-                        ("screen_rmse_mm", r.screen_rmse_mm.unwrap_or(f64::NAN)),
-                    ])
-                })
-                .map(|(s, _)| s)
+                time_limit_min,
+                ..ChainSettings::default()
             })
         }
         "mlp" => {
-            if epochs == 0 || epochs > 100_000 {
+            if let Some(e) = epochs
+                && (e == 0 || e > 100_000)
+            {
                 return Err(field_error(
                     "epochs",
-                    format!("{epochs}: must be in 1 ..= 100000"),
+                    format!("{e}: must be in 1 ..= 100000"),
                 ));
             }
-            if hidden.is_empty() || hidden.iter().any(|&h| h == 0 || h > 4096) {
+            if let Some(h) = &hidden
+                && (h.is_empty() || h.iter().any(|&w| w == 0 || w > 4096))
+            {
                 return Err(field_error(
                     "hidden",
-                    format!("{hidden:?}: one to several layers of 1 ..= 4096 units"),
+                    format!("{h:?}: one to several layers of 1 ..= 4096 units"),
                 ));
             }
-            let n = d.len();
-            let val = n / 10;
-            let split = SplitSizes {
-                train: n - 2 * val,
-                val,
-                test: val,
-            };
-            let params = TrainParams {
+            KindSettings::Mlp(MlpSettings {
+                hidden,
                 lm_epochs: epochs,
-                time_limit_s,
                 seed,
-                ..TrainParams::default()
-            };
-            py.detach(|| {
-                let mut observe = |_: &bodyschema::schema::Network,
-                                   s: &bodyschema::schema::train::TrainState|
-                 -> bodyschema::Result<bool> {
-                    let last = s.history.last();
-                    Ok(p.call(&[
-                        ("epoch", s.history.len() as f64),
-                        ("train_rmse_mm", last.map_or(f64::NAN, |e| e.train_rmse_mm)),
-                        ("val_rmse_mm", last.map_or(f64::NAN, |e| e.val_rmse_mm)),
-                    ]))
-                };
-                fit::fit(
-                    d,
-                    split,
-                    &hidden,
-                    &[bodyschema::schema::network::Activation::Tanh],
-                    &params,
-                    &mut observe,
-                )
-                .map(|(s, _, _)| s)
+                time_limit_min,
+                ..MlpSettings::default()
             })
         }
         other => {
@@ -1053,6 +1029,43 @@ fn train(
             ));
         }
     };
+    settings.validate().map_err(|e| lib_error(kind, e))?;
+    let learning = LearningData::of_dataset(
+        data.data.clone(),
+        format!("a data set from Python ({} samples)", data.data.len()),
+        body.map(|b| b.body.chain()),
+    )
+    .map_err(|e| lib_error("data", e))?;
+    let mut p = Progress {
+        callback: progress,
+        failure: None,
+    };
+    let result = py.detach(|| {
+        let mut events = |e: learn::Event| match e {
+            learn::Event::ChainStart { report, done } => p.call(&[
+                ("start", done as f64),
+                ("train_rmse_mm", report.train_rmse_mm.unwrap_or(f64::NAN)),
+                ("screen_rmse_mm", report.screen_rmse_mm.unwrap_or(f64::NAN)),
+            ]),
+            learn::Event::Epoch { record, done } => p.call(&[
+                ("epoch", done as f64),
+                ("train_rmse_mm", record.train_rmse_mm),
+                ("val_rmse_mm", record.val_rmse_mm),
+            ]),
+            _ => true,
+        };
+        let mut schema = match &settings {
+            KindSettings::Mlp(m) => learn::learn_mlp(&learning, m, None, &mut events)?.schema,
+            KindSettings::Chain(c) => learn::learn_chain(&learning, c, &mut events)?.0,
+            KindSettings::Hybrid(h) => learn::learn_hybrid(&learning, h, &mut events)?,
+        };
+        learn::score_and_record(
+            &mut schema,
+            &learning,
+            Some("bodyschema.train (Python)".into()),
+        )?;
+        Ok::<_, bodyschema::Error>(schema)
+    });
     // A Ctrl-C or an exception in the callback wins over the run's own outcome.
     if let Some(e) = p.failure.take() {
         return Err(e);

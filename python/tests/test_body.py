@@ -146,6 +146,10 @@ def test_babble_train_recovers_the_body(tmp_path, icub):
     schema = bodyschema.train(data, body=icub, progress=seen.append)
     assert schema.kind == "chain"
     assert seen and "start" in seen[0]
+    # Scored and recorded as `bodyschema train` does: fresh postures against the description.
+    record = schema.training
+    assert record["whole_range_rmse_mm"] < 1e-3, record
+    assert "400 samples" in record["data"] and "Python" in record["command"]
     learnt = bodyschema.Body("icub", chain="right_arm_torso", schema=schema)
     q = icub.random_postures(200, seed=77)
     # Noiseless data: the chain schema recovers the body to far below a micrometre.
@@ -193,6 +197,9 @@ def test_errors_name_their_field(icub, tmp_path):
     assert field_of(lambda: icub.reach_pose([[0.1, 0.1, 0.1]], axis="z", toward=[0, 0, -1])) \
         == "positions"
     assert field_of(lambda: bodyschema.train(bodyschema.babble(icub, 20), "tree")) == "kind"
+    assert field_of(lambda: bodyschema.train(bodyschema.babble(icub, 20), epochs=5)) == "epochs"
+    assert field_of(lambda: bodyschema.train(bodyschema.babble(icub, 20), "mlp", hidden=[0])) \
+        == "hidden"
     with pytest.raises(bodyschema.BodySchemaError) as e:
         icub.reach([[-0.3, 0.1, 0.05]], start=np.full(10, 9.0))
     assert e.value.field == "start" and e.value.joint

@@ -90,59 +90,72 @@ impl DataSource {
 }
 
 fn read(path: &std::path::Path, robot: Option<&Chain>) -> Result<LearningData> {
-    let mut d = Dataset::read(path)?;
+    let d = Dataset::read(path)?;
     let description = format!("data set {} ({} samples)", path.display(), d.len());
-    let body = match robot {
-        Some(chain) => {
-            if !d.meta.robot.is_empty() && d.meta.robot != chain.model().name {
-                return Err(Error::Invalid(format!(
-                    "the data set was babbled on robot '{}', not '{}'",
-                    d.meta.robot,
-                    chain.model().name
-                )));
-            }
-            let pts: Vec<&str> = d.meta.points.iter().map(String::as_str).collect();
-            let chain = chain
-                .with_points(&pts)
-                .map_err(|e| Error::Invalid(format!("the points of {}: {e}", path.display())))?;
-            let joints: Vec<&str> = chain.joint_names().collect();
-            if d.meta.joints != joints {
-                return Err(Error::Invalid(format!(
-                    "{}: the data's joints [{}] are not chain '{}''s [{}] (name its --chain)",
-                    path.display(),
-                    d.meta.joints.join(", "),
-                    chain.name(),
-                    joints.join(", ")
-                )));
-            }
-            if d.meta.robot.is_empty() {
-                // A CSV without its sidecar: the robot named beside it says what body it is.
-                d.meta.robot = chain.model().name.clone();
-                d.meta.chain = chain.name().to_string();
-                d.meta.joint_units = chain
-                    .joint_indices()
-                    .iter()
-                    .map(|&j| chain.model().joints[j].kind.unit().to_string())
-                    .collect();
-            }
-            Some(chain)
-        }
-        None => match builtin::load(&d.meta.robot) {
-            Ok(model) if !d.meta.chain.is_empty() => {
+    LearningData::of_dataset(d, description, robot)
+        .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))
+}
+
+impl LearningData {
+    /// A data set already in memory, described in words, checked against `robot` (its chain)
+    /// when it is named; without it, the description is the built-in robot and chain the data
+    /// name, when there are such.
+    pub fn of_dataset(
+        mut d: Dataset,
+        description: String,
+        robot: Option<&Chain>,
+    ) -> Result<LearningData> {
+        let body = match robot {
+            Some(chain) => {
+                if !d.meta.robot.is_empty() && d.meta.robot != chain.model().name {
+                    return Err(Error::Invalid(format!(
+                        "the data set was babbled on robot '{}', not '{}'",
+                        d.meta.robot,
+                        chain.model().name
+                    )));
+                }
                 let pts: Vec<&str> = d.meta.points.iter().map(String::as_str).collect();
-                Chain::named(model, &d.meta.chain)
-                    .and_then(|c| c.with_points(&pts))
-                    .ok()
+                let chain = chain
+                    .with_points(&pts)
+                    .map_err(|e| Error::Invalid(format!("the data's points: {e}")))?;
+                let joints: Vec<&str> = chain.joint_names().collect();
+                if d.meta.joints != joints {
+                    return Err(Error::Invalid(format!(
+                        "the data's joints [{}] are not chain '{}''s [{}] (name its chain)",
+                        d.meta.joints.join(", "),
+                        chain.name(),
+                        joints.join(", ")
+                    )));
+                }
+                if d.meta.robot.is_empty() {
+                    // A CSV without its sidecar: the robot named beside it says what body it is.
+                    d.meta.robot = chain.model().name.clone();
+                    d.meta.chain = chain.name().to_string();
+                    d.meta.joint_units = chain
+                        .joint_indices()
+                        .iter()
+                        .map(|&j| chain.model().joints[j].kind.unit().to_string())
+                        .collect();
+                }
+                Some(chain)
             }
-            _ => None,
-        },
-    };
-    Ok(LearningData {
-        data: d,
-        description,
-        body,
-        pose_markers_m: None,
-    })
+            None => match builtin::load(&d.meta.robot) {
+                Ok(model) if !d.meta.chain.is_empty() => {
+                    let pts: Vec<&str> = d.meta.points.iter().map(String::as_str).collect();
+                    Chain::named(model, &d.meta.chain)
+                        .and_then(|c| c.with_points(&pts))
+                        .ok()
+                }
+                _ => None,
+            },
+        };
+        Ok(LearningData {
+            data: d,
+            description,
+            body,
+            pose_markers_m: None,
+        })
+    }
 }
 
 fn babbled(b: &Babbling, default_samples: usize) -> Result<LearningData> {
