@@ -8,6 +8,5 @@ mod cli;
 mod hostile;
 mod ros2;
 mod service;
-mod service_load;
 mod task_view;
 mod view;

@@ -1,5 +1,5 @@
-//! The service under a mixed hostile load, alone in its test binary so that no other test
-//! shares the cores: good queries keep being answered quickly while heavy ones fired in bursts
+//! The service under a mixed hostile load, in a test binary of its own (cargo runs test binaries
+//! one after another), so that no other test shares the cores: good queries keep being answered quickly while heavy ones fired in bursts
 //! are cut off by their deadline, and the service is idle again as soon as the load ends.
 #![cfg(feature = "service")]
 
