@@ -20,6 +20,7 @@ from ._bodyschema import (
     Schema,
     __version__,
     babble,
+    read_targets,
     robots,
     train,
 )
@@ -33,6 +34,7 @@ __all__ = [
     "Schema",
     "__version__",
     "babble",
+    "read_targets",
     "robots",
     "train",
 ]

@@ -167,6 +167,8 @@ class Body:
         """One target (3,) m; the motion sampled at ``rate`` per second."""
 
 def robots() -> list[str]: ...
+def read_targets(path: Union[str, PathLike], points: Sequence[str]) -> npt.NDArray[np.float64]:
+    """A targets CSV (``bodyschema reach --targets``' format, mm): (n, len(points), 3) in m."""
 def babble(
     body: Body,
     samples: int = 2000,

@@ -1074,6 +1074,24 @@ fn train(
     Ok(PySchema { schema })
 }
 
+/// Reads a targets CSV (`bodyschema reach --targets`' format: columns `<point>_x`, `_y`, `_z`
+/// in mm, or `x`, `y`, `z` for one point): an (n, len(points), 3) array in metres.
+#[pyfunction]
+fn read_targets<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    points: Vec<String>,
+) -> PyResult<Bound<'py, PyAny>> {
+    if points.is_empty() {
+        return Err(field_error("points", "name at least one point"));
+    }
+    let goals = py
+        .detach(|| bodyschema::body::targets::read_point_targets_mm(&path, &points))
+        .map_err(|e| lib_error("path", e))?;
+    let m: Vec<f64> = goals.iter().flatten().flatten().map(|v| v * 1e-3).collect();
+    f64s(py, &m, &[goals.len(), points.len(), 3])
+}
+
 /// Built-in robots.
 #[pyfunction]
 fn robots() -> Vec<String> {
@@ -1090,6 +1108,7 @@ fn _bodyschema(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(babble, m)?)?;
     m.add_function(wrap_pyfunction!(train, m)?)?;
     m.add_function(wrap_pyfunction!(robots, m)?)?;
+    m.add_function(wrap_pyfunction!(read_targets, m)?)?;
     m.add("BodySchemaError", m.py().get_type::<BodySchemaError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

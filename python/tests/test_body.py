@@ -226,3 +226,16 @@ def test_reach_releases_the_interpreter(icub):
     t.join()
     # With the interpreter held by the reach this loop could not run at all while it works.
     assert spins > 10_000, spins
+
+
+def test_read_targets_reads_the_reach_commands_csv(tmp_path):
+    path = tmp_path / "t.csv"
+    path.write_text("r_palm_x,r_palm_y,r_palm_z\n-300,100,50\n-280,120,40\n")
+    t = bodyschema.read_targets(path, ["r_palm"])
+    np.testing.assert_allclose(t, [[[-0.3, 0.1, 0.05]], [[-0.28, 0.12, 0.04]]])
+    path.write_text("x,y,z\n-300,1e9,50\n")
+    with pytest.raises(bodyschema.BodySchemaError) as e:
+        bodyschema.read_targets(path, ["r_palm"])
+    assert e.value.field == "path" and "line 2, column 'y'" in str(e.value)
+    with pytest.raises(OSError):
+        bodyschema.read_targets(tmp_path / "missing.csv", ["r_palm"])

@@ -34,6 +34,7 @@ mod goals;
 mod motion;
 mod pose;
 pub mod start;
+pub mod targets;
 
 pub use builder::BodyBuilder;
 use builder::Source;

@@ -236,79 +236,6 @@ fn parse_target(v: &[f64], flag: &str) -> anyhow::Result<[f64; 3]> {
     Ok([v[0], v[1], v[2]])
 }
 
-/// Reads a targets CSV: header, then one row per goal, a target (mm) per point.
-pub fn read_targets(path: &Path, points: &[String]) -> anyhow::Result<Vec<Vec<[f64; 3]>>> {
-    let text = bodyschema::io::read_text(path, bodyschema::io::DATA_LIMIT, "targets file")?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines
-        .next()
-        .with_context(|| format!("{}: empty file (a header is needed)", path.display()))?;
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-    let find = |name: &str| cols.iter().position(|c| *c == name);
-    let mut idx = Vec::new();
-    for p in points {
-        for ax in ["x", "y", "z"] {
-            let named = format!("{p}_{ax}");
-            let i = find(&named)
-                .or_else(|| if points.len() == 1 { find(ax) } else { None })
-                .with_context(|| {
-                    format!(
-                        "{}: no column '{named}'{} in the header [{}]",
-                        path.display(),
-                        if points.len() == 1 {
-                            format!(" or '{ax}'")
-                        } else {
-                            String::new()
-                        },
-                        cols.join(", ")
-                    )
-                })?;
-            idx.push(i);
-        }
-    }
-    let mut goals = Vec::new();
-    for (n, line) in lines {
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        let mut targets = Vec::new();
-        for (p, chunk) in points.iter().zip(idx.chunks(3)) {
-            let mut t = [0.0; 3];
-            for (k, &c) in chunk.iter().enumerate() {
-                let cell = cells.get(c).with_context(|| {
-                    format!(
-                        "{}, line {}: only {} cells",
-                        path.display(),
-                        n + 1,
-                        cells.len()
-                    )
-                })?;
-                let v: f64 = cell
-                    .parse()
-                    .ok()
-                    .filter(|v: &f64| v.is_finite() && v.abs() <= MAX_TARGET_MM)
-                    .with_context(|| {
-                        format!(
-                            "{}, line {}, column '{}': '{cell}' is not a finite number within \
-                             ±{MAX_TARGET_MM:e} mm for {p}",
-                            path.display(),
-                            n + 1,
-                            cols[c]
-                        )
-                    })?;
-                t[k] = v;
-            }
-            targets.push(t);
-        }
-        goals.push(targets);
-    }
-    if goals.is_empty() {
-        bail!("{}: no target rows", path.display());
-    }
-    Ok(goals)
-}
-
 fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
     let task = Task::load(file)?;
     let net = &task.network;
@@ -435,102 +362,6 @@ fn pose_body(a: &Args) -> anyhow::Result<bodyschema::body::Body> {
 /// Reads pose goals from a targets CSV whose header has x, y, z (mm) and either qw, qx, qy,
 /// qz (a full pose) or axis, toward_x, toward_y, toward_z (one hand axis pointing); `None`
 /// when the header names no orientation (a file of positions).
-fn read_pose_targets(path: &Path) -> anyhow::Result<Option<Vec<bodyschema::body::PoseGoal>>> {
-    use bodyschema::body::PoseGoal;
-    use bodyschema::pmp::pose::Orientation;
-    let text = bodyschema::io::read_text(path, bodyschema::io::DATA_LIMIT, "targets file")?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let Some((_, header)) = lines.next() else {
-        bail!("{}: empty file (a header is needed)", path.display());
-    };
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-    let find = |name: &str| cols.iter().position(|c| *c == name);
-    let full = ["qw", "qx", "qy", "qz"].map(find);
-    let axis = ["axis", "toward_x", "toward_y", "toward_z"].map(find);
-    let (full, axis) = (
-        full.iter().all(Option::is_some),
-        axis.iter().all(Option::is_some),
-    );
-    if !full && !axis {
-        return Ok(None);
-    }
-    if full && axis {
-        bail!(
-            "{}: the header names both a quaternion (qw, qx, qy, qz) and an axis (axis, \
-             toward_*): give one",
-            path.display()
-        );
-    }
-    let position = ["x", "y", "z"].map(find);
-    if position.iter().any(Option::is_none) {
-        bail!(
-            "{}: a pose goal file needs the columns x, y, z (mm) beside its orientation; the \
-             header is [{}]",
-            path.display(),
-            cols.join(", ")
-        );
-    }
-    let mut goals = Vec::new();
-    for (n, line) in lines {
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        let at = |c: usize| -> anyhow::Result<&str> {
-            cells.get(c).copied().with_context(|| {
-                format!(
-                    "{}, line {}: only {} cells",
-                    path.display(),
-                    n + 1,
-                    cells.len()
-                )
-            })
-        };
-        // Positions (mm) as far as a field may pull; the orientation's numbers within ±1e6.
-        let within = |c: usize, max: f64| -> anyhow::Result<f64> {
-            let cell = at(c)?;
-            cell.parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite() && v.abs() <= max)
-                .with_context(|| {
-                    format!(
-                        "{}, line {}, column '{}': '{cell}' is not a finite number within ±{max:e}",
-                        path.display(),
-                        n + 1,
-                        cols[c]
-                    )
-                })
-        };
-        let num = |c: usize| within(c, 1e6);
-        let p = position.map(|c| c.expect("checked"));
-        let mm = |c: usize| within(c, MAX_TARGET_MM).map(|v| v * 1e-3);
-        let position_m = [mm(p[0])?, mm(p[1])?, mm(p[2])?];
-        let orientation = if full {
-            let q: Vec<f64> = ["qw", "qx", "qy", "qz"]
-                .iter()
-                .map(|c| num(find(c).expect("checked")))
-                .collect::<anyhow::Result<_>>()?;
-            Orientation::quaternion([q[0], q[1], q[2], q[3]])
-        } else {
-            let d: Vec<f64> = ["toward_x", "toward_y", "toward_z"]
-                .iter()
-                .map(|c| num(find(c).expect("checked")))
-                .collect::<anyhow::Result<_>>()?;
-            let a = at(find("axis").expect("checked"))?;
-            Orientation::parse(&format!("{a}:{},{},{}", d[0], d[1], d[2]))
-        }
-        .with_context(|| format!("{}, line {}", path.display(), n + 1))?;
-        goals.push(PoseGoal {
-            position_m,
-            orientation,
-        });
-    }
-    if goals.is_empty() {
-        bail!("{}: no target rows", path.display());
-    }
-    Ok(Some(goals))
-}
-
 /// Reaches every pose goal of a targets CSV on all cores; one result row per goal.
 fn reach_poses(a: &Args, goals: &[bodyschema::body::PoseGoal]) -> anyhow::Result<()> {
     let body = pose_body(a)?;
@@ -662,14 +493,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         return reach_pose(&a, o);
     }
     if let Some(f) = &a.targets
-        && let Some(goals) = read_pose_targets(f)?
+        && let Some(goals) = bodyschema::body::targets::read_pose_goals(f)?
     {
         return reach_poses(&a, &goals);
     }
     let mut body = body(&a)?;
     let hands: Vec<String> = body.goal_points().iter().map(|p| p.to_string()).collect();
     let rows = if let Some(f) = &a.targets {
-        read_targets(f, &hands)?
+        bodyschema::body::targets::read_point_targets_mm(f, &hands)?
     } else if !a.target.is_empty() {
         let mut t = vec![parse_target(&a.target, "--target")?];
         if hands.len() == 2 && a.tool.is_none() {

@@ -221,3 +221,54 @@ fn the_icub_starts_at_darwins_posture_only_where_its_limits_hold_it() {
         q[elbow].to_degrees()
     );
 }
+
+#[test]
+fn target_files_are_read_with_the_bad_cell_named() {
+    use bodyschema::body::targets::{read_point_targets_mm, read_pose_goals};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("t.csv");
+    let write = |s: &str| std::fs::write(&path, s).unwrap();
+    write("a_x,a_y,a_z,b_x,b_y,b_z\n1,2,3,4,5,6\n\n7,8,9,10,11,12\n");
+    let pts = ["a".to_string(), "b".to_string()];
+    let t = read_point_targets_mm(&path, &pts).unwrap();
+    assert_eq!(
+        t,
+        vec![
+            vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]],
+            vec![[7.0, 8.0, 9.0], [10.0, 11.0, 12.0]]
+        ]
+    );
+    assert!(
+        read_pose_goals(&path).unwrap().is_none(),
+        "no orientation: a point-goal file"
+    );
+    let e = read_point_targets_mm(&path, &["c".to_string()])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no column 'c_x' or 'x'"), "{e}");
+    write("a_x,a_y,a_z\n1,2\n");
+    let e = read_point_targets_mm(&path, &pts[..1])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("line 2: only 2 cells"), "{e}");
+    write("x,y,z,qw,qx,qy,qz\n100,0,50,1,0,0,0\n100,0,50,0,1,0,0\n");
+    let g = read_pose_goals(&path).unwrap().unwrap();
+    assert_eq!(g.len(), 2);
+    assert_eq!(g[0].position_m, [0.1, 0.0, 0.05]);
+    write("x,y,z,axis,toward_x,toward_y,toward_z\n100,0,50,z,0,0,-1\n");
+    assert_eq!(read_pose_goals(&path).unwrap().unwrap().len(), 1);
+    write("x,y,z,axis,toward_x,toward_y,toward_z\n100,0,50,w,0,0,-1\n");
+    let e = read_pose_goals(&path).unwrap_err().to_string();
+    assert!(e.contains("line 2"), "{e}");
+    write("x,y,z,axis,toward_x,toward_y,toward_z,qw,qx,qy,qz\n1,2,3,z,0,0,1,1,0,0,0\n");
+    let e = read_pose_goals(&path).unwrap_err().to_string();
+    assert!(e.contains("both a quaternion"), "{e}");
+    write("x,y,qw,qx,qy,qz\n1,2,1,0,0,0\n");
+    let e = read_pose_goals(&path).unwrap_err().to_string();
+    assert!(e.contains("needs the columns x, y, z"), "{e}");
+    write("x,y,z\n");
+    let e = read_point_targets_mm(&path, &pts[..1])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no target rows"), "{e}");
+}
