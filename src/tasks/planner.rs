@@ -13,10 +13,11 @@ use std::sync::Arc;
 
 use super::geometry::{P3, dist};
 use super::known::{self, Box6};
+use crate::body::Body;
 use crate::error::{Error, Result};
 use crate::kinematics::Model;
 use crate::pmp::pose::{self, Orientation};
-use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
+use crate::pmp::preset::{Arms, Knowledge, Twin};
 use crate::pmp::tool::{self, RigidTool};
 use crate::pmp::*;
 use crate::schema::Schema;
@@ -233,37 +234,32 @@ impl ReachPlanner<Means> {
         seed: u64,
     ) -> Result<ReachPlanner> {
         let arms = model.two_arms()?;
-        let (right_box, left_box) = known::arm_boxes(knowledge, arms);
         let (right_hand, left_hand) = (arms.right.hand(), arms.left.hand());
-        let mk = |arms, torso| {
-            preset::two_arms_twin(
-                model,
-                arms,
-                knowledge,
-                ArmsAdmittance::default(),
-                torso,
-                &[],
-            )
+        // Each means' body as the front door builds it: its networks, start posture, learnt
+        // volume per hand, and restarts seeded per means.
+        let mk = |arms, torso, seed| {
+            Body::of_model(model)
+                .arms(arms, torso)
+                .knowledge(knowledge)
+                .restarts(10)
+                .seed(seed)
+                .build()
         };
         let mut options = Vec::new();
+        let mut starts = Vec::new();
         for torso in [false, true] {
-            for (arm, point, b) in [
-                (Arms::Right, right_hand, right_box),
-                (Arms::Left, left_hand, left_box),
-            ] {
-                let twin = mk(arm, torso)?;
+            for (arm, point) in [(Arms::Right, right_hand), (Arms::Left, left_hand)] {
+                let body = mk(arm, torso, seed + options.len() as u64)?;
                 options.push(ReachOption {
                     label: Means::Arm { arm, torso },
-                    restarts: twin
-                        .body
-                        .random_postures(10, seed + options.len() as u64)
-                        .into(),
+                    restarts: body.restart_postures().to_vec().into(),
                     points: vec![point.into()],
                     grip: None,
                     tool: None,
-                    hands: vec![(point.into(), b)],
-                    twin: Arc::new(twin),
+                    hands: vec![(point.into(), body.trusted_boxes_mm()[0].1)],
+                    twin: Arc::new(body.twin().clone()),
                 });
+                starts.push(body.start().to_vec());
             }
         }
         if let Some(beyond_mm) = stick {
@@ -273,25 +269,31 @@ impl ReachPlanner<Means> {
                 )));
             }
             let t = RigidTool::Stick { beyond_mm };
-            let mut twin = mk(Arms::Both, true)?;
-            let start = preset::icub_start(&twin.body);
-            let map: Schema = tool::learn_on(t, &twin.truth, &start, seed)?;
-            let grip = tool::attach(&mut twin, t, &map, &start)?;
+            let body = mk(Arms::Both, true, seed + 9)?;
+            let mut twin = body.twin().clone();
+            let start = body.start();
+            let map: Schema = tool::learn_on(t, &twin.truth, start, seed)?;
+            let grip = tool::attach(&mut twin, t, &map, start)?;
+            let hands = body
+                .trusted_boxes_mm()
+                .into_iter()
+                .map(|(p, b)| (p.to_string(), b))
+                .collect();
             options.push(ReachOption {
                 label: Means::Stick { beyond_mm },
-                restarts: twin.body.random_postures(10, seed + 9).into(),
+                restarts: body.restart_postures().to_vec().into(),
                 points: vec![t.tip_point()],
                 grip,
                 tool: Some(t),
-                hands: vec![(right_hand.into(), right_box), (left_hand.into(), left_box)],
+                hands,
                 twin: Arc::new(twin),
             });
+            starts.push(start.to_vec());
         }
-        // The body's joints, each as its first means has it; the start is the iCub's by name.
+        // The body's joints, each as its first means has it, and where each means starts.
         let mut joints: Vec<String> = Vec::new();
         let mut start = Vec::new();
-        for o in &options {
-            let q = preset::icub_start(&o.twin.body);
+        for (o, q) in options.iter().zip(starts) {
             for (j, v) in o.twin.body.joints.iter().zip(q) {
                 if !joints.contains(j) {
                     joints.push(j.clone());

@@ -23,6 +23,7 @@ use super::{
     AssemblyOutcome, AssemblyParams, Failure, Grasp, ImaginedPlan, Stage, Step, StepMotion,
     carry_params, judge_insertion, seen_obstacles, shift_shape, to_mm,
 };
+use crate::body::Body;
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
 use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
@@ -71,15 +72,16 @@ impl Cell {
         truth: &Arc<Model>,
         knowledge: &Knowledge,
     ) -> Result<Cell> {
-        let mk = |arms, torso| -> Result<Twin> {
-            let mut twin = preset::two_arms_twin(
-                model,
-                arms,
-                knowledge,
-                ArmsAdmittance::default(),
-                torso,
-                &[],
-            )?;
+        // Each arm set as the front door builds it (networks, seeded restarts, learnt volume);
+        // on a body that is not its description, the truth judging it is the real body.
+        let mk = |arms, torso, seed| -> Result<(Twin, Vec<Vec<f64>>, Option<[f64; 6]>)> {
+            let body = Body::of_model(model)
+                .arms(arms, torso)
+                .knowledge(knowledge)
+                .restarts(10)
+                .seed(seed)
+                .build()?;
+            let mut twin = body.twin().clone();
             if !Arc::ptr_eq(model, truth) {
                 let pts: Vec<&str> = twin.body.points.iter().map(String::as_str).collect();
                 twin.truth = preset::two_arms(
@@ -91,11 +93,12 @@ impl Cell {
                     &pts,
                 )?;
             }
-            Ok(twin)
+            let known = body.trusted_boxes_mm()[0].1;
+            Ok((twin, body.restart_postures().to_vec(), known))
         };
-        let right = mk(Arms::Right, true)?;
-        let left = mk(Arms::Left, false)?;
-        let left_torso = mk(Arms::Left, true)?;
+        let (right, right_restarts, right_known) = mk(Arms::Right, true, 3)?;
+        let (left, left_restarts, left_known) = mk(Arms::Left, false, 4)?;
+        let (left_torso, left_torso_restarts, _) = mk(Arms::Left, true, 5)?;
         let right_hand =
             Chain::named(truth.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
         let names: Vec<&str> = right_hand.joint_names().collect();
@@ -111,13 +114,12 @@ impl Cell {
                 "the right arm chain and its network list their joints differently".into(),
             ));
         }
-        let (right_known, left_known) = known::arm_boxes(knowledge, model.two_arms()?);
         Ok(Cell {
             right_known,
             left_known,
-            right_restarts: right.body.random_postures(10, 3),
-            left_restarts: left.body.random_postures(10, 4),
-            left_torso_restarts: left_torso.body.random_postures(10, 5),
+            right_restarts,
+            left_restarts,
+            left_torso_restarts,
             left_torso,
             right,
             left,
