@@ -9,7 +9,6 @@ use super::reach::{TRUE_COLOUR, joint_indices};
 use super::{RobotId, Solid, View};
 use crate::error::{Error, Result};
 use crate::kinematics::Model;
-use crate::pmp::preset;
 use crate::tasks::assembly::{AssemblyOutcome, StepMotion, Workcell};
 use crate::tasks::scene::Scene;
 
@@ -51,10 +50,9 @@ fn drawn(cell: &Workcell) -> Drawn<'_> {
     match cell {
         Workcell::Icub(c) => {
             let mut joints = c.right.body.joints.clone();
-            let mut q = preset::icub_start(&c.right.body);
+            let mut q = c.right_start.clone();
             // The left arm rests where it starts its push; the torso is the right arm's.
-            let left = preset::icub_start(&c.left.body);
-            for (j, v) in c.left.body.joints.iter().zip(left) {
+            for (j, &v) in c.left.body.joints.iter().zip(&c.left_start) {
                 if !joints.contains(j) {
                     joints.push(j.clone());
                     q.push(v);

@@ -48,6 +48,10 @@ pub struct Cell {
     pub left_torso: Twin,
     /// The exact right arm + torso chain with the palm: the true palm pose.
     pub right_hand: Chain,
+    /// Where the right arm + torso starts each trial, and the left arm rests ([`Body::start`]).
+    pub right_start: Vec<f64>,
+    /// Where the left arm (torso frozen) rests before a push.
+    pub left_start: Vec<f64>,
     right_restarts: Vec<Vec<f64>>,
     left_restarts: Vec<Vec<f64>>,
     left_torso_restarts: Vec<Vec<f64>>,
@@ -74,7 +78,8 @@ impl Cell {
     ) -> Result<Cell> {
         // Each arm set as the front door builds it (networks, seeded restarts, learnt volume);
         // on a body that is not its description, the truth judging it is the real body.
-        let mk = |arms, torso, seed| -> Result<(Twin, Vec<Vec<f64>>, Option<[f64; 6]>)> {
+        type Made = (Twin, Vec<Vec<f64>>, Option<[f64; 6]>, Vec<f64>);
+        let mk = |arms, torso, seed| -> Result<Made> {
             let body = Body::of_model(model)
                 .arms(arms, torso)
                 .knowledge(knowledge)
@@ -94,11 +99,12 @@ impl Cell {
                 )?;
             }
             let known = body.trusted_boxes_mm()[0].1;
-            Ok((twin, body.restart_postures().to_vec(), known))
+            let start = body.start().to_vec();
+            Ok((twin, body.restart_postures().to_vec(), known, start))
         };
-        let (right, right_restarts, right_known) = mk(Arms::Right, true, 3)?;
-        let (left, left_restarts, left_known) = mk(Arms::Left, false, 4)?;
-        let (left_torso, left_torso_restarts, _) = mk(Arms::Left, true, 5)?;
+        let (right, right_restarts, right_known, right_start) = mk(Arms::Right, true, 3)?;
+        let (left, left_restarts, left_known, left_start) = mk(Arms::Left, false, 4)?;
+        let (left_torso, left_torso_restarts, _, _) = mk(Arms::Left, true, 5)?;
         let right_hand =
             Chain::named(truth.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
         let names: Vec<&str> = right_hand.joint_names().collect();
@@ -117,6 +123,8 @@ impl Cell {
         Ok(Cell {
             right_known,
             left_known,
+            right_start,
+            left_start,
             right_restarts,
             left_restarts,
             left_torso_restarts,
@@ -227,7 +235,7 @@ pub fn run_seen(
     };
     let up = |x: P3, h: f64| [x[0], x[1], x[2] + h];
     let right = &cell.right;
-    let mut q = preset::icub_start(&right.body);
+    let mut q = cell.right_start.clone();
     let fuse = scene.fuse_center();
     let grasp_point = up(fuse, p.grasp_height_mm);
 
@@ -605,7 +613,7 @@ fn imagine_left<'c>(cell: &'c Cell, ql: &[f64], goal: P3) -> Result<Option<(&'c 
 /// The left arm's start: its rest posture, with the shared torso (frozen for the push) where
 /// the right arm's posture `q` holds it.
 fn left_start(cell: &Cell, q: &[f64]) -> Vec<f64> {
-    let mut ql = preset::icub_start(&cell.left.body);
+    let mut ql = cell.left_start.clone();
     for (k, j) in cell.left.body.joints.iter().enumerate() {
         if let Ok(i) = cell.right.body.joint_index(j) {
             ql[k] = q[i];
@@ -638,7 +646,7 @@ pub fn imagine_plan(
     let mut eye = Eye::new(&scene.perception, scene.view_center(), seed)?;
     let up = |x: P3, h: f64| [x[0], x[1], x[2] + h];
     let right = &cell.right;
-    let q = preset::icub_start(&right.body);
+    let q = cell.right_start.clone();
     let seen_fuse = eye.see(scene.fuse_center());
     let seen_hole = eye.see(scene.hole());
     let pick_q = imagine(
