@@ -9,10 +9,11 @@ use serde::Serialize;
 
 use super::{Csv, ReportDir, plot};
 use crate::babble::{Aabb, BabbleParams, babble};
+use crate::body::Body;
 use crate::error::{Error, Result};
 use crate::kinematics::Chain;
 use crate::pmp::batch::{BatchParams, Goal, ReachResult, reach_all};
-use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
+use crate::pmp::preset::{self, Arms, Knowledge, Twin};
 use crate::pmp::*;
 use crate::schema::compiled::CompiledNetwork;
 use crate::schema::{Network, Schema};
@@ -257,6 +258,14 @@ pub fn flops_per_step(net: &crate::schema::Network, dof: usize) -> f64 {
 }
 
 /// The body label of a learnt schema's rows.
+/// The iCub's right arm over the torso, known as `k`, as the front door builds it.
+fn arm_torso(model: &std::sync::Arc<crate::kinematics::Model>, k: &Knowledge) -> Result<Body> {
+    Body::of_model(model)
+        .arms(Arms::Right, true)
+        .knowledge(k)
+        .build()
+}
+
 fn learnt_label(s: &Schema) -> &'static str {
     match s.kind() {
         crate::schema::SchemaKind::Mlp => "learnt MLP",
@@ -330,10 +339,11 @@ pub fn reach_report(
     let learnt = Knowledge::Schema(Box::new(schema.clone()));
     let (twin_l, twin_e, chain) = if icub {
         let chain = Chain::named(model.clone(), "right_arm_torso")?.with_points(&["r_palm"])?;
-        let mk = |k: &Knowledge| {
-            preset::two_arms_twin(&model, Arms::Right, k, ArmsAdmittance::default(), true, &[])
-        };
-        (mk(&learnt)?, mk(&Knowledge::Exact)?, chain)
+        (
+            arm_torso(&model, &learnt)?.twin().clone(),
+            arm_torso(&model, &Knowledge::Exact)?.twin().clone(),
+            chain,
+        )
     } else {
         let chain = Chain::named(model.clone(), &schema.meta.chain)?;
         let mut t_l = preset::chain_twin(&chain, &learnt)?;
@@ -350,7 +360,7 @@ pub fn reach_report(
         (t_l, t_e, chain)
     };
     let q0 = if icub {
-        preset::icub_start(&twin_l.body)
+        arm_torso(&model, &learnt)?.start().to_vec()
     } else {
         // A posture in the workspace: of 2,000 babbled in the box, the one whose point lies
         // nearest the box centre (a learnt schema is valid where it was trained).
@@ -423,14 +433,9 @@ pub fn reach_report(
     let learnt_name = learnt_label(schema);
     let compared = match compare {
         Some(c) => {
-            let twin = preset::two_arms_twin(
-                &model,
-                Arms::Right,
-                &Knowledge::Schema(Box::new(c.clone())),
-                ArmsAdmittance::default(),
-                true,
-                &[],
-            )?;
+            let twin = arm_torso(&model, &Knowledge::Schema(Box::new(c.clone())))?
+                .twin()
+                .clone();
             Some((twin, trusted_restarts(c)?, learnt_label(c)))
         }
         None => None,
@@ -802,15 +807,12 @@ fn figures_icub(
     ));
     // Fig. 5a–c: mirror-symmetric bimanual reach with the learnt schema (left arm by the mirror
     // rule).
-    let both = preset::two_arms(
-        &model,
-        Arms::Both,
-        &Knowledge::Schema(Box::new(schema.clone())),
-        ArmsAdmittance::default(),
-        true,
-        &[],
-    )?;
-    let qb = preset::icub_start(&both);
+    let both = Body::of_model(&model)
+        .arms(Arms::Both, true)
+        .schema(schema.clone())
+        .build()?;
+    let qb = both.start().to_vec();
+    let both = both.twin().body.clone();
     let right = [-300.0, 80.0, 40.0];
     let left = [right[0], -right[1], right[2]];
     let fields = Fields {
@@ -872,14 +874,14 @@ fn figures_icub(
         qf[2].to_degrees()
     ));
     // Fig. 7: the box target the arm alone misses by the most, which the torso makes reachable.
-    let alone = preset::two_arms(
-        &model,
-        Arms::Right,
-        &Knowledge::Exact,
-        ArmsAdmittance::default(),
-        false,
-        &[],
-    )?;
+    let arm_alone = |k: &Knowledge| -> Result<PmpNetwork> {
+        let b = Body::of_model(&model)
+            .arms(Arms::Right, false)
+            .knowledge(k)
+            .build()?;
+        Ok(b.twin().body.clone())
+    };
+    let alone = arm_alone(&Knowledge::Exact)?;
     let cand = targets_from(&chain, 2000, cfg.seed + 3, Some(cfg.aabb()?), None)?;
     let p0 = BatchParams {
         restarts: Vec::new(),
@@ -896,14 +898,7 @@ fn figures_icub(
         .map(|(i, _)| i)
         .ok_or_else(|| Error::Invalid("fig 7: no candidate target".into()))?;
     let target = cand[pick].targets[0];
-    let learnt_alone = preset::two_arms(
-        &model,
-        Arms::Right,
-        &Knowledge::Schema(Box::new(schema.clone())),
-        ArmsAdmittance::default(),
-        false,
-        &[],
-    )?;
+    let learnt_alone = arm_alone(&Knowledge::Schema(Box::new(schema.clone())))?;
     let f7 = |net: &PmpNetwork| -> Result<(Summary, Trajectory)> {
         let fields = Fields {
             attractors: vec![Attractor::new(
