@@ -393,12 +393,11 @@ fn the_arms_and_their_mirror_rule_come_from_the_robot_file_and_are_checked() {
         .joint_names()
         .zip(q)
         .map(|(j, v)| {
-            let v = if a.mirror_negates.as_ref().unwrap().iter().any(|n| n == j) {
+            if a.mirror_negates.as_ref().unwrap().iter().any(|n| n == j) {
                 -v
             } else {
                 v
-            };
-            v
+            }
         })
         .collect();
     let (mut wr, mut wl) = (right.workspace(), left.workspace());
