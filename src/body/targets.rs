@@ -47,6 +47,16 @@ impl Table {
     fn find(&self, name: &str) -> Option<usize> {
         self.cols.iter().position(|c| c == name)
     }
+    /// Cell `c` of the row at `line`.
+    fn cell<'a>(path: &Path, line: usize, cells: &'a [String], c: usize) -> Result<&'a str> {
+        cells.get(c).map(String::as_str).ok_or_else(|| {
+            Error::Invalid(format!(
+                "{}, line {line}: only {} cells",
+                path.display(),
+                cells.len()
+            ))
+        })
+    }
     /// Cell `c` of the row at `line`, a finite number within ±`max` (`what`: its unit and use).
     fn number(
         &self,
@@ -56,13 +66,7 @@ impl Table {
         c: usize,
         (max, what): (f64, &str),
     ) -> Result<f64> {
-        let cell = cells.get(c).ok_or_else(|| {
-            Error::Invalid(format!(
-                "{}, line {line}: only {} cells",
-                path.display(),
-                cells.len()
-            ))
-        })?;
+        let cell = Table::cell(path, line, cells, c)?;
         cell.parse::<f64>()
             .ok()
             .filter(|v| v.is_finite() && v.abs() <= max)
@@ -166,13 +170,7 @@ pub fn read_pose_goals(path: &Path) -> Result<Option<Vec<PoseGoal>>> {
         } else {
             let d = [num(axis_cols[0])?, num(axis_cols[1])?, num(axis_cols[2])?];
             let c = t.find("axis").expect("checked");
-            let a = cells.get(c).ok_or_else(|| {
-                Error::Invalid(format!(
-                    "{}, line {line}: only {} cells",
-                    path.display(),
-                    cells.len()
-                ))
-            })?;
+            let a = Table::cell(path, *line, cells, c)?;
             Orientation::parse(&format!("{a}:{},{},{}", d[0], d[1], d[2]))
         }
         .map_err(|e| Error::Invalid(format!("{}, line {line}: {e}", path.display())))?;

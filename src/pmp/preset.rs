@@ -52,8 +52,8 @@ pub enum Knowledge {
 pub struct ArmsAdmittance {
     /// Admittance of every arm joint (relative to the torso's).
     pub arm: f64,
-    /// Per torso joint, in the torso's order (the iCub's pitch, roll, yaw); 0 freezes. A torso
-    /// of other than three joints takes the first value for all.
+    /// Per torso joint, in the torso's order (the iCub's pitch, roll, yaw); 0 freezes. Joints of
+    /// a longer torso beyond the third take the first value.
     pub torso: [f64; 3],
 }
 

@@ -123,7 +123,7 @@ impl Engine {
     /// built by the front door ([`Body`]), which sets the start posture, the babbling ranges and
     /// the restarts (seeded per body).
     fn bodies(body: &EngineBody, knowledge: &Knowledge) -> Result<(Vec<Moving>, usize, Vec<f64>)> {
-        let restarts = |b: crate::body::BodyBuilder, i: usize| {
+        let build = |b: crate::body::BodyBuilder, i: usize| {
             b.knowledge(knowledge)
                 .restarts(MAX_RESTARTS)
                 .seed(1 + i as u64)
@@ -134,7 +134,7 @@ impl Engine {
                 let mut configs: Vec<Moving> = Vec::new();
                 for torso in [false, true] {
                     for arms in [Arms::Right, Arms::Left, Arms::Both] {
-                        let b = restarts(Body::of_model(model).arms(arms, torso), configs.len())?;
+                        let b = build(Body::of_model(model).arms(arms, torso), configs.len())?;
                         let mut chains: Vec<String> = match arms {
                             Arms::Right => vec!["right_arm".into()],
                             Arms::Left => vec!["left_arm".into()],
@@ -151,7 +151,7 @@ impl Engine {
                 Ok((configs, full, start))
             }
             EngineBody::Chain(chain) => {
-                let b = restarts(Body::of_chain(chain), 0)?;
+                let b = build(Body::of_chain(chain), 0)?;
                 let start = b.start().to_vec();
                 Ok((vec![(vec![chain.name().to_string()], false, b)], 0, start))
             }

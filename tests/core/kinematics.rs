@@ -259,12 +259,12 @@ fn unknown_robot_chain_and_point_are_errors() {
 /// joint settings, and `default_variant` cannot claim a variant: each refused naming the row.
 #[test]
 fn robot_files_trace_every_value_and_refuse_settings_without_a_joint() {
-    use bodyschema::kinematics::robot_file::RobotFile;
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/robots/staubli-tx90l.toml"
     ))
     .unwrap();
+    use bodyschema::kinematics::robot_file::RobotFile;
     RobotFile::parse(&text, "tx.toml")
         .unwrap()
         .build(None, "tx.toml")
@@ -312,7 +312,6 @@ fn robot_files_trace_every_value_and_refuse_settings_without_a_joint() {
 /// refused naming them, and robots without one have no start.
 #[test]
 fn the_start_posture_comes_from_the_robot_file_and_is_checked() {
-    use bodyschema::kinematics::robot_file::RobotFile;
     for name in ["icub", "icub-v2"] {
         let m = builtin::load(name).unwrap();
         let deg = |j: &str| {
@@ -335,32 +334,22 @@ fn the_start_posture_comes_from_the_robot_file_and_is_checked() {
     }
     let tx = builtin::load("staubli-tx90l").unwrap();
     assert!(tx.joints.iter().all(|j| j.start.is_none()));
-    let icub =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/icub.toml")).unwrap();
-    let refused = |from: &str, to: &str| {
-        assert!(icub.contains(from), "{from}");
-        RobotFile::parse(&icub.replacen(from, to, 1), "icub.toml")
-            .and_then(|f| f.build(None, "icub.toml"))
-            .unwrap_err()
-            .to_string()
-    };
-    let m = refused("r_elbow = 70", "r_elbow = 200");
+    let m = icub_file_refused("r_elbow = 70", "r_elbow = 200");
     assert!(
         m.contains("icub.toml") && m.contains("deg.r_elbow = 200") && m.contains("limits"),
         "{m}"
     );
-    let m = refused("r_elbow = 70", "r_elbo = 70");
+    let m = icub_file_refused("r_elbow = 70", "r_elbo = 70");
     assert!(m.contains("no joint 'r_elbo'"), "{m}");
-    let m = refused("source = \"DARWIN initial", "source = \"NOPE initial");
+    let m = icub_file_refused("source = \"DARWIN initial", "source = \"NOPE initial");
     assert!(m.contains("[start]") && m.contains("NOPE"), "{m}");
-    let m = refused("r_elbow = 70", "r_elbow = inf");
+    let m = icub_file_refused("r_elbow = 70", "r_elbow = inf");
     assert!(m.contains("r_elbow") && m.contains("not finite"), "{m}");
 }
 
 #[test]
 fn the_arms_and_their_mirror_rule_come_from_the_robot_file_and_are_checked() {
     use bodyschema::kinematics::Side;
-    use bodyschema::kinematics::robot_file::RobotFile;
     let m = builtin::load("icub").unwrap();
     let a = m.two_arms().unwrap();
     assert_eq!(a.torso, ["torso_pitch", "torso_roll", "torso_yaw"]);
@@ -414,25 +403,16 @@ fn the_arms_and_their_mirror_rule_come_from_the_robot_file_and_are_checked() {
     let tx = builtin::load("staubli-tx90l").unwrap();
     let e = tx.two_arms().unwrap_err().to_string();
     assert!(e.contains("staubli-tx90l") && e.contains("[arms]"), "{e}");
-    let icub =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/icub.toml")).unwrap();
-    let refused = |from: &str, to: &str| {
-        assert!(icub.contains(from), "{from}");
-        RobotFile::parse(&icub.replacen(from, to, 1), "icub.toml")
-            .and_then(|f| f.build(None, "icub.toml"))
-            .unwrap_err()
-            .to_string()
-    };
-    let e = refused("left = \"left_arm\"", "left = \"left_leg\"");
+    let e = icub_file_refused("left = \"left_arm\"", "left = \"left_leg\"");
     assert!(
         e.contains("icub.toml") && e.contains("left = 'left_leg'"),
         "{e}"
     );
-    let e = refused("left = \"left_arm\"", "left = \"left_arm_torso\"");
+    let e = icub_file_refused("left = \"left_arm\"", "left = \"left_arm_torso\"");
     assert!(e.contains("[arms]") && e.contains("arms differ"), "{e}");
-    let e = refused("torso = \"torso\"\nright", "torso = \"right_arm\"\nright");
+    let e = icub_file_refused("torso = \"torso\"\nright", "torso = \"right_arm\"\nright");
     assert!(e.contains("more than one"), "{e}");
-    let e = refused(
+    let e = icub_file_refused(
         "mirror_negates = [\"torso_roll\"",
         "mirror_negates = [\"neck_roll\"",
     );
@@ -440,4 +420,16 @@ fn the_arms_and_their_mirror_rule_come_from_the_robot_file_and_are_checked() {
         e.contains("mirror_negates") && e.contains("neck_roll"),
         "{e}"
     );
+}
+
+/// The error loading `robots/icub.toml` with its first `from` replaced by `to`.
+fn icub_file_refused(from: &str, to: &str) -> String {
+    use bodyschema::kinematics::robot_file::RobotFile;
+    let icub =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/icub.toml")).unwrap();
+    assert!(icub.contains(from), "{from}");
+    RobotFile::parse(&icub.replacen(from, to, 1), "icub.toml")
+        .and_then(|f| f.build(None, "icub.toml"))
+        .unwrap_err()
+        .to_string()
 }
