@@ -24,6 +24,8 @@ pub const FORMAT: &str = "bodyschema-babble/1";
 
 /// Samples per chunk (one RNG stream each).
 const CHUNK: usize = 2048;
+/// Draws after which a chunk that has kept no posture gives up: its box is out of reach.
+const FRUITLESS_DRAWS: u64 = 1_000_000;
 
 /// An axis-aligned box in the root frame (m).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -595,10 +597,13 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
             let mut kept = 0;
             let max_draws = (params.max_draws_per_sample.max(1) * want) as u64;
             while kept < want {
-                if draws >= max_draws {
+                // A box no draw has reached in a million is not worth the whole budget.
+                if draws >= max_draws || (kept == 0 && draws >= FRUITLESS_DRAWS) {
                     return Err(Error::Invalid(format!(
-                        "only {kept} of {draws} configurations put every point of chain '{}' inside the workspace box {:?} m; is the box reachable?",
+                        "only {kept} of {draws} configurations put every point of chain '{}' \
+                         ({}) inside the workspace box {:?} m; is the box reachable by all of them?",
                         chain.name(),
+                        chain.point_names().collect::<Vec<_>>().join(", "),
                         params.workspace.expect("only a box rejects")
                     )));
                 }

@@ -106,6 +106,22 @@ fn an_unreachable_box_is_an_error_not_a_hang() {
         e.contains("workspace box") && e.contains("reachable"),
         "{e}"
     );
+    // With the default budget (10,000 draws a sample, 20 million for 2,000 samples), a box no
+    // draw reaches gives up after a million draws, naming the points that must reach it.
+    let e = babble(
+        &c,
+        &BabbleParams {
+            workspace: Some(far),
+            ranges: None,
+            ..params(2000, 1)
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("only 0 of 1000000 ") && e.contains("(r_palm)"),
+        "{e}"
+    );
     assert!(Aabb::new([0.0, 0.0, 0.0], [1.0, f64::NAN, 1.0]).is_err());
     assert!(Aabb::new([0.0, 0.0, 0.0], [1.0, -1.0, 1.0]).is_err());
 }
