@@ -275,12 +275,20 @@ impl Body {
         PointGoals::mm(&pts, rows)
     }
 
+    /// The arms that hold a tool: the robot's `[arms]`.
+    fn tool_arms(&self) -> Result<&crate::kinematics::TwoArms> {
+        self.chain
+            .model()
+            .two_arms()
+            .map_err(|e| Error::Invalid(format!("a tool is held in the arms' hands: {e}")))
+    }
+
     /// Checks that the body holds `tool`: its holding points are among the body's.
     pub fn check_tool(&self, tool: RigidTool) -> Result<()> {
         tool.validate()?;
         let have = &self.twin.body.points;
         if let Some(p) = tool
-            .held_at()
+            .held_at(self.tool_arms()?)?
             .iter()
             .find(|p| !have.iter().any(|h| h == *p))
         {
@@ -301,7 +309,7 @@ impl Body {
     /// from the start posture (4,000 samples, a 6-16-3 logistic network; seeded).
     pub fn learn_tool(&self, tool: RigidTool) -> Result<Schema> {
         self.check_tool(tool)?;
-        tool::learn_on(tool, &self.twin.truth, &self.start, 1)
+        tool::learn_on(tool, &self.twin.truth, &self.start, 1, self.tool_arms()?)
     }
 
     /// Makes `tool` (its learnt map) part of the body and of the description, distal to the
@@ -317,7 +325,8 @@ impl Body {
             .cloned()
             .zip(self.trusted.iter().copied())
             .collect();
-        self.grip_mm = tool::attach(&mut self.twin, tool, map, &self.start)?;
+        let arms = self.tool_arms()?.clone();
+        self.grip_mm = tool::attach(&mut self.twin, tool, map, &self.start, &arms)?;
         // The tool's points were never learnt in a box: trusted as the tool map is.
         self.trusted = self
             .twin

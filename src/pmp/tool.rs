@@ -11,6 +11,7 @@ use super::body::{AffineMap, BodyMap, LearntMap};
 use super::network::{NetworkWorkspace, PmpNetwork};
 use crate::babble::{Dataset, DatasetMeta};
 use crate::error::{Error, Result};
+use crate::kinematics::TwoArms;
 use crate::schema::Activation;
 use crate::schema::Schema;
 use crate::schema::fit::fit;
@@ -62,11 +63,21 @@ impl RigidTool {
         format!("{}_tip", self.name())
     }
 
-    /// The body points the tool reads (three inputs each).
-    pub fn held_at(&self) -> [&'static str; 2] {
+    /// The body points the tool reads (three inputs each), from the robot's arms: a stick is
+    /// held by the right hand and the left hand, a rod by the right hand and the right arm's
+    /// second point (the iCub's wrist), which sets its direction.
+    pub fn held_at<'a>(&self, arms: &'a TwoArms) -> Result<[&'a str; 2]> {
         match self {
-            RigidTool::Stick { .. } => ["r_palm", "l_palm"],
-            RigidTool::Rod { .. } => ["r_palm", "r_wrist"],
+            RigidTool::Stick { .. } => Ok([arms.right.hand(), arms.left.hand()]),
+            RigidTool::Rod { .. } => match arms.right.points.get(1) {
+                Some(p) => Ok([arms.right.hand(), p.as_str()]),
+                None => Err(Error::Invalid(format!(
+                    "a rod is held at the right hand and a second point of the right arm, which \
+                     gives the rod's direction; chain '{}' has only '{}'",
+                    arms.right.chain,
+                    arms.right.hand()
+                ))),
+            },
         }
     }
 
@@ -97,10 +108,11 @@ impl RigidTool {
         seed: u64,
         noise_mm: f64,
         grip_mm: f64,
+        arms: &TwoArms,
     ) -> Result<Dataset> {
         self.validate()?;
-        let held: Vec<usize> = self
-            .held_at()
+        let held_at = self.held_at(arms)?;
+        let held: Vec<usize> = held_at
             .iter()
             .map(|p| body.point_index(p))
             .collect::<Result<_>>()?;
@@ -141,8 +153,7 @@ impl RigidTool {
                 x.push((v + noise_mm * n) * 1e-3);
             }
         }
-        let inputs: Vec<String> = self
-            .held_at()
+        let inputs: Vec<String> = held_at
             .iter()
             .flat_map(|p| ["x", "y", "z"].map(|a| format!("{p}_{a}")))
             .collect();
@@ -222,11 +233,17 @@ pub fn grip_map(right: &str, left: &str) -> BodyMap {
 }
 
 /// Learns `tool`'s map by practice on `truth` (the real body holding it, at the grip `truth`
-/// gives at posture `q`): 4,000 samples, 16 logistic units, seeded.
-pub fn learn_on(tool: RigidTool, truth: &PmpNetwork, q: &[f64], seed: u64) -> Result<Schema> {
-    let grip = held_vector(tool, truth, q)?;
+/// gives at posture `q`), held as `arms` say: 4,000 samples, 16 logistic units, seeded.
+pub fn learn_on(
+    tool: RigidTool,
+    truth: &PmpNetwork,
+    q: &[f64],
+    seed: u64,
+    arms: &TwoArms,
+) -> Result<Schema> {
+    let grip = held_vector(tool, truth, q, arms)?;
     let len = grip.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let data = tool.babble(truth, 4000, seed, 0.0, len)?;
+    let data = tool.babble(truth, 4000, seed, 0.0, len, arms)?;
     // The tool figures (reports, demo) were measured with trainlm's damping rule; the gain
     // ratio has only been measured on body schemas.
     let params = TrainParams {
@@ -240,24 +257,26 @@ pub fn learn_on(tool: RigidTool, truth: &PmpNetwork, q: &[f64], seed: u64) -> Re
 
 /// The vector between the tool's two holding points at posture `q` (mm): for the stick, the grip
 /// (right − left palm) to keep while the tip is pulled.
-fn held_vector(tool: RigidTool, net: &PmpNetwork, q: &[f64]) -> Result<[f64; 3]> {
+fn held_vector(tool: RigidTool, net: &PmpNetwork, q: &[f64], arms: &TwoArms) -> Result<[f64; 3]> {
     let mut ws = net.workspace();
     net.positions(&mut ws, q)?;
-    let [a, b] = tool.held_at().map(|p| net.point_index(p));
+    let [a, b] = tool.held_at(arms)?.map(|p| net.point_index(p));
     let (a, b) = (a?, b?);
     Ok(std::array::from_fn(|k| ws.x[3 * a + k] - ws.x[3 * b + k]))
 }
 
 /// Makes `tool` (its learnt map `schema`) part of the body and of its exact twin, distal to the
-/// points holding it; a stick also gets its grip (an exact map). Returns, for the stick, the grip
-/// to hold: its value on the true body at posture `q` (mm).
+/// points of `arms` holding it; a stick also gets its grip (an exact map). Returns, for the
+/// stick, the grip to hold: its value on the true body at posture `q` (mm).
 pub fn attach(
     twin: &mut super::preset::Twin,
     tool: RigidTool,
     schema: &Schema,
     q: &[f64],
+    arms: &TwoArms,
 ) -> Result<Option<[f64; 3]>> {
-    for p in tool.held_at() {
+    let held = tool.held_at(arms)?;
+    for p in held {
         twin.body.point_index(p).map_err(|_| {
             Error::Invalid(format!(
                 "the {} is held at '{p}', which the body does not give (points: {})",
@@ -268,18 +287,16 @@ pub fn attach(
     }
     let stick = matches!(tool, RigidTool::Stick { .. });
     let grip = if stick {
-        Some(held_vector(tool, &twin.truth, q)?)
+        Some(held_vector(tool, &twin.truth, q, arms)?)
     } else {
         None
     };
     let rebuild = |net: &PmpNetwork| -> Result<PmpNetwork> {
-        let mut b = net.rebuild(|e| Ok(e.map.clone()))?.tool(
-            tool.name(),
-            tool_map(schema)?,
-            &tool.held_at(),
-        );
+        let mut b = net
+            .rebuild(|e| Ok(e.map.clone()))?
+            .tool(tool.name(), tool_map(schema)?, &held);
         if stick {
-            b = b.tool("grip", grip_map("r_palm", "l_palm"), &["r_palm", "l_palm"]);
+            b = b.tool("grip", grip_map(held[0], held[1]), &held);
         }
         b.build()
     };

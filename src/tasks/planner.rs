@@ -84,8 +84,9 @@ pub struct ReachOption<L> {
     pub points: Vec<String>,
     /// The target (mm) of the network's point `grip`, held while reaching (a tool in two hands).
     pub grip: Option<P3>,
-    /// The tool whose tip is the goal point, for [`ReachPlanner::executed`].
-    pub tool: Option<RigidTool>,
+    /// The tool whose tip is the goal point and the network points holding it, for
+    /// [`ReachPlanner::executed`].
+    pub tool: Option<(RigidTool, [String; 2])>,
     /// The hands (network points) and the box (mm) each must lie in; `None`: trusted everywhere.
     pub hands: Vec<(String, Option<Box6>)>,
     /// Imagined restart postures (network joints), seeded; a plan uses the first
@@ -272,8 +273,9 @@ impl ReachPlanner<Means> {
             let body = mk(Arms::Both, true, seed + 9)?;
             let mut twin = body.twin().clone();
             let start = body.start();
-            let map: Schema = tool::learn_on(t, &twin.truth, start, seed)?;
-            let grip = tool::attach(&mut twin, t, &map, start)?;
+            let map: Schema = tool::learn_on(t, &twin.truth, start, seed, arms)?;
+            let grip = tool::attach(&mut twin, t, &map, start, arms)?;
+            let held = t.held_at(arms)?.map(String::from);
             let hands = body
                 .trusted_boxes_mm()
                 .into_iter()
@@ -284,7 +286,7 @@ impl ReachPlanner<Means> {
                 restarts: body.restart_postures().to_vec().into(),
                 points: vec![t.tip_point()],
                 grip,
-                tool: Some(t),
+                tool: Some((t, held)),
                 hands,
                 twin: Arc::new(twin),
             });
@@ -524,10 +526,9 @@ impl<L: Clone + PartialEq> ReachPlanner<L> {
             .map(|o| &o.option)
             .find(|o| o.label == m.means)
             .ok_or_else(|| Error::Invalid("the plan is not from this planner".into()))?;
-        let x = match o.tool {
-            Some(t) => {
-                let held: Vec<usize> = t
-                    .held_at()
+        let x = match &o.tool {
+            Some((t, held)) => {
+                let held: Vec<usize> = held
                     .iter()
                     .map(|p| o.twin.truth.point_index(p))
                     .collect::<Result<_>>()?;

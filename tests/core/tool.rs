@@ -37,7 +37,7 @@ fn one_hand_rod_tip_reaches_its_goal() {
         &["r_palm", "r_wrist"],
     )
     .unwrap();
-    let data = tool.babble(&body, 3000, 1, 0.0, 0.0).unwrap();
+    let data = tool.babble(&body, 3000, 1, 0.0, 0.0, &icub_arms()).unwrap();
     let schema = tool
         .learn(&data, 16, &quick_params(), &mut |_: &_, _: &_| Ok(true))
         .unwrap();
@@ -49,7 +49,7 @@ fn one_hand_rod_tip_reaches_its_goal() {
             body.effectors[0].map.clone(),
             &["torso", "right_arm"],
         )
-        .tool("rod", tool_map(&schema).unwrap(), &tool.held_at())
+        .tool("rod", tool_map(&schema).unwrap(), &["r_palm", "r_wrist"])
         .build()
         .unwrap();
     let q0 = preset::icub_start(&net);
@@ -114,7 +114,9 @@ fn two_hand_stick_tip_reaches_its_goal_and_the_grip_holds() {
         hands0[2] - hands0[5],
     ];
     let grip_len = dist(&hands0[0..3], &hands0[3..6]);
-    let data = tool.babble(&body, 3000, 2, 0.0, grip_len).unwrap();
+    let data = tool
+        .babble(&body, 3000, 2, 0.0, grip_len, &icub_arms())
+        .unwrap();
     let schema = tool
         .learn(&data, 16, &quick_params(), &mut |_: &_, _: &_| Ok(true))
         .unwrap();
@@ -133,7 +135,7 @@ fn two_hand_stick_tip_reaches_its_goal_and_the_grip_holds() {
             body.effectors[1].map.clone(),
             &["torso", "left_arm"],
         )
-        .tool("stick", tool_map(&schema).unwrap(), &tool.held_at())
+        .tool("stick", tool_map(&schema).unwrap(), &["r_palm", "l_palm"])
         .tool("grip", grip_map("r_palm", "l_palm"), &["r_palm", "l_palm"])
         .build()
         .unwrap();
@@ -174,4 +176,31 @@ fn two_hand_stick_tip_reaches_its_goal_and_the_grip_holds() {
     let q = relax.posture();
     let moved = |r: std::ops::Range<usize>| r.map(|i| (q[i] - q0[i]).abs()).fold(0.0, f64::max);
     assert!(moved(0..3) > 1e-3 && moved(3..10) > 1e-3 && moved(10..17) > 1e-3);
+}
+
+/// The iCub's arms, as its robot file declares them.
+fn icub_arms() -> bodyschema::kinematics::TwoArms {
+    bodyschema::kinematics::builtin::load("icub")
+        .unwrap()
+        .two_arms()
+        .unwrap()
+        .clone()
+}
+
+#[test]
+fn a_tool_is_held_at_the_points_the_robot_file_names() {
+    let arms = icub_arms();
+    let stick = RigidTool::Stick { beyond_mm: 100.0 };
+    let rod = RigidTool::Rod { length_mm: 100.0 };
+    assert_eq!(stick.held_at(&arms).unwrap(), ["r_palm", "l_palm"]);
+    assert_eq!(rod.held_at(&arms).unwrap(), ["r_palm", "r_wrist"]);
+    // An arm with only its hand gives no direction for a rod.
+    let mut one_point = arms.clone();
+    one_point.right.points.truncate(1);
+    let e = rod.held_at(&one_point).unwrap_err().to_string();
+    assert!(
+        e.contains("rod") && e.contains("right_arm") && e.contains("r_palm"),
+        "{e}"
+    );
+    assert!(stick.held_at(&one_point).is_ok());
 }
