@@ -22,6 +22,7 @@
 use super::{Body, Source};
 use crate::error::{Error, Result};
 use crate::io::trajectory::{RobotSource, TrajectoryFile};
+use crate::kinematics::Side;
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::preset::Knowledge;
 use crate::pmp::tool::{self, RigidTool};
@@ -227,17 +228,35 @@ impl Body {
             .collect()
     }
 
-    /// `goals` with the hand's approach: for each palm, its wrist pulled to the palm's target
-    /// displaced by the palm–wrist distance of the start posture (the description's), above
-    /// the palm or beside it, outward. Needs the wrist among the body's points.
+    /// `goals` with the hand's approach: for each hand, its arm's second point (the iCub's
+    /// wrist, as the robot file's `[arms]` lists the arm's points) pulled to the hand's target
+    /// displaced by their distance at the start posture (the description's), above the hand or
+    /// beside it, outward. Needs that point among the body's points.
     pub fn with_approach(&self, goals: &PointGoals, approach: Approach) -> Result<PointGoals> {
+        let model = self.chain.model();
+        let arms = model
+            .two_arms()
+            .map_err(|e| Error::Invalid(format!("the approach pulls each hand's wrist: {e}")))?;
         let truth = &self.twin.truth;
         let mut ws = truth.workspace();
         truth.positions(&mut ws, &self.start)?;
         let mut points = goals.points.clone();
         let mut offsets = Vec::new();
         for p in &goals.points {
-            let w = p.replace("_palm", "_wrist");
+            let side = model.side_of_frame(p).ok_or_else(|| {
+                Error::Invalid(format!(
+                    "the approach: '{p}' is on neither arm of robot '{}'",
+                    model.name
+                ))
+            })?;
+            let arm = arms.arm(side);
+            let w = arm.points.get(1).cloned().ok_or_else(|| {
+                Error::Invalid(format!(
+                    "the approach needs a second point of chain '{}' beside its hand '{}'",
+                    arm.chain,
+                    arm.hand()
+                ))
+            })?;
             let have = &self.twin.body.points;
             if !have.contains(&w) {
                 return Err(Error::Invalid(format!(
@@ -254,8 +273,8 @@ impl Body {
                 .sqrt();
             offsets.push(match approach {
                 Approach::Above => [0.0, 0.0, d],
-                // Outward: the iCub root frame's y points to the robot's right.
-                Approach::Side if p.starts_with("l_") => [0.0, -d, 0.0],
+                // Outward: the root frame's y points to the robot's right (the mirror rule's y).
+                Approach::Side if side == Side::Left => [0.0, -d, 0.0],
                 Approach::Side => [0.0, d, 0.0],
             });
             points.push(w);

@@ -170,6 +170,28 @@ fn the_approach_pulls_the_wrist_above_the_palm() {
     let goals = palm.goals_mm(vec![vec![[-300.0, 50.0, 20.0]]]).unwrap();
     let e = palm.with_approach(&goals, Approach::Side).unwrap_err();
     assert!(e.to_string().contains("'r_wrist'"), "{e}");
+    // From the side is outward: the left hand's wrist lies further left (−y), the right's right.
+    let left = Body::builtin("icub")
+        .arms(Arms::Left, true)
+        .points(&["l_palm", "l_wrist"])
+        .build()
+        .unwrap();
+    let goals = left.goals_mm(vec![vec![[-300.0, -50.0, 20.0]]]).unwrap();
+    let side = left.with_approach(&goals, Approach::Side).unwrap();
+    assert_eq!(side.points(), ["l_palm", "l_wrist"]);
+    let [p, w] = [side.targets_mm(0)[0], side.targets_mm(0)[1]];
+    assert!(
+        w[1] < p[1] - 10.0 && w[0] == p[0] && w[2] == p[2],
+        "{p:?} {w:?}"
+    );
+    // A robot without arms has no wrist to approach with, and says so.
+    let tx = Body::builtin("staubli-tx90l").exact().build().unwrap();
+    let goals = tx.goals_mm(vec![vec![[600.0, 0.0, 500.0]]]).unwrap();
+    let e = tx
+        .with_approach(&goals, Approach::Above)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("approach") && e.contains("[arms]"), "{e}");
 }
 
 #[test]
