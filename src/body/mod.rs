@@ -86,6 +86,20 @@ pub struct Reach {
 }
 
 impl Reach {
+    /// A batch reach's result in SI, with the description's point `true_mm` (mm).
+    fn of(r: crate::pmp::batch::ReachResult, true_mm: &[f64]) -> Reach {
+        Reach {
+            point: [r.reached[0], r.reached[1], r.reached[2]].map(|v| v * 1e-3),
+            true_point: [true_mm[0], true_mm[1], true_mm[2]].map(|v| v * 1e-3),
+            residual_m: r.residual_mm * 1e-3,
+            verdict: r.verdict,
+            restarts: r.restarts,
+            steps: r.steps,
+            start: r.start,
+            q: r.q,
+        }
+    }
+
     /// Whether the body model reached the target within the reach tolerance.
     pub fn reached(&self) -> bool {
         self.verdict == Verdict::Reached
@@ -240,17 +254,7 @@ impl Body {
             .into_iter()
             .map(|r| {
                 self.twin.truth.positions(&mut tws, &r.q)?;
-                let t = &tws.x[hand..hand + 3];
-                Ok(Reach {
-                    point: [r.reached[0], r.reached[1], r.reached[2]].map(|v| v * 1e-3),
-                    true_point: [t[0], t[1], t[2]].map(|v| v * 1e-3),
-                    residual_m: r.residual_mm * 1e-3,
-                    verdict: r.verdict,
-                    restarts: r.restarts,
-                    steps: r.steps,
-                    start: r.start,
-                    q: r.q,
-                })
+                Ok(Reach::of(r, &tws.x[hand..hand + 3]))
             })
             .collect()
     }

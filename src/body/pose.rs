@@ -84,16 +84,7 @@ impl Body {
                 out[i] = Some(PoseReach {
                     orientation_error_rad,
                     true_orientation_error_rad,
-                    reach: Reach {
-                        point: [r.reached[0], r.reached[1], r.reached[2]].map(|v| v * 1e-3),
-                        true_point: [tws.x[0], tws.x[1], tws.x[2]].map(|v| v * 1e-3),
-                        residual_m: r.residual_mm * 1e-3,
-                        verdict: r.verdict,
-                        restarts: r.restarts,
-                        steps: r.steps,
-                        start: r.start,
-                        q: r.q,
-                    },
+                    reach: Reach::of(r, &tws.x[..3]),
                 });
             }
         }

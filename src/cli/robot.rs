@@ -28,18 +28,23 @@ pub struct RobotArgs {
 }
 
 impl RobotArgs {
+    /// `--base` and `--tip` of a URDF robot.
+    fn urdf_chain(&self) -> anyhow::Result<(&str, Vec<&str>)> {
+        let base = self
+            .base
+            .as_deref()
+            .context("--urdf needs --base LINK (the chain's root link)")?;
+        if self.tip.is_empty() {
+            bail!("--urdf needs --tip LINK (the effector link)");
+        }
+        Ok((base, self.tip.iter().map(String::as_str).collect()))
+    }
+
     pub fn model(&self) -> anyhow::Result<Arc<Model>> {
         match (&self.robot, &self.urdf) {
             (Some(name), None) => Ok(builtin::load(name)?),
             (None, Some(file)) => {
-                let base = self
-                    .base
-                    .as_deref()
-                    .context("--urdf needs --base LINK (the chain's root link)")?;
-                if self.tip.is_empty() {
-                    bail!("--urdf needs --tip LINK (the effector link)");
-                }
-                let tips: Vec<&str> = self.tip.iter().map(String::as_str).collect();
+                let (base, tips) = self.urdf_chain()?;
                 Ok(Arc::new(urdf::load_file(file, base, &tips)?))
             }
             _ => bail!(
@@ -57,14 +62,7 @@ impl RobotArgs {
     ) -> anyhow::Result<(Arc<Model>, Option<bodyschema::kinematics::visual::Visuals>)> {
         match (&self.urdf, no_meshes) {
             (Some(file), false) => {
-                let base = self
-                    .base
-                    .as_deref()
-                    .context("--urdf needs --base LINK (the chain's root link)")?;
-                if self.tip.is_empty() {
-                    bail!("--urdf needs --tip LINK (the effector link)");
-                }
-                let tips: Vec<&str> = self.tip.iter().map(String::as_str).collect();
+                let (base, tips) = self.urdf_chain()?;
                 let (m, v) = urdf::load_file_with_visuals(file, base, &tips)?;
                 Ok((Arc::new(m), Some(v).filter(|v| !v.is_empty())))
             }

@@ -84,6 +84,39 @@ fn keep(shot: &Screenshot, name: &str) {
     }
 }
 
+/// Asserts that the canvas shows the background at a grid of points more than `r + 14` pixels
+/// from every `(x, y, r)` of `near` (over 300 of them on the canvas, at most 0.5 % astray).
+fn assert_background_away(
+    b: &mut Browser,
+    shot: &Screenshot,
+    near: &[(f64, f64, f64)],
+    what: &str,
+) {
+    let mut away = Vec::new();
+    for gy in (10..H - 50).step_by(23) {
+        for gx in (10..W - 10).step_by(23) {
+            let (x, y) = (gx as f64, gy as f64);
+            if near
+                .iter()
+                .all(|(px, py, r)| (x - px).hypot(y - py) > r + 14.0)
+            {
+                away.push((x, y));
+            }
+        }
+    }
+    let away = on_canvas(b, &away);
+    assert!(away.len() > 300, "{} background points", away.len());
+    let stray = away
+        .iter()
+        .filter(|(x, y)| shot.at(*x, *y).is_some_and(|c| far(c, BG) > 12))
+        .count();
+    assert!(
+        stray as f64 <= 0.005 * away.len() as f64,
+        "{stray} of {} points away from {what} are not background",
+        away.len()
+    );
+}
+
 /// The points where the canvas itself is (no legend or control bar over it).
 fn on_canvas(b: &mut Browser, pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let js = format!(
@@ -228,29 +261,8 @@ fn a_reach_page_draws_the_robot_where_its_links_are_and_plays() {
         "{robot_like} of {} points along the links show the robot; missed {missed:?}",
         checked.len()
     );
-    let mut away = Vec::new();
-    for gy in (10..H - 50).step_by(23) {
-        for gx in (10..W - 10).step_by(23) {
-            let (x, y) = (gx as f64, gy as f64);
-            let clear = reach_px
-                .iter()
-                .all(|(px, py, r)| ((x - px).powi(2) + (y - py).powi(2)).sqrt() > 1.6 * r + 14.0);
-            if clear {
-                away.push((x, y));
-            }
-        }
-    }
-    let away = on_canvas(&mut b, &away);
-    assert!(away.len() > 300, "{} background points", away.len());
-    let stray = away
-        .iter()
-        .filter(|(x, y)| shot.at(*x, *y).is_some_and(|c| far(c, BG) > 12))
-        .count();
-    assert!(
-        stray as f64 <= 0.005 * away.len() as f64,
-        "{stray} of {} points away from every link are not background",
-        away.len()
-    );
+    let near: Vec<(f64, f64, f64)> = reach_px.iter().map(|&(x, y, r)| (x, y, 1.6 * r)).collect();
+    assert_background_away(&mut b, &shot, &near, "every link");
 
     // Played, time advances and the hand moves.
     b.eval("document.getElementById('show-paths').click()");

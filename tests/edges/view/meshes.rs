@@ -15,7 +15,9 @@ use nalgebra::{Isometry3, Matrix3, Point3};
 use serde_json::json;
 
 use super::cdp::Browser;
-use super::{BG, H, W, assert_drawn_at, bodyschema, far, keep, on_canvas, project};
+use super::{
+    BG, H, W, assert_background_away, assert_drawn_at, bodyschema, far, keep, on_canvas, project,
+};
 
 type Tri = [[f64; 3]; 3];
 
@@ -877,29 +879,7 @@ fn a_meshed_urdf_page_draws_its_meshes_where_their_vertices_project_and_plays() 
             near.push((x, y, 1.3 * radius * px_per_m));
         }
     }
-    let mut away = Vec::new();
-    for gy in (10..H - 50).step_by(23) {
-        for gx in (10..W - 10).step_by(23) {
-            let (x, y) = (gx as f64, gy as f64);
-            if near
-                .iter()
-                .all(|(px, py, r)| (x - px).hypot(y - py) > r + 14.0)
-            {
-                away.push((x, y));
-            }
-        }
-    }
-    let away = on_canvas(&mut b, &away);
-    assert!(away.len() > 300, "{} background points", away.len());
-    let stray = away
-        .iter()
-        .filter(|(x, y)| shot.at(*x, *y).is_some_and(|c| far(c, BG) > 12))
-        .count();
-    assert!(
-        stray as f64 <= 0.005 * away.len() as f64,
-        "{stray} of {} points away from the visuals are not background",
-        away.len()
-    );
+    assert_background_away(&mut b, &shot, &near, "the visuals");
 
     // Played, the meshes move.
     b.eval("bodyschemaView.setTime(0)");
