@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
-# The virtual environment for the tests (target/test-venv): Cyclone DDS's Python binding, the
+# What the tests need from PyPI: MuJoCo 3.17's C library (scripts/mujoco-lib.sh), and the virtual
+# environment (target/test-venv): Cyclone DDS's Python binding, the
 # ROS 2 test's peer (tests/edges/ros2.rs finds it there), and numpy and pytest for the Python
 # package. Needs python3 with venv, and PyPI. An environment this script already made with the
 # same packages is kept (a stamp names them); otherwise it is made afresh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# MuJoCo's library for the `mujoco` feature's tests (target/mujoco; kept when already there).
+scripts/mujoco-lib.sh
 packages=("cyclonedds==11.0.1" "numpy>=1.21" "pytest>=7")
 venv=target/test-venv
 stamp="$venv/bodyschema-packages"

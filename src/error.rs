@@ -121,6 +121,16 @@ pub enum Error {
     #[error("{0}")]
     Invalid(String),
 
+    /// A world (a MuJoCo model, its camera, its markers) refused to load or to run; the message
+    /// passes on MuJoCo's own where it has one.
+    #[error("world {file}: {message}")]
+    World {
+        /// The world file or model at fault.
+        file: String,
+        /// What is wrong.
+        message: String,
+    },
+
     /// Reading or writing a file failed.
     #[error("{}: {cause}", path.display())]
     Io {

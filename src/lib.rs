@@ -19,5 +19,6 @@ pub mod schema;
 pub mod service;
 pub mod tasks;
 pub mod view;
+pub mod world;
 
 pub use error::{Error, Result};

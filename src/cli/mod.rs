@@ -16,6 +16,7 @@ mod serve;
 mod task;
 mod train;
 mod view;
+mod world;
 
 use clap::{Parser, Subcommand};
 
@@ -67,6 +68,9 @@ pub enum Command {
     Demo(demo::Args),
     /// A 3D view of a recorded reach: one self-contained HTML page (three.js, offline).
     View(view::Args),
+    /// Run a world (MuJoCo, or the kinematic world): babble through the servos, encoders and
+    /// camera, learn the schema, reach open and closed loop; frames, schema and CSVs out.
+    World(world::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -82,6 +86,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(a),
         Command::View(a) => view::run(a),
         Command::Task(a) => task::run(a),
+        Command::World(a) => world::run(a),
         #[cfg(feature = "service")]
         Command::Serve(a) => serve::run(a),
         #[cfg(feature = "ros2")]

@@ -12,7 +12,9 @@
 //! - [`planner`]: which means reaches a goal (an arm, the torso recruited, a stick), imagined;
 //! - [`two_robots`]: two arms' anticipated links checked over time, re-planned by waiting;
 //! - [`real`]: the tasks on a body that is not its description, driven by the description, a
-//!   learnt schema, or that schema followed online.
+//!   learnt schema, or that schema followed online;
+//! - [`world_run`]: babble, learn, and reach open and closed loop through any
+//!   [`crate::world::World`] (the kinematic world or MuJoCo).
 
 pub mod align;
 pub mod assembly;
@@ -24,3 +26,4 @@ pub mod planner;
 pub mod real;
 pub mod scene;
 pub mod two_robots;
+pub mod world_run;

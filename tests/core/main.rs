@@ -27,3 +27,6 @@ mod tool;
 mod two_robots;
 mod urdf;
 mod view_page;
+mod world;
+#[cfg(feature = "mujoco")]
+mod world_mujoco;

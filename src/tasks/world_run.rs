@@ -1,0 +1,326 @@
+//! The whole sense–act loop through any [`World`]: babble, learn the kinematic-chain schema from
+//! the encoders and the camera's sightings, then reach goals with the description and with the
+//! learnt schema, open loop and closed through the camera. The world's [`Referee`] judges every
+//! figure; nothing it knows reaches the learner or the controller.
+
+use std::time::Instant;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::body::Body;
+use crate::error::{Error, Result};
+use crate::kinematics::Chain;
+use crate::schema::Schema;
+use crate::schema::eval::{ErrorStats, predict};
+use crate::world::{Babbled, Image, Referee, Settle, World, babble, follow, move_to};
+
+/// What a run does.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldRunParams {
+    /// Postures babbled to learn from.
+    pub looks: usize,
+    /// Fresh postures the schema and the description are judged on.
+    pub check_looks: usize,
+    /// Goals reached with each body (description, learnt schema).
+    pub goals: usize,
+    /// Most corrections of the perception–action loop per goal.
+    pub corrections: usize,
+    /// The closed loop stops when the camera sees the hand this close to the goal (m).
+    pub tolerance_m: f64,
+    /// Frames kept (spread over the babbling) for the user to see.
+    pub frames_kept: usize,
+    /// Seed of the babbling, the check postures and the goals.
+    pub seed: u64,
+    /// How commanded postures are waited for.
+    pub settle: Settle,
+}
+
+impl Default for WorldRunParams {
+    fn default() -> Self {
+        WorldRunParams {
+            looks: 200,
+            check_looks: 100,
+            goals: 20,
+            corrections: 5,
+            tolerance_m: 5e-4,
+            frames_kept: 4,
+            seed: 1,
+            settle: Settle::default(),
+        }
+    }
+}
+
+/// Which body model drove a reach.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Driver {
+    /// The nominal description.
+    Description,
+    /// The schema learnt in the world.
+    Learnt,
+}
+
+impl Driver {
+    /// The driver's name in tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Driver::Description => "description",
+            Driver::Learnt => "learnt",
+        }
+    }
+}
+
+/// One goal reached in the world.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct WorldReach {
+    /// The body model that drove it.
+    pub driver: Driver,
+    /// The goal (m, the robot's base frame as it believes it).
+    pub goal: [f64; 3],
+    /// How far the true hand settled from the goal after the planned motion (m).
+    pub open_miss_m: f64,
+    /// How far it settled after the corrections through the camera (m).
+    pub closed_miss_m: f64,
+    /// Corrections made.
+    pub corrections: usize,
+    /// Whether the camera saw the hand at the last look; where it did not, the correction used
+    /// the body model at the encoders' reading.
+    pub seen: bool,
+}
+
+/// What a run gave.
+#[derive(Debug, Clone)]
+pub struct WorldRun {
+    /// The babbling: looks kept and left out, simulated time.
+    pub babbled: Babbled,
+    /// The schema learnt from it.
+    pub schema: Schema,
+    /// Whole-range RMSE of the learnt schema against the referee's truth (mm), on fresh looks.
+    pub learnt_rmse_mm: f64,
+    /// The same for the description (mm).
+    pub nominal_rmse_mm: f64,
+    /// Fresh looks the errors were taken on.
+    pub checked: usize,
+    /// Every goal with each driver.
+    pub reaches: Vec<WorldReach>,
+    /// A few of the frames the babbling looked through.
+    pub frames: Vec<Image>,
+    /// Simulated time in all (s).
+    pub sim_seconds: f64,
+    /// Wall time in all (s).
+    pub wall_seconds: f64,
+    /// Wall time of the babbling alone (s).
+    pub babble_wall_seconds: f64,
+    /// Camera frames taken.
+    pub looks_taken: usize,
+}
+
+/// Run the loop in `world` for the description `nominal`; `progress(stage, done, of)` may stop
+/// it (returns false).
+pub fn run<W: World + Referee>(
+    world: &mut W,
+    nominal: &Chain,
+    params: &WorldRunParams,
+    progress: &mut dyn FnMut(&str, usize, usize) -> bool,
+) -> Result<WorldRun> {
+    if params.looks == 0 || params.looks > 1_000_000 || params.check_looks > 1_000_000 {
+        return Err(Error::Invalid(format!(
+            "{} looks and {} check looks: give 1 to 1,000,000",
+            params.looks, params.check_looks
+        )));
+    }
+    let t0 = Instant::now();
+    world.reset()?;
+    let sim0 = world.time();
+    let babbled = babble(
+        world,
+        nominal,
+        params.looks,
+        params.seed,
+        None,
+        &params.settle,
+        &mut |i| progress("babble", i, params.looks),
+    )?;
+    let mut looks_taken = params.looks;
+    let babble_wall_seconds = t0.elapsed().as_secs_f64();
+    // A few frames the babbling saw, retaken at postures it kept.
+    let mut frames = Vec::new();
+    let data = &babbled.observed.data;
+    let mut q = vec![0.0; nominal.dof()];
+    for k in 0..params.frames_kept.min(data.len()) {
+        let i = k * data.len() / params.frames_kept;
+        move_to(world, data.joints_of(i), &params.settle, &mut q)?;
+        world.look()?;
+        looks_taken += 1;
+        frames.extend(world.frame());
+    }
+    if babbled.observed.data.len() < 2 * nominal.dof() {
+        return Err(Error::Invalid(format!(
+            "{} of {} looks saw every marker: too few to learn {} joints from; move the camera \
+             so it sees the markers over the joints' range",
+            babbled.observed.data.len(),
+            params.looks,
+            nominal.dof()
+        )));
+    }
+    let schema = crate::schema::fit::chain_schema_of(&babbled.observed.data, Some(nominal))?;
+    let check = babble(
+        world,
+        nominal,
+        params.check_looks,
+        params.seed ^ 0x5eed_c4ec,
+        None,
+        &params.settle,
+        &mut |i| progress("check", i, params.check_looks),
+    )?;
+    looks_taken += params.check_looks;
+    let pred = predict(&schema, &check.observed.data.q);
+    let learnt_rmse_mm = ErrorStats::from_positions(&pred, &check.observed.truth).rmse_mm;
+    let believed = described_positions(nominal, &check.observed.data.q)?;
+    let nominal_rmse_mm = ErrorStats::from_positions(&believed, &check.observed.truth).rmse_mm;
+    let goals = goals(nominal, params.goals, params.seed)?;
+    let points: Vec<&str> = nominal.point_names().collect();
+    let described = Body::of_chain(nominal).points(&points).exact().build()?;
+    let learnt = Body::of_chain(nominal)
+        .points(&points)
+        .schema(schema.clone())
+        .build()?;
+    let mut reaches = Vec::new();
+    for (driver, body) in [(Driver::Description, &described), (Driver::Learnt, &learnt)] {
+        world.reset()?;
+        for (i, goal) in goals.iter().enumerate() {
+            if !progress(driver.name(), i, goals.len()) {
+                return Err(Error::Invalid(format!(
+                    "stopped after {i} of {} goals",
+                    goals.len()
+                )));
+            }
+            let (r, looks) = reach_in(world, body, driver, *goal, params)?;
+            looks_taken += looks;
+            reaches.push(r);
+        }
+    }
+    Ok(WorldRun {
+        checked: check.observed.data.len(),
+        babbled,
+        schema,
+        learnt_rmse_mm,
+        nominal_rmse_mm,
+        reaches,
+        frames,
+        sim_seconds: world.time() - sim0,
+        wall_seconds: t0.elapsed().as_secs_f64(),
+        babble_wall_seconds,
+        looks_taken,
+    })
+}
+
+/// Where the description puts the points for each posture of `q` (row-major), m.
+fn described_positions(nominal: &Chain, q: &[f64]) -> Result<Vec<f64>> {
+    let mut ws = nominal.workspace();
+    let mut x = vec![0.0; nominal.n_outputs()];
+    let mut out = Vec::with_capacity(q.len() / nominal.dof().max(1) * x.len());
+    for qi in q.chunks_exact(nominal.dof()) {
+        nominal.positions(&mut ws, qi, &mut x)?;
+        out.extend_from_slice(&x);
+    }
+    Ok(out)
+}
+
+/// Goals: where the description puts the main point for postures drawn in the middle 80 % of
+/// each joint's range (seeded).
+fn goals(nominal: &Chain, n: usize, seed: u64) -> Result<Vec<[f64; 3]>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x60a1);
+    let limits = nominal.limits();
+    let mut ws = nominal.workspace();
+    let mut x = vec![0.0; nominal.n_outputs()];
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n {
+        let q: Vec<f64> = limits
+            .iter()
+            .map(|l| l.min + l.span() * (0.1 + 0.8 * rng.random::<f64>()))
+            .collect();
+        nominal.positions(&mut ws, &q, &mut x)?;
+        out.push([x[0], x[1], x[2]]);
+    }
+    Ok(out)
+}
+
+fn distance(a: [f64; 3], b: &[f64]) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Reach `goal` in the world with `body`: its motion played through the servos, then up to
+/// `corrections` shifts of the virtual target by what is left, as the camera sees the hand (or,
+/// where it is hidden, as the body model puts it at the encoders' reading). Returns the outcome
+/// and the looks taken.
+pub fn reach_in<W: World + Referee>(
+    world: &mut W,
+    body: &Body,
+    driver: Driver,
+    goal: [f64; 3],
+    params: &WorldRunParams,
+) -> Result<(WorldReach, usize)> {
+    let n = body.dof();
+    let limits = body.limits();
+    let mut q = vec![0.0; n];
+    let mut truth = vec![0.0; 3 * world.markers().len()];
+    let mut target = goal;
+    let mut looks = 0;
+    let mut corrections = 0;
+    let mut open_miss_m = f64::NAN;
+    let mut seen = false;
+    loop {
+        world.encoders(&mut q)?;
+        for (v, (lo, hi)) in q.iter_mut().zip(&limits) {
+            *v = v.clamp(*lo, *hi);
+        }
+        let (reach, motion) = body.motion_from(target, &q, 50.0)?;
+        let samples: Vec<(f64, Vec<f64>)> = (0..motion.len())
+            .map(|i| (motion.t_s[i], motion.q_at(i).to_vec()))
+            .collect();
+        follow(world, &samples)?;
+        move_to(world, &reach.q, &params.settle, &mut q)?;
+        world.true_markers(&mut truth)?;
+        if open_miss_m.is_nan() {
+            open_miss_m = distance(goal, &truth[..3]);
+        }
+        if corrections >= params.corrections {
+            break;
+        }
+        let look = world.look()?;
+        looks += 1;
+        // Where the hand is: as the camera sees it, else as the body model puts it at the
+        // encoders' reading (which the servos' sag is in, but not the model's own error).
+        seen = look.markers[0].is_some();
+        let hand = match look.markers[0] {
+            Some(h) => h,
+            None => {
+                for (v, (lo, hi)) in q.iter_mut().zip(&limits) {
+                    *v = v.clamp(*lo, *hi);
+                }
+                body.fk(&q)?[0]
+            }
+        };
+        let left = [goal[0] - hand[0], goal[1] - hand[1], goal[2] - hand[2]];
+        if left.iter().map(|v| v * v).sum::<f64>().sqrt() <= params.tolerance_m {
+            break;
+        }
+        for k in 0..3 {
+            target[k] += left[k];
+        }
+        corrections += 1;
+    }
+    Ok((
+        WorldReach {
+            driver,
+            goal,
+            open_miss_m,
+            closed_miss_m: distance(goal, &truth[..3]),
+            corrections,
+            seen,
+        },
+        looks,
+    ))
+}

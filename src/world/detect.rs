@@ -1,0 +1,199 @@
+//! Finding coloured spherical markers in a camera frame: each marker's pixels are those of its
+//! colour, its image position the subpixel centroid of them, and its centre the point on the
+//! centroid's ray one radius behind the surface those pixels' depths show (their median). A
+//! marker whose blob is smaller than a whole sphere would make at its depth, or not round
+//! (partly hidden behind something), or that touches the image's border (out of view), gives
+//! no position.
+//!
+//! Camera frame: x right, y up, looking along −z (MuJoCo's and OpenGL's convention); pixel
+//! (u, v) counts from the top-left corner, its centre at (u + ½, v + ½).
+
+/// A pinhole camera's intrinsics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pinhole {
+    /// Pixels per row.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Vertical field of view (rad).
+    pub fovy: f64,
+}
+
+impl Pinhole {
+    /// Focal length (pixels).
+    pub fn focal(&self) -> f64 {
+        0.5 * self.height as f64 / (0.5 * self.fovy).tan()
+    }
+
+    /// Where the camera-frame point `p` (m) projects (pixels), with its depth along the view
+    /// (m); `None` behind the camera.
+    pub fn project(&self, p: [f64; 3]) -> Option<([f64; 2], f64)> {
+        let z = -p[2];
+        if z <= 1e-9 {
+            return None;
+        }
+        let f = self.focal();
+        Some((
+            [
+                0.5 * self.width as f64 + f * p[0] / z,
+                0.5 * self.height as f64 - f * p[1] / z,
+            ],
+            z,
+        ))
+    }
+
+    /// The camera-frame point at depth `z` (m) seen at pixel position `uv`.
+    pub fn back_project(&self, uv: [f64; 2], z: f64) -> [f64; 3] {
+        let f = self.focal();
+        [
+            (uv[0] - 0.5 * self.width as f64) * z / f,
+            -(uv[1] - 0.5 * self.height as f64) * z / f,
+            -z,
+        ]
+    }
+}
+
+/// The marker colours, in order: a world gives its `k`-th marker the `k`-th. Each channel is
+/// full or off, so a grey body, floor or shadow is never taken for a marker.
+pub const PALETTE: [[u8; 3]; 6] = [
+    [255, 0, 0],
+    [0, 255, 0],
+    [0, 0, 255],
+    [255, 255, 0],
+    [255, 0, 255],
+    [0, 255, 255],
+];
+
+/// Whether a pixel has a marker colour's full channels high and its off channels low.
+fn matches(pixel: &[u8], colour: [u8; 3]) -> bool {
+    pixel
+        .iter()
+        .zip(colour)
+        .all(|(&p, c)| if c > 127 { p >= 150 } else { p <= 90 })
+}
+
+/// How round the blob is: the smaller over the larger eigenvalue of its pixels' covariance
+/// (1 for a disc; a disc with a part hidden behind an edge is longer one way than the other).
+fn roundness(blob: &[usize], w: usize, uv: [f64; 2]) -> f64 {
+    let (mut suu, mut svv, mut suv) = (0.0, 0.0, 0.0);
+    for &i in blob {
+        let du = (i % w) as f64 + 0.5 - uv[0];
+        let dv = (i / w) as f64 + 0.5 - uv[1];
+        suu += du * du;
+        svv += dv * dv;
+        suv += du * dv;
+    }
+    let n = blob.len() as f64;
+    let (a, b, c) = (suu / n, svv / n, suv / n);
+    let mid = 0.5 * (a + b);
+    let half = (0.25 * (a - b) * (a - b) + c * c).sqrt();
+    if mid + half <= 0.0 {
+        return 0.0;
+    }
+    (mid - half) / (mid + half)
+}
+
+/// The detector's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectParams {
+    /// The markers' radius (m).
+    pub radius: f64,
+    /// Smallest share of the whole sphere's image area a blob must cover to be trusted.
+    pub min_area_share: f64,
+    /// Smallest roundness (the ratio of its spreads across and along) a trusted blob has.
+    pub min_roundness: f64,
+}
+
+impl Default for DetectParams {
+    fn default() -> DetectParams {
+        DetectParams {
+            radius: 0.02,
+            min_area_share: 0.85,
+            min_roundness: 0.85,
+        }
+    }
+}
+
+/// One marker found in a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// The blob's centroid (pixels).
+    pub uv: [f64; 2],
+    /// The marker's centre (m, camera frame).
+    pub point: [f64; 3],
+    /// Pixels of the blob.
+    pub pixels: usize,
+}
+
+/// Find marker `k` ([`PALETTE`]`[k]`) in a frame: `rgb` (3 bytes a pixel) and `depth` (m along
+/// the view, one a pixel), both row-major from the top-left. `None` when it is not seen whole.
+pub fn find(
+    camera: &Pinhole,
+    rgb: &[u8],
+    depth: &[f32],
+    k: usize,
+    params: &DetectParams,
+) -> Option<Detection> {
+    let (w, h) = (camera.width, camera.height);
+    let colour = *PALETTE.get(k)?;
+    if rgb.len() != 3 * w * h || depth.len() != w * h {
+        return None;
+    }
+    let (mut su, mut sv) = (0.0, 0.0);
+    let mut blob = Vec::new();
+    let mut border = false;
+    for v in 0..h {
+        let row = &rgb[3 * v * w..3 * (v + 1) * w];
+        for u in 0..w {
+            if !matches(&row[3 * u..3 * u + 3], colour) {
+                continue;
+            }
+            su += u as f64 + 0.5;
+            sv += v as f64 + 0.5;
+            blob.push(v * w + u);
+            border |= u == 0 || v == 0 || u + 1 == w || v + 1 == h;
+        }
+    }
+    let n = blob.len();
+    if n == 0 || border {
+        return None;
+    }
+    let uv = [su / n as f64, sv / n as f64];
+    // Each seen pixel is a point of the sphere's surface; the centre lies on the centroid's
+    // ray, one radius behind it. The median over the pixels holds when part of the sphere
+    // (its front even) is hidden, or an edge pixel carries another surface's depth.
+    let ray = nalgebra::Vector3::from(camera.back_project(uv, 1.0)).normalize();
+    let r = params.radius;
+    let mut along: Vec<f64> = blob
+        .iter()
+        .filter_map(|&i| {
+            let d = depth[i] as f64;
+            if !(d.is_finite() && d > 0.0) {
+                return None;
+            }
+            let px = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
+            let p = nalgebra::Vector3::from(camera.back_project(px, d));
+            let b = p.dot(&ray);
+            let disc = b * b - p.norm_squared() + r * r;
+            (disc >= 0.0).then(|| b + disc.sqrt())
+        })
+        .collect();
+    if along.len() < n.div_ceil(2) {
+        return None;
+    }
+    along.sort_by(f64::total_cmp);
+    let t = along[along.len() / 2];
+    let centre = ray * t;
+    let z = -centre.z;
+    let r_px = camera.focal() * r / z;
+    let whole = std::f64::consts::PI * r_px * r_px;
+    if (n as f64) < params.min_area_share * whole || roundness(&blob, w, uv) < params.min_roundness
+    {
+        return None;
+    }
+    Some(Detection {
+        uv,
+        point: [centre.x, centre.y, centre.z],
+        pixels: n,
+    })
+}

@@ -1,0 +1,262 @@
+//! Where the body acts and what it senses: a [`World`] takes joint targets, lets time pass, and
+//! gives back what a robot gives, its joint encoders and what its camera sees of its markers.
+//!
+//! Two worlds implement it: [`kinematic::KinematicWorld`] (the real body as a deviated
+//! description, a camera that errs on exact positions, servos that reach their command) and,
+//! with the `mujoco` feature, [`mujoco::MujocoWorld`] (MuJoCo's dynamics, contact and rendered
+//! camera frames, markers found in the pixels by [`detect`]). The loops here ([`babble`],
+//! [`move_to`], [`follow`]) take any world and never ask which one it is.
+//!
+//! A world's ground truth is behind a second trait, [`Referee`], which only judges: the learner
+//! and the controller are given encoders and sightings alone.
+
+pub mod detect;
+pub mod file;
+pub mod kinematic;
+pub mod mjcf;
+#[cfg(feature = "mujoco")]
+pub mod mujoco;
+
+use crate::babble::{BabbleParams, babble as babble_postures};
+use crate::error::{Error, Result};
+use crate::kinematics::Chain;
+use crate::observe::Observed;
+
+/// What the camera saw in one frame: per marker, its position (m, in the base frame the robot
+/// takes the camera's stated pose to give), or `None` where it was hidden or out of view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Look {
+    /// Per marker, in [`World::markers`] order.
+    pub markers: Vec<Option<[f64; 3]>>,
+}
+
+impl Look {
+    /// Whether every marker was seen.
+    pub fn complete(&self) -> bool {
+        self.markers.iter().all(Option::is_some)
+    }
+}
+
+/// An RGB image, row-major from the top-left pixel, 3 bytes a pixel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Image {
+    /// Pixels per row.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// `width · height · 3` bytes.
+    pub rgb: Vec<u8>,
+}
+
+/// Write `image` as a PNG file (atomically).
+#[cfg(feature = "mujoco")]
+pub fn write_png(image: &Image, path: &std::path::Path) -> Result<()> {
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, image.width as u32, image.height as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let failed = |e: png::EncodingError| {
+            Error::Invalid(format!("{}: PNG encoding failed: {e}", path.display()))
+        };
+        let mut w = enc.write_header().map_err(failed)?;
+        w.write_image_data(&image.rgb).map_err(failed)?;
+    }
+    crate::io::write_atomic(path, &bytes)
+}
+
+/// A place where a body acts: the sense–act interface a robot offers, in SI units.
+pub trait World {
+    /// The driven joints, in the order of every posture given or read.
+    fn joints(&self) -> &[String];
+    /// The markers the camera looks for (the schema's points), in [`Look`] order.
+    fn markers(&self) -> &[String];
+    /// Set the servos' target posture (rad or m, the encoders' reading to reach).
+    fn command(&mut self, target: &[f64]) -> Result<()>;
+    /// Let `seconds` of time pass under the current command.
+    fn advance(&mut self, seconds: f64) -> Result<()>;
+    /// Time since the last reset (s).
+    fn time(&self) -> f64;
+    /// Read the joint encoders (rad or m) into `q`.
+    fn encoders(&mut self, q: &mut [f64]) -> Result<()>;
+    /// Take one camera frame and find the markers in it.
+    fn look(&mut self) -> Result<Look>;
+    /// The last frame [`World::look`] took, where the camera gives pixels.
+    fn frame(&self) -> Option<Image> {
+        None
+    }
+    /// Back to the start: the start posture, at rest, time zero.
+    fn reset(&mut self) -> Result<()>;
+}
+
+/// The judge of a world: its ground truth, for scoring only. Nothing that learns or controls
+/// reads it.
+pub trait Referee {
+    /// Where the markers truly are now (m), in the frame the robot believes is its base (the
+    /// truth seen through the camera's stated pose, noiselessly), `3·markers` values.
+    fn true_markers(&mut self, x: &mut [f64]) -> Result<()>;
+}
+
+/// How a commanded posture is waited for: until the encoders move less than `still` over one
+/// `check` interval, or `timeout` has passed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settle {
+    /// Interval between two encoder readings compared (s).
+    pub check: f64,
+    /// Largest change of any joint over one interval that counts as still (rad or m).
+    pub still: f64,
+    /// Longest wait (s).
+    pub timeout: f64,
+}
+
+impl Default for Settle {
+    fn default() -> Settle {
+        Settle {
+            check: 0.05,
+            still: 1e-5,
+            timeout: 3.0,
+        }
+    }
+}
+
+/// Command `target` and wait for the body to settle; the encoders' reading is left in `q`.
+/// Returns the time waited (s).
+pub fn move_to(
+    world: &mut dyn World,
+    target: &[f64],
+    settle: &Settle,
+    q: &mut [f64],
+) -> Result<f64> {
+    world.command(target)?;
+    let t0 = world.time();
+    world.encoders(q)?;
+    let mut before = q.to_vec();
+    loop {
+        world.advance(settle.check)?;
+        world.encoders(q)?;
+        let moved = q
+            .iter()
+            .zip(&before)
+            .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+        if moved <= settle.still || world.time() - t0 >= settle.timeout {
+            return Ok(world.time() - t0);
+        }
+        before.copy_from_slice(q);
+    }
+}
+
+/// Play a timed trajectory: each `(t, posture)` sample is commanded at its time (s, from now).
+pub fn follow(world: &mut dyn World, samples: &[(f64, Vec<f64>)]) -> Result<()> {
+    let t0 = world.time();
+    for (t, q) in samples {
+        let wait = t0 + t - world.time();
+        if wait > 0.0 {
+            world.advance(wait)?;
+        }
+        world.command(q)?;
+    }
+    Ok(())
+}
+
+/// What babbling through a world gave, with how it went.
+#[derive(Debug, Clone)]
+pub struct Babbled {
+    /// The encoders' readings and the markers seen, for every complete look; and, for scoring
+    /// only, the referee's truth at each.
+    pub observed: Observed,
+    /// Postures commanded.
+    pub commanded: usize,
+    /// Looks where some marker was hidden or out of view (left out).
+    pub incomplete: usize,
+    /// Simulated time spent (s).
+    pub seconds: f64,
+}
+
+/// Babble through `world`: `looks` postures drawn as [`crate::babble::babble`] draws them for the
+/// description `nominal` (uniform in its limits, or in `ranges`), each commanded and settled,
+/// then the encoders read and the camera looked through. A look that misses a marker is left
+/// out, so fewer than `looks` samples may come back.
+pub fn babble<W: World + Referee>(
+    world: &mut W,
+    nominal: &Chain,
+    looks: usize,
+    seed: u64,
+    ranges: Option<Vec<crate::kinematics::Limits>>,
+    settle: &Settle,
+    progress: &mut dyn FnMut(usize) -> bool,
+) -> Result<Babbled> {
+    check_matches(world, nominal)?;
+    let mut data = babble_postures(
+        nominal,
+        &BabbleParams {
+            samples: looks,
+            seed,
+            ranges,
+            ..BabbleParams::default()
+        },
+    )?;
+    let commands = std::mem::take(&mut data.q);
+    data.x.clear();
+    let n = nominal.dof();
+    let m = 3 * world.markers().len();
+    let mut q = vec![0.0; n];
+    let mut truth_now = vec![0.0; m];
+    let mut truth = Vec::new();
+    let mut incomplete = 0;
+    let t0 = world.time();
+    for (i, target) in commands.chunks_exact(n).enumerate() {
+        if !progress(i) {
+            return Err(Error::Invalid(format!(
+                "babbling stopped after {i} of {looks} looks"
+            )));
+        }
+        move_to(world, target, settle, &mut q)?;
+        let look = world.look()?;
+        if !look.complete() {
+            incomplete += 1;
+            continue;
+        }
+        data.q.extend_from_slice(&q);
+        for p in look.markers.iter().flatten() {
+            data.x.extend_from_slice(p);
+        }
+        world.true_markers(&mut truth_now)?;
+        truth.extend_from_slice(&truth_now);
+    }
+    let kept = data.q.len() / n.max(1);
+    data.meta.samples = kept;
+    Ok(Babbled {
+        observed: Observed {
+            data,
+            truth,
+            outlier: vec![false; kept],
+            dropped: incomplete,
+        },
+        commanded: commands.len() / n.max(1),
+        incomplete,
+        seconds: world.time() - t0,
+    })
+}
+
+/// Refuse a world whose joints or markers are not the description's chain's.
+pub fn check_matches(world: &dyn World, nominal: &Chain) -> Result<()> {
+    let joints: Vec<&str> = nominal.joint_names().collect();
+    let points: Vec<&str> = nominal.point_names().collect();
+    if world.joints() != joints.as_slice() {
+        return Err(Error::Invalid(format!(
+            "the world drives joints {:?}, the description's chain '{}' has {:?}",
+            world.joints(),
+            nominal.name(),
+            joints
+        )));
+    }
+    if world.markers() != points.as_slice() {
+        return Err(Error::Invalid(format!(
+            "the world's camera looks for markers {:?}, the description's chain '{}' has points {:?}",
+            world.markers(),
+            nominal.name(),
+            points
+        )));
+    }
+    Ok(())
+}

@@ -1,0 +1,242 @@
+//! The world seam: the kinematic world through the sense–act loop, the marker detector on drawn
+//! frames, the MJCF writer and the world file's errors.
+
+use std::path::Path;
+
+use bodyschema::schema::eval::{ErrorStats, predict};
+use bodyschema::world::detect::{self, DetectParams, Pinhole};
+use bodyschema::world::file::{Engine, WorldSetup};
+use bodyschema::world::{Referee, Settle, World, babble, move_to};
+
+fn setup(text: &str) -> WorldSetup {
+    WorldSetup::parse(text, Path::new("examples/worlds/test.toml")).unwrap()
+}
+
+const PANDA: &str = r#"
+urdf = "../../tests/fixtures/urdf/panda.urdf"
+base = "panda_link0"
+tip = "panda_link8"
+seed = 7
+engine = "kinematic"
+[deviations]
+zero_offset_sigma_deg = 0.3
+origin_sigma_mm = 2.0
+origin_sigma_deg = 0.3
+[tool]
+offset_mm = [30.0, -20.0, 150.0]
+[camera]
+position = [2.0, 1.2, 1.4]
+look_at = [0.0, 0.0, 0.4]
+[camera.error]
+seed = 1
+angle_deg = 2.0
+distance_mm = 20.0
+noise_mm = 1.0
+"#;
+
+#[test]
+fn a_schema_learnt_through_the_kinematic_world_recovers_the_true_body() {
+    let s = setup(PANDA);
+    assert_eq!(s.engine, Engine::Kinematic);
+    let mut world = s.kinematic().unwrap();
+    let nominal = s.body.nominal.clone();
+    let got = babble(
+        &mut world,
+        &nominal,
+        300,
+        1,
+        None,
+        &Settle::default(),
+        &mut |_| true,
+    )
+    .unwrap();
+    assert_eq!(got.commanded, 300);
+    let data = &got.observed.data;
+    assert_eq!(data.len() + got.incomplete, 300);
+    let schema = bodyschema::schema::fit::chain_schema_of(data, Some(&nominal)).unwrap();
+    // Judged on fresh looks, against the referee's truth.
+    let check = babble(
+        &mut world,
+        &nominal,
+        200,
+        99,
+        None,
+        &Settle::default(),
+        &mut |_| true,
+    )
+    .unwrap();
+    let pred = predict(&schema, &check.observed.data.q);
+    let learnt = ErrorStats::from_positions(&pred, &check.observed.truth).rmse_mm;
+    let mut believed = Vec::new();
+    let mut ws = nominal.workspace();
+    let mut x = vec![0.0; 3];
+    for q in check.observed.data.q.chunks_exact(nominal.dof()) {
+        nominal.positions(&mut ws, q, &mut x).unwrap();
+        believed.extend_from_slice(&x);
+    }
+    let described = ErrorStats::from_positions(&believed, &check.observed.truth).rmse_mm;
+    assert!(learnt < 1.0, "learnt schema {learnt} mm off");
+    assert!(
+        described > 50.0,
+        "the description is only {described} mm off"
+    );
+}
+
+#[test]
+fn the_kinematic_world_reaches_its_command_and_judges_apart() {
+    let s = setup(PANDA);
+    let mut world = s.kinematic().unwrap();
+    let target: Vec<f64> = s.start().iter().map(|v| v + 0.1).collect();
+    let mut q = vec![0.0; target.len()];
+    move_to(&mut world, &target, &Settle::default(), &mut q).unwrap();
+    assert_eq!(q, target);
+    let look = world.look().unwrap();
+    let mut truth = [0.0; 3];
+    world.true_markers(&mut truth).unwrap();
+    let seen = look.markers[0].expect("no drops in this camera");
+    let miss = (0..3)
+        .map(|k| (seen[k] - truth[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(miss < 0.01, "seen {miss} m from the truth with 1 mm noise");
+    world.reset().unwrap();
+    world.encoders(&mut q).unwrap();
+    assert_eq!(q, s.start());
+    assert!(world.command(&[0.0; 3]).is_err());
+}
+
+/// A frame with one sphere of radius `r` (m) drawn at camera-frame centre `c` (ray-traced:
+/// each pixel's colour and depth where its ray meets the sphere), on a far grey wall.
+fn drawn(cam: &Pinhole, c: [f64; 3], r: f64, k: usize) -> (Vec<u8>, Vec<f32>) {
+    let (w, h) = (cam.width, cam.height);
+    let mut rgb = vec![90u8; 3 * w * h];
+    let mut depth = vec![5.0f32; w * h];
+    let c = nalgebra::Vector3::from(c);
+    for v in 0..h {
+        for u in 0..w {
+            let d =
+                nalgebra::Vector3::from(cam.back_project([u as f64 + 0.5, v as f64 + 0.5], 1.0))
+                    .normalize();
+            let b = d.dot(&c);
+            let disc = b * b - c.norm_squared() + r * r;
+            if disc >= 0.0 {
+                let t = b - disc.sqrt();
+                rgb[3 * (v * w + u)..3 * (v * w + u) + 3].copy_from_slice(&detect::PALETTE[k]);
+                depth[v * w + u] = (-(d * t).z) as f32;
+            }
+        }
+    }
+    (rgb, depth)
+}
+
+#[test]
+fn the_detector_finds_a_marker_to_a_quarter_pixel_and_a_millimetre() {
+    let cam = Pinhole {
+        width: 640,
+        height: 480,
+        fovy: 50f64.to_radians(),
+    };
+    let params = DetectParams::default();
+    for (k, c) in [[-0.2, 0.1, -1.0], [0.05, -0.12, -1.4], [0.0, 0.0, -0.8]]
+        .into_iter()
+        .enumerate()
+    {
+        let (rgb, depth) = drawn(&cam, c, params.radius, k);
+        let d = detect::find(&cam, &rgb, &depth, k, &params).expect("seen");
+        let (uv, _) = cam.project(c).unwrap();
+        // A blob of a few dozen whole pixels: its centroid is within a quarter pixel.
+        assert!(
+            (d.uv[0] - uv[0]).abs() < 0.25 && (d.uv[1] - uv[1]).abs() < 0.25,
+            "{d:?} vs {uv:?}"
+        );
+        let miss = (0..3)
+            .map(|a| (d.point[a] - c[a]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(miss < 1e-3, "centre {miss} m off: {d:?}");
+        // Another marker's colour is not this one.
+        assert!(detect::find(&cam, &rgb, &depth, k + 1, &params).is_none());
+    }
+}
+
+#[test]
+fn a_partly_hidden_or_cut_off_marker_gives_no_position() {
+    let cam = Pinhole {
+        width: 320,
+        height: 240,
+        fovy: 50f64.to_radians(),
+    };
+    let params = DetectParams::default();
+    let c = [-0.1, 0.05, -1.0];
+    let (mut rgb, depth) = drawn(&cam, c, params.radius, 0);
+    let (uv, _) = cam.project(c).unwrap();
+    assert!(detect::find(&cam, &rgb, &depth, 0, &params).is_some());
+    // Hide the left half behind something grey.
+    for v in 0..240 {
+        for u in 0..uv[0] as usize {
+            rgb[3 * (v * 320 + u)..3 * (v * 320 + u) + 3].copy_from_slice(&[120, 120, 120]);
+        }
+    }
+    assert!(detect::find(&cam, &rgb, &depth, 0, &params).is_none());
+    // At the image's edge.
+    let edge = cam.back_project([1.0, 120.0], 1.0);
+    let (rgb, depth) = drawn(&cam, edge, params.radius, 0);
+    assert!(detect::find(&cam, &rgb, &depth, 0, &params).is_none());
+}
+
+#[test]
+fn the_written_model_drives_the_chain_and_carries_its_markers() {
+    let mut s = setup(
+        PANDA
+            .replace(
+                "tip = \"panda_link8\"",
+                "tip = \"panda_link8\"\npoints = [\"panda_link8\", \"panda_link6\"]",
+            )
+            .as_str(),
+    );
+    s.scene.servo.kp = 1234.5;
+    let xml = s.mjcf().unwrap();
+    assert_eq!(xml.matches("<joint ").count(), 7, "{xml}");
+    assert_eq!(xml.matches("<position ").count(), 7);
+    assert_eq!(xml.matches("kp=\"1234.5\"").count(), 7);
+    assert!(
+        xml.contains("name=\"marker:panda_link8\"") && xml.contains("name=\"marker:panda_link6\"")
+    );
+    assert!(xml.contains("<camera name=\"eye\""));
+}
+
+#[test]
+fn world_file_errors_name_the_field() {
+    let bad = |text: &str| {
+        WorldSetup::parse(text, Path::new("w.toml"))
+            .unwrap_err()
+            .to_string()
+    };
+    let base = "robot = \"icub\"\nchain = \"right_arm_torso\"\n";
+    let e = bad(base);
+    assert!(e.contains("w.toml") && e.contains("[camera]"), "{e}");
+    let e = bad(&format!(
+        "{base}[camera]\nposition = [1, 0, 0]\nlook_at = [1, 0, 0]\n"
+    ));
+    assert!(e.contains("look_at"), "{e}");
+    let e = bad(&format!(
+        "{base}[servo]\nkp = -1\n[camera]\nposition = [1, 0, 0]\nlook_at = [0, 0, 0]\n"
+    ));
+    assert!(e.contains("servo.kp"), "{e}");
+    let e = bad(&format!(
+        "{base}engine = \"bullet\"\n[camera]\nposition = [1, 0, 0]\nlook_at = [0, 0, 0]\n"
+    ));
+    assert!(e.contains("engine"), "{e}");
+    let e = bad(&format!(
+        "{base}[camera]\nposition = [1, 0, 0]\nlook_at = [0, 0, 0]\nwidth = 100000\n"
+    ));
+    assert!(e.contains("camera.width"), "{e}");
+    let e = bad(&format!(
+        "{base}[camera]\nposition = [1, 0, 0]\nlook_at = [0, 0, 0]\nzoom = 2\n"
+    ));
+    assert!(e.contains("zoom"), "{e}");
+    let e = bad(&format!(
+        "{base}[physics]\ntimestep = 0\n[camera]\nposition = [1, 0, 0]\nlook_at = [0, 0, 0]\n"
+    ));
+    assert!(e.contains("physics.timestep"), "{e}");
+}

@@ -1,0 +1,246 @@
+//! The MuJoCo world (feature `mujoco`): rendered frames and the detector against MuJoCo's own
+//! marker positions, occlusion, servo sag against the schema's prediction, a schema learnt from
+//! pixels, and the errors that pass on MuJoCo's messages.
+
+use std::path::Path;
+
+use bodyschema::schema::eval::{ErrorStats, predict};
+use bodyschema::world::detect::PALETTE;
+use bodyschema::world::file::WorldSetup;
+use bodyschema::world::mujoco::{MujocoSpec, MujocoWorld, projected_marker};
+use bodyschema::world::{Referee, Settle, World, babble, move_to};
+
+fn ur5() -> WorldSetup {
+    WorldSetup::load(Path::new("examples/worlds/ur5.toml")).unwrap()
+}
+
+fn small(mut s: WorldSetup) -> WorldSetup {
+    s.scene.camera.width = 320;
+    s.scene.camera.height = 240;
+    s
+}
+
+#[test]
+fn the_detector_finds_every_visible_marker_within_half_a_pixel_of_mujocos() {
+    let s = ur5();
+    let mut world = s.mujoco().unwrap();
+    let nominal = s.body.nominal.clone();
+    let postures = bodyschema::babble::babble(
+        &nominal,
+        &bodyschema::babble::BabbleParams {
+            samples: 12,
+            seed: 4,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut q = vec![0.0; nominal.dof()];
+    let (mut seen, mut worst) = (0, 0.0f64);
+    for target in postures.q.chunks_exact(nominal.dof()) {
+        move_to(&mut world, target, &Settle::default(), &mut q).unwrap();
+        world.look().unwrap();
+        for (k, d) in world.detections().to_vec().into_iter().enumerate() {
+            let (Some(d), Some(truth)) = (d, projected_marker(&mut world, k)) else {
+                continue;
+            };
+            let miss = ((d.uv[0] - truth[0]).powi(2) + (d.uv[1] - truth[1]).powi(2)).sqrt();
+            worst = worst.max(miss);
+            seen += 1;
+        }
+    }
+    assert!(seen >= 8, "only {seen} markers seen in 12 frames");
+    assert!(worst < 0.5, "a marker found {worst} px from its projection");
+}
+
+/// A one-joint arm with a marker, a camera, and a wall that hides the marker at some angles.
+const WALLED: &str = r#"
+<mujoco>
+  <visual><global offwidth="320" offheight="240"/></visual>
+  <asset><material name="m0" rgba="1 0 0 1" emission="1" specular="0" shininess="0"/></asset>
+  <worldbody>
+    <camera name="eye" pos="1.5 0 0.5" xyaxes="0 1 0 0 0 1" fovy="50"/>
+    <geom name="wall" type="box" pos="0.9 0.35 0.5" size="0.02 0.2 0.3" rgba="0.5 0.5 0.5 1"/>
+    <body name="link" pos="0 0 0.5">
+      <joint name="j" type="hinge" axis="0 0 1" damping="1"/>
+      <geom type="capsule" fromto="0 0 0 0.35 0 0" size="0.03"/>
+      <geom name="marker:tip" type="sphere" pos="0.42 0 0" size="0.02" material="m0" contype="0" conaffinity="0"/>
+    </body>
+  </worldbody>
+  <actuator><position joint="j" kp="200" kv="5"/></actuator>
+</mujoco>"#;
+
+fn walled_spec() -> MujocoSpec {
+    MujocoSpec {
+        source: "walled".into(),
+        joints: vec!["j".into()],
+        markers: vec!["tip".into()],
+        camera: "eye".into(),
+        width: 320,
+        height: 240,
+        stated_camera: nalgebra::Isometry3::identity(),
+        encoder_offset: vec![0.0],
+        start: vec![0.0],
+        detect: Default::default(),
+    }
+}
+
+#[test]
+fn a_hidden_marker_gives_no_observation() {
+    let mut world = MujocoWorld::from_xml_text(WALLED, walled_spec()).unwrap();
+    let mut q = [0.0];
+    move_to(&mut world, &[0.0], &Settle::default(), &mut q).unwrap();
+    assert!(
+        world.look().unwrap().markers[0].is_some(),
+        "in the open it is seen"
+    );
+    // Turned 40° towards +y the marker is behind the wall.
+    move_to(&mut world, &[0.7], &Settle::default(), &mut q).unwrap();
+    assert!(
+        world.look().unwrap().markers[0].is_none(),
+        "behind the wall it is not"
+    );
+    // Turned away from the camera it is hidden by its own link.
+    move_to(&mut world, &[3.0], &Settle::default(), &mut q).unwrap();
+    let look = world.look().unwrap();
+    assert!(
+        look.markers[0].is_none(),
+        "behind the link it is not: {look:?}"
+    );
+}
+
+#[test]
+fn a_posture_settles_where_the_description_predicts_within_the_servos_sag() {
+    let s = small(ur5());
+    let mut world = s.mujoco().unwrap();
+    let truth = s.body.clone();
+    let n = truth.nominal.dof();
+    let mut ws = truth.workspace();
+    let mut q = vec![0.0; n];
+    let mut x_cmd = vec![0.0; 6];
+    let mut x_read = vec![0.0; 6];
+    let mut judged = vec![0.0; 6];
+    let mut biggest_sag = 0.0f64;
+    for (i, target) in [
+        vec![0.0, -1.2, 1.0, -1.4, -1.5, 0.0],
+        vec![0.5, -0.6, 0.4, -1.0, -1.2, 0.3],
+        vec![-0.8, -1.8, 1.6, -0.5, -1.9, -0.4],
+    ]
+    .iter()
+    .enumerate()
+    {
+        move_to(&mut world, target, &Settle::default(), &mut q).unwrap();
+        let sag = q
+            .iter()
+            .zip(target)
+            .fold(0.0f64, |a, (r, t)| a.max((r - t).abs()));
+        biggest_sag = biggest_sag.max(sag);
+        // The true body at the commanded posture, and at the one the encoders read.
+        truth.positions(&mut ws, target, &mut x_cmd).unwrap();
+        truth.positions(&mut ws, &q, &mut x_read).unwrap();
+        world.true_markers(&mut judged).unwrap();
+        let seen_as = |x: &[f64]| -> Vec<f64> {
+            x.chunks_exact(3)
+                .flat_map(|p| s.camera_error.ideal(p))
+                .collect()
+        };
+        let err_cmd = ErrorStats::from_positions(&seen_as(&x_cmd), &judged).max_mm;
+        let err_read = ErrorStats::from_positions(&seen_as(&x_read), &judged).max_mm;
+        // The encoders tell where the body is: the description of the truth agrees to well
+        // under a millimetre; the command alone is off by what the servos sag.
+        assert!(
+            err_read < 0.5,
+            "posture {i}: {err_read} mm off at the encoders' reading"
+        );
+        let lever = 1.0; // m: no UR5 marker is farther than this from any joint axis
+        assert!(
+            err_cmd <= sag * lever * 1e3 * 1.5 + 0.5,
+            "posture {i}: {err_cmd} mm off at the command, sag {sag} rad"
+        );
+    }
+    assert!(
+        biggest_sag > 1e-4,
+        "servos with finite gains sag ({biggest_sag} rad)"
+    );
+}
+
+#[test]
+fn a_schema_learnt_from_pixels_beats_the_description() {
+    let s = WorldSetup::load(Path::new("examples/worlds/panda-tool.toml")).unwrap();
+    let mut world = s.mujoco().unwrap();
+    let nominal = s.body.nominal.clone();
+    let got = babble(
+        &mut world,
+        &nominal,
+        120,
+        1,
+        None,
+        &Settle::default(),
+        &mut |_| true,
+    )
+    .unwrap();
+    assert!(
+        got.observed.data.len() >= 60,
+        "{} complete looks of 120",
+        got.observed.data.len()
+    );
+    let schema =
+        bodyschema::schema::fit::chain_schema_of(&got.observed.data, Some(&nominal)).unwrap();
+    let check = babble(
+        &mut world,
+        &nominal,
+        40,
+        77,
+        None,
+        &Settle::default(),
+        &mut |_| true,
+    )
+    .unwrap();
+    let pred = predict(&schema, &check.observed.data.q);
+    let learnt = ErrorStats::from_positions(&pred, &check.observed.truth).rmse_mm;
+    let mut believed = Vec::new();
+    let mut ws = nominal.workspace();
+    let mut x = vec![0.0; 3];
+    for q in check.observed.data.q.chunks_exact(nominal.dof()) {
+        nominal.positions(&mut ws, q, &mut x).unwrap();
+        believed.extend_from_slice(&x);
+    }
+    let described = ErrorStats::from_positions(&believed, &check.observed.truth).rmse_mm;
+    assert!(
+        described > 10.0 * learnt,
+        "learnt {learnt} mm, description {described} mm"
+    );
+}
+
+#[test]
+fn errors_name_the_model_and_pass_on_mujocos_message() {
+    let e = MujocoWorld::from_xml_text(
+        "<mujoco><worldbody><geom type=\"sphere\"/></worldbody>",
+        walled_spec(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("walled") && e.contains("MuJoCo refused"), "{e}");
+    let mut spec = walled_spec();
+    spec.camera = "nose".into();
+    let e = MujocoWorld::from_xml_text(WALLED, spec)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no camera 'nose'"), "{e}");
+    let mut spec = walled_spec();
+    spec.markers = vec!["elbow".into()];
+    let e = MujocoWorld::from_xml_text(WALLED, spec)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("marker geom 'marker:elbow'"), "{e}");
+    let mut spec = walled_spec();
+    spec.joints = vec!["knee".into()];
+    let e = MujocoWorld::from_xml_text(WALLED, spec)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no joint 'knee'"), "{e}");
+    let e = MujocoWorld::from_file(Path::new("/nonexistent/cell.xml"), walled_spec())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("/nonexistent/cell.xml"), "{e}");
+    assert_eq!(PALETTE[0], [255, 0, 0]);
+}
