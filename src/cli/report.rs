@@ -15,7 +15,10 @@ pub struct Args {
     /// alignment loop, Fig. 8), obstacles (bump paths, Fig. 10), two-robots (Fig. 11; --schema:
     /// a TX90L schema of the points elbow, wrist, tcp, default the shipped one) or planner (the
     /// means of a reach chosen by imagination: arm, other arm, torso, stick), pose (pose goals:
-    /// full pose and one axis, success and µs; --targets goals per row, default 1,000).
+    /// full pose and one axis, success and µs; --targets goals per row, default 1,000), world
+    /// (the UR5, the Panda with a tool and the iCub arm in MuJoCo, feature `mujoco`: the schema
+    /// learnt from the camera at 50 / 200 / 2,000 observations, reaches open and closed loop,
+    /// speed; --targets goals, default 100).
     pub which: String,
     /// icub (the paper's 10-DoF arm + torso) or staubli-tx90l.
     #[arg(long, default_value = "icub")]
@@ -75,6 +78,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         real_report(&cfg, &dir, &super::command_line(), &mut log)?;
         println!("wrote {}", dir.dir.display());
         return Ok(());
+    }
+    if a.which == "world" {
+        return world(a);
     }
     if a.which == "pose" {
         let n = a.targets.unwrap_or(if a.quick { 50 } else { 1000 });
@@ -273,4 +279,76 @@ fn two_robots(a: Args) -> anyhow::Result<()> {
     act_tables::two_robots_report(&schema, pairs, 5, &dir, &super::command_line(), &mut log)?;
     println!("wrote {}", dir.dir.display());
     Ok(())
+}
+
+const WORLDS: [(&str, &str); 3] = [
+    ("UR5", "examples/worlds/ur5.toml"),
+    ("Panda with a tool", "examples/worlds/panda-tool.toml"),
+    ("iCub arm and torso", "examples/worlds/icub-arm-torso.toml"),
+];
+
+fn world(a: Args) -> anyhow::Result<()> {
+    use bodyschema::report::world_tables::{WorldEntry, world_report};
+    use bodyschema::tasks::world_run::{WorldRunParams, figures};
+    use bodyschema::world::file::WorldSetup;
+    let counts: &[usize] = if a.quick {
+        &[50, 100]
+    } else {
+        &[50, 200, 2000]
+    };
+    let params = WorldRunParams {
+        looks: if a.quick { 100 } else { 200 },
+        check_looks: if a.quick { 30 } else { 100 },
+        goals: a.targets.unwrap_or(if a.quick { 10 } else { 100 }),
+        ..WorldRunParams::default()
+    };
+    let mut got = Vec::new();
+    for (name, file) in WORLDS {
+        let setup = WorldSetup::load(std::path::Path::new(file))?;
+        let mut w = report_world(&setup)?;
+        let f = figures(
+            w.as_mut(),
+            &setup.body.nominal,
+            counts,
+            &params,
+            &mut |stage, i, n| {
+                if i % 100 == 0 {
+                    eprintln!("{name}: {stage} {i}/{n}");
+                }
+                true
+            },
+        )
+        .with_context(|| format!("world {file}"))?;
+        got.push((name, file, f));
+    }
+    let entries: Vec<WorldEntry> = got
+        .iter()
+        .map(|(name, file, f)| WorldEntry {
+            name,
+            file,
+            figures: f,
+        })
+        .collect();
+    let dir = ReportDir::create(&a.out.join("world"))?;
+    world_report(&entries, "MuJoCo 3.17", &dir, &super::command_line())?;
+    println!("wrote {}", dir.dir.display());
+    Ok(())
+}
+
+#[cfg(feature = "mujoco")]
+fn report_world(
+    setup: &bodyschema::world::file::WorldSetup,
+) -> anyhow::Result<Box<dyn bodyschema::world::JudgedWorld>> {
+    Ok(Box::new(setup.mujoco()?))
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn report_world(
+    setup: &bodyschema::world::file::WorldSetup,
+) -> anyhow::Result<Box<dyn bodyschema::world::JudgedWorld>> {
+    bail!(
+        "{}: report world runs in MuJoCo; build with `scripts/mujoco-lib.sh && cargo build \
+         --release --features mujoco`",
+        setup.file.display()
+    )
 }

@@ -8,6 +8,7 @@ pub mod pose_tables;
 pub mod reach_tables;
 pub mod real_tables;
 pub mod schema_tables;
+pub mod world_tables;
 
 use std::path::{Path, PathBuf};
 

@@ -118,7 +118,7 @@ pub struct WorldRun {
 
 /// Run the loop in `world` for the description `nominal`; `progress(stage, done, of)` may stop
 /// it (returns false).
-pub fn run<W: World + Referee>(
+pub fn run<W: World + Referee + ?Sized>(
     world: &mut W,
     nominal: &Chain,
     params: &WorldRunParams,
@@ -255,7 +255,7 @@ fn distance(a: [f64; 3], b: &[f64]) -> f64 {
 /// `corrections` shifts of the virtual target by what is left, as the camera sees the hand (or,
 /// where it is hidden, as the body model puts it at the encoders' reading). Returns the outcome
 /// and the looks taken.
-pub fn reach_in<W: World + Referee>(
+pub fn reach_in<W: World + Referee + ?Sized>(
     world: &mut W,
     body: &Body,
     driver: Driver,
@@ -323,4 +323,151 @@ pub fn reach_in<W: World + Referee>(
         },
         looks,
     ))
+}
+
+/// A schema's error after a number of observations.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CurvePoint {
+    /// Complete looks (every marker seen) the schema was learnt from.
+    pub observations: usize,
+    /// Whole-range RMSE against the referee's truth on fresh looks (mm).
+    pub rmse_mm: f64,
+}
+
+/// How the schema's error falls with the observations it is learnt from.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LearningCurve {
+    /// One point per count asked for (fewer where the world gave fewer complete looks).
+    pub points: Vec<CurvePoint>,
+    /// The description's error on the same fresh looks (mm).
+    pub nominal_rmse_mm: f64,
+    /// Fresh looks the errors were taken on.
+    pub checked: usize,
+    /// Looks babbled in all, and how many missed a marker.
+    pub looks: usize,
+    /// Looks that missed a marker.
+    pub incomplete: usize,
+    /// Simulated time of the babbling (s).
+    pub sim_seconds: f64,
+    /// Wall time of the babbling (s).
+    pub wall_seconds: f64,
+}
+
+/// Babble until `counts`' largest number of complete looks is reached (at most four times as
+/// many looks), then learn from the first `n` for each `n` of `counts`, each judged on
+/// `check_looks` fresh looks.
+pub fn learning_curve<W: World + Referee + ?Sized>(
+    world: &mut W,
+    nominal: &Chain,
+    counts: &[usize],
+    check_looks: usize,
+    seed: u64,
+    settle: &Settle,
+    progress: &mut dyn FnMut(&str, usize, usize) -> bool,
+) -> Result<LearningCurve> {
+    let most = counts.iter().copied().max().unwrap_or(0);
+    if most == 0 || most > 1_000_000 {
+        return Err(Error::Invalid(format!(
+            "observation counts {counts:?}: give 1 to 1,000,000"
+        )));
+    }
+    world.reset()?;
+    let (sim0, t0) = (world.time(), Instant::now());
+    let n = nominal.dof();
+    let mut data: Option<crate::babble::Dataset> = None;
+    let (mut looks, mut incomplete, mut round) = (0, 0, 0u64);
+    while data.as_ref().map_or(0, |d| d.len()) < most && looks < 4 * most {
+        let have = data.as_ref().map_or(0, |d| d.len());
+        let ask = (most - have).max(16);
+        let b = babble(
+            world,
+            nominal,
+            ask,
+            seed.wrapping_add(round),
+            None,
+            settle,
+            &mut |i| progress("babble", have + i, most),
+        )?;
+        looks += b.commanded;
+        incomplete += b.incomplete;
+        round += 1;
+        match &mut data {
+            None => data = Some(b.observed.data),
+            Some(d) => {
+                d.q.extend_from_slice(&b.observed.data.q);
+                d.x.extend_from_slice(&b.observed.data.x);
+                d.meta.samples += b.observed.data.len();
+            }
+        }
+    }
+    let data = data.expect("babbled at least once");
+    let (sim_seconds, wall_seconds) = (world.time() - sim0, t0.elapsed().as_secs_f64());
+    let check = babble(
+        world,
+        nominal,
+        check_looks,
+        seed ^ 0x5eed_c4ec,
+        None,
+        settle,
+        &mut |i| progress("check", i, check_looks),
+    )?;
+    let believed = described_positions(nominal, &check.observed.data.q)?;
+    let nominal_rmse_mm = ErrorStats::from_positions(&believed, &check.observed.truth).rmse_mm;
+    let m = data.n_outputs();
+    let mut points = Vec::new();
+    for &c in counts {
+        let k = c.min(data.len());
+        if k < 2 * n {
+            continue;
+        }
+        let mut part = data.clone();
+        part.q.truncate(k * n);
+        part.x.truncate(k * m);
+        part.meta.samples = k;
+        let schema = crate::schema::fit::chain_schema_of(&part, Some(nominal))?;
+        let pred = predict(&schema, &check.observed.data.q);
+        points.push(CurvePoint {
+            observations: k,
+            rmse_mm: ErrorStats::from_positions(&pred, &check.observed.truth).rmse_mm,
+        });
+    }
+    Ok(LearningCurve {
+        points,
+        nominal_rmse_mm,
+        checked: check.observed.data.len(),
+        looks,
+        incomplete,
+        sim_seconds,
+        wall_seconds,
+    })
+}
+
+/// One world's figures: the learning curve, and a run's reaches and speed.
+#[derive(Debug, Clone)]
+pub struct WorldFigures {
+    /// The schema's error against the observations it is learnt from.
+    pub curve: LearningCurve,
+    /// Babbling, learning and reaching with the description and the learnt schema.
+    pub run: WorldRun,
+}
+
+/// [`learning_curve`] over `counts`, then [`run`] with `params`, in one world.
+pub fn figures<W: World + Referee + ?Sized>(
+    world: &mut W,
+    nominal: &Chain,
+    counts: &[usize],
+    params: &WorldRunParams,
+    progress: &mut dyn FnMut(&str, usize, usize) -> bool,
+) -> Result<WorldFigures> {
+    let curve = learning_curve(
+        world,
+        nominal,
+        counts,
+        params.check_looks,
+        params.seed,
+        &params.settle,
+        progress,
+    )?;
+    let run = run(world, nominal, params, progress)?;
+    Ok(WorldFigures { curve, run })
 }

@@ -97,6 +97,11 @@ pub trait Referee {
     fn true_markers(&mut self, x: &mut [f64]) -> Result<()>;
 }
 
+/// A world with its referee, as one object (the experiments hold any world behind it).
+pub trait JudgedWorld: World + Referee {}
+
+impl<W: World + Referee + ?Sized> JudgedWorld for W {}
+
 /// How a commanded posture is waited for: until the encoders move less than `still` over one
 /// `check` interval, or `timeout` has passed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,8 +126,8 @@ impl Default for Settle {
 
 /// Command `target` and wait for the body to settle; the encoders' reading is left in `q`.
 /// Returns the time waited (s).
-pub fn move_to(
-    world: &mut dyn World,
+pub fn move_to<W: World + ?Sized>(
+    world: &mut W,
     target: &[f64],
     settle: &Settle,
     q: &mut [f64],
@@ -146,7 +151,7 @@ pub fn move_to(
 }
 
 /// Play a timed trajectory: each `(t, posture)` sample is commanded at its time (s, from now).
-pub fn follow(world: &mut dyn World, samples: &[(f64, Vec<f64>)]) -> Result<()> {
+pub fn follow<W: World + ?Sized>(world: &mut W, samples: &[(f64, Vec<f64>)]) -> Result<()> {
     let t0 = world.time();
     for (t, q) in samples {
         let wait = t0 + t - world.time();
@@ -176,7 +181,7 @@ pub struct Babbled {
 /// description `nominal` (uniform in its limits, or in `ranges`), each commanded and settled,
 /// then the encoders read and the camera looked through. A look that misses a marker is left
 /// out, so fewer than `looks` samples may come back.
-pub fn babble<W: World + Referee>(
+pub fn babble<W: World + Referee + ?Sized>(
     world: &mut W,
     nominal: &Chain,
     looks: usize,
@@ -239,7 +244,7 @@ pub fn babble<W: World + Referee>(
 }
 
 /// Refuse a world whose joints or markers are not the description's chain's.
-pub fn check_matches(world: &dyn World, nominal: &Chain) -> Result<()> {
+pub fn check_matches<W: World + ?Sized>(world: &W, nominal: &Chain) -> Result<()> {
     let joints: Vec<&str> = nominal.joint_names().collect();
     let points: Vec<&str> = nominal.point_names().collect();
     if world.joints() != joints.as_slice() {

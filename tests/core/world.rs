@@ -240,3 +240,45 @@ fn world_file_errors_name_the_field() {
     ));
     assert!(e.contains("physics.timestep"), "{e}");
 }
+
+#[test]
+fn the_learning_curve_falls_with_the_observations_and_reaches_close_the_loop() {
+    use bodyschema::tasks::world_run::{Driver, WorldRunParams, figures};
+    let s = setup(PANDA);
+    let mut world = s.kinematic().unwrap();
+    let params = WorldRunParams {
+        looks: 120,
+        check_looks: 60,
+        goals: 6,
+        ..WorldRunParams::default()
+    };
+    let f = figures(
+        &mut world,
+        &s.body.nominal,
+        &[30, 300],
+        &params,
+        &mut |_, _, _| true,
+    )
+    .unwrap();
+    let p = &f.curve.points;
+    assert_eq!((p[0].observations, p[1].observations), (30, 300));
+    assert!(p[1].rmse_mm < p[0].rmse_mm, "{p:?}");
+    assert!(f.curve.nominal_rmse_mm > 50.0);
+    // The kinematic world's servos reach their command: the learnt schema's reaches land
+    // within its error, and the camera's corrections keep them there.
+    for r in f.run.reaches.iter().filter(|r| r.driver == Driver::Learnt) {
+        assert!(r.open_miss_m < 5e-3 && r.closed_miss_m < 5e-3, "{r:?}");
+    }
+    // The description misses by its error, which the loop through the camera corrects.
+    let d: Vec<_> = f
+        .run
+        .reaches
+        .iter()
+        .filter(|r| r.driver == Driver::Description)
+        .collect();
+    assert!(d.iter().all(|r| r.open_miss_m > 0.02), "{d:?}");
+    assert!(
+        d.iter().filter(|r| r.closed_miss_m < 5e-3).count() >= d.len() / 2,
+        "{d:?}"
+    );
+}
