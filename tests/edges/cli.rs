@@ -977,3 +977,75 @@ fn targets_beyond_what_a_field_pulls_are_refused_by_every_door() {
         "line 2, column 'z': '2e5' is not a finite number within ±1e5",
     );
 }
+
+#[test]
+fn world_runs_a_world_file_and_writes_what_it_learnt_and_did() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("w");
+    let mut args = vec![
+        "world",
+        "examples/worlds/panda-tool.toml",
+        "--looks",
+        "60",
+        "--check-looks",
+        "20",
+        "--goals",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    // Without MuJoCo the kinematic world runs the same file.
+    if cfg!(not(feature = "mujoco")) {
+        args.extend(["--engine", "kinematic"]);
+    }
+    let o = run(&args);
+    let (stdout, err) = text(&o);
+    assert!(o.status.success(), "{stdout}{err}");
+    assert!(
+        stdout.contains("learnt schema") && stdout.contains("description"),
+        "{stdout}"
+    );
+    for f in [
+        "schema.safetensors",
+        "looks.csv",
+        "looks.csv.truth.csv",
+        "reaches.csv",
+        "summary.md",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let reaches = std::fs::read_to_string(out.join("reaches.csv")).unwrap();
+    assert_eq!(reaches.lines().count(), 1 + 2 * 2, "{reaches}");
+    if cfg!(feature = "mujoco") {
+        let png = std::fs::read(out.join("frames/frame-000.png")).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+    }
+    // The model it ran is written on request.
+    let xml = dir.path().join("panda.xml");
+    let o = run(&[
+        "world",
+        "examples/worlds/panda-tool.toml",
+        "--mjcf",
+        xml.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    assert!(
+        std::fs::read_to_string(&xml)
+            .unwrap()
+            .contains("marker:panda_link8")
+    );
+    fails_with(
+        &["world", "examples/worlds/panda-tool.toml", "--looks", "0"],
+        "--looks 0",
+    );
+    fails_with(&["world", "no-such-world.toml"], "no-such-world.toml");
+}
+
+#[cfg(not(feature = "mujoco"))]
+#[test]
+fn world_without_mujoco_says_how_to_get_it() {
+    fails_with(
+        &["world", "examples/worlds/ur5.toml"],
+        "scripts/mujoco-lib.sh",
+    );
+}
