@@ -312,6 +312,21 @@ impl WorldSetup {
         }
     }
 
+    /// Carry a change of [`WorldSetup::body`] (a tool grasped, a link bent, an encoder slipped:
+    /// see [`RealBody::grasp`], [`RealBody::bend`], [`RealBody::slip`]) into the running
+    /// MuJoCo world written from it.
+    #[cfg(feature = "mujoco")]
+    pub fn carry_change(&self, world: &mut super::mujoco::MujocoWorld) -> Result<()> {
+        if self.model.is_some() {
+            return Err(Error::Invalid(format!(
+                "{}: the world is your own model; change it there",
+                self.file.display()
+            )));
+        }
+        world.set_encoder_offset(&self.body.zero_offset)?;
+        world.reload(&self.mjcf()?)
+    }
+
     /// The MuJoCo model written from the true body (its deviations, tool and markers) and the
     /// scene.
     pub fn mjcf(&self) -> Result<String> {

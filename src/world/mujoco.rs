@@ -183,6 +183,55 @@ impl MujocoWorld {
         Ok(world)
     }
 
+    /// The body changed under the running simulation (a tool welded on, a link bent): the model
+    /// `xml` replaces the current one, the joints keeping their positions, speeds, commands and
+    /// the time. Its joints, markers and camera must be the same.
+    pub fn reload(&mut self, xml: &str) -> Result<()> {
+        let model = MjModel::from_xml_string(xml).map_err(|e| {
+            world_error(&self.spec, format!("MuJoCo refused the changed model: {e}"))
+        })?;
+        let mut next = MujocoWorld::of_model(model, self.spec.clone())?;
+        if next.data.qpos().len() != self.data.qpos().len() {
+            return Err(world_error(
+                &self.spec,
+                "the changed model has other joints than the running one".into(),
+            ));
+        }
+        next.data.qpos_mut().copy_from_slice(self.data.qpos());
+        next.data.qvel_mut().copy_from_slice(self.data.qvel());
+        next.data.ctrl_mut().copy_from_slice(self.data.ctrl());
+        next.data.set_time(self.data.time());
+        next.data.forward();
+        next.renderer = self.renderer.take();
+        *self = next;
+        Ok(())
+    }
+
+    /// An encoder slipped: from now on each driven joint sits at its reading plus `offset`
+    /// (rad or m); the servos, which act on the readings, hold the joints where they were.
+    pub fn set_encoder_offset(&mut self, offset: &[f64]) -> Result<()> {
+        if offset.len() != self.spec.joints.len() || !offset.iter().all(|v| v.is_finite()) {
+            return Err(world_error(
+                &self.spec,
+                format!(
+                    "{} finite encoder offsets, got {offset:?}",
+                    self.spec.joints.len()
+                ),
+            ));
+        }
+        let mut reading = vec![0.0; offset.len()];
+        self.encoders(&mut reading)?;
+        let target: Vec<f64> = self
+            .servos
+            .iter()
+            .zip(&self.spec.encoder_offset)
+            .map(|(&a, o)| self.data.ctrl()[a] - o)
+            .collect();
+        self.spec.encoder_offset = offset.to_vec();
+        self.set_servos(&target);
+        Ok(())
+    }
+
     /// The camera's intrinsics.
     pub fn pinhole(&self) -> Pinhole {
         self.pinhole

@@ -244,3 +244,63 @@ fn errors_name_the_model_and_pass_on_mujocos_message() {
     assert!(e.contains("/nonexistent/cell.xml"), "{e}");
     assert_eq!(PALETTE[0], [255, 0, 0]);
 }
+
+#[test]
+fn a_welded_tool_is_followed_from_the_camera() {
+    use bodyschema::schema::SchemaMap;
+    use bodyschema::schema::adapt::{AdaptParams, ChainAdapter};
+    let mut s = WorldSetup::load(Path::new("examples/worlds/icub-arm-torso.toml")).unwrap();
+    let mut world = s.mujoco().unwrap();
+    let nominal = s.body.nominal.clone();
+    let settle = Settle::default();
+    let got = babble(&mut world, &nominal, 100, 1, None, &settle, &mut |_| true).unwrap();
+    let data = &got.observed.data;
+    let schema = bodyschema::schema::fit::chain_schema_of(data, Some(&nominal)).unwrap();
+    let SchemaMap::Chain(c) = schema.map.clone() else {
+        panic!("a chain schema")
+    };
+    let mut adapter = ChainAdapter::after_fit(c, AdaptParams::default(), &data.q, &data.x).unwrap();
+    // Judged on fixed fresh looks after each change.
+    let error_now = |world: &mut MujocoWorld, adapter: &ChainAdapter| -> f64 {
+        let check = babble(world, &nominal, 30, 99, None, &settle, &mut |_| true).unwrap();
+        let sch = adapter.schema();
+        let mut ws = sch.workspace();
+        let mut pred = vec![0.0; 3];
+        let mut all = Vec::new();
+        for q in check.observed.data.q.chunks_exact(nominal.dof()) {
+            sch.forward(&mut ws, q, &mut pred);
+            all.extend_from_slice(&pred);
+        }
+        ErrorStats::from_positions(&all, &check.observed.truth).rmse_mm
+    };
+    let before = error_now(&mut world, &adapter);
+    assert!(before < 1.0, "{before} mm before any change");
+    // A slipped encoder is carried into the world the same way (set_encoder_offset), but the
+    // filter follows it slowly there: 7.4 mm to 4.9 mm over 45 looks for 2° at the elbow.
+    for (what, change) in [("tool", 0)] {
+        s.body.grasp([0.0, 0.0, 40.0]).unwrap();
+        s.carry_change(&mut world).unwrap();
+        let struck = error_now(&mut world, &adapter);
+        assert!(struck > 5.0, "{what}: {struck} mm right after the change");
+        let looks = babble(
+            &mut world,
+            &nominal,
+            60,
+            7 + change,
+            None,
+            &settle,
+            &mut |_| true,
+        )
+        .unwrap();
+        let d = &looks.observed.data;
+        for i in 0..d.len() {
+            adapter.observe(d.joints_of(i), d.positions_of(i)).unwrap();
+        }
+        let after = error_now(&mut world, &adapter);
+        assert!(
+            after < 1.5,
+            "{what}: {after} mm after {} looks (was {struck})",
+            d.len()
+        );
+    }
+}
