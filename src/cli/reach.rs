@@ -123,6 +123,15 @@ pub struct Args {
     /// With --view and --urdf: draw the robot as capsules, not by its visual meshes.
     #[arg(long, requires = "view")]
     pub no_meshes: bool,
+    /// With --view and --urdf: a folder the robot's meshes may also be read from (repeatable);
+    /// its package and the ROS package folders of the environment always may.
+    #[arg(
+        long,
+        value_name = "DIR",
+        requires = "view",
+        conflicts_with = "no_meshes"
+    )]
+    pub mesh_root: Vec<PathBuf>,
     /// Samples of the recorded trajectory (integration steps of a single reach written out). With
     /// --trajectory, --plot or --view the reach takes this many steps instead of --steps, so
     /// the reach printed is the one written.
@@ -583,7 +592,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             eprintln!("trajectory: {}", f.display());
         }
         if let Some(f) = &a.view {
-            let (model, visuals) = a.robot.view_model(a.no_meshes)?;
+            let (model, visuals) = a.robot.view_model(a.no_meshes, &a.mesh_root)?;
             let title = format!("{}: reach", model.name);
             let mut v = bodyschema::view::reach::view(&model, &rec.file, &title)?;
             if let Some(vis) = visuals {

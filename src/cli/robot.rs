@@ -55,15 +55,16 @@ impl RobotArgs {
     }
 
     /// The model to draw, with its URDF visual meshes unless `no_meshes` (a built-in robot has
-    /// none: it is drawn as capsules).
+    /// none: it is drawn as capsules), read from the mesh roots ([`urdf_visuals`]).
     pub fn view_model(
         &self,
         no_meshes: bool,
+        mesh_roots: &[PathBuf],
     ) -> anyhow::Result<(Arc<Model>, Option<bodyschema::kinematics::visual::Visuals>)> {
         match (&self.urdf, no_meshes) {
             (Some(file), false) => {
                 let (base, tips) = self.urdf_chain()?;
-                let (m, v) = urdf::load_file_with_visuals(file, base, &tips)?;
+                let (m, v) = urdf_visuals(file, base, &tips, mesh_roots)?;
                 Ok((Arc::new(m), Some(v).filter(|v| !v.is_empty())))
             }
             _ if self.robot.is_none() && self.urdf.is_none() => Ok((builtin::load("icub")?, None)),
@@ -89,6 +90,21 @@ impl RobotArgs {
             Ok(chain.with_points(&pts)?)
         }
     }
+}
+
+/// A URDF robot and its visuals, meshes read only from its mesh roots: its package, the ROS
+/// package folders of the environment and `mesh_roots` (`--mesh-root`).
+pub fn urdf_visuals(
+    file: &std::path::Path,
+    base: &str,
+    tips: &[&str],
+    mesh_roots: &[PathBuf],
+) -> anyhow::Result<(Model, bodyschema::kinematics::visual::Visuals)> {
+    let roots = bodyschema::kinematics::visual::MeshRoots::of_urdf(file)?
+        .with_ros_env()
+        .with_roots(mesh_roots)
+        .context("--mesh-root")?;
+    Ok(urdf::load_file_with_mesh_roots(file, base, tips, &roots)?)
 }
 
 impl RobotArgs {

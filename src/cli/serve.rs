@@ -75,6 +75,15 @@ pub struct Args {
     /// Draw a URDF robot on the live page as capsules, not its visual meshes.
     #[arg(long, requires = "web")]
     pub no_meshes: bool,
+    /// A folder a URDF robot's meshes on the live page may also be read from (repeatable); its
+    /// package and the ROS package folders of the environment always may.
+    #[arg(
+        long,
+        value_name = "DIR",
+        requires = "web",
+        conflicts_with = "no_meshes"
+    )]
+    pub mesh_root: Vec<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -175,7 +184,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let service = Service::start(engine, cfg)?;
     let web = match &a.web {
         Some(addr) => {
-            let (model, visuals) = a.body.robot.view_model(a.no_meshes)?;
+            let (model, visuals) = a.body.robot.view_model(a.no_meshes, &a.mesh_root)?;
             let page = bodyschema::service::web::live_page(&model, visuals.as_ref(), &service)?;
             let w = bodyschema::service::web::WebServer::start(addr, page, service.tap())?;
             eprintln!("web: http://{}/", w.local_addr());

@@ -28,6 +28,10 @@ pub struct Args {
     /// Draw a URDF robot as capsules, not by its visual meshes.
     #[arg(long)]
     pub no_meshes: bool,
+    /// A folder a URDF robot's meshes may also be read from (repeatable); its package and the
+    /// ROS package folders of ROS_PACKAGE_PATH and AMENT_PREFIX_PATH always may.
+    #[arg(long, value_name = "DIR", conflicts_with = "no_meshes")]
+    pub mesh_root: Vec<PathBuf>,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -67,7 +71,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             if a.no_meshes {
                 (std::sync::Arc::new(urdf::load_file(f, base, &tips)?), None)
             } else {
-                let (m, v) = urdf::load_file_with_visuals(f, base, &tips)?;
+                let (m, v) = super::robot::urdf_visuals(f, base, &tips, &a.mesh_root)?;
                 (std::sync::Arc::new(m), Some(v))
             }
         }

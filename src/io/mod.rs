@@ -160,6 +160,52 @@ pub const DATA_LIMIT: u64 = 8 << 30;
 /// The most a schema file may hold: a network's most parameters as f64, and its metadata.
 pub const SCHEMA_LIMIT: u64 = 1 << 30;
 
+/// What a file of type `t` is, unless it is a regular file ("a directory", "a FIFO", ...).
+pub fn not_a_file(t: std::fs::FileType) -> Option<&'static str> {
+    if t.is_file() {
+        None
+    } else if t.is_dir() {
+        Some("a directory")
+    } else if t.is_fifo() {
+        Some("a FIFO")
+    } else if t.is_char_device() {
+        Some("a character device")
+    } else if t.is_block_device() {
+        Some("a block device")
+    } else if t.is_socket() {
+        Some("a socket")
+    } else {
+        Some("not a regular file")
+    }
+}
+
+/// `path` opened for reading, with its metadata, when it is a regular file (links followed); else
+/// refused naming what it is (a `what`) and never opened, since opening a FIFO waits for a
+/// writer. It is opened without blocking and checked again, in case one was swapped in.
+pub fn open_regular(path: &Path, what: &str) -> Result<(std::fs::File, std::fs::Metadata)> {
+    use std::os::unix::fs::OpenOptionsExt;
+    let refuse = |kind: &str| {
+        Error::Invalid(format!(
+            "{} is {kind}, not a {what}: not read",
+            path.display()
+        ))
+    };
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if let Some(kind) = not_a_file(meta.file_type()) {
+        return Err(refuse(kind));
+    }
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| Error::io(path, e))?;
+    let meta = f.metadata().map_err(|e| Error::io(path, e))?;
+    if let Some(kind) = not_a_file(meta.file_type()) {
+        return Err(refuse(kind));
+    }
+    Ok((f, meta))
+}
+
 /// The whole of `path`, refused when it holds more than `limit` bytes (or never ends, as
 /// `/dev/zero` does) with the file's name, what it was read as and the limit.
 pub fn read_limited(path: &Path, limit: u64, what: &str) -> Result<Vec<u8>> {

@@ -12,7 +12,7 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use quick_xml::events::{BytesStart, Event};
 
 use super::model::{ChainSpec, Frame, Joint, JointKind, Limits, Model};
-use super::visual::Visuals;
+use super::visual::{MeshRoots, Visuals};
 use crate::error::{Error, Result};
 
 /// Name of the one chain of a URDF model (base to tips).
@@ -35,29 +35,37 @@ pub fn load_str(text: &str, file: &str, base: &str, tips: &[&str]) -> Result<Mod
     Ok(build(&robot, file, base, tips)?.0)
 }
 
-/// [`load_file`], and the links' `<visual>` elements on the model's joints. Mesh filenames are
-/// resolved from the URDF's folder ([`super::visual::resolve_mesh`]); a mesh that is missing or
-/// of a format the view does not draw is [skipped](Visuals::skipped) with the reason. Malformed
-/// or out-of-range geometry (a negative size, a colour beyond 1) is an error naming the link and
-/// the attribute.
+/// [`load_file`], and the links' `<visual>` elements on the model's joints. Meshes are read only
+/// from the robot's mesh roots: the package that holds the URDF and the ROS package folders of
+/// this process's environment ([`MeshRoots::of_urdf`], [`MeshRoots::with_ros_env`]); see
+/// [`load_file_with_mesh_roots`] for more. A mesh that is missing, outside the roots, not a
+/// regular file or of a format the view does not draw is [skipped](Visuals::skipped) with the
+/// reason. Malformed or out-of-range geometry (a negative size, a colour beyond 1) is an error
+/// naming the link and the attribute.
 pub fn load_file_with_visuals(path: &Path, base: &str, tips: &[&str]) -> Result<(Model, Visuals)> {
     let text = crate::io::read_text(path, crate::io::URDF_LIMIT, "URDF file")?;
-    // Upward search for package:// folders needs the absolute folder.
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let dir = if dir.as_os_str().is_empty() {
-        Path::new(".")
-    } else {
-        dir
-    };
-    let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
-    load_str_with_visuals(&text, &path.display().to_string(), &dir, base, tips)
+    let roots = MeshRoots::of_urdf(path)?.with_ros_env();
+    load_str_with_visuals(&text, &path.display().to_string(), &roots, base, tips)
 }
 
-/// [`load_str`] and the visuals; mesh filenames are resolved from folder `dir`.
+/// [`load_file_with_visuals`] with the mesh roots given (from [`MeshRoots::of_urdf`] of `path`,
+/// with any more roots added).
+pub fn load_file_with_mesh_roots(
+    path: &Path,
+    base: &str,
+    tips: &[&str],
+    roots: &MeshRoots,
+) -> Result<(Model, Visuals)> {
+    let text = crate::io::read_text(path, crate::io::URDF_LIMIT, "URDF file")?;
+    load_str_with_visuals(&text, &path.display().to_string(), roots, base, tips)
+}
+
+/// [`load_str`] and the visuals; mesh filenames are resolved by `roots`
+/// ([`MeshRoots::resolve`]).
 pub fn load_str_with_visuals(
     text: &str,
     file: &str,
-    dir: &Path,
+    roots: &MeshRoots,
     base: &str,
     tips: &[&str],
 ) -> Result<(Model, Visuals)> {
@@ -68,7 +76,7 @@ pub fn load_str_with_visuals(
     scan(text, true).map_err(&err)?;
     let robot = urdf_rs::read_from_string(text).map_err(|e| err(e.to_string()))?;
     let (model, anchor) = build(&robot, file, base, tips)?;
-    let visuals = visuals(&robot, anchor, dir);
+    let visuals = visuals(&robot, anchor, roots);
     Ok((model, visuals))
 }
 
@@ -296,9 +304,9 @@ fn build<'a>(
 }
 
 /// The visual elements of the model's links, and of the links fixed to them off the base-tip
-/// paths (covers, sensors), meshes resolved from `dir`.
-fn visuals<'a>(robot: &'a urdf_rs::Robot, mut anchors: Anchors<'a>, dir: &Path) -> Visuals {
-    use super::visual::{Geometry, MeshFormat, SkippedVisual, Visual};
+/// paths (covers, sensors), meshes resolved by `roots`.
+fn visuals<'a>(robot: &'a urdf_rs::Robot, mut anchors: Anchors<'a>, roots: &MeshRoots) -> Visuals {
+    use super::visual::{Geometry, SkippedVisual, Visual};
     let mut fixed_below: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
     for j in robot
         .joints
@@ -349,36 +357,18 @@ fn visuals<'a>(robot: &'a urdf_rs::Robot, mut anchors: Anchors<'a>, dir: &Path) 
                     length: *length,
                 },
                 G::Sphere { radius } => Geometry::Sphere { radius: *radius },
-                G::Mesh { filename, scale } => {
-                    let file = match super::visual::resolve_mesh(filename, dir) {
-                        Ok(f) => f,
-                        Err(reason) => {
-                            out.skipped.push(skip(filename, reason));
-                            continue;
-                        }
-                    };
-                    let Some(format) = MeshFormat::of_path(&file) else {
-                        out.skipped.push(skip(
-                            filename,
-                            format!(
-                                "{}: not a format the view draws (STL, OBJ, DAE)",
-                                file.display()
-                            ),
-                        ));
-                        continue;
-                    };
-                    if !file.is_file() {
-                        out.skipped
-                            .push(skip(filename, format!("{}: no such file", file.display())));
-                        continue;
-                    }
-                    Geometry::Mesh {
+                G::Mesh { filename, scale } => match roots.resolve(filename) {
+                    Ok((file, format)) => Geometry::Mesh {
                         file,
                         uri: filename.clone(),
                         format,
                         scale: scale.map_or([1.0; 3], |s| s.0),
+                    },
+                    Err(reason) => {
+                        out.skipped.push(skip(filename, reason));
+                        continue;
                     }
-                }
+                },
             };
             // The visual's own colour, else the robot-level material it names.
             let rgba = v.material.as_ref().and_then(|m| {

@@ -3,13 +3,13 @@
 //! three.js's STL, OBJ and COLLADA loaders.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
 
 use super::{Pose, RobotId, View, pose_of};
 use crate::error::{Error, Result};
-use crate::kinematics::visual::{Geometry, MeshFormat, SkippedVisual, Visuals};
+use crate::kinematics::visual::{Geometry, MeshFile, MeshFormat, SkippedVisual, Visuals};
 
 /// The most mesh data one page embeds (bytes of the files, before base64's third more). A mesh
 /// that would pass it is not embedded: its links are drawn as capsules and the notes say so.
@@ -86,8 +86,8 @@ const MAX_SKIP_NOTES: usize = 6;
 impl View {
     /// Draws `robot` by `visuals` (from [`crate::kinematics::urdf::load_file_with_visuals`] for
     /// the model the robot was added from): the links on a joint whose visuals could all be drawn
-    /// are drawn by them, not as capsules. A mesh that is missing, unreadable, not of its format
-    /// or over [`MESH_BYTES_LIMIT`] is skipped and its joint's links stay capsules; the notes
+    /// are drawn by them, not as capsules. A mesh that is unreadable, no longer a regular file,
+    /// not of its format or over [`MESH_BYTES_LIMIT`] is skipped and its joint's links stay capsules; the notes
     /// name each skipped mesh and why. Out-of-range joints or non-finite values are an error.
     pub fn add_robot_visuals(&mut self, robot: RobotId, visuals: &Visuals) -> Result<()> {
         let r = self.robot_mut(robot)?;
@@ -135,7 +135,7 @@ impl View {
                     format,
                     scale,
                 } => {
-                    let key = std::fs::canonicalize(file).unwrap_or_else(|_| file.clone());
+                    let key = file.path().to_path_buf();
                     let got = match known.get(&key) {
                         Some(g) => g.clone(),
                         None => {
@@ -234,24 +234,28 @@ fn check_geometry(g: &Geometry) -> std::result::Result<(), String> {
     }
 }
 
-/// Reads a mesh of at most `budget` bytes (checked before reading) and checks that it is of its
-/// format, as far as telling a wrong file from a right one takes.
-fn embed(file: &Path, format: MeshFormat, budget: u64) -> std::result::Result<MeshAsset, String> {
-    let at = file.display();
-    let len = std::fs::metadata(file)
-        .map_err(|e| format!("{at}: {e}"))?
-        .len();
-    if len > budget {
+/// Reads a mesh of at most `budget` bytes (its size checked before reading) and checks that it
+/// is of its format, as far as telling a wrong file from a right one takes.
+fn embed(
+    file: &MeshFile,
+    format: MeshFormat,
+    budget: u64,
+) -> std::result::Result<MeshAsset, String> {
+    let path = file.path();
+    let at = path.display();
+    let open = file.open()?;
+    if open.len > budget {
         return Err(format!(
-            "{at}: {len} bytes, over what the page has left of its {} MiB for meshes ({budget} \
+            "{at}: {} bytes, over what the page has left of its {} MiB for meshes ({budget} \
              bytes)",
+            open.len,
             MESH_BYTES_LIMIT >> 20
         ));
     }
-    let bytes = crate::io::read_limited(file, budget, "mesh").map_err(|e| e.to_string())?;
+    let bytes = open.read(budget)?;
     sniff(&bytes, format).map_err(|m| format!("{at}: {m}"))?;
     Ok(MeshAsset {
-        file: file
+        file: path
             .file_name()
             .map_or_else(|| at.to_string(), |n| n.to_string_lossy().into_owned()),
         format,

@@ -141,3 +141,158 @@ fn cases_too_large_to_keep_are_refused_too() {
         &out,
     );
 }
+
+/// A URDF's meshes through the binary: read only from its package, the ROS package folders of
+/// the environment and `--mesh-root`, for `reach --view` and `view` alike.
+#[test]
+fn a_urdf_reads_meshes_only_from_its_mesh_roots_through_the_binary() {
+    const MARKER: &str = "SECRET-91c2-do-not-embed";
+    let dir = tempfile::tempdir().unwrap();
+    let top = std::fs::canonicalize(dir.path()).unwrap();
+    let stl = |p: &Path, text: &str| {
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(p, format!("solid {text}\nendsolid {text}\n")).unwrap();
+    };
+    let pkg = top.join("demo_description");
+    stl(&pkg.join("meshes/own.stl"), "own");
+    stl(&top.join("secret.obj"), MARKER);
+    stl(&top.join("ws/src/arm_meshes/meshes/a.stl"), "arm");
+    stl(&top.join("install/share/hand_meshes/h.stl"), "hand");
+    stl(&top.join("extra/e.stl"), "extra");
+    let extra = top.join("extra/e.stl");
+    let visual =
+        |f: &str| format!("<visual><geometry><mesh filename=\"{f}\"/></geometry></visual>");
+    let visuals: String = [
+        "../meshes/own.stl",
+        "../../secret.obj",
+        "package://arm_meshes/meshes/a.stl",
+        "package://hand_meshes/h.stl",
+        extra.to_str().unwrap(),
+    ]
+    .map(visual)
+    .concat();
+    let limit = r#"<limit lower="-2" upper="2" effort="1" velocity="1"/>"#;
+    let urdf = pkg.join("urdf/arm.urdf");
+    std::fs::create_dir_all(urdf.parent().unwrap()).unwrap();
+    std::fs::write(
+        &urdf,
+        format!(
+            r#"<robot name="arm">
+  <link name="base_link"/> <link name="link1">{visuals}</link> <link name="link2"/> <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base_link"/><child link="link1"/>
+    <axis xyz="0 0 1"/>{limit}</joint>
+  <joint name="j2" type="revolute"><parent link="link1"/><child link="link2"/>
+    <origin xyz="0 0 0.3"/><axis xyz="0 1 0"/>{limit}</joint>
+  <joint name="t" type="fixed"><parent link="link2"/><child link="tool"/><origin xyz="0.3 0 0"/></joint>
+</robot>"#
+        ),
+    )
+    .unwrap();
+    let u = urdf.to_str().unwrap();
+    let traj = top.join("arm.json");
+    // The page's meshes (by file name) and its notes.
+    let run = |args: &[&str], env: &[(&str, &Path)], page: &Path| -> (Vec<String>, String) {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_bodyschema"));
+        c.args(args)
+            .env_remove("ROS_PACKAGE_PATH")
+            .env_remove("AMENT_PREFIX_PATH");
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        let o = c.output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{args:?}: {err}");
+        let html = std::fs::read_to_string(page).unwrap();
+        assert!(
+            !html.contains(MARKER),
+            "{args:?}: the secret is in the page"
+        );
+        let scene = html.split("id=\"scene\">").nth(1).unwrap();
+        let scene: serde_json::Value = serde_json::from_str(
+            &scene[..scene.find("</script>").unwrap()].replace("\\u003c", "<"),
+        )
+        .unwrap();
+        let meshes = scene["meshes"]
+            .as_array()
+            .map(|m| {
+                m.iter()
+                    .map(|m| m["file"].as_str().unwrap().to_string())
+                    .collect()
+            })
+            .unwrap_or_default();
+        (meshes, scene["notes"].to_string())
+    };
+    let reach = |page: &Path, more: &[&str], env: &[(&str, &Path)]| {
+        let p = page.to_str().unwrap();
+        let t = traj.to_str().unwrap();
+        let mut args = vec![
+            "reach",
+            "--urdf",
+            u,
+            "--base",
+            "base_link",
+            "--tip",
+            "tool",
+            "--exact",
+            "--target=250,50,280",
+            "--trajectory",
+            t,
+            "--view",
+            p,
+        ];
+        args.extend(more);
+        run(&args, env, page)
+    };
+    let page = top.join("plain.html");
+    let (meshes, notes) = reach(&page, &[], &[]);
+    assert_eq!(meshes, ["own.stl"], "{notes}");
+    for (mesh, why) in [
+        ("../../secret.obj", "lies outside the robot's mesh roots"),
+        (
+            "package://arm_meshes/meshes/a.stl",
+            "package 'arm_meshes' not found",
+        ),
+        (
+            "package://hand_meshes/h.stl",
+            "package 'hand_meshes' not found",
+        ),
+        (
+            extra.to_str().unwrap(),
+            "lies outside the robot's mesh roots",
+        ),
+    ] {
+        let named = notes
+            .split("\",\"")
+            .find(|n| n.contains(&format!("mesh {mesh} of link 'link1'")))
+            .unwrap_or_else(|| panic!("no note names {mesh}: {notes}"));
+        assert!(named.contains(why), "{named}");
+    }
+    // The ROS package folders of the environment, then a named root as well.
+    let ws = top.join("ws/src");
+    let prefix = top.join("install");
+    let env: [(&str, &Path); 2] = [("ROS_PACKAGE_PATH", &ws), ("AMENT_PREFIX_PATH", &prefix)];
+    let (meshes, notes) = reach(&top.join("ros.html"), &[], &env);
+    assert_eq!(meshes, ["own.stl", "a.stl", "h.stl"], "{notes}");
+    let root = top.join("extra");
+    let r = root.to_str().unwrap();
+    let (meshes, notes) = reach(&top.join("rooted.html"), &["--mesh-root", r], &env);
+    assert_eq!(meshes, ["own.stl", "a.stl", "h.stl", "e.stl"], "{notes}");
+    assert!(notes.contains("secret.obj"), "{notes}");
+    // `view` of the recorded reach reads the same roots.
+    let viewed = top.join("viewed.html");
+    let v = viewed.to_str().unwrap();
+    let t = traj.to_str().unwrap();
+    let (meshes, _) = run(&["view", t, "-o", v, "--mesh-root", r], &[], &viewed);
+    assert_eq!(meshes, ["own.stl", "e.stl"]);
+    // A root that is not there is an error naming it.
+    let o = Command::new(env!("CARGO_BIN_EXE_bodyschema"))
+        .args(["view", t, "-o", v, "--mesh-root", "/no/such/root"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--mesh-root") && err.contains("/no/such/root"),
+        "{err}"
+    );
+}

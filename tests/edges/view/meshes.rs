@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use bodyschema::io::trajectory::TrajectoryFile;
-use bodyschema::kinematics::visual::{Geometry, MeshFormat, Visuals};
+use bodyschema::kinematics::visual::{Geometry, MeshFormat, MeshRoots, Visuals};
 use bodyschema::kinematics::{Model, urdf};
 use bodyschema::view::{MESH_BYTES_LIMIT, RobotId, View, link_segments};
 use nalgebra::{Isometry3, Matrix3, Point3};
@@ -277,8 +277,8 @@ fn visuals_sit_on_their_joints_with_the_fixed_joints_composed() {
             uri,
         } => {
             assert_eq!(
-                file,
-                &pkg.join("meshes/cube.stl"),
+                file.path(),
+                pkg.join("meshes/cube.stl"),
                 "package:// found above the URDF"
             );
             assert_eq!(uri, "package://demo_description/meshes/cube.stl");
@@ -297,7 +297,7 @@ fn visuals_sit_on_their_joints_with_the_fixed_joints_composed() {
     let want = Matrix3::new(0.0, -1.0, 0.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0);
     assert!((r - want).abs().max() < 1e-15, "{r}");
     assert!(
-        matches!(&w.geometry, Geometry::Mesh { format: MeshFormat::Obj, file, .. } if file == &pkg.join("urdf/../meshes/wedge.obj"))
+        matches!(&w.geometry, Geometry::Mesh { format: MeshFormat::Obj, file, .. } if file.path() == pkg.join("meshes/wedge.obj"))
     );
     assert_eq!(w.rgba, None);
 
@@ -311,7 +311,7 @@ fn visuals_sit_on_their_joints_with_the_fixed_joints_composed() {
     let d = visual(&vis, "link3", 0);
     assert_eq!(d.parent, j("j3"));
     assert!(
-        matches!(&d.geometry, Geometry::Mesh { format: MeshFormat::Dae, file, .. } if file == &pkg.join("meshes/block.dae"))
+        matches!(&d.geometry, Geometry::Mesh { format: MeshFormat::Dae, file, .. } if file.path() == pkg.join("meshes/block.dae"))
     );
     assert_eq!(visual(&vis, "link3", 1).parent, j("j3"));
     // The tool is on the chain behind a fixed joint: its visual sits on j3, 0.12 m out.
@@ -346,7 +346,7 @@ fn visuals_sit_on_their_joints_with_the_fixed_joints_composed() {
 #[test]
 fn bad_visual_geometry_is_refused_naming_the_link_and_attribute() {
     let f = fixture();
-    let dir = f.urdf.parent().unwrap();
+    let roots = MeshRoots::of_urdf(&f.urdf).unwrap();
     let cases = [
         (
             r#"<box size="0.2 0.16 0.05"/>"#,
@@ -392,7 +392,7 @@ fn bad_visual_geometry_is_refused_naming_the_link_and_attribute() {
     for (from, to, want) in cases {
         assert!(f.text.contains(from), "{from}");
         let text = f.text.replacen(from, to, 1);
-        let e = urdf::load_str_with_visuals(&text, "arm.urdf", dir, "base_link", &["tool"])
+        let e = urdf::load_str_with_visuals(&text, "arm.urdf", &roots, "base_link", &["tool"])
             .unwrap_err()
             .to_string();
         assert!(e.contains("arm.urdf") && e.contains(want), "{to}: {e}");
@@ -405,15 +405,15 @@ fn bad_visual_geometry_is_refused_naming_the_link_and_attribute() {
 #[test]
 fn meshes_that_cannot_be_drawn_are_skipped_with_the_reason() {
     let f = fixture();
-    let dir = f.urdf.parent().unwrap();
-    let pkg = dir.parent().unwrap();
+    let roots = MeshRoots::of_urdf(&f.urdf).unwrap();
+    let pkg = f.urdf.parent().unwrap().parent().unwrap();
     std::fs::copy(pkg.join("meshes/cube.stl"), pkg.join("meshes/LOUD.STL")).unwrap();
     std::fs::write(pkg.join("meshes/part.3ds"), b"3ds").unwrap();
     let with = |filename: &str| {
         let text = f
             .text
             .replacen("package://demo_description/meshes/missing.stl", filename, 1);
-        urdf::load_str_with_visuals(&text, "arm.urdf", dir, "base_link", &["tool"])
+        urdf::load_str_with_visuals(&text, "arm.urdf", &roots, "base_link", &["tool"])
             .unwrap()
             .1
     };
@@ -435,19 +435,31 @@ fn meshes_that_cannot_be_drawn_are_skipped_with_the_reason() {
         );
         assert_eq!(v.skipped[0].what, filename);
     }
-    // Extensions in any case; a package found beside an ancestor folder.
+    // Extensions in any case.
     let v = with("package://demo_description/meshes/LOUD.STL");
     assert!(v.skipped.is_empty(), "{:?}", v.skipped);
+    // Another package of the workspace is read only when a mesh root holds it (ROS_PACKAGE_PATH
+    // or --mesh-root): it lies outside this URDF's own package.
     let elsewhere = f.root.join("ws/src/other_description/urdf");
     std::fs::create_dir_all(&elsewhere).unwrap();
     let text = f
         .text
         .replace("../meshes/", "package://demo_description/meshes/");
+    let own = MeshRoots::of_folder(&elsewhere).unwrap();
     let (_, v) =
-        urdf::load_str_with_visuals(&text, "arm.urdf", &elsewhere, "base_link", &["tool"]).unwrap();
+        urdf::load_str_with_visuals(&text, "arm.urdf", &own, "base_link", &["tool"]).unwrap();
+    let s = v.skipped.iter().find(|s| s.link == "link2_cover").unwrap();
+    assert!(
+        s.reason.contains("package 'demo_description' not found"),
+        "{}",
+        s.reason
+    );
+    let ws = own.with_root(&f.root.join("ws/src")).unwrap();
+    let (_, v) =
+        urdf::load_str_with_visuals(&text, "arm.urdf", &ws, "base_link", &["tool"]).unwrap();
     let wedge = v.elements.iter().find(|e| e.link == "link2_cover").unwrap();
     assert!(
-        matches!(&wedge.geometry, Geometry::Mesh { file, .. } if file == &f.root.join("ws/src/demo_description/meshes/wedge.obj")),
+        matches!(&wedge.geometry, Geometry::Mesh { file, .. } if file.path() == f.root.join("ws/src/demo_description/meshes/wedge.obj")),
         "{:?}",
         wedge.geometry
     );
@@ -525,7 +537,7 @@ fn a_page_embeds_each_mesh_once_and_notes_what_it_skipped() {
         let (m, vis) = urdf::load_str_with_visuals(
             &text,
             "arm.urdf",
-            f.urdf.parent().unwrap(),
+            &MeshRoots::of_urdf(&f.urdf).unwrap(),
             "base_link",
             &["tool"],
         )
