@@ -1,7 +1,7 @@
 //! Files we write are written atomically: to a temporary file beside the target, then renamed.
-//! Only regular files are ever replaced: a symbolic link is followed to the file it names, a
-//! character device or FIFO (`/dev/null`, `/dev/stdout`, a pipe) is written to as a stream, and
-//! anything else is refused.
+//! Only regular files are ever replaced, and the new file keeps the replaced one's permissions:
+//! a symbolic link is followed to the file it names, a character device or FIFO (`/dev/null`,
+//! `/dev/stdout`, a pipe) is written to as a stream, and anything else is refused.
 
 use std::io::Write;
 use std::os::unix::fs::FileTypeExt;
@@ -10,6 +10,37 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Result};
 
 pub mod trajectory;
+
+/// The temporary file `tmp` for replacing `file`, with `file`'s permissions when it exists (a
+/// mode-600 file stays 600; set-id bits are not carried over to new content), else the
+/// default's. Made new, never through a link left at `tmp`.
+fn create_beside(tmp: &Path, file: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+    let mode = std::fs::metadata(file)
+        .ok()
+        .map(|m| m.permissions().mode() & 0o777);
+    let open = || {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            // Never wider than the file's own mode while it is written.
+            .mode(mode.unwrap_or(0o666))
+            .open(tmp)
+    };
+    let f = match open() {
+        // One left by an earlier run of the same process id.
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            std::fs::remove_file(tmp)?;
+            open()?
+        }
+        r => r?,
+    };
+    if let Some(mode) = mode {
+        // The creation mode is cut by the umask; the replaced file's bits are set exactly.
+        f.set_permissions(std::fs::Permissions::from_mode(mode))?;
+    }
+    Ok(f)
+}
 
 /// Where a write to `path` goes.
 enum Target {
@@ -109,7 +140,7 @@ impl AtomicWriter {
                     name.to_string_lossy(),
                     std::process::id()
                 ));
-                let f = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
+                let f = create_beside(&tmp, &file).map_err(|e| Error::io(path, e))?;
                 (f, Some((tmp, file)))
             }
         };

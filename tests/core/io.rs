@@ -60,6 +60,39 @@ fn a_symbolic_link_is_followed_and_kept() {
 }
 
 #[test]
+fn a_replaced_file_keeps_its_mode_written_through_a_link_or_not() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+    let secret = dir.path().join("secret.json");
+    std::fs::write(&secret, "old").unwrap();
+    std::fs::set_permissions(&secret, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let link = dir.path().join("link.json");
+    std::os::unix::fs::symlink("secret.json", &link).unwrap();
+    write_atomic(&link, b"new").unwrap();
+    assert_eq!(std::fs::read_to_string(&secret).unwrap(), "new");
+    assert_eq!(mode(&secret), 0o600, "written through the link");
+    write_atomic(&secret, b"newer").unwrap();
+    assert_eq!(mode(&secret), 0o600, "written directly");
+    // Wider than the umask lets a new file be: kept too.
+    std::fs::set_permissions(&secret, std::fs::Permissions::from_mode(0o664)).unwrap();
+    write_atomic(&secret, b"newest").unwrap();
+    assert_eq!(mode(&secret), 0o664);
+    // A temporary file left at the writer's name (or a link planted there) is replaced, not
+    // written through.
+    let victim = dir.path().join("victim");
+    std::fs::write(&victim, "untouched").unwrap();
+    let tmp = dir
+        .path()
+        .join(format!(".secret.json.tmp-{}", std::process::id()));
+    std::os::unix::fs::symlink(&victim, &tmp).unwrap();
+    write_atomic(&secret, b"last").unwrap();
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "untouched");
+    assert_eq!(std::fs::read_to_string(&secret).unwrap(), "last");
+    assert!(!tmp.exists());
+}
+
+#[test]
 fn a_directory_is_refused_by_name() {
     let dir = tempfile::tempdir().unwrap();
     let e = write_atomic(dir.path(), b"x").unwrap_err().to_string();
