@@ -388,7 +388,7 @@ impl Schema {
     /// Read a schema file of any kind, checking its tensors against its metadata; extra tensors
     /// and metadata are dropped.
     pub fn load(path: &Path) -> Result<Schema> {
-        let bytes = crate::io::read_limited(path, crate::io::SCHEMA_LIMIT, "schema file")?;
+        let bytes = read_schema_file(path)?;
         Ok(SchemaFile::parse(&bytes, &path.display().to_string())?.schema)
     }
 
@@ -422,6 +422,71 @@ impl Schema {
     }
 }
 
+/// The largest safetensors header read (bytes): the format's own bound, which its parser refuses
+/// past anyway.
+pub const HEADER_LIMIT: u64 = 100_000_000;
+
+/// The bytes of schema file `path`, checked before the bulk is read: a regular file (a device or
+/// FIFO is refused unopened, not read until a limit), at most [`crate::io::SCHEMA_LIMIT`] bytes,
+/// whose header claims no more than [`HEADER_LIMIT`] bytes and no more than the file holds.
+fn read_schema_file(path: &Path) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let what = "schema file";
+    let (f, meta) = crate::io::open_regular(path, what)?;
+    let len = meta.len();
+    let limit = crate::io::SCHEMA_LIMIT;
+    if len > limit {
+        return Err(Error::Invalid(format!(
+            "{}: larger than {} MiB, the most a {what} may hold",
+            path.display(),
+            limit >> 20
+        )));
+    }
+    let mut bytes = Vec::new();
+    let mut f = f.take(limit + 1);
+    (&mut f)
+        .take(8)
+        .read_to_end(&mut bytes)
+        .map_err(|e| Error::io(path, e))?;
+    if let Ok(head) = <[u8; 8]>::try_from(bytes.as_slice()) {
+        let n = u64::from_le_bytes(head);
+        if n > HEADER_LIMIT || n > len.saturating_sub(8) {
+            return Err(Error::Invalid(format!(
+                "schema {}: not a valid safetensors file ({}): its header claims {n} bytes, {}",
+                path.display(),
+                if n > HEADER_LIMIT {
+                    "corrupt?"
+                } else {
+                    "truncated or corrupt?"
+                },
+                if n > HEADER_LIMIT {
+                    format!("over the format's most ({HEADER_LIMIT})")
+                } else {
+                    format!("but the file holds {len} in all")
+                }
+            )));
+        }
+    }
+    bytes
+        .try_reserve_exact(len.saturating_sub(8) as usize)
+        .map_err(|_| {
+            Error::Invalid(format!(
+                "{}: cannot hold {} MiB of it in memory (a {what})",
+                path.display(),
+                len >> 20
+            ))
+        })?;
+    f.read_to_end(&mut bytes).map_err(|e| Error::io(path, e))?;
+    if bytes.len() as u64 > limit {
+        return Err(Error::Invalid(format!(
+            "{}: larger than {} MiB, the most a {what} may hold",
+            path.display(),
+            limit >> 20
+        )));
+    }
+    Ok(bytes)
+}
+
 /// A parsed schema file: the schema plus any extra tensors and metadata (checkpoints).
 pub struct SchemaFile {
     /// The schema the file holds.
@@ -435,7 +500,7 @@ pub struct SchemaFile {
 impl SchemaFile {
     /// Read a schema file with its extra tensors and metadata.
     pub fn read(path: &Path) -> Result<SchemaFile> {
-        let bytes = crate::io::read_limited(path, crate::io::SCHEMA_LIMIT, "schema file")?;
+        let bytes = read_schema_file(path)?;
         SchemaFile::parse(&bytes, &path.display().to_string())
     }
 

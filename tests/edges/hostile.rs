@@ -142,6 +142,48 @@ fn cases_too_large_to_keep_are_refused_too() {
     );
 }
 
+#[test]
+fn special_files_and_lying_headers_are_refused_before_reading() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    let s = |v: &[&str]| v.iter().map(|a| a.to_string()).collect::<Vec<_>>();
+    // Opening a FIFO waits for a writer: refused unopened (the timeout would end a hang).
+    let fifo = dir.path().join("schema.safetensors");
+    assert!(
+        Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let f = fifo.to_str().unwrap();
+    check(
+        "a FIFO as a schema",
+        &s(&["eval-schema", "--schema", f]),
+        &format!("{f} is a FIFO, not a schema file: not read"),
+        &out,
+    );
+    check(
+        "a folder as a schema",
+        &s(&["eval-schema", "--schema", out.to_str().unwrap()]),
+        "is a directory, not a schema file",
+        &out,
+    );
+    // A header claiming more than the file holds.
+    let short = dir.path().join("short.safetensors");
+    let mut bytes = 1000u64.to_le_bytes().to_vec();
+    bytes.extend(b"{\"x\":1}");
+    std::fs::write(&short, bytes).unwrap();
+    check(
+        "a header longer than its file",
+        &s(&["eval-schema", "--schema", short.to_str().unwrap()]),
+        "not a valid safetensors file (truncated or corrupt?): its header claims 1000 bytes, but the \
+         file holds 15 in all",
+        &out,
+    );
+}
+
 /// A URDF's meshes through the binary: read only from its package, the ROS package folders of
 /// the environment and `--mesh-root`, for `reach --view` and `view` alike.
 #[test]
