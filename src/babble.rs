@@ -44,8 +44,8 @@ impl Aabb {
                 return Err(Error::Invalid(format!(
                     "workspace box axis {}: [{}, {}] is not a finite interval with min < max",
                     ["x", "y", "z"][k],
-                    min[k],
-                    max[k]
+                    crate::io::shown(min[k]),
+                    crate::io::shown(max[k])
                 )));
             }
         }
@@ -518,7 +518,7 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
     if !(params.noise_mm.is_finite() && params.noise_mm >= 0.0) {
         return Err(Error::Invalid(format!(
             "noise {} mm must be a finite number >= 0",
-            params.noise_mm
+            crate::io::shown(params.noise_mm)
         )));
     }
     let dof = chain.dof();

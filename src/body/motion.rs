@@ -183,8 +183,9 @@ impl Body {
         let samples = (tau * rate_hz).ceil();
         if !(rate_hz.is_finite() && rate_hz > 0.0) || samples >= MAX_MOTION_SAMPLES as f64 {
             return Err(Error::Invalid(format!(
-                "motion rate {rate_hz} Hz over {tau} s: give a rate > 0 that makes fewer than \
-                 {MAX_MOTION_SAMPLES} samples"
+                "motion rate {} Hz over {tau} s: give a rate > 0 that makes fewer than \
+                 {MAX_MOTION_SAMPLES} samples",
+                crate::io::shown(rate_hz)
             )));
         }
         Ok((samples as usize).max(4))

@@ -240,7 +240,10 @@ fn parse_target(v: &[f64], flag: &str) -> anyhow::Result<[f64; 3]> {
         .iter()
         .find(|x| !(x.is_finite() && x.abs() <= MAX_TARGET_MM))
     {
-        bail!("{flag}: {x} is not a finite number within ±{MAX_TARGET_MM:e} mm");
+        bail!(
+            "{flag}: {} is not a finite number within ±{MAX_TARGET_MM:e} mm",
+            bodyschema::io::shown(*x)
+        );
     }
     Ok([v[0], v[1], v[2]])
 }
@@ -771,7 +774,10 @@ fn plan(a: &Args, stick_mm: f64) -> anyhow::Result<()> {
         bail!("--plan chooses among the iCub's arms, torso and a stick; this robot has one chain");
     }
     if !(stick_mm.is_finite() && stick_mm >= 0.0) {
-        bail!("--plan {stick_mm}: the stick length must be 0 (no stick) or a length in mm");
+        bail!(
+            "--plan {}: the stick length must be 0 (no stick) or a length in mm",
+            bodyschema::io::shown(stick_mm)
+        );
     }
     if a.target.is_empty() {
         bail!("--plan needs --target x,y,z (mm)");

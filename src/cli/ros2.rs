@@ -59,7 +59,10 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
     };
     if let Some(lever) = a.pose_goals {
         if !(lever.is_finite() && lever > 0.0 && lever <= 10.0) {
-            bail!("--pose-goals {lever}: the marker lever must be in (0, 10] m");
+            bail!(
+                "--pose-goals {}: the marker lever must be in (0, 10] m",
+                bodyschema::io::shown(lever)
+            );
         }
         b = b.pose_goals(lever);
     }

@@ -314,7 +314,10 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     };
     let mixed = if a.mixed > 0.0 {
         if !(a.mixed.is_finite() && a.mixed <= 3600.0) {
-            anyhow::bail!("--mixed {}: give seconds in (0, 3600]", a.mixed);
+            anyhow::bail!(
+                "--mixed {}: give seconds in (0, 3600]",
+                bodyschema::io::shown(a.mixed)
+            );
         }
         let point = targets[0]
             .keys()

@@ -90,7 +90,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let mut p = scene.perception;
         p.noise_mm = *v;
         p.validate()
-            .map_err(|e| anyhow::anyhow!("--noise-curve {v}: {e}"))?;
+            .map_err(|e| anyhow::anyhow!("--noise-curve {}: {e}", bodyschema::io::shown(*v)))?;
     }
     if a.view.is_some() {
         let clash = if a.trials > 1 {

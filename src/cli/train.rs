@@ -183,7 +183,10 @@ fn source(a: &Args) -> anyhow::Result<DataSource> {
             if let Some(lever) = a.pose_markers
                 && !(lever.is_finite() && lever > 1e-3 && lever <= 10.0)
             {
-                bail!("--pose-markers {lever}: give a marker lever in (0.001, 10] m");
+                bail!(
+                    "--pose-markers {}: give a marker lever in (0.001, 10] m",
+                    bodyschema::io::shown(lever)
+                );
             }
             let chain = a.robot.chain()?;
             // Checked here for the flag's own message; the library converts the same numbers.

@@ -156,20 +156,20 @@ impl JointField {
         if !(0.0..0.5).contains(&self.limit_margin) {
             return Err(Error::Invalid(format!(
                 "joint field: limit_margin = {} must lie in [0, 0.5) (fraction of each range)",
-                self.limit_margin
+                crate::io::shown(self.limit_margin)
             )));
         }
         if !(0.0..=1.0).contains(&self.limit_gain) {
             return Err(Error::Invalid(format!(
                 "joint field: limit_gain = {} must lie in [0, 1]",
-                self.limit_gain
+                crate::io::shown(self.limit_gain)
             )));
         }
         if let Some(r) = &self.rest {
             if !(0.0..=1.0).contains(&r.gain) {
                 return Err(Error::Invalid(format!(
                     "joint field: rest gain = {} must lie in [0, 1]",
-                    r.gain
+                    crate::io::shown(r.gain)
                 )));
             }
             net.check_posture(&r.posture)

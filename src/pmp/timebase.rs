@@ -53,25 +53,29 @@ impl NeuralTbg {
     pub fn new(beta: f64, gamma: f64, xi0: f64) -> Result<NeuralTbg> {
         if !(beta > 0.0 && beta < 1.0) {
             return Err(Error::Invalid(format!(
-                "neural TBG: beta = {beta} must lie in (0, 1) (beta > 2/3 keeps the jerk bounded)"
+                "neural TBG: beta = {} must lie in (0, 1) (beta > 2/3 keeps the jerk bounded)",
+                crate::io::shown(beta)
             )));
         }
         if !(gamma.is_finite() && gamma > 0.0) {
             return Err(Error::Invalid(format!(
-                "neural TBG: gamma = {gamma} must be a positive number (1/s)"
+                "neural TBG: gamma = {} must be a positive number (1/s)",
+                crate::io::shown(gamma)
             )));
         }
         if !(xi0 > 0.0 && xi0 < 0.5) {
             return Err(Error::Invalid(format!(
-                "neural TBG: xi0 = {xi0} must lie in (0, 0.5): ξ = 0 is a fixed point, the go \
-                 neuron needs a seed"
+                "neural TBG: xi0 = {} must lie in (0, 0.5): ξ = 0 is a fixed point, the go \
+                 neuron needs a seed",
+                crate::io::shown(xi0)
             )));
         }
         let total = Self::predicted_duration(beta, gamma, xi0);
         if !(total.is_finite() && total > 0.0 && total <= MAX_TAU_S) {
             return Err(Error::Invalid(format!(
-                "neural TBG: beta = {beta}, gamma = {gamma}, xi0 = {xi0} give a motion of {total:e} \
-                 s, not a duration in (0, {MAX_TAU_S}] s (raise gamma)"
+                "neural TBG: beta = {beta}, gamma = {}, xi0 = {xi0} give a motion of {total:e} s, \
+                 not a duration in (0, {MAX_TAU_S}] s (raise gamma)",
+                crate::io::shown(gamma)
             )));
         }
         let dt = total / 20_000.0;

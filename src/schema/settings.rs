@@ -333,7 +333,8 @@ fn check_widths(hidden: &[usize]) -> Result<()> {
 fn check_minutes(m: Option<f64>) -> Result<()> {
     match m {
         Some(m) if !(m.is_finite() && m > 0.0) => Err(Error::Invalid(format!(
-            "time_limit_min = {m}: give a positive number of minutes"
+            "time_limit_min = {}: give a positive number of minutes",
+            crate::io::shown(m)
         ))),
         _ => Ok(()),
     }

@@ -222,7 +222,7 @@ impl Service {
         {
             return Err(Error::Invalid(format!(
                 "trajectory rate {} Hz is not in (0, 10000] Hz",
-                config.trajectory_rate_hz
+                crate::io::shown(config.trajectory_rate_hz)
             )));
         }
         engine.trajectory_rate_hz = config.trajectory_rate_hz;

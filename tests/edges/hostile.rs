@@ -57,6 +57,13 @@ fn check(what: &str, args: &[String], needle: &str, out: &Path) {
         "{what}: stderr {err:?} lacks {needle:?}"
     );
     assert!(!err.contains("panicked"), "{what}: {err}");
+    // Numbers echoed are bounded: 1e308 is not printed as 309 digits.
+    let longest = err
+        .split(|c: char| !c.is_ascii_digit())
+        .map(str::len)
+        .max()
+        .unwrap_or(0);
+    assert!(longest < 25, "{what}: a {longest}-digit number in {err:?}");
     let left: Vec<_> = std::fs::read_dir(out).unwrap().collect();
     assert!(left.is_empty(), "{what}: wrote {left:?}");
 }
