@@ -11,6 +11,7 @@ use pyo3::types::{PyByteArray, PyDict, PyTuple};
 
 use bodyschema::babble::{Aabb, BabbleParams, Dataset};
 use bodyschema::body::{Body, BodyBuilder, PoseGoal};
+use bodyschema::io::shown;
 use bodyschema::kinematics::Limits;
 use bodyschema::pmp::Verdict;
 use bodyschema::pmp::pose::Orientation;
@@ -108,7 +109,9 @@ fn bools<'py>(py: Python<'py>, values: &[bool]) -> PyResult<Bound<'py, PyAny>> {
 }
 
 /// `obj` as float64 values and their shape: read straight from a C-contiguous float64 buffer
-/// (a numpy array, a row of one), else converted by numpy (lists, other dtypes).
+/// (a numpy array, a row of one), else converted by numpy (lists, integer dtypes). None, and
+/// arrays of anything but real numbers (complex, objects, text), are refused: numpy would turn
+/// None into NaN and drop an imaginary part.
 fn f64_values(
     py: Python<'_>,
     obj: &Bound<'_, PyAny>,
@@ -119,13 +122,73 @@ fn f64_values(
     {
         return Ok((buf.to_vec(py)?, buf.shape().to_vec()));
     }
+    if obj.is_none() {
+        return Err(field_error(field, "None, not an array of numbers"));
+    }
     let np = py.import("numpy")?;
     let a = np
-        .call_method1("ascontiguousarray", (obj, "float64"))
+        .call_method1("asarray", (obj,))
+        .map_err(|e| field_error(field, format!("not an array of numbers ({e})")))?;
+    let dtype = a.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if !["b", "i", "u", "f"].contains(&kind.as_str()) {
+        let why = if kind == "c" {
+            "complex numbers (the imaginary part would be lost): give real numbers"
+        } else {
+            "not an array of real numbers"
+        };
+        return Err(field_error(field, format!("dtype {dtype}: {why}")));
+    }
+    // The shape before conversion: ascontiguousarray makes a scalar one of shape (1,).
+    let shape: Vec<usize> = a.getattr("shape")?.extract()?;
+    let a = np
+        .call_method1("ascontiguousarray", (a, "float64"))
         .map_err(|e| field_error(field, format!("not an array of numbers ({e})")))?;
     let buf =
         PyBuffer::<f64>::get(&a).map_err(|_| field_error(field, "not an array of numbers"))?;
-    Ok((buf.to_vec(py)?, buf.shape().to_vec()))
+    Ok((buf.to_vec(py)?, shape))
+}
+
+/// A whole-number argument (≥ 0) whose conversion error waits until [`Whole::get`] names the
+/// argument: a negative or huge int would otherwise raise OverflowError, not BodySchemaError.
+/// Its defaults are not literals, so the functions taking one spell out their text signature.
+struct Whole(Result<u64, String>);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Whole {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        if let Ok(v) = obj.extract::<u64>() {
+            return Ok(Whole(Ok(v)));
+        }
+        // At most 40 characters of the value (a huge int's digits are not echoed).
+        let mut shown = obj
+            .repr()
+            .map(|r| r.to_string())
+            .unwrap_or_else(|_| format!("a {}", obj.get_type()));
+        if shown.chars().count() > 40 {
+            shown = shown.chars().take(37).collect::<String>() + "...";
+        }
+        let why = match obj.extract::<i64>() {
+            Ok(v) if v < 0 => "is negative: give a whole number >= 0",
+            _ if obj.is_instance_of::<pyo3::types::PyInt>() => "is over 2**64 - 1",
+            _ => "is not a whole number",
+        };
+        Ok(Whole(Err(format!("{shown} {why}"))))
+    }
+}
+
+impl Whole {
+    /// The number, or a [`BodySchemaError`] naming `field`.
+    fn get(self, field: &str) -> PyResult<u64> {
+        self.0.map_err(|m| field_error(field, m))
+    }
+
+    /// [`Whole::get`] as a count.
+    fn count(self, field: &str) -> PyResult<usize> {
+        let v = self.get(field)?;
+        usize::try_from(v).map_err(|_| field_error(field, format!("{v} is too large")))
+    }
 }
 
 /// Rows of `width` values from a 1-D (one row) or 2-D array; the bool says it was 1-D.
@@ -179,7 +242,11 @@ struct PyBody {
 impl PyBody {
     #[new]
     #[pyo3(signature = (robot=None, chain=None, *, urdf=None, base=None, tip=None, exact=None,
-                        schema=None, points=None, restarts=10, seed=1, pose_goals=None))]
+                        schema=None, points=None, restarts=Whole(Ok(10)), seed=Whole(Ok(1)),
+                        pose_goals=None),
+           text_signature = "(robot=None, chain=None, *, urdf=None, base=None, tip=None, \
+                             exact=None, schema=None, points=None, restarts=10, seed=1, \
+                             pose_goals=None)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
         robot: Option<String>,
@@ -190,10 +257,11 @@ impl PyBody {
         exact: Option<bool>,
         schema: Option<Bound<'_, PyAny>>,
         points: Option<Vec<String>>,
-        restarts: usize,
-        seed: u64,
+        restarts: Whole,
+        seed: Whole,
         pose_goals: Option<f64>,
     ) -> PyResult<Self> {
+        let (restarts, seed) = (restarts.count("restarts")?, seed.get("seed")?);
         if robot.is_some() && (base.is_some() || tip.is_some()) {
             return Err(field_error("base", "base= and tip= go with urdf="));
         }
@@ -270,7 +338,7 @@ impl PyBody {
             if !(lever.is_finite() && lever > 0.0 && lever <= 10.0) {
                 return Err(field_error(
                     "pose_goals",
-                    format!("marker lever {lever} m must be in (0, 10]"),
+                    format!("marker lever {} m must be in (0, 10]", shown(lever)),
                 ));
             }
             b = b.pose_goals(lever);
@@ -331,13 +399,14 @@ impl PyBody {
     }
 
     /// Postures drawn uniformly within the limits, (count, dof).
-    #[pyo3(signature = (count, seed=1))]
+    #[pyo3(signature = (count, seed=Whole(Ok(1))), text_signature = "($self, count, seed=1)")]
     fn random_postures<'py>(
         &self,
         py: Python<'py>,
-        count: usize,
-        seed: u64,
+        count: Whole,
+        seed: Whole,
     ) -> PyResult<Bound<'py, PyAny>> {
+        let (count, seed) = (count.count("count")?, seed.get("seed")?);
         const MAX: usize = 1_000_000;
         if count > MAX {
             return Err(field_error("count", format!("{count}: at most {MAX}")));
@@ -859,18 +928,24 @@ impl PyDataset {
 /// Babbles `body`'s description: random postures within the limits (or `ranges`, (dof, 2)),
 /// kept where every point lies in `box` ((2, 3) m), recorded with Gaussian `noise` (m).
 #[pyfunction]
-#[pyo3(signature = (body, samples=2000, *, seed=1, noise=0.0, ranges=None, r#box=None))]
+#[pyo3(signature = (body, samples=Whole(Ok(2000)), *, seed=Whole(Ok(1)), noise=0.0, ranges=None,
+                    r#box=None),
+       text_signature = "(body, samples=2000, *, seed=1, noise=0.0, ranges=None, box=None)")]
 fn babble(
     py: Python<'_>,
     body: &PyBody,
-    samples: usize,
-    seed: u64,
+    samples: Whole,
+    seed: Whole,
     noise: f64,
     ranges: Option<&Bound<'_, PyAny>>,
     r#box: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<PyDataset> {
+    let (samples, seed) = (samples.count("samples")?, seed.get("seed")?);
     if !(noise.is_finite() && (0.0..=1.0).contains(&noise)) {
-        return Err(field_error("noise", format!("{noise} m must be in [0, 1]")));
+        return Err(field_error(
+            "noise",
+            format!("{} m must be in [0, 1]", shown(noise)),
+        ));
     }
     let ranges = match ranges {
         None => None,
@@ -963,24 +1038,34 @@ impl Progress {
 /// data name). `progress(info)` is called per start (chain) or per epoch (mlp); returning False
 /// stops early. The schema's training record holds the data, the settings and the score.
 #[pyfunction]
-#[pyo3(signature = (data, kind="chain", *, body=None, hidden=None, epochs=None, seed=1,
-                    time_limit_s=None, progress=None))]
+#[pyo3(signature = (data, kind="chain", *, body=None, hidden=None, epochs=None,
+                    seed=Whole(Ok(1)), time_limit_s=None, progress=None),
+       text_signature = "(data, kind=\"chain\", *, body=None, hidden=None, epochs=None, seed=1, \
+                         time_limit_s=None, progress=None)")]
 #[allow(clippy::too_many_arguments)]
 fn train(
     py: Python<'_>,
     data: &PyDataset,
     kind: &str,
     body: Option<&PyBody>,
-    hidden: Option<Vec<usize>>,
-    epochs: Option<usize>,
-    seed: u64,
+    hidden: Option<Vec<Whole>>,
+    epochs: Option<Whole>,
+    seed: Whole,
     time_limit_s: Option<f64>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<PySchema> {
+    let hidden: Option<Vec<usize>> = hidden
+        .map(|h| h.into_iter().map(|w| w.count("hidden")).collect())
+        .transpose()?;
+    let epochs = epochs.map(|e| e.count("epochs")).transpose()?;
+    let seed = seed.get("seed")?;
     if let Some(t) = time_limit_s
         && !(t.is_finite() && t > 0.0)
     {
-        return Err(field_error("time_limit_s", format!("{t} must be > 0")));
+        return Err(field_error(
+            "time_limit_s",
+            format!("{} must be > 0", shown(t)),
+        ));
     }
     let time_limit_min = time_limit_s.map(|t| t / 60.0);
     let settings = match kind {

@@ -210,6 +210,42 @@ def test_errors_name_their_field(icub, tmp_path):
     assert field_of(lambda: bodyschema.Schema.load(bad)) == "path"
 
 
+def test_whole_numbers_and_arrays_are_refused_naming_the_argument(icub):
+    def error_of(call):
+        with pytest.raises(bodyschema.BodySchemaError) as e:
+            call()
+        return e.value.field, str(e.value)
+
+    # Negative, huge or fractional counts and seeds: not OverflowError or TypeError.
+    field, message = error_of(lambda: icub.random_postures(-1))
+    assert field == "count" and "-1 is negative" in message
+    field, message = error_of(lambda: icub.random_postures(2**200))
+    assert field == "count" and "over 2**64 - 1" in message and len(message) < 120
+    assert error_of(lambda: icub.random_postures(2.5))[0] == "count"
+    assert error_of(lambda: icub.random_postures(3, seed=-5))[0] == "seed"
+    assert error_of(lambda: bodyschema.Body("icub", restarts=-1))[0] == "restarts"
+    assert error_of(lambda: bodyschema.Body("icub", seed=-1))[0] == "seed"
+    assert error_of(lambda: bodyschema.babble(icub, -3))[0] == "samples"
+    data = bodyschema.babble(icub, 20)
+    assert error_of(lambda: bodyschema.train(data, "mlp", hidden=[-8]))[0] == "hidden"
+    assert error_of(lambda: bodyschema.train(data, "mlp", epochs=-1))[0] == "epochs"
+    assert error_of(lambda: bodyschema.train(data, seed=-1))[0] == "seed"
+    assert icub.random_postures(np.int64(2), seed=np.uint8(3)).shape == (2, 10)
+    assert icub.random_postures.__text_signature__ == "($self, count, seed=1)"
+    # A complex array keeps no imaginary part silently; None is not NaN of shape (1,).
+    field, message = error_of(lambda: icub.fk(np.zeros(10) + 1j))
+    assert field == "q" and "complex" in message
+    field, message = error_of(lambda: icub.fk(None))
+    assert field == "q" and "None" in message and "shape" not in message
+    field, message = error_of(lambda: icub.fk(np.array(0.5)))
+    assert field == "q" and "shape []" in message
+    assert error_of(lambda: icub.fk(np.array([None] * 10)))[0] == "q"
+    assert error_of(lambda: icub.reach([[1 + 2j, 0, 0]]))[0] == "targets"
+    # Integer and float32 arrays are still numbers.
+    np.testing.assert_allclose(icub.fk(np.zeros(10, dtype=np.int32)), icub.fk(np.zeros(10)))
+    np.testing.assert_allclose(icub.fk(np.zeros(10, dtype=np.float32)), icub.fk(np.zeros(10)))
+
+
 def test_reach_releases_the_interpreter(icub):
     targets = icub.fk(icub.random_postures(6000, seed=6))[:, 0]
     done = threading.Event()
