@@ -123,6 +123,15 @@ pub struct Args {
     /// With --view and --urdf: draw the robot as capsules, not by its visual meshes.
     #[arg(long, requires = "view")]
     pub no_meshes: bool,
+    /// With --view and --urdf: a folder the robot's meshes may also be read from (repeatable);
+    /// its package and the ROS package folders of the environment always may.
+    #[arg(
+        long,
+        value_name = "DIR",
+        requires = "view",
+        conflicts_with = "no_meshes"
+    )]
+    pub mesh_root: Vec<PathBuf>,
     /// Samples of the recorded trajectory (integration steps of a single reach written out). With
     /// --trajectory, --plot or --view the reach takes this many steps instead of --steps, so
     /// the reach printed is the one written.
@@ -231,7 +240,10 @@ fn parse_target(v: &[f64], flag: &str) -> anyhow::Result<[f64; 3]> {
         .iter()
         .find(|x| !(x.is_finite() && x.abs() <= MAX_TARGET_MM))
     {
-        bail!("{flag}: {x} is not a finite number within ±{MAX_TARGET_MM:e} mm");
+        bail!(
+            "{flag}: {} is not a finite number within ±{MAX_TARGET_MM:e} mm",
+            bodyschema::io::shown(*x)
+        );
     }
     Ok([v[0], v[1], v[2]])
 }
@@ -583,7 +595,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             eprintln!("trajectory: {}", f.display());
         }
         if let Some(f) = &a.view {
-            let (model, visuals) = a.robot.view_model(a.no_meshes)?;
+            let (model, visuals) = a.robot.view_model(a.no_meshes, &a.mesh_root)?;
             let title = format!("{}: reach", model.name);
             let mut v = bodyschema::view::reach::view(&model, &rec.file, &title)?;
             if let Some(vis) = visuals {
@@ -762,7 +774,10 @@ fn plan(a: &Args, stick_mm: f64) -> anyhow::Result<()> {
         bail!("--plan chooses among the iCub's arms, torso and a stick; this robot has one chain");
     }
     if !(stick_mm.is_finite() && stick_mm >= 0.0) {
-        bail!("--plan {stick_mm}: the stick length must be 0 (no stick) or a length in mm");
+        bail!(
+            "--plan {}: the stick length must be 0 (no stick) or a length in mm",
+            bodyschema::io::shown(stick_mm)
+        );
     }
     if a.target.is_empty() {
         bail!("--plan needs --target x,y,z (mm)");
