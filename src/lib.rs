@@ -10,6 +10,7 @@ pub mod body;
 pub mod error;
 pub mod io;
 pub mod kinematics;
+pub mod logs;
 pub mod observe;
 pub mod pmp;
 pub mod report;

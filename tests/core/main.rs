@@ -13,6 +13,7 @@ mod chain_schema;
 mod io;
 mod kinematics;
 mod learn;
+mod logs;
 mod observe;
 mod parsers;
 mod planner;
