@@ -5,7 +5,9 @@
 //! (geometry_msgs/PoseStamped, for a body built with pose goals), and answers each goal it can
 //! reach with the motion on `/bodyschema/joint_trajectory` (trajectory_msgs/JointTrajectory),
 //! from the last joint state. Every topic uses ROS 2's default QoS: reliable, volatile, keep
-//! last 10. A bad message is logged with its field and dropped; the node keeps running.
+//! last 10. A bad message is logged with its field and dropped; the node keeps running. Those
+//! lines are throttled per topic and field ([`crate::logs::Throttle`]) and echo at most
+//! [`crate::logs::PEER_ECHO_BYTES`] of a message's text, so a flood cannot fill a disk.
 //!
 //! [`Planner`] turns messages into trajectories and holds no DDS state, so it is tested alone;
 //! [`run`] is the DDS loop around it.
@@ -25,6 +27,7 @@ use ros2_client::{
 
 use crate::body::{Body, Motion, PoseGoal};
 use crate::error::{Error, Result};
+use crate::logs::{Throttle, clip};
 use crate::pmp::pose::Orientation;
 use msg::{Header, JointState, JointTrajectory, JointTrajectoryPoint, PointStamped, PoseStamped};
 
@@ -153,7 +156,7 @@ impl<'b> Planner<'b> {
                 "name",
                 format!(
                     "none of [{}] is a joint of this chain ({})",
-                    m.name.join(", "),
+                    clip(&m.name.join(", ")),
                     joints.join(", ")
                 ),
             ));
@@ -243,7 +246,8 @@ impl<'b> Planner<'b> {
                 "header.frame_id",
                 format!(
                     "unknown frame '{}': goals are in the robot's root frame '{}'",
-                    h.frame_id, self.frame
+                    clip(&h.frame_id),
+                    self.frame
                 ),
             ))
         }
@@ -313,8 +317,47 @@ fn dds(what: &str, e: impl std::fmt::Debug) -> Error {
     Error::Invalid(format!("ROS 2 (DDS): {what}: {e:?}"))
 }
 
+/// The node's log: its own events in full, dropped messages throttled per topic and field.
+struct Log<'a> {
+    sink: &'a mut dyn FnMut(&str),
+    throttle: Throttle,
+}
+
+impl Log<'_> {
+    fn say(&mut self, line: &str) {
+        (self.sink)(line);
+    }
+
+    /// A line caused by a peer's message on `topic`; `field` (`position[3]`) picks its budget,
+    /// indices aside, so that one bad field cannot hide another.
+    fn dropped(&mut self, topic: &str, field: &str, line: &str) {
+        let mut cause = format!("{topic} ");
+        let mut index = false;
+        for c in field.chars() {
+            match c {
+                '[' => index = true,
+                ']' => index = false,
+                _ if index => continue,
+                _ => {}
+            }
+            cause.push(c);
+        }
+        if let Some(l) = self.throttle.admit(&cause, std::time::Instant::now(), line) {
+            (self.sink)(&l);
+        }
+    }
+
+    /// Tells the counts held back in seconds that are over.
+    fn tick(&mut self) {
+        for l in self.throttle.flush(std::time::Instant::now()) {
+            (self.sink)(&l);
+        }
+    }
+}
+
 /// Runs the node until `stop` is set (checked every 100 ms). `log` receives one line per
-/// event worth telling: the node ready, each dropped message with its field.
+/// event worth telling: the node ready, a dropped message with its field (at most
+/// [`crate::logs::LINES_PER_S`] a second per topic and field, then how many more were dropped).
 pub fn run(
     body: &Body,
     cfg: &NodeConfig,
@@ -387,7 +430,11 @@ pub fn run(
     }
     let mut events = Events::with_capacity(16);
     let mut counts = NodeCounts::default();
-    log(&format!(
+    let mut log = Log {
+        sink: log,
+        throttle: Throttle::default(),
+    };
+    log.say(&format!(
         "ROS 2 node /{} on domain {}: {} joints, goals in frame '{}'",
         cfg.name,
         cfg.domain_id,
@@ -400,21 +447,34 @@ pub fn run(
             r => r.map_err(|e| dds("poll", e))?,
         }
         // Readiness is edge-triggered: drain every subscription on each wake-up.
-        while let Some(m) = take(&mut js_sub, "/joint_states", &mut counts, log) {
+        while let Some(m) = take(&mut js_sub, "/joint_states", &mut counts, &mut log) {
             counts.joint_states += 1;
             if let Err(r) = planner.joint_state(&m) {
                 counts.dropped += 1;
-                log(&format!("dropped /joint_states: {r}"));
+                log.dropped(
+                    "/joint_states",
+                    &r.field,
+                    &format!("dropped /joint_states: {r}"),
+                );
             }
         }
-        while let Some(m) = take(&mut goal_sub, "/bodyschema/goal", &mut counts, log) {
+        while let Some(m) = take(&mut goal_sub, "/bodyschema/goal", &mut counts, &mut log) {
             let t = planner.goal(&m);
-            answer(&traj_pub, t, "/bodyschema/goal", &mut counts, log);
+            answer(&traj_pub, t, "/bodyschema/goal", &mut counts, &mut log);
         }
-        while let Some(m) = take(&mut pose_sub, "/bodyschema/pose_goal", &mut counts, log) {
+        while let Some(m) = take(
+            &mut pose_sub,
+            "/bodyschema/pose_goal",
+            &mut counts,
+            &mut log,
+        ) {
             let t = planner.pose_goal(&m);
-            answer(&traj_pub, t, "/bodyschema/pose_goal", &mut counts, log);
+            answer(&traj_pub, t, "/bodyschema/pose_goal", &mut counts, &mut log);
         }
+        log.tick();
+    }
+    for l in log.throttle.drain() {
+        log.say(&l);
     }
     Ok(counts)
 }
@@ -425,17 +485,24 @@ fn answer(
     t: std::result::Result<JointTrajectory, Rejected>,
     topic: &str,
     counts: &mut NodeCounts,
-    log: &mut dyn FnMut(&str),
+    log: &mut Log,
 ) {
     counts.goals += 1;
     match t {
         Ok(t) => match publisher.publish(t) {
             Ok(()) => counts.trajectories += 1,
-            Err(e) => log(&format!("publishing /bodyschema/joint_trajectory: {e:?}")),
+            Err(e) => log.dropped(
+                "/bodyschema/joint_trajectory",
+                "publish",
+                &format!(
+                    "publishing /bodyschema/joint_trajectory: {}",
+                    clip(&format!("{e:?}"))
+                ),
+            ),
         },
         Err(r) => {
             counts.dropped += 1;
-            log(&format!("dropped {topic}: {r}"));
+            log.dropped(topic, &r.field, &format!("dropped {topic}: {r}"));
         }
     }
 }
@@ -445,16 +512,18 @@ fn take<M: 'static + serde::de::DeserializeOwned>(
     sub: &mut ros2_client::Subscription<M>,
     topic: &str,
     counts: &mut NodeCounts,
-    log: &mut dyn FnMut(&str),
+    log: &mut Log,
 ) -> Option<M> {
     match sub.take() {
         Ok(Some((m, _))) => Some(m),
         Ok(None) => None,
         Err(e) => {
             counts.dropped += 1;
-            log(&format!(
-                "dropped a message on {topic}: cannot decode it ({e:?})"
-            ));
+            let line = format!(
+                "dropped a message on {topic}: cannot decode it ({})",
+                clip(&format!("{e:?}"))
+            );
+            log.dropped(topic, "decode", &line);
             None
         }
     }

@@ -198,3 +198,37 @@ fn a_pose_goal_meets_position_and_orientation() {
         assert!(d < 2e-3, "marker {k} {d} m");
     }
 }
+
+#[test]
+fn a_peers_text_in_a_refusal_is_clipped() {
+    // A 1 MB frame_id and a million-character joint name are echoed by their first 200 bytes.
+    let b = body();
+    let mut p = Planner::new(&b, "root_link", 100.0);
+    let huge = "f\n".repeat(500_000);
+    let goal = PointStamped {
+        header: header(&huge),
+        point: msg::Point {
+            x: -0.3,
+            y: 0.1,
+            z: 0.05,
+        },
+    };
+    let r = p.goal(&goal).unwrap_err();
+    assert_eq!(r.field, "header.frame_id");
+    assert!(r.message.len() < 400, "{} bytes", r.message.len());
+    assert!(r.message.contains("1000000 bytes in all"), "{}", r.message);
+    assert!(
+        !r.message.contains('\n'),
+        "a peer's newline forges a log line"
+    );
+    let js = JointState {
+        header: header(""),
+        name: vec!["n".repeat(1_000_000)],
+        position: vec![0.0],
+        velocity: vec![],
+        effort: vec![],
+    };
+    let r = p.joint_state(&js).unwrap_err();
+    assert_eq!(r.field, "name");
+    assert!(r.message.len() < 600, "{} bytes", r.message.len());
+}

@@ -84,6 +84,8 @@ fn scenario(body: &Body, pose_body: &Body) -> Value {
         "targets": targets,
         "pose": {"position": x[0], "quaternion_xyzw": [q.i, q.j, q.k, q.w], "markers": x},
         "frame": "root_link",
+        // 1 MB frame_ids, as a log-flooding peer would send them.
+        "flood": {"goals": 200, "frame_bytes": 1_000_000},
     })
 }
 
@@ -218,6 +220,31 @@ fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
     ] {
         assert!(log.contains(field), "no '{field}' in the node log:\n{log}");
     }
+    // The flood of 1 MB frame_ids: a few lines a second and a count, each line short.
+    assert!(
+        log.len() < 64 << 10,
+        "the flood made {} bytes of log, {} lines",
+        log.len(),
+        log.lines().count()
+    );
+    assert!(log.lines().all(|l| l.len() < 1024), "a long line:\n{log}");
+    assert!(
+        log.contains("more like it") || log.contains("more lines like the last"),
+        "no count of the lines held back:\n{log}"
+    );
+    let dropped: u64 = log
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("stopped: ")?
+                .split(", ")
+                .nth(3)?
+                .split(' ')
+                .next()?
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("no counts in the node log:\n{log}"));
+    assert!(dropped > 100, "{dropped} messages dropped:\n{log}");
     assert_eq!(r["unexpected"], json!([]), "{log}");
     assert_eq!(r["missing"], 0, "{log}");
     let names: Vec<String> = body.joint_names().iter().map(|s| s.to_string()).collect();
@@ -268,7 +295,9 @@ fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
     plan.sort_by(f64::total_cmp);
     eprintln!(
         "ROS 2 over {mode}, domain {domain}: discovery {:.2} s; {} goals, goal → trajectory \
-         p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; planning alone p50 {:.0} µs, p99 {:.0} µs",
+         p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; planning alone p50 {:.0} µs, p99 {:.0} µs; \
+         200 goals with 1 MB frame_ids sent in {:.1} s, {dropped} messages dropped in all, {} \
+         bytes of log",
         r["discovery_s"].as_f64().unwrap(),
         lat.len(),
         percentile(&lat, 50.0),
@@ -276,5 +305,7 @@ fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
         lat.last().unwrap(),
         percentile(&plan, 50.0),
         percentile(&plan, 99.0),
+        r["flood_s"].as_f64().unwrap_or(f64::NAN),
+        log.len(),
     );
 }

@@ -4,13 +4,15 @@ from ROS: the message types under ROS 2's DDS names, as a node on rmw_cyclonedds
 
 It starts the bodyschema node (the command after `--`), waits until every endpoint matches,
 sends bad messages that the node must drop, a joint state, the goals of the scenario file one at
-a time and a pose goal, and collects the trajectories. It prints one JSON object: the replies,
+a time and a pose goal, and collects the trajectories; then, if the scenario asks, a flood of
+goals with huge frame_ids. It prints one JSON object: the replies,
 the goal → trajectory latencies (µs), and the node's log and exit code.
 
     peer.py SCENARIO.json -- bodyschema ros2 icub --exact --pose-goals
 
 SCENARIO: {"joint_names": [...], "posture": [...], "targets": [[x, y, z], ...],
-           "pose": {"position": [x, y, z], "quaternion_xyzw": [x, y, z, w]}, "frame": "..."}
+           "pose": {"position": [x, y, z], "quaternion_xyzw": [x, y, z, w]}, "frame": "...",
+           "flood": {"goals": N, "frame_bytes": B}}
 """
 
 import json
@@ -223,6 +225,16 @@ def main() -> int:
             w_pose.write(p)
             tr = collect(key(p.header.stamp), 5.0)
             out["pose_answer"] = as_dict(tr) if tr is not None else None
+        # A flood of goals in a frame the node does not know, each frame_id of this many bytes:
+        # the node must drop them all and log a few lines, not one line each.
+        flood = scenario.get("flood")
+        if flood:
+            big = "f" * flood["frame_bytes"]
+            t = time.perf_counter()
+            for _ in range(flood["goals"]):
+                w_goal.write(PointStamped(Header(unique_stamp(), big), Point(0.0, 0.0, 0.0)))
+            out["flood_s"] = time.perf_counter() - t
+            time.sleep(1.5)
         return 0
     finally:
         if node.poll() is None:
