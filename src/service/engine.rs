@@ -283,13 +283,63 @@ impl Engine {
     /// Take one observation of the body (the schema's joints and its points as seen) and follow
     /// it; the networks are rebuilt from the followed schema. Refused without a chain schema.
     pub fn observe(&self, payload: &[u8]) -> std::result::Result<(), FieldError> {
+        self.observe_all([payload])
+            .pop()
+            .expect("one result per observation")
+    }
+
+    /// [`Engine::observe`] for observations in the order given, with the networks rebuilt once,
+    /// after the last one that moved the schema: a burst costs one rebuild. One result each.
+    pub fn observe_all<'p>(
+        &self,
+        payloads: impl IntoIterator<Item = &'p [u8]>,
+    ) -> Vec<std::result::Result<(), FieldError>> {
         let Some(follow) = &self.follow else {
-            return Err(FieldError::new(
-                "observations",
-                "this service's body is not a kinematic-chain schema; it cannot follow the body",
-            ));
+            let no = || {
+                Err(FieldError::new(
+                    "observations",
+                    "this service's body is not a kinematic-chain schema; it cannot follow the body",
+                ))
+            };
+            return payloads.into_iter().map(|_| no()).collect();
         };
         let mut f = follow.lock().expect("follow lock");
+        let mut results = Vec::new();
+        // The observation after which the schema last moved, to carry a failed rebuild.
+        let mut moved = None;
+        for payload in payloads {
+            match Engine::observe_one(&mut f, payload) {
+                Ok(true) => {
+                    moved = Some(results.len());
+                    results.push(Ok(()));
+                }
+                Ok(false) => results.push(Ok(())),
+                Err(e) => results.push(Err(e)),
+            }
+        }
+        let Some(last) = moved else {
+            return results;
+        };
+        let mut schema = f.schema.clone();
+        schema.map = crate::schema::SchemaMap::Chain(f.adapter.schema().clone());
+        let knowledge = Knowledge::Schema(Box::new(schema.clone()));
+        let rebuilt = Engine::bodies(&self.body, &knowledge)
+            .and_then(|(t, _, _)| Engine::configs_of(t, &self.joints));
+        match rebuilt {
+            Ok(configs) => {
+                *self.configs.write().expect("configs lock") = Arc::new(configs);
+                f.schema = schema;
+            }
+            Err(e) => {
+                f.last_error = Some(e.to_string());
+                results[last] = Err(FieldError::new("observations", e.to_string()));
+            }
+        }
+        results
+    }
+
+    /// Feeds one observation to the filter and counts it; whether the schema moved.
+    fn observe_one(f: &mut Follow, payload: &[u8]) -> std::result::Result<bool, FieldError> {
         let result = (|| {
             let obs: Observation = parse(payload)?;
             let (n, p) = (f.schema.meta.joints.len(), f.schema.points().len());
@@ -323,7 +373,9 @@ impl Engine {
             Ok(step) => step,
             Err(e) => {
                 f.malformed += 1;
-                f.last_error = Some(format!("{}: {}", e.field, e.message));
+                // The peer's text in it is clipped where it is quoted; this bounds the rest.
+                let why = format!("{}: {}", e.field, e.message);
+                f.last_error = Some(crate::logs::clip_to(&why, 1024).into_owned());
                 return Err(e);
             }
         };
@@ -333,25 +385,7 @@ impl Engine {
         } else {
             f.rejected += 1;
         }
-        if !(step.accepted || step.change) {
-            return Ok(());
-        }
-        let mut schema = f.schema.clone();
-        schema.map = crate::schema::SchemaMap::Chain(f.adapter.schema().clone());
-        let knowledge = Knowledge::Schema(Box::new(schema.clone()));
-        let rebuilt = Engine::bodies(&self.body, &knowledge)
-            .and_then(|(t, _, _)| Engine::configs_of(t, &self.joints));
-        match rebuilt {
-            Ok(configs) => {
-                *self.configs.write().expect("configs lock") = Arc::new(configs);
-                f.schema = schema;
-                Ok(())
-            }
-            Err(e) => {
-                f.last_error = Some(e.to_string());
-                Err(FieldError::new("observations", e.to_string()))
-            }
-        }
+        Ok(step.accepted || step.change)
     }
 
     /// The schema as it now stands, and what following the body has done.
@@ -390,6 +424,8 @@ impl Engine {
             rejected: f.rejected,
             changes: f.changes,
             malformed: f.malformed,
+            // Observations are dropped before the engine sees them: the service counts those.
+            dropped: 0,
             last_error: f.last_error.clone(),
         }
     }
@@ -455,7 +491,8 @@ impl Engine {
             Ok(()) => st.received += 1,
             Err(e) => {
                 st.rejected += 1;
-                st.last_error = Some(e.to_string());
+                // The peer's text in it is clipped where it is quoted; this bounds the rest.
+                st.last_error = Some(crate::logs::clip_to(&e.to_string(), 1024).into_owned());
             }
         }
         r
@@ -475,7 +512,7 @@ impl Engine {
                     if !seen.insert(n.as_str()) {
                         return Err(FieldError::new(
                             format!("name[{i}]"),
-                            format!("joint '{n}' is named twice"),
+                            format!("joint '{}' is named twice", crate::logs::clip(n)),
                         ));
                     }
                 }
@@ -493,7 +530,11 @@ impl Engine {
                     let i = self.joints.iter().position(|j| j == n).ok_or_else(|| {
                         FieldError::new(
                             format!("name[{k}]"),
-                            format!("'{n}' is not a joint of {}", self.robot),
+                            format!(
+                                "'{}' is not a joint of {}",
+                                crate::logs::clip(n),
+                                self.robot
+                            ),
                         )
                     })?;
                     let l = self.limits[i];

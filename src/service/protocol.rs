@@ -439,6 +439,10 @@ pub struct SchemaReply {
     pub changes: u64,
     /// Observations that could not be read (wrong shape, not finite).
     pub malformed: u64,
+    /// Observations dropped unread, the oldest first, because they came faster than the
+    /// service could follow them (not counted in `observations`).
+    #[serde(default)]
+    pub dropped: u64,
     /// Why the last observation failed (malformed, or the networks could not be rebuilt).
     pub last_error: Option<String>,
 }
@@ -531,7 +535,9 @@ pub fn parse<T: serde::de::DeserializeOwned>(payload: &[u8]) -> Result<T, FieldE
         } else {
             path
         };
-        FieldError::new(field, e.into_inner().to_string())
+        // Both quote the peer's text (a map key, an unknown field's name).
+        let clip = |t: &str| crate::logs::clip(t).into_owned();
+        FieldError::new(clip(&field), clip(&e.into_inner().to_string()))
     })?;
     // One JSON value and nothing after it (a second object, a NUL).
     de.end().map_err(|e| {

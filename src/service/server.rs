@@ -2,9 +2,10 @@
 //! subscriber `<prefix>/joint_states` and the publisher `<prefix>/trajectory`. Queries are
 //! answered on rayon's pool (all cores); a panic in a request becomes an error reply.
 
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use zenoh::Wait;
@@ -131,9 +132,17 @@ pub struct Tap {
     pub payload: Arc<[u8]>,
 }
 
+/// Messages a watcher may be behind by; past it, it misses the newest (the web server's own
+/// queues then drop their oldest, so it is rarely reached).
+const TAP_QUEUE: usize = 1024;
+
+/// A joint state larger than this is forwarded to watchers re-encoded, so that padding (spaces,
+/// long digit strings) cannot make each forwarded message up to a request's size.
+const COMPACT_ABOVE: usize = 4096;
+
 /// The watchers' channels; a watcher that has gone is dropped at the next message.
 #[derive(Default)]
-struct Taps(Mutex<Vec<mpsc::Sender<Tap>>>);
+struct Taps(Mutex<Vec<mpsc::SyncSender<Tap>>>);
 
 impl Taps {
     fn send(&self, topic: &'static str, payload: &[u8]) {
@@ -141,19 +150,82 @@ impl Taps {
         if taps.is_empty() {
             return;
         }
+        let compact;
+        let payload = if payload.len() > COMPACT_ABOVE {
+            match serde_json::from_slice::<serde_json::Value>(payload) {
+                Ok(v) => {
+                    compact = serde_json::to_vec(&v).expect("a JSON value serialises");
+                    &compact[..]
+                }
+                Err(_) => return,
+            }
+        } else {
+            payload
+        };
         let payload: Arc<[u8]> = Arc::from(payload);
         taps.retain(|t| {
-            t.send(Tap {
-                topic,
-                payload: payload.clone(),
-            })
-            .is_ok()
+            !matches!(
+                t.try_send(Tap {
+                    topic,
+                    payload: payload.clone(),
+                }),
+                Err(mpsc::TrySendError::Disconnected(_))
+            )
         });
+    }
+}
+
+/// Observations waiting to be followed; past this many, or [`INBOX_BYTES`], the oldest are
+/// dropped and counted.
+const INBOX: usize = 256;
+const INBOX_BYTES: usize = 4 << 20;
+
+/// Observations on their way from the subscriber to the thread that follows them. Following one
+/// can rebuild the networks (milliseconds): on Zenoh's receiving thread that would hold up every
+/// query behind a flood of them.
+#[derive(Default)]
+struct Inbox {
+    queue: Mutex<(VecDeque<Vec<u8>>, usize, bool)>,
+    ready: Condvar,
+    dropped: AtomicU64,
+}
+
+impl Inbox {
+    fn push(&self, payload: Vec<u8>) {
+        let mut q = self.queue.lock().expect("inbox lock");
+        q.1 += payload.len();
+        q.0.push_back(payload);
+        while q.0.len() > INBOX || q.1 > INBOX_BYTES {
+            let Some(old) = q.0.pop_front() else { break };
+            q.1 -= old.len();
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        drop(q);
+        self.ready.notify_one();
+    }
+
+    /// Everything waiting, once there is some; `None` once closed.
+    fn take(&self) -> Option<Vec<Vec<u8>>> {
+        let mut q = self.queue.lock().expect("inbox lock");
+        while q.0.is_empty() && !q.2 {
+            q = self.ready.wait(q).expect("inbox lock");
+        }
+        if q.2 {
+            return None;
+        }
+        q.1 = 0;
+        Some(q.0.drain(..).collect())
+    }
+
+    fn close(&self) {
+        self.queue.lock().expect("inbox lock").2 = true;
+        self.ready.notify_all();
     }
 }
 
 struct Shared {
     engine: Engine,
+    inbox: Inbox,
     taps: Arc<Taps>,
     prefix: String,
     stopping: AtomicBool,
@@ -202,6 +274,7 @@ pub struct Service {
     subscriber: Option<Subscriber<()>>,
     observations: Option<Subscriber<()>>,
     streamer: Option<std::thread::JoinHandle<()>>,
+    follower: Option<std::thread::JoinHandle<()>>,
 }
 
 /// What a shutdown did.
@@ -259,6 +332,7 @@ impl Service {
         let taps = Arc::new(Taps::default());
         let shared = Arc::new(Shared {
             engine,
+            inbox: Inbox::default(),
             taps: taps.clone(),
             prefix: prefix.clone(),
             stopping: AtomicBool::new(false),
@@ -313,14 +387,35 @@ impl Service {
             .wait()
             .map_err(zerr("joint_states subscriber"))?;
         let sh = shared.clone();
+        let follower = std::thread::Builder::new()
+            .name("bodyschema-follow".into())
+            .spawn(move || {
+                // Queries come first: following the body waits for idle cores.
+                lower_priority();
+                while let Some(batch) = sh.inbox.take() {
+                    // A bad observation is counted and reported by `schema`; the schema is kept.
+                    let _ = sh.engine.observe_all(batch.iter().map(Vec::as_slice));
+                }
+            })
+            .map_err(|e| Error::Invalid(format!("observations thread: {e}")))?;
+        let sh = shared.clone();
         let observations = session
             .declare_subscriber(format!("{prefix}/observations"))
             .callback(move |sample| {
-                // A bad observation is counted and reported by `schema`; the schema is kept.
-                let _ = sh.engine.observe(&sample.payload().to_bytes());
+                let payload = sample.payload();
+                if payload.len() > MAX_REQUEST_BYTES {
+                    // Refused by its size alone, without holding it.
+                    let _ = sh.engine.observe(&payload.to_bytes());
+                } else {
+                    sh.inbox.push(payload.to_bytes().into_owned());
+                }
             })
             .wait()
-            .map_err(zerr("observations subscriber"))?;
+            .map_err(|e| {
+                // The follower would wait for ever.
+                shared.inbox.close();
+                zerr("observations subscriber")(e)
+            })?;
         Ok(Service {
             shared,
             session: Some(session),
@@ -328,6 +423,7 @@ impl Service {
             subscriber: Some(subscriber),
             observations: Some(observations),
             streamer: Some(streamer),
+            follower: Some(follower),
         })
     }
 
@@ -337,9 +433,10 @@ impl Service {
     }
 
     /// Every trajectory sample the service publishes and every joint state it accepts from now
-    /// on, as JSON, until the receiver is dropped.
+    /// on, as JSON, until the receiver is dropped. A receiver more than 1,024 messages behind
+    /// misses the newest until it catches up.
     pub fn tap(&self) -> mpsc::Receiver<Tap> {
-        let (tx, rx) = mpsc::channel();
+        let (tx, rx) = mpsc::sync_channel(TAP_QUEUE);
         self.shared.taps.0.lock().expect("taps lock").push(tx);
         rx
     }
@@ -376,6 +473,10 @@ impl Service {
         if let Some(s) = self.observations.take() {
             let _ = s.undeclare().wait();
         }
+        self.shared.inbox.close();
+        if let Some(t) = self.follower.take() {
+            let _ = t.join();
+        }
         // Closing the channel ends the streamer (after it marks a running motion cancelled).
         let (dead, _) = mpsc::channel();
         *self.shared.stream.lock().expect("stream lock") = dead;
@@ -401,8 +502,9 @@ impl Drop for Service {
 }
 
 /// Lowers the calling thread's scheduling priority (Linux: a nice value of 10 for this thread
-/// alone), so that light queries take the cores first when both lanes have work.
-fn lower_priority() {
+/// alone), so that light queries take the cores first when the heavy lane, the follower of
+/// observations or the web server have work too.
+pub(crate) fn lower_priority() {
     #[cfg(target_os = "linux")]
     // SAFETY: gettid and setpriority take no pointers; a failure leaves the priority as it was.
     unsafe {
@@ -667,7 +769,11 @@ fn run_request(
             info.queries = Some(sh.stats());
             Ok(json(&info))
         }
-        Request::Schema => Ok(json(&sh.engine.schema_reply())),
+        Request::Schema => {
+            let mut reply = sh.engine.schema_reply();
+            reply.dropped = sh.inbox.dropped.load(Ordering::Relaxed);
+            Ok(json(&reply))
+        }
     }
 }
 

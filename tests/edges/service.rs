@@ -1081,3 +1081,87 @@ fn the_engine_builds_its_bodies_through_the_front_door() {
     );
     assert_eq!(info.default_start_rad, b.start());
 }
+
+#[test]
+fn floods_on_the_subscribers_are_bounded_and_a_peers_text_is_clipped() {
+    use zenoh::qos::CongestionControl;
+    let model = builtin::load("icub").unwrap();
+    let schema = shipped::load(shipped::ICUB).unwrap();
+    let engine = Engine::two_arms(&model, &Knowledge::Schema(Box::new(schema))).unwrap();
+    let (service, c, p) = start(engine);
+    let tap = service.tap();
+    let put = |key: &str, payload: Vec<u8>| {
+        c.put(format!("{p}/{key}"), payload)
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .unwrap()
+    };
+    // A joint state naming a 60 kB joint: `info` keeps the first 200 bytes of the name.
+    let name = "n".repeat(60_000);
+    put(
+        "joint_states",
+        serde_json::to_vec(&json!({ "name": [name], "position_rad": [0.0] })).unwrap(),
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let why = loop {
+        let info = ask(&c, &format!("{p}/info"), &json!({})).unwrap();
+        if let Some(e) = info["last_joint_states_error"].as_str() {
+            break e.to_string();
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the bad joint state was not counted"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(
+        why.len() < 400 && why.contains("60000 bytes in all"),
+        "{why}"
+    );
+    // A valid joint state padded to 60 kB reaches a watcher re-encoded, not padded.
+    let names = service.engine().joints().to_vec();
+    let padded = format!(
+        "{{\"name\": [\"{}\"],{}\"position_rad\": [0.1]}}",
+        names[0],
+        " ".repeat(60_000)
+    );
+    put("joint_states", padded.into_bytes());
+    let t = tap.recv_timeout(Duration::from_secs(10)).unwrap();
+    assert_eq!(t.topic, "joint_states");
+    assert!(t.payload.len() < 100, "{} bytes forwarded", t.payload.len());
+    let v: Value = serde_json::from_slice(&t.payload).unwrap();
+    assert_eq!(
+        v,
+        json!({ "name": [names[0].clone()], "position_rad": [0.1] })
+    );
+    // 2,000 observations at once: each is followed or dropped (counted), none is lost unsaid,
+    // and queries are answered meanwhile.
+    let obs = serde_json::to_vec(&json!({
+        "joints": [0.0, 0.1, 0.0, -0.5, 0.3, 0.0, 0.8, 0.0, 0.0, 0.0],
+        "seen_m": [[-0.25, 0.1, 0.05]]
+    }))
+    .unwrap();
+    for _ in 0..2000 {
+        put("observations", obs.clone());
+    }
+    assert!(ask(&c, &format!("{p}/info"), &json!({})).is_ok());
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let s = loop {
+        let s = ask(&c, &format!("{p}/schema"), &json!({})).unwrap();
+        let seen = s["observations"].as_u64().unwrap() + s["dropped"].as_u64().unwrap();
+        if seen == 2000 {
+            break s;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "observations unaccounted for: {s}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    eprintln!(
+        "2,000 observations at once: {} followed, {} dropped",
+        s["observations"], s["dropped"]
+    );
+    let r = service.shutdown(Duration::from_secs(5));
+    assert_eq!(r.stats.panics, 0);
+}
