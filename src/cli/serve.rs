@@ -68,10 +68,19 @@ pub struct Args {
     /// Write the protocol's JSON Schema to FILE and exit.
     #[arg(long, value_name = "FILE")]
     pub write_schema: Option<PathBuf>,
-    /// Also serve the live 3D page at http://ADDR/ (e.g. 127.0.0.1:8080; port 0 picks one): the
-    /// robot moves with the trajectory stream and the joint states, over a WebSocket.
+    /// Also serve the live 3D page at http://ADDR/ (e.g. 127.0.0.1:8080, or a bare port, which
+    /// listens on 127.0.0.1; port 0 picks one): the robot moves with the trajectory stream and
+    /// the joint states, over a WebSocket.
     #[arg(long, value_name = "ADDR")]
     pub web: Option<String>,
+    /// Let pages from this origin (http://host:port, https://host, or null) use the live page's
+    /// WebSocket, beside the page's own; repeatable. Others get 403.
+    #[arg(long, value_name = "ORIGIN", requires = "web")]
+    pub web_allow_origin: Vec<String>,
+    /// Answer requests that reach the live page by this name (host or host:port), beside its
+    /// address and localhost; repeatable. Others get 403 (DNS rebinding).
+    #[arg(long, value_name = "HOST", requires = "web")]
+    pub web_allow_host: Vec<String>,
     /// Draw a URDF robot on the live page as capsules, not its visual meshes.
     #[arg(long, requires = "web")]
     pub no_meshes: bool,
@@ -177,7 +186,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Some(addr) => {
             let (model, visuals) = a.body.robot.view_model(a.no_meshes)?;
             let page = bodyschema::service::web::live_page(&model, visuals.as_ref(), &service)?;
-            let w = bodyschema::service::web::WebServer::start(addr, page, service.tap())?;
+            let cfg = bodyschema::service::web::WebConfig {
+                allow_origins: a.web_allow_origin.clone(),
+                allow_hosts: a.web_allow_host.clone(),
+                log: Some(std::sync::Arc::new(|line: &str| eprintln!("{line}"))),
+                ..Default::default()
+            };
+            let w =
+                bodyschema::service::web::WebServer::start_with(addr, page, service.tap(), cfg)?;
             eprintln!("web: http://{}/", w.local_addr());
             Some(w)
         }

@@ -1,5 +1,6 @@
 //! The edges' tests in one binary: the command line, the Zenoh service, the ROS 2 node (with a
-//! Cyclone DDS peer), the 3D pages in headless Chromium, and hostile input to the binary.
+//! Cyclone DDS peer), the 3D pages in headless Chromium, the live page's web server under attack, and
+//! hostile input to the binary.
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -10,3 +11,4 @@ mod ros2;
 mod service;
 mod task_view;
 mod view;
+mod web;
