@@ -3,6 +3,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
+use bodyschema::report::world_tables::{median, within};
 use bodyschema::tasks::world_run::{self, WorldRun, WorldRunParams};
 use bodyschema::world::file::{Engine, WorldSetup};
 use bodyschema::world::{Referee, World};
@@ -156,21 +157,6 @@ fn go<W: World + Referee>(
         a.out.display()
     );
     Ok(())
-}
-
-fn within(v: &[f64], mm: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    100.0 * v.iter().filter(|m| **m <= mm).count() as f64 / v.len() as f64
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 fn write(a: &Args, r: &WorldRun, engine: &str) -> anyhow::Result<()> {

@@ -16,11 +16,13 @@ pub struct WorldEntry<'a> {
     pub figures: &'a WorldFigures,
 }
 
-fn within(v: &[f64], mm: f64) -> f64 {
+/// The share (%) of misses `v` (mm) within `mm`.
+pub fn within(v: &[f64], mm: f64) -> f64 {
     100.0 * v.iter().filter(|m| **m <= mm).count() as f64 / v.len().max(1) as f64
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// The median of `v` (NaN when empty).
+pub fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }

@@ -217,7 +217,7 @@ pub fn run<W: World + Referee + ?Sized>(
 }
 
 /// Where the description puts the points for each posture of `q` (row-major), m.
-fn described_positions(nominal: &Chain, q: &[f64]) -> Result<Vec<f64>> {
+pub fn described_positions(nominal: &Chain, q: &[f64]) -> Result<Vec<f64>> {
     let mut ws = nominal.workspace();
     let mut x = vec![0.0; nominal.n_outputs()];
     let mut out = Vec::with_capacity(q.len() / nominal.dof().max(1) * x.len());

@@ -162,7 +162,7 @@ fn a_motion_starts_where_it_is_told_and_ends_at_its_reach() {
     eprintln!("{from_restart} of 10 motions went to a restart's posture");
     // Sampled at a rate that would make too many samples: refused, naming the rate.
     let err = body.check_motion_rate(1e9).unwrap_err().to_string();
-    assert!(err.contains("1000000000 Hz"), "{err}");
+    assert!(err.contains("1e9 Hz"), "{err}");
 }
 
 /// The front door takes targets as far as a field pulls (100 m), and refuses farther ones by

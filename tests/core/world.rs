@@ -67,13 +67,9 @@ fn a_schema_learnt_through_the_kinematic_world_recovers_the_true_body() {
     .unwrap();
     let pred = predict(&schema, &check.observed.data.q);
     let learnt = ErrorStats::from_positions(&pred, &check.observed.truth).rmse_mm;
-    let mut believed = Vec::new();
-    let mut ws = nominal.workspace();
-    let mut x = vec![0.0; 3];
-    for q in check.observed.data.q.chunks_exact(nominal.dof()) {
-        nominal.positions(&mut ws, q, &mut x).unwrap();
-        believed.extend_from_slice(&x);
-    }
+    let believed =
+        bodyschema::tasks::world_run::described_positions(&nominal, &check.observed.data.q)
+            .unwrap();
     let described = ErrorStats::from_positions(&believed, &check.observed.truth).rmse_mm;
     assert!(learnt < 1.0, "learnt schema {learnt} mm off");
     assert!(
