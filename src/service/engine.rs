@@ -483,12 +483,13 @@ impl Engine {
         }
     }
 
-    /// Applies a joint state message; a bad one changes nothing and is counted.
-    pub fn joint_states(&self, payload: &[u8]) -> std::result::Result<(), FieldError> {
+    /// Applies a joint state message and returns it as read; a bad one changes nothing and is
+    /// counted.
+    pub fn joint_states(&self, payload: &[u8]) -> std::result::Result<JointStates, FieldError> {
         let r = self.apply_joint_states(payload);
         let mut st = self.stats.lock().expect("stats lock");
         match &r {
-            Ok(()) => st.received += 1,
+            Ok(_) => st.received += 1,
             Err(e) => {
                 st.rejected += 1;
                 // The peer's text in it is clipped where it is quoted; this bounds the rest.
@@ -498,13 +499,13 @@ impl Engine {
         r
     }
 
-    fn apply_joint_states(&self, payload: &[u8]) -> std::result::Result<(), FieldError> {
+    fn apply_joint_states(&self, payload: &[u8]) -> std::result::Result<JointStates, FieldError> {
         let js: JointStates = parse(payload)?;
         let mut q = self.current();
         match &js.name {
             None => {
                 self.check_full("position_rad", &js.position_rad)?;
-                q = js.position_rad;
+                q.clone_from(&js.position_rad);
             }
             Some(names) => {
                 let mut seen = std::collections::HashSet::with_capacity(names.len());
@@ -554,7 +555,8 @@ impl Engine {
         let mut p = self.posture.write().expect("posture lock");
         p.q = q;
         p.source = StartSource::JointStates;
-        Ok(())
+        drop(p);
+        Ok(js)
     }
 
     /// The config whose points cover `keys` with the fewest points, torso as asked.

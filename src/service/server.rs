@@ -136,8 +136,9 @@ pub struct Tap {
 /// queues then drop their oldest, so it is rarely reached).
 const TAP_QUEUE: usize = 1024;
 
-/// A joint state larger than this is forwarded to watchers re-encoded, so that padding (spaces,
-/// long digit strings) cannot make each forwarded message up to a request's size.
+/// A joint state larger than this is forwarded to watchers re-encoded from what was read, so
+/// that padding (spaces, long digit strings) cannot make each forwarded message up to a
+/// request's size.
 const COMPACT_ABOVE: usize = 4096;
 
 /// The watchers' channels; a watcher that has gone is dropped at the next message.
@@ -145,23 +146,29 @@ const COMPACT_ABOVE: usize = 4096;
 struct Taps(Mutex<Vec<mpsc::SyncSender<Tap>>>);
 
 impl Taps {
+    /// An accepted joint state, as sent (`payload`) or, when large, re-encoded from `read`.
+    fn send_joint_states(&self, payload: &[u8], read: &JointStates) {
+        if payload.len() <= COMPACT_ABOVE {
+            return self.send("joint_states", payload);
+        }
+        if self.0.lock().expect("taps lock").is_empty() {
+            return;
+        }
+        let compact = match &read.name {
+            Some(name) => serde_json::json!({ "name": name, "position_rad": read.position_rad }),
+            None => serde_json::json!({ "position_rad": read.position_rad }),
+        };
+        self.send(
+            "joint_states",
+            &serde_json::to_vec(&compact).expect("JSON serialises"),
+        );
+    }
+
     fn send(&self, topic: &'static str, payload: &[u8]) {
         let mut taps = self.0.lock().expect("taps lock");
         if taps.is_empty() {
             return;
         }
-        let compact;
-        let payload = if payload.len() > COMPACT_ABOVE {
-            match serde_json::from_slice::<serde_json::Value>(payload) {
-                Ok(v) => {
-                    compact = serde_json::to_vec(&v).expect("a JSON value serialises");
-                    &compact[..]
-                }
-                Err(_) => return,
-            }
-        } else {
-            payload
-        };
         let payload: Arc<[u8]> = Arc::from(payload);
         taps.retain(|t| {
             !matches!(
@@ -380,8 +387,8 @@ impl Service {
             .callback(move |sample| {
                 // A bad joint state is counted and reported by `info`; the posture is kept.
                 let payload = sample.payload().to_bytes();
-                if sh.engine.joint_states(&payload).is_ok() {
-                    sh.taps.send("joint_states", &payload);
+                if let Ok(read) = sh.engine.joint_states(&payload) {
+                    sh.taps.send_joint_states(&payload, &read);
                 }
             })
             .wait()
