@@ -305,6 +305,7 @@ impl WorldSetup {
                 radius: self.scene.marker_radius,
                 ..Default::default()
             },
+            parts: None,
         };
         match &self.model {
             Some(m) => MujocoWorld::from_file(m, spec),

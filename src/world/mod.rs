@@ -97,6 +97,52 @@ pub trait Referee {
     fn true_markers(&mut self, x: &mut [f64]) -> Result<()>;
 }
 
+/// A world with the assembly's parts in it: a fuse and a fuse box the experimenter places, and
+/// a gripper on the hand.
+pub trait PartsWorld: World {
+    /// Put the fuse and the box upright at these places on the table (x, y, m), and open the
+    /// gripper: the start of a trial.
+    fn place_parts(&mut self, fuse_xy: [f64; 2], box_xy: [f64; 2]) -> Result<()>;
+    /// Close (`true`) or open the gripper; says whether it holds the fuse, as a gripper's own
+    /// sensor would.
+    fn grip(&mut self, close: bool) -> Result<bool>;
+}
+
+/// The assembly's judge: what the simulator knows of the parts and their contacts.
+pub trait PartsReferee {
+    /// Where the fuse sits against the hole now.
+    fn seating(&mut self) -> Result<Seating>;
+    /// Start watching the contacts afresh.
+    fn reset_watch(&mut self);
+    /// What the contacts did since [`PartsReferee::reset_watch`].
+    fn watch(&self) -> Watch;
+}
+
+/// What the contacts did over a stretch of time (for judging).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Watch {
+    /// Largest normal force between the fuse and the box (N).
+    pub max_fuse_box_n: f64,
+    /// Steps in which a robot's link touched the table, the floor, the box or the other parts
+    /// (the gripper's own fuse excepted).
+    pub robot_contacts: usize,
+    /// The first such contact: the two geoms' bodies.
+    pub first_robot_contact: Option<(String, String)>,
+}
+
+/// Where the fuse sits against its hole (m and deg).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Seating {
+    /// The fuse's bottom below the box's top (negative above it).
+    pub depth: f64,
+    /// The fuse's axis from the hole's centre, across, at the fuse's bottom.
+    pub lateral: f64,
+    /// The fuse's axis from the vertical (deg).
+    pub tilt_deg: f64,
+    /// The fuse's bottom above the hole's floor.
+    pub above_floor: f64,
+}
+
 /// A world with its referee, as one object (the experiments hold any world behind it).
 pub trait JudgedWorld: World + Referee {}
 

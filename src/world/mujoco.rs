@@ -5,14 +5,12 @@
 //! slipped); nothing else of the simulation reaches the learner or the controller. Its ground
 //! truth answers only as a [`Referee`].
 
-use std::sync::Arc;
-
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
 use super::detect::{self, DetectParams, Pinhole};
-use super::{Image, Look, Referee, World};
+use super::{Image, Look, PartsReferee, PartsWorld, Referee, Seating, Watch, World};
 use crate::error::{Error, Result};
 
 /// How a MuJoCo model is read as a robot: which joints are driven (each by a position servo on
@@ -42,12 +40,51 @@ pub struct MujocoSpec {
     pub start: Vec<f64>,
     /// The markers' size and when a blob is trusted.
     pub detect: DetectParams,
+    /// The assembly's parts and gripper, when the model has them ([`super::mjcf::write_cell`]).
+    pub parts: Option<PartsSpec>,
+}
+
+/// How the gripper and the parts of a written cell are read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PartsSpec {
+    /// The knob's centre in the fuse's frame, where the gripper takes it (m).
+    pub knob: [f64; 3],
+    /// The gripper holds the knob this far under the hand's marker, along the world's
+    /// vertical when it closes (m).
+    pub gap: f64,
+    /// The gripper catches a knob this close to where it holds (m).
+    pub catch: f64,
+    /// The fuse's height and radius (m).
+    pub fuse_height: f64,
+    /// The fuse's radius (m).
+    pub fuse_radius: f64,
+    /// The box's height (m).
+    pub box_height: f64,
+    /// The hole's depth and half side (m).
+    pub hole_depth: f64,
+    /// Half the hole's side (m).
+    pub hole_half: f64,
+}
+
+/// Ids of a written cell's parts in the model.
+#[derive(Debug, Clone, Copy)]
+struct PartIds {
+    spec: PartsSpec,
+    fuse: usize,
+    fuse_qpos: usize,
+    fuse_dof: usize,
+    fuse_box: usize,
+    box_qpos: usize,
+    box_dof: usize,
+    grip: usize,
+    hand: usize,
+    hand_marker: usize,
 }
 
 /// A robot in MuJoCo: the model, its state, and the camera's renderer.
 pub struct MujocoWorld {
     spec: MujocoSpec,
-    data: MjData<Arc<MjModel>>,
+    data: MjData<Box<MjModel>>,
     renderer: Option<MjRenderer>,
     qpos: Vec<usize>,
     servos: Vec<usize>,
@@ -56,6 +93,10 @@ pub struct MujocoWorld {
     pinhole: Pinhole,
     last: Option<Image>,
     detections: Vec<Option<detect::Detection>>,
+    parts: Option<PartIds>,
+    /// Per geom: 0 a robot link, 1 the environment, 2 the box, 3 the fuse, 4 a marker.
+    geom_class: Vec<u8>,
+    watch: Watch,
 }
 
 impl std::fmt::Debug for MujocoWorld {
@@ -165,8 +206,28 @@ impl MujocoWorld {
             height: spec.height,
             fovy: model.cam_fovy()[camera].to_radians(),
         };
-        let model = Arc::new(model);
-        let data = MjData::new(model.clone());
+        let parts = match spec.parts {
+            None => None,
+            Some(p) => Some(part_ids(&model, &spec, p)?),
+        };
+        let geom_class = (0..model.ffi().ngeom as usize)
+            .map(|g| {
+                let b = model.geom_bodyid()[g] as usize;
+                let name = model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("");
+                if model.geom_contype()[g] == 0 && model.geom_conaffinity()[g] == 0 {
+                    4
+                } else if name.starts_with("link:") || name.starts_with("base:") {
+                    0
+                } else if parts.is_some_and(|p| p.fuse_box == b) {
+                    2
+                } else if parts.is_some_and(|p| p.fuse == b) {
+                    3
+                } else {
+                    1
+                }
+            })
+            .collect();
+        let data = MjData::new(Box::new(model));
         let mut world = MujocoWorld {
             spec,
             data,
@@ -178,6 +239,9 @@ impl MujocoWorld {
             pinhole,
             last: None,
             detections: Vec::new(),
+            parts,
+            geom_class,
+            watch: Watch::default(),
         };
         world.reset()?;
         Ok(world)
@@ -250,11 +314,9 @@ impl MujocoWorld {
     /// The true camera's pose in MuJoCo's world frame (for judging).
     fn true_camera(&self) -> Isometry3<f64> {
         let p = self.data.cam_xpos()[self.camera];
-        let m = self.data.cam_xmat()[self.camera];
-        let r = Matrix3::new(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]);
         Isometry3::from_parts(
             Translation3::new(p[0], p[1], p[2]),
-            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
+            UnitQuaternion::from_rotation_matrix(&rotation(&self.data.cam_xmat()[self.camera])),
         )
     }
 
@@ -302,6 +364,9 @@ impl World for MujocoWorld {
         let steps = (seconds / dt).round().max(0.0) as u64;
         for _ in 0..steps {
             self.data.step();
+            if self.parts.is_some() {
+                self.watch_contacts();
+            }
         }
         if !self.data.qpos().iter().all(|v| v.is_finite()) {
             return Err(world_error(
@@ -371,6 +436,9 @@ impl World for MujocoWorld {
 
     fn reset(&mut self) -> Result<()> {
         self.data.reset();
+        if let Some(p) = self.parts {
+            self.data.eq_active_mut()[p.grip] = false;
+        }
         let start = self.spec.start.clone();
         for ((&a, s), o) in self.qpos.iter().zip(&start).zip(&self.spec.encoder_offset) {
             self.data.qpos_mut()[a] = s + o;
@@ -391,6 +459,211 @@ impl Referee for MujocoWorld {
             out.copy_from_slice(&[b.x, b.y, b.z]);
         }
         Ok(())
+    }
+}
+
+fn part_ids(model: &MjModel, spec: &MujocoSpec, p: PartsSpec) -> Result<PartIds> {
+    use super::mjcf::{FUSE, GRIP};
+    let id = |kind, name: &str, what: &str| {
+        model
+            .name_to_id(kind, name)
+            .ok_or_else(|| world_error(spec, format!("the model has no {what} '{name}'")))
+    };
+    let fuse = id(MjtObjBase::mjOBJ_BODY, FUSE, "body")?;
+    let fuse_box = id(MjtObjBase::mjOBJ_BODY, "fuse-box", "body")?;
+    let free = |body: usize, name: &str| -> Result<(usize, usize)> {
+        let j = id(MjtObjBase::mjOBJ_JOINT, name, "free joint")?;
+        if model.jnt_bodyid()[j] as usize != body || model.jnt_type()[j] != MjtJoint::mjJNT_FREE {
+            return Err(world_error(
+                spec,
+                format!("'{name}' is not its body's free joint"),
+            ));
+        }
+        Ok((
+            model.jnt_qposadr()[j] as usize,
+            model.jnt_dofadr()[j] as usize,
+        ))
+    };
+    let (fuse_qpos, fuse_dof) = free(fuse, FUSE)?;
+    let (box_qpos, box_dof) = free(fuse_box, "fuse-box")?;
+    let grip = id(MjtObjBase::mjOBJ_EQUALITY, GRIP, "gripper constraint")?;
+    let hand = model.eq_obj1id()[grip] as usize;
+    let marker = spec
+        .markers
+        .first()
+        .ok_or_else(|| world_error(spec, "a gripper needs the hand's marker first".into()))?;
+    let hand_marker = id(
+        MjtObjBase::mjOBJ_GEOM,
+        &super::mjcf::marker_geom(marker),
+        "marker geom",
+    )?;
+    Ok(PartIds {
+        spec: p,
+        fuse,
+        fuse_qpos,
+        fuse_dof,
+        fuse_box,
+        box_qpos,
+        box_dof,
+        grip,
+        hand,
+        hand_marker,
+    })
+}
+
+fn rotation(m: &[f64; 9]) -> Rotation3<f64> {
+    Rotation3::from_matrix_unchecked(Matrix3::new(
+        m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8],
+    ))
+}
+
+fn body_pose(data: &MjData<Box<MjModel>>, b: usize) -> Isometry3<f64> {
+    let p = data.xpos()[b];
+    Isometry3::from_parts(
+        Translation3::new(p[0], p[1], p[2]),
+        UnitQuaternion::from_rotation_matrix(&rotation(&data.xmat()[b])),
+    )
+}
+
+impl MujocoWorld {
+    fn parts_or_err(&self) -> Result<PartIds> {
+        self.parts.ok_or_else(|| {
+            world_error(
+                &self.spec,
+                "this world has no assembly parts (fuse, box, gripper)".into(),
+            )
+        })
+    }
+
+    fn place_parts_now(&mut self, fuse_xy: [f64; 2], box_xy: [f64; 2]) -> Result<()> {
+        let p = self.parts_or_err()?;
+        if !fuse_xy.iter().chain(&box_xy).all(|v| v.is_finite()) {
+            return Err(world_error(
+                &self.spec,
+                format!("parts placed at {fuse_xy:?} and {box_xy:?}"),
+            ));
+        }
+        let qpos0: Vec<f64> = self.data.model().qpos0().to_vec();
+        for (adr, dof, xy) in [
+            (p.fuse_qpos, p.fuse_dof, fuse_xy),
+            (p.box_qpos, p.box_dof, box_xy),
+        ] {
+            let q = self.data.qpos_mut();
+            q[adr] = xy[0];
+            q[adr + 1] = xy[1];
+            q[adr + 2] = qpos0[adr + 2];
+            q[adr + 3..adr + 7].copy_from_slice(&[1.0, 0.0, 0.0, 0.0]);
+            self.data.qvel_mut()[dof..dof + 6].fill(0.0);
+        }
+        self.data.eq_active_mut()[p.grip] = false;
+        self.data.forward();
+        Ok(())
+    }
+
+    /// Closing catches the fuse's knob when it is within [`PartsSpec::catch`] of where the
+    /// gripper holds, under the hand's marker, and pulls it there.
+    fn grip_now(&mut self, close: bool) -> Result<bool> {
+        let p = self.parts_or_err()?;
+        self.data.forward();
+        if !close {
+            self.data.eq_active_mut()[p.grip] = false;
+            return Ok(false);
+        }
+        let m = self.data.geom_xpos()[p.hand_marker];
+        let held = Point3::new(m[0], m[1], m[2] - p.spec.gap);
+        let fuse = body_pose(&self.data, p.fuse);
+        let knob = fuse * Point3::from(p.spec.knob);
+        if (knob - held).norm() > p.spec.catch {
+            return Ok(false);
+        }
+        let in_hand = body_pose(&self.data, p.hand).inverse() * held;
+        // SAFETY: only the values of the gripper's equality data change (its two anchors); no
+        // size, index or address of the model does.
+        let eq = unsafe { self.data.model_mut().eq_data_mut() };
+        eq[p.grip][..3].copy_from_slice(&[in_hand.x, in_hand.y, in_hand.z]);
+        eq[p.grip][3..6].copy_from_slice(&p.spec.knob);
+        self.data.eq_active_mut()[p.grip] = true;
+        Ok(true)
+    }
+
+    /// Whether the gripper holds the fuse.
+    pub fn gripping(&self) -> bool {
+        self.parts.is_some_and(|p| self.data.eq_active()[p.grip])
+    }
+
+    fn seating_now(&mut self) -> Result<Seating> {
+        let p = self.parts_or_err()?;
+        self.data.forward();
+        let fuse = body_pose(&self.data, p.fuse);
+        let fuse_box = body_pose(&self.data, p.fuse_box);
+        let in_box = fuse_box.inverse() * fuse;
+        let bottom = in_box * Point3::new(0.0, 0.0, -0.5 * p.spec.fuse_height);
+        let axis = in_box.rotation * nalgebra::Vector3::z();
+        let top = p.spec.box_height;
+        Ok(Seating {
+            depth: top - bottom.z,
+            lateral: bottom.x.hypot(bottom.y),
+            tilt_deg: axis.z.clamp(-1.0, 1.0).acos().to_degrees(),
+            above_floor: bottom.z - (top - p.spec.hole_depth),
+        })
+    }
+
+    fn watch_contacts(&mut self) {
+        let class = |g: i32| self.geom_class.get(g as usize).copied().unwrap_or(1);
+        let n = self.data.ffi().ncon as usize;
+        for c in 0..n {
+            let con = &self.data.contact()[c];
+            let (a, b) = (class(con.geom[0]), class(con.geom[1]));
+            let pair = (a.min(b), a.max(b));
+            if pair == (2, 3) {
+                let f = self.data.contact_force(c)[0];
+                self.watch.max_fuse_box_n = self.watch.max_fuse_box_n.max(f);
+            } else if pair.0 == 0 && pair.1 != 3 && pair.1 != 4 {
+                self.watch.robot_contacts += 1;
+                if self.watch.first_robot_contact.is_none() {
+                    let model = self.data.model();
+                    let name = |g: i32| {
+                        let b = model.geom_bodyid()[g as usize] as usize;
+                        let n = model
+                            .id_to_name(MjtObjBase::mjOBJ_BODY, b)
+                            .unwrap_or("world");
+                        let gn = model
+                            .id_to_name(MjtObjBase::mjOBJ_GEOM, g as usize)
+                            .unwrap_or("");
+                        if gn.is_empty() {
+                            n.to_string()
+                        } else {
+                            format!("{n}/{gn}")
+                        }
+                    };
+                    self.watch.first_robot_contact = Some((name(con.geom[0]), name(con.geom[1])));
+                }
+            }
+        }
+    }
+}
+
+impl PartsWorld for MujocoWorld {
+    fn place_parts(&mut self, fuse_xy: [f64; 2], box_xy: [f64; 2]) -> Result<()> {
+        self.place_parts_now(fuse_xy, box_xy)
+    }
+
+    fn grip(&mut self, close: bool) -> Result<bool> {
+        self.grip_now(close)
+    }
+}
+
+impl PartsReferee for MujocoWorld {
+    fn seating(&mut self) -> Result<Seating> {
+        self.seating_now()
+    }
+
+    fn reset_watch(&mut self) {
+        self.watch = Watch::default();
+    }
+
+    fn watch(&self) -> Watch {
+        self.watch.clone()
     }
 }
 

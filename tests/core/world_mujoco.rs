@@ -81,6 +81,7 @@ fn walled_spec() -> MujocoSpec {
         encoder_offset: vec![0.0],
         start: vec![0.0],
         detect: Default::default(),
+        parts: None,
     }
 }
 

@@ -11,6 +11,7 @@
 
 pub mod icub;
 pub mod pair;
+pub mod physical;
 
 pub use icub::{Cell, imagine_plan, run, run_seen};
 
