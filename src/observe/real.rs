@@ -442,6 +442,26 @@ impl RealBody {
         }
         Ok(())
     }
+
+    /// Where the chain's joints truly are (their frames' origins, on their axes; m, base frame)
+    /// when the encoders read `q`, three values per joint, sagging as the points do.
+    pub fn joint_positions(&self, ws: &mut RealWorkspace, q: &[f64], x: &mut [f64]) -> Result<()> {
+        let n = self.truth.dof();
+        if x.len() != 3 * n {
+            return Err(Error::Invalid(format!(
+                "joint positions: {} values for {n} joints",
+                x.len()
+            )));
+        }
+        let mut points = vec![0.0; self.truth.n_outputs()];
+        self.positions(ws, q, &mut points)?;
+        let poses = ws.chain.joint_poses();
+        for (out, &j) in x.chunks_exact_mut(3).zip(self.truth.joint_indices()) {
+            let t = poses[j].translation.vector;
+            out.copy_from_slice(&[t.x, t.y, t.z - self.sag * t.x.hypot(t.y)]);
+        }
+        Ok(())
+    }
 }
 
 /// Scratch state of a real body's evaluation.

@@ -116,4 +116,13 @@ impl Referee for KinematicWorld {
         }
         Ok(())
     }
+
+    fn true_joint_positions(&mut self, x: &mut [f64]) -> Result<bool> {
+        self.body.joint_positions(&mut self.ws, &self.reading, x)?;
+        for p in x.chunks_exact_mut(3) {
+            let b = self.camera.ideal(p);
+            p.copy_from_slice(&b);
+        }
+        Ok(true)
+    }
 }

@@ -95,6 +95,14 @@ pub trait Referee {
     /// Where the markers truly are now (m), in the frame the robot believes is its base (the
     /// truth seen through the camera's stated pose, noiselessly), `3·markers` values.
     fn true_markers(&mut self, x: &mut [f64]) -> Result<()>;
+    /// Where the driven joints truly are now (m, a point on each one's axis: MuJoCo's joint
+    /// anchors, the real body's joint frames), in the frame of [`Referee::true_markers`],
+    /// `3·joints` values in [`World::joints`] order; for display only. Returns false where the
+    /// world cannot say (then `x` is left as it was).
+    fn true_joint_positions(&mut self, x: &mut [f64]) -> Result<bool> {
+        let _ = x;
+        Ok(false)
+    }
 }
 
 /// A world with its referee, as one object (the experiments hold any world behind it).
@@ -132,12 +140,24 @@ pub fn move_to<W: World + ?Sized>(
     settle: &Settle,
     q: &mut [f64],
 ) -> Result<f64> {
+    move_to_watched(world, target, settle, q, &mut |_| Ok(()))
+}
+
+/// [`move_to`], calling `watch` after each check interval (to record what the body did).
+pub fn move_to_watched<W: World + ?Sized>(
+    world: &mut W,
+    target: &[f64],
+    settle: &Settle,
+    q: &mut [f64],
+    watch: &mut dyn FnMut(&mut W) -> Result<()>,
+) -> Result<f64> {
     world.command(target)?;
     let t0 = world.time();
     world.encoders(q)?;
     let mut before = q.to_vec();
     loop {
         world.advance(settle.check)?;
+        watch(world)?;
         world.encoders(q)?;
         let moved = q
             .iter()
@@ -152,12 +172,22 @@ pub fn move_to<W: World + ?Sized>(
 
 /// Play a timed trajectory: each `(t, posture)` sample is commanded at its time (s, from now).
 pub fn follow<W: World + ?Sized>(world: &mut W, samples: &[(f64, Vec<f64>)]) -> Result<()> {
+    follow_watched(world, samples, &mut |_| Ok(()))
+}
+
+/// [`follow`], calling `watch` at each sample's time, before its command.
+pub fn follow_watched<W: World + ?Sized>(
+    world: &mut W,
+    samples: &[(f64, Vec<f64>)],
+    watch: &mut dyn FnMut(&mut W) -> Result<()>,
+) -> Result<()> {
     let t0 = world.time();
     for (t, q) in samples {
         let wait = t0 + t - world.time();
         if wait > 0.0 {
             world.advance(wait)?;
         }
+        watch(world)?;
         world.command(q)?;
     }
     Ok(())

@@ -392,6 +392,22 @@ impl Referee for MujocoWorld {
         }
         Ok(())
     }
+
+    fn true_joint_positions(&mut self, x: &mut [f64]) -> Result<bool> {
+        self.data.forward();
+        let to_believed = self.spec.stated_camera * self.true_camera().inverse();
+        for (out, name) in x.chunks_exact_mut(3).zip(&self.spec.joints) {
+            let j = self
+                .data
+                .model()
+                .name_to_id(MjtObjBase::mjOBJ_JOINT, name)
+                .ok_or_else(|| world_error(&self.spec, format!("no joint '{name}'")))?;
+            let p = self.data.xanchor()[j];
+            let b = to_believed * Point3::new(p[0], p[1], p[2]);
+            out.copy_from_slice(&[b.x, b.y, b.z]);
+        }
+        Ok(true)
+    }
 }
 
 /// Where the true camera stands in the world frame, and what the detector would see of a
