@@ -13,7 +13,9 @@ use crate::error::{Error, Result};
 use crate::kinematics::Chain;
 use crate::schema::Schema;
 use crate::schema::eval::{ErrorStats, predict};
-use crate::world::{Babbled, Image, Referee, Settle, World, babble, follow, move_to};
+use crate::world::{
+    Babbled, Image, Referee, Settle, World, babble, follow_watched, move_to, move_to_watched,
+};
 
 /// What a run does.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,6 +36,8 @@ pub struct WorldRunParams {
     pub seed: u64,
     /// How commanded postures are waited for.
     pub settle: Settle,
+    /// Record the encoders and the referee's true body during the reaches (for the 3D page).
+    pub record: bool,
 }
 
 impl Default for WorldRunParams {
@@ -47,6 +51,7 @@ impl Default for WorldRunParams {
             frames_kept: 4,
             seed: 1,
             settle: Settle::default(),
+            record: false,
         }
     }
 }
@@ -114,6 +119,61 @@ pub struct WorldRun {
     pub babble_wall_seconds: f64,
     /// Camera frames taken.
     pub looks_taken: usize,
+    /// What the body did in each reach, where [`WorldRunParams::record`] asked (in `reaches`
+    /// order); empty otherwise.
+    pub records: Vec<ReachRecord>,
+}
+
+/// Least world time between two recorded samples of a reach (s): the page's 20 frames a second.
+pub const RECORD_S: f64 = 0.05;
+
+/// What the body did during one reach, for display only (the 3D page): the encoders and the
+/// referee's true body, sampled about every [`RECORD_S`] of world time and at the end. Nothing
+/// in it reaches the learner or the controller.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ReachRecord {
+    /// World time since the reach began (s), increasing.
+    pub t: Vec<f64>,
+    /// The encoders' readings (rad or m), one posture per sample.
+    pub q: Vec<f64>,
+    /// Where the joints truly were (m), `3·joints` per sample; empty where the referee cannot
+    /// say ([`Referee::true_joint_positions`]).
+    pub joints: Vec<f64>,
+    /// Where the markers truly were (m), `3·markers` per sample.
+    pub markers: Vec<f64>,
+    start: f64,
+}
+
+impl ReachRecord {
+    /// Records the world now unless the last sample is less than [`RECORD_S`] ago (`always`:
+    /// regardless).
+    fn sample<W: World + Referee + ?Sized>(&mut self, world: &mut W, always: bool) -> Result<()> {
+        let now = world.time();
+        if self.t.is_empty() {
+            self.start = now;
+        }
+        let t = now - self.start;
+        if let Some(&last) = self.t.last()
+            && (t <= last || (!always && t - last < RECORD_S - 1e-9))
+        {
+            return Ok(());
+        }
+        let (n, m) = (world.joints().len(), world.markers().len());
+        let (q0, j0, x0) = (self.q.len(), self.joints.len(), self.markers.len());
+        self.q.resize(q0 + n, 0.0);
+        world.encoders(&mut self.q[q0..])?;
+        self.markers.resize(x0 + 3 * m, 0.0);
+        world.true_markers(&mut self.markers[x0..])?;
+        // Joints are kept only while the referee gives them at every sample.
+        if j0 == 3 * n * self.t.len() {
+            self.joints.resize(j0 + 3 * n, 0.0);
+            if !world.true_joint_positions(&mut self.joints[j0..])? {
+                self.joints.clear();
+            }
+        }
+        self.t.push(t);
+        Ok(())
+    }
 }
 
 /// Run the loop in `world` for the description `nominal`; `progress(stage, done, of)` may stop
@@ -187,6 +247,7 @@ pub fn run<W: World + Referee + ?Sized>(
         .schema(schema.clone())
         .build()?;
     let mut reaches = Vec::new();
+    let mut records = Vec::new();
     for (driver, body) in [(Driver::Description, &described), (Driver::Learnt, &learnt)] {
         world.reset()?;
         for (i, goal) in goals.iter().enumerate() {
@@ -196,9 +257,12 @@ pub fn run<W: World + Referee + ?Sized>(
                     goals.len()
                 )));
             }
-            let (r, looks) = reach_in(world, body, driver, *goal, params)?;
+            let mut record = params.record.then(ReachRecord::default);
+            let (r, looks) =
+                reach_in_recorded(world, body, driver, *goal, params, record.as_mut())?;
             looks_taken += looks;
             reaches.push(r);
+            records.extend(record);
         }
     }
     Ok(WorldRun {
@@ -213,6 +277,7 @@ pub fn run<W: World + Referee + ?Sized>(
         wall_seconds: t0.elapsed().as_secs_f64(),
         babble_wall_seconds,
         looks_taken,
+        records,
     })
 }
 
@@ -262,6 +327,22 @@ pub fn reach_in<W: World + Referee + ?Sized>(
     goal: [f64; 3],
     params: &WorldRunParams,
 ) -> Result<(WorldReach, usize)> {
+    reach_in_recorded(world, body, driver, goal, params, None)
+}
+
+/// [`reach_in`], recording into `record` (where given) what the body did.
+pub fn reach_in_recorded<W: World + Referee + ?Sized>(
+    world: &mut W,
+    body: &Body,
+    driver: Driver,
+    goal: [f64; 3],
+    params: &WorldRunParams,
+    mut record: Option<&mut ReachRecord>,
+) -> Result<(WorldReach, usize)> {
+    let mut watch = |w: &mut W| match record.as_deref_mut() {
+        Some(r) => r.sample(w, false),
+        None => Ok(()),
+    };
     let n = body.dof();
     let limits = body.limits();
     let mut q = vec![0.0; n];
@@ -280,8 +361,8 @@ pub fn reach_in<W: World + Referee + ?Sized>(
         let samples: Vec<(f64, Vec<f64>)> = (0..motion.len())
             .map(|i| (motion.t_s[i], motion.q_at(i).to_vec()))
             .collect();
-        follow(world, &samples)?;
-        move_to(world, &reach.q, &params.settle, &mut q)?;
+        follow_watched(world, &samples, &mut watch)?;
+        move_to_watched(world, &reach.q, &params.settle, &mut q, &mut watch)?;
         world.true_markers(&mut truth)?;
         if open_miss_m.is_nan() {
             open_miss_m = distance(goal, &truth[..3]);
@@ -311,6 +392,9 @@ pub fn reach_in<W: World + Referee + ?Sized>(
             target[k] += left[k];
         }
         corrections += 1;
+    }
+    if let Some(r) = record {
+        r.sample(world, true)?;
     }
     Ok((
         WorldReach {
