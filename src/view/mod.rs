@@ -105,6 +105,12 @@ pub struct RobotView {
     /// The joints (`None`: the base) whose links are drawn by their visuals, not as capsules.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub drawn_by_visuals: Vec<Option<usize>>,
+    /// CSS colour of its solid copy; `None`: the viewer's grey.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub colour: Option<String>,
+    /// Opacity of its solid copy, in (0, 1]; `None`: opaque.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub opacity: Option<f64>,
 }
 
 /// Joint positions of one robot over time.
@@ -136,6 +142,26 @@ pub struct PathView {
     pub t: Vec<f64>,
     /// `x, y, z` per sample (m).
     pub points: Vec<f64>,
+}
+
+/// Points moving over time with links between them, drawn as thin capsules over everything
+/// else: a body known only by where its parts are (a simulator's joints and markers).
+#[derive(Debug, Clone, Serialize)]
+pub struct SkeletonView {
+    /// What it is, for the legend.
+    pub label: String,
+    /// CSS colour.
+    pub colour: String,
+    /// Radius of the links drawn (m); the points are balls twice as wide.
+    pub radius: f64,
+    /// Sample times (s), not decreasing.
+    pub t: Vec<f64>,
+    /// Points per sample.
+    pub n_points: usize,
+    /// `x, y, z` of each point per sample (m), sample after sample.
+    pub points: Vec<f64>,
+    /// Pairs of point indices joined by a link.
+    pub links: Vec<[usize; 2]>,
 }
 
 /// A goal: a point, and the hand axis it asks for where it asks for one.
@@ -423,6 +449,9 @@ pub struct View {
     pub solids: Vec<SolidView>,
     /// Closest approaches.
     pub approaches: Vec<ApproachView>,
+    /// Bodies drawn from where their parts are.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub skeletons: Vec<SkeletonView>,
     /// The starting camera; `None`: framed on everything drawn.
     pub camera: Option<Camera>,
     /// The scene's up direction (the robots' root frames are z-up).
@@ -570,6 +599,40 @@ fn check_track(label: &str, tr: &SolidTrack) -> Result<()> {
     Ok(())
 }
 
+fn check_skeleton(s: &SkeletonView) -> Result<()> {
+    let points = &s.points;
+    let what = format!("skeleton '{}'", s.label);
+    check_times(&s.t, &what)?;
+    if !(s.radius > 0.0 && s.radius < 1.0) {
+        return Err(Error::Invalid(format!(
+            "view: {what}: radius {} m is not in (0, 1)",
+            s.radius
+        )));
+    }
+    if s.n_points == 0 || points.len() != 3 * s.n_points * s.t.len() {
+        return Err(Error::Invalid(format!(
+            "view: {what}: {} coordinates for {} samples of {} points (at least one)",
+            points.len(),
+            s.t.len(),
+            s.n_points
+        )));
+    }
+    if let Some(i) = points.iter().position(|v| !v.is_finite()) {
+        return Err(Error::Invalid(format!(
+            "view: {what}: coordinate {} of sample {} is not finite",
+            i % (3 * s.n_points),
+            i / (3 * s.n_points)
+        )));
+    }
+    if let Some(l) = s.links.iter().find(|l| l.iter().any(|&p| p >= s.n_points)) {
+        return Err(Error::Invalid(format!(
+            "view: {what}: link {l:?}, but it has {} points",
+            s.n_points
+        )));
+    }
+    Ok(())
+}
+
 /// An approach's numbers, and its time within `timeline` where the page has one.
 fn check_approach(x: &ApproachView, timeline: Option<(f64, f64)>) -> Result<()> {
     let label = &x.label;
@@ -614,6 +677,7 @@ impl View {
             volumes: Vec::new(),
             solids: Vec::new(),
             approaches: Vec::new(),
+            skeletons: Vec::new(),
             camera: None,
             up: [0.0, 0.0, 1.0],
             live: None,
@@ -692,8 +756,24 @@ impl View {
             link_radius,
             visuals: Vec::new(),
             drawn_by_visuals: Vec::new(),
+            colour: None,
+            opacity: None,
         });
         Ok(RobotId(self.robots.len() - 1))
+    }
+
+    /// Draws a robot's solid copy in `colour` (CSS) at `opacity` (in (0, 1]), to tell it from
+    /// other robots in the same place.
+    pub fn set_robot_colour(&mut self, robot: RobotId, colour: &str, opacity: f64) -> Result<()> {
+        if !(opacity > 0.0 && opacity <= 1.0) {
+            return Err(Error::Invalid(format!(
+                "view: opacity {opacity} is not in (0, 1]"
+            )));
+        }
+        let r = self.robot_mut(robot)?;
+        r.colour = Some(colour.to_string());
+        r.opacity = Some(opacity);
+        Ok(())
     }
 
     /// Sets the radius of a robot's drawn links (m).
@@ -789,6 +869,16 @@ impl View {
             t: t.to_vec(),
             points: points.iter().flatten().map(|v| round6(*v)).collect(),
         });
+        Ok(())
+    }
+
+    /// Adds a skeleton (its points are rounded as the page carries them, after the checks).
+    pub fn add_skeleton(&mut self, mut s: SkeletonView) -> Result<()> {
+        check_skeleton(&s)?;
+        for v in &mut s.points {
+            *v = round6(*v);
+        }
+        self.skeletons.push(s);
         Ok(())
     }
 
@@ -999,6 +1089,7 @@ impl View {
             .iter()
             .map(|m| &m.t)
             .chain(self.paths.iter().map(|p| &p.t))
+            .chain(self.skeletons.iter().map(|s| &s.t))
             .chain(
                 self.solids
                     .iter()
@@ -1023,6 +1114,14 @@ impl View {
                 return Err(Error::Invalid(format!(
                     "view: robot {}: base pose {:?} is not finite",
                     r.name, r.base
+                )));
+            }
+            if let Some(o) = r.opacity
+                && !(o > 0.0 && o <= 1.0)
+            {
+                return Err(Error::Invalid(format!(
+                    "view: robot {}: opacity {o} is not in (0, 1]",
+                    r.name
                 )));
             }
         }
@@ -1059,6 +1158,9 @@ impl View {
         }
         for v in &self.volumes {
             check_volume(v)?;
+        }
+        for s in &self.skeletons {
+            check_skeleton(s)?;
         }
         for s in &self.solids {
             check_solid(&s.label, &s.solid)?;
@@ -1182,6 +1284,16 @@ impl View {
         }
         for p in &self.paths {
             pts.extend(p.points.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        }
+        for s in &self.skeletons {
+            let per = 3 * s.n_points;
+            for i in thin_indices(s.t.len(), 20) {
+                pts.extend(
+                    s.points[i * per..(i + 1) * per]
+                        .chunks_exact(3)
+                        .map(|c| [c[0], c[1], c[2]]),
+                );
+            }
         }
         pts.extend(self.goals.iter().map(|g| g.position));
         for a in &self.approaches {

@@ -184,9 +184,11 @@
   function buildRobot(ri, layer) {
     const r = data.robots[ri];
     const ghost = layer !== 'executed';
+    // A robot given its own colour (and opacity) keeps it on its solid copy.
+    const opacity = ghost ? 0.35 : (r.opacity || 1);
     const material = new T.MeshStandardMaterial({
-      color: ghost ? GHOST : ROBOT, roughness: 0.55, metalness: 0.1,
-      transparent: ghost, opacity: ghost ? 0.35 : 1, depthWrite: !ghost,
+      color: ghost ? GHOST : (r.colour || ROBOT), roughness: 0.55, metalness: 0.1,
+      transparent: opacity < 1, opacity, depthWrite: opacity >= 1,
     });
     const root = new T.Group();
     setPose(root, r.base);
@@ -433,6 +435,52 @@
     });
   }
 
+  // Skeletons: balls at their points and links between them, over everything else so that a
+  // body inside another's capsules still shows.
+  const skeletons = (data.skeletons || []).map((s) => {
+    const material = new T.MeshBasicMaterial({ color: new T.Color(s.colour), depthTest: false, transparent: true });
+    const balls = [];
+    for (let k = 0; k < s.n_points; k++) {
+      const b = new T.Mesh(new T.SphereGeometry(2 * s.radius, 14, 10), material);
+      b.renderOrder = 4;
+      group('skeletons').add(b);
+      balls.push(b);
+    }
+    // A unit cylinder along y, stretched to each link's length.
+    const rod = new T.CylinderGeometry(s.radius, s.radius, 1, 10);
+    const links = s.links.map(() => {
+      const m = new T.Mesh(rod, material);
+      m.renderOrder = 4;
+      group('skeletons').add(m);
+      return m;
+    });
+    return { s, balls, links };
+  });
+  const dir = new T.Vector3();
+  function moveSkeletons(t) {
+    skeletons.forEach((x) => {
+      const s = x.s, per = 3 * s.n_points;
+      const [i, f] = locate(s.t, t);
+      const i1 = Math.min(i + 1, s.t.length - 1);
+      const a = s.points;
+      x.balls.forEach((b, k) => {
+        const o = i * per + 3 * k, o1 = i1 * per + 3 * k;
+        b.position.set(a[o] + f * (a[o1] - a[o]), a[o + 1] + f * (a[o1 + 1] - a[o + 1]), a[o + 2] + f * (a[o1 + 2] - a[o + 2]));
+      });
+      x.links.forEach((m, l) => {
+        const [p, q] = s.links[l];
+        const A = x.balls[p].position, B = x.balls[q].position;
+        dir.subVectors(B, A);
+        const length = dir.length();
+        m.visible = length > 1e-6;
+        if (!m.visible) return;
+        m.position.copy(A).addScaledVector(dir, 0.5);
+        m.quaternion.setFromUnitVectors(Y, dir.divideScalar(length));
+        m.scale.set(1, length, 1);
+      });
+    });
+  }
+
   data.goals.forEach((g) => {
     const m = new T.Mesh(new T.SphereGeometry(marker, 16, 12), new T.MeshBasicMaterial({ color: 0xff4d6d }));
     m.position.copy(v3(g.position));
@@ -529,6 +577,7 @@
   let t0 = Infinity, t1 = -Infinity;
   data.motions.forEach((m) => { t0 = Math.min(t0, m.t[0]); t1 = Math.max(t1, m.t[m.t.length - 1]); });
   data.paths.forEach((p) => { t0 = Math.min(t0, p.t[0]); t1 = Math.max(t1, p.t[p.t.length - 1]); });
+  skeletons.forEach(({ s }) => { t0 = Math.min(t0, s.t[0]); t1 = Math.max(t1, s.t[s.t.length - 1]); });
   tracked.forEach(({ s }) => { t0 = Math.min(t0, s.track.t[0]); t1 = Math.max(t1, s.track.t[s.track.t.length - 1]); });
   if (!isFinite(t0)) { t0 = 0; t1 = 0; }
   let now = params.has('t') ? Math.min(t1, Math.max(t0, Number(params.get('t')) || 0)) : t0;
@@ -567,6 +616,7 @@
   toggle('show-frames', 'joint frames', () => instances.flatMap((i) => i.frames), true);
   toggle('show-grid', 'floor grid', () => [group('grid')], true);
   if (data.paths.length) toggle('show-paths', 'paths', () => [group('paths')], true);
+  if (skeletons.length) toggle('show-skeletons', 'bodies drawn from their parts', () => [group('skeletons')], true);
   if (data.goals.length) toggle('show-goals', 'goals', () => [group('goals')], true);
   if (data.volumes.length) toggle('show-volumes', 'volumes', () => [group('volumes')], true);
   if (data.solids.length) toggle('show-solids', 'objects', () => [group('solids')], true);
@@ -583,7 +633,7 @@
     toggle('show-layer-' + k, l + ' (translucent)', () => [group('layer:' + l)], true));
   legend.appendChild(show);
   const entries = data.robots.length + data.paths.length + data.goals.length + data.volumes.length
-    + data.solids.length + data.approaches.length;
+    + data.solids.length + data.approaches.length + skeletons.length;
   const items = el('details', entries <= 10 ? { open: '' } : {});
   items.appendChild(el('summary', {}, 'legend'));
   const item = (colour, text) => {
@@ -594,10 +644,11 @@
     row.appendChild(el('span', {}, text));
     items.appendChild(row);
   };
-  data.robots.forEach((r) => item('#b8c4d6', 'robot: ' + r.name + ' (' + r.joints.length + ' joints'
+  data.robots.forEach((r) => item(r.colour || '#b8c4d6', 'robot: ' + r.name + ' (' + r.joints.length + ' joints'
     + (r.visuals ? ', ' + r.visuals.length + ' visuals' : '') + ')'));
   [...layers].filter((l) => l !== 'executed').forEach((l) => item('#7fa8ff', l));
   data.paths.forEach((p) => item(p.colour, p.label + (p.dashed ? ' (dashed)' : '')));
+  skeletons.forEach(({ s }) => item(s.colour, s.label));
   data.goals.forEach((g) => item('#ff4d6d', g.label));
   data.volumes.forEach((v) => item('#59c3c3', v.label));
   data.solids.forEach((s) => item(s.colour, s.label));
@@ -632,6 +683,7 @@
     instances.forEach((inst) => { if (!live || inst !== live.instance) pose(inst, now); });
     if (live) place(live.instance);
     movePaths(now);
+    moveSkeletons(now);
     showApproaches(now);
     moveSolids(now);
     if (document.activeElement !== slider) slider.value = String(t1 > t0 ? Math.round(1000 * (now - t0) / (t1 - t0)) : 0);
@@ -700,6 +752,8 @@
       });
     },
     meshErrors,
+    // Each skeleton's points now, as three.js placed them.
+    skeletons: () => skeletons.map((x) => ({ label: x.s.label, points: x.balls.map((b) => b.position.toArray()) })),
     // Each solid's world box now, as three.js placed it.
     solids: () => {
       scene.updateMatrixWorld(true);
