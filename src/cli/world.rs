@@ -32,7 +32,8 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Output folder: frames/*.png, schema.safetensors, looks.csv (+ sidecars), reaches.csv,
-    /// summary.md.
+    /// summary.md, world.html (the reaches in 3D: the true body, the description, the learnt
+    /// schema).
     #[arg(long, short, default_value = "world-output")]
     pub out: PathBuf,
     /// Write the MuJoCo model the file describes (MJCF) to this file and stop.
@@ -76,6 +77,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         goals: a.goals,
         corrections: a.corrections,
         seed: a.seed,
+        record: true,
         ..WorldRunParams::default()
     };
     match engine {
@@ -130,7 +132,7 @@ fn go<W: World + Referee>(
     });
     pb.finish_and_clear();
     let r = r.with_context(|| format!("world {}", a.file.display()))?;
-    write(a, &r, engine)?;
+    write(a, &setup.body.nominal, &r, engine)?;
     let closed = |d| {
         let m: Vec<f64> = r
             .reaches
@@ -159,7 +161,12 @@ fn go<W: World + Referee>(
     Ok(())
 }
 
-fn write(a: &Args, r: &WorldRun, engine: &str) -> anyhow::Result<()> {
+fn write(
+    a: &Args,
+    nominal: &bodyschema::kinematics::Chain,
+    r: &WorldRun,
+    engine: &str,
+) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("--out {}", a.out.display()))?;
     r.schema.save(&a.out.join("schema.safetensors"))?;
     r.babbled.observed.write(&a.out.join("looks.csv"))?;
@@ -181,6 +188,19 @@ fn write(a: &Args, r: &WorldRun, engine: &str) -> anyhow::Result<()> {
     }
     bodyschema::io::write_atomic(&a.out.join("reaches.csv"), csv.as_bytes())?;
     let frames = write_frames(a, r)?;
+    let truth = if engine == "mujoco" {
+        "MuJoCo's joint anchors and marker geoms"
+    } else {
+        "the real body (the description with its deviations)"
+    };
+    let page = bodyschema::view::world::view(
+        &format!("World run: {} ({engine})", a.file.display()),
+        nominal,
+        r.schema.chain_schema()?,
+        r,
+        truth,
+    )?;
+    page.write_html(&a.out.join("world.html"))?;
     let mut md = format!(
         "# World run: {}\n\nCommand: `{}`\n\nEngine: {engine}. Everything below is judged by the \
          world's ground truth (its referee); the learner and the controller got joint encoders \
@@ -224,6 +244,10 @@ fn write(a: &Args, r: &WorldRun, engine: &str) -> anyhow::Result<()> {
         r.babble_wall_seconds,
         r.looks_taken as f64 / r.wall_seconds.max(1e-9)
     ));
+    md.push_str(
+        "\n[world.html](world.html) replays the reaches in 3D: the true body (green), the \
+         description (amber) and the learnt schema (blue) at the encoders' readings.\n",
+    );
     if !frames.is_empty() {
         md.push_str("\nFrames:\n\n");
         for f in &frames {

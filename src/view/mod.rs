@@ -28,6 +28,7 @@ pub mod reach;
 pub mod task;
 pub mod two_robots;
 mod visuals;
+pub mod world;
 pub use visuals::{GeometryView, MESH_BYTES_LIMIT, MeshAsset, VisualView};
 
 use std::path::Path;

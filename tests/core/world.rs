@@ -278,3 +278,104 @@ fn the_learning_curve_falls_with_the_observations_and_reaches_close_the_loop() {
         "{d:?}"
     );
 }
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// The last sample's `3·k` values of a record's series.
+fn last(series: &[f64], k: usize) -> &[f64] {
+    &series[series.len() - 3 * k..]
+}
+
+#[test]
+fn a_recorded_world_run_replays_the_true_body_and_changes_nothing() {
+    use bodyschema::tasks::world_run::{RECORD_S, WorldRunParams, run};
+    use bodyschema::view::world::{TRUE_LABEL, learnt_model, view};
+    let s = WorldSetup::load(Path::new("examples/worlds/ur5.toml")).unwrap();
+    let nominal = &s.body.nominal;
+    let (n, m) = (nominal.dof(), nominal.n_points());
+    let params = WorldRunParams {
+        looks: 60,
+        check_looks: 20,
+        goals: 3,
+        ..WorldRunParams::default()
+    };
+    let go = |w: &mut bodyschema::world::kinematic::KinematicWorld, record| {
+        let p = WorldRunParams {
+            record,
+            ..params.clone()
+        };
+        run(w, nominal, &p, &mut |_, _, _| true).unwrap()
+    };
+    let plain = go(&mut s.kinematic().unwrap(), false);
+    let mut world = s.kinematic().unwrap();
+    let r = go(&mut world, true);
+    // Recording only watches: the same reaches, to the bit.
+    assert_eq!(plain.reaches, r.reaches);
+    assert!(plain.records.is_empty());
+    assert_eq!(r.records.len(), r.reaches.len());
+    for (rec, x) in r.records.iter().zip(&r.reaches) {
+        // From the reach's start, a sample a recording interval (the last one may come
+        // sooner: the end).
+        let gaps: Vec<f64> = rec.t.windows(2).map(|w| w[1] - w[0]).collect();
+        assert!(rec.t[0] == 0.0 && !gaps.is_empty(), "{:?}", rec.t);
+        assert!(
+            gaps[..gaps.len() - 1].iter().all(|g| *g >= RECORD_S - 1e-9)
+                && gaps[gaps.len() - 1] > 0.0,
+            "{:?}",
+            rec.t
+        );
+        assert_eq!(rec.q.len(), n * rec.t.len());
+        assert_eq!(rec.joints.len(), 3 * n * rec.t.len());
+        assert_eq!(rec.markers.len(), 3 * m * rec.t.len());
+        // The last sample is the body the reach ended in, as the referee judged its miss.
+        let hand = &last(&rec.markers, m)[..3];
+        assert!((dist(hand, &x.goal) - x.closed_miss_m).abs() < 1e-12);
+    }
+    let end = r.records.last().unwrap();
+    let mut truth = vec![0.0; 3 * m];
+    world.true_markers(&mut truth).unwrap();
+    assert_eq!(truth, last(&end.markers, m));
+    let mut joints = vec![0.0; 3 * n];
+    assert!(world.true_joint_positions(&mut joints).unwrap());
+    assert_eq!(joints, last(&end.joints, n));
+    // The UR5's tool0 and wrist_1_link are its wrist_3 and wrist_1 joint frames: the true
+    // joints are the real body's, where its markers are, not the description's (which the
+    // deviations put millimetres away).
+    assert!(dist(&joints[15..18], &truth[..3]) < 1e-9);
+    assert!(dist(&joints[9..12], &truth[3..6]) < 1e-9);
+    let q = &end.q[end.q.len() - n..];
+    let mut described = vec![0.0; 3 * m];
+    nominal
+        .positions(&mut nominal.workspace(), q, &mut described)
+        .unwrap();
+    assert!(dist(&described[..3], &truth[..3]) > 1e-3);
+    // The learnt schema drawn as a robot puts its points where the schema does.
+    let chain = r.schema.chain_schema().unwrap();
+    let model = learnt_model(chain, nominal).unwrap();
+    let mut ws = chain.workspace();
+    let mut x = vec![0.0; 3 * m];
+    let mut poses = vec![nalgebra::Isometry3::identity(); n];
+    for q in end.q.chunks_exact(n) {
+        chain.forward(&mut ws, q, &mut x);
+        model.forward_joints(q, &mut poses);
+        for (k, p) in nominal.point_names().enumerate() {
+            let f = model.frame_index(p).unwrap();
+            let at = model.frame_pose(f, &poses).translation.vector;
+            assert!(dist(at.as_slice(), &x[3 * k..]) < 1e-9, "{p} at {q:?}");
+        }
+    }
+    // The page carries the records on one timeline: the true body's last sample is the end.
+    let v = view("test", nominal, chain, &r, "the real body").unwrap();
+    let sk = &v.skeletons[0];
+    assert!(sk.label.starts_with(TRUE_LABEL));
+    let total: usize = r.records.iter().map(|x| x.t.len()).sum();
+    assert_eq!((sk.t.len(), sk.n_points), (total, n + m));
+    let page_end = last(&sk.points, n + m);
+    for (a, b) in page_end.iter().zip(joints.iter().chain(&truth)) {
+        assert!((a - b).abs() <= 5e-7, "{a} {b}");
+    }
+    assert_eq!(v.motions.len(), 2);
+    assert_eq!(v.goals.len(), 3);
+}

@@ -300,3 +300,53 @@ fn a_welded_tool_is_followed_from_the_camera() {
         );
     }
 }
+
+#[test]
+fn a_recorded_run_shows_mujocos_own_body() {
+    use bodyschema::tasks::world_run::{WorldRunParams, run};
+    // The full 640×480 camera: a smaller one sees too few whole markers to learn from.
+    let s = ur5();
+    let nominal = s.body.nominal.clone();
+    let (n, m) = (nominal.dof(), nominal.n_points());
+    let mut world = s.mujoco().unwrap();
+    let params = WorldRunParams {
+        looks: 60,
+        check_looks: 10,
+        goals: 2,
+        corrections: 2,
+        record: true,
+        ..WorldRunParams::default()
+    };
+    let r = run(&mut world, &nominal, &params, &mut |_, _, _| true).unwrap();
+    assert_eq!(r.records.len(), r.reaches.len());
+    let last = |v: &[f64], k: usize| v[v.len() - 3 * k..].to_vec();
+    let dist = |a: &[f64], b: &[f64]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    for (rec, x) in r.records.iter().zip(&r.reaches) {
+        // Dozens of samples a reach, not a physics step each.
+        assert!((5..2000).contains(&rec.t.len()), "{} samples", rec.t.len());
+        assert!((dist(&last(&rec.markers, m), &x.goal) - x.closed_miss_m).abs() < 1e-12);
+    }
+    // The run ends where its last record does, in MuJoCo's own numbers.
+    let end = r.records.last().unwrap();
+    let mut truth = vec![0.0; 3 * m];
+    world.true_markers(&mut truth).unwrap();
+    assert_eq!(truth, last(&end.markers, m));
+    let mut anchors = vec![0.0; 3 * n];
+    assert!(world.true_joint_positions(&mut anchors).unwrap());
+    assert_eq!(anchors, last(&end.joints, n));
+    // MuJoCo's joint anchors are where the real body the model was written from has its
+    // joints at the encoders' reading, seen through the camera as the markers are.
+    let q = &end.q[end.q.len() - n..];
+    let mut real = vec![0.0; 3 * n];
+    s.body
+        .joint_positions(&mut s.body.workspace(), q, &mut real)
+        .unwrap();
+    for (k, p) in real.chunks_exact(3).enumerate() {
+        let seen = s.camera_error.ideal(p);
+        let off = dist(&seen, &anchors[3 * k..]);
+        assert!(
+            off < 5e-4,
+            "joint {k}: MuJoCo's anchor {off} m from the real body's"
+        );
+    }
+}
