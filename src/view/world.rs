@@ -26,9 +26,11 @@ pub const DESCRIPTION_LABEL: &str = "description at the encoders";
 pub const LEARNT_LABEL: &str = "learnt schema at the encoders";
 
 /// The learnt chain schema as a description that draws it: one joint per unit, each frame
-/// placed on the unit's axis (where it passes closest to the description's joint, so that the
-/// two are drawn alike; any point of the axis moves the body the same), the effector points as
-/// frames named as `nominal`'s, the joints' kinds and limits as `nominal`'s.
+/// on the unit's axis, the effector points as frames named as `nominal`'s, the joints' kinds
+/// and limits as `nominal`'s. Any point of an axis moves the body the same, so the frames are
+/// placed as the description places its joints: at the foot of the one before on the axis,
+/// then along it as far as the description's joint lies along its own (the offsets along the
+/// axes that the description is built with); the schema's own numbers decide the rest.
 pub fn learnt_model(schema: &ChainSchema, nominal: &Chain) -> Result<Model> {
     let model = nominal.model();
     if schema.dof() != nominal.dof() || schema.effectors.len() != nominal.n_points() {
@@ -47,25 +49,28 @@ pub fn learnt_model(schema: &ChainSchema, nominal: &Chain) -> Result<Model> {
     let poses = ws.joint_poses();
     let mut centres: Vec<Vector3<f64>> = Vec::with_capacity(schema.dof());
     let mut joints = Vec::with_capacity(schema.dof());
+    let mut described_before = Vector3::zeros();
     for (i, (u, &j)) in schema
         .joints
         .iter()
         .zip(nominal.joint_indices())
         .enumerate()
     {
+        let d = &model.joints[j];
         let described = poses[j].translation.vector;
+        let described_axis = poses[j].rotation * d.axis.into_inner();
+        let step = described - described_before;
+        described_before = described;
+        let before = centres.last().copied().unwrap_or_else(Vector3::zeros);
         let axis = u.axis.normalize();
         let c = match u.kind {
-            UnitKind::Revolute => u.point + axis * (described - u.point).dot(&axis),
+            UnitKind::Revolute => {
+                let along = step.dot(&described_axis) * axis.dot(&described_axis).signum();
+                u.point + axis * ((before - u.point).dot(&axis) + along)
+            }
             // A translation moves every point alike, wherever its frame is.
-            UnitKind::Prismatic => described,
+            UnitKind::Prismatic => before + step,
         };
-        let before = if i == 0 {
-            Vector3::zeros()
-        } else {
-            centres[i - 1]
-        };
-        let d = &model.joints[j];
         joints.push(Joint {
             name: d.name.clone(),
             parent: i.checked_sub(1),
@@ -261,7 +266,9 @@ pub fn view(
     ));
     v.note(format!(
         "amber, translucent: the {DESCRIPTION_LABEL}; blue: the {LEARNT_LABEL} (both drawn at \
-         the joint readings, which is where each believes the body is)"
+         the joint readings, which is where each believes the body is; the learnt joints are put \
+         on their learnt axes as the description spaces them, since where along its axis a \
+         joint is moves nothing)"
     ));
     for d in [Driver::Description, Driver::Learnt] {
         let mine: Vec<(f64, f64)> = run
