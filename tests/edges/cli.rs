@@ -1041,6 +1041,112 @@ fn world_runs_a_world_file_and_writes_what_it_learnt_and_did() {
     fails_with(&["world", "no-such-world.toml"], "no-such-world.toml");
 }
 
+/// Runs `bodyschema world` on the UR5 in `engine` into `out`; its page's scene and the rows
+/// of reaches.csv.
+fn world_page(engine: &str, out: &std::path::Path) -> (serde_json::Value, Vec<Vec<String>>) {
+    let o = run(&[
+        "world",
+        "examples/worlds/ur5.toml",
+        "--engine",
+        engine,
+        "--looks",
+        "60",
+        "--check-looks",
+        "10",
+        "--goals",
+        "2",
+        "--corrections",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let (stdout, err) = text(&o);
+    assert!(o.status.success(), "{stdout}{err}");
+    let rows = std::fs::read_to_string(out.join("reaches.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    (page_scene(&out.join("world.html")), rows)
+}
+
+/// The page's true body ends each run where the world judged its last reach: its hand's
+/// distance from the last goal is that reach's closed-loop miss (to the page's µm rounding).
+fn assert_page_ends_at_the_judged_miss(scene: &serde_json::Value, rows: &[Vec<String>]) {
+    let sk = &scene["skeletons"][0];
+    let n = sk["n_points"].as_u64().unwrap() as usize;
+    let pts: Vec<f64> = serde_json::from_value(sk["points"].clone()).unwrap();
+    // The joints, then the markers: the hand is the first marker (6 UR5 joints before it).
+    let hand = &pts[pts.len() - 3 * n + 18..][..3];
+    let row = rows.last().unwrap();
+    let goal: Vec<f64> = row[1..4].iter().map(|v| v.parse().unwrap()).collect();
+    let miss_mm: f64 = row[5].parse().unwrap();
+    let d = (0..3)
+        .map(|k| (hand[k] - goal[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        (d * 1e3 - miss_mm).abs() < 2e-3,
+        "page: {} mm, reaches.csv: {miss_mm} mm",
+        d * 1e3
+    );
+}
+
+#[test]
+fn world_writes_a_page_of_the_true_the_described_and_the_learnt_body() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, rows) = world_page("kinematic", dir.path());
+    assert_eq!(scene["format"], "bodyschema-view/1");
+    let robots: Vec<String> = scene["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["name"].as_str().unwrap().to_string())
+        .collect();
+    assert!(
+        robots[0].starts_with("description at the encoders")
+            && robots[1] == "learnt schema at the encoders",
+        "{robots:?}"
+    );
+    let sk = &scene["skeletons"][0];
+    assert!(
+        sk["label"]
+            .as_str()
+            .unwrap()
+            .starts_with("true body (the world's referee): the real body"),
+        "{sk:?}"
+    );
+    // Six joints and two markers, linked as the description's chain is.
+    assert_eq!(sk["n_points"], 8);
+    assert_eq!(sk["links"].as_array().unwrap().len(), 7);
+    // Both bodies replay the same encoder readings on the skeleton's timeline.
+    assert_eq!(scene["motions"][0]["t"], sk["t"]);
+    assert_eq!(scene["motions"][0]["q"], scene["motions"][1]["q"]);
+    assert_eq!(scene["goals"].as_array().unwrap().len(), 2);
+    assert_eq!(rows.len(), 4);
+    assert_page_ends_at_the_judged_miss(&scene, &rows);
+    let summary = std::fs::read_to_string(dir.path().join("summary.md")).unwrap();
+    assert!(summary.contains("world.html"), "{summary}");
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn world_pages_mujocos_own_body() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, rows) = world_page("mujoco", dir.path());
+    let sk = &scene["skeletons"][0];
+    assert!(
+        sk["label"]
+            .as_str()
+            .unwrap()
+            .contains("MuJoCo's joint anchors and marker geoms"),
+        "{sk:?}"
+    );
+    assert_eq!(sk["n_points"], 8);
+    assert_page_ends_at_the_judged_miss(&scene, &rows);
+}
+
 #[cfg(not(feature = "mujoco"))]
 #[test]
 fn world_without_mujoco_says_how_to_get_it() {

@@ -376,6 +376,97 @@ fn a_seventeen_dof_page_with_a_thousand_samples_loads_and_draws() {
     );
 }
 
+#[test]
+fn a_world_page_loads_and_draws_the_true_body_over_the_others() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("w");
+    bodyschema(&[
+        "world",
+        "examples/worlds/ur5.toml",
+        "--engine",
+        "kinematic",
+        "--looks",
+        "60",
+        "--check-looks",
+        "10",
+        "--goals",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let page = out.join("world.html");
+    let bytes = std::fs::metadata(&page).unwrap().len();
+    let html = std::fs::read_to_string(&page).unwrap();
+    let json = html.split("id=\"scene\">").nth(1).unwrap();
+    let scene: serde_json::Value =
+        serde_json::from_str(&json[..json.find("</script>").unwrap()]).unwrap();
+    let sk = &scene["skeletons"][0];
+    let n = sk["n_points"].as_u64().unwrap() as usize;
+    let pts: Vec<f64> = serde_json::from_value(sk["points"].clone()).unwrap();
+    let end = &pts[pts.len() - 3 * n..];
+
+    let mut b = Browser::start(W, H);
+    b.open(&format!("file://{}", page.display()));
+    b.wait_for(
+        "!!window.bodyschemaView && bodyschemaView.frames() >= 1",
+        Duration::from_secs(30),
+    );
+    let load_ms = b.eval("bodyschemaView.loadMs").as_f64().unwrap();
+    let (t0, t1) = {
+        let r = b.eval("bodyschemaView.range()");
+        (r[0].as_f64().unwrap(), r[1].as_f64().unwrap())
+    };
+    let want_end = sk["t"]
+        .as_array()
+        .unwrap()
+        .last()
+        .unwrap()
+        .as_f64()
+        .unwrap();
+    assert!(
+        t0 == 0.0 && (t1 - want_end).abs() < 1e-9,
+        "timeline {t0}..{t1}"
+    );
+    // At the end, three.js draws the true body's points where the world's referee put them.
+    b.eval(&format!("bodyschemaView.setTime({t1})"));
+    let drawn = b.eval("bodyschemaView.skeletons()");
+    let drawn = drawn[0]["points"].as_array().unwrap();
+    assert_eq!(drawn.len(), n);
+    for (k, p) in drawn.iter().enumerate() {
+        for c in 0..3 {
+            let got = p[c].as_f64().unwrap();
+            assert!((got - end[3 * k + c]).abs() < 1e-9, "point {k}: {p}");
+        }
+    }
+    // The true hand is drawn in its colour over the description's and the learnt robots.
+    let hand = &end[18..21];
+    let at = b.eval(&format!("bodyschemaView.project({})", json!(hand)));
+    let (x, y) = (at[0].as_f64().unwrap(), at[1].as_f64().unwrap());
+    let shot = b.screenshot();
+    keep(&shot, "world.png");
+    let green = [0x3d, 0xdc, 0x84];
+    let c = shot.at(x, y).expect("the hand is on the canvas");
+    assert!(
+        far(c, green) <= 40,
+        "{c:?} at the true hand ({x:.0}, {y:.0})"
+    );
+    let drawn = shot.rgb.iter().filter(|c| far(**c, BG) > 12).count();
+    assert!(
+        drawn as f64 > 0.01 * shot.rgb.len() as f64,
+        "{drawn} pixels drawn"
+    );
+    let errors: Vec<String> = serde_json::from_value(b.eval("bodyschemaView.errors")).unwrap();
+    assert!(
+        errors.is_empty() && b.errors.is_empty(),
+        "{errors:?} {:?}",
+        b.errors
+    );
+    println!(
+        "world page (UR5, kinematic, 3 goals, {} samples): {bytes} bytes; load {load_ms:.0} ms",
+        sk["t"].as_array().unwrap().len()
+    );
+}
+
 /// The full posture of `model` with the service's joints `names` at `q` (others at home).
 #[cfg(feature = "service")]
 fn full_posture(model: &bodyschema::kinematics::Model, names: &[String], q: &[f64]) -> Vec<f64> {
