@@ -90,7 +90,10 @@ impl MujocoWorld {
         MujocoWorld::of_model(model, spec)
     }
 
-    fn of_model(model: MjModel, spec: MujocoSpec) -> Result<MujocoWorld> {
+    fn of_model(mut model: MjModel, spec: MujocoSpec) -> Result<MujocoWorld> {
+        // The detector takes each pixel's colour as it is: multisampled edges would only blend
+        // (and shrink) the blobs, at 3 to 4 times the render time of a software rasteriser.
+        model.vis_mut().quality.offsamples = 0;
         let n = spec.joints.len();
         if spec.encoder_offset.len() != n || spec.start.len() != n {
             return Err(world_error(
@@ -230,6 +233,46 @@ impl MujocoWorld {
         self.spec.encoder_offset = offset.to_vec();
         self.set_servos(&target);
         Ok(())
+    }
+
+    /// What a look costs (for judging speed): the wall time of one frame rendered and read
+    /// back (RGB and depth, ms) with `samples` multisamples a pixel (MuJoCo's default is 4,
+    /// this world renders with none), and of the detector on it (ms), each the mean over
+    /// `frames` frames of the current state.
+    pub fn frame_cost(&mut self, samples: usize, frames: usize) -> Result<(f64, f64)> {
+        let mut model = self.data.model().clone();
+        model.vis_mut().quality.offsamples = samples.min(16) as i32;
+        let mut r = make_renderer(&self.spec, &model, self.camera)?;
+        let failed = |e: mujoco_rs::renderer::RendererError| {
+            world_error(&self.spec, format!("rendering failed: {e}"))
+        };
+        self.data.forward();
+        r.sync_data(&mut self.data).map_err(failed)?;
+        r.render().map_err(failed)?;
+        let (mut render, mut find) = (0.0, 0.0);
+        for _ in 0..frames.max(1) {
+            let t = std::time::Instant::now();
+            r.sync_data(&mut self.data).map_err(failed)?;
+            r.render().map_err(failed)?;
+            render += t.elapsed().as_secs_f64();
+            let t = std::time::Instant::now();
+            let (rgb, depth) = (
+                r.rgb_flat().unwrap_or_default(),
+                r.depth_flat().unwrap_or_default(),
+            );
+            for k in 0..self.spec.markers.len() {
+                std::hint::black_box(detect::find(
+                    &self.pinhole,
+                    rgb,
+                    depth,
+                    k,
+                    &self.spec.detect,
+                ));
+            }
+            find += t.elapsed().as_secs_f64();
+        }
+        let n = frames.max(1) as f64;
+        Ok((render / n * 1e3, find / n * 1e3))
     }
 
     /// The camera's intrinsics.
