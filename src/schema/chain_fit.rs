@@ -482,6 +482,32 @@ pub(crate) fn inlier_rmse(norms: &[f64], points: usize, robust: bool) -> (f64, u
     (rmse, norms.len() - inliers.len())
 }
 
+/// The noise per axis (m) a schema fitted to observations leaves in them: the RMS of its
+/// residuals within 5 robust σ (a wild detection left out), per coordinate, grown by
+/// √(N / (N − p)) for the `p` numbers the fit took from the `N` coordinates. What an online
+/// follower should expect of the same sensor, measured from the sightings alone.
+pub fn residual_noise(s: &ChainSchema, q: &[f64], x: &[f64]) -> Result<f64> {
+    let (n, m) = (s.dof(), s.n_outputs());
+    if !q.len().is_multiple_of(n) || !x.len().is_multiple_of(m) || q.len() / n != x.len() / m {
+        return Err(Error::Invalid(format!(
+            "residual noise: {} joint values and {} positions are not whole samples of {n} joints and {m} coordinates",
+            q.len(),
+            x.len()
+        )));
+    }
+    let norms = residual_norms(s, Observations { q, x });
+    let points = s.effectors.len();
+    let (rmse, outliers) = inlier_rmse(&norms, points, true);
+    let coordinates = (norms.len() - outliers) * m;
+    let p = s.n_params();
+    if coordinates <= p {
+        return Err(Error::Invalid(format!(
+            "residual noise: {coordinates} coordinates for {p} fitted numbers; give more observations"
+        )));
+    }
+    Ok(rmse / 3f64.sqrt() * (coordinates as f64 / (coordinates - p) as f64).sqrt())
+}
+
 /// Which samples a schema explains to within 5 robust σ (the rest are outliers).
 pub fn inliers(s: &ChainSchema, q: &[f64], x: &[f64]) -> Vec<bool> {
     let norms = residual_norms(s, Observations { q, x });

@@ -278,3 +278,50 @@ fn the_learning_curve_falls_with_the_observations_and_reaches_close_the_loop() {
         "{d:?}"
     );
 }
+
+#[test]
+fn a_change_struck_mid_run_is_followed_and_a_stream_without_one_raises_no_alarm() {
+    use bodyschema::tasks::world_run::{RecoveryParams, recovery};
+    // A camera that errs by 0.3 mm per axis, about what MuJoCo's detector does.
+    let s = setup(&PANDA.replace("noise_mm = 1.0", "noise_mm = 0.3"));
+    let mut world = s.kinematic().unwrap();
+    let body = s.body.clone();
+    let params = RecoveryParams {
+        learn_looks: 80,
+        check_looks: 20,
+        after_looks: 30,
+        streams: 2,
+        ..RecoveryParams::default()
+    };
+    let r = recovery(
+        &mut world,
+        &s.body.nominal,
+        &["none", "slip"],
+        &mut |w, k| {
+            let b = w.body_mut();
+            *b = body.clone();
+            if k == 1 {
+                b.slip(3, 2.0)?;
+            }
+            Ok(())
+        },
+        &params,
+        &mut |_, _, _| true,
+    )
+    .unwrap();
+    assert!(r.before_mm < 1.0, "{} mm", r.before_mm);
+    assert!(
+        (0.2..0.45).contains(&r.measured_noise_mm),
+        "{} mm",
+        r.measured_noise_mm
+    );
+    for st in &r.changes[0].streams {
+        assert_eq!(st.measured.detected, 0, "{st:?}");
+        assert_eq!(st.measured.first_under, Some(0));
+    }
+    for st in &r.changes[1].streams {
+        assert!(st.measured.error_mm[0] > 5.0, "{st:?}");
+        assert!(st.measured.first_under.is_some_and(|n| n <= 10), "{st:?}");
+        assert_eq!(st.measured.error_mm.len(), 31, "every look complete");
+    }
+}

@@ -255,7 +255,16 @@ fn a_welded_tool_is_followed_from_the_camera() {
     let SchemaMap::Chain(c) = schema.map.clone() else {
         panic!("a chain schema")
     };
-    let mut adapter = ChainAdapter::after_fit(c, AdaptParams::default(), &data.q, &data.x).unwrap();
+    // The follower expects the noise the fit left in the sightings: the kinematic camera's 2 mm
+    // would hide a slip behind the tool's settling (7.5 to 5.2 mm over 40 looks).
+    let noise_mm =
+        bodyschema::schema::chain_fit::residual_noise(&c, &data.q, &data.x).unwrap() * 1e3;
+    assert!(noise_mm > 0.02 && noise_mm < 1.0, "{noise_mm} mm");
+    let params = AdaptParams {
+        noise_mm,
+        ..AdaptParams::default()
+    };
+    let mut adapter = ChainAdapter::after_fit(c, params, &data.q, &data.x).unwrap();
     // Judged on fixed fresh looks after each change.
     let error_now = |world: &mut MujocoWorld, adapter: &ChainAdapter| -> f64 {
         let check = babble(world, &nominal, 30, 99, None, &settle, &mut |_| true).unwrap();
@@ -271,10 +280,13 @@ fn a_welded_tool_is_followed_from_the_camera() {
     };
     let before = error_now(&mut world, &adapter);
     assert!(before < 1.0, "{before} mm before any change");
-    // A slipped encoder is carried into the world the same way (set_encoder_offset), but the
-    // filter follows it slowly there: 7.4 mm to 4.9 mm over 45 looks for 2° at the elbow.
-    for (what, change) in [("tool", 0)] {
-        s.body.grasp([0.0, 0.0, 40.0]).unwrap();
+    // A tool welded on, then the elbow's encoder slipping 2° on top of it.
+    for (what, change) in [("tool", 0), ("slip", 1)] {
+        if change == 0 {
+            s.body.grasp([0.0, 0.0, 40.0]).unwrap();
+        } else {
+            s.body.slip(6, 2.0).unwrap();
+        }
         s.carry_change(&mut world).unwrap();
         let struck = error_now(&mut world, &adapter);
         assert!(struck > 5.0, "{what}: {struck} mm right after the change");
