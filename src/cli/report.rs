@@ -288,7 +288,7 @@ const WORLDS: [(&str, &str); 3] = [
 ];
 
 fn world(a: Args) -> anyhow::Result<()> {
-    use bodyschema::report::world_tables::{WorldEntry, world_report};
+    use bodyschema::report::world_tables::{WorldEntry, WorldExtra, world_report_with};
     use bodyschema::tasks::world_run::{WorldRunParams, figures};
     use bodyschema::world::file::WorldSetup;
     let counts: &[usize] = if a.quick {
@@ -319,18 +319,34 @@ fn world(a: Args) -> anyhow::Result<()> {
             },
         )
         .with_context(|| format!("world {file}"))?;
-        got.push((name, file, f));
+        let extra = world_extras(name, &setup, a.quick).with_context(|| format!("world {file}"))?;
+        got.push((name, file, f, extra));
     }
     let entries: Vec<WorldEntry> = got
         .iter()
-        .map(|(name, file, f)| WorldEntry {
+        .map(|(name, file, f, _)| WorldEntry {
             name,
             file,
             figures: f,
         })
         .collect();
+    let extras: Vec<WorldExtra> = got
+        .iter()
+        .map(|(name, _, _, (recovery, speed, frame_ms))| WorldExtra {
+            name,
+            recovery,
+            speed,
+            frame_ms: *frame_ms,
+        })
+        .collect();
     let dir = ReportDir::create(&a.out.join("world"))?;
-    world_report(&entries, "MuJoCo 3.17", &dir, &super::command_line())?;
+    world_report_with(
+        &entries,
+        &extras,
+        "MuJoCo 3.17",
+        &dir,
+        &super::command_line(),
+    )?;
     println!("wrote {}", dir.dir.display());
     Ok(())
 }
@@ -349,6 +365,144 @@ fn report_world(
     bail!(
         "{}: report world runs in MuJoCo; build with `scripts/mujoco-lib.sh && cargo build \
          --release --features mujoco`",
+        setup.file.display()
+    )
+}
+
+/// The changes each report world is followed through (chain joints 0-based). The UR5 carries
+/// two markers, and a grasp moves every point, so it gets no tool.
+fn world_changes(name: &str) -> Vec<(&'static str, Option<bodyschema::tasks::real::Change>)> {
+    use bodyschema::tasks::real::Change;
+    let mut v = vec![("no change", None)];
+    v.extend(match name {
+        "UR5" => vec![
+            (
+                "the forearm bent 3°",
+                Some(Change::Bend {
+                    joint: 3,
+                    axis: [0.0, 1.0, 0.0],
+                    deg: 3.0,
+                }),
+            ),
+            (
+                "the elbow encoder slipped 2°",
+                Some(Change::Slip { joint: 2, deg: 2.0 }),
+            ),
+        ],
+        "Panda with a tool" => vec![
+            ("the tool slid 50 mm", Some(Change::Grasp([0.0, 0.0, 50.0]))),
+            (
+                "the forearm bent 3°",
+                Some(Change::Bend {
+                    joint: 4,
+                    axis: [1.0, 0.0, 0.0],
+                    deg: 3.0,
+                }),
+            ),
+            (
+                "the elbow encoder slipped 2°",
+                Some(Change::Slip { joint: 3, deg: 2.0 }),
+            ),
+        ],
+        _ => vec![
+            (
+                "a 150 mm tool grasped",
+                Some(Change::Grasp([0.0, 0.0, 150.0])),
+            ),
+            (
+                "the forearm bent 3°",
+                Some(Change::Bend {
+                    joint: 7,
+                    axis: [0.0, 1.0, 0.0],
+                    deg: 3.0,
+                }),
+            ),
+            (
+                "the elbow encoder slipped 2°",
+                Some(Change::Slip { joint: 6, deg: 2.0 }),
+            ),
+        ],
+    });
+    v
+}
+
+type Extras = (
+    bodyschema::tasks::world_run::Recovery,
+    bodyschema::tasks::world_run::WorldSpeed,
+    Option<[f64; 3]>,
+);
+
+/// A report world's change recovery, speed and frame cost, in MuJoCo.
+#[cfg(feature = "mujoco")]
+fn world_extras(
+    name: &str,
+    setup: &bodyschema::world::file::WorldSetup,
+    quick: bool,
+) -> anyhow::Result<Extras> {
+    use bodyschema::tasks::world_run::{RecoveryParams, recovery, speed};
+    let changes = world_changes(name);
+    let names: Vec<&str> = changes.iter().map(|c| c.0).collect();
+    let params = if quick {
+        RecoveryParams {
+            learn_looks: 120,
+            check_looks: 20,
+            after_looks: 40,
+            streams: 2,
+            ..RecoveryParams::default()
+        }
+    } else {
+        RecoveryParams::default()
+    };
+    let mut w = setup.mujoco()?;
+    let r = recovery(
+        &mut w,
+        &setup.body.nominal,
+        &names,
+        &mut |w, k| {
+            let mut s = setup.clone();
+            if let Some(c) = &changes[k].1 {
+                c.apply(&mut s.body)?;
+            }
+            s.carry_change(w)
+        },
+        &params,
+        &mut |stage, i, n| {
+            if i % 100 == 0 {
+                eprintln!("{name}: recovery, {stage} {i}/{n}");
+            }
+            true
+        },
+    )?;
+    // The speed on the body as it was learnt.
+    setup.carry_change(&mut w)?;
+    let (looks, reaches, frames) = if quick { (30, 3, 5) } else { (200, 20, 30) };
+    let sp = speed(
+        &mut w,
+        &setup.body.nominal,
+        looks,
+        reaches,
+        10.0,
+        params.seed,
+        &params.settle,
+    )?;
+    let (multi, find) = w.frame_cost(4, frames)?;
+    let (single, _) = w.frame_cost(0, frames)?;
+    eprintln!(
+        "{name}: recovery {:.0} s wall; frame {multi:.1} ms 4× multisampled, {single:.1} ms not; reaching at {:.2}× real time",
+        r.wall_seconds,
+        sp.follow_sim_s / sp.follow_wall_s.max(1e-9)
+    );
+    Ok((r, sp, Some([multi, single, find])))
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn world_extras(
+    _name: &str,
+    setup: &bodyschema::world::file::WorldSetup,
+    _quick: bool,
+) -> anyhow::Result<Extras> {
+    bail!(
+        "{}: report world runs in MuJoCo; build with `--features mujoco`",
         setup.file.display()
     )
 }

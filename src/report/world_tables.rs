@@ -4,7 +4,7 @@
 
 use super::{Csv, ReportDir};
 use crate::error::Result;
-use crate::tasks::world_run::{Driver, WorldFigures};
+use crate::tasks::world_run::{Driver, Followed, Recovery, WorldFigures, WorldSpeed};
 
 /// One world's figures, with its name and file.
 pub struct WorldEntry<'a> {
@@ -30,9 +30,34 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// A world's change recovery and speed, beside its figures.
+pub struct WorldExtra<'a> {
+    /// The world's name in the tables.
+    pub name: &'a str,
+    /// Changes struck mid-run and followed ([`crate::tasks::world_run::recovery`]).
+    pub recovery: &'a Recovery,
+    /// Where the wall time goes ([`crate::tasks::world_run::speed`]).
+    pub speed: &'a WorldSpeed,
+    /// One 640×480 frame rendered and read (ms) with MuJoCo's default 4× multisampling and
+    /// without (as the world renders), and the detector on it (ms).
+    pub frame_ms: Option<[f64; 3]>,
+}
+
 /// Write `world.md` and `world_curve.csv`, `world_reaches.csv` into `dir`.
 pub fn world_report(
     entries: &[WorldEntry<'_>],
+    engine: &str,
+    dir: &ReportDir,
+    command: &str,
+) -> Result<()> {
+    world_report_with(entries, &[], engine, dir, command)
+}
+
+/// [`world_report`] with each world's change recovery and speed (`world_recovery.csv`,
+/// `world_speed.csv`) where `extras` gives them.
+pub fn world_report_with(
+    entries: &[WorldEntry<'_>],
+    extras: &[WorldExtra<'_>],
     engine: &str,
     dir: &ReportDir,
     command: &str,
@@ -144,6 +169,9 @@ pub fn world_report(
             c.looks as f64 / c.wall_seconds.max(1e-9)
         ));
     }
+    if !extras.is_empty() {
+        extra_sections(extras, &mut md, dir)?;
+    }
     md.push_str("\nWorld files: ");
     md.push_str(
         &entries
@@ -156,5 +184,198 @@ pub fn world_report(
     dir.write("world.md", &md)?;
     dir.write("world_curve.csv", &curve.finish())?;
     dir.write("world_reaches.csv", &reaches.finish())?;
+    Ok(())
+}
+
+/// Observations to under the threshold over a change's streams: the median (a stream that
+/// never got there counts as the longest) and how many never did.
+fn firsts(followed: &[&Followed]) -> (Option<usize>, usize) {
+    let mut v: Vec<usize> = followed
+        .iter()
+        .map(|f| f.first_under.unwrap_or(usize::MAX))
+        .collect();
+    v.sort_unstable();
+    let never = v.iter().filter(|x| **x == usize::MAX).count();
+    let mid = v.get(v.len() / 2).copied().filter(|x| *x != usize::MAX);
+    (mid, never)
+}
+
+fn extra_sections(extras: &[WorldExtra<'_>], md: &mut String, dir: &ReportDir) -> Result<()> {
+    let first = &extras[0].recovery;
+    let (streams, under) = (first.changes.first().map_or(0, |c| c.streams.len()), 1.0);
+    md.push_str(&format!(
+        "\n## Following a change in the world\n\n\
+         Each world learns its chain schema from its babbled looks; then a change is carried \
+         into the running simulation (a tool welded on or a link bent: the model reloaded with \
+         the joints' state kept; an encoder slipped: an offset in the sensed joint) and the robot \
+         keeps babbling, every complete look fed to the online follower (`schema::adapt`) from \
+         where it stood before the change. After each observation the followed schema is judged \
+         against the true markers on fresh looks taken after the change. {streams} streams \
+         (seeds) per change; observations to under {under} mm: the median (a stream that never \
+         got there within its budget counts as the longest) and how many never did. \
+         *Measured noise*: the follower expects the noise per axis its fit left in the \
+         sightings (from the sightings alone); *2 mm*: the kinematic camera's noise, the \
+         follower's default. \"no change\" is the control: any change detected there is a \
+         false alarm.\n\n\
+         | world | change | error at the change | measured noise: obs. to < {under} mm, median / never | changes detected | worst at the end | 2 mm: obs. to < {under} mm, median / never | worst at the end | budget (obs.) |\n\
+         |---|---|---|---|---|---|---|---|---|\n"
+    ));
+    let mut csv = Csv::new(&[
+        "world",
+        "change",
+        "seed",
+        "follower",
+        "noise_mm",
+        "observations",
+        "error_at_change_mm",
+        "error_after_5_mm",
+        "error_after_10_mm",
+        "error_after_25_mm",
+        "error_after_50_mm",
+        "error_at_end_mm",
+        "first_under_1mm",
+        "changes_detected",
+        "kept",
+    ]);
+    let show = |m: Option<usize>, never: usize, n: usize| {
+        format!(
+            "{} / {never} of {n}",
+            m.map_or("never".to_string(), |v| v.to_string())
+        )
+    };
+    for e in extras {
+        let r = e.recovery;
+        for c in &r.changes {
+            let meas: Vec<&Followed> = c.streams.iter().map(|s| &s.measured).collect();
+            let given: Vec<&Followed> = c.streams.iter().map(|s| &s.given).collect();
+            let worst = |f: &[&Followed]| {
+                f.iter()
+                    .filter_map(|f| f.error_mm.last().copied())
+                    .fold(0.0f64, f64::max)
+            };
+            let (mm, mn) = firsts(&meas);
+            let (gm, gn) = firsts(&given);
+            let at_change = meas
+                .first()
+                .and_then(|f| f.error_mm.first().copied())
+                .unwrap_or(f64::NAN);
+            let budget = meas
+                .iter()
+                .map(|f| f.error_mm.len().saturating_sub(1))
+                .min()
+                .unwrap_or(0);
+            md.push_str(&format!(
+                "| {} | {} | {:.2} mm | {} | {} | {:.3} mm | {} | {:.3} mm | {budget} |\n",
+                e.name,
+                c.change,
+                at_change,
+                show(mm, mn, meas.len()),
+                meas.iter().map(|f| f.detected).sum::<usize>(),
+                worst(&meas),
+                show(gm, gn, given.len()),
+                worst(&given),
+            ));
+            for s in &c.streams {
+                for (label, noise, f) in [
+                    ("measured", r.measured_noise_mm, &s.measured),
+                    ("given", r.given_noise_mm, &s.given),
+                ] {
+                    let at = |i: usize| {
+                        f.error_mm
+                            .get(i)
+                            .map_or(String::new(), |v| format!("{v:.4}"))
+                    };
+                    csv.row(&[
+                        e.name.to_string(),
+                        c.change.clone(),
+                        s.seed.to_string(),
+                        label.to_string(),
+                        format!("{noise:.4}"),
+                        f.error_mm.len().saturating_sub(1).to_string(),
+                        at(0),
+                        at(5),
+                        at(10),
+                        at(25),
+                        at(50),
+                        at(f.error_mm.len().saturating_sub(1)),
+                        f.first_under.map_or(String::new(), |v| v.to_string()),
+                        f.detected.to_string(),
+                        f.kept.map_or(String::new(), |k| k.to_string()),
+                    ]);
+                }
+            }
+        }
+    }
+    md.push_str("\nThe schemas before the changes:\n\n| world | learnt from (complete looks) | error before any change | noise the fit left (per axis) |\n|---|---|---|---|\n");
+    for e in extras {
+        let r = e.recovery;
+        md.push_str(&format!(
+            "| {} | {} | {:.3} mm | {:.3} mm |\n",
+            e.name, r.learnt_from, r.before_mm, r.measured_noise_mm
+        ));
+    }
+    md.push_str(
+        "\n## Where the wall time goes\n\n\
+         Babbled looks, each settled then looked at: the settling's simulated and wall time, \
+         and the look's (the frame rendered, read back with its depths, and the detector). Then \
+         reaches of the description to the report's goals, followed with the camera taking a \
+         frame every 0.1 s of simulated time (10 Hz) during the motion. The frame's cost with \
+         MuJoCo's default 4× multisampling (what the world rendered with before) and without \
+         (as it renders now: the detector thresholds each pixel, so blended edges only shrink \
+         the blobs) is measured in the same run on the same state.\n\n\
+         | world | settling per look: simulated s / wall ms | look: wall ms | frame 640×480, 4× multisampled / not: ms (ratio) | detector ms | reaching with the camera at 10 Hz: simulated s / wall s | × real time | frames / wall s |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
+    let mut speed = Csv::new(&[
+        "world",
+        "looks",
+        "settle_sim_s_per_look",
+        "settle_wall_ms_per_look",
+        "look_wall_ms",
+        "frame_ms_4x_multisampled",
+        "frame_ms_not",
+        "detector_ms",
+        "reaches",
+        "camera_hz",
+        "follow_sim_s",
+        "follow_wall_s",
+        "follow_frames",
+    ]);
+    for e in extras {
+        let s = e.speed;
+        let [multi, single, find] = e.frame_ms.unwrap_or([f64::NAN; 3]);
+        md.push_str(&format!(
+            "| {} | {:.3} / {:.2} | {:.2} | {:.1} / {:.1} ({:.2}×) | {:.2} | {:.1} / {:.1} | {:.2}× | {:.1} |\n",
+            e.name,
+            s.settle_sim_s,
+            s.settle_wall_ms,
+            s.look_wall_ms,
+            multi,
+            single,
+            multi / single,
+            find,
+            s.follow_sim_s,
+            s.follow_wall_s,
+            s.follow_sim_s / s.follow_wall_s.max(1e-9),
+            s.follow_frames as f64 / s.follow_wall_s.max(1e-9)
+        ));
+        speed.row(&[
+            e.name.to_string(),
+            s.looks.to_string(),
+            format!("{:.4}", s.settle_sim_s),
+            format!("{:.3}", s.settle_wall_ms),
+            format!("{:.3}", s.look_wall_ms),
+            format!("{multi:.3}"),
+            format!("{single:.3}"),
+            format!("{find:.3}"),
+            s.reaches.to_string(),
+            format!("{}", s.camera_hz),
+            format!("{:.3}", s.follow_sim_s),
+            format!("{:.3}", s.follow_wall_s),
+            s.follow_frames.to_string(),
+        ]);
+    }
+    dir.write("world_recovery.csv", &csv.finish())?;
+    dir.write("world_speed.csv", &speed.finish())?;
     Ok(())
 }
