@@ -18,7 +18,8 @@ pub struct Args {
     /// full pose and one axis, success and µs; --targets goals per row, default 1,000), world
     /// (the UR5, the Panda with a tool and the iCub arm in MuJoCo, feature `mujoco`: the schema
     /// learnt from the camera at 50 / 200 / 2,000 observations, reaches open and closed loop,
-    /// speed; --targets goals, default 100).
+    /// speed; --targets goals, default 100; with each world followed through a tool, a bend and a
+    /// slip, and where the wall time goes), world-recovery (those last two alone).
     pub which: String,
     /// icub (the paper's 10-DoF arm + torso) or staubli-tx90l.
     #[arg(long, default_value = "icub")]
@@ -81,6 +82,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if a.which == "world" {
         return world(a);
+    }
+    if a.which == "world-recovery" {
+        return world_recovery(a);
     }
     if a.which == "pose" {
         let n = a.targets.unwrap_or(if a.quick { 50 } else { 1000 });
@@ -367,6 +371,31 @@ fn report_world(
          --release --features mujoco`",
         setup.file.display()
     )
+}
+
+/// The change recovery and speed of `report world` alone (world_recovery.md).
+fn world_recovery(a: Args) -> anyhow::Result<()> {
+    use bodyschema::report::world_tables::{WorldExtra, recovery_report};
+    use bodyschema::world::file::WorldSetup;
+    let mut got = Vec::new();
+    for (name, file) in WORLDS {
+        let setup = WorldSetup::load(std::path::Path::new(file))?;
+        let extra = world_extras(name, &setup, a.quick).with_context(|| format!("world {file}"))?;
+        got.push((name, extra));
+    }
+    let extras: Vec<WorldExtra> = got
+        .iter()
+        .map(|(name, (recovery, speed, frame_ms))| WorldExtra {
+            name,
+            recovery,
+            speed,
+            frame_ms: *frame_ms,
+        })
+        .collect();
+    let dir = ReportDir::create(&a.out.join("world"))?;
+    recovery_report(&extras, "MuJoCo 3.17", &dir, &super::command_line())?;
+    println!("wrote {}", dir.dir.display());
+    Ok(())
 }
 
 /// The changes each report world is followed through (chain joints 0-based). The UR5 carries

@@ -200,6 +200,25 @@ fn firsts(followed: &[&Followed]) -> (Option<usize>, usize) {
     (mid, never)
 }
 
+/// Write `world_recovery.md` (change recovery and speed alone) with `world_recovery.csv` and
+/// `world_speed.csv` into `dir`.
+pub fn recovery_report(
+    extras: &[WorldExtra<'_>],
+    engine: &str,
+    dir: &ReportDir,
+    command: &str,
+) -> Result<()> {
+    let mut md = format!(
+        "# Following a change and speed in a physical world ({engine})\n\nCommand: `{command}`\n\n\
+         The new parts of `bodyschema report world` alone, at the full report's size.\n"
+    );
+    if !extras.is_empty() {
+        extra_sections(extras, &mut md, dir)?;
+    }
+    dir.write("world_recovery.md", &md)?;
+    Ok(())
+}
+
 fn extra_sections(extras: &[WorldExtra<'_>], md: &mut String, dir: &ReportDir) -> Result<()> {
     let first = &extras[0].recovery;
     let (streams, under) = (first.changes.first().map_or(0, |c| c.streams.len()), 1.0);
