@@ -19,7 +19,9 @@ pub struct Args {
     /// (the UR5, the Panda with a tool and the iCub arm in MuJoCo, feature `mujoco`: the schema
     /// learnt from the camera at 50 / 200 / 2,000 observations, reaches open and closed loop,
     /// speed; --targets goals, default 100; with each world followed through a tool, a bend and a
-    /// slip, and where the wall time goes), world-recovery (those last two alone).
+    /// slip, and where the wall time goes), world-recovery (those last two alone), world-assembly
+    /// (the fuse-box assembly with contact in MuJoCo, the iCub and two TX90L; --targets trials
+    /// per cell and driver, default 200).
     pub which: String,
     /// icub (the paper's 10-DoF arm + torso) or staubli-tx90l.
     #[arg(long, default_value = "icub")]
@@ -85,6 +87,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if a.which == "world-recovery" {
         return world_recovery(a);
+    }
+    if a.which == "world-assembly" {
+        return world_assembly(a);
     }
     if a.which == "pose" {
         let n = a.targets.unwrap_or(if a.quick { 50 } else { 1000 });
@@ -370,6 +375,78 @@ fn report_world(
         "{}: report world runs in MuJoCo; build with `scripts/mujoco-lib.sh && cargo build \
          --release --features mujoco`",
         setup.file.display()
+    )
+}
+
+/// The assembly cells in MuJoCo: the world file of the inserting arm, the scene, the paper's
+/// overall success on its real cell (%).
+const CELLS: [(&str, &str, &str, f64); 2] = [
+    (
+        "iCub",
+        "examples/worlds/icub-arm-torso.toml",
+        "icub-fuse-box",
+        60.0,
+    ),
+    (
+        "two TX90L",
+        "examples/worlds/tx90l-cell.toml",
+        "staubli-fuse-box",
+        95.0,
+    ),
+];
+
+/// The fuse-box assembly with contact in MuJoCo (world_assembly.md).
+#[cfg(feature = "mujoco")]
+fn world_assembly(a: Args) -> anyhow::Result<()> {
+    use bodyschema::report::world_tables::{AssemblyEntry, assembly_report};
+    use bodyschema::tasks::assembly::physical::{PhysicalParams, cell_figures};
+    use bodyschema::tasks::scene::Scene;
+    use bodyschema::world::file::WorldSetup;
+    let trials = a.targets.unwrap_or(if a.quick { 10 } else { 200 });
+    let looks = if a.quick { 100 } else { 500 };
+    let mut got = Vec::new();
+    for (name, file, scene, paper) in CELLS {
+        let setup = WorldSetup::load(std::path::Path::new(file))?;
+        let scene = Scene::builtin(scene)?;
+        let mut last = std::time::Instant::now();
+        let figures = cell_figures(
+            &setup,
+            &scene,
+            looks,
+            trials,
+            1,
+            &PhysicalParams::default(),
+            &mut |stage, i, n| {
+                if last.elapsed().as_secs_f64() > 10.0 {
+                    eprintln!("{name}: {stage} {i}/{n}");
+                    last = std::time::Instant::now();
+                }
+                true
+            },
+        )
+        .with_context(|| format!("cell {name} ({file})"))?;
+        got.push((name, format!("{file}, {}", scene.name), paper, figures));
+    }
+    let entries: Vec<AssemblyEntry> = got
+        .iter()
+        .map(|(name, files, paper, figures)| AssemblyEntry {
+            name,
+            files,
+            paper_pct: *paper,
+            figures,
+        })
+        .collect();
+    let dir = ReportDir::create(&a.out.join("world"))?;
+    assembly_report(&entries, &dir, &super::command_line())?;
+    println!("wrote {}", dir.dir.join("world_assembly.md").display());
+    Ok(())
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn world_assembly(_: Args) -> anyhow::Result<()> {
+    bail!(
+        "report world-assembly runs in MuJoCo; build with `scripts/mujoco-lib.sh && cargo build \
+         --release --features mujoco`"
     )
 }
 

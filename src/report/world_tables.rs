@@ -398,3 +398,113 @@ fn extra_sections(extras: &[WorldExtra<'_>], md: &mut String, dir: &ReportDir) -
     dir.write("world_speed.csv", &speed.finish())?;
     Ok(())
 }
+
+/// One assembly cell's figures, with its name, files and the paper's success rate.
+pub struct AssemblyEntry<'a> {
+    /// The cell's name in the tables.
+    pub name: &'a str,
+    /// The world file and the scene.
+    pub files: &'a str,
+    /// The paper's overall success on its real cell (%).
+    pub paper_pct: f64,
+    /// What it gave.
+    pub figures: &'a crate::tasks::assembly::physical::CellFigures,
+}
+
+/// Write `world_assembly.md` and `world_assembly.csv` (one row per trial) into `dir`.
+pub fn assembly_report(
+    entries: &[AssemblyEntry<'_>],
+    dir: &ReportDir,
+    command: &str,
+) -> Result<()> {
+    use crate::tasks::assembly::physical::PhysicalStage as S;
+    let mut md = format!(
+        "# The fuse-box assembly with contact, in MuJoCo\n\nRegenerate: `{command}`\n\n\
+         Each trial draws a layout (the fuse and the box on the table), and the inserting arm picks \
+         the fuse by its knob, carries it over the box, aligns it over the hole through the camera \
+         and lowers it in. MuJoCo judges: success is the fuse seated (its bottom within 3 mm of the \
+         hole's floor, inside the hole, within 15° of upright), the fuse and the box never pressing \
+         harder than 40 N, and no link touching the table, the box or the floor. The same layouts \
+         run with the description and with the schema learnt from the camera in the arm's own world. \
+         The other arm of the cell stands beside it in the same world, holding its posture: this \
+         pipeline has no push yet, so a box out of the inserting arm's reach fails its trial.\n\n\
+         | cell | driven by | trials | success | paper | pick failed | off its seat | too hard | collision | not seen | lateral (median) | force (median / max) | corrections (mean) | sim s / trial | wall s / trial |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    );
+    let mut csv = Csv::new(&[
+        "cell",
+        "driver",
+        "trial",
+        "success",
+        "failed",
+        "above_floor_mm",
+        "lateral_mm",
+        "tilt_deg",
+        "max_force_n",
+        "robot_contacts",
+        "corrections",
+        "looks",
+        "sim_s",
+    ]);
+    for e in entries {
+        for r in &e.figures.runs {
+            let o = &r.outcomes;
+            let n = o.len().max(1) as f64;
+            let count = |s: S| o.iter().filter(|t| t.failed == Some(s)).count();
+            let ok = o.iter().filter(|t| t.success).count();
+            let forces: Vec<f64> = o.iter().map(|t| t.max_force_n).collect();
+            let max_force = forces.iter().copied().fold(0.0f64, f64::max);
+            md.push_str(&format!(
+                "| {} | {} | {} | **{:.1} %** | {:.0} % | {} | {} | {} | {} | {} | {:.2} mm | {:.1} / {:.1} N | {:.1} | {:.1} | {:.2} |\n",
+                e.name,
+                r.driver,
+                o.len(),
+                100.0 * ok as f64 / n,
+                e.paper_pct,
+                count(S::Pick),
+                count(S::Insert),
+                count(S::Force),
+                count(S::Collision),
+                count(S::See),
+                median(o.iter().filter(|t| t.failed != Some(S::See)).map(|t| t.lateral_mm).collect()),
+                median(forces),
+                max_force,
+                o.iter().map(|t| t.corrections as f64).sum::<f64>() / n,
+                o.iter().map(|t| t.seconds).sum::<f64>() / n,
+                r.wall_seconds / n,
+            ));
+            for (i, t) in o.iter().enumerate() {
+                csv.row(&[
+                    e.name.replace(',', ";"),
+                    r.driver.into(),
+                    i.to_string(),
+                    t.success.to_string(),
+                    t.failed
+                        .map_or("none".into(), |s| format!("{s:?}").to_lowercase()),
+                    format!("{:.3}", t.above_floor_mm),
+                    format!("{:.3}", t.lateral_mm),
+                    format!("{:.2}", t.tilt_deg),
+                    format!("{:.2}", t.max_force_n),
+                    t.robot_contacts.to_string(),
+                    t.corrections.to_string(),
+                    t.looks.to_string(),
+                    format!("{:.2}", t.seconds),
+                ]);
+            }
+        }
+    }
+    md.push_str("\nThe schemas were learnt from the camera alone:\n\n");
+    for e in entries {
+        md.push_str(&format!(
+            "- {} (`{}`): {} complete looks, {:.0} s of wall time to babble and fit.\n",
+            e.name, e.files, e.figures.looks, e.figures.learn_seconds
+        ));
+    }
+    md.push_str(
+        "\nThe paper's figures are its real cells' (SPEC §6): the iCub 60 % over 40 trials, two \
+         Staubli arms 95 %.\n",
+    );
+    dir.write("world_assembly.md", &md)?;
+    dir.write("world_assembly.csv", &csv.finish())?;
+    Ok(())
+}

@@ -230,6 +230,7 @@ impl WorldSetup {
                 servo,
                 link_radius: physics.link_radius,
                 marker_radius: physics.marker_radius,
+                marker_clearance: 0.01,
                 camera: placement,
                 floor_z: physics.floor_z,
                 timestep: physics.timestep,

@@ -90,6 +90,8 @@ pub struct Scene {
     pub link_radius: f64,
     /// Radius of the markers (m).
     pub marker_radius: f64,
+    /// Links stop this far short of a marker's surface (m), so that the camera sees it whole.
+    pub marker_clearance: f64,
     /// The camera, named [`CAMERA`].
     pub camera: CameraPlacement,
     /// Height of the floor under the robot (m, base frame).
@@ -510,7 +512,7 @@ fn emit(
     // Capsules to the child joints and to the frames this body carries. A marker shows whole:
     // capsules stop short of it, and start clear of one at the body's origin.
     let r = ctx.scene.link_radius;
-    let clear = ctx.scene.marker_radius + r + 0.01;
+    let clear = ctx.scene.marker_radius + r + ctx.scene.marker_clearance;
     let marked_at = |n: Option<usize>| {
         n.is_some()
             && ctx.model.frames.iter().any(|f| {

@@ -145,6 +145,8 @@ pub struct Seating {
     pub depth: f64,
     /// The fuse's axis from the hole's centre, across, at the fuse's bottom.
     pub lateral: f64,
+    /// The same along the box's x and y (the hole is square).
+    pub across: [f64; 2],
     /// The fuse's axis from the vertical (deg).
     pub tilt_deg: f64,
     /// The fuse's bottom above the hole's floor.

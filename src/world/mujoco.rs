@@ -662,6 +662,7 @@ impl MujocoWorld {
         Ok(Seating {
             depth: top - bottom.z,
             lateral: bottom.x.hypot(bottom.y),
+            across: [bottom.x, bottom.y],
             tilt_deg: axis.z.clamp(-1.0, 1.0).acos().to_degrees(),
             above_floor: bottom.z - (top - p.spec.hole_depth),
         })

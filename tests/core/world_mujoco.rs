@@ -363,3 +363,79 @@ fn a_recorded_run_shows_mujocos_own_body() {
         );
     }
 }
+
+fn cell(
+    world_file: &str,
+    scene: &str,
+) -> (
+    MujocoWorld,
+    bodyschema::tasks::assembly::physical::Arm,
+    bodyschema::tasks::assembly::physical::Design,
+    bodyschema::tasks::assembly::physical::LayoutRanges,
+) {
+    let setup = WorldSetup::load(Path::new(world_file)).unwrap();
+    let scene = bodyschema::tasks::scene::Scene::builtin(scene).unwrap();
+    bodyschema::tasks::assembly::physical::mujoco_cell(&setup, &scene, None).unwrap()
+}
+
+#[test]
+fn a_fuse_pushed_against_the_rim_is_not_seated_and_one_aligned_through_the_camera_is() {
+    use bodyschema::tasks::assembly::physical::{PhysicalParams, PhysicalStage, run};
+    use bodyschema::world::{PartsReferee, PartsWorld};
+    let (mut world, arm, design, ranges) =
+        cell("examples/worlds/icub-arm-torso.toml", "icub-fuse-box");
+    let layout = ranges.draw(3).unwrap();
+    // Far from the knob, the gripper closes on nothing.
+    world.reset().unwrap();
+    world.place_parts(layout.fuse, layout.fuse_box).unwrap();
+    assert!(!world.grip(true).unwrap());
+    let p = PhysicalParams::default();
+    let good = run(&mut world, &arm, &design, &layout, &p).unwrap();
+    assert!(good.success, "{good:?}");
+    assert!(
+        good.above_floor_mm.abs() <= 3.0 && good.max_force_n < 40.0,
+        "{good:?}"
+    );
+    assert_eq!(good.robot_contacts, 0);
+    // Told the hole is half its width off, the pipeline lowers the fuse onto the rim: MuJoCo
+    // holds it up there, and the judge says so.
+    let mut off = design;
+    off.fiducial[0] += design.hole_half;
+    let rim = run(&mut world, &arm, &off, &layout, &p).unwrap();
+    assert!(!rim.success, "{rim:?}");
+    assert_eq!(rim.failed, Some(PhysicalStage::Insert), "{rim:?}");
+    assert!(
+        rim.above_floor_mm > 3.0 || rim.tilt_deg > 15.0,
+        "held up by the rim, or toppled: {rim:?}"
+    );
+    let s = world.seating().unwrap();
+    assert!((s.above_floor * 1e3 - rim.above_floor_mm).abs() < 1e-9);
+}
+
+#[test]
+fn a_two_arm_cell_is_one_world_with_both_arms_driven_and_nothing_touching_at_rest() {
+    use bodyschema::world::PartsReferee;
+    let (mut world, arm, _, _) = cell("examples/worlds/tx90l-cell.toml", "staubli-fuse-box");
+    let joints = world.joints().to_vec();
+    assert_eq!(joints.len(), 12, "{joints:?}");
+    assert!(joints[..6].iter().all(|j| !j.contains('/')));
+    assert!(
+        joints[6..].iter().all(|j| j.starts_with("pusher/")),
+        "{joints:?}"
+    );
+    assert_eq!(arm.joints, (0..6).collect::<Vec<_>>());
+    assert_eq!(world.markers().len(), 3, "the hand, the knob, the fiducial");
+    world.reset().unwrap();
+    world.reset_watch();
+    let mut q = vec![0.0; 12];
+    world.encoders(&mut q).unwrap();
+    world.command(&q).unwrap();
+    world.advance(0.5).unwrap();
+    let w = world.watch();
+    assert_eq!(w.robot_contacts, 0, "{w:?}");
+    let look = world.look().unwrap();
+    assert!(
+        look.markers[1].is_some() && look.markers[2].is_some(),
+        "{look:?}"
+    );
+}

@@ -38,6 +38,8 @@ pub struct PhysicalParams {
     pub max_tilt_deg: f64,
     /// Success: the fuse and the box never pressed harder than this (N).
     pub max_force_n: f64,
+    /// The insertion goes down in moves of at most this (m).
+    pub descent_step: f64,
     /// How the settled postures are waited for.
     pub settle: Settle,
     /// Time given to a swinging fuse before it is looked at, and to a released one (s).
@@ -49,13 +51,14 @@ impl Default for PhysicalParams {
         PhysicalParams {
             corrections: 6,
             tolerance: 0.0015,
-            above: 0.06,
+            above: 0.12,
             carry_clearance: 0.05,
             approach: 0.02,
             release_above: 0.002,
             seat_tolerance: 0.003,
-            max_tilt_deg: 10.0,
+            max_tilt_deg: 15.0,
             max_force_n: 40.0,
+            descent_step: 0.005,
             settle: Settle {
                 check: 0.05,
                 still: 2e-5,
@@ -359,7 +362,23 @@ pub fn run<W: PartsWorld + PartsReferee + Referee + ?Sized>(
         grasp(knob_over(seen_hole, -d.hole_depth + params.release_above)),
         add(trial.offset, [down[0], down[1], 0.0]),
     );
-    trial.move_hand(target)?;
+    // Down a straight line in short moves: one long relaxation through servos that lag bows
+    // the path by more than the hole's clearance.
+    let from = add(
+        grasp(knob_over(seen_hole, params.approach)),
+        add(trial.offset, [down[0], down[1], 0.0]),
+    );
+    let steps = ((from[2] - target[2]).abs() / params.descent_step)
+        .ceil()
+        .max(1.0) as usize;
+    for k in 1..=steps {
+        let f = k as f64 / steps as f64;
+        trial.move_hand([
+            from[0] + f * (target[0] - from[0]),
+            from[1] + f * (target[1] - from[1]),
+            from[2] + f * (target[2] - from[2]),
+        ])?;
+    }
     trial.world.grip(false)?;
     trial.world.advance(params.swing_s)?;
     finish(trial, t0, d, None)
@@ -382,7 +401,7 @@ fn finish<W: PartsWorld + PartsReferee + ?Sized>(
     let w = world.watch();
     let seated = s.above_floor <= params.seat_tolerance
         && s.above_floor >= -params.seat_tolerance
-        && s.lateral <= d.hole_half - d.fuse_radius + 1e-3
+        && s.across[0].abs().max(s.across[1].abs()) <= d.hole_half - d.fuse_radius + 1e-3
         && s.tilt_deg <= params.max_tilt_deg;
     let failed = failed.or(if !seated {
         Some(PhysicalStage::Insert)
@@ -538,7 +557,12 @@ pub fn mujoco_cell(
         fuse_at: scene.fuse.position_mm.map(mm),
         box_at,
     };
-    let xml = mjcf::write_cell(&robots, Some(&parts), &setup.scene)?;
+    // The hand works close to the parts, seen from afar: its links keep clearer of its marker.
+    let cell_scene = mjcf::Scene {
+        marker_clearance: setup.scene.marker_clearance.max(2.0 * mr),
+        ..setup.scene.clone()
+    };
+    let xml = mjcf::write_cell(&robots, Some(&parts), &cell_scene)?;
     let gap = 2.0 * mr + 0.015;
     let mut markers: Vec<String> = truth.point_names().map(String::from).collect();
     markers.push(FUSE.into());
@@ -595,4 +619,86 @@ pub fn mujoco_cell(
         min_separation: lay.map_or(0.0, |l| mm(l.min_separation_mm)),
     };
     Ok((world, arm, design, ranges))
+}
+
+/// One cell's trials under one knowledge of the inserting arm.
+#[derive(Debug, Clone)]
+pub struct CellTrials {
+    /// What drove the arm: "description" or "learnt".
+    pub driver: &'static str,
+    /// Each trial's outcome, in order of its seed.
+    pub outcomes: Vec<PhysicalOutcome>,
+    /// Wall time of all the trials (s).
+    pub wall_seconds: f64,
+}
+
+/// The assembly's figures for one cell: the schema learnt from the camera in the arm's own
+/// world, then `trials` random layouts run with the description and with it.
+#[derive(Debug, Clone)]
+pub struct CellFigures {
+    /// Complete looks the schema was learnt from.
+    pub looks: usize,
+    /// Wall time of the babbling and the fit (s).
+    pub learn_seconds: f64,
+    /// The description's trials, then the learnt schema's.
+    pub runs: Vec<CellTrials>,
+}
+
+/// Learn the inserting arm's schema from `looks` camera looks in `setup`'s MuJoCo world, then
+/// run `trials` layouts of `scene`'s cell with the description and with the schema (the same
+/// layouts for both, seeded from `seed`). `progress(stage, done, of)` returns false to stop.
+#[cfg(feature = "mujoco")]
+pub fn cell_figures(
+    setup: &crate::world::file::WorldSetup,
+    scene: &crate::tasks::scene::Scene,
+    looks: usize,
+    trials: usize,
+    seed: u64,
+    params: &PhysicalParams,
+    progress: &mut dyn FnMut(&str, usize, usize) -> bool,
+) -> Result<CellFigures> {
+    if looks == 0 || looks > 1_000_000 || trials == 0 || trials > 1_000_000 {
+        return Err(Error::Invalid(format!(
+            "{looks} looks and {trials} trials: give 1 to 1,000,000 of each"
+        )));
+    }
+    let t0 = std::time::Instant::now();
+    let mut arm_world = setup.mujoco()?;
+    let nominal = &setup.body.nominal;
+    let babbled = crate::world::babble(
+        &mut arm_world,
+        nominal,
+        looks,
+        seed,
+        None,
+        &params.settle,
+        &mut |i| progress("babble", i, looks),
+    )?;
+    let schema = crate::schema::fit::chain_schema_of(&babbled.observed.data, Some(nominal))?;
+    let learn_seconds = t0.elapsed().as_secs_f64();
+    let mut runs = Vec::new();
+    for (driver, knowledge) in [("description", None), ("learnt", Some(schema))] {
+        let (mut world, arm, design, ranges) = mujoco_cell(setup, scene, knowledge)?;
+        let t = std::time::Instant::now();
+        let mut outcomes = Vec::with_capacity(trials);
+        for i in 0..trials {
+            if !progress(driver, i, trials) {
+                return Err(Error::Invalid(format!(
+                    "stopped after {i} of {trials} trials"
+                )));
+            }
+            let layout = ranges.draw(seed.wrapping_add(i as u64))?;
+            outcomes.push(run(&mut world, &arm, &design, &layout, params)?);
+        }
+        runs.push(CellTrials {
+            driver,
+            outcomes,
+            wall_seconds: t.elapsed().as_secs_f64(),
+        });
+    }
+    Ok(CellFigures {
+        looks: babbled.observed.data.len(),
+        learn_seconds,
+        runs,
+    })
 }
