@@ -380,6 +380,7 @@ fn report_world(
 
 /// The assembly cells in MuJoCo: the world file of the inserting arm, the scene, the paper's
 /// overall success on its real cell (%).
+#[cfg(feature = "mujoco")]
 const CELLS: [(&str, &str, &str, f64); 2] = [
     (
         "iCub",
@@ -477,6 +478,7 @@ fn world_recovery(a: Args) -> anyhow::Result<()> {
 
 /// The changes each report world is followed through (chain joints 0-based). The UR5 carries
 /// two markers, and a grasp moves every point, so it gets no tool.
+#[cfg(feature = "mujoco")]
 fn world_changes(name: &str) -> Vec<(&'static str, Option<bodyschema::tasks::real::Change>)> {
     use bodyschema::tasks::real::Change;
     let mut v = vec![("no change", None)];

@@ -36,6 +36,15 @@ pub struct Args {
     /// schema).
     #[arg(long, short, default_value = "world-output")]
     pub out: PathBuf,
+    /// Then run the fuse-box assembly with contact in this cell (a built-in scene,
+    /// icub-fuse-box or staubli-fuse-box, or a scene file), the learnt schema and the
+    /// description each driving `--trials` random layouts; writes assembly.csv and
+    /// assembly-*.png (MuJoCo only).
+    #[arg(long, value_name = "SCENE")]
+    pub assemble: Option<String>,
+    /// Trials of `--assemble` per driver.
+    #[arg(long, default_value_t = 20)]
+    pub trials: usize,
     /// Write the MuJoCo model the file describes (MJCF) to this file and stop.
     #[arg(long, value_name = "XML")]
     pub mjcf: Option<PathBuf>,
@@ -82,8 +91,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     match engine {
         Engine::Kinematic => {
+            anyhow::ensure!(
+                a.assemble.is_none(),
+                "--assemble: the assembly with contact runs in MuJoCo (--engine mujoco)"
+            );
             let mut w = setup.kinematic()?;
-            go(&a, &setup, &mut w, &params, "kinematic")
+            go(&a, &setup, &mut w, &params, "kinematic").map(|_| ())
         }
         Engine::Mujoco => mujoco(&a, &setup, &params),
     }
@@ -91,8 +104,77 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 
 #[cfg(feature = "mujoco")]
 fn mujoco(a: &Args, setup: &WorldSetup, params: &WorldRunParams) -> anyhow::Result<()> {
+    let scene = match &a.assemble {
+        None => None,
+        Some(s) if bodyschema::tasks::scene::BUILTIN.contains(&s.as_str()) => {
+            Some(bodyschema::tasks::scene::Scene::builtin(s)?)
+        }
+        Some(s) => Some(bodyschema::tasks::scene::Scene::load(
+            std::path::Path::new(s),
+        )?),
+    };
+    anyhow::ensure!(
+        (1..=100_000).contains(&a.trials),
+        "--trials {}: give 1 to 100000",
+        a.trials
+    );
     let mut w = setup.mujoco()?;
-    go(a, setup, &mut w, params, "mujoco")
+    let r = go(a, setup, &mut w, params, "mujoco")?;
+    if let Some(scene) = scene {
+        assemble(a, setup, &scene, r.schema)?;
+    }
+    Ok(())
+}
+
+/// The assembly with contact in `scene`'s cell, the learnt schema and the description each
+/// driving the same random layouts.
+#[cfg(feature = "mujoco")]
+fn assemble(
+    a: &Args,
+    setup: &WorldSetup,
+    scene: &bodyschema::tasks::scene::Scene,
+    schema: bodyschema::schema::Schema,
+) -> anyhow::Result<()> {
+    use bodyschema::tasks::assembly::physical::{PhysicalParams, mujoco_cell, run};
+    let p = PhysicalParams::default();
+    let mut csv = String::from(
+        "driver,trial,success,failed,above_floor_mm,lateral_mm,tilt_deg,max_force_n,robot_contacts,corrections,looks,sim_s\n",
+    );
+    for (driver, knowledge) in [("learnt", Some(schema)), ("description", None)] {
+        let (mut w, arm, design, ranges) =
+            mujoco_cell(setup, scene, knowledge).with_context(|| format!("cell {}", scene.name))?;
+        let mut ok = 0;
+        for i in 0..a.trials {
+            let layout = ranges.draw(a.seed.wrapping_add(i as u64))?;
+            let o = run(&mut w, &arm, &design, &layout, &p)?;
+            ok += usize::from(o.success);
+            csv.push_str(&format!(
+                "{driver},{i},{},{},{:.3},{:.3},{:.2},{:.2},{},{},{},{:.2}\n",
+                o.success,
+                o.failed
+                    .map_or("none".into(), |s| format!("{s:?}").to_lowercase()),
+                o.above_floor_mm,
+                o.lateral_mm,
+                o.tilt_deg,
+                o.max_force_n,
+                o.robot_contacts,
+                o.corrections,
+                o.looks,
+                o.seconds
+            ));
+            if i == 0
+                && let Some(f) = w.frame()
+            {
+                bodyschema::world::write_png(&f, &a.out.join(format!("assembly-{driver}.png")))?;
+            }
+        }
+        println!(
+            "assembly in {} driven by the {driver}: {ok} of {} seated, as MuJoCo judges",
+            scene.name, a.trials
+        );
+    }
+    bodyschema::io::write_atomic(&a.out.join("assembly.csv"), csv.as_bytes())?;
+    Ok(())
 }
 
 #[cfg(not(feature = "mujoco"))]
@@ -111,7 +193,7 @@ fn go<W: World + Referee>(
     world: &mut W,
     params: &WorldRunParams,
     engine: &str,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<WorldRun> {
     let stop = Arc::new(AtomicBool::new(false));
     #[cfg(any(feature = "service", feature = "ros2", feature = "mujoco"))]
     {
@@ -158,7 +240,7 @@ fn go<W: World + Referee>(
         r.wall_seconds,
         a.out.display()
     );
-    Ok(())
+    Ok(r)
 }
 
 fn write(

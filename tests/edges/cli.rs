@@ -1155,3 +1155,66 @@ fn world_without_mujoco_says_how_to_get_it() {
         "scripts/mujoco-lib.sh",
     );
 }
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn world_assembles_in_a_cell_with_the_learnt_schema_and_the_description() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("w");
+    let o = run(&[
+        "world",
+        "examples/worlds/icub-arm-torso.toml",
+        "--looks",
+        "60",
+        "--check-looks",
+        "10",
+        "--goals",
+        "1",
+        "--assemble",
+        "icub-fuse-box",
+        "--trials",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let (stdout, err) = text(&o);
+    assert!(o.status.success(), "{stdout}{err}");
+    assert!(stdout.contains("driven by the learnt"), "{stdout}");
+    let csv = std::fs::read_to_string(out.join("assembly.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 4, "{csv}");
+    for r in &rows {
+        // Success is MuJoCo's judgement: seated within 3 mm of the floor, bounded force.
+        let seated: f64 = r[4].parse().unwrap();
+        let force: f64 = r[7].parse().unwrap();
+        assert_eq!(r[2] == "true", r[3] == "none", "{r:?}");
+        if r[2] == "true" {
+            assert!(seated.abs() <= 3.0 && force <= 40.0, "{r:?}");
+        }
+    }
+    assert!(out.join("assembly-learnt.png").is_file());
+    fails_with(
+        &[
+            "world",
+            "examples/worlds/icub-arm-torso.toml",
+            "--engine",
+            "kinematic",
+            "--assemble",
+            "icub-fuse-box",
+        ],
+        "runs in MuJoCo",
+    );
+    fails_with(
+        &[
+            "world",
+            "examples/worlds/icub-arm-torso.toml",
+            "--assemble",
+            "no-such-scene.toml",
+        ],
+        "no-such-scene.toml",
+    );
+}
