@@ -135,45 +135,40 @@ fn assemble(
     scene: &bodyschema::tasks::scene::Scene,
     schema: bodyschema::schema::Schema,
 ) -> anyhow::Result<()> {
-    use bodyschema::tasks::assembly::physical::{PhysicalParams, mujoco_cell, run};
+    use bodyschema::report::Csv;
+    use bodyschema::report::world_tables::{ASSEMBLY_COLUMNS, assembly_cells};
+    use bodyschema::tasks::assembly::physical::{PhysicalParams, mujoco_cell, trials_in};
     let p = PhysicalParams::default();
-    let mut csv = String::from(
-        "driver,trial,success,failed,above_floor_mm,lateral_mm,tilt_deg,max_force_n,robot_contacts,corrections,looks,sim_s\n",
-    );
+    let mut csv = Csv::new(&[&["driver"][..], &ASSEMBLY_COLUMNS[..]].concat());
     for (driver, knowledge) in [("learnt", Some(schema)), ("description", None)] {
         let (mut w, arm, design, ranges) =
             mujoco_cell(setup, scene, knowledge).with_context(|| format!("cell {}", scene.name))?;
-        let mut ok = 0;
-        for i in 0..a.trials {
-            let layout = ranges.draw(a.seed.wrapping_add(i as u64))?;
-            let o = run(&mut w, &arm, &design, &layout, &p)?;
-            ok += usize::from(o.success);
-            csv.push_str(&format!(
-                "{driver},{i},{},{},{:.3},{:.3},{:.2},{:.2},{},{},{},{:.2}\n",
-                o.success,
-                o.failed
-                    .map_or("none".into(), |s| format!("{s:?}").to_lowercase()),
-                o.above_floor_mm,
-                o.lateral_mm,
-                o.tilt_deg,
-                o.max_force_n,
-                o.robot_contacts,
-                o.corrections,
-                o.looks,
-                o.seconds
-            ));
-            if i == 0
-                && let Some(f) = w.frame()
-            {
-                bodyschema::world::write_png(&f, &a.out.join(format!("assembly-{driver}.png")))?;
-            }
+        let outcomes = trials_in(
+            &mut w,
+            &arm,
+            &design,
+            &ranges,
+            a.trials,
+            a.seed,
+            &p,
+            &mut |_| true,
+        )?;
+        for (i, o) in outcomes.iter().enumerate() {
+            let mut row = vec![driver.to_string()];
+            row.extend(assembly_cells(i, o));
+            csv.row(&row);
+        }
+        if let Some(f) = w.frame() {
+            bodyschema::world::write_png(&f, &a.out.join(format!("assembly-{driver}.png")))?;
         }
         println!(
-            "assembly in {} driven by the {driver}: {ok} of {} seated, as MuJoCo judges",
-            scene.name, a.trials
+            "assembly in {} driven by the {driver}: {} of {} seated, as MuJoCo judges",
+            scene.name,
+            outcomes.iter().filter(|o| o.success).count(),
+            a.trials
         );
     }
-    bodyschema::io::write_atomic(&a.out.join("assembly.csv"), csv.as_bytes())?;
+    bodyschema::io::write_atomic(&a.out.join("assembly.csv"), csv.finish().as_bytes())?;
     Ok(())
 }
 

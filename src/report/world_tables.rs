@@ -411,6 +411,42 @@ pub struct AssemblyEntry<'a> {
     pub figures: &'a crate::tasks::assembly::physical::CellFigures,
 }
 
+/// The columns of one assembly trial in a CSV, after what identifies its run.
+pub const ASSEMBLY_COLUMNS: [&str; 11] = [
+    "trial",
+    "success",
+    "failed",
+    "above_floor_mm",
+    "lateral_mm",
+    "tilt_deg",
+    "max_force_n",
+    "robot_contacts",
+    "corrections",
+    "looks",
+    "sim_s",
+];
+
+/// Trial `i`'s cells under [`ASSEMBLY_COLUMNS`].
+pub fn assembly_cells(
+    i: usize,
+    t: &crate::tasks::assembly::physical::PhysicalOutcome,
+) -> Vec<String> {
+    vec![
+        i.to_string(),
+        t.success.to_string(),
+        t.failed
+            .map_or("none".into(), |s| format!("{s:?}").to_lowercase()),
+        format!("{:.3}", t.above_floor_mm),
+        format!("{:.3}", t.lateral_mm),
+        format!("{:.2}", t.tilt_deg),
+        format!("{:.2}", t.max_force_n),
+        t.robot_contacts.to_string(),
+        t.corrections.to_string(),
+        t.looks.to_string(),
+        format!("{:.2}", t.seconds),
+    ]
+}
+
 /// Write `world_assembly.md` and `world_assembly.csv` (one row per trial) into `dir`.
 pub fn assembly_report(
     entries: &[AssemblyEntry<'_>],
@@ -431,21 +467,7 @@ pub fn assembly_report(
          | cell | driven by | trials | success | paper | pick failed | off its seat | too hard | collision | not seen | lateral (median) | force (median / max) | corrections (mean) | sim s / trial | wall s / trial |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
-    let mut csv = Csv::new(&[
-        "cell",
-        "driver",
-        "trial",
-        "success",
-        "failed",
-        "above_floor_mm",
-        "lateral_mm",
-        "tilt_deg",
-        "max_force_n",
-        "robot_contacts",
-        "corrections",
-        "looks",
-        "sim_s",
-    ]);
+    let mut csv = Csv::new(&[&["cell", "driver"][..], &ASSEMBLY_COLUMNS[..]].concat());
     for e in entries {
         for r in &e.figures.runs {
             let o = &r.outcomes;
@@ -474,22 +496,9 @@ pub fn assembly_report(
                 r.wall_seconds / n,
             ));
             for (i, t) in o.iter().enumerate() {
-                csv.row(&[
-                    e.name.replace(',', ";"),
-                    r.driver.into(),
-                    i.to_string(),
-                    t.success.to_string(),
-                    t.failed
-                        .map_or("none".into(), |s| format!("{s:?}").to_lowercase()),
-                    format!("{:.3}", t.above_floor_mm),
-                    format!("{:.3}", t.lateral_mm),
-                    format!("{:.2}", t.tilt_deg),
-                    format!("{:.2}", t.max_force_n),
-                    t.robot_contacts.to_string(),
-                    t.corrections.to_string(),
-                    t.looks.to_string(),
-                    format!("{:.2}", t.seconds),
-                ]);
+                let mut row = vec![e.name.replace(',', ";"), r.driver.to_string()];
+                row.extend(assembly_cells(i, t));
+                csv.row(&row);
             }
         }
     }

@@ -143,14 +143,19 @@ pub struct Watch {
 pub struct Seating {
     /// The fuse's bottom below the box's top (negative above it).
     pub depth: f64,
-    /// The fuse's axis from the hole's centre, across, at the fuse's bottom.
-    pub lateral: f64,
-    /// The same along the box's x and y (the hole is square).
+    /// The fuse's axis from the hole's centre at the fuse's bottom, along the box's x and y.
     pub across: [f64; 2],
     /// The fuse's axis from the vertical (deg).
     pub tilt_deg: f64,
     /// The fuse's bottom above the hole's floor.
     pub above_floor: f64,
+}
+
+impl Seating {
+    /// The fuse's axis from the hole's centre at its bottom, across.
+    pub fn lateral(&self) -> f64 {
+        self.across[0].hypot(self.across[1])
+    }
 }
 
 /// A world with its referee, as one object (the experiments hold any world behind it).

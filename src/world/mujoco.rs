@@ -661,7 +661,6 @@ impl MujocoWorld {
         let top = p.spec.box_height;
         Ok(Seating {
             depth: top - bottom.z,
-            lateral: bottom.x.hypot(bottom.y),
             across: [bottom.x, bottom.y],
             tilt_deg: axis.z.clamp(-1.0, 1.0).acos().to_degrees(),
             above_floor: bottom.z - (top - p.spec.hole_depth),

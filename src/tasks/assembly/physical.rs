@@ -278,7 +278,8 @@ impl<W: World + ?Sized> Trial<'_, W> {
 }
 
 /// Run one trial of the assembly in `world`: the parts placed as `layout` says, `arm` picking
-/// the fuse (marker `markers.0`: hand, `.1`: fuse knob, `.2`: box fiducial) and inserting it.
+/// the fuse and inserting it (the world's markers: the hand first, the fuse's knob and the box's
+/// fiducial last).
 /// The world's referee judges the end.
 pub fn run<W: PartsWorld + PartsReferee + Referee + ?Sized>(
     world: &mut W,
@@ -416,7 +417,7 @@ fn finish<W: PartsWorld + PartsReferee + ?Sized>(
         success: failed.is_none(),
         failed,
         above_floor_mm: s.above_floor * 1e3,
-        lateral_mm: s.lateral * 1e3,
+        lateral_mm: s.lateral() * 1e3,
         tilt_deg: s.tilt_deg,
         max_force_n: w.max_fuse_box_n,
         robot_contacts: w.robot_contacts,
@@ -621,6 +622,30 @@ pub fn mujoco_cell(
     Ok((world, arm, design, ranges))
 }
 
+/// `n` trials, trial `i` on the layout drawn from `seed + i`; `progress(i)` returns false to
+/// stop.
+#[allow(clippy::too_many_arguments)]
+pub fn trials_in<W: PartsWorld + PartsReferee + Referee + ?Sized>(
+    world: &mut W,
+    arm: &Arm,
+    design: &Design,
+    ranges: &LayoutRanges,
+    n: usize,
+    seed: u64,
+    params: &PhysicalParams,
+    progress: &mut dyn FnMut(usize) -> bool,
+) -> Result<Vec<PhysicalOutcome>> {
+    let mut outcomes = Vec::with_capacity(n.min(1 << 16));
+    for i in 0..n {
+        if !progress(i) {
+            return Err(Error::Invalid(format!("stopped after {i} of {n} trials")));
+        }
+        let layout = ranges.draw(seed.wrapping_add(i as u64))?;
+        outcomes.push(run(world, arm, design, &layout, params)?);
+    }
+    Ok(outcomes)
+}
+
 /// One cell's trials under one knowledge of the inserting arm.
 #[derive(Debug, Clone)]
 pub struct CellTrials {
@@ -680,16 +705,16 @@ pub fn cell_figures(
     for (driver, knowledge) in [("description", None), ("learnt", Some(schema))] {
         let (mut world, arm, design, ranges) = mujoco_cell(setup, scene, knowledge)?;
         let t = std::time::Instant::now();
-        let mut outcomes = Vec::with_capacity(trials);
-        for i in 0..trials {
-            if !progress(driver, i, trials) {
-                return Err(Error::Invalid(format!(
-                    "stopped after {i} of {trials} trials"
-                )));
-            }
-            let layout = ranges.draw(seed.wrapping_add(i as u64))?;
-            outcomes.push(run(&mut world, &arm, &design, &layout, params)?);
-        }
+        let outcomes = trials_in(
+            &mut world,
+            &arm,
+            &design,
+            &ranges,
+            trials,
+            seed,
+            params,
+            &mut |i| progress(driver, i, trials),
+        )?;
         runs.push(CellTrials {
             driver,
             outcomes,
