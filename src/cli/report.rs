@@ -400,8 +400,10 @@ const CELLS: [(&str, &str, &str, f64); 2] = [
 #[cfg(feature = "mujoco")]
 fn world_assembly(a: Args) -> anyhow::Result<()> {
     use bodyschema::report::world_tables::{AssemblyEntry, assembly_report};
-    use bodyschema::tasks::assembly::physical::{PhysicalParams, cell_figures};
+    use bodyschema::tasks::assembly::cells::cell_figures;
+    use bodyschema::tasks::assembly::physical::PhysicalParams;
     use bodyschema::tasks::scene::Scene;
+    use bodyschema::world::file::Engine;
     use bodyschema::world::file::WorldSetup;
     let trials = a.targets.unwrap_or(if a.quick { 10 } else { 200 });
     let looks = if a.quick { 100 } else { 500 };
@@ -413,6 +415,7 @@ fn world_assembly(a: Args) -> anyhow::Result<()> {
         let figures = cell_figures(
             &setup,
             &scene,
+            Engine::Mujoco,
             looks,
             trials,
             1,

@@ -38,8 +38,8 @@ pub struct Args {
     pub out: PathBuf,
     /// Then run the fuse-box assembly with contact in this cell (a built-in scene,
     /// icub-fuse-box or staubli-fuse-box, or a scene file), the learnt schema and the
-    /// description each driving `--trials` random layouts; writes assembly.csv and
-    /// assembly-*.png (MuJoCo only).
+    /// description each driving `--trials` random layouts; writes assembly.csv (and in MuJoCo
+    /// assembly-*.png).
     #[arg(long, value_name = "SCENE")]
     pub assemble: Option<String>,
     /// Trials of `--assemble` per driver.
@@ -89,21 +89,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         record: true,
         ..WorldRunParams::default()
     };
-    match engine {
-        Engine::Kinematic => {
-            anyhow::ensure!(
-                a.assemble.is_none(),
-                "--assemble: the assembly with contact runs in MuJoCo (--engine mujoco)"
-            );
-            let mut w = setup.kinematic()?;
-            go(&a, &setup, &mut w, &params, "kinematic").map(|_| ())
-        }
-        Engine::Mujoco => mujoco(&a, &setup, &params),
-    }
-}
-
-#[cfg(feature = "mujoco")]
-fn mujoco(a: &Args, setup: &WorldSetup, params: &WorldRunParams) -> anyhow::Result<()> {
     let scene = match &a.assemble {
         None => None,
         Some(s) if bodyschema::tasks::scene::BUILTIN.contains(&s.as_str()) => {
@@ -118,33 +103,49 @@ fn mujoco(a: &Args, setup: &WorldSetup, params: &WorldRunParams) -> anyhow::Resu
         "--trials {}: give 1 to 100000",
         a.trials
     );
-    let mut w = setup.mujoco()?;
-    let r = go(a, setup, &mut w, params, "mujoco")?;
+    let schema = match engine {
+        Engine::Kinematic => {
+            let mut w = setup.kinematic()?;
+            go(&a, &setup, &mut w, &params, "kinematic")?.schema
+        }
+        Engine::Mujoco => mujoco(&a, &setup, &params)?,
+    };
     if let Some(scene) = scene {
-        assemble(a, setup, &scene, r.schema)?;
+        assemble(&a, &setup, engine, &scene, schema)?;
     }
     Ok(())
 }
 
-/// The assembly with contact in `scene`'s cell, the learnt schema and the description each
-/// driving the same random layouts.
 #[cfg(feature = "mujoco")]
+fn mujoco(
+    a: &Args,
+    setup: &WorldSetup,
+    params: &WorldRunParams,
+) -> anyhow::Result<bodyschema::schema::Schema> {
+    let mut w = setup.mujoco()?;
+    Ok(go(a, setup, &mut w, params, "mujoco")?.schema)
+}
+
+/// The assembly in `scene`'s cell of the world `engine`, the learnt schema and the description
+/// each driving the same random layouts.
 fn assemble(
     a: &Args,
     setup: &WorldSetup,
+    engine: Engine,
     scene: &bodyschema::tasks::scene::Scene,
     schema: bodyschema::schema::Schema,
 ) -> anyhow::Result<()> {
     use bodyschema::report::Csv;
     use bodyschema::report::world_tables::{ASSEMBLY_COLUMNS, assembly_cells};
-    use bodyschema::tasks::assembly::physical::{PhysicalParams, mujoco_cell, trials_in};
+    use bodyschema::tasks::assembly::cells::cell;
+    use bodyschema::tasks::assembly::physical::{PhysicalParams, trials_in};
     let p = PhysicalParams::default();
     let mut csv = Csv::new(&[&["driver"][..], &ASSEMBLY_COLUMNS[..]].concat());
     for (driver, knowledge) in [("learnt", Some(schema)), ("description", None)] {
-        let (mut w, arm, design, ranges) =
-            mujoco_cell(setup, scene, knowledge).with_context(|| format!("cell {}", scene.name))?;
+        let (mut w, arm, design, ranges) = cell(engine, setup, scene, knowledge)
+            .with_context(|| format!("cell {}", scene.name))?;
         let outcomes = trials_in(
-            &mut w,
+            w.as_mut(),
             &arm,
             &design,
             &ranges,
@@ -158,11 +159,16 @@ fn assemble(
             row.extend(assembly_cells(i, o));
             csv.row(&row);
         }
+        #[cfg(feature = "mujoco")]
         if let Some(f) = w.frame() {
             bodyschema::world::write_png(&f, &a.out.join(format!("assembly-{driver}.png")))?;
         }
+        let judge = match engine {
+            Engine::Mujoco => "MuJoCo",
+            Engine::Kinematic => "the computed world",
+        };
         println!(
-            "assembly in {} driven by the {driver}: {} of {} seated, as MuJoCo judges",
+            "assembly in {} driven by the {driver}: {} of {} seated, as {judge} judges",
             scene.name,
             outcomes.iter().filter(|o| o.success).count(),
             a.trials
@@ -173,7 +179,11 @@ fn assemble(
 }
 
 #[cfg(not(feature = "mujoco"))]
-fn mujoco(_: &Args, setup: &WorldSetup, _: &WorldRunParams) -> anyhow::Result<()> {
+fn mujoco(
+    _: &Args,
+    setup: &WorldSetup,
+    _: &WorldRunParams,
+) -> anyhow::Result<bodyschema::schema::Schema> {
     anyhow::bail!(
         "{}: this bodyschema was built without MuJoCo. Install MuJoCo 3.17's library with \
          scripts/mujoco-lib.sh (PyPI's mujoco==3.17.0 wheel, into target/mujoco) and build with \

@@ -408,7 +408,7 @@ pub struct AssemblyEntry<'a> {
     /// The paper's overall success on its real cell (%).
     pub paper_pct: f64,
     /// What it gave.
-    pub figures: &'a crate::tasks::assembly::physical::CellFigures,
+    pub figures: &'a crate::tasks::assembly::cells::CellFigures,
 }
 
 /// The columns of one assembly trial in a CSV, after what identifies its run.

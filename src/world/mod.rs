@@ -16,6 +16,7 @@ pub mod kinematic;
 pub mod mjcf;
 #[cfg(feature = "mujoco")]
 pub mod mujoco;
+pub mod parts;
 
 use crate::babble::{BabbleParams, babble as babble_postures};
 use crate::error::{Error, Result};

@@ -10,6 +10,7 @@ use mujoco_rs::renderer::MjRenderer;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
 use super::detect::{self, DetectParams, Pinhole};
+pub use super::parts::PartsSpec;
 use super::{Image, Look, PartsReferee, PartsWorld, Referee, Seating, Watch, World};
 use crate::error::{Error, Result};
 
@@ -42,28 +43,6 @@ pub struct MujocoSpec {
     pub detect: DetectParams,
     /// The assembly's parts and gripper, when the model has them ([`super::mjcf::write_cell`]).
     pub parts: Option<PartsSpec>,
-}
-
-/// How the gripper and the parts of a written cell are read.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PartsSpec {
-    /// The knob's centre in the fuse's frame, where the gripper takes it (m).
-    pub knob: [f64; 3],
-    /// The gripper holds the knob this far under the hand's marker, along the world's
-    /// vertical when it closes (m).
-    pub gap: f64,
-    /// The gripper catches a knob this close to where it holds (m).
-    pub catch: f64,
-    /// The fuse's height and radius (m).
-    pub fuse_height: f64,
-    /// The fuse's radius (m).
-    pub fuse_radius: f64,
-    /// The box's height (m).
-    pub box_height: f64,
-    /// The hole's depth and half side (m).
-    pub hole_depth: f64,
-    /// Half the hole's side (m).
-    pub hole_half: f64,
 }
 
 /// Ids of a written cell's parts in the model.

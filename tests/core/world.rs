@@ -426,3 +426,49 @@ fn a_change_struck_mid_run_is_followed_and_a_stream_without_one_raises_no_alarm(
         assert_eq!(st.measured.error_mm.len(), 31, "every look complete");
     }
 }
+
+#[test]
+fn the_computed_world_seats_an_aligned_fuse_and_leaves_one_on_the_rim() {
+    use bodyschema::tasks::assembly::cells::kinematic_cell;
+    use bodyschema::tasks::assembly::physical::{PhysicalParams, PhysicalStage, run};
+    use bodyschema::world::{PartsReferee, PartsWorld};
+    let setup = WorldSetup::load(Path::new("examples/worlds/icub-arm-torso.toml")).unwrap();
+    let scene = bodyschema::tasks::scene::Scene::builtin("icub-fuse-box").unwrap();
+    let (mut world, arm, design, ranges) = kinematic_cell(&setup, &scene, None).unwrap();
+    assert_eq!(world.markers().len(), 3, "the palm, the knob, the fiducial");
+    let layout = ranges.draw(3).unwrap();
+    world.reset().unwrap();
+    world.place_parts(layout.fuse, layout.fuse_box).unwrap();
+    assert!(
+        !world.grip(true).unwrap(),
+        "far from the knob, nothing is caught"
+    );
+    // At rest, the fuse stands on the table and the box on its footprint.
+    let s = world.seating().unwrap();
+    assert!(s.lateral() > 0.05, "{s:?}");
+    let p = PhysicalParams::default();
+    // The description is a few mm off the true body; the camera closes the loop.
+    let mut seated = 0;
+    for seed in 0..6 {
+        let layout = ranges.draw(seed).unwrap();
+        let o = run(&mut world, &arm, &design, &layout, &p).unwrap();
+        assert_eq!(o.robot_contacts, 0, "{o:?}");
+        eprintln!("{o:?}");
+        if o.success {
+            let clearance = (design.hole_half - design.fuse_radius) * 1e3;
+            assert!(o.above_floor_mm.abs() <= 3.0, "{o:?}");
+            assert!(o.lateral_mm <= clearance * 2f64.sqrt() + 1.5, "{o:?}");
+            seated += 1;
+        }
+    }
+    assert!(seated >= 5, "{seated} of 6 seated");
+    // Told the hole is half its width off, the fuse is lowered onto the rim: it stays there.
+    let mut off = design;
+    off.fiducial[0] += design.hole_half;
+    let rim = run(&mut world, &arm, &off, &layout, &p).unwrap();
+    assert_eq!(rim.failed, Some(PhysicalStage::Insert), "{rim:?}");
+    let depth = design.hole_depth * 1e3;
+    assert!((rim.above_floor_mm - depth).abs() < 1e-6, "{rim:?}");
+    let s = world.seating().unwrap();
+    assert!((s.above_floor * 1e3 - rim.above_floor_mm).abs() < 1e-9);
+}

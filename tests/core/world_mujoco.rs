@@ -375,7 +375,7 @@ fn cell(
 ) {
     let setup = WorldSetup::load(Path::new(world_file)).unwrap();
     let scene = bodyschema::tasks::scene::Scene::builtin(scene).unwrap();
-    bodyschema::tasks::assembly::physical::mujoco_cell(&setup, &scene, None).unwrap()
+    bodyschema::tasks::assembly::cells::mujoco_cell(&setup, &scene, None).unwrap()
 }
 
 #[test]

@@ -1156,6 +1156,46 @@ fn world_without_mujoco_says_how_to_get_it() {
     );
 }
 
+#[test]
+fn world_assembles_in_the_computed_world_through_the_same_pipeline() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("k");
+    let o = run(&[
+        "world",
+        "examples/worlds/icub-arm-torso.toml",
+        "--engine",
+        "kinematic",
+        "--looks",
+        "60",
+        "--check-looks",
+        "10",
+        "--goals",
+        "1",
+        "--assemble",
+        "icub-fuse-box",
+        "--trials",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let (stdout, err) = text(&o);
+    assert!(o.status.success(), "{stdout}{err}");
+    assert!(stdout.contains("as the computed world judges"), "{stdout}");
+    let csv = std::fs::read_to_string(out.join("assembly.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 6, "{csv}");
+    // The learnt schema seats every fuse; the computed world measures no force.
+    for r in rows.iter().filter(|r| r[0] == "learnt") {
+        assert_eq!(r[2], "true", "{r:?}");
+        assert_eq!(r[7], "0.00", "{r:?}");
+    }
+    assert!(!out.join("assembly-learnt.png").exists());
+}
+
 #[cfg(feature = "mujoco")]
 #[test]
 fn world_assembles_in_a_cell_with_the_learnt_schema_and_the_description() {
@@ -1197,17 +1237,6 @@ fn world_assembles_in_a_cell_with_the_learnt_schema_and_the_description() {
         }
     }
     assert!(out.join("assembly-learnt.png").is_file());
-    fails_with(
-        &[
-            "world",
-            "examples/worlds/icub-arm-torso.toml",
-            "--engine",
-            "kinematic",
-            "--assemble",
-            "icub-fuse-box",
-        ],
-        "runs in MuJoCo",
-    );
     fails_with(
         &[
             "world",

@@ -9,6 +9,7 @@
 //! seen obstacles and the insertion's judgement, random layouts), [`Workcell`], which picks the
 //! cell a scene describes, and [`run_trials`], the trial loop.
 
+pub mod cells;
 pub mod icub;
 pub mod pair;
 pub mod physical;

@@ -1,0 +1,389 @@
+//! The assembly's cells as worlds: a world file's true body and a scene's fuse, box and table,
+//! in the computed world ([`kinematic_cell`]) or in MuJoCo ([`mujoco_cell`]), each with the
+//! arm that inserts, the design the pipeline is told and the layouts its trials are drawn from.
+//! [`cell_figures`] learns the arm's schema from the camera in the same world and runs the
+//! cell with the description and with it.
+
+use super::physical::{Arm, Design, LayoutRanges, PhysicalOutcome, PhysicalParams, trials_in};
+use crate::body::Body;
+use crate::error::{Error, Result};
+use crate::kinematics::Chain;
+use crate::tasks::scene::Scene;
+use crate::world::file::{Engine, WorldSetup};
+use crate::world::kinematic::KinematicWorld;
+use crate::world::mjcf::{self, Parts};
+use crate::world::parts::PartsSpec;
+use crate::world::{JudgedWorld, PartsReferee, PartsWorld};
+
+/// What a cell's parts are, in both forms a world and the pipeline need them.
+#[derive(Debug, Clone)]
+pub struct CellParts {
+    /// The table, the box and the fuse as bodies.
+    pub parts: Parts,
+    /// How the world's gripper takes the fuse.
+    pub spec: PartsSpec,
+    /// What the pipeline is told of them.
+    pub design: Design,
+    /// Where the trials' layouts are drawn.
+    pub ranges: LayoutRanges,
+    /// The world file's scene, the markers kept clear of the links near the parts.
+    pub scene: mjcf::Scene,
+}
+
+/// The parts of `scene`'s cell for the world of `setup`: sizes from the scene (mm), the
+/// table under every layout the scene allows, the box's fiducial on its top edge that faces
+/// the camera.
+pub fn cell_parts(setup: &WorldSetup, scene: &Scene) -> Result<CellParts> {
+    let mr = setup.scene.marker_radius;
+    let mm = |v: f64| v * 1e-3;
+    let lay = scene.layouts.as_ref();
+    let (fx, fy) = lay.map_or(
+        (
+            [scene.fuse.position_mm[0]; 2],
+            [scene.fuse.position_mm[1]; 2],
+        ),
+        |l| (l.fuse_x_mm, l.fuse_y_mm),
+    );
+    let (bx, by) = lay.map_or(
+        (
+            [scene.fuse_box.position_mm[0]; 2],
+            [scene.fuse_box.position_mm[1]; 2],
+        ),
+        |l| (l.box_x_mm, l.box_y_mm),
+    );
+    let size = scene.fuse_box.size_mm.map(mm);
+    let margin = 0.08;
+    let lo = [fx[0].min(bx[0]), fy[0].min(by[0])].map(mm);
+    let hi = [fx[1].max(bx[1]), fy[1].max(by[1])].map(mm);
+    let box_at = scene.fuse_box.position_mm.map(mm);
+    let cam = setup.scene.camera.position;
+    let (dx, dy) = (cam[0] - box_at[0], cam[1] - box_at[1]);
+    let dn = dx.hypot(dy).max(1e-9);
+    let reach = 0.5 * size[0].min(size[1]);
+    let fiducial = [reach * dx / dn, reach * dy / dn, mr];
+    let parts = Parts {
+        table_z: mm(scene.table_z_mm),
+        table_centre: [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])],
+        table_size: [hi[0] - lo[0] + 2.0 * margin, hi[1] - lo[1] + 2.0 * margin],
+        fuse_radius: mm(scene.fuse.diameter_mm) / 2.0,
+        fuse_height: mm(scene.fuse.height_mm),
+        box_size: size,
+        hole_half: mm(scene.fuse_box.hole_diameter_mm) / 2.0,
+        hole_depth: size[2] * 0.8,
+        fiducial,
+        fuse_at: scene.fuse.position_mm.map(mm),
+        box_at,
+    };
+    parts.validate(&format!("scene {}", scene.name))?;
+    let gap = 2.0 * mr + 0.015;
+    let spec = PartsSpec {
+        knob: parts.knob(mr),
+        gap,
+        catch: 0.012,
+        fuse_height: parts.fuse_height,
+        fuse_radius: parts.fuse_radius,
+        box_height: size[2],
+        hole_depth: parts.hole_depth,
+        hole_half: parts.hole_half,
+    };
+    let design = Design {
+        fuse_height: parts.fuse_height,
+        marker_radius: mr,
+        gap,
+        box_height: size[2],
+        hole_depth: parts.hole_depth,
+        hole_half: parts.hole_half,
+        fuse_radius: parts.fuse_radius,
+        fiducial,
+    };
+    let ranges = LayoutRanges {
+        fuse: [fx.map(mm), fy.map(mm)],
+        fuse_box: [bx.map(mm), by.map(mm)],
+        min_separation: lay.map_or(0.0, |l| mm(l.min_separation_mm)),
+    };
+    // The hand works close to the parts, seen from afar: its links keep clearer of its marker.
+    let cell_scene = mjcf::Scene {
+        marker_clearance: setup.scene.marker_clearance.max(2.0 * mr),
+        ..setup.scene.clone()
+    };
+    Ok(CellParts {
+        parts,
+        spec,
+        design,
+        ranges,
+        scene: cell_scene,
+    })
+}
+
+/// The inserting arm: the description of `nominal` with its points, or `schema` learnt for it,
+/// on the world's first joints.
+pub fn arm_of(nominal: &Chain, schema: Option<crate::schema::Schema>) -> Result<Arm> {
+    let points: Vec<&str> = nominal.point_names().collect();
+    let builder = Body::of_chain(nominal).points(&points);
+    let body = match schema {
+        Some(s) => builder.schema(s).build()?,
+        None => builder.exact().build()?,
+    };
+    Ok(Arm {
+        body,
+        joints: (0..nominal.dof()).collect(),
+    })
+}
+
+/// A cell in the computed world: the true body of `setup`, its camera as `[camera.error]`
+/// says, and `scene`'s parts (the other arm of a cell is not in it). `schema`, when given,
+/// drives the arm instead of the description.
+pub fn kinematic_cell(
+    setup: &WorldSetup,
+    scene: &Scene,
+    schema: Option<crate::schema::Schema>,
+) -> Result<(KinematicWorld, Arm, Design, LayoutRanges)> {
+    let c = cell_parts(setup, scene)?;
+    let world = setup.kinematic()?.with_parts(c.parts, c.spec)?;
+    Ok((
+        world,
+        arm_of(&setup.body.nominal, schema)?,
+        c.design,
+        c.ranges,
+    ))
+}
+
+/// A cell in the world `engine` names, behind one type.
+pub fn cell(
+    engine: Engine,
+    setup: &WorldSetup,
+    scene: &Scene,
+    schema: Option<crate::schema::Schema>,
+) -> Result<(Box<dyn CellWorld>, Arm, Design, LayoutRanges)> {
+    match engine {
+        Engine::Kinematic => {
+            let (w, a, d, r) = kinematic_cell(setup, scene, schema)?;
+            Ok((Box::new(w), a, d, r))
+        }
+        #[cfg(feature = "mujoco")]
+        Engine::Mujoco => {
+            let (w, a, d, r) = mujoco_cell(setup, scene, schema)?;
+            Ok((Box::new(w), a, d, r))
+        }
+        #[cfg(not(feature = "mujoco"))]
+        Engine::Mujoco => Err(Error::Invalid(format!(
+            "{}: the MuJoCo cell needs a bodyschema built with --features mujoco",
+            setup.file.display()
+        ))),
+    }
+}
+
+/// A world an assembly runs in, with its judges.
+pub trait CellWorld: PartsWorld + PartsReferee + JudgedWorld {}
+
+impl<W: PartsWorld + PartsReferee + JudgedWorld> CellWorld for W {}
+
+/// A cell in MuJoCo: the world (the true body of `setup` with the other arm of `scene`'s cell
+/// beside it, the table, the box and the fuse), the design the pipeline is told, and the
+/// layouts trials are drawn from. The inserting arm is `setup`'s chain; `schema`, when given,
+/// drives it instead of the description.
+#[cfg(feature = "mujoco")]
+pub fn mujoco_cell(
+    setup: &WorldSetup,
+    scene: &Scene,
+    schema: Option<crate::schema::Schema>,
+) -> Result<(crate::world::mujoco::MujocoWorld, Arm, Design, LayoutRanges)> {
+    use crate::kinematics::builtin;
+    use crate::world::mjcf::{CellRobot, FUSE, HOLE};
+    use crate::world::mujoco::{MujocoSpec, MujocoWorld};
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+    let file = setup.file.display().to_string();
+    let bad = |m: String| Error::World {
+        file: file.clone(),
+        message: m,
+    };
+    if setup.model.is_some() {
+        return Err(bad(
+            "an assembly cell is written from the true body; `model =` is not used here".into(),
+        ));
+    }
+    let truth = &setup.body.truth;
+    let nominal = &setup.body.nominal;
+    let start_of = |c: &Chain| -> Vec<f64> {
+        let m = c.model();
+        c.joint_indices()
+            .iter()
+            .map(|&j| m.joints[j].start.unwrap_or(m.joints[j].range().mid()))
+            .collect()
+    };
+    let mut robot0 = CellRobot {
+        model: truth.model(),
+        driven: truth.joint_indices().to_vec(),
+        points: truth.point_names().map(String::from).collect(),
+        base: Isometry3::identity(),
+        prefix: String::new(),
+    };
+    let mut joints: Vec<String> = truth.joint_names().map(String::from).collect();
+    let mut offsets = setup.body.zero_offset.clone();
+    let mut start = setup.start();
+    let pusher_model;
+    let mut robots = Vec::new();
+    match (scene.robot.as_str(), &scene.pusher) {
+        ("icub", None) => {
+            // The left arm is beside the right, on the same torso, holding its start.
+            let left = Chain::named(truth.model().clone(), "left_arm")?;
+            for (&j, s) in left.joint_indices().iter().zip(start_of(&left)) {
+                if !robot0.driven.contains(&j) {
+                    robot0.driven.push(j);
+                    joints.push(truth.model().joints[j].name.clone());
+                    offsets.push(0.0);
+                    start.push(s);
+                }
+            }
+            robots.push(robot0);
+        }
+        (_, Some(p)) => {
+            // The other arm of the pair, its own description, at the scene's base.
+            pusher_model = builtin::load(&scene.robot)?;
+            let arm = Chain::named(pusher_model.clone(), "arm")?;
+            let base = Isometry3::from_parts(
+                Translation3::from(Vector3::from(p.base_mm) * 1e-3),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, p.yaw_deg.to_radians()),
+            );
+            for (&j, s) in arm.joint_indices().iter().zip(start_of(&arm)) {
+                joints.push(format!("pusher/{}", pusher_model.joints[j].name));
+                offsets.push(0.0);
+                start.push(s);
+            }
+            robots.push(robot0);
+            robots.push(CellRobot {
+                model: &pusher_model,
+                driven: arm.joint_indices().to_vec(),
+                points: Vec::new(),
+                base,
+                prefix: "pusher/".into(),
+            });
+        }
+        (r, None) => {
+            return Err(bad(format!(
+                "scene '{}' ({r}) has no second arm: give an iCub cell or one with [pusher]",
+                scene.name
+            )));
+        }
+    }
+    let c = cell_parts(setup, scene)?;
+    let mr = setup.scene.marker_radius;
+    let xml = mjcf::write_cell(&robots, Some(&c.parts), &c.scene)?;
+    let mut markers: Vec<String> = truth.point_names().map(String::from).collect();
+    markers.push(FUSE.into());
+    markers.push(HOLE.into());
+    let spec = MujocoSpec {
+        source: format!("{file} (cell {})", scene.name),
+        joints: joints.clone(),
+        markers,
+        camera: mjcf::CAMERA.into(),
+        width: setup.scene.camera.width,
+        height: setup.scene.camera.height,
+        stated_camera: setup.stated_camera()?,
+        encoder_offset: offsets,
+        start,
+        detect: crate::world::detect::DetectParams {
+            radius: mr,
+            ..Default::default()
+        },
+        parts: Some(c.spec),
+    };
+    let world = MujocoWorld::from_xml_text(&xml, spec)?;
+    Ok((world, arm_of(nominal, schema)?, c.design, c.ranges))
+}
+
+/// One cell's trials under one knowledge of the inserting arm.
+#[derive(Debug, Clone)]
+pub struct CellTrials {
+    /// What drove the arm: "description" or "learnt".
+    pub driver: &'static str,
+    /// Each trial's outcome, in order of its seed.
+    pub outcomes: Vec<PhysicalOutcome>,
+    /// Wall time of all the trials (s).
+    pub wall_seconds: f64,
+}
+
+/// The assembly's figures for one cell: the schema learnt from the camera in the arm's own
+/// world, then `trials` random layouts run with the description and with it.
+#[derive(Debug, Clone)]
+pub struct CellFigures {
+    /// Complete looks the schema was learnt from.
+    pub looks: usize,
+    /// Wall time of the babbling and the fit (s).
+    pub learn_seconds: f64,
+    /// The description's trials, then the learnt schema's.
+    pub runs: Vec<CellTrials>,
+}
+
+/// Learn the inserting arm's schema from `looks` camera looks in `setup`'s world `engine`,
+/// then run `trials` layouts of `scene`'s cell in that world with the description and with the
+/// schema (the same layouts for both, seeded from `seed`). `progress(stage, done, of)` returns
+/// false to stop.
+#[allow(clippy::too_many_arguments)]
+pub fn cell_figures(
+    setup: &WorldSetup,
+    scene: &Scene,
+    engine: Engine,
+    looks: usize,
+    trials: usize,
+    seed: u64,
+    params: &PhysicalParams,
+    progress: &mut dyn FnMut(&str, usize, usize) -> bool,
+) -> Result<CellFigures> {
+    if looks == 0 || looks > 1_000_000 || trials == 0 || trials > 1_000_000 {
+        return Err(Error::Invalid(format!(
+            "{looks} looks and {trials} trials: give 1 to 1,000,000 of each"
+        )));
+    }
+    let t0 = std::time::Instant::now();
+    let mut arm_world: Box<dyn JudgedWorld> = match engine {
+        Engine::Kinematic => Box::new(setup.kinematic()?),
+        #[cfg(feature = "mujoco")]
+        Engine::Mujoco => Box::new(setup.mujoco()?),
+        #[cfg(not(feature = "mujoco"))]
+        Engine::Mujoco => {
+            return Err(Error::Invalid(format!(
+                "{}: the MuJoCo world needs a bodyschema built with --features mujoco",
+                setup.file.display()
+            )));
+        }
+    };
+    let nominal = &setup.body.nominal;
+    let babbled = crate::world::babble(
+        arm_world.as_mut(),
+        nominal,
+        looks,
+        seed,
+        None,
+        &params.settle,
+        &mut |i| progress("babble", i, looks),
+    )?;
+    let schema = crate::schema::fit::chain_schema_of(&babbled.observed.data, Some(nominal))?;
+    let learn_seconds = t0.elapsed().as_secs_f64();
+    let mut runs = Vec::new();
+    for (driver, knowledge) in [("description", None), ("learnt", Some(schema))] {
+        let (mut world, arm, design, ranges) = cell(engine, setup, scene, knowledge)?;
+        let t = std::time::Instant::now();
+        let outcomes = trials_in(
+            world.as_mut(),
+            &arm,
+            &design,
+            &ranges,
+            trials,
+            seed,
+            params,
+            &mut |i| progress(driver, i, trials),
+        )?;
+        runs.push(CellTrials {
+            driver,
+            outcomes,
+            wall_seconds: t.elapsed().as_secs_f64(),
+        });
+    }
+    Ok(CellFigures {
+        looks: babbled.observed.data.len(),
+        learn_seconds,
+        runs,
+    })
+}
