@@ -1,9 +1,9 @@
 //! Finding coloured spherical markers in a camera frame: each marker's pixels are those of its
 //! colour, its image position the subpixel centroid of them, and its centre the point on the
 //! centroid's ray one radius behind the surface those pixels' depths show (their median). A
-//! marker whose blob is smaller than a whole sphere would make at its depth, or not round
-//! (partly hidden behind something), or that touches the image's border (out of view), gives
-//! no position.
+//! marker whose blob is smaller than a whole sphere would make at its depth, or not round, or
+//! bordered by something nearer than the sphere (partly hidden behind it), or that touches the
+//! image's border (out of view), gives no position.
 //!
 //! Camera frame: x right, y up, looking along −z (MuJoCo's and OpenGL's convention); pixel
 //! (u, v) counts from the top-left corner, its centre at (u + ½, v + ½).
@@ -72,6 +72,17 @@ fn matches(pixel: &[u8], colour: [u8; 3]) -> bool {
         .all(|(&p, c)| if c > 127 { p >= 150 } else { p <= 90 })
 }
 
+/// Whether something nearer than `front` (m along the view: the sphere's nearest point) borders
+/// the blob: its edge there is an occluder's, not the sphere's outline. `blob` is sorted.
+fn occluded(blob: &[usize], w: usize, depth: &[f32], front: f64) -> bool {
+    let outside = |i: usize| blob.binary_search(&i).is_err();
+    blob.iter().any(|&i| {
+        [i - 1, i + 1, i - w, i + w]
+            .into_iter()
+            .any(|j| outside(j) && (depth[j] as f64) < front)
+    })
+}
+
 /// How round the blob is: the smaller over the larger eigenvalue of its pixels' covariance
 /// (1 for a disc; a disc with a part hidden behind an edge is longer one way than the other).
 fn roundness(blob: &[usize], w: usize, uv: [f64; 2]) -> f64 {
@@ -100,7 +111,9 @@ pub struct DetectParams {
     pub radius: f64,
     /// Smallest share of the whole sphere's image area a blob must cover to be trusted.
     pub min_area_share: f64,
-    /// Smallest roundness (the ratio of its spreads across and along) a trusted blob has.
+    /// Smallest roundness (the ratio of its spreads across and along) a trusted blob has, less
+    /// half a pixel over the blob's radius in pixels (a small disc's edge pixels alone make it
+    /// look that much less round).
     pub min_roundness: f64,
 }
 
@@ -187,7 +200,12 @@ pub fn find(
     let z = -centre.z;
     let r_px = camera.focal() * r / z;
     let whole = std::f64::consts::PI * r_px * r_px;
-    if (n as f64) < params.min_area_share * whole || roundness(&blob, w, uv) < params.min_roundness
+    // A small disc's edge pixels alone make it look less round, by about half a pixel over
+    // its radius.
+    let round = params.min_roundness - 0.5 / r_px.max(1.0);
+    if (n as f64) < params.min_area_share * whole
+        || roundness(&blob, w, uv) < round
+        || occluded(&blob, w, depth, z - r)
     {
         return None;
     }
