@@ -396,7 +396,7 @@ const CELLS: [(&str, &str, &str, f64); 2] = [
     ),
 ];
 
-/// The fuse-box assembly with contact in MuJoCo (world_assembly.md).
+/// The fuse-box assembly with contact in MuJoCo and in the computed world (world_assembly.md).
 #[cfg(feature = "mujoco")]
 fn world_assembly(a: Args) -> anyhow::Result<()> {
     use bodyschema::report::world_tables::{AssemblyEntry, assembly_report};
@@ -411,30 +411,39 @@ fn world_assembly(a: Args) -> anyhow::Result<()> {
     for (name, file, scene, paper) in CELLS {
         let setup = WorldSetup::load(std::path::Path::new(file))?;
         let scene = Scene::builtin(scene)?;
-        let mut last = std::time::Instant::now();
-        let figures = cell_figures(
-            &setup,
-            &scene,
-            Engine::Mujoco,
-            looks,
-            trials,
-            1,
-            &PhysicalParams::default(),
-            &mut |stage, i, n| {
-                if last.elapsed().as_secs_f64() > 10.0 {
-                    eprintln!("{name}: {stage} {i}/{n}");
-                    last = std::time::Instant::now();
-                }
-                true
-            },
-        )
-        .with_context(|| format!("cell {name} ({file})"))?;
-        got.push((name, format!("{file}, {}", scene.name), paper, figures));
+        for (world, engine) in [("MuJoCo", Engine::Mujoco), ("computed", Engine::Kinematic)] {
+            let mut last = std::time::Instant::now();
+            let figures = cell_figures(
+                &setup,
+                &scene,
+                engine,
+                looks,
+                trials,
+                1,
+                &PhysicalParams::default(),
+                &mut |stage, i, n| {
+                    if last.elapsed().as_secs_f64() > 10.0 {
+                        eprintln!("{name} in {world}: {stage} {i}/{n}");
+                        last = std::time::Instant::now();
+                    }
+                    true
+                },
+            )
+            .with_context(|| format!("cell {name} ({file}) in {world}"))?;
+            got.push((
+                name,
+                world,
+                format!("{file}, {}", scene.name),
+                paper,
+                figures,
+            ));
+        }
     }
     let entries: Vec<AssemblyEntry> = got
         .iter()
-        .map(|(name, files, paper, figures)| AssemblyEntry {
+        .map(|(name, world, files, paper, figures)| AssemblyEntry {
             name,
+            world,
             files,
             paper_pct: *paper,
             figures,

@@ -142,13 +142,14 @@ fn assemble(
     let p = PhysicalParams::default();
     let mut csv = Csv::new(&[&["driver"][..], &ASSEMBLY_COLUMNS[..]].concat());
     for (driver, knowledge) in [("learnt", Some(schema)), ("description", None)] {
-        let (mut w, arm, design, ranges) = cell(engine, setup, scene, knowledge)
+        let mut c = cell(engine, setup, scene, knowledge)
             .with_context(|| format!("cell {}", scene.name))?;
         let outcomes = trials_in(
-            w.as_mut(),
-            &arm,
-            &design,
-            &ranges,
+            c.world.as_mut(),
+            &c.arm,
+            c.pusher.as_ref(),
+            &c.design,
+            &c.ranges,
             a.trials,
             a.seed,
             &p,
@@ -160,7 +161,7 @@ fn assemble(
             csv.row(&row);
         }
         #[cfg(feature = "mujoco")]
-        if let Some(f) = w.frame() {
+        if let Some(f) = c.world.frame() {
             bodyschema::world::write_png(&f, &a.out.join(format!("assembly-{driver}.png")))?;
         }
         let judge = match engine {

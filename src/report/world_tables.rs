@@ -403,6 +403,8 @@ fn extra_sections(extras: &[WorldExtra<'_>], md: &mut String, dir: &ReportDir) -
 pub struct AssemblyEntry<'a> {
     /// The cell's name in the tables.
     pub name: &'a str,
+    /// The world it ran in.
+    pub world: &'a str,
     /// The world file and the scene.
     pub files: &'a str,
     /// The paper's overall success on its real cell (%).
@@ -412,10 +414,12 @@ pub struct AssemblyEntry<'a> {
 }
 
 /// The columns of one assembly trial in a CSV, after what identifies its run.
-pub const ASSEMBLY_COLUMNS: [&str; 11] = [
+pub const ASSEMBLY_COLUMNS: [&str; 13] = [
     "trial",
     "success",
     "failed",
+    "pushes",
+    "pushed_mm",
     "above_floor_mm",
     "lateral_mm",
     "tilt_deg",
@@ -436,6 +440,8 @@ pub fn assembly_cells(
         t.success.to_string(),
         t.failed
             .map_or("none".into(), |s| format!("{s:?}").to_lowercase()),
+        t.pushes.to_string(),
+        format!("{:.1}", t.pushed_m * 1e3),
         format!("{:.3}", t.above_floor_mm),
         format!("{:.3}", t.lateral_mm),
         format!("{:.2}", t.tilt_deg),
@@ -455,19 +461,25 @@ pub fn assembly_report(
 ) -> Result<()> {
     use crate::tasks::assembly::physical::PhysicalStage as S;
     let mut md = format!(
-        "# The fuse-box assembly with contact, in MuJoCo\n\nRegenerate: `{command}`\n\n\
-         Each trial draws a layout (the fuse and the box on the table), and the inserting arm picks \
-         the fuse by its knob, carries it over the box, aligns it over the hole through the camera \
-         and lowers it in. MuJoCo judges: success is the fuse seated (its bottom within 3 mm of the \
-         hole's floor, inside the hole, within 15° of upright), the fuse and the box never pressing \
-         harder than 40 N, and no link touching the table, the box or the floor. The same layouts \
-         run with the description and with the schema learnt from the camera in the arm's own world. \
-         The other arm of the cell stands beside it in the same world, holding its posture: this \
-         pipeline has no push yet, so a box out of the inserting arm's reach fails its trial.\n\n\
-         | cell | driven by | trials | success | paper | pick failed | off its seat | too hard | collision | not seen | lateral (median) | force (median / max) | corrections (mean) | sim s / trial | wall s / trial |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "# The fuse-box assembly with contact, in MuJoCo and in the computed world\n\nRegenerate: `{command}`\n\n\
+         Each trial draws a layout (the fuse and the box on the table). When imagination says the \
+         inserting arm cannot bring the fuse over the seen hole, the other arm of a two-arm cell \
+         pushes the box toward it by the smallest shift imagination accepts (its finger, a solid \
+         ball that is also its marker, servoed against the box as the camera sees both). Then the \
+         inserting arm picks the fuse by its knob, carries it over the box, aligns it over the hole \
+         through the camera and lowers it in. One pipeline runs in both worlds. MuJoCo judges by \
+         contact: the fuse seated (its bottom within 3 mm of the hole's floor, inside the hole, \
+         within 15° of upright), the fuse and the box never pressing harder than 40 N, and no link \
+         touching the table, the box (but the pushing finger, while it pushes) or the floor. The \
+         computed world (servos that reach their command, a camera that errs on exact positions) \
+         judges the same seat by geometry: a held fuse stops on the box's top or the hole's floor, \
+         a released one falls straight down; it measures no force. The same layouts run with the \
+         description and with the schema learnt from the camera in the arm's own world. The \
+         iCub's left arm stands by (its cell needs no push in these layouts).\n\n\
+         | cell | world | driven by | trials | success | paper | box pushed | push failed | pick failed | off its seat | too hard | collision | not seen | lateral (median) | force (median / max) | corrections (mean) | sim s / trial | wall s / trial |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
-    let mut csv = Csv::new(&[&["cell", "driver"][..], &ASSEMBLY_COLUMNS[..]].concat());
+    let mut csv = Csv::new(&[&["cell", "world", "driver"][..], &ASSEMBLY_COLUMNS[..]].concat());
     for e in entries {
         for r in &e.figures.runs {
             let o = &r.outcomes;
@@ -477,12 +489,15 @@ pub fn assembly_report(
             let forces: Vec<f64> = o.iter().map(|t| t.max_force_n).collect();
             let max_force = forces.iter().copied().fold(0.0f64, f64::max);
             md.push_str(&format!(
-                "| {} | {} | {} | **{:.1} %** | {:.0} % | {} | {} | {} | {} | {} | {:.2} mm | {:.1} / {:.1} N | {:.1} | {:.1} | {:.2} |\n",
+                "| {} | {} | {} | {} | **{:.1} %** | {:.0} % | {} | {} | {} | {} | {} | {} | {} | {:.2} mm | {:.1} / {:.1} N | {:.1} | {:.1} | {:.2} |\n",
                 e.name,
+                e.world,
                 r.driver,
                 o.len(),
                 100.0 * ok as f64 / n,
                 e.paper_pct,
+                o.iter().filter(|t| t.pushes > 0).count(),
+                count(S::Push),
                 count(S::Pick),
                 count(S::Insert),
                 count(S::Force),
@@ -496,7 +511,11 @@ pub fn assembly_report(
                 r.wall_seconds / n,
             ));
             for (i, t) in o.iter().enumerate() {
-                let mut row = vec![e.name.replace(',', ";"), r.driver.to_string()];
+                let mut row = vec![
+                    e.name.replace(',', ";"),
+                    e.world.to_string(),
+                    r.driver.to_string(),
+                ];
                 row.extend(assembly_cells(i, t));
                 csv.row(&row);
             }
@@ -505,8 +524,8 @@ pub fn assembly_report(
     md.push_str("\nThe schemas were learnt from the camera alone:\n\n");
     for e in entries {
         md.push_str(&format!(
-            "- {} (`{}`): {} complete looks, {:.0} s of wall time to babble and fit.\n",
-            e.name, e.files, e.figures.looks, e.figures.learn_seconds
+            "- {} in {} (`{}`): {} complete looks, {:.0} s of wall time to babble and fit.\n",
+            e.name, e.world, e.files, e.figures.looks, e.figures.learn_seconds
         ));
     }
     md.push_str(

@@ -307,6 +307,7 @@ impl WorldSetup {
                 ..Default::default()
             },
             parts: None,
+            pusher: None,
         };
         match &self.model {
             Some(m) => MujocoWorld::from_file(m, spec),

@@ -187,6 +187,9 @@ pub struct CellRobot<'a> {
     /// Put before each of its joint, body and marker names (empty for one robot; two copies of
     /// one description need it).
     pub prefix: String,
+    /// Its markers are solid balls that touch what they meet (a pushing arm's finger), not
+    /// paint that passes through.
+    pub solid_markers: bool,
 }
 
 /// The fuse-box assembly's parts as bodies with collision geometry (m, world frame): a table,
@@ -281,6 +284,7 @@ pub fn write(truth: &Chain, scene: &Scene) -> Result<String> {
         points: truth.point_names().map(String::from).collect(),
         base: Isometry3::identity(),
         prefix: String::new(),
+        solid_markers: false,
     };
     write_cell(&[robot], None, scene)
 }
@@ -328,6 +332,7 @@ pub fn write_cell(
             scene,
             prefix: &robot.prefix,
             colour0: colour,
+            solid_markers: robot.solid_markers,
         };
         if k == 0
             && let Some(p) = robot.points.first()
@@ -446,6 +451,7 @@ struct Ctx<'a> {
     scene: &'a Scene,
     prefix: &'a str,
     colour0: usize,
+    solid_markers: bool,
 }
 
 impl Ctx<'_> {
@@ -563,9 +569,14 @@ fn emit(
     }
     for f in ctx.model.frames.iter().filter(|f| f.parent == node) {
         if let Some(k) = ctx.marked(&f.name) {
+            let solid = if ctx.solid_markers {
+                format!(" contype=\"{ROBOT}\" conaffinity=\"{}\"", ENV | PART)
+            } else {
+                String::new()
+            };
             writeln!(
                 out,
-                "{pad}  <geom name=\"{}\" type=\"sphere\" pos=\"{}\" size=\"{}\" material=\"marker{}\" class=\"marker\"/>",
+                "{pad}  <geom name=\"{}\" type=\"sphere\" pos=\"{}\" size=\"{}\" material=\"marker{}\" class=\"marker\"{solid}/>",
                 attr(&marker_geom(&format!("{}{}", ctx.prefix, f.name))),
                 v3(&f.offset.translation.vector),
                 ctx.scene.marker_radius,

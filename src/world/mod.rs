@@ -115,6 +115,11 @@ pub trait PartsWorld: World {
     /// Close (`true`) or open the gripper; says whether it holds the fuse, as a gripper's own
     /// sensor would.
     fn grip(&mut self, close: bool) -> Result<bool>;
+    /// Whether the other arm's contacts with the box are a push (allowed) or a collision; a
+    /// world without another arm ignores it.
+    fn allow_push(&mut self, allowed: bool) {
+        let _ = allowed;
+    }
 }
 
 /// The assembly's judge: what the simulator knows of the parts and their contacts.

@@ -43,6 +43,9 @@ pub struct MujocoSpec {
     pub detect: DetectParams,
     /// The assembly's parts and gripper, when the model has them ([`super::mjcf::write_cell`]).
     pub parts: Option<PartsSpec>,
+    /// The name prefix of the other arm's links (`pusher/`), whose contacts with the box are a
+    /// push, not a collision, while [`PartsWorld::allow_push`] allows one.
+    pub pusher: Option<String>,
 }
 
 /// Ids of a written cell's parts in the model.
@@ -75,6 +78,7 @@ pub struct MujocoWorld {
     parts: Option<PartIds>,
     /// Per geom: 0 a robot link, 1 the environment, 2 the box, 3 the fuse, 4 a marker.
     geom_class: Vec<u8>,
+    pushing: bool,
     watch: Watch,
 }
 
@@ -198,6 +202,12 @@ impl MujocoWorld {
                 let name = model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("");
                 if model.geom_contype()[g] == 0 && model.geom_conaffinity()[g] == 0 {
                     4
+                } else if spec.pusher.as_ref().is_some_and(|p| {
+                    name.strip_prefix("link:")
+                        .or(name.strip_prefix("base:"))
+                        .is_some_and(|n| n.starts_with(p.as_str()))
+                }) {
+                    5
                 } else if name.starts_with("link:") || name.starts_with("base:") {
                     0
                 } else if parts.is_some_and(|p| p.fuse_box == b) {
@@ -224,6 +234,7 @@ impl MujocoWorld {
             parts,
             geom_class,
             watch: Watch::default(),
+            pushing: false,
         };
         world.reset()?;
         Ok(world)
@@ -653,6 +664,13 @@ impl MujocoWorld {
             let con = &self.data.contact()[c];
             let (a, b) = (class(con.geom[0]), class(con.geom[1]));
             let pair = (a.min(b), a.max(b));
+            // The other arm's links count as the robot's, but for the box while it pushes.
+            let pair = match pair {
+                (2, 5) if self.pushing => continue,
+                (3, 5) => (0, 1),
+                (x, 5) => (0, x),
+                p => p,
+            };
             if pair == (2, 3) {
                 let f = self.data.contact_force(c)[0];
                 self.watch.max_fuse_box_n = self.watch.max_fuse_box_n.max(f);
@@ -688,6 +706,10 @@ impl PartsWorld for MujocoWorld {
 
     fn grip(&mut self, close: bool) -> Result<bool> {
         self.grip_now(close)
+    }
+
+    fn allow_push(&mut self, allowed: bool) {
+        self.pushing = allowed;
     }
 }
 

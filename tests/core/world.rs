@@ -434,7 +434,8 @@ fn the_computed_world_seats_an_aligned_fuse_and_leaves_one_on_the_rim() {
     use bodyschema::world::{PartsReferee, PartsWorld};
     let setup = WorldSetup::load(Path::new("examples/worlds/icub-arm-torso.toml")).unwrap();
     let scene = bodyschema::tasks::scene::Scene::builtin("icub-fuse-box").unwrap();
-    let (mut world, arm, design, ranges) = kinematic_cell(&setup, &scene, None).unwrap();
+    let c = kinematic_cell(&setup, &scene, None).unwrap();
+    let (mut world, arm, design, ranges) = (c.world, c.arm, c.design, c.ranges);
     assert_eq!(world.markers().len(), 3, "the palm, the knob, the fiducial");
     let layout = ranges.draw(3).unwrap();
     world.reset().unwrap();
@@ -451,7 +452,7 @@ fn the_computed_world_seats_an_aligned_fuse_and_leaves_one_on_the_rim() {
     let mut seated = 0;
     for seed in 0..6 {
         let layout = ranges.draw(seed).unwrap();
-        let o = run(&mut world, &arm, &design, &layout, &p).unwrap();
+        let o = run(world.as_mut(), &arm, None, &design, &layout, &p).unwrap();
         assert_eq!(o.robot_contacts, 0, "{o:?}");
         eprintln!("{o:?}");
         if o.success {
@@ -465,7 +466,7 @@ fn the_computed_world_seats_an_aligned_fuse_and_leaves_one_on_the_rim() {
     // Told the hole is half its width off, the fuse is lowered onto the rim: it stays there.
     let mut off = design;
     off.fiducial[0] += design.hole_half;
-    let rim = run(&mut world, &arm, &off, &layout, &p).unwrap();
+    let rim = run(world.as_mut(), &arm, None, &off, &layout, &p).unwrap();
     assert_eq!(rim.failed, Some(PhysicalStage::Insert), "{rim:?}");
     let depth = design.hole_depth * 1e3;
     assert!((rim.above_floor_mm - depth).abs() < 1e-6, "{rim:?}");

@@ -82,6 +82,7 @@ fn walled_spec() -> MujocoSpec {
         start: vec![0.0],
         detect: Default::default(),
         parts: None,
+        pusher: None,
     }
 }
 
@@ -364,15 +365,7 @@ fn a_recorded_run_shows_mujocos_own_body() {
     }
 }
 
-fn cell(
-    world_file: &str,
-    scene: &str,
-) -> (
-    MujocoWorld,
-    bodyschema::tasks::assembly::physical::Arm,
-    bodyschema::tasks::assembly::physical::Design,
-    bodyschema::tasks::assembly::physical::LayoutRanges,
-) {
+fn cell(world_file: &str, scene: &str) -> bodyschema::tasks::assembly::cells::Cell<MujocoWorld> {
     let setup = WorldSetup::load(Path::new(world_file)).unwrap();
     let scene = bodyschema::tasks::scene::Scene::builtin(scene).unwrap();
     bodyschema::tasks::assembly::cells::mujoco_cell(&setup, &scene, None).unwrap()
@@ -382,15 +375,16 @@ fn cell(
 fn a_fuse_pushed_against_the_rim_is_not_seated_and_one_aligned_through_the_camera_is() {
     use bodyschema::tasks::assembly::physical::{PhysicalParams, PhysicalStage, run};
     use bodyschema::world::{PartsReferee, PartsWorld};
-    let (mut world, arm, design, ranges) =
-        cell("examples/worlds/icub-arm-torso.toml", "icub-fuse-box");
-    let layout = ranges.draw(3).unwrap();
+    let c = cell("examples/worlds/icub-arm-torso.toml", "icub-fuse-box");
+    let (mut world, arm, design) = (c.world, c.arm, c.design);
+    assert!(c.pusher.is_none(), "the iCub's left arm stands by");
+    let layout = c.ranges.draw(3).unwrap();
     // Far from the knob, the gripper closes on nothing.
     world.reset().unwrap();
     world.place_parts(layout.fuse, layout.fuse_box).unwrap();
     assert!(!world.grip(true).unwrap());
     let p = PhysicalParams::default();
-    let good = run(&mut world, &arm, &design, &layout, &p).unwrap();
+    let good = run(world.as_mut(), &arm, None, &design, &layout, &p).unwrap();
     assert!(good.success, "{good:?}");
     assert!(
         good.above_floor_mm.abs() <= 3.0 && good.max_force_n < 40.0,
@@ -401,7 +395,7 @@ fn a_fuse_pushed_against_the_rim_is_not_seated_and_one_aligned_through_the_camer
     // holds it up there, and the judge says so.
     let mut off = design;
     off.fiducial[0] += design.hole_half;
-    let rim = run(&mut world, &arm, &off, &layout, &p).unwrap();
+    let rim = run(world.as_mut(), &arm, None, &off, &layout, &p).unwrap();
     assert!(!rim.success, "{rim:?}");
     assert_eq!(rim.failed, Some(PhysicalStage::Insert), "{rim:?}");
     assert!(
@@ -415,7 +409,11 @@ fn a_fuse_pushed_against_the_rim_is_not_seated_and_one_aligned_through_the_camer
 #[test]
 fn a_two_arm_cell_is_one_world_with_both_arms_driven_and_nothing_touching_at_rest() {
     use bodyschema::world::PartsReferee;
-    let (mut world, arm, _, _) = cell("examples/worlds/tx90l-cell.toml", "staubli-fuse-box");
+    let c = cell("examples/worlds/tx90l-cell.toml", "staubli-fuse-box");
+    let (mut world, arm) = (c.world, c.arm);
+    let pusher = c.pusher.expect("the other TX90L pushes");
+    assert_eq!(pusher.arm.joints, (6..12).collect::<Vec<_>>());
+    assert_eq!(pusher.marker, 1);
     let joints = world.joints().to_vec();
     assert_eq!(joints.len(), 12, "{joints:?}");
     assert!(joints[..6].iter().all(|j| !j.contains('/')));
@@ -424,7 +422,11 @@ fn a_two_arm_cell_is_one_world_with_both_arms_driven_and_nothing_touching_at_res
         "{joints:?}"
     );
     assert_eq!(arm.joints, (0..6).collect::<Vec<_>>());
-    assert_eq!(world.markers().len(), 3, "the hand, the knob, the fiducial");
+    assert_eq!(
+        world.markers().len(),
+        4,
+        "the hand, the pusher's finger, the knob, the fiducial"
+    );
     world.reset().unwrap();
     world.reset_watch();
     let mut q = vec![0.0; 12];
@@ -435,7 +437,32 @@ fn a_two_arm_cell_is_one_world_with_both_arms_driven_and_nothing_touching_at_res
     assert_eq!(w.robot_contacts, 0, "{w:?}");
     let look = world.look().unwrap();
     assert!(
-        look.markers[1].is_some() && look.markers[2].is_some(),
+        look.markers[2].is_some() && look.markers[3].is_some(),
         "{look:?}"
+    );
+}
+
+#[test]
+fn a_box_out_of_reach_is_pushed_into_it_by_the_other_arm_and_the_fuse_seated() {
+    use bodyschema::tasks::assembly::physical::{Layout, PhysicalParams, run};
+    let c = cell("examples/worlds/tx90l-cell.toml", "staubli-fuse-box");
+    let (mut world, arm) = (c.world, c.arm);
+    let pusher = c.pusher.unwrap();
+    let p = PhysicalParams::default();
+    // Beyond the inserting TX90L's reach: the other one pushes the box toward it.
+    let layout = Layout {
+        fuse: [0.6, -0.2],
+        fuse_box: [1.39, 0.153],
+    };
+    let o = run(world.as_mut(), &arm, Some(&pusher), &c.design, &layout, &p).unwrap();
+    assert!(o.pushes >= 1 && o.pushed_m > 0.015, "{o:?}");
+    assert!(o.success, "{o:?}");
+    assert_eq!(o.robot_contacts, 0, "{o:?}");
+    // Without the other arm, the same layout fails at the push.
+    let alone = run(world.as_mut(), &arm, None, &c.design, &layout, &p).unwrap();
+    assert_eq!(
+        alone.failed,
+        Some(bodyschema::tasks::assembly::physical::PhysicalStage::Push),
+        "{alone:?}"
     );
 }

@@ -1191,7 +1191,7 @@ fn world_assembles_in_the_computed_world_through_the_same_pipeline() {
     // The learnt schema seats every fuse; the computed world measures no force.
     for r in rows.iter().filter(|r| r[0] == "learnt") {
         assert_eq!(r[2], "true", "{r:?}");
-        assert_eq!(r[7], "0.00", "{r:?}");
+        assert_eq!(r[9], "0.00", "{r:?}");
     }
     assert!(!out.join("assembly-learnt.png").exists());
 }
@@ -1229,8 +1229,8 @@ fn world_assembles_in_a_cell_with_the_learnt_schema_and_the_description() {
     assert_eq!(rows.len(), 4, "{csv}");
     for r in &rows {
         // Success is MuJoCo's judgement: seated within 3 mm of the floor, bounded force.
-        let seated: f64 = r[4].parse().unwrap();
-        let force: f64 = r[7].parse().unwrap();
+        let seated: f64 = r[6].parse().unwrap();
+        let force: f64 = r[9].parse().unwrap();
         assert_eq!(r[2] == "true", r[3] == "none", "{r:?}");
         if r[2] == "true" {
             assert!(seated.abs() <= 3.0 && force <= 40.0, "{r:?}");

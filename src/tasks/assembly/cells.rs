@@ -4,7 +4,9 @@
 //! [`cell_figures`] learns the arm's schema from the camera in the same world and runs the
 //! cell with the description and with it.
 
-use super::physical::{Arm, Design, LayoutRanges, PhysicalOutcome, PhysicalParams, trials_in};
+use super::physical::{
+    Arm, Design, LayoutRanges, PhysicalOutcome, PhysicalParams, Pusher, trials_in,
+};
 use crate::body::Body;
 use crate::error::{Error, Result};
 use crate::kinematics::Chain;
@@ -28,6 +30,21 @@ pub struct CellParts {
     pub ranges: LayoutRanges,
     /// The world file's scene, the markers kept clear of the links near the parts.
     pub scene: mjcf::Scene,
+}
+
+/// A cell: its world, the arm that inserts, the other arm when it can push the box, what the
+/// pipeline is told of the parts and where trials' layouts are drawn.
+pub struct Cell<W: ?Sized> {
+    /// The world, with the parts in it.
+    pub world: Box<W>,
+    /// The inserting arm.
+    pub arm: Arm,
+    /// The arm that pushes the box into the inserting arm's reach.
+    pub pusher: Option<Pusher>,
+    /// The parts as the pipeline knows them.
+    pub design: Design,
+    /// The trials' layouts.
+    pub ranges: LayoutRanges,
 }
 
 /// The parts of `scene`'s cell for the world of `setup`: sizes from the scene (mm), the
@@ -95,6 +112,7 @@ pub fn cell_parts(setup: &WorldSetup, scene: &Scene) -> Result<CellParts> {
         hole_half: parts.hole_half,
         fuse_radius: parts.fuse_radius,
         fiducial,
+        box_half: [0.5 * size[0], 0.5 * size[1]],
     };
     let ranges = LayoutRanges {
         fuse: [fx.map(mm), fy.map(mm)],
@@ -137,15 +155,16 @@ pub fn kinematic_cell(
     setup: &WorldSetup,
     scene: &Scene,
     schema: Option<crate::schema::Schema>,
-) -> Result<(KinematicWorld, Arm, Design, LayoutRanges)> {
+) -> Result<Cell<KinematicWorld>> {
     let c = cell_parts(setup, scene)?;
     let world = setup.kinematic()?.with_parts(c.parts, c.spec)?;
-    Ok((
-        world,
-        arm_of(&setup.body.nominal, schema)?,
-        c.design,
-        c.ranges,
-    ))
+    Ok(Cell {
+        world: Box::new(world),
+        arm: arm_of(&setup.body.nominal, schema)?,
+        pusher: None,
+        design: c.design,
+        ranges: c.ranges,
+    })
 }
 
 /// A cell in the world `engine` names, behind one type.
@@ -154,17 +173,20 @@ pub fn cell(
     setup: &WorldSetup,
     scene: &Scene,
     schema: Option<crate::schema::Schema>,
-) -> Result<(Box<dyn CellWorld>, Arm, Design, LayoutRanges)> {
+) -> Result<Cell<dyn CellWorld>> {
+    fn boxed<W: CellWorld + 'static>(c: Cell<W>) -> Cell<dyn CellWorld> {
+        Cell {
+            world: c.world,
+            arm: c.arm,
+            pusher: c.pusher,
+            design: c.design,
+            ranges: c.ranges,
+        }
+    }
     match engine {
-        Engine::Kinematic => {
-            let (w, a, d, r) = kinematic_cell(setup, scene, schema)?;
-            Ok((Box::new(w), a, d, r))
-        }
+        Engine::Kinematic => Ok(boxed(kinematic_cell(setup, scene, schema)?)),
         #[cfg(feature = "mujoco")]
-        Engine::Mujoco => {
-            let (w, a, d, r) = mujoco_cell(setup, scene, schema)?;
-            Ok((Box::new(w), a, d, r))
-        }
+        Engine::Mujoco => Ok(boxed(mujoco_cell(setup, scene, schema)?)),
         #[cfg(not(feature = "mujoco"))]
         Engine::Mujoco => Err(Error::Invalid(format!(
             "{}: the MuJoCo cell needs a bodyschema built with --features mujoco",
@@ -187,7 +209,7 @@ pub fn mujoco_cell(
     setup: &WorldSetup,
     scene: &Scene,
     schema: Option<crate::schema::Schema>,
-) -> Result<(crate::world::mujoco::MujocoWorld, Arm, Design, LayoutRanges)> {
+) -> Result<Cell<crate::world::mujoco::MujocoWorld>> {
     use crate::kinematics::builtin;
     use crate::world::mjcf::{CellRobot, FUSE, HOLE};
     use crate::world::mujoco::{MujocoSpec, MujocoWorld};
@@ -218,12 +240,15 @@ pub fn mujoco_cell(
         points: truth.point_names().map(String::from).collect(),
         base: Isometry3::identity(),
         prefix: String::new(),
+        solid_markers: false,
     };
     let mut joints: Vec<String> = truth.joint_names().map(String::from).collect();
     let mut offsets = setup.body.zero_offset.clone();
     let mut start = setup.start();
     let pusher_model;
     let mut robots = Vec::new();
+    let mut pusher = None;
+    let mut pusher_prefix = None;
     match (scene.robot.as_str(), &scene.pusher) {
         ("icub", None) => {
             // The left arm is beside the right, on the same torso, holding its start.
@@ -251,13 +276,26 @@ pub fn mujoco_cell(
                 offsets.push(0.0);
                 start.push(s);
             }
+            let first = joints.len() - arm.dof();
+            let finger = arm.point_names().next().unwrap_or("tcp").to_string();
+            pusher = Some(Pusher {
+                arm: Arm {
+                    body: Body::of_chain(&arm).points(&[&finger]).exact().build()?,
+                    joints: (first..joints.len()).collect(),
+                },
+                base,
+                marker: truth.point_names().count(),
+                finger_radius: setup.scene.marker_radius,
+            });
+            pusher_prefix = Some("pusher/".to_string());
             robots.push(robot0);
             robots.push(CellRobot {
                 model: &pusher_model,
                 driven: arm.joint_indices().to_vec(),
-                points: Vec::new(),
+                points: vec![finger],
                 base,
                 prefix: "pusher/".into(),
+                solid_markers: true,
             });
         }
         (r, None) => {
@@ -271,6 +309,10 @@ pub fn mujoco_cell(
     let mr = setup.scene.marker_radius;
     let xml = mjcf::write_cell(&robots, Some(&c.parts), &c.scene)?;
     let mut markers: Vec<String> = truth.point_names().map(String::from).collect();
+    if let Some(p) = &pusher {
+        let finger = p.arm.body.point_names()[0];
+        markers.push(format!("pusher/{finger}"));
+    }
     markers.push(FUSE.into());
     markers.push(HOLE.into());
     let spec = MujocoSpec {
@@ -288,9 +330,16 @@ pub fn mujoco_cell(
             ..Default::default()
         },
         parts: Some(c.spec),
+        pusher: pusher_prefix,
     };
     let world = MujocoWorld::from_xml_text(&xml, spec)?;
-    Ok((world, arm_of(nominal, schema)?, c.design, c.ranges))
+    Ok(Cell {
+        world: Box::new(world),
+        arm: arm_of(nominal, schema)?,
+        pusher,
+        design: c.design,
+        ranges: c.ranges,
+    })
 }
 
 /// One cell's trials under one knowledge of the inserting arm.
@@ -363,13 +412,14 @@ pub fn cell_figures(
     let learn_seconds = t0.elapsed().as_secs_f64();
     let mut runs = Vec::new();
     for (driver, knowledge) in [("description", None), ("learnt", Some(schema))] {
-        let (mut world, arm, design, ranges) = cell(engine, setup, scene, knowledge)?;
+        let mut c = cell(engine, setup, scene, knowledge)?;
         let t = std::time::Instant::now();
         let outcomes = trials_in(
-            world.as_mut(),
-            &arm,
-            &design,
-            &ranges,
+            c.world.as_mut(),
+            &c.arm,
+            c.pusher.as_ref(),
+            &c.design,
+            &c.ranges,
             trials,
             seed,
             params,

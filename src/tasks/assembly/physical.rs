@@ -44,6 +44,12 @@ pub struct PhysicalParams {
     pub settle: Settle,
     /// Time given to a swinging fuse before it is looked at, and to a released one (s).
     pub swing_s: f64,
+    /// Most pushes of the box per trial.
+    pub max_pushes: usize,
+    /// A push is tried in multiples of this, up to `max_push` (m).
+    pub push_step: f64,
+    /// The longest push (m).
+    pub max_push: f64,
 }
 
 impl Default for PhysicalParams {
@@ -65,6 +71,9 @@ impl Default for PhysicalParams {
                 timeout: 2.0,
             },
             swing_s: 0.4,
+            max_pushes: 2,
+            push_step: 0.02,
+            max_push: 0.3,
         }
     }
 }
@@ -76,6 +85,21 @@ pub struct Arm {
     pub body: Body,
     /// Where each of its joints is among the world's.
     pub joints: Vec<usize>,
+}
+
+/// The other arm of a cell: it pushes the box into the inserting arm's reach, driven by its
+/// description, closing the loop on its finger's marker against the box's as the camera sees
+/// them.
+pub struct Pusher {
+    /// Its chain, the finger its first point, in its own base frame.
+    pub arm: Arm,
+    /// Its base in the frame the camera reports in (the inserting arm's base, as the robot
+    /// believes it).
+    pub base: nalgebra::Isometry3<f64>,
+    /// Its finger's marker among the world's.
+    pub marker: usize,
+    /// The finger's radius: a solid ball, its marker (m).
+    pub finger_radius: f64,
 }
 
 /// What the pipeline is told of the parts' design (m): what a user knows of a fixture.
@@ -97,6 +121,8 @@ pub struct Design {
     pub fuse_radius: f64,
     /// Where the box's fiducial is from the hole's top centre (the box upright).
     pub fiducial: [f64; 3],
+    /// Half the box's footprint along x and y.
+    pub box_half: [f64; 2],
 }
 
 /// The stage a trial ended in, when it failed.
@@ -105,6 +131,9 @@ pub struct Design {
 pub enum PhysicalStage {
     /// The camera did not see the fuse or the hole at the start.
     See,
+    /// The box was out of the inserting arm's reach, and no push brought it in (none found,
+    /// none left, the finger not seen over the box, or the box not seen after).
+    Push,
     /// The gripper closed on nothing.
     Pick,
     /// The fuse ended off its seat (on the rim, tilted, or short of the floor).
@@ -138,6 +167,10 @@ pub struct PhysicalOutcome {
     pub corrections: usize,
     /// Looks taken.
     pub looks: usize,
+    /// Pushes of the box by the other arm.
+    pub pushes: usize,
+    /// How far the box moved, as the camera saw it (m).
+    pub pushed_m: f64,
     /// Simulated time of the trial (s).
     pub seconds: f64,
 }
@@ -189,12 +222,22 @@ struct Trial<'a, W: ?Sized> {
     world: &'a mut W,
     arm: &'a Arm,
     params: &'a PhysicalParams,
+    d: Design,
+    /// The markers of the hand, the fuse's knob and the box's fiducial.
+    hand: usize,
+    knob: usize,
+    fiducial: usize,
+    /// The posture every joint is commanded to hold.
     command: Vec<f64>,
+    /// The posture the trial started from.
+    rest: Vec<f64>,
     encoders: Vec<f64>,
     /// Where the hand is commanded to, minus where it was wanted: what the camera taught.
     offset: [f64; 3],
     corrections: usize,
     looks: usize,
+    pushes: usize,
+    pushed: f64,
 }
 
 fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -209,31 +252,38 @@ fn norm(a: [f64; 3]) -> f64 {
     a.iter().map(|v| v * v).sum::<f64>().sqrt()
 }
 
+fn lerp(a: [f64; 3], b: [f64; 3], f: f64) -> [f64; 3] {
+    [
+        a[0] + f * (b[0] - a[0]),
+        a[1] + f * (b[1] - a[1]),
+        a[2] + f * (b[2] - a[2]),
+    ]
+}
+
 impl<W: World + ?Sized> Trial<'_, W> {
-    /// Relax the arm toward `target` (the hand, m) and play the motion through the servos,
-    /// every other joint holding its command; wait for it to settle.
-    fn move_hand(&mut self, target: [f64; 3]) -> Result<()> {
+    /// Relax `arm` toward `target` (its first point, in its own base frame, m) and play the
+    /// motion through the servos, every other joint holding its command; wait for it to settle.
+    fn move_arm(&mut self, arm: &Arm, target: [f64; 3]) -> Result<()> {
         self.world.encoders(&mut self.encoders)?;
-        let limits = self.arm.body.limits();
-        let q: Vec<f64> = self
-            .arm
+        let limits = arm.body.limits();
+        let q: Vec<f64> = arm
             .joints
             .iter()
             .zip(&limits)
             .map(|(&i, (lo, hi))| self.encoders[i].clamp(*lo, *hi))
             .collect();
-        let (reach, motion) = self.arm.body.motion_from(target, &q, 50.0)?;
+        let (reach, motion) = arm.body.motion_from(target, &q, 50.0)?;
         let samples: Vec<(f64, Vec<f64>)> = (0..motion.len())
             .map(|k| {
                 let mut all = self.command.clone();
-                for (&i, v) in self.arm.joints.iter().zip(motion.q_at(k)) {
+                for (&i, v) in arm.joints.iter().zip(motion.q_at(k)) {
                     all[i] = *v;
                 }
                 (motion.t_s[k], all)
             })
             .collect();
         follow(self.world, &samples)?;
-        for (&i, v) in self.arm.joints.iter().zip(&reach.q) {
+        for (&i, v) in arm.joints.iter().zip(&reach.q) {
             self.command[i] = *v;
         }
         move_to(
@@ -243,6 +293,23 @@ impl<W: World + ?Sized> Trial<'_, W> {
             &mut self.encoders,
         )?;
         Ok(())
+    }
+
+    /// The inserting arm's hand toward `target` (m).
+    fn move_hand(&mut self, target: [f64; 3]) -> Result<()> {
+        let arm = self.arm;
+        self.move_arm(arm, target)
+    }
+
+    /// The pusher's finger toward `target` (m, in the camera's frame).
+    fn move_finger(&mut self, p: &Pusher, target: [f64; 3]) -> Result<()> {
+        let t = p.base.inverse() * nalgebra::Point3::from(target);
+        self.move_arm(&p.arm, [t.x, t.y, t.z])
+    }
+
+    fn look(&mut self) -> Result<Look> {
+        self.looks += 1;
+        self.world.look()
     }
 
     /// Bring the hand to where `wanted` says it should be, closing the loop through the
@@ -263,8 +330,7 @@ impl<W: World + ?Sized> Trial<'_, W> {
             if wait_s > 0.0 {
                 self.world.advance(wait_s)?;
             }
-            let look = self.world.look()?;
-            self.looks += 1;
+            let look = self.look()?;
             let Some(e) = error(&look) else { break };
             if norm(e) <= self.params.tolerance {
                 break;
@@ -275,26 +341,263 @@ impl<W: World + ?Sized> Trial<'_, W> {
         }
         Ok(())
     }
+
+    /// The hole's top centre, from the box's fiducial.
+    fn hole_top(&self, fid: [f64; 3]) -> [f64; 3] {
+        sub(fid, self.d.fiducial)
+    }
+
+    /// Where the hand holds a knob at `k`.
+    fn grasp(&self, k: [f64; 3]) -> [f64; 3] {
+        add(k, [0.0, 0.0, self.d.gap])
+    }
+
+    /// The knob of a fuse whose bottom is `h` over the hole's top at `top`.
+    fn knob_over(&self, top: [f64; 3], h: f64) -> [f64; 3] {
+        add(
+            top,
+            [0.0, 0.0, h + self.d.fuse_height + self.d.marker_radius],
+        )
+    }
+
+    /// Whether the inserting arm, imagined, brings the hand to `target` (m).
+    fn reaches(&self, target: [f64; 3]) -> Result<bool> {
+        Ok(self.arm.body.reach(add(target, self.offset))?.reached())
+    }
+}
+
+impl<W: PartsWorld + ?Sized> Trial<'_, W> {
+    /// The stages, in order; the stage that failed, if one did.
+    fn stages(&mut self, pusher: Option<&Pusher>) -> Result<Option<PhysicalStage>> {
+        let first = self.look()?;
+        let (Some(knob0), Some(mut fid0)) =
+            (first.markers[self.knob], first.markers[self.fiducial])
+        else {
+            return Ok(Some(PhysicalStage::See));
+        };
+        let over = |t: &Self, fid| t.grasp(t.knob_over(t.hole_top(fid), t.params.approach));
+        while !self.reaches(over(self, fid0))? {
+            let shift = match pusher {
+                Some(_) if self.pushes < self.params.max_pushes => {
+                    self.smallest_push(pusher, over(self, fid0))?
+                }
+                _ => None,
+            };
+            let (Some(p), Some(s)) = (pusher, shift) else {
+                return Ok(Some(PhysicalStage::Push));
+            };
+            match self.push(p, s, fid0)? {
+                Some(f) => fid0 = f,
+                None => return Ok(Some(PhysicalStage::Push)),
+            }
+        }
+        if !self.pick(knob0)? {
+            return Ok(Some(PhysicalStage::Pick));
+        }
+        self.carry_and_align(knob0, fid0)?;
+        self.insert(fid0)?;
+        Ok(None)
+    }
+
+    /// Pick: over the knob, then down, each time the hand against the knob as seen; close.
+    fn pick(&mut self, knob0: [f64; 3]) -> Result<bool> {
+        let (hand, knob) = (self.hand, self.knob);
+        let above = [0.0, 0.0, self.params.above];
+        let g = self.grasp(knob0);
+        let gap = self.d.gap;
+        let grasp = move |k: [f64; 3]| add(k, [0.0, 0.0, gap]);
+        self.servo(add(g, above), 0.0, &|l: &Look| {
+            Some(sub(add(grasp(l.markers[knob]?), above), l.markers[hand]?))
+        })?;
+        self.servo(g, 0.0, &|l: &Look| {
+            Some(sub(grasp(l.markers[knob]?), l.markers[hand]?))
+        })?;
+        self.world.grip(true)
+    }
+
+    /// The held knob as seen, or where the gripper holds it under the seen hand.
+    fn held(&self, l: &Look) -> Option<[f64; 3]> {
+        l.markers[self.knob].or(l.markers[self.hand].map(|h| sub(h, [0.0, 0.0, self.d.gap])))
+    }
+
+    /// Carry: up, over the hole, then down to the approach, the held knob against the hole.
+    fn carry_and_align(&mut self, knob0: [f64; 3], fid0: [f64; 3]) -> Result<()> {
+        let p = self.params;
+        let hole0 = self.hole_top(fid0);
+        let carry_h = p.carry_clearance.max(p.approach);
+        let up = add(self.grasp(knob0), [0.0, 0.0, carry_h + self.d.box_height]);
+        self.move_hand(add(up, self.offset))?;
+        let over = self.grasp(self.knob_over(hole0, carry_h));
+        self.move_hand(add(over, self.offset))?;
+        let (d, fiducial) = (self.d, self.fiducial);
+        let (knob, hand) = (self.knob, self.hand);
+        let aligned = move |l: &Look| {
+            let top = sub(l.markers[fiducial].unwrap_or(fid0), d.fiducial);
+            let want = add(
+                top,
+                [0.0, 0.0, p.approach + d.fuse_height + d.marker_radius],
+            );
+            let held = l.markers[knob].or(l.markers[hand].map(|h| sub(h, [0.0, 0.0, d.gap])))?;
+            Some(sub(want, held))
+        };
+        let want = self.grasp(self.knob_over(hole0, p.approach));
+        self.servo(want, p.swing_s, &aligned)
+    }
+
+    /// Insert: straight down past the floor in short moves, then let go.
+    fn insert(&mut self, fid0: [f64; 3]) -> Result<()> {
+        let p = self.params;
+        let last = self.look()?;
+        let seen_hole = self.hole_top(last.markers[self.fiducial].unwrap_or(fid0));
+        // The last correction's residue, as seen, is taken out across on the way down.
+        let over = self.knob_over(seen_hole, p.approach);
+        let down = self.held(&last).map_or([0.0; 3], |k| sub(over, k));
+        let across = add(self.offset, [down[0], down[1], 0.0]);
+        let target = add(
+            self.grasp(self.knob_over(seen_hole, -self.d.hole_depth + p.release_above)),
+            across,
+        );
+        // One long relaxation through servos that lag bows the path by more than the hole's
+        // clearance.
+        let from = add(self.grasp(over), across);
+        let steps = ((from[2] - target[2]).abs() / p.descent_step)
+            .ceil()
+            .max(1.0) as usize;
+        for k in 1..=steps {
+            self.move_hand(lerp(from, target, k as f64 / steps as f64))?;
+        }
+        self.world.grip(false)?;
+        self.world.advance(p.swing_s)
+    }
+
+    /// The smallest push (a multiple of [`PhysicalParams::push_step`]) after which the
+    /// inserting arm, imagined, brings the hand to `over`; none within the longest push.
+    fn smallest_push(&self, pusher: Option<&Pusher>, over: [f64; 3]) -> Result<Option<f64>> {
+        let Some(p) = pusher else { return Ok(None) };
+        let d = p.direction();
+        let n = (self.params.max_push / self.params.push_step).floor() as usize;
+        for k in 1..=n {
+            let s = k as f64 * self.params.push_step;
+            if self.reaches(add(over, [d[0] * s, d[1] * s, 0.0]))? {
+                return Ok(Some(s));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The pusher puts its finger behind the box (seen by its fiducial `fid`), against the
+    /// box as seen, pushes it `s` along its direction, backs off and goes back to rest. The
+    /// box's fiducial seen after; `None` when the finger was never seen over the box or the
+    /// box not after.
+    fn push(&mut self, p: &Pusher, s: f64, fid: [f64; 3]) -> Result<Option<[f64; 3]>> {
+        let dir = p.direction();
+        let d3 = [dir[0], dir[1], 0.0];
+        let half =
+            self.d.box_half[0] * dir[0].abs() + self.d.box_half[1] * dir[1].abs() + p.finger_radius;
+        let (finger, fiducial) = (p.marker, self.fiducial);
+        let (design, corrections, tol) = (self.d, self.params.corrections, self.params.tolerance);
+        // Behind the box, the finger's centre a quarter of its radius over the box's top: it
+        // meets the top edge nearly level and keeps clear of the table.
+        let behind = move |f: [f64; 3], back: f64| {
+            let top = sub(f, design.fiducial);
+            let z = top[2] + 0.25 * p.finger_radius;
+            [
+                top[0] - dir[0] * (half + back),
+                top[1] - dir[1] * (half + back),
+                z,
+            ]
+        };
+        // Over the place first, then down to it, the finger against the box as seen each time.
+        let mut offset = [0.0; 3];
+        let mut want = behind(fid, 0.03);
+        for up in [0.08, 0.0] {
+            for k in 0..=corrections {
+                self.move_finger(p, add(add(want, [0.0, 0.0, up]), offset))?;
+                if k == corrections {
+                    break;
+                }
+                let l = self.look()?;
+                // The arm over the box may hide its fiducial; the box has not moved yet.
+                let Some(seen) = l.markers[finger] else {
+                    if offset == [0.0; 3] {
+                        // Never seen: no push goes down blind.
+                        self.rest_pusher(p)?;
+                        return Ok(None);
+                    }
+                    break;
+                };
+                want = behind(l.markers[fiducial].unwrap_or(fid), 0.03);
+                let e = sub(add(want, [0.0, 0.0, up]), seen);
+                if norm(e) <= tol {
+                    break;
+                }
+                offset = add(offset, e);
+                self.corrections += 1;
+            }
+        }
+        // Along the push in short moves, the box's contact allowed.
+        let from = add(want, offset);
+        let to = add(from, [d3[0] * (0.03 + s), d3[1] * (0.03 + s), 0.0]);
+        self.world.allow_push(true);
+        let steps = ((0.03 + s) / 0.01).ceil() as usize;
+        for k in 1..=steps {
+            self.move_finger(p, lerp(from, to, k as f64 / steps as f64))?;
+        }
+        self.move_finger(p, add(to, [-d3[0] * 0.04, -d3[1] * 0.04, 0.08]))?;
+        self.world.allow_push(false);
+        self.rest_pusher(p)?;
+        self.pushes += 1;
+        let l = self.look()?;
+        Ok(l.markers[fiducial].inspect(|f| {
+            self.pushed += (f[0] - fid[0]).hypot(f[1] - fid[1]);
+        }))
+    }
+}
+
+impl<W: World + ?Sized> Trial<'_, W> {
+    /// The pusher back to the posture it started the trial in.
+    fn rest_pusher(&mut self, p: &Pusher) -> Result<()> {
+        for &i in &p.arm.joints {
+            self.command[i] = self.rest[i];
+        }
+        move_to(
+            self.world,
+            &self.command,
+            &self.params.settle,
+            &mut self.encoders,
+        )?;
+        self.world.advance(self.params.swing_s)
+    }
+}
+
+impl Pusher {
+    /// The push's direction: level, from the pusher's base toward the inserting arm's.
+    pub fn direction(&self) -> [f64; 2] {
+        let b = self.base.translation.vector;
+        let n = b.x.hypot(b.y).max(1e-9);
+        [-b.x / n, -b.y / n]
+    }
 }
 
 /// Run one trial of the assembly in `world`: the parts placed as `layout` says, `arm` picking
-/// the fuse and inserting it (the world's markers: the hand first, the fuse's knob and the box's
-/// fiducial last).
-/// The world's referee judges the end.
+/// the fuse and inserting it, `pusher` (when the cell has one) pushing the box into its reach
+/// first when imagination says it is out of it. The world's markers: the hand first, the
+/// fuse's knob and the box's fiducial last. The world's referee judges the end.
 pub fn run<W: PartsWorld + PartsReferee + Referee + ?Sized>(
     world: &mut W,
     arm: &Arm,
+    pusher: Option<&Pusher>,
     design: &Design,
     layout: &Layout,
     params: &PhysicalParams,
 ) -> Result<PhysicalOutcome> {
     let n = world.markers().len();
-    if n < 3 {
+    if n < 3 || pusher.is_some_and(|p| p.marker + 2 >= n) {
         return Err(Error::Invalid(format!(
-            "an assembly world shows the hand, the fuse and the hole: {n} markers"
+            "an assembly world shows the hand, the fuse and the hole (and the pusher's finger \
+             between): {n} markers"
         )));
     }
-    let (hand, knob, fiducial) = (0, n - 2, n - 1);
     world.reset()?;
     world.place_parts(layout.fuse, layout.fuse_box)?;
     let t0 = world.time();
@@ -305,97 +608,38 @@ pub fn run<W: PartsWorld + PartsReferee + Referee + ?Sized>(
     world.reset_watch();
     let mut trial = Trial {
         encoders: command.clone(),
+        rest: command.clone(),
         command,
         world,
         arm,
         params,
+        d: *design,
+        hand: 0,
+        knob: n - 2,
+        fiducial: n - 1,
         offset: [0.0; 3],
         corrections: 0,
         looks: 0,
+        pushes: 0,
+        pushed: 0.0,
     };
-    let d = *design;
-    let first = trial.world.look()?;
-    trial.looks += 1;
-    let (Some(knob0), Some(fid0)) = (first.markers[knob], first.markers[fiducial]) else {
-        return finish(trial, t0, d, Some(PhysicalStage::See));
-    };
-    let hole_top = |fid: [f64; 3]| sub(fid, d.fiducial);
-    let hole0 = hole_top(fid0);
-    // Pick: over the knob, then down, each time the hand against the knob as seen.
-    let grasp = |k: [f64; 3]| add(k, [0.0, 0.0, d.gap]);
-    let above = [0.0, 0.0, params.above];
-    trial.servo(add(grasp(knob0), above), 0.0, &|l: &Look| {
-        Some(sub(add(grasp(l.markers[knob]?), above), l.markers[hand]?))
-    })?;
-    trial.servo(grasp(knob0), 0.0, &|l: &Look| {
-        Some(sub(grasp(l.markers[knob]?), l.markers[hand]?))
-    })?;
-    if !trial.world.grip(true)? {
-        return finish(trial, t0, d, Some(PhysicalStage::Pick));
-    }
-    // Carry: up, over the hole, then down to the approach, the held knob against the hole.
-    let knob_over =
-        |top: [f64; 3], h: f64| add(top, [0.0, 0.0, h + d.fuse_height + d.marker_radius]);
-    let carry_h = params.carry_clearance.max(params.approach);
-    let up = add(grasp(knob0), [0.0, 0.0, carry_h + d.box_height]);
-    trial.move_hand(add(up, trial.offset))?;
-    let over = grasp(knob_over(hole0, carry_h));
-    trial.move_hand(add(over, trial.offset))?;
-    // The held knob as seen, or where the gripper holds it under the seen hand.
-    let held = |l: &Look| l.markers[knob].or(l.markers[hand].map(|h| sub(h, [0.0, 0.0, d.gap])));
-    let aligned = |l: &Look| {
-        let top = hole_top(l.markers[fiducial].unwrap_or(fid0));
-        Some(sub(knob_over(top, params.approach), held(l)?))
-    };
-    trial.servo(
-        grasp(knob_over(hole0, params.approach)),
-        params.swing_s,
-        &aligned,
-    )?;
-    // Insert: straight down past the floor, then let go.
-    let last = trial.world.look()?;
-    trial.looks += 1;
-    let seen_hole = last.markers[fiducial].map_or(hole0, hole_top);
-    let knob_now = held(&last);
-    // The last correction's residue, as seen, is taken out across on the way down.
-    let down = knob_now.map_or([0.0; 3], |k| sub(knob_over(seen_hole, params.approach), k));
-    let target = add(
-        grasp(knob_over(seen_hole, -d.hole_depth + params.release_above)),
-        add(trial.offset, [down[0], down[1], 0.0]),
-    );
-    // Down a straight line in short moves: one long relaxation through servos that lag bows
-    // the path by more than the hole's clearance.
-    let from = add(
-        grasp(knob_over(seen_hole, params.approach)),
-        add(trial.offset, [down[0], down[1], 0.0]),
-    );
-    let steps = ((from[2] - target[2]).abs() / params.descent_step)
-        .ceil()
-        .max(1.0) as usize;
-    for k in 1..=steps {
-        let f = k as f64 / steps as f64;
-        trial.move_hand([
-            from[0] + f * (target[0] - from[0]),
-            from[1] + f * (target[1] - from[1]),
-            from[2] + f * (target[2] - from[2]),
-        ])?;
-    }
-    trial.world.grip(false)?;
-    trial.world.advance(params.swing_s)?;
-    finish(trial, t0, d, None)
+    let failed = trial.stages(pusher)?;
+    finish(trial, t0, failed)
 }
 
 fn finish<W: PartsWorld + PartsReferee + ?Sized>(
     trial: Trial<'_, W>,
     t0: f64,
-    d: Design,
     failed: Option<PhysicalStage>,
 ) -> Result<PhysicalOutcome> {
     let Trial {
         world,
         params,
+        d,
         corrections,
         looks,
+        pushes,
+        pushed,
         ..
     } = trial;
     let s = world.seating()?;
@@ -424,6 +668,8 @@ fn finish<W: PartsWorld + PartsReferee + ?Sized>(
         first_contact: w.first_robot_contact.map(|(a, b)| format!("{a} - {b}")),
         corrections,
         looks,
+        pushes,
+        pushed_m: pushed,
         seconds: world.time() - t0,
     })
 }
@@ -434,6 +680,7 @@ fn finish<W: PartsWorld + PartsReferee + ?Sized>(
 pub fn trials_in<W: PartsWorld + PartsReferee + Referee + ?Sized>(
     world: &mut W,
     arm: &Arm,
+    pusher: Option<&Pusher>,
     design: &Design,
     ranges: &LayoutRanges,
     n: usize,
@@ -447,7 +694,7 @@ pub fn trials_in<W: PartsWorld + PartsReferee + Referee + ?Sized>(
             return Err(Error::Invalid(format!("stopped after {i} of {n} trials")));
         }
         let layout = ranges.draw(seed.wrapping_add(i as u64))?;
-        outcomes.push(run(world, arm, design, &layout, params)?);
+        outcomes.push(run(world, arm, pusher, design, &layout, params)?);
     }
     Ok(outcomes)
 }
