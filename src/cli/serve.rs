@@ -440,7 +440,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             );
         }
     }
-    md += "\nGoals (issue 6): p50 ≤ 1 ms; ≥ 5,000 reach queries/s with 16 clients on 2 cores.\n";
+    md += "\nGoals: p50 ≤ 1 ms; ≥ 5,000 reach queries/s with 16 clients on 2 cores.\n";
     match &a.out {
         Some(dir) => {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

@@ -1,4 +1,4 @@
-//! Acting reports (issue 5) on the iCub's right arm + torso through the shipped schema, judged
+//! Acting reports on the iCub's right arm + torso through the shipped schema, judged
 //! on the exact body: the alignment loop (Fig. 8) with its Monte-Carlo success rates at several
 //! perception noise levels, and bump paths over obstacles (Fig. 10) over random layouts.
 
@@ -430,7 +430,7 @@ pub fn align_report(
         );
     }
     md += &format!(
-        "\nGoal (issue 5): true error ≤ 5 mm in ≥ 99 % of 1,000 trials at 15 mm bias and 2 mm \
+        "\nGoal: true error ≤ 5 mm in ≥ 99 % of 1,000 trials at 15 mm bias and 2 mm \
          noise.\n\nFig. 8 trial: {} loops, true final error {:.2} mm \
          (`fig8-alignment-loop.svg`, `fig8-fuse-path.svg`).\n",
         one.loops.len(),
@@ -779,7 +779,7 @@ pub fn avoid_report(
          |---|---|---|---|---|---|---|---|---|---|\n\
          | {} | {} | {} | {} | **{}** | {:.2} mm | {:.2} mm | {:.1} mm | {:.2} mm | {:.2} mm |\n\n\
          Clearances are beyond the hand's radius; tracking error: the true palm's largest \
-         distance from the moving virtual target. Goal (issue 5): zero collisions over 1,000 \
+         distance from the moving virtual target. Goal: zero collisions over 1,000 \
          layouts where a bump path exists; the minimum clearance reported.\n",
         params.hand_radius_mm,
         params.margin_mm,
@@ -1555,7 +1555,7 @@ pub fn two_robots_report(
         .map(|(k, v)| format!("{k} {v}"))
         .collect::<Vec<_>>()
         .join(", ");
-    md += ".\n\nGoal (issue 5): no false negatives over 1,000 random pairs of goals; the \
+    md += ".\n\nGoal: no false negatives over 1,000 random pairs of goals; the \
            false-positive rate reported.\n";
     dir.write("two-robots.md", &md)?;
     Ok(s)

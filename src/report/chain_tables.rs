@@ -1,4 +1,4 @@
-//! The kinematic-chain schema's figures (issue 17): noiseless fits of six robots, the share of
+//! The kinematic-chain schema's figures: noiseless fits of six robots, the share of
 //! seeds whose automatic restarts find the global fit, and the error against the number of
 //! noisy samples. Every error is against the true body on fresh postures over the whole joint
 //! range.

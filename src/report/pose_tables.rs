@@ -1,4 +1,4 @@
-//! Pose goals' figures (issue 19): full-pose and one-axis success (the true hand within 1 mm
+//! Pose goals' figures: full-pose and one-axis success (the true hand within 1 mm
 //! and 1°) and µs per reach, on the exact iCub arm and torso, the exact TX90L, and a TX90L
 //! chain schema learnt from babbling with the hand's markers. Targets are the description's
 //! own hand poses at random in-limit postures, so every one is reachable.
@@ -216,7 +216,7 @@ pub fn pose_report(n: usize, dir: &ReportDir, command: &str) -> Result<Vec<PoseR
         );
     }
     md += "\nTRAC-IK, full pose on the same official iCub chain, on this machine: 99.6 % in \
-           260 µs median (the figure issue 19 gives).\n";
+           260 µs median (the reference the goal is set against).\n";
     dir.write("pose.md", &md)?;
     dir.write(
         "pose.json",

@@ -1,4 +1,4 @@
-//! Reaching reports (SPEC §7, issue 4): Table 3 (24,000 reachable targets in the paper's
+//! Reaching reports (SPEC §7): Table 3 (24,000 reachable targets in the paper's
 //! workspace, learnt schema and exact kinematics), the same over the whole joint range, the timing
 //! table, Fig. 5d (targets in and outside the workspace), Fig. 5a–c (a mirror-symmetric bimanual
 //! reach) and Fig. 7 (the torso recruited for a target the arm alone cannot reach).
@@ -595,7 +595,7 @@ pub fn reach_report(
         md.push_str(
             "\nPaper (Bhat et al. 2016, iCub simulator, 24,000 targets in the workspace): RMSE \
              3.073 mm, std 2.984 mm, per axis RMSE [4.12, 3.11, 1.30] mm. Peer numbers for \
-             context (issue 4): a compiled Levenberg–Marquardt IK solver on this chain gets 85 % \
+             context: a compiled Levenberg–Marquardt IK solver on this chain gets 85 % \
              of whole-range targets within 1 mm from a single start (99.5 % with up to 100 \
              restarts) in 38 µs median.\n",
         );

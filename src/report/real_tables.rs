@@ -1,4 +1,4 @@
-//! The body as it really is (issue 18): schemas learnt from what a camera sees of a perturbed
+//! The body as it really is: schemas learnt from what a camera sees of a perturbed
 //! body, against the description; reaching camera-seen targets; following changes online.
 //! Every error is against the TRUE, perturbed body as a perfect camera at the real camera's pose
 //! would see it.

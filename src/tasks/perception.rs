@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use super::geometry::P3;
 use crate::error::{Error, Result};
 
-/// Perception errors. Defaults: the test setting, a 15 mm shared bias and 2 mm noise.
+/// Perception errors. Defaults: the acting reports' setting, a 15 mm shared bias and 2 mm noise.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PerceptionParams {
