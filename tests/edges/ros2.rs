@@ -143,7 +143,7 @@ fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
     let domain = 1 + std::process::id() % 200;
     let py = python();
     let quote = |s: &str| format!("'{}'", s.replace('\'', "'\\''"));
-    // BODYSCHEMA_ROS2_GOALS and _RATE size the run for the figures (docs/ros2.md).
+    // BODYSCHEMA_ROS2_GOALS and _RATE size the run for the figures (reports/docs-measurements/ros2.md).
     let rate = std::env::var("BODYSCHEMA_ROS2_RATE").unwrap_or_else(|_| "100".into());
     let rate_hz: f64 = rate.parse().unwrap();
     let mut node_args = vec![
