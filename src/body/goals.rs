@@ -456,9 +456,8 @@ impl Body {
             Knowledge::Schema(_) => "its schema",
             Knowledge::Exact => "its exact kinematics",
         };
-        let mut file = TrajectoryFile::of_relaxation(
+        let mut file = trajectory.to_file(
             net,
-            &trajectory,
             self.robot_source(),
             Some(knowledge.to_string()),
             &targets,

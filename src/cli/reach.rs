@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use bodyschema::body::{Approach, Body, PointGoals, PointsReach};
-use bodyschema::io::trajectory::TrajectoryFile;
 use bodyschema::pmp::field::MAX_TARGET_MM;
 use bodyschema::pmp::preset::{Arms, Knowledge};
 use bodyschema::pmp::task::Task;
@@ -314,7 +313,7 @@ fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
             .iter()
             .map(|g| (net.points[g.point].clone(), g.target.into()))
             .collect();
-        TrajectoryFile::of_relaxation(net, &traj, None, None, &targets)
+        traj.to_file(net, None, None, &targets)
             .write_as(f)
             .map_err(|e| anyhow::anyhow!("--trajectory {e}"))?;
         eprintln!("trajectory: {}", f.display());

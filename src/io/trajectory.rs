@@ -76,42 +76,6 @@ pub struct TrajectoryFile {
 }
 
 impl TrajectoryFile {
-    /// The reach `net` recorded in `traj`, with the robot, how the body knew itself and the
-    /// target of each driven point (mm).
-    pub fn of_relaxation(
-        net: &crate::pmp::PmpNetwork,
-        traj: &crate::pmp::Trajectory,
-        robot: Option<RobotSource>,
-        knowledge: Option<String>,
-        targets: &[(String, [f64; 3])],
-    ) -> TrajectoryFile {
-        let samples = (0..traj.len())
-            .map(|i| Sample {
-                t: traj.t[i],
-                q_rad: traj.q_at(i).to_vec(),
-                points_mm: net
-                    .points
-                    .iter()
-                    .enumerate()
-                    .map(|(p, name)| {
-                        let x = traj.point_at(i, p);
-                        (name.clone(), [x[0], x[1], x[2]])
-                    })
-                    .collect(),
-            })
-            .collect();
-        TrajectoryFile {
-            format: FORMAT.into(),
-            robot,
-            knowledge,
-            joints: net.joints.clone(),
-            points: net.points.clone(),
-            targets_mm: targets.iter().cloned().collect(),
-            trusted_box_mm: BTreeMap::new(),
-            samples,
-        }
-    }
-
     /// Checks what a reader relies on: the format tag, sample sizes, increasing finite times and
     /// finite values. Errors name the file's field.
     pub fn validate(&self) -> Result<()> {

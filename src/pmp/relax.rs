@@ -23,12 +23,15 @@
 // Index loops over several parallel arrays read clearer than zipped iterators in these kernels.
 #![allow(clippy::needless_range_loop)]
 
+use std::collections::BTreeMap;
+
 use nalgebra::{DMatrix, DVector, SMatrix, SymmetricEigen};
 
 use super::field::Fields;
 use super::network::{NetworkWorkspace, PmpNetwork};
 use super::timebase::TimeBase;
 use crate::error::{Error, Result};
+use crate::io::trajectory::{FORMAT, RobotSource, Sample, TrajectoryFile};
 
 /// What the goal field pulls toward during the motion.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -228,6 +231,41 @@ impl Trajectory {
     pub fn point_at(&self, i: usize, p: usize) -> [f64; 3] {
         let o = i * 3 * self.n_points + 3 * p;
         [self.x[o], self.x[o + 1], self.x[o + 2]]
+    }
+    /// This motion of `net` as the trajectory file, with the robot, how the body knew itself and
+    /// the target of each driven point (mm).
+    pub fn to_file(
+        &self,
+        net: &PmpNetwork,
+        robot: Option<RobotSource>,
+        knowledge: Option<String>,
+        targets: &[(String, [f64; 3])],
+    ) -> TrajectoryFile {
+        let samples = (0..self.len())
+            .map(|i| Sample {
+                t: self.t[i],
+                q_rad: self.q_at(i).to_vec(),
+                points_mm: net
+                    .points
+                    .iter()
+                    .enumerate()
+                    .map(|(p, name)| {
+                        let x = self.point_at(i, p);
+                        (name.clone(), [x[0], x[1], x[2]])
+                    })
+                    .collect(),
+            })
+            .collect();
+        TrajectoryFile {
+            format: FORMAT.into(),
+            robot,
+            knowledge,
+            joints: net.joints.clone(),
+            points: net.points.clone(),
+            targets_mm: targets.iter().cloned().collect(),
+            trusted_box_mm: BTreeMap::new(),
+            samples,
+        }
     }
     fn push(&mut self, t: f64, q: &[f64], x: &[f64]) {
         self.t.push(t);

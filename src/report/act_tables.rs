@@ -692,9 +692,8 @@ pub fn avoid_report(
             }
         }
         // The same in 3D: the arm moving, the planned virtual target and the obstacles.
-        let record = crate::io::trajectory::TrajectoryFile::of_relaxation(
+        let record = ex.trajectory.to_file(
             &rig.twin.body,
-            &ex.trajectory,
             None,
             Some("the learnt schema".into()),
             &[("r_palm".to_string(), *goal)],

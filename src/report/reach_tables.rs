@@ -839,13 +839,7 @@ fn figures_icub(
     let record = |net: &PmpNetwork, tr: &Trajectory, targets: &[(&str, [f64; 3])]| {
         let targets: Vec<(String, [f64; 3])> =
             targets.iter().map(|(p, t)| (p.to_string(), *t)).collect();
-        crate::io::trajectory::TrajectoryFile::of_relaxation(
-            net,
-            tr,
-            None,
-            Some("the learnt schema".into()),
-            &targets,
-        )
+        tr.to_file(net, None, Some("the learnt schema".into()), &targets)
     };
     crate::view::reach::view(
         &model,
@@ -997,7 +991,7 @@ fn figures_icub(
 /// A trajectory as CSV: time, joints (rad), every point (mm); the trajectory file's table
 /// ([`crate::io::trajectory::TrajectoryFile::to_csv`]).
 pub fn trajectory_csv(net: &PmpNetwork, traj: &Trajectory) -> String {
-    crate::io::trajectory::TrajectoryFile::of_relaxation(net, traj, None, None, &[]).to_csv()
+    traj.to_file(net, None, None, &[]).to_csv()
 }
 
 /// Three SVGs of a motion: the points' paths (x–y and x–z) at `path`, and `-xyz` (coordinates over
