@@ -1,6 +1,6 @@
 //! The trajectory file `reach --trajectory` writes (JSON, `bodyschema-trajectory/1`): the joint
-//! motion of one reach, the points the body's model predicted along it, and (since 0.1) the robot
-//! and targets, so that `bodyschema view` can draw it without being told more. The same motion
+//! motion of one reach, the points the body's model predicted along it, and the robot and
+//! targets, so that `bodyschema view` can draw it without being told more. The same motion
 //! can be written as a table (`.csv`, [`TrajectoryFile::to_csv`]), which nothing reads back.
 
 use std::collections::BTreeMap;
@@ -54,7 +54,7 @@ pub struct Sample {
 pub struct TrajectoryFile {
     /// [`FORMAT`].
     pub format: String,
-    /// The robot; absent in files written before 0.1's viewer.
+    /// The robot; absent in older files (`bodyschema view` then needs `--robot`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robot: Option<RobotSource>,
     /// How the body knew itself: `exact`, or the schema's summary.
