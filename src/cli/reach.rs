@@ -763,12 +763,12 @@ fn print_single(body: &Body, goals: &PointGoals, r: &PointsReach) -> anyhow::Res
 /// `reach --plan`: which means reaches the target, imagined.
 fn plan(a: &Args, stick_mm: f64) -> anyhow::Result<()> {
     use bodyschema::tasks::planner::ReachPlanner;
-    let super::robot::Body {
+    let super::robot::KnownRobot {
         model,
         is_icub,
         knowledge,
         ..
-    } = super::robot::body(&a.robot, a.schema.as_deref(), a.exact)?;
+    } = super::robot::known_robot(&a.robot, a.schema.as_deref(), a.exact)?;
     if !is_icub {
         bail!("--plan chooses among the iCub's arms, torso and a stick; this robot has one chain");
     }

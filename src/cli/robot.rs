@@ -141,8 +141,9 @@ impl RobotArgs {
     }
 }
 
-/// A robot named on the command line (default: the iCub) and how its body is known.
-pub struct Body {
+/// A robot named on the command line (default: the iCub) and how its body is known: what the
+/// commands that do not build a [`bodyschema::body::Body`] work from.
+pub struct KnownRobot {
     /// The robot arguments, with the default robot filled in.
     pub robot: RobotArgs,
     pub model: Arc<Model>,
@@ -152,11 +153,11 @@ pub struct Body {
 }
 
 /// The body for `--exact`, `--schema FILE` or, for a built-in robot with one, its shipped schema.
-pub fn body(
+pub fn known_robot(
     robot: &RobotArgs,
     schema: Option<&std::path::Path>,
     exact: bool,
-) -> anyhow::Result<Body> {
+) -> anyhow::Result<KnownRobot> {
     use bodyschema::pmp::preset::Knowledge;
     use bodyschema::schema::{Schema, shipped};
     let mut robot = robot.clone();
@@ -178,7 +179,7 @@ pub fn body(
             model.name
         )
     };
-    Ok(Body {
+    Ok(KnownRobot {
         robot,
         model,
         is_icub,

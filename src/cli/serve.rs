@@ -133,12 +133,12 @@ pub struct BenchArgs {
 }
 
 pub fn engine(b: &BodyArgs) -> anyhow::Result<Engine> {
-    let super::robot::Body {
+    let super::robot::KnownRobot {
         robot,
         model,
         is_icub,
         knowledge,
-    } = super::robot::body(&b.robot, b.schema.as_deref(), b.exact)?;
+    } = super::robot::known_robot(&b.robot, b.schema.as_deref(), b.exact)?;
     if b.pose_goals {
         if is_icub && robot.chain.is_none() {
             anyhow::bail!("--pose-goals: name one chain of the iCub (--chain right_arm_torso)");
