@@ -2,7 +2,8 @@
 //! them to the joints, the admittance distributes them, and a terminal-attractor time base brings
 //! the body to equilibrium at a chosen time, with no matrix inversion.
 //!
-//! - [`body`]: the maps relaxed through (learnt schema or exact kinematics, one interface);
+//! - [`forward_model`]: the maps relaxed through, joint space → task space (learnt schema or
+//!   exact kinematics, one interface);
 //! - [`network`]: motor spaces assembled per task (segments, effectors, tools; sum and assignment
 //!   nodes);
 //! - [`field`]: attractors and the joint-space field;
@@ -10,7 +11,7 @@
 //! - [`relax`]: the integration to equilibrium.
 
 pub mod batch;
-pub mod body;
+pub mod forward_model;
 pub mod field;
 pub mod network;
 pub mod path;
@@ -21,7 +22,7 @@ pub mod task;
 pub mod timebase;
 pub mod tool;
 
-pub use body::{BodyMap, LearntMap};
+pub use forward_model::{BodyMap, LearntMap};
 pub use field::{Attractor, Fields, JointField, RestPosture, Stiffness};
 pub use network::{NetworkBuilder, PmpNetwork, Segment};
 pub use path::{Leg, VirtualPath};

@@ -14,7 +14,7 @@
 
 use nalgebra::DMatrix;
 
-use super::body::{BodyMap, MapWorkspace};
+use super::forward_model::{BodyMap, MapWorkspace};
 use crate::error::{Error, Result};
 use crate::kinematics::{Limits, Model};
 

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use super::body::{BodyMap, LearntMap};
+use super::forward_model::{BodyMap, LearntMap};
 use super::network::{PmpNetwork, Segment};
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model, Side};

@@ -46,7 +46,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::Matrix3;
 use serde::Deserialize;
 
-use super::body::{BodyMap, LearntMap};
+use super::forward_model::{BodyMap, LearntMap};
 use super::field::{Attractor, Fields, JointField, RestPosture, Stiffness};
 use super::network::{PmpNetwork, Segment};
 use super::relax::RelaxParams;

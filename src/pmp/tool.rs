@@ -7,7 +7,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use super::body::{AffineMap, BodyMap, LearntMap};
+use super::forward_model::{AffineMap, BodyMap, LearntMap};
 use super::network::{NetworkWorkspace, PmpNetwork};
 use crate::babble::{Dataset, DatasetMeta};
 use crate::error::{Error, Result};

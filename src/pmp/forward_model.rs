@@ -1,5 +1,5 @@
-//! The maps a PMP network relaxes through: joint space → effector space (the body) and effector
-//! space → tool space (a tool). One interface for the learnt schema and the exact kinematics, so
+//! The forward models a PMP network relaxes through: joint space → effector space (the body) and
+//! effector space → tool space (a tool). One interface for the learnt schema and the exact kinematics, so
 //! every result can be computed both ways. Task space is in millimetres throughout.
 
 use std::sync::Arc;
