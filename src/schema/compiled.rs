@@ -8,7 +8,7 @@
 // Index loops over several parallel arrays read clearer than zipped iterators in these kernels.
 #![allow(clippy::needless_range_loop)]
 
-use super::network::{Activation, Encoder, JointEncoding, Network};
+use super::mlp::{Activation, Encoder, JointEncoding, Network};
 
 const LANES: usize = 4;
 

@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::chain::{ChainSchema, EffectorUnit, JointUnit, UnitKind};
 use super::hybrid::HybridSchema;
-use super::network::{Activation, JointEncoding, Layer, Network, Scaling, encoded_width};
+use super::mlp::{Activation, JointEncoding, Layer, Network, Scaling, encoded_width};
 use crate::error::{Error, Result};
 use crate::kinematics::Chain;
 

@@ -6,7 +6,7 @@ use super::chain_fit::{
     ChainFit, ChainFitParams, ChainShape, Observations, StartReport, fit_chain,
 };
 use super::file::{Schema, SchemaKind, SchemaMap, SchemaMeta, Training};
-use super::network::{Activation, JointEncoding, Network, encoded_width};
+use super::mlp::{Activation, JointEncoding, Network, encoded_width};
 use super::train::{Method, Observer, Prepared, SplitSizes, TrainParams, TrainState, train};
 use crate::babble::Dataset;
 use crate::error::{Error, Result};

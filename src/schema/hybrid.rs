@@ -2,7 +2,7 @@
 //! MLP for the residual it does not (elastic sag, a cable's pull): x(q) = chain(q) + mlp(q).
 
 use super::chain::{ChainSchema, ChainSchemaWorkspace};
-use super::network::{NetWorkspace, Network};
+use super::mlp::{NetWorkspace, Network};
 
 /// A chain schema and the network of its residual (same joints in, same points out, m).
 #[derive(Debug, Clone, PartialEq)]

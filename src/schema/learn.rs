@@ -13,7 +13,7 @@ use super::file::{Schema, SchemaMap};
 use super::fit::{
     default_split, encoded_network_for, fit_chain_schema, hybrid_schema_of, meta_for, mlp_training,
 };
-use super::network::{JointEncoding, Network};
+use super::mlp::{JointEncoding, Network};
 pub use super::settings::{ChainSettings, HybridSettings, KindSettings, MlpSettings};
 use super::source::{DataSource, LearningData};
 use super::train::{EpochRecord, Method, Prepared, SplitSizes, TrainParams, TrainState, train};

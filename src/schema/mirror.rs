@@ -6,7 +6,7 @@
 use nalgebra::DMatrix;
 
 use super::file::Schema;
-use super::network::NetWorkspace;
+use super::mlp::NetWorkspace;
 use crate::error::{Error, Result};
 use crate::kinematics::{Model, TwoArms};
 

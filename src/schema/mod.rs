@@ -12,7 +12,7 @@ pub mod fit;
 pub mod hybrid;
 pub mod learn;
 pub mod mirror;
-pub mod network;
+pub mod mlp;
 pub mod settings;
 pub mod shipped;
 pub mod source;
@@ -21,6 +21,6 @@ pub mod train;
 pub use chain::{ChainSchema, ChainSchemaWorkspace, EffectorUnit, JointUnit, UnitKind};
 pub use file::{Schema, SchemaKind, SchemaMap, SchemaMeta, Training};
 pub use hybrid::{HybridSchema, HybridWorkspace};
-pub use network::{
+pub use mlp::{
     Activation, BatchWorkspace, JointEncoding, Layer, NetWorkspace, Network, Scaling, encoded_width,
 };

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use super::chain_fit::ChainFitParams;
 use super::file::SchemaKind;
 use super::fit::{EncodingChoice, Recipe};
-use super::network::Activation;
+use super::mlp::Activation;
 use super::train::{Damping, Method, MuUpdate, SplitSizes, TrainParams};
 use crate::error::{Error, Result};
 

@@ -18,7 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::network::{Encoder, JointEncoding, Network, Scaling, encoded_width};
+use super::mlp::{Encoder, JointEncoding, Network, Scaling, encoded_width};
 use crate::babble::Dataset;
 use crate::error::{Error, Result};
 

@@ -1,4 +1,4 @@
-//! The body schema's network: a feed-forward net from joint angles to effector positions, with
+//! The paper's network, an MLP: a feed-forward net from joint angles to effector positions, with
 //! input and output scaling, and its exact Jacobian dx/dq taken from the weights.
 //!
 //! `u = e(q)`, `a_0 = u`, `a_l = g_l(W_l a_{l-1} + b_l)`, `x = a_L * out.scale + out.offset`,
