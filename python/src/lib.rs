@@ -14,7 +14,7 @@ use bodyschema::body::{Body, BodyBuilder, PoseGoal};
 use bodyschema::io::shown;
 use bodyschema::kinematics::Limits;
 use bodyschema::pmp::Verdict;
-use bodyschema::pmp::pose::Orientation;
+use bodyschema::pmp::orientation::Orientation;
 use bodyschema::schema::learn::{self, ChainSettings, KindSettings, MlpSettings};
 use bodyschema::schema::source::LearningData;
 use bodyschema::schema::{Schema, shipped};

@@ -8,7 +8,7 @@ use super::{Body, start};
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model, Side, TwoArms, builtin, urdf};
 use crate::pmp::RelaxParams;
-use crate::pmp::pose;
+use crate::pmp::orientation;
 use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
 use crate::schema::eval::Box6;
 use crate::schema::{Schema, shipped};
@@ -276,7 +276,7 @@ impl BodyBuilder {
             };
             model = Arc::new(model.with_markers(&hand, lever)?);
             points_wanted = std::iter::once(hand.clone())
-                .chain(pose::marker_names(&hand))
+                .chain(orientation::marker_names(&hand))
                 .collect();
             if let Knowledge::Schema(s) = knowledge {
                 if let Some(learnt) = s.meta.training.pose_markers_m

@@ -4,7 +4,7 @@ use super::{Body, Motion, Reach};
 use crate::error::{Error, Result};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::network::NetworkWorkspace;
-use crate::pmp::pose::{self, Orientation};
+use crate::pmp::orientation::{self, Orientation};
 use crate::pmp::{JointField, Stiffness};
 
 /// A pose goal: where the hand point goes (m, the root frame) and which way the hand faces.
@@ -48,7 +48,7 @@ impl Body {
         let lever_mm = self.marker_lever_mm()?;
         let net = &self.twin.body;
         let hand = self.hands[0].clone();
-        let markers = pose::marker_names(&hand);
+        let markers = orientation::marker_names(&hand);
         // Goals pulling the same markers share one batch.
         let mut batches: std::collections::BTreeMap<Vec<usize>, Vec<usize>> = Default::default();
         let mut targets = Vec::with_capacity(goals.len());
@@ -117,7 +117,7 @@ impl Body {
         let (axes, targets) = pose_targets(0, goal, lever_mm)?;
         let net = &self.twin.body;
         let hand = self.hands[0].clone();
-        let markers = pose::marker_names(&hand);
+        let markers = orientation::marker_names(&hand);
         let named: Vec<(String, [f64; 3])> = std::iter::once(hand)
             .chain(axes.iter().map(|&a| markers[a].clone()))
             .zip(targets)

@@ -11,7 +11,7 @@ use std::path::Path;
 use super::PoseGoal;
 use crate::error::{Error, Result};
 use crate::pmp::field::MAX_TARGET_MM;
-use crate::pmp::pose::Orientation;
+use crate::pmp::orientation::Orientation;
 
 /// The header's columns and the data lines (numbered from 1) of a targets CSV.
 struct Table {

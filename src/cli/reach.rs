@@ -440,7 +440,7 @@ fn reach_poses(a: &Args, goals: &[bodyschema::body::PoseGoal]) -> anyhow::Result
 
 fn reach_pose(a: &Args, orientation: &str) -> anyhow::Result<()> {
     use bodyschema::body::PoseGoal;
-    use bodyschema::pmp::pose::Orientation;
+    use bodyschema::pmp::orientation::Orientation;
     let orientation = Orientation::parse(orientation).context("--orientation")?;
     let target = parse_target(&a.target, "--target")?;
     let body = pose_body(a)?;

@@ -151,7 +151,7 @@ pub fn engine(b: &BodyArgs) -> anyhow::Result<Engine> {
             .to_string();
         let model = std::sync::Arc::new(chain.model().with_markers(&hand, 0.1)?);
         let points: Vec<String> = std::iter::once(hand.clone())
-            .chain(bodyschema::pmp::pose::marker_names(&hand))
+            .chain(bodyschema::pmp::orientation::marker_names(&hand))
             .collect();
         let pts: Vec<&str> = points.iter().map(String::as_str).collect();
         let joints: Vec<&str> = chain.joint_names().collect();

@@ -227,7 +227,7 @@ impl Model {
     }
 
     /// This model with three markers on `frame`: frames `<frame>+x`, `+y` and `+z`, `lever_m`
-    /// along its axes. A pose goal pulls them ([`crate::pmp::pose`]); a schema learns them as it
+    /// along its axes. A pose goal pulls them ([`crate::pmp::orientation`]); a schema learns them as it
     /// learns any point.
     pub fn with_markers(&self, frame: &str, lever_m: f64) -> Result<Model> {
         if !(lever_m.is_finite() && lever_m > 1e-3 && lever_m <= 10.0) {

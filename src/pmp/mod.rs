@@ -15,7 +15,7 @@ pub mod forward_model;
 pub mod field;
 pub mod network;
 pub mod path;
-pub mod pose;
+pub mod orientation;
 pub mod preset;
 pub mod relax;
 pub mod task;

@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Vector3};
 use super::ReportDir;
 use crate::body::{Body, PoseGoal, PoseReach};
 use crate::error::Result;
-use crate::pmp::pose::Orientation;
+use crate::pmp::orientation::Orientation;
 
 /// One row of the table.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -190,7 +190,7 @@ pub fn pose_report(n: usize, dir: &ReportDir, command: &str) -> Result<Vec<PoseR
         "# Pose goals\n\nCommand: `{command}`\n\nA pose goal pulls the hand point and markers \
          {:.0} mm along its frame's axes (full pose: the x and y markers; one axis: that axis's \
          marker alone), carried to the joints by their Jacobians, with no matrix inversion \
-         (`pmp::pose`). Each row has {n} goals: the description's hand poses at random \
+         (`pmp::orientation`). Each row has {n} goals: the description's hand poses at random \
          in-limit postures. Success: the true hand within 1 mm and 1°. Timing: one reach at a \
          time on one thread (median, p90), and the whole batch on all {} cores (wall time per \
          goal). Up to 20 imagined restarts from seeded random postures.\n\n\

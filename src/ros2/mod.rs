@@ -28,7 +28,7 @@ use ros2_client::{
 use crate::body::{Body, Motion, PoseGoal};
 use crate::error::{Error, Result};
 use crate::logs::{Throttle, clip};
-use crate::pmp::pose::Orientation;
+use crate::pmp::orientation::Orientation;
 use msg::{Header, JointState, JointTrajectory, JointTrajectoryPoint, PointStamped, PoseStamped};
 
 /// How the node runs.

@@ -10,7 +10,7 @@ use super::protocol::*;
 use crate::body::Body;
 use crate::kinematics::{Chain, Model, Side};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
-use crate::pmp::pose::Orientation;
+use crate::pmp::orientation::Orientation;
 use crate::pmp::preset::{Arms, Knowledge, Twin};
 use crate::pmp::{
     Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness, TimeBase, Trajectory,
@@ -650,7 +650,7 @@ impl Engine {
                 format!("a pose goal has one target point; got {}", targets.len()),
             ));
         };
-        let markers = crate::pmp::pose::marker_names(point);
+        let markers = crate::pmp::orientation::marker_names(point);
         let keys: Vec<&String> = std::iter::once(point).chain(&markers).collect();
         let ci = self
             .config_for(&keys, torso, "orientation")
@@ -681,7 +681,7 @@ impl Engine {
     fn has_markers(&self, ci: usize, point: &str) -> bool {
         let configs = self.configs();
         let points = &configs[ci].twin.body.points;
-        crate::pmp::pose::marker_names(point)
+        crate::pmp::orientation::marker_names(point)
             .iter()
             .all(|m| points.contains(m))
     }
@@ -987,7 +987,7 @@ impl Engine {
                     let plain = self.config_for(&keys, torso, "targets")?;
                     let ci = if pose {
                         let point = keys[0];
-                        let markers = crate::pmp::pose::marker_names(point);
+                        let markers = crate::pmp::orientation::marker_names(point);
                         let with: Vec<&String> = std::iter::once(point).chain(&markers).collect();
                         self.config_for(&with, torso, "orientation")
                             .map_err(|_| no_markers(point))?
@@ -1182,7 +1182,7 @@ fn no_markers(point: &str) -> FieldError {
 fn orientation_error(o: Orientation, point: &str, r: &RunResult) -> f64 {
     let at = |n: &str| r.kinematics.get(n).copied();
     let p = at(point).expect("the hand is a goal point");
-    let m = crate::pmp::pose::marker_names(point).map(|n| at(&n).unwrap_or(p));
+    let m = crate::pmp::orientation::marker_names(point).map(|n| at(&n).unwrap_or(p));
     o.error(p, m).to_degrees()
 }
 
@@ -1192,7 +1192,7 @@ fn hand_error(twin: &Twin, o: Orientation, point: &str, q: &[f64]) -> Result<f64
     // A marker the body lacks is one the orientation does not use: it stands at the hand.
     let idx: Vec<usize> = std::iter::once(hand)
         .chain(
-            crate::pmp::pose::marker_names(point)
+            crate::pmp::orientation::marker_names(point)
                 .iter()
                 .map(|m| twin.truth.point_index(m).unwrap_or(hand)),
         )

@@ -81,8 +81,8 @@ pub struct OrientationRequest {
 impl OrientationRequest {
     /// The orientation asked for; the error names the field when neither form (or both) is
     /// given, or a value is refused.
-    pub fn orientation(&self) -> Result<crate::pmp::pose::Orientation, FieldError> {
-        use crate::pmp::pose::Orientation;
+    pub fn orientation(&self) -> Result<crate::pmp::orientation::Orientation, FieldError> {
+        use crate::pmp::orientation::Orientation;
         let err = |field: &str, e: crate::Error| FieldError::new(field, e.to_string());
         match (&self.quaternion_wxyz, &self.hand_axis, &self.toward) {
             (Some(q), None, None) => {

@@ -16,7 +16,7 @@ use super::known::{self, Box6};
 use crate::body::Body;
 use crate::error::{Error, Result};
 use crate::kinematics::Model;
-use crate::pmp::pose::{self, Orientation};
+use crate::pmp::orientation::{self, Orientation};
 use crate::pmp::preset::{Arms, Knowledge, Twin};
 use crate::pmp::tool::{self, RigidTool};
 use crate::pmp::*;
@@ -212,7 +212,7 @@ pub fn pose_targets(
     at: P3,
     orientation: Orientation,
 ) -> Result<Vec<(String, P3)>> {
-    let markers = pose::marker_names(point);
+    let markers = orientation::marker_names(point);
     let truth = &twin.truth;
     let ip = truth.point_index(point)?;
     let ix = truth.point_index(&markers[0])?;

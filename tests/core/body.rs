@@ -170,7 +170,7 @@ fn a_motion_starts_where_it_is_told_and_ends_at_its_reach() {
 #[test]
 fn targets_beyond_a_fields_reach_are_refused_in_metres() {
     use bodyschema::body::PoseGoal;
-    use bodyschema::pmp::pose::Orientation;
+    use bodyschema::pmp::orientation::Orientation;
     let body = Body::builtin("staubli-tx90l").exact().build().unwrap();
     let err = body.reach([0.6, 0.2, 150.0]).unwrap_err().to_string();
     assert!(err.contains("within ±100 m"), "{err}");

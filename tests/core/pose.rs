@@ -1,11 +1,11 @@
-//! Pose goals: the hand's position and orientation as PMP fields on markers (`pmp::pose`),
+//! Pose goals: the hand's position and orientation as PMP fields on markers (`pmp::orientation`),
 //! through the front door. Targets are the description's own hand poses at random postures, so
 //! every one is reachable.
 
 use crate::common;
 
 use bodyschema::body::{Body, PoseGoal};
-use bodyschema::pmp::pose::Orientation;
+use bodyschema::pmp::orientation::Orientation;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 /// The hand's pose (m) by the description at `q`.

@@ -4,7 +4,7 @@
 use crate::common::{chain, rng};
 use bodyschema::body::{Body, PoseGoal};
 use bodyschema::kinematics::Limits;
-use bodyschema::pmp::pose::Orientation;
+use bodyschema::pmp::orientation::Orientation;
 use bodyschema::schema::learn::{KindSettings, LearnRequest, MlpSettings, learn};
 use bodyschema::schema::source::{Babbling, DataSource};
 use bodyschema::schema::train::Method;

@@ -1,4 +1,4 @@
-//! Pose goals: where a hand is and which way it faces, as PMP fields.
+//! Orientation goals: which way a hand faces, as PMP fields.
 //!
 //! The orientation field acts on markers: points one lever away from the hand point along its
 //! frame's axes (`r_palm+x`, `r_palm+y`, `r_palm+z`). A goal pulls each marker it constrains to
