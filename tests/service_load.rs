@@ -456,7 +456,7 @@ fn launch(
         }
         Attack::Observations => {
             use bodyschema::kinematics::Chain;
-            use bodyschema::observe::{babble_seen, camera::Camera, real::RealBody};
+            use bodyschema::observe::{babble_seen, camera::Camera, real_body::RealBody};
             let model = bodyschema::kinematics::builtin::load("icub").unwrap();
             let chain = Chain::named(model, "right_arm_torso")
                 .unwrap()

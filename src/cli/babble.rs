@@ -24,8 +24,8 @@ pub struct Args {
     #[command(flatten)]
     pub ranges: RangeArgs,
     /// Babble a real body, not its description: a TOML file of the description and its
-    /// deviations (zero offsets, origin errors, a tool, sag; see `observe::real`). The robot and
-    /// chain come from the file.
+    /// deviations (zero offsets, origin errors, a tool, sag; see `observe::real_body`). The robot
+    /// and chain come from the file.
     #[arg(long, value_name = "BODY.toml")]
     pub real: Option<PathBuf>,
     /// Record what a camera sees (pose error, noise, outliers, dropped frames; see
@@ -81,7 +81,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 
 /// Babble a real body through a camera: joint readings and seen positions, the truth apart.
 fn observed(a: Args) -> anyhow::Result<()> {
-    use bodyschema::observe::{babble_seen, camera::Camera, real::RealBody, truth_sidecar};
+    use bodyschema::observe::{babble_seen, camera::Camera, real_body::RealBody, truth_sidecar};
     if a.noise_mm != 0.0 {
         bail!(
             "--noise-mm is the description's sensor noise; with --camera give noise_mm in the camera file"

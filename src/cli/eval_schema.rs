@@ -42,7 +42,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     let schema = Schema::load(&a.schema)?;
     if let Some(real) = &a.real {
-        use bodyschema::observe::{camera::Camera, evaluate, evaluate_nominal, real::RealBody};
+        use bodyschema::observe::{
+            camera::Camera, evaluate, evaluate_nominal, real_body::RealBody,
+        };
         let body = RealBody::load(real)?;
         schema.check_chain(&body.nominal)?;
         let camera = match &a.camera {

@@ -71,7 +71,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         return chain(a);
     }
     if a.which == "real" {
-        use bodyschema::report::real_tables::{RealReportConfig, real_report};
+        use bodyschema::report::real_body_tables::{RealReportConfig, real_report};
         let mut cfg = RealReportConfig::default();
         if a.quick {
             cfg = cfg.quick();
@@ -482,8 +482,13 @@ fn world_recovery(a: Args) -> anyhow::Result<()> {
 /// The changes each report world is followed through (chain joints 0-based). The UR5 carries
 /// two markers, and a grasp moves every point, so it gets no tool.
 #[cfg(feature = "mujoco")]
-fn world_changes(name: &str) -> Vec<(&'static str, Option<bodyschema::tasks::real::Change>)> {
-    use bodyschema::tasks::real::Change;
+fn world_changes(
+    name: &str,
+) -> Vec<(
+    &'static str,
+    Option<bodyschema::tasks::on_real_body::Change>,
+)> {
+    use bodyschema::tasks::on_real_body::Change;
     let mut v = vec![("no change", None)];
     v.extend(match name {
         "UR5" => vec![

@@ -222,8 +222,8 @@ fn run_real(
     real: &std::path::Path,
     schema: Option<Schema>,
 ) -> anyhow::Result<()> {
-    use bodyschema::observe::{camera::Camera, evaluate_in, real::RealBody};
-    use bodyschema::tasks::real::{self, Knower, MidRun};
+    use bodyschema::observe::{camera::Camera, evaluate_in, real_body::RealBody};
+    use bodyschema::tasks::on_real_body::{self, Knower, MidRun};
     let t = std::time::Instant::now();
     let body = RealBody::load(real)?;
     let camera = Camera::load(a.camera.as_deref().expect("clap: --real requires --camera"))?;
@@ -241,7 +241,7 @@ fn run_real(
     }
     let pair = scene.pusher.is_some();
     // The two-arm cell works where the shipped links schema was babbled.
-    let ranges = pair.then(real::pair_cell_ranges).transpose()?;
+    let ranges = pair.then(on_real_body::pair_cell_ranges).transpose()?;
     let knower_of = |cam: &Camera, given: Option<Schema>, seed: u64| -> anyhow::Result<Knower> {
         let (learnt, adapter) = match given {
             Some(s) => {
@@ -259,7 +259,7 @@ fn run_real(
             }
             None => {
                 eprintln!("learning the schema from 2,000 of the camera's observations ...");
-                real::learn_seen(&body, cam, 2000, seed, ranges.clone())?
+                on_real_body::learn_seen(&body, cam, 2000, seed, ranges.clone())?
             }
         };
         Ok(if a.follow {
@@ -270,7 +270,7 @@ fn run_real(
     };
     let mut knower = knower_of(&camera, schema, 1)?;
     let pusher_camera = if pair {
-        Some(real::camera_of_pusher(&camera, scene)?)
+        Some(on_real_body::camera_of_pusher(&camera, scene)?)
     } else {
         None
     };
@@ -279,7 +279,7 @@ fn run_real(
         None => None,
     };
     let runs = match (&mut pusher, &ranges) {
-        (Some(p), Some(r)) => real::pair_assembly_run(
+        (Some(p), Some(r)) => on_real_body::pair_assembly_run(
             &body,
             &camera,
             &mut knower,
@@ -290,7 +290,7 @@ fn run_real(
             change.as_ref(),
             a.seed,
         )?,
-        _ => real::icub_assembly_run(
+        _ => on_real_body::icub_assembly_run(
             &body,
             &camera,
             &mut knower,

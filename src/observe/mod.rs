@@ -1,9 +1,9 @@
 //! What the robot sees of itself (SPEC §10): a real body that is not its description
-//! ([`real`]), a camera that errs ([`camera`]), and babbling through them: joint readings in,
+//! ([`real_body`]), a camera that errs ([`camera`]), and babbling through them: joint readings in,
 //! seen positions out, with the truth kept apart for scoring only.
 
 pub mod camera;
-pub mod real;
+pub mod real_body;
 
 use std::path::{Path, PathBuf};
 
@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::babble::{BabbleParams, Dataset, babble};
 use crate::error::{Error, Result};
 use camera::{Camera, Sighting};
-use real::RealBody;
+use real_body::RealBody;
 
 /// Observations of a real body: the data a schema learns from (joint readings, seen positions)
 /// and, for scoring only, where a perfect camera would have seen the points.

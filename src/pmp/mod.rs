@@ -11,19 +11,19 @@
 //! - [`relax`]: the integration to equilibrium.
 
 pub mod batch;
-pub mod forward_model;
 pub mod field;
+pub mod forward_model;
 pub mod network;
-pub mod path;
 pub mod orientation;
+pub mod path;
 pub mod preset;
 pub mod relax;
 pub mod task;
 pub mod timebase;
 pub mod tool;
 
-pub use forward_model::{BodyMap, LearntMap};
 pub use field::{Attractor, Fields, JointField, RestPosture, Stiffness};
+pub use forward_model::{BodyMap, LearntMap};
 pub use network::{NetworkBuilder, PmpNetwork, Segment};
 pub use path::{Leg, VirtualPath};
 pub use relax::{Guidance, Integrator, RelaxParams, Relaxation, Summary, Trajectory, Verdict};

@@ -46,8 +46,8 @@ use std::path::{Path, PathBuf};
 use nalgebra::Matrix3;
 use serde::Deserialize;
 
-use super::forward_model::{BodyMap, LearntMap};
 use super::field::{Attractor, Fields, JointField, RestPosture, Stiffness};
+use super::forward_model::{BodyMap, LearntMap};
 use super::network::{PmpNetwork, Segment};
 use super::relax::RelaxParams;
 use super::timebase::{NeuralTbg, TimeBase};

@@ -6,7 +6,7 @@ pub mod chain_tables;
 pub mod plot;
 pub mod pose_tables;
 pub mod reach_tables;
-pub mod real_tables;
+pub mod real_body_tables;
 pub mod schema_tables;
 pub mod world_tables;
 

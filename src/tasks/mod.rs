@@ -11,8 +11,8 @@
 //!   iCub ([`assembly::icub`]) or in a two-arm industrial cell ([`assembly::pair`]);
 //! - [`planner`]: which means reaches a goal (an arm, the torso recruited, a stick), imagined;
 //! - [`two_robots`]: two arms' anticipated links checked over time, re-planned by waiting;
-//! - [`real`]: the tasks on a body that is not its description, driven by the description, a
-//!   learnt schema, or that schema followed online;
+//! - [`on_real_body`]: the tasks on a body that is not its description, driven by the
+//!   description, a learnt schema, or that schema followed online;
 //! - [`world_run`]: babble, learn, and reach open and closed loop through any
 //!   [`crate::world::World`] (the kinematic world or MuJoCo).
 
@@ -21,9 +21,9 @@ pub mod assembly;
 pub mod avoid;
 pub mod geometry;
 pub mod known;
+pub mod on_real_body;
 pub mod perception;
 pub mod planner;
-pub mod real;
 pub mod scene;
 pub mod two_robots;
 pub mod world_run;

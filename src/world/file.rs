@@ -1,5 +1,5 @@
 //! A world file (TOML): a real-body file (the description, the chain, the observed points and
-//! how the true body differs: see [`crate::observe::real`]) with the world around it.
+//! how the true body differs: see [`crate::observe::real_body`]) with the world around it.
 //!
 //! ```toml
 //! urdf = "ur5.urdf"                 # the description the schema starts from (or robot = "icub")
@@ -43,7 +43,7 @@ use super::kinematic::KinematicWorld;
 use super::mjcf::{CameraPlacement, Scene, Servo};
 use crate::error::{Error, Result};
 use crate::observe::camera::Camera;
-use crate::observe::real::RealBody;
+use crate::observe::real_body::RealBody;
 
 /// Which world a file runs in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]

@@ -12,7 +12,7 @@ use super::parts::{ComputedParts, PartsSpec};
 use super::{Look, PartsReferee, PartsWorld, Referee, Seating, Watch, World};
 use crate::error::Result;
 use crate::observe::camera::{Camera, Sighting};
-use crate::observe::real::{RealBody, RealWorkspace};
+use crate::observe::real_body::{RealBody, RealWorkspace};
 
 /// A [`World`] computed from a real body and a camera.
 #[derive(Debug, Clone)]

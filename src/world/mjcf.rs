@@ -1,7 +1,7 @@
 //! A body description written as a MuJoCo model (MJCF): one body per joint, capsules between the
 //! joints, position servos with finite gains on the driven joints, coloured spherical markers on
 //! the observed points, a camera and lights. The description given is the body's truth (a
-//! [`crate::observe::real::RealBody`]'s deviated chain), so the simulated robot is not the
+//! [`crate::observe::real_body::RealBody`]'s deviated chain), so the simulated robot is not the
 //! nominal one the schema starts from.
 
 use std::fmt::Write;

@@ -2,7 +2,7 @@
 
 use bodyschema::babble::{BabbleParams, babble};
 use bodyschema::observe::{
-    babble_seen, camera::Camera, evaluate, evaluate_nominal, real::RealBody, track,
+    babble_seen, camera::Camera, evaluate, evaluate_nominal, real_body::RealBody, track,
 };
 use bodyschema::schema::SchemaMap;
 use bodyschema::schema::adapt::{AdaptParams, ChainAdapter};
@@ -273,7 +273,7 @@ fn an_eye_of_a_camera_sees_where_the_camera_does() {
 
 #[test]
 fn reaching_through_a_grasp_a_followed_schema_recovers_where_a_kept_one_misses() {
-    use bodyschema::tasks::real::{Change, Knower, MidRun, reach_run};
+    use bodyschema::tasks::on_real_body::{Change, Knower, MidRun, reach_run};
     let b = body();
     let cam = camera(0.01);
     let seen = babble_seen(&b, &cam, 600, 1, None).unwrap();
@@ -303,7 +303,7 @@ fn the_pusher_sees_through_the_camera_in_its_own_base_frame() {
     let cam = camera(0.0).clean();
     let scene = bodyschema::tasks::scene::Scene::builtin("staubli-fuse-box").unwrap();
     let p = scene.pusher.clone().unwrap();
-    let cp = bodyschema::tasks::real::camera_of_pusher(&cam, &scene).unwrap();
+    let cp = bodyschema::tasks::on_real_body::camera_of_pusher(&cam, &scene).unwrap();
     let b = nalgebra::Isometry3::from_parts(
         nalgebra::Translation3::new(
             p.base_mm[0] * 1e-3,

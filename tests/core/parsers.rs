@@ -4,7 +4,7 @@
 //! tries the same cases.
 
 use bodyschema::observe::camera::Camera;
-use bodyschema::observe::real::RealBody;
+use bodyschema::observe::real_body::RealBody;
 use bodyschema::pmp::task::Task;
 use bodyschema::service::protocol::{ImagineRequest, JointStates, ReachRequest, parse};
 use bodyschema::tasks::geometry::in_scene;

@@ -651,7 +651,7 @@ fn the_json_schema_file_is_the_protocol() {
 /// reaches then use the followed schema; bad observations are counted and named.
 #[test]
 fn observations_follow_a_grasped_tool_and_schema_reports_it() {
-    use bodyschema::observe::{babble_seen, camera::Camera, real::RealBody};
+    use bodyschema::observe::{babble_seen, camera::Camera, real_body::RealBody};
     let model = builtin::load("icub").unwrap();
     let schema = shipped::load(shipped::ICUB).unwrap();
     let engine = Engine::two_arms(&model, &Knowledge::Schema(Box::new(schema))).unwrap();

@@ -9,7 +9,7 @@ use super::{Csv, ReportDir, plot};
 use crate::babble::{BabbleParams, babble};
 use crate::error::Result;
 use crate::observe::camera::Camera;
-use crate::observe::real::RealBody;
+use crate::observe::real_body::RealBody;
 use crate::observe::{babble_seen, evaluate, evaluate_nominal, track};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::preset::{self, Knowledge};
@@ -276,19 +276,19 @@ fn learnt_and_filter(
     camera: &Camera,
     ranges: Option<Vec<crate::kinematics::Limits>>,
 ) -> Result<(Schema, ChainAdapter)> {
-    crate::tasks::real::learn_seen(body, camera, 2000, 1, ranges)
+    crate::tasks::on_real_body::learn_seen(body, camera, 2000, 1, ranges)
 }
 
 /// The changes the iCub is followed through: a tool grasped, the forearm bent, an encoder
 /// slipped.
-const CHANGES: [(&str, crate::tasks::real::Change); 3] = [
+const CHANGES: [(&str, crate::tasks::on_real_body::Change); 3] = [
     (
         "a 150 mm tool grasped",
-        crate::tasks::real::Change::Grasp([0.0, 0.0, 150.0]),
+        crate::tasks::on_real_body::Change::Grasp([0.0, 0.0, 150.0]),
     ),
     (
         "the forearm bent 3°",
-        crate::tasks::real::Change::Bend {
+        crate::tasks::on_real_body::Change::Bend {
             joint: 7,
             axis: [0.0, 1.0, 0.0],
             deg: 3.0,
@@ -296,7 +296,7 @@ const CHANGES: [(&str, crate::tasks::real::Change); 3] = [
     ),
     (
         "the elbow encoder slipped 2°",
-        crate::tasks::real::Change::Slip { joint: 6, deg: 2.0 },
+        crate::tasks::on_real_body::Change::Slip { joint: 6, deg: 2.0 },
     ),
 ];
 
@@ -446,7 +446,9 @@ fn acting(
     md: &mut String,
     log: &mut dyn FnMut(&str),
 ) -> Result<()> {
-    use crate::tasks::real::{Change, Knower, MidRun, align_run, icub_assembly_run, reach_run};
+    use crate::tasks::on_real_body::{
+        Change, Knower, MidRun, align_run, icub_assembly_run, reach_run,
+    };
     let body = RealBody::load(&cfg.examples.join("icub-real.toml"))?;
     let scene = crate::tasks::scene::Scene::builtin(&cfg.icub_scene)?;
     let (schema, adapter) = learnt_and_filter(&body, camera, None)?;
@@ -466,7 +468,7 @@ fn acting(
         "\n## Acting with a body that is not its description (iCub, `{}`)\n\n\
          Three ways side by side: the description; the chain schema learnt from 2,000 camera \
          observations before the run, kept as it is; and that schema followed online through \
-         the run (`tasks::real`: every look the camera takes at the hand goes to \
+         the run (`tasks::on_real_body`: every look the camera takes at the hand goes to \
          `schema::adapt`). Half-way through each run the forearm bends 3° (the link before the \
          wrist). The camera is the real one (pose 2° and 20 mm off, 2 mm noise; its wrong \
          detections and dropped frames reach the filter but not the task loops). Errors are \
@@ -682,16 +684,21 @@ fn pair_acting(
     csv: &mut Csv,
     log: &mut dyn FnMut(&str),
 ) -> Result<()> {
-    use crate::tasks::real::{Change, Knower, MidRun, pair_assembly_run};
+    use crate::tasks::on_real_body::{Change, Knower, MidRun, pair_assembly_run};
     let file = cfg.examples.join("staubli-tx90l-real.toml");
     let body = RealBody::load(&file)?;
     let scene = crate::tasks::scene::Scene::builtin("staubli-fuse-box")?;
-    let ranges = crate::tasks::real::pair_cell_ranges()?;
+    let ranges = crate::tasks::on_real_body::pair_cell_ranges()?;
     let (schema, adapter) = learnt_and_filter(&body, camera, Some(ranges.clone()))?;
     // The pusher's schema: the camera's view of it, in its own base frame.
-    let pusher_camera = crate::tasks::real::camera_of_pusher(camera, &scene)?;
-    let (pusher_schema, pusher_adapter) =
-        crate::tasks::real::learn_seen(&body, &pusher_camera, 2000, 2, Some(ranges.clone()))?;
+    let pusher_camera = crate::tasks::on_real_body::camera_of_pusher(camera, &scene)?;
+    let (pusher_schema, pusher_adapter) = crate::tasks::on_real_body::learn_seen(
+        &body,
+        &pusher_camera,
+        2000,
+        2,
+        Some(ranges.clone()),
+    )?;
     let slip = MidRun {
         at: cfg.acting_pair_assemblies / 2,
         change: Change::Slip { joint: 2, deg: 2.0 },
@@ -817,11 +824,11 @@ fn failure_kinds(
 
 /// `k`'s way as it was before the run.
 fn fresh(
-    k: &crate::tasks::real::Knower,
+    k: &crate::tasks::on_real_body::Knower,
     schema: &Schema,
     adapter: &ChainAdapter,
-) -> Result<crate::tasks::real::Knower> {
-    use crate::tasks::real::Knower;
+) -> Result<crate::tasks::on_real_body::Knower> {
+    use crate::tasks::on_real_body::Knower;
     Ok(match k {
         Knower::Nominal => Knower::Nominal,
         Knower::Learnt(_) => Knower::Learnt(Box::new(schema.clone())),

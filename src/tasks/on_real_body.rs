@@ -21,7 +21,7 @@ use super::scene::Scene;
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
 use crate::observe::camera::{Camera, Sighting};
-use crate::observe::real::RealBody;
+use crate::observe::real_body::RealBody;
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge};
 use crate::pmp::{
