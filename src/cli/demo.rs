@@ -357,7 +357,7 @@ fn acting(a: &Args, schema: &bodyschema::schema::Schema) -> anyhow::Result<()> {
     );
     // The same trial in 3D (run_trials' seed for trial 0 of seed 3).
     let o = cell.run(&scene, 3 * 7, &cell.params())?;
-    bodyschema::view::task::view(&scene, &cell, &o, "iCub: the fuse-box assembly")?
+    bodyschema::view::assembly::view(&scene, &cell, &o, "iCub: the fuse-box assembly")?
         .write_html(&a.out.join("views").join("assembly.html"))?;
     let many = ReportDir::create(&a.out.join("assembly-200"))?;
     let s = act_tables::assembly_report(&scene, &cell, 200, 1, &many, &command, &|| {})?;

@@ -7,7 +7,7 @@ use anyhow::{Context, bail};
 use bodyschema::body::{Approach, Body, PointGoals, PointsReach};
 use bodyschema::pmp::field::MAX_TARGET_MM;
 use bodyschema::pmp::preset::{Arms, Knowledge};
-use bodyschema::pmp::task::Task;
+use bodyschema::pmp::task_file::Task;
 use bodyschema::pmp::tool::RigidTool;
 use bodyschema::pmp::*;
 use bodyschema::report::Csv;

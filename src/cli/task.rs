@@ -188,7 +188,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         // The one trial again (run_trials' seed for trial 0): the report keeps no motions.
         let o = cell.run(&scene, a.seed * 7, &cell.params())?;
         let title = format!("bodyschema task {}", scene.name);
-        bodyschema::view::task::view(&scene, &cell, &o, &title)?.write_html(file)?;
+        bodyschema::view::assembly::view(&scene, &cell, &o, &title)?.write_html(file)?;
         println!("view: {}", file.display());
     }
     if !a.noise_curve.is_empty() {

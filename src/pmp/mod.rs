@@ -18,7 +18,7 @@ pub mod orientation;
 pub mod path;
 pub mod preset;
 pub mod relax;
-pub mod task;
+pub mod task_file;
 pub mod timebase;
 pub mod tool;
 

@@ -24,8 +24,8 @@
 
 mod html;
 pub use html::{IndexEntry, index};
+pub mod assembly;
 pub mod reach;
-pub mod task;
 pub mod two_robots;
 mod visuals;
 pub mod world;

@@ -23,7 +23,7 @@ mod pose_mlp;
 mod ros2_planner;
 mod schema;
 mod shipped_schema;
-mod task;
+mod task_file;
 mod tool;
 mod two_robots;
 mod urdf;

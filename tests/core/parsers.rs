@@ -5,7 +5,7 @@
 
 use bodyschema::observe::camera::Camera;
 use bodyschema::observe::real_body::RealBody;
-use bodyschema::pmp::task::Task;
+use bodyschema::pmp::task_file::Task;
 use bodyschema::service::protocol::{ImagineRequest, JointStates, ReachRequest, parse};
 use bodyschema::tasks::geometry::in_scene;
 use bodyschema::tasks::scene::Scene;

@@ -9,14 +9,14 @@ use bodyschema::tasks::assembly::pair::Schedule;
 use bodyschema::tasks::assembly::{AssemblyOutcome, Step, Workcell};
 use bodyschema::tasks::scene::Scene;
 use bodyschema::view::View;
-use bodyschema::view::task::{self, EXECUTED, FIRST_PLAN};
+use bodyschema::view::assembly::{self, EXECUTED, FIRST_PLAN};
 use nalgebra::{Isometry3, Point3, Translation3};
 
 fn run(scene: &Scene, schema: Option<&str>, seed: u64) -> (Workcell, AssemblyOutcome, View) {
     let schema = schema.map(|s| bodyschema::schema::shipped::load(s).unwrap());
     let cell = Workcell::for_scene(scene, schema.as_ref()).unwrap();
     let o = cell.run(scene, seed, &cell.params()).unwrap();
-    let v = task::view(scene, &cell, &o, "test").unwrap();
+    let v = assembly::view(scene, &cell, &o, "test").unwrap();
     (cell, o, v)
 }
 
@@ -113,7 +113,7 @@ fn check(scene: &Scene, o: &AssemblyOutcome, v: &View, bases: &[Isometry3<f64>])
         );
         // The page draws that posture at the step's end.
         let id = bodyschema::view::RobotId(m.robot);
-        let drawn = task::posture_at(v, id, EXECUTED, m.end_s());
+        let drawn = assembly::posture_at(v, id, EXECUTED, m.end_s());
         for (name, q) in m.joints.iter().zip(m.q.last().unwrap()) {
             let j = model.joint_index(name).unwrap();
             assert!((drawn[j] - q).abs() < 1e-5, "{}: {name}", s.name);
@@ -203,7 +203,7 @@ fn check(scene: &Scene, o: &AssemblyOutcome, v: &View, bases: &[Isometry3<f64>])
     let turns = track.rotation.as_ref().expect("the carried fuse turns");
     assert_eq!(turns.len(), 4 * track.t.len());
     let hand_at = |t: f64| {
-        let posture = task::posture_at(v, bodyschema::view::RobotId(0), EXECUTED, t);
+        let posture = assembly::posture_at(v, bodyschema::view::RobotId(0), EXECUTED, t);
         let mut poses = vec![Isometry3::identity(); model.joints.len()];
         model.forward_joints(&posture, &mut poses);
         let f = model.frame_index(&grasp.hand).unwrap();

@@ -204,7 +204,7 @@ fn the_carried_fuse_moves_with_the_hand_on_the_task_page() {
     let schema = bodyschema::schema::shipped::load("icub-right_arm_torso").unwrap();
     let cell = Workcell::for_scene(&scene, Some(&schema)).unwrap();
     let o = cell.run(&scene, 3, &cell.params()).unwrap();
-    let v = bodyschema::view::task::view(&scene, &cell, &o, "test").unwrap();
+    let v = bodyschema::view::assembly::view(&scene, &cell, &o, "test").unwrap();
     let dir = tempfile::tempdir().unwrap();
     let page = dir.path().join("task.html");
     v.write_html(&page).unwrap();
@@ -438,7 +438,7 @@ fn the_task_pages_show_the_turned_fuse_and_the_approach() {
         "not re-planned"
     );
     let replan = dir.path().join("replan.html");
-    bodyschema::view::task::view(&cell_scene, &cell, &o, "two TX90L arms, re-planned")
+    bodyschema::view::assembly::view(&cell_scene, &cell, &o, "two TX90L arms, re-planned")
         .unwrap()
         .write_html(&replan)
         .unwrap();

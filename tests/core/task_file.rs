@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use bodyschema::pmp::task::Task;
+use bodyschema::pmp::task_file::Task;
 use bodyschema::pmp::{Relaxation, Verdict};
 
 fn run(file: &str) -> (Task, Vec<f64>, bodyschema::pmp::Summary) {
