@@ -5,10 +5,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use bodyschema::body::{Approach, Body, PointGoals, PointsReach};
-use bodyschema::io::trajectory::TrajectoryFile;
 use bodyschema::pmp::field::MAX_TARGET_MM;
 use bodyschema::pmp::preset::{Arms, Knowledge};
-use bodyschema::pmp::task::Task;
+use bodyschema::pmp::task_file::Task;
 use bodyschema::pmp::tool::RigidTool;
 use bodyschema::pmp::*;
 use bodyschema::report::Csv;
@@ -314,7 +313,7 @@ fn run_task(a: &Args, file: &Path) -> anyhow::Result<()> {
             .iter()
             .map(|g| (net.points[g.point].clone(), g.target.into()))
             .collect();
-        TrajectoryFile::of_relaxation(net, &traj, None, None, &targets)
+        traj.to_file(net, None, None, &targets)
             .write_as(f)
             .map_err(|e| anyhow::anyhow!("--trajectory {e}"))?;
         eprintln!("trajectory: {}", f.display());
@@ -441,7 +440,7 @@ fn reach_poses(a: &Args, goals: &[bodyschema::body::PoseGoal]) -> anyhow::Result
 
 fn reach_pose(a: &Args, orientation: &str) -> anyhow::Result<()> {
     use bodyschema::body::PoseGoal;
-    use bodyschema::pmp::pose::Orientation;
+    use bodyschema::pmp::orientation::Orientation;
     let orientation = Orientation::parse(orientation).context("--orientation")?;
     let target = parse_target(&a.target, "--target")?;
     let body = pose_body(a)?;
@@ -764,12 +763,12 @@ fn print_single(body: &Body, goals: &PointGoals, r: &PointsReach) -> anyhow::Res
 /// `reach --plan`: which means reaches the target, imagined.
 fn plan(a: &Args, stick_mm: f64) -> anyhow::Result<()> {
     use bodyschema::tasks::planner::ReachPlanner;
-    let super::robot::Body {
+    let super::robot::KnownRobot {
         model,
         is_icub,
         knowledge,
         ..
-    } = super::robot::body(&a.robot, a.schema.as_deref(), a.exact)?;
+    } = super::robot::known_robot(&a.robot, a.schema.as_deref(), a.exact)?;
     if !is_icub {
         bail!("--plan chooses among the iCub's arms, torso and a stick; this robot has one chain");
     }

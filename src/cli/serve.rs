@@ -133,12 +133,12 @@ pub struct BenchArgs {
 }
 
 pub fn engine(b: &BodyArgs) -> anyhow::Result<Engine> {
-    let super::robot::Body {
+    let super::robot::KnownRobot {
         robot,
         model,
         is_icub,
         knowledge,
-    } = super::robot::body(&b.robot, b.schema.as_deref(), b.exact)?;
+    } = super::robot::known_robot(&b.robot, b.schema.as_deref(), b.exact)?;
     if b.pose_goals {
         if is_icub && robot.chain.is_none() {
             anyhow::bail!("--pose-goals: name one chain of the iCub (--chain right_arm_torso)");
@@ -151,7 +151,7 @@ pub fn engine(b: &BodyArgs) -> anyhow::Result<Engine> {
             .to_string();
         let model = std::sync::Arc::new(chain.model().with_markers(&hand, 0.1)?);
         let points: Vec<String> = std::iter::once(hand.clone())
-            .chain(bodyschema::pmp::pose::marker_names(&hand))
+            .chain(bodyschema::pmp::orientation::marker_names(&hand))
             .collect();
         let pts: Vec<&str> = points.iter().map(String::as_str).collect();
         let joints: Vec<&str> = chain.joint_names().collect();
@@ -440,7 +440,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             );
         }
     }
-    md += "\nGoals (issue 6): p50 ≤ 1 ms; ≥ 5,000 reach queries/s with 16 clients on 2 cores.\n";
+    md += "\nGoals: p50 ≤ 1 ms; ≥ 5,000 reach queries/s with 16 clients on 2 cores.\n";
     match &a.out {
         Some(dir) => {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
