@@ -1,9 +1,10 @@
 //! Finding coloured spherical markers in a camera frame: each marker's pixels are those of its
 //! colour, its image position the subpixel centroid of them, and its centre the point on the
 //! centroid's ray one radius behind the surface those pixels' depths show (their median). A
-//! marker whose blob is smaller than a whole sphere would make at its depth, or not round, or
-//! bordered by something nearer than the sphere (partly hidden behind it), or that touches the
-//! image's border (out of view), gives no position.
+//! marker whose blob is smaller than a whole sphere would make at its depth, or not round
+//! (partly hidden behind something), or that touches the image's border (out of view), gives
+//! no position. Only a blob that nothing nearer borders is let off the edge pixels' loss of
+//! roundness.
 //!
 //! Camera frame: x right, y up, looking along −z (MuJoCo's and OpenGL's convention); pixel
 //! (u, v) counts from the top-left corner, its centre at (u + ½, v + ½).
@@ -73,7 +74,7 @@ fn matches(pixel: &[u8], colour: [u8; 3]) -> bool {
 }
 
 /// Whether something nearer than `front` (m along the view: the sphere's nearest point) borders
-/// the blob: its edge there is an occluder's, not the sphere's outline. `blob` is sorted.
+/// the blob: its edge there may be an occluder's, not the sphere's outline. `blob` is sorted.
 fn occluded(blob: &[usize], w: usize, depth: &[f32], front: f64) -> bool {
     let outside = |i: usize| blob.binary_search(&i).is_err();
     blob.iter().any(|&i| {
@@ -111,9 +112,9 @@ pub struct DetectParams {
     pub radius: f64,
     /// Smallest share of the whole sphere's image area a blob must cover to be trusted.
     pub min_area_share: f64,
-    /// Smallest roundness (the ratio of its spreads across and along) a trusted blob has, less
-    /// half a pixel over the blob's radius in pixels (a small disc's edge pixels alone make it
-    /// look that much less round).
+    /// Smallest roundness (the ratio of its spreads across and along) a trusted blob has; less
+    /// half a pixel over the blob's radius in pixels where nothing nearer borders the blob (a
+    /// small disc's edge pixels alone make it look that much less round).
     pub min_roundness: f64,
 }
 
@@ -201,12 +202,13 @@ pub fn find(
     let r_px = camera.focal() * r / z;
     let whole = std::f64::consts::PI * r_px * r_px;
     // A small disc's edge pixels alone make it look less round, by about half a pixel over
-    // its radius.
-    let round = params.min_roundness - 0.5 / r_px.max(1.0);
-    if (n as f64) < params.min_area_share * whole
-        || roundness(&blob, w, uv) < round
-        || occluded(&blob, w, depth, z - r)
-    {
+    // its radius; a blob something nearer borders may be cut, and gets no such leeway.
+    let round = if occluded(&blob, w, depth, z - r) {
+        params.min_roundness
+    } else {
+        params.min_roundness - 0.5 / r_px.max(1.0)
+    };
+    if (n as f64) < params.min_area_share * whole || roundness(&blob, w, uv) < round {
         return None;
     }
     Some(Detection {
