@@ -138,23 +138,13 @@ fn assemble(
     use bodyschema::report::Csv;
     use bodyschema::report::world_tables::{ASSEMBLY_COLUMNS, assembly_cells};
     use bodyschema::tasks::assembly::cells::cell;
-    use bodyschema::tasks::assembly::physical::{PhysicalParams, trials_in};
+    use bodyschema::tasks::assembly::physical::PhysicalParams;
     let p = PhysicalParams::default();
     let mut csv = Csv::new(&[&["driver"][..], &ASSEMBLY_COLUMNS[..]].concat());
     for (driver, knowledge) in [("learnt", Some(schema)), ("description", None)] {
         let mut c = cell(engine, setup, scene, knowledge)
             .with_context(|| format!("cell {}", scene.name))?;
-        let outcomes = trials_in(
-            c.world.as_mut(),
-            &c.arm,
-            c.pusher.as_ref(),
-            &c.design,
-            &c.ranges,
-            a.trials,
-            a.seed,
-            &p,
-            &mut |_| true,
-        )?;
+        let outcomes = c.trials(a.trials, a.seed, &p, &mut |_| true)?;
         for (i, o) in outcomes.iter().enumerate() {
             let mut row = vec![driver.to_string()];
             row.extend(assembly_cells(i, o));

@@ -1156,38 +1156,37 @@ fn world_without_mujoco_says_how_to_get_it() {
     );
 }
 
+/// `bodyschema world` on the iCub arm with `--assemble icub-fuse-box`, `extra` flags added:
+/// its standard output and the rows of assembly.csv.
+fn assembled(extra: &[&str], out: &std::path::Path) -> (String, Vec<Vec<String>>) {
+    let mut args = vec!["world", "examples/worlds/icub-arm-torso.toml"];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&["--looks", "60", "--check-looks", "10", "--goals", "1"]);
+    args.extend_from_slice(&[
+        "--assemble",
+        "icub-fuse-box",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let o = run(&args);
+    let (stdout, err) = text(&o);
+    assert!(o.status.success(), "{stdout}{err}");
+    let csv = std::fs::read_to_string(out.join("assembly.csv")).unwrap();
+    let rows = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    (stdout, rows)
+}
+
 #[test]
 fn world_assembles_in_the_computed_world_through_the_same_pipeline() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("k");
-    let o = run(&[
-        "world",
-        "examples/worlds/icub-arm-torso.toml",
-        "--engine",
-        "kinematic",
-        "--looks",
-        "60",
-        "--check-looks",
-        "10",
-        "--goals",
-        "1",
-        "--assemble",
-        "icub-fuse-box",
-        "--trials",
-        "3",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let (stdout, err) = text(&o);
-    assert!(o.status.success(), "{stdout}{err}");
+    let (stdout, rows) = assembled(&["--engine", "kinematic", "--trials", "3"], &out);
     assert!(stdout.contains("as the computed world judges"), "{stdout}");
-    let csv = std::fs::read_to_string(out.join("assembly.csv")).unwrap();
-    let rows: Vec<Vec<&str>> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').collect())
-        .collect();
-    assert_eq!(rows.len(), 6, "{csv}");
+    assert_eq!(rows.len(), 6, "{rows:?}");
     // The learnt schema seats every fuse; the computed world measures no force.
     for r in rows.iter().filter(|r| r[0] == "learnt") {
         assert_eq!(r[2], "true", "{r:?}");
@@ -1201,32 +1200,9 @@ fn world_assembles_in_the_computed_world_through_the_same_pipeline() {
 fn world_assembles_in_a_cell_with_the_learnt_schema_and_the_description() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("w");
-    let o = run(&[
-        "world",
-        "examples/worlds/icub-arm-torso.toml",
-        "--looks",
-        "60",
-        "--check-looks",
-        "10",
-        "--goals",
-        "1",
-        "--assemble",
-        "icub-fuse-box",
-        "--trials",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let (stdout, err) = text(&o);
-    assert!(o.status.success(), "{stdout}{err}");
+    let (stdout, rows) = assembled(&["--trials", "2"], &out);
     assert!(stdout.contains("driven by the learnt"), "{stdout}");
-    let csv = std::fs::read_to_string(out.join("assembly.csv")).unwrap();
-    let rows: Vec<Vec<&str>> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').collect())
-        .collect();
-    assert_eq!(rows.len(), 4, "{csv}");
+    assert_eq!(rows.len(), 4, "{rows:?}");
     for r in &rows {
         // Success is MuJoCo's judgement: seated within 3 mm of the floor, bounded force.
         let seated: f64 = r[6].parse().unwrap();

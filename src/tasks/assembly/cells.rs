@@ -47,6 +47,31 @@ pub struct Cell<W: ?Sized> {
     pub ranges: LayoutRanges,
 }
 
+impl<W: CellWorld + ?Sized> Cell<W> {
+    /// `n` trials of the cell, trial `i` on the layout drawn from `seed + i`; `progress(i)`
+    /// returns false to stop.
+    pub fn trials(
+        &mut self,
+        n: usize,
+        seed: u64,
+        params: &PhysicalParams,
+        progress: &mut dyn FnMut(usize) -> bool,
+    ) -> Result<Vec<PhysicalOutcome>> {
+        let c = self;
+        trials_in(
+            c.world.as_mut(),
+            &c.arm,
+            c.pusher.as_ref(),
+            &c.design,
+            &c.ranges,
+            n,
+            seed,
+            params,
+            progress,
+        )
+    }
+}
+
 /// The parts of `scene`'s cell for the world of `setup`: sizes from the scene (mm), the
 /// table under every layout the scene allows, the box's fiducial on its top edge that faces
 /// the camera.
@@ -414,17 +439,7 @@ pub fn cell_figures(
     for (driver, knowledge) in [("description", None), ("learnt", Some(schema))] {
         let mut c = cell(engine, setup, scene, knowledge)?;
         let t = std::time::Instant::now();
-        let outcomes = trials_in(
-            c.world.as_mut(),
-            &c.arm,
-            c.pusher.as_ref(),
-            &c.design,
-            &c.ranges,
-            trials,
-            seed,
-            params,
-            &mut |i| progress(driver, i, trials),
-        )?;
+        let outcomes = c.trials(trials, seed, params, &mut |i| progress(driver, i, trials))?;
         runs.push(CellTrials {
             driver,
             outcomes,

@@ -286,6 +286,11 @@ impl<W: World + ?Sized> Trial<'_, W> {
         for (&i, v) in arm.joints.iter().zip(&reach.q) {
             self.command[i] = *v;
         }
+        self.hold()
+    }
+
+    /// Wait for the body to settle at the held command.
+    fn hold(&mut self) -> Result<()> {
         move_to(
             self.world,
             &self.command,
@@ -560,12 +565,7 @@ impl<W: World + ?Sized> Trial<'_, W> {
         for &i in &p.arm.joints {
             self.command[i] = self.rest[i];
         }
-        move_to(
-            self.world,
-            &self.command,
-            &self.params.settle,
-            &mut self.encoders,
-        )?;
+        self.hold()?;
         self.world.advance(self.params.swing_s)
     }
 }
