@@ -133,6 +133,17 @@ impl Chain {
     pub fn joint_indices(&self) -> &[usize] {
         &self.joints
     }
+    /// Where the chain's joints rest: each where the robot file's `[start]` puts it, else at
+    /// the middle of its range.
+    pub fn start_posture(&self) -> Vec<f64> {
+        self.joints
+            .iter()
+            .map(|&j| {
+                let joint = &self.model.joints[j];
+                joint.start.unwrap_or(joint.range().mid())
+            })
+            .collect()
+    }
     /// Names of the chain's joints, in input order.
     pub fn joint_names(&self) -> impl Iterator<Item = &str> {
         self.joints

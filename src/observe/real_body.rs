@@ -446,6 +446,14 @@ impl RealBody {
     /// Where the chain's joints truly are (their frames' origins, on their axes; m, base frame)
     /// when the encoders read `q`, three values per joint, sagging as the points do.
     pub fn joint_positions(&self, ws: &mut RealWorkspace, q: &[f64], x: &mut [f64]) -> Result<()> {
+        let mut points = vec![0.0; self.truth.n_outputs()];
+        self.positions(ws, q, &mut points)?;
+        self.last_joint_positions(ws, x)
+    }
+
+    /// [`RealBody::joint_positions`] at the posture of the last [`RealBody::positions`] on
+    /// `ws`, without computing it again.
+    pub fn last_joint_positions(&self, ws: &RealWorkspace, x: &mut [f64]) -> Result<()> {
         let n = self.truth.dof();
         if x.len() != 3 * n {
             return Err(Error::Invalid(format!(
@@ -453,8 +461,6 @@ impl RealBody {
                 x.len()
             )));
         }
-        let mut points = vec![0.0; self.truth.n_outputs()];
-        self.positions(ws, q, &mut points)?;
         let poses = ws.chain.joint_poses();
         for (out, &j) in x.chunks_exact_mut(3).zip(self.truth.joint_indices()) {
             let t = poses[j].translation.vector;

@@ -247,16 +247,7 @@ impl WorldSetup {
 
     /// Where the robot starts: the description's start posture for its chain.
     pub fn start(&self) -> Vec<f64> {
-        let model = self.body.nominal.model();
-        self.body
-            .nominal
-            .joint_indices()
-            .iter()
-            .map(|&j| {
-                let joint = &model.joints[j];
-                joint.start.unwrap_or(joint.range().mid())
-            })
-            .collect()
+        self.body.nominal.start_posture()
     }
 
     /// This world computed from the true body: the servos reach their command, the camera errs

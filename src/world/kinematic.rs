@@ -95,28 +95,22 @@ impl KinematicWorld {
         }
         self.true_points()?;
         self.body
-            .joint_positions(&mut self.ws, &self.reading, &mut self.joint_x)?;
-        let hand = [self.x[0], self.x[1], self.x[2]];
-        let n = self.body.nominal.point_names().count();
-        let (joints, points) = (&self.joints, &self.markers);
-        let Some(p) = self.parts.as_mut() else {
+            .last_joint_positions(&self.ws, &mut self.joint_x)?;
+        let n = 3 * self.body.nominal.point_names().count();
+        let (joints, points, x) = (&self.joints, &self.markers, &self.x);
+        let Some(p) = self.parts.as_deref_mut() else {
             return Ok(());
         };
-        p.follow(hand);
-        let all: Vec<f64> = self
-            .joint_x
-            .iter()
-            .chain(&self.x[..3 * n])
-            .copied()
-            .collect();
-        let dof = joints.len();
-        p.watch_points(&all, &|k| {
-            if k < dof {
-                joints[k].clone()
-            } else {
-                points[k - dof].clone()
-            }
-        });
+        p.follow([x[0], x[1], x[2]]);
+        let hit = match p.touching(&self.joint_x) {
+            Some((k, what)) => Some((joints[k].clone(), what)),
+            None => p
+                .touching(&x[..n])
+                .map(|(k, what)| (points[k].clone(), what)),
+        };
+        if let Some(h) = hit {
+            p.count_contact(h);
+        }
         Ok(())
     }
 

@@ -30,7 +30,8 @@ pub struct PartsSpec {
     pub hole_half: f64,
 }
 
-/// The fuse and the box of a computed world, in its true base frame (m).
+/// The fuse and the box of a computed world, in its true base frame (m): their geometry is
+/// the layout's, the gripper's the spec's.
 #[derive(Debug, Clone)]
 pub struct ComputedParts {
     layout: Parts,
@@ -70,7 +71,7 @@ impl ComputedParts {
     /// Stand the fuse and the box upright at these places on the table, the gripper open.
     pub fn place(&mut self, fuse_xy: [f64; 2], box_xy: [f64; 2]) {
         let t = self.layout.table_z;
-        self.fuse = [fuse_xy[0], fuse_xy[1], t + 0.5 * self.spec.fuse_height];
+        self.fuse = [fuse_xy[0], fuse_xy[1], t + 0.5 * self.layout.fuse_height];
         self.box_xy = box_xy;
         self.held = false;
         self.fall();
@@ -117,11 +118,6 @@ impl ComputedParts {
         true
     }
 
-    /// Whether the gripper holds the fuse.
-    pub fn gripping(&self) -> bool {
-        self.held
-    }
-
     /// The held fuse follows the hand at `hand`, down to whatever solid is under it.
     pub fn follow(&mut self, hand: [f64; 3]) {
         if !self.held {
@@ -134,17 +130,17 @@ impl ComputedParts {
             hand[2] - self.spec.gap - k[2],
         ];
         let floor = self.floor_under();
-        let bottom = self.fuse[2] - 0.5 * self.spec.fuse_height;
+        let bottom = self.fuse[2] - 0.5 * self.layout.fuse_height;
         if bottom < floor {
             // The fuse slips up in the gripper where the box or the table stops it.
-            self.fuse[2] = floor + 0.5 * self.spec.fuse_height;
+            self.fuse[2] = floor + 0.5 * self.layout.fuse_height;
         }
     }
 
     /// The height of the solid under the fuse's footprint: the hole's floor when the fuse is
     /// inside the opening, the box's top when it overlaps the rest of it, else the table.
     fn floor_under(&self) -> f64 {
-        let (l, r) = (&self.layout, self.spec.fuse_radius);
+        let (l, r) = (&self.layout, self.layout.fuse_radius);
         let dx = self.fuse[0] - self.box_xy[0];
         let dy = self.fuse[1] - self.box_xy[1];
         let inside = dx.abs() <= l.hole_half - r && dy.abs() <= l.hole_half - r;
@@ -160,7 +156,7 @@ impl ComputedParts {
 
     /// A free fuse falls to the solid under it.
     fn fall(&mut self) {
-        self.fuse[2] = self.floor_under() + 0.5 * self.spec.fuse_height;
+        self.fuse[2] = self.floor_under() + 0.5 * self.layout.fuse_height;
     }
 
     /// Where the fuse sits against the hole.
@@ -168,7 +164,7 @@ impl ComputedParts {
         let bottom = [
             self.fuse[0] - self.box_xy[0],
             self.fuse[1] - self.box_xy[1],
-            self.fuse[2] - 0.5 * self.spec.fuse_height - self.layout.table_z,
+            self.fuse[2] - 0.5 * self.layout.fuse_height - self.layout.table_z,
         ];
         let top = self.layout.box_size[2];
         Seating {
@@ -179,12 +175,12 @@ impl ComputedParts {
         }
     }
 
-    /// Count a step in which one of the robot's points `x` (`3·n` values) is under the table's
-    /// top (within its footprint) or inside the box.
-    pub fn watch_points(&mut self, x: &[f64], names: &dyn Fn(usize) -> String) {
+    /// The first of the points `x` (`3·n` values) under the table's top (within its footprint)
+    /// or inside the box, and which of the two it is in.
+    pub fn touching(&self, x: &[f64]) -> Option<(usize, &'static str)> {
         let l = &self.layout;
         let top = l.table_z + l.box_size[2];
-        let hit = x.chunks_exact(3).enumerate().find_map(|(k, p)| {
+        x.chunks_exact(3).enumerate().find_map(|(k, p)| {
             let in_box = (p[0] - self.box_xy[0]).abs() < 0.5 * l.box_size[0]
                 && (p[1] - self.box_xy[1]).abs() < 0.5 * l.box_size[1]
                 && p[2] < top;
@@ -197,12 +193,15 @@ impl ComputedParts {
             } else {
                 None
             }
-        });
-        if let Some((k, what)) = hit {
-            self.watch.robot_contacts += 1;
-            if self.watch.first_robot_contact.is_none() {
-                self.watch.first_robot_contact = Some((names(k), what.into()));
-            }
+        })
+    }
+
+    /// Count a step in which the robot touched something: `what`, the robot's part and the
+    /// thing it touched.
+    pub fn count_contact(&mut self, what: (String, &str)) {
+        self.watch.robot_contacts += 1;
+        if self.watch.first_robot_contact.is_none() {
+            self.watch.first_robot_contact = Some((what.0, what.1.into()));
         }
     }
 

@@ -17,6 +17,9 @@ use crate::world::mjcf::{self, Parts};
 use crate::world::parts::PartsSpec;
 use crate::world::{JudgedWorld, PartsReferee, PartsWorld};
 
+/// The name prefix of a two-arm cell's other arm in its MuJoCo world.
+pub const PUSHER: &str = "pusher/";
+
 /// What a cell's parts are, in both forms a world and the pipeline need them.
 #[derive(Debug, Clone)]
 pub struct CellParts {
@@ -252,13 +255,6 @@ pub fn mujoco_cell(
     }
     let truth = &setup.body.truth;
     let nominal = &setup.body.nominal;
-    let start_of = |c: &Chain| -> Vec<f64> {
-        let m = c.model();
-        c.joint_indices()
-            .iter()
-            .map(|&j| m.joints[j].start.unwrap_or(m.joints[j].range().mid()))
-            .collect()
-    };
     let mut robot0 = CellRobot {
         model: truth.model(),
         driven: truth.joint_indices().to_vec(),
@@ -273,12 +269,11 @@ pub fn mujoco_cell(
     let pusher_model;
     let mut robots = Vec::new();
     let mut pusher = None;
-    let mut pusher_prefix = None;
     match (scene.robot.as_str(), &scene.pusher) {
         ("icub", None) => {
             // The left arm is beside the right, on the same torso, holding its start.
             let left = Chain::named(truth.model().clone(), "left_arm")?;
-            for (&j, s) in left.joint_indices().iter().zip(start_of(&left)) {
+            for (&j, s) in left.joint_indices().iter().zip(left.start_posture()) {
                 if !robot0.driven.contains(&j) {
                     robot0.driven.push(j);
                     joints.push(truth.model().joints[j].name.clone());
@@ -296,8 +291,8 @@ pub fn mujoco_cell(
                 Translation3::from(Vector3::from(p.base_mm) * 1e-3),
                 UnitQuaternion::from_euler_angles(0.0, 0.0, p.yaw_deg.to_radians()),
             );
-            for (&j, s) in arm.joint_indices().iter().zip(start_of(&arm)) {
-                joints.push(format!("pusher/{}", pusher_model.joints[j].name));
+            for (&j, s) in arm.joint_indices().iter().zip(arm.start_posture()) {
+                joints.push(format!("{PUSHER}{}", pusher_model.joints[j].name));
                 offsets.push(0.0);
                 start.push(s);
             }
@@ -312,14 +307,13 @@ pub fn mujoco_cell(
                 marker: truth.point_names().count(),
                 finger_radius: setup.scene.marker_radius,
             });
-            pusher_prefix = Some("pusher/".to_string());
             robots.push(robot0);
             robots.push(CellRobot {
                 model: &pusher_model,
                 driven: arm.joint_indices().to_vec(),
                 points: vec![finger],
                 base,
-                prefix: "pusher/".into(),
+                prefix: PUSHER.into(),
                 solid_markers: true,
             });
         }
@@ -336,7 +330,7 @@ pub fn mujoco_cell(
     let mut markers: Vec<String> = truth.point_names().map(String::from).collect();
     if let Some(p) = &pusher {
         let finger = p.arm.body.point_names()[0];
-        markers.push(format!("pusher/{finger}"));
+        markers.push(format!("{PUSHER}{finger}"));
     }
     markers.push(FUSE.into());
     markers.push(HOLE.into());
@@ -355,7 +349,7 @@ pub fn mujoco_cell(
             ..Default::default()
         },
         parts: Some(c.spec),
-        pusher: pusher_prefix,
+        pusher: pusher.is_some().then(|| PUSHER.to_string()),
     };
     let world = MujocoWorld::from_xml_text(&xml, spec)?;
     Ok(Cell {

@@ -125,6 +125,38 @@ pub struct Design {
     pub box_half: [f64; 2],
 }
 
+impl Design {
+    /// The hole's top centre, from where the box's fiducial is.
+    fn hole_top(&self, fid: [f64; 3]) -> [f64; 3] {
+        sub(fid, self.fiducial)
+    }
+
+    /// Where the hand holds a knob at `k`.
+    fn grasp(&self, k: [f64; 3]) -> [f64; 3] {
+        add(k, [0.0, 0.0, self.gap])
+    }
+
+    /// The knob of an upright fuse whose bottom is `h` over the hole's top at `top`.
+    fn knob_over(&self, top: [f64; 3], h: f64) -> [f64; 3] {
+        add(top, [0.0, 0.0, h + self.fuse_height + self.marker_radius])
+    }
+}
+
+/// Which of a world's markers are the hand, the fuse's knob and the box's fiducial.
+#[derive(Debug, Clone, Copy)]
+struct Marks {
+    hand: usize,
+    knob: usize,
+    fiducial: usize,
+}
+
+impl Marks {
+    /// The held knob as seen, or where the gripper holds it under the seen hand.
+    fn held(&self, d: &Design, l: &Look) -> Option<[f64; 3]> {
+        l.markers[self.knob].or(l.markers[self.hand].map(|h| sub(h, [0.0, 0.0, d.gap])))
+    }
+}
+
 /// The stage a trial ended in, when it failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -223,10 +255,7 @@ struct Trial<'a, W: ?Sized> {
     arm: &'a Arm,
     params: &'a PhysicalParams,
     d: Design,
-    /// The markers of the hand, the fuse's knob and the box's fiducial.
-    hand: usize,
-    knob: usize,
-    fiducial: usize,
+    m: Marks,
     /// The posture every joint is commanded to hold.
     command: Vec<f64>,
     /// The posture the trial started from.
@@ -347,24 +376,6 @@ impl<W: World + ?Sized> Trial<'_, W> {
         Ok(())
     }
 
-    /// The hole's top centre, from the box's fiducial.
-    fn hole_top(&self, fid: [f64; 3]) -> [f64; 3] {
-        sub(fid, self.d.fiducial)
-    }
-
-    /// Where the hand holds a knob at `k`.
-    fn grasp(&self, k: [f64; 3]) -> [f64; 3] {
-        add(k, [0.0, 0.0, self.d.gap])
-    }
-
-    /// The knob of a fuse whose bottom is `h` over the hole's top at `top`.
-    fn knob_over(&self, top: [f64; 3], h: f64) -> [f64; 3] {
-        add(
-            top,
-            [0.0, 0.0, h + self.d.fuse_height + self.d.marker_radius],
-        )
-    }
-
     /// Whether the inserting arm, imagined, brings the hand to `target` (m).
     fn reaches(&self, target: [f64; 3]) -> Result<bool> {
         Ok(self.arm.body.reach(add(target, self.offset))?.reached())
@@ -376,19 +387,17 @@ impl<W: PartsWorld + ?Sized> Trial<'_, W> {
     fn stages(&mut self, pusher: Option<&Pusher>) -> Result<Option<PhysicalStage>> {
         let first = self.look()?;
         let (Some(knob0), Some(mut fid0)) =
-            (first.markers[self.knob], first.markers[self.fiducial])
+            (first.markers[self.m.knob], first.markers[self.m.fiducial])
         else {
             return Ok(Some(PhysicalStage::See));
         };
-        let over = |t: &Self, fid| t.grasp(t.knob_over(t.hole_top(fid), t.params.approach));
-        while !self.reaches(over(self, fid0))? {
-            let shift = match pusher {
-                Some(_) if self.pushes < self.params.max_pushes => {
-                    self.smallest_push(pusher, over(self, fid0))?
-                }
-                _ => None,
+        let d = self.d;
+        let over = |fid| d.grasp(d.knob_over(d.hole_top(fid), self.params.approach));
+        while !self.reaches(over(fid0))? {
+            let Some(p) = pusher.filter(|_| self.pushes < self.params.max_pushes) else {
+                return Ok(Some(PhysicalStage::Push));
             };
-            let (Some(p), Some(s)) = (pusher, shift) else {
+            let Some(s) = self.smallest_push(p, over(fid0))? else {
                 return Ok(Some(PhysicalStage::Push));
             };
             match self.push(p, s, fid0)? {
@@ -406,65 +415,52 @@ impl<W: PartsWorld + ?Sized> Trial<'_, W> {
 
     /// Pick: over the knob, then down, each time the hand against the knob as seen; close.
     fn pick(&mut self, knob0: [f64; 3]) -> Result<bool> {
-        let (hand, knob) = (self.hand, self.knob);
+        let (d, m) = (self.d, self.m);
         let above = [0.0, 0.0, self.params.above];
-        let g = self.grasp(knob0);
-        let gap = self.d.gap;
-        let grasp = move |k: [f64; 3]| add(k, [0.0, 0.0, gap]);
-        self.servo(add(g, above), 0.0, &|l: &Look| {
-            Some(sub(add(grasp(l.markers[knob]?), above), l.markers[hand]?))
-        })?;
-        self.servo(g, 0.0, &|l: &Look| {
-            Some(sub(grasp(l.markers[knob]?), l.markers[hand]?))
-        })?;
+        for lift in [above, [0.0; 3]] {
+            self.servo(add(d.grasp(knob0), lift), 0.0, &|l: &Look| {
+                Some(sub(
+                    add(d.grasp(l.markers[m.knob]?), lift),
+                    l.markers[m.hand]?,
+                ))
+            })?;
+        }
         self.world.grip(true)
-    }
-
-    /// The held knob as seen, or where the gripper holds it under the seen hand.
-    fn held(&self, l: &Look) -> Option<[f64; 3]> {
-        l.markers[self.knob].or(l.markers[self.hand].map(|h| sub(h, [0.0, 0.0, self.d.gap])))
     }
 
     /// Carry: up, over the hole, then down to the approach, the held knob against the hole.
     fn carry_and_align(&mut self, knob0: [f64; 3], fid0: [f64; 3]) -> Result<()> {
-        let p = self.params;
-        let hole0 = self.hole_top(fid0);
+        let (p, d, m) = (self.params, self.d, self.m);
+        let hole0 = d.hole_top(fid0);
         let carry_h = p.carry_clearance.max(p.approach);
-        let up = add(self.grasp(knob0), [0.0, 0.0, carry_h + self.d.box_height]);
+        let up = add(d.grasp(knob0), [0.0, 0.0, carry_h + d.box_height]);
         self.move_hand(add(up, self.offset))?;
-        let over = self.grasp(self.knob_over(hole0, carry_h));
+        let over = d.grasp(d.knob_over(hole0, carry_h));
         self.move_hand(add(over, self.offset))?;
-        let (d, fiducial) = (self.d, self.fiducial);
-        let (knob, hand) = (self.knob, self.hand);
-        let aligned = move |l: &Look| {
-            let top = sub(l.markers[fiducial].unwrap_or(fid0), d.fiducial);
-            let want = add(
-                top,
-                [0.0, 0.0, p.approach + d.fuse_height + d.marker_radius],
-            );
-            let held = l.markers[knob].or(l.markers[hand].map(|h| sub(h, [0.0, 0.0, d.gap])))?;
-            Some(sub(want, held))
+        let aligned = |l: &Look| {
+            let top = d.hole_top(l.markers[m.fiducial].unwrap_or(fid0));
+            Some(sub(d.knob_over(top, p.approach), m.held(&d, l)?))
         };
-        let want = self.grasp(self.knob_over(hole0, p.approach));
+        let want = d.grasp(d.knob_over(hole0, p.approach));
         self.servo(want, p.swing_s, &aligned)
     }
 
     /// Insert: straight down past the floor in short moves, then let go.
     fn insert(&mut self, fid0: [f64; 3]) -> Result<()> {
-        let p = self.params;
+        let (p, d, m) = (self.params, self.d, self.m);
         let last = self.look()?;
-        let seen_hole = self.hole_top(last.markers[self.fiducial].unwrap_or(fid0));
+        let seen_hole = d.hole_top(last.markers[m.fiducial].unwrap_or(fid0));
         // The last correction's residue, as seen, is taken out across on the way down.
-        let over = self.knob_over(seen_hole, p.approach);
-        let down = self.held(&last).map_or([0.0; 3], |k| sub(over, k));
+        let over = d.knob_over(seen_hole, p.approach);
+        let down = m.held(&d, &last).map_or([0.0; 3], |k| sub(over, k));
         let across = add(self.offset, [down[0], down[1], 0.0]);
         let target = add(
-            self.grasp(self.knob_over(seen_hole, -self.d.hole_depth + p.release_above)),
+            d.grasp(d.knob_over(seen_hole, -d.hole_depth + p.release_above)),
             across,
         );
         // One long relaxation through servos that lag bows the path by more than the hole's
         // clearance.
-        let from = add(self.grasp(over), across);
+        let from = add(d.grasp(over), across);
         let steps = ((from[2] - target[2]).abs() / p.descent_step)
             .ceil()
             .max(1.0) as usize;
@@ -477,8 +473,7 @@ impl<W: PartsWorld + ?Sized> Trial<'_, W> {
 
     /// The smallest push (a multiple of [`PhysicalParams::push_step`]) after which the
     /// inserting arm, imagined, brings the hand to `over`; none within the longest push.
-    fn smallest_push(&self, pusher: Option<&Pusher>, over: [f64; 3]) -> Result<Option<f64>> {
-        let Some(p) = pusher else { return Ok(None) };
+    fn smallest_push(&self, p: &Pusher, over: [f64; 3]) -> Result<Option<f64>> {
         let d = p.direction();
         let n = (self.params.max_push / self.params.push_step).floor() as usize;
         for k in 1..=n {
@@ -495,43 +490,47 @@ impl<W: PartsWorld + ?Sized> Trial<'_, W> {
     /// box's fiducial seen after; `None` when the finger was never seen over the box or the
     /// box not after.
     fn push(&mut self, p: &Pusher, s: f64, fid: [f64; 3]) -> Result<Option<[f64; 3]>> {
+        /// The finger starts this far behind the box (m), comes down from this far over that
+        /// place, pushes in moves of this, and backs off this far.
+        const BACK: f64 = 0.03;
+        const OVER: f64 = 0.08;
+        const STEP: f64 = 0.01;
+        const OFF: f64 = 0.04;
         let dir = p.direction();
         let d3 = [dir[0], dir[1], 0.0];
-        let half =
-            self.d.box_half[0] * dir[0].abs() + self.d.box_half[1] * dir[1].abs() + p.finger_radius;
-        let (finger, fiducial) = (p.marker, self.fiducial);
-        let (design, corrections, tol) = (self.d, self.params.corrections, self.params.tolerance);
+        let (d, fiducial) = (self.d, self.m.fiducial);
+        let (corrections, tol) = (self.params.corrections, self.params.tolerance);
+        let back = d.box_half[0] * dir[0].abs() + d.box_half[1] * dir[1].abs() + p.finger_radius;
         // Behind the box, the finger's centre a quarter of its radius over the box's top: it
         // meets the top edge nearly level and keeps clear of the table.
-        let behind = move |f: [f64; 3], back: f64| {
-            let top = sub(f, design.fiducial);
+        let behind = |f: [f64; 3]| {
+            let top = d.hole_top(f);
             let z = top[2] + 0.25 * p.finger_radius;
-            [
-                top[0] - dir[0] * (half + back),
-                top[1] - dir[1] * (half + back),
-                z,
-            ]
+            let b = back + BACK;
+            [top[0] - dir[0] * b, top[1] - dir[1] * b, z]
         };
         // Over the place first, then down to it, the finger against the box as seen each time.
         let mut offset = [0.0; 3];
-        let mut want = behind(fid, 0.03);
-        for up in [0.08, 0.0] {
+        let mut want = behind(fid);
+        let mut seen_once = false;
+        for up in [OVER, 0.0] {
             for k in 0..=corrections {
                 self.move_finger(p, add(add(want, [0.0, 0.0, up]), offset))?;
                 if k == corrections {
                     break;
                 }
                 let l = self.look()?;
-                // The arm over the box may hide its fiducial; the box has not moved yet.
-                let Some(seen) = l.markers[finger] else {
-                    if offset == [0.0; 3] {
-                        // Never seen: no push goes down blind.
+                let Some(seen) = l.markers[p.marker] else {
+                    if !seen_once {
+                        // No push goes down blind.
                         self.rest_pusher(p)?;
                         return Ok(None);
                     }
                     break;
                 };
-                want = behind(l.markers[fiducial].unwrap_or(fid), 0.03);
+                seen_once = true;
+                // The arm over the box may hide its fiducial; the box has not moved yet.
+                want = behind(l.markers[fiducial].unwrap_or(fid));
                 let e = sub(add(want, [0.0, 0.0, up]), seen);
                 if norm(e) <= tol {
                     break;
@@ -542,13 +541,13 @@ impl<W: PartsWorld + ?Sized> Trial<'_, W> {
         }
         // Along the push in short moves, the box's contact allowed.
         let from = add(want, offset);
-        let to = add(from, [d3[0] * (0.03 + s), d3[1] * (0.03 + s), 0.0]);
+        let to = add(from, [d3[0] * (BACK + s), d3[1] * (BACK + s), 0.0]);
         self.world.allow_push(true);
-        let steps = ((0.03 + s) / 0.01).ceil() as usize;
+        let steps = ((BACK + s) / STEP).ceil() as usize;
         for k in 1..=steps {
             self.move_finger(p, lerp(from, to, k as f64 / steps as f64))?;
         }
-        self.move_finger(p, add(to, [-d3[0] * 0.04, -d3[1] * 0.04, 0.08]))?;
+        self.move_finger(p, add(to, [-d3[0] * OFF, -d3[1] * OFF, OVER]))?;
         self.world.allow_push(false);
         self.rest_pusher(p)?;
         self.pushes += 1;
@@ -614,9 +613,11 @@ pub fn run<W: PartsWorld + PartsReferee + Referee + ?Sized>(
         arm,
         params,
         d: *design,
-        hand: 0,
-        knob: n - 2,
-        fiducial: n - 1,
+        m: Marks {
+            hand: 0,
+            knob: n - 2,
+            fiducial: n - 1,
+        },
         offset: [0.0; 3],
         corrections: 0,
         looks: 0,
