@@ -2,10 +2,12 @@
 
 use std::path::PathBuf;
 
+use bodyschema::observe::{camera::Camera, evaluate_in, real_body::RealBody};
 use bodyschema::report::ReportDir;
 use bodyschema::report::act_tables;
 use bodyschema::schema::Schema;
 use bodyschema::tasks::assembly::{self, Workcell};
+use bodyschema::tasks::on_real_body::{self, Knower, MidRun};
 use bodyschema::tasks::scene::Scene;
 
 #[derive(clap::Args, Debug)]
@@ -60,54 +62,13 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let path = PathBuf::from(&a.scene);
-    let scene = if path.extension().is_some_and(|e| e == "toml") || path.exists() {
-        Scene::load(&path)?
-    } else {
-        Scene::builtin(&a.scene)?
-    };
+    let scene = load_scene(&a.scene)?;
     if let Some(f) = &a.write_scene {
         bodyschema::io::write_atomic(f, scene.to_toml().as_bytes())?;
         eprintln!("scene: {}", f.display());
         return Ok(());
     }
-    if a.trials == 0 {
-        anyhow::bail!("--trials must be at least 1");
-    }
-    // Each trial's record (about 9 KB) is held for the report and its tables.
-    const MAX_TRIALS: usize = 100_000;
-    if a.trials > MAX_TRIALS {
-        anyhow::bail!(
-            "--trials {}: at most {MAX_TRIALS} (each trial's record, about 9 KB, is held for the \
-             report; {} would take about {:.0} GB)",
-            a.trials,
-            a.trials,
-            a.trials as f64 * 9e3 / 1e9
-        );
-    }
-    // Checked before the main trials run, not after.
-    for v in &a.noise_curve {
-        let mut p = scene.perception;
-        p.noise_mm = *v;
-        p.validate()
-            .map_err(|e| anyhow::anyhow!("--noise-curve {}: {e}", bodyschema::io::shown(*v)))?;
-    }
-    if a.view.is_some() {
-        let clash = if a.trials > 1 {
-            Some(format!("--trials {}", a.trials))
-        } else if a.imagine {
-            Some("--imagine (nothing moves)".into())
-        } else if !a.noise_curve.is_empty() {
-            Some("--noise-curve".into())
-        } else if a.real.is_some() {
-            Some("--real".into())
-        } else {
-            None
-        };
-        if let Some(c) = clash {
-            anyhow::bail!("--view draws one trial of the scene's own robots; not with {c}");
-        }
-    }
+    check(&a, &scene)?;
     let schema = a.schema.as_ref().map(|f| Schema::load(f)).transpose()?;
     if let Some(real) = &a.real {
         return run_real(&a, &scene, real, schema);
@@ -142,12 +103,102 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &|| pb.inc(1),
     )?;
     pb.finish_and_clear();
+    print_summary(&s, &scene, t.elapsed().as_secs_f64());
+    if let Some(file) = &a.view {
+        // The one trial again (run_trials' seed for trial 0): the report keeps no motions.
+        let o = cell.run(&scene, a.seed * 7, &cell.params())?;
+        let title = format!("bodyschema task {}", scene.name);
+        bodyschema::view::assembly::view(&scene, &cell, &o, &title)?.write_html(file)?;
+        println!("view: {}", file.display());
+    }
+    if !a.noise_curve.is_empty() {
+        let rows = act_tables::assembly_noise_curve(
+            &scene,
+            &cell,
+            &a.noise_curve,
+            a.trials,
+            a.seed,
+            &dir,
+            &super::command_line(),
+        )?;
+        for r in rows {
+            println!(
+                "  noise {} mm: pick {:.1} %, insertion {:.1} %, overall {:.1} %",
+                r.noise_mm,
+                100.0 * r.pick,
+                100.0 * r.insertion,
+                100.0 * r.overall
+            );
+        }
+    }
+    println!("wrote {}", dir.dir.display());
+    Ok(())
+}
+
+/// A scene file (TOML) or a built-in scene.
+fn load_scene(name: &str) -> anyhow::Result<Scene> {
+    let path = PathBuf::from(name);
+    Ok(
+        if path.extension().is_some_and(|e| e == "toml") || path.exists() {
+            Scene::load(&path)?
+        } else {
+            Scene::builtin(name)?
+        },
+    )
+}
+
+/// The flags checked before anything runs: the trial count, each noise level, and what
+/// `--view` cannot draw.
+fn check(a: &Args, scene: &Scene) -> anyhow::Result<()> {
+    if a.trials == 0 {
+        anyhow::bail!("--trials must be at least 1");
+    }
+    // Each trial's record (about 9 KB) is held for the report and its tables.
+    const MAX_TRIALS: usize = 100_000;
+    if a.trials > MAX_TRIALS {
+        anyhow::bail!(
+            "--trials {}: at most {MAX_TRIALS} (each trial's record, about 9 KB, is held for the \
+             report; {} would take about {:.0} GB)",
+            a.trials,
+            a.trials,
+            a.trials as f64 * 9e3 / 1e9
+        );
+    }
+    // Checked before the main trials run, not after.
+    for v in &a.noise_curve {
+        let mut p = scene.perception;
+        p.noise_mm = *v;
+        p.validate()
+            .map_err(|e| anyhow::anyhow!("--noise-curve {}: {e}", bodyschema::io::shown(*v)))?;
+    }
+    if a.view.is_none() {
+        return Ok(());
+    }
+    let clash = if a.trials > 1 {
+        Some(format!("--trials {}", a.trials))
+    } else if a.imagine {
+        Some("--imagine (nothing moves)".into())
+    } else if !a.noise_curve.is_empty() {
+        Some("--noise-curve".into())
+    } else if a.real.is_some() {
+        Some("--real".into())
+    } else {
+        None
+    };
+    match clash {
+        Some(c) => anyhow::bail!("--view draws one trial of the scene's own robots; not with {c}"),
+        None => Ok(()),
+    }
+}
+
+/// The assembly's rates, imagination's agreement, the arms' clearance and the failures.
+fn print_summary(s: &act_tables::AssemblySummary, scene: &Scene, took_s: f64) {
     println!(
         "{}: {} trial(s) in {:.1} s: pick {:.1} %, insertion {:.1} %, overall {:.1} % (box pushed in {:.1} %); \
          perception bias {} mm, noise {} mm",
         s.scene,
         s.trials,
-        t.elapsed().as_secs_f64(),
+        took_s,
         100.0 * s.pick,
         100.0 * s.insertion,
         100.0 * s.overall,
@@ -184,35 +235,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     for (k, c) in &s.failures {
         println!("  failed: {k}: {c}");
     }
-    if let Some(file) = &a.view {
-        // The one trial again (run_trials' seed for trial 0): the report keeps no motions.
-        let o = cell.run(&scene, a.seed * 7, &cell.params())?;
-        let title = format!("bodyschema task {}", scene.name);
-        bodyschema::view::assembly::view(&scene, &cell, &o, &title)?.write_html(file)?;
-        println!("view: {}", file.display());
-    }
-    if !a.noise_curve.is_empty() {
-        let rows = act_tables::assembly_noise_curve(
-            &scene,
-            &cell,
-            &a.noise_curve,
-            a.trials,
-            a.seed,
-            &dir,
-            &super::command_line(),
-        )?;
-        for r in rows {
-            println!(
-                "  noise {} mm: pick {:.1} %, insertion {:.1} %, overall {:.1} %",
-                r.noise_mm,
-                100.0 * r.pick,
-                100.0 * r.insertion,
-                100.0 * r.overall
-            );
-        }
-    }
-    println!("wrote {}", dir.dir.display());
-    Ok(())
 }
 
 /// The assembly on a real body, learnt from the camera (or `schema`), kept or followed.
@@ -222,8 +244,6 @@ fn run_real(
     real: &std::path::Path,
     schema: Option<Schema>,
 ) -> anyhow::Result<()> {
-    use bodyschema::observe::{camera::Camera, evaluate_in, real_body::RealBody};
-    use bodyschema::tasks::on_real_body::{self, Knower, MidRun};
     let t = std::time::Instant::now();
     let body = RealBody::load(real)?;
     let camera = Camera::load(a.camera.as_deref().expect("clap: --real requires --camera"))?;
@@ -242,40 +262,14 @@ fn run_real(
     let pair = scene.pusher.is_some();
     // The two-arm cell works where the shipped links schema was babbled.
     let ranges = pair.then(on_real_body::pair_cell_ranges).transpose()?;
-    let knower_of = |cam: &Camera, given: Option<Schema>, seed: u64| -> anyhow::Result<Knower> {
-        let (learnt, adapter) = match given {
-            Some(s) => {
-                let bodyschema::schema::SchemaMap::Chain(c) = s.map.clone() else {
-                    anyhow::bail!(
-                        "--real drives the body with a kinematic-chain schema, not {}",
-                        s.summary()
-                    );
-                };
-                let ad = bodyschema::schema::adapt::ChainAdapter::new(
-                    c,
-                    bodyschema::schema::adapt::AdaptParams::default(),
-                )?;
-                (s, ad)
-            }
-            None => {
-                eprintln!("learning the schema from 2,000 of the camera's observations ...");
-                on_real_body::learn_seen(&body, cam, 2000, seed, ranges.clone())?
-            }
-        };
-        Ok(if a.follow {
-            Knower::adapted(learnt, adapter)?
-        } else {
-            Knower::Learnt(Box::new(learnt))
-        })
-    };
-    let mut knower = knower_of(&camera, schema, 1)?;
+    let mut knower = knower_of(a, &body, &camera, schema, 1, &ranges)?;
     let pusher_camera = if pair {
         Some(on_real_body::camera_of_pusher(&camera, scene)?)
     } else {
         None
     };
     let mut pusher = match &pusher_camera {
-        Some(c) => Some(knower_of(c, None, 2)?),
+        Some(c) => Some(knower_of(a, &body, c, None, 2, &ranges)?),
         None => None,
     };
     let runs = match (&mut pusher, &ranges) {
@@ -300,55 +294,19 @@ fn run_real(
             a.seed,
         )?,
     };
-    let ok = |o: &assembly::AssemblyOutcome| o.pick && o.insertion;
-    let split = change.as_ref().map_or(runs.len(), |c| c.at);
-    let rate = |r: &[assembly::AssemblyOutcome]| {
-        100.0 * r.iter().filter(|o| ok(o)).count() as f64 / r.len().max(1) as f64
-    };
-    let mut csv = bodyschema::report::Csv::new(&[
-        "trial",
-        "pick",
-        "insertion",
-        "insertion_error_mm",
-        "failure",
-    ]);
-    for (i, o) in runs.iter().enumerate() {
-        csv.row(&[
-            i.to_string(),
-            u8::from(o.pick).to_string(),
-            u8::from(o.insertion).to_string(),
-            o.insertion_error_mm.to_string(),
-            o.failure.as_ref().map_or(String::new(), |f| f.to_string()),
-        ]);
-    }
     let out = a
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("reports").join(format!("task-{}-real", scene.name)));
-    let dir = ReportDir::create(&out)?;
-    let file = dir.write("real_trials.csv", &csv.finish())?;
-    let way = knower.name();
-    match &change {
-        Some(c) => println!(
-            "{} on {} ({way}): {} trial(s) in {:.1} s: success {:.1} % before the change, {:.1} % after it ({:?} before trial {})",
-            scene.name,
-            real.display(),
-            runs.len(),
-            t.elapsed().as_secs_f64(),
-            rate(&runs[..split]),
-            rate(&runs[split..]),
-            c.change,
-            c.at
-        ),
-        None => println!(
-            "{} on {} ({way}): {} trial(s) in {:.1} s: success {:.1} %",
-            scene.name,
-            real.display(),
-            runs.len(),
-            t.elapsed().as_secs_f64(),
-            rate(&runs)
-        ),
-    }
+    let file = write_real_trials(&out, &runs)?;
+    print_real(
+        scene,
+        real,
+        &knower,
+        &runs,
+        change.as_ref(),
+        t.elapsed().as_secs_f64(),
+    );
     // Each schema at the end against the body as it then is.
     let arms = std::iter::once(("schema", &knower, &camera)).chain(
         pusher
@@ -373,6 +331,104 @@ fn run_real(
     }
     println!("wrote {}", file.display());
     Ok(())
+}
+
+/// What drives an arm of the real body: `given` (a chain schema), else a schema learnt from
+/// 2,000 of `cam`'s observations; kept as learnt, or followed online with `--follow`.
+fn knower_of(
+    a: &Args,
+    body: &RealBody,
+    cam: &Camera,
+    given: Option<Schema>,
+    seed: u64,
+    ranges: &Option<Vec<bodyschema::kinematics::Limits>>,
+) -> anyhow::Result<Knower> {
+    let (learnt, adapter) = match given {
+        Some(s) => {
+            let bodyschema::schema::SchemaMap::Chain(c) = s.map.clone() else {
+                anyhow::bail!(
+                    "--real drives the body with a kinematic-chain schema, not {}",
+                    s.summary()
+                );
+            };
+            let ad = bodyschema::schema::adapt::ChainAdapter::new(
+                c,
+                bodyschema::schema::adapt::AdaptParams::default(),
+            )?;
+            (s, ad)
+        }
+        None => {
+            eprintln!("learning the schema from 2,000 of the camera's observations ...");
+            on_real_body::learn_seen(body, cam, 2000, seed, ranges.clone())?
+        }
+    };
+    Ok(if a.follow {
+        Knower::adapted(learnt, adapter)?
+    } else {
+        Knower::Learnt(Box::new(learnt))
+    })
+}
+
+/// Each real trial's outcome, as `real_trials.csv` in `out`.
+fn write_real_trials(
+    out: &std::path::Path,
+    runs: &[assembly::AssemblyOutcome],
+) -> anyhow::Result<PathBuf> {
+    let mut csv = bodyschema::report::Csv::new(&[
+        "trial",
+        "pick",
+        "insertion",
+        "insertion_error_mm",
+        "failure",
+    ]);
+    for (i, o) in runs.iter().enumerate() {
+        csv.row(&[
+            i.to_string(),
+            u8::from(o.pick).to_string(),
+            u8::from(o.insertion).to_string(),
+            o.insertion_error_mm.to_string(),
+            o.failure.as_ref().map_or(String::new(), |f| f.to_string()),
+        ]);
+    }
+    let dir = ReportDir::create(out)?;
+    Ok(dir.write("real_trials.csv", &csv.finish())?)
+}
+
+/// The real trials' success, before and after a change where one struck.
+fn print_real(
+    scene: &Scene,
+    real: &std::path::Path,
+    knower: &Knower,
+    runs: &[assembly::AssemblyOutcome],
+    change: Option<&MidRun>,
+    took_s: f64,
+) {
+    let ok = |o: &assembly::AssemblyOutcome| o.pick && o.insertion;
+    let rate = |r: &[assembly::AssemblyOutcome]| {
+        100.0 * r.iter().filter(|o| ok(o)).count() as f64 / r.len().max(1) as f64
+    };
+    let way = knower.name();
+    match change {
+        Some(c) => println!(
+            "{} on {} ({way}): {} trial(s) in {:.1} s: success {:.1} % before the change, {:.1} % after it ({:?} before trial {})",
+            scene.name,
+            real.display(),
+            runs.len(),
+            took_s,
+            rate(&runs[..c.at]),
+            rate(&runs[c.at..]),
+            c.change,
+            c.at
+        ),
+        None => println!(
+            "{} on {} ({way}): {} trial(s) in {:.1} s: success {:.1} %",
+            scene.name,
+            real.display(),
+            runs.len(),
+            took_s,
+            rate(runs)
+        ),
+    }
 }
 
 fn imagine(a: &Args, scene: &Scene, cell: &Workcell) -> anyhow::Result<()> {

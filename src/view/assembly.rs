@@ -9,7 +9,8 @@ use super::reach::{TRUE_COLOUR, joint_indices};
 use super::{RobotId, Solid, View};
 use crate::error::{Error, Result};
 use crate::kinematics::Model;
-use crate::tasks::assembly::{AssemblyOutcome, StepMotion, Workcell};
+use crate::tasks::assembly::pair::ArmsOutcome;
+use crate::tasks::assembly::{AssemblyOutcome, Grasp, StepMotion, Workcell};
 use crate::tasks::scene::Scene;
 
 /// The layer of the executed motions (drawn solid).
@@ -203,8 +204,42 @@ pub fn view(
     title: &str,
 ) -> Result<View> {
     let d = drawn(cell);
-    let model = d.model;
     let mut v = View::new(title);
+    let ids = add_robots(&mut v, &d, outcome)?;
+    let moved = outcome.box_end_mm.map(|b| {
+        let mut s = scene.clone();
+        s.fuse_box.position_mm = b;
+        s
+    });
+    let end_scene = moved.as_ref().unwrap_or(scene);
+    add_table(&mut v, scene, end_scene);
+    for (i, o) in scene.obstacle.iter().enumerate() {
+        v.add_shape(&format!("obstacle {}", i + 1), "#b0b7c3", o);
+    }
+    add_fuse_box(&mut v, scene, outcome)?;
+    add_hand_paths(&mut v, outcome)?;
+    add_fuse(&mut v, &d, &ids, scene, outcome)?;
+    // Goals: where the hand grasps, and the hole it inserts into (a gripper pointing down).
+    let p = cell.params();
+    let down = matches!(cell, Workcell::Pair(_)).then_some([0.0, 0.0, -1.0]);
+    let fuse = scene.fuse_center();
+    v.add_goal(
+        "grasp point",
+        m3([fuse[0], fuse[1], fuse[2] + p.grasp_height_mm]),
+        down,
+    );
+    v.add_goal("insertion: the hole's centre", m3(end_scene.hole()), down);
+    if let Some(a) = &outcome.arms {
+        add_approaches(&mut v, a)?;
+    }
+    notes(&mut v, scene, cell, outcome);
+    Ok(v)
+}
+
+/// The cell's robots, each at its start posture, and every step's motion (and the first plan
+/// where one was replaced).
+fn add_robots(v: &mut View, d: &Drawn, outcome: &AssemblyOutcome) -> Result<Vec<RobotId>> {
+    let model = d.model;
     let mut ids = Vec::new();
     for (base, points, joints, q) in &d.robots {
         let id = v.add_robot(model, *base, points)?;
@@ -214,23 +249,19 @@ pub fn view(
         ids.push(id);
     }
     for s in &outcome.steps {
-        add_step_motion(&mut v, model, &ids, EXECUTED, &s.motion)?;
+        add_step_motion(v, model, &ids, EXECUTED, &s.motion)?;
     }
     if let Some(arms) = &outcome.arms {
         for m in &arms.first_plan {
-            add_step_motion(&mut v, model, &ids, FIRST_PLAN, m)?;
+            add_step_motion(v, model, &ids, FIRST_PLAN, m)?;
         }
     }
+    Ok(ids)
+}
 
-    // The table under everything on it, as a slab 20 mm thick.
-    let pair = matches!(cell, Workcell::Pair(_));
-    let moved = outcome.box_end_mm.map(|b| {
-        let mut s = scene.clone();
-        s.fuse_box.position_mm = b;
-        s
-    });
-    let end_scene = moved.as_ref().unwrap_or(scene);
-    let (fuse, f) = (scene.fuse_center(), &scene.fuse);
+/// The table under everything on it, before and after the push, as a slab 20 mm thick.
+fn add_table(v: &mut View, scene: &Scene, end_scene: &Scene) {
+    let fuse = scene.fuse_center();
     let mut lo = [fuse[0], fuse[1]];
     let mut hi = lo;
     let mut cover = |x: f64, y: f64, r: f64| {
@@ -266,14 +297,13 @@ pub fn view(
             ],
         },
     );
-    for (i, o) in scene.obstacle.iter().enumerate() {
-        v.add_shape(&format!("obstacle {}", i + 1), "#b0b7c3", o);
-    }
-    // The fuse box, with its hole, slides where the push took it.
+}
+
+/// The fuse box, with its hole, sliding where the push took it.
+fn add_fuse_box(v: &mut View, scene: &Scene, outcome: &AssemblyOutcome) -> Result<()> {
     let box_colour = "#c9a227";
-    let hole = scene.hole();
     let hole_solid = Solid::Cylinder {
-        base: m3(hole),
+        base: m3(scene.hole()),
         radius: 0.5e-3 * scene.fuse_box.hole_diameter_mm,
         height: 1e-3,
     };
@@ -288,14 +318,11 @@ pub fn view(
             v.add_solid("hole", "#1b1b1f", hole_solid)?;
         }
     }
-    let hole = end_scene.hole();
-    let fuse_solid = Solid::Cylinder {
-        base: m3([fuse[0], fuse[1], fuse[2] - 0.5 * f.height_mm]),
-        radius: 0.5e-3 * f.diameter_mm,
-        height: 1e-3 * f.height_mm,
-    };
+    Ok(())
+}
 
-    // The true hand paths, each spread over its step's time.
+/// The true hand paths, each spread over its step's time.
+fn add_hand_paths(v: &mut View, outcome: &AssemblyOutcome) -> Result<()> {
     for s in &outcome.steps {
         let n = s.palm_path.len();
         if n == 0 || s.motion.t_s.is_empty() {
@@ -310,111 +337,121 @@ pub fn view(
         let pts: Vec<[f64; 3]> = pts.into_iter().map(m3).collect();
         v.add_path(&format!("{}, true", s.name), colour, false, &t, &pts)?;
     }
+    Ok(())
+}
 
-    // The fuse, carried from the grasp to the end of the insertion: the hand's true pose times
-    // the grasp, position and turn.
-    let carried = match &outcome.grasp {
-        None => None,
-        Some(g) => {
-            let frame = model.frame_index(&g.hand)?;
-            let base = d.robots[0].0;
-            // The hand lets go at the end of the insertion (of the last step where there is none).
-            let until = outcome
-                .steps
-                .iter()
-                .rev()
-                .find(|s| s.motion.robot == 0 && s.name.starts_with("insert"))
-                .map_or(f64::INFINITY, |s| s.motion.end_s());
-            let mut times: Vec<f64> = v
-                .motions
-                .iter()
-                .filter(|m| m.robot == ids[0].0 && m.layer == EXECUTED)
-                .flat_map(|m| m.t.iter().copied())
-                .filter(|&t| t >= g.at_s && t <= until)
-                .chain(std::iter::once(g.at_s))
-                .collect();
-            times.sort_by(f64::total_cmp);
-            times.dedup();
-            let held = Point3::from(m3(g.fuse_in_hand_mm));
-            let mut poses = vec![Isometry3::identity(); model.joints.len()];
-            let hands: Vec<Isometry3<f64>> = times
-                .iter()
-                .map(|&t| {
-                    model.forward_joints(&posture_at(&v, ids[0], EXECUTED, t), &mut poses);
-                    base * model.frame_pose(frame, &poses)
-                })
-                .collect();
-            let pts: Vec<[f64; 3]> = hands
-                .iter()
-                .map(|h| {
-                    let p = h * held;
-                    [p.x, p.y, p.z]
-                })
-                .collect();
-            // Upright at the grasp (the first time), then turning as the hand turns.
-            let grasped = hands[0].rotation.inverse();
-            let turns: Vec<UnitQuaternion<f64>> =
-                hands.iter().map(|h| h.rotation * grasped).collect();
-            Some((times, pts, turns))
-        }
+/// The fuse: carried from the grasp to the end of the insertion where it was picked, else
+/// standing where it was.
+fn add_fuse(
+    v: &mut View,
+    d: &Drawn,
+    ids: &[RobotId],
+    scene: &Scene,
+    outcome: &AssemblyOutcome,
+) -> Result<()> {
+    let (fuse, f) = (scene.fuse_center(), &scene.fuse);
+    let fuse_solid = Solid::Cylinder {
+        base: m3([fuse[0], fuse[1], fuse[2] - 0.5 * f.height_mm]),
+        radius: 0.5e-3 * f.diameter_mm,
+        height: 1e-3 * f.height_mm,
     };
-    match carried {
-        Some((times, pts, turns)) => {
-            let c = m3(fuse);
-            let offsets: Vec<[f64; 3]> = pts
-                .iter()
-                .map(|p| [p[0] - c[0], p[1] - c[1], p[2] - c[2]])
-                .collect();
-            v.add_solid_motion(
-                "fuse (carried)",
-                "#e03c31",
-                fuse_solid,
-                &times,
-                &offsets,
-                Some(&turns),
-            )?;
-            v.add_path("fuse, true (carried)", FUSE_COLOUR, false, &times, &pts)?;
-        }
-        None => v.add_solid("fuse", "#e03c31", fuse_solid)?,
+    let Some(g) = &outcome.grasp else {
+        return v.add_solid("fuse", "#e03c31", fuse_solid);
+    };
+    let (times, pts, turns) = carried_fuse(v, d, ids, outcome, g)?;
+    let c = m3(fuse);
+    let offsets: Vec<[f64; 3]> = pts
+        .iter()
+        .map(|p| [p[0] - c[0], p[1] - c[1], p[2] - c[2]])
+        .collect();
+    v.add_solid_motion(
+        "fuse (carried)",
+        "#e03c31",
+        fuse_solid,
+        &times,
+        &offsets,
+        Some(&turns),
+    )?;
+    v.add_path("fuse, true (carried)", FUSE_COLOUR, false, &times, &pts)
+}
+
+/// The held fuse over time: the hand's true pose times the grasp, position and turn, at every
+/// sample of the inserter's motion from the grasp to the end of the insertion.
+#[allow(clippy::type_complexity)]
+fn carried_fuse(
+    v: &View,
+    d: &Drawn,
+    ids: &[RobotId],
+    outcome: &AssemblyOutcome,
+    g: &Grasp,
+) -> Result<(Vec<f64>, Vec<[f64; 3]>, Vec<UnitQuaternion<f64>>)> {
+    let model = d.model;
+    let frame = model.frame_index(&g.hand)?;
+    let base = d.robots[0].0;
+    // The hand lets go at the end of the insertion (of the last step where there is none).
+    let until = outcome
+        .steps
+        .iter()
+        .rev()
+        .find(|s| s.motion.robot == 0 && s.name.starts_with("insert"))
+        .map_or(f64::INFINITY, |s| s.motion.end_s());
+    let mut times: Vec<f64> = v
+        .motions
+        .iter()
+        .filter(|m| m.robot == ids[0].0 && m.layer == EXECUTED)
+        .flat_map(|m| m.t.iter().copied())
+        .filter(|&t| t >= g.at_s && t <= until)
+        .chain(std::iter::once(g.at_s))
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times.dedup();
+    let held = Point3::from(m3(g.fuse_in_hand_mm));
+    let mut poses = vec![Isometry3::identity(); model.joints.len()];
+    let hands: Vec<Isometry3<f64>> = times
+        .iter()
+        .map(|&t| {
+            model.forward_joints(&posture_at(v, ids[0], EXECUTED, t), &mut poses);
+            base * model.frame_pose(frame, &poses)
+        })
+        .collect();
+    let pts: Vec<[f64; 3]> = hands
+        .iter()
+        .map(|h| {
+            let p = h * held;
+            [p.x, p.y, p.z]
+        })
+        .collect();
+    // Upright at the grasp (the first time), then turning as the hand turns.
+    let grasped = hands[0].rotation.inverse();
+    let turns = hands.iter().map(|h| h.rotation * grasped).collect();
+    Ok((times, pts, turns))
+}
+
+/// The arms' anticipated closest approaches: as scheduled, and pick and push together where
+/// that first plan was replaced.
+fn add_approaches(v: &mut View, a: &ArmsOutcome) -> Result<()> {
+    let mark = |v: &mut View, label: &str, x: &crate::tasks::assembly::Approach| {
+        v.add_approach(
+            &format!("{label}: {:.0} mm", x.distance_mm),
+            m3(x.inserter_mm),
+            m3(x.pusher_mm),
+            x.distance_mm * 1e-3,
+            x.t_s,
+        )
+    };
+    if !a.first_plan.is_empty()
+        && let Some(x) = &a.predicted_together
+    {
+        mark(
+            v,
+            "anticipated closest approach, pick and push together (first plan)",
+            x,
+        )?;
     }
-
-    // Goals: where the hand grasps, and the hole it inserts into (a gripper pointing down).
-    let p = cell.params();
-    let down = pair.then_some([0.0, 0.0, -1.0]);
-    v.add_goal(
-        "grasp point",
-        m3([fuse[0], fuse[1], fuse[2] + p.grasp_height_mm]),
-        down,
-    );
-    v.add_goal("insertion: the hole's centre", m3(hole), down);
-
-    // The arms' anticipated closest approaches.
-    if let Some(a) = &outcome.arms {
-        let mark = |v: &mut View, label: &str, x: &crate::tasks::assembly::Approach| {
-            v.add_approach(
-                &format!("{label}: {:.0} mm", x.distance_mm),
-                m3(x.inserter_mm),
-                m3(x.pusher_mm),
-                x.distance_mm * 1e-3,
-                x.t_s,
-            )
-        };
-        if !a.first_plan.is_empty()
-            && let Some(x) = &a.predicted_together
-        {
-            mark(
-                &mut v,
-                "anticipated closest approach, pick and push together (first plan)",
-                x,
-            )?;
-        }
-        if let Some(x) = &a.predicted {
-            mark(&mut v, "anticipated closest approach, as scheduled", x)?;
-        }
+    if let Some(x) = &a.predicted {
+        mark(v, "anticipated closest approach, as scheduled", x)?;
     }
-
-    notes(&mut v, scene, cell, outcome);
-    Ok(v)
+    Ok(())
 }
 
 fn notes(v: &mut View, scene: &Scene, cell: &Workcell, o: &AssemblyOutcome) {

@@ -241,7 +241,7 @@ pub fn mujoco_cell(
     use crate::kinematics::builtin;
     use crate::world::mjcf::{CellRobot, FUSE, HOLE};
     use crate::world::mujoco::{MujocoSpec, MujocoWorld};
-    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    use nalgebra::Isometry3;
 
     let file = setup.file.display().to_string();
     let bad = |m: String| Error::World {
@@ -269,53 +269,22 @@ pub fn mujoco_cell(
     let pusher_model;
     let mut robots = Vec::new();
     let mut pusher = None;
+    let mut servos = Servos {
+        joints: &mut joints,
+        offsets: &mut offsets,
+        start: &mut start,
+    };
     match (scene.robot.as_str(), &scene.pusher) {
         ("icub", None) => {
-            // The left arm is beside the right, on the same torso, holding its start.
-            let left = Chain::named(truth.model().clone(), "left_arm")?;
-            for (&j, s) in left.joint_indices().iter().zip(left.start_posture()) {
-                if !robot0.driven.contains(&j) {
-                    robot0.driven.push(j);
-                    joints.push(truth.model().joints[j].name.clone());
-                    offsets.push(0.0);
-                    start.push(s);
-                }
-            }
+            servos.add_left_arm(truth.model(), &mut robot0)?;
             robots.push(robot0);
         }
         (_, Some(p)) => {
-            // The other arm of the pair, its own description, at the scene's base.
             pusher_model = builtin::load(&scene.robot)?;
-            let arm = Chain::named(pusher_model.clone(), "arm")?;
-            let base = Isometry3::from_parts(
-                Translation3::from(Vector3::from(p.base_mm) * 1e-3),
-                UnitQuaternion::from_euler_angles(0.0, 0.0, p.yaw_deg.to_radians()),
-            );
-            for (&j, s) in arm.joint_indices().iter().zip(arm.start_posture()) {
-                joints.push(format!("{PUSHER}{}", pusher_model.joints[j].name));
-                offsets.push(0.0);
-                start.push(s);
-            }
-            let first = joints.len() - arm.dof();
-            let finger = arm.point_names().next().unwrap_or("tcp").to_string();
-            pusher = Some(Pusher {
-                arm: Arm {
-                    body: Body::of_chain(&arm).points(&[&finger]).exact().build()?,
-                    joints: (first..joints.len()).collect(),
-                },
-                base,
-                marker: truth.point_names().count(),
-                finger_radius: setup.scene.marker_radius,
-            });
+            let (other, arm) = servos.add_pusher(&pusher_model, p, setup)?;
+            pusher = Some(arm);
             robots.push(robot0);
-            robots.push(CellRobot {
-                model: &pusher_model,
-                driven: arm.joint_indices().to_vec(),
-                points: vec![finger],
-                base,
-                prefix: PUSHER.into(),
-                solid_markers: true,
-            });
+            robots.push(other);
         }
         (r, None) => {
             return Err(bad(format!(
@@ -359,6 +328,81 @@ pub fn mujoco_cell(
         design: c.design,
         ranges: c.ranges,
     })
+}
+
+/// The servos of a MuJoCo cell as the world drives them: each joint's name, its encoder's
+/// offset and where it starts.
+#[cfg(feature = "mujoco")]
+use {crate::kinematics::Model, std::sync::Arc};
+
+#[cfg(feature = "mujoco")]
+struct Servos<'v> {
+    joints: &'v mut Vec<String>,
+    offsets: &'v mut Vec<f64>,
+    start: &'v mut Vec<f64>,
+}
+
+#[cfg(feature = "mujoco")]
+impl Servos<'_> {
+    /// The iCub's left arm beside the right, on the same torso, holding its start.
+    fn add_left_arm(
+        &mut self,
+        model: &Arc<Model>,
+        robot0: &mut crate::world::mjcf::CellRobot<'_>,
+    ) -> Result<()> {
+        let left = Chain::named(model.clone(), "left_arm")?;
+        for (&j, s) in left.joint_indices().iter().zip(left.start_posture()) {
+            if !robot0.driven.contains(&j) {
+                robot0.driven.push(j);
+                self.joints.push(model.joints[j].name.clone());
+                self.offsets.push(0.0);
+                self.start.push(s);
+            }
+        }
+        Ok(())
+    }
+
+    /// The other arm of the pair, its own description `model`, at the scene's base `p`: its
+    /// robot in the cell and the pipeline's pusher (its finger a solid marker).
+    fn add_pusher<'m>(
+        &mut self,
+        model: &'m Arc<Model>,
+        p: &crate::tasks::scene::Pusher,
+        setup: &WorldSetup,
+    ) -> Result<(crate::world::mjcf::CellRobot<'m>, Pusher)> {
+        use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+        let arm = Chain::named(model.clone(), "arm")?;
+        let base = Isometry3::from_parts(
+            Translation3::from(Vector3::from(p.base_mm) * 1e-3),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, p.yaw_deg.to_radians()),
+        );
+        for (&j, s) in arm.joint_indices().iter().zip(arm.start_posture()) {
+            self.joints
+                .push(format!("{PUSHER}{}", model.joints[j].name));
+            self.offsets.push(0.0);
+            self.start.push(s);
+        }
+        let first = self.joints.len() - arm.dof();
+        let finger = arm.point_names().next().unwrap_or("tcp").to_string();
+        let pusher = Pusher {
+            arm: Arm {
+                body: Body::of_chain(&arm).points(&[&finger]).exact().build()?,
+                joints: (first..self.joints.len()).collect(),
+            },
+            base,
+            marker: setup.body.truth.point_names().count(),
+            finger_radius: setup.scene.marker_radius,
+        };
+        let robot = crate::world::mjcf::CellRobot {
+            model,
+            driven: arm.joint_indices().to_vec(),
+            points: vec![finger],
+            base,
+            prefix: PUSHER.into(),
+            solid_markers: true,
+        };
+        Ok((robot, pusher))
+    }
 }
 
 /// One cell's trials under one knowledge of the inserting arm.

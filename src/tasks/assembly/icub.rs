@@ -1,6 +1,6 @@
-//! The fuse-box assembly on the iCub (SPEC §6, the paper's §3.2) as a planned sequence, every
-//! step imagined on the body schema before it runs, judged on the true body and the true
-//! objects:
+//! The fuse-box assembly on the iCub (SPEC §6, the paper's §3.2): the cell the kinematic
+//! pipeline's stages run on, its right arm + torso inserting and its left hand pushing. Every
+//! step is imagined on the body schema before it runs, judged on the true body and objects:
 //!
 //! 1. pick: the right hand goes above the seen fuse, then closes in with the perception loop on
 //!    the hand and the fuse seen together (their shared bias cancels) and grasps;
@@ -17,26 +17,22 @@
 
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Isometry3;
 
-use super::{
-    AssemblyOutcome, AssemblyParams, Failure, Grasp, ImaginedPlan, Stage, Step, StepMotion,
-    carry_params, judge_insertion, seen_obstacles, shift_shape, to_mm,
+use super::kinematic::{
+    self, CellPlan, Inserter, MOVE_S, Moved, Relax, SecondArm, Trial, stop, up,
 };
+use super::{AssemblyOutcome, AssemblyParams, Failure, ImaginedPlan, Stage, Step, StepMotion};
 use crate::body::Body;
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
 use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
 use crate::pmp::*;
-use crate::tasks::align::{AlignParams, AlignRig};
-use crate::tasks::avoid;
-use crate::tasks::geometry::{P3, Shape, dist};
+use crate::tasks::align::AlignRig;
+use crate::tasks::geometry::P3;
 use crate::tasks::known;
 use crate::tasks::perception::Eye;
 use crate::tasks::scene::Scene;
-
-/// Each relaxation lasts this long on a trial's timeline (s), and each perception loop's move.
-const MOVE_S: f64 = 1.0;
 
 /// The bodies an assembly works with.
 pub struct Cell {
@@ -136,45 +132,78 @@ impl Cell {
     }
 }
 
-/// A relaxation's end: the final posture, the model residual, the true palm path and the
-/// postures along it.
-type Moved = (Vec<f64>, f64, Vec<P3>, Vec<Vec<f64>>);
+/// The right arm + torso as the stages drive it: the schema imagines and relaxes, the exact
+/// chain gives the true palm.
+struct RightArm<'c>(&'c Cell);
 
-/// Relaxes `twin.body` from `q` to `goal` for `point` along `path` (imagined), returning the
-/// final posture, the model residual, the true palm path and the postures along it.
-fn move_along(
-    twin: &Twin,
-    point: &str,
-    q: &[f64],
-    goal: P3,
-    path: Option<&VirtualPath>,
-    joint: &JointField,
-    steps: usize,
-) -> Result<Moved> {
-    let mut a = Attractor::new(&twin.body, point, goal, Stiffness::Isotropic(1.0))?;
-    if let Some(p) = path {
+impl Inserter for RightArm<'_> {
+    fn start(&self) -> &[f64] {
+        &self.0.right_start
+    }
+    fn joints(&self) -> &[String] {
+        &self.0.right.body.joints
+    }
+    fn label(&self) -> &str {
+        "right arm + torso"
+    }
+    fn who(&self) -> &str {
+        "the right hand"
+    }
+    fn gripper(&self) -> &str {
+        "hand"
+    }
+    fn hand_frame(&self) -> &str {
+        "r_palm"
+    }
+    fn imagine(&self, q: &[f64], goal: P3) -> Result<Option<Vec<f64>>> {
+        let c = self.0;
+        imagine(
+            &c.right,
+            "r_palm",
+            q,
+            goal,
+            &c.right_restarts,
+            &c.right_known,
+        )
+    }
+    fn relax(&self, q: &[f64], r: Relax<'_>) -> Result<Moved> {
+        move_along(&self.0.right, "r_palm", q, r)
+    }
+    fn hand_imagined(&self, q: &[f64]) -> Result<P3> {
+        let body = &self.0.right.body;
+        let mut ws = body.workspace();
+        body.positions(&mut ws, q)?;
+        let i = 3 * body.point_index("r_palm")?;
+        Ok([ws.x[i], ws.x[i + 1], ws.x[i + 2]])
+    }
+    fn hand_pose(&self, q: &[f64]) -> Result<Isometry3<f64>> {
+        let hand = &self.0.right_hand;
+        let mut ws = hand.workspace();
+        let mut pose = [Isometry3::identity()];
+        hand.poses(&mut ws, q, &mut pose)?;
+        Ok(pose[0])
+    }
+    fn rig(&self, grasp_mm: P3) -> AlignRig<'_> {
+        AlignRig {
+            body: &self.0.right.body,
+            hand: &self.0.right_hand,
+            grasp_mm,
+            upright: None,
+        }
+    }
+}
+
+/// Relaxes `twin.body` from `q` as `r` says for `point`, judged on the truth.
+fn move_along(twin: &Twin, point: &str, q: &[f64], r: Relax<'_>) -> Result<Moved> {
+    let mut a = Attractor::new(&twin.body, point, r.goal, Stiffness::Isotropic(1.0))?;
+    if let Some(p) = r.path {
         a = a.along(p.clone())?;
     }
     let fields = Fields {
         attractors: vec![a],
-        joint: joint.clone(),
+        joint: r.joint_field(),
     };
-    let mut r = Relaxation::new(&twin.body);
-    let mut tr = Trajectory::default();
-    let params = RelaxParams {
-        steps,
-        ..Default::default()
-    };
-    let s = r.relax(&fields, q, &params, Some(&mut tr))?;
-    let pt = twin.truth.point_index(point)?;
-    let mut ws = twin.truth.workspace();
-    let mut truth = Vec::with_capacity(tr.len());
-    for i in 0..tr.len() {
-        twin.truth.positions(&mut ws, tr.q_at(i))?;
-        truth.push([ws.x[3 * pt], ws.x[3 * pt + 1], ws.x[3 * pt + 2]]);
-    }
-    let postures = (0..tr.len()).map(|i| tr.q_at(i).to_vec()).collect();
-    Ok((r.posture().to_vec(), s.residual_mm, truth, postures))
+    kinematic::relax_judged(&twin.body, &twin.truth, &fields, q, r.steps, point, |x| x)
 }
 
 /// Imagines reaching `goal` with restarts: the posture that gets there, if one does.
@@ -205,17 +234,9 @@ fn imagine(
     Ok((s.verdict == Verdict::Reached).then(|| r.posture().to_vec()))
 }
 
-fn palm_pose(hand: &Chain, q: &[f64]) -> Result<Isometry3<f64>> {
-    let mut ws = hand.workspace();
-    let mut pose = [Isometry3::identity()];
-    hand.poses(&mut ws, q, &mut pose)?;
-    Ok(pose[0])
-}
-
 /// Runs the assembly once on `scene`, with perception seeded by `seed`.
 pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<AssemblyOutcome> {
-    scene.validate()?;
-    let mut eye = Eye::new(&scene.perception, scene.view_center(), seed)?;
+    let mut eye = kinematic::seeded_eye(scene, seed)?;
     run_seen(cell, scene, &mut eye, scene.perception.noise_mm, p)
 }
 
@@ -227,189 +248,82 @@ pub fn run_seen(
     noise: f64,
     p: &AssemblyParams,
 ) -> Result<AssemblyOutcome> {
-    scene.validate()?;
-    let mut out = AssemblyOutcome::empty();
-    let fail = |mut o: AssemblyOutcome, stage: Stage, why: &str| {
-        o.failure = Some(Failure::new(stage, why));
-        Ok(o)
+    let plan = CellPlan {
+        hole_checked_before_lift: true,
     };
-    let up = |x: P3, h: f64| [x[0], x[1], x[2] + h];
-    let right = &cell.right;
-    let mut q = cell.right_start.clone();
-    let fuse = scene.fuse_center();
-    let grasp_point = up(fuse, p.grasp_height_mm);
-
-    // 1. Pick: above the seen fuse, then the hand–fuse loop.
-    let seen_fuse = eye.see(fuse);
-    let above = up(seen_fuse, p.grasp_height_mm + 60.0);
-    let ok = imagine(
-        right,
-        "r_palm",
-        &q,
-        above,
-        &cell.right_restarts,
-        &cell.right_known,
-    )?;
-    let Some(q_above) = ok else {
-        return fail(
-            out,
-            Stage::Imagination,
-            "the fuse is out of the right hand's reach",
-        );
-    };
-    const RIGHT: &str = "right arm + torso";
-    let right_motion = |start: f64| StepMotion::new(0, RIGHT, &right.body.joints, start);
-    let (q1, _, path, qs) = move_along(
-        right,
-        "r_palm",
-        &q,
-        above,
-        None,
-        &JointField {
-            rest: Some(RestPosture {
-                posture: q_above,
-                gain: 0.01,
-            }),
-            ..Default::default()
-        },
-        60,
-    )?;
-    let mut motion = right_motion(0.0);
-    motion.segment(&qs, MOVE_S);
-    let mut clock = motion.end_s();
-    out.steps.push(Step {
-        name: "reach above the fuse".into(),
-        palm_path: path,
-        motion,
-    });
-    q = q1;
-    let pick = AlignRig {
-        body: &right.body,
-        hand: &cell.right_hand,
-        grasp_mm: [0.0; 3],
-        upright: None,
-    };
-    let a = pick.align(
-        &q,
-        fuse,
+    kinematic::run(
+        &RightArm(cell),
+        &mut LeftHand(cell),
+        plan,
+        scene,
         eye,
         noise,
-        &AlignParams {
-            tolerance_mm: p.grasp_tolerance_mm,
-            approach_mm: [0.0, 0.0, p.grasp_height_mm],
-            ..Default::default()
-        },
-    )?;
-    q = a.q.clone();
-    out.hand_sightings = a.sightings();
-    let mut motion = right_motion(clock);
-    motion.segment(&a.postures, loops_s(&a.postures));
-    clock = motion.end_s();
-    out.steps.push(Step {
-        name: "close in on the fuse (hand–fuse loop)".into(),
-        palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
-        motion,
-    });
-    let pose = palm_pose(&cell.right_hand, &q)?;
-    let palm = to_mm(pose * Point3::origin());
-    out.grasp_error_mm = dist(palm, grasp_point);
-    out.pick = out.grasp_error_mm <= p.grasp_tolerance_mm;
-    if !out.pick {
-        return fail(out, Stage::Pick, "the hand missed the fuse");
-    }
-    // The fuse now hangs where the hand truly holds it, fixed in the palm frame.
-    let grasp_local =
-        pose.inverse_transform_point(&Point3::new(fuse[0] * 1e-3, fuse[1] * 1e-3, fuse[2] * 1e-3));
-    let grasp_mm = [
-        grasp_local.x * 1e3,
-        grasp_local.y * 1e3,
-        grasp_local.z * 1e3,
-    ];
-    out.grasp = Some(Grasp {
-        at_s: clock,
-        hand: "r_palm".into(),
-        fuse_in_hand_mm: grasp_mm,
-    });
+        p,
+    )
+}
 
-    // 2. Can the right hand bring the fuse over the seen hole? Else push the box.
-    let mut scene = scene.clone();
-    let mut seen_hole = eye.see(scene.hole());
-    let hang = p.grasp_height_mm;
-    let over = |h: P3| up(h, p.approach_mm + hang);
-    // Push, look again, and push again while imagination still says it is out of reach.
-    let mut pushes = 0;
-    while imagine(
-        right,
-        "r_palm",
-        &q,
-        over(seen_hole),
-        &cell.right_restarts,
-        &cell.right_known,
-    )?
-    .is_none()
-    {
-        pushes += 1;
-        if pushes > p.max_pushes {
-            return fail(
-                out,
-                Stage::Imagination,
-                "the box is still out of reach after the pushes",
-            );
+/// The left hand, which pushes the box toward the right hand when imagination says the right
+/// hand cannot bring the fuse over the seen hole.
+struct LeftHand<'c>(&'c Cell);
+
+impl SecondArm for LeftHand<'_> {
+    fn push_until_reachable(
+        &mut self,
+        t: &mut Trial<'_>,
+        ins: &dyn Inserter,
+    ) -> Result<Option<Failure>> {
+        let cell = self.0;
+        let p = t.params.clone();
+        let over = |h: P3| up(h, p.approach_mm + p.grasp_height_mm);
+        // Push, look again, and push again while imagination still says it is out of reach.
+        let mut pushes = 0;
+        while ins.imagine(&t.q, over(t.seen_hole))?.is_none() {
+            pushes += 1;
+            if pushes > p.max_pushes {
+                return Ok(stop(
+                    Stage::Imagination,
+                    "the box is still out of reach after the pushes",
+                ));
+            }
+            let Some(shift) = smallest_push(cell, &t.q, t.seen_hole, &p, 20.0)? else {
+                return Ok(stop(
+                    Stage::Imagination,
+                    "no push brings the box into the right hand's reach",
+                ));
+            };
+            if let Some(f) = self.push(t, shift)? {
+                return Ok(Some(f));
+            }
+            t.out.pushed = true;
+            t.seen_hole = t.eye.see(t.scene.hole());
         }
-        let dir = [0.0, 1.0, 0.0];
-        let shift = smallest_push(cell, &q, seen_hole, p, 20.0)?;
-        let Some(shift) = shift else {
-            return fail(
-                out,
-                Stage::Imagination,
-                "no push brings the box into the right hand's reach",
-            );
-        };
-        // The left palm at the box's far side, mid-height, then along the push.
-        let b = scene.fuse_box.clone();
-        let (pre, end) = push_points(&scene, seen_hole, shift, p);
-        let mut ql = left_start(cell, &q);
+        Ok(None)
+    }
+}
+
+impl LeftHand<'_> {
+    /// The left palm at the box's far side, mid-height, then along a push of `shift` mm.
+    fn push(&self, t: &mut Trial<'_>, shift: f64) -> Result<Option<Failure>> {
+        let cell = self.0;
+        let (pre, end) = push_points(&t.scene, t.seen_hole, shift, &t.params);
+        let mut ql = left_start(cell, &t.q);
         for (goal, name) in [(pre, "left hand behind the box"), (end, "push the box")] {
             let Some((left, q_goal)) = imagine_left(cell, &ql, goal)? else {
-                return fail(
-                    out,
+                return Ok(stop(
                     Stage::Imagination,
-                    &format!("{name}: out of the left hand's reach"),
-                );
+                    format!("{name}: out of the left hand's reach"),
+                ));
             };
-            let (q2, _, path, qs) = move_along(
-                left,
-                "l_palm",
-                &ql,
-                goal,
-                None,
-                &JointField {
-                    rest: Some(RestPosture {
-                        posture: q_goal,
-                        gain: 0.01,
-                    }),
-                    ..Default::default()
-                },
-                60,
-            )?;
-            ql = q2;
+            let m = move_along(left, "l_palm", &ql, Relax::to(goal, 60).toward(q_goal))?;
+            ql = m.q.clone();
             // The torso is shared: where the push left it, the right arm (and the fuse) is.
             for (k, j) in left.body.joints.iter().enumerate() {
-                if let Ok(i) = right.body.joint_index(j) {
-                    q[i] = ql[k];
+                if let Ok(i) = cell.right.body.joint_index(j) {
+                    t.q[i] = ql[k];
                 }
             }
             if name == "push the box" {
-                // The box moves where the true palm's front pushes its near face.
-                let face = scene.fuse_box.position_mm[1] - 0.5 * b.size_mm[1];
-                let reach = path
-                    .iter()
-                    .map(|x| x[1] + p.hand_radius_mm)
-                    .fold(f64::MIN, f64::max);
-                let moved = (reach - face).max(0.0);
-                scene.fuse_box.position_mm[1] += moved * dir[1];
-                out.push_mm += moved;
-                out.box_end_mm = Some(scene.fuse_box.position_mm);
+                push_box(t, &m.true_hand);
             }
             let recruited = std::ptr::eq(left, &cell.left_torso);
             let arm = if recruited {
@@ -417,149 +331,37 @@ pub fn run_seen(
             } else {
                 "left arm"
             };
-            let mut motion = StepMotion::new(0, arm, &left.body.joints, clock);
-            motion.segment(&qs, MOVE_S);
-            clock = motion.end_s();
-            out.torso_recruited |= recruited;
-            out.steps.push(Step {
+            let mut motion = StepMotion::new(0, arm, &left.body.joints, t.clock_s);
+            motion.segment(&m.path, MOVE_S);
+            t.clock_s = motion.end_s();
+            t.out.torso_recruited |= recruited;
+            t.out.steps.push(Step {
                 name: if recruited {
                     format!("{name} (torso recruited)")
                 } else {
                     name.into()
                 },
-                palm_path: path,
+                palm_path: m.true_hand,
                 motion,
             });
         }
-        out.pushed = true;
-        seen_hole = eye.see(scene.hole());
+        Ok(None)
     }
-
-    // 3. Transport: over the box and the obstacles, planned for the hanging fuse.
-    // Everything as seen: the box where its hole is seen, each obstacle where its centre is.
-    let raised = seen_obstacles(&scene, eye, seen_hole, hang);
-    let mut ws = right.body.workspace();
-    right.body.positions(&mut ws, &q)?;
-    let hand_fm = [ws.x[0], ws.x[1], ws.x[2]];
-    let goal = over(seen_hole);
-    let lift = up(hand_fm, 40.0);
-    let avoid_p = carry_params(&scene);
-    let Some(q_goal) = imagine(
-        right,
-        "r_palm",
-        &q,
-        goal,
-        &cell.right_restarts,
-        &cell.right_known,
-    )?
-    else {
-        return fail(
-            out,
-            Stage::Imagination,
-            "the hole is out of the right hand's reach",
-        );
-    };
-    let joint = JointField {
-        rest: Some(RestPosture {
-            posture: q_goal,
-            gain: 0.01,
-        }),
-        ..Default::default()
-    };
-    // Lift the fuse off the table first, then the bump path.
-    let (q2, _, path, qs) =
-        move_along(right, "r_palm", &q, lift, None, &JointField::default(), 20)?;
-    q = q2;
-    let mut motion = right_motion(clock);
-    motion.segment(&qs, MOVE_S);
-    clock = motion.end_s();
-    out.steps.push(Step {
-        name: "lift the fuse".into(),
-        palm_path: path,
-        motion,
-    });
-    let plan = avoid::plan(lift, goal, &raised, &avoid_p)?;
-    let Some(plan) = plan else {
-        return fail(out, Stage::Path, "no path over the obstacles to the hole");
-    };
-    let (q2, _, path, qs) = move_along(right, "r_palm", &q, goal, Some(&plan.path), &joint, 100)?;
-    q = q2;
-    let mut motion = right_motion(clock);
-    motion.segment(&qs, 2.0 * MOVE_S);
-    clock = motion.end_s();
-    out.steps.push(Step {
-        name: "carry the fuse over the hole".into(),
-        palm_path: path,
-        motion,
-    });
-
-    // 4. Align with the loop.
-    let rig = AlignRig {
-        body: &right.body,
-        hand: &cell.right_hand,
-        grasp_mm,
-        upright: None,
-    };
-    let a = rig.align(
-        &q,
-        scene.hole(),
-        eye,
-        noise,
-        &AlignParams {
-            approach_mm: [0.0, 0.0, p.approach_mm],
-            ..Default::default()
-        },
-    )?;
-    out.align_loops = a.loops.len();
-    q = a.q.clone();
-    let mut motion = right_motion(clock);
-    motion.segment(&a.postures, loops_s(&a.postures));
-    clock = motion.end_s();
-    out.steps.push(Step {
-        name: "align (perception loop)".into(),
-        palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
-        motion,
-    });
-
-    // 5. Insert: align again just above the hole (the fuse's bottom 2 mm over it), to the
-    // hole's clearance, then straight down.
-    let low = 0.5 * scene.fuse.height_mm + 2.0;
-    let a = rig.align(
-        &q,
-        scene.hole(),
-        eye,
-        noise,
-        &AlignParams {
-            approach_mm: [0.0, 0.0, low],
-            tolerance_mm: p.insert_tolerance_mm,
-            ..Default::default()
-        },
-    )?;
-    out.align_loops += a.loops.len();
-    q = a.q.clone();
-    // The step replays the second alignment, then the way down.
-    let mut motion = right_motion(clock);
-    motion.segment(&a.postures, loops_s(&a.postures));
-    let mut ws = right.body.workspace();
-    right.body.positions(&mut ws, &q)?;
-    let down = [ws.x[0], ws.x[1], ws.x[2] - low];
-    let (q2, _, path, qs) =
-        move_along(right, "r_palm", &q, down, None, &JointField::default(), 20)?;
-    q = q2;
-    motion.segment(&qs, MOVE_S);
-    out.steps.push(Step {
-        name: "insert".into(),
-        palm_path: path,
-        motion,
-    });
-    let pose = palm_pose(&cell.right_hand, &q)?;
-    judge_insertion(&mut out, &scene, &pose, grasp_mm);
-    Ok(out)
 }
 
-/// How long a perception loop's moves take on the timeline: [`MOVE_S`] each.
-fn loops_s(postures: &[Vec<f64>]) -> f64 {
-    MOVE_S * postures.len().saturating_sub(1) as f64
+/// The box moves where the true palm's front (along `path`) pushes its near face, toward the
+/// right.
+fn push_box(t: &mut Trial<'_>, path: &[P3]) {
+    let b = &mut t.scene.fuse_box;
+    let face = b.position_mm[1] - 0.5 * b.size_mm[1];
+    let reach = path
+        .iter()
+        .map(|x| x[1] + t.params.hand_radius_mm)
+        .fold(f64::MIN, f64::max);
+    let moved = (reach - face).max(0.0);
+    b.position_mm[1] += moved;
+    t.out.push_mm += moved;
+    t.out.box_end_mm = Some(b.position_mm);
 }
 
 /// The smallest shift toward the right (from `from_mm` in 20 mm steps, up to the largest push
@@ -642,9 +444,7 @@ pub fn imagine_plan(
     seed: u64,
     p: &AssemblyParams,
 ) -> Result<ImaginedPlan> {
-    scene.validate()?;
-    let mut eye = Eye::new(&scene.perception, scene.view_center(), seed)?;
-    let up = |x: P3, h: f64| [x[0], x[1], x[2] + h];
+    let mut eye = kinematic::seeded_eye(scene, seed)?;
     let right = &cell.right;
     let q = cell.right_start.clone();
     let seen_fuse = eye.see(scene.fuse_center());
@@ -657,17 +457,10 @@ pub fn imagine_plan(
         &cell.right_restarts,
         &cell.right_known,
     )?;
-    let mut plan = ImaginedPlan {
-        pick_reachable: pick_q.is_some(),
-        push_mm: None,
-        push_reachable: false,
-        bump_mm: None,
-        feasible: false,
-    };
+    let mut plan = ImaginedPlan::new(pick_q.is_some());
     let Some(q) = pick_q else {
         return Ok(plan);
     };
-    let over = |h: P3| up(h, p.approach_mm + p.grasp_height_mm);
     plan.push_mm = smallest_push(cell, &q, seen_hole, p, 0.0)?;
     let Some(push) = plan.push_mm else {
         return Ok(plan);
@@ -685,25 +478,7 @@ pub fn imagine_plan(
         ok
     };
     let hole = [seen_hole[0], seen_hole[1] + push, seen_hole[2]];
-    let h = scene.hole();
-    let boxed = shift_shape(
-        &scene.box_shape(),
-        [
-            hole[0] - h[0],
-            hole[1] - h[1],
-            hole[2] - h[2] + p.grasp_height_mm,
-        ],
-    );
-    let mut obstacles: Vec<Shape> = scene
-        .obstacle
-        .iter()
-        .map(|o| shift_shape(o, [0.0, 0.0, p.grasp_height_mm]))
-        .collect();
-    obstacles.push(boxed);
-    let avoid_p = carry_params(scene);
     let lift = up(seen_fuse, 2.0 * p.grasp_height_mm);
-    plan.bump_mm =
-        avoid::plan(lift, over(hole), &obstacles, &avoid_p)?.map(|pl| pl.path.legs[0].bump_mm);
-    plan.feasible = plan.pick_reachable && plan.push_reachable && plan.bump_mm.is_some();
-    Ok(plan)
+    plan.bump_mm = kinematic::imagined_bump(scene, hole, lift, p)?;
+    Ok(plan.decided())
 }

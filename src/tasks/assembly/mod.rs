@@ -1,16 +1,20 @@
 //! The fuse-box assembly (SPEC §6, the paper's §3.2): a fuse is picked, carried over the
 //! obstacles and inserted in a fuse box's hole, every step imagined on the body schema before it
-//! runs and judged on the true body and the true objects. Two cells run it:
+//! runs and judged on the true body and the true objects. Two cells run it, both on the stages
+//! of `kinematic` (the computed world, seen through the paper's perception model):
 //!
 //! - [`icub`]: the iCub, the right hand inserting and the left hand pushing the box;
 //! - [`pair`]: two industrial arms, one inserting and one pushing.
 //!
-//! This module holds what they share (the parameters, the outcome and the imagined plan, the
-//! seen obstacles and the insertion's judgement, random layouts), [`Workcell`], which picks the
-//! cell a scene describes, and [`run_trials`], the trial loop.
+//! [`physical`] runs the same assembly on the `World` seam (camera pixels, MuJoCo's contact) on
+//! the cells of [`cells`]. This module holds what the kinematic cells share (the parameters, the
+//! outcome and the imagined plan, the seen obstacles and the insertion's judgement, random
+//! layouts), [`Workcell`], which picks the cell a scene describes, and [`run_trials`], the trial
+//! loop.
 
 pub mod cells;
 pub mod icub;
+mod kinematic;
 pub mod pair;
 pub mod physical;
 
@@ -428,6 +432,25 @@ pub struct ImaginedPlan {
     pub bump_mm: Option<f64>,
     /// Every step is feasible: imagination predicts success.
     pub feasible: bool,
+}
+
+impl ImaginedPlan {
+    /// A plan with only the pick decided.
+    pub(crate) fn new(pick_reachable: bool) -> ImaginedPlan {
+        ImaginedPlan {
+            pick_reachable,
+            push_mm: None,
+            push_reachable: false,
+            bump_mm: None,
+            feasible: false,
+        }
+    }
+
+    /// The plan with its verdict: every step feasible.
+    pub(crate) fn decided(mut self) -> ImaginedPlan {
+        self.feasible = self.pick_reachable && self.push_reachable && self.bump_mm.is_some();
+        self
+    }
 }
 
 /// The cell a scene describes, ready to run: the iCub (right hand inserts, left pushes) or two
