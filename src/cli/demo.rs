@@ -333,15 +333,16 @@ fn write_index(a: &Args) -> anyhow::Result<()> {
 /// Acting in the world: the fuse-box assembly (with a push and the alignment loop), its success
 /// over random layouts, and the alignment loop and obstacle figures at small sizes.
 fn acting(a: &Args, schema: &bodyschema::schema::Schema) -> anyhow::Result<()> {
+    use super::report as run_report;
     use bodyschema::report::ReportDir;
-    use bodyschema::report::act_tables::{self, ActReportConfig};
+    use bodyschema::tasks::experiments::act::ActReportConfig;
     use bodyschema::tasks::scene::Scene;
 
     let scene = Scene::icub_cell();
     let command = super::command_line();
     let cell = bodyschema::tasks::assembly::Workcell::for_scene(&scene, Some(schema))?;
     let one = ReportDir::create(&a.out.join("assembly"))?;
-    let s1 = act_tables::assembly_report(&scene, &cell, 1, 3, &one, &command, &|| {})?;
+    let s1 = run_report::assembly(&scene, &cell, 1, 3, &one, &command, &|| {})?;
     println!(
         "\nThe fuse-box assembly (scene icub-fuse-box; seen positions: 15 mm shared bias, 2 mm \
          noise): {}; the fuse is picked, carried over the box on a bump path, aligned by the \
@@ -360,7 +361,7 @@ fn acting(a: &Args, schema: &bodyschema::schema::Schema) -> anyhow::Result<()> {
     bodyschema::view::assembly::view(&scene, &cell, &o, "iCub: the fuse-box assembly")?
         .write_html(&a.out.join("views").join("assembly.html"))?;
     let many = ReportDir::create(&a.out.join("assembly-200"))?;
-    let s = act_tables::assembly_report(&scene, &cell, 200, 1, &many, &command, &|| {})?;
+    let s = run_report::assembly(&scene, &cell, 200, 1, &many, &command, &|| {})?;
     println!(
         "  200 random layouts: pick {:.1} %, insertion {:.1} %, overall {:.1} % (box pushed in \
          {:.1} %; paper, real iCub: 70 / 70 / 60 %)",
@@ -372,7 +373,7 @@ fn acting(a: &Args, schema: &bodyschema::schema::Schema) -> anyhow::Result<()> {
     let act = ReportDir::create(&a.out.join("act"))?;
     let cfg = ActReportConfig::icub().quick();
     let mut quiet = |_: &str| {};
-    let rows = act_tables::align_report(&cfg, schema, &act, &command, &mut quiet)?;
+    let rows = run_report::alignment(&cfg, schema, &act, &command, &mut quiet)?;
     if let Some(r) = rows
         .iter()
         .find(|r| r.bias_mm == 15.0 && r.noise_mm == 2.0 && r.pooled)
@@ -386,7 +387,7 @@ fn acting(a: &Args, schema: &bodyschema::schema::Schema) -> anyhow::Result<()> {
             act.path("fig8-alignment-loop.svg").display()
         );
     }
-    let o = act_tables::avoid_report(&cfg, schema, &act, &command, &mut quiet)?;
+    let o = run_report::avoidance(&cfg, schema, &act, &command, &mut quiet)?;
     println!(
         "  bump paths over obstacles, {} layouts: {} collisions, min true clearance {:.1} mm; {}",
         o.with_path,

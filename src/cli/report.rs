@@ -1,10 +1,15 @@
+//! `bodyschema report`: each report runs its experiment (`tasks::experiments`), then writes
+//! the results (`report`).
+
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use bodyschema::report::ReportDir;
-use bodyschema::report::reach_tables::{self, ReachReportConfig};
-use bodyschema::report::schema_tables::{self, SchemaReportConfig};
+use bodyschema::report::{self, ReportDir};
 use bodyschema::schema::{Schema, shipped};
+use bodyschema::tasks::experiments as exp;
+use exp::act::ActReportConfig;
+use exp::reach::ReachReportConfig;
+use exp::schema::SchemaReportConfig;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -67,61 +72,91 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    if a.which == "chain" {
-        return chain(a);
+    match a.which.as_str() {
+        "chain" => chain(a),
+        "real" => real(a),
+        "world" => world(a),
+        "world-recovery" => world_recovery(a),
+        "world-assembly" => world_assembly(a),
+        "pose" => pose(a),
+        "table3" => table3(a),
+        "align" | "obstacles" => act(a),
+        "two-robots" => two_robots(a),
+        "planner" => planner(a),
+        _ => schema(a),
     }
-    if a.which == "real" {
-        use bodyschema::report::real_body_tables::{RealReportConfig, real_report};
-        let mut cfg = RealReportConfig::default();
-        if a.quick {
-            cfg = cfg.quick();
-        }
-        let dir = ReportDir::create(&a.out.join("real-body"))?;
-        let mut log = |s: &str| eprintln!("{s}");
-        real_report(&cfg, &dir, &super::command_line(), &mut log)?;
-        println!("wrote {}", dir.dir.display());
-        return Ok(());
+}
+
+/// Progress lines go to stderr.
+fn log(s: &str) {
+    eprintln!("{s}");
+}
+
+/// The report folder `name` under `--out`.
+fn dir(a: &Args, name: &str) -> anyhow::Result<ReportDir> {
+    Ok(ReportDir::create(&a.out.join(name))?)
+}
+
+fn wrote(dir: &ReportDir) {
+    println!("wrote {}", dir.dir.display());
+}
+
+/// `--schema FILE`, else the shipped schema `default`.
+fn schema_or(a: &Args, default: &str) -> anyhow::Result<Schema> {
+    Ok(match &a.schema {
+        Some(f) => Schema::load(f)?,
+        None => shipped::load(default)?,
+    })
+}
+
+fn chain(a: Args) -> anyhow::Result<()> {
+    let mut cfg = exp::chain::ChainReportConfig::default();
+    if a.quick {
+        cfg = cfg.quick();
     }
-    if a.which == "world" {
-        return world(a);
+    let r = exp::chain::chain(&cfg, &mut log)?;
+    let dir = dir(&a, "chain-schema")?;
+    report::chain_tables::write_chain(&cfg, &r, &dir, &super::command_line())?;
+    wrote(&dir);
+    Ok(())
+}
+
+fn real(a: Args) -> anyhow::Result<()> {
+    let mut cfg = exp::real_body::RealReportConfig::default();
+    if a.quick {
+        cfg = cfg.quick();
     }
-    if a.which == "world-recovery" {
-        return world_recovery(a);
+    let dir = dir(&a, "real-body")?;
+    let r = exp::real_body::real_body(&cfg, &mut log)?;
+    report::real_body_tables::write_real_body(&cfg, &r, &dir, &super::command_line())?;
+    wrote(&dir);
+    Ok(())
+}
+
+fn pose(a: Args) -> anyhow::Result<()> {
+    let n = a.targets.unwrap_or(if a.quick { 50 } else { 1000 });
+    if n == 0 || n > 1_000_000 {
+        bail!("--targets {n}: give 1 to 1000000 pose goals per row");
     }
-    if a.which == "world-assembly" {
-        return world_assembly(a);
+    let dir = dir(&a, "pose")?;
+    let rows = exp::pose::pose(n)?;
+    let threads = rayon::current_num_threads();
+    report::pose_tables::write_pose(&rows, threads, &dir, &super::command_line())?;
+    for r in &rows {
+        eprintln!(
+            "{} / {}: {:.1} % within 1 mm and 1°, median {:.0} µs",
+            r.body,
+            r.goal,
+            100.0 * r.success,
+            r.median_us
+        );
     }
-    if a.which == "pose" {
-        let n = a.targets.unwrap_or(if a.quick { 50 } else { 1000 });
-        if n == 0 || n > 1_000_000 {
-            bail!("--targets {n}: give 1 to 1000000 pose goals per row");
-        }
-        let dir = ReportDir::create(&a.out.join("pose"))?;
-        let rows = bodyschema::report::pose_tables::pose_report(n, &dir, &super::command_line())?;
-        for r in &rows {
-            eprintln!(
-                "{} / {}: {:.1} % within 1 mm and 1°, median {:.0} µs",
-                r.body,
-                r.goal,
-                100.0 * r.success,
-                r.median_us
-            );
-        }
-        println!("wrote {}", dir.dir.display());
-        return Ok(());
-    }
-    if a.which == "table3" {
-        return table3(a);
-    }
-    if a.which == "align" || a.which == "obstacles" {
-        return act(a);
-    }
-    if a.which == "two-robots" {
-        return two_robots(a);
-    }
-    if a.which == "planner" {
-        return planner(a);
-    }
+    wrote(&dir);
+    Ok(())
+}
+
+/// The schema report's configuration from the flags, checked before any work.
+fn schema_config(a: &Args) -> anyhow::Result<SchemaReportConfig> {
     let mut cfg = match a.robot.as_str() {
         "icub" => SchemaReportConfig::icub(),
         "staubli-tx90l" => SchemaReportConfig::tx90l(),
@@ -160,34 +195,27 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         cfg.params.mu_update =
             bodyschema::schema::train::MuUpdate::parse(u).context("--mu-update")?;
     }
-    let dir = ReportDir::create(&a.out.join(format!("schema-{}", a.robot)))?;
-    let command = super::command_line();
-    let mut log = |s: &str| eprintln!("{s}");
-    match a.which.as_str() {
-        "table1" => {
-            schema_tables::table1(&cfg, &dir, &command, &mut log)?;
-        }
-        "table2" => {
-            schema_tables::table2(&cfg, &dir, &command, &mut log)?;
-        }
-        w => bail!(
-            "unknown report '{w}' (chain, real, table1, table2, table3, align, obstacles, two-robots, planner)"
-        ),
-    }
-    println!("wrote {}", dir.dir.display());
-    Ok(())
+    Ok(cfg)
 }
 
-fn chain(a: Args) -> anyhow::Result<()> {
-    use bodyschema::report::chain_tables::{ChainReportConfig, chain_report};
-    let mut cfg = ChainReportConfig::default();
-    if a.quick {
-        cfg = cfg.quick();
+fn schema(a: Args) -> anyhow::Result<()> {
+    let cfg = schema_config(&a)?;
+    if !matches!(a.which.as_str(), "table1" | "table2") {
+        bail!(
+            "unknown report '{}' (chain, real, table1, table2, table3, align, obstacles, two-robots, planner)",
+            a.which
+        );
     }
-    let dir = ReportDir::create(&a.out.join("chain-schema"))?;
-    let mut log = |s: &str| eprintln!("{s}");
-    chain_report(&cfg, &dir, &super::command_line(), &mut log)?;
-    println!("wrote {}", dir.dir.display());
+    let dir = dir(&a, &format!("schema-{}", a.robot))?;
+    let command = super::command_line();
+    if a.which == "table1" {
+        let t = exp::schema::table1(&cfg, &mut log)?;
+        report::schema_tables::write_table1(&cfg, &t, &dir, &command)?;
+    } else {
+        let t = exp::schema::table2(&cfg, &mut log)?;
+        report::schema_tables::write_table2(&cfg, &t, &dir, &command)?;
+    }
+    wrote(&dir);
     Ok(())
 }
 
@@ -211,17 +239,15 @@ fn table3(a: Args) -> anyhow::Result<()> {
              `bodyschema report table1 --robot {r}`)"
         ),
     };
-    let dir = ReportDir::create(&a.out.join(format!("reach-{}", a.robot)))?;
-    let command = super::command_line();
-    let mut log = |s: &str| eprintln!("{s}");
+    let dir = dir(&a, &format!("reach-{}", a.robot))?;
     let compare = a.compare.as_deref().map(Schema::load).transpose()?;
-    reach_tables::reach_report(&cfg, &schema, compare.as_ref(), &dir, &command, &mut log)?;
-    println!("wrote {}", dir.dir.display());
+    let t = exp::reach::table3(&cfg, &schema, compare.as_ref(), &mut log)?;
+    report::reach_tables::write_table3(&cfg, &schema, &t, &dir, &super::command_line())?;
+    wrote(&dir);
     Ok(())
 }
 
 fn act(a: Args) -> anyhow::Result<()> {
-    use bodyschema::report::act_tables::{self, ActReportConfig};
     if a.robot != "icub" {
         bail!("the {} report runs on the iCub (--robot icub)", a.which);
     }
@@ -229,405 +255,135 @@ fn act(a: Args) -> anyhow::Result<()> {
     if a.quick {
         cfg = cfg.quick();
     }
-    let schema = match &a.schema {
-        Some(f) => Schema::load(f)?,
-        None => shipped::load(shipped::ICUB_MLP)?,
-    };
-    let dir = ReportDir::create(&a.out.join("act-icub"))?;
+    let schema = schema_or(&a, shipped::ICUB_MLP)?;
+    let dir = dir(&a, "act-icub")?;
     let command = super::command_line();
-    let mut log = |s: &str| eprintln!("{s}");
     if a.which == "align" {
-        act_tables::align_report(&cfg, &schema, &dir, &command, &mut log)?;
+        alignment(&cfg, &schema, &dir, &command, &mut log)?;
     } else {
-        act_tables::avoid_report(&cfg, &schema, &dir, &command, &mut log)?;
+        avoidance(&cfg, &schema, &dir, &command, &mut log)?;
     }
-    println!("wrote {}", dir.dir.display());
+    wrote(&dir);
     Ok(())
 }
 
+/// The alignment experiment and its report (also the demo's).
+pub fn alignment(
+    cfg: &ActReportConfig,
+    schema: &Schema,
+    dir: &ReportDir,
+    command: &str,
+    log: exp::Progress,
+) -> anyhow::Result<Vec<exp::act::AlignRow>> {
+    let r = exp::act::alignment(cfg, schema, log)?;
+    report::act_tables::write_alignment(cfg, &r, dir, command)?;
+    Ok(r.rows)
+}
+
+/// The obstacle experiment and its report (also the demo's).
+pub fn avoidance(
+    cfg: &ActReportConfig,
+    schema: &Schema,
+    dir: &ReportDir,
+    command: &str,
+    log: exp::Progress,
+) -> anyhow::Result<exp::act::AvoidSummary> {
+    let r = exp::act::avoidance(cfg, schema, log)?;
+    report::act_tables::write_avoidance(cfg, &r, dir, command)?;
+    Ok(r.summary)
+}
+
+/// The kinematic assembly over `trials` layouts and its report: assembly.{md,csv} and the
+/// first trial's paths (`task` and the demo run it).
+pub fn assembly(
+    scene: &bodyschema::tasks::scene::Scene,
+    cell: &bodyschema::tasks::assembly::Workcell,
+    trials: usize,
+    seed: u64,
+    dir: &ReportDir,
+    command: &str,
+    done: &(dyn Fn() + Sync),
+) -> anyhow::Result<exp::assembly::AssemblySummary> {
+    let mut csv = report::assembly_tables::AssemblyCsv::create(dir)?;
+    let run = exp::assembly::assembly(scene, cell, trials, seed, &mut |t| csv.add(t), done)?;
+    csv.commit()?;
+    report::assembly_tables::write_assembly(scene, cell, &run, dir, command)?;
+    Ok(run.summary)
+}
+
+/// The assembly's success against perception noise and its report (assembly-noise.*).
+pub fn assembly_noise_curve(
+    scene: &bodyschema::tasks::scene::Scene,
+    cell: &bodyschema::tasks::assembly::Workcell,
+    noise_mm: &[f64],
+    trials: usize,
+    seed: u64,
+    dir: &ReportDir,
+    command: &str,
+) -> anyhow::Result<Vec<exp::assembly::NoiseRow>> {
+    let rows = exp::assembly::assembly_noise_curve(scene, cell, noise_mm, trials, seed)?;
+    report::assembly_tables::write_noise_curve(scene, cell, trials, &rows, dir, command)?;
+    Ok(rows)
+}
+
 fn planner(a: Args) -> anyhow::Result<()> {
-    use bodyschema::report::act_tables;
     if a.robot != "icub" {
         bail!("the planner report runs on the iCub (--robot icub)");
     }
-    let schema = match &a.schema {
-        Some(f) => Schema::load(f)?,
-        None => shipped::load(shipped::ICUB)?,
-    };
-    let dir = ReportDir::create(&a.out.join("planner-icub"))?;
+    let schema = schema_or(&a, shipped::ICUB)?;
+    let dir = dir(&a, "planner-icub")?;
     let goals = a.targets.unwrap_or(if a.quick { 100 } else { 1000 });
-    let rows = act_tables::planner_report(&schema, goals, 1, &dir, &super::command_line())?;
-    for r in rows {
+    let p = exp::act::planner(&schema, goals, 1)?;
+    report::act_tables::write_planner(&p, &dir, &super::command_line())?;
+    for (r, _) in &p.rows {
         eprintln!(
             "planner, {}: {} goals: {}; true RMSE {:.2} mm, {} chosen but > 5 mm off",
             r.knowledge,
             r.goals,
-            r.chosen
-                .iter()
-                .map(|(k, v)| format!("{k} {v}"))
-                .collect::<Vec<_>>()
-                .join(", "),
+            report::act_tables::counts(&r.chosen),
             r.rmse_mm,
             r.false_accepts
         );
     }
-    println!("wrote {}", dir.dir.display());
+    wrote(&dir);
     Ok(())
 }
 
 fn two_robots(a: Args) -> anyhow::Result<()> {
-    use bodyschema::report::act_tables;
     // A TX90L schema of the points elbow, wrist, tcp; default: the shipped one.
-    let schema = match &a.schema {
-        Some(f) => Schema::load(f)?,
-        None => shipped::load(shipped::TX90L_LINKS)?,
-    };
-    let dir = ReportDir::create(&a.out.join("two-robots"))?;
-    let mut log = |s: &str| eprintln!("{s}");
+    let schema = schema_or(&a, shipped::TX90L_LINKS)?;
+    let dir = dir(&a, "two-robots")?;
     let pairs = a.targets.unwrap_or(if a.quick { 100 } else { 1000 });
-    act_tables::two_robots_report(&schema, pairs, 5, &dir, &super::command_line(), &mut log)?;
-    println!("wrote {}", dir.dir.display());
+    let r = exp::two_robots::two_robots(&schema, pairs, 5, &mut log)?;
+    report::act_tables::write_two_robots(&r, &dir, &super::command_line())?;
+    wrote(&dir);
     Ok(())
 }
-
-const WORLDS: [(&str, &str); 3] = [
-    ("UR5", "examples/worlds/ur5.toml"),
-    ("Panda with a tool", "examples/worlds/panda-tool.toml"),
-    ("iCub arm and torso", "examples/worlds/icub-arm-torso.toml"),
-];
 
 fn world(a: Args) -> anyhow::Result<()> {
-    use bodyschema::report::world_tables::{WorldEntry, WorldExtra, world_report_with};
-    use bodyschema::tasks::world_run::{WorldRunParams, figures};
-    use bodyschema::world::file::WorldSetup;
-    let counts: &[usize] = if a.quick {
-        &[50, 100]
-    } else {
-        &[50, 200, 2000]
-    };
-    let params = WorldRunParams {
-        looks: if a.quick { 100 } else { 200 },
-        check_looks: if a.quick { 30 } else { 100 },
-        goals: a.targets.unwrap_or(if a.quick { 10 } else { 100 }),
-        ..WorldRunParams::default()
-    };
-    let mut got = Vec::new();
-    for (name, file) in WORLDS {
-        let setup = WorldSetup::load(std::path::Path::new(file))?;
-        let mut w = report_world(&setup)?;
-        let f = figures(
-            w.as_mut(),
-            &setup.body.nominal,
-            counts,
-            &params,
-            &mut |stage, i, n| {
-                if i % 100 == 0 {
-                    eprintln!("{name}: {stage} {i}/{n}");
-                }
-                true
-            },
-        )
-        .with_context(|| format!("world {file}"))?;
-        let extra = world_extras(name, &setup, a.quick).with_context(|| format!("world {file}"))?;
-        got.push((name, file, f, extra));
-    }
-    let entries: Vec<WorldEntry> = got
-        .iter()
-        .map(|(name, file, f, _)| WorldEntry {
-            name,
-            file,
-            figures: f,
-        })
-        .collect();
-    let extras: Vec<WorldExtra> = got
-        .iter()
-        .map(|(name, _, _, (recovery, speed, frame_ms))| WorldExtra {
-            name,
-            recovery,
-            speed,
-            frame_ms: *frame_ms,
-        })
-        .collect();
-    let dir = ReportDir::create(&a.out.join("world"))?;
-    world_report_with(
-        &entries,
-        &extras,
-        "MuJoCo 3.17",
-        &dir,
-        &super::command_line(),
-    )?;
-    println!("wrote {}", dir.dir.display());
+    let r = exp::world::world(a.quick, a.targets, &mut log)?;
+    let dir = dir(&a, "world")?;
+    let engine = exp::world::ENGINE;
+    report::world_tables::write_world(&r, engine, &dir, &super::command_line())?;
+    wrote(&dir);
     Ok(())
-}
-
-#[cfg(feature = "mujoco")]
-fn report_world(
-    setup: &bodyschema::world::file::WorldSetup,
-) -> anyhow::Result<Box<dyn bodyschema::world::JudgedWorld>> {
-    Ok(Box::new(setup.mujoco()?))
-}
-
-#[cfg(not(feature = "mujoco"))]
-fn report_world(
-    setup: &bodyschema::world::file::WorldSetup,
-) -> anyhow::Result<Box<dyn bodyschema::world::JudgedWorld>> {
-    bail!(
-        "{}: report world runs in MuJoCo; build with `scripts/mujoco-lib.sh && cargo build \
-         --release --features mujoco`",
-        setup.file.display()
-    )
-}
-
-/// The assembly cells in MuJoCo: the world file of the inserting arm, the scene, the paper's
-/// overall success on its real cell (%).
-#[cfg(feature = "mujoco")]
-const CELLS: [(&str, &str, &str, f64); 2] = [
-    (
-        "iCub",
-        "examples/worlds/icub-arm-torso.toml",
-        "icub-fuse-box",
-        60.0,
-    ),
-    (
-        "two TX90L",
-        "examples/worlds/tx90l-cell.toml",
-        "staubli-fuse-box",
-        95.0,
-    ),
-];
-
-/// The fuse-box assembly with contact in MuJoCo and in the computed world (world_assembly.md).
-#[cfg(feature = "mujoco")]
-fn world_assembly(a: Args) -> anyhow::Result<()> {
-    use bodyschema::report::world_tables::{AssemblyEntry, assembly_report};
-    use bodyschema::tasks::assembly::cells::cell_figures;
-    use bodyschema::tasks::assembly::physical::PhysicalParams;
-    use bodyschema::tasks::scene::Scene;
-    use bodyschema::world::file::Engine;
-    use bodyschema::world::file::WorldSetup;
-    let trials = a.targets.unwrap_or(if a.quick { 10 } else { 200 });
-    let looks = if a.quick { 100 } else { 500 };
-    let mut got = Vec::new();
-    for (name, file, scene, paper) in CELLS {
-        let setup = WorldSetup::load(std::path::Path::new(file))?;
-        let scene = Scene::builtin(scene)?;
-        for (world, engine) in [("MuJoCo", Engine::Mujoco), ("computed", Engine::Kinematic)] {
-            let mut last = std::time::Instant::now();
-            let figures = cell_figures(
-                &setup,
-                &scene,
-                engine,
-                looks,
-                trials,
-                1,
-                &PhysicalParams::default(),
-                &mut |stage, i, n| {
-                    if last.elapsed().as_secs_f64() > 10.0 {
-                        eprintln!("{name} in {world}: {stage} {i}/{n}");
-                        last = std::time::Instant::now();
-                    }
-                    true
-                },
-            )
-            .with_context(|| format!("cell {name} ({file}) in {world}"))?;
-            got.push((
-                name,
-                world,
-                format!("{file}, {}", scene.name),
-                paper,
-                figures,
-            ));
-        }
-    }
-    let entries: Vec<AssemblyEntry> = got
-        .iter()
-        .map(|(name, world, files, paper, figures)| AssemblyEntry {
-            name,
-            world,
-            files,
-            paper_pct: *paper,
-            figures,
-        })
-        .collect();
-    let dir = ReportDir::create(&a.out.join("world"))?;
-    assembly_report(&entries, &dir, &super::command_line())?;
-    println!("wrote {}", dir.dir.join("world_assembly.md").display());
-    Ok(())
-}
-
-#[cfg(not(feature = "mujoco"))]
-fn world_assembly(_: Args) -> anyhow::Result<()> {
-    bail!(
-        "report world-assembly runs in MuJoCo; build with `scripts/mujoco-lib.sh && cargo build \
-         --release --features mujoco`"
-    )
 }
 
 /// The change recovery and speed of `report world` alone (world_recovery.md).
 fn world_recovery(a: Args) -> anyhow::Result<()> {
-    use bodyschema::report::world_tables::{WorldExtra, recovery_report};
-    use bodyschema::world::file::WorldSetup;
-    let mut got = Vec::new();
-    for (name, file) in WORLDS {
-        let setup = WorldSetup::load(std::path::Path::new(file))?;
-        let extra = world_extras(name, &setup, a.quick).with_context(|| format!("world {file}"))?;
-        got.push((name, extra));
-    }
-    let extras: Vec<WorldExtra> = got
-        .iter()
-        .map(|(name, (recovery, speed, frame_ms))| WorldExtra {
-            name,
-            recovery,
-            speed,
-            frame_ms: *frame_ms,
-        })
-        .collect();
-    let dir = ReportDir::create(&a.out.join("world"))?;
-    recovery_report(&extras, "MuJoCo 3.17", &dir, &super::command_line())?;
-    println!("wrote {}", dir.dir.display());
+    let r = exp::world::world_recovery(a.quick, &mut log)?;
+    let dir = dir(&a, "world")?;
+    let engine = exp::world::ENGINE;
+    report::world_tables::write_world_recovery(&r, engine, &dir, &super::command_line())?;
+    wrote(&dir);
     Ok(())
 }
 
-/// The changes each report world is followed through (chain joints 0-based). The UR5 carries
-/// two markers, and a grasp moves every point, so it gets no tool.
-#[cfg(feature = "mujoco")]
-fn world_changes(
-    name: &str,
-) -> Vec<(
-    &'static str,
-    Option<bodyschema::tasks::on_real_body::Change>,
-)> {
-    use bodyschema::tasks::on_real_body::Change;
-    let mut v = vec![("no change", None)];
-    v.extend(match name {
-        "UR5" => vec![
-            (
-                "the forearm bent 3°",
-                Some(Change::Bend {
-                    joint: 3,
-                    axis: [0.0, 1.0, 0.0],
-                    deg: 3.0,
-                }),
-            ),
-            (
-                "the elbow encoder slipped 2°",
-                Some(Change::Slip { joint: 2, deg: 2.0 }),
-            ),
-        ],
-        "Panda with a tool" => vec![
-            ("the tool slid 50 mm", Some(Change::Grasp([0.0, 0.0, 50.0]))),
-            (
-                "the forearm bent 3°",
-                Some(Change::Bend {
-                    joint: 4,
-                    axis: [1.0, 0.0, 0.0],
-                    deg: 3.0,
-                }),
-            ),
-            (
-                "the elbow encoder slipped 2°",
-                Some(Change::Slip { joint: 3, deg: 2.0 }),
-            ),
-        ],
-        _ => vec![
-            (
-                "a 150 mm tool grasped",
-                Some(Change::Grasp([0.0, 0.0, 150.0])),
-            ),
-            (
-                "the forearm bent 3°",
-                Some(Change::Bend {
-                    joint: 7,
-                    axis: [0.0, 1.0, 0.0],
-                    deg: 3.0,
-                }),
-            ),
-            (
-                "the elbow encoder slipped 2°",
-                Some(Change::Slip { joint: 6, deg: 2.0 }),
-            ),
-        ],
-    });
-    v
-}
-
-type Extras = (
-    bodyschema::tasks::world_run::Recovery,
-    bodyschema::tasks::world_run::WorldSpeed,
-    Option<[f64; 3]>,
-);
-
-/// A report world's change recovery, speed and frame cost, in MuJoCo.
-#[cfg(feature = "mujoco")]
-fn world_extras(
-    name: &str,
-    setup: &bodyschema::world::file::WorldSetup,
-    quick: bool,
-) -> anyhow::Result<Extras> {
-    use bodyschema::tasks::world_run::{RecoveryParams, recovery, speed};
-    let changes = world_changes(name);
-    let names: Vec<&str> = changes.iter().map(|c| c.0).collect();
-    let params = if quick {
-        RecoveryParams {
-            learn_looks: 120,
-            check_looks: 20,
-            after_looks: 40,
-            streams: 2,
-            ..RecoveryParams::default()
-        }
-    } else {
-        RecoveryParams::default()
-    };
-    let mut w = setup.mujoco()?;
-    let r = recovery(
-        &mut w,
-        &setup.body.nominal,
-        &names,
-        &mut |w, k| {
-            let mut s = setup.clone();
-            if let Some(c) = &changes[k].1 {
-                c.apply(&mut s.body)?;
-            }
-            s.carry_change(w)
-        },
-        &params,
-        &mut |stage, i, n| {
-            if i % 100 == 0 {
-                eprintln!("{name}: recovery, {stage} {i}/{n}");
-            }
-            true
-        },
-    )?;
-    // The speed on the body as it was learnt.
-    setup.carry_change(&mut w)?;
-    let (looks, reaches, frames) = if quick { (30, 3, 5) } else { (200, 20, 30) };
-    let sp = speed(
-        &mut w,
-        &setup.body.nominal,
-        looks,
-        reaches,
-        10.0,
-        params.seed,
-        &params.settle,
-    )?;
-    let (multi, find) = w.frame_cost(4, frames)?;
-    let (single, _) = w.frame_cost(0, frames)?;
-    eprintln!(
-        "{name}: recovery {:.0} s wall; frame {multi:.1} ms 4× multisampled, {single:.1} ms not; reaching at {:.2}× real time",
-        r.wall_seconds,
-        sp.follow_sim_s / sp.follow_wall_s.max(1e-9)
-    );
-    Ok((r, sp, Some([multi, single, find])))
-}
-
-#[cfg(not(feature = "mujoco"))]
-fn world_extras(
-    _name: &str,
-    setup: &bodyschema::world::file::WorldSetup,
-    _quick: bool,
-) -> anyhow::Result<Extras> {
-    bail!(
-        "{}: report world runs in MuJoCo; build with `--features mujoco`",
-        setup.file.display()
-    )
+/// The fuse-box assembly with contact in MuJoCo and in the computed world (world_assembly.md).
+fn world_assembly(a: Args) -> anyhow::Result<()> {
+    let r = exp::world::world_assembly(a.quick, a.targets, &mut log)?;
+    let dir = dir(&a, "world")?;
+    report::world_tables::write_world_assembly(&r, &dir, &super::command_line())?;
+    println!("wrote {}", dir.dir.join("world_assembly.md").display());
+    Ok(())
 }

@@ -254,7 +254,7 @@ fn bench_targets(engine: &Engine, b: &BodyArgs) -> anyhow::Result<Vec<BTreeMap<S
     } else {
         robot.chain()?
     };
-    let cfg = bodyschema::report::reach_tables::ReachReportConfig::icub();
+    let cfg = bodyschema::tasks::experiments::reach::ReachReportConfig::icub();
     let data = bodyschema::babble::babble(
         &chain,
         &bodyschema::babble::BabbleParams {

@@ -3,7 +3,6 @@
 use std::path::PathBuf;
 
 use bodyschema::report::ReportDir;
-use bodyschema::report::act_tables;
 use bodyschema::schema::Schema;
 use bodyschema::tasks::assembly::{self, Workcell};
 use bodyschema::tasks::scene::Scene;
@@ -132,7 +131,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.trials == 1 {
         pb.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let s = act_tables::assembly_report(
+    let s = super::report::assembly(
         &scene,
         &cell,
         a.trials,
@@ -192,7 +191,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         println!("view: {}", file.display());
     }
     if !a.noise_curve.is_empty() {
-        let rows = act_tables::assembly_noise_curve(
+        let rows = super::report::assembly_noise_curve(
             &scene,
             &cell,
             &a.noise_curve,

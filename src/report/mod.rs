@@ -1,7 +1,9 @@
-//! Reports: commands that regenerate the paper's tables and figures with our numbers beside the
-//! paper's, as Markdown + CSV + SVG in a folder.
+//! Reports: the paper's tables and figures with our numbers beside the paper's, as Markdown +
+//! CSV + SVG in a folder. Each `*_tables` module formats the typed results of an experiment in
+//! [`crate::tasks::experiments`]; nothing here runs one.
 
 pub mod act_tables;
+pub mod assembly_tables;
 pub mod chain_tables;
 pub mod plot;
 pub mod pose_tables;

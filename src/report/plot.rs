@@ -36,6 +36,49 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     }
 }
 
+/// A chart's mesh with its axis labels.
+fn axes<'a, X, Y>(
+    chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<X, Y>>,
+    x_label: &str,
+    y_label: &str,
+) -> Result<()>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .draw()
+        .map_err(plot_err)
+}
+
+/// A chart's legend of its labelled series.
+fn legend<'a, X, Y>(chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<X, Y>>) -> Result<()>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(plot_err)
+}
+
+/// A series' points, (x, y).
+pub type Points = Vec<(f64, f64)>;
+
+/// Series named by owned strings, as [`lines`] and [`scatter`] take them.
+pub fn named(series: &[(String, Vec<(f64, f64)>)]) -> Vec<(&str, Vec<(f64, f64)>)> {
+    series
+        .iter()
+        .map(|(n, p)| (n.as_str(), p.clone()))
+        .collect()
+}
+
 /// Line chart of several series; `log_y` for error curves. Written atomically.
 pub fn lines(
     path: &Path,
@@ -90,12 +133,7 @@ where
     X: Ranged<ValueType = f64> + ValueFormatter<f64>,
     Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .draw()
-        .map_err(plot_err)?;
+    axes(chart, x_label, y_label)?;
     for (k, (name, pts)) in series.iter().enumerate() {
         let c = COLOURS[k % COLOURS.len()];
         chart
@@ -107,13 +145,7 @@ where
             .label(*name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(plot_err)?;
-    Ok(())
+    legend(chart)
 }
 
 /// Scatter of (truth, prediction) with the identity line: a regression plot.
@@ -131,12 +163,11 @@ pub fn regression(path: &Path, title: &str, axis_label: &str, pts: &[(f64, f64)]
             .y_label_area_size(70)
             .build_cartesian_2d(lo - pad..hi + pad, lo - pad..hi + pad)
             .map_err(plot_err)?;
-        chart
-            .configure_mesh()
-            .x_desc(format!("target {axis_label}"))
-            .y_desc(format!("network {axis_label}"))
-            .draw()
-            .map_err(plot_err)?;
+        axes(
+            &mut chart,
+            &format!("target {axis_label}"),
+            &format!("network {axis_label}"),
+        )?;
         chart
             .draw_series(
                 pts.iter()
@@ -178,12 +209,7 @@ pub fn scatter(
             .y_label_area_size(70)
             .build_cartesian_2d(x0 - px..x1 + px, y0 - py..y1 + py)
             .map_err(plot_err)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(y_label)
-            .draw()
-            .map_err(plot_err)?;
+        axes(&mut chart, x_label, y_label)?;
         for (k, (name, pts)) in sets.iter().enumerate() {
             let c = COLOURS[k % COLOURS.len()];
             chart
@@ -203,12 +229,7 @@ pub fn scatter(
                 .label(*name)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(plot_err)?;
+        legend(&mut chart)?;
         root.present().map_err(plot_err)?;
     }
     crate::io::write_atomic(path, svg.as_bytes())

@@ -1,20 +1,12 @@
-//! The body in a physical world: per world, the schema's error learnt from the camera's
-//! sightings against the observations, the description's beside it, reaches open and closed
-//! loop, and the simulation's speed ([`crate::tasks::world_run::figures`]).
+//! The body in a physical world ([`crate::tasks::experiments::world`]): per world, the
+//! schema's error learnt from the camera's sightings against the observations, the
+//! description's beside it, reaches open and closed loop, the simulation's speed, changes
+//! followed, and the assembly with contact, as Markdown and CSV.
 
 use super::{Csv, ReportDir};
 use crate::error::Result;
-use crate::tasks::world_run::{Driver, Followed, Recovery, WorldFigures, WorldSpeed};
-
-/// One world's figures, with its name and file.
-pub struct WorldEntry<'a> {
-    /// The world's name in the tables.
-    pub name: &'a str,
-    /// The world file.
-    pub file: &'a str,
-    /// What it gave.
-    pub figures: &'a WorldFigures,
-}
+use crate::tasks::experiments::world::{AssemblyCellResult, WorldResult};
+use crate::tasks::world_run::{Driver, Followed, WorldFigures};
 
 /// The share (%) of misses `v` (mm) within `mm`.
 pub fn within(v: &[f64], mm: f64) -> f64 {
@@ -30,34 +22,17 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// A world's change recovery and speed, beside its figures.
-pub struct WorldExtra<'a> {
-    /// The world's name in the tables.
-    pub name: &'a str,
-    /// Changes struck mid-run and followed ([`crate::tasks::world_run::recovery`]).
-    pub recovery: &'a Recovery,
-    /// Where the wall time goes ([`crate::tasks::world_run::speed`]).
-    pub speed: &'a WorldSpeed,
-    /// One 640×480 frame rendered and read (ms) with MuJoCo's default 4× multisampling and
-    /// without (as the world renders), and the detector on it (ms).
-    pub frame_ms: Option<[f64; 3]>,
+/// The worlds with their figures, in order.
+fn with_figures(worlds: &[WorldResult]) -> impl Iterator<Item = (&WorldResult, &WorldFigures)> {
+    worlds
+        .iter()
+        .filter_map(|w| w.figures.as_ref().map(|f| (w, f)))
 }
 
-/// Write `world.md` and `world_curve.csv`, `world_reaches.csv` into `dir`.
-pub fn world_report(
-    entries: &[WorldEntry<'_>],
-    engine: &str,
-    dir: &ReportDir,
-    command: &str,
-) -> Result<()> {
-    world_report_with(entries, &[], engine, dir, command)
-}
-
-/// [`world_report`] with each world's change recovery and speed (`world_recovery.csv`,
-/// `world_speed.csv`) where `extras` gives them.
-pub fn world_report_with(
-    entries: &[WorldEntry<'_>],
-    extras: &[WorldExtra<'_>],
+/// Write `world.md`, `world_curve.csv`, `world_reaches.csv`, `world_recovery.csv` and
+/// `world_speed.csv` into `dir`.
+pub fn write_world(
+    worlds: &[WorldResult],
     engine: &str,
     dir: &ReportDir,
     command: &str,
@@ -77,17 +52,17 @@ pub fn world_report_with(
         "learnt_rmse_mm",
         "description_rmse_mm",
     ]);
-    for e in entries {
-        for p in &e.figures.curve.points {
+    for (e, f) in with_figures(worlds) {
+        for p in &f.curve.points {
             md.push_str(&format!(
                 "| {} | {} | {:.3} | {:.1} |\n",
-                e.name, p.observations, p.rmse_mm, e.figures.curve.nominal_rmse_mm
+                e.name, p.observations, p.rmse_mm, f.curve.nominal_rmse_mm
             ));
             curve.row(&[
                 e.name.to_string(),
                 p.observations.to_string(),
                 format!("{:.4}", p.rmse_mm),
-                format!("{:.4}", e.figures.curve.nominal_rmse_mm),
+                format!("{:.4}", f.curve.nominal_rmse_mm),
             ]);
         }
     }
@@ -111,15 +86,9 @@ pub fn world_report_with(
         "corrections",
         "seen",
     ]);
-    for e in entries {
+    for (e, f) in with_figures(worlds) {
         for d in [Driver::Description, Driver::Learnt] {
-            let rs: Vec<_> = e
-                .figures
-                .run
-                .reaches
-                .iter()
-                .filter(|r| r.driver == d)
-                .collect();
+            let rs: Vec<_> = f.run.reaches.iter().filter(|r| r.driver == d).collect();
             let open: Vec<f64> = rs.iter().map(|r| r.open_miss_m * 1e3).collect();
             let closed: Vec<f64> = rs.iter().map(|r| r.closed_miss_m * 1e3).collect();
             md.push_str(&format!(
@@ -127,7 +96,7 @@ pub fn world_report_with(
                 e.name,
                 d.name(),
                 if d == Driver::Learnt {
-                    e.figures.run.babbled.observed.data.len()
+                    f.run.babbled.observed.data.len()
                 } else {
                     0
                 },
@@ -156,8 +125,8 @@ pub fn world_report_with(
     md.push_str(
         "\n## Speed\n\n| world | looks babbled (complete) | babbling: simulated s / wall s | camera frames / wall s |\n|---|---|---|---|\n",
     );
-    for e in entries {
-        let c = &e.figures.curve;
+    for (e, f) in with_figures(worlds) {
+        let c = &f.curve;
         md.push_str(&format!(
             "| {} | {} ({}) | {:.1} / {:.1} ({:.2}× real time) | {:.1} |\n",
             e.name,
@@ -169,13 +138,13 @@ pub fn world_report_with(
             c.looks as f64 / c.wall_seconds.max(1e-9)
         ));
     }
-    if !extras.is_empty() {
-        extra_sections(extras, &mut md, dir)?;
+    if !worlds.is_empty() {
+        extra_sections(worlds, &mut md, dir)?;
     }
     md.push_str("\nWorld files: ");
     md.push_str(
-        &entries
-            .iter()
+        &with_figures(worlds)
+            .map(|(e, _)| e)
             .map(|e| format!("`{}`", e.file))
             .collect::<Vec<_>>()
             .join(", "),
@@ -202,8 +171,8 @@ fn firsts(followed: &[&Followed]) -> (Option<usize>, usize) {
 
 /// Write `world_recovery.md` (change recovery and speed alone) with `world_recovery.csv` and
 /// `world_speed.csv` into `dir`.
-pub fn recovery_report(
-    extras: &[WorldExtra<'_>],
+pub fn write_world_recovery(
+    worlds: &[WorldResult],
     engine: &str,
     dir: &ReportDir,
     command: &str,
@@ -212,15 +181,26 @@ pub fn recovery_report(
         "# Following a change and speed in a physical world ({engine})\n\nCommand: `{command}`\n\n\
          The new parts of `bodyschema report world` alone, at the full report's size.\n"
     );
-    if !extras.is_empty() {
-        extra_sections(extras, &mut md, dir)?;
+    if !worlds.is_empty() {
+        extra_sections(worlds, &mut md, dir)?;
     }
     dir.write("world_recovery.md", &md)?;
     Ok(())
 }
 
-fn extra_sections(extras: &[WorldExtra<'_>], md: &mut String, dir: &ReportDir) -> Result<()> {
-    let first = &extras[0].recovery;
+/// The change recovery and speed sections, with world_recovery.csv and world_speed.csv.
+fn extra_sections(worlds: &[WorldResult], md: &mut String, dir: &ReportDir) -> Result<()> {
+    let recovery = recovery_section(worlds, md);
+    schemas_before(worlds, md);
+    let speed = speed_section(worlds, md);
+    dir.write("world_recovery.csv", &recovery)?;
+    dir.write("world_speed.csv", &speed)?;
+    Ok(())
+}
+
+/// The table of changes followed; returns world_recovery.csv.
+fn recovery_section(worlds: &[WorldResult], md: &mut String) -> String {
+    let first = &worlds[0].extra.recovery;
     let (streams, under) = (first.changes.first().map_or(0, |c| c.streams.len()), 1.0);
     md.push_str(&format!(
         "\n## Following a change in the world\n\n\
@@ -262,8 +242,8 @@ fn extra_sections(extras: &[WorldExtra<'_>], md: &mut String, dir: &ReportDir) -
             m.map_or("never".to_string(), |v| v.to_string())
         )
     };
-    for e in extras {
-        let r = e.recovery;
+    for e in worlds {
+        let r = &e.extra.recovery;
         for c in &r.changes {
             let meas: Vec<&Followed> = c.streams.iter().map(|s| &s.measured).collect();
             let given: Vec<&Followed> = c.streams.iter().map(|s| &s.given).collect();
@@ -325,14 +305,23 @@ fn extra_sections(extras: &[WorldExtra<'_>], md: &mut String, dir: &ReportDir) -
             }
         }
     }
+    csv.finish()
+}
+
+/// The schemas before the changes.
+fn schemas_before(worlds: &[WorldResult], md: &mut String) {
     md.push_str("\nThe schemas before the changes:\n\n| world | learnt from (complete looks) | error before any change | noise the fit left (per axis) |\n|---|---|---|---|\n");
-    for e in extras {
-        let r = e.recovery;
+    for e in worlds {
+        let r = &e.extra.recovery;
         md.push_str(&format!(
             "| {} | {} | {:.3} mm | {:.3} mm |\n",
             e.name, r.learnt_from, r.before_mm, r.measured_noise_mm
         ));
     }
+}
+
+/// Where the wall time goes; returns world_speed.csv.
+fn speed_section(worlds: &[WorldResult], md: &mut String) -> String {
     md.push_str(
         "\n## Where the wall time goes\n\n\
          Babbled looks, each settled then looked at: the settling's simulated and wall time, \
@@ -360,9 +349,9 @@ fn extra_sections(extras: &[WorldExtra<'_>], md: &mut String, dir: &ReportDir) -
         "follow_wall_s",
         "follow_frames",
     ]);
-    for e in extras {
-        let s = e.speed;
-        let [multi, single, find] = e.frame_ms.unwrap_or([f64::NAN; 3]);
+    for e in worlds {
+        let s = &e.extra.speed;
+        let [multi, single, find] = e.extra.frame_ms.unwrap_or([f64::NAN; 3]);
         md.push_str(&format!(
             "| {} | {:.3} / {:.2} | {:.2} | {:.1} / {:.1} ({:.2}×) | {:.2} | {:.1} / {:.1} | {:.2}× | {:.1} |\n",
             e.name,
@@ -394,23 +383,7 @@ fn extra_sections(extras: &[WorldExtra<'_>], md: &mut String, dir: &ReportDir) -
             s.follow_frames.to_string(),
         ]);
     }
-    dir.write("world_recovery.csv", &csv.finish())?;
-    dir.write("world_speed.csv", &speed.finish())?;
-    Ok(())
-}
-
-/// One assembly cell's figures, with its name, files and the paper's success rate.
-pub struct AssemblyEntry<'a> {
-    /// The cell's name in the tables.
-    pub name: &'a str,
-    /// The world it ran in.
-    pub world: &'a str,
-    /// The world file and the scene.
-    pub files: &'a str,
-    /// The paper's overall success on its real cell (%).
-    pub paper_pct: f64,
-    /// What it gave.
-    pub figures: &'a crate::tasks::assembly::cells::CellFigures,
+    speed.finish()
 }
 
 /// The columns of one assembly trial in a CSV, after what identifies its run.
@@ -454,8 +427,8 @@ pub fn assembly_cells(
 }
 
 /// Write `world_assembly.md` and `world_assembly.csv` (one row per trial) into `dir`.
-pub fn assembly_report(
-    entries: &[AssemblyEntry<'_>],
+pub fn write_world_assembly(
+    entries: &[AssemblyCellResult],
     dir: &ReportDir,
     command: &str,
 ) -> Result<()> {

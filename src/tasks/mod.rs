@@ -14,11 +14,13 @@
 //! - [`on_real_body`]: the tasks on a body that is not its description, driven by the
 //!   description, a learnt schema, or that schema followed online;
 //! - [`world_run`]: babble, learn, and reach open and closed loop through any
-//!   [`crate::world::World`] (the kinematic world or MuJoCo).
+//!   [`crate::world::World`] (the kinematic world or MuJoCo);
+//! - [`experiments`]: the experiments behind `bodyschema report`, returning typed results.
 
 pub mod align;
 pub mod assembly;
 pub mod avoid;
+pub mod experiments;
 pub mod geometry;
 pub mod known;
 pub mod on_real_body;

@@ -635,14 +635,18 @@ fn init_continues_a_schema_from_its_weights() {
 #[test]
 fn schema_report_pipeline_writes_tables_and_figures() {
     use bodyschema::report::ReportDir;
-    use bodyschema::report::schema_tables::{SchemaReportConfig, table1, table2};
+    use bodyschema::report::schema_tables::{write_table1, write_table2};
+    use bodyschema::tasks::experiments::schema::{SchemaReportConfig, table1, table2};
     let dir = tempfile::tempdir().unwrap();
     let out = ReportDir::create(dir.path()).unwrap();
     let cfg = SchemaReportConfig::icub().quick();
     let mut log = |_: &str| {};
-    let r = table1(&cfg, &out, "test", &mut log).unwrap();
+    // The experiment, then its report, as `bodyschema report table1` runs them.
+    let t1 = table1(&cfg, &mut log).unwrap();
+    write_table1(&cfg, &t1, &out, "test").unwrap();
+    let r = &t1.draws;
     assert_eq!(r.len(), cfg.draws);
-    for r in &r {
+    for r in r {
         // The statistics are consistent: RMSE² = mean² + std², and training improved on the data.
         assert!(
             (r.test.rmse_mm.powi(2) - r.test.mean_mm.powi(2) - r.test.std_mm.powi(2)).abs()
@@ -663,9 +667,10 @@ fn schema_report_pipeline_writes_tables_and_figures() {
     assert!(md.contains("paper (mean of 5)") && md.contains("0.81"));
     let svg = std::fs::read_to_string(out.path("fig4_curves.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("validation"));
-    let t2 = table2(&cfg, &out, "test", &mut log).unwrap();
+    let t2 = table2(&cfg, &mut log).unwrap();
+    write_table2(&cfg, &t2, &out, "test").unwrap();
     assert_eq!(
-        t2.iter().map(|r| r.train_size).collect::<Vec<_>>(),
+        t2.draws.iter().map(|r| r.train_size).collect::<Vec<_>>(),
         cfg.table2_sizes
     );
 }

@@ -1,0 +1,27 @@
+//! The experiments behind `bodyschema report`: each takes its configuration and a progress
+//! callback and returns typed results (rows, series, the runs a figure shows);
+//! [`crate::report`] turns them into Markdown, CSV and SVG.
+//!
+//! - [`reach`]: Table 3, the whole joint range, timing; [`reach_figures`]: Figs. 5 and 7;
+//! - [`schema`]: learning the schema, Tables 1–2 and Fig. 4;
+//! - [`chain`]: the kinematic-chain schema on six robots;
+//! - [`act`]: the alignment loop (Fig. 8), bump paths (Fig. 10), the reach planner;
+//! - [`assembly`]: the kinematic fuse-box assembly over random layouts;
+//! - [`two_robots`]: two TX90L in one workspace (Fig. 11);
+//! - [`real_body`]: schemas learnt from a camera's view of a perturbed body, and the tasks on it;
+//! - [`pose`]: pose goals;
+//! - [`world`]: the body in MuJoCo, changes followed there, the assembly with contact.
+
+pub mod act;
+pub mod assembly;
+pub mod chain;
+pub mod pose;
+pub mod reach;
+pub mod reach_figures;
+pub mod real_body;
+pub mod schema;
+pub mod two_robots;
+pub mod world;
+
+/// Where an experiment reports its progress: one line at a time.
+pub type Progress<'a> = &'a mut dyn FnMut(&str);
