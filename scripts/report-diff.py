@@ -9,6 +9,7 @@ differ; the exit status is 1 when anything else does.
 import json
 import os
 import re
+import struct
 import sys
 
 TIMING = re.compile(
@@ -16,6 +17,16 @@ TIMING = re.compile(
     r"gflop|throughput|jtj|frames / wall|fit_s|sim s|× real",
     re.IGNORECASE,
 )
+
+
+# A duration or rate inside a cell or line: "2.2 s", "0.4 ms", "38 µs", "1.25× real time".
+DURATION = re.compile(
+    r"[-+\d.e]+ ?(s|ms|µs)\b|[-+\d.e]+ ?× real time|[-+\d.e]+×|[-+\d.e]+ GFLOP/s"
+)
+
+
+def same_but_durations(x, y):
+    return DURATION.sub("", x) == DURATION.sub("", y)
 
 
 def timing(name):
@@ -65,13 +76,24 @@ def diff_md(a, b):
             for k, (p, q) in enumerate(zip(cx, cy)):
                 if p != q:
                     name = header[k] if header and k < len(header) else f"column {k}"
-                    out.add(f"table column '{name}'")
+                    if same_but_durations(p, q):
+                        out.add(f"wall times in table column '{name}'")
+                    else:
+                        out.add(f"table column '{name}'")
+        elif same_but_durations(x, y):
+            out.add("wall times in a line")
         else:
             out.add(f"line: {y[:160]}")
     return out
 
 
 def flatten(v, path=""):
+    # A string holding JSON (a schema file's metadata) is compared by its contents.
+    if isinstance(v, str) and v[:1] in "[{":
+        try:
+            v = json.loads(v)
+        except ValueError:
+            pass
     if isinstance(v, dict):
         for k, w in v.items():
             yield from flatten(w, f"{path}.{k}")
@@ -87,6 +109,19 @@ def diff_json(a, b):
     if fa.keys() != fb.keys():
         return {"(keys)"}
     return {re.sub(r"\[\d+\]", "[]", k) for k in fa if fa[k] != fb[k]}
+
+
+def diff_safetensors(a, b):
+    """The tensors byte for byte, the header (metadata included) key by key."""
+    def split(raw):
+        n = struct.unpack("<Q", raw[:8])[0]
+        return raw[8 : 8 + n].decode(), raw[8 + n :]
+
+    (ha, da), (hb, db) = split(a), split(b)
+    out = diff_json(ha, hb)
+    if da != db:
+        out.add("(tensor data)")
+    return out
 
 
 def main(before, after):
@@ -108,6 +143,13 @@ def main(before, after):
             print(f"{rel}: identical")
             continue
         ext = os.path.splitext(rel)[1]
+        if ext == ".safetensors":
+            what = diff_safetensors(ra, rb)
+            other = sorted(w for w in what if not timing(w))
+            bad |= bool(other)
+            verdict = "DIFFERS beyond timings" if other else "differs in timings only"
+            print(f"{rel}: {verdict}: {'; '.join(other or sorted(what))}")
+            continue
         try:
             a, b = ra.decode(), rb.decode()
         except UnicodeDecodeError:
