@@ -20,7 +20,8 @@ out=${3:?OUT}
 side=${SIDE:-both}
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
-stage="$out/stage"
+# One staging path whatever OUT is, so sides written into different OUTs compare too.
+stage=${STAGE:-/tmp/report-identity-stage}
 
 # name|arguments after `report`
 commands=(
