@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use bodyschema::observe::{camera::Camera, evaluate_in, real_body::RealBody};
 use bodyschema::report::ReportDir;
-use bodyschema::report::act_tables;
 use bodyschema::schema::Schema;
 use bodyschema::tasks::assembly::{self, Workcell};
 use bodyschema::tasks::on_real_body::{self, Knower, MidRun};
@@ -93,7 +92,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if a.trials == 1 {
         pb.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let s = act_tables::assembly_report(
+    let s = super::report::assembly(
         &scene,
         &cell,
         a.trials,
@@ -112,7 +111,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         println!("view: {}", file.display());
     }
     if !a.noise_curve.is_empty() {
-        let rows = act_tables::assembly_noise_curve(
+        let rows = super::report::assembly_noise_curve(
             &scene,
             &cell,
             &a.noise_curve,
@@ -192,7 +191,11 @@ fn check(a: &Args, scene: &Scene) -> anyhow::Result<()> {
 }
 
 /// The assembly's rates, imagination's agreement, the arms' clearance and the failures.
-fn print_summary(s: &act_tables::AssemblySummary, scene: &Scene, took_s: f64) {
+fn print_summary(
+    s: &bodyschema::tasks::experiments::assembly::AssemblySummary,
+    scene: &Scene,
+    took_s: f64,
+) {
     println!(
         "{}: {} trial(s) in {:.1} s: pick {:.1} %, insertion {:.1} %, overall {:.1} % (box pushed in {:.1} %); \
          perception bias {} mm, noise {} mm",
