@@ -241,228 +241,135 @@ impl RobotFile {
 
     /// Build the model; `variant` selects one of the file's variants.
     pub fn build(&self, variant: Option<&str>, file: &str) -> Result<Model> {
-        let err = |message: String| Error::RobotFile {
-            file: file.to_string(),
-            message,
+        let ck = Checker {
+            file,
+            sources: &self.sources,
         };
-        // Every value is traced: a source begins with a tag the file's [sources] explains.
-        let check_source = |at: &str, source: &str| -> Result<()> {
-            let tag = source
-                .trim_start()
-                .split(|c: char| c.is_whitespace() || ",;:(".contains(c))
-                .next()
-                .unwrap_or("");
-            if self.sources.contains_key(tag) {
-                return Ok(());
-            }
-            let tags: Vec<&str> = self.sources.keys().map(String::as_str).collect();
-            Err(err(if source.trim().is_empty() {
-                format!("{at}: source is empty")
-            } else {
-                format!(
-                    "{at}: source '{source}' does not begin with a tag of [sources] (tags: {})",
-                    if tags.is_empty() {
-                        "none: the file has no [sources] table".to_string()
-                    } else {
-                        tags.join(", ")
-                    }
-                )
-            }))
+        self.check_header(&ck)?;
+        let (segments, name, description) = self.apply_variant(variant, &ck)?;
+        let base = self.base_transform(&ck)?;
+        let mut tree = Tree::default();
+        for (seg, rows) in self.segments.iter().zip(&segments) {
+            tree.add_segment(seg, rows, base, &ck)?;
+        }
+        for p in &self.points {
+            tree.add_point(p, &ck)?;
+        }
+        let chains = self.chain_specs(&tree.segment_joints);
+        if let Some(st) = &self.start {
+            apply_start(st, &mut tree.joints, &ck)?;
+        }
+        let arms = match &self.arms {
+            None => None,
+            Some(a) => Some(two_arms(a, &chains, &ck)?),
         };
+        let model = Model {
+            name,
+            description,
+            root_frame: self.root_frame.clone(),
+            joints: tree.joints,
+            frames: tree.frames,
+            chains,
+            arms,
+        };
+        model.validate().map_err(|e| ck.err(e.to_string()))?;
+        Ok(model)
+    }
+
+    /// The checks that need no row: the default variant is not a variant, and the base, the
+    /// points and the overrides are traced to sources.
+    fn check_header(&self, ck: &Checker) -> Result<()> {
         if let Some(d) = &self.default_variant
             && self.variants.iter().any(|v| &v.name == d)
         {
-            return Err(err(format!(
+            return Err(ck.err(format!(
                 "default_variant '{d}' is one of the variants, but the plain name '{}' loads \
                  the file's own rows, not a variant",
                 self.name
             )));
         }
         if let Some(b) = &self.base {
-            check_source("base", &b.source)?;
+            ck.source("base", &b.source)?;
         }
         for p in &self.points {
-            check_source(&format!("point '{}'", p.name), &p.source)?;
+            ck.source(&format!("point '{}'", p.name), &p.source)?;
         }
         for v in &self.variants {
             for o in &v.overrides {
-                check_source(&format!("variant '{}' row '{}'", v.name, o.row), &o.source)?;
+                ck.source(&format!("variant '{}' row '{}'", v.name, o.row), &o.source)?;
             }
         }
+        Ok(())
+    }
+
+    /// The segments' rows with `variant`'s overrides applied, and the model's name and
+    /// description for it.
+    fn apply_variant(
+        &self,
+        variant: Option<&str>,
+        ck: &Checker,
+    ) -> Result<(Vec<Vec<RowSpec>>, String, String)> {
         let mut segments: Vec<Vec<RowSpec>> =
             self.segments.iter().map(|s| s.rows.clone()).collect();
-        let mut name = self.name.clone();
-        let mut description = self.description.clone();
-        if let Some(v) = variant {
-            let spec = self.variants.iter().find(|s| s.name == v).ok_or_else(|| {
-                err(format!(
-                    "no variant '{v}'; variants: {}",
-                    self.variants
-                        .iter()
-                        .map(|s| s.name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ))
-            })?;
-            for o in &spec.overrides {
-                let row = segments
-                    .iter_mut()
-                    .flatten()
-                    .find(|r| r.label() == Some(o.row.as_str()))
-                    .ok_or_else(|| {
-                        err(format!("variant '{v}' overrides unknown row '{}'", o.row))
-                    })?;
-                match o.field.as_str() {
-                    "a" => row.a = o.value,
-                    "d" => row.d = o.value,
-                    "alpha_deg" => row.alpha_deg = o.value,
-                    "offset_deg" => row.offset_deg = o.value,
-                    f => {
-                        return Err(err(format!(
-                            "variant '{v}' row '{}': field '{f}' cannot be overridden (a, d, alpha_deg, offset_deg)",
-                            o.row
-                        )));
-                    }
-                }
-            }
-            name = format!("{}-{}", self.name, v);
-            description = format!("{} Variant {v}: {}", description, spec.description);
-        }
-
-        let base = match &self.base {
-            Some(b) => {
-                check_finite(
-                    b.rotation.iter().flatten().chain(&b.translation),
-                    "base",
-                    &err,
-                )?;
-                let m = Matrix3::from_row_slice(&b.rotation.concat());
-                if (m.transpose() * m - Matrix3::identity()).abs().max() > 1e-9
-                    || (m.determinant() - 1.0).abs() > 1e-9
-                {
-                    return Err(err("base.rotation is not a rotation matrix".into()));
-                }
-                let r = Rotation3::from_matrix_unchecked(m);
-                Isometry3::from_parts(
-                    Translation3::from(Vector3::from(b.translation)),
-                    UnitQuaternion::from_rotation_matrix(&r),
-                )
-            }
-            None => Isometry3::identity(),
+        let Some(v) = variant else {
+            return Ok((segments, self.name.clone(), self.description.clone()));
         };
+        let spec = self.variants.iter().find(|s| s.name == v).ok_or_else(|| {
+            ck.err(format!(
+                "no variant '{v}'; variants: {}",
+                self.variants
+                    .iter()
+                    .map(|s| s.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+        })?;
+        for o in &spec.overrides {
+            let row = segments
+                .iter_mut()
+                .flatten()
+                .find(|r| r.label() == Some(o.row.as_str()))
+                .ok_or_else(|| ck.err(format!("variant '{v}' overrides unknown row '{}'", o.row)))?;
+            match o.field.as_str() {
+                "a" => row.a = o.value,
+                "d" => row.d = o.value,
+                "alpha_deg" => row.alpha_deg = o.value,
+                "offset_deg" => row.offset_deg = o.value,
+                f => {
+                    return Err(ck.err(format!(
+                        "variant '{v}' row '{}': field '{f}' cannot be overridden (a, d, alpha_deg, offset_deg)",
+                        o.row
+                    )));
+                }
+            }
+        }
+        let name = format!("{}-{}", self.name, v);
+        let description = format!("{} Variant {v}: {}", self.description, spec.description);
+        Ok((segments, name, description))
+    }
 
-        let mut joints: Vec<Joint> = Vec::new();
-        let mut frames: Vec<Frame> = Vec::new();
-        // frame name -> (carrying joint, offset)
-        let mut anchors: HashMap<String, (Option<usize>, Isometry3<f64>)> = HashMap::new();
-        let mut segment_joints: HashMap<&str, Vec<String>> = HashMap::new();
-        for (seg, rows) in self.segments.iter().zip(&segments) {
-            let (mut last, mut pending) = if seg.parent == "root" {
-                (None, base)
-            } else {
-                *anchors.get(&seg.parent).ok_or_else(|| {
-                    err(format!(
-                        "segment '{}': parent frame '{}' is not declared before it",
-                        seg.name, seg.parent
-                    ))
-                })?
-            };
-            let mut names = Vec::new();
-            for (k, row) in rows.iter().enumerate() {
-                let at = format!(
-                    "segment '{}' row {} ({})",
-                    seg.name,
-                    k + 1,
-                    row.label().unwrap_or("fixed")
-                );
-                check_finite(
-                    [row.a, row.d, row.alpha_deg, row.offset_deg]
-                        .iter()
-                        .chain(&row.min_deg)
-                        .chain(&row.max_deg)
-                        .chain(&row.vmax_deg_s)
-                        .chain(&row.home_deg),
-                    &at,
-                    &err,
-                )?;
-                check_source(&at, &row.source)?;
-                let fixed = Isometry3::rotation(Vector3::z() * row.offset_deg.to_radians())
-                    * Isometry3::translation(row.a, 0.0, row.d)
-                    * Isometry3::rotation(Vector3::x() * row.alpha_deg.to_radians());
-                if let Some(jn) = &row.joint {
-                    let (kind, limits) = match (row.min_deg, row.max_deg) {
-                        (Some(lo), Some(hi)) => {
-                            if lo > hi {
-                                return Err(err(format!("{at}: min_deg {lo} > max_deg {hi}")));
-                            }
-                            (
-                                JointKind::Revolute,
-                                Some(Limits {
-                                    min: lo.to_radians(),
-                                    max: hi.to_radians(),
-                                }),
-                            )
-                        }
-                        (None, None) => (JointKind::Continuous, None),
-                        _ => return Err(err(format!("{at}: give both min_deg and max_deg"))),
-                    };
-                    joints.push(Joint {
-                        name: jn.clone(),
-                        parent: last,
-                        origin: pending,
-                        kind,
-                        axis: Vector3::z_axis(),
-                        limits,
-                        velocity_limit: row.vmax_deg_s.map(f64::to_radians),
-                        home: row.home_deg.unwrap_or(0.0).to_radians(),
-                        start: None,
-                    });
-                    last = Some(joints.len() - 1);
-                    pending = fixed;
-                    names.push(jn.clone());
-                } else {
-                    if row.min_deg.is_some() || row.max_deg.is_some() || row.vmax_deg_s.is_some() {
-                        return Err(err(format!("{at}: a fixed row has no limits")));
-                    }
-                    if row.home_deg.is_some() {
-                        return Err(err(format!("{at}: a fixed row has no home_deg (no joint)")));
-                    }
-                    pending *= fixed;
-                }
-                if let Some(f) = &row.frame {
-                    if anchors.insert(f.clone(), (last, pending)).is_some() {
-                        return Err(err(format!("{at}: frame '{f}' is declared twice")));
-                    }
-                    frames.push(Frame {
-                        name: f.clone(),
-                        parent: last,
-                        offset: pending,
-                    });
-                }
-            }
-            segment_joints.insert(seg.name.as_str(), names);
+    /// Root frame ← first DH frame: `[base]`, checked to be a rotation, or the identity.
+    fn base_transform(&self, ck: &Checker) -> Result<Isometry3<f64>> {
+        let Some(b) = &self.base else {
+            return Ok(Isometry3::identity());
+        };
+        ck.finite(b.rotation.iter().flatten().chain(&b.translation), "base")?;
+        let m = Matrix3::from_row_slice(&b.rotation.concat());
+        if (m.transpose() * m - Matrix3::identity()).abs().max() > 1e-9
+            || (m.determinant() - 1.0).abs() > 1e-9
+        {
+            return Err(ck.err("base.rotation is not a rotation matrix".into()));
         }
-        for p in &self.points {
-            check_finite(p.translation.iter(), &format!("point '{}'", p.name), &err)?;
-            let (parent, offset) = *anchors.get(&p.parent).ok_or_else(|| {
-                err(format!(
-                    "point '{}': parent frame '{}' is not declared",
-                    p.name, p.parent
-                ))
-            })?;
-            let offset = offset
-                * Isometry3::translation(p.translation[0], p.translation[1], p.translation[2]);
-            if anchors.insert(p.name.clone(), (parent, offset)).is_some() {
-                return Err(err(format!("point '{}' is declared twice", p.name)));
-            }
-            frames.push(Frame {
-                name: p.name.clone(),
-                parent,
-                offset,
-            });
-        }
-        let chains: Vec<ChainSpec> = self
-            .chains
+        let r = Rotation3::from_matrix_unchecked(m);
+        Ok(Isometry3::from_parts(
+            Translation3::from(Vector3::from(b.translation)),
+            UnitQuaternion::from_rotation_matrix(&r),
+        ))
+    }
+
+    /// The file's chains, each segment name standing for the segment's joints.
+    fn chain_specs(&self, segment_joints: &HashMap<String, Vec<String>>) -> Vec<ChainSpec> {
+        self.chains
             .iter()
             .map(|c| ChainSpec {
                 name: c.name.clone(),
@@ -479,79 +386,240 @@ impl RobotFile {
                     .collect(),
                 points: c.points.clone(),
             })
-            .collect();
-        if let Some(st) = &self.start {
-            check_source("[start]", &st.source)?;
-            for (name, &deg) in &st.deg {
-                let at = format!("[start] deg.{name}");
-                let j = joints
-                    .iter_mut()
-                    .find(|j| &j.name == name)
-                    .ok_or_else(|| err(format!("{at}: the robot has no joint '{name}'")))?;
-                check_finite([deg].iter(), &at, &err)?;
-                let q = deg.to_radians();
-                if let Some(l) = j.limits
-                    && !l.contains(q)
-                {
-                    return Err(err(format!(
-                        "{at} = {deg}: outside the joint's limits [{}, {}] deg",
-                        l.min.to_degrees(),
-                        l.max.to_degrees()
-                    )));
-                }
-                j.start = Some(q);
-            }
-        }
-        let arms = match &self.arms {
-            None => None,
-            Some(a) => {
-                check_source("[arms]", &a.source)?;
-                let chain = |field: &str, name: &str| {
-                    chains.iter().find(|c| c.name == name).ok_or_else(|| {
-                        err(format!(
-                            "[arms] {field} = '{name}': the file has no such chain"
-                        ))
-                    })
-                };
-                let arm = |field: &str, name: &str| -> Result<Arm> {
-                    let c = chain(field, name)?;
-                    Ok(Arm {
-                        chain: c.name.clone(),
-                        joints: c.joints.clone(),
-                        points: c.points.clone(),
-                    })
-                };
-                let two = TwoArms {
-                    torso: chain("torso", &a.torso)?.joints.clone(),
-                    right: arm("right", &a.right)?,
-                    left: arm("left", &a.left)?,
-                    mirror_negates: a.mirror_negates.clone(),
-                };
-                two.validate().map_err(|e| err(e.to_string()))?;
-                Some(two)
-            }
-        };
-        let model = Model {
-            name,
-            description,
-            root_frame: self.root_frame.clone(),
-            joints,
-            frames,
-            chains,
-            arms,
-        };
-        model.validate().map_err(|e| err(e.to_string()))?;
-        Ok(model)
+            .collect()
     }
 }
 
-fn check_finite<'a>(
-    values: impl IntoIterator<Item = &'a f64>,
-    at: &str,
-    err: &dyn Fn(String) -> Error,
-) -> Result<()> {
-    match values.into_iter().find(|v| !v.is_finite()) {
-        Some(v) => Err(err(format!("{at}: value {v} is not finite"))),
-        None => Ok(()),
+/// The file being built, for its errors and its source tags.
+struct Checker<'a> {
+    file: &'a str,
+    sources: &'a BTreeMap<String, String>,
+}
+
+impl Checker<'_> {
+    fn err(&self, message: String) -> Error {
+        Error::RobotFile {
+            file: self.file.to_string(),
+            message,
+        }
+    }
+
+    /// Every value is traced: a source begins with a tag the file's [sources] explains.
+    fn source(&self, at: &str, source: &str) -> Result<()> {
+        let tag = source
+            .trim_start()
+            .split(|c: char| c.is_whitespace() || ",;:(".contains(c))
+            .next()
+            .unwrap_or("");
+        if self.sources.contains_key(tag) {
+            return Ok(());
+        }
+        let tags: Vec<&str> = self.sources.keys().map(String::as_str).collect();
+        Err(self.err(if source.trim().is_empty() {
+            format!("{at}: source is empty")
+        } else {
+            format!(
+                "{at}: source '{source}' does not begin with a tag of [sources] (tags: {})",
+                if tags.is_empty() {
+                    "none: the file has no [sources] table".to_string()
+                } else {
+                    tags.join(", ")
+                }
+            )
+        }))
+    }
+
+    fn finite<'v>(&self, values: impl IntoIterator<Item = &'v f64>, at: &str) -> Result<()> {
+        match values.into_iter().find(|v| !v.is_finite()) {
+            Some(v) => Err(self.err(format!("{at}: value {v} is not finite"))),
+            None => Ok(()),
+        }
     }
 }
+
+/// The joint tree as the segments and points build it.
+#[derive(Default)]
+struct Tree {
+    joints: Vec<Joint>,
+    frames: Vec<Frame>,
+    /// Frame name -> (carrying joint, offset).
+    anchors: HashMap<String, (Option<usize>, Isometry3<f64>)>,
+    segment_joints: HashMap<String, Vec<String>>,
+}
+
+impl Tree {
+    /// Hangs a segment's rows from its parent frame (the root's is `base`).
+    fn add_segment(
+        &mut self,
+        seg: &SegmentSpec,
+        rows: &[RowSpec],
+        base: Isometry3<f64>,
+        ck: &Checker,
+    ) -> Result<()> {
+        let (mut last, mut pending) = if seg.parent == "root" {
+            (None, base)
+        } else {
+            *self.anchors.get(&seg.parent).ok_or_else(|| {
+                ck.err(format!(
+                    "segment '{}': parent frame '{}' is not declared before it",
+                    seg.name, seg.parent
+                ))
+            })?
+        };
+        let mut names = Vec::new();
+        for (k, row) in rows.iter().enumerate() {
+            let at = format!(
+                "segment '{}' row {} ({})",
+                seg.name,
+                k + 1,
+                row.label().unwrap_or("fixed")
+            );
+            ck.finite(
+                [row.a, row.d, row.alpha_deg, row.offset_deg]
+                    .iter()
+                    .chain(&row.min_deg)
+                    .chain(&row.max_deg)
+                    .chain(&row.vmax_deg_s)
+                    .chain(&row.home_deg),
+                &at,
+            )?;
+            ck.source(&at, &row.source)?;
+            let fixed = Isometry3::rotation(Vector3::z() * row.offset_deg.to_radians())
+                * Isometry3::translation(row.a, 0.0, row.d)
+                * Isometry3::rotation(Vector3::x() * row.alpha_deg.to_radians());
+            if let Some(jn) = &row.joint {
+                let (kind, limits) = joint_limits(row, &at, ck)?;
+                self.joints.push(Joint {
+                    name: jn.clone(),
+                    parent: last,
+                    origin: pending,
+                    kind,
+                    axis: Vector3::z_axis(),
+                    limits,
+                    velocity_limit: row.vmax_deg_s.map(f64::to_radians),
+                    home: row.home_deg.unwrap_or(0.0).to_radians(),
+                    start: None,
+                });
+                last = Some(self.joints.len() - 1);
+                pending = fixed;
+                names.push(jn.clone());
+            } else {
+                if row.min_deg.is_some() || row.max_deg.is_some() || row.vmax_deg_s.is_some() {
+                    return Err(ck.err(format!("{at}: a fixed row has no limits")));
+                }
+                if row.home_deg.is_some() {
+                    return Err(ck.err(format!("{at}: a fixed row has no home_deg (no joint)")));
+                }
+                pending *= fixed;
+            }
+            if let Some(f) = &row.frame {
+                if self.anchors.insert(f.clone(), (last, pending)).is_some() {
+                    return Err(ck.err(format!("{at}: frame '{f}' is declared twice")));
+                }
+                self.frames.push(Frame {
+                    name: f.clone(),
+                    parent: last,
+                    offset: pending,
+                });
+            }
+        }
+        self.segment_joints.insert(seg.name.clone(), names);
+        Ok(())
+    }
+
+    /// Fixes a point to its parent frame.
+    fn add_point(&mut self, p: &PointSpec, ck: &Checker) -> Result<()> {
+        ck.finite(p.translation.iter(), &format!("point '{}'", p.name))?;
+        let (parent, offset) = *self.anchors.get(&p.parent).ok_or_else(|| {
+            ck.err(format!(
+                "point '{}': parent frame '{}' is not declared",
+                p.name, p.parent
+            ))
+        })?;
+        let offset =
+            offset * Isometry3::translation(p.translation[0], p.translation[1], p.translation[2]);
+        if self.anchors.insert(p.name.clone(), (parent, offset)).is_some() {
+            return Err(ck.err(format!("point '{}' is declared twice", p.name)));
+        }
+        self.frames.push(Frame {
+            name: p.name.clone(),
+            parent,
+            offset,
+        });
+        Ok(())
+    }
+}
+
+/// A joint row's kind and limits: both limits make it revolute, neither continuous.
+fn joint_limits(row: &RowSpec, at: &str, ck: &Checker) -> Result<(JointKind, Option<Limits>)> {
+    match (row.min_deg, row.max_deg) {
+        (Some(lo), Some(hi)) => {
+            if lo > hi {
+                return Err(ck.err(format!("{at}: min_deg {lo} > max_deg {hi}")));
+            }
+            Ok((
+                JointKind::Revolute,
+                Some(Limits {
+                    min: lo.to_radians(),
+                    max: hi.to_radians(),
+                }),
+            ))
+        }
+        (None, None) => Ok((JointKind::Continuous, None)),
+        _ => Err(ck.err(format!("{at}: give both min_deg and max_deg"))),
+    }
+}
+
+/// Sets the `[start]` posture on the joints it names, each inside its limits.
+fn apply_start(st: &StartSpec, joints: &mut [Joint], ck: &Checker) -> Result<()> {
+    ck.source("[start]", &st.source)?;
+    for (name, &deg) in &st.deg {
+        let at = format!("[start] deg.{name}");
+        let j = joints
+            .iter_mut()
+            .find(|j| &j.name == name)
+            .ok_or_else(|| ck.err(format!("{at}: the robot has no joint '{name}'")))?;
+        ck.finite([deg].iter(), &at)?;
+        let q = deg.to_radians();
+        if let Some(l) = j.limits
+            && !l.contains(q)
+        {
+            return Err(ck.err(format!(
+                "{at} = {deg}: outside the joint's limits [{}, {}] deg",
+                l.min.to_degrees(),
+                l.max.to_degrees()
+            )));
+        }
+        j.start = Some(q);
+    }
+    Ok(())
+}
+
+/// The two arms of `[arms]`, each from a chain of the file.
+fn two_arms(a: &ArmsSpec, chains: &[ChainSpec], ck: &Checker) -> Result<TwoArms> {
+    ck.source("[arms]", &a.source)?;
+    let chain = |field: &str, name: &str| {
+        chains.iter().find(|c| c.name == name).ok_or_else(|| {
+            ck.err(format!(
+                "[arms] {field} = '{name}': the file has no such chain"
+            ))
+        })
+    };
+    let arm = |field: &str, name: &str| -> Result<Arm> {
+        let c = chain(field, name)?;
+        Ok(Arm {
+            chain: c.name.clone(),
+            joints: c.joints.clone(),
+            points: c.points.clone(),
+        })
+    };
+    let two = TwoArms {
+        torso: chain("torso", &a.torso)?.joints.clone(),
+        right: arm("right", &a.right)?,
+        left: arm("left", &a.left)?,
+        mirror_negates: a.mirror_negates.clone(),
+    };
+    two.validate().map_err(|e| ck.err(e.to_string()))?;
+    Ok(two)
+}
+
