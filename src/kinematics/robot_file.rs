@@ -329,7 +329,9 @@ impl RobotFile {
                 .iter_mut()
                 .flatten()
                 .find(|r| r.label() == Some(o.row.as_str()))
-                .ok_or_else(|| ck.err(format!("variant '{v}' overrides unknown row '{}'", o.row)))?;
+                .ok_or_else(|| {
+                    ck.err(format!("variant '{v}' overrides unknown row '{}'", o.row))
+                })?;
             match o.field.as_str() {
                 "a" => row.a = o.value,
                 "d" => row.d = o.value,
@@ -538,7 +540,11 @@ impl Tree {
         })?;
         let offset =
             offset * Isometry3::translation(p.translation[0], p.translation[1], p.translation[2]);
-        if self.anchors.insert(p.name.clone(), (parent, offset)).is_some() {
+        if self
+            .anchors
+            .insert(p.name.clone(), (parent, offset))
+            .is_some()
+        {
             return Err(ck.err(format!("point '{}' is declared twice", p.name)));
         }
         self.frames.push(Frame {
@@ -622,4 +628,3 @@ fn two_arms(a: &ArmsSpec, chains: &[ChainSpec], ck: &Checker) -> Result<TwoArms>
     two.validate().map_err(|e| ck.err(e.to_string()))?;
     Ok(two)
 }
-
