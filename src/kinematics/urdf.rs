@@ -95,102 +95,8 @@ fn build<'a>(
         file: file.to_string(),
         message,
     };
-
-    let mut link_names = std::collections::HashSet::new();
-    for l in &robot.links {
-        if !link_names.insert(l.name.as_str()) {
-            return Err(err(format!("link '{}' is defined twice", l.name)));
-        }
-    }
-    // child link -> joint index (a URDF is a tree: one parent joint per link)
-    let mut parent_joint: HashMap<&str, usize> = HashMap::new();
-    for (i, j) in robot.joints.iter().enumerate() {
-        for (role, link) in [("parent", &j.parent.link), ("child", &j.child.link)] {
-            if !link_names.contains(link.as_str()) {
-                return Err(err(format!(
-                    "joint '{}': {role} link '{link}' is not defined",
-                    j.name
-                )));
-            }
-        }
-        if let Some(&other) = parent_joint.get(j.child.link.as_str()) {
-            return Err(err(format!(
-                "link '{}' is the child of two joints, '{}' and '{}' (a URDF must be a tree)",
-                j.child.link, robot.joints[other].name, j.name
-            )));
-        }
-        parent_joint.insert(j.child.link.as_str(), i);
-    }
-    // Walking up from any link must end at a root. Each link is walked once: a walk stops at a
-    // link already known to reach a root, and meeting its own path again is a loop (linear in
-    // the links, so a 100,000-joint chain loads in the time it takes to read).
-    let mut reaches_root: HashSet<&str> = HashSet::with_capacity(link_names.len());
-    let mut path: Vec<&str> = Vec::new();
-    let mut on_path: HashSet<&str> = HashSet::new();
-    for start in parent_joint.keys() {
-        let mut link = *start;
-        path.clear();
-        on_path.clear();
-        while !reaches_root.contains(link) {
-            let Some(&j) = parent_joint.get(link) else {
-                break;
-            };
-            if !on_path.insert(link) {
-                return Err(err(format!(
-                    "joint '{}' closes a kinematic loop through link '{start}' (a URDF must be a tree)",
-                    robot.joints[j].name
-                )));
-            }
-            path.push(link);
-            link = robot.joints[j].parent.link.as_str();
-        }
-        reaches_root.extend(path.iter().copied());
-    }
-    let known_links = || {
-        let mut v: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
-        v.sort();
-        v.join(", ")
-    };
-    if !link_names.contains(base) {
-        return Err(err(format!(
-            "base link '{base}' is not defined; links: {}",
-            known_links()
-        )));
-    }
-    if tips.is_empty() {
-        return Err(err("no tip link given".into()));
-    }
-    // Joints on the paths base -> tip, root side first, without repeats.
-    let mut path_joints: Vec<usize> = Vec::new();
-    let mut on_chain: HashSet<usize> = HashSet::new();
-    for &tip in tips {
-        if !link_names.contains(tip) {
-            return Err(err(format!(
-                "tip link '{tip}' is not defined; links: {}",
-                known_links()
-            )));
-        }
-        let mut up = Vec::new();
-        let mut link = tip;
-        while link != base {
-            match parent_joint.get(link) {
-                Some(&j) => {
-                    up.push(j);
-                    link = robot.joints[j].parent.link.as_str();
-                }
-                None => {
-                    return Err(err(format!(
-                        "tip link '{tip}' is not below base link '{base}'"
-                    )));
-                }
-            }
-        }
-        for j in up.into_iter().rev() {
-            if on_chain.insert(j) {
-                path_joints.push(j);
-            }
-        }
-    }
+    let tree = Tree::of(robot, &err)?;
+    let path_joints = tree.path_joints(robot, base, tips, &err)?;
 
     let mut joints: Vec<Joint> = Vec::new();
     let mut frames = vec![Frame {
@@ -198,75 +104,25 @@ fn build<'a>(
         parent: None,
         offset: Isometry3::identity(),
     }];
-    // link -> (moving joint that carries it, pose in that joint's frame)
-    let mut anchor: HashMap<&str, (Option<usize>, Isometry3<f64>)> = HashMap::new();
+    let mut anchor: Anchors = HashMap::new();
     anchor.insert(base, (None, Isometry3::identity()));
     for &ji in &path_joints {
         let uj = &robot.joints[ji];
         let (parent, offset) = anchor[uj.parent.link.as_str()];
         let origin = offset * pose(&uj.origin.xyz, &uj.origin.rpy);
-        if let Some(m) = &uj.mimic {
-            return Err(err(format!(
-                "joint '{}' mimics joint '{}': mimic joints are not supported",
-                uj.name, m.joint
-            )));
-        }
-        use urdf_rs::JointType as T;
-        let kind = match uj.joint_type {
-            T::Fixed => {
-                anchor.insert(uj.child.link.as_str(), (parent, origin));
-                frames.push(Frame {
-                    name: uj.child.link.clone(),
-                    parent,
-                    offset: origin,
-                });
-                continue;
-            }
-            T::Revolute => JointKind::Revolute,
-            T::Continuous => JointKind::Continuous,
-            T::Prismatic => JointKind::Prismatic,
-            ref other => {
-                return Err(err(format!(
-                    "joint '{}' has type '{}', which bodyschema does not support (revolute, continuous, prismatic, fixed)",
-                    uj.name,
-                    format!("{other:?}").to_lowercase()
-                )));
+        let (carrier, at) = match moving_joint(uj, parent, origin, &err)? {
+            // A fixed joint folds into the frames below it.
+            None => (parent, origin),
+            Some(j) => {
+                joints.push(j);
+                (Some(joints.len() - 1), Isometry3::identity())
             }
         };
-        let axis = Vector3::from(*uj.axis.xyz);
-        let axis = Unit::try_new(axis, 1e-12)
-            .ok_or_else(|| err(format!("joint '{}': axis is zero", uj.name)))?;
-        let limits = if kind == JointKind::Continuous {
-            None
-        } else {
-            let (lo, hi) = (uj.limit.lower, uj.limit.upper);
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(err(format!(
-                    "joint '{}': limit lower={lo} upper={hi} is not a finite interval",
-                    uj.name
-                )));
-            }
-            Some(Limits { min: lo, max: hi })
-        };
-        let v = uj.limit.velocity;
-        let home = limits.map_or(0.0, |l| 0.0f64.clamp(l.min, l.max));
-        joints.push(Joint {
-            name: uj.name.clone(),
-            parent,
-            origin,
-            kind,
-            axis,
-            limits,
-            velocity_limit: (v.is_finite() && v > 0.0).then_some(v),
-            home,
-            start: None,
-        });
-        let idx = joints.len() - 1;
-        anchor.insert(uj.child.link.as_str(), (Some(idx), Isometry3::identity()));
+        anchor.insert(uj.child.link.as_str(), (carrier, at));
         frames.push(Frame {
             name: uj.child.link.clone(),
-            parent: Some(idx),
-            offset: Isometry3::identity(),
+            parent: carrier,
+            offset: at,
         });
     }
     if joints.is_empty() {
@@ -301,6 +157,192 @@ fn build<'a>(
     };
     model.validate().map_err(|e| err(e.to_string()))?;
     Ok((model, anchor))
+}
+
+/// The links of a URDF and the joint above each, checked to be a tree.
+struct Tree<'a> {
+    link_names: HashSet<&'a str>,
+    /// Child link -> joint index (a URDF is a tree: one parent joint per link).
+    parent_joint: HashMap<&'a str, usize>,
+}
+
+impl<'a> Tree<'a> {
+    /// The tree of `robot`: links defined once, joints between defined links, one parent joint
+    /// per link and no loop.
+    fn of(robot: &'a urdf_rs::Robot, err: &dyn Fn(String) -> Error) -> Result<Tree<'a>> {
+        let mut link_names = HashSet::new();
+        for l in &robot.links {
+            if !link_names.insert(l.name.as_str()) {
+                return Err(err(format!("link '{}' is defined twice", l.name)));
+            }
+        }
+        let mut parent_joint: HashMap<&str, usize> = HashMap::new();
+        for (i, j) in robot.joints.iter().enumerate() {
+            for (role, link) in [("parent", &j.parent.link), ("child", &j.child.link)] {
+                if !link_names.contains(link.as_str()) {
+                    return Err(err(format!(
+                        "joint '{}': {role} link '{link}' is not defined",
+                        j.name
+                    )));
+                }
+            }
+            if let Some(&other) = parent_joint.get(j.child.link.as_str()) {
+                return Err(err(format!(
+                    "link '{}' is the child of two joints, '{}' and '{}' (a URDF must be a tree)",
+                    j.child.link, robot.joints[other].name, j.name
+                )));
+            }
+            parent_joint.insert(j.child.link.as_str(), i);
+        }
+        let tree = Tree {
+            link_names,
+            parent_joint,
+        };
+        tree.check_no_loop(robot, err)?;
+        Ok(tree)
+    }
+
+    /// Walking up from any link must end at a root. Each link is walked once: a walk stops at a
+    /// link already known to reach a root, and meeting its own path again is a loop (linear in
+    /// the links, so a 100,000-joint chain loads in the time it takes to read).
+    fn check_no_loop(&self, robot: &urdf_rs::Robot, err: &dyn Fn(String) -> Error) -> Result<()> {
+        let mut reaches_root: HashSet<&str> = HashSet::with_capacity(self.link_names.len());
+        let mut path: Vec<&str> = Vec::new();
+        let mut on_path: HashSet<&str> = HashSet::new();
+        for start in self.parent_joint.keys() {
+            let mut link = *start;
+            path.clear();
+            on_path.clear();
+            while !reaches_root.contains(link) {
+                let Some(&j) = self.parent_joint.get(link) else {
+                    break;
+                };
+                if !on_path.insert(link) {
+                    return Err(err(format!(
+                        "joint '{}' closes a kinematic loop through link '{start}' (a URDF must be a tree)",
+                        robot.joints[j].name
+                    )));
+                }
+                path.push(link);
+                link = robot.joints[j].parent.link.as_str();
+            }
+            reaches_root.extend(path.iter().copied());
+        }
+        Ok(())
+    }
+
+    /// Joints on the paths base -> tip, root side first, without repeats.
+    fn path_joints(
+        &self,
+        robot: &urdf_rs::Robot,
+        base: &str,
+        tips: &[&str],
+        err: &dyn Fn(String) -> Error,
+    ) -> Result<Vec<usize>> {
+        let known_links = || {
+            let mut v: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
+            v.sort();
+            v.join(", ")
+        };
+        if !self.link_names.contains(base) {
+            return Err(err(format!(
+                "base link '{base}' is not defined; links: {}",
+                known_links()
+            )));
+        }
+        if tips.is_empty() {
+            return Err(err("no tip link given".into()));
+        }
+        let mut path_joints: Vec<usize> = Vec::new();
+        let mut on_chain: HashSet<usize> = HashSet::new();
+        for &tip in tips {
+            if !self.link_names.contains(tip) {
+                return Err(err(format!(
+                    "tip link '{tip}' is not defined; links: {}",
+                    known_links()
+                )));
+            }
+            let mut up = Vec::new();
+            let mut link = tip;
+            while link != base {
+                match self.parent_joint.get(link) {
+                    Some(&j) => {
+                        up.push(j);
+                        link = robot.joints[j].parent.link.as_str();
+                    }
+                    None => {
+                        return Err(err(format!(
+                            "tip link '{tip}' is not below base link '{base}'"
+                        )));
+                    }
+                }
+            }
+            for j in up.into_iter().rev() {
+                if on_chain.insert(j) {
+                    path_joints.push(j);
+                }
+            }
+        }
+        Ok(path_joints)
+    }
+}
+
+/// The model's joint for a URDF joint at `origin` in the frame of joint `parent`; `None` for a
+/// fixed joint. Mimic joints, other joint types, a zero axis and open limits are errors.
+fn moving_joint(
+    uj: &urdf_rs::Joint,
+    parent: Option<usize>,
+    origin: Isometry3<f64>,
+    err: &dyn Fn(String) -> Error,
+) -> Result<Option<Joint>> {
+    if let Some(m) = &uj.mimic {
+        return Err(err(format!(
+            "joint '{}' mimics joint '{}': mimic joints are not supported",
+            uj.name, m.joint
+        )));
+    }
+    use urdf_rs::JointType as T;
+    let kind = match uj.joint_type {
+        T::Fixed => return Ok(None),
+        T::Revolute => JointKind::Revolute,
+        T::Continuous => JointKind::Continuous,
+        T::Prismatic => JointKind::Prismatic,
+        ref other => {
+            return Err(err(format!(
+                "joint '{}' has type '{}', which bodyschema does not support (revolute, continuous, prismatic, fixed)",
+                uj.name,
+                format!("{other:?}").to_lowercase()
+            )));
+        }
+    };
+    let axis = Vector3::from(*uj.axis.xyz);
+    let axis = Unit::try_new(axis, 1e-12)
+        .ok_or_else(|| err(format!("joint '{}': axis is zero", uj.name)))?;
+    let limits = if kind == JointKind::Continuous {
+        None
+    } else {
+        let (lo, hi) = (uj.limit.lower, uj.limit.upper);
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            return Err(err(format!(
+                "joint '{}': limit lower={lo} upper={hi} is not a finite interval",
+                uj.name
+            )));
+        }
+        Some(Limits { min: lo, max: hi })
+    };
+    let v = uj.limit.velocity;
+    let home = limits.map_or(0.0, |l| 0.0f64.clamp(l.min, l.max));
+    Ok(Some(Joint {
+        name: uj.name.clone(),
+        parent,
+        origin,
+        kind,
+        axis,
+        limits,
+        velocity_limit: (v.is_finite() && v > 0.0).then_some(v),
+        home,
+        start: None,
+    }))
 }
 
 /// The visual elements of the model's links, and of the links fixed to them off the base-tip
