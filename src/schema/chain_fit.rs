@@ -190,6 +190,78 @@ pub fn fit_chain(
     progress: &mut dyn FnMut(&StartReport, usize) -> bool,
 ) -> Result<ChainFit> {
     params.validate()?;
+    let samples = check_fit_data(shape, obs, warm)?;
+    let (n, m) = (shape.kinds.len(), 3 * shape.moved_by.len());
+    let t0 = Instant::now();
+    let size = params.screen_samples.min(samples);
+    // Starts are judged on one evenly spaced subset (recorded data may run in time order).
+    let common: Vec<usize> = (0..size).map(|k| k * samples / size).collect();
+    let (common_q, common_x) = gather(obs, &common, n, m);
+    let fit = Fit {
+        shape,
+        obs,
+        judge: Observations {
+            q: &common_q,
+            x: &common_x,
+        },
+        params,
+        n,
+        m,
+        samples,
+        size,
+        scale: spread(obs.x),
+        t0,
+    };
+    let mut reports: Vec<StartReport> = Vec::new();
+    let mut polished: Vec<(ChainSchema, f64)> = Vec::new();
+    let mut go_on = true;
+    if let Some(w) = warm {
+        let (s, rmse, iterations) =
+            levenberg_marquardt(w.clone(), obs, params.max_iterations, params.robust);
+        let r = StartReport {
+            from: StartFrom::Description,
+            screen_rmse_mm: None,
+            train_rmse_mm: Some(rmse * 1e3),
+            iterations,
+        };
+        go_on &= progress(&r, 1);
+        reports.push(r);
+        polished.push((s, rmse * 1e3));
+    }
+    let warm_exact = polished.iter().any(|p| p.1 <= params.exact_mm);
+    let screened = if go_on && !warm_exact {
+        fit.screen(&mut reports, progress)
+    } else {
+        Vec::new()
+    };
+    fit.polish(screened, &mut reports, &mut polished);
+    let (schema, best) = polished
+        .into_iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .ok_or_else(|| Error::Invalid("chain fit: no start ran".into()))?;
+    if !best.is_finite() {
+        return Err(Error::Invalid(
+            "chain fit: no start reached a finite error (degenerate data?)".into(),
+        ));
+    }
+    schema.validate()?;
+    let (_, rejected) = inlier_rmse(&residual_norms(&schema, obs), m / 3, params.robust);
+    Ok(ChainFit {
+        schema,
+        train_rmse_mm: best,
+        rejected,
+        starts: reports,
+        elapsed_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Whether the observations are whole, finite samples of the shape, enough for the numbers to
+/// learn, and the warm start has the shape; the number of samples.
+fn check_fit_data(
+    shape: &ChainShape,
+    obs: Observations,
+    warm: Option<&ChainSchema>,
+) -> Result<usize> {
     let n = shape.kinds.len();
     let m = 3 * shape.moved_by.len();
     if n == 0 || m == 0 {
@@ -238,126 +310,134 @@ pub fn fit_chain(
             "chain fit: the warm start's joints or points are not the data's".into(),
         ));
     }
-    let t0 = Instant::now();
-    let scale = spread(obs.x);
-    let size = params.screen_samples.min(samples);
-    // Starts are judged on one evenly spaced subset (recorded data may run in time order).
-    let common: Vec<usize> = (0..size).map(|k| k * samples / size).collect();
-    let (common_q, common_x) = gather(obs, &common, n, m);
-    let judge = Observations {
-        q: &common_q,
-        x: &common_x,
-    };
-    let mut reports: Vec<StartReport> = Vec::new();
-    let mut polished: Vec<(ChainSchema, f64)> = Vec::new();
-    let mut go_on = true;
-    if let Some(w) = warm {
-        let (s, rmse, iterations) =
-            levenberg_marquardt(w.clone(), obs, params.max_iterations, params.robust);
-        let r = StartReport {
-            from: StartFrom::Description,
-            screen_rmse_mm: None,
-            train_rmse_mm: Some(rmse * 1e3),
-            iterations,
-        };
-        go_on &= progress(&r, 1);
-        reports.push(r);
-        polished.push((s, rmse * 1e3));
+    Ok(samples)
+}
+
+/// A random start after screening: the schema, its judged error (mm), its iterations and seed.
+type Screened = (ChainSchema, f64, usize, u64);
+
+/// One call of [`fit_chain`]: the data, the subset starts are judged on, the sizes.
+struct Fit<'a> {
+    shape: &'a ChainShape,
+    obs: Observations<'a>,
+    judge: Observations<'a>,
+    params: &'a ChainFitParams,
+    /// Joints and coordinates per sample.
+    n: usize,
+    m: usize,
+    samples: usize,
+    /// Samples each start is screened on.
+    size: usize,
+    /// Spread of the seen points (m), the size random starts are drawn at.
+    scale: f64,
+    t0: Instant,
+}
+
+impl Fit<'_> {
+    /// Random starts screened a round of one per thread at a time, until one is exact, enough
+    /// agree, time runs out or `progress` says stop.
+    fn screen(
+        &self,
+        reports: &mut Vec<StartReport>,
+        progress: &mut dyn FnMut(&StartReport, usize) -> bool,
+    ) -> Vec<Screened> {
+        let params = self.params;
+        let threads = rayon::current_num_threads().max(1);
+        let mut screened: Vec<Screened> = Vec::new();
+        let mut go_on = true;
+        while go_on && screened.len() < params.starts {
+            let round: Vec<u64> = (screened.len()..params.starts.min(screened.len() + threads))
+                .map(|k| params.seed.wrapping_mul(1_000_003).wrapping_add(k as u64))
+                .collect();
+            let results: Vec<Screened> = round
+                .into_par_iter()
+                .map(|seed| self.screen_start(seed))
+                .collect();
+            for r in results {
+                let report = StartReport {
+                    from: StartFrom::Random(r.3),
+                    screen_rmse_mm: Some(r.1),
+                    train_rmse_mm: None,
+                    iterations: r.2,
+                };
+                go_on &= progress(&report, reports.len() + 1);
+                reports.push(report);
+                screened.push(r);
+            }
+            let best = screened.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
+            let agreeing = screened
+                .iter()
+                .filter(|s| s.1 <= best * params.agreement + 1e-9)
+                .count();
+            let out_of_time = params
+                .time_limit_s
+                .is_some_and(|t| self.t0.elapsed().as_secs_f64() > t);
+            if best <= params.exact_mm
+                || (screened.len() >= params.min_starts && agreeing >= 2)
+                || out_of_time
+            {
+                break;
+            }
+        }
+        screened
     }
-    let warm_exact = polished.iter().any(|p| p.1 <= params.exact_mm);
-    let threads = rayon::current_num_threads().max(1);
-    let mut screened: Vec<(ChainSchema, f64, usize, u64)> = Vec::new();
-    while go_on && !warm_exact && screened.len() < params.starts {
-        let round: Vec<u64> = (screened.len()..params.starts.min(screened.len() + threads))
-            .map(|k| params.seed.wrapping_mul(1_000_003).wrapping_add(k as u64))
-            .collect();
-        let results: Vec<(ChainSchema, f64, usize, u64)> = round
+
+    /// One random start, fitted briefly on its own random subset and judged on the common one.
+    fn screen_start(&self, seed: u64) -> Screened {
+        // Each start learns on its own random subset: the basins of one subset of a data set
+        // can hide the global fit from every start.
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+        let picks = rand::seq::index::sample(&mut rng, self.samples, self.size).into_vec();
+        let (q, x) = gather(self.obs, &picks, self.n, self.m);
+        let init = random_init(self.shape, self.scale, seed);
+        let (s, _, it) = levenberg_marquardt(
+            init,
+            Observations { q: &q, x: &x },
+            self.params.screen_iterations,
+            self.params.robust,
+        );
+        let (judged, _) = inlier_rmse(
+            &residual_norms(&s, self.judge),
+            self.m / 3,
+            self.params.robust,
+        );
+        (s, judged * 1e3, it, seed)
+    }
+
+    /// Polishes the best screened starts and those near it on all the data: a local minimum is
+    /// rarely within 1.5x of the best.
+    fn polish(
+        &self,
+        mut screened: Vec<Screened>,
+        reports: &mut [StartReport],
+        polished: &mut Vec<(ChainSchema, f64)>,
+    ) {
+        let params = self.params;
+        screened.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let cut = screened
+            .first()
+            .map_or(0.0, |s| 1.5 * s.1 + params.exact_mm);
+        screened.retain(|s| s.1 <= cut);
+        screened.truncate(params.polished);
+        let polish: Vec<Screened> = screened
             .into_par_iter()
-            .map(|seed| {
-                // Each start learns on its own random subset: the basins of one subset of a
-                // data set can hide the global fit from every start.
-                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
-                let picks = rand::seq::index::sample(&mut rng, samples, size).into_vec();
-                let (q, x) = gather(obs, &picks, n, m);
-                let init = random_init(shape, scale, seed);
-                let (s, _, it) = levenberg_marquardt(
-                    init,
-                    Observations { q: &q, x: &x },
-                    params.screen_iterations,
-                    params.robust,
-                );
-                let (judged, _) = inlier_rmse(&residual_norms(&s, judge), m / 3, params.robust);
-                (s, judged * 1e3, it, seed)
+            .map(|(s, _, it, seed)| {
+                let (s, rmse, more) =
+                    levenberg_marquardt(s, self.obs, params.max_iterations, params.robust);
+                (s, rmse * 1e3, it + more, seed)
             })
             .collect();
-        for r in results {
-            let report = StartReport {
-                from: StartFrom::Random(r.3),
-                screen_rmse_mm: Some(r.1),
-                train_rmse_mm: None,
-                iterations: r.2,
-            };
-            go_on &= progress(&report, reports.len() + 1);
-            reports.push(report);
-            screened.push(r);
-        }
-        let best = screened.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
-        let agreeing = screened
-            .iter()
-            .filter(|s| s.1 <= best * params.agreement + 1e-9)
-            .count();
-        let out_of_time = params
-            .time_limit_s
-            .is_some_and(|t| t0.elapsed().as_secs_f64() > t);
-        if best <= params.exact_mm
-            || (screened.len() >= params.min_starts && agreeing >= 2)
-            || out_of_time
-        {
-            break;
+        for (s, rmse, it, seed) in polish {
+            if let Some(r) = reports
+                .iter_mut()
+                .find(|r| r.from == StartFrom::Random(seed))
+            {
+                r.train_rmse_mm = Some(rmse);
+                r.iterations = it;
+            }
+            polished.push((s, rmse));
         }
     }
-    screened.sort_by(|a, b| a.1.total_cmp(&b.1));
-    // Polish the best and those near it: a local minimum is rarely within 1.5x of it.
-    let cut = screened
-        .first()
-        .map_or(0.0, |s| 1.5 * s.1 + params.exact_mm);
-    screened.retain(|s| s.1 <= cut);
-    screened.truncate(params.polished);
-    let polish: Vec<(ChainSchema, f64, usize, u64)> = screened
-        .into_par_iter()
-        .map(|(s, _, it, seed)| {
-            let (s, rmse, more) = levenberg_marquardt(s, obs, params.max_iterations, params.robust);
-            (s, rmse * 1e3, it + more, seed)
-        })
-        .collect();
-    for (s, rmse, it, seed) in polish {
-        if let Some(r) = reports
-            .iter_mut()
-            .find(|r| r.from == StartFrom::Random(seed))
-        {
-            r.train_rmse_mm = Some(rmse);
-            r.iterations = it;
-        }
-        polished.push((s, rmse));
-    }
-    let (schema, best) = polished
-        .into_iter()
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .ok_or_else(|| Error::Invalid("chain fit: no start ran".into()))?;
-    if !best.is_finite() {
-        return Err(Error::Invalid(
-            "chain fit: no start reached a finite error (degenerate data?)".into(),
-        ));
-    }
-    schema.validate()?;
-    let (_, rejected) = inlier_rmse(&residual_norms(&schema, obs), m / 3, params.robust);
-    Ok(ChainFit {
-        schema,
-        train_rmse_mm: best,
-        rejected,
-        starts: reports,
-        elapsed_s: t0.elapsed().as_secs_f64(),
-    })
 }
 
 /// The samples `picks` of the observations, row-major.
