@@ -142,6 +142,167 @@ fn finite(file: &str, field: &str, v: f64) -> Result<f64> {
     }
 }
 
+/// The description's chain a real-body file names (a built-in robot or a URDF), with its
+/// observed points, and the chain's name.
+fn described_chain(f: &RealBodyFile, path: &Path, file: &str) -> Result<(Chain, String)> {
+    let model: Arc<Model> = match (&f.robot, &f.urdf) {
+        (Some(r), None) => builtin::load(r)?,
+        (None, Some(u)) => {
+            let u = path.parent().unwrap_or(Path::new(".")).join(u);
+            let base = f
+                .base
+                .as_deref()
+                .ok_or_else(|| Error::Invalid(format!("{file}: urdf needs base = \"LINK\"")))?;
+            let tip = f
+                .tip
+                .as_deref()
+                .ok_or_else(|| Error::Invalid(format!("{file}: urdf needs tip = \"LINK\"")))?;
+            Arc::new(urdf::load_file(&u, base, &[tip])?)
+        }
+        _ => {
+            return Err(Error::Invalid(format!(
+                "{file}: give robot = \"NAME\" or urdf = \"FILE\" (one of them)"
+            )));
+        }
+    };
+    let chain_name = match &f.chain {
+        Some(c) => c.clone(),
+        None => model
+            .chains
+            .first()
+            .map(|c| c.name.clone())
+            .ok_or_else(|| Error::Invalid(format!("{file}: the robot defines no chain")))?,
+    };
+    let nominal = Chain::named(model.clone(), &chain_name)?;
+    let points: Vec<String> = if f.points.is_empty() {
+        nominal.point_names().take(1).map(String::from).collect()
+    } else {
+        f.points.clone()
+    };
+    let pts: Vec<&str> = points.iter().map(String::as_str).collect();
+    Ok((nominal.with_points(&pts)?, chain_name))
+}
+
+/// Whether the deviations have one entry per joint of an `n`-joint chain (or none) and every
+/// value is finite and in its range.
+fn check_deviations(d: &Deviations, file: &str, n: usize, chain_name: &str) -> Result<()> {
+    for (field, len) in [
+        ("deviations.zero_offset_deg", d.zero_offset_deg.len()),
+        ("deviations.zero_offset_mm", d.zero_offset_mm.len()),
+        ("deviations.origin_mm", d.origin_mm.len()),
+        ("deviations.origin_deg", d.origin_deg.len()),
+    ] {
+        if len != 0 && len != n {
+            return Err(Error::Invalid(format!(
+                "{file}: {field} has {len} entries, the chain '{chain_name}' has {n} joints"
+            )));
+        }
+    }
+    for (field, v) in [
+        ("deviations.zero_offset_sigma_deg", d.zero_offset_sigma_deg),
+        ("deviations.origin_sigma_mm", d.origin_sigma_mm),
+        ("deviations.origin_sigma_deg", d.origin_sigma_deg),
+    ] {
+        if finite(file, field, v)? < 0.0 || v > 1e4 {
+            return Err(Error::Invalid(format!(
+                "{file}: {field} = {} is not in [0, 10000]",
+                crate::io::shown(v)
+            )));
+        }
+    }
+    check_rows(file, "deviations.origin_mm", &d.origin_mm, 1e4)?;
+    check_rows(file, "deviations.origin_deg", &d.origin_deg, 360.0)?;
+    for (i, v) in d.zero_offset_deg.iter().enumerate() {
+        if finite(file, "deviations.zero_offset_deg", *v)?.abs() > 360.0 {
+            return Err(Error::Invalid(format!(
+                "{file}: deviations.zero_offset_deg[{i}] = {v} is beyond ±360"
+            )));
+        }
+    }
+    for (i, v) in d.zero_offset_mm.iter().enumerate() {
+        if finite(file, "deviations.zero_offset_mm", *v)?.abs() > 1e4 {
+            return Err(Error::Invalid(format!(
+                "{file}: deviations.zero_offset_mm[{i}] = {v} is beyond ±10000"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Every value of rows of three finite and within ±`limit`.
+fn check_rows(file: &str, field: &str, v: &[[f64; 3]], limit: f64) -> Result<()> {
+    for (i, row) in v.iter().enumerate() {
+        for x in row {
+            if finite(file, field, *x)?.abs() > limit {
+                return Err(Error::Invalid(format!(
+                    "{file}: {field}[{i}] = {} is beyond ±{limit}",
+                    crate::io::shown(*x)
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// An offset in the other joint kind's unit is a mistake, not something to convert.
+fn check_offset_units(
+    d: &Deviations,
+    file: &str,
+    nominal: &Chain,
+    kinds: &[JointKind],
+) -> Result<()> {
+    for (i, kind) in kinds.iter().enumerate() {
+        let name = &nominal.model().joints[nominal.joint_indices()[i]].name;
+        let (field, v) = if kind.is_rotational() {
+            ("zero_offset_mm", d.zero_offset_mm.get(i))
+        } else {
+            ("zero_offset_deg", d.zero_offset_deg.get(i))
+        };
+        if let Some(v) = v.filter(|v| **v != 0.0) {
+            let (what, unit) = if kind.is_rotational() {
+                ("turns", "zero_offset_deg")
+            } else {
+                ("slides", "zero_offset_mm")
+            };
+            return Err(Error::Invalid(format!(
+                "{file}: deviations.{field}[{i}] = {v}, but joint '{name}' {what}: give its \
+                 offset in deviations.{unit}"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Each joint's encoder zero offset (rad or m) and origin deviation (mm, deg), the given
+/// values plus the seeded draws.
+#[allow(clippy::type_complexity)]
+fn draw_deviations(
+    d: &Deviations,
+    seed: u64,
+    kinds: &[JointKind],
+) -> (Vec<f64>, Vec<([f64; 3], [f64; 3])>) {
+    let n = kinds.len();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut gauss = |s: f64| rng.sample::<f64, _>(StandardNormal) * s;
+    let mut zero_offset = vec![0.0; n];
+    let mut origin = vec![([0.0; 3], [0.0; 3]); n];
+    for j in 0..n {
+        // The draw is made for every joint so a chain's offsets do not depend on its kinds.
+        let drawn = gauss(d.zero_offset_sigma_deg);
+        zero_offset[j] = if kinds[j].is_rotational() {
+            (d.zero_offset_deg.get(j).copied().unwrap_or(0.0) + drawn).to_radians()
+        } else {
+            d.zero_offset_mm.get(j).copied().unwrap_or(0.0) * 1e-3
+        };
+        for k in 0..3 {
+            origin[j].0[k] = d.origin_mm.get(j).map_or(0.0, |v| v[k]) + gauss(d.origin_sigma_mm);
+            origin[j].1[k] =
+                d.origin_deg.get(j).map_or(0.0, |v| v[k]) + gauss(d.origin_sigma_deg);
+        }
+    }
+    (zero_offset, origin)
+}
+
 impl RealBody {
     /// Read and parse a real-body file (TOML, as in the module's example).
     pub fn load(path: &Path) -> Result<RealBody> {
@@ -154,123 +315,18 @@ impl RealBody {
         let file = path.display().to_string();
         let f: RealBodyFile =
             toml::from_str(text).map_err(|e| Error::Invalid(format!("{file}: {e}")))?;
-        let model: Arc<Model> =
-            match (&f.robot, &f.urdf) {
-                (Some(r), None) => builtin::load(r)?,
-                (None, Some(u)) => {
-                    let u = path.parent().unwrap_or(Path::new(".")).join(u);
-                    let base = f.base.as_deref().ok_or_else(|| {
-                        Error::Invalid(format!("{file}: urdf needs base = \"LINK\""))
-                    })?;
-                    let tip = f.tip.as_deref().ok_or_else(|| {
-                        Error::Invalid(format!("{file}: urdf needs tip = \"LINK\""))
-                    })?;
-                    Arc::new(urdf::load_file(&u, base, &[tip])?)
-                }
-                _ => {
-                    return Err(Error::Invalid(format!(
-                        "{file}: give robot = \"NAME\" or urdf = \"FILE\" (one of them)"
-                    )));
-                }
-            };
-        let chain_name = match &f.chain {
-            Some(c) => c.clone(),
-            None => model
-                .chains
-                .first()
-                .map(|c| c.name.clone())
-                .ok_or_else(|| Error::Invalid(format!("{file}: the robot defines no chain")))?,
-        };
-        let mut nominal = Chain::named(model.clone(), &chain_name)?;
-        let points: Vec<String> = if f.points.is_empty() {
-            nominal.point_names().take(1).map(String::from).collect()
-        } else {
-            f.points.clone()
-        };
-        let pts: Vec<&str> = points.iter().map(String::as_str).collect();
-        nominal = nominal.with_points(&pts)?;
+        let (nominal, chain_name) = described_chain(&f, path, &file)?;
         let n = nominal.dof();
         let d = &f.deviations;
-        for (field, len) in [
-            ("deviations.zero_offset_deg", d.zero_offset_deg.len()),
-            ("deviations.zero_offset_mm", d.zero_offset_mm.len()),
-            ("deviations.origin_mm", d.origin_mm.len()),
-            ("deviations.origin_deg", d.origin_deg.len()),
-        ] {
-            if len != 0 && len != n {
-                return Err(Error::Invalid(format!(
-                    "{file}: {field} has {len} entries, the chain '{chain_name}' has {n} joints"
-                )));
-            }
-        }
-        for (field, v) in [
-            ("deviations.zero_offset_sigma_deg", d.zero_offset_sigma_deg),
-            ("deviations.origin_sigma_mm", d.origin_sigma_mm),
-            ("deviations.origin_sigma_deg", d.origin_sigma_deg),
-        ] {
-            if finite(&file, field, v)? < 0.0 || v > 1e4 {
-                return Err(Error::Invalid(format!(
-                    "{file}: {field} = {} is not in [0, 10000]",
-                    crate::io::shown(v)
-                )));
-            }
-        }
-        let check3 = |field: &str, v: &[[f64; 3]], limit: f64| -> Result<()> {
-            for (i, row) in v.iter().enumerate() {
-                for x in row {
-                    if finite(&file, field, *x)?.abs() > limit {
-                        return Err(Error::Invalid(format!(
-                            "{file}: {field}[{i}] = {} is beyond ±{limit}",
-                            crate::io::shown(*x)
-                        )));
-                    }
-                }
-            }
-            Ok(())
-        };
-        check3("deviations.origin_mm", &d.origin_mm, 1e4)?;
-        check3("deviations.origin_deg", &d.origin_deg, 360.0)?;
-        for (i, v) in d.zero_offset_deg.iter().enumerate() {
-            if finite(&file, "deviations.zero_offset_deg", *v)?.abs() > 360.0 {
-                return Err(Error::Invalid(format!(
-                    "{file}: deviations.zero_offset_deg[{i}] = {v} is beyond ±360"
-                )));
-            }
-        }
-        for (i, v) in d.zero_offset_mm.iter().enumerate() {
-            if finite(&file, "deviations.zero_offset_mm", *v)?.abs() > 1e4 {
-                return Err(Error::Invalid(format!(
-                    "{file}: deviations.zero_offset_mm[{i}] = {v} is beyond ±10000"
-                )));
-            }
-        }
-        // An offset in the other joint kind's unit is a mistake, not something to convert.
+        check_deviations(d, &file, n, &chain_name)?;
         let kinds: Vec<JointKind> = nominal
             .joint_indices()
             .iter()
             .map(|&j| nominal.model().joints[j].kind)
             .collect();
-        for (i, kind) in kinds.iter().enumerate() {
-            let name = &nominal.model().joints[nominal.joint_indices()[i]].name;
-            let (field, v) = if kind.is_rotational() {
-                ("zero_offset_mm", d.zero_offset_mm.get(i))
-            } else {
-                ("zero_offset_deg", d.zero_offset_deg.get(i))
-            };
-            if let Some(v) = v.filter(|v| **v != 0.0) {
-                let (what, unit) = if kind.is_rotational() {
-                    ("turns", "zero_offset_deg")
-                } else {
-                    ("slides", "zero_offset_mm")
-                };
-                return Err(Error::Invalid(format!(
-                    "{file}: deviations.{field}[{i}] = {v}, but joint '{name}' {what}: give its \
-                     offset in deviations.{unit}"
-                )));
-            }
-        }
+        check_offset_units(d, &file, &nominal, &kinds)?;
         if let Some(t) = &f.tool {
-            check3("tool.offset_mm", &[t.offset_mm], 1e4)?;
+            check_rows(&file, "tool.offset_mm", &[t.offset_mm], 1e4)?;
         }
         let sag = match &f.sag {
             Some(s) => {
@@ -284,25 +340,7 @@ impl RealBody {
             }
             None => 0.0,
         };
-        let mut rng = ChaCha8Rng::seed_from_u64(f.seed);
-        let mut gauss = |s: f64| rng.sample::<f64, _>(StandardNormal) * s;
-        let mut zero_offset = vec![0.0; n];
-        let mut origin = vec![([0.0; 3], [0.0; 3]); n];
-        for j in 0..n {
-            // The draw is made for every joint so a chain's offsets do not depend on its kinds.
-            let drawn = gauss(d.zero_offset_sigma_deg);
-            zero_offset[j] = if kinds[j].is_rotational() {
-                (d.zero_offset_deg.get(j).copied().unwrap_or(0.0) + drawn).to_radians()
-            } else {
-                d.zero_offset_mm.get(j).copied().unwrap_or(0.0) * 1e-3
-            };
-            for k in 0..3 {
-                origin[j].0[k] =
-                    d.origin_mm.get(j).map_or(0.0, |v| v[k]) + gauss(d.origin_sigma_mm);
-                origin[j].1[k] =
-                    d.origin_deg.get(j).map_or(0.0, |v| v[k]) + gauss(d.origin_sigma_deg);
-            }
-        }
+        let (zero_offset, origin) = draw_deviations(d, f.seed, &kinds);
         let mut body = RealBody {
             truth: nominal.clone(),
             nominal,
