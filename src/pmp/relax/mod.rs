@@ -25,7 +25,9 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::{DMatrix, DVector, SMatrix, SymmetricEigen};
+use nalgebra::{DMatrix, DVector};
+
+mod flow;
 
 use super::field::Fields;
 use super::network::{NetworkWorkspace, PmpNetwork};
@@ -416,173 +418,6 @@ impl<'n> Relaxation<'n> {
         Ok(worst)
     }
 
-    /// One step of the field flow over a time-base increment `du`, into `self.dq`.
-    fn field_step(&mut self, du: f64, params: &RelaxParams, fields: &Fields) {
-        let n = self.net.dof();
-        let m = self.e.len();
-        let limits = &self.net.limits;
-        self.stopped.iter_mut().for_each(|s| *s = false);
-        self.dq.iter_mut().for_each(|d| *d = 0.0);
-        self.aeff.copy_from_slice(&self.net.admittance);
-        let adm = &mut self.aeff;
-        let mut reweighted = params.limit_band <= 0.0;
-        // Each round re-solves for the joints not yet at a stop.
-        for _round in 0..=n + 1 {
-            // S = B A Bᵀ over the free joints.
-            self.s.fill(0.0);
-            for c in 0..n {
-                let a = adm[c];
-                if a == 0.0 || self.stopped[c] {
-                    continue;
-                }
-                for i in 0..m {
-                    let bi = self.b[(i, c)] * a;
-                    for j in 0..=i {
-                        self.s[(i, j)] += bi * self.b[(j, c)];
-                    }
-                }
-            }
-            for i in 0..m {
-                for j in 0..i {
-                    self.s[(j, i)] = self.s[(i, j)];
-                }
-            }
-            sym_eigen(&self.s, &mut self.vals, &mut self.vecs);
-            let lmax = self.vals.iter().cloned().fold(0.0, f64::max);
-            if lmax <= 1e-300 {
-                break;
-            }
-            let scale = if params.shaping { 1.0 / lmax } else { 1.0 };
-            let h = match params.integrator {
-                Integrator::Exponential => du.min(params.equilibrium_gain),
-                Integrator::Euler => du.min(1.0),
-            };
-            // c = Vᵀ e', then w = V φ(sΛ, h) c · s.
-            self.c.gemv_tr(1.0, &self.vecs, &self.e, 0.0);
-            for (k, ck) in self.c.iter_mut().enumerate() {
-                let mu = scale * self.vals[k].max(0.0);
-                let phi = match params.integrator {
-                    Integrator::Exponential => {
-                        if mu * h < 1e-8 {
-                            h
-                        } else {
-                            -(-mu * h).exp_m1() / mu
-                        }
-                    }
-                    Integrator::Euler => h,
-                };
-                *ck *= phi * scale;
-            }
-            self.w.gemv(1.0, &self.vecs, &self.c, 0.0);
-            // Δq = A Bᵀ w for the free joints; the trust region bounds the largest.
-            let mut largest: f64 = 0.0;
-            for c in 0..n {
-                if adm[c] == 0.0 || self.stopped[c] {
-                    continue;
-                }
-                let mut t = 0.0;
-                for i in 0..m {
-                    t += self.b[(i, c)] * self.w[i];
-                }
-                let d = adm[c] * t;
-                self.dq[c] = d;
-                largest = largest.max(d.abs());
-            }
-            if !reweighted {
-                // Admittance shaping near the limits: a joint heading into a limit within the
-                // band yields in proportion to its distance, so the others take the motion.
-                reweighted = true;
-                let mut changed = false;
-                for c in 0..n {
-                    let l = limits[c];
-                    let band = params.limit_band * l.span();
-                    let d = if self.dq[c] > 0.0 {
-                        l.max - self.q[c]
-                    } else {
-                        self.q[c] - l.min
-                    };
-                    if adm[c] > 0.0 && d < band {
-                        adm[c] *= (d / band).max(0.02);
-                        changed = true;
-                    }
-                }
-                if changed {
-                    self.dq.iter_mut().for_each(|d| *d = 0.0);
-                    continue;
-                }
-            }
-            let shrink = if largest > params.max_joint_step {
-                params.max_joint_step / largest
-            } else {
-                1.0
-            };
-            let mut any_stop = false;
-            for c in 0..n {
-                if adm[c] == 0.0 || self.stopped[c] {
-                    continue;
-                }
-                self.dq[c] *= shrink;
-                let target = self.q[c] + self.dq[c];
-                let l = limits[c];
-                let stop = if target > l.max {
-                    Some(l.max)
-                } else if target < l.min {
-                    Some(l.min)
-                } else {
-                    None
-                };
-                if let Some(at) = stop {
-                    // The joint meets its stop; its motion there is taken off the error the
-                    // other joints must still cover.
-                    let d = at - self.q[c];
-                    self.dq[c] = d;
-                    self.stopped[c] = true;
-                    for i in 0..m {
-                        self.e[i] -= self.b[(i, c)] * d;
-                    }
-                    any_stop = true;
-                }
-            }
-            if !any_stop {
-                break;
-            }
-            // Re-solve for the remaining joints: reset their steps.
-            for c in 0..n {
-                if !self.stopped[c] {
-                    self.dq[c] = 0.0;
-                }
-            }
-        }
-        // The joint field, explicit and bounded (off in the terminal phase, where du = ∞).
-        if du.is_finite() && self.a_max > 0.0 {
-            let f = du.min(1.0);
-            let jf = &fields.joint;
-            for c in 0..n {
-                let a = adm[c];
-                if a == 0.0 || self.stopped[c] {
-                    continue;
-                }
-                let w = f * a / self.a_max;
-                let l = limits[c];
-                let q = self.q[c] + self.dq[c];
-                let band = jf.limit_margin * l.span();
-                let mut push = 0.0;
-                if band > 0.0 {
-                    if q - l.min < band {
-                        push += jf.limit_gain * (band - (q - l.min));
-                    }
-                    if l.max - q < band {
-                        push -= jf.limit_gain * (band - (l.max - q));
-                    }
-                }
-                if let Some(rest) = &jf.rest {
-                    push += rest.gain * (rest.posture[c] - q);
-                }
-                self.dq[c] = (q + w * push).clamp(l.min, l.max) - self.q[c];
-            }
-        }
-    }
-
     /// Relaxes from `q0` under `fields`; the final posture stays in [`Relaxation::posture`]. With
     /// `record`, the motion is appended to it (one sample per step, the terminal one at the end
     /// time).
@@ -766,33 +601,5 @@ impl Relaxation<'_> {
             self.net.positions(&mut self.ws, &self.q)?;
         }
         Ok((best, used, winner))
-    }
-}
-
-/// Symmetric eigen-decomposition into preallocated buffers; sizes 3, 6 and 9 (one, two and three
-/// goals) stay on the stack.
-fn sym_eigen(s: &DMatrix<f64>, vals: &mut DVector<f64>, vecs: &mut DMatrix<f64>) {
-    macro_rules! fixed {
-        ($n:literal) => {{
-            let m = SMatrix::<f64, $n, $n>::from_fn(|r, c| s[(r, c)]);
-            let e = SymmetricEigen::new(m);
-            for i in 0..$n {
-                vals[i] = e.eigenvalues[i];
-                for r in 0..$n {
-                    vecs[(r, i)] = e.eigenvectors[(r, i)];
-                }
-            }
-        }};
-    }
-    match s.nrows() {
-        0 => {}
-        3 => fixed!(3),
-        6 => fixed!(6),
-        9 => fixed!(9),
-        _ => {
-            let e = SymmetricEigen::new(s.clone());
-            vals.copy_from(&e.eigenvalues);
-            vecs.copy_from(&e.eigenvectors);
-        }
     }
 }
