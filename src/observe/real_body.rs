@@ -296,8 +296,7 @@ fn draw_deviations(
         };
         for k in 0..3 {
             origin[j].0[k] = d.origin_mm.get(j).map_or(0.0, |v| v[k]) + gauss(d.origin_sigma_mm);
-            origin[j].1[k] =
-                d.origin_deg.get(j).map_or(0.0, |v| v[k]) + gauss(d.origin_sigma_deg);
+            origin[j].1[k] = d.origin_deg.get(j).map_or(0.0, |v| v[k]) + gauss(d.origin_sigma_deg);
         }
     }
     (zero_offset, origin)

@@ -212,7 +212,6 @@ impl Relaxation<'_> {
             self.dq[c] = (q + w * push).clamp(l.min, l.max) - self.q[c];
         }
     }
-
 }
 
 /// Symmetric eigen-decomposition into preallocated buffers; sizes 3, 6 and 9 (one, two and three
