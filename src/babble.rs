@@ -218,111 +218,15 @@ impl Dataset {
         };
         // A byte-order mark (spreadsheets write one) is not part of the first column's name.
         let mut lines = text.strip_prefix('\u{feff}').unwrap_or(&text).lines();
-        let header: Vec<&str> = lines
-            .next()
-            .ok_or_else(|| bad(1, "the file is empty (no header line)".into()))?
-            .split(',')
-            .map(str::trim)
-            .collect();
-        let mut seen = std::collections::HashSet::with_capacity(header.len());
-        for (i, name) in header.iter().enumerate() {
-            if name.is_empty() {
-                return Err(bad(1, format!("column {} has no name", i + 1)));
-            }
-            if !seen.insert(*name) {
-                return Err(bad(
-                    1,
-                    format!("column '{name}' appears twice in the header"),
-                ));
-            }
-        }
+        let header = read_header(lines.next(), &bad)?;
         let side = sidecar(path);
         let mut meta = if side.exists() {
-            let t = crate::io::read_text(&side, crate::io::SETTINGS_LIMIT, "data set sidecar")?;
-            let m: DatasetMeta = serde_json::from_str(&t).map_err(|e| Error::Dataset {
-                file: side.display().to_string(),
-                line: e.line(),
-                message: e.to_string(),
-            })?;
-            m.validate().map_err(|message| bad_side(&side, message))?;
-            let expected = m.joints.len() + 3 * m.points.len();
-            if header.len() != expected {
-                return Err(bad(
-                    1,
-                    format!(
-                        "header has {} columns but {} lists {} joints and {} points ({expected} columns)",
-                        header.len(),
-                        side.display(),
-                        m.joints.len(),
-                        m.points.len()
-                    ),
-                ));
-            }
-            let named = m.joints.iter().cloned().chain(
-                m.points
-                    .iter()
-                    .flat_map(|p| ["x", "y", "z"].map(|a| format!("{p}_{a}"))),
-            );
-            for (i, (col, want)) in header.iter().zip(named).enumerate() {
-                if *col != want {
-                    return Err(bad(
-                        1,
-                        format!(
-                            "column {} is '{col}', but {} makes it '{want}'",
-                            i + 1,
-                            side.display()
-                        ),
-                    ));
-                }
-            }
-            m
+            sidecar_meta(&side, &header, &bad)?
         } else {
             infer_meta(&header).map_err(|m| bad(1, m))?
         };
-        let width = header.len();
-        let nj = meta.joints.len();
-        let mut q = Vec::new();
-        let mut x = Vec::new();
-        for (k, line) in lines.enumerate() {
-            let ln = k + 2;
-            if line.trim().is_empty() {
-                continue;
-            }
-            let mut n = 0;
-            for (c, cell) in line.split(',').enumerate() {
-                let v: f64 = cell.trim().parse().map_err(|_| {
-                    bad(
-                        ln,
-                        format!(
-                            "column '{}': '{cell}' is not a number",
-                            header.get(c).unwrap_or(&"?")
-                        ),
-                    )
-                })?;
-                if !v.is_finite() {
-                    return Err(bad(
-                        ln,
-                        format!(
-                            "column '{}': {v} is not finite",
-                            header.get(c).unwrap_or(&"?")
-                        ),
-                    ));
-                }
-                if c < nj {
-                    q.push(v)
-                } else {
-                    x.push(v)
-                }
-                n += 1;
-            }
-            if n != width {
-                return Err(bad(
-                    ln,
-                    format!("{n} values, the header has {width} columns"),
-                ));
-            }
-        }
-        let samples = q.len() / nj.max(1);
+        let (q, x) = read_rows(lines, &header, meta.joints.len(), &bad)?;
+        let samples = q.len() / meta.joints.len().max(1);
         if meta.samples != samples {
             if side.exists() {
                 return Err(bad(
@@ -338,6 +242,130 @@ impl Dataset {
         }
         Ok(Dataset { meta, q, x })
     }
+}
+
+/// The column names of a data set's header line, each named once.
+fn read_header<'t>(
+    line: Option<&'t str>,
+    bad: &dyn Fn(usize, String) -> Error,
+) -> Result<Vec<&'t str>> {
+    let header: Vec<&str> = line
+        .ok_or_else(|| bad(1, "the file is empty (no header line)".into()))?
+        .split(',')
+        .map(str::trim)
+        .collect();
+    let mut seen = std::collections::HashSet::with_capacity(header.len());
+    for (i, name) in header.iter().enumerate() {
+        if name.is_empty() {
+            return Err(bad(1, format!("column {} has no name", i + 1)));
+        }
+        if !seen.insert(*name) {
+            return Err(bad(
+                1,
+                format!("column '{name}' appears twice in the header"),
+            ));
+        }
+    }
+    Ok(header)
+}
+
+/// The metadata of a data set's sidecar, checked to name the header's columns in order.
+fn sidecar_meta(
+    side: &Path,
+    header: &[&str],
+    bad: &dyn Fn(usize, String) -> Error,
+) -> Result<DatasetMeta> {
+    let t = crate::io::read_text(side, crate::io::SETTINGS_LIMIT, "data set sidecar")?;
+    let m: DatasetMeta = serde_json::from_str(&t).map_err(|e| Error::Dataset {
+        file: side.display().to_string(),
+        line: e.line(),
+        message: e.to_string(),
+    })?;
+    m.validate().map_err(|message| bad_side(side, message))?;
+    let expected = m.joints.len() + 3 * m.points.len();
+    if header.len() != expected {
+        return Err(bad(
+            1,
+            format!(
+                "header has {} columns but {} lists {} joints and {} points ({expected} columns)",
+                header.len(),
+                side.display(),
+                m.joints.len(),
+                m.points.len()
+            ),
+        ));
+    }
+    let named = m.joints.iter().cloned().chain(
+        m.points
+            .iter()
+            .flat_map(|p| ["x", "y", "z"].map(|a| format!("{p}_{a}"))),
+    );
+    for (i, (col, want)) in header.iter().zip(named).enumerate() {
+        if *col != want {
+            return Err(bad(
+                1,
+                format!(
+                    "column {} is '{col}', but {} makes it '{want}'",
+                    i + 1,
+                    side.display()
+                ),
+            ));
+        }
+    }
+    Ok(m)
+}
+
+/// The rows after the header: the first `nj` values of each the joints, the rest the points;
+/// every value a finite number and every row as wide as the header.
+fn read_rows<'t>(
+    lines: impl Iterator<Item = &'t str>,
+    header: &[&str],
+    nj: usize,
+    bad: &dyn Fn(usize, String) -> Error,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    let width = header.len();
+    let mut q = Vec::new();
+    let mut x = Vec::new();
+    for (k, line) in lines.enumerate() {
+        let ln = k + 2;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let mut n = 0;
+        for (c, cell) in line.split(',').enumerate() {
+            let v: f64 = cell.trim().parse().map_err(|_| {
+                bad(
+                    ln,
+                    format!(
+                        "column '{}': '{cell}' is not a number",
+                        header.get(c).unwrap_or(&"?")
+                    ),
+                )
+            })?;
+            if !v.is_finite() {
+                return Err(bad(
+                    ln,
+                    format!(
+                        "column '{}': {v} is not finite",
+                        header.get(c).unwrap_or(&"?")
+                    ),
+                ));
+            }
+            if c < nj {
+                q.push(v)
+            } else {
+                x.push(v)
+            }
+            n += 1;
+        }
+        if n != width {
+            return Err(bad(
+                ln,
+                format!("{n} values, the header has {width} columns"),
+            ));
+        }
+    }
+    Ok((q, x))
 }
 
 fn bad_side(side: &Path, message: String) -> Error {
@@ -534,36 +562,7 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
             MAX_DATA_BYTES >> 30
         )));
     }
-    let limits = match &params.ranges {
-        None => chain.limits(),
-        Some(r) => {
-            let names: Vec<&str> = chain.joint_names().collect();
-            if r.len() != dof {
-                return Err(Error::Invalid(format!(
-                    "babbling ranges: {} given for the {dof} joints of chain '{}' ({})",
-                    r.len(),
-                    chain.name(),
-                    names.join(", ")
-                )));
-            }
-            for ((range, lim), name) in r.iter().zip(chain.limits()).zip(&names) {
-                let ok = range.min.is_finite()
-                    && range.max.is_finite()
-                    && range.min <= range.max
-                    && range.min >= lim.min
-                    && range.max <= lim.max;
-                if !ok {
-                    return Err(Error::Invalid(format!(
-                        "babbling range of joint '{name}' [{}, {}] is not an interval inside its \
-                         limits [{}, {}]",
-                        range.min, range.max, lim.min, lim.max
-                    )));
-                }
-            }
-            r.clone()
-        }
-    };
-    let sigma = params.noise_mm * 1e-3;
+    let limits = babbling_limits(chain, params)?;
     // The whole data set is taken at once, and a refusal (a memory limit) is an error, not an
     // abort; each chunk then fills its own part.
     let mut q: Vec<f64> = Vec::new();
@@ -583,57 +582,109 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
         .par_chunks_mut(CHUNK * dof)
         .zip(x.par_chunks_mut(CHUNK * nout))
         .enumerate()
-        .map(|(k, (qs, xs))| {
-            let want = qs.len() / dof;
-            // Postures and noise from separate streams: adding noise does not change the postures.
-            let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
-            rng.set_stream(2 * k as u64);
-            let mut noise_rng = ChaCha8Rng::seed_from_u64(params.seed);
-            noise_rng.set_stream(2 * k as u64 + 1);
-            let mut ws = chain.workspace();
-            let mut q = vec![0.0; dof];
-            let mut x = vec![0.0; nout];
-            let mut draws = 0u64;
-            let mut kept = 0;
-            let max_draws = (params.max_draws_per_sample.max(1) * want) as u64;
-            while kept < want {
-                // A box no draw has reached in a million is not worth the whole budget.
-                if draws >= max_draws || (kept == 0 && draws >= FRUITLESS_DRAWS) {
-                    return Err(Error::Invalid(format!(
-                        "only {kept} of {draws} configurations put every point of chain '{}' \
-                         ({}) inside the workspace box {:?} m; is the box reachable by all of them?",
-                        chain.name(),
-                        chain.point_names().collect::<Vec<_>>().join(", "),
-                        params.workspace.expect("only a box rejects")
-                    )));
-                }
-                draws += 1;
-                for (v, l) in q.iter_mut().zip(&limits) {
-                    *v = l.min + l.span() * rng.random::<f64>();
-                }
-                chain.positions(&mut ws, &q, &mut x)?;
-                if let Some(b) = &params.workspace
-                    && !x.chunks(3).all(|p| b.contains(p))
-                {
-                    continue;
-                }
-                qs[kept * dof..(kept + 1) * dof].copy_from_slice(&q);
-                for (out, &v) in xs[kept * nout..(kept + 1) * nout].iter_mut().zip(&x) {
-                    *out = if sigma > 0.0 {
-                        let n: f64 = noise_rng.sample(StandardNormal);
-                        v + sigma * n
-                    } else {
-                        v
-                    };
-                }
-                kept += 1;
-            }
-            Ok(draws)
-        })
+        .map(|(k, (qs, xs))| babble_chunk(chain, params, &limits, k, qs, xs))
         .collect::<Result<_>>()?;
     let draws: u64 = draws.iter().sum();
+    let meta = babbled_meta(chain, params, draws);
+    Ok(Dataset { meta, q, x })
+}
+
+/// The joint ranges babbled in: the chain's limits, or the ranges given, each checked to be an
+/// interval inside its joint's limits.
+fn babbling_limits(chain: &Chain, params: &BabbleParams) -> Result<Vec<Limits>> {
+    let dof = chain.dof();
+    let Some(r) = &params.ranges else {
+        return Ok(chain.limits());
+    };
+    let names: Vec<&str> = chain.joint_names().collect();
+    if r.len() != dof {
+        return Err(Error::Invalid(format!(
+            "babbling ranges: {} given for the {dof} joints of chain '{}' ({})",
+            r.len(),
+            chain.name(),
+            names.join(", ")
+        )));
+    }
+    for ((range, lim), name) in r.iter().zip(chain.limits()).zip(&names) {
+        let ok = range.min.is_finite()
+            && range.max.is_finite()
+            && range.min <= range.max
+            && range.min >= lim.min
+            && range.max <= lim.max;
+        if !ok {
+            return Err(Error::Invalid(format!(
+                "babbling range of joint '{name}' [{}, {}] is not an interval inside its \
+                 limits [{}, {}]",
+                range.min, range.max, lim.min, lim.max
+            )));
+        }
+    }
+    Ok(r.clone())
+}
+
+/// Fills chunk `k` of the data set (`qs`, `xs`) with postures drawn in `limits` whose points
+/// all lie in the workspace box; returns the draws it took.
+fn babble_chunk(
+    chain: &Chain,
+    params: &BabbleParams,
+    limits: &[Limits],
+    k: usize,
+    qs: &mut [f64],
+    xs: &mut [f64],
+) -> Result<u64> {
+    let (dof, nout) = (chain.dof(), chain.n_outputs());
+    let sigma = params.noise_mm * 1e-3;
+    let want = qs.len() / dof;
+    // Postures and noise from separate streams: adding noise does not change the postures.
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+    rng.set_stream(2 * k as u64);
+    let mut noise_rng = ChaCha8Rng::seed_from_u64(params.seed);
+    noise_rng.set_stream(2 * k as u64 + 1);
+    let mut ws = chain.workspace();
+    let mut q = vec![0.0; dof];
+    let mut x = vec![0.0; nout];
+    let mut draws = 0u64;
+    let mut kept = 0;
+    let max_draws = (params.max_draws_per_sample.max(1) * want) as u64;
+    while kept < want {
+        // A box no draw has reached in a million is not worth the whole budget.
+        if draws >= max_draws || (kept == 0 && draws >= FRUITLESS_DRAWS) {
+            return Err(Error::Invalid(format!(
+                "only {kept} of {draws} configurations put every point of chain '{}' \
+                 ({}) inside the workspace box {:?} m; is the box reachable by all of them?",
+                chain.name(),
+                chain.point_names().collect::<Vec<_>>().join(", "),
+                params.workspace.expect("only a box rejects")
+            )));
+        }
+        draws += 1;
+        for (v, l) in q.iter_mut().zip(limits) {
+            *v = l.min + l.span() * rng.random::<f64>();
+        }
+        chain.positions(&mut ws, &q, &mut x)?;
+        if let Some(b) = &params.workspace
+            && !x.chunks(3).all(|p| b.contains(p))
+        {
+            continue;
+        }
+        qs[kept * dof..(kept + 1) * dof].copy_from_slice(&q);
+        for (out, &v) in xs[kept * nout..(kept + 1) * nout].iter_mut().zip(&x) {
+            *out = if sigma > 0.0 {
+                let n: f64 = noise_rng.sample(StandardNormal);
+                v + sigma * n
+            } else {
+                v
+            };
+        }
+        kept += 1;
+    }
+    Ok(draws)
+}
+
+/// The provenance of a babbled data set.
+fn babbled_meta(chain: &Chain, params: &BabbleParams, draws: u64) -> DatasetMeta {
     let model = chain.model();
-    let meta = DatasetMeta {
+    DatasetMeta {
         format: FORMAT.into(),
         robot: model.name.clone(),
         chain: chain.name().to_string(),
@@ -653,6 +704,5 @@ pub fn babble(chain: &Chain, params: &BabbleParams) -> Result<Dataset> {
         draws: Some(draws),
         command: None,
         crate_version: env!("CARGO_PKG_VERSION").into(),
-    };
-    Ok(Dataset { meta, q, x })
+    }
 }
