@@ -274,13 +274,18 @@ pub fn read_limited(path: &Path, limit: u64, what: &str) -> Result<Vec<u8>> {
         }
     }
     if bytes.len() as u64 > limit {
-        return Err(Error::Invalid(format!(
-            "{}: larger than {} MiB, the most a {what} may hold",
-            path.display(),
-            limit >> 20
-        )));
+        return Err(too_large(path, limit, what));
     }
     Ok(bytes)
+}
+
+/// The error of a file over the `limit` (bytes) a `what` may hold.
+pub fn too_large(path: &Path, limit: u64, what: &str) -> Error {
+    Error::Invalid(format!(
+        "{}: larger than {} MiB, the most a {what} may hold",
+        path.display(),
+        limit >> 20
+    ))
 }
 
 /// [`read_limited`] as UTF-8 text.
