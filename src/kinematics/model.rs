@@ -268,11 +268,7 @@ impl Model {
         Error::Invalid(format!(
             "robot '{}' has no joint '{name}'; its joints: {}",
             self.name,
-            self.joints
-                .iter()
-                .map(|j| j.name.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
+            listed(self.joints.iter().map(|j| j.name.as_str()))
         ))
     }
 
@@ -284,12 +280,7 @@ impl Model {
             .ok_or_else(|| Error::UnknownFrame {
                 robot: self.name.clone(),
                 frame: name.to_string(),
-                known: self
-                    .frames
-                    .iter()
-                    .map(|f| f.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                known: listed(self.frames.iter().map(|f| f.name.as_str())),
             })
     }
 
@@ -301,12 +292,7 @@ impl Model {
             .ok_or_else(|| Error::UnknownChain {
                 robot: self.name.clone(),
                 chain: name.to_string(),
-                known: self
-                    .chains
-                    .iter()
-                    .map(|c| c.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                known: listed(self.chains.iter().map(|c| c.name.as_str())),
             })
     }
 
@@ -395,4 +381,9 @@ pub fn marker_name(point: &str, axis: usize) -> String {
 /// The three markers of `point`.
 pub fn marker_names(point: &str) -> [String; 3] {
     [0, 1, 2].map(|a| marker_name(point, a))
+}
+
+/// Names as an error lists them: comma-separated.
+fn listed<'a>(names: impl Iterator<Item = &'a str>) -> String {
+    names.collect::<Vec<_>>().join(", ")
 }
