@@ -148,122 +148,22 @@ impl NetworkBuilder {
     /// given twice, an unknown segment or held point, and a map whose inputs do not match what
     /// feeds it.
     pub fn build(self) -> Result<PmpNetwork> {
-        let mut joints = Vec::new();
-        let mut limits = Vec::new();
-        let mut admittance = Vec::new();
-        for s in &self.segments {
-            if s.joints.len() != s.limits.len() || s.joints.len() != s.admittance.len() {
-                return Err(Error::Invalid(format!(
-                    "segment '{}': {} joints, {} limits, {} admittances",
-                    s.name,
-                    s.joints.len(),
-                    s.limits.len(),
-                    s.admittance.len()
-                )));
-            }
-            for (j, a) in s.joints.iter().zip(&s.admittance) {
-                if joints.contains(j) {
-                    return Err(Error::Invalid(format!(
-                        "joint '{j}' appears in two segments (segment '{}')",
-                        s.name
-                    )));
-                }
-                if !(a.is_finite() && *a >= 0.0) {
-                    return Err(Error::Invalid(format!(
-                        "segment '{}', joint '{j}': admittance {a} must be a finite number ≥ 0",
-                        s.name
-                    )));
-                }
-                joints.push(j.clone());
-            }
-            limits.extend(s.limits.iter().copied());
-            admittance.extend(s.admittance.iter().copied());
-        }
+        let (joints, limits, admittance) = joint_space(&self.segments)?;
         let mut points: Vec<String> = Vec::new();
-        fn add_points(
-            points: &mut Vec<String>,
-            names: Vec<String>,
-            owner: &str,
-        ) -> Result<Vec<usize>> {
-            let mut idx = Vec::new();
-            for p in names {
-                if points.contains(&p) {
-                    return Err(Error::Invalid(format!(
-                        "point '{p}' of '{owner}' is already given by another effector or tool"
-                    )));
-                }
-                idx.push(points.len());
-                points.push(p);
-            }
-            Ok(idx)
-        }
         let mut effectors = Vec::new();
         for (name, map, segs) in self.effectors {
-            let mut expected = Vec::new();
-            for s in &segs {
-                let seg = self.segments.iter().find(|x| &x.name == s).ok_or_else(|| {
-                    Error::Invalid(format!(
-                        "effector '{name}' reads segment '{s}', which the network does not \
-                             have; segments: {}",
-                        self.segments
-                            .iter()
-                            .map(|x| x.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ))
-                })?;
-                expected.extend(seg.joints.iter().cloned());
-            }
-            let inputs = map.input_names();
-            if inputs != expected {
-                return Err(Error::Invalid(format!(
-                    "effector '{name}': its map takes joints [{}] but segments [{}] give [{}]",
-                    inputs.join(", "),
-                    segs.join(", "),
-                    expected.join(", ")
-                )));
-            }
-            let columns = expected
-                .iter()
-                .map(|j| joints.iter().position(|x| x == j).expect("joint listed"))
-                .collect();
-            let pts = add_points(&mut points, map.point_names(), &name)?;
-            effectors.push(Effector {
+            effectors.push(effector(
+                &self.segments,
+                &joints,
+                &mut points,
                 name,
                 map,
-                segments: segs,
-                columns,
-                points: pts,
-            });
+                segs,
+            )?);
         }
         let mut tools = Vec::new();
         for (name, map, ins) in self.tools {
-            if map.n_inputs() != 3 * ins.len() {
-                return Err(Error::Invalid(format!(
-                    "tool '{name}': its map takes {} inputs but {} points ({}) give {}",
-                    map.n_inputs(),
-                    ins.len(),
-                    ins.join(", "),
-                    3 * ins.len()
-                )));
-            }
-            let mut inputs = Vec::new();
-            for p in &ins {
-                let i = points.iter().position(|x| x == p).ok_or_else(|| {
-                    Error::Invalid(format!(
-                        "tool '{name}' is held at point '{p}', which no effector gives; points: {}",
-                        points.join(", ")
-                    ))
-                })?;
-                inputs.push(i);
-            }
-            let pts = add_points(&mut points, map.point_names(), &name)?;
-            tools.push(Tool {
-                name,
-                map,
-                inputs,
-                points: pts,
-            });
+            tools.push(tool(&mut points, name, map, ins)?);
         }
         Ok(PmpNetwork {
             segments: self.segments,
@@ -275,6 +175,136 @@ impl NetworkBuilder {
             points,
         })
     }
+}
+
+/// The network's joints, limits and admittances, the segments' in order; a joint in two
+/// segments or a negative admittance is refused.
+#[allow(clippy::type_complexity)]
+fn joint_space(segments: &[Segment]) -> Result<(Vec<String>, Vec<Limits>, Vec<f64>)> {
+    let mut joints = Vec::new();
+    let mut limits = Vec::new();
+    let mut admittance = Vec::new();
+    for s in segments {
+        if s.joints.len() != s.limits.len() || s.joints.len() != s.admittance.len() {
+            return Err(Error::Invalid(format!(
+                "segment '{}': {} joints, {} limits, {} admittances",
+                s.name,
+                s.joints.len(),
+                s.limits.len(),
+                s.admittance.len()
+            )));
+        }
+        for (j, a) in s.joints.iter().zip(&s.admittance) {
+            if joints.contains(j) {
+                return Err(Error::Invalid(format!(
+                    "joint '{j}' appears in two segments (segment '{}')",
+                    s.name
+                )));
+            }
+            if !(a.is_finite() && *a >= 0.0) {
+                return Err(Error::Invalid(format!(
+                    "segment '{}', joint '{j}': admittance {a} must be a finite number ≥ 0",
+                    s.name
+                )));
+            }
+            joints.push(j.clone());
+        }
+        limits.extend(s.limits.iter().copied());
+        admittance.extend(s.admittance.iter().copied());
+    }
+    Ok((joints, limits, admittance))
+}
+
+/// Adds an effector's or tool's points to the network's; a point given twice is refused.
+fn add_points(points: &mut Vec<String>, names: Vec<String>, owner: &str) -> Result<Vec<usize>> {
+    let mut idx = Vec::new();
+    for p in names {
+        if points.contains(&p) {
+            return Err(Error::Invalid(format!(
+                "point '{p}' of '{owner}' is already given by another effector or tool"
+            )));
+        }
+        idx.push(points.len());
+        points.push(p);
+    }
+    Ok(idx)
+}
+
+/// An effector reading `segs`, its map's inputs checked against the segments' joints.
+fn effector(
+    segments: &[Segment],
+    joints: &[String],
+    points: &mut Vec<String>,
+    name: String,
+    map: BodyMap,
+    segs: Vec<String>,
+) -> Result<Effector> {
+    let mut expected = Vec::new();
+    for s in &segs {
+        let seg = segments.iter().find(|x| &x.name == s).ok_or_else(|| {
+            Error::Invalid(format!(
+                "effector '{name}' reads segment '{s}', which the network does not \
+                     have; segments: {}",
+                segments
+                    .iter()
+                    .map(|x| x.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+        })?;
+        expected.extend(seg.joints.iter().cloned());
+    }
+    let inputs = map.input_names();
+    if inputs != expected {
+        return Err(Error::Invalid(format!(
+            "effector '{name}': its map takes joints [{}] but segments [{}] give [{}]",
+            inputs.join(", "),
+            segs.join(", "),
+            expected.join(", ")
+        )));
+    }
+    let columns = expected
+        .iter()
+        .map(|j| joints.iter().position(|x| x == j).expect("joint listed"))
+        .collect();
+    let pts = add_points(points, map.point_names(), &name)?;
+    Ok(Effector {
+        name,
+        map,
+        segments: segs,
+        columns,
+        points: pts,
+    })
+}
+
+/// A tool held at the points `ins`, which effectors must give.
+fn tool(points: &mut Vec<String>, name: String, map: BodyMap, ins: Vec<String>) -> Result<Tool> {
+    if map.n_inputs() != 3 * ins.len() {
+        return Err(Error::Invalid(format!(
+            "tool '{name}': its map takes {} inputs but {} points ({}) give {}",
+            map.n_inputs(),
+            ins.len(),
+            ins.join(", "),
+            3 * ins.len()
+        )));
+    }
+    let mut inputs = Vec::new();
+    for p in &ins {
+        let i = points.iter().position(|x| x == p).ok_or_else(|| {
+            Error::Invalid(format!(
+                "tool '{name}' is held at point '{p}', which no effector gives; points: {}",
+                points.join(", ")
+            ))
+        })?;
+        inputs.push(i);
+    }
+    let pts = add_points(points, map.point_names(), &name)?;
+    Ok(Tool {
+        name,
+        map,
+        inputs,
+        points: pts,
+    })
 }
 
 /// Scratch state of a network evaluation: every point's position and the stacked Jacobian.

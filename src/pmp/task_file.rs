@@ -196,55 +196,7 @@ impl Task {
             ));
         }
         let model = builtin::load(&t.robot).map_err(|e| bad(file, format!("robot: {e}")))?;
-        let mut b = PmpNetwork::builder();
-        for (i, s) in t.segment.iter().enumerate() {
-            let names: Vec<&str> = s.joints.iter().map(String::as_str).collect();
-            let mut seg = Segment::of_model(&model, &s.name, &names, 1.0)
-                .map_err(|e| bad(file, format!("segment[{i}] '{}': {e}", s.name)))?;
-            match &s.admittance {
-                None => {}
-                Some(OneOrMany::One(a)) => seg = seg.with_admittance(*a),
-                Some(OneOrMany::Many(v)) => {
-                    if v.len() != seg.joints.len() {
-                        return Err(bad(
-                            file,
-                            format!(
-                                "segment[{i}] '{}': admittance has {} values for {} joints",
-                                s.name,
-                                v.len(),
-                                seg.joints.len()
-                            ),
-                        ));
-                    }
-                    seg.admittance = v.clone();
-                }
-            }
-            b = b.segment(seg);
-        }
-        for (i, e) in t.effector.iter().enumerate() {
-            let joints: Vec<String> = e
-                .segments
-                .iter()
-                .map(|s| {
-                    t.segment
-                        .iter()
-                        .find(|x| &x.name == s)
-                        .map(|x| x.joints.clone())
-                        .ok_or_else(|| {
-                            bad(
-                                file,
-                                format!("effector[{i}] '{}': no segment named '{s}'", e.name),
-                            )
-                        })
-                })
-                .collect::<Result<Vec<_>>>()?
-                .concat();
-            let map = effector_map(&model, e, &joints, file)
-                .map_err(|err| bad(file, format!("effector[{i}] '{}': {err}", e.name)))?;
-            let segs: Vec<&str> = e.segments.iter().map(String::as_str).collect();
-            b = b.effector(&e.name, map, &segs);
-        }
-        let network = b.build().map_err(|e| bad(file, e.to_string()))?;
+        let network = network_of(&t, &model, file)?;
         if t.goal.len() > crate::pmp::relax::MAX_ATTRACTORS {
             return Err(bad(
                 file,
@@ -256,58 +208,9 @@ impl Task {
                 ),
             ));
         }
-        let mut attractors = Vec::new();
-        for (i, g) in t.goal.iter().enumerate() {
-            let k = match &g.stiffness {
-                None => Stiffness::Isotropic(1.0),
-                Some(StiffnessSection::Scalar(k)) => Stiffness::Isotropic(*k),
-                Some(StiffnessSection::Matrix(m)) => {
-                    Stiffness::Matrix(Matrix3::from_fn(|r, c| m[r][c]))
-                }
-            };
-            attractors.push(
-                Attractor::new(&network, &g.point, g.target_mm, k)
-                    .map_err(|e| bad(file, format!("goal[{i}]: {e}")))?,
-            );
-        }
-        let mut joint = JointField::default();
-        if let Some(j) = &t.joint_field {
-            if let Some(v) = j.limit_margin {
-                joint.limit_margin = v;
-            }
-            if let Some(v) = j.limit_gain {
-                joint.limit_gain = v;
-            }
-            match (&j.rest_deg, j.rest_gain) {
-                (Some(r), gain) => {
-                    joint.rest = Some(RestPosture {
-                        posture: r.iter().map(|d| d.to_radians()).collect(),
-                        gain: gain.unwrap_or(0.1),
-                    })
-                }
-                (None, Some(_)) => {
-                    return Err(bad(file, "joint_field: rest_gain needs rest_deg".into()));
-                }
-                (None, None) => {}
-            }
-            joint
-                .validate(&network)
-                .map_err(|e| bad(file, e.to_string()))?;
-        }
-        let mut params = RelaxParams::default();
-        if let Some(tm) = &t.time {
-            params.time_base = match &tm.neural {
-                None => TimeBase::minimum_jerk(tm.tau_s),
-                Some(n) => NeuralTbg::new(n.beta, n.gamma, n.xi0).map(TimeBase::Neural),
-            }
-            .map_err(|e| bad(file, format!("time: {e}")))?;
-            if let Some(s) = tm.steps {
-                params.steps = s;
-            }
-        }
-        params
-            .validate()
-            .map_err(|e| bad(file, format!("time: {e}")))?;
+        let attractors = attractors_of(&t.goal, &network, file)?;
+        let joint = joint_field_of(t.joint_field.as_ref(), &network, file)?;
+        let params = relax_params_of(t.time.as_ref(), file)?;
         let start: Vec<f64> = match &t.start_deg {
             Some(v) => v.iter().map(|d| d.to_radians()).collect(),
             None => super::preset::default_start(&model, &network),
@@ -343,6 +246,138 @@ impl Task {
             })?
             .build()
     }
+}
+
+/// The PMP network of a task file's segments and effectors.
+fn network_of(
+    t: &TaskFile,
+    model: &std::sync::Arc<crate::kinematics::Model>,
+    file: &Path,
+) -> Result<PmpNetwork> {
+    let mut b = PmpNetwork::builder();
+    for (i, s) in t.segment.iter().enumerate() {
+        let names: Vec<&str> = s.joints.iter().map(String::as_str).collect();
+        let mut seg = Segment::of_model(model, &s.name, &names, 1.0)
+            .map_err(|e| bad(file, format!("segment[{i}] '{}': {e}", s.name)))?;
+        match &s.admittance {
+            None => {}
+            Some(OneOrMany::One(a)) => seg = seg.with_admittance(*a),
+            Some(OneOrMany::Many(v)) => {
+                if v.len() != seg.joints.len() {
+                    return Err(bad(
+                        file,
+                        format!(
+                            "segment[{i}] '{}': admittance has {} values for {} joints",
+                            s.name,
+                            v.len(),
+                            seg.joints.len()
+                        ),
+                    ));
+                }
+                seg.admittance = v.clone();
+            }
+        }
+        b = b.segment(seg);
+    }
+    for (i, e) in t.effector.iter().enumerate() {
+        let joints: Vec<String> = e
+            .segments
+            .iter()
+            .map(|s| {
+                t.segment
+                    .iter()
+                    .find(|x| &x.name == s)
+                    .map(|x| x.joints.clone())
+                    .ok_or_else(|| {
+                        bad(
+                            file,
+                            format!("effector[{i}] '{}': no segment named '{s}'", e.name),
+                        )
+                    })
+            })
+            .collect::<Result<Vec<_>>>()?
+            .concat();
+        let map = effector_map(model, e, &joints, file)
+            .map_err(|err| bad(file, format!("effector[{i}] '{}': {err}", e.name)))?;
+        let segs: Vec<&str> = e.segments.iter().map(String::as_str).collect();
+        b = b.effector(&e.name, map, &segs);
+    }
+    b.build().map_err(|e| bad(file, e.to_string()))
+}
+
+/// The attractors of a task file's goals.
+fn attractors_of(
+    goals: &[GoalSection],
+    network: &PmpNetwork,
+    file: &Path,
+) -> Result<Vec<Attractor>> {
+    let mut attractors = Vec::new();
+    for (i, g) in goals.iter().enumerate() {
+        let k = match &g.stiffness {
+            None => Stiffness::Isotropic(1.0),
+            Some(StiffnessSection::Scalar(k)) => Stiffness::Isotropic(*k),
+            Some(StiffnessSection::Matrix(m)) => {
+                Stiffness::Matrix(Matrix3::from_fn(|r, c| m[r][c]))
+            }
+        };
+        attractors.push(
+            Attractor::new(network, &g.point, g.target_mm, k)
+                .map_err(|e| bad(file, format!("goal[{i}]: {e}")))?,
+        );
+    }
+    Ok(attractors)
+}
+
+/// The joint field of a task file's `[joint_field]`, the default without one.
+fn joint_field_of(
+    section: Option<&JointFieldSection>,
+    network: &PmpNetwork,
+    file: &Path,
+) -> Result<JointField> {
+    let mut joint = JointField::default();
+    if let Some(j) = section {
+        if let Some(v) = j.limit_margin {
+            joint.limit_margin = v;
+        }
+        if let Some(v) = j.limit_gain {
+            joint.limit_gain = v;
+        }
+        match (&j.rest_deg, j.rest_gain) {
+            (Some(r), gain) => {
+                joint.rest = Some(RestPosture {
+                    posture: r.iter().map(|d| d.to_radians()).collect(),
+                    gain: gain.unwrap_or(0.1),
+                })
+            }
+            (None, Some(_)) => {
+                return Err(bad(file, "joint_field: rest_gain needs rest_deg".into()));
+            }
+            (None, None) => {}
+        }
+        joint
+            .validate(network)
+            .map_err(|e| bad(file, e.to_string()))?;
+    }
+    Ok(joint)
+}
+
+/// The relaxation's parameters with a task file's `[time]`.
+fn relax_params_of(section: Option<&TimeSection>, file: &Path) -> Result<RelaxParams> {
+    let mut params = RelaxParams::default();
+    if let Some(tm) = section {
+        params.time_base = match &tm.neural {
+            None => TimeBase::minimum_jerk(tm.tau_s),
+            Some(n) => NeuralTbg::new(n.beta, n.gamma, n.xi0).map(TimeBase::Neural),
+        }
+        .map_err(|e| bad(file, format!("time: {e}")))?;
+        if let Some(s) = tm.steps {
+            params.steps = s;
+        }
+    }
+    params
+        .validate()
+        .map_err(|e| bad(file, format!("time: {e}")))?;
+    Ok(params)
 }
 
 fn effector_map(

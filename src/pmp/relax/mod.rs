@@ -269,6 +269,15 @@ impl Trajectory {
             samples,
         }
     }
+    /// Empties the trajectory for a motion of `dof` joints and `n_points` points.
+    fn restart(&mut self, dof: usize, n_points: usize) {
+        self.dof = dof;
+        self.n_points = n_points;
+        self.t.clear();
+        self.q.clear();
+        self.x.clear();
+    }
+
     fn push(&mut self, t: f64, q: &[f64], x: &[f64]) {
         self.t.push(t);
         self.q.extend_from_slice(q);
@@ -418,16 +427,8 @@ impl<'n> Relaxation<'n> {
         Ok(worst)
     }
 
-    /// Relaxes from `q0` under `fields`; the final posture stays in [`Relaxation::posture`]. With
-    /// `record`, the motion is appended to it (one sample per step, the terminal one at the end
-    /// time).
-    pub fn relax(
-        &mut self,
-        fields: &Fields,
-        q0: &[f64],
-        params: &RelaxParams,
-        mut record: Option<&mut Trajectory>,
-    ) -> Result<Summary> {
+    /// Whether the parameters, the start posture and the number of goals can be relaxed.
+    fn check_start(&self, fields: &Fields, q0: &[f64], params: &RelaxParams) -> Result<()> {
         params.validate()?;
         self.net.check_posture(q0)?;
         if fields.attractors.len() > MAX_ATTRACTORS {
@@ -442,17 +443,27 @@ impl<'n> Relaxation<'n> {
                 "relaxation: no goal (attractor) is given".into(),
             ));
         }
+        Ok(())
+    }
+
+    /// Relaxes from `q0` under `fields`; the final posture stays in [`Relaxation::posture`]. With
+    /// `record`, the motion is appended to it (one sample per step, the terminal one at the end
+    /// time).
+    pub fn relax(
+        &mut self,
+        fields: &Fields,
+        q0: &[f64],
+        params: &RelaxParams,
+        mut record: Option<&mut Trajectory>,
+    ) -> Result<Summary> {
+        self.check_start(fields, q0, params)?;
         let m = 3 * fields.attractors.len();
         self.size_for(m);
         self.q.copy_from_slice(q0);
         let tb = &params.time_base;
         let duration = tb.duration();
         if let Some(tr) = record.as_deref_mut() {
-            tr.dof = self.net.dof();
-            tr.n_points = self.net.n_points();
-            tr.t.clear();
-            tr.q.clear();
-            tr.x.clear();
+            tr.restart(self.net.dof(), self.net.n_points());
         }
         let virtual_target = params.guidance == Guidance::VirtualTarget && tb.is_terminal();
         let xi_start = tb.xi(0.0);
