@@ -61,6 +61,33 @@ pub struct Layouts {
     pub min_separation_mm: f64,
 }
 
+impl Layouts {
+    /// Each range is `[min, max]` within the scene, the separation at least zero.
+    fn validate(&self) -> Result<()> {
+        let l = self;
+        for (name, r) in [
+            ("fuse_x_mm", l.fuse_x_mm),
+            ("fuse_y_mm", l.fuse_y_mm),
+            ("box_x_mm", l.box_x_mm),
+            ("box_y_mm", l.box_y_mm),
+        ] {
+            if !(in_scene(r[0]) && in_scene(r[1]) && r[0] <= r[1]) {
+                return Err(Error::Invalid(format!(
+                    "layouts.{name} = {r:?}: must be [min, max] with min ≤ max, within \
+                     ±{MAX_MM} mm"
+                )));
+            }
+        }
+        let d = l.min_separation_mm;
+        if !(in_scene(d) && d >= 0.0) {
+            return Err(Error::Invalid(format!(
+                "layouts.min_separation_mm = {d:?}: must be ≥ 0 and at most {MAX_MM} mm"
+            )));
+        }
+        Ok(())
+    }
+}
+
 fn default_separation() -> f64 {
     100.0
 }
@@ -238,6 +265,21 @@ impl Scene {
                 self.name
             )));
         }
+        self.validate_robot()?;
+        self.validate_parts()?;
+        for (i, o) in self.obstacle.iter().enumerate() {
+            o.validate(&format!("obstacle[{i}]"))?;
+        }
+        self.perception.validate()?;
+        if let Some(l) = &self.layouts {
+            l.validate()?;
+        }
+        Ok(())
+    }
+
+    /// The robot is a cell robot, and only a two-arm cell has a pusher, standing clear of the
+    /// first arm.
+    fn validate_robot(&self) -> Result<()> {
         match (self.robot.as_str(), &self.pusher) {
             ("icub", None) => {}
             ("icub", Some(_)) => {
@@ -279,6 +321,12 @@ impl Scene {
                 )));
             }
         }
+        Ok(())
+    }
+
+    /// The table, the fuse and the box: finite, positive sizes within the scene, the hole wider
+    /// than the fuse and inside the box's top.
+    fn validate_parts(&self) -> Result<()> {
         let pos = |name: &str, v: f64| {
             if in_scene(v) && v > 0.0 {
                 Ok(())
@@ -319,31 +367,6 @@ impl Scene {
             if !p.iter().all(|v| in_scene(*v)) {
                 return Err(Error::Invalid(format!(
                     "{name} = {p:?}: must be within ±{MAX_MM} mm"
-                )));
-            }
-        }
-        for (i, o) in self.obstacle.iter().enumerate() {
-            o.validate(&format!("obstacle[{i}]"))?;
-        }
-        self.perception.validate()?;
-        if let Some(l) = &self.layouts {
-            for (name, r) in [
-                ("fuse_x_mm", l.fuse_x_mm),
-                ("fuse_y_mm", l.fuse_y_mm),
-                ("box_x_mm", l.box_x_mm),
-                ("box_y_mm", l.box_y_mm),
-            ] {
-                if !(in_scene(r[0]) && in_scene(r[1]) && r[0] <= r[1]) {
-                    return Err(Error::Invalid(format!(
-                        "layouts.{name} = {r:?}: must be [min, max] with min ≤ max, within \
-                         ±{MAX_MM} mm"
-                    )));
-                }
-            }
-            let d = l.min_separation_mm;
-            if !(in_scene(d) && d >= 0.0) {
-                return Err(Error::Invalid(format!(
-                    "layouts.min_separation_mm = {d:?}: must be ≥ 0 and at most {MAX_MM} mm"
                 )));
             }
         }
