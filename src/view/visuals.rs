@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::{Pose, RobotId, View, pose_of};
 use crate::error::{Error, Result};
-use crate::kinematics::visual::{Geometry, MeshFile, MeshFormat, SkippedVisual, Visuals};
+use crate::kinematics::visual::{Geometry, MeshFile, MeshFormat, SkippedVisual, Visual, Visuals};
 
 /// The most mesh data one page embeds (bytes of the files, before base64's third more). A mesh
 /// that would pass it is not embedded: its links are drawn as capsules and the notes say so.
@@ -94,76 +94,23 @@ impl View {
         let (name, n) = (r.name.clone(), r.joints.len());
         let mut skipped: Vec<SkippedVisual> = visuals.skipped.clone();
         let mut drawn: Vec<VisualView> = Vec::new();
-        // Embedded so far, by canonical path: the mesh's index, or why it cannot be.
-        let mut known: HashMap<PathBuf, std::result::Result<usize, String>> = HashMap::new();
-        let mut used: u64 = self.meshes.iter().map(|m| m.bytes).sum();
+        let mut meshes = Embedded {
+            known: HashMap::new(),
+            used: self.meshes.iter().map(|m| m.bytes).sum(),
+        };
         for (i, v) in visuals.elements.iter().enumerate() {
             let what = format!("view: {name}: visual {i} (link '{}')", v.link);
-            if let Some(p) = v.parent.filter(|&p| p >= n) {
-                return Err(Error::Invalid(format!(
-                    "{what}: joint {p}, but the robot has {n} joints"
-                )));
-            }
-            let origin = pose_of(&v.origin);
-            let finite = |x: &[f64]| x.iter().all(|x| x.is_finite());
-            if !finite(&origin) {
-                return Err(Error::Invalid(format!("{what}: its origin is not finite")));
-            }
-            if let Some(c) = v
-                .rgba
-                .filter(|c| !c.iter().all(|x| (0.0..=1.0).contains(x)))
-            {
-                return Err(Error::Invalid(format!(
-                    "{what}: colour {c:?} is not in [0, 1]"
-                )));
-            }
-            check_geometry(&v.geometry).map_err(|m| Error::Invalid(format!("{what}: {m}")))?;
-            let geometry = match &v.geometry {
-                Geometry::Box { size } => GeometryView::Box { size: *size },
-                Geometry::Cylinder { radius, length } => GeometryView::Cylinder {
-                    radius: *radius,
-                    length: *length,
-                },
-                Geometry::Capsule { radius, length } => GeometryView::Capsule {
-                    radius: *radius,
-                    length: *length,
-                },
-                Geometry::Sphere { radius } => GeometryView::Sphere { radius: *radius },
-                Geometry::Mesh {
-                    file,
-                    uri,
-                    format,
-                    scale,
-                } => {
-                    let key = file.path().to_path_buf();
-                    let got = match known.get(&key) {
-                        Some(g) => g.clone(),
-                        None => {
-                            let g = embed(file, *format, MESH_BYTES_LIMIT.saturating_sub(used))
-                                .map(|m| {
-                                    used += m.bytes;
-                                    self.meshes.push(m);
-                                    self.meshes.len() - 1
-                                });
-                            known.insert(key, g.clone());
-                            g
-                        }
-                    };
-                    match got {
-                        Ok(mesh) => GeometryView::Mesh {
-                            mesh,
-                            scale: *scale,
-                        },
-                        Err(reason) => {
-                            skipped.push(SkippedVisual {
-                                link: v.link.clone(),
-                                parent: v.parent,
-                                what: uri.clone(),
-                                reason,
-                            });
-                            continue;
-                        }
-                    }
+            let origin = checked_origin(v, &what, n)?;
+            let geometry = match geometry_view(&v.geometry, &mut meshes, &mut self.meshes) {
+                Ok(g) => g,
+                Err((uri, reason)) => {
+                    skipped.push(SkippedVisual {
+                        link: v.link.clone(),
+                        parent: v.parent,
+                        what: uri,
+                        reason,
+                    });
+                    continue;
                 }
             };
             drawn.push(VisualView {
@@ -206,6 +153,93 @@ impl View {
         r.drawn_by_visuals = by_visuals;
         Ok(())
     }
+}
+
+/// The meshes embedded so far, by canonical path: the mesh's index, or why it cannot be.
+struct Embedded {
+    known: HashMap<PathBuf, std::result::Result<usize, String>>,
+    /// Bytes embedded in all.
+    used: u64,
+}
+
+impl Embedded {
+    /// The index in `meshes` of `file`, embedded on first use within what
+    /// [`MESH_BYTES_LIMIT`] leaves; or why it cannot be drawn.
+    fn index(
+        &mut self,
+        meshes: &mut Vec<MeshAsset>,
+        file: &MeshFile,
+        format: MeshFormat,
+    ) -> std::result::Result<usize, String> {
+        let key = file.path().to_path_buf();
+        if let Some(g) = self.known.get(&key) {
+            return g.clone();
+        }
+        let g = embed(file, format, MESH_BYTES_LIMIT.saturating_sub(self.used)).map(|m| {
+            self.used += m.bytes;
+            meshes.push(m);
+            meshes.len() - 1
+        });
+        self.known.insert(key, g.clone());
+        g
+    }
+}
+
+/// A visual's origin as the page draws it, after checking its joint is one of the robot's `n`,
+/// its origin finite, its colour in [0, 1] and its geometry drawable.
+fn checked_origin(v: &Visual, what: &str, n: usize) -> Result<Pose> {
+    if let Some(p) = v.parent.filter(|&p| p >= n) {
+        return Err(Error::Invalid(format!(
+            "{what}: joint {p}, but the robot has {n} joints"
+        )));
+    }
+    let origin = pose_of(&v.origin);
+    let finite = |x: &[f64]| x.iter().all(|x| x.is_finite());
+    if !finite(&origin) {
+        return Err(Error::Invalid(format!("{what}: its origin is not finite")));
+    }
+    if let Some(c) = v
+        .rgba
+        .filter(|c| !c.iter().all(|x| (0.0..=1.0).contains(x)))
+    {
+        return Err(Error::Invalid(format!(
+            "{what}: colour {c:?} is not in [0, 1]"
+        )));
+    }
+    check_geometry(&v.geometry).map_err(|m| Error::Invalid(format!("{what}: {m}")))?;
+    Ok(origin)
+}
+
+/// The page's shape of a geometry, a mesh embedded on first use; a mesh that cannot be is
+/// `Err((its filename, why))`.
+fn geometry_view(
+    g: &Geometry,
+    embedded: &mut Embedded,
+    meshes: &mut Vec<MeshAsset>,
+) -> std::result::Result<GeometryView, (String, String)> {
+    Ok(match g {
+        Geometry::Box { size } => GeometryView::Box { size: *size },
+        Geometry::Cylinder { radius, length } => GeometryView::Cylinder {
+            radius: *radius,
+            length: *length,
+        },
+        Geometry::Capsule { radius, length } => GeometryView::Capsule {
+            radius: *radius,
+            length: *length,
+        },
+        Geometry::Sphere { radius } => GeometryView::Sphere { radius: *radius },
+        Geometry::Mesh {
+            file,
+            uri,
+            format,
+            scale,
+        } => GeometryView::Mesh {
+            mesh: embedded
+                .index(meshes, file, *format)
+                .map_err(|reason| (uri.clone(), reason))?,
+            scale: *scale,
+        },
+    })
 }
 
 /// Sizes and radii finite and above zero, scales finite and not zero (the URDF loader checks the

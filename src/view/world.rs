@@ -159,45 +159,9 @@ pub fn view(
     run: &WorldRun,
     truth: &str,
 ) -> Result<View> {
-    if run.records.is_empty() || run.records.len() != run.reaches.len() {
-        return Err(Error::Invalid(format!(
-            "view: the run recorded {} of its {} reaches; a page needs them all (WorldRunParams::record)",
-            run.records.len(),
-            run.reaches.len()
-        )));
-    }
-    let (n, m) = (nominal.dof(), nominal.n_points());
-    let with_joints = run
-        .records
-        .iter()
-        .all(|r| r.joints.len() == 3 * n * r.t.len());
-    let per = if with_joints { n + m } else { m };
-    // One timeline: each reach starts a recording interval after the one before ended.
-    let (mut t, mut q, mut pts) = (Vec::new(), Vec::new(), Vec::new());
-    let mut spans = Vec::with_capacity(run.records.len());
-    let mut offset = 0.0;
-    for r in &run.records {
-        if r.t.is_empty() || r.q.len() != n * r.t.len() || r.markers.len() != 3 * m * r.t.len() {
-            return Err(Error::Invalid(format!(
-                "view: a reach's record has {} times, {} joint values and {} marker coordinates \
-                 for {n} joints and {m} markers",
-                r.t.len(),
-                r.q.len(),
-                r.markers.len()
-            )));
-        }
-        t.extend(r.t.iter().map(|v| offset + v));
-        q.extend_from_slice(&r.q);
-        for i in 0..r.t.len() {
-            if with_joints {
-                pts.extend_from_slice(&r.joints[3 * n * i..3 * n * (i + 1)]);
-            }
-            pts.extend_from_slice(&r.markers[3 * m * i..3 * m * (i + 1)]);
-        }
-        let end = offset + r.t[r.t.len() - 1];
-        spans.push((offset, end));
-        offset = end + RECORD_S;
-    }
+    let n = nominal.dof();
+    let tl = Timeline::of(run, n, nominal.n_points())?;
+    let (t, q, pts, per) = (&tl.t, &tl.q, &tl.pts, tl.per);
     let points: Vec<&str> = nominal.point_names().collect();
     let mut v = View::new(title);
     let described = v.add_robot(nominal.model(), Isometry3::identity(), &points)?;
@@ -205,15 +169,15 @@ pub fn view(
     v.robots[described.0].name = format!("{DESCRIPTION_LABEL} ({})", nominal.model().name);
     v.set_robot_colour(described, DESCRIPTION_COLOUR, 0.4)?;
     v.set_link_radius(described, 0.5 * radius)?;
-    v.add_motion(described, "executed", nominal.joint_indices(), &t, &q)?;
+    v.add_motion(described, "executed", nominal.joint_indices(), t, q)?;
     let learnt_model = learnt_model(schema, nominal)?;
     let learnt = v.add_robot(&learnt_model, Isometry3::identity(), &points)?;
     v.robots[learnt.0].name = LEARNT_LABEL.to_string();
     v.set_robot_colour(learnt, LEARNT_COLOUR, 1.0)?;
     v.set_link_radius(learnt, 0.3 * radius)?;
     let all: Vec<usize> = (0..n).collect();
-    v.add_motion(learnt, "executed", &all, &t, &q)?;
-    let links = if with_joints {
+    v.add_motion(learnt, "executed", &all, t, q)?;
+    let links = if tl.with_joints {
         skeleton_links(nominal)?
     } else {
         Vec::new()
@@ -228,7 +192,7 @@ pub fn view(
         links,
     })?;
     // The hand's true path, so that each reach's approach shows.
-    let hand = if with_joints { n } else { 0 };
+    let hand = if tl.with_joints { n } else { 0 };
     let trail: Vec<[f64; 3]> = pts
         .chunks_exact(3 * per)
         .map(|s| [s[3 * hand], s[3 * hand + 1], s[3 * hand + 2]])
@@ -237,12 +201,84 @@ pub fn view(
         &format!("{}, true path", points[0]),
         TRUE_BODY_COLOUR,
         false,
-        &t,
+        t,
         &trail,
     )?;
-    // The goals: the same for both drivers; each says when and how well each one reached it.
+    add_goals(&mut v, run, &tl.spans);
+    add_notes(&mut v, run, &tl, truth);
+    Ok(v)
+}
+
+/// The run's reaches on one timeline: each starts a recording interval after the one before
+/// ended.
+struct Timeline {
+    t: Vec<f64>,
+    q: Vec<f64>,
+    /// Per sample: the true joint positions (when the world gives them), then the markers.
+    pts: Vec<f64>,
+    /// Each reach's start and end on the timeline (s).
+    spans: Vec<(f64, f64)>,
+    with_joints: bool,
+    /// Points per sample in `pts`.
+    per: usize,
+}
+
+impl Timeline {
+    /// The records of `run` for `n` joints and `m` markers, checked to be whole.
+    fn of(run: &WorldRun, n: usize, m: usize) -> Result<Timeline> {
+        if run.records.is_empty() || run.records.len() != run.reaches.len() {
+            return Err(Error::Invalid(format!(
+                "view: the run recorded {} of its {} reaches; a page needs them all (WorldRunParams::record)",
+                run.records.len(),
+                run.reaches.len()
+            )));
+        }
+        let with_joints = run
+            .records
+            .iter()
+            .all(|r| r.joints.len() == 3 * n * r.t.len());
+        let per = if with_joints { n + m } else { m };
+        let (mut t, mut q, mut pts) = (Vec::new(), Vec::new(), Vec::new());
+        let mut spans = Vec::with_capacity(run.records.len());
+        let mut offset = 0.0;
+        for r in &run.records {
+            if r.t.is_empty() || r.q.len() != n * r.t.len() || r.markers.len() != 3 * m * r.t.len()
+            {
+                return Err(Error::Invalid(format!(
+                    "view: a reach's record has {} times, {} joint values and {} marker coordinates \
+                     for {n} joints and {m} markers",
+                    r.t.len(),
+                    r.q.len(),
+                    r.markers.len()
+                )));
+            }
+            t.extend(r.t.iter().map(|v| offset + v));
+            q.extend_from_slice(&r.q);
+            for i in 0..r.t.len() {
+                if with_joints {
+                    pts.extend_from_slice(&r.joints[3 * n * i..3 * n * (i + 1)]);
+                }
+                pts.extend_from_slice(&r.markers[3 * m * i..3 * m * (i + 1)]);
+            }
+            let end = offset + r.t[r.t.len() - 1];
+            spans.push((offset, end));
+            offset = end + RECORD_S;
+        }
+        Ok(Timeline {
+            t,
+            q,
+            pts,
+            spans,
+            with_joints,
+            per,
+        })
+    }
+}
+
+/// The goals: the same for both drivers; each says when and how well each one reached it.
+fn add_goals(v: &mut View, run: &WorldRun, spans: &[(f64, f64)]) {
     let mut goals: Vec<([f64; 3], Vec<String>)> = Vec::new();
-    for (x, &(a, b)) in run.reaches.iter().zip(&spans) {
+    for (x, &(a, b)) in run.reaches.iter().zip(spans) {
         let line = format!(
             "{} {:.1}-{:.1} s: {:.2} mm open loop, {:.2} mm after {} corrections",
             x.driver.name(),
@@ -260,6 +296,10 @@ pub fn view(
     for (k, (g, lines)) in goals.iter().enumerate() {
         v.add_goal(&format!("goal {}: {}", k + 1, lines.join("; ")), *g, None);
     }
+}
+
+/// What the colours are and when each driver drives.
+fn add_notes(v: &mut View, run: &WorldRun, tl: &Timeline, truth: &str) {
     v.note(format!(
         "green: the {TRUE_LABEL}, {truth}: its joints and markers as it measured them, judging \
          only; nothing of it reached the learner or the controller"
@@ -274,7 +314,7 @@ pub fn view(
         let mine: Vec<(f64, f64)> = run
             .reaches
             .iter()
-            .zip(&spans)
+            .zip(&tl.spans)
             .filter(|(x, _)| x.driver == d)
             .map(|(_, s)| *s)
             .collect();
@@ -293,8 +333,7 @@ pub fn view(
             ));
         }
     }
-    if !with_joints {
+    if !tl.with_joints {
         v.note("this world gives no true joint positions: its markers alone are drawn");
     }
-    Ok(v)
 }
