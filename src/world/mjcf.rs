@@ -312,60 +312,11 @@ pub fn write_cell(
     let mut colour = 0;
     let mut hand_body = None;
     for (k, robot) in robots.iter().enumerate() {
-        let model = robot.model;
-        for p in &robot.points {
-            if !model.frames.iter().any(|f| &f.name == p) {
-                return Err(Error::Invalid(format!(
-                    "robot '{}' has no frame '{p}' to put a marker on",
-                    model.name
-                )));
-            }
+        write_robot(&mut body, &mut actuators, robot, scene, colour)?;
+        if k == 0 {
+            hand_body = first_point_body(robot);
         }
-        let mut children: Vec<Vec<usize>> = vec![Vec::new(); model.joints.len() + 1];
-        for (i, j) in model.joints.iter().enumerate() {
-            children[j.parent.map_or(0, |p| p + 1)].push(i);
-        }
-        let ctx = Ctx {
-            model,
-            driven: &robot.driven,
-            points: &robot.points,
-            scene,
-            prefix: &robot.prefix,
-            colour0: colour,
-            solid_markers: robot.solid_markers,
-        };
-        if k == 0
-            && let Some(p) = robot.points.first()
-        {
-            let f = model.frames.iter().find(|f| &f.name == p).expect("checked");
-            hand_body = Some(match f.parent {
-                Some(j) => format!("link:{}{}", robot.prefix, model.joints[j].name),
-                None => format!("base:{}", robot.prefix),
-            });
-        }
-        writeln!(
-            body,
-            "    <body name=\"{}\" {}>",
-            attr(&format!("base:{}", robot.prefix)),
-            pose(&robot.base)
-        )
-        .ok();
-        emit(&mut body, None, 3, &ctx, &children)?;
-        writeln!(body, "    </body>").ok();
         colour += robot.points.len();
-        for &i in &robot.driven {
-            let j = &model.joints[i];
-            let name = format!("{}{}", robot.prefix, j.name);
-            writeln!(
-                actuators,
-                "    <position name=\"{}\" joint=\"{}\" kp=\"{}\" kv=\"{}\"/>",
-                attr(&servo_name(&name)),
-                attr(&name),
-                scene.servo.kp,
-                scene.servo.kv
-            )
-            .ok();
-        }
     }
     let mut equality = String::new();
     if let Some(parts) = parts {
@@ -381,6 +332,95 @@ pub fn write_cell(
         )
         .ok();
     }
+    let name = robots.first().map_or("world", |r| r.model.name.as_str());
+    document(
+        name,
+        scene,
+        &Sections {
+            body,
+            equality,
+            actuators,
+        },
+    )
+}
+
+/// A robot's bodies (its markers coloured from `colour0` on) into `body`, and a position servo
+/// per driven joint into `actuators`.
+fn write_robot(
+    body: &mut String,
+    actuators: &mut String,
+    robot: &CellRobot<'_>,
+    scene: &Scene,
+    colour0: usize,
+) -> Result<()> {
+    let model = robot.model;
+    for p in &robot.points {
+        if !model.frames.iter().any(|f| &f.name == p) {
+            return Err(Error::Invalid(format!(
+                "robot '{}' has no frame '{p}' to put a marker on",
+                model.name
+            )));
+        }
+    }
+    let mut children: Vec<Vec<usize>> = vec![Vec::new(); model.joints.len() + 1];
+    for (i, j) in model.joints.iter().enumerate() {
+        children[j.parent.map_or(0, |p| p + 1)].push(i);
+    }
+    let ctx = Ctx {
+        model,
+        driven: &robot.driven,
+        points: &robot.points,
+        scene,
+        prefix: &robot.prefix,
+        colour0,
+        solid_markers: robot.solid_markers,
+    };
+    writeln!(
+        body,
+        "    <body name=\"{}\" {}>",
+        attr(&format!("base:{}", robot.prefix)),
+        pose(&robot.base)
+    )
+    .ok();
+    emit(body, None, 3, &ctx, &children)?;
+    writeln!(body, "    </body>").ok();
+    for &i in &robot.driven {
+        let j = &model.joints[i];
+        let name = format!("{}{}", robot.prefix, j.name);
+        writeln!(
+            actuators,
+            "    <position name=\"{}\" joint=\"{}\" kp=\"{}\" kv=\"{}\"/>",
+            attr(&servo_name(&name)),
+            attr(&name),
+            scene.servo.kp,
+            scene.servo.kv
+        )
+        .ok();
+    }
+    Ok(())
+}
+
+/// The body that carries a robot's first point (checked to exist), where the gripper holds.
+fn first_point_body(robot: &CellRobot<'_>) -> Option<String> {
+    let model = robot.model;
+    let p = robot.points.first()?;
+    let f = model.frames.iter().find(|f| &f.name == p).expect("checked");
+    Some(match f.parent {
+        Some(j) => format!("link:{}{}", robot.prefix, model.joints[j].name),
+        None => format!("base:{}", robot.prefix),
+    })
+}
+
+/// The parts of an MJCF document that depend on the robots and parts.
+struct Sections {
+    body: String,
+    equality: String,
+    actuators: String,
+}
+
+/// The whole MJCF document: compiler, options, defaults, the markers' materials, the floor,
+/// light and camera, and the sections.
+fn document(name: &str, scene: &Scene, s: &Sections) -> Result<String> {
     let mut materials = String::new();
     for (k, c) in PALETTE.iter().enumerate() {
         writeln!(
@@ -393,7 +433,7 @@ pub fn write_cell(
         .ok();
     }
     let c = &scene.camera;
-    let name = robots.first().map_or("world", |r| r.model.name.as_str());
+    let (body, equality, actuators) = (&s.body, &s.equality, &s.actuators);
     Ok(format!(
         r#"<mujoco model="{name}">
   <compiler angle="radian" inertiafromgeom="true" boundmass="0.01" boundinertia="1e-5"/>
@@ -471,6 +511,64 @@ impl Ctx<'_> {
     }
 }
 
+/// Opens the body of joint `i` at its frame, with the joint itself when it is driven.
+fn open_link_body(out: &mut String, pad: &str, ctx: &Ctx<'_>, i: usize) {
+    let j = &ctx.model.joints[i];
+    writeln!(
+        out,
+        "{pad}<body name=\"{}\" {}>",
+        attr(&format!("link:{}{}", ctx.prefix, j.name)),
+        pose(&ctx.frame_of(i))
+    )
+    .ok();
+    if ctx.driven.contains(&i) {
+        let kind = if j.kind == JointKind::Prismatic {
+            "slide"
+        } else {
+            "hinge"
+        };
+        let range = match j.limits {
+            Some(l) if j.kind != JointKind::Continuous => {
+                format!(" range=\"{} {}\" limited=\"true\"", l.min, l.max)
+            }
+            _ => " limited=\"false\"".into(),
+        };
+        let s = &ctx.scene.servo;
+        writeln!(
+            out,
+            "{pad}  <joint name=\"{}\" type=\"{kind}\" axis=\"{}\"{range} damping=\"{}\" frictionloss=\"{}\" armature=\"{}\"/>",
+            attr(&format!("{}{}", ctx.prefix, j.name)),
+            v3(&j.axis),
+            s.damping,
+            s.frictionloss,
+            s.armature
+        )
+        .ok();
+    }
+}
+
+/// The marker spheres of the frames `node` carries, each in its own colour.
+fn write_markers(out: &mut String, pad: &str, ctx: &Ctx<'_>, node: Option<usize>) {
+    for f in ctx.model.frames.iter().filter(|f| f.parent == node) {
+        if let Some(k) = ctx.marked(&f.name) {
+            let solid = if ctx.solid_markers {
+                format!(" contype=\"{ROBOT}\" conaffinity=\"{}\"", ENV | PART)
+            } else {
+                String::new()
+            };
+            writeln!(
+                out,
+                "{pad}  <geom name=\"{}\" type=\"sphere\" pos=\"{}\" size=\"{}\" material=\"marker{}\" class=\"marker\"{solid}/>",
+                attr(&marker_geom(&format!("{}{}", ctx.prefix, f.name))),
+                v3(&f.offset.translation.vector),
+                ctx.scene.marker_radius,
+                ctx.colour0 + k,
+            )
+            .ok();
+        }
+    }
+}
+
 /// Depth-first, each body written inside its parent.
 fn emit(
     out: &mut String,
@@ -482,38 +580,7 @@ fn emit(
     let pad = "  ".repeat(depth);
     let kids = &children[node.map_or(0, |p| p + 1)];
     if let Some(i) = node {
-        let j = &ctx.model.joints[i];
-        writeln!(
-            out,
-            "{pad}<body name=\"{}\" {}>",
-            attr(&format!("link:{}{}", ctx.prefix, j.name)),
-            pose(&ctx.frame_of(i))
-        )
-        .ok();
-        if ctx.driven.contains(&i) {
-            let kind = if j.kind == JointKind::Prismatic {
-                "slide"
-            } else {
-                "hinge"
-            };
-            let range = match j.limits {
-                Some(l) if j.kind != JointKind::Continuous => {
-                    format!(" range=\"{} {}\" limited=\"true\"", l.min, l.max)
-                }
-                _ => " limited=\"false\"".into(),
-            };
-            let s = &ctx.scene.servo;
-            writeln!(
-                out,
-                "{pad}  <joint name=\"{}\" type=\"{kind}\" axis=\"{}\"{range} damping=\"{}\" frictionloss=\"{}\" armature=\"{}\"/>",
-                attr(&format!("{}{}", ctx.prefix, j.name)),
-                v3(&j.axis),
-                s.damping,
-                s.frictionloss,
-                s.armature
-            )
-            .ok();
-        }
+        open_link_body(out, &pad, ctx, i);
     }
     // Capsules to the child joints and to the frames this body carries. A marker shows whole:
     // capsules stop short of it, and start clear of one at the body's origin.
@@ -567,24 +634,7 @@ fn emit(
         )
         .ok();
     }
-    for f in ctx.model.frames.iter().filter(|f| f.parent == node) {
-        if let Some(k) = ctx.marked(&f.name) {
-            let solid = if ctx.solid_markers {
-                format!(" contype=\"{ROBOT}\" conaffinity=\"{}\"", ENV | PART)
-            } else {
-                String::new()
-            };
-            writeln!(
-                out,
-                "{pad}  <geom name=\"{}\" type=\"sphere\" pos=\"{}\" size=\"{}\" material=\"marker{}\" class=\"marker\"{solid}/>",
-                attr(&marker_geom(&format!("{}{}", ctx.prefix, f.name))),
-                v3(&f.offset.translation.vector),
-                ctx.scene.marker_radius,
-                ctx.colour0 + k,
-            )
-            .ok();
-        }
-    }
+    write_markers(out, &pad, ctx, node);
     for &k in kids {
         emit(out, Some(k), depth + 1, ctx, children)?;
     }

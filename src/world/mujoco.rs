@@ -129,35 +129,8 @@ impl MujocoWorld {
                 ),
             ));
         }
-        let mut qpos = Vec::with_capacity(n);
-        let mut servos = Vec::with_capacity(n);
-        for name in &spec.joints {
-            let j = model
-                .name_to_id(MjtObjBase::mjOBJ_JOINT, name)
-                .ok_or_else(|| world_error(&spec, format!("the model has no joint '{name}'")))?;
-            qpos.push(model.jnt_qposadr()[j] as usize);
-            let servo = (0..model.ffi().nu as usize)
-                .find(|&a| {
-                    model.actuator_trnid()[a][0] as usize == j
-                        && model.actuator_trntype()[a] == MjtTrn::mjTRN_JOINT
-                })
-                .ok_or_else(|| world_error(&spec, format!("no actuator drives joint '{name}'")))?;
-            servos.push(servo);
-        }
-        let mut geoms = Vec::with_capacity(spec.markers.len());
-        for p in &spec.markers {
-            let g = super::mjcf::marker_geom(p);
-            geoms.push(
-                model
-                    .name_to_id(MjtObjBase::mjOBJ_GEOM, &g)
-                    .ok_or_else(|| {
-                        world_error(
-                            &spec,
-                            format!("the model has no marker geom '{g}' for point '{p}'"),
-                        )
-                    })?,
-            );
-        }
+        let (qpos, servos) = joint_ids(&model, &spec)?;
+        let geoms = marker_geoms(&model, &spec)?;
         if spec.markers.len() > detect::PALETTE.len() {
             return Err(world_error(
                 &spec,
@@ -196,29 +169,7 @@ impl MujocoWorld {
             None => None,
             Some(p) => Some(part_ids(&model, &spec, p)?),
         };
-        let geom_class = (0..model.ffi().ngeom as usize)
-            .map(|g| {
-                let b = model.geom_bodyid()[g] as usize;
-                let name = model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("");
-                if model.geom_contype()[g] == 0 && model.geom_conaffinity()[g] == 0 {
-                    4
-                } else if spec.pusher.as_ref().is_some_and(|p| {
-                    name.strip_prefix("link:")
-                        .or(name.strip_prefix("base:"))
-                        .is_some_and(|n| n.starts_with(p.as_str()))
-                }) {
-                    5
-                } else if name.starts_with("link:") || name.starts_with("base:") {
-                    0
-                } else if parts.is_some_and(|p| p.fuse_box == b) {
-                    2
-                } else if parts.is_some_and(|p| p.fuse == b) {
-                    3
-                } else {
-                    1
-                }
-            })
-            .collect();
+        let geom_class = geom_classes(&model, &spec, parts);
         let data = MjData::new(Box::new(model));
         let mut world = MujocoWorld {
             spec,
@@ -509,6 +460,74 @@ impl Referee for MujocoWorld {
         }
         Ok(true)
     }
+}
+
+/// Each driven joint's position address and the actuator that drives it.
+fn joint_ids(model: &MjModel, spec: &MujocoSpec) -> Result<(Vec<usize>, Vec<usize>)> {
+    let n = spec.joints.len();
+    let mut qpos = Vec::with_capacity(n);
+    let mut servos = Vec::with_capacity(n);
+    for name in &spec.joints {
+        let j = model
+            .name_to_id(MjtObjBase::mjOBJ_JOINT, name)
+            .ok_or_else(|| world_error(spec, format!("the model has no joint '{name}'")))?;
+        qpos.push(model.jnt_qposadr()[j] as usize);
+        let servo = (0..model.ffi().nu as usize)
+            .find(|&a| {
+                model.actuator_trnid()[a][0] as usize == j
+                    && model.actuator_trntype()[a] == MjtTrn::mjTRN_JOINT
+            })
+            .ok_or_else(|| world_error(spec, format!("no actuator drives joint '{name}'")))?;
+        servos.push(servo);
+    }
+    Ok((qpos, servos))
+}
+
+/// The geom of each marker.
+fn marker_geoms(model: &MjModel, spec: &MujocoSpec) -> Result<Vec<usize>> {
+    let mut geoms = Vec::with_capacity(spec.markers.len());
+    for p in &spec.markers {
+        let g = super::mjcf::marker_geom(p);
+        geoms.push(
+            model
+                .name_to_id(MjtObjBase::mjOBJ_GEOM, &g)
+                .ok_or_else(|| {
+                    world_error(
+                        spec,
+                        format!("the model has no marker geom '{g}' for point '{p}'"),
+                    )
+                })?,
+        );
+    }
+    Ok(geoms)
+}
+
+/// What each geom is to the contact watch: 0 the robot, 1 the scene, 2 the box, 3 the fuse,
+/// 4 a marker (no contact), 5 the pusher.
+fn geom_classes(model: &MjModel, spec: &MujocoSpec, parts: Option<PartIds>) -> Vec<u8> {
+    (0..model.ffi().ngeom as usize)
+        .map(|g| {
+            let b = model.geom_bodyid()[g] as usize;
+            let name = model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("");
+            if model.geom_contype()[g] == 0 && model.geom_conaffinity()[g] == 0 {
+                4
+            } else if spec.pusher.as_ref().is_some_and(|p| {
+                name.strip_prefix("link:")
+                    .or(name.strip_prefix("base:"))
+                    .is_some_and(|n| n.starts_with(p.as_str()))
+            }) {
+                5
+            } else if name.starts_with("link:") || name.starts_with("base:") {
+                0
+            } else if parts.is_some_and(|p| p.fuse_box == b) {
+                2
+            } else if parts.is_some_and(|p| p.fuse == b) {
+                3
+            } else {
+                1
+            }
+        })
+        .collect()
 }
 
 fn part_ids(model: &MjModel, spec: &MujocoSpec, p: PartsSpec) -> Result<PartIds> {
