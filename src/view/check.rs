@@ -40,6 +40,27 @@ pub(super) fn check_times(t: &[f64], what: &str) -> Result<()> {
     Ok(())
 }
 
+/// A layer's times in order and one finite point (`what`) per time.
+pub(super) fn check_timed_points(
+    layer: &str,
+    what: &str,
+    t: &[f64],
+    points: &[[f64; 3]],
+) -> Result<()> {
+    check_times(t, layer)?;
+    if points.len() != t.len() {
+        return Err(Error::Invalid(format!(
+            "view: {layer}: {} {what}s for {} times",
+            points.len(),
+            t.len()
+        )));
+    }
+    for p in points {
+        finite3(p, &format!("{layer} {what}"))?;
+    }
+    Ok(())
+}
+
 pub(super) fn no_robot(i: usize, n: usize) -> Error {
     Error::Invalid(format!("view: robot {i}, but the view has {n} robots"))
 }

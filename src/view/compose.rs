@@ -193,17 +193,7 @@ impl View {
         t: &[f64],
         points: &[[f64; 3]],
     ) -> Result<()> {
-        check_times(t, &format!("path '{label}'"))?;
-        if points.len() != t.len() {
-            return Err(Error::Invalid(format!(
-                "view: path '{label}': {} points for {} times",
-                points.len(),
-                t.len()
-            )));
-        }
-        for p in points {
-            finite3(p, &format!("path '{label}' point"))?;
-        }
+        check_timed_points(&format!("path '{label}'"), "point", t, points)?;
         self.paths.push(PathView {
             label: label.to_string(),
             colour: colour.to_string(),
@@ -295,17 +285,7 @@ impl View {
         offsets: &[[f64; 3]],
         rotations: Option<&[UnitQuaternion<f64>]>,
     ) -> Result<()> {
-        check_times(t, &format!("solid '{label}'"))?;
-        if offsets.len() != t.len() {
-            return Err(Error::Invalid(format!(
-                "view: solid '{label}': {} offsets for {} times",
-                offsets.len(),
-                t.len()
-            )));
-        }
-        for o in offsets {
-            finite3(o, &format!("solid '{label}' offset"))?;
-        }
+        check_timed_points(&format!("solid '{label}'"), "offset", t, offsets)?;
         check_solid(label, &solid)?;
         let rotation = match rotations {
             None => None,

@@ -192,6 +192,21 @@ pub struct CellRobot<'a> {
     pub solid_markers: bool,
 }
 
+impl<'m> CellRobot<'m> {
+    /// The whole model `chain` is on, standing at the origin, the chain's joints driven and a
+    /// marker on each of its points.
+    pub fn of_chain(chain: &'m Chain) -> CellRobot<'m> {
+        CellRobot {
+            model: chain.model(),
+            driven: chain.joint_indices().to_vec(),
+            points: chain.point_names().map(String::from).collect(),
+            base: Isometry3::identity(),
+            prefix: String::new(),
+            solid_markers: false,
+        }
+    }
+}
+
 /// The fuse-box assembly's parts as bodies with collision geometry (m, world frame): a table,
 /// a fuse box with a square hole in its top, and a fuse standing on the table. The fuse carries
 /// a coloured knob on its top, where the gripper takes it ([`FUSE`]), and the box a coloured
@@ -278,15 +293,7 @@ pub const GRIP: &str = "grip";
 /// others held at home) in `scene`, with a marker on each of the chain's points (at most
 /// [`PALETTE`]'s six).
 pub fn write(truth: &Chain, scene: &Scene) -> Result<String> {
-    let robot = CellRobot {
-        model: truth.model(),
-        driven: truth.joint_indices().to_vec(),
-        points: truth.point_names().map(String::from).collect(),
-        base: Isometry3::identity(),
-        prefix: String::new(),
-        solid_markers: false,
-    };
-    write_cell(&[robot], None, scene)
+    write_cell(&[CellRobot::of_chain(truth)], None, scene)
 }
 
 /// The MJCF text of a cell: `robots` in one world, with the assembly's `parts` when given (the

@@ -255,14 +255,7 @@ pub fn mujoco_cell(
     }
     let truth = &setup.body.truth;
     let nominal = &setup.body.nominal;
-    let mut robot0 = CellRobot {
-        model: truth.model(),
-        driven: truth.joint_indices().to_vec(),
-        points: truth.point_names().map(String::from).collect(),
-        base: Isometry3::identity(),
-        prefix: String::new(),
-        solid_markers: false,
-    };
+    let mut robot0 = CellRobot::of_chain(truth);
     let mut joints: Vec<String> = truth.joint_names().map(String::from).collect();
     let mut offsets = setup.body.zero_offset.clone();
     let mut start = setup.start();
