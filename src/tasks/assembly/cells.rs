@@ -241,7 +241,6 @@ pub fn mujoco_cell(
     use crate::kinematics::builtin;
     use crate::world::mjcf::{CellRobot, FUSE, HOLE};
     use crate::world::mujoco::{MujocoSpec, MujocoWorld};
-    use nalgebra::Isometry3;
 
     let file = setup.file.display().to_string();
     let bad = |m: String| Error::World {
