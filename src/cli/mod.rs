@@ -55,13 +55,26 @@ pub enum Command {
     /// Serve reach, imagine, fk and info over Zenoh; follow joint_states; stream trajectories.
     #[cfg(feature = "service")]
     Serve(serve::Args),
+    /// Serve over Zenoh (not in this build: it says how to build it with `--features service`).
+    #[cfg(not(feature = "service"))]
+    #[command(disable_help_flag = true)]
+    Serve(Unbuilt),
     /// Reach queries per second and latency percentiles of the service (1, 4, 16 clients).
     #[cfg(feature = "service")]
     BenchService(serve::BenchArgs),
+    /// The service's benchmark (not in this build: it says how to build it with `--features
+    /// service`).
+    #[cfg(not(feature = "service"))]
+    #[command(disable_help_flag = true)]
+    BenchService(Unbuilt),
     /// A ROS 2 node: /joint_states and goals in, /bodyschema/joint_trajectory out (pure-Rust DDS;
     /// ROS_DOMAIN_ID honoured).
     #[cfg(feature = "ros2")]
     Ros2(ros2::Args),
+    /// A ROS 2 node (not in this build: it says how to build it with `--features ros2`).
+    #[cfg(not(feature = "ros2"))]
+    #[command(disable_help_flag = true)]
+    Ros2(Unbuilt),
     /// The fuse-box assembly on a scene (TOML or built in), once or over random layouts.
     Task(task::Args),
     /// The main demo on the built-in iCub (no download, no file to prepare).
@@ -93,7 +106,31 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Ros2(a) => ros2::run_node(a),
         #[cfg(feature = "service")]
         Command::BenchService(a) => serve::bench(a),
+        #[cfg(not(feature = "service"))]
+        Command::Serve(_) => unbuilt("serve", "the service", "service"),
+        #[cfg(not(feature = "service"))]
+        Command::BenchService(_) => unbuilt("bench-service", "the service", "service"),
+        #[cfg(not(feature = "ros2"))]
+        Command::Ros2(_) => unbuilt("ros2", "the ROS 2 node", "ros2"),
     }
+}
+
+/// A command this build left out. Its arguments are taken as they come, so that it says how to
+/// build it instead of failing as an unknown command.
+#[cfg(not(all(feature = "service", feature = "ros2")))]
+#[derive(clap::Args, Debug)]
+pub struct Unbuilt {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+    _args: Vec<String>,
+}
+
+#[cfg(not(all(feature = "service", feature = "ros2")))]
+fn unbuilt(command: &str, what: &str, feature: &str) -> anyhow::Result<()> {
+    anyhow::bail!(
+        "bodyschema {command}: built without {what}; build it with the `{feature}` feature: \
+         cargo install --path . --features {feature} (or cargo run --release --features {feature} \
+         -- {command} ...)"
+    )
 }
 
 /// The command line, recorded in the files we write (the program as `bodyschema`, wherever the

@@ -191,7 +191,6 @@ fn go<W: World + Referee>(
     engine: &str,
 ) -> anyhow::Result<WorldRun> {
     let stop = Arc::new(AtomicBool::new(false));
-    #[cfg(any(feature = "service", feature = "ros2", feature = "mujoco"))]
     {
         let s = stop.clone();
         // Ctrl-C stops the run between looks; without a handler it ends the process.

@@ -1156,6 +1156,31 @@ fn world_without_mujoco_says_how_to_get_it() {
     );
 }
 
+// The service and the node are opt-in; a build without them keeps their commands, which say how
+// to build them, whatever arguments they are given.
+#[cfg(not(feature = "service"))]
+#[test]
+fn serve_without_the_service_says_how_to_build_it() {
+    for args in [
+        &["serve"][..],
+        &["serve", "--exact", "--web", "127.0.0.1:8080"],
+        &["serve", "--help"],
+        &["bench-service", "--hostile", "10"],
+    ] {
+        fails_with(args, "built without the service");
+        fails_with(args, "cargo install --path . --features service");
+    }
+}
+
+#[cfg(not(feature = "ros2"))]
+#[test]
+fn ros2_without_the_node_says_how_to_build_it() {
+    for args in [&["ros2"][..], &["ros2", "icub", "--pose-goals"]] {
+        fails_with(args, "built without the ROS 2 node");
+        fails_with(args, "cargo install --path . --features ros2");
+    }
+}
+
 /// `bodyschema world` on the iCub arm with `--assemble icub-fuse-box`, `extra` flags added:
 /// its standard output and the rows of assembly.csv.
 fn assembled(extra: &[&str], out: &std::path::Path) -> (String, Vec<Vec<String>>) {
