@@ -110,6 +110,7 @@ pub fn urdf_visuals(
 impl RobotArgs {
     /// The front door's builder for this robot, chain and points (how it knows itself is the
     /// caller's to add).
+    #[cfg_attr(not(any(feature = "service", feature = "ros2")), allow(dead_code))]
     pub fn body_builder(&self) -> anyhow::Result<bodyschema::body::BodyBuilder> {
         let mut b = match (&self.robot, &self.urdf) {
             (Some(name), None) => bodyschema::body::Body::builtin(name),
@@ -145,6 +146,7 @@ impl RobotArgs {
 /// commands that do not build a [`bodyschema::body::Body`] work from.
 pub struct KnownRobot {
     /// The robot arguments, with the default robot filled in.
+    #[cfg_attr(not(any(feature = "service", feature = "ros2")), allow(dead_code))]
     pub robot: RobotArgs,
     pub model: Arc<Model>,
     /// A built-in iCub (both arms and the torso available).
