@@ -57,6 +57,7 @@ fn project(c: &Camera, w: f64, h: f64, p: [f64; 3]) -> Option<(f64, f64, f64)> {
 }
 
 /// The `p`-th percentile of sorted values (nearest rank).
+#[cfg(feature = "service")]
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((p / 100.0) * (sorted.len() - 1) as f64).round() as usize]
 }
