@@ -9,8 +9,8 @@
 use std::sync::Mutex;
 use std::time::Duration;
 
+use bodyschema::body::{Arms, Body, Knowledge};
 use bodyschema::kinematics::builtin;
-use bodyschema::pmp::preset::Knowledge;
 use bodyschema::schema::shipped;
 use bodyschema::service::Engine;
 use bodyschema::service::bench::{heavy_requests, run_mixed};
@@ -24,7 +24,12 @@ fn good_queries_stay_fast_while_heavy_ones_are_cut_off() {
     let _alone = ALONE.lock().unwrap_or_else(|p| p.into_inner());
     let model = builtin::load("icub").unwrap();
     let schema = shipped::load("icub-right_arm_torso").unwrap();
-    let engine = Engine::two_arms(&model, &Knowledge::Schema(Box::new(schema))).unwrap();
+    let engine = Engine::new(
+        Body::of_model(&model)
+            .arms(Arms::Both, true)
+            .knowledge(&Knowledge::Schema(Box::new(schema))),
+    )
+    .unwrap();
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()

@@ -1,11 +1,14 @@
-//! [`BodyBuilder`]: the robot, its chain or the iCub's arms, its points, how it knows itself,
-//! and where reaches start.
+//! [`BodyBuilder`]: the robot, its chain or its arms, its points, how it knows itself, and where
+//! reaches start: a [`BodySpec`] and what data cannot say (a description or a schema already in
+//! memory).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
+use super::spec::{ArmsSpec, BodySpec, Knows};
 use super::{Body, start};
 use crate::error::{Error, Result};
+use crate::io::trajectory::RobotSource;
 use crate::kinematics::{Chain, Model, Side, TwoArms, builtin, urdf};
 use crate::pmp::RelaxParams;
 use crate::pmp::orientation;
@@ -13,117 +16,116 @@ use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge, Twin};
 use crate::schema::eval::Box6;
 use crate::schema::{Schema, shipped};
 
-/// Where the robot's description comes from.
+/// A description given in memory instead of [`BodySpec::robot`].
 #[derive(Debug, Clone)]
-pub(super) enum Source {
+pub(super) enum Given {
     /// A description already loaded, named by the caller.
     Model(Arc<Model>),
     /// One chain of a description already loaded.
     Chain(Chain),
-    Builtin(String),
-    Urdf {
-        path: PathBuf,
-        base: String,
-        tips: Vec<String>,
-    },
 }
 
-/// How the body knows itself.
-#[derive(Debug, Clone)]
-enum Knows {
-    Exact,
-    Shipped,
-    File(PathBuf),
-    Schema(Box<Schema>),
-}
-
-/// Builds a [`Body`]: the robot, its chain (or the iCub's arms) and points, how it knows itself,
-/// and where reaches start.
+/// Builds a [`Body`] from a [`BodySpec`]: the robot, its chain (or its arms) and points, how it
+/// knows itself, and where reaches start. Each method sets one field of the spec.
 #[derive(Debug, Clone)]
 pub struct BodyBuilder {
-    pub(super) source: Source,
-    chain: Option<String>,
-    points: Vec<String>,
-    every_point: bool,
-    /// The iCub's arms and whether the torso moves.
-    arms: Option<(Arms, bool)>,
-    knows: Knows,
-    restarts: usize,
-    seed: u64,
-    start: Option<Vec<f64>>,
-    /// Markers for pose goals on the first point, this far along its axes (m).
-    markers: Option<f64>,
+    spec: BodySpec,
+    /// The description, where it is in memory rather than named by the spec.
+    given: Option<Given>,
+    /// A schema already loaded or learnt, which replaces the spec's [`Knows`].
+    schema: Option<Box<Schema>>,
 }
 
 impl BodyBuilder {
+    /// The builder of `spec`.
+    pub fn of_spec(spec: BodySpec) -> BodyBuilder {
+        BodyBuilder {
+            spec,
+            given: None,
+            schema: None,
+        }
+    }
+    pub(super) fn given(given: Given) -> BodyBuilder {
+        BodyBuilder {
+            given: Some(given),
+            ..BodyBuilder::of_spec(BodySpec::new(None))
+        }
+    }
+    /// The spec as it stands (a schema or description given in memory aside).
+    pub fn spec(&self) -> &BodySpec {
+        &self.spec
+    }
+
     /// The chain to drive (default: the robot's first).
     pub fn chain(mut self, name: &str) -> Self {
-        self.chain = Some(name.to_string());
+        self.spec.chain = Some(name.to_string());
         self
     }
     /// The points it reaches with (default: a schema's points, else the chain's first, or each
     /// arm's palm). A schema body must have learnt them; an exact one gives any frame.
     pub fn points(mut self, names: &[&str]) -> Self {
-        self.points = names.iter().map(|s| s.to_string()).collect();
+        self.spec.points = names.iter().map(|s| s.to_string()).collect();
         self
     }
     /// An exact body gets every point its chain names, not only the first.
     pub fn every_chain_point(mut self) -> Self {
-        self.every_point = true;
+        self.spec.every_chain_point = true;
         self
     }
-    /// The iCub's arms instead of a chain: one arm or both, each an effector over the torso and
-    /// its arm; with both, the torso is shared (its torques add, its motion moves both hands).
-    /// `torso: false` freezes it (its joints stay in the posture, unmoved). The points are each
-    /// arm's palm unless [`BodyBuilder::points`] names others; a schema of one arm drives the
-    /// other by the mirror rule.
+    /// The robot's arms instead of a chain (its robot file's `[arms]`, the iCub's): one arm or
+    /// both, each an effector over the torso and its arm; with both, the torso is shared (its
+    /// torques add, its motion moves both hands). `torso: false` freezes it (its joints stay in
+    /// the posture, unmoved). The points are each arm's palm unless [`BodyBuilder::points`]
+    /// names others; a schema of one arm drives the other by the mirror rule.
     pub fn arms(mut self, arms: Arms, torso: bool) -> Self {
-        self.arms = Some((arms, torso));
+        self.spec.arms = Some(ArmsSpec { arms, torso });
+        self
+    }
+    /// Know the body as `knows` says.
+    pub fn knows(mut self, knows: Knows) -> Self {
+        self.spec.knows = knows;
+        self.schema = None;
         self
     }
     /// Know the body by its description (exact kinematics; the default).
-    pub fn exact(mut self) -> Self {
-        self.knows = Knows::Exact;
-        self
+    pub fn exact(self) -> Self {
+        self.knows(Knows::Exact)
     }
     /// Know it by the schema shipped for this robot ([`shipped::default_for`]).
-    pub fn shipped(mut self) -> Self {
-        self.knows = Knows::Shipped;
-        self
+    pub fn shipped(self) -> Self {
+        self.knows(Knows::Shipped)
     }
     /// Know it by a schema file (either kind).
-    pub fn schema_file(mut self, path: impl AsRef<Path>) -> Self {
-        self.knows = Knows::File(path.as_ref().to_path_buf());
-        self
+    pub fn schema_file(self, path: impl AsRef<Path>) -> Self {
+        self.knows(Knows::SchemaFile(path.as_ref().to_path_buf()))
     }
     /// Know it by a schema already loaded or learnt.
     pub fn schema(mut self, schema: Schema) -> Self {
-        self.knows = Knows::Schema(Box::new(schema));
+        self.schema = Some(Box::new(schema));
         self
     }
     /// Know it as `knowledge` says (exact, or a schema already loaded).
-    pub fn knowledge(mut self, knowledge: &Knowledge) -> Self {
-        self.knows = match knowledge {
-            Knowledge::Exact => Knows::Exact,
-            Knowledge::Schema(s) => Knows::Schema(s.clone()),
-        };
-        self
+    pub fn knowledge(self, knowledge: &Knowledge) -> Self {
+        match knowledge {
+            Knowledge::Exact => self.exact(),
+            Knowledge::Schema(s) => self.schema((**s).clone()),
+        }
     }
     /// Imagined restarts tried while a goal is not reached (default 10).
     pub fn restarts(mut self, n: usize) -> Self {
-        self.restarts = n;
+        self.spec.restarts = n;
         self
     }
     /// Seed of the restart postures (default 1).
     pub fn seed(mut self, seed: u64) -> Self {
-        self.seed = seed;
+        self.spec.seed = seed;
         self
     }
     /// Where reaches start (rad, or m for a prismatic joint; in [`Body::joint_names`] order),
     /// instead of [`start::default_start`]. Checked when the body is built: one value per joint,
     /// each within its limits.
     pub fn start(mut self, q: &[f64]) -> Self {
-        self.start = Some(q.to_vec());
+        self.spec.start_rad = Some(q.to_vec());
         self
     }
 
@@ -133,57 +135,109 @@ impl BodyBuilder {
     /// Such a body relaxes with 100 equilibrium substeps and reaches when every pulled point is
     /// within 0.5 mm ([`Body::set_relax_params`] changes both).
     pub fn pose_goals(mut self, lever_m: f64) -> Self {
-        self.markers = Some(lever_m);
+        self.spec.pose_goals_m = Some(lever_m);
         self
     }
 
-    /// Loads the description and the schema, checks that they fit, and builds the body: its
-    /// PMP networks, start posture and imagined restart postures.
-    pub fn build(self) -> Result<Body> {
-        const MAX_RESTARTS: usize = 10_000;
-        if self.restarts > MAX_RESTARTS {
-            return Err(Error::Invalid(format!(
-                "{} restarts: at most {MAX_RESTARTS}",
-                self.restarts
-            )));
+    /// The description: the one given in memory, else the robot the spec names.
+    fn model(&self) -> Result<Arc<Model>> {
+        match (&self.given, &self.spec.robot) {
+            (Some(Given::Model(m)), _) => Ok(m.clone()),
+            (Some(Given::Chain(c)), _) => Ok(c.model().clone()),
+            (None, Some(robot)) => load_robot(robot),
+            (None, None) => Err(Error::Invalid(
+                "a body needs a robot: a built-in name or a URDF file with its base and tip".into(),
+            )),
         }
-        let model: Arc<Model> = match &self.source {
-            Source::Model(m) => m.clone(),
-            Source::Chain(c) => c.model().clone(),
-            Source::Builtin(name) => builtin::load(name)?,
-            Source::Urdf { path, base, tips } => {
-                let tips: Vec<&str> = tips.iter().map(String::as_str).collect();
-                Arc::new(urdf::load_file(path, base, &tips)?)
-            }
+    }
+
+    /// How the body knows itself, and the chain a shipped schema picks where none is named.
+    fn knowledge_of(&self, model: &Model) -> Result<(Knowledge, Option<String>)> {
+        if let Some(s) = &self.schema {
+            return Ok((Knowledge::Schema(s.clone()), None));
+        }
+        let shipped_for = |name: &str| -> Result<Option<Schema>> {
+            shipped::default_for(name).map(shipped::load).transpose()
         };
-        let knowledge = match &self.knows {
-            Knows::Exact => Knowledge::Exact,
+        Ok(match &self.spec.knows {
+            Knows::Exact => (Knowledge::Exact, None),
             Knows::Shipped => {
-                let name = shipped::default_for(&model.name).ok_or_else(|| {
+                let s = shipped_for(&model.name)?.ok_or_else(|| {
                     Error::Invalid(format!(
                         "no schema is shipped for robot '{}' (shipped: icub, staubli-tx90l); \
                          learn one with `bodyschema train` or use .exact()",
                         model.name
                     ))
                 })?;
-                Knowledge::Schema(Box::new(shipped::load(name)?))
+                (Knowledge::Schema(Box::new(s)), None)
             }
-            Knows::File(p) => Knowledge::Schema(Box::new(Schema::load(p)?)),
-            Knows::Schema(s) => Knowledge::Schema(s.clone()),
+            Knows::ShippedOrExact => {
+                let found = match self.spec.builtin_name() {
+                    Some(name) => shipped_for(name)?,
+                    None => None,
+                };
+                match found {
+                    Some(s) if self.spec.arms.is_some() => (Knowledge::Schema(Box::new(s)), None),
+                    Some(s) if self.spec.chain.as_ref().is_none_or(|c| *c == s.meta.chain) => {
+                        let chain = s.meta.chain.clone();
+                        (Knowledge::Schema(Box::new(s)), Some(chain))
+                    }
+                    _ => (Knowledge::Exact, None),
+                }
+            }
+            Knows::SchemaFile(p) => (Knowledge::Schema(Box::new(Schema::load(p)?)), None),
+        })
+    }
+
+    /// The same builder with its description and schema read into memory, so that building it
+    /// again, or a variant of it (another arm, the torso frozen), reads no file. Bodies built
+    /// from it name the same robot.
+    pub fn resolved(mut self) -> Result<BodyBuilder> {
+        let model = self.model()?;
+        let (knowledge, shipped_chain) = self.knowledge_of(&model)?;
+        if self.spec.chain.is_none() {
+            self.spec.chain = shipped_chain;
+        }
+        self.schema = match knowledge {
+            Knowledge::Schema(s) => Some(s),
+            Knowledge::Exact => {
+                self.spec.knows = Knows::Exact;
+                None
+            }
         };
-        let (chain, twin) = match self.arms {
+        if self.given.is_none() {
+            self.given = Some(Given::Model(model));
+        }
+        Ok(self)
+    }
+
+    /// Loads the description and the schema, checks that they fit, and builds the body: its
+    /// PMP networks, start posture and imagined restart postures.
+    pub fn build(self) -> Result<Body> {
+        const MAX_RESTARTS: usize = 10_000;
+        let spec = &self.spec;
+        if spec.restarts > MAX_RESTARTS {
+            return Err(Error::Invalid(format!(
+                "{} restarts: at most {MAX_RESTARTS}",
+                spec.restarts
+            )));
+        }
+        let model = self.model()?;
+        let (knowledge, shipped_chain) = self.knowledge_of(&model)?;
+        let chain_name = spec.chain.clone().or(shipped_chain);
+        let (chain, twin) = match spec.arms {
             Some(arms) => self.two_arms(&model, arms, &knowledge)?,
-            None => self.one_chain(model.clone(), &knowledge)?,
+            None => self.one_chain(model.clone(), chain_name.as_deref(), &knowledge)?,
         };
-        let start = match &self.start {
+        let start = match &spec.start_rad {
             Some(q) => {
                 twin.body.check_posture(q)?;
                 q.clone()
             }
             None => start::default_start(&model, &twin.body),
         };
-        let restarts = twin.body.random_postures(self.restarts, self.seed);
-        let relax = if self.markers.is_some() {
+        let restarts = twin.body.random_postures(spec.restarts, spec.seed);
+        let relax = if spec.pose_goals_m.is_some() {
             // Every pulled point within 0.5 mm puts the hand within about 0.6° over a 0.1 m
             // lever; turning the hand far takes more equilibrium substeps than moving it.
             RelaxParams {
@@ -195,20 +249,38 @@ impl BodyBuilder {
             RelaxParams::default()
         };
         let trusted = trusted_boxes(&knowledge, &model, &twin.body.points);
+        let hands = self.hands(&model, &chain, &twin);
+        Ok(Body {
+            robot: spec.robot.clone(),
+            chain,
+            knowledge,
+            twin,
+            start,
+            restarts,
+            relax,
+            trusted,
+            hands,
+            grip_mm: None,
+            marker_lever_mm: spec.pose_goals_m.map(|m| m * 1e3),
+        })
+    }
+
+    /// The points a goal pulls by default: each arm's hand, else the first point asked for,
+    /// else the chain's main effector, though a schema may list it after other points.
+    fn hands(&self, model: &Model, chain: &Chain, twin: &Twin) -> Vec<String> {
         let hand = |side| {
             model
                 .arms
                 .as_ref()
                 .map_or(String::new(), |a: &TwoArms| a.arm(side).hand().to_string())
         };
-        let hands = match self.arms {
-            Some((Arms::Right, _)) => vec![hand(Side::Right)],
-            Some((Arms::Left, _)) => vec![hand(Side::Left)],
-            Some((Arms::Both, _)) => vec![hand(Side::Right), hand(Side::Left)],
-            // The first point asked for, else the chain's main effector, though a schema may
-            // list it after other points.
+        match self.spec.arms.map(|a| a.arms) {
+            Some(Arms::Right) => vec![hand(Side::Right)],
+            Some(Arms::Left) => vec![hand(Side::Left)],
+            Some(Arms::Both) => vec![hand(Side::Right), hand(Side::Left)],
             None => {
                 let first = self
+                    .spec
                     .points
                     .first()
                     .cloned()
@@ -219,27 +291,19 @@ impl BodyBuilder {
                         .unwrap_or_else(|| twin.body.points[0].clone()),
                 ]
             }
-        };
-        Ok(Body {
-            source: self.source,
-            chain,
-            knowledge,
-            twin,
-            start,
-            restarts,
-            relax,
-            trusted,
-            hands,
-            grip_mm: None,
-            marker_lever_mm: self.markers.map(|m| m * 1e3),
-        })
+        }
     }
 
-    /// One chain of the robot, with the pose markers if asked for.
-    fn one_chain(&self, mut model: Arc<Model>, knowledge: &Knowledge) -> Result<(Chain, Twin)> {
-        // The chain given ([`Body::of_chain`]) with all its points, else the one named.
-        let base = match (&self.source, &self.chain) {
-            (Source::Chain(c), None) => c.clone(),
+    /// One chain of the robot (`name`, else the one given, else the robot's first), with the
+    /// pose markers if asked for.
+    fn one_chain(
+        &self,
+        mut model: Arc<Model>,
+        name: Option<&str>,
+        knowledge: &Knowledge,
+    ) -> Result<(Chain, Twin)> {
+        let base = match (&self.given, name) {
+            (Some(Given::Chain(c)), None) => c.clone(),
             (_, Some(name)) => Chain::named(model.clone(), name)?,
             (_, None) => {
                 let first = model
@@ -253,48 +317,18 @@ impl BodyBuilder {
             }
         };
         let chain_name = base.name().to_string();
-        let mut points_wanted = self.points.clone();
-        if points_wanted.is_empty() && matches!(self.source, Source::Chain(_)) {
+        let mut points_wanted = self.spec.points.clone();
+        if points_wanted.is_empty() && matches!(self.given, Some(Given::Chain(_))) {
             points_wanted = base.point_names().map(String::from).collect();
         }
-        if let Some(lever) = self.markers {
-            let hand = match points_wanted.first() {
-                Some(p) => p.clone(),
-                None => {
-                    let main = base
-                        .main_effector()
-                        .or_else(|| base.point_names().next())
-                        .expect("a chain has a point")
-                        .to_string();
-                    match knowledge {
-                        Knowledge::Schema(s) if !s.points().contains(&main) => {
-                            s.points()[0].clone()
-                        }
-                        _ => main,
-                    }
-                }
-            };
+        if let Some(lever) = self.spec.pose_goals_m {
+            let hand = pose_hand(&base, points_wanted.first(), knowledge);
             model = Arc::new(model.with_markers(&hand, lever)?);
             points_wanted = std::iter::once(hand.clone())
                 .chain(orientation::marker_names(&hand))
                 .collect();
             if let Knowledge::Schema(s) = knowledge {
-                if let Some(learnt) = s.meta.training.pose_markers_m
-                    && (learnt - lever).abs() > 1e-9
-                {
-                    return Err(Error::Invalid(format!(
-                        "pose goals: markers {lever} m from the hand, but the schema learnt them \
-                         {learnt} m away (its training record's pose_markers_m): use that lever"
-                    )));
-                }
-                let have = s.points();
-                if let Some(m) = points_wanted.iter().find(|p| !have.contains(p)) {
-                    return Err(Error::Invalid(format!(
-                        "pose goals: the schema has no point '{m}' (its points: {}); learn it \
-                         with the hand's markers among its points, or use the exact body",
-                        have.join(", ")
-                    )));
-                }
+                check_pose_schema(s, lever, &points_wanted)?;
             }
         }
         let joints: Vec<&str> = base.joint_names().collect();
@@ -304,7 +338,11 @@ impl BodyBuilder {
             (_, false) => points_wanted,
             (Knowledge::Schema(s), true) => s.points(),
             (Knowledge::Exact, true) => {
-                let n = if self.every_point { usize::MAX } else { 1 };
+                let n = if self.spec.every_chain_point {
+                    usize::MAX
+                } else {
+                    1
+                };
                 chain.point_names().take(n).map(String::from).collect()
             }
         };
@@ -319,23 +357,24 @@ impl BodyBuilder {
     fn two_arms(
         &self,
         model: &Arc<Model>,
-        (arms, torso): (Arms, bool),
+        ArmsSpec { arms, torso }: ArmsSpec,
         knowledge: &Knowledge,
     ) -> Result<(Chain, Twin)> {
         model
             .two_arms()
             .map_err(|e| Error::Invalid(format!("arms: {e}")))?;
-        if let Some(c) = &self.chain {
+        if let Some(c) = &self.spec.chain {
             return Err(Error::Invalid(format!(
                 "arms and chain '{c}' both choose what moves: give one"
             )));
         }
-        if self.markers.is_some() {
+        if self.spec.pose_goals_m.is_some() {
             return Err(Error::Invalid(
                 "pose goals take one chain (e.g. right_arm_torso), not the arms preset".into(),
             ));
         }
-        let pts: Vec<&str> = self.points.iter().map(String::as_str).collect();
+        let asked = &self.spec.points;
+        let pts: Vec<&str> = asked.iter().map(String::as_str).collect();
         let twin = preset::two_arms_twin(
             model,
             arms,
@@ -345,7 +384,7 @@ impl BodyBuilder {
             &pts,
         )?;
         // A schema gives the points it learnt: each one asked for must be among them.
-        if let Some(p) = self.points.iter().find(|p| !twin.body.points.contains(p)) {
+        if let Some(p) = asked.iter().find(|p| !twin.body.points.contains(p)) {
             return Err(Error::Invalid(format!(
                 "the body does not give the point '{p}' (its points: {}); use the exact body or \
                  a schema learnt with the points {},{p}",
@@ -363,6 +402,59 @@ impl BodyBuilder {
         let chain = Chain::new(model.clone(), name, &joints, &points)?;
         Ok((chain, twin))
     }
+}
+
+/// The description a spec's robot names: a built-in robot, or a URDF file's chains.
+pub fn load_robot(robot: &RobotSource) -> Result<Arc<Model>> {
+    match robot {
+        RobotSource::Builtin { builtin: name } => builtin::load(name),
+        RobotSource::Urdf {
+            urdf: path,
+            base,
+            tips,
+        } => {
+            let tips: Vec<&str> = tips.iter().map(String::as_str).collect();
+            Ok(Arc::new(urdf::load_file(Path::new(path), base, &tips)?))
+        }
+    }
+}
+
+/// The point a pose goal turns: the first asked for, else the chain's main effector (its first
+/// point), or a schema's first point where the schema did not learn that one.
+fn pose_hand(base: &Chain, asked: Option<&String>, knowledge: &Knowledge) -> String {
+    if let Some(p) = asked {
+        return p.clone();
+    }
+    let main = base
+        .main_effector()
+        .or_else(|| base.point_names().next())
+        .expect("a chain has a point")
+        .to_string();
+    match knowledge {
+        Knowledge::Schema(s) if !s.points().contains(&main) => s.points()[0].clone(),
+        _ => main,
+    }
+}
+
+/// A schema for pose goals learnt the markers `points` at the lever asked for.
+fn check_pose_schema(s: &Schema, lever: f64, points: &[String]) -> Result<()> {
+    if let Some(learnt) = s.meta.training.pose_markers_m
+        && (learnt - lever).abs() > 1e-9
+    {
+        return Err(Error::Invalid(format!(
+            "pose goals: markers {lever} m from the hand, but the schema learnt them {learnt} m \
+             away (its training record's pose_markers_m): use that lever"
+        )));
+    }
+    let have = s.points();
+    if let Some(m) = points.iter().find(|p| !have.contains(p)) {
+        return Err(Error::Invalid(format!(
+            "pose goals: the schema has no point '{m}' (its points: {}); learn it with the \
+             hand's markers among its points, or use the exact body",
+            have.join(", ")
+        )));
+    }
+    Ok(())
 }
 
 /// Where each point's body model is trusted (mm): none for the exact body; for a schema, its
@@ -385,21 +477,4 @@ fn trusted_boxes(knowledge: &Knowledge, model: &Model, points: &[String]) -> Vec
             None => own,
         })
         .collect()
-}
-
-impl BodyBuilder {
-    pub(super) fn new(source: Source) -> BodyBuilder {
-        BodyBuilder {
-            source,
-            chain: None,
-            points: Vec::new(),
-            every_point: false,
-            arms: None,
-            knows: Knows::Exact,
-            restarts: 10,
-            seed: 1,
-            start: None,
-            markers: None,
-        }
-    }
 }

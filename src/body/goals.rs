@@ -4,7 +4,7 @@
 //!
 //! ```
 //! use bodyschema::body::{Body, PointGoals};
-//! use bodyschema::pmp::preset::Arms;
+//! use bodyschema::body::Arms;
 //!
 //! // Both of the iCub's hands at once, the torso shared, through the shipped schema (the left
 //! // arm by the mirror rule).
@@ -19,14 +19,16 @@
 //! # Ok::<(), bodyschema::Error>(())
 //! ```
 
-use super::{Body, Source};
+use super::Body;
 use crate::error::{Error, Result};
 use crate::io::trajectory::{RobotSource, TrajectoryFile};
 use crate::kinematics::Side;
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::preset::Knowledge;
 use crate::pmp::tool::{self, RigidTool};
-use crate::pmp::{Attractor, Fields, JointField, Relaxation, Stiffness, Trajectory, Verdict};
+use crate::pmp::{
+    Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness, Trajectory, Verdict,
+};
 use crate::schema::Schema;
 use crate::schema::eval::{self as known, Box6};
 
@@ -188,6 +190,17 @@ impl Body {
 
     /// [`Body::reach_points`] from `start` (within the joint limits).
     pub fn reach_points_from(&self, goals: &PointGoals, start: &[f64]) -> Result<Vec<PointsReach>> {
+        self.reach_points_with(goals, start, &self.relax, &self.restarts)
+    }
+
+    /// [`Body::reach_points_from`] relaxing by `relax`, trying `restarts` in turn.
+    pub(super) fn reach_points_with(
+        &self,
+        goals: &PointGoals,
+        start: &[f64],
+        relax: &RelaxParams,
+        restarts: &[Vec<f64>],
+    ) -> Result<Vec<PointsReach>> {
         let net = &self.twin.body;
         let batch: Vec<Goal> = goals
             .rows_mm
@@ -195,27 +208,25 @@ impl Body {
             .map(|r| Goal { targets: r.clone() })
             .collect();
         let params = BatchParams {
-            relax: self.relax.clone(),
+            relax: relax.clone(),
             points: goals.points.clone(),
             stiffness: Stiffness::Isotropic(1.0),
             joint_field: JointField::default(),
-            restarts: self.restarts.clone(),
+            restarts: restarts.to_vec(),
         };
         let results = reach_all(net, &batch, start, &params)?;
-        let idx: Vec<usize> = goals
-            .points
-            .iter()
-            .map(|p| net.point_index(p))
-            .collect::<Result<_>>()?;
+        let idx = self.point_indices(&goals.points)?;
         let mut tws = self.twin.truth.workspace();
-        let m = |x: &[f64]| [x[0] * 1e-3, x[1] * 1e-3, x[2] * 1e-3];
         results
             .into_iter()
             .map(|r| {
                 self.twin.truth.positions(&mut tws, &r.q)?;
                 Ok(PointsReach {
-                    points_m: r.reached.chunks_exact(3).map(m).collect(),
-                    true_points_m: idx.iter().map(|&p| m(&tws.x[3 * p..3 * p + 3])).collect(),
+                    points_m: r.reached.chunks_exact(3).map(m_of).collect(),
+                    true_points_m: idx
+                        .iter()
+                        .map(|&p| m_of(&tws.x[3 * p..3 * p + 3]))
+                        .collect(),
                     residual_m: r.residual_mm * 1e-3,
                     verdict: r.verdict,
                     restarts: r.restarts,
@@ -226,6 +237,30 @@ impl Body {
                 })
             })
             .collect()
+    }
+
+    /// Where the networks hold each of `points` (the body model and its description list the
+    /// same points in the same order).
+    pub(super) fn point_indices(&self, points: &[String]) -> Result<Vec<usize>> {
+        points
+            .iter()
+            .map(|p| self.twin.body.point_index(p))
+            .collect()
+    }
+
+    /// Whether goal `i` of `goals` lies where the body model is trusted: each goal point's
+    /// target inside that point's trusted volume ([`Body::trusted_boxes_mm`], widened by
+    /// [`known::MARGIN_MM`]). A point with no volume (the exact body, a tool's grip) is trusted
+    /// everywhere. Outside, a schema's "reached" is extrapolation.
+    pub fn goal_trusted(&self, goals: &PointGoals, i: usize) -> bool {
+        let points = &self.twin.body.points;
+        goals.points.iter().zip(&goals.rows_mm[i]).all(|(p, t)| {
+            let b = points
+                .iter()
+                .position(|q| q == p)
+                .and_then(|k| self.trusted[k]);
+            known::within(&b, *t)
+        })
     }
 
     /// `goals` with the hand's approach: for each hand, its arm's second point (the iCub's
@@ -399,17 +434,7 @@ impl Body {
 
     /// How the trajectory file names the robot (`None`: a description the caller loaded).
     pub fn robot_source(&self) -> Option<RobotSource> {
-        match &self.source {
-            Source::Builtin(name) => Some(RobotSource::Builtin {
-                builtin: name.clone(),
-            }),
-            Source::Urdf { path, base, tips } => Some(RobotSource::Urdf {
-                urdf: path.display().to_string(),
-                base: base.clone(),
-                tips: tips.clone(),
-            }),
-            Source::Model(_) | Source::Chain(_) => None,
-        }
+        self.robot.clone()
     }
 
     /// Records goal `i` of `goals` as `reach` (one of [`Body::reach_points`]' results, from the
@@ -469,4 +494,9 @@ impl Body {
         }
         Ok(Recording { trajectory, file })
     }
+}
+
+/// Three mm values as metres.
+fn m_of(x: &[f64]) -> [f64; 3] {
+    [x[0] * 1e-3, x[1] * 1e-3, x[2] * 1e-3]
 }

@@ -23,30 +23,46 @@ use nalgebra::DMatrix;
 
 use crate::error::{Error, Result};
 use crate::kinematics::Chain;
+use crate::pmp::JointField;
+use crate::pmp::Stiffness;
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
-use crate::pmp::field::MAX_TARGET_MM;
-use crate::pmp::preset::{Knowledge, Twin};
-use crate::pmp::{JointField, RelaxParams, Stiffness, Verdict};
+use crate::pmp::preset::Twin;
+use crate::schema::Schema;
 use crate::schema::eval::Box6;
 
 mod builder;
 mod goals;
 mod motion;
 mod pose;
+mod spec;
 pub mod start;
 pub mod targets;
+mod tuning;
 
-pub use builder::BodyBuilder;
-use builder::Source;
+use builder::Given;
+pub use builder::{BodyBuilder, load_robot};
 pub use goals::{Approach, Extrapolation, PointGoals, PointsReach, Recording};
 pub use motion::{Imagined, MAX_MOTION_SAMPLES, Motion};
 pub use pose::{PoseGoal, PoseReach};
+pub use spec::{ArmsSpec, BodySpec, Knows};
+pub use tuning::Tuning;
+
+// The PMP core's words the front door speaks: a reach's verdict, a pose goal's orientation, the
+// arms, how a body knows itself, its relaxation settings, a held tool, and the largest target.
+pub use crate::io::trajectory::RobotSource;
+pub use crate::pmp::field::MAX_TARGET_MM;
+pub use crate::pmp::orientation::Orientation;
+pub use crate::pmp::preset::{Arms, Knowledge};
+pub use crate::pmp::timebase::MAX_TAU_S;
+pub use crate::pmp::tool::RigidTool;
+pub use crate::pmp::{RelaxParams, Verdict};
 
 /// A robot's body as it knows itself, and the exact description beside it. Immutable; reaches
 /// keep their scratch state to themselves, so one `Body` serves many threads.
 pub struct Body {
-    /// Where the description came from (a trajectory file names it).
-    source: Source,
+    /// The robot the spec named (a trajectory file names it); `None` for a description given
+    /// in memory.
+    robot: Option<RobotSource>,
     chain: Chain,
     knowledge: Knowledge,
     twin: Twin,
@@ -116,17 +132,17 @@ impl Reach {
 impl Body {
     /// A built-in robot (`icub`, `icub-v2`, `staubli-tx90l`, `staubli-rx130b`, ...).
     pub fn builtin(name: &str) -> BodyBuilder {
-        BodyBuilder::new(Source::Builtin(name.to_string()))
+        BodySpec::builtin(name).builder()
     }
     /// A description already loaded (a built-in robot's, a URDF's, a body as it really is). A
     /// trajectory file of such a body names no robot: the caller knows where it came from.
     pub fn of_model(model: &std::sync::Arc<crate::kinematics::Model>) -> BodyBuilder {
-        BodyBuilder::new(Source::Model(model.clone()))
+        BodyBuilder::given(Given::Model(model.clone()))
     }
     /// One chain of a description already loaded, with the chain's points (unless
     /// [`BodyBuilder::points`] names others). Its trajectory files name no robot.
     pub fn of_chain(chain: &Chain) -> BodyBuilder {
-        BodyBuilder::new(Source::Chain(chain.clone()))
+        BodyBuilder::given(Given::Chain(chain.clone()))
     }
     /// A URDF robot: the chain from link `base` to link `tip`.
     pub fn urdf(path: impl AsRef<Path>, base: &str, tip: &str) -> BodyBuilder {
@@ -135,11 +151,7 @@ impl Body {
     /// A URDF robot with several tips: one chain from `base` to each (the body drives the
     /// first unless [`BodyBuilder::chain`] names another).
     pub fn urdf_tips(path: impl AsRef<Path>, base: &str, tips: &[&str]) -> BodyBuilder {
-        BodyBuilder::new(Source::Urdf {
-            path: path.as_ref().to_path_buf(),
-            base: base.to_string(),
-            tips: tips.iter().map(|t| t.to_string()).collect(),
-        })
+        BodySpec::urdf(path.as_ref(), base, tips).builder()
     }
 
     /// Number of joints the body drives.
@@ -162,6 +174,23 @@ impl Body {
     pub fn knowledge(&self) -> &Knowledge {
         &self.knowledge
     }
+    /// The schema the body knows itself by; `None` for the exact body.
+    pub fn schema(&self) -> Option<&Schema> {
+        match &self.knowledge {
+            Knowledge::Schema(s) => Some(s),
+            Knowledge::Exact => None,
+        }
+    }
+    /// The body's motor spaces (the PMP network's segments, e.g. the iCub's `torso`,
+    /// `right_arm`, `left_arm`, or one chain), each with its joints, in posture order.
+    pub fn segments(&self) -> Vec<(&str, &[String])> {
+        self.twin
+            .body
+            .segments
+            .iter()
+            .map(|s| (s.name.as_str(), s.joints.as_slice()))
+            .collect()
+    }
     /// The PMP network of the body model and of the description (mm inside).
     pub fn twin(&self) -> &Twin {
         &self.twin
@@ -174,9 +203,14 @@ impl Body {
     pub fn start(&self) -> &[f64] {
         &self.start
     }
+    /// Checks that `q` is a posture of the body: one finite value per joint, each within its
+    /// limits (the error names the joint).
+    pub fn check_posture(&self, q: &[f64]) -> Result<()> {
+        self.twin.body.check_posture(q)
+    }
     /// Reaches start from `q` from now on (within the joint limits).
     pub fn set_start(&mut self, q: &[f64]) -> Result<()> {
-        self.twin.body.check_posture(q)?;
+        self.check_posture(q)?;
         self.start = q.to_vec();
         Ok(())
     }

@@ -1,6 +1,6 @@
 //! Pose goals: the hand's position and orientation, pulled through markers on its frame.
 
-use super::{Body, Motion, Reach};
+use super::{Body, Motion, PointGoals, Reach};
 use crate::error::{Error, Result};
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::network::NetworkWorkspace;
@@ -140,6 +140,36 @@ impl Body {
             },
             Motion::of(tr),
         ))
+    }
+
+    /// The point pose goals turn (its markers are the body's), or `None` for a body built
+    /// without [`BodyBuilder::pose_goals`](super::BodyBuilder::pose_goals).
+    pub fn pose_hand(&self) -> Option<&str> {
+        self.marker_lever_mm.map(|_| self.hands[0].as_str())
+    }
+
+    /// A pose goal as the point goals it pulls: the hand to its position and each marker the
+    /// orientation turns to where the orientation puts it, at the markers' lever. What
+    /// [`Body::reach_pose`] relaxes toward; a caller that speaks point goals (the service)
+    /// reaches them with [`Body::reach_points_tuned`] and judges the orientation with
+    /// [`Body::pose_errors_rad`].
+    pub fn pose_point_goals(&self, goal: &PoseGoal) -> Result<PointGoals> {
+        let lever_mm = self.marker_lever_mm()?;
+        let (axes, targets) = pose_targets(0, goal, lever_mm)?;
+        let hand = &self.hands[0];
+        let markers = orientation::marker_names(hand);
+        let points: Vec<&str> = std::iter::once(hand.as_str())
+            .chain(axes.iter().map(|&a| markers[a].as_str()))
+            .collect();
+        PointGoals::mm(&points, vec![targets])
+    }
+
+    /// How far the hand at posture `q` is turned from `o` (rad): by the body model, and by the
+    /// description. Needs a body built for pose goals.
+    pub fn pose_errors_rad(&self, o: &Orientation, q: &[f64]) -> Result<(f64, f64)> {
+        self.marker_lever_mm()?;
+        let mut ws = (self.twin.body.workspace(), self.twin.truth.workspace());
+        self.orientation_errors(o, q, &mut ws)
     }
 
     fn marker_lever_mm(&self) -> Result<f64> {

@@ -145,9 +145,7 @@ fn reaching(
     schema: &bodyschema::schema::Schema,
     model: &std::sync::Arc<bodyschema::kinematics::Model>,
 ) -> anyhow::Result<()> {
-    use bodyschema::body::{Body, PointGoals};
-    use bodyschema::pmp::Verdict;
-    use bodyschema::pmp::preset::Arms;
+    use bodyschema::body::{Arms, Body, PointGoals, Tuning, Verdict};
     use bodyschema::report::reach_tables::trajectory_plots;
 
     let arm = |torso: bool| {
@@ -220,9 +218,10 @@ fn reaching(
         .arms(Arms::Both, true)
         .restarts(0)
         .build()?;
-    let mut rp = both.relax_params().clone();
-    rp.steps = 100;
-    both.set_relax_params(rp)?;
+    both.tune(&Tuning {
+        steps: Some(100),
+        ..Tuning::default()
+    })?;
     let goals = PointGoals::mm(
         &["r_palm", "l_palm"],
         vec![vec![[-300.0, 80.0, 40.0], [-300.0, -80.0, 40.0]]],

@@ -24,7 +24,12 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let chain = a.robot.chain()?;
+    // The description as the front door builds it: the chain named (or the robot's first)
+    // with every point it names.
+    let mut spec = a.robot.spec()?;
+    spec.every_chain_point = true;
+    let body = spec.build()?;
+    let chain = body.chain();
     let q: Vec<f64> = if a.deg {
         a.joints.iter().map(|v| v.to_radians()).collect()
     } else {

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, bail};
+use bodyschema::body::{BodySpec, Knows, RobotSource};
 use bodyschema::kinematics::{Chain, Model, builtin, urdf};
 
 #[derive(clap::Args, Debug, Clone)]
@@ -40,12 +41,20 @@ impl RobotArgs {
         Ok((base, self.tip.iter().map(String::as_str).collect()))
     }
 
-    pub fn model(&self) -> anyhow::Result<Arc<Model>> {
+    /// The robot as a body's spec names it: the built-in robot, or the URDF file with its base
+    /// and tip links.
+    pub fn source(&self) -> anyhow::Result<RobotSource> {
         match (&self.robot, &self.urdf) {
-            (Some(name), None) => Ok(builtin::load(name)?),
+            (Some(name), None) => Ok(RobotSource::Builtin {
+                builtin: name.clone(),
+            }),
             (None, Some(file)) => {
                 let (base, tips) = self.urdf_chain()?;
-                Ok(Arc::new(urdf::load_file(file, base, &tips)?))
+                Ok(RobotSource::Urdf {
+                    urdf: file.display().to_string(),
+                    base: base.to_string(),
+                    tips: tips.iter().map(|t| t.to_string()).collect(),
+                })
             }
             _ => bail!(
                 "name a robot ({}) or give --urdf FILE --base LINK --tip LINK",
@@ -54,17 +63,47 @@ impl RobotArgs {
         }
     }
 
-    /// The model to draw, with its URDF visual meshes unless `no_meshes` (a built-in robot has
-    /// none: it is drawn as capsules), read from the mesh roots ([`urdf_visuals`]).
+    /// The spec of this robot, its chain and points (known exactly until the caller says).
+    pub fn spec(&self) -> anyhow::Result<BodySpec> {
+        let mut spec = BodySpec::new(Some(self.source()?));
+        spec.chain.clone_from(&self.chain);
+        spec.points.clone_from(&self.points);
+        Ok(spec)
+    }
+
+    pub fn model(&self) -> anyhow::Result<Arc<Model>> {
+        Ok(bodyschema::body::load_robot(&self.source()?)?)
+    }
+
+    /// These arguments with the iCub as the robot where none is named.
+    pub fn or_icub(&self) -> RobotArgs {
+        let mut r = self.clone();
+        if r.robot.is_none() && r.urdf.is_none() {
+            r.robot = Some("icub".into());
+        }
+        r
+    }
+
+    /// A built-in iCub (any version) with no chain named: its arms and torso move.
+    pub fn icub_arms(&self) -> bool {
+        self.urdf.is_none()
+            && self.chain.is_none()
+            && self
+                .robot
+                .as_deref()
+                .is_none_or(bodyschema::body::start::is_icub)
+    }
+
+    /// The model to draw, with its URDF visual meshes unless `--no-meshes` (a built-in robot
+    /// has none: it is drawn as capsules), read from the mesh roots ([`urdf_visuals`]).
     pub fn view_model(
         &self,
-        no_meshes: bool,
-        mesh_roots: &[PathBuf],
+        meshes: &MeshArgs,
     ) -> anyhow::Result<(Arc<Model>, Option<bodyschema::kinematics::visual::Visuals>)> {
-        match (&self.urdf, no_meshes) {
+        match (&self.urdf, meshes.no_meshes) {
             (Some(file), false) => {
                 let (base, tips) = self.urdf_chain()?;
-                let (m, v) = urdf_visuals(file, base, &tips, mesh_roots)?;
+                let (m, v) = urdf_visuals(file, base, &tips, &meshes.mesh_root)?;
                 Ok((Arc::new(m), Some(v).filter(|v| !v.is_empty())))
             }
             _ if self.robot.is_none() && self.urdf.is_none() => Ok((builtin::load("icub")?, None)),
@@ -92,6 +131,28 @@ impl RobotArgs {
     }
 }
 
+/// How a URDF robot is drawn: by its visual meshes, read from its mesh roots, or as capsules.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct MeshArgs {
+    /// Draw a URDF robot as capsules, not by its visual meshes.
+    #[arg(long)]
+    pub no_meshes: bool,
+    /// A folder a URDF robot's meshes may also be read from (repeatable); its package and the
+    /// ROS package folders of ROS_PACKAGE_PATH and AMENT_PREFIX_PATH always may.
+    #[arg(long, value_name = "DIR", conflicts_with = "no_meshes")]
+    pub mesh_root: Vec<PathBuf>,
+}
+
+impl MeshArgs {
+    /// Refuses the mesh options without the drawing they are for (`flag`, e.g. `--view`).
+    pub fn only_with(&self, drawn: bool, flag: &str) -> anyhow::Result<()> {
+        if !drawn && (self.no_meshes || !self.mesh_root.is_empty()) {
+            bail!("--no-meshes and --mesh-root choose how {flag} draws the robot: give {flag}");
+        }
+        Ok(())
+    }
+}
+
 /// A URDF robot and its visuals, meshes read only from its mesh roots: its package, the ROS
 /// package folders of the environment and `mesh_roots` (`--mesh-root`).
 pub fn urdf_visuals(
@@ -107,82 +168,51 @@ pub fn urdf_visuals(
     Ok(urdf::load_file_with_mesh_roots(file, base, tips, &roots)?)
 }
 
-impl RobotArgs {
-    /// The front door's builder for this robot, chain and points (how it knows itself is the
-    /// caller's to add).
-    pub fn body_builder(&self) -> anyhow::Result<bodyschema::body::BodyBuilder> {
-        let mut b = match (&self.robot, &self.urdf) {
-            (Some(name), None) => bodyschema::body::Body::builtin(name),
-            (None, Some(file)) => {
-                let base = self
-                    .base
-                    .as_deref()
-                    .context("--urdf needs --base LINK (the chain's root link)")?;
-                let tip = match self.tip.as_slice() {
-                    [t] => t,
-                    [] => bail!("--urdf needs --tip LINK (the effector link)"),
-                    _ => bail!("this command drives one tip: give one --tip LINK"),
-                };
-                bodyschema::body::Body::urdf(file, base, tip)
+/// A body named on the command line: the robot (the iCub by default) and how it knows itself.
+#[derive(clap::Args, Debug, Clone)]
+pub struct BodyArgs {
+    /// The robot: a built-in (see `bodyschema robots`; default icub) or --urdf with --base and
+    /// --tip.
+    #[command(flatten)]
+    pub robot: RobotArgs,
+    /// Know the body by this learnt schema (safetensors).
+    #[arg(long, value_name = "FILE", conflicts_with = "exact")]
+    pub schema: Option<PathBuf>,
+    /// Know the body by its description (exact kinematics) instead of a learnt schema. Without
+    /// it a built-in robot uses its shipped schema (the iCub's right arm + torso, the TX90L's
+    /// links); other robots need --schema or --exact.
+    #[arg(long)]
+    pub exact: bool,
+}
+
+impl BodyArgs {
+    /// The robot arguments, the iCub where none is named.
+    pub fn robot(&self) -> RobotArgs {
+        self.robot.or_icub()
+    }
+
+    /// The body's spec: the robot, its chain and points, known by `--exact`, `--schema FILE`
+    /// or, for a built-in robot with one, its shipped schema.
+    pub fn spec(&self) -> anyhow::Result<BodySpec> {
+        let robot = self.robot();
+        let mut spec = robot.spec()?;
+        spec.knows = match (&self.schema, self.exact) {
+            (_, true) => Knows::Exact,
+            (Some(f), false) => Knows::SchemaFile(f.clone()),
+            (None, false)
+                if spec
+                    .builtin_name()
+                    .and_then(bodyschema::schema::shipped::default_for)
+                    .is_some() =>
+            {
+                Knows::Shipped
             }
-            _ => bail!(
-                "name a robot ({}) or give --urdf FILE --base LINK --tip LINK",
-                builtin::names().join(", ")
+            (None, false) => bail!(
+                "robot '{}' has no shipped schema: give --schema FILE (see `bodyschema train`) or \
+                 --exact",
+                robot.model()?.name
             ),
         };
-        if let Some(c) = &self.chain {
-            b = b.chain(c);
-        }
-        if !self.points.is_empty() {
-            let pts: Vec<&str> = self.points.iter().map(String::as_str).collect();
-            b = b.points(&pts);
-        }
-        Ok(b)
+        Ok(spec)
     }
-}
-
-/// A robot named on the command line (default: the iCub) and how its body is known: what the
-/// commands that do not build a [`bodyschema::body::Body`] work from.
-pub struct KnownRobot {
-    /// The robot arguments, with the default robot filled in.
-    pub robot: RobotArgs,
-    pub model: Arc<Model>,
-    /// A built-in iCub (both arms and the torso available).
-    pub is_icub: bool,
-    pub knowledge: bodyschema::pmp::preset::Knowledge,
-}
-
-/// The body for `--exact`, `--schema FILE` or, for a built-in robot with one, its shipped schema.
-pub fn known_robot(
-    robot: &RobotArgs,
-    schema: Option<&std::path::Path>,
-    exact: bool,
-) -> anyhow::Result<KnownRobot> {
-    use bodyschema::pmp::preset::Knowledge;
-    use bodyschema::schema::{Schema, shipped};
-    let mut robot = robot.clone();
-    if robot.robot.is_none() && robot.urdf.is_none() {
-        robot.robot = Some("icub".into());
-    }
-    let model = robot.model()?;
-    let is_icub = model.name.starts_with("icub") && robot.urdf.is_none();
-    let knowledge = if exact {
-        Knowledge::Exact
-    } else if let Some(f) = schema {
-        Knowledge::Schema(Box::new(Schema::load(f)?))
-    } else if let Some(name) = shipped::default_for(&model.name).filter(|_| robot.urdf.is_none()) {
-        Knowledge::Schema(Box::new(shipped::load(name)?))
-    } else {
-        bail!(
-            "robot '{}' has no shipped schema: give --schema FILE (see `bodyschema train`) or \
-             --exact",
-            model.name
-        )
-    };
-    Ok(KnownRobot {
-        robot,
-        model,
-        is_icub,
-        knowledge,
-    })
 }

@@ -1,26 +1,17 @@
 //! `bodyschema ros2`: the body as a ROS 2 node on pure-Rust DDS (see [`bodyschema::ros2`]).
 
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, bail};
 use bodyschema::ros2::{NodeConfig, domain_from_env, run};
-use bodyschema::schema::shipped;
 
-use super::robot::RobotArgs;
+use super::robot::BodyArgs;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The robot: a built-in (see `bodyschema robots`) or --urdf with --base and --tip.
     #[command(flatten)]
-    pub robot: RobotArgs,
-    /// Know the body by this learnt schema (safetensors).
-    #[arg(long, value_name = "FILE", conflicts_with = "exact")]
-    pub schema: Option<PathBuf>,
-    /// Know the body by its description (default for robots with no shipped schema: required).
-    #[arg(long)]
-    pub exact: bool,
+    pub body: BodyArgs,
     /// Take /bodyschema/pose_goal: markers this far (m) along the hand's axes.
     #[arg(long, value_name = "LEVER_M", num_args = 0..=1, default_missing_value = "0.1")]
     pub pose_goals: Option<f64>,
@@ -41,22 +32,11 @@ pub struct Args {
 
 pub fn run_node(a: Args) -> anyhow::Result<()> {
     let domain_id = domain_from_env()?;
-    let mut robot = a.robot.clone();
-    if robot.robot.is_none() && robot.urdf.is_none() {
-        robot.robot = Some("icub".into());
+    let robot = a.body.robot();
+    if robot.tip.len() > 1 {
+        bail!("this command drives one tip: give one --tip LINK");
     }
-    let mut b = robot.body_builder()?;
-    b = match (&a.schema, a.exact) {
-        (Some(f), _) => b.schema_file(f),
-        (None, true) => b.exact(),
-        (None, false) => match robot.robot.as_deref().and_then(shipped::default_for) {
-            Some(_) => b.shipped(),
-            None => bail!(
-                "this robot has no shipped schema: give --schema FILE (see `bodyschema train`) \
-                 or --exact"
-            ),
-        },
-    };
+    let mut spec = a.body.spec()?;
     if let Some(lever) = a.pose_goals {
         if !(lever.is_finite() && lever > 0.0 && lever <= 10.0) {
             bail!(
@@ -64,9 +44,9 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
                 bodyschema::io::shown(lever)
             );
         }
-        b = b.pose_goals(lever);
+        spec.pose_goals_m = Some(lever);
     }
-    let body = b.build()?;
+    let body = spec.build()?;
     let frame = match (&a.frame, &robot.robot, &robot.base) {
         (Some(f), _, _) => f.clone(),
         (None, None, Some(base)) => base.clone(),

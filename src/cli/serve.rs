@@ -7,24 +7,17 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use anyhow::Context;
+use bodyschema::body::{Arms, ArmsSpec};
 use bodyschema::kinematics::Chain;
 use bodyschema::service::Engine;
 use bodyschema::service::bench;
 use bodyschema::service::server::{Service, ServiceConfig, zenoh_config};
 
-use super::robot::RobotArgs;
-
 #[derive(clap::Args, Debug, Clone)]
 pub struct BodyArgs {
-    /// Robot (default icub: both arms and the torso).
+    /// The body served (default the iCub's arms and torso).
     #[command(flatten)]
-    pub robot: RobotArgs,
-    /// Relax through this learnt schema (safetensors).
-    #[arg(long, value_name = "FILE", conflicts_with = "exact")]
-    pub schema: Option<PathBuf>,
-    /// Relax through the exact kinematics (default for robots without a shipped schema).
-    #[arg(long)]
-    pub exact: bool,
+    pub body: super::robot::BodyArgs,
     /// Take pose goals (a reach's `orientation`) on the chain's first point: the description
     /// gets markers 0.1 m along its axes; a schema must have learnt them. One chain only.
     #[arg(long)]
@@ -81,18 +74,8 @@ pub struct Args {
     /// address and localhost; repeatable. Others get 403 (DNS rebinding).
     #[arg(long, value_name = "HOST", requires = "web")]
     pub web_allow_host: Vec<String>,
-    /// Draw a URDF robot on the live page as capsules, not its visual meshes.
-    #[arg(long, requires = "web")]
-    pub no_meshes: bool,
-    /// A folder a URDF robot's meshes on the live page may also be read from (repeatable); its
-    /// package and the ROS package folders of the environment always may.
-    #[arg(
-        long,
-        value_name = "DIR",
-        requires = "web",
-        conflicts_with = "no_meshes"
-    )]
-    pub mesh_root: Vec<PathBuf>,
+    #[command(flatten)]
+    pub meshes: super::robot::MeshArgs,
 }
 
 #[derive(clap::Args, Debug)]
@@ -132,38 +115,26 @@ pub struct BenchArgs {
     pub out: Option<PathBuf>,
 }
 
+/// The engine of the body the flags name: the iCub's arms and torso unless a chain is named,
+/// else one chain with every point it names, with the hand's markers for pose goals.
 pub fn engine(b: &BodyArgs) -> anyhow::Result<Engine> {
-    let super::robot::KnownRobot {
-        robot,
-        model,
-        is_icub,
-        knowledge,
-    } = super::robot::known_robot(&b.robot, b.schema.as_deref(), b.exact)?;
+    let mut spec = b.body.spec()?;
+    let icub_arms = b.body.robot().icub_arms();
     if b.pose_goals {
-        if is_icub && robot.chain.is_none() {
+        if icub_arms {
             anyhow::bail!("--pose-goals: name one chain of the iCub (--chain right_arm_torso)");
         }
-        let chain: Chain = robot.chain()?;
-        let hand = chain
-            .point_names()
-            .next()
-            .context("the chain has no point")?
-            .to_string();
-        let model = std::sync::Arc::new(chain.model().with_markers(&hand, 0.1)?);
-        let points: Vec<String> = std::iter::once(hand.clone())
-            .chain(bodyschema::pmp::orientation::marker_names(&hand))
-            .collect();
-        let pts: Vec<&str> = points.iter().map(String::as_str).collect();
-        let joints: Vec<&str> = chain.joint_names().collect();
-        let chain = Chain::new(model, chain.name(), &joints, &pts)?;
-        return Ok(Engine::chain(&chain, &knowledge)?);
+        spec.pose_goals_m = Some(0.1);
     }
-    Ok(if is_icub && robot.chain.is_none() {
-        Engine::two_arms(&model, &knowledge)?
+    if icub_arms {
+        spec.arms = Some(ArmsSpec {
+            arms: Arms::Both,
+            torso: true,
+        });
     } else {
-        let chain: Chain = robot.chain()?;
-        Engine::chain(&chain, &knowledge)?
-    })
+        spec.every_chain_point = true;
+    }
+    Ok(Engine::new(spec.builder())?)
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -172,6 +143,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         eprintln!("JSON Schema: {}", f.display());
         return Ok(());
     }
+    a.meshes.only_with(a.web.is_some(), "--web")?;
     let engine = engine(&a.body)?;
     let z = &a.zenoh;
     let zc = zenoh_config(
@@ -193,7 +165,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let service = Service::start(engine, cfg)?;
     let web = match &a.web {
         Some(addr) => {
-            let (model, visuals) = a.body.robot.view_model(a.no_meshes, &a.mesh_root)?;
+            let (model, visuals) = a.body.body.robot().view_model(&a.meshes)?;
             let page = bodyschema::service::web::live_page(&model, visuals.as_ref(), &service)?;
             let cfg = bodyschema::service::web::WebConfig {
                 allow_origins: a.web_allow_origin.clone(),
@@ -244,11 +216,8 @@ fn bench_targets(engine: &Engine, b: &BodyArgs) -> anyhow::Result<Vec<BTreeMap<S
         .first()
         .context("the body has no point")?
         .clone();
-    let mut robot = b.robot.clone();
-    if robot.robot.is_none() && robot.urdf.is_none() {
-        robot.robot = Some("icub".into());
-    }
-    let is_icub = engine.robot().starts_with("icub") && robot.chain.is_none();
+    let robot = b.body.robot();
+    let is_icub = robot.icub_arms();
     let chain = if is_icub {
         Chain::named(robot.model()?, "right_arm_torso")?
     } else {
@@ -274,10 +243,13 @@ fn bench_targets(engine: &Engine, b: &BodyArgs) -> anyhow::Result<Vec<BTreeMap<S
         .collect())
 }
 
-pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
-    let engine = engine(&a.body)?;
-    let targets = bench_targets(&engine, &a.body)?;
-    let (service, connect, prefix) = match &a.connect {
+/// The service to benchmark: the one at `--connect`, or one started here on `--endpoint`; its
+/// endpoint and prefix.
+fn bench_service(
+    a: &BenchArgs,
+    engine: Engine,
+) -> anyhow::Result<(Option<Service>, String, String)> {
+    Ok(match &a.connect {
         Some(ep) => {
             let prefix = a
                 .prefix
@@ -294,7 +266,100 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             let p = s.prefix().to_string();
             (Some(s), a.endpoint.clone(), p)
         }
-    };
+    })
+}
+
+/// What the benchmark measured, for its report.
+struct Measured {
+    targets: usize,
+    rows: Vec<bench::BenchRow>,
+    hostile: Option<bench::HostileRow>,
+    mixed: Option<bench::MixedRow>,
+    /// The service's own counts, where it ran here.
+    report: Option<bodyschema::service::protocol::QueryStats>,
+}
+
+/// A hostile run's counts in words.
+fn hostile_counts(h: &bench::HostileRow) -> String {
+    format!(
+        "{} sent in {:.1} s: {} answered (the mutation left them valid), {} refused with an \
+         error reply naming the field, {} unanswered; a good request afterwards was {}",
+        h.requests,
+        h.seconds,
+        h.answered,
+        h.refused,
+        h.unanswered,
+        if h.still_serving {
+            "answered"
+        } else {
+            "NOT answered"
+        }
+    )
+}
+
+/// `--hostile N`: that many hostile requests, then a good one.
+fn bench_hostile(
+    a: &BenchArgs,
+    client: &zenoh::Config,
+    prefix: &str,
+    targets: &[BTreeMap<String, [f64; 3]>],
+) -> anyhow::Result<Option<bench::HostileRow>> {
+    if a.hostile == 0 {
+        return Ok(None);
+    }
+    let good = serde_json::to_vec(&serde_json::json!({
+        "targets": targets[0], "restarts": 2
+    }))?;
+    let h = bench::run_hostile(client, prefix, &good, a.hostile, 4)?;
+    eprintln!("hostile requests: {}", hostile_counts(&h));
+    Ok(Some(h))
+}
+
+/// `--mixed SECONDS`: good reaches under bursts of heavy queries.
+fn bench_mixed(
+    a: &BenchArgs,
+    client: &zenoh::Config,
+    prefix: &str,
+    targets: &[BTreeMap<String, [f64; 3]>],
+) -> anyhow::Result<Option<bench::MixedRow>> {
+    if a.mixed <= 0.0 {
+        return Ok(None);
+    }
+    if !(a.mixed.is_finite() && a.mixed <= 3600.0) {
+        anyhow::bail!(
+            "--mixed {}: give seconds in (0, 3600]",
+            bodyschema::io::shown(a.mixed)
+        );
+    }
+    let point = targets[0]
+        .keys()
+        .next()
+        .context("a target names its point")?;
+    let good: Vec<Vec<u8>> = targets
+        .iter()
+        .map(|t| serde_json::to_vec(&serde_json::json!({ "targets": t })))
+        .collect::<Result<_, _>>()?;
+    let m = bench::run_mixed(
+        client,
+        prefix,
+        &good,
+        &bench::heavy_requests(point),
+        2,
+        a.burst as usize,
+        a.mixed,
+    )?;
+    eprintln!(
+        "mixed load, {:.1} s: good reaches' p99 {:.3} ms; {} of {} heavy queries cut off by \
+         the deadline, {} unanswered (the table has the rest)",
+        m.seconds, m.good_p99_ms, m.heavy_cut, m.heavy_sent, m.heavy_unanswered
+    );
+    Ok(Some(m))
+}
+
+pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
+    let engine = engine(&a.body)?;
+    let targets = bench_targets(&engine, &a.body)?;
+    let (service, connect, prefix) = bench_service(&a, engine)?;
     let client = zenoh_config(None, &[], std::slice::from_ref(&connect), false)?;
     let mut rows = Vec::new();
     for &c in &a.clients {
@@ -305,142 +370,16 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         );
         rows.push(r);
     }
-    let hostile = if a.hostile > 0 {
-        let good = serde_json::to_vec(&serde_json::json!({
-            "targets": targets[0], "restarts": 2
-        }))?;
-        let h = bench::run_hostile(&client, &prefix, &good, a.hostile, 4)?;
-        eprintln!(
-            "{} hostile requests in {:.1} s: {} answered (still valid), {} refused with an error \
-             naming the field, {} unanswered; a good request afterwards: {}",
-            h.requests,
-            h.seconds,
-            h.answered,
-            h.refused,
-            h.unanswered,
-            if h.still_serving {
-                "answered"
-            } else {
-                "NOT answered"
-            }
-        );
-        Some(h)
-    } else {
-        None
+    let hostile = bench_hostile(&a, &client, &prefix, &targets)?;
+    let mixed = bench_mixed(&a, &client, &prefix, &targets)?;
+    let m = Measured {
+        targets: targets.len(),
+        rows,
+        hostile,
+        mixed,
+        report: service.map(|s| s.shutdown(Duration::from_secs(2)).stats),
     };
-    let mixed = if a.mixed > 0.0 {
-        if !(a.mixed.is_finite() && a.mixed <= 3600.0) {
-            anyhow::bail!(
-                "--mixed {}: give seconds in (0, 3600]",
-                bodyschema::io::shown(a.mixed)
-            );
-        }
-        let point = targets[0]
-            .keys()
-            .next()
-            .context("a target names its point")?;
-        let good: Vec<Vec<u8>> = targets
-            .iter()
-            .map(|t| serde_json::to_vec(&serde_json::json!({ "targets": t })))
-            .collect::<Result<_, _>>()?;
-        let m = bench::run_mixed(
-            &client,
-            &prefix,
-            &good,
-            &bench::heavy_requests(point),
-            2,
-            a.burst as usize,
-            a.mixed,
-        )?;
-        eprintln!(
-            "mixed load, {:.1} s: good reaches' p99 {:.3} ms; {} of {} heavy queries cut off by \
-             the deadline, {} unanswered (the table has the rest)",
-            m.seconds, m.good_p99_ms, m.heavy_cut, m.heavy_sent, m.heavy_unanswered
-        );
-        Some(m)
-    } else {
-        None
-    };
-    let report = service.map(|s| s.shutdown(Duration::from_secs(2)).stats);
-    let panics = report.map(|r| r.panics);
-    let mut md = String::from("# Service benchmark: reach queries over Zenoh on loopback\n\n");
-    md += &format!(
-        "Command: `{}`\n\nEach client is its own Zenoh session (TCP loopback, peer mode) sending one \
-         reach query at a time, cycling through {} reachable right-palm targets; service and \
-         clients share this machine's {} cores. Latency is from sending the query to the first \
-         reply.\n\n",
-        super::command_line(),
-        targets.len(),
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    );
-    md += "| clients | queries | errors | queries/s | p50 (ms) | p90 (ms) | p99 (ms) | max (ms) |\n|---|---|---|---|---|---|---|---|\n";
-    for r in &rows {
-        md += &format!(
-            "| {} | {} | {} | {:.0} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
-            r.clients, r.queries, r.errors, r.queries_per_s, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms
-        );
-    }
-    if let Some(h) = &hostile {
-        md += &format!(
-            "\nHostile requests (truncated or corrupted JSON, numbers replaced by 1e300, NaN, \
-             1e999, deep nesting; arrays of up to 20,000 values), from 4 clients to reach, imagine \
-             and fk: {} sent in {:.1} s; {} answered (the mutation left them valid), {} refused \
-             with an error reply naming the field, **{} unanswered**; a good request afterwards \
-             was {}.{}\n",
-            h.requests,
-            h.seconds,
-            h.answered,
-            h.refused,
-            h.unanswered,
-            if h.still_serving {
-                "answered"
-            } else {
-                "NOT answered"
-            },
-            match panics {
-                Some(p) => format!(" Panics caught in the service: {p}."),
-                None => String::new(),
-            }
-        );
-    }
-    if let Some(m) = &mixed {
-        md += &format!(
-            "\nMixed load for {:.1} s: one client sends good reaches one at a time (2 ms apart) \
-             while 2 clients fire bursts of {} heavy queries each without waiting (unreachable \
-             goals with 100 restarts, imaginations with 100 restarts, 90 s motions sampled into \
-             the reply, 60 s executed motions), then collect the replies. The service's deadline \
-             is {} ms.\n\n\
-             | good reaches | errors | p50 (ms) | p99 (ms) | max (ms) | heavy sent | answered | \
-             cut off | refused | unanswered | slowest heavy (ms) | good again after (ms) |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|---|\n\
-             | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {:.0} | {:.1} |\n",
-            m.seconds,
-            a.burst,
-            a.deadline_ms,
-            m.good,
-            m.good_errors,
-            m.good_p50_ms,
-            m.good_p99_ms,
-            m.good_max_ms,
-            m.heavy_sent,
-            m.heavy_answered,
-            m.heavy_cut,
-            m.heavy_refused,
-            m.heavy_unanswered,
-            m.heavy_max_ms,
-            m.idle_after_ms
-        );
-        if let Some(r) = &report {
-            md += &format!(
-                "\nThe service's own counts: {} answered, {} cut off by the deadline, {} replies \
-                 too large, {} run on the heavy lane, {} busy.\n",
-                r.answered, r.cut, r.too_large, r.heavy, r.busy
-            );
-        }
-    }
-    md += "\nGoals: p50 ≤ 1 ms; ≥ 5,000 reach queries/s with 16 clients on 2 cores.\n";
+    let md = bench_markdown(&a, &m);
     match &a.out {
         Some(dir) => {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -448,7 +387,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             bodyschema::io::write_atomic(
                 &dir.join("bench.json"),
                 serde_json::to_string_pretty(&serde_json::json!({
-                    "levels": rows, "hostile": hostile, "mixed": mixed
+                    "levels": m.rows, "hostile": m.hostile, "mixed": m.mixed
                 }))?
                 .as_bytes(),
             )?;
@@ -457,4 +396,86 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         None => print!("{md}"),
     }
     Ok(())
+}
+
+/// The benchmark's report in Markdown: the levels' table, the hostile run and the mixed load.
+fn bench_markdown(a: &BenchArgs, m: &Measured) -> String {
+    let mut md = String::from("# Service benchmark: reach queries over Zenoh on loopback\n\n");
+    md += &format!(
+        "Command: `{}`\n\nEach client is its own Zenoh session (TCP loopback, peer mode) sending one \
+         reach query at a time, cycling through {} reachable right-palm targets; service and \
+         clients share this machine's {} cores. Latency is from sending the query to the first \
+         reply.\n\n",
+        super::command_line(),
+        m.targets,
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    );
+    md += "| clients | queries | errors | queries/s | p50 (ms) | p90 (ms) | p99 (ms) | max (ms) |\n|---|---|---|---|---|---|---|---|\n";
+    for r in &m.rows {
+        md += &format!(
+            "| {} | {} | {} | {:.0} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+            r.clients, r.queries, r.errors, r.queries_per_s, r.p50_ms, r.p90_ms, r.p99_ms, r.max_ms
+        );
+    }
+    if let Some(h) = &m.hostile {
+        md += &format!(
+            "\nHostile requests (truncated or corrupted JSON, numbers replaced by 1e300, NaN, \
+             1e999, deep nesting; arrays of up to 20,000 values), from 4 clients to reach, imagine \
+             and fk: {}.{}\n",
+            hostile_counts(h),
+            match &m.report {
+                Some(r) => format!(" Panics caught in the service: {}.", r.panics),
+                None => String::new(),
+            }
+        );
+    }
+    if let Some(x) = &m.mixed {
+        md += &mixed_markdown(a, x, m.report.as_ref());
+    }
+    md += "\nGoals: p50 ≤ 1 ms; ≥ 5,000 reach queries/s with 16 clients on 2 cores.\n";
+    md
+}
+
+/// The mixed load's paragraph and table, with the service's own counts where it ran here.
+fn mixed_markdown(
+    a: &BenchArgs,
+    m: &bench::MixedRow,
+    report: Option<&bodyschema::service::protocol::QueryStats>,
+) -> String {
+    let mut md = format!(
+        "\nMixed load for {:.1} s: one client sends good reaches one at a time (2 ms apart) \
+         while 2 clients fire bursts of {} heavy queries each without waiting (unreachable \
+         goals with 100 restarts, imaginations with 100 restarts, 90 s motions sampled into \
+         the reply, 60 s executed motions), then collect the replies. The service's deadline \
+         is {} ms.\n\n\
+         | good reaches | errors | p50 (ms) | p99 (ms) | max (ms) | heavy sent | answered | \
+         cut off | refused | unanswered | slowest heavy (ms) | good again after (ms) |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n\
+         | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {:.0} | {:.1} |\n",
+        m.seconds,
+        a.burst,
+        a.deadline_ms,
+        m.good,
+        m.good_errors,
+        m.good_p50_ms,
+        m.good_p99_ms,
+        m.good_max_ms,
+        m.heavy_sent,
+        m.heavy_answered,
+        m.heavy_cut,
+        m.heavy_refused,
+        m.heavy_unanswered,
+        m.heavy_max_ms,
+        m.idle_after_ms
+    );
+    if let Some(r) = report {
+        md += &format!(
+            "\nThe service's own counts: {} answered, {} cut off by the deadline, {} replies \
+             too large, {} run on the heavy lane, {} busy.\n",
+            r.answered, r.cut, r.too_large, r.heavy, r.busy
+        );
+    }
+    md
 }

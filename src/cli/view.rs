@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use bodyschema::io::trajectory::{RobotSource, TrajectoryFile};
-use bodyschema::kinematics::{builtin, urdf};
+use bodyschema::body::RobotSource;
+use bodyschema::io::trajectory::TrajectoryFile;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -25,13 +25,8 @@ pub struct Args {
     /// URDF tip link(s), comma-separated.
     #[arg(long, value_name = "LINK", value_delimiter = ',', requires = "urdf")]
     pub tip: Vec<String>,
-    /// Draw a URDF robot as capsules, not by its visual meshes.
-    #[arg(long)]
-    pub no_meshes: bool,
-    /// A folder a URDF robot's meshes may also be read from (repeatable); its package and the
-    /// ROS package folders of ROS_PACKAGE_PATH and AMENT_PREFIX_PATH always may.
-    #[arg(long, value_name = "DIR", conflicts_with = "no_meshes")]
-    pub mesh_root: Vec<PathBuf>,
+    #[command(flatten)]
+    pub meshes: super::robot::MeshArgs,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -59,22 +54,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             )
         })?,
     };
+    // The robot as a body's spec names it; a URDF's visual meshes beside it unless told not.
     let (model, visuals) = match &source {
-        RobotSource::Builtin { builtin: name } => (builtin::load(name)?, None),
         RobotSource::Urdf {
             urdf: f,
             base,
             tips,
-        } => {
+        } if !a.meshes.no_meshes => {
             let tips: Vec<&str> = tips.iter().map(String::as_str).collect();
             let f = std::path::Path::new(f);
-            if a.no_meshes {
-                (std::sync::Arc::new(urdf::load_file(f, base, &tips)?), None)
-            } else {
-                let (m, v) = super::robot::urdf_visuals(f, base, &tips, &a.mesh_root)?;
-                (std::sync::Arc::new(m), Some(v))
-            }
+            let (m, v) = super::robot::urdf_visuals(f, base, &tips, &a.meshes.mesh_root)?;
+            (std::sync::Arc::new(m), Some(v))
         }
+        _ => (bodyschema::body::load_robot(&source)?, None),
     };
     let title = format!(
         "{}: {}",

@@ -11,8 +11,9 @@ use crate::kinematics::{Chain, Model, Side};
 use crate::schema::Schema;
 use crate::schema::mirror::MirroredSchema;
 
-/// Which arm(s) of the iCub take part.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which arm(s) of the iCub take part (`"right"`, `"left"` or `"both"` in a spec).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Arms {
     /// The right arm.
     Right,
@@ -168,22 +169,19 @@ pub fn single_chain(chain: &Chain, knowledge: &Knowledge, admittance: f64) -> Re
         .build()
 }
 
-/// The iCub start posture of the reaching reports: DARWIN's initial posture, the hands in front
-/// of the body, as the iCub's robot file gives it (`[start]` in `robots/icub.toml`: torso 0,
-/// shoulder pitch −80°, roll 45°, yaw 20°, elbow 70°, wrist 0; facts §5). A joint the iCub does
-/// not have starts at 0.
+/// The iCub start posture of the reaching reports for a network of the iCub's joints: DARWIN's
+/// initial posture, the hands in front of the body, as the iCub's robot file gives it (`[start]`
+/// in `robots/icub.toml`: torso 0, shoulder pitch −80°, roll 45°, yaw 20°, elbow 70°, wrist 0;
+/// facts §5), by the start rule ([`default_start`] on the iCub's description). A network with a
+/// joint the iCub does not have is not the iCub's: it gets no iCub angle, and starts as a robot
+/// without `[start]` does, every joint at the middle of its limits.
 pub fn icub_start(net: &PmpNetwork) -> Vec<f64> {
     static ICUB: std::sync::OnceLock<Option<Arc<Model>>> = std::sync::OnceLock::new();
     let icub = ICUB.get_or_init(|| crate::kinematics::builtin::load("icub").ok());
-    net.joints
-        .iter()
-        .map(|j| {
-            icub.as_ref()
-                .and_then(|m| m.joints.iter().find(|mj| &mj.name == j))
-                .and_then(|mj| mj.start)
-                .unwrap_or(0.0)
-        })
-        .collect()
+    match icub {
+        Some(m) if net.joints.iter().all(|j| m.joint_index(j).is_ok()) => default_start(m, net),
+        _ => net.limits.iter().map(|l| l.mid()).collect(),
+    }
 }
 
 /// Where a reach of `net`'s joints (rad, or m for a prismatic joint) on the robot `model`

@@ -25,10 +25,9 @@ use ros2_client::{
     Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
 };
 
-use crate::body::{Body, Motion, PoseGoal};
+use crate::body::{Body, Motion, Orientation, PoseGoal};
 use crate::error::{Error, Result};
 use crate::logs::{Throttle, clip};
-use crate::pmp::orientation::Orientation;
 use msg::{Header, JointState, JointTrajectory, JointTrajectoryPoint, PointStamped, PoseStamped};
 
 /// How the node runs.

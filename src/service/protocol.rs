@@ -13,8 +13,7 @@ use serde::{Deserialize, Serialize};
 /// Largest request accepted (bytes): far above any real request, small enough that a hostile
 /// one costs nothing to refuse.
 pub const MAX_REQUEST_BYTES: usize = 64 * 1024;
-pub use crate::pmp::field::MAX_TARGET_MM;
-pub use crate::pmp::timebase::MAX_TAU_S;
+pub use crate::body::{MAX_TARGET_MM, MAX_TAU_S};
 /// Most imagined restarts one request may ask for.
 pub const MAX_RESTARTS: usize = 100;
 /// Restarts tried while a goal is not reached, when a request does not say.
@@ -22,6 +21,24 @@ pub const DEFAULT_RESTARTS: usize = 10;
 /// Most trajectory samples one reply may carry.
 pub const MAX_TRAJECTORY_SAMPLES: usize = 10_000;
 
+/// Declares a request that relaxes the body: its own fields, then the two every such request
+/// shares, where it starts and how long its motion takes.
+macro_rules! relaxing_request {
+    ($(#[$meta:meta])* pub struct $name:ident { $($fields:tt)* }) => {
+        $(#[$meta])*
+        pub struct $name {
+            $($fields)*
+            /// Start posture, one angle per joint of `info.joints` (rad). Default: the current posture.
+            #[serde(default)]
+            pub start_rad: Option<Vec<f64>>,
+            /// Duration of the motion (s, default 1).
+            #[serde(default)]
+            pub tau_s: Option<f64>,
+        }
+    };
+}
+
+relaxing_request! {
 /// `.../reach`: relax the body to goals, from the current posture (the last `joint_states`) or a
 /// given one.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
@@ -34,12 +51,6 @@ pub struct ReachRequest {
     /// Recruit the torso (iCub; default true). False freezes it: the arms alone reach.
     #[serde(default)]
     pub torso: Option<bool>,
-    /// Start posture, one angle per joint of `info.joints` (rad). Default: the current posture.
-    #[serde(default)]
-    pub start_rad: Option<Vec<f64>>,
-    /// Duration of the motion (s, default 1).
-    #[serde(default)]
-    pub tau_s: Option<f64>,
     /// Imagined restarts (seeded random postures) tried while the goal is not reached (default
     /// 10). Not used when the motion is executed or returned: a restart would jump.
     #[serde(default)]
@@ -59,6 +70,7 @@ pub struct ReachRequest {
     /// for a pose goal, about 0.6° over the 0.1 m lever).
     #[serde(default)]
     pub orientation: Option<OrientationRequest>,
+}
 }
 
 /// Which way the hand faces: `quaternion_wxyz`, or `hand_axis` with `toward`.
@@ -81,8 +93,8 @@ pub struct OrientationRequest {
 impl OrientationRequest {
     /// The orientation asked for; the error names the field when neither form (or both) is
     /// given, or a value is refused.
-    pub fn orientation(&self) -> Result<crate::pmp::orientation::Orientation, FieldError> {
-        use crate::pmp::orientation::Orientation;
+    pub fn orientation(&self) -> Result<crate::body::Orientation, FieldError> {
+        use crate::body::Orientation;
         let err = |field: &str, e: crate::Error| FieldError::new(field, e.to_string());
         match (&self.quaternion_wxyz, &self.hand_axis, &self.toward) {
             (Some(q), None, None) => {
@@ -99,6 +111,7 @@ impl OrientationRequest {
     }
 }
 
+relaxing_request! {
 /// `.../imagine`: which way of reaching a target works, judged on the body model alone; nothing
 /// moves.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
@@ -111,12 +124,6 @@ pub struct ImagineRequest {
     /// Or a goal per point (as in `reach`), tried with the torso frozen, then recruited.
     #[serde(default, deserialize_with = "unique_points_opt")]
     pub targets: Option<BTreeMap<String, [f64; 3]>>,
-    /// Start posture, one angle per joint of `info.joints` (rad). Default: the current posture.
-    #[serde(default)]
-    pub start_rad: Option<Vec<f64>>,
-    /// Duration of the motion (s, default 1).
-    #[serde(default)]
-    pub tau_s: Option<f64>,
     /// Imagined restarts tried per option while its goal is not reached (default 10, at most
     /// 100).
     #[serde(default)]
@@ -129,6 +136,7 @@ pub struct ImagineRequest {
     /// needs markers (`serve --pose-goals`); with `target_mm`, hands without them are not tried.
     #[serde(default)]
     pub orientation: Option<OrientationRequest>,
+}
 }
 
 /// `.../fk`: the positions a posture gives.
@@ -511,18 +519,21 @@ impl std::fmt::Display for FieldError {
     }
 }
 
+/// Refuses a request of `len` bytes past [`MAX_REQUEST_BYTES`], before it is read.
+pub fn check_size(len: usize) -> Result<(), FieldError> {
+    if len > MAX_REQUEST_BYTES {
+        return Err(FieldError::new(
+            "request",
+            format!("{len} bytes is more than the {MAX_REQUEST_BYTES} accepted"),
+        ));
+    }
+    Ok(())
+}
+
 /// Parses a JSON payload strictly. An empty payload reads as `{}` (a request with every field
 /// defaulted, e.g. `info` or `fk` of the current posture).
 pub fn parse<T: serde::de::DeserializeOwned>(payload: &[u8]) -> Result<T, FieldError> {
-    if payload.len() > MAX_REQUEST_BYTES {
-        return Err(FieldError::new(
-            "request",
-            format!(
-                "{} bytes is more than the {MAX_REQUEST_BYTES} accepted",
-                payload.len()
-            ),
-        ));
-    }
+    check_size(payload.len())?;
     let text = std::str::from_utf8(payload)
         .map_err(|e| FieldError::new("request", format!("not UTF-8 text: {e}")))?;
     let text = if text.trim().is_empty() { "{}" } else { text };

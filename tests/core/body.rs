@@ -272,3 +272,183 @@ fn target_files_are_read_with_the_bad_cell_named() {
         .to_string();
     assert!(e.contains("no target rows"), "{e}");
 }
+
+/// One spec type for every edge: a spec read from JSON builds the body the builder's methods
+/// build (same joints, points, start and restart postures), writes back as it was read, and an
+/// unknown field is refused by name.
+#[test]
+fn a_spec_from_json_builds_the_body_the_builder_builds() {
+    use bodyschema::body::{Arms, BodySpec, Knows};
+    let json = r#"{
+        "robot": { "builtin": "icub" },
+        "arms": { "arms": "both", "torso": false },
+        "knows": "shipped",
+        "restarts": 3,
+        "seed": 7
+    }"#;
+    let spec: BodySpec = serde_json::from_str(json).unwrap();
+    assert_eq!(spec.knows, Knows::Shipped);
+    let back: BodySpec = serde_json::from_str(&serde_json::to_string(&spec).unwrap()).unwrap();
+    assert_eq!(back, spec);
+    let from_spec = spec.build().unwrap();
+    let built = Body::builtin("icub")
+        .arms(Arms::Both, false)
+        .shipped()
+        .restarts(3)
+        .seed(7)
+        .build()
+        .unwrap();
+    assert_eq!(from_spec.joint_names(), built.joint_names());
+    assert_eq!(from_spec.point_names(), built.point_names());
+    assert_eq!(from_spec.start(), built.start());
+    assert_eq!(from_spec.restart_postures(), built.restart_postures());
+    assert_eq!(from_spec.restart_postures().len(), 3);
+    // The frozen torso: the motor spaces are the torso and both arms, in posture order.
+    let segments: Vec<&str> = from_spec.segments().iter().map(|s| s.0).collect();
+    assert_eq!(segments, ["torso", "right_arm", "left_arm"]);
+    let joints: Vec<&str> = from_spec
+        .segments()
+        .iter()
+        .flat_map(|s| s.1.iter().map(String::as_str))
+        .collect();
+    assert_eq!(joints, from_spec.joint_names());
+    let e = serde_json::from_str::<BodySpec>(r#"{ "robot": { "builtin": "icub" }, "arm": "x" }"#)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("arm"), "{e}");
+    // Python's default: the shipped schema where one is learnt for the chain, else exact.
+    let mut spec = BodySpec::builtin("icub");
+    spec.knows = Knows::ShippedOrExact;
+    let learnt = spec.clone().build().unwrap();
+    assert!(learnt.schema().is_some());
+    assert_eq!(learnt.chain().name(), "right_arm_torso");
+    spec.chain = Some("left_arm".into());
+    assert!(spec.build().unwrap().schema().is_none());
+}
+
+/// A reach tuned per call (a service's request) relaxes as told and no more: within the
+/// tolerance asked, with at most the restarts asked, cut off past its deadline; recorded, it
+/// runs from the start posture to its reach over the duration asked.
+#[test]
+fn a_tuned_reach_keeps_to_its_tolerance_restarts_duration_and_deadline() {
+    use bodyschema::body::{PointGoals, Tuning};
+    let body = Body::builtin("staubli-tx90l").build().unwrap();
+    let goals = PointGoals::new(&["tcp"], &[vec![[0.6, 0.2, 0.7]], vec![[3.0, 0.0, 0.5]]]).unwrap();
+    let t = Tuning {
+        tolerance_mm: Some(0.05),
+        restarts: Some(2),
+        ..Tuning::default()
+    };
+    let r = body.reach_points_tuned(&goals, body.start(), &t).unwrap();
+    assert!(r[0].reached() && r[0].residual_m <= 0.05e-3, "{:?}", r[0]);
+    assert!(r[0].true_miss_m(0, [0.6, 0.2, 0.7]) <= 0.05e-3 + 1e-9);
+    // 3 m away is out of reach: the start and the 2 restarts asked, no more.
+    assert!(!r[1].reached() && r[1].restarts == 2, "{:?}", r[1]);
+    let e = body
+        .reach_points_tuned(
+            &goals,
+            body.start(),
+            &Tuning {
+                restarts: Some(11),
+                ..Tuning::default()
+            },
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("11 restarts"), "{e}");
+    let late = Tuning {
+        deadline: Some(std::time::Instant::now()),
+        ..Tuning::default()
+    };
+    assert!(matches!(
+        body.reach_points_tuned(&goals, body.start(), &late),
+        Err(bodyschema::Error::DeadlinePassed)
+    ));
+    // Recorded over 0.5 s in 50 steps, from the start posture, ending at its reach.
+    let t = Tuning {
+        tau_s: Some(0.5),
+        steps: Some(50),
+        ..Tuning::default()
+    };
+    let (r, m) = body
+        .record_points_tuned(&goals, 0, body.start(), &t)
+        .unwrap();
+    assert!(r.reached() && r.restarts == 0, "{r:?}");
+    assert_eq!(m.q_at(0), body.start());
+    assert_eq!(m.q_at(m.len() - 1), r.q.as_slice());
+    assert!(
+        (m.t_s[m.len() - 1] - 0.5).abs() < 1e-9,
+        "{:?}",
+        m.t_s.last()
+    );
+    assert!(m.len() >= 51);
+}
+
+/// A pose goal as point goals (the hand and the markers its orientation turns) reaches what
+/// `reach_pose` reaches, and the orientation errors at its posture are `reach_pose`'s.
+#[test]
+fn a_pose_goal_as_point_goals_reaches_what_reach_pose_reaches() {
+    use bodyschema::body::{Orientation, PoseGoal};
+    let body = Body::builtin("staubli-tx90l")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    assert_eq!(body.pose_hand(), Some("tcp"));
+    let goal = PoseGoal {
+        position_m: [0.6, 0.1, 0.3],
+        orientation: Orientation::pointing("z", [0.0, 0.0, -1.0]).unwrap(),
+    };
+    let points = body.pose_point_goals(&goal).unwrap();
+    // The hand, and the markers a pointing goal pulls (not the z marker's turn about it).
+    assert_eq!(points.points()[0], "tcp");
+    assert!(points.points().len() >= 2);
+    let as_points = &body.reach_points(&points).unwrap()[0];
+    let pose = &body.reach_pose(std::slice::from_ref(&goal)).unwrap()[0];
+    assert!(as_points.reached() && pose.reach.reached());
+    let dq = as_points
+        .q
+        .iter()
+        .zip(&pose.reach.q)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(dq < 1e-9, "{dq} rad apart");
+    let (model, truth) = body
+        .pose_errors_rad(&goal.orientation, &pose.reach.q)
+        .unwrap();
+    assert_eq!(
+        (model, truth),
+        (pose.orientation_error_rad, pose.true_orientation_error_rad)
+    );
+    assert!(truth.to_degrees() < 1.0, "{} deg", truth.to_degrees());
+    // A body without markers turns no hand.
+    let plain = Body::builtin("staubli-tx90l").build().unwrap();
+    assert_eq!(plain.pose_hand(), None);
+    assert!(plain.pose_point_goals(&goal).is_err());
+}
+
+/// Where the schema was learnt is where its goals are trusted: a target inside the box the
+/// paper's MLP was learnt in is, one a metre away is not (its "reached" would be
+/// extrapolation); the exact body is trusted everywhere.
+#[test]
+fn a_goal_is_trusted_inside_the_volume_its_schema_was_learnt_in() {
+    use bodyschema::body::PointGoals;
+    use bodyschema::schema::shipped;
+    let schema = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .schema(shipped::load(shipped::ICUB_MLP).unwrap())
+        .build()
+        .unwrap();
+    let exact = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .exact()
+        .build()
+        .unwrap();
+    let near = PointGoals::new(&["r_palm"], &[vec![[-0.30, 0.05, 0.02]]]).unwrap();
+    let far = PointGoals::new(&["r_palm"], &[vec![[-1.30, 0.05, 0.02]]]).unwrap();
+    let (lo, hi) = schema.trusted_box_m().unwrap();
+    assert!((0..3).all(|k| lo[k] <= [-0.30, 0.05, 0.02][k] && [-0.30, 0.05, 0.02][k] <= hi[k]));
+    assert!(schema.goal_trusted(&near, 0));
+    assert!(!schema.goal_trusted(&far, 0));
+    assert!(exact.goal_trusted(&near, 0) && exact.goal_trusted(&far, 0));
+}

@@ -75,6 +75,9 @@ fn one_start_rule_the_icub_at_darwin_s_posture_the_others_at_mid_limits() {
     ] {
         let mid: Vec<f64> = body.limits().iter().map(|(a, b)| 0.5 * (a + b)).collect();
         assert_eq!(body.start(), mid);
+        // The iCub's start posture is the iCub's: a body that is not the iCub gets none of
+        // its angles from `icub_start`, only the start rule of a robot without `[start]`.
+        assert_eq!(preset::icub_start(&body.twin().body), mid);
         assert_eq!(
             body.start(),
             start::default_start(body.chain().model(), &body.twin().body)

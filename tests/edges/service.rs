@@ -9,8 +9,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use bodyschema::body::{Arms, Body, Knowledge};
 use bodyschema::kinematics::{Chain, builtin};
-use bodyschema::pmp::preset::Knowledge;
 use bodyschema::schema::shipped;
 use bodyschema::service::Engine;
 use bodyschema::service::bench::{hostile_request, query};
@@ -28,7 +28,12 @@ fn free_endpoint() -> String {
 fn icub_engine() -> Engine {
     let model = builtin::load("icub").unwrap();
     let schema = shipped::load("icub-right_arm_torso").unwrap();
-    Engine::two_arms(&model, &Knowledge::Schema(Box::new(schema))).unwrap()
+    Engine::new(
+        Body::of_model(&model)
+            .arms(Arms::Both, true)
+            .knowledge(&Knowledge::Schema(Box::new(schema))),
+    )
+    .unwrap()
 }
 
 /// A service and a client session connected to it (the service answering `info`).
@@ -171,7 +176,14 @@ fn info_fk_reach_and_imagine_answer_over_zenoh() {
 #[test]
 fn imagine_finds_the_chain_that_reaches() {
     let model = builtin::load("icub").unwrap();
-    let (service, c, p) = start(Engine::two_arms(&model, &Knowledge::Exact).unwrap());
+    let (service, c, p) = start(
+        Engine::new(
+            Body::of_model(&model)
+                .arms(Arms::Both, true)
+                .knowledge(&Knowledge::Exact),
+        )
+        .unwrap(),
+    );
     // Well to the robot's left: the left arm's target, out of the right arm's reach.
     let im = ask(
         &c,
@@ -654,7 +666,12 @@ fn observations_follow_a_grasped_tool_and_schema_reports_it() {
     use bodyschema::observe::{babble_seen, camera::Camera, real_body::RealBody};
     let model = builtin::load("icub").unwrap();
     let schema = shipped::load(shipped::ICUB).unwrap();
-    let engine = Engine::two_arms(&model, &Knowledge::Schema(Box::new(schema))).unwrap();
+    let engine = Engine::new(
+        Body::of_model(&model)
+            .arms(Arms::Both, true)
+            .knowledge(&Knowledge::Schema(Box::new(schema))),
+    )
+    .unwrap();
     let (service, c, p) = start(engine);
     let s0 = ask(&c, &format!("{p}/schema"), &json!({})).unwrap();
     assert_eq!(s0["kind"], "chain");
@@ -820,20 +837,21 @@ fn deadlines_cut_heavy_work_and_replies_are_capped() {
     assert!(r.stats.cut >= 2);
 }
 
-/// The TX90L arm with markers on its TCP (a body for pose goals), its exact engine, and the
+/// The TX90L arm with markers on its TCP (a body for pose goals, as `serve --pose-goals` builds
+/// it through the front door), the chain of that body's description, its exact engine, and the
 /// unmarked model.
 fn marked_tx90l() -> (std::sync::Arc<bodyschema::kinematics::Model>, Chain, Engine) {
     let model = builtin::load("staubli-tx90l").unwrap();
-    let marked = std::sync::Arc::new(model.with_markers("tcp", 0.1).unwrap());
-    let joints: Vec<String> = Chain::named(model.clone(), "arm")
-        .unwrap()
-        .joint_names()
-        .map(String::from)
-        .collect();
-    let joints: Vec<&str> = joints.iter().map(String::as_str).collect();
-    let chain = Chain::new(marked, "arm", &joints, &["tcp", "tcp+x", "tcp+y", "tcp+z"]).unwrap();
-    let engine = Engine::chain(&chain, &Knowledge::Exact).unwrap();
-    (model, chain, engine)
+    let pose = Body::builtin("staubli-tx90l")
+        .chain("arm")
+        .exact()
+        .pose_goals(0.1);
+    let chain = pose.clone().build().unwrap().chain().clone();
+    assert_eq!(
+        chain.point_names().collect::<Vec<_>>(),
+        ["tcp", "tcp+x", "tcp+y", "tcp+z"]
+    );
+    (model, chain, Engine::new(pose).unwrap())
 }
 
 /// A reach with an orientation is a pose goal on a chain with markers; without markers, or with
@@ -904,7 +922,10 @@ fn a_reach_with_an_orientation_is_a_pose_goal() {
         assert_eq!(e.field, field, "{e:?}");
         assert!(e.message.contains(needle), "{e:?}");
     }
-    let plain = Engine::chain(&Chain::named(model, "arm").unwrap(), &Knowledge::Exact).unwrap();
+    let plain = Engine::new(
+        Body::of_chain(&Chain::named(model, "arm").unwrap()).knowledge(&Knowledge::Exact),
+    )
+    .unwrap();
     let e = plain
         .reach(
             &req(json!({ "targets": { "tcp": [600.0, 100.0, 300.0] },
@@ -967,7 +988,10 @@ fn an_imagined_pose_goal_judges_the_orientation() {
         .unwrap_err();
     assert_eq!(e.field, "orientation", "{e:?}");
     assert!(e.message.contains("one target point; got 2"), "{e:?}");
-    let plain = Engine::chain(&Chain::named(model, "arm").unwrap(), &Knowledge::Exact).unwrap();
+    let plain = Engine::new(
+        Body::of_chain(&Chain::named(model, "arm").unwrap()).knowledge(&Knowledge::Exact),
+    )
+    .unwrap();
     for body in [
         json!({ "targets": { "tcp": [600.0, 100.0, 300.0] }, "orientation": down }),
         json!({ "target_mm": [600.0, 100.0, 300.0], "orientation": down }),
@@ -1020,7 +1044,8 @@ fn a_single_target_pulls_the_chains_main_effector() {
     let model = builtin::load("staubli-tx90l").unwrap();
     let chain = Chain::named(model.clone(), "arm").unwrap();
     let links = shipped::load(shipped::TX90L_LINKS).unwrap();
-    let engine = Engine::chain(&chain, &Knowledge::Schema(Box::new(links))).unwrap();
+    let engine =
+        Engine::new(Body::of_chain(&chain).knowledge(&Knowledge::Schema(Box::new(links)))).unwrap();
     let req: ImagineRequest =
         serde_json::from_value(json!({ "target_mm": [600.0, 200.0, 700.0] })).unwrap();
     let r = engine.imagine(&req, None).unwrap();
@@ -1044,12 +1069,10 @@ fn a_single_target_pulls_the_chains_main_effector() {
 
 #[test]
 fn the_engine_builds_its_bodies_through_the_front_door() {
-    use bodyschema::body::Body;
-    use bodyschema::pmp::preset::Arms;
     let icub = builtin::load("icub").unwrap();
     let schema = shipped::load("icub-right_arm_torso").unwrap();
     for k in [Knowledge::Exact, Knowledge::Schema(Box::new(schema))] {
-        let e = Engine::two_arms(&icub, &k).unwrap();
+        let e = Engine::new(Body::of_model(&icub).arms(Arms::Both, true).knowledge(&k)).unwrap();
         let b = Body::of_model(&icub)
             .arms(Arms::Both, true)
             .knowledge(&k)
@@ -1066,7 +1089,7 @@ fn the_engine_builds_its_bodies_through_the_front_door() {
     let tx = builtin::load("staubli-tx90l").unwrap();
     let chain = Chain::named(tx, &links.meta.chain).unwrap();
     let k = Knowledge::Schema(Box::new(links));
-    let e = Engine::chain(&chain, &k).unwrap();
+    let e = Engine::new(Body::of_chain(&chain).knowledge(&k)).unwrap();
     let b = Body::of_chain(&chain).knowledge(&k).build().unwrap();
     let info = e.info("bodyschema");
     let limits: Vec<(f64, f64)> = info.joints.iter().map(|j| (j.min_rad, j.max_rad)).collect();
@@ -1087,7 +1110,12 @@ fn floods_on_the_subscribers_are_bounded_and_a_peers_text_is_clipped() {
     use zenoh::qos::CongestionControl;
     let model = builtin::load("icub").unwrap();
     let schema = shipped::load(shipped::ICUB).unwrap();
-    let engine = Engine::two_arms(&model, &Knowledge::Schema(Box::new(schema))).unwrap();
+    let engine = Engine::new(
+        Body::of_model(&model)
+            .arms(Arms::Both, true)
+            .knowledge(&Knowledge::Schema(Box::new(schema))),
+    )
+    .unwrap();
     let (service, c, p) = start(engine);
     let tap = service.tap();
     let put = |key: &str, payload: Vec<u8>| {
@@ -1164,4 +1192,30 @@ fn floods_on_the_subscribers_are_bounded_and_a_peers_text_is_clipped() {
     );
     let r = service.shutdown(Duration::from_secs(5));
     assert_eq!(r.stats.panics, 0);
+}
+
+/// The service's body is one spec: written as JSON (what a deployment's configuration holds,
+/// what `serve`'s flags become), it builds the engine the builder's methods build, which answers
+/// alike.
+#[test]
+fn an_engine_from_a_json_spec_is_the_engine_of_the_builder() {
+    let spec: bodyschema::body::BodySpec = serde_json::from_value(json!({
+        "robot": { "builtin": "icub" }, "arms": { "arms": "both" }, "knows": "shipped"
+    }))
+    .unwrap();
+    let a = Engine::new(spec.builder()).unwrap();
+    let b = Engine::new(Body::builtin("icub").arms(Arms::Both, true).shipped()).unwrap();
+    assert_eq!(
+        serde_json::to_value(a.info("p")).unwrap(),
+        serde_json::to_value(b.info("p")).unwrap()
+    );
+    let req: ReachRequest =
+        serde_json::from_value(json!({ "targets": { "l_palm": [-300.0, -100.0, 50.0] } })).unwrap();
+    let (ra, rb) = (
+        a.reach(&req, None).unwrap().reply,
+        b.reach(&req, None).unwrap().reply,
+    );
+    assert_eq!(ra.verdict, VerdictName::Reached, "{ra:?}");
+    assert_eq!(ra.q_rad, rb.q_rad);
+    assert_eq!(ra.kinematics_mm, rb.kinematics_mm);
 }

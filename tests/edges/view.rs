@@ -480,7 +480,7 @@ fn full_posture(model: &bodyschema::kinematics::Model, names: &[String], q: &[f6
 #[cfg(feature = "service")]
 #[test]
 fn the_live_page_moves_with_the_services_stream() {
-    use bodyschema::pmp::preset::Knowledge;
+    use bodyschema::body::{Arms, Body, Knowledge};
     use bodyschema::service::Engine;
     use bodyschema::service::bench::query;
     use bodyschema::service::server::{Service, ServiceConfig, zenoh_config};
@@ -488,7 +488,12 @@ fn the_live_page_moves_with_the_services_stream() {
     use zenoh::Wait;
 
     let model = builtin::load("icub").unwrap();
-    let engine = Engine::two_arms(&model, &Knowledge::Exact).unwrap();
+    let engine = Engine::new(
+        Body::of_model(&model)
+            .arms(Arms::Both, true)
+            .knowledge(&Knowledge::Exact),
+    )
+    .unwrap();
     let ep = {
         let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
         format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())

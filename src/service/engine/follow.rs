@@ -1,0 +1,191 @@
+//! A kinematic-chain schema followed online from observations: each one is fed to the filter,
+//! and the bodies are rebuilt from the followed schema once per burst.
+
+use std::sync::Arc;
+
+use super::Engine;
+use crate::Result;
+use crate::schema::adapt::{AdaptParams, ChainAdapter};
+use crate::schema::{Schema, SchemaMap};
+use crate::service::protocol::*;
+
+/// A kinematic-chain schema followed online from observations.
+pub(super) struct Follow {
+    schema: Schema,
+    adapter: ChainAdapter,
+    observations: u64,
+    accepted: u64,
+    rejected: u64,
+    changes: u64,
+    malformed: u64,
+    last_error: Option<String>,
+}
+
+impl Follow {
+    /// Following `schema`, where it is a kinematic-chain schema (`None` for an MLP).
+    pub(super) fn of(schema: &Schema) -> Result<Option<Follow>> {
+        let SchemaMap::Chain(c) = &schema.map else {
+            return Ok(None);
+        };
+        Ok(Some(Follow {
+            adapter: ChainAdapter::new(c.clone(), AdaptParams::default())?,
+            schema: schema.clone(),
+            observations: 0,
+            accepted: 0,
+            rejected: 0,
+            changes: 0,
+            malformed: 0,
+            last_error: None,
+        }))
+    }
+}
+
+impl Engine {
+    /// Take one observation of the body (the schema's joints and its points as seen) and follow
+    /// it; the bodies are rebuilt from the followed schema. Refused without a chain schema.
+    pub fn observe(&self, payload: &[u8]) -> std::result::Result<(), FieldError> {
+        self.observe_all([payload])
+            .pop()
+            .expect("one result per observation")
+    }
+
+    /// [`Engine::observe`] for observations in the order given, with the bodies rebuilt once,
+    /// after the last one that moved the schema: a burst costs one rebuild. One result each.
+    pub fn observe_all<'p>(
+        &self,
+        payloads: impl IntoIterator<Item = &'p [u8]>,
+    ) -> Vec<std::result::Result<(), FieldError>> {
+        let Some(follow) = &self.follow else {
+            let no = || {
+                Err(FieldError::new(
+                    "observations",
+                    "this service's body is not a kinematic-chain schema; it cannot follow the body",
+                ))
+            };
+            return payloads.into_iter().map(|_| no()).collect();
+        };
+        let mut f = follow.lock().expect("follow lock");
+        let mut results = Vec::new();
+        // The observation after which the schema last moved, to carry a failed rebuild.
+        let mut moved = None;
+        for payload in payloads {
+            match Engine::observe_one(&mut f, payload) {
+                Ok(true) => {
+                    moved = Some(results.len());
+                    results.push(Ok(()));
+                }
+                Ok(false) => results.push(Ok(())),
+                Err(e) => results.push(Err(e)),
+            }
+        }
+        let Some(last) = moved else {
+            return results;
+        };
+        let mut schema = f.schema.clone();
+        schema.map = SchemaMap::Chain(f.adapter.schema().clone());
+        let rebuilt = Engine::configs(&self.builder.clone().schema(schema.clone()));
+        match rebuilt {
+            Ok(configs) => {
+                *self.configs.write().expect("configs lock") = Arc::new(configs);
+                f.schema = schema;
+            }
+            Err(e) => {
+                f.last_error = Some(e.to_string());
+                results[last] = Err(FieldError::new("observations", e.to_string()));
+            }
+        }
+        results
+    }
+
+    /// Feeds one observation to the filter and counts it; whether the schema moved.
+    fn observe_one(f: &mut Follow, payload: &[u8]) -> std::result::Result<bool, FieldError> {
+        let result = (|| {
+            let obs: Observation = parse(payload)?;
+            let (n, p) = (f.schema.meta.joints.len(), f.schema.points().len());
+            if obs.joints.len() != n {
+                return Err(FieldError::new(
+                    "joints",
+                    format!(
+                        "{} values given; the schema's joints are {n} ({})",
+                        obs.joints.len(),
+                        f.schema.meta.joints.join(", ")
+                    ),
+                ));
+            }
+            if obs.seen_m.len() != p {
+                return Err(FieldError::new(
+                    "seen_m",
+                    format!(
+                        "{} points given; the schema's points are {p} ({})",
+                        obs.seen_m.len(),
+                        f.schema.points().join(", ")
+                    ),
+                ));
+            }
+            let seen: Vec<f64> = obs.seen_m.iter().flatten().copied().collect();
+            f.adapter
+                .observe(&obs.joints, &seen)
+                .map_err(|e| FieldError::new("observations", e.to_string()))
+        })();
+        f.observations += 1;
+        let step = match result {
+            Ok(step) => step,
+            Err(e) => {
+                f.malformed += 1;
+                // The peer's text in it is clipped where it is quoted; this bounds the rest.
+                let why = format!("{}: {}", e.field, e.message);
+                f.last_error = Some(crate::logs::clip_to(&why, 1024).into_owned());
+                return Err(e);
+            }
+        };
+        f.changes += u64::from(step.change);
+        if step.accepted {
+            f.accepted += 1;
+        } else {
+            f.rejected += 1;
+        }
+        Ok(step.accepted || step.change)
+    }
+
+    /// The schema as it now stands, and what following the body has done.
+    pub fn schema_reply(&self) -> SchemaReply {
+        let Some(follow) = &self.follow else {
+            return SchemaReply {
+                kind: if self.schema.is_some() {
+                    "learnt".into()
+                } else {
+                    "exact".into()
+                },
+                summary: self
+                    .schema
+                    .as_ref()
+                    .and_then(|s| s["learnt"].as_str())
+                    .unwrap_or("the exact kinematics")
+                    .to_string(),
+                follows: false,
+                ..SchemaReply::default()
+            };
+        };
+        let f = follow.lock().expect("follow lock");
+        let c = f.adapter.schema();
+        SchemaReply {
+            kind: "chain".into(),
+            summary: f.schema.summary(),
+            follows: true,
+            robot: f.schema.meta.robot.clone(),
+            joints: f.schema.meta.joints.clone(),
+            points: f.schema.points(),
+            axes: c.joints.iter().map(|j| j.axis.into()).collect(),
+            axis_points_m: c.joints.iter().map(|j| j.point.into()).collect(),
+            effectors_m: c.effectors.iter().map(|e| e.point.into()).collect(),
+            observations: f.observations,
+            accepted: f.accepted,
+            rejected: f.rejected,
+            changes: f.changes,
+            malformed: f.malformed,
+            // Observations are dropped before the engine sees them: the service counts those.
+            dropped: 0,
+            last_error: f.last_error.clone(),
+        }
+    }
+}

@@ -1,0 +1,276 @@
+//! A query's way through the service: its place among those in flight, the light or the heavy
+//! lane, parsing, answering under its deadline, and the error replies.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// Holds one query's place in `in_flight` until dropped, on whichever lane it ends.
+pub(super) struct InFlight(pub(super) Arc<Shared>);
+
+impl Drop for InFlight {
+    fn drop(&mut self) {
+        self.0.in_flight.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+pub(super) fn dispatch(sh: &Arc<Shared>, kind: Kind, query: Query) {
+    if sh.stopping.load(Ordering::SeqCst) {
+        return cancel(sh, kind, &query);
+    }
+    let deadline = Instant::now() + sh.deadline;
+    if sh.in_flight.fetch_add(1, Ordering::SeqCst) >= sh.max_in_flight {
+        sh.in_flight.fetch_sub(1, Ordering::SeqCst);
+        sh.busy.fetch_add(1, Ordering::Relaxed);
+        let why = format!(
+            "busy: {} queries are already waiting; try again",
+            sh.max_in_flight
+        );
+        return reply_failure(&query, kind, "request", why, false);
+    }
+    let slot = InFlight(sh.clone());
+    rayon::spawn(move || light_lane(slot, kind, query, deadline));
+}
+
+/// Parses a query and answers it here, or hands it to the heavy lane when its work may be long.
+pub(super) fn light_lane(slot: InFlight, kind: Kind, query: Query, deadline: Instant) {
+    let sh = slot.0.clone();
+    // A request that can be refused without work is refused even when late: the field at
+    // fault says more than a deadline.
+    let admitted = guarded(&sh, kind, &query, || {
+        if sh.stopping.load(Ordering::SeqCst) {
+            cancel(&sh, kind, &query);
+            return None;
+        }
+        let admitted =
+            parse_request(kind, &query).and_then(|r| r.work(&sh.engine).map(|work| (r, work)));
+        match admitted {
+            Err(e) => {
+                refuse(&sh, kind, &query, e);
+                None
+            }
+            Ok(_) if Instant::now() >= deadline => {
+                cut_off(
+                    &sh,
+                    kind,
+                    &query,
+                    "it waited past its deadline before it could run",
+                );
+                None
+            }
+            Ok(a) => Some(a),
+        }
+    });
+    let Some((request, work)) = admitted.flatten() else {
+        return;
+    };
+    if work > sh.heavy_steps {
+        sh.heavy.fetch_add(1, Ordering::Relaxed);
+        let heavy = sh.clone();
+        heavy.heavy_lane.spawn(move || {
+            let sh = slot.0.clone();
+            guarded(&sh, kind, &query, || {
+                answer(&sh, kind, &query, request, deadline)
+            });
+        });
+    } else {
+        guarded(&sh, kind, &query, || {
+            answer(&sh, kind, &query, request, deadline)
+        });
+    }
+}
+
+/// Runs `f`; a panic becomes an "internal error" reply and is counted.
+pub(super) fn guarded<T>(
+    sh: &Shared,
+    kind: Kind,
+    query: &Query,
+    f: impl FnOnce() -> T,
+) -> Option<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(v) => Some(v),
+        Err(_) => {
+            sh.panics.fetch_add(1, Ordering::Relaxed);
+            let why = "internal error while answering (reported as a bug)";
+            reply_failure(query, kind, "request", why.into(), false);
+            None
+        }
+    }
+}
+
+pub(super) fn cancel(sh: &Shared, kind: Kind, query: &Query) {
+    sh.cancelled.fetch_add(1, Ordering::Relaxed);
+    let why = "cancelled: the service is shutting down";
+    reply_failure(query, kind, "request", why.into(), true);
+}
+
+pub(super) fn cut_off(sh: &Shared, kind: Kind, query: &Query, why: &str) {
+    sh.cut.fetch_add(1, Ordering::Relaxed);
+    let message = format!("cut off after {} ms: {why}", sh.deadline.as_millis());
+    reply_failure(query, kind, "deadline", message, false);
+}
+
+pub(super) fn refuse(sh: &Shared, kind: Kind, query: &Query, e: FieldError) {
+    sh.rejected.fetch_add(1, Ordering::Relaxed);
+    reply_failure(query, kind, &e.field, e.message, false);
+}
+
+/// An error reply for a query of `kind`, naming `field`.
+pub(super) fn reply_failure(
+    query: &Query,
+    kind: Kind,
+    field: &str,
+    message: String,
+    cancelled: bool,
+) {
+    reply_error(
+        query,
+        ErrorReply {
+            request: kind.name().into(),
+            field: field.into(),
+            message,
+            cancelled,
+        },
+    );
+}
+
+pub(super) fn reply_error(query: &Query, e: ErrorReply) {
+    let json = serde_json::to_vec(&e).expect("an error reply serialises");
+    let _ = query
+        .reply_err(json)
+        .encoding(Encoding::APPLICATION_JSON)
+        .wait();
+}
+
+/// A parsed query.
+pub(super) enum Request {
+    Reach(ReachRequest),
+    Imagine(ImagineRequest),
+    Fk(FkRequest),
+    Info,
+    Schema,
+}
+
+impl Request {
+    /// Most relaxation steps answering it may take; refused if it asks for more than one
+    /// reply may carry.
+    pub(super) fn work(&self, engine: &Engine) -> std::result::Result<usize, FieldError> {
+        match self {
+            Request::Reach(r) => engine.reach_work(r),
+            Request::Imagine(r) => Ok(engine.imagine_work(r)),
+            Request::Fk(_) | Request::Info | Request::Schema => Ok(0),
+        }
+    }
+}
+
+pub(super) fn parse_request(kind: Kind, query: &Query) -> std::result::Result<Request, FieldError> {
+    let empty = zenoh::bytes::ZBytes::default();
+    let payload = query.payload().unwrap_or(&empty);
+    check_size(payload.len())?;
+    let bytes = payload.to_bytes();
+    let no_body = |what: &str| {
+        let text = std::str::from_utf8(&bytes).unwrap_or("?").trim();
+        if text.is_empty() || text == "{}" {
+            Ok(())
+        } else {
+            Err(FieldError::new(
+                "request",
+                format!("{what} takes no request body"),
+            ))
+        }
+    };
+    Ok(match kind {
+        Kind::Reach => Request::Reach(parse(&bytes)?),
+        Kind::Imagine => Request::Imagine(parse(&bytes)?),
+        Kind::Fk => Request::Fk(parse(&bytes)?),
+        Kind::Info => {
+            no_body("info")?;
+            Request::Info
+        }
+        Kind::Schema => {
+            no_body("schema")?;
+            Request::Schema
+        }
+    })
+}
+
+pub(super) fn answer(sh: &Shared, kind: Kind, query: &Query, request: Request, deadline: Instant) {
+    if sh.stopping.load(Ordering::SeqCst) {
+        return cancel(sh, kind, query);
+    }
+    if Instant::now() >= deadline {
+        return cut_off(
+            sh,
+            kind,
+            query,
+            "it waited past its deadline before it could run",
+        );
+    }
+    match run_request(sh, request, deadline) {
+        Ok(json) if json.len() > sh.max_reply_bytes => {
+            sh.too_large.fetch_add(1, Ordering::Relaxed);
+            let why = format!(
+                "the reply would be {} bytes, more than the {} this service sends (ask for a \
+                 shorter tau_s, or execute without trajectory: true)",
+                json.len(),
+                sh.max_reply_bytes
+            );
+            reply_failure(query, kind, "reply", why, false);
+        }
+        Ok(json) => {
+            sh.answered.fetch_add(1, Ordering::Relaxed);
+            let key = format!("{}/{}", sh.prefix, kind.name());
+            let _ = query
+                .reply(key, json)
+                .encoding(Encoding::APPLICATION_JSON)
+                .wait();
+        }
+        Err(e) if e.field == "deadline" => cut_off(
+            sh,
+            kind,
+            query,
+            "its work ran past the deadline and was stopped",
+        ),
+        Err(e) => refuse(sh, kind, query, e),
+    }
+}
+
+pub(super) fn run_request(
+    sh: &Shared,
+    request: Request,
+    deadline: Instant,
+) -> std::result::Result<Vec<u8>, FieldError> {
+    match request {
+        Request::Reach(req) => {
+            let out = sh.engine.reach(&req, Some(deadline))?;
+            let mut reply = out.reply;
+            if req.execute == Some(true)
+                && let Some(traj) = out.motion
+            {
+                let id = sh.motions.fetch_add(1, Ordering::SeqCst) + 1;
+                reply.motion = Some(id);
+                let _ = sh
+                    .stream
+                    .lock()
+                    .expect("stream lock")
+                    .send(Motion { id, traj });
+            }
+            Ok(json(&reply))
+        }
+        Request::Imagine(req) => Ok(json(&sh.engine.imagine(&req, Some(deadline))?)),
+        Request::Fk(req) => Ok(json(&sh.engine.fk(&req)?)),
+        Request::Info => {
+            let mut info = sh.engine.info(&sh.prefix);
+            info.queries = Some(sh.stats());
+            Ok(json(&info))
+        }
+        Request::Schema => {
+            let mut reply = sh.engine.schema_reply();
+            reply.dropped = sh.inbox.dropped.load(Ordering::Relaxed);
+            Ok(json(&reply))
+        }
+    }
+}
+
+pub(super) fn json<T: serde::Serialize>(v: &T) -> Vec<u8> {
+    serde_json::to_vec(v).expect("a reply serialises")
+}
