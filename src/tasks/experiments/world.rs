@@ -247,6 +247,7 @@ pub const CELLS: [(&str, &str, &str, f64); 2] = [
     ),
 ];
 
+/// The fuse-box assembly with contact: built without the `mujoco` feature, an error saying so.
 #[cfg(not(feature = "mujoco"))]
 pub fn world_assembly(_: bool, _: Option<usize>, _: Progress) -> Result<Vec<AssemblyCellResult>> {
     Err(needs_mujoco("report world-assembly"))
