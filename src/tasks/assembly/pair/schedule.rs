@@ -3,7 +3,7 @@
 
 use super::push::{execute_push, plan_push, push_box, push_geometry, smallest_push};
 use super::{CLEAR_LIFT_MM, DT_S, INSERTER, PUSHER, PairCell, TcpArm};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::tasks::assembly::kinematic::{
     Inserter, MOVE_S, Moved, Relax, SecondArm, Segment, Trial, passed, stop, up,
 };
@@ -477,7 +477,7 @@ impl SecondArm for Pusher<'_> {
         let (schedule, first_plan) = self
             .schedule
             .take()
-            .unwrap_or((Schedule::InserterAlone, Vec::new()));
+            .ok_or_else(|| Error::Invalid("the pick ran before the arms were scheduled".into()))?;
         let together = self.together_at.map_or(f64::INFINITY, |a| a.distance_mm);
         self.arms = Some(ArmsOutcome {
             schedule,
