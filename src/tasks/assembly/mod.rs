@@ -248,8 +248,8 @@ pub struct AssemblyOutcome {
     /// What the eye saw of the hand itself, with the posture of each look (the iCub's
     /// hand–fuse loop): observations for a body schema that follows the body.
     pub hand_sightings: Vec<(Vec<f64>, P3)>,
-    /// Postures the inserter of a two-arm cell passed through (ten along each motion and its
-    /// end): where the camera can look at its links.
+    /// Postures the inserting arm passed through (ten along each relaxation and its end, every
+    /// posture of a perception loop): where the camera can look at its links.
     pub inserter_postures: Vec<Vec<f64>>,
     /// The same for the pusher of a two-arm cell.
     pub pusher_postures: Vec<Vec<f64>>,
