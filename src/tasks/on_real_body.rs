@@ -323,18 +323,7 @@ pub fn reach_run(
             });
         }
         let net = preset::single_chain(&body.nominal, &knower.knowledge(), 1.0)?;
-        let q0: Vec<f64> = if body.nominal.model().name.starts_with("icub") {
-            preset::icub_start(&net)
-        } else {
-            net.limits.iter().map(|l| l.mid()).collect()
-        };
-        let params = BatchParams {
-            relax: RelaxParams::default(),
-            points: vec![net.points[0].clone()],
-            stiffness: Stiffness::Isotropic(1.0),
-            joint_field: JointField::default(),
-            restarts: net.random_postures(10, 1),
-        };
+        let (q0, params) = seen_reach(&body, &net);
         for (g, r) in goals.iter().zip(reach_all(&net, &goals, &q0, &params)?) {
             body.positions(&mut ws, &r.q, &mut x)?;
             let p = to_mm(&perfect.ideal(&x[..3]));
@@ -630,4 +619,22 @@ pub fn camera_of_pusher(camera: &Camera, scene: &Scene) -> Result<Camera> {
         pose: b.inverse() * camera.pose * b,
         ..camera.clone()
     })
+}
+
+/// How the reaches on a real body run: from the iCub's start on an iCub (mid-limits on any
+/// other robot), to the first point, with ten seeded restarts.
+pub(crate) fn seen_reach(body: &RealBody, net: &PmpNetwork) -> (Vec<f64>, BatchParams) {
+    let q0 = if body.nominal.model().name.starts_with("icub") {
+        preset::icub_start(net)
+    } else {
+        net.limits.iter().map(|l| l.mid()).collect()
+    };
+    let params = BatchParams {
+        relax: RelaxParams::default(),
+        points: vec![net.points[0].clone()],
+        stiffness: Stiffness::Isotropic(1.0),
+        joint_field: JointField::default(),
+        restarts: net.random_postures(10, 1),
+    };
+    (q0, params)
 }

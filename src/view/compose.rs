@@ -129,6 +129,11 @@ impl View {
         Ok(())
     }
 
+    fn robot(&self, robot: RobotId) -> Result<&RobotView> {
+        let n = self.robots.len();
+        self.robots.get(robot.0).ok_or_else(|| no_robot(robot.0, n))
+    }
+
     pub(super) fn robot_mut(&mut self, robot: RobotId) -> Result<&mut RobotView> {
         let n = self.robots.len();
         self.robots
@@ -147,10 +152,7 @@ impl View {
         t: &[f64],
         q: &[f64],
     ) -> Result<()> {
-        let r = self
-            .robots
-            .get(robot.0)
-            .ok_or_else(|| no_robot(robot.0, self.robots.len()))?;
+        let r = self.robot(robot)?;
         let what = format!("motion '{layer}' of {}", r.name);
         check_times(t, &what)?;
         if let Some(&j) = joints.iter().find(|&&j| j >= r.joints.len()) {
@@ -350,10 +352,7 @@ impl View {
         joints: &[String],
         initial: &[f64],
     ) -> Result<()> {
-        let r = self
-            .robots
-            .get(robot.0)
-            .ok_or_else(|| no_robot(robot.0, self.robots.len()))?;
+        let r = self.robot(robot)?;
         if let Some(j) = joints
             .iter()
             .find(|j| !r.joints.iter().any(|x| &x.name == *j))

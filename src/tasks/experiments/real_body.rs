@@ -11,9 +11,8 @@ use crate::error::Result;
 use crate::observe::camera::Camera;
 use crate::observe::real_body::RealBody;
 use crate::observe::{Tracked, babble_seen, evaluate, evaluate_nominal, track};
-use crate::pmp::batch::{BatchParams, Goal, reach_all};
+use crate::pmp::batch::{Goal, reach_all};
 use crate::pmp::preset::{self, Knowledge};
-use crate::pmp::{JointField, RelaxParams, Stiffness};
 use crate::schema::Schema;
 use crate::schema::adapt::ChainAdapter;
 use crate::schema::eval::ErrorStats;
@@ -186,18 +185,7 @@ fn reach_seen(
             targets: vec![[p[0] * 1e3, p[1] * 1e3, p[2] * 1e3]],
         })
         .collect();
-    let q0: Vec<f64> = if body.nominal.model().name.starts_with("icub") {
-        preset::icub_start(net)
-    } else {
-        net.limits.iter().map(|l| l.mid()).collect()
-    };
-    let params = BatchParams {
-        relax: RelaxParams::default(),
-        points: vec![net.points[0].clone()],
-        stiffness: Stiffness::Isotropic(1.0),
-        joint_field: JointField::default(),
-        restarts: net.random_postures(10, 1),
-    };
+    let (q0, params) = crate::tasks::on_real_body::seen_reach(body, net);
     let results = reach_all(net, &goals, &q0, &params)?;
     let mut ws = body.workspace();
     let mut x = vec![0.0; 3 * body.truth.n_points()];
