@@ -2,6 +2,7 @@
 
 use crate::common;
 
+use bodyschema::kinematics::visual::{Geometry, MeshRoots, Visuals};
 use bodyschema::kinematics::{Chain, builtin, urdf};
 use common::*;
 use nalgebra::{DMatrix, Isometry3};
@@ -304,4 +305,81 @@ fn a_long_chain_loads_in_time_linear_in_its_joints() {
         large < 30.0 * small,
         "1,000 joints {small:.3} s, 10,000 {large:.3} s"
     );
+}
+
+/// A two-link arm with visuals: a box coloured by a robot-level material, a sphere with its own
+/// colour beside a `<texture/>` without a file (as example-robot-data's iCub has), and
+/// elements the reader passes over (inertia, collision, Gazebo).
+const WITH_VISUALS: &str = r#"<?xml version="1.0"?>
+<robot name="arm">
+  <material name="blue"><color rgba="0 0 0.8 1"/></material>
+  <link name="base_link">
+    <inertial><mass value="not read"/></inertial>
+    <visual><origin xyz="0 0 0.05"/><geometry><box size="0.1 0.2 0.1"/></geometry>
+      <material name="blue"/></visual>
+    <collision><geometry><mesh filename=""/></geometry></collision>
+  </link>
+  <link name="tool">
+    <visual><geometry><sphere radius="0.02"/></geometry>
+      <material name="skin"><color rgba="1 0.5 0 1"/><texture/></material></visual>
+  </link>
+  <joint name="j" type="revolute"><parent link="base_link"/><child link="tool"/>
+    <origin xyz="0 0 0.3" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-1" upper="1" velocity="2"/></joint>
+  <gazebo reference="tool"><joint name="not a joint"/></gazebo>
+</robot>"#;
+
+fn with_visuals(text: &str) -> bodyschema::Result<(bodyschema::kinematics::Model, Visuals)> {
+    let dir = tempfile::tempdir().unwrap();
+    let roots = MeshRoots::of_folder(dir.path()).unwrap();
+    urdf::load_str_with_visuals(text, "arm.urdf", &roots, "base_link", &["tool"])
+}
+
+#[test]
+fn visuals_take_their_own_colour_or_the_robot_level_material_it_names() {
+    let (model, visuals) = with_visuals(WITH_VISUALS).unwrap();
+    assert_eq!(model.joints.len(), 1);
+    assert_eq!(model.joints[0].velocity_limit, Some(2.0));
+    let [b, s] = &visuals.elements[..] else {
+        panic!("{visuals:?}")
+    };
+    assert_eq!((b.link.as_str(), b.parent), ("base_link", None));
+    assert_eq!(
+        b.geometry,
+        Geometry::Box {
+            size: [0.1, 0.2, 0.1]
+        }
+    );
+    assert_eq!(b.rgba, Some([0.0, 0.0, 0.8, 1.0]));
+    assert!((b.origin.translation.vector.z - 0.05).abs() < 1e-15);
+    assert_eq!((s.link.as_str(), s.parent), ("tool", Some(0)));
+    assert_eq!(s.geometry, Geometry::Sphere { radius: 0.02 });
+    assert_eq!(s.rgba, Some([1.0, 0.5, 0.0, 1.0]));
+    assert!(visuals.skipped.is_empty());
+}
+
+#[test]
+fn error_visual_without_a_shape_and_a_root_that_is_not_a_robot() {
+    let t = WITH_VISUALS.replace(r#"<sphere radius="0.02"/>"#, "<plane/>");
+    let e = with_visuals(&t).unwrap_err().to_string();
+    assert!(
+        e.contains("arm.urdf") && e.contains("link 'tool': <visual> 1 has no geometry"),
+        "{e}"
+    );
+    // Without visuals the same file loads: nothing of the visual is read.
+    assert!(urdf::load_str(&t, "arm.urdf", "base_link", &["tool"]).is_ok());
+    let t = WITH_VISUALS.replace(r#"<box size="0.1 0.2 0.1"/>"#, r#"<box size="0.1 0 0.1"/>"#);
+    let e = with_visuals(&t).unwrap_err().to_string();
+    assert!(
+        e.contains("link 'base_link': <visual> 1: <box size=\"0.1 0 0.1\">: '0' is not above zero"),
+        "{e}"
+    );
+    let t = WITH_VISUALS
+        .replace("<robot name=\"arm\">", "<sdf>")
+        .replace("</robot>", "</sdf>");
+    let e = load_err(&t, "base_link", &["tool"]);
+    assert!(e.contains("the root element is <sdf>, not <robot>"), "{e}");
+    let t = WITH_VISUALS.replace(r#"<parent link="base_link"/>"#, "");
+    let e = load_err(&t, "base_link", &["tool"]);
+    assert!(e.contains("joint 'j' has no <parent link="), "{e}");
 }
