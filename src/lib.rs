@@ -17,6 +17,7 @@ pub mod report;
 #[cfg(feature = "ros2")]
 pub mod ros2;
 pub mod schema;
+#[cfg(feature = "service")]
 pub mod service;
 pub mod tasks;
 pub mod view;

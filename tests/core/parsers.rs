@@ -6,6 +6,7 @@
 use bodyschema::observe::camera::Camera;
 use bodyschema::observe::real_body::RealBody;
 use bodyschema::pmp::task_file::Task;
+#[cfg(feature = "service")]
 use bodyschema::service::protocol::{ImagineRequest, JointStates, ReachRequest, parse};
 use bodyschema::tasks::geometry::in_scene;
 use bodyschema::tasks::scene::Scene;
@@ -78,12 +79,15 @@ const REAL: &str = include_str!("../../examples/real/icub-real.toml");
 const CAMERA: &str = include_str!("../../examples/real/camera-2deg-20mm.toml");
 const TASK: &str = include_str!("../../examples/tasks/icub-reach-from-above.toml");
 const URDF: &str = include_str!("../fixtures/urdf/ur5.urdf");
+#[cfg(feature = "service")]
 const REACH: &str = r#"{"targets": {"r_palm": [-300, 50, 20]}, "tau_s": 1.0, "restarts": 5,
 "tolerance_mm": 1.0, "start_rad": [0, 0, 0, -1.4, 0.8, 0.3, 1.2, 0, 0, 0]}"#;
 const ROBOT: &str = include_str!("../../robots/staubli-tx90l.toml");
 const DATA: &str = include_str!("../fixtures/data/icub-12.csv");
 const SCHEMA: &[u8] = include_bytes!("../../schemas/icub-right_arm_torso-chain.safetensors");
+#[cfg(feature = "service")]
 const IMAGINE: &str = r#"{"target_mm": [-300, 50, 20], "tau_s": 2.0}"#;
+#[cfg(feature = "service")]
 const JOINTS: &str = r#"{"name": ["r_elbow", "r_wrist_pitch"], "position_rad": [0.5, 0.1]}"#;
 
 /// The shipped chain schema's JSON header.
@@ -177,6 +181,7 @@ proptest! {
         }
     }
 
+    #[cfg(feature = "service")]
     #[test]
     fn service_requests(
         reach in mutated(REACH),
