@@ -36,10 +36,13 @@ impl MeshFormat {
     }
 }
 
-/// The shape of one visual element, in its own frame (m).
-#[derive(Debug, Clone, PartialEq)]
+/// The shape of one visual element, in its own frame (m). A primitive serializes as the 3D
+/// view draws it (`kind` and its sizes); a mesh does not serialize, the view embeds its file.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Geometry {
     /// A mesh file, scaled per axis.
+    #[serde(skip)]
     Mesh {
         /// The file, resolved and checked by [`MeshRoots::resolve`].
         file: MeshFile,

@@ -39,30 +39,9 @@ pub enum GeometryView {
         /// Scale along x, y, z.
         scale: [f64; 3],
     },
-    /// A box centred on the origin.
-    Box {
-        /// Edge lengths.
-        size: [f64; 3],
-    },
-    /// A cylinder along z, centred on the origin.
-    Cylinder {
-        /// Radius.
-        radius: f64,
-        /// Length.
-        length: f64,
-    },
-    /// A capsule along z, centred on the origin.
-    Capsule {
-        /// Radius.
-        radius: f64,
-        /// Length of its cylinder part.
-        length: f64,
-    },
-    /// A sphere centred on the origin.
-    Sphere {
-        /// Radius.
-        radius: f64,
-    },
+    /// A box, cylinder, capsule or sphere as the visual gives it (never a [`Geometry::Mesh`]).
+    #[serde(untagged)]
+    Primitive(Geometry),
 }
 
 /// A visual element of a drawn robot.
@@ -218,16 +197,6 @@ fn geometry_view(
     meshes: &mut Vec<MeshAsset>,
 ) -> std::result::Result<GeometryView, (String, String)> {
     Ok(match g {
-        Geometry::Box { size } => GeometryView::Box { size: *size },
-        Geometry::Cylinder { radius, length } => GeometryView::Cylinder {
-            radius: *radius,
-            length: *length,
-        },
-        Geometry::Capsule { radius, length } => GeometryView::Capsule {
-            radius: *radius,
-            length: *length,
-        },
-        Geometry::Sphere { radius } => GeometryView::Sphere { radius: *radius },
         Geometry::Mesh {
             file,
             uri,
@@ -239,6 +208,7 @@ fn geometry_view(
                 .map_err(|reason| (uri.clone(), reason))?,
             scale: *scale,
         },
+        primitive => GeometryView::Primitive(primitive.clone()),
     })
 }
 
