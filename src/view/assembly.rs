@@ -6,7 +6,7 @@
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 
 use super::reach::{TRUE_COLOUR, joint_indices};
-use super::{RobotId, Solid, View};
+use super::{RobotId, Solid, View, locate};
 use crate::error::{Error, Result};
 use crate::kinematics::Model;
 use crate::tasks::assembly::pair::ArmsOutcome;
@@ -97,18 +97,7 @@ pub fn posture_at(view: &View, robot: RobotId, layer: &str, t: f64) -> Vec<f64> 
         if k > 0 && t < m.t[0] {
             continue;
         }
-        let n = m.t.len();
-        let i =
-            m.t.partition_point(|&s| s <= t)
-                .saturating_sub(1)
-                .min(n - 1);
-        let i1 = (i + 1).min(n - 1);
-        let span = m.t[i1] - m.t[i];
-        let f = if span > 0.0 && t > m.t[i] {
-            ((t - m.t[i]) / span).min(1.0)
-        } else {
-            0.0
-        };
+        let (i, i1, f) = locate(&m.t, t);
         let c = m.joints.len();
         for (k, &j) in m.joints.iter().enumerate() {
             let (a, b) = (m.q[i * c + k], m.q[i1 * c + k]);

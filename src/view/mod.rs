@@ -319,31 +319,31 @@ impl Solid {
     }
 }
 
-impl SolidView {
-    /// The sample before or at `t` and the fraction of the way to the next, as the page reads
-    /// its track.
-    fn locate(tr: &SolidTrack, t: f64) -> (usize, usize, f64) {
-        let n = tr.t.len();
-        let i =
-            tr.t.partition_point(|&s| s <= t)
-                .saturating_sub(1)
-                .min(n - 1);
-        let i1 = (i + 1).min(n - 1);
-        let span = tr.t[i1] - tr.t[i];
-        let f = if span > 0.0 && t > tr.t[i] {
-            ((t - tr.t[i]) / span).min(1.0)
-        } else {
-            0.0
-        };
-        (i, i1, f)
-    }
+/// In the sample times `times` (increasing, at least one), the sample before or at `t`, the
+/// next, and the fraction of the way to it, as the page reads a motion or a track.
+fn locate(times: &[f64], t: f64) -> (usize, usize, f64) {
+    let n = times.len();
+    let i = times
+        .partition_point(|&s| s <= t)
+        .saturating_sub(1)
+        .min(n - 1);
+    let i1 = (i + 1).min(n - 1);
+    let span = times[i1] - times[i];
+    let f = if span > 0.0 && t > times[i] {
+        ((t - times[i]) / span).min(1.0)
+    } else {
+        0.0
+    };
+    (i, i1, f)
+}
 
+impl SolidView {
     /// The displacement of its centre at time `t` (s), as the page draws it (m).
     pub fn offset_at(&self, t: f64) -> [f64; 3] {
         let Some(tr) = &self.track else {
             return [0.0; 3];
         };
-        let (i, i1, f) = Self::locate(tr, t);
+        let (i, i1, f) = locate(&tr.t, t);
         let o = &tr.offset;
         std::array::from_fn(|k| o[3 * i + k] + f * (o[3 * i1 + k] - o[3 * i + k]))
     }
@@ -358,7 +358,7 @@ impl SolidView {
         else {
             return UnitQuaternion::identity();
         };
-        let (i, i1, f) = Self::locate(tr, t);
+        let (i, i1, f) = locate(&tr.t, t);
         let q = |k: usize| {
             UnitQuaternion::from_quaternion(Quaternion::new(
                 r[4 * k + 3],

@@ -61,49 +61,44 @@ pub fn view(
         v.add_robot(model, base_m(robots[0]), &["tcp"])?,
         v.add_robot(model, base_m(robots[1]), &["tcp"])?,
     ];
+    // Both robots' `motions` on `layer` and their closest approach (through the schema where
+    // `imagined`) as `label`: its distance (mm) and time (s).
+    let add_pair = |v: &mut View,
+                    motions: [&Motion; 2],
+                    layer: &str,
+                    imagined: bool,
+                    label: &str|
+     -> Result<(f64, f64)> {
+        for (k, r) in robots.iter().enumerate() {
+            add_motion(v, ids[k], model, &r.twin.body.joints, motions[k], layer)?;
+        }
+        let (d, t, a, b) = two_robots::closest_approach_points(
+            robots[0], motions[0], robots[1], motions[1], imagined, 0.02,
+        )?;
+        let m3 = |p: [f64; 3]| [p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3];
+        v.add_approach(label, m3(a), m3(b), d * 1e-3, t)?;
+        Ok((d, t))
+    };
     for (k, r) in robots.iter().enumerate() {
         v.set_link_radius(ids[k], 1e-3 * r.radii_mm[1])?;
-        add_motion(
-            &mut v,
-            ids[k],
-            model,
-            &r.twin.body.joints,
-            run[k],
-            "executed",
-        )?;
     }
-    let m3 = |p: [f64; 3]| [p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3];
-    let (d, t, a, b) =
-        two_robots::closest_approach_points(robots[0], run[0], robots[1], run[1], false, 0.02)?;
-    v.add_approach(
+    let (d, t) = add_pair(
+        &mut v,
+        run,
+        "executed",
+        false,
         "closest approach as run (true bodies)",
-        m3(a),
-        m3(b),
-        d * 1e-3,
-        t,
     )?;
     v.note(format!(
         "as run: closest link distance {d:.1} mm at {t:.2} s"
     ));
     if let Some(im) = imagined {
-        for (k, r) in robots.iter().enumerate() {
-            add_motion(
-                &mut v,
-                ids[k],
-                model,
-                &r.twin.body.joints,
-                im[k],
-                "imagined together",
-            )?;
-        }
-        let (d, t, a, b) =
-            two_robots::closest_approach_points(robots[0], im[0], robots[1], im[1], true, 0.02)?;
-        v.add_approach(
+        let (d, t) = add_pair(
+            &mut v,
+            im,
+            "imagined together",
+            true,
             "anticipated, together (imagined)",
-            m3(a),
-            m3(b),
-            d * 1e-3,
-            t,
         )?;
         v.note(format!(
             "imagined together: closest link distance {d:.1} mm at {t:.2} s (translucent)"
