@@ -159,6 +159,20 @@ pub struct Observations<'a> {
     pub x: &'a [f64],
 }
 
+impl Observations<'_> {
+    /// Whole samples of `n` joints and `m` coordinates, as many of each; else an error that
+    /// `what` begins.
+    fn check_whole(&self, what: &str, n: usize, m: usize) -> Result<()> {
+        let (q, x) = (self.q.len(), self.x.len());
+        if !q.is_multiple_of(n) || !x.is_multiple_of(m) || q / n != x / m {
+            return Err(Error::Invalid(format!(
+                "{what}: {q} joint values and {x} positions are not whole samples of {n} joints and {m} coordinates"
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// What the chain schema is told about the body: the kind of each joint in chain order, and how
 /// many leading joints carry each effector point.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -274,16 +288,7 @@ fn check_fit_data(
             "chain fit: a point moved by {k} joints on a {n}-joint chain"
         )));
     }
-    if !obs.q.len().is_multiple_of(n)
-        || !obs.x.len().is_multiple_of(m)
-        || obs.q.len() / n != obs.x.len() / m
-    {
-        return Err(Error::Invalid(format!(
-            "chain fit: {} joint values and {} positions are not whole samples of {n} joints and {m} coordinates",
-            obs.q.len(),
-            obs.x.len()
-        )));
-    }
+    obs.check_whole("chain fit", n, m)?;
     let samples = obs.q.len() / n;
     if samples == 0 {
         return Err(Error::Invalid("chain fit: no samples".into()));
@@ -568,14 +573,9 @@ pub(crate) fn inlier_rmse(norms: &[f64], points: usize, robust: bool) -> (f64, u
 /// follower should expect of the same sensor, measured from the sightings alone.
 pub fn residual_noise(s: &ChainSchema, q: &[f64], x: &[f64]) -> Result<f64> {
     let (n, m) = (s.dof(), s.n_outputs());
-    if !q.len().is_multiple_of(n) || !x.len().is_multiple_of(m) || q.len() / n != x.len() / m {
-        return Err(Error::Invalid(format!(
-            "residual noise: {} joint values and {} positions are not whole samples of {n} joints and {m} coordinates",
-            q.len(),
-            x.len()
-        )));
-    }
-    let norms = residual_norms(s, Observations { q, x });
+    let obs = Observations { q, x };
+    obs.check_whole("residual noise", n, m)?;
+    let norms = residual_norms(s, obs);
     let points = s.effectors.len();
     let (rmse, outliers) = inlier_rmse(&norms, points, true);
     let coordinates = (norms.len() - outliers) * m;
@@ -600,14 +600,8 @@ pub fn inliers(s: &ChainSchema, q: &[f64], x: &[f64]) -> Vec<bool> {
 /// inverse of a fit's covariance up to the noise variance.
 pub fn information(s: &ChainSchema, q: &[f64], x: &[f64]) -> Result<DMatrix<f64>> {
     let (n, m) = (s.dof(), s.n_outputs());
-    if !q.len().is_multiple_of(n) || !x.len().is_multiple_of(m) || q.len() / n != x.len() / m {
-        return Err(Error::Invalid(format!(
-            "information: {} joint values and {} positions are not whole samples of {n} joints and {m} coordinates",
-            q.len(),
-            x.len()
-        )));
-    }
     let obs = Observations { q, x };
+    obs.check_whole("information", n, m)?;
     let w = robust_weights(&residual_norms(s, obs), s.effectors.len(), true);
     Ok(normal_equations(s, obs, w.as_deref()).0)
 }

@@ -358,26 +358,12 @@ unsafe fn sin_cos_avx2(v: &mut [f64], c: &mut [f64]) {
         // SAFETY: `vc` and `cc` hold four f64 each.
         unsafe {
             let h = _mm256_loadu_pd(vc.as_ptr());
-            let n = _mm256_round_pd(
-                _mm256_mul_pd(h, _mm256_set1_pd(std::f64::consts::FRAC_2_PI)),
-                _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC,
-            );
-            let r = _mm256_fnmadd_pd(
-                n,
-                _mm256_set1_pd(pio2_lo),
-                _mm256_fnmadd_pd(n, _mm256_set1_pd(pio2_hi), h),
-            );
+            let (n, r) = reduce(h, std::f64::consts::FRAC_2_PI, pio2_hi, pio2_lo);
             let r2 = _mm256_mul_pd(r, r);
-            let mut ps = _mm256_set1_pd(S[0]);
-            for k in &S[1..] {
-                ps = _mm256_fmadd_pd(ps, r2, _mm256_set1_pd(*k));
-            }
+            let ps = horner(r2, &S);
             // sin r = r + r·r²·p(r²)
             let sr = _mm256_fmadd_pd(_mm256_mul_pd(r, r2), ps, r);
-            let mut pc = _mm256_set1_pd(C[0]);
-            for k in &C[1..] {
-                pc = _mm256_fmadd_pd(pc, r2, _mm256_set1_pd(*k));
-            }
+            let pc = horner(r2, &C);
             // cos r = 1 + r²·p(r²)
             let cr = _mm256_fmadd_pd(r2, pc, _mm256_set1_pd(1.0));
             let q = _mm256_castpd_si256(_mm256_add_pd(n, _mm256_set1_pd(shifter)));
@@ -445,19 +431,8 @@ unsafe fn tanh_avx2(v: &mut [f64]) {
                     _mm256_set1_pd(-19.0),
                 ),
             );
-            let n = _mm256_round_pd(
-                _mm256_mul_pd(x, _mm256_set1_pd(std::f64::consts::LOG2_E)),
-                _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC,
-            );
-            let r = _mm256_fnmadd_pd(
-                n,
-                _mm256_set1_pd(ln2_lo),
-                _mm256_fnmadd_pd(n, _mm256_set1_pd(ln2_hi), x),
-            );
-            let mut p = _mm256_set1_pd(C[0]);
-            for c in &C[1..] {
-                p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(*c));
-            }
+            let (n, r) = reduce(x, std::f64::consts::LOG2_E, ln2_hi, ln2_lo);
+            let p = horner(r, &C);
             // e^r = 1 + r + r² p(r)
             let er = _mm256_add_pd(
                 _mm256_set1_pd(1.0),
@@ -477,6 +452,44 @@ unsafe fn tanh_avx2(v: &mut [f64]) {
             _mm256_storeu_pd(chunk.as_mut_ptr(), t);
         }
     }
+}
+
+/// Cody–Waite reduction of four lanes by a constant k split in two doubles, `hi` + `lo` (`inv` =
+/// 1/k): n = round(x/k) and r = x − n·hi − n·lo, more precise than x − n·k.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn reduce(
+    x: std::arch::x86_64::__m256d,
+    inv: f64,
+    hi: f64,
+    lo: f64,
+) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+    use std::arch::x86_64::*;
+    let n = _mm256_round_pd(
+        _mm256_mul_pd(x, _mm256_set1_pd(inv)),
+        _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC,
+    );
+    let r = _mm256_fnmadd_pd(
+        n,
+        _mm256_set1_pd(lo),
+        _mm256_fnmadd_pd(n, _mm256_set1_pd(hi), x),
+    );
+    (n, r)
+}
+
+/// The polynomial of coefficients `c` (highest degree first, at least one) at `x`, four lanes, by
+/// Horner's rule with fused multiply-adds.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn horner(x: std::arch::x86_64::__m256d, c: &[f64]) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let mut p = _mm256_set1_pd(c[0]);
+    for k in &c[1..] {
+        p = _mm256_fmadd_pd(p, x, _mm256_set1_pd(*k));
+    }
+    p
 }
 
 /// `out = W a + b`.

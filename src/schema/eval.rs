@@ -82,26 +82,44 @@ pub fn predict(schema: &Schema, q: &[f64]) -> Vec<f64> {
     let mut out = vec![0.0; q.len() / n * m];
     match &schema.map {
         SchemaMap::Mlp(net) => net.forward_batch(q, &mut out),
-        SchemaMap::Chain(c) => out
-            .par_chunks_mut(256 * m)
-            .zip(q.par_chunks(256 * n))
-            .for_each(|(o, qs)| {
-                let mut ws = c.workspace();
-                for (x, qi) in o.chunks_exact_mut(m).zip(qs.chunks_exact(n)) {
-                    c.forward(&mut ws, qi, x);
-                }
-            }),
-        SchemaMap::Hybrid(h) => out
-            .par_chunks_mut(256 * m)
-            .zip(q.par_chunks(256 * n))
-            .for_each(|(o, qs)| {
-                let mut ws = h.workspace();
-                for (x, qi) in o.chunks_exact_mut(m).zip(qs.chunks_exact(n)) {
-                    h.forward(&mut ws, qi, x);
-                }
-            }),
+        SchemaMap::Chain(c) => forward_par(
+            q,
+            &mut out,
+            n,
+            m,
+            || c.workspace(),
+            |ws, qi, x| c.forward(ws, qi, x),
+        ),
+        SchemaMap::Hybrid(h) => forward_par(
+            q,
+            &mut out,
+            n,
+            m,
+            || h.workspace(),
+            |ws, qi, x| h.forward(ws, qi, x),
+        ),
     }
     out
+}
+
+/// Every posture of `q` (`n` values each) through `forward` into `m` values of `out`, in
+/// parallel blocks of 256 postures, each block with its own workspace from `workspace`.
+fn forward_par<W>(
+    q: &[f64],
+    out: &mut [f64],
+    n: usize,
+    m: usize,
+    workspace: impl Fn() -> W + Sync,
+    forward: impl Fn(&mut W, &[f64], &mut [f64]) + Sync,
+) {
+    out.par_chunks_mut(256 * m)
+        .zip(q.par_chunks(256 * n))
+        .for_each(|(o, qs)| {
+            let mut ws = workspace();
+            for (x, qi) in o.chunks_exact_mut(m).zip(qs.chunks_exact(n)) {
+                forward(&mut ws, qi, x);
+            }
+        });
 }
 
 /// Accuracy on `samples` fresh postures of the true body (uniform in the limits, or in the joint
