@@ -99,12 +99,7 @@ pub fn lines(
                 .flat_map(|s| s.1.iter().map(|p| p.1))
                 .filter(|v| !log_y || *v > 0.0),
         );
-        let mut builder = ChartBuilder::on(&root);
-        builder
-            .caption(title, ("sans-serif", 20))
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(70);
+        let mut builder = chart_builder(&root, title, 20);
         if log_y {
             let mut chart = builder
                 .build_cartesian_2d(x0..x1, (y0 * 0.8..y1 * 1.25).log_scale())
@@ -148,6 +143,22 @@ where
     legend(chart)
 }
 
+/// What every chart starts from: `title` in a `title_px` font, the margin and the axis label
+/// areas.
+fn chart_builder<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    title_px: u32,
+) -> ChartBuilder<'a, 'b, SVGBackend<'b>> {
+    let mut builder = ChartBuilder::on(root);
+    builder
+        .caption(title, ("sans-serif", title_px))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70);
+    builder
+}
+
 /// Scatter of (truth, prediction) with the identity line: a regression plot.
 pub fn regression(path: &Path, title: &str, axis_label: &str, pts: &[(f64, f64)]) -> Result<()> {
     let mut svg = String::new();
@@ -156,11 +167,7 @@ pub fn regression(path: &Path, title: &str, axis_label: &str, pts: &[(f64, f64)]
         root.fill(&WHITE).map_err(plot_err)?;
         let (lo, hi) = range(pts.iter().flat_map(|p| [p.0, p.1]));
         let pad = 0.03 * (hi - lo);
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 18))
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
+        let mut chart = chart_builder(&root, title, 18)
             .build_cartesian_2d(lo - pad..hi + pad, lo - pad..hi + pad)
             .map_err(plot_err)?;
         axes(
@@ -202,11 +209,7 @@ pub fn scatter(
         let (x0, x1) = range(all().map(|p| p.0));
         let (y0, y1) = range(all().map(|p| p.1));
         let (px, py) = (0.03 * (x1 - x0), 0.03 * (y1 - y0));
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 16))
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
+        let mut chart = chart_builder(&root, title, 16)
             .build_cartesian_2d(x0 - px..x1 + px, y0 - py..y1 + py)
             .map_err(plot_err)?;
         axes(&mut chart, x_label, y_label)?;

@@ -316,14 +316,7 @@ fn fig7(t: &Table3, f: &Fig7, dir: &ReportDir) -> Result<String> {
     let target = f.target;
     let (learnt_alone, s_alone, tr_alone) = &f.alone;
     let (with_torso, s_with, tr_with) = &f.with_torso;
-    let path = |tr: &Trajectory, a: usize, b: usize| -> Vec<(f64, f64)> {
-        (0..tr.len())
-            .map(|i| {
-                let p = tr.point_at(i, 0);
-                (p[a], p[b])
-            })
-            .collect()
-    };
+    let path = |tr: &Trajectory, a: usize, b: usize| point_path(tr, 0, a, b);
     plot::lines(
         &dir.path("fig7_paths.svg"),
         "Fig. 7: arm alone (torso frozen) and arm + torso, palm path (x, z)",
@@ -342,14 +335,7 @@ fn fig7(t: &Table3, f: &Fig7, dir: &ReportDir) -> Result<String> {
     let torso: Vec<(String, Vec<(f64, f64)>)> = ["torso_pitch", "torso_roll", "torso_yaw"]
         .iter()
         .enumerate()
-        .map(|(j, n)| {
-            (
-                n.to_string(),
-                (0..tr_with.len())
-                    .map(|i| (tr_with.t[i], tr_with.q_at(i)[j].to_degrees()))
-                    .collect(),
-            )
-        })
+        .map(|(j, n)| (n.to_string(), joint_deg(tr_with, j)))
         .collect();
     plot::lines(
         &dir.path("fig7_torso.svg"),
@@ -385,6 +371,23 @@ fn fig7(t: &Table3, f: &Fig7, dir: &ReportDir) -> Result<String> {
     ))
 }
 
+/// Point `p`'s path along `traj` on the axes `a` and `b` (mm).
+fn point_path(traj: &Trajectory, p: usize, a: usize, b: usize) -> Vec<(f64, f64)> {
+    (0..traj.len())
+        .map(|i| {
+            let v = traj.point_at(i, p);
+            (v[a], v[b])
+        })
+        .collect()
+}
+
+/// Joint `j`'s angle along `traj` over time (s, deg).
+fn joint_deg(traj: &Trajectory, j: usize) -> Vec<(f64, f64)> {
+    (0..traj.len())
+        .map(|i| (traj.t[i], traj.q_at(i)[j].to_degrees()))
+        .collect()
+}
+
 /// A trajectory as CSV: time, joints (rad), every point (mm); the trajectory file's table
 /// ([`crate::io::trajectory::TrajectoryFile::to_csv`]).
 pub fn trajectory_csv(net: &PmpNetwork, traj: &Trajectory) -> String {
@@ -405,12 +408,7 @@ pub fn trajectory_plots(
         for (a, b, tag) in [(0, 1, "x, y"), (0, 2, "x, z")] {
             series.push((
                 format!("{} ({tag})", net.points[p]),
-                (0..traj.len())
-                    .map(|i| {
-                        let v = traj.point_at(i, p);
-                        (v[a], v[b])
-                    })
-                    .collect::<Vec<_>>(),
+                point_path(traj, p, a, b),
             ));
         }
     }
@@ -430,14 +428,7 @@ pub fn trajectory_plots(
         .joints
         .iter()
         .enumerate()
-        .map(|(j, name)| {
-            (
-                name.clone(),
-                (0..traj.len())
-                    .map(|i| (traj.t[i], traj.q_at(i)[j].to_degrees()))
-                    .collect(),
-            )
-        })
+        .map(|(j, name)| (name.clone(), joint_deg(traj, j)))
         .collect();
     plot::lines(
         &with("joints"),
