@@ -295,35 +295,23 @@ fn mlp_settings(a: &Args) -> anyhow::Result<MlpSettings> {
             v.len()
         ),
     };
-    let recipe = match a.recipe.as_str() {
-        "auto" => Recipe::Auto,
-        "paper" => Recipe::Paper,
-        r => bail!("unknown --recipe '{r}' (auto, paper)"),
-    };
+    let recipe = one_of("recipe", &a.recipe, &RECIPES)?;
     let activations = a
         .activation
         .as_ref()
         .map(|act| act.iter().map(|s| Activation::parse(s)).collect())
         .transpose()?;
-    let encoding = match a.encoding.as_deref() {
-        None => None,
-        Some("auto") => Some(EncodingChoice::Auto),
-        Some("linear") => Some(EncodingChoice::Linear),
-        Some("periodic") => Some(EncodingChoice::Periodic),
-        Some(e) => bail!("unknown --encoding '{e}' (auto, linear, periodic)"),
-    };
-    let method = match a.method.as_deref() {
-        None => None,
-        Some("lm") => Some(Method::Lm),
-        Some("adam") => Some(Method::Adam),
-        Some("adam-lm") => Some(Method::AdamLm),
-        Some(m) => bail!("unknown --method '{m}' (lm, adam, adam-lm)"),
-    };
-    let damping = match a.damping.as_str() {
-        "levenberg" => Damping::Levenberg,
-        "marquardt" => Damping::Marquardt,
-        d => bail!("unknown --damping '{d}' (levenberg, marquardt)"),
-    };
+    let encoding = a
+        .encoding
+        .as_deref()
+        .map(|e| one_of("encoding", e, &ENCODINGS))
+        .transpose()?;
+    let method = a
+        .method
+        .as_deref()
+        .map(|m| one_of("method", m, &METHODS))
+        .transpose()?;
+    let damping = one_of("damping", &a.damping, &DAMPINGS)?;
     let settings = MlpSettings {
         recipe,
         split,
@@ -580,4 +568,33 @@ pub fn chain_of(
     let pts = schema.points();
     let pts: Vec<&str> = pts.iter().map(String::as_str).collect();
     Ok(chain.with_points(&pts)?)
+}
+
+/// The names `--recipe`, `--encoding`, `--method` and `--damping` take.
+const RECIPES: [(&str, Recipe); 2] = [("auto", Recipe::Auto), ("paper", Recipe::Paper)];
+const ENCODINGS: [(&str, EncodingChoice); 3] = [
+    ("auto", EncodingChoice::Auto),
+    ("linear", EncodingChoice::Linear),
+    ("periodic", EncodingChoice::Periodic),
+];
+const METHODS: [(&str, Method); 3] = [
+    ("lm", Method::Lm),
+    ("adam", Method::Adam),
+    ("adam-lm", Method::AdamLm),
+];
+const DAMPINGS: [(&str, Damping); 2] = [
+    ("levenberg", Damping::Levenberg),
+    ("marquardt", Damping::Marquardt),
+];
+
+/// The choice `value` names among `choices` (name, choice); an unknown name is an error that
+/// names `--flag` and the names it takes.
+fn one_of<T: Clone>(flag: &str, value: &str, choices: &[(&str, T)]) -> anyhow::Result<T> {
+    match choices.iter().find(|(name, _)| *name == value) {
+        Some((_, c)) => Ok(c.clone()),
+        None => {
+            let names: Vec<&str> = choices.iter().map(|(name, _)| *name).collect();
+            bail!("unknown --{flag} '{value}' ({})", names.join(", "))
+        }
+    }
 }
