@@ -187,3 +187,19 @@ pub struct Fields {
     /// The joint-space field.
     pub joint: JointField,
 }
+
+impl Fields {
+    /// One attractor of unit isotropic stiffness pulling `net`'s point `point` to `target` (mm),
+    /// and the default joint field: a plain reach.
+    pub fn one_attractor(net: &PmpNetwork, point: &str, target: [f64; 3]) -> Result<Fields> {
+        Ok(Fields {
+            attractors: vec![Attractor::new(
+                net,
+                point,
+                target,
+                Stiffness::Isotropic(1.0),
+            )?],
+            joint: JointField::default(),
+        })
+    }
+}

@@ -109,15 +109,7 @@ impl Robot {
             goal_world[2],
         ));
         let net = &self.twin.body;
-        let fields = Fields {
-            attractors: vec![Attractor::new(
-                net,
-                "tcp",
-                [g.x, g.y, g.z],
-                Stiffness::Isotropic(1.0),
-            )?],
-            joint: JointField::default(),
-        };
+        let fields = Fields::one_attractor(net, "tcp", [g.x, g.y, g.z])?;
         let mut r = Relaxation::new(net);
         let mut tr = Trajectory::default();
         let params = RelaxParams {

@@ -88,19 +88,6 @@ fn rig(model: &Arc<Model>, schema: &Schema, n: usize, seed: u64) -> Result<Rig> 
     Ok(Rig { twin, hand, starts })
 }
 
-/// The relaxation's attraction of `body`'s right palm to `at` (mm).
-fn palm_to(body: &PmpNetwork, at: P3) -> Result<Fields> {
-    Ok(Fields {
-        attractors: vec![Attractor::new(
-            body,
-            "r_palm",
-            at,
-            Stiffness::Isotropic(1.0),
-        )?],
-        joint: JointField::default(),
-    })
-}
-
 /// One Monte-Carlo row of the alignment loop.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct AlignRow {
@@ -165,7 +152,7 @@ fn hole_for(
             table_z + 25.0,
         ];
         let palm = [hole[0], hole[1], hole[2] + 30.0 + grasp_down_mm];
-        let fields = palm_to(&rig.twin.body, palm)?;
+        let fields = Fields::one_attractor(&rig.twin.body, "r_palm", palm)?;
         let s = relax.relax(&fields, q0, &RelaxParams::default(), None)?;
         if s.verdict == Verdict::Reached {
             return Ok((hole, rejected));
@@ -419,7 +406,7 @@ impl AvoidRig<'_> {
         let (q_in, _) = &rig.starts[i % rig.starts.len()];
         let mut rl = Relaxation::new(&rig.twin.body);
         rl.relax(
-            &palm_to(&rig.twin.body, start)?,
+            &Fields::one_attractor(&rig.twin.body, "r_palm", start)?,
             q_in,
             &RelaxParams::default(),
             None,
@@ -427,7 +414,7 @@ impl AvoidRig<'_> {
         let q0 = rl.posture().to_vec();
         // Imagine the reach first (with restarts): its final posture guides the tracking's
         // redundancy; a goal imagination cannot reach has no path.
-        let direct = palm_to(&rig.twin.body, goal)?;
+        let direct = Fields::one_attractor(&rig.twin.body, "r_palm", goal)?;
         let mut best = Vec::new();
         let (sum, _, _) = rl.relax_with_restarts(
             &direct,

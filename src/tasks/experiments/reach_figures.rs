@@ -267,15 +267,7 @@ fn fig7(
     let target = cand[pick].targets[0];
     let learnt_alone = arm_alone(&Knowledge::Schema(Box::new(schema.clone())))?;
     let f7 = |net: &PmpNetwork| -> Result<(Summary, Trajectory)> {
-        let fields = Fields {
-            attractors: vec![Attractor::new(
-                net,
-                "r_palm",
-                target,
-                Stiffness::Isotropic(1.0),
-            )?],
-            joint: JointField::default(),
-        };
+        let fields = Fields::one_attractor(net, "r_palm", target)?;
         let mut tr = Trajectory::default();
         let s = Relaxation::new(net).relax(&fields, q0, rp, Some(&mut tr))?;
         Ok((s, tr))
