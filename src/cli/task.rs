@@ -275,27 +275,17 @@ fn run_real(
         Some(c) => Some(knower_of(a, &body, c, None, 2, &ranges)?),
         None => None,
     };
+    let trials = on_real_body::AssemblyTrials {
+        body: &body,
+        camera: &camera,
+        scene,
+        trials: a.trials,
+        change: change.as_ref(),
+        seed: a.seed,
+    };
     let runs = match (&mut pusher, &ranges) {
-        (Some(p), Some(r)) => on_real_body::pair_assembly_run(
-            &body,
-            &camera,
-            &mut knower,
-            p,
-            scene,
-            r,
-            a.trials,
-            change.as_ref(),
-            a.seed,
-        )?,
-        _ => on_real_body::icub_assembly_run(
-            &body,
-            &camera,
-            &mut knower,
-            scene,
-            a.trials,
-            change.as_ref(),
-            a.seed,
-        )?,
+        (Some(p), Some(r)) => on_real_body::pair_assembly_run(&trials, &mut knower, p, r)?,
+        _ => on_real_body::icub_assembly_run(&trials, &mut knower)?,
     };
     let out = a
         .out

@@ -14,7 +14,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::align::{AlignParams, AlignRig};
-use super::assembly::{self, AssemblyOutcome, AssemblyParams, Cell};
+use super::assembly::{self, AssemblyCell, AssemblyOutcome, AssemblyParams, Cell};
 use super::geometry::P3;
 use super::perception::Eye;
 use super::scene::Scene;
@@ -24,9 +24,7 @@ use crate::observe::camera::{Camera, Sighting};
 use crate::observe::real_body::RealBody;
 use crate::pmp::batch::{BatchParams, Goal, reach_all};
 use crate::pmp::preset::{self, Arms, ArmsAdmittance, Knowledge};
-use crate::pmp::{
-    Attractor, Fields, JointField, PmpNetwork, RelaxParams, Relaxation, Stiffness, Verdict,
-};
+use crate::pmp::{Fields, JointField, PmpNetwork, RelaxParams, Relaxation, Stiffness, Verdict};
 use crate::schema::adapt::ChainAdapter;
 use crate::schema::{Schema, SchemaMap};
 
@@ -443,15 +441,7 @@ fn reachable_hole(
             table_z_mm + 25.0,
         ];
         let palm = [hole[0], hole[1], hole[2] + 30.0 + below_mm];
-        let fields = Fields {
-            attractors: vec![Attractor::new(
-                truth,
-                "r_palm",
-                palm,
-                Stiffness::Isotropic(1.0),
-            )?],
-            joint: JointField::default(),
-        };
+        let fields = Fields::one_attractor(truth, "r_palm", palm)?;
         if relax
             .relax(&fields, q0, &RelaxParams::default(), None)?
             .verdict
@@ -465,87 +455,100 @@ fn reachable_hole(
     ))
 }
 
-/// The fuse-box assembly (the iCub cell) on the real body, `trials` random layouts of `scene`
-/// one after the other, seen by the real camera; after each trial a followed schema learns from
-/// the camera's looks at the hand in the hand–fuse loop.
+/// Assembly trials on a real body: `trials` random layouts of `scene` one after the other, seen
+/// by the real camera, `change` striking before its trial, layouts and looks seeded by `seed`.
+pub struct AssemblyTrials<'a> {
+    /// The real body (for the two-arm cell, both arms).
+    pub body: &'a RealBody,
+    /// The real camera (for the two-arm cell, in the inserter's frame).
+    pub camera: &'a Camera,
+    /// The scene the layouts are drawn from.
+    pub scene: &'a Scene,
+    /// How many trials.
+    pub trials: usize,
+    /// A change of the body mid-run, if any.
+    pub change: Option<&'a MidRun>,
+    /// Seeds the layouts and the looks.
+    pub seed: u64,
+}
+
+impl AssemblyTrials<'_> {
+    /// Runs `trial` (the real body as it is before trial `i`, and `i`) for every trial in turn:
+    /// what each did.
+    fn each(
+        &self,
+        mut trial: impl FnMut(&Run, usize) -> Result<AssemblyOutcome>,
+    ) -> Result<Vec<AssemblyOutcome>> {
+        let mut run = Run::new(self.body, self.camera)?;
+        let mut out = Vec::with_capacity(self.trials);
+        for i in 0..self.trials {
+            run.before(i, self.change)?;
+            out.push(trial(&run, i)?);
+        }
+        Ok(out)
+    }
+
+    /// Trial `i` in `cell` (built on `run`'s true body) on its layout of the scene.
+    fn run_in(
+        &self,
+        run: &Run,
+        cell: &impl AssemblyCell,
+        i: usize,
+        params: &AssemblyParams,
+    ) -> Result<AssemblyOutcome> {
+        let mut eye = Eye::of_camera(self.camera, self.seed * 7 + i as u64)?;
+        let scene = layout(self.scene, self.seed, i)?;
+        cell.run_seen(&scene, &mut eye, run.noise_mm, params)
+    }
+}
+
+/// The fuse-box assembly (the iCub cell) on the real body, as `t` says; after each trial a
+/// followed schema learns from the camera's looks at the hand in the hand–fuse loop.
 pub fn icub_assembly_run(
-    body: &RealBody,
-    camera: &Camera,
+    t: &AssemblyTrials<'_>,
     knower: &mut Knower,
-    scene: &Scene,
-    trials: usize,
-    change: Option<&MidRun>,
-    seed: u64,
 ) -> Result<Vec<AssemblyOutcome>> {
-    let nominal = body.nominal.model().clone();
-    let mut run = Run::new(body, camera)?;
+    let nominal = t.body.nominal.model().clone();
     let params = AssemblyParams::default();
-    let mut out = Vec::with_capacity(trials);
-    for i in 0..trials {
-        run.before(i, change)?;
+    t.each(|run, i| {
         let cell = Cell::icub_real(&nominal, &run.truth, &knower.knowledge())?;
-        let mut eye = Eye::of_camera(camera, seed * 7 + i as u64)?;
-        let o = assembly::run_seen(
-            &cell,
-            &layout(scene, seed, i)?,
-            &mut eye,
-            run.noise_mm,
-            &params,
-        )?;
+        let o = t.run_in(run, &cell, i, &params)?;
         for (q, seen) in &o.hand_sightings {
             knower.observe(q, &seen.map(|v| v * 1e-3))?;
         }
-        out.push(o);
-    }
-    Ok(out)
+        Ok(o)
+    })
 }
 
-/// The fuse-box assembly in the two-arm Staubli cell on real arms (both as `body` says, the
-/// points elbow, wrist and tcp), `trials` random layouts of `scene` one after the other, seen by
-/// the real camera in the inserter's frame; both arms work in `ranges`. `knower` drives the
-/// inserter, `pusher` the pusher (a schema learnt in the pusher's base frame, see
-/// [`camera_of_pusher`]; the description when `knower` is). After each trial a followed links
-/// schema learns from the camera's looks at its arm's links along every motion the arm ran
-/// (the pusher's seen in its own base frame).
-#[allow(clippy::too_many_arguments)]
+/// The fuse-box assembly in the two-arm Staubli cell on real arms, as `t` says (both arms as
+/// its body says, the points elbow, wrist and tcp; the camera in the inserter's frame); both
+/// arms work in `ranges`. `knower` drives the inserter, `pusher` the pusher (a schema learnt in
+/// the pusher's base frame, see [`camera_of_pusher`]; the description when `knower` is). After
+/// each trial a followed links schema learns from the camera's looks at its arm's links along
+/// every motion the arm ran (the pusher's seen in its own base frame).
 pub fn pair_assembly_run(
-    body: &RealBody,
-    camera: &Camera,
+    t: &AssemblyTrials<'_>,
     knower: &mut Knower,
     pusher: &mut Knower,
-    scene: &Scene,
     ranges: &[crate::kinematics::Limits],
-    trials: usize,
-    change: Option<&MidRun>,
-    seed: u64,
 ) -> Result<Vec<AssemblyOutcome>> {
     use super::assembly::pair::{self as arm_pair, PairCell};
-    let nominal = body.nominal.model().clone();
-    let mut run = Run::new(body, camera)?;
+    let nominal = t.body.nominal.model().clone();
     let params = arm_pair::params();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9a1e);
-    let pusher_camera = camera_of_pusher(camera, scene)?;
-    let mut out = Vec::with_capacity(trials);
-    for i in 0..trials {
-        run.before(i, change)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x9a1e);
+    let pusher_camera = camera_of_pusher(t.camera, t.scene)?;
+    t.each(|run, i| {
         let cell = PairCell::staubli_real(
             &nominal,
             &run.truth,
             &knower.knowledge(),
             Some(&pusher.knowledge()),
             Some(ranges.to_vec()),
-            scene,
+            t.scene,
         )?;
-        let mut eye = Eye::of_camera(camera, seed * 7 + i as u64)?;
-        let o = arm_pair::run_seen(
-            &cell,
-            &layout(scene, seed, i)?,
-            &mut eye,
-            run.noise_mm,
-            &params,
-        )?;
+        let o = t.run_in(run, &cell, i, &params)?;
         let looks = o.inserter_postures.iter();
-        look_at_links(&cell.inserter.twin.truth, looks, camera, &mut rng, knower)?;
+        look_at_links(&cell.inserter.twin.truth, looks, t.camera, &mut rng, knower)?;
         let looks = o.pusher_postures.iter();
         look_at_links(
             &cell.pusher.twin.truth,
@@ -554,9 +557,8 @@ pub fn pair_assembly_run(
             &mut rng,
             pusher,
         )?;
-        out.push(o);
-    }
-    Ok(out)
+        Ok(o)
+    })
 }
 
 /// The camera's looks at every point of `links` (its true body) at each of `postures`, fed to

@@ -20,9 +20,11 @@ use std::sync::Arc;
 use nalgebra::Isometry3;
 
 use super::kinematic::{
-    self, CellPlan, Inserter, MOVE_S, Moved, Relax, SecondArm, Trial, stop, up,
+    self, CellPlan, Inserter, InserterNames, MOVE_S, Moved, Relax, SecondArm, Trial, stop, up,
 };
-use super::{AssemblyOutcome, AssemblyParams, Failure, ImaginedPlan, Stage, Step, StepMotion};
+use super::{
+    AssemblyCell, AssemblyOutcome, AssemblyParams, Failure, ImaginedPlan, Stage, Step, StepMotion,
+};
 use crate::body::Body;
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
@@ -140,20 +142,16 @@ impl Inserter for RightArm<'_> {
     fn start(&self) -> &[f64] {
         &self.0.right_start
     }
-    fn joints(&self) -> &[String] {
-        &self.0.right.body.joints
+    fn names(&self) -> &InserterNames {
+        &InserterNames {
+            label: "right arm + torso",
+            who: "the right hand",
+            gripper: "hand",
+            hand_frame: "r_palm",
+        }
     }
-    fn label(&self) -> &str {
-        "right arm + torso"
-    }
-    fn who(&self) -> &str {
-        "the right hand"
-    }
-    fn gripper(&self) -> &str {
-        "hand"
-    }
-    fn hand_frame(&self) -> &str {
-        "r_palm"
+    fn body(&self) -> &PmpNetwork {
+        &self.0.right.body
     }
     fn imagine(&self, q: &[f64], goal: P3) -> Result<Option<Vec<f64>>> {
         let c = self.0;
@@ -168,13 +166,6 @@ impl Inserter for RightArm<'_> {
     }
     fn relax(&self, q: &[f64], r: Relax<'_>) -> Result<Moved> {
         move_along(&self.0.right, "r_palm", q, r)
-    }
-    fn hand_imagined(&self, q: &[f64]) -> Result<P3> {
-        let body = &self.0.right.body;
-        let mut ws = body.workspace();
-        body.positions(&mut ws, q)?;
-        let i = 3 * body.point_index("r_palm")?;
-        Ok([ws.x[i], ws.x[i + 1], ws.x[i + 2]])
     }
     fn hand_pose(&self, q: &[f64]) -> Result<Isometry3<f64>> {
         let hand = &self.0.right_hand;
@@ -218,15 +209,7 @@ fn imagine(
     if !known::within(box_mm, goal) {
         return Ok(None);
     }
-    let fields = Fields {
-        attractors: vec![Attractor::new(
-            &twin.body,
-            point,
-            goal,
-            Stiffness::Isotropic(1.0),
-        )?],
-        joint: JointField::default(),
-    };
+    let fields = Fields::one_attractor(&twin.body, point, goal)?;
     let mut r = Relaxation::new(&twin.body);
     let mut best = Vec::new();
     let (s, _, _) =
@@ -234,32 +217,27 @@ fn imagine(
     Ok((s.verdict == Verdict::Reached).then(|| r.posture().to_vec()))
 }
 
-/// Runs the assembly once on `scene`, with perception seeded by `seed`.
-pub fn run(cell: &Cell, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<AssemblyOutcome> {
-    let mut eye = kinematic::seeded_eye(scene, seed)?;
-    run_seen(cell, scene, &mut eye, scene.perception.noise_mm, p)
-}
-
-/// [`run`] seen by a given eye of noise `noise` mm per axis (a camera kept across trials).
-pub fn run_seen(
-    cell: &Cell,
-    scene: &Scene,
-    eye: &mut Eye,
-    noise: f64,
-    p: &AssemblyParams,
-) -> Result<AssemblyOutcome> {
-    let plan = CellPlan {
-        hole_checked_before_lift: true,
-    };
-    kinematic::run(
-        &RightArm(cell),
-        &mut LeftHand(cell),
-        plan,
-        scene,
-        eye,
-        noise,
-        p,
-    )
+impl AssemblyCell for Cell {
+    fn run_seen(
+        &self,
+        scene: &Scene,
+        eye: &mut Eye,
+        noise: f64,
+        p: &AssemblyParams,
+    ) -> Result<AssemblyOutcome> {
+        let plan = CellPlan {
+            hole_checked_before_lift: true,
+        };
+        kinematic::run(
+            &RightArm(self),
+            &mut LeftHand(self),
+            plan,
+            scene,
+            eye,
+            noise,
+            p,
+        )
+    }
 }
 
 /// The left hand, which pushes the box toward the right hand when imagination says the right
@@ -437,7 +415,7 @@ fn push_points(scene: &Scene, seen_hole: P3, shift: f64, p: &AssemblyParams) -> 
     (pre, [contact[0], contact[1] + shift, contact[2]])
 }
 
-/// Imagines the assembly of `scene` from one look (seeded by `seed`, as [`run`]'s first look).
+/// Imagines the assembly of `scene` from one look (seeded by `seed`, as [`super::run`]'s first look).
 pub fn imagine_plan(
     cell: &Cell,
     scene: &Scene,

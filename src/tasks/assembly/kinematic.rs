@@ -119,28 +119,32 @@ pub(crate) fn relax_judged(
 pub(crate) trait Inserter {
     /// Where it starts each trial.
     fn start(&self) -> &[f64];
-    /// Its joints, in the order of its postures.
-    fn joints(&self) -> &[String];
-    /// Its name in a replay ("right arm + torso", "inserter").
-    fn label(&self) -> &str;
-    /// Who reaches, in failure messages ("the right hand", "the inserter").
-    fn who(&self) -> &str;
-    /// What grasps, in step names and failures ("hand", "TCP").
-    fn gripper(&self) -> &str;
-    /// The model frame that holds the fuse ("r_palm", "tcp").
-    fn hand_frame(&self) -> &str;
+    /// What the stages call it.
+    fn names(&self) -> &InserterNames;
+    /// The schema that imagines and relaxes it (world, mm).
+    fn body(&self) -> &PmpNetwork;
     /// Imagines reaching `goal` (world, mm) from `q`, with restarts: the posture that gets
     /// there, if one does.
     fn imagine(&self, q: &[f64], goal: P3) -> Result<Option<Vec<f64>>>;
     /// Relaxes the schema from `q` as `r` says.
     fn relax(&self, q: &[f64], r: Relax<'_>) -> Result<Moved>;
-    /// Where the schema puts the hand at `q` (world, mm).
-    fn hand_imagined(&self, q: &[f64]) -> Result<P3>;
     /// The true hand's pose at `q` (world, m).
     fn hand_pose(&self, q: &[f64]) -> Result<Isometry3<f64>>;
     /// The perception loop's rig for a fuse held at `grasp_mm` in the hand's frame.
     fn rig(&self, grasp_mm: P3) -> AlignRig<'_>;
 
+    /// Its joints, in the order of its postures.
+    fn joints(&self) -> &[String] {
+        &self.body().joints
+    }
+    /// Where the schema puts the hand at `q` (world, mm).
+    fn hand_imagined(&self, q: &[f64]) -> Result<P3> {
+        let body = self.body();
+        let mut ws = body.workspace();
+        body.positions(&mut ws, q)?;
+        let i = 3 * body.point_index(self.names().hand_frame)?;
+        Ok([ws.x[i], ws.x[i + 1], ws.x[i + 2]])
+    }
     /// Imagines a reach and makes it: `None` when imagination says it cannot be done.
     fn reach(&self, q: &[f64], r: Relax<'_>) -> Result<Option<Moved>> {
         match self.imagine(q, r.goal)? {
@@ -148,6 +152,18 @@ pub(crate) trait Inserter {
             None => Ok(None),
         }
     }
+}
+
+/// What the stages call an inserter.
+pub(crate) struct InserterNames {
+    /// Its name in a replay ("right arm + torso", "inserter").
+    pub label: &'static str,
+    /// Who reaches, in failure messages ("the right hand", "the inserter").
+    pub who: &'static str,
+    /// What grasps, in step names and failures ("hand", "TCP").
+    pub gripper: &'static str,
+    /// The model frame that holds the fuse ("r_palm", "tcp").
+    pub hand_frame: &'static str,
 }
 
 /// What the stages leave to the cell's second arm: the push, and keeping clear of the inserter.
@@ -236,7 +252,7 @@ impl Trial<'_> {
     /// Records a step of the inserter that ran `path` over `duration_s` from `start_s`.
     fn step(&mut self, ins: &dyn Inserter, name: &str, start_s: f64, m: &Moved, duration_s: f64) {
         passed(&mut self.out.inserter_postures, &m.path);
-        let mut motion = StepMotion::new(0, ins.label(), ins.joints(), start_s);
+        let mut motion = StepMotion::new(0, ins.names().label, ins.joints(), start_s);
         motion.segment(&m.path, duration_s);
         self.clock_s = motion.end_s();
         self.out.steps.push(Step {
@@ -309,7 +325,7 @@ fn stages(
     let Some(to_above) = ins.reach(&t.q, Relax::to(above, 60))? else {
         return Ok(stop(
             Stage::Imagination,
-            format!("the fuse is out of {}'s reach", ins.who()),
+            format!("the fuse is out of {}'s reach", ins.names().who),
         ));
     };
     stop_on!(second.schedule(t, &to_above, seen_fuse)?);
@@ -327,7 +343,7 @@ fn stages(
     if !t.out.pick {
         return Ok(stop(
             Stage::Pick,
-            format!("the {} missed the fuse", ins.gripper()),
+            format!("the {} missed the fuse", ins.names().gripper),
         ));
     }
     // The fuse now hangs where the hand truly holds it, fixed in the hand's frame.
@@ -336,7 +352,7 @@ fn stages(
         pose.inverse_transform_point(&Point3::new(fuse[0] * 1e-3, fuse[1] * 1e-3, fuse[2] * 1e-3));
     t.out.grasp = Some(Grasp {
         at_s: grasped_at,
-        hand: ins.hand_frame().into(),
+        hand: ins.names().hand_frame.into(),
         fuse_in_hand_mm: [local.x * 1e3, local.y * 1e3, local.z * 1e3],
     });
     t.seen_hole = t.eye.see(t.scene.hole());
@@ -365,11 +381,11 @@ fn close_in(ins: &dyn Inserter, t: &mut Trial<'_>) -> Result<Isometry3<f64>> {
     t.out.inserter_postures.extend(a.postures.iter().cloned());
     t.q = a.q.clone();
     t.out.hand_sightings = a.sightings();
-    let mut motion = StepMotion::new(0, ins.label(), ins.joints(), t.clock_s);
+    let mut motion = StepMotion::new(0, ins.names().label, ins.joints(), t.clock_s);
     motion.segment(&a.postures, loops_s(&a.postures));
     t.clock_s = motion.end_s();
     t.out.steps.push(Step {
-        name: format!("close in on the fuse ({}–fuse loop)", ins.gripper()),
+        name: format!("close in on the fuse ({}–fuse loop)", ins.names().gripper),
         palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),
         motion,
     });
@@ -392,7 +408,7 @@ fn carry(
     let raised = seen_obstacles(&t.scene, t.eye, t.seen_hole, p.grasp_height_mm);
     let goal = up(t.seen_hole, p.approach_mm + p.grasp_height_mm);
     let lift = up(ins.hand_imagined(&t.q)?, 40.0);
-    let hole_unreached = || format!("the hole is out of {}'s reach", ins.who());
+    let hole_unreached = || format!("the hole is out of {}'s reach", ins.names().who);
     let toward = if plan.hole_checked_before_lift {
         let Some(qg) = ins.imagine(&t.q, goal)? else {
             return Ok(stop(Stage::Imagination, hole_unreached()));
@@ -436,7 +452,7 @@ fn align_and_insert(ins: &dyn Inserter, t: &mut Trial<'_>) -> Result<Option<Fail
     let grasp_mm = t.out.grasp.as_ref().map_or([0.0; 3], |g| g.fuse_in_hand_mm);
     let low = 0.5 * t.scene.fuse.height_mm + 2.0;
     // The insert step replays the second alignment, then the way down.
-    let mut insert = StepMotion::new(0, ins.label(), ins.joints(), t.clock_s);
+    let mut insert = StepMotion::new(0, ins.names().label, ins.joints(), t.clock_s);
     for (approach, tol) in [(p.approach_mm, 5.0), (low, p.insert_tolerance_mm)] {
         let a = ins.rig(grasp_mm).align(
             &t.q,
@@ -454,10 +470,10 @@ fn align_and_insert(ins: &dyn Inserter, t: &mut Trial<'_>) -> Result<Option<Fail
         t.out.inserter_postures.extend(a.postures.iter().cloned());
         t.q = a.q.clone();
         if approach == p.approach_mm {
-            let mut motion = StepMotion::new(0, ins.label(), ins.joints(), t.clock_s);
+            let mut motion = StepMotion::new(0, ins.names().label, ins.joints(), t.clock_s);
             motion.segment(&a.postures, loops_s(&a.postures));
             t.clock_s = motion.end_s();
-            insert = StepMotion::new(0, ins.label(), ins.joints(), t.clock_s);
+            insert = StepMotion::new(0, ins.names().label, ins.joints(), t.clock_s);
             t.out.steps.push(Step {
                 name: "align (perception loop)".into(),
                 palm_path: a.loops.iter().map(|l| l.true_fuse).collect(),

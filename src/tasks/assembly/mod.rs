@@ -18,7 +18,7 @@ mod kinematic;
 pub mod pair;
 pub mod physical;
 
-pub use icub::{Cell, imagine_plan, run, run_seen};
+pub use icub::{Cell, imagine_plan};
 
 use nalgebra::{Isometry3, Point3};
 use rand::{RngExt, SeedableRng};
@@ -508,8 +508,8 @@ impl Workcell {
     /// Runs the assembly once on `scene` in this cell, with perception seeded by `seed`.
     pub fn run(&self, scene: &Scene, seed: u64, p: &AssemblyParams) -> Result<AssemblyOutcome> {
         match self {
-            Workcell::Icub(c) => run(c, scene, seed, p),
-            Workcell::Pair(c) => pair::run(c, scene, seed, p),
+            Workcell::Icub(c) => run(c.as_ref(), scene, seed, p),
+            Workcell::Pair(c) => run(c.as_ref(), scene, seed, p),
         }
     }
 
@@ -526,6 +526,30 @@ impl Workcell {
             Workcell::Pair(c) => pair::imagine_plan(c, scene, seed, p),
         }
     }
+}
+
+/// A cell the kinematic stages run in: the iCub's ([`Cell`]) or the two-arm one
+/// ([`pair::PairCell`]).
+pub trait AssemblyCell {
+    /// [`run`] seen by a given eye of noise `noise` mm per axis (a camera kept across trials).
+    fn run_seen(
+        &self,
+        scene: &Scene,
+        eye: &mut Eye,
+        noise: f64,
+        p: &AssemblyParams,
+    ) -> Result<AssemblyOutcome>;
+}
+
+/// Runs the assembly once on `scene` in `cell`, with perception seeded by `seed`.
+pub fn run(
+    cell: &impl AssemblyCell,
+    scene: &Scene,
+    seed: u64,
+    p: &AssemblyParams,
+) -> Result<AssemblyOutcome> {
+    let mut eye = kinematic::seeded_eye(scene, seed)?;
+    cell.run_seen(scene, &mut eye, scene.perception.noise_mm, p)
 }
 
 /// One trial of [`run_trials`]: its scene (a random layout of the scene's ranges, or the scene

@@ -382,7 +382,7 @@ const BEND: Change = Change::Bend {
 
 /// The tasks on the real iCub, three ways side by side, with the forearm bent 3° half-way.
 fn acting(cfg: &RealReportConfig, camera: &Camera, log: Progress) -> Result<Vec<WayRun>> {
-    use crate::tasks::on_real_body::{align_run, icub_assembly_run, reach_run};
+    use crate::tasks::on_real_body::{AssemblyTrials, align_run, icub_assembly_run, reach_run};
     let body = RealBody::load(&cfg.examples.join("icub-real.toml"))?;
     let scene = crate::tasks::scene::Scene::builtin(&cfg.icub_scene)?;
     let (schema, adapter) = crate::tasks::on_real_body::learn_seen(&body, camera, 2000, 1, None)?;
@@ -417,15 +417,16 @@ fn acting(cfg: &RealReportConfig, camera: &Camera, log: Progress) -> Result<Vec<
             32,
         )?;
         let mut k3 = fresh(&k, &schema, &adapter)?;
-        let assemblies = icub_assembly_run(
-            &body,
+        let bend = bend_at(cfg.acting_assemblies / 2);
+        let trials = AssemblyTrials {
+            body: &body,
             camera,
-            &mut k3,
-            &scene,
-            cfg.acting_assemblies,
-            Some(&bend_at(cfg.acting_assemblies / 2)),
-            33,
-        )?;
+            scene: &scene,
+            trials: cfg.acting_assemblies,
+            change: Some(&bend),
+            seed: 33,
+        };
+        let assemblies = icub_assembly_run(&trials, &mut k3)?;
         log(&format!(
             "acting, {name}: {} reaches, {} alignments, {} assemblies ({:.1} s)",
             reach.len(),
@@ -446,7 +447,9 @@ fn acting(cfg: &RealReportConfig, camera: &Camera, log: Progress) -> Result<Vec<
 
 /// The two-arm Staubli cell on real arms, three ways, an elbow encoder slipping 2° half-way.
 fn pair_acting(cfg: &RealReportConfig, camera: &Camera, log: Progress) -> Result<Vec<PairWayRun>> {
-    use crate::tasks::on_real_body::{camera_of_pusher, learn_seen, pair_assembly_run};
+    use crate::tasks::on_real_body::{
+        AssemblyTrials, camera_of_pusher, learn_seen, pair_assembly_run,
+    };
     let file = cfg.examples.join("staubli-tx90l-real.toml");
     let body = RealBody::load(&file)?;
     let scene = crate::tasks::scene::Scene::builtin("staubli-fuse-box")?;
@@ -480,17 +483,15 @@ fn pair_acting(cfg: &RealReportConfig, camera: &Camera, log: Progress) -> Result
     ] {
         let name = k.name();
         let mut pusher = fresh(&k, &pusher_schema, &pusher_adapter)?;
-        let runs = pair_assembly_run(
-            &body,
+        let trials = AssemblyTrials {
+            body: &body,
             camera,
-            &mut k,
-            &mut pusher,
-            &scene,
-            &ranges,
-            cfg.acting_pair_assemblies,
-            Some(&slip),
-            41,
-        )?;
+            scene: &scene,
+            trials: cfg.acting_pair_assemblies,
+            change: Some(&slip),
+            seed: 41,
+        };
+        let runs = pair_assembly_run(&trials, &mut k, &mut pusher, &ranges)?;
         let end_mm = (end_error(&k, camera)?, end_error(&pusher, &pusher_camera)?);
         log(&format!(
             "acting, Staubli pair, {name}: {} trials, schemas at the end {:?} / {:?} mm",

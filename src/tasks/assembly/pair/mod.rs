@@ -28,10 +28,11 @@ mod schedule;
 
 use push::{push_geometry, push_waypoints, smallest_push};
 
+pub use super::run;
 pub use schedule::{ArmsOutcome, Schedule};
 
-use super::kinematic::{self, CellPlan, Inserter, MOVE_S, Moved, Relax, up};
-use super::{AssemblyOutcome, AssemblyParams, ImaginedPlan};
+use super::kinematic::{self, CellPlan, Inserter, InserterNames, MOVE_S, Moved, Relax, up};
+use super::{AssemblyCell, AssemblyOutcome, AssemblyParams, ImaginedPlan};
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
 use crate::pmp::preset::{self, Knowledge, Twin};
@@ -330,33 +331,22 @@ impl Inserter for TcpArm<'_> {
     fn start(&self) -> &[f64] {
         &self.0.inserter.start
     }
-    fn joints(&self) -> &[String] {
-        &self.0.inserter.twin.body.joints
+    fn names(&self) -> &InserterNames {
+        &InserterNames {
+            label: INSERTER,
+            who: "the inserter",
+            gripper: "TCP",
+            hand_frame: "tcp",
+        }
     }
-    fn label(&self) -> &str {
-        INSERTER
-    }
-    fn who(&self) -> &str {
-        "the inserter"
-    }
-    fn gripper(&self) -> &str {
-        "TCP"
-    }
-    fn hand_frame(&self) -> &str {
-        "tcp"
+    fn body(&self) -> &PmpNetwork {
+        &self.0.inserter.twin.body
     }
     fn imagine(&self, q: &[f64], goal: P3) -> Result<Option<Vec<f64>>> {
         self.0.imagine_reach(&self.0.inserter, q, goal)
     }
     fn relax(&self, q: &[f64], r: Relax<'_>) -> Result<Moved> {
         self.0.relax(&self.0.inserter, q, r)
-    }
-    fn hand_imagined(&self, q: &[f64]) -> Result<P3> {
-        let body = &self.0.inserter.twin.body;
-        let mut ws = body.workspace();
-        body.positions(&mut ws, q)?;
-        let t = 3 * body.point_index("tcp")?;
-        Ok([ws.x[t], ws.x[t + 1], ws.x[t + 2]])
     }
     fn hand_pose(&self, q: &[f64]) -> Result<Isometry3<f64>> {
         self.0.tcp_pose(q)
@@ -371,34 +361,24 @@ impl Inserter for TcpArm<'_> {
     }
 }
 
-/// Runs the assembly once on `scene` in the two-arm cell, perception seeded by `seed`.
-pub fn run(
-    cell: &PairCell,
-    scene: &Scene,
-    seed: u64,
-    p: &AssemblyParams,
-) -> Result<AssemblyOutcome> {
-    let mut eye = kinematic::seeded_eye(scene, seed)?;
-    run_seen(cell, scene, &mut eye, scene.perception.noise_mm, p)
-}
-
-/// [`run`] seen by a given eye of noise `noise` mm per axis (a camera kept across trials).
-pub fn run_seen(
-    cell: &PairCell,
-    scene: &Scene,
-    eye: &mut Eye,
-    noise: f64,
-    p: &AssemblyParams,
-) -> Result<AssemblyOutcome> {
-    let plan = CellPlan {
-        hole_checked_before_lift: false,
-    };
-    let mut pusher = schedule::Pusher::new(cell);
-    kinematic::run(&TcpArm(cell), &mut pusher, plan, scene, eye, noise, p)
+impl AssemblyCell for PairCell {
+    fn run_seen(
+        &self,
+        scene: &Scene,
+        eye: &mut Eye,
+        noise: f64,
+        p: &AssemblyParams,
+    ) -> Result<AssemblyOutcome> {
+        let plan = CellPlan {
+            hole_checked_before_lift: false,
+        };
+        let mut pusher = schedule::Pusher::new(self);
+        kinematic::run(&TcpArm(self), &mut pusher, plan, scene, eye, noise, p)
+    }
 }
 
 /// Imagines the assembly of `scene` in the two-arm cell from one look (seeded by `seed`, as
-/// [`run`]'s first look): the pick, the push and the pusher's waypoints, the path over the box.
+/// [`super::run`]'s first look): the pick, the push and the pusher's waypoints, the path over the box.
 pub fn imagine_plan(
     cell: &PairCell,
     scene: &Scene,
