@@ -262,6 +262,7 @@ impl BodyBuilder {
             hands,
             grip_mm: None,
             marker_lever_mm: spec.pose_goals_m.map(|m| m * 1e3),
+            pose_tolerance: super::PoseTolerance::default(),
         })
     }
 

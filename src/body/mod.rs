@@ -43,7 +43,7 @@ use builder::Given;
 pub use builder::{BodyBuilder, load_robot};
 pub use goals::{Approach, Extrapolation, PointGoals, PointsReach, Recording};
 pub use motion::{Imagined, MAX_MOTION_SAMPLES, Motion};
-pub use pose::{PoseGoal, PoseReach};
+pub use pose::{MIN_POSE_TOLERANCE, PoseGoal, PoseReach, PoseTolerance};
 pub use spec::{ArmsSpec, BodySpec, Knows};
 pub use tuning::Tuning;
 
@@ -78,6 +78,8 @@ pub struct Body {
     grip_mm: Option<[f64; 3]>,
     /// The markers' lever (mm) of a body built for pose goals.
     marker_lever_mm: Option<f64>,
+    /// How close pose goals are reached.
+    pose_tolerance: PoseTolerance,
 }
 
 /// One reach's outcome, in metres and radians.

@@ -2,10 +2,70 @@
 
 use super::{Body, Motion, PointGoals, Reach};
 use crate::error::{Error, Result};
-use crate::pmp::batch::{BatchParams, Goal, reach_all};
+use crate::pmp::batch::{BatchParams, Goal, reach_all_polished};
 use crate::pmp::network::NetworkWorkspace;
 use crate::pmp::orientation::{self, Orientation};
-use crate::pmp::{JointField, Stiffness};
+use crate::pmp::polish::PolishParams;
+use crate::pmp::{JointField, Stiffness, Verdict};
+
+/// How close a pose goal is reached: the hand's position and its orientation, by the body
+/// model. A pose reach relaxes (the motion), then polishes its end posture until both hold
+/// (`pmp::polish`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseTolerance {
+    /// The hand point within this of the goal's position (m).
+    pub position_m: f64,
+    /// The hand within this angle of the goal's orientation (rad).
+    pub orientation_rad: f64,
+}
+
+impl Default for PoseTolerance {
+    /// 1e-5 m and 1e-5 rad: TRAC-IK's default precision.
+    fn default() -> Self {
+        PoseTolerance {
+            position_m: 1e-5,
+            orientation_rad: 1e-5,
+        }
+    }
+}
+
+/// The tightest pose tolerance taken (m and rad). A coordinate of a metre holds about 2e-16 m in
+/// f64 and forward kinematics through a dozen joints rounds to about 1e-15; a tolerance must
+/// stand well above that to be checked at all.
+pub const MIN_POSE_TOLERANCE: f64 = 1e-10;
+
+impl PoseTolerance {
+    /// Refuses a tolerance that is not finite, ≤ 0, finer than [`MIN_POSE_TOLERANCE`], over 1 m
+    /// or over π rad.
+    pub fn validate(&self) -> Result<()> {
+        let check = |what: &str, v: f64, unit: &str, max: f64| {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Invalid(format!(
+                    "pose tolerance: {what} = {v:e} {unit} must be a finite number > 0"
+                )));
+            }
+            if v < MIN_POSE_TOLERANCE {
+                return Err(Error::Invalid(format!(
+                    "pose tolerance: {what} = {v:e} {unit} is finer than f64 arithmetic can \
+                     check (at least {MIN_POSE_TOLERANCE:e} {unit})"
+                )));
+            }
+            if v > max {
+                return Err(Error::Invalid(format!(
+                    "pose tolerance: {what} = {v:e} {unit} is over {max} {unit}"
+                )));
+            }
+            Ok(())
+        };
+        check("position_m", self.position_m, "m", 1.0)?;
+        check(
+            "orientation_rad",
+            self.orientation_rad,
+            "rad",
+            std::f64::consts::PI,
+        )
+    }
+}
 
 /// A pose goal: where the hand point goes (m, the root frame) and which way the hand faces.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -16,7 +76,9 @@ pub struct PoseGoal {
     pub orientation: Orientation,
 }
 
-/// One pose reach's outcome.
+/// One pose reach's outcome. Every error is measured at the returned posture: by forward
+/// kinematics of the body model, and of the description. The verdict is reached when the body
+/// model's hand is within the body's [`PoseTolerance`] in position and orientation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PoseReach {
     /// The posture, and the hand point's position by the body model and by the description.
@@ -25,6 +87,8 @@ pub struct PoseReach {
     pub orientation_error_rad: f64,
     /// The orientation's error by the description (rad).
     pub true_orientation_error_rad: f64,
+    /// Wall time of this goal's reach, restarts and polish included (s).
+    pub time_s: f64,
 }
 
 impl PoseReach {
@@ -37,8 +101,9 @@ impl PoseReach {
 
 impl Body {
     /// Reaches every pose goal, each from the start posture, in parallel on all cores. Needs a
-    /// body built with [`BodyBuilder::pose_goals`](super::BodyBuilder::pose_goals). A goal is
-    /// reached when the hand point and every marker it pulls are within the reach tolerance.
+    /// body built with [`BodyBuilder::pose_goals`](super::BodyBuilder::pose_goals). Each goal
+    /// relaxes from the start posture (then from each restart while it is not reached), and its
+    /// end posture is polished until the hand is within the body's [`PoseTolerance`].
     pub fn reach_pose(&self, goals: &[PoseGoal]) -> Result<Vec<PoseReach>> {
         self.reach_pose_from(goals, &self.start)
     }
@@ -49,6 +114,7 @@ impl Body {
         let net = &self.twin.body;
         let hand = self.hands[0].clone();
         let markers = orientation::marker_names(&hand);
+        let polish = self.pose_polish(lever_mm);
         // Goals pulling the same markers share one batch.
         let mut batches: std::collections::BTreeMap<Vec<usize>, Vec<usize>> = Default::default();
         let mut targets = Vec::with_capacity(goals.len());
@@ -63,7 +129,7 @@ impl Body {
                 .chain(axes.iter().map(|&a| markers[a].clone()))
                 .collect();
             let params = BatchParams {
-                relax: self.relax.clone(),
+                relax: handover(&self.relax),
                 points,
                 stiffness: Stiffness::Isotropic(1.0),
                 joint_field: JointField::default(),
@@ -75,23 +141,76 @@ impl Body {
                     targets: targets[i].clone(),
                 })
                 .collect();
-            let results = reach_all(net, &batch, start, &params)?;
+            let results = reach_all_polished(net, &batch, start, &params, &polish)?;
             let mut ws = (net.workspace(), self.twin.truth.workspace());
             for (&i, r) in members.iter().zip(results) {
-                let (orientation_error_rad, true_orientation_error_rad) =
-                    self.orientation_errors(&goals[i].orientation, &r.q, &mut ws)?;
-                let tws = &ws.1;
-                out[i] = Some(PoseReach {
-                    orientation_error_rad,
-                    true_orientation_error_rad,
-                    reach: Reach::of(r, &tws.x[..3]),
-                });
+                out[i] = Some(self.pose_reach_of(&goals[i], r, &mut ws)?);
             }
         }
         Ok(out
             .into_iter()
             .map(|r| r.expect("every goal in a batch"))
             .collect())
+    }
+}
+
+impl Body {
+    /// The tolerance pose goals are reached to.
+    pub fn pose_tolerance(&self) -> PoseTolerance {
+        self.pose_tolerance
+    }
+
+    /// Sets the tolerance every later pose goal is reached to, once it validates.
+    pub fn set_pose_tolerance(&mut self, t: PoseTolerance) -> Result<()> {
+        t.validate()?;
+        self.pose_tolerance = t;
+        Ok(())
+    }
+
+    /// The polish that puts the hand within the pose tolerance: every pulled point (the hand and
+    /// its markers, `lever_mm` from it) within a quarter of the position tolerance and of the
+    /// marker's arc at the orientation tolerance, so both hold with margin.
+    fn pose_polish(&self, lever_mm: f64) -> PolishParams {
+        let t = self.pose_tolerance;
+        PolishParams {
+            tolerance_mm: 0.25 * (t.position_m * 1e3).min(t.orientation_rad * lever_mm),
+            ..PolishParams::default()
+        }
+    }
+
+    /// A polished batch result as a pose reach: its errors measured at its posture, its verdict
+    /// the pose tolerance's.
+    fn pose_reach_of(
+        &self,
+        goal: &PoseGoal,
+        r: crate::pmp::batch::ReachResult,
+        ws: &mut (NetworkWorkspace, NetworkWorkspace),
+    ) -> Result<PoseReach> {
+        let (orientation_error_rad, true_orientation_error_rad) =
+            self.orientation_errors(&goal.orientation, &r.q, ws)?;
+        let bx = &ws.0.x;
+        let position_error_mm = (0..3)
+            .map(|k| (bx[k] - goal.position_m[k] * 1e3).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let t = self.pose_tolerance;
+        let time_s = r.time_us * 1e-6;
+        let mut reach = Reach::of(r, &ws.1.x[..3]);
+        reach.verdict = if position_error_mm <= t.position_m * 1e3
+            && orientation_error_rad <= t.orientation_rad
+        {
+            Verdict::Reached
+        } else {
+            Verdict::OutOfReach {
+                residual_mm: reach.residual_m * 1e3,
+            }
+        };
+        Ok(PoseReach {
+            reach,
+            orientation_error_rad,
+            true_orientation_error_rad,
+            time_s,
+        })
     }
 }
 
@@ -122,24 +241,38 @@ impl Body {
             .chain(axes.iter().map(|&a| markers[a].clone()))
             .zip(targets)
             .collect();
-        let (reach, tr) = self.record(&named, start, steps)?;
-        let reach = Reach {
-            restarts: kept.reach.restarts,
-            ..reach
+        let t0 = std::time::Instant::now();
+        let (reach, mut tr) = self.record(&named, start, steps)?;
+        // The motion ends where the polish puts its last posture.
+        let fields = crate::pmp::Fields {
+            attractors: named
+                .iter()
+                .map(|(p, t)| crate::pmp::Attractor::new(net, p, *t, Stiffness::Isotropic(1.0)))
+                .collect::<Result<_>>()?,
+            joint: JointField::default(),
         };
-        let (orientation_error_rad, true_orientation_error_rad) = self.orientation_errors(
-            &goal.orientation,
-            &reach.q,
-            &mut (net.workspace(), self.twin.truth.workspace()),
-        )?;
-        Ok((
-            PoseReach {
-                reach,
-                orientation_error_rad,
-                true_orientation_error_rad,
-            },
-            Motion::of(tr),
-        ))
+        let mut q = reach.q.clone();
+        let mut polisher = crate::pmp::polish::Polisher::new(net);
+        let p = polisher.polish(&fields, &mut q, &self.pose_polish(lever_mm))?;
+        let x = polisher.points();
+        if let Some(last) = tr.len().checked_sub(1) {
+            let (n, m) = (tr.dof, 3 * tr.n_points);
+            tr.q[last * n..(last + 1) * n].copy_from_slice(&q);
+            tr.x[last * m..(last + 1) * m].copy_from_slice(x);
+        }
+        let hand = 3 * net.point_index(&named[0].0)?;
+        let r = crate::pmp::batch::ReachResult {
+            reached: x[hand..hand + 3].to_vec(),
+            residual_mm: p.worst_mm,
+            verdict: reach.verdict,
+            steps: reach.steps,
+            restarts: kept.reach.restarts,
+            start: None,
+            time_us: t0.elapsed().as_secs_f64() * 1e6,
+            q,
+        };
+        let mut ws = (net.workspace(), self.twin.truth.workspace());
+        Ok((self.pose_reach_of(goal, r, &mut ws)?, Motion::of(tr)))
     }
 
     /// The point pose goals turn (its markers are the body's), or `None` for a body built
@@ -198,6 +331,20 @@ impl Body {
         let (bp, bm) = frame(&bws.x);
         let (tp, tm) = frame(&tws.x);
         Ok((o.error(bp, bm), o.error(tp, tm)))
+    }
+}
+
+/// Where the relaxation hands a pose reach to the polish: its equilibrium ends once every pulled
+/// point is within this (mm), or moves less than this in a substep. The polish converges in a
+/// few steps from there, where the flow's last millimetre takes many substeps
+/// (reports/pose-precision/).
+pub const HANDOVER_MM: f64 = 1.0;
+
+/// `relax` ending its equilibrium at the handover.
+fn handover(relax: &crate::pmp::RelaxParams) -> crate::pmp::RelaxParams {
+    crate::pmp::RelaxParams {
+        tolerance_mm: relax.tolerance_mm.max(HANDOVER_MM),
+        ..relax.clone()
     }
 }
 

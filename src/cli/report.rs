@@ -20,7 +20,10 @@ pub struct Args {
     /// alignment loop, Fig. 8), obstacles (bump paths, Fig. 10), two-robots (Fig. 11; --schema:
     /// a TX90L schema of the points elbow, wrist, tcp, default the shipped one) or planner (the
     /// means of a reach chosen by imagination: arm, other arm, torso, stick), pose (pose goals:
-    /// full pose and one axis, success and µs; --targets goals per row, default 1,000), world
+    /// full pose and one axis, success and µs; --targets goals per row, default 1,000),
+    /// pose-precision (full poses on the UR5, Panda, iiwa14 and iCub at 1 mm / 1° and
+    /// 0.01 mm / 0.01°, beside TRAC-IK on one pinned core, --core; --targets goals per robot,
+    /// default 300; needs `pip install pytracik`), world
     /// (the UR5, the Panda with a tool and the iCub arm in MuJoCo, feature `mujoco`: the schema
     /// learnt from the camera at 50 / 200 / 2,000 observations, reaches open and closed loop,
     /// speed; --targets goals, default 100; with each world followed through a tool, a bend and a
@@ -69,6 +72,9 @@ pub struct Args {
     /// table3: targets per set (default 24,000); two-robots: pairs; planner, pose: goals.
     #[arg(long)]
     pub targets: Option<usize>,
+    /// pose-precision: the core both solvers are pinned to.
+    #[arg(long, default_value_t = 0)]
+    pub core: usize,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -79,6 +85,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "world-recovery" => world_recovery(a),
         "world-assembly" => world_assembly(a),
         "pose" => pose(a),
+        "pose-precision" => pose_precision(a),
         "table3" => table3(a),
         "align" | "obstacles" => act(a),
         "two-robots" => two_robots(a),
@@ -129,6 +136,27 @@ fn real(a: Args) -> anyhow::Result<()> {
     let dir = dir(&a, "real-body")?;
     let r = exp::real_body::real_body(&cfg, &mut log)?;
     report::real_body_tables::write_real_body(&cfg, &r, &dir, &super::command_line())?;
+    wrote(&dir);
+    Ok(())
+}
+
+fn pose_precision(a: Args) -> anyhow::Result<()> {
+    let mut cfg = exp::pose_precision::PrecisionConfig {
+        core: a.core,
+        ..Default::default()
+    };
+    if a.quick {
+        cfg = cfg.quick();
+    }
+    if let Some(n) = a.targets {
+        if !(1..=100_000).contains(&n) {
+            bail!("--targets {n}: give 1 to 100000 pose goals per robot");
+        }
+        cfg.goals = n;
+    }
+    let dir = dir(&a, "pose-precision")?;
+    let r = exp::pose_precision::pose_precision(&cfg, &mut log)?;
+    report::pose_precision_tables::write_pose_precision(&r, &dir, &super::command_line())?;
     wrote(&dir);
     Ok(())
 }

@@ -1,10 +1,11 @@
 //! Many independent reaches at once, spread over the cores (rayon); each worker reuses one
-//! [`Relaxation`], so a reach allocates only its result.
+//! [`Relaxation`] (and one [`Polisher`]), so a reach allocates only its result.
 
 use rayon::prelude::*;
 
 use super::field::{Attractor, Fields, JointField, Stiffness};
 use super::network::PmpNetwork;
+use super::polish::{PolishParams, Polisher};
 use super::relax::{RelaxParams, Relaxation, Verdict};
 use crate::error::Result;
 
@@ -78,6 +79,131 @@ pub fn reach_all(
         .collect()
 }
 
+fn fields_of(net: &PmpNetwork, goal: &Goal, params: &BatchParams) -> Result<Fields> {
+    let attractors = params
+        .points
+        .iter()
+        .zip(&goal.targets)
+        .map(|(p, t)| Attractor::new(net, p, *t, params.stiffness))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Fields {
+        attractors,
+        joint: params.joint_field.clone(),
+    })
+}
+
+/// [`reach_all`] with each relaxation's end polished ([`Polisher`]): from `q0`, then from each
+/// restart in turn until a polished posture has every point within `polish`'s tolerance. The
+/// verdict is that tolerance's; the posture kept is the best polished one.
+pub fn reach_all_polished(
+    net: &PmpNetwork,
+    goals: &[Goal],
+    q0: &[f64],
+    params: &BatchParams,
+    polish: &PolishParams,
+) -> Result<Vec<ReachResult>> {
+    params.relax.validate()?;
+    polish.validate()?;
+    params.joint_field.validate(net)?;
+    net.check_posture(q0)?;
+    for r in &params.restarts {
+        net.check_posture(r)?;
+    }
+    let point_idx: Vec<usize> = params
+        .points
+        .iter()
+        .map(|p| net.point_index(p))
+        .collect::<Result<_>>()?;
+    goals
+        .par_iter()
+        .map_init(
+            || Scratch {
+                relax: Relaxation::new(net),
+                polisher: Polisher::new(net),
+                q: Vec::new(),
+                best_q: Vec::new(),
+                best_x: Vec::new(),
+            },
+            |s, goal| polished_one(s, net, goal, q0, params, polish, &point_idx),
+        )
+        .collect()
+}
+
+/// One worker's reusable state for polished reaches.
+struct Scratch<'n> {
+    relax: Relaxation<'n>,
+    polisher: Polisher<'n>,
+    q: Vec<f64>,
+    best_q: Vec<f64>,
+    best_x: Vec<f64>,
+}
+
+fn polished_one(
+    s: &mut Scratch,
+    net: &PmpNetwork,
+    goal: &Goal,
+    q0: &[f64],
+    params: &BatchParams,
+    polish: &PolishParams,
+    point_idx: &[usize],
+) -> Result<ReachResult> {
+    let fields = fields_of(net, goal, params)?;
+    let t0 = std::time::Instant::now();
+    let mut best = (f64::INFINITY, 0, None);
+    let mut used = 0;
+    for k in 0..=params.restarts.len() {
+        if k > 0 {
+            if best.0 <= polish.tolerance_mm {
+                break;
+            }
+            if params
+                .relax
+                .deadline
+                .is_some_and(|d| std::time::Instant::now() >= d)
+            {
+                return Err(crate::error::Error::DeadlinePassed);
+            }
+            used = k;
+        }
+        // A restart's start keeps the frozen joints where `q0` holds them.
+        s.q.clear();
+        s.q.extend(q0.iter().enumerate().map(|(j, v)| match k {
+            0 => *v,
+            _ if net.admittance[j] == 0.0 => *v,
+            _ => params.restarts[k - 1][j],
+        }));
+        let r = s.relax.relax(&fields, &s.q, &params.relax, None)?;
+        s.q.copy_from_slice(s.relax.posture());
+        let p = s.polisher.polish(&fields, &mut s.q, polish)?;
+        if p.worst_mm < best.0 {
+            best = (p.worst_mm, r.steps, (k > 0).then(|| k - 1));
+            s.best_q.clone_from(&s.q);
+            let x = s.polisher.points();
+            s.best_x.clear();
+            s.best_x.extend(
+                point_idx
+                    .iter()
+                    .flat_map(|&p| x[3 * p..3 * p + 3].iter().copied()),
+            );
+        }
+    }
+    let (worst, steps, start) = best;
+    Ok(ReachResult {
+        q: s.best_q.clone(),
+        reached: s.best_x.clone(),
+        residual_mm: worst,
+        verdict: if worst <= polish.tolerance_mm {
+            Verdict::Reached
+        } else {
+            Verdict::OutOfReach { residual_mm: worst }
+        },
+        steps,
+        restarts: used,
+        start,
+        time_us: t0.elapsed().as_secs_f64() * 1e6,
+    })
+}
+
 fn reach_one(
     relax: &mut Relaxation,
     best: &mut Vec<f64>,
@@ -87,16 +213,7 @@ fn reach_one(
     params: &BatchParams,
     point_idx: &[usize],
 ) -> Result<ReachResult> {
-    let attractors = params
-        .points
-        .iter()
-        .zip(&goal.targets)
-        .map(|(p, t)| Attractor::new(net, p, *t, params.stiffness))
-        .collect::<Result<Vec<_>>>()?;
-    let fields = Fields {
-        attractors,
-        joint: params.joint_field.clone(),
-    };
+    let fields = fields_of(net, goal, params)?;
     let start = std::time::Instant::now();
     let (s, used, winner) =
         relax.relax_with_restarts(&fields, q0, &params.relax, &params.restarts, best)?;

@@ -8,7 +8,9 @@
 //!   nodes);
 //! - [`field`]: attractors and the joint-space field;
 //! - [`timebase`]: the minimum-jerk and neural time base generators;
-//! - [`relax`]: the integration to equilibrium.
+//! - [`relax`]: the integration to equilibrium;
+//! - [`polish`]: the last micrometre, a damped least-squares polish of the end posture within
+//!   the limits.
 
 pub mod batch;
 pub mod field;
@@ -16,6 +18,7 @@ pub mod forward_model;
 pub mod network;
 pub mod orientation;
 pub mod path;
+pub mod polish;
 pub mod preset;
 pub mod relax;
 pub mod task_file;

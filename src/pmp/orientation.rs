@@ -39,7 +39,19 @@ impl Orientation {
     /// renormalised): a quaternion far from unit length is a mistake, not a rotation.
     pub fn quaternion(wxyz: [f64; 4]) -> Result<Orientation> {
         let n = wxyz.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(wxyz.iter().all(|v| v.is_finite()) && (n - 1.0).abs() <= 1e-3) {
+        if let Some(v) = wxyz.iter().find(|v| !v.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "orientation quaternion {wxyz:?} (w, x, y, z): {v} is not a finite number; give \
+                 a unit quaternion"
+            )));
+        }
+        if n == 0.0 {
+            return Err(Error::Invalid(format!(
+                "orientation quaternion {wxyz:?} (w, x, y, z) has zero length and is no \
+                 rotation; give a unit quaternion"
+            )));
+        }
+        if (n - 1.0).abs() > 1e-3 {
             return Err(Error::Invalid(format!(
                 "orientation quaternion {wxyz:?} (w, x, y, z): give a unit quaternion (its \
                  length is {n})"
@@ -156,7 +168,7 @@ impl Orientation {
                 let z = x.cross(&axis(1)).normalize();
                 let y = z.cross(&x);
                 let seen = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
-                (q.to_rotation_matrix().inverse() * seen).angle()
+                rotation_angle(&(q.to_rotation_matrix().inverse() * seen))
             }
             Orientation::Axis {
                 axis: a,
@@ -164,10 +176,25 @@ impl Orientation {
                 direction,
             } => {
                 let s = if *negative { -1.0 } else { 1.0 };
-                (s * axis(*a)).angle(&direction.into_inner())
+                let (u, v) = (s * axis(*a), direction.into_inner());
+                u.cross(&v).norm().atan2(u.dot(&v))
             }
         }
     }
+}
+
+/// A rotation's angle, from its sine (the skew part) and cosine (the trace) together: exact to
+/// rounding at any angle, where the arccosine of the trace alone loses half the digits near 0.
+fn rotation_angle(r: &Rotation3<f64>) -> f64 {
+    let m = r.matrix();
+    let sin2 = Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    )
+    .norm();
+    let cos2 = m.trace() - 1.0;
+    sin2.atan2(cos2)
 }
 
 fn direction(what: &str, v: [f64; 3]) -> Result<Unit<Vector3<f64>>> {

@@ -89,10 +89,13 @@ pub struct Args {
     /// Start posture (deg, one value per joint); default: the robot's start posture.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub start: Vec<f64>,
-    /// Reached when the body model's residual is at most this (mm; default 1, and 0.5 for
-    /// every point a pose goal pulls, which puts the hand within about 0.6°).
+    /// Reached when the body model's residual is at most this (mm; default 1). For a pose goal:
+    /// the hand's position within this (default 0.01 mm, TRAC-IK's 1e-5 m).
     #[arg(long)]
     pub tolerance_mm: Option<f64>,
+    /// A pose goal: the hand's orientation within this (deg; default 1e-5 rad, TRAC-IK's).
+    #[arg(long, conflicts_with_all = ["task", "plan"])]
+    pub tolerance_deg: Option<f64>,
     /// Results CSV (default: standard output).
     #[arg(long, value_name = "FILE")]
     pub out: Option<PathBuf>,
@@ -204,6 +207,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         && let Some(goals) = bodyschema::body::targets::read_pose_goals(f)?
     {
         return pose::reach_poses(&a, &goals);
+    }
+    if a.tolerance_deg.is_some() {
+        bail!("--tolerance-deg is for pose goals (--orientation, or a targets file of poses)");
     }
     let mut body = body(&a)?;
     let rows = point_rows(&a, &body)?;

@@ -1,10 +1,10 @@
 //! `reach --orientation` and a targets file of poses: pose goals through the front door.
 
 use anyhow::{Context, bail};
-use bodyschema::body::{Body, Orientation, PoseGoal, Verdict};
+use bodyschema::body::{Body, Orientation, PoseGoal, PoseTolerance, Tuning, Verdict};
 use bodyschema::report::Csv;
 
-use super::{Args, parse_target, start_and_timing};
+use super::{Args, parse_target};
 
 /// The body for pose goals: the robot and arm chosen, known as asked, with its hand's markers,
 /// the relaxation options and the start posture applied.
@@ -29,7 +29,23 @@ fn pose_body(a: &Args) -> anyhow::Result<Body> {
     spec.pose_goals_m = Some(0.1);
     spec.restarts = a.restarts;
     let mut body = spec.build()?;
-    start_and_timing(a, &mut body)?;
+    if !a.start.is_empty() {
+        let q: Vec<f64> = a.start.iter().map(|d| d.to_radians()).collect();
+        body.set_start(&q).context("--start")?;
+    }
+    body.tune(&Tuning {
+        tau_s: Some(a.tau),
+        steps: Some(a.steps),
+        ..Tuning::default()
+    })?;
+    let default = PoseTolerance::default();
+    body.set_pose_tolerance(PoseTolerance {
+        position_m: a.tolerance_mm.map_or(default.position_m, |v| v * 1e-3),
+        orientation_rad: a
+            .tolerance_deg
+            .map_or(default.orientation_rad, f64::to_radians),
+    })
+    .context("--tolerance-mm / --tolerance-deg")?;
     Ok(body)
 }
 
@@ -50,6 +66,7 @@ pub(super) fn reach_poses(a: &Args, goals: &[PoseGoal]) -> anyhow::Result<()> {
             "true_orientation_error_deg",
             "verdict",
             "restarts",
+            "time_us",
         ]
         .iter()
         .map(|s| s.to_string()),
@@ -60,10 +77,12 @@ pub(super) fn reach_poses(a: &Args, goals: &[PoseGoal]) -> anyhow::Result<()> {
         let mut row = vec![i.to_string()];
         row.extend(g.position_m.iter().map(|v| format!("{:.4}", v * 1e3)));
         row.extend(r.reach.q.iter().map(|v| format!("{:.5}", v.to_degrees())));
-        row.push(format!("{:.4}", r.reach.residual_m * 1e3));
-        row.push(format!("{:.4}", r.orientation_error_rad.to_degrees()));
-        row.push(format!("{:.4}", r.reach.true_miss_m(g.position_m) * 1e3));
-        row.push(format!("{:.4}", r.true_orientation_error_rad.to_degrees()));
+        // Errors in full: at the default tolerance they are micrometres and thousandths of a
+        // degree.
+        row.push(format!("{:.3e}", r.reach.residual_m * 1e3));
+        row.push(format!("{:.3e}", r.orientation_error_rad.to_degrees()));
+        row.push(format!("{:.3e}", r.reach.true_miss_m(g.position_m) * 1e3));
+        row.push(format!("{:.3e}", r.true_orientation_error_rad.to_degrees()));
         row.push(
             if r.reach.reached() {
                 "reached"
@@ -73,20 +92,23 @@ pub(super) fn reach_poses(a: &Args, goals: &[PoseGoal]) -> anyhow::Result<()> {
             .into(),
         );
         row.push(r.reach.restarts.to_string());
+        row.push(format!("{:.1}", r.time_s * 1e6));
         csv.row(&row);
     }
     let text = csv.finish();
     match &a.out {
         Some(f) => {
             bodyschema::io::write_atomic(f, text.as_bytes())?;
+            let t = body.pose_tolerance();
+            let (mm, deg) = (t.position_m * 1e3, t.orientation_rad.to_degrees());
             let within = results
                 .iter()
                 .zip(goals)
-                .filter(|(r, g)| r.within(g, 1.0, 1.0))
+                .filter(|(r, g)| r.within(g, mm, deg))
                 .count();
             eprintln!(
-                "{} pose goals: {} reached in the body model, {} within 1 mm and 1° by the \
-                 description; results in {}",
+                "{} pose goals: {} reached in the body model, {} within {mm:e} mm and {deg:e}° by \
+                 the description; results in {}",
                 goals.len(),
                 results.iter().filter(|r| r.reach.reached()).count(),
                 within,
@@ -127,8 +149,10 @@ pub(super) fn reach_pose(a: &Args, orientation: &str) -> anyhow::Result<()> {
         Verdict::OutOfReach { residual_mm } => format!("out of reach ({residual_mm:.3} mm)"),
     };
     println!(
-        "  {verdict} after {} restart(s): body model {:.3} mm, {:.3} deg; description {:.3} mm, {:.3} deg",
+        "  {verdict} after {} restart(s) in {:.0} µs: body model {:.3e} mm (worst pulled point), \
+         {:.3e} deg; description {:.3e} mm, {:.3e} deg",
         p.reach.restarts,
+        p.time_s * 1e6,
         p.reach.residual_m * 1e3,
         p.orientation_error_rad.to_degrees(),
         p.reach.true_miss_m(goal.position_m) * 1e3,

@@ -9,13 +9,14 @@
 //! - [`assembly`]: the kinematic fuse-box assembly over random layouts;
 //! - [`two_robots`]: two TX90L in one workspace (Fig. 11);
 //! - [`real_body`]: schemas learnt from a camera's view of a perturbed body, and the tasks on it;
-//! - [`pose`]: pose goals;
+//! - [`pose`]: pose goals; [`pose_precision`]: pose goals at TRAC-IK's precision, beside it;
 //! - [`world`]: the body in MuJoCo, changes followed there, the assembly with contact.
 
 pub mod act;
 pub mod assembly;
 pub mod chain;
 pub mod pose;
+pub mod pose_precision;
 pub mod reach;
 pub mod reach_figures;
 pub mod real_body;

@@ -39,7 +39,9 @@ pub struct PoseRow {
     pub us_per_step: f64,
 }
 
-fn goals(body: &Body, n: usize, seed: u64, axis_only: bool) -> Result<Vec<PoseGoal>> {
+/// `n` goals: the description's hand poses at seeded random in-limit postures (full, or the z
+/// axis alone).
+pub(super) fn goals(body: &Body, n: usize, seed: u64, axis_only: bool) -> Result<Vec<PoseGoal>> {
     let chain = body.chain();
     let mut ws = chain.workspace();
     let mut poses = vec![Isometry3::identity(); chain.n_points()];

@@ -1,0 +1,52 @@
+//! Pose goals at TRAC-IK's precision ([`crate::tasks::experiments::pose_precision`]), as
+//! Markdown and JSON.
+
+use super::ReportDir;
+use crate::error::Result;
+use crate::tasks::experiments::pose_precision::{LOOSE, PrecisionResult, TIGHT};
+
+/// Writes `pose_precision.md` and `pose_precision.json`.
+pub fn write_pose_precision(r: &PrecisionResult, dir: &ReportDir, command: &str) -> Result<()> {
+    let n = r.rows.first().map_or(0, |x| x.goals);
+    let mut md = format!(
+        "# Pose goals at TRAC-IK's precision\n\nCommand: `{command}`\n\n\
+         {n} full-pose goals per robot: the description's hand poses at seeded uniform in-limit \
+         postures. Both solvers start from the body's start posture and are judged by the \
+         description's forward kinematics of the joints they return; a posture outside the \
+         limits counts as a failure. Loose: within {} mm and {}°; tight: within {} mm and {}°. \
+         Goal by goal, alternated: bodyschema's `Body::reach_pose` (its per-goal `time_s`: the \
+         relaxation, its polish and any restarts), then TRAC-IK (pytracik, Speed, 5 ms, eps \
+         1e-5; the time of its one `ik` call), both on one pinned core. The body's default pose \
+         tolerance is 1e-5 m and 1e-5 rad. Batch: all goals in one `reach_pose` on {} cores, \
+         wall time per goal.\n\n\
+         | robot | solver | loose | tight | median | mean | out of limits | batch |\n\
+         |---|---|---|---|---|---|---|---|\n",
+        LOOSE.0, LOOSE.1, TIGHT.0, TIGHT.1, r.threads
+    );
+    for x in &r.rows {
+        md += &format!(
+            "| {} | {} | {:.1} % | **{:.1} %** | {:.0} µs | {:.0} µs | {} | {} |\n",
+            x.robot,
+            x.solver,
+            100.0 * x.loose,
+            100.0 * x.tight,
+            x.median_us,
+            x.mean_us,
+            x.out_of_limits,
+            x.batch_us.map_or("—".into(), |b| format!("{b:.0} µs"))
+        );
+    }
+    if !r.model_gap.is_empty() {
+        md += "\nBoth solvers see one robot: the largest gap between TRAC-IK's model (KDL from \
+               the URDF) and the description at the goals' postures:\n\n";
+        for (robot, mm, deg) in &r.model_gap {
+            md += &format!("- {robot}: {mm:.1e} mm, {deg:.1e}°\n");
+        }
+    }
+    dir.write("pose_precision.md", &md)?;
+    dir.write(
+        "pose_precision.json",
+        &serde_json::to_string_pretty(r).expect("results serialise"),
+    )?;
+    Ok(())
+}
