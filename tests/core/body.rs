@@ -384,8 +384,9 @@ fn a_tuned_reach_keeps_to_its_tolerance_restarts_duration_and_deadline() {
     assert!(m.len() >= 51);
 }
 
-/// A pose goal as point goals (the hand and the markers its orientation turns) reaches what
-/// `reach_pose` reaches, and the orientation errors at its posture are `reach_pose`'s.
+/// A pose goal as point goals (the hand and the markers its orientation turns) reaches where
+/// `reach_pose` reaches, before its polish, and the orientation errors at its posture are
+/// `reach_pose`'s.
 #[test]
 fn a_pose_goal_as_point_goals_reaches_what_reach_pose_reaches() {
     use bodyschema::body::{Orientation, PoseGoal};
@@ -412,7 +413,18 @@ fn a_pose_goal_as_point_goals_reaches_what_reach_pose_reaches() {
         .zip(&pose.reach.q)
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
-    assert!(dq < 1e-9, "{dq} rad apart");
+    // `reach_pose` polishes its relaxation's end to the pose tolerance (1e-5 m, 1e-5 rad); the
+    // point goals' relaxation ends on the same branch, a polish away, and less precisely.
+    assert!(dq < 1e-3, "{dq} rad apart");
+    let (points_model, _) = body
+        .pose_errors_rad(&goal.orientation, &as_points.q)
+        .unwrap();
+    assert!(
+        pose.orientation_error_rad <= 1e-5,
+        "{}",
+        pose.orientation_error_rad
+    );
+    assert!(pose.orientation_error_rad <= points_model);
     let (model, truth) = body
         .pose_errors_rad(&goal.orientation, &pose.reach.q)
         .unwrap();

@@ -225,3 +225,148 @@ fn a_chain_schema_learnt_with_the_markers_reaches_full_poses() {
     );
     assert!(s >= 0.9, "{s}");
 }
+
+/// The hand's distance (m) and angle (rad) from `goal` at `q`, by the description's own poses:
+/// forward kinematics apart from the reach's bookkeeping. The angle from the relative
+/// quaternion's sine and cosine, exact to rounding near 0.
+fn fk_errors(body: &Body, goal: &PoseGoal, q: &[f64]) -> (f64, f64) {
+    let p = hand_pose(body, q);
+    let Orientation::Full(want) = goal.orientation else {
+        unreachable!()
+    };
+    let d = (p.translation.vector - Vector3::from(goal.position_m)).norm();
+    let r = want.inverse() * p.rotation;
+    (d, 2.0 * r.imag().norm().atan2(r.scalar().abs()))
+}
+
+fn within_limits(body: &Body, q: &[f64]) -> bool {
+    body.limits()
+        .iter()
+        .zip(q)
+        .all(|((lo, hi), v)| v >= lo && v <= hi)
+}
+
+/// By default a full pose goal is reached to TRAC-IK's precision, 1e-5 m and 1e-5 rad, by
+/// forward kinematics of the joints returned; the joints stay within their limits; a goal said
+/// to be reached is within the tolerance, and the errors reported are those the joints give.
+#[test]
+fn full_poses_are_reached_to_the_default_tolerance_by_fk_within_limits() {
+    let fixtures = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/urdf");
+    let bodies = [
+        Body::urdf(format!("{fixtures}/ur5.urdf"), "base_link", "tool0"),
+        Body::urdf(
+            format!("{fixtures}/panda.urdf"),
+            "panda_link0",
+            "panda_link8",
+        ),
+        Body::builtin("icub").chain("right_arm_torso"),
+    ];
+    for (k, b) in bodies.into_iter().enumerate() {
+        let body = b.exact().pose_goals(0.1).build().unwrap();
+        let t = body.pose_tolerance();
+        assert_eq!((t.position_m, t.orientation_rad), (1e-5, 1e-5));
+        let goals = pose_goals(&body, 30, 40 + k as u64);
+        let results = body.reach_pose(&goals).unwrap();
+        let mut ok = 0;
+        for (g, r) in goals.iter().zip(&results) {
+            assert!(within_limits(&body, &r.reach.q), "{:?}", r.reach.q);
+            let (d, a) = fk_errors(&body, g, &r.reach.q);
+            assert!((d - r.reach.true_miss_m(g.position_m)).abs() < 1e-12, "{d}");
+            assert!((a - r.true_orientation_error_rad).abs() < 1e-9, "{a}");
+            assert!(r.time_s > 0.0 && r.time_s.is_finite());
+            if r.reach.reached() {
+                assert!(d <= 1e-5 && a <= 1e-5, "reached, yet {d} m, {a} rad");
+            }
+            ok += usize::from(d <= 1e-5 && a <= 1e-5);
+        }
+        let name = body.chain().name().to_string();
+        eprintln!("{name}: {ok} of 30 full poses within 1e-5 m and 1e-5 rad");
+        // Measured 30 of 30 on each (reports/pose-precision/); margin for other seeds.
+        assert!(ok >= 26, "{name}: {ok} of 30");
+    }
+}
+
+/// A tighter tolerance is reached too, down to where f64 can still check it; a tolerance that
+/// is no number, ≤ 0 or finer than that is refused by name.
+#[test]
+fn pose_tolerances_are_reached_as_asked_and_bad_ones_are_named() {
+    use bodyschema::body::{MIN_POSE_TOLERANCE, PoseTolerance};
+    let mut body = Body::builtin("staubli-tx90l")
+        .chain("arm")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    body.set_pose_tolerance(PoseTolerance {
+        position_m: 1e-9,
+        orientation_rad: 1e-9,
+    })
+    .unwrap();
+    let goals = pose_goals(&body, 10, 41);
+    let results = body.reach_pose(&goals).unwrap();
+    let mut ok = 0;
+    for (g, r) in goals.iter().zip(&results) {
+        let (d, a) = fk_errors(&body, g, &r.reach.q);
+        if r.reach.reached() {
+            assert!(d <= 1e-9 && a <= 1e-9, "reached, yet {d} m, {a} rad");
+            ok += 1;
+        }
+    }
+    assert!(ok >= 8, "{ok} of 10 within 1e-9");
+    for (position_m, orientation_rad, needle) in [
+        (0.0, 1e-5, "position_m = 0e0 m must be a finite number > 0"),
+        (
+            -1e-5,
+            1e-5,
+            "position_m = -1e-5 m must be a finite number > 0",
+        ),
+        (
+            1e-5,
+            f64::NAN,
+            "orientation_rad = NaN rad must be a finite number > 0",
+        ),
+        (1e-13, 1e-5, "finer than f64 arithmetic can check"),
+        (
+            1e-5,
+            MIN_POSE_TOLERANCE / 2.0,
+            "finer than f64 arithmetic can check",
+        ),
+        (2.0, 1e-5, "is over 1 m"),
+    ] {
+        let e = body
+            .set_pose_tolerance(PoseTolerance {
+                position_m,
+                orientation_rad,
+            })
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(needle), "{e}");
+    }
+    // A refused tolerance leaves the body's as it was.
+    assert_eq!(body.pose_tolerance().position_m, 1e-9);
+    // Quaternions of zero length or with a NaN are no rotation.
+    let e = Orientation::quaternion([0.0; 4]).unwrap_err().to_string();
+    assert!(e.contains("zero length"), "{e}");
+    let e = Orientation::quaternion([1.0, f64::NAN, 0.0, 0.0])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("NaN is not a finite number"), "{e}");
+}
+
+/// The orientation error is exact to rounding near zero, where the arccosine of a rotation's
+/// trace is not: a turn of 1e-9 rad reads as 1e-9 rad.
+#[test]
+fn tiny_orientation_errors_are_measured() {
+    let q = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1);
+    let p = [10.0, 20.0, 30.0];
+    let turned = q * UnitQuaternion::from_euler_angles(1e-9, 0.0, 0.0);
+    let markers = [0, 1, 2].map(|a| {
+        let m: Vector3<f64> = Vector3::from(p) + turned * (100.0 * Vector3::<f64>::ith(a, 1.0));
+        [m.x, m.y, m.z]
+    });
+    let e = Orientation::Full(q).error(p, markers);
+    assert!((e - 1e-9).abs() < 1e-12, "{e}");
+    let z = turned * Vector3::z();
+    let axis = Orientation::pointing("z", [z.x, z.y, z.z]).unwrap();
+    assert!(axis.error(p, markers) < 1e-12);
+}

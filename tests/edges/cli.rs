@@ -805,6 +805,102 @@ fn a_targets_file_with_orientations_reaches_pose_goals() {
     );
 }
 
+/// A pose file's results give each goal's time and errors at TRAC-IK's precision by default; a
+/// bad tolerance, and an orientation tolerance for point goals, are refused by name.
+#[test]
+fn pose_targets_are_timed_and_reached_to_the_default_tolerance() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = bodyschema::body::Body::builtin("staubli-tx90l")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    let mut rows = String::from("x,y,z,qw,qx,qy,qz\n");
+    for turn in [0.2, -0.3, 0.5] {
+        let mut q = body.start().to_vec();
+        q[0] += turn;
+        q[1] -= 0.5 * turn;
+        q[3] += turn;
+        let x = body.fk(&q).unwrap();
+        let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
+        let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
+        let u = nalgebra::UnitQuaternion::from_matrix(&r);
+        let p = x[0].map(|v| v * 1e3);
+        rows += &format!(
+            "{},{},{},{},{},{},{}\n",
+            p[0], p[1], p[2], u.w, u.i, u.j, u.k
+        );
+    }
+    let file = dir.path().join("poses.csv");
+    std::fs::write(&file, rows).unwrap();
+    let out = dir.path().join("r.csv");
+    let f = file.to_str().unwrap();
+    let o = run(&[
+        "reach",
+        "staubli-tx90l",
+        "--exact",
+        "--targets",
+        f,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let (stdout, err) = text(&o);
+    assert!(o.status.success(), "{stdout}{err}");
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    for line in csv.lines().skip(1) {
+        let c: Vec<&str> = line.split(',').collect();
+        let num = |n: &str| c[col(n)].parse::<f64>().unwrap();
+        assert_eq!(c[col("verdict")], "reached", "{line}");
+        assert!(num("time_us") > 0.0, "{line}");
+        assert!(num("true_error_mm") <= 0.01, "{line}");
+        assert!(
+            num("true_orientation_error_deg") <= 1e-5_f64.to_degrees(),
+            "{line}"
+        );
+    }
+    for (flags, needle) in [
+        (
+            &["--tolerance-mm", "0"][..],
+            "position_m = 0e0 m must be a finite number > 0",
+        ),
+        (&["--tolerance-deg", "-1"][..], "orientation_rad"),
+        (
+            &["--tolerance-mm", "1e-12"][..],
+            "finer than f64 arithmetic can check",
+        ),
+    ] {
+        let mut args = vec!["reach", "staubli-tx90l", "--exact", "--targets", f];
+        args.extend_from_slice(flags);
+        fails_with(&args, needle);
+    }
+    fails_with(
+        &[
+            "reach",
+            "staubli-tx90l",
+            "--exact",
+            "--target",
+            "600,100,300",
+            "--tolerance-deg",
+            "1",
+        ],
+        "--tolerance-deg is for pose goals",
+    );
+    fails_with(
+        &[
+            "reach",
+            "staubli-tx90l",
+            "--exact",
+            "--target",
+            "600,100,300",
+            "--orientation",
+            "q:0,0,0,0",
+        ],
+        "zero length",
+    );
+}
+
 /// The scene a view page embeds (its `bodyschema-view/1` JSON).
 fn page_scene(path: &std::path::Path) -> serde_json::Value {
     let page = std::fs::read_to_string(path).unwrap();
