@@ -14,6 +14,9 @@
 //! The scratch state (two workspaces, the normal equations) is sized once per network: a polish
 //! allocates nothing.
 
+// Index loops over several parallel arrays read clearer than zipped iterators in these kernels.
+#![allow(clippy::needless_range_loop)]
+
 use super::field::Fields;
 use super::network::{NetworkWorkspace, PmpNetwork};
 use crate::error::{Error, Result};

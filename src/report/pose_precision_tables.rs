@@ -36,6 +36,28 @@ pub fn write_pose_precision(r: &PrecisionResult, dir: &ReportDir, command: &str)
             x.batch_us.map_or("—".into(), |b| format!("{b:.0} µs"))
         );
     }
+    let ratios: Vec<String> = r
+        .rows
+        .chunks(2)
+        .filter(|p| p.len() == 2)
+        .map(|p| {
+            format!(
+                "{} {:.2}× (mean {:.2}×)",
+                p[0].robot,
+                p[0].median_us / p[1].median_us,
+                p[0].mean_us / p[1].mean_us
+            )
+        })
+        .collect();
+    if !ratios.is_empty() {
+        md += &format!(
+            "\nbodyschema's median time over TRAC-IK's, in this run: {}. Compare times within a \
+             run only: both ran on one core of a machine other work shares, goal by goal in \
+             turn, so both met the same load. TRAC-IK's 5 ms timeout is wall time, so on a \
+             loaded machine it also gives up sooner than on a quiet one.\n",
+            ratios.join("; ")
+        );
+    }
     if !r.model_gap.is_empty() {
         md += "\nBoth solvers see one robot: the largest gap between TRAC-IK's model (KDL from \
                the URDF) and the description at the goals' postures:\n\n";

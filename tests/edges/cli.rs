@@ -865,7 +865,7 @@ fn pose_targets_are_timed_and_reached_to_the_default_tolerance() {
             &["--tolerance-mm", "0"][..],
             "position_m = 0e0 m must be a finite number > 0",
         ),
-        (&["--tolerance-deg", "-1"][..], "orientation_rad"),
+        (&["--tolerance-deg=-1"][..], "orientation_rad"),
         (
             &["--tolerance-mm", "1e-12"][..],
             "finer than f64 arithmetic can check",

@@ -5,7 +5,7 @@
 //! from the same start. Both answers are judged by the description's forward kinematics.
 
 use std::io::{BufRead, BufReader, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 
 use nalgebra::{Isometry3, Quaternion, UnitQuaternion};
@@ -154,7 +154,7 @@ struct TracIk {
 impl TracIk {
     fn start(
         cfg: &PrecisionConfig,
-        script: &PathBuf,
+        script: &Path,
         urdf: &(PathBuf, String, String),
     ) -> Result<TracIk> {
         let mut child = Command::new(&cfg.python)
@@ -360,10 +360,11 @@ pub fn pose_precision(cfg: &PrecisionConfig, log: Progress) -> Result<PrecisionR
     for case in cases(cfg)? {
         let body = &case.body;
         let goals = super::pose::goals(body, cfg.goals, cfg.seed, false)?;
-        let mut tracik = match &cfg.tracik {
-            Some(s) => Some(TracIk::start(cfg, s, &case.urdf)?),
-            None => None,
-        };
+        let mut tracik = cfg
+            .tracik
+            .as_ref()
+            .map(|s| TracIk::start(cfg, s, &case.urdf))
+            .transpose()?;
         let (mut mine, mut theirs) = (Vec::new(), Vec::new());
         let mut worst_gap: (f64, f64) = (0.0, 0.0);
         let postures = body.twin().truth.random_postures(cfg.goals, cfg.seed);
