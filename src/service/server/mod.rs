@@ -26,6 +26,10 @@ use crate::{Error, Result};
 use queries::*;
 use streams::*;
 
+/// The shortest time between two batches of observations followed: at most 50 rebuilds of the
+/// bodies a second, however fast observations come.
+const FOLLOW_PERIOD: std::time::Duration = std::time::Duration::from_millis(20);
+
 /// How the service runs.
 #[derive(Debug, Clone)]
 pub struct ServiceConfig {
@@ -305,8 +309,12 @@ impl Service {
                 // Queries come first: following the body waits for idle cores.
                 lower_priority();
                 while let Some(batch) = sh.inbox.take() {
+                    let started = std::time::Instant::now();
                     // A bad observation is counted and reported by `schema`; the schema is kept.
                     let _ = sh.engine.observe_all(batch.iter().map(Vec::as_slice));
+                    // Each batch rebuilds the bodies once: under a flood, what arrives in the
+                    // meantime waits for the next batch instead of costing a rebuild each.
+                    std::thread::sleep(FOLLOW_PERIOD.saturating_sub(started.elapsed()));
                 }
             })
             .map_err(|e| Error::Invalid(format!("observations thread: {e}")))?;
