@@ -373,17 +373,13 @@ fn visuals<'a>(robot: &'a Robot, mut anchors: Anchors<'a>, roots: &MeshRoots) ->
                 what: what.to_string(),
                 reason,
             };
-            use read::Geometry as G;
             let geometry = match v
                 .geometry
                 .as_ref()
                 .expect("read checks every visual's shape")
             {
-                &G::Box { size } => Geometry::Box { size },
-                &G::Cylinder { radius, length } => Geometry::Cylinder { radius, length },
-                &G::Capsule { radius, length } => Geometry::Capsule { radius, length },
-                &G::Sphere { radius } => Geometry::Sphere { radius },
-                G::Mesh { filename, scale } => match roots.resolve(filename) {
+                read::Shape::Primitive(g) => g.clone(),
+                read::Shape::Mesh { filename, scale } => match roots.resolve(filename) {
                     Ok((file, format)) => Geometry::Mesh {
                         file,
                         uri: filename.clone(),

@@ -5,6 +5,8 @@
 
 use quick_xml::events::{BytesStart, Event};
 
+use crate::kinematics::visual::Geometry;
+
 /// A URDF robot as its file describes it.
 #[derive(Debug, Default)]
 pub(super) struct Robot {
@@ -32,7 +34,7 @@ pub(super) struct Origin {
 pub(super) struct Visual {
     pub origin: Origin,
     /// `None` until its `<geometry>` is read; a visual without one is an error.
-    pub geometry: Option<Geometry>,
+    pub geometry: Option<Shape>,
     pub material: Option<Material>,
 }
 
@@ -42,22 +44,10 @@ pub(super) struct Material {
     pub rgba: Option<[f64; 4]>,
 }
 
+/// A visual's shape as the file gives it: a primitive as drawn, or a mesh not yet resolved.
 #[derive(Debug)]
-pub(super) enum Geometry {
-    Box {
-        size: [f64; 3],
-    },
-    Cylinder {
-        radius: f64,
-        length: f64,
-    },
-    Capsule {
-        radius: f64,
-        length: f64,
-    },
-    Sphere {
-        radius: f64,
-    },
+pub(super) enum Shape {
+    Primitive(Geometry),
     Mesh {
         filename: String,
         scale: Option<[f64; 3]>,
@@ -387,28 +377,28 @@ impl Reader {
         let geometry = match (inside.as_slice(), tag) {
             (["link", "visual", "geometry"], "box") => {
                 let s = value("size", 3, Positive, true)?.expect("required");
-                Geometry::Box {
+                Shape::Primitive(Geometry::Box {
                     size: [s[0], s[1], s[2]],
-                }
+                })
             }
-            (["link", "visual", "geometry"], "cylinder") => Geometry::Cylinder {
+            (["link", "visual", "geometry"], "cylinder") => Shape::Primitive(Geometry::Cylinder {
                 radius: one("radius")?,
                 length: one("length")?,
-            },
-            (["link", "visual", "geometry"], "capsule") => Geometry::Capsule {
+            }),
+            (["link", "visual", "geometry"], "capsule") => Shape::Primitive(Geometry::Capsule {
                 radius: one("radius")?,
                 length: one("length")?,
-            },
-            (["link", "visual", "geometry"], "sphere") => Geometry::Sphere {
+            }),
+            (["link", "visual", "geometry"], "sphere") => Shape::Primitive(Geometry::Sphere {
                 radius: one("radius")?,
-            },
+            }),
             (["link", "visual", "geometry"], "mesh") => {
                 let filename = match attr(e, "filename")? {
                     Some(f) if !f.trim().is_empty() => f,
                     _ => return Err(format!("{whose}: <mesh> has no filename")),
                 };
                 let scale = value("scale", 3, NonZero, false)?.map(|s| [s[0], s[1], s[2]]);
-                Geometry::Mesh { filename, scale }
+                Shape::Mesh { filename, scale }
             }
             _ => return Ok(()),
         };
