@@ -60,16 +60,7 @@ pub fn reach_all(
     params: &BatchParams,
 ) -> Result<Vec<ReachResult>> {
     params.relax.validate()?;
-    params.joint_field.validate(net)?;
-    net.check_posture(q0)?;
-    for r in &params.restarts {
-        net.check_posture(r)?;
-    }
-    let point_idx: Vec<usize> = params
-        .points
-        .iter()
-        .map(|p| net.point_index(p))
-        .collect::<Result<_>>()?;
+    let point_idx = checked_points(net, q0, params)?;
     goals
         .par_iter()
         .map_init(
@@ -77,6 +68,16 @@ pub fn reach_all(
             |(relax, best), goal| reach_one(relax, best, net, goal, q0, params, &point_idx),
         )
         .collect()
+}
+
+/// Checks the joint field, the start and the restarts against `net`; the pulled points' indices.
+fn checked_points(net: &PmpNetwork, q0: &[f64], params: &BatchParams) -> Result<Vec<usize>> {
+    params.joint_field.validate(net)?;
+    net.check_posture(q0)?;
+    for r in &params.restarts {
+        net.check_posture(r)?;
+    }
+    params.points.iter().map(|p| net.point_index(p)).collect()
 }
 
 fn fields_of(net: &PmpNetwork, goal: &Goal, params: &BatchParams) -> Result<Fields> {
@@ -104,16 +105,7 @@ pub fn reach_all_polished(
 ) -> Result<Vec<ReachResult>> {
     params.relax.validate()?;
     polish.validate()?;
-    params.joint_field.validate(net)?;
-    net.check_posture(q0)?;
-    for r in &params.restarts {
-        net.check_posture(r)?;
-    }
-    let point_idx: Vec<usize> = params
-        .points
-        .iter()
-        .map(|p| net.point_index(p))
-        .collect::<Result<_>>()?;
+    let point_idx = checked_points(net, q0, params)?;
     goals
         .par_iter()
         .map_init(

@@ -149,13 +149,13 @@ fn body(a: &Args) -> anyhow::Result<Body> {
     }
     spec.restarts = a.restarts;
     let mut body = spec.build()?;
-    start_and_timing(a, &mut body)?;
+    start_and_timing(a, &mut body, a.tolerance_mm)?;
     Ok(body)
 }
 
-/// `--start` (deg; the body checks it) and the relaxation's duration, steps and tolerance
-/// (the body's own tolerance unless `--tolerance-mm`).
-fn start_and_timing(a: &Args, body: &mut Body) -> anyhow::Result<()> {
+/// `--start` (deg; the body checks it) and the relaxation's duration, steps and point
+/// tolerance (the body's own unless `tolerance_mm`).
+fn start_and_timing(a: &Args, body: &mut Body, tolerance_mm: Option<f64>) -> anyhow::Result<()> {
     if !a.start.is_empty() {
         let q: Vec<f64> = a.start.iter().map(|d| d.to_radians()).collect();
         body.set_start(&q).context("--start")?;
@@ -163,7 +163,7 @@ fn start_and_timing(a: &Args, body: &mut Body) -> anyhow::Result<()> {
     body.tune(&Tuning {
         tau_s: Some(a.tau),
         steps: Some(a.steps),
-        tolerance_mm: a.tolerance_mm,
+        tolerance_mm,
         ..Tuning::default()
     })?;
     Ok(())

@@ -1,7 +1,7 @@
 //! `reach --orientation` and a targets file of poses: pose goals through the front door.
 
 use anyhow::{Context, bail};
-use bodyschema::body::{Body, Orientation, PoseGoal, PoseTolerance, Tuning, Verdict};
+use bodyschema::body::{Body, Orientation, PoseGoal, PoseTolerance, Verdict};
 use bodyschema::report::Csv;
 
 use super::{Args, parse_target};
@@ -29,15 +29,8 @@ fn pose_body(a: &Args) -> anyhow::Result<Body> {
     spec.pose_goals_m = Some(0.1);
     spec.restarts = a.restarts;
     let mut body = spec.build()?;
-    if !a.start.is_empty() {
-        let q: Vec<f64> = a.start.iter().map(|d| d.to_radians()).collect();
-        body.set_start(&q).context("--start")?;
-    }
-    body.tune(&Tuning {
-        tau_s: Some(a.tau),
-        steps: Some(a.steps),
-        ..Tuning::default()
-    })?;
+    // --tolerance-mm is the pose tolerance here, not the relaxation's point tolerance.
+    super::start_and_timing(a, &mut body, None)?;
     let default = PoseTolerance::default();
     body.set_pose_tolerance(PoseTolerance {
         position_m: a.tolerance_mm.map_or(default.position_m, |v| v * 1e-3),
