@@ -263,6 +263,7 @@ impl BodyBuilder {
             grip_mm: None,
             marker_lever_mm: spec.pose_goals_m.map(|m| m * 1e3),
             pose_tolerance: super::PoseTolerance::default(),
+            pose_rest: None,
         })
     }
 

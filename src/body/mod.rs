@@ -34,6 +34,7 @@ mod builder;
 mod goals;
 mod motion;
 mod pose;
+mod pose_path;
 mod spec;
 pub mod start;
 pub mod targets;
@@ -44,6 +45,9 @@ pub use builder::{BodyBuilder, load_robot};
 pub use goals::{Approach, Extrapolation, PointGoals, PointsReach, Recording};
 pub use motion::{Imagined, MAX_MOTION_SAMPLES, Motion};
 pub use pose::{MIN_POSE_TOLERANCE, PoseGoal, PoseReach, PoseTolerance};
+pub use pose_path::{
+    BRANCH_FACTOR, BRANCH_FLOOR_RAD, PathBreak, PosePath, PosePathStep, on_branch,
+};
 pub use spec::{ArmsSpec, BodySpec, Knows};
 pub use tuning::Tuning;
 
@@ -80,6 +84,8 @@ pub struct Body {
     marker_lever_mm: Option<f64>,
     /// How close pose goals are reached.
     pose_tolerance: PoseTolerance,
+    /// The posture a pose reach moves toward within its null space, if any.
+    pose_rest: Option<Vec<f64>>,
 }
 
 /// One reach's outcome, in metres and radians.

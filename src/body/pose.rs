@@ -141,7 +141,8 @@ impl Body {
                     targets: targets[i].clone(),
                 })
                 .collect();
-            let results = reach_all_polished(net, &batch, start, &params, &polish)?;
+            let rest = self.pose_rest.as_deref();
+            let results = reach_all_polished(net, &batch, start, &params, &polish, rest)?;
             let mut ws = (net.workspace(), self.twin.truth.workspace());
             for (&i, r) in members.iter().zip(results) {
                 out[i] = Some(self.pose_reach_of(&goals[i], r, &mut ws)?);
@@ -167,10 +168,30 @@ impl Body {
         Ok(())
     }
 
+    /// The posture pose reaches move toward within their null space (`None`: none).
+    pub fn pose_rest(&self) -> Option<&[f64]> {
+        self.pose_rest.as_deref()
+    }
+
+    /// Sets the rest posture (one value per joint, within the limits) that every later pose
+    /// reach moves toward within its null space, once its hand is within the pose tolerance: a
+    /// redundant arm's second objective. `None` turns it off: the polish then leaves the
+    /// posture where its least-squares steps end.
+    pub fn set_pose_rest(&mut self, rest: Option<&[f64]>) -> Result<()> {
+        if let Some(r) = rest {
+            self.twin
+                .body
+                .check_posture(r)
+                .map_err(|e| Error::Invalid(format!("pose rest posture: {e}")))?;
+        }
+        self.pose_rest = rest.map(<[f64]>::to_vec);
+        Ok(())
+    }
+
     /// The polish that puts the hand within the pose tolerance: every pulled point (the hand and
     /// its markers, `lever_mm` from it) within a quarter of the position tolerance and of the
     /// marker's arc at the orientation tolerance, so both hold with margin.
-    fn pose_polish(&self, lever_mm: f64) -> PolishParams {
+    pub(super) fn pose_polish(&self, lever_mm: f64) -> PolishParams {
         let t = self.pose_tolerance;
         PolishParams {
             tolerance_mm: 0.25 * (t.position_m * 1e3).min(t.orientation_rad * lever_mm),
@@ -180,7 +201,7 @@ impl Body {
 
     /// A polished batch result as a pose reach: its errors measured at its posture, its verdict
     /// the pose tolerance's.
-    fn pose_reach_of(
+    pub(super) fn pose_reach_of(
         &self,
         goal: &PoseGoal,
         r: crate::pmp::batch::ReachResult,
@@ -305,7 +326,7 @@ impl Body {
         self.orientation_errors(o, q, &mut ws)
     }
 
-    fn marker_lever_mm(&self) -> Result<f64> {
+    pub(super) fn marker_lever_mm(&self) -> Result<f64> {
         self.marker_lever_mm.ok_or_else(|| {
             Error::Invalid(
                 "pose goals: build the body with .pose_goals(lever_m) (markers on its hand)".into(),
@@ -341,7 +362,7 @@ impl Body {
 pub const HANDOVER_MM: f64 = 1.0;
 
 /// `relax` ending its equilibrium at the handover.
-fn handover(relax: &crate::pmp::RelaxParams) -> crate::pmp::RelaxParams {
+pub(super) fn handover(relax: &crate::pmp::RelaxParams) -> crate::pmp::RelaxParams {
     crate::pmp::RelaxParams {
         tolerance_mm: relax.tolerance_mm.max(HANDOVER_MM),
         ..relax.clone()
@@ -350,7 +371,11 @@ fn handover(relax: &crate::pmp::RelaxParams) -> crate::pmp::RelaxParams {
 
 /// The hand's and its pulled markers' targets (mm) for pose goal `i`, and which marker axes
 /// it pulls.
-fn pose_targets(i: usize, g: &PoseGoal, lever_mm: f64) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
+pub(super) fn pose_targets(
+    i: usize,
+    g: &PoseGoal,
+    lever_mm: f64,
+) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
     let max_m = crate::pmp::field::MAX_TARGET_MM * 1e-3;
     if !g
         .position_m

@@ -95,17 +95,23 @@ fn fields_of(net: &PmpNetwork, goal: &Goal, params: &BatchParams) -> Result<Fiel
 
 /// [`reach_all`] with each relaxation's end polished ([`Polisher`]): from `q0`, then from each
 /// restart in turn until a polished posture has every point within `polish`'s tolerance. The
-/// verdict is that tolerance's; the posture kept is the best polished one.
+/// verdict is that tolerance's; the posture kept is the best polished one. With a `rest`
+/// posture, a polished posture then moves toward it within the null space
+/// ([`Polisher::rest_in_null_space`]).
 pub fn reach_all_polished(
     net: &PmpNetwork,
     goals: &[Goal],
     q0: &[f64],
     params: &BatchParams,
     polish: &PolishParams,
+    rest: Option<&[f64]>,
 ) -> Result<Vec<ReachResult>> {
     params.relax.validate()?;
     polish.validate()?;
     let point_idx = checked_points(net, q0, params)?;
+    if let Some(r) = rest {
+        net.check_posture(r)?;
+    }
     goals
         .par_iter()
         .map_init(
@@ -116,7 +122,7 @@ pub fn reach_all_polished(
                 best_q: Vec::new(),
                 best_x: Vec::new(),
             },
-            |s, goal| polished_one(s, net, goal, q0, params, polish, &point_idx),
+            |s, goal| polished_one(s, net, goal, q0, (params, polish, rest), &point_idx),
         )
         .collect()
 }
@@ -135,8 +141,7 @@ fn polished_one(
     net: &PmpNetwork,
     goal: &Goal,
     q0: &[f64],
-    params: &BatchParams,
-    polish: &PolishParams,
+    (params, polish, rest): (&BatchParams, &PolishParams, Option<&[f64]>),
     point_idx: &[usize],
 ) -> Result<ReachResult> {
     let fields = fields_of(net, goal, params)?;
@@ -166,7 +171,14 @@ fn polished_one(
         }));
         let r = s.relax.relax(&fields, &s.q, &params.relax, None)?;
         s.q.copy_from_slice(s.relax.posture());
-        let p = s.polisher.polish(&fields, &mut s.q, polish)?;
+        let mut p = s.polisher.polish(&fields, &mut s.q, polish)?;
+        if let Some(rest) = rest
+            && p.worst_mm <= polish.tolerance_mm
+        {
+            p = s
+                .polisher
+                .rest_in_null_space(&fields, &mut s.q, rest, polish)?;
+        }
         if p.worst_mm < best.0 {
             best = (p.worst_mm, r.steps, (k > 0).then(|| k - 1));
             s.best_q.clone_from(&s.q);

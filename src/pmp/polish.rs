@@ -67,6 +67,16 @@ pub struct PolishSummary {
     pub iterations: usize,
 }
 
+/// How far one step of the null-space search may move any joint (rad): short enough that the
+/// polish after it starts within its quadratic range.
+const NULL_STEP_RAD: f64 = 0.2;
+
+/// At most this many steps toward a rest posture within the null space.
+const NULL_ITERATIONS: usize = 12;
+
+/// The null-space search stops once its projected step is below this on every joint (rad).
+const NULL_STOP_RAD: f64 = 1e-5;
+
 /// The damping's bounds: below the lower, steps are Gauss–Newton; past the upper, the polish
 /// has stalled (no short step lowers the cost).
 const LAMBDA_MIN: f64 = 1e-9;
@@ -88,6 +98,9 @@ pub struct Polisher<'n> {
     g: Vec<f64>,
     /// The step.
     step: Vec<f64>,
+    /// The null-space search's wish (toward the rest posture), and its trial posture.
+    wish: Vec<f64>,
+    q_null: Vec<f64>,
 }
 
 impl<'n> Polisher<'n> {
@@ -104,6 +117,8 @@ impl<'n> Polisher<'n> {
             a: vec![0.0; n * n],
             g: vec![0.0; n],
             step: vec![0.0; n],
+            wish: vec![0.0; n],
+            q_null: vec![0.0; n],
         }
     }
 
@@ -231,6 +246,141 @@ impl<'n> Polisher<'n> {
         }
         cholesky_solve(&mut self.a, n, &mut self.step)
     }
+}
+
+impl Polisher<'_> {
+    /// The least joint motion (rad, one per joint) that the linearised body at `q` needs to carry
+    /// the attractors' points to their targets: the minimum-norm solution of `J δ = e` over the
+    /// joints free to move. What a continuous step along a path requires; a solution that moves
+    /// a joint much farther has changed branch.
+    pub fn least_motion(&mut self, fields: &Fields, q: &[f64]) -> Result<&[f64]> {
+        self.net.check_posture(q)?;
+        self.net.eval(&mut self.cur, q)?;
+        if !self.normal_equations(fields, q) {
+            self.step.iter_mut().for_each(|v| *v = 0.0);
+            return Ok(&self.step);
+        }
+        let n = self.net.dof();
+        self.step.copy_from_slice(&self.g);
+        self.damped_solve_free(n);
+        Ok(&self.step)
+    }
+
+    /// Moves `q`, polished within `params`' tolerance, toward `rest` within the null space of the
+    /// pulled points: each step is the wish `rest − q` less its part the points would feel,
+    /// followed by a polish; a step is kept only when the posture stays within the tolerance and
+    /// comes nearer `rest`. The secondary objective of a redundant body; a body without a null
+    /// space ends where it started. `q` must already be within the tolerance.
+    pub fn rest_in_null_space(
+        &mut self,
+        fields: &Fields,
+        q: &mut [f64],
+        rest: &[f64],
+        params: &PolishParams,
+    ) -> Result<PolishSummary> {
+        params.validate()?;
+        self.net.check_posture(rest)?;
+        self.net.check_posture(q)?;
+        self.net.eval(&mut self.cur, q)?;
+        let (_, mut worst) = cost_of(fields, &self.cur.x);
+        let mut summary = PolishSummary {
+            worst_mm: worst,
+            iterations: 0,
+        };
+        if worst > params.tolerance_mm {
+            return Ok(summary);
+        }
+        let n = self.net.dof();
+        let mut d = distance2(q, rest);
+        for _ in 0..NULL_ITERATIONS {
+            self.net.eval(&mut self.cur, q)?;
+            self.normal_equations(fields, q);
+            // The wish, on the joints that can move toward the rest posture.
+            for (k, l) in self.net.limits.iter().enumerate() {
+                let w = rest[k] - q[k];
+                let blocked = (q[k] <= l.min && w < 0.0) || (q[k] >= l.max && w > 0.0);
+                self.free[k] = self.net.admittance[k] > 0.0 && !blocked;
+                self.wish[k] = if self.free[k] { w } else { 0.0 };
+            }
+            // Its part in the points' row space, (JᵀJ + μI)⁻¹ JᵀJ w, comes off.
+            for i in 0..n {
+                self.step[i] = if self.free[i] {
+                    (0..n)
+                        .map(|j| self.jtj[i.min(j) * n + i.max(j)] * self.wish[j])
+                        .sum()
+                } else {
+                    0.0
+                };
+            }
+            self.damped_solve_free(n);
+            for i in 0..n {
+                self.wish[i] -= self.step[i];
+            }
+            let largest = self.wish.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if largest < NULL_STOP_RAD {
+                break;
+            }
+            let mut s = (NULL_STEP_RAD / largest).min(1.0);
+            let mut kept = false;
+            for _ in 0..4 {
+                for (k, l) in self.net.limits.iter().enumerate() {
+                    self.q_null[k] = (q[k] + s * self.wish[k]).clamp(l.min, l.max);
+                }
+                let mut trial = std::mem::take(&mut self.q_null);
+                let p = self.polish(fields, &mut trial, params);
+                self.q_null = trial;
+                let p = p?;
+                summary.iterations += p.iterations + 1;
+                let dt = distance2(&self.q_null, rest);
+                if p.worst_mm <= params.tolerance_mm && dt < d {
+                    q.copy_from_slice(&self.q_null);
+                    (d, worst) = (dt, p.worst_mm);
+                    kept = true;
+                    break;
+                }
+                s *= 0.25;
+            }
+            if !kept {
+                break;
+            }
+        }
+        self.net.eval(&mut self.cur, q)?;
+        summary.worst_mm = worst;
+        Ok(summary)
+    }
+
+    /// Solves `(JᵀJ + μI) x = step` over the free joints in place (`step` zero elsewhere), `μ` a
+    /// tiny share of JᵀJ's largest diagonal: the minimum-norm solve, regularised only enough to
+    /// factor a rank-deficient JᵀJ.
+    fn damped_solve_free(&mut self, n: usize) {
+        let scale = (0..n)
+            .filter(|&i| self.free[i])
+            .map(|i| self.jtj[i * n + i])
+            .fold(0.0, f64::max)
+            .max(1e-300);
+        let mu = 1e-9 * scale;
+        for i in 0..n {
+            for j in 0..n {
+                self.a[i * n + j] = if self.free[i] && self.free[j] {
+                    self.jtj[i.min(j) * n + i.max(j)]
+                } else {
+                    0.0
+                };
+            }
+            self.a[i * n + i] += if self.free[i] { mu } else { 1.0 };
+            if !self.free[i] {
+                self.step[i] = 0.0;
+            }
+        }
+        if !cholesky_solve(&mut self.a, n, &mut self.step) {
+            self.step.iter_mut().for_each(|v| *v = 0.0);
+        }
+    }
+}
+
+/// The squared distance between two postures (rad²).
+fn distance2(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum()
 }
 
 /// Half the squared residual over the attractors, and the largest point residual (mm).

@@ -20,6 +20,7 @@ mod planner;
 mod pmp;
 mod pose;
 mod pose_mlp;
+mod pose_path;
 mod ros2_planner;
 mod schema;
 mod shipped_schema;
