@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::pmp::batch::ReachResult;
 use crate::pmp::network::NetworkWorkspace;
 use crate::pmp::orientation;
-use crate::pmp::polish::{PolishParams, PolishSummary, Polisher};
+use crate::pmp::polish::{NullSpaceParams, PolishParams, PolishSummary, Polisher};
 use crate::pmp::relax::Relaxation;
 use crate::pmp::{Attractor, Fields, JointField, Stiffness, Verdict};
 
@@ -23,6 +23,14 @@ pub const BRANCH_FACTOR: f64 = 5.0;
 /// count. Far below any flip (an elbow or a wrist turning over moves a joint by a large fraction
 /// of π).
 pub const BRANCH_FLOOR_RAD: f64 = 0.05;
+
+/// A path step's drift toward the rest posture: one short step, well inside
+/// [`BRANCH_FLOOR_RAD`], so a posture that starts far from its rest settles over many goals
+/// rather than jumping at one.
+const PATH_NULL_SPACE: NullSpaceParams = NullSpaceParams {
+    max_step_rad: 0.02,
+    max_iterations: 1,
+};
 
 /// One goal of a path, reached.
 #[derive(Debug, Clone, PartialEq)]
@@ -217,6 +225,19 @@ impl Body {
         })
     }
 
+    /// The largest motion of a joint (rad) that reaching `goal` from posture `q` requires by the
+    /// linearised body model at `q`: the least-norm joint motion that carries the hand and its
+    /// markers to the goal. What [`on_branch`] weighs a step against.
+    pub fn pose_least_motion_rad(&self, goal: &PoseGoal, q: &[f64]) -> Result<f64> {
+        let (axes, t) = pose_targets(0, goal, self.marker_lever_mm()?)?;
+        let fields = self.pose_fields(&axes, &t)?;
+        let mut polisher = Polisher::new(&self.twin.body);
+        Ok(polisher
+            .least_motion(&fields, q)?
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs())))
+    }
+
     /// The attractors of one pose goal: the hand and the marker axes it pulls, to `targets`
     /// (mm).
     fn pose_fields(&self, axes: &[usize], targets: &[[f64; 3]]) -> Result<Fields> {
@@ -289,7 +310,7 @@ impl Body {
         let p = polisher.polish(fields, q, polish)?;
         match &self.pose_rest {
             Some(rest) if p.worst_mm <= polish.tolerance_mm => {
-                polisher.rest_in_null_space(fields, q, rest, polish)
+                polisher.rest_in_null_space(fields, q, rest, polish, &PATH_NULL_SPACE)
             }
             _ => Ok(p),
         }

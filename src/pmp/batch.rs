@@ -5,7 +5,7 @@ use rayon::prelude::*;
 
 use super::field::{Attractor, Fields, JointField, Stiffness};
 use super::network::PmpNetwork;
-use super::polish::{PolishParams, Polisher};
+use super::polish::{NullSpaceParams, PolishParams, Polisher};
 use super::relax::{RelaxParams, Relaxation, Verdict};
 use crate::error::Result;
 
@@ -175,9 +175,13 @@ fn polished_one(
         if let Some(rest) = rest
             && p.worst_mm <= polish.tolerance_mm
         {
-            p = s
-                .polisher
-                .rest_in_null_space(&fields, &mut s.q, rest, polish)?;
+            p = s.polisher.rest_in_null_space(
+                &fields,
+                &mut s.q,
+                rest,
+                polish,
+                &NullSpaceParams::default(),
+            )?;
         }
         if p.worst_mm < best.0 {
             best = (p.worst_mm, r.steps, (k > 0).then(|| k - 1));

@@ -67,12 +67,26 @@ pub struct PolishSummary {
     pub iterations: usize,
 }
 
-/// How far one step of the null-space search may move any joint (rad): short enough that the
-/// polish after it starts within its quadratic range.
-const NULL_STEP_RAD: f64 = 0.2;
+/// How a search toward a rest posture within the null space runs
+/// ([`Polisher::rest_in_null_space`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NullSpaceParams {
+    /// How far one step may move any joint (rad).
+    pub max_step_rad: f64,
+    /// At most this many steps.
+    pub max_iterations: usize,
+}
 
-/// At most this many steps toward a rest posture within the null space.
-const NULL_ITERATIONS: usize = 12;
+impl Default for NullSpaceParams {
+    /// Steps short enough that the polish after each starts within its quadratic range, and
+    /// enough of them to settle a posture that starts far from the rest posture.
+    fn default() -> Self {
+        NullSpaceParams {
+            max_step_rad: 0.2,
+            max_iterations: 30,
+        }
+    }
+}
 
 /// The null-space search stops once its projected step is below this on every joint (rad).
 const NULL_STOP_RAD: f64 = 1e-5;
@@ -277,8 +291,15 @@ impl Polisher<'_> {
         q: &mut [f64],
         rest: &[f64],
         params: &PolishParams,
+        null: &NullSpaceParams,
     ) -> Result<PolishSummary> {
         params.validate()?;
+        if !(null.max_step_rad.is_finite() && null.max_step_rad > 0.0) {
+            return Err(Error::Invalid(format!(
+                "null space: max_step_rad = {:e} must be a finite number > 0",
+                null.max_step_rad
+            )));
+        }
         self.net.check_posture(rest)?;
         self.net.check_posture(q)?;
         self.net.eval(&mut self.cur, q)?;
@@ -292,7 +313,7 @@ impl Polisher<'_> {
         }
         let n = self.net.dof();
         let mut d = distance2(q, rest);
-        for _ in 0..NULL_ITERATIONS {
+        for _ in 0..null.max_iterations {
             self.net.eval(&mut self.cur, q)?;
             self.normal_equations(fields, q);
             // The wish, on the joints that can move toward the rest posture.
@@ -320,7 +341,7 @@ impl Polisher<'_> {
             if largest < NULL_STOP_RAD {
                 break;
             }
-            let mut s = (NULL_STEP_RAD / largest).min(1.0);
+            let mut s = (null.max_step_rad / largest).min(1.0);
             let mut kept = false;
             for _ in 0..4 {
                 for (k, l) in self.net.limits.iter().enumerate() {

@@ -65,10 +65,97 @@ pub fn write_pose_precision(r: &PrecisionResult, dir: &ReportDir, command: &str)
             md += &format!("- {robot}: {mm:.1e} mm, {deg:.1e}°\n");
         }
     }
+    md += &learnt_table(r);
+    md += &paths_table(r);
     dir.write("pose_precision.md", &md)?;
     dir.write(
         "pose_precision.json",
         &serde_json::to_string_pretty(r).expect("results serialise"),
     )?;
     Ok(())
+}
+
+/// The learnt chain schema's rows beside the exact body's: success by the description, and the
+/// median time over the exact body's.
+fn learnt_table(r: &PrecisionResult) -> String {
+    if r.learnt.is_empty() {
+        return String::new();
+    }
+    let mut md = "\n## On a learnt chain schema\n\nThe same goals, one at a time on the pinned \
+                  core, reached by the body with a kinematic-chain schema fitted to babbled \
+                  samples of the description (its hand's markers among the points), judged by \
+                  the description.\n\n\
+                  | robot | loose | tight | median | learnt over exact |\n|---|---|---|---|---|\n"
+        .to_string();
+    for l in &r.learnt {
+        let exact = r
+            .rows
+            .iter()
+            .find(|x| x.robot == l.robot && x.solver == "bodyschema");
+        md += &format!(
+            "| {} | {:.1} % | {:.1} % | {:.0} µs | {} |\n",
+            l.robot,
+            100.0 * l.loose,
+            100.0 * l.tight,
+            l.median_us,
+            exact.map_or("—".into(), |e| format!(
+                "{:.2}×",
+                l.median_us / e.median_us
+            ))
+        );
+    }
+    md
+}
+
+/// The paths' rows: followed share, complete paths, branch changes, the largest joint motion
+/// per mm and the median step time.
+fn paths_table(r: &PrecisionResult) -> String {
+    let Some(first) = r.paths.first() else {
+        return String::new();
+    };
+    let goals: usize = r
+        .paths
+        .iter()
+        .filter(|p| p.robot == first.robot && p.solver == first.solver)
+        .map(|p| p.goals)
+        .sum();
+    let mut md = format!(
+        "\n## Along paths: no flips\n\n{} paths per robot ({goals} goals on the first robot): \
+         the description's hand poses along a straight joint-space segment of {} rad from a \
+         seeded posture in the middle 80 % of every range, sampled so the hand moves at most {} \
+         mm between goals; a continuous solution exists. bodyschema follows each with \
+         `Body::reach_pose_path` (each goal from the last one's posture, no restart; it ends a \
+         path where a goal is not reached or only by a jump, and says so). TRAC-IK is seeded \
+         with its previous answer. A step changes branch when a joint moves more than {}× the \
+         least joint motion the step requires (the least-norm solve at the previous posture) \
+         plus {:.1}°. With a rest posture: the arm held toward the middle of its ranges within its null space (`Body::set_pose_rest`). Followed: within {} mm and {}° by the description and on the branch.\n\n\
+         | robot | solver | followed | complete paths | branch changes | said broken | largest \
+         joint motion | median step |\n|---|---|---|---|---|---|---|---|\n",
+        first.paths,
+        r.path_config.span_rad,
+        r.path_config.step_mm,
+        crate::body::BRANCH_FACTOR,
+        crate::body::BRANCH_FLOOR_RAD.to_degrees(),
+        TIGHT.0,
+        TIGHT.1
+    );
+    for p in &r.paths {
+        md += &format!(
+            "| {} | {} | {:.1} % | {} of {} | {} | {} | {:.2}°/mm | {:.0} µs |\n",
+            p.robot,
+            p.solver,
+            100.0 * p.followed,
+            p.complete,
+            p.paths,
+            p.branch_changes,
+            if p.solver.starts_with("bodyschema") {
+                p.said_broken.to_string()
+            } else {
+                "—".into()
+            },
+            p.max_deg_per_mm,
+            p.median_us
+        );
+    }
+    md
 }

@@ -805,6 +805,104 @@ fn a_targets_file_with_orientations_reaches_pose_goals() {
     );
 }
 
+/// `reach --targets F --path` follows the poses on one branch, each step's joint motion in its
+/// row; a path that leaves the workspace fails, naming the goal where it breaks; a rest posture
+/// of the wrong length is refused.
+#[test]
+fn a_pose_path_is_followed_on_one_branch_and_its_break_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = bodyschema::body::Body::builtin("staubli-tx90l")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    let pose_row = |q: &[f64], shift_mm: f64| {
+        let x = body.fk(q).unwrap();
+        let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
+        let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
+        let u = nalgebra::UnitQuaternion::from_matrix(&r);
+        let p = x[0].map(|v| v * 1e3);
+        format!(
+            "{},{},{},{},{},{},{}\n",
+            p[0] + shift_mm,
+            p[1],
+            p[2],
+            u.w,
+            u.i,
+            u.j,
+            u.k
+        )
+    };
+    // 41 poses along a joint-space sweep of 0.4 rad from the start: steps of a few mm.
+    let mut rows = String::from("x,y,z,qw,qx,qy,qz\n");
+    for i in 0..=40 {
+        let mut q = body.start().to_vec();
+        let s = 0.01 * i as f64;
+        q[0] += s;
+        q[2] -= 0.5 * s;
+        q[4] += s;
+        rows += &pose_row(&q, 0.0);
+    }
+    let file = dir.path().join("path.csv");
+    std::fs::write(&file, rows).unwrap();
+    let f = file.to_str().unwrap();
+    let out = dir.path().join("r.csv");
+    let o = run(&[
+        "reach",
+        "staubli-tx90l",
+        "--exact",
+        "--targets",
+        f,
+        "--path",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let (stdout, err) = text(&o);
+    assert!(o.status.success(), "{stdout}{err}");
+    assert!(err.contains("41 of 41 pose goals followed"), "{err}");
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    assert_eq!(csv.lines().count(), 42);
+    for line in csv.lines().skip(2) {
+        let c: Vec<&str> = line.split(',').collect();
+        let num = |n: &str| c[col(n)].parse::<f64>().unwrap();
+        assert_eq!(c[col("verdict")], "reached", "{line}");
+        assert!(num("true_error_mm") <= 0.01, "{line}");
+        // The sweep moves no joint more than 0.01 rad (0.57°) a step.
+        assert!(num("jump_deg") <= 2.0 * 0.57, "{line}");
+    }
+    // Straight out along x in 5 mm steps: the arm runs out of reach on the way.
+    let mut rows = String::from("x,y,z,qw,qx,qy,qz\n");
+    for i in 0..400 {
+        rows += &pose_row(body.start(), 5.0 * i as f64);
+    }
+    std::fs::write(&file, rows).unwrap();
+    fails_with(
+        &[
+            "reach",
+            "staubli-tx90l",
+            "--exact",
+            "--targets",
+            f,
+            "--path",
+        ],
+        "the path breaks: goal",
+    );
+    fails_with(
+        &[
+            "reach",
+            "staubli-tx90l",
+            "--exact",
+            "--targets",
+            f,
+            "--rest",
+            "0,0,0",
+        ],
+        "--rest",
+    );
+}
+
 /// A pose file's results give each goal's time and errors at TRAC-IK's precision by default; a
 /// bad tolerance, and an orientation tolerance for point goals, are refused by name.
 #[test]

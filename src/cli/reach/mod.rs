@@ -96,6 +96,14 @@ pub struct Args {
     /// A pose goal: the hand's orientation within this (deg; default 1e-5 rad, TRAC-IK's).
     #[arg(long, conflicts_with_all = ["task", "plan"])]
     pub tolerance_deg: Option<f64>,
+    /// A targets file of poses as a path: each goal from the last one's posture on one branch;
+    /// the results stop where no continuous solution is found, and say why.
+    #[arg(long, requires = "targets")]
+    pub path: bool,
+    /// Pose goals: a rest posture (deg, one value per joint) a redundant arm moves toward within
+    /// its null space once the hand is within the tolerance.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub rest: Vec<f64>,
     /// Results CSV (default: standard output).
     #[arg(long, value_name = "FILE")]
     pub out: Option<PathBuf>,
@@ -206,10 +214,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(f) = &a.targets
         && let Some(goals) = bodyschema::body::targets::read_pose_goals(f)?
     {
-        return pose::reach_poses(&a, &goals);
+        return if a.path {
+            pose::reach_pose_path(&a, &goals)
+        } else {
+            pose::reach_poses(&a, &goals)
+        };
     }
     if a.tolerance_deg.is_some() {
         bail!("--tolerance-deg is for pose goals (--orientation, or a targets file of poses)");
+    }
+    if a.path || !a.rest.is_empty() {
+        bail!("--path and --rest are for pose goals (a targets file of poses)");
     }
     let mut body = body(&a)?;
     let rows = point_rows(&a, &body)?;

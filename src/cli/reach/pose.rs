@@ -1,7 +1,7 @@
 //! `reach --orientation` and a targets file of poses: pose goals through the front door.
 
 use anyhow::{Context, bail};
-use bodyschema::body::{Body, Orientation, PoseGoal, PoseTolerance, Verdict};
+use bodyschema::body::{Body, Orientation, PoseGoal, PoseReach, PoseTolerance, Verdict};
 use bodyschema::report::Csv;
 
 use super::{Args, parse_target};
@@ -39,13 +39,15 @@ fn pose_body(a: &Args) -> anyhow::Result<Body> {
             .map_or(default.orientation_rad, f64::to_radians),
     })
     .context("--tolerance-mm / --tolerance-deg")?;
+    if !a.rest.is_empty() {
+        let rest: Vec<f64> = a.rest.iter().map(|d| d.to_radians()).collect();
+        body.set_pose_rest(Some(&rest)).context("--rest")?;
+    }
     Ok(body)
 }
 
-/// Reaches every pose goal of a targets CSV on all cores; one result row per goal.
-pub(super) fn reach_poses(a: &Args, goals: &[PoseGoal]) -> anyhow::Result<()> {
-    let body = pose_body(a)?;
-    let results = body.reach_pose(goals)?;
+/// The results CSV's columns: the goal, the joints, the errors, and `extra` after them.
+fn result_header(body: &Body, extra: &[&str]) -> Csv {
     let mut header: Vec<String> = ["target", "x_mm", "y_mm", "z_mm"]
         .iter()
         .map(|s| s.to_string())
@@ -62,31 +64,78 @@ pub(super) fn reach_poses(a: &Args, goals: &[PoseGoal]) -> anyhow::Result<()> {
             "time_us",
         ]
         .iter()
+        .chain(extra)
         .map(|s| s.to_string()),
     );
     let hs: Vec<&str> = header.iter().map(String::as_str).collect();
-    let mut csv = Csv::new(&hs);
-    for (i, (g, r)) in goals.iter().zip(&results).enumerate() {
-        let mut row = vec![i.to_string()];
-        row.extend(g.position_m.iter().map(|v| format!("{:.4}", v * 1e3)));
-        row.extend(r.reach.q.iter().map(|v| format!("{:.5}", v.to_degrees())));
-        // Errors in full: at the default tolerance they are micrometres and thousandths of a
-        // degree.
-        row.push(format!("{:.3e}", r.reach.residual_m * 1e3));
-        row.push(format!("{:.3e}", r.orientation_error_rad.to_degrees()));
-        row.push(format!("{:.3e}", r.reach.true_miss_m(g.position_m) * 1e3));
-        row.push(format!("{:.3e}", r.true_orientation_error_rad.to_degrees()));
-        row.push(
-            if r.reach.reached() {
-                "reached"
-            } else {
-                "out_of_reach"
-            }
-            .into(),
-        );
-        row.push(r.reach.restarts.to_string());
-        row.push(format!("{:.1}", r.time_s * 1e6));
+    Csv::new(&hs)
+}
+
+/// Goal `i`'s result row, before any extra columns.
+fn result_row(i: usize, g: &PoseGoal, r: &PoseReach) -> Vec<String> {
+    let mut row = vec![i.to_string()];
+    row.extend(g.position_m.iter().map(|v| format!("{:.4}", v * 1e3)));
+    row.extend(r.reach.q.iter().map(|v| format!("{:.5}", v.to_degrees())));
+    // Errors in full: at the default tolerance they are micrometres and thousandths of a
+    // degree.
+    row.push(format!("{:.3e}", r.reach.residual_m * 1e3));
+    row.push(format!("{:.3e}", r.orientation_error_rad.to_degrees()));
+    row.push(format!("{:.3e}", r.reach.true_miss_m(g.position_m) * 1e3));
+    row.push(format!("{:.3e}", r.true_orientation_error_rad.to_degrees()));
+    row.push(
+        if r.reach.reached() {
+            "reached"
+        } else {
+            "out_of_reach"
+        }
+        .into(),
+    );
+    row.push(r.reach.restarts.to_string());
+    row.push(format!("{:.1}", r.time_s * 1e6));
+    row
+}
+
+/// Follows the pose goals of a targets CSV as a path on one branch; one result row per goal
+/// followed, with each step's largest joint motion and the least the step required. Where the
+/// path breaks, standard error says why and the command fails.
+pub(super) fn reach_pose_path(a: &Args, goals: &[PoseGoal]) -> anyhow::Result<()> {
+    let body = pose_body(a)?;
+    let out = body.reach_pose_path(goals, body.start())?;
+    let mut csv = result_header(&body, &["jump_deg", "joint", "required_deg"]);
+    let names = body.joint_names();
+    for (i, (g, s)) in goals.iter().zip(&out.steps).enumerate() {
+        let mut row = result_row(i, g, &s.reach);
+        row.push(format!("{:.5}", s.jump_rad.to_degrees()));
+        row.push(names[s.joint].to_string());
+        row.push(format!("{:.5}", s.required_rad.to_degrees()));
         csv.row(&row);
+    }
+    let text = csv.finish();
+    match &a.out {
+        Some(f) => {
+            bodyschema::io::write_atomic(f, text.as_bytes())?;
+            eprintln!(
+                "{} of {} pose goals followed on one branch; results in {}",
+                out.steps.len(),
+                goals.len(),
+                f.display()
+            );
+        }
+        None => print!("{text}"),
+    }
+    if let Some(b) = &out.broken {
+        bail!("the path breaks: {b}");
+    }
+    Ok(())
+}
+
+/// Reaches every pose goal of a targets CSV on all cores; one result row per goal.
+pub(super) fn reach_poses(a: &Args, goals: &[PoseGoal]) -> anyhow::Result<()> {
+    let body = pose_body(a)?;
+    let results = body.reach_pose(goals)?;
+    let mut csv = result_header(&body, &[]);
+    for (i, (g, r)) in goals.iter().zip(&results).enumerate() {
+        csv.row(&result_row(i, g, r));
     }
     let text = csv.finish();
     match &a.out {

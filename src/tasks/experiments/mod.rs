@@ -16,6 +16,7 @@ pub mod act;
 pub mod assembly;
 pub mod chain;
 pub mod pose;
+pub mod pose_paths;
 pub mod pose_precision;
 pub mod reach;
 pub mod reach_figures;

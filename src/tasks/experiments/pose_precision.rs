@@ -11,7 +11,8 @@ use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use nalgebra::{Isometry3, Quaternion, UnitQuaternion};
 
 use super::Progress;
-use crate::body::{Body, PoseGoal};
+use super::pose_paths::{PathConfig, PathRow, follow_paths, paths};
+use crate::body::{Body, BodyBuilder, BodySpec, PoseGoal};
 use crate::error::{Error, Result};
 use crate::kinematics::urdf;
 use crate::pmp::orientation::Orientation;
@@ -33,6 +34,10 @@ pub struct PrecisionConfig {
     pub core: usize,
     /// Where the iCub's URDF (written from its description for TRAC-IK) goes.
     pub scratch: PathBuf,
+    /// The paths followed on each robot.
+    pub paths: PathConfig,
+    /// Babbled samples the learnt chain schema of each robot is fitted to; 0: no learnt row.
+    pub learnt_samples: usize,
 }
 
 impl Default for PrecisionConfig {
@@ -45,6 +50,8 @@ impl Default for PrecisionConfig {
             python: "python3".into(),
             core: 0,
             scratch: std::env::temp_dir(),
+            paths: PathConfig::default(),
+            learnt_samples: 2000,
         }
     }
 }
@@ -53,6 +60,8 @@ impl PrecisionConfig {
     /// 20 goals per robot: seconds.
     pub fn quick(mut self) -> Self {
         self.goals = 20;
+        self.paths.paths = 2;
+        self.learnt_samples = 500;
         self
     }
 }
@@ -95,6 +104,13 @@ pub struct PrecisionResult {
     pub model_gap: Vec<(String, f64, f64)>,
     /// The cores the batches ran on.
     pub threads: usize,
+    /// The paths' settings.
+    pub path_config: PathConfig,
+    /// Per robot, the body's paths and TRAC-IK's.
+    pub paths: Vec<PathRow>,
+    /// Per robot, the body with a chain schema learnt from babbling, on the same goals, one at
+    /// a time on the pinned core.
+    pub learnt: Vec<SolverRow>,
 }
 
 /// One robot of the report: its label, the exact body for pose goals, and its URDF for TRAC-IK
@@ -103,6 +119,7 @@ struct Case {
     label: String,
     body: Body,
     urdf: (PathBuf, String, String),
+    spec: BodySpec,
 }
 
 fn cases(cfg: &PrecisionConfig) -> Result<Vec<Case>> {
@@ -118,33 +135,32 @@ fn cases(cfg: &PrecisionConfig) -> Result<Vec<Case>> {
         ),
     ] {
         let path = cfg.fixtures.join(file);
-        let body = Body::urdf(&path, base, tip)
-            .exact()
-            .pose_goals(super::pose::LEVER_M)
-            .build()?;
+        let b = Body::urdf(&path, base, tip);
+        let spec = b.spec().clone();
+        let body = b.exact().pose_goals(super::pose::LEVER_M).build()?;
         out.push(Case {
             label: label.into(),
             body,
             urdf: (path, base.into(), tip.into()),
+            spec,
         });
     }
-    let icub = Body::builtin("icub")
-        .chain("right_arm_torso")
-        .exact()
-        .pose_goals(super::pose::LEVER_M)
-        .build()?;
+    let b = Body::builtin("icub").chain("right_arm_torso");
+    let spec = b.spec().clone();
+    let icub = b.exact().pose_goals(super::pose::LEVER_M).build()?;
     let path = cfg.scratch.join("bodyschema-icub.urdf");
     crate::io::write_atomic(&path, urdf::to_urdf(icub.chain().model()).as_bytes())?;
     out.push(Case {
         label: "iCub arm + torso (10 DoF)".into(),
         body: icub,
         urdf: (path, "root".into(), "r_palm".into()),
+        spec,
     });
     Ok(out)
 }
 
 /// The TRAC-IK worker process.
-struct TracIk {
+pub struct TracIk {
     child: Child,
     stdin: ChildStdin,
     stdout: BufReader<ChildStdout>,
@@ -223,7 +239,7 @@ impl TracIk {
 
     /// TRAC-IK's answer to `goal` from `seed`: the time of its call (µs), and the posture if it
     /// found one.
-    fn ik(&mut self, goal: &PoseGoal, seed: &[f64]) -> Result<(f64, Option<Vec<f64>>)> {
+    pub(super) fn ik(&mut self, goal: &PoseGoal, seed: &[f64]) -> Result<(f64, Option<Vec<f64>>)> {
         let Orientation::Full(q) = goal.orientation else {
             return Err(Error::Invalid("TRAC-IK takes full poses".into()));
         };
@@ -287,7 +303,7 @@ fn gap(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
 const LIMIT_SLACK: f64 = 1e-6;
 
 /// A posture's errors from `goal` (mm, deg) by the description, `None` outside the limits.
-fn judge(body: &Body, goal: &PoseGoal, q: &[f64]) -> Result<Option<(f64, f64)>> {
+pub(super) fn judge(body: &Body, goal: &PoseGoal, q: &[f64]) -> Result<Option<(f64, f64)>> {
     let outside =
         body.limits().iter().zip(q).any(|((lo, hi), v)| {
             !(v.is_finite() && *v >= lo - LIMIT_SLACK && *v <= hi + LIMIT_SLACK)
@@ -357,6 +373,7 @@ pub fn pose_precision(cfg: &PrecisionConfig, log: Progress) -> Result<PrecisionR
         .map_err(|e| Error::Invalid(format!("a one-thread pool: {e}")))?;
     let mut rows = Vec::new();
     let mut model_gap = Vec::new();
+    let (mut path_rows, mut learnt_rows) = (Vec::new(), Vec::new());
     for case in cases(cfg)? {
         let body = &case.body;
         let goals = super::pose::goals(body, cfg.goals, cfg.seed, false)?;
@@ -394,6 +411,32 @@ pub fn pose_precision(cfg: &PrecisionConfig, log: Progress) -> Result<PrecisionR
             rows.push(row(&case.label, "TRAC-IK", &theirs, None));
             model_gap.push((case.label.clone(), worst_gap.0, worst_gap.1));
         }
+        let cases = paths(body, &cfg.paths)?;
+        let label = (case.label.as_str(), "bodyschema");
+        path_rows.extend(follow_paths(label, body, &cases, &one, tracik.as_mut())?);
+        if cfg.learnt_samples > 0 {
+            let learnt = learnt_body(&case, cfg)?;
+            let mut times = Vec::with_capacity(goals.len());
+            for g in &goals {
+                let r = one
+                    .install(|| learnt.reach_pose(std::slice::from_ref(g)))?
+                    .pop()
+                    .expect("one goal, one reach");
+                times.push((judge(body, g, &r.reach.q)?, r.time_s * 1e6));
+            }
+            learnt_rows.push(row(&case.label, "bodyschema, learnt chain", &times, None));
+        }
+        if body.dof() > 6 {
+            // A redundant arm held toward the middle of its ranges within its null space.
+            let mid: Vec<f64> = body.limits().iter().map(|(a, b)| 0.5 * (a + b)).collect();
+            let mut held = BodyBuilder::of_spec(case.spec.clone())
+                .exact()
+                .pose_goals(super::pose::LEVER_M)
+                .build()?;
+            held.set_pose_rest(Some(&mid))?;
+            let label = (case.label.as_str(), "bodyschema, rest posture");
+            path_rows.extend(follow_paths(label, &held, &cases, &one, None)?);
+        }
         let last: Vec<String> = rows
             .iter()
             .rev()
@@ -414,5 +457,36 @@ pub fn pose_precision(cfg: &PrecisionConfig, log: Progress) -> Result<PrecisionR
         rows,
         model_gap,
         threads: rayon::current_num_threads(),
+        path_config: cfg.paths,
+        paths: path_rows,
+        learnt: learnt_rows,
     })
+}
+
+/// The case's robot with a chain schema fitted to `cfg.learnt_samples` babbled samples of its
+/// description (its hand's markers among the points), for pose goals.
+fn learnt_body(case: &Case, cfg: &PrecisionConfig) -> Result<Body> {
+    use crate::babble::{BabbleParams, babble};
+    use crate::schema::chain_fit::ChainFitParams;
+    use crate::schema::fit::fit_chain_schema;
+    let chain = case.body.chain();
+    let data = babble(
+        chain,
+        &BabbleParams {
+            samples: cfg.learnt_samples,
+            seed: cfg.seed,
+            ..BabbleParams::default()
+        },
+    )?;
+    let (schema, _) = fit_chain_schema(
+        &data,
+        Some(chain),
+        false,
+        &ChainFitParams::default(),
+        &mut |_, _| true,
+    )?;
+    BodyBuilder::of_spec(case.spec.clone())
+        .schema(schema)
+        .pose_goals(super::pose::LEVER_M)
+        .build()
 }
