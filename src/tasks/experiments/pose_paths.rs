@@ -174,15 +174,26 @@ impl Tally {
                 prev = None;
                 continue;
             };
-            let tight = judge(body, g, q)?.is_some_and(|(mm, deg)| mm <= TIGHT.0 && deg <= TIGHT.1);
-            let mut ok = tight;
+            let Some((mm, deg)) = judge(body, g, q)? else {
+                // Outside the limits: a failure, and no posture to step from.
+                all = false;
+                prev = None;
+                continue;
+            };
+            let mut ok = mm <= TIGHT.0 && deg <= TIGHT.1;
             if let Some(p) = prev {
                 let jump = p
                     .iter()
                     .zip(q)
                     .map(|(a, b)| (a - b).abs())
                     .fold(0.0, f64::max);
-                let required = body.pose_least_motion_rad(g, p)?;
+                // Within the limits up to pytracik's single-precision slack: held to them.
+                let held: Vec<f64> = p
+                    .iter()
+                    .zip(body.limits())
+                    .map(|(v, (lo, hi))| v.clamp(lo, hi))
+                    .collect();
+                let required = body.pose_least_motion_rad(g, &held)?;
                 if !on_branch(jump, required) {
                     self.branch_changes += 1;
                     ok = false;
