@@ -34,6 +34,7 @@ mod builder;
 mod goals;
 mod motion;
 mod pose;
+mod pose_polish;
 mod spec;
 pub mod start;
 pub mod targets;

@@ -180,7 +180,7 @@ impl Body {
 
     /// A polished batch result as a pose reach: its errors measured at its posture, its verdict
     /// the pose tolerance's.
-    fn pose_reach_of(
+    pub(super) fn pose_reach_of(
         &self,
         goal: &PoseGoal,
         r: crate::pmp::batch::ReachResult,
@@ -305,7 +305,7 @@ impl Body {
         self.orientation_errors(o, q, &mut ws)
     }
 
-    fn marker_lever_mm(&self) -> Result<f64> {
+    pub(super) fn marker_lever_mm(&self) -> Result<f64> {
         self.marker_lever_mm.ok_or_else(|| {
             Error::Invalid(
                 "pose goals: build the body with .pose_goals(lever_m) (markers on its hand)".into(),
@@ -341,7 +341,7 @@ impl Body {
 pub const HANDOVER_MM: f64 = 1.0;
 
 /// `relax` ending its equilibrium at the handover.
-fn handover(relax: &crate::pmp::RelaxParams) -> crate::pmp::RelaxParams {
+pub(super) fn handover(relax: &crate::pmp::RelaxParams) -> crate::pmp::RelaxParams {
     crate::pmp::RelaxParams {
         tolerance_mm: relax.tolerance_mm.max(HANDOVER_MM),
         ..relax.clone()
@@ -350,7 +350,11 @@ fn handover(relax: &crate::pmp::RelaxParams) -> crate::pmp::RelaxParams {
 
 /// The hand's and its pulled markers' targets (mm) for pose goal `i`, and which marker axes
 /// it pulls.
-fn pose_targets(i: usize, g: &PoseGoal, lever_mm: f64) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
+pub(super) fn pose_targets(
+    i: usize,
+    g: &PoseGoal,
+    lever_mm: f64,
+) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
     let max_m = crate::pmp::field::MAX_TARGET_MM * 1e-3;
     if !g
         .position_m

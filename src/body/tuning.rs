@@ -20,7 +20,7 @@
 
 use std::time::Instant;
 
-use super::{Body, Motion, PointGoals, PointsReach};
+use super::{Body, Motion, PointGoals, PointsReach, PoseTolerance};
 use crate::error::{Error, Result};
 use crate::pmp::{Attractor, Fields, JointField, RelaxParams, Relaxation, Stiffness, TimeBase};
 
@@ -40,11 +40,14 @@ pub struct Tuning {
     pub restarts: Option<usize>,
     /// Work past this instant is cut off with [`Error::DeadlinePassed`].
     pub deadline: Option<Instant>,
+    /// How close a pose goal is reached ([`Body::reach_pose_tuned`]), in place of the body's
+    /// [`Body::pose_tolerance`].
+    pub pose_tolerance: Option<PoseTolerance>,
 }
 
 impl Body {
     /// The relaxation settings and restart postures a reach tuned by `t` uses, checked.
-    fn tuned(&self, t: &Tuning) -> Result<(RelaxParams, &[Vec<f64>])> {
+    pub(super) fn tuned(&self, t: &Tuning) -> Result<(RelaxParams, &[Vec<f64>])> {
         let mut p = self.relax.clone();
         if let Some(tau) = t.tau_s {
             p.time_base = TimeBase::minimum_jerk(tau)?;
@@ -62,6 +65,9 @@ impl Body {
             p.deadline = t.deadline;
         }
         p.validate()?;
+        if let Some(pose) = &t.pose_tolerance {
+            pose.validate()?;
+        }
         let restarts = match t.restarts {
             None => &self.restarts[..],
             Some(n) => self.restarts.get(..n).ok_or_else(|| {
@@ -74,13 +80,16 @@ impl Body {
         Ok((p, restarts))
     }
 
-    /// Makes `t` the body's own settings: every later reach relaxes so, and tries only the
-    /// restarts it keeps.
+    /// Makes `t` the body's own settings: every later reach relaxes so, tries only the
+    /// restarts it keeps, and reaches pose goals to its pose tolerance.
     pub fn tune(&mut self, t: &Tuning) -> Result<()> {
         let (relax, restarts) = self.tuned(t)?;
         let restarts = restarts.to_vec();
         self.relax = relax;
         self.restarts = restarts;
+        if let Some(pose) = t.pose_tolerance {
+            self.pose_tolerance = pose;
+        }
         Ok(())
     }
 

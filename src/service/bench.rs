@@ -55,6 +55,7 @@ pub fn run_level(
                 tau_s: None,
                 restarts: None,
                 tolerance_mm: None,
+                tolerance_deg: None,
                 trajectory: None,
                 execute: None,
                 orientation: None,

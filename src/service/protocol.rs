@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 /// Largest request accepted (bytes): far above any real request, small enough that a hostile
 /// one costs nothing to refuse.
 pub const MAX_REQUEST_BYTES: usize = 64 * 1024;
+use crate::body::PoseTolerance;
 pub use crate::body::{MAX_TARGET_MM, MAX_TAU_S};
 /// Most imagined restarts one request may ask for.
 pub const MAX_RESTARTS: usize = 100;
@@ -55,9 +56,14 @@ pub struct ReachRequest {
     /// 10). Not used when the motion is executed or returned: a restart would jump.
     #[serde(default)]
     pub restarts: Option<usize>,
-    /// Reached when the body model's residual is at most this (mm, default 1).
+    /// Reached when the body model's residual is at most this (mm, default 1). For a pose
+    /// goal: the hand point within this of its target (default 0.01 mm).
     #[serde(default)]
     pub tolerance_mm: Option<f64>,
+    /// For a pose goal only: the hand within this angle of its orientation (deg, default
+    /// 1e-5 rad, about 5.7e-4°).
+    #[serde(default)]
+    pub tolerance_deg: Option<f64>,
     /// Return the sampled motion in the reply (at the service's trajectory rate).
     #[serde(default)]
     pub trajectory: Option<bool>,
@@ -66,8 +72,9 @@ pub struct ReachRequest {
     pub execute: Option<bool>,
     /// A pose goal: the hand's orientation at its target (one target). The body needs markers
     /// on that point: `info.points` lists `<point>+x`, `+y` and `+z` (`serve --pose-goals`).
-    /// Reached when the point and every marker pulled are within the tolerance (default 0.5 mm
-    /// for a pose goal, about 0.6° over the 0.1 m lever).
+    /// The relaxation pulls the point and its markers to within 1 mm, then a polish takes the
+    /// hand to within `tolerance_mm` and `tolerance_deg` by the body model; the reply's
+    /// numbers and trajectory end at the polished posture.
     #[serde(default)]
     pub orientation: Option<OrientationRequest>,
 }
@@ -128,10 +135,14 @@ pub struct ImagineRequest {
     /// 100).
     #[serde(default)]
     pub restarts: Option<usize>,
-    /// Reached when the body model's residual is at most this (mm, default 1; 0.5 for a pose
-    /// goal, as in `reach`).
+    /// Reached when the body model's residual is at most this (mm, default 1; for a pose goal
+    /// the hand point's, default 0.01 mm, as in `reach`).
     #[serde(default)]
     pub tolerance_mm: Option<f64>,
+    /// For a pose goal only: the hand within this angle of its orientation (deg, default
+    /// 1e-5 rad), as in `reach`.
+    #[serde(default)]
+    pub tolerance_deg: Option<f64>,
     /// A pose goal, as in `reach`: the hand's orientation at its target. Each option's hand
     /// needs markers (`serve --pose-goals`); with `target_mm`, hands without them are not tried.
     #[serde(default)]
@@ -674,6 +685,45 @@ pub fn check_restarts(r: Option<usize>) -> Result<usize, FieldError> {
         ));
     }
     Ok(r)
+}
+
+/// A pose goal's tolerance: the hand point within `mm` of its target (default 1e-5 m) and
+/// within `deg` of its orientation (default 1e-5 rad), each refused as
+/// [`PoseTolerance::validate`] refuses it, on its own field.
+pub fn check_pose_tolerance(
+    mm: Option<f64>,
+    deg: Option<f64>,
+) -> Result<PoseTolerance, FieldError> {
+    let d = PoseTolerance::default();
+    let t = PoseTolerance {
+        position_m: mm.map_or(d.position_m, |v| v * 1e-3),
+        orientation_rad: deg.map_or(d.orientation_rad, f64::to_radians),
+    };
+    let only = |field: &str, v: Option<f64>, unit: &str, alone: PoseTolerance| {
+        alone.validate().map_err(|e| {
+            let v = v.unwrap_or(f64::NAN);
+            FieldError::new(field, format!("{v:e} {unit}: {e}"))
+        })
+    };
+    only(
+        "tolerance_mm",
+        mm,
+        "mm",
+        PoseTolerance {
+            orientation_rad: d.orientation_rad,
+            ..t
+        },
+    )?;
+    only(
+        "tolerance_deg",
+        deg,
+        "deg",
+        PoseTolerance {
+            position_m: d.position_m,
+            ..t
+        },
+    )?;
+    Ok(t)
 }
 
 /// The reach tolerance (mm): default 1, within (0, 1000] mm.

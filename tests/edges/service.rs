@@ -936,6 +936,88 @@ fn a_reach_with_an_orientation_is_a_pose_goal() {
     assert!(e.message.contains("--pose-goals"), "{e:?}");
 }
 
+/// A pose reach ends polished: by default the hand is within 1e-5 m and 1e-5 rad of the goal by
+/// the reply's own numbers, the forward kinematics of the reply's joints agree, and a sampled
+/// motion ends at that posture. A pose tolerance that cannot be checked is refused naming its
+/// field.
+#[test]
+fn a_pose_reach_ends_polished_to_the_pose_tolerance() {
+    let (_, _, engine) = marked_tx90l();
+    let req = |body: Value| -> ReachRequest { serde_json::from_value(body).unwrap() };
+    let target = [600.0, 100.0, 300.0];
+    let down = json!({ "hand_axis": "z", "toward": [0.0, 0.0, -1.0] });
+    let miss = |p: [f64; 3]| {
+        (0..3)
+            .map(|k| (p[k] - target[k]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    for trajectory in [false, true] {
+        let r = engine
+            .reach(
+                &req(json!({ "targets": { "tcp": target }, "orientation": down,
+                             "trajectory": trajectory })),
+                None,
+            )
+            .unwrap()
+            .reply;
+        assert_eq!(r.verdict, VerdictName::Reached, "{r:?}");
+        // 1e-5 m is 0.01 mm.
+        assert!(miss(r.predicted_mm["tcp"]) <= 1e-2, "{r:?}");
+        assert!(miss(r.kinematics_mm["tcp"]) <= 1e-2, "{r:?}");
+        assert!(
+            r.orientation_error_deg.unwrap().to_radians() <= 1e-5,
+            "{r:?}"
+        );
+        // The body model (exact here) puts the hand at the reply's joints where the reply says.
+        let fk = engine
+            .fk(&FkRequest {
+                q_rad: Some(r.q_rad.clone()),
+            })
+            .unwrap();
+        let (tcp, z) = (fk.kinematics_mm["tcp"], fk.kinematics_mm["tcp+z"]);
+        assert!(
+            (0..3).all(|k| (tcp[k] - r.predicted_mm["tcp"][k]).abs() < 1e-9),
+            "{tcp:?} {r:?}"
+        );
+        let axis: Vec<f64> = (0..3).map(|k| z[k] - tcp[k]).collect();
+        let turn = axis[0].hypot(axis[1]).atan2(-axis[2]);
+        assert!(turn <= 1e-5, "{turn} rad");
+        if trajectory {
+            let t = r.trajectory.as_ref().unwrap();
+            assert_eq!(t.q_rad.last(), Some(&r.q_rad), "{r:?}");
+        }
+    }
+    for (body, field, needle) in [
+        (
+            json!({ "targets": { "tcp": target }, "orientation": down, "tolerance_deg": 0.0 }),
+            "tolerance_deg",
+            "finite number > 0",
+        ),
+        (
+            json!({ "targets": { "tcp": target }, "orientation": down, "tolerance_deg": 1e-12 }),
+            "tolerance_deg",
+            "finer than",
+        ),
+        (
+            json!({ "targets": { "tcp": target }, "orientation": down, "tolerance_mm": -1.0 }),
+            "tolerance_mm",
+            "finite number > 0",
+        ),
+        (
+            json!({ "targets": { "tcp": target }, "tolerance_deg": 0.1 }),
+            "tolerance_deg",
+            "pose goal",
+        ),
+    ] {
+        let e = engine.reach(&req(body.clone()), None).unwrap_err();
+        assert_eq!(e.field, field, "{body}: {e:?}");
+        assert!(e.message.contains(needle), "{body}: {e:?}");
+    }
+    let e = check_pose_tolerance(None, Some(f64::NAN)).unwrap_err();
+    assert_eq!(e.field, "tolerance_deg", "{e:?}");
+}
+
 /// Imagination takes a pose goal too: each option is judged on position and orientation, and
 /// a body without markers on the hand refuses it naming the field.
 #[test]

@@ -1,12 +1,15 @@
 //! Reach and imagine requests: which body moves toward which goals, relaxed as the request
 //! says; the reaching itself is the front door's ([`Body::reach_points_tuned`],
-//! [`Body::record_points_tuned`], [`Body::pose_point_goals`]).
+//! [`Body::record_points_tuned`], and for a pose goal [`Body::reach_pose_tuned`],
+//! [`Body::record_pose_tuned`]).
 
 use std::collections::BTreeMap;
 use std::time::Instant;
 
 use super::{Config, Engine, ReachOutcome, run_error, verdict_name};
-use crate::body::{Orientation, PointGoals, PointsReach, PoseGoal, RelaxParams, Tuning};
+use crate::body::{
+    Motion, Orientation, PointGoals, PointsReach, PoseGoal, PoseReach, RelaxParams, Tuning,
+};
 use crate::service::protocol::*;
 
 type Reply<T> = std::result::Result<T, FieldError>;
@@ -29,13 +32,14 @@ struct Asked {
     orientation: Option<Orientation>,
 }
 
-/// What a request asks of the relaxation: `tau_s`, `tolerance_mm`, `restarts`, `orientation`.
-type Relaxing<'r> = (
-    Option<f64>,
-    Option<f64>,
-    Option<usize>,
-    Option<&'r OrientationRequest>,
-);
+/// What a request asks of the relaxation.
+struct Relaxing<'r> {
+    tau_s: Option<f64>,
+    tolerance_mm: Option<f64>,
+    tolerance_deg: Option<f64>,
+    restarts: Option<usize>,
+    orientation: Option<&'r OrientationRequest>,
+}
 
 /// A request that relaxes the body.
 trait Relaxes {
@@ -44,40 +48,60 @@ trait Relaxes {
 
 impl Relaxes for ReachRequest {
     fn relaxing(&self) -> Relaxing<'_> {
-        let o = self.orientation.as_ref();
-        (self.tau_s, self.tolerance_mm, self.restarts, o)
+        Relaxing {
+            tau_s: self.tau_s,
+            tolerance_mm: self.tolerance_mm,
+            tolerance_deg: self.tolerance_deg,
+            restarts: self.restarts,
+            orientation: self.orientation.as_ref(),
+        }
     }
 }
 
 impl Relaxes for ImagineRequest {
     fn relaxing(&self) -> Relaxing<'_> {
-        let o = self.orientation.as_ref();
-        (self.tau_s, self.tolerance_mm, self.restarts, o)
+        Relaxing {
+            tau_s: self.tau_s,
+            tolerance_mm: self.tolerance_mm,
+            tolerance_deg: self.tolerance_deg,
+            restarts: self.restarts,
+            orientation: self.orientation.as_ref(),
+        }
     }
 }
 
 impl Asked {
-    /// A request's `tau_s`, `tolerance_mm` (0.5 mm by default for a pose goal), `restarts`
-    /// and `orientation`, checked; 4 motion steps, cut off at `deadline`.
-    fn of(
-        (tau_s, tolerance_mm, restarts, orientation): Relaxing<'_>,
-        deadline: Option<Instant>,
-    ) -> Reply<Asked> {
-        let tau = check_tau(tau_s)?;
-        let pose = orientation.is_some();
-        let tolerance = check_tolerance(tolerance_mm.or(pose.then_some(0.5)))?;
-        let restarts = check_restarts(restarts)?;
-        let orientation = orientation
+    /// A request's `tau_s`, `tolerance_mm`, `tolerance_deg`, `restarts` and `orientation`,
+    /// checked; 4 motion steps, cut off at `deadline`. A pose goal's tolerances are its pose
+    /// tolerance: the polish's, not the relaxation's.
+    fn of(r: Relaxing<'_>, deadline: Option<Instant>) -> Reply<Asked> {
+        let tau = check_tau(r.tau_s)?;
+        let pose = r.orientation.is_some();
+        let (tolerance_mm, pose_tolerance) = if pose {
+            let t = check_pose_tolerance(r.tolerance_mm, r.tolerance_deg)?;
+            (None, Some(t))
+        } else if r.tolerance_deg.is_some() {
+            return Err(FieldError::new(
+                "tolerance_deg",
+                "an orientation's tolerance is for a pose goal: give orientation",
+            ));
+        } else {
+            (Some(check_tolerance(r.tolerance_mm)?), None)
+        };
+        let restarts = check_restarts(r.restarts)?;
+        let orientation = r
+            .orientation
             .map(OrientationRequest::orientation)
             .transpose()?;
         Ok(Asked {
             tuning: Tuning {
                 tau_s: Some(tau),
                 steps: Some(4),
-                tolerance_mm: Some(tolerance),
+                tolerance_mm,
                 equilibrium_steps: Some(equilibrium_steps(pose)),
                 restarts: Some(restarts),
                 deadline,
+                pose_tolerance,
             },
             orientation,
         })
@@ -143,40 +167,102 @@ fn pose_config(configs: &[Config], point: &str, torso: bool) -> Reply<usize> {
     pick(configs, torso, |c| c.body.pose_hand() == Some(point)).ok_or_else(|| no_markers(point))
 }
 
+/// A request's goal on config `c`: the points it pulls (for a pose goal, the hand and the
+/// markers its orientation turns), and the pose goal itself.
+struct Goals {
+    points: PointGoals,
+    pose: Option<PoseGoal>,
+}
+
 /// The goals of `targets` (mm) on config `c`: the targets as they are, or a pose goal's hand
 /// and the markers `orientation` turns.
-fn goals_on(c: &Config, targets: &Targets, orientation: Option<Orientation>) -> Reply<PointGoals> {
-    let goals = match orientation {
+fn goals_on(c: &Config, targets: &Targets, orientation: Option<Orientation>) -> Reply<Goals> {
+    let (points, pose) = match orientation {
         None => {
             let points: Vec<&str> = targets.keys().map(String::as_str).collect();
-            PointGoals::mm(&points, vec![targets.values().copied().collect()])
+            let rows = vec![targets.values().copied().collect()];
+            (PointGoals::mm(&points, rows), None)
         }
         Some(orientation) => {
             let (_, at) = pose_target(targets)?;
-            c.body.pose_point_goals(&PoseGoal {
+            let pose = PoseGoal {
                 position_m: at.map(|v| v * 1e-3),
                 orientation,
-            })
+            };
+            (c.body.pose_point_goals(&pose), Some(pose))
         }
     };
-    goals.map_err(|e| FieldError::new("orientation", e.to_string()))
+    let points = points.map_err(|e| FieldError::new("orientation", e.to_string()))?;
+    Ok(Goals { points, pose })
 }
 
-/// The one goal of `goals` reached on config `c` from `q` (its joints), as `tuning` says.
-fn reach_one(c: &Config, goals: &PointGoals, q: &[f64], tuning: &Tuning) -> Reply<PointsReach> {
-    let r = c
-        .body
-        .reach_points_tuned(goals, q, tuning)
-        .map_err(run_error)?;
-    Ok(r.into_iter().next().expect("one goal, one result"))
+/// A reach's outcome as a reply gives it: its pulled points' reach, and for a pose goal how far
+/// the description's hand is turned from its orientation (deg).
+type Reached = (PointsReach, Option<f64>);
+
+/// The goal reached on config `c` from `q` (its joints), as `tuning` says; recorded, with its
+/// motion, when `recorded`. A pose goal ends polished to the tuning's pose tolerance.
+fn reach_on(
+    c: &Config,
+    goals: &Goals,
+    q: &[f64],
+    tuning: &Tuning,
+    recorded: bool,
+) -> Reply<(Reached, Option<Motion>)> {
+    let body = &c.body;
+    match (&goals.pose, recorded) {
+        (None, false) => {
+            let r = body.reach_points_tuned(&goals.points, q, tuning);
+            let r = r.map_err(run_error)?.into_iter().next();
+            Ok(((r.expect("one goal, one result"), None), None))
+        }
+        (None, true) => {
+            let (r, m) = body
+                .record_points_tuned(&goals.points, 0, q, tuning)
+                .map_err(run_error)?;
+            Ok(((r, None), Some(m)))
+        }
+        (Some(g), false) => {
+            let r = body.reach_pose_tuned(std::slice::from_ref(g), q, tuning);
+            let r = r.map_err(run_error)?.into_iter().next();
+            Ok((
+                pulled(c, &goals.points, r.expect("one goal, one result"))?,
+                None,
+            ))
+        }
+        (Some(g), true) => {
+            let (r, m) = body.record_pose_tuned(g, q, tuning).map_err(run_error)?;
+            Ok((pulled(c, &goals.points, r)?, Some(m)))
+        }
+    }
 }
 
-/// How far the description's hand at `q` is turned from a pose goal's `orientation` (deg).
-fn true_turn_deg(c: &Config, orientation: Option<Orientation>, q: &[f64]) -> Reply<Option<f64>> {
-    orientation
-        .map(|o| c.body.pose_errors_rad(&o, q).map(|e| e.1.to_degrees()))
-        .transpose()
-        .map_err(run_error)
+/// A pose reach as the reach of the points it pulled (the hand and its markers), measured at
+/// its posture by the body model and by the description.
+fn pulled(c: &Config, points: &PointGoals, p: PoseReach) -> Reply<Reached> {
+    let names = c.body.point_names();
+    let index = points
+        .points()
+        .iter()
+        .map(|g| {
+            let k = names.iter().position(|n| n == g);
+            k.ok_or_else(|| FieldError::new("orientation", format!("no point '{g}' on the body")))
+        })
+        .collect::<Reply<Vec<_>>>()?;
+    let at = |all: Vec<[f64; 3]>| index.iter().map(|&k| all[k]).collect::<Vec<_>>();
+    let q = p.reach.q;
+    let reach = PointsReach {
+        points_m: at(c.body.fk(&q).map_err(run_error)?),
+        true_points_m: at(c.body.true_fk(&q).map_err(run_error)?),
+        residual_m: p.reach.residual_m,
+        verdict: p.reach.verdict,
+        restarts: p.reach.restarts,
+        steps: p.reach.steps,
+        start: p.reach.start,
+        time_s: p.time_s,
+        q,
+    };
+    Ok((reach, Some(p.true_orientation_error_rad.to_degrees())))
 }
 
 /// Each goal point's position (mm), by name.
@@ -218,25 +304,20 @@ impl Engine {
         }
         let q = c.local(&q0);
         let t0 = Instant::now();
-        let (r, motion): (PointsReach, _) = if sampled {
-            let (r, m) = c
-                .body
-                .record_points_tuned(&goals, 0, &q, &asked.tuning)
-                .map_err(run_error)?;
+        let ((r, orientation_error_deg), m) = reach_on(c, &goals, &q, &asked.tuning, sampled)?;
+        let motion = m.map(|m| {
             let q_rad = (0..m.len()).map(|i| c.global(&q0, m.q_at(i))).collect();
-            (r, Some(TrajectoryReply { t_s: m.t_s, q_rad }))
-        } else {
-            (reach_one(c, &goals, &q, &asked.tuning)?, None)
-        };
+            TrajectoryReply { t_s: m.t_s, q_rad }
+        });
         let time_us = t0.elapsed().as_secs_f64() * 1e6;
-        let orientation_error_deg = true_turn_deg(c, asked.orientation, &r.q)?;
+        let goals = &goals.points;
         let reply = ReachReply {
             verdict: verdict_name(r.verdict),
             residual_mm: r.residual_m * 1e3,
             joints: self.joints.clone(),
             q_rad: c.global(&q0, &r.q),
-            predicted_mm: named_mm(&goals, &r.points_m),
-            kinematics_mm: named_mm(&goals, &r.true_points_m),
+            predicted_mm: named_mm(goals, &r.points_m),
+            kinematics_mm: named_mm(goals, &r.true_points_m),
             steps: r.steps,
             restarts: r.restarts,
             start: source,
@@ -327,15 +408,16 @@ impl Engine {
             .map(|(ci, targets)| {
                 let c = &configs[ci];
                 let goals = goals_on(c, &targets, asked.orientation)?;
-                let r = reach_one(c, &goals, &c.local(&q0), &asked.tuning)?;
-                let orientation_error_deg = true_turn_deg(c, asked.orientation, &r.q)?;
+                let q = c.local(&q0);
+                let ((r, orientation_error_deg), _) =
+                    reach_on(c, &goals, &q, &asked.tuning, false)?;
                 Ok(ImaginedOption {
                     chains: c.chains.clone(),
                     targets,
                     verdict: verdict_name(r.verdict),
                     residual_mm: r.residual_m * 1e3,
                     // A target outside the learnt volume is reported, reached or not.
-                    within_schema: c.body.goal_trusted(&goals, 0),
+                    within_schema: c.body.goal_trusted(&goals.points, 0),
                     q_rad: c.global(&q0, &r.q),
                     restarts: r.restarts,
                     time_us: r.time_s * 1e6,
