@@ -4,6 +4,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, bail};
+use bodyschema::body::PoseTolerance;
 use bodyschema::ros2::{NodeConfig, domain_from_env, run};
 
 use super::robot::BodyArgs;
@@ -15,6 +16,12 @@ pub struct Args {
     /// Take /bodyschema/pose_goal: markers this far (m) along the hand's axes.
     #[arg(long, value_name = "LEVER_M", num_args = 0..=1, default_missing_value = "0.1")]
     pub pose_goals: Option<f64>,
+    /// A pose goal's hand within this of its position (mm; default 0.01 mm, TRAC-IK's 1e-5 m).
+    #[arg(long, requires = "pose_goals")]
+    pub tolerance_mm: Option<f64>,
+    /// A pose goal's hand within this of its orientation (deg; default 1e-5 rad, TRAC-IK's).
+    #[arg(long, requires = "pose_goals")]
+    pub tolerance_deg: Option<f64>,
     /// The robot's root frame that goals are in (default: the URDF's --base link, root_link
     /// for the iCub, base_link otherwise). Goals with an empty frame_id are taken as in it.
     #[arg(long, value_name = "FRAME")]
@@ -46,7 +53,15 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
         }
         spec.pose_goals_m = Some(lever);
     }
-    let body = spec.build()?;
+    let mut body = spec.build()?;
+    let default = PoseTolerance::default();
+    body.set_pose_tolerance(PoseTolerance {
+        position_m: a.tolerance_mm.map_or(default.position_m, |v| v * 1e-3),
+        orientation_rad: a
+            .tolerance_deg
+            .map_or(default.orientation_rad, f64::to_radians),
+    })
+    .context("--tolerance-mm / --tolerance-deg")?;
     let frame = match (&a.frame, &robot.robot, &robot.base) {
         (Some(f), _, _) => f.clone(),
         (None, None, Some(base)) => base.clone(),

@@ -1268,6 +1268,23 @@ fn serve_without_the_service_says_how_to_build_it() {
     }
 }
 
+/// The ROS 2 node's pose tolerance is refused before the node starts when it cannot be
+/// checked, and is only taken with --pose-goals.
+#[cfg(feature = "ros2")]
+#[test]
+fn ros2_refuses_a_pose_tolerance_it_cannot_take() {
+    let pose = ["ros2", "icub", "--exact", "--pose-goals"];
+    fails_with(
+        &[&pose[..], &["--tolerance-deg", "0"]].concat(),
+        "--tolerance-deg",
+    );
+    fails_with(
+        &[&pose[..], &["--tolerance-mm", "1e-9"]].concat(),
+        "finer than",
+    );
+    fails_with(&["ros2", "icub", "--tolerance-deg", "0.1"], "--pose-goals");
+}
+
 #[cfg(not(feature = "ros2"))]
 #[test]
 fn ros2_without_the_node_says_how_to_build_it() {
