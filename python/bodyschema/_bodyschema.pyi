@@ -158,9 +158,13 @@ class Body:
         *,
         axis: Optional[Literal["x", "y", "z", "-x", "-y", "-z"]] = None,
         toward: Optional[ArrayLike] = None,
+        tolerance_m: Optional[float] = None,
+        tolerance_rad: Optional[float] = None,
     ) -> ReachResult:
         """Positions (N, 3) m with quaternions (N, 4) w, x, y, z, or one hand axis pointing
-        toward (N, 3) or (3,). Needs ``Body(..., pose_goals=lever_m)``."""
+        toward (N, 3) or (3,). Needs ``Body(..., pose_goals=lever_m)``. Each ends polished until
+        the hand is within ``tolerance_m`` and ``tolerance_rad`` (default 1e-5 m and 1e-5 rad)
+        by the body model."""
     def imagine(
         self, target: ArrayLike, start: Optional[ArrayLike] = None, rate: float = 100.0
     ) -> Imagined:

@@ -248,7 +248,11 @@ impl PyBody {
 
     /// Reaches pose goals: positions (N, 3) m and either quaternions (N, 4) w, x, y, z, or one
     /// hand `axis` ("x", "y" or "z") pointing `toward` (N, 3) or (3,). Needs `pose_goals=`.
-    #[pyo3(signature = (positions, quaternions=None, *, axis=None, toward=None))]
+    /// Each ends polished until the hand is within `tolerance_m` of its position and
+    /// `tolerance_rad` of its orientation (default 1e-5 m and 1e-5 rad).
+    #[pyo3(signature = (positions, quaternions=None, *, axis=None, toward=None, tolerance_m=None,
+                        tolerance_rad=None))]
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn reach_pose(
         &self,
         py: Python<'_>,
@@ -256,7 +260,17 @@ impl PyBody {
         quaternions: Option<&Bound<'_, PyAny>>,
         axis: Option<&str>,
         toward: Option<&Bound<'_, PyAny>>,
+        tolerance_m: Option<f64>,
+        tolerance_rad: Option<f64>,
     ) -> PyResult<ReachResult> {
+        let tuning = Tuning {
+            pose_tolerance: Some(pose_tolerance(
+                self.body.pose_tolerance(),
+                tolerance_m,
+                tolerance_rad,
+            )?),
+            ..Tuning::default()
+        };
         let (p, n, _) = rows(py, positions, 3, "positions")?;
         let orientations: Vec<Orientation> = match (quaternions, axis, toward) {
             (Some(q), None, None) => {
@@ -313,7 +327,10 @@ impl PyBody {
             })
             .collect();
         let out = py
-            .detach(|| self.body.reach_pose(&goals))
+            .detach(|| {
+                self.body
+                    .reach_pose_tuned(&goals, self.body.start(), &tuning)
+            })
             .map_err(|e| lib_error("positions", e))?;
         Ok(ReachResult::of(
             out.iter()
@@ -586,4 +603,31 @@ impl Imagined {
             )
         })
     }
+}
+
+/// The pose tolerance asked (the body's where not), each keyword refused on its own.
+fn pose_tolerance(
+    body: PoseTolerance,
+    position_m: Option<f64>,
+    orientation_rad: Option<f64>,
+) -> PyResult<PoseTolerance> {
+    let t = PoseTolerance {
+        position_m: position_m.unwrap_or(body.position_m),
+        orientation_rad: orientation_rad.unwrap_or(body.orientation_rad),
+    };
+    let position = PoseTolerance {
+        orientation_rad: body.orientation_rad,
+        ..t
+    };
+    position
+        .validate()
+        .map_err(|e| field_error("tolerance_m", e))?;
+    let orientation = PoseTolerance {
+        position_m: body.position_m,
+        ..t
+    };
+    orientation
+        .validate()
+        .map_err(|e| field_error("tolerance_rad", e))?;
+    Ok(t)
 }

@@ -18,7 +18,9 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyByteArray, PyDict, PyTuple};
 
 use bodyschema::babble::{Aabb, BabbleParams, Dataset};
-use bodyschema::body::{Body, BodySpec, Knows, Orientation, PoseGoal, Verdict};
+use bodyschema::body::{
+    Body, BodySpec, Knows, Orientation, PoseGoal, PoseTolerance, Tuning, Verdict,
+};
 use bodyschema::io::shown;
 use bodyschema::kinematics::Limits;
 use bodyschema::schema::Schema;

@@ -138,6 +138,25 @@ def test_pose_goals_meet_the_orientation():
     assert down.orientation_error.shape == (5,)
 
 
+def test_pose_goals_end_within_the_pose_tolerance():
+    body = bodyschema.Body("staubli-tx90l", chain="arm", exact=True, pose_goals=0.1)
+    p = np.array([[0.6, 0.1, 0.3], [0.5, -0.2, 0.4]])
+    res = body.reach_pose(p, axis="z", toward=[0.0, 0.0, -1.0])
+    # By its own numbers, the body model's: the default 1e-5 m and 1e-5 rad.
+    assert list(res.verdict) == ["reached"] * 2, res.verdict
+    assert np.linalg.norm(res.point - p, axis=1).max() <= 1e-5
+    assert res.orientation_error.max() <= 1e-5
+    np.testing.assert_allclose(body.fk(res.q)[:, 0], res.point, atol=1e-12)
+    loose = body.reach_pose(p, axis="z", toward=[0.0, 0.0, -1.0], tolerance_m=1e-3,
+                            tolerance_rad=1e-2)
+    assert loose.orientation_error.max() <= 1e-2
+    for kw, v in [("tolerance_m", 0.0), ("tolerance_m", np.nan), ("tolerance_rad", -1.0),
+                  ("tolerance_rad", 1e-12)]:
+        with pytest.raises(ValueError) as e:
+            body.reach_pose(p, axis="z", toward=[0.0, 0.0, -1.0], **{kw: v})
+        assert e.value.field == kw and kw in str(e.value), (kw, v, e.value)
+
+
 def test_babble_train_recovers_the_body(tmp_path, icub):
     data = bodyschema.babble(icub, 400, seed=2)
     assert len(data) == 400 and data.q.shape == (400, 10) and data.points.shape == (400, 1, 3)
