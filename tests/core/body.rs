@@ -384,6 +384,60 @@ fn a_tuned_reach_keeps_to_its_tolerance_restarts_duration_and_deadline() {
     assert!(m.len() >= 51);
 }
 
+/// A tuned pose reach keeps to the call's pose tolerance, not the body's, by forward kinematics
+/// of its joints; recorded, it starts at the start posture and its last sample is the polished
+/// posture; a pose tolerance that cannot be checked is refused by name.
+#[test]
+fn a_tuned_pose_reach_keeps_to_the_calls_pose_tolerance() {
+    use bodyschema::body::{Orientation, PoseGoal, PoseTolerance, Tuning};
+    let body = Body::builtin("staubli-tx90l")
+        .chain("arm")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    let goal = PoseGoal {
+        position_m: [0.6, 0.1, 0.3],
+        orientation: Orientation::pointing("z", [0.0, 0.0, -1.0]).unwrap(),
+    };
+    let tuned = |position_m, orientation_rad| Tuning {
+        pose_tolerance: Some(PoseTolerance {
+            position_m,
+            orientation_rad,
+        }),
+        ..Tuning::default()
+    };
+    // Finer than the body's own 1e-5 m and 1e-5 rad.
+    let fine = tuned(1e-8, 1e-8);
+    let within = |q: &[f64]| {
+        let p = body.fk(q).unwrap()[0];
+        let miss = (0..3)
+            .map(|k| (p[k] - goal.position_m[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let turn = body.pose_errors_rad(&goal.orientation, q).unwrap().0;
+        miss <= 1e-8 && turn <= 1e-8
+    };
+    let r = &body.reach_pose_tuned(&[goal], body.start(), &fine).unwrap()[0];
+    assert!(r.reach.reached() && within(&r.reach.q), "{r:?}");
+    let (r, m) = body.record_pose_tuned(&goal, body.start(), &fine).unwrap();
+    assert!(r.reach.reached() && within(&r.reach.q), "{r:?}");
+    assert_eq!(m.q_at(0), body.start());
+    let last = m.len() - 1;
+    assert_eq!(m.q_at(last), r.reach.q.as_slice());
+    assert_eq!(m.point_at(last, 0), r.reach.point);
+    let bad = tuned(1e-5, 0.0);
+    for e in [
+        body.reach_pose_tuned(&[goal], body.start(), &bad)
+            .unwrap_err(),
+        body.record_pose_tuned(&goal, body.start(), &bad)
+            .unwrap_err(),
+    ] {
+        let e = e.to_string();
+        assert!(e.contains("orientation_rad = 0e0 rad"), "{e}");
+    }
+}
+
 /// A pose goal as point goals (the hand and the markers its orientation turns) reaches where
 /// `reach_pose` reaches, before its polish, and the orientation errors at its posture are
 /// `reach_pose`'s.
