@@ -35,6 +35,7 @@ mod goals;
 mod motion;
 mod pose;
 mod pose_path;
+mod pose_polish;
 mod spec;
 pub mod start;
 pub mod targets;

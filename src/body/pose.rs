@@ -2,7 +2,6 @@
 
 use super::{Body, Motion, PointGoals, Reach};
 use crate::error::{Error, Result};
-use crate::pmp::batch::{BatchParams, Goal, reach_all_polished};
 use crate::pmp::network::NetworkWorkspace;
 use crate::pmp::orientation::{self, Orientation};
 use crate::pmp::polish::PolishParams;
@@ -110,48 +109,7 @@ impl Body {
 
     /// [`Body::reach_pose`] from `start`.
     pub fn reach_pose_from(&self, goals: &[PoseGoal], start: &[f64]) -> Result<Vec<PoseReach>> {
-        let lever_mm = self.marker_lever_mm()?;
-        let net = &self.twin.body;
-        let hand = self.hands[0].clone();
-        let markers = orientation::marker_names(&hand);
-        let polish = self.pose_polish(lever_mm);
-        // Goals pulling the same markers share one batch.
-        let mut batches: std::collections::BTreeMap<Vec<usize>, Vec<usize>> = Default::default();
-        let mut targets = Vec::with_capacity(goals.len());
-        for (i, g) in goals.iter().enumerate() {
-            let (axes, t) = pose_targets(i, g, lever_mm)?;
-            batches.entry(axes).or_default().push(i);
-            targets.push(t);
-        }
-        let mut out: Vec<Option<PoseReach>> = vec![None; goals.len()];
-        for (axes, members) in batches {
-            let points: Vec<String> = std::iter::once(hand.clone())
-                .chain(axes.iter().map(|&a| markers[a].clone()))
-                .collect();
-            let params = BatchParams {
-                relax: handover(&self.relax),
-                points,
-                stiffness: Stiffness::Isotropic(1.0),
-                joint_field: JointField::default(),
-                restarts: self.restarts.clone(),
-            };
-            let batch: Vec<Goal> = members
-                .iter()
-                .map(|&i| Goal {
-                    targets: targets[i].clone(),
-                })
-                .collect();
-            let rest = self.pose_rest.as_deref();
-            let results = reach_all_polished(net, &batch, start, &params, &polish, rest)?;
-            let mut ws = (net.workspace(), self.twin.truth.workspace());
-            for (&i, r) in members.iter().zip(results) {
-                out[i] = Some(self.pose_reach_of(&goals[i], r, &mut ws)?);
-            }
-        }
-        Ok(out
-            .into_iter()
-            .map(|r| r.expect("every goal in a batch"))
-            .collect())
+        self.reach_pose_tuned(goals, start, &super::Tuning::default())
     }
 }
 
@@ -188,23 +146,13 @@ impl Body {
         Ok(())
     }
 
-    /// The polish that puts the hand within the pose tolerance: every pulled point (the hand and
-    /// its markers, `lever_mm` from it) within a quarter of the position tolerance and of the
-    /// marker's arc at the orientation tolerance, so both hold with margin.
-    pub(super) fn pose_polish(&self, lever_mm: f64) -> PolishParams {
-        let t = self.pose_tolerance;
-        PolishParams {
-            tolerance_mm: 0.25 * (t.position_m * 1e3).min(t.orientation_rad * lever_mm),
-            ..PolishParams::default()
-        }
-    }
-
     /// A polished batch result as a pose reach: its errors measured at its posture, its verdict
-    /// the pose tolerance's.
+    /// `t`'s.
     pub(super) fn pose_reach_of(
         &self,
         goal: &PoseGoal,
         r: crate::pmp::batch::ReachResult,
+        t: &PoseTolerance,
         ws: &mut (NetworkWorkspace, NetworkWorkspace),
     ) -> Result<PoseReach> {
         let (orientation_error_rad, true_orientation_error_rad) =
@@ -214,7 +162,6 @@ impl Body {
             .map(|k| (bx[k] - goal.position_m[k] * 1e3).powi(2))
             .sum::<f64>()
             .sqrt();
-        let t = self.pose_tolerance;
         let time_s = r.time_us * 1e-6;
         let mut reach = Reach::of(r, &ws.1.x[..3]);
         reach.verdict = if position_error_mm <= t.position_m * 1e3
@@ -274,7 +221,11 @@ impl Body {
         };
         let mut q = reach.q.clone();
         let mut polisher = crate::pmp::polish::Polisher::new(net);
-        let p = polisher.polish(&fields, &mut q, &self.pose_polish(lever_mm))?;
+        let p = polisher.polish(
+            &fields,
+            &mut q,
+            &polish_within(&self.pose_tolerance, lever_mm),
+        )?;
         let x = polisher.points();
         if let Some(last) = tr.len().checked_sub(1) {
             let (n, m) = (tr.dof, 3 * tr.n_points);
@@ -293,7 +244,8 @@ impl Body {
             q,
         };
         let mut ws = (net.workspace(), self.twin.truth.workspace());
-        Ok((self.pose_reach_of(goal, r, &mut ws)?, Motion::of(tr)))
+        let t = self.pose_tolerance;
+        Ok((self.pose_reach_of(goal, r, &t, &mut ws)?, Motion::of(tr)))
     }
 
     /// The point pose goals turn (its markers are the body's), or `None` for a body built
@@ -396,4 +348,14 @@ pub(super) fn pose_targets(
             .map(|(_, d)| [p.x + d.x, p.y + d.y, p.z + d.z]),
     );
     Ok((offsets.iter().map(|(a, _)| *a).collect(), t))
+}
+
+/// The polish that puts the hand within `t`: every pulled point (the hand, and its markers
+/// `lever_mm` from it) within a quarter of the position tolerance and of the markers' arc at the
+/// orientation tolerance, so both hold with margin.
+pub(super) fn polish_within(t: &PoseTolerance, lever_mm: f64) -> PolishParams {
+    PolishParams {
+        tolerance_mm: 0.25 * (t.position_m * 1e3).min(t.orientation_rad * lever_mm),
+        ..PolishParams::default()
+    }
 }

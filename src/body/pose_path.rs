@@ -1,6 +1,7 @@
 //! A path of nearby pose goals (a Cartesian trajectory sampled every few millimetres), followed
 //! on one branch. Each goal after the first is reached from the last one's posture, with no
-//! restart, and judged against the least joint motion its step requires: a posture that moves a
+//! restart (polished from it, or relaxed then polished when the polish alone falls short), and
+//! judged against the least joint motion its step requires: a posture that moves a
 //! joint much farther has changed branch (a flip), and the path ends there with the reason,
 //! rather than handing a flip to a controller.
 
@@ -143,8 +144,9 @@ struct Candidate {
 impl Body {
     /// Follows a path of nearby pose goals from `start`. The first goal is reached as
     /// [`Body::reach_pose_from`] reaches it (restarts allowed); each later one from the previous
-    /// goal's posture, with no restart, relaxed then polished to the pose tolerance (and toward
-    /// the rest posture, [`Body::set_pose_rest`]). A step is kept when it is reached and no
+    /// goal's posture, with no restart: polished from it to the pose tolerance (and toward the
+    /// rest posture, [`Body::set_pose_rest`]), or relaxed then polished where the polish alone
+    /// falls short. A step is kept when it is reached and no
     /// joint moves more than [`on_branch`] allows; otherwise the path ends there and
     /// [`PosePath::broken`] says why.
     ///
@@ -175,7 +177,7 @@ impl Body {
             polisher: Polisher::new(net),
             ws: (net.workspace(), self.twin.truth.workspace()),
         };
-        let polish = self.pose_polish(lever_mm);
+        let polish = super::pose::polish_within(&self.pose_tolerance, lever_mm);
         let mut q_prev = first.reach.q.clone();
         let mut steps = vec![PosePathStep {
             reach: first,
@@ -240,7 +242,7 @@ impl Body {
 
     /// The attractors of one pose goal: the hand and the marker axes it pulls, to `targets`
     /// (mm).
-    fn pose_fields(&self, axes: &[usize], targets: &[[f64; 3]]) -> Result<Fields> {
+    pub(super) fn pose_fields(&self, axes: &[usize], targets: &[[f64; 3]]) -> Result<Fields> {
         let net = &self.twin.body;
         let hand = &self.hands[0];
         let markers = orientation::marker_names(hand);
@@ -254,9 +256,10 @@ impl Body {
         })
     }
 
-    /// One path step from `q_prev`: relaxed then polished; when that misses the tolerance or
-    /// leaves the branch (the relaxation can swing wide near a singular posture), the polish
-    /// alone from `q_prev`, whose least-squares steps stay near it, is tried and the better kept.
+    /// One path step from `q_prev`: polished from it first, since the polish's least-squares
+    /// steps make the least joint motion the step needs (a continuation); when that misses the
+    /// tolerance or leaves the branch (a step past the polish's reach), relaxed from `q_prev` and
+    /// then polished, and the better kept.
     fn path_step(
         &self,
         f: &mut Follower,
@@ -265,6 +268,20 @@ impl Body {
         polish: &PolishParams,
         required: f64,
     ) -> Result<Candidate> {
+        let mut q = q_prev.to_vec();
+        let p = self.polish_toward_rest(&mut f.polisher, fields, &mut q, polish)?;
+        let polished = Candidate {
+            jump: largest_move(q_prev, &q),
+            q,
+            polish: p,
+            steps: 0,
+        };
+        let good = |c: &Candidate| {
+            c.polish.worst_mm <= polish.tolerance_mm && on_branch(c.jump.0, required)
+        };
+        if good(&polished) {
+            return Ok(polished);
+        }
         let r = f
             .relaxation
             .relax(fields, q_prev, &handover(&self.relax), None)?;
@@ -276,25 +293,11 @@ impl Body {
             polish: p,
             steps: r.steps,
         };
-        let good = |c: &Candidate| {
-            c.polish.worst_mm <= polish.tolerance_mm && on_branch(c.jump.0, required)
-        };
-        if good(&relaxed) {
-            return Ok(relaxed);
-        }
-        let mut q = q_prev.to_vec();
-        let p = self.polish_toward_rest(&mut f.polisher, fields, &mut q, polish)?;
-        let polished = Candidate {
-            jump: largest_move(q_prev, &q),
-            q,
-            polish: p,
-            steps: 0,
-        };
         Ok(
-            if good(&polished) || polished.polish.worst_mm < relaxed.polish.worst_mm {
-                polished
-            } else {
+            if good(&relaxed) || relaxed.polish.worst_mm < polished.polish.worst_mm {
                 relaxed
+            } else {
+                polished
             },
         )
     }
@@ -338,7 +341,7 @@ impl Body {
             time_us: t0.elapsed().as_secs_f64() * 1e6,
             q,
         };
-        self.pose_reach_of(goal, r, &mut f.ws)
+        self.pose_reach_of(goal, r, &self.pose_tolerance, &mut f.ws)
     }
 }
 

@@ -122,15 +122,18 @@ fn paths_table(r: &PrecisionResult) -> String {
     let mut md = format!(
         "\n## Along paths: no flips\n\n{} paths per robot ({goals} goals on the first robot): \
          the description's hand poses along a straight joint-space segment of {} rad from a \
-         seeded posture in the middle 80 % of every range, sampled so the hand moves at most {} \
+         seeded posture within the limits (1 % of each range in from them), sampled so the hand moves at most {} \
          mm between goals; a continuous solution exists. bodyschema follows each with \
-         `Body::reach_pose_path` (each goal from the last one's posture, no restart; it ends a \
-         path where a goal is not reached or only by a jump, and says so). TRAC-IK is seeded \
+         `Body::reach_pose_path` (each goal from the last one's posture, no restart: polished \
+         from it, or relaxed then polished where the polish alone falls short; it ends a path \
+         where a goal is not reached or only by a jump, and says so). TRAC-IK is seeded \
          with its previous answer. A step changes branch when a joint moves more than {}× the \
          least joint motion the step requires (the least-norm solve at the previous posture) \
          plus {:.1}°. With a rest posture: the arm held toward the middle of its ranges within its null space (`Body::set_pose_rest`). Followed: within {} mm and {}° by the description and on the branch.\n\n\
-         | robot | solver | followed | complete paths | branch changes | said broken | largest \
-         joint motion | median step |\n|---|---|---|---|---|---|---|---|\n",
+         No answer: TRAC-IK found none within its timeout, or answered outside the limits; \
+         for bodyschema, the goals past a break.\n\n\
+         | robot | solver | followed | complete paths | branch changes | no answer | said broken \
+         | largest joint motion | median step |\n|---|---|---|---|---|---|---|---|---|\n",
         first.paths,
         r.path_config.span_rad,
         r.path_config.step_mm,
@@ -141,13 +144,14 @@ fn paths_table(r: &PrecisionResult) -> String {
     );
     for p in &r.paths {
         md += &format!(
-            "| {} | {} | {:.1} % | {} of {} | {} | {} | {:.2}°/mm | {:.0} µs |\n",
+            "| {} | {} | {:.1} % | {} of {} | {} | {} | {} | {:.2}°/mm | {:.0} µs |\n",
             p.robot,
             p.solver,
             100.0 * p.followed,
             p.complete,
             p.paths,
             p.branch_changes,
+            p.no_answer,
             if p.solver.starts_with("bodyschema") {
                 p.said_broken.to_string()
             } else {

@@ -55,6 +55,9 @@ pub struct PathRow {
     pub complete: usize,
     /// Steps that changed branch.
     pub branch_changes: usize,
+    /// Goals with no answer within the limits (TRAC-IK: none found, or one outside them; the
+    /// body: the goals past a break).
+    pub no_answer: usize,
     /// Paths the solver itself said break (the body's [`crate::body::PathBreak`]; TRAC-IK says
     /// nothing of it).
     pub said_broken: usize,
@@ -141,6 +144,7 @@ struct Tally {
     followed: usize,
     complete: usize,
     branch_changes: usize,
+    no_answer: usize,
     said_broken: usize,
     max_deg_per_mm: f64,
     us: Vec<f64>,
@@ -153,6 +157,7 @@ impl Tally {
             followed: 0,
             complete: 0,
             branch_changes: 0,
+            no_answer: 0,
             said_broken: 0,
             max_deg_per_mm: 0.0,
             us: Vec::new(),
@@ -170,12 +175,14 @@ impl Tally {
                 self.us.push(*us);
             }
             let Some(q) = q else {
+                self.no_answer += 1;
                 all = false;
                 prev = None;
                 continue;
             };
             let Some((mm, deg)) = judge(body, g, q)? else {
                 // Outside the limits: a failure, and no posture to step from.
+                self.no_answer += 1;
                 all = false;
                 prev = None;
                 continue;
@@ -224,6 +231,7 @@ impl Tally {
             followed: self.followed as f64 / self.goals.max(1) as f64,
             complete: self.complete,
             branch_changes: self.branch_changes,
+            no_answer: self.no_answer,
             said_broken: self.said_broken,
             max_deg_per_mm: self.max_deg_per_mm,
             median_us: self.us.get(self.us.len() / 2).copied().unwrap_or(f64::NAN),
