@@ -2,7 +2,7 @@
 
 from collections.abc import Callable, Sequence
 from os import PathLike
-from typing import Any, Literal, Optional, Union
+from typing import Any, List, Literal, Optional, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -151,6 +151,22 @@ class Body:
         """(N, dof) → (N, 3·points, dof); (dof,) → (3·points, dof)."""
     def reach(self, targets: ArrayLike, start: Optional[ArrayLike] = None) -> ReachResult:
         """Targets (N, 3) or (3,) m, in parallel on all cores, the interpreter released."""
+    def reach_pose_path(
+        self,
+        positions: ArrayLike,
+        quaternions: Optional[ArrayLike] = None,
+        *,
+        axis: Optional[Literal["x", "y", "z", "-x", "-y", "-z"]] = None,
+        toward: Optional[ArrayLike] = None,
+        start: Optional[ArrayLike] = None,
+        tolerance_m: Optional[float] = None,
+        tolerance_rad: Optional[float] = None,
+    ) -> Tuple[ReachResult, List[float], Optional[str]]:
+        """Follows pose goals as a path on one branch: each goal from the last one's posture.
+        Returns the result of the goals followed (the first M of N), each step's largest joint
+        motion (rad, 0 for the first), and why the path broke (``None``: every goal followed)."""
+        ...
+
     def reach_pose(
         self,
         positions: ArrayLike,

@@ -271,61 +271,7 @@ impl PyBody {
             )?),
             ..Tuning::default()
         };
-        let (p, n, _) = rows(py, positions, 3, "positions")?;
-        let orientations: Vec<Orientation> = match (quaternions, axis, toward) {
-            (Some(q), None, None) => {
-                let (q, nq, single) = rows(py, q, 4, "quaternions")?;
-                if !single && nq != n {
-                    return Err(field_error(
-                        "quaternions",
-                        format!("{nq} rows for {n} positions"),
-                    ));
-                }
-                (0..n)
-                    .map(|i| {
-                        let o = if single { 0 } else { 4 * i };
-                        Orientation::quaternion([q[o], q[o + 1], q[o + 2], q[o + 3]])
-                            .map_err(|e| lib_error("quaternions", e))
-                    })
-                    .collect::<PyResult<_>>()?
-            }
-            (None, Some(axis), Some(toward)) => {
-                if !["x", "y", "z", "-x", "-y", "-z"].contains(&axis) {
-                    return Err(field_error(
-                        "axis",
-                        format!("'{axis}': one of x, y, z, -x, -y, -z (the hand's own axes)"),
-                    ));
-                }
-                let (d, nd, single) = rows(py, toward, 3, "toward")?;
-                if !single && nd != n {
-                    return Err(field_error(
-                        "toward",
-                        format!("{nd} rows for {n} positions"),
-                    ));
-                }
-                (0..n)
-                    .map(|i| {
-                        let o = if single { 0 } else { 3 * i };
-                        let spec = format!("{axis}:{},{},{}", d[o], d[o + 1], d[o + 2]);
-                        Orientation::parse(&spec).map_err(|e| lib_error("axis", e))
-                    })
-                    .collect::<PyResult<_>>()?
-            }
-            _ => {
-                return Err(field_error(
-                    "quaternions",
-                    "give quaternions (N, 4), or axis= with toward=",
-                ));
-            }
-        };
-        let goals: Vec<PoseGoal> = points3(&p)
-            .into_iter()
-            .zip(orientations)
-            .map(|(position_m, orientation)| PoseGoal {
-                position_m,
-                orientation,
-            })
-            .collect();
+        let goals = pose_goals_of(py, positions, quaternions, axis, toward)?;
         let out = py
             .detach(|| {
                 self.body
@@ -343,6 +289,57 @@ impl PyBody {
                 .collect(),
             self.body.dof(),
         ))
+    }
+
+    /// Follows pose goals as a path on one branch (`Body::reach_pose_path`): positions (N, 3) m
+    /// with quaternions or `axis`/`toward` as `reach_pose` takes them, from `start` (rad;
+    /// default the body's start posture). Returns the result of the goals followed (the first
+    /// M ≤ N), each step's largest joint motion (rad, M values; 0 for the first), and why the
+    /// path broke (`None`: every goal followed).
+    #[pyo3(signature = (positions, quaternions=None, *, axis=None, toward=None, start=None,
+                        tolerance_m=None, tolerance_rad=None))]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn reach_pose_path(
+        &self,
+        py: Python<'_>,
+        positions: &Bound<'_, PyAny>,
+        quaternions: Option<&Bound<'_, PyAny>>,
+        axis: Option<&str>,
+        toward: Option<&Bound<'_, PyAny>>,
+        start: Option<&Bound<'_, PyAny>>,
+        tolerance_m: Option<f64>,
+        tolerance_rad: Option<f64>,
+    ) -> PyResult<(ReachResult, Vec<f64>, Option<String>)> {
+        let tuning = Tuning {
+            pose_tolerance: Some(pose_tolerance(
+                self.body.pose_tolerance(),
+                tolerance_m,
+                tolerance_rad,
+            )?),
+            ..Tuning::default()
+        };
+        let goals = pose_goals_of(py, positions, quaternions, axis, toward)?;
+        let start = self.start_of(py, start)?;
+        let out = py
+            .detach(|| self.body.reach_pose_path_tuned(&goals, &start, &tuning))
+            .map_err(|e| lib_error("positions", e))?;
+        let result = ReachResult::of(
+            out.steps
+                .iter()
+                .map(|s| {
+                    (
+                        &s.reach.reach,
+                        Some((
+                            s.reach.orientation_error_rad,
+                            s.reach.true_orientation_error_rad,
+                        )),
+                    )
+                })
+                .collect(),
+            self.body.dof(),
+        );
+        let jumps = out.steps.iter().map(|s| s.jump_rad).collect();
+        Ok((result, jumps, out.broken.map(|b| b.to_string())))
     }
 
     /// Imagines reaching `target` (3,) m without moving: the reach, its motion, and whether the
@@ -630,4 +627,70 @@ fn pose_tolerance(
         .validate()
         .map_err(|e| field_error("tolerance_rad", e))?;
     Ok(t)
+}
+
+/// Pose goals from positions (N, 3) m and either quaternions (N, 4) w, x, y, z, or one hand
+/// `axis` pointing `toward` (N, 3) or (3,); errors name the argument at fault.
+fn pose_goals_of(
+    py: Python<'_>,
+    positions: &Bound<'_, PyAny>,
+    quaternions: Option<&Bound<'_, PyAny>>,
+    axis: Option<&str>,
+    toward: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Vec<PoseGoal>> {
+    let (p, n, _) = rows(py, positions, 3, "positions")?;
+    let orientations: Vec<Orientation> = match (quaternions, axis, toward) {
+        (Some(q), None, None) => {
+            let (q, nq, single) = rows(py, q, 4, "quaternions")?;
+            if !single && nq != n {
+                return Err(field_error(
+                    "quaternions",
+                    format!("{nq} rows for {n} positions"),
+                ));
+            }
+            (0..n)
+                .map(|i| {
+                    let o = if single { 0 } else { 4 * i };
+                    Orientation::quaternion([q[o], q[o + 1], q[o + 2], q[o + 3]])
+                        .map_err(|e| lib_error("quaternions", e))
+                })
+                .collect::<PyResult<_>>()?
+        }
+        (None, Some(axis), Some(toward)) => {
+            if !["x", "y", "z", "-x", "-y", "-z"].contains(&axis) {
+                return Err(field_error(
+                    "axis",
+                    format!("'{axis}': one of x, y, z, -x, -y, -z (the hand's own axes)"),
+                ));
+            }
+            let (d, nd, single) = rows(py, toward, 3, "toward")?;
+            if !single && nd != n {
+                return Err(field_error(
+                    "toward",
+                    format!("{nd} rows for {n} positions"),
+                ));
+            }
+            (0..n)
+                .map(|i| {
+                    let o = if single { 0 } else { 3 * i };
+                    let spec = format!("{axis}:{},{},{}", d[o], d[o + 1], d[o + 2]);
+                    Orientation::parse(&spec).map_err(|e| lib_error("axis", e))
+                })
+                .collect::<PyResult<_>>()?
+        }
+        _ => {
+            return Err(field_error(
+                "quaternions",
+                "give quaternions (N, 4), or axis= with toward=",
+            ));
+        }
+    };
+    Ok(points3(&p)
+        .into_iter()
+        .zip(orientations)
+        .map(|(position_m, orientation)| PoseGoal {
+            position_m,
+            orientation,
+        })
+        .collect())
 }

@@ -157,6 +157,23 @@ def test_pose_goals_end_within_the_pose_tolerance():
         assert e.value.field == kw and kw in str(e.value), (kw, v, e.value)
 
 
+def test_a_pose_path_is_followed_on_one_branch_or_says_where_it_breaks():
+    body = bodyschema.Body("staubli-tx90l", chain="arm", exact=True, pose_goals=0.1)
+    # 26 goals 4 mm apart along x, the tool pointing down.
+    p = np.stack([np.linspace(0.6, 0.5, 26), np.full(26, 0.1), np.full(26, 0.3)], axis=1)
+    res, jumps, broken = body.reach_pose_path(p, axis="z", toward=[0.0, 0.0, -1.0])
+    assert broken is None, broken
+    assert len(res.verdict) == 26 and list(res.verdict) == ["reached"] * 26
+    assert np.linalg.norm(res.point - p, axis=1).max() <= 1e-5
+    assert res.orientation_error.max() <= 1e-5
+    # A 4 mm step moves no joint of a 1 m arm by a tenth of a radian.
+    assert jumps[0] == 0.0 and max(jumps[1:]) < 0.1, jumps
+    far = np.stack([np.linspace(0.6, 3.0, 601), np.full(601, 0.1), np.full(601, 0.3)], axis=1)
+    res, jumps, broken = body.reach_pose_path(far, axis="z", toward=[0.0, 0.0, -1.0])
+    assert broken is not None and f"goal {len(res.verdict)} " in broken, broken
+    assert 0 < len(res.verdict) < 601 and len(jumps) == len(res.verdict)
+
+
 def test_babble_train_recovers_the_body(tmp_path, icub):
     data = bodyschema.babble(icub, 400, seed=2)
     assert len(data) == 400 and data.q.shape == (400, 10) and data.points.shape == (400, 1, 3)

@@ -34,6 +34,17 @@ impl Default for PoseTolerance {
 pub const MIN_POSE_TOLERANCE: f64 = 1e-10;
 
 impl PoseTolerance {
+    /// The tolerance a user types: the position in mm and the orientation in degrees, each the
+    /// default where not given. Not validated: [`PoseTolerance::validate`] (or
+    /// [`Body::set_pose_tolerance`]) does that.
+    pub fn mm_deg(position_mm: Option<f64>, orientation_deg: Option<f64>) -> PoseTolerance {
+        let d = PoseTolerance::default();
+        PoseTolerance {
+            position_m: position_mm.map_or(d.position_m, |v| v * 1e-3),
+            orientation_rad: orientation_deg.map_or(d.orientation_rad, f64::to_radians),
+        }
+    }
+
     /// Refuses a tolerance that is not finite, ≤ 0, finer than [`MIN_POSE_TOLERANCE`], over 1 m
     /// or over π rad.
     pub fn validate(&self) -> Result<()> {

@@ -6,7 +6,7 @@
 //! rather than handing a flip to a controller.
 
 use super::pose::{handover, pose_targets};
-use super::{Body, PoseGoal, PoseReach};
+use super::{Body, PoseGoal, PoseReach, Tuning};
 use crate::error::{Error, Result};
 use crate::pmp::batch::ReachResult;
 use crate::pmp::network::NetworkWorkspace;
@@ -131,6 +131,8 @@ struct Follower<'n> {
     relaxation: Relaxation<'n>,
     polisher: Polisher<'n>,
     ws: (NetworkWorkspace, NetworkWorkspace),
+    relax: crate::pmp::RelaxParams,
+    tolerance: super::PoseTolerance,
 }
 
 /// One candidate posture for a goal: its polish's outcome and the relaxation steps taken.
@@ -152,6 +154,19 @@ impl Body {
     ///
     /// Needs a body built with [`BodyBuilder::pose_goals`](super::BodyBuilder::pose_goals).
     pub fn reach_pose_path(&self, goals: &[PoseGoal], start: &[f64]) -> Result<PosePath> {
+        self.reach_pose_path_tuned(goals, start, &Tuning::default())
+    }
+
+    /// [`Body::reach_pose_path`] relaxing as `t` says and to `t.pose_tolerance` (the body's own
+    /// unless given); its restarts serve the first goal only.
+    pub fn reach_pose_path_tuned(
+        &self,
+        goals: &[PoseGoal],
+        start: &[f64],
+        t: &Tuning,
+    ) -> Result<PosePath> {
+        let (relax, _) = self.tuned(t)?;
+        let tolerance = t.pose_tolerance.unwrap_or(self.pose_tolerance);
         let lever_mm = self.marker_lever_mm()?;
         if goals.is_empty() {
             return Err(Error::Invalid("pose path: no goal given".into()));
@@ -162,7 +177,7 @@ impl Body {
             .map(|(i, g)| pose_targets(i, g, lever_mm))
             .collect::<Result<Vec<_>>>()?;
         let first = self
-            .reach_pose_from(&goals[..1], start)?
+            .reach_pose_tuned(&goals[..1], start, t)?
             .pop()
             .expect("one goal, one reach");
         if !first.reach.reached() {
@@ -176,8 +191,10 @@ impl Body {
             relaxation: Relaxation::new(net),
             polisher: Polisher::new(net),
             ws: (net.workspace(), self.twin.truth.workspace()),
+            relax: handover(&relax),
+            tolerance,
         };
-        let polish = super::pose::polish_within(&self.pose_tolerance, lever_mm);
+        let polish = super::pose::polish_within(&tolerance, lever_mm);
         let mut q_prev = first.reach.q.clone();
         let mut steps = vec![PosePathStep {
             reach: first,
@@ -282,9 +299,7 @@ impl Body {
         if good(&polished) {
             return Ok(polished);
         }
-        let r = f
-            .relaxation
-            .relax(fields, q_prev, &handover(&self.relax), None)?;
+        let r = f.relaxation.relax(fields, q_prev, &f.relax, None)?;
         let mut q = f.relaxation.posture().to_vec();
         let p = self.polish_toward_rest(&mut f.polisher, fields, &mut q, polish)?;
         let relaxed = Candidate {
@@ -341,7 +356,7 @@ impl Body {
             time_us: t0.elapsed().as_secs_f64() * 1e6,
             q,
         };
-        self.pose_reach_of(goal, r, &self.pose_tolerance, &mut f.ws)
+        self.pose_reach_of(goal, r, &f.tolerance, &mut f.ws)
     }
 }
 

@@ -54,14 +54,8 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
         spec.pose_goals_m = Some(lever);
     }
     let mut body = spec.build()?;
-    let default = PoseTolerance::default();
-    body.set_pose_tolerance(PoseTolerance {
-        position_m: a.tolerance_mm.map_or(default.position_m, |v| v * 1e-3),
-        orientation_rad: a
-            .tolerance_deg
-            .map_or(default.orientation_rad, f64::to_radians),
-    })
-    .context("--tolerance-mm / --tolerance-deg")?;
+    body.set_pose_tolerance(PoseTolerance::mm_deg(a.tolerance_mm, a.tolerance_deg))
+        .context("--tolerance-mm / --tolerance-deg")?;
     let frame = match (&a.frame, &robot.robot, &robot.base) {
         (Some(f), _, _) => f.clone(),
         (None, None, Some(base)) => base.clone(),

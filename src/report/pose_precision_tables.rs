@@ -129,25 +129,29 @@ fn paths_table(r: &PrecisionResult) -> String {
          where a goal is not reached or only by a jump, and says so). TRAC-IK is seeded \
          with its previous answer. A step changes branch when a joint moves more than {}× the \
          least joint motion the step requires (the least-norm solve at the previous posture) \
-         plus {:.1}°. With a rest posture: the arm held toward the middle of its ranges within its null space (`Body::set_pose_rest`). Followed: within {} mm and {}° by the description and on the branch.\n\n\
+         plus {:.1}°. With a rest posture: the arm held toward the middle of its ranges within its null space (`Body::set_pose_rest`). Followed: within {} mm and {}° by the description and on the branch (loose: within {} mm and \
+         {}°).\n\n\
          No answer: TRAC-IK found none within its timeout, or answered outside the limits; \
          for bodyschema, the goals past a break.\n\n\
-         | robot | solver | followed | complete paths | branch changes | no answer | said broken \
-         | largest joint motion | median step |\n|---|---|---|---|---|---|---|---|---|\n",
+         | robot | solver | followed | loose | complete paths | branch changes | no answer | said \
+         broken | largest joint motion | median step |\n|---|---|---|---|---|---|---|---|---|---|\n",
         first.paths,
         r.path_config.span_rad,
         r.path_config.step_mm,
         crate::body::BRANCH_FACTOR,
         crate::body::BRANCH_FLOOR_RAD.to_degrees(),
         TIGHT.0,
-        TIGHT.1
+        TIGHT.1,
+        LOOSE.0,
+        LOOSE.1
     );
     for p in &r.paths {
         md += &format!(
-            "| {} | {} | {:.1} % | {} of {} | {} | {} | {} | {:.2}°/mm | {:.0} µs |\n",
+            "| {} | {} | {:.1} % | {:.1} % | {} of {} | {} | {} | {} | {:.2}°/mm | {:.0} µs |\n",
             p.robot,
             p.solver,
             100.0 * p.followed,
+            100.0 * p.followed_loose,
             p.complete,
             p.paths,
             p.branch_changes,

@@ -695,10 +695,7 @@ pub fn check_pose_tolerance(
     deg: Option<f64>,
 ) -> Result<PoseTolerance, FieldError> {
     let d = PoseTolerance::default();
-    let t = PoseTolerance {
-        position_m: mm.map_or(d.position_m, |v| v * 1e-3),
-        orientation_rad: deg.map_or(d.orientation_rad, f64::to_radians),
-    };
+    let t = PoseTolerance::mm_deg(mm, deg);
     let only = |field: &str, v: Option<f64>, unit: &str, alone: PoseTolerance| {
         alone.validate().map_err(|e| {
             let v = v.unwrap_or(f64::NAN);

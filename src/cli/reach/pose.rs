@@ -31,14 +31,8 @@ fn pose_body(a: &Args) -> anyhow::Result<Body> {
     let mut body = spec.build()?;
     // --tolerance-mm is the pose tolerance here, not the relaxation's point tolerance.
     super::start_and_timing(a, &mut body, None)?;
-    let default = PoseTolerance::default();
-    body.set_pose_tolerance(PoseTolerance {
-        position_m: a.tolerance_mm.map_or(default.position_m, |v| v * 1e-3),
-        orientation_rad: a
-            .tolerance_deg
-            .map_or(default.orientation_rad, f64::to_radians),
-    })
-    .context("--tolerance-mm / --tolerance-deg")?;
+    body.set_pose_tolerance(PoseTolerance::mm_deg(a.tolerance_mm, a.tolerance_deg))
+        .context("--tolerance-mm / --tolerance-deg")?;
     if !a.rest.is_empty() {
         let rest: Vec<f64> = a.rest.iter().map(|d| d.to_radians()).collect();
         body.set_pose_rest(Some(&rest)).context("--rest")?;

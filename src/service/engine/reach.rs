@@ -46,29 +46,24 @@ trait Relaxes {
     fn relaxing(&self) -> Relaxing<'_>;
 }
 
-impl Relaxes for ReachRequest {
-    fn relaxing(&self) -> Relaxing<'_> {
-        Relaxing {
-            tau_s: self.tau_s,
-            tolerance_mm: self.tolerance_mm,
-            tolerance_deg: self.tolerance_deg,
-            restarts: self.restarts,
-            orientation: self.orientation.as_ref(),
+/// Reach and imagine requests carry the same relaxation fields.
+macro_rules! relaxes {
+    ($($request:ty),*) => {$(
+        impl Relaxes for $request {
+            fn relaxing(&self) -> Relaxing<'_> {
+                Relaxing {
+                    tau_s: self.tau_s,
+                    tolerance_mm: self.tolerance_mm,
+                    tolerance_deg: self.tolerance_deg,
+                    restarts: self.restarts,
+                    orientation: self.orientation.as_ref(),
+                }
+            }
         }
-    }
+    )*};
 }
 
-impl Relaxes for ImagineRequest {
-    fn relaxing(&self) -> Relaxing<'_> {
-        Relaxing {
-            tau_s: self.tau_s,
-            tolerance_mm: self.tolerance_mm,
-            tolerance_deg: self.tolerance_deg,
-            restarts: self.restarts,
-            orientation: self.orientation.as_ref(),
-        }
-    }
-}
+relaxes!(ReachRequest, ImagineRequest);
 
 impl Asked {
     /// A request's `tau_s`, `tolerance_mm`, `tolerance_deg`, `restarts` and `orientation`,

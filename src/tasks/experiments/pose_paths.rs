@@ -5,10 +5,9 @@
 //! judged alike: by the description's forward kinematics, and against the least joint motion
 //! the step requires (`body::on_branch`).
 
-use nalgebra::Isometry3;
 use rand::{RngExt, SeedableRng};
 
-use super::pose_precision::{TIGHT, TracIk, judge};
+use super::pose_precision::{LOOSE, TIGHT, TracIk, hand, judge};
 use crate::body::{Body, PoseGoal, on_branch};
 use crate::error::Result;
 use crate::pmp::orientation::Orientation;
@@ -51,6 +50,8 @@ pub struct PathRow {
     /// Share of the goals reached within [`TIGHT`] on the branch (by the rule of
     /// [`on_branch`] from the previous answer).
     pub followed: f64,
+    /// The same within [`LOOSE`].
+    pub followed_loose: f64,
     /// Paths whose every goal was followed.
     pub complete: usize,
     /// Steps that changed branch.
@@ -82,15 +83,6 @@ impl PosePathCase {
     pub fn goals(&self) -> &[PoseGoal] {
         &self.goals
     }
-}
-
-/// The description's hand pose at `q`.
-fn hand(body: &Body, q: &[f64]) -> Result<Isometry3<f64>> {
-    let chain = body.chain();
-    let mut ws = chain.workspace();
-    let mut poses = vec![Isometry3::identity(); chain.n_points()];
-    chain.poses(&mut ws, q, &mut poses)?;
-    Ok(poses[0])
 }
 
 /// `cfg.paths` paths on `body`: from a seeded posture within the limits (1 % of each range in
@@ -142,6 +134,7 @@ type Answers = Vec<(Option<Vec<f64>>, f64)>;
 struct Tally {
     goals: usize,
     followed: usize,
+    followed_loose: usize,
     complete: usize,
     branch_changes: usize,
     no_answer: usize,
@@ -155,6 +148,7 @@ impl Tally {
         Tally {
             goals: 0,
             followed: 0,
+            followed_loose: 0,
             complete: 0,
             branch_changes: 0,
             no_answer: 0,
@@ -187,7 +181,9 @@ impl Tally {
                 prev = None;
                 continue;
             };
+            let loose = mm <= LOOSE.0 && deg <= LOOSE.1;
             let mut ok = mm <= TIGHT.0 && deg <= TIGHT.1;
+            let mut on = true;
             if let Some(p) = prev {
                 let jump = p
                     .iter()
@@ -204,6 +200,7 @@ impl Tally {
                 if !on_branch(jump, required) {
                     self.branch_changes += 1;
                     ok = false;
+                    on = false;
                 }
                 let moved = (nalgebra::Vector3::from(g.position_m)
                     - nalgebra::Vector3::from(case.goals[k - 1].position_m))
@@ -214,6 +211,7 @@ impl Tally {
                 }
             }
             self.followed += usize::from(ok);
+            self.followed_loose += usize::from(loose && on);
             all &= ok;
             prev = Some(q);
         }
@@ -229,6 +227,7 @@ impl Tally {
             paths,
             goals: self.goals,
             followed: self.followed as f64 / self.goals.max(1) as f64,
+            followed_loose: self.followed_loose as f64 / self.goals.max(1) as f64,
             complete: self.complete,
             branch_changes: self.branch_changes,
             no_answer: self.no_answer,

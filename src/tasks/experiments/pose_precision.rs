@@ -281,7 +281,7 @@ impl Drop for TracIk {
 }
 
 /// The description's hand pose at `q`.
-fn hand(body: &Body, q: &[f64]) -> Result<Isometry3<f64>> {
+pub(super) fn hand(body: &Body, q: &[f64]) -> Result<Isometry3<f64>> {
     let chain = body.chain();
     let mut ws = chain.workspace();
     let mut poses = vec![Isometry3::identity(); chain.n_points()];
