@@ -250,6 +250,10 @@ impl BodyBuilder {
         };
         let trusted = trusted_boxes(&knowledge, &model, &twin.body.points);
         let hands = self.hands(&model, &chain, &twin);
+        let marker_lever_mm = spec.pose_goals_m.map(|m| m * 1e3);
+        let marker_frame = marker_lever_mm
+            .map(|lever| marker_frame(&knowledge, &twin, &hands[0], &start, lever))
+            .transpose()?;
         Ok(Body {
             robot: spec.robot.clone(),
             chain,
@@ -261,7 +265,8 @@ impl BodyBuilder {
             trusted,
             hands,
             grip_mm: None,
-            marker_lever_mm: spec.pose_goals_m.map(|m| m * 1e3),
+            marker_lever_mm,
+            marker_frame,
             pose_tolerance: super::PoseTolerance::default(),
             pose_rest: None,
         })
@@ -479,4 +484,33 @@ fn trusted_boxes(knowledge: &Knowledge, model: &Model, points: &[String]) -> Vec
             None => own,
         })
         .collect()
+}
+
+/// Where the body model holds the hand's markers: `lever` (mm) along the hand's axes for the
+/// description, as a schema holds them (seen at `start`) for a learnt body.
+fn marker_frame(
+    knowledge: &Knowledge,
+    twin: &Twin,
+    hand: &str,
+    start: &[f64],
+    lever: f64,
+) -> Result<crate::pmp::orientation::MarkerFrame> {
+    use crate::pmp::orientation::MarkerFrame;
+    if matches!(knowledge, Knowledge::Exact) {
+        return Ok(MarkerFrame::ideal(lever));
+    }
+    let net = &twin.body;
+    let mut ws = net.workspace();
+    net.positions(&mut ws, start)?;
+    let at = |name: &str| -> Result<[f64; 3]> {
+        let i = 3 * net.point_index(name)?;
+        Ok([ws.x[i], ws.x[i + 1], ws.x[i + 2]])
+    };
+    let [mx, my, mz] = orientation::marker_names(hand);
+    MarkerFrame::seen(at(hand)?, [at(&mx)?, at(&my)?, at(&mz)?]).ok_or_else(|| {
+        Error::Invalid(format!(
+            "pose goals: the schema's markers on '{hand}' do not span a frame (coincident, or in \
+             line with the hand)"
+        ))
+    })
 }

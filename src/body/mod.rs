@@ -83,6 +83,8 @@ pub struct Body {
     grip_mm: Option<[f64; 3]>,
     /// The markers' lever (mm) of a body built for pose goals.
     marker_lever_mm: Option<f64>,
+    /// Where the body model holds those markers: what a pose goal's marker targets follow.
+    marker_frame: Option<crate::pmp::orientation::MarkerFrame>,
     /// How close pose goals are reached.
     pose_tolerance: PoseTolerance,
     /// The posture a pose reach moves toward within its null space, if any.

@@ -3,7 +3,7 @@
 use super::{Body, Motion, PointGoals, Reach};
 use crate::error::{Error, Result};
 use crate::pmp::network::NetworkWorkspace;
-use crate::pmp::orientation::{self, Orientation};
+use crate::pmp::orientation::{self, MarkerFrame, Orientation};
 use crate::pmp::polish::PolishParams;
 use crate::pmp::{JointField, Stiffness, Verdict};
 
@@ -212,7 +212,7 @@ impl Body {
             let m = self.joint_motion(start, &kept.reach.q, steps)?;
             return Ok((kept, m));
         }
-        let (axes, targets) = pose_targets(0, goal, lever_mm)?;
+        let (axes, targets) = pose_targets(0, goal, &self.marker_frame()?)?;
         let net = &self.twin.body;
         let hand = self.hands[0].clone();
         let markers = orientation::marker_names(&hand);
@@ -271,8 +271,7 @@ impl Body {
     /// reaches them with [`Body::reach_points_tuned`] and judges the orientation with
     /// [`Body::pose_errors_rad`].
     pub fn pose_point_goals(&self, goal: &PoseGoal) -> Result<PointGoals> {
-        let lever_mm = self.marker_lever_mm()?;
-        let (axes, targets) = pose_targets(0, goal, lever_mm)?;
+        let (axes, targets) = pose_targets(0, goal, &self.marker_frame()?)?;
         let hand = &self.hands[0];
         let markers = orientation::marker_names(hand);
         let points: Vec<&str> = std::iter::once(hand.as_str())
@@ -287,6 +286,12 @@ impl Body {
         self.marker_lever_mm()?;
         let mut ws = (self.twin.body.workspace(), self.twin.truth.workspace());
         self.orientation_errors(o, q, &mut ws)
+    }
+
+    /// Where the body model holds its hand's markers; needs a body built for pose goals.
+    pub(super) fn marker_frame(&self) -> Result<MarkerFrame> {
+        self.marker_lever_mm()?;
+        Ok(self.marker_frame.expect("built with the lever"))
     }
 
     pub(super) fn marker_lever_mm(&self) -> Result<f64> {
@@ -332,12 +337,12 @@ pub(super) fn handover(relax: &crate::pmp::RelaxParams) -> crate::pmp::RelaxPara
     }
 }
 
-/// The hand's and its pulled markers' targets (mm) for pose goal `i`, and which marker axes
-/// it pulls.
+/// The hand's and its pulled markers' targets (mm) for pose goal `i`, the markers held where
+/// `frame` says, and which marker axes it pulls.
 pub(super) fn pose_targets(
     i: usize,
     g: &PoseGoal,
-    lever_mm: f64,
+    frame: &MarkerFrame,
 ) -> Result<(Vec<usize>, Vec<[f64; 3]>)> {
     let max_m = crate::pmp::field::MAX_TARGET_MM * 1e-3;
     if !g
@@ -351,7 +356,7 @@ pub(super) fn pose_targets(
         )));
     }
     let p = nalgebra::Vector3::from(g.position_m) * 1e3;
-    let offsets = g.orientation.marker_offsets(lever_mm);
+    let offsets = g.orientation.marker_offsets_in(frame);
     let mut t = vec![[p.x, p.y, p.z]];
     t.extend(
         offsets

@@ -168,13 +168,14 @@ impl Body {
         let (relax, _) = self.tuned(t)?;
         let tolerance = t.pose_tolerance.unwrap_or(self.pose_tolerance);
         let lever_mm = self.marker_lever_mm()?;
+        let frame = self.marker_frame()?;
         if goals.is_empty() {
             return Err(Error::Invalid("pose path: no goal given".into()));
         }
         let targets = goals
             .iter()
             .enumerate()
-            .map(|(i, g)| pose_targets(i, g, lever_mm))
+            .map(|(i, g)| pose_targets(i, g, &frame))
             .collect::<Result<Vec<_>>>()?;
         let first = self
             .reach_pose_tuned(&goals[..1], start, t)?
@@ -248,7 +249,7 @@ impl Body {
     /// linearised body model at `q`: the least-norm joint motion that carries the hand and its
     /// markers to the goal. What [`on_branch`] weighs a step against.
     pub fn pose_least_motion_rad(&self, goal: &PoseGoal, q: &[f64]) -> Result<f64> {
-        let (axes, t) = pose_targets(0, goal, self.marker_lever_mm()?)?;
+        let (axes, t) = pose_targets(0, goal, &self.marker_frame()?)?;
         let fields = self.pose_fields(&axes, &t)?;
         let mut polisher = Polisher::new(&self.twin.body);
         Ok(polisher

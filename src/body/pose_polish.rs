@@ -43,6 +43,7 @@ impl Body {
         let (relax, restarts) = self.tuned(t)?;
         let tolerance = t.pose_tolerance.unwrap_or(self.pose_tolerance);
         let lever_mm = self.marker_lever_mm()?;
+        let frame = self.marker_frame()?;
         let polish = polish_within(&tolerance, lever_mm);
         let net = &self.twin.body;
         let hand = &self.hands[0];
@@ -51,7 +52,7 @@ impl Body {
         let mut batches: BTreeMap<Vec<usize>, Vec<usize>> = BTreeMap::new();
         let mut targets = Vec::with_capacity(goals.len());
         for (i, g) in goals.iter().enumerate() {
-            let (axes, t) = pose_targets(i, g, lever_mm)?;
+            let (axes, t) = pose_targets(i, g, &frame)?;
             batches.entry(axes).or_default().push(i);
             targets.push(t);
         }
@@ -96,7 +97,7 @@ impl Body {
         let (relax, _) = self.tuned(t)?;
         let tolerance = t.pose_tolerance.unwrap_or(self.pose_tolerance);
         let lever_mm = self.marker_lever_mm()?;
-        let (axes, targets) = pose_targets(0, goal, lever_mm)?;
+        let (axes, targets) = pose_targets(0, goal, &self.marker_frame()?)?;
         let net = &self.twin.body;
         let hand = &self.hands[0];
         let fields = self.pose_fields(&axes, &targets)?;

@@ -141,16 +141,25 @@ impl Orientation {
     /// The markers this orientation pulls (axis indices), and where each goes relative to the
     /// hand point, `lever` away (the lever's units).
     pub fn marker_offsets(&self, lever: f64) -> Vec<(usize, Vector3<f64>)> {
+        self.marker_offsets_in(&MarkerFrame::ideal(lever))
+    }
+
+    /// [`Orientation::marker_offsets`] for markers held where `frame` says: the offsets a body
+    /// with that marker geometry can take all at once, so a pose goal asks of a learnt body only
+    /// what its own hand can give.
+    pub fn marker_offsets_in(&self, frame: &MarkerFrame) -> Vec<(usize, Vector3<f64>)> {
         match self {
-            Orientation::Full(q) => (0..2)
-                .map(|a| (a, q * (lever * Vector3::ith(a, 1.0))))
-                .collect(),
+            Orientation::Full(q) => vec![
+                (0, q * Vector3::new(frame.x, 0.0, 0.0)),
+                (1, q * Vector3::new(frame.y[0], frame.y[1], 0.0)),
+            ],
             Orientation::Axis {
                 axis,
                 negative,
                 direction,
             } => {
-                let s = if *negative { -lever } else { lever };
+                let len = [frame.x, frame.y[0].hypot(frame.y[1]), frame.z][*axis];
+                let s = if *negative { -len } else { len };
                 vec![(*axis, s * direction.into_inner())]
             }
         }
@@ -180,6 +189,48 @@ impl Orientation {
                 u.cross(&v).norm().atan2(u.dot(&v))
             }
         }
+    }
+}
+
+/// Where a body holds its hand's three markers, in the frame [`Orientation::error`] sees in them
+/// (x along the x marker, z normal to the x and y markers; mm): the x marker's distance, the y
+/// marker's (x, y) and the z marker's distance. The description's are `lever` along each axis;
+/// a schema learnt from noisy looks holds them a little off, and a rigid chain holds them the
+/// same at every posture.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkerFrame {
+    /// The x marker's distance from the hand point (mm).
+    pub x: f64,
+    /// The y marker's coordinates along the frame's x and y (mm).
+    pub y: [f64; 2],
+    /// The z marker's distance from the hand point (mm).
+    pub z: f64,
+}
+
+impl MarkerFrame {
+    /// Markers `lever` (mm) along the hand's axes.
+    pub fn ideal(lever: f64) -> MarkerFrame {
+        MarkerFrame {
+            x: lever,
+            y: [0.0, lever],
+            z: lever,
+        }
+    }
+
+    /// The frame a hand point and its three markers (mm) show; `None` when the markers do not
+    /// span a frame (coincident or in line with the hand point).
+    pub fn seen(point: [f64; 3], markers: [[f64; 3]; 3]) -> Option<MarkerFrame> {
+        let p = Vector3::from(point);
+        let axis = |a: usize| Vector3::from(markers[a]) - p;
+        let x = axis(0).try_normalize(1e-9)?;
+        let z = x.cross(&axis(1)).try_normalize(1e-9)?;
+        let y = z.cross(&x);
+        let f = MarkerFrame {
+            x: axis(0).norm(),
+            y: [axis(1).dot(&x), axis(1).dot(&y)],
+            z: axis(2).norm(),
+        };
+        (f.x > 0.0 && f.y[1] > 0.0 && f.z > 0.0).then_some(f)
     }
 }
 

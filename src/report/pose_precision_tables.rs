@@ -81,22 +81,28 @@ fn learnt_table(r: &PrecisionResult) -> String {
     if r.learnt.is_empty() {
         return String::new();
     }
-    let mut md = "\n## On a learnt chain schema\n\nThe same goals, one at a time on the pinned \
-                  core, reached by the body with a kinematic-chain schema fitted to babbled \
-                  samples of the description (its hand's markers among the points), judged by \
-                  the description.\n\n\
-                  | robot | loose | tight | median | learnt over exact |\n|---|---|---|---|---|\n"
-        .to_string();
+    let mut md = format!(
+        "\n## On a learnt chain schema\n\nThe same goals, one at a time on the pinned core, \
+         reached by the body with a kinematic-chain schema fitted to {} babbled samples of the \
+         description with {} mm of noise on each coordinate (its hand's markers among the \
+         points). Loose and tight are judged by the description, so they hold the schema's own \
+         error; in the model: the goals reached within the pose tolerance by the schema \
+         itself.\n\n\
+         | robot | loose | tight | in the model | median | learnt over exact |\n\
+         |---|---|---|---|---|---|\n",
+        r.learnt_from.0, r.learnt_from.1
+    );
     for l in &r.learnt {
         let exact = r
             .rows
             .iter()
             .find(|x| x.robot == l.robot && x.solver == "bodyschema");
         md += &format!(
-            "| {} | {:.1} % | {:.1} % | {:.0} µs | {} |\n",
+            "| {} | {:.1} % | {:.1} % | {:.1} % | {:.0} µs | {} |\n",
             l.robot,
             100.0 * l.loose,
             100.0 * l.tight,
+            100.0 * l.in_model.unwrap_or(f64::NAN),
             l.median_us,
             exact.map_or("—".into(), |e| format!(
                 "{:.2}×",

@@ -37,8 +37,8 @@ pub fn write_pose(rows: &[PoseRow], threads: usize, dir: &ReportDir, command: &s
             r.us_per_step
         );
     }
-    md += "\nTRAC-IK, full pose on the same official iCub chain, on this machine: 99.6 % in \
-           260 µs median (the reference the goal is set against).\n";
+    md += "\nTRAC-IK beside the body, in one run on one pinned core and at its own precision: \
+           `bodyschema report pose-precision` ([pose_precision.md](../pose-precision/pose_precision.md)).\n";
     dir.write("pose.md", &md)?;
     dir.write(
         "pose.json",

@@ -219,11 +219,20 @@ fn a_chain_schema_learnt_with_the_markers_reaches_full_poses() {
         .unwrap();
     let goals = pose_goals(&body, 100, 5);
     let s = success(&body, &goals);
+    // The schema's markers sit a little off the ideal frame (learnt from noisy samples); a
+    // pose goal asks only for the geometry the schema holds, so its own model reaches the
+    // tolerance, mostly from the start posture.
+    let r = body.reach_pose(&goals).unwrap();
+    let in_model = r.iter().filter(|r| r.reach.reached()).count();
+    let restarts = r.iter().map(|r| r.reach.restarts).sum::<usize>() as f64 / 100.0;
     eprintln!(
-        "chain schema: {:.0} % of 100 full poses within 1 mm and 1°",
+        "chain schema: {:.0} % of 100 full poses within 1 mm and 1°; {in_model} reached to \
+         1e-5 m and 1e-5 rad in the model, {restarts:.2} restarts a goal",
         100.0 * s
     );
     assert!(s >= 0.9, "{s}");
+    assert!(in_model >= 90, "{in_model}");
+    assert!(restarts < 5.0, "{restarts}");
 }
 
 /// The hand's distance (m) and angle (rad) from `goal` at `q`, by the description's own poses:

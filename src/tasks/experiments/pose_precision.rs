@@ -38,6 +38,8 @@ pub struct PrecisionConfig {
     pub paths: PathConfig,
     /// Babbled samples the learnt chain schema of each robot is fitted to; 0: no learnt row.
     pub learnt_samples: usize,
+    /// The noise on each babbled coordinate (mm, standard deviation).
+    pub learnt_noise_mm: f64,
 }
 
 impl Default for PrecisionConfig {
@@ -52,6 +54,7 @@ impl Default for PrecisionConfig {
             scratch: std::env::temp_dir(),
             paths: PathConfig::default(),
             learnt_samples: 2000,
+            learnt_noise_mm: 0.5,
         }
     }
 }
@@ -92,6 +95,8 @@ pub struct SolverRow {
     pub out_of_limits: usize,
     /// All goals in one batch on every core, wall time per goal (µs); the body only.
     pub batch_us: Option<f64>,
+    /// Share reached within the pose tolerance in the body's own model; a learnt body only.
+    pub in_model: Option<f64>,
 }
 
 /// The report's results.
@@ -111,6 +116,8 @@ pub struct PrecisionResult {
     /// Per robot, the body with a chain schema learnt from babbling, on the same goals, one at
     /// a time on the pinned core.
     pub learnt: Vec<SolverRow>,
+    /// The learnt schemas' babbled samples and their noise (mm).
+    pub learnt_from: (usize, f64),
 }
 
 /// One robot of the report: its label, the exact body for pose goals, and its URDF for TRAC-IK
@@ -348,6 +355,7 @@ fn row(
         mean_us: us.iter().sum::<f64>() / n,
         out_of_limits: results.iter().filter(|(e, _)| e.is_none()).count(),
         batch_us,
+        in_model: None,
     }
 }
 
@@ -417,14 +425,18 @@ pub fn pose_precision(cfg: &PrecisionConfig, log: Progress) -> Result<PrecisionR
         if cfg.learnt_samples > 0 {
             let learnt = learnt_body(&case, cfg)?;
             let mut times = Vec::with_capacity(goals.len());
+            let mut in_model = 0;
             for g in &goals {
                 let r = one
                     .install(|| learnt.reach_pose(std::slice::from_ref(g)))?
                     .pop()
                     .expect("one goal, one reach");
+                in_model += usize::from(r.reach.reached());
                 times.push((judge(body, g, &r.reach.q)?, r.time_s * 1e6));
             }
-            learnt_rows.push(row(&case.label, "bodyschema, learnt chain", &times, None));
+            let mut learnt_row = row(&case.label, "bodyschema, learnt chain", &times, None);
+            learnt_row.in_model = Some(in_model as f64 / goals.len().max(1) as f64);
+            learnt_rows.push(learnt_row);
         }
         if body.dof() > 6 {
             // A redundant arm held toward the middle of its ranges within its null space.
@@ -460,6 +472,7 @@ pub fn pose_precision(cfg: &PrecisionConfig, log: Progress) -> Result<PrecisionR
         path_config: cfg.paths,
         paths: path_rows,
         learnt: learnt_rows,
+        learnt_from: (cfg.learnt_samples, cfg.learnt_noise_mm),
     })
 }
 
@@ -475,6 +488,7 @@ fn learnt_body(case: &Case, cfg: &PrecisionConfig) -> Result<Body> {
         &BabbleParams {
             samples: cfg.learnt_samples,
             seed: cfg.seed,
+            noise_mm: cfg.learnt_noise_mm,
             ..BabbleParams::default()
         },
     )?;
