@@ -83,8 +83,13 @@ impl std::fmt::Display for PathBreak {
                 orientation_error_rad,
             } => write!(
                 f,
-                "goal {goal} is not reached from the previous posture ({:.3e} mm, {:.3e}° off): \
-                 no continuous solution there",
+                "goal {goal} is not reached from {} ({:.3e} mm, {:.3e}° off): no continuous \
+                 solution there",
+                if *goal == 0 {
+                    "the start posture or any restart"
+                } else {
+                    "the previous goal's posture"
+                },
                 position_error_m * 1e3,
                 orientation_error_rad.to_degrees()
             ),
@@ -309,13 +314,24 @@ impl Body {
             polish: p,
             steps: r.steps,
         };
-        Ok(
-            if good(&relaxed) || relaxed.polish.worst_mm < polished.polish.worst_mm {
-                relaxed
-            } else {
-                polished
-            },
-        )
+        if good(&relaxed) {
+            return Ok(relaxed);
+        }
+        // Neither met the tolerance: the better one polished on, with many more steps, for a
+        // posture where joints pressed against their limits slow the polish down.
+        let mut best = if relaxed.polish.worst_mm < polished.polish.worst_mm {
+            relaxed
+        } else {
+            polished
+        };
+        let longer = PolishParams {
+            max_iterations: 10 * polish.max_iterations,
+            ..*polish
+        };
+        let p = self.polish_toward_rest(&mut f.polisher, fields, &mut best.q, &longer)?;
+        best.polish = p;
+        best.jump = largest_move(q_prev, &best.q);
+        Ok(best)
     }
 
     /// Polishes `q` to `polish`'s tolerance, then toward the rest posture if the body has one.

@@ -67,6 +67,7 @@ pub fn write_pose_precision(r: &PrecisionResult, dir: &ReportDir, command: &str)
     }
     md += &learnt_table(r);
     md += &paths_table(r);
+    md += &lines_table(r);
     dir.write("pose_precision.md", &md)?;
     dir.write(
         "pose_precision.json",
@@ -151,7 +152,14 @@ fn paths_table(r: &PrecisionResult) -> String {
         LOOSE.0,
         LOOSE.1
     );
-    for p in &r.paths {
+    md += &path_rows(&r.paths);
+    md
+}
+
+/// The table rows of `rows` (paths or lines).
+fn path_rows(rows: &[crate::tasks::experiments::pose_paths::PathRow]) -> String {
+    let mut md = String::new();
+    for p in rows {
         md += &format!(
             "| {} | {} | {:.1} % | {:.1} % | {} of {} | {} | {} | {} | {:.2}°/mm | {:.0} µs |\n",
             p.robot,
@@ -172,4 +180,25 @@ fn paths_table(r: &PrecisionResult) -> String {
         );
     }
     md
+}
+
+/// The straight lines' rows, after the same rules as the paths'.
+fn lines_table(r: &PrecisionResult) -> String {
+    if r.lines.is_empty() {
+        return String::new();
+    }
+    format!(
+        "\n## Along straight lines\n\n{} lines per robot: the hand's pose at a seeded posture \
+         within the limits, carried {} mm along a seeded direction in steps of at most {} mm, \
+         its orientation held. A line may leave the reachable set or meet a singular posture, \
+         where a continuous solution ends; bodyschema then stops and says so, where a solver \
+         that carries on must jump. Judged by the paths' rules.\n\n\
+         | robot | solver | followed | loose | complete lines | branch changes | no answer | \
+         said broken | largest joint motion | median step |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n{}",
+        r.path_config.lines,
+        r.path_config.line_mm,
+        r.path_config.step_mm,
+        path_rows(&r.lines)
+    )
 }

@@ -23,6 +23,12 @@ pub struct PathConfig {
     pub step_mm: f64,
     /// The paths' seed.
     pub seed: u64,
+    /// Straight lines per robot: the hand's pose at a seeded posture carried along a seeded
+    /// direction, its orientation held; they may leave the reachable set or meet a singular
+    /// posture, where a continuous solution ends.
+    pub lines: usize,
+    /// Each line's length (mm).
+    pub line_mm: f64,
 }
 
 impl Default for PathConfig {
@@ -32,6 +38,8 @@ impl Default for PathConfig {
             span_rad: 0.8,
             step_mm: 4.0,
             seed: 360,
+            lines: 10,
+            line_mm: 200.0,
         }
     }
 }
@@ -122,6 +130,42 @@ pub fn paths(body: &Body, cfg: &PathConfig) -> Result<Vec<PosePathCase>> {
                 })
             })
             .collect::<Result<_>>()?;
+        out.push(PosePathCase { start: a, goals });
+    }
+    Ok(out)
+}
+
+/// `cfg.lines` straight lines on `body`: from the hand's pose at a seeded posture within the
+/// limits (1 % of each range in from them), `line_mm` along a seeded direction in `step_mm`
+/// steps, the orientation held.
+pub fn lines(body: &Body, cfg: &PathConfig) -> Result<Vec<PosePathCase>> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x6c69_6e65);
+    let lims = body.limits();
+    let mut out = Vec::with_capacity(cfg.lines);
+    for _ in 0..cfg.lines {
+        let a: Vec<f64> = lims
+            .iter()
+            .map(|l| l.0 + (l.1 - l.0) * (0.01 + 0.98 * rng.random::<f64>()))
+            .collect();
+        let p = hand(body, &a)?;
+        let d = loop {
+            let v = nalgebra::Vector3::new(
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+            );
+            if let Some(u) = v.try_normalize(1e-3) {
+                break u;
+            }
+        };
+        let n = (cfg.line_mm / cfg.step_mm).ceil().max(1.0) as usize;
+        let goals = (0..=n)
+            .map(|i| PoseGoal {
+                position_m: (p.translation.vector + d * (cfg.line_mm * 1e-3 * i as f64 / n as f64))
+                    .into(),
+                orientation: Orientation::Full(p.rotation),
+            })
+            .collect();
         out.push(PosePathCase { start: a, goals });
     }
     Ok(out)

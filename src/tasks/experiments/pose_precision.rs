@@ -11,7 +11,7 @@ use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use nalgebra::{Isometry3, Quaternion, UnitQuaternion};
 
 use super::Progress;
-use super::pose_paths::{PathConfig, PathRow, follow_paths, paths};
+use super::pose_paths::{PathConfig, PathRow, follow_paths, lines, paths};
 use crate::body::{Body, BodyBuilder, BodySpec, PoseGoal};
 use crate::error::{Error, Result};
 use crate::kinematics::urdf;
@@ -64,6 +64,7 @@ impl PrecisionConfig {
     pub fn quick(mut self) -> Self {
         self.goals = 20;
         self.paths.paths = 2;
+        self.paths.lines = 2;
         self.learnt_samples = 500;
         self
     }
@@ -113,6 +114,8 @@ pub struct PrecisionResult {
     pub path_config: PathConfig,
     /// Per robot, the body's paths and TRAC-IK's.
     pub paths: Vec<PathRow>,
+    /// Per robot, the body's straight lines and TRAC-IK's.
+    pub lines: Vec<PathRow>,
     /// Per robot, the body with a chain schema learnt from babbling, on the same goals, one at
     /// a time on the pinned core.
     pub learnt: Vec<SolverRow>,
@@ -381,7 +384,7 @@ pub fn pose_precision(cfg: &PrecisionConfig, log: Progress) -> Result<PrecisionR
         .map_err(|e| Error::Invalid(format!("a one-thread pool: {e}")))?;
     let mut rows = Vec::new();
     let mut model_gap = Vec::new();
-    let (mut path_rows, mut learnt_rows) = (Vec::new(), Vec::new());
+    let (mut path_rows, mut line_rows, mut learnt_rows) = (Vec::new(), Vec::new(), Vec::new());
     for case in cases(cfg)? {
         let body = &case.body;
         let goals = super::pose::goals(body, cfg.goals, cfg.seed, false)?;
@@ -422,6 +425,8 @@ pub fn pose_precision(cfg: &PrecisionConfig, log: Progress) -> Result<PrecisionR
         let cases = paths(body, &cfg.paths)?;
         let label = (case.label.as_str(), "bodyschema");
         path_rows.extend(follow_paths(label, body, &cases, &one, tracik.as_mut())?);
+        let straight = lines(body, &cfg.paths)?;
+        line_rows.extend(follow_paths(label, body, &straight, &one, tracik.as_mut())?);
         if cfg.learnt_samples > 0 {
             let learnt = learnt_body(&case, cfg)?;
             let mut times = Vec::with_capacity(goals.len());
@@ -471,6 +476,7 @@ pub fn pose_precision(cfg: &PrecisionConfig, log: Progress) -> Result<PrecisionR
         threads: rayon::current_num_threads(),
         path_config: cfg.paths,
         paths: path_rows,
+        lines: line_rows,
         learnt: learnt_rows,
         learnt_from: (cfg.learnt_samples, cfg.learnt_noise_mm),
     })
