@@ -32,6 +32,9 @@ pub struct Args {
     /// The node's name.
     #[arg(long, default_value = "bodyschema")]
     pub name: String,
+    /// How long an IK request on /compute_ik may take when its own timeout is zero (s).
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    pub ik_timeout_s: f64,
     /// DDS on 127.0.0.1 only (no multicast on any network interface).
     #[arg(long)]
     pub loopback_only: bool,
@@ -62,12 +65,19 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
         (None, Some(r), _) if r.starts_with("icub") => "root_link".into(),
         _ => "base_link".into(),
     };
+    if !(a.ik_timeout_s.is_finite() && a.ik_timeout_s > 0.0 && a.ik_timeout_s <= 3600.0) {
+        bail!(
+            "--ik-timeout-s {}: a timeout is in (0, 3600] s",
+            bodyschema::io::shown(a.ik_timeout_s)
+        );
+    }
     let cfg = NodeConfig {
         domain_id,
         name: a.name.clone(),
         frame,
         rate_hz: a.rate_hz,
         loopback_only: a.loopback_only,
+        ik_timeout: std::time::Duration::from_secs_f64(a.ik_timeout_s),
     };
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
@@ -75,8 +85,14 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
         .context("installing the SIGINT/SIGTERM handler")?;
     let counts = run(&body, &cfg, &stop, &mut |line| eprintln!("{line}"))?;
     eprintln!(
-        "stopped: {} joint states, {} goals, {} trajectories published, {} messages dropped",
-        counts.joint_states, counts.goals, counts.trajectories, counts.dropped
+        "stopped: {} joint states, {} goals, {} trajectories published, {} messages dropped, \
+         {} IK requests, {} solved",
+        counts.joint_states,
+        counts.goals,
+        counts.trajectories,
+        counts.dropped,
+        counts.ik_requests,
+        counts.ik_solved
     );
     Ok(())
 }

@@ -12,6 +12,7 @@
 //! [`Planner`] turns messages into trajectories and holds no DDS state, so it is tested alone;
 //! [`run`] is the DDS loop around it.
 
+pub mod ik;
 pub mod msg;
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -23,12 +24,16 @@ use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
     Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
+    ServiceMapping, ServiceTypeName,
 };
 
 use crate::body::{Body, Motion, Orientation, PoseGoal};
 use crate::error::{Error, Result};
 use crate::logs::{Throttle, clip};
-use msg::{Header, JointState, JointTrajectory, JointTrajectoryPoint, PointStamped, PoseStamped};
+use msg::{
+    GetPositionIkRequest, GetPositionIkResponse, Header, JointState, JointTrajectory,
+    JointTrajectoryPoint, PointStamped, PoseStamped,
+};
 
 /// How the node runs.
 #[derive(Debug, Clone)]
@@ -44,6 +49,8 @@ pub struct NodeConfig {
     /// DDS on 127.0.0.1 only: no multicast on any interface; peers on this machine are found
     /// by unicast to the well-known ports.
     pub loopback_only: bool,
+    /// How long an IK request on `/compute_ik` may take when its own timeout is zero.
+    pub ik_timeout: StdDuration,
 }
 
 /// The DDS domain named by `ROS_DOMAIN_ID` (0 when unset or empty), as every ROS 2 node reads it.
@@ -79,6 +86,31 @@ fn rejected(field: impl Into<String>, message: impl Into<String>) -> Rejected {
         field: field.into(),
         message: message.into(),
     }
+}
+
+/// A pose's position and orientation as a pose goal, every value finite and the quaternion
+/// one the body takes (the fields named as in a PoseStamped: `pose.position.x`, ...).
+fn pose_goal_of(pose: &msg::Pose) -> std::result::Result<PoseGoal, Rejected> {
+    let p = pose.position;
+    let o = pose.orientation;
+    let named = [
+        ("pose.position.x", p.x),
+        ("pose.position.y", p.y),
+        ("pose.position.z", p.z),
+        ("pose.orientation.x", o.x),
+        ("pose.orientation.y", o.y),
+        ("pose.orientation.z", o.z),
+        ("pose.orientation.w", o.w),
+    ];
+    if let Some((f, v)) = named.iter().find(|(_, v)| !v.is_finite()) {
+        return Err(rejected(*f, format!("{v} is not finite")));
+    }
+    let orientation = Orientation::quaternion([o.w, o.x, o.y, o.z])
+        .map_err(|e| rejected("pose.orientation", e.to_string()))?;
+    Ok(PoseGoal {
+        position_m: [p.x, p.y, p.z],
+        orientation,
+    })
 }
 
 /// Turns the node's messages into motions: the body, the last posture heard on
@@ -119,6 +151,26 @@ impl<'b> Planner<'b> {
     /// positions of unequal count, a repeated name, a value that is not finite or outside the
     /// joint's limits drop the whole message. Returns how many joints it took.
     pub fn joint_state(&mut self, m: &JointState) -> std::result::Result<usize, Rejected> {
+        let (q, count) = self.merged(m)?;
+        if count == 0 {
+            let joints = self.body.joint_names();
+            return Err(rejected(
+                "name",
+                format!(
+                    "none of [{}] is a joint of this chain ({})",
+                    clip(&m.name.join(", ")),
+                    joints.join(", ")
+                ),
+            ));
+        }
+        self.q = q;
+        self.heard = true;
+        Ok(count)
+    }
+
+    /// The last posture with the chain's joints that `m` names taken from it, checked as
+    /// [`Planner::joint_state`] checks them, and how many it named.
+    fn merged(&self, m: &JointState) -> std::result::Result<(Vec<f64>, usize), Rejected> {
         if m.name.len() != m.position.len() {
             return Err(rejected(
                 "position",
@@ -136,7 +188,7 @@ impl<'b> Planner<'b> {
             if taken[j] {
                 return Err(rejected(
                     format!("name[{i}]"),
-                    format!("'{n}' is named twice"),
+                    format!("'{}' is named twice", clip(n)),
                 ));
             }
             let (lo, hi) = limits[j];
@@ -149,20 +201,7 @@ impl<'b> Planner<'b> {
             taken[j] = true;
             q[j] = v;
         }
-        let count = taken.iter().filter(|t| **t).count();
-        if count == 0 {
-            return Err(rejected(
-                "name",
-                format!(
-                    "none of [{}] is a joint of this chain ({})",
-                    clip(&m.name.join(", ")),
-                    joints.join(", ")
-                ),
-            ));
-        }
-        self.q = q;
-        self.heard = true;
-        Ok(count)
+        Ok((q, taken.iter().filter(|t| **t).count()))
     }
 
     /// The motion to a position goal, from the last posture.
@@ -200,26 +239,7 @@ impl<'b> Planner<'b> {
     /// The motion to a pose goal, from the last posture (a body built with pose goals).
     pub fn pose_goal(&self, m: &PoseStamped) -> std::result::Result<JointTrajectory, Rejected> {
         self.check_frame(&m.header)?;
-        let p = m.pose.position;
-        let o = m.pose.orientation;
-        let named = [
-            ("pose.position.x", p.x),
-            ("pose.position.y", p.y),
-            ("pose.position.z", p.z),
-            ("pose.orientation.x", o.x),
-            ("pose.orientation.y", o.y),
-            ("pose.orientation.z", o.z),
-            ("pose.orientation.w", o.w),
-        ];
-        if let Some((f, v)) = named.iter().find(|(_, v)| !v.is_finite()) {
-            return Err(rejected(*f, format!("{v} is not finite")));
-        }
-        let orientation = Orientation::quaternion([o.w, o.x, o.y, o.z])
-            .map_err(|e| rejected("pose.orientation", e.to_string()))?;
-        let goal = PoseGoal {
-            position_m: [p.x, p.y, p.z],
-            orientation,
-        };
+        let goal = pose_goal_of(&m.pose)?;
         let (r, motion) = self
             .body
             .pose_motion_from(&goal, &self.q, self.rate_hz)
@@ -237,7 +257,7 @@ impl<'b> Planner<'b> {
         Ok(self.trajectory(&m.header, &motion))
     }
 
-    fn check_frame(&self, h: &Header) -> std::result::Result<(), Rejected> {
+    pub(crate) fn check_frame(&self, h: &Header) -> std::result::Result<(), Rejected> {
         if h.frame_id.is_empty() || h.frame_id == self.frame {
             Ok(())
         } else {
@@ -302,6 +322,10 @@ pub struct NodeCounts {
     pub trajectories: u64,
     /// Messages dropped: undecodable, or refused (a joint state or a goal).
     pub dropped: u64,
+    /// IK requests answered on `/compute_ik`.
+    pub ik_requests: u64,
+    /// Of those, answered with a solution.
+    pub ik_solved: u64,
 }
 
 /// ROS 2's default QoS (rmw_qos_profile_default): reliable, volatile, keep last 10.
@@ -413,6 +437,17 @@ pub fn run(
     let traj_pub = node
         .create_publisher::<JointTrajectory>(&traj_topic, None)
         .map_err(|e| dds("joint_trajectory", e))?;
+    // rmw_cyclonedds's mapping: each request and reply starts with the client's 64-bit id and
+    // the request's sequence number, which the reply echoes.
+    let mut ik_server = node
+        .create_server::<GetPositionIkRequest, GetPositionIkResponse>(
+            ServiceMapping::Cyclone,
+            &Name::new("/", "compute_ik").map_err(|e| dds("service name", e))?,
+            &ServiceTypeName::new("moveit_msgs", "GetPositionIK"),
+            qos.clone(),
+            qos.clone(),
+        )
+        .map_err(|e| dds("compute_ik", e))?;
 
     let mut poll = Poll::new().map_err(|e| dds("poll", e))?;
     for (sub, t) in [
@@ -422,6 +457,7 @@ pub fn run(
         ),
         (&mut goal_sub, 2),
         (&mut pose_sub, 3),
+        (&mut ik_server, 4),
     ] {
         poll.registry()
             .register(sub, Token(t), Interest::READABLE)
@@ -470,12 +506,51 @@ pub fn run(
             let t = planner.pose_goal(&m);
             answer(&traj_pub, t, "/bodyschema/pose_goal", &mut counts, &mut log);
         }
+        serve_ik(&planner, &ik_server, cfg.ik_timeout, &mut counts, &mut log);
         log.tick();
     }
     for l in log.throttle.drain() {
         log.say(&l);
     }
     Ok(counts)
+}
+
+/// Answers every IK request waiting. One that cannot be decoded has no request id to answer
+/// to: it is logged and dropped.
+fn serve_ik(
+    planner: &Planner,
+    server: &ros2_client::Server<GetPositionIkRequest, GetPositionIkResponse>,
+    default_timeout: StdDuration,
+    counts: &mut NodeCounts,
+    log: &mut Log,
+) {
+    const TOPIC: &str = "/compute_ik";
+    loop {
+        match server.receive_request() {
+            Ok(None) => return,
+            Ok(Some((id, req))) => {
+                let a = planner.ik(&req.ik_request, default_timeout);
+                counts.ik_requests += 1;
+                let solved = a.response.error_code.val == msg::error_code::SUCCESS;
+                counts.ik_solved += u64::from(solved);
+                log.dropped(TOPIC, &a.field, &a.line);
+                if let Err(e) = server.send_response(id, a.response) {
+                    let line = format!("replying on {TOPIC}: {}", clip(&format!("{e:?}")));
+                    log.dropped(TOPIC, "reply", &line);
+                }
+            }
+            Err(e) => {
+                counts.dropped += 1;
+                let line = format!(
+                    "dropped a request on {TOPIC}: cannot decode it ({})",
+                    clip(&format!("{e:?}"))
+                );
+                log.dropped(TOPIC, "decode", &line);
+                // The next wake-up (at most 100 ms on) drains the rest.
+                return;
+            }
+        }
+    }
 }
 
 /// Publishes a goal's motion, or logs why it was dropped.

@@ -62,6 +62,16 @@ fn namespace() -> Option<Vec<String>> {
     None
 }
 
+/// The hand's pose at `q` by its markers (0.1 m along its axes): its position (m) and its
+/// orientation as a quaternion (x, y, z, w).
+fn hand_pose(pose_body: &Body, q: &[f64]) -> ([f64; 3], [f64; 4]) {
+    let x = pose_body.fk(q).unwrap();
+    let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
+    let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
+    let o = nalgebra::UnitQuaternion::from_matrix(&r);
+    (x[0], [o.i, o.j, o.k, o.w])
+}
+
 fn scenario(body: &Body, pose_body: &Body) -> Value {
     let posture = body.random_postures(1, 31).remove(0);
     let goals = std::env::var("BODYSCHEMA_ROS2_GOALS")
@@ -74,87 +84,39 @@ fn scenario(body: &Body, pose_body: &Body) -> Value {
         .map(|q| body.fk(q).unwrap()[0])
         .collect();
     // A pose the hand takes at some posture, by its markers.
-    let x = pose_body.fk(&pose_body.random_postures(1, 33)[0]).unwrap();
-    let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
-    let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
-    let q = nalgebra::UnitQuaternion::from_matrix(&r);
+    let q = &pose_body.random_postures(1, 33)[0];
+    let (position, quaternion) = hand_pose(pose_body, q);
     json!({
         "joint_names": body.joint_names(),
         "posture": posture,
         "targets": targets,
-        "pose": {"position": x[0], "quaternion_xyzw": [q.i, q.j, q.k, q.w], "markers": x},
+        "pose": {
+            "position": position,
+            "quaternion_xyzw": quaternion,
+            "markers": pose_body.fk(q).unwrap(),
+        },
         "frame": "root_link",
         // 1 MB frame_ids, as a log-flooding peer would send them.
         "flood": {"goals": 200, "frame_bytes": 1_000_000},
     })
 }
 
-fn state(names: &[String], posture: &[f64]) -> bodyschema::ros2::msg::JointState {
-    bodyschema::ros2::msg::JointState {
-        header: header(),
-        name: names.to_vec(),
-        position: posture.to_vec(),
-        velocity: vec![],
-        effort: vec![],
-    }
-}
-
-fn header() -> bodyschema::ros2::msg::Header {
-    bodyschema::ros2::msg::Header {
-        stamp: bodyschema::ros2::msg::Time::ZERO,
-        frame_id: "root_link".into(),
-    }
-}
-
-fn goal_at(t: [f64; 3]) -> bodyschema::ros2::msg::PointStamped {
-    bodyschema::ros2::msg::PointStamped {
-        header: header(),
-        point: bodyschema::ros2::msg::Point {
-            x: t[0],
-            y: t[1],
-            z: t[2],
-        },
-    }
-}
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    sorted[((p / 100.0 * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
-}
-
-#[test]
-fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
-    let body = Body::builtin("icub")
-        .chain("right_arm_torso")
-        .exact()
-        .build()
-        .unwrap();
-    let pose_body = Body::builtin("icub")
-        .chain("right_arm_torso")
-        .exact()
-        .pose_goals(0.1)
-        .build()
-        .unwrap();
+/// Runs the peer `script` (in tests/ros2) with scenario `sc` against the node started with
+/// `args`, on a domain of its own (`salt` tells tests of one process apart): the peer's JSON
+/// object, how the two met, and the domain.
+fn run_peer(script: &str, sc: &Value, args: &[&str], salt: u32) -> (Value, &'static str, u32) {
     let dir = tempfile::tempdir().unwrap();
-    let sc = scenario(&body, &pose_body);
     let file = dir.path().join("scenario.json");
     std::fs::write(&file, sc.to_string()).unwrap();
-    let peer = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/ros2/peer.py");
+    let peer = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/ros2")
+        .join(script);
     let node = env!("CARGO_BIN_EXE_bodyschema");
-    let domain = 1 + std::process::id() % 200;
+    let domain = 1 + (std::process::id() + salt) % 200;
     let py = python();
     let quote = |s: &str| format!("'{}'", s.replace('\'', "'\\''"));
-    // BODYSCHEMA_ROS2_GOALS and _RATE size the run for the figures (reports/docs-measurements/ros2.md).
-    let rate = std::env::var("BODYSCHEMA_ROS2_RATE").unwrap_or_else(|_| "100".into());
-    let rate_hz: f64 = rate.parse().unwrap();
-    let mut node_args = vec![
-        node,
-        "ros2",
-        "icub",
-        "--exact",
-        "--pose-goals",
-        "--rate-hz",
-        &rate,
-    ];
+    let mut node_args = vec![node];
+    node_args.extend_from_slice(args);
     let (mut cmd, mode) = match namespace() {
         Some(prefix) => {
             let inner = format!(
@@ -207,6 +169,67 @@ fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
     );
     let r: Value = serde_json::from_str(stdout.lines().last().unwrap_or(""))
         .unwrap_or_else(|e| panic!("peer output is not JSON ({e}): {stdout}"));
+    (r, mode, domain)
+}
+
+fn state(names: &[String], posture: &[f64]) -> bodyschema::ros2::msg::JointState {
+    bodyschema::ros2::msg::JointState {
+        header: header(),
+        name: names.to_vec(),
+        position: posture.to_vec(),
+        velocity: vec![],
+        effort: vec![],
+    }
+}
+
+fn header() -> bodyschema::ros2::msg::Header {
+    bodyschema::ros2::msg::Header {
+        stamp: bodyschema::ros2::msg::Time::ZERO,
+        frame_id: "root_link".into(),
+    }
+}
+
+fn goal_at(t: [f64; 3]) -> bodyschema::ros2::msg::PointStamped {
+    bodyschema::ros2::msg::PointStamped {
+        header: header(),
+        point: bodyschema::ros2::msg::Point {
+            x: t[0],
+            y: t[1],
+            z: t[2],
+        },
+    }
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((p / 100.0 * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
+}
+
+#[test]
+fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
+    let body = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .exact()
+        .build()
+        .unwrap();
+    let pose_body = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    let sc = scenario(&body, &pose_body);
+    // BODYSCHEMA_ROS2_GOALS and _RATE size the run for the figures (reports/docs-measurements/ros2.md).
+    let rate = std::env::var("BODYSCHEMA_ROS2_RATE").unwrap_or_else(|_| "100".into());
+    let rate_hz: f64 = rate.parse().unwrap();
+    let node_args = [
+        "ros2",
+        "icub",
+        "--exact",
+        "--pose-goals",
+        "--rate-hz",
+        &rate,
+    ];
+    let (r, mode, domain) = run_peer("peer.py", &sc, &node_args, 0);
     let log = r["node_log"].as_str().unwrap();
     assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
     assert_eq!(r["node_rc"], 0, "node log:\n{log}");
@@ -307,5 +330,120 @@ fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
         percentile(&plan, 99.0),
         r["flood_s"].as_f64().unwrap_or(f64::NAN),
         log.len(),
+    );
+}
+
+#[test]
+fn the_node_serves_moveit_ik_to_a_cyclone_dds_client() {
+    let body = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .exact()
+        .pose_goals(0.1)
+        .build()
+        .unwrap();
+    let names: Vec<String> = body.joint_names().iter().map(|s| s.to_string()).collect();
+    let q_goal = body.random_postures(1, 41).remove(0);
+    let (position, quaternion) = hand_pose(&body, &q_goal);
+    // The seed 0.1 rad from the goal's posture, its joints in reverse order and one of another
+    // chain among them (a whole robot's state).
+    let near: Vec<f64> = q_goal
+        .iter()
+        .zip(body.limits())
+        .map(|(q, (lo, hi))| (q + 0.1).clamp(lo, hi))
+        .collect();
+    let mut seed_names: Vec<String> = names.iter().rev().cloned().collect();
+    let mut seed: Vec<f64> = near.iter().rev().copied().collect();
+    seed_names.push("l_elbow".into());
+    seed.push(0.3);
+    let hand = body.point_names()[0].to_string();
+    let reach = json!({
+        "name": "reach", "frame": "root_link", "position": position,
+        "quaternion_xyzw": quaternion, "link": hand, "seed_names": seed_names, "seed": seed,
+    });
+    let with = |name: &str, key: &str, v: Value| {
+        let mut c = reach.clone();
+        c["name"] = json!(name);
+        c[key] = v;
+        c
+    };
+    let mut nan_seed = seed.clone();
+    nan_seed[0] = f64::NAN;
+    let calls: usize = std::env::var("BODYSCHEMA_ROS2_IK_CALLS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(50);
+    let sc = json!({
+        "cases": [
+            reach,
+            with("frame", "frame", json!("map")),
+            with("link", "link", json!("no_such_link")),
+            with("unreachable", "position", json!([2.0, 0.0, 0.0])),
+            // JSON has no NaN: the peer reads null as one.
+            with("seed", "seed", json!(nan_seed)),
+            with("collisions", "avoid_collisions", json!(true)),
+        ],
+        "repeat": calls,
+    });
+    let args = ["ros2", "icub", "--exact", "--pose-goals"];
+    let (r, mode, domain) = run_peer("ik_peer.py", &sc, &args, 100);
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
+    assert_eq!(r["missing"], 0, "requests without a reply:\n{log}");
+    let replies = r["replies"].as_array().unwrap();
+    let want = [
+        ("reach", 1),
+        ("frame", -21),
+        ("link", -18),
+        ("unreachable", -31),
+        ("seed", -17),
+        ("collisions", -22),
+    ];
+    for (reply, (name, val)) in replies.iter().zip(want) {
+        assert_eq!(reply["name"], name);
+        assert_eq!(reply["val"], val, "{name}: {reply}\nnode log:\n{log}");
+        assert_eq!(reply["source"], "bodyschema");
+        if val != 1 {
+            assert!(
+                reply["message"]
+                    .as_str()
+                    .unwrap()
+                    .starts_with("ik_request."),
+                "{name}: the message names no field: {reply}"
+            );
+        }
+    }
+    // The solution, by the body's FK at its joints, is the goal pose.
+    let solved = &replies[0];
+    assert_eq!(solved["names"], json!(names));
+    assert_eq!(solved["frame_id"], "root_link");
+    let q: Vec<f64> = serde_json::from_value(solved["position"].clone()).unwrap();
+    let x = body.fk(&q).unwrap()[0];
+    let miss = (0..3)
+        .map(|k| (x[k] - position[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(miss <= 1e-5, "the solution is {miss:e} m from the goal");
+    let [qx, qy, qz, qw] = quaternion;
+    let o = bodyschema::body::Orientation::quaternion([qw, qx, qy, qz]).unwrap();
+    let (turn, _) = body.pose_errors_rad(&o, &q).unwrap();
+    assert!(
+        turn <= 1e-5,
+        "the solution is turned {turn:e} rad from the goal"
+    );
+    assert!(
+        log.contains("/compute_ik: solved in") && log.contains("position"),
+        "no solution's errors in the node log:\n{log}"
+    );
+    let mut rt: Vec<f64> = serde_json::from_value(r["round_trip_us"].clone()).unwrap();
+    assert_eq!(rt.len(), calls);
+    rt.sort_by(f64::total_cmp);
+    eprintln!(
+        "ROS 2 IK over {mode}, domain {domain}: discovery {:.2} s; {calls} GetPositionIK calls \
+         (a pose goal seeded 0.1 rad off), round trip p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+        r["discovery_s"].as_f64().unwrap(),
+        percentile(&rt, 50.0),
+        percentile(&rt, 99.0),
+        rt.last().unwrap(),
     );
 }
