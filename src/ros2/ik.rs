@@ -211,11 +211,11 @@ impl Planner<'_> {
             .pop()
             .ok_or_else(|| refused(code::FAILURE, "ik_request.pose_stamped", "no reach"))?;
         if !r.reach.reached() {
-            return Err(refused(
-                code::NO_IK_SOLUTION,
+            return Err(unreached(
+                tuning,
                 "ik_request.pose_stamped",
                 format!(
-                    "out of reach: the body's best is {:.2} mm and {:.3}° away",
+                    "the body's best is {:.2} mm and {:.3}° away",
                     r.reach.residual_m * 1e3,
                     r.orientation_error_rad.to_degrees()
                 ),
@@ -273,13 +273,10 @@ impl Planner<'_> {
             .pop()
             .ok_or_else(|| refused(code::FAILURE, "ik_request.pose_stamped", "no reach"))?;
         if !r.reached() {
-            return Err(refused(
-                code::NO_IK_SOLUTION,
+            return Err(unreached(
+                tuning,
                 "ik_request.pose_stamped.pose.position",
-                format!(
-                    "out of reach: the body's best is {:.2} mm away",
-                    r.residual_m * 1e3
-                ),
+                format!("the body's best is {:.2} mm away", r.residual_m * 1e3),
             ));
         }
         let position_m = self.fk_miss(&r.q, hand, target)?;
@@ -365,6 +362,20 @@ fn timeout_of(r: &PositionIkRequest, default_timeout: StdDuration) -> Result<Std
         return Ok(default_timeout);
     }
     Ok(StdDuration::from_nanos(ns as u64))
+}
+
+/// A goal not reached: out of reach, or the timeout passed first (the restarts left untried
+/// might have reached it).
+fn unreached(t: &Tuning, field: &str, best: String) -> Refused {
+    if t.deadline.is_some_and(|d| Instant::now() >= d) {
+        refused(
+            code::TIMED_OUT,
+            "ik_request.timeout",
+            format!("no solution before the timeout passed: {best}"),
+        )
+    } else {
+        refused(code::NO_IK_SOLUTION, field, format!("out of reach: {best}"))
+    }
 }
 
 /// A reach's error as the reply's code: the deadline passed, or a failure.

@@ -21,6 +21,7 @@ mod pmp;
 mod pose;
 mod pose_mlp;
 mod pose_path;
+mod ros2_ik;
 mod ros2_planner;
 mod schema;
 mod shipped_schema;
