@@ -4,12 +4,13 @@
 //! (geometry_msgs/PointStamped, m, the robot's root frame) and `/bodyschema/pose_goal`
 //! (geometry_msgs/PoseStamped, for a body built with pose goals), and answers each goal it can
 //! reach with the motion on `/bodyschema/joint_trajectory` (trajectory_msgs/JointTrajectory),
-//! from the last joint state. Every topic uses ROS 2's default QoS: reliable, volatile, keep
+//! from the last joint state. It serves MoveIt's IK call, moveit_msgs/srv/GetPositionIK, at
+//! `/compute_ik` ([`ik`]). Every topic uses ROS 2's default QoS: reliable, volatile, keep
 //! last 10. A bad message is logged with its field and dropped; the node keeps running. Those
 //! lines are throttled per topic and field ([`crate::logs::Throttle`]) and echo at most
 //! [`crate::logs::PEER_ECHO_BYTES`] of a message's text, so a flood cannot fill a disk.
 //!
-//! [`Planner`] turns messages into trajectories and holds no DDS state, so it is tested alone;
+//! [`Planner`] turns messages into trajectories and IK answers and holds no DDS state, so it is tested alone;
 //! [`run`] is the DDS loop around it.
 
 pub mod ik;

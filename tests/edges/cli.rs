@@ -1383,6 +1383,16 @@ fn ros2_refuses_a_pose_tolerance_it_cannot_take() {
     fails_with(&["ros2", "icub", "--tolerance-deg", "0.1"], "--pose-goals");
 }
 
+/// The IK service's default timeout is refused before the node starts unless it is a time.
+#[cfg(feature = "ros2")]
+#[test]
+fn ros2_refuses_an_ik_timeout_that_is_no_time() {
+    for bad in ["0", "-1", "nan", "1e9"] {
+        let flag = format!("--ik-timeout-s={bad}");
+        fails_with(&["ros2", "icub", "--exact", &flag], "--ik-timeout-s");
+    }
+}
+
 #[cfg(not(feature = "ros2"))]
 #[test]
 fn ros2_without_the_node_says_how_to_build_it() {
