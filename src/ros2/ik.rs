@@ -67,11 +67,11 @@ impl Planner<'_> {
     /// with pose goals reaches the pose; one without reaches its position only.
     pub fn ik(&self, r: &PositionIkRequest, default_timeout: StdDuration) -> IkAnswer {
         let t0 = Instant::now();
-        let (goal, link) = match one_goal(r) {
+        let goal = match one_goal(r) {
             Ok(g) => g,
             Err(e) => return self.refusal(e, Time::ZERO),
         };
-        match self.solve(r, goal, link, t0, default_timeout) {
+        match self.solve(r, &goal, t0, default_timeout) {
             Ok(s) => {
                 let ms = t0.elapsed().as_secs_f64() * 1e3;
                 let orientation = s
@@ -85,7 +85,7 @@ impl Planner<'_> {
                 );
                 IkAnswer {
                     response: GetPositionIkResponse {
-                        solution: self.robot_state(&goal.header, s.q),
+                        solution: self.robot_state(&goal.pose.header, s.q),
                         error_code: MoveItErrorCodes {
                             val: code::SUCCESS,
                             message: String::new(),
@@ -96,7 +96,7 @@ impl Planner<'_> {
                     line,
                 }
             }
-            Err(e) => self.refusal(e, goal.header.stamp),
+            Err(e) => self.refusal(e, goal.pose.header.stamp),
         }
     }
 
@@ -123,27 +123,28 @@ impl Planner<'_> {
     fn solve(
         &self,
         r: &PositionIkRequest,
-        goal: &PoseStamped,
-        link: (&str, &str),
+        goal: &Goal,
         t0: Instant,
         default_timeout: StdDuration,
     ) -> Result<Solved, Refused> {
         self.check_request(r)?;
-        let hand = self.body.point_names()[0].to_string();
-        if !(link.1.is_empty() || link.1 == hand) {
+        let hand = (self.body.pose_hand())
+            .unwrap_or(self.body.point_names()[0])
+            .to_string();
+        if !(goal.link.is_empty() || goal.link == hand) {
             return Err(refused(
                 code::INVALID_LINK_NAME,
-                link.0,
+                goal.link_field,
                 format!(
                     "'{}' is not the link this chain reaches with ('{hand}'; empty means it)",
-                    clip(link.1)
+                    clip(goal.link)
                 ),
             ));
         }
-        self.check_frame(&goal.header).map_err(|e| {
+        self.check_frame(&goal.pose.header).map_err(|e| {
             refused(
                 code::FRAME_TRANSFORM_FAILURE,
-                prefixed("pose_stamped", &e),
+                format!("{}.{}", goal.field, e.field),
                 e.message,
             )
         })?;
@@ -151,7 +152,7 @@ impl Planner<'_> {
         let (seed, _) = self.merged(&r.robot_state.joint_state).map_err(|e| {
             refused(
                 code::INVALID_ROBOT_STATE,
-                prefixed("robot_state.joint_state", &e),
+                format!("ik_request.robot_state.joint_state.{}", e.field),
                 e.message,
             )
         })?;
@@ -195,25 +196,25 @@ impl Planner<'_> {
 
     fn solve_pose(
         &self,
-        goal: &PoseStamped,
+        goal: &Goal,
         seed: &[f64],
         tuning: &Tuning,
         hand: &str,
     ) -> Result<Solved, Refused> {
-        let g = pose_goal_of(&goal.pose).map_err(|e| {
-            let field = prefixed("pose_stamped", &e);
+        let g = pose_goal_of(&goal.pose.pose).map_err(|e| {
+            let field = format!("{}.{}", goal.field, e.field);
             refused(code::FAILURE, field, e.message)
         })?;
         let r = self
             .body
             .reach_pose_tuned(std::slice::from_ref(&g), seed, tuning)
-            .map_err(reach_error)?
+            .map_err(|e| reach_error(e, goal.field))?
             .pop()
-            .ok_or_else(|| refused(code::FAILURE, "ik_request.pose_stamped", "no reach"))?;
+            .ok_or_else(|| refused(code::FAILURE, goal.field, "no reach"))?;
         if !r.reach.reached() {
             return Err(unreached(
                 tuning,
-                "ik_request.pose_stamped",
+                goal.field,
                 format!(
                     "the body's best is {:.2} mm and {:.3}° away",
                     r.reach.residual_m * 1e3,
@@ -225,7 +226,7 @@ impl Planner<'_> {
         let (o, _) = self
             .body
             .pose_errors_rad(&g.orientation, &r.reach.q)
-            .map_err(reach_error)?;
+            .map_err(|e| reach_error(e, goal.field))?;
         Ok(Solved {
             q: r.reach.q,
             position_m,
@@ -235,47 +236,42 @@ impl Planner<'_> {
 
     fn solve_point(
         &self,
-        goal: &PoseStamped,
+        goal: &Goal,
         seed: &[f64],
         tuning: &Tuning,
         hand: &str,
     ) -> Result<Solved, Refused> {
-        let p = goal.pose.position;
+        let p = goal.pose.pose.position;
+        let field = format!("{}.pose.position", goal.field);
         let target = [p.x, p.y, p.z];
         if let Some(k) = target.iter().position(|v| !v.is_finite()) {
             return Err(refused(
                 code::FAILURE,
-                ["x", "y", "z"].map(|a| format!("ik_request.pose_stamped.pose.position.{a}"))[k]
-                    .clone(),
+                format!("{field}.{}", ["x", "y", "z"][k]),
                 format!("{} is not finite", target[k]),
             ));
         }
-        if let Some((lo, hi)) = self.body.trusted_box_m() {
-            if (0..3).any(|k| target[k] < lo[k] || target[k] > hi[k]) {
-                return Err(refused(
-                    code::NO_IK_SOLUTION,
-                    "ik_request.pose_stamped.pose.position",
-                    "outside the volume the schema was learnt in (it would extrapolate)",
-                ));
-            }
+        if let Some((lo, hi)) = self.body.trusted_box_m()
+            && (0..3).any(|k| target[k] < lo[k] || target[k] > hi[k])
+        {
+            return Err(refused(
+                code::NO_IK_SOLUTION,
+                field.clone(),
+                "outside the volume the schema was learnt in (it would extrapolate)",
+            ));
         }
-        let goals = PointGoals::new(&[hand], &[vec![target]]).map_err(|e| {
-            refused(
-                code::FAILURE,
-                "ik_request.pose_stamped.pose.position",
-                e.to_string(),
-            )
-        })?;
+        let goals = PointGoals::new(&[hand], &[vec![target]])
+            .map_err(|e| refused(code::FAILURE, field.clone(), e.to_string()))?;
         let r = self
             .body
             .reach_points_tuned(&goals, seed, tuning)
-            .map_err(reach_error)?
+            .map_err(|e| reach_error(e, goal.field))?
             .pop()
-            .ok_or_else(|| refused(code::FAILURE, "ik_request.pose_stamped", "no reach"))?;
+            .ok_or_else(|| refused(code::FAILURE, goal.field, "no reach"))?;
         if !r.reached() {
             return Err(unreached(
                 tuning,
-                "ik_request.pose_stamped.pose.position",
+                &field,
                 format!("the body's best is {:.2} mm away", r.residual_m * 1e3),
             ));
         }
@@ -295,7 +291,7 @@ impl Planner<'_> {
             .iter()
             .position(|p| *p == point)
             .unwrap_or(0);
-        let x = self.body.fk(q).map_err(reach_error)?[k];
+        let x = self.body.fk(q).map_err(|e| reach_error(e, "solution"))?[k];
         Ok((0..3)
             .map(|a| (x[a] - target[a]).powi(2))
             .sum::<f64>()
@@ -317,30 +313,42 @@ impl Planner<'_> {
     }
 }
 
-/// The request's one goal and the link it is for (with the field that names the link):
-/// `pose_stamped` with `ik_link_name`, or the one goal of `pose_stamped_vector` with
-/// `ik_link_names[0]` (else `ik_link_name`).
-fn one_goal(r: &PositionIkRequest) -> Result<(&PoseStamped, (&'static str, &str)), Refused> {
-    match r.pose_stamped_vector.as_slice() {
-        [] => Ok((
-            &r.pose_stamped,
-            ("ik_request.ik_link_name", &r.ik_link_name),
+/// A request's one goal, the link it is for, and the fields that hold them.
+struct Goal<'a> {
+    pose: &'a PoseStamped,
+    field: &'static str,
+    link: &'a str,
+    link_field: &'static str,
+}
+
+/// The request's one goal: `pose_stamped` for `ik_link_name`, or the one goal of
+/// `pose_stamped_vector` for `ik_link_names[0]` (else `ik_link_name`).
+fn one_goal(r: &PositionIkRequest) -> Result<Goal<'_>, Refused> {
+    let named = Goal {
+        pose: &r.pose_stamped,
+        field: "ik_request.pose_stamped",
+        link: &r.ik_link_name,
+        link_field: "ik_request.ik_link_name",
+    };
+    match (r.pose_stamped_vector.as_slice(), r.ik_link_names.as_slice()) {
+        ([], _) => Ok(named),
+        ([g], []) => Ok(Goal {
+            pose: g,
+            field: "ik_request.pose_stamped_vector[0]",
+            ..named
+        }),
+        ([g], [l]) => Ok(Goal {
+            pose: g,
+            field: "ik_request.pose_stamped_vector[0]",
+            link: l,
+            link_field: "ik_request.ik_link_names[0]",
+        }),
+        ([_], more) => Err(refused(
+            code::INVALID_LINK_NAME,
+            "ik_request.ik_link_names",
+            format!("{} links for one goal", more.len()),
         )),
-        [g] => Ok((
-            g,
-            match r.ik_link_names.as_slice() {
-                [] => ("ik_request.ik_link_name", r.ik_link_name.as_str()),
-                [l] => ("ik_request.ik_link_names[0]", l.as_str()),
-                more => {
-                    return Err(refused(
-                        code::INVALID_LINK_NAME,
-                        "ik_request.ik_link_names",
-                        format!("{} links for one goal", more.len()),
-                    ));
-                }
-            },
-        )),
-        more => Err(refused(
+        (more, _) => Err(refused(
             code::FAILURE,
             "ik_request.pose_stamped_vector",
             format!("{} goals: the node drives one tip", more.len()),
@@ -379,20 +387,15 @@ fn unreached(t: &Tuning, field: &str, best: String) -> Refused {
 }
 
 /// A reach's error as the reply's code: the deadline passed, or a failure.
-fn reach_error(e: Error) -> Refused {
+fn reach_error(e: Error, field: &str) -> Refused {
     match e {
         Error::DeadlinePassed => refused(
             code::TIMED_OUT,
             "ik_request.timeout",
             "the timeout passed before the reach ended",
         ),
-        e => refused(code::FAILURE, "ik_request.pose_stamped", e.to_string()),
+        e => refused(code::FAILURE, field, e.to_string()),
     }
-}
-
-/// A field of `ik_request.<part>`, as the request names it.
-fn prefixed(part: &str, e: &Rejected) -> String {
-    format!("ik_request.{part}.{}", e.field)
 }
 
 fn robot_state(header: &Header, name: Vec<String>, position: Vec<f64>) -> RobotState {

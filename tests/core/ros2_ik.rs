@@ -242,6 +242,15 @@ fn every_bad_request_gets_its_code_and_field() {
         code::FAILURE,
         "ik_request.pose_stamped_vector",
     );
+    refused(
+        &with(&|r| {
+            let mut g = r.pose_stamped.clone();
+            g.header.frame_id = "map".into();
+            r.pose_stamped_vector = vec![g];
+        }),
+        code::FRAME_TRANSFORM_FAILURE,
+        "ik_request.pose_stamped_vector[0].header.frame_id",
+    );
     let one = with(&|r| {
         r.pose_stamped_vector = vec![r.pose_stamped.clone()];
         r.pose_stamped.header.frame_id = "ignored when the vector has the goal".into();
