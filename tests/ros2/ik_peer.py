@@ -298,12 +298,12 @@ def main() -> int:
         guid = random.getrandbits(64)
         seq = [0]
 
-        def call(case):
-            """Sends one request; its reply (None after 5 s) and the round trip (µs)."""
+        def call(case, wait_s=5.0):
+            """Sends one request; its reply (None after `wait_s`) and the round trip (µs)."""
             seq[0] += 1
             sent = time.perf_counter_ns()
             w.write(request(case, guid, seq[0]))
-            deadline = time.monotonic() + 5.0
+            deadline = time.monotonic() + wait_s
             while True:
                 for s in r.take(N=16, condition=cond):
                     # Replies to other clients, or to an earlier request, are not ours.
@@ -314,6 +314,15 @@ def main() -> int:
                     return None, None
                 ws.wait(duration(seconds=left))
 
+        # As a ROS 2 client waits for a service: our reader has matched the node's reply writer,
+        # but that writer may not have matched our reader yet, and a volatile reply sent before
+        # it has is lost. Ask until one answer comes back; these calls are not counted.
+        t1 = time.monotonic()
+        while call(scenario["cases"][0], wait_s=0.5)[0] is None:
+            if node.poll() is not None or time.monotonic() - t1 > 30:
+                out["error"] = f"no reply from the node after {time.monotonic() - t1:.1f} s"
+                return 0
+        out["service_ready_s"] = time.monotonic() - t0
         for case in scenario["cases"]:
             s, _ = call(case)
             if s is None:
