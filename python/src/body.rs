@@ -641,16 +641,10 @@ fn pose_goals_of(
     let (p, n, _) = rows(py, positions, 3, "positions")?;
     let orientations: Vec<Orientation> = match (quaternions, axis, toward) {
         (Some(q), None, None) => {
-            let (q, nq, single) = rows(py, q, 4, "quaternions")?;
-            if !single && nq != n {
-                return Err(field_error(
-                    "quaternions",
-                    format!("{nq} rows for {n} positions"),
-                ));
-            }
+            let (q, stride) = rows_per_goal(py, q, 4, "quaternions", n)?;
             (0..n)
                 .map(|i| {
-                    let o = if single { 0 } else { 4 * i };
+                    let o = stride * i;
                     Orientation::quaternion([q[o], q[o + 1], q[o + 2], q[o + 3]])
                         .map_err(|e| lib_error("quaternions", e))
                 })
@@ -663,16 +657,10 @@ fn pose_goals_of(
                     format!("'{axis}': one of x, y, z, -x, -y, -z (the hand's own axes)"),
                 ));
             }
-            let (d, nd, single) = rows(py, toward, 3, "toward")?;
-            if !single && nd != n {
-                return Err(field_error(
-                    "toward",
-                    format!("{nd} rows for {n} positions"),
-                ));
-            }
+            let (d, stride) = rows_per_goal(py, toward, 3, "toward", n)?;
             (0..n)
                 .map(|i| {
-                    let o = if single { 0 } else { 3 * i };
+                    let o = stride * i;
                     let spec = format!("{axis}:{},{},{}", d[o], d[o + 1], d[o + 2]);
                     Orientation::parse(&spec).map_err(|e| lib_error("axis", e))
                 })
@@ -693,4 +681,23 @@ fn pose_goals_of(
             orientation,
         })
         .collect())
+}
+
+/// Rows of `width` for `n` goals: one per goal, or one (`width`,) row for all; the values and
+/// the stride from one goal's row to the next (0 for the one row).
+fn rows_per_goal(
+    py: Python<'_>,
+    a: &Bound<'_, PyAny>,
+    width: usize,
+    name: &str,
+    n: usize,
+) -> PyResult<(Vec<f64>, usize)> {
+    let (v, rows_given, single) = rows(py, a, width, name)?;
+    if !single && rows_given != n {
+        return Err(field_error(
+            name,
+            format!("{rows_given} rows for {n} positions"),
+        ));
+    }
+    Ok((v, if single { 0 } else { width }))
 }

@@ -217,7 +217,7 @@ impl Body {
                 .iter()
                 .fold(0.0f64, |m, v| m.max(v.abs()));
             let c = self.path_step(&mut f, &fields, &q_prev, &polish, required)?;
-            let reach = self.candidate_reach(&mut f, &goals[k], c.q.clone(), &c, t0)?;
+            let reach = self.candidate_reach(&mut f, &goals[k], &c, t0)?;
             if !reach.reach.reached() {
                 return Ok(PosePath {
                     steps,
@@ -356,12 +356,11 @@ impl Body {
         &self,
         f: &mut Follower,
         goal: &PoseGoal,
-        q: Vec<f64>,
         c: &Candidate,
         t0: std::time::Instant,
     ) -> Result<PoseReach> {
         let net = &self.twin.body;
-        net.positions(&mut f.ws.0, &q)?;
+        net.positions(&mut f.ws.0, &c.q)?;
         let hand = 3 * net.point_index(&self.hands[0])?;
         let r = ReachResult {
             reached: f.ws.0.x[hand..hand + 3].to_vec(),
@@ -371,7 +370,7 @@ impl Body {
             restarts: 0,
             start: None,
             time_us: t0.elapsed().as_secs_f64() * 1e6,
-            q,
+            q: c.q.clone(),
         };
         self.pose_reach_of(goal, r, &f.tolerance, &mut f.ws)
     }

@@ -9,7 +9,7 @@ use bodyschema::pmp::orientation::Orientation;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 /// The hand's pose (m) by the description at `q`.
-fn hand_pose(body: &Body, q: &[f64]) -> Isometry3<f64> {
+pub(crate) fn hand_pose(body: &Body, q: &[f64]) -> Isometry3<f64> {
     let chain = body.chain();
     let mut ws = chain.workspace();
     let mut poses = vec![Isometry3::identity(); chain.n_points()];
@@ -238,7 +238,7 @@ fn a_chain_schema_learnt_with_the_markers_reaches_full_poses() {
 /// The hand's distance (m) and angle (rad) from `goal` at `q`, by the description's own poses:
 /// forward kinematics apart from the reach's bookkeeping. The angle from the relative
 /// quaternion's sine and cosine, exact to rounding near 0.
-fn fk_errors(body: &Body, goal: &PoseGoal, q: &[f64]) -> (f64, f64) {
+pub(crate) fn fk_errors(body: &Body, goal: &PoseGoal, q: &[f64]) -> (f64, f64) {
     let p = hand_pose(body, q);
     let Orientation::Full(want) = goal.orientation else {
         unreachable!()

@@ -4,19 +4,12 @@
 //! exists and is known.
 
 use crate::common;
+use crate::pose::{fk_errors, hand_pose};
 use rand::RngExt;
 
 use bodyschema::body::{Body, PathBreak, PoseGoal, on_branch};
 use bodyschema::pmp::orientation::Orientation;
-use nalgebra::{Isometry3, Vector3};
-
-fn hand_pose(body: &Body, q: &[f64]) -> Isometry3<f64> {
-    let chain = body.chain();
-    let mut ws = chain.workspace();
-    let mut poses = vec![Isometry3::identity(); chain.n_points()];
-    chain.poses(&mut ws, q, &mut poses).unwrap();
-    poses[0]
-}
+use nalgebra::Vector3;
 
 fn goal_at(body: &Body, q: &[f64]) -> PoseGoal {
     let p = hand_pose(body, q);
@@ -24,17 +17,6 @@ fn goal_at(body: &Body, q: &[f64]) -> PoseGoal {
         position_m: p.translation.vector.into(),
         orientation: Orientation::Full(p.rotation),
     }
-}
-
-/// The description's errors (m, rad) at `q` from `goal`.
-fn fk_errors(body: &Body, goal: &PoseGoal, q: &[f64]) -> (f64, f64) {
-    let p = hand_pose(body, q);
-    let Orientation::Full(want) = goal.orientation else {
-        unreachable!()
-    };
-    let d = (p.translation.vector - Vector3::from(goal.position_m)).norm();
-    let r = want.inverse() * p.rotation;
-    (d, 2.0 * r.imag().norm().atan2(r.scalar().abs()))
 }
 
 /// A random posture in the middle 80 % of every range, and one `span` rad away along a random

@@ -733,6 +733,26 @@ fn reach_takes_a_pose_goal_and_names_what_is_wrong_with_one() {
     // hostile corpus.
 }
 
+/// A pose targets row (mm and a w, x, y, z quaternion) of the hand of `body` (built with pose
+/// goals at a 0.1 m lever) at posture `q`, moved `shift_mm` along x.
+fn pose_csv_row(body: &bodyschema::body::Body, q: &[f64], shift_mm: f64) -> String {
+    let x = body.fk(q).unwrap();
+    let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
+    let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
+    let u = nalgebra::UnitQuaternion::from_matrix(&r);
+    let p = x[0].map(|v| v * 1e3);
+    format!(
+        "{},{},{},{},{},{},{}\n",
+        p[0] + shift_mm,
+        p[1],
+        p[2],
+        u.w,
+        u.i,
+        u.j,
+        u.k
+    )
+}
+
 #[test]
 fn a_targets_file_with_orientations_reaches_pose_goals() {
     let dir = tempfile::tempdir().unwrap();
@@ -748,20 +768,7 @@ fn a_targets_file_with_orientations_reaches_pose_goals() {
         q[0] += turn;
         q[2] += 0.5 * turn;
         q[4] -= turn;
-        let x = body.fk(&q).unwrap();
-        let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
-        let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
-        let u = nalgebra::UnitQuaternion::from_matrix(&r);
-        rows += &format!(
-            "{},{},{},{},{},{},{}\n",
-            x[0][0] * 1e3,
-            x[0][1] * 1e3,
-            x[0][2] * 1e3,
-            u.w,
-            u.i,
-            u.j,
-            u.k
-        );
+        rows += &pose_csv_row(&body, &q, 0.0);
     }
     let file = dir.path().join("poses.csv");
     std::fs::write(&file, rows).unwrap();
@@ -816,23 +823,6 @@ fn a_pose_path_is_followed_on_one_branch_and_its_break_is_named() {
         .pose_goals(0.1)
         .build()
         .unwrap();
-    let pose_row = |q: &[f64], shift_mm: f64| {
-        let x = body.fk(q).unwrap();
-        let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
-        let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
-        let u = nalgebra::UnitQuaternion::from_matrix(&r);
-        let p = x[0].map(|v| v * 1e3);
-        format!(
-            "{},{},{},{},{},{},{}\n",
-            p[0] + shift_mm,
-            p[1],
-            p[2],
-            u.w,
-            u.i,
-            u.j,
-            u.k
-        )
-    };
     // 41 poses along a joint-space sweep of 0.4 rad from the start: steps of a few mm.
     let mut rows = String::from("x,y,z,qw,qx,qy,qz\n");
     for i in 0..=40 {
@@ -841,7 +831,7 @@ fn a_pose_path_is_followed_on_one_branch_and_its_break_is_named() {
         q[0] += s;
         q[2] -= 0.5 * s;
         q[4] += s;
-        rows += &pose_row(&q, 0.0);
+        rows += &pose_csv_row(&body, &q, 0.0);
     }
     let file = dir.path().join("path.csv");
     std::fs::write(&file, rows).unwrap();
@@ -875,7 +865,7 @@ fn a_pose_path_is_followed_on_one_branch_and_its_break_is_named() {
     // Straight out along x in 5 mm steps: the arm runs out of reach on the way.
     let mut rows = String::from("x,y,z,qw,qx,qy,qz\n");
     for i in 0..400 {
-        rows += &pose_row(body.start(), 5.0 * i as f64);
+        rows += &pose_csv_row(&body, body.start(), 5.0 * i as f64);
     }
     std::fs::write(&file, rows).unwrap();
     fails_with(
@@ -919,15 +909,7 @@ fn pose_targets_are_timed_and_reached_to_the_default_tolerance() {
         q[0] += turn;
         q[1] -= 0.5 * turn;
         q[3] += turn;
-        let x = body.fk(&q).unwrap();
-        let axis = |k: usize| nalgebra::Vector3::from(x[k]) - nalgebra::Vector3::from(x[0]);
-        let r = nalgebra::Matrix3::from_columns(&[axis(1), axis(2), axis(3)]) / 0.1;
-        let u = nalgebra::UnitQuaternion::from_matrix(&r);
-        let p = x[0].map(|v| v * 1e3);
-        rows += &format!(
-            "{},{},{},{},{},{},{}\n",
-            p[0], p[1], p[2], u.w, u.i, u.j, u.k
-        );
+        rows += &pose_csv_row(&body, &q, 0.0);
     }
     let file = dir.path().join("poses.csv");
     std::fs::write(&file, rows).unwrap();

@@ -18,7 +18,6 @@ SCENARIO: {"cases": [{"name": ..., "frame": ..., "position": [x, y, z],
 import json
 import os
 import random
-import signal
 import subprocess
 import sys
 import time
@@ -33,7 +32,7 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from peer import Duration, Header, JointState, JointTrajectory, Point, Pose, PoseStamped, Quaternion, Time
+from peer import Duration, Header, JointState, JointTrajectory, Point, Pose, PoseStamped, Quaternion, Time, finish
 
 
 @dataclass
@@ -346,16 +345,7 @@ def main() -> int:
             out["round_trip_us"].append(us)
         return 0
     finally:
-        if node.poll() is None:
-            node.send_signal(signal.SIGINT)
-        try:
-            _, err = node.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            node.kill()
-            _, err = node.communicate()
-        out["node_log"] = err
-        out["node_rc"] = node.returncode
-        print(json.dumps(out))
+        finish(node, out)
 
 
 if __name__ == "__main__":

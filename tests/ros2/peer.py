@@ -119,6 +119,20 @@ def unique_stamp() -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+
+def finish(node, out):
+    """Stops the node as Ctrl-C would, and prints `out` with its log and exit status."""
+    if node.poll() is None:
+        node.send_signal(signal.SIGINT)
+    try:
+        _, err = node.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        node.kill()
+        _, err = node.communicate()
+    out["node_log"] = err
+    out["node_rc"] = node.returncode
+    print(json.dumps(out))
+
 def main() -> int:
     scenario = json.load(open(sys.argv[1]))
     node_cmd = sys.argv[sys.argv.index("--") + 1:]
@@ -237,16 +251,7 @@ def main() -> int:
             time.sleep(1.5)
         return 0
     finally:
-        if node.poll() is None:
-            node.send_signal(signal.SIGINT)
-        try:
-            _, err = node.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            node.kill()
-            _, err = node.communicate()
-        out["node_log"] = err
-        out["node_rc"] = node.returncode
-        print(json.dumps(out))
+        finish(node, out)
 
 
 if __name__ == "__main__":
