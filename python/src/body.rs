@@ -263,14 +263,7 @@ impl PyBody {
         tolerance_m: Option<f64>,
         tolerance_rad: Option<f64>,
     ) -> PyResult<ReachResult> {
-        let tuning = Tuning {
-            pose_tolerance: Some(pose_tolerance(
-                self.body.pose_tolerance(),
-                tolerance_m,
-                tolerance_rad,
-            )?),
-            ..Tuning::default()
-        };
+        let tuning = pose_tuning(self.body.pose_tolerance(), tolerance_m, tolerance_rad)?;
         let goals = pose_goals_of(py, positions, quaternions, axis, toward)?;
         let out = py
             .detach(|| {
@@ -310,14 +303,7 @@ impl PyBody {
         tolerance_m: Option<f64>,
         tolerance_rad: Option<f64>,
     ) -> PyResult<(ReachResult, Vec<f64>, Option<String>)> {
-        let tuning = Tuning {
-            pose_tolerance: Some(pose_tolerance(
-                self.body.pose_tolerance(),
-                tolerance_m,
-                tolerance_rad,
-            )?),
-            ..Tuning::default()
-        };
+        let tuning = pose_tuning(self.body.pose_tolerance(), tolerance_m, tolerance_rad)?;
         let goals = pose_goals_of(py, positions, quaternions, axis, toward)?;
         let start = self.start_of(py, start)?;
         let out = py
@@ -602,12 +588,13 @@ impl Imagined {
     }
 }
 
-/// The pose tolerance asked (the body's where not), each keyword refused on its own.
-fn pose_tolerance(
+/// A call tuned to the pose tolerance asked (the body's where not), each keyword refused on its
+/// own.
+fn pose_tuning(
     body: PoseTolerance,
     position_m: Option<f64>,
     orientation_rad: Option<f64>,
-) -> PyResult<PoseTolerance> {
+) -> PyResult<Tuning> {
     let t = PoseTolerance {
         position_m: position_m.unwrap_or(body.position_m),
         orientation_rad: orientation_rad.unwrap_or(body.orientation_rad),
@@ -626,7 +613,10 @@ fn pose_tolerance(
     orientation
         .validate()
         .map_err(|e| field_error("tolerance_rad", e))?;
-    Ok(t)
+    Ok(Tuning {
+        pose_tolerance: Some(t),
+        ..Tuning::default()
+    })
 }
 
 /// Pose goals from positions (N, 3) m and either quaternions (N, 4) w, x, y, z, or one hand
