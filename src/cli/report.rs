@@ -14,7 +14,9 @@ use exp::schema::SchemaReportConfig;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// chain (the kinematic-chain schema on six robots: noiseless fits, global fits over 20
-    /// seeds, error against noisy samples), real (schemas learnt from a camera's view of a
+    /// seeds, error against noisy samples), looks (the real iCub and Panda learnt from looks
+    /// chosen where the schema is least sure, beside random ones, over --draws seeds, default
+    /// 20; the 95 % band's coverage; planning time), real (schemas learnt from a camera's view of a
     /// perturbed iCub and Panda, reaching seen targets, following changes online), table1 (five draws, with Fig. 4), table2 (training-set sizes), table3 (reaching:
     /// Table 3, the whole joint range, timing; for the iCub also Figs. 5 and 7), align (the
     /// alignment loop, Fig. 8), obstacles (bump paths, Fig. 10), two-robots (Fig. 11; --schema:
@@ -40,7 +42,7 @@ pub struct Args {
     /// Minutes per training run (default 14).
     #[arg(long)]
     pub time_limit_min: Option<f64>,
-    /// Number of random draws (Table 1).
+    /// Number of random draws (Table 1), or seeds (looks).
     #[arg(long)]
     pub draws: Option<usize>,
     /// Hidden layer sizes (default: the paper's).
@@ -81,6 +83,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     match a.which.as_str() {
         "chain" => chain(a),
         "real" => real(a),
+        "looks" => looks(a),
         "world" => world(a),
         "world-recovery" => world_recovery(a),
         "world-assembly" => world_assembly(a),
@@ -136,6 +139,24 @@ fn real(a: Args) -> anyhow::Result<()> {
     let dir = dir(&a, "real-body")?;
     let r = exp::real_body::real_body(&cfg, &mut log)?;
     report::real_body_tables::write_real_body(&cfg, &r, &dir, &super::command_line())?;
+    wrote(&dir);
+    Ok(())
+}
+
+fn looks(a: Args) -> anyhow::Result<()> {
+    let mut cfg = exp::looks::LooksConfig::default();
+    if a.quick {
+        cfg = cfg.quick();
+    }
+    if let Some(d) = a.draws {
+        if !(1..=1000).contains(&d) {
+            bail!("--draws {d}: give 1 to 1000 seeds");
+        }
+        cfg.seeds = d as u64;
+    }
+    let dir = dir(&a, "looks")?;
+    let r = exp::looks::looks(&cfg, &mut log)?;
+    report::looks_tables::write_looks(&cfg, &r, &dir, &super::command_line())?;
     wrote(&dir);
     Ok(())
 }

@@ -2,7 +2,9 @@
 //! ([`real_body`]), a camera that errs ([`camera`]), and babbling through them: joint readings in,
 //! seen positions out, with the truth kept apart for scoring only.
 
+pub mod active;
 pub mod camera;
+pub mod looking;
 pub mod real_body;
 
 use std::path::{Path, PathBuf};
@@ -59,30 +61,14 @@ pub fn babble_seen(
     let mut dropped = 0;
     for i in 0..data.len() {
         let qi = &data.q[i * n..(i + 1) * n];
-        body.positions(&mut ws, qi, &mut x)?;
-        let mut row = Vec::with_capacity(m);
-        let mut wrong = false;
-        let mut lost = false;
-        for p in x.chunks_exact(3) {
-            match camera.sight(&mut rng, p) {
-                Sighting::Seen(s) => row.extend_from_slice(&s),
-                Sighting::Outlier(s) => {
-                    wrong = true;
-                    row.extend_from_slice(&s)
-                }
-                Sighting::Dropped => lost = true,
-            }
-        }
-        if lost {
+        let Some(l) = look(body, camera, &mut rng, &mut ws, qi, &mut x)? else {
             dropped += 1;
             continue;
-        }
+        };
         q.extend_from_slice(qi);
-        seen.extend_from_slice(&row);
-        for p in x.chunks_exact(3) {
-            truth.extend_from_slice(&camera.ideal(p));
-        }
-        outlier.push(wrong);
+        seen.extend_from_slice(&l.seen);
+        truth.extend_from_slice(&l.truth);
+        outlier.push(l.outlier);
     }
     data.q = q;
     data.x = seen;
@@ -94,6 +80,53 @@ pub fn babble_seen(
         outlier,
         dropped,
     })
+}
+
+/// One look at the real body: what the camera saw of its points and, for scoring only, where a
+/// perfect camera at its pose would have seen them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Look {
+    /// The seen positions (m, camera frame), three per point.
+    pub seen: Vec<f64>,
+    /// The noiseless camera-frame positions (m), three per point.
+    pub truth: Vec<f64>,
+    /// Whether a point's sighting was a wrong detection.
+    pub outlier: bool,
+}
+
+/// Look at the real body with its encoders reading `q`: `None` when the camera dropped the frame.
+/// `x` is scratch of `3·points` values.
+pub fn look(
+    body: &RealBody,
+    camera: &Camera,
+    rng: &mut ChaCha8Rng,
+    ws: &mut real_body::RealWorkspace,
+    q: &[f64],
+    x: &mut [f64],
+) -> Result<Option<Look>> {
+    body.positions(ws, q, x)?;
+    let mut seen = Vec::with_capacity(x.len());
+    let (mut outlier, mut lost) = (false, false);
+    // Every point is sighted even after one is lost, so the noise stream does not depend on it.
+    for p in x.chunks_exact(3) {
+        match camera.sight(rng, p) {
+            Sighting::Seen(s) => seen.extend_from_slice(&s),
+            Sighting::Outlier(s) => {
+                outlier = true;
+                seen.extend_from_slice(&s)
+            }
+            Sighting::Dropped => lost = true,
+        }
+    }
+    if lost {
+        return Ok(None);
+    }
+    let truth = x.chunks_exact(3).flat_map(|p| camera.ideal(p)).collect();
+    Ok(Some(Look {
+        seen,
+        truth,
+        outlier,
+    }))
 }
 
 /// The truth sidecar of an observation file: `<file>.truth.csv`.

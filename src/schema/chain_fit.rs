@@ -119,6 +119,8 @@ pub enum StartFrom {
     Description,
     /// A random initialisation with this seed.
     Random(u64),
+    /// A schema given to refine.
+    Given,
 }
 
 /// How one start ended.
@@ -265,6 +267,44 @@ pub fn fit_chain(
         train_rmse_mm: best,
         rejected,
         starts: reports,
+        elapsed_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Levenberg–Marquardt from `schema` alone, with no random start: the fit of a schema already
+/// near its data (after a few more looks). Its starts hold the one refinement.
+pub fn refine_chain(
+    schema: &ChainSchema,
+    obs: Observations,
+    params: &ChainFitParams,
+) -> Result<ChainFit> {
+    params.validate()?;
+    let shape = ChainShape::of(schema);
+    check_fit_data(&shape, obs, Some(schema))?;
+    let t0 = Instant::now();
+    let (s, rmse, iterations) =
+        levenberg_marquardt(schema.clone(), obs, params.max_iterations, params.robust);
+    if !rmse.is_finite() {
+        return Err(Error::Invalid(
+            "chain refinement: the error is not finite (degenerate data?)".into(),
+        ));
+    }
+    s.validate()?;
+    let (_, rejected) = inlier_rmse(
+        &residual_norms(&s, obs),
+        shape.moved_by.len(),
+        params.robust,
+    );
+    Ok(ChainFit {
+        schema: s,
+        train_rmse_mm: rmse * 1e3,
+        rejected,
+        starts: vec![StartReport {
+            from: StartFrom::Given,
+            screen_rmse_mm: None,
+            train_rmse_mm: Some(rmse * 1e3),
+            iterations,
+        }],
         elapsed_s: t0.elapsed().as_secs_f64(),
     })
 }
@@ -572,6 +612,11 @@ pub(crate) fn inlier_rmse(norms: &[f64], points: usize, robust: bool) -> (f64, u
 /// √(N / (N − p)) for the `p` numbers the fit took from the `N` coordinates. What an online
 /// follower should expect of the same sensor, measured from the sightings alone.
 pub fn residual_noise(s: &ChainSchema, q: &[f64], x: &[f64]) -> Result<f64> {
+    residual_noise_of(s, q, x, s.n_params())
+}
+
+/// [`residual_noise`] for a fit that took `numbers` independent numbers from the coordinates.
+pub fn residual_noise_of(s: &ChainSchema, q: &[f64], x: &[f64], numbers: usize) -> Result<f64> {
     let (n, m) = (s.dof(), s.n_outputs());
     let obs = Observations { q, x };
     obs.check_whole("residual noise", n, m)?;
@@ -579,7 +624,7 @@ pub fn residual_noise(s: &ChainSchema, q: &[f64], x: &[f64]) -> Result<f64> {
     let points = s.effectors.len();
     let (rmse, outliers) = inlier_rmse(&norms, points, true);
     let coordinates = (norms.len() - outliers) * m;
-    let p = s.n_params();
+    let p = numbers;
     if coordinates <= p {
         return Err(Error::Invalid(format!(
             "residual noise: {coordinates} coordinates for {p} fitted numbers; give more observations"

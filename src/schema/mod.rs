@@ -17,6 +17,7 @@ pub mod settings;
 pub mod shipped;
 pub mod source;
 pub mod train;
+pub mod uncertainty;
 
 pub use chain::{ChainSchema, ChainSchemaWorkspace, EffectorUnit, JointUnit, UnitKind};
 pub use file::{Schema, SchemaKind, SchemaMap, SchemaMeta, Training};

@@ -14,6 +14,7 @@ mod io;
 mod kinematics;
 mod learn;
 mod logs;
+mod looks;
 mod observe;
 mod parsers;
 mod planner;

@@ -8,6 +8,7 @@
 //! - [`act`]: the alignment loop (Fig. 8), bump paths (Fig. 10), the reach planner;
 //! - [`assembly`]: the kinematic fuse-box assembly over random layouts;
 //! - [`two_robots`]: two TX90L in one workspace (Fig. 11);
+//! - [`looks`]: fewer looks, chosen where the schema is least sure, and how sure it is;
 //! - [`real_body`]: schemas learnt from a camera's view of a perturbed body, and the tasks on it;
 //! - [`pose`]: pose goals; [`pose_precision`]: pose goals at TRAC-IK's precision, beside it;
 //! - [`world`]: the body in MuJoCo, changes followed there, the assembly with contact.
@@ -15,6 +16,7 @@
 pub mod act;
 pub mod assembly;
 pub mod chain;
+pub mod looks;
 pub mod pose;
 pub mod pose_paths;
 pub mod pose_precision;

@@ -1,0 +1,290 @@
+//! Active observation: the next postures to look from are those that most reduce what the schema
+//! is unsure of over the workspace that matters.
+//!
+//! The criterion is the expected reduction of the integrated prediction variance (I-optimal
+//! design): over focus postures q_k drawn in the user's ranges (the whole range by default),
+//! trace(W P) with W = Σ_k J_kᵀJ_k and P the posterior covariance of the identifiable numbers
+//! ([`crate::schema::uncertainty::Posterior`]). A look at posture c with Jacobian J_c removes
+//! P J_cᵀ S⁻¹ J_c P, S = σ²I + J_c P J_cᵀ, so its gain is trace(S⁻¹ J_c P W P J_cᵀ). A batch is
+//! chosen greedily, the covariance updated after each choice as if its look had been made.
+//! Numbers no look has identified get a broad prior, so the first choices identify them.
+
+use nalgebra::DMatrix;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::kinematics::Limits;
+use crate::schema::uncertainty::Posterior;
+
+/// Settings of the choice of looks.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct LookParams {
+    /// Candidate postures drawn for each call, within the limits (and accepted by the caller's
+    /// test).
+    pub candidates: usize,
+    /// Postures the schema should predict well, drawn in the focus ranges.
+    pub focus_postures: usize,
+    /// Seed of the candidates and the focus postures.
+    pub seed: u64,
+    /// Prior spread of numbers no look has identified yet (m for points, rad for axes).
+    pub unidentified_prior: f64,
+}
+
+impl Default for LookParams {
+    fn default() -> Self {
+        LookParams {
+            candidates: 1000,
+            focus_postures: 150,
+            seed: 1,
+            unidentified_prior: 1.0,
+        }
+    }
+}
+
+impl LookParams {
+    /// Check the settings: counts at least 1 and at most a million, the prior positive.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("candidates", self.candidates),
+            ("focus_postures", self.focus_postures),
+        ] {
+            if v == 0 || v > 1_000_000 {
+                return Err(Error::Invalid(format!(
+                    "looks: {name} = {v} is not between 1 and 1,000,000"
+                )));
+            }
+        }
+        if !(self.unidentified_prior.is_finite() && self.unidentified_prior > 0.0) {
+            return Err(Error::Invalid(format!(
+                "looks: unidentified_prior = {} is not a positive number",
+                self.unidentified_prior
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A chosen look: the posture and what it is expected to take off the focus postures' summed
+/// prediction variance (mm²).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChosenLook {
+    /// The posture to look from (rad, or m for a prismatic joint), in chain order.
+    pub q: Vec<f64>,
+    /// Expected reduction of the mean prediction variance over the focus postures (mm², summed
+    /// over the points).
+    pub gain_mm2: f64,
+}
+
+/// Draw a posture uniformly in `ranges`.
+pub(crate) fn uniform_in(rng: &mut ChaCha8Rng, ranges: &[Limits]) -> Vec<f64> {
+    ranges
+        .iter()
+        .map(|l| {
+            if l.max > l.min {
+                rng.random_range(l.min..=l.max)
+            } else {
+                l.min
+            }
+        })
+        .collect()
+}
+
+/// Check `ranges` are `dof` finite intervals within `limits` (when given).
+fn check_ranges(what: &str, ranges: &[Limits], dof: usize) -> Result<()> {
+    if ranges.len() != dof {
+        return Err(Error::Invalid(format!(
+            "looks: {} {what} for a {dof}-joint schema",
+            ranges.len()
+        )));
+    }
+    for (j, l) in ranges.iter().enumerate() {
+        if !(l.min.is_finite() && l.max.is_finite() && l.min <= l.max) {
+            return Err(Error::Invalid(format!(
+                "looks: {what} of joint {j} [{}, {}] is not a finite interval",
+                l.min, l.max
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Choose `count` postures to look from next, within `limits`, for the focus `ranges` (the
+/// limits when `None`). `accept` is the caller's test of a candidate (free of self-collision,
+/// markers in view); a posture it refuses is never chosen.
+pub fn next_looks(
+    posterior: &Posterior,
+    limits: &[Limits],
+    focus: Option<&[Limits]>,
+    count: usize,
+    params: &LookParams,
+    accept: &(dyn Fn(&[f64]) -> bool + Sync),
+) -> Result<Vec<ChosenLook>> {
+    params.validate()?;
+    let schema = posterior.schema();
+    let (n, m, r) = (schema.dof(), schema.n_outputs(), posterior.numbers());
+    check_ranges("limits", limits, n)?;
+    if let Some(f) = focus {
+        check_ranges("focus ranges", f, n)?;
+        if let Some((j, (f, l))) = f
+            .iter()
+            .zip(limits)
+            .enumerate()
+            .find(|(_, (f, l))| f.min < l.min || f.max > l.max)
+        {
+            return Err(Error::Invalid(format!(
+                "looks: the focus range of joint {j} [{}, {}] leaves its limits [{}, {}]",
+                f.min, f.max, l.min, l.max
+            )));
+        }
+    }
+    if count == 0 || count > params.candidates {
+        return Err(Error::Invalid(format!(
+            "looks: {count} looks asked for from {} candidates; ask for 1 to {}",
+            params.candidates, params.candidates
+        )));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0x100c5);
+    let focus_ranges = focus.unwrap_or(limits);
+    let jacobian_at = |q: &[f64]| {
+        let mut ws = schema.workspace();
+        let mut x = vec![0.0; m];
+        let mut rows = vec![0.0; m * schema.n_params()];
+        let mut j = DMatrix::zeros(m, r);
+        posterior.jacobian(&mut ws, q, &mut x, &mut rows, &mut j);
+        j
+    };
+    let focus_q: Vec<Vec<f64>> = (0..params.focus_postures)
+        .map(|_| uniform_in(&mut rng, focus_ranges))
+        .collect();
+    let weight = focus_q
+        .par_iter()
+        .map(|q| {
+            let j = jacobian_at(q);
+            j.transpose() * j
+        })
+        .reduce(|| DMatrix::zeros(r, r), |a, b| a + b)
+        / params.focus_postures as f64;
+    let mut candidates = Vec::with_capacity(params.candidates);
+    let mut draws = 0usize;
+    while candidates.len() < params.candidates {
+        draws += 1;
+        if draws > 100 * params.candidates {
+            return Err(Error::Invalid(format!(
+                "looks: only {} of {} candidate postures were accepted in {} draws; the \
+                 constraints leave almost no posture to look from",
+                candidates.len(),
+                params.candidates,
+                draws - 1
+            )));
+        }
+        let q = uniform_in(&mut rng, limits);
+        if accept(&q) {
+            candidates.push(q);
+        }
+    }
+    let jacobians: Vec<DMatrix<f64>> = candidates.par_iter().map(|q| jacobian_at(q)).collect();
+    let mut p = posterior.covariance().clone();
+    let prior = params.unidentified_prior.powi(2);
+    for u in posterior.unidentified_directions() {
+        p += u * u.transpose() * prior;
+    }
+    let noise2 = posterior.noise_m().powi(2);
+    let mut taken = vec![false; candidates.len()];
+    let mut chosen = Vec::with_capacity(count);
+    for _ in 0..count {
+        let gains: Vec<f64> = jacobians
+            .par_iter()
+            .zip(&taken)
+            .map(|(j, &t)| {
+                if t {
+                    f64::NEG_INFINITY
+                } else {
+                    gain(j, &p, &weight, noise2)
+                }
+            })
+            .collect();
+        let (best, g) = gains
+            .iter()
+            .copied()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .ok_or_else(|| Error::Invalid("looks: no candidate".into()))?;
+        taken[best] = true;
+        let (q, j, g) = climb(
+            candidates[best].clone(),
+            jacobians[best].clone(),
+            g,
+            limits,
+            &|q: &[f64]| accept(q).then(|| jacobian_at(q)),
+            &|j: &DMatrix<f64>| gain(j, &p, &weight, noise2),
+        );
+        let j = &j;
+        let a = j * &p;
+        let s = &a * j.transpose() + DMatrix::identity(m, m) * noise2;
+        let s_inv = s
+            .try_inverse()
+            .ok_or_else(|| Error::Invalid("looks: a look's innovation is singular".into()))?;
+        p -= a.transpose() * s_inv * &a;
+        chosen.push(ChosenLook {
+            q,
+            gain_mm2: g * 1e6,
+        });
+    }
+    Ok(chosen)
+}
+
+/// Climb from the best candidate one joint at a time, to its limits or a quarter of its range
+/// either way, while the gain grows: informative postures often lie where few uniform
+/// candidates fall, at a joint's end.
+fn climb(
+    mut q: Vec<f64>,
+    mut j: DMatrix<f64>,
+    mut g: f64,
+    limits: &[Limits],
+    jacobian: &dyn Fn(&[f64]) -> Option<DMatrix<f64>>,
+    gain: &dyn Fn(&DMatrix<f64>) -> f64,
+) -> (Vec<f64>, DMatrix<f64>, f64) {
+    for _ in 0..3 {
+        let mut better = false;
+        for (k, l) in limits.iter().enumerate() {
+            let step = 0.25 * (l.max - l.min);
+            for v in [l.min, l.max, q[k] - step, q[k] + step] {
+                let v = v.clamp(l.min, l.max);
+                if v == q[k] {
+                    continue;
+                }
+                let mut t = q.clone();
+                t[k] = v;
+                let Some(jt) = jacobian(&t) else { continue };
+                let gt = gain(&jt);
+                if gt > g * (1.0 + 1e-9) {
+                    (q, j, g) = (t, jt, gt);
+                    better = true;
+                }
+            }
+        }
+        if !better {
+            break;
+        }
+    }
+    (q, j, g)
+}
+
+/// trace(S⁻¹ J P W P Jᵀ) with S = σ²I + J P Jᵀ: what a look with Jacobian `j` takes off
+/// trace(W P).
+fn gain(j: &DMatrix<f64>, p: &DMatrix<f64>, w: &DMatrix<f64>, noise2: f64) -> f64 {
+    let a = j * p;
+    let mut s = &a * j.transpose();
+    for i in 0..s.nrows() {
+        s[(i, i)] += noise2;
+    }
+    let Some(s_inv) = s.try_inverse() else {
+        return f64::NEG_INFINITY;
+    };
+    let b = &a * w * a.transpose();
+    (s_inv * b).trace()
+}

@@ -1,0 +1,317 @@
+//! Fewer looks: the schema's posterior (its Jacobian, its band's coverage, what it cannot
+//! identify) and looks chosen where it is least sure, against babbling.
+
+use std::path::Path;
+
+use bodyschema::kinematics::Limits;
+use bodyschema::observe::active::{LookParams, next_looks};
+use bodyschema::observe::camera::Camera;
+use bodyschema::observe::looking::{Checkpoint, Choice, LookingParams, learn_by_looking};
+use bodyschema::observe::real_body::RealBody;
+use bodyschema::observe::{Observed, babble_seen};
+use bodyschema::schema::ChainSchema;
+use bodyschema::schema::chain_fit::{ChainFitParams, ChainShape, Observations, fit_chain};
+use bodyschema::schema::uncertainty::{Part, Posterior, norm_quantile};
+use nalgebra::DMatrix;
+
+const BODY: &str = r#"
+robot = "staubli-tx90l"
+points = ["tcp"]
+seed = 4
+[deviations]
+zero_offset_sigma_deg = 0.3
+origin_sigma_mm = 2.0
+origin_sigma_deg = 0.3
+[tool]
+offset_mm = [20.0, -10.0, 80.0]
+"#;
+
+fn body() -> RealBody {
+    RealBody::parse(BODY, Path::new("body.toml")).unwrap()
+}
+
+fn camera(noise_mm: f64, seed: u64) -> Camera {
+    Camera::parse(
+        &format!("seed = {seed}\nangle_deg = 2.0\ndistance_mm = 20.0\nnoise_mm = {noise_mm}\n"),
+        "camera.toml",
+    )
+    .unwrap()
+}
+
+/// The schema fitted to what was seen, from the description and random starts.
+fn fitted(b: &RealBody, seen: &Observed) -> ChainSchema {
+    let d = ChainSchema::of_chain(&b.nominal).unwrap();
+    fit_chain(
+        &ChainShape::of(&d),
+        Observations {
+            q: &seen.data.q,
+            x: &seen.data.x,
+        },
+        Some(&d),
+        &ChainFitParams::default(),
+        &mut |_, _| true,
+    )
+    .unwrap()
+    .schema
+}
+
+/// The RMSE (mm) of a schema against the truth of fresh looks.
+fn rmse_mm(s: &ChainSchema, fresh: &Observed) -> f64 {
+    let (n, m) = (s.dof(), s.n_outputs());
+    let mut ws = s.workspace();
+    let mut x = vec![0.0; m];
+    let mut sq = 0.0;
+    for (q, t) in fresh
+        .data
+        .q
+        .chunks_exact(n)
+        .zip(fresh.truth.chunks_exact(m))
+    {
+        s.forward(&mut ws, q, &mut x);
+        sq += x.iter().zip(t).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+    }
+    (sq / (fresh.data.len() * m / 3) as f64).sqrt() * 1e3
+}
+
+#[test]
+fn the_quantile_of_a_gaussian_norm_matches_the_chi_distribution() {
+    // χ with 3 and 1 degrees of freedom at 0.95: √7.8147 and 1.95996.
+    let three = norm_quantile(&[1.0, 1.0, 1.0], 0.95);
+    let one = norm_quantile(&[1.0, 0.0, 0.0], 0.95);
+    assert!((three / 7.8147f64.sqrt() - 1.0).abs() < 0.005, "{three}");
+    assert!((one / 1.95996 - 1.0).abs() < 0.013, "{one}");
+    // 0.5 for one axis: the median of |N(0,1)| is 0.6745.
+    let median = norm_quantile(&[4.0, 0.0, 0.0], 0.5);
+    assert!((median / (2.0 * 0.6745) - 1.0).abs() < 0.04, "{median}");
+}
+
+#[test]
+fn the_posteriors_jacobian_is_the_schemas_along_the_identifiable_numbers() {
+    let b = body();
+    let seen = babble_seen(&b, &camera(1.0, 1), 200, 1, None).unwrap();
+    let s = fitted(&b, &seen);
+    let post = Posterior::of_fit(&s, &seen.data.q, &seen.data.x).unwrap();
+    // 6 rotations: 4 numbers each, and 3 for the point.
+    assert_eq!(post.numbers(), 27);
+    assert!(
+        post.observability().complete(),
+        "{:?}",
+        post.observability()
+    );
+    let q = [0.3, -0.4, 1.1, 0.2, -0.7, 0.5];
+    let (m, np, r) = (s.n_outputs(), s.n_params(), post.numbers());
+    let mut ws = s.workspace();
+    let (mut x, mut rows, mut j) = (vec![0.0; m], vec![0.0; m * np], DMatrix::zeros(m, r));
+    post.jacobian(&mut ws, &q, &mut x, &mut rows, &mut j);
+    // Along each identifiable number the schema's numbers move by the basis column; finite
+    // differences of its positions give the column of the Jacobian.
+    let mut dense = DMatrix::zeros(m, np);
+    let mut xp = vec![0.0; m];
+    let mut xm = vec![0.0; m];
+    let p0 = s.params();
+    for c in 0..np {
+        let h = 1e-6;
+        let mut sp = s.clone();
+        let mut v = p0.clone();
+        v[c] += h;
+        sp.set_params(&v);
+        sp.forward(&mut ws, &q, &mut xp);
+        let mut sm = s.clone();
+        v[c] -= 2.0 * h;
+        sm.set_params(&v);
+        sm.forward(&mut ws, &q, &mut xm);
+        for k in 0..m {
+            dense[(k, c)] = (xp[k] - xm[k]) / (2.0 * h);
+        }
+    }
+    let dparams = DMatrix::from_row_slice(m, np, &rows);
+    assert!(
+        (&dparams - &dense).norm() < 1e-6 * dense.norm(),
+        "param Jacobian off by {}",
+        (&dparams - &dense).norm()
+    );
+    assert!(j.iter().all(|v| v.is_finite()) && j.norm() > 0.0);
+}
+
+#[test]
+fn the_95_percent_band_holds_the_true_error_about_95_percent_of_the_time() {
+    // Over 12 seeds of looks and noise, fresh points: the share of true errors within the
+    // predicted 95 % radius.
+    let b = body();
+    let (n, m) = (6, 3);
+    let (mut inside, mut total) = (0usize, 0usize);
+    let off: u64 = std::env::var("OFF")
+        .map(|v| v.parse().unwrap())
+        .unwrap_or(0);
+    for seed in off..off + 12 {
+        let cam = camera(2.0, 100 + seed);
+        let seen = babble_seen(&b, &cam, 60, seed, None).unwrap();
+        let s = fitted(&b, &seen);
+        let post = Posterior::of_fit(&s, &seen.data.q, &seen.data.x).unwrap();
+        let mut ws = s.workspace();
+        let mut x = vec![0.0; m];
+        let truth = babble_seen(&b, &cam.clean(), 100, 9, None).unwrap();
+        for (q, t) in truth
+            .data
+            .q
+            .chunks_exact(n)
+            .zip(truth.truth.chunks_exact(m))
+        {
+            s.forward(&mut ws, q, &mut x);
+            let d = x
+                .iter()
+                .zip(t)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                * 1e3;
+            let e = post.predicted_error(q).unwrap()[0];
+            assert!(!e.unidentified);
+            inside += usize::from(d <= e.p95_mm);
+            total += 1;
+        }
+    }
+    let coverage = inside as f64 / total as f64;
+    eprintln!("coverage {coverage:.4}");
+    assert!(
+        (0.90..=0.985).contains(&coverage),
+        "the 95 % band held {:.1} % of {total} true errors",
+        100.0 * coverage
+    );
+}
+
+#[test]
+fn a_joint_no_look_moves_is_reported_unidentified_and_its_error_unbounded() {
+    let b = body();
+    let mut ranges = b.nominal.limits();
+    // The wrist roll (joint 3) never moves: its axis cannot be told from the looks.
+    ranges[3] = Limits { min: 0.0, max: 0.0 };
+    let seen = babble_seen(&b, &camera(1.0, 1), 200, 1, Some(ranges)).unwrap();
+    let s = fitted(&b, &seen);
+    let post = Posterior::of_fit(&s, &seen.data.q, &seen.data.x).unwrap();
+    let obs = post.observability();
+    assert!(!obs.complete());
+    assert_eq!(obs.numbers - obs.rank, 4, "{obs:?}");
+    let named: Vec<Part> = obs
+        .unidentified
+        .iter()
+        .flat_map(|u| u.parts.iter().map(|p| p.0))
+        .collect();
+    assert!(
+        named.contains(&Part::JointAxis(3)) && named.contains(&Part::JointPoint(3)),
+        "{named:?}"
+    );
+    assert!(
+        named
+            .iter()
+            .all(|p| matches!(p, Part::JointAxis(3) | Part::JointPoint(3))),
+        "only joint 3 is unidentified: {named:?}"
+    );
+    let still = post
+        .predicted_error(&[0.3, -0.4, 1.1, 0.0, -0.7, 0.5])
+        .unwrap()[0];
+    let turned = post
+        .predicted_error(&[0.3, -0.4, 1.1, 0.8, -0.7, 0.5])
+        .unwrap()[0];
+    assert!(!still.unidentified, "{still:?}");
+    assert!(turned.unidentified, "{turned:?}");
+    // The next look turns the joint: the choice goes where nothing is known.
+    let limits = b.nominal.limits();
+    let next = next_looks(&post, &limits, None, 1, &LookParams::default(), &|_| true).unwrap();
+    assert!(next[0].q[3].abs() > 0.2, "{:?}", next[0].q);
+    // And a refused posture is never chosen.
+    let next = next_looks(&post, &limits, None, 3, &LookParams::default(), &|q| {
+        q[0] > 0.0
+    })
+    .unwrap();
+    assert!(next.iter().all(|c| c.q[0] > 0.0));
+}
+
+fn run(b: &RealBody, cam: &Camera, seed: u64, choice: Choice, at: &[usize]) -> Vec<Checkpoint> {
+    let params = LookingParams {
+        initial: 14,
+        batch: 4,
+        choice,
+        fit: ChainFitParams {
+            seed,
+            ..ChainFitParams::default()
+        },
+        seed,
+    };
+    learn_by_looking(b, cam, at, &params).unwrap()
+}
+
+#[test]
+fn looks_chosen_where_the_schema_is_unsure_need_fewer_than_babbling() {
+    // The same first looks and camera noise for both choices, 12 seeds: at 40 and 46 looks the
+    // chosen looks leave a whole-range error at least 5 % below babbling's. (Measured: 10.6 %
+    // and 13.1 % below; active at 40 looks is as good as random at 46.)
+    let b = body();
+    let at = [40, 46];
+    let (mut active, mut random) = ([0.0; 2], [0.0; 2]);
+    let seeds = 12;
+    for seed in 0..seeds {
+        let cam = camera(2.0, 200 + seed);
+        let fresh = babble_seen(&b, &cam.clean(), 1000, 9, None).unwrap();
+        let look = LookParams {
+            candidates: 400,
+            seed,
+            ..LookParams::default()
+        };
+        let a = run(&b, &cam, seed, Choice::Active(look), &at);
+        let r = run(&b, &cam, seed, Choice::Random, &at);
+        for k in 0..at.len() {
+            active[k] += rmse_mm(&a[k].schema, &fresh) / seeds as f64;
+            random[k] += rmse_mm(&r[k].schema, &fresh) / seeds as f64;
+        }
+    }
+    for k in 0..at.len() {
+        assert!(
+            active[k] <= 0.95 * random[k],
+            "at {} looks: active {:.3} mm, random {:.3} mm (means over {seeds} seeds)",
+            at[k],
+            active[k],
+            random[k]
+        );
+    }
+}
+
+#[test]
+fn bad_settings_of_the_looks_are_refused_naming_them() {
+    let b = body();
+    let seen = babble_seen(&b, &camera(1.0, 1), 60, 1, None).unwrap();
+    let s = fitted(&b, &seen);
+    let post = Posterior::of_fit(&s, &seen.data.q, &seen.data.x).unwrap();
+    let limits = b.nominal.limits();
+    let zero = LookParams {
+        candidates: 0,
+        ..LookParams::default()
+    };
+    let e = next_looks(&post, &limits, None, 1, &zero, &|_| true).unwrap_err();
+    assert!(e.to_string().contains("candidates = 0"), "{e}");
+    let e = next_looks(
+        &post,
+        &limits[..3],
+        None,
+        1,
+        &LookParams::default(),
+        &|_| true,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("3 limits for a 6-joint"), "{e}");
+    let e = next_looks(&post, &limits, None, 1, &LookParams::default(), &|_| false).unwrap_err();
+    assert!(e.to_string().contains("accepted"), "{e}");
+    let e = post.predicted_error(&[0.0; 5]).unwrap_err();
+    assert!(e.to_string().contains("5 joint values"), "{e}");
+    let e = post.predicted_error(&[f64::NAN; 6]).unwrap_err();
+    assert!(e.to_string().contains("not finite"), "{e}");
+    let too_few = LookingParams {
+        initial: 3,
+        batch: 4,
+        choice: Choice::Random,
+        fit: ChainFitParams::default(),
+        seed: 1,
+    };
+    let e = learn_by_looking(&b, &camera(1.0, 1), &[10], &too_few).unwrap_err();
+    assert!(e.to_string().contains("give at least"), "{e}");
+}
