@@ -682,7 +682,7 @@ fn babble_chunk(
 }
 
 /// The provenance of a babbled data set.
-fn babbled_meta(chain: &Chain, params: &BabbleParams, draws: u64) -> DatasetMeta {
+pub(crate) fn babbled_meta(chain: &Chain, params: &BabbleParams, draws: u64) -> DatasetMeta {
     let model = chain.model();
     DatasetMeta {
         format: FORMAT.into(),

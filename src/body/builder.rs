@@ -254,6 +254,7 @@ impl BodyBuilder {
         let marker_frame = marker_lever_mm
             .map(|lever| marker_frame(&knowledge, &twin, &hands[0], &start, lever))
             .transpose()?;
+        let posterior = super::sureness::posterior_of(&knowledge, &chain)?;
         Ok(Body {
             robot: spec.robot.clone(),
             chain,
@@ -269,6 +270,7 @@ impl BodyBuilder {
             marker_frame,
             pose_tolerance: super::PoseTolerance::default(),
             pose_rest: None,
+            posterior,
         })
     }
 

@@ -38,6 +38,7 @@ mod pose_path;
 mod pose_polish;
 mod spec;
 pub mod start;
+mod sureness;
 pub mod targets;
 mod tuning;
 
@@ -89,6 +90,9 @@ pub struct Body {
     pose_tolerance: PoseTolerance,
     /// The posture a pose reach moves toward within its null space, if any.
     pose_rest: Option<Vec<f64>>,
+    /// How sure the schema is of its numbers, where its file recorded it and it takes the
+    /// chain's joints.
+    posterior: Option<crate::schema::uncertainty::Posterior>,
 }
 
 /// One reach's outcome, in metres and radians.

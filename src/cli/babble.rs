@@ -32,6 +32,14 @@ pub struct Args {
     /// `observe::camera`) instead of the true positions. The truth goes to FILE.truth.csv.
     #[arg(long, value_name = "CAMERA.toml")]
     pub camera: Option<PathBuf>,
+    /// Choose the looks (with --real or --camera): a few babbled, then each batch where the
+    /// schema fitted so far is least sure over the ranges (`observe::active`); --samples looks
+    /// in all, a dropped frame counted. Learn from the file with `train --chain`.
+    #[arg(long)]
+    pub active: bool,
+    /// Looks chosen per batch with --active.
+    #[arg(long, default_value_t = 5, value_name = "N")]
+    pub batch: usize,
     /// Output CSV file; its provenance goes to FILE.json.
     #[arg(long, short)]
     pub out: PathBuf,
@@ -40,6 +48,11 @@ pub struct Args {
 pub fn run(a: Args) -> anyhow::Result<()> {
     if a.real.is_some() || a.camera.is_some() {
         return observed(a);
+    }
+    if a.active {
+        bail!(
+            "--active chooses where to look at a real body: give --real BODY.toml or --camera CAMERA.toml"
+        );
     }
     let chain = a.robot.chain()?;
     let workspace = a.workspace.aabb()?;
@@ -113,7 +126,11 @@ fn observed(a: Args) -> anyhow::Result<()> {
     };
     let t = Instant::now();
     let ranges = a.ranges.ranges(&body.nominal)?;
-    let mut seen = babble_seen(&body, &camera, a.samples, a.seed, ranges)?;
+    let mut seen = if a.active {
+        looked(&a, &body, &camera, ranges)?
+    } else {
+        babble_seen(&body, &camera, a.samples, a.seed, ranges)?
+    };
     seen.data.meta.command = Some(super::command_line());
     seen.write(&a.out)?;
     println!(
@@ -128,6 +145,69 @@ fn observed(a: Args) -> anyhow::Result<()> {
         truth_sidecar(&a.out).display()
     );
     Ok(())
+}
+
+/// Looks chosen where the schema is least sure, with each checkpoint's progress on stderr.
+fn looked(
+    a: &Args,
+    body: &bodyschema::observe::real_body::RealBody,
+    camera: &bodyschema::observe::camera::Camera,
+    ranges: Option<Vec<bodyschema::kinematics::Limits>>,
+) -> anyhow::Result<bodyschema::observe::Observed> {
+    use bodyschema::observe::active::LookParams;
+    use bodyschema::observe::looking::{Choice, LookingParams, learn_by_looking};
+    use bodyschema::schema::ChainSchema;
+    use bodyschema::schema::chain_fit::ChainFitParams;
+    if a.samples > 100_000 {
+        bail!(
+            "--samples {} with --active: give at most 100000 looks",
+            a.samples
+        );
+    }
+    if a.batch == 0 || a.batch > 1000 {
+        bail!("--batch {}: give 1 to 1000 looks per batch", a.batch);
+    }
+    let np = ChainSchema::of_chain(&body.nominal)?.n_params();
+    let initial = (np * 3 / 2).div_ceil(body.nominal.n_outputs());
+    if a.samples < initial {
+        bail!(
+            "--samples {} with --active: the schema's {np} numbers need at least {initial} looks",
+            a.samples
+        );
+    }
+    let mut checkpoints: Vec<usize> = (1..)
+        .map(|k| k * 25)
+        .take_while(|&k| k < a.samples)
+        .filter(|&k| k >= initial)
+        .collect();
+    checkpoints.push(a.samples);
+    let params = LookingParams {
+        initial,
+        batch: a.batch,
+        choice: Choice::Active(LookParams {
+            seed: a.seed,
+            ..LookParams::default()
+        }),
+        fit: ChainFitParams {
+            seed: a.seed,
+            ..ChainFitParams::default()
+        },
+        seed: a.seed,
+        ranges,
+    };
+    let run = learn_by_looking(body, camera, &checkpoints, &params)?;
+    for c in &run.checkpoints {
+        let o = c.posterior.observability();
+        eprintln!(
+            "{} looks: noise {:.2} mm per axis, {} of {} numbers identified, {:.1} ms to choose a look",
+            c.looks,
+            c.posterior.noise_m() * 1e3,
+            o.rank,
+            o.numbers,
+            c.plan_ms_per_look
+        );
+    }
+    Ok(run.observed)
 }
 
 /// A workspace box on the command line.

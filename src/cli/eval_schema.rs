@@ -75,6 +75,22 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 "  schema      RMSE {:.4} mm, max {:.3} mm\n  description RMSE {:.4} mm, max {:.3} mm",
                 s.rmse_mm, s.max_mm, nominal.rmse_mm, nominal.max_mm
             );
+            if let Some(p) = schema.posterior()? {
+                let coverage = bodyschema::observe::band_coverage(
+                    &p,
+                    &body,
+                    &camera,
+                    a.samples.min(5000),
+                    a.seed,
+                )?;
+                println!(
+                    "  its own 95 % band holds {:.1} % of the true errors",
+                    100.0 * coverage
+                );
+            }
+        }
+        if !a.json {
+            sureness(&schema, &body.nominal, a.samples, a.seed)?;
         }
         return Ok(());
     }
@@ -122,6 +138,47 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             s.axis_std_mm[1],
             s.axis_std_mm[2]
         );
+        sureness(&schema, &chain, a.samples, a.seed)?;
+    }
+    Ok(())
+}
+
+/// What a chain schema's posterior says of itself over fresh whole-range readings: the error it
+/// expects, the noise it was learnt with, what its looks left unidentified.
+fn sureness(
+    schema: &Schema,
+    chain: &bodyschema::kinematics::Chain,
+    samples: usize,
+    seed: u64,
+) -> anyhow::Result<()> {
+    let Some(p) = schema.posterior()? else {
+        return Ok(());
+    };
+    let q = bodyschema::babble::babble(
+        chain,
+        &bodyschema::babble::BabbleParams {
+            samples: samples.min(5000),
+            seed,
+            ..Default::default()
+        },
+    )?
+    .q;
+    let (expected, unidentified) = p.expected_rmse_mm(&q)?;
+    let o = p.observability();
+    println!(
+        "  the schema expects RMSE {expected:.4} mm over the whole range{} (its posterior: {} looks, noise {:.3} mm per axis, {} of {} numbers identified)",
+        if unidentified {
+            " where identified"
+        } else {
+            ""
+        },
+        p.looks(),
+        p.noise_m() * 1e3,
+        o.rank,
+        o.numbers
+    );
+    for u in &o.unidentified {
+        println!("  unidentified: {u}");
     }
     Ok(())
 }

@@ -112,6 +112,23 @@ fn check_ranges(what: &str, ranges: &[Limits], dof: usize) -> Result<()> {
     Ok(())
 }
 
+/// Check each range lies within its joint's limits.
+pub(crate) fn check_within(ranges: &[Limits], limits: &[Limits]) -> Result<()> {
+    check_ranges("ranges", ranges, limits.len())?;
+    if let Some((j, (f, l))) = ranges
+        .iter()
+        .zip(limits)
+        .enumerate()
+        .find(|(_, (f, l))| f.min < l.min || f.max > l.max)
+    {
+        return Err(Error::Invalid(format!(
+            "looks: the range of joint {j} [{}, {}] leaves its limits [{}, {}]",
+            f.min, f.max, l.min, l.max
+        )));
+    }
+    Ok(())
+}
+
 /// Choose `count` postures to look from next, within `limits`, for the focus `ranges` (the
 /// limits when `None`). `accept` is the caller's test of a candidate (free of self-collision,
 /// markers in view); a posture it refuses is never chosen.
@@ -129,17 +146,7 @@ pub fn next_looks(
     check_ranges("limits", limits, n)?;
     if let Some(f) = focus {
         check_ranges("focus ranges", f, n)?;
-        if let Some((j, (f, l))) = f
-            .iter()
-            .zip(limits)
-            .enumerate()
-            .find(|(_, (f, l))| f.min < l.min || f.max > l.max)
-        {
-            return Err(Error::Invalid(format!(
-                "looks: the focus range of joint {j} [{}, {}] leaves its limits [{}, {}]",
-                f.min, f.max, l.min, l.max
-            )));
-        }
+        check_within(f, limits)?;
     }
     if count == 0 || count > params.candidates {
         return Err(Error::Invalid(format!(

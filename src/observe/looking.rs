@@ -14,6 +14,7 @@ use super::camera::Camera;
 use super::real_body::RealBody;
 use super::{Look, look};
 use crate::error::{Error, Result};
+use crate::kinematics::Limits;
 use crate::schema::ChainSchema;
 use crate::schema::chain_fit::{ChainFitParams, ChainShape, Observations, fit_chain, refine_chain};
 use crate::schema::uncertainty::Posterior;
@@ -40,6 +41,9 @@ pub struct LookingParams {
     pub fit: ChainFitParams,
     /// Seed of the babbled looks and the camera's noise.
     pub seed: u64,
+    /// Where looks may be made and the schema should be good: each joint's range (its limits
+    /// when `None`).
+    pub ranges: Option<Vec<Limits>>,
 }
 
 /// The schema at one checkpoint of the looking.
@@ -55,11 +59,14 @@ pub struct Checkpoint {
     pub plan_ms_per_look: f64,
 }
 
-/// Where the body was looked at and what was seen, kept looks only.
+/// Where the body was looked at and what was seen, kept looks only, with the truth apart.
 #[derive(Debug, Clone, Default)]
 struct Seen {
     q: Vec<f64>,
     x: Vec<f64>,
+    truth: Vec<f64>,
+    outlier: Vec<bool>,
+    dropped: usize,
 }
 
 impl Seen {
@@ -71,11 +78,25 @@ impl Seen {
     }
 
     fn push(&mut self, q: &[f64], l: Option<Look>) {
-        if let Some(l) = l {
-            self.q.extend_from_slice(q);
-            self.x.extend_from_slice(&l.seen);
+        match l {
+            Some(l) => {
+                self.q.extend_from_slice(q);
+                self.x.extend_from_slice(&l.seen);
+                self.truth.extend_from_slice(&l.truth);
+                self.outlier.push(l.outlier);
+            }
+            None => self.dropped += 1,
         }
     }
+}
+
+/// A run of learning by looking: the schema at each checkpoint and every look made.
+#[derive(Debug, Clone)]
+pub struct LookingRun {
+    /// The schema at each checkpoint.
+    pub checkpoints: Vec<Checkpoint>,
+    /// The looks kept (what the camera saw, and the truth for scoring), as babbling writes them.
+    pub observed: super::Observed,
 }
 
 /// Learn the real body by looking through `camera`, stopping at each of `checkpoints` (looks,
@@ -85,7 +106,7 @@ pub fn learn_by_looking(
     camera: &Camera,
     checkpoints: &[usize],
     params: &LookingParams,
-) -> Result<Vec<Checkpoint>> {
+) -> Result<LookingRun> {
     let description = ChainSchema::of_chain(&body.nominal)?;
     let shape = ChainShape::of(&description);
     let (n, m) = (description.dof(), description.n_outputs());
@@ -109,7 +130,13 @@ pub fn learn_by_looking(
             params.initial
         )));
     }
-    let limits = body.nominal.limits();
+    let limits = match &params.ranges {
+        Some(r) => {
+            super::active::check_within(r, &body.nominal.limits())?;
+            r.clone()
+        }
+        None => body.nominal.limits(),
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let mut noise = ChaCha8Rng::seed_from_u64(params.seed ^ camera.seed.rotate_left(17) ^ 0x100c);
     let mut ws = body.workspace();
@@ -177,5 +204,28 @@ pub fn learn_by_looking(
         });
     }
     debug_assert_eq!(seen.q.len() / n, seen.x.len() / m);
-    Ok(out)
+    let kept = seen.outlier.len();
+    let mut meta = crate::babble::babbled_meta(
+        &body.nominal,
+        &crate::babble::BabbleParams {
+            samples: kept,
+            seed: params.seed,
+            ..Default::default()
+        },
+        looks as u64,
+    );
+    meta.noise_mm = camera.noise.iter().fold(0.0, |a: f64, b| a.max(*b)) * 1e3;
+    Ok(LookingRun {
+        checkpoints: out,
+        observed: super::Observed {
+            data: crate::babble::Dataset {
+                meta,
+                q: seen.q,
+                x: seen.x,
+            },
+            truth: seen.truth,
+            outlier: seen.outlier,
+            dropped: seen.dropped,
+        },
+    })
 }

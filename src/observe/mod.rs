@@ -240,6 +240,33 @@ pub fn evaluate_in(
     ))
 }
 
+/// How often the true error of a schema's points lies within its own predicted 95 % radius, on
+/// `samples` fresh readings over the whole range (seeded), as a perfect camera at the camera's
+/// pose sees the real body.
+pub fn band_coverage(
+    posterior: &crate::schema::uncertainty::Posterior,
+    body: &RealBody,
+    camera: &Camera,
+    samples: usize,
+    seed: u64,
+) -> Result<f64> {
+    let seen = babble_seen(body, &camera.clean(), samples, seed, None)?;
+    let s = posterior.schema();
+    let (n, m) = (s.dof(), s.n_outputs());
+    let mut ws = s.workspace();
+    let mut x = vec![0.0; m];
+    let (mut inside, mut total) = (0usize, 0usize);
+    for (q, t) in seen.data.q.chunks_exact(n).zip(seen.truth.chunks_exact(m)) {
+        s.forward(&mut ws, q, &mut x);
+        for (k, e) in posterior.predicted_error(q)?.iter().enumerate() {
+            let d: f64 = (0..3).map(|a| (x[3 * k + a] - t[3 * k + a]).powi(2)).sum();
+            inside += usize::from(d.sqrt() * 1e3 <= e.p95_mm);
+            total += 1;
+        }
+    }
+    Ok(inside as f64 / total.max(1) as f64)
+}
+
 /// The same for the robot's description taken as its body (what it believes without learning).
 pub fn evaluate_nominal(
     body: &RealBody,

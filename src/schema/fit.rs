@@ -370,6 +370,13 @@ pub fn fit_chain_schema(
     t.record("train_rmse_mm", serde_json::json!(fit.train_rmse_mm));
     t.record("starts", serde_json::json!(fit.starts));
     t.record("train_seconds", serde_json::json!(fit.elapsed_s));
+    // Too few looks for a noise estimate leave the schema without a posterior, not unlearnt.
+    if let Ok(p) = super::uncertainty::Posterior::of_fit(&fit.schema, &data.q, &data.x) {
+        t.record(
+            super::uncertainty::POSTERIOR_KEY,
+            serde_json::json!(p.record()),
+        );
+    }
     Ok((
         Schema {
             map: SchemaMap::Chain(fit.schema.clone()),

@@ -17,6 +17,9 @@ use super::chain::{ChainSchema, ChainSchemaWorkspace, UnitKind};
 use super::chain_fit;
 use crate::error::{Error, Result};
 
+/// Where a schema file's training record keeps the posterior.
+pub const POSTERIOR_KEY: &str = "posterior";
+
 /// Directions whose scaled information is below this share of the largest are not identified.
 const UNIDENTIFIED: f64 = 1e-9;
 
@@ -109,8 +112,22 @@ pub struct Posterior {
     /// Unidentified directions in the identifiable numbers, unit length.
     null: Vec<DVector<f64>>,
     observability: Observability,
+    /// The information over the schema's numbers it was built from (its record).
+    information: DMatrix<f64>,
     noise_m: f64,
     looks: usize,
+}
+
+/// What a schema file keeps of a posterior: enough to build it again for the same schema.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PosteriorRecord {
+    /// The noise per axis of the looks (m).
+    pub noise_m: f64,
+    /// The looks it was measured on.
+    pub looks: usize,
+    /// The information JᵀWJ over the schema's numbers, row-major (`n_params²` values).
+    pub information: Vec<f64>,
 }
 
 /// Two unit vectors across `w`.
@@ -255,9 +272,35 @@ impl Posterior {
             covariance,
             null,
             observability,
+            information: information.clone(),
             noise_m,
             looks,
         })
+    }
+
+    /// What a schema file keeps of the posterior.
+    pub fn record(&self) -> PosteriorRecord {
+        PosteriorRecord {
+            noise_m: self.noise_m,
+            looks: self.looks,
+            information: self.information.transpose().as_slice().to_vec(),
+        }
+    }
+
+    /// The posterior of `schema` from its file's record; `file` names it in errors.
+    pub fn from_record(schema: &ChainSchema, r: &PosteriorRecord, file: &str) -> Result<Posterior> {
+        let np = schema.n_params();
+        if r.information.len() != np * np {
+            return Err(Error::Invalid(format!(
+                "{file}: the posterior's information holds {} values; the schema's {np} numbers \
+                 need {}",
+                r.information.len(),
+                np * np
+            )));
+        }
+        let info = DMatrix::from_row_slice(np, np, &r.information);
+        Posterior::from_information(schema, &info, r.noise_m, r.looks)
+            .map_err(|e| Error::Invalid(format!("{file}: {e}")))
     }
 
     /// The schema the posterior is of.
@@ -368,6 +411,30 @@ impl Posterior {
                 point_error(&ck, unidentified)
             })
             .collect())
+    }
+}
+
+impl Posterior {
+    /// The root mean square error the schema expects over postures `q` (row-major): √ of the
+    /// mean over their points of σ² (mm), and whether any point there moves with unidentified
+    /// numbers.
+    pub fn expected_rmse_mm(&self, q: &[f64]) -> Result<(f64, bool)> {
+        let n = self.schema.dof();
+        if n == 0 || !q.len().is_multiple_of(n) || q.is_empty() {
+            return Err(Error::Invalid(format!(
+                "expected error: {} joint values are not whole postures of {n} joints",
+                q.len()
+            )));
+        }
+        let (mut sq, mut points, mut unidentified) = (0.0, 0usize, false);
+        for p in q.chunks_exact(n) {
+            for e in self.predicted_error(p)? {
+                sq += e.sigma_mm * e.sigma_mm;
+                points += 1;
+                unidentified |= e.unidentified;
+            }
+        }
+        Ok(((sq / points as f64).sqrt(), unidentified))
     }
 }
 

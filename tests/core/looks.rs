@@ -238,7 +238,7 @@ fn run(b: &RealBody, cam: &Camera, seed: u64, choice: Choice, at: &[usize]) -> V
         },
         seed,
     };
-    learn_by_looking(b, cam, at, &params).unwrap()
+    learn_by_looking(b, cam, at, &params).unwrap().checkpoints
 }
 
 #[test]
@@ -311,6 +311,7 @@ fn bad_settings_of_the_looks_are_refused_naming_them() {
         choice: Choice::Random,
         fit: ChainFitParams::default(),
         seed: 1,
+        ranges: None,
     };
     let e = learn_by_looking(&b, &camera(1.0, 1), &[10], &too_few).unwrap_err();
     assert!(e.to_string().contains("give at least"), "{e}");

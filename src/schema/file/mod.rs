@@ -397,6 +397,24 @@ impl Schema {
         Ok(SchemaFile::parse(&bytes, &path.display().to_string())?.schema)
     }
 
+    /// The posterior of a chain schema's numbers, where its fit recorded one (a hybrid
+    /// schema's is its chain's, without its residual network); `None` for an MLP or a file
+    /// without it.
+    pub fn posterior(&self) -> Result<Option<crate::schema::uncertainty::Posterior>> {
+        use crate::schema::uncertainty::{POSTERIOR_KEY, Posterior, PosteriorRecord};
+        let Some(v) = self.meta.training.details.get(POSTERIOR_KEY) else {
+            return Ok(None);
+        };
+        let chain = match &self.map {
+            SchemaMap::Chain(c) => c,
+            SchemaMap::Hybrid(h) => &h.chain,
+            SchemaMap::Mlp(_) => return Ok(None),
+        };
+        let r: PosteriorRecord = serde_json::from_value(v.clone())
+            .map_err(|e| Error::Invalid(format!("schema's training record: posterior: {e}")))?;
+        Posterior::from_record(chain, &r, "schema's training record").map(Some)
+    }
+
     /// Check that the schema was learnt for this chain (robot, joints in order, outputs).
     pub fn check_chain(&self, chain: &Chain) -> Result<()> {
         let robot = &chain.model().name;

@@ -161,8 +161,9 @@ fn body_looks(
                 ..ChainFitParams::default()
             },
             seed,
+            ranges: None,
         };
-        let cps = learn_by_looking(&body, camera, &cfg.sizes, &params)?;
+        let cps = learn_by_looking(&body, camera, &cfg.sizes, &params)?.checkpoints;
         cps.iter()
             .map(|c| judge(c, &fresh, cfg))
             .collect::<Result<Vec<_>>>()
