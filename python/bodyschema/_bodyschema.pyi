@@ -82,6 +82,37 @@ class Schema:
         """The training record: data, settings, epochs, score, command."""
         ...
 
+class Looker:
+    """Learning the body by looking, driven from outside: `next()` the postures to move to, then
+    `add(q, seen)` what the encoders read and where the camera saw the points (None when it did
+    not). The first looks are babbled, the rest chosen where the schema is least sure."""
+
+    def __init__(
+        self,
+        body: Body,
+        *,
+        initial: int | None = None,
+        batch: int = 5,
+        candidates: int = 1000,
+        active: bool = True,
+        seed: int = 1,
+    ) -> None: ...
+    def next(self, count: int = 1) -> F64:
+        """(count, dof) postures to look from (rad)."""
+    def add(self, q: ArrayLike, seen: ArrayLike | None = None) -> None:
+        """One look: readings (dof,) rad, seen points (points, 3) m or None."""
+    @property
+    def looks(self) -> int: ...
+    @property
+    def plan_ms_per_look(self) -> float: ...
+    def schema(self) -> Schema:
+        """The schema fitted so far, its posterior recorded."""
+    def dataset(self) -> Dataset: ...
+    def predicted_error(self, q: ArrayLike) -> list[dict[str, Any]]:
+        """Per point: sigma_mm, p95_mm, unidentified."""
+    def observability(self) -> dict[str, Any]:
+        """numbers, rank, condition, unidentified (sentences)."""
+
 class Dataset:
     """Joint values and point positions recorded from a body."""
 
@@ -147,6 +178,10 @@ class Body:
         """(N, dof) → (N, points, 3) m; (dof,) → (points, 3). By the body model."""
     def true_fk(self, q: ArrayLike) -> F64:
         """As :meth:`fk`, by the description."""
+    def predicted_error(self, q: ArrayLike) -> list[dict[str, Any]] | None:
+        """Per point at (dof,): sigma_mm, p95_mm, unidentified; None without a posterior."""
+    def observability(self) -> dict[str, Any] | None:
+        """What the schema's looks identify; None without a posterior."""
     def jacobian(self, q: ArrayLike) -> F64:
         """(N, dof) → (N, 3·points, dof); (dof,) → (3·points, dof)."""
     def reach(self, targets: ArrayLike, start: Optional[ArrayLike] = None) -> ReachResult:

@@ -186,6 +186,35 @@ impl PyBody {
         self.positions(py, q, false)
     }
 
+    /// The error the body model expects of each point at posture `q` (dof,): one dict per point
+    /// (`sigma_mm`, `p95_mm`, `unidentified`), or None when the schema records no posterior.
+    pub(super) fn predicted_error<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Option<Bound<'py, PyAny>>> {
+        let (q, _) = f64_values(py, q, "q")?;
+        match self
+            .body
+            .predicted_error(&q)
+            .map_err(|e| lib_error("q", e))?
+        {
+            Some(e) => Ok(Some(point_errors(py, &e)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// What the schema's looks identify (a dict), or None without a posterior.
+    pub(super) fn observability<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.body
+            .observability()
+            .map(|o| observability_dict(py, o))
+            .transpose()
+    }
+
     /// Every point's position by the description (the truth judging a schema).
     pub(super) fn true_fk<'py>(
         &self,

@@ -3,11 +3,13 @@
 //!
 //! - `arrays`: numpy in and out, whole numbers, rows;
 //! - `body`: `Body`, `ReachResult`, `Imagined`;
-//! - `learning`: `Schema`, `Dataset`, `babble`, `train`, `read_targets`.
+//! - `learning`: `Schema`, `Dataset`, `babble`, `train`, `read_targets`;
+//! - `looking`: `Looker`, learning by looking driven from outside, and how sure a schema is.
 
 mod arrays;
 mod body;
 mod learning;
+mod looking;
 
 use std::path::PathBuf;
 
@@ -30,6 +32,7 @@ use bodyschema::schema::source::LearningData;
 use arrays::*;
 use body::*;
 use learning::*;
+use looking::*;
 
 pyo3::create_exception!(
     bodyschema,
@@ -83,6 +86,7 @@ fn _bodyschema(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Imagined>()?;
     m.add_class::<PySchema>()?;
     m.add_class::<PyDataset>()?;
+    m.add_class::<PyLooker>()?;
     m.add_function(wrap_pyfunction!(babble, m)?)?;
     m.add_function(wrap_pyfunction!(train, m)?)?;
     m.add_function(wrap_pyfunction!(robots, m)?)?;

@@ -311,3 +311,36 @@ def test_read_targets_reads_the_reach_commands_csv(tmp_path):
     assert e.value.field == "path" and "line 2, column 'y'" in str(e.value)
     with pytest.raises(OSError):
         bodyschema.read_targets(tmp_path / "missing.csv", ["r_palm"])
+
+
+def test_a_looker_chooses_where_to_look_and_knows_how_sure_it_is(ur5):
+    # The robot: the UR5 as described, its tool point seen with 1 mm of noise per axis.
+    rng = np.random.default_rng(3)
+    looker = bodyschema.Looker(ur5, batch=4, candidates=300, seed=2)
+    first = looker.next(4)
+    assert first.shape == (4, 6)
+    while looker.looks < 48:
+        for q in looker.next(4):
+            looker.add(q, ur5.true_fk(q) + rng.normal(0.0, 1e-3, (1, 3)))
+    looker.add(first[0], None)  # a frame the camera missed still counts as a look
+    assert looker.looks == 49 and len(looker.dataset()) == 48
+    o = looker.observability()
+    assert o["rank"] == o["numbers"] == 27 and o["unidentified"] == []
+    schema = looker.schema()
+    body = bodyschema.Body(urdf=str(UR5), base="base_link", tip="tool0", schema=schema)
+    assert body.observability()["rank"] == 27
+    q = ur5.random_postures(100, seed=5)
+    err_mm = np.linalg.norm(body.fk(q) - ur5.true_fk(q), axis=-1)[:, 0] * 1e3
+    predicted = [body.predicted_error(p)[0] for p in q]
+    sigma = math.sqrt(np.mean([e["sigma_mm"] ** 2 for e in predicted]))
+    # The error the schema expects is the error it makes, within a factor of 2.
+    rmse = math.sqrt(np.mean(err_mm**2))
+    assert 0.5 < rmse / sigma < 2.0, (rmse, sigma)
+    assert all(e["p95_mm"] > e["sigma_mm"] and not e["unidentified"] for e in predicted)
+    assert ur5.predicted_error(q[0]) is None  # the exact body has no posterior
+    with pytest.raises(bodyschema.BodySchemaError, match="seen"):
+        looker.add(q[0], np.zeros((2, 3)))
+    with pytest.raises(bodyschema.BodySchemaError, match="not finite"):
+        looker.add(q[0], np.full((1, 3), np.nan))
+    with pytest.raises(bodyschema.BodySchemaError, match="count"):
+        looker.next(0)

@@ -11,13 +11,15 @@ use rand_chacha::ChaCha8Rng;
 
 use super::active::{LookParams, next_looks, uniform_in};
 use super::camera::Camera;
+use super::look;
 use super::real_body::RealBody;
-use super::{Look, look};
+use crate::babble::Dataset;
 use crate::error::{Error, Result};
+use crate::kinematics::Chain;
 use crate::kinematics::Limits;
-use crate::schema::ChainSchema;
 use crate::schema::chain_fit::{ChainFitParams, ChainShape, Observations, fit_chain, refine_chain};
 use crate::schema::uncertainty::Posterior;
+use crate::schema::{ChainSchema, Schema, SchemaMap};
 
 /// How the looks after the first are chosen.
 #[derive(Debug, Clone, PartialEq)]
@@ -59,34 +61,232 @@ pub struct Checkpoint {
     pub plan_ms_per_look: f64,
 }
 
-/// Where the body was looked at and what was seen, kept looks only, with the truth apart.
-#[derive(Debug, Clone, Default)]
-struct Seen {
+/// Learning by looking driven from outside, as a real robot drives it: ask where to look
+/// ([`Looker::next`]), move the robot there, hand back what the encoders read and what the camera
+/// saw ([`Looker::add`]). The first looks are babbled; after them each batch is chosen where the
+/// schema fitted so far is least sure.
+#[derive(Debug, Clone)]
+pub struct Looker {
+    chain: Chain,
+    description: ChainSchema,
+    limits: Vec<Limits>,
+    params: LookingParams,
+    rng: ChaCha8Rng,
+    /// Looks made, a dropped frame included.
+    looks: usize,
+    /// The kept looks: readings and seen positions, row-major.
     q: Vec<f64>,
     x: Vec<f64>,
-    truth: Vec<f64>,
-    outlier: Vec<bool>,
-    dropped: usize,
+    /// The schema fitted so far, and the kept looks it was fitted on.
+    schema: Option<(ChainSchema, usize)>,
+    planning_s: f64,
+    planned: usize,
 }
 
-impl Seen {
-    fn obs(&self) -> Observations<'_> {
-        Observations {
+impl Looker {
+    /// A looker for the description `chain` (the shape of the schema and its limits).
+    pub fn new(chain: &Chain, params: LookingParams) -> Result<Looker> {
+        let description = ChainSchema::of_chain(chain)?;
+        let m = description.n_outputs();
+        let least = description.n_params().div_ceil(m) + 1;
+        if params.initial < least {
+            return Err(Error::Invalid(format!(
+                "looking: {} first looks give too few coordinates for the schema's {} numbers; \
+                 give at least {least}",
+                params.initial,
+                description.n_params()
+            )));
+        }
+        if params.batch == 0 {
+            return Err(Error::Invalid("looking: a batch of 0 looks".into()));
+        }
+        params.fit.validate()?;
+        if let Choice::Active(lp) = &params.choice {
+            lp.validate()?;
+        }
+        let limits = match &params.ranges {
+            Some(r) => {
+                super::active::check_within(r, &chain.limits())?;
+                r.clone()
+            }
+            None => chain.limits(),
+        };
+        Ok(Looker {
+            chain: chain.clone(),
+            description,
+            limits,
+            rng: ChaCha8Rng::seed_from_u64(params.seed),
+            params,
+            looks: 0,
+            q: Vec::new(),
+            x: Vec::new(),
+            schema: None,
+            planning_s: 0.0,
+            planned: 0,
+        })
+    }
+
+    /// Looks made so far, dropped frames included.
+    pub fn looks(&self) -> usize {
+        self.looks
+    }
+
+    /// The postures of the next `count` looks (rad, or m for a prismatic joint), chain order:
+    /// babbled while fewer than the first looks were made, then chosen.
+    pub fn next(&mut self, count: usize) -> Result<Vec<Vec<f64>>> {
+        if count == 0 || count > 10_000 {
+            return Err(Error::Invalid(format!(
+                "looking: {count} looks asked for; ask for 1 to 10000"
+            )));
+        }
+        let lp = match &self.params.choice {
+            Choice::Active(lp) if self.looks >= self.params.initial => lp.clone(),
+            _ => {
+                return Ok((0..count)
+                    .map(|_| uniform_in(&mut self.rng, &self.limits))
+                    .collect());
+            }
+        };
+        let t = Instant::now();
+        let posterior = self.posterior()?;
+        let lp = LookParams {
+            seed: lp.seed ^ (self.looks as u64).wrapping_mul(0x9e37_79b9),
+            ..lp
+        };
+        let chosen = next_looks(&posterior, &self.limits, None, count, &lp, &|_| true)?;
+        self.planning_s += t.elapsed().as_secs_f64();
+        self.planned += count;
+        Ok(chosen.into_iter().map(|c| c.q).collect())
+    }
+
+    /// Take one look: the encoders' readings `q` and where the camera saw the points (m,
+    /// `3·points`), or `None` when it did not see them (the look still counts).
+    pub fn add(&mut self, q: &[f64], seen: Option<&[f64]>) -> Result<()> {
+        let (n, m) = (self.description.dof(), self.description.n_outputs());
+        if q.len() != n {
+            return Err(Error::Invalid(format!(
+                "look {}: {} joint readings for a {n}-joint chain",
+                self.looks,
+                q.len()
+            )));
+        }
+        self.chain
+            .check_joints(q)
+            .map_err(|e| Error::Invalid(format!("look {}: {e}", self.looks)))?;
+        if let Some(x) = seen {
+            if x.len() != m {
+                return Err(Error::Invalid(format!(
+                    "look {}: {} seen coordinates for {} points ({m} coordinates)",
+                    self.looks,
+                    x.len(),
+                    m / 3
+                )));
+            }
+            if let Some(v) = x.iter().find(|v| !v.is_finite()) {
+                return Err(Error::Invalid(format!(
+                    "look {}: a seen coordinate is not finite ({v})",
+                    self.looks
+                )));
+            }
+            self.q.extend_from_slice(q);
+            self.x.extend_from_slice(x);
+        }
+        self.looks += 1;
+        Ok(())
+    }
+
+    /// The schema fitted to the kept looks: refined from the last fit when there is one, else
+    /// fitted from the description and random starts.
+    pub fn schema(&mut self) -> Result<&ChainSchema> {
+        let kept = self.q.len() / self.description.dof();
+        let stale = self.schema.as_ref().is_none_or(|(_, on)| *on != kept);
+        if stale {
+            let obs = Observations {
+                q: &self.q,
+                x: &self.x,
+            };
+            let s = match &self.schema {
+                Some((s, _)) => refine_chain(s, obs, &self.params.fit)?.schema,
+                None => {
+                    let shape = ChainShape::of(&self.description);
+                    fit_chain(
+                        &shape,
+                        obs,
+                        Some(&self.description),
+                        &self.params.fit,
+                        &mut |_, _| true,
+                    )?
+                    .schema
+                }
+            };
+            self.schema = Some((s, kept));
+        }
+        Ok(&self.schema.as_ref().expect("fitted above").0)
+    }
+
+    /// Fit afresh, from the schema so far and from random starts, so a basin the refinements
+    /// sat in does not decide what is kept.
+    pub fn refit(&mut self) -> Result<&ChainSchema> {
+        let warm = self.schema()?.clone();
+        let obs = Observations {
             q: &self.q,
             x: &self.x,
+        };
+        let shape = ChainShape::of(&self.description);
+        let s = fit_chain(&shape, obs, Some(&warm), &self.params.fit, &mut |_, _| true)?.schema;
+        self.schema = Some((s, self.q.len() / self.description.dof()));
+        Ok(&self.schema.as_ref().expect("fitted above").0)
+    }
+
+    /// The posterior of the schema fitted so far.
+    pub fn posterior(&mut self) -> Result<Posterior> {
+        self.schema()?;
+        let (s, _) = self.schema.as_ref().expect("fitted above");
+        Posterior::of_fit(s, &self.q, &self.x)
+    }
+
+    /// Mean wall time to choose one look so far (ms; 0 before any was chosen).
+    pub fn plan_ms_per_look(&self) -> f64 {
+        if self.planned == 0 {
+            0.0
+        } else {
+            self.planning_s / self.planned as f64 * 1e3
         }
     }
 
-    fn push(&mut self, q: &[f64], l: Option<Look>) {
-        match l {
-            Some(l) => {
-                self.q.extend_from_slice(q);
-                self.x.extend_from_slice(&l.seen);
-                self.truth.extend_from_slice(&l.truth);
-                self.outlier.push(l.outlier);
-            }
-            None => self.dropped += 1,
+    /// The kept looks as a data set (what `babble` writes and `train` reads).
+    pub fn dataset(&self) -> Dataset {
+        let kept = self.q.len() / self.description.dof();
+        let meta = crate::babble::babbled_meta(
+            &self.chain,
+            &crate::babble::BabbleParams {
+                samples: kept,
+                seed: self.params.seed,
+                ..Default::default()
+            },
+            self.looks as u64,
+        );
+        Dataset {
+            meta,
+            q: self.q.clone(),
+            x: self.x.clone(),
         }
+    }
+
+    /// The schema fitted so far as a schema file's schema, its posterior recorded.
+    pub fn schema_file(&mut self) -> Result<Schema> {
+        let s = self.schema()?.clone();
+        let data = self.dataset();
+        let mut meta = crate::schema::fit::meta_for(&data);
+        meta.training = crate::schema::Training::new(crate::schema::SchemaKind::Chain, &data.meta);
+        meta.training.record(
+            crate::schema::uncertainty::POSTERIOR_KEY,
+            serde_json::json!(self.posterior()?.record()),
+        );
+        Ok(Schema {
+            map: SchemaMap::Chain(s),
+            meta,
+        })
     }
 }
 
@@ -99,29 +299,15 @@ pub struct LookingRun {
     pub observed: super::Observed,
 }
 
-/// Learn the real body by looking through `camera`, stopping at each of `checkpoints` (looks,
-/// increasing) with the schema fitted to what was seen so far.
+/// Learn the real body by looking through `camera` in the kinematic world, stopping at each of
+/// `checkpoints` (looks, increasing) with the schema fitted afresh to what was seen so far.
 pub fn learn_by_looking(
     body: &RealBody,
     camera: &Camera,
     checkpoints: &[usize],
     params: &LookingParams,
 ) -> Result<LookingRun> {
-    let description = ChainSchema::of_chain(&body.nominal)?;
-    let shape = ChainShape::of(&description);
-    let (n, m) = (description.dof(), description.n_outputs());
-    let least = description.n_params().div_ceil(m) + 1;
-    if params.initial < least {
-        return Err(Error::Invalid(format!(
-            "looking: {} first looks give too few coordinates for the schema's {} numbers; \
-             give at least {least}",
-            params.initial,
-            description.n_params()
-        )));
-    }
-    if params.batch == 0 {
-        return Err(Error::Invalid("looking: a batch of 0 looks".into()));
-    }
+    let mut looker = Looker::new(&body.nominal, params.clone())?;
     if checkpoints.windows(2).any(|w| w[0] >= w[1])
         || checkpoints.first().is_some_and(|&c| c < params.initial)
     {
@@ -130,102 +316,50 @@ pub fn learn_by_looking(
             params.initial
         )));
     }
-    let limits = match &params.ranges {
-        Some(r) => {
-            super::active::check_within(r, &body.nominal.limits())?;
-            r.clone()
-        }
-        None => body.nominal.limits(),
-    };
-    let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+    let m = body.nominal.n_outputs();
     let mut noise = ChaCha8Rng::seed_from_u64(params.seed ^ camera.seed.rotate_left(17) ^ 0x100c);
     let mut ws = body.workspace();
     let mut x = vec![0.0; m];
-    let mut seen = Seen::default();
-    for _ in 0..params.initial {
-        let q = uniform_in(&mut rng, &limits);
-        seen.push(&q, look(body, camera, &mut noise, &mut ws, &q, &mut x)?);
-    }
-    let mut schema = fit_chain(
-        &shape,
-        seen.obs(),
-        Some(&description),
-        &params.fit,
-        &mut |_, _| true,
-    )?
-    .schema;
-    let mut looks = params.initial;
-    let (mut planning, mut planned) = (0.0, 0usize);
+    let (mut truth, mut outlier, mut dropped) = (Vec::new(), Vec::new(), 0);
+    let mut make = |looker: &mut Looker, count: usize| -> Result<()> {
+        for q in looker.next(count)? {
+            let l = look(body, camera, &mut noise, &mut ws, &q, &mut x)?;
+            looker.add(&q, l.as_ref().map(|l| l.seen.as_slice()))?;
+            match l {
+                Some(l) => {
+                    truth.extend_from_slice(&l.truth);
+                    outlier.push(l.outlier);
+                }
+                None => dropped += 1,
+            }
+        }
+        Ok(())
+    };
+    make(&mut looker, params.initial)?;
     let mut out = Vec::with_capacity(checkpoints.len());
     for &stop in checkpoints {
-        while looks < stop {
-            let count = params.batch.min(stop - looks);
-            let postures = match &params.choice {
-                Choice::Random => (0..count).map(|_| uniform_in(&mut rng, &limits)).collect(),
-                Choice::Active(lp) => {
-                    let t = Instant::now();
-                    let posterior = Posterior::of_fit(&schema, &seen.q, &seen.x)?;
-                    let lp = LookParams {
-                        seed: lp.seed ^ (looks as u64).wrapping_mul(0x9e37_79b9),
-                        ..lp.clone()
-                    };
-                    let chosen = next_looks(&posterior, &limits, None, count, &lp, &|_| true)?;
-                    planning += t.elapsed().as_secs_f64();
-                    planned += count;
-                    chosen.into_iter().map(|c| c.q).collect::<Vec<_>>()
-                }
-            };
-            for q in &postures {
-                seen.push(q, look(body, camera, &mut noise, &mut ws, q, &mut x)?);
-            }
-            looks += count;
-            schema = refine_chain(&schema, seen.obs(), &params.fit)?.schema;
+        while looker.looks() < stop {
+            let count = params.batch.min(stop - looker.looks());
+            make(&mut looker, count)?;
+            looker.schema()?;
         }
-        // A fresh fit at each checkpoint, from the schema so far and from random starts, so a
-        // basin the refinements sat in does not decide the figure.
-        schema = fit_chain(
-            &shape,
-            seen.obs(),
-            Some(&schema),
-            &params.fit,
-            &mut |_, _| true,
-        )?
-        .schema;
-        let posterior = Posterior::of_fit(&schema, &seen.q, &seen.x)?;
+        let schema = looker.refit()?.clone();
         out.push(Checkpoint {
-            looks,
-            schema: schema.clone(),
-            posterior,
-            plan_ms_per_look: if planned > 0 {
-                planning / planned as f64 * 1e3
-            } else {
-                0.0
-            },
+            looks: looker.looks(),
+            posterior: looker.posterior()?,
+            schema,
+            plan_ms_per_look: looker.plan_ms_per_look(),
         });
     }
-    debug_assert_eq!(seen.q.len() / n, seen.x.len() / m);
-    let kept = seen.outlier.len();
-    let mut meta = crate::babble::babbled_meta(
-        &body.nominal,
-        &crate::babble::BabbleParams {
-            samples: kept,
-            seed: params.seed,
-            ..Default::default()
-        },
-        looks as u64,
-    );
-    meta.noise_mm = camera.noise.iter().fold(0.0, |a: f64, b| a.max(*b)) * 1e3;
+    let mut data = looker.dataset();
+    data.meta.noise_mm = camera.noise.iter().fold(0.0, |a: f64, b| a.max(*b)) * 1e3;
     Ok(LookingRun {
         checkpoints: out,
         observed: super::Observed {
-            data: crate::babble::Dataset {
-                meta,
-                q: seen.q,
-                x: seen.x,
-            },
-            truth: seen.truth,
-            outlier: seen.outlier,
-            dropped: seen.dropped,
+            data,
+            truth,
+            outlier,
+            dropped,
         },
     })
 }

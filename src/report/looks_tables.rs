@@ -31,8 +31,8 @@ pub fn write_looks(
          looks and camera noise stream for both. Error: RMSE over {} fresh whole-range \
          readings against the truth. Coverage: the share of fresh points whose true error lies \
          within the schema's own predicted 95 % radius (first {} readings). {} worker threads.\n\n\
-         | body | looks | active median | active worst | random median | random worst | random / active | coverage active | coverage random | predicted 1σ (active) | plan per look |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|\n",
+         | body | looks | active median | active worst | random median | random worst | random / active | coverage active | coverage random | predicted 1σ (active) |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
         cfg.examples.display(),
         cfg.batch,
         cfg.look.candidates,
@@ -58,9 +58,8 @@ pub fn write_looks(
             let (ac, _) = median_max(runs, |r| r.0.coverage);
             let (rc, _) = median_max(runs, |r| r.1.coverage);
             let (ap, _) = median_max(runs, |r| r.0.predicted_mm);
-            let (plan, _) = median_max(runs, |r| r.0.plan_ms);
             md += &format!(
-                "| {} | {n} | **{am:.3} mm** | {aw:.3} mm | {rm:.3} mm | {rw:.3} mm | {:.2}× | {:.1} % | {:.1} % | {ap:.3} mm | {plan:.1} ms |\n",
+                "| {} | {n} | **{am:.3} mm** | {aw:.3} mm | {rm:.3} mm | {rw:.3} mm | {:.2}× | {:.1} % | {:.1} % | {ap:.3} mm |\n",
                 b.label,
                 rm / am,
                 100.0 * ac,
@@ -82,6 +81,15 @@ pub fn write_looks(
             }
         }
     }
+    md += "\nTime to choose one look (the posterior and the choice, batches of ";
+    md += &format!("{}, alone on the machine, median of 7): ", cfg.batch);
+    md += &r
+        .bodies
+        .iter()
+        .map(|b| format!("{} {:.1} ms", b.label, b.plan_ms_alone))
+        .collect::<Vec<_>>()
+        .join(", ");
+    md += ". The runs above choose theirs with the seeds in parallel (`looks.csv`'s plan_ms).\n";
     md += "\nFirst looks babbled: ";
     md += &r
         .bodies

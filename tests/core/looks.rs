@@ -237,6 +237,7 @@ fn run(b: &RealBody, cam: &Camera, seed: u64, choice: Choice, at: &[usize]) -> V
             ..ChainFitParams::default()
         },
         seed,
+        ranges: None,
     };
     learn_by_looking(b, cam, at, &params).unwrap().checkpoints
 }

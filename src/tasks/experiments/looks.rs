@@ -6,12 +6,13 @@ use rayon::prelude::*;
 
 use super::Progress;
 use crate::error::Result;
-use crate::observe::active::LookParams;
+use crate::observe::active::{LookParams, next_looks};
 use crate::observe::camera::Camera;
 use crate::observe::looking::{Checkpoint, Choice, LookingParams, learn_by_looking};
 use crate::observe::real_body::RealBody;
 use crate::observe::{Observed, babble_seen};
 use crate::schema::chain_fit::ChainFitParams;
+use crate::schema::uncertainty::Posterior;
 
 /// What the report runs.
 #[derive(Debug, Clone)]
@@ -86,6 +87,9 @@ pub struct BodyLooks {
     pub initial: usize,
     /// Per size: the size, then per seed the active and the random run.
     pub sizes: Vec<(usize, Vec<(Judged, Judged)>)>,
+    /// Wall time to choose one look of a batch, alone on the machine: the posterior of a fit
+    /// to the first babbled looks and the choice (ms; median of several batches).
+    pub plan_ms_alone: f64,
 }
 
 /// Everything the report shows.
@@ -200,11 +204,39 @@ fn body_looks(
             (n, runs)
         })
         .collect();
+    let plan_ms_alone = plan_alone(&body, camera, initial, cfg)?;
+    log(&format!(
+        "{label}: {plan_ms_alone:.1} ms to choose a look, alone"
+    ));
     Ok(BodyLooks {
         label,
         initial,
         sizes,
+        plan_ms_alone,
     })
+}
+
+/// The wall time (ms) to choose one look of a batch after the first babbled looks: the
+/// posterior and the choice, one batch at a time with nothing else running; median of 7.
+fn plan_alone(body: &RealBody, camera: &Camera, initial: usize, cfg: &LooksConfig) -> Result<f64> {
+    let seen = babble_seen(body, camera, initial, 5, None)?;
+    let s = crate::schema::fit::chain_schema_of(&seen.data, Some(&body.nominal))?;
+    let chain = s.chain_schema()?;
+    let limits = body.nominal.limits();
+    let mut times: Vec<f64> = (0..7)
+        .map(|k| -> Result<f64> {
+            let t = std::time::Instant::now();
+            let p = Posterior::of_fit(chain, &seen.data.q, &seen.data.x)?;
+            let lp = LookParams {
+                seed: k,
+                ..cfg.look.clone()
+            };
+            next_looks(&p, &limits, None, cfg.batch, &lp, &|_| true)?;
+            Ok(t.elapsed().as_secs_f64() * 1e3 / cfg.batch as f64)
+        })
+        .collect::<Result<_>>()?;
+    times.sort_by(f64::total_cmp);
+    Ok(times[times.len() / 2])
 }
 
 /// The report's experiments: each body learnt by active and random looks over the seeds.

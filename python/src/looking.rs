@@ -1,0 +1,193 @@
+//! Learning by looking from Python: `Looker` asks where to look, takes back what the encoders
+//! read and the camera saw, and keeps the schema and how sure it is.
+
+#[allow(unused_imports)]
+use super::*;
+use bodyschema::observe::active::LookParams;
+use bodyschema::observe::looking::{Choice, Looker, LookingParams};
+use bodyschema::schema::chain_fit::ChainFitParams;
+use bodyschema::schema::uncertainty::{Observability, PointError};
+use std::sync::Mutex;
+
+/// The predicted error of each point as dicts: `sigma_mm`, `p95_mm`, `unidentified`.
+pub(super) fn point_errors<'py>(
+    py: Python<'py>,
+    errors: &[PointError],
+) -> PyResult<Bound<'py, PyAny>> {
+    let list = pyo3::types::PyList::empty(py);
+    for e in errors {
+        let d = PyDict::new(py);
+        d.set_item("sigma_mm", e.sigma_mm)?;
+        d.set_item("p95_mm", e.p95_mm)?;
+        d.set_item("unidentified", e.unidentified)?;
+        list.append(d)?;
+    }
+    Ok(list.into_any())
+}
+
+/// What the looks identify, as a dict: `numbers`, `rank`, `condition`, `unidentified` (each a
+/// sentence naming the parts no look told apart).
+pub(super) fn observability_dict<'py>(
+    py: Python<'py>,
+    o: &Observability,
+) -> PyResult<Bound<'py, PyAny>> {
+    let d = PyDict::new(py);
+    d.set_item("numbers", o.numbers)?;
+    d.set_item("rank", o.rank)?;
+    d.set_item("condition", o.condition)?;
+    let names: Vec<String> = o.unidentified.iter().map(|u| u.to_string()).collect();
+    d.set_item("unidentified", names)?;
+    Ok(d.into_any())
+}
+
+/// Learning the body by looking, driven from outside: `next()` the postures to move to, then
+/// `add(q, seen)` what the encoders read and where the camera saw the points (None when it did
+/// not). The first looks are babbled, the rest chosen where the schema is least sure.
+#[pyclass(name = "Looker", module = "bodyschema")]
+pub(super) struct PyLooker {
+    looker: Mutex<Looker>,
+    points: usize,
+}
+
+impl PyLooker {
+    fn with<T>(
+        &self,
+        f: impl FnOnce(&mut Looker) -> bodyschema::Result<T>,
+        field: &str,
+    ) -> PyResult<T> {
+        let mut l = self
+            .looker
+            .lock()
+            .map_err(|_| field_error(field, "the looker was poisoned by an earlier panic"))?;
+        f(&mut l).map_err(|e| lib_error(field, e))
+    }
+}
+
+#[pymethods]
+impl PyLooker {
+    #[new]
+    #[pyo3(signature = (body, *, initial=None, batch=Whole(Ok(5)), candidates=Whole(Ok(1000)),
+                        active=true, seed=Whole(Ok(1))),
+           text_signature = "(body, *, initial=None, batch=5, candidates=1000, active=True, seed=1)")]
+    pub(super) fn new(
+        body: &PyBody,
+        initial: Option<Whole>,
+        batch: Whole,
+        candidates: Whole,
+        active: bool,
+        seed: Whole,
+    ) -> PyResult<PyLooker> {
+        let chain = body.body.chain();
+        let np = bodyschema::schema::ChainSchema::of_chain(chain)
+            .map_err(|e| lib_error("body", e))?
+            .n_params();
+        let initial = match initial {
+            Some(w) => w.count("initial")?,
+            None => (np * 3 / 2).div_ceil(chain.n_outputs()),
+        };
+        let seed = seed.get("seed")?;
+        let choice = if active {
+            Choice::Active(LookParams {
+                candidates: candidates.count("candidates")?,
+                seed,
+                ..LookParams::default()
+            })
+        } else {
+            Choice::Random
+        };
+        let params = LookingParams {
+            initial,
+            batch: batch.count("batch")?,
+            choice,
+            fit: ChainFitParams {
+                seed,
+                ..ChainFitParams::default()
+            },
+            seed,
+            ranges: None,
+        };
+        let looker = Looker::new(chain, params).map_err(|e| lib_error("body", e))?;
+        Ok(PyLooker {
+            looker: Mutex::new(looker),
+            points: chain.n_points(),
+        })
+    }
+
+    /// The next `count` postures to look from: (count, dof) rad.
+    #[pyo3(signature = (count=Whole(Ok(1))), text_signature = "(count=1)")]
+    pub(super) fn next<'py>(&self, py: Python<'py>, count: Whole) -> PyResult<Bound<'py, PyAny>> {
+        let count = count.count("count")?;
+        let q = py.detach(|| self.with(|l| l.next(count), "count"))?;
+        let dof = q.first().map_or(0, Vec::len);
+        let flat: Vec<f64> = q.into_iter().flatten().collect();
+        f64s(py, &flat, &[count, dof])
+    }
+
+    /// One look: the encoders' readings `q` (dof,) rad and where the camera saw the points,
+    /// (points, 3) m, or None when it did not see them.
+    #[pyo3(signature = (q, seen=None))]
+    pub(super) fn add(
+        &self,
+        py: Python<'_>,
+        q: &Bound<'_, PyAny>,
+        seen: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        let (q, _) = f64_values(py, q, "q")?;
+        let seen = match seen {
+            Some(s) if !s.is_none() => {
+                let (x, shape) = f64_values(py, s, "seen")?;
+                if shape != [self.points, 3] && shape != [3 * self.points] {
+                    return Err(field_error(
+                        "seen",
+                        format!("shape {shape:?}: give ({}, 3) positions in m", self.points),
+                    ));
+                }
+                Some(x)
+            }
+            _ => None,
+        };
+        self.with(|l| l.add(&q, seen.as_deref()), "q")
+    }
+
+    /// Looks made, those the camera missed included.
+    #[getter]
+    pub(super) fn looks(&self) -> PyResult<usize> {
+        self.with(|l| Ok(l.looks()), "looks")
+    }
+
+    /// The schema fitted to the looks so far, its posterior recorded (save it, or give it to
+    /// `Body(schema=...)`).
+    pub(super) fn schema(&self, py: Python<'_>) -> PyResult<PySchema> {
+        let schema = py.detach(|| self.with(|l| l.schema_file(), "schema"))?;
+        Ok(PySchema { schema })
+    }
+
+    /// The looks kept, as a data set.
+    pub(super) fn dataset(&self) -> PyResult<PyDataset> {
+        let data = self.with(|l| Ok(l.dataset()), "dataset")?;
+        Ok(PyDataset { data })
+    }
+
+    /// The error the schema so far expects at posture `q` (dof,): one dict per point.
+    pub(super) fn predicted_error<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let (q, _) = f64_values(py, q, "q")?;
+        let e = py.detach(|| self.with(|l| l.posterior()?.predicted_error(&q), "q"))?;
+        point_errors(py, &e)
+    }
+
+    /// What the looks so far identify (a dict).
+    pub(super) fn observability<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let o = py.detach(|| self.with(|l| Ok(l.posterior()?.observability().clone()), "looks"))?;
+        observability_dict(py, &o)
+    }
+
+    /// Mean wall time to choose one look so far (ms).
+    #[getter]
+    pub(super) fn plan_ms_per_look(&self) -> PyResult<f64> {
+        self.with(|l| Ok(l.plan_ms_per_look()), "looks")
+    }
+}
