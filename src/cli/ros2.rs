@@ -35,6 +35,16 @@ pub struct Args {
     /// How long an IK request on /compute_ik may take when its own timeout is zero (s).
     #[arg(long, default_value_t = 1.0, value_name = "S")]
     pub ik_timeout_s: f64,
+    /// Execute each motion: send it as a control_msgs/action/FollowJointTrajectory goal to
+    /// this action (ros2_control's joint_trajectory_controller serves
+    /// /<controller>/follow_joint_trajectory). Motions are still published on
+    /// /bodyschema/joint_trajectory.
+    #[arg(long, value_name = "ACTION")]
+    pub follow_joint_trajectory: Option<String>,
+    /// How long the action server may take to accept a goal, and to give its result after the
+    /// trajectory's end (s).
+    #[arg(long, default_value_t = 2.0, value_name = "S", requires = "follow_joint_trajectory")]
+    pub action_timeout_s: f64,
     /// DDS on 127.0.0.1 only (no multicast on any network interface).
     #[arg(long)]
     pub loopback_only: bool,
@@ -71,6 +81,13 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
             bodyschema::io::shown(a.ik_timeout_s)
         );
     }
+    if !(a.action_timeout_s.is_finite() && a.action_timeout_s > 0.0 && a.action_timeout_s <= 3600.0)
+    {
+        bail!(
+            "--action-timeout-s {}: a timeout is in (0, 3600] s",
+            bodyschema::io::shown(a.action_timeout_s)
+        );
+    }
     let cfg = NodeConfig {
         domain_id,
         name: a.name.clone(),
@@ -78,6 +95,8 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
         rate_hz: a.rate_hz,
         loopback_only: a.loopback_only,
         ik_timeout: std::time::Duration::from_secs_f64(a.ik_timeout_s),
+        follow_joint_trajectory: a.follow_joint_trajectory.clone(),
+        action_timeout: std::time::Duration::from_secs_f64(a.action_timeout_s),
     };
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
@@ -86,13 +105,17 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
     let counts = run(&body, &cfg, &stop, &mut |line| eprintln!("{line}"))?;
     eprintln!(
         "stopped: {} joint states, {} goals, {} trajectories published, {} messages dropped, \
-         {} IK requests, {} solved",
+         {} IK requests, {} solved, {} goal results, {} motions sent to the controller, {} \
+         executed",
         counts.joint_states,
         counts.goals,
         counts.trajectories,
         counts.dropped,
         counts.ik_requests,
-        counts.ik_solved
+        counts.ik_solved,
+        counts.results,
+        counts.executions,
+        counts.executed
     );
     Ok(())
 }

@@ -13,11 +13,13 @@
 //! [`Planner`] turns messages into trajectories and IK answers and holds no DDS state, so it is tested alone;
 //! [`run`] is the DDS loop around it.
 
+pub mod action;
 pub mod ik;
 pub mod msg;
+pub mod result;
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration as StdDuration;
+use std::time::{Duration as StdDuration, Instant};
 
 use ros2_client::builtin_interfaces::Duration;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
@@ -52,6 +54,12 @@ pub struct NodeConfig {
     pub loopback_only: bool,
     /// How long an IK request on `/compute_ik` may take when its own timeout is zero.
     pub ik_timeout: StdDuration,
+    /// The FollowJointTrajectory action each motion is sent to
+    /// (`/arm_controller/follow_joint_trajectory`); none: motions are only published.
+    pub follow_joint_trajectory: Option<String>,
+    /// How long the action's server may take to accept a goal, and to give its result after
+    /// the trajectory's end.
+    pub action_timeout: StdDuration,
 }
 
 /// The DDS domain named by `ROS_DOMAIN_ID` (0 when unset or empty), as every ROS 2 node reads it.
@@ -207,55 +215,12 @@ impl<'b> Planner<'b> {
 
     /// The motion to a position goal, from the last posture.
     pub fn goal(&self, m: &PointStamped) -> std::result::Result<JointTrajectory, Rejected> {
-        self.check_frame(&m.header)?;
-        let p = [m.point.x, m.point.y, m.point.z];
-        if let Some(k) = p.iter().position(|v| !v.is_finite()) {
-            return Err(rejected(
-                ["point.x", "point.y", "point.z"][k],
-                format!("{} is not finite", p[k]),
-            ));
-        }
-        let im = self
-            .body
-            .imagine(p, &self.q, self.rate_hz)
-            .map_err(|e| rejected("point", e.to_string()))?;
-        if !im.reach.reached() {
-            return Err(rejected(
-                "point",
-                format!(
-                    "out of reach: the body's best is {:.1} mm away",
-                    im.reach.residual_m * 1e3
-                ),
-            ));
-        }
-        if !im.trusted {
-            return Err(rejected(
-                "point",
-                "outside the volume the schema was learnt in (it would extrapolate)",
-            ));
-        }
-        Ok(self.trajectory(&m.header, &im.motion))
+        self.plan_goal(m).map_err(|(_, r)| r)
     }
 
     /// The motion to a pose goal, from the last posture (a body built with pose goals).
     pub fn pose_goal(&self, m: &PoseStamped) -> std::result::Result<JointTrajectory, Rejected> {
-        self.check_frame(&m.header)?;
-        let goal = pose_goal_of(&m.pose)?;
-        let (r, motion) = self
-            .body
-            .pose_motion_from(&goal, &self.q, self.rate_hz)
-            .map_err(|e| rejected("pose", e.to_string()))?;
-        if !r.reach.reached() {
-            return Err(rejected(
-                "pose",
-                format!(
-                    "out of reach: the body's best is {:.1} mm and {:.2}° away",
-                    r.reach.residual_m * 1e3,
-                    r.orientation_error_rad.to_degrees()
-                ),
-            ));
-        }
-        Ok(self.trajectory(&m.header, &motion))
+        self.plan_pose_goal(m).map_err(|(_, r)| r)
     }
 
     pub(crate) fn check_frame(&self, h: &Header) -> std::result::Result<(), Rejected> {
@@ -321,6 +286,12 @@ pub struct NodeCounts {
     pub goals: u64,
     /// Trajectories published on `/bodyschema/joint_trajectory`.
     pub trajectories: u64,
+    /// Answers published on `/bodyschema/goal_result`.
+    pub results: u64,
+    /// Goals sent to the FollowJointTrajectory action.
+    pub executions: u64,
+    /// Of those, executed by the controller.
+    pub executed: u64,
     /// Messages dropped: undecodable, or refused (a joint state or a goal).
     pub dropped: u64,
     /// IK requests answered on `/compute_ik`.
@@ -438,6 +409,7 @@ pub fn run(
     let traj_pub = node
         .create_publisher::<JointTrajectory>(&traj_topic, None)
         .map_err(|e| dds("joint_trajectory", e))?;
+    let mut answers = result::Answers::open(&mut node, cfg, traj_pub)?;
     // rmw_cyclonedds's mapping: each request and reply starts with the client's 64-bit id and
     // the request's sequence number, which the reply echoes.
     let mut ik_server = node
@@ -471,21 +443,24 @@ pub fn run(
         throttle: Throttle::default(),
     };
     log.say(&format!(
-        "ROS 2 node /{} on domain {}: {} joints, goals in frame '{}'",
+        "ROS 2 node /{} on domain {}: {} joints, goals in frame '{}', motions {}",
         cfg.name,
         cfg.domain_id,
         body.dof(),
-        cfg.frame
+        cfg.frame,
+        answers.sink()
     ));
     while !stop.load(Ordering::SeqCst) {
-        match poll.poll(&mut events, Some(StdDuration::from_millis(100))) {
+        match poll.poll(&mut events, Some(answers.poll_interval())) {
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
             r => r.map_err(|e| dds("poll", e))?,
         }
         // Readiness is edge-triggered: drain every subscription on each wake-up.
         while let Some(m) = take(&mut js_sub, "/joint_states", &mut counts, &mut log) {
             counts.joint_states += 1;
-            if let Err(r) = planner.joint_state(&m) {
+            let taken = planner.joint_state(&m);
+            answers.joint_state(&taken);
+            if let Err(r) = taken {
                 counts.dropped += 1;
                 log.dropped(
                     "/joint_states",
@@ -495,8 +470,9 @@ pub fn run(
             }
         }
         while let Some(m) = take(&mut goal_sub, "/bodyschema/goal", &mut counts, &mut log) {
-            let t = planner.goal(&m);
-            answer(&traj_pub, t, "/bodyschema/goal", &mut counts, &mut log);
+            let t0 = Instant::now();
+            let t = planner.plan_goal(&m);
+            answers.goal("/bodyschema/goal", &m.header, t, t0, &mut counts, &mut log);
         }
         while let Some(m) = take(
             &mut pose_sub,
@@ -504,9 +480,12 @@ pub fn run(
             &mut counts,
             &mut log,
         ) {
-            let t = planner.pose_goal(&m);
-            answer(&traj_pub, t, "/bodyschema/pose_goal", &mut counts, &mut log);
+            let t0 = Instant::now();
+            let t = planner.plan_pose_goal(&m);
+            let topic = "/bodyschema/pose_goal";
+            answers.goal(topic, &m.header, t, t0, &mut counts, &mut log);
         }
+        answers.poll(&mut counts, &mut log);
         serve_ik(&planner, &ik_server, cfg.ik_timeout, &mut counts, &mut log);
         log.tick();
     }
@@ -550,34 +529,6 @@ fn serve_ik(
                 // The next wake-up (at most 100 ms on) drains the rest.
                 return;
             }
-        }
-    }
-}
-
-/// Publishes a goal's motion, or logs why it was dropped.
-fn answer(
-    publisher: &ros2_client::Publisher<JointTrajectory>,
-    t: std::result::Result<JointTrajectory, Rejected>,
-    topic: &str,
-    counts: &mut NodeCounts,
-    log: &mut Log,
-) {
-    counts.goals += 1;
-    match t {
-        Ok(t) => match publisher.publish(t) {
-            Ok(()) => counts.trajectories += 1,
-            Err(e) => log.dropped(
-                "/bodyschema/joint_trajectory",
-                "publish",
-                &format!(
-                    "publishing /bodyschema/joint_trajectory: {}",
-                    clip(&format!("{e:?}"))
-                ),
-            ),
-        },
-        Err(r) => {
-            counts.dropped += 1;
-            log.dropped(topic, &r.field, &format!("dropped {topic}: {r}"));
         }
     }
 }
