@@ -447,3 +447,304 @@ fn the_node_serves_moveit_ik_to_a_cyclone_dds_client() {
         rt.last().unwrap(),
     );
 }
+
+const ACTION: &str = "/arm_controller/follow_joint_trajectory";
+
+/// A scenario for `action_peer.py`: the chain's joints and limits, and `steps`.
+/// The server's peer first executes a goal to `warmup` from `posture`, until one is.
+fn action_scenario(
+    body: &Body,
+    server: bool,
+    (posture, warmup): (&[f64], [f64; 3]),
+    steps: Value,
+    latency: &[[f64; 3]],
+) -> Value {
+    let limits: Vec<[f64; 2]> = body.limits().iter().map(|&(lo, hi)| [lo, hi]).collect();
+    json!({
+        "joint_names": body.joint_names(),
+        "limits": limits,
+        "frame": "root_link",
+        "action": ACTION,
+        "server": server,
+        "warmup": {"posture": posture, "target": warmup},
+        "steps": steps,
+        "latency": {"targets": latency},
+    })
+}
+
+/// The steps of `r` by name: each one's GoalResult (null when none came) and the action goal
+/// the server took for it (null when none).
+fn steps_by_name(r: &Value) -> std::collections::HashMap<String, Value> {
+    r["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| (s["name"].as_str().unwrap().to_string(), s.clone()))
+        .collect()
+}
+
+fn icub_exact() -> Body {
+    Body::builtin("icub")
+        .chain("right_arm_torso")
+        .exact()
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_goal() {
+    let body = icub_exact();
+    let names: Vec<String> = body.joint_names().iter().map(|s| s.to_string()).collect();
+    let posture = body.random_postures(1, 51).remove(0);
+    let targets: Vec<[f64; 3]> = body
+        .random_postures(8, 52)
+        .iter()
+        .map(|q| body.fk(q).unwrap()[0])
+        .collect();
+    let calls: usize = std::env::var("BODYSCHEMA_ROS2_ACTION_GOALS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(30);
+    let latency: Vec<[f64; 3]> = body
+        .random_postures(calls, 53)
+        .iter()
+        .map(|q| body.fk(q).unwrap()[0])
+        .collect();
+    let mut whole_names = names.clone();
+    whole_names.push("l_elbow".into());
+    let mut whole = posture.clone();
+    whole.push(0.3);
+    let mut nan_state = posture.clone();
+    nan_state[0] = f64::NAN;
+    let abort_text = "path tolerance violated: r_elbow off by 0.21 rad";
+    let goal = |name: &str, t: [f64; 3], server: &str| {
+        json!({"name": name, "kind": "goal", "target": t, "server": server})
+    };
+    let steps = json!([
+        {"kind": "joint_state", "names": whole_names, "positions": whole},
+        goal("ok", targets[0], "succeed"),
+        {"name": "abort", "kind": "goal", "target": targets[1], "server": "abort",
+         "error_code": -4, "error_string": abort_text},
+        goal("reject", targets[2], "reject"),
+        // A goal the controller never ends, preempted by the next one.
+        {"name": "hang", "kind": "goal", "target": targets[3], "server": "hang", "wait": false},
+        goal("preempt", targets[4], "succeed"),
+        // One cancelled on /bodyschema/cancel.
+        {"name": "hang2", "kind": "goal", "target": targets[5], "server": "hang", "wait": false},
+        {"kind": "cancel"},
+        {"name": "unreachable", "kind": "goal", "target": [2.0, 0.0, 0.0]},
+        {"name": "frame", "kind": "goal", "target": targets[0], "frame": "map"},
+        // JSON has no NaN: the peer reads null as one.
+        {"name": "nan", "kind": "goal", "target": [null, 0.0, 0.0]},
+        {"kind": "joint_state", "names": names, "positions": nan_state, "heard": false},
+        goal("stale", targets[6], "succeed"),
+        {"kind": "joint_state", "names": names, "positions": posture},
+        // Accepted, never ended: the node times it out after the trajectory's 1 s + 0.5 s.
+        goal("no_result", targets[7], "hang"),
+    ]);
+    // "stale" is refused before it reaches the server: its behaviour must not be queued.
+    let mut steps = steps;
+    steps[12].as_object_mut().unwrap().remove("server");
+    let sc = action_scenario(&body, true, (&posture, latency[0]), steps, &latency);
+    let args = [
+        "ros2",
+        "icub",
+        "--exact",
+        "--follow-joint-trajectory",
+        ACTION,
+        "--action-timeout-s",
+        "0.5",
+    ];
+    let (r, mode, domain) = run_peer("action_peer.py", &sc, &args, 200);
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
+    assert_eq!(r["unexpected"], json!([]), "node log:\n{log}");
+    let s = steps_by_name(&r);
+    let result = |name: &str| {
+        let v = &s[name]["result"];
+        assert!(!v.is_null(), "no result for '{name}':\n{log}");
+        v.clone()
+    };
+    let cancels: Vec<String> = serde_json::from_value(r["cancels"].clone()).unwrap();
+    let goal_id = |name: &str| s[name]["server"]["goal_id"].as_str().unwrap().to_string();
+
+    // Executed: the controller got a valid trajectory from the heard posture to the goal, and
+    // the node reports its feedback and success.
+    let ok = result("ok");
+    assert_eq!(ok["plan"], 0, "{ok}");
+    assert_eq!(ok["execution"], 1, "{ok}");
+    assert_eq!(ok["error_code"], 0);
+    assert_eq!(ok["action"], ACTION);
+    assert_eq!(ok["frame_id"], "root_link");
+    assert_eq!(ok["goal_topic"], "/bodyschema/goal");
+    assert_eq!(ok["feedback_count"], 3, "{ok}");
+    assert!((ok["largest_error"].as_f64().unwrap() - 0.02).abs() < 1e-12, "{ok}");
+    assert_eq!(ok["largest_error_joint"], names[2]);
+    let sent = &s["ok"]["server"];
+    assert_eq!(sent["problems"], json!([]), "{sent}");
+    assert_eq!(sent["last_t_ns"], 1_000_000_000);
+    assert!(sent["points"].as_u64().unwrap() >= 100);
+    let last: Vec<f64> = serde_json::from_value(sent["last"].clone()).unwrap();
+    let x = body.true_fk(&last).unwrap()[0];
+    let miss = (0..3).map(|k| (x[k] - targets[0][k]).powi(2)).sum::<f64>().sqrt();
+    assert!(miss <= 1e-3, "the executed motion ends {miss} m from the goal");
+    // The controller's error, word for word.
+    let abort = result("abort");
+    assert_eq!(abort["execution"], 2, "{abort}");
+    assert_eq!(abort["error_code"], -4);
+    assert_eq!(abort["error_string"], abort_text);
+    assert_eq!(abort["feedback_count"], 3);
+    assert!(
+        log.contains(abort_text),
+        "the abort is not in the node log:\n{log}"
+    );
+    let reject = result("reject");
+    assert_eq!(reject["execution"], 3, "{reject}");
+    assert_eq!(s["reject"]["server"]["problems"], json!([]));
+    // Cancelled by a newer goal, and by /bodyschema/cancel: the controller was asked to.
+    let hang = result("hang");
+    assert_eq!(hang["execution"], 5, "{hang}");
+    assert!(
+        hang["execution_reason"]
+            .as_str()
+            .unwrap()
+            .contains("preempted"),
+        "{hang}"
+    );
+    assert!(cancels.contains(&goal_id("hang")), "{cancels:?}");
+    assert_eq!(result("preempt")["execution"], 1);
+    let hang2 = result("hang2");
+    assert_eq!(hang2["execution"], 5, "{hang2}");
+    assert!(
+        hang2["execution_reason"]
+            .as_str()
+            .unwrap()
+            .contains("/bodyschema/cancel"),
+        "{hang2}"
+    );
+    assert!(cancels.contains(&goal_id("hang2")), "{cancels:?}");
+    // Goals the body does not plan: answered with the field and why, nothing sent.
+    for (name, plan, field, words) in [
+        ("unreachable", 1, "point", "out of reach"),
+        ("frame", 3, "header.frame_id", "unknown frame 'map'"),
+        ("nan", 3, "point.x", "not finite"),
+        ("stale", 3, "joint_states.position[0]", "was dropped"),
+    ] {
+        let v = result(name);
+        assert_eq!(v["plan"], plan, "{name}: {v}");
+        assert_eq!(v["field"], field, "{name}: {v}");
+        assert!(
+            v["reason"].as_str().unwrap().contains(words),
+            "{name}: {v}"
+        );
+        assert_eq!(v["execution"], 0, "{name}: {v}");
+        assert!(s[name]["server"].is_null(), "{name} reached the server");
+    }
+    // Accepted but never ended: timed out once the trajectory's time and the timeout passed.
+    let nr = result("no_result");
+    assert_eq!(nr["execution"], 4, "{nr}");
+    assert!(
+        nr["execution_reason"]
+            .as_str()
+            .unwrap()
+            .contains("gave no result"),
+        "{nr}"
+    );
+    let after = s["no_result"]["result_after_s"].as_f64().unwrap();
+    assert!((1.45..4.0).contains(&after), "timed out after {after} s");
+    assert!(cancels.contains(&goal_id("no_result")), "{cancels:?}");
+
+    let mut lat: Vec<f64> = serde_json::from_value(r["latency_us"].clone()).unwrap();
+    assert_eq!(lat.len(), calls, "{log}");
+    lat.sort_by(f64::total_cmp);
+    let mut send: Vec<f64> = serde_json::from_value(r["send_s"].clone()).unwrap();
+    send.iter_mut().for_each(|v| *v *= 1e6);
+    send.sort_by(f64::total_cmp);
+    eprintln!(
+        "ROS 2 FollowJointTrajectory over {mode}, domain {domain}: discovery {:.2} s; {calls} \
+         goals, goal written → action goal taken by the server p50 {:.0} µs, p99 {:.0} µs, max \
+         {:.0} µs; in the node, goal taken → action goal sent p50 {:.0} µs, p99 {:.0} µs",
+        r["discovery_s"].as_f64().unwrap(),
+        percentile(&lat, 50.0),
+        percentile(&lat, 99.0),
+        lat.last().unwrap(),
+        percentile(&send, 50.0),
+        percentile(&send, 99.0),
+    );
+}
+
+#[test]
+fn the_node_answers_bad_input_and_times_out_without_an_action_server() {
+    let body = icub_exact();
+    let names: Vec<String> = body.joint_names().iter().map(|s| s.to_string()).collect();
+    let posture = body.random_postures(1, 61).remove(0);
+    let targets: Vec<[f64; 3]> = body
+        .random_postures(2, 62)
+        .iter()
+        .map(|q| body.fk(q).unwrap()[0])
+        .collect();
+    let steps = json!([
+        // A joint state of another robot's joints: goals cannot start from it.
+        {"kind": "joint_state", "names": ["no_such_joint"], "positions": [0.0], "heard": false},
+        {"name": "unknown_joints", "kind": "goal", "target": targets[0]},
+        {"kind": "joint_state", "names": names, "positions": posture},
+        {"name": "timeout", "kind": "goal", "target": targets[1]},
+        {"name": "pose", "kind": "pose_goal", "target": targets[1]},
+        {"name": "unreachable", "kind": "goal", "target": [2.0, 0.0, 0.0]},
+    ]);
+    let sc = action_scenario(&body, false, (&posture, targets[0]), steps, &[]);
+    let args = [
+        "ros2",
+        "icub",
+        "--exact",
+        "--follow-joint-trajectory",
+        ACTION,
+        "--action-timeout-s",
+        "0.5",
+    ];
+    let (r, _, _) = run_peer("action_peer.py", &sc, &args, 300);
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
+    let s = steps_by_name(&r);
+    let result = |name: &str| {
+        let v = &s[name]["result"];
+        assert!(!v.is_null(), "no result for '{name}':\n{log}");
+        v.clone()
+    };
+    let u = result("unknown_joints");
+    assert_eq!(u["plan"], 3, "{u}");
+    assert_eq!(u["field"], "joint_states.name", "{u}");
+    assert!(
+        u["reason"]
+            .as_str()
+            .unwrap()
+            .contains("no joint state of this chain heard"),
+        "{u}"
+    );
+    // Nobody serves the action: the node says so after its timeout.
+    let t = result("timeout");
+    assert_eq!(t["plan"], 0, "{t}");
+    assert_eq!(t["execution"], 4, "{t}");
+    assert_eq!(t["action"], ACTION);
+    assert!(
+        t["execution_reason"]
+            .as_str()
+            .unwrap()
+            .contains("did not answer the goal within 0.50 s"),
+        "{t}"
+    );
+    let after = s["timeout"]["result_after_s"].as_f64().unwrap();
+    assert!((0.45..3.0).contains(&after), "timed out after {after} s");
+    assert!(log.contains("did not answer the goal"), "{log}");
+    // A pose goal to a node without --pose-goals, and a point out of reach.
+    let p = result("pose");
+    assert_eq!(p["plan"], 3, "{p}");
+    assert_eq!(p["field"], "pose", "{p}");
+    assert_eq!(p["goal_topic"], "/bodyschema/pose_goal");
+    assert!(!p["reason"].as_str().unwrap().is_empty());
+    let u = result("unreachable");
+    assert_eq!(u["plan"], 1, "{u}");
+    assert!(u["reason"].as_str().unwrap().contains("out of reach"), "{u}");
+}
