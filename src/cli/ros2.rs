@@ -43,7 +43,12 @@ pub struct Args {
     pub follow_joint_trajectory: Option<String>,
     /// How long the action server may take to accept a goal, and to give its result after the
     /// trajectory's end (s).
-    #[arg(long, default_value_t = 2.0, value_name = "S", requires = "follow_joint_trajectory")]
+    #[arg(
+        long,
+        default_value_t = 2.0,
+        value_name = "S",
+        requires = "follow_joint_trajectory"
+    )]
     pub action_timeout_s: f64,
     /// DDS on 127.0.0.1 only (no multicast on any network interface).
     #[arg(long)]
@@ -87,6 +92,9 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
             "--action-timeout-s {}: a timeout is in (0, 3600] s",
             bodyschema::io::shown(a.action_timeout_s)
         );
+    }
+    if let Some(action) = &a.follow_joint_trajectory {
+        bodyschema::ros2::action::action_name(action)?;
     }
     let cfg = NodeConfig {
         domain_id,

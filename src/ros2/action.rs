@@ -160,8 +160,22 @@ impl ros2_client::Message for FollowJointTrajectoryGoal {}
 impl ros2_client::Message for FollowJointTrajectoryResult {}
 impl ros2_client::Message for FollowJointTrajectoryFeedback {}
 
-type Client =
-    ActionClient<FollowJointTrajectoryGoal, FollowJointTrajectoryResult, FollowJointTrajectoryFeedback>;
+/// `action` as a ROS 2 name, or an error naming the flag that gave it.
+pub fn action_name(action: &str) -> Result<Name> {
+    Name::parse(action).map_err(|e| {
+        Error::Invalid(format!(
+            "--follow-joint-trajectory '{}': not a ROS 2 action name, e.g. \
+             /arm_controller/follow_joint_trajectory ({e:?})",
+            clip(action)
+        ))
+    })
+}
+
+type Client = ActionClient<
+    FollowJointTrajectoryGoal,
+    FollowJointTrajectoryResult,
+    FollowJointTrajectoryFeedback,
+>;
 
 /// Where a goal sent to the controller is.
 enum Stage {
@@ -196,12 +210,7 @@ impl Executor {
     /// An action client of `action` (e.g. `/arm_controller/follow_joint_trajectory`), waiting
     /// `timeout` for the server's answers.
     pub(super) fn new(node: &mut Node, action: &str, timeout: StdDuration) -> Result<Executor> {
-        let name = Name::parse(action).map_err(|e| {
-            Error::Invalid(format!(
-                "--follow-joint-trajectory '{}': not a ROS 2 name ({e:?})",
-                clip(action)
-            ))
-        })?;
+        let name = action_name(action)?;
         let qos = ros_default_qos();
         // ROS 2's action status QoS: reliable, transient local, keep last 1.
         let status = qos
@@ -256,12 +265,9 @@ impl Executor {
             result.header.stamp.to_nanos().rem_euclid(1_000_000_000)
         ));
         result.action = self.action.clone();
-        let length = t
-            .points
-            .last()
-            .map_or(StdDuration::ZERO, |p| {
-                StdDuration::from_nanos(p.time_from_start.to_nanos().max(0) as u64)
-            });
+        let length = t.points.last().map_or(StdDuration::ZERO, |p| {
+            StdDuration::from_nanos(p.time_from_start.to_nanos().max(0) as u64)
+        });
         t.header.stamp = super::msg::Time::ZERO;
         let goal = FollowJointTrajectoryGoal {
             trajectory: t,
@@ -315,7 +321,10 @@ impl Executor {
         result.execution_reason = if sent {
             format!("{why}: cancel requested from {}", self.action)
         } else {
-            format!("{why}: the cancel request to {} could not be sent", self.action)
+            format!(
+                "{why}: the cancel request to {} could not be sent",
+                self.action
+            )
         };
         Some(result)
     }
@@ -338,9 +347,9 @@ impl Executor {
                         }
                     }
                 }
-                Ok(None) => break,
-                // A feedback message that cannot be decoded is skipped: the result decides.
-                Err(_) => continue,
+                // A feedback message that cannot be decoded is skipped (the result decides);
+                // the next poll takes the rest.
+                Ok(None) | Err(_) => break,
             }
         }
         match r.stage {

@@ -5,7 +5,9 @@
 //! (geometry_msgs/PoseStamped, for a body built with pose goals), and answers each goal it can
 //! reach with the motion on `/bodyschema/joint_trajectory` (trajectory_msgs/JointTrajectory),
 //! from the last joint state. It serves MoveIt's IK call, moveit_msgs/srv/GetPositionIK, at
-//! `/compute_ik` ([`ik`]). Every topic uses ROS 2's default QoS: reliable, volatile, keep
+//! `/compute_ik` ([`ik`]). Every goal gets an answer on `/bodyschema/goal_result` ([`result`]);
+//! with an action named, each motion is executed through ros2_control's FollowJointTrajectory
+//! ([`action`]). Every topic uses ROS 2's default QoS: reliable, volatile, keep
 //! last 10. A bad message is logged with its field and dropped; the node keeps running. Those
 //! lines are throttled per topic and field ([`crate::logs::Throttle`]) and echo at most
 //! [`crate::logs::PEER_ECHO_BYTES`] of a message's text, so a flood cannot fill a disk.
@@ -489,6 +491,7 @@ pub fn run(
         serve_ik(&planner, &ik_server, cfg.ik_timeout, &mut counts, &mut log);
         log.tick();
     }
+    answers.stop(&mut counts, &mut log);
     for l in log.throttle.drain() {
         log.say(&l);
     }

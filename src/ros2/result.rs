@@ -129,10 +129,7 @@ impl Planner<'_> {
     }
 
     /// The motion to a pose goal from the last posture, or the [`plan`] code and why not.
-    pub fn plan_pose_goal(
-        &self,
-        m: &PoseStamped,
-    ) -> std::result::Result<JointTrajectory, Refusal> {
+    pub fn plan_pose_goal(&self, m: &PoseStamped) -> std::result::Result<JointTrajectory, Refusal> {
         let bad = |r: Rejected| (plan::REJECTED, r);
         self.check_frame(&m.header).map_err(bad)?;
         let goal = pose_goal_of(&m.pose).map_err(bad)?;
@@ -372,20 +369,39 @@ impl Answers {
 
     /// Cancels the motion the controller runs, on a request.
     pub(super) fn cancel(&mut self, counts: &mut NodeCounts, log: &mut Log) {
+        // Throttled as a peer's message is: cancels can come in a flood.
         let Some(ex) = self.executor.as_mut() else {
-            log.say("/bodyschema/cancel: the node executes nothing (no --follow-joint-trajectory)");
+            let line =
+                "/bodyschema/cancel: the node executes nothing (no --follow-joint-trajectory)";
+            log.dropped(CANCEL_TOPIC, "cancel", line);
             return;
         };
         match ex.cancel("cancelled on /bodyschema/cancel") {
             Some(r) => self.publish(r, counts, log),
-            None => log.say("/bodyschema/cancel: no motion running"),
+            None => log.dropped(
+                CANCEL_TOPIC,
+                "cancel",
+                "/bodyschema/cancel: no motion running",
+            ),
+        }
+    }
+
+    /// On the node's stop: the motion running is cancelled and its goal answered, since nobody
+    /// will follow it any more.
+    pub(super) fn stop(&mut self, counts: &mut NodeCounts, log: &mut Log) {
+        if let Some(r) = self
+            .executor
+            .as_mut()
+            .and_then(|ex| ex.cancel("the node stopped"))
+        {
+            self.publish(r, counts, log);
         }
     }
 
     /// Takes cancel requests, follows the controller, and answers the goal it ran once it
     /// ends.
     pub(super) fn poll(&mut self, counts: &mut NodeCounts, log: &mut Log) {
-        while let Some(_) = super::take(&mut self.cancels, CANCEL_TOPIC, counts, log) {
+        while super::take(&mut self.cancels, CANCEL_TOPIC, counts, log).is_some() {
             self.cancel(counts, log);
         }
         let Some(ex) = self.executor.as_mut() else {
@@ -404,11 +420,7 @@ impl Answers {
             let code = if r.error_string.is_empty() && r.error_code == 0 {
                 String::new()
             } else {
-                format!(
-                    " (error_code {}: {})",
-                    r.error_code,
-                    clip(&r.error_string)
-                )
+                format!(" (error_code {}: {})", r.error_code, clip(&r.error_string))
             };
             log.dropped(
                 &r.action,

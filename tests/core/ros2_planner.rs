@@ -232,3 +232,78 @@ fn a_peers_text_in_a_refusal_is_clipped() {
     assert_eq!(r.field, "name");
     assert!(r.message.len() < 600, "{} bytes", r.message.len());
 }
+
+#[test]
+fn each_refusal_has_its_plan_code() {
+    use bodyschema::ros2::result::plan;
+    let b = body();
+    let p = Planner::new(&b, "root_link", 100.0);
+    let goal = |frame: &str, t: [f64; 3]| PointStamped {
+        header: header(frame),
+        point: msg::Point {
+            x: t[0],
+            y: t[1],
+            z: t[2],
+        },
+    };
+    let reachable = b.fk(&b.random_postures(1, 6)[0]).unwrap()[0];
+    assert!(p.plan_goal(&goal("", reachable)).is_ok());
+    let code = |g: &PointStamped| p.plan_goal(g).unwrap_err();
+    let (c, r) = code(&goal("map", reachable));
+    assert_eq!((c, r.field.as_str()), (plan::REJECTED, "header.frame_id"));
+    let (c, r) = code(&goal("", [f64::INFINITY, 0.0, 0.0]));
+    assert_eq!((c, r.field.as_str()), (plan::REJECTED, "point.x"));
+    let (c, r) = code(&goal("", [5.0, 0.0, 0.0]));
+    assert_eq!((c, r.field.as_str()), (plan::UNREACHABLE, "point"));
+    assert!(r.message.contains("out of reach"), "{r}");
+}
+
+#[test]
+fn a_schema_never_plans_a_goal_outside_its_learnt_volume() {
+    use bodyschema::ros2::result::plan;
+    use bodyschema::schema::eval::MARGIN_MM;
+    use bodyschema::schema::shipped;
+    // The paper's MLP, shipped: it knows the arm only in the volume it was learnt in.
+    let b = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .schema(shipped::load(shipped::ICUB_MLP).unwrap())
+        .build()
+        .unwrap();
+    let (lo, hi) = b.trusted_box_m().expect("a learnt schema has a volume");
+    let p = Planner::new(&b, "root_link", 100.0);
+    // Goals the real arm reaches, pushed out along each axis past the volume's faces and the
+    // margin the node grants around them.
+    let mut outside = 0;
+    let mut codes = Vec::new();
+    for q in b.random_postures(12, 7) {
+        let x = b.true_fk(&q).unwrap()[0];
+        for k in 0..3 {
+            for (face, dir) in [(lo[k], -1.0), (hi[k], 1.0)] {
+                let mut t = x;
+                t[k] = face + dir * (MARGIN_MM * 1e-3 + 0.02);
+                let g = PointStamped {
+                    header: header(""),
+                    point: msg::Point {
+                        x: t[0],
+                        y: t[1],
+                        z: t[2],
+                    },
+                };
+                let r = p.plan_goal(&g);
+                assert!(r.is_err(), "{t:?} outside the volume was planned");
+                let (c, why) = r.unwrap_err();
+                assert!(
+                    c == plan::UNREACHABLE || c == plan::OUTSIDE_LEARNT_VOLUME,
+                    "{t:?}: {c} {why}"
+                );
+                outside += usize::from(c == plan::OUTSIDE_LEARNT_VOLUME);
+                codes.push(c);
+            }
+        }
+    }
+    // Some of them the schema thinks it reaches: those are the ones said to be outside.
+    assert!(
+        outside > 0,
+        "none answered OUTSIDE_LEARNT_VOLUME: {codes:?}"
+    );
+}

@@ -1375,6 +1375,31 @@ fn ros2_refuses_an_ik_timeout_that_is_no_time() {
     }
 }
 
+#[cfg(feature = "ros2")]
+#[test]
+fn ros2_refuses_an_action_it_cannot_name_or_time() {
+    for bad in ["", "/", "/arm//follow", "/arm/follow joint", "/arm/"] {
+        let flag = format!("--follow-joint-trajectory={bad}");
+        fails_with(
+            &["ros2", "icub", "--exact", &flag],
+            "--follow-joint-trajectory",
+        );
+    }
+    for bad in ["0", "-1", "nan", "1e9"] {
+        let flag = format!("--action-timeout-s={bad}");
+        let action = "--follow-joint-trajectory=/arm_controller/follow_joint_trajectory";
+        fails_with(
+            &["ros2", "icub", "--exact", action, &flag],
+            "--action-timeout-s",
+        );
+    }
+    // A timeout for no action.
+    fails_with(
+        &["ros2", "icub", "--exact", "--action-timeout-s=1"],
+        "--follow-joint-trajectory",
+    );
+}
+
 #[cfg(not(feature = "ros2"))]
 #[test]
 fn ros2_without_the_node_says_how_to_build_it() {

@@ -469,6 +469,7 @@ fn action_scenario(
         "warmup": {"posture": posture, "target": warmup},
         "steps": steps,
         "latency": {"targets": latency},
+        "stop_running": warmup,
     })
 }
 
@@ -517,9 +518,7 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
     let mut nan_state = posture.clone();
     nan_state[0] = f64::NAN;
     let abort_text = "path tolerance violated: r_elbow off by 0.21 rad";
-    let goal = |name: &str, t: [f64; 3], server: &str| {
-        json!({"name": name, "kind": "goal", "target": t, "server": server})
-    };
+    let goal = |name: &str, t: [f64; 3], server: &str| json!({"name": name, "kind": "goal", "target": t, "server": server});
     let steps = json!([
         {"kind": "joint_state", "names": whole_names, "positions": whole},
         goal("ok", targets[0], "succeed"),
@@ -579,7 +578,10 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
     assert_eq!(ok["frame_id"], "root_link");
     assert_eq!(ok["goal_topic"], "/bodyschema/goal");
     assert_eq!(ok["feedback_count"], 3, "{ok}");
-    assert!((ok["largest_error"].as_f64().unwrap() - 0.02).abs() < 1e-12, "{ok}");
+    assert!(
+        (ok["largest_error"].as_f64().unwrap() - 0.02).abs() < 1e-12,
+        "{ok}"
+    );
     assert_eq!(ok["largest_error_joint"], names[2]);
     let sent = &s["ok"]["server"];
     assert_eq!(sent["problems"], json!([]), "{sent}");
@@ -587,8 +589,14 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
     assert!(sent["points"].as_u64().unwrap() >= 100);
     let last: Vec<f64> = serde_json::from_value(sent["last"].clone()).unwrap();
     let x = body.true_fk(&last).unwrap()[0];
-    let miss = (0..3).map(|k| (x[k] - targets[0][k]).powi(2)).sum::<f64>().sqrt();
-    assert!(miss <= 1e-3, "the executed motion ends {miss} m from the goal");
+    let miss = (0..3)
+        .map(|k| (x[k] - targets[0][k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        miss <= 1e-3,
+        "the executed motion ends {miss} m from the goal"
+    );
     // The controller's error, word for word.
     let abort = result("abort");
     assert_eq!(abort["execution"], 2, "{abort}");
@@ -634,10 +642,7 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
         let v = result(name);
         assert_eq!(v["plan"], plan, "{name}: {v}");
         assert_eq!(v["field"], field, "{name}: {v}");
-        assert!(
-            v["reason"].as_str().unwrap().contains(words),
-            "{name}: {v}"
-        );
+        assert!(v["reason"].as_str().unwrap().contains(words), "{name}: {v}");
         assert_eq!(v["execution"], 0, "{name}: {v}");
         assert!(s[name]["server"].is_null(), "{name} reached the server");
     }
@@ -654,6 +659,19 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
     let after = s["no_result"]["result_after_s"].as_f64().unwrap();
     assert!((1.45..4.0).contains(&after), "timed out after {after} s");
     assert!(cancels.contains(&goal_id("no_result")), "{cancels:?}");
+
+    // The node stopped with a motion running: cancelled, and its goal answered.
+    let stop = &r["stop"];
+    assert_eq!(stop["result"]["execution"], 5, "{stop}\n{log}");
+    assert!(
+        stop["result"]["execution_reason"]
+            .as_str()
+            .unwrap()
+            .contains("the node stopped"),
+        "{stop}"
+    );
+    let stopped_id = stop["goal_id"].as_str().unwrap().to_string();
+    assert!(cancels.contains(&stopped_id), "{cancels:?}");
 
     let mut lat: Vec<f64> = serde_json::from_value(r["latency_us"].clone()).unwrap();
     assert_eq!(lat.len(), calls, "{log}");
@@ -746,5 +764,8 @@ fn the_node_answers_bad_input_and_times_out_without_an_action_server() {
     assert!(!p["reason"].as_str().unwrap().is_empty());
     let u = result("unreachable");
     assert_eq!(u["plan"], 1, "{u}");
-    assert!(u["reason"].as_str().unwrap().contains("out of reach"), "{u}");
+    assert!(
+        u["reason"].as_str().unwrap().contains("out of reach"),
+        "{u}"
+    );
 }

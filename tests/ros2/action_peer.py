@@ -23,6 +23,7 @@ SCENARIO: {"joint_names": [...], "limits": [[lo, hi], ...], "frame": "...", "act
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -313,6 +314,8 @@ class Server:
 
     def serve(self):
         for s in self.r_goal.take(N=16):
+            if not isinstance(s, SendGoalRequest):
+                continue  # the node gone: no data, only a state change
             self.received.append((time.perf_counter_ns(), bytes(s.goal_id.uuid).hex()))
             gid = bytes(s.goal_id.uuid).hex()
             behaviour = self.behaviours.pop(0) if self.behaviours else None
@@ -357,6 +360,8 @@ class Server:
             elif kind == "fast":
                 self.finish_goal(gid, SUCCEEDED)
         for s in self.r_result.take(N=16):
+            if not isinstance(s, GetResultRequest):
+                continue  # the node gone: no data, only a state change
             gid = bytes(s.goal_id.uuid).hex()
             rec = self.goals.get(gid)
             if rec is None:
@@ -367,6 +372,8 @@ class Server:
             else:
                 self.waiting.setdefault(gid, []).append(s)
         for s in self.r_cancel.take(N=16):
+            if not isinstance(s, CancelGoalRequest):
+                continue  # the node gone: no data, only a state change
             gid = bytes(s.goal_info.goal_id.uuid).hex()
             self.cancels.append(gid)
             known = gid in self.goals and "result" not in self.goals[gid]
@@ -440,6 +447,8 @@ def main() -> int:
                 if server:
                     server.serve()
                 for s in r_res.take(N=16):
+                    if not isinstance(s, GoalResult):
+                        continue
                     results[key(s.header.stamp)] = s
                     arrived.setdefault(key(s.header.stamp), time.perf_counter_ns())
                 if all(w in results for w in wanted):
@@ -541,6 +550,20 @@ def main() -> int:
             out["send_s"].append(results[k].send_s)
             if results[k].execution != 1:
                 out["unexpected"].append(f"a latency goal not executed: {as_dict(results[k])}")
+        # A motion running when the node is stopped: it cancels it and answers the goal.
+        stop = scenario.get("stop_running")
+        if server and stop:
+            step = {"name": "stop", "kind": "goal", "target": stop, "server": "hang"}
+            k, _ = send_goal(step)
+            deadline = time.monotonic() + 5.0
+            while "record" not in step and time.monotonic() < deadline:
+                pump(time.monotonic() + 0.05, [])
+            node.send_signal(signal.SIGINT)
+            pump(time.monotonic() + 5.0, [k])
+            # The cancel request comes on its own topic: give it time to arrive.
+            pump(time.monotonic() + 0.3, [None])
+            out["stop"] = {"result": as_dict(results[k]) if k in results else None,
+                           "goal_id": step.get("record", {}).get("goal_id")}
         for rec in out["steps"]:
             k, sent = rec["stamp"], rec.pop("sent")
             rec["result_after_s"] = (arrived[k] - sent) / 1e9 if k in arrived else None
