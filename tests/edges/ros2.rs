@@ -102,7 +102,8 @@ fn scenario(body: &Body, pose_body: &Body) -> Value {
 }
 
 /// Runs the peer `script` (in tests/ros2) with scenario `sc` against the node started with
-/// `args`, on a domain of its own (`salt` tells tests of one process apart): the peer's JSON
+/// `args`, on a domain of its own (`salt`, distinct modulo 200, tells tests of one process
+/// apart): the peer's JSON
 /// object, how the two met, and the domain.
 fn run_peer(script: &str, sc: &Value, args: &[&str], salt: u32) -> (Value, &'static str, u32) {
     let dir = tempfile::tempdir().unwrap();
@@ -554,7 +555,7 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
         "--action-timeout-s",
         "0.5",
     ];
-    let (r, mode, domain) = run_peer("action_peer.py", &sc, &args, 200);
+    let (r, mode, domain) = run_peer("action_peer.py", &sc, &args, 150);
     let log = r["node_log"].as_str().unwrap();
     assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
     assert_eq!(r["node_rc"], 0, "node log:\n{log}");
@@ -721,7 +722,7 @@ fn the_node_answers_bad_input_and_times_out_without_an_action_server() {
         "--action-timeout-s",
         "0.5",
     ];
-    let (r, _, _) = run_peer("action_peer.py", &sc, &args, 300);
+    let (r, _, _) = run_peer("action_peer.py", &sc, &args, 175);
     let log = r["node_log"].as_str().unwrap();
     assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
     assert_eq!(r["node_rc"], 0, "node log:\n{log}");
