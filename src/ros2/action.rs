@@ -336,20 +336,15 @@ impl Executor {
         while let Ok(Some(_)) = self.client.cancel_client().receive_response() {}
         while let Ok(Some(_)) = self.client.receive_status() {}
         let r = self.running.as_mut()?;
-        loop {
-            match self.client.receive_feedback(r.goal_id) {
-                Ok(Some(f)) => {
-                    r.feedback += 1;
-                    for (j, e) in f.error.positions.iter().enumerate() {
-                        if e.is_finite() && r.worst.as_ref().is_none_or(|(w, _)| e.abs() > *w) {
-                            let name = f.joint_names.get(j).cloned().unwrap_or_default();
-                            r.worst = Some((e.abs(), clip(&name).to_string()));
-                        }
-                    }
+        // A feedback message that cannot be decoded ends the take (the result decides); the
+        // next poll takes the rest.
+        while let Ok(Some(f)) = self.client.receive_feedback(r.goal_id) {
+            r.feedback += 1;
+            for (j, e) in f.error.positions.iter().enumerate() {
+                if e.is_finite() && r.worst.as_ref().is_none_or(|(w, _)| e.abs() > *w) {
+                    let name = f.joint_names.get(j).cloned().unwrap_or_default();
+                    r.worst = Some((e.abs(), clip(&name).to_string()));
                 }
-                // A feedback message that cannot be decoded is skipped (the result decides);
-                // the next poll takes the rest.
-                Ok(None) | Err(_) => break,
             }
         }
         match r.stage {
