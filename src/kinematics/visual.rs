@@ -289,6 +289,8 @@ impl MeshRoots {
     /// Where `uri` points, before any check.
     fn locate(&self, uri: &str) -> std::result::Result<PathBuf, String> {
         if let Some(rest) = uri.strip_prefix("package://") {
+            // xacro output sometimes writes `package:///NAME/PATH`: the same package.
+            let rest = rest.trim_start_matches('/');
             let (name, rest) = rest.split_once('/').unwrap_or((rest, ""));
             if name.is_empty() || rest.is_empty() {
                 return Err(format!(
@@ -317,7 +319,8 @@ impl MeshRoots {
             }
             return Err(format!(
                 "package '{name}' not found: no folder named '{name}' at or above {} or in the \
-                 mesh roots ({}), and no {}",
+                 mesh roots ({}), and no {} (ROS_PACKAGE_PATH, AMENT_PREFIX_PATH and \
+                 --mesh-root name where packages are)",
                 self.dir.display(),
                 self.shown_roots(),
                 here.display()

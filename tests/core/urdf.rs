@@ -383,3 +383,197 @@ fn error_visual_without_a_shape_and_a_root_that_is_not_a_robot() {
     let e = load_err(&t, "base_link", &["tool"]);
     assert!(e.contains("joint 'j' has no <parent link="), "{e}");
 }
+
+/// example-robot-data's robots folder: `$BODYSCHEMA_URDF_CORPUS`, else the one its PyPI wheel
+/// installs into target/test-venv (scripts/test-venv.sh).
+fn urdf_corpus() -> Option<std::path::PathBuf> {
+    if let Some(d) = std::env::var_os("BODYSCHEMA_URDF_CORPUS") {
+        return Some(d.into());
+    }
+    let lib = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/test-venv/lib");
+    std::fs::read_dir(lib).ok()?.flatten().find_map(|py| {
+        let d = py
+            .path()
+            .join("site-packages/cmeel.prefix/share/example-robot-data/robots");
+        d.is_dir().then_some(d)
+    })
+}
+
+fn urdf_files(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+    let mut entries: Vec<_> = std::fs::read_dir(dir).unwrap().flatten().collect();
+    entries.sort_by_key(|e| e.path());
+    for e in entries {
+        let p = e.path();
+        if p.is_dir() {
+            urdf_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "urdf") {
+            out.push(p);
+        }
+    }
+}
+
+/// What urdfdom accepts but a chain of bodyschema's cannot be: a reason a chain to one leaf may
+/// fail for, never the URDF as a whole.
+const CHAIN_LIMITS: [&str; 3] = [
+    "mimic joints are not supported",
+    "which bodyschema does not support",
+    "no moving joint between base",
+];
+
+#[test]
+fn every_urdf_of_example_robot_data_loads() {
+    let Some(dir) = urdf_corpus() else {
+        assert!(
+            std::env::var_os("BODYSCHEMA_NEED_URDF_CORPUS").is_none(),
+            "BODYSCHEMA_NEED_URDF_CORPUS is set but there is no corpus: run scripts/test-venv.sh \
+             or set BODYSCHEMA_URDF_CORPUS to example-robot-data's robots folder"
+        );
+        eprintln!(
+            "SKIPPED: no URDF corpus (scripts/test-venv.sh installs example-robot-data into \
+             target/test-venv; or set BODYSCHEMA_URDF_CORPUS to its robots folder)"
+        );
+        return;
+    };
+    let mut files = Vec::new();
+    urdf_files(&dir, &mut files);
+    assert!(
+        files.len() >= 60,
+        "{} URDFs in {}",
+        files.len(),
+        dir.display()
+    );
+    let (mut chains, mut chains_ok, mut meshes, mut drawn) = (0, 0, 0, 0);
+    let mut limits = std::collections::BTreeMap::<&str, usize>::new();
+    let mut lines = Vec::new();
+    let mut unread = std::collections::BTreeMap::<String, usize>::new();
+    let mut refused = Vec::new();
+    for f in &files {
+        let name = f.strip_prefix(&dir).unwrap().display().to_string();
+        let text = std::fs::read_to_string(f).unwrap();
+        // It must parse, as one tree, unless urdfdom refuses it too: urdfdom's parseURDF
+        // wants a robot with a name and a link ("No link elements found in urdf file").
+        let (root, leaves) = match urdf::root_and_leaves(&text, &name) {
+            Ok(r) => r,
+            Err(e) if e.to_string().contains("no link: a URDF needs at least one") => {
+                assert!(!text.contains("<link"), "{name}: {e}");
+                refused.push(format!("{name}: {e}"));
+                continue;
+            }
+            Err(e) => panic!("{name} does not load: {e}"),
+        };
+        let roots = MeshRoots::of_urdf(f).unwrap();
+        let mut ok = 0;
+        let mut why = Vec::new();
+        for leaf in &leaves {
+            chains += 1;
+            match urdf::load_str_with_visuals(&text, &name, &roots, &root, &[leaf.as_str()]) {
+                Ok((model, visuals)) => {
+                    ok += 1;
+                    assert!(!model.joints.is_empty(), "{name}: {root} → {leaf}");
+                    meshes += visuals.skipped.len()
+                        + visuals
+                            .elements
+                            .iter()
+                            .filter(|v| matches!(v.geometry, Geometry::Mesh { .. }))
+                            .count();
+                    drawn += visuals
+                        .elements
+                        .iter()
+                        .filter(|v| matches!(v.geometry, Geometry::Mesh { .. }))
+                        .count();
+                    // Every package:// mesh is found (the corpus ships its meshes); only
+                    // formats the view does not draw (Ogre's .mesh) are left.
+                    for s in &visuals.skipped {
+                        let ext = s.what.rsplit('.').next().unwrap_or("").to_lowercase();
+                        *unread.entry(ext).or_default() += 1;
+                        assert!(
+                            s.reason.contains("not a format the view draws"),
+                            "{name}: link {}: {} ({})",
+                            s.link,
+                            s.what,
+                            s.reason
+                        );
+                    }
+                }
+                Err(e) => {
+                    let e = e.to_string();
+                    let limit = CHAIN_LIMITS
+                        .iter()
+                        .find(|l| e.contains(*l))
+                        .unwrap_or_else(|| panic!("{name}: {root} → {leaf}: {e}"));
+                    *limits.entry(limit).or_default() += 1;
+                    why.push(format!("{leaf}: {e}"));
+                }
+            }
+        }
+        chains_ok += ok;
+        // Each robot with a moving joint gives at least one chain; what fails is a chain
+        // through a mimic joint, a floating or planar joint, or to a link with no moving joint
+        // above it (a robot of one link, or of fixed joints only, has no chain at all).
+        let rigid = why.iter().all(|w| w.contains("no moving joint"));
+        assert!(
+            ok > 0 || rigid,
+            "{name}: no chain from {root} loads: {why:?}"
+        );
+        let mimic = why.iter().filter(|w| w.contains("mimic")).count();
+        lines.push(format!(
+            "{name}: {ok} of {} chains from {root} ({mimic} through a mimic joint, {} to a link \
+             fixed to the root)",
+            leaves.len(),
+            why.len() - mimic
+        ));
+    }
+    eprintln!(
+        "{} URDFs of {} load; {chains_ok} of {chains} chains root → leaf load, the others at \
+         {limits:?}; {drawn} of {meshes} visual meshes are read (the others, by format: {unread:?})\n{}\n\
+         refused, as urdfdom refuses them:\n{}",
+        files.len() - refused.len(),
+        files.len(),
+        lines.join("\n"),
+        refused.join("\n")
+    );
+}
+
+#[test]
+fn package_meshes_resolve_through_ament_prefix_path_and_name_a_missing_package() {
+    let prefix = tempfile::tempdir().unwrap();
+    let share = prefix.path().join("share/arm_description/meshes");
+    std::fs::create_dir_all(&share).unwrap();
+    std::fs::write(share.join("base.stl"), "solid base\nendsolid base\n").unwrap();
+    let text = WITH_VISUALS.replace(
+        "<box size=\"0.1 0.2 0.1\"/>",
+        "<mesh filename=\"package://arm_description/meshes/base.stl\"/>",
+    );
+    let elsewhere = tempfile::tempdir().unwrap();
+    let load = |roots: &MeshRoots| {
+        urdf::load_str_with_visuals(&text, "arm.urdf", roots, "base_link", &["tool"]).unwrap()
+    };
+    let bare = MeshRoots::of_folder(elsewhere.path()).unwrap();
+    let (_, v) = load(
+        &bare
+            .clone()
+            .with_ros_paths(None, Some(prefix.path().as_os_str())),
+    );
+    assert!(v.skipped.is_empty(), "{:?}", v.skipped);
+    assert!(
+        matches!(&v.elements[0].geometry, Geometry::Mesh { .. }),
+        "{:?}",
+        v.elements[0]
+    );
+    // The same through ROS_PACKAGE_PATH, which names the folders holding packages.
+    let (_, v) = load(
+        &bare
+            .clone()
+            .with_ros_paths(Some(prefix.path().join("share").as_os_str()), None),
+    );
+    assert!(v.skipped.is_empty(), "{:?}", v.skipped);
+    // Without either, the mesh is skipped and the reason names the package and the variables.
+    let (_, v) = load(&bare);
+    let s = &v.skipped[0];
+    assert!(
+        s.reason.contains("package 'arm_description' not found")
+            && s.reason.contains("ROS_PACKAGE_PATH"),
+        "{}",
+        s.reason
+    );
+}

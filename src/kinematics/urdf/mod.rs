@@ -33,6 +33,43 @@ pub fn load_str(text: &str, file: &str, base: &str, tips: &[&str]) -> Result<Mod
     Ok(build(&robot, file, base, tips)?.0)
 }
 
+/// The root link of URDF text (the one link no joint is the child of) and its leaf links
+/// (those no joint hangs from), in the URDF's order; `file` names it in errors.
+pub fn root_and_leaves(text: &str, file: &str) -> Result<(String, Vec<String>)> {
+    let err = |message: String| Error::Urdf {
+        file: file.to_string(),
+        message,
+    };
+    let robot = read::read(text, false).map_err(&err)?;
+    let tree = Tree::of(&robot, &err)?;
+    let roots: Vec<&str> = robot
+        .links
+        .iter()
+        .map(|l| l.name.as_str())
+        .filter(|l| !tree.parent_joint.contains_key(l))
+        .collect();
+    let root = match roots[..] {
+        [r] => r.to_string(),
+        [] => return Err(err("no link: a URDF needs at least one".into())),
+        _ => {
+            return Err(err(format!(
+                "{} root links ({}): a URDF is one tree",
+                roots.len(),
+                roots.join(", ")
+            )));
+        }
+    };
+    let parents: HashSet<&str> = robot.joints.iter().map(|j| j.parent.as_str()).collect();
+    let leaves = robot
+        .links
+        .iter()
+        .map(|l| l.name.as_str())
+        .filter(|l| !parents.contains(l) && *l != root)
+        .map(String::from)
+        .collect();
+    Ok((root, leaves))
+}
+
 /// [`load_file`], and the links' `<visual>` elements on the model's joints. Meshes are read only
 /// from the robot's mesh roots: the package that holds the URDF and the ROS package folders of
 /// this process's environment ([`MeshRoots::of_urdf`], [`MeshRoots::with_ros_env`]); see
@@ -316,6 +353,21 @@ fn moving_joint(
     let axis = Unit::try_new(axis, 1e-12)
         .ok_or_else(|| err(format!("joint '{}': axis is zero", uj.name)))?;
     let (lo, hi, v) = uj.limit.unwrap_or((0.0, 0.0, 0.0));
+    let huge = lo.abs() > read::MAX_NUMBER || hi.abs() > read::MAX_NUMBER;
+    // Gazebo-made URDFs write a revolute joint without limits as ±1e16: it turns freely.
+    let kind = if huge && kind == JointKind::Revolute {
+        JointKind::Continuous
+    } else {
+        kind
+    };
+    if huge && kind == JointKind::Prismatic {
+        return Err(err(format!(
+            "joint '{}': limit lower={lo} upper={hi} is beyond ±{:e} m: a prismatic joint needs \
+             a travel bodyschema can compute with",
+            uj.name,
+            read::MAX_NUMBER
+        )));
+    }
     let limits = if kind == JointKind::Continuous {
         None
     } else {
@@ -335,7 +387,7 @@ fn moving_joint(
         kind,
         axis,
         limits,
-        velocity_limit: (v.is_finite() && v > 0.0).then_some(v),
+        velocity_limit: (v.is_finite() && v > 0.0 && v <= read::MAX_NUMBER).then_some(v),
         home,
         start: None,
     }))

@@ -106,7 +106,7 @@ const MAX_DEPTH: usize = 64;
 
 /// The largest number a joint's origin, axis or limit may hold (m, rad, their rates): beyond
 /// it, products overflow into infinities.
-const MAX_NUMBER: f64 = 1e6;
+pub(super) const MAX_NUMBER: f64 = 1e6;
 
 /// Reads `text`; with `visuals`, the links' `<visual>` elements and the materials too (else
 /// they are passed over unread).
@@ -267,11 +267,16 @@ impl Reader {
         }
         let j = &mut b.joint;
         let name = j.name.clone();
+        let rule = if tag == "limit" {
+            Values::Finite
+        } else {
+            Values::Any
+        };
         let numbers = |key: &str, n: usize| -> Result<Option<Vec<f64>>, String> {
             let Some(v) = attr(e, key)? else {
                 return Ok(None);
             };
-            numbers(&v, n, Values::Any)
+            numbers(&v, n, rule)
                 .map(Some)
                 .map_err(|m| format!("joint '{name}': <{tag} {key}=\"{v}\">: {m}"))
         };
@@ -462,6 +467,8 @@ enum Values {
     NonZero,
     /// In [0, 1] (colour channels).
     Unit,
+    /// Any finite number: a joint's limits, where Gazebo's URDFs write ±1e16 for none.
+    Finite,
 }
 
 fn attr(e: &BytesStart, key: &str) -> Result<Option<String>, String> {
@@ -487,7 +494,12 @@ fn numbers(v: &str, n: usize, rule: Values) -> Result<Vec<f64>, String> {
         .into_iter()
         .map(|p| {
             let x = match p.parse::<f64>() {
-                Ok(x) if x.is_finite() && x.abs() <= MAX_NUMBER => x,
+                Ok(x)
+                    if x.is_finite()
+                        && (x.abs() <= MAX_NUMBER || matches!(rule, Values::Finite)) =>
+                {
+                    x
+                }
                 Ok(x) if x.is_finite() => return Err(format!("'{p}' is beyond ±{MAX_NUMBER:e}")),
                 Ok(_) => return Err(format!("'{p}' is not a finite number")),
                 Err(_) => return Err(format!("'{p}' is not a number")),
