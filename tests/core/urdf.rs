@@ -577,3 +577,20 @@ fn package_meshes_resolve_through_ament_prefix_path_and_name_a_missing_package()
         s.reason
     );
 }
+
+#[test]
+fn gazebo_unlimited_joints_turn_freely_and_a_boundless_slide_is_refused() {
+    let t = TWO_LINKS
+        .replace("ORIGIN", "0 0 0")
+        .replace("lower=\"-1\" upper=\"1\"", "lower=\"-1e16\" upper=\"1e16\"")
+        .replace("velocity=\"1\"", "velocity=\"1e16\"");
+    let m = urdf::load_str(&t, "r.urdf", "l0", &["l1"]).unwrap();
+    let j = &m.joints[0];
+    assert_eq!(j.kind, bodyschema::kinematics::JointKind::Continuous);
+    assert!(j.limits.is_none() && j.velocity_limit.is_none());
+    let e = load_err(&t.replace("revolute", "prismatic"), "l0", &["l1"]);
+    assert!(
+        e.contains("joint 'j'") && e.contains("lower=-10000000000000000"),
+        "{e}"
+    );
+}
