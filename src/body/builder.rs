@@ -51,6 +51,13 @@ impl BodyBuilder {
             ..BodyBuilder::of_spec(BodySpec::new(None))
         }
     }
+    /// The same builder on a description already loaded (a URDF read from elsewhere than a
+    /// file), in place of the spec's robot; the spec's other choices stand.
+    pub fn with_model(mut self, model: Arc<Model>) -> Self {
+        self.spec.robot = None;
+        self.given = Some(Given::Model(model));
+        self
+    }
     /// The spec as it stands (a schema or description given in memory aside).
     pub fn spec(&self) -> &BodySpec {
         &self.spec

@@ -259,6 +259,27 @@ impl ChainSchema {
         }
     }
 
+    /// The rigid motion of each link at `q` from where it is at q = 0: entry k is what the
+    /// first k units do together (entry 0 the identity), so a point or frame carried by the
+    /// first k joints moves by entry k. Lengths in the schema's unit.
+    pub fn link_motions(
+        &self,
+        ws: &mut ChainSchemaWorkspace,
+        q: &[f64],
+    ) -> Vec<nalgebra::Isometry3<f64>> {
+        self.move_units(ws, q);
+        ws.cumulative
+            .iter()
+            .map(|m| {
+                let r = nalgebra::Rotation3::from_matrix(&m.r);
+                nalgebra::Isometry3::from_parts(
+                    nalgebra::Translation3::from(m.t),
+                    nalgebra::UnitQuaternion::from_rotation_matrix(&r),
+                )
+            })
+            .collect()
+    }
+
     /// Positions and the exact joint Jacobian, `jac` row-major (3·points × dof, m per rad).
     pub fn jacobian(
         &self,
