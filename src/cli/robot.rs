@@ -15,10 +15,10 @@ pub struct RobotArgs {
     #[arg(long, value_name = "FILE", conflicts_with = "robot")]
     pub urdf: Option<PathBuf>,
     /// URDF base link: the root frame of the chain.
-    #[arg(long, value_name = "LINK", requires = "urdf")]
+    #[arg(long, value_name = "LINK")]
     pub base: Option<String>,
     /// URDF tip link(s), comma-separated: the effector points.
-    #[arg(long, value_name = "LINK", value_delimiter = ',', requires = "urdf")]
+    #[arg(long, value_name = "LINK", value_delimiter = ',')]
     pub tip: Vec<String>,
     /// Chain of the robot to use (default: the robot's first chain).
     #[arg(long, value_name = "CHAIN")]
@@ -44,6 +44,9 @@ impl RobotArgs {
     /// The robot as a body's spec names it: the built-in robot, or the URDF file with its base
     /// and tip links.
     pub fn source(&self) -> anyhow::Result<RobotSource> {
+        if self.urdf.is_none() && (self.base.is_some() || !self.tip.is_empty()) {
+            bail!("--base and --tip pick the chain of a URDF robot: give --urdf FILE");
+        }
         match (&self.robot, &self.urdf) {
             (Some(name), None) => Ok(RobotSource::Builtin {
                 builtin: name.clone(),

@@ -4,8 +4,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, bail};
-use bodyschema::body::PoseTolerance;
-use bodyschema::ros2::{NodeConfig, domain_from_env, run};
+use bodyschema::body::{Body, BodySpec, Knows, PoseTolerance};
+use bodyschema::kinematics::urdf;
+use bodyschema::ros2::{NodeConfig, description, domain_from_env, run, tf};
 
 use super::robot::BodyArgs;
 
@@ -38,61 +39,152 @@ pub struct Args {
     /// DDS on 127.0.0.1 only (no multicast on any network interface).
     #[arg(long)]
     pub loopback_only: bool,
+    /// Broadcast the learnt frames on /tf under this prefix, beside the nominal ones.
+    #[arg(long, value_name = "PREFIX", default_value = tf::DEFAULT_PREFIX)]
+    pub tf_prefix: String,
+    /// Broadcast no learnt frames on /tf.
+    #[arg(long)]
+    pub no_learnt_tf: bool,
+    /// Read the robot's URDF from this topic, as robot_state_publisher publishes it (the
+    /// default when no robot or --urdf is given); --base defaults to its root link, --tip is
+    /// needed.
+    #[arg(long, value_name = "TOPIC", num_args = 0..=1,
+          default_missing_value = description::DEFAULT_TOPIC,
+          conflicts_with_all = ["robot", "urdf"])]
+    pub robot_description_topic: Option<String>,
+    /// How long to wait for a description that loads on that topic (s).
+    #[arg(long, default_value_t = 30.0, value_name = "S")]
+    pub robot_description_timeout_s: f64,
+}
+
+/// The body from a URDF read on the graph: the spec's choices, on the description's chain from
+/// --base (default: its root link) to --tip.
+fn body_of_description(a: &Args, text: &str, topic: &str) -> bodyschema::Result<(Body, String)> {
+    let r = &a.body.robot;
+    let (root, _) = urdf::root_and_leaves(text, topic)?;
+    let base = r.base.clone().unwrap_or(root);
+    let tips: Vec<&str> = r.tip.iter().map(String::as_str).collect();
+    let model = urdf::load_str(text, topic, &base, &tips)?;
+    let mut spec = BodySpec::new(None);
+    spec.chain.clone_from(&r.chain);
+    spec.points.clone_from(&r.points);
+    spec.knows = match &a.body.schema {
+        Some(f) => Knows::SchemaFile(f.clone()),
+        None => Knows::Exact,
+    };
+    spec.pose_goals_m = a.pose_goals;
+    let mut body = spec
+        .builder()
+        .with_model(std::sync::Arc::new(model))
+        .build()?;
+    body.set_pose_tolerance(PoseTolerance::mm_deg(a.tolerance_mm, a.tolerance_deg))?;
+    Ok((body, base))
 }
 
 pub fn run_node(a: Args) -> anyhow::Result<()> {
     let domain_id = domain_from_env()?;
+    let given = &a.body.robot;
+    // No robot and no URDF: the description comes from the graph.
+    let topic = match (&a.robot_description_topic, &given.robot, &given.urdf) {
+        (Some(t), _, _) => Some(t.clone()),
+        (None, None, None) => Some(description::DEFAULT_TOPIC.to_string()),
+        _ => None,
+    };
     let robot = a.body.robot();
     if robot.tip.len() > 1 {
         bail!("this command drives one tip: give one --tip LINK");
     }
-    let mut spec = a.body.spec()?;
-    if let Some(lever) = a.pose_goals {
-        if !(lever.is_finite() && lever > 0.0 && lever <= 10.0) {
-            bail!(
-                "--pose-goals {}: the marker lever must be in (0, 10] m",
-                bodyschema::io::shown(lever)
-            );
-        }
-        spec.pose_goals_m = Some(lever);
+    if let Some(lever) = a.pose_goals
+        && !(lever.is_finite() && lever > 0.0 && lever <= 10.0)
+    {
+        bail!(
+            "--pose-goals {}: the marker lever must be in (0, 10] m",
+            bodyschema::io::shown(lever)
+        );
     }
-    let mut body = spec.build()?;
-    body.set_pose_tolerance(PoseTolerance::mm_deg(a.tolerance_mm, a.tolerance_deg))
-        .context("--tolerance-mm / --tolerance-deg")?;
-    let frame = match (&a.frame, &robot.robot, &robot.base) {
-        (Some(f), _, _) => f.clone(),
-        (None, None, Some(base)) => base.clone(),
-        (None, Some(r), _) if r.starts_with("icub") => "root_link".into(),
-        _ => "base_link".into(),
-    };
     if !(a.ik_timeout_s.is_finite() && a.ik_timeout_s > 0.0 && a.ik_timeout_s <= 3600.0) {
         bail!(
             "--ik-timeout-s {}: a timeout is in (0, 3600] s",
             bodyschema::io::shown(a.ik_timeout_s)
         );
     }
-    let cfg = NodeConfig {
+    let tf_prefix = if a.no_learnt_tf {
+        None
+    } else {
+        tf::check_prefix(&a.tf_prefix)?;
+        Some(a.tf_prefix.clone())
+    };
+    let mut cfg = NodeConfig {
         domain_id,
         name: a.name.clone(),
-        frame,
+        frame: String::new(),
         rate_hz: a.rate_hz,
         loopback_only: a.loopback_only,
         ik_timeout: std::time::Duration::from_secs_f64(a.ik_timeout_s),
+        tf_prefix,
     };
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
     ctrlc::set_handler(move || s.store(true, Ordering::SeqCst))
         .context("installing the SIGINT/SIGTERM handler")?;
+    let (body, base) = match &topic {
+        Some(topic) => {
+            if given.tip.is_empty() {
+                bail!(
+                    "the robot's description from {topic} needs --tip LINK (the effector link; \
+                     --base defaults to its root link)"
+                );
+            }
+            if a.body.schema.is_none() && !a.body.exact {
+                bail!(
+                    "a robot described on {topic} has no shipped schema: give --schema FILE \
+                     (see `bodyschema train`) or --exact"
+                );
+            }
+            let t = a.robot_description_timeout_s;
+            if !(t.is_finite() && t > 0.0 && t <= 86_400.0) {
+                bail!(
+                    "--robot-description-timeout-s {}: a timeout is in (0, 86400] s",
+                    bodyschema::io::shown(t)
+                );
+            }
+            let (body, base) = description::wait_for(
+                &cfg,
+                topic,
+                std::time::Duration::from_secs_f64(t),
+                &stop,
+                &mut |line| eprintln!("{line}"),
+                &mut |text| body_of_description(&a, text, topic),
+            )?;
+            (body, Some(base))
+        }
+        None => {
+            let mut spec = a.body.spec()?;
+            spec.pose_goals_m = a.pose_goals;
+            let mut body = spec.build()?;
+            body.set_pose_tolerance(PoseTolerance::mm_deg(a.tolerance_mm, a.tolerance_deg))
+                .context("--tolerance-mm / --tolerance-deg")?;
+            (body, robot.base.clone())
+        }
+    };
+    let named = if topic.is_some() { None } else { robot.robot };
+    cfg.frame = match (&a.frame, &named, base) {
+        (Some(f), _, _) => f.clone(),
+        (None, None, Some(base)) => base,
+        (None, Some(r), _) if r.starts_with("icub") => "root_link".into(),
+        _ => "base_link".into(),
+    };
     let counts = run(&body, &cfg, &stop, &mut |line| eprintln!("{line}"))?;
     eprintln!(
         "stopped: {} joint states, {} goals, {} trajectories published, {} messages dropped, \
-         {} IK requests, {} solved",
+         {} IK requests, {} solved, {} learnt /tf messages",
         counts.joint_states,
         counts.goals,
         counts.trajectories,
         counts.dropped,
         counts.ik_requests,
-        counts.ik_solved
+        counts.ik_solved,
+        counts.tf_messages
     );
     Ok(())
 }

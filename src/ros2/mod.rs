@@ -5,7 +5,9 @@
 //! (geometry_msgs/PoseStamped, for a body built with pose goals), and answers each goal it can
 //! reach with the motion on `/bodyschema/joint_trajectory` (trajectory_msgs/JointTrajectory),
 //! from the last joint state. It serves MoveIt's IK call, moveit_msgs/srv/GetPositionIK, at
-//! `/compute_ik` ([`ik`]). Every topic uses ROS 2's default QoS: reliable, volatile, keep
+//! `/compute_ik` ([`ik`]). Each joint state it takes sends the body model's learnt frames on
+//! `/tf` under a prefix ([`tf`]). The body may come from the URDF on `/robot_description`
+//! ([`description`]). Every other topic uses ROS 2's default QoS: reliable, volatile, keep
 //! last 10. A bad message is logged with its field and dropped; the node keeps running. Those
 //! lines are throttled per topic and field ([`crate::logs::Throttle`]) and echo at most
 //! [`crate::logs::PEER_ECHO_BYTES`] of a message's text, so a flood cannot fill a disk.
@@ -13,8 +15,10 @@
 //! [`Planner`] turns messages into trajectories and IK answers and holds no DDS state, so it is tested alone;
 //! [`run`] is the DDS loop around it.
 
+pub mod description;
 pub mod ik;
 pub mod msg;
+pub mod tf;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration as StdDuration;
@@ -52,6 +56,8 @@ pub struct NodeConfig {
     pub loopback_only: bool,
     /// How long an IK request on `/compute_ik` may take when its own timeout is zero.
     pub ik_timeout: StdDuration,
+    /// The prefix of the learnt frames on `/tf` ([`tf`]); `None`: none are broadcast.
+    pub tf_prefix: Option<String>,
 }
 
 /// The DDS domain named by `ROS_DOMAIN_ID` (0 when unset or empty), as every ROS 2 node reads it.
@@ -327,6 +333,8 @@ pub struct NodeCounts {
     pub ik_requests: u64,
     /// Of those, answered with a solution.
     pub ik_solved: u64,
+    /// Messages of learnt frames published on `/tf`, one per joint state taken.
+    pub tf_messages: u64,
 }
 
 /// ROS 2's default QoS (rmw_qos_profile_default): reliable, volatile, keep last 10.
@@ -397,16 +405,7 @@ pub fn run(
     let mut planner = Planner::new(body, &cfg.frame, cfg.rate_hz);
     // A rate the body refuses is an error at start, not a dropped goal per message.
     body.check_motion_rate(cfg.rate_hz)?;
-    let context = if cfg.loopback_only {
-        let dp = DomainParticipantBuilder::new(cfg.domain_id)
-            .with_only_networks([std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)])
-            .build()
-            .map_err(|e| dds("participant", e))?;
-        Context::from_domain_participant(dp).map_err(|e| dds("context", e))?
-    } else {
-        Context::with_options(ContextOptions::new().domain_id(cfg.domain_id))
-            .map_err(|e| dds("context", e))?
-    };
+    let context = context(cfg)?;
     let node_name = NodeName::new("/", &cfg.name).map_err(|e| dds("node name", e))?;
     let mut node = context
         .new_node(node_name, NodeOptions::new().enable_rosout(false))
@@ -438,6 +437,10 @@ pub fn run(
     let traj_pub = node
         .create_publisher::<JointTrajectory>(&traj_topic, None)
         .map_err(|e| dds("joint_trajectory", e))?;
+    let mut learnt_tf = match &cfg.tf_prefix {
+        Some(p) => Some(tf::Broadcaster::new(&mut node, body, &cfg.frame, p)?),
+        None => None,
+    };
     // rmw_cyclonedds's mapping: each request and reply starts with the client's 64-bit id and
     // the request's sequence number, which the reply echoes.
     let mut ik_server = node
@@ -477,6 +480,15 @@ pub fn run(
         body.dof(),
         cfg.frame
     ));
+    if let Some(b) = &learnt_tf {
+        let ids = b.frame_ids();
+        log.say(&format!(
+            "learnt frames on /tf under '{}': {} frames ({})",
+            ids[0],
+            ids.len() - 1,
+            clip(&ids[1..].join(", "))
+        ));
+    }
     while !stop.load(Ordering::SeqCst) {
         match poll.poll(&mut events, Some(StdDuration::from_millis(100))) {
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
@@ -492,6 +504,11 @@ pub fn run(
                     &r.field,
                     &format!("dropped /joint_states: {r}"),
                 );
+            } else if let Some(b) = &mut learnt_tf {
+                match b.send(body, planner.posture(), m.header.stamp) {
+                    Ok(()) => counts.tf_messages += 1,
+                    Err(e) => log.dropped("/tf", "publish", &format!("publishing /tf: {e}")),
+                }
             }
         }
         while let Some(m) = take(&mut goal_sub, "/bodyschema/goal", &mut counts, &mut log) {
@@ -514,6 +531,20 @@ pub fn run(
         log.say(&l);
     }
     Ok(counts)
+}
+
+/// The node's DDS context: on the domain, on 127.0.0.1 only where asked.
+fn context(cfg: &NodeConfig) -> Result<Context> {
+    if cfg.loopback_only {
+        let dp = DomainParticipantBuilder::new(cfg.domain_id)
+            .with_only_networks([std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)])
+            .build()
+            .map_err(|e| dds("participant", e))?;
+        Context::from_domain_participant(dp).map_err(|e| dds("context", e))
+    } else {
+        Context::with_options(ContextOptions::new().domain_id(cfg.domain_id))
+            .map_err(|e| dds("context", e))
+    }
 }
 
 /// Answers every IK request waiting. One that cannot be decoded has no request id to answer

@@ -105,6 +105,31 @@ pub struct JointTrajectory {
     pub points: Vec<JointTrajectoryPoint>,
 }
 
+/// geometry_msgs/msg/TransformStamped: where `child_frame_id` is in `header.frame_id`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TransformStamped {
+    /// Stamp of the transform and its parent frame.
+    pub header: Header,
+    /// The frame the transform places.
+    pub child_frame_id: String,
+    /// The child frame's pose in the parent frame.
+    pub transform: Transform,
+}
+
+/// tf2_msgs/msg/TFMessage: what `/tf` and `/tf_static` carry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TfMessage {
+    /// The transforms, one per child frame.
+    pub transforms: Vec<TransformStamped>,
+}
+
+/// std_msgs/msg/String: what `/robot_description` carries (the URDF's text).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StringMessage {
+    /// The text.
+    pub data: String,
+}
+
 // MoveIt's IK service, moveit_msgs/srv/GetPositionIK as Jazzy defines it (moveit_msgs 2.6), with
 // every type it nests. Fields the node does not read are still declared: CDR carries no names,
 // so a missing field would shift every later one.

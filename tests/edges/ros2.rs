@@ -447,3 +447,270 @@ fn the_node_serves_moveit_ik_to_a_cyclone_dds_client() {
         rt.last().unwrap(),
     );
 }
+
+/// The description's pose of every frame at `q` (the body's joints; the others at home).
+fn nominal_frame(body: &Body, q: &[f64], frame: &str) -> nalgebra::Isometry3<f64> {
+    let chain = body.chain();
+    let model = chain.model();
+    let mut posture = model.home();
+    for (&j, &v) in chain.joint_indices().iter().zip(q) {
+        posture[j] = v;
+    }
+    let mut poses = vec![nalgebra::Isometry3::identity(); model.joints.len()];
+    model.forward_joints(&posture, &mut poses);
+    model.frame_pose(model.frame_index(frame).unwrap(), &poses)
+}
+
+/// A frame as the peer reports it: parent, translation, rotation (x, y, z, w).
+fn tf_frame(frames: &Value, child: &str) -> (String, [f64; 3], nalgebra::UnitQuaternion<f64>) {
+    let f = frames[child]
+        .as_array()
+        .unwrap_or_else(|| panic!("no frame '{child}' in {frames}"));
+    let v: Vec<f64> = f[1..].iter().map(|x| x.as_f64().unwrap()).collect();
+    let r = nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]);
+    (
+        f[0].as_str().unwrap().to_string(),
+        [v[0], v[1], v[2]],
+        nalgebra::UnitQuaternion::from_quaternion(r),
+    )
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+}
+
+#[test]
+fn the_node_broadcasts_the_learnt_body_on_tf_at_the_joint_state_rate() {
+    // The body `ros2 icub` runs: the iCub's right arm and torso by its shipped chain schema.
+    let body = Body::builtin("icub").shipped().build().unwrap();
+    let n: usize = std::env::var("BODYSCHEMA_ROS2_TF_STATES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(200);
+    let postures = body.random_postures(n, 51);
+    let sc = json!({
+        "joint_names": body.joint_names(),
+        "postures": postures,
+        "period_s": 0.01,
+    });
+    let (r, mode, domain) = run_peer("tf_peer.py", &sc, &["ros2", "icub"], 200);
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
+    assert!(
+        log.contains("learnt frames on /tf under 'learnt/root_link'"),
+        "{log}"
+    );
+    assert_eq!(
+        r["foreign"], 0,
+        "messages for no joint state of ours:\n{log}"
+    );
+    let per = r["per_posture"].as_array().unwrap();
+    let counts: Vec<usize> = per.iter().map(|p| p.as_array().unwrap().len()).collect();
+    // One TFMessage per joint state: none lost, none doubled.
+    assert!(
+        counts.iter().all(|&c| c == 1),
+        "per joint state: {counts:?}"
+    );
+    let hand = body.point_names()[0].to_string();
+    let (mut hand_miss, mut link_miss, mut link_turn) = (0.0f64, 0.0f64, 0.0f64);
+    let mut links = 0;
+    let mut lat = Vec::new();
+    for (p, q) in per.iter().zip(&postures) {
+        let m = &p[0];
+        lat.push(m["latency_us"].as_f64().unwrap());
+        let frames = &m["frames"];
+        // The learnt root hangs from the nominal one, unmoved.
+        let (parent, t, rot) = tf_frame(frames, "learnt/root_link");
+        assert_eq!(parent, "root_link");
+        assert_eq!(t, [0.0; 3]);
+        assert!(rot.angle() < 1e-12);
+        // The hand where the body model the node runs puts it.
+        let (parent, t, _) = tf_frame(frames, &format!("learnt/{hand}"));
+        assert_eq!(parent, "learnt/root_link");
+        hand_miss = hand_miss.max(dist(t, body.fk(q).unwrap()[0]));
+        // Every learnt link near the description's (the schema is learnt, not copied).
+        for (child, v) in frames.as_object().unwrap() {
+            let name = child
+                .strip_prefix("learnt/")
+                .unwrap_or_else(|| panic!("{child}"));
+            if name == "root_link" {
+                continue;
+            }
+            assert_eq!(v[0], "learnt/root_link", "{child}");
+            let (_, t, rot) = tf_frame(frames, child);
+            let nominal = nominal_frame(&body, q, name);
+            link_miss = link_miss.max(dist(t, nominal.translation.vector.into()));
+            link_turn = link_turn.max(rot.angle_to(&nominal.rotation));
+            links += 1;
+        }
+    }
+    assert!(
+        hand_miss < 1e-9,
+        "the learnt hand is {hand_miss:e} m from the model's"
+    );
+    assert!(links >= 2 * n, "{links} link frames in {n} messages");
+    assert!(
+        link_miss < 0.01 && link_turn < 5f64.to_radians(),
+        "a learnt frame is {:.1} mm and {:.2}° from the description's",
+        link_miss * 1e3,
+        link_turn.to_degrees()
+    );
+    lat.sort_by(f64::total_cmp);
+    eprintln!(
+        "ROS 2 /tf over {mode}, domain {domain}: {n} joint states 10 ms apart → {} TFMessages \
+         ({:.2} per joint state) of {} frames, the learnt root's included; joint state → /tf p50 {:.0} µs, p99 {:.0} \
+         µs, max {:.0} µs; learnt frames within {:.1} µm and {:.4}° of the description",
+        counts.iter().sum::<usize>(),
+        counts.iter().sum::<usize>() as f64 / n as f64,
+        per[0][0]["frames"].as_object().unwrap().len(),
+        percentile(&lat, 50.0),
+        percentile(&lat, 99.0),
+        lat.last().unwrap(),
+        link_miss * 1e6,
+        link_turn.to_degrees(),
+    );
+
+    // An MLP schema predicts the hand's position alone: that one frame, turned as the root,
+    // where the network (not the description) puts it.
+    let schema = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/schemas/icub-right_arm_torso-sin3.safetensors"
+    );
+    let mlp = Body::builtin("icub")
+        .chain("right_arm_torso")
+        .schema_file(schema)
+        .build()
+        .unwrap();
+    let postures = mlp.random_postures(20, 52);
+    let sc = json!({"joint_names": mlp.joint_names(), "postures": postures, "period_s": 0.01});
+    let args = [
+        "ros2",
+        "icub",
+        "--chain",
+        "right_arm_torso",
+        "--schema",
+        schema,
+    ];
+    let (r, _, _) = run_peer("tf_peer.py", &sc, &args, 201);
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    let mut off_truth = 0.0f64;
+    for (p, q) in r["per_posture"].as_array().unwrap().iter().zip(&postures) {
+        assert_eq!(p.as_array().unwrap().len(), 1, "{log}");
+        let frames = &p[0]["frames"];
+        let names: Vec<&String> = frames.as_object().unwrap().keys().collect();
+        assert_eq!(names, ["learnt/r_palm", "learnt/root_link"], "{log}");
+        let (parent, t, rot) = tf_frame(frames, "learnt/r_palm");
+        assert_eq!(parent, "learnt/root_link");
+        assert!(rot.angle() < 1e-12);
+        assert!(dist(t, mlp.fk(q).unwrap()[0]) < 1e-9);
+        off_truth = off_truth.max(dist(t, mlp.true_fk(q).unwrap()[0]));
+    }
+    assert!(
+        off_truth > 1e-5,
+        "the MLP's hand is the description's ({off_truth} m)"
+    );
+}
+
+/// A three-joint arm as xacro writes URDFs: comments, a `<texture/>` without a file, and the
+/// `<transmission>`, `<gazebo>` and `<ros2_control>` elements the node passes over.
+const ARM_URDF: &str = r#"<?xml version="1.0" ?>
+<!-- =================================================================================== -->
+<!-- |    This document was autogenerated by xacro from arm.urdf.xacro                   | -->
+<!-- =================================================================================== -->
+<robot name="arm" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <material name="grey"><color rgba="0.5 0.5 0.5 1.0"/><texture/></material>
+  <link name="world"/>
+  <link name="base_link"><visual><geometry><cylinder radius="0.05" length="0.1"/></geometry>
+    <material name="grey"/></visual></link>
+  <link name="upper"/>
+  <link name="fore"/>
+  <link name="tool0"/>
+  <joint name="fixed_base" type="fixed"><parent link="world"/><child link="base_link"/></joint>
+  <joint name="shoulder" type="revolute"><parent link="base_link"/><child link="upper"/>
+    <origin xyz="0 0 0.1" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-2.5" upper="2.5" effort="10" velocity="2"/></joint>
+  <joint name="elbow" type="revolute"><parent link="upper"/><child link="fore"/>
+    <origin xyz="0 0 0.3" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-2" upper="2" effort="10" velocity="2"/></joint>
+  <joint name="wrist" type="revolute"><parent link="fore"/><child link="tool0"/>
+    <origin xyz="0.25 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-2" upper="2" effort="10" velocity="2"/></joint>
+  <transmission name="t_shoulder"><type>transmission_interface/SimpleTransmission</type>
+    <joint name="shoulder"><hardwareInterface>EffortJointInterface</hardwareInterface></joint>
+  </transmission>
+  <gazebo><plugin name="ros2_control" filename="libgazebo_ros2_control.so"/></gazebo>
+  <ros2_control name="arm" type="system"><hardware><plugin>mock/System</plugin></hardware>
+    <joint name="shoulder"><command_interface name="position"/></joint></ros2_control>
+</robot>
+"#;
+
+#[test]
+fn the_node_takes_its_body_from_robot_description_as_a_late_joiner() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("arm.urdf");
+    std::fs::write(&file, ARM_URDF).unwrap();
+    // The body the node builds from the graph: base the URDF's root link, `world`.
+    let body = Body::urdf(&file, "world", "tool0").exact().build().unwrap();
+    let names = body.joint_names();
+    let posture = vec![0.1, 0.2, 0.3];
+    let target = body.fk(&[0.8, 0.6, -0.4]).unwrap()[0];
+    let broken = "<robot name=\"arm\"><link name=\"world\"/><joint name=\"j\" type=\"revolute\">";
+    let sc = json!({
+        // One that does not parse first; robot_state_publisher then publishes a good one.
+        "descriptions": [{"text": broken, "after_s": 0}, {"text": ARM_URDF, "after_s": 1.5}],
+        "expect": "answer",
+        "joint_names": names,
+        "posture": posture,
+        "target": target,
+    });
+    let args = ["ros2", "--tip", "tool0", "--exact", "--no-learnt-tf"];
+    let (r, _, _) = run_peer("description_peer.py", &sc, &args, 300);
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
+    assert!(
+        log.contains("the description on /robot_description does not load:"),
+        "no error for the broken description:\n{log}"
+    );
+    assert!(
+        log.contains("the robot's description from /robot_description:"),
+        "{log}"
+    );
+    assert_eq!(r["frame_id"], "world", "{log}");
+    assert_eq!(r["joint_names"], json!(names));
+    let first: Vec<f64> = serde_json::from_value(r["first"].clone()).unwrap();
+    assert_eq!(first, posture);
+    let last: Vec<f64> = serde_json::from_value(r["last"].clone()).unwrap();
+    let miss = dist(body.true_fk(&last).unwrap()[0], target);
+    assert!(miss < 1e-3, "the motion ends {miss} m from the goal");
+    // --no-learnt-tf: the joint states moved nothing onto /tf.
+    assert!(
+        log.contains(" 0 learnt /tf messages") && !log.contains(" 0 joint states"),
+        "{log}"
+    );
+
+    // Only a description that does not load: the node says why and gives up at its deadline.
+    let sc = json!({
+        "descriptions": [{"text": ARM_URDF.replace("tool0", "flange"), "after_s": 0}],
+        "expect": "exit",
+    });
+    let args = [
+        "ros2",
+        "--tip",
+        "tool0",
+        "--exact",
+        "--robot-description-timeout-s",
+        "3",
+    ];
+    let (r, _, _) = run_peer("description_peer.py", &sc, &args, 301);
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    assert_ne!(r["node_rc"], 0, "node log:\n{log}");
+    assert!(
+        log.contains("no description that loads on /robot_description within 3 s")
+            && log.contains("tool0"),
+        "{log}"
+    );
+}
