@@ -529,7 +529,7 @@ fn the_node_broadcasts_the_learnt_body_on_tf_at_the_joint_state_rate() {
         let (parent, t, _) = tf_frame(frames, &format!("learnt/{hand}"));
         assert_eq!(parent, "learnt/root_link");
         hand_miss = hand_miss.max(dist(t, body.fk(q).unwrap()[0]));
-        // Every learnt link near the description's (the schema is learnt, not copied).
+        // Every learnt frame where the description puts it: this schema is learnt to 1e-6 mm.
         for (child, v) in frames.as_object().unwrap() {
             let name = child
                 .strip_prefix("learnt/")
@@ -551,9 +551,9 @@ fn the_node_broadcasts_the_learnt_body_on_tf_at_the_joint_state_rate() {
     );
     assert!(links >= 2 * n, "{links} link frames in {n} messages");
     assert!(
-        link_miss < 0.01 && link_turn < 5f64.to_radians(),
-        "a learnt frame is {:.1} mm and {:.2}° from the description's",
-        link_miss * 1e3,
+        link_miss < 1e-6 && link_turn < 1e-4,
+        "a learnt frame is {:.3} µm and {:.5}° from the description's",
+        link_miss * 1e6,
         link_turn.to_degrees()
     );
     lat.sort_by(f64::total_cmp);
