@@ -23,6 +23,7 @@ mod pose_mlp;
 mod pose_path;
 mod ros2_ik;
 mod ros2_planner;
+mod ros2_tf;
 mod schema;
 mod shipped_schema;
 mod task_file;
