@@ -113,6 +113,7 @@ fn run_peer(script: &str, sc: &Value, args: &[&str], salt: u32) -> (Value, &'sta
         .join("tests/ros2")
         .join(script);
     let node = env!("CARGO_BIN_EXE_bodyschema");
+    // Distinct salts below 200 keep tests running at once on distinct domains.
     let domain = 1 + (std::process::id() + salt) % 200;
     let py = python();
     let quote = |s: &str| format!("'{}'", s.replace('\'', "'\\''"));
@@ -816,7 +817,7 @@ fn the_node_broadcasts_the_learnt_body_on_tf_at_the_joint_state_rate() {
         "postures": postures,
         "period_s": 0.01,
     });
-    let (r, mode, domain) = run_peer("tf_peer.py", &sc, &["ros2", "icub"], 200);
+    let (r, mode, domain) = run_peer("tf_peer.py", &sc, &["ros2", "icub"], 25);
     let log = r["node_log"].as_str().unwrap();
     assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
     assert_eq!(r["node_rc"], 0, "node log:\n{log}");
@@ -915,7 +916,7 @@ fn the_node_broadcasts_the_learnt_body_on_tf_at_the_joint_state_rate() {
         "--schema",
         schema,
     ];
-    let (r, _, _) = run_peer("tf_peer.py", &sc, &args, 201);
+    let (r, _, _) = run_peer("tf_peer.py", &sc, &args, 50);
     let log = r["node_log"].as_str().unwrap();
     assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
     let mut off_truth = 0.0f64;
@@ -989,7 +990,7 @@ fn the_node_takes_its_body_from_robot_description_as_a_late_joiner() {
         "target": target,
     });
     let args = ["ros2", "--tip", "tool0", "--exact", "--no-learnt-tf"];
-    let (r, _, _) = run_peer("description_peer.py", &sc, &args, 300);
+    let (r, _, _) = run_peer("description_peer.py", &sc, &args, 75);
     let log = r["node_log"].as_str().unwrap();
     assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
     assert_eq!(r["node_rc"], 0, "node log:\n{log}");
@@ -1027,7 +1028,7 @@ fn the_node_takes_its_body_from_robot_description_as_a_late_joiner() {
         "--robot-description-timeout-s",
         "3",
     ];
-    let (r, _, _) = run_peer("description_peer.py", &sc, &args, 301);
+    let (r, _, _) = run_peer("description_peer.py", &sc, &args, 125);
     let log = r["node_log"].as_str().unwrap();
     assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
     assert_ne!(r["node_rc"], 0, "node log:\n{log}");
