@@ -5,7 +5,6 @@
 use super::*;
 use bodyschema::observe::active::LookParams;
 use bodyschema::observe::looking::{Choice, Looker, LookingParams};
-use bodyschema::schema::chain_fit::ChainFitParams;
 use bodyschema::schema::uncertainty::{Observability, PointError};
 use std::sync::Mutex;
 
@@ -78,12 +77,9 @@ impl PyLooker {
         seed: Whole,
     ) -> PyResult<PyLooker> {
         let chain = body.body.chain();
-        let np = bodyschema::schema::ChainSchema::of_chain(chain)
-            .map_err(|e| lib_error("body", e))?
-            .n_params();
         let initial = match initial {
             Some(w) => w.count("initial")?,
-            None => (np * 3 / 2).div_ceil(chain.n_outputs()),
+            None => LookingParams::default_initial(chain).map_err(|e| lib_error("body", e))?,
         };
         let seed = seed.get("seed")?;
         let choice = if active {
@@ -96,15 +92,8 @@ impl PyLooker {
             Choice::Random
         };
         let params = LookingParams {
-            initial,
             batch: batch.count("batch")?,
-            choice,
-            fit: ChainFitParams {
-                seed,
-                ..ChainFitParams::default()
-            },
-            seed,
-            ranges: None,
+            ..LookingParams::new(initial, choice, seed)
         };
         let looker = Looker::new(chain, params).map_err(|e| lib_error("body", e))?;
         Ok(PyLooker {

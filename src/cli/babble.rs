@@ -156,8 +156,6 @@ fn looked(
 ) -> anyhow::Result<bodyschema::observe::Observed> {
     use bodyschema::observe::active::LookParams;
     use bodyschema::observe::looking::{Choice, LookingParams, learn_by_looking};
-    use bodyschema::schema::ChainSchema;
-    use bodyschema::schema::chain_fit::ChainFitParams;
     if a.samples > 100_000 {
         bail!(
             "--samples {} with --active: give at most 100000 looks",
@@ -167,11 +165,10 @@ fn looked(
     if a.batch == 0 || a.batch > 1000 {
         bail!("--batch {}: give 1 to 1000 looks per batch", a.batch);
     }
-    let np = ChainSchema::of_chain(&body.nominal)?.n_params();
-    let initial = (np * 3 / 2).div_ceil(body.nominal.n_outputs());
+    let initial = LookingParams::default_initial(&body.nominal)?;
     if a.samples < initial {
         bail!(
-            "--samples {} with --active: the schema's {np} numbers need at least {initial} looks",
+            "--samples {} with --active: a first fit of the schema needs at least {initial} looks",
             a.samples
         );
     }
@@ -181,19 +178,14 @@ fn looked(
         .filter(|&k| k >= initial)
         .collect();
     checkpoints.push(a.samples);
-    let params = LookingParams {
-        initial,
-        batch: a.batch,
-        choice: Choice::Active(LookParams {
-            seed: a.seed,
-            ..LookParams::default()
-        }),
-        fit: ChainFitParams {
-            seed: a.seed,
-            ..ChainFitParams::default()
-        },
+    let look = LookParams {
         seed: a.seed,
+        ..LookParams::default()
+    };
+    let params = LookingParams {
+        batch: a.batch,
         ranges,
+        ..LookingParams::new(initial, Choice::Active(look), a.seed)
     };
     let run = learn_by_looking(body, camera, &checkpoints, &params)?;
     for c in &run.checkpoints {

@@ -48,6 +48,31 @@ pub struct LookingParams {
     pub ranges: Option<Vec<Limits>>,
 }
 
+impl LookingParams {
+    /// Looks chosen by `choice` after `initial` babbled ones, 5 at a time, the fits and the
+    /// looks seeded by `seed`, over the whole range.
+    pub fn new(initial: usize, choice: Choice, seed: u64) -> LookingParams {
+        LookingParams {
+            initial,
+            batch: 5,
+            choice,
+            fit: ChainFitParams {
+                seed,
+                ..ChainFitParams::default()
+            },
+            seed,
+            ranges: None,
+        }
+    }
+
+    /// Babbled looks enough for a first fit of `chain`'s schema with half as many coordinates
+    /// again as its numbers, so a few dropped or wrong looks still leave more than enough.
+    pub fn default_initial(chain: &Chain) -> Result<usize> {
+        let np = ChainSchema::of_chain(chain)?.n_params();
+        Ok((np * 3 / 2).div_ceil(chain.n_outputs()))
+    }
+}
+
 /// The schema at one checkpoint of the looking.
 #[derive(Debug, Clone)]
 pub struct Checkpoint {

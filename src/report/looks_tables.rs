@@ -3,7 +3,7 @@
 
 use super::{Csv, ReportDir};
 use crate::error::Result;
-use crate::tasks::experiments::looks::{Judged, LooksConfig, LooksResults};
+use crate::tasks::experiments::looks::{BodyLooks, Judged, LooksConfig, LooksResults};
 
 /// The median and the largest of `f` over the runs.
 fn median_max(runs: &[(Judged, Judged)], f: impl Fn(&(Judged, Judged)) -> f64) -> (f64, f64) {
@@ -81,23 +81,21 @@ pub fn write_looks(
             }
         }
     }
-    md += "\nTime to choose one look (the posterior and the choice, batches of ";
-    md += &format!("{}, alone on the machine, median of 7): ", cfg.batch);
-    md += &r
-        .bodies
-        .iter()
-        .map(|b| format!("{} {:.1} ms", b.label, b.plan_ms_alone))
-        .collect::<Vec<_>>()
-        .join(", ");
-    md += ". The runs above choose theirs with the seeds in parallel (`looks.csv`'s plan_ms).\n";
-    md += "\nFirst looks babbled: ";
-    md += &r
-        .bodies
-        .iter()
-        .map(|b| format!("{} {}", b.label, b.initial))
-        .collect::<Vec<_>>()
-        .join(", ");
-    md += ". Per-seed figures: `looks.csv`.\n";
+    let per_body = |f: &dyn Fn(&BodyLooks) -> String| {
+        r.bodies
+            .iter()
+            .map(|b| format!("{} {}", b.label, f(b)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    md += &format!(
+        "\nTime to choose one look (the posterior and the choice, batches of {}, alone on the \
+         machine, median of 7): {}. The runs above choose theirs with the seeds in parallel \
+         (`looks.csv`'s plan_ms).\n\nFirst looks babbled: {}. Per-seed figures: `looks.csv`.\n",
+        cfg.batch,
+        per_body(&|b| format!("{:.1} ms", b.plan_ms_alone)),
+        per_body(&|b| b.initial.to_string())
+    );
     dir.write("looks.md", &md)?;
     dir.write("looks.csv", &csv.finish())?;
     Ok(())

@@ -374,18 +374,10 @@ impl Executor {
                         self.timeout.as_secs_f64()
                     );
                     let id = r.goal_id;
-                    let _ = self.client.cancel_goal(id);
-                    self.end(execution::TIMED_OUT, why)
+                    self.time_out(id, why)
                 }
                 Ok(None) => None,
-                Err(e) => {
-                    let why = format!(
-                        "cannot decode {}'s answer to the goal: {}",
-                        self.action,
-                        clip(&e.to_string())
-                    );
-                    self.end(execution::FAILED, why)
-                }
+                Err(e) => self.undecodable("answer to the goal", &e.to_string()),
             },
             Stage::Running(rq) => match self.client.receive_result(rq) {
                 Ok(Some((status, res))) => {
@@ -404,18 +396,10 @@ impl Executor {
                         self.timeout.as_secs_f64()
                     );
                     let id = r.goal_id;
-                    let _ = self.client.cancel_goal(id);
-                    self.end(execution::TIMED_OUT, why)
+                    self.time_out(id, why)
                 }
                 Ok(None) => None,
-                Err(e) => {
-                    let why = format!(
-                        "cannot decode {}'s result: {}",
-                        self.action,
-                        clip(&e.to_string())
-                    );
-                    self.end(execution::FAILED, why)
-                }
+                Err(e) => self.undecodable("result", &e.to_string()),
             },
         }
     }
@@ -444,6 +428,18 @@ impl Executor {
     }
 
     /// Ends the running goal with `code` and `why`, and returns its result.
+    /// The server was given its time: ask it to cancel, and end the motion as timed out.
+    fn time_out(&mut self, id: GoalId, why: String) -> Option<GoalResult> {
+        let _ = self.client.cancel_goal(id);
+        self.end(execution::TIMED_OUT, why)
+    }
+
+    /// The server's `what` could not be read: end the motion as failed.
+    fn undecodable(&mut self, what: &str, error: &str) -> Option<GoalResult> {
+        let why = format!("cannot decode {}'s {what}: {}", self.action, clip(error));
+        self.end(execution::FAILED, why)
+    }
+
     fn end(&mut self, code: u8, why: String) -> Option<GoalResult> {
         let r = self.running.take()?;
         let mut result = finish(r, code);

@@ -229,15 +229,8 @@ fn a_joint_no_look_moves_is_reported_unidentified_and_its_error_unbounded() {
 
 fn run(b: &RealBody, cam: &Camera, seed: u64, choice: Choice, at: &[usize]) -> Vec<Checkpoint> {
     let params = LookingParams {
-        initial: 14,
         batch: 4,
-        choice,
-        fit: ChainFitParams {
-            seed,
-            ..ChainFitParams::default()
-        },
-        seed,
-        ranges: None,
+        ..LookingParams::new(14, choice, seed)
     };
     learn_by_looking(b, cam, at, &params).unwrap().checkpoints
 }

@@ -1476,3 +1476,64 @@ fn world_assembles_in_a_cell_with_the_learnt_schema_and_the_description() {
         "no-such-scene.toml",
     );
 }
+
+#[test]
+fn babble_chooses_its_own_looks_and_train_and_eval_say_how_sure_the_schema_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("looks.csv");
+    let schema = dir.path().join("looks.safetensors");
+    let (csv_s, schema_s) = (csv.to_str().unwrap(), schema.to_str().unwrap());
+    let real = [
+        "--real",
+        "examples/real/staubli-tx90l-real.toml",
+        "--camera",
+        "examples/real/camera-2deg-20mm.toml",
+    ];
+    let mut args = vec!["babble", "--active", "--samples", "60", "--out", csv_s];
+    args.extend_from_slice(&real);
+    let o = run(&args);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}{err}");
+    assert!(
+        err.contains("60 looks:") && err.contains("33 of 33 numbers identified"),
+        "{err}"
+    );
+    let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
+    // Every look is a motion; a frame with any of the three points dropped (5 % each) is not
+    // written.
+    assert!((35..60).contains(&rows), "{rows} looks kept");
+    let o = run(&["train", "staubli-tx90l", "--data", csv_s, "--out", schema_s]);
+    assert!(o.status.success(), "{:?}", text(&o));
+    let mut args = vec!["eval-schema", "--schema", schema_s, "--samples", "2000"];
+    args.extend_from_slice(&real);
+    let o = run(&args);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}{err}");
+    let number_after = |key: &str| -> f64 {
+        let at = out
+            .find(key)
+            .unwrap_or_else(|| panic!("no '{key}' in {out}"))
+            + key.len();
+        out[at..]
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let made = number_after("schema      RMSE ");
+    let expected = number_after("the schema expects RMSE ");
+    let coverage = number_after("its own 95 % band holds ");
+    assert!(
+        (0.5..2.0).contains(&(made / expected)),
+        "made {made} mm, expected {expected} mm"
+    );
+    assert!(coverage > 85.0, "{out}");
+    fails_with(
+        &["babble", "icub", "--active", "--out", csv_s],
+        "--active chooses where to look at a real body",
+    );
+    let mut args = vec!["babble", "--active", "--samples", "5", "--out", csv_s];
+    args.extend_from_slice(&real);
+    fails_with(&args, "needs at least 8 looks");
+}

@@ -11,7 +11,6 @@ use crate::observe::camera::Camera;
 use crate::observe::looking::{Checkpoint, Choice, LookingParams, learn_by_looking};
 use crate::observe::real_body::RealBody;
 use crate::observe::{Observed, babble_seen};
-use crate::schema::chain_fit::ChainFitParams;
 use crate::schema::uncertainty::Posterior;
 
 /// What the report runs.
@@ -149,23 +148,13 @@ fn body_looks(
     log: Progress,
 ) -> Result<BodyLooks> {
     let body = RealBody::load(&cfg.examples.join(file))?;
-    let np = crate::schema::ChainSchema::of_chain(&body.nominal)?.n_params();
-    // Enough first looks that a few dropped or wrong ones still leave more coordinates than
-    // numbers.
-    let initial = (np * 3 / 2).div_ceil(body.nominal.n_outputs());
+    let initial = LookingParams::default_initial(&body.nominal)?;
     // The real-body report's whole-range readings, seen by a perfect camera at the camera's pose.
     let fresh = babble_seen(&body, &camera.clean(), cfg.eval_samples, 9, None)?;
     let run = |seed: u64, choice: Choice| {
         let params = LookingParams {
-            initial,
             batch: cfg.batch,
-            choice,
-            fit: ChainFitParams {
-                seed,
-                ..ChainFitParams::default()
-            },
-            seed,
-            ranges: None,
+            ..LookingParams::new(initial, choice, seed)
         };
         let cps = learn_by_looking(&body, camera, &cfg.sizes, &params)?.checkpoints;
         cps.iter()
