@@ -21,26 +21,21 @@ SCENARIO: {"joint_names": [...], "limits": [[lo, hi], ...], "frame": "...", "act
            "goal" | "pose_goal" | "cancel", ...}, ...], "latency": {"targets": [...]}}
 """
 
-import json
-import os
 import signal
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
 
-from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import WaitSet
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float64, int8, int32, int64, sequence, uint8, uint16, uint32, uint64
-from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from peer import (Duration, Header, JointState, JointTrajectory, JointTrajectoryPoint, Point, PointStamped,
-                  Pose, PoseStamped, Quaternion, Time, finish, unique_stamp)
-from ik_peer import Transform, Twist
+from ros2_peer_common import (Duration, Header, JointState, JointTrajectory, JointTrajectoryPoint, Point,
+                              PointStamped, Pose, PoseStamped, Quaternion, Time, Transform, Twist, any_sample,
+                              command_line, discover, finish, latched_qos, nan_for_null, reader, reliable_qos,
+                              stamp_key, start_node, to_ns, unique_stamp, writer)
 
 
 @dataclass
@@ -215,10 +210,6 @@ FEEDBACK = 3
 FEEDBACK_ERROR = 0.02
 
 
-def ns(d) -> int:
-    return d.sec * 1_000_000_000 + d.nanosec
-
-
 def empty_point() -> JointTrajectoryPoint:
     return JointTrajectoryPoint([], [], [], [], Duration(0, 0))
 
@@ -233,17 +224,17 @@ class Server:
     def __init__(self, dp, action, qos, status_qos, scenario):
         base = action.rstrip("/")
 
-        def topic(prefix, suffix, ty, q=qos):
-            return Topic(dp, f"{prefix}{base}/_action/{suffix}", ty, qos=q)
+        def name(prefix, suffix):
+            return f"{prefix}{base}/_action/{suffix}"
 
-        self.r_goal = DataReader(dp, topic("rq", "send_goalRequest", SendGoalRequest), qos=qos)
-        self.w_goal = DataWriter(dp, topic("rr", "send_goalReply", SendGoalResponse), qos=qos)
-        self.r_result = DataReader(dp, topic("rq", "get_resultRequest", GetResultRequest), qos=qos)
-        self.w_result = DataWriter(dp, topic("rr", "get_resultReply", GetResultResponse), qos=qos)
-        self.r_cancel = DataReader(dp, topic("rq", "cancel_goalRequest", CancelGoalRequest), qos=qos)
-        self.w_cancel = DataWriter(dp, topic("rr", "cancel_goalReply", CancelGoalResponse), qos=qos)
-        self.w_feedback = DataWriter(dp, topic("rt", "feedback", FeedbackMessage), qos=qos)
-        self.w_status = DataWriter(dp, topic("rt", "status", GoalStatusArray, status_qos), qos=status_qos)
+        self.r_goal = reader(dp, name("rq", "send_goalRequest"), SendGoalRequest, qos)
+        self.w_goal = writer(dp, name("rr", "send_goalReply"), SendGoalResponse, qos)
+        self.r_result = reader(dp, name("rq", "get_resultRequest"), GetResultRequest, qos)
+        self.w_result = writer(dp, name("rr", "get_resultReply"), GetResultResponse, qos)
+        self.r_cancel = reader(dp, name("rq", "cancel_goalRequest"), CancelGoalRequest, qos)
+        self.w_cancel = writer(dp, name("rr", "cancel_goalReply"), CancelGoalResponse, qos)
+        self.w_feedback = writer(dp, name("rt", "feedback"), FeedbackMessage, qos)
+        self.w_status = writer(dp, name("rt", "status"), GoalStatusArray, status_qos)
         self.names = scenario["joint_names"]
         self.limits = scenario["limits"]
         self.posture = None
@@ -260,8 +251,7 @@ class Server:
 
     def attach(self, ws):
         for r in (self.r_goal, self.r_result, self.r_cancel):
-            c = ReadCondition(r, ViewState.Any | InstanceState.Any | SampleState.Any)
-            ws.attach(c)
+            any_sample(ws, r)
 
     def check(self, goal):
         """What is wrong with the trajectory of a goal, in words."""
@@ -269,16 +259,16 @@ class Server:
         problems = []
         if list(t.joint_names) != self.names:
             problems.append(f"joint names {list(t.joint_names)}")
-        if ns(t.header.stamp) != 0:
+        if to_ns(t.header.stamp) != 0:
             problems.append("a non-zero header stamp: the controller would start it then, not now")
         if not t.points:
             problems.append("no points")
         last = -1
         for i, p in enumerate(t.points):
-            if ns(p.time_from_start) <= last:
+            if to_ns(p.time_from_start) <= last:
                 problems.append(f"point {i}: time_from_start does not increase")
                 break
-            last = ns(p.time_from_start)
+            last = to_ns(p.time_from_start)
             if len(p.positions) != len(self.names):
                 problems.append(f"point {i}: {len(p.positions)} positions")
                 break
@@ -327,7 +317,7 @@ class Server:
                 "goal_id": gid, "status": ACCEPTED, "problems": self.check(s.goal),
                 "points": len(t.points),
                 "last": list(t.points[-1].positions) if t.points else [],
-                "last_t_ns": ns(t.points[-1].time_from_start) if t.points else 0,
+                "last_t_ns": to_ns(t.points[-1].time_from_start) if t.points else 0,
                 "step": behaviour.get("name"),
             }
             self.goals[gid] = rec
@@ -388,57 +378,31 @@ class Server:
 
 
 def main() -> int:
-    scenario = json.load(open(sys.argv[1]))
-    node_cmd = sys.argv[sys.argv.index("--") + 1:]
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+    scenario, node_cmd, domain = command_line()
     # ROS 2's default QoS for topics and services: reliable, volatile, keep last 10.
-    qos = Qos(
-        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
-        Policy.Durability.Volatile,
-        Policy.History.KeepLast(10),
-    )
+    qos = reliable_qos()
     # An action's status topic: reliable, transient local, keep last 1.
-    status_qos = Qos(
-        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
-        Policy.Durability.TransientLocal,
-        Policy.History.KeepLast(1),
-    )
-    node = subprocess.Popen(node_cmd, stderr=subprocess.PIPE, text=True)
+    status_qos = latched_qos()
+    node = start_node(node_cmd)
     out = {"steps": [], "latency_us": [], "send_s": [], "unexpected": [], "cancels": []}
     try:
         dp = DomainParticipant(domain)
-        w_js = DataWriter(dp, Topic(dp, "rt/joint_states", JointState, qos=qos), qos=qos)
-        w_goal = DataWriter(dp, Topic(dp, "rt/bodyschema/goal", PointStamped, qos=qos), qos=qos)
-        w_pose = DataWriter(dp, Topic(dp, "rt/bodyschema/pose_goal", PoseStamped, qos=qos), qos=qos)
-        w_cancel = DataWriter(dp, Topic(dp, "rt/bodyschema/cancel", Empty, qos=qos), qos=qos)
-        r_res = DataReader(dp, Topic(dp, "rt/bodyschema/goal_result", GoalResult, qos=qos), qos=qos)
+        w_js = writer(dp, "rt/joint_states", JointState, qos)
+        w_goal = writer(dp, "rt/bodyschema/goal", PointStamped, qos)
+        w_pose = writer(dp, "rt/bodyschema/pose_goal", PoseStamped, qos)
+        w_cancel = writer(dp, "rt/bodyschema/cancel", Empty, qos)
+        r_res = reader(dp, "rt/bodyschema/goal_result", GoalResult, qos)
         server = Server(dp, scenario["action"], qos, status_qos, scenario) if scenario["server"] else None
         endpoints = [w_js, w_goal, w_pose, w_cancel, r_res] + (server.endpoints() if server else [])
-
-        def matched(e):
-            if isinstance(e, DataWriter):
-                return e.get_publication_matched_status().current_count
-            return e.get_subscription_matched_status().current_count
-
-        t0 = time.monotonic()
-        while True:
-            counts = [matched(e) for e in endpoints]
-            if all(c >= 1 for c in counts):
-                break
-            if node.poll() is not None or time.monotonic() - t0 > 60:
-                out["error"] = f"no match with the node after {time.monotonic() - t0:.1f} s: {counts}"
-                return 0
-            time.sleep(0.01)
-        out["discovery_s"] = time.monotonic() - t0
+        t0 = discover(node, endpoints, out)
+        if t0 is None:
+            return 0
         ws = WaitSet(dp)
-        ws.attach(ReadCondition(r_res, ViewState.Any | InstanceState.Any | SampleState.Any))
+        any_sample(ws, r_res)
         if server:
             server.attach(ws)
         results = {}
         arrived = {}
-
-        def key(t):
-            return (t.sec, t.nanosec)
 
         def pump(until, wanted):
             """Serves the action and takes results until every stamp in `wanted` has one, or
@@ -449,8 +413,8 @@ def main() -> int:
                 for s in r_res.take(N=16):
                     if not isinstance(s, GoalResult):
                         continue
-                    results[key(s.header.stamp)] = s
-                    arrived.setdefault(key(s.header.stamp), time.perf_counter_ns())
+                    results[stamp_key(s.header.stamp)] = s
+                    arrived.setdefault(stamp_key(s.header.stamp), time.perf_counter_ns())
                 if all(w in results for w in wanted):
                     return True
                 left = until - time.monotonic()
@@ -473,17 +437,17 @@ def main() -> int:
             stamp = unique_stamp()
             if step.get("server") and server:
                 server.behaviours.append(step)
-            nan = [float("nan") if v is None else v for v in step.get("target", [0, 0, 0])]
+            nan = nan_for_null(step.get("target", [0, 0, 0]))
             sent = time.perf_counter_ns()
             if step["kind"] == "pose_goal":
                 w_pose.write(PoseStamped(Header(stamp, step.get("frame", frame)),
                                          Pose(Point(*nan), Quaternion(0.0, 0.0, 0.0, 1.0))))
             else:
                 w_goal.write(PointStamped(Header(stamp, step.get("frame", frame)), Point(*nan)))
-            return key(stamp), sent
+            return stamp_key(stamp), sent
 
         def joint_state(step):
-            values = [float("nan") if v is None else v for v in step["positions"]]
+            values = nan_for_null(step["positions"])
             w_js.write(JointState(Header(unique_stamp(), ""), step["names"], values, [], []))
             if server and step.get("heard", True):
                 server.posture = values[:len(names)]

@@ -16,23 +16,19 @@ SCENARIO: {"descriptions": [{"text": "<robot ...>", "after_s": 0}, ...], "expect
            "joint_names": [...], "posture": [...], "target": [x, y, z]}
 """
 
-import json
-import os
 import subprocess
 import sys
 import time
 from dataclasses import dataclass
 
-from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import WaitSet
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
-from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from peer import Header, JointState, JointTrajectory, Point, PointStamped, finish, unique_stamp
-from tf_peer import TFMessage
+from ros2_peer_common import (Header, JointState, JointTrajectory, Point, PointStamped, TFMessage, any_sample,
+                              command_line, finish, latched_qos, reader, reliable_qos, start_node,
+                              unique_stamp, wait_for_match, writer)
 
 
 @dataclass
@@ -41,26 +37,16 @@ class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
 
 
 def main() -> int:
-    scenario = json.load(open(sys.argv[1]))
-    node_cmd = sys.argv[sys.argv.index("--") + 1:]
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
-    qos = Qos(
-        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
-        Policy.Durability.Volatile,
-        Policy.History.KeepLast(10),
-    )
+    scenario, node_cmd, domain = command_line()
+    qos = reliable_qos()
     # robot_state_publisher's: reliable, transient local, keep last 1.
-    latched = Qos(
-        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
-        Policy.Durability.TransientLocal,
-        Policy.History.KeepLast(1),
-    )
+    latched = latched_qos()
     out = {"tf_messages": 0}
     dp = DomainParticipant(domain)
-    w_desc = DataWriter(dp, Topic(dp, "rt/robot_description", String, qos=latched), qos=latched)
+    w_desc = writer(dp, "rt/robot_description", String, latched)
     descriptions = scenario["descriptions"]
     w_desc.write(String(descriptions[0]["text"]))
-    node = subprocess.Popen(node_cmd, stderr=subprocess.PIPE, text=True)
+    node = start_node(node_cmd)
     try:
         t0 = time.monotonic()
         for d in descriptions[1:]:
@@ -72,24 +58,15 @@ def main() -> int:
             except subprocess.TimeoutExpired:
                 out["error"] = "the node did not exit"
             return 0
-        w_js = DataWriter(dp, Topic(dp, "rt/joint_states", JointState, qos=qos), qos=qos)
-        w_goal = DataWriter(dp, Topic(dp, "rt/bodyschema/goal", PointStamped, qos=qos), qos=qos)
-        r = DataReader(dp, Topic(dp, "rt/bodyschema/joint_trajectory", JointTrajectory, qos=qos), qos=qos)
-        r_tf = DataReader(dp, Topic(dp, "rt/tf", TFMessage, qos=qos), qos=qos)
-        while True:
-            counts = (w_js.get_publication_matched_status().current_count,
-                      w_goal.get_publication_matched_status().current_count,
-                      r.get_subscription_matched_status().current_count)
-            if all(c >= 1 for c in counts):
-                break
-            if node.poll() is not None or time.monotonic() - t0 > 60:
-                out["error"] = f"no match with the node after {time.monotonic() - t0:.1f} s: {counts}"
-                return 0
-            time.sleep(0.01)
+        w_js = writer(dp, "rt/joint_states", JointState, qos)
+        w_goal = writer(dp, "rt/bodyschema/goal", PointStamped, qos)
+        r = reader(dp, "rt/bodyschema/joint_trajectory", JointTrajectory, qos)
+        r_tf = reader(dp, "rt/tf", TFMessage, qos)
+        if not wait_for_match(node, [w_js, w_goal, r], out, t0):
+            return 0
         out["ready_s"] = time.monotonic() - t0
         ws = WaitSet(dp)
-        cond = ReadCondition(r, ViewState.Any | InstanceState.Any | SampleState.Any)
-        ws.attach(cond)
+        cond = any_sample(ws, r)
         names, posture = scenario["joint_names"], scenario["posture"]
         x, y, z = scenario["target"]
         # Until the node's writer has matched our reader, a reply is lost: ask until one comes.

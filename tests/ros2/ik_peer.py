@@ -15,43 +15,20 @@ SCENARIO: {"cases": [{"name": ..., "frame": ..., "position": [x, y, z],
            "seed": [...], "avoid_collisions": false}, ...], "repeat": N}
 """
 
-import json
-import os
 import random
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
 
-from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import WaitSet
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float32, float64, int32, int64, sequence, uint8, uint32, uint64
-from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from peer import Duration, Header, JointState, JointTrajectory, Point, Pose, PoseStamped, Quaternion, Time, finish
-
-
-@dataclass
-class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
-    x: float64
-    y: float64
-    z: float64
-
-
-@dataclass
-class Transform(IdlStruct, typename="geometry_msgs::msg::dds_::Transform_"):
-    translation: Vector3
-    rotation: Quaternion
-
-
-@dataclass
-class Twist(IdlStruct, typename="geometry_msgs::msg::dds_::Twist_"):
-    linear: Vector3
-    angular: Vector3
+from ros2_peer_common import (Duration, Header, JointState, JointTrajectory, Point, Pose, PoseStamped,
+                              Quaternion, Time, Transform, Twist, Vector3, any_sample, command_line, discover,
+                              finish, nan_for_null, reader, reliable_qos, start_node, writer)
 
 
 @dataclass
@@ -244,8 +221,7 @@ def empty_header() -> Header:
 
 
 def request(case, guid, seq) -> GetPositionIKRequest:
-    # JSON has no NaN: null stands for one.
-    values = [float("nan") if v is None else v for v in case.get("seed", [])]
+    values = nan_for_null(case.get("seed", []))
     seed = JointState(empty_header(), case.get("seed_names", []), values, [], [])
     state = RobotState(seed, MultiDOFJointState(empty_header(), [], [], [], []), [], False)
     goal = PoseStamped(Header(Time(0, seq), case["frame"]),
@@ -265,35 +241,20 @@ def request(case, guid, seq) -> GetPositionIKRequest:
 
 
 def main() -> int:
-    scenario = json.load(open(sys.argv[1]))
-    node_cmd = sys.argv[sys.argv.index("--") + 1:]
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+    scenario, node_cmd, domain = command_line()
     # rmw_qos_profile_services_default: reliable, volatile, keep last 10.
-    qos = Qos(
-        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
-        Policy.Durability.Volatile,
-        Policy.History.KeepLast(10),
-    )
-    node = subprocess.Popen(node_cmd, stderr=subprocess.PIPE, text=True)
+    qos = reliable_qos()
+    node = start_node(node_cmd)
     out = {"replies": [], "round_trip_us": [], "missing": 0}
     try:
         dp = DomainParticipant(domain)
-        w = DataWriter(dp, Topic(dp, "rq/compute_ikRequest", GetPositionIKRequest, qos=qos), qos=qos)
-        r = DataReader(dp, Topic(dp, "rr/compute_ikReply", GetPositionIKResponse, qos=qos), qos=qos)
-        t0 = time.monotonic()
-        while True:
-            counts = (w.get_publication_matched_status().current_count,
-                      r.get_subscription_matched_status().current_count)
-            if all(c >= 1 for c in counts):
-                break
-            if node.poll() is not None or time.monotonic() - t0 > 60:
-                out["error"] = f"no match with the node after {time.monotonic() - t0:.1f} s: {counts}"
-                return 0
-            time.sleep(0.01)
-        out["discovery_s"] = time.monotonic() - t0
+        w = writer(dp, "rq/compute_ikRequest", GetPositionIKRequest, qos)
+        r = reader(dp, "rr/compute_ikReply", GetPositionIKResponse, qos)
+        t0 = discover(node, [w, r], out)
+        if t0 is None:
+            return 0
         ws = WaitSet(dp)
-        cond = ReadCondition(r, ViewState.Any | InstanceState.Any | SampleState.Any)
-        ws.attach(cond)
+        cond = any_sample(ws, r)
         guid = random.getrandbits(64)
         seq = [0]
 

@@ -15,160 +15,34 @@ SCENARIO: {"joint_names": [...], "posture": [...], "targets": [[x, y, z], ...],
            "flood": {"goals": N, "frame_bytes": B}}
 """
 
-import json
-import os
-import signal
-import subprocess
 import sys
 import time
-from dataclasses import dataclass
 
-from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import WaitSet
 from cyclonedds.domain import DomainParticipant
-from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import float64, int32, sequence, uint32
-from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
+from ros2_peer_common import (Header, JointState, JointTrajectory, Point, PointStamped, Pose, PoseStamped,
+                              Quaternion, any_sample, command_line, discover, finish, reader, reliable_qos,
+                              stamp_key, start_node, unique_stamp, writer)
 
-@dataclass
-class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class Duration(IdlStruct, typename="builtin_interfaces::msg::dds_::Duration_"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
-    stamp: Time
-    frame_id: str
-
-
-@dataclass
-class JointState(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
-    header: Header
-    name: sequence[str]
-    position: sequence[float64]
-    velocity: sequence[float64]
-    effort: sequence[float64]
-
-
-@dataclass
-class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
-    x: float64
-    y: float64
-    z: float64
-
-
-@dataclass
-class PointStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PointStamped_"):
-    header: Header
-    point: Point
-
-
-@dataclass
-class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
-    x: float64
-    y: float64
-    z: float64
-    w: float64
-
-
-@dataclass
-class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
-    position: Point
-    orientation: Quaternion
-
-
-@dataclass
-class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
-    header: Header
-    pose: Pose
-
-
-@dataclass
-class JointTrajectoryPoint(IdlStruct, typename="trajectory_msgs::msg::dds_::JointTrajectoryPoint_"):
-    positions: sequence[float64]
-    velocities: sequence[float64]
-    accelerations: sequence[float64]
-    effort: sequence[float64]
-    time_from_start: Duration
-
-
-@dataclass
-class JointTrajectory(IdlStruct, typename="trajectory_msgs::msg::dds_::JointTrajectory_"):
-    header: Header
-    joint_names: sequence[str]
-    points: sequence[JointTrajectoryPoint]
-
-
-_last_ns = [0]
-
-
-def unique_stamp() -> Time:
-    """Now, and never the same stamp twice: the node echoes it, so replies match goals."""
-    ns = max(time.time_ns(), _last_ns[0] + 1)
-    _last_ns[0] = ns
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-
-def finish(node, out):
-    """Stops the node as Ctrl-C would, and prints `out` with its log and exit status."""
-    if node.poll() is None:
-        node.send_signal(signal.SIGINT)
-    try:
-        _, err = node.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        node.kill()
-        _, err = node.communicate()
-    out["node_log"] = err
-    out["node_rc"] = node.returncode
-    print(json.dumps(out))
 
 def main() -> int:
-    scenario = json.load(open(sys.argv[1]))
-    node_cmd = sys.argv[sys.argv.index("--") + 1:]
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
-    # ROS 2's default QoS: reliable, volatile, keep last 10 (Cyclone's default reader is
-    # best effort, so it is spelt out).
-    qos = Qos(
-        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
-        Policy.Durability.Volatile,
-        Policy.History.KeepLast(10),
-    )
-    node = subprocess.Popen(node_cmd, stderr=subprocess.PIPE, text=True)
+    scenario, node_cmd, domain = command_line()
+    qos = reliable_qos()
+    node = start_node(node_cmd)
     out = {"answers": [], "latency_us": [], "unexpected": [], "missing": 0}
     try:
         dp = DomainParticipant(domain)
-        w_js = DataWriter(dp, Topic(dp, "rt/joint_states", JointState, qos=qos), qos=qos)
-        w_goal = DataWriter(dp, Topic(dp, "rt/bodyschema/goal", PointStamped, qos=qos), qos=qos)
-        w_pose = DataWriter(dp, Topic(dp, "rt/bodyschema/pose_goal", PoseStamped, qos=qos), qos=qos)
-        r_traj = DataReader(
-            dp, Topic(dp, "rt/bodyschema/joint_trajectory", JointTrajectory, qos=qos), qos=qos)
-        t0 = time.monotonic()
-        while True:
-            counts = (w_js.get_publication_matched_status().current_count,
-                      w_goal.get_publication_matched_status().current_count,
-                      w_pose.get_publication_matched_status().current_count,
-                      r_traj.get_subscription_matched_status().current_count)
-            if all(c >= 1 for c in counts):
-                break
-            if node.poll() is not None or time.monotonic() - t0 > 60:
-                out["error"] = f"no match with the node after {time.monotonic() - t0:.1f} s: {counts}"
-                return 0
-            time.sleep(0.01)
-        out["discovery_s"] = time.monotonic() - t0
+        w_js = writer(dp, "rt/joint_states", JointState, qos)
+        w_goal = writer(dp, "rt/bodyschema/goal", PointStamped, qos)
+        w_pose = writer(dp, "rt/bodyschema/pose_goal", PoseStamped, qos)
+        r_traj = reader(dp, "rt/bodyschema/joint_trajectory", JointTrajectory, qos)
+        t0 = discover(node, [w_js, w_goal, w_pose, r_traj], out)
+        if t0 is None:
+            return 0
         ws = WaitSet(dp)
-        cond = ReadCondition(r_traj, ViewState.Any | InstanceState.Any | SampleState.Any)
-        ws.attach(cond)
+        cond = any_sample(ws, r_traj)
         pending = {}
 
         def collect(stamp, timeout_s):
@@ -176,17 +50,13 @@ def main() -> int:
             deadline = time.monotonic() + timeout_s
             while True:
                 for s in r_traj.take(N=16, condition=cond):
-                    key = (s.header.stamp.sec, s.header.stamp.nanosec)
-                    pending[key] = s
+                    pending[stamp_key(s.header.stamp)] = s
                 if stamp in pending:
                     return pending.pop(stamp)
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return None
                 ws.wait(duration(seconds=left))
-
-        def key(t):
-            return (t.sec, t.nanosec)
 
         def as_dict(tr):
             return {
@@ -219,13 +89,13 @@ def main() -> int:
         w_js.write(JointState(Header(unique_stamp(), ""), names + ["l_elbow"], posture + [0.3],
                               [], []))
         for g in bad_goals:
-            if collect(key(g.header.stamp), 0.3) is not None:
+            if collect(stamp_key(g.header.stamp), 0.3) is not None:
                 out["unexpected"].append("a reply to a bad goal")
         for t in scenario["targets"]:
             g = PointStamped(Header(unique_stamp(), frame), Point(*t))
             sent = time.perf_counter_ns()
             w_goal.write(g)
-            tr = collect(key(g.header.stamp), 5.0)
+            tr = collect(stamp_key(g.header.stamp), 5.0)
             if tr is None:
                 out["missing"] += 1
                 out["answers"].append(None)
@@ -237,7 +107,7 @@ def main() -> int:
             p = PoseStamped(Header(unique_stamp(), frame),
                             Pose(Point(*pose["position"]), Quaternion(*pose["quaternion_xyzw"])))
             w_pose.write(p)
-            tr = collect(key(p.header.stamp), 5.0)
+            tr = collect(stamp_key(p.header.stamp), 5.0)
             out["pose_answer"] = as_dict(tr) if tr is not None else None
         # A flood of goals in a frame the node does not know, each frame_id of this many bytes:
         # the node must drop them all and log a few lines, not one line each.

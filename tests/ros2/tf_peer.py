@@ -16,40 +16,15 @@ the node's log and exit code.
 SCENARIO: {"joint_names": [...], "postures": [[...], ...], "period_s": 0.01}
 """
 
-import json
-import os
-import subprocess
 import sys
 import time
-from dataclasses import dataclass
 
-from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import Policy, WaitSet
 from cyclonedds.domain import DomainParticipant
-from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import sequence
-from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from ik_peer import Transform
-from peer import Header, JointState, finish, unique_stamp
-
-
-@dataclass
-class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformStamped_"):
-    header: Header
-    child_frame_id: str
-    transform: Transform
-
-
-@dataclass
-class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
-    transforms: sequence[TransformStamped]
-
-
-def stamp_ns(t) -> int:
-    return t.sec * 1_000_000_000 + t.nanosec
+from ros2_peer_common import (Header, JointState, TFMessage, any_sample, command_line, discover, finish,
+                              reader, reliable_qos, start_node, to_ns, unique_stamp, writer)
 
 
 def frames(m: TFMessage) -> dict:
@@ -62,42 +37,23 @@ def frames(m: TFMessage) -> dict:
 
 
 def main() -> int:
-    scenario = json.load(open(sys.argv[1]))
-    node_cmd = sys.argv[sys.argv.index("--") + 1:]
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
-    qos = Qos(
-        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
-        Policy.Durability.Volatile,
-        Policy.History.KeepLast(10),
-    )
+    scenario, node_cmd, domain = command_line()
+    qos = reliable_qos()
     # tf2_ros's listener keeps 100; every message is kept here, to count them all.
-    tf_qos = Qos(
-        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
-        Policy.Durability.Volatile,
-        Policy.History.KeepAll,
-    )
-    node = subprocess.Popen(node_cmd, stderr=subprocess.PIPE, text=True)
+    tf_qos = reliable_qos(history=Policy.History.KeepAll)
+    node = start_node(node_cmd)
     names = scenario["joint_names"]
     postures = scenario["postures"]
     out = {"per_posture": [[] for _ in postures], "foreign": 0}
     try:
         dp = DomainParticipant(domain)
-        w = DataWriter(dp, Topic(dp, "rt/joint_states", JointState, qos=qos), qos=qos)
-        r = DataReader(dp, Topic(dp, "rt/tf", TFMessage, qos=tf_qos), qos=tf_qos)
-        t0 = time.monotonic()
-        while True:
-            counts = (w.get_publication_matched_status().current_count,
-                      r.get_subscription_matched_status().current_count)
-            if all(c >= 1 for c in counts):
-                break
-            if node.poll() is not None or time.monotonic() - t0 > 60:
-                out["error"] = f"no match with the node after {time.monotonic() - t0:.1f} s: {counts}"
-                return 0
-            time.sleep(0.01)
-        out["discovery_s"] = time.monotonic() - t0
+        w = writer(dp, "rt/joint_states", JointState, qos)
+        r = reader(dp, "rt/tf", TFMessage, tf_qos)
+        t0 = discover(node, [w, r], out)
+        if t0 is None:
+            return 0
         ws = WaitSet(dp)
-        cond = ReadCondition(r, ViewState.Any | InstanceState.Any | SampleState.Any)
-        ws.attach(cond)
+        cond = any_sample(ws, r)
 
         def state(q, stamp):
             return JointState(Header(stamp, ""), names, q, [], [])
@@ -125,7 +81,7 @@ def main() -> int:
             got = 0
             for m in r.take(N=100, condition=cond):
                 now = time.perf_counter_ns()
-                k = sent.get(stamp_ns(m.transforms[0].header.stamp)) if m.transforms else None
+                k = sent.get(to_ns(m.transforms[0].header.stamp)) if m.transforms else None
                 if k is None:
                     out["foreign"] += 1
                     continue
@@ -140,7 +96,7 @@ def main() -> int:
         t_send = time.monotonic()
         for i, q in enumerate(postures):
             stamp = unique_stamp()
-            sent[stamp_ns(stamp)] = (i, time.perf_counter_ns())
+            sent[to_ns(stamp)] = (i, time.perf_counter_ns())
             w.write(state(q, stamp))
             slot = t_send + (i + 1) * period
             while not out["per_posture"][i]:
