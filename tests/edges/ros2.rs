@@ -486,6 +486,35 @@ fn steps_by_name(r: &Value) -> std::collections::HashMap<String, Value> {
         .collect()
 }
 
+/// The GoalResult of the step `name` of `steps` (see `steps_by_name`), which must have one.
+fn step_result(steps: &std::collections::HashMap<String, Value>, name: &str, log: &str) -> Value {
+    let v = &steps[name]["result"];
+    assert!(!v.is_null(), "no result for '{name}':\n{log}");
+    v.clone()
+}
+
+/// The node's arguments against `action_peer.py`: the action client, which gives up on a goal
+/// the server does not answer within 0.5 s.
+const ACTION_ARGS: [&str; 7] = [
+    "ros2",
+    "icub",
+    "--exact",
+    "--follow-joint-trajectory",
+    ACTION,
+    "--action-timeout-s",
+    "0.5",
+];
+
+/// `run_peer` with `action_peer.py` and `ACTION_ARGS`, for a peer that met no error and a node
+/// that exited cleanly.
+fn run_action_peer(sc: &Value, salt: u32) -> (Value, &'static str, u32) {
+    let (r, mode, domain) = run_peer("action_peer.py", sc, &ACTION_ARGS, salt);
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
+    (r, mode, domain)
+}
+
 fn icub_exact() -> Body {
     Body::builtin("icub")
         .chain("right_arm_torso")
@@ -547,26 +576,11 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
     let mut steps = steps;
     steps[12].as_object_mut().unwrap().remove("server");
     let sc = action_scenario(&body, true, (&posture, latency[0]), steps, &latency);
-    let args = [
-        "ros2",
-        "icub",
-        "--exact",
-        "--follow-joint-trajectory",
-        ACTION,
-        "--action-timeout-s",
-        "0.5",
-    ];
-    let (r, mode, domain) = run_peer("action_peer.py", &sc, &args, 150);
+    let (r, mode, domain) = run_action_peer(&sc, 150);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     assert_eq!(r["unexpected"], json!([]), "node log:\n{log}");
     let s = steps_by_name(&r);
-    let result = |name: &str| {
-        let v = &s[name]["result"];
-        assert!(!v.is_null(), "no result for '{name}':\n{log}");
-        v.clone()
-    };
+    let result = |name: &str| step_result(&s, name, log);
     let cancels: Vec<String> = serde_json::from_value(r["cancels"].clone()).unwrap();
     let goal_id = |name: &str| s[name]["server"]["goal_id"].as_str().unwrap().to_string();
 
@@ -714,25 +728,10 @@ fn the_node_answers_bad_input_and_times_out_without_an_action_server() {
         {"name": "unreachable", "kind": "goal", "target": [2.0, 0.0, 0.0]},
     ]);
     let sc = action_scenario(&body, false, (&posture, targets[0]), steps, &[]);
-    let args = [
-        "ros2",
-        "icub",
-        "--exact",
-        "--follow-joint-trajectory",
-        ACTION,
-        "--action-timeout-s",
-        "0.5",
-    ];
-    let (r, _, _) = run_peer("action_peer.py", &sc, &args, 175);
+    let (r, _, _) = run_action_peer(&sc, 175);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     let s = steps_by_name(&r);
-    let result = |name: &str| {
-        let v = &s[name]["result"];
-        assert!(!v.is_null(), "no result for '{name}':\n{log}");
-        v.clone()
-    };
+    let result = |name: &str| step_result(&s, name, log);
     let u = result("unknown_joints");
     assert_eq!(u["plan"], 3, "{u}");
     assert_eq!(u["field"], "joint_states.name", "{u}");
