@@ -78,11 +78,7 @@ fn scenario(body: &Body, pose_body: &Body) -> Value {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(40);
-    let targets: Vec<[f64; 3]> = body
-        .random_postures(goals, 32)
-        .iter()
-        .map(|q| body.fk(q).unwrap()[0])
-        .collect();
+    let targets = reachable_targets(body, goals, 32);
     // A pose the hand takes at some posture, by its markers.
     let q = &pose_body.random_postures(1, 33)[0];
     let (position, quaternion) = hand_pose(pose_body, q);
@@ -99,6 +95,14 @@ fn scenario(body: &Body, pose_body: &Body) -> Value {
         // 1 MB frame_ids, as a log-flooding peer would send them.
         "flood": {"goals": 200, "frame_bytes": 1_000_000},
     })
+}
+
+/// `n` points the hand reaches: its position at `n` random postures from `seed`.
+fn reachable_targets(body: &Body, n: usize, seed: u64) -> Vec<[f64; 3]> {
+    body.random_postures(n, seed)
+        .iter()
+        .map(|q| body.fk(q).unwrap()[0])
+        .collect()
 }
 
 /// Runs the peer `script` (in tests/ros2) with scenario `sc` against the node started with
@@ -528,20 +532,12 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
     let body = icub_exact();
     let names: Vec<String> = body.joint_names().iter().map(|s| s.to_string()).collect();
     let posture = body.random_postures(1, 51).remove(0);
-    let targets: Vec<[f64; 3]> = body
-        .random_postures(8, 52)
-        .iter()
-        .map(|q| body.fk(q).unwrap()[0])
-        .collect();
+    let targets = reachable_targets(&body, 8, 52);
     let calls: usize = std::env::var("BODYSCHEMA_ROS2_ACTION_GOALS")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(30);
-    let latency: Vec<[f64; 3]> = body
-        .random_postures(calls, 53)
-        .iter()
-        .map(|q| body.fk(q).unwrap()[0])
-        .collect();
+    let latency = reachable_targets(&body, calls, 53);
     let mut whole_names = names.clone();
     whole_names.push("l_elbow".into());
     let mut whole = posture.clone();
@@ -713,11 +709,7 @@ fn the_node_answers_bad_input_and_times_out_without_an_action_server() {
     let body = icub_exact();
     let names: Vec<String> = body.joint_names().iter().map(|s| s.to_string()).collect();
     let posture = body.random_postures(1, 61).remove(0);
-    let targets: Vec<[f64; 3]> = body
-        .random_postures(2, 62)
-        .iter()
-        .map(|q| body.fk(q).unwrap()[0])
-        .collect();
+    let targets = reachable_targets(&body, 2, 62);
     let steps = json!([
         // A joint state of another robot's joints: goals cannot start from it.
         {"kind": "joint_state", "names": ["no_such_joint"], "positions": [0.0], "heard": false},
