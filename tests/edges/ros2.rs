@@ -178,6 +178,15 @@ fn run_peer(script: &str, sc: &Value, args: &[&str], salt: u32) -> (Value, &'sta
     (r, mode, domain)
 }
 
+/// `run_peer`, for a peer that met no error and a node that exited cleanly.
+fn run_peer_ok(script: &str, sc: &Value, args: &[&str], salt: u32) -> (Value, &'static str, u32) {
+    let (r, mode, domain) = run_peer(script, sc, args, salt);
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
+    (r, mode, domain)
+}
+
 fn state(names: &[String], posture: &[f64]) -> bodyschema::ros2::msg::JointState {
     bodyschema::ros2::msg::JointState {
         header: header(),
@@ -235,10 +244,8 @@ fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
         "--rate-hz",
         &rate,
     ];
-    let (r, mode, domain) = run_peer("peer.py", &sc, &node_args, 0);
+    let (r, mode, domain) = run_peer_ok("peer.py", &sc, &node_args, 0);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     // Each bad message was logged with its field and dropped; the node kept running.
     for field in [
         "dropped /joint_states: name:",
@@ -391,10 +398,8 @@ fn the_node_serves_moveit_ik_to_a_cyclone_dds_client() {
         "repeat": calls,
     });
     let args = ["ros2", "icub", "--exact", "--pose-goals"];
-    let (r, mode, domain) = run_peer("ik_peer.py", &sc, &args, 100);
+    let (r, mode, domain) = run_peer_ok("ik_peer.py", &sc, &args, 100);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     assert_eq!(r["missing"], 0, "requests without a reply:\n{log}");
     let replies = r["replies"].as_array().unwrap();
     let want = [
@@ -509,14 +514,9 @@ const ACTION_ARGS: [&str; 7] = [
     "0.5",
 ];
 
-/// `run_peer` with `action_peer.py` and `ACTION_ARGS`, for a peer that met no error and a node
-/// that exited cleanly.
+/// `run_peer_ok` with `action_peer.py` and `ACTION_ARGS`.
 fn run_action_peer(sc: &Value, salt: u32) -> (Value, &'static str, u32) {
-    let (r, mode, domain) = run_peer("action_peer.py", sc, &ACTION_ARGS, salt);
-    let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
-    (r, mode, domain)
+    run_peer_ok("action_peer.py", sc, &ACTION_ARGS, salt)
 }
 
 fn icub_exact() -> Body {
@@ -808,10 +808,8 @@ fn the_node_broadcasts_the_learnt_body_on_tf_at_the_joint_state_rate() {
         "postures": postures,
         "period_s": 0.01,
     });
-    let (r, mode, domain) = run_peer("tf_peer.py", &sc, &["ros2", "icub"], 25);
+    let (r, mode, domain) = run_peer_ok("tf_peer.py", &sc, &["ros2", "icub"], 25);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     assert!(
         log.contains("learnt frames on /tf under 'learnt/root_link'"),
         "{log}"
@@ -981,10 +979,8 @@ fn the_node_takes_its_body_from_robot_description_as_a_late_joiner() {
         "target": target,
     });
     let args = ["ros2", "--tip", "tool0", "--exact", "--no-learnt-tf"];
-    let (r, _, _) = run_peer("description_peer.py", &sc, &args, 75);
+    let (r, _, _) = run_peer_ok("description_peer.py", &sc, &args, 75);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     assert!(
         log.contains("the description on /robot_description does not load:"),
         "no error for the broken description:\n{log}"
