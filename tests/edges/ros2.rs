@@ -78,11 +78,7 @@ fn scenario(body: &Body, pose_body: &Body) -> Value {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(40);
-    let targets: Vec<[f64; 3]> = body
-        .random_postures(goals, 32)
-        .iter()
-        .map(|q| body.fk(q).unwrap()[0])
-        .collect();
+    let targets = reachable_targets(body, goals, 32);
     // A pose the hand takes at some posture, by its markers.
     let q = &pose_body.random_postures(1, 33)[0];
     let (position, quaternion) = hand_pose(pose_body, q);
@@ -99,6 +95,14 @@ fn scenario(body: &Body, pose_body: &Body) -> Value {
         // 1 MB frame_ids, as a log-flooding peer would send them.
         "flood": {"goals": 200, "frame_bytes": 1_000_000},
     })
+}
+
+/// `n` points the hand reaches: its position at `n` random postures from `seed`.
+fn reachable_targets(body: &Body, n: usize, seed: u64) -> Vec<[f64; 3]> {
+    body.random_postures(n, seed)
+        .iter()
+        .map(|q| body.fk(q).unwrap()[0])
+        .collect()
 }
 
 /// Runs the peer `script` (in tests/ros2) with scenario `sc` against the node started with
@@ -174,6 +178,15 @@ fn run_peer(script: &str, sc: &Value, args: &[&str], salt: u32) -> (Value, &'sta
     (r, mode, domain)
 }
 
+/// `run_peer`, for a peer that met no error and a node that exited cleanly.
+fn run_peer_ok(script: &str, sc: &Value, args: &[&str], salt: u32) -> (Value, &'static str, u32) {
+    let (r, mode, domain) = run_peer(script, sc, args, salt);
+    let log = r["node_log"].as_str().unwrap();
+    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
+    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
+    (r, mode, domain)
+}
+
 fn state(names: &[String], posture: &[f64]) -> bodyschema::ros2::msg::JointState {
     bodyschema::ros2::msg::JointState {
         header: header(),
@@ -231,10 +244,8 @@ fn the_node_answers_a_cyclone_dds_peer_and_drops_bad_messages() {
         "--rate-hz",
         &rate,
     ];
-    let (r, mode, domain) = run_peer("peer.py", &sc, &node_args, 0);
+    let (r, mode, domain) = run_peer_ok("peer.py", &sc, &node_args, 0);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     // Each bad message was logged with its field and dropped; the node kept running.
     for field in [
         "dropped /joint_states: name:",
@@ -387,10 +398,8 @@ fn the_node_serves_moveit_ik_to_a_cyclone_dds_client() {
         "repeat": calls,
     });
     let args = ["ros2", "icub", "--exact", "--pose-goals"];
-    let (r, mode, domain) = run_peer("ik_peer.py", &sc, &args, 100);
+    let (r, mode, domain) = run_peer_ok("ik_peer.py", &sc, &args, 100);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     assert_eq!(r["missing"], 0, "requests without a reply:\n{log}");
     let replies = r["replies"].as_array().unwrap();
     let want = [
@@ -486,6 +495,30 @@ fn steps_by_name(r: &Value) -> std::collections::HashMap<String, Value> {
         .collect()
 }
 
+/// The GoalResult of the step `name` of `steps` (see `steps_by_name`), which must have one.
+fn step_result(steps: &std::collections::HashMap<String, Value>, name: &str, log: &str) -> Value {
+    let v = &steps[name]["result"];
+    assert!(!v.is_null(), "no result for '{name}':\n{log}");
+    v.clone()
+}
+
+/// The node's arguments against `action_peer.py`: the action client, which gives up on a goal
+/// the server does not answer within 0.5 s.
+const ACTION_ARGS: [&str; 7] = [
+    "ros2",
+    "icub",
+    "--exact",
+    "--follow-joint-trajectory",
+    ACTION,
+    "--action-timeout-s",
+    "0.5",
+];
+
+/// `run_peer_ok` with `action_peer.py` and `ACTION_ARGS`.
+fn run_action_peer(sc: &Value, salt: u32) -> (Value, &'static str, u32) {
+    run_peer_ok("action_peer.py", sc, &ACTION_ARGS, salt)
+}
+
 fn icub_exact() -> Body {
     Body::builtin("icub")
         .chain("right_arm_torso")
@@ -499,20 +532,12 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
     let body = icub_exact();
     let names: Vec<String> = body.joint_names().iter().map(|s| s.to_string()).collect();
     let posture = body.random_postures(1, 51).remove(0);
-    let targets: Vec<[f64; 3]> = body
-        .random_postures(8, 52)
-        .iter()
-        .map(|q| body.fk(q).unwrap()[0])
-        .collect();
+    let targets = reachable_targets(&body, 8, 52);
     let calls: usize = std::env::var("BODYSCHEMA_ROS2_ACTION_GOALS")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(30);
-    let latency: Vec<[f64; 3]> = body
-        .random_postures(calls, 53)
-        .iter()
-        .map(|q| body.fk(q).unwrap()[0])
-        .collect();
+    let latency = reachable_targets(&body, calls, 53);
     let mut whole_names = names.clone();
     whole_names.push("l_elbow".into());
     let mut whole = posture.clone();
@@ -547,26 +572,11 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
     let mut steps = steps;
     steps[12].as_object_mut().unwrap().remove("server");
     let sc = action_scenario(&body, true, (&posture, latency[0]), steps, &latency);
-    let args = [
-        "ros2",
-        "icub",
-        "--exact",
-        "--follow-joint-trajectory",
-        ACTION,
-        "--action-timeout-s",
-        "0.5",
-    ];
-    let (r, mode, domain) = run_peer("action_peer.py", &sc, &args, 150);
+    let (r, mode, domain) = run_action_peer(&sc, 150);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     assert_eq!(r["unexpected"], json!([]), "node log:\n{log}");
     let s = steps_by_name(&r);
-    let result = |name: &str| {
-        let v = &s[name]["result"];
-        assert!(!v.is_null(), "no result for '{name}':\n{log}");
-        v.clone()
-    };
+    let result = |name: &str| step_result(&s, name, log);
     let cancels: Vec<String> = serde_json::from_value(r["cancels"].clone()).unwrap();
     let goal_id = |name: &str| s[name]["server"]["goal_id"].as_str().unwrap().to_string();
 
@@ -699,11 +709,7 @@ fn the_node_answers_bad_input_and_times_out_without_an_action_server() {
     let body = icub_exact();
     let names: Vec<String> = body.joint_names().iter().map(|s| s.to_string()).collect();
     let posture = body.random_postures(1, 61).remove(0);
-    let targets: Vec<[f64; 3]> = body
-        .random_postures(2, 62)
-        .iter()
-        .map(|q| body.fk(q).unwrap()[0])
-        .collect();
+    let targets = reachable_targets(&body, 2, 62);
     let steps = json!([
         // A joint state of another robot's joints: goals cannot start from it.
         {"kind": "joint_state", "names": ["no_such_joint"], "positions": [0.0], "heard": false},
@@ -714,25 +720,10 @@ fn the_node_answers_bad_input_and_times_out_without_an_action_server() {
         {"name": "unreachable", "kind": "goal", "target": [2.0, 0.0, 0.0]},
     ]);
     let sc = action_scenario(&body, false, (&posture, targets[0]), steps, &[]);
-    let args = [
-        "ros2",
-        "icub",
-        "--exact",
-        "--follow-joint-trajectory",
-        ACTION,
-        "--action-timeout-s",
-        "0.5",
-    ];
-    let (r, _, _) = run_peer("action_peer.py", &sc, &args, 175);
+    let (r, _, _) = run_action_peer(&sc, 175);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     let s = steps_by_name(&r);
-    let result = |name: &str| {
-        let v = &s[name]["result"];
-        assert!(!v.is_null(), "no result for '{name}':\n{log}");
-        v.clone()
-    };
+    let result = |name: &str| step_result(&s, name, log);
     let u = result("unknown_joints");
     assert_eq!(u["plan"], 3, "{u}");
     assert_eq!(u["field"], "joint_states.name", "{u}");
@@ -817,10 +808,8 @@ fn the_node_broadcasts_the_learnt_body_on_tf_at_the_joint_state_rate() {
         "postures": postures,
         "period_s": 0.01,
     });
-    let (r, mode, domain) = run_peer("tf_peer.py", &sc, &["ros2", "icub"], 25);
+    let (r, mode, domain) = run_peer_ok("tf_peer.py", &sc, &["ros2", "icub"], 25);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     assert!(
         log.contains("learnt frames on /tf under 'learnt/root_link'"),
         "{log}"
@@ -990,10 +979,8 @@ fn the_node_takes_its_body_from_robot_description_as_a_late_joiner() {
         "target": target,
     });
     let args = ["ros2", "--tip", "tool0", "--exact", "--no-learnt-tf"];
-    let (r, _, _) = run_peer("description_peer.py", &sc, &args, 75);
+    let (r, _, _) = run_peer_ok("description_peer.py", &sc, &args, 75);
     let log = r["node_log"].as_str().unwrap();
-    assert!(r["error"].is_null(), "{}\nnode log:\n{log}", r["error"]);
-    assert_eq!(r["node_rc"], 0, "node log:\n{log}");
     assert!(
         log.contains("the description on /robot_description does not load:"),
         "no error for the broken description:\n{log}"
