@@ -175,24 +175,7 @@ pub fn next_looks(
         })
         .reduce(|| DMatrix::zeros(r, r), |a, b| a + b)
         / params.focus_postures as f64;
-    let mut candidates = Vec::with_capacity(params.candidates);
-    let mut draws = 0usize;
-    while candidates.len() < params.candidates {
-        draws += 1;
-        if draws > 100 * params.candidates {
-            return Err(Error::Invalid(format!(
-                "looks: only {} of {} candidate postures were accepted in {} draws; the \
-                 constraints leave almost no posture to look from",
-                candidates.len(),
-                params.candidates,
-                draws - 1
-            )));
-        }
-        let q = uniform_in(&mut rng, limits);
-        if accept(&q) {
-            candidates.push(q);
-        }
-    }
+    let candidates = draw_candidates(&mut rng, limits, params.candidates, accept)?;
     let jacobians: Vec<DMatrix<f64>> = candidates.par_iter().map(|q| jacobian_at(q)).collect();
     let mut p = posterior.covariance().clone();
     let prior = params.unidentified_prior.powi(2);
@@ -229,19 +212,53 @@ pub fn next_looks(
             &|q: &[f64]| accept(q).then(|| jacobian_at(q)),
             &|j: &DMatrix<f64>| gain(j, &p, &weight, noise2),
         );
-        let j = &j;
-        let a = j * &p;
-        let s = &a * j.transpose() + DMatrix::identity(m, m) * noise2;
-        let s_inv = s
-            .try_inverse()
-            .ok_or_else(|| Error::Invalid("looks: a look's innovation is singular".into()))?;
-        p -= a.transpose() * s_inv * &a;
+        look_made(&mut p, &j, noise2)?;
         chosen.push(ChosenLook {
             q,
             gain_mm2: g * 1e6,
         });
     }
     Ok(chosen)
+}
+
+/// `count` postures uniform in `limits` that `accept` takes; an error when it takes almost
+/// none.
+fn draw_candidates(
+    rng: &mut ChaCha8Rng,
+    limits: &[Limits],
+    count: usize,
+    accept: &(dyn Fn(&[f64]) -> bool + Sync),
+) -> Result<Vec<Vec<f64>>> {
+    let mut candidates = Vec::with_capacity(count);
+    let mut draws = 0usize;
+    while candidates.len() < count {
+        draws += 1;
+        if draws > 100 * count {
+            return Err(Error::Invalid(format!(
+                "looks: only {} of {count} candidate postures were accepted in {} draws; the \
+                 constraints leave almost no posture to look from",
+                candidates.len(),
+                draws - 1
+            )));
+        }
+        let q = uniform_in(rng, limits);
+        if accept(&q) {
+            candidates.push(q);
+        }
+    }
+    Ok(candidates)
+}
+
+/// The covariance `p` after a look with Jacobian `j` and noise variance `noise2` per axis (the
+/// Kalman update, as if the look had been made).
+fn look_made(p: &mut DMatrix<f64>, j: &DMatrix<f64>, noise2: f64) -> Result<()> {
+    let a = j * &*p;
+    let s = &a * j.transpose() + DMatrix::identity(j.nrows(), j.nrows()) * noise2;
+    let s_inv = s
+        .try_inverse()
+        .ok_or_else(|| Error::Invalid("looks: a look's innovation is singular".into()))?;
+    *p -= a.transpose() * s_inv * &a;
+    Ok(())
 }
 
 /// Climb from the best candidate one joint at a time, to its limits or a quarter of its range

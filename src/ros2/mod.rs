@@ -447,23 +447,7 @@ pub fn run(
         sink: log,
         throttle: Throttle::default(),
     };
-    log.say(&format!(
-        "ROS 2 node /{} on domain {}: {} joints, goals in frame '{}', motions {}",
-        cfg.name,
-        cfg.domain_id,
-        body.dof(),
-        cfg.frame,
-        answers.sink()
-    ));
-    if let Some(b) = &learnt_tf {
-        let ids = b.frame_ids();
-        log.say(&format!(
-            "learnt frames on /tf under '{}': {} frames ({})",
-            ids[0],
-            ids.len() - 1,
-            clip(&ids[1..].join(", "))
-        ));
-    }
+    announce(&mut log, cfg, body, &answers, learnt_tf.as_ref());
     while !stop.load(Ordering::SeqCst) {
         match poll.poll(&mut events, Some(answers.poll_interval())) {
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
@@ -513,6 +497,33 @@ pub fn run(
         log.say(&l);
     }
     Ok(counts)
+}
+
+/// The node's first lines: what it is, where its motions go, the learnt frames it sends.
+fn announce(
+    log: &mut Log,
+    cfg: &NodeConfig,
+    body: &Body,
+    answers: &result::Answers,
+    learnt_tf: Option<&tf::Broadcaster>,
+) {
+    log.say(&format!(
+        "ROS 2 node /{} on domain {}: {} joints, goals in frame '{}', motions {}",
+        cfg.name,
+        cfg.domain_id,
+        body.dof(),
+        cfg.frame,
+        answers.sink()
+    ));
+    if let Some(b) = learnt_tf {
+        let ids = b.frame_ids();
+        log.say(&format!(
+            "learnt frames on /tf under '{}': {} frames ({})",
+            ids[0],
+            ids.len() - 1,
+            clip(&ids[1..].join(", "))
+        ));
+    }
 }
 
 /// The node's DDS context: on the domain, on 127.0.0.1 only where asked.
