@@ -240,6 +240,42 @@ pub fn evaluate_in(
     ))
 }
 
+/// How a posterior's 95 % band does on readings `q` whose noiseless sightings are `truth`
+/// (row-major, m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Band {
+    /// The share of points whose true error lies within the predicted 95 % radius.
+    pub coverage: f64,
+    /// The mean predicted 1σ over the points (mm).
+    pub mean_sigma_mm: f64,
+}
+
+/// [`Band`] of `posterior` on readings `q` and their truth.
+pub fn band_on(
+    posterior: &crate::schema::uncertainty::Posterior,
+    q: &[f64],
+    truth: &[f64],
+) -> Result<Band> {
+    let s = posterior.schema();
+    let (n, m) = (s.dof(), s.n_outputs());
+    let mut ws = s.workspace();
+    let mut x = vec![0.0; m];
+    let (mut inside, mut total, mut sigma) = (0usize, 0usize, 0.0);
+    for (q, t) in q.chunks_exact(n).zip(truth.chunks_exact(m)) {
+        s.forward(&mut ws, q, &mut x);
+        for (k, e) in posterior.predicted_error(q)?.iter().enumerate() {
+            let d: f64 = (0..3).map(|a| (x[3 * k + a] - t[3 * k + a]).powi(2)).sum();
+            inside += usize::from(d.sqrt() * 1e3 <= e.p95_mm);
+            total += 1;
+            sigma += e.sigma_mm;
+        }
+    }
+    Ok(Band {
+        coverage: inside as f64 / total.max(1) as f64,
+        mean_sigma_mm: sigma / total.max(1) as f64,
+    })
+}
+
 /// How often the true error of a schema's points lies within its own predicted 95 % radius, on
 /// `samples` fresh readings over the whole range (seeded), as a perfect camera at the camera's
 /// pose sees the real body.
@@ -251,20 +287,7 @@ pub fn band_coverage(
     seed: u64,
 ) -> Result<f64> {
     let seen = babble_seen(body, &camera.clean(), samples, seed, None)?;
-    let s = posterior.schema();
-    let (n, m) = (s.dof(), s.n_outputs());
-    let mut ws = s.workspace();
-    let mut x = vec![0.0; m];
-    let (mut inside, mut total) = (0usize, 0usize);
-    for (q, t) in seen.data.q.chunks_exact(n).zip(seen.truth.chunks_exact(m)) {
-        s.forward(&mut ws, q, &mut x);
-        for (k, e) in posterior.predicted_error(q)?.iter().enumerate() {
-            let d: f64 = (0..3).map(|a| (x[3 * k + a] - t[3 * k + a]).powi(2)).sum();
-            inside += usize::from(d.sqrt() * 1e3 <= e.p95_mm);
-            total += 1;
-        }
-    }
-    Ok(inside as f64 / total.max(1) as f64)
+    Ok(band_on(posterior, &seen.data.q, &seen.truth)?.coverage)
 }
 
 /// The same for the robot's description taken as its body (what it believes without learning).

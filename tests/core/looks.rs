@@ -130,7 +130,14 @@ fn the_posteriors_jacobian_is_the_schemas_along_the_identifiable_numbers() {
         "param Jacobian off by {}",
         (&dparams - &dense).norm()
     );
-    assert!(j.iter().all(|v| v.is_finite()) && j.norm() > 0.0);
+    // What the identifiable numbers leave out moves nothing: the axis along itself and the
+    // point along its axis, so the Jacobian over them keeps every bit of the full one.
+    assert!(
+        (j.norm() - dparams.norm()).abs() < 1e-9 * dparams.norm(),
+        "identifiable {} against full {}",
+        j.norm(),
+        dparams.norm()
+    );
 }
 
 #[test]
@@ -140,8 +147,12 @@ fn the_95_percent_band_holds_the_true_error_about_95_percent_of_the_time() {
     let b = body();
     let (n, m) = (6, 3);
     let (mut inside, mut total) = (0usize, 0usize);
-    let off: u64 = std::env::var("OFF")
-        .map(|v| v.parse().unwrap())
+    // BODYSCHEMA_LOOKS_SEEDS_FROM runs the same check on another set of 12 seeds.
+    let off: u64 = std::env::var("BODYSCHEMA_LOOKS_SEEDS_FROM")
+        .map(|v| {
+            v.parse()
+                .expect("BODYSCHEMA_LOOKS_SEEDS_FROM: a whole number")
+        })
         .unwrap_or(0);
     for seed in off..off + 12 {
         let cam = camera(2.0, 100 + seed);
@@ -238,8 +249,7 @@ fn run(b: &RealBody, cam: &Camera, seed: u64, choice: Choice, at: &[usize]) -> V
 #[test]
 fn looks_chosen_where_the_schema_is_unsure_need_fewer_than_babbling() {
     // The same first looks and camera noise for both choices, 12 seeds: at 40 and 46 looks the
-    // chosen looks leave a whole-range error at least 5 % below babbling's. (Measured: 10.6 %
-    // and 13.1 % below; active at 40 looks is as good as random at 46.)
+    // chosen looks leave a whole-range error at least 5 % below babbling's.
     let b = body();
     let at = [40, 46];
     let (mut active, mut random) = ([0.0; 2], [0.0; 2]);
@@ -259,6 +269,7 @@ fn looks_chosen_where_the_schema_is_unsure_need_fewer_than_babbling() {
             random[k] += rmse_mm(&r[k].schema, &fresh) / seeds as f64;
         }
     }
+    eprintln!("active {active:.3?} random {random:.3?}");
     for k in 0..at.len() {
         assert!(
             active[k] <= 0.95 * random[k],

@@ -10,7 +10,8 @@ use crate::observe::active::{LookParams, next_looks};
 use crate::observe::camera::Camera;
 use crate::observe::looking::{Checkpoint, Choice, LookingParams, learn_by_looking};
 use crate::observe::real_body::RealBody;
-use crate::observe::{Observed, babble_seen};
+use crate::observe::{Observed, babble_seen, band_on};
+use crate::schema::eval::ErrorStats;
 use crate::schema::uncertainty::Posterior;
 
 /// What the report runs.
@@ -104,39 +105,27 @@ pub struct LooksResults {
 /// all of them, its band's coverage over the first `cfg.coverage_samples`.
 fn judge(c: &Checkpoint, fresh: &Observed, cfg: &LooksConfig) -> Result<Judged> {
     let (n, m) = (c.schema.dof(), c.schema.n_outputs());
-    let mut ws = c.schema.workspace();
-    let mut x = vec![0.0; m];
-    let (mut sq, mut points) = (0.0, 0usize);
-    let (mut inside, mut banded, mut predicted) = (0usize, 0usize, 0.0);
-    for (i, (q, t)) in fresh
-        .data
-        .q
-        .chunks_exact(n)
-        .zip(fresh.truth.chunks_exact(m))
-        .enumerate()
-    {
-        c.schema.forward(&mut ws, q, &mut x);
-        let d: Vec<f64> = x
-            .chunks_exact(3)
-            .zip(t.chunks_exact(3))
-            .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt() * 1e3)
-            .collect();
-        sq += d.iter().map(|v| v * v).sum::<f64>();
-        points += d.len();
-        if i < cfg.coverage_samples {
-            for (e, d) in c.posterior.predicted_error(q)?.iter().zip(&d) {
-                inside += usize::from(*d <= e.p95_mm);
-                banded += 1;
-                predicted += e.sigma_mm;
-            }
-        }
-    }
+    let rmse_mm =
+        ErrorStats::from_positions(&forward_all(&c.schema, &fresh.data.q), &fresh.truth).rmse_mm;
+    let k = cfg.coverage_samples.min(fresh.data.len());
+    let band = band_on(&c.posterior, &fresh.data.q[..k * n], &fresh.truth[..k * m])?;
     Ok(Judged {
-        rmse_mm: (sq / points.max(1) as f64).sqrt(),
-        coverage: inside as f64 / banded.max(1) as f64,
-        predicted_mm: predicted / banded.max(1) as f64,
+        rmse_mm,
+        coverage: band.coverage,
+        predicted_mm: band.mean_sigma_mm,
         plan_ms: c.plan_ms_per_look,
     })
+}
+
+/// The schema's positions at every posture of `q` (row-major).
+fn forward_all(s: &crate::schema::ChainSchema, q: &[f64]) -> Vec<f64> {
+    let (n, m) = (s.dof(), s.n_outputs());
+    let mut ws = s.workspace();
+    let mut out = vec![0.0; q.len() / n * m];
+    for (q, x) in q.chunks_exact(n).zip(out.chunks_exact_mut(m)) {
+        s.forward(&mut ws, q, x);
+    }
+    out
 }
 
 /// One body over the seeds.
