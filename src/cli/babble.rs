@@ -40,12 +40,21 @@ pub struct Args {
     /// Looks chosen per batch with --active.
     #[arg(long, default_value_t = 5, value_name = "N")]
     pub batch: usize,
+    /// With --active: the description's prior for the fits that choose the looks.
+    #[command(flatten)]
+    pub tolerance: ToleranceArgs,
     /// Output CSV file; its provenance goes to FILE.json.
     #[arg(long, short)]
     pub out: PathBuf,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    if a.tolerance.given() && !a.active {
+        bail!(
+            "--tolerance-* are the prior of the fits that choose the looks: give --active (and \
+             the same flags to `train --kind chain`)"
+        );
+    }
     if a.real.is_some() || a.camera.is_some() {
         return observed(a);
     }
@@ -185,6 +194,7 @@ fn looked(
     let params = LookingParams {
         batch: a.batch,
         ranges,
+        prior: a.tolerance.tolerance()?,
         ..LookingParams::new(initial, Choice::Active(look), a.seed)
     };
     let run = learn_by_looking(body, camera, &checkpoints, &params)?;
@@ -200,6 +210,64 @@ fn looked(
         );
     }
     Ok(run.observed)
+}
+
+/// How far the robot may be from its description, as its user states it (1σ per joint): the
+/// chain fits are then MAP under the description's prior, the camera's pose and the tool free.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ToleranceArgs {
+    /// Prior: a rotating joint's encoder zero offset, 1σ (deg).
+    #[arg(long, value_name = "DEG")]
+    pub tolerance_zero_deg: Option<f64>,
+    /// Prior: a sliding joint's encoder zero offset, 1σ (mm).
+    #[arg(long, value_name = "MM")]
+    pub tolerance_zero_mm: Option<f64>,
+    /// Prior: a joint origin's translation per axis, 1σ (mm).
+    #[arg(long, value_name = "MM")]
+    pub tolerance_origin_mm: Option<f64>,
+    /// Prior: a joint origin's rotation per axis, 1σ (deg).
+    #[arg(long, value_name = "DEG")]
+    pub tolerance_origin_deg: Option<f64>,
+}
+
+impl ToleranceArgs {
+    /// The flags given, as a tolerance (none when no flag is given; a flag not given is 0).
+    pub fn tolerance(&self) -> anyhow::Result<Option<bodyschema::schema::prior::Tolerance>> {
+        let flags = [
+            ("--tolerance-zero-deg", self.tolerance_zero_deg),
+            ("--tolerance-zero-mm", self.tolerance_zero_mm),
+            ("--tolerance-origin-mm", self.tolerance_origin_mm),
+            ("--tolerance-origin-deg", self.tolerance_origin_deg),
+        ];
+        if flags.iter().all(|(_, v)| v.is_none()) {
+            return Ok(None);
+        }
+        for (flag, v) in flags {
+            if let Some(v) = v
+                && !(v.is_finite() && (0.0..=1000.0).contains(&v))
+            {
+                bail!("{flag} {v}: give a tolerance in [0, 1000]");
+            }
+        }
+        let t = bodyschema::schema::prior::Tolerance {
+            zero_offset_deg: self.tolerance_zero_deg.unwrap_or(0.0),
+            zero_offset_mm: self.tolerance_zero_mm.unwrap_or(0.0),
+            origin_mm: self.tolerance_origin_mm.unwrap_or(0.0),
+            origin_deg: self.tolerance_origin_deg.unwrap_or(0.0),
+        };
+        if let Err(e) = t.validate() {
+            bail!("--tolerance-*: {e}");
+        }
+        Ok(Some(t))
+    }
+
+    /// Whether any flag is given.
+    pub fn given(&self) -> bool {
+        self.tolerance_zero_deg.is_some()
+            || self.tolerance_zero_mm.is_some()
+            || self.tolerance_origin_mm.is_some()
+            || self.tolerance_origin_deg.is_some()
+    }
 }
 
 /// A workspace box on the command line.

@@ -41,6 +41,9 @@ pub struct Args {
     /// Chain: also start from the robot's description (its joint axes and origins).
     #[arg(long)]
     pub warm_start: bool,
+    /// Chain: MAP under the description's prior, the robot within these tolerances of it.
+    #[command(flatten)]
+    pub tolerance: super::babble::ToleranceArgs,
     #[arg(long, default_value_t = 1)]
     pub babble_seed: u64,
     /// When babbling on the fly: also record three markers this far (m) along the hand point's
@@ -241,10 +244,14 @@ fn chain_settings(a: &Args) -> anyhow::Result<ChainSettings> {
         warm_start: a.warm_start,
         seed: a.seed,
         time_limit_min: a.time_limit_min,
+        prior: a.tolerance.tolerance()?,
     })
 }
 
 fn hybrid_settings(a: &Args) -> anyhow::Result<HybridSettings> {
+    if a.tolerance.given() {
+        bail!("--tolerance-* are the chain schema's prior (--kind chain)");
+    }
     refuse(
         &[
             ("--init", a.init.is_some()),
@@ -277,6 +284,9 @@ fn hybrid_settings(a: &Args) -> anyhow::Result<HybridSettings> {
 fn mlp_settings(a: &Args) -> anyhow::Result<MlpSettings> {
     if a.warm_start {
         bail!("--warm-start is a setting of the chain schema (--kind chain)");
+    }
+    if a.tolerance.given() {
+        bail!("--tolerance-* are the chain schema's prior (--kind chain)");
     }
     if let Some(path) = &a.init
         && (a.hidden.is_some() || a.activation.is_some() || a.encoding.is_some())

@@ -17,7 +17,10 @@ use crate::babble::Dataset;
 use crate::error::{Error, Result};
 use crate::kinematics::Chain;
 use crate::kinematics::Limits;
-use crate::schema::chain_fit::{ChainFitParams, ChainShape, Observations, fit_chain, refine_chain};
+use crate::schema::chain_fit::{
+    ChainFitParams, ChainShape, Observations, fit_chain, fit_chain_map, refine_chain_with,
+};
+use crate::schema::prior::{DescriptionPrior, Tolerance};
 use crate::schema::uncertainty::Posterior;
 use crate::schema::{ChainSchema, Schema, SchemaMap};
 
@@ -46,6 +49,9 @@ pub struct LookingParams {
     /// Where looks may be made and the schema should be good: each joint's range (its limits
     /// when `None`).
     pub ranges: Option<Vec<Limits>>,
+    /// How far the robot may be from its description, as its user states it: the fits are then
+    /// MAP under the description's prior and the posterior holds it (none: the looks alone).
+    pub prior: Option<Tolerance>,
 }
 
 impl LookingParams {
@@ -62,6 +68,7 @@ impl LookingParams {
             },
             seed,
             ranges: None,
+            prior: None,
         }
     }
 
@@ -94,6 +101,7 @@ pub struct Checkpoint {
 pub struct Looker {
     chain: Chain,
     description: ChainSchema,
+    prior: Option<DescriptionPrior>,
     limits: Vec<Limits>,
     params: LookingParams,
     rng: ChaCha8Rng,
@@ -136,9 +144,14 @@ impl Looker {
             }
             None => chain.limits(),
         };
+        let prior = match &params.prior {
+            Some(t) => Some(DescriptionPrior::new(chain, t)?),
+            None => None,
+        };
         Ok(Looker {
             chain: chain.clone(),
             description,
+            prior,
             limits,
             rng: ChaCha8Rng::seed_from_u64(params.seed),
             params,
@@ -230,9 +243,11 @@ impl Looker {
                 q: &self.q,
                 x: &self.x,
             };
-            let s = match &self.schema {
-                Some((s, _)) => refine_chain(s, obs, &self.params.fit)?.schema,
-                None => {
+            let prior = self.prior.as_ref();
+            let s = match (&self.schema, prior) {
+                (Some((s, _)), _) => refine_chain_with(s, obs, &self.params.fit, prior)?.schema,
+                (None, Some(p)) => fit_chain_map(obs, None, &self.params.fit, p)?.schema,
+                (None, None) => {
                     let shape = ChainShape::of(&self.description);
                     fit_chain(
                         &shape,
@@ -257,8 +272,13 @@ impl Looker {
             q: &self.q,
             x: &self.x,
         };
-        let shape = ChainShape::of(&self.description);
-        let s = fit_chain(&shape, obs, Some(&warm), &self.params.fit, &mut |_, _| true)?.schema;
+        let s = match &self.prior {
+            Some(p) => fit_chain_map(obs, Some(&warm), &self.params.fit, p)?.schema,
+            None => {
+                let shape = ChainShape::of(&self.description);
+                fit_chain(&shape, obs, Some(&warm), &self.params.fit, &mut |_, _| true)?.schema
+            }
+        };
         self.schema = Some((s, self.q.len() / self.description.dof()));
         Ok(&self.schema.as_ref().expect("fitted above").0)
     }
@@ -267,7 +287,7 @@ impl Looker {
     pub fn posterior(&mut self) -> Result<Posterior> {
         self.schema()?;
         let (s, _) = self.schema.as_ref().expect("fitted above");
-        Posterior::of_fit(s, &self.q, &self.x)
+        Posterior::of_fit_with(s, &self.q, &self.x, self.prior.as_ref())
     }
 
     /// Mean wall time to choose one look so far (ms; 0 before any was chosen).

@@ -3,13 +3,22 @@
 
 use super::{Csv, ReportDir};
 use crate::error::Result;
-use crate::tasks::experiments::looks::{BodyLooks, Judged, LooksConfig, LooksResults};
+use crate::schema::prior::Tolerance;
+use crate::tasks::experiments::looks::{BodyLooks, Judged, LooksConfig, LooksResults, RUNS};
 
 /// The median and the largest of `f` over the runs.
-fn median_max(runs: &[(Judged, Judged)], f: impl Fn(&(Judged, Judged)) -> f64) -> (f64, f64) {
+fn median_max<T>(runs: &[T], f: impl Fn(&T) -> f64) -> (f64, f64) {
     let mut v: Vec<f64> = runs.iter().map(f).collect();
     v.sort_by(f64::total_cmp);
     (v[v.len() / 2], v[v.len() - 1])
+}
+
+/// A tolerance as the user states it.
+fn stated(t: &Tolerance) -> String {
+    format!(
+        "encoder zeros {}°, origins {} mm and {}°",
+        t.zero_offset_deg, t.origin_mm, t.origin_deg
+    )
 }
 
 /// Writes `looks.md` and `looks.csv`.
@@ -27,11 +36,15 @@ pub fn write_looks(
          its first looks, fits, then chooses {} looks at a time: **active**, where they most \
          reduce the schema's predicted variance over the whole joint range (I-optimal, \
          `observe::active`, {} candidates), or **random**, uniform in the limits; the schema is \
-         refined after each batch and fitted afresh at each size. {} seeds, the same first \
-         looks and camera noise stream for both. Error: RMSE over {} fresh whole-range \
-         readings against the truth. Coverage: the share of fresh points whose true error lies \
-         within the schema's own predicted 95 % radius (first {} readings). {} worker threads.\n\n\
-         | body | looks | active median | active worst | random median | random worst | random / active | coverage active | coverage random | predicted 1σ (active) |\n\
+         refined after each batch and fitted afresh at each size. **prior**: the fits are MAP \
+         under the description's prior (`schema::prior`) with the tolerances the user states \
+         (below; the camera's pose and the tool stay free), and the posterior, the band and \
+         the active choice hold it. {} seeds, the same first looks and camera noise stream for \
+         every run of a seed. Error: RMSE over {} fresh whole-range readings against the truth, \
+         median (worst) over the seeds. Coverage: the median share of fresh points whose true \
+         error lies within the schema's own predicted 95 % radius (first {} readings). {} worker \
+         threads.\n\n\
+         | body | looks | active | random | random / active | active, prior | random, prior | random / active, prior | coverage active / random / active, prior / random, prior | predicted 1σ (active, prior) |\n\
          |---|---|---|---|---|---|---|---|---|---|\n",
         cfg.examples.display(),
         cfg.batch,
@@ -51,32 +64,82 @@ pub fn write_looks(
         "predicted_mm",
         "plan_ms",
     ]);
+    let mut row = |label: &str, n: usize, seed: usize, choice: &str, j: &Judged| {
+        csv.row(&[
+            label.into(),
+            n.to_string(),
+            seed.to_string(),
+            choice.into(),
+            format!("{:.6}", j.rmse_mm),
+            format!("{:.4}", j.coverage),
+            format!("{:.6}", j.predicted_mm),
+            format!("{:.3}", j.plan_ms),
+        ]);
+    };
     for b in &r.bodies {
         for (n, runs) in &b.sizes {
-            let (am, aw) = median_max(runs, |r| r.0.rmse_mm);
-            let (rm, rw) = median_max(runs, |r| r.1.rmse_mm);
-            let (ac, _) = median_max(runs, |r| r.0.coverage);
-            let (rc, _) = median_max(runs, |r| r.1.coverage);
-            let (ap, _) = median_max(runs, |r| r.0.predicted_mm);
+            let e: Vec<(f64, f64)> = (0..RUNS.len())
+                .map(|i| median_max(runs, |r| r[i].rmse_mm))
+                .collect();
+            let c: Vec<String> = (0..RUNS.len())
+                .map(|i| format!("{:.1}", 100.0 * median_max(runs, |r| r[i].coverage).0))
+                .collect();
+            let (ap, _) = median_max(runs, |r| r[2].predicted_mm);
+            let cell = |(m, w): (f64, f64)| format!("**{m:.3}** ({w:.3}) mm");
             md += &format!(
-                "| {} | {n} | **{am:.3} mm** | {aw:.3} mm | {rm:.3} mm | {rw:.3} mm | {:.2}× | {:.1} % | {:.1} % | {ap:.3} mm |\n",
+                "| {} | {n} | {} | {} | {:.2}× | {} | {} | {:.2}× | {} % | {ap:.3} mm |\n",
                 b.label,
-                rm / am,
-                100.0 * ac,
-                100.0 * rc
+                cell(e[0]),
+                cell(e[1]),
+                e[1].0 / e[0].0,
+                cell(e[2]),
+                cell(e[3]),
+                e[3].0 / e[2].0,
+                c.join(" / "),
             );
-            for (seed, (a, rr)) in runs.iter().enumerate() {
-                for (choice, j) in [("active", a), ("random", rr)] {
-                    csv.row(&[
-                        b.label.into(),
-                        n.to_string(),
-                        seed.to_string(),
-                        choice.into(),
-                        format!("{:.6}", j.rmse_mm),
-                        format!("{:.4}", j.coverage),
-                        format!("{:.6}", j.predicted_mm),
-                        format!("{:.3}", j.plan_ms),
-                    ]);
+            for (seed, rs) in runs.iter().enumerate() {
+                for (choice, j) in RUNS.iter().zip(rs) {
+                    row(b.label, *n, seed, choice, j);
+                }
+            }
+        }
+    }
+    md += &format!(
+        "\nThe tolerances stated: {}.\n\n## A mis-stated tolerance\n\nThe active runs with \
+         the prior at {} looks, the stated tolerance scaled (too tight below 1, too loose above):\n\n\
+         | body | tolerance | error median (worst) | coverage | predicted 1σ |\n|---|---|---|---|---|\n",
+        r.bodies
+            .iter()
+            .map(|b| format!("{} {}", b.label, stated(&b.tolerance)))
+            .collect::<Vec<_>>()
+            .join("; "),
+        cfg.misstated_size
+    );
+    for b in &r.bodies {
+        let mut lines: Vec<(f64, Vec<Judged>)> = b.misstated.clone();
+        if let Some((_, runs)) = b.sizes.iter().find(|(n, _)| *n == cfg.misstated_size) {
+            lines.push((1.0, runs.iter().map(|r| r[2]).collect()));
+        }
+        lines.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (f, runs) in &lines {
+            let (m, w) = median_max(runs, |j| j.rmse_mm);
+            let (c, _) = median_max(runs, |j| j.coverage);
+            let (p, _) = median_max(runs, |j| j.predicted_mm);
+            md += &format!(
+                "| {} | {f}× ({}) | **{m:.3}** ({w:.3}) mm | {:.1} % | {p:.3} mm |\n",
+                b.label,
+                stated(&b.tolerance.scaled(*f)),
+                100.0 * c
+            );
+            if *f != 1.0 {
+                for (seed, j) in runs.iter().enumerate() {
+                    row(
+                        b.label,
+                        cfg.misstated_size,
+                        seed,
+                        &format!("active, prior x{f}"),
+                        j,
+                    );
                 }
             }
         }
@@ -90,10 +153,11 @@ pub fn write_looks(
     };
     md += &format!(
         "\nTime to choose one look (the posterior and the choice, batches of {}, alone on the \
-         machine, median of 7): {}. The runs above choose theirs with the seeds in parallel \
-         (`looks.csv`'s plan_ms).\n\nFirst looks babbled: {}. Per-seed figures: `looks.csv`.\n",
+         machine, median of 7), without / with the prior: {}. The runs above choose theirs with \
+         the seeds in parallel (`looks.csv`'s plan_ms).\n\nFirst looks babbled: {}. Per-seed \
+         figures: `looks.csv`.\n",
         cfg.batch,
-        per_body(&|b| format!("{:.1} ms", b.plan_ms_alone)),
+        per_body(&|b| format!("{:.1} / {:.1} ms", b.plan_ms_alone[0], b.plan_ms_alone[1])),
         per_body(&|b| b.initial.to_string())
     );
     dir.write("looks.md", &md)?;

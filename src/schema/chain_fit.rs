@@ -18,6 +18,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::chain::{ChainSchema, EffectorUnit, JointUnit, UnitKind};
+use super::prior::{DescriptionPrior, best_rigid, moved};
 use crate::error::{Error, Result};
 
 /// Samples per block of the normal equations.
@@ -232,8 +233,8 @@ pub fn fit_chain(
     let mut polished: Vec<(ChainSchema, f64)> = Vec::new();
     let mut go_on = true;
     if let Some(w) = warm {
-        let (s, rmse, iterations) =
-            levenberg_marquardt(w.clone(), obs, params.max_iterations, params.robust);
+        let (s, rmse, iterations, _) =
+            levenberg_marquardt(w.clone(), obs, params.max_iterations, params.robust, None);
         let r = StartReport {
             from: StartFrom::Description,
             screen_rmse_mm: None,
@@ -278,35 +279,106 @@ pub fn refine_chain(
     obs: Observations,
     params: &ChainFitParams,
 ) -> Result<ChainFit> {
+    refine_chain_with(schema, obs, params, None)
+}
+
+/// [`refine_chain`], MAP under `prior` when one is given.
+pub fn refine_chain_with(
+    schema: &ChainSchema,
+    obs: Observations,
+    params: &ChainFitParams,
+    prior: Option<&DescriptionPrior>,
+) -> Result<ChainFit> {
     params.validate()?;
     let shape = ChainShape::of(schema);
     check_fit_data(&shape, obs, Some(schema))?;
+    if let Some(p) = prior {
+        p.check_shape(schema)?;
+    }
     let t0 = Instant::now();
-    let (s, rmse, iterations) =
-        levenberg_marquardt(schema.clone(), obs, params.max_iterations, params.robust);
+    let (s, rmse, iterations, _) = levenberg_marquardt(
+        schema.clone(),
+        obs,
+        params.max_iterations,
+        params.robust,
+        prior,
+    );
+    finished(s, rmse, iterations, StartFrom::Given, obs, params, t0)
+}
+
+/// A fit's result from its one kept start.
+fn finished(
+    s: ChainSchema,
+    rmse: f64,
+    iterations: usize,
+    from: StartFrom,
+    obs: Observations,
+    params: &ChainFitParams,
+    t0: Instant,
+) -> Result<ChainFit> {
     if !rmse.is_finite() {
         return Err(Error::Invalid(
             "chain refinement: the error is not finite (degenerate data?)".into(),
         ));
     }
     s.validate()?;
-    let (_, rejected) = inlier_rmse(
-        &residual_norms(&s, obs),
-        shape.moved_by.len(),
-        params.robust,
-    );
+    let (_, rejected) = inlier_rmse(&residual_norms(&s, obs), s.effectors.len(), params.robust);
     Ok(ChainFit {
         schema: s,
         train_rmse_mm: rmse * 1e3,
         rejected,
         starts: vec![StartReport {
-            from: StartFrom::Given,
+            from,
             screen_rmse_mm: None,
             train_rmse_mm: Some(rmse * 1e3),
             iterations,
         }],
         elapsed_s: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// The MAP fit of a chain schema under the description's `prior`: from `warm` when given and
+/// from the description moved rigidly onto the looks (Kabsch), the lower objective kept. No
+/// random start: the prior says the body is near its description, up to the camera's pose.
+pub fn fit_chain_map(
+    obs: Observations,
+    warm: Option<&ChainSchema>,
+    params: &ChainFitParams,
+    prior: &DescriptionPrior,
+) -> Result<ChainFit> {
+    params.validate()?;
+    let d = prior.description();
+    let shape = ChainShape::of(d);
+    check_fit_data(&shape, obs, warm)?;
+    let t0 = Instant::now();
+    let predicted: Vec<f64> = {
+        let (n, m) = (d.dof(), d.n_outputs());
+        let mut ws = d.workspace();
+        let mut out = vec![0.0; obs.q.len() / n * m];
+        for (q, x) in obs.q.chunks_exact(n).zip(out.chunks_exact_mut(m)) {
+            d.forward(&mut ws, q, x);
+        }
+        out
+    };
+    let (r, t) = best_rigid(&predicted, obs.x);
+    let mut starts = vec![(moved(d, &r, &t), StartFrom::Description)];
+    if let Some(w) = warm {
+        starts.push((w.clone(), StartFrom::Given));
+    }
+    let ends: Vec<_> = starts
+        .into_par_iter()
+        .map(|(s, from)| {
+            let end =
+                levenberg_marquardt(s, obs, params.max_iterations, params.robust, Some(prior));
+            (end, from)
+        })
+        .collect();
+    let ((s, rmse, iterations, _), from) = ends
+        .into_iter()
+        .filter(|((_, rmse, _, _), _)| rmse.is_finite())
+        .min_by(|a, b| a.0.3.total_cmp(&b.0.3))
+        .ok_or_else(|| Error::Invalid("chain fit: no start reached a finite error".into()))?;
+    finished(s, rmse, iterations, from, obs, params, t0)
 }
 
 /// Whether the observations are whole, finite samples of the shape, enough for the numbers to
@@ -435,11 +507,12 @@ impl Fit<'_> {
         let picks = rand::seq::index::sample(&mut rng, self.samples, self.size).into_vec();
         let (q, x) = gather(self.obs, &picks, self.n, self.m);
         let init = random_init(self.shape, self.scale, seed);
-        let (s, _, it) = levenberg_marquardt(
+        let (s, _, it, _) = levenberg_marquardt(
             init,
             Observations { q: &q, x: &x },
             self.params.screen_iterations,
             self.params.robust,
+            None,
         );
         let (judged, _) = inlier_rmse(
             &residual_norms(&s, self.judge),
@@ -467,8 +540,8 @@ impl Fit<'_> {
         let polish: Vec<Screened> = screened
             .into_par_iter()
             .map(|(s, _, it, seed)| {
-                let (s, rmse, more) =
-                    levenberg_marquardt(s, self.obs, params.max_iterations, params.robust);
+                let (s, rmse, more, _) =
+                    levenberg_marquardt(s, self.obs, params.max_iterations, params.robust, None);
                 (s, rmse * 1e3, it + more, seed)
             })
             .collect();
@@ -617,20 +690,25 @@ pub fn residual_noise(s: &ChainSchema, q: &[f64], x: &[f64]) -> Result<f64> {
 
 /// [`residual_noise`] for a fit that took `numbers` independent numbers from the coordinates.
 pub fn residual_noise_of(s: &ChainSchema, q: &[f64], x: &[f64], numbers: usize) -> Result<f64> {
+    residual_noise_dof(s, q, x, numbers as f64)
+}
+
+/// [`residual_noise`] for a fit whose looks took `p` effective numbers (a MAP fit's looks take
+/// fewer than its numbers: the trace of its hat matrix).
+pub fn residual_noise_dof(s: &ChainSchema, q: &[f64], x: &[f64], p: f64) -> Result<f64> {
     let (n, m) = (s.dof(), s.n_outputs());
     let obs = Observations { q, x };
     obs.check_whole("residual noise", n, m)?;
     let norms = residual_norms(s, obs);
     let points = s.effectors.len();
     let (rmse, outliers) = inlier_rmse(&norms, points, true);
-    let coordinates = (norms.len() - outliers) * m;
-    let p = numbers;
-    if coordinates <= p {
+    let coordinates = ((norms.len() - outliers) * m) as f64;
+    if coordinates <= p + 0.5 {
         return Err(Error::Invalid(format!(
-            "residual noise: {coordinates} coordinates for {p} fitted numbers; give more observations"
+            "residual noise: {coordinates} coordinates for {p:.1} fitted numbers; give more observations"
         )));
     }
-    Ok(rmse / 3f64.sqrt() * (coordinates as f64 / (coordinates - p) as f64).sqrt())
+    Ok(rmse / 3f64.sqrt() * (coordinates / (coordinates - p)).sqrt())
 }
 
 /// Which samples a schema explains to within 5 robust σ (the rest are outliers).
@@ -704,23 +782,60 @@ fn normal_equations(
     (hess, grad, cost)
 }
 
-/// One start of Levenberg–Marquardt (Marquardt's scaling, Nielsen's gain-ratio damping).
-/// Returns the schema, its training RMSE (m, per point) and the iterations run.
+/// The prior a fit is pulled by, with the rigid motion it last found.
+struct Pull<'a> {
+    prior: &'a DescriptionPrior,
+    h: [f64; 6],
+}
+
+/// A fit's objective at `s`: the weighted normal equations plus, with a prior, its information,
+/// gradient and cost times `sigma2` (the noise variance per axis, so both are in m²).
+fn objective(
+    s: &ChainSchema,
+    obs: Observations,
+    weights: Option<&[f64]>,
+    pull: &mut Option<Pull>,
+    sigma2: f64,
+) -> (DMatrix<f64>, DVector<f64>, f64) {
+    let (mut hess, mut grad, mut cost) = normal_equations(s, obs, weights);
+    if let Some(p) = pull {
+        let (hp, gp, cp) = p.prior.normal_equations(s, &mut p.h);
+        hess += hp * sigma2;
+        grad += gp * sigma2;
+        cost += cp * sigma2;
+    }
+    (hess, grad, cost)
+}
+
+/// The noise variance per axis (m²) the residual norms show, robustly: how strongly a prior
+/// pulls against the looks.
+fn noise_variance(s: &ChainSchema, obs: Observations) -> f64 {
+    robust_sigma(&residual_norms(s, obs), s.effectors.len())
+        .max(1e-9)
+        .powi(2)
+}
+
+/// One start of Levenberg–Marquardt (Marquardt's scaling, Nielsen's gain-ratio damping), MAP
+/// with a prior. Returns the schema, its training RMSE (m, per point), the iterations run and
+/// the objective it ended at (m²).
 fn levenberg_marquardt(
     mut s: ChainSchema,
     obs: Observations,
     max_iterations: usize,
     robust: bool,
-) -> (ChainSchema, f64, usize) {
+    prior: Option<&DescriptionPrior>,
+) -> (ChainSchema, f64, usize, f64) {
     let points = s.effectors.len();
     let coords = (obs.x.len() / 3).max(1) as f64;
     let rmse = |cost: f64| (2.0 * cost / coords).sqrt();
+    let mut pull = prior.map(|prior| Pull { prior, h: [0.0; 6] });
     let mut weights = robust_weights(&residual_norms(&s, obs), points, robust);
+    let mut sigma2 = noise_variance(&s, obs);
     let np = s.n_params();
     let mut mu = 1e-3;
     let mut nu = 2.0;
     let mut iterations = 0;
-    let (mut hess, mut grad, mut cost) = normal_equations(&s, obs, weights.as_deref());
+    let (mut hess, mut grad, mut cost) = objective(&s, obs, weights.as_deref(), &mut pull, sigma2);
     let mut stalled = 0;
     while iterations < max_iterations {
         iterations += 1;
@@ -745,7 +860,10 @@ fn levenberg_marquardt(
         let mut trial = s.clone();
         let p = current + &step;
         trial.set_params(p.as_slice());
-        let trial_cost = half_squared_error(&trial, obs, weights.as_deref());
+        let mut trial_cost = half_squared_error(&trial, obs, weights.as_deref());
+        if let Some(pl) = &pull {
+            trial_cost += sigma2 * pl.prior.align(&trial.params(), &mut pl.h.clone());
+        }
         let predicted: f64 = (0..np)
             .map(|i| 0.5 * step[i] * (mu * diag[i] * step[i] - grad[i]))
             .sum();
@@ -760,7 +878,8 @@ fn levenberg_marquardt(
             let gain = (cost - trial_cost) / cost.max(f64::MIN_POSITIVE);
             s = trial;
             weights = robust_weights(&residual_norms(&s, obs), points, robust);
-            (hess, grad, cost) = normal_equations(&s, obs, weights.as_deref());
+            sigma2 = noise_variance(&s, obs);
+            (hess, grad, cost) = objective(&s, obs, weights.as_deref(), &mut pull, sigma2);
             stalled = if gain < 1e-10 { stalled + 1 } else { 0 };
             // Ten nanometres is noiseless: no body is measured finer.
             if stalled >= 3 || rmse(cost) < 1e-8 {
@@ -775,5 +894,5 @@ fn levenberg_marquardt(
         }
     }
     let (score, _) = inlier_rmse(&residual_norms(&s, obs), points, robust);
-    (s, score, iterations)
+    (s, score, iterations, cost)
 }

@@ -3,10 +3,11 @@
 
 use super::chain::{ChainSchema, UnitKind};
 use super::chain_fit::{
-    ChainFit, ChainFitParams, ChainShape, Observations, StartReport, fit_chain,
+    ChainFit, ChainFitParams, ChainShape, Observations, StartReport, fit_chain, fit_chain_map,
 };
 use super::file::{Schema, SchemaKind, SchemaMap, SchemaMeta, Training};
 use super::mlp::{Activation, JointEncoding, Network, encoded_width};
+use super::prior::{DescriptionPrior, Tolerance};
 use super::train::{Method, Observer, Prepared, SplitSizes, TrainParams, TrainState, train};
 use crate::babble::Dataset;
 use crate::error::{Error, Result};
@@ -339,6 +340,20 @@ pub fn fit_chain_schema(
     params: &ChainFitParams,
     progress: &mut dyn FnMut(&StartReport, usize) -> bool,
 ) -> Result<(Schema, ChainFit)> {
+    fit_chain_schema_with(data, description, warm_start, params, None, progress)
+}
+
+/// [`fit_chain_schema`], MAP under the description's prior when a tolerance is given (then the
+/// description is needed, and the fit starts from it moved onto the looks, with no random
+/// start).
+pub fn fit_chain_schema_with(
+    data: &Dataset,
+    description: Option<&Chain>,
+    warm_start: bool,
+    params: &ChainFitParams,
+    tolerance: Option<&Tolerance>,
+    progress: &mut dyn FnMut(&StartReport, usize) -> bool,
+) -> Result<(Schema, ChainFit)> {
     if data.is_empty() {
         return Err(Error::Invalid("the data set has no samples".into()));
     }
@@ -352,26 +367,46 @@ pub fn fit_chain_schema(
         }
         (false, _) => None,
     };
-    let fit = fit_chain(
-        &shape,
-        Observations {
-            q: &data.q,
-            x: &data.x,
-        },
-        warm.as_ref(),
-        params,
-        progress,
-    )?;
+    let prior = match (tolerance, description) {
+        (Some(t), Some(c)) => Some(DescriptionPrior::new(c, t)?),
+        (Some(_), None) => {
+            return Err(Error::Invalid(
+                "a prior from the description needs the robot's description (name the robot or \
+                 its URDF)"
+                    .into(),
+            ));
+        }
+        (None, _) => None,
+    };
+    let obs = Observations {
+        q: &data.q,
+        x: &data.x,
+    };
+    let fit = match &prior {
+        Some(p) => {
+            let fit = fit_chain_map(obs, warm.as_ref(), params, p)?;
+            for (k, r) in fit.starts.iter().enumerate() {
+                progress(r, k + 1);
+            }
+            fit
+        }
+        None => fit_chain(&shape, obs, warm.as_ref(), params, progress)?,
+    };
     let mut meta = meta_for(data);
     let t = &mut meta.training;
     *t = Training::new(SchemaKind::Chain, &data.meta);
     t.record("params", serde_json::json!(params));
     t.record("warm_start", serde_json::json!(warm_start));
+    if let Some(tol) = tolerance {
+        t.record("prior_tolerance", serde_json::json!(tol));
+    }
     t.record("train_rmse_mm", serde_json::json!(fit.train_rmse_mm));
     t.record("starts", serde_json::json!(fit.starts));
     t.record("train_seconds", serde_json::json!(fit.elapsed_s));
     // Too few looks for a noise estimate leave the schema without a posterior, not unlearnt.
-    if let Ok(p) = super::uncertainty::Posterior::of_fit(&fit.schema, &data.q, &data.x) {
+    if let Ok(p) =
+        super::uncertainty::Posterior::of_fit_with(&fit.schema, &data.q, &data.x, prior.as_ref())
+    {
         t.record(
             super::uncertainty::POSTERIOR_KEY,
             serde_json::json!(p.record()),

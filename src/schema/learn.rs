@@ -11,7 +11,8 @@ use super::checkpoint::{self, RunIdentity, data_hash};
 use super::eval::{ErrorStats, evaluate};
 use super::file::{Schema, SchemaMap};
 use super::fit::{
-    default_split, encoded_network_for, fit_chain_schema, hybrid_schema_of, meta_for, mlp_training,
+    default_split, encoded_network_for, fit_chain_schema_with, hybrid_schema_of, meta_for,
+    mlp_training,
 };
 use super::mlp::{JointEncoding, Network};
 pub use super::settings::{ChainSettings, HybridSettings, KindSettings, MlpSettings};
@@ -251,11 +252,12 @@ pub fn learn_chain(
         min_starts: params.min_starts,
     });
     let mut each = |r: &StartReport, k: usize| progress(Event::ChainStart { report: r, done: k });
-    let (schema, fit) = fit_chain_schema(
+    let (schema, fit) = fit_chain_schema_with(
         &data.data,
         data.body.as_ref(),
         settings.warm_start,
         &params,
+        settings.prior.as_ref(),
         &mut each,
     )?;
     progress(Event::Fitted);

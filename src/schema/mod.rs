@@ -13,6 +13,7 @@ pub mod hybrid;
 pub mod learn;
 pub mod mirror;
 pub mod mlp;
+pub mod prior;
 pub mod settings;
 pub mod shipped;
 pub mod source;

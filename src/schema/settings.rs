@@ -21,6 +21,9 @@ pub struct ChainSettings {
     pub seed: u64,
     /// Stop starting new initialisations after this many minutes (default none).
     pub time_limit_min: Option<f64>,
+    /// The robot within these tolerances of its description: the fit is MAP under the
+    /// description's prior (needs the description; default none, the looks alone).
+    pub prior: Option<super::prior::Tolerance>,
 }
 
 impl Default for ChainSettings {
@@ -30,6 +33,7 @@ impl Default for ChainSettings {
             warm_start: false,
             seed: 1,
             time_limit_min: None,
+            prior: None,
         }
     }
 }
@@ -51,6 +55,9 @@ impl ChainSettings {
     /// Check the settings, naming the one at fault.
     pub fn validate(&self) -> Result<()> {
         check_minutes(self.time_limit_min)?;
+        if let Some(t) = &self.prior {
+            t.validate()?;
+        }
         self.fit_params().validate()
     }
 }

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use super::chain::{ChainSchema, ChainSchemaWorkspace, UnitKind};
 use super::chain_fit;
+use super::prior::DescriptionPrior;
 use crate::error::{Error, Result};
 
 /// Where a schema file's training record keeps the posterior.
@@ -131,7 +132,7 @@ pub struct PosteriorRecord {
 }
 
 /// Two unit vectors across `w`.
-fn across(w: &Vector3<f64>) -> [Vector3<f64>; 2] {
+pub(crate) fn across_axis(w: &Vector3<f64>) -> [Vector3<f64>; 2] {
     let pick = if w.x.abs() < 0.9 {
         Vector3::x()
     } else {
@@ -147,7 +148,7 @@ fn identifiable_basis(s: &ChainSchema) -> (DMatrix<f64>, Vec<Part>) {
     let mut columns: Vec<(usize, Vector3<f64>, Part)> = Vec::new();
     let mut at = 0;
     for (j, u) in s.joints.iter().enumerate() {
-        let [a, b] = across(&u.axis);
+        let [a, b] = across_axis(&u.axis);
         columns.push((at, a, Part::JointAxis(j)));
         columns.push((at, b, Part::JointAxis(j)));
         at += 3;
@@ -180,6 +181,36 @@ impl Posterior {
         let noise = chain_fit::residual_noise_of(schema, q, x, numbers)?;
         let info = chain_fit::information(schema, q, x)?;
         Posterior::from_information(schema, &info, noise, q.len() / schema.dof())
+    }
+
+    /// The posterior of `schema` MAP-fitted to the looks under the description's `prior`: the
+    /// looks' robust information plus the prior's (times σ̂², in the looks' units), with σ̂ the
+    /// noise left in the looks for the numbers they took (the trace of the hat matrix).
+    pub fn of_fit_with(
+        schema: &ChainSchema,
+        q: &[f64],
+        x: &[f64],
+        prior: Option<&DescriptionPrior>,
+    ) -> Result<Posterior> {
+        let Some(prior) = prior else {
+            return Posterior::of_fit(schema, q, x);
+        };
+        let info = chain_fit::information(schema, q, x)?;
+        let pinfo = prior.information(schema)?;
+        let (basis, _) = identifiable_basis(schema);
+        let looks_r = basis.transpose() * &info * &basis;
+        let prior_r = basis.transpose() * &pinfo * &basis;
+        let mut noise = chain_fit::residual_noise_of(schema, q, x, basis.ncols())?;
+        for _ in 0..3 {
+            let total = &looks_r + &prior_r * (noise * noise);
+            let p = match total.clone().pseudo_inverse(1e-12 * total.norm()) {
+                Ok(inv) => (inv * &looks_r).trace(),
+                Err(_) => basis.ncols() as f64,
+            };
+            noise = chain_fit::residual_noise_dof(schema, q, x, p)?;
+        }
+        let total = info + pinfo * (noise * noise);
+        Posterior::from_information(schema, &total, noise, q.len() / schema.dof())
     }
 
     /// The posterior from the information JᵀWJ over the schema's numbers (as

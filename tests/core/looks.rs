@@ -10,7 +10,10 @@ use bodyschema::observe::looking::{Checkpoint, Choice, LookingParams, learn_by_l
 use bodyschema::observe::real_body::RealBody;
 use bodyschema::observe::{Observed, babble_seen};
 use bodyschema::schema::ChainSchema;
-use bodyschema::schema::chain_fit::{ChainFitParams, ChainShape, Observations, fit_chain};
+use bodyschema::schema::chain_fit::{
+    ChainFitParams, ChainShape, Observations, fit_chain, fit_chain_map,
+};
+use bodyschema::schema::prior::{DescriptionPrior, Tolerance};
 use bodyschema::schema::uncertainty::{Part, Posterior, norm_quantile};
 use nalgebra::DMatrix;
 
@@ -28,6 +31,61 @@ offset_mm = [20.0, -10.0, 80.0]
 
 fn body() -> RealBody {
     RealBody::parse(BODY, Path::new("body.toml")).unwrap()
+}
+
+/// The body with its deviations drawn by `seed`: a robot of the same make.
+fn body_drawn(seed: u64) -> RealBody {
+    let text = BODY.replace("seed = 4", &format!("seed = {seed}"));
+    RealBody::parse(&text, Path::new("body.toml")).unwrap()
+}
+
+/// The tolerances the body's deviations are drawn with, as its user would state them.
+const TOLERANCE: Tolerance = Tolerance {
+    zero_offset_deg: 0.3,
+    zero_offset_mm: 0.0,
+    origin_mm: 2.0,
+    origin_deg: 0.3,
+};
+
+/// The MAP fit under the description's prior, with its posterior.
+fn fitted_map(b: &RealBody, seen: &Observed, tolerance: &Tolerance) -> (ChainSchema, Posterior) {
+    let prior = DescriptionPrior::new(&b.nominal, tolerance).unwrap();
+    let obs = Observations {
+        q: &seen.data.q,
+        x: &seen.data.x,
+    };
+    let s = fit_chain_map(obs, None, &ChainFitParams::default(), &prior)
+        .unwrap()
+        .schema;
+    let post = Posterior::of_fit_with(&s, obs.q, obs.x, Some(&prior)).unwrap();
+    (s, post)
+}
+
+/// The share of `fresh` points whose true error lies within the posterior's 95 % radius.
+fn coverage_on(s: &ChainSchema, post: &Posterior, fresh: &Observed) -> (usize, usize) {
+    let (n, m) = (s.dof(), s.n_outputs());
+    let mut ws = s.workspace();
+    let mut x = vec![0.0; m];
+    let mut inside = 0;
+    for (q, t) in fresh
+        .data
+        .q
+        .chunks_exact(n)
+        .zip(fresh.truth.chunks_exact(m))
+    {
+        s.forward(&mut ws, q, &mut x);
+        let d = x
+            .iter()
+            .zip(t)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            * 1e3;
+        let e = post.predicted_error(q).unwrap()[0];
+        assert!(!e.unidentified);
+        inside += usize::from(d <= e.p95_mm);
+    }
+    (inside, fresh.data.len())
 }
 
 fn camera(noise_mm: f64, seed: u64) -> Camera {
@@ -183,12 +241,31 @@ fn the_95_percent_band_holds_the_true_error_about_95_percent_of_the_time() {
         }
     }
     let coverage = inside as f64 / total as f64;
-    eprintln!("coverage {coverage:.4}");
-    assert!(
-        (0.90..=0.985).contains(&coverage),
-        "the 95 % band held {:.1} % of {total} true errors",
-        100.0 * coverage
-    );
+    // With the description's prior: robots of the make drawn per seed (the prior is calibrated
+    // over the make, not for one robot), 30 looks.
+    let (mut inside_p, mut total_p) = (0usize, 0usize);
+    for seed in off..off + 12 {
+        let b = body_drawn(50 + seed);
+        let cam = camera(2.0, 100 + seed);
+        let seen = babble_seen(&b, &cam, 30, seed, None).unwrap();
+        let (s, post) = fitted_map(&b, &seen, &TOLERANCE);
+        let fresh = babble_seen(&b, &cam.clean(), 100, 9, None).unwrap();
+        let (i, t) = coverage_on(&s, &post, &fresh);
+        inside_p += i;
+        total_p += t;
+    }
+    let coverage_p = inside_p as f64 / total_p as f64;
+    eprintln!("coverage {coverage:.4}, with the prior {coverage_p:.4}");
+    for (c, what) in [
+        (coverage, "the looks alone"),
+        (coverage_p, "with the prior"),
+    ] {
+        assert!(
+            (0.90..=0.985).contains(&c),
+            "{what}: the 95 % band held {:.1} % of the true errors",
+            100.0 * c
+        );
+    }
 }
 
 #[test]
@@ -317,7 +394,110 @@ fn bad_settings_of_the_looks_are_refused_naming_them() {
         fit: ChainFitParams::default(),
         seed: 1,
         ranges: None,
+        prior: None,
     };
     let e = learn_by_looking(&b, &camera(1.0, 1), &[10], &too_few).unwrap_err();
     assert!(e.to_string().contains("give at least"), "{e}");
+}
+
+#[test]
+fn a_description_prior_recovers_a_perturbed_body_better_than_the_looks_alone() {
+    // Robots of one make (deviations drawn per seed within the stated tolerances), 16 babbled
+    // looks with 2 mm noise (48 coordinates for 27 identifiable numbers): the MAP fit under the
+    // description's prior against the looks alone.
+    let seeds = 6;
+    let (mut alone, mut with_prior) = (0.0, 0.0);
+    for seed in 0..seeds {
+        let b = body_drawn(30 + seed);
+        let cam = camera(2.0, 300 + seed);
+        let seen = babble_seen(&b, &cam, 16, seed, None).unwrap();
+        let fresh = babble_seen(&b, &cam.clean(), 500, 9, None).unwrap();
+        alone += rmse_mm(&fitted(&b, &seen), &fresh) / seeds as f64;
+        with_prior += rmse_mm(&fitted_map(&b, &seen, &TOLERANCE).0, &fresh) / seeds as f64;
+    }
+    eprintln!("looks alone {alone:.3} mm, with the prior {with_prior:.3} mm");
+    assert!(
+        with_prior <= 0.9 * alone,
+        "with the prior {with_prior:.3} mm, looks alone {alone:.3} mm (means over {seeds} seeds)"
+    );
+}
+
+#[test]
+fn the_prior_leaves_the_cameras_pose_and_the_tool_free() {
+    // A camera 10° and 150 mm off and a 200 mm tool: nothing the description knows. The MAP
+    // fit still finds them: its whole-range error is that of the looks' noise, not the offsets'.
+    let mut b = body_drawn(5);
+    b.grasp([60.0, -40.0, 200.0]).unwrap();
+    let cam = Camera::parse(
+        "seed = 3\nangle_deg = 10.0\ndistance_mm = 150.0\nnoise_mm = 1.0\n",
+        "camera.toml",
+    )
+    .unwrap();
+    let seen = babble_seen(&b, &cam, 60, 2, None).unwrap();
+    let fresh = babble_seen(&b, &cam.clean(), 500, 9, None).unwrap();
+    let (s, post) = fitted_map(&b, &seen, &TOLERANCE);
+    let e = rmse_mm(&s, &fresh);
+    let alone = rmse_mm(&fitted(&b, &seen), &fresh);
+    eprintln!("with the prior {e:.3} mm, the looks alone {alone:.3} mm");
+    // Held to the description, the offsets would leave tens of mm.
+    assert!(
+        e < 2.0 && e <= 1.1 * alone,
+        "whole-range error {e:.3} mm with the prior, {alone:.3} mm alone"
+    );
+    // The tool's point is the looks' alone: its spread is what 60 looks at 1 mm leave.
+    let tool = post
+        .part_sigmas()
+        .into_iter()
+        .find(|(p, _)| *p == Part::Effector(0))
+        .unwrap()
+        .1;
+    assert!(tool > 0.1 && tool < 2.0, "the tool point's 1σ {tool:.3} mm");
+}
+
+#[test]
+fn a_tolerance_that_is_not_a_number_or_negative_is_refused_naming_it() {
+    let b = body();
+    for (t, field) in [
+        (
+            Tolerance {
+                origin_mm: -1.0,
+                ..TOLERANCE
+            },
+            "origin_mm",
+        ),
+        (
+            Tolerance {
+                zero_offset_deg: f64::NAN,
+                ..TOLERANCE
+            },
+            "zero_offset_deg",
+        ),
+        (
+            Tolerance {
+                origin_deg: f64::INFINITY,
+                ..TOLERANCE
+            },
+            "origin_deg",
+        ),
+    ] {
+        let e = DescriptionPrior::new(&b.nominal, &t).unwrap_err();
+        assert!(e.to_string().contains(field), "{e}");
+    }
+    let zero = Tolerance {
+        zero_offset_deg: 0.0,
+        zero_offset_mm: 0.0,
+        origin_mm: 0.0,
+        origin_deg: 0.0,
+    };
+    let e = DescriptionPrior::new(&b.nominal, &zero).unwrap_err();
+    assert!(e.to_string().contains("every field is 0"), "{e}");
+    let bad = LookingParams {
+        prior: Some(Tolerance {
+            origin_mm: -2.0,
+            ..TOLERANCE
+        }),
+        ..LookingParams::new(14, Choice::Random, 1)
+    };
+    let e = learn_by_looking(&b, &camera(1.0, 1), &[20], &bad).unwrap_err();
+    assert!(e.to_string().contains("origin_mm = -2"), "{e}");
 }

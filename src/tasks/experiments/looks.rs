@@ -1,6 +1,8 @@
 //! Fewer looks: the real iCub and the Panda with its unknown tool learnt from looks chosen where
-//! the schema is least sure, beside looks babbled at random, through the same camera; how often
-//! the true error lies inside the schema's own 95 % band; how long a choice takes.
+//! the schema is least sure, beside looks babbled at random, through the same camera, from the
+//! looks alone and under the description's prior (the tolerances its user states, right and
+//! mis-stated); how often the true error lies inside the schema's own 95 % band; how long a
+//! choice takes.
 
 use rayon::prelude::*;
 
@@ -12,6 +14,7 @@ use crate::observe::looking::{Checkpoint, Choice, LookingParams, learn_by_lookin
 use crate::observe::real_body::RealBody;
 use crate::observe::{Observed, babble_seen, band_on};
 use crate::schema::eval::ErrorStats;
+use crate::schema::prior::{DescriptionPrior, Tolerance};
 use crate::schema::uncertainty::Posterior;
 
 /// What the report runs.
@@ -31,6 +34,10 @@ pub struct LooksConfig {
     pub look: LookParams,
     /// The folder of the example body and camera files.
     pub examples: std::path::PathBuf,
+    /// Factors of the stated tolerance tried as mis-stated priors (active looks).
+    pub misstated: Vec<f64>,
+    /// Looks at which the mis-stated priors are judged.
+    pub misstated_size: usize,
 }
 
 impl Default for LooksConfig {
@@ -43,6 +50,8 @@ impl Default for LooksConfig {
             batch: 5,
             look: LookParams::default(),
             examples: "examples/real".into(),
+            misstated: vec![0.5, 2.0],
+            misstated_size: 50,
         }
     }
 }
@@ -59,11 +68,34 @@ impl LooksConfig {
     }
 }
 
-/// The bodies: their label and file under the examples.
-pub const BODIES: [(&str, &str); 2] = [
-    ("iCub right arm + torso", "icub-real.toml"),
-    ("Panda with a tool", "panda-with-tool.toml"),
+/// The bodies: their label, file under the examples, and the tolerances their user states
+/// (1σ: encoder zeros, origins' translations and rotations), the learner's only knowledge of
+/// how far the robot is from its description.
+pub const BODIES: [(&str, &str, Tolerance); 2] = [
+    (
+        "iCub right arm + torso",
+        "icub-real.toml",
+        Tolerance {
+            zero_offset_deg: 0.5,
+            zero_offset_mm: 0.0,
+            origin_mm: 2.0,
+            origin_deg: 0.3,
+        },
+    ),
+    (
+        "Panda with a tool",
+        "panda-with-tool.toml",
+        Tolerance {
+            zero_offset_deg: 0.3,
+            zero_offset_mm: 0.0,
+            origin_mm: 2.0,
+            origin_deg: 0.3,
+        },
+    ),
 ];
+
+/// The runs at every size: how the looks are chosen, and whether the fit has the prior.
+pub const RUNS: [&str; 4] = ["active", "random", "active, prior", "random, prior"];
 
 /// One choice's schema at one size, for one seed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -78,18 +110,24 @@ pub struct Judged {
     pub plan_ms: f64,
 }
 
-/// One body: per size, the active and random runs over the seeds.
+/// One body: per size, the runs over the seeds.
 #[derive(Debug, Clone)]
 pub struct BodyLooks {
     /// The body's label.
     pub label: &'static str,
     /// Babbled looks before the first fit.
     pub initial: usize,
-    /// Per size: the size, then per seed the active and the random run.
-    pub sizes: Vec<(usize, Vec<(Judged, Judged)>)>,
+    /// The tolerance stated for the prior.
+    pub tolerance: Tolerance,
+    /// Per size: the size, then per seed the runs in [`RUNS`]' order.
+    pub sizes: Vec<(usize, Vec<[Judged; 4]>)>,
+    /// Per mis-stated factor of the tolerance: the factor and, per seed, the active run with
+    /// that prior at `misstated_size` looks.
+    pub misstated: Vec<(f64, Vec<Judged>)>,
     /// Wall time to choose one look of a batch, alone on the machine: the posterior of a fit
-    /// to the first babbled looks and the choice (ms; median of several batches).
-    pub plan_ms_alone: f64,
+    /// to the first babbled looks and the choice (ms; median of several batches), without and
+    /// with the prior.
+    pub plan_ms_alone: [f64; 2],
 }
 
 /// Everything the report shows.
@@ -132,71 +170,118 @@ fn forward_all(s: &crate::schema::ChainSchema, q: &[f64]) -> Vec<f64> {
 fn body_looks(
     cfg: &LooksConfig,
     camera: &Camera,
-    label: &'static str,
-    file: &str,
+    (label, file, tolerance): (&'static str, &str, Tolerance),
     log: Progress,
 ) -> Result<BodyLooks> {
     let body = RealBody::load(&cfg.examples.join(file))?;
     let initial = LookingParams::default_initial(&body.nominal)?;
     // The real-body report's whole-range readings, seen by a perfect camera at the camera's pose.
     let fresh = babble_seen(&body, &camera.clean(), cfg.eval_samples, 9, None)?;
-    let run = |seed: u64, choice: Choice| {
+    let run = |seed: u64, active: bool, prior: Option<Tolerance>, sizes: &[usize]| {
+        let choice = if active {
+            Choice::Active(LookParams {
+                seed,
+                ..cfg.look.clone()
+            })
+        } else {
+            Choice::Random
+        };
         let params = LookingParams {
             batch: cfg.batch,
+            prior,
             ..LookingParams::new(initial, choice, seed)
         };
-        let cps = learn_by_looking(&body, camera, &cfg.sizes, &params)?.checkpoints;
+        let cps = learn_by_looking(&body, camera, sizes, &params)?.checkpoints;
         cps.iter()
             .map(|c| judge(c, &fresh, cfg))
             .collect::<Result<Vec<_>>>()
     };
-    let per_seed: Vec<(Vec<Judged>, Vec<Judged>)> = (0..cfg.seeds)
+    type Seed = (Vec<[Judged; 4]>, Vec<Judged>);
+    let per_seed: Vec<Seed> = (0..cfg.seeds)
         .into_par_iter()
-        .map(|seed| -> Result<_> {
-            let look = LookParams {
-                seed,
-                ..cfg.look.clone()
-            };
-            Ok((run(seed, Choice::Active(look))?, run(seed, Choice::Random)?))
+        .map(|seed| -> Result<Seed> {
+            let t = Some(tolerance);
+            let r = [
+                run(seed, true, None, &cfg.sizes)?,
+                run(seed, false, None, &cfg.sizes)?,
+                run(seed, true, t, &cfg.sizes)?,
+                run(seed, false, t, &cfg.sizes)?,
+            ];
+            let sizes = (0..cfg.sizes.len())
+                .map(|k| [r[0][k], r[1][k], r[2][k], r[3][k]])
+                .collect();
+            let mis = cfg
+                .misstated
+                .iter()
+                .map(|&f| Ok(run(seed, true, Some(tolerance.scaled(f)), &[cfg.misstated_size])?[0]))
+                .collect::<Result<_>>()?;
+            Ok((sizes, mis))
         })
         .collect::<Result<_>>()?;
+    let med = |v: Vec<f64>| {
+        let mut v = v;
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
     let sizes = cfg
         .sizes
         .iter()
         .enumerate()
         .map(|(k, &n)| {
-            let runs: Vec<(Judged, Judged)> = per_seed.iter().map(|(a, r)| (a[k], r[k])).collect();
-            let med = |f: &dyn Fn(&(Judged, Judged)) -> f64| {
-                let mut v: Vec<f64> = runs.iter().map(f).collect();
-                v.sort_by(f64::total_cmp);
-                v[v.len() / 2]
-            };
+            let runs: Vec<[Judged; 4]> = per_seed.iter().map(|(s, _)| s[k]).collect();
+            let line: Vec<String> = RUNS
+                .iter()
+                .enumerate()
+                .map(|(i, name)| {
+                    format!(
+                        "{name} {:.3} mm ({:.1} %)",
+                        med(runs.iter().map(|r| r[i].rmse_mm).collect()),
+                        100.0 * med(runs.iter().map(|r| r[i].coverage).collect())
+                    )
+                })
+                .collect();
             log(&format!(
-                "{label}: {n} looks: active {:.3} mm, random {:.3} mm (medians); 95 % band \
-                 holds {:.1} % / {:.1} %",
-                med(&|r| r.0.rmse_mm),
-                med(&|r| r.1.rmse_mm),
-                100.0 * med(&|r| r.0.coverage),
-                100.0 * med(&|r| r.1.coverage),
+                "{label}: {n} looks: {} (medians; band coverage)",
+                line.join(", ")
             ));
             (n, runs)
         })
         .collect();
-    let plan_ms_alone = plan_alone(&body, camera, initial, cfg)?;
+    let misstated = cfg
+        .misstated
+        .iter()
+        .enumerate()
+        .map(|(i, &f)| (f, per_seed.iter().map(|(_, m)| m[i]).collect()))
+        .collect();
+    let prior = DescriptionPrior::new(&body.nominal, &tolerance)?;
+    let plan_ms_alone = [
+        plan_alone(&body, camera, initial, cfg, None)?,
+        plan_alone(&body, camera, initial, cfg, Some(&prior))?,
+    ];
     log(&format!(
-        "{label}: {plan_ms_alone:.1} ms to choose a look, alone"
+        "{label}: {:.1} ms to choose a look alone ({:.1} ms with the prior)",
+        plan_ms_alone[0], plan_ms_alone[1]
     ));
     Ok(BodyLooks {
         label,
         initial,
+        tolerance,
         sizes,
+        misstated,
         plan_ms_alone,
     })
 }
 
 /// The wall time (ms) to choose one look of a batch after the first babbled looks: the
-/// posterior and the choice, one batch at a time with nothing else running; median of 7.
-fn plan_alone(body: &RealBody, camera: &Camera, initial: usize, cfg: &LooksConfig) -> Result<f64> {
+/// posterior (with the prior, if given) and the choice, one batch at a time with nothing else
+/// running; median of 7.
+fn plan_alone(
+    body: &RealBody,
+    camera: &Camera,
+    initial: usize,
+    cfg: &LooksConfig,
+    prior: Option<&DescriptionPrior>,
+) -> Result<f64> {
     let seen = babble_seen(body, camera, initial, 5, None)?;
     let s = crate::schema::fit::chain_schema_of(&seen.data, Some(&body.nominal))?;
     let chain = s.chain_schema()?;
@@ -204,7 +289,7 @@ fn plan_alone(body: &RealBody, camera: &Camera, initial: usize, cfg: &LooksConfi
     let mut times: Vec<f64> = (0..7)
         .map(|k| -> Result<f64> {
             let t = std::time::Instant::now();
-            let p = Posterior::of_fit(chain, &seen.data.q, &seen.data.x)?;
+            let p = Posterior::of_fit_with(chain, &seen.data.q, &seen.data.x, prior)?;
             let lp = LookParams {
                 seed: k,
                 ..cfg.look.clone()
@@ -221,8 +306,8 @@ fn plan_alone(body: &RealBody, camera: &Camera, initial: usize, cfg: &LooksConfi
 pub fn looks(cfg: &LooksConfig, log: Progress) -> Result<LooksResults> {
     let camera = Camera::load(&cfg.examples.join("camera-2deg-20mm.toml"))?;
     let mut bodies = Vec::new();
-    for (label, file) in BODIES {
-        bodies.push(body_looks(cfg, &camera, label, file, log)?);
+    for b in BODIES {
+        bodies.push(body_looks(cfg, &camera, b, log)?);
     }
     Ok(LooksResults {
         bodies,
