@@ -22,5 +22,7 @@ pub mod service;
 pub mod tasks;
 pub mod view;
 pub mod world;
+#[cfg(any(feature = "service", feature = "ros2"))]
+pub mod zenoh_config;
 
 pub use error::{Error, Result};

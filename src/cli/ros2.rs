@@ -6,9 +6,19 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, bail};
 use bodyschema::body::{Body, BodySpec, Knows, PoseTolerance};
 use bodyschema::kinematics::urdf;
-use bodyschema::ros2::{NodeConfig, description, domain_from_env, run, tf};
+use bodyschema::ros2::{NodeConfig, description, domain_from_env, run, tf, zenoh};
+use bodyschema::zenoh_config::zenoh_config;
 
 use super::robot::BodyArgs;
+
+/// The ROS 2 middleware the node speaks.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rmw {
+    /// DDS, as rmw_cyclonedds and rmw_fastrtps speak it.
+    Dds,
+    /// rmw_zenoh's conventions over Zenoh: goals, joint states, trajectories and goal results.
+    Zenoh,
+}
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -70,6 +80,62 @@ pub struct Args {
     /// How long to wait for a description that loads on that topic (s).
     #[arg(long, default_value_t = 30.0, value_name = "S")]
     pub robot_description_timeout_s: f64,
+    /// The ROS 2 middleware. `zenoh` speaks rmw_zenoh's key expressions, liveliness tokens and
+    /// attachments, on the topics only (no action, /compute_ik, /tf or /robot_description).
+    #[arg(long, value_enum, default_value = "dds")]
+    pub rmw: Rmw,
+    /// With --rmw zenoh: a Zenoh JSON5 configuration file (as ZENOH_SESSION_CONFIG_URI names
+    /// one for rmw_zenoh); --zenoh-connect and --zenoh-listen override its endpoints.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<std::path::PathBuf>,
+    /// With --rmw zenoh: endpoints to connect to (default tcp/localhost:7447, where rmw_zenoh's
+    /// router, rmw_zenohd, listens).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh_connect: Vec<String>,
+    /// With --rmw zenoh: endpoints to listen on, for peers to connect to.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh_listen: Vec<String>,
+}
+
+/// The Zenoh session's configuration for --rmw zenoh, refusing what rmw_zenoh's transport
+/// cannot do; `None` for DDS.
+fn zenoh_session(a: &Args, from_graph: bool) -> anyhow::Result<Option<::zenoh::Config>> {
+    let zenoh_given =
+        a.zenoh_config.is_some() || !a.zenoh_connect.is_empty() || !a.zenoh_listen.is_empty();
+    if a.rmw == Rmw::Dds {
+        if zenoh_given {
+            bail!("--zenoh-config, --zenoh-connect and --zenoh-listen need --rmw zenoh");
+        }
+        return Ok(None);
+    }
+    if a.follow_joint_trajectory.is_some() {
+        bail!(
+            "--follow-joint-trajectory: with --rmw zenoh the node publishes its motions only (the action runs over DDS)"
+        );
+    }
+    if from_graph {
+        bail!(
+            "--rmw zenoh needs a robot or --urdf: the description on /robot_description is read over DDS only"
+        );
+    }
+    if a.loopback_only {
+        bail!(
+            "--loopback-only is for DDS: with --rmw zenoh, name the endpoints (--zenoh-connect, --zenoh-listen)"
+        );
+    }
+    let connect = if a.zenoh_connect.is_empty() && a.zenoh_config.is_none() {
+        vec![zenoh::DEFAULT_CONNECT.to_string()]
+    } else {
+        a.zenoh_connect.clone()
+    };
+    // Multicast scouting off, as in rmw_zenoh's default session; a file keeps its own choice.
+    let c = zenoh_config(
+        a.zenoh_config.as_deref(),
+        &a.zenoh_listen,
+        &connect,
+        a.zenoh_config.is_some(),
+    )?;
+    Ok(Some(c))
 }
 
 /// The body from a URDF read on the graph: the spec's choices, on the description's chain from
@@ -105,6 +171,7 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
         (None, None, None) => Some(description::DEFAULT_TOPIC.to_string()),
         _ => None,
     };
+    let session = zenoh_session(&a, topic.is_some())?;
     let robot = a.body.robot();
     if robot.tip.len() > 1 {
         bail!("this command drives one tip: give one --tip LINK");
@@ -201,7 +268,10 @@ pub fn run_node(a: Args) -> anyhow::Result<()> {
         (None, Some(r), _) if r.starts_with("icub") => "root_link".into(),
         _ => "base_link".into(),
     };
-    let counts = run(&body, &cfg, &stop, &mut |line| eprintln!("{line}"))?;
+    let counts = match session {
+        None => run(&body, &cfg, &stop, &mut |line| eprintln!("{line}"))?,
+        Some(z) => zenoh::run(&body, &cfg, z, &stop, &mut |line| eprintln!("{line}"))?,
+    };
     eprintln!(
         "stopped: {} joint states, {} goals, {} trajectories published, {} messages dropped, \
          {} IK requests, {} solved, {} goal results, {} motions sent to the controller, {} \

@@ -23,6 +23,8 @@ pub mod ik;
 pub mod msg;
 pub mod result;
 pub mod tf;
+pub mod type_hash;
+pub mod zenoh;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration as StdDuration, Instant};

@@ -165,19 +165,47 @@ struct Heard {
     last_dropped: Option<Rejected>,
 }
 
+/// Where a motion and a goal's result are published: DDS, or rmw_zenoh ([`super::zenoh`]).
+pub(super) trait Outlet {
+    /// Publishes a motion on `/bodyschema/joint_trajectory`.
+    fn trajectory(&mut self, t: &JointTrajectory) -> std::result::Result<(), String>;
+    /// Publishes an answer on `/bodyschema/goal_result`.
+    fn result(&mut self, r: &GoalResult) -> std::result::Result<(), String>;
+}
+
+/// The DDS publishers of both topics.
+struct DdsOutlet {
+    results: ros2_client::Publisher<GoalResult>,
+    trajectories: ros2_client::Publisher<JointTrajectory>,
+}
+
+impl Outlet for DdsOutlet {
+    fn trajectory(&mut self, t: &JointTrajectory) -> std::result::Result<(), String> {
+        self.trajectories
+            .publish(t.clone())
+            .map_err(|e| format!("{e:?}"))
+    }
+
+    fn result(&mut self, r: &GoalResult) -> std::result::Result<(), String> {
+        self.results
+            .publish(r.clone())
+            .map_err(|e| format!("{e:?}"))
+    }
+}
+
 /// The node's answers: `/bodyschema/goal_result`, the trajectory topic, and the controller
 /// when it executes.
 pub(super) struct Answers {
-    results: ros2_client::Publisher<GoalResult>,
-    trajectories: ros2_client::Publisher<JointTrajectory>,
-    cancels: ros2_client::Subscription<Empty>,
+    out: Box<dyn Outlet>,
+    /// `/bodyschema/cancel` (DDS only).
+    cancels: Option<ros2_client::Subscription<Empty>>,
     executor: Option<Executor>,
     frame: String,
     heard: Heard,
 }
 
-const RESULT_TOPIC: &str = "/bodyschema/goal_result";
-const TRAJECTORY_TOPIC: &str = "/bodyschema/joint_trajectory";
+pub(super) const RESULT_TOPIC: &str = "/bodyschema/goal_result";
+pub(super) const TRAJECTORY_TOPIC: &str = "/bodyschema/joint_trajectory";
 const CANCEL_TOPIC: &str = "/bodyschema/cancel";
 
 /// std_msgs/msg/Empty as rmw_cyclonedds sends it: one placeholder byte.
@@ -222,13 +250,26 @@ impl Answers {
             None => None,
         };
         Ok(Answers {
-            results,
-            trajectories,
-            cancels,
+            out: Box::new(DdsOutlet {
+                results,
+                trajectories,
+            }),
+            cancels: Some(cancels),
             executor,
             frame: cfg.frame.clone(),
             heard: Heard::default(),
         })
+    }
+
+    /// Answers published through `out` only: no action to execute through, no cancel topic.
+    pub(super) fn topics_only(cfg: &NodeConfig, out: Box<dyn Outlet>) -> Answers {
+        Answers {
+            out,
+            cancels: None,
+            executor: None,
+            frame: cfg.frame.clone(),
+            heard: Heard::default(),
+        }
     }
 
     /// Where motions go, for the node's first line.
@@ -344,12 +385,12 @@ impl Answers {
                 return;
             }
         };
-        match self.trajectories.publish(t.clone()) {
+        match self.out.trajectory(&t) {
             Ok(()) => counts.trajectories += 1,
             Err(e) => log.dropped(
                 TRAJECTORY_TOPIC,
                 "publish",
-                &format!("publishing {TRAJECTORY_TOPIC}: {}", clip(&format!("{e:?}"))),
+                &format!("publishing {TRAJECTORY_TOPIC}: {}", clip(&e)),
             ),
         }
         let Some(ex) = self.executor.as_mut() else {
@@ -401,7 +442,13 @@ impl Answers {
     /// Takes cancel requests, follows the controller, and answers the goal it ran once it
     /// ends.
     pub(super) fn poll(&mut self, counts: &mut NodeCounts, log: &mut Log) {
-        while super::take(&mut self.cancels, CANCEL_TOPIC, counts, log).is_some() {
+        let mut cancels = 0;
+        if let Some(c) = self.cancels.as_mut() {
+            while super::take(c, CANCEL_TOPIC, counts, log).is_some() {
+                cancels += 1;
+            }
+        }
+        for _ in 0..cancels {
             self.cancel(counts, log);
         }
         let Some(ex) = self.executor.as_mut() else {
@@ -428,12 +475,12 @@ impl Answers {
                 &format!("{}: {}{code}", r.action, r.execution_reason),
             );
         }
-        match self.results.publish(r) {
+        match self.out.result(&r) {
             Ok(()) => counts.results += 1,
             Err(e) => log.dropped(
                 RESULT_TOPIC,
                 "publish",
-                &format!("publishing {RESULT_TOPIC}: {}", clip(&format!("{e:?}"))),
+                &format!("publishing {RESULT_TOPIC}: {}", clip(&e)),
             ),
         }
     }

@@ -141,7 +141,10 @@ fn run_peer(script: &str, sc: &Value, args: &[&str], salt: u32) -> (Value, &'sta
             (c, "a private network namespace, multicast discovery")
         }
         None => {
-            node_args.push("--loopback-only");
+            // DDS on the loopback only; a node on rmw_zenoh is given its endpoints instead.
+            if !args.contains(&"--rmw") {
+                node_args.push("--loopback-only");
+            }
             let xml = dir.path().join("cyclone.xml");
             std::fs::write(
                 &xml,
@@ -1023,5 +1026,110 @@ fn the_node_takes_its_body_from_robot_description_as_a_late_joiner() {
         log.contains("no description that loads on /robot_description within 3 s")
             && log.contains("tool0"),
         "{log}"
+    );
+}
+
+/// A TCP port free on 127.0.0.1 now (the kernel's pick), for a Zenoh peer to listen on.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn the_node_on_rmw_zenoh_answers_a_zenoh_peer_in_rmw_zenohs_conventions() {
+    let body = icub_exact();
+    let names: Vec<String> = body.joint_names().iter().map(|s| s.to_string()).collect();
+    let posture = body.random_postures(1, 51).remove(0);
+    // BODYSCHEMA_ROS2_ZENOH_GOALS sizes the run for the figures (reports/docs-measurements/ros2.md).
+    let goals = std::env::var("BODYSCHEMA_ROS2_ZENOH_GOALS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20);
+    let targets = reachable_targets(&body, goals, 52);
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let sc = json!({
+        "joint_names": names,
+        "posture": posture,
+        "targets": targets,
+        "frame": "root_link",
+        "endpoint": endpoint,
+    });
+    let args = [
+        "ros2",
+        "icub",
+        "--exact",
+        "--rmw",
+        "zenoh",
+        "--zenoh-connect",
+        &endpoint,
+    ];
+    let (r, mode, domain) = run_peer_ok("zenoh_peer.py", &sc, &args, 10);
+    let log = r["node_log"].as_str().unwrap();
+    // The node's graph entities, each token exactly as rmw_zenoh writes one.
+    assert_eq!(r["token_errors"], json!([]), "{log}");
+    let limits = body.limits();
+    let answers = r["answers"].as_array().unwrap();
+    assert_eq!(answers.len(), targets.len());
+    for (a, t) in answers.iter().zip(&targets) {
+        assert_eq!(a["frame_id"], "root_link");
+        assert_eq!(a["joint_names"], json!(names));
+        let times: Vec<i64> = serde_json::from_value(a["times_ns"].clone()).unwrap();
+        assert_eq!(times[0], 0);
+        assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
+        let positions: Vec<Vec<f64>> = serde_json::from_value(a["positions"].clone()).unwrap();
+        assert_eq!(positions.len(), times.len());
+        // From the joint state sent, never past a limit, ending at rest on the goal.
+        for (f, p) in positions[0].iter().zip(&posture) {
+            assert!((f - p).abs() < 1e-12, "{:?} vs {posture:?}", positions[0]);
+        }
+        for q in &positions {
+            for (v, (lo, hi)) in q.iter().zip(&limits) {
+                assert!(*lo <= *v && *v <= *hi, "{v} outside [{lo}, {hi}]");
+            }
+        }
+        assert_eq!(a["last_velocities"], json!(vec![0.0; names.len()]));
+        let x = body.true_fk(positions.last().unwrap()).unwrap()[0];
+        let miss = (0..3).map(|k| (x[k] - t[k]).powi(2)).sum::<f64>().sqrt();
+        assert!(miss <= 1e-3, "the motion ends {miss} m from its goal");
+    }
+    // Every goal answered: reached ones with their send time, the far one as unreachable; the
+    // payload that is not CDR dropped and logged.
+    let far = &r["far_result"];
+    assert_eq!(far["plan"], 1, "{far}");
+    assert_eq!(far["field"], "point");
+    assert_eq!(far["goal_topic"], "/bodyschema/goal");
+    let plans: Vec<u8> = serde_json::from_value(r["results_plans"].clone()).unwrap();
+    assert_eq!(plans.iter().filter(|p| **p == 0).count(), targets.len());
+    assert_eq!(r["trajectory_count"], targets.len());
+    assert!(
+        log.contains("dropped a message on /bodyschema/goal: cannot decode it"),
+        "{log}"
+    );
+    // Each sample carries rmw_zenoh's attachment: its sequence from 1, a current source time, the
+    // GID of its publisher's token.
+    for (topic, n) in [
+        ("/bodyschema/joint_trajectory", targets.len()),
+        ("/bodyschema/goal_result", targets.len() + 1),
+    ] {
+        let c = &r["attachments"][topic];
+        assert_eq!(c["decoded"], true, "{topic}: {c}");
+        assert_eq!(c["gid_matches"], true, "{topic}: {c}");
+        let seq: Vec<i64> = serde_json::from_value(c["sequence"].clone()).unwrap();
+        assert_eq!(seq, (1..=n as i64).collect::<Vec<_>>(), "{topic}");
+        assert!(c["time_within_s"].as_f64().unwrap() < 60.0, "{topic}: {c}");
+    }
+    let mut lat: Vec<f64> = serde_json::from_value(r["latency_ms"].clone()).unwrap();
+    lat.sort_by(f64::total_cmp);
+    eprintln!(
+        "ROS 2 on rmw_zenoh over {mode}, domain {domain}: discovery {:.2} s; {} goals, goal → \
+         trajectory p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        r["discovery_s"].as_f64().unwrap(),
+        lat.len(),
+        percentile(&lat, 50.0),
+        percentile(&lat, 99.0),
+        lat.last().unwrap(),
     );
 }

@@ -32,7 +32,7 @@ from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float64, int8, int32, int64, sequence, uint8, uint16, uint32, uint64
 from cyclonedds.util import duration
 
-from ros2_peer_common import (Duration, Header, JointState, JointTrajectory, JointTrajectoryPoint, Point,
+from ros2_peer_common import (Duration, GoalResult, Header, JointState, JointTrajectory, JointTrajectoryPoint, Point,
                               PointStamped, Pose, PoseStamped, Quaternion, Time, Transform, Twist, any_sample,
                               command_line, discover, finish, latched_qos, nan_for_null, reader, reliable_qos,
                               stamp_key, start_node, to_ns, unique_stamp, writer)
@@ -41,24 +41,6 @@ from ros2_peer_common import (Duration, Header, JointState, JointTrajectory, Joi
 @dataclass
 class Empty(IdlStruct, typename="std_msgs::msg::dds_::Empty_"):
     structure_needs_at_least_one_member: uint8
-
-
-@dataclass
-class GoalResult(IdlStruct, typename="bodyschema_msgs::msg::dds_::GoalResult_"):
-    header: Header
-    goal_topic: str
-    plan: uint8
-    field: str
-    reason: str
-    send_s: float64
-    execution: uint8
-    action: str
-    error_code: int32
-    error_string: str
-    execution_reason: str
-    feedback_count: uint32
-    largest_error: float64
-    largest_error_joint: str
 
 
 @dataclass

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import float64, int32, sequence, uint32
+from cyclonedds.idl.types import float64, int32, sequence, uint8, uint32
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
@@ -128,6 +128,24 @@ class JointTrajectory(IdlStruct, typename="trajectory_msgs::msg::dds_::JointTraj
     header: Header
     joint_names: sequence[str]
     points: sequence[JointTrajectoryPoint]
+
+
+@dataclass
+class GoalResult(IdlStruct, typename="bodyschema_msgs::msg::dds_::GoalResult_"):
+    header: Header
+    goal_topic: str
+    plan: uint8
+    field: str
+    reason: str
+    send_s: float64
+    execution: uint8
+    action: str
+    error_code: int32
+    error_string: str
+    execution_reason: str
+    feedback_count: uint32
+    largest_error: float64
+    largest_error_joint: str
 
 
 def stamp_key(t) -> tuple:
