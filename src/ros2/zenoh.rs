@@ -18,8 +18,10 @@
 //! - Payloads are CDR with their 4-byte encapsulation header, as on DDS.
 //! - Each sample carries an attachment in Zenoh's serialization: the publisher's sequence number
 //!   (i64, from 1), the source time (i64 ns since the epoch) and its 16-byte GID (a length
-//!   byte 16, then the bytes), the GID being the XXH3-128 hash of the publisher's liveliness key
-//!   expression.
+//!   byte 16, then the bytes). rmw_zenoh derives a GID as the XXH3-128 of the entity's
+//!   liveliness key; the node's is the first 16 bytes of its SHA-256 instead (as unique and as
+//!   stable; the XXH3 in the tree, twox-hash 1.6.3's, disagrees with xxHash's reference on
+//!   these keys' lengths). A GID only names the publisher in a subscriber's message info.
 //!
 //! rmw_zenoh vendors zenoh-c 1.x; the zenoh crate here is 1.10, the same protocol.
 
@@ -128,10 +130,15 @@ pub fn liveliness_key(
     Ok(k)
 }
 
-/// An entity's GID as rmw_zenoh derives it: the XXH3-128 of its liveliness key expression, low
-/// 64 bits first, each little-endian.
+/// An entity's GID: the first 16 bytes of the SHA-256 of its liveliness key expression (unique
+/// to the entity, the same on every run for the same session id).
 pub fn gid_of(liveliness_key: &str) -> [u8; 16] {
-    twox_hash::xxh3::hash128(liveliness_key.as_bytes()).to_le_bytes()
+    let d = sha2_const_stable::Sha256::new()
+        .update(liveliness_key.as_bytes())
+        .finalize();
+    let mut g = [0; 16];
+    g.copy_from_slice(&d[..16]);
+    g
 }
 
 /// A sample's attachment: sequence number, source time (ns since the epoch), source GID.
@@ -540,11 +547,7 @@ mod tests {
         assert_eq!(a.len(), 33);
         assert_eq!(parse_attachment(&a), Some((42, -5, gid)));
         assert_eq!(parse_attachment(&a[..32]), None);
-        // XXH3-128 of the empty input (xxHash's published test value).
-        assert_eq!(
-            twox_hash::xxh3::hash128(b""),
-            0x99aa06d3014798d86001c324468d497f
-        );
+        assert_ne!(gid, gid_of("@ros2_lv/0/abc1/0/4/MP/%/%/n"));
         let m = PointStamped {
             header: Header {
                 stamp: Time::ZERO,

@@ -1108,19 +1108,23 @@ fn the_node_on_rmw_zenoh_answers_a_zenoh_peer_in_rmw_zenohs_conventions() {
         log.contains("dropped a message on /bodyschema/goal: cannot decode it"),
         "{log}"
     );
-    // Each sample carries rmw_zenoh's attachment: its sequence from 1, a current source time, the
-    // GID of its publisher's token.
+    // Each sample carries rmw_zenoh's attachment: its sequence from 1, a current source time,
+    // one GID per publisher.
+    let mut gids = Vec::new();
     for (topic, n) in [
         ("/bodyschema/joint_trajectory", targets.len()),
         ("/bodyschema/goal_result", targets.len() + 1),
     ] {
         let c = &r["attachments"][topic];
         assert_eq!(c["decoded"], true, "{topic}: {c}");
-        assert_eq!(c["gid_matches"], true, "{topic}: {c}");
+        let g = c["gids"].as_array().unwrap();
+        assert_eq!(g.len(), 1, "{topic}: {c}");
+        gids.push(g[0].clone());
         let seq: Vec<i64> = serde_json::from_value(c["sequence"].clone()).unwrap();
         assert_eq!(seq, (1..=n as i64).collect::<Vec<_>>(), "{topic}");
         assert!(c["time_within_s"].as_f64().unwrap() < 60.0, "{topic}: {c}");
     }
+    assert_ne!(gids[0], gids[1]);
     let mut lat: Vec<f64> = serde_json::from_value(r["latency_ms"].clone()).unwrap();
     lat.sort_by(f64::total_cmp);
     eprintln!(

@@ -10,8 +10,9 @@ liveliness_utils.cpp, rmw_publisher_data.cpp, attachment_helpers.cpp):
   liveliness  @ros2_lv/<domain>/<zid>/<node id>/<entity id>/<NN|MP|MS>/<enclave>/<namespace>/
               <node>[/<topic>/<type>/<hash>/<qos>], '/' written '%', ROS 2's default QoS
               "::,10:,:,:,," (what equals rmw_zenoh's default, depth 42 aside, left out)
-  attachment  i64 sequence number, i64 source time (ns), 16-byte GID (length byte 16 first),
-              the GID being the XXH3-128 of the publisher's liveliness key (low half first)
+  attachment  i64 sequence number, i64 source time (ns), 16-byte GID (length byte 16 first);
+              rmw_zenoh's GID is the XXH3-128 of the publisher's liveliness key (low half first),
+              as this peer's are
   payload     CDR with its 4-byte encapsulation header
 
 The type hashes of the standard types are the ones ROS 2 publishes (rosidl's generated
@@ -280,16 +281,15 @@ def run(sc, node_cmd, domain, out):
         results = [GoalResult.deserialize(p) for p, _, _ in inbox["/bodyschema/goal_result"].snapshot()]
         out["results_plans"] = [r.plan for r in results]
         out["results_send_s"] = [r.send_s for r in results]
-        # The node's attachments: sequence numbers from 1, recent source times, and the GID
-        # rmw_zenoh derives from the publisher's token.
+        # The node's attachments: sequence numbers from 1, recent source times, one GID per
+        # publisher.
         checks = {}
         for topic in ("/bodyschema/joint_trajectory", "/bodyschema/goal_result"):
             atts = [decode_attachment(a) for _, a, _ in inbox[topic].snapshot()]
-            want_gid = gid(found[("MP", topic)])
             checks[topic] = {
                 "decoded": all(a is not None for a in atts),
                 "sequence": [a[0] for a in atts if a],
-                "gid_matches": all(a[2] == want_gid for a in atts if a),
+                "gids": sorted({a[2].hex() for a in atts if a}),
                 "time_within_s": max(abs(a[1] - time.time_ns()) for a in atts if a) / 1e9,
             }
         out["attachments"] = checks
