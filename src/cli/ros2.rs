@@ -110,17 +110,20 @@ fn zenoh_session(a: &Args, from_graph: bool) -> anyhow::Result<Option<::zenoh::C
     }
     if a.follow_joint_trajectory.is_some() {
         bail!(
-            "--follow-joint-trajectory: with --rmw zenoh the node publishes its motions only (the action runs over DDS)"
+            "--follow-joint-trajectory: with --rmw zenoh the node publishes its motions only \
+             (the action runs over DDS)"
         );
     }
     if from_graph {
         bail!(
-            "--rmw zenoh needs a robot or --urdf: the description on /robot_description is read over DDS only"
+            "--rmw zenoh needs a robot or --urdf: the description on /robot_description is \
+             read over DDS only"
         );
     }
     if a.loopback_only {
         bail!(
-            "--loopback-only is for DDS: with --rmw zenoh, name the endpoints (--zenoh-connect, --zenoh-listen)"
+            "--loopback-only is for DDS: with --rmw zenoh, name the endpoints \
+             (--zenoh-connect, --zenoh-listen)"
         );
     }
     let connect = if a.zenoh_connect.is_empty() && a.zenoh_config.is_none() {
