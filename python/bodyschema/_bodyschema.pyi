@@ -42,6 +42,14 @@ class ReachResult:
     """Pose goals: (N,) orientation error by the body model (rad)."""
     true_orientation_error: Optional[F64]
     """Pose goals: (N,) orientation error by the description (rad)."""
+    expected_error: Optional[F64]
+    """With a schema's posterior: (N,) the error it expects of the reaching point at each end,
+    1σ (m); None without one (an MLP, the exact body)."""
+    expected_error_95: Optional[F64]
+    """With a posterior: (N,) the 95 % radius of that error (m)."""
+    unsure: Optional[npt.NDArray[np.bool_]]
+    """With a posterior: (N,) the 95 % radius beyond the reach tolerance, or the point moving
+    with numbers no look identified. A reached goal that is unsure is still reached."""
     def __len__(self) -> int: ...
 
 class Imagined:

@@ -470,7 +470,10 @@ pub(super) struct ReachResult {
     pub(super) steps: Vec<u64>,
     /// Pose goals: the orientation errors by the body model and by the description (rad).
     pub(super) orientation: Option<(Vec<f64>, Vec<f64>)>,
-    pub(super) arrays: [PyOnceLock<Py<PyAny>>; 9],
+    /// With a posterior: the expected error at each end, 1σ and 95 % (m), and whether the
+    /// schema is unsure there.
+    pub(super) sureness: Option<(Vec<f64>, Vec<f64>, Vec<bool>)>,
+    pub(super) arrays: [PyOnceLock<Py<PyAny>>; 12],
 }
 
 impl ReachResult {
@@ -484,7 +487,20 @@ impl ReachResult {
             .collect::<Option<Vec<(f64, f64)>>>()
             .filter(|v| !v.is_empty())
             .map(|v| v.into_iter().unzip());
+        let sureness = rs.iter().any(|r| r.0.sureness.is_some()).then(|| {
+            let of = |f: fn(&bodyschema::body::Sureness) -> f64| -> Vec<f64> {
+                rs.iter()
+                    .map(|r| r.0.sureness.as_ref().map_or(f64::NAN, f))
+                    .collect()
+            };
+            (
+                of(|e| e.sigma_mm * 1e-3),
+                of(|e| e.p95_mm * 1e-3),
+                rs.iter().map(|r| r.0.unsure()).collect(),
+            )
+        });
         ReachResult {
+            sureness,
             n: rs.len(),
             dof,
             q: rs.iter().flat_map(|r| r.0.q.iter().copied()).collect(),
@@ -569,6 +585,33 @@ impl ReachResult {
         self.orientation
             .as_ref()
             .map(|(_, t)| self.cached(py, 8, || f64s(py, t, &[self.n])))
+            .transpose()
+    }
+    /// With a posterior: (N,) the error the schema expects of the reaching point at each end,
+    /// 1σ (m); `None` without one (an MLP, the exact body).
+    #[getter]
+    pub(super) fn expected_error(&self, py: Python<'_>) -> PyResult<Option<Py<PyAny>>> {
+        self.sureness
+            .as_ref()
+            .map(|(s, _, _)| self.cached(py, 9, || f64s(py, s, &[self.n])))
+            .transpose()
+    }
+    /// With a posterior: (N,) the 95 % radius of that error (m).
+    #[getter]
+    pub(super) fn expected_error_95(&self, py: Python<'_>) -> PyResult<Option<Py<PyAny>>> {
+        self.sureness
+            .as_ref()
+            .map(|(_, p, _)| self.cached(py, 10, || f64s(py, p, &[self.n])))
+            .transpose()
+    }
+    /// With a posterior: (N,) whether the schema is unsure at each end, its 95 % radius beyond
+    /// the reach tolerance (or moving with numbers no look identified). An unsure goal that was
+    /// reached is still reached in the body model.
+    #[getter]
+    pub(super) fn unsure(&self, py: Python<'_>) -> PyResult<Option<Py<PyAny>>> {
+        self.sureness
+            .as_ref()
+            .map(|(_, _, u)| self.cached(py, 11, || bools(py, u)))
             .transpose()
     }
     pub(super) fn __len__(&self) -> usize {

@@ -113,12 +113,19 @@ pub struct PointsReach {
     pub start: Option<usize>,
     /// Wall time of the reach, restarts included (s).
     pub time_s: f64,
+    /// How sure the body model is of where the goal points end (the least sure of them),
+    /// against the reach tolerance; `None` without a posterior.
+    pub sureness: Option<super::Sureness>,
 }
 
 impl PointsReach {
     /// Whether the body model reached every target within the reach tolerance.
     pub fn reached(&self) -> bool {
         self.verdict == Verdict::Reached
+    }
+    /// Whether the schema is unsure where the goal points end; false without a posterior.
+    pub fn unsure(&self) -> bool {
+        self.sureness.as_ref().is_some_and(|s| s.unsure)
     }
     /// The description's point `k` from `target_m` (m).
     pub fn true_miss_m(&self, k: usize, target_m: [f64; 3]) -> f64 {
@@ -221,7 +228,9 @@ impl Body {
             .into_iter()
             .map(|r| {
                 self.twin.truth.positions(&mut tws, &r.q)?;
+                let sureness = self.sureness_at(&r.q, &goals.points, relax.reach_tolerance_mm)?;
                 Ok(PointsReach {
+                    sureness,
                     points_m: r.reached.chunks_exact(3).map(m_of).collect(),
                     true_points_m: idx
                         .iter()

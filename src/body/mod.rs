@@ -51,6 +51,7 @@ pub use pose_path::{
     BRANCH_FACTOR, BRANCH_FLOOR_RAD, PathBreak, PosePath, PosePathStep, on_branch,
 };
 pub use spec::{ArmsSpec, BodySpec, Knows};
+pub use sureness::Sureness;
 pub use tuning::Tuning;
 
 // The PMP core's words the front door speaks: a reach's verdict, a pose goal's orientation, the
@@ -114,6 +115,9 @@ pub struct Reach {
     pub steps: usize,
     /// The imagined restart whose relaxation was kept (`None`: the start posture's).
     pub start: Option<usize>,
+    /// How sure the body model is of where the point ends, against the reach tolerance
+    /// ([`Sureness`]); `None` without a posterior (the exact body, an MLP).
+    pub sureness: Option<Sureness>,
 }
 
 impl Reach {
@@ -128,12 +132,18 @@ impl Reach {
             steps: r.steps,
             start: r.start,
             q: r.q,
+            sureness: None,
         }
     }
 
     /// Whether the body model reached the target within the reach tolerance.
     pub fn reached(&self) -> bool {
         self.verdict == Verdict::Reached
+    }
+    /// Whether the schema is unsure where the point ends ([`Sureness::unsure`]); false without a
+    /// posterior.
+    pub fn unsure(&self) -> bool {
+        self.sureness.as_ref().is_some_and(|s| s.unsure)
     }
     /// The description's point from `target` (m).
     pub fn true_miss_m(&self, target: [f64; 3]) -> f64 {
@@ -303,7 +313,10 @@ impl Body {
             .into_iter()
             .map(|r| {
                 self.twin.truth.positions(&mut tws, &r.q)?;
-                Ok(Reach::of(r, &tws.x[hand..hand + 3]))
+                let mut reach = Reach::of(r, &tws.x[hand..hand + 3]);
+                reach.sureness =
+                    self.sureness_at(&reach.q, &self.hands[..1], self.relax.reach_tolerance_mm)?;
+                Ok(reach)
             })
             .collect()
     }

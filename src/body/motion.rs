@@ -227,6 +227,7 @@ impl Body {
             restarts: 0,
             steps: s.steps,
             start: None,
+            sureness: self.sureness_at(&q, &[targets[0].0.clone()], params.reach_tolerance_mm)?,
             q,
         };
         Ok((reach, tr))

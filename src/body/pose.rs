@@ -175,6 +175,7 @@ impl Body {
             .sqrt();
         let time_s = r.time_us * 1e-6;
         let mut reach = Reach::of(r, &ws.1.x[..3]);
+        reach.sureness = self.sureness_at(&reach.q, &self.hands[..1], t.position_m * 1e3)?;
         reach.verdict = if position_error_mm <= t.position_m * 1e3
             && orientation_error_rad <= t.orientation_rad
         {

@@ -50,3 +50,89 @@ impl Body {
             .map(|e| e.unidentified || e.p95_mm > tolerance_mm))
     }
 }
+
+/// How sure the body model is of where a reach ends: the error it expects of the goal's point
+/// at the final posture, beside the goal's tolerance.
+///
+/// It qualifies the reach's [`Verdict`](super::Verdict), it does not replace it: a goal the body
+/// model reached is reached in the body model, sure or not. Unsure says that the real body may
+/// end farther from the goal than the tolerance, because the schema's own error there is larger.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sureness {
+    /// The goal point the figures are of: of the goal's points, the one the schema is least sure
+    /// of.
+    pub point: String,
+    /// Root mean square of its expected 3-D error (mm).
+    pub sigma_mm: f64,
+    /// The distance within which its true position lies with probability 0.95 (mm).
+    pub p95_mm: f64,
+    /// It moves with numbers no look has identified: its error is larger by an unknown amount.
+    pub unidentified: bool,
+    /// The goal's tolerance it is judged against (mm).
+    pub tolerance_mm: f64,
+    /// The 95 % radius exceeds the tolerance, or the point moves with unidentified numbers.
+    pub unsure: bool,
+}
+
+impl Sureness {
+    /// Why the body model is unsure, in words; `None` when it is sure.
+    pub fn reason(&self) -> Option<String> {
+        if !self.unsure {
+            return None;
+        }
+        Some(if self.unidentified {
+            format!(
+                "the schema is unsure at the goal: {} moves with numbers its looks have not \
+                 identified (its error is at least {:.2} mm at 95 %)",
+                self.point, self.p95_mm
+            )
+        } else {
+            format!(
+                "the schema is unsure at the goal: {}'s expected error is {:.2} mm at 95 % \
+                 (1σ {:.2} mm), beyond the tolerance of {} mm",
+                self.point,
+                self.p95_mm,
+                self.sigma_mm,
+                crate::io::shown(self.tolerance_mm)
+            )
+        })
+    }
+}
+
+impl Body {
+    /// How sure the body model is at posture `q` of the goal `points` (the least sure of those
+    /// its schema predicts), against `tolerance_mm`. `None` without a posterior, or when no goal
+    /// point is one of the schema's (a tool's tip, a grip).
+    pub fn sureness_at(
+        &self,
+        q: &[f64],
+        points: &[String],
+        tolerance_mm: f64,
+    ) -> Result<Option<Sureness>> {
+        let (Some(posterior), Some(schema)) = (&self.posterior, self.schema()) else {
+            return Ok(None);
+        };
+        self.check_posture(q)?;
+        let errors = posterior.predicted_error(q)?;
+        let names = schema.points();
+        let worst = points
+            .iter()
+            .filter_map(|g| {
+                let k = names.iter().position(|n| n == g)?;
+                errors.get(k).map(|e| (g, *e))
+            })
+            .max_by(|a, b| {
+                (a.1.unidentified, a.1.p95_mm)
+                    .partial_cmp(&(b.1.unidentified, b.1.p95_mm))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            });
+        Ok(worst.map(|(point, e)| Sureness {
+            point: point.clone(),
+            sigma_mm: e.sigma_mm,
+            p95_mm: e.p95_mm,
+            unidentified: e.unidentified,
+            tolerance_mm,
+            unsure: e.unidentified || e.p95_mm > tolerance_mm,
+        }))
+    }
+}

@@ -148,6 +148,7 @@ impl Body {
         let mut tws = self.twin.truth.workspace();
         self.twin.truth.positions(&mut tws, &q)?;
         let reach = PointsReach {
+            sureness: self.sureness_at(&q, goals.points(), relax.reach_tolerance_mm)?,
             points_m,
             true_points_m: idx
                 .iter()

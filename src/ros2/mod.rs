@@ -223,12 +223,14 @@ impl<'b> Planner<'b> {
 
     /// The motion to a position goal, from the last posture.
     pub fn goal(&self, m: &PointStamped) -> std::result::Result<JointTrajectory, Rejected> {
-        self.plan_goal(m).map_err(|(_, r)| r)
+        self.plan_goal(m).map(|p| p.trajectory).map_err(|(_, r)| r)
     }
 
     /// The motion to a pose goal, from the last posture (a body built with pose goals).
     pub fn pose_goal(&self, m: &PoseStamped) -> std::result::Result<JointTrajectory, Rejected> {
-        self.plan_pose_goal(m).map_err(|(_, r)| r)
+        self.plan_pose_goal(m)
+            .map(|p| p.trajectory)
+            .map_err(|(_, r)| r)
     }
 
     pub(crate) fn check_frame(&self, h: &Header) -> std::result::Result<(), Rejected> {

@@ -16,6 +16,7 @@ use super::{
     Log, NodeConfig, NodeCounts, Planner, Rejected, clip, dds, pose_goal_of, rejected,
     ros_default_qos,
 };
+use crate::body::Sureness;
 use crate::error::Result;
 
 /// bodyschema_msgs/msg/GoalResult: the answer to one goal.
@@ -51,9 +52,71 @@ pub struct GoalResult {
     pub largest_error: f64,
     /// The joint it was at.
     pub largest_error_joint: String,
+    /// The error the schema expects of the goal's point at the final posture, 1σ (m); NaN when
+    /// the schema has no posterior (an MLP, the exact body) or the goal was not planned.
+    pub expected_error: f64,
+    /// The same error's 95 % radius (m); NaN as `expected_error`.
+    pub expected_error_95: f64,
+    /// The tolerance `expected_error_95` is judged against (m): the reach tolerance; NaN as
+    /// `expected_error`.
+    pub tolerance: f64,
 }
 
 impl ros2_client::Message for GoalResult {}
+
+impl GoalResult {
+    /// The answer to a goal from `topic` stamped as `header`, in the root frame `frame`, as
+    /// planning left it (before any execution): planned, reached or unsure with the schema's
+    /// expected error at the goal, or refused with the field and why.
+    pub fn of_plan(
+        topic: &str,
+        header: &Header,
+        frame: &str,
+        planned: &std::result::Result<Planned, Refusal>,
+    ) -> GoalResult {
+        let mut result = GoalResult {
+            header: Header {
+                stamp: header.stamp,
+                frame_id: frame.to_string(),
+            },
+            goal_topic: topic.to_string(),
+            plan: plan::REACHED,
+            field: String::new(),
+            reason: String::new(),
+            send_s: 0.0,
+            execution: execution::NONE,
+            action: String::new(),
+            error_code: 0,
+            error_string: String::new(),
+            execution_reason: String::new(),
+            feedback_count: 0,
+            largest_error: 0.0,
+            largest_error_joint: String::new(),
+            expected_error: f64::NAN,
+            expected_error_95: f64::NAN,
+            tolerance: f64::NAN,
+        };
+        match planned {
+            Ok(p) => {
+                if let Some(e) = &p.sureness {
+                    result.expected_error = e.sigma_mm * 1e-3;
+                    result.expected_error_95 = e.p95_mm * 1e-3;
+                    result.tolerance = e.tolerance_mm * 1e-3;
+                    if let Some(why) = e.reason() {
+                        result.plan = plan::UNSURE;
+                        result.reason = why;
+                    }
+                }
+            }
+            Err((code, r)) => {
+                result.plan = *code;
+                result.field = r.field.clone();
+                result.reason = r.message.clone();
+            }
+        }
+        result
+    }
+}
 
 /// GoalResult's `plan`.
 pub mod plan {
@@ -65,6 +128,20 @@ pub mod plan {
     pub const OUTSIDE_LEARNT_VOLUME: u8 = 2;
     /// The goal or the node's state is not one it can plan from (a frame, a value, a joint state).
     pub const REJECTED: u8 = 3;
+    /// Reached in the body model and its motion published (and sent, when executing), but the
+    /// schema is unsure there: its 95 % error at the goal exceeds the tolerance, or the goal's
+    /// point moves with numbers its looks have not identified. `reason` says which.
+    pub const UNSURE: u8 = 4;
+}
+
+/// A goal planned: its motion, and how sure the body model is where it ends (`None` without a
+/// posterior).
+#[derive(Debug, Clone)]
+pub struct Planned {
+    /// The motion.
+    pub trajectory: JointTrajectory,
+    /// The schema's expected error at the goal, and whether it is unsure there.
+    pub sureness: Option<Sureness>,
 }
 
 /// GoalResult's `execution`.
@@ -90,7 +167,7 @@ pub type Refusal = (u8, Rejected);
 
 impl Planner<'_> {
     /// The motion to a position goal from the last posture, or the [`plan`] code and why not.
-    pub fn plan_goal(&self, m: &PointStamped) -> std::result::Result<JointTrajectory, Refusal> {
+    pub fn plan_goal(&self, m: &PointStamped) -> std::result::Result<Planned, Refusal> {
         let bad = |r: Rejected| (plan::REJECTED, r);
         self.check_frame(&m.header).map_err(bad)?;
         let p = [m.point.x, m.point.y, m.point.z];
@@ -125,11 +202,14 @@ impl Planner<'_> {
                 ),
             ));
         }
-        Ok(self.trajectory(&m.header, &im.motion))
+        Ok(Planned {
+            trajectory: self.trajectory(&m.header, &im.motion),
+            sureness: im.reach.sureness,
+        })
     }
 
     /// The motion to a pose goal from the last posture, or the [`plan`] code and why not.
-    pub fn plan_pose_goal(&self, m: &PoseStamped) -> std::result::Result<JointTrajectory, Refusal> {
+    pub fn plan_pose_goal(&self, m: &PoseStamped) -> std::result::Result<Planned, Refusal> {
         let bad = |r: Rejected| (plan::REJECTED, r);
         self.check_frame(&m.header).map_err(bad)?;
         let goal = pose_goal_of(&m.pose).map_err(bad)?;
@@ -150,7 +230,10 @@ impl Planner<'_> {
                 ),
             ));
         }
-        Ok(self.trajectory(&m.header, &motion))
+        Ok(Planned {
+            trajectory: self.trajectory(&m.header, &motion),
+            sureness: r.reach.sureness,
+        })
     }
 }
 
@@ -303,7 +386,7 @@ impl Answers {
         &mut self,
         topic: &str,
         header: &Header,
-        planned: std::result::Result<JointTrajectory, Refusal>,
+        planned: std::result::Result<Planned, Refusal>,
         t0: Instant,
         counts: &mut NodeCounts,
         log: &mut Log,
@@ -313,33 +396,12 @@ impl Answers {
             Some(f) => Err((plan::REJECTED, f)),
             None => Ok(t),
         });
-        let mut result = GoalResult {
-            header: Header {
-                stamp: header.stamp,
-                frame_id: self.frame.clone(),
-            },
-            goal_topic: topic.to_string(),
-            plan: plan::REACHED,
-            field: String::new(),
-            reason: String::new(),
-            send_s: 0.0,
-            execution: execution::NONE,
-            action: String::new(),
-            error_code: 0,
-            error_string: String::new(),
-            execution_reason: String::new(),
-            feedback_count: 0,
-            largest_error: 0.0,
-            largest_error_joint: String::new(),
-        };
+        let mut result = GoalResult::of_plan(topic, header, &self.frame, &planned);
         let t = match planned {
-            Ok(t) => t,
-            Err((code, r)) => {
+            Ok(p) => p.trajectory,
+            Err((_, r)) => {
                 counts.dropped += 1;
                 log.dropped(topic, &r.field, &format!("dropped {topic}: {r}"));
-                result.plan = code;
-                result.field = r.field;
-                result.reason = r.message;
                 self.publish(result, counts, log);
                 return;
             }

@@ -196,6 +196,44 @@ pub enum VerdictName {
     OutOfReach,
 }
 
+/// How sure the body model is where a reach ends: the error its schema expects of the goal's
+/// point at the final posture, beside the goal's tolerance. Present only when the schema carries
+/// its posterior (a kinematic-chain schema trained from looks; not an MLP or the exact body).
+/// An unsure goal that was reached is still reached in the body model: `verdict` says that, and
+/// this says the real body may end farther off than the tolerance.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct ExpectedError {
+    /// The goal point the figures are of: the one the schema is least sure of.
+    pub point: String,
+    /// Root mean square of its expected 3-D error (mm).
+    pub sigma_mm: f64,
+    /// The distance within which its true position lies with probability 0.95 (mm).
+    pub p95_mm: f64,
+    /// It moves with numbers no look has identified: the error is larger by an unknown amount.
+    pub unidentified: bool,
+    /// The goal's tolerance it is judged against (mm): the request's `tolerance_mm`.
+    pub tolerance_mm: f64,
+    /// `p95_mm` exceeds `tolerance_mm`, or `unidentified`.
+    pub unsure: bool,
+    /// Why it is unsure, in words; absent when sure.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+impl From<&crate::body::Sureness> for ExpectedError {
+    fn from(s: &crate::body::Sureness) -> ExpectedError {
+        ExpectedError {
+            point: s.point.clone(),
+            sigma_mm: s.sigma_mm,
+            p95_mm: s.p95_mm,
+            unidentified: s.unidentified,
+            tolerance_mm: s.tolerance_mm,
+            unsure: s.unsure,
+            reason: s.reason(),
+        }
+    }
+}
+
 /// A sampled motion: `q_rad[i]` is the posture at `t_s[i]`.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
 pub struct TrajectoryReply {
@@ -251,6 +289,10 @@ pub struct ReachReply {
     /// A pose goal's orientation error at the final posture by the kinematic description (deg).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub orientation_error_deg: Option<f64>,
+    /// The error the schema expects at the goal, and whether it is unsure there; absent
+    /// without a posterior.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expected_error: Option<ExpectedError>,
 }
 
 /// One way of reaching tried by `imagine`.
@@ -278,6 +320,10 @@ pub struct ImaginedOption {
     /// kinematic description at `q_rad` (degrees).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub orientation_error_deg: Option<f64>,
+    /// The error the schema expects at this option's end, and whether it is unsure there;
+    /// absent without a posterior. An unsure option can still be the plan.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expected_error: Option<ExpectedError>,
 }
 
 /// The `.../imagine` reply: every way of reaching tried, and the plan among them.

@@ -321,3 +321,88 @@ fn bad_settings_of_the_looks_are_refused_naming_them() {
     let e = learn_by_looking(&b, &camera(1.0, 1), &[10], &too_few).unwrap_err();
     assert!(e.to_string().contains("give at least"), "{e}");
 }
+
+/// A TX90L body known by a chain schema learnt from 30 babbled looks (2 mm noise), its file
+/// carrying the posterior, and that schema file.
+pub(crate) fn learnt_from_few_looks() -> (bodyschema::body::Body, bodyschema::schema::Schema) {
+    use bodyschema::observe::looking::Looker;
+    use rand::SeedableRng;
+    let b = body();
+    let cam = camera(2.0, 3);
+    let mut looker = Looker::new(&b.nominal, LookingParams::new(24, Choice::Random, 5)).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let mut ws = b.workspace();
+    let mut x = vec![0.0; b.nominal.n_outputs()];
+    for q in looker.next(30).unwrap() {
+        let l = bodyschema::observe::look(&b, &cam, &mut rng, &mut ws, &q, &mut x).unwrap();
+        looker
+            .add(&q, l.as_ref().map(|l| l.seen.as_slice()))
+            .unwrap();
+    }
+    let file = looker.schema_file().unwrap();
+    let body = bodyschema::body::Body::of_chain(&b.nominal)
+        .schema(file.clone())
+        .build()
+        .unwrap();
+    (body, file)
+}
+
+#[test]
+fn a_reach_says_how_sure_the_schema_is_where_it_ends() {
+    use bodyschema::body::{Body, RelaxParams};
+    let (mut learnt, file) = learnt_from_few_looks();
+    assert!(
+        learnt.posterior().is_some(),
+        "the schema file records its posterior"
+    );
+    // The posterior as the file holds it, rebuilt apart from the body.
+    let post = file.posterior().unwrap().unwrap();
+    let q0 = [0.3, -0.4, 1.1, 0.2, -0.7, 0.5];
+    let target = learnt.fk(&q0).unwrap()[0];
+    let tight = RelaxParams {
+        reach_tolerance_mm: 0.05,
+        ..RelaxParams::default()
+    };
+    learnt.set_relax_params(tight).unwrap();
+    let r = learnt.reach(target).unwrap();
+    assert!(r.reached(), "{:?}", r.verdict);
+    let e = r
+        .sureness
+        .clone()
+        .expect("a posterior gives the expected error");
+    let at_end = post.predicted_error(&r.q).unwrap()[0];
+    assert_eq!((e.sigma_mm, e.p95_mm), (at_end.sigma_mm, at_end.p95_mm));
+    assert_eq!(e.tolerance_mm, 0.05);
+    // 30 looks at 2 mm per axis leave far more than 0.05 mm at 95 %: unsure, though reached.
+    assert!(e.p95_mm > 0.5 && e.p95_mm > e.sigma_mm, "{e:?}");
+    assert!(r.unsure() && e.reason().unwrap().contains("beyond the tolerance"));
+    // The imagined reach and the multi-point reach say the same at their own ends.
+    let im = learnt.imagine(target, learnt.start(), 100.0).unwrap();
+    let ie = im.reach.sureness.as_ref().unwrap();
+    assert_eq!(
+        ie.p95_mm,
+        post.predicted_error(&im.reach.q).unwrap()[0].p95_mm
+    );
+    assert!(im.reach.unsure());
+    let goals = learnt
+        .goals_mm(vec![vec![target.map(|v| v * 1e3)]])
+        .unwrap();
+    let pr = learnt.reach_points(&goals).unwrap().remove(0);
+    let pe = pr.sureness.as_ref().unwrap();
+    assert_eq!(pe.p95_mm, post.predicted_error(&pr.q).unwrap()[0].p95_mm);
+    assert!(pr.unsure());
+    // A tolerance far beyond that error: sure.
+    let loose = RelaxParams {
+        reach_tolerance_mm: 50.0,
+        ..RelaxParams::default()
+    };
+    learnt.set_relax_params(loose).unwrap();
+    let r = learnt.reach(target).unwrap();
+    let e = r.sureness.clone().unwrap();
+    assert!(r.reached() && !r.unsure() && e.reason().is_none(), "{e:?}");
+    assert_eq!(e.p95_mm, post.predicted_error(&r.q).unwrap()[0].p95_mm);
+    // The exact body has no posterior: no figures, never unsure.
+    let exact = Body::of_chain(&body().nominal).exact().build().unwrap();
+    let r = exact.reach(exact.fk(&q0).unwrap()[0]).unwrap();
+    assert!(r.sureness.is_none() && !r.unsure());
+}

@@ -307,3 +307,54 @@ fn a_schema_never_plans_a_goal_outside_its_learnt_volume() {
         "none answered OUTSIDE_LEARNT_VOLUME: {codes:?}"
     );
 }
+
+#[test]
+fn a_goal_the_schema_is_unsure_of_is_planned_and_answered_unsure_with_its_expected_error() {
+    use bodyschema::body::RelaxParams;
+    use bodyschema::ros2::result::{GoalResult, plan};
+    let (mut b, _) = crate::looks::learnt_from_few_looks();
+    let q0 = [0.3, -0.4, 1.1, 0.2, -0.7, 0.5];
+    let goal_of = |b: &Body| {
+        let target = b.fk(&q0).unwrap()[0];
+        PointStamped {
+            header: header(""),
+            point: msg::Point {
+                x: target[0],
+                y: target[1],
+                z: target[2],
+            },
+        }
+    };
+    let answer = |b: &Body| {
+        let goal = goal_of(b);
+        let p = Planner::new(b, "root", 100.0);
+        let planned = p.plan_goal(&goal);
+        let r = GoalResult::of_plan("/bodyschema/goal", &goal.header, "root", &planned);
+        (planned.expect("planned").sureness, r)
+    };
+    b.set_relax_params(RelaxParams {
+        reach_tolerance_mm: 0.05,
+        ..RelaxParams::default()
+    })
+    .unwrap();
+    let (sure, r) = answer(&b);
+    let e = sure.expect("a posterior");
+    assert_eq!(r.plan, plan::UNSURE, "{r:?}");
+    assert!(r.field.is_empty() && r.reason.contains("unsure"), "{r:?}");
+    assert_eq!(r.expected_error_95, e.p95_mm * 1e-3);
+    assert_eq!(r.expected_error, e.sigma_mm * 1e-3);
+    assert!((r.tolerance - 0.05e-3).abs() < 1e-15, "{r:?}");
+    b.set_relax_params(RelaxParams {
+        reach_tolerance_mm: 50.0,
+        ..RelaxParams::default()
+    })
+    .unwrap();
+    let (_, r) = answer(&b);
+    assert_eq!(r.plan, plan::REACHED, "{r:?}");
+    assert!(r.reason.is_empty() && r.expected_error_95 > 0.0, "{r:?}");
+    // Without a posterior (the exact body): reached, the figures NaN.
+    let exact = Body::of_chain(b.chain()).exact().build().unwrap();
+    let (none, r) = answer(&exact);
+    assert!(none.is_none() && r.plan == plan::REACHED, "{r:?}");
+    assert!(r.expected_error_95.is_nan() && r.tolerance.is_nan());
+}

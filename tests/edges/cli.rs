@@ -1529,6 +1529,28 @@ fn babble_chooses_its_own_looks_and_train_and_eval_say_how_sure_the_schema_is() 
         "made {made} mm, expected {expected} mm"
     );
     assert!(coverage > 85.0, "{out}");
+    // reach says how sure the schema is at the goal: unsure against a tolerance tighter than
+    // its 95 % radius, sure against a loose one.
+    let target = "700,150,600";
+    for (tolerance, said) in [
+        ("0.01", "UNSURE: expected error at "),
+        ("500", "within the tolerance of 500 mm"),
+    ] {
+        let args = [
+            "reach",
+            "staubli-tx90l",
+            "--schema",
+            schema_s,
+            "--target",
+            target,
+            "--tolerance-mm",
+            tolerance,
+        ];
+        let o = run(&args);
+        let (out, err) = text(&o);
+        assert!(o.status.success(), "{out}{err}");
+        assert!(out.contains(said) && out.contains("mm (95 %)"), "{out}");
+    }
     fails_with(
         &["babble", "icub", "--active", "--out", csv_s],
         "--active chooses where to look at a real body",

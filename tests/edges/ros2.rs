@@ -595,6 +595,8 @@ fn the_node_executes_through_a_follow_joint_trajectory_server_and_answers_every_
         "{ok}"
     );
     assert_eq!(ok["largest_error_joint"], names[2]);
+    // The exact body has no posterior: no expected error (NaN on the wire).
+    assert!(ok["expected_error_95"].is_null(), "{ok}");
     let sent = &s["ok"]["server"];
     assert_eq!(sent["problems"], json!([]), "{sent}");
     assert_eq!(sent["last_t_ns"], 1_000_000_000);

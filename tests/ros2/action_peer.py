@@ -21,6 +21,7 @@ SCENARIO: {"joint_names": [...], "limits": [[lo, hi], ...], "frame": "...", "act
            "goal" | "pose_goal" | "cancel", ...}, ...], "latency": {"targets": [...]}}
 """
 
+import math
 import signal
 import sys
 import time
@@ -59,6 +60,9 @@ class GoalResult(IdlStruct, typename="bodyschema_msgs::msg::dds_::GoalResult_"):
     feedback_count: uint32
     largest_error: float64
     largest_error_joint: str
+    expected_error: float64
+    expected_error_95: float64
+    tolerance: float64
 
 
 @dataclass
@@ -429,6 +433,9 @@ def main() -> int:
                 "action": r.action, "error_code": r.error_code, "error_string": r.error_string,
                 "execution_reason": r.execution_reason, "feedback_count": r.feedback_count,
                 "largest_error": r.largest_error, "largest_error_joint": r.largest_error_joint,
+                # NaN is not JSON: no posterior reads as null.
+                "expected_error_95": None if math.isnan(r.expected_error_95)
+                else r.expected_error_95,
             }
 
         names, frame = scenario["joint_names"], scenario["frame"]

@@ -6,6 +6,9 @@ uint8 PLAN_REACHED=0                # the motion was published (and sent, when e
 uint8 PLAN_UNREACHABLE=1            # out of reach: the body's best stays too far away
 uint8 PLAN_OUTSIDE_LEARNT_VOLUME=2  # outside the volume the schema was learnt in
 uint8 PLAN_REJECTED=3               # a bad goal (frame, value) or no usable joint state
+uint8 PLAN_UNSURE=4                 # reached in the body model and published (sent, when
+                                    # executing), but the schema is unsure there: its 95 %
+                                    # error at the goal exceeds the tolerance (see reason)
 
 uint8 EXECUTION_NONE=0              # not executed (no action, or not planned)
 uint8 EXECUTION_SUCCEEDED=1         # the controller executed the motion
@@ -22,7 +25,7 @@ string goal_topic
 uint8 plan
 # the goal's field at fault (point.x, header.frame_id, joint_states.name); empty when planned
 string field
-# why it was not planned; empty when planned
+# why it was not planned, or why the schema is unsure (PLAN_UNSURE); empty when planned surely
 string reason
 # from the goal's arrival to its motion published or sent to the controller (s); 0 when none
 float64 send_s
@@ -39,3 +42,9 @@ string execution_reason
 uint32 feedback_count
 float64 largest_error
 string largest_error_joint
+# the error the schema expects of the goal's point at the final posture (m): 1σ and the 95 %
+# radius, and the tolerance that radius is judged against (the reach tolerance); NaN when the
+# schema carries no posterior (an MLP, the exact body) or the goal was not planned
+float64 expected_error
+float64 expected_error_95
+float64 tolerance

@@ -194,6 +194,9 @@ pub(super) fn reach_pose(a: &Args, orientation: &str) -> anyhow::Result<()> {
         p.reach.true_miss_m(goal.position_m) * 1e3,
         p.true_orientation_error_rad.to_degrees()
     );
+    if let Some(e) = &p.reach.sureness {
+        println!("  {}", super::table::sureness_line(e));
+    }
     let chain = body.chain();
     for ((n, q), &j) in names.iter().zip(&p.reach.q).zip(chain.joint_indices()) {
         if chain.model().joints[j].kind.is_rotational() {

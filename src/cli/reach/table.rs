@@ -1,7 +1,7 @@
 //! What `reach` prints: the results table, one reach in words, and the `--tool` flag.
 
 use anyhow::{Context, bail};
-use bodyschema::body::{Body, PointGoals, PointsReach, RigidTool, Verdict};
+use bodyschema::body::{Body, PointGoals, PointsReach, RigidTool, Sureness, Verdict};
 use bodyschema::report::Csv;
 
 /// Parses `--tool stick|rod[:MM]`.
@@ -59,6 +59,17 @@ pub(super) fn results_csv(body: &Body, goals: &PointGoals, results: &[PointsReac
     for h in ["residual_mm", "verdict", "steps", "restarts", "time_us"] {
         header.push(h.into());
     }
+    // A schema with its posterior says how sure it is; the columns exist only then.
+    let sure = body.posterior().is_some();
+    if sure {
+        for h in [
+            "expected_error_1sigma_mm",
+            "expected_error_p95_mm",
+            "unsure",
+        ] {
+            header.push(h.into());
+        }
+    }
     let hs: Vec<&str> = header.iter().map(String::as_str).collect();
     let mut csv = Csv::new(&hs);
     for (i, r) in results.iter().enumerate() {
@@ -87,6 +98,16 @@ pub(super) fn results_csv(body: &Body, goals: &PointGoals, results: &[PointsReac
         row.push(r.steps.to_string());
         row.push(r.restarts.to_string());
         row.push(format!("{:.1}", r.time_s * 1e6));
+        if sure {
+            match &r.sureness {
+                Some(e) => {
+                    row.push(format!("{:.4}", e.sigma_mm));
+                    row.push(format!("{:.4}", e.p95_mm));
+                    row.push(e.unsure.to_string());
+                }
+                None => row.extend(["", "", ""].map(String::from)),
+            }
+        }
         csv.row(&row);
     }
     csv.finish()
@@ -125,6 +146,9 @@ pub(super) fn print_single(body: &Body, goals: &PointGoals, r: &PointsReach) -> 
             }
         );
     }
+    if let Some(e) = &r.sureness {
+        println!("  {}", sureness_line(e));
+    }
     // Where the network extrapolates, its "reached" is not to be trusted: say so.
     for e in body.extrapolations(&r.q)? {
         let x = e.at_mm;
@@ -145,4 +169,19 @@ pub(super) fn print_single(body: &Body, goals: &PointGoals, r: &PointsReach) -> 
         r.time_s * 1e6
     );
     Ok(())
+}
+
+/// The schema's expected error at a reach's end, and whether it is unsure there, in one line.
+pub(super) fn sureness_line(e: &Sureness) -> String {
+    let figures = format!(
+        "expected error at {}: {:.3} mm (1σ), {:.3} mm (95 %)",
+        e.point, e.sigma_mm, e.p95_mm
+    );
+    match e.reason() {
+        Some(why) => format!("UNSURE: {figures}; {why}"),
+        None => format!(
+            "{figures}: within the tolerance of {} mm",
+            bodyschema::io::shown(e.tolerance_mm)
+        ),
+    }
 }

@@ -255,6 +255,7 @@ fn pulled(c: &Config, points: &PointGoals, p: PoseReach) -> Reply<Reached> {
         steps: p.reach.steps,
         start: p.reach.start,
         time_s: p.time_s,
+        sureness: p.reach.sureness,
         q,
     };
     Ok((reach, Some(p.true_orientation_error_rad.to_degrees())))
@@ -324,6 +325,7 @@ impl Engine {
             },
             motion: None,
             orientation_error_deg,
+            expected_error: r.sureness.as_ref().map(ExpectedError::from),
         };
         Ok(ReachOutcome { reply, motion })
     }
@@ -417,6 +419,7 @@ impl Engine {
                     restarts: r.restarts,
                     time_us: r.time_s * 1e6,
                     orientation_error_deg,
+                    expected_error: r.sureness.as_ref().map(ExpectedError::from),
                 })
             })
             .collect::<Reply<Vec<_>>>()?;
