@@ -528,3 +528,28 @@ fn name_direction(v: &DVector<f64>, parts: &[Part]) -> Unidentified {
     shares.sort_by(|a, b| b.1.total_cmp(&a.1));
     Unidentified { parts: shares }
 }
+
+/// The information JᵀJ over `schema`'s numbers of one look from posture `q` (rad, or m for a
+/// prismatic joint) with every point seen at unit weight: what the look adds to the
+/// information a [`Posterior::from_information`] is built from.
+pub fn look_information(schema: &ChainSchema, q: &[f64]) -> Result<DMatrix<f64>> {
+    if q.len() != schema.dof() {
+        return Err(Error::Invalid(format!(
+            "look information: {} joint values for a {}-joint schema",
+            q.len(),
+            schema.dof()
+        )));
+    }
+    if let Some(v) = q.iter().find(|v| !v.is_finite()) {
+        return Err(Error::Invalid(format!(
+            "look information: a joint value is not finite ({v})"
+        )));
+    }
+    let (m, np) = (schema.n_outputs(), schema.n_params());
+    let mut ws = schema.workspace();
+    let mut x = vec![0.0; m];
+    let mut rows = vec![0.0; m * np];
+    schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
+    let j = DMatrix::from_row_slice(m, np, &rows);
+    Ok(j.transpose() * j)
+}

@@ -512,6 +512,92 @@ pub struct SchemaReply {
     pub last_error: Option<String>,
 }
 
+/// Most postures one `next_looks` query may ask for.
+pub const MAX_NEXT_LOOKS: usize = 20;
+
+/// `.../next_looks`: where to look from next, for a kinematic-chain schema the service follows:
+/// the postures whose looks would most reduce the error the schema expects over the focus
+/// ranges, from the service's posterior (the schema file's, with every observation absorbed
+/// since). Move the robot there and publish what its encoders read and its camera saw on
+/// `.../observations`: the next answer, and `predicted_error`, reflect it.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct NextLooksRequest {
+    /// How many postures (default 1, at most 20), chosen greedily as a batch.
+    #[serde(default)]
+    pub count: Option<usize>,
+    /// Where the schema should be good: a range [min, max] (rad, or m for a prismatic joint)
+    /// per joint, by name, within its limits; joints not named keep their limits. The chosen
+    /// postures may lie anywhere within the limits.
+    #[serde(default)]
+    pub focus_rad: Option<BTreeMap<String, [f64; 2]>>,
+}
+
+/// One posture to look from.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct NextLook {
+    /// The posture, one value per entry of the reply's `joints` (rad, or m): the order an
+    /// observation's `joints` takes.
+    pub q_rad: Vec<f64>,
+    /// The same posture by joint name.
+    pub position_rad: BTreeMap<String, f64>,
+    /// What the look is expected to take off the mean prediction variance over the focus
+    /// postures (mm², summed over the points).
+    pub gain_mm2: f64,
+}
+
+/// The `.../next_looks` reply.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct NextLooksReply {
+    /// The schema's joints, the order of each look's `q_rad`.
+    pub joints: Vec<String>,
+    /// The postures to look from, the most informative first.
+    pub looks: Vec<NextLook>,
+    /// Looks the posterior holds: the schema file's, then the observations absorbed since.
+    pub posterior_looks: usize,
+}
+
+/// `.../predicted_error`: the error the followed schema expects of each of its points at a
+/// posture, from the service's posterior.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PredictedErrorRequest {
+    /// The posture, every one of the schema's joints by name (rad, or m), within its limits.
+    /// Default: the current posture.
+    #[serde(default)]
+    pub q_rad: Option<BTreeMap<String, f64>>,
+}
+
+/// The error a schema expects of one point.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct PointErrorReply {
+    /// Root mean square of its expected 3-D error (mm).
+    pub sigma_mm: f64,
+    /// The distance within which its true position lies with probability 0.95 (mm).
+    pub p95_mm: f64,
+    /// It moves with numbers no look has identified: the error is larger by an unknown amount.
+    pub unidentified: bool,
+}
+
+/// The `.../predicted_error` reply.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct PredictedErrorReply {
+    /// The schema's joints, the order of `q_rad`.
+    pub joints: Vec<String>,
+    /// The posture the errors are at (rad, or m).
+    pub q_rad: Vec<f64>,
+    /// Each of the schema's points' expected error, by name.
+    pub points: BTreeMap<String, PointErrorReply>,
+    /// Looks the posterior holds: the schema file's, then the observations absorbed since.
+    pub posterior_looks: usize,
+    /// Numbers a seen position can tell apart, and how many the looks identify.
+    pub numbers: usize,
+    /// The rank of the identification Jacobian over those numbers.
+    pub rank: usize,
+    /// Each direction the looks leave unidentified, named by the parts it moves.
+    pub unidentified: Vec<String>,
+}
+
 /// Every message, for the JSON Schema file.
 #[derive(JsonSchema)]
 #[allow(dead_code)]
@@ -534,6 +620,14 @@ pub struct Protocol {
     pub joint_states: JointStates,
     /// A message on `.../observations`.
     pub observation: Observation,
+    /// The payload of a `.../next_looks` query.
+    pub next_looks_request: NextLooksRequest,
+    /// The reply to `.../next_looks`.
+    pub next_looks_reply: NextLooksReply,
+    /// The payload of a `.../predicted_error` query.
+    pub predicted_error_request: PredictedErrorRequest,
+    /// The reply to `.../predicted_error`.
+    pub predicted_error_reply: PredictedErrorReply,
     /// The reply to `.../schema`.
     pub schema_reply: SchemaReply,
     /// A message on `.../trajectory`, the stream of an executed motion.

@@ -1301,3 +1301,236 @@ fn an_engine_from_a_json_spec_is_the_engine_of_the_builder() {
     assert_eq!(ra.q_rad, rb.q_rad);
     assert_eq!(ra.kinematics_mm, rb.kinematics_mm);
 }
+
+/// A TX90L as it really is (examples/real), a camera 2° and 20 mm off with 2 mm noise, and a
+/// chain schema learnt from 16 babbled looks whose file carries its posterior.
+fn tx90l_learnt_from_few_looks() -> (
+    bodyschema::observe::real_body::RealBody,
+    bodyschema::observe::camera::Camera,
+    bodyschema::schema::Schema,
+) {
+    use bodyschema::observe::looking::{Choice, Looker, LookingParams};
+    use rand::SeedableRng;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples/real/staubli-tx90l-real.toml");
+    let real = bodyschema::observe::real_body::RealBody::load(&path).unwrap();
+    let cam = bodyschema::observe::camera::Camera::parse(
+        "seed = 2\nangle_deg = 2.0\ndistance_mm = 20.0\nnoise_mm = 2.0\n",
+        "camera.toml",
+    )
+    .unwrap();
+    let mut looker = Looker::new(&real.nominal, LookingParams::new(16, Choice::Random, 3)).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let mut ws = real.workspace();
+    let mut x = vec![0.0; real.nominal.n_outputs()];
+    for q in looker.next(16).unwrap() {
+        let l = bodyschema::observe::look(&real, &cam, &mut rng, &mut ws, &q, &mut x).unwrap();
+        looker
+            .add(&q, l.as_ref().map(|l| l.seen.as_slice()))
+            .unwrap();
+    }
+    let file = looker.schema_file().unwrap();
+    (real, cam, file)
+}
+
+/// The loop driven from outside, as a real robot drives it: ask the service where to look,
+/// move there (the kinematic real body), publish what the encoders read and the camera saw;
+/// the service's posterior absorbs it, so the error it predicts shrinks round by round.
+#[test]
+fn the_service_says_where_to_look_next_and_its_predicted_error_shrinks_with_the_looks() {
+    use rand::SeedableRng;
+    let (real, cam, file) = tx90l_learnt_from_few_looks();
+    let engine = Engine::new(Body::of_chain(&real.nominal).schema(file)).unwrap();
+    let (service, c, p) = start(engine);
+    let info = ask(&c, &format!("{p}/info"), &json!({})).unwrap();
+    let limits: BTreeMap<String, (f64, f64)> = info["joints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| {
+            let (lo, hi) = (
+                j["min_rad"].as_f64().unwrap(),
+                j["max_rad"].as_f64().unwrap(),
+            );
+            (j["name"].as_str().unwrap().to_string(), (lo, hi))
+        })
+        .collect();
+    let joints: Vec<String> = real.nominal.joint_names().map(String::from).collect();
+    // The error is judged at one fixed posture, given by name.
+    let mid: Vec<f64> = real
+        .nominal
+        .limits()
+        .iter()
+        .map(|l| l.min + 0.37 * (l.max - l.min))
+        .collect();
+    let judged = json!({
+        "q_rad": joints.iter().cloned().zip(mid.iter().copied()).collect::<BTreeMap<_, _>>()
+    });
+    let predicted = |c: &zenoh::Session| -> (f64, u64) {
+        let r = ask(c, &format!("{p}/predicted_error"), &judged).unwrap();
+        let tcp = &r["points"]["tcp"];
+        assert_eq!(tcp["unidentified"], false, "{r}");
+        (
+            tcp["p95_mm"].as_f64().unwrap(),
+            r["posterior_looks"].as_u64().unwrap(),
+        )
+    };
+    let (first, held0) = predicted(&c);
+    assert!(
+        (12..=16).contains(&held0),
+        "the schema file's kept looks: {held0}"
+    );
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let mut ws = real.workspace();
+    let mut x = vec![0.0; real.nominal.n_outputs()];
+    let (mut posted, mut last, mut chosen) = (0u64, first, Vec::<Vec<f64>>::new());
+    for round in 0..4 {
+        let r = ask(&c, &format!("{p}/next_looks"), &json!({ "count": 5 })).unwrap();
+        assert_eq!(r["joints"], json!(joints));
+        for l in r["looks"].as_array().unwrap() {
+            let q: Vec<f64> = serde_json::from_value(l["q_rad"].clone()).unwrap();
+            for (j, v) in joints.iter().zip(&q) {
+                let (lo, hi) = limits[j];
+                assert!((lo..=hi).contains(v), "{j} = {v} outside [{lo}, {hi}]");
+                assert_eq!(l["position_rad"][j].as_f64(), Some(*v));
+            }
+            assert!(
+                chosen
+                    .iter()
+                    .all(|o| o.iter().zip(&q).any(|(a, b)| (a - b).abs() > 1e-3)),
+                "round {round}: {q:?} was chosen before"
+            );
+            chosen.push(q.clone());
+            // The robot moves there; a dropped frame is not published.
+            let Some(seen) =
+                bodyschema::observe::look(&real, &cam, &mut rng, &mut ws, &q, &mut x).unwrap()
+            else {
+                continue;
+            };
+            let seen_m: Vec<[f64; 3]> = seen.seen.chunks(3).map(|s| [s[0], s[1], s[2]]).collect();
+            let obs = json!({ "joints": q, "seen_m": seen_m });
+            c.put(
+                format!("{p}/observations"),
+                serde_json::to_vec(&obs).unwrap(),
+            )
+            .wait()
+            .unwrap();
+            posted += 1;
+        }
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while ask(&c, &format!("{p}/schema"), &json!({})).unwrap()["observations"] != posted {
+            assert!(Instant::now() < deadline, "observations not all taken");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let (now, held) = predicted(&c);
+        eprintln!("round {round}: tcp p95 {now:.3} mm, {held} looks held");
+        assert!(held > held0, "round {round}: no look absorbed");
+        assert!(
+            now <= last * 1.02,
+            "round {round}: {now} mm after {last} mm"
+        );
+        last = now;
+    }
+    // 16 looks to about 36: the 95 % radius falls well below where it started.
+    assert!(last < 0.85 * first, "{first} mm → {last} mm");
+    // Bad input is refused, naming the field.
+    let refused = |key: &str, body: Value, field: &str| {
+        let e = ask(&c, &format!("{p}/{key}"), &body).unwrap_err();
+        assert_eq!(e["field"], field, "{key} {body}: {e}");
+    };
+    refused("next_looks", json!({ "count": 0 }), "count");
+    refused("next_looks", json!({ "count": 21 }), "count");
+    refused(
+        "next_looks",
+        json!({ "focus_rad": { "nope": [0.0, 0.1] } }),
+        "focus_rad.nope",
+    );
+    let j0 = &joints[0];
+    refused(
+        "next_looks",
+        json!({ "focus_rad": { j0.clone(): [0.2, 0.1] } }),
+        &format!("focus_rad.{j0}"),
+    );
+    refused(
+        "next_looks",
+        json!({ "focus_rad": { j0.clone(): [0.0, 100.0] } }),
+        &format!("focus_rad.{j0}"),
+    );
+    let mut partial = judged["q_rad"].as_object().unwrap().clone();
+    partial.remove(&joints[5]);
+    refused(
+        "predicted_error",
+        json!({ "q_rad": partial }),
+        &format!("q_rad.{}", joints[5]),
+    );
+    partial.insert("bogus".into(), json!(0.0));
+    refused(
+        "predicted_error",
+        json!({ "q_rad": partial }),
+        "q_rad.bogus",
+    );
+    // A focus narrower than the limits is kept to by nothing but the design: the looks stay
+    // within the limits.
+    let r = ask(
+        &c,
+        &format!("{p}/next_looks"),
+        &json!({ "count": 2, "focus_rad": { j0.clone(): [0.0, 0.2] } }),
+    )
+    .unwrap();
+    assert_eq!(r["looks"].as_array().unwrap().len(), 2, "{r}");
+    // A reach answer carries the expected error at its end: unsure for a tolerance tighter than
+    // the 95 % radius, sure for a loose one, the same figures as predicted_error there.
+    let fk = ask(&c, &format!("{p}/fk"), &json!({ "q_rad": mid })).unwrap();
+    let tcp = fk["schema_mm"]["tcp"].clone();
+    for (tolerance, unsure) in [(0.05, true), (50.0, false)] {
+        let body = json!({ "targets": { "tcp": tcp }, "tolerance_mm": tolerance });
+        let r = ask(&c, &format!("{p}/reach"), &body).unwrap();
+        let e = &r["expected_error"];
+        assert_eq!(e["unsure"], unsure, "{r}");
+        assert_eq!(e["tolerance_mm"], tolerance, "{r}");
+        assert_eq!(e["reason"].is_string(), unsure, "{r}");
+        let end: BTreeMap<String, f64> = joints
+            .iter()
+            .cloned()
+            .zip(serde_json::from_value::<Vec<f64>>(r["q_rad"].clone()).unwrap())
+            .collect();
+        let at = ask(
+            &c,
+            &format!("{p}/predicted_error"),
+            &json!({ "q_rad": end }),
+        )
+        .unwrap();
+        assert_eq!(
+            e["p95_mm"],
+            at["points"][e["point"].as_str().unwrap()]["p95_mm"]
+        );
+        let im = ask(
+            &c,
+            &format!("{p}/imagine"),
+            &json!({ "target_mm": tcp, "tolerance_mm": tolerance }),
+        )
+        .unwrap();
+        assert_eq!(im["options"][0]["expected_error"]["unsure"], unsure, "{im}");
+    }
+    let r = service.shutdown(Duration::from_secs(5));
+    assert_eq!(r.stats.panics, 0);
+}
+
+/// A service whose body has no chain schema has no posterior to answer from.
+#[test]
+fn next_looks_needs_a_followed_chain_schema() {
+    let model = builtin::load("staubli-tx90l").unwrap();
+    let chain = Chain::named(model, "arm").unwrap();
+    let engine = Engine::new(Body::of_chain(&chain).exact()).unwrap();
+    let e = engine.next_looks(&NextLooksRequest::default()).unwrap_err();
+    assert_eq!(e.field, "request");
+    assert!(
+        e.message.contains("kinematic-chain schema"),
+        "{}",
+        e.message
+    );
+    let e = engine
+        .predicted_error(&PredictedErrorRequest::default())
+        .unwrap_err();
+    assert_eq!(e.field, "request");
+}

@@ -1,11 +1,18 @@
 //! A kinematic-chain schema followed online from observations: each one is fed to the filter,
-//! and the bodies are rebuilt from the followed schema once per burst.
+//! and the bodies are rebuilt from the followed schema once per burst. The service keeps its
+//! own posterior of the followed schema's numbers: the schema file's information, with each
+//! accepted observation's JᵀJ added (a detected change of the body starts it afresh, since the
+//! looks before it are of another body). The rebuilt bodies' schema carries it, so reach and
+//! imagine answers and `next_looks` and `predicted_error` all use it.
 
 use std::sync::Arc;
+
+use nalgebra::DMatrix;
 
 use super::Engine;
 use crate::Result;
 use crate::schema::adapt::{AdaptParams, ChainAdapter};
+use crate::schema::uncertainty::{POSTERIOR_KEY, Posterior, PosteriorRecord, look_information};
 use crate::schema::{Schema, SchemaMap};
 use crate::service::protocol::*;
 
@@ -19,6 +26,13 @@ pub(super) struct Follow {
     changes: u64,
     malformed: u64,
     last_error: Option<String>,
+    /// The information JᵀWJ over the followed schema's numbers of the looks the posterior
+    /// holds.
+    information: DMatrix<f64>,
+    /// The looks' noise per axis (m): the schema file's posterior's, else the filter's.
+    noise_m: f64,
+    /// Looks the posterior holds.
+    looks: usize,
 }
 
 impl Follow {
@@ -27,8 +41,21 @@ impl Follow {
         let SchemaMap::Chain(c) = &schema.map else {
             return Ok(None);
         };
+        let params = AdaptParams::default();
+        let np = c.n_params();
+        let (information, noise_m, looks) = match schema.posterior()? {
+            Some(p) => {
+                let r = p.record();
+                let info = DMatrix::from_row_slice(np, np, &r.information);
+                (info, r.noise_m, r.looks)
+            }
+            None => (DMatrix::zeros(np, np), params.noise_mm * 1e-3, 0),
+        };
         Ok(Some(Follow {
-            adapter: ChainAdapter::new(c.clone(), AdaptParams::default())?,
+            information,
+            noise_m,
+            looks,
+            adapter: ChainAdapter::new(c.clone(), params)?,
             schema: schema.clone(),
             observations: 0,
             accepted: 0,
@@ -37,6 +64,68 @@ impl Follow {
             malformed: 0,
             last_error: None,
         }))
+    }
+
+    /// The posterior of the followed schema's numbers.
+    pub(super) fn posterior(&self) -> Result<Posterior> {
+        Posterior::from_information(
+            self.adapter.schema(),
+            &self.information,
+            self.noise_m,
+            self.looks,
+        )
+    }
+
+    /// The followed schema's joints, in order.
+    pub(super) fn joints(&self) -> &[String] {
+        &self.schema.meta.joints
+    }
+
+    /// The followed schema's points, in order.
+    pub(super) fn points(&self) -> Vec<String> {
+        self.schema.points()
+    }
+
+    /// Looks the posterior holds.
+    pub(super) fn looks(&self) -> usize {
+        self.looks
+    }
+
+    /// Observations received, malformed ones included.
+    pub(super) fn observations(&self) -> u64 {
+        self.observations
+    }
+
+    /// Takes what an observation from `q` did into the posterior: a change starts it afresh,
+    /// an accepted look adds its information at the followed schema.
+    fn absorb(&mut self, q: &[f64], change: bool, accepted: bool) -> Result<()> {
+        let np = self.adapter.schema().n_params();
+        if change || self.information.nrows() != np {
+            self.information = DMatrix::zeros(np, np);
+            self.looks = 0;
+        }
+        if accepted {
+            self.information += look_information(self.adapter.schema(), q)?;
+            self.looks += 1;
+        }
+        Ok(())
+    }
+
+    /// `schema` with the posterior recorded in its training record (none while no look is
+    /// held).
+    fn with_posterior(&self, mut schema: Schema) -> Schema {
+        let details = &mut schema.meta.training.details;
+        if self.looks == 0 {
+            details.remove(POSTERIOR_KEY);
+        } else {
+            let r = PosteriorRecord {
+                noise_m: self.noise_m,
+                looks: self.looks,
+                information: self.information.transpose().as_slice().to_vec(),
+            };
+            details.insert(POSTERIOR_KEY.into(), serde_json::json!(r));
+        }
+        schema
     }
 }
 
@@ -81,7 +170,7 @@ impl Engine {
         let Some(last) = moved else {
             return results;
         };
-        let mut schema = f.schema.clone();
+        let mut schema = f.with_posterior(f.schema.clone());
         schema.map = SchemaMap::Chain(f.adapter.schema().clone());
         let rebuilt = Engine::configs(&self.builder.clone().schema(schema.clone()));
         match rebuilt {
@@ -123,9 +212,13 @@ impl Engine {
                 ));
             }
             let seen: Vec<f64> = obs.seen_m.iter().flatten().copied().collect();
-            f.adapter
+            let step = f
+                .adapter
                 .observe(&obs.joints, &seen)
-                .map_err(|e| FieldError::new("observations", e.to_string()))
+                .map_err(|e| FieldError::new("observations", e.to_string()))?;
+            f.absorb(&obs.joints, step.change, step.accepted)
+                .map_err(|e| FieldError::new("observations", e.to_string()))?;
+            Ok(step)
         })();
         f.observations += 1;
         let step = match result {

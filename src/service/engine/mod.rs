@@ -6,9 +6,11 @@
 //!
 //! - `posture`: the current posture, joint states and a request's start;
 //! - `reach`: reach and imagine requests, the body each one moves, how it relaxes;
-//! - `follow`: a kinematic-chain schema followed online from observations.
+//! - `follow`: a kinematic-chain schema followed online from observations, and its posterior;
+//! - `looks`: where to look next, and the error the followed schema expects at a posture.
 
 mod follow;
+mod looks;
 mod posture;
 mod reach;
 

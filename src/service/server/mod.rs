@@ -116,6 +116,8 @@ enum Kind {
     Fk,
     Info,
     Schema,
+    NextLooks,
+    PredictedError,
 }
 
 impl Kind {
@@ -126,6 +128,8 @@ impl Kind {
             Kind::Fk => "fk",
             Kind::Info => "info",
             Kind::Schema => "schema",
+            Kind::NextLooks => "next_looks",
+            Kind::PredictedError => "predicted_error",
         }
     }
 }
@@ -281,6 +285,8 @@ impl Service {
             Kind::Fk,
             Kind::Info,
             Kind::Schema,
+            Kind::NextLooks,
+            Kind::PredictedError,
         ] {
             let sh = shared.clone();
             let q = session

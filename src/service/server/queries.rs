@@ -148,7 +148,13 @@ pub(super) enum Request {
     Fk(FkRequest),
     Info,
     Schema,
+    NextLooks(NextLooksRequest),
+    PredictedError(PredictedErrorRequest),
 }
+
+/// Relaxation steps a chosen look is counted as when sorting queries into lanes: choosing one
+/// (about 10 ms) weighs like a reach with its restarts, so a batch runs on the heavy lane.
+const STEPS_PER_CHOSEN_LOOK: usize = 500;
 
 impl Request {
     /// Most relaxation steps answering it may take; refused if it asks for more than one
@@ -157,7 +163,10 @@ impl Request {
         match self {
             Request::Reach(r) => engine.reach_work(r),
             Request::Imagine(r) => Ok(engine.imagine_work(r)),
-            Request::Fk(_) | Request::Info | Request::Schema => Ok(0),
+            Request::NextLooks(r) => {
+                Ok(r.count.unwrap_or(1).min(MAX_NEXT_LOOKS) * STEPS_PER_CHOSEN_LOOK)
+            }
+            Request::Fk(_) | Request::Info | Request::Schema | Request::PredictedError(_) => Ok(0),
         }
     }
 }
@@ -182,6 +191,8 @@ pub(super) fn parse_request(kind: Kind, query: &Query) -> std::result::Result<Re
         Kind::Reach => Request::Reach(parse(&bytes)?),
         Kind::Imagine => Request::Imagine(parse(&bytes)?),
         Kind::Fk => Request::Fk(parse(&bytes)?),
+        Kind::NextLooks => Request::NextLooks(parse(&bytes)?),
+        Kind::PredictedError => Request::PredictedError(parse(&bytes)?),
         Kind::Info => {
             no_body("info")?;
             Request::Info
@@ -258,6 +269,8 @@ pub(super) fn run_request(
         }
         Request::Imagine(req) => Ok(json(&sh.engine.imagine(&req, Some(deadline))?)),
         Request::Fk(req) => Ok(json(&sh.engine.fk(&req)?)),
+        Request::NextLooks(req) => Ok(json(&sh.engine.next_looks(&req)?)),
+        Request::PredictedError(req) => Ok(json(&sh.engine.predicted_error(&req)?)),
         Request::Info => {
             let mut info = sh.engine.info(&sh.prefix);
             info.queries = Some(sh.stats());
