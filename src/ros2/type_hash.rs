@@ -129,6 +129,9 @@ const TYPES: &[Description] = &[
             ("feedback_count", UINT32, ""),
             ("largest_error", DOUBLE, ""),
             ("largest_error_joint", STRING, ""),
+            ("expected_error", DOUBLE, ""),
+            ("expected_error_95", DOUBLE, ""),
+            ("tolerance", DOUBLE, ""),
         ],
     },
 ];

@@ -146,6 +146,9 @@ class GoalResult(IdlStruct, typename="bodyschema_msgs::msg::dds_::GoalResult_"):
     feedback_count: uint32
     largest_error: float64
     largest_error_joint: str
+    expected_error: float64
+    expected_error_95: float64
+    tolerance: float64
 
 
 def stamp_key(t) -> tuple:

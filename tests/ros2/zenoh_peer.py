@@ -54,7 +54,8 @@ def goal_result_hash() -> str:
               f("field", string), f("reason", string), f("send_s", double), f("execution", uint8),
               f("action", string), f("error_code", int32), f("error_string", string),
               f("execution_reason", string), f("feedback_count", uint32), f("largest_error", double),
-              f("largest_error_joint", string)]
+              f("largest_error_joint", string), f("expected_error", double),
+              f("expected_error_95", double), f("tolerance", double)]
     desc = {
         "type_description": {"type_name": "bodyschema_msgs/msg/GoalResult", "fields": result},
         "referenced_type_descriptions": [

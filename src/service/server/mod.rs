@@ -83,6 +83,8 @@ enum Kind {
     Fk,
     Info,
     Schema,
+    NextLooks,
+    PredictedError,
 }
 
 impl Kind {
@@ -93,6 +95,8 @@ impl Kind {
             Kind::Fk => "fk",
             Kind::Info => "info",
             Kind::Schema => "schema",
+            Kind::NextLooks => "next_looks",
+            Kind::PredictedError => "predicted_error",
         }
     }
 }
@@ -248,6 +252,8 @@ impl Service {
             Kind::Fk,
             Kind::Info,
             Kind::Schema,
+            Kind::NextLooks,
+            Kind::PredictedError,
         ] {
             let sh = shared.clone();
             let q = session
