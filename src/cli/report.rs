@@ -16,7 +16,9 @@ pub struct Args {
     /// chain (the kinematic-chain schema on six robots: noiseless fits, global fits over 20
     /// seeds, error against noisy samples), looks (the real iCub and Panda learnt from looks
     /// chosen where the schema is least sure, beside random ones, over --draws seeds, default
-    /// 20; the 95 % band's coverage; planning time), real (schemas learnt from a camera's view of a
+    /// 20; the 95 % band's coverage; planning time), looks-recovery (the same bodies changed by a
+    /// tool, a bend and a slip and followed online, looks after the change chosen against at
+    /// random, --draws streams per change, default 20), real (schemas learnt from a camera's view of a
     /// perturbed iCub and Panda, reaching seen targets, following changes online), table1 (five draws, with Fig. 4), table2 (training-set sizes), table3 (reaching:
     /// Table 3, the whole joint range, timing; for the iCub also Figs. 5 and 7), align (the
     /// alignment loop, Fig. 8), obstacles (bump paths, Fig. 10), two-robots (Fig. 11; --schema:
@@ -42,7 +44,7 @@ pub struct Args {
     /// Minutes per training run (default 14).
     #[arg(long)]
     pub time_limit_min: Option<f64>,
-    /// Number of random draws (Table 1), or seeds (looks).
+    /// Number of random draws (Table 1), seeds (looks) or streams per change (looks-recovery).
     #[arg(long)]
     pub draws: Option<usize>,
     /// Hidden layer sizes (default: the paper's).
@@ -84,6 +86,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "chain" => chain(a),
         "real" => real(a),
         "looks" => looks(a),
+        "looks-recovery" => looks_recovery(a),
         "world" => world(a),
         "world-recovery" => world_recovery(a),
         "world-assembly" => world_assembly(a),
@@ -157,6 +160,25 @@ fn looks(a: Args) -> anyhow::Result<()> {
     let dir = dir(&a, "looks")?;
     let r = exp::looks::looks(&cfg, &mut log)?;
     report::looks_tables::write_looks(&cfg, &r, &dir, &super::command_line())?;
+    wrote(&dir);
+    Ok(())
+}
+
+/// Recovery after a change, looks chosen against at random (looks/looks_recovery.md).
+fn looks_recovery(a: Args) -> anyhow::Result<()> {
+    let mut cfg = exp::recovery_looks::RecoveryLooksConfig::default();
+    if a.quick {
+        cfg = cfg.quick();
+    }
+    if let Some(d) = a.draws {
+        if !(1..=1000).contains(&d) {
+            bail!("--draws {d}: give 1 to 1000 streams");
+        }
+        cfg.streams = d as u64;
+    }
+    let dir = dir(&a, "looks")?;
+    let r = exp::recovery_looks::recovery_looks(&cfg, &mut log)?;
+    report::looks_recovery_tables::write_looks_recovery(&cfg, &r, &dir, &super::command_line())?;
     wrote(&dir);
     Ok(())
 }

@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::kinematics::Limits;
+use crate::schema::adapt::ChainAdapter;
 use crate::schema::uncertainty::Posterior;
 
 /// Settings of the choice of looks.
@@ -311,4 +312,31 @@ fn gain(j: &DMatrix<f64>, p: &DMatrix<f64>, w: &DMatrix<f64>, noise2: f64) -> f6
     };
     let b = &a * w * a.transpose();
     (s_inv * b).trace()
+}
+
+/// The posture to look from next while the online follower watches the body for a change: the
+/// one of `params.candidates` drawn within `limits` (and taken by `accept`) where a look tells
+/// `adapter` most ([`ChainAdapter::look_values`]): while a change is weighed, where its likely
+/// hypotheses disagree most against their spread; otherwise where a small change would show.
+pub fn next_look_following(
+    adapter: &ChainAdapter,
+    limits: &[Limits],
+    params: &LookParams,
+    accept: &(dyn Fn(&[f64]) -> bool + Sync),
+) -> Result<Vec<f64>> {
+    params.validate()?;
+    check_ranges("limits", limits, adapter.schema().dof())?;
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0xf0110);
+    let mut candidates = draw_candidates(&mut rng, limits, params.candidates, accept)?;
+    let values: Vec<f64> = candidates
+        .par_chunks(16)
+        .map(|c| adapter.look_values(c))
+        .collect::<Result<Vec<_>>>()?
+        .concat();
+    let best = values
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map_or(0, |b| b.0);
+    Ok(candidates.swap_remove(best))
 }

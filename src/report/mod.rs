@@ -5,6 +5,7 @@
 pub mod act_tables;
 pub mod assembly_tables;
 pub mod chain_tables;
+pub mod looks_recovery_tables;
 pub mod looks_tables;
 pub mod plot;
 pub mod pose_precision_tables;

@@ -61,6 +61,14 @@ pub struct AdaptParams {
     /// Observations kept since the last quiet moment, replayed when a change is detected (the
     /// oldest are dropped beyond this).
     pub recall: usize,
+    /// Also weigh a link turned at its root and a slipped encoder (fewer numbers than a rigid
+    /// motion, so learnt from fewer looks), and test for them as they build up (`glr_alarm`).
+    /// Off: rigid motions and the tool only, found by the CUSUM and the gate.
+    pub small_changes: bool,
+    /// A small change (a turn, a slip, a tool) is alarmed once its generalised likelihood ratio
+    /// over the recalled observations, less its numbers, passes this (σ², from the onset that
+    /// explains most).
+    pub glr_alarm: f64,
 }
 
 impl Default for AdaptParams {
@@ -80,6 +88,8 @@ impl Default for AdaptParams {
             select_margin: 40.0,
             settle_after: 100,
             recall: 64,
+            small_changes: true,
+            glr_alarm: 30.0,
         }
     }
 }
@@ -114,6 +124,7 @@ impl AdaptParams {
         check("cusum_alarm", self.cusum_alarm, self.cusum_alarm > 0.0)?;
         check("change_mm", self.change_mm, self.change_mm > 0.0)?;
         check("change_deg", self.change_deg, self.change_deg > 0.0)?;
+        check("glr_alarm", self.glr_alarm, self.glr_alarm > 0.0)?;
         check(
             "select_margin",
             self.select_margin,
@@ -153,14 +164,51 @@ pub enum ChangedPart {
     Beyond(usize),
     /// The effector points only (a tool or grasp).
     Tool,
+    /// Everything beyond chain joint `k` turned about that joint's point, with no shift (a link
+    /// bent at its root): three numbers.
+    Turned(usize),
+    /// Chain joint `k`'s encoder slipped: everything beyond it turned about its own axis; one
+    /// number.
+    Slipped(usize),
+}
+
+impl ChangedPart {
+    /// The numbers of its motion: a rigid motion six, a tool's shift or a turn three, a slip one.
+    fn width(self) -> usize {
+        match self {
+            ChangedPart::Beyond(_) => 6,
+            ChangedPart::Tool | ChangedPart::Turned(_) => 3,
+            ChangedPart::Slipped(_) => 1,
+        }
+    }
+
+    /// The first joint unit it moves (the tool: none, only the points).
+    fn first_moved(self, dof: usize) -> usize {
+        match self {
+            ChangedPart::Beyond(k) | ChangedPart::Turned(k) | ChangedPart::Slipped(k) => k + 1,
+            ChangedPart::Tool => dof,
+        }
+    }
+
+    /// The joint whose far side it moves; `None` for the tool. Hypotheses at one joint nest
+    /// (a slip is a turn is a rigid motion) and are told apart only by their numbers.
+    fn joint(self) -> Option<usize> {
+        match self {
+            ChangedPart::Beyond(k) | ChangedPart::Turned(k) | ChangedPart::Slipped(k) => Some(k),
+            ChangedPart::Tool => None,
+        }
+    }
 }
 
 impl std::fmt::Display for ChangedPart {
-    /// `beyond_joint_K` or `tool`, as the `adapt --errors` CSV writes it.
+    /// `beyond_joint_K`, `tool`, `turned_at_joint_K` or `slip_of_joint_K`, as the
+    /// `adapt --errors` CSV writes it.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             ChangedPart::Beyond(k) => write!(f, "beyond_joint_{k}"),
             ChangedPart::Tool => f.write_str("tool"),
+            ChangedPart::Turned(k) => write!(f, "turned_at_joint_{k}"),
+            ChangedPart::Slipped(k) => write!(f, "slip_of_joint_{k}"),
         }
     }
 }
@@ -215,6 +263,21 @@ pub struct ChainAdapter {
     since_x: Vec<f64>,
     weighing: Vec<Hypothesis>,
     weighed: usize,
+    /// The small changes tested for as they build up, and the accepted observations since the
+    /// last change with what each tells of them.
+    small: Vec<ChangedPart>,
+    evidence: std::collections::VecDeque<Evidence>,
+}
+
+/// One accepted observation kept for the generalised likelihood ratio: the readings and what
+/// was seen, and per small change the information (HGᵀS⁻¹HG) and score (HGᵀS⁻¹ν) of its
+/// innovation in that change's numbers.
+#[derive(Debug, Clone)]
+struct Evidence {
+    q: Vec<f64>,
+    seen: Vec<f64>,
+    information: Vec<DMatrix<f64>>,
+    score: Vec<DVector<f64>>,
 }
 
 impl ChainAdapter {
@@ -267,14 +330,20 @@ impl ChainAdapter {
             rows: vec![0.0; m * np],
             settled: cov.clone(),
             trace_cap: 4.0 * cov.trace(),
-            cov,
-            schema,
-            params,
             rejected_in_a_row: 0,
             surprise: 1.0,
             cusum: 0.0,
             weighing: Vec::new(),
             weighed: 0,
+            small: if params.small_changes {
+                small_parts(&schema)
+            } else {
+                Vec::new()
+            },
+            evidence: std::collections::VecDeque::with_capacity(params.recall),
+            cov,
+            schema,
+            params,
         })
     }
 
@@ -284,6 +353,109 @@ impl ChainAdapter {
             .iter()
             .min_by(|a, b| a.score.total_cmp(&b.score))
             .map_or(&self.schema, |h| &h.schema)
+    }
+
+    /// How much a look from each posture of `candidates` would tell the follower now (nats;
+    /// larger tells more). While a change is weighed: how far the likely hypotheses' predictions
+    /// there lie apart against their spread, and how much the look would narrow each one's
+    /// numbers. Otherwise: how much it would narrow the schema's numbers and those of a small
+    /// change anywhere, so that a change shows soonest.
+    pub fn look_values(&self, candidates: &[Vec<f64>]) -> Result<Vec<f64>> {
+        let n = self.schema.dof();
+        if let Some(q) = candidates
+            .iter()
+            .find(|q| q.len() != n || q.iter().any(|v| !v.is_finite()))
+        {
+            return Err(Error::Invalid(format!(
+                "a candidate look takes {n} finite joint values, got {q:?}"
+            )));
+        }
+        let r = (self.params.noise_mm * 1e-3).powi(2);
+        Ok(if self.weighing.is_empty() {
+            self.quiet_values(candidates, r)
+        } else {
+            self.weighing_values(candidates, r)
+        })
+    }
+
+    /// [`ChainAdapter::look_values`] while no change is weighed.
+    fn quiet_values(&self, candidates: &[Vec<f64>], r: f64) -> Vec<f64> {
+        let (m, np) = (self.schema.n_outputs(), self.schema.n_params());
+        // A small change of each kind anywhere: its spread in the schema's numbers, averaged.
+        let (turn, shift) = (2f64.to_radians().powi(2), (2e-3f64).powi(2));
+        let mut change = DMatrix::zeros(np, np);
+        let mut count = 0.0;
+        for (k, u) in self.schema.joints.iter().enumerate() {
+            if u.kind != UnitKind::Revolute {
+                continue;
+            }
+            let part = ChangedPart::Turned(k);
+            let g = motion_basis(&self.schema, part, &centre_of(&self.schema, part));
+            change += &g * g.transpose() * turn;
+            count += 1.0;
+        }
+        let g = motion_basis(&self.schema, ChangedPart::Tool, &Vector3::zeros());
+        change += &g * g.transpose() * shift;
+        let spread = &self.cov + change / (count + 1.0);
+        let mut ws = self.schema.workspace();
+        let (mut x, mut rows) = (vec![0.0; m], vec![0.0; m * np]);
+        candidates
+            .iter()
+            .map(|q| {
+                self.schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
+                let h = DMatrix::from_row_slice(m, np, &rows);
+                log_det_over(&h * &spread * h.transpose(), r)
+            })
+            .collect()
+    }
+
+    /// [`ChainAdapter::look_values`] while a change is weighed: the likely hypotheses (within
+    /// e⁻¹⁰ of the likeliest, at most eight), each weighed by its likelihood.
+    fn weighing_values(&self, candidates: &[Vec<f64>], r: f64) -> Vec<f64> {
+        let mut live: Vec<&Hypothesis> = self.weighing.iter().collect();
+        live.sort_by(|a, b| a.score.total_cmp(&b.score));
+        let best = live[0].score;
+        live.retain(|h| h.score - best < 20.0);
+        live.truncate(8);
+        let mut w: Vec<f64> = live.iter().map(|h| (-(h.score - best) / 2.0).exp()).collect();
+        let total: f64 = w.iter().sum();
+        w.iter_mut().for_each(|v| *v /= total);
+        let bases: Vec<DMatrix<f64>> = live
+            .iter()
+            .map(|h| motion_basis(&h.schema, h.part, &centre_of(&h.schema, h.part)))
+            .collect();
+        let (m, np) = (self.schema.n_outputs(), self.schema.n_params());
+        let mut ws = self.schema.workspace();
+        let (mut x, mut rows) = (vec![0.0; m], vec![0.0; m * np]);
+        candidates
+            .iter()
+            .map(|q| {
+                let predicted: Vec<(DVector<f64>, DMatrix<f64>)> = live
+                    .iter()
+                    .zip(&bases)
+                    .map(|(h, g)| {
+                        h.schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
+                        let hg = DMatrix::from_row_slice(m, np, &rows) * g;
+                        (DVector::from_column_slice(&x), &hg * &h.cov * hg.transpose())
+                    })
+                    .collect();
+                let mut value = 0.0;
+                for (a, (mu_a, c_a)) in predicted.iter().enumerate() {
+                    value += w[a] * log_det_over(c_a.clone(), r);
+                    for (b, (mu_b, c_b)) in predicted.iter().enumerate().skip(a + 1) {
+                        let mut s = c_a + c_b;
+                        for i in 0..m {
+                            s[(i, i)] += 2.0 * r;
+                        }
+                        let d = mu_a - mu_b;
+                        if let Some(chol) = s.cholesky() {
+                            value += w[a] * w[b] * d.dot(&chol.solve(&d));
+                        }
+                    }
+                }
+                value
+            })
+            .collect()
     }
 
     /// Take one observation: joint readings `q` and where the points were seen (m).
@@ -335,6 +507,20 @@ impl ChainAdapter {
             });
         }
         let step = self.update(q, seen);
+        if step.accepted
+            && let Some(onset) = self.small_change_onset()
+        {
+            // A small change has built up since `onset`: weighed from there.
+            let recalled: Vec<Evidence> = self.evidence.drain(onset..).collect();
+            self.since_q = recalled.iter().flat_map(|e| e.q.iter().copied()).collect();
+            self.since_x = recalled.iter().flat_map(|e| e.seen.iter().copied()).collect();
+            let kept = self.weigh_recent(usize::MAX);
+            return Ok(AdaptStep {
+                change: true,
+                kept,
+                ..step
+            });
+        }
         if step.accepted {
             self.rejected_in_a_row = 0;
             // Capped, so that one accepted stray does not read as a change.
@@ -436,32 +622,82 @@ impl ChainAdapter {
         kept
     }
 
-    /// One hypothesis per joint (the part beyond it moved rigidly) and one for the tool.
+    /// One hypothesis per joint and kind (the part beyond it moved rigidly, turned about the
+    /// joint, or the joint's encoder slipped) and one for the tool.
     fn start_weighing(&mut self) {
-        let n = self.schema.dof();
+        let mut parts = Vec::with_capacity(3 * self.schema.dof() + 1);
+        for (k, u) in self.schema.joints.iter().enumerate() {
+            parts.push(ChangedPart::Beyond(k));
+            if u.kind == UnitKind::Revolute && self.params.small_changes {
+                parts.push(ChangedPart::Turned(k));
+                parts.push(ChangedPart::Slipped(k));
+            }
+        }
+        parts.push(ChangedPart::Tool);
+        self.weigh_parts(&parts);
+    }
+
+    /// Start weighing `parts`, each a small filter from the schema as it stands.
+    fn weigh_parts(&mut self, parts: &[ChangedPart]) {
         let turn = self.params.change_deg.to_radians().powi(2);
         let shift = (self.params.change_mm * 1e-3).powi(2);
-        let mut hyps: Vec<Hypothesis> = (0..n)
-            .map(|k| Hypothesis {
-                part: ChangedPart::Beyond(k),
-                schema: self.schema.clone(),
-                cov: DMatrix::from_diagonal(&DVector::from_vec(vec![
-                    turn, turn, turn, shift, shift, shift,
-                ])),
-                score: 0.0,
+        self.weighing = parts
+            .iter()
+            .map(|&part| {
+                let spread: Vec<f64> = match part {
+                    ChangedPart::Beyond(_) => vec![turn, turn, turn, shift, shift, shift],
+                    ChangedPart::Tool => vec![shift; 3],
+                    ChangedPart::Turned(_) => vec![turn; 3],
+                    ChangedPart::Slipped(_) => vec![turn],
+                };
+                Hypothesis {
+                    part,
+                    schema: self.schema.clone(),
+                    cov: DMatrix::from_diagonal(&DVector::from_vec(spread)),
+                    score: 0.0,
+                }
             })
             .collect();
-        hyps.push(Hypothesis {
-            part: ChangedPart::Tool,
-            schema: self.schema.clone(),
-            cov: DMatrix::identity(3, 3) * shift,
-            score: 0.0,
-        });
-        self.weighing = hyps;
         self.weighed = 0;
         self.rejected_in_a_row = 0;
         self.surprise = 1.0;
         self.cusum = 0.0;
+        self.evidence.clear();
+    }
+
+    /// The body is known to have changed now (a tool was just grasped, say): weigh `parts`
+    /// from the next observation on (every part when empty), as a detected change would be.
+    pub fn expect_change(&mut self, parts: &[ChangedPart]) -> Result<()> {
+        let n = self.schema.dof();
+        for &p in parts {
+            if let Some(k) = p.joint() {
+                let turns = self.schema.joints.get(k).map(|u| u.kind == UnitKind::Revolute);
+                let ok = match p {
+                    ChangedPart::Beyond(_) => k < n,
+                    _ => turns == Some(true),
+                };
+                if !ok {
+                    return Err(Error::Invalid(format!(
+                        "expected change {p}: the schema has {n} joints, and a turn or slip \
+                         needs a turning joint"
+                    )));
+                }
+            }
+        }
+        if let Some(h) = self
+            .weighing
+            .drain(..)
+            .min_by(|a, b| a.score.total_cmp(&b.score))
+        {
+            self.schema = h.schema;
+        }
+        self.forget_since();
+        if parts.is_empty() {
+            self.start_weighing();
+        } else {
+            self.weigh_parts(parts);
+        }
+        Ok(())
     }
 
     fn weigh(&mut self, q: &[f64], seen: &[f64]) -> AdaptStep {
@@ -487,23 +723,13 @@ impl ChainAdapter {
         }
         self.weighed += 1;
         let (_, innovation_mm, sigmas) = best.unwrap_or((0.0, 0.0, 0.0));
-        let mut kept = None;
-        let mut scores: Vec<f64> = self.weighing.iter().map(|h| h.score).collect();
-        scores.sort_by(f64::total_cmp);
-        let decided = scores.len() > 1
-            && self.weighed >= 10
-            && scores[1] - scores[0] >= self.params.select_margin;
-        if self.weighing.len() > 1 && (decided || self.weighed >= self.params.select_after) {
+        let kept = self.select();
+        if self.weighed >= self.params.settle_after {
             let h = self
                 .weighing
                 .drain(..)
                 .min_by(|a, b| a.score.total_cmp(&b.score))
-                .expect("hypotheses");
-            kept = Some(h.part);
-            self.weighing.push(h);
-        }
-        if self.weighed >= self.params.settle_after {
-            let h = self.weighing.pop().expect("the kept change");
+                .expect("the kept change");
             // The full filter goes on with what the kept change still leaves open.
             let centre = centre_of(&h.schema, h.part);
             let g = motion_basis(&h.schema, h.part, &centre);
@@ -520,6 +746,84 @@ impl ChainAdapter {
             change: false,
             kept,
         }
+    }
+
+    /// Keep what an accepted observation (Jacobian `h`, innovation `nu`) tells of each small
+    /// change, before the filter takes it.
+    fn keep_evidence(&mut self, q: &[f64], seen: &[f64], h: &DMatrix<f64>, nu: &DVector<f64>, r: f64) {
+        let mut s = h * &self.cov * h.transpose();
+        for i in 0..s.nrows() {
+            s[(i, i)] += r;
+        }
+        let Some(chol) = s.cholesky() else { return };
+        let (mut information, mut score) = (Vec::new(), Vec::new());
+        for &part in &self.small {
+            let hg = h * motion_basis(&self.schema, part, &centre_of(&self.schema, part));
+            let w = chol.solve(&hg);
+            information.push(hg.transpose() * &w);
+            score.push(w.transpose() * nu);
+        }
+        if self.evidence.len() >= self.params.recall {
+            self.evidence.pop_front();
+        }
+        self.evidence.push_back(Evidence {
+            q: q.to_vec(),
+            seen: seen.to_vec(),
+            information,
+            score,
+        });
+    }
+
+    /// Where a small change began, once one has built up: over the onsets within the kept
+    /// evidence, the generalised likelihood ratio bᵀ(A + Π⁻¹)⁻¹b of each small change (A, b
+    /// the information and score since the onset, Π its prior), less its numbers, passes
+    /// `glr_alarm`. It weighs how widely the looks since the onset spread in the change's
+    /// numbers (A), not only how many there are.
+    fn small_change_onset(&self) -> Option<usize> {
+        let turn = self.params.change_deg.to_radians().powi(-2);
+        let shift = (self.params.change_mm * 1e-3).powi(-2);
+        let mut best: Option<(f64, usize)> = None;
+        for (p, part) in self.small.iter().enumerate() {
+            let d = part.width();
+            let ridge = if *part == ChangedPart::Tool { shift } else { turn };
+            let mut a = DMatrix::identity(d, d) * ridge;
+            let mut b = DVector::zeros(d);
+            for (j, e) in self.evidence.iter().enumerate().rev() {
+                a += &e.information[p];
+                b += &e.score[p];
+                let Some(chol) = a.clone().cholesky() else {
+                    continue;
+                };
+                let stat = b.dot(&chol.solve(&b)) - d as f64;
+                if stat > self.params.glr_alarm && best.is_none_or(|(s, _)| stat > s) {
+                    best = Some((stat, j));
+                }
+            }
+        }
+        best.map(|(_, j)| j)
+    }
+
+    /// Keep the likeliest change once it leads every hypothesis at another joint by
+    /// `select_margin` (after 10 observations), or after `select_after`. Those nested at its
+    /// joint stay, told apart by their numbers until the change settles.
+    fn select(&mut self) -> Option<ChangedPart> {
+        let best = self
+            .weighing
+            .iter()
+            .min_by(|a, b| a.score.total_cmp(&b.score))?;
+        let (part, score) = (best.part, best.score);
+        let rival = self
+            .weighing
+            .iter()
+            .filter(|h| h.part.joint() != part.joint())
+            .map(|h| h.score)
+            .min_by(f64::total_cmp)?;
+        let decided = self.weighed >= 10 && rival - score >= self.params.select_margin;
+        if !(decided || self.weighed >= self.params.select_after) {
+            return None;
+        }
+        self.weighing.retain(|h| h.part.joint() == part.joint());
+        Some(part)
     }
 
     fn update(&mut self, q: &[f64], seen: &[f64]) -> AdaptStep {
@@ -548,6 +852,9 @@ impl ChainAdapter {
         };
         if sigmas > self.params.gate_sigmas {
             return reject(sigmas);
+        }
+        if !self.small.is_empty() {
+            self.keep_evidence(q, seen, &h, &nu, r);
         }
         let mut p = DVector::from_vec(self.schema.params());
         p += &k * &nu;
@@ -583,22 +890,55 @@ fn kalman_gain(
     Some((k, (d2 / nu.len() as f64).sqrt(), log_det))
 }
 
+/// The small changes a schema is tested for as they build up: a turn at each turning joint, a
+/// slip of each, and the tool.
+fn small_parts(s: &ChainSchema) -> Vec<ChangedPart> {
+    let mut v: Vec<ChangedPart> = s
+        .joints
+        .iter()
+        .enumerate()
+        .filter(|(_, u)| u.kind == UnitKind::Revolute)
+        .flat_map(|(k, _)| [ChangedPart::Turned(k), ChangedPart::Slipped(k)])
+        .collect();
+    v.push(ChangedPart::Tool);
+    v
+}
+
+/// ln det(I + c / r): what a look whose prediction spreads by `c` tells, seen with noise `r`.
+fn log_det_over(mut c: DMatrix<f64>, r: f64) -> f64 {
+    for i in 0..c.nrows() {
+        for j in 0..c.ncols() {
+            c[(i, j)] = c[(i, j)] / r + if i == j { 1.0 } else { 0.0 };
+        }
+    }
+    c.cholesky()
+        .map_or(0.0, |l| 2.0 * l.l().diagonal().iter().map(|v| v.ln()).sum::<f64>())
+}
+
 /// The covariance after an update, in Joseph form (stays symmetric and positive).
 fn joseph(cov: &DMatrix<f64>, k: &DMatrix<f64>, h: &DMatrix<f64>, r: f64) -> DMatrix<f64> {
     let ikh = DMatrix::identity(cov.nrows(), cov.nrows()) - k * h;
     &ikh * cov * ikh.transpose() + k * k.transpose() * r
 }
 
-/// The derivative of the schema's numbers with respect to a small rigid motion (turn ω, shift t)
-/// of `part` about `centre`: columns ω then t (the tool: t only).
+/// The map from a hypothesis's numbers to a turn ω and a shift t (6 × width).
+fn motion_map(s: &ChainSchema, part: ChangedPart) -> DMatrix<f64> {
+    let mut e = DMatrix::zeros(6, part.width());
+    match part {
+        ChangedPart::Beyond(_) => e.fill_with_identity(),
+        ChangedPart::Tool => (0..3).for_each(|a| e[(3 + a, a)] = 1.0),
+        ChangedPart::Turned(_) => (0..3).for_each(|a| e[(a, a)] = 1.0),
+        ChangedPart::Slipped(k) => (0..3).for_each(|a| e[(a, 0)] = s.joints[k].axis[a]),
+    }
+    e
+}
+
+/// The derivative of the schema's numbers with respect to `part`'s numbers: a small rigid
+/// motion (turn ω, shift t) of the part about `centre`, through [`motion_map`].
 fn motion_basis(s: &ChainSchema, part: ChangedPart, centre: &Vector3<f64>) -> DMatrix<f64> {
     let np = s.n_params();
-    let width = if part == ChangedPart::Tool { 3 } else { 6 };
-    let mut g = DMatrix::zeros(np, width);
-    let first = match part {
-        ChangedPart::Beyond(k) => k + 1,
-        ChangedPart::Tool => s.dof(),
-    };
+    let mut g = DMatrix::zeros(np, 6);
+    let first = part.first_moved(s.dof());
     let turn_col = |g: &mut DMatrix<f64>, row: usize, v: &Vector3<f64>| {
         let c = -v.cross_matrix();
         for a in 0..3 {
@@ -609,7 +949,7 @@ fn motion_basis(s: &ChainSchema, part: ChangedPart, centre: &Vector3<f64>) -> DM
     };
     let mut row = 0;
     for (i, u) in s.joints.iter().enumerate() {
-        if i >= first && width == 6 {
+        if i >= first {
             turn_col(&mut g, row, &u.axis);
             if u.kind == UnitKind::Revolute {
                 turn_col(&mut g, row + 3, &(u.point - centre));
@@ -622,29 +962,24 @@ fn motion_basis(s: &ChainSchema, part: ChangedPart, centre: &Vector3<f64>) -> DM
     }
     for e in &s.effectors {
         if e.moved_by >= first || part == ChangedPart::Tool {
-            let t0 = width - 3;
-            if width == 6 {
-                turn_col(&mut g, row, &(e.point - centre));
-            }
+            turn_col(&mut g, row, &(e.point - centre));
             for a in 0..3 {
-                g[(row + a, t0 + a)] = 1.0;
+                g[(row + a, 3 + a)] = 1.0;
             }
         }
         row += 3;
     }
-    g
+    g * motion_map(s, part)
 }
 
-/// Apply a rigid motion (turn ω about `centre`, then shift t) to `part` of the schema.
+/// Apply `part`'s motion `d` (its numbers, through [`motion_map`]: turn ω about `centre`, then
+/// shift t) to the schema.
 fn move_part(s: &mut ChainSchema, part: ChangedPart, centre: &Vector3<f64>, d: &DVector<f64>) {
-    let (omega, t) = if part == ChangedPart::Tool {
-        (Vector3::zeros(), Vector3::new(d[0], d[1], d[2]))
-    } else {
-        (
-            Vector3::new(d[0], d[1], d[2]),
-            Vector3::new(d[3], d[4], d[5]),
-        )
-    };
+    let v = motion_map(s, part) * d;
+    let (omega, t) = (
+        Vector3::new(v[0], v[1], v[2]),
+        Vector3::new(v[3], v[4], v[5]),
+    );
     let angle = omega.norm();
     let r = if angle > 0.0 {
         nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(omega), angle)
@@ -652,10 +987,7 @@ fn move_part(s: &mut ChainSchema, part: ChangedPart, centre: &Vector3<f64>, d: &
     } else {
         Matrix3::identity()
     };
-    let first = match part {
-        ChangedPart::Beyond(k) => k + 1,
-        ChangedPart::Tool => s.dof(),
-    };
+    let first = part.first_moved(s.dof());
     for u in s.joints.iter_mut().skip(first) {
         u.axis = (r * u.axis).normalize();
         if u.kind == UnitKind::Revolute {
@@ -671,8 +1003,8 @@ fn move_part(s: &mut ChainSchema, part: ChangedPart, centre: &Vector3<f64>, d: &
 
 /// Where a part's turn is taken about: the point of the joint it hangs from.
 fn centre_of(s: &ChainSchema, part: ChangedPart) -> Vector3<f64> {
-    match part {
-        ChangedPart::Beyond(k) if s.joints[k].kind == UnitKind::Revolute => s.joints[k].point,
+    match part.joint() {
+        Some(k) if s.joints[k].kind == UnitKind::Revolute => s.joints[k].point,
         _ => Vector3::zeros(),
     }
 }

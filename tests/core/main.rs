@@ -22,6 +22,7 @@ mod pmp;
 mod pose;
 mod pose_mlp;
 mod pose_path;
+mod recovery_looks;
 mod ros2_ik;
 mod ros2_planner;
 mod ros2_tf;

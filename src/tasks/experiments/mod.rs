@@ -9,6 +9,7 @@
 //! - [`assembly`]: the kinematic fuse-box assembly over random layouts;
 //! - [`two_robots`]: two TX90L in one workspace (Fig. 11);
 //! - [`looks`]: fewer looks, chosen where the schema is least sure, and how sure it is;
+//!   [`recovery_looks`]: recovery after a change, looks chosen against looks at random;
 //! - [`real_body`]: schemas learnt from a camera's view of a perturbed body, and the tasks on it;
 //! - [`pose`]: pose goals; [`pose_precision`]: pose goals at TRAC-IK's precision, beside it;
 //! - [`world`]: the body in MuJoCo, changes followed there, the assembly with contact.
@@ -21,6 +22,7 @@ pub mod pose;
 pub mod pose_paths;
 pub mod pose_precision;
 pub mod reach;
+pub mod recovery_looks;
 pub mod reach_figures;
 pub mod real_body;
 pub mod schema;

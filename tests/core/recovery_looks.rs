@@ -1,0 +1,90 @@
+//! Recovery after a change: a small change is found as it builds up and learnt in the few
+//! numbers it moves.
+
+use bodyschema::babble::{BabbleParams, babble};
+use bodyschema::observe::{babble_seen, camera::Camera, real_body::RealBody, track};
+use bodyschema::schema::SchemaMap;
+use bodyschema::schema::adapt::{AdaptParams, ChainAdapter, ChangedPart};
+use bodyschema::schema::fit::chain_schema_of;
+use std::path::Path;
+
+const BODY: &str = r#"
+robot = "staubli-tx90l"
+points = ["tcp"]
+seed = 4
+[deviations]
+zero_offset_sigma_deg = 0.3
+origin_sigma_mm = 2.0
+origin_sigma_deg = 0.3
+"#;
+
+fn camera() -> Camera {
+    Camera::parse(
+        "seed = 2\nangle_deg = 2.0\ndistance_mm = 20.0\nnoise_mm = 2.0\noutliers = 0.01\n",
+        "camera.toml",
+    )
+    .unwrap()
+}
+
+/// The followers of a TX90L learnt from 400 looks through a 2 mm camera, with and without the
+/// small changes, and the readings they are judged on.
+fn followers(b: &RealBody) -> (ChainAdapter, ChainAdapter, Vec<f64>) {
+    let seen = babble_seen(b, &camera(), 400, 1, None).unwrap();
+    let SchemaMap::Chain(c) = chain_schema_of(&seen.data, Some(&b.nominal)).unwrap().map else {
+        panic!("a chain schema")
+    };
+    let after = |small_changes| {
+        let p = AdaptParams {
+            small_changes,
+            ..AdaptParams::default()
+        };
+        ChainAdapter::after_fit(c.clone(), p, &seen.data.q, &seen.data.x).unwrap()
+    };
+    let check = babble(
+        &b.nominal,
+        &BabbleParams {
+            samples: 200,
+            seed: 77,
+            ..BabbleParams::default()
+        },
+    )
+    .unwrap();
+    (after(true), after(false), check.q)
+}
+
+/// A slip of a few mm at the tool is about 1.5 σ per axis of the camera's noise: the squared
+/// innovations' CUSUM barely rises, and a rigid motion's six numbers need many looks. Tested
+/// for as it builds up, and learnt as one number, it is back under 1 mm sooner, over seeds.
+#[test]
+fn a_small_slip_is_found_as_it_builds_up_and_learnt_as_one_number() {
+    let b = body();
+    let (small, plain, check) = followers(&b);
+    let mut slipped = b.clone();
+    slipped.slip(2, 0.4).unwrap();
+    let looks = 60;
+    let (mut firsts, mut plain_firsts, mut slips) = (Vec::new(), Vec::new(), 0);
+    for seed in 0..8 {
+        let t = track(&mut small.clone(), &slipped, &camera(), looks, 50 + seed, &check).unwrap();
+        assert!(t.error_mm[0] > 2.0, "the slip shows: {} mm", t.error_mm[0]);
+        let first = |e: &[f64]| e.iter().position(|e| *e < 1.0).unwrap_or(looks);
+        firsts.push(first(&t.error_mm));
+        slips += usize::from(
+            t.steps
+                .iter()
+                .filter_map(|s| s.kept)
+                .last()
+                .is_some_and(|k| k == ChangedPart::Slipped(2)),
+        );
+        let p = track(&mut plain.clone(), &slipped, &camera(), looks, 50 + seed, &check).unwrap();
+        plain_firsts.push(first(&p.error_mm));
+    }
+    firsts.sort_unstable();
+    plain_firsts.sort_unstable();
+    eprintln!("first under 1 mm: {firsts:?}, without the small changes {plain_firsts:?}; kept the slip in {slips}");
+    let (med, plain_med) = (firsts[4], plain_firsts[4]);
+    assert!(med + 10 <= plain_med, "median {med} against {plain_med} looks");
+}
+
+fn body() -> RealBody {
+    RealBody::parse(BODY, Path::new("body.toml")).unwrap()
+}
