@@ -17,6 +17,13 @@
 //!   `select_margin` (or after `select_after` observations); its filter learns alone until
 //!   `settle_after`, then the full filter goes on from it. What lies before that joint is not
 //!   touched, so nothing is lost elsewhere in the workspace.
+//! - With `small_changes` (the default) each joint also has two narrower hypotheses: the part
+//!   beyond it turned about the joint (a link bent at its root: three numbers) and its encoder
+//!   slipped (one), learnt from fewer looks than a rigid motion's six. Those and the tool are
+//!   also tested for as they build up: the generalised likelihood ratio of the accepted
+//!   innovations in each change's own numbers, from the onset that explains most. It weighs
+//!   the looks' information in those numbers, so how widely they spread counts, not only how
+//!   many there are; past `glr_alarm` the change is weighed from that onset.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -417,7 +424,10 @@ impl ChainAdapter {
         let best = live[0].score;
         live.retain(|h| h.score - best < 20.0);
         live.truncate(8);
-        let mut w: Vec<f64> = live.iter().map(|h| (-(h.score - best) / 2.0).exp()).collect();
+        let mut w: Vec<f64> = live
+            .iter()
+            .map(|h| (-(h.score - best) / 2.0).exp())
+            .collect();
         let total: f64 = w.iter().sum();
         w.iter_mut().for_each(|v| *v /= total);
         let bases: Vec<DMatrix<f64>> = live
@@ -436,7 +446,10 @@ impl ChainAdapter {
                     .map(|(h, g)| {
                         h.schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
                         let hg = DMatrix::from_row_slice(m, np, &rows) * g;
-                        (DVector::from_column_slice(&x), &hg * &h.cov * hg.transpose())
+                        (
+                            DVector::from_column_slice(&x),
+                            &hg * &h.cov * hg.transpose(),
+                        )
                     })
                     .collect();
                 let mut value = 0.0;
@@ -513,7 +526,10 @@ impl ChainAdapter {
             // A small change has built up since `onset`: weighed from there.
             let recalled: Vec<Evidence> = self.evidence.drain(onset..).collect();
             self.since_q = recalled.iter().flat_map(|e| e.q.iter().copied()).collect();
-            self.since_x = recalled.iter().flat_map(|e| e.seen.iter().copied()).collect();
+            self.since_x = recalled
+                .iter()
+                .flat_map(|e| e.seen.iter().copied())
+                .collect();
             let kept = self.weigh_recent(usize::MAX);
             return Ok(AdaptStep {
                 change: true,
@@ -671,7 +687,11 @@ impl ChainAdapter {
         let n = self.schema.dof();
         for &p in parts {
             if let Some(k) = p.joint() {
-                let turns = self.schema.joints.get(k).map(|u| u.kind == UnitKind::Revolute);
+                let turns = self
+                    .schema
+                    .joints
+                    .get(k)
+                    .map(|u| u.kind == UnitKind::Revolute);
                 let ok = match p {
                     ChangedPart::Beyond(_) => k < n,
                     _ => turns == Some(true),
@@ -750,7 +770,14 @@ impl ChainAdapter {
 
     /// Keep what an accepted observation (Jacobian `h`, innovation `nu`) tells of each small
     /// change, before the filter takes it.
-    fn keep_evidence(&mut self, q: &[f64], seen: &[f64], h: &DMatrix<f64>, nu: &DVector<f64>, r: f64) {
+    fn keep_evidence(
+        &mut self,
+        q: &[f64],
+        seen: &[f64],
+        h: &DMatrix<f64>,
+        nu: &DVector<f64>,
+        r: f64,
+    ) {
         let mut s = h * &self.cov * h.transpose();
         for i in 0..s.nrows() {
             s[(i, i)] += r;
@@ -785,7 +812,11 @@ impl ChainAdapter {
         let mut best: Option<(f64, usize)> = None;
         for (p, part) in self.small.iter().enumerate() {
             let d = part.width();
-            let ridge = if *part == ChangedPart::Tool { shift } else { turn };
+            let ridge = if *part == ChangedPart::Tool {
+                shift
+            } else {
+                turn
+            };
             let mut a = DMatrix::identity(d, d) * ridge;
             let mut b = DVector::zeros(d);
             for (j, e) in self.evidence.iter().enumerate().rev() {
@@ -805,7 +836,7 @@ impl ChainAdapter {
 
     /// Keep the likeliest change once it leads every hypothesis at another joint by
     /// `select_margin` (after 10 observations), or after `select_after`. Those nested at its
-    /// joint stay, told apart by their numbers until the change settles.
+    /// joint stay, weighed afresh from here, until the change settles.
     fn select(&mut self) -> Option<ChangedPart> {
         let best = self
             .weighing
@@ -823,6 +854,11 @@ impl ChainAdapter {
             return None;
         }
         self.weighing.retain(|h| h.part.joint() == part.joint());
+        // Those left have learnt their numbers: from here they are judged by how well they
+        // predict, no longer by the prior spread a wider one paid for at the start.
+        for h in &mut self.weighing {
+            h.score = 0.0;
+        }
         Some(part)
     }
 
@@ -911,8 +947,9 @@ fn log_det_over(mut c: DMatrix<f64>, r: f64) -> f64 {
             c[(i, j)] = c[(i, j)] / r + if i == j { 1.0 } else { 0.0 };
         }
     }
-    c.cholesky()
-        .map_or(0.0, |l| 2.0 * l.l().diagonal().iter().map(|v| v.ln()).sum::<f64>())
+    c.cholesky().map_or(0.0, |l| {
+        2.0 * l.l().diagonal().iter().map(|v| v.ln()).sum::<f64>()
+    })
 }
 
 /// The covariance after an update, in Joseph form (stays symmetric and positive).

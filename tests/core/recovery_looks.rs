@@ -64,7 +64,15 @@ fn a_small_slip_is_found_as_it_builds_up_and_learnt_as_one_number() {
     let looks = 60;
     let (mut firsts, mut plain_firsts, mut slips) = (Vec::new(), Vec::new(), 0);
     for seed in 0..8 {
-        let t = track(&mut small.clone(), &slipped, &camera(), looks, 50 + seed, &check).unwrap();
+        let t = track(
+            &mut small.clone(),
+            &slipped,
+            &camera(),
+            looks,
+            50 + seed,
+            &check,
+        )
+        .unwrap();
         assert!(t.error_mm[0] > 2.0, "the slip shows: {} mm", t.error_mm[0]);
         let first = |e: &[f64]| e.iter().position(|e| *e < 1.0).unwrap_or(looks);
         firsts.push(first(&t.error_mm));
@@ -75,14 +83,27 @@ fn a_small_slip_is_found_as_it_builds_up_and_learnt_as_one_number() {
                 .last()
                 .is_some_and(|k| k == ChangedPart::Slipped(2)),
         );
-        let p = track(&mut plain.clone(), &slipped, &camera(), looks, 50 + seed, &check).unwrap();
+        let p = track(
+            &mut plain.clone(),
+            &slipped,
+            &camera(),
+            looks,
+            50 + seed,
+            &check,
+        )
+        .unwrap();
         plain_firsts.push(first(&p.error_mm));
     }
     firsts.sort_unstable();
     plain_firsts.sort_unstable();
-    eprintln!("first under 1 mm: {firsts:?}, without the small changes {plain_firsts:?}; kept the slip in {slips}");
+    eprintln!(
+        "first under 1 mm: {firsts:?}, without the small changes {plain_firsts:?}; kept the slip in {slips}"
+    );
     let (med, plain_med) = (firsts[4], plain_firsts[4]);
-    assert!(med + 10 <= plain_med, "median {med} against {plain_med} looks");
+    assert!(
+        med + 10 <= plain_med,
+        "median {med} against {plain_med} looks"
+    );
 }
 
 fn body() -> RealBody {

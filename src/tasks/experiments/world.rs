@@ -130,7 +130,9 @@ fn worlds(quick: bool, figures: Option<Option<usize>>, log: Progress) -> Result<
 /// The changes each report world is followed through (chain joints 0-based), "no change" first:
 /// for "UR5", "Panda with a tool" and (any other name) the iCub's arm and torso. The UR5 carries
 /// two markers, and a grasp moves every point, so it gets no tool.
-pub fn world_changes(name: &str) -> Vec<(&'static str, Option<crate::tasks::on_real_body::Change>)> {
+pub fn world_changes(
+    name: &str,
+) -> Vec<(&'static str, Option<crate::tasks::on_real_body::Change>)> {
     use crate::tasks::on_real_body::Change;
     let bend = |joint: usize, axis: [f64; 3]| Change::Bend {
         joint,
