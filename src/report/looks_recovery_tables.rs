@@ -51,8 +51,8 @@ pub fn write_looks_recovery(
          - **as before**: the follower without small changes (`small_changes = false`: a rigid \
          motion beyond each joint and the tool, found by the CUSUM and the gate), looks at \
          random;\n\
-         - **random**: the follower, which also weighs a link turned at a joint and a slipped \
-         encoder and tests for them as they build up (a generalised likelihood ratio over the \
+         - **random**: the follower with `small_changes = true`, which also weighs a link \
+         turned at a joint and a slipped encoder and tests for them as they build up (a generalised likelihood ratio over the \
          looks' information in each change's numbers), looks uniform in the limits;\n\
          - **active**: the same follower, each look the one of {} candidates where it learns \
          most (`observe::active::next_look_following`);\n\

@@ -17,7 +17,7 @@
 //!   `select_margin` (or after `select_after` observations); its filter learns alone until
 //!   `settle_after`, then the full filter goes on from it. What lies before that joint is not
 //!   touched, so nothing is lost elsewhere in the workspace.
-//! - With `small_changes` (the default) each joint also has two narrower hypotheses: the part
+//! - With `small_changes` (opt-in) each joint also has two narrower hypotheses: the part
 //!   beyond it turned about the joint (a link bent at its root: three numbers) and its encoder
 //!   slipped (one), learnt from fewer looks than a rigid motion's six. Those and the tool are
 //!   also tested for as they build up: the generalised likelihood ratio of the accepted
@@ -70,7 +70,8 @@ pub struct AdaptParams {
     pub recall: usize,
     /// Also weigh a link turned at its root and a slipped encoder (fewer numbers than a rigid
     /// motion, so learnt from fewer looks), and test for them as they build up (`glr_alarm`).
-    /// Off: rigid motions and the tool only, found by the CUSUM and the gate.
+    /// Off (the default, until a bend's turn about a point the schema cannot place is weighed
+    /// right): rigid motions and the tool only, found by the CUSUM and the gate.
     pub small_changes: bool,
     /// A small change (a turn, a slip, a tool) is alarmed once its generalised likelihood ratio
     /// over the recalled observations, less its numbers, passes this (σ², from the onset that
@@ -95,7 +96,7 @@ impl Default for AdaptParams {
             select_margin: 40.0,
             settle_after: 100,
             recall: 64,
-            small_changes: true,
+            small_changes: false,
             glr_alarm: 30.0,
         }
     }

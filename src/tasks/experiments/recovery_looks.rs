@@ -37,7 +37,8 @@ pub struct RecoveryLooksConfig {
     pub under_mm: f64,
     /// The choice of looks after the change (its candidates; the seed is the stream's).
     pub look: LookParams,
-    /// The online follower's settings (its noise is the camera's, 2 mm).
+    /// The online follower's settings (its noise is the camera's, 2 mm; small changes on; "as
+    /// before" runs it with them off).
     pub adapt: AdaptParams,
     /// The folder of the example body and camera files.
     pub examples: std::path::PathBuf,
@@ -55,7 +56,10 @@ impl Default for RecoveryLooksConfig {
                 candidates: 300,
                 ..LookParams::default()
             },
-            adapt: AdaptParams::default(),
+            adapt: AdaptParams {
+                small_changes: true,
+                ..AdaptParams::default()
+            },
             examples: "examples/real".into(),
         }
     }
