@@ -5,6 +5,8 @@ mod babble;
 mod demo;
 mod eval_schema;
 mod fk;
+#[cfg(feature = "service")]
+mod fleet;
 mod reach;
 mod report;
 mod robot;

@@ -113,6 +113,14 @@ pub struct BenchArgs {
     /// Write the results (Markdown and JSON) into this folder.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Benchmark a fleet instead: for each count (comma-separated, 1 to 16), that many `serve`
+    /// processes of the body on loopback and the library's client spreading fk queries over
+    /// them; then three with one SIGKILLed mid-run.
+    #[arg(long, value_name = "COUNTS", value_delimiter = ',')]
+    pub fleet: Vec<usize>,
+    /// Queries per fleet run.
+    #[arg(long, value_name = "N", default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    pub fleet_queries: u64,
 }
 
 /// The engine of the body the flags name: the iCub's arms and torso unless a chain is named,
@@ -357,6 +365,9 @@ fn bench_mixed(
 }
 
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
+    if !a.fleet.is_empty() {
+        return super::fleet::bench(&a);
+    }
     let engine = engine(&a.body)?;
     let targets = bench_targets(&engine, &a.body)?;
     let (service, connect, prefix) = bench_service(&a, engine)?;

@@ -506,3 +506,123 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
         sorted[((sorted.len() - 1) as f64 * p).round() as usize]
     }
 }
+
+/// What a fleet answered one client's callers ([`run_fleet`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FleetRow {
+    /// Instances alive at the start.
+    pub instances: usize,
+    /// Concurrent callers.
+    pub callers: usize,
+    /// Queries asked, and those that got no answer within the client's deadline.
+    pub asked: usize,
+    pub unanswered: usize,
+    /// Answered queries a second, over the run.
+    pub per_second: f64,
+    /// Latency percentiles (ms) over the answered queries, and over those that started more
+    /// than a second from the kill (the failover's second left out).
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub p99_outside_failover_ms: f64,
+    /// Queries each instance answered, by id.
+    pub per_instance: BTreeMap<String, usize>,
+    /// Queries that went to a second instance or more.
+    pub retried: usize,
+}
+
+/// `queries` `fk` queries from `callers` threads through `client`, each caller in its turn;
+/// `kill` runs once when `kill_after` queries have been answered (a fleet losing an instance).
+pub fn run_fleet(
+    client: &super::client::Client,
+    callers: usize,
+    queries: usize,
+    kill_after: Option<(usize, Box<dyn FnOnce() + Send>)>,
+) -> FleetRow {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let instances = client.instances().len();
+    let started = Instant::now();
+    let answered = AtomicUsize::new(0);
+    let (at, kill) = match kill_after {
+        Some((n, f)) => (n, Some(f)),
+        None => (usize::MAX, None),
+    };
+    let kill = Mutex::new(kill);
+    let killed_at: Mutex<Option<Instant>> = Mutex::new(None);
+    let next = AtomicUsize::new(0);
+    // (start, latency s, instance or None when unanswered, attempts)
+    let runs: Vec<Vec<(Instant, f64, Option<String>, usize)>> = std::thread::scope(|s| {
+        let workers: Vec<_> = (0..callers.max(1))
+            .map(|_| {
+                s.spawn(|| {
+                    let mut mine = Vec::new();
+                    while next.fetch_add(1, Ordering::Relaxed) < queries {
+                        let t0 = Instant::now();
+                        let a = client.ask("fk", b"{}", true);
+                        let dt = t0.elapsed().as_secs_f64();
+                        match a {
+                            Ok(a) => {
+                                mine.push((t0, dt, Some(a.instance), a.attempts));
+                                if answered.fetch_add(1, Ordering::Relaxed) + 1 == at {
+                                    if let Some(f) = kill.lock().expect("kill lock").take() {
+                                        *killed_at.lock().expect("kill lock") =
+                                            Some(Instant::now());
+                                        f();
+                                    }
+                                }
+                            }
+                            Err(_) => mine.push((t0, dt, None, 0)),
+                        }
+                    }
+                    mine
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .map(|w| w.join().expect("a caller"))
+            .collect()
+    });
+    let wall = started.elapsed().as_secs_f64();
+    let all: Vec<_> = runs.into_iter().flatten().collect();
+    let killed_at = *killed_at.lock().expect("kill lock");
+    let mut per_instance = BTreeMap::new();
+    let mut lat = Vec::new();
+    let mut outside = Vec::new();
+    let (mut unanswered, mut retried) = (0, 0);
+    for (t0, dt, who, attempts) in &all {
+        let Some(who) = who else {
+            unanswered += 1;
+            continue;
+        };
+        *per_instance.entry(who.clone()).or_insert(0) += 1;
+        retried += usize::from(*attempts > 1);
+        lat.push(dt * 1e3);
+        let near = killed_at.is_some_and(|k| {
+            let apart = if *t0 > k { *t0 - k } else { k - *t0 };
+            apart < Duration::from_secs(1)
+        });
+        if !near {
+            outside.push(dt * 1e3);
+        }
+    }
+    let pct = |v: &mut Vec<f64>, p: f64| {
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * p).round() as usize]
+    };
+    FleetRow {
+        instances,
+        callers: callers.max(1),
+        asked: all.len(),
+        unanswered,
+        per_second: (all.len() - unanswered) as f64 / wall,
+        p50_ms: pct(&mut lat, 0.5),
+        p99_ms: pct(&mut lat, 0.99),
+        p99_outside_failover_ms: pct(&mut outside, 0.99),
+        per_instance,
+        retried,
+    }
+}

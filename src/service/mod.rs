@@ -6,10 +6,12 @@
 //! - [`protocol`]: the JSON messages, their limits and the JSON Schema;
 //! - [`engine`]: the answers (reach, imagine, fk, info) and the current posture, middleware-free;
 //! - [`server`]: the Zenoh session, queryables, subscriber and publisher;
+//! - [`client`]: a client of a fleet of instances: liveliness, load spread, retries;
 //! - [`bench`]: reach queries per second and latency percentiles;
 //! - [`web`]: the live 3D page and its WebSocket stream (`serve --web`).
 
 pub mod bench;
+pub mod client;
 pub mod engine;
 pub mod protocol;
 pub mod server;

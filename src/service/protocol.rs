@@ -184,6 +184,10 @@ pub struct ErrorReply {
     /// True when the service is shutting down and did not run the request.
     #[serde(default)]
     pub cancelled: bool,
+    /// True when the instance had too many queries waiting and did not run the request:
+    /// another instance may take it.
+    #[serde(default)]
+    pub busy: bool,
 }
 
 /// How a relaxation ended.
@@ -363,6 +367,9 @@ pub struct InfoReply {
     /// How the service bounds each query, and what it answered, refused and cut since it
     /// started (null from an engine that no service runs).
     pub queries: Option<QueryStats>,
+    /// The answering instance's id in the fleet (null from an engine that no service runs).
+    #[serde(default)]
+    pub instance: Option<String>,
 }
 
 /// The service's bounds on a query and its counts since start.
@@ -424,7 +431,14 @@ pub struct Observation {
     pub joints: Vec<f64>,
     /// Where each of the schema's points was seen (m), in the frame the schema lives in.
     pub seen_m: Vec<[f64; 3]>,
+    /// The observation's id (1 to 128 bytes), unique to its sensor: an instance takes an
+    /// observation once, however often it is published or retried.
+    #[serde(default)]
+    pub id: Option<String>,
 }
+
+/// The longest observation id.
+pub const MAX_OBSERVATION_ID: usize = 128;
 
 /// The schema as it now stands (`<prefix>/schema`): what it is and, for a kinematic-chain
 /// schema followed online, its numbers and what the observations did.
@@ -458,6 +472,9 @@ pub struct SchemaReply {
     pub changes: u64,
     /// Observations that could not be read (wrong shape, not finite).
     pub malformed: u64,
+    /// Observations not taken again: their id had been taken before (not counted above).
+    #[serde(default)]
+    pub duplicates: u64,
     /// Observations dropped unread, the oldest first, because they came faster than the
     /// service could follow them (not counted in `observations`).
     #[serde(default)]

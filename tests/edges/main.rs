@@ -6,6 +6,7 @@
 mod common;
 
 mod cli;
+mod fleet;
 mod hostile;
 mod ros2;
 mod service;

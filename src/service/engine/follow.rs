@@ -18,8 +18,16 @@ pub(super) struct Follow {
     rejected: u64,
     changes: u64,
     malformed: u64,
+    duplicates: u64,
     last_error: Option<String>,
+    /// The ids of the last [`REMEMBERED_IDS`] observations taken, oldest first: a retried or
+    /// re-published observation is taken once.
+    ids: std::collections::HashSet<String>,
+    id_order: std::collections::VecDeque<String>,
 }
+
+/// How many observation ids an instance remembers.
+pub const REMEMBERED_IDS: usize = 1 << 16;
 
 impl Follow {
     /// Following `schema`, where it is a kinematic-chain schema (`None` for an MLP).
@@ -35,7 +43,10 @@ impl Follow {
             rejected: 0,
             changes: 0,
             malformed: 0,
+            duplicates: 0,
             last_error: None,
+            ids: Default::default(),
+            id_order: Default::default(),
         }))
     }
 }
@@ -101,6 +112,17 @@ impl Engine {
     fn observe_one(f: &mut Follow, payload: &[u8]) -> std::result::Result<bool, FieldError> {
         let result = (|| {
             let obs: Observation = parse(payload)?;
+            if let Some(id) = &obs.id {
+                if id.is_empty() || id.len() > MAX_OBSERVATION_ID {
+                    return Err(FieldError::new(
+                        "id",
+                        format!("{} bytes: give 1 to {MAX_OBSERVATION_ID}", id.len()),
+                    ));
+                }
+                if f.ids.contains(id) {
+                    return Ok(None);
+                }
+            }
             let (n, p) = (f.schema.meta.joints.len(), f.schema.points().len());
             if obs.joints.len() != n {
                 return Err(FieldError::new(
@@ -123,14 +145,31 @@ impl Engine {
                 ));
             }
             let seen: Vec<f64> = obs.seen_m.iter().flatten().copied().collect();
-            f.adapter
+            let step = f
+                .adapter
                 .observe(&obs.joints, &seen)
-                .map_err(|e| FieldError::new("observations", e.to_string()))
+                .map_err(|e| FieldError::new("observations", e.to_string()))?;
+            if let Some(id) = obs.id {
+                if f.id_order.len() == REMEMBERED_IDS {
+                    let oldest = f.id_order.pop_front().expect("a full queue");
+                    f.ids.remove(&oldest);
+                }
+                f.ids.insert(id.clone());
+                f.id_order.push_back(id);
+            }
+            Ok(Some(step))
         })();
-        f.observations += 1;
         let step = match result {
-            Ok(step) => step,
+            Ok(None) => {
+                f.duplicates += 1;
+                return Ok(false);
+            }
+            Ok(Some(step)) => {
+                f.observations += 1;
+                step
+            }
             Err(e) => {
+                f.observations += 1;
                 f.malformed += 1;
                 // The peer's text in it is clipped where it is quoted; this bounds the rest.
                 let why = format!("{}: {}", e.field, e.message);
@@ -183,6 +222,7 @@ impl Engine {
             rejected: f.rejected,
             changes: f.changes,
             malformed: f.malformed,
+            duplicates: f.duplicates,
             // Observations are dropped before the engine sees them: the service counts those.
             dropped: 0,
             last_error: f.last_error.clone(),

@@ -276,6 +276,7 @@ impl Engine {
             last_joint_states_error: st.last_error.clone(),
             version: env!("CARGO_PKG_VERSION").into(),
             queries: None,
+            instance: None,
         }
     }
 }

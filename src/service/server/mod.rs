@@ -1,6 +1,10 @@
-//! The Zenoh side: a session with the queryables `<prefix>/{reach,imagine,fk,info}`, the
+//! The Zenoh side: a session with the queryables `<prefix>/{reach,imagine,fk,info,schema}`, the
 //! subscriber `<prefix>/joint_states` and the publisher `<prefix>/trajectory`. Queries are
 //! answered on rayon's pool (all cores); a panic in a request becomes an error reply.
+//!
+//! One of a fleet: each instance also answers on `<prefix>/instances/<id>/<kind>`, its own
+//! keys, and holds the liveliness token `<prefix>/instances/<id>` while it runs, so that a
+//! client ([`super::client`]) knows which instances are alive and spreads its queries over them.
 //!
 //! - `queries`: a query's lanes, deadline, answer and error replies;
 //! - `streams`: the trajectory stream, the watchers' taps and the inbox of observations.
@@ -28,6 +32,9 @@ use streams::*;
 
 /// The shortest time between two batches of observations followed: at most 50 rebuilds of the
 /// bodies a second, however fast observations come.
+/// The key chunk under the prefix that holds each instance's own keys and liveliness token.
+pub const INSTANCES: &str = "instances";
+
 const FOLLOW_PERIOD: std::time::Duration = std::time::Duration::from_millis(20);
 
 /// How the service runs.
@@ -141,6 +148,8 @@ pub struct Tap {
 
 struct Shared {
     engine: Engine,
+    /// This instance's id in the fleet: its Zenoh session's id.
+    instance: String,
     inbox: Inbox,
     taps: Arc<Taps>,
     prefix: String,
@@ -187,6 +196,7 @@ pub struct Service {
     shared: Arc<Shared>,
     session: Option<zenoh::Session>,
     queryables: Vec<Queryable<()>>,
+    alive: Option<zenoh::liveliness::LivelinessToken>,
     subscriber: Option<Subscriber<()>>,
     observations: Option<Subscriber<()>>,
     streamer: Option<std::thread::JoinHandle<()>>,
@@ -239,6 +249,7 @@ impl Service {
             .unwrap_or_else(|| format!("bodyschema/{}", engine.robot()));
         check_prefix(&prefix)?;
         let session = zenoh::open(config.zenoh).wait().map_err(zerr("session"))?;
+        let instance = session.zid().to_string();
         let publisher = session
             .declare_publisher(format!("{prefix}/trajectory"))
             .encoding(Encoding::APPLICATION_JSON)
@@ -248,6 +259,7 @@ impl Service {
         let taps = Arc::new(Taps::default());
         let shared = Arc::new(Shared {
             engine,
+            instance: instance.clone(),
             inbox: Inbox::default(),
             taps: taps.clone(),
             prefix: prefix.clone(),
@@ -282,13 +294,18 @@ impl Service {
             Kind::Info,
             Kind::Schema,
         ] {
-            let sh = shared.clone();
-            let q = session
-                .declare_queryable(format!("{prefix}/{}", kind.name()))
-                .callback(move |query| dispatch(&sh, kind, query))
-                .wait()
-                .map_err(zerr("queryable"))?;
-            queryables.push(q);
+            for key in [
+                format!("{prefix}/{}", kind.name()),
+                format!("{prefix}/{INSTANCES}/{instance}/{}", kind.name()),
+            ] {
+                let sh = shared.clone();
+                let q = session
+                    .declare_queryable(key)
+                    .callback(move |query| dispatch(&sh, kind, query))
+                    .wait()
+                    .map_err(zerr("queryable"))?;
+                queryables.push(q);
+            }
         }
         let sh = shared.clone();
         let subscriber = session
@@ -336,10 +353,17 @@ impl Service {
                 shared.inbox.close();
                 zerr("observations subscriber")(e)
             })?;
+        // Declared last: an instance is announced alive once it answers.
+        let alive = session
+            .liveliness()
+            .declare_token(format!("{prefix}/{INSTANCES}/{instance}"))
+            .wait()
+            .map_err(zerr("liveliness token"))?;
         Ok(Service {
             shared,
             session: Some(session),
             queryables,
+            alive: Some(alive),
             subscriber: Some(subscriber),
             observations: Some(observations),
             streamer: Some(streamer),
@@ -350,6 +374,12 @@ impl Service {
     /// The key expressions' prefix (`bodyschema/<robot>` unless configured).
     pub fn prefix(&self) -> &str {
         &self.shared.prefix
+    }
+
+    /// This instance's id in the fleet (its Zenoh session's id): it answers on
+    /// `<prefix>/instances/<id>/<kind>` too.
+    pub fn instance(&self) -> &str {
+        &self.shared.instance
     }
 
     /// Every trajectory sample the service publishes and every joint state it accepts from now
@@ -379,6 +409,10 @@ impl Service {
 
     fn stop(&mut self, grace: Duration) -> ShutdownReport {
         self.shared.stopping.store(true, Ordering::SeqCst);
+        // Clients stop choosing this instance before it stops answering.
+        if let Some(t) = self.alive.take() {
+            let _ = t.undeclare().wait();
+        }
         let until = Instant::now() + grace;
         while self.shared.in_flight.load(Ordering::SeqCst) > 0 && Instant::now() < until {
             std::thread::sleep(Duration::from_millis(2));

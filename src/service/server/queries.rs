@@ -25,7 +25,16 @@ pub(super) fn dispatch(sh: &Arc<Shared>, kind: Kind, query: Query) {
             "busy: {} queries are already waiting; try again",
             sh.max_in_flight
         );
-        return reply_failure(&query, kind, "request", why, false);
+        return reply_error(
+            &query,
+            ErrorReply {
+                request: kind.name().into(),
+                field: "request".into(),
+                message: why,
+                cancelled: false,
+                busy: true,
+            },
+        );
     }
     let slot = InFlight(sh.clone());
     rayon::spawn(move || light_lane(slot, kind, query, deadline));
@@ -129,6 +138,7 @@ pub(super) fn reply_failure(
             field: field.into(),
             message,
             cancelled,
+            busy: false,
         },
     );
 }
@@ -261,6 +271,7 @@ pub(super) fn run_request(
         Request::Info => {
             let mut info = sh.engine.info(&sh.prefix);
             info.queries = Some(sh.stats());
+            info.instance = Some(sh.instance.clone());
             Ok(json(&info))
         }
         Request::Schema => {
