@@ -101,9 +101,9 @@ fn line(r: &FleetRow) -> String {
 }
 
 fn markdown(rows: &[(&str, FleetRow)], callers: usize) -> String {
-    let mut md = format!(
+    let mut md = String::from(
         "| instances | run | queries/s | p50 ms | p99 ms | p99 outside failover ms | \
-         unanswered | retried | shares (min–max of mean) |\n|---|---|---:|---:|---:|---:|---:|---:|---|\n"
+         unanswered | retried | shares (min–max of mean) |\n|---|---|---:|---:|---:|---:|---:|---:|---|\n",
     );
     for (what, r) in rows {
         let answered: usize = r.per_instance.values().sum();

@@ -514,21 +514,28 @@ pub struct FleetRow {
     pub instances: usize,
     /// Concurrent callers.
     pub callers: usize,
-    /// Queries asked, and those that got no answer within the client's deadline.
+    /// Queries asked.
     pub asked: usize,
+    /// Queries that got no answer within the client's deadline.
     pub unanswered: usize,
     /// Answered queries a second, over the run.
     pub per_second: f64,
-    /// Latency percentiles (ms) over the answered queries, and over those that started more
-    /// than a second from the kill (the failover's second left out).
+    /// Median latency (ms) of the answered queries.
     pub p50_ms: f64,
+    /// 99th percentile latency (ms) of the answered queries.
     pub p99_ms: f64,
+    /// 99th percentile latency (ms) of those that started more than a second from the kill
+    /// (the failover's second left out).
     pub p99_outside_failover_ms: f64,
     /// Queries each instance answered, by id.
     pub per_instance: BTreeMap<String, usize>,
     /// Queries that went to a second instance or more.
     pub retried: usize,
 }
+
+/// One query of a fleet run: when it started, its latency (s), the instance that answered
+/// (None when none did) and the instances asked.
+type Asked = (Instant, f64, Option<String>, usize);
 
 /// `queries` `fk` queries from `callers` threads through `client`, each caller in its turn;
 /// `kill` runs once when `kill_after` queries have been answered (a fleet losing an instance).
@@ -550,8 +557,7 @@ pub fn run_fleet(
     let kill = Mutex::new(kill);
     let killed_at: Mutex<Option<Instant>> = Mutex::new(None);
     let next = AtomicUsize::new(0);
-    // (start, latency s, instance or None when unanswered, attempts)
-    let runs: Vec<Vec<(Instant, f64, Option<String>, usize)>> = std::thread::scope(|s| {
+    let runs: Vec<Vec<Asked>> = std::thread::scope(|s| {
         let workers: Vec<_> = (0..callers.max(1))
             .map(|_| {
                 s.spawn(|| {
@@ -563,12 +569,11 @@ pub fn run_fleet(
                         match a {
                             Ok(a) => {
                                 mine.push((t0, dt, Some(a.instance), a.attempts));
-                                if answered.fetch_add(1, Ordering::Relaxed) + 1 == at {
-                                    if let Some(f) = kill.lock().expect("kill lock").take() {
-                                        *killed_at.lock().expect("kill lock") =
-                                            Some(Instant::now());
-                                        f();
-                                    }
+                                if answered.fetch_add(1, Ordering::Relaxed) + 1 == at
+                                    && let Some(f) = kill.lock().expect("kill lock").take()
+                                {
+                                    *killed_at.lock().expect("kill lock") = Some(Instant::now());
+                                    f();
                                 }
                             }
                             Err(_) => mine.push((t0, dt, None, 0)),

@@ -257,29 +257,7 @@ impl Service {
             .name("bodyschema-trajectory".into())
             .spawn(move || stream_motions(rx, publisher, names, &taps))
             .map_err(|e| Error::Invalid(format!("trajectory thread: {e}")))?;
-        let mut queryables = Vec::new();
-        for kind in [
-            Kind::Reach,
-            Kind::Imagine,
-            Kind::Fk,
-            Kind::Info,
-            Kind::Schema,
-            Kind::NextLooks,
-            Kind::PredictedError,
-        ] {
-            for key in [
-                format!("{prefix}/{}", kind.name()),
-                format!("{prefix}/{INSTANCES}/{instance}/{}", kind.name()),
-            ] {
-                let sh = shared.clone();
-                let q = session
-                    .declare_queryable(key)
-                    .callback(move |query| dispatch(&sh, kind, query))
-                    .wait()
-                    .map_err(zerr("queryable"))?;
-                queryables.push(q);
-            }
-        }
+        let queryables = declare_queries(&session, &shared)?;
         let sh = shared.clone();
         let subscriber = session
             .declare_subscriber(format!("{prefix}/joint_states"))
@@ -438,6 +416,35 @@ pub(crate) fn lower_priority() {
         let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
         libc::setpriority(libc::PRIO_PROCESS, tid, 10);
     }
+}
+
+/// Every query's queryables: on the shared key and on this instance's own.
+fn declare_queries(session: &zenoh::Session, shared: &Arc<Shared>) -> Result<Vec<Queryable<()>>> {
+    let (prefix, instance) = (&shared.prefix, &shared.instance);
+    let mut queryables = Vec::new();
+    for kind in [
+        Kind::Reach,
+        Kind::Imagine,
+        Kind::Fk,
+        Kind::Info,
+        Kind::Schema,
+        Kind::NextLooks,
+        Kind::PredictedError,
+    ] {
+        for key in [
+            format!("{prefix}/{}", kind.name()),
+            format!("{prefix}/{INSTANCES}/{instance}/{}", kind.name()),
+        ] {
+            let sh = shared.clone();
+            let q = session
+                .declare_queryable(key)
+                .callback(move |query| dispatch(&sh, kind, query))
+                .wait()
+                .map_err(zerr("queryable"))?;
+            queryables.push(q);
+        }
+    }
+    Ok(queryables)
 }
 
 /// A prefix names this service's keys alone: plain chunks, no wildcards (`*`, `**`, `$*`) that

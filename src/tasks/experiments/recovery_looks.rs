@@ -406,7 +406,7 @@ pub fn recovery_looks(cfg: &RecoveryLooksConfig, log: Progress) -> Result<Recove
     let t = std::time::Instant::now();
     let camera = Camera::load(&cfg.examples.join("camera-2deg-20mm.toml"))?;
     let mut bodies = Vec::new();
-    for (label, file) in BODIES {
+    for (label, file, _) in BODIES {
         bodies.push(body_recovery(cfg, &camera, label, file, log)?);
     }
     Ok(RecoveryLooksResults {
