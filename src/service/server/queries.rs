@@ -239,7 +239,8 @@ pub(super) fn answer(sh: &Shared, kind: Kind, query: &Query, request: Request, d
         }
         Ok(json) => {
             sh.answered.fetch_add(1, Ordering::Relaxed);
-            let key = format!("{}/{}", sh.prefix, kind.name());
+            // On the key asked: the shared one, or this instance's own.
+            let key = query.key_expr().clone();
             let _ = query
                 .reply(key, json)
                 .encoding(Encoding::APPLICATION_JSON)
