@@ -56,6 +56,7 @@ fn followers(b: &RealBody) -> (ChainAdapter, ChainAdapter, Vec<f64>) {
 /// numbers to learn from 2 mm sightings; weighed as a slip, one. Over seeds, the follower with
 /// the small changes is back under 1 mm at least 10 looks sooner (median).
 #[test]
+#[ignore = "never run before the merge: its premise fails (the first look after a 2° slip of joint 2 is 0.69 mm off, not over 2 mm); to be redesigned"]
 fn a_slipped_encoder_is_back_under_1_mm_sooner_learnt_as_one_number() {
     let b = body();
     let (small, plain, check) = followers(&b);
