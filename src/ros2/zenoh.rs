@@ -18,10 +18,9 @@
 //! - Payloads are CDR with their 4-byte encapsulation header, as on DDS.
 //! - Each sample carries an attachment in Zenoh's serialization: the publisher's sequence number
 //!   (i64, from 1), the source time (i64 ns since the epoch) and its 16-byte GID (a length
-//!   byte 16, then the bytes). rmw_zenoh derives a GID as the XXH3-128 of the entity's
-//!   liveliness key; the node's is the first 16 bytes of its SHA-256 instead (as unique and as
-//!   stable; the XXH3 in the tree, twox-hash 1.6.3's, disagrees with xxHash's reference on
-//!   these keys' lengths). A GID only names the publisher in a subscriber's message info.
+//!   byte 16, then the bytes). A GID is the XXH3-128 of the entity's liveliness key, its low
+//!   64 bits then its high 64, each little-endian, as rmw_zenoh derives it; a GID names the
+//!   publisher in a subscriber's message info.
 //!
 //! rmw_zenoh vendors zenoh-c 1.x; the zenoh crate here is 1.10, the same protocol.
 
@@ -130,15 +129,10 @@ pub fn liveliness_key(
     Ok(k)
 }
 
-/// An entity's GID: the first 16 bytes of the SHA-256 of its liveliness key expression (unique
-/// to the entity, the same on every run for the same session id).
+/// An entity's GID as rmw_zenoh derives it: the XXH3-128 of its liveliness key expression, low
+/// 64 bits first, little-endian.
 pub fn gid_of(liveliness_key: &str) -> [u8; 16] {
-    let d = sha2_const_stable::Sha256::new()
-        .update(liveliness_key.as_bytes())
-        .finalize();
-    let mut g = [0; 16];
-    g.copy_from_slice(&d[..16]);
-    g
+    xxhash_rust::xxh3::xxh3_128(liveliness_key.as_bytes()).to_le_bytes()
 }
 
 /// A sample's attachment: sequence number, source time (ns since the epoch), source GID.
@@ -548,6 +542,22 @@ mod tests {
         assert_eq!(parse_attachment(&a), Some((42, -5, gid)));
         assert_eq!(parse_attachment(&a[..32]), None);
         assert_ne!(gid, gid_of("@ros2_lv/0/abc1/0/4/MP/%/%/n"));
+        // xxHash's reference XXH3-128 (python-xxhash 4.1 `xxh3_128_intdigest`, little-endian)
+        // for the empty key, a short one, and lengths past 128 and 240 bytes, where the
+        // algorithm changes its path.
+        let hex = |g: [u8; 16]| g.iter().map(|b| format!("{b:02x}")).collect::<String>();
+        assert_eq!(hex(gid_of("")), "7f498d4624c30160d8984701d306aa99");
+        assert_eq!(hex(gid), "f66d36cd90c3ac81b79670c2665eadad");
+        let long = "@ros2_lv/0/2e9b34f1c0b5a86f0e0f6b1a7b3c8d90/0/11/MP/%/%/bodyschema/\
+                    %bodyschema%joint_trajectory/trajectory_msgs::msg::dds_::JointTrajectory_/\
+                    RIHS01_d63e3b8fa4f0e5a1c2b3d4e5f60718293a4b5c6d7e8f90a1b2c3d4e5f6071829/\
+                    ::,10:,:,:,,";
+        assert_eq!(long.len(), 225);
+        assert_eq!(hex(gid_of(long)), "6ba6c0351a27dd181b4a87e0feeeb507");
+        assert_eq!(
+            hex(gid_of(&"x".repeat(241))),
+            "1d6a1a305c9eda140ff3ed131b2f6c58"
+        );
         let m = PointStamped {
             header: Header {
                 stamp: Time::ZERO,

@@ -1111,7 +1111,7 @@ fn the_node_on_rmw_zenoh_answers_a_zenoh_peer_in_rmw_zenohs_conventions() {
         "{log}"
     );
     // Each sample carries rmw_zenoh's attachment: its sequence from 1, a current source time,
-    // one GID per publisher.
+    // one GID per publisher, the XXH3-128 of its token as rmw_zenoh derives it.
     let mut gids = Vec::new();
     for (topic, n) in [
         ("/bodyschema/joint_trajectory", targets.len()),
@@ -1121,6 +1121,10 @@ fn the_node_on_rmw_zenoh_answers_a_zenoh_peer_in_rmw_zenohs_conventions() {
         assert_eq!(c["decoded"], true, "{topic}: {c}");
         let g = c["gids"].as_array().unwrap();
         assert_eq!(g.len(), 1, "{topic}: {c}");
+        assert_eq!(
+            g[0], c["gid_of_token"],
+            "{topic}: not rmw_zenoh's GID of its token"
+        );
         gids.push(g[0].clone());
         let seq: Vec<i64> = serde_json::from_value(c["sequence"].clone()).unwrap();
         assert_eq!(seq, (1..=n as i64).collect::<Vec<_>>(), "{topic}");

@@ -291,6 +291,8 @@ def run(sc, node_cmd, domain, out):
                 "decoded": all(a is not None for a in atts),
                 "sequence": [a[0] for a in atts if a],
                 "gids": sorted({a[2].hex() for a in atts if a}),
+                # rmw_zenoh's GID: the XXH3-128 of the publisher's liveliness token.
+                "gid_of_token": gid(found[("MP", topic)]).hex(),
                 "time_within_s": max(abs(a[1] - time.time_ns()) for a in atts if a) / 1e9,
             }
         out["attachments"] = checks
