@@ -76,6 +76,61 @@ pub struct Args {
     pub web_allow_host: Vec<String>,
     #[command(flatten)]
     pub meshes: super::robot::MeshArgs,
+    #[command(flatten)]
+    pub trust: TrustArgs,
+}
+
+/// Mutual TLS and access control (docs/service.md, "Trust").
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct TrustArgs {
+    /// The certificate authority (PEM) that signs every peer let in: admits only peers with a
+    /// certificate it signed (mutual TLS), on tls/ endpoints only; needs --tls-cert, --tls-key
+    /// and --writers.
+    #[arg(long, value_name = "PEM", requires_all = ["tls_cert", "tls_key", "writers"])]
+    pub tls_root_ca: Option<PathBuf>,
+    /// This instance's certificate (PEM), shown on the links it listens on and opens.
+    #[arg(long, value_name = "PEM", requires = "tls_root_ca")]
+    pub tls_cert: Option<PathBuf>,
+    /// This instance's private key (PEM).
+    #[arg(long, value_name = "PEM", requires = "tls_root_ca")]
+    pub tls_key: Option<PathBuf>,
+    /// Certificate common names that may change the body: publish joint states and
+    /// observations, and execute motions (the robot's sensors, the fleet's instances).
+    #[arg(
+        long,
+        value_name = "CN",
+        value_delimiter = ',',
+        requires = "tls_root_ca"
+    )]
+    pub writers: Vec<String>,
+    /// Certificate common names that may only query (reach, imagine, fk, info, schema,
+    /// next_looks, predicted_error) and follow the trajectory stream.
+    #[arg(
+        long,
+        value_name = "CN",
+        value_delimiter = ',',
+        requires = "tls_root_ca"
+    )]
+    pub readers: Vec<String>,
+}
+
+impl TrustArgs {
+    pub fn trust(&self) -> Option<bodyschema::service::server::Trust> {
+        let (Some(root_ca), Some(certificate), Some(private_key)) =
+            (&self.tls_root_ca, &self.tls_cert, &self.tls_key)
+        else {
+            return None;
+        };
+        Some(bodyschema::service::server::Trust {
+            tls: bodyschema::service::server::Tls {
+                root_ca: root_ca.clone(),
+                certificate: certificate.clone(),
+                private_key: private_key.clone(),
+            },
+            writers: self.writers.clone(),
+            readers: self.readers.clone(),
+        })
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -165,6 +220,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     cfg.trajectory_rate_hz = a.rate_hz;
     cfg.deadline = Duration::from_millis(a.deadline_ms);
     cfg.max_reply_bytes = a.max_reply_bytes;
+    cfg.trust = a.trust.trust();
+    let cfg_trust = cfg.trust.clone();
     let (tx, rx) = mpsc::channel();
     ctrlc::set_handler(move || {
         let _ = tx.send(());
@@ -190,11 +247,24 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let p = service.prefix().to_string();
     eprintln!(
-        "serving {} ({} joints) on {p}/{{reach,imagine,fk,info,schema}}, subscribed to \
-         {p}/{{joint_states,observations}}, publishing {p}/trajectory at {} Hz; Ctrl-C stops",
+        "serving {} ({} joints) on {p}/{{reach,imagine,fk,info,schema,next_looks,\
+         predicted_error,execute}}, subscribed to {p}/{{joint_states,observations}}, publishing \
+         {p}/trajectory at {} Hz{}; Ctrl-C stops",
         service.engine().robot(),
         service.engine().joints().len(),
-        a.rate_hz
+        a.rate_hz,
+        match &cfg_trust {
+            Some(t) => format!(
+                "; mutual TLS, writers {}, readers {}",
+                t.writers.join(","),
+                if t.readers.is_empty() {
+                    "none".into()
+                } else {
+                    t.readers.join(",")
+                }
+            ),
+            None => String::new(),
+        }
     );
     rx.recv().ok();
     eprintln!("stopping: finishing the queries in flight");

@@ -67,7 +67,9 @@ pub struct ReachRequest {
     /// Return the sampled motion in the reply (at the service's trajectory rate).
     #[serde(default)]
     pub trajectory: Option<bool>,
-    /// Stream the motion on `.../trajectory`, time-stamped, at the service's rate.
+    /// Stream the motion on `.../trajectory`, time-stamped, at the service's rate. A service
+    /// run with trust (`serve --tls-root-ca`) executes only what is asked on `.../execute`
+    /// (the same request), which only its writers may ask, and refuses this here.
     #[serde(default)]
     pub execute: Option<bool>,
     /// A pose goal: the hand's orientation at its target (one target). The body needs markers
@@ -297,6 +299,10 @@ pub struct ReachReply {
     /// without a posterior.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub expected_error: Option<ExpectedError>,
+    /// How well the observations lately agreed with the schema; absent when the service follows
+    /// no observations or none came yet.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observed: Option<ObservedAgreement>,
 }
 
 /// One way of reaching tried by `imagine`.
@@ -481,6 +487,31 @@ pub struct Observation {
     /// observation once, however often it is published or retried.
     #[serde(default)]
     pub id: Option<String>,
+    /// The body changed just before this observation, as the robot knows: `tool` (a tool was
+    /// grasped or let go) or `any`. An announced change is followed at once; an unannounced
+    /// one is judged first, and a large one is quarantined.
+    #[serde(default)]
+    pub change: Option<String>,
+}
+
+/// How well the observations lately agreed with the followed schema: a reach's "reached" is
+/// only as good as the schema the observations confirm.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+pub struct ObservedAgreement {
+    /// Observations judged (the last 32 at most).
+    pub recent: u64,
+    /// Of those, the ones the followed schema predicted within its gate.
+    pub agreeing: u64,
+    /// Of those, the ones quarantined (they contradicted the schema beyond what a plausible
+    /// change explains).
+    pub quarantined: u64,
+    /// A change the observations suggest is on trial: the schema used may be out of date.
+    pub change_pending: bool,
+    /// Fewer than three in four agree (of 8 or more), or a change is on trial.
+    pub contradicted: bool,
+    /// Why, in words; absent when not contradicted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
 }
 
 /// The longest observation id.
@@ -521,6 +552,14 @@ pub struct SchemaReply {
     /// Observations not taken again: their id had been taken before (not counted above).
     #[serde(default)]
     pub duplicates: u64,
+    /// Observations not absorbed because they contradicted the schema beyond what a plausible
+    /// change explains (counted in `observations`).
+    #[serde(default)]
+    pub quarantined: u64,
+    /// An unannounced change is on trial: observations are judged by a trial filter, and the
+    /// schema served is the one before it.
+    #[serde(default)]
+    pub change_pending: bool,
     /// Observations dropped unread, the oldest first, because they came faster than the
     /// service could follow them (not counted in `observations`).
     #[serde(default)]

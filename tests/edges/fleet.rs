@@ -148,6 +148,7 @@ fn an_observation_is_taken_once_however_often_it_is_published() {
         joints: vec![0.1; 10],
         seen_m: vec![[0.3, -0.2, 0.1]],
         id: id.map(str::to_string),
+        change: None,
     };
     for _ in 0..5 {
         client.observe(&obs(Some("camera-1/frame-7"))).unwrap();

@@ -11,5 +11,6 @@ mod hostile;
 mod ros2;
 mod service;
 mod task_view;
+mod trust;
 mod view;
 mod web;

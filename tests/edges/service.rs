@@ -691,9 +691,14 @@ fn observations_follow_a_grasped_tool_and_schema_reports_it() {
             .unwrap()
     };
     put(&json!({ "joints": [0.0, 0.0, 0.0], "seen_m": [[0.0, 0.0, 0.0]] }));
+    // The robot knows it grasped: the first observation after says so.
     for i in 0..seen.data.len() {
         let x = seen.data.positions_of(i);
-        put(&json!({ "joints": seen.data.joints_of(i), "seen_m": [[x[0], x[1], x[2]]] }));
+        let mut o = json!({ "joints": seen.data.joints_of(i), "seen_m": [[x[0], x[1], x[2]]] });
+        if i == 0 {
+            o["change"] = json!("tool");
+        }
+        put(&o);
     }
     let deadline = Instant::now() + Duration::from_secs(20);
     let s = loop {
@@ -734,6 +739,111 @@ fn observations_follow_a_grasped_tool_and_schema_reports_it() {
     );
     let r = service.shutdown(Duration::from_secs(5));
     assert_eq!(r.stats.panics, 0);
+}
+
+/// A trusted sensor gone wrong: 150 observations offset by 150 mm with no tool event, and a flood
+/// of unbiased noise (30 mm per axis), are quarantined and the schema stays where it was, while
+/// reach answers say the observations contradict it; honest observations restore agreement, and
+/// a small unannounced change (a 30 mm tool) is still followed once it has been judged.
+#[test]
+fn observations_that_contradict_the_schema_are_quarantined() {
+    use bodyschema::observe::{babble_seen, camera::Camera, real_body::RealBody};
+    use rand_distr::{Distribution, Normal};
+    let model = builtin::load("icub").unwrap();
+    let engine = Engine::new(Body::of_model(&model).arms(Arms::Both, true).knowledge(
+        &Knowledge::Schema(Box::new(shipped::load(shipped::ICUB).unwrap())),
+    ))
+    .unwrap();
+    let chain = Chain::named(model.clone(), "right_arm_torso")
+        .unwrap()
+        .with_points(&["r_palm"])
+        .unwrap();
+    let honest = babble_seen(
+        &RealBody::nominal(&chain),
+        &Camera::perfect(),
+        400,
+        21,
+        None,
+    )
+    .unwrap();
+    let feed = |range: std::ops::Range<usize>, shift: [f64; 3], noise: f64, seed: u64| {
+        let mut rng = common::rng(seed);
+        let n = Normal::new(0.0, noise.max(1e-12)).unwrap();
+        for i in range {
+            let x = honest.data.positions_of(i);
+            let seen: Vec<f64> = (0..3)
+                .map(|k| x[k] + shift[k] + n.sample(&mut rng))
+                .collect();
+            let o = json!({ "joints": honest.data.joints_of(i), "seen_m": [seen] });
+            engine.observe(&serde_json::to_vec(&o).unwrap()).unwrap();
+        }
+    };
+    let palm = |e: &Engine| -> [f64; 3] {
+        let fk = e.fk(&FkRequest { q_rad: None }).unwrap();
+        fk.schema_mm["r_palm"]
+    };
+    let moved =
+        |a: [f64; 3], b: [f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    let reach = || {
+        let req: ReachRequest =
+            serde_json::from_value(json!({ "targets": { "r_palm": [-300.0, 60.0, 20.0] } }))
+                .unwrap();
+        engine.reach(&req, None).unwrap().reply
+    };
+    assert_eq!(reach().observed, None, "no observation yet");
+    feed(0..40, [0.0; 3], 0.0, 1);
+    let calm = palm(&engine);
+    let agreed = reach().observed.unwrap();
+    assert!(!agreed.contradicted && agreed.agreeing >= 30, "{agreed:?}");
+
+    // 150 looks 150 mm off, nothing announced.
+    feed(40..190, [0.15, 0.0, 0.0], 0.0, 2);
+    let s = engine.schema_reply();
+    assert!(s.quarantined >= 140, "{s:?}");
+    assert!(
+        moved(palm(&engine), calm) < 0.5,
+        "{:?} from {calm:?}",
+        palm(&engine)
+    );
+    let r = reach();
+    assert_eq!(r.verdict, VerdictName::Reached);
+    let o = r.observed.unwrap();
+    assert!(o.contradicted && o.quarantined >= 30, "{o:?}");
+    assert!(o.reason.unwrap().contains("quarantined"));
+
+    // Honest looks again: agreement comes back.
+    feed(190..230, [0.0; 3], 0.0, 3);
+    let o = reach().observed.unwrap();
+    assert!(!o.contradicted, "{o:?}");
+
+    // A flood of unbiased noise.
+    let before = engine.schema_reply().quarantined;
+    feed(230..400, [0.0; 3], 0.03, 4);
+    feed(0..400, [0.0; 3], 0.03, 5);
+    let s = engine.schema_reply();
+    assert!(s.quarantined > before + 300, "{s:?}");
+    assert!(
+        moved(palm(&engine), calm) < 2.0,
+        "{:?} from {calm:?}",
+        palm(&engine)
+    );
+
+    // A real change, small and unannounced: a 30 mm tool, judged, then followed.
+    let mut tool = RealBody::nominal(&chain);
+    tool.grasp([0.0, 0.0, 30.0]).unwrap();
+    let held = babble_seen(&tool, &Camera::perfect(), 300, 22, None).unwrap();
+    for i in 0..held.data.len() {
+        let x = held.data.positions_of(i);
+        let o = json!({ "joints": held.data.joints_of(i), "seen_m": [[x[0], x[1], x[2]]] });
+        engine.observe(&serde_json::to_vec(&o).unwrap()).unwrap();
+    }
+    let s = engine.schema_reply();
+    assert!(!s.change_pending && s.changes >= 1, "{s:?}");
+    assert!(
+        moved(palm(&engine), calm) > 20.0,
+        "the tool was not followed: {s:?}"
+    );
+    assert!(!reach().observed.unwrap().contradicted);
 }
 
 #[test]

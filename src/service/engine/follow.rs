@@ -4,6 +4,17 @@
 //! accepted observation's JᵀJ added (a detected change of the body starts it afresh, since the
 //! looks before it are of another body). The rebuilt bodies' schema carries it, so reach and
 //! imagine answers and `next_looks` and `predicted_error` all use it.
+//!
+//! Trusted sensors can still be wrong, so an observation is judged before it is absorbed:
+//!
+//! - a change the observation did not announce (`change`) whose looks miss by more than
+//!   [`Quarantine::max_unannounced_mm`] is quarantined at once: the filter stays where it was;
+//! - a smaller unannounced change is absorbed by a trial filter, while the bodies keep the schema
+//!   they have. The trial is taken once its last [`Quarantine::window`] looks agree at the
+//!   noise level (its filter may still be weighing what changed); a trial still disagreeing after
+//!   [`Quarantine::trial_looks`] (a flood of noise) is dropped, its looks quarantined.
+//!
+//! Reach answers carry how well the last [`AGREEMENT_WINDOW`] observations agreed.
 
 use std::sync::Arc;
 
@@ -11,15 +22,68 @@ use nalgebra::DMatrix;
 
 use super::Engine;
 use crate::Result;
-use crate::schema::adapt::{AdaptParams, ChainAdapter};
+use crate::schema::adapt::{AdaptParams, AdaptStep, ChainAdapter, ChangedPart};
 use crate::schema::uncertainty::{POSTERIOR_KEY, Posterior, PosteriorRecord, look_information};
 use crate::schema::{Schema, SchemaMap};
 use crate::service::protocol::*;
+
+/// How observations are judged before they are absorbed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quarantine {
+    /// An unannounced change whose run of looks misses by more than this (median, mm) is not
+    /// taken (a tool grasped says so in its observation's `change`).
+    pub max_unannounced_mm: f64,
+    /// Looks a trial filter may take to agree before it is dropped (a real change agrees within
+    /// a few tens of looks).
+    pub trial_looks: usize,
+    /// The last looks a trial must agree on: most of them taken by its filter, their median miss
+    /// within 5 noise deviations.
+    pub window: usize,
+}
+
+impl Default for Quarantine {
+    fn default() -> Self {
+        Quarantine {
+            max_unannounced_mm: 50.0,
+            trial_looks: 60,
+            window: 12,
+        }
+    }
+}
+
+/// The observations a reach answer's agreement is judged over.
+pub const AGREEMENT_WINDOW: usize = 32;
+
+/// An unannounced change judged before it is absorbed: the filter that took it and what its
+/// last looks did (miss in mm, taken).
+struct Trial {
+    adapter: ChainAdapter,
+    judged: usize,
+    last: std::collections::VecDeque<(f64, bool)>,
+}
+
+/// One observation's fate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fate {
+    /// Taken by the followed filter (or refused by its gate, as a stray).
+    Followed { agreed: bool },
+    /// Held by a trial filter.
+    OnTrial,
+    /// Not absorbed.
+    Quarantined,
+}
 
 /// A kinematic-chain schema followed online from observations.
 pub(super) struct Follow {
     schema: Schema,
     adapter: ChainAdapter,
+    quarantine: Quarantine,
+    trial: Option<Trial>,
+    /// The fates of the last [`AGREEMENT_WINDOW`] observations.
+    fates: std::collections::VecDeque<Fate>,
+    /// The misses of the followed filter's current run of refused looks (mm).
+    run_mm: Vec<f64>,
+    quarantined: u64,
     observations: u64,
     accepted: u64,
     rejected: u64,
@@ -38,6 +102,14 @@ pub(super) struct Follow {
     /// re-published observation is taken once.
     ids: std::collections::HashSet<String>,
     id_order: std::collections::VecDeque<String>,
+}
+
+/// What judging an observation did with it.
+enum Judged {
+    /// The followed filter took it.
+    Followed(AdaptStep),
+    /// It went to a trial or to quarantine.
+    Held(Fate),
 }
 
 /// How many observation ids an instance remembers.
@@ -64,6 +136,11 @@ impl Follow {
             noise_m,
             looks,
             adapter: ChainAdapter::new(c.clone(), params)?,
+            quarantine: Quarantine::default(),
+            trial: None,
+            fates: Default::default(),
+            run_mm: Vec::new(),
+            quarantined: 0,
             schema: schema.clone(),
             observations: 0,
             accepted: 0,
@@ -105,6 +182,141 @@ impl Follow {
     /// Observations received, malformed ones included.
     pub(super) fn observations(&self) -> u64 {
         self.observations
+    }
+
+    /// Judges one observation (joints `q`, points `seen`, a change it announces) and, where
+    /// it is absorbed, takes it into the posterior.
+    fn judge(
+        &mut self,
+        q: &[f64],
+        seen: &[f64],
+        announced: Option<&[ChangedPart]>,
+    ) -> Result<Judged> {
+        if let Some(parts) = announced {
+            // The robot says its body changed: the followed filter weighs it at once.
+            self.trial = None;
+            self.run_mm.clear();
+            self.adapter.expect_change(parts)?;
+        }
+        if self.trial.is_some() {
+            return self.judge_on_trial(q, seen);
+        }
+        let before = self.adapter.clone();
+        let mut step = self.adapter.observe(q, seen)?;
+        // An announced change is counted as one, and the looks before it leave the posterior.
+        step.change |= announced.is_some();
+        if step.accepted && !step.change {
+            self.run_mm.clear();
+        } else {
+            self.run_mm.push(step.innovation_mm);
+        }
+        if step.change && announced.is_none() {
+            let mut run = std::mem::take(&mut self.run_mm);
+            run.sort_by(f64::total_cmp);
+            let median = run
+                .get(run.len() / 2)
+                .copied()
+                .unwrap_or(step.innovation_mm);
+            let changed = std::mem::replace(&mut self.adapter, before);
+            if median > self.quarantine.max_unannounced_mm {
+                self.fate(Fate::Quarantined);
+                return Ok(Judged::Held(Fate::Quarantined));
+            }
+            self.trial = Some(Trial {
+                adapter: changed,
+                judged: 1,
+                last: Default::default(),
+            });
+            self.fate(Fate::OnTrial);
+            return Ok(Judged::Held(Fate::OnTrial));
+        }
+        self.fate(Fate::Followed {
+            agreed: step.accepted && !step.change,
+        });
+        self.absorb(q, step.change, step.accepted)?;
+        Ok(Judged::Followed(step))
+    }
+
+    /// An observation while an unannounced change is on trial: the trial's filter takes it, and
+    /// the trial is taken, kept on or dropped.
+    fn judge_on_trial(&mut self, q: &[f64], seen: &[f64]) -> Result<Judged> {
+        let (window, noise_mm) = (self.quarantine.window, self.noise_m * 1e3);
+        let t = self.trial.as_mut().expect("on trial");
+        let step = t.adapter.observe(q, seen)?;
+        t.judged += 1;
+        if step.change {
+            // Another change: judged afresh from here.
+            t.last.clear();
+        }
+        if t.last.len() == window {
+            t.last.pop_front();
+        }
+        t.last.push_back((step.innovation_mm, step.accepted));
+        let mut misses: Vec<f64> = t.last.iter().map(|l| l.0).collect();
+        misses.sort_by(f64::total_cmp);
+        let agrees = t.last.len() == window
+            && 4 * t.last.iter().filter(|l| l.1).count() >= 3 * window
+            && misses[window / 2] <= 5.0 * noise_mm;
+        if agrees {
+            let t = self.trial.take().expect("on trial");
+            self.adapter = t.adapter;
+            self.fate(Fate::Followed { agreed: true });
+            // The looks before the change are of another body.
+            self.absorb(q, true, step.accepted)?;
+            return Ok(Judged::Followed(AdaptStep {
+                change: true,
+                ..step
+            }));
+        }
+        if t.judged >= self.quarantine.trial_looks {
+            let judged = t.judged as u64;
+            self.trial = None;
+            // Its looks but this one were counted on trial; all are quarantined now.
+            self.quarantined += judged - 1;
+            self.fate(Fate::Quarantined);
+            return Ok(Judged::Held(Fate::Quarantined));
+        }
+        self.fate(Fate::OnTrial);
+        Ok(Judged::Held(Fate::OnTrial))
+    }
+
+    fn fate(&mut self, fate: Fate) {
+        if self.fates.len() == AGREEMENT_WINDOW {
+            self.fates.pop_front();
+        }
+        self.fates.push_back(fate);
+    }
+
+    /// How well the last observations agreed with the followed schema; `None` before any.
+    pub(super) fn agreement(&self) -> Option<ObservedAgreement> {
+        if self.fates.is_empty() {
+            return None;
+        }
+        let count = |f: &dyn Fn(&Fate) -> bool| self.fates.iter().filter(|x| f(x)).count() as u64;
+        let recent = self.fates.len() as u64;
+        let agreeing = count(&|f| *f == Fate::Followed { agreed: true });
+        let quarantined = count(&|f| *f == Fate::Quarantined);
+        let change_pending = self.trial.is_some();
+        let contradicted = change_pending || (recent >= 8 && 4 * agreeing < 3 * recent);
+        let reason = contradicted.then(|| {
+            format!(
+                "{agreeing} of the last {recent} observations agree with the schema \
+                 ({quarantined} quarantined{}): where the hand truly ends up is in doubt",
+                if change_pending {
+                    "; a change they suggest is on trial"
+                } else {
+                    ""
+                }
+            )
+        });
+        Some(ObservedAgreement {
+            recent,
+            agreeing,
+            quarantined,
+            change_pending,
+            contradicted,
+            reason,
+        })
     }
 
     /// Takes what an observation from `q` did into the posterior: a change starts it afresh,
@@ -233,12 +445,24 @@ impl Engine {
                     ),
                 ));
             }
+            let announced = match obs.change.as_deref() {
+                None => None,
+                Some("tool") => Some(vec![ChangedPart::Tool]),
+                Some("any") => Some(Vec::new()),
+                Some(other) => {
+                    return Err(FieldError::new(
+                        "change",
+                        format!(
+                            "'{}': give tool (a tool was grasped or let go) or any (the body \
+                             changed some other way)",
+                            crate::logs::clip_to(other, 64)
+                        ),
+                    ));
+                }
+            };
             let seen: Vec<f64> = obs.seen_m.iter().flatten().copied().collect();
             let step = f
-                .adapter
-                .observe(&obs.joints, &seen)
-                .map_err(|e| FieldError::new("observations", e.to_string()))?;
-            f.absorb(&obs.joints, step.change, step.accepted)
+                .judge(&obs.joints, &seen, announced.as_deref())
                 .map_err(|e| FieldError::new("observations", e.to_string()))?;
             if let Some(id) = obs.id {
                 if f.id_order.len() == REMEMBERED_IDS {
@@ -255,7 +479,12 @@ impl Engine {
                 f.duplicates += 1;
                 return Ok(false);
             }
-            Ok(Some(step)) => {
+            Ok(Some(Judged::Held(fate))) => {
+                f.observations += 1;
+                f.quarantined += u64::from(fate == Fate::Quarantined);
+                return Ok(false);
+            }
+            Ok(Some(Judged::Followed(step))) => {
                 f.observations += 1;
                 step
             }
@@ -275,6 +504,16 @@ impl Engine {
             f.rejected += 1;
         }
         Ok(step.accepted || step.change)
+    }
+
+    /// How well the last observations agreed with the followed schema (`None` without one, or
+    /// before any observation).
+    pub fn agreement(&self) -> Option<ObservedAgreement> {
+        self.follow
+            .as_ref()?
+            .lock()
+            .expect("follow lock")
+            .agreement()
     }
 
     /// The schema as it now stands, and what following the body has done.
@@ -314,6 +553,8 @@ impl Engine {
             changes: f.changes,
             malformed: f.malformed,
             duplicates: f.duplicates,
+            quarantined: f.quarantined,
+            change_pending: f.trial.is_some(),
             // Observations are dropped before the engine sees them: the service counts those.
             dropped: 0,
             last_error: f.last_error.clone(),

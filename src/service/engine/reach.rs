@@ -326,6 +326,7 @@ impl Engine {
             motion: None,
             orientation_error_deg,
             expected_error: r.sureness.as_ref().map(ExpectedError::from),
+            observed: self.agreement(),
         };
         Ok(ReachOutcome { reply, motion })
     }

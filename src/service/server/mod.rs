@@ -30,11 +30,11 @@ use crate::{Error, Result};
 use queries::*;
 use streams::*;
 
-/// The shortest time between two batches of observations followed: at most 50 rebuilds of the
-/// bodies a second, however fast observations come.
 /// The key chunk under the prefix that holds each instance's own keys and liveliness token.
 pub const INSTANCES: &str = "instances";
 
+/// The shortest time between two batches of observations followed: at most 50 rebuilds of the
+/// bodies a second, however fast observations come.
 const FOLLOW_PERIOD: std::time::Duration = std::time::Duration::from_millis(20);
 
 /// How the service runs.
@@ -59,6 +59,10 @@ pub struct ServiceConfig {
     pub heavy_steps: usize,
     /// Threads of the heavy lane; the light lane is rayon's global pool.
     pub heavy_threads: usize,
+    /// Admit only peers with certificates, and let only writers change the body
+    /// ([`Trust`]): `zenoh` then gets TLS and access control, and motions are executed only
+    /// through `<prefix>/execute` (a reach with `execute: true` is refused).
+    pub trust: Option<Trust>,
 }
 
 impl ServiceConfig {
@@ -75,11 +79,12 @@ impl ServiceConfig {
             max_reply_bytes: 4 << 20,
             heavy_steps: 500,
             heavy_threads: std::thread::available_parallelism().map_or(1, |n| (n.get() / 2).max(1)),
+            trust: None,
         }
     }
 }
 
-pub use crate::zenoh_config::zenoh_config;
+pub use crate::zenoh_config::{Tls, Trust, zenoh_config};
 
 use crate::zenoh_config::zerr;
 
@@ -92,6 +97,8 @@ enum Kind {
     Schema,
     NextLooks,
     PredictedError,
+    /// A reach whose motion is executed (streamed on `.../trajectory`).
+    Execute,
 }
 
 impl Kind {
@@ -104,6 +111,7 @@ impl Kind {
             Kind::Schema => "schema",
             Kind::NextLooks => "next_looks",
             Kind::PredictedError => "predicted_error",
+            Kind::Execute => "execute",
         }
     }
 }
@@ -121,6 +129,8 @@ struct Shared {
     engine: Engine,
     /// This instance's id in the fleet: its Zenoh session's id.
     instance: String,
+    /// Running with [`Trust`]: motions are executed only on `<prefix>/execute`.
+    trusted: bool,
     inbox: Inbox,
     taps: Arc<Taps>,
     prefix: String,
@@ -219,7 +229,11 @@ impl Service {
             .clone()
             .unwrap_or_else(|| format!("bodyschema/{}", engine.robot()));
         check_prefix(&prefix)?;
-        let session = zenoh::open(config.zenoh).wait().map_err(zerr("session"))?;
+        let mut zenoh = config.zenoh;
+        if let Some(t) = &config.trust {
+            t.apply(&mut zenoh, &prefix)?;
+        }
+        let session = zenoh::open(zenoh).wait().map_err(zerr("session"))?;
         let instance = session.zid().to_string();
         let publisher = session
             .declare_publisher(format!("{prefix}/trajectory"))
@@ -234,6 +248,7 @@ impl Service {
             inbox: Inbox::default(),
             taps: taps.clone(),
             prefix: prefix.clone(),
+            trusted: config.trust.is_some(),
             stopping: AtomicBool::new(false),
             in_flight: AtomicUsize::new(0),
             max_in_flight: config.max_in_flight.max(1),
@@ -430,6 +445,7 @@ fn declare_queries(session: &zenoh::Session, shared: &Arc<Shared>) -> Result<Vec
         Kind::Schema,
         Kind::NextLooks,
         Kind::PredictedError,
+        Kind::Execute,
     ] {
         for key in [
             format!("{prefix}/{}", kind.name()),

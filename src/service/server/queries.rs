@@ -51,7 +51,7 @@ pub(super) fn light_lane(slot: InFlight, kind: Kind, query: Query, deadline: Ins
             return None;
         }
         let admitted =
-            parse_request(kind, &query).and_then(|r| r.work(&sh.engine).map(|work| (r, work)));
+            parse_request(&sh, kind, &query).and_then(|r| r.work(&sh.engine).map(|work| (r, work)));
         match admitted {
             Err(e) => {
                 refuse(&sh, kind, &query, e);
@@ -181,7 +181,11 @@ impl Request {
     }
 }
 
-pub(super) fn parse_request(kind: Kind, query: &Query) -> std::result::Result<Request, FieldError> {
+pub(super) fn parse_request(
+    sh: &Shared,
+    kind: Kind,
+    query: &Query,
+) -> std::result::Result<Request, FieldError> {
     let empty = zenoh::bytes::ZBytes::default();
     let payload = query.payload().unwrap_or(&empty);
     check_size(payload.len())?;
@@ -198,7 +202,31 @@ pub(super) fn parse_request(kind: Kind, query: &Query) -> std::result::Result<Re
         }
     };
     Ok(match kind {
-        Kind::Reach => Request::Reach(parse(&bytes)?),
+        Kind::Reach => {
+            let r: ReachRequest = parse(&bytes)?;
+            if sh.trusted && r.execute == Some(true) {
+                return Err(FieldError::new(
+                    "execute",
+                    format!(
+                        "this service executes motions only through {}/execute, which only the \
+                         robot's writers may ask",
+                        sh.prefix
+                    ),
+                ));
+            }
+            Request::Reach(r)
+        }
+        Kind::Execute => {
+            let mut r: ReachRequest = parse(&bytes)?;
+            if r.execute == Some(false) {
+                return Err(FieldError::new(
+                    "execute",
+                    "execute: false on the execute key; ask reach to plan without executing",
+                ));
+            }
+            r.execute = Some(true);
+            Request::Reach(r)
+        }
         Kind::Imagine => Request::Imagine(parse(&bytes)?),
         Kind::Fk => Request::Fk(parse(&bytes)?),
         Kind::NextLooks => Request::NextLooks(parse(&bytes)?),
