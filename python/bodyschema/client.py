@@ -58,7 +58,11 @@ class Client:
         deadline_s: float = 2.0,
         attempt_s: float = 0.25,
         config: Optional[Any] = None,
+        tls: Optional[tuple[str, str, str]] = None,
     ):
+        """``tls``: (root CA, certificate, private key) PEM paths, for a service run with trust
+        (``serve --tls-root-ca``): this client shows the certificate over mutual TLS, and the
+        service's access control decides by its common name what it may do."""
         import zenoh
 
         if not prefix or prefix.startswith("/") or prefix.endswith("/") or any(
@@ -77,6 +81,18 @@ class Client:
             if connect:
                 config.insert_json5("connect/endpoints", json.dumps(list(connect)))
                 config.insert_json5("scouting/multicast/enabled", "false")
+        if tls is not None:
+            ca, cert, key = (str(f) for f in tls)
+            for f in (ca, cert, key):
+                with open(f, encoding="utf-8") as pem:
+                    if "-----BEGIN " not in pem.read():
+                        raise ValueError(f"TLS file {f}: not PEM")
+            t = "transport/link/tls"
+            for k, v in (("root_ca_certificate", ca), ("listen_certificate", cert),
+                         ("listen_private_key", key), ("connect_certificate", cert),
+                         ("connect_private_key", key)):
+                config.insert_json5(f"{t}/{k}", json.dumps(v))
+            config.insert_json5(f"{t}/enable_mtls", "true")
         self._zenoh = zenoh
         self._session = zenoh.open(config)
         self._live: set[str] = set()
@@ -166,11 +182,23 @@ class Client:
         """A reach; one with ``execute`` is not sent twice."""
         return self.ask("reach", request, idempotent=not request.get("execute", False))
 
-    def observe(self, joints: Sequence[float], seen_m: Sequence[Sequence[float]], id: Optional[str] = None) -> str:
-        """Publishes one observation to every instance; returns its id."""
+    def execute(self, request: dict) -> Answer:
+        """A reach whose motion is executed, on ``<prefix>/execute`` (the only way under trust,
+        for writers only); never sent twice."""
+        return self.ask("execute", request, idempotent=False)
+
+    def observe(self, joints: Sequence[float], seen_m: Sequence[Sequence[float]], id: Optional[str] = None,
+                change: Optional[str] = None) -> str:
+        """Publishes one observation to every instance; returns its id. ``change``: ``"tool"`` or
+        ``"any"`` when the body just changed (a grasp): an unannounced large change is
+        quarantined."""
         if id is None:
             id = f"{self._session.zid()}-{next(self._ids)}"
+        if change not in (None, "tool", "any"):
+            raise ValueError(f"change {change!r}: give 'tool', 'any' or None")
         obs = {"joints": list(map(float, joints)), "seen_m": [list(map(float, p)) for p in seen_m], "id": id}
+        if change is not None:
+            obs["change"] = change
         self._session.put(f"{self.prefix}/observations", json.dumps(obs))
         return id
 

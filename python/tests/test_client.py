@@ -67,3 +67,8 @@ def test_bad_settings_are_refused_naming_them():
     with pytest.raises(ValueError, match="deadline_s"):
         Client(prefix="bodyschema/icub", deadline_s=0)
     assert issubclass(NoAnswer, RuntimeError)
+    with pytest.raises(ValueError, match="not PEM"):
+        Client(prefix="bodyschema/icub", tls=(__file__, __file__, __file__))
+    with Client(prefix="bodyschema/icub") as c:
+        with pytest.raises(ValueError, match="change"):
+            c.observe([0.0], [[0.0, 0.0, 0.0]], change="teleport")
