@@ -93,9 +93,11 @@ impl Tls {
 /// over mutual TLS (Zenoh's access control; everything not allowed is denied).
 ///
 /// - **Writers** (the robot's own sensors and the fleet's instances) may do everything under the
-///   prefix: publish joint states and observations, execute motions, and all that readers may.
+///   prefix: publish joint states and observations, execute motions, roll the schema back, and
+///   all that readers may.
 /// - **Readers** may ask the read-only queries (reach, imagine, fk, info, schema, next_looks,
-///   predicted_error, on the shared keys and each instance's own), follow the trajectory stream
+///   predicted_error, versions, on the shared keys and each instance's own), follow the
+///   trajectory stream
 ///   and see which instances are alive. What they publish is dropped, and `execute` is not
 ///   routed to them.
 /// - **Anyone else** gets nothing: without a certificate the authority signed there is no link,
@@ -110,8 +112,8 @@ pub struct Trust {
     pub readers: Vec<String>,
 }
 
-/// The queries a reader may ask: everything the service answers but `execute`.
-pub const READ_QUERIES: [&str; 7] = [
+/// The queries a reader may ask: everything the service answers but `execute` and `rollback`.
+pub const READ_QUERIES: [&str; 8] = [
     "reach",
     "imagine",
     "fk",
@@ -119,6 +121,7 @@ pub const READ_QUERIES: [&str; 7] = [
     "schema",
     "next_looks",
     "predicted_error",
+    "versions",
 ];
 
 impl Trust {

@@ -78,6 +78,14 @@ pub struct Args {
     pub meshes: super::robot::MeshArgs,
     #[command(flatten)]
     pub trust: TrustArgs,
+    /// Keep the followed schema's versions in DIR (made if missing): each one saved
+    /// atomically as observations move it, the latest restored at start, any kept one restored
+    /// by a rollback query. Needs a kinematic-chain schema.
+    #[arg(long, value_name = "DIR")]
+    pub versions: Option<PathBuf>,
+    /// Versions kept in --versions DIR (older ones are removed).
+    #[arg(long, value_name = "N", default_value_t = bodyschema::service::versions::KEEP, requires = "versions")]
+    pub keep_versions: usize,
 }
 
 /// Mutual TLS and access control (docs/service.md, "Trust").
@@ -207,7 +215,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     a.meshes.only_with(a.web.is_some(), "--web")?;
-    let engine = engine(&a.body)?;
+    let mut engine = engine(&a.body)?;
+    if let Some(dir) = &a.versions {
+        if a.keep_versions == 0 {
+            anyhow::bail!("--keep-versions 0: keep at least 1");
+        }
+        let v = bodyschema::service::versions::Versions::open(dir, engine.robot())?
+            .keeping(a.keep_versions);
+        eprintln!("versions: {}", engine.keep_versions(v)?);
+    }
     let z = &a.zenoh;
     let zc = zenoh_config(
         z.zenoh_config.as_deref(),
@@ -248,7 +264,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let p = service.prefix().to_string();
     eprintln!(
         "serving {} ({} joints) on {p}/{{reach,imagine,fk,info,schema,next_looks,\
-         predicted_error,execute}}, subscribed to {p}/{{joint_states,observations}}, publishing \
+         predicted_error,execute,versions,rollback}}, subscribed to {p}/{{joint_states,observations}}, publishing \
          {p}/trajectory at {} Hz{}; Ctrl-C stops",
         service.engine().robot(),
         service.engine().joints().len(),

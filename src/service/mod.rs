@@ -7,6 +7,7 @@
 //! - [`engine`]: the answers (reach, imagine, fk, info) and the current posture, middleware-free;
 //! - [`server`]: the Zenoh session, queryables, subscriber and publisher;
 //! - [`client`]: a client of a fleet of instances: liveliness, load spread, retries;
+//! - [`versions`]: the followed schema's versions on disk;
 //! - [`bench`]: reach queries per second and latency percentiles;
 //! - [`web`]: the live 3D page and its WebSocket stream (`serve --web`).
 
@@ -15,6 +16,7 @@ pub mod client;
 pub mod engine;
 pub mod protocol;
 pub mod server;
+pub mod versions;
 pub mod web;
 
 pub use engine::Engine;

@@ -303,6 +303,9 @@ pub struct ReachReply {
     /// no observations or none came yet.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observed: Option<ObservedAgreement>,
+    /// The schema version the reach used (`serve --versions DIR`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schema_version: Option<u64>,
 }
 
 /// One way of reaching tried by `imagine`.
@@ -560,6 +563,10 @@ pub struct SchemaReply {
     /// schema served is the one before it.
     #[serde(default)]
     pub change_pending: bool,
+    /// The version the bodies now use (`serve --versions DIR`); an observation is safely kept
+    /// once `version.observations` counts it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub version: Option<VersionRecord>,
     /// Observations dropped unread, the oldest first, because they came faster than the
     /// service could follow them (not counted in `observations`).
     #[serde(default)]
@@ -688,8 +695,34 @@ pub struct Protocol {
     pub schema_reply: SchemaReply,
     /// A message on `.../trajectory`, the stream of an executed motion.
     pub trajectory_sample: TrajectorySample,
+    /// The reply to `.../versions` (which takes an empty payload).
+    pub versions_reply: VersionsReply,
+    /// The payload of a `.../rollback` query.
+    pub rollback_request: RollbackRequest,
+    /// The reply to `.../rollback`: the version made.
+    pub rollback_reply: VersionRecord,
     /// The error reply to any query.
     pub error_reply: ErrorReply,
+}
+
+pub use super::versions::VersionRecord;
+
+/// The `.../versions` reply: the followed schema's versions kept (`serve --versions DIR`).
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize, JsonSchema)]
+pub struct VersionsReply {
+    /// The version the bodies now use.
+    pub current: Option<VersionRecord>,
+    /// The versions kept, oldest first (a damaged one is left out).
+    pub versions: Vec<VersionRecord>,
+}
+
+/// `.../rollback`: go back to a kept version. It becomes a new version (its parent the one
+/// gone back to) and the service follows it from then on. A writer's request under trust.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RollbackRequest {
+    /// The version to go back to (`versions` lists them).
+    pub version: u64,
 }
 
 /// The protocol's JSON Schema (draft 2020-12), as the repository's

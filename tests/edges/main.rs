@@ -12,5 +12,6 @@ mod ros2;
 mod service;
 mod task_view;
 mod trust;
+mod versions;
 mod view;
 mod web;

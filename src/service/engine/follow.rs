@@ -84,6 +84,8 @@ pub(super) struct Follow {
     /// The misses of the followed filter's current run of refused looks (mm).
     run_mm: Vec<f64>,
     quarantined: u64,
+    /// Observations taken and absorbed by the versions before this process (their record's).
+    base: (u64, u64),
     observations: u64,
     accepted: u64,
     rejected: u64,
@@ -141,6 +143,7 @@ impl Follow {
             fates: Default::default(),
             run_mm: Vec::new(),
             quarantined: 0,
+            base: (0, 0),
             schema: schema.clone(),
             observations: 0,
             accepted: 0,
@@ -172,6 +175,40 @@ impl Follow {
     /// The followed schema's points, in order.
     pub(super) fn points(&self) -> Vec<String> {
         self.schema.points()
+    }
+
+    /// Observations taken and absorbed since the first version.
+    pub(super) fn counts(&self) -> (u64, u64) {
+        (self.base.0 + self.observations, self.base.1 + self.accepted)
+    }
+
+    /// The followed schema as it now stands (its posterior recorded).
+    pub(super) fn schema(&self) -> &Schema {
+        &self.schema
+    }
+
+    /// Follows `schema` from now on: the filter starts afresh on it; the counts and the ids
+    /// taken carry on. With `counts` (a version restored at start), [`Follow::counts`] goes on
+    /// from that version's.
+    pub(super) fn reset_to(&mut self, schema: &Schema, counts: Option<(u64, u64)>) -> Result<()> {
+        let mut fresh = Follow::of(schema)?.ok_or_else(|| {
+            crate::Error::Invalid("a version that is not a kinematic-chain schema".into())
+        })?;
+        std::mem::swap(&mut fresh.ids, &mut self.ids);
+        std::mem::swap(&mut fresh.id_order, &mut self.id_order);
+        fresh.base = match counts {
+            Some((o, a)) => (
+                o.saturating_sub(self.observations),
+                a.saturating_sub(self.accepted),
+            ),
+            None => self.base,
+        };
+        (fresh.observations, fresh.accepted) = (self.observations, self.accepted);
+        (fresh.rejected, fresh.changes, fresh.malformed) =
+            (self.rejected, self.changes, self.malformed);
+        (fresh.duplicates, fresh.quarantined) = (self.duplicates, self.quarantined);
+        *self = fresh;
+        Ok(())
     }
 
     /// Looks the posterior holds.
@@ -400,6 +437,10 @@ impl Engine {
             Ok(configs) => {
                 *self.configs.write().expect("configs lock") = Arc::new(configs);
                 f.schema = schema;
+                if let Err(e) = self.save_version(&f, "observations") {
+                    f.last_error = Some(e.to_string());
+                    results[last] = Err(FieldError::new("observations", e.to_string()));
+                }
             }
             Err(e) => {
                 f.last_error = Some(e.to_string());
@@ -555,6 +596,7 @@ impl Engine {
             duplicates: f.duplicates,
             quarantined: f.quarantined,
             change_pending: f.trial.is_some(),
+            version: self.version(),
             // Observations are dropped before the engine sees them: the service counts those.
             dropped: 0,
             last_error: f.last_error.clone(),

@@ -7,10 +7,12 @@
 //! - `posture`: the current posture, joint states and a request's start;
 //! - `reach`: reach and imagine requests, the body each one moves, how it relaxes;
 //! - `follow`: a kinematic-chain schema followed online from observations, and its posterior;
-//! - `looks`: where to look next, and the error the followed schema expects at a posture.
+//! - `looks`: where to look next, and the error the followed schema expects at a posture;
+//! - `persist`: the followed schema's versions on disk, restored at start, rolled back on request.
 
 mod follow;
 mod looks;
+mod persist;
 mod posture;
 mod reach;
 
@@ -61,6 +63,9 @@ pub struct Engine {
     /// Swapped whole when the schema follows the body; a request keeps the set it started with.
     configs: RwLock<Arc<Vec<Config>>>,
     follow: Option<Mutex<Follow>>,
+    /// Where the followed schema's versions are kept, and the one the bodies now use.
+    versions: Option<super::versions::Versions>,
+    version: Mutex<Option<super::versions::VersionRecord>>,
     /// The config with every joint and point (fk, info).
     full: usize,
     schema: Option<serde_json::Value>,
@@ -127,6 +132,8 @@ impl Engine {
             builder,
             configs: RwLock::new(Arc::new(configs)),
             follow: follow.map(Mutex::new),
+            versions: None,
+            version: Mutex::new(None),
             full,
             schema,
             stats: Mutex::new(JointStateStats::default()),

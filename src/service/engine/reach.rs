@@ -327,6 +327,7 @@ impl Engine {
             orientation_error_deg,
             expected_error: r.sureness.as_ref().map(ExpectedError::from),
             observed: self.agreement(),
+            schema_version: self.version().map(|v| v.seq),
         };
         Ok(ReachOutcome { reply, motion })
     }

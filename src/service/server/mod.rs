@@ -99,6 +99,8 @@ enum Kind {
     PredictedError,
     /// A reach whose motion is executed (streamed on `.../trajectory`).
     Execute,
+    Versions,
+    Rollback,
 }
 
 impl Kind {
@@ -112,6 +114,8 @@ impl Kind {
             Kind::NextLooks => "next_looks",
             Kind::PredictedError => "predicted_error",
             Kind::Execute => "execute",
+            Kind::Versions => "versions",
+            Kind::Rollback => "rollback",
         }
     }
 }
@@ -446,6 +450,8 @@ fn declare_queries(session: &zenoh::Session, shared: &Arc<Shared>) -> Result<Vec
         Kind::NextLooks,
         Kind::PredictedError,
         Kind::Execute,
+        Kind::Versions,
+        Kind::Rollback,
     ] {
         for key in [
             format!("{prefix}/{}", kind.name()),

@@ -160,6 +160,8 @@ pub(super) enum Request {
     Schema,
     NextLooks(NextLooksRequest),
     PredictedError(PredictedErrorRequest),
+    Versions,
+    Rollback(RollbackRequest),
 }
 
 /// Relaxation steps a chosen look is counted as when sorting queries into lanes: choosing one
@@ -176,7 +178,13 @@ impl Request {
             Request::NextLooks(r) => {
                 Ok(r.count.unwrap_or(1).min(MAX_NEXT_LOOKS) * STEPS_PER_CHOSEN_LOOK)
             }
-            Request::Fk(_) | Request::Info | Request::Schema | Request::PredictedError(_) => Ok(0),
+            Request::Fk(_)
+            | Request::Info
+            | Request::Schema
+            | Request::PredictedError(_)
+            | Request::Versions => Ok(0),
+            // Rebuilding the bodies weighs like a reach with restarts.
+            Request::Rollback(_) => Ok(STEPS_PER_CHOSEN_LOOK),
         }
     }
 }
@@ -239,6 +247,11 @@ pub(super) fn parse_request(
             no_body("schema")?;
             Request::Schema
         }
+        Kind::Versions => {
+            no_body("versions")?;
+            Request::Versions
+        }
+        Kind::Rollback => Request::Rollback(parse(&bytes)?),
     })
 }
 
@@ -316,6 +329,8 @@ pub(super) fn run_request(
             info.instance = Some(sh.instance.clone());
             Ok(json(&info))
         }
+        Request::Versions => Ok(json(&sh.engine.versions_reply()?)),
+        Request::Rollback(req) => Ok(json(&sh.engine.rollback(&req)?)),
         Request::Schema => {
             let mut reply = sh.engine.schema_reply();
             reply.dropped = sh.inbox.dropped.load(Ordering::Relaxed);
