@@ -14,6 +14,8 @@ mod robots;
 #[cfg(feature = "ros2")]
 mod ros2;
 #[cfg(feature = "service")]
+mod router;
+#[cfg(feature = "service")]
 mod serve;
 mod task;
 mod train;
@@ -61,6 +63,13 @@ pub enum Command {
     #[cfg(not(feature = "service"))]
     #[command(disable_help_flag = true)]
     Serve(Unbuilt),
+    /// A Zenoh router for a fleet spread over machines: instances and clients connect to it.
+    #[cfg(feature = "service")]
+    Router(router::Args),
+    /// A Zenoh router (not in this build: it says how to build it with `--features service`).
+    #[cfg(not(feature = "service"))]
+    #[command(disable_help_flag = true)]
+    Router(Unbuilt),
     /// Reach queries per second and latency percentiles of the service (1, 4, 16 clients).
     #[cfg(feature = "service")]
     BenchService(serve::BenchArgs),
@@ -108,8 +117,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Ros2(a) => ros2::run_node(a),
         #[cfg(feature = "service")]
         Command::BenchService(a) => serve::bench(a),
+        #[cfg(feature = "service")]
+        Command::Router(a) => router::run(a),
         #[cfg(not(feature = "service"))]
         Command::Serve(_) => unbuilt("serve", "the service", "service"),
+        #[cfg(not(feature = "service"))]
+        Command::Router(_) => unbuilt("router", "the fleet's router", "service"),
         #[cfg(not(feature = "service"))]
         Command::BenchService(_) => unbuilt("bench-service", "the service", "service"),
         #[cfg(not(feature = "ros2"))]

@@ -38,6 +38,30 @@ pub struct ZenohArgs {
     /// Switch multicast scouting off (peers are then found only through --connect).
     #[arg(long)]
     pub no_multicast: bool,
+    /// peer (the default: links to other peers and routers) or client (one link, to a router
+    /// given with --connect, which routes everything; it reconnects when the router comes back).
+    #[arg(long, value_name = "MODE", value_parser = ["peer", "client"])]
+    pub mode: Option<String>,
+}
+
+impl ZenohArgs {
+    /// The Zenoh configuration these options give.
+    pub fn config(&self) -> anyhow::Result<zenoh::Config> {
+        let mut c = zenoh_config(
+            self.zenoh_config.as_deref(),
+            &self.listen,
+            &self.connect,
+            !self.no_multicast,
+        )?;
+        if let Some(m) = &self.mode {
+            if m == "client" && self.connect.is_empty() && self.zenoh_config.is_none() {
+                anyhow::bail!("--mode client needs --connect ENDPOINT (a router)");
+            }
+            c.insert_json5("mode", &format!("{m:?}"))
+                .map_err(|e| anyhow::anyhow!("zenoh mode {m}: {e}"))?;
+        }
+        Ok(c)
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -224,14 +248,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .keeping(a.keep_versions);
         eprintln!("versions: {}", engine.keep_versions(v)?);
     }
-    let z = &a.zenoh;
-    let zc = zenoh_config(
-        z.zenoh_config.as_deref(),
-        &z.listen,
-        &z.connect,
-        !z.no_multicast,
-    )?;
-    let mut cfg = ServiceConfig::new(zc);
+    let mut cfg = ServiceConfig::new(a.zenoh.config()?);
     cfg.prefix = a.prefix.clone();
     cfg.trajectory_rate_hz = a.rate_hz;
     cfg.deadline = Duration::from_millis(a.deadline_ms);

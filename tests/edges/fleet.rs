@@ -190,3 +190,88 @@ fn a_client_refuses_a_wildcard_prefix_and_a_zero_deadline() {
     let e = Client::connect(c).err().unwrap().to_string();
     assert!(e.contains("deadline"), "{e}");
 }
+
+/// A router topology on localhost: one `bodyschema router`, two instances and a client all
+/// connected to it as Zenoh clients. The queries are shared; the router is SIGKILLed and started
+/// again on the same port, and the instances and the client reconnect and answer without a
+/// restart.
+#[test]
+fn instances_behind_a_router_reconnect_when_it_comes_back() {
+    let router_at = free_endpoint();
+    let prefix = format!("bodyschema/router-test-{}", std::process::id());
+    let router = || {
+        Instance(
+            Command::new(env!("CARGO_BIN_EXE_bodyschema"))
+                .args(["router", "--no-multicast", "--listen", &router_at])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        )
+    };
+    // A Zenoh client's session opens only once its router listens.
+    let listening = || {
+        let addr = router_at.strip_prefix("tcp/").unwrap().to_string();
+        let until = Instant::now() + Duration::from_secs(30);
+        while std::net::TcpStream::connect(&addr).is_err() {
+            assert!(Instant::now() < until, "the router never listened on {addr}");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    let mut r = router();
+    listening();
+    let instances: Vec<Instance> = (0..2)
+        .map(|_| {
+            Instance(
+                Command::new(env!("CARGO_BIN_EXE_bodyschema"))
+                    .args([
+                        "serve",
+                        "--exact",
+                        "--mode",
+                        "client",
+                        "--connect",
+                        &router_at,
+                    ])
+                    .args(["--prefix", &prefix])
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::null())
+                    .spawn()
+                    .unwrap(),
+            )
+        })
+        .collect();
+    let mut z = zenoh_config(None, &[], std::slice::from_ref(&router_at), false).unwrap();
+    z.insert_json5("mode", "\"client\"").unwrap();
+    let mut config = ClientConfig::new(z, &prefix);
+    config.deadline = Duration::from_secs(5);
+    let client = Client::connect(config).unwrap();
+    client.wait_for(2, Duration::from_secs(60)).unwrap();
+    let share = |n: usize| {
+        let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+        for _ in 0..n {
+            let a = client.ask("fk", b"{}", true).unwrap();
+            assert!(a.reply.is_ok(), "{a:?}");
+            *counts.entry(a.instance).or_default() += 1;
+        }
+        counts
+    };
+    let before = share(200);
+    assert_eq!(before.len(), 2, "{before:?}");
+    assert!(
+        before.values().all(|n| (80..=120).contains(n)),
+        "{before:?}"
+    );
+    // The router goes away: nothing is routed; it comes back on the same port.
+    drop(r);
+    std::thread::sleep(Duration::from_millis(500));
+    r = router();
+    listening();
+    let until = Instant::now() + Duration::from_secs(60);
+    while client.instances().len() < 2 {
+        assert!(Instant::now() < until, "{:?}", client.instances());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let after = share(200);
+    assert_eq!(after.len(), 2, "{after:?}");
+    drop((r, instances));
+}
