@@ -280,11 +280,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let p = service.prefix().to_string();
     eprintln!(
-        "serving {} ({} joints) on {p}/{{reach,imagine,fk,info,schema,next_looks,\
-         predicted_error,execute,versions,rollback}}, subscribed to {p}/{{joint_states,observations}}, publishing \
-         {p}/trajectory at {} Hz{}; Ctrl-C stops",
+        "serving {} ({} joints) as instance {} on {p}/{{reach,imagine,fk,info,schema,\
+         next_looks,predicted_error,execute,versions,rollback}}, subscribed to \
+         {p}/{{joint_states,observations}}, publishing {p}/trajectory at {} Hz{}; Ctrl-C stops",
         service.engine().robot(),
         service.engine().joints().len(),
+        service.instance(),
         a.rate_hz,
         match &cfg_trust {
             Some(t) => format!(

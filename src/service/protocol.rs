@@ -567,6 +567,13 @@ pub struct SchemaReply {
     /// once `version.observations` counts it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub version: Option<VersionRecord>,
+    /// With versions kept, the instance of the fleet that absorbs observations (the live one
+    /// with the smallest id); the others take its versions.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leader: Option<String>,
+    /// Observations this instance left to the leader (not counted in `observations`).
+    #[serde(default)]
+    pub left_to_leader: u64,
     /// Observations dropped unread, the oldest first, because they came faster than the
     /// service could follow them (not counted in `observations`).
     #[serde(default)]

@@ -123,9 +123,29 @@ impl Versions {
 
     /// Version `seq`, checked: whole (its hash), of this robot, a schema that parses.
     pub fn load(&self, seq: u64) -> Result<Version> {
+        let (path, bytes) = self.bytes(seq)?;
+        let (record, schema) = self.parse(&bytes, &path.display().to_string())?;
+        if record.seq != seq {
+            return Err(Error::Invalid(format!(
+                "{}: holds version {}, not {seq}",
+                path.display(),
+                record.seq
+            )));
+        }
+        Ok((record, schema))
+    }
+
+    /// Version `seq`'s file: its path and bytes, unchecked.
+    pub fn bytes(&self, seq: u64) -> Result<(PathBuf, Vec<u8>)> {
         let path = self.dir.join(file_name(seq));
         let bytes = crate::io::read_limited(&path, MAX_VERSION_BYTES, "schema version")?;
-        let bad = |why: String| Error::Invalid(format!("{}: {why}", path.display()));
+        Ok((path, bytes))
+    }
+
+    /// A version file's bytes (from this folder, or sent by another instance; `from` names
+    /// them in errors), checked: whole, of this robot, a schema that parses.
+    pub fn parse(&self, bytes: &[u8], from: &str) -> Result<Version> {
+        let bad = |why: String| Error::Invalid(format!("{from}: {why}"));
         let split = bytes
             .iter()
             .position(|b| *b == b'\n')
@@ -133,9 +153,6 @@ impl Versions {
         let record: VersionRecord = serde_json::from_slice(&bytes[..split])
             .map_err(|e| bad(format!("version record: {e}")))?;
         let body = &bytes[split + 1..];
-        if record.seq != seq {
-            return Err(bad(format!("holds version {}, not {seq}", record.seq)));
-        }
         if sha256_hex(body) != record.hash {
             return Err(bad("damaged: its schema bytes do not match its hash".into()));
         }
@@ -145,7 +162,7 @@ impl Versions {
                 record.robot, self.robot
             )));
         }
-        let file = SchemaFile::parse(body, &path.display().to_string())?;
+        let file = SchemaFile::parse(body, from)?;
         if file.schema.meta.robot != self.robot {
             return Err(bad(format!(
                 "its schema is of robot '{}', not of '{}'",
@@ -153,6 +170,37 @@ impl Versions {
             )));
         }
         Ok((record, file.schema))
+    }
+
+    /// Keeps a version another instance made, as it made it (its bytes checked by
+    /// [`Versions::parse`] first); one already here is left as it is.
+    pub fn keep(&self, bytes: &[u8], from: &str) -> Result<Version> {
+        let (record, schema) = self.parse(bytes, from)?;
+        let path = self.dir.join(file_name(record.seq));
+        if !path.exists() {
+            self.write(&path, &[bytes])?;
+        }
+        Ok((record, schema))
+    }
+
+    /// Writes `parts` as the file `path` atomically and durably, then prunes the oldest.
+    fn write(&self, path: &Path, parts: &[&[u8]]) -> Result<()> {
+        let mut w = crate::io::AtomicWriter::create(path)?;
+        for p in parts {
+            w.write(p)?;
+        }
+        w.commit()?;
+        // The rename itself is made durable by syncing the folder that holds it.
+        if let Ok(d) = std::fs::File::open(&self.dir) {
+            let _ = d.sync_all();
+        }
+        let seqs = self.seqs()?;
+        if seqs.len() > self.keep {
+            for old in &seqs[..seqs.len() - self.keep] {
+                let _ = std::fs::remove_file(self.dir.join(file_name(*old)));
+            }
+        }
+        Ok(())
     }
 
     /// The latest whole version, and the newer ones that are not (with why), newest first. A
@@ -231,25 +279,8 @@ impl Versions {
                 path.display()
             )));
         }
-        let mut w = crate::io::AtomicWriter::create(&path)?;
-        w.write(
-            serde_json::to_string(&record)
-                .expect("a record serialises")
-                .as_bytes(),
-        )?;
-        w.write(b"\n")?;
-        w.write(&body)?;
-        w.commit()?;
-        // The rename itself is made durable by syncing the folder that holds it.
-        if let Ok(d) = std::fs::File::open(&self.dir) {
-            let _ = d.sync_all();
-        }
-        let seqs = self.seqs()?;
-        if seqs.len() > self.keep {
-            for old in &seqs[..seqs.len() - self.keep] {
-                let _ = std::fs::remove_file(self.dir.join(file_name(*old)));
-            }
-        }
+        let line = serde_json::to_string(&record).expect("a record serialises");
+        self.write(&path, &[line.as_bytes(), b"\n", &body])?;
         Ok(record)
     }
 }

@@ -214,7 +214,10 @@ fn instances_behind_a_router_reconnect_when_it_comes_back() {
         let addr = router_at.strip_prefix("tcp/").unwrap().to_string();
         let until = Instant::now() + Duration::from_secs(30);
         while std::net::TcpStream::connect(&addr).is_err() {
-            assert!(Instant::now() < until, "the router never listened on {addr}");
+            assert!(
+                Instant::now() < until,
+                "the router never listened on {addr}"
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
     };

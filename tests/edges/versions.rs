@@ -336,3 +336,161 @@ fn a_killed_service_restarts_from_the_version_it_acknowledged() {
     second.kill().unwrap();
     second.wait().unwrap();
 }
+
+/// Three `serve --versions` instances, each with a folder of its own, converge on one followed
+/// schema: the leader (the smallest id) absorbs the observations and the others take its
+/// versions; one started late takes the latest at once; when the leader is SIGKILLed the next
+/// one leads on from the latest version, its next version's parent that one.
+#[test]
+fn a_fleets_instances_converge_on_the_leaders_versions() {
+    use bodyschema::service::client::{Client, ClientConfig};
+    use bodyschema::service::server::zenoh_config;
+    use zenoh::Wait;
+    let dir = tempfile::tempdir().unwrap();
+    let prefix = format!("bodyschema/converge-test-{}", std::process::id());
+    let endpoints: Vec<String> = (0..3)
+        .map(|_| {
+            let p = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+            format!("tcp/127.0.0.1:{}", p.local_addr().unwrap().port())
+        })
+        .collect();
+    let serve = |k: usize| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_bodyschema"));
+        c.args([
+            "serve",
+            "--no-multicast",
+            "--listen",
+            &endpoints[k],
+            "--prefix",
+            &prefix,
+        ])
+        .arg("--versions")
+        .arg(dir.path().join(format!("instance-{k}")));
+        if k > 0 {
+            c.args(["--connect", &endpoints[..k].join(",")]);
+        }
+        let mut child = c
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Its id, from the line it prints once it serves; the rest of its log is drained.
+        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+        let id = lines
+            .by_ref()
+            .map_while(|l| l.ok())
+            .find_map(|l| {
+                Some(
+                    l.split(" as instance ")
+                        .nth(1)?
+                        .split(' ')
+                        .next()?
+                        .to_string(),
+                )
+            })
+            .expect("serve said which instance it is");
+        std::thread::spawn(move || lines.for_each(drop));
+        (id, Killed(child))
+    };
+    let mut instances = vec![Some(serve(0)), Some(serve(1))];
+    let session = zenoh::open(zenoh_config(None, &[], &endpoints, false).unwrap())
+        .wait()
+        .unwrap();
+    let client = Client::connect(ClientConfig::new(
+        zenoh_config(None, &[], &endpoints, false).unwrap(),
+        &prefix,
+    ))
+    .unwrap();
+    client.wait_for(2, Duration::from_secs(30)).unwrap();
+    // One instance's answer to `kind` (this session may still be learning of it: asked again).
+    let ask_one = |id: &str, kind: &str| -> Vec<u8> {
+        let until = Instant::now() + Duration::from_secs(20);
+        loop {
+            let replies = session
+                .get(format!("{prefix}/instances/{id}/{kind}"))
+                .timeout(Duration::from_secs(5))
+                .wait()
+                .unwrap();
+            if let Ok(r) = replies.recv() {
+                return r.result().unwrap().payload().to_bytes().into_owned();
+            }
+            assert!(Instant::now() < until, "{id} never answered {kind}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    let schema_of =
+        |id: &str| -> SchemaReply { serde_json::from_slice(&ask_one(id, "schema")).unwrap() };
+    // Every live instance on one version (and, with `n`, past `n` observations).
+    let converged = |n: u64| -> VersionRecord {
+        let until = Instant::now() + Duration::from_secs(30);
+        loop {
+            let ids = client.instances();
+            let v: Vec<Option<VersionRecord>> = ids.iter().map(|i| schema_of(i).version).collect();
+            if let Some(Some(first)) = v.first()
+                && first.observations >= n
+                && v.iter().all(|x| x.as_ref() == Some(first))
+            {
+                return first.clone();
+            }
+            assert!(Instant::now() < until, "not converged: {v:?}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    let ids = client.instances();
+    let leader = ids.iter().min().unwrap().clone();
+    assert!(
+        ids.iter()
+            .all(|i| schema_of(i).leader.as_deref() == Some(leader.as_str()))
+    );
+    let feed = |tool_mm: f64, n: usize, seed: u64| {
+        for o in tool_observations(tool_mm, n, seed) {
+            client
+                .observe(&serde_json::from_slice(&o).unwrap())
+                .unwrap();
+        }
+    };
+    feed(120.0, 40, 6);
+    let first = converged(40);
+    assert!(first.seq > 1, "{first:?}");
+    let followers: Vec<String> = ids.iter().filter(|i| **i != leader).cloned().collect();
+    assert!(followers.iter().all(|f| schema_of(f).left_to_leader >= 40));
+
+    // One started late takes the latest version at once.
+    instances.push(Some(serve(2)));
+    client.wait_for(3, Duration::from_secs(30)).unwrap();
+    assert_eq!(converged(40), first);
+
+    // The leader dies; the next one leads on from the latest version.
+    let k = instances
+        .iter()
+        .position(|i| i.as_ref().is_some_and(|(id, _)| *id == leader))
+        .unwrap();
+    drop(instances[k].take());
+    let until = Instant::now() + Duration::from_secs(30);
+    while client.instances().contains(&leader) {
+        assert!(Instant::now() < until);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    feed(60.0, 30, 7);
+    let next = converged(first.observations + 30);
+    assert!(next.seq > first.seq, "{next:?} after {first:?}");
+    let new_leader = client.instances().into_iter().min().unwrap();
+    let versions: VersionsReply =
+        serde_json::from_slice(&ask_one(&new_leader, "versions")).unwrap();
+    let after: Vec<&VersionRecord> = versions
+        .versions
+        .iter()
+        .filter(|v| v.seq > first.seq)
+        .collect();
+    assert_eq!(after[0].parent, Some(first.seq), "{after:?}");
+}
+
+/// A child process killed when dropped.
+struct Killed(std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}

@@ -84,6 +84,8 @@ pub(super) struct Follow {
     /// The misses of the followed filter's current run of refused looks (mm).
     run_mm: Vec<f64>,
     quarantined: u64,
+    /// Observations left to the fleet's leader.
+    left: u64,
     /// Observations taken and absorbed by the versions before this process (their record's).
     base: (u64, u64),
     observations: u64,
@@ -143,6 +145,7 @@ impl Follow {
             fates: Default::default(),
             run_mm: Vec::new(),
             quarantined: 0,
+            left: 0,
             base: (0, 0),
             schema: schema.clone(),
             observations: 0,
@@ -207,6 +210,7 @@ impl Follow {
         (fresh.rejected, fresh.changes, fresh.malformed) =
             (self.rejected, self.changes, self.malformed);
         (fresh.duplicates, fresh.quarantined) = (self.duplicates, self.quarantined);
+        (fresh.left, fresh.last_error) = (self.left, self.last_error.take());
         *self = fresh;
         Ok(())
     }
@@ -547,6 +551,22 @@ impl Engine {
         Ok(step.accepted || step.change)
     }
 
+    /// Counts `n` observations left to the fleet's leader.
+    pub fn left_to_leader(&self, n: usize) {
+        if let Some(f) = &self.follow {
+            f.lock().expect("follow lock").left += n as u64;
+        }
+    }
+
+    /// Reports `error` as the last on `schema` (a version another instance sent that could not
+    /// be taken).
+    pub fn note_error(&self, error: &str) {
+        if let Some(f) = &self.follow {
+            f.lock().expect("follow lock").last_error =
+                Some(crate::logs::clip_to(error, 1024).into_owned());
+        }
+    }
+
     /// How well the last observations agreed with the followed schema (`None` without one, or
     /// before any observation).
     pub fn agreement(&self) -> Option<ObservedAgreement> {
@@ -597,6 +617,8 @@ impl Engine {
             quarantined: f.quarantined,
             change_pending: f.trial.is_some(),
             version: self.version(),
+            leader: None,
+            left_to_leader: f.left,
             // Observations are dropped before the engine sees them: the service counts those.
             dropped: 0,
             last_error: f.last_error.clone(),

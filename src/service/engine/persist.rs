@@ -79,6 +79,33 @@ impl Engine {
         Ok(())
     }
 
+    /// The file of the version the bodies now use, as another instance takes it ([`Engine::adopt`]).
+    pub fn version_file(&self) -> Option<Vec<u8>> {
+        let seq = self.version()?.seq;
+        self.versions.as_ref()?.bytes(seq).ok().map(|(_, b)| b)
+    }
+
+    /// Takes a version another instance made (its file's bytes; `from` names it in errors)
+    /// when it is newer than the one the bodies use: kept in this instance's folder as it was
+    /// made, and followed from now on. `None` when it is not newer.
+    pub fn adopt(&self, bytes: &[u8], from: &str) -> Result<Option<VersionRecord>> {
+        let (Some(versions), Some(follow)) = (&self.versions, &self.follow) else {
+            return Ok(None);
+        };
+        let (record, schema) = versions.parse(bytes, from)?;
+        let mut f = follow.lock().expect("follow lock");
+        if self.version().is_some_and(|v| v.seq >= record.seq) {
+            return Ok(None);
+        }
+        check_fits(&f, &schema, &record, versions)?;
+        let configs = Engine::configs(&self.builder.clone().schema(schema.clone()))?;
+        versions.keep(bytes, from)?;
+        f.reset_to(&schema, Some((record.observations, record.absorbed)))?;
+        *self.configs.write().expect("configs lock") = Arc::new(configs);
+        *self.version.lock().expect("version lock") = Some(record.clone());
+        Ok(Some(record))
+    }
+
     /// The version the bodies now use (`None` when versions are not kept).
     pub fn version(&self) -> Option<VersionRecord> {
         self.version.lock().expect("version lock").clone()

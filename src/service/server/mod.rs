@@ -10,6 +10,7 @@
 //! - `streams`: the trajectory stream, the watchers' taps and the inbox of observations.
 
 mod queries;
+mod replicas;
 mod streams;
 
 use std::collections::VecDeque;
@@ -28,6 +29,7 @@ use super::protocol::*;
 use crate::{Error, Result};
 
 use queries::*;
+use replicas::*;
 use streams::*;
 
 /// The key chunk under the prefix that holds each instance's own keys and liveliness token.
@@ -135,6 +137,9 @@ struct Shared {
     instance: String,
     /// Running with [`Trust`]: motions are executed only on `<prefix>/execute`.
     trusted: bool,
+    /// The fleet's live instances, when versions are kept: the leader alone absorbs
+    /// observations.
+    peers: Peers,
     inbox: Inbox,
     taps: Arc<Taps>,
     prefix: String,
@@ -186,6 +191,7 @@ pub struct Service {
     observations: Option<Subscriber<()>>,
     streamer: Option<std::thread::JoinHandle<()>>,
     follower: Option<std::thread::JoinHandle<()>>,
+    replication: Option<Replication>,
 }
 
 /// What a shutdown did.
@@ -253,6 +259,7 @@ impl Service {
             taps: taps.clone(),
             prefix: prefix.clone(),
             trusted: config.trust.is_some(),
+            peers: Peers::default(),
             stopping: AtomicBool::new(false),
             in_flight: AtomicUsize::new(0),
             max_in_flight: config.max_in_flight.max(1),
@@ -289,16 +296,34 @@ impl Service {
             })
             .wait()
             .map_err(zerr("joint_states subscriber"))?;
-        let sh = shared.clone();
+        let replication = match shared.engine.version() {
+            Some(_) => Some(replicate(&session, &shared)?),
+            None => None,
+        };
+        let (sh, publisher) = (shared.clone(), session.clone());
+        let versioned = replication.is_some();
         let follower = std::thread::Builder::new()
             .name("bodyschema-follow".into())
             .spawn(move || {
                 // Queries come first: following the body waits for idle cores.
                 lower_priority();
-                while let Some(batch) = sh.inbox.take() {
+                let (mut published, mut held) = (0, Held::default());
+                while let Some(mut batch) = sh.inbox.take() {
                     let started = std::time::Instant::now();
+                    if versioned && !sh.peers.leads(&sh.instance) {
+                        // The leader absorbs them; its versions come here. They are held
+                        // until one does, in case the leader dies first.
+                        sh.engine.left_to_leader(batch.len());
+                        held.hold(batch, sh.engine.version().map_or(0, |v| v.seq));
+                        continue;
+                    }
+                    // Newly leading: what the last leader may not have absorbed comes first.
+                    batch = held.take_before(batch);
                     // A bad observation is counted and reported by `schema`; the schema is kept.
                     let _ = sh.engine.observe_all(batch.iter().map(Vec::as_slice));
+                    if versioned {
+                        publish(&sh, &publisher, &mut published);
+                    }
                     // Each batch rebuilds the bodies once: under a flood, what arrives in the
                     // meantime waits for the next batch instead of costing a rebuild each.
                     std::thread::sleep(FOLLOW_PERIOD.saturating_sub(started.elapsed()));
@@ -338,6 +363,7 @@ impl Service {
             observations: Some(observations),
             streamer: Some(streamer),
             follower: Some(follower),
+            replication,
         })
     }
 
@@ -401,6 +427,7 @@ impl Service {
         if let Some(t) = self.follower.take() {
             let _ = t.join();
         }
+        self.replication = None;
         // Closing the channel ends the streamer (after it marks a running motion cancelled).
         let (dead, _) = mpsc::channel();
         *self.shared.stream.lock().expect("stream lock") = dead;

@@ -333,6 +333,9 @@ pub(super) fn run_request(
         Request::Rollback(req) => Ok(json(&sh.engine.rollback(&req)?)),
         Request::Schema => {
             let mut reply = sh.engine.schema_reply();
+            if reply.version.is_some() {
+                reply.leader = Some(sh.peers.leader(&sh.instance));
+            }
             reply.dropped = sh.inbox.dropped.load(Ordering::Relaxed);
             Ok(json(&reply))
         }

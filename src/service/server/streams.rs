@@ -73,6 +73,8 @@ pub(super) struct Inbox {
     pub(super) queue: Mutex<(VecDeque<Vec<u8>>, usize, bool)>,
     pub(super) ready: Condvar,
     pub(super) dropped: AtomicU64,
+    /// Set under the queue's lock: `take` returns (maybe empty) once.
+    pub(super) woken: AtomicBool,
 }
 
 impl Inbox {
@@ -89,10 +91,10 @@ impl Inbox {
         self.ready.notify_one();
     }
 
-    /// Everything waiting, once there is some; `None` once closed.
+    /// Everything waiting, once there is some (or once woken); `None` once closed.
     pub(super) fn take(&self) -> Option<Vec<Vec<u8>>> {
         let mut q = self.queue.lock().expect("inbox lock");
-        while q.0.is_empty() && !q.2 {
+        while q.0.is_empty() && !q.2 && !self.woken.swap(false, Ordering::SeqCst) {
             q = self.ready.wait(q).expect("inbox lock");
         }
         if q.2 {
@@ -100,6 +102,13 @@ impl Inbox {
         }
         q.1 = 0;
         Some(q.0.drain(..).collect())
+    }
+
+    /// Lets the follower run once with nothing new (the fleet's leader changed).
+    pub(super) fn wake(&self) {
+        let _q = self.queue.lock().expect("inbox lock");
+        self.woken.store(true, Ordering::SeqCst);
+        self.ready.notify_one();
     }
 
     pub(super) fn close(&self) {
