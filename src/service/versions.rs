@@ -35,6 +35,10 @@ pub struct VersionRecord {
     /// Why it was made: `start` (the schema the service was given), `observations`,
     /// `rollback to N`.
     pub reason: String,
+    /// The ids of the observations taken since its parent: an instance that takes this version
+    /// does not take them again.
+    #[serde(default)]
+    pub ids: Vec<String>,
 }
 
 /// A version: its record and its schema.
@@ -251,6 +255,7 @@ impl Versions {
         parent: Option<u64>,
         schema: &Schema,
         counts: (u64, u64),
+        ids: &[String],
         reason: &str,
     ) -> Result<VersionRecord> {
         if schema.meta.robot != self.robot {
@@ -271,6 +276,7 @@ impl Versions {
             absorbed: counts.1,
             hash: sha256_hex(&body),
             reason: reason.to_string(),
+            ids: ids.to_vec(),
         };
         let path = self.dir.join(file_name(seq));
         if path.exists() {

@@ -175,6 +175,7 @@ fn versions_child_saves_until_killed() {
                 (seq > 0).then_some(seq),
                 &schema,
                 (taken, taken),
+                &[],
                 "observations",
             )
             .unwrap();
@@ -474,6 +475,9 @@ fn a_fleets_instances_converge_on_the_leaders_versions() {
     feed(60.0, 30, 7);
     let next = converged(first.observations + 30);
     assert!(next.seq > first.seq, "{next:?} after {first:?}");
+    // Each observation taken once in the fleet: what the new leader held of those the old one
+    // had absorbed was known by id from its versions.
+    assert_eq!(next.observations, first.observations + 30, "{next:?}");
     let new_leader = client.instances().into_iter().min().unwrap();
     let versions: VersionsReply =
         serde_json::from_slice(&ask_one(&new_leader, "versions")).unwrap();

@@ -106,6 +106,8 @@ pub(super) struct Follow {
     /// re-published observation is taken once.
     ids: std::collections::HashSet<String>,
     id_order: std::collections::VecDeque<String>,
+    /// The ids taken since the last version saved.
+    unsaved_ids: Vec<String>,
 }
 
 /// What judging an observation did with it.
@@ -157,6 +159,7 @@ impl Follow {
             last_error: None,
             ids: Default::default(),
             id_order: Default::default(),
+            unsaved_ids: Vec::new(),
         }))
     }
 
@@ -178,6 +181,32 @@ impl Follow {
     /// The followed schema's points, in order.
     pub(super) fn points(&self) -> Vec<String> {
         self.schema.points()
+    }
+
+    /// Remembers observation id `id` as taken: it is not taken again.
+    pub(super) fn remember(&mut self, id: &str) {
+        if self.ids.contains(id) {
+            return;
+        }
+        if self.id_order.len() == REMEMBERED_IDS {
+            let oldest = self.id_order.pop_front().expect("a full queue");
+            self.ids.remove(&oldest);
+        }
+        self.ids.insert(id.to_string());
+        self.id_order.push_back(id.to_string());
+    }
+
+    /// The ids taken since the last version saved (the next version records them), emptied.
+    pub(super) fn take_unsaved_ids(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.unsaved_ids)
+    }
+
+    /// Puts back ids a failed save took (before those taken since).
+    pub(super) fn restore_unsaved_ids(&mut self, mut ids: Vec<String>) {
+        ids.append(&mut self.unsaved_ids);
+        let over = ids.len().saturating_sub(REMEMBERED_IDS);
+        ids.drain(..over);
+        self.unsaved_ids = ids;
     }
 
     /// Observations taken and absorbed since the first version.
@@ -441,7 +470,7 @@ impl Engine {
             Ok(configs) => {
                 *self.configs.write().expect("configs lock") = Arc::new(configs);
                 f.schema = schema;
-                if let Err(e) = self.save_version(&f, "observations") {
+                if let Err(e) = self.save_version(&mut f, "observations") {
                     f.last_error = Some(e.to_string());
                     results[last] = Err(FieldError::new("observations", e.to_string()));
                 }
@@ -510,12 +539,8 @@ impl Engine {
                 .judge(&obs.joints, &seen, announced.as_deref())
                 .map_err(|e| FieldError::new("observations", e.to_string()))?;
             if let Some(id) = obs.id {
-                if f.id_order.len() == REMEMBERED_IDS {
-                    let oldest = f.id_order.pop_front().expect("a full queue");
-                    f.ids.remove(&oldest);
-                }
-                f.ids.insert(id.clone());
-                f.id_order.push_back(id);
+                f.remember(&id);
+                f.unsaved_ids.push(id);
             }
             Ok(Some(step))
         })();

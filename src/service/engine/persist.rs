@@ -44,7 +44,7 @@ impl Engine {
                 record
             }
             None => {
-                let r = versions.save(1, None, f.schema(), f.counts(), "start")?;
+                let r = versions.save(1, None, f.schema(), f.counts(), &[], "start")?;
                 said += &format!(
                     "saved the schema as version 1 in {}",
                     versions.dir().display()
@@ -60,21 +60,25 @@ impl Engine {
 
     /// Saves what `f` follows as the next version; a failed save leaves the last good version
     /// the latest.
-    pub(super) fn save_version(&self, f: &Follow, reason: &str) -> Result<()> {
+    pub(super) fn save_version(&self, f: &mut Follow, reason: &str) -> Result<()> {
         let Some(versions) = &self.versions else {
             return Ok(());
         };
         let mut current = self.version.lock().expect("version lock");
         let parent = current.as_ref().map(|r| r.seq);
         let seq = parent.map_or(1, |s| s + 1);
-        let record = versions
-            .save(seq, parent, f.schema(), f.counts(), reason)
-            .map_err(|e| {
-                crate::Error::Invalid(format!(
-                    "saving version {seq}: {e}; version {} is still the latest",
-                    parent.map_or("none".into(), |p| p.to_string())
-                ))
-            })?;
+        let ids = f.take_unsaved_ids();
+        let saved = versions.save(seq, parent, f.schema(), f.counts(), &ids, reason);
+        if saved.is_err() {
+            // They go into the next version that is saved.
+            f.restore_unsaved_ids(ids);
+        }
+        let record = saved.map_err(|e| {
+            crate::Error::Invalid(format!(
+                "saving version {seq}: {e}; version {} is still the latest",
+                parent.map_or("none".into(), |p| p.to_string())
+            ))
+        })?;
         *current = Some(record);
         Ok(())
     }
@@ -101,6 +105,10 @@ impl Engine {
         let configs = Engine::configs(&self.builder.clone().schema(schema.clone()))?;
         versions.keep(bytes, from)?;
         f.reset_to(&schema, Some((record.observations, record.absorbed)))?;
+        // What the version absorbed is not absorbed here again (a new leader's held ones).
+        for id in &record.ids {
+            f.remember(id);
+        }
         *self.configs.write().expect("configs lock") = Arc::new(configs);
         *self.version.lock().expect("version lock") = Some(record.clone());
         Ok(Some(record))
@@ -156,6 +164,7 @@ impl Engine {
                 Some(record.seq),
                 f.schema(),
                 f.counts(),
+                &[],
                 &format!("rollback to {}", record.seq),
             )
             .map_err(failed)?;

@@ -160,9 +160,8 @@ pub(super) fn publish(sh: &Shared, session: &zenoh::Session, published: &mut u64
 }
 
 /// The observations a follower left to the leader since the last version it took: if the
-/// leader dies before its next version comes, the one that leads next absorbs them. Some may
-/// then be absorbed twice (those in a version the leader saved but never sent); none of those
-/// acknowledged (in a version taken) is lost.
+/// leader dies before its next version comes, the one that leads next absorbs them (those the
+/// versions it took name by id are passed over as taken).
 #[derive(Default)]
 pub(super) struct Held {
     observations: VecDeque<Vec<u8>>,
