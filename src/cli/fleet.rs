@@ -83,16 +83,24 @@ pub fn bench(a: &BenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The p99 outside the failover's second, or why there is none.
+fn outside(r: &FleetRow) -> String {
+    r.p99_outside_failover_ms.map_or_else(
+        || "none (every query within a second of the kill; ask more)".into(),
+        |v| format!("{v:.3}"),
+    )
+}
+
 fn line(r: &FleetRow) -> String {
     format!(
-        "{} instances, {} callers: {:.0} q/s, p50 {:.3} ms, p99 {:.3} ms ({:.3} ms outside the \
+        "{} instances, {} callers: {:.0} q/s, p50 {:.3} ms, p99 {:.3} ms ({} ms outside the \
          failover's second), {} of {} unanswered, {} retried, shares {:?}",
         r.instances,
         r.callers,
         r.per_second,
         r.p50_ms,
         r.p99_ms,
-        r.p99_outside_failover_ms,
+        outside(r),
         r.unanswered,
         r.asked,
         r.retried,
@@ -114,13 +122,13 @@ fn markdown(rows: &[(&str, FleetRow)], callers: usize) -> String {
             .fold((usize::MAX, 0), |(lo, hi), &v| (lo.min(v), hi.max(v)));
         let _ = writeln!(
             md,
-            "| {} | {} | {:.0} | {:.3} | {:.3} | {:.3} | {} of {} | {} | {:.1}–{:.1} % |",
+            "| {} | {} | {:.0} | {:.3} | {:.3} | {} | {} of {} | {} | {:.1}–{:.1} % |",
             r.instances,
             if what.is_empty() { "all alive" } else { what },
             r.per_second,
             r.p50_ms,
             r.p99_ms,
-            r.p99_outside_failover_ms,
+            outside(r),
             r.unanswered,
             r.asked,
             r.retried,

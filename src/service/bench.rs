@@ -525,8 +525,8 @@ pub struct FleetRow {
     /// 99th percentile latency (ms) of the answered queries.
     pub p99_ms: f64,
     /// 99th percentile latency (ms) of those that started more than a second from the kill
-    /// (the failover's second left out).
-    pub p99_outside_failover_ms: f64,
+    /// (the failover's second left out); `None` when every query started within it.
+    pub p99_outside_failover_ms: Option<f64>,
     /// Queries each instance answered, by id.
     pub per_instance: BTreeMap<String, usize>,
     /// Queries that went to a second instance or more.
@@ -626,7 +626,7 @@ pub fn run_fleet(
         per_second: (all.len() - unanswered) as f64 / wall,
         p50_ms: pct(&mut lat, 0.5),
         p99_ms: pct(&mut lat, 0.99),
-        p99_outside_failover_ms: pct(&mut outside, 0.99),
+        p99_outside_failover_ms: (!outside.is_empty()).then(|| pct(&mut outside, 0.99)),
         per_instance,
         retried,
     }
