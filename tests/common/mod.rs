@@ -55,3 +55,27 @@ pub fn finite_difference_jacobian(
     }
     fd
 }
+
+/// A TCP port free on 127.0.0.1 now (the kernel's pick), for a Zenoh peer to listen on.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// `tcp/127.0.0.1:<a free port>`, a Zenoh endpoint.
+pub fn free_endpoint() -> String {
+    format!("tcp/127.0.0.1:{}", free_port())
+}
+
+/// A child process SIGKILLed and reaped when dropped, so that a failed test leaves none behind.
+pub struct Killed(pub std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}

@@ -3,7 +3,7 @@
 #![cfg(feature = "service")]
 
 use std::collections::BTreeMap;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -11,20 +11,7 @@ use std::time::{Duration, Instant};
 use bodyschema::service::client::{Client, ClientConfig};
 use bodyschema::service::server::zenoh_config;
 
-fn free_endpoint() -> String {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
-}
-
-/// Kills the instance when dropped, so that a failed test leaves no process behind.
-struct Instance(Child);
-
-impl Drop for Instance {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+use crate::common::{Killed as Instance, free_endpoint};
 
 fn serve(endpoint: &str, prefix: &str) -> Instance {
     Instance(

@@ -1031,15 +1031,6 @@ fn the_node_takes_its_body_from_robot_description_as_a_late_joiner() {
     );
 }
 
-/// A TCP port free on 127.0.0.1 now (the kernel's pick), for a Zenoh peer to listen on.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 #[test]
 fn the_node_on_rmw_zenoh_answers_a_zenoh_peer_in_rmw_zenohs_conventions() {
     let body = icub_exact();
@@ -1051,7 +1042,7 @@ fn the_node_on_rmw_zenoh_answers_a_zenoh_peer_in_rmw_zenohs_conventions() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(20);
     let targets = reachable_targets(&body, goals, 52);
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let endpoint = crate::common::free_endpoint();
     let sc = json!({
         "joint_names": names,
         "posture": posture,

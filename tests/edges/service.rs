@@ -3,6 +3,7 @@
 #![cfg(feature = "service")]
 
 use crate::common;
+use common::free_endpoint;
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -19,11 +20,6 @@ use bodyschema::service::server::{Service, ServiceConfig, zenoh_config};
 use rand::RngExt;
 use serde_json::{Value, json};
 use zenoh::Wait;
-
-fn free_endpoint() -> String {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
-}
 
 fn icub_engine() -> Engine {
     let model = builtin::load("icub").unwrap();

@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use crate::common::free_port;
 use bodyschema::body::{Arms, Body, Knowledge};
 use bodyschema::kinematics::builtin;
 use bodyschema::schema::shipped;
@@ -53,11 +54,6 @@ fn issued(dir: &Path, ca: &Authority, cn: &str, file: &str) -> Tls {
         certificate: c,
         private_key: k,
     }
-}
-
-fn free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    l.local_addr().unwrap().port()
 }
 
 fn client(endpoint: &str, tls: Option<&Tls>, prefix: &str) -> Client {

@@ -19,6 +19,8 @@ use bodyschema::service::versions::Versions;
 use rand::{RngExt, SeedableRng};
 use serde_json::json;
 
+use crate::common::{Killed, free_endpoint};
+
 fn icub_engine() -> Engine {
     let model = builtin::load("icub").unwrap();
     Engine::new(
@@ -267,12 +269,7 @@ fn a_killed_service_restarts_from_the_version_it_acknowledged() {
     use bodyschema::service::server::zenoh_config;
     let dir = tempfile::tempdir().unwrap();
     let store = dir.path().join("icub");
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = free_endpoint();
     let prefix = format!("bodyschema/versions-test-{}", std::process::id());
     let serve = || {
         Command::new(env!("CARGO_BIN_EXE_bodyschema"))
@@ -349,12 +346,7 @@ fn a_fleets_instances_converge_on_the_leaders_versions() {
     use zenoh::Wait;
     let dir = tempfile::tempdir().unwrap();
     let prefix = format!("bodyschema/converge-test-{}", std::process::id());
-    let endpoints: Vec<String> = (0..3)
-        .map(|_| {
-            let p = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-            format!("tcp/127.0.0.1:{}", p.local_addr().unwrap().port())
-        })
-        .collect();
+    let endpoints: Vec<String> = (0..3).map(|_| free_endpoint()).collect();
     let serve = |k: usize| {
         let mut c = Command::new(env!("CARGO_BIN_EXE_bodyschema"));
         c.args([
@@ -487,14 +479,4 @@ fn a_fleets_instances_converge_on_the_leaders_versions() {
         .filter(|v| v.seq > first.seq)
         .collect();
     assert_eq!(after[0].parent, Some(first.seq), "{after:?}");
-}
-
-/// A child process killed when dropped.
-struct Killed(std::process::Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }

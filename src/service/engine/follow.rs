@@ -447,11 +447,22 @@ impl Engine {
             return payloads.into_iter().map(|_| no()).collect();
         };
         let mut f = follow.lock().expect("follow lock");
+        let results = self.observe_locked(&mut f, payloads);
+        *self.agreement.write().expect("agreement lock") = f.agreement();
+        results
+    }
+
+    /// [`Engine::observe_all`] with the follower's lock held.
+    fn observe_locked<'p>(
+        &self,
+        f: &mut Follow,
+        payloads: impl IntoIterator<Item = &'p [u8]>,
+    ) -> Vec<std::result::Result<(), FieldError>> {
         let mut results = Vec::new();
         // The observation after which the schema last moved, to carry a failed rebuild.
         let mut moved = None;
         for payload in payloads {
-            match Engine::observe_one(&mut f, payload) {
+            match Engine::observe_one(f, payload) {
                 Ok(true) => {
                     moved = Some(results.len());
                     results.push(Ok(()));
@@ -470,7 +481,7 @@ impl Engine {
             Ok(configs) => {
                 *self.configs.write().expect("configs lock") = Arc::new(configs);
                 f.schema = schema;
-                if let Err(e) = self.save_version(&mut f, "observations") {
+                if let Err(e) = self.save_version(f, "observations") {
                     f.last_error = Some(e.to_string());
                     results[last] = Err(FieldError::new("observations", e.to_string()));
                 }
@@ -593,13 +604,10 @@ impl Engine {
     }
 
     /// How well the last observations agreed with the followed schema (`None` without one, or
-    /// before any observation).
+    /// before any observation). Read from the copy the follower leaves after each batch: a
+    /// reach never waits for the follower.
     pub fn agreement(&self) -> Option<ObservedAgreement> {
-        self.follow
-            .as_ref()?
-            .lock()
-            .expect("follow lock")
-            .agreement()
+        self.agreement.read().expect("agreement lock").clone()
     }
 
     /// The schema as it now stands, and what following the body has done.

@@ -66,6 +66,8 @@ pub struct Engine {
     /// Where the followed schema's versions are kept, and the one the bodies now use.
     versions: Option<super::versions::Versions>,
     version: Mutex<Option<super::versions::VersionRecord>>,
+    /// How well the observations agreed, as the follower left it after its last batch.
+    agreement: RwLock<Option<ObservedAgreement>>,
     /// The config with every joint and point (fk, info).
     full: usize,
     schema: Option<serde_json::Value>,
@@ -134,6 +136,7 @@ impl Engine {
             follow: follow.map(Mutex::new),
             versions: None,
             version: Mutex::new(None),
+            agreement: RwLock::new(None),
             full,
             schema,
             stats: Mutex::new(JointStateStats::default()),

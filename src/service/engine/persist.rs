@@ -64,8 +64,10 @@ impl Engine {
         let Some(versions) = &self.versions else {
             return Ok(());
         };
-        let mut current = self.version.lock().expect("version lock");
-        let parent = current.as_ref().map(|r| r.seq);
+        // The follow lock held by the caller orders every writer; the version's own lock is
+        // taken only to read and to set it, never across the save, so that answers that name
+        // their version do not wait for the disk.
+        let parent = self.version().map(|r| r.seq);
         let seq = parent.map_or(1, |s| s + 1);
         let ids = f.take_unsaved_ids();
         let saved = versions.save(seq, parent, f.schema(), f.counts(), &ids, reason);
@@ -79,7 +81,7 @@ impl Engine {
                 parent.map_or("none".into(), |p| p.to_string())
             ))
         })?;
-        *current = Some(record);
+        *self.version.lock().expect("version lock") = Some(record);
         Ok(())
     }
 
@@ -150,13 +152,12 @@ impl Engine {
             Engine::configs(&self.builder.clone().schema(schema.clone())).map_err(failed)?;
         f.reset_to(&schema, None).map_err(failed)?;
         *self.configs.write().expect("configs lock") = Arc::new(configs);
-        let mut current = self.version.lock().expect("version lock");
         let latest = versions
             .seqs()
             .map_err(failed)?
             .last()
             .copied()
-            .max(current.as_ref().map(|r| r.seq))
+            .max(self.version().map(|r| r.seq))
             .unwrap_or(0);
         let made = versions
             .save(
@@ -168,7 +169,7 @@ impl Engine {
                 &format!("rollback to {}", record.seq),
             )
             .map_err(failed)?;
-        *current = Some(made.clone());
+        *self.version.lock().expect("version lock") = Some(made.clone());
         Ok(made)
     }
 }
