@@ -58,6 +58,7 @@ pub fn run_level(
                 tolerance_deg: None,
                 trajectory: None,
                 execute: None,
+                id: None,
                 orientation: None,
             })
             .expect("a request serialises")

@@ -72,6 +72,10 @@ pub struct ReachRequest {
     /// (the same request), which only its writers may ask, and refuses this here.
     #[serde(default)]
     pub execute: Option<bool>,
+    /// With `execute`: the motion's id (1 to 128 bytes), unique to its caller. An instance
+    /// executes an id once; asked again, it answers with the first answer and moves nothing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub id: Option<String>,
     /// A pose goal: the hand's orientation at its target (one target). The body needs markers
     /// on that point: `info.points` lists `<point>+x`, `+y` and `+z` (`serve --pose-goals`).
     /// The relaxation pulls the point and its markers to within 1 mm, then a polish takes the

@@ -151,6 +151,26 @@ fn only_the_robots_certificates_change_the_body_and_readers_only_query() {
     let executed = writer.ask("execute", reach, false).unwrap();
     let reply: serde_json::Value = serde_json::from_slice(&executed.reply.unwrap()).unwrap();
     assert_eq!(reply["motion"], 1, "{reply}");
+    // A motion with an id runs once, however often it is asked: a repeat gets the first answer.
+    let with_id = br#"{"targets": {"r_palm": [-300.0, 60.0, 20.0]}, "id": "sensor-move-1"}"#;
+    let motion = |c: &Client, body: &[u8]| -> serde_json::Value {
+        let a = c.ask("execute", body, false).unwrap();
+        serde_json::from_slice::<serde_json::Value>(&a.reply.unwrap()).unwrap()["motion"].clone()
+    };
+    assert_eq!(motion(&writer, with_id), 2);
+    assert_eq!(motion(&writer, with_id), 2);
+    let other = br#"{"targets": {"r_palm": [-300.0, 60.0, 20.0]}, "id": "sensor-move-2"}"#;
+    assert_eq!(motion(&writer, other), 3);
+    let e = writer
+        .ask(
+            "reach",
+            br#"{"targets": {"r_palm": [-300.0, 60.0, 20.0]}, "id": "x"}"#,
+            true,
+        )
+        .unwrap()
+        .reply
+        .unwrap_err();
+    assert_eq!(e.field, "id", "{e:?}");
 
     // Peers that never get a link: a certificate another authority signed, and no TLS at all; a
     // certificate of ours whose name is on neither list gets a link and no rule.

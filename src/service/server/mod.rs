@@ -140,6 +140,8 @@ struct Shared {
     /// The fleet's live instances, when versions are kept: the leader alone absorbs
     /// observations.
     peers: Peers,
+    /// Motions executed by id.
+    executed: Executed,
     inbox: Inbox,
     taps: Arc<Taps>,
     prefix: String,
@@ -260,6 +262,7 @@ impl Service {
             prefix: prefix.clone(),
             trusted: config.trust.is_some(),
             peers: Peers::default(),
+            executed: Executed::default(),
             stopping: AtomicBool::new(false),
             in_flight: AtomicUsize::new(0),
             max_in_flight: config.max_in_flight.max(1),

@@ -212,6 +212,7 @@ pub(super) fn parse_request(
     Ok(match kind {
         Kind::Reach => {
             let r: ReachRequest = parse(&bytes)?;
+            check_motion_id(&r)?;
             if sh.trusted && r.execute == Some(true) {
                 return Err(FieldError::new(
                     "execute",
@@ -233,6 +234,7 @@ pub(super) fn parse_request(
                 ));
             }
             r.execute = Some(true);
+            check_motion_id(&r)?;
             Request::Reach(r)
         }
         Kind::Imagine => Request::Imagine(parse(&bytes)?),
@@ -303,6 +305,22 @@ pub(super) fn run_request(
     deadline: Instant,
 ) -> std::result::Result<Vec<u8>, FieldError> {
     match request {
+        Request::Reach(req) if req.id.is_some() => {
+            let id = req.id.clone().expect("an id");
+            // Taken before the motion runs, so that a repeat arriving meanwhile is refused.
+            match sh.executed.begin(&id)? {
+                Some(first) => Ok(first),
+                None => {
+                    let answer = run_request(
+                        sh,
+                        Request::Reach(ReachRequest { id: None, ..req }),
+                        deadline,
+                    );
+                    sh.executed.end(&id, answer.as_ref().ok());
+                    answer
+                }
+            }
+        }
         Request::Reach(req) => {
             let out = sh.engine.reach(&req, Some(deadline))?;
             let mut reply = out.reply;
@@ -344,4 +362,79 @@ pub(super) fn run_request(
 
 pub(super) fn json<T: serde::Serialize>(v: &T) -> Vec<u8> {
     serde_json::to_vec(v).expect("a reply serialises")
+}
+
+/// A motion's id names an executed motion: 1 to 128 bytes, with `execute` only.
+fn check_motion_id(r: &ReachRequest) -> std::result::Result<(), FieldError> {
+    let Some(id) = &r.id else {
+        return Ok(());
+    };
+    if r.execute != Some(true) {
+        return Err(FieldError::new(
+            "id",
+            "an id names an executed motion: give it with execute (or on .../execute)",
+        ));
+    }
+    if id.is_empty() || id.len() > MAX_OBSERVATION_ID {
+        return Err(FieldError::new(
+            "id",
+            format!("{} bytes: give 1 to {MAX_OBSERVATION_ID}", id.len()),
+        ));
+    }
+    Ok(())
+}
+
+/// Each id's answer (`None` while it runs), and the ids oldest first.
+type Answers = (
+    std::collections::HashMap<String, Option<Vec<u8>>>,
+    VecDeque<String>,
+);
+
+/// The motions this instance executed by id, with their answers (the last [`EXECUTED`]).
+#[derive(Default)]
+pub(super) struct Executed {
+    answers: Mutex<Answers>,
+}
+
+/// How many executed motions' ids an instance remembers.
+pub const EXECUTED: usize = 4096;
+
+impl Executed {
+    /// The first answer to `id` if it ran; else `id` is marked running (`None`). A repeat while
+    /// it runs is refused.
+    fn begin(&self, id: &str) -> std::result::Result<Option<Vec<u8>>, FieldError> {
+        let mut a = self.answers.lock().expect("executed lock");
+        match a.0.get(id) {
+            Some(Some(first)) => return Ok(Some(first.clone())),
+            Some(None) => {
+                return Err(FieldError::new(
+                    "id",
+                    format!("motion '{id}' is being planned; its answer comes to the first ask"),
+                ));
+            }
+            None => {}
+        }
+        if a.1.len() == EXECUTED
+            && let Some(old) = a.1.pop_front()
+        {
+            a.0.remove(&old);
+        }
+        a.0.insert(id.to_string(), None);
+        a.1.push_back(id.to_string());
+        Ok(None)
+    }
+
+    /// `id` ended: its answer kept, or (refused, it moved nothing) forgotten.
+    fn end(&self, id: &str, answer: Option<&Vec<u8>>) {
+        let mut a = self.answers.lock().expect("executed lock");
+        match answer {
+            Some(json) => {
+                a.0.insert(id.to_string(), Some(json.clone()));
+            }
+            None => {
+                a.0.remove(id);
+                a.1.retain(|x| x != id);
+            }
+        }
+    }
 }
