@@ -355,6 +355,21 @@ impl ChainAdapter {
         })
     }
 
+    /// Whether the next observation could be taken as a change of the body: false only when
+    /// no branch of [`ChainAdapter::observe`] can declare one (nothing is being weighed, no small
+    /// change is tested for, the run of rejections is short, and one more capped surprise
+    /// cannot lift the running mean or the CUSUM past its alarm). A caller that must be able to
+    /// undo a change keeps a copy only then.
+    pub fn may_change(&self) -> bool {
+        let p = &self.params;
+        let s2_max = 9.0;
+        !self.weighing.is_empty()
+            || p.small_changes
+            || self.rejected_in_a_row + 1 >= p.change_after
+            || 0.9 * self.surprise + 0.1 * s2_max > p.drift_sigmas.powi(2)
+            || self.cusum + s2_max - 1.0 - p.cusum_allowance > p.cusum_alarm
+    }
+
     /// The schema as it now stands (while a change is weighed, the likeliest so far).
     pub fn schema(&self) -> &ChainSchema {
         self.weighing

@@ -271,7 +271,8 @@ impl Follow {
         if self.trial.is_some() {
             return self.judge_on_trial(q, seen);
         }
-        let before = self.adapter.clone();
+        // A copy to go back to, kept only when this observation could be a change.
+        let before = self.adapter.may_change().then(|| self.adapter.clone());
         let mut step = self.adapter.observe(q, seen)?;
         // An announced change is counted as one, and the looks before it leave the posterior.
         step.change |= announced.is_some();
@@ -280,7 +281,10 @@ impl Follow {
         } else {
             self.run_mm.push(step.innovation_mm);
         }
-        if step.change && announced.is_none() {
+        if step.change
+            && announced.is_none()
+            && let Some(before) = before
+        {
             let mut run = std::mem::take(&mut self.run_mm);
             run.sort_by(f64::total_cmp);
             let median = run
@@ -300,6 +304,10 @@ impl Follow {
             self.fate(Fate::OnTrial);
             return Ok(Judged::Held(Fate::OnTrial));
         }
+        debug_assert!(
+            !step.change || announced.is_some(),
+            "ChainAdapter::may_change said no change could come"
+        );
         self.fate(Fate::Followed {
             agreed: step.accepted && !step.change,
         });

@@ -303,36 +303,7 @@ impl Service {
             Some(_) => Some(replicate(&session, &shared)?),
             None => None,
         };
-        let (sh, publisher) = (shared.clone(), session.clone());
-        let versioned = replication.is_some();
-        let follower = std::thread::Builder::new()
-            .name("bodyschema-follow".into())
-            .spawn(move || {
-                // Queries come first: following the body waits for idle cores.
-                lower_priority();
-                let (mut published, mut held) = (0, Held::default());
-                while let Some(mut batch) = sh.inbox.take() {
-                    let started = std::time::Instant::now();
-                    if versioned && !sh.peers.leads(&sh.instance) {
-                        // The leader absorbs them; its versions come here. They are held
-                        // until one does, in case the leader dies first.
-                        sh.engine.left_to_leader(batch.len());
-                        held.hold(batch, sh.engine.version().map_or(0, |v| v.seq));
-                        continue;
-                    }
-                    // Newly leading: what the last leader may not have absorbed comes first.
-                    batch = held.take_before(batch);
-                    // A bad observation is counted and reported by `schema`; the schema is kept.
-                    let _ = sh.engine.observe_all(batch.iter().map(Vec::as_slice));
-                    if versioned {
-                        publish(&sh, &publisher, &mut published);
-                    }
-                    // Each batch rebuilds the bodies once: under a flood, what arrives in the
-                    // meantime waits for the next batch instead of costing a rebuild each.
-                    std::thread::sleep(FOLLOW_PERIOD.saturating_sub(started.elapsed()));
-                }
-            })
-            .map_err(|e| Error::Invalid(format!("observations thread: {e}")))?;
+        let follower = spawn_follower(&shared, &session, replication.is_some())?;
         let sh = shared.clone();
         let observations = session
             .declare_subscriber(format!("{prefix}/observations"))
@@ -465,6 +436,44 @@ pub(crate) fn lower_priority() {
         let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
         libc::setpriority(libc::PRIO_PROCESS, tid, 10);
     }
+}
+
+/// The thread that follows the body from the observations in the inbox, a batch at a time; in
+/// a fleet that keeps versions, only while this instance leads (it then publishes each version).
+fn spawn_follower(
+    shared: &Arc<Shared>,
+    session: &zenoh::Session,
+    versioned: bool,
+) -> Result<std::thread::JoinHandle<()>> {
+    let (sh, publisher) = (shared.clone(), session.clone());
+    std::thread::Builder::new()
+        .name("bodyschema-follow".into())
+        .spawn(move || {
+            // Queries come first: following the body waits for idle cores.
+            lower_priority();
+            let (mut published, mut held) = (0, Held::default());
+            while let Some(mut batch) = sh.inbox.take() {
+                let started = std::time::Instant::now();
+                if versioned && !sh.peers.leads(&sh.instance) {
+                    // The leader absorbs them; its versions come here. They are held until one
+                    // does, in case the leader dies first.
+                    sh.engine.left_to_leader(batch.len());
+                    held.hold(batch, sh.engine.version().map_or(0, |v| v.seq));
+                    continue;
+                }
+                // Newly leading: what the last leader may not have absorbed comes first.
+                batch = held.take_before(batch);
+                // A bad observation is counted and reported by `schema`; the schema is kept.
+                let _ = sh.engine.observe_all(batch.iter().map(Vec::as_slice));
+                if versioned {
+                    publish(&sh, &publisher, &mut published);
+                }
+                // Each batch rebuilds the bodies once: under a flood, what arrives in the
+                // meantime waits for the next batch instead of costing a rebuild each.
+                std::thread::sleep(FOLLOW_PERIOD.saturating_sub(started.elapsed()));
+            }
+        })
+        .map_err(|e| Error::Invalid(format!("observations thread: {e}")))
 }
 
 /// Every query's queryables: on the shared key and on this instance's own.
