@@ -452,3 +452,34 @@ fn a_truth_sidecar_with_nan_or_a_bad_flag_is_refused_naming_the_line() {
     let e = Observed::read_truth(&p, 1).unwrap_err().to_string();
     assert!(e.contains("line 2") && e.contains("outlier 'yes'"), "{e}");
 }
+
+/// `may_change` is a promise: no observation is taken as a change when it said none could be.
+/// Checked over a grasp, a slipped-looking shift, wild detections and quiet stretches.
+#[test]
+fn no_change_comes_when_the_adapter_said_none_could() {
+    let b = body();
+    let (mut ad, _) = adapter(&b, 0.0);
+    let mut held = b.clone();
+    held.grasp([0.0, 20.0, 80.0]).unwrap();
+    let (mut quiet, mut changes) = (0, 0);
+    for (k, body) in [&b, &held, &b].into_iter().enumerate() {
+        let seen = babble_seen(body, &camera(0.03), 150, 40 + k as u64, None).unwrap();
+        for i in 0..seen.data.len() {
+            let possible = ad.may_change();
+            let step = ad
+                .observe(seen.data.joints_of(i), seen.data.positions_of(i))
+                .unwrap();
+            assert!(
+                possible || !step.change,
+                "observation {i} of stretch {k}: {step:?}"
+            );
+            quiet += usize::from(!possible);
+            changes += usize::from(step.change);
+        }
+    }
+    // Both sides of the promise were exercised.
+    assert!(
+        changes >= 2 && quiet > 100,
+        "{changes} changes, {quiet} quiet steps"
+    );
+}
