@@ -69,6 +69,13 @@ fn seq_of(name: &str) -> Option<u64> {
         .flatten()
 }
 
+/// A version file's record line, unchecked (`None` when it has none): cheap, for deciding whether
+/// the rest is worth checking.
+pub fn record_of(bytes: &[u8]) -> Option<VersionRecord> {
+    let line = bytes.split(|b| *b == b'\n').next()?;
+    serde_json::from_slice(line).ok()
+}
+
 fn sha256_hex(bytes: &[u8]) -> String {
     sha2_const_stable::Sha256::new()
         .update(bytes)
@@ -212,10 +219,8 @@ impl Versions {
     pub fn latest(&self) -> Result<(Option<Version>, Vec<String>)> {
         let seqs = self.seqs()?;
         if let Some(&newest) = seqs.last() {
-            let path = self.dir.join(file_name(newest));
-            let bytes = crate::io::read_limited(&path, MAX_VERSION_BYTES, "schema version")?;
-            let line = bytes.split(|b| *b == b'\n').next().unwrap_or_default();
-            if let Ok(r) = serde_json::from_slice::<VersionRecord>(line)
+            let (_, bytes) = self.bytes(newest)?;
+            if let Some(r) = record_of(&bytes)
                 && r.robot != self.robot
             {
                 return Err(Error::Invalid(format!(

@@ -795,6 +795,11 @@ fn observations_that_contradict_the_schema_are_quarantined() {
     // 150 looks 150 mm off, nothing announced.
     feed(40..190, [0.15, 0.0, 0.0], 0.0, 2);
     let s = engine.schema_reply();
+    eprintln!(
+        "150 mm offset: {} of 150 quarantined, palm moved {:.3} mm",
+        s.quarantined,
+        moved(palm(&engine), calm)
+    );
     assert!(s.quarantined >= 140, "{s:?}");
     assert!(
         moved(palm(&engine), calm) < 0.5,
@@ -817,6 +822,11 @@ fn observations_that_contradict_the_schema_are_quarantined() {
     feed(230..400, [0.0; 3], 0.03, 4);
     feed(0..400, [0.0; 3], 0.03, 5);
     let s = engine.schema_reply();
+    eprintln!(
+        "noise flood: {} of 570 quarantined, palm moved {:.3} mm",
+        s.quarantined - before,
+        moved(palm(&engine), calm)
+    );
     assert!(s.quarantined > before + 300, "{s:?}");
     assert!(
         moved(palm(&engine), calm) < 2.0,

@@ -98,6 +98,11 @@ impl Engine {
         let (Some(versions), Some(follow)) = (&self.versions, &self.follow) else {
             return Ok(None);
         };
+        // Most versions that come are this instance's own or older: passed over unhashed.
+        let current = self.version().map_or(0, |v| v.seq);
+        if crate::service::versions::record_of(bytes).is_some_and(|r| r.seq <= current) {
+            return Ok(None);
+        }
         let (record, schema) = versions.parse(bytes, from)?;
         let mut f = follow.lock().expect("follow lock");
         if self.version().is_some_and(|v| v.seq >= record.seq) {
