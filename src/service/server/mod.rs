@@ -430,12 +430,36 @@ impl Drop for Service {
 /// alone), so that light queries take the cores first when the heavy lane, the follower of
 /// observations or the web server have work too.
 pub(crate) fn lower_priority() {
+    set_nice(10);
+}
+
+/// Puts the calling thread in Linux's idle class (SCHED_IDLE): it runs on cores nothing else
+/// wants, and any woken thread of the normal class takes the core from it at once. On a machine
+/// busy all the time it still gets a small share (weight 3 against a normal thread's 1,024), so
+/// its work is slowed, never stopped. Where the class is refused, a nice value of 19.
+pub(crate) fn idle_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: the parameter is a valid sched_param on the stack; 0 names this thread.
+    let set = unsafe {
+        let p = libc::sched_param { sched_priority: 0 };
+        libc::sched_setscheduler(0, libc::SCHED_IDLE, &p) == 0
+    };
+    #[cfg(not(target_os = "linux"))]
+    let set = false;
+    if !set {
+        set_nice(19);
+    }
+}
+
+fn set_nice(nice: i32) {
     #[cfg(target_os = "linux")]
     // SAFETY: gettid and setpriority take no pointers; a failure leaves the priority as it was.
     unsafe {
         let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
-        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+        libc::setpriority(libc::PRIO_PROCESS, tid, nice);
     }
+    #[cfg(not(target_os = "linux"))]
+    let _ = nice;
 }
 
 /// The thread that follows the body from the observations in the inbox, a batch at a time; in
@@ -449,8 +473,9 @@ fn spawn_follower(
     std::thread::Builder::new()
         .name("bodyschema-follow".into())
         .spawn(move || {
-            // Queries come first: following the body waits for idle cores.
-            lower_priority();
+            // Queries come first: following the body waits for idle cores. At nice 10 its
+            // batches (2-3 ms of rebuilding, 50 a second) tripled good queries' p99.
+            idle_priority();
             let (mut published, mut held) = (0, Held::default());
             while let Some(mut batch) = sh.inbox.take() {
                 let started = std::time::Instant::now();
