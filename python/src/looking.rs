@@ -66,8 +66,8 @@ impl PyLooker {
 impl PyLooker {
     #[new]
     #[pyo3(signature = (body, *, initial=None, batch=Whole(Ok(5)), candidates=Whole(Ok(1000)),
-                        active=true, seed=Whole(Ok(1))),
-           text_signature = "(body, *, initial=None, batch=5, candidates=1000, active=True, seed=1)")]
+                        active=true, seed=Whole(Ok(1)), focus_points=None),
+           text_signature = "(body, *, initial=None, batch=5, candidates=1000, active=True, seed=1, focus_points=None)")]
     pub(super) fn new(
         body: &PyBody,
         initial: Option<Whole>,
@@ -75,8 +75,38 @@ impl PyLooker {
         candidates: Whole,
         active: bool,
         seed: Whole,
+        focus_points: Option<Vec<String>>,
     ) -> PyResult<PyLooker> {
         let chain = body.body.chain();
+        let focus_points = match focus_points {
+            Some(_) if !active => {
+                return Err(field_error(
+                    "focus_points",
+                    "random looks have no focus; give active=True",
+                ));
+            }
+            None => Vec::new(),
+            Some(names) if names.is_empty() => {
+                return Err(field_error(
+                    "focus_points",
+                    "no point named; leave it out for every point",
+                ));
+            }
+            Some(names) => names
+                .iter()
+                .map(|n| {
+                    chain.point_names().position(|p| p == n).ok_or_else(|| {
+                        field_error(
+                            "focus_points",
+                            &format!(
+                                "no point '{n}' on the body; it has {}",
+                                chain.point_names().collect::<Vec<_>>().join(", ")
+                            ),
+                        )
+                    })
+                })
+                .collect::<PyResult<Vec<usize>>>()?,
+        };
         let initial = match initial {
             Some(w) => w.count("initial")?,
             None => LookingParams::default_initial(chain).map_err(|e| lib_error("body", e))?,
@@ -86,6 +116,7 @@ impl PyLooker {
             Choice::Active(LookParams {
                 candidates: candidates.count("candidates")?,
                 seed,
+                focus_points,
                 ..LookParams::default()
             })
         } else {

@@ -344,3 +344,15 @@ def test_a_looker_chooses_where_to_look_and_knows_how_sure_it_is(ur5):
         looker.add(q[0], np.full((1, 3), np.nan))
     with pytest.raises(bodyschema.BodySchemaError, match="count"):
         looker.next(0)
+
+
+def test_a_looker_focuses_on_named_points_and_refuses_unknown_ones(ur5):
+    looker = bodyschema.Looker(ur5, batch=2, candidates=100, seed=1, focus_points=["tool0"])
+    assert looker.next(2).shape == (2, 6)
+    with pytest.raises(bodyschema.BodySchemaError, match="no point 'hand'") as e:
+        bodyschema.Looker(ur5, focus_points=["hand"])
+    assert e.value.field == "focus_points" and "tool0" in str(e.value)
+    with pytest.raises(bodyschema.BodySchemaError, match="no point named"):
+        bodyschema.Looker(ur5, focus_points=[])
+    with pytest.raises(bodyschema.BodySchemaError, match="active=True"):
+        bodyschema.Looker(ur5, active=False, focus_points=["tool0"])

@@ -47,6 +47,10 @@ pub struct Args {
     /// Number of random draws (Table 1), seeds (looks) or streams per change (looks-recovery).
     #[arg(long)]
     pub draws: Option<usize>,
+    /// looks: a marker board on each body's effector, this far (mm) along its axes: four
+    /// points seen a look instead of one (the error is still judged at the effector).
+    #[arg(long, value_name = "MM")]
+    pub board_mm: Option<f64>,
     /// Hidden layer sizes (default: the paper's).
     #[arg(long, value_delimiter = ',')]
     pub hidden: Vec<usize>,
@@ -82,6 +86,12 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    if a.board_mm.is_some() && a.which != "looks" {
+        bail!(
+            "--board-mm: only `report looks` takes it, not `report {}`",
+            a.which
+        );
+    }
     match a.which.as_str() {
         "chain" => chain(a),
         "real" => real(a),
@@ -157,7 +167,20 @@ fn looks(a: Args) -> anyhow::Result<()> {
         }
         cfg.seeds = d as u64;
     }
-    let dir = dir(&a, "looks")?;
+    if let Some(mm) = a.board_mm
+        && !(mm > 1.0 && mm <= 10_000.0)
+    {
+        bail!("--board-mm {mm}: give a lever over 1 and up to 10,000 mm");
+    }
+    cfg.board_mm = a.board_mm;
+    let dir = dir(
+        &a,
+        if cfg.board_mm.is_some() {
+            "looks-board"
+        } else {
+            "looks"
+        },
+    )?;
     let r = exp::looks::looks(&cfg, &mut log)?;
     report::looks_tables::write_looks(&cfg, &r, &dir, &super::command_line())?;
     wrote(&dir);

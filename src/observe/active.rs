@@ -33,6 +33,10 @@ pub struct LookParams {
     pub seed: u64,
     /// Prior spread of numbers no look has identified yet (m for points, rad for axes).
     pub unidentified_prior: f64,
+    /// The points (indices in the schema's order) whose prediction the looks should improve;
+    /// empty: all of them. A marker board's points are seen to learn the effector, which alone
+    /// is then the focus.
+    pub focus_points: Vec<usize>,
 }
 
 impl Default for LookParams {
@@ -42,6 +46,7 @@ impl Default for LookParams {
             focus_postures: 150,
             seed: 1,
             unidentified_prior: 1.0,
+            focus_points: Vec::new(),
         }
     }
 }
@@ -156,6 +161,12 @@ pub fn next_looks(
         )));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0x100c5);
+    if let Some(&k) = params.focus_points.iter().find(|&&k| k >= m / 3) {
+        return Err(Error::Invalid(format!(
+            "looks: focus point {k} of a schema of {} points",
+            m / 3
+        )));
+    }
     let focus_ranges = focus.unwrap_or(limits);
     let jacobian_at = |q: &[f64]| {
         let mut ws = schema.workspace();
@@ -172,7 +183,17 @@ pub fn next_looks(
         .par_iter()
         .map(|q| {
             let j = jacobian_at(q);
-            j.transpose() * j
+            if params.focus_points.is_empty() {
+                j.transpose() * j
+            } else {
+                let rows: Vec<usize> = params
+                    .focus_points
+                    .iter()
+                    .flat_map(|&k| 3 * k..3 * k + 3)
+                    .collect();
+                let jf = j.select_rows(&rows);
+                jf.transpose() * jf
+            }
         })
         .reduce(|| DMatrix::zeros(r, r), |a, b| a + b)
         / params.focus_postures as f64;

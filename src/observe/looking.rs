@@ -19,6 +19,7 @@ use crate::kinematics::Chain;
 use crate::kinematics::Limits;
 use crate::schema::chain_fit::{
     ChainFitParams, ChainShape, Observations, fit_chain, fit_chain_map, refine_chain_with,
+    residual_noise,
 };
 use crate::schema::prior::{DescriptionPrior, Tolerance};
 use crate::schema::uncertainty::Posterior;
@@ -73,10 +74,15 @@ impl LookingParams {
     }
 
     /// Babbled looks enough for a first fit of `chain`'s schema with half as many coordinates
-    /// again as its numbers, so a few dropped or wrong looks still leave more than enough.
+    /// again as its numbers, so a few dropped or wrong looks still leave more than enough, and
+    /// at least one and a half a joint: with a marker board (four points a look) the
+    /// coordinates alone ask for a handful of postures, and a fit from random starts on so few
+    /// can settle in a wrong basin (a Panda's 7 first looks once did, 1 m off).
     pub fn default_initial(chain: &Chain) -> Result<usize> {
         let np = ChainSchema::of_chain(chain)?.n_params();
-        Ok((np * 3 / 2).div_ceil(chain.n_outputs()))
+        Ok((np * 3 / 2)
+            .div_ceil(chain.n_outputs())
+            .max((3 * chain.dof()).div_ceil(2)))
     }
 }
 
@@ -92,6 +98,10 @@ pub struct Checkpoint {
     /// Mean wall time to choose one look (ms; 0 for random looks).
     pub plan_ms_per_look: f64,
 }
+
+/// How far the residual noise of a refined fit may rise over the last fit's before it is
+/// fitted afresh: sampling moves it by a few per cent between batches.
+const NOISE_ROSE: f64 = 1.5;
 
 /// Learning by looking driven from outside, as a real robot drives it: ask where to look
 /// ([`Looker::next`]), move the robot there, hand back what the encoders read and what the camera
@@ -112,6 +122,8 @@ pub struct Looker {
     x: Vec<f64>,
     /// The schema fitted so far, and the kept looks it was fitted on.
     schema: Option<(ChainSchema, usize)>,
+    /// The noise per axis its residuals leave (m, [`residual_noise`]).
+    fitted_noise: Option<f64>,
     planning_s: f64,
     planned: usize,
 }
@@ -159,6 +171,7 @@ impl Looker {
             q: Vec::new(),
             x: Vec::new(),
             schema: None,
+            fitted_noise: None,
             planning_s: 0.0,
             planned: 0,
         })
@@ -170,7 +183,8 @@ impl Looker {
     }
 
     /// The postures of the next `count` looks (rad, or m for a prismatic joint), chain order:
-    /// babbled while fewer than the first looks were made, then chosen.
+    /// babbled while fewer than the first looks were made, or while the camera has kept too
+    /// few for a fit (a look more than the schema's numbers need), then chosen.
     pub fn next(&mut self, count: usize) -> Result<Vec<Vec<f64>>> {
         if count == 0 || count > 10_000 {
             return Err(Error::Invalid(format!(
@@ -178,7 +192,7 @@ impl Looker {
             )));
         }
         let lp = match &self.params.choice {
-            Choice::Active(lp) if self.looks >= self.params.initial => lp.clone(),
+            Choice::Active(lp) if self.looks >= self.params.initial && self.can_fit() => lp.clone(),
             _ => {
                 return Ok((0..count)
                     .map(|_| uniform_in(&mut self.rng, &self.limits))
@@ -195,6 +209,12 @@ impl Looker {
         self.planning_s += t.elapsed().as_secs_f64();
         self.planned += count;
         Ok(chosen.into_iter().map(|c| c.q).collect())
+    }
+
+    /// Whether the kept looks are enough for a fit: a look more than the schema's numbers need.
+    pub fn can_fit(&self) -> bool {
+        let (n, m) = (self.description.dof(), self.description.n_outputs());
+        self.q.len() / n > self.description.n_params().div_ceil(m)
     }
 
     /// Take one look: the encoders' readings `q` and where the camera saw the points (m,
@@ -234,7 +254,9 @@ impl Looker {
     }
 
     /// The schema fitted to the kept looks: refined from the last fit when there is one, else
-    /// fitted from the description and random starts.
+    /// fitted from the description and random starts. A refinement the new looks contradict
+    /// (the noise its residuals leave rose by half: a first fit from few looks can sit in a
+    /// wrong basin, and refining cannot leave it) is fitted afresh ([`Looker::refit`]).
     pub fn schema(&mut self) -> Result<&ChainSchema> {
         let kept = self.q.len() / self.description.dof();
         let stale = self.schema.as_ref().is_none_or(|(_, on)| *on != kept);
@@ -259,7 +281,15 @@ impl Looker {
                     .schema
                 }
             };
+            let noise = residual_noise(&s, &self.q, &self.x).unwrap_or(f64::INFINITY);
+            let rose = self
+                .fitted_noise
+                .is_some_and(|before| noise > NOISE_ROSE * before);
             self.schema = Some((s, kept));
+            self.fitted_noise = Some(noise);
+            if rose {
+                self.refit()?;
+            }
         }
         Ok(&self.schema.as_ref().expect("fitted above").0)
     }
@@ -279,6 +309,7 @@ impl Looker {
                 fit_chain(&shape, obs, Some(&warm), &self.params.fit, &mut |_, _| true)?.schema
             }
         };
+        self.fitted_noise = Some(residual_noise(&s, &self.q, &self.x).unwrap_or(f64::INFINITY));
         self.schema = Some((s, self.q.len() / self.description.dof()));
         Ok(&self.schema.as_ref().expect("fitted above").0)
     }
@@ -386,7 +417,9 @@ pub fn learn_by_looking(
         while looker.looks() < stop {
             let count = params.batch.min(stop - looker.looks());
             make(&mut looker, count)?;
-            looker.schema()?;
+            if looker.can_fit() {
+                looker.schema()?;
+            }
         }
         let schema = looker.refit()?.clone();
         out.push(Checkpoint {

@@ -5,6 +5,7 @@
 //! robot = "icub"                  # a built-in robot; or urdf = "arm.urdf", base = "..", tip = ".."
 //! chain = "right_arm_torso"       # default: the robot's first chain
 //! points = ["r_palm"]             # default: the chain's main point
+//! markers_mm = 50.0               # a marker board: 3 more points, 50 mm along the first's axes
 //! seed = 1                        # draws the random deviations below
 //!
 //! [deviations]
@@ -103,6 +104,9 @@ pub struct RealBodyFile {
     /// The points observed (default: the chain's main point).
     #[serde(default)]
     pub points: Vec<String>,
+    /// A marker board on the first point's link ([`RealBody::with_marker_board`]).
+    #[serde(default)]
+    pub markers_mm: Option<f64>,
     /// Seed of the drawn deviations (default 0).
     #[serde(default)]
     pub seed: u64,
@@ -355,7 +359,38 @@ impl RealBody {
         if let Some(t) = &f.tool {
             body.grasp(t.offset_mm)?;
         }
-        Ok(body)
+        match f.markers_mm {
+            Some(mm) => body
+                .with_marker_board(finite(&file, "markers_mm", mm)?)
+                .map_err(|e| Error::Invalid(format!("{file}: markers_mm: {e}"))),
+            None => Ok(body),
+        }
+    }
+
+    /// This body with a marker board on its first point's link: three more points observed,
+    /// `lever_mm` along the first point's axes (`<point>+x`, `+y`, `+z`), on the description
+    /// and on the truth alike (a tool grasped carries them with the point). More coordinates a
+    /// look: the fit's noise floor falls as the square root of the points seen.
+    pub fn with_marker_board(&self, lever_mm: f64) -> Result<RealBody> {
+        let first = self
+            .nominal
+            .point_names()
+            .next()
+            .ok_or_else(|| Error::Invalid("the chain observes no point".into()))?
+            .to_string();
+        let mut points: Vec<String> = self.nominal.point_names().map(String::from).collect();
+        points.extend(crate::kinematics::marker_names(&first));
+        let pts: Vec<&str> = points.iter().map(String::as_str).collect();
+        let on = |c: &Chain| -> Result<Chain> {
+            let m = c.model().with_markers(&first, lever_mm * 1e-3)?;
+            rebuild(c, m)?.with_points(&pts)
+        };
+        Ok(RealBody {
+            nominal: on(&self.nominal)?,
+            truth: on(&self.truth)?,
+            zero_offset: self.zero_offset.clone(),
+            sag: self.sag,
+        })
     }
 
     /// The description itself as a real body (no deviation).

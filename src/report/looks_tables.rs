@@ -43,7 +43,7 @@ pub fn write_looks(
          every run of a seed. Error: RMSE over {} fresh whole-range readings against the truth, \
          median (worst) over the seeds. Coverage: the median share of fresh points whose true \
          error lies within the schema's own predicted 95 % radius (first {} readings). {} worker \
-         threads.\n\n\
+         threads.{}\n\n\
          | body | looks | active | random | random / active | active, prior | random, prior | random / active, prior | coverage active / random / active, prior / random, prior | predicted 1σ (active, prior) |\n\
          |---|---|---|---|---|---|---|---|---|---|\n",
         cfg.examples.display(),
@@ -52,7 +52,15 @@ pub fn write_looks(
         cfg.seeds,
         cfg.eval_samples,
         cfg.coverage_samples,
-        r.threads
+        r.threads,
+        match cfg.board_mm {
+            Some(mm) => format!(
+                " **Marker board:** each look sees the effector and three markers {mm} mm along \
+                 its axes (`RealBody::with_marker_board`), four points instead of one; the error \
+                 is judged at the effector alone, the coverage over all four."
+            ),
+            None => String::new(),
+        }
     );
     let mut csv = Csv::new(&[
         "body",

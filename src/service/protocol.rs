@@ -605,6 +605,10 @@ pub struct NextLooksRequest {
     /// postures may lie anywhere within the limits.
     #[serde(default)]
     pub focus_rad: Option<BTreeMap<String, [f64; 2]>>,
+    /// The points whose prediction the looks should improve, by name (default: every point
+    /// the schema sees). With a marker board on the hand, the hand alone.
+    #[serde(default)]
+    pub focus_points: Option<Vec<String>>,
 }
 
 /// One posture to look from.

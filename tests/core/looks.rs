@@ -131,6 +131,24 @@ fn rmse_mm(s: &ChainSchema, fresh: &Observed) -> f64 {
     (sq / (fresh.data.len() * m / 3) as f64).sqrt() * 1e3
 }
 
+/// The RMSE (mm) at a schema's first point against the first point of fresh looks.
+fn rmse_at_effector_mm(s: &ChainSchema, fresh: &Observed) -> f64 {
+    let (n, m, mf) = (s.dof(), s.n_outputs(), fresh.data.n_outputs());
+    let mut ws = s.workspace();
+    let mut x = vec![0.0; m];
+    let mut sq = 0.0;
+    for (q, t) in fresh
+        .data
+        .q
+        .chunks_exact(n)
+        .zip(fresh.truth.chunks_exact(mf))
+    {
+        s.forward(&mut ws, q, &mut x);
+        sq += (0..3).map(|i| (x[i] - t[i]).powi(2)).sum::<f64>();
+    }
+    (sq / fresh.data.len() as f64).sqrt() * 1e3
+}
+
 #[test]
 fn the_quantile_of_a_gaussian_norm_matches_the_chi_distribution() {
     // χ with 3 and 1 degrees of freedom at 0.95: √7.8147 and 1.95996.
@@ -585,4 +603,107 @@ fn a_reach_says_how_sure_the_schema_is_where_it_ends() {
     let exact = Body::of_chain(&body().nominal).exact().build().unwrap();
     let r = exact.reach(exact.fk(&q0).unwrap()[0]).unwrap();
     assert!(r.sureness.is_none() && !r.unsure());
+}
+
+#[test]
+fn a_marker_board_puts_three_points_its_lever_from_the_effector_on_the_description_and_truth() {
+    let b = body();
+    let board = b.with_marker_board(50.0).unwrap();
+    assert_eq!(board.nominal.n_outputs(), 12);
+    let names: Vec<&str> = board.nominal.point_names().collect();
+    assert_eq!(names, ["tcp", "tcp+x", "tcp+y", "tcp+z"]);
+    // The file's field gives the same body.
+    let text = BODY.replacen("seed = 4", "seed = 4\nmarkers_mm = 50.0", 1);
+    let from_file = RealBody::parse(&text, Path::new("body.toml")).unwrap();
+    let (mut wn, mut wt, mut wf) = (
+        board.nominal.workspace(),
+        board.workspace(),
+        from_file.workspace(),
+    );
+    let (mut xn, mut xt, mut xf) = ([0.0; 12], [0.0; 12], [0.0; 12]);
+    let seen = babble_seen(&b, &camera(0.0, 1), 20, 3, None).unwrap();
+    for q in seen.data.q.chunks_exact(b.nominal.dof()) {
+        board.nominal.positions(&mut wn, q, &mut xn).unwrap();
+        board.positions(&mut wt, q, &mut xt).unwrap();
+        from_file.positions(&mut wf, q, &mut xf).unwrap();
+        assert_eq!(xt, xf);
+        for x in [&xn, &xt] {
+            let arm = |k: usize| nalgebra::Vector3::from_fn(|i, _| x[3 * k + i] - x[i]);
+            for k in 1..4 {
+                assert!((arm(k).norm() - 0.05).abs() < 1e-9, "{}", arm(k).norm());
+                for l in k + 1..4 {
+                    assert!(arm(k).dot(&arm(l)).abs() < 1e-9);
+                }
+            }
+        }
+        // The truth's board is carried by the tool: the real tcp is where the nominal one is not.
+        assert!((xt[0] - xn[0]).abs() + (xt[1] - xn[1]).abs() + (xt[2] - xn[2]).abs() > 1e-3);
+    }
+    for bad in ["0.0", "-5.0", "nan", "20000.0"] {
+        let text = BODY.replacen("seed = 4", &format!("seed = 4\nmarkers_mm = {bad}"), 1);
+        let e = RealBody::parse(&text, Path::new("body.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("body.toml") && e.contains("markers_mm"), "{e}");
+    }
+}
+
+#[test]
+fn a_marker_board_learns_the_body_from_the_same_looks_better_than_one_point() {
+    // Four points a look give four times the coordinates: the error at the effector falls,
+    // though the board's three points are numbers to learn too. Mean over 4 seeds of 30 looks.
+    let b = body();
+    let board = b.with_marker_board(50.0).unwrap();
+    let (mut one, mut four) = (0.0, 0.0);
+    for seed in 0..4 {
+        let cam = camera(2.0, 300 + seed);
+        let fresh = babble_seen(&b, &cam.clean(), 500, 9, None).unwrap();
+        one += rmse_mm(
+            &fitted(&b, &babble_seen(&b, &cam, 30, seed, None).unwrap()),
+            &fresh,
+        );
+        let s = fitted(&board, &babble_seen(&board, &cam, 30, seed, None).unwrap());
+        four += rmse_at_effector_mm(&s, &fresh);
+    }
+    eprintln!(
+        "one point {:.3} mm, a board {:.3} mm (sums over 4 seeds)",
+        one, four
+    );
+    assert!(
+        four < 0.8 * one,
+        "one point {one:.3} mm, a board {four:.3} mm"
+    );
+}
+
+#[test]
+fn a_looker_whose_first_frames_were_dropped_babbles_on_until_it_can_fit() {
+    use bodyschema::observe::looking::Looker;
+    let b = body();
+    let least = LookingParams::default_initial(&b.nominal).unwrap();
+    let mut looker = Looker::new(
+        &b.nominal,
+        LookingParams::new(least, Choice::Active(LookParams::default()), 1),
+    )
+    .unwrap();
+    for q in looker.next(least).unwrap() {
+        looker.add(&q, None).unwrap();
+    }
+    assert_eq!(looker.looks(), least);
+    assert!(!looker.can_fit());
+    // No fit is possible yet: the next looks are babbled, not an error.
+    let more = looker.next(least).unwrap();
+    assert_eq!(more.len(), least);
+    let mut ws = b.workspace();
+    let mut x = vec![0.0; b.nominal.n_outputs()];
+    for q in &more {
+        b.positions(&mut ws, q, &mut x).unwrap();
+        looker.add(q, Some(&x)).unwrap();
+    }
+    assert!(looker.can_fit());
+    let chosen = looker.next(2).unwrap();
+    assert_eq!(chosen.len(), 2);
+    assert!(
+        looker.plan_ms_per_look() > 0.0,
+        "the looks after a fit are chosen"
+    );
 }

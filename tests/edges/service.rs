@@ -1594,6 +1594,20 @@ fn the_service_says_where_to_look_next_and_its_predicted_error_shrinks_with_the_
     )
     .unwrap();
     assert_eq!(r["looks"].as_array().unwrap().len(), 2, "{r}");
+    // The looks may aim at named points alone; an unknown one is refused, naming those seen.
+    let r = ask(
+        &c,
+        &format!("{p}/next_looks"),
+        &json!({ "count": 2, "focus_points": ["tcp"] }),
+    )
+    .unwrap();
+    assert_eq!(r["looks"].as_array().unwrap().len(), 2, "{r}");
+    refused(
+        "next_looks",
+        json!({ "focus_points": ["hand"] }),
+        "focus_points",
+    );
+    refused("next_looks", json!({ "focus_points": [] }), "focus_points");
     // A reach answer carries the expected error at its end: unsure for a tolerance tighter than
     // the 95 % radius, sure for a loose one, the same figures as predicted_error there.
     let fk = ask(&c, &format!("{p}/fk"), &json!({ "q_rad": mid })).unwrap();

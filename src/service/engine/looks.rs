@@ -79,9 +79,34 @@ impl Engine {
             None => None,
             Some(ranges) => Some(focus_ranges(ranges, &held.joints, &limits)?),
         };
+        let focus_points = match &req.focus_points {
+            None => Vec::new(),
+            Some(names) if names.is_empty() => {
+                return Err(FieldError::new(
+                    "focus_points",
+                    "no point named; leave it out for every point",
+                ));
+            }
+            Some(names) => names
+                .iter()
+                .map(|n| {
+                    held.points.iter().position(|p| p == n).ok_or_else(|| {
+                        FieldError::new(
+                            "focus_points",
+                            format!(
+                                "no point '{}' in the schema; it sees {}",
+                                crate::logs::clip_to(n, 64),
+                                held.points.join(", ")
+                            ),
+                        )
+                    })
+                })
+                .collect::<Reply<Vec<usize>>>()?,
+        };
         // A new draw of candidates after each observation; the same answer without one.
         let params = LookParams {
             seed: 1 ^ held.observations.wrapping_mul(0x9e37_79b9),
+            focus_points,
             ..LookParams::default()
         };
         let chosen = next_looks(

@@ -38,6 +38,9 @@ pub struct LooksConfig {
     pub misstated: Vec<f64>,
     /// Looks at which the mis-stated priors are judged.
     pub misstated_size: usize,
+    /// A marker board on each body's effector ([`RealBody::with_marker_board`], mm): four
+    /// points a look instead of one. The error is still judged at the effector.
+    pub board_mm: Option<f64>,
 }
 
 impl Default for LooksConfig {
@@ -52,6 +55,7 @@ impl Default for LooksConfig {
             examples: "examples/real".into(),
             misstated: vec![0.5, 2.0],
             misstated_size: 50,
+            board_mm: None,
         }
     }
 }
@@ -139,12 +143,18 @@ pub struct LooksResults {
     pub threads: usize,
 }
 
-/// How a checkpoint's schema does against the truth on fresh readings `fresh`: its RMSE over
-/// all of them, its band's coverage over the first `cfg.coverage_samples`.
+/// How a checkpoint's schema does against the truth on fresh readings `fresh`: its RMSE at the
+/// effector (the first point) over all of them, its band's coverage over the first
+/// `cfg.coverage_samples`.
 fn judge(c: &Checkpoint, fresh: &Observed, cfg: &LooksConfig) -> Result<Judged> {
     let (n, m) = (c.schema.dof(), c.schema.n_outputs());
-    let rmse_mm =
-        ErrorStats::from_positions(&forward_all(&c.schema, &fresh.data.q), &fresh.truth).rmse_mm;
+    let effector =
+        |x: &[f64]| -> Vec<f64> { x.chunks_exact(m).flat_map(|r| &r[..3]).copied().collect() };
+    let rmse_mm = ErrorStats::from_positions(
+        &effector(&forward_all(&c.schema, &fresh.data.q)),
+        &effector(&fresh.truth),
+    )
+    .rmse_mm;
     let k = cfg.coverage_samples.min(fresh.data.len());
     let band = band_on(&c.posterior, &fresh.data.q[..k * n], &fresh.truth[..k * m])?;
     Ok(Judged {
@@ -174,6 +184,16 @@ fn body_looks(
     log: Progress,
 ) -> Result<BodyLooks> {
     let body = RealBody::load(&cfg.examples.join(file))?;
+    let (body, cfg) = match cfg.board_mm {
+        // The board's markers are seen to learn the effector: it alone is the looks' focus.
+        Some(mm) => {
+            let mut c = cfg.clone();
+            c.look.focus_points = vec![0];
+            (body.with_marker_board(mm)?, c)
+        }
+        None => (body, cfg.clone()),
+    };
+    let cfg = &cfg;
     let initial = LookingParams::default_initial(&body.nominal)?;
     // The real-body report's whole-range readings, seen by a perfect camera at the camera's pose.
     let fresh = babble_seen(&body, &camera.clean(), cfg.eval_samples, 9, None)?;
