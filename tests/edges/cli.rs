@@ -1557,5 +1557,5 @@ fn babble_chooses_its_own_looks_and_train_and_eval_say_how_sure_the_schema_is() 
     );
     let mut args = vec!["babble", "--active", "--samples", "5", "--out", csv_s];
     args.extend_from_slice(&real);
-    fails_with(&args, "needs at least 8 looks");
+    fails_with(&args, "needs at least 9 looks");
 }
