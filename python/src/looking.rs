@@ -98,7 +98,7 @@ impl PyLooker {
                     chain.point_names().position(|p| p == n).ok_or_else(|| {
                         field_error(
                             "focus_points",
-                            &format!(
+                            format!(
                                 "no point '{n}' on the body; it has {}",
                                 chain.point_names().collect::<Vec<_>>().join(", ")
                             ),

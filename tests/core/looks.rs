@@ -61,19 +61,26 @@ fn fitted_map(b: &RealBody, seen: &Observed, tolerance: &Tolerance) -> (ChainSch
     (s, post)
 }
 
-/// The share of `fresh` points whose true error lies within the posterior's 95 % radius.
-fn coverage_on(s: &ChainSchema, post: &Posterior, fresh: &Observed) -> (usize, usize) {
-    let (n, m) = (s.dof(), s.n_outputs());
+/// Calls `f` with each fresh look's posture, the schema's prediction there and the truth.
+fn on_fresh(s: &ChainSchema, fresh: &Observed, mut f: impl FnMut(&[f64], &[f64], &[f64])) {
+    let (n, m, mf) = (s.dof(), s.n_outputs(), fresh.data.n_outputs());
     let mut ws = s.workspace();
     let mut x = vec![0.0; m];
-    let mut inside = 0;
     for (q, t) in fresh
         .data
         .q
         .chunks_exact(n)
-        .zip(fresh.truth.chunks_exact(m))
+        .zip(fresh.truth.chunks_exact(mf))
     {
         s.forward(&mut ws, q, &mut x);
+        f(q, &x, t);
+    }
+}
+
+/// The share of `fresh` points whose true error lies within the posterior's 95 % radius.
+fn coverage_on(s: &ChainSchema, post: &Posterior, fresh: &Observed) -> (usize, usize) {
+    let mut inside = 0;
+    on_fresh(s, fresh, |q, x, t| {
         let d = x
             .iter()
             .zip(t)
@@ -84,7 +91,7 @@ fn coverage_on(s: &ChainSchema, post: &Posterior, fresh: &Observed) -> (usize, u
         let e = post.predicted_error(q).unwrap()[0];
         assert!(!e.unidentified);
         inside += usize::from(d <= e.p95_mm);
-    }
+    });
     (inside, fresh.data.len())
 }
 
@@ -113,40 +120,23 @@ fn fitted(b: &RealBody, seen: &Observed) -> ChainSchema {
     .schema
 }
 
+/// The RMSE (mm) of a schema's first `points` points against the truth of fresh looks.
+fn rmse_of_points_mm(s: &ChainSchema, fresh: &Observed, points: usize) -> f64 {
+    let mut sq = 0.0;
+    on_fresh(s, fresh, |_, x, t| {
+        sq += (0..3 * points).map(|i| (x[i] - t[i]).powi(2)).sum::<f64>();
+    });
+    (sq / (fresh.data.len() * points) as f64).sqrt() * 1e3
+}
+
 /// The RMSE (mm) of a schema against the truth of fresh looks.
 fn rmse_mm(s: &ChainSchema, fresh: &Observed) -> f64 {
-    let (n, m) = (s.dof(), s.n_outputs());
-    let mut ws = s.workspace();
-    let mut x = vec![0.0; m];
-    let mut sq = 0.0;
-    for (q, t) in fresh
-        .data
-        .q
-        .chunks_exact(n)
-        .zip(fresh.truth.chunks_exact(m))
-    {
-        s.forward(&mut ws, q, &mut x);
-        sq += x.iter().zip(t).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
-    }
-    (sq / (fresh.data.len() * m / 3) as f64).sqrt() * 1e3
+    rmse_of_points_mm(s, fresh, s.n_outputs() / 3)
 }
 
 /// The RMSE (mm) at a schema's first point against the first point of fresh looks.
 fn rmse_at_effector_mm(s: &ChainSchema, fresh: &Observed) -> f64 {
-    let (n, m, mf) = (s.dof(), s.n_outputs(), fresh.data.n_outputs());
-    let mut ws = s.workspace();
-    let mut x = vec![0.0; m];
-    let mut sq = 0.0;
-    for (q, t) in fresh
-        .data
-        .q
-        .chunks_exact(n)
-        .zip(fresh.truth.chunks_exact(mf))
-    {
-        s.forward(&mut ws, q, &mut x);
-        sq += (0..3).map(|i| (x[i] - t[i]).powi(2)).sum::<f64>();
-    }
-    (sq / fresh.data.len() as f64).sqrt() * 1e3
+    rmse_of_points_mm(s, fresh, 1)
 }
 
 #[test]
