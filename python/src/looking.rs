@@ -5,6 +5,7 @@
 use super::*;
 use bodyschema::observe::active::LookParams;
 use bodyschema::observe::looking::{Choice, Looker, LookingParams};
+use bodyschema::schema::prior::Tolerance;
 use bodyschema::schema::uncertainty::{Observability, PointError};
 use std::sync::Mutex;
 
@@ -62,12 +63,47 @@ impl PyLooker {
     }
 }
 
+/// The description's tolerances (1σ) from a dict of `zero_offset_deg`, `zero_offset_mm`,
+/// `origin_mm` and `origin_deg` (each optional, 0 by default), checked.
+fn tolerance_of(d: &Bound<'_, PyDict>) -> PyResult<Tolerance> {
+    let mut t = Tolerance {
+        zero_offset_deg: 0.0,
+        zero_offset_mm: 0.0,
+        origin_mm: 0.0,
+        origin_deg: 0.0,
+    };
+    for (k, v) in d.iter() {
+        let key: String = k
+            .extract()
+            .map_err(|_| field_error("tolerance", "its keys are field names"))?;
+        let slot = match key.as_str() {
+            "zero_offset_deg" => &mut t.zero_offset_deg,
+            "zero_offset_mm" => &mut t.zero_offset_mm,
+            "origin_mm" => &mut t.origin_mm,
+            "origin_deg" => &mut t.origin_deg,
+            _ => {
+                return Err(field_error(
+                    &format!("tolerance.{key}"),
+                    "not a tolerance; give zero_offset_deg, zero_offset_mm, origin_mm or \
+                     origin_deg",
+                ));
+            }
+        };
+        *slot = v
+            .extract()
+            .map_err(|_| field_error(&format!("tolerance.{key}"), "not a number"))?;
+    }
+    t.validate().map_err(|e| lib_error("tolerance", e))?;
+    Ok(t)
+}
+
 #[pymethods]
 impl PyLooker {
     #[new]
     #[pyo3(signature = (body, *, initial=None, batch=Whole(Ok(5)), candidates=Whole(Ok(1000)),
-                        active=true, seed=Whole(Ok(1)), focus_points=None),
-           text_signature = "(body, *, initial=None, batch=5, candidates=1000, active=True, seed=1, focus_points=None)")]
+                        active=true, seed=Whole(Ok(1)), focus_points=None, tolerance=None),
+           text_signature = "(body, *, initial=None, batch=5, candidates=1000, active=True, seed=1, focus_points=None, tolerance=None)")]
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn new(
         body: &PyBody,
         initial: Option<Whole>,
@@ -76,8 +112,10 @@ impl PyLooker {
         active: bool,
         seed: Whole,
         focus_points: Option<Vec<String>>,
+        tolerance: Option<Bound<'_, PyDict>>,
     ) -> PyResult<PyLooker> {
         let chain = body.body.chain();
+        let prior = tolerance.map(|t| tolerance_of(&t)).transpose()?;
         let focus_points = match focus_points {
             Some(_) if !active => {
                 return Err(field_error(
@@ -124,6 +162,7 @@ impl PyLooker {
         };
         let params = LookingParams {
             batch: batch.count("batch")?,
+            prior,
             ..LookingParams::new(initial, choice, seed)
         };
         let looker = Looker::new(chain, params).map_err(|e| lib_error("body", e))?;

@@ -356,3 +356,26 @@ def test_a_looker_focuses_on_named_points_and_refuses_unknown_ones(ur5):
         bodyschema.Looker(ur5, focus_points=[])
     with pytest.raises(bodyschema.BodySchemaError, match="active=True"):
         bodyschema.Looker(ur5, active=False, focus_points=["tool0"])
+
+
+def test_a_looker_fits_under_the_descriptions_stated_tolerances(ur5):
+    # The UR5 as described, seen with 1 mm noise: the prior keeps the fit near the description.
+    rng = np.random.default_rng(4)
+    tol = {"zero_offset_deg": 0.3, "origin_mm": 2.0, "origin_deg": 0.3}
+    looker = bodyschema.Looker(ur5, batch=4, candidates=200, seed=3, tolerance=tol)
+    while looker.looks < 32:
+        for q in looker.next(4):
+            looker.add(q, ur5.true_fk(q) + rng.normal(0.0, 1e-3, (1, 3)))
+    body = bodyschema.Body(urdf=str(UR5), base="base_link", tip="tool0", schema=looker.schema())
+    q = ur5.random_postures(50, seed=6)
+    err_mm = np.linalg.norm(body.fk(q) - ur5.true_fk(q), axis=-1)[:, 0] * 1e3
+    assert math.sqrt(np.mean(err_mm**2)) < 2.0
+    with pytest.raises(bodyschema.BodySchemaError) as e:
+        bodyschema.Looker(ur5, tolerance={"origin_mm": -1.0})
+    assert e.value.field == "tolerance" and "origin_mm" in str(e.value)
+    with pytest.raises(bodyschema.BodySchemaError) as e:
+        bodyschema.Looker(ur5, tolerance={"bogus": 1.0})
+    assert e.value.field == "tolerance.bogus"
+    with pytest.raises(bodyschema.BodySchemaError) as e:
+        bodyschema.Looker(ur5, tolerance={"origin_mm": "two"})
+    assert e.value.field == "tolerance.origin_mm"
