@@ -521,6 +521,9 @@ struct Phase {
     server_cores: f64,
     attacker_cores: f64,
     sent: Vec<(&'static str, u64)>,
+    /// Every good query's latency (ms, sorted), beside the busy core and under attack.
+    busy_ms: Vec<f64>,
+    loaded_ms: Vec<f64>,
 }
 
 /// Good queries for `seconds` beside one busy core, then the same under `attacks` (after 2 s for
@@ -598,6 +601,8 @@ fn phase(
         server_cores,
         attacker_cores,
         sent,
+        busy_ms: busy,
+        loaded_ms: loaded,
     }
 }
 
@@ -638,14 +643,15 @@ fn good_queries_stay_fast_while_the_web_server_and_subscribers_are_attacked() {
             eprintln!("{p:?}");
         }
     }
-    // Three rounds of busy then attacked, each ratio from its own round: the machine's other
-    // load moves both alike. The median round must hold the goal; every round a looser bound.
+    // Three rounds of busy then attacked, each round's two phases side by side: the machine's
+    // other load moves both alike. The rounds pooled must hold the goal; every round a looser
+    // bound.
     let rounds: Vec<Phase> = (0..3)
         .map(|_| phase(&server, &client, prefix, &good, &all, 4.0))
         .collect();
     let after = attacks::p99(&attacks::good_queries(&client, prefix, &good, 3.0));
     let log_bytes = server.log_bytes.load(std::sync::atomic::Ordering::Relaxed);
-    let mut ratios: Vec<f64> = rounds
+    let ratios: Vec<f64> = rounds
         .iter()
         .map(|p| p.loaded_p99_ms / p.busy_p99_ms)
         .collect();
@@ -683,18 +689,31 @@ fn good_queries_stay_fast_while_the_web_server_and_subscribers_are_attacked() {
         );
         // One round's p99 rests on its ten slowest queries, and one scheduler stall of a few ms
         // on a shared 2-core machine moves it (5.7x seen once in CI, with the other two rounds
-        // at 2.3x and 1.7x): this bound catches a round that starves, the median is the goal.
+        // at 2.3x and 1.7x): this bound catches a round that starves, the pooled rounds are the goal.
         let r = p.loaded_p99_ms / p.busy_p99_ms;
         assert!(
             r < 8.0,
             "a round's good-query p99 rose {r:.1}x under attack: {p:?}"
         );
     }
-    ratios.sort_by(f64::total_cmp);
+    // The goal, on every round's queries pooled: a p99 of 4,500 queries rests on its 45
+    // slowest, where one round's rests on 15 and one stall moves it.
+    let pooled = |f: fn(&Phase) -> &Vec<f64>| {
+        let mut all: Vec<f64> = rounds.iter().flat_map(|p| f(p).iter().copied()).collect();
+        all.sort_by(f64::total_cmp);
+        attacks::p99(&all)
+    };
+    let (busy, loaded) = (pooled(|p| &p.busy_ms), pooled(|p| &p.loaded_ms));
+    eprintln!(
+        "pooled p99: beside a busy core {busy:.2} ms, under every attack {loaded:.2} ms ({:.1}x; \
+         rounds {ratios:.1?})",
+        loaded / busy
+    );
     assert!(
-        ratios[1] < 3.0,
-        "good-query p99 rose {:.1}x (median of {ratios:?}) under attack",
-        ratios[1]
+        loaded < 3.0 * busy,
+        "good-query p99 rose {:.1}x under attack ({busy:.2} -> {loaded:.2} ms over the three \
+         rounds; rounds {ratios:.1?})",
+        loaded / busy
     );
     // Refusals are logged, a few lines a second per cause.
     assert!(log_bytes < 256 << 10, "{log_bytes} bytes of log:\n{tail}");
