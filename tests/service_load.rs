@@ -687,9 +687,10 @@ fn good_queries_stay_fast_while_the_web_server_and_subscribers_are_attacked() {
             "the server's RSS rose from {rss_quiet:.0} MB to {:.0} MB",
             p.rss_max_mb
         );
-        // One round's p99 rests on its ten slowest queries, and one scheduler stall of a few ms
+        // One round's p99 rests on its 15 slowest queries, and one scheduler stall of a few ms
         // on a shared 2-core machine moves it (5.7x seen once in CI, with the other two rounds
-        // at 2.3x and 1.7x): this bound catches a round that starves, the pooled rounds are the goal.
+        // at 2.3x and 1.7x): this bound catches a round that starves; the pooled rounds are
+        // the goal.
         let r = p.loaded_p99_ms / p.busy_p99_ms;
         assert!(
             r < 8.0,
