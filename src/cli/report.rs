@@ -86,11 +86,16 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    if a.board_mm.is_some() && a.which != "looks" {
+    if a.board_mm.is_some() && a.which != "looks" && a.which != "looks-recovery" {
         bail!(
-            "--board-mm: only `report looks` takes it, not `report {}`",
+            "--board-mm: only `report looks` and `report looks-recovery` take it, not `report {}`",
             a.which
         );
+    }
+    if let Some(mm) = a.board_mm
+        && !(mm > 1.0 && mm <= 10_000.0)
+    {
+        bail!("--board-mm {mm}: give a lever over 1 and up to 10,000 mm");
     }
     match a.which.as_str() {
         "chain" => chain(a),
@@ -167,11 +172,6 @@ fn looks(a: Args) -> anyhow::Result<()> {
         }
         cfg.seeds = d as u64;
     }
-    if let Some(mm) = a.board_mm
-        && !(mm > 1.0 && mm <= 10_000.0)
-    {
-        bail!("--board-mm {mm}: give a lever over 1 and up to 10,000 mm");
-    }
     cfg.board_mm = a.board_mm;
     let dir = dir(
         &a,
@@ -199,7 +199,15 @@ fn looks_recovery(a: Args) -> anyhow::Result<()> {
         }
         cfg.streams = d as u64;
     }
-    let dir = dir(&a, "looks")?;
+    cfg.board_mm = a.board_mm;
+    let dir = dir(
+        &a,
+        if cfg.board_mm.is_some() {
+            "looks-board"
+        } else {
+            "looks"
+        },
+    )?;
     let r = exp::recovery_looks::recovery_looks(&cfg, &mut log)?;
     report::looks_recovery_tables::write_looks_recovery(&cfg, &r, &dir, &super::command_line())?;
     wrote(&dir);

@@ -63,7 +63,7 @@ pub fn write_looks_recovery(
          look. Looks to recover: until that error is first under {} mm (0: it never left it; \
          never: not within the stream); a dropped frame counts as a look. Alarms: changes the \
          follower detected, summed over the streams (in \"no change\" every one is false). {} \
-         worker threads, {:.0} s in all.\n\n\
+         worker threads, {:.0} s in all.{}\n\n\
          | body | change | at the change (median) | way | median looks | worst | never | alarms | end (median) |\n\
          |---|---|---|---|---|---|---|---|---|\n",
         cfg.examples.display(),
@@ -75,7 +75,15 @@ pub fn write_looks_recovery(
         cfg.check_postures,
         cfg.under_mm,
         r.threads,
-        r.wall_s
+        r.wall_s,
+        match cfg.board_mm {
+            Some(mm) => format!(
+                " **Marker board:** each look sees the effector and three markers {mm} mm along \
+                 its axes (`RealBody::with_marker_board`), before and after the change; the \
+                 error is judged at the effector alone."
+            ),
+            None => String::new(),
+        }
     );
     let mut csv = Csv::new(&[
         "body",

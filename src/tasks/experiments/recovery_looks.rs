@@ -42,6 +42,9 @@ pub struct RecoveryLooksConfig {
     pub adapt: AdaptParams,
     /// The folder of the example body and camera files.
     pub examples: std::path::PathBuf,
+    /// A marker board on each body's effector (mm; [`RealBody::with_marker_board`]): four
+    /// points a look. The error is judged at the effector.
+    pub board_mm: Option<f64>,
 }
 
 impl Default for RecoveryLooksConfig {
@@ -61,6 +64,7 @@ impl Default for RecoveryLooksConfig {
                 ..AdaptParams::default()
             },
             examples: "examples/real".into(),
+            board_mm: None,
         }
     }
 }
@@ -174,15 +178,23 @@ pub fn looks_to_recover(streams: &[Stream]) -> (Option<usize>, Option<usize>, us
     }
 }
 
-/// A schema's RMSE (mm) against `truth` at the readings `check_q`.
+/// A schema's RMSE (mm) at its effector (the first point) against `truth` at the readings
+/// `check_q`.
 fn error_of(s: &ChainSchema, check_q: &[f64], truth: &[f64]) -> f64 {
     let (n, m) = (s.dof(), s.n_outputs());
     let mut ws = s.workspace();
-    let mut pred = vec![0.0; truth.len()];
-    for (q, out) in check_q.chunks_exact(n).zip(pred.chunks_exact_mut(m)) {
-        s.forward(&mut ws, q, out);
+    let mut x = vec![0.0; m];
+    let mut pred = Vec::with_capacity(check_q.len() / n * 3);
+    for q in check_q.chunks_exact(n) {
+        s.forward(&mut ws, q, &mut x);
+        pred.extend_from_slice(&x[..3]);
     }
-    ErrorStats::from_positions(&pred, truth).rmse_mm
+    let at: Vec<f64> = truth
+        .chunks_exact(m)
+        .flat_map(|t| &t[..3])
+        .copied()
+        .collect();
+    ErrorStats::from_positions(&pred, &at).rmse_mm
 }
 
 /// Where a perfect camera at `camera`'s pose sees `body`'s points at each reading of `check_q`.
@@ -283,6 +295,10 @@ fn body_recovery(
     log: Progress,
 ) -> Result<BodyRecovery> {
     let body = RealBody::load(&cfg.examples.join(file))?;
+    let body = match cfg.board_mm {
+        Some(mm) => body.with_marker_board(mm)?,
+        None => body,
+    };
     let initial = LookingParams::default_initial(&body.nominal)?;
     if cfg.learn_looks < initial {
         return Err(Error::Invalid(format!(
