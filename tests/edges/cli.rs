@@ -1559,3 +1559,22 @@ fn babble_chooses_its_own_looks_and_train_and_eval_say_how_sure_the_schema_is() 
     args.extend_from_slice(&real);
     fails_with(&args, "needs at least 9 looks");
 }
+
+#[test]
+fn a_marker_board_is_refused_where_no_report_takes_it_and_out_of_its_range() {
+    fails_with(
+        &["report", "real", "--board-mm", "50"],
+        "--board-mm: only `report looks` and `report looks-recovery` take it",
+    );
+    for bad in [
+        "--board-mm=0",
+        "--board-mm=-5",
+        "--board-mm=NaN",
+        "--board-mm=20000",
+    ] {
+        fails_with(
+            &["report", "looks", "--quick", bad],
+            "give a lever over 1 and up to 10,000 mm",
+        );
+    }
+}
