@@ -583,7 +583,11 @@ fn serve_web_listens_on_loopback_and_checks_origins() {
         .unwrap();
     assert!(ok.success());
     let rest: Vec<String> = lines.map_while(|l| l.ok()).collect();
-    assert!(child.wait().unwrap().success());
+    let status = child.wait().unwrap();
+    assert!(
+        status.success(),
+        "serve ended {status} after SIGINT: {rest:?}"
+    );
     let refused = rest
         .iter()
         .find(|l| l.contains("403"))
