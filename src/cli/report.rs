@@ -161,6 +161,18 @@ fn real(a: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The looks reports' folder: looks/, or looks-board/ seen through a marker board.
+fn looks_dir(a: &Args) -> anyhow::Result<ReportDir> {
+    dir(
+        a,
+        if a.board_mm.is_some() {
+            "looks-board"
+        } else {
+            "looks"
+        },
+    )
+}
+
 fn looks(a: Args) -> anyhow::Result<()> {
     let mut cfg = exp::looks::LooksConfig::default();
     if a.quick {
@@ -173,14 +185,7 @@ fn looks(a: Args) -> anyhow::Result<()> {
         cfg.seeds = d as u64;
     }
     cfg.board_mm = a.board_mm;
-    let dir = dir(
-        &a,
-        if cfg.board_mm.is_some() {
-            "looks-board"
-        } else {
-            "looks"
-        },
-    )?;
+    let dir = looks_dir(&a)?;
     let r = exp::looks::looks(&cfg, &mut log)?;
     report::looks_tables::write_looks(&cfg, &r, &dir, &super::command_line())?;
     wrote(&dir);
@@ -200,14 +205,7 @@ fn looks_recovery(a: Args) -> anyhow::Result<()> {
         cfg.streams = d as u64;
     }
     cfg.board_mm = a.board_mm;
-    let dir = dir(
-        &a,
-        if cfg.board_mm.is_some() {
-            "looks-board"
-        } else {
-            "looks"
-        },
-    )?;
+    let dir = looks_dir(&a)?;
     let r = exp::recovery_looks::recovery_looks(&cfg, &mut log)?;
     report::looks_recovery_tables::write_looks_recovery(&cfg, &r, &dir, &super::command_line())?;
     wrote(&dir);

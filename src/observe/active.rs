@@ -167,6 +167,11 @@ pub fn next_looks(
             m / 3
         )));
     }
+    let focus_rows: Vec<usize> = params
+        .focus_points
+        .iter()
+        .flat_map(|&k| 3 * k..3 * k + 3)
+        .collect();
     let focus_ranges = focus.unwrap_or(limits);
     let jacobian_at = |q: &[f64]| {
         let mut ws = schema.workspace();
@@ -183,15 +188,10 @@ pub fn next_looks(
         .par_iter()
         .map(|q| {
             let j = jacobian_at(q);
-            if params.focus_points.is_empty() {
+            if focus_rows.is_empty() {
                 j.transpose() * j
             } else {
-                let rows: Vec<usize> = params
-                    .focus_points
-                    .iter()
-                    .flat_map(|&k| 3 * k..3 * k + 3)
-                    .collect();
-                let jf = j.select_rows(&rows);
+                let jf = j.select_rows(&focus_rows);
                 jf.transpose() * jf
             }
         })

@@ -99,6 +99,11 @@ pub struct Checkpoint {
     pub plan_ms_per_look: f64,
 }
 
+/// The fewest looks a fit of `description`'s schema takes: a look more than its numbers need.
+fn least_looks(description: &ChainSchema) -> usize {
+    description.n_params().div_ceil(description.n_outputs()) + 1
+}
+
 /// How far the residual noise of a refined fit may rise over the last fit's before it is
 /// fitted afresh: sampling moves it by a few per cent between batches.
 const NOISE_ROSE: f64 = 1.5;
@@ -132,8 +137,7 @@ impl Looker {
     /// A looker for the description `chain` (the shape of the schema and its limits).
     pub fn new(chain: &Chain, params: LookingParams) -> Result<Looker> {
         let description = ChainSchema::of_chain(chain)?;
-        let m = description.n_outputs();
-        let least = description.n_params().div_ceil(m) + 1;
+        let least = least_looks(&description);
         if params.initial < least {
             return Err(Error::Invalid(format!(
                 "looking: {} first looks give too few coordinates for the schema's {} numbers; \
@@ -211,10 +215,9 @@ impl Looker {
         Ok(chosen.into_iter().map(|c| c.q).collect())
     }
 
-    /// Whether the kept looks are enough for a fit: a look more than the schema's numbers need.
+    /// Whether the kept looks are enough for a fit ([`least_looks`]).
     pub fn can_fit(&self) -> bool {
-        let (n, m) = (self.description.dof(), self.description.n_outputs());
-        self.q.len() / n > self.description.n_params().div_ceil(m)
+        self.q.len() / self.description.dof() >= least_looks(&self.description)
     }
 
     /// Take one look: the encoders' readings `q` and where the camera saw the points (m,

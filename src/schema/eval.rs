@@ -31,6 +31,14 @@ pub struct ErrorStats {
 }
 
 impl ErrorStats {
+    /// [`ErrorStats::from_positions`] at the first point alone of samples `m` values wide
+    /// (the effector, beside markers that are only seen to learn it).
+    pub fn from_first_points(pred: &[f64], truth: &[f64], m: usize) -> ErrorStats {
+        let first =
+            |x: &[f64]| -> Vec<f64> { x.chunks_exact(m).flat_map(|r| &r[..3]).copied().collect() };
+        ErrorStats::from_positions(&first(pred), &first(truth))
+    }
+
     /// From predicted and true positions, `3·points` values per sample, row-major (m).
     pub fn from_positions(pred: &[f64], truth: &[f64]) -> ErrorStats {
         assert_eq!(pred.len(), truth.len());

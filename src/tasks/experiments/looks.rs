@@ -148,13 +148,9 @@ pub struct LooksResults {
 /// `cfg.coverage_samples`.
 fn judge(c: &Checkpoint, fresh: &Observed, cfg: &LooksConfig) -> Result<Judged> {
     let (n, m) = (c.schema.dof(), c.schema.n_outputs());
-    let effector =
-        |x: &[f64]| -> Vec<f64> { x.chunks_exact(m).flat_map(|r| &r[..3]).copied().collect() };
-    let rmse_mm = ErrorStats::from_positions(
-        &effector(&forward_all(&c.schema, &fresh.data.q)),
-        &effector(&fresh.truth),
-    )
-    .rmse_mm;
+    let rmse_mm =
+        ErrorStats::from_first_points(&forward_all(&c.schema, &fresh.data.q), &fresh.truth, m)
+            .rmse_mm;
     let k = cfg.coverage_samples.min(fresh.data.len());
     let band = band_on(&c.posterior, &fresh.data.q[..k * n], &fresh.truth[..k * m])?;
     Ok(Judged {

@@ -183,18 +183,11 @@ pub fn looks_to_recover(streams: &[Stream]) -> (Option<usize>, Option<usize>, us
 fn error_of(s: &ChainSchema, check_q: &[f64], truth: &[f64]) -> f64 {
     let (n, m) = (s.dof(), s.n_outputs());
     let mut ws = s.workspace();
-    let mut x = vec![0.0; m];
-    let mut pred = Vec::with_capacity(check_q.len() / n * 3);
-    for q in check_q.chunks_exact(n) {
-        s.forward(&mut ws, q, &mut x);
-        pred.extend_from_slice(&x[..3]);
+    let mut pred = vec![0.0; truth.len()];
+    for (q, out) in check_q.chunks_exact(n).zip(pred.chunks_exact_mut(m)) {
+        s.forward(&mut ws, q, out);
     }
-    let at: Vec<f64> = truth
-        .chunks_exact(m)
-        .flat_map(|t| &t[..3])
-        .copied()
-        .collect();
-    ErrorStats::from_positions(&pred, &at).rmse_mm
+    ErrorStats::from_first_points(&pred, truth, m).rmse_mm
 }
 
 /// Where a perfect camera at `camera`'s pose sees `body`'s points at each reading of `check_q`.
