@@ -72,6 +72,19 @@ pub struct NodeConfig {
     pub tf_prefix: Option<String>,
 }
 
+impl NodeConfig {
+    /// Refuse a DDS domain past ROS 2's 232.
+    pub fn check_domain(&self) -> Result<()> {
+        if self.domain_id > 232 {
+            return Err(Error::Invalid(format!(
+                "ROS 2 domain {}: at most 232",
+                self.domain_id
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// The DDS domain named by `ROS_DOMAIN_ID` (0 when unset or empty), as every ROS 2 node reads it.
 pub fn domain_from_env() -> Result<u16> {
     match std::env::var("ROS_DOMAIN_ID") {
@@ -373,12 +386,7 @@ pub fn run(
     stop: &AtomicBool,
     log: &mut dyn FnMut(&str),
 ) -> Result<NodeCounts> {
-    if cfg.domain_id > 232 {
-        return Err(Error::Invalid(format!(
-            "ROS 2 domain {}: at most 232",
-            cfg.domain_id
-        )));
-    }
+    cfg.check_domain()?;
     let mut planner = Planner::new(body, &cfg.frame, cfg.rate_hz);
     // A rate the body refuses is an error at start, not a dropped goal per message.
     body.check_motion_rate(cfg.rate_hz)?;

@@ -351,12 +351,7 @@ pub fn run(
     stop: &AtomicBool,
     log: &mut dyn FnMut(&str),
 ) -> Result<NodeCounts> {
-    if cfg.domain_id > 232 {
-        return Err(Error::Invalid(format!(
-            "ROS 2 domain {}: at most 232",
-            cfg.domain_id
-        )));
-    }
+    cfg.check_domain()?;
     body.check_motion_rate(cfg.rate_hz)?;
     let mut planner = Planner::new(body, &cfg.frame, cfg.rate_hz);
     let session = zenoh::open(session_config)

@@ -23,7 +23,7 @@ use super::kinematic::{
     self, CellPlan, Inserter, InserterNames, MOVE_S, Moved, Relax, SecondArm, Trial, stop, up,
 };
 use super::{
-    AssemblyCell, AssemblyOutcome, AssemblyParams, Failure, ImaginedPlan, Stage, Step, StepMotion,
+    AssemblyCell, AssemblyParams, CellRef, Failure, ImaginedPlan, Stage, Step, StepMotion,
 };
 use crate::body::Body;
 use crate::error::{Error, Result};
@@ -33,7 +33,6 @@ use crate::pmp::*;
 use crate::tasks::align::AlignRig;
 use crate::tasks::geometry::P3;
 use crate::tasks::known;
-use crate::tasks::perception::Eye;
 use crate::tasks::scene::Scene;
 
 /// The bodies an assembly works with.
@@ -136,7 +135,7 @@ impl Cell {
 
 /// The right arm + torso as the stages drive it: the schema imagines and relaxes, the exact
 /// chain gives the true palm.
-struct RightArm<'c>(&'c Cell);
+pub(super) struct RightArm<'c>(&'c Cell);
 
 impl Inserter for RightArm<'_> {
     fn start(&self) -> &[f64] {
@@ -218,31 +217,23 @@ fn imagine(
 }
 
 impl AssemblyCell for Cell {
-    fn run_seen(
-        &self,
-        scene: &Scene,
-        eye: &mut Eye,
-        noise: f64,
-        p: &AssemblyParams,
-    ) -> Result<AssemblyOutcome> {
-        let plan = CellPlan {
-            hole_checked_before_lift: true,
-        };
-        kinematic::run(
-            &RightArm(self),
-            &mut LeftHand(self),
-            plan,
-            scene,
-            eye,
-            noise,
-            p,
-        )
+    fn cell(&self) -> CellRef<'_> {
+        CellRef::Icub(self)
     }
+}
+
+/// The stages' arms in the iCub cell, and how they run: the hole's reach is checked from the
+/// grasp, before the lift.
+pub(super) fn arms(cell: &Cell) -> (RightArm<'_>, LeftHand<'_>, CellPlan) {
+    let plan = CellPlan {
+        hole_checked_before_lift: true,
+    };
+    (RightArm(cell), LeftHand(cell), plan)
 }
 
 /// The left hand, which pushes the box toward the right hand when imagination says the right
 /// hand cannot bring the fuse over the seen hole.
-struct LeftHand<'c>(&'c Cell);
+pub(super) struct LeftHand<'c>(&'c Cell);
 
 impl SecondArm for LeftHand<'_> {
     fn push_until_reachable(

@@ -528,9 +528,20 @@ impl Workcell {
     }
 }
 
+/// A cell the kinematic stages run in, by reference.
+pub enum CellRef<'c> {
+    /// The iCub's: the right hand inserts, the left pushes.
+    Icub(&'c Cell),
+    /// Two industrial arms': one inserts, one pushes.
+    Pair(&'c pair::PairCell),
+}
+
 /// A cell the kinematic stages run in: the iCub's ([`Cell`]) or the two-arm one
-/// ([`pair::PairCell`]).
+/// ([`pair::PairCell`]). The stages are the same; a cell gives its arms and how they run.
 pub trait AssemblyCell {
+    /// The cell.
+    fn cell(&self) -> CellRef<'_>;
+
     /// [`run`] seen by a given eye of noise `noise` mm per axis (a camera kept across trials).
     fn run_seen(
         &self,
@@ -538,7 +549,18 @@ pub trait AssemblyCell {
         eye: &mut Eye,
         noise: f64,
         p: &AssemblyParams,
-    ) -> Result<AssemblyOutcome>;
+    ) -> Result<AssemblyOutcome> {
+        match self.cell() {
+            CellRef::Icub(c) => {
+                let (ins, mut second, plan) = icub::arms(c);
+                kinematic::run(&ins, &mut second, plan, scene, eye, noise, p)
+            }
+            CellRef::Pair(c) => {
+                let (ins, mut second, plan) = pair::arms(c);
+                kinematic::run(&ins, &mut second, plan, scene, eye, noise, p)
+            }
+        }
+    }
 }
 
 /// Runs the assembly once on `scene` in `cell`, with perception seeded by `seed`.

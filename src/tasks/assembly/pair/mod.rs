@@ -32,7 +32,7 @@ pub use super::run;
 pub use schedule::{ArmsOutcome, Schedule};
 
 use super::kinematic::{self, CellPlan, Inserter, InserterNames, MOVE_S, Moved, Relax, up};
-use super::{AssemblyCell, AssemblyOutcome, AssemblyParams, ImaginedPlan};
+use super::{AssemblyCell, AssemblyParams, CellRef, ImaginedPlan};
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Model};
 use crate::pmp::preset::{self, Knowledge, Twin};
@@ -40,7 +40,6 @@ use crate::pmp::*;
 use crate::schema::Schema;
 use crate::tasks::align::{AlignRig, Upright};
 use crate::tasks::geometry::{P3, dist};
-use crate::tasks::perception::Eye;
 use crate::tasks::scene::Scene;
 use crate::tasks::two_robots::{self, Motion, Robot};
 
@@ -362,19 +361,18 @@ impl Inserter for TcpArm<'_> {
 }
 
 impl AssemblyCell for PairCell {
-    fn run_seen(
-        &self,
-        scene: &Scene,
-        eye: &mut Eye,
-        noise: f64,
-        p: &AssemblyParams,
-    ) -> Result<AssemblyOutcome> {
-        let plan = CellPlan {
-            hole_checked_before_lift: false,
-        };
-        let mut pusher = schedule::Pusher::new(self);
-        kinematic::run(&TcpArm(self), &mut pusher, plan, scene, eye, noise, p)
+    fn cell(&self) -> CellRef<'_> {
+        CellRef::Pair(self)
     }
+}
+
+/// The stages' arms in the two-arm cell, and how they run: the hole's reach is checked along
+/// the path, once the fuse is lifted.
+pub(super) fn arms(cell: &PairCell) -> (TcpArm<'_>, schedule::Pusher<'_>, CellPlan) {
+    let plan = CellPlan {
+        hole_checked_before_lift: false,
+    };
+    (TcpArm(cell), schedule::Pusher::new(cell), plan)
 }
 
 /// Imagines the assembly of `scene` in the two-arm cell from one look (seeded by `seed`, as

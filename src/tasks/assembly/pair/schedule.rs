@@ -183,7 +183,7 @@ fn closer(best: &mut Approach, a: Approach) {
 
 /// The pusher through one trial: its posture, the push it makes, and what the schedule
 /// predicted and the executed motions did to the arms' clearance.
-pub(super) struct Pusher<'c> {
+pub(in crate::tasks::assembly) struct Pusher<'c> {
     cell: &'c PairCell,
     qp: Vec<f64>,
     push_mm: f64,
