@@ -31,7 +31,9 @@ pub struct Args {
     /// (the UR5, the Panda with a tool and the iCub arm in MuJoCo, feature `mujoco`: the schema
     /// learnt from the camera at 50 / 200 / 2,000 observations, reaches open and closed loop,
     /// speed; --targets goals, default 100; with each world followed through a tool, a bend and a
-    /// slip, and where the wall time goes), world-recovery (those last two alone), world-assembly
+    /// slip, and where the wall time goes), world-recovery (those last two alone), world-looks
+    /// (looks chosen where the schema is least sure against random ones, in MuJoCo; --draws
+    /// seeds, default 5), world-assembly
     /// (the fuse-box assembly with contact in MuJoCo, the iCub and two TX90L; --targets trials
     /// per cell and driver, default 200).
     pub which: String,
@@ -104,6 +106,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "looks-recovery" => looks_recovery(a),
         "world" => world(a),
         "world-recovery" => world_recovery(a),
+        "world-looks" => world_looks(a),
         "world-assembly" => world_assembly(a),
         "pose" => pose(a),
         "pose-precision" => pose_precision(a),
@@ -476,6 +479,25 @@ fn world_recovery(a: Args) -> anyhow::Result<()> {
     let engine = exp::world::ENGINE;
     report::world_tables::write_world_recovery(&r, engine, &dir, &super::command_line())?;
     wrote(&dir);
+    Ok(())
+}
+
+/// Looks chosen against random ones in MuJoCo (world_looks.md).
+fn world_looks(a: Args) -> anyhow::Result<()> {
+    use exp::world_looks::WorldLooksConfig;
+    let mut cfg = WorldLooksConfig::default();
+    if a.quick {
+        cfg = cfg.quick();
+    }
+    if let Some(d) = a.draws {
+        anyhow::ensure!((1..=1000).contains(&d), "--draws {d}: give 1 to 1000 seeds");
+        cfg.seeds = d as u64;
+    }
+    let r = exp::world_looks::world_looks(&cfg, &mut log)?;
+    let dir = dir(&a, "world")?;
+    let engine = exp::world::ENGINE;
+    report::world_looks_tables::write_world_looks(&cfg, &r, engine, &dir, &super::command_line())?;
+    println!("wrote {}", dir.dir.join("world_looks.md").display());
     Ok(())
 }
 

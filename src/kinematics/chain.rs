@@ -133,6 +133,10 @@ impl Chain {
     pub fn joint_indices(&self) -> &[usize] {
         &self.joints
     }
+    /// Model frame indices of the chain's points.
+    pub fn point_indices(&self) -> &[usize] {
+        &self.points
+    }
     /// Where the chain's joints rest: each where the robot file's `[start]` puts it, else at
     /// the middle of its range.
     pub fn start_posture(&self) -> Vec<f64> {

@@ -3,6 +3,7 @@
 pub mod arms;
 pub mod builtin;
 mod chain;
+pub mod clearance;
 mod model;
 pub mod robot_file;
 pub mod urdf;

@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::active::{LookParams, next_looks, uniform_in};
 use super::camera::Camera;
+use super::feasible::LookCheck;
 use super::look;
 use super::real_body::RealBody;
 use crate::babble::Dataset;
@@ -21,6 +22,7 @@ use crate::schema::chain_fit::{
     ChainFitParams, ChainShape, Observations, fit_chain, fit_chain_map, refine_chain_with,
     residual_noise,
 };
+use crate::schema::eval::ErrorStats;
 use crate::schema::prior::{DescriptionPrior, Tolerance};
 use crate::schema::uncertainty::Posterior;
 use crate::schema::{ChainSchema, Schema, SchemaMap};
@@ -53,6 +55,9 @@ pub struct LookingParams {
     /// How far the robot may be from its description, as its user states it: the fits are then
     /// MAP under the description's prior and the posterior holds it (none: the looks alone).
     pub prior: Option<Tolerance>,
+    /// What a posture must pass to be looked from (markers in view, the body clear of
+    /// itself); babbled and chosen looks alike.
+    pub check: LookCheck,
 }
 
 impl LookingParams {
@@ -70,6 +75,7 @@ impl LookingParams {
             seed,
             ranges: None,
             prior: None,
+            check: LookCheck::default(),
         }
     }
 
@@ -97,6 +103,42 @@ pub struct Checkpoint {
     pub posterior: Posterior,
     /// Mean wall time to choose one look (ms; 0 for random looks).
     pub plan_ms_per_look: f64,
+}
+
+/// How a checkpoint's schema does against the truth ([`Checkpoint::judge`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Judged {
+    /// RMSE over the whole range against the truth (mm).
+    pub rmse_mm: f64,
+    /// Share of fresh points whose true error lies within the predicted 95 % radius.
+    pub coverage: f64,
+    /// Mean predicted 1σ over the fresh points (mm).
+    pub predicted_mm: f64,
+    /// Mean wall time per chosen look (ms; 0 for random looks).
+    pub plan_ms: f64,
+}
+
+impl Checkpoint {
+    /// How its schema does against the truth on fresh readings `fresh`: its RMSE at the
+    /// effector (the first point) over all of them, its band's coverage over the first
+    /// `coverage_samples`.
+    pub fn judge(&self, fresh: &super::Observed, coverage_samples: usize) -> Result<Judged> {
+        let (n, m) = (self.schema.dof(), self.schema.n_outputs());
+        let pred = crate::schema::eval::predict_chain(&self.schema, &fresh.data.q);
+        let rmse_mm = ErrorStats::from_first_points(&pred, &fresh.truth, m).rmse_mm;
+        let k = coverage_samples.min(fresh.data.len());
+        let band = super::band_on(
+            &self.posterior,
+            &fresh.data.q[..k * n],
+            &fresh.truth[..k * m],
+        )?;
+        Ok(Judged {
+            rmse_mm,
+            coverage: band.coverage,
+            predicted_mm: band.mean_sigma_mm,
+            plan_ms: self.plan_ms_per_look,
+        })
+    }
 }
 
 /// The fewest looks a fit of `description`'s schema takes: a look more than its numbers need.
@@ -150,6 +192,7 @@ impl Looker {
             return Err(Error::Invalid("looking: a batch of 0 looks".into()));
         }
         params.fit.validate()?;
+        params.check.validate()?;
         if let Choice::Active(lp) = &params.choice {
             lp.validate()?;
         }
@@ -197,11 +240,7 @@ impl Looker {
         }
         let lp = match &self.params.choice {
             Choice::Active(lp) if self.looks >= self.params.initial && self.can_fit() => lp.clone(),
-            _ => {
-                return Ok((0..count)
-                    .map(|_| uniform_in(&mut self.rng, &self.limits))
-                    .collect());
-            }
+            _ => return (0..count).map(|_| self.babbled()).collect(),
         };
         let t = Instant::now();
         let posterior = self.posterior()?;
@@ -209,15 +248,39 @@ impl Looker {
             seed: lp.seed ^ (self.looks as u64).wrapping_mul(0x9e37_79b9),
             ..lp
         };
-        let chosen = next_looks(&posterior, &self.limits, None, count, &lp, &|_| true)?;
+        let (check, chain, schema) = (&self.params.check, &self.chain, posterior.schema());
+        let accept = |q: &[f64]| check.accepts_by(chain, Some(schema), q);
+        let chosen = next_looks(&posterior, &self.limits, None, count, &lp, &accept)?;
         self.planning_s += t.elapsed().as_secs_f64();
         self.planned += count;
         Ok(chosen.into_iter().map(|c| c.q).collect())
     }
 
+    /// A posture drawn uniformly in the ranges that passes the look check, the markers where
+    /// the schema so far puts them (the description before a fit).
+    fn babbled(&mut self) -> Result<Vec<f64>> {
+        const TRIES: usize = 10_000;
+        let schema = self.schema.as_ref().map(|(s, _)| s);
+        for _ in 0..TRIES {
+            let q = uniform_in(&mut self.rng, &self.limits);
+            if self.params.check.accepts_by(&self.chain, schema, &q) {
+                return Ok(q);
+            }
+        }
+        Err(Error::Invalid(format!(
+            "looking: none of {TRIES} postures drawn in the ranges passes the look check \
+             (markers in view, links clear of one another)"
+        )))
+    }
+
+    /// Looks kept: those whose frame showed every point.
+    pub fn kept(&self) -> usize {
+        self.q.len() / self.description.dof()
+    }
+
     /// Whether the kept looks are enough for a fit ([`least_looks`]).
     pub fn can_fit(&self) -> bool {
-        self.q.len() / self.description.dof() >= least_looks(&self.description)
+        self.kept() >= least_looks(&self.description)
     }
 
     /// Take one look: the encoders' readings `q` and where the camera saw the points (m,
@@ -333,6 +396,37 @@ impl Looker {
         }
     }
 
+    /// Look in batches until `stop` looks are made, `make(looker, count)` making each batch
+    /// (asking [`Looker::next`], handing back with [`Looker::add`]), the schema refined after
+    /// each; then fit afresh at `stop`.
+    pub fn look_until(
+        &mut self,
+        stop: usize,
+        make: &mut dyn FnMut(&mut Looker, usize) -> Result<()>,
+    ) -> Result<Checkpoint> {
+        while self.looks < stop {
+            let count = self.params.batch.min(stop - self.looks);
+            make(self, count)?;
+            if self.can_fit() {
+                self.schema()?;
+            }
+        }
+        if !self.can_fit() {
+            return Err(Error::Invalid(format!(
+                "looking: {} of {} looks were kept, too few for a fit",
+                self.kept(),
+                self.looks
+            )));
+        }
+        let schema = self.refit()?.clone();
+        Ok(Checkpoint {
+            looks: self.looks,
+            posterior: self.posterior()?,
+            schema,
+            plan_ms_per_look: self.plan_ms_per_look(),
+        })
+    }
+
     /// The kept looks as a data set (what `babble` writes and `train` reads).
     pub fn dataset(&self) -> Dataset {
         let kept = self.q.len() / self.description.dof();
@@ -417,20 +511,7 @@ pub fn learn_by_looking(
     make(&mut looker, params.initial)?;
     let mut out = Vec::with_capacity(checkpoints.len());
     for &stop in checkpoints {
-        while looker.looks() < stop {
-            let count = params.batch.min(stop - looker.looks());
-            make(&mut looker, count)?;
-            if looker.can_fit() {
-                looker.schema()?;
-            }
-        }
-        let schema = looker.refit()?.clone();
-        out.push(Checkpoint {
-            looks: looker.looks(),
-            posterior: looker.posterior()?,
-            schema,
-            plan_ms_per_look: looker.plan_ms_per_look(),
-        });
+        out.push(looker.look_until(stop, &mut make)?);
     }
     let mut data = looker.dataset();
     data.meta.noise_mm = camera.noise.iter().fold(0.0, |a: f64, b| a.max(*b)) * 1e3;

@@ -4,6 +4,7 @@
 
 pub mod active;
 pub mod camera;
+pub mod feasible;
 pub mod looking;
 pub mod real_body;
 

@@ -7,7 +7,7 @@ use crate::schema::prior::Tolerance;
 use crate::tasks::experiments::looks::{BodyLooks, Judged, LooksConfig, LooksResults, RUNS};
 
 /// The median and the largest of `f` over the runs.
-fn median_max<T>(runs: &[T], f: impl Fn(&T) -> f64) -> (f64, f64) {
+pub(super) fn median_max<T>(runs: &[T], f: impl Fn(&T) -> f64) -> (f64, f64) {
     let mut v: Vec<f64> = runs.iter().map(f).collect();
     v.sort_by(f64::total_cmp);
     (v[v.len() / 2], v[v.len() - 1])

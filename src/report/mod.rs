@@ -13,6 +13,7 @@ pub mod pose_tables;
 pub mod reach_tables;
 pub mod real_body_tables;
 pub mod schema_tables;
+pub mod world_looks_tables;
 pub mod world_tables;
 
 use std::path::{Path, PathBuf};

@@ -84,6 +84,17 @@ impl ErrorStats {
     }
 }
 
+/// A chain schema's positions at every posture of `q` (row-major).
+pub fn predict_chain(s: &crate::schema::ChainSchema, q: &[f64]) -> Vec<f64> {
+    let (n, m) = (s.dof(), s.n_outputs());
+    let mut ws = s.workspace();
+    let mut out = vec![0.0; q.len() / n * m];
+    for (q, x) in q.chunks_exact(n).zip(out.chunks_exact_mut(m)) {
+        s.forward(&mut ws, q, x);
+    }
+    out
+}
+
 /// Predict every sample's positions with the schema (in its output unit).
 pub fn predict(schema: &Schema, q: &[f64]) -> Vec<f64> {
     let (n, m) = (schema.n_inputs(), schema.n_outputs());

@@ -14,31 +14,10 @@ pub fn in_scene(v: f64) -> bool {
     v.is_finite() && v.abs() <= MAX_MM
 }
 
-/// A point or vector in the scene (mm).
-pub type P3 = [f64; 3];
-
-fn sub(a: P3, b: P3) -> P3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot(a: P3, b: P3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-/// Euclidean length of `a`.
-pub fn norm(a: P3) -> f64 {
-    dot(a, a).sqrt()
-}
-/// Euclidean distance between `a` and `b`.
-pub fn dist(a: P3, b: P3) -> f64 {
-    norm(sub(a, b))
-}
-/// The point a fraction `s` of the way from `a` to `b`.
-pub fn lerp(a: P3, b: P3, s: f64) -> P3 {
-    [
-        a[0] + s * (b[0] - a[0]),
-        a[1] + s * (b[1] - a[1]),
-        a[2] + s * (b[2] - a[2]),
-    ]
-}
+pub use crate::kinematics::clearance::{
+    P3, dist, lerp, norm, segment_segment_closest, segment_segment_distance,
+};
+use crate::kinematics::clearance::{dot, sub};
 
 /// A solid: axis-aligned box, sphere, or upright cylinder (axis along z).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -179,55 +158,4 @@ pub fn point_segment_distance(p: P3, a: P3, b: P3) -> f64 {
         0.0
     };
     dist(p, lerp(a, b, s))
-}
-
-/// Distance between the segments p0–p1 and q0–q1 (exact; the closest points by clamped
-/// parameters, after Lumelsky / Ericson's formulation).
-pub fn segment_segment_distance(p0: P3, p1: P3, q0: P3, q1: P3) -> f64 {
-    segment_segment_closest(p0, p1, q0, q1).0
-}
-
-/// [`segment_segment_distance`] and the closest points on p0–p1 and on q0–q1.
-pub fn segment_segment_closest(p0: P3, p1: P3, q0: P3, q1: P3) -> (f64, P3, P3) {
-    let d1 = sub(p1, p0);
-    let d2 = sub(q1, q0);
-    let r = sub(p0, q0);
-    let a = dot(d1, d1);
-    let e = dot(d2, d2);
-    let f = dot(d2, r);
-    let eps = 1e-12;
-    let (s, t);
-    if a <= eps && e <= eps {
-        return (norm(r), p0, q0);
-    }
-    if a <= eps {
-        s = 0.0;
-        t = (f / e).clamp(0.0, 1.0);
-    } else {
-        let c = dot(d1, r);
-        if e <= eps {
-            t = 0.0;
-            s = (-c / a).clamp(0.0, 1.0);
-        } else {
-            let b = dot(d1, d2);
-            let denom = a * e - b * b;
-            let mut s0 = if denom > eps {
-                ((b * f - c * e) / denom).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let mut t0 = (b * s0 + f) / e;
-            if t0 < 0.0 {
-                t0 = 0.0;
-                s0 = (-c / a).clamp(0.0, 1.0);
-            } else if t0 > 1.0 {
-                t0 = 1.0;
-                s0 = ((b - c) / a).clamp(0.0, 1.0);
-            }
-            s = s0;
-            t = t0;
-        }
-    }
-    let (a, b) = (lerp(p0, p1, s), lerp(q0, q1, t));
-    (dist(a, b), a, b)
 }

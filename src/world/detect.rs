@@ -2,57 +2,15 @@
 //! colour, its image position the subpixel centroid of them, and its centre the point on the
 //! centroid's ray one radius behind the surface those pixels' depths show (their median). A
 //! marker whose blob is smaller than a whole sphere would make at its depth, or not round
-//! (partly hidden behind something), or that touches the image's border (out of view), gives
+//! (partly hidden behind something; off the optical axis a whole sphere's image is an
+//! ellipse, and is taken as round), or that touches the image's border (out of view), gives
 //! no position. Only a blob that nothing nearer borders is let off the edge pixels' loss of
 //! roundness.
 //!
 //! Camera frame: x right, y up, looking along −z (MuJoCo's and OpenGL's convention); pixel
 //! (u, v) counts from the top-left corner, its centre at (u + ½, v + ½).
 
-/// A pinhole camera's intrinsics.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Pinhole {
-    /// Pixels per row.
-    pub width: usize,
-    /// Rows.
-    pub height: usize,
-    /// Vertical field of view (rad).
-    pub fovy: f64,
-}
-
-impl Pinhole {
-    /// Focal length (pixels).
-    pub fn focal(&self) -> f64 {
-        0.5 * self.height as f64 / (0.5 * self.fovy).tan()
-    }
-
-    /// Where the camera-frame point `p` (m) projects (pixels), with its depth along the view
-    /// (m); `None` behind the camera.
-    pub fn project(&self, p: [f64; 3]) -> Option<([f64; 2], f64)> {
-        let z = -p[2];
-        if z <= 1e-9 {
-            return None;
-        }
-        let f = self.focal();
-        Some((
-            [
-                0.5 * self.width as f64 + f * p[0] / z,
-                0.5 * self.height as f64 - f * p[1] / z,
-            ],
-            z,
-        ))
-    }
-
-    /// The camera-frame point at depth `z` (m) seen at pixel position `uv`.
-    pub fn back_project(&self, uv: [f64; 2], z: f64) -> [f64; 3] {
-        let f = self.focal();
-        [
-            (uv[0] - 0.5 * self.width as f64) * z / f,
-            -(uv[1] - 0.5 * self.height as f64) * z / f,
-            -z,
-        ]
-    }
-}
+use crate::observe::feasible::Pinhole;
 
 /// The marker colours, in order: a world gives its `k`-th marker the `k`-th. Each channel is
 /// full or off, so a grey body, floor or shadow is never taken for a marker.
@@ -208,7 +166,14 @@ pub fn find(
     } else {
         params.min_roundness - 0.5 / r_px.max(1.0)
     };
-    if (n as f64) < params.min_area_share * whole || roundness(&blob, w, uv) < round {
+    // Off the optical axis a sphere images as an ellipse, its spreads' ratio
+    // (cos²θ − sin²α) / cos²α at angle θ off the axis, α its angular radius,
+    let (cos_theta, sin_alpha) = (-ray.z, (r / t).min(1.0));
+    let perspective =
+        ((cos_theta * cos_theta - sin_alpha * sin_alpha) / (1.0 - sin_alpha * sin_alpha)).max(0.0);
+    // and its area grows as its spreads' ratio's square root falls.
+    let whole = whole / perspective.sqrt().max(1e-3);
+    if (n as f64) < params.min_area_share * whole || roundness(&blob, w, uv) < round * perspective {
         return None;
     }
     Some(Detection {

@@ -22,6 +22,7 @@ use crate::babble::{BabbleParams, babble as babble_postures};
 use crate::error::{Error, Result};
 use crate::kinematics::Chain;
 use crate::observe::Observed;
+use crate::observe::feasible::View;
 
 /// What the camera saw in one frame: per marker, its position (m, in the base frame the robot
 /// takes the camera's stated pose to give), or `None` where it was hidden or out of view.
@@ -84,6 +85,12 @@ pub trait World {
     fn look(&mut self) -> Result<Look>;
     /// The last frame [`World::look`] took, where the camera gives pixels.
     fn frame(&self) -> Option<Image> {
+        None
+    }
+    /// The camera's view as the robot is told it (its stated pose, intrinsics and how far in
+    /// from the border a marker is found), where the camera's view is bounded: looks are
+    /// planned with every marker inside it.
+    fn view(&self) -> Option<View> {
         None
     }
     /// Back to the start: the start posture, at rest, time zero.

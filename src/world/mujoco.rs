@@ -9,10 +9,11 @@ use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion};
 
-use super::detect::{self, DetectParams, Pinhole};
+use super::detect::{self, DetectParams};
 pub use super::parts::PartsSpec;
 use super::{Image, Look, PartsReferee, PartsWorld, Referee, Seating, Watch, World};
 use crate::error::{Error, Result};
+use crate::observe::feasible::{Pinhole, View};
 
 /// How a MuJoCo model is read as a robot: which joints are driven (each by a position servo on
 /// it), which geoms are the markers, which camera looks, and where the robot believes that
@@ -321,6 +322,22 @@ impl MujocoWorld {
 impl World for MujocoWorld {
     fn joints(&self) -> &[String] {
         &self.spec.joints
+    }
+
+    fn view(&self) -> Option<View> {
+        // The detector refuses a marker whose blob touches the border: a planned marker sits
+        // a twentieth of the image inside it, for its own size and the schema's error.
+        Some(View {
+            camera: self.spec.stated_camera,
+            pinhole: self.pinhole,
+            margin_px: 0.05 * self.pinhole.width.min(self.pinhole.height) as f64,
+            near: 0.05,
+            marker_radius: self
+                .geoms
+                .iter()
+                .map(|&g| self.data.model().geom_size()[g][0])
+                .fold(0.0, f64::max),
+        })
     }
 
     fn markers(&self) -> &[String] {

@@ -403,6 +403,7 @@ fn bad_settings_of_the_looks_are_refused_naming_them() {
         seed: 1,
         ranges: None,
         prior: None,
+        check: Default::default(),
     };
     let e = learn_by_looking(&b, &camera(1.0, 1), &[10], &too_few).unwrap_err();
     assert!(e.to_string().contains("give at least"), "{e}");

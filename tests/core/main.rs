@@ -10,6 +10,7 @@ mod babble;
 mod body;
 mod body_arms;
 mod chain_schema;
+mod feasible;
 mod io;
 mod kinematics;
 mod learn;

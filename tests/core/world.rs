@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
+use bodyschema::observe::feasible::Pinhole;
 use bodyschema::schema::eval::{ErrorStats, predict};
-use bodyschema::world::detect::{self, DetectParams, Pinhole};
+use bodyschema::world::detect::{self, DetectParams};
 use bodyschema::world::file::{Engine, WorldSetup};
 use bodyschema::world::{Referee, Settle, World, babble, move_to};
 
@@ -153,6 +154,43 @@ fn the_detector_finds_a_marker_to_a_quarter_pixel_and_a_millimetre() {
         // Another marker's colour is not this one.
         assert!(detect::find(&cam, &rgb, &depth, k + 1, &params).is_none());
     }
+}
+
+#[test]
+fn a_whole_marker_far_off_the_optical_axis_is_found_though_its_image_is_an_ellipse() {
+    // A 70° camera, as the UR5's world has: a sphere 30° off the axis images as an ellipse
+    // whose spreads' ratio is cos² 30° = 0.75, under the 0.85 a round blob needs.
+    let cam = Pinhole {
+        width: 640,
+        height: 480,
+        fovy: 70f64.to_radians(),
+    };
+    let params = DetectParams {
+        radius: 0.03,
+        ..DetectParams::default()
+    };
+    for deg in [0.0f64, 20.0, 30.0] {
+        let (s, c) = deg.to_radians().sin_cos();
+        let centre = [0.0, -1.8 * s, -1.8 * c];
+        let (rgb, depth) = drawn(&cam, centre, params.radius, 0);
+        let d = detect::find(&cam, &rgb, &depth, 0, &params)
+            .unwrap_or_else(|| panic!("a whole marker {deg}° off the axis is not found"));
+        let miss = (0..3)
+            .map(|a| (d.point[a] - centre[a]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(miss < 1e-3, "{deg}°: centre {miss} m off");
+    }
+    // Off the axis, half of it hidden is still refused.
+    let centre = [0.0, -1.8 * 0.5, -1.8 * 0.75f64.sqrt()];
+    let (mut rgb, depth) = drawn(&cam, centre, params.radius, 0);
+    let (uv, _) = cam.project(centre).unwrap();
+    for v in 0..480 {
+        for u in 0..uv[0] as usize {
+            rgb[3 * (v * 640 + u)..3 * (v * 640 + u) + 3].copy_from_slice(&[120, 120, 120]);
+        }
+    }
+    assert!(detect::find(&cam, &rgb, &depth, 0, &params).is_none());
 }
 
 #[test]

@@ -9,11 +9,11 @@ use rayon::prelude::*;
 use super::Progress;
 use crate::error::Result;
 use crate::observe::active::{LookParams, next_looks};
+use crate::observe::babble_seen;
 use crate::observe::camera::Camera;
-use crate::observe::looking::{Checkpoint, Choice, LookingParams, learn_by_looking};
+pub use crate::observe::looking::Judged;
+use crate::observe::looking::{Choice, LookingParams, learn_by_looking};
 use crate::observe::real_body::RealBody;
-use crate::observe::{Observed, babble_seen, band_on};
-use crate::schema::eval::ErrorStats;
 use crate::schema::prior::{DescriptionPrior, Tolerance};
 use crate::schema::uncertainty::Posterior;
 
@@ -101,19 +101,6 @@ pub const BODIES: [(&str, &str, Tolerance); 2] = [
 /// The runs at every size: how the looks are chosen, and whether the fit has the prior.
 pub const RUNS: [&str; 4] = ["active", "random", "active, prior", "random, prior"];
 
-/// One choice's schema at one size, for one seed.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Judged {
-    /// RMSE over the whole range against the truth (mm).
-    pub rmse_mm: f64,
-    /// Share of fresh points whose true error lies within the predicted 95 % radius.
-    pub coverage: f64,
-    /// Mean predicted 1σ over the fresh points (mm).
-    pub predicted_mm: f64,
-    /// Mean wall time per chosen look (ms; 0 for random looks).
-    pub plan_ms: f64,
-}
-
 /// One body: per size, the runs over the seeds.
 #[derive(Debug, Clone)]
 pub struct BodyLooks {
@@ -141,35 +128,6 @@ pub struct LooksResults {
     pub bodies: Vec<BodyLooks>,
     /// Worker threads.
     pub threads: usize,
-}
-
-/// How a checkpoint's schema does against the truth on fresh readings `fresh`: its RMSE at the
-/// effector (the first point) over all of them, its band's coverage over the first
-/// `cfg.coverage_samples`.
-fn judge(c: &Checkpoint, fresh: &Observed, cfg: &LooksConfig) -> Result<Judged> {
-    let (n, m) = (c.schema.dof(), c.schema.n_outputs());
-    let rmse_mm =
-        ErrorStats::from_first_points(&forward_all(&c.schema, &fresh.data.q), &fresh.truth, m)
-            .rmse_mm;
-    let k = cfg.coverage_samples.min(fresh.data.len());
-    let band = band_on(&c.posterior, &fresh.data.q[..k * n], &fresh.truth[..k * m])?;
-    Ok(Judged {
-        rmse_mm,
-        coverage: band.coverage,
-        predicted_mm: band.mean_sigma_mm,
-        plan_ms: c.plan_ms_per_look,
-    })
-}
-
-/// The schema's positions at every posture of `q` (row-major).
-fn forward_all(s: &crate::schema::ChainSchema, q: &[f64]) -> Vec<f64> {
-    let (n, m) = (s.dof(), s.n_outputs());
-    let mut ws = s.workspace();
-    let mut out = vec![0.0; q.len() / n * m];
-    for (q, x) in q.chunks_exact(n).zip(out.chunks_exact_mut(m)) {
-        s.forward(&mut ws, q, x);
-    }
-    out
 }
 
 /// One body over the seeds.
@@ -209,7 +167,7 @@ fn body_looks(
         };
         let cps = learn_by_looking(&body, camera, sizes, &params)?.checkpoints;
         cps.iter()
-            .map(|c| judge(c, &fresh, cfg))
+            .map(|c| c.judge(&fresh, cfg.coverage_samples))
             .collect::<Result<Vec<_>>>()
     };
     type Seed = (Vec<[Judged; 4]>, Vec<Judged>);

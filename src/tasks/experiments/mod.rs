@@ -28,6 +28,7 @@ pub mod recovery_looks;
 pub mod schema;
 pub mod two_robots;
 pub mod world;
+pub mod world_looks;
 
 /// Where an experiment reports its progress: one line at a time.
 pub type Progress<'a> = &'a mut dyn FnMut(&str);

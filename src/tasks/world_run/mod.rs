@@ -13,8 +13,13 @@ use crate::error::{Error, Result};
 use crate::kinematics::Chain;
 use crate::schema::Schema;
 use crate::schema::eval::{ErrorStats, predict};
+mod looking;
 mod recovery;
 mod speed;
+
+pub use self::looking::{
+    WorldLookPoint, WorldLooking, WorldLookingParams, learn_by_looking_in, look_through,
+};
 
 pub use self::recovery::{
     ChangeRecovery, Followed, Recovery, RecoveryParams, RecoveryStream, recovery,
