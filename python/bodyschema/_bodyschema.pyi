@@ -104,7 +104,15 @@ class Looker:
         candidates: int = 1000,
         active: bool = True,
         seed: int = 1,
-    ) -> None: ...
+        focus_points: list[str] | None = None,
+        tolerance: dict[str, float] | None = None,
+        link_radius: float | None = None,
+        camera: dict[str, Any] | None = None,
+    ) -> None:
+        """`link_radius` (m): looks keep the description's links, capsules of that radius, clear
+        of one another. `camera`: `position`, `look_at` (m), `fovy_deg`, `width`, `height`, and
+        optionally `marker_radius` (m) and `margin_px`: looks keep every marker inside that view
+        and, with `link_radius`, not hidden behind a link."""
     def next(self, count: int = 1) -> F64:
         """(count, dof) postures to look from (rad)."""
     def add(self, q: ArrayLike, seen: ArrayLike | None = None) -> None:

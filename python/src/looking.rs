@@ -4,9 +4,11 @@
 #[allow(unused_imports)]
 use super::*;
 use bodyschema::observe::active::LookParams;
+use bodyschema::observe::feasible::{LookCheck, Pinhole, View};
 use bodyschema::observe::looking::{Choice, Looker, LookingParams};
 use bodyschema::schema::prior::Tolerance;
 use bodyschema::schema::uncertainty::{Observability, PointError};
+use bodyschema::world::mjcf::{CameraPlacement, camera_pose};
 use std::sync::Mutex;
 
 /// The predicted error of each point as dicts: `sigma_mm`, `p95_mm`, `unidentified`.
@@ -63,6 +65,70 @@ impl PyLooker {
     }
 }
 
+/// The camera's view as the robot is told it, from a dict of `position` and `look_at` (m, the
+/// base frame), `fovy_deg`, `width` and `height` (pixels), and optionally `marker_radius` (m,
+/// default 0) and `margin_px` (default a twentieth of the smaller side).
+fn view_of(d: &Bound<'_, PyDict>) -> PyResult<View> {
+    let get = |key: &str| -> PyResult<Option<Bound<'_, PyAny>>> { d.get_item(key) };
+    for (k, _) in d.iter() {
+        let key: String = k
+            .extract()
+            .map_err(|_| field_error("camera", "its keys are field names"))?;
+        if ![
+            "position",
+            "look_at",
+            "fovy_deg",
+            "width",
+            "height",
+            "marker_radius",
+            "margin_px",
+        ]
+        .contains(&key.as_str())
+        {
+            return Err(field_error(
+                &format!("camera.{key}"),
+                "not a camera field; give position, look_at, fovy_deg, width, height, \
+                 marker_radius or margin_px",
+            ));
+        }
+    }
+    fn need<'py, T: for<'a> FromPyObject<'a, 'py>>(
+        v: Option<Bound<'py, PyAny>>,
+        key: &str,
+    ) -> PyResult<T> {
+        let v = v.ok_or_else(|| field_error(&format!("camera.{key}"), "missing"))?;
+        v.extract()
+            .map_err(|_| field_error(&format!("camera.{key}"), "not the right kind of value"))
+    }
+    let placement = CameraPlacement {
+        position: need(get("position")?, "position")?,
+        look_at: need(get("look_at")?, "look_at")?,
+        fovy_deg: need(get("fovy_deg")?, "fovy_deg")?,
+        width: need(get("width")?, "width")?,
+        height: need(get("height")?, "height")?,
+    };
+    let camera = camera_pose(&placement).map_err(|e| lib_error("camera", e))?;
+    let margin_px = match get("margin_px")? {
+        Some(v) => need(Some(v), "margin_px")?,
+        None => 0.05 * placement.width.min(placement.height) as f64,
+    };
+    let marker_radius = match get("marker_radius")? {
+        Some(v) => need(Some(v), "marker_radius")?,
+        None => 0.0,
+    };
+    Ok(View {
+        camera,
+        pinhole: Pinhole {
+            width: placement.width,
+            height: placement.height,
+            fovy: placement.fovy_deg.to_radians(),
+        },
+        margin_px,
+        near: 0.05,
+        marker_radius,
+    })
+}
+
 /// The description's tolerances (1σ) from a dict of `zero_offset_deg`, `zero_offset_mm`,
 /// `origin_mm` and `origin_deg` (each optional, 0 by default), checked.
 fn tolerance_of(d: &Bound<'_, PyDict>) -> PyResult<Tolerance> {
@@ -101,8 +167,9 @@ fn tolerance_of(d: &Bound<'_, PyDict>) -> PyResult<Tolerance> {
 impl PyLooker {
     #[new]
     #[pyo3(signature = (body, *, initial=None, batch=Whole(Ok(5)), candidates=Whole(Ok(1000)),
-                        active=true, seed=Whole(Ok(1)), focus_points=None, tolerance=None),
-           text_signature = "(body, *, initial=None, batch=5, candidates=1000, active=True, seed=1, focus_points=None, tolerance=None)")]
+                        active=true, seed=Whole(Ok(1)), focus_points=None, tolerance=None,
+                        link_radius=None, camera=None),
+           text_signature = "(body, *, initial=None, batch=5, candidates=1000, active=True, seed=1, focus_points=None, tolerance=None, link_radius=None, camera=None)")]
     #[allow(clippy::too_many_arguments)]
     pub(super) fn new(
         body: &PyBody,
@@ -113,9 +180,23 @@ impl PyLooker {
         seed: Whole,
         focus_points: Option<Vec<String>>,
         tolerance: Option<Bound<'_, PyDict>>,
+        link_radius: Option<f64>,
+        camera: Option<Bound<'_, PyDict>>,
     ) -> PyResult<PyLooker> {
         let chain = body.body.chain();
         let prior = tolerance.map(|t| tolerance_of(&t)).transpose()?;
+        let check = LookCheck {
+            view: camera.map(|c| view_of(&c)).transpose()?,
+            link_radius,
+        };
+        check.validate().map_err(|e| {
+            let field = if e.to_string().contains("link radius") {
+                "link_radius"
+            } else {
+                "camera"
+            };
+            lib_error(field, e)
+        })?;
         let focus_points = match focus_points {
             Some(_) if !active => {
                 return Err(field_error(
@@ -163,6 +244,7 @@ impl PyLooker {
         let params = LookingParams {
             batch: batch.count("batch")?,
             prior,
+            check,
             ..LookingParams::new(initial, choice, seed)
         };
         let looker = Looker::new(chain, params).map_err(|e| lib_error("body", e))?;

@@ -379,3 +379,35 @@ def test_a_looker_fits_under_the_descriptions_stated_tolerances(ur5):
     with pytest.raises(bodyschema.BodySchemaError) as e:
         bodyschema.Looker(ur5, tolerance={"origin_mm": "two"})
     assert e.value.field == "tolerance.origin_mm"
+
+
+def test_a_looker_keeps_its_looks_in_the_cameras_view_and_its_links_apart(ur5):
+    # A 20° camera: the tool must stay within the half-diagonal of its view, 16.4°, of its axis.
+    pos, at = np.array([1.3, 0.9, 1.0]), np.array([0.0, 0.0, 0.25])
+    cam = {"position": list(pos), "look_at": list(at), "fovy_deg": 20, "width": 640, "height": 480}
+    axis = (at - pos) / np.linalg.norm(at - pos)
+
+    def off_axis_deg(q):
+        d = ur5.fk(q)[:, 0] - pos
+        return np.degrees(np.arccos(d @ axis / np.linalg.norm(d, axis=-1)))
+
+    looker = bodyschema.Looker(ur5, batch=4, candidates=200, seed=3, link_radius=0.03, camera=cam)
+    made = []
+    while looker.looks < 24:
+        for q in looker.next(4):
+            made.append(q)
+            looker.add(q, ur5.true_fk(q))
+    assert off_axis_deg(np.array(made)).max() < 16.4
+    # Babbled without the camera, the tool leaves that view often.
+    free = bodyschema.Looker(ur5, active=False, seed=3).next(100)
+    assert (off_axis_deg(free) > 16.4).sum() >= 20
+    for kw, field in [
+        ({"camera": {**cam, "bogus": 1}}, "camera.bogus"),
+        ({"camera": {k: v for k, v in cam.items() if k != "fovy_deg"}}, "camera.fovy_deg"),
+        ({"camera": {**cam, "width": "wide"}}, "camera.width"),
+        ({"camera": {**cam, "fovy_deg": 0.0}}, "camera"),
+        ({"link_radius": -0.01}, "link_radius"),
+    ]:
+        with pytest.raises(bodyschema.BodySchemaError) as e:
+            bodyschema.Looker(ur5, **kw)
+        assert e.value.field == field, (kw, e.value.field, str(e.value))

@@ -609,6 +609,10 @@ pub struct NextLooksRequest {
     /// the schema sees). With a marker board on the hand, the hand alone.
     #[serde(default)]
     pub focus_points: Option<Vec<String>>,
+    /// The links' radius (mm, above 0 and under 1,000): the postures keep the description's
+    /// links, capsules of this radius, clear of one another. Default: not checked.
+    #[serde(default)]
+    pub link_radius_mm: Option<f64>,
 }
 
 /// One posture to look from.

@@ -1572,6 +1572,32 @@ fn the_service_says_where_to_look_next_and_its_predicted_error_shrinks_with_the_
         json!({ "focus_rad": { j0.clone(): [0.0, 100.0] } }),
         &format!("focus_rad.{j0}"),
     );
+    refused(
+        "next_looks",
+        json!({ "link_radius_mm": -1.0 }),
+        "link_radius_mm",
+    );
+    refused(
+        "next_looks",
+        json!({ "link_radius_mm": 5000.0 }),
+        "link_radius_mm",
+    );
+    // With the links' radius, every posture keeps the description's links apart.
+    let r = ask(
+        &c,
+        &format!("{p}/next_looks"),
+        &json!({ "count": 5, "link_radius_mm": 60.0 }),
+    )
+    .unwrap();
+    let mut cws = real.nominal.workspace();
+    for l in r["looks"].as_array().unwrap() {
+        let q: Vec<f64> = serde_json::from_value(l["q_rad"].clone()).unwrap();
+        assert!(
+            bodyschema::kinematics::clearance::self_clear(&real.nominal, &mut cws, &q, 0.06)
+                .unwrap(),
+            "{q:?} folds the links onto each other"
+        );
+    }
     let mut partial = judged["q_rad"].as_object().unwrap().clone();
     partial.remove(&joints[5]);
     refused(

@@ -9,6 +9,7 @@ use std::collections::BTreeMap;
 use super::Engine;
 use crate::kinematics::Limits;
 use crate::observe::active::{LookParams, next_looks};
+use crate::observe::feasible::LookCheck;
 use crate::schema::uncertainty::Posterior;
 use crate::service::protocol::*;
 
@@ -109,13 +110,38 @@ impl Engine {
             focus_points,
             ..LookParams::default()
         };
+        let configs = self.bodies();
+        let chain = configs[self.full].body.chain();
+        let check = match req.link_radius_mm {
+            None => LookCheck::default(),
+            Some(mm) => {
+                let check = LookCheck {
+                    view: None,
+                    link_radius: Some(mm * 1e-3),
+                };
+                check
+                    .validate()
+                    .map_err(|e| FieldError::new("link_radius_mm", e.to_string()))?;
+                if !chain
+                    .joint_names()
+                    .eq(held.joints.iter().map(String::as_str))
+                {
+                    return Err(FieldError::new(
+                        "link_radius_mm",
+                        "the schema's joints are not the body's chain: its links are not known",
+                    ));
+                }
+                check
+            }
+        };
+        let accept = |q: &[f64]| check.accepts_by(chain, None, q);
         let chosen = next_looks(
             &held.posterior,
             &limits,
             focus.as_deref(),
             count,
             &params,
-            &|_| true,
+            &accept,
         )
         .map_err(|e| FieldError::new("request", e.to_string()))?;
         let looks = chosen
