@@ -466,3 +466,70 @@ fn a_box_out_of_reach_is_pushed_into_it_by_the_other_arm_and_the_fuse_seated() {
         "{alone:?}"
     );
 }
+
+#[test]
+fn looks_chosen_through_mujoco_keep_the_markers_in_view_and_learn_the_body() {
+    use bodyschema::observe::looking::Choice;
+    use bodyschema::tasks::world_run::{WorldLookingParams, learn_by_looking_in};
+    let s = small(ur5());
+    let mut world = s.mujoco().unwrap();
+    let nominal = s.body.nominal.clone();
+    let fresh = babble(
+        &mut world,
+        &nominal,
+        24,
+        9,
+        None,
+        &Settle::default(),
+        &mut |_| true,
+    )
+    .unwrap()
+    .observed;
+    // Babbled without the check, the camera misses a marker in most looks.
+    let plain = babble(
+        &mut world,
+        &nominal,
+        30,
+        3,
+        None,
+        &Settle::default(),
+        &mut |_| true,
+    )
+    .unwrap();
+    let params = WorldLookingParams {
+        checkpoints: vec![30],
+        link_radius: Some(s.scene.link_radius),
+        ..WorldLookingParams::default()
+    };
+    let run = learn_by_looking_in(
+        &mut world,
+        &nominal,
+        Choice::Active(Default::default()),
+        &params,
+        &fresh,
+        &mut |_| true,
+    )
+    .unwrap();
+    let p = &run.points[0];
+    assert_eq!(p.looks, 30);
+    let plain_kept = plain.observed.data.len();
+    eprintln!(
+        "kept {} of 30 chosen, {plain_kept} of 30 babbled; {:.3} mm",
+        p.kept, p.judged.rmse_mm
+    );
+    assert!(
+        p.kept >= plain_kept + 6,
+        "{} of 30 chosen looks saw every marker, {plain_kept} of 30 babbled ones",
+        p.kept
+    );
+    let believed =
+        bodyschema::tasks::world_run::described_positions(&nominal, &fresh.data.q).unwrap();
+    let described = ErrorStats::from_positions(&believed, &fresh.truth).rmse_mm;
+    assert!(
+        p.judged.rmse_mm < described / 20.0,
+        "{} mm against the description's {described} mm",
+        p.judged.rmse_mm
+    );
+    // The camera's view the looks were kept in is the world's own.
+    assert_eq!(world.view().unwrap().pinhole, world.pinhole());
+}
