@@ -172,8 +172,10 @@ pub enum ChangedPart {
     Beyond(usize),
     /// The effector points only (a tool or grasp).
     Tool,
-    /// Everything beyond chain joint `k` turned about that joint's point, with no shift (a link
-    /// bent at its root): three numbers.
+    /// Everything beyond chain joint `k` turned about a point of that joint's axis (a link bent
+    /// at its root): three numbers of turn and two of shift across the axis, for the schema's
+    /// point on the axis need not be the one it turns about (a position-only schema cannot tell
+    /// where along its axis a joint sits).
     Turned(usize),
     /// Chain joint `k`'s encoder slipped: everything beyond it turned about its own axis; one
     /// number.
@@ -181,11 +183,13 @@ pub enum ChangedPart {
 }
 
 impl ChangedPart {
-    /// The numbers of its motion: a rigid motion six, a tool's shift or a turn three, a slip one.
+    /// The numbers of its motion: a rigid motion six, a turn five, a tool's shift three, a slip
+    /// one.
     fn width(self) -> usize {
         match self {
             ChangedPart::Beyond(_) => 6,
-            ChangedPart::Tool | ChangedPart::Turned(_) => 3,
+            ChangedPart::Turned(_) => 5,
+            ChangedPart::Tool => 3,
             ChangedPart::Slipped(_) => 1,
         }
     }
@@ -676,12 +680,7 @@ impl ChainAdapter {
         self.weighing = parts
             .iter()
             .map(|&part| {
-                let spread: Vec<f64> = match part {
-                    ChangedPart::Beyond(_) => vec![turn, turn, turn, shift, shift, shift],
-                    ChangedPart::Tool => vec![shift; 3],
-                    ChangedPart::Turned(_) => vec![turn; 3],
-                    ChangedPart::Slipped(_) => vec![turn],
-                };
+                let spread = prior_spread(part, turn, shift);
                 Hypothesis {
                     part,
                     schema: self.schema.clone(),
@@ -823,17 +822,14 @@ impl ChainAdapter {
     /// `glr_alarm`. It weighs how widely the looks since the onset spread in the change's
     /// numbers (A), not only how many there are.
     fn small_change_onset(&self) -> Option<usize> {
-        let turn = self.params.change_deg.to_radians().powi(-2);
-        let shift = (self.params.change_mm * 1e-3).powi(-2);
+        let turn = self.params.change_deg.to_radians().powi(2);
+        let shift = (self.params.change_mm * 1e-3).powi(2);
         let mut best: Option<(f64, usize)> = None;
         for (p, part) in self.small.iter().enumerate() {
             let d = part.width();
-            let ridge = if *part == ChangedPart::Tool {
-                shift
-            } else {
-                turn
-            };
-            let mut a = DMatrix::identity(d, d) * ridge;
+            let spread = prior_spread(*part, turn, shift);
+            let mut a =
+                DMatrix::from_diagonal(&DVector::from_iterator(d, spread.iter().map(|v| 1.0 / v)));
             let mut b = DVector::zeros(d);
             for (j, e) in self.evidence.iter().enumerate().rev() {
                 a += &e.information[p];
@@ -942,6 +938,25 @@ fn kalman_gain(
     Some((k, (d2 / nu.len() as f64).sqrt(), log_det))
 }
 
+/// How far along its axis from the schema's point a turn's centre is expected (m): about a
+/// link's length.
+const TURN_REACH: f64 = 0.1;
+
+/// The prior variance of each of `part`'s numbers, a turn's `turn` (rad²) and a shift's
+/// `shift` (m²); a turn's shift across its axis is the turn's about a centre within
+/// [`TURN_REACH`].
+fn prior_spread(part: ChangedPart, turn: f64, shift: f64) -> Vec<f64> {
+    match part {
+        ChangedPart::Beyond(_) => vec![turn, turn, turn, shift, shift, shift],
+        ChangedPart::Tool => vec![shift; 3],
+        ChangedPart::Turned(_) => {
+            let across = turn * TURN_REACH * TURN_REACH;
+            vec![turn, turn, turn, across, across]
+        }
+        ChangedPart::Slipped(_) => vec![turn],
+    }
+}
+
 /// The small changes a schema is tested for as they build up: a turn at each turning joint, a
 /// slip of each, and the tool.
 fn small_parts(s: &ChainSchema) -> Vec<ChangedPart> {
@@ -980,7 +995,21 @@ fn motion_map(s: &ChainSchema, part: ChangedPart) -> DMatrix<f64> {
     match part {
         ChangedPart::Beyond(_) => e.fill_with_identity(),
         ChangedPart::Tool => (0..3).for_each(|a| e[(3 + a, a)] = 1.0),
-        ChangedPart::Turned(_) => (0..3).for_each(|a| e[(a, a)] = 1.0),
+        ChangedPart::Turned(k) => {
+            (0..3).for_each(|a| e[(a, a)] = 1.0);
+            // A turn ω about the point c + t·a of the axis is one about c and a shift t·(ω × a),
+            // across the axis.
+            let axis = s.joints[k].axis;
+            let u = axis
+                .cross(&Vector3::x())
+                .try_normalize(1e-6)
+                .unwrap_or_else(|| axis.cross(&Vector3::y()).normalize());
+            let v = axis.cross(&u);
+            for a in 0..3 {
+                e[(3 + a, 3)] = u[a];
+                e[(3 + a, 4)] = v[a];
+            }
+        }
         ChangedPart::Slipped(k) => (0..3).for_each(|a| e[(a, 0)] = s.joints[k].axis[a]),
     }
     e

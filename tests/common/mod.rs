@@ -79,3 +79,15 @@ impl Drop for Killed {
         let _ = self.0.wait();
     }
 }
+
+/// A TX90L whose joints sit off its description (encoders 0.3°, origins 2 mm and 0.3°), seen
+/// at its tcp: a real-body file.
+pub const TX90L_REAL: &str = r#"
+robot = "staubli-tx90l"
+points = ["tcp"]
+seed = 4
+[deviations]
+zero_offset_sigma_deg = 0.3
+origin_sigma_mm = 2.0
+origin_sigma_deg = 0.3
+"#;

@@ -111,15 +111,7 @@ fn a_link_across_the_line_of_sight_hides_a_marker_and_one_beside_it_does_not() {
     assert!(!v.hidden([0.01, 0.0, 0.5], &both, &[], 0.03));
 }
 
-const BODY: &str = r#"
-robot = "staubli-tx90l"
-points = ["tcp"]
-seed = 4
-[deviations]
-zero_offset_sigma_deg = 0.3
-origin_sigma_mm = 2.0
-origin_sigma_deg = 0.3
-"#;
+const BODY: &str = crate::common::TX90L_REAL;
 
 #[test]
 fn every_look_babbled_or_chosen_under_a_view_check_keeps_the_marker_in_view() {

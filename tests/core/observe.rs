@@ -9,15 +9,7 @@ use bodyschema::schema::adapt::{AdaptParams, ChainAdapter};
 use bodyschema::schema::fit::chain_schema_of;
 use std::path::Path;
 
-const BODY: &str = r#"
-robot = "staubli-tx90l"
-points = ["tcp"]
-seed = 4
-[deviations]
-zero_offset_sigma_deg = 0.3
-origin_sigma_mm = 2.0
-origin_sigma_deg = 0.3
-"#;
+const BODY: &str = crate::common::TX90L_REAL;
 
 fn camera(outliers: f64) -> Camera {
     Camera::parse(

@@ -8,15 +8,7 @@ use bodyschema::schema::adapt::{AdaptParams, ChainAdapter, ChangedPart};
 use bodyschema::schema::fit::chain_schema_of;
 use std::path::Path;
 
-const BODY: &str = r#"
-robot = "staubli-tx90l"
-points = ["tcp"]
-seed = 4
-[deviations]
-zero_offset_sigma_deg = 0.3
-origin_sigma_mm = 2.0
-origin_sigma_deg = 0.3
-"#;
+const BODY: &str = crate::common::TX90L_REAL;
 
 fn camera() -> Camera {
     Camera::parse(
@@ -109,4 +101,33 @@ fn a_slipped_encoder_is_back_under_1_mm_sooner_learnt_as_one_number() {
 
 fn body() -> RealBody {
     RealBody::parse(BODY, Path::new("body.toml")).unwrap()
+}
+
+/// A link bent at its root turns about its joint's frame, a point of the joint's axis the schema
+/// cannot place along it (a position-only schema's point on an axis is anywhere on it). Told a
+/// turn at that joint, the follower learns it as a turn about some point of the axis: three
+/// numbers of turn and two of shift across it.
+#[test]
+fn a_bent_link_told_as_a_turn_is_learnt_whatever_the_schemas_point_on_the_axis() {
+    let b = body();
+    let (small, _, check) = followers(&b);
+    let mut bent = b.clone();
+    bent.bend(3, [1.0, 0.0, 0.0], 3.0).unwrap();
+    // Seen after the change with 0.3 mm noise, what is left is the model's, not the camera's.
+    let quiet = Camera::parse(
+        "seed = 2\nangle_deg = 2.0\ndistance_mm = 20.0\nnoise_mm = 0.3\n",
+        "camera.toml",
+    )
+    .unwrap();
+    let mut worst: f64 = 0.0;
+    for seed in 0..4 {
+        let mut f = small.clone();
+        f.expect_change(&[ChangedPart::Turned(2)]).unwrap();
+        let t = track(&mut f, &bent, &quiet, 40, 90 + seed, &check).unwrap();
+        assert!(t.error_mm[0] > 5.0, "the bend shows: {} mm", t.error_mm[0]);
+        worst = worst.max(*t.error_mm.last().unwrap());
+    }
+    eprintln!("worst after 40 looks: {worst:.2} mm");
+    // A turn about the schema's point alone (three numbers) left 0.85 mm here; this, 0.55.
+    assert!(worst < 0.7, "{worst} mm after 40 looks");
 }
