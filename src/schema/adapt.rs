@@ -418,7 +418,8 @@ impl ChainAdapter {
             }
             let part = ChangedPart::Turned(k);
             let g = motion_basis(&self.schema, part, &centre_of(&self.schema, part));
-            change += &g * g.transpose() * turn;
+            let p = DMatrix::from_diagonal(&DVector::from_vec(prior_spread(part, turn, shift)));
+            change += &g * p * g.transpose();
             count += 1.0;
         }
         let g = motion_basis(&self.schema, ChangedPart::Tool, &Vector3::zeros());
