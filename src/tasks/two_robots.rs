@@ -131,21 +131,9 @@ impl Robot {
 }
 
 /// The closest approach of two robots' links over their motions: the smallest distance between
-/// capsule surfaces (mm; < 0 is interpenetration) and when (s).
+/// capsule surfaces (mm; < 0 is interpenetration), when (s), and the closest points on the
+/// surfaces of `a`'s and `b`'s links (world, mm).
 pub fn closest_approach(
-    a: &Robot,
-    ma: &Motion,
-    b: &Robot,
-    mb: &Motion,
-    imagined: bool,
-    dt_s: f64,
-) -> Result<(f64, f64)> {
-    closest_approach_points(a, ma, b, mb, imagined, dt_s).map(|(d, t, _, _)| (d, t))
-}
-
-/// [`closest_approach`] with where it happens: the distance (mm), the time (s), and the
-/// closest points on the surfaces of `a`'s and `b`'s links (world, mm).
-pub fn closest_approach_points(
     a: &Robot,
     ma: &Motion,
     b: &Robot,
@@ -261,8 +249,8 @@ pub fn plan_pair(
 ) -> Result<PairOutcome> {
     let (ma, _) = a.imagine(&a.start, goal_a, tau_s, steps)?;
     let (mb, _) = b.imagine(&b.start, goal_b, tau_s, steps)?;
-    let (p, pt) = closest_approach(a, &ma, b, &mb, true, dt_s)?;
-    let (e, _) = closest_approach(a, &ma, b, &mb, false, dt_s)?;
+    let (p, pt, ..) = closest_approach(a, &ma, b, &mb, true, dt_s)?;
+    let (e, ..) = closest_approach(a, &ma, b, &mb, false, dt_s)?;
     let predicted_collision = p < safety_mm;
     let mut plan = (PairPlan::Together, ma.clone(), mb.clone());
     if predicted_collision {
@@ -280,14 +268,14 @@ pub fn plan_pair(
         };
         options.push((PairPlan::BStays, ma.clone(), still));
         for (name, x, y) in options {
-            let (d, _) = closest_approach(a, &x, b, &y, true, dt_s)?;
+            let (d, ..) = closest_approach(a, &x, b, &y, true, dt_s)?;
             if d >= safety_mm || name == PairPlan::BStays {
                 plan = (name, x, y);
                 break;
             }
         }
     }
-    let (re, _) = closest_approach(a, &plan.1, b, &plan.2, false, dt_s)?;
+    let (re, ..) = closest_approach(a, &plan.1, b, &plan.2, false, dt_s)?;
     Ok(PairOutcome {
         predicted_mm: p,
         predicted_t_s: pt,

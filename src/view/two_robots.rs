@@ -72,7 +72,7 @@ pub fn view(
         for (k, r) in robots.iter().enumerate() {
             add_motion(v, ids[k], model, &r.twin.body.joints, motions[k], layer)?;
         }
-        let (d, t, a, b) = two_robots::closest_approach_points(
+        let (d, t, a, b) = two_robots::closest_approach(
             robots[0], motions[0], robots[1], motions[1], imagined, 0.02,
         )?;
         let m3 = |p: [f64; 3]| [p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3];

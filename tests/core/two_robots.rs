@@ -55,9 +55,9 @@ fn the_cell_is_symmetric_and_the_starts_are_apart() {
         tau_s: 1.0,
         q: vec![r.start.clone()],
     };
-    let (d, _) = closest_approach(&a, &still(&a), &b, &still(&b), false, 0.1).unwrap();
+    let (d, ..) = closest_approach(&a, &still(&a), &b, &still(&b), false, 0.1).unwrap();
     assert!(d > 100.0, "the start postures are {d} mm apart");
-    let (d2, _) = closest_approach(&b, &still(&b), &a, &still(&a), false, 0.1).unwrap();
+    let (d2, ..) = closest_approach(&b, &still(&b), &a, &still(&a), false, 0.1).unwrap();
     assert!((d - d2).abs() < 1e-9);
 }
 

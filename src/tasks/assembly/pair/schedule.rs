@@ -164,7 +164,7 @@ fn approach_at(
     start_s: f64,
 ) -> Result<Approach> {
     let (d, t, pa, pb) =
-        two_robots::closest_approach_points(&cell.inserter, a, &cell.pusher, b, imagined, DT_S)?;
+        two_robots::closest_approach(&cell.inserter, a, &cell.pusher, b, imagined, DT_S)?;
     Ok(Approach {
         distance_mm: d,
         t_s: start_s + t,
