@@ -124,33 +124,7 @@ pub fn write_looks(
         cfg.misstated_size
     );
     for b in &r.bodies {
-        let mut lines: Vec<(f64, Vec<Judged>)> = b.misstated.clone();
-        if let Some((_, runs)) = b.sizes.iter().find(|(n, _)| *n == cfg.misstated_size) {
-            lines.push((1.0, runs.iter().map(|r| r[2]).collect()));
-        }
-        lines.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for (f, runs) in &lines {
-            let (m, w) = median_max(runs, |j| j.rmse_mm);
-            let (c, _) = median_max(runs, |j| j.coverage);
-            let (p, _) = median_max(runs, |j| j.predicted_mm);
-            md += &format!(
-                "| {} | {f}× ({}) | **{m:.3}** ({w:.3}) mm | {:.1} % | {p:.3} mm |\n",
-                b.label,
-                stated(&b.tolerance.scaled(*f)),
-                100.0 * c
-            );
-            if *f != 1.0 {
-                for (seed, j) in runs.iter().enumerate() {
-                    row(
-                        b.label,
-                        cfg.misstated_size,
-                        seed,
-                        &format!("active, prior x{f}"),
-                        j,
-                    );
-                }
-            }
-        }
+        misstated_rows(cfg, b, &mut md, &mut row);
     }
     let per_body = |f: &dyn Fn(&BodyLooks) -> String| {
         r.bodies
@@ -171,4 +145,41 @@ pub fn write_looks(
     dir.write("looks.md", &md)?;
     dir.write("looks.csv", &csv.finish())?;
     Ok(())
+}
+
+/// The mis-stated tolerance's rows of body `b`, the stated one among them; `row` takes each
+/// mis-stated run's CSV line.
+fn misstated_rows(
+    cfg: &LooksConfig,
+    b: &BodyLooks,
+    md: &mut String,
+    row: &mut dyn FnMut(&str, usize, usize, &str, &Judged),
+) {
+    let mut lines: Vec<(f64, Vec<Judged>)> = b.misstated.clone();
+    if let Some((_, runs)) = b.sizes.iter().find(|(n, _)| *n == cfg.misstated_size) {
+        lines.push((1.0, runs.iter().map(|r| r[2]).collect()));
+    }
+    lines.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (f, runs) in &lines {
+        let (m, w) = median_max(runs, |j| j.rmse_mm);
+        let (c, _) = median_max(runs, |j| j.coverage);
+        let (p, _) = median_max(runs, |j| j.predicted_mm);
+        *md += &format!(
+            "| {} | {f}× ({}) | **{m:.3}** ({w:.3}) mm | {:.1} % | {p:.3} mm |\n",
+            b.label,
+            stated(&b.tolerance.scaled(*f)),
+            100.0 * c
+        );
+        if *f != 1.0 {
+            for (seed, j) in runs.iter().enumerate() {
+                row(
+                    b.label,
+                    cfg.misstated_size,
+                    seed,
+                    &format!("active, prior x{f}"),
+                    j,
+                );
+            }
+        }
+    }
 }
