@@ -108,25 +108,20 @@ fn view_of(d: &Bound<'_, PyDict>) -> PyResult<View> {
         height: need(get("height")?, "height")?,
     };
     let camera = camera_pose(&placement).map_err(|e| lib_error("camera", e))?;
-    let margin_px = match get("margin_px")? {
-        Some(v) => need(Some(v), "margin_px")?,
-        None => 0.05 * placement.width.min(placement.height) as f64,
-    };
     let marker_radius = match get("marker_radius")? {
         Some(v) => need(Some(v), "marker_radius")?,
         None => 0.0,
     };
-    Ok(View {
-        camera,
-        pinhole: Pinhole {
-            width: placement.width,
-            height: placement.height,
-            fovy: placement.fovy_deg.to_radians(),
-        },
-        margin_px,
-        near: 0.05,
-        marker_radius,
-    })
+    let pinhole = Pinhole {
+        width: placement.width,
+        height: placement.height,
+        fovy: placement.fovy_deg.to_radians(),
+    };
+    let mut view = View::of_camera(camera, pinhole, marker_radius);
+    if let Some(v) = get("margin_px")? {
+        view.margin_px = need(Some(v), "margin_px")?;
+    }
+    Ok(view)
 }
 
 /// The description's tolerances (1σ) from a dict of `zero_offset_deg`, `zero_offset_mm`,

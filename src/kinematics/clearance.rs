@@ -143,20 +143,21 @@ pub fn links(chain: &Chain, ws: &ChainWorkspace, points: &[f64], r: f64) -> Vec<
     links
 }
 
+/// Whether `links`, capsules of radius `r` (m), are clear of one another: no two that do not
+/// meet at a joint are closer than `2r`.
+pub fn links_clear(links: &[Link], r: f64) -> bool {
+    links.iter().enumerate().all(|(a, la)| {
+        links[a + 1..].iter().all(|lb| {
+            la.at.abs_diff(lb.at) <= 1
+                || segment_segment_distance(la.from, la.to, lb.from, lb.to) >= 2.0 * r
+        })
+    })
+}
+
 /// Whether `chain`'s links ([`links`]), capsules of radius `r` (m), are clear of one another at
-/// `q`: no two that do not meet at a joint are closer than `2r`.
+/// `q` ([`links_clear`]).
 pub fn self_clear(chain: &Chain, ws: &mut ChainWorkspace, q: &[f64], r: f64) -> Result<bool> {
     let mut points = vec![0.0; chain.n_outputs()];
     chain.positions(ws, q, &mut points)?;
-    let links = links(chain, ws, &points, r);
-    for (a, la) in links.iter().enumerate() {
-        for lb in &links[a + 1..] {
-            if la.at.abs_diff(lb.at) > 1
-                && segment_segment_distance(la.from, la.to, lb.from, lb.to) < 2.0 * r
-            {
-                return Ok(false);
-            }
-        }
-    }
-    Ok(true)
+    Ok(links_clear(&links(chain, ws, &points, r), r))
 }

@@ -1,12 +1,13 @@
 //! Which postures a look may be made from: every marker inside the camera's view, where the
 //! schema so far puts it, and the body clear of itself, as its description's links lie.
-//! The links are the description's, as [`self_clear`] lays them out.
+//!
+//! The links are the description's, as [`links`] lays them out.
 
 use nalgebra::{Isometry3, Point3};
 
 use crate::error::{Error, Result};
 use crate::kinematics::clearance::{
-    Link, P3, dist, lerp, links, segment_segment_closest, segment_segment_distance, self_clear,
+    Link, P3, dist, lerp, links, links_clear, segment_segment_closest, segment_segment_distance,
 };
 use crate::kinematics::{Chain, ChainWorkspace};
 use crate::schema::ChainSchema;
@@ -76,6 +77,20 @@ pub struct View {
 }
 
 impl View {
+    /// The view of a camera at `camera` (base frame) with intrinsics `pinhole`, of markers of
+    /// radius `marker_radius` (m): a marker must project a twentieth of the smaller side in from
+    /// the border (the detector refuses one touching it; this leaves room for its own image and
+    /// the schema's error), and lie at least 5 cm in front.
+    pub fn of_camera(camera: Isometry3<f64>, pinhole: Pinhole, marker_radius: f64) -> View {
+        View {
+            camera,
+            pinhole,
+            margin_px: 0.05 * pinhole.width.min(pinhole.height) as f64,
+            near: 0.05,
+            marker_radius,
+        }
+    }
+
     /// Whether the base-frame point `p` (m) projects at least `margin_px` inside the image, no
     /// nearer than `near`.
     pub fn sees(&self, p: &[f64]) -> bool {
@@ -108,10 +123,6 @@ impl View {
             let len = dist(from, to);
             (len > reach).then(|| lerp(from, to, 1.0 - reach / len))
         };
-        let blocks = |a: P3, b: P3| {
-            let (d, _, on_link) = segment_segment_closest(eye, m, a, b);
-            d < reach && dist(eye, on_link) < depth
-        };
         let by_link = links.iter().any(|l| {
             let (mut a, mut b) = (l.from, l.to);
             for _ in 0..2 {
@@ -123,12 +134,14 @@ impl View {
                 }
                 std::mem::swap(&mut a, &mut b);
             }
-            blocks(a, b)
+            let (d, _, on_link) = segment_segment_closest(eye, m, a, b);
+            d < reach && dist(eye, on_link) < depth
         });
+        // Two markers' images overlap where the sight line passes within two radii.
         let by_marker = markers.chunks_exact(3).any(|o| {
             let o = [o[0], o[1], o[2]];
             o != m
-                && blocks(o, o)
+                && dist(eye, o) < depth
                 && segment_segment_distance(eye, m, o, o) < 2.0 * self.marker_radius
         });
         by_link || by_marker
@@ -198,34 +211,17 @@ impl LookCheck {
         let Some(r) = self.link_radius else {
             return true;
         };
-        if !self_clear(chain, ws, q, r).unwrap_or(false) {
+        let mut points = vec![0.0; chain.n_outputs()];
+        if chain.positions(ws, q, &mut points).is_err() {
             return false;
         }
-        match &self.view {
-            Some(v) => {
-                let mut points = vec![0.0; chain.n_outputs()];
-                if chain.positions(ws, q, &mut points).is_err() {
-                    return false;
-                }
-                // A body's joint is a sphere of the links' radius in the world's model.
-                let mut links = links(chain, ws, &points, r);
-                let joints: Vec<Link> = links
-                    .iter()
-                    .flat_map(|l| {
-                        [l.from, l.to].map(|p| Link {
-                            from: p,
-                            to: p,
-                            at: l.at,
-                        })
-                    })
-                    .collect();
-                links.extend(joints);
+        let links = links(chain, ws, &points, r);
+        links_clear(&links, r)
+            && self.view.as_ref().is_none_or(|v| {
                 markers
                     .chunks_exact(3)
                     .all(|m| !v.hidden([m[0], m[1], m[2]], markers, &links, r))
-            }
-            None => true,
-        }
+            })
     }
 
     /// [`LookCheck::accepts`] with the markers where `schema` puts them, or the description

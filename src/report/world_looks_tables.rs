@@ -6,6 +6,7 @@ use super::looks_tables::median_max;
 use super::{Csv, ReportDir};
 use crate::error::Result;
 use crate::tasks::experiments::world_looks::{WorldLooksConfig, WorldLooksResult};
+use crate::tasks::world_run::WorldLookPoint;
 
 const CHOICES: [&str; 2] = ["active", "random"];
 
@@ -73,26 +74,22 @@ pub fn write_world_looks(
             if a.is_empty() || r.is_empty() {
                 continue;
             }
-            let kept = |c: usize| {
-                let mut v: Vec<usize> = w
-                    .runs
-                    .iter()
-                    .filter_map(|run| run[c].iter().find(|p| p.looks == size).map(|p| p.kept))
-                    .collect();
+            let kept = |points: &[&WorldLookPoint]| {
+                let mut v: Vec<usize> = points.iter().map(|p| p.kept).collect();
                 v.sort_unstable();
                 v[v.len() / 2]
             };
-            let (am, aw) = median_max(&a, |j| j.rmse_mm);
-            let (rm, rw) = median_max(&r, |j| j.rmse_mm);
-            let (ac, _) = median_max(&a, |j| j.coverage);
-            let (rc, _) = median_max(&r, |j| j.coverage);
-            let (plan, _) = median_max(&a, |j| j.plan_ms);
+            let (am, aw) = median_max(&a, |p| p.judged.rmse_mm);
+            let (rm, rw) = median_max(&r, |p| p.judged.rmse_mm);
+            let (ac, _) = median_max(&a, |p| p.judged.coverage);
+            let (rc, _) = median_max(&r, |p| p.judged.coverage);
+            let (plan, _) = median_max(&a, |p| p.judged.plan_ms);
             md += &format!(
                 "| {} | {size} | {am:.3} ({aw:.3}) mm | {rm:.3} ({rw:.3}) mm | {:.2}× | {} / {} | {:.1} / {:.1} % | {plan:.1} |\n",
                 w.name,
                 rm / am,
-                kept(0),
-                kept(1),
+                kept(&a),
+                kept(&r),
                 100.0 * ac,
                 100.0 * rc,
             );

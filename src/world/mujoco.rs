@@ -325,19 +325,16 @@ impl World for MujocoWorld {
     }
 
     fn view(&self) -> Option<View> {
-        // The detector refuses a marker whose blob touches the border: a planned marker sits
-        // a twentieth of the image inside it, for its own size and the schema's error.
-        Some(View {
-            camera: self.spec.stated_camera,
-            pinhole: self.pinhole,
-            margin_px: 0.05 * self.pinhole.width.min(self.pinhole.height) as f64,
-            near: 0.05,
-            marker_radius: self
-                .geoms
-                .iter()
-                .map(|&g| self.data.model().geom_size()[g][0])
-                .fold(0.0, f64::max),
-        })
+        let radius = self
+            .geoms
+            .iter()
+            .map(|&g| self.data.model().geom_size()[g][0])
+            .fold(0.0, f64::max);
+        Some(View::of_camera(
+            self.spec.stated_camera,
+            self.pinhole,
+            radius,
+        ))
     }
 
     fn markers(&self) -> &[String] {

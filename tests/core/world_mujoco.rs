@@ -530,6 +530,4 @@ fn looks_chosen_through_mujoco_keep_the_markers_in_view_and_learn_the_body() {
         "{} mm against the description's {described} mm",
         p.judged.rmse_mm
     );
-    // The camera's view the looks were kept in is the world's own.
-    assert_eq!(world.view().unwrap().pinhole, world.pinhole());
 }

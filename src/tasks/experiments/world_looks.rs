@@ -6,7 +6,6 @@
 
 use super::Progress;
 use crate::error::Result;
-use crate::observe::looking::Judged;
 use crate::tasks::world_run::WorldLookPoint;
 
 /// What the report runs.
@@ -67,12 +66,12 @@ pub struct WorldLooksResult {
 }
 
 impl WorldLooksResult {
-    /// Per size, over the seeds: the active runs' and the random runs' judgements.
-    pub fn at(&self, size: usize) -> [Vec<Judged>; 2] {
+    /// The checkpoints at `size` looks over the seeds: the active runs', then the random runs'.
+    pub fn at(&self, size: usize) -> [Vec<&WorldLookPoint>; 2] {
         let pick = |c: usize| {
             self.runs
                 .iter()
-                .filter_map(|r| r[c].iter().find(|p| p.looks == size).map(|p| p.judged))
+                .filter_map(|r| r[c].iter().find(|p| p.looks == size))
                 .collect()
         };
         [pick(0), pick(1)]
