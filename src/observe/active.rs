@@ -337,8 +337,9 @@ fn gain(j: &DMatrix<f64>, p: &DMatrix<f64>, w: &DMatrix<f64>, noise2: f64) -> f6
 
 /// The posture to look from next while the online follower watches the body for a change: the
 /// one of `params.candidates` drawn within `limits` (and taken by `accept`) where a look tells
-/// `adapter` most ([`ChainAdapter::look_values`]): while a change is weighed, where its likely
-/// hypotheses disagree most against their spread; otherwise where a small change would show.
+/// `adapter` most ([`ChainAdapter::look_values`]): while a change is weighed, where it most
+/// reduces the expected error of `params.focus_points` over `params.focus_postures` drawn in the
+/// limits; otherwise where a small change would show.
 pub fn next_look_following(
     adapter: &ChainAdapter,
     limits: &[Limits],
@@ -348,12 +349,11 @@ pub fn next_look_following(
     params.validate()?;
     check_ranges("limits", limits, adapter.schema().dof())?;
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0xf0110);
+    let range: Vec<Vec<f64>> = (0..params.focus_postures)
+        .map(|_| uniform_in(&mut rng, limits))
+        .collect();
     let mut candidates = draw_candidates(&mut rng, limits, params.candidates, accept)?;
-    let values: Vec<f64> = candidates
-        .par_chunks(16)
-        .map(|c| adapter.look_values(c))
-        .collect::<Result<Vec<_>>>()?
-        .concat();
+    let values = adapter.look_values(&candidates, &range, &params.focus_points)?;
     let best = values
         .iter()
         .enumerate()

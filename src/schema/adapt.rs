@@ -26,6 +26,7 @@
 //!   many there are; past `glr_alarm` the change is weighed from that onset.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::chain::{ChainSchema, ChainSchemaWorkspace, UnitKind};
@@ -382,27 +383,60 @@ impl ChainAdapter {
             .map_or(&self.schema, |h| &h.schema)
     }
 
-    /// How much a look from each posture of `candidates` would tell the follower now (nats;
-    /// larger tells more). While a change is weighed: how far the likely hypotheses' predictions
-    /// there lie apart against their spread, and how much the look would narrow each one's
-    /// numbers. Otherwise: how much it would narrow the schema's numbers and those of a small
-    /// change anywhere, so that a change shows soonest.
-    pub fn look_values(&self, candidates: &[Vec<f64>]) -> Result<Vec<f64>> {
-        let n = self.schema.dof();
-        if let Some(q) = candidates
-            .iter()
-            .find(|q| q.len() != n || q.iter().any(|v| !v.is_finite()))
-        {
-            return Err(Error::Invalid(format!(
-                "a candidate look takes {n} finite joint values, got {q:?}"
-            )));
-        }
+    /// How much a look from each posture of `candidates` would tell the follower now (larger
+    /// tells more). While a change is weighed: how much the look would take off the expected
+    /// squared error (m²) of the `focus_points` (every point when empty) over the postures of
+    /// `range`, through each likely hypothesis's numbers and by telling apart those that
+    /// predict the range differently. Otherwise (nats): how much it would narrow the schema's
+    /// numbers and those of a small change anywhere, so that a change shows soonest.
+    pub fn look_values(
+        &self,
+        candidates: &[Vec<f64>],
+        range: &[Vec<f64>],
+        focus_points: &[usize],
+    ) -> Result<Vec<f64>> {
+        self.check_postures(candidates)?;
+        let focus_rows = self.focus_rows(range, focus_points)?;
         let r = (self.params.noise_mm * 1e-3).powi(2);
         Ok(if self.weighing.is_empty() {
             self.quiet_values(candidates, r)
         } else {
-            self.weighing_values(candidates, r)
+            self.weighing_values(candidates, range, &focus_rows, r)
         })
+    }
+
+    /// Check each posture has the schema's joints, all finite.
+    fn check_postures(&self, postures: &[Vec<f64>]) -> Result<()> {
+        let n = self.schema.dof();
+        match postures
+            .iter()
+            .find(|q| q.len() != n || q.iter().any(|v| !v.is_finite()))
+        {
+            Some(q) => Err(Error::Invalid(format!(
+                "a posture takes {n} finite joint values, got {q:?}"
+            ))),
+            None => Ok(()),
+        }
+    }
+
+    /// The rows of `focus_points` (none: every row) once `range` and the points are checked.
+    fn focus_rows(&self, range: &[Vec<f64>], focus_points: &[usize]) -> Result<Vec<usize>> {
+        self.check_postures(range)?;
+        if range.is_empty() {
+            return Err(Error::Invalid(
+                "looks: give at least one posture of the range to judge the error over".into(),
+            ));
+        }
+        let points = self.schema.n_outputs() / 3;
+        if let Some(k) = focus_points.iter().find(|&&k| k >= points) {
+            return Err(Error::Invalid(format!(
+                "looks: focus point {k} of a schema of {points} points"
+            )));
+        }
+        Ok(focus_points
+            .iter()
+            .flat_map(|&k| 3 * k..3 * k + 3)
+            .collect())
     }
 
     /// [`ChainAdapter::look_values`] while no change is weighed.
@@ -425,11 +459,11 @@ impl ChainAdapter {
         let g = motion_basis(&self.schema, ChangedPart::Tool, &Vector3::zeros());
         change += &g * g.transpose() * shift;
         let spread = &self.cov + change / (count + 1.0);
-        let mut ws = self.schema.workspace();
-        let (mut x, mut rows) = (vec![0.0; m], vec![0.0; m * np]);
         candidates
-            .iter()
+            .par_iter()
             .map(|q| {
+                let mut ws = self.schema.workspace();
+                let (mut x, mut rows) = (vec![0.0; m], vec![0.0; m * np]);
                 self.schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
                 let h = DMatrix::from_row_slice(m, np, &rows);
                 log_det_over(&h * &spread * h.transpose(), r)
@@ -437,12 +471,13 @@ impl ChainAdapter {
             .collect()
     }
 
-    /// [`ChainAdapter::look_values`] while a change is weighed: the likely hypotheses (within
-    /// e⁻¹⁰ of the likeliest, at most eight), each weighed by its likelihood.
-    fn weighing_values(&self, candidates: &[Vec<f64>], r: f64) -> Vec<f64> {
+    /// The likely hypotheses while a change is weighed (within e⁻¹⁰ of the likeliest, at most
+    /// eight), their weights (their likelihoods, summing to 1) and each one's map from its
+    /// numbers to the schema's.
+    fn live(&self) -> (Vec<&Hypothesis>, Vec<f64>, Vec<DMatrix<f64>>) {
         let mut live: Vec<&Hypothesis> = self.weighing.iter().collect();
         live.sort_by(|a, b| a.score.total_cmp(&b.score));
-        let best = live[0].score;
+        let best = live.first().map_or(0.0, |h| h.score);
         live.retain(|h| h.score - best < 20.0);
         live.truncate(8);
         let mut w: Vec<f64> = live
@@ -451,39 +486,169 @@ impl ChainAdapter {
             .collect();
         let total: f64 = w.iter().sum();
         w.iter_mut().for_each(|v| *v /= total);
-        let bases: Vec<DMatrix<f64>> = live
+        let bases = live
             .iter()
             .map(|h| motion_basis(&h.schema, h.part, &centre_of(&h.schema, h.part)))
             .collect();
+        (live, w, bases)
+    }
+
+    /// Each live hypothesis's prediction at `q` and its Jacobian in the hypothesis's numbers.
+    fn predict_live(
+        &self,
+        live: &[&Hypothesis],
+        bases: &[DMatrix<f64>],
+        q: &[f64],
+    ) -> Vec<(DVector<f64>, DMatrix<f64>)> {
         let (m, np) = (self.schema.n_outputs(), self.schema.n_params());
         let mut ws = self.schema.workspace();
         let (mut x, mut rows) = (vec![0.0; m], vec![0.0; m * np]);
-        candidates
+        live.iter()
+            .zip(bases)
+            .map(|(h, g)| {
+                h.schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
+                (
+                    DVector::from_column_slice(&x),
+                    DMatrix::from_row_slice(m, np, &rows) * g,
+                )
+            })
+            .collect()
+    }
+
+    /// Over `range`: each live hypothesis's weight on its numbers (the mean over the range of
+    /// the focus rows' JᵀJ), and each pair's mean squared disagreement at the focus points.
+    fn over_range(
+        &self,
+        live: &[&Hypothesis],
+        bases: &[DMatrix<f64>],
+        range: &[Vec<f64>],
+        focus_rows: &[usize],
+    ) -> (Vec<DMatrix<f64>>, DMatrix<f64>) {
+        let k = live.len();
+        let rows = |v: &DMatrix<f64>| {
+            if focus_rows.is_empty() {
+                v.clone()
+            } else {
+                v.select_rows(focus_rows)
+            }
+        };
+        let at: Vec<Vec<(DVector<f64>, DMatrix<f64>)>> = range
+            .par_iter()
+            .map(|q| self.predict_live(live, bases, q))
+            .collect();
+        let mut weight: Vec<DMatrix<f64>> = live
             .iter()
+            .map(|h| DMatrix::zeros(h.cov.nrows(), h.cov.nrows()))
+            .collect();
+        let mut apart = DMatrix::<f64>::zeros(k, k);
+        for here in &at {
+            for (a, (mu_a, hg_a)) in here.iter().enumerate() {
+                let jf = rows(hg_a);
+                weight[a] += jf.transpose() * jf;
+                for (b, (mu_b, _)) in here.iter().enumerate().skip(a + 1) {
+                    let d = DMatrix::from_column_slice(mu_a.len(), 1, (mu_a - mu_b).as_slice());
+                    apart[(a, b)] += rows(&d).norm_squared();
+                }
+            }
+        }
+        let count = range.len().max(1) as f64;
+        weight.iter_mut().for_each(|v| *v /= count);
+        (weight, apart / count)
+    }
+
+    /// The error the follower expects of the `focus_points` (every point when empty) over the
+    /// postures of `range` (mm, RMS over the postures and points): from the spread of the
+    /// schema's numbers, and while a change is weighed, of each likely hypothesis's numbers and
+    /// of their disagreement, each weighed by its likelihood. It does not count what the
+    /// schema got wrong before the follower started (the fit's own error is in its prior).
+    pub fn expected_error_mm(&self, range: &[Vec<f64>], focus_points: &[usize]) -> Result<f64> {
+        let focus_rows = self.focus_rows(range, focus_points)?;
+        let points = if focus_points.is_empty() {
+            self.schema.n_outputs() / 3
+        } else {
+            focus_points.len()
+        };
+        let mean_square = if self.weighing.is_empty() {
+            let weight = self.quiet_weight(range, &focus_rows);
+            (weight * &self.cov).trace()
+        } else {
+            let (live, w, bases) = self.live();
+            let (weight, apart) = self.over_range(&live, &bases, range, &focus_rows);
+            let mut e = 0.0;
+            for (a, h) in live.iter().enumerate() {
+                e += w[a] * (&weight[a] * &h.cov).trace();
+                for b in a + 1..live.len() {
+                    e += w[a] * w[b] * apart[(a, b)];
+                }
+            }
+            e
+        };
+        Ok((mean_square.max(0.0) / points as f64).sqrt() * 1e3)
+    }
+
+    /// The mean over `range` of the focus rows' JᵀJ in the schema's numbers.
+    fn quiet_weight(&self, range: &[Vec<f64>], focus_rows: &[usize]) -> DMatrix<f64> {
+        let (m, np) = (self.schema.n_outputs(), self.schema.n_params());
+        range
+            .par_iter()
             .map(|q| {
-                let predicted: Vec<(DVector<f64>, DMatrix<f64>)> = live
-                    .iter()
-                    .zip(&bases)
-                    .map(|(h, g)| {
-                        h.schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
-                        let hg = DMatrix::from_row_slice(m, np, &rows) * g;
-                        (
-                            DVector::from_column_slice(&x),
-                            &hg * &h.cov * hg.transpose(),
-                        )
-                    })
-                    .collect();
+                let mut ws = self.schema.workspace();
+                let (mut x, mut rows) = (vec![0.0; m], vec![0.0; m * np]);
+                self.schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
+                let h = DMatrix::from_row_slice(m, np, &rows);
+                let jf = if focus_rows.is_empty() {
+                    h
+                } else {
+                    h.select_rows(focus_rows)
+                };
+                jf.transpose() * jf
+            })
+            .reduce(|| DMatrix::zeros(np, np), |a, b| a + b)
+            / range.len().max(1) as f64
+    }
+
+    /// [`ChainAdapter::look_values`] while a change is weighed: what a look takes off
+    /// [`ChainAdapter::expected_error_mm`]'s mean square (m², summed over the focus points).
+    /// Each likely hypothesis's share is exact for its linearised filter (I-optimal in its
+    /// numbers); a pair's disagreement counts in so far as the look tells the two apart (the
+    /// Bhattacharyya bound e^(−D/8) of their separation D at the look), so hypotheses that
+    /// predict the range alike (nested ones at one joint) are not worth telling apart.
+    fn weighing_values(
+        &self,
+        candidates: &[Vec<f64>],
+        range: &[Vec<f64>],
+        focus_rows: &[usize],
+        r: f64,
+    ) -> Vec<f64> {
+        let (live, w, bases) = self.live();
+        let (weight, apart) = self.over_range(&live, &bases, range, focus_rows);
+        let m = self.schema.n_outputs();
+        candidates
+            .par_iter()
+            .map(|q| {
+                let at = self.predict_live(&live, &bases, q);
                 let mut value = 0.0;
-                for (a, (mu_a, c_a)) in predicted.iter().enumerate() {
-                    value += w[a] * log_det_over(c_a.clone(), r);
-                    for (b, (mu_b, c_b)) in predicted.iter().enumerate().skip(a + 1) {
-                        let mut s = c_a + c_b;
+                for (a, ((mu_a, hg_a), h)) in at.iter().zip(&live).enumerate() {
+                    let hc = hg_a * &h.cov;
+                    let mut s = &hc * hg_a.transpose();
+                    for i in 0..m {
+                        s[(i, i)] += r;
+                    }
+                    let Some(chol) = s.clone().cholesky() else {
+                        continue;
+                    };
+                    // trace(W C Hᵀ S⁻¹ H C): what the look takes off trace(W C).
+                    let taken = hc.transpose() * chol.solve(&hc);
+                    value += w[a] * (&weight[a] * taken).trace();
+                    for (b, ((mu_b, hg_b), hb)) in at.iter().zip(&live).enumerate().skip(a + 1) {
+                        let mut sab = &s + hg_b * &hb.cov * hg_b.transpose();
                         for i in 0..m {
-                            s[(i, i)] += 2.0 * r;
+                            sab[(i, i)] += r;
                         }
                         let d = mu_a - mu_b;
-                        if let Some(chol) = s.cholesky() {
-                            value += w[a] * w[b] * d.dot(&chol.solve(&d));
+                        if let Some(chol) = sab.cholesky() {
+                            let sep = d.dot(&chol.solve(&d));
+                            value += w[a] * w[b] * apart[(a, b)] * (1.0 - (-sep / 8.0).exp());
                         }
                     }
                 }

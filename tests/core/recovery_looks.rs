@@ -131,3 +131,87 @@ fn a_bent_link_told_as_a_turn_is_learnt_whatever_the_schemas_point_on_the_axis()
     // A turn about the schema's point alone (three numbers) left 0.85 mm here; this, 0.55.
     assert!(worst < 0.7, "{worst} mm after 40 looks");
 }
+
+/// While a change is weighed, a look's value (`ChainAdapter::look_values`) is what the look
+/// takes off the follower's expected error at the effector over the range
+/// (`expected_error_mm`, squared): exact for one hypothesis, checked by making the look. Looks
+/// chosen by it (`next_look_following`) leave a smaller expected error than looks at random.
+#[test]
+fn a_looks_value_is_what_it_takes_off_the_expected_error_at_the_effector() {
+    use bodyschema::observe::active::{LookParams, next_look_following};
+    let b = body().with_marker_board(50.0).unwrap();
+    let seen = babble_seen(&b, &camera(), 200, 1, None).unwrap();
+    let SchemaMap::Chain(c) = chain_schema_of(&seen.data, Some(&b.nominal)).unwrap().map else {
+        panic!("a chain schema")
+    };
+    let params = AdaptParams {
+        small_changes: true,
+        ..AdaptParams::default()
+    };
+    let mut start = ChainAdapter::after_fit(c, params, &seen.data.q, &seen.data.x).unwrap();
+    start.expect_change(&[ChangedPart::Turned(2)]).unwrap();
+    let (n, m) = (b.nominal.dof(), b.nominal.n_outputs());
+    let draw = |samples, seed| -> Vec<Vec<f64>> {
+        let q = babble(
+            &b.nominal,
+            &BabbleParams {
+                samples,
+                seed,
+                ..BabbleParams::default()
+            },
+        )
+        .unwrap()
+        .q;
+        q.chunks_exact(n).map(<[f64]>::to_vec).collect()
+    };
+    let range = draw(100, 77);
+    let focus = [0];
+    // Seen where the follower predicts: the look narrows its numbers and moves none.
+    let look = |f: &mut ChainAdapter, q: &[f64]| {
+        let mut ws = f.schema().workspace();
+        let mut x = vec![0.0; m];
+        f.schema().forward(&mut ws, q, &mut x);
+        f.observe(q, &x).unwrap();
+    };
+    for q in draw(5, 5) {
+        let mut f = start.clone();
+        let before = f.expected_error_mm(&range, &focus).unwrap();
+        let value = f
+            .look_values(std::slice::from_ref(&q), &range, &focus)
+            .unwrap()[0];
+        look(&mut f, &q);
+        let after = f.expected_error_mm(&range, &focus).unwrap();
+        let taken = (before.powi(2) - after.powi(2)) * 1e-6;
+        assert!(value > 0.0 && after < before, "{before} → {after} mm");
+        assert!(
+            (value - taken).abs() < 1e-6 * taken,
+            "valued {value:e} m², took {taken:e} m²"
+        );
+    }
+    let limits = b.nominal.limits();
+    let mut ratios = Vec::new();
+    for seed in 0..4u64 {
+        let (mut chosen, mut random) = (start.clone(), start.clone());
+        for (i, q) in draw(6, 9 + seed).iter().enumerate() {
+            let lp = LookParams {
+                candidates: 200,
+                seed: 100 * seed + i as u64,
+                focus_points: focus.to_vec(),
+                ..LookParams::default()
+            };
+            let best = next_look_following(&chosen, &limits, &lp, &|_| true).unwrap();
+            look(&mut chosen, &best);
+            look(&mut random, q);
+        }
+        ratios.push(
+            chosen.expected_error_mm(&range, &focus).unwrap()
+                / random.expected_error_mm(&range, &focus).unwrap(),
+        );
+    }
+    eprintln!("expected error after 6 looks, chosen / random: {ratios:.3?}");
+    // 0.81–0.95 when written: with a board every posture sees a turn well.
+    assert!(
+        ratios.iter().all(|r| *r < 1.0),
+        "chosen / random {ratios:?}"
+    );
+}

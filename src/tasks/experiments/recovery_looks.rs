@@ -250,8 +250,14 @@ fn follow_stream(
     for i in 0..cfg.after_looks {
         let q = if active {
             let t = std::time::Instant::now();
+            // A board's markers are seen to learn the effector, where the error is judged.
             let lp = LookParams {
                 seed: seed.wrapping_mul(1000).wrapping_add(i as u64),
+                focus_points: if cfg.board_mm.is_some() {
+                    vec![0]
+                } else {
+                    Vec::new()
+                },
                 ..cfg.look.clone()
             };
             let q = next_look_following(&f, &limits, &lp, &|_| true)?;
