@@ -35,7 +35,8 @@ pub fn write_world_looks(
          over fresh babbled looks that showed every marker, against the true markers; median \
          (worst) over {} seeds. Kept: looks that showed every marker (median). Coverage: the \
          share of the fresh points, pooled over the seeds, whose true error lies within the \
-         schema's own predicted 95 % radius.\n\n\
+         schema's own predicted 95 % radius, ± its standard error over the seeds (a seed's \
+         points share one schema, so the seeds, not the points, are the independent draws).\n\n\
          | world | looks | active | random | random / active | kept active / random | coverage active / random | ms to choose a look (active) |\n\
          |---|---|---|---|---|---|---|---|\n",
         cfg.batch, cfg.seeds,
@@ -81,23 +82,38 @@ pub fn write_world_looks(
             };
             let (am, aw) = median_max(&a, |p| p.judged.rmse_mm);
             let (rm, rw) = median_max(&r, |p| p.judged.rmse_mm);
-            // Each seed judges as many fresh points, so the mean is the pooled share.
-            let pooled = |v: &[&WorldLookPoint]| {
-                v.iter().map(|p| p.judged.coverage).sum::<f64>() / v.len() as f64
-            };
             let (ac, rc) = (pooled(&a), pooled(&r));
             let (plan, _) = median_max(&a, |p| p.judged.plan_ms);
             md += &format!(
-                "| {} | {size} | {am:.3} ({aw:.3}) mm | {rm:.3} ({rw:.3}) mm | {:.2}× | {} / {} | {:.1} / {:.1} % | {plan:.1} |\n",
+                "| {} | {size} | {am:.3} ({aw:.3}) mm | {rm:.3} ({rw:.3}) mm | {:.2}× | {} / {} | {:.1} ± {:.1} / {:.1} ± {:.1} % | {plan:.1} |\n",
                 w.name,
                 rm / am,
                 kept(&a),
                 kept(&r),
-                100.0 * ac,
-                100.0 * rc,
+                100.0 * ac.0,
+                100.0 * ac.1,
+                100.0 * rc.0,
+                100.0 * rc.1,
             );
         }
     }
+    md += "\nCoverage over every size and both ways, pooled over the seeds (± its standard error \
+           over the seeds, each seed's runs averaged):";
+    for w in worlds {
+        let all: Vec<&WorldLookPoint> = w.runs.iter().flat_map(|r| r.iter().flatten()).collect();
+        let per_seed: Vec<f64> = w
+            .runs
+            .iter()
+            .map(|r| {
+                let v: Vec<&WorldLookPoint> = r.iter().flatten().collect();
+                pooled(&v).0
+            })
+            .collect();
+        let (c, se) = (pooled(&all).0, standard_error(&per_seed));
+        md += &format!(" {} {:.1} ± {:.1} %;", w.name, 100.0 * c, 100.0 * se);
+    }
+    md.pop();
+    md += ".\n";
     md += "\n| world | first looks babbled | link radius | fresh looks judged on | looking: simulated s / wall s |\n|---|---|---|---|---|\n";
     for w in worlds {
         md += &format!(
@@ -120,4 +136,24 @@ pub fn write_world_looks(
     dir.write("world_looks.md", &md)?;
     dir.write("world_looks.csv", &csv.finish())?;
     Ok(())
+}
+
+/// The share of fresh points within the band, pooled over `v` (each run judges as many fresh
+/// points, so the mean is the pooled share), and its standard error over the runs.
+fn pooled(v: &[&WorldLookPoint]) -> (f64, f64) {
+    let c: Vec<f64> = v.iter().map(|p| p.judged.coverage).collect();
+    (
+        c.iter().sum::<f64>() / c.len().max(1) as f64,
+        standard_error(&c),
+    )
+}
+
+/// The standard error of the mean of `v` (0 for fewer than two values).
+fn standard_error(v: &[f64]) -> f64 {
+    let n = v.len() as f64;
+    if v.len() < 2 {
+        return 0.0;
+    }
+    let mean = v.iter().sum::<f64>() / n;
+    (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt()
 }

@@ -425,15 +425,18 @@ struct Sections {
     actuators: String,
 }
 
-/// Vertices a marker's mesh has: its rendered surface is their convex hull, which a depth
-/// camera sees about 0.02 mm inside a 30 mm sphere. MuJoCo's own sphere (28 slices by 16
-/// stacks) lies up to 1 % of its radius inside, seen as a centre 0.25 mm too far.
+/// Vertices a marker's mesh has: its rendered surface is their convex hull, set out to the
+/// sphere's mean radius. MuJoCo's own sphere (28 slices by 16 stacks) lies up to 1 % of its
+/// radius inside, seen as a centre 0.25 mm too far.
 const MARKER_VERTICES: usize = 5000;
 
 /// The markers' mesh: points spread evenly over a sphere of `radius` (a Fibonacci lattice).
 fn marker_mesh(radius: f64) -> String {
     let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
     let n = MARKER_VERTICES;
+    // The hull's 2N near-equilateral facets (area a = 2π/N on the unit sphere) lie inside it
+    // by a/(2√3) on average; set out that far, its mean radius is the sphere's.
+    let radius = radius / (1.0 - std::f64::consts::PI / (3f64.sqrt() * n as f64));
     let mut vertex = String::with_capacity(n * 30);
     for i in 0..n {
         let z = 1.0 - (2 * i + 1) as f64 / n as f64;
@@ -441,7 +444,7 @@ fn marker_mesh(radius: f64) -> String {
         let a = golden * i as f64;
         write!(
             vertex,
-            "{}{:.6} {:.6} {:.6}",
+            "{}{:.7} {:.7} {:.7}",
             if i == 0 { "" } else { " " },
             radius * ring * a.cos(),
             radius * ring * a.sin(),
