@@ -212,9 +212,11 @@ fn recovery_section(worlds: &[WorldResult], md: &mut String) -> String {
          against the true markers on fresh looks taken after the change. {streams} streams \
          (seeds) per change; observations to under {under} mm: the median (a stream that never \
          got there within its budget counts as the longest) and how many never did. \
-         *Measured noise*: the follower expects the noise per axis its fit left in the \
-         sightings (from the sightings alone); *2 mm*: the kinematic camera's noise, the \
-         follower's default. \"no change\" is the control: any change detected there is a \
+         *Measured noise*: the follower takes each sighting with the covariance the \
+         detector states for it (larger along the camera's ray and for far markers), scaled to \
+         the residuals its fit left in the sightings (from the sightings alone; where a world \
+         states no covariance, the noise per axis the fit left); *2 mm*: the kinematic \
+         camera's noise along every axis, the follower's default. \"no change\" is the control: any change detected there is a \
          false alarm.\n\n\
          | world | change | error at the change | measured noise: obs. to < {under} mm, median / never | changes detected | worst at the end | 2 mm: obs. to < {under} mm, median / never | worst at the end | budget (obs.) |\n\
          |---|---|---|---|---|---|---|---|---|\n"
@@ -310,12 +312,17 @@ fn recovery_section(worlds: &[WorldResult], md: &mut String) -> String {
 
 /// The schemas before the changes.
 fn schemas_before(worlds: &[WorldResult], md: &mut String) {
-    md.push_str("\nThe schemas before the changes:\n\n| world | learnt from (complete looks) | error before any change | noise the fit left (per axis) |\n|---|---|---|---|\n");
+    md.push_str("\nThe schemas before the changes:\n\n| world | learnt from (complete looks) | error before any change | noise the fit left (per axis) | the detector's stated covariances, scaled by |\n|---|---|---|---|---|\n");
     for e in worlds {
         let r = &e.extra.recovery;
         md.push_str(&format!(
-            "| {} | {} | {:.3} mm | {:.3} mm |\n",
-            e.name, r.learnt_from, r.before_mm, r.measured_noise_mm
+            "| {} | {} | {:.3} mm | {:.3} mm | {} |\n",
+            e.name,
+            r.learnt_from,
+            r.before_mm,
+            r.measured_noise_mm,
+            r.stated_scale
+                .map_or_else(|| "none stated".to_string(), |k| format!("{k:.3}"))
         ));
     }
 }

@@ -274,6 +274,8 @@ pub struct ChainAdapter {
     anchor_cov: DMatrix<f64>,
     since_q: Vec<f64>,
     since_x: Vec<f64>,
+    /// Each remembered observation's noise: a 3 × 3 covariance per point (m², row-major).
+    since_noise: Vec<f64>,
     weighing: Vec<Hypothesis>,
     weighed: usize,
     /// The small changes tested for as they build up, and the accepted observations since the
@@ -289,6 +291,7 @@ pub struct ChainAdapter {
 struct Evidence {
     q: Vec<f64>,
     seen: Vec<f64>,
+    noise: Vec<f64>,
     information: Vec<DMatrix<f64>>,
     score: Vec<DVector<f64>>,
 }
@@ -338,6 +341,7 @@ impl ChainAdapter {
             anchor_cov: cov.clone(),
             since_q: Vec::with_capacity(params.recall * n),
             since_x: Vec::with_capacity(params.recall * m),
+            since_noise: Vec::with_capacity(params.recall * 3 * m),
             ws: schema.workspace(),
             x: vec![0.0; m],
             rows: vec![0.0; m * np],
@@ -657,8 +661,28 @@ impl ChainAdapter {
             .collect()
     }
 
-    /// Take one observation: joint readings `q` and where the points were seen (m).
+    /// Take one observation: joint readings `q` and where the points were seen (m), each with
+    /// the noise of [`AdaptParams::noise_mm`] along every axis.
     pub fn observe(&mut self, q: &[f64], seen: &[f64]) -> Result<AdaptStep> {
+        let r = (self.params.noise_mm * 1e-3).powi(2);
+        let points = self.schema.n_outputs() / 3;
+        let mut noise = vec![0.0; 9 * points];
+        for c in noise.chunks_exact_mut(9) {
+            (c[0], c[4], c[8]) = (r, r, r);
+        }
+        self.observe_with_noise(q, seen, &noise)
+    }
+
+    /// [`ChainAdapter::observe`] with each point's own noise: `noise` holds a 3 × 3 covariance
+    /// per point (m², row-major, in the points' frame), as a depth camera's detector gives it
+    /// (larger along its rays, and for far points). Each must be symmetric and positive
+    /// definite.
+    pub fn observe_with_noise(
+        &mut self,
+        q: &[f64],
+        seen: &[f64],
+        noise: &[f64],
+    ) -> Result<AdaptStep> {
         let (n, m) = (self.schema.dof(), self.schema.n_outputs());
         if q.len() != n || seen.len() != m {
             return Err(Error::Invalid(format!(
@@ -672,8 +696,9 @@ impl ChainAdapter {
                 "an observation holds a value that is not finite ({v})"
             )));
         }
+        check_noise(noise, m / 3)?;
         if !self.weighing.is_empty() {
-            let step = self.weigh(q, seen);
+            let step = self.weigh(q, seen, noise);
             if step.accepted {
                 self.rejected_in_a_row = 0;
                 self.forget_since();
@@ -682,13 +707,13 @@ impl ChainAdapter {
             if self.weighing.is_empty() {
                 // It settled at this observation: the full filter counts the run from here.
                 self.rejected_in_a_row = 1;
-                self.remember(q, seen);
+                self.remember(q, seen, noise);
                 return Ok(step);
             }
             // Every hypothesis rejects it: a run of these is another change, weighed afresh from
             // the likeliest so far.
             self.rejected_in_a_row += 1;
-            self.remember(q, seen);
+            self.remember(q, seen, noise);
             if self.rejected_in_a_row < self.params.change_after {
                 return Ok(step);
             }
@@ -705,7 +730,7 @@ impl ChainAdapter {
                 ..step
             });
         }
-        let step = self.update(q, seen);
+        let step = self.update(q, seen, noise);
         if step.accepted
             && let Some(onset) = self.small_change_onset()
         {
@@ -715,6 +740,10 @@ impl ChainAdapter {
             self.since_x = recalled
                 .iter()
                 .flat_map(|e| e.seen.iter().copied())
+                .collect();
+            self.since_noise = recalled
+                .iter()
+                .flat_map(|e| e.noise.iter().copied())
                 .collect();
             let kept = self.weigh_recent(usize::MAX);
             return Ok(AdaptStep {
@@ -736,7 +765,7 @@ impl ChainAdapter {
         } else {
             self.rejected_in_a_row += 1;
         }
-        self.remember(q, seen);
+        self.remember(q, seen, noise);
         let drifted = self.surprise > self.params.drift_sigmas.powi(2)
             || self.cusum > self.params.cusum_alarm;
         if !drifted && self.rejected_in_a_row < self.params.change_after {
@@ -768,23 +797,27 @@ impl ChainAdapter {
     fn forget_since(&mut self) {
         self.since_q.clear();
         self.since_x.clear();
+        self.since_noise.clear();
     }
 
-    fn remember(&mut self, q: &[f64], seen: &[f64]) {
+    fn remember(&mut self, q: &[f64], seen: &[f64], noise: &[f64]) {
         if self.since_q.len() >= self.params.recall * q.len() {
             self.since_q.drain(..q.len());
             self.since_x.drain(..seen.len());
+            self.since_noise.drain(..noise.len());
         }
         self.since_q.extend_from_slice(q);
         self.since_x.extend_from_slice(seen);
+        self.since_noise.extend_from_slice(noise);
     }
 
     /// Weigh the changes from the filter as it stands over the last `count` remembered
     /// observations; returns the change kept if the replay already decided one.
     fn weigh_recent(&mut self, count: usize) -> Option<ChangedPart> {
-        let (since_q, since_x) = (
+        let (since_q, since_x, since_noise) = (
             std::mem::take(&mut self.since_q),
             std::mem::take(&mut self.since_x),
+            std::mem::take(&mut self.since_noise),
         );
         let (n, m) = (self.schema.dof(), self.schema.n_outputs());
         let skip = (since_q.len() / n).saturating_sub(count);
@@ -792,12 +825,13 @@ impl ChainAdapter {
             since_q
                 .chunks_exact(n)
                 .zip(since_x.chunks_exact(m))
+                .zip(since_noise.chunks_exact(3 * m))
                 .skip(skip)
         };
         // A change moves every observation alike; a wild detection among them would be taken
         // by the hypotheses' wide priors, so those far beyond the others are left out.
         let mut misses: Vec<f64> = replay()
-            .map(|(q, seen)| {
+            .map(|((q, seen), _)| {
                 self.schema.forward(&mut self.ws, q, &mut self.x);
                 seen.iter()
                     .zip(&self.x)
@@ -811,15 +845,16 @@ impl ChainAdapter {
         let wild = 4.0 * sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
         self.start_weighing();
         let mut kept = None;
-        for ((q, seen), miss) in replay().zip(misses.drain(..)) {
+        for (((q, seen), noise), miss) in replay().zip(misses.drain(..)) {
             if miss > wild {
                 continue;
             }
             // `recall` < `settle_after`, so the weighing outlasts the replay.
-            kept = self.weigh(q, seen).kept.or(kept);
+            kept = self.weigh(q, seen, noise).kept.or(kept);
         }
         self.since_q = since_q;
         self.since_x = since_x;
+        self.since_noise = since_noise;
         self.forget_since();
         kept
     }
@@ -901,8 +936,8 @@ impl ChainAdapter {
         Ok(())
     }
 
-    fn weigh(&mut self, q: &[f64], seen: &[f64]) -> AdaptStep {
-        let r = (self.params.noise_mm * 1e-3).powi(2);
+    fn weigh(&mut self, q: &[f64], seen: &[f64], noise: &[f64]) -> AdaptStep {
+        let r = noise_matrix(noise);
         let gate = self.params.gate_sigmas;
         let mut best: Option<(f64, f64, f64)> = None;
         let mut least_sigmas = f64::INFINITY;
@@ -911,7 +946,7 @@ impl ChainAdapter {
                 h,
                 q,
                 seen,
-                r,
+                &r,
                 gate,
                 &mut self.ws,
                 &mut self.x,
@@ -953,16 +988,12 @@ impl ChainAdapter {
     /// change, before the filter takes it.
     fn keep_evidence(
         &mut self,
-        q: &[f64],
-        seen: &[f64],
+        (q, seen, noise): (&[f64], &[f64], &[f64]),
         h: &DMatrix<f64>,
         nu: &DVector<f64>,
-        r: f64,
+        r: &DMatrix<f64>,
     ) {
-        let mut s = h * &self.cov * h.transpose();
-        for i in 0..s.nrows() {
-            s[(i, i)] += r;
-        }
+        let s = h * &self.cov * h.transpose() + r;
         let Some(chol) = s.cholesky() else { return };
         let (mut information, mut score) = (Vec::new(), Vec::new());
         for &part in &self.small {
@@ -977,6 +1008,7 @@ impl ChainAdapter {
         self.evidence.push_back(Evidence {
             q: q.to_vec(),
             seen: seen.to_vec(),
+            noise: noise.to_vec(),
             information,
             score,
         });
@@ -1040,7 +1072,7 @@ impl ChainAdapter {
         Some(part)
     }
 
-    fn update(&mut self, q: &[f64], seen: &[f64]) -> AdaptStep {
+    fn update(&mut self, q: &[f64], seen: &[f64], noise: &[f64]) -> AdaptStep {
         let m = self.schema.n_outputs();
         let np = self.schema.n_params();
         self.cov /= self.params.forgetting;
@@ -1052,7 +1084,7 @@ impl ChainAdapter {
             .param_jacobian(&mut self.ws, q, &mut self.x, &mut self.rows);
         let h = DMatrix::from_row_slice(m, np, &self.rows);
         let nu = DVector::from_iterator(m, seen.iter().zip(&self.x).map(|(s, p)| s - p));
-        let r = (self.params.noise_mm * 1e-3).powi(2);
+        let r = noise_matrix(noise);
         let innovation_mm = nu.norm() * 1e3;
         let reject = |sigmas| AdaptStep {
             innovation_mm,
@@ -1061,19 +1093,19 @@ impl ChainAdapter {
             change: false,
             kept: None,
         };
-        let Some((k, sigmas, _)) = kalman_gain(&self.cov, &h, &nu, r) else {
+        let Some((k, sigmas, _)) = kalman_gain(&self.cov, &h, &nu, &r) else {
             return reject(f64::INFINITY);
         };
         if sigmas > self.params.gate_sigmas {
             return reject(sigmas);
         }
         if !self.small.is_empty() {
-            self.keep_evidence(q, seen, &h, &nu, r);
+            self.keep_evidence((q, seen, noise), &h, &nu, &r);
         }
         let mut p = DVector::from_vec(self.schema.params());
         p += &k * &nu;
         self.schema.set_params(p.as_slice());
-        self.cov = joseph(&self.cov, &k, &h, r);
+        self.cov = joseph(&self.cov, &k, &h, &r);
         AdaptStep {
             innovation_mm,
             sigmas,
@@ -1085,18 +1117,15 @@ impl ChainAdapter {
 }
 
 /// The Kalman gain P Hᵀ S⁻¹, the innovation in σ per axis and ln det S, with
-/// S = H P Hᵀ + r I.
+/// S = H P Hᵀ + R.
 fn kalman_gain(
     cov: &DMatrix<f64>,
     h: &DMatrix<f64>,
     nu: &DVector<f64>,
-    r: f64,
+    r: &DMatrix<f64>,
 ) -> Option<(DMatrix<f64>, f64, f64)> {
     let ph = cov * h.transpose();
-    let mut s = h * &ph;
-    for i in 0..s.nrows() {
-        s[(i, i)] += r;
-    }
+    let s = h * &ph + r;
     let chol = s.cholesky()?;
     let d2 = nu.dot(&chol.solve(nu));
     let log_det = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
@@ -1150,9 +1179,51 @@ fn log_det_over(mut c: DMatrix<f64>, r: f64) -> f64 {
 }
 
 /// The covariance after an update, in Joseph form (stays symmetric and positive).
-fn joseph(cov: &DMatrix<f64>, k: &DMatrix<f64>, h: &DMatrix<f64>, r: f64) -> DMatrix<f64> {
+fn joseph(
+    cov: &DMatrix<f64>,
+    k: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> DMatrix<f64> {
     let ikh = DMatrix::identity(cov.nrows(), cov.nrows()) - k * h;
-    &ikh * cov * ikh.transpose() + k * k.transpose() * r
+    &ikh * cov * ikh.transpose() + k * r * k.transpose()
+}
+
+/// The observation noise R (m²): block-diagonal, one point's 3 × 3 covariance a block.
+fn noise_matrix(noise: &[f64]) -> DMatrix<f64> {
+    let m = noise.len() / 3;
+    let mut r = DMatrix::zeros(m, m);
+    for (k, c) in noise.chunks_exact(9).enumerate() {
+        for a in 0..3 {
+            for b in 0..3 {
+                r[(3 * k + a, 3 * k + b)] = c[3 * a + b];
+            }
+        }
+    }
+    r
+}
+
+/// Refuse point noise that is not `points` symmetric, positive definite 3 × 3 covariances.
+fn check_noise(noise: &[f64], points: usize) -> Result<()> {
+    if noise.len() != 9 * points {
+        return Err(Error::Invalid(format!(
+            "an observation's noise takes a 3 × 3 covariance per point ({} values for {points} \
+             points), got {}",
+            9 * points,
+            noise.len()
+        )));
+    }
+    for (k, c) in noise.chunks_exact(9).enumerate() {
+        let m = Matrix3::from_row_slice(c);
+        let symmetric = (m - m.transpose()).abs().max() <= 1e-9 * m.abs().max();
+        if c.iter().any(|v| !v.is_finite()) || !symmetric || m.cholesky().is_none() {
+            return Err(Error::Invalid(format!(
+                "an observation's noise for point {k} is not a symmetric, positive definite \
+                 covariance: {c:?}"
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// The map from a hypothesis's numbers to a turn ω and a shift t (6 × width).
@@ -1263,7 +1334,7 @@ fn hypothesis_update(
     h: &mut Hypothesis,
     q: &[f64],
     seen: &[f64],
-    r: f64,
+    r: &DMatrix<f64>,
     gate: f64,
     ws: &mut ChainSchemaWorkspace,
     x: &mut [f64],

@@ -89,15 +89,17 @@ fn image_centre(camera: &Pinhole, c: &nalgebra::Vector3<f64>, r: f64) -> [f64; 2
 /// moves the surface along its ray, so the depths are fitted along the rays; rays that graze
 /// the sphere (a depth error there says little about the centre) or miss it, and depths more
 /// than a fifth of the radius and 4σ off (another surface at an edge pixel), are left out.
+/// Also the centre's covariance the stated errors give it, (JᵀJ)⁻¹ at the last step (m²).
 fn fit_sphere(
     camera: &Pinhole,
     uv: [f64; 2],
     rays: &[(nalgebra::Vector3<f64>, f64)],
     params: &DetectParams,
     start: nalgebra::Vector3<f64>,
-) -> nalgebra::Vector3<f64> {
+) -> (nalgebra::Vector3<f64>, nalgebra::Matrix3<f64>) {
     let r = params.radius;
     let mut c = start;
+    let mut covariance = nalgebra::Matrix3::identity() * r * r;
     for _ in 0..10 {
         let (mut jtj, mut jtr) = (
             nalgebra::Matrix3::<f64>::zeros(),
@@ -140,15 +142,17 @@ fn fit_sphere(
             jtj += gi * gi.transpose();
             jtr += gi * ((o - m) / params.centroid_sigma_px);
         }
-        let Some(step) = jtj.try_inverse().map(|m| m * jtr) else {
-            return c;
+        let Some(inverse) = jtj.try_inverse() else {
+            return (c, covariance);
         };
+        covariance = inverse;
+        let step = inverse * jtr;
         c += step;
         if step.norm() < 1e-9 * r {
             break;
         }
     }
-    c
+    (c, covariance)
 }
 
 /// The detector's settings.
@@ -191,6 +195,9 @@ pub struct Detection {
     pub point: [f64; 3],
     /// Pixels of the blob.
     pub pixels: usize,
+    /// The centre's covariance (m², camera frame, row-major) that the stated depth and
+    /// centroid errors give it: larger along the ray than across it, and for far markers.
+    pub covariance: [f64; 9],
 }
 
 /// Find marker `k` ([`PALETTE`]`[k]`) in a frame: `rgb` (3 bytes a pixel) and `depth` (m along
@@ -253,7 +260,7 @@ pub fn find(
     }
     along.sort_by(f64::total_cmp);
     let t = along[along.len() / 2];
-    let centre = fit_sphere(camera, uv, &surface, params, ray * t);
+    let (centre, covariance) = fit_sphere(camera, uv, &surface, params, ray * t);
     let z = -centre.z;
     let r_px = camera.focal() * r / z;
     let whole = std::f64::consts::PI * r_px * r_px;
@@ -274,9 +281,16 @@ pub fn find(
     if (n as f64) < params.min_area_share * whole || roundness(&blob, w, uv) < round * perspective {
         return None;
     }
+    let mut cov = [0.0; 9];
+    for a in 0..3 {
+        for b in 0..3 {
+            cov[3 * a + b] = 0.5 * (covariance[(a, b)] + covariance[(b, a)]);
+        }
+    }
     Some(Detection {
         uv,
         point: [centre.x, centre.y, centre.z],
         pixels: n,
+        covariance: cov,
     })
 }

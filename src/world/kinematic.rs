@@ -167,7 +167,10 @@ impl World for KinematicWorld {
                 Sighting::Dropped => None,
             })
             .collect();
-        Ok(Look { markers })
+        Ok(Look {
+            markers,
+            noise: Vec::new(),
+        })
     }
 
     fn reset(&mut self) -> Result<()> {

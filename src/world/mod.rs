@@ -22,7 +22,7 @@ use crate::babble::{BabbleParams, babble as babble_postures};
 use crate::error::{Error, Result};
 use crate::kinematics::Chain;
 use crate::observe::Observed;
-use crate::observe::feasible::View;
+use crate::observe::feasible::{LookCheck, View};
 
 /// What the camera saw in one frame: per marker, its position (m, in the base frame the robot
 /// takes the camera's stated pose to give), or `None` where it was hidden or out of view.
@@ -30,6 +30,9 @@ use crate::observe::feasible::View;
 pub struct Look {
     /// Per marker, in [`World::markers`] order.
     pub markers: Vec<Option<[f64; 3]>>,
+    /// Per marker seen, its position's covariance (m², the same frame, row-major) where the
+    /// camera's detector states one; empty where it does not.
+    pub noise: Vec<Option<[f64; 9]>>,
 }
 
 impl Look {
@@ -271,6 +274,9 @@ pub struct Babbled {
     pub incomplete: usize,
     /// Simulated time spent (s).
     pub seconds: f64,
+    /// Per complete look, each marker's covariance as the camera's detector states it (9 a
+    /// marker, m², row-major); empty where the world states none.
+    pub noise: Vec<f64>,
 }
 
 /// Babble through `world`: `looks` postures drawn as [`crate::babble::babble`] draws them for the
@@ -287,19 +293,109 @@ pub fn babble<W: World + Referee + ?Sized>(
     progress: &mut dyn FnMut(usize) -> bool,
 ) -> Result<Babbled> {
     check_matches(world, nominal)?;
-    let mut data = babble_postures(
-        nominal,
-        &BabbleParams {
-            samples: looks,
-            seed,
-            ranges,
-            ..BabbleParams::default()
-        },
-    )?;
-    let commands = std::mem::take(&mut data.q);
-    data.x.clear();
+    let (targets, data) = babble_targets(nominal, looks, seed, ranges, None)?;
+    babble_through(world, nominal, &targets, data, settle, progress)
+}
+
+/// [`babble`] in the joints' limits with each posture first taken by `check` where the
+/// description puts its markers and links ([`LookCheck::accepts_by`]); a refused one is drawn
+/// again and never commanded, so no motion is spent on a look the check expects to miss a
+/// marker. An error when the check takes almost none.
+pub fn babble_checked<W: World + Referee + ?Sized>(
+    world: &mut W,
+    nominal: &Chain,
+    looks: usize,
+    seed: u64,
+    check: &LookCheck,
+    settle: &Settle,
+    progress: &mut dyn FnMut(usize) -> bool,
+) -> Result<Babbled> {
+    check_matches(world, nominal)?;
+    check.validate()?;
+    let (targets, data) = babble_targets(nominal, looks, seed, None, Some(check))?;
+    babble_through(world, nominal, &targets, data, settle, progress)
+}
+
+/// `looks` postures drawn from `seed` in `ranges`, each taken by `check` when given (drawn in
+/// rounds of `looks`; the first round is [`crate::babble::babble`]'s own), and that first
+/// round's data set emptied (its metadata says how the postures were drawn).
+fn babble_targets(
+    nominal: &Chain,
+    looks: usize,
+    seed: u64,
+    ranges: Option<Vec<crate::kinematics::Limits>>,
+    check: Option<&LookCheck>,
+) -> Result<(Vec<f64>, crate::babble::Dataset)> {
+    let n = nominal.dof();
+    let mut targets = Vec::with_capacity(looks * n);
+    let mut first = None;
+    let mut draws = 0usize;
+    let mut round = 0u64;
+    while targets.len() < looks * n {
+        let mut drawn = babble_postures(
+            nominal,
+            &BabbleParams {
+                samples: looks,
+                seed: seed.wrapping_add(round.wrapping_mul(0x9e37_79b9_7f4a_7c15)),
+                ranges: ranges.clone(),
+                ..BabbleParams::default()
+            },
+        )?;
+        round += 1;
+        for q in drawn.q.chunks_exact(n) {
+            draws += 1;
+            if check.is_none_or(|c| c.accepts_by(nominal, None, q)) {
+                targets.extend_from_slice(q);
+                if targets.len() == looks * n {
+                    break;
+                }
+            }
+        }
+        if targets.len() < looks * n && draws >= 100 * looks {
+            return Err(Error::Invalid(format!(
+                "babbling: only {} of {draws} postures drawn passed the look check (the markers \
+                 inside the camera's view, the links clear); move the camera so it sees the \
+                 markers over the joints' range",
+                targets.len() / n
+            )));
+        }
+        if first.is_none() {
+            drawn.q.clear();
+            drawn.x.clear();
+            first = Some(drawn);
+        }
+    }
+    let data = match first {
+        Some(d) => d,
+        None => {
+            let mut d = babble_postures(
+                nominal,
+                &BabbleParams {
+                    samples: 0,
+                    seed,
+                    ..BabbleParams::default()
+                },
+            )?;
+            d.q.clear();
+            d
+        }
+    };
+    Ok((targets, data))
+}
+
+/// Command, settle and look from each posture of `targets` in turn.
+fn babble_through<W: World + Referee + ?Sized>(
+    world: &mut W,
+    nominal: &Chain,
+    targets: &[f64],
+    data: crate::babble::Dataset,
+    settle: &Settle,
+    progress: &mut dyn FnMut(usize) -> bool,
+) -> Result<Babbled> {
+    let n = nominal.dof();
+    let looks = targets.len() / n.max(1);
     let mut seen = Seen::new(world, data);
-    for (i, target) in commands.chunks_exact(nominal.dof()).enumerate() {
+    for (i, target) in targets.chunks_exact(n).enumerate() {
         if !progress(i) {
             return Err(Error::Invalid(format!(
                 "babbling stopped after {i} of {looks} looks"
@@ -314,6 +410,9 @@ pub fn babble<W: World + Referee + ?Sized>(
 /// complete look, the referee's truth at each (for scoring), and the looks that missed a marker.
 pub struct Seen {
     data: crate::babble::Dataset,
+    noise: Vec<f64>,
+    /// Whether every complete look so far came with its markers' covariances.
+    stated: bool,
     truth: Vec<f64>,
     truth_now: Vec<f64>,
     q: Vec<f64>,
@@ -327,6 +426,8 @@ impl Seen {
     pub fn new<W: World + ?Sized>(world: &W, data: crate::babble::Dataset) -> Seen {
         Seen {
             data,
+            noise: Vec::new(),
+            stated: true,
             truth: Vec::new(),
             truth_now: vec![0.0; 3 * world.markers().len()],
             q: vec![0.0; world.joints().len()],
@@ -356,6 +457,13 @@ impl Seen {
         for p in look.markers.iter().flatten() {
             self.data.x.extend_from_slice(p);
         }
+        self.stated &=
+            look.noise.len() == look.markers.len() && look.noise.iter().all(Option::is_some);
+        if self.stated {
+            for c in look.noise.iter().flatten() {
+                self.noise.extend_from_slice(c);
+            }
+        }
         world.true_markers(&mut self.truth_now)?;
         self.truth.extend_from_slice(&self.truth_now);
         Ok((&self.q, Some(&self.data.x[at..])))
@@ -375,6 +483,11 @@ impl Seen {
             commanded: self.commanded,
             incomplete: self.incomplete,
             seconds: world.time() - self.t0,
+            noise: if self.stated && kept > 0 {
+                self.noise
+            } else {
+                Vec::new()
+            },
         }
     }
 }

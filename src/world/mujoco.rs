@@ -458,12 +458,31 @@ impl World for MujocoWorld {
                 })
             })
             .collect();
+        // The stated rotation turns the camera frame's covariance into the base frame's.
+        let turn = stated.rotation.to_rotation_matrix().into_inner();
+        let noise = self
+            .detections
+            .iter()
+            .map(|d| {
+                d.map(|d| {
+                    let c =
+                        turn * nalgebra::Matrix3::from_row_slice(&d.covariance) * turn.transpose();
+                    let mut out = [0.0; 9];
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            out[3 * a + b] = c[(a, b)];
+                        }
+                    }
+                    out
+                })
+            })
+            .collect();
         self.last = Some(Image {
             width: w,
             height: h,
             rgb,
         });
-        Ok(Look { markers })
+        Ok(Look { markers, noise })
     }
 
     fn frame(&self) -> Option<Image> {

@@ -475,3 +475,91 @@ fn no_change_comes_when_the_adapter_said_none_could() {
         "{changes} changes, {quiet} quiet steps"
     );
 }
+
+/// Each sighting may come with its own covariance (a depth camera errs more along its ray): the
+/// same noise on every axis gives the same follower as `observe`; a sighting whose x is stated
+/// as a metre uncertain moves the schema's x there by almost nothing while its y and z count in
+/// full; covariances that are not symmetric and positive definite, or of the wrong size, are
+/// refused by name.
+#[test]
+fn a_sightings_own_covariance_weighs_each_axis_by_what_it_tells() {
+    let b = body();
+    let (start, check) = adapter(&b, 0.0);
+    let r = (2e-3f64).powi(2);
+    let iso = [r, 0.0, 0.0, 0.0, r, 0.0, 0.0, 0.0, r];
+    let (mut plain, mut stated) = (start.clone(), start.clone());
+    let mut ws = b.workspace();
+    let mut x = [0.0; 3];
+    for q in check.chunks_exact(6).take(20) {
+        b.positions(&mut ws, q, &mut x).unwrap();
+        let seen = [x[0] + 1e-3, x[1] - 1e-3, x[2] + 2e-3];
+        let (p, s) = (
+            plain.observe(q, &seen).unwrap(),
+            stated.observe_with_noise(q, &seen, &iso).unwrap(),
+        );
+        assert_eq!(p.accepted, s.accepted);
+        assert!((p.sigmas - s.sigmas).abs() < 1e-9, "{p:?} against {s:?}");
+    }
+    let (a, c) = (plain.schema().params(), stated.schema().params());
+    let apart = a
+        .iter()
+        .zip(&c)
+        .map(|(u, v)| (u - v).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        apart < 1e-12,
+        "the same noise, stated or not, {apart} m apart"
+    );
+
+    // 5 mm off along y, and along x or not: with x stated a metre uncertain, what x says
+    // makes no difference; stated 2 mm uncertain, it does.
+    let q = &check[..6];
+    let predict = |f: &ChainAdapter| {
+        let mut out = [0.0; 3];
+        f.schema().forward(&mut f.schema().workspace(), q, &mut out);
+        out
+    };
+    let before = predict(&start);
+    let loose_x = [1.0, 0.0, 0.0, 0.0, r, 0.0, 0.0, 0.0, r];
+    let after = |off_x: f64, noise: &[f64]| {
+        let mut f = start.clone();
+        let seen = [before[0] + off_x, before[1] + 5e-3, before[2]];
+        f.observe_with_noise(q, &seen, noise).unwrap();
+        predict(&f)
+    };
+    let x_says = |noise: &[f64]| {
+        let (a, b) = (after(5e-3, noise), after(0.0, noise));
+        (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f64::max)
+    };
+    let (loose, tight) = (x_says(&loose_x), x_says(&iso));
+    assert!(
+        loose < 1e-4 * tight && tight > 1e-5,
+        "x moved the schema {loose} m loose, {tight} m tight"
+    );
+    let dy = after(0.0, &loose_x)[1] - before[1];
+    assert!(dy > 1e-5, "y moved {dy} m");
+    let seen = [before[0], before[1] + 5e-3, before[2]];
+
+    let mut f = start.clone();
+    for (bad, why) in [
+        (vec![r; 8], "9 values"),
+        (
+            [r, 1e-6, 0.0, 0.0, r, 0.0, 0.0, 0.0, r].to_vec(),
+            "symmetric",
+        ),
+        (
+            [r, 0.0, 0.0, 0.0, -r, 0.0, 0.0, 0.0, r].to_vec(),
+            "positive definite",
+        ),
+        (
+            [f64::NAN, 0.0, 0.0, 0.0, r, 0.0, 0.0, 0.0, r].to_vec(),
+            "point 0",
+        ),
+    ] {
+        let e = f
+            .observe_with_noise(q, &seen, &bad)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("noise") && e.contains(why), "{e}");
+    }
+}

@@ -539,7 +539,28 @@ fn the_detectors_positions_are_unbiased_against_mujocos_truth() {
     // The UR5's world: a depth camera with 1.5 mm (1σ) at 1 m, markers 1.0-2.0 m away. The
     // blob's centroid alone sits outward of the centre off the optical axis, and MuJoCo's
     // own 28×16 sphere sets the surface back a quarter of a millimetre; neither may show.
-    let s = ur5();
+    let (along, across) = detector_errors(&ur5());
+    assert!(along.len() >= 120, "only {} markers seen", along.len());
+    for (name, e) in [("along the ray", &along), ("outward", &across)] {
+        let (mean, spread) = mean_and_scatter(e);
+        eprintln!(
+            "{name}: mean {:.3} mm, scatter {:.3} mm over {} markers",
+            mean * 1e3,
+            spread * 1e3,
+            e.len()
+        );
+        assert!(
+            mean.abs() < 0.3 * spread && spread < 1.5e-3,
+            "{name}: biased {:.3} mm against a scatter of {:.3} mm",
+            mean * 1e3,
+            spread * 1e3
+        );
+    }
+}
+
+/// The detector's positions along the ray and outward from the optical axis (m), against
+/// MuJoCo's truth in the stated camera's frame, over 120 babbled postures of `s`'s world.
+fn detector_errors(s: &WorldSetup) -> (Vec<f64>, Vec<f64>) {
     let mut world = s.mujoco().unwrap();
     let nominal = s.body.nominal.clone();
     let to_camera = s.stated_camera().unwrap().inverse();
@@ -554,7 +575,7 @@ fn the_detectors_positions_are_unbiased_against_mujocos_truth() {
     .unwrap();
     let mut q = vec![0.0; nominal.dof()];
     let mut truth = vec![0.0; 3 * world.markers().len()];
-    let (mut along, mut across) = (Vec::new(), Vec::new());
+    let (mut along, mut outward) = (Vec::new(), Vec::new());
     for target in postures.q.chunks_exact(nominal.dof()) {
         move_to(&mut world, target, &Settle::default(), &mut q).unwrap();
         world.look().unwrap();
@@ -569,27 +590,162 @@ fn the_detectors_positions_are_unbiased_against_mujocos_truth() {
             let t = (to_camera * nalgebra::Point3::new(t[0], t[1], t[2])).coords;
             let e = nalgebra::Vector3::from(d.point) - t;
             let ray = t.normalize();
-            // Across the ray: outward from the optical axis.
             let out = (ray * -ray.z - nalgebra::Vector3::new(0.0, 0.0, -1.0)).normalize();
             along.push(e.dot(&ray));
-            across.push(e.dot(&out));
+            outward.push(e.dot(&out));
         }
     }
-    assert!(along.len() >= 120, "only {} markers seen", along.len());
-    for (name, e) in [("along the ray", &along), ("outward", &across)] {
-        let n = e.len() as f64;
-        let mean = e.iter().sum::<f64>() / n;
-        let spread = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
-        eprintln!(
-            "{name}: mean {:.3} mm, scatter {:.3} mm over {n} markers",
-            mean * 1e3,
-            spread * 1e3
-        );
+    (along, outward)
+}
+
+fn mean_and_scatter(e: &[f64]) -> (f64, f64) {
+    let n = e.len() as f64;
+    let mean = e.iter().sum::<f64>() / n;
+    let spread = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    (mean, spread)
+}
+
+/// With exact depths, what is left is the markers' rendered surface and the fit: a hull of
+/// 5,000 points on the sphere (`world::mjcf`) set its centre 0.021 mm too far on the UR5's
+/// 30 mm markers and 0.012 mm on the iCub's 18 mm ones; set out to the sphere's mean radius,
+/// it is within 5 µm on both.
+#[test]
+fn with_exact_depths_the_markers_centres_lie_within_micrometres_of_mujocos_truth() {
+    for file in [
+        "examples/worlds/ur5.toml",
+        "examples/worlds/icub-arm-torso.toml",
+    ] {
+        let mut s = WorldSetup::load(Path::new(file)).unwrap();
+        s.depth_noise = 0.0;
+        let (along, outward) = detector_errors(&s);
         assert!(
-            mean.abs() < 0.3 * spread && spread < 1.5e-3,
-            "{name}: biased {:.3} mm against a scatter of {:.3} mm",
-            mean * 1e3,
-            spread * 1e3
+            along.len() >= 100,
+            "{file}: only {} markers seen",
+            along.len()
         );
+        for (name, e, limit) in [("along the ray", &along, 8e-6), ("outward", &outward, 2e-6)] {
+            let (mean, spread) = mean_and_scatter(e);
+            eprintln!(
+                "{file}, {name}: mean {:.4} mm, scatter {:.4} mm over {} markers",
+                mean * 1e3,
+                spread * 1e3,
+                e.len()
+            );
+            assert!(
+                mean.abs() < limit && spread < 0.01e-3,
+                "{file}, {name}: mean {:.4} mm, scatter {:.4} mm",
+                mean * 1e3,
+                spread * 1e3
+            );
+        }
+    }
+}
+
+/// Babbling with the look check draws again any posture where the description puts a marker
+/// outside the camera's stated view or behind a link, so fewer motions are spent on looks that
+/// miss a marker; the postures it commands all pass the check.
+#[test]
+fn babbling_with_the_look_check_spends_fewer_motions_on_looks_that_miss_a_marker() {
+    use bodyschema::observe::feasible::LookCheck;
+    use bodyschema::world::babble_checked;
+    let s = ur5();
+    let mut world = s.mujoco().unwrap();
+    let nominal = s.body.nominal.clone();
+    let check = LookCheck {
+        view: world.view(),
+        link_radius: Some(s.scene.link_radius),
+    };
+    let looks = 40;
+    let plain = babble(
+        &mut world,
+        &nominal,
+        looks,
+        4,
+        None,
+        &Settle::default(),
+        &mut |_| true,
+    )
+    .unwrap();
+    let checked = babble_checked(
+        &mut world,
+        &nominal,
+        looks,
+        4,
+        &check,
+        &Settle::default(),
+        &mut |_| true,
+    )
+    .unwrap();
+    eprintln!(
+        "{looks} motions: plain {} missed a marker, checked {}",
+        plain.incomplete, checked.incomplete
+    );
+    assert_eq!((plain.commanded, checked.commanded), (looks, looks));
+    assert!(
+        checked.incomplete * 3 <= plain.incomplete,
+        "checked {} against plain {} looks missing a marker",
+        checked.incomplete,
+        plain.incomplete
+    );
+}
+
+/// The detector states each centre's covariance from the depth and centroid errors it is told
+/// of; against MuJoCo's truth, the errors' squared Mahalanobis distance averages about 3 (one
+/// per axis), far and near, along the ray and across.
+#[test]
+fn the_detectors_stated_covariance_matches_its_errors() {
+    for file in [
+        "examples/worlds/ur5.toml",
+        "examples/worlds/icub-arm-torso.toml",
+        "examples/worlds/panda-tool.toml",
+    ] {
+        let s = WorldSetup::load(Path::new(file)).unwrap();
+        let mut world = s.mujoco().unwrap();
+        let nominal = s.body.nominal.clone();
+        let to_camera = s.stated_camera().unwrap().inverse();
+        let postures = bodyschema::babble::babble(
+            &nominal,
+            &bodyschema::babble::BabbleParams {
+                samples: 120,
+                seed: 9,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let mut q = vec![0.0; nominal.dof()];
+        let mut truth = vec![0.0; 3 * world.markers().len()];
+        let mut d2 = Vec::new();
+        for target in postures.q.chunks_exact(nominal.dof()) {
+            move_to(&mut world, target, &Settle::default(), &mut q).unwrap();
+            world.look().unwrap();
+            world.true_markers(&mut truth).unwrap();
+            for (d, t) in world
+                .detections()
+                .to_vec()
+                .iter()
+                .zip(truth.chunks_exact(3))
+            {
+                let Some(d) = d else { continue };
+                let t = (to_camera * nalgebra::Point3::new(t[0], t[1], t[2])).coords;
+                let e = nalgebra::Vector3::from(d.point) - t;
+                let c = nalgebra::Matrix3::from_row_slice(&d.covariance);
+                d2.push((t.norm(), e.dot(&(c.try_inverse().unwrap() * e)) / 3.0));
+            }
+        }
+        // The nearer half and the farther half: the stated spread follows the depth.
+        d2.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let half = d2.len() / 2;
+        let mean = |v: &[(f64, f64)]| v.iter().map(|p| p.1).sum::<f64>() / v.len() as f64;
+        let (near, far) = (mean(&d2[..half]), mean(&d2[half..]));
+        eprintln!(
+            "{file}: squared Mahalanobis distance per axis {:.3}, near {near:.3}, far {far:.3}, \
+             over {} markers",
+            mean(&d2),
+            d2.len()
+        );
+        // 0.67-0.86 in all, 0.62-0.90 by half when written: the stated errors are a little wide.
+        for (name, v) in [("all", mean(&d2)), ("near", near), ("far", far)] {
+            assert!((0.4..1.6).contains(&v), "{file}, {name}: {v}");
+        }
     }
 }

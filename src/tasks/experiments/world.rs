@@ -96,6 +96,7 @@ fn worlds(quick: bool, figures: Option<Option<usize>>, log: Progress) -> Result<
                     looks: if quick { 100 } else { 200 },
                     check_looks: if quick { 30 } else { 100 },
                     goals: targets.unwrap_or(if quick { 10 } else { 100 }),
+                    link_radius: Some(setup.scene.link_radius),
                     ..WorldRunParams::default()
                 };
                 let mut w = setup.mujoco()?;

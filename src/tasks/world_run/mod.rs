@@ -26,8 +26,10 @@ pub use self::recovery::{
     ChangeRecovery, Followed, Recovery, RecoveryParams, RecoveryStream, recovery,
 };
 pub use self::speed::{WorldSpeed, speed};
+use crate::observe::feasible::LookCheck;
 use crate::world::{
-    Babbled, Image, Referee, Settle, World, babble, follow_watched, move_to, move_to_watched,
+    Babbled, Image, Referee, Settle, World, babble, babble_checked, follow_watched, move_to,
+    move_to_watched,
 };
 
 /// What a run does.
@@ -216,12 +218,12 @@ pub fn run<W: World + Referee + ?Sized>(
     let sim0 = world.time();
     let (babbled, chosen) = match params.active {
         false => (
-            babble(
+            babble_checked(
                 world,
                 nominal,
                 params.looks,
                 params.seed,
-                None,
+                &look_check(world, params),
                 &params.settle,
                 &mut |i| progress("babble", i, params.looks),
             )?,
@@ -479,14 +481,16 @@ pub struct LearningCurve {
 }
 
 /// Babble until `counts`' largest number of complete looks is reached (at most four times as
-/// many looks), then learn from the first `n` for each `n` of `counts`, each judged on
-/// `check_looks` fresh looks.
+/// many looks), each posture first taken by `check` when given, then learn from the first `n`
+/// for each `n` of `counts`, each judged on `check_looks` fresh looks.
+#[allow(clippy::too_many_arguments)]
 pub fn learning_curve<W: World + Referee + ?Sized>(
     world: &mut W,
     nominal: &Chain,
     counts: &[usize],
     check_looks: usize,
     seed: u64,
+    check: Option<&LookCheck>,
     settle: &Settle,
     progress: &mut dyn FnMut(&str, usize, usize) -> bool,
 ) -> Result<LearningCurve> {
@@ -504,15 +508,27 @@ pub fn learning_curve<W: World + Referee + ?Sized>(
     while data.as_ref().map_or(0, |d| d.len()) < most && looks < 4 * most {
         let have = data.as_ref().map_or(0, |d| d.len());
         let ask = (most - have).max(16);
-        let b = babble(
-            world,
-            nominal,
-            ask,
-            seed.wrapping_add(round),
-            None,
-            settle,
-            &mut |i| progress("babble", have + i, most),
-        )?;
+        let mut shown = |i| progress("babble", have + i, most);
+        let b = match check {
+            Some(c) => babble_checked(
+                world,
+                nominal,
+                ask,
+                seed.wrapping_add(round),
+                c,
+                settle,
+                &mut shown,
+            )?,
+            None => babble(
+                world,
+                nominal,
+                ask,
+                seed.wrapping_add(round),
+                None,
+                settle,
+                &mut shown,
+            )?,
+        };
         looks += b.commanded;
         incomplete += b.incomplete;
         round += 1;
@@ -567,6 +583,16 @@ pub fn learning_curve<W: World + Referee + ?Sized>(
     })
 }
 
+/// What babbled looks are kept to: the markers inside `world`'s view where the description puts
+/// them, and with `params.link_radius`, its links clear of one another and of the markers'
+/// lines of sight.
+fn look_check<W: World + ?Sized>(world: &W, params: &WorldRunParams) -> LookCheck {
+    LookCheck {
+        view: world.view(),
+        link_radius: params.link_radius,
+    }
+}
+
 /// One world's figures: the learning curve, and a run's reaches and speed.
 #[derive(Debug, Clone)]
 pub struct WorldFigures {
@@ -584,12 +610,14 @@ pub fn figures<W: World + Referee + ?Sized>(
     params: &WorldRunParams,
     progress: &mut dyn FnMut(&str, usize, usize) -> bool,
 ) -> Result<WorldFigures> {
+    let check = look_check(world, params);
     let curve = learning_curve(
         world,
         nominal,
         counts,
         params.check_looks,
         params.seed,
+        Some(&check),
         &params.settle,
         progress,
     )?;

@@ -94,8 +94,12 @@ pub struct Recovery {
     pub learnt_from: usize,
     /// The learnt schema's error before any change (mm), on fresh looks.
     pub before_mm: f64,
-    /// The noise per axis the fit left in the sightings (mm), the measured follower's.
+    /// The noise per axis the fit left in the sightings (mm), the measured follower's where
+    /// the world's detector states no covariance.
     pub measured_noise_mm: f64,
+    /// Where it does, the factor on those covariances that fits the fit's residuals: the
+    /// measured follower takes each sighting with its own covariance so scaled.
+    pub stated_scale: Option<f64>,
     /// The given follower's noise (mm).
     pub given_noise_mm: f64,
     /// Each change.
@@ -159,6 +163,7 @@ pub fn recovery<W: World + Referee + ?Sized>(
         learnt_from: learnt.looks,
         before_mm,
         measured_noise_mm: learnt.measured_noise_mm,
+        stated_scale: learnt.stated_scale,
         given_noise_mm: p.adapt.noise_mm,
         changes,
         sim_seconds: world.time() - sim0,
@@ -172,6 +177,10 @@ struct Followers {
     looks: usize,
     /// The noise per axis the fit left in the sightings (mm).
     measured_noise_mm: f64,
+    /// Where the world's detector states each sighting's covariance: the factor (on the
+    /// variances) that fits it to the residuals the fit left. The measured follower then takes
+    /// each sighting with its own covariance so scaled.
+    stated_scale: Option<f64>,
     /// Expecting the noise `RecoveryParams::adapt` gives.
     given: ChainAdapter,
     /// Expecting the measured noise.
@@ -221,9 +230,11 @@ fn learn_followers<W: World + Referee + ?Sized>(
         &data.q,
         &data.x,
     )?;
+    let stated_scale = stated_noise_scale(measured.schema(), data, &learn.noise);
     Ok(Followers {
         looks: data.len(),
         measured_noise_mm,
+        stated_scale,
         given,
         measured,
     })
@@ -271,8 +282,14 @@ fn follow_change<W: World + Referee + ?Sized>(
         streams.push(RecoveryStream {
             seed,
             looks: looks.commanded,
-            measured: follow_all(&learnt.measured, d, &after.observed, p.under_mm)?,
-            given: follow_all(&learnt.given, d, &after.observed, p.under_mm)?,
+            measured: follow_all(
+                &learnt.measured,
+                d,
+                learnt.stated_scale.map(|k| (looks.noise.as_slice(), k)),
+                &after.observed,
+                p.under_mm,
+            )?,
+            given: follow_all(&learnt.given, d, None, &after.observed, p.under_mm)?,
         });
     }
     Ok(ChangeRecovery {
@@ -282,18 +299,30 @@ fn follow_change<W: World + Referee + ?Sized>(
     })
 }
 
-/// A follower fed every look of `d` from `start`, judged on `check` after each.
+/// A follower fed every look of `d` from `start`, judged on `check` after each; with `noise`,
+/// each look with its markers' stated covariances (9 a marker) times the factor given.
 fn follow_all(
     start: &ChainAdapter,
     d: &crate::babble::Dataset,
+    noise: Option<(&[f64], f64)>,
     check: &crate::observe::Observed,
     under_mm: f64,
 ) -> Result<Followed> {
     let mut f = start.clone();
     let mut error_mm = vec![followed_error(f.schema(), check)?];
     let (mut detected, mut kept) = (0, None);
+    let per_look = 3 * d.meta.points.len() * 3;
+    let mut scaled = vec![0.0; per_look];
     for i in 0..d.len() {
-        let step = f.observe(d.joints_of(i), d.positions_of(i))?;
+        let step = match noise {
+            Some((n, k)) if n.len() == d.len() * per_look => {
+                for (s, v) in scaled.iter_mut().zip(&n[i * per_look..(i + 1) * per_look]) {
+                    *s = k * v;
+                }
+                f.observe_with_noise(d.joints_of(i), d.positions_of(i), &scaled)?
+            }
+            _ => f.observe(d.joints_of(i), d.positions_of(i))?,
+        };
         detected += usize::from(step.change);
         kept = step.kept.or(kept);
         error_mm.push(followed_error(f.schema(), check)?);
@@ -304,6 +333,38 @@ fn follow_all(
         detected,
         kept,
     })
+}
+
+/// The factor on the detector's stated covariances (`noise`, 9 a marker and look) that fits
+/// them to the residuals `schema` leaves in `data`: the mean squared Mahalanobis distance per
+/// axis over the markers within 5σ per axis, grown by N / (N − p) for the schema's p numbers
+/// fitted from N coordinates. `None` without stated covariances, or with too few looks.
+fn stated_noise_scale(
+    schema: &ChainSchema,
+    data: &crate::babble::Dataset,
+    noise: &[f64],
+) -> Option<f64> {
+    let m = schema.n_outputs();
+    if noise.len() != 3 * m * data.len() || data.is_empty() {
+        return None;
+    }
+    let mut ws = schema.workspace();
+    let mut x = vec![0.0; m];
+    let mut d2 = Vec::with_capacity(data.len() * m / 3);
+    for i in 0..data.len() {
+        schema.forward(&mut ws, data.joints_of(i), &mut x);
+        let seen = data.positions_of(i);
+        for k in 0..m / 3 {
+            let c = nalgebra::Matrix3::from_row_slice(&noise[(i * m + 3 * k) * 3..][..9]);
+            let e = nalgebra::Vector3::from_fn(|a, _| seen[3 * k + a] - x[3 * k + a]);
+            d2.push(e.dot(&(c.try_inverse()? * e)));
+        }
+    }
+    let kept: Vec<f64> = d2.into_iter().filter(|v| *v < 3.0 * 25.0).collect();
+    let coordinates = 3.0 * kept.len() as f64;
+    let p = schema.n_params() as f64;
+    (coordinates > 2.0 * p)
+        .then(|| kept.iter().sum::<f64>() / coordinates * coordinates / (coordinates - p))
 }
 
 /// A chain schema's RMSE (mm) against the referee's truth at the readings of `check`.
