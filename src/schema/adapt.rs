@@ -445,7 +445,7 @@ impl ChainAdapter {
 
     /// [`ChainAdapter::look_values`] while no change is weighed.
     fn quiet_values(&self, candidates: &[Vec<f64>], r: f64) -> Vec<f64> {
-        let (m, np) = (self.schema.n_outputs(), self.schema.n_params());
+        let np = self.schema.n_params();
         // A small change of each kind anywhere: its spread in the schema's numbers, averaged.
         let (turn, shift) = (2f64.to_radians().powi(2), (2e-3f64).powi(2));
         let mut change = DMatrix::zeros(np, np);
@@ -466,10 +466,7 @@ impl ChainAdapter {
         candidates
             .par_iter()
             .map(|q| {
-                let mut ws = self.schema.workspace();
-                let (mut x, mut rows) = (vec![0.0; m], vec![0.0; m * np]);
-                self.schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
-                let h = DMatrix::from_row_slice(m, np, &rows);
+                let h = self.jacobian_at(q);
                 log_det_over(&h * &spread * h.transpose(), r)
             })
             .collect()
@@ -590,16 +587,22 @@ impl ChainAdapter {
         Ok((mean_square.max(0.0) / points as f64).sqrt() * 1e3)
     }
 
+    /// The schema's Jacobian in its numbers at `q` (outputs × numbers).
+    fn jacobian_at(&self, q: &[f64]) -> DMatrix<f64> {
+        let (m, np) = (self.schema.n_outputs(), self.schema.n_params());
+        let mut ws = self.schema.workspace();
+        let (mut x, mut rows) = (vec![0.0; m], vec![0.0; m * np]);
+        self.schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
+        DMatrix::from_row_slice(m, np, &rows)
+    }
+
     /// The mean over `range` of the focus rows' JᵀJ in the schema's numbers.
     fn quiet_weight(&self, range: &[Vec<f64>], focus_rows: &[usize]) -> DMatrix<f64> {
-        let (m, np) = (self.schema.n_outputs(), self.schema.n_params());
+        let np = self.schema.n_params();
         range
             .par_iter()
             .map(|q| {
-                let mut ws = self.schema.workspace();
-                let (mut x, mut rows) = (vec![0.0; m], vec![0.0; m * np]);
-                self.schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
-                let h = DMatrix::from_row_slice(m, np, &rows);
+                let h = self.jacobian_at(q);
                 let jf = if focus_rows.is_empty() {
                     h
                 } else {

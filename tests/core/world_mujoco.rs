@@ -558,9 +558,11 @@ fn the_detectors_positions_are_unbiased_against_mujocos_truth() {
     }
 }
 
-/// The detector's positions along the ray and outward from the optical axis (m), against
-/// MuJoCo's truth in the stated camera's frame, over 120 babbled postures of `s`'s world.
-fn detector_errors(s: &WorldSetup) -> (Vec<f64>, Vec<f64>) {
+/// Every marker the detector found over 120 babbled postures of `s`'s world, with MuJoCo's
+/// truth in the stated camera's frame (m).
+fn detector_looks(
+    s: &WorldSetup,
+) -> Vec<(bodyschema::world::detect::Detection, nalgebra::Vector3<f64>)> {
     let mut world = s.mujoco().unwrap();
     let nominal = s.body.nominal.clone();
     let to_camera = s.stated_camera().unwrap().inverse();
@@ -575,27 +577,33 @@ fn detector_errors(s: &WorldSetup) -> (Vec<f64>, Vec<f64>) {
     .unwrap();
     let mut q = vec![0.0; nominal.dof()];
     let mut truth = vec![0.0; 3 * world.markers().len()];
-    let (mut along, mut outward) = (Vec::new(), Vec::new());
+    let mut found = Vec::new();
     for target in postures.q.chunks_exact(nominal.dof()) {
         move_to(&mut world, target, &Settle::default(), &mut q).unwrap();
         world.look().unwrap();
         world.true_markers(&mut truth).unwrap();
-        for (d, t) in world
-            .detections()
-            .to_vec()
-            .iter()
-            .zip(truth.chunks_exact(3))
-        {
-            let Some(d) = d else { continue };
-            let t = (to_camera * nalgebra::Point3::new(t[0], t[1], t[2])).coords;
+        for (d, t) in world.detections().iter().zip(truth.chunks_exact(3)) {
+            if let Some(d) = d {
+                let t = (to_camera * nalgebra::Point3::new(t[0], t[1], t[2])).coords;
+                found.push((*d, t));
+            }
+        }
+    }
+    found
+}
+
+/// The detector's errors along the ray and outward from the optical axis (m), against MuJoCo's
+/// truth ([`detector_looks`]).
+fn detector_errors(s: &WorldSetup) -> (Vec<f64>, Vec<f64>) {
+    detector_looks(s)
+        .iter()
+        .map(|(d, t)| {
             let e = nalgebra::Vector3::from(d.point) - t;
             let ray = t.normalize();
             let out = (ray * -ray.z - nalgebra::Vector3::new(0.0, 0.0, -1.0)).normalize();
-            along.push(e.dot(&ray));
-            outward.push(e.dot(&out));
-        }
-    }
-    (along, outward)
+            (e.dot(&ray), e.dot(&out))
+        })
+        .unzip()
 }
 
 fn mean_and_scatter(e: &[f64]) -> (f64, f64) {
@@ -700,38 +708,14 @@ fn the_detectors_stated_covariance_matches_its_errors() {
         "examples/worlds/panda-tool.toml",
     ] {
         let s = WorldSetup::load(Path::new(file)).unwrap();
-        let mut world = s.mujoco().unwrap();
-        let nominal = s.body.nominal.clone();
-        let to_camera = s.stated_camera().unwrap().inverse();
-        let postures = bodyschema::babble::babble(
-            &nominal,
-            &bodyschema::babble::BabbleParams {
-                samples: 120,
-                seed: 9,
-                ..Default::default()
-            },
-        )
-        .unwrap();
-        let mut q = vec![0.0; nominal.dof()];
-        let mut truth = vec![0.0; 3 * world.markers().len()];
-        let mut d2 = Vec::new();
-        for target in postures.q.chunks_exact(nominal.dof()) {
-            move_to(&mut world, target, &Settle::default(), &mut q).unwrap();
-            world.look().unwrap();
-            world.true_markers(&mut truth).unwrap();
-            for (d, t) in world
-                .detections()
-                .to_vec()
-                .iter()
-                .zip(truth.chunks_exact(3))
-            {
-                let Some(d) = d else { continue };
-                let t = (to_camera * nalgebra::Point3::new(t[0], t[1], t[2])).coords;
+        let mut d2: Vec<(f64, f64)> = detector_looks(&s)
+            .iter()
+            .map(|(d, t)| {
                 let e = nalgebra::Vector3::from(d.point) - t;
                 let c = nalgebra::Matrix3::from_row_slice(&d.covariance);
-                d2.push((t.norm(), e.dot(&(c.try_inverse().unwrap() * e)) / 3.0));
-            }
-        }
+                (t.norm(), e.dot(&(c.try_inverse().unwrap() * e)) / 3.0)
+            })
+            .collect();
         // The nearer half and the farther half: the stated spread follows the depth.
         d2.sort_by(|a, b| a.0.total_cmp(&b.0));
         let half = d2.len() / 2;
