@@ -115,8 +115,12 @@ class Looker:
         and, with `link_radius`, not hidden behind a link."""
     def next(self, count: int = 1) -> F64:
         """(count, dof) postures to look from (rad)."""
-    def add(self, q: ArrayLike, seen: ArrayLike | None = None) -> None:
-        """One look: readings (dof,) rad, seen points (points, 3) m or None."""
+    def add(
+        self, q: ArrayLike, seen: ArrayLike | None = None, covariance: ArrayLike | None = None
+    ) -> None:
+        """One look: readings (dof,) rad, seen points (points, 3) m or None, and optionally each
+        seen point's covariance (points, 3, 3) m²: while every kept look gives one, the fits
+        weigh each sighting by its own."""
     @property
     def looks(self) -> int: ...
     @property

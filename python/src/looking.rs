@@ -260,13 +260,16 @@ impl PyLooker {
     }
 
     /// One look: the encoders' readings `q` (dof,) rad and where the camera saw the points,
-    /// (points, 3) m, or None when it did not see them.
-    #[pyo3(signature = (q, seen=None))]
+    /// (points, 3) m, or None when it did not see them; `covariance`, each seen point's
+    /// covariance as the camera's detector states it, (points, 3, 3) m². While every kept look
+    /// gives one, the fits weigh each sighting by its own.
+    #[pyo3(signature = (q, seen=None, covariance=None))]
     pub(super) fn add(
         &self,
         py: Python<'_>,
         q: &Bound<'_, PyAny>,
         seen: Option<&Bound<'_, PyAny>>,
+        covariance: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let (q, _) = f64_values(py, q, "q")?;
         let seen = match seen {
@@ -282,7 +285,26 @@ impl PyLooker {
             }
             _ => None,
         };
-        self.with(|l| l.add(&q, seen.as_deref()), "q")
+        let covariance = match covariance {
+            Some(c) if !c.is_none() => {
+                let (v, shape) = f64_values(py, c, "covariance")?;
+                if shape != [self.points, 3, 3] && shape != [9 * self.points] {
+                    return Err(field_error(
+                        "covariance",
+                        format!(
+                            "shape {shape:?}: give ({}, 3, 3) covariances in m²",
+                            self.points
+                        ),
+                    ));
+                }
+                Some(v)
+            }
+            _ => None,
+        };
+        self.with(
+            |l| l.add_with_noise(&q, seen.as_deref(), covariance.as_deref()),
+            "q",
+        )
     }
 
     /// Looks made, those the camera missed included.

@@ -346,6 +346,38 @@ def test_a_looker_chooses_where_to_look_and_knows_how_sure_it_is(ur5):
         looker.next(0)
 
 
+def test_a_looker_told_each_sightings_covariance_weighs_it(ur5):
+    # Each look's noise is 5 mm along one axis and 0.3 mm along the others, the axis turning
+    # from look to look: told which, the fit trusts each sighting where it is sharp.
+    def learn(told):
+        rng = np.random.default_rng(4)
+        looker = bodyschema.Looker(ur5, active=False, seed=5)
+        k = 0
+        while looker.looks < 40:
+            for q in looker.next(4):
+                sigma = np.full(3, 0.3e-3)
+                sigma[k % 3] = 5e-3
+                k += 1
+                seen = ur5.true_fk(q) + rng.normal(0.0, 1.0, (1, 3)) * sigma
+                cov = np.diag(sigma**2)[None] if told else None
+                looker.add(q, seen, cov)
+        body = bodyschema.Body(
+            urdf=str(UR5), base="base_link", tip="tool0", schema=looker.schema()
+        )
+        q = ur5.random_postures(100, seed=6)
+        err = np.linalg.norm(body.fk(q) - ur5.true_fk(q), axis=-1)
+        return math.sqrt(np.mean(err**2))
+
+    plain, weighed = learn(False), learn(True)
+    assert weighed < 0.6 * plain, (weighed, plain)
+    looker = bodyschema.Looker(ur5, active=False, seed=5)
+    q = looker.next(1)[0]
+    with pytest.raises(bodyschema.BodySchemaError, match="covariance"):
+        looker.add(q, ur5.true_fk(q), np.eye(3))
+    with pytest.raises(bodyschema.BodySchemaError, match="positive definite"):
+        looker.add(q, ur5.true_fk(q), -np.eye(3)[None])
+
+
 def test_a_looker_focuses_on_named_points_and_refuses_unknown_ones(ur5):
     looker = bodyschema.Looker(ur5, batch=2, candidates=100, seed=1, focus_points=["tool0"])
     assert looker.next(2).shape == (2, 6)

@@ -20,7 +20,7 @@ use crate::kinematics::Chain;
 use crate::kinematics::Limits;
 use crate::schema::chain_fit::{
     ChainFitParams, ChainShape, Observations, fit_chain, fit_chain_map, refine_chain_with,
-    residual_noise,
+    residual_noise_of, sighting_weights,
 };
 use crate::schema::eval::ErrorStats;
 use crate::schema::prior::{DescriptionPrior, Tolerance};
@@ -167,9 +167,11 @@ pub struct Looker {
     /// The kept looks: readings and seen positions, row-major.
     q: Vec<f64>,
     x: Vec<f64>,
+    /// Each kept sighting's covariance (9 a point, m²), while every kept look stated them.
+    noise: Option<Vec<f64>>,
     /// The schema fitted so far, and the kept looks it was fitted on.
     schema: Option<(ChainSchema, usize)>,
-    /// The noise per axis its residuals leave (m, [`residual_noise`]).
+    /// The noise per axis its residuals leave (m, [`residual_noise_of`]).
     fitted_noise: Option<f64>,
     planning_s: f64,
     planned: usize,
@@ -217,6 +219,7 @@ impl Looker {
             looks: 0,
             q: Vec::new(),
             x: Vec::new(),
+            noise: Some(Vec::new()),
             schema: None,
             fitted_noise: None,
             planning_s: 0.0,
@@ -292,7 +295,33 @@ impl Looker {
     /// Take one look: the encoders' readings `q` and where the camera saw the points (m,
     /// `3·points`), or `None` when it did not see them (the look still counts).
     pub fn add(&mut self, q: &[f64], seen: Option<&[f64]>) -> Result<()> {
+        self.add_with_noise(q, seen, None)
+    }
+
+    /// [`Looker::add`] with the covariance the camera states for each seen point (9 values a
+    /// point, m², row-major, symmetric positive definite), as a depth camera's detector gives
+    /// them. While every kept look states them the fits weigh each sighting by its own
+    /// (`chain_fit::sighting_weights`); one kept look without them and every sighting weighs
+    /// alike.
+    pub fn add_with_noise(
+        &mut self,
+        q: &[f64],
+        seen: Option<&[f64]>,
+        noise: Option<&[f64]>,
+    ) -> Result<()> {
         let (n, m) = (self.description.dof(), self.description.n_outputs());
+        if let (Some(_), Some(c)) = (seen, noise) {
+            if c.len() != 3 * m {
+                return Err(Error::Invalid(format!(
+                    "look {}: {} covariance values for {} points ({} values)",
+                    self.looks,
+                    c.len(),
+                    m / 3,
+                    3 * m
+                )));
+            }
+            sighting_weights(c).map_err(|e| Error::Invalid(format!("look {}: {e}", self.looks)))?;
+        }
         if q.len() != n {
             return Err(Error::Invalid(format!(
                 "look {}: {} joint readings for a {n}-joint chain",
@@ -320,9 +349,31 @@ impl Looker {
             }
             self.q.extend_from_slice(q);
             self.x.extend_from_slice(x);
+            match (&mut self.noise, noise) {
+                (Some(all), Some(c)) => all.extend_from_slice(c),
+                (all, _) => *all = None,
+            }
         }
         self.looks += 1;
         Ok(())
+    }
+
+    /// The kept sightings' weights, where every kept look stated its covariances.
+    fn weights(&self) -> Result<Option<Vec<f64>>> {
+        match &self.noise {
+            Some(c) if !c.is_empty() => Ok(Some(sighting_weights(c)?)),
+            _ => Ok(None),
+        }
+    }
+
+    /// The noise per axis a schema leaves in the kept looks (m), infinite when too few.
+    fn noise_left(&self, s: &ChainSchema, weights: Option<&[f64]>) -> f64 {
+        let obs = Observations {
+            q: &self.q,
+            x: &self.x,
+            weights,
+        };
+        residual_noise_of(s, obs, s.n_params()).unwrap_or(f64::INFINITY)
     }
 
     /// The schema fitted to the kept looks: refined from the last fit when there is one, else
@@ -333,9 +384,11 @@ impl Looker {
         let kept = self.q.len() / self.description.dof();
         let stale = self.schema.as_ref().is_none_or(|(_, on)| *on != kept);
         if stale {
+            let weights = self.weights()?;
             let obs = Observations {
                 q: &self.q,
                 x: &self.x,
+                weights: weights.as_deref(),
             };
             let prior = self.prior.as_ref();
             let s = match (&self.schema, prior) {
@@ -353,7 +406,7 @@ impl Looker {
                     .schema
                 }
             };
-            let noise = residual_noise(&s, &self.q, &self.x).unwrap_or(f64::INFINITY);
+            let noise = self.noise_left(&s, weights.as_deref());
             let rose = self
                 .fitted_noise
                 .is_some_and(|before| noise > NOISE_ROSE * before);
@@ -370,9 +423,11 @@ impl Looker {
     /// sat in does not decide what is kept.
     pub fn refit(&mut self) -> Result<&ChainSchema> {
         let warm = self.schema()?.clone();
+        let weights = self.weights()?;
         let obs = Observations {
             q: &self.q,
             x: &self.x,
+            weights: weights.as_deref(),
         };
         let s = match &self.prior {
             Some(p) => fit_chain_map(obs, Some(&warm), &self.params.fit, p)?.schema,
@@ -381,7 +436,7 @@ impl Looker {
                 fit_chain(&shape, obs, Some(&warm), &self.params.fit, &mut |_, _| true)?.schema
             }
         };
-        self.fitted_noise = Some(residual_noise(&s, &self.q, &self.x).unwrap_or(f64::INFINITY));
+        self.fitted_noise = Some(self.noise_left(&s, weights.as_deref()));
         self.schema = Some((s, self.q.len() / self.description.dof()));
         Ok(&self.schema.as_ref().expect("fitted above").0)
     }
@@ -390,7 +445,13 @@ impl Looker {
     pub fn posterior(&mut self) -> Result<Posterior> {
         self.schema()?;
         let (s, _) = self.schema.as_ref().expect("fitted above");
-        Posterior::of_fit_with(s, &self.q, &self.x, self.prior.as_ref())
+        let weights = self.weights()?;
+        let obs = Observations {
+            q: &self.q,
+            x: &self.x,
+            weights: weights.as_deref(),
+        };
+        Posterior::of_fit_with(s, obs, self.prior.as_ref())
     }
 
     /// Mean wall time to choose one look so far (ms; 0 before any was chosen).

@@ -313,7 +313,8 @@ impl ChainAdapter {
         x: &[f64],
     ) -> Result<ChainAdapter> {
         params.validate()?;
-        let info = super::chain_fit::information(&schema, q, x)?;
+        let info =
+            super::chain_fit::information(&schema, super::chain_fit::Observations::new(q, x))?;
         let sigma = params.noise_mm * 1e-3;
         let ridge = (params.noise_mm / params.prior_mm).powi(2);
         let mut a = info;

@@ -153,18 +153,32 @@ pub struct ChainFit {
     pub elapsed_s: f64,
 }
 
-/// Joint postures and seen positions to learn from, row-major (rad or m; m).
+/// Joint postures and seen positions to learn from, row-major (rad or m; m), and how much each
+/// sighting is to be trusted.
 #[derive(Debug, Clone, Copy)]
 pub struct Observations<'a> {
     /// Joint values, `samples × joints` (rad, or m for prismatic joints).
     pub q: &'a [f64],
     /// Seen positions, `samples × 3·points` (m).
     pub x: &'a [f64],
+    /// Per sample and point, a 3 × 3 factor `R` (row-major, 9 values) whose `RᵀR` weighs that
+    /// sighting's residual against the others', as [`sighting_weights`] makes it from the
+    /// sightings' covariances. `None`: every sighting and axis alike.
+    pub weights: Option<&'a [f64]>,
 }
 
-impl Observations<'_> {
-    /// Whole samples of `n` joints and `m` coordinates, as many of each; else an error that
-    /// `what` begins.
+impl<'a> Observations<'a> {
+    /// Postures and seen positions, every sighting weighed alike.
+    pub fn new(q: &'a [f64], x: &'a [f64]) -> Observations<'a> {
+        Observations {
+            q,
+            x,
+            weights: None,
+        }
+    }
+
+    /// Whole samples of `n` joints and `m` coordinates, as many of each, and a factor per point
+    /// when weighed; else an error that `what` begins.
     fn check_whole(&self, what: &str, n: usize, m: usize) -> Result<()> {
         let (q, x) = (self.q.len(), self.x.len());
         if !q.is_multiple_of(n) || !x.is_multiple_of(m) || q / n != x / m {
@@ -172,8 +186,80 @@ impl Observations<'_> {
                 "{what}: {q} joint values and {x} positions are not whole samples of {n} joints and {m} coordinates"
             )));
         }
+        if let Some(w) = self.weights
+            && w.len() != 3 * x
+        {
+            return Err(Error::Invalid(format!(
+                "{what}: {} weight values for {} sightings; each takes 9",
+                w.len(),
+                x / 3
+            )));
+        }
         Ok(())
     }
+
+    /// Sample `i`'s residual, `predicted` less what was seen, weighed (into `out`, m).
+    fn residual(&self, i: usize, predicted: &[f64], out: &mut [f64]) {
+        let m = predicted.len();
+        let seen = &self.x[i * m..(i + 1) * m];
+        match self.weights {
+            None => {
+                for ((o, p), t) in out.iter_mut().zip(predicted).zip(seen) {
+                    *o = p - t;
+                }
+            }
+            Some(w) => {
+                for k in 0..m / 3 {
+                    let f = &w[(i * m + 3 * k) * 3..][..9];
+                    let e = [0, 1, 2].map(|a| predicted[3 * k + a] - seen[3 * k + a]);
+                    for a in 0..3 {
+                        out[3 * k + a] =
+                            f[3 * a] * e[0] + f[3 * a + 1] * e[1] + f[3 * a + 2] * e[2];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The weights of sightings from their covariances: `noise` holds a 3 × 3 covariance per
+/// sighting (m², row-major, symmetric and positive definite), as a depth camera's detector
+/// states it. Each becomes the factor `R = √c̄ L⁻¹` (`LLᵀ` its covariance's Cholesky factor,
+/// `c̄` the sightings' mean variance per axis), so that `RᵀR = c̄ Σ⁻¹`: a sighting of the mean
+/// variance along every axis weighs as an unweighed one, and a fit's residuals stay in metres.
+/// Only the covariances' proportions matter; their scale is what the fit's residuals show.
+pub fn sighting_weights(noise: &[f64]) -> Result<Vec<f64>> {
+    if noise.is_empty() || !noise.len().is_multiple_of(9) {
+        return Err(Error::Invalid(format!(
+            "sighting covariances: {} values are not whole 3 × 3 matrices",
+            noise.len()
+        )));
+    }
+    let mut factors = Vec::with_capacity(noise.len());
+    let mut mean = 0.0;
+    for (k, c) in noise.chunks_exact(9).enumerate() {
+        let a = nalgebra::Matrix3::from_row_slice(c);
+        let scale = a.abs().max();
+        let asymmetric = (a - a.transpose()).abs().max() > 1e-9 * scale;
+        let l = (!asymmetric && a.iter().all(|v| v.is_finite()))
+            .then(|| a.cholesky())
+            .flatten()
+            .and_then(|ch| ch.l().try_inverse())
+            .filter(|inv| inv.iter().all(|v| v.is_finite()))
+            .ok_or_else(|| {
+                Error::Invalid(format!(
+                    "sighting covariance {k} is not a symmetric positive definite 3 × 3 matrix \
+                     ({c:?})"
+                ))
+            })?;
+        mean += a.trace() / 3.0;
+        factors.extend(l.transpose().iter().copied());
+    }
+    let root = (mean / (noise.len() / 9) as f64).sqrt();
+    for f in &mut factors {
+        *f *= root;
+    }
+    Ok(factors)
 }
 
 /// What the chain schema is told about the body: the kind of each joint in chain order, and how
@@ -213,14 +299,11 @@ pub fn fit_chain(
     let size = params.screen_samples.min(samples);
     // Starts are judged on one evenly spaced subset (recorded data may run in time order).
     let common: Vec<usize> = (0..size).map(|k| k * samples / size).collect();
-    let (common_q, common_x) = gather(obs, &common, n, m);
+    let common = gather(obs, &common, n, m);
     let fit = Fit {
         shape,
         obs,
-        judge: Observations {
-            q: &common_q,
-            x: &common_x,
-        },
+        judge: common.observations(),
         params,
         n,
         m,
@@ -415,7 +498,14 @@ fn check_fit_data(
             numbers.div_ceil(m)
         )));
     }
-    if let Some(v) = obs.q.iter().chain(obs.x).find(|v| !v.is_finite()) {
+    let weights = obs.weights.unwrap_or_default();
+    if let Some(v) = obs
+        .q
+        .iter()
+        .chain(obs.x)
+        .chain(weights)
+        .find(|v| !v.is_finite())
+    {
         return Err(Error::Invalid(format!(
             "chain fit: the data hold a value that is not finite ({v})"
         )));
@@ -505,11 +595,11 @@ impl Fit<'_> {
         // can hide the global fit from every start.
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
         let picks = rand::seq::index::sample(&mut rng, self.samples, self.size).into_vec();
-        let (q, x) = gather(self.obs, &picks, self.n, self.m);
+        let picked = gather(self.obs, &picks, self.n, self.m);
         let init = random_init(self.shape, self.scale, seed);
         let (s, _, it, _) = levenberg_marquardt(
             init,
-            Observations { q: &q, x: &x },
+            picked.observations(),
             self.params.screen_iterations,
             self.params.robust,
             None,
@@ -558,17 +648,36 @@ impl Fit<'_> {
     }
 }
 
-/// The samples `picks` of the observations, row-major.
-fn gather(obs: Observations, picks: &[usize], n: usize, m: usize) -> (Vec<f64>, Vec<f64>) {
-    let q = picks
-        .iter()
-        .flat_map(|&i| obs.q[i * n..(i + 1) * n].iter().copied())
-        .collect();
-    let x = picks
-        .iter()
-        .flat_map(|&i| obs.x[i * m..(i + 1) * m].iter().copied())
-        .collect();
-    (q, x)
+/// The samples `picks` of the observations, row-major: postures, positions and weights.
+fn gather(obs: Observations, picks: &[usize], n: usize, m: usize) -> Gathered {
+    let rows = |v: &[f64], k: usize| -> Vec<f64> {
+        picks
+            .iter()
+            .flat_map(|&i| v[i * k..(i + 1) * k].iter().copied())
+            .collect()
+    };
+    Gathered {
+        q: rows(obs.q, n),
+        x: rows(obs.x, m),
+        weights: obs.weights.map(|w| rows(w, 3 * m)),
+    }
+}
+
+/// Samples gathered from observations, owned.
+struct Gathered {
+    q: Vec<f64>,
+    x: Vec<f64>,
+    weights: Option<Vec<f64>>,
+}
+
+impl Gathered {
+    fn observations(&self) -> Observations<'_> {
+        Observations {
+            q: &self.q,
+            x: &self.x,
+            weights: self.weights.as_deref(),
+        }
+    }
 }
 
 /// Root-mean-square distance of the seen points from the base origin (m), at least 1 cm.
@@ -618,22 +727,20 @@ fn random_init(shape: &ChainShape, scale: f64, seed: u64) -> ChainSchema {
     ChainSchema { joints, effectors }
 }
 
-/// Each sample's residual norm (m, over all its points).
+/// Each sample's weighed residual norm (m, over all its points).
 fn residual_norms(s: &ChainSchema, obs: Observations) -> Vec<f64> {
     let n = s.dof();
     let m = s.n_outputs();
     let mut ws = s.workspace();
     let mut x = vec![0.0; m];
+    let mut e = vec![0.0; m];
     obs.q
         .chunks_exact(n)
-        .zip(obs.x.chunks_exact(m))
-        .map(|(q, t)| {
+        .enumerate()
+        .map(|(i, q)| {
             s.forward(&mut ws, q, &mut x);
-            x.iter()
-                .zip(t)
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-                .sqrt()
+            obs.residual(i, &x, &mut e);
+            e.iter().map(|v| v * v).sum::<f64>().sqrt()
         })
         .collect()
 }
@@ -685,19 +792,19 @@ pub(crate) fn inlier_rmse(norms: &[f64], points: usize, robust: bool) -> (f64, u
 /// √(N / (N − p)) for the `p` numbers the fit took from the `N` coordinates. What an online
 /// follower should expect of the same sensor, measured from the sightings alone.
 pub fn residual_noise(s: &ChainSchema, q: &[f64], x: &[f64]) -> Result<f64> {
-    residual_noise_of(s, q, x, s.n_params())
+    residual_noise_of(s, Observations::new(q, x), s.n_params())
 }
 
-/// [`residual_noise`] for a fit that took `numbers` independent numbers from the coordinates.
-pub fn residual_noise_of(s: &ChainSchema, q: &[f64], x: &[f64], numbers: usize) -> Result<f64> {
-    residual_noise_dof(s, q, x, numbers as f64)
+/// [`residual_noise`] of weighed observations (at a sighting of their mean variance) for a fit
+/// that took `numbers` independent numbers from the coordinates.
+pub fn residual_noise_of(s: &ChainSchema, obs: Observations, numbers: usize) -> Result<f64> {
+    residual_noise_dof(s, obs, numbers as f64)
 }
 
-/// [`residual_noise`] for a fit whose looks took `p` effective numbers (a MAP fit's looks take
-/// fewer than its numbers: the trace of its hat matrix).
-pub fn residual_noise_dof(s: &ChainSchema, q: &[f64], x: &[f64], p: f64) -> Result<f64> {
+/// [`residual_noise_of`] for a fit whose looks took `p` effective numbers (a MAP fit's looks
+/// take fewer than its numbers: the trace of its hat matrix).
+pub fn residual_noise_dof(s: &ChainSchema, obs: Observations, p: f64) -> Result<f64> {
     let (n, m) = (s.dof(), s.n_outputs());
-    let obs = Observations { q, x };
     obs.check_whole("residual noise", n, m)?;
     let norms = residual_norms(s, obs);
     let points = s.effectors.len();
@@ -713,17 +820,16 @@ pub fn residual_noise_dof(s: &ChainSchema, q: &[f64], x: &[f64], p: f64) -> Resu
 
 /// Which samples a schema explains to within 5 robust σ (the rest are outliers).
 pub fn inliers(s: &ChainSchema, q: &[f64], x: &[f64]) -> Vec<bool> {
-    let norms = residual_norms(s, Observations { q, x });
+    let norms = residual_norms(s, Observations::new(q, x));
     let points = s.effectors.len();
     let cut = (INLIER_SIGMAS * robust_sigma(&norms, points) * (points as f64).sqrt()).max(1e-9);
     norms.iter().map(|r| *r <= cut).collect()
 }
 
-/// The Gauss–Newton information JᵀWJ of a schema over observations (robust weights): the
-/// inverse of a fit's covariance up to the noise variance.
-pub fn information(s: &ChainSchema, q: &[f64], x: &[f64]) -> Result<DMatrix<f64>> {
+/// The Gauss–Newton information JᵀWJ of a schema over observations (their sightings' weights
+/// and robust weights): the inverse of a fit's covariance up to the noise variance.
+pub fn information(s: &ChainSchema, obs: Observations) -> Result<DMatrix<f64>> {
     let (n, m) = (s.dof(), s.n_outputs());
-    let obs = Observations { q, x };
     obs.check_whole("information", n, m)?;
     let w = robust_weights(&residual_norms(s, obs), s.effectors.len(), true);
     Ok(normal_equations(s, obs, w.as_deref()).0)
@@ -755,6 +861,7 @@ fn normal_equations(
     let mut res = DVector::zeros(BLOCK * m);
     let mut rows = vec![0.0; m * np];
     let mut x = vec![0.0; m];
+    let mut e = vec![0.0; m];
     let mut cost = 0.0;
     let samples = obs.q.len() / n;
     let mut start = 0;
@@ -764,12 +871,32 @@ fn normal_equations(
             let i = start + b;
             let sw = weights.map_or(1.0, |w| w[i].sqrt());
             s.param_jacobian(&mut ws, &obs.q[i * n..(i + 1) * n], &mut x, &mut rows);
+            obs.residual(i, &x, &mut e);
             for r in 0..m {
-                let e = (x[r] - obs.x[i * m + r]) * sw;
-                res[b * m + r] = e;
-                cost += 0.5 * e * e;
-                for c in 0..np {
-                    jac[(b * m + r, c)] = rows[r * np + c] * sw;
+                res[b * m + r] = e[r] * sw;
+                cost += 0.5 * res[b * m + r].powi(2);
+            }
+            match obs.weights {
+                None => {
+                    for r in 0..m {
+                        for c in 0..np {
+                            jac[(b * m + r, c)] = rows[r * np + c] * sw;
+                        }
+                    }
+                }
+                Some(w) => {
+                    for k in 0..m / 3 {
+                        let f = &w[(i * m + 3 * k) * 3..][..9];
+                        for a in 0..3 {
+                            let fa = [f[3 * a] * sw, f[3 * a + 1] * sw, f[3 * a + 2] * sw];
+                            let r0 = (3 * k) * np;
+                            for c in 0..np {
+                                jac[(b * m + 3 * k + a, c)] = fa[0] * rows[r0 + c]
+                                    + fa[1] * rows[r0 + np + c]
+                                    + fa[2] * rows[r0 + 2 * np + c];
+                            }
+                        }
+                    }
                 }
             }
         }

@@ -340,23 +340,35 @@ pub fn fit_chain_schema(
     params: &ChainFitParams,
     progress: &mut dyn FnMut(&StartReport, usize) -> bool,
 ) -> Result<(Schema, ChainFit)> {
-    fit_chain_schema_with(data, description, warm_start, params, None, progress)
+    fit_chain_schema_with(data, description, warm_start, params, None, None, progress)
 }
 
 /// [`fit_chain_schema`], MAP under the description's prior when a tolerance is given (then the
 /// description is needed, and the fit starts from it moved onto the looks, with no random
-/// start).
+/// start), and each sighting weighed by its covariance when `noise` gives one per point of
+/// every sample (9 values each, m², row-major: [`crate::schema::chain_fit::sighting_weights`]).
 pub fn fit_chain_schema_with(
     data: &Dataset,
     description: Option<&Chain>,
     warm_start: bool,
     params: &ChainFitParams,
     tolerance: Option<&Tolerance>,
+    noise: Option<&[f64]>,
     progress: &mut dyn FnMut(&StartReport, usize) -> bool,
 ) -> Result<(Schema, ChainFit)> {
     if data.is_empty() {
         return Err(Error::Invalid("the data set has no samples".into()));
     }
+    if let Some(c) = noise
+        && c.len() != 3 * data.x.len()
+    {
+        return Err(Error::Invalid(format!(
+            "{} covariance values for {} sightings; each takes 9",
+            c.len(),
+            data.x.len() / 3
+        )));
+    }
+    let weights = noise.map(super::chain_fit::sighting_weights).transpose()?;
     let shape = chain_shape(data, description)?;
     let warm = match (warm_start, description) {
         (true, Some(c)) => Some(ChainSchema::of_chain(c)?),
@@ -381,6 +393,7 @@ pub fn fit_chain_schema_with(
     let obs = Observations {
         q: &data.q,
         x: &data.x,
+        weights: weights.as_deref(),
     };
     let fit = match &prior {
         Some(p) => {
@@ -404,9 +417,10 @@ pub fn fit_chain_schema_with(
     t.record("starts", serde_json::json!(fit.starts));
     t.record("train_seconds", serde_json::json!(fit.elapsed_s));
     // Too few looks for a noise estimate leave the schema without a posterior, not unlearnt.
-    if let Ok(p) =
-        super::uncertainty::Posterior::of_fit_with(&fit.schema, &data.q, &data.x, prior.as_ref())
-    {
+    if let Some(c) = noise {
+        t.record("sighting_noise_rms_mm", serde_json::json!(rms_sigma_mm(c)));
+    }
+    if let Ok(p) = super::uncertainty::Posterior::of_fit_with(&fit.schema, obs, prior.as_ref()) {
         t.record(
             super::uncertainty::POSTERIOR_KEY,
             serde_json::json!(p.record()),
@@ -424,14 +438,32 @@ pub fn fit_chain_schema_with(
 /// [`fit_chain_schema`] with the default settings, no warm start and no progress: a
 /// kinematic-chain schema of the data.
 pub fn chain_schema_of(data: &Dataset, description: Option<&Chain>) -> Result<Schema> {
-    Ok(fit_chain_schema(
+    chain_schema_of_sightings(data, None, description)
+}
+
+/// [`chain_schema_of`], each sighting weighed by its covariance where `noise` gives them
+/// ([`fit_chain_schema_with`]).
+pub fn chain_schema_of_sightings(
+    data: &Dataset,
+    noise: Option<&[f64]>,
+    description: Option<&Chain>,
+) -> Result<Schema> {
+    Ok(fit_chain_schema_with(
         data,
         description,
         false,
         &ChainFitParams::default(),
+        None,
+        noise,
         &mut |_, _| true,
     )?
     .0)
+}
+
+/// The root-mean-square σ per axis of sightings' covariances (mm).
+fn rms_sigma_mm(noise: &[f64]) -> f64 {
+    let traces: f64 = noise.chunks_exact(9).map(|c| c[0] + c[4] + c[8]).sum();
+    (traces / (3 * (noise.len() / 9).max(1)) as f64).sqrt() * 1e3
 }
 
 /// A hybrid schema: the chain schema of the data, then an MLP (`hidden`, tanh) learnt on what

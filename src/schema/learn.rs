@@ -258,6 +258,7 @@ pub fn learn_chain(
         settings.warm_start,
         &params,
         settings.prior.as_ref(),
+        None,
         &mut each,
     )?;
     progress(Event::Fitted);

@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, SymmetricEigen, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::chain::{ChainSchema, ChainSchemaWorkspace, UnitKind};
-use super::chain_fit;
+use super::chain_fit::{self, Observations};
 use super::prior::DescriptionPrior;
 use crate::error::{Error, Result};
 
@@ -177,40 +177,38 @@ impl Posterior {
     /// The posterior of `schema` fitted to the looks `q`, `x` (row-major, rad and m): the robust
     /// information of the looks, and the noise the schema leaves in them.
     pub fn of_fit(schema: &ChainSchema, q: &[f64], x: &[f64]) -> Result<Posterior> {
-        let numbers = identifiable_basis(schema).1.len();
-        let noise = chain_fit::residual_noise_of(schema, q, x, numbers)?;
-        let info = chain_fit::information(schema, q, x)?;
-        Posterior::from_information(schema, &info, noise, q.len() / schema.dof())
+        Posterior::of_fit_with(schema, Observations::new(q, x), None)
     }
 
-    /// The posterior of `schema` MAP-fitted to the looks under the description's `prior`: the
-    /// looks' robust information plus the prior's (times σ̂², in the looks' units), with σ̂ the
-    /// noise left in the looks for the numbers they took (the trace of the hat matrix).
+    /// The posterior of `schema` fitted to the looks, their sightings weighed as `obs` says, and
+    /// MAP under the description's `prior` when given: the looks' robust information plus the
+    /// prior's (times σ̂², in the looks' units), with σ̂ the noise left in the looks for the
+    /// numbers they took (with a prior, the trace of the hat matrix).
     pub fn of_fit_with(
         schema: &ChainSchema,
-        q: &[f64],
-        x: &[f64],
+        obs: Observations,
         prior: Option<&DescriptionPrior>,
     ) -> Result<Posterior> {
-        let Some(prior) = prior else {
-            return Posterior::of_fit(schema, q, x);
-        };
-        let info = chain_fit::information(schema, q, x)?;
-        let pinfo = prior.information(schema)?;
+        let looks = obs.q.len() / schema.dof();
+        let info = chain_fit::information(schema, obs)?;
         let (basis, _) = identifiable_basis(schema);
+        let mut noise = chain_fit::residual_noise_of(schema, obs, basis.ncols())?;
+        let Some(prior) = prior else {
+            return Posterior::from_information(schema, &info, noise, looks);
+        };
+        let pinfo = prior.information(schema)?;
         let looks_r = basis.transpose() * &info * &basis;
         let prior_r = basis.transpose() * &pinfo * &basis;
-        let mut noise = chain_fit::residual_noise_of(schema, q, x, basis.ncols())?;
         for _ in 0..3 {
             let total = &looks_r + &prior_r * (noise * noise);
             let p = match total.clone().pseudo_inverse(1e-12 * total.norm()) {
                 Ok(inv) => (inv * &looks_r).trace(),
                 Err(_) => basis.ncols() as f64,
             };
-            noise = chain_fit::residual_noise_dof(schema, q, x, p)?;
+            noise = chain_fit::residual_noise_dof(schema, obs, p)?;
         }
         let total = info + pinfo * (noise * noise);
-        Posterior::from_information(schema, &total, noise, q.len() / schema.dof())
+        Posterior::from_information(schema, &total, noise, looks)
     }
 
     /// The posterior from the information JᵀWJ over the schema's numbers (as

@@ -40,6 +40,13 @@ impl Look {
     pub fn complete(&self) -> bool {
         self.markers.iter().all(Option::is_some)
     }
+
+    /// Every marker's stated covariance, 9 values each in marker order, where the detector
+    /// stated one for each.
+    pub fn stated_noise(&self) -> Option<Vec<f64>> {
+        (self.noise.len() == self.markers.len() && self.noise.iter().all(Option::is_some))
+            .then(|| self.noise.iter().flatten().flatten().copied().collect())
+    }
 }
 
 /// An RGB image, row-major from the top-left pixel, 3 bytes a pixel.
@@ -406,6 +413,17 @@ fn babble_through<W: World + Referee + ?Sized>(
     Ok(seen.finish(world))
 }
 
+/// One look through [`Seen::look`]: the encoders' readings, and the markers' positions and
+/// covariances where the frame showed every marker.
+pub struct SeenLook<'a> {
+    /// The joints as the encoders read them.
+    pub q: &'a [f64],
+    /// Every marker's position (m), where every one was seen.
+    pub markers: Option<&'a [f64]>,
+    /// Their covariances (9 values a marker, m²), while every complete look stated them.
+    pub noise: Option<&'a [f64]>,
+}
+
 /// The looks made through a world so far: the encoders' readings and the markers seen at every
 /// complete look, the referee's truth at each (for scoring), and the looks that missed a marker.
 pub struct Seen {
@@ -438,35 +456,43 @@ impl Seen {
     }
 
     /// Command `target`, let it settle, read the encoders and look: the readings, and the
-    /// markers' positions where the frame showed every one.
+    /// markers' positions where the frame showed every one, with their covariances while every
+    /// complete look stated them.
     pub fn look<W: World + Referee + ?Sized>(
         &mut self,
         world: &mut W,
         target: &[f64],
         settle: &Settle,
-    ) -> Result<(&[f64], Option<&[f64]>)> {
+    ) -> Result<SeenLook<'_>> {
         move_to(world, target, settle, &mut self.q)?;
         self.commanded += 1;
         let look = world.look()?;
         if !look.complete() {
             self.incomplete += 1;
-            return Ok((&self.q, None));
+            return Ok(SeenLook {
+                q: &self.q,
+                markers: None,
+                noise: None,
+            });
         }
         self.data.q.extend_from_slice(&self.q);
         let at = self.data.x.len();
         for p in look.markers.iter().flatten() {
             self.data.x.extend_from_slice(p);
         }
-        self.stated &=
-            look.noise.len() == look.markers.len() && look.noise.iter().all(Option::is_some);
+        let stated = look.stated_noise();
+        self.stated &= stated.is_some();
+        let noise_at = self.noise.len();
         if self.stated {
-            for c in look.noise.iter().flatten() {
-                self.noise.extend_from_slice(c);
-            }
+            self.noise.extend(stated.into_iter().flatten());
         }
         world.true_markers(&mut self.truth_now)?;
         self.truth.extend_from_slice(&self.truth_now);
-        Ok((&self.q, Some(&self.data.x[at..])))
+        Ok(SeenLook {
+            q: &self.q,
+            markers: Some(&self.data.x[at..]),
+            noise: self.stated.then(|| &self.noise[noise_at..]),
+        })
     }
 
     /// What the looks gave.

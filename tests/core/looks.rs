@@ -46,14 +46,11 @@ const TOLERANCE: Tolerance = Tolerance {
 /// The MAP fit under the description's prior, with its posterior.
 fn fitted_map(b: &RealBody, seen: &Observed, tolerance: &Tolerance) -> (ChainSchema, Posterior) {
     let prior = DescriptionPrior::new(&b.nominal, tolerance).unwrap();
-    let obs = Observations {
-        q: &seen.data.q,
-        x: &seen.data.x,
-    };
+    let obs = Observations::new(&seen.data.q, &seen.data.x);
     let s = fit_chain_map(obs, None, &ChainFitParams::default(), &prior)
         .unwrap()
         .schema;
-    let post = Posterior::of_fit_with(&s, obs.q, obs.x, Some(&prior)).unwrap();
+    let post = Posterior::of_fit_with(&s, obs, Some(&prior)).unwrap();
     (s, post)
 }
 
@@ -104,10 +101,7 @@ fn fitted(b: &RealBody, seen: &Observed) -> ChainSchema {
     let d = ChainSchema::of_chain(&b.nominal).unwrap();
     fit_chain(
         &ChainShape::of(&d),
-        Observations {
-            q: &seen.data.q,
-            x: &seen.data.x,
-        },
+        Observations::new(&seen.data.q, &seen.data.x),
         Some(&d),
         &ChainFitParams::default(),
         &mut |_, _| true,
@@ -692,5 +686,132 @@ fn a_looker_whose_first_frames_were_dropped_babbles_on_until_it_can_fit() {
     assert!(
         looker.plan_ms_per_look() > 0.0,
         "the looks after a fit are chosen"
+    );
+}
+
+/// Clean looks at the body with noise added that a depth camera at `eye` would make: `ray_mm`
+/// along the line of sight and `across_mm` across it at 1 m, both growing as the distance
+/// squared. The looks, and each sighting's covariance (9 values, m²).
+fn seen_by_depth_camera(
+    b: &RealBody,
+    looks: usize,
+    seed: u64,
+    ray_mm: f64,
+    across_mm: f64,
+) -> (Observed, Vec<f64>) {
+    use rand::{RngExt, SeedableRng};
+    let eye = nalgebra::Vector3::new(1.6, -0.4, 0.9);
+    let mut seen = babble_seen(b, &camera(0.0, 1).clean(), looks, seed, None).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xdeb7);
+    let mut noise = Vec::new();
+    for p in seen.data.x.chunks_exact_mut(3) {
+        let v = nalgebra::Vector3::new(p[0], p[1], p[2]) - eye;
+        let (z2, d) = (v.norm_squared(), v.normalize());
+        let (sr, sa) = (ray_mm * 1e-3 * z2, across_mm * 1e-3 * z2);
+        let g = nalgebra::Vector3::from_fn(|_, _| rng.sample::<f64, _>(rand_distr::StandardNormal));
+        let along = g.dot(&d);
+        let e = (g - d * along) * sa + d * (along * sr);
+        for k in 0..3 {
+            p[k] += e[k];
+        }
+        let c = nalgebra::Matrix3::identity() * (sa * sa) + d * d.transpose() * (sr * sr - sa * sa);
+        noise.extend(c.transpose().iter());
+    }
+    (seen, noise)
+}
+
+#[test]
+fn sightings_weighed_by_their_stated_covariance_learn_the_body_better_and_keep_the_band() {
+    use bodyschema::schema::fit::{chain_schema_of, chain_schema_of_sightings};
+    let b = body();
+    let fresh = babble_seen(&b, &camera(0.0, 1).clean(), 100, 9, None).unwrap();
+    let (mut ratios, mut inside, mut total) = (Vec::new(), 0, 0);
+    for seed in 0..8 {
+        let (seen, noise) = seen_by_depth_camera(&b, 60, 30 + seed, 4.0, 0.4);
+        let plain = chain_schema_of(&seen.data, Some(&b.nominal)).unwrap();
+        let weighed =
+            chain_schema_of_sightings(&seen.data, Some(&noise), Some(&b.nominal)).unwrap();
+        let (p, w) = (
+            plain.chain_schema().unwrap(),
+            weighed.chain_schema().unwrap(),
+        );
+        ratios.push(rmse_mm(w, &fresh) / rmse_mm(p, &fresh));
+        let post = weighed.posterior().unwrap().expect("a posterior");
+        let (i, t) = coverage_on(w, &post, &fresh);
+        (inside, total) = (inside + i, total + t);
+    }
+    ratios.sort_by(f64::total_cmp);
+    let coverage = inside as f64 / total as f64;
+    eprintln!("weighed / plain error: {ratios:.3?}; weighed coverage {coverage:.4}");
+    // Over seeds 30-37: a median of 0.39, the worst 0.47.
+    assert!(ratios[4] < 0.6, "weighed / plain error {ratios:.3?}");
+    assert!(ratios[7] < 0.8, "weighed / plain error {ratios:.3?}");
+    assert!(
+        (0.90..=0.985).contains(&coverage),
+        "the weighed fit's 95 % band held {:.1} % of the true errors",
+        100.0 * coverage
+    );
+}
+
+#[test]
+fn the_same_covariance_for_every_sighting_weighs_as_none_and_a_bad_one_is_refused() {
+    use bodyschema::schema::chain_fit::sighting_weights;
+    use bodyschema::schema::fit::{chain_schema_of, chain_schema_of_sightings};
+    let b = body();
+    let seen = babble_seen(&b, &camera(2.0, 4), 40, 4, None).unwrap();
+    let r = 3e-6;
+    let iso = [r, 0.0, 0.0, 0.0, r, 0.0, 0.0, 0.0, r];
+    let noise: Vec<f64> = iso.repeat(seen.data.len());
+    let w = sighting_weights(&noise).unwrap();
+    let one = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    assert!(
+        w.chunks_exact(9)
+            .all(|f| f.iter().zip(&one).all(|(a, b)| (a - b).abs() < 1e-12))
+    );
+    let plain = chain_schema_of(&seen.data, Some(&b.nominal)).unwrap();
+    let stated = chain_schema_of_sightings(&seen.data, Some(&noise), Some(&b.nominal)).unwrap();
+    let (a, c) = (
+        plain.chain_schema().unwrap().params(),
+        stated.chain_schema().unwrap().params(),
+    );
+    let apart = a
+        .iter()
+        .zip(&c)
+        .map(|(u, v)| (u - v).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        apart < 1e-7,
+        "the same noise for all, stated or not: {apart} apart"
+    );
+
+    for (k, bad, why) in [
+        (2, [r, 1e-7, 0.0, 0.0, r, 0.0, 0.0, 0.0, r], "symmetric"),
+        (
+            5,
+            [r, 0.0, 0.0, 0.0, -r, 0.0, 0.0, 0.0, r],
+            "positive definite",
+        ),
+        (
+            7,
+            [f64::NAN, 0.0, 0.0, 0.0, r, 0.0, 0.0, 0.0, r],
+            "covariance 7",
+        ),
+    ] {
+        let mut n = noise.clone();
+        n[9 * k..9 * k + 9].copy_from_slice(&bad);
+        let e = chain_schema_of_sightings(&seen.data, Some(&n), Some(&b.nominal))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&format!("covariance {k}")) && e.contains(why),
+            "{e}"
+        );
+    }
+    let e = chain_schema_of_sightings(&seen.data, Some(&noise[9..]), Some(&b.nominal))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("covariance values") && e.contains("each takes 9"),
+        "{e}"
     );
 }

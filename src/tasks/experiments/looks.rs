@@ -14,6 +14,7 @@ use crate::observe::camera::Camera;
 pub use crate::observe::looking::Judged;
 use crate::observe::looking::{Choice, LookingParams, learn_by_looking};
 use crate::observe::real_body::RealBody;
+use crate::schema::chain_fit::Observations;
 use crate::schema::prior::{DescriptionPrior, Tolerance};
 use crate::schema::uncertainty::Posterior;
 
@@ -263,7 +264,11 @@ fn plan_alone(
     let mut times: Vec<f64> = (0..7)
         .map(|k| -> Result<f64> {
             let t = std::time::Instant::now();
-            let p = Posterior::of_fit_with(chain, &seen.data.q, &seen.data.x, prior)?;
+            let p = Posterior::of_fit_with(
+                chain,
+                Observations::new(&seen.data.q, &seen.data.x),
+                prior,
+            )?;
             let lp = LookParams {
                 seed: k,
                 ..cfg.look.clone()

@@ -89,7 +89,12 @@ pub fn look_through<W: World + ?Sized>(
             seen.extend(look.markers.iter().flatten().flatten());
             complete += 1;
         }
-        looker.add(&q, look.complete().then_some(seen.as_slice()))?;
+        let noise = look.stated_noise();
+        looker.add_with_noise(
+            &q,
+            look.complete().then_some(seen.as_slice()),
+            noise.as_deref(),
+        )?;
     }
     Ok(complete)
 }
@@ -206,8 +211,8 @@ pub fn look_actively<W: World + Referee + ?Sized>(
             )));
         }
         for target in looker.next(count)? {
-            let (q, markers) = seen.look(world, &target, settle)?;
-            looker.add(q, markers)?;
+            let l = seen.look(world, &target, settle)?;
+            looker.add_with_noise(l.q, l.markers, l.noise)?;
         }
         Ok(())
     };

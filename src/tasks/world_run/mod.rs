@@ -266,7 +266,11 @@ pub fn run<W: World + Referee + ?Sized>(
     }
     let schema = match chosen {
         Some(s) => s,
-        None => crate::schema::fit::chain_schema_of(&babbled.observed.data, Some(nominal))?,
+        None => crate::schema::fit::chain_schema_of_sightings(
+            &babbled.observed.data,
+            (!babbled.noise.is_empty()).then_some(babbled.noise.as_slice()),
+            Some(nominal),
+        )?,
     };
     let check = babble(
         world,
@@ -504,6 +508,8 @@ pub fn learning_curve<W: World + Referee + ?Sized>(
     let (sim0, t0) = (world.time(), Instant::now());
     let n = nominal.dof();
     let mut data: Option<crate::babble::Dataset> = None;
+    // The sightings' covariances, while every round stated them.
+    let mut noise: Option<Vec<f64>> = Some(Vec::new());
     let (mut looks, mut incomplete, mut round) = (0, 0, 0u64);
     while data.as_ref().map_or(0, |d| d.len()) < most && looks < 4 * most {
         let have = data.as_ref().map_or(0, |d| d.len());
@@ -532,6 +538,12 @@ pub fn learning_curve<W: World + Referee + ?Sized>(
         looks += b.commanded;
         incomplete += b.incomplete;
         round += 1;
+        match &mut noise {
+            Some(all) if !b.noise.is_empty() || b.observed.data.is_empty() => {
+                all.extend_from_slice(&b.noise)
+            }
+            all => *all = None,
+        }
         match &mut data {
             None => data = Some(b.observed.data),
             Some(d) => {
@@ -565,7 +577,8 @@ pub fn learning_curve<W: World + Referee + ?Sized>(
         part.q.truncate(k * n);
         part.x.truncate(k * m);
         part.meta.samples = k;
-        let schema = crate::schema::fit::chain_schema_of(&part, Some(nominal))?;
+        let stated = noise.as_ref().map(|c| &c[..3 * k * m]);
+        let schema = crate::schema::fit::chain_schema_of_sightings(&part, stated, Some(nominal))?;
         let pred = predict(&schema, &check.observed.data.q);
         points.push(CurvePoint {
             observations: k,
