@@ -9,7 +9,7 @@
 //! chosen greedily, the covariance updated after each choice as if its look had been made.
 //! Numbers no look has identified get a broad prior, so the first choices identify them.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Isometry3, Matrix3, Point3, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -135,6 +135,99 @@ pub(crate) fn check_within(ranges: &[Limits], limits: &[Limits]) -> Result<()> {
     Ok(())
 }
 
+/// How noisy a sighting will be where the camera would see a point: its variance along the
+/// camera's line of sight and across it, each a power of the point's depth, fitted to the
+/// covariances the camera's detector stated for the looks so far. A depth camera errs more
+/// along its rays than across them, and more for far points; a look whose markers would lie
+/// far is then worth less.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SightingNoise {
+    camera: Isometry3<f64>,
+    /// ln of the variance at 1 m and its power of the depth, along and across the ray.
+    along: (f64, f64),
+    across: (f64, f64),
+    /// The stated sightings' mean variance per axis (m², [`crate::schema::chain_fit::sighting_weights`]'s reference).
+    reference: f64,
+}
+
+impl SightingNoise {
+    /// The model fitted to stated covariances `noise` (9 values a sighting, m²) of sightings at
+    /// `points` (m, base frame, 3 a sighting) by a camera at `camera` (looking along its −z);
+    /// `None` with fewer than 8 sightings or with one behind the camera.
+    pub fn fit(camera: &Isometry3<f64>, points: &[f64], noise: &[f64]) -> Option<SightingNoise> {
+        let count = points.len() / 3;
+        if count < 8 || noise.len() != 9 * count {
+            return None;
+        }
+        let (mut along, mut across) = (Vec::new(), Vec::new());
+        let mut reference = 0.0;
+        for (p, c) in points.chunks_exact(3).zip(noise.chunks_exact(9)) {
+            let (depth, d) = ray_to(camera, p)?;
+            let c = Matrix3::from_row_slice(c);
+            let on = d.dot(&(c * d));
+            let off = 0.5 * (c.trace() - on);
+            if !(on > 0.0 && off > 0.0) {
+                return None;
+            }
+            reference += c.trace() / 3.0;
+            along.push((depth.ln(), on.ln()));
+            across.push((depth.ln(), off.ln()));
+        }
+        Some(SightingNoise {
+            camera: *camera,
+            along: line_fit(&along)?,
+            across: line_fit(&across)?,
+            reference: reference / count as f64,
+        })
+    }
+
+    /// The variances (m²) along and across the ray expected of a sighting at depth `depth` (m).
+    pub fn variances(&self, depth: f64) -> (f64, f64) {
+        let at = |(a, b): (f64, f64)| (a + b * depth.ln()).exp();
+        (at(self.along), at(self.across))
+    }
+
+    /// Weigh a look's Jacobian rows (3 a point) by the sightings the camera would make of the
+    /// points at `x` (m): each point's rows multiplied by `√c̄ C⁻½`, as the fit weighs them.
+    fn weigh(&self, x: &[f64], j: &mut DMatrix<f64>) {
+        for (k, p) in x.chunks_exact(3).enumerate() {
+            let Some((depth, d)) = ray_to(&self.camera, p) else {
+                continue;
+            };
+            let (on, off) = self.variances(depth);
+            let (a, b) = ((self.reference / off).sqrt(), (self.reference / on).sqrt());
+            // √c̄ C⁻½ = a (I − ddᵀ) + b ddᵀ.
+            let r = Matrix3::identity() * a + d * d.transpose() * (b - a);
+            let rows = j.rows(3 * k, 3).clone_owned();
+            j.rows_mut(3 * k, 3).copy_from(&(r * rows));
+        }
+    }
+}
+
+/// The depth of `p` (m, base frame) in front of `camera` and the unit ray to it; `None` behind.
+fn ray_to(camera: &Isometry3<f64>, p: &[f64]) -> Option<(f64, Vector3<f64>)> {
+    let p = Point3::new(p[0], p[1], p[2]);
+    let depth = -camera.inverse_transform_point(&p).z;
+    let v = p - Point3::from(camera.translation.vector);
+    (depth > 1e-3 && v.norm() > 1e-3).then(|| (depth, v.normalize()))
+}
+
+/// The least-squares line `y = a + b x` through `(x, y)` pairs (`None` when the x do not vary).
+fn line_fit(xy: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let n = xy.len() as f64;
+    let (mx, my) = xy
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
+    let (sxx, sxy) = xy.iter().fold((0.0, 0.0), |(a, b), (x, y)| {
+        (a + (x - mx) * (x - mx), b + (x - mx) * (y - my))
+    });
+    if sxx <= 1e-12 * n {
+        return Some((my, 0.0));
+    }
+    let b = sxy / sxx;
+    (b.is_finite()).then_some((my - b * mx, b))
+}
+
 /// Choose `count` postures to look from next, within `limits`, for the focus `ranges` (the
 /// limits when `None`). `accept` is the caller's test of a candidate (free of self-collision,
 /// markers in view); a posture it refuses is never chosen.
@@ -145,6 +238,21 @@ pub fn next_looks(
     count: usize,
     params: &LookParams,
     accept: &(dyn Fn(&[f64]) -> bool + Sync),
+) -> Result<Vec<ChosenLook>> {
+    next_looks_seen_by(posterior, limits, focus, count, params, accept, None)
+}
+
+/// [`next_looks`], each candidate's sightings weighed by the noise `sighting` expects of them
+/// (the fit weighs the sightings it is given by their stated covariances; a look whose markers
+/// would lie far from a depth camera then tells less).
+pub fn next_looks_seen_by(
+    posterior: &Posterior,
+    limits: &[Limits],
+    focus: Option<&[Limits]>,
+    count: usize,
+    params: &LookParams,
+    accept: &(dyn Fn(&[f64]) -> bool + Sync),
+    sighting: Option<&SightingNoise>,
 ) -> Result<Vec<ChosenLook>> {
     params.validate()?;
     let schema = posterior.schema();
@@ -173,14 +281,16 @@ pub fn next_looks(
         .flat_map(|&k| 3 * k..3 * k + 3)
         .collect();
     let focus_ranges = focus.unwrap_or(limits);
-    let jacobian_at = |q: &[f64]| {
+    // The posture's predicted points and the Jacobian over the identifiable numbers.
+    let predicted_at = |q: &[f64]| {
         let mut ws = schema.workspace();
         let mut x = vec![0.0; m];
         let mut rows = vec![0.0; m * schema.n_params()];
         let mut j = DMatrix::zeros(m, r);
         posterior.jacobian(&mut ws, q, &mut x, &mut rows, &mut j);
-        j
+        (x, j)
     };
+    let jacobian_at = |q: &[f64]| predicted_at(q).1;
     let focus_q: Vec<Vec<f64>> = (0..params.focus_postures)
         .map(|_| uniform_in(&mut rng, focus_ranges))
         .collect();
@@ -197,8 +307,16 @@ pub fn next_looks(
         })
         .reduce(|| DMatrix::zeros(r, r), |a, b| a + b)
         / params.focus_postures as f64;
+    // A candidate's Jacobian as the fit would weigh its sightings.
+    let seen_at = |q: &[f64]| {
+        let (x, mut j) = predicted_at(q);
+        if let Some(s) = sighting {
+            s.weigh(&x, &mut j);
+        }
+        j
+    };
     let candidates = draw_candidates(&mut rng, limits, params.candidates, accept)?;
-    let jacobians: Vec<DMatrix<f64>> = candidates.par_iter().map(|q| jacobian_at(q)).collect();
+    let jacobians: Vec<DMatrix<f64>> = candidates.par_iter().map(|q| seen_at(q)).collect();
     let mut p = posterior.covariance().clone();
     let prior = params.unidentified_prior.powi(2);
     for u in posterior.unidentified_directions() {
@@ -231,7 +349,7 @@ pub fn next_looks(
             jacobians[best].clone(),
             g,
             limits,
-            &|q: &[f64]| accept(q).then(|| jacobian_at(q)),
+            &|q: &[f64]| accept(q).then(|| seen_at(q)),
             &|j: &DMatrix<f64>| gain(j, &p, &weight, noise2),
         );
         look_made(&mut p, &j, noise2)?;

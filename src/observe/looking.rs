@@ -9,7 +9,7 @@ use std::time::Instant;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::active::{LookParams, next_looks, uniform_in};
+use super::active::{LookParams, SightingNoise, next_looks_seen_by, uniform_in};
 use super::camera::Camera;
 use super::feasible::LookCheck;
 use super::look;
@@ -254,7 +254,20 @@ impl Looker {
         let (check, chain, schema) = (&self.params.check, &self.chain, posterior.schema());
         let frame = check.frame_of(chain, Some(schema));
         let accept = |q: &[f64]| check.accepts_placed(chain, Some(schema), frame.as_ref(), q);
-        let chosen = next_looks(&posterior, &self.limits, None, count, &lp, &accept)?;
+        // The detector's stated noise, as the camera's view and the looks so far show it.
+        let sighting = match (&self.noise, &check.view) {
+            (Some(c), Some(v)) if !c.is_empty() => SightingNoise::fit(&v.camera, &self.x, c),
+            _ => None,
+        };
+        let chosen = next_looks_seen_by(
+            &posterior,
+            &self.limits,
+            None,
+            count,
+            &lp,
+            &accept,
+            sighting.as_ref(),
+        )?;
         self.planning_s += t.elapsed().as_secs_f64();
         self.planned += count;
         Ok(chosen.into_iter().map(|c| c.q).collect())

@@ -815,3 +815,82 @@ fn the_same_covariance_for_every_sighting_weighs_as_none_and_a_bad_one_is_refuse
         "{e}"
     );
 }
+
+/// A camera 1.8 m from the TX90L's base, looking at it along its −z.
+fn depth_camera_pose() -> nalgebra::Isometry3<f64> {
+    let eye = nalgebra::Point3::new(1.6, -0.4, 0.9);
+    nalgebra::Isometry3::look_at_rh(&eye, &nalgebra::Point3::origin(), &nalgebra::Vector3::z())
+        .inverse()
+}
+
+/// Covariances of sightings at `points` that a depth camera at `camera` would state: `a z^α`
+/// across the ray and `b z^β` along it (m², z the depth in m).
+fn stated_by_law(camera: &nalgebra::Isometry3<f64>, points: &[f64], law: [f64; 4]) -> Vec<f64> {
+    let [a, alpha, b, beta] = law;
+    let eye = nalgebra::Point3::from(camera.translation.vector);
+    points
+        .chunks_exact(3)
+        .flat_map(|p| {
+            let p = nalgebra::Point3::new(p[0], p[1], p[2]);
+            let z = -camera.inverse_transform_point(&p).z;
+            let d = (p - eye).normalize();
+            let (off, on) = (a * z.powf(alpha), b * z.powf(beta));
+            let c = nalgebra::Matrix3::identity() * off + d * d.transpose() * (on - off);
+            c.transpose().iter().copied().collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+#[test]
+fn the_sighting_noise_model_recovers_a_depth_cameras_law_and_its_looks_come_nearer() {
+    use bodyschema::observe::active::{SightingNoise, next_looks_seen_by};
+    let b = body();
+    let camera = depth_camera_pose();
+    let seen = babble_seen(&b, &camera_for_noise(), 60, 3, None).unwrap();
+    let law = [4e-8, 2.0, 1e-6, 6.0];
+    let noise = stated_by_law(&camera, &seen.data.x, law);
+    let model = SightingNoise::fit(&camera, &seen.data.x, &noise).expect("a model");
+    for z in [0.8, 1.5, 2.5] {
+        let (on, off) = model.variances(z);
+        let (want_on, want_off) = (law[2] * z.powf(law[3]), law[0] * z.powf(law[1]));
+        assert!(
+            (on / want_on - 1.0).abs() < 1e-9 && (off / want_off - 1.0).abs() < 1e-9,
+            "at {z} m: {on:e} / {off:e} m², the law {want_on:e} / {want_off:e}"
+        );
+    }
+    assert!(SightingNoise::fit(&camera, &seen.data.x[..21], &noise[..63]).is_none());
+
+    // Far sightings tell little: looks chosen knowing it bring the effector nearer the camera.
+    let s = fitted(&b, &seen);
+    let post = Posterior::of_fit(&s, &seen.data.q, &seen.data.x).unwrap();
+    let limits = b.nominal.limits();
+    let depth_of = |q: &[f64]| {
+        let mut x = vec![0.0; 3];
+        s.forward(&mut s.workspace(), q, &mut x);
+        -camera
+            .inverse_transform_point(&nalgebra::Point3::new(x[0], x[1], x[2]))
+            .z
+    };
+    for seed in 0..3 {
+        let lp = LookParams {
+            candidates: 300,
+            seed,
+            ..LookParams::default()
+        };
+        let mean_depth = |m: Option<&SightingNoise>| {
+            let chosen = next_looks_seen_by(&post, &limits, None, 5, &lp, &|_| true, m).unwrap();
+            chosen.iter().map(|c| depth_of(&c.q)).sum::<f64>() / 5.0
+        };
+        let (told, blind) = (mean_depth(Some(&model)), mean_depth(None));
+        eprintln!("seed {seed}: the effector {told:.3} m deep told of the noise, {blind:.3} m not");
+        assert!(
+            told < blind - 0.1,
+            "seed {seed}: chosen looks' effector {told:.3} m deep told of the noise, {blind:.3} m not"
+        );
+    }
+}
+
+/// A camera with 2 mm noise per axis.
+fn camera_for_noise() -> Camera {
+    camera(2.0, 8)
+}
