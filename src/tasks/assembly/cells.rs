@@ -457,16 +457,26 @@ pub fn cell_figures(
         }
     };
     let nominal = &setup.body.nominal;
-    let babbled = crate::world::babble(
+    // Babbled under the look check (markers in view, links clear), each sighting weighed by
+    // the covariance the camera states for it.
+    let check = crate::observe::feasible::LookCheck {
+        view: arm_world.view(),
+        link_radius: Some(setup.scene.link_radius),
+    };
+    let babbled = crate::world::babble_checked(
         arm_world.as_mut(),
         nominal,
         looks,
         seed,
-        None,
+        &check,
         &params.settle,
         &mut |i| progress("babble", i, looks),
     )?;
-    let schema = crate::schema::fit::chain_schema_of(&babbled.observed.data, Some(nominal))?;
+    let schema = crate::schema::fit::chain_schema_of_sightings(
+        &babbled.observed.data,
+        (!babbled.noise.is_empty()).then_some(babbled.noise.as_slice()),
+        Some(nominal),
+    )?;
     let learn_seconds = t0.elapsed().as_secs_f64();
     let mut runs = Vec::new();
     for (driver, knowledge) in [("description", None), ("learnt", Some(schema))] {
