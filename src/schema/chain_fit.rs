@@ -153,6 +153,24 @@ pub struct ChainFit {
     pub elapsed_s: f64,
 }
 
+/// `L⁻¹` of the covariance `c` (9 values, row-major; `LLᵀ = c`), or an error naming it as
+/// sighting `k`'s when it is not symmetric positive definite.
+pub(crate) fn inverse_cholesky(c: &[f64], k: usize) -> Result<nalgebra::Matrix3<f64>> {
+    let a = nalgebra::Matrix3::from_row_slice(c);
+    let scale = a.abs().max();
+    let asymmetric = (a - a.transpose()).abs().max() > 1e-9 * scale;
+    (!asymmetric && a.iter().all(|v| v.is_finite()))
+        .then(|| a.cholesky())
+        .flatten()
+        .and_then(|ch| ch.l().try_inverse())
+        .filter(|inv| inv.iter().all(|v| v.is_finite()))
+        .ok_or_else(|| {
+            Error::Invalid(format!(
+                "sighting covariance {k} is not a symmetric positive definite 3 × 3 matrix ({c:?})"
+            ))
+        })
+}
+
 /// Joint postures and seen positions to learn from, row-major (rad or m; m), and how much each
 /// sighting is to be trusted.
 #[derive(Debug, Clone, Copy)]
@@ -238,21 +256,8 @@ pub fn sighting_weights(noise: &[f64]) -> Result<Vec<f64>> {
     let mut factors = Vec::with_capacity(noise.len());
     let mut mean = 0.0;
     for (k, c) in noise.chunks_exact(9).enumerate() {
-        let a = nalgebra::Matrix3::from_row_slice(c);
-        let scale = a.abs().max();
-        let asymmetric = (a - a.transpose()).abs().max() > 1e-9 * scale;
-        let l = (!asymmetric && a.iter().all(|v| v.is_finite()))
-            .then(|| a.cholesky())
-            .flatten()
-            .and_then(|ch| ch.l().try_inverse())
-            .filter(|inv| inv.iter().all(|v| v.is_finite()))
-            .ok_or_else(|| {
-                Error::Invalid(format!(
-                    "sighting covariance {k} is not a symmetric positive definite 3 × 3 matrix \
-                     ({c:?})"
-                ))
-            })?;
-        mean += a.trace() / 3.0;
+        let l = inverse_cholesky(c, k)?;
+        mean += (c[0] + c[4] + c[8]) / 3.0;
         factors.extend(l.transpose().iter().copied());
     }
     let root = (mean / (noise.len() / 9) as f64).sqrt();

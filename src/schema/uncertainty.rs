@@ -562,6 +562,17 @@ fn name_direction(v: &DVector<f64>, parts: &[Part]) -> Unidentified {
 /// prismatic joint) with every point seen at unit weight: what the look adds to the
 /// information a [`Posterior::from_information`] is built from.
 pub fn look_information(schema: &ChainSchema, q: &[f64]) -> Result<DMatrix<f64>> {
+    look_information_seen(schema, q, None)
+}
+
+/// [`look_information`] of a look whose points were seen with the covariances `seen.0` (9
+/// values a point, m²), in the units of a posterior whose noise per axis is `seen.1` (m):
+/// `Jᵀ (σ² Σ⁻¹) J`.
+pub fn look_information_seen(
+    schema: &ChainSchema,
+    q: &[f64],
+    seen: Option<(&[f64], f64)>,
+) -> Result<DMatrix<f64>> {
     if q.len() != schema.dof() {
         return Err(Error::Invalid(format!(
             "look information: {} joint values for a {}-joint schema",
@@ -579,6 +590,20 @@ pub fn look_information(schema: &ChainSchema, q: &[f64]) -> Result<DMatrix<f64>>
     let mut x = vec![0.0; m];
     let mut rows = vec![0.0; m * np];
     schema.param_jacobian(&mut ws, q, &mut x, &mut rows);
-    let j = DMatrix::from_row_slice(m, np, &rows);
+    let mut j = DMatrix::from_row_slice(m, np, &rows);
+    if let Some((noise, sigma)) = seen {
+        if noise.len() != 3 * m {
+            return Err(Error::Invalid(format!(
+                "look information: {} covariance values for {} points; each takes 9",
+                noise.len(),
+                m / 3
+            )));
+        }
+        for (k, c) in noise.chunks_exact(9).enumerate() {
+            let r = chain_fit::inverse_cholesky(c, k)? * sigma;
+            let rows = j.rows(3 * k, 3).clone_owned();
+            j.rows_mut(3 * k, 3).copy_from(&(r * rows));
+        }
+    }
     Ok(j.transpose() * j)
 }

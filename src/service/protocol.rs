@@ -490,6 +490,11 @@ pub struct Observation {
     pub joints: Vec<f64>,
     /// Where each of the schema's points was seen (m), in the frame the schema lives in.
     pub seen_m: Vec<[f64; 3]>,
+    /// Each seen point's covariance as the sensor states it (m², 3 × 3 rows, symmetric positive
+    /// definite; a depth camera's is larger along its rays and for far points). Without it the
+    /// follower takes its own noise per axis.
+    #[serde(default)]
+    pub covariance_m2: Option<Vec<[[f64; 3]; 3]>>,
     /// The observation's id (1 to 128 bytes), unique to its sensor: an instance takes an
     /// observation once, however often it is published or retried.
     #[serde(default)]

@@ -894,3 +894,44 @@ fn the_sighting_noise_model_recovers_a_depth_cameras_law_and_its_looks_come_near
 fn camera_for_noise() -> Camera {
     camera(2.0, 8)
 }
+
+#[test]
+fn a_looks_information_weighs_its_points_by_their_stated_covariance() {
+    use bodyschema::schema::uncertainty::{look_information, look_information_seen};
+    let b = body();
+    let s = fitted(&b, &babble_seen(&b, &camera(2.0, 5), 40, 5, None).unwrap());
+    let q: Vec<f64> = b
+        .nominal
+        .limits()
+        .iter()
+        .map(|l| 0.3 * l.min + 0.7 * l.max)
+        .collect();
+    let sigma = 2e-3;
+    let r = sigma * sigma;
+    let plain = look_information(&s, &q).unwrap();
+    let iso = look_information_seen(
+        &s,
+        &q,
+        Some((&[r, 0.0, 0.0, 0.0, r, 0.0, 0.0, 0.0, r], sigma)),
+    )
+    .unwrap();
+    assert!((&iso - &plain).abs().max() < 1e-9 * plain.abs().max());
+    // Loose along z: what the look tells is less, by a positive semidefinite amount, and it is
+    // the x and y rows' information alone in the limit.
+    let loose = [r, 0.0, 0.0, 0.0, r, 0.0, 0.0, 0.0, 1e6 * r];
+    let less = &plain - look_information_seen(&s, &q, Some((&loose, sigma))).unwrap();
+    let least = nalgebra::SymmetricEigen::new(less.clone())
+        .eigenvalues
+        .min();
+    assert!(least > -1e-9 * plain.abs().max(), "{least}");
+    assert!(
+        less.trace() > 0.1 * plain.trace() / 3.0,
+        "{} of {}",
+        less.trace(),
+        plain.trace()
+    );
+    let e = look_information_seen(&s, &q, Some((&loose[..8], sigma)))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("covariance values"), "{e}");
+}

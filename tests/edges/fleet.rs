@@ -134,6 +134,7 @@ fn an_observation_is_taken_once_however_often_it_is_published() {
     let obs = |id: Option<&str>| Observation {
         joints: vec![0.1; 10],
         seen_m: vec![[0.3, -0.2, 0.1]],
+        covariance_m2: None,
         id: id.map(str::to_string),
         change: None,
     };

@@ -1690,3 +1690,83 @@ fn next_looks_needs_a_followed_chain_schema() {
         .unwrap_err();
     assert_eq!(e.field, "request");
 }
+
+/// A sensor that states each sighting's covariance is taken at its word: sightings stated at the
+/// posterior's own noise across and 10 times it along one axis are followed and absorbed (the
+/// follower does not reject what they say along the loose axis), and a covariance that is not
+/// one is refused naming the field.
+#[test]
+fn an_observations_stated_covariance_weighs_it_in_the_followers_posterior() {
+    use rand::SeedableRng;
+    let (real, _, file) = tx90l_learnt_from_few_looks();
+    let exact = bodyschema::observe::camera::Camera::perfect();
+    // Across: the posterior's own noise, as the follower takes an unstated sighting.
+    let sigma = file.posterior().unwrap().unwrap().noise_m();
+    let (sure, loose) = (sigma.powi(2), (10.0 * sigma).powi(2));
+    let one = [[sure, 0.0, 0.0], [0.0, sure, 0.0], [0.0, 0.0, loose]];
+    let points = real.nominal.n_outputs() / 3;
+    let limits = real.nominal.limits();
+    let joints: Vec<String> = real.nominal.joint_names().map(String::from).collect();
+    let mid: BTreeMap<String, f64> = joints
+        .iter()
+        .cloned()
+        .zip(limits.iter().map(|l| l.min + 0.37 * (l.max - l.min)))
+        .collect();
+    let p95_after = |stated: bool| {
+        let engine = Engine::new(Body::of_chain(&real.nominal).schema(file.clone())).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let mut draw = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut ws = real.workspace();
+        let mut x = vec![0.0; real.nominal.n_outputs()];
+        for _ in 0..12 {
+            let q: Vec<f64> = limits
+                .iter()
+                .map(|l| draw.random_range(l.min..l.max))
+                .collect();
+            let seen = bodyschema::observe::look(&real, &exact, &mut rng, &mut ws, &q, &mut x)
+                .unwrap()
+                .unwrap();
+            let seen_m: Vec<[f64; 3]> = seen.seen.chunks(3).map(|s| [s[0], s[1], s[2]]).collect();
+            let mut o = json!({ "joints": q, "seen_m": seen_m });
+            if stated {
+                o["covariance_m2"] = json!(vec![one; points]);
+            }
+            engine.observe(&serde_json::to_vec(&o).unwrap()).unwrap();
+        }
+        let r = engine
+            .predicted_error(&PredictedErrorRequest {
+                q_rad: Some(mid.clone()),
+            })
+            .unwrap();
+        (r.points["tcp"].p95_mm, r.posterior_looks, engine)
+    };
+    let ((plain, held_plain, _), (stated, held_stated, engine)) =
+        (p95_after(false), p95_after(true));
+    let before = Engine::new(Body::of_chain(&real.nominal).schema(file.clone()))
+        .unwrap()
+        .predicted_error(&PredictedErrorRequest {
+            q_rad: Some(mid.clone()),
+        })
+        .unwrap();
+    let (before, held) = (before.points["tcp"].p95_mm, before.posterior_looks);
+    eprintln!(
+        "p95 at the tcp: {before:.3} mm ({held} looks), after 12 looks {plain:.3} mm plain \
+         ({held_plain}), {stated:.3} mm stated loose along z ({held_stated})"
+    );
+    assert!(
+        held_stated >= held_plain && held_plain > held && stated < before,
+        "before {before} mm, plain {plain} mm, stated {stated} mm"
+    );
+
+    let q: Vec<f64> = limits.iter().map(|l| 0.5 * (l.min + l.max)).collect();
+    let mut negative = vec![one; points];
+    negative[1][1][1] = -sure;
+    for bad in [json!(negative), json!(vec![one; points + 1])] {
+        let o =
+            json!({ "joints": q, "seen_m": vec![[0.5, 0.1, 0.9]; points], "covariance_m2": bad });
+        let e = engine
+            .observe(&serde_json::to_vec(&o).unwrap())
+            .unwrap_err();
+        assert_eq!(e.field, "covariance_m2", "{e:?}");
+    }
+}

@@ -70,6 +70,7 @@ fn observation(id: &str) -> Observation {
     Observation {
         joints: vec![0.1; 10],
         seen_m: vec![[0.3, -0.2, 0.1]],
+        covariance_m2: None,
         id: Some(id.to_string()),
         change: None,
     }

@@ -23,7 +23,9 @@ use nalgebra::DMatrix;
 use super::Engine;
 use crate::Result;
 use crate::schema::adapt::{AdaptParams, AdaptStep, ChainAdapter, ChangedPart};
-use crate::schema::uncertainty::{POSTERIOR_KEY, Posterior, PosteriorRecord, look_information};
+use crate::schema::uncertainty::{
+    POSTERIOR_KEY, Posterior, PosteriorRecord, look_information_seen,
+};
 use crate::schema::{Schema, SchemaMap};
 use crate::service::protocol::*;
 
@@ -108,6 +110,19 @@ pub(super) struct Follow {
     id_order: std::collections::VecDeque<String>,
     /// The ids taken since the last version saved.
     unsaved_ids: Vec<String>,
+}
+
+/// The filter's step on one observation, with the sensor's covariances where it states them.
+fn observe(
+    adapter: &mut ChainAdapter,
+    q: &[f64],
+    seen: &[f64],
+    noise: Option<&[f64]>,
+) -> Result<AdaptStep> {
+    match noise {
+        Some(c) => adapter.observe_with_noise(q, seen, c),
+        None => adapter.observe(q, seen),
+    }
 }
 
 /// What judging an observation did with it.
@@ -254,12 +269,14 @@ impl Follow {
         self.observations
     }
 
-    /// Judges one observation (joints `q`, points `seen`, a change it announces) and, where
-    /// it is absorbed, takes it into the posterior.
+    /// Judges one observation (joints `q`, points `seen` with their covariances where the
+    /// sensor states them, a change it announces) and, where it is absorbed, takes it into the
+    /// posterior.
     fn judge(
         &mut self,
         q: &[f64],
         seen: &[f64],
+        noise: Option<&[f64]>,
         announced: Option<&[ChangedPart]>,
     ) -> Result<Judged> {
         if let Some(parts) = announced {
@@ -269,11 +286,11 @@ impl Follow {
             self.adapter.expect_change(parts)?;
         }
         if self.trial.is_some() {
-            return self.judge_on_trial(q, seen);
+            return self.judge_on_trial(q, seen, noise);
         }
         // A copy to go back to, kept only when this observation could be a change.
         let before = self.adapter.may_change().then(|| self.adapter.clone());
-        let mut step = self.adapter.observe(q, seen)?;
+        let mut step = observe(&mut self.adapter, q, seen, noise)?;
         // An announced change is counted as one, and the looks before it leave the posterior.
         step.change |= announced.is_some();
         if step.accepted && !step.change {
@@ -311,16 +328,16 @@ impl Follow {
         self.fate(Fate::Followed {
             agreed: step.accepted && !step.change,
         });
-        self.absorb(q, step.change, step.accepted)?;
+        self.absorb(q, noise, step.change, step.accepted)?;
         Ok(Judged::Followed(step))
     }
 
     /// An observation while an unannounced change is on trial: the trial's filter takes it, and
     /// the trial is taken, kept on or dropped.
-    fn judge_on_trial(&mut self, q: &[f64], seen: &[f64]) -> Result<Judged> {
+    fn judge_on_trial(&mut self, q: &[f64], seen: &[f64], noise: Option<&[f64]>) -> Result<Judged> {
         let (window, noise_mm) = (self.quarantine.window, self.noise_m * 1e3);
         let t = self.trial.as_mut().expect("on trial");
-        let step = t.adapter.observe(q, seen)?;
+        let step = observe(&mut t.adapter, q, seen, noise)?;
         t.judged += 1;
         if step.change {
             // Another change: judged afresh from here.
@@ -340,7 +357,7 @@ impl Follow {
             self.adapter = t.adapter;
             self.fate(Fate::Followed { agreed: true });
             // The looks before the change are of another body.
-            self.absorb(q, true, step.accepted)?;
+            self.absorb(q, noise, true, step.accepted)?;
             return Ok(Judged::Followed(AdaptStep {
                 change: true,
                 ..step
@@ -399,14 +416,21 @@ impl Follow {
 
     /// Takes what an observation from `q` did into the posterior: a change starts it afresh,
     /// an accepted look adds its information at the followed schema.
-    fn absorb(&mut self, q: &[f64], change: bool, accepted: bool) -> Result<()> {
+    fn absorb(
+        &mut self,
+        q: &[f64],
+        noise: Option<&[f64]>,
+        change: bool,
+        accepted: bool,
+    ) -> Result<()> {
         let np = self.adapter.schema().n_params();
         if change || self.information.nrows() != np {
             self.information = DMatrix::zeros(np, np);
             self.looks = 0;
         }
         if accepted {
-            self.information += look_information(self.adapter.schema(), q)?;
+            let seen = noise.map(|c| (c, self.noise_m));
+            self.information += look_information_seen(self.adapter.schema(), q, seen)?;
             self.looks += 1;
         }
         Ok(())
@@ -554,8 +578,32 @@ impl Engine {
                 }
             };
             let seen: Vec<f64> = obs.seen_m.iter().flatten().copied().collect();
+            let noise: Option<Vec<f64>> = match &obs.covariance_m2 {
+                None => None,
+                Some(c) if c.len() != p => {
+                    return Err(FieldError::new(
+                        "covariance_m2",
+                        format!("{} matrices given; the schema's points are {p}", c.len()),
+                    ));
+                }
+                Some(c) => {
+                    let flat: Vec<f64> = c.iter().flatten().flatten().copied().collect();
+                    for (k, m) in flat.chunks_exact(9).enumerate() {
+                        crate::schema::chain_fit::inverse_cholesky(m, k).map_err(|_| {
+                            FieldError::new(
+                                "covariance_m2",
+                                format!(
+                                    "point {k}'s is not a symmetric positive definite 3 × 3 \
+                                     matrix of finite m²"
+                                ),
+                            )
+                        })?;
+                    }
+                    Some(flat)
+                }
+            };
             let step = f
-                .judge(&obs.joints, &seen, announced.as_deref())
+                .judge(&obs.joints, &seen, noise.as_deref(), announced.as_deref())
                 .map_err(|e| FieldError::new("observations", e.to_string()))?;
             if let Some(id) = obs.id {
                 f.remember(&id);
