@@ -312,9 +312,18 @@ impl ChainAdapter {
         q: &[f64],
         x: &[f64],
     ) -> Result<ChainAdapter> {
+        ChainAdapter::after_fit_seen(schema, params, super::chain_fit::Observations::new(q, x))
+    }
+
+    /// [`ChainAdapter::after_fit`] for a fit whose sightings were weighed (`obs.weights`): its
+    /// information JᵀWJ, with `params.noise_mm` the noise of a sighting of their mean variance.
+    pub fn after_fit_seen(
+        schema: ChainSchema,
+        params: AdaptParams,
+        obs: super::chain_fit::Observations,
+    ) -> Result<ChainAdapter> {
         params.validate()?;
-        let info =
-            super::chain_fit::information(&schema, super::chain_fit::Observations::new(q, x))?;
+        let info = super::chain_fit::information(&schema, obs)?;
         let sigma = params.noise_mm * 1e-3;
         let ridge = (params.noise_mm / params.prior_mm).powi(2);
         let mut a = info;

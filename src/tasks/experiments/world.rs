@@ -182,10 +182,14 @@ fn world_extras(
             check_looks: 20,
             after_looks: 40,
             streams: 2,
+            link_radius: Some(setup.scene.link_radius),
             ..RecoveryParams::default()
         }
     } else {
-        RecoveryParams::default()
+        RecoveryParams {
+            link_radius: Some(setup.scene.link_radius),
+            ..RecoveryParams::default()
+        }
     };
     let mut w = setup.mujoco()?;
     let r = recovery(

@@ -28,6 +28,9 @@ pub struct RecoveryParams {
     pub seed: u64,
     /// How commanded postures are waited for.
     pub settle: Settle,
+    /// The links' radius the learning looks keep clear of one another with (m; none: not
+    /// checked). They keep the markers in the world's view where it has one.
+    pub link_radius: Option<f64>,
     /// The online follower's settings as given; the same follower also runs with its noise
     /// measured from the fit's residuals ([`crate::schema::chain_fit::residual_noise`]).
     pub adapt: AdaptParams,
@@ -43,6 +46,7 @@ impl Default for RecoveryParams {
             under_mm: 1.0,
             seed: 1,
             settle: Settle::default(),
+            link_radius: None,
             adapt: AdaptParams::default(),
         }
     }
@@ -195,12 +199,16 @@ fn learn_followers<W: World + Referee + ?Sized>(
     p: &RecoveryParams,
     progress: &mut dyn FnMut(&str, usize, usize) -> bool,
 ) -> Result<Followers> {
-    let learn = babble(
+    let check = crate::observe::feasible::LookCheck {
+        view: world.view(),
+        link_radius: p.link_radius,
+    };
+    let learn = crate::world::babble_checked(
         world,
         nominal,
         p.learn_looks,
         p.seed,
-        None,
+        &check,
         &p.settle,
         &mut |i| progress("learn", i, p.learn_looks),
     )?;
@@ -213,22 +221,32 @@ fn learn_followers<W: World + Referee + ?Sized>(
             nominal.dof()
         )));
     }
-    let schema = crate::schema::fit::chain_schema_of(data, Some(nominal))?;
+    // Each sighting weighed by the covariance the detector states, where it does.
+    let stated = (!learn.noise.is_empty()).then_some(learn.noise.as_slice());
+    let schema = crate::schema::fit::chain_schema_of_sightings(data, stated, Some(nominal))?;
     let SchemaMap::Chain(chain) = schema.map else {
         unreachable!("a chain fit gives a chain schema")
     };
+    let weights = stated
+        .map(crate::schema::chain_fit::sighting_weights)
+        .transpose()?;
+    let obs = crate::schema::chain_fit::Observations {
+        q: &data.q,
+        x: &data.x,
+        weights: weights.as_deref(),
+    };
     // Floored: a noiseless camera would leave the filter nothing to weigh its innovations by.
     let measured_noise_mm =
-        (crate::schema::chain_fit::residual_noise(&chain, &data.q, &data.x)? * 1e3).max(0.01);
+        (crate::schema::chain_fit::residual_noise_of(&chain, obs, chain.n_params())? * 1e3)
+            .max(0.01);
     let given = ChainAdapter::after_fit(chain.clone(), p.adapt.clone(), &data.q, &data.x)?;
-    let measured = ChainAdapter::after_fit(
+    let measured = ChainAdapter::after_fit_seen(
         chain,
         AdaptParams {
             noise_mm: measured_noise_mm,
             ..p.adapt.clone()
         },
-        &data.q,
-        &data.x,
+        obs,
     )?;
     let stated_scale = stated_noise_scale(measured.schema(), data, &learn.noise);
     Ok(Followers {
