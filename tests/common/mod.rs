@@ -22,6 +22,14 @@ pub fn random_posture(chain: &Chain, rng: &mut ChaCha8Rng) -> Vec<f64> {
         .collect()
 }
 
+/// The largest difference between two slices' values, side by side.
+pub fn largest_difference(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(u, v)| (u - v).abs())
+        .fold(0.0, f64::max)
+}
+
 pub fn deg(v: &[f64]) -> Vec<f64> {
     v.iter().map(|d| d.to_radians()).collect()
 }

@@ -774,11 +774,7 @@ fn the_same_covariance_for_every_sighting_weighs_as_none_and_a_bad_one_is_refuse
         plain.chain_schema().unwrap().params(),
         stated.chain_schema().unwrap().params(),
     );
-    let apart = a
-        .iter()
-        .zip(&c)
-        .map(|(u, v)| (u - v).abs())
-        .fold(0.0, f64::max);
+    let apart = crate::common::largest_difference(&a, &c);
     assert!(
         apart < 1e-7,
         "the same noise for all, stated or not: {apart} apart"

@@ -501,11 +501,7 @@ fn a_sightings_own_covariance_weighs_each_axis_by_what_it_tells() {
         assert!((p.sigmas - s.sigmas).abs() < 1e-9, "{p:?} against {s:?}");
     }
     let (a, c) = (plain.schema().params(), stated.schema().params());
-    let apart = a
-        .iter()
-        .zip(&c)
-        .map(|(u, v)| (u - v).abs())
-        .fold(0.0, f64::max);
+    let apart = crate::common::largest_difference(&a, &c);
     assert!(
         apart < 1e-12,
         "the same noise, stated or not, {apart} m apart"
