@@ -743,7 +743,7 @@ fn sightings_weighed_by_their_stated_covariance_learn_the_body_better_and_keep_t
     ratios.sort_by(f64::total_cmp);
     let coverage = inside as f64 / total as f64;
     eprintln!("weighed / plain error: {ratios:.3?}; weighed coverage {coverage:.4}");
-    // Over seeds 30-37: a median of 0.39, the worst 0.47.
+    // Generalised least squares against ordinary: far below for a 10:1 ray.
     assert!(ratios[4] < 0.6, "weighed / plain error {ratios:.3?}");
     assert!(ratios[7] < 0.8, "weighed / plain error {ratios:.3?}");
     assert!(
