@@ -19,8 +19,8 @@ use crate::error::{Error, Result};
 use crate::kinematics::Chain;
 use crate::kinematics::Limits;
 use crate::schema::chain_fit::{
-    ChainFitParams, ChainShape, Observations, fit_chain, fit_chain_map, refine_chain_with,
-    residual_noise_of, sighting_weights,
+    ChainFitParams, ChainShape, Observations, check_covariances, fit_chain, fit_chain_map,
+    refine_chain_with, residual_noise_of, sighting_weights,
 };
 use crate::schema::eval::ErrorStats;
 use crate::schema::prior::{DescriptionPrior, Tolerance};
@@ -333,7 +333,8 @@ impl Looker {
                     3 * m
                 )));
             }
-            sighting_weights(c).map_err(|e| Error::Invalid(format!("look {}: {e}", self.looks)))?;
+            check_covariances(c)
+                .map_err(|e| Error::Invalid(format!("look {}: {e}", self.looks)))?;
         }
         if q.len() != n {
             return Err(Error::Invalid(format!(
@@ -379,14 +380,18 @@ impl Looker {
         }
     }
 
-    /// The noise per axis a schema leaves in the kept looks (m), infinite when too few.
-    fn noise_left(&self, s: &ChainSchema, weights: Option<&[f64]>) -> f64 {
-        let obs = Observations {
+    /// The kept looks, their sightings weighed by `weights` ([`Looker::weights`]).
+    fn observations<'a>(&'a self, weights: Option<&'a [f64]>) -> Observations<'a> {
+        Observations {
             q: &self.q,
             x: &self.x,
             weights,
-        };
-        residual_noise_of(s, obs, s.n_params()).unwrap_or(f64::INFINITY)
+        }
+    }
+
+    /// The noise per axis a schema leaves in the kept looks (m), infinite when too few.
+    fn noise_left(&self, s: &ChainSchema, weights: Option<&[f64]>) -> f64 {
+        residual_noise_of(s, self.observations(weights), s.n_params()).unwrap_or(f64::INFINITY)
     }
 
     /// The schema fitted to the kept looks: refined from the last fit when there is one, else
@@ -398,11 +403,7 @@ impl Looker {
         let stale = self.schema.as_ref().is_none_or(|(_, on)| *on != kept);
         if stale {
             let weights = self.weights()?;
-            let obs = Observations {
-                q: &self.q,
-                x: &self.x,
-                weights: weights.as_deref(),
-            };
+            let obs = self.observations(weights.as_deref());
             let prior = self.prior.as_ref();
             let s = match (&self.schema, prior) {
                 (Some((s, _)), _) => refine_chain_with(s, obs, &self.params.fit, prior)?.schema,
@@ -437,11 +438,7 @@ impl Looker {
     pub fn refit(&mut self) -> Result<&ChainSchema> {
         let warm = self.schema()?.clone();
         let weights = self.weights()?;
-        let obs = Observations {
-            q: &self.q,
-            x: &self.x,
-            weights: weights.as_deref(),
-        };
+        let obs = self.observations(weights.as_deref());
         let s = match &self.prior {
             Some(p) => fit_chain_map(obs, Some(&warm), &self.params.fit, p)?.schema,
             None => {
@@ -459,11 +456,7 @@ impl Looker {
         self.schema()?;
         let (s, _) = self.schema.as_ref().expect("fitted above");
         let weights = self.weights()?;
-        let obs = Observations {
-            q: &self.q,
-            x: &self.x,
-            weights: weights.as_deref(),
-        };
+        let obs = self.observations(weights.as_deref());
         Posterior::of_fit_with(s, obs, self.prior.as_ref())
     }
 

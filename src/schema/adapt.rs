@@ -1227,9 +1227,7 @@ fn check_noise(noise: &[f64], points: usize) -> Result<()> {
         )));
     }
     for (k, c) in noise.chunks_exact(9).enumerate() {
-        let m = Matrix3::from_row_slice(c);
-        let symmetric = (m - m.transpose()).abs().max() <= 1e-9 * m.abs().max();
-        if c.iter().any(|v| !v.is_finite()) || !symmetric || m.cholesky().is_none() {
+        if super::chain_fit::inverse_cholesky(c, k).is_err() {
             return Err(Error::Invalid(format!(
                 "an observation's noise for point {k} is not a symmetric, positive definite \
                  covariance: {c:?}"

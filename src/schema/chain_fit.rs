@@ -171,6 +171,15 @@ pub(crate) fn inverse_cholesky(c: &[f64], k: usize) -> Result<nalgebra::Matrix3<
         })
 }
 
+/// Whether every 3 × 3 covariance in `noise` (9 values each) is symmetric positive definite;
+/// else an error naming the first that is not.
+pub(crate) fn check_covariances(noise: &[f64]) -> Result<()> {
+    noise
+        .chunks_exact(9)
+        .enumerate()
+        .try_for_each(|(k, c)| inverse_cholesky(c, k).map(|_| ()))
+}
+
 /// Joint postures and seen positions to learn from, row-major (rad or m; m), and how much each
 /// sighting is to be trusted.
 #[derive(Debug, Clone, Copy)]

@@ -841,11 +841,11 @@ fn stated_by_law(camera: &nalgebra::Isometry3<f64>, points: &[f64], law: [f64; 4
 fn the_sighting_noise_model_recovers_a_depth_cameras_law_and_its_looks_come_nearer() {
     use bodyschema::observe::active::{SightingNoise, next_looks_seen_by};
     let b = body();
-    let camera = depth_camera_pose();
-    let seen = babble_seen(&b, &camera_for_noise(), 60, 3, None).unwrap();
+    let seen = babble_seen(&b, &camera(2.0, 8), 60, 3, None).unwrap();
+    let pose = depth_camera_pose();
     let law = [4e-8, 2.0, 1e-6, 6.0];
-    let noise = stated_by_law(&camera, &seen.data.x, law);
-    let model = SightingNoise::fit(&camera, &seen.data.x, &noise).expect("a model");
+    let noise = stated_by_law(&pose, &seen.data.x, law);
+    let model = SightingNoise::fit(&pose, &seen.data.x, &noise).expect("a model");
     for z in [0.8, 1.5, 2.5] {
         let (on, off) = model.variances(z);
         let (want_on, want_off) = (law[2] * z.powf(law[3]), law[0] * z.powf(law[1]));
@@ -854,7 +854,7 @@ fn the_sighting_noise_model_recovers_a_depth_cameras_law_and_its_looks_come_near
             "at {z} m: {on:e} / {off:e} m², the law {want_on:e} / {want_off:e}"
         );
     }
-    assert!(SightingNoise::fit(&camera, &seen.data.x[..21], &noise[..63]).is_none());
+    assert!(SightingNoise::fit(&pose, &seen.data.x[..21], &noise[..63]).is_none());
 
     // Far sightings tell little: looks chosen knowing it bring the effector nearer the camera.
     let s = fitted(&b, &seen);
@@ -863,7 +863,7 @@ fn the_sighting_noise_model_recovers_a_depth_cameras_law_and_its_looks_come_near
     let depth_of = |q: &[f64]| {
         let mut x = vec![0.0; 3];
         s.forward(&mut s.workspace(), q, &mut x);
-        -camera
+        -pose
             .inverse_transform_point(&nalgebra::Point3::new(x[0], x[1], x[2]))
             .z
     };
@@ -884,11 +884,6 @@ fn the_sighting_noise_model_recovers_a_depth_cameras_law_and_its_looks_come_near
             "seed {seed}: chosen looks' effector {told:.3} m deep told of the noise, {blind:.3} m not"
         );
     }
-}
-
-/// A camera with 2 mm noise per axis.
-fn camera_for_noise() -> Camera {
-    camera(2.0, 8)
 }
 
 #[test]

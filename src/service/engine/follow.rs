@@ -588,17 +588,8 @@ impl Engine {
                 }
                 Some(c) => {
                     let flat: Vec<f64> = c.iter().flatten().flatten().copied().collect();
-                    for (k, m) in flat.chunks_exact(9).enumerate() {
-                        crate::schema::chain_fit::inverse_cholesky(m, k).map_err(|_| {
-                            FieldError::new(
-                                "covariance_m2",
-                                format!(
-                                    "point {k}'s is not a symmetric positive definite 3 × 3 \
-                                     matrix of finite m²"
-                                ),
-                            )
-                        })?;
-                    }
+                    crate::schema::chain_fit::check_covariances(&flat)
+                        .map_err(|e| FieldError::new("covariance_m2", e.to_string()))?;
                     Some(flat)
                 }
             };
